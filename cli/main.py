@@ -1,0 +1,111 @@
+"""The ``headmon`` command: one click group, one subcommand per stage.
+
+Subcommands are imported lazily so that ``headmon --help`` and a stage that needs only
+numpy do not pay for importing matplotlib, scipy or pyserial.
+"""
+from __future__ import annotations
+
+import importlib
+import logging
+import sys
+
+import click
+
+from headmon import __version__
+from headmon.errors import HeadmonError
+
+# name -> "module:attribute" of a click.Command; a module that does not exist yet (its
+# stage has not landed) is simply not listed.
+SUBCOMMANDS = {
+    "simulate": "headmon.cli.simulate:simulate",
+    "ingest": "headmon.cli.ingest:ingest",
+    "calibrate": "headmon.cli.calibrate:calibrate",
+    "fuse": "headmon.cli.fuse:fuse",
+    "classify": "headmon.cli.classify:classify",
+    "laps": "headmon.cli.laps:laps",
+    "report": "headmon.cli.report:report",
+    "export": "headmon.cli.export:export",
+    "info": "headmon.cli.info:info",
+    "live": "headmon.cli.live:live",
+}
+
+CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+
+
+class LazyGroup(click.Group):
+    def list_commands(self, ctx):
+        return [name for name in SUBCOMMANDS if self._spec(name) is not None]
+
+    @staticmethod
+    def _spec(name):
+        target = SUBCOMMANDS.get(name)
+        if target is None:
+            return None
+        module = target.split(":")[0]
+        return importlib.util.find_spec(module)
+
+    def get_command(self, ctx, name):
+        target = SUBCOMMANDS.get(name)
+        if target is None or self._spec(name) is None:
+            return None
+        module, attr = target.split(":")
+        return getattr(importlib.import_module(module), attr)
+
+
+@click.group(cls=LazyGroup, context_settings=CONTEXT_SETTINGS)
+@click.version_option(__version__, "-V", "--version", prog_name="headmon")
+@click.option("-v", "--verbose", count=True, help="More output; -v also shows tracebacks on errors.")
+@click.option("-q", "--quiet", is_flag=True, help="Only errors.")
+@click.pass_context
+def cli(ctx, verbose, quiet):
+    """Head-motion monitoring: device logs -> calibrated IMU -> orientation -> laps,
+    activities and reports.
+
+    Every stage reads files and writes files (MCAP, Parquet, JSON, HTML), so stages chain
+    in Makefiles, cron jobs and CI.
+
+    \b
+    Example:
+      headmon simulate skate -o sess/ --seed 1
+      headmon ingest sess/sd/ -o raw.mcap
+      headmon info raw.mcap
+    """
+    ctx.ensure_object(dict)
+    ctx.obj["verbose"] = verbose
+    ctx.obj["quiet"] = quiet
+    level = logging.ERROR if quiet else (logging.DEBUG if verbose > 1 else (logging.INFO if verbose else logging.WARNING))
+    logging.basicConfig(level=level, format="%(levelname)s: %(message)s", stream=sys.stderr, force=True)
+
+
+def main(argv=None):
+    """Entry point: run the CLI and turn library errors into one line and exit code 1."""
+    verbose = any(a == "-v" or a == "--verbose" or (a.startswith("-v") and set(a[1:]) == {"v"}) for a in (argv or sys.argv[1:]))
+    try:
+        cli.main(args=argv, prog_name="headmon", standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("Aborted.", err=True)
+        sys.exit(130)
+    except click.ClickException as e:
+        e.show()
+        sys.exit(e.exit_code)
+    except click.exceptions.Exit as e:
+        sys.exit(e.exit_code)
+    except HeadmonError as e:
+        if verbose:
+            raise
+        click.echo(f"Error: {e}", err=True)
+        sys.exit(1)
+    except KeyboardInterrupt:
+        click.echo("Interrupted.", err=True)
+        sys.exit(130)
+    except BrokenPipeError:
+        sys.exit(1)
+    except (OSError, ValueError) as e:
+        if verbose:
+            raise
+        click.echo(f"Error: {e}", err=True)
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()
