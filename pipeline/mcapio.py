@@ -1,0 +1,587 @@
+"""Bulk MCAP stage files: write and read fixed-layout messages as numpy arrays.
+
+Every MCAP headmon writes is a standard file (profile ``ros2``, schema encoding ``ros2msg``
+with the full schema text inside, message encoding ``cdr``, zstd chunks, message indexes,
+chunk indexes and statistics in the summary), so Foxglove, ``mcap``/``mcap_ros2`` and the
+JavaScript decoders read it with nothing of ours installed. What is ours is the speed: a
+batch of N fixed-size messages is encoded as one numpy structured array of whole Message
+records — header fields and CDR body together — and decoded the same way, instead of one
+Python call per message (``mcap.Writer.add_message`` / ``iter_messages`` manage about
+0.25 M and 0.1 M messages/s here; see ``make bench``).
+
+Each chunk holds the messages of one channel, in time order; chunks of different channels
+may overlap in time, which the format allows and readers handle.
+
+Metadata records map names to string values; headmon stores every value JSON-encoded so
+that numbers, lists and nested objects survive (``StageFile.metadata`` decodes them).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import struct
+import sys
+import tempfile
+import zlib
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import zstandard
+
+from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, MessageIndex, Metadata,
+                          MetadataIndex, Schema, Statistics, SummaryOffset)
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+
+from headmon import msgdefs
+from headmon.errors import InputError
+
+MAGIC = b"\x89MCAP0\r\n"
+PROFILE = "ros2"
+DEFAULT_CHUNK_BYTES = 4 << 20
+ZSTD_LEVEL = 3
+
+
+def _library():
+    from headmon import __version__
+    return f"headmon {__version__}"
+
+
+@contextmanager
+def atomic_path(path, suffix=None):
+    """Yield a temporary path beside ``path``; rename it into place only on success.
+
+    A killed or failed stage never leaves a file that make would take as up to date.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or ".tmp", dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def file_sha256(path, limit=None) -> str:
+    """sha256 of a file (streamed)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while True:
+            b = f.read(1 << 20)
+            if not b:
+                break
+            h.update(b)
+    return h.hexdigest()
+
+
+def provenance(command=None, inputs=()) -> dict:
+    """The provenance metadata every stage stamps: version, command line, input hashes.
+
+    No wall-clock time, so that the same inputs give the same bytes (CI rebuilds
+    byte for byte); ``SOURCE_DATE_EPOCH`` is recorded when set.
+    """
+    from headmon import __version__
+    d = {"headmon_version": __version__,
+         "command": command if command is not None else " ".join(["headmon"] + sys.argv[1:]),
+         "inputs": [{"path": str(p), "sha256": file_sha256(p)} for p in inputs if Path(p).is_file()]}
+    if os.environ.get("SOURCE_DATE_EPOCH"):
+        d["source_date_epoch"] = int(os.environ["SOURCE_DATE_EPOCH"])
+    return d
+
+
+def _record_dtype(body_size: int) -> np.dtype:
+    # opcode, record length, channel id, sequence, log time, publish time, CDR header, body
+    return np.dtype([("op", "u1"), ("len", "<u8"), ("chan", "<u2"), ("seq", "<u4"), ("log", "<u8"),
+                     ("pub", "<u8"), ("cdr", "S4"), ("body", f"V{body_size}")])
+
+
+class StageWriter:
+    """Write a stage file; use as a context manager (atomic: renamed into place on success).
+
+    >>> with StageWriter("imu.mcap") as w:
+    ...     w.write("/imu", "Imu", t_ns, sample_index=idx, accel=a, gyro=g, mag=m)
+    ...     w.add_metadata("device", {"device_id": "HM-0001"})
+
+    ``write`` may be called many times per topic with consecutive batches (a day-long
+    stream); log times must not decrease within a topic.
+    """
+
+    def __init__(self, path, command=None, inputs=(), chunk_bytes=DEFAULT_CHUNK_BYTES, provenance_meta=True):
+        self.path = Path(path)
+        self.command = command
+        self.inputs = list(inputs)
+        self.chunk_bytes = chunk_bytes
+        self._want_provenance = provenance_meta
+        self._ctx = None
+        self._f = None
+        self.schemas: dict[str, int] = {}     # schema name -> id
+        self.channels: dict[str, tuple] = {}  # topic -> (id, msgtype)
+        self._schema_records = []
+        self._channel_records = []
+        self._chunk_indexes = []
+        self._metadata_indexes = []
+        self._metadata = {}
+        self._counts: dict[int, int] = {}
+        self._seq: dict[int, int] = {}
+        self._last_time: dict[int, int] = {}
+        self._t0 = None
+        self._t1 = None
+        self._cctx = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
+
+    # -- lifecycle --------------------------------------------------------------------------
+    def __enter__(self):
+        self._ctx = atomic_path(self.path)
+        self._tmp = self._ctx.__enter__()
+        self._f = open(self._tmp, "wb")
+        self._f.write(MAGIC)
+        self._emit(Header(profile=PROFILE, library=_library()))
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        try:
+            if exc_type is None:
+                self.finish()
+            else:
+                self._f.close()
+        finally:
+            return self._ctx.__exit__(exc_type, exc, tb)
+
+    def _emit(self, record) -> int:
+        b = RecordBuilder()
+        record.write(b)
+        data = b.end()
+        off = self._f.tell()
+        self._f.write(data)
+        return off
+
+    # -- registration --------------------------------------------------------------------------
+    def _channel(self, topic: str, msgtype: str) -> int:
+        if topic in self.channels:
+            cid, t = self.channels[topic]
+            if t != msgtype:
+                raise ValueError(f"topic {topic} was registered as {t}, not {msgtype}")
+            return cid
+        name = msgdefs.schema_name(msgtype)
+        if name not in self.schemas:
+            sid = len(self.schemas) + 1
+            rec = Schema(id=sid, name=name, encoding="ros2msg", data=msgdefs.schema_text(msgtype).encode())
+            self.schemas[name] = sid
+            self._schema_records.append(rec)
+            self._emit(rec)
+        cid = len(self.channels) + 1
+        rec = Channel(id=cid, topic=topic, message_encoding="cdr", schema_id=self.schemas[name], metadata={})
+        self.channels[topic] = (cid, msgtype)
+        self._channel_records.append(rec)
+        self._counts[cid] = 0
+        self._seq[cid] = 0
+        self._emit(rec)
+        return cid
+
+    # -- messages -------------------------------------------------------------------------------
+    def write(self, topic: str, msgtype: str, log_time, **fields):
+        """Write a batch of N fixed-layout messages: ``log_time`` (N,) int64 ns, fields as arrays."""
+        log_time = np.ascontiguousarray(log_time, dtype=np.int64).reshape(-1)
+        n = len(log_time)
+        cid = self._channel(topic, msgtype)
+        if n == 0:
+            return
+        if np.any(np.diff(log_time) < 0) or log_time[0] < self._last_time.get(cid, log_time[0]):
+            raise ValueError(f"log times on {topic} must not decrease")
+        body = msgdefs.encode_batch(msgtype, log_time, fields)
+        lay = msgdefs.layout(msgtype)
+        rdt = _record_dtype(lay.size)
+        per_chunk = max(1, self.chunk_bytes // rdt.itemsize)
+        for s in range(0, n, per_chunk):
+            e = min(n, s + per_chunk)
+            self._write_chunk(cid, log_time[s:e], body[s:e], rdt)
+        self._last_time[cid] = int(log_time[-1])
+
+    def _write_chunk(self, cid, log_time, body, rdt):
+        n = len(log_time)
+        rec = np.empty(n, rdt)
+        rec["op"] = Opcode.MESSAGE
+        rec["len"] = rdt.itemsize - 9
+        rec["chan"] = cid
+        seq0 = self._seq[cid]
+        rec["seq"] = (seq0 + np.arange(n, dtype=np.int64)) & 0xFFFFFFFF
+        rec["log"] = log_time
+        rec["pub"] = log_time
+        rec["cdr"] = msgdefs.CDR_HEADER
+        rec["body"] = body.view(f"V{body.dtype.itemsize}")
+        self._append_chunk(cid, log_time, rec.tobytes(), np.arange(n, dtype=np.uint64) * rdt.itemsize)
+        self._seq[cid] = seq0 + n
+
+    def _append_chunk(self, cid, log_time, raw: bytes, offsets):
+        n = len(log_time)
+        compressed = self._cctx.compress(raw)
+        t0, t1 = int(log_time[0]), int(log_time[-1])
+        chunk = Chunk(message_start_time=t0, message_end_time=t1, uncompressed_size=len(raw),
+                      uncompressed_crc=zlib.crc32(raw), compression="zstd", data=compressed)
+        start = self._emit(chunk)
+        mi_start = self._f.tell()
+        # MessageIndex record built in bulk: u16 channel, u32 byte length, then (time, offset) pairs
+        pairs = np.empty((n, 2), "<u8")
+        pairs[:, 0] = log_time
+        pairs[:, 1] = offsets
+        payload = struct.pack("<HI", cid, pairs.nbytes) + pairs.tobytes()
+        self._f.write(struct.pack("<BQ", Opcode.MESSAGE_INDEX, len(payload)) + payload)
+        end = self._f.tell()
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=t0, message_end_time=t1, chunk_start_offset=start, chunk_length=mi_start - start,
+            message_index_offsets={cid: mi_start}, message_index_length=end - mi_start, compression="zstd",
+            compressed_size=len(compressed), uncompressed_size=len(raw)))
+        self._counts[cid] += n
+        self._t0 = t0 if self._t0 is None else min(self._t0, t0)
+        self._t1 = t1 if self._t1 is None else max(self._t1, t1)
+
+    def write_events(self, topic: str, log_time, sample_index, kinds, details, msgtype: str = "Event"):
+        """Write variable-size Event messages (strings), one CDR encoding per message."""
+        log_time = np.asarray(log_time, dtype=np.int64).reshape(-1)
+        n = len(log_time)
+        cid = self._channel(topic, msgtype)
+        if n == 0:
+            return
+        order = np.argsort(log_time, kind="stable")
+        sample_index = np.asarray(sample_index).reshape(-1)
+        parts, offsets, times = [], [], []
+        pos = 0
+        seq = self._seq[cid]
+        for k in order:
+            t = int(log_time[k])
+            d = details[k]
+            body = msgdefs.encode_one(msgtype, {
+                "stamp": {"sec": t // 1_000_000_000, "nanosec": t % 1_000_000_000},
+                "sample_index": int(sample_index[k]) & 0xFFFFFFFF, "kind": str(kinds[k]),
+                "detail": d if isinstance(d, str) else json.dumps(d, sort_keys=True)})
+            rec = struct.pack("<BQHIQQ", Opcode.MESSAGE, 2 + 4 + 8 + 8 + len(body), cid, seq & 0xFFFFFFFF, t, t) + body
+            parts.append(rec)
+            offsets.append(pos)
+            times.append(t)
+            pos += len(rec)
+            seq += 1
+        self._seq[cid] = seq
+        self._append_chunk(cid, np.array(times, np.int64), b"".join(parts), np.array(offsets, np.uint64))
+
+    def add_metadata(self, name: str, data: dict):
+        """A Metadata record; every value is stored JSON-encoded."""
+        self._metadata[name] = data
+
+    # -- summary --------------------------------------------------------------------------------
+    def finish(self):
+        if self._want_provenance and "provenance" not in self._metadata:
+            self._metadata["provenance"] = provenance(self.command, self.inputs)
+        for name, data in self._metadata.items():
+            md = {str(k): json.dumps(v, sort_keys=True, default=_json_default) for k, v in data.items()}
+            rec = Metadata(name=name, metadata=md)
+            b = RecordBuilder()
+            rec.write(b)
+            raw = b.end()
+            off = self._f.tell()
+            self._f.write(raw)
+            self._metadata_indexes.append(MetadataIndex(offset=off, length=len(raw), name=name))
+        self._emit(DataEnd(data_section_crc=0))
+        summary_start = self._f.tell()
+        groups = []
+
+        def group(op, records):
+            if not records:
+                return
+            start = self._f.tell()
+            for r in records:
+                self._emit(r)
+            groups.append(SummaryOffset(group_opcode=op, group_start=start, group_length=self._f.tell() - start))
+
+        group(Opcode.SCHEMA, self._schema_records)
+        group(Opcode.CHANNEL, self._channel_records)
+        stats = Statistics(
+            message_count=sum(self._counts.values()), schema_count=len(self._schema_records),
+            channel_count=len(self._channel_records), attachment_count=0, metadata_count=len(self._metadata),
+            chunk_count=len(self._chunk_indexes), message_start_time=self._t0 or 0, message_end_time=self._t1 or 0,
+            channel_message_counts=dict(self._counts))
+        group(Opcode.STATISTICS, [stats])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        summary_offset_start = self._f.tell()
+        for g in groups:
+            self._emit(g)
+        # Footer with the summary CRC over everything from the summary start up to the CRC field.
+        self._f.flush()
+        footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start)
+        with open(self._tmp, "rb") as r:
+            r.seek(summary_start)
+            crc = zlib.crc32(r.read())
+        crc = zlib.crc32(footer_head, crc)
+        self._f.write(footer_head + struct.pack("<I", crc))
+        self._f.write(MAGIC)
+        self._f.close()
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+# ==================================================================================================
+# Reading
+# ==================================================================================================
+
+class StageFile:
+    """Read a stage file (ours or any ros2/cdr MCAP with a summary) into numpy arrays.
+
+    Raises :class:`InputError` naming the file and the problem for non-MCAP, empty and
+    truncated files.
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise InputError(f"{self.path}: no such file")
+        if self.path.is_dir():
+            raise InputError(f"{self.path}: is a directory, not an MCAP file")
+        size = self.path.stat().st_size
+        if size == 0:
+            raise InputError(f"{self.path}: empty file (0 bytes), not an MCAP file")
+        with open(self.path, "rb") as f:
+            head = f.read(8)
+            if head != MAGIC:
+                raise InputError(f"{self.path}: byte 0: not an MCAP file (no MCAP magic); "
+                                 "headmon stage files are MCAP, see `headmon info --help`")
+            f.seek(max(0, size - 8))
+            tail = f.read(8)
+            if size < 8 + 9 + 8 + 20 or tail != MAGIC:
+                raise InputError(f"{self.path}: truncated MCAP ({size} bytes, no footer): the writer was "
+                                 "interrupted; re-run the stage that wrote it, or recover it with `mcap recover`")
+            f.seek(size - 8 - 20 - 9)
+            op, _len, summary_start, summary_offset_start, _crc = struct.unpack("<BQQQI", f.read(29))
+            if op != Opcode.FOOTER:
+                raise InputError(f"{self.path}: byte {size - 37}: corrupt MCAP footer")
+            self.size = size
+            self.schemas, self.channels, self.chunk_indexes, self.metadata_indexes = {}, {}, [], []
+            self.statistics = None
+            if summary_start == 0:
+                raise InputError(f"{self.path}: MCAP without a summary section; rewrite it with `mcap recover`")
+            f.seek(summary_start)
+            summary = f.read(size - 8 - 29 - summary_start)
+        self._parse_summary(summary)
+        self._metadata = None
+        self._dctx = zstandard.ZstdDecompressor()
+
+    def _parse_summary(self, buf):
+        from mcap.stream_reader import StreamReader
+        import io
+        reader = StreamReader(io.BytesIO(MAGIC + buf + b""), skip_magic=False, emit_chunks=True)
+        try:
+            for rec in reader.records:
+                if isinstance(rec, Schema):
+                    self.schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    self.channels[rec.id] = rec
+                elif isinstance(rec, ChunkIndex):
+                    self.chunk_indexes.append(rec)
+                elif isinstance(rec, MetadataIndex):
+                    self.metadata_indexes.append(rec)
+                elif isinstance(rec, Statistics):
+                    self.statistics = rec
+        except Exception as e:  # the stream ends without a footer: expected here
+            if not self.channels and not self.chunk_indexes:
+                raise InputError(f"{self.path}: corrupt MCAP summary ({e})") from None
+        self.chunk_indexes.sort(key=lambda c: (c.message_start_time, c.chunk_start_offset))
+
+    # -- overview -------------------------------------------------------------------------------
+    @property
+    def topics(self) -> dict:
+        """{topic: (schema name, message count)}"""
+        counts = self.statistics.channel_message_counts if self.statistics else {}
+        out = {}
+        for cid, ch in sorted(self.channels.items()):
+            sch = self.schemas.get(ch.schema_id)
+            out[ch.topic] = (sch.name if sch else "", int(counts.get(cid, 0)))
+        return out
+
+    @property
+    def time_range(self):
+        if self.statistics is None or not self.statistics.message_count:
+            return None
+        return int(self.statistics.message_start_time), int(self.statistics.message_end_time)
+
+    @property
+    def metadata(self) -> dict:
+        if self._metadata is None:
+            self._metadata = {}
+            with open(self.path, "rb") as f:
+                for mi in self.metadata_indexes:
+                    f.seek(mi.offset)
+                    raw = f.read(mi.length)
+                    rec = Metadata.read(_read_stream(raw[9:]))
+                    vals = {}
+                    for k, v in rec.metadata.items():
+                        try:
+                            vals[k] = json.loads(v)
+                        except (ValueError, TypeError):
+                            vals[k] = v
+                    self._metadata[rec.name] = vals
+        return self._metadata
+
+    def has_topic(self, topic) -> bool:
+        return any(c.topic == topic for c in self.channels.values())
+
+    def _channel_for(self, topic):
+        for cid, ch in self.channels.items():
+            if ch.topic == topic:
+                sch = self.schemas[ch.schema_id]
+                if ch.message_encoding != "cdr" or sch.encoding != "ros2msg":
+                    raise InputError(f"{self.path}: topic {topic} is {ch.message_encoding}/{sch.encoding}, not cdr/ros2msg")
+                return cid, sch.name
+        raise InputError(f"{self.path}: no topic {topic} (topics: {', '.join(self.topics) or 'none'})")
+
+    # -- messages -------------------------------------------------------------------------------
+    def _chunk_records(self, f, ci) -> bytes:
+        f.seek(ci.chunk_start_offset)
+        raw = f.read(ci.chunk_length)
+        if len(raw) < ci.chunk_length:
+            raise InputError(f"{self.path}: byte {ci.chunk_start_offset}: chunk runs past the end of the file")
+        op, _ = struct.unpack_from("<BQ", raw)
+        pos = 9 + 8 + 8
+        usize, ucrc = struct.unpack_from("<QI", raw, pos)
+        pos += 12
+        (clen,) = struct.unpack_from("<I", raw, pos)
+        comp = raw[pos + 4:pos + 4 + clen].decode()
+        pos += 4 + clen
+        (rlen,) = struct.unpack_from("<Q", raw, pos)
+        data = raw[pos + 8:pos + 8 + rlen]
+        if comp == "zstd":
+            data = self._dctx.decompress(data, max_output_size=usize)
+        elif comp == "lz4":
+            import lz4.frame
+            data = lz4.frame.decompress(data)
+        elif comp != "":
+            raise InputError(f"{self.path}: unsupported chunk compression {comp!r}")
+        if ucrc and zlib.crc32(data) != ucrc:
+            raise InputError(f"{self.path}: byte {ci.chunk_start_offset}: chunk CRC mismatch (file corrupt)")
+        return data
+
+    def _decode_chunk(self, data: bytes, cid: int, msgtype: str):
+        """(log_time, bodies structured array) of channel ``cid`` in one chunk's records."""
+        lay = msgdefs.layout(msgtype) if msgtype else None
+        if lay is not None:
+            rdt = _record_dtype(lay.size)
+            if len(data) % rdt.itemsize == 0 and len(data):
+                rec = np.frombuffer(data, rdt)
+                if (np.all(rec["op"] == Opcode.MESSAGE) and np.all(rec["len"] == rdt.itemsize - 9)
+                        and np.all(rec["chan"] == cid)):
+                    return rec["log"].astype(np.int64), np.frombuffer(rec["body"].tobytes(), lay.dtype)
+        # general path: walk the records
+        times, bodies = [], []
+        pos, n = 0, len(data)
+        while pos + 9 <= n:
+            op, ln = struct.unpack_from("<BQ", data, pos)
+            if op == Opcode.MESSAGE:
+                ch, _seq, lt, _pt = struct.unpack_from("<HIQQ", data, pos + 9)
+                if ch == cid:
+                    times.append(lt)
+                    bodies.append(data[pos + 9 + 22:pos + 9 + ln])
+            pos += 9 + ln
+        return np.array(times, np.int64), bodies
+
+    def iter_batches(self, topic: str, batch_size: int = 1_000_000, start_ns=None, end_ns=None):
+        """Yield dicts of arrays (``log_time`` plus the API fields) of about ``batch_size`` messages."""
+        cid, sname = self._channel_for(topic)
+        msgtype = sname
+        lay = msgdefs.layout(msgtype)
+        if lay is None:
+            raise InputError(f"{self.path}: {topic} ({sname}) is not a fixed-layout message; use events()")
+        pend_t, pend_b, pend_n = [], [], 0
+        with open(self.path, "rb") as f:
+            for ci in self.chunk_indexes:
+                if cid not in ci.message_index_offsets:
+                    continue
+                if start_ns is not None and ci.message_end_time < start_ns:
+                    continue
+                if end_ns is not None and ci.message_start_time > end_ns:
+                    continue
+                t, b = self._decode_chunk(self._chunk_records(f, ci), cid, msgtype)
+                if isinstance(b, list):
+                    b = self._bodies_to_array(b, lay)
+                if start_ns is not None or end_ns is not None:
+                    m = np.ones(len(t), bool)
+                    if start_ns is not None:
+                        m &= t >= start_ns
+                    if end_ns is not None:
+                        m &= t <= end_ns
+                    t, b = t[m], b[m]
+                pend_t.append(t)
+                pend_b.append(b)
+                pend_n += len(t)
+                if pend_n >= batch_size:
+                    yield self._finish_batch(msgtype, pend_t, pend_b)
+                    pend_t, pend_b, pend_n = [], [], 0
+        if pend_n or not pend_t:
+            if pend_t:
+                yield self._finish_batch(msgtype, pend_t, pend_b)
+
+    @staticmethod
+    def _bodies_to_array(bodies, lay):
+        arr = np.empty(len(bodies), lay.dtype)
+        raw = arr.view(np.uint8).reshape(len(bodies), lay.size) if len(bodies) else None
+        for i, b in enumerate(bodies):
+            raw[i] = np.frombuffer(b[4:4 + lay.size], np.uint8)
+        return arr
+
+    @staticmethod
+    def _finish_batch(msgtype, ts, bs):
+        t = np.concatenate(ts)
+        b = np.concatenate(bs)
+        if len(t) > 1 and np.any(np.diff(t) < 0):  # chunks from other writers may interleave
+            o = np.argsort(t, kind="stable")
+            t, b = t[o], b[o]
+        d = msgdefs.decode_batch(msgtype, b)
+        d["log_time"] = t
+        return d
+
+    def read(self, topic: str, start_ns=None, end_ns=None) -> dict:
+        """All messages of a topic as one dict of arrays (see :meth:`iter_batches`)."""
+        parts = list(self.iter_batches(topic, batch_size=1 << 62, start_ns=start_ns, end_ns=end_ns))
+        if parts:
+            return parts[0]
+        cid, sname = self._channel_for(topic)
+        d = msgdefs.decode_batch(sname, np.zeros(0, msgdefs.layout(sname).dtype))
+        d["log_time"] = np.zeros(0, np.int64)
+        return d
+
+    def events(self, topic: str = "/events") -> list[dict]:
+        """Messages of an Event topic as dicts: log_time, sample_index, kind, detail (parsed JSON)."""
+        if not self.has_topic(topic):
+            return []
+        cid, sname = self._channel_for(topic)
+        out = []
+        with open(self.path, "rb") as f:
+            for ci in self.chunk_indexes:
+                if cid not in ci.message_index_offsets:
+                    continue
+                t, bodies = self._decode_chunk(self._chunk_records(f, ci), cid, None)
+                for lt, body in zip(t, bodies):
+                    m = msgdefs.decode_one(sname, body)
+                    try:
+                        detail = json.loads(m["detail"])
+                    except ValueError:
+                        detail = m["detail"]
+                    out.append({"log_time": int(lt), "sample_index": m["sample_index"], "kind": m["kind"], "detail": detail})
+        out.sort(key=lambda e: e["log_time"])
+        return out
+
+
+def _read_stream(raw):
+    from mcap.data_stream import ReadDataStream
+    import io
+    return ReadDataStream(io.BytesIO(raw))
