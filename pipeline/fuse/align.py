@@ -1,0 +1,96 @@
+"""Initial alignment, tilt compensation and gravity removal (thesis §2.3.4, eqs. 11-19).
+
+The thesis assumes the device is still when it is switched on and computes the initial
+orientation from the first seconds: roll and pitch from the accelerometer (eqs. 11-12), a
+tilt-compensated magnetic heading (eqs. 13-16), and rotation matrices (eqs. 17-19) that
+project later measurements onto the world frame.
+
+Frames here (see ``headmon.quat``): sensor FLU, world ENU, intrinsic z-y'-x'' angles,
+``q = Rz(yaw) Ry(pitch) Rx(roll)`` -- i.e. ``R = Rz(gamma) Ry(beta) Rx(alpha)`` with the
+thesis's eqs. (17)-(19). The thesis writes eqs. (11)-(12) for its own board axes; in FLU,
+with the full-range ``atan2`` instead of ``atan`` of a ratio, they read
+
+- roll  ``alpha = atan2(a_y, a_z)``                       (eq. 11 in FLU)
+- pitch ``beta  = atan2(-a_x, sqrt(a_y^2 + a_z^2))``      (eq. 12 in FLU; + = nose down)
+
+and eqs. (13)-(14) (de-rotating the magnetometer by roll and pitch) become
+``m_h = Ry(beta) Rx(alpha) m``; the heading of eqs. (15)-(16) -- compass degrees from
+north, clockwise, ``gamma = 90 - atan(M'x/M'y)`` with the quadrant fixed by the sign of
+M'y -- is ``atan2`` in one line. We return the ENU yaw (counter-clockwise from east, the
+sensor x axis' direction), ``yaw = atan2(m_h_x, m_h_y)``; compass heading = 90 deg - yaw.
+North is magnetic north (no declination is applied; neither does VQF).
+"""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from headmon import quat as Q
+from headmon.errors import DegenerateInput, HeadmonWarning
+
+GRAVITY_ENU = np.array([0.0, 0.0, -Q.GRAVITY])  # gravity; an accelerometer at rest reads -GRAVITY_ENU
+
+
+def roll_pitch_from_accel(acc):
+    """Roll and pitch (rad) from specific force (..., 3) in FLU (thesis eqs. 11-12)."""
+    acc = np.asarray(acc, dtype=float)
+    ax, ay, az = acc[..., 0], acc[..., 1], acc[..., 2]
+    roll = np.arctan2(ay, az)
+    pitch = np.arctan2(-ax, np.hypot(ay, az))
+    return roll, pitch
+
+
+def tilt_compensated_yaw(mag, roll, pitch):
+    """ENU yaw (rad) from magnetometer (..., 3) and roll/pitch (thesis eqs. 13-16)."""
+    mag = np.asarray(mag, dtype=float)
+    zero = np.zeros_like(np.asarray(roll, dtype=float))
+    # m_h = Ry(pitch) Rx(roll) m: the field in the level (yaw-only) frame, eqs. (13)-(14).
+    q_tilt = Q.from_rpy(np.stack([roll, pitch, zero], axis=-1))
+    m_h = Q.rotate(q_tilt, mag)
+    return np.arctan2(m_h[..., 0], m_h[..., 1])
+
+
+def initial_orientation(acc, mag=None, yaw=0.0):
+    """Sensor-to-ENU quaternion (4,) from mean still accelerometer (and magnetometer) readings.
+
+    Without a magnetometer the heading is ``yaw`` (rad, default 0: sensor x points east).
+    """
+    acc = np.asarray(acc, dtype=float).reshape(-1, 3)
+    a = np.nanmean(acc, axis=0)
+    if not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-6:
+        raise DegenerateInput("initial alignment needs accelerometer readings: the first samples are all "
+                              "zero or NaN; check the /imu channel of the input")
+    roll, pitch = roll_pitch_from_accel(a)
+    if mag is not None:
+        m = np.nanmean(np.asarray(mag, dtype=float).reshape(-1, 3), axis=0)
+        if np.all(np.isfinite(m)) and np.linalg.norm(m) > 1e-9:
+            yaw = float(tilt_compensated_yaw(m, roll, pitch))
+    return Q.from_rpy(np.array([roll, pitch, yaw]))
+
+
+def still_window(gyro, acc, rate_hz, seconds=2.0, gyro_tol_rad_s=0.1, acc_tol_m_s2=0.5):
+    """Sample count of the initial window used for alignment; warns if it is not still.
+
+    The window is the first ``seconds`` (at least one sample). "Still" means every gyro
+    norm is below ``gyro_tol_rad_s`` and the accelerometer norm stays within
+    ``acc_tol_m_s2`` of its median.
+    """
+    n = max(1, min(len(acc), int(round(seconds * rate_hz))))
+    g = np.linalg.norm(np.asarray(gyro[:n], dtype=float), axis=1)
+    a = np.linalg.norm(np.asarray(acc[:n], dtype=float), axis=1)
+    ok = np.isfinite(g) & np.isfinite(a)
+    if ok.any() and (np.nanmax(g[ok]) > gyro_tol_rad_s or np.nanmax(np.abs(a[ok] - np.nanmedian(a[ok]))) > acc_tol_m_s2):
+        warnings.warn(f"the first {n / rate_hz:.1f} s are not still (max gyro {np.nanmax(g[ok]):.2f} rad/s): "
+                      "the initial orientation may be off until the filter converges", HeadmonWarning, stacklevel=3)
+    return n
+
+
+def to_world(q, v):
+    """Rotate sensor-frame vectors (N, 3) into ENU with sensor-to-ENU quaternions (eqs. 17-19)."""
+    return Q.rotate(q, v)
+
+
+def gravity_free(q, acc):
+    """Gravity-free ENU acceleration (N, 3) m/s^2: ``R(q) a - (0, 0, g)`` (specific force minus 1 g up)."""
+    return Q.rotate(q, acc) + GRAVITY_ENU

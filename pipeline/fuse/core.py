@@ -1,0 +1,473 @@
+"""``headmon.fuse`` core: parameters, the incremental :class:`Fuser` and the array function :func:`fuse`.
+
+One streaming core (:class:`Fuser`) serves the file wrapper (day-long files in batches),
+``headmon live`` (sample batches as they arrive) and :func:`fuse` (whole arrays): feed
+batches with :meth:`Fuser.update`, end with :meth:`Fuser.finish`. The state (filter,
+FIR history, gap detector) carries across calls, so any split of a stream gives the same
+output as one call (tested).
+
+Per input sample the outputs are:
+
+- ``orientation`` (N, 4): sensor-to-ENU quaternion (w, x, y, z); ``rpy`` (N, 3): the
+  thesis's roll/pitch/yaw view (rad, ``headmon.quat.to_rpy``);
+- ``gyro_bias`` (N, 3): estimated gyroscope bias, rad/s, sensor frame;
+- ``flags`` (N,) uint8: :data:`FLAG_REST` (bit 0) rest detected, :data:`FLAG_MAG_REJECTED`
+  (bit 1) magnetic disturbance detected / magnetometer rejected, :data:`FLAG_INIT` (bit 2)
+  (re)initialising (the first ``init_s`` after the start or a gap), :data:`FLAG_INVALID`
+  (bit 3) gyro or accelerometer sample was NaN/inf: no update, the last estimate is held;
+- ``accel_world`` (N, 3): gravity-free ENU acceleration ``R(q) a - (0, 0, g)`` (thesis
+  §2.3.4 eqs. 17-19 and gravity removal; with the current orientation, not only the initial
+  one as the thesis did);
+- ``imu_filtered`` (accel, gyro, mag): the Kaiser FIR of §2.3.2/§4.5.1 applied to the input
+  (in ``zero_phase`` mode these rows are emitted M/2 samples late, each with its own time).
+
+Gaps: a jump of more than ``max_gap_s`` in the time stamps or in the device sample index
+(or a sample index going backwards) restarts everything (filter, FIR, initial alignment):
+nothing is integrated across a gap. Shorter jumps (a few dropped samples) are bridged at
+the nominal rate. A run of invalid (NaN) samples longer than ``max_gap_s`` is a gap too.
+A NaN magnetometer row just skips the magnetometer for that sample.
+"""
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from headmon import quat as Q
+from headmon.errors import ConfigError, DegenerateInput, HeadmonWarning
+from headmon.fuse import fir as F
+from headmon.fuse.align import gravity_free, initial_orientation
+from headmon.fuse.methods import (ComplementaryEstimator, KalmanEstimator, KalmanNoise, VqfEstimator,
+                                  vqf_offline)
+
+FLAG_REST = 1
+FLAG_MAG_REJECTED = 2
+FLAG_INIT = 4
+FLAG_INVALID = 8
+
+METHODS = ("vqf", "complementary", "kalman")
+
+
+@dataclass(frozen=True)
+class FuseParams:
+    """Tuning of ``headmon fuse``. Units are in the names; defaults are the recommended ones."""
+
+    method: str = "vqf"  # "vqf" (default, VQF 2023), "complementary" (Fig. 2.3), "kalman" (App. B)
+    use_mag: bool = True  # False: 6-axis (gyro + accelerometer), heading drifts freely
+    offline: bool = False  # vqf only: acausal offline VQF (uses future samples; recorded data)
+    rate_hz: float | None = None  # sample rate; None: from the time stamps (median interval)
+    # VQF: time constants (small = trust accelerometer/magnetometer, large = trust gyro)
+    tau_acc_s: float = 3.0
+    tau_mag_s: float = 9.0
+    vqf_params: dict = field(default_factory=dict)  # any further VQF parameter (VQFParams names)
+    # complementary filter time constants
+    comp_tau_acc_s: float = 1.0
+    comp_tau_mag_s: float = 5.0
+    kalman_noise: KalmanNoise = KalmanNoise()
+    # FIR (thesis §4.5.1): order M (even), Kaiser beta, cut-off (-6 dB point), mode
+    fir_order: int = F.THESIS_ORDER
+    fir_beta: float = F.THESIS_BETA
+    fir_cutoff_hz: float = F.THESIS_CUTOFF_HZ
+    fir_mode: str = "causal"  # "causal" (as on the device, delay M/2) or "zero_phase"
+    # gaps and (re)initialisation
+    max_gap_s: float = 1.0  # longer jumps in time/sample index restart the filter
+    init_s: float = 2.0  # initial alignment window (still seconds) and FLAG_INIT duration
+    offline_window_s: float = 3600.0  # offline: samples processed per window (bounds memory)
+    offline_overlap_s: float = 60.0  # offline: context each side of a window
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ConfigError(f"unknown fuse method {self.method!r}: use one of {', '.join(METHODS)}")
+        if self.offline and self.method != "vqf":
+            raise ConfigError(f"--offline is available for --method vqf only (got {self.method})")
+        if self.fir_mode not in F.MODES:
+            raise ConfigError(f"FIR mode {self.fir_mode!r} is not one of {', '.join(F.MODES)}")
+        if self.max_gap_s <= 0 or self.init_s < 0:
+            raise ConfigError("max_gap_s must be > 0 and init_s >= 0")
+        if self.rate_hz is not None and self.rate_hz <= 0:
+            raise ConfigError(f"rate_hz must be positive (got {self.rate_hz})")
+
+    def vqf_kwargs(self):
+        kw = {"tauAcc": self.tau_acc_s, "tauMag": self.tau_mag_s}
+        kw.update(self.vqf_params)
+        return kw
+
+    def to_dict(self):
+        d = dataclasses.asdict(self)
+        return d
+
+
+def estimate_rate_hz(t_ns, sample_index=None):
+    """Sample rate from time stamps: 1 / median interval between consecutive samples.
+
+    Where the device sample index is known, intervals are divided by the index steps so
+    that drops do not bias the estimate.
+    """
+    t = np.asarray(t_ns, dtype=np.int64)
+    if len(t) < 2:
+        raise DegenerateInput("cannot tell the sample rate from fewer than two samples: pass rate_hz (--rate-hz)")
+    dt = np.diff(t).astype(float)
+    if sample_index is not None:
+        di = np.diff(np.asarray(sample_index, dtype=np.int64)).astype(float)
+        ok = (di > 0) & (dt > 0)
+        if ok.any():
+            return float(1e9 / np.median(dt[ok] / di[ok]))
+    ok = dt > 0
+    if not ok.any():
+        raise DegenerateInput("time stamps do not increase: pass rate_hz (--rate-hz)")
+    return float(1e9 / np.median(dt[ok]))
+
+
+def _make_estimator(p: FuseParams, ts):
+    if p.method == "vqf":
+        return VqfEstimator(ts, p.use_mag, p.vqf_kwargs())
+    if p.method == "complementary":
+        return ComplementaryEstimator(ts, p.use_mag, p.comp_tau_acc_s, p.comp_tau_mag_s)
+    return KalmanEstimator(ts, p.use_mag, p.kalman_noise)
+
+
+def _cat(parts, width, dtype=float):
+    parts = [x for x in parts if x is not None and len(x)]
+    if not parts:
+        return np.empty((0,) + ((width,) if width else ()), dtype=dtype)
+    return np.concatenate(parts, axis=0)
+
+
+class Fuser:
+    """Incremental fusion: ``update(t_ns, sample_index, gyro, accel, mag) -> outputs``.
+
+    ``outputs`` is a dict with ``orientation`` (the rows for ``log_time``/``sample_index``,
+    see the module doc) and ``imu_filtered``; both carry their own ``log_time`` and
+    ``sample_index`` because offline VQF and the zero-phase FIR emit their rows late. Online
+    methods with a causal FIR return every row they are given at once. Call :meth:`finish`
+    after the last batch to flush what is still buffered.
+    """
+
+    def __init__(self, params: FuseParams = FuseParams(), rate_hz: float | None = None):
+        self.p = params
+        self.rate_hz = rate_hz or params.rate_hz
+        self._est = None
+        self._fir = None
+        self._last_t = None
+        self._last_idx = None
+        self._since_init = None  # samples since the last (re)start
+        self._invalid_run = 0
+        self._q_hold = np.full(4, np.nan)
+        self._b_hold = np.zeros(3)
+        self._fir_pending_t = np.empty(0, np.int64)
+        self._fir_pending_i = np.empty(0, np.int64)
+        # offline buffers
+        self._buf = None
+        self._ctx = None
+        self.restarts = []  # (log_time, sample_index, reason) of the start and every restart
+
+    # ---------------------------------------------------------------- setup
+    def _setup(self, t_ns, idx):
+        if self.rate_hz is None:
+            if len(t_ns) < 2:
+                raise DegenerateInput("cannot tell the sample rate from the first batch (fewer than two "
+                                      "samples): pass rate_hz (--rate-hz)")
+            self.rate_hz = estimate_rate_hz(t_ns, idx)
+        self.ts = 1.0 / self.rate_hz
+        taps = F.kaiser_taps(self.p.fir_order, self.p.fir_beta, self.p.fir_cutoff_hz, self.rate_hz)
+        self._fir = F.FirFilter(taps, self.p.fir_mode)
+        if not self.p.offline:
+            self._est = _make_estimator(self.p, self.ts)
+        self._gap_samples = self.p.max_gap_s * self.rate_hz
+        self._init_samples = int(round(self.p.init_s * self.rate_hz))
+
+    # ---------------------------------------------------------------- breaks
+    def _breaks(self, t, idx, valid):
+        """Indices where the stream restarts (gap before that row), with reasons."""
+        n = len(t)
+        pt = np.concatenate([[self._last_t if self._last_t is not None else t[0]], t[:-1]])
+        dt_s = (t - pt) / 1e9
+        brk = dt_s > self.p.max_gap_s
+        reasons = {int(i): f"time gap of {dt_s[i]:.3g} s" for i in np.flatnonzero(brk)}
+        if idx is not None:
+            pi = np.concatenate([[self._last_idx if self._last_idx is not None else idx[0]], idx[:-1]])
+            di = idx.astype(np.int64) - pi.astype(np.int64)
+            b2 = (di > self._gap_samples) | (di < 0)
+            for i in np.flatnonzero(b2 & ~brk):
+                reasons[int(i)] = f"sample index jump of {di[i]}"
+            brk |= b2
+        if self._last_t is None:
+            brk[0] = True
+            reasons[0] = "start"
+        # long runs of invalid samples: restart at the first valid sample after them
+        inv = np.concatenate([[False], ~valid, [False]]).astype(np.int8)
+        d = np.diff(inv)
+        r0, r1 = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+        carry = 0
+        for a, b in zip(r0, r1):
+            length = b - a + (self._invalid_run if a == 0 else 0)
+            if b == n:
+                carry = length
+            elif length > self._gap_samples and not brk[b]:
+                brk[b] = True
+                reasons[int(b)] = f"{length} invalid (NaN) samples"
+        if valid[-1]:
+            carry = 0
+        self._invalid_run = carry
+        return brk, reasons
+
+    # ---------------------------------------------------------------- update
+    def update(self, t_ns, sample_index, gyro, accel, mag=None):
+        t = np.asarray(t_ns, dtype=np.int64)
+        n = len(t)
+        idx = None if sample_index is None else np.asarray(sample_index, dtype=np.int64)
+        gyr = np.asarray(gyro, dtype=float).reshape(n, 3)
+        acc = np.asarray(accel, dtype=float).reshape(n, 3)
+        mg = None if (mag is None or not self.p.use_mag) else np.asarray(mag, dtype=float).reshape(n, 3)
+        if n == 0:
+            return self._empty()
+        if self._fir is None:
+            self._setup(t, idx)
+        valid = np.all(np.isfinite(gyr), axis=1) & np.all(np.isfinite(acc), axis=1)
+        if mg is not None:
+            mg = np.where(np.all(np.isfinite(mg), axis=1, keepdims=True), mg, 0.0)  # 0 = skip (VQF)
+        brk, reasons = self._breaks(t, idx, valid)
+        self._last_t = int(t[-1])
+        if idx is not None:
+            self._last_idx = int(idx[-1])
+        starts = list(np.flatnonzero(brk)) + [n]
+        if starts[0] != 0:
+            starts = [0] + starts
+        ori_parts, fir_parts = [], []
+        for a, b in zip(starts[:-1], starts[1:]):
+            restart = bool(brk[a])
+            if restart:
+                self.restarts.append((int(t[a]), int(idx[a]) if idx is not None else -1, reasons.get(int(a), "")))
+            sl = slice(a, b)
+            fir_parts.append(self._fir_step(t[sl], None if idx is None else idx[sl], gyr[sl], acc[sl],
+                                            None if mg is None else mg[sl], restart))
+            if self.p.offline:
+                ori_parts.append(self._offline_step(t[sl], idx, sl, gyr[sl], acc[sl],
+                                                    None if mg is None else mg[sl], valid[sl], restart))
+            else:
+                ori_parts.append(self._online_step(t[sl], None if idx is None else idx[sl], gyr[sl], acc[sl],
+                                                   None if mg is None else mg[sl], valid[sl], restart))
+        return {"orientation": _merge(ori_parts), "imu_filtered": _merge(fir_parts)}
+
+    def finish(self):
+        """Flush buffered rows (offline VQF windows, the zero-phase FIR tail)."""
+        if self._fir is None:
+            return self._empty()
+        ori = self._offline_flush() if self.p.offline else None
+        fir = self._fir_flush()
+        return {"orientation": ori if ori is not None else _merge([]), "imu_filtered": fir if fir is not None else _merge([])}
+
+    def _empty(self):
+        return {"orientation": _merge([]), "imu_filtered": _merge([])}
+
+    # ---------------------------------------------------------------- FIR
+    def _fir_flush(self):
+        tail = self._fir.finish()
+        if tail is None or not len(tail):
+            return None
+        out = self._fir_rows(tail)
+        self._fir.reset()
+        return out
+
+    def _fir_rows(self, y):
+        k = len(y)
+        t, i = self._fir_pending_t[:k], self._fir_pending_i[:k]
+        self._fir_pending_t, self._fir_pending_i = self._fir_pending_t[k:], self._fir_pending_i[k:]
+        return {"log_time": t, "sample_index": i, "accel": y[:, 0:3], "gyro": y[:, 3:6], "mag": y[:, 6:9]}
+
+    def _fir_step(self, t, idx, gyr, acc, mg, restart):
+        parts = []
+        if restart:
+            f = self._fir_flush()
+            if f is not None:
+                parts.append(f)
+            self._fir.reset()
+        self._fir_pending_t = np.concatenate([self._fir_pending_t, t])
+        self._fir_pending_i = np.concatenate([self._fir_pending_i, idx if idx is not None else np.full(len(t), -1)])
+        m = mg if mg is not None else np.zeros_like(acc)
+        y = self._fir.update(np.concatenate([acc, gyr, m], axis=1))
+        if len(y):
+            parts.append(self._fir_rows(y))
+        return _merge(parts)
+
+    # ---------------------------------------------------------------- online
+    def _initial_q(self, gyr, acc, mg, valid):
+        n = max(1, min(len(acc), self._init_samples))
+        v = valid[:n]
+        if not v.any():
+            return None
+        return initial_orientation(acc[:n][v], None if mg is None else mg[:n][v])
+
+    def _flags_init(self, n, restart):
+        if restart:
+            self._since_init = 0
+        k = np.arange(self._since_init, self._since_init + n)
+        self._since_init += n
+        return np.where(k < self._init_samples, FLAG_INIT, 0).astype(np.uint8)
+
+    def _online_step(self, t, idx, gyr, acc, mg, valid, restart):
+        n = len(t)
+        if restart:
+            self._est.reset()
+            self._q_hold = np.full(4, np.nan)
+            self._b_hold = np.zeros(3)
+            if not isinstance(self._est, VqfEstimator):  # VQF initialises itself from the first samples
+                q0 = self._initial_q(gyr, acc, mg, valid)
+                if q0 is not None:
+                    self._est.set_initial(q0)
+        flags = self._flags_init(n, restart)
+        if valid.all():
+            r = self._est.update(gyr, acc, mg)
+            q, bias = r["q"], r["bias"]
+            rest, dist = r["rest"], r["mag_dist"]
+        else:
+            q = np.empty((n, 4))
+            bias = np.empty((n, 3))
+            rest = np.zeros(n, bool)
+            dist = np.zeros(n, bool)
+            vi = np.flatnonzero(valid)
+            r = self._est.update(gyr[vi], acc[vi], None if mg is None else mg[vi])
+            q[vi], bias[vi], rest[vi], dist[vi] = r["q"], r["bias"], r["rest"], r["mag_dist"]
+            _hold(q, bias, valid, self._q_hold, self._b_hold)
+            flags |= np.where(valid, 0, FLAG_INVALID).astype(np.uint8)
+        if n:
+            self._q_hold, self._b_hold = q[-1].copy(), bias[-1].copy()
+        flags |= np.where(rest, FLAG_REST, 0).astype(np.uint8)
+        flags |= np.where(dist, FLAG_MAG_REJECTED, 0).astype(np.uint8)
+        return self._rows(t, idx, q, bias, flags, acc)
+
+    def _rows(self, t, idx, q, bias, flags, acc):
+        q = Q.canonical(q)
+        return {"log_time": t, "sample_index": idx if idx is not None else np.full(len(t), -1, np.int64),
+                "orientation": q, "rpy": Q.to_rpy(q), "gyro_bias": bias, "flags": flags,
+                "accel_world": gravity_free(q, acc)}
+
+    # ---------------------------------------------------------------- offline
+    def _offline_step(self, t, idx_all, sl, gyr, acc, mg, valid, restart):
+        parts = []
+        if restart:
+            f = self._offline_flush()
+            if f is not None:
+                parts.append(f)
+            self._buf = None
+            self._ctx = None
+            self._q_hold = np.full(4, np.nan)
+            self._b_hold = np.zeros(3)
+        flags = self._flags_init(len(t), restart)
+        idx = idx_all[sl] if idx_all is not None else np.full(len(t), -1, np.int64)
+        m = mg if mg is not None else np.zeros_like(acc)
+        new = {"t": t, "idx": idx, "gyr": gyr, "acc": acc, "mag": m, "valid": valid, "flags": flags}
+        self._buf = new if self._buf is None else {k: np.concatenate([self._buf[k], new[k]]) for k in new}
+        W = max(1, int(self.p.offline_window_s * self.rate_hz))
+        O = int(self.p.offline_overlap_s * self.rate_hz)
+        while len(self._buf["t"]) >= W + O:
+            parts.append(self._offline_window(W, O))
+        return _merge(parts)
+
+    def _offline_flush(self):
+        if self._buf is None or not len(self._buf["t"]):
+            return None
+        out = self._offline_window(len(self._buf["t"]), 0)
+        self._buf = None
+        self._ctx = None
+        return out
+
+    def _offline_window(self, W, O):
+        """Run offline VQF on context + buffer[:W+O]; emit buffer[:W]."""
+        B = self._buf
+        ctx = self._ctx
+        keys = ("gyr", "acc", "mag", "valid")
+        take = {k: B[k][:W + O] for k in keys}
+        if ctx is not None:
+            take = {k: np.concatenate([ctx[k], take[k]]) for k in keys}
+        nc = 0 if ctx is None else len(ctx["valid"])
+        v = take["valid"]
+        vi = np.flatnonzero(v)
+        nt = len(v)
+        q = np.full((nt, 4), np.nan)
+        bias = np.zeros((nt, 3))
+        rest = np.zeros(nt, bool)
+        dist = np.zeros(nt, bool)
+        if len(vi):
+            r = vqf_offline(take["gyr"][vi], take["acc"][vi], take["mag"][vi] if self.p.use_mag else None,
+                            self.ts, self.p.vqf_kwargs())
+            q[vi], bias[vi], rest[vi], dist[vi] = r["q"], r["bias"], r["rest"], r["mag_dist"]
+        if ctx is not None and not self.p.use_mag:
+            # 6-axis heading is arbitrary per window: align it to what was already emitted
+            e = Q.mul(ctx["q"], Q.conj(q[:nc]))
+            ang = 2 * np.arctan2(e[:, 3], e[:, 0])
+            ok = np.isfinite(ang)
+            if ok.any():
+                off = np.arctan2(np.mean(np.sin(ang[ok])), np.mean(np.cos(ang[ok])))
+                q = Q.mul(Q.from_axis_angle(np.array([0.0, 0.0, 1.0]), off), q)
+        q, bias, rest, dist = q[nc:nc + W], bias[nc:nc + W], rest[nc:nc + W], dist[nc:nc + W]
+        valid = B["valid"][:W]
+        _hold(q, bias, valid, self._q_hold, self._b_hold)
+        if len(q):
+            self._q_hold, self._b_hold = q[-1].copy(), bias[-1].copy()
+        flags = B["flags"][:W] | np.where(valid, 0, FLAG_INVALID).astype(np.uint8)
+        flags |= np.where(rest, FLAG_REST, 0).astype(np.uint8) | np.where(dist, FLAG_MAG_REJECTED, 0).astype(np.uint8)
+        rows = self._rows(B["t"][:W], B["idx"][:W], q, bias, flags, B["acc"][:W])
+        if O:
+            ks = max(0, W - O)
+            self._ctx = {k: B[k][ks:W] for k in keys}
+            self._ctx["q"] = rows["orientation"][ks - W:] if W - ks else np.empty((0, 4))
+        self._buf = {k: val[W:] for k, val in B.items()}
+        return rows
+
+
+def _hold(q, bias, valid, q_hold, b_hold):
+    """Fill invalid rows with the last valid estimate (or ``q_hold`` before the first)."""
+    if valid.all():
+        return
+    n = len(valid)
+    pos = np.where(valid, np.arange(n), -1)
+    last = np.maximum.accumulate(pos)
+    before = last < 0
+    src = np.where(before, 0, last)
+    q[:] = np.where(before[:, None], q_hold, q[src])
+    bias[:] = np.where(before[:, None], b_hold, bias[src])
+
+
+def _merge(parts):
+    parts = [p for p in parts if p is not None and len(p["log_time"])]
+    if not parts:
+        return {"log_time": np.empty(0, np.int64), "sample_index": np.empty(0, np.int64)}
+    if len(parts) == 1:
+        return parts[0]
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+@dataclass
+class Fused:
+    """Result of :func:`fuse`: per-sample orientation outputs and the FIR-filtered IMU."""
+
+    log_time: np.ndarray  # (N,) int64 ns
+    sample_index: np.ndarray  # (N,)
+    orientation: np.ndarray  # (N, 4) w, x, y, z sensor-to-ENU
+    rpy: np.ndarray  # (N, 3) rad
+    gyro_bias: np.ndarray  # (N, 3) rad/s
+    flags: np.ndarray  # (N,) uint8
+    accel_world: np.ndarray  # (N, 3) m/s^2 ENU, gravity removed
+    imu_filtered: dict  # log_time, sample_index, accel, gyro, mag
+    rate_hz: float
+    restarts: list
+
+
+def fuse(t_ns, gyro, accel, mag=None, sample_index=None, params: FuseParams = FuseParams(), rate_hz=None) -> Fused:
+    """Fuse whole arrays: gyro (N, 3) rad/s, accel (N, 3) m/s^2, mag (N, 3) uT or None, sensor FLU.
+
+    ``t_ns`` (N,) int64 ns; ``sample_index`` (N,) optional device counter (for gap detection).
+    Inputs are not modified. See :class:`Fuser` and the module docs for the outputs.
+    """
+    if len(t_ns) == 0:
+        raise DegenerateInput("nothing to fuse: the IMU stream has no samples")
+    f = Fuser(params, rate_hz)
+    a = f.update(t_ns, sample_index, gyro, accel, mag)
+    b = f.finish()
+    o = _merge([a["orientation"], b["orientation"]])
+    i = _merge([a["imu_filtered"], b["imu_filtered"]])
+    return Fused(o["log_time"], o["sample_index"], o["orientation"], o["rpy"], o["gyro_bias"], o["flags"],
+                 o["accel_world"], i, f.rate_hz, f.restarts)

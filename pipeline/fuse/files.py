@@ -1,0 +1,154 @@
+"""File wrapper of ``headmon fuse``: imu.mcap -> fused.mcap, streamed in batches.
+
+Reads ``/imu`` (the output of ``calibrate apply``, or ``ingest``'s output directly) batch by
+batch (``StageFile.iter_batches``) through one :class:`~headmon.fuse.core.Fuser`, so a
+day-long file never has to fit in memory and the filter state carries across batches.
+Writes ``/orientation`` (Orientation), ``/accel_world`` (AccelWorld), ``/imu_filtered``
+(Imu, Kaiser-FIR filtered), copies ``/imu``, ``/events`` and every metadata record through
+(so later stages need only fused.mcap), adds ``fusion`` metadata (method and every
+parameter, the sample rate, the restarts at gaps) and, for each restart, a ``fuse_restart``
+event on ``/events``.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from headmon.errors import ConfigError, InputError
+from headmon.fuse.core import FLAG_INIT, FLAG_INVALID, FLAG_MAG_REJECTED, FLAG_REST, Fuser, FuseParams
+
+
+def params_with_noise(params: FuseParams, noise: dict) -> FuseParams:
+    """Apply ``calibrate noise`` figures (noise.json) to the filter parameters.
+
+    Sensor properties from a still recording set the Kalman filter's process noise: the
+    angle random walk (gyro white-noise density squared, rad^2/s) and the gyro bias random
+    walk ((rad/s)^2/s). The measurement noise R of the accelerometer angles is left at its
+    default because on a moving head it is dominated by head acceleration, not by the
+    sensor noise a still recording shows. VQF's parameters are rate-independent time
+    constants and thresholds tuned by its authors and are not changed by noise figures.
+    """
+    import dataclasses
+
+    f = noise.get("filter", noise) if isinstance(noise, dict) else None
+    if not isinstance(f, dict):
+        raise ConfigError("noise file: expected the JSON object written by `headmon calibrate noise`")
+    kn = params.kalman_noise
+    changes = {}
+    gyro_var = f.get("gyro_noise_var")
+    rate = f.get("sample_rate_hz")
+    if gyro_var and rate:
+        # per-sample variance at the recording's rate -> density^2 (rad^2/s)
+        changes["angle_rw_rad2_s"] = float(sum(gyro_var) / len(gyro_var) / rate)
+    bias_rw = f.get("gyro_bias_rw_var_per_s")
+    if bias_rw:
+        changes["bias_rw_rad2_s3"] = float(sum(bias_rw) / len(bias_rw))
+    if not changes:
+        raise ConfigError("noise file has no gyro figures (gyro_noise_var, gyro_bias_rw_var_per_s); "
+                          "write it with `headmon calibrate noise still.mcap -o noise.json`")
+    return dataclasses.replace(params, kalman_noise=dataclasses.replace(kn, **changes))
+
+
+def load_noise(path) -> dict:
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such noise file") from None
+    except ValueError as e:
+        raise InputError(f"{path}: not JSON ({e}); write it with `headmon calibrate noise`") from None
+
+
+def _jsonable(o):
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_jsonable(v) for v in o]
+    return o
+
+
+def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=None, batch_size=1_000_000,
+              on_batch=None) -> dict:
+    """Fuse ``src`` (MCAP with /imu) into ``dst``; returns a summary dict.
+
+    ``noise``: a ``calibrate noise`` result (dict) or None. ``on_batch(n_done, n_total)``
+    is called after each batch (progress bars).
+    """
+    from headmon.mcapio import StageFile, StageWriter
+
+    f = StageFile(src)
+    topics = f.topics
+    if "/imu" not in topics:
+        have = ", ".join(sorted(topics)) or "no topics"
+        hint = (" (this looks like raw device counts: run `headmon ingest` first)" if "/imu_raw" in topics
+                else "; fuse needs the output of `headmon ingest` or `headmon calibrate apply`")
+        raise InputError(f"{src}: no /imu channel ({have}){hint}")
+    n_total = topics["/imu"][1]
+    if n_total == 0:
+        raise InputError(f"{src}: /imu has no samples; nothing to fuse")
+    if noise is not None:
+        params = params_with_noise(params, noise)
+    meta = f.metadata
+    rate = params.rate_hz
+    if rate is None:
+        dev = meta.get("device", {}) if isinstance(meta.get("device"), dict) else {}
+        for k in ("rate_hz", "sample_rate_hz", "sampling_rate_hz"):
+            if isinstance(dev.get(k), (int, float)) and dev[k] > 0:
+                rate = float(dev[k])
+                break
+    fuser = Fuser(params, rate)
+    n_done = 0
+    n_flags = {"rest": 0, "mag_rejected": 0, "initialising": 0, "invalid": 0}
+    with StageWriter(dst, command=command, inputs=[src]) as w:
+        def put(out):
+            o = out["orientation"]
+            if len(o["log_time"]):
+                w.write("/orientation", "Orientation", o["log_time"], sample_index=o["sample_index"],
+                        orientation=o["orientation"], rpy=o["rpy"], gyro_bias=o["gyro_bias"], flags=o["flags"])
+                w.write("/accel_world", "AccelWorld", o["log_time"], sample_index=o["sample_index"],
+                        accel=o["accel_world"])
+                fl = o["flags"]
+                n_flags["rest"] += int((fl & FLAG_REST).astype(bool).sum())
+                n_flags["mag_rejected"] += int((fl & FLAG_MAG_REJECTED).astype(bool).sum())
+                n_flags["initialising"] += int((fl & FLAG_INIT).astype(bool).sum())
+                n_flags["invalid"] += int((fl & FLAG_INVALID).astype(bool).sum())
+            i = out["imu_filtered"]
+            if len(i["log_time"]):
+                w.write("/imu_filtered", "Imu", i["log_time"], sample_index=i["sample_index"],
+                        accel=i["accel"], gyro=i["gyro"], mag=i["mag"])
+
+        for d in f.iter_batches("/imu", batch_size=batch_size):
+            w.write("/imu", "Imu", d["log_time"], sample_index=d["sample_index"], accel=d["accel"],
+                    gyro=d["gyro"], mag=d["mag"])
+            put(fuser.update(d["log_time"], d["sample_index"], d["gyro"], d["accel"], d.get("mag")))
+            n_done += len(d["log_time"])
+            if on_batch:
+                on_batch(n_done, n_total)
+        put(fuser.finish())
+        ev = f.events() if "/events" in topics else []
+        restarts = fuser.restarts[1:]
+        for t, i, why in restarts:
+            ev.append({"log_time": t, "sample_index": i, "kind": "fuse_restart",
+                       "detail": {"reason": why, "method": params.method}})
+        if ev:
+            ev.sort(key=lambda e: e["log_time"])
+            w.write_events("/events", [e["log_time"] for e in ev], [e["sample_index"] for e in ev],
+                           [e["kind"] for e in ev], [e["detail"] for e in ev])
+        for name, val in meta.items():
+            if name in ("provenance", "fusion"):
+                continue
+            w.add_metadata(name, val)
+        summary = {
+            "method": params.method, "mag": params.use_mag, "offline": params.offline,
+            "rate_hz": fuser.rate_hz, "samples": n_done,
+            "restarts": [{"log_time": t, "sample_index": i, "reason": why} for t, i, why in restarts],
+            "flag_counts": n_flags,
+            "flags": {"bit0": "rest detected", "bit1": "magnetic disturbance detected / magnetometer rejected",
+                      "bit2": "(re)initialising", "bit3": "invalid (NaN) input, estimate held"},
+            "parameters": _jsonable(params.to_dict()),
+            "noise_file_used": noise is not None,
+        }
+        w.add_metadata("fusion", summary)
+    return summary

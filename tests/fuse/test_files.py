@@ -1,0 +1,96 @@
+"""fuse_file and `headmon fuse`: MCAP in, MCAP out, errors."""
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from headmon import quat as Q
+from headmon.errors import InputError
+from headmon.fuse.core import FuseParams, fuse
+from headmon.fuse.files import fuse_file
+from headmon.fuse.synth import synthetic_imu
+from headmon.mcapio import StageFile, StageWriter
+
+
+@pytest.fixture(scope="module")
+def imu_mcap(tmp_path_factory):
+    s = synthetic_imu(60, 100, seed=4)
+    p = tmp_path_factory.mktemp("fuse") / "imu.mcap"
+    with StageWriter(p, command="test") as w:
+        w.write("/imu", "Imu", s.t_ns, sample_index=s.sample_index, accel=s.accel, gyro=s.gyro, mag=s.mag)
+        w.write_events("/events", [s.t_ns[10]], [10], ["start_record"], [{"why": "test"}])
+        w.add_metadata("device", {"device_id": "HM-TEST", "rate_hz": 100.0})
+        w.add_metadata("calibration", {"source": "test"})
+    return p, s
+
+
+def test_fuse_file_writes_topics_and_copies_inputs(imu_mcap, tmp_path):
+    src, s = imu_mcap
+    dst = tmp_path / "fused.mcap"
+    summary = fuse_file(src, dst, FuseParams(), batch_size=1000)  # many batches, state carried
+    f = StageFile(dst)
+    n = len(s.t_ns)
+    for topic in ("/imu", "/orientation", "/accel_world", "/imu_filtered"):
+        assert f.topics[topic][1] == n, topic
+    o = f.read("/orientation")
+    assert np.array_equal(o["log_time"], s.t_ns) and np.array_equal(o["sample_index"], s.sample_index)
+    whole = fuse(s.t_ns, s.gyro, s.accel, s.mag, s.sample_index, rate_hz=100.0)
+    assert np.allclose(o["orientation"], whole.orientation, atol=1e-12)
+    assert np.allclose(o["rpy"], Q.to_rpy(o["orientation"]), atol=1e-9)
+    assert np.array_equal(o["flags"], whole.flags)
+    tot, _, _ = Q.heading_inclination_error(o["orientation"], s.q_true)
+    assert np.rad2deg(np.sqrt(np.mean(tot[500:] ** 2))) < 1.0
+    imu = f.read("/imu")
+    assert np.array_equal(imu["accel"], s.accel)
+    filt = f.read("/imu_filtered")
+    from headmon.fuse.fir import fir_filter, kaiser_taps
+    assert np.allclose(filt["accel"], fir_filter(s.accel, kaiser_taps()), atol=1e-12)
+    assert np.allclose(filt["gyro"], fir_filter(s.gyro, kaiser_taps()), atol=1e-12)
+    assert f.read("/accel_world")["accel"].shape == (n, 3)
+    md = f.metadata
+    assert md["device"]["device_id"] == "HM-TEST" and md["calibration"] == {"source": "test"}
+    assert md["fusion"]["method"] == "vqf" and md["fusion"]["parameters"]["fir_order"] == 28
+    assert summary["samples"] == n and summary["rate_hz"] == 100.0
+    assert [e["kind"] for e in f.events()] == ["start_record"]
+
+
+def test_no_imu_channel_is_a_clear_input_error(tmp_path):
+    p = tmp_path / "other.mcap"
+    with StageWriter(p) as w:
+        w.write("/accel_world", "AccelWorld", np.arange(3), sample_index=np.arange(3), accel=np.zeros((3, 3)))
+    with pytest.raises(InputError, match=r"no /imu channel \(/accel_world\)"):
+        fuse_file(p, tmp_path / "out.mcap")
+    assert not (tmp_path / "out.mcap").exists()
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not an mcap at all")
+    with pytest.raises(InputError):
+        fuse_file(bad, tmp_path / "out.mcap")
+
+
+def test_gap_in_file_gives_restart_event(tmp_path):
+    s = synthetic_imu(40, 100, seed=6)
+    t = s.t_ns.copy()
+    t[2000:] += 600 * 10**9
+    idx = s.sample_index.copy()
+    idx[2000:] += 60000
+    src = tmp_path / "gap.mcap"
+    with StageWriter(src) as w:
+        w.write("/imu", "Imu", t, sample_index=idx, accel=s.accel, gyro=s.gyro, mag=s.mag)
+    summary = fuse_file(src, tmp_path / "fused.mcap", batch_size=700)
+    assert len(summary["restarts"]) == 1
+    ev = StageFile(tmp_path / "fused.mcap").events()
+    assert [e["kind"] for e in ev] == ["fuse_restart"] and ev[0]["sample_index"] == idx[2000]
+
+
+def test_cli(imu_mcap, tmp_path):
+    from headmon.cli.main import cli
+
+    src, _ = imu_mcap
+    r = CliRunner().invoke(cli, ["fuse", "--help"])
+    assert r.exit_code == 0 and "IMU.mcap -> FUSED.mcap" in r.output and "Example:" in r.output
+    out = tmp_path / "f.mcap"
+    r = CliRunner().invoke(cli, ["fuse", str(src), "-o", str(out), "--no-mag", "--offline", "--fir-mode", "zero_phase"])
+    assert r.exit_code == 0, r.output
+    md = StageFile(out).metadata["fusion"]
+    assert md["mag"] is False and md["offline"] is True and md["parameters"]["fir_mode"] == "zero_phase"
+    r = CliRunner().invoke(cli, ["fuse", str(src), "-o", str(out), "--method", "kalman", "--offline"])
+    assert r.exit_code != 0
