@@ -1,0 +1,258 @@
+"""`headmon classify`: activity recognition from head motion (thesis §2.4, §5.2)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from headmon.cli.common import echo, output_option, seed_option
+from headmon.errors import ConfigError, HeadmonError
+
+
+def _split(s):
+    return [x.strip() for x in s.split(",") if x.strip()] if s else None
+
+
+def _params(window, hop, base=None):
+    from dataclasses import asdict, replace
+
+    from headmon.classify.features import FeatureParams
+
+    p = base or FeatureParams()
+    if window is not None:
+        p = replace(p, window_s=window)
+    if hop is not None:
+        p = replace(p, hop_s=hop)
+    if p.window_s <= 0 or p.hop <= 0:
+        raise ConfigError("--window and --hop must be positive (seconds)")
+    return p
+
+
+def _dataset(sessions, labels, params, subject=None):
+    from headmon.classify.io import load_labelled, read_labels_csv
+    from headmon.classify.train import build_dataset
+
+    spans = read_labels_csv(labels) if labels else None
+    recs = []
+    for s in sessions:
+        r = load_labelled(s, spans, subject)
+        echo(f"{s}: {len(r['t_ns'])} samples")
+        recs.append(r)
+    return build_dataset(recs, params)
+
+
+def _handle(fn):
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(*a, **kw):
+        ctx = click.get_current_context(silent=True)
+        verbose = bool(ctx and ctx.find_root().obj and ctx.find_root().obj.get("verbose"))
+        try:
+            return fn(*a, **kw)
+        except (HeadmonError, OSError) as e:
+            if verbose:
+                raise
+            raise click.ClickException(str(e)) from e  # "Error: ...", exit 1
+    return wrapper
+
+
+@click.group()
+def classify():
+    """Activity recognition: features, Gaussian / naive-Bayes classifiers, EM training.
+
+    \b
+    Example:
+      headmon classify train sess1/ sess2/ -o model.json
+      headmon classify predict fused.mcap --model model.json -o activities.parquet
+      headmon classify evaluate sess*/ --only walk,run
+    """
+
+
+_common_train = [
+    click.option("--labels", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+                 help="CSV of time spans -> activities (columns label, t_start_ns, t_end_ns or start_s, end_s; "
+                      "optional subject, file). Default: the simulator's truth.parquet beside each input."),
+    click.option("--level", type=click.Choice(["window", "event"]), default="window", show_default=True,
+                 help="Feature level: per-window features, or per-event peak_mg/period_ms (the thesis's)."),
+    click.option("--features", "feature_names", default=None,
+                 help="Comma-separated feature names. Default: peak_mg,period_ms (event level) or "
+                      "acc_rms_u,acc_rms_h,gyro_rms_h,turn_rate_dps,jerk_rms,cadence_spm,step_regularity (window)."),
+    click.option("--log-features", default=None,
+                 help="Comma-separated features used as natural logs. Default: the energies (window level), none (event)."),
+    click.option("--naive-bayes", is_flag=True, help="Diagonal covariances (naive Bayes, eq. 22) instead of full (eq. 23)."),
+    click.option("--only", default=None, help="Comma-separated classes to keep (e.g. walk,run); other windows are ignored."),
+    click.option("--window", type=float, default=None, help="Evidence window length in s [default: 2.0, the thesis's]."),
+    click.option("--hop", type=float, default=None, help="Window start-to-start distance in s [default: = --window]."),
+    click.option("--min-purity", type=float, default=0.8, show_default=True,
+                 help="Use only windows whose majority label covers at least this fraction of samples."),
+    click.option("--subject", default=None, help="Subject name for every input (default: from the labels)."),
+]
+
+
+def _apply(opts):
+    def deco(f):
+        for o in reversed(opts):
+            f = o(f)
+        return f
+    return deco
+
+
+def _only(ds, only):
+    import numpy as np
+
+    if not only:
+        return ds
+    keep = np.isin(ds.windows["label"].astype(str), only)
+    if not keep.any():
+        raise ConfigError(f"--only {','.join(only)}: no window has these labels (labels present: {ds.classes})")
+    return ds.subset(keep)
+
+
+@classify.command()
+@click.argument("sessions", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
+@output_option("Model JSON to write.")
+@_apply(_common_train)
+@click.option("--unsupervised", is_flag=True, help="Train by EM (Figure 2.6) without using the labels.")
+@click.option("--classes", "n_classes", type=int, default=None, help="Number of EM clusters (with --unsupervised).")
+@click.option("--name-windows", type=int, default=5, show_default=True,
+              help="With --unsupervised: labelled windows per class used to name the clusters (0: cluster_<k>).")
+@click.option("--priors", type=click.Choice(["equal", "empirical"]), default="equal", show_default=True,
+              help="Class priors of a supervised model.")
+@seed_option
+@_handle
+def train(sessions, output, labels, level, feature_names, log_features, naive_bayes, only, window, hop, min_purity,
+          subject, unsupervised, n_classes, name_windows, priors, seed):
+    """SESSIONS -> model.json: train a Gaussian activity model.
+
+    SESSIONS are simulator session folders (truth.parquet with label/subject), fused MCAPs
+    (labels from --labels or a truth.parquet beside them) or truth.parquet files.
+
+    \b
+    Example:
+      headmon classify train sess1/ sess2/ -o model.json
+      headmon classify train sess*/ --level event --only walk,run -o walkrun.json
+      headmon classify train sess*/ --unsupervised --classes 2 --level event -o em.json
+    """
+    from headmon.classify.train import train_em, train_supervised
+
+    params = _params(window, hop)
+    ds = _only(_dataset(sessions, labels, params, subject), _split(only))
+    cov = "diag" if naive_bayes else "full"
+    feats, logf = _split(feature_names), _split(log_features)
+    if unsupervised:
+        if not n_classes or n_classes < 1:
+            raise ConfigError("--unsupervised needs --classes K (the number of clusters, K >= 1)")
+        model, r = train_em(ds, n_classes, level=level, features=feats, log_features=logf, covariance=cov,
+                            name_windows=name_windows, seed=seed, min_purity=min_purity, name=output.stem)
+        echo(f"EM: {r.n_iter} iterations, {'converged' if r.converged else 'NOT converged'}, "
+             f"log-likelihood {r.loglik:.6g}; clusters {', '.join(model.classes)}")
+    else:
+        model = train_supervised(ds, level=level, features=feats, log_features=logf, covariance=cov,
+                                 min_purity=min_purity, priors=priors, name=output.stem)
+    model.training["inputs"] = [str(s) for s in sessions]
+    model.save(output)
+    echo(f"wrote {output}: {len(model.classes)} classes ({', '.join(model.classes)}), "
+         f"features {', '.join(model.features)}")
+
+
+@classify.command()
+@click.argument("fused", required=False, type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--model", "model_spec", required=True,
+              help="Model JSON, or the built-in thesis-table-5.1 (walk/run Gaussians of Table 5.1).")
+@output_option("activities.parquet to write (one row per window).")
+@click.option("--features", "features_csv", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="Classify this CSV (column window + the model's features, one row per event) instead of FUSED.")
+@click.option("--window", type=float, default=None, help="Window length in s [default: the model's, 2.0].")
+@click.option("--hop", type=float, default=None, help="Window start-to-start distance in s [default: = --window].")
+@_handle
+def predict(fused, model_spec, output, features_csv, window, hop):
+    """FUSED.mcap -> activities.parquet: label every window with a model.
+
+    Writes per window: window, t_start_ns, t_end_ns, label, loglik_<class> (natural log of
+    p(E|class)), posterior_<class> and the features.
+
+    \b
+    Example:
+      headmon classify predict fused.mcap --model model.json -o activities.parquet
+      headmon classify predict --features table52.csv --model thesis-table-5.1 -o t52.parquet
+    """
+    from headmon import __version__
+    from headmon.classify import classify_arrays
+    from headmon.classify.features import EVENT_UNITS, WINDOW_UNITS
+    from headmon.classify.io import read_features_csv, read_fused, write_activities
+    from headmon.classify.model import load_model, predict_table
+
+    model = load_model(model_spec)
+    if (fused is None) == (features_csv is None):
+        raise ConfigError("give either FUSED.mcap or --features FILE.csv (exactly one)")
+    if features_csv is not None:
+        table = read_features_csv(features_csv)
+        out = predict_table(model, table)
+        src = str(features_csv)
+    else:
+        d = read_fused(fused)
+        params = _params(window, hop, model.params)
+        out = classify_arrays(model, d["t_ns"], d["accel_world"], d["gyro"], d["quat"], params)
+        src = str(fused)
+    units = {"window": "1", "t_start_ns": "ns", "t_end_ns": "ns", "label": "",
+             **{f"loglik_{c}": "ln(p(E|class)) in the features' units" for c in model.classes},
+             **{f"posterior_{c}": "1" for c in model.classes}, **WINDOW_UNITS,
+             **{f"{k}_mean": u for k, u in EVENT_UNITS.items()}}
+    meta = {"headmon_version": __version__, "command": "headmon classify predict", "input": src,
+            "model": model.to_dict()}
+    write_activities(output, out, units, meta)
+    import numpy as np
+
+    labels, counts = np.unique(np.asarray(out["label"]), return_counts=True)
+    echo(f"wrote {output}: {len(out['label'])} windows (" + ", ".join(f"{l} {c}" for l, c in zip(labels, counts)) + ")")
+
+
+@classify.command()
+@click.argument("sessions", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
+@click.option("--model", "model_spec", default=None,
+              help="Evaluate this fixed model (JSON or thesis-table-5.1) instead of leave-one-subject-out training.")
+@_apply(_common_train)
+@output_option("Also write the results as JSON here.", required=False)
+@_handle
+def evaluate(sessions, model_spec, labels, level, feature_names, log_features, naive_bayes, only, window, hop,
+             min_purity, subject, output):
+    """SESSIONS -> confusion matrix, precision/recall and accuracy (leave-one-subject-out).
+
+    Without --model, trains on all subjects but one and tests on that one, for every
+    subject (leave-one-subject-out cross-validation); with --model, tests that model on
+    all windows.
+
+    \b
+    Example:
+      headmon classify evaluate sess*/ --only walk,run --level event
+      headmon classify evaluate sess*/ --model thesis-table-5.1 --only walk,run
+    """
+    import numpy as np
+
+    from headmon.classify.model import load_model
+    from headmon.classify.train import confusion, format_confusion, loso, predict_dataset
+
+    only_l = _split(only)
+    cov = "diag" if naive_bayes else "full"
+    if model_spec:
+        model = load_model(model_spec)
+        ds = _only(_dataset(sessions, labels, _params(window, hop, model.params), subject), only_l)
+        pure = np.asarray(ds.windows["purity"]) >= min_purity
+        sub = ds.subset(pure)
+        pred = predict_dataset(model, sub)
+        res = confusion(sub.windows["label"], pred, only_l or model.classes)
+        res["mode"] = f"fixed model {model_spec}"
+    else:
+        ds = _only(_dataset(sessions, labels, _params(window, hop), subject), only_l)
+        res = loso(ds, classes=only_l, min_purity=min_purity, level=level, features=_split(feature_names),
+                   log_features=_split(log_features), covariance=cov)
+        res["mode"] = "leave-one-subject-out"
+    click.echo(res["mode"])
+    click.echo(format_confusion(res))
+    if output:
+        from headmon.classify.io import _atomic
+
+        with _atomic(output) as tmp:
+            Path(tmp).write_text(json.dumps(res, indent=1, default=float) + "\n")

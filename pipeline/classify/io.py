@@ -1,0 +1,284 @@
+"""File wrappers of headmon.classify: fused MCAP in, labels in, activities.parquet out.
+
+Readers return the plain array dicts that :mod:`headmon.classify.features` and
+:mod:`headmon.classify.train` take:
+
+- :func:`read_fused`: ``/accel_world`` (gravity-free ENU acceleration, m/s^2), ``/imu``
+  gyro (rad/s, body FLU) and, when present, ``/orientation`` (sensor-to-ENU) of a fused
+  MCAP, aligned on the ``/accel_world`` time stamps.
+- :func:`read_truth`: a simulator session's ``truth.parquet`` (labels, subjects and the true
+  signals).
+- :func:`read_labels_csv`: a labels file mapping time spans to activities.
+- :func:`read_features_csv`: a table of events (or windows) to classify directly.
+
+:func:`write_activities` writes ``activities.parquet`` (pyarrow, zstd, units in the schema
+metadata) through a temporary file that is renamed into place only when complete.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from headmon.errors import DegenerateInput, InputError
+
+
+@contextmanager
+def _atomic(path):
+    try:
+        from headmon.mcapio import atomic_path  # the team's helper, when present
+    except ImportError:
+        atomic_path = None
+    if atomic_path is not None:
+        with atomic_path(path) as tmp:
+            yield Path(tmp)
+        return
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent if str(path.parent) else ".")
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def read_fused(path):
+    """Arrays of a fused MCAP: ``t_ns``, ``accel_world`` (N,3), ``gyro`` (N,3), ``quat`` (N,4) or None."""
+    from headmon.mcapio import StageFile
+
+    f = StageFile(path)
+    if "/accel_world" not in f.topics:
+        raise InputError(f"{path}: no /accel_world topic (topics: {', '.join(f.topics) or 'none'}); "
+                         "run `headmon fuse` on it first")
+    if "/imu" not in f.topics:
+        raise InputError(f"{path}: no /imu topic with the gyroscope; use the output of `headmon fuse`")
+    aw = f.read("/accel_world")
+    t = np.asarray(aw["log_time"], dtype=np.int64)
+    imu = f.read("/imu")
+    out = {"t_ns": t, "accel_world": np.asarray(aw["accel"], float),
+           "gyro": _align(t, imu["log_time"], imu["gyro"]), "quat": None,
+           "metadata": f.metadata, "path": str(path)}
+    if "/orientation" in f.topics:
+        o = f.read("/orientation")
+        out["quat"] = _align(t, o["log_time"], o["orientation"])
+    return out
+
+
+def _align(t, ts, x):
+    ts = np.asarray(ts, dtype=np.int64)
+    x = np.asarray(x, float)
+    if ts.size == t.size and np.array_equal(ts, t):
+        return x
+    if ts.size == 0:
+        raise InputError("a topic needed for classification is empty")
+    i = np.clip(np.searchsorted(ts, t), 0, ts.size - 1)
+    j = np.clip(i - 1, 0, ts.size - 1)
+    i = np.where(np.abs(ts[j] - t) < np.abs(ts[i] - t), j, i)
+    return x[i]
+
+
+def _vec(table, names, base, n=3):
+    """A (N, n) array from columns ``base_x..`` / ``base_w..`` or a list column ``base``."""
+    sfx = ["x", "y", "z"] if n == 3 else ["w", "x", "y", "z"]
+    for pattern in ("{b}_{s}", "{b}.{s}", "{b}{s}"):
+        cols = [pattern.format(b=base, s=s) for s in sfx]
+        if all(c in names for c in cols):
+            return np.column_stack([table.column(c).to_numpy() for c in cols]).astype(float)
+    if base in names:
+        col = table.column(base).combine_chunks()
+        return np.asarray(col.flatten().to_numpy(zero_copy_only=False), float).reshape(-1, n)
+    return None
+
+
+def read_truth(path):
+    """A simulator ``truth.parquet``: ``t_ns``, ``label``, ``subject`` and, when present, the
+    true ``accel_world`` (gravity-free ENU, m/s^2), ``gyro`` (rad/s) and ``quat``."""
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    try:
+        tb = pq.read_table(path)
+    except Exception as e:  # pyarrow raises several kinds
+        raise InputError(f"{path}: not a readable Parquet file ({e})") from e
+    names = tb.column_names
+    tcol = next((c for c in ("t_ns", "log_time", "time_ns", "timestamp_ns", "t") if c in names), None)
+    if tcol is None or "label" not in names:
+        raise InputError(f"{path}: a truth table needs a time column (t_ns) and a `label` column; has {names}")
+    t = np.asarray(tb.column(tcol).to_numpy(), dtype=np.int64)
+    out = {"t_ns": t, "label": np.asarray(tb.column("label").to_pylist(), dtype=object).astype(str),
+           "subject": (np.asarray(tb.column("subject").to_pylist()).astype(str) if "subject" in names
+                       else path.parent.name),
+           "accel_world": _vec(tb, names, "accel_world"), "gyro": _vec(tb, names, "gyro"),
+           "quat": _vec(tb, names, "quat", 4), "path": str(path)}
+    return out
+
+
+def read_labels_csv(path):
+    """Time spans and their activities: columns ``label`` and ``t_start_ns``/``t_end_ns``
+    (Unix ns) or ``start_s``/``end_s`` (seconds from the recording's first sample); optional
+    ``subject`` and ``file`` (the input file name the row applies to; blank = every input)."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+    except OSError as e:
+        raise InputError(f"{path}: cannot read labels ({e})") from e
+    if not rows:
+        raise InputError(f"{path}: no label rows")
+    cols = set(rows[0])
+    if "label" not in cols or not ({"t_start_ns", "t_end_ns"} <= cols or {"start_s", "end_s"} <= cols):
+        raise InputError(f"{path}: a labels file needs columns label and t_start_ns,t_end_ns (or start_s,end_s); "
+                         f"has {sorted(cols)}")
+    spans = []
+    for i, r in enumerate(rows, start=2):
+        try:
+            if "t_start_ns" in r and r["t_start_ns"] not in (None, ""):
+                spans.append(("abs", int(r["t_start_ns"]), int(r["t_end_ns"]), r["label"], r.get("subject") or "",
+                              r.get("file") or ""))
+            else:
+                spans.append(("rel", float(r["start_s"]), float(r["end_s"]), r["label"], r.get("subject") or "",
+                              r.get("file") or ""))
+        except (TypeError, ValueError) as e:
+            raise InputError(f"{path}: line {i}: bad time span ({e})") from e
+    return spans
+
+
+def apply_labels(t_ns, spans, file_name=""):
+    """Per-sample labels (``unknown`` outside every span) and subject from label spans."""
+    from headmon.classify.model import UNKNOWN
+
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    lab = np.full(t_ns.size, UNKNOWN, dtype=object)
+    subject = ""
+    for kind, a, b, label, subj, fname in spans:
+        if fname and Path(fname).name != Path(file_name).name:
+            continue
+        if kind == "rel":
+            a, b = t_ns[0] + int(round(a * 1e9)), t_ns[0] + int(round(b * 1e9))
+        lab[(t_ns >= a) & (t_ns < b)] = label
+        subject = subject or subj
+    return lab.astype(str), subject
+
+
+def read_features_csv(path):
+    """A feature table (one row per event, or per window): dict of columns; ``window`` as int."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+    except OSError as e:
+        raise InputError(f"{path}: cannot read features ({e})") from e
+    if len(rows) < 2:
+        raise InputError(f"{path}: the feature table has no data rows")
+    head = [h.strip() for h in rows[0]]
+    out = {}
+    for j, h in enumerate(head):
+        vals = []
+        for i, r in enumerate(rows[1:], start=2):
+            try:
+                vals.append(float(r[j]) if r[j].strip() != "" else np.nan)
+            except (ValueError, IndexError) as e:
+                raise InputError(f"{path}: line {i}, column {h!r}: not a number ({r[j] if j < len(r) else ''!r})") from e
+        out[h] = np.asarray(vals)
+    if "window" in out:
+        if not np.all(np.isfinite(out["window"])):
+            raise InputError(f"{path}: column `window` has blanks")
+        out["window"] = out["window"].astype(np.int64)
+    return out
+
+
+def write_activities(path, table: dict, units: dict, metadata: dict | None = None):
+    """Write ``activities.parquet`` atomically (zstd; ``units`` and ``metadata`` in the schema)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    if not table or len(next(iter(table.values()))) == 0:
+        raise DegenerateInput("no windows to write")
+    arrays, fields = [], []
+    for k, v in table.items():
+        v = np.asarray(v)
+        if v.dtype.kind in "OUS":
+            arr = pa.array(v.astype(str).tolist(), pa.string())
+        else:
+            arr = pa.array(v)
+        u = units.get(k)
+        fields.append(pa.field(k, arr.type, metadata={"unit": u} if u else None))
+        arrays.append(arr)
+    meta = {"units": json.dumps({k: u for k, u in units.items() if k in table})}
+    for k, v in (metadata or {}).items():
+        meta[k] = v if isinstance(v, str) else json.dumps(v, default=str)
+    schema = pa.schema(fields, metadata=meta)
+    tb = pa.Table.from_arrays(arrays, schema=schema)
+    with _atomic(path) as tmp:
+        pq.write_table(tb, tmp, compression="zstd")
+
+
+def _labels_at(t_ns, truth):
+    """Truth labels (and subjects) at the times ``t_ns`` (nearest earlier truth sample)."""
+    tt = truth["t_ns"]
+    if t_ns[-1] < tt[0] or t_ns[0] > tt[-1]:
+        raise InputError(f"{truth['path']}: the truth labels ({tt[0]}..{tt[-1]} ns) do not overlap the recording "
+                         f"({t_ns[0]}..{t_ns[-1]} ns); pass the matching truth file or --labels")
+    i = np.clip(np.searchsorted(tt, t_ns, side="right") - 1, 0, tt.size - 1)
+    subj = truth["subject"]
+    return truth["label"][i], (subj[i] if np.ndim(subj) else subj)
+
+
+def _find_truth(path: Path):
+    for d in (path.parent, path.parent.parent):
+        if (d / "truth.parquet").exists():
+            return d / "truth.parquet"
+    return None
+
+
+def load_labelled(path, spans=None, subject=None):
+    """One labelled recording (a dict for :func:`headmon.classify.train.build_dataset`).
+
+    path: a fused ``.mcap`` (labels from ``spans`` of a labels file, else from a
+    ``truth.parquet`` beside it or one folder up); a simulator session folder (its
+    ``fused.mcap`` if present, else the true signals of its ``truth.parquet``); or a
+    ``truth.parquet`` itself. subject: overrides the subject name.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such file or folder")
+    if path.is_dir():
+        fused = path / "fused.mcap"
+        truth = path / "truth.parquet"
+        if fused.exists():
+            return load_labelled(fused, spans, subject)
+        if not truth.exists():
+            raise InputError(f"{path}: a session folder needs truth.parquet (or fused.mcap with --labels)")
+        path = truth
+    if path.suffix == ".parquet":
+        tr = read_truth(path)
+        if tr["accel_world"] is None or tr["gyro"] is None:
+            raise InputError(f"{path}: the truth table has no accel_world/gyro columns to compute features from; "
+                             "fuse the session and pass the fused .mcap instead")
+        rec = {"t_ns": tr["t_ns"], "accel_world": tr["accel_world"], "gyro": tr["gyro"], "quat": tr["quat"],
+               "label": tr["label"], "subject": tr["subject"], "session": str(path.parent.name)}
+        if spans:
+            rec["label"], s = apply_labels(tr["t_ns"], spans, path.name)
+            rec["subject"] = s or rec["subject"]
+    else:
+        rec = read_fused(path)
+        rec["session"] = path.stem
+        if spans:
+            rec["label"], s = apply_labels(rec["t_ns"], spans, path.name)
+            rec["subject"] = s or path.stem
+        else:
+            tp = _find_truth(path)
+            if tp is None:
+                raise InputError(f"{path}: no labels: pass --labels labels.csv, or keep the simulator's truth.parquet "
+                                 "beside the fused file")
+            rec["label"], rec["subject"] = _labels_at(rec["t_ns"], read_truth(tp))
+    if subject:
+        rec["subject"] = subject
+    return rec

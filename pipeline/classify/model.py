@@ -1,0 +1,310 @@
+"""Activity models: the JSON file, the built-in ``thesis-table-5.1`` and prediction.
+
+A model is a set of Gaussian classes (§2.4.1) over named features at one of two levels:
+
+- ``level="event"``: features of the detected step events (the thesis's ``peak_mg`` and
+  ``period_ms``). A window's evidence E is the set of its events. With
+  ``aggregation="mean"`` (the thesis's, Table 5.2) the class density eq. (23) is evaluated
+  at the *mean* feature vector of the window's events: this is how the thesis obtained
+  ``p(E|run) = 2.0039e-11`` and ``p(E|walk) = 5.0956e-19`` for the six events of Table
+  5.2 (their means, 604.95 mg and 483.3 ms, put into eq. 23 with the Table 5.1 supervised
+  Gaussians give 2.0025e-11 and 5.0971e-19; the product of the six events' densities
+  would be about 1e-69 and 1e-116 instead). With ``aggregation="sum"`` the window's
+  log-likelihood is the sum over its events (events treated as independent, eq. 22 over
+  events), which is sharper but over-confident. A window with no event gets the label
+  ``unknown`` and NaN likelihoods.
+- ``level="window"``: one feature vector per window (see :mod:`headmon.classify.features`).
+  Features listed in ``log_features`` are used as natural logarithms (energies are closer
+  to Gaussian on a log scale). A NaN feature is marginalised out for that window (the
+  marginal of a Gaussian keeps the matching rows and columns of mean and covariance).
+
+Posteriors follow eq. (20) with the model's priors; the label is the class with the largest
+posterior, i.e. eq. (21) ``p(c|E) / p(c̄|E) >= 1`` for two classes.
+
+The JSON file (``format: "headmon-activity-model"``, ``version: 1``) holds classes with
+mean, covariance, prior and training count, the feature names and units, and the feature
+extraction parameters; a file of another format or version is refused with a clear error.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.special import logsumexp
+
+from headmon.classify.features import EVENT_UNITS, WINDOW_UNITS, FeatureParams
+from headmon.classify.gaussian import class_logliks, gaussian_logpdf
+from headmon.errors import ConfigError, InputError
+
+FORMAT = "headmon-activity-model"
+VERSION = 1
+UNKNOWN = "unknown"
+BUILTIN = {"thesis-table-5.1": Path(__file__).with_name("thesis-table-5.1.json")}
+
+
+@dataclass
+class Model:
+    """Gaussian activity model (see the module docstring)."""
+
+    classes: list
+    features: list
+    means: np.ndarray            # (K, d), in feature units (log units for log_features)
+    covs: np.ndarray             # (K, d, d)
+    priors: np.ndarray           # (K,)
+    level: str = "window"        # "event" | "window"
+    covariance: str = "full"     # "full" (eq. 23) | "diag" (naive Bayes, eq. 22)
+    aggregation: str = "mean"    # event level: "mean" (thesis Table 5.2) | "sum"
+    log_features: list = field(default_factory=list)
+    counts: list | None = None
+    name: str = ""
+    description: str = ""
+    feature_params: dict = field(default_factory=lambda: asdict(FeatureParams()))
+    training: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.means = np.atleast_2d(np.asarray(self.means, float))
+        self.covs = np.asarray(self.covs, float).reshape(len(self.classes), len(self.features), len(self.features))
+        self.priors = np.asarray(self.priors, float)
+        if self.level not in ("event", "window"):
+            raise ConfigError(f"model level must be 'event' or 'window', not {self.level!r}")
+        if self.aggregation not in ("mean", "sum"):
+            raise ConfigError(f"model aggregation must be 'mean' or 'sum', not {self.aggregation!r}")
+        if self.covariance not in ("full", "diag"):
+            raise ConfigError(f"model covariance must be 'full' or 'diag', not {self.covariance!r}")
+
+    @property
+    def params(self) -> FeatureParams:
+        return FeatureParams(**self.feature_params)
+
+    def units(self):
+        u = {**EVENT_UNITS, **WINDOW_UNITS}
+        return {f: (f"log({u.get(f, '?')})" if f in self.log_features else u.get(f, "?")) for f in self.features}
+
+    # -- JSON ---------------------------------------------------------------------------
+    def to_dict(self):
+        return {
+            "format": FORMAT, "version": VERSION, "name": self.name, "description": self.description,
+            "level": self.level, "covariance": self.covariance, "aggregation": self.aggregation,
+            "features": list(self.features), "log_features": list(self.log_features),
+            "units": self.units(), "feature_params": dict(self.feature_params),
+            "classes": [
+                {"name": c, "prior": float(self.priors[k]), "mean": self.means[k].tolist(),
+                 "cov": self.covs[k].tolist(),
+                 **({"count": int(self.counts[k])} if self.counts is not None else {})}
+                for k, c in enumerate(self.classes)],
+            "training": self.training,
+        }
+
+    @classmethod
+    def from_dict(cls, d, where="model"):
+        if not isinstance(d, dict) or d.get("format") != FORMAT:
+            raise InputError(f"{where}: not a headmon activity model (expected \"format\": \"{FORMAT}\"); "
+                             "train one with `headmon classify train` or use --model thesis-table-5.1")
+        if d.get("version") != VERSION:
+            raise InputError(f"{where}: activity model version {d.get('version')!r} is not supported by this "
+                             f"headmon (it reads version {VERSION}); retrain it with `headmon classify train`")
+        try:
+            cl = d["classes"]
+            return cls(
+                classes=[c["name"] for c in cl], features=list(d["features"]),
+                means=[c["mean"] for c in cl], covs=[c["cov"] for c in cl], priors=[c["prior"] for c in cl],
+                level=d.get("level", "window"), covariance=d.get("covariance", "full"),
+                aggregation=d.get("aggregation", "mean"), log_features=list(d.get("log_features", [])),
+                counts=[c["count"] for c in cl] if all("count" in c for c in cl) else None,
+                name=d.get("name", ""), description=d.get("description", ""),
+                feature_params={**asdict(FeatureParams()), **d.get("feature_params", {})},
+                training=d.get("training", {}))
+        except (KeyError, TypeError, ValueError) as e:
+            raise InputError(f"{where}: malformed activity model ({type(e).__name__}: {e})") from e
+
+    def save(self, path):
+        """Write the model JSON atomically (temporary file beside ``path``, then rename)."""
+        path = Path(path)
+        text = json.dumps(self.to_dict(), indent=1) + "\n"
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+
+
+def load_model(spec) -> Model:
+    """A :class:`Model` from a JSON path or a built-in name (``thesis-table-5.1``)."""
+    if isinstance(spec, Model):
+        return spec
+    name = str(spec)
+    path = BUILTIN.get(name, Path(name))
+    if not path.exists():
+        raise InputError(f"model {name!r}: no such file, and not a built-in model ({', '.join(BUILTIN)})")
+    try:
+        d = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: not a JSON activity model ({e})") from e
+    return Model.from_dict(d, where=str(path) if name not in BUILTIN else name)
+
+
+def thesis_table_5_1() -> Model:
+    """The walk/run Gaussians of the thesis's Table 5.1 (supervised column)."""
+    return load_model("thesis-table-5.1")
+
+
+# -- prediction ---------------------------------------------------------------------------
+def _matrix(model: Model, table: dict, what: str):
+    missing = [f for f in model.features if f not in table]
+    if missing:
+        raise InputError(f"{what} lacks the model's feature(s) {', '.join(missing)} (has: "
+                         f"{', '.join(sorted(table))}); compute them or use a model trained on these features")
+    X = np.column_stack([np.asarray(table[f], float) for f in model.features]) if len(table[model.features[0]]) \
+        else np.empty((0, len(model.features)))
+    for j, f in enumerate(model.features):
+        if f in model.log_features:
+            X[:, j] = np.log(np.maximum(X[:, j], 1e-12))
+    return X
+
+
+def _marginal_logliks(model: Model, X):
+    """(N, K) log-likelihoods, marginalising NaN features per row."""
+    N, d = X.shape
+    out = np.full((N, len(model.classes)), np.nan)
+    nanmask = np.isnan(X)
+    patterns, inv = np.unique(nanmask, axis=0, return_inverse=True)
+    inv = np.asarray(inv).reshape(-1)
+    for p, pat in enumerate(patterns):
+        rows = np.flatnonzero(inv == p)
+        keep = ~pat
+        if not keep.any():
+            continue
+        Xs = X[np.ix_(rows, keep)]
+        out[rows] = class_logliks(Xs, model.means[:, keep], model.covs[:, keep][:, :, keep])
+    return out
+
+
+def window_logliks(model: Model, windows: dict | None = None, events: dict | None = None, n_windows=None):
+    """(W, K) class log-likelihoods ``log p(E|c)`` of each window's evidence.
+
+    Window-level models read the features from ``windows``; event-level models from
+    ``events`` (which needs a ``window`` column) with the model's aggregation.
+    """
+    if model.level == "window":
+        X = _matrix(model, windows, "window feature table")
+        return _marginal_logliks(model, X)
+    if events is None:
+        raise InputError("an event-level model needs the detected events (peak_mg, period_ms per event)")
+    if "window" not in events:
+        raise InputError("the event table lacks the `window` column that assigns events to windows")
+    X = _matrix(model, events, "event table")
+    w = np.asarray(events["window"], dtype=np.int64)
+    if n_windows is None:
+        n_windows = int(w.max()) + 1 if w.size else 0
+    ok = (w >= 0) & np.all(np.isfinite(X), axis=1)
+    X, w = X[ok], w[ok]
+    K = len(model.classes)
+    out = np.full((n_windows, K), np.nan)
+    cnt = np.bincount(w, minlength=n_windows)
+    has = cnt > 0
+    if model.aggregation == "mean":
+        xm = np.stack([np.bincount(w, weights=X[:, j], minlength=n_windows) for j in range(X.shape[1])], axis=1)
+        xm = xm[has] / cnt[has, None]
+        out[has] = class_logliks(xm, model.means, model.covs)
+    else:
+        ll = class_logliks(X, model.means, model.covs)
+        for k in range(K):
+            out[:, k] = np.where(has, np.bincount(w, weights=ll[:, k], minlength=n_windows), np.nan)
+    return out
+
+
+def decide(model: Model, loglik):
+    """Posteriors (eq. 20) and labels (eq. 21) from (W, K) log-likelihoods."""
+    lp = loglik + np.log(model.priors)
+    ok = np.all(np.isfinite(lp), axis=1)
+    post = np.full(lp.shape, np.nan)
+    if ok.any():
+        post[ok] = np.exp(lp[ok] - logsumexp(lp[ok], axis=1, keepdims=True))
+    labels = np.array([UNKNOWN] * lp.shape[0], dtype=object)
+    if ok.any():
+        labels[ok] = np.asarray(model.classes, dtype=object)[np.argmax(lp[ok], axis=1)]
+    return post, labels
+
+
+def predict(model: Model, windows: dict | None = None, events: dict | None = None, n_windows=None):
+    """Classify windows: returns a dict of columns, one row per window.
+
+    Columns: ``window``, ``t_start_ns``/``t_end_ns`` (if in ``windows``), ``label``,
+    ``loglik_<class>`` (natural log of p(E|class)), ``posterior_<class>`` and the window
+    features (for event-level models also ``n_events`` and the events' feature means).
+    """
+    if windows is not None and n_windows is None:
+        n_windows = len(windows["window"])
+    ll = window_logliks(model, windows, events, n_windows)
+    post, labels = decide(model, ll)
+    out = {}
+    if windows is not None:
+        out.update({k: windows[k] for k in ("window", "t_start_ns", "t_end_ns") if k in windows})
+    else:
+        out["window"] = np.arange(ll.shape[0], dtype=np.int64)
+    out["label"] = labels.astype(str)
+    for k, c in enumerate(model.classes):
+        out[f"loglik_{c}"] = ll[:, k]
+    for k, c in enumerate(model.classes):
+        out[f"posterior_{c}"] = post[:, k]
+    if windows is not None:
+        for k, v in windows.items():
+            if k not in out:
+                out[k] = v
+    elif model.level == "event":
+        w = np.asarray(events["window"], dtype=np.int64)
+        ok = w >= 0
+        cnt = np.bincount(w[ok], minlength=ll.shape[0])
+        out["n_events"] = cnt
+        for f in model.features:
+            s = np.bincount(w[ok], weights=np.asarray(events[f], float)[ok], minlength=ll.shape[0])
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out[f"{f}_mean"] = np.where(cnt > 0, s / np.maximum(cnt, 1), np.nan)
+    return out
+
+
+def predict_table(model: Model, table: dict):
+    """Classify a feature table given directly (``--features FILE.csv``).
+
+    ``table``: columns ``window`` plus the model's features; one row per event for an
+    event-level model, one row per window for a window-level model. Window numbers may be
+    any integers; the output has one row per distinct window, in ascending order.
+    """
+    if "window" not in table:
+        raise InputError("feature table lacks the `window` column (one row per event, `window` says which "
+                         "evidence window it belongs to)")
+    _matrix(model, table, "feature table")  # checks names first
+    wid = np.asarray(table["window"])
+    uniq, inv = np.unique(wid, return_inverse=True)
+    if model.level == "event":
+        ev = {f: np.asarray(table[f], float) for f in model.features}
+        ev["window"] = inv.reshape(-1).astype(np.int64)
+        out = predict(model, None, ev, n_windows=uniq.size)
+    else:
+        if uniq.size != wid.size:
+            raise InputError("a window-level model needs one row per window, but `window` repeats")
+        order = np.argsort(wid, kind="stable")
+        win = {f: np.asarray(table[f], float)[order] for f in table if f != "window"}
+        win["window"] = wid[order]
+        out = predict(model, win, None)
+    out["window"] = uniq
+    return out
+
+
+def likelihood_ratio(model: Model, events: dict, num: str, den: str, window=0):
+    """``p(E|num) / p(E|den)`` for one window, the thesis's f_b of eq. (21) with equal priors."""
+    ll = window_logliks(model, None, events)
+    k = {c: i for i, c in enumerate(model.classes)}
+    return float(np.exp(ll[window, k[num]] - ll[window, k[den]]))
+
+
+__all__ = ["Model", "load_model", "thesis_table_5_1", "predict", "predict_table", "window_logliks",
+           "decide", "likelihood_ratio", "gaussian_logpdf", "FORMAT", "VERSION", "UNKNOWN"]

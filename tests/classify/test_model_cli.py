@@ -1,0 +1,158 @@
+"""Model files, bad input, and the train/predict/evaluate commands on fused MCAPs."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from headmon.classify.model import Model, load_model, predict_table
+from headmon.errors import InputError
+
+
+def write_fused(path, rec):
+    from headmon.mcapio import StageWriter
+
+    t = rec["t_ns"]
+    idx = np.arange(t.size, dtype=np.uint32)
+    with StageWriter(path, command="test") as w:
+        w.write("/imu", "Imu", t, sample_index=idx, accel=rec["accel_world"] + [0, 0, 9.80665],
+                gyro=rec["gyro"], mag=np.zeros((t.size, 3)))
+        w.write("/orientation", "Orientation", t, sample_index=idx, orientation=rec["quat"],
+                rpy=np.zeros((t.size, 3)), gyro_bias=np.zeros((t.size, 3)), flags=np.zeros(t.size, np.uint8))
+        w.write("/accel_world", "AccelWorld", t, sample_index=idx, accel=rec["accel_world"])
+    return path
+
+
+@pytest.fixture(scope="module")
+def fused_sessions(tmp_path_factory, synth_fn, concat_fn):
+    """Four subjects, each one fused MCAP of 40 s walk, 40 s run, 20 s still, and a labels CSV."""
+    d = tmp_path_factory.mktemp("fused")
+    rows = ["file,subject,start_s,end_s,label"]
+    paths = []
+    for s in range(4):
+        rec = concat_fn([synth_fn("walk", 40, seed=s), synth_fn("run", 40, seed=10 + s), synth_fn("still", 20, seed=20 + s)])
+        p = write_fused(d / f"subj{s}.mcap", rec)
+        paths.append(p)
+        rows += [f"{p.name},S{s},0,40,walk", f"{p.name},S{s},40,80,run", f"{p.name},S{s},80,100,still"]
+    labels = d / "labels.csv"
+    labels.write_text("\n".join(rows) + "\n")
+    return paths, labels
+
+
+def run(args):
+    from headmon.cli.main import cli
+
+    return CliRunner().invoke(cli, args)
+
+
+def test_train_predict_evaluate(tmp_path, fused_sessions):
+    import pyarrow.parquet as pq
+
+    paths, labels = fused_sessions
+    model = tmp_path / "m.json"
+    r = run(["classify", "train", *map(str, paths[:3]), "--labels", str(labels), "-o", str(model)])
+    assert r.exit_code == 0, r.output
+    m = load_model(model)
+    assert m.classes == ["run", "still", "walk"] and m.level == "window"
+    out = tmp_path / "act.parquet"
+    r = run(["classify", "predict", str(paths[3]), "--model", str(model), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    tb = pq.read_table(out)
+    cols = tb.column_names
+    for c in ("window", "t_start_ns", "t_end_ns", "label", "loglik_run", "loglik_still", "loglik_walk",
+              "posterior_walk", "cadence_spm", "peak_mg_mean"):
+        assert c in cols
+    lab = tb.column("label").to_pylist()
+    assert len(lab) == 50
+    assert lab[:20] == ["walk"] * 20 and lab[20:40] == ["run"] * 20 and lab[40:] == ["still"] * 10
+    assert tb.schema.field("cadence_spm").metadata[b"unit"] == b"1/min"
+    assert tb.schema.field("t_start_ns").type.bit_width == 64
+    post = np.column_stack([tb.column(f"posterior_{c}").to_numpy() for c in m.classes])
+    np.testing.assert_allclose(post.sum(1), 1, rtol=1e-9)
+    # the thesis's model on the same file: run windows are run, still windows have no events.
+    # (Its walk Gaussian has a 264 ms period: two minima per walking step, heel strike and
+    # push-off; the smooth synthetic walk here has one, so its walk windows are not checked.)
+    out2 = tmp_path / "thesis.parquet"
+    r = run(["classify", "predict", str(paths[3]), "--model", "thesis-table-5.1", "-o", str(out2)])
+    assert r.exit_code == 0, r.output
+    lab2 = pq.read_table(out2).column("label").to_pylist()
+    assert lab2[21:40] == ["run"] * 19 and set(lab2[41:]) == {"unknown"} and "unknown" not in lab2[:40]
+    # leave-one-subject-out
+    res = tmp_path / "eval.json"
+    r = run(["classify", "evaluate", *map(str, paths), "--labels", str(labels), "-o", str(res)])
+    assert r.exit_code == 0, r.output
+    assert "leave-one-subject-out" in r.output and "accuracy 1.0000" in r.output
+    j = json.loads(res.read_text())
+    assert j["accuracy"] == 1.0 and set(j["per_subject"]) == {"S0", "S1", "S2", "S3"}
+
+
+def test_unsupervised_training_names_clusters(tmp_path, fused_sessions):
+    paths, labels = fused_sessions
+    model = tmp_path / "em.json"
+    r = run(["classify", "train", *map(str, paths), "--labels", str(labels), "--only", "walk,run", "--level", "event",
+             "--unsupervised", "--classes", "2", "-o", str(model)])
+    assert r.exit_code == 0, r.output
+    assert "EM:" in r.output and "iterations" in r.output and "log-likelihood" in r.output
+    m = load_model(model)
+    assert sorted(m.classes) == ["run", "walk"] and m.training["method"] == "em" and m.training["converged"]
+    assert m.training["iterations"] >= 2
+    walk = m.means[m.classes.index("walk")]
+    run_ = m.means[m.classes.index("run")]
+    assert walk[0] < run_[0]  # run has the deeper minima (Table 5.1)
+
+
+def test_model_of_another_version_is_refused(tmp_path):
+    d = load_model("thesis-table-5.1").to_dict()
+    d["version"] = 2
+    p = tmp_path / "v2.json"
+    p.write_text(json.dumps(d))
+    with pytest.raises(InputError, match="version 2 is not supported.*retrain"):
+        load_model(p)
+    r = run(["classify", "predict", "--features", str(p), "--model", str(p), "-o", str(tmp_path / "x.parquet")])
+    assert r.exit_code == 1 and "version 2 is not supported" in r.output
+    p.write_text(json.dumps({"hello": 1}))
+    with pytest.raises(InputError, match="not a headmon activity model"):
+        load_model(p)
+    with pytest.raises(InputError, match="not a built-in model"):
+        load_model(tmp_path / "missing.json")
+
+
+def test_missing_features_are_named(tmp_path):
+    m = load_model("thesis-table-5.1")
+    with pytest.raises(InputError, match="lacks the model's feature.*period_ms"):
+        predict_table(m, {"window": [0, 0], "peak_mg": [600.0, 500.0]})
+    csv = tmp_path / "f.csv"
+    csv.write_text("window,peak_mg\n0,600\n")
+    out = tmp_path / "o.parquet"
+    r = run(["classify", "predict", "--features", str(csv), "--model", "thesis-table-5.1", "-o", str(out)])
+    assert r.exit_code == 1 and "period_ms" in r.output and not out.exists()
+    csv.write_text("peak_mg,period_ms\n600,400\n")
+    r = run(["classify", "predict", "--features", str(csv), "--model", "thesis-table-5.1", "-o", str(out)])
+    assert r.exit_code == 1 and "window" in r.output
+
+
+def test_too_short_session_is_a_clear_error(tmp_path, synth_fn):
+    p = write_fused(tmp_path / "short.mcap", synth_fn("walk", 1.2))
+    out = tmp_path / "o.parquet"
+    r = run(["classify", "predict", str(p), "--model", "thesis-table-5.1", "-o", str(out)])
+    assert r.exit_code == 1
+    assert "1.20 s long, shorter than one 2 s window" in r.output and not out.exists()
+
+
+def test_json_round_trip(tmp_path):
+    m = load_model("thesis-table-5.1")
+    p = tmp_path / "m.json"
+    m.save(p)
+    m2 = load_model(p)
+    assert m2.to_dict() == m.to_dict()
+    assert json.loads(p.read_text())["format"] == "headmon-activity-model"
+
+
+def test_training_without_labels_says_what_to_do(tmp_path, fused_sessions):
+    import shutil
+
+    p = shutil.copy(fused_sessions[0][0], tmp_path / "lonely.mcap")
+    r = run(["classify", "train", str(p), "-o", str(tmp_path / "m.json")])
+    assert r.exit_code == 1 and "--labels" in r.output

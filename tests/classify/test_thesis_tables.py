@@ -1,0 +1,79 @@
+"""The thesis's published numbers: Table 5.2 classified with the Table 5.1 Gaussians."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from scipy.stats import multivariate_normal
+
+from headmon.classify.model import likelihood_ratio, load_model, predict_table, window_logliks
+
+# Table 5.2: six events of a two-second interval from a subject not in the training set
+PEAK_MG = [626.5329, 537.332, 661.9986, 605.5914, 547.5217, 650.6915]
+PERIOD_MS = [470, 400, 480, 570, 550, 430]
+EVENTS = {"window": [0] * 6, "peak_mg": PEAK_MG, "period_ms": PERIOD_MS}
+# §5.2.2: f_b(E) = p(E|run)/p(E|walk) = 2.0039e-11 / 5.0956e-19 = 3.9327e7
+P_RUN, P_WALK, RATIO = 2.0039e-11, 5.0956e-19, 3.9327e7
+
+
+def test_builtin_model_holds_table_5_1():
+    m = load_model("thesis-table-5.1")
+    assert m.classes == ["walk", "run"] and m.features == ["peak_mg", "period_ms"]
+    np.testing.assert_allclose(m.means, [[369.3, 263.58], [1043.1, 356.3]])
+    np.testing.assert_allclose(m.covs[0], [[10460, -521], [-521, 931]])
+    np.testing.assert_allclose(m.covs[1], [[12431, -213], [-213, 1040]])
+    np.testing.assert_allclose(m.priors, [0.5, 0.5])
+
+
+def test_table_5_2_is_run_with_the_thesis_likelihood_ratio():
+    m = load_model("thesis-table-5.1")
+    out = predict_table(m, EVENTS)
+    assert out["label"].tolist() == ["run"]
+    ratio = likelihood_ratio(m, EVENTS, "run", "walk")
+    assert ratio == pytest.approx(RATIO, rel=0.02)
+    # each density on its own, as printed in §5.2.2
+    assert np.exp(out["loglik_run"][0]) == pytest.approx(P_RUN, rel=0.02)
+    assert np.exp(out["loglik_walk"][0]) == pytest.approx(P_WALK, rel=0.02)
+    # the thesis's printed means of the evidence
+    assert out["peak_mg_mean"][0] == pytest.approx(604.95, abs=0.01)
+    assert out["period_ms_mean"][0] == pytest.approx(483.3, abs=0.05)
+    assert out["posterior_run"][0] > 0.999999
+
+
+def test_how_the_thesis_computed_it():
+    """Eq. (23) at the events' mean vector reproduces the published densities; the product
+    over events (independent events) does not, so that is not what the thesis did."""
+    m = load_model("thesis-table-5.1")
+    X = np.column_stack([PEAK_MG, PERIOD_MS])
+    at_mean = [multivariate_normal(m.means[k], m.covs[k]).pdf(X.mean(axis=0)) for k in range(2)]
+    assert at_mean[1] / at_mean[0] == pytest.approx(RATIO, rel=0.005)
+    product = [np.prod(multivariate_normal(m.means[k], m.covs[k]).pdf(X)) for k in range(2)]
+    assert product[1] < 1e-60 and abs(np.log10(product[1] / product[0]) - np.log10(RATIO)) > 30
+    # with the thesis's rounded means (604.95 mg, 483.3 ms) the agreement is 0.1 %
+    rounded = [multivariate_normal(m.means[k], m.covs[k]).pdf([604.95, 483.3]) for k in range(2)]
+    assert rounded[1] / rounded[0] == pytest.approx(RATIO, rel=0.002)
+    # the "sum" aggregation is the product over events
+    from dataclasses import replace
+
+    ms = replace(m, aggregation="sum")
+    ll = window_logliks(ms, None, EVENTS)
+    np.testing.assert_allclose(np.exp(ll[0]), product, rtol=1e-9)
+
+
+def test_table_5_2_through_the_command_line(tmp_path):
+    import pyarrow.parquet as pq
+
+    from headmon.cli.main import cli
+
+    csv = tmp_path / "table52.csv"
+    csv.write_text("window,peak_mg,period_ms\n" + "".join(f"7,{p},{d}\n" for p, d in zip(PEAK_MG, PERIOD_MS)))
+    out = tmp_path / "t52.parquet"
+    r = CliRunner().invoke(cli, ["classify", "predict", "--features", str(csv), "--model", "thesis-table-5.1",
+                                 "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    tb = pq.read_table(out)
+    row = tb.to_pylist()[0]
+    assert row["window"] == 7 and row["label"] == "run"
+    assert np.exp(row["loglik_run"] - row["loglik_walk"]) == pytest.approx(RATIO, rel=0.02)
+    assert tb.schema.field("peak_mg_mean").metadata[b"unit"] == b"mg"
+    assert b"units" in tb.schema.metadata
