@@ -41,7 +41,9 @@ from headmon.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "ros2"
 DEFAULT_CHUNK_BYTES = 4 << 20
-ZSTD_LEVEL = 3
+# Level 1 in two threads: ~2x the throughput of level 3 for ~15 % larger chunks (bench_mcapio).
+ZSTD_LEVEL = 1
+ZSTD_THREADS = 2
 
 
 def _library():
@@ -132,7 +134,7 @@ class StageWriter:
         self._last_time: dict[int, int] = {}
         self._t0 = None
         self._t1 = None
-        self._cctx = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
+        self._cctx = zstandard.ZstdCompressor(level=ZSTD_LEVEL, threads=ZSTD_THREADS)
 
     # -- lifecycle --------------------------------------------------------------------------
     def __enter__(self):
@@ -193,18 +195,29 @@ class StageWriter:
             return
         if np.any(np.diff(log_time) < 0) or log_time[0] < self._last_time.get(cid, log_time[0]):
             raise ValueError(f"log times on {topic} must not decrease")
-        body = msgdefs.encode_batch(msgtype, log_time, fields)
         lay = msgdefs.layout(msgtype)
         rdt = _record_dtype(lay.size)
         per_chunk = max(1, self.chunk_bytes // rdt.itemsize)
+        # Whole Message records are built in one reusable buffer per chunk: the body fields are
+        # written straight into it through a structured view at the body's offset.
+        body_dt = np.dtype({"names": list(lay.dtype.names),
+                            "formats": [lay.dtype.fields[k][0] for k in lay.dtype.names],
+                            "offsets": [lay.dtype.fields[k][1] + 35 for k in lay.dtype.names],
+                            "itemsize": rdt.itemsize})
+        unknown = set(fields) - set(lay.api)
+        if unknown:
+            raise KeyError(f"{msgtype} has no field(s) {sorted(unknown)}; fields: {sorted(lay.api)}")
+        fields = {k: np.asarray(v) for k, v in fields.items()}
         for s in range(0, n, per_chunk):
             e = min(n, s + per_chunk)
-            self._write_chunk(cid, log_time[s:e], body[s:e], rdt)
+            part = {k: (v[s:e] if v.ndim and len(v) == n else v) for k, v in fields.items()}
+            rec = np.zeros(e - s, rdt)
+            msgdefs.fill_batch(rec.view(body_dt), msgtype, log_time[s:e], part)
+            self._write_records(cid, log_time[s:e], rec, rdt)
         self._last_time[cid] = int(log_time[-1])
 
-    def _write_chunk(self, cid, log_time, body, rdt):
+    def _write_records(self, cid, log_time, rec, rdt):
         n = len(log_time)
-        rec = np.empty(n, rdt)
         rec["op"] = Opcode.MESSAGE
         rec["len"] = rdt.itemsize - 9
         rec["chan"] = cid
@@ -213,7 +226,6 @@ class StageWriter:
         rec["log"] = log_time
         rec["pub"] = log_time
         rec["cdr"] = msgdefs.CDR_HEADER
-        rec["body"] = body.view(f"V{body.dtype.itemsize}")
         self._append_chunk(cid, log_time, rec.tobytes(), np.arange(n, dtype=np.uint64) * rdt.itemsize)
         self._seq[cid] = seq0 + n
 

@@ -126,7 +126,12 @@ def _align(off, a):
 
 @lru_cache(maxsize=None)
 def layout(msgtype: str) -> Layout | None:
-    """The fixed layout, or None when the message has strings (variable size)."""
+    """The fixed layout, or None when the message has strings (variable size).
+
+    Vector3 and Quaternion fields become (3,) and (4,) float64 sub-arrays of the dtype
+    (Quaternion in message order x, y, z, w), so a batch is filled with one assignment
+    per field.
+    """
     names, formats, offsets = [], [], []
     api = {}
 
@@ -140,6 +145,13 @@ def layout(msgtype: str) -> Layout | None:
             formats.append((dt, (count,)) if count else dt)
             offsets.append(off)
             return off + dt.itemsize * (count or 1)
+        if t in ("geometry_msgs/Vector3", "geometry_msgs/Quaternion") and not count:
+            k = 3 if t.endswith("Vector3") else 4
+            off = _align(off, 8)
+            names.append(prefix)
+            formats.append((np.dtype("<f8"), (k,)))
+            offsets.append(off)
+            return off + 8 * k
         if count:
             for i in range(count):
                 off = add(f"{prefix}_{i}", t, None, off)
@@ -172,33 +184,52 @@ class _Variable(Exception):
     pass
 
 
+def field_view(arr: np.ndarray, name: str) -> np.ndarray:
+    """A plain strided ndarray view of one field of a structured array.
+
+    Assigning through this view is ~15x faster than ``arr[name] = ...`` for sub-array fields.
+    """
+    dt, off = arr.dtype.fields[name][:2]
+    base = dt.base if dt.subdtype else dt
+    shape = (len(arr),) + (dt.shape if dt.subdtype else ())
+    strides = (arr.dtype.itemsize,) + ((base.itemsize,) if dt.subdtype else ())
+    return np.ndarray(shape, base, buffer=arr, offset=off, strides=strides)
+
+
+_WXYZ_TO_XYZW = [1, 2, 3, 0]
+_XYZW_TO_WXYZ = [3, 0, 1, 2]
+
+
 def encode_batch(msgtype: str, log_time: np.ndarray, fields: dict) -> np.ndarray:
     """A (N,) structured array of message bodies; ``stamp`` defaults to ``log_time``."""
     lay = layout(msgtype)
-    n = len(log_time)
-    arr = np.zeros(n, lay.dtype)
-    for name, kind in lay.api.items():
-        if kind == "time":
-            t = np.asarray(fields.get(name, log_time), dtype=np.int64)
-            arr[f"{name}.sec"] = t // 1_000_000_000
-            arr[f"{name}.nanosec"] = t % 1_000_000_000
-            continue
-        if name not in fields:
-            continue  # zero-filled; e.g. optional flags
-        v = np.asarray(fields[name])
-        if kind == "vec3":
-            v = v.reshape(n, 3)
-            for i, c in enumerate("xyz"):
-                arr[f"{name}.{c}"] = v[:, i]
-        elif kind == "quat":
-            v = v.reshape(n, 4)  # API order w, x, y, z; message order x, y, z, w
-            arr[f"{name}.w"], arr[f"{name}.x"], arr[f"{name}.y"], arr[f"{name}.z"] = v[:, 0], v[:, 1], v[:, 2], v[:, 3]
-        else:
-            arr[name] = v
     unknown = set(fields) - set(lay.api)
     if unknown:
         raise KeyError(f"{msgtype} has no field(s) {sorted(unknown)}; fields: {sorted(lay.api)}")
+    arr = np.zeros(len(log_time), lay.dtype)
+    fill_batch(arr, msgtype, log_time, fields)
     return arr
+
+
+def fill_batch(arr: np.ndarray, msgtype: str, log_time, fields: dict):
+    """Write the fields into ``arr``, a structured array (or view) with the layout's fields."""
+    lay = layout(msgtype)
+    n = len(log_time)
+    for name, kind in lay.api.items():
+        if kind == "time":
+            t = np.asarray(fields.get(name, log_time), dtype=np.int64)
+            sec, nsec = np.divmod(t, 1_000_000_000)
+            field_view(arr, f"{name}.sec")[:] = sec
+            field_view(arr, f"{name}.nanosec")[:] = nsec
+        elif name not in fields:
+            continue  # zero-filled; e.g. optional flags
+        elif kind == "vec3":
+            field_view(arr, name)[:] = np.asarray(fields[name], dtype=np.float64).reshape(n, 3)
+        elif kind == "quat":  # API order w, x, y, z; message order x, y, z, w
+            field_view(arr, name)[:] = np.asarray(fields[name], dtype=np.float64).reshape(n, 4)[:, _WXYZ_TO_XYZW]
+        else:
+            v = field_view(arr, name)
+            v[:] = np.asarray(fields[name]).reshape(v.shape)
 
 
 def decode_batch(msgtype: str, arr: np.ndarray) -> dict:
@@ -207,13 +238,11 @@ def decode_batch(msgtype: str, arr: np.ndarray) -> dict:
     out = {}
     for name, kind in lay.api.items():
         if kind == "time":
-            out[name] = arr[f"{name}.sec"].astype(np.int64) * 1_000_000_000 + arr[f"{name}.nanosec"]
-        elif kind == "vec3":
-            out[name] = np.stack([arr[f"{name}.{c}"] for c in "xyz"], axis=1)
+            out[name] = field_view(arr, f"{name}.sec").astype(np.int64) * 1_000_000_000 + field_view(arr, f"{name}.nanosec")
         elif kind == "quat":
-            out[name] = np.stack([arr[f"{name}.{c}"] for c in "wxyz"], axis=1)
+            out[name] = field_view(arr, name)[:, _XYZW_TO_WXYZ]
         else:
-            out[name] = np.array(arr[name])
+            out[name] = field_view(arr, name).copy()
     return out
 
 

@@ -1,0 +1,59 @@
+# headmon — top-level tasks. `make demo` and `make test` set themselves up on a fresh machine.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-stamp
+JS_STAMP := tests/js/node_modules/.installed-stamp
+DEMO ?= demo
+SEED ?= 1
+PYTEST_ARGS ?=
+HAVE_CARGO := $(shell command -v cargo 2>/dev/null)
+HAVE_NPM := $(shell command -v npm 2>/dev/null)
+
+.PHONY: all setup test test-python test-firmware demo bench clean help js-deps
+
+all: test
+
+help:
+	@echo "make demo   - set up, simulate sessions, run every stage, write $(DEMO)/report.html"
+	@echo "make test   - set up and run the whole test suite (Python, JavaScript decode check, firmware)"
+	@echo "make bench  - benchmarks that print throughput and peak memory"
+
+# A virtual environment with headmon installed (editable) and the test tools.
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	touch $@
+
+setup: $(STAMP)
+
+# The JavaScript decoders the Foxglove app uses, for the independent-client test (skipped without npm).
+$(JS_STAMP): tests/js/package.json
+	@if [ -n "$(HAVE_NPM)" ]; then \
+	  npm install --prefix tests/js --no-audit --no-fund --silent && touch $@; \
+	else echo "npm not found: the JavaScript decode test will be skipped"; fi
+
+js-deps: $(JS_STAMP)
+
+test: test-python test-firmware
+
+test-python: $(STAMP)
+	-@$(MAKE) --no-print-directory js-deps
+	$(BIN)/python -m pytest -n 2 -q $(PYTEST_ARGS)
+
+test-firmware:
+	@if [ -n "$(HAVE_CARGO)" ] && [ -f firmware/Makefile ]; then \
+	  $(MAKE) --no-print-directory -C firmware test; \
+	else echo "cargo or firmware/Makefile not found: firmware tests skipped"; fi
+
+# The whole pipeline on built-in simulated sessions, ending with a report.
+demo: $(STAMP)
+	@PATH="$(abspath $(BIN)):$$PATH" DEMO="$(DEMO)" SEED="$(SEED)" bash pipeline/demo.sh
+
+bench: $(STAMP)
+	@for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf $(DEMO) .pytest_cache build *.egg-info

@@ -1,0 +1,23 @@
+"""``headmon export``: one MCAP topic as a Parquet or CSV table."""
+import click
+
+from headmon.cli.common import echo, output_option
+from headmon.inspect import export as export_topic
+
+
+@click.command()
+@click.argument("mcap_file", type=click.Path(path_type=str))
+@output_option("Output table: .parquet or .csv (one row per message).")
+@click.option("--topic", "-t", default=None, help="Topic to export. Default: /imu if present, else the first topic.")
+@click.option("--format", "fmt", type=click.Choice(["parquet", "csv"]), default=None,
+              help="Output format. Default: from the output's suffix.")
+def export(mcap_file, output, topic, fmt):
+    """IN.mcap -> OUT.parquet | OUT.csv: a table of one topic, vectors split into _x/_y/_z columns.
+
+    \b
+    Example:
+      headmon export fused.mcap --topic /orientation -o orientation.parquet
+      headmon export raw.mcap -o imu.csv
+    """
+    r = export_topic(mcap_file, output, topic=topic, fmt=fmt)
+    echo(f"wrote {r['rows']:,} rows of {r['topic']} to {r['output']}")

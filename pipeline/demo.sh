@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# The demo behind `make demo`: simulate -> ingest -> calibrate -> fuse -> laps -> classify -> report.
+# Each step runs only when its stage is installed, so the demo grows as stages land.
+set -euo pipefail
+DEMO=${DEMO:-demo}
+SEED=${SEED:-1}
+mkdir -p "$DEMO"
+has() { headmon "$1" --help >/dev/null 2>&1; }
+say() { echo "demo: $*"; }
+start=$(date +%s)
+
+if ! has simulate; then
+  say "headmon simulate is not available yet; nothing to demo"; exit 0
+fi
+say "simulating a calibration, a skating and an activity session in $DEMO/sim"
+headmon -q simulate calibration -o "$DEMO/sim/calibration" --seed "$SEED"
+headmon -q simulate skate -o "$DEMO/sim/skate" --seed "$SEED"
+headmon -q simulate activities -o "$DEMO/sim/activities" --seed "$SEED" --duration 600
+outputs=()
+if has ingest; then
+  for s in skate activities; do headmon -q ingest "$DEMO/sim/$s/sd" -o "$DEMO/$s.raw.mcap"; done
+  for p in "$DEMO"/sim/calibration/*/; do n=$(basename "$p"); headmon -q ingest "$p/sd" -o "$DEMO/cal-$n.raw.mcap"; done
+  outputs+=("$DEMO/skate.raw.mcap")
+fi
+imu_skate="$DEMO/skate.raw.mcap"; imu_act="$DEMO/activities.raw.mcap"
+if has calibrate && has ingest; then
+  headmon -q calibrate fit --method six-pose "$DEMO/cal-six-pose.raw.mcap" -o "$DEMO/cal.json"
+  headmon -q calibrate fit --method turntable "$DEMO/cal-turntable.raw.mcap" --update "$DEMO/cal.json" -o "$DEMO/cal.json"
+  headmon -q calibrate fit --method mag "$DEMO/cal-mag.raw.mcap" --update "$DEMO/cal.json" -o "$DEMO/cal.json"
+  for s in skate activities; do headmon -q calibrate apply "$DEMO/$s.raw.mcap" --cal "$DEMO/cal.json" -o "$DEMO/$s.imu.mcap"; done
+  imu_skate="$DEMO/skate.imu.mcap"; imu_act="$DEMO/activities.imu.mcap"
+  outputs+=("$DEMO/cal.json")
+fi
+if has fuse && has ingest; then
+  headmon -q fuse "$imu_skate" -o "$DEMO/skate.fused.mcap"
+  headmon -q fuse "$imu_act" -o "$DEMO/activities.fused.mcap"
+  outputs+=("$DEMO/skate.fused.mcap")
+fi
+if has laps && [ -f "$DEMO/skate.fused.mcap" ]; then
+  headmon -q laps "$DEMO/skate.fused.mcap" -o "$DEMO/laps.parquet" --speed-out "$DEMO/speed.mcap"
+  outputs+=("$DEMO/laps.parquet" "$DEMO/speed.mcap")
+fi
+if has classify && [ -f "$DEMO/activities.fused.mcap" ]; then
+  headmon -q simulate activities -o "$DEMO/sim/train" --seed $((SEED + 100)) --duration 900
+  headmon -q ingest "$DEMO/sim/train/sd" -o "$DEMO/train.raw.mcap"
+  headmon -q fuse "$DEMO/train.raw.mcap" -o "$DEMO/train.fused.mcap"
+  headmon -q classify train "$DEMO/train.fused.mcap" --labels-from "$DEMO/sim/train/truth.parquet" -o "$DEMO/model.json"
+  headmon -q classify predict "$DEMO/activities.fused.mcap" --model "$DEMO/model.json" -o "$DEMO/activities.parquet"
+  outputs+=("$DEMO/model.json" "$DEMO/activities.parquet")
+fi
+if has report; then
+  headmon -q report "${outputs[@]}" "$DEMO/activities.fused.mcap" -o "$DEMO/report.html"
+  say "report: $DEMO/report.html"
+fi
+say "done in $(( $(date +%s) - start )) s; outputs in $DEMO/:"
+ls -1 "$DEMO" | sed 's/^/  /'

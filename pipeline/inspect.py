@@ -1,0 +1,235 @@
+"""Summaries of headmon files (``headmon info``) and table exports (``headmon export``)."""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from headmon.errors import InputError
+from headmon.mcapio import MAGIC, StageFile, atomic_path
+
+
+def _gaps(t_ns: np.ndarray, sample_index: np.ndarray | None, rate_hz: float | None):
+    """Gaps in a sample stream: from the device's sample counter when known, else time."""
+    if sample_index is not None and len(sample_index) > 1:
+        d = np.diff(sample_index.astype(np.int64))
+        where = np.flatnonzero(d > 1)
+        return {"count": int(len(where)), "missing_samples": int((d[where] - 1).sum()),
+                "first": [{"after_sample_index": int(sample_index[i]), "missing": int(d[i] - 1),
+                           "log_time": int(t_ns[i])} for i in where[:10]]}
+    if rate_hz and len(t_ns) > 1:
+        d = np.diff(t_ns) * rate_hz / 1e9
+        where = np.flatnonzero(d > 1.5)
+        return {"count": int(len(where)), "missing_samples": int(np.round(d[where] - 1).sum()), "first": []}
+    return {"count": 0, "missing_samples": 0, "first": []}
+
+
+def summarize(path) -> dict:
+    """A JSON-able summary of any headmon file (MCAP, Parquet, JSON)."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
+    if path.is_dir():
+        raise InputError(f"{path}: is a directory; give a file (MCAP, Parquet or JSON)")
+    with open(path, "rb") as f:
+        head = f.read(8)
+    if head[:4] == b"PAR1":
+        return _summarize_parquet(path)
+    if head == MAGIC or path.suffix == ".mcap":
+        return _summarize_mcap(path)
+    if head[:1] in (b"{", b"["):
+        try:
+            data = json.loads(path.read_text())
+        except ValueError as e:
+            raise InputError(f"{path}: not valid JSON ({e})") from None
+        return {"path": str(path), "kind": "json", "format": data.get("format") if isinstance(data, dict) else None,
+                "keys": sorted(data)[:50] if isinstance(data, dict) else None}
+    if path.stat().st_size == 0:
+        raise InputError(f"{path}: empty file (0 bytes)")
+    raise InputError(f"{path}: byte 0: not a headmon file (expected MCAP, Parquet or JSON)")
+
+
+def _summarize_mcap(path) -> dict:
+    f = StageFile(path)
+    topics = {}
+    device = f.metadata.get("device", {})
+    rate = device.get("sample_rate_hz")
+    for topic, (schema, count) in f.topics.items():
+        entry = {"schema": schema, "messages": count}
+        from headmon import msgdefs
+        try:
+            lay = msgdefs.layout(schema)
+        except KeyError:
+            lay = None
+        if lay is not None and count and "sample_index" in lay.api:
+            t0 = t1 = None
+            prev_idx = prev_t = None
+            gap_count = missing = 0
+            first = []
+            for b in f.iter_batches(topic, batch_size=2_000_000):
+                t, idx = b["log_time"], b["sample_index"].astype(np.int64)
+                if prev_idx is not None:
+                    idx = np.concatenate([[prev_idx], idx])
+                    t = np.concatenate([[prev_t], t])
+                g = _gaps(t, idx, rate)
+                gap_count += g["count"]
+                missing += g["missing_samples"]
+                first += g["first"][: 10 - len(first)]
+                t0 = int(t[0]) if t0 is None else t0
+                t1 = int(t[-1])
+                prev_idx, prev_t = int(idx[-1]), int(t[-1])
+            entry.update({"start_ns": t0, "end_ns": t1, "duration_s": (t1 - t0) / 1e9 if t0 is not None else 0,
+                          "gaps": {"count": gap_count, "missing_samples": missing, "first": first}})
+            if count > 1 and t1 > t0:
+                entry["rate_hz"] = round((count - 1) / ((t1 - t0) / 1e9), 3)
+        topics[topic] = entry
+    tr = f.time_range
+    return {"path": str(path), "kind": "mcap", "bytes": f.size, "topics": topics,
+            "start_ns": tr[0] if tr else None, "end_ns": tr[1] if tr else None,
+            "duration_s": (tr[1] - tr[0]) / 1e9 if tr else 0.0,
+            "metadata": f.metadata, "events": _event_counts(f)}
+
+
+def _event_counts(f: StageFile) -> dict:
+    counts = {}
+    for e in f.events():
+        counts[e["kind"]] = counts.get(e["kind"], 0) + 1
+    return counts
+
+
+def _summarize_parquet(path) -> dict:
+    import pyarrow.parquet as pq
+    try:
+        pf = pq.ParquetFile(path)
+    except Exception as e:
+        raise InputError(f"{path}: unreadable Parquet file ({e})") from None
+    md = pf.schema_arrow.metadata or {}
+    meta = {}
+    for k, v in md.items():
+        k = k.decode()
+        if k == "ARROW:schema":
+            continue
+        try:
+            meta[k] = json.loads(v)
+        except ValueError:
+            meta[k] = v.decode(errors="replace")
+    return {"path": str(path), "kind": "parquet", "rows": pf.metadata.num_rows,
+            "columns": [f.name for f in pf.schema_arrow], "metadata": meta}
+
+
+def format_summary(s: dict) -> str:
+    """Human-readable text of :func:`summarize`'s result."""
+    lines = [f"{s['path']}  ({s['kind']})"]
+    if s["kind"] == "mcap":
+        lines.append(f"  {s['bytes']:,} bytes, {s['duration_s']:.2f} s" +
+                     (f", from {np.datetime64(s['start_ns'], 'ns')} UTC" if s.get("start_ns") else ""))
+        dev = s["metadata"].get("device")
+        if dev:
+            lines.append(f"  device {dev.get('device_id', '?')}  firmware {dev.get('firmware_version', '?')}  "
+                         f"{dev.get('sample_rate_hz', '?')} Hz")
+        lines.append("  topics:")
+        for t, e in s["topics"].items():
+            extra = ""
+            if "rate_hz" in e:
+                extra = f"  {e['rate_hz']} Hz"
+            if e.get("gaps", {}).get("count"):
+                extra += f"  gaps {e['gaps']['count']} ({e['gaps']['missing_samples']} samples missing)"
+            lines.append(f"    {t:<16} {e['messages']:>10,}  {e['schema']}{extra}")
+        ls = s["metadata"].get("link_stats")
+        if ls:
+            lines.append("  link/log statistics:")
+            for k, v in ls.items():
+                if isinstance(v, (dict, list)):
+                    v = json.dumps(v)[:100]
+                lines.append(f"    {k}: {v}")
+        if s.get("events"):
+            lines.append("  events: " + ", ".join(f"{k} {v}" for k, v in sorted(s["events"].items())))
+        others = [k for k in s["metadata"] if k not in ("device", "link_stats")]
+        if others:
+            lines.append("  metadata: " + ", ".join(others))
+    elif s["kind"] == "parquet":
+        lines.append(f"  {s['rows']:,} rows; columns: {', '.join(s['columns'])}")
+    else:
+        lines.append(f"  format {s.get('format')}; keys: {', '.join(s.get('keys') or [])}")
+    return "\n".join(lines)
+
+
+# --- export ------------------------------------------------------------------------------------
+
+def _flatten(batch: dict) -> dict:
+    cols = {"log_time_ns": batch["log_time"]}
+    for k, v in batch.items():
+        if k in ("log_time", "stamp"):
+            continue
+        if v.ndim == 1:
+            cols[k] = v
+        else:
+            names = "wxyz" if v.shape[1] == 4 else ("xyz" if v.shape[1] == 3 else [str(i) for i in range(v.shape[1])])
+            for i, c in enumerate(names):
+                cols[f"{k}_{c}"] = v[:, i]
+    return cols
+
+
+UNITS = {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT", "rpy": "rad", "gyro_bias": "rad/s", "log_time_ns": "ns",
+         "speed": "m/s", "speed_variance": "(m/s)^2", "track_position": "m", "forward_accel": "m/s^2"}
+
+
+def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
+    """Write one topic of an MCAP as Parquet or CSV (one row per message). Returns a summary."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    f = StageFile(path)
+    topics = list(f.topics)
+    if topic is None:
+        if "/imu" in topics:
+            topic = "/imu"
+        elif topics:
+            topic = topics[0]
+        else:
+            raise InputError(f"{path}: no topics to export")
+    out = Path(out)
+    fmt = fmt or out.suffix.lstrip(".").lower()
+    if fmt not in ("parquet", "csv"):
+        raise InputError(f"{out}: unknown export format {fmt!r}; use a .parquet or .csv output (or --format)")
+    rows = 0
+    with atomic_path(out) as tmp:
+        if topic in topics and f.topics[topic][0].endswith("/Event"):
+            evs = f.events(topic)
+            table = pa.table({"log_time_ns": [e["log_time"] for e in evs], "sample_index": [e["sample_index"] for e in evs],
+                              "kind": [e["kind"] for e in evs], "detail": [json.dumps(e["detail"]) for e in evs]})
+            rows = table.num_rows
+            if fmt == "parquet":
+                pq.write_table(table, tmp, compression="zstd")
+            else:
+                import pyarrow.csv as pacsv
+                pacsv.write_csv(table, tmp)
+        else:
+            writer = None
+            csvf = None
+            for b in f.iter_batches(topic, batch_size=1_000_000):
+                cols = _flatten(b)
+                table = pa.table(cols)
+                units = {c: UNITS.get(c.rsplit("_", 1)[0], UNITS.get(c, "")) for c in cols}
+                if fmt == "parquet":
+                    if writer is None:
+                        schema = table.schema.with_metadata({"units": json.dumps(units), "topic": topic,
+                                                             "source": str(path)})
+                        writer = pq.ParquetWriter(tmp, schema, compression="zstd")
+                    writer.write_table(table.cast(writer.schema))
+                else:
+                    if csvf is None:
+                        csvf = open(tmp, "w", newline="")
+                        w = csv.writer(csvf)
+                        w.writerow([f"{c} ({units[c]})" if units[c] else c for c in cols])
+                    arr = np.column_stack([np.asarray(v, dtype=object) if v.dtype.kind in "iu" else v for v in cols.values()])
+                    w.writerows(arr.tolist())
+                rows += table.num_rows
+            if writer is not None:
+                writer.close()
+            if csvf is not None:
+                csvf.close()
+            if writer is None and csvf is None:
+                open(tmp, "w").close()
+    return {"topic": topic, "rows": rows, "output": str(out)}

@@ -1,0 +1,83 @@
+"""The command line: help, version, info/export and one-line errors with exit code 1."""
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from headmon.mcapio import StageWriter
+
+T0 = 1_765_555_200_000_000_000
+
+
+def _imu_file(path, n=300, gap_at=None):
+    t = T0 + np.arange(n, dtype=np.int64) * 10_000_000
+    idx = np.arange(n, dtype=np.uint32)
+    if gap_at:
+        idx[gap_at:] += 5
+        t[gap_at:] += 50_000_000
+    with StageWriter(path) as w:
+        w.write("/imu", "Imu", t, sample_index=idx, accel=np.tile([0, 0, 9.81], (n, 1)), gyro=np.zeros((n, 3)),
+                mag=np.tile([20.0, 0, -40], (n, 1)))
+        w.add_metadata("device", {"device_id": "HM-7", "sample_rate_hz": 100.0})
+
+
+def test_help_and_version(headmon):
+    r = headmon("--help")
+    assert r.returncode == 0 and "info" in r.stdout and "export" in r.stdout
+    assert headmon("-h").returncode == 0
+    r = headmon("--version")
+    assert r.returncode == 0 and r.stdout.startswith("headmon, version ")
+
+
+def test_info_text_and_json(headmon, tmp_path):
+    p = tmp_path / "raw.mcap"
+    _imu_file(p, gap_at=100)
+    r = headmon("info", p)
+    assert r.returncode == 0, r.stderr
+    assert "/imu" in r.stdout and "HM-7" in r.stdout and "gaps 1 (5 samples missing)" in r.stdout
+    j = json.loads(headmon("info", "--json", p).stdout)
+    assert j["topics"]["/imu"]["messages"] == 300
+    assert j["topics"]["/imu"]["gaps"]["missing_samples"] == 5
+    assert j["metadata"]["device"]["device_id"] == "HM-7"
+
+
+def test_export_parquet_and_csv(headmon, tmp_path):
+    p = tmp_path / "raw.mcap"
+    _imu_file(p)
+    r = headmon("export", p, "-o", tmp_path / "imu.parquet")
+    assert r.returncode == 0, r.stderr
+    t = pq.read_table(tmp_path / "imu.parquet")
+    assert t.num_rows == 300 and t.column("accel_z").to_pylist()[0] == 9.81
+    assert json.loads(t.schema.metadata[b"units"])["accel_z"] == "m/s^2"
+    r = headmon("export", p, "-o", tmp_path / "imu.csv")
+    assert r.returncode == 0
+    lines = (tmp_path / "imu.csv").read_text().splitlines()
+    assert len(lines) == 301 and lines[0].startswith("log_time_ns (ns),sample_index,accel_x (m/s^2)")
+
+
+def _one_line_error(r):
+    assert r.returncode == 1, (r.returncode, r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: "), r.stderr
+    assert "Traceback" not in r.stderr
+    return lines[0]
+
+
+def test_info_bad_inputs(headmon, tmp_path):
+    (tmp_path / "notes.txt").write_text("hello, not a recording\n")
+    assert "not a headmon file" in _one_line_error(headmon("info", tmp_path / "notes.txt"))
+    (tmp_path / "empty.mcap").write_bytes(b"")
+    assert "empty file" in _one_line_error(headmon("info", tmp_path / "empty.mcap"))
+    good = tmp_path / "good.mcap"
+    _imu_file(good)
+    (tmp_path / "cut.mcap").write_bytes(good.read_bytes()[:2000])
+    assert "truncated MCAP" in _one_line_error(headmon("info", tmp_path / "cut.mcap"))
+    assert "no such file" in _one_line_error(headmon("info", tmp_path / "missing.mcap"))
+    (tmp_path / "fake.mcap").write_bytes(b"PK\x03\x04" + bytes(100))
+    assert "not an MCAP file" in _one_line_error(headmon("info", tmp_path / "fake.mcap"))
+
+
+def test_verbose_shows_traceback(headmon, tmp_path):
+    (tmp_path / "empty.mcap").write_bytes(b"")
+    r = headmon("-v", "info", tmp_path / "empty.mcap")
+    assert r.returncode == 1 and "Traceback" in r.stderr

@@ -1,0 +1,165 @@
+"""Stage files: our bulk writer/reader against the independent decoders."""
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from headmon.mcapio import StageFile, StageWriter, atomic_path
+
+T0 = 1_765_555_200_000_000_000
+
+
+def _write_sample(path, n=5000, chunk_bytes=64 << 10):
+    rng = np.random.default_rng(1)
+    t = T0 + np.arange(n, dtype=np.int64) * 10_000_000
+    idx = np.arange(n, dtype=np.uint32) + 7
+    a, g, m = rng.normal(size=(3, n, 3))
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    raw = rng.integers(-32768, 32767, size=(n, 9)).astype(np.int16)
+    with StageWriter(path, command="test", chunk_bytes=chunk_bytes) as w:
+        # two batches per topic: a day-long stream arrives in pieces
+        for s in (slice(0, n // 2), slice(n // 2, n)):
+            w.write("/imu", "Imu", t[s], sample_index=idx[s], accel=a[s], gyro=g[s], mag=m[s])
+            w.write("/orientation", "Orientation", t[s], sample_index=idx[s], orientation=q[s], rpy=a[s],
+                    gyro_bias=g[s], flags=(idx[s] % 8).astype(np.uint8))
+            w.write("/imu_raw", "RawImu", t[s], sample_index=idx[s], accel=raw[s, :3], gyro=raw[s, 3:6], mag=raw[s, 6:])
+        w.write_events("/events", t[[10, 20]], idx[[10, 20]], ["gap", "crc_error"], [{"missing": 3}, {"offset": 1234}])
+        w.add_metadata("device", {"device_id": "HM-0001", "sample_rate_hz": 100.0, "sens": [1.5, 2.5]})
+    return dict(t=t, idx=idx, a=a, g=g, m=m, q=q, raw=raw)
+
+
+def test_round_trip(tmp_path):
+    p = tmp_path / "x.mcap"
+    d = _write_sample(p)
+    f = StageFile(p)
+    assert f.topics["/imu"] == ("headmon_msgs/msg/Imu", 5000)
+    imu = f.read("/imu")
+    np.testing.assert_array_equal(imu["log_time"], d["t"])
+    np.testing.assert_array_equal(imu["stamp"], d["t"])
+    np.testing.assert_array_equal(imu["sample_index"], d["idx"])
+    np.testing.assert_array_equal(imu["accel"], d["a"])
+    np.testing.assert_array_equal(imu["mag"], d["m"])
+    o = f.read("/orientation")
+    np.testing.assert_array_equal(o["orientation"], d["q"])
+    np.testing.assert_array_equal(o["flags"], d["idx"] % 8)
+    r = f.read("/imu_raw")
+    np.testing.assert_array_equal(r["gyro"], d["raw"][:, 3:6])
+    assert f.metadata["device"] == {"device_id": "HM-0001", "sample_rate_hz": 100.0, "sens": [1.5, 2.5]}
+    assert f.metadata["provenance"]["command"] == "test"
+    ev = f.events()
+    assert [e["kind"] for e in ev] == ["gap", "crc_error"] and ev[0]["detail"] == {"missing": 3}
+    batches = list(f.iter_batches("/imu", batch_size=1000))
+    assert len(batches) > 2
+    np.testing.assert_array_equal(np.concatenate([b["accel"] for b in batches]), d["a"])
+    part = f.read("/imu", start_ns=int(d["t"][100]), end_ns=int(d["t"][199]))
+    np.testing.assert_array_equal(part["sample_index"], d["idx"][100:200])
+
+
+def test_same_inputs_same_bytes(tmp_path):
+    _write_sample(tmp_path / "a.mcap")
+    _write_sample(tmp_path / "b.mcap")
+    assert (tmp_path / "a.mcap").read_bytes() == (tmp_path / "b.mcap").read_bytes()
+
+
+def test_mcap_ros2_decodes_every_message_identically(tmp_path):
+    """The mcap + mcap-ros2-support packages (an independent client), message for message."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    p = tmp_path / "x.mcap"
+    d = _write_sample(p)
+    n = {}
+    with open(p, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert reader.get_header().profile == "ros2"
+        assert all(s.encoding == "ros2msg" for s in summary.schemas.values())
+        assert summary.statistics.message_count == 3 * 5000 + 2
+        for schema, channel, message, m in reader.iter_decoded_messages(log_time_order=False):
+            i = n.get(channel.topic, 0)
+            n[channel.topic] = i + 1
+            assert m.stamp.sec * 10**9 + m.stamp.nanosec == message.log_time
+            if channel.topic == "/imu":
+                k = m.sample_index - 7
+                assert message.log_time == d["t"][k]
+                assert [m.accel.x, m.accel.y, m.accel.z] == d["a"][k].tolist()
+                assert [m.gyro.x, m.gyro.y, m.gyro.z] == d["g"][k].tolist()
+                assert [m.mag.x, m.mag.y, m.mag.z] == d["m"][k].tolist()
+            elif channel.topic == "/orientation":
+                k = m.sample_index - 7
+                q = m.orientation
+                assert [q.w, q.x, q.y, q.z] == d["q"][k].tolist()
+                assert m.flags == (m.sample_index % 8)
+            elif channel.topic == "/imu_raw":
+                k = m.sample_index - 7
+                assert list(m.accel) + list(m.gyro) + list(m.mag) == d["raw"][k].tolist()
+            elif channel.topic == "/events":
+                assert m.kind in ("gap", "crc_error") and json.loads(m.detail)
+        metas = {md.name: md.metadata for md in reader.iter_metadata()}
+    assert n == {"/imu": 5000, "/orientation": 5000, "/imu_raw": 5000, "/events": 2}
+    assert json.loads(metas["device"]["device_id"]) == "HM-0001"
+
+
+JS_DIR = Path(__file__).resolve().parents[1] / "js"
+
+
+def test_foxglove_javascript_decoders(tmp_path):
+    """@mcap/core + @foxglove/rosmsg + @foxglove/rosmsg2-serialization: what the Foxglove app uses."""
+    node = shutil.which("node")
+    if node is None:
+        pytest.skip("node is not installed (.ci/run installs it and the npm packages)")
+    if not (JS_DIR / "node_modules" / "@mcap" / "core").is_dir():
+        pytest.skip("npm packages absent: run `npm install --prefix tests/js` (.ci/run and make test do)")
+    p = tmp_path / "x.mcap"
+    d = _write_sample(p, n=1200)
+    out = subprocess.run([node, str(JS_DIR / "decode.mjs"), str(p)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    lines = [json.loads(x) for x in out.stdout.splitlines()]
+    footer = lines.pop()
+    assert footer["counts"] == {"/imu": 1200, "/orientation": 1200, "/imu_raw": 1200, "/events": 2}
+    seen = 0
+    for rec in lines:
+        m = rec["message"]
+        assert int(rec["log_time"]) == m["stamp"]["sec"] * 10**9 + m["stamp"]["nanosec"]
+        k = m["sample_index"] - 7
+        if rec["topic"] == "/imu":
+            assert [m["accel"][c] for c in "xyz"] == d["a"][k].tolist()
+            assert [m["mag"][c] for c in "xyz"] == d["m"][k].tolist()
+            seen += 1
+        elif rec["topic"] == "/orientation":
+            assert [m["orientation"][c] for c in "wxyz"] == d["q"][k].tolist()
+        elif rec["topic"] == "/imu_raw":
+            vals = [m["accel"][str(i)] for i in range(3)] + [m["gyro"][str(i)] for i in range(3)]
+            assert vals == d["raw"][k, :6].tolist()
+    assert seen == 1200
+
+
+def test_atomic_output_leaves_nothing_on_failure(tmp_path):
+    target = tmp_path / "out.mcap"
+    with pytest.raises(RuntimeError):
+        with StageWriter(target) as w:
+            w.write("/imu", "Imu", np.array([T0]), sample_index=[0], accel=[[0, 0, 9.8]], gyro=[[0, 0, 0]], mag=[[1, 2, 3]])
+            raise RuntimeError("killed")
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ValueError):
+        with atomic_path(target) as tmp:
+            tmp.write_text("partial")
+            raise ValueError
+    assert not target.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_decreasing_times_rejected(tmp_path):
+    with pytest.raises(ValueError, match="must not decrease"):
+        with StageWriter(tmp_path / "x.mcap") as w:
+            w.write("/imu", "Imu", np.array([T0 + 10, T0]), sample_index=[0, 1], accel=np.zeros((2, 3)),
+                    gyro=np.zeros((2, 3)), mag=np.zeros((2, 3)))
+
+
+def test_schema_text_carries_dependencies():
+    from headmon.msgdefs import schema_text
+    text = schema_text("Orientation")
+    assert "MSG: builtin_interfaces/Time" in text and "MSG: geometry_msgs/Quaternion" in text
+    assert "MSG: geometry_msgs/Vector3" in text
