@@ -21,6 +21,8 @@ from headmon.cli.common import echo, output_option, progress
 @click.option("--noise", "noise_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="noise.json from `headmon calibrate noise`: sets the Kalman filter's process noise. "
                    "Default: built-in figures.")
+@click.option("--declination-deg", type=float, default=0.0, show_default=True,
+              help="Magnetic declination, degrees east: 9-axis heading to true north (0: magnetic north).")
 @click.option("--rate-hz", type=float, default=None,
               help="Sample rate in Hz. Default: from the device metadata, else the time stamps.")
 @click.option("--tau-acc", type=float, default=3.0, show_default=True,
@@ -38,7 +40,7 @@ from headmon.cli.common import echo, output_option, progress
               help="Gaps in time or sample index longer than this (s) restart the filter.")
 @click.option("--batch-size", type=int, default=1_000_000, show_default=True,
               help="Samples per processing batch (memory vs. speed).")
-def fuse(input, output, method, no_mag, offline, noise_path, rate_hz, tau_acc, tau_mag, fir_order, fir_beta,
+def fuse(input, output, method, no_mag, offline, noise_path, declination_deg, rate_hz, tau_acc, tau_mag, fir_order, fir_beta,
          fir_cutoff_hz, fir_mode, max_gap_s, batch_size):
     """IMU.mcap -> FUSED.mcap: head orientation (sensor-to-ENU), gyro bias, flags,
     FIR-filtered IMU and gravity-free ENU acceleration.
@@ -57,7 +59,7 @@ def fuse(input, output, method, no_mag, offline, noise_path, rate_hz, tau_acc, t
     from headmon.fuse.core import FuseParams
     from headmon.fuse.files import fuse_file, load_noise
 
-    params = FuseParams(method=method, use_mag=not no_mag, offline=offline, rate_hz=rate_hz, tau_acc_s=tau_acc,
+    params = FuseParams(method=method, use_mag=not no_mag, offline=offline, declination_deg=declination_deg, rate_hz=rate_hz, tau_acc_s=tau_acc,
                         tau_mag_s=tau_mag, fir_order=fir_order, fir_beta=fir_beta, fir_cutoff_hz=fir_cutoff_hz,
                         fir_mode=fir_mode, max_gap_s=max_gap_s)
     noise = load_noise(noise_path) if noise_path else None

@@ -56,6 +56,9 @@ class FuseParams:
 
     method: str = "vqf"  # "vqf" (default, VQF 2023), "complementary" (Fig. 2.3), "kalman" (App. B)
     use_mag: bool = True  # False: 6-axis (gyro + accelerometer), heading drifts freely
+    # magnetic declination (deg, east positive): 9-axis headings refer to magnetic north; this
+    # turns them to true-north ENU (q_enu = Rz(-declination) q_magnetic). 0: magnetic north.
+    declination_deg: float = 0.0
     offline: bool = False  # vqf only: acausal offline VQF (uses future samples; recorded data)
     rate_hz: float | None = None  # sample rate; None: from the time stamps (median interval)
     # VQF: time constants (small = trust accelerometer/magnetometer, large = trust gyro)
@@ -339,6 +342,8 @@ class Fuser:
         return self._rows(t, idx, q, bias, flags, acc)
 
     def _rows(self, t, idx, q, bias, flags, acc):
+        if self.p.declination_deg and self.p.use_mag:
+            q = Q.mul(Q.from_axis_angle(np.array([0.0, 0.0, 1.0]), -np.deg2rad(self.p.declination_deg)), q)
         q = Q.canonical(q)
         return {"log_time": t, "sample_index": idx if idx is not None else np.full(len(t), -1, np.int64),
                 "orientation": q, "rpy": Q.to_rpy(q), "gyro_bias": bias, "flags": flags,

@@ -36,6 +36,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.ndimage
 import scipy.signal
 
 from headmon.errors import ConfigError
@@ -127,10 +128,11 @@ class FirFilter:
 
     def _convolve(self, ext):
         # ext: (order + n, C) -> (n, C) valid convolution with the taps
-        out = np.empty((ext.shape[0] - self.order, ext.shape[1]))
-        for c in range(ext.shape[1]):
-            out[:, c] = np.convolve(ext[:, c], self.taps, mode="valid")
-        return out
+        # scipy.ndimage.correlate1d works along axis 0 in C without per-column copies (about
+        # twice as fast as np.convolve per column); the flipped taps make it a convolution.
+        h = self.order // 2
+        y = scipy.ndimage.correlate1d(ext, self.taps[::-1], axis=0, mode="constant", origin=0)
+        return y[h:ext.shape[0] - h] if ext.shape[0] - 2 * h > 0 else np.empty((0, ext.shape[1]))
 
     def update(self, x):
         x = np.asarray(x, dtype=float)
