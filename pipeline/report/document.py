@@ -1,0 +1,280 @@
+"""The report document: sections of figures, tables and notes; rendered to HTML or PDF.
+
+A section builder returns a :class:`Section` whose blocks are
+
+- :class:`Figure`: an ``id`` (``fig-...``; the HTML ``<figure>`` carries it as ``id`` and
+  ``data-figure``, plus ``data-thesis`` with the thesis figure it rebuilds), a title, a
+  caption and a ``build`` function returning a matplotlib Figure, called once per output;
+- :class:`Table`: an ``id`` (``tab-...``), a title, column names and rows of strings;
+- :class:`Note`: a paragraph of plain text (escaped on output).
+
+The HTML is one self-contained file: inline CSS, inline SVG, no script, no external
+resource (a Content-Security-Policy forbids any), so it opens offline and prints as is.
+"""
+from __future__ import annotations
+
+import html as _html
+from dataclasses import dataclass, field
+from typing import Callable
+
+from headmon.report import render
+
+
+@dataclass
+class Figure:
+    id: str
+    title: str
+    build: Callable
+    caption: str = ""
+    thesis: str = ""        # e.g. "5.10"
+
+
+@dataclass
+class Table:
+    id: str
+    title: str
+    columns: list
+    rows: list
+    caption: str = ""
+    max_rows: int = 200     # the HTML shows at most this many rows (the rest is counted)
+
+
+@dataclass
+class Note:
+    text: str
+    kind: str = "note"      # "note" | "warning"
+
+
+@dataclass
+class Section:
+    id: str                 # recording | motion | skating | activities | compare
+    title: str
+    blocks: list = field(default_factory=list)
+    columns: list | None = None   # side by side: [(label, [blocks]), ...] (--compare)
+
+
+@dataclass
+class Document:
+    title: str
+    subtitle: str
+    sections: list
+    inputs: list            # rows for the inputs table: (session, kind, path, size, sha256)
+    footer: str
+
+
+def esc(s) -> str:
+    return _html.escape(str(s), quote=True)
+
+
+CSS = """
+:root{--fg:#222;--muted:#666;--line:#ddd;--accent:#1f77b4}
+*{box-sizing:border-box}
+body{font-family:"DejaVu Sans",Verdana,Arial,sans-serif;color:var(--fg);margin:0;padding:1.5em 2em;
+ max-width:1400px;font-size:14px;line-height:1.4;background:#fff}
+h1{font-size:1.6em;margin:0 0 .2em}
+h2{font-size:1.3em;border-bottom:2px solid var(--accent);padding-bottom:.15em;margin-top:1.8em}
+h3{font-size:1.05em;margin:1.2em 0 .4em}
+.subtitle{color:var(--muted);margin:0 0 1em}
+nav ul{list-style:none;padding:0;margin:.5em 0;display:flex;gap:1.2em;flex-wrap:wrap}
+nav a{color:var(--accent);text-decoration:none}
+figure{margin:1em 0 1.5em;break-inside:avoid;page-break-inside:avoid}
+figure svg{width:100%;max-width:1000px;height:auto;display:block}
+figcaption{color:var(--muted);font-size:.9em;margin-top:.3em}
+figcaption b{color:var(--fg)}
+table{border-collapse:collapse;margin:.4em 0 1.2em;font-size:.9em;break-inside:auto}
+th,td{border:1px solid var(--line);padding:.2em .55em;text-align:right;vertical-align:top}
+th{background:#f4f4f4;text-align:left}
+td.t,th.t{text-align:left}
+.tablewrap{max-width:100%;overflow-x:auto}
+.note{color:var(--muted);font-size:.92em}
+.warning{color:#8a4b00;background:#fff4e0;border-left:3px solid #e69500;padding:.3em .6em}
+.cols{display:grid;grid-template-columns:repeat(2,minmax(0,1fr));gap:1.5em}
+.cols>div{min-width:0}
+.cols h3.session{margin-top:.4em;color:var(--accent)}
+footer{margin-top:3em;color:var(--muted);font-size:.85em;border-top:1px solid var(--line);padding-top:.5em}
+@media print{body{padding:0;max-width:none}nav{display:none}h2{break-before:auto}}
+"""
+
+
+class HtmlRenderer:
+    def __init__(self):
+        self.figure_ids: list[str] = []
+
+    def figure(self, b: Figure, suffix="") -> str:
+        fid = b.id + suffix
+        fig = b.build()
+        try:
+            svg = render.to_svg(fig, fid)
+        finally:
+            render.close(fig)
+        self.figure_ids.append(fid)
+        thesis = f' data-thesis="{esc(b.thesis)}"' if b.thesis else ""
+        label = f"Figure {esc(b.thesis)} (thesis). " if b.thesis else ""
+        return (f'<figure id="{esc(fid)}" data-figure="{esc(b.id)}"{thesis}>\n{svg}\n'
+                f'<figcaption><b>{esc(b.title)}.</b> {label}{esc(b.caption)}</figcaption>\n</figure>')
+
+    @staticmethod
+    def table(b: Table, suffix="") -> str:
+        out = [f'<h3>{esc(b.title)}</h3>'] if b.title else []
+        out.append(f'<div class="tablewrap"><table id="{esc(b.id + suffix)}" data-table="{esc(b.id)}">')
+        out.append("<thead><tr>" + "".join(f'<th class="t">{esc(c)}</th>' if i == 0 else f"<th>{esc(c)}</th>"
+                                           for i, c in enumerate(b.columns)) + "</tr></thead><tbody>")
+        for row in b.rows[:b.max_rows]:
+            out.append("<tr>" + "".join(f'<td class="t">{esc(v)}</td>' if (i == 0 or not _numeric(v))
+                                        else f"<td>{esc(v)}</td>" for i, v in enumerate(row)) + "</tr>")
+        out.append("</tbody></table></div>")
+        if len(b.rows) > b.max_rows:
+            out.append(f'<p class="note">{len(b.rows) - b.max_rows} more rows not shown '
+                       f'({len(b.rows)} in all).</p>')
+        if b.caption:
+            out.append(f'<p class="note">{esc(b.caption)}</p>')
+        return "\n".join(out)
+
+    def block(self, b, suffix="") -> str:
+        if isinstance(b, Figure):
+            return self.figure(b, suffix)
+        if isinstance(b, Table):
+            return self.table(b, suffix)
+        if isinstance(b, Note):
+            return f'<p class="{esc(b.kind)}">{esc(b.text)}</p>'
+        raise TypeError(type(b))
+
+    def section(self, s: Section) -> str:
+        out = [f'<section id="sec-{esc(s.id)}" data-section="{esc(s.id)}">', f"<h2>{esc(s.title)}</h2>"]
+        out += [self.block(b) for b in s.blocks]
+        if s.columns:
+            out.append('<div class="cols">')
+            for i, (label, blocks) in enumerate(s.columns):
+                sfx = f"-{'ab'[i]}" if len(s.columns) == 2 else f"-{i}"
+                out.append(f'<div data-session="{esc(label)}"><h3 class="session">{esc(label)}</h3>')
+                out += [self.block(b, sfx) for b in blocks]
+                out.append("</div>")
+            out.append("</div>")
+        out.append("</section>")
+        return "\n".join(out)
+
+    def document(self, d: Document) -> str:
+        body = [self.section(s) for s in d.sections]
+        nav = "".join(f'<li><a href="#sec-{esc(s.id)}">{esc(s.title)}</a></li>' for s in d.sections)
+        inputs = Table("tab-inputs", "", ["session", "kind", "file", "bytes", "sha256"], d.inputs, max_rows=1000)
+        return "\n".join([
+            "<!DOCTYPE html>",
+            '<html lang="en">',
+            "<head>",
+            '<meta charset="utf-8">',
+            '<meta http-equiv="Content-Security-Policy" content="default-src \'none\'; style-src \'unsafe-inline\'; '
+            'img-src data:">',
+            '<meta name="viewport" content="width=device-width, initial-scale=1">',
+            '<meta name="generator" content="headmon report">',
+            '<link rel="icon" href="data:,">',
+            f"<title>{esc(d.title)}</title>",
+            f"<style>{CSS}</style>",
+            "</head>",
+            "<body>",
+            f"<header><h1>{esc(d.title)}</h1><p class=\"subtitle\">{esc(d.subtitle)}</p>",
+            f"<nav><ul>{nav}</ul></nav></header>",
+            "<main>",
+            *body,
+            '<section id="sec-inputs" data-section="inputs"><h2>Inputs</h2>',
+            HtmlRenderer.table(inputs),
+            "</section>",
+            "</main>",
+            f"<footer>{esc(d.footer)}</footer>",
+            "</body>",
+            "</html>",
+            "",
+        ])
+
+
+def _numeric(v) -> bool:
+    s = str(v).strip().replace(",", "").replace("%", "").replace("\u2212", "-")
+    if not s:
+        return True
+    try:
+        float(s.split(" ")[0])
+        return True
+    except ValueError:
+        return False
+
+
+# ----------------------------------------------------------------------------------------- PDF
+def write_pdf(d: Document, path):
+    """The same report as a PDF: a title page, then every figure and table as pages.
+
+    Deterministic: no CreationDate unless SOURCE_DATE_EPOCH is set (matplotlib then uses it).
+    """
+    import os
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    from headmon.mcapio import atomic_path
+
+    meta = {"Title": d.title, "Subject": d.subtitle, "Creator": "headmon report", "Producer": "headmon report"}
+    if not os.environ.get("SOURCE_DATE_EPOCH"):
+        meta["CreationDate"] = None
+    with atomic_path(path, suffix=".pdf") as tmp, render.style():
+        with PdfPages(tmp, metadata=meta) as pdf:
+            render.to_pdf_page(pdf, _text_page(d.title, [d.subtitle, "", *[f"- {s.title}" for s in d.sections],
+                                                         "", d.footer]))
+            for s in d.sections:
+                items = [(None, b) for b in s.blocks]
+                for label, blocks in (s.columns or []):
+                    items += [(label, b) for b in blocks]
+                notes = []
+                for label, b in items:
+                    head = f"{s.title}" + (f" — {label}" if label else "")
+                    if isinstance(b, Figure):
+                        fig = b.build()
+                        try:
+                            fig.suptitle(f"{head}: {b.title}" + (f" (thesis Figure {b.thesis})" if b.thesis else ""),
+                                         fontsize=10)
+                            render.to_pdf_page(pdf, fig)
+                        finally:
+                            render.close(fig)
+                    elif isinstance(b, Table):
+                        for page in _table_pages(f"{head}: {b.title or b.id}", b):
+                            render.to_pdf_page(pdf, page)
+                    elif isinstance(b, Note):
+                        notes.append(b.text)
+                if notes:
+                    render.to_pdf_page(pdf, _text_page(f"{s.title}: notes", notes))
+            inputs = Table("tab-inputs", "Inputs", ["session", "kind", "file", "bytes", "sha256"], d.inputs)
+            for page in _table_pages("Inputs", inputs):
+                render.to_pdf_page(pdf, page)
+        from headmon.report import _share
+        _share(tmp)
+
+
+def _text_page(title, lines):
+    import textwrap
+    fig, ax = render.new_figure(8.27, 11.69)
+    ax = ax[0, 0]
+    ax.axis("off")
+    wrapped = []
+    for ln in lines:
+        wrapped += textwrap.wrap(str(ln), 95) or [""]
+    ax.text(0.0, 1.0, title, fontsize=14, va="top", ha="left", transform=ax.transAxes, weight="bold")
+    ax.text(0.0, 0.95, "\n".join(wrapped[:70]), fontsize=8.5, va="top", ha="left", transform=ax.transAxes)
+    return fig
+
+
+def _table_pages(title, t: Table, rows_per_page=40):
+    rows = [[str(v) for v in r] for r in t.rows] or [["(no rows)"] + [""] * (len(t.columns) - 1)]
+    for start in range(0, len(rows), rows_per_page):
+        chunk = rows[start:start + rows_per_page]
+        fig, ax = render.new_figure(11.69, 8.27)
+        ax = ax[0, 0]
+        ax.axis("off")
+        suffix = f" (rows {start + 1}-{start + len(chunk)} of {len(rows)})" if len(rows) > rows_per_page else ""
+        ax.set_title(title + suffix, loc="left")
+        cols = [str(c) for c in t.columns]
+        tab = ax.table(cellText=[[_clip(v) for v in r] for r in chunk], colLabels=[_clip(c) for c in cols],
+                       loc="upper left", cellLoc="right")
+        tab.auto_set_font_size(False)
+        tab.set_fontsize(7 if len(cols) < 10 else 5.5)
+        tab.scale(1, 1.15)
+        yield fig
+
+
+def _clip(s, n=40):
+    s = str(s)
+    return s if len(s) <= n else s[:n - 1] + "…"

@@ -1,0 +1,150 @@
+"""Report section "motion": accelerations, angular rates and orientation (thesis §5.3.1-5.3.2).
+
+- Figure 5.6, accelerations (mg) per head axis. With a fused input this is the thesis's
+  quantity: the acceleration rotated into the head frame with gravity removed, i.e.
+  ``rotate_inverse(q, a_world)`` of ``/orientation`` and ``/accel_world``; otherwise the
+  specific force of ``/imu_filtered`` or ``/imu`` (gravity included), and the caption says so.
+- Figure 5.7, angular rates (deg/s) about the roll (x), pitch (y) and yaw (z) axes.
+- Figure 5.8, the thesis's roll, pitch and yaw (deg) of ``/orientation`` (its ``rpy`` field).
+- Figure 5.9, the same magnified: a 20 s window in the middle of the recording at full
+  resolution.
+
+Day-long inputs are drawn as min/max envelopes (:mod:`headmon.report.render`), streamed
+batch by batch; a plot never holds more than ``render.ENVELOPE_BINS`` points per line.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from headmon import quat
+from headmon.report import render
+from headmon.report.document import Figure, Note, Section
+
+G_MG = 1000.0 / quat.GRAVITY   # (m/s^2) -> mg
+DEG = 180.0 / np.pi
+ZOOM_S = 20.0
+
+
+def head_accel_series(fused, t0, max_points=render.MAX_POINTS):
+    """Gravity-free head-frame acceleration (m/s^2) from a fused file, or None when the
+    orientation and world acceleration are not sample-aligned."""
+    tp = fused.topics
+    if "/orientation" not in tp or "/accel_world" not in tp or tp["/orientation"][1] != tp["/accel_world"][1]:
+        return None
+    n = tp["/accel_world"][1]
+    if n == 0:
+        return None
+    env = None
+    ts, ys = [], []
+    for o in fused.iter_batches("/orientation", batch_size=500_000):
+        to = o["log_time"]
+        a = fused.read("/accel_world", start_ns=int(to[0]), end_ns=int(to[-1]))
+        if not np.array_equal(a["log_time"], to):
+            return None
+        y = quat.rotate_inverse(o["orientation"], a["accel"])
+        if n <= max_points:
+            ts.append(to)
+            ys.append(y)
+        else:
+            if env is None:
+                tr = fused.time_range
+                env = render.Envelope(tr[0], tr[1], render.ENVELOPE_BINS, 3)
+            env.add(to, y)
+    if n <= max_points:
+        if not ts:
+            return None
+        t = np.concatenate(ts)
+        return render.Series((t - t0) / 1e9, np.concatenate(ys))
+    tc, lo, hi, mean = env.result()
+    return render.Series((tc - t0) / 1e9, lo=lo, hi=hi, mean=mean, n_samples=n)
+
+
+def _three_axes(series: render.Series, scale, unit, names, title_src):
+    def build():
+        fig, axes = render.new_figure(9.0, 5.4, 3, 1, sharex=True)
+        span = float(series.t[-1] - series.t[0]) if len(series.t) else 0.0
+        div, tunit = render.time_axis(span)
+        s2 = render.Series(series.t / div, series.y, series.lo, series.hi, series.mean, series.n_samples)
+        for j in range(3):
+            ax = axes[j, 0]
+            s2.plot(ax, j, color=render.AXIS_COLOURS[j], scale=scale)
+            ax.set_ylabel(f"{names[j]} ({unit})")
+        axes[-1, 0].set_xlabel(f"time ({tunit})")
+        axes[0, 0].set_title(title_src, loc="left")
+        return fig
+    return build
+
+
+def _decimation_note(series, what):
+    if series.decimated:
+        return (f" {series.n_samples:,} samples drawn as the min/max band (and mean line) of "
+                f"{len(series.t)} time bins.")
+    return ""
+
+
+def section(session) -> Section | None:
+    fused = session.stage("fused")
+    kind, imu = session.imu_source()
+    if fused is None and imu is None:
+        return None
+    t0 = session.t0_ns()
+    blocks = []
+    # -- Figure 5.6: accelerations ------------------------------------------------------------
+    acc = head_accel_series(fused, t0) if fused is not None else None
+    if acc is not None:
+        src = "gravity-free acceleration in the head frame (fused orientation)"
+    else:
+        acc_file, topic = (fused, "/imu_filtered") if fused is not None and "/imu_filtered" in fused.topics \
+            else (imu, "/imu")
+        acc = render.stream_series(acc_file, topic, "accel", t0) if acc_file is not None else None
+        src = f"specific force of {topic} (gravity included)"
+    if acc is not None:
+        blocks.append(Figure("fig-accel", "Accelerations", _three_axes(acc, G_MG, "mg", ("x (forward)", "y (left)",
+                                                                                         "z (up)"), src),
+                             f"Head-frame axes FLU; {src}." + _decimation_note(acc, "accel"), thesis="5.6"))
+    # -- Figure 5.7: angular rates ------------------------------------------------------------
+    g_file, g_topic = (fused, "/imu_filtered") if fused is not None and "/imu_filtered" in fused.topics \
+        else (imu, "/imu")
+    gyr = render.stream_series(g_file, g_topic, "gyro", t0) if g_file is not None else None
+    if gyr is not None:
+        blocks.append(Figure("fig-gyro", "Angular rates", _three_axes(gyr, DEG, "deg/s", ("roll (x)", "pitch (y)",
+                                                                                          "yaw (z)"),
+                                                                      f"angular rate, {g_topic}"),
+                             f"Angular rate about the head's roll, pitch and yaw axes (§1.1.1), from {g_topic}."
+                             + _decimation_note(gyr, "gyro"), thesis="5.7"))
+    # -- Figures 5.8, 5.9: orientation --------------------------------------------------------
+    if fused is not None and fused.topics.get("/orientation", ("", 0))[1]:
+        method = (fused.metadata.get("fusion") or {}).get("method", "")
+        rpy = render.stream_series(fused, "/orientation", "rpy", t0)
+        label = f"orientation ({method})" if method else "orientation"
+        blocks.append(Figure("fig-orientation", "Head orientation",
+                             _three_axes(rpy, DEG, "deg", ("roll", "pitch", "yaw"), label),
+                             "The thesis's roll, pitch and yaw (z-y'-x'' angles of the sensor-to-ENU quaternion)."
+                             + _decimation_note(rpy, "rpy"), thesis="5.8"))
+        tr = fused.time_range
+        mid = (tr[0] + tr[1]) // 2
+        half = int(ZOOM_S / 2 * 1e9)
+        z0, z1 = max(tr[0], mid - half), min(tr[1], mid + half)
+        d = fused.read("/orientation", start_ns=z0, end_ns=z1)
+        if len(d["log_time"]) > 1:
+            zs = render.Series((d["log_time"] - t0) / 1e9, d["rpy"])
+
+            def build_zoom(zs=zs, label=label):
+                fig, axes = render.new_figure(9.0, 3.2, 1, 1)
+                ax = axes[0, 0]
+                for j, nm in enumerate(("roll", "pitch", "yaw")):
+                    zs.plot(ax, j, color=render.AXIS_COLOURS[j], label=nm, scale=DEG)
+                ax.set_xlabel("time (s)")
+                ax.set_ylabel("angle (deg)")
+                ax.set_title(f"{label}, magnified", loc="left")
+                ax.legend(loc="upper right", ncols=3)
+                return fig
+            blocks.append(Figure("fig-orientation-zoom", "Head orientation, magnified", build_zoom,
+                                 f"{(z1 - z0) / 1e9:.1f} s from the middle of the recording at full resolution "
+                                 f"({len(d['log_time'])} samples).", thesis="5.9"))
+    elif fused is None:
+        blocks.append(Note("No fused input: run `headmon fuse` and pass fused.mcap for the orientation figures "
+                           "(thesis Figures 5.8, 5.9)."))
+    if not blocks:
+        return None
+    return Section("motion", "Motion", blocks)

@@ -1,0 +1,193 @@
+"""Report section "recording": device, duration, link/log statistics and gaps, calibration.
+
+Gaps are found from the device's own sample counter (``sample_index`` of ``/imu`` or
+``/imu_raw``): a step of more than one sample between consecutive messages is a gap of
+``step - 1`` lost samples, whatever the link or log statistics say. The coverage figure
+counts the samples received in each time bin against the nominal rate, so a day-long
+recording's dropouts are visible at a glance.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from headmon.report import render, util
+from headmon.report.document import Figure, Note, Section, Table
+
+COVERAGE_BINS = 600
+
+
+def sample_stats(f, topic, nbins=COVERAGE_BINS):
+    """Counter statistics of one topic, streamed: counts, gaps, samples per time bin."""
+    tr = f.time_range
+    n_total = f.topics[topic][1]
+    if not n_total or tr is None:
+        return None
+    t0, t1 = tr
+    span = max(1, t1 - t0 + 1)
+    per_bin = np.zeros(nbins, np.int64)
+    gaps = []             # (t_ns before the gap, sample_index before, lost samples, gap seconds)
+    n_gaps = lost = backwards = 0
+    first_idx = last_idx = last_t = None
+    dts = []
+    for d in f.iter_batches(topic, batch_size=1_000_000):
+        t = d["log_time"]
+        si = np.asarray(d["sample_index"], np.int64)
+        b = np.clip(((t - t0).astype(float) * (nbins / span)).astype(np.int64), 0, nbins - 1)
+        per_bin += np.bincount(b, minlength=nbins)
+        if first_idx is None:
+            first_idx = int(si[0])
+        if last_idx is not None:
+            si_all = np.r_[last_idx, si]
+            t_all = np.r_[last_t, t]
+        else:
+            si_all, t_all = si, t
+        step = np.diff(si_all) % (1 << 32)     # the counter is uint32 and may wrap
+        step = np.where(step > (1 << 31), step - (1 << 32), step)
+        g = np.flatnonzero(step > 1)
+        n_gaps += len(g)
+        lost += int(np.sum(step[g] - 1))
+        backwards += int(np.sum(step <= 0))
+        for k in g[:max(0, 200 - len(gaps))]:
+            gaps.append((int(t_all[k]), int(si_all[k]), int(step[k] - 1), (int(t_all[k + 1]) - int(t_all[k])) / 1e9))
+        if len(dts) < 100_000:
+            dts.append(np.diff(t_all)[:100_000])
+        last_idx, last_t = int(si[-1]), int(t[-1])
+    dt = np.concatenate(dts) if dts else np.zeros(0)
+    dt = dt[dt > 0]
+    rate = 1e9 / float(np.median(dt)) if dt.size else float("nan")
+    return {"n": n_total, "t0": t0, "t1": t1, "first_index": first_idx, "last_index": last_idx,
+            "n_gaps": n_gaps, "lost": lost, "backwards": backwards, "gaps": gaps, "per_bin": per_bin,
+            "bin_s": span / nbins / 1e9, "rate_hz": rate}
+
+
+def _device_rate(md):
+    dev = md.get("device") or {}
+    for k in ("rate_hz", "sample_rate_hz", "sampling_rate_hz", "odr_hz", "rate"):
+        v = dev.get(k)
+        if isinstance(v, (int, float)) and v > 0:
+            return float(v)
+    return None
+
+
+def _coverage_figure(st, rate_hz, events, t0):
+    def build():
+        fig, ax = render.new_figure(9.0, 2.4)
+        ax = ax[0, 0]
+        span_s = (st["t1"] - st["t0"]) / 1e9
+        div, unit = render.time_axis(span_s)
+        nb = len(st["per_bin"])
+        edges = (st["t0"] - t0) / 1e9 + np.arange(nb + 1) * st["bin_s"]
+        expected = rate_hz * st["bin_s"]
+        frac = np.clip(st["per_bin"] / expected, 0, 1.2) * 100 if expected > 0 else st["per_bin"] * 0.0
+        ax.stairs(frac, edges / div, fill=True, color="#1f77b4", alpha=0.6)
+        for ev_t, kind in events[:500]:
+            ax.axvline((ev_t - t0) / 1e9 / div, color="#d62728", linewidth=0.5, alpha=0.6)
+        ax.set_ylim(0, 110)
+        ax.set_ylabel("samples received (%)")
+        ax.set_xlabel(f"time ({unit})")
+        ax.set_xlim(edges[0] / div, edges[-1] / div)
+        return fig
+    return Figure("fig-coverage", "Data coverage", build,
+                  f"Samples received per {util.num(st['bin_s'])} s bin against the nominal {util.num(rate_hz)} Hz; "
+                  "red lines mark device and pipeline events (gaps, CRC errors, resyncs).")
+
+
+def calibration_rows(cal: dict):
+    """(summary rows, residual rows) of a headmon calibration dict."""
+    rows, res = [], []
+    sensors = cal.get("sensors") or {}
+    for s in ("accel", "gyro", "mag"):
+        sd = sensors.get(s)
+        if not sd:
+            rows.append([s, "not calibrated (identity)", "", "", ""])
+            continue
+        m = np.asarray(sd.get("matrix", np.eye(3)), float)
+        rows.append([s, str(sd.get("method", "")), str(sd.get("date", "")),
+                     util.value_text(np.diag(m).tolist()) if m.shape == (3, 3) else util.value_text(sd.get("matrix")),
+                     util.value_text(sd.get("bias", [])) + (f" {sd.get('unit', '')}" if sd.get("unit") else "")])
+    for s, r in (cal.get("residuals") or {}).items():
+        for k, v in util.flatten(r if isinstance(r, dict) else {"value": r}, depth=1):
+            res.append([s, k, v])
+    for s, r in (cal.get("fit_quality") or {}).items():
+        for k, v in util.flatten(r if isinstance(r, dict) else {"value": r}, depth=1):
+            res.append([s, f"fit: {k}", v])
+    return rows, res
+
+
+def section(session) -> Section | None:
+    blocks = []
+    t0 = session.t0_ns()
+    src_kind = next((k for k in ("raw", "imu", "fused") if session.stage(k) is not None), None)
+    f = session.stage(src_kind) if src_kind else None
+    if f is not None:
+        md = f.metadata
+        raw_md = session.stage("raw").metadata if session.stage("raw") is not None else md
+        topic = "/imu_raw" if "/imu_raw" in f.topics else ("/imu" if "/imu" in f.topics else None)
+        st = sample_stats(f, topic) if topic else None
+        rows = [["source file", f"{session.paths[src_kind]} ({src_kind})"]]
+        dev = raw_md.get("device") or {}
+        for key in ("device_id", "firmware_version", "session_id"):
+            if key in dev:
+                rows.append([key.replace("_", " "), str(dev[key])])
+        if st:
+            rate = _device_rate(raw_md) or st["rate_hz"]
+            expected = st["last_index"] - st["first_index"] + 1
+            rows += [["start", util.utc(st["t0"])], ["end", util.utc(st["t1"])],
+                     ["duration", util.duration((st["t1"] - st["t0"]) / 1e9)],
+                     ["samples", f"{st['n']:,}"], ["sample rate", f"{util.num(rate)} Hz"
+                                                   + (" (device)" if _device_rate(raw_md) else " (measured)")],
+                     ["sample index", f"{st['first_index']} .. {st['last_index']} ({expected:,} expected)"],
+                     ["gaps", f"{st['n_gaps']:,} gaps, {st['lost']:,} samples lost "
+                              f"({util.num(100.0 * st['lost'] / max(1, expected), 3)} %)"]]
+            if st["backwards"]:
+                rows.append(["counter anomalies", f"{st['backwards']} repeated or backward sample indexes"])
+        blocks.append(Table("tab-recording", "Recording", ["item", "value"], rows))
+        if dev:
+            blocks.append(Table("tab-device", "Device", ["field", "value"], util.flatten(dev)))
+        for name, title in (("link_stats", "Link and log statistics"), ("source", "Source")):
+            if raw_md.get(name):
+                blocks.append(Table(f"tab-{name.replace('_', '-')}", title, ["field", "value"],
+                                    util.flatten(raw_md[name])))
+        events = []
+        evf = session.stage("raw") or f
+        evs = evf.events() if evf.has_topic("/events") else []
+        if evs:
+            kinds = {}
+            for e in evs:
+                kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
+                events.append((e["log_time"], e["kind"]))
+            blocks.append(Table("tab-events", "Events", ["kind", "count"],
+                                [[k, str(v)] for k, v in sorted(kinds.items())]))
+        if st:
+            rate = _device_rate(raw_md) or st["rate_hz"]
+            blocks.append(_coverage_figure(st, rate, events, t0))
+            if st["gaps"]:
+                blocks.append(Table("tab-gaps", "Gaps in the sample counter",
+                                    ["time from start (s)", "sample index before", "samples lost", "gap (s)"],
+                                    [[util.fixed((g[0] - t0) / 1e9, 3), str(g[1]), str(g[2]), util.fixed(g[3], 3)]
+                                     for g in st["gaps"]],
+                                    caption=f"{st['n_gaps']} gaps in all" + (" (first 200 listed)"
+                                                                             if st["n_gaps"] > 200 else "")))
+            else:
+                blocks.append(Note("No gaps: every sample index from the first to the last is present."))
+    cal = session.json("cal")
+    cal_src = str(session.paths.get("cal", ""))
+    if cal is None and session.stage("imu") is not None:
+        cal = session.stage("imu").metadata.get("calibration")
+        cal_src = f"{session.paths['imu']} (metadata)"
+    if isinstance(cal, dict) and cal:
+        rows, res = calibration_rows(cal)
+        dev_id = cal.get("device_id", "")
+        blocks.append(Table("tab-calibration", "Calibration used", ["sensor", "method", "date", "gains (diagonal)",
+                                                                     "bias"], rows,
+                            caption=f"From {cal_src}" + (f"; device {dev_id}" if dev_id else "") +
+                                    (f"; model: {cal['model']}" if cal.get("model") else "")))
+        if res:
+            blocks.append(Table("tab-cal-residuals", "Calibration residuals", ["sensor", "quantity", "value"], res))
+    noise = session.json("noise")
+    if isinstance(noise, dict):
+        blocks.append(Table("tab-noise", "Noise figures", ["quantity", "value"], util.flatten(noise),
+                            caption=f"From {session.paths['noise']}"))
+    if not blocks:
+        return None
+    return Section("recording", "Recording", blocks)

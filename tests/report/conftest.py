@@ -1,0 +1,296 @@
+"""Fixtures: small synthetic stage outputs written with the real writers (StageWriter, pyarrow).
+
+A 100 Hz skating session on the ISU short track (``headmon.laps.track``): the skater's
+speed oscillates around ``v_mean``; the head yaws with the direction of travel, leans into
+the curves and tilts forward; the world acceleration is the centripetal plus the
+along-track one. Half-lap boundaries are the curve exits, so the laps table is exact.
+A gap of 50 samples is cut out of the stream (visible in the sample counter).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from headmon import quat
+from headmon.laps.track import make_track
+from headmon.mcapio import StageWriter
+
+T0_NS = 1_765_000_000_000_000_000
+RATE = 100.0
+MODEL_JSON = Path(__file__).resolve().parents[2] / "pipeline" / "classify" / "thesis-table-5.1.json"
+
+
+def skate_signals(duration_s=60.0, v_mean=9.0, seed=0):
+    rng = np.random.default_rng(seed)
+    tr = make_track("short")
+    n = int(duration_s * RATE)
+    t = np.arange(n) / RATE
+    v = v_mean + 0.6 * np.sin(2 * np.pi * t / 23.0) + 0.2 * rng.standard_normal() - 0.03 * t
+    s = np.concatenate([[0.0], np.cumsum((v[1:] + v[:-1]) / 2 / RATE)])
+    heading = tr.tangent_angle(s) + 2 * np.pi * np.floor(s / tr.length_m)
+    kappa = tr.curvature(s)
+    dv = np.gradient(v, 1 / RATE)
+    a_c = v ** 2 * kappa
+    aw = np.stack([dv * np.cos(heading) - a_c * np.sin(heading),
+                   dv * np.sin(heading) + a_c * np.cos(heading),
+                   0.3 * np.sin(2 * np.pi * 1.4 * t)], axis=1)
+    roll = -0.5 * np.arctan2(a_c, quat.GRAVITY) + 0.05 * np.sin(2 * np.pi * 1.4 * t)
+    pitch = 0.35 + 0.03 * np.sin(2 * np.pi * 0.7 * t)
+    yaw = np.angle(np.exp(1j * heading))
+    rpy = np.stack([roll, pitch, yaw], axis=1)
+    q = quat.from_rpy(rpy)
+    accel = quat.rotate_inverse(q, aw + np.array([0, 0, quat.GRAVITY])) + 0.05 * rng.standard_normal((n, 3))
+    gyro = np.stack([np.gradient(roll, 1 / RATE), np.gradient(pitch, 1 / RATE), v * kappa], axis=1)
+    mag = np.tile([20.0, 0.0, -40.0], (n, 1))
+    # half-lap boundaries: curve exits every L/2
+    k = np.floor(s / tr.half_lap_m).astype(int)
+    edges = np.flatnonzero(np.diff(k)) + 1
+    return dict(t=t, v=v, s=s, aw=aw, q=q, rpy=rpy, accel=accel, gyro=gyro, mag=mag, k=k, edges=edges, track=tr)
+
+
+def write_skate_session(folder: Path, duration_s=60.0, v_mean=9.0, seed=0, gap=(3000, 3050), kinds=None):
+    """Write raw/imu/fused/speed MCAPs, laps/activities Parquet, cal/model JSON into ``folder``."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    S = skate_signals(duration_s, v_mean, seed)
+    n = len(S["t"])
+    keep = np.ones(n, bool)
+    if gap:
+        keep[gap[0]:gap[1]] = False
+    idx = np.arange(n, dtype=np.int64)[keep]
+    tns = T0_NS + (S["t"][keep] * 1e9).round().astype(np.int64)
+    kinds = set(kinds or ("raw", "imu", "fused", "speed", "laps", "activities", "cal", "model"))
+    acc, gyr, mag = S["accel"][keep], S["gyro"][keep], S["mag"][keep]
+    device = {"device_id": "HM-TEST", "firmware_version": "0.1.0", "rate_hz": RATE, "session_id": 7}
+    cal = {"format": "headmon-calibration", "version": 1, "device_id": "HM-TEST", "date": "2026-12-01T10:00:00Z",
+           "model": "accel_cal = Ma (a - ba)",
+           "sensors": {"accel": {"method": "six-pose", "date": "2026-12-01T10:00:00Z", "unit": "m/s^2",
+                                 "matrix": np.diag([1.01, 0.99, 1.0]).tolist(), "bias": [0.1, -0.05, 0.02]},
+                       "gyro": {"method": "static", "date": "2026-12-01T10:00:00Z", "unit": "rad/s",
+                                "matrix": np.eye(3).tolist(), "bias": [0.01, 0.0, -0.01]}},
+           "residuals": {"accel": {"unit": "mg", "rms_mg": 3.2}, "gyro": {"unit": "deg/s", "rms_deg_s": [0.1, 0.1, 0.2]}},
+           "fit_quality": {"accel": {"iterations": 4}}}
+    if "raw" in kinds:
+        with StageWriter(folder / "raw.mcap", command="test raw") as w:
+            w.write("/imu", "Imu", tns, sample_index=idx, accel=acc, gyro=gyr, mag=mag)
+            counts = np.clip(np.round(np.hstack([acc / 0.0024, gyr / 0.001, mag / 0.1])), -32768, 32767).astype(np.int16)
+            w.write("/imu_raw", "RawImu", tns, sample_index=idx, accel=counts[:, :3], gyro=counts[:, 3:6],
+                    mag=counts[:, 6:])
+            if gap:
+                w.write_events("/events", [tns[gap[0] - 1]], [gap[0] - 1], ["gap"],
+                               [{"lost": gap[1] - gap[0]}])
+            w.add_metadata("device", device)
+            w.add_metadata("link_stats", {"blocks": 120, "crc_errors": 1, "resyncs": 0})
+            w.add_metadata("source", {"kind": "sdcard", "files": ["LOG0001.HML"]})
+    if "imu" in kinds:
+        with StageWriter(folder / "imu.mcap", command="test imu") as w:
+            w.write("/imu", "Imu", tns, sample_index=idx, accel=acc, gyro=gyr, mag=mag)
+            w.add_metadata("device", device)
+            w.add_metadata("calibration", cal)
+    if "fused" in kinds:
+        with StageWriter(folder / "fused.mcap", command="test fuse") as w:
+            w.write("/imu", "Imu", tns, sample_index=idx, accel=acc, gyro=gyr, mag=mag)
+            w.write("/imu_filtered", "Imu", tns, sample_index=idx, accel=acc, gyro=gyr, mag=mag)
+            w.write("/orientation", "Orientation", tns, sample_index=idx, orientation=S["q"][keep],
+                    rpy=S["rpy"][keep], gyro_bias=np.zeros((len(idx), 3)), flags=np.zeros(len(idx), np.uint8))
+            w.write("/accel_world", "AccelWorld", tns, sample_index=idx, accel=S["aw"][keep])
+            w.add_metadata("device", device)
+            w.add_metadata("fusion", {"method": "vqf"})
+    tr = S["track"]
+    edges = S["edges"]
+    tb_ns = T0_NS + (S["t"][edges] * 1e9).round().astype(np.int64)
+    if "speed" in kinds:
+        with StageWriter(folder / "speed.mcap", command="test laps") as w:
+            sd = np.full(len(idx), 0.3)
+            w.write("/speed", "Speed", tns, sample_index=idx, speed=S["v"][keep] + 0.05, speed_variance=sd ** 2,
+                    track_position=tr.from_start(S["s"][keep]), forward_accel=np.gradient(S["v"])[keep] * RATE,
+                    half_lap=S["k"][keep].astype(np.int32))
+            w.add_metadata("track", tr.to_dict())
+    if "laps" in kinds:
+        dur = np.diff(tb_ns) / 1e9
+        tab = pa.table({"half_lap": np.arange(1, len(tb_ns), dtype=np.int64), "t_start_ns": tb_ns[:-1],
+                        "t_end_ns": tb_ns[1:], "duration_s": dur, "distance_m": np.full(len(dur), tr.half_lap_m),
+                        "speed_mps": tr.half_lap_m / dur})
+        pq.write_table(tab.replace_schema_metadata({"track": json.dumps(tr.to_dict())}), folder / "laps.parquet",
+                       compression="zstd")
+    if "activities" in kinds:
+        rng = np.random.default_rng(seed + 1)
+        w0 = np.arange(0, int(duration_s) - 2, 2)
+        labels = np.where((w0 // 10) % 3 == 0, "walk", np.where((w0 // 10) % 3 == 1, "run", "unknown"))
+        peak = np.where(labels == "walk", 370.0, 1040.0) + 100 * rng.standard_normal(len(w0))
+        per = np.where(labels == "walk", 264.0, 356.0) + 30 * rng.standard_normal(len(w0))
+        peak[labels == "unknown"] = np.nan
+        per[labels == "unknown"] = np.nan
+        tab = pa.table({"window": np.arange(len(w0), dtype=np.int64), "t_start_ns": T0_NS + w0 * 1_000_000_000,
+                        "t_end_ns": T0_NS + (w0 + 2) * 1_000_000_000, "label": labels.tolist(),
+                        "loglik_walk": rng.standard_normal(len(w0)), "loglik_run": rng.standard_normal(len(w0)),
+                        "peak_mg": peak, "period_ms": per})
+        pq.write_table(tab, folder / "activities.parquet", compression="zstd")
+    if "cal" in kinds:
+        (folder / "cal.json").write_text(json.dumps(cal, indent=1))
+    if "model" in kinds:
+        (folder / "model.json").write_text(MODEL_JSON.read_text())
+    return S
+
+
+@pytest.fixture(scope="session")
+def skate_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("skate") / "sk1"
+    write_skate_session(d)
+    return d
+
+
+@pytest.fixture(scope="session")
+def skate_dir_b(tmp_path_factory):
+    d = tmp_path_factory.mktemp("skateb") / "sk2"
+    write_skate_session(d, v_mean=10.0, seed=3, gap=None)
+    return d
+
+
+# ----------------------------------------------------------------------------- headless Chromium
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                  "--disable-dev-shm-usage", "--hide-scrollbars", "--mute-audio"]
+
+PAGE_PROBE = """
+(() => {
+  const figs = [...document.querySelectorAll('figure[data-figure]')].map(f => {
+    const svg = f.querySelector('svg'); const r = svg ? svg.getBoundingClientRect() : {width: 0, height: 0};
+    return {id: f.id, figure: f.dataset.figure, thesis: f.dataset.thesis || '', width: r.width, height: r.height,
+            paths: svg ? svg.querySelectorAll('path, use').length : 0};
+  });
+  const tables = [...document.querySelectorAll('table[data-table]')].map(t => ({id: t.id, rows: t.rows.length}));
+  const sections = [...document.querySelectorAll('section[data-section]')].map(s => s.dataset.section);
+  return JSON.stringify({figs, tables, sections, title: document.title,
+                         height: document.documentElement.scrollHeight});
+})()
+"""
+
+
+def render_in_chromium(html_path, screenshot_path, width=1400, timeout_s=60.0):
+    """Open ``html_path`` in headless Chromium over the DevTools protocol.
+
+    Returns {"probe": PAGE_PROBE's result, "console": [console/log/exception entries],
+    "requests": [URLs of every request other than the page itself and inline data: URLs]} and writes a
+    full-page PNG screenshot.
+    """
+    import base64
+    import re
+    import subprocess
+    import tempfile
+    import time
+
+    from websockets.sync.client import connect
+
+    udd = tempfile.mkdtemp(prefix="chromium-")
+    proc = subprocess.Popen([CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={udd}", "--remote-debugging-port=0",
+                             f"--window-size={width},1000", "about:blank"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        url = None
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            line = proc.stderr.readline()
+            if not line:
+                if proc.poll() is not None:
+                    raise RuntimeError(f"chromium exited with {proc.returncode} before DevTools started")
+                continue
+            m = re.search(r"DevTools listening on (ws://\S+)", line)
+            if m:
+                url = m.group(1)
+                break
+        if url is None:
+            raise RuntimeError("chromium did not announce its DevTools endpoint")
+        with connect(url, max_size=None, open_timeout=timeout_s) as ws:
+            counter = [0]
+            events = []
+
+            def call(method, params=None, session=None):
+                counter[0] += 1
+                msg = {"id": counter[0], "method": method, "params": params or {}}
+                if session:
+                    msg["sessionId"] = session
+                ws.send(json.dumps(msg))
+                while True:
+                    r = json.loads(ws.recv(timeout=timeout_s))
+                    if r.get("id") == counter[0]:
+                        if "error" in r:
+                            raise RuntimeError(f"{method}: {r['error']}")
+                        return r.get("result", {})
+                    events.append(r)
+
+            target = call("Target.createTarget", {"url": "about:blank"})["targetId"]
+            sess = call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
+            for dom in ("Page", "Runtime", "Log", "Network"):
+                call(f"{dom}.enable", session=sess)
+            page_url = Path(html_path).resolve().as_uri()
+            call("Page.navigate", {"url": page_url}, session=sess)
+            t_end = time.monotonic() + timeout_s
+            loaded = False
+            while not loaded and time.monotonic() < t_end:
+                loaded = any(e.get("method") == "Page.loadEventFired" for e in events)
+                if not loaded:
+                    events.append(json.loads(ws.recv(timeout=timeout_s)))
+            if not loaded:
+                raise RuntimeError("page did not finish loading")
+            probe = json.loads(call("Runtime.evaluate", {"expression": PAGE_PROBE, "returnByValue": True},
+                                    session=sess)["result"]["value"])
+            shot = call("Page.captureScreenshot", {"format": "png", "captureBeyondViewport": True,
+                                                   "clip": {"x": 0, "y": 0, "width": width,
+                                                            "height": min(probe["height"], 30000), "scale": 1}},
+                        session=sess)
+            Path(screenshot_path).write_bytes(base64.b64decode(shot["data"]))
+            # drain what arrived meanwhile
+            try:
+                while True:
+                    events.append(json.loads(ws.recv(timeout=0.5)))
+            except TimeoutError:
+                pass
+            console = []
+            requests = []
+            for e in events:
+                m, p = e.get("method"), e.get("params", {})
+                if m == "Runtime.consoleAPICalled" and p.get("type") in ("error", "warning", "assert"):
+                    console.append(f"console.{p['type']}: " + " ".join(str(a.get("value", a.get("description")))
+                                                                     for a in p.get("args", [])))
+                elif m == "Runtime.exceptionThrown":
+                    console.append(f"exception: {p.get('exceptionDetails', {}).get('text')}")
+                elif m == "Log.entryAdded" and p.get("entry", {}).get("level") in ("error", "warning"):
+                    console.append(f"log.{p['entry']['level']}: {p['entry'].get('text')} {p['entry'].get('url', '')}")
+                elif m == "Network.requestWillBeSent":
+                    u = p.get("request", {}).get("url", "")
+                    if u != page_url and not u.startswith("data:"):   # inline images are not requests
+                        requests.append(u)
+            return {"probe": probe, "console": console, "requests": requests}
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        import shutil
+        shutil.rmtree(udd, ignore_errors=True)
+
+
+@pytest.fixture
+def chromium():
+    """The DevTools renderer; skips with a reason when Chromium or websockets is missing."""
+    import os
+    if not (os.path.exists(CHROMIUM) and os.access(CHROMIUM, os.X_OK)):
+        pytest.skip(f"{CHROMIUM} not installed (Debian's chromium; .ci/run installs it with apt)")
+    pytest.importorskip("websockets", reason="the websockets package drives Chromium's DevTools protocol")
+    return render_in_chromium
+
+
+@pytest.fixture(scope="session")
+def write_session():
+    """write_skate_session(folder, **kw), for tests that need their own variant."""
+    return write_skate_session

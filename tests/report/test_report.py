@@ -1,0 +1,195 @@
+"""headmon report: sections follow the inputs, figures carry ids, outputs are deterministic."""
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from headmon.errors import InputError
+from headmon.report import build_html, detect_kind, report_file
+from headmon.report.render import Envelope
+
+ALL_FIGURES = {"fig-coverage", "fig-accel", "fig-gyro", "fig-orientation", "fig-orientation-zoom",
+               "fig-halflap-speed", "fig-kalman-speed", "fig-fast-slow", "fig-track-map",
+               "fig-activity-timeline", "fig-activity-time", "fig-feature-scatter"}
+
+
+def figures(html):
+    return set(re.findall(r'<figure id="([^"]+)"', html))
+
+
+def sections(html):
+    return re.findall(r'<section id="sec-([^"]+)"', html)
+
+
+def test_detect_kind(skate_dir):
+    want = {"raw.mcap": "raw", "imu.mcap": "imu", "fused.mcap": "fused", "speed.mcap": "speed",
+            "laps.parquet": "laps", "activities.parquet": "activities", "cal.json": "cal", "model.json": "model"}
+    assert {n: detect_kind(skate_dir / n) for n in want} == want
+
+
+def test_full_report_has_every_figure(skate_dir):
+    html = build_html([skate_dir])
+    assert figures(html) == ALL_FIGURES
+    assert sections(html) == ["recording", "motion", "skating", "activities", "inputs"]
+    # thesis figure numbers ride along for the checks and the reader
+    for fid, num in (("fig-accel", "5.6"), ("fig-gyro", "5.7"), ("fig-orientation", "5.8"),
+                     ("fig-orientation-zoom", "5.9"), ("fig-halflap-speed", "5.10"), ("fig-kalman-speed", "5.12"),
+                     ("fig-fast-slow", "5.13"), ("fig-track-map", "5.14"), ("fig-feature-scatter", "5.3")):
+        assert f'id="{fid}" data-figure="{fid}" data-thesis="{num}"' in html
+    for tid in ("tab-recording", "tab-link-stats", "tab-gaps", "tab-calibration", "tab-cal-residuals", "tab-halflaps",
+                "tab-activity-time", "tab-model"):
+        assert f'id="{tid}"' in html, tid
+
+
+def test_recording_numbers(skate_dir):
+    html = build_html([skate_dir / "raw.mcap", skate_dir / "cal.json"])
+    assert figures(html) == {"fig-coverage", "fig-accel", "fig-gyro"}  # motion from /imu, no orientation
+    assert "1 gaps, 50 samples lost (0.83 %)" in html          # 50 of 6000 cut out in the fixture
+    assert "0 .. 5999 (6,000 expected)" in html
+    assert "HM-TEST" in html and "six-pose" in html and "rms_mg" in html
+    assert "specific force of /imu (gravity included)" in html
+
+
+def test_halflap_table_matches_laps_parquet(skate_dir):
+    import pyarrow.parquet as pq
+    html = build_html([skate_dir / "laps.parquet"])
+    assert sections(html) == ["skating", "inputs"]
+    assert figures(html) == {"fig-halflap-speed"}             # no /speed, no head signal, no track positions
+    tb = pq.read_table(skate_dir / "laps.parquet").to_pydict()
+    table = html[html.index('id="tab-halflaps"'):]
+    table = table[:table.index("</table>")]
+    rows = re.findall(r"<tr>(.*?)</tr>", table)[1:]
+    assert len(rows) == len(tb["half_lap"])
+    for r, v in zip(rows, tb["speed_mps"]):
+        assert f"<td>{v:.3f}</td>" in r
+    i = int(np.argmax(tb["speed_mps"]))
+    assert f"fastest {max(tb['speed_mps']):.2f} m/s (half lap {tb['half_lap'][i]})" in html
+
+
+def test_skating_figures_need_their_inputs(skate_dir):
+    html = build_html([skate_dir / "laps.parquet", skate_dir / "speed.mcap"])
+    assert figures(html) == {"fig-halflap-speed", "fig-kalman-speed"}   # no head signal: no 5.13, 5.14
+    assert "No fused or IMU input" in html
+    html = build_html([skate_dir / "laps.parquet", skate_dir / "fused.mcap"])
+    assert {"fig-fast-slow", "fig-track-map", "fig-orientation"} <= figures(html)
+    assert "fig-kalman-speed" not in figures(html)
+
+
+def test_activities_only(skate_dir):
+    html = build_html([skate_dir / "activities.parquet"])
+    assert figures(html) == {"fig-activity-timeline", "fig-activity-time"}
+    assert "needs the activity model" in html
+    html = build_html([skate_dir / "activities.parquet", skate_dir / "model.json"])
+    assert figures(html) == {"fig-activity-timeline", "fig-activity-time", "fig-feature-scatter"}
+    # time per activity: 10 windows of 2 s each for walk and run in the fixture
+    assert "<td class=\"t\">walk</td><td>10</td><td>20.00 s</td>" in html
+
+
+def test_track_map_positions_from_half_laps_alone(skate_dir):
+    # without /speed the positions come from the half-lap times; the map is still drawn
+    html = build_html([skate_dir / "laps.parquet", skate_dir / "imu.mcap"])
+    assert "fig-track-map" in figures(html) and "fig-fast-slow" in figures(html)
+
+
+def test_same_inputs_same_bytes(skate_dir, tmp_path, monkeypatch):
+    monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
+    a, b = tmp_path / "a.html", tmp_path / "b.html"
+    report_file([skate_dir], a, pdf=tmp_path / "a.pdf")
+    report_file([skate_dir], b, pdf=tmp_path / "b.pdf")
+    assert a.read_bytes() == b.read_bytes()
+    assert (tmp_path / "a.pdf").read_bytes() == (tmp_path / "b.pdf").read_bytes()
+    assert (tmp_path / "a.pdf").read_bytes()[:5] == b"%PDF-"
+    assert b"CreationDate" not in (tmp_path / "a.pdf").read_bytes()
+    text = a.read_text()
+    assert "Built " not in text
+    # a copy of the inputs elsewhere gives the same report up to the paths shown
+    other = tmp_path / "copy" / skate_dir.name
+    shutil.copytree(skate_dir, other)
+    c = tmp_path / "c.html"
+    report_file([other], c)
+    assert c.read_text().replace(str(other), "X") == text.replace(str(skate_dir), "X")
+
+
+def test_source_date_epoch(skate_dir, monkeypatch):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1765000000")
+    html = build_html([skate_dir / "laps.parquet"])
+    assert "Built 2025-12-06 05:46:40.000 UTC (SOURCE_DATE_EPOCH)" in html
+
+
+def test_self_contained(skate_dir):
+    html = build_html([skate_dir])
+    assert "<script" not in html
+    assert not re.search(r'(src|href)="(?!#|data:)', html)      # no external resource of any kind
+    assert "default-src 'none'" in html
+    # inline SVGs never share an element id
+    ids = re.findall(r'\bid="([^"]+)"', html)
+    assert len(ids) == len(set(ids))
+
+
+def test_compare(skate_dir, skate_dir_b, tmp_path):
+    out = tmp_path / "cmp.html"
+    res = report_file([[skate_dir], [skate_dir_b]], out, compare=True)
+    html = out.read_text()
+    assert sections(html) == ["compare", "recording", "motion", "skating", "activities", "inputs"]
+    f = figures(html)
+    assert {"fig-compare-halflap-speed", "fig-compare-activity-time"} <= f
+    assert {fid + "-a" for fid in ALL_FIGURES} <= f and {fid + "-b" for fid in ALL_FIGURES - {"fig-coverage"}} <= f
+    assert 'data-session="sk1"' in html and 'data-session="sk2"' in html
+    assert len(res["figures"]) == len(f)
+
+
+def test_input_errors(skate_dir, tmp_path):
+    junk = tmp_path / "junk.json"
+    junk.write_text(json.dumps({"hello": 1}))
+    with pytest.raises(InputError, match="not a headmon stage output"):
+        build_html([junk])
+    with pytest.raises(InputError, match="a second fused input"):
+        build_html([skate_dir / "fused.mcap", skate_dir / "fused.mcap"])
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not an mcap")
+    with pytest.raises(InputError, match="not an MCAP file"):
+        build_html([bad])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(InputError, match="holds no stage outputs"):
+        build_html([empty])
+    with pytest.raises(InputError, match="exactly two sessions"):
+        build_html([skate_dir], compare=True)
+
+
+def test_envelope_matches_bins():
+    rng = np.random.default_rng(0)
+    t = np.sort(rng.integers(0, 10**10, 5000)).astype(np.int64)
+    y = rng.standard_normal((5000, 2))
+    e = Envelope(int(t[0]), int(t[-1]), nbins=37, k=2)
+    for s in range(0, 5000, 777):                      # batches, as when streaming
+        e.add(t[s:s + 777], y[s:s + 777])
+    tc, lo, hi, mean = e.result()
+    b = np.clip(((t - t[0]) * (37 / (t[-1] - t[0] + 1))).astype(np.int64), 0, 36)
+    for j, bb in enumerate(np.unique(b)):
+        m = b == bb
+        assert np.allclose(lo[j], y[m].min(axis=0)) and np.allclose(hi[j], y[m].max(axis=0))
+        assert np.allclose(mean[j], y[m].mean(axis=0))
+
+
+def test_long_recording_is_decimated(tmp_path):
+    """A recording longer than render.MAX_POINTS is drawn as an envelope: the SVG does not grow."""
+    from headmon.mcapio import StageWriter
+    from headmon.report import render
+    n = 400_000                                        # 66 min at 100 Hz
+    t = 1_765_000_000_000_000_000 + np.arange(n, dtype=np.int64) * 10_000_000
+    ph = np.arange(n) * 0.01
+    acc = np.stack([np.sin(ph), np.cos(ph), 9.8 + 0 * ph], axis=1)
+    with StageWriter(tmp_path / "long.mcap") as w:
+        w.write("/imu", "Imu", t, sample_index=np.arange(n), accel=acc, gyro=acc * 0.1, mag=acc)
+    html = build_html([tmp_path / "long.mcap"])
+    assert f"{n:,} samples drawn as the min/max band" in html
+    fig = html[html.index('<figure id="fig-accel"'):]
+    fig = fig[:fig.index("</figure>")]
+    assert len(fig) < 600_000                          # ~3 * ENVELOPE_BINS points, not 1.2 M
+    assert render.ENVELOPE_BINS * 3 < n
