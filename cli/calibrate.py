@@ -1,0 +1,269 @@
+"""`headmon calibrate`: fit, apply and inspect sensor calibrations; noise figures."""
+from __future__ import annotations
+
+import contextlib
+import json
+import sys
+import warnings
+from pathlib import Path
+
+import click
+
+from headmon.cli.common import echo, output_option, progress
+
+_PATH = click.Path(dir_okay=False, path_type=Path)
+
+
+@contextlib.contextmanager
+def _warnings_to_stderr():
+    """Print HeadmonWarnings as one 'Warning: ...' line each (not Python's file:line form)."""
+    from headmon.errors import HeadmonWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", HeadmonWarning)
+        try:
+            yield
+        finally:
+            for w in caught:
+                if issubclass(w.category, HeadmonWarning):
+                    click.echo(f"Warning: {w.message}", err=True)
+                else:
+                    warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+
+
+def _command():
+    return "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon calibrate"
+
+
+@click.group()
+def calibrate():
+    """Sensor calibration (thesis §4.1) and noise figures (Table 4.2).
+
+    \b
+    Example:
+      headmon calibrate fit --method six-pose poses.mcap -o cal.json
+      headmon calibrate fit --method turntable tt.mcap --reference truth.parquet --update cal.json
+      headmon calibrate fit --method mag turn.mcap --update cal.json
+      headmon calibrate apply raw.mcap --cal cal.json -o imu.mcap
+      headmon calibrate noise still.mcap -o noise.json
+    """
+
+
+@calibrate.command(short_help="SESSION.mcap... -> CAL.json: fit a calibration for one device.")
+@click.argument("sessions", nargs=-1, required=True, type=_PATH)
+@click.option("--method", required=True, type=click.Choice(["six-pose", "ferraris", "multi-pose", "turntable", "mag"]),
+              help="six-pose: accel, thesis eq. 5 (six still poses, each axis up and down). ferraris: accel + gyro "
+                   "(six poses and one full turn about each axis). multi-pose: accel + gyro without equipment (>= 9 "
+                   "arbitrary still poses joined by movements). turntable: gyro, thesis eq. 24 (needs --reference). "
+                   "mag: hard/soft iron while turning the device, with the thesis's heading check.")
+@output_option("Calibration JSON to write. Default with --update: the file being updated.", required=False)
+@click.option("--update", "update", type=_PATH, default=None,
+              help="Existing calibration JSON: keep its other sensors and replace only those this method fits "
+                   "(and use its accel/gyro for the mag heading check). Default: start a new file.")
+@click.option("--force", is_flag=True, help="Merge even when the sessions' device id differs from --update's.")
+@click.option("--reference", "reference", multiple=True, type=_PATH,
+              help="turntable: reference rate file per session (Parquet/CSV: sample_index, reference_rate_rad_s, "
+                   "e.g. a simulated session's truth.parquet).")
+@click.option("--regions", type=_PATH, default=None,
+              help="ferraris: imucal-style section list JSON ({'x_p': {'start':..,'end':..}, ...}) in samples. "
+                   "Default: found automatically.")
+@click.option("--rotation-deg", type=float, default=None,
+              help="ferraris: angle of each turn, deg (imucal uses -360: clockwise seen from the axis tip). "
+                   "Default: one full turn with the measured sign.")
+@click.option("--gravity", type=float, default=9.80665, show_default=True, help="Local gravity, m/s^2.")
+@click.option("--field-ut", type=float, default=None,
+              help="mag: local magnetic field strength, uT. Default: the fitted ellipsoid's mean radius.")
+@click.option("--min-still-s", type=float, default=2.0, show_default=True, help="Shortest still period used, s.")
+@click.option("--window-s", type=float, default=0.5, show_default=True,
+              help="Moving window of the still detector, s.")
+def fit(sessions, method, output, update, force, reference, regions, rotation_deg, gravity, field_ut, min_still_s,
+        window_s):
+    """SESSION.mcap... -> CAL.json: fit a calibration for one device.
+
+    Each method replaces only the sensors it calibrates, so one file can hold the
+    accelerometer from six-pose, the gyroscope from turntable and the magnetometer from
+    a rotation session (chain them with --update).
+
+    \b
+    Example:
+      headmon calibrate fit --method six-pose poses.mcap -o cal.json
+      headmon calibrate fit --method turntable tt.mcap --reference sim/truth.parquet --update cal.json
+      headmon calibrate fit --method mag turn.mcap --update cal.json
+      headmon calibrate fit --method ferraris session.mcap -o cal.json
+    """
+    from headmon.calibrate.files import fit_file, load_calibration, save_json
+    from headmon.calibrate.static import StaticParams
+    from headmon.errors import ConfigError
+
+    if output is None and update is None:
+        raise ConfigError("give -o CAL.json (or --update CAL.json to update a file in place)")
+    base = load_calibration(update) if update is not None else None
+    params = StaticParams(min_still_s=min_still_s, window_s=window_s)
+    with _warnings_to_stderr():
+        cal = fit_file(method, list(sessions), base=base, params=params, gravity=gravity, regions=regions,
+                       rotation_deg=rotation_deg, reference=list(reference) or None, field_uT=field_ut, force=force)
+    dst = output or update
+    save_json(cal.to_json(), dst)
+    echo(f"{dst}: {method} calibration of {cal.device_id or 'unknown device'} "
+         f"({', '.join(f'{s}: {c.method}' for s, c in cal.sensors.items())})")
+    for line in _summary_lines(cal, only=_method_sensors(method)):
+        echo("  " + line)
+
+
+def _method_sensors(method):
+    from headmon.calibrate.files import METHOD_SENSORS
+    return METHOD_SENSORS[method]
+
+
+def _summary_lines(cal, only=None):
+    import numpy as np
+
+    from headmon.quat import GRAVITY
+
+    out = []
+    for s, c in cal.sensors.items():
+        if only and s not in only:
+            continue
+        d = np.diag(c.matrix)
+        if s == "accel":
+            b = ", ".join(f"{v / GRAVITY * 1000:+.1f}" for v in c.bias)
+            res = c.residuals.get("rms_mg")
+            out.append(f"accel ({c.method}): gains {', '.join(f'{v:.4f}' for v in d)}; bias {b} mg"
+                       + (f"; residual {res:.2f} mg RMS" if res is not None else ""))
+        elif s == "gyro":
+            b = ", ".join(f"{np.degrees(v):+.3f}" for v in c.bias)
+            out.append(f"gyro ({c.method}): gains {', '.join(f'{v:.4f}' for v in d)}; bias {b} deg/s")
+        else:
+            hc = c.fit_quality.get("heading_check") or []
+            h = "; ".join(f"heading vs gyro {x['raw_vs_gyro_rms_deg']:.1f} -> {x['calibrated_vs_gyro_rms_deg']:.1f} deg "
+                          "RMS (raw -> calibrated)" for x in hc)
+            b = ", ".join(f"{v:+.1f}" for v in c.bias)
+            out.append(f"mag ({c.method}, {c.fit_quality.get('fit')}): hard iron {b} uT" + (f"; {h}" if h else ""))
+    return out
+
+
+@calibrate.command()
+@click.argument("input", type=_PATH)
+@click.option("--cal", "cal_path", required=True, type=_PATH, help="Calibration JSON from `headmon calibrate fit`.")
+@output_option("Calibrated MCAP (imu.mcap): /imu calibrated, other topics and metadata copied.")
+@click.option("--force", is_flag=True,
+              help="Apply even if the calibration's device id differs from the file's (prints a warning), or the "
+                   "file is already calibrated.")
+@click.option("--batch-size", type=int, default=1_000_000, show_default=True, help="Samples per batch.")
+def apply(input, cal_path, output, force, batch_size):
+    """RAW.mcap -> IMU.mcap: apply a calibration to /imu.
+
+    The calibration must belong to the device that recorded the file (device metadata).
+
+    \b
+    Example:
+      headmon calibrate apply raw.mcap --cal cal.json -o imu.mcap
+    """
+    from headmon.calibrate.files import apply_file, load_calibration
+
+    cal = load_calibration(cal_path)
+    with _warnings_to_stderr(), progress(length=100, label="calibrating") as bar:
+        state = {"pct": 0}
+
+        def on_batch(done, total):
+            pct = int(100 * done / max(total, 1))
+            bar.update(pct - state["pct"])
+            state["pct"] = pct
+
+        s = apply_file(input, cal, output, force=force, command=_command(), batch_size=batch_size, on_batch=on_batch)
+    echo(f"{output}: {s['samples']} samples calibrated with {cal_path} ({s['method']}, device {s['device_id']})")
+
+
+@calibrate.command(name="noise")
+@click.argument("input", type=_PATH)
+@output_option("Noise JSON (noise.json): variance, kurtosis, Allan deviation, filter noise values.")
+@click.option("--cal", "cal_path", type=_PATH, default=None,
+              help="Calibrate first with this calibration JSON. Default: use the file as it is.")
+@click.option("--min-duration-s", type=float, default=60.0, show_default=True,
+              help="Shortest recording accepted, s.")
+def noise_cmd(input, output, cal_path, min_duration_s):
+    """STILL.mcap -> NOISE.json: sensor noise of a still recording (Table 4.2, Allan deviation).
+
+    \b
+    Example:
+      headmon calibrate noise still.mcap -o noise.json
+      headmon fuse imu.mcap -o fused.mcap --method kalman --noise noise.json
+    """
+    from headmon.calibrate.files import load_calibration, noise_file
+
+    cal = load_calibration(cal_path) if cal_path else None
+    with _warnings_to_stderr():
+        r = noise_file(input, output, min_duration_s=min_duration_s, calibration=cal)
+    echo(f"{output}: {r['duration_s']:.0f} s still at {r['sample_rate_hz']:.4g} Hz")
+    for name, s in r["sensors"].items():
+        k = ", ".join(f"{v:.4g}" for v in s["kurtosis"])
+        n = ", ".join(f"{v:.3g}" for v in s["noise_density_one_sided"])
+        echo(f"  {name}: kurtosis {k}; noise density {n} {s['white_noise_density_unit']}")
+    g = r["sensors"].get("gyro")
+    if g:
+        echo(f"  gyro: ARW {', '.join(f'{v:.3g}' for v in g['angle_random_walk_deg_per_sqrt_h'])} deg/sqrt(h); "
+             f"bias instability {', '.join(f'{v:.3g}' for v in g['bias_instability_deg_per_h'])} deg/h")
+
+
+@calibrate.command()
+@click.argument("cal_path", metavar="CAL.json", type=_PATH)
+@click.option("--json", "as_json", is_flag=True, help="Print the file's JSON (normalised) instead of a summary.")
+def show(cal_path, as_json):
+    """CAL.json -> summary on stdout: device, methods, matrices, biases, residuals.
+
+    \b
+    Example:
+      headmon calibrate show cal.json
+    """
+    import numpy as np
+
+    from headmon.calibrate.files import load_calibration
+
+    cal = load_calibration(cal_path)
+    if as_json:
+        click.echo(cal.to_json(), nl=False)
+        return
+    click.echo(f"device {cal.device_id or '(unknown)'}; date {cal.date}; method {cal.method}")
+    for line in _summary_lines(cal):
+        click.echo(line)
+    for s, c in cal.sensors.items():
+        click.echo(f"{s} matrix ({c.method}, {c.date}):")
+        for row in np.asarray(c.matrix):
+            click.echo("  " + "  ".join(f"{v:+.6f}" for v in row))
+
+
+@calibrate.command(name="import")
+@click.argument("imucal_path", metavar="IMUCAL.json", type=_PATH)
+@output_option("headmon calibration JSON to write.")
+@click.option("--device-id", default=None, help="Device id to record. Default: from --sens-from, else none.")
+@click.option("--sens-from", type=_PATH, default=None,
+              help="A raw.mcap of the device: its nominal sensitivities convert an imucal calibration of raw "
+                   "counts ('a.u.'). Default: none (the imucal file must be in physical units).")
+def import_cmd(imucal_path, output, device_id, sens_from):
+    """IMUCAL.json -> CAL.json: convert an imucal (Ferraris/Turntable, format 2.0) calibration.
+
+    \b
+    Example:
+      headmon calibrate import imucal_cal.json -o cal.json --sens-from raw.mcap
+    """
+    from headmon.calibrate.files import import_imucal, save_json
+
+    cal = import_imucal(imucal_path, device_id=device_id, sens_from=sens_from)
+    save_json(cal.to_json(), output)
+    echo(f"{output}: imported {imucal_path} (accel, gyro) for device {cal.device_id or 'unknown'}")
+
+
+@calibrate.command(name="export")
+@click.argument("cal_path", metavar="CAL.json", type=_PATH)
+@output_option("imucal JSON to write (format 2.0, cal_type Ferraris, from m/s^2 and deg/s).")
+def export_cmd(cal_path, output):
+    """CAL.json -> IMUCAL.json: write the accel and gyro calibration in imucal's format.
+
+    \b
+    Example:
+      headmon calibrate export cal.json -o imucal_cal.json
+    """
+    from headmon.calibrate.files import export_imucal, load_calibration, save_json
+
+    save_json(json.dumps(export_imucal(load_calibration(cal_path)), indent=4) + "\n", output)
+    echo(f"{output}: imucal calibration written")

@@ -1,0 +1,440 @@
+"""File wrappers of headmon.calibrate: MCAP sessions in, calibration/noise JSON or MCAP out.
+
+- :func:`fit_file` — fit one method on one or more sessions (``/imu`` of ``headmon ingest``),
+  optionally merged into an existing calibration (``base``): each method replaces only the
+  sensors it calibrates, so accel from six-pose, gyro from turntable and mag from the
+  rotation session end in one file; methods that need another sensor's calibration (the
+  mag heading check needs the calibrated accel and gyro) take it from ``base``.
+- :func:`apply_file` — calibrate ``/imu`` batch by batch (day-long files in constant memory),
+  check the device id, copy every other topic and metadata record through, and add a
+  ``calibration`` metadata record.
+- :func:`noise_file` — noise figures of a still recording.
+"""
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from headmon.calibrate.accel import FERRARIS_SECTIONS, ferraris, six_pose
+from headmon.calibrate.fit import multi_pose
+from headmon.calibrate.gyro import turntable
+from headmon.calibrate.mag import heading_check, mag_fit
+from headmon.calibrate.model import Calibration, apply_calibration, from_imucal, to_imucal, utc_now_iso
+from headmon.calibrate.noise import noise
+from headmon.calibrate.static import StaticParams
+from headmon.errors import ConfigError, DegenerateInput, HeadmonWarning, InputError
+from headmon.quat import GRAVITY
+
+METHODS = ("six-pose", "ferraris", "multi-pose", "turntable", "mag")
+METHOD_SENSORS = {"six-pose": ("accel",), "ferraris": ("accel", "gyro"), "multi-pose": ("accel", "gyro"),
+                  "turntable": ("gyro",), "mag": ("mag",)}
+
+
+# ----------------------------------------------------------------------------- reading
+
+class Recording(dict):
+    """``/imu`` of one stage file: accel, gyro, mag (N, 3), log_time, sample_index, plus
+    ``path``, ``fs`` (Hz), ``device`` (metadata dict), ``descriptor`` (or None)."""
+
+
+def read_imu(path, topic="/imu") -> Recording:
+    from headmon.device import DeviceDescriptor
+    from headmon.mcapio import StageFile
+
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
+    f = StageFile(path)
+    if not f.has_topic(topic):
+        raise InputError(f"{path}: no {topic} topic (topics: {', '.join(f.topics) or 'none'}); give the output of "
+                         "`headmon ingest`")
+    d = f.read(topic)
+    rec = Recording(d)
+    rec["path"] = str(path)
+    meta = f.metadata
+    rec["metadata"] = meta
+    dev = meta.get("device") or {}
+    rec["device"] = dev
+    try:
+        rec["descriptor"] = DeviceDescriptor.from_dict(dev) if dev else None
+    except (TypeError, ValueError):
+        rec["descriptor"] = None
+    n = len(d["log_time"])
+    if n < 2:
+        raise DegenerateInput(f"{path}: {topic} has {n} samples; nothing to calibrate")
+    fs = dev.get("sample_rate_hz")
+    if not fs:
+        fs = 1e9 / float(np.median(np.diff(d["log_time"])))
+    rec["fs"] = float(fs)
+    si = np.asarray(d["sample_index"], np.int64)
+    gaps = np.flatnonzero(np.diff(si) > 1)
+    if len(gaps):
+        warnings.warn(f"{path}: {len(gaps)} gap(s) in the sample counter ({int((np.diff(si)[gaps] - 1).sum())} samples "
+                      "missing); movements across a gap integrate wrongly", HeadmonWarning, stacklevel=2)
+    return rec
+
+
+def _full_scale(rec, sensor):
+    desc = rec.get("descriptor")
+    if desc is None:
+        return None
+    fs = desc.full_scale_si
+    return {"accel": fs[0:3], "gyro": fs[3:6], "mag": fs[6:9]}[sensor]
+
+
+def _device_id(recs):
+    ids = {r["device"].get("device_id") for r in recs if r["device"].get("device_id")}
+    if len(ids) > 1:
+        raise InputError("the sessions come from different devices (" + ", ".join(sorted(ids)) + "); a calibration "
+                         "belongs to one device")
+    return ids.pop() if ids else None
+
+
+def _concat(recs, key):
+    return np.concatenate([np.asarray(r[key], float) for r in recs])
+
+
+def load_calibration(path) -> Calibration:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such calibration file") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text (JSON) calibration file") from None
+    return Calibration.from_json(text, str(path))
+
+
+def save_json(obj, dst):
+    from headmon.mcapio import atomic_path
+
+    text = obj if isinstance(obj, str) else json.dumps(obj, indent=2, allow_nan=False) + "\n"
+    with atomic_path(dst) as tmp:
+        Path(tmp).write_text(text)
+
+
+# ----------------------------------------------------------------------------- references
+
+def load_reference(path, rec, gyro):
+    """Turntable reference rate (N, 3) rad/s in the sensor frame, aligned with ``rec``'s samples.
+
+    ``path``: Parquet or CSV with ``sample_index`` (or ``t_ns``/``time_ns``) and either
+    ``reference_rate_{x,y,z}_rad_s`` (a vector in the sensor frame) or ``reference_rate_rad_s``
+    (the rate about the table axis, as headmon.simulate's truth.parquet and a single-axis
+    reference gyro give it) with ``reference_axis`` naming the sensor axis on the table axis
+    ("x", "-y", ...; empty where there is no reference, e.g. while remounting). Without an axis
+    column, each run of non-zero reference is taken as one axis on the table, found as the
+    gyro axis that correlates best with it (with its sign) — the thesis clamped one axis on
+    the table at a time — and zero reference counts as no reference. Returns NaN rows where
+    there is no reference.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such reference file")
+    if path.suffix == ".parquet":
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+        t = pq.read_table(path)
+        cols = {}
+        for c in t.column_names:
+            col = t.column(c)
+            if pa.types.is_dictionary(col.type) or pa.types.is_string(col.type):
+                cols[c] = np.array([("" if v is None else str(v)) for v in col.to_pylist()], dtype=object)
+            else:
+                cols[c] = np.asarray(col.to_numpy(zero_copy_only=False))
+    else:
+        import csv
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        if not rows:
+            raise InputError(f"{path}: empty reference file")
+        cols = {}
+        for c in rows[0]:
+            vals = [r[c] for r in rows]
+            try:
+                cols[c] = np.array([float(v) if v not in ("", None) else np.nan for v in vals])
+            except ValueError:
+                cols[c] = np.array(vals, dtype=object)
+    n = len(rec["log_time"])
+    key = None
+    for k in ("sample_index", "t_ns", "time_ns", "log_time"):
+        if k in cols:
+            key = k
+            break
+    if key is None:
+        raise InputError(f"{path}: the reference needs a sample_index or t_ns column to align it with the IMU samples")
+    mine = np.asarray(rec["sample_index"] if key == "sample_index" else rec["log_time"], np.int64)
+    theirs = np.asarray(cols[key]).astype(np.int64)
+    if key == "sample_index":
+        # truth may count from 0 while the device counter wraps at 2^32: compare modulo 2^32
+        mine = mine & 0xFFFFFFFF
+        theirs = theirs & 0xFFFFFFFF
+    order = np.argsort(theirs)
+    pos = np.clip(np.searchsorted(theirs[order], mine), 0, len(theirs) - 1)
+    idx = order[pos]
+    if key == "sample_index":
+        matched = theirs[idx] == mine
+    else:
+        matched = np.abs(theirs[idx] - mine) < 0.5e9 / rec["fs"]
+    ref = np.full((n, 3), np.nan)
+    vec = [f"reference_rate_{a}_rad_s" for a in "xyz"]
+    if all(c in cols for c in vec):
+        ref[matched] = np.stack([cols[c] for c in vec], axis=1)[idx[matched]]
+        return ref
+    if "reference_rate_rad_s" not in cols:
+        raise InputError(f"{path}: no reference_rate_rad_s (or reference_rate_x/y/z_rad_s) column; columns: "
+                         + ", ".join(cols))
+    r = np.full(n, np.nan)
+    r[matched] = np.asarray(cols["reference_rate_rad_s"], float)[idx[matched]]
+    if "reference_axis" in cols:
+        # the sensor axis on the table axis, per sample ("" = no reference: mounting, pauses)
+        axis = np.full(n, "", dtype=object)
+        axis[matched] = np.asarray(cols["reference_axis"], dtype=object)[idx[matched]]
+        for k, a in enumerate("xyz"):
+            sel = (axis == a) & np.isfinite(r)
+            ref[sel] = 0.0
+            ref[sel, k] = r[sel]
+        for a in ("-x", "-y", "-z"):
+            sel = (axis == a) & np.isfinite(r)
+            ref[sel] = 0.0
+            ref[sel, "xyz".index(a[1])] = -r[sel]
+        return ref
+    # no axis column: each run of non-zero reference is one axis on the table; find which
+    active = np.isfinite(r) & (np.abs(r) > 1e-9)
+    from headmon.calibrate.static import runs
+    g = np.asarray(gyro, float)
+    for a, b in runs(active):
+        if b - a < 10:
+            continue
+        gg = g[a:b] - g[a:b].mean(axis=0)
+        rr = r[a:b] - r[a:b].mean()
+        c = gg.T @ rr
+        k = int(np.argmax(np.abs(c)))
+        ref[a:b] = 0.0
+        ref[a:b, k] = np.sign(c[k]) * r[a:b]
+    return ref
+
+
+def load_regions(path):
+    """imucal's session list JSON ({"x_p": {"start": i, "end": j}, ...}) -> {name: (start, stop)}."""
+    try:
+        d = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such regions file") from None
+    except ValueError as e:
+        raise InputError(f"{path}: not JSON ({e})") from None
+    out = {}
+    for k in FERRARIS_SECTIONS:
+        v = d.get(k)
+        if v is None:
+            raise InputError(f"{path}: section {k} missing (need {', '.join(FERRARIS_SECTIONS)})")
+        out[k] = (int(v["start"]), int(v["end"])) if isinstance(v, dict) else (int(v[0]), int(v[1]))
+    return out
+
+
+# ----------------------------------------------------------------------------- fit
+
+def fit_file(method, paths, *, base: Calibration | None = None, params: StaticParams = StaticParams(),
+             gravity=GRAVITY, regions=None, rotation_deg=None, reference=None, field_uT=None,
+             force=False) -> Calibration:
+    """Fit ``method`` on the sessions ``paths`` and return the (merged) calibration.
+
+    base: an existing calibration to update (only this method's sensors are replaced);
+    regions: Ferraris section list (imucal JSON path) for a single session; rotation_deg:
+    Ferraris turn angle (None = one turn, sign measured); reference: turntable reference file
+    (one per session, or one for a single session); field_uT: local magnetic field strength.
+    """
+    if method not in METHODS:
+        raise ConfigError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if not paths:
+        raise ConfigError("give at least one calibration session")
+    recs = [read_imu(p) for p in paths]
+    device_id = _device_id(recs)
+    if base is not None and base.device_id and device_id and base.device_id != device_id:
+        if not force:
+            raise ConfigError(f"the sessions are from device {device_id!r} but the calibration to update is for "
+                              f"{base.device_id!r}; use another file, or --force to merge anyway")
+        warnings.warn(f"merging a {device_id!r} fit into a calibration of {base.device_id!r} (--force)", HeadmonWarning)
+    fss = {round(r["fs"], 6) for r in recs}
+    if len(fss) > 1:
+        raise InputError(f"the sessions have different sample rates ({sorted(fss)} Hz)")
+    fs = recs[0]["fs"]
+    where = ", ".join(str(p) for p in paths)
+    accel, gyro, mag = _concat(recs, "accel"), _concat(recs, "gyro"), _concat(recs, "mag")
+    fsa, fsg, fsm = (_full_scale(recs[0], s) for s in ("accel", "gyro", "mag"))
+    sensors = {}
+    if method == "six-pose":
+        sensors["accel"] = six_pose(accel, fs, gyro, params=params, gravity=gravity, full_scale=fsa, where=where)
+    elif method == "ferraris":
+        if len(recs) > 1 and regions is not None:
+            raise ConfigError("--regions applies to a single session; give one session file")
+        reg = load_regions(regions) if regions is not None else None
+        rot = None if rotation_deg is None else np.radians(rotation_deg)
+        sensors["accel"], sensors["gyro"] = ferraris(accel, gyro, fs, reg, params=params, gravity=gravity,
+                                                     rotation_rad=rot, accel_full_scale=fsa, gyro_full_scale=fsg,
+                                                     where=where)
+    elif method == "multi-pose":
+        sensors["accel"], sensors["gyro"] = multi_pose(accel, gyro, fs, params=params, gravity=gravity,
+                                                       accel_full_scale=fsa, gyro_full_scale=fsg, where=where)
+    elif method == "turntable":
+        if reference is None:
+            raise ConfigError("the turntable method needs the reference rate: --reference FILE (Parquet/CSV with "
+                              "sample_index and reference_rate_rad_s, e.g. a simulated session's truth.parquet)")
+        refs = reference if isinstance(reference, (list, tuple)) else [reference]
+        if len(refs) != len(recs):
+            raise ConfigError(f"{len(recs)} session(s) but {len(refs)} reference file(s); give one per session")
+        ref = np.concatenate([load_reference(rf, r, r["gyro"]) for rf, r in zip(refs, recs)])
+        sensors["gyro"] = turntable(gyro, ref, full_scale=fsg, where=where)
+    elif method == "mag":
+        sc = mag_fit(mag, field_uT=field_uT, full_scale=fsm, where=where)
+        # the thesis's check against the calibrated gyroscope, per session
+        cal_src = base if base is not None else Calibration()
+        checks = []
+        for r in recs:
+            a_cal, g_cal, _ = apply_calibration(r["accel"], r["gyro"], None, cal_src)
+            m_cal = sc.apply(r["mag"])
+            checks.append({"session": r["path"], **heading_check(a_cal, g_cal, r["mag"], m_cal, r["fs"])})
+        sc.fit_quality["heading_check"] = checks
+        sc.fit_quality["heading_check_uses"] = ("the accel/gyro calibration being updated"
+                                                if base is not None and base.sensors else
+                                                "uncalibrated accel/gyro (give --update cal.json to use a calibration)")
+        sensors["mag"] = sc
+    from headmon.mcapio import file_sha256
+    sessions = [{"path": str(p), "sha256": file_sha256(p)} for p in paths]
+    for s in sensors.values():
+        s.sessions = sessions
+    now = utc_now_iso()
+    new = Calibration(device_id=device_id, sensors=sensors, date=now,
+                      history=[{"date": now, "method": method, "sensors": sorted(sensors),
+                                "sessions": [str(p) for p in paths]}])
+    if base is None:
+        return new
+    if force and base.device_id and device_id and base.device_id != device_id:
+        new.device_id = base.device_id
+    return base.merged(new)
+
+
+# ----------------------------------------------------------------------------- apply
+
+def apply_file(src, cal: Calibration, dst, *, force=False, command=None, batch_size=1_000_000, on_batch=None):
+    """Calibrate ``/imu`` of ``src`` into ``dst``; returns a summary dict.
+
+    The calibration's device id must equal the file's ``device`` metadata ``device_id``
+    (``force`` turns a mismatch into a warning). Every other topic, the events and the
+    metadata are copied through; a ``calibration`` metadata record is added.
+    """
+    from headmon.mcapio import StageFile, StageWriter
+
+    src = Path(src)
+    if not src.exists():
+        raise InputError(f"{src}: no such file")
+    f = StageFile(src)
+    if not f.has_topic("/imu"):
+        raise InputError(f"{src}: no /imu topic (topics: {', '.join(f.topics) or 'none'}); give the output of "
+                         "`headmon ingest`")
+    meta = f.metadata
+    if "calibration" in meta and not force:
+        raise InputError(f"{src} is already calibrated ({meta['calibration'].get('method')}); calibrating twice "
+                         "would apply the correction twice. Give the raw file, or --force")
+    dev_id = (meta.get("device") or {}).get("device_id")
+    if cal.device_id and dev_id and cal.device_id != dev_id:
+        if not force:
+            raise ConfigError(f"the calibration is for device {cal.device_id!r} but {src} was recorded by "
+                              f"{dev_id!r}; use that device's calibration, or --force to apply it anyway")
+        warnings.warn(f"applying the calibration of {cal.device_id!r} to data of {dev_id!r} (--force)",
+                      HeadmonWarning, stacklevel=2)
+    elif not cal.device_id or not dev_id:
+        warnings.warn(f"cannot check the device: the calibration's device id is {cal.device_id!r} and the file's "
+                      f"is {dev_id!r}", HeadmonWarning, stacklevel=2)
+    missing = [s for s in ("accel", "gyro", "mag") if s not in cal.sensors]
+    if missing:
+        warnings.warn(f"the calibration has no {', '.join(missing)}; those readings are copied unchanged",
+                      HeadmonWarning, stacklevel=2)
+    topics = f.topics
+    n_total = topics["/imu"][1]
+    n = 0
+    with StageWriter(dst, command=command, inputs=[src]) as w:
+        for d in f.iter_batches("/imu", batch_size=batch_size):
+            a, g, m = apply_calibration(d["accel"], d["gyro"], d["mag"], cal)
+            w.write("/imu", "Imu", d["log_time"], sample_index=d["sample_index"], accel=a, gyro=g, mag=m)
+            n += len(d["log_time"])
+            if on_batch:
+                on_batch(n, n_total)
+        for topic, (schema, count) in topics.items():
+            if topic == "/imu":
+                continue
+            msgtype = schema.split("/")[-1]
+            if msgtype == "Event":
+                ev = f.events(topic)
+                if ev:
+                    w.write_events(topic, [e["log_time"] for e in ev], [e["sample_index"] for e in ev],
+                                   [e["kind"] for e in ev], [e["detail"] for e in ev])
+                continue
+            try:
+                for d in f.iter_batches(topic, batch_size=batch_size):
+                    t = d.pop("log_time")
+                    w.write(topic, msgtype, t, **d)
+            except (InputError, KeyError) as e:
+                warnings.warn(f"{src}: topic {topic} ({schema}) not copied: {e}", HeadmonWarning, stacklevel=2)
+        for name, val in meta.items():
+            if name in ("provenance", "calibration"):
+                continue
+            w.add_metadata(name, val)
+        summary = {"method": cal.method, "device_id": cal.device_id, "date": cal.date,
+                   "sensors": sorted(cal.sensors), "uncalibrated": missing, "samples": n,
+                   "forced": bool(force and cal.device_id and dev_id and cal.device_id != dev_id),
+                   "calibration": cal.to_dict()}
+        w.add_metadata("calibration", summary)
+    return {k: v for k, v in summary.items() if k != "calibration"}
+
+
+# ----------------------------------------------------------------------------- noise
+
+def noise_file(src, dst=None, *, min_duration_s=60.0, calibration: Calibration | None = None):
+    """Noise figures (dict, also written to ``dst`` as JSON) of a still recording."""
+    rec = read_imu(src)
+    a, g, m = rec["accel"], rec["gyro"], rec["mag"]
+    if calibration is not None:
+        a, g, m = apply_calibration(a, g, m, calibration)
+    desc = rec.get("descriptor")
+    lsb = None
+    if desc is not None and calibration is None and "calibration" not in rec["metadata"]:
+        lsb = {"accel": list(desc.accel_sens), "gyro": list(desc.gyro_sens), "mag": list(desc.mag_sens)}
+    res = noise(a, g, m, rec["fs"], min_duration_s=min_duration_s, lsb=lsb, where=str(src))
+    res = {"format": "headmon-noise", "version": 1, "device_id": rec["device"].get("device_id"),
+           "source": str(src), "calibrated": calibration is not None or "calibration" in rec["metadata"], **res}
+    if dst is not None:
+        save_json(res, dst)
+    return res
+
+
+# ----------------------------------------------------------------------------- imucal
+
+def import_imucal(path, device_id=None, sens_from=None) -> Calibration:
+    try:
+        d = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except ValueError as e:
+        raise InputError(f"{path}: not JSON ({e})") from None
+    accel_sens = gyro_sens = None
+    if sens_from is not None:
+        rec_meta = _device_meta(sens_from)
+        accel_sens, gyro_sens = rec_meta.get("accel_sens"), rec_meta.get("gyro_sens")
+        device_id = device_id or rec_meta.get("device_id")
+    return from_imucal(d, device_id=device_id, accel_sens=accel_sens, gyro_sens=gyro_sens, where=str(path))
+
+
+def _device_meta(path):
+    from headmon.mcapio import StageFile
+    dev = StageFile(path).metadata.get("device") or {}
+    if not dev:
+        raise InputError(f"{path}: no device metadata (sensitivities); give the output of `headmon ingest`")
+    return dev
+
+
+def export_imucal(cal: Calibration) -> dict:
+    return to_imucal(cal)

@@ -1,0 +1,190 @@
+"""Magnetometer calibration (thesis §4.1.3): hard/soft-iron ellipsoid fit and the heading check.
+
+Hard iron (a constant field of the board: the bias) and soft iron (a field induced in nearby
+metal, proportional to the Earth's: a 3x3 distortion) turn the sphere that an ideal
+magnetometer traces while the device turns into an ellipsoid. :func:`mag_fit` fits
+``x^T A x + 2 b^T x = 1`` to the raw readings by linear least squares, and returns
+``matrix = F A'^(1/2)`` and ``bias = -A^-1 b`` (``A' = A / (1 + c^T A c)``, ``F`` the field
+strength), so calibrated readings lie on a sphere of radius ``F``.
+
+The thesis turned the device only about its z axis (130 deg start, 300 deg clockwise, 600
+deg counter-clockwise, 300 deg clockwise back). Such readings lie in a plane: the ellipsoid is
+not determined, only the ellipse in that plane. :func:`mag_fit` sees this (the spread of the
+readings along their least-spread direction) and then fits the 2-D ellipse in the plane,
+leaves the offset along the plane's normal at zero (it is not observable) and says so in
+``fit_quality``. That is enough for heading while the device stays near that plane.
+
+The thesis checked the result by comparing the heading from the magnetometer (eqs. 13-16,
+tilt-compensated with the accelerometer) with the heading from the calibrated gyroscope
+(:func:`heading_check`). Eqs. 13-16 are implemented in vector form by :func:`compass_heading`:
+with ``u`` the accelerometer's up direction, ``e = m x u`` (east) and ``n = u x e`` (north) in the
+sensor frame, the compass heading of the x axis is ``atan2(e_x, n_x)`` — the same quantity as
+eq. 15/16's ``90 - atan(M'x/M'y)`` / ``270 - atan(...)``, without the quadrant cases (and for
+the FLU axes headmon uses; the printed eq. 14 pairs My and Mz with the same angle, which the
+vector form avoids).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from headmon import quat
+from headmon.calibrate.model import SensorCalibration
+from headmon.calibrate.static import check_saturation
+from headmon.errors import DegenerateInput
+
+
+def compass_heading(accel, mag):
+    """Compass heading (deg, clockwise from magnetic north, [0, 360)) of the sensor x axis.
+
+    accel: (N, 3) specific force (reads +g up at rest), mag: (N, 3); the thesis's eqs. 13-16.
+    """
+    a = np.asarray(accel, float)
+    m = np.asarray(mag, float)
+    u = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    e = np.cross(m, u)
+    e /= np.linalg.norm(e, axis=-1, keepdims=True)
+    n = np.cross(u, e)
+    return np.degrees(np.arctan2(e[..., 0], n[..., 0])) % 360.0
+
+
+def wrap_deg(x):
+    return (np.asarray(x, float) + 180.0) % 360.0 - 180.0
+
+
+def _ellipsoid(m):
+    D = np.column_stack([m[:, 0] ** 2, m[:, 1] ** 2, m[:, 2] ** 2, 2 * m[:, 0] * m[:, 1], 2 * m[:, 0] * m[:, 2],
+                         2 * m[:, 1] * m[:, 2], 2 * m[:, 0], 2 * m[:, 1], 2 * m[:, 2]])
+    v, *_ = np.linalg.lstsq(D, np.ones(len(m)), rcond=None)
+    A = np.array([[v[0], v[3], v[4]], [v[3], v[1], v[5]], [v[4], v[5], v[2]]])
+    b = v[6:9]
+    return A, b
+
+
+def _ellipse(p):
+    D = np.column_stack([p[:, 0] ** 2, p[:, 1] ** 2, 2 * p[:, 0] * p[:, 1], 2 * p[:, 0], 2 * p[:, 1]])
+    v, *_ = np.linalg.lstsq(D, np.ones(len(p)), rcond=None)
+    return np.array([[v[0], v[2]], [v[2], v[1]]]), v[3:5]
+
+
+def _sqrtm_spd(A):
+    w, V = np.linalg.eigh(A)
+    return (V * np.sqrt(w)) @ V.T
+
+
+def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, where="session") -> SensorCalibration:
+    """Hard- and soft-iron fit of raw magnetometer readings (N, 3) uT taken while turning.
+
+    field_uT: the local field strength (uT) to scale to; None keeps the fitted ellipsoid's
+    mean radius (then only the shape and offset are corrected, not the absolute scale).
+    planar_ratio: readings whose spread along their thinnest direction is below this fraction
+    of their spread along the widest are treated as planar (2-D ellipse fit).
+    """
+    m = np.asarray(mag, float)
+    m = m[np.all(np.isfinite(m), axis=1)]
+    if len(m) < 50:
+        raise DegenerateInput(f"{where}: {len(m)} magnetometer readings; the fit needs at least 50, taken while "
+                              "turning the device")
+    check_saturation(m, full_scale, "magnetometer", where)
+    c0 = m.mean(axis=0)
+    s, V = np.linalg.eigh(np.cov((m - c0).T))
+    spread = np.sqrt(np.maximum(s, 0))
+    if spread[2] < 1e-3 or spread[1] < 0.05 * spread[2] or spread[2] < 1.0:
+        raise DegenerateInput(f"{where}: the magnetometer readings barely change (spread {np.round(spread, 2).tolist()} "
+                              "uT along their principal directions); turn the device through a full circle, "
+                              "ideally about several axes")
+    quality = {"samples": int(len(m)), "spread_uT": spread[::-1].tolist()}
+    if spread[0] < planar_ratio * spread[2]:
+        # planar: fit the ellipse in the plane of the two widest directions
+        E = V[:, 1:]            # (3, 2) in-plane basis
+        nrm = V[:, 0]
+        p = (m - c0) @ E
+        A2, b2 = _ellipse(p)
+        try:
+            c2 = -np.linalg.solve(A2, b2)
+        except np.linalg.LinAlgError as e:
+            raise DegenerateInput(f"{where}: the magnetometer ellipse fit failed ({e})") from e
+        A2n = A2 / (1 + c2 @ A2 @ c2)
+        if np.any(np.linalg.eigvalsh(A2n) <= 0):
+            raise DegenerateInput(f"{where}: the magnetometer readings do not trace an ellipse; turn the device "
+                                  "through a full circle")
+        W2 = _sqrtm_spd(A2n)                         # maps the ellipse to the unit circle
+        radius = float(np.mean(np.linalg.norm((p - c2) @ W2.T, axis=1)))
+        rad_uT = float(np.sqrt(1 / np.sqrt(np.linalg.det(A2n))))
+        F = field_uT if field_uT is not None else rad_uT
+        M = E @ (F * W2) @ E.T + np.outer(nrm, nrm) * (F * np.sqrt(np.sqrt(np.linalg.det(A2n))))
+        bias = c0 + E @ c2
+        cal = (m - bias) @ M.T
+        r = np.linalg.norm(cal @ E, axis=1)
+        quality.update({"fit": "planar ellipse", "plane_normal": nrm.tolist(),
+                        "unobservable": "the offset and scale along plane_normal (turn about other axes to fit them)"})
+        residuals = {"unit": "uT", "in_plane_radius_rms_error": float(np.sqrt(np.mean((r - F) ** 2))),
+                     "radius_uT": F, "unit_circle_mean": radius}
+    else:
+        A, b = _ellipsoid(m - c0)
+        try:
+            c = -np.linalg.solve(A, b)
+        except np.linalg.LinAlgError as e:
+            raise DegenerateInput(f"{where}: the magnetometer ellipsoid fit failed ({e})") from e
+        An = A / (1 + c @ A @ c)
+        if np.any(np.linalg.eigvalsh(An) <= 0):
+            raise DegenerateInput(f"{where}: the magnetometer readings do not trace an ellipsoid (disturbed field or "
+                                  "too little rotation); turn the device about several axes away from metal")
+        W = _sqrtm_spd(An)
+        F = field_uT if field_uT is not None else float(np.linalg.det(An) ** (-1 / 6))
+        M = F * W
+        bias = c0 + c
+        cal = (m - bias) @ M.T
+        r = np.linalg.norm(cal, axis=1)
+        quality.update({"fit": "ellipsoid"})
+        residuals = {"unit": "uT", "radius_rms_error": float(np.sqrt(np.mean((r - F) ** 2))), "radius_uT": F}
+    quality["condition_number"] = float(np.linalg.cond(M))
+    return SensorCalibration("mag", "mag", M, bias, residuals=residuals, fit_quality=quality,
+                             extra={"field_uT": F})
+
+
+def gyro_heading(accel, gyro, fs_hz, heading0_deg):
+    """Compass heading (deg) of the x axis from integrating calibrated gyro (N, 3) rad/s.
+
+    The start orientation is the accelerometer's tilt at the first sample with compass
+    heading ``heading0_deg`` (the thesis used a handheld compass: 130 deg).
+    """
+    a0 = np.asarray(accel, float)[:20].mean(axis=0)
+    u = a0 / np.linalg.norm(a0)
+    # sensor-to-ENU start orientation: rotate the up vector onto z, then set the heading
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(u, z)
+    s = np.linalg.norm(axis)
+    q_tilt = quat.from_axis_angle(axis / s, np.arcsin(min(1.0, s))) if s > 1e-9 else np.array([1.0, 0, 0, 0])
+    if np.dot(u, z) < 0 and s <= 1e-9:
+        q_tilt = np.array([0.0, 1.0, 0.0, 0.0])
+    x_w = quat.rotate(q_tilt, np.array([1.0, 0, 0]))
+    yaw_now = np.arctan2(x_w[1], x_w[0])
+    yaw_want = np.radians(90.0 - heading0_deg)     # compass (cw from north) -> ENU yaw (ccw from east)
+    q0 = quat.mul(quat.from_axis_angle(z, yaw_want - yaw_now), q_tilt)
+    q = quat.integrate_gyro(q0, np.asarray(gyro, float), 1.0 / fs_hz)[:-1]
+    x_w = quat.rotate(q, np.array([1.0, 0, 0]))
+    return (90.0 - np.degrees(np.arctan2(x_w[:, 1], x_w[:, 0]))) % 360.0
+
+
+def heading_check(accel_cal, gyro_cal, mag_raw, mag_cal, fs_hz, true_heading_deg=None):
+    """The thesis's check (Figure 4.5): magnetometer heading, raw and calibrated, vs the gyro's.
+
+    The gyroscope heading starts at the calibrated magnetometer's heading of the first samples.
+    Returns a dict of RMS and max differences in deg (and against ``true_heading_deg``,
+    (N,) compass deg, when given — the simulator's truth).
+    """
+    h_raw = compass_heading(accel_cal, mag_raw)
+    h_cal = compass_heading(accel_cal, mag_cal)
+    h0 = float(np.degrees(np.angle(np.mean(np.exp(1j * np.radians(h_cal[:20]))))) % 360)
+    h_gyr = gyro_heading(accel_cal, gyro_cal, fs_hz, h0)
+    out = {"start_heading_deg": h0}
+    for name, h in (("raw", h_raw), ("calibrated", h_cal)):
+        d = wrap_deg(h - h_gyr)
+        out[f"{name}_vs_gyro_rms_deg"] = float(np.sqrt(np.mean(d ** 2)))
+        out[f"{name}_vs_gyro_max_deg"] = float(np.max(np.abs(d)))
+        if true_heading_deg is not None:
+            t = wrap_deg(h - np.asarray(true_heading_deg, float))
+            out[f"{name}_vs_truth_rms_deg"] = float(np.sqrt(np.mean(t ** 2)))
+    turned = np.cumsum(wrap_deg(np.diff(h_gyr)))
+    out["gyro_turned_deg"] = {"min": float(turned.min(initial=0)), "max": float(turned.max(initial=0))}
+    return out

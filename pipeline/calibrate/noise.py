@@ -1,0 +1,175 @@
+"""Noise characterisation of a still recording (thesis §4.1.4, Table 4.2) and Allan deviation.
+
+For each sensor axis: variance and standard deviation, Pearson kurtosis (3 for a Gaussian,
+as Table 4.2 uses it — note that a reading whose noise is smaller than one LSB is mostly one
+value with rare steps and has a huge kurtosis, which is what the thesis's gyro figures of
+1240 and 5199 show), and the overlapping Allan deviation (IEEE Std 952-1997, annex C):
+
+    theta_k = dt * cumsum(x);  sigma^2(tau = m dt) = sum_k (theta_{k+2m} - 2 theta_{k+m} + theta_k)^2
+                                                    / (2 tau^2 (N - 2m))
+
+with the usual read-outs: the white-noise coefficient ``N`` (angle random walk for a gyro in
+rad/s/sqrt(Hz) = rad/sqrt(s), velocity random walk for an accelerometer in m/s^2/sqrt(Hz)),
+read from the slope -1/2 part of the curve as ``median(sigma sqrt(tau))`` — for white noise
+of std ``s`` per sample at rate ``fs``, ``N = s / sqrt(fs)``. Datasheets (and headmon.simulate)
+quote the one-sided PSD density ``S`` with ``s = S sqrt(fs / 2)``, i.e. ``S = sqrt(2) N``; both
+are reported (``white_noise_density`` = N, ``noise_density_one_sided`` = S); the bias
+instability ``B = min(sigma) / 0.664`` at the curve's minimum; and the rate random walk
+``K = sigma sqrt(3 / tau)`` on the slope +1/2 part when the recording reaches it.
+
+From these, :func:`filter_noise` gives the numbers the fusion filters need: the per-sample
+measurement noise (std and variance at the recording's rate, ``N sqrt(fs)``) of every
+sensor, and the gyro bias random-walk process noise per second (``K^2``; if the recording is
+too short to see ``K``, an upper bound from the bias instability, flagged as such).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from headmon.errors import DegenerateInput
+
+SENSOR_UNITS = {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT"}
+
+
+def pearson_kurtosis(x, axis=0):
+    """Kurtosis (not excess: 3 for a Gaussian) along ``axis``; NaN for a constant signal."""
+    x = np.asarray(x, float)
+    d = x - x.mean(axis=axis, keepdims=True)
+    m2 = np.mean(d * d, axis=axis)
+    m4 = np.mean(d ** 4, axis=axis)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(m2 > 0, m4 / np.where(m2 > 0, m2 * m2, 1), np.nan)
+
+
+def allan_deviation(x, fs_hz, n_taus=60, min_clusters=9):
+    """Overlapping Allan deviation of (N,) or (N, k) ``x`` at log-spaced cluster times.
+
+    Returns ``(taus_s (T,), adev (T, k))``; the largest tau leaves ``min_clusters`` clusters.
+    """
+    x = np.asarray(x, float)
+    if x.ndim == 1:
+        x = x[:, None]
+    n = x.shape[0]
+    dt = 1.0 / fs_hz
+    m_max = (n - 1) // min_clusters
+    if m_max < 1:
+        raise DegenerateInput(f"{n} samples are too few for an Allan deviation")
+    ms = np.unique(np.round(np.logspace(0, np.log10(m_max), n_taus)).astype(np.int64))
+    theta = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x - x.mean(axis=0), axis=0) * dt])
+    out = np.empty((len(ms), x.shape[1]))
+    for i, m in enumerate(ms):
+        d = theta[2 * m:] - 2 * theta[m:-m] + theta[:-2 * m]
+        tau = m * dt
+        out[i] = np.sqrt(np.sum(d * d, axis=0) / (2 * tau * tau * (n - 2 * m)))
+    return ms * dt, out
+
+
+def allan_readouts(taus, adev):
+    """White-noise density N, bias instability B (+ its tau) and rate random walk K of one curve."""
+    taus = np.asarray(taus, float)
+    s = np.asarray(adev, float).reshape(-1)
+    lt, ls = np.log(taus), np.log(np.maximum(s, 1e-300))
+    slope = np.gradient(ls, lt)
+    i_min = int(np.argmin(s))
+    white = (slope < -0.3) & (slope > -0.7) & (np.arange(len(s)) < max(i_min, 1))
+    if not np.any(white):
+        white = np.zeros(len(s), bool)
+        white[: max(1, min(3, len(s)))] = True
+    N = float(np.median(s[white] * np.sqrt(taus[white])))
+    B = float(s[i_min] / 0.664)
+    rrw = (slope > 0.3) & (slope < 0.7) & (np.arange(len(s)) > i_min)
+    K = float(np.median(s[rrw] * np.sqrt(3.0 / taus[rrw]))) if np.count_nonzero(rrw) >= 3 else None
+    return {"white_noise_density": N, "bias_instability": B, "bias_instability_tau_s": float(taus[i_min]),
+            "rate_random_walk": K, "white_points": int(np.count_nonzero(white))}
+
+
+def noise(accel, gyro, mag, fs_hz, *, n_taus=60, min_duration_s=60.0, lsb=None, where="session"):
+    """Noise figures of a still recording: (N, 3) arrays (any may be None), SI units.
+
+    lsb: {"accel": (3,), "gyro": (3,), "mag": (3,)} quantisation steps in SI units (the
+    device's sensitivities), optional. Rounding to a step ``D`` adds white noise of variance
+    ``D^2/12`` when the noise is at least half a step; then
+    ``noise_density_dequantised = sqrt(S^2 - D^2 / (6 fs))`` estimates the part's own
+    density. Below half a step the readings are mostly one value and no such correction
+    holds: the figure is None there (``quantisation_limited`` true).
+
+    Returns a JSON-able dict: per sensor "variance", "std", "mean", "kurtosis" (per axis),
+    "allan": {"tau_s", "adev"} and its read-outs, and "filter" (:func:`filter_noise`).
+    """
+    out = {"sample_rate_hz": float(fs_hz), "sensors": {}}
+    arrays = {"accel": accel, "gyro": gyro, "mag": mag}
+    n = max((len(v) for v in arrays.values() if v is not None), default=0)
+    if n / fs_hz < min_duration_s:
+        raise DegenerateInput(f"{where}: {n / fs_hz:.1f} s of data; noise characterisation needs at least "
+                              f"{min_duration_s:.0f} s still (the thesis used 500 s: 50 000 samples at 100 Hz)")
+    out["duration_s"] = n / fs_hz
+    for name, x in arrays.items():
+        if x is None:
+            continue
+        x = np.asarray(x, float)
+        if not np.all(np.isfinite(x)):
+            x = x[np.all(np.isfinite(x), axis=1)]
+        taus, adev = allan_deviation(x, fs_hz, n_taus=n_taus)
+        ro = [allan_readouts(taus, adev[:, i]) for i in range(x.shape[1])]
+        var = x.var(axis=0)
+        unit = SENSOR_UNITS[name]
+        out["sensors"][name] = {
+            "unit": unit, "mean": x.mean(axis=0).tolist(), "variance": var.tolist(), "std": np.sqrt(var).tolist(),
+            "kurtosis": pearson_kurtosis(x).tolist(),
+            "distinct_values": [int(len(np.unique(x[:, i]))) for i in range(x.shape[1])],
+            "white_noise_density": [r["white_noise_density"] for r in ro],
+            "white_noise_density_unit": f"{unit}/sqrt(Hz)",
+            "noise_density_one_sided": [float(np.sqrt(2) * r["white_noise_density"]) for r in ro],
+            "bias_instability": [r["bias_instability"] for r in ro],
+            "bias_instability_tau_s": [r["bias_instability_tau_s"] for r in ro],
+            "rate_random_walk": [r["rate_random_walk"] for r in ro],
+            "rate_random_walk_unit": f"{unit}*sqrt(Hz)",
+            "allan": {"tau_s": taus.tolist(), "adev": adev.T.tolist()},
+        }
+        if lsb is not None and lsb.get(name) is not None:
+            d = np.broadcast_to(np.asarray(lsb[name], float), (x.shape[1],))
+            S = np.sqrt(2) * np.array([r["white_noise_density"] for r in ro])
+            deq = np.sqrt(np.maximum(S * S - d * d / (6 * fs_hz), 0.0))
+            limited = deq * np.sqrt(fs_hz / 2) < 0.5 * d    # the part's own noise std vs the step
+            out["sensors"][name]["lsb"] = d.tolist()
+            out["sensors"][name]["quantisation_limited"] = limited.tolist()
+            out["sensors"][name]["noise_density_dequantised"] = [None if lim else float(v)
+                                                                 for lim, v in zip(limited, deq)]
+        if name == "gyro":
+            out["sensors"][name]["angle_random_walk_deg_per_sqrt_h"] = [
+                float(np.degrees(r["white_noise_density"]) * 60) for r in ro]
+            out["sensors"][name]["bias_instability_deg_per_h"] = [float(np.degrees(r["bias_instability"]) * 3600)
+                                                                  for r in ro]
+        if name == "accel":
+            out["sensors"][name]["velocity_random_walk_m_s_per_sqrt_h"] = [r["white_noise_density"] * 60 for r in ro]
+    out["filter"] = filter_noise(out, fs_hz)
+    return out
+
+
+def filter_noise(result, fs_hz):
+    """Process and measurement noise for the fusion filters from a :func:`noise` result.
+
+    Keys (per axis lists, SI units):
+      ``<sensor>_noise_std``: per-sample white-noise std at ``fs_hz`` (N sqrt(fs)), and
+      ``<sensor>_noise_var``: its square — the Kalman measurement noise R of accel and mag, and
+      the gyro's process noise on the integrated rate (Q per step = gyro_noise_var * dt^2 in rad^2).
+      ``gyro_bias_rw_var_per_s``: (rad/s)^2 per second added to the gyro bias state (Q_bias = this * dt);
+      ``gyro_bias_rw_source``: "rate random walk" (seen in the Allan curve) or "bias instability
+      bound" (B^2 / tau_B, an upper bound, when the recording is too short to show it).
+    """
+    f = {"sample_rate_hz": float(fs_hz)}
+    for name, s in result["sensors"].items():
+        N = np.asarray(s["white_noise_density"], float)
+        f[f"{name}_noise_std"] = (N * np.sqrt(fs_hz)).tolist()
+        f[f"{name}_noise_var"] = (N * N * fs_hz).tolist()
+        f[f"{name}_noise_unit"] = SENSOR_UNITS[name]
+    g = result["sensors"].get("gyro")
+    if g is not None:
+        K = g["rate_random_walk"]
+        if all(k is not None for k in K):
+            f["gyro_bias_rw_var_per_s"] = [k * k for k in K]
+            f["gyro_bias_rw_source"] = "rate random walk"
+        else:
+            f["gyro_bias_rw_var_per_s"] = [b * b / t for b, t in zip(g["bias_instability"], g["bias_instability_tau_s"])]
+            f["gyro_bias_rw_source"] = "bias instability bound"
+    return f

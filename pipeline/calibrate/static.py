@@ -1,0 +1,206 @@
+"""Finding still periods in a recording and telling which pose each one is.
+
+A sample is *still* when, over a centred window of ``window_s``, the standard deviation of
+every accelerometer axis and of every gyroscope axis is small and the mean gyroscope rate is
+close to the gyroscope's bias (estimated as the median rate over the candidate still
+windows, so a gyro bias of several deg/s, as the thesis measured in §4.1.2, does not hide
+still periods). The thresholds adapt to the sensor: each is ``noise_factor`` times a low
+percentile of the windowed statistic over the whole recording, clipped to an absolute
+range, so a noisy part and a quiet part both work. Runs of still samples shorter than
+``min_still_s`` are dropped, and ``trim_s`` is cut from both ends of each run so hand
+movements at the start and end of a pose do not leak into its mean.
+
+All functions take (N, 3) arrays in SI units (m/s^2, rad/s) and the sample rate in Hz.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from headmon.errors import DegenerateInput
+from headmon.quat import GRAVITY
+
+AXIS_NAMES = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class StaticParams:
+    """How still periods are found.
+
+    window_s: length of the moving window, s (default 0.5). Longer = fewer false stills
+        during slow motion, but short poses are lost.
+    min_still_s: shortest still period kept, s (default 2.0; the thesis recorded 30 s per pose).
+    trim_s: cut from both ends of each still period, s (default 0.25).
+    noise_factor: threshold = noise_factor x the 10th percentile of the windowed statistic (default 4).
+    accel_std_range_mps2: (min, max) clip of the accel std threshold, m/s^2 (default 0.01..0.15).
+    gyro_std_range_rad_s: (min, max) clip of the gyro std threshold, rad/s (default 0.003..0.05).
+    gyro_rate_max_rad_s: largest |mean rate - bias| of a still window, rad/s (default 0.05, ~3 deg/s).
+    """
+
+    window_s: float = 0.5
+    min_still_s: float = 2.0
+    trim_s: float = 0.25
+    noise_factor: float = 4.0
+    accel_std_range_mps2: tuple = (0.01, 0.15)
+    gyro_std_range_rad_s: tuple = (0.003, 0.05)
+    gyro_rate_max_rad_s: float = 0.05
+
+
+@dataclass
+class StillPeriod:
+    """One still period: samples ``[start, stop)`` and the mean readings over it."""
+
+    start: int
+    stop: int
+    accel_mean: np.ndarray
+    gyro_mean: np.ndarray | None
+    accel_std: np.ndarray
+    pose: str | None = None          # "+x" = x axis up (accel x reads +g), "-z" = z axis down, ...
+    tilt_deg: float | None = None    # angle between measured gravity and the nearest axis
+
+    @property
+    def n(self) -> int:
+        return self.stop - self.start
+
+
+def moving_mean(x, w):
+    """Centred moving mean of (N, k) ``x`` over ``w`` samples (edges use a shorter window)."""
+    x = np.asarray(x, dtype=float)
+    n = x.shape[0]
+    c = np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x, axis=0)])
+    h = w // 2
+    lo = np.clip(np.arange(n) - h, 0, n)
+    hi = np.clip(np.arange(n) - h + w, 0, n)
+    return (c[hi] - c[lo]) / (hi - lo)[:, None]
+
+
+def moving_std(x, w):
+    x = np.asarray(x, dtype=float)
+    x0 = x - np.mean(x, axis=0)  # better conditioning of the cumulative sums
+    m = moving_mean(x0, w)
+    m2 = moving_mean(x0 * x0, w)
+    return np.sqrt(np.maximum(m2 - m * m, 0.0))
+
+
+def still_mask(accel, gyro, fs_hz, params: StaticParams = StaticParams()):
+    """Boolean (N,) mask of still samples (see the module docstring)."""
+    accel = np.asarray(accel, dtype=float)
+    n = accel.shape[0]
+    w = max(3, int(round(params.window_s * fs_hz)))
+    if n < w:
+        raise DegenerateInput(f"recording has {n} samples ({n / fs_hz:.2f} s); finding still periods needs at "
+                              f"least one window of {params.window_s} s")
+    sa = moving_std(accel, w).max(axis=1)
+    lo, hi = params.accel_std_range_mps2
+    thr_a = np.clip(params.noise_factor * np.percentile(sa, 10), lo, hi)
+    ok = sa <= thr_a
+    if gyro is not None:
+        gyro = np.asarray(gyro, dtype=float)
+        sg = moving_std(gyro, w).max(axis=1)
+        lo, hi = params.gyro_std_range_rad_s
+        thr_g = np.clip(params.noise_factor * np.percentile(sg, 10), lo, hi)
+        ok &= sg <= thr_g
+        if np.any(ok):
+            mg = moving_mean(gyro, w)
+            bias = np.median(mg[ok], axis=0)
+            ok &= np.linalg.norm(mg - bias, axis=1) <= params.gyro_rate_max_rad_s
+    return ok
+
+
+def runs(mask):
+    """(start, stop) index pairs of the runs of True in a boolean array."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+
+def find_still_periods(accel, gyro, fs_hz, params: StaticParams = StaticParams()):
+    """Still periods (list of :class:`StillPeriod`, in time order) of a recording."""
+    accel = np.asarray(accel, dtype=float)
+    mask = still_mask(accel, gyro, fs_hz, params)
+    trim = int(round(params.trim_s * fs_hz))
+    min_n = max(1, int(round(params.min_still_s * fs_hz)))
+    out = []
+    for a, b in runs(mask):
+        a2, b2 = a + trim, b - trim
+        if b2 - a2 < min_n:
+            continue
+        out.append(StillPeriod(int(a2), int(b2), accel[a2:b2].mean(axis=0),
+                               None if gyro is None else np.asarray(gyro[a2:b2], float).mean(axis=0),
+                               accel[a2:b2].std(axis=0)))
+    return out
+
+
+def label_pose(accel_mean, max_tilt_deg=20.0):
+    """("+x"/"-x"/.../"+z" or None, tilt in deg) of a mean still accel reading.
+
+    "+x" means the x axis points up (the accelerometer reads +g on x, as in FLU at rest).
+    None when gravity is more than ``max_tilt_deg`` from every axis (ambiguous pose).
+    """
+    a = np.asarray(accel_mean, dtype=float)
+    u = a / np.linalg.norm(a)
+    k = int(np.argmax(np.abs(u)))
+    tilt = float(np.degrees(np.arccos(min(1.0, abs(u[k])))))
+    if tilt > max_tilt_deg:
+        return None, tilt
+    return ("+" if u[k] > 0 else "-") + AXIS_NAMES[k], tilt
+
+
+SIX_POSES = ("+x", "-x", "+y", "-y", "+z", "-z")
+POSE_WORDS = {"+x": "x axis up", "-x": "x axis down", "+y": "y axis up", "-y": "y axis down",
+              "+z": "z axis up", "-z": "z axis down"}
+
+
+def identify_six_poses(periods, max_tilt_deg=20.0, where="session"):
+    """Map each of the six poses to the longest still period showing it.
+
+    Returns ``(poses, notes)``: ``poses`` {"+x": StillPeriod, ...} with all six keys, and
+    ``notes``, a list of strings about ambiguous or repeated periods. Raises
+    :class:`DegenerateInput` naming every missing pose.
+    """
+    poses, notes = {}, []
+    for p in periods:
+        label, tilt = label_pose(p.accel_mean, max_tilt_deg)
+        p.pose, p.tilt_deg = label, tilt
+        if label is None:
+            notes.append(f"still period at samples {p.start}-{p.stop} is ambiguous: gravity is {tilt:.0f} deg from "
+                         f"the nearest axis (limit {max_tilt_deg:.0f} deg); ignored")
+            continue
+        if label in poses:
+            notes.append(f"pose {label} ({POSE_WORDS[label]}) seen more than once; the longest still period is used")
+            if p.n <= poses[label].n:
+                continue
+        poses[label] = p
+    missing = [s for s in SIX_POSES if s not in poses]
+    if missing:
+        found = ", ".join(f"{k} ({v.n} samples)" for k, v in poses.items()) or "none"
+        amb = sum(1 for p in periods if p.pose is None)
+        raise DegenerateInput(
+            f"{where}: six-pose calibration needs all six poses; missing: "
+            + ", ".join(f"{m} ({POSE_WORDS[m]})" for m in missing)
+            + f". Found: {found}; {len(periods)} still period(s), {amb} ambiguous (more than {max_tilt_deg:.0f} deg "
+            "from every axis). Record each missing pose still for a few seconds, or lower --min-still-s.")
+    return poses, notes
+
+
+def check_saturation(x, full_scale, what, where="session", margin=1.5, lsb=None):
+    """Raise DegenerateInput if any value of (N, 3) ``x`` is at the sensor's full scale (3,)."""
+    if full_scale is None:
+        return
+    fs = np.asarray(full_scale, dtype=float).reshape(-1)
+    tol = (np.asarray(lsb, float) * margin) if lsb is not None else fs * 1e-3
+    at = np.abs(np.asarray(x, float)) >= fs - tol
+    if np.any(at):
+        ax = [AXIS_NAMES[i] for i in range(at.shape[1]) if at[:, i].any()]
+        i = int(np.flatnonzero(at.any(axis=1))[0])
+        raise DegenerateInput(
+            f"{where}: the {what} is saturated ({at.sum()} readings at full scale on axis {', '.join(ax)}, first at "
+            f"sample {i}); a saturated reading says nothing about the true value. Repeat the recording more gently "
+            "or with a larger sensor range.")
+
+
+def gravity_norm_spread(periods):
+    """Relative spread (max-min)/g of the raw gravity norm over still periods (a quality figure)."""
+    norms = np.array([np.linalg.norm(p.accel_mean) for p in periods])
+    return float((norms.max() - norms.min()) / GRAVITY) if len(norms) else float("nan")
