@@ -32,12 +32,45 @@ G_MG = 1000.0 / quat.GRAVITY
 POS_BIN_M = 0.5
 
 
+class _Oval:
+    """The ISU short-track oval (111.12 m, r = 8.5 m), used only when ``headmon.laps.track``
+    is unavailable; same conventions: ``s`` from the curve-2 exit, counter-clockwise."""
+
+    def __init__(self, length_m=111.12, radius_m=8.5, start_offset_m=0.0, direction=1, name="short"):
+        self.length_m, self.radius_m, self.start_offset_m = float(length_m), float(radius_m), float(start_offset_m)
+        self.direction, self.name = int(direction), name
+        self.straight_m = (self.length_m - 2 * np.pi * self.radius_m) / 2
+        self.half_lap_m = self.length_m / 2
+
+    @property
+    def curve_exits_m(self):
+        return np.mod(np.array([0.0, self.half_lap_m]) - self.start_offset_m, self.length_m)
+
+    def from_start(self, s):
+        return np.mod(np.asarray(s, float) - self.start_offset_m, self.length_m)
+
+    def xy(self, s):
+        s = np.mod(np.asarray(s, float), self.length_m)
+        S, r, d = self.straight_m, self.radius_m, self.direction
+        C = np.pi * r
+        x, y = np.empty_like(s), np.empty_like(s)
+        m0, m1, m2 = s < S, (s >= S) & (s < S + C), (s >= S + C) & (s < 2 * S + C)
+        m3 = s >= 2 * S + C
+        x[m0], y[m0] = -S / 2 + s[m0], -d * r
+        a = (s[m1] - S) / r
+        x[m1], y[m1] = S / 2 + r * np.sin(a), -d * r * np.cos(a)
+        x[m2], y[m2] = S / 2 - (s[m2] - S - C), d * r
+        a = (s[m3] - 2 * S - C) / r
+        x[m3], y[m3] = -S / 2 - r * np.sin(a), d * r * np.cos(a)
+        return np.stack([x, y], axis=-1)
+
+
 def track_of(session):
     """The laps stage's track (from ``/speed`` or laps metadata), else the ISU short track."""
     try:
-        from headmon.laps.track import Track, make_track
-    except ImportError:  # pragma: no cover - the laps package ships with headmon
-        return None
+        from headmon.laps.track import Track
+    except ImportError:
+        Track = _Oval
     spec = None
     sp = session.stage("speed")
     if sp is not None:
@@ -58,7 +91,7 @@ def track_of(session):
                          direction=int(spec.get("direction", 1)), name=str(spec.get("name", "")))
         except (KeyError, TypeError, ValueError):
             pass
-    return make_track("short")
+    return Track(length_m=111.12, radius_m=8.5, name="short")
 
 
 def lateral(session, start_ns=None, end_ns=None):

@@ -1,6 +1,6 @@
 """Fixtures: small synthetic stage outputs written with the real writers (StageWriter, pyarrow).
 
-A 100 Hz skating session on the ISU short track (``headmon.laps.track``): the skater's
+A 100 Hz skating session on the ISU short track (same geometry as ``headmon.laps.track``): the skater's
 speed oscillates around ``v_mean``; the head yaws with the direction of travel, leans into
 the curves and tilts forward; the world acceleration is the centripetal plus the
 along-track one. Half-lap boundaries are the curve exits, so the laps table is exact.
@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from headmon import quat
-from headmon.laps.track import make_track
 from headmon.mcapio import StageWriter
 
 T0_NS = 1_765_000_000_000_000_000
@@ -23,9 +22,37 @@ RATE = 100.0
 MODEL_JSON = Path(__file__).resolve().parents[2] / "pipeline" / "classify" / "thesis-table-5.1.json"
 
 
+class Oval:
+    """Short-track oval for the fixture (independent of headmon.laps): s from a curve exit."""
+
+    length_m, radius_m, start_offset_m, direction, name = 111.12, 8.5, 0.0, 1, "short"
+    straight_m = (111.12 - 2 * np.pi * 8.5) / 2
+    half_lap_m = 111.12 / 2
+
+    def _seg(self, s):
+        s = np.mod(s, self.length_m)
+        S, C = self.straight_m, np.pi * self.radius_m
+        seg = np.searchsorted([S, S + C, 2 * S + C], s, side="right")
+        return seg, s - np.array([0.0, S, S + C, 2 * S + C])[seg]
+
+    def curvature(self, s):
+        return np.where(self._seg(s)[0] % 2 == 1, 1 / self.radius_m, 0.0)
+
+    def tangent_angle(self, s):
+        seg, u = self._seg(s)
+        return np.array([0.0, 0.0, np.pi, np.pi])[seg] + np.where(seg % 2 == 1, u / self.radius_m, 0.0)
+
+    def from_start(self, s):
+        return np.mod(s, self.length_m)
+
+    def to_dict(self):
+        return {"name": self.name, "length_m": self.length_m, "radius_m": self.radius_m,
+                "straight_m": self.straight_m, "start_offset_m": 0.0, "direction": 1}
+
+
 def skate_signals(duration_s=60.0, v_mean=9.0, seed=0):
     rng = np.random.default_rng(seed)
-    tr = make_track("short")
+    tr = Oval()
     n = int(duration_s * RATE)
     t = np.arange(n) / RATE
     v = v_mean + 0.6 * np.sin(2 * np.pi * t / 23.0) + 0.2 * rng.standard_normal() - 0.03 * t

@@ -193,3 +193,13 @@ def test_long_recording_is_decimated(tmp_path):
     fig = fig[:fig.index("</figure>")]
     assert len(fig) < 600_000                          # ~3 * ENVELOPE_BINS points, not 1.2 M
     assert render.ENVELOPE_BINS * 3 < n
+
+
+def test_fallback_oval_matches_laps_track():
+    import pytest
+    track = pytest.importorskip("headmon.laps.track", reason="headmon.laps not present")
+    from headmon.report.skating import _Oval
+    s = np.linspace(0, 300, 2001)
+    a, b = track.make_track("short", start_offset_m=7.0), _Oval(start_offset_m=7.0)
+    assert np.allclose(a.xy(s), b.xy(s), atol=1e-9)
+    assert np.allclose(a.curve_exits_m, b.curve_exits_m)
