@@ -295,8 +295,10 @@ def fit_file(method, paths, *, base: Calibration | None = None, params: StaticPa
         checks = []
         for r in recs:
             a_cal, g_cal, _ = apply_calibration(r["accel"], r["gyro"], None, cal_src)
+            g_cal, rezero = rezero_gyro(a_cal, g_cal, r["fs"], params)
             m_cal = sc.apply(r["mag"])
-            checks.append({"session": r["path"], **heading_check(a_cal, g_cal, r["mag"], m_cal, r["fs"])})
+            checks.append({"session": r["path"], "gyro_rezeroed": rezero,
+                           **heading_check(a_cal, g_cal, r["mag"], m_cal, r["fs"])})
         sc.fit_quality["heading_check"] = checks
         sc.fit_quality["heading_check_uses"] = ("the accel/gyro calibration being updated"
                                                 if base is not None and base.sensors else
@@ -315,6 +317,28 @@ def fit_file(method, paths, *, base: Calibration | None = None, params: StaticPa
     if force and base.device_id and device_id and base.device_id != device_id:
         new.device_id = base.device_id
     return base.merged(new)
+
+
+def rezero_gyro(accel, gyro, fs, params):
+    """Remove the gyro reading of the session's still periods (interpolated between them).
+
+    A MEMS gyro bias drifts between sessions by a tenth of a deg/s — 6 deg of heading per
+    minute — so the heading check re-zeroes the gyro on the still periods of the rotation
+    session itself, as the thesis's procedure (still at the start and between turns) allows.
+    """
+    from headmon.calibrate.static import find_still_periods
+
+    try:
+        periods = find_still_periods(accel, gyro, fs, params)
+    except DegenerateInput:
+        periods = []
+    if not periods:
+        return gyro, "no still period found: not re-zeroed"
+    c = np.array([(p.start + p.stop) / 2 for p in periods])
+    b = np.array([p.gyro_mean for p in periods])
+    t = np.arange(len(gyro))
+    drift = np.stack([np.interp(t, c, b[:, i]) for i in range(3)], axis=1)
+    return gyro - drift, f"on {len(periods)} still period(s), mean {np.degrees(b.mean(0)).round(3).tolist()} deg/s"
 
 
 # ----------------------------------------------------------------------------- apply
