@@ -1,0 +1,107 @@
+"""``headmon ingest``: device recordings, captures, a live port or CSV -> raw.mcap."""
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+
+import click
+
+from headmon.cli.common import echo, output_option, strict_option
+from headmon.errors import InputError
+
+FORMATS = ("auto", "sdlog", "serial", "csv", "image")
+
+
+@click.command()
+@click.argument("sources", nargs=-1, type=click.Path(path_type=Path))
+@output_option("Output MCAP file (raw.mcap): /imu, /imu_raw, /events, device and link statistics.")
+@click.option("--format", "fmt", type=click.Choice(FORMATS), default="auto", show_default=True,
+              help="Source format; auto detects SD logs (HMLOG header), directories of them, card images, "
+                   "CSV and serial captures.")
+@strict_option
+@click.option("--start-time", "start_time", default=None, metavar="TIME",
+              help="Unix time of sample index 0 (device) or of time 0 (CSV): ISO 8601 (UTC if no zone) or "
+                   "integer ns. Default: the SD header's time, the capture's TIME_SYNC_REPLY, else the "
+                   "Unix epoch 1970-01-01T00:00:00Z.")
+@click.option("--session", "session_id", type=int, default=None,
+              help="SD session id to ingest when logs of several sessions are given. Default: the only one.")
+@click.option("--columns", default=None, metavar="MAP",
+              help="CSV column mapping FIELD=COLUMN[@UNIT],... with FIELD time, accel, gyro, mag (three "
+                   "columns joined by ';') or accel_x..mag_z. Default: x-io style names with units.")
+@click.option("--rate", "rate_hz", type=float, default=None,
+              help="CSV only: sample rate in Hz when the time column counts samples (unit 'samples').")
+@click.option("--port", default=None, metavar="DEV",
+              help="Record a live device on this serial port (e.g. /dev/ttyUSB0) instead of reading files.")
+@click.option("--baud", type=int, default=115200, show_default=True, help="Live port: baud rate, bit/s.")
+@click.option("--duration", "duration_s", type=float, default=None,
+              help="Live port: stop after this many seconds. Default: until Ctrl-C or SIGTERM.")
+@click.option("--no-raw", is_flag=True, help="Do not write /imu_raw (the int16 counts).")
+@click.option("--window", "reorder_window", type=int, default=256, show_default=True,
+              help="Samples a late sample may trail the newest one and still be sorted in.")
+def ingest(sources, output, fmt, strict, start_time, session_id, columns, rate_hz, port, baud, duration_s,
+           no_raw, reorder_window):
+    """SD logs / card image / serial capture / CSV / live port -> raw.mcap
+
+    Gaps stay visible (never filled); corrupt frames and blocks are skipped and counted
+    (--strict fails instead, naming the file and byte offset).
+
+    \b
+    Example:
+      headmon ingest sess/sd/ -o raw.mcap
+      headmon ingest card.img --format image --session 3 -o raw.mcap
+      headmon ingest serial.cap -o raw.mcap --strict
+      headmon ingest sensor_data.csv --start-time 2026-12-12T10:00:00Z -o raw.mcap
+      headmon ingest --port /dev/ttyUSB0 --duration 60 -o raw.mcap
+    """
+    from headmon.ingest.core import IngestParams, parse_time
+    params = IngestParams(format=fmt, strict=strict, start_time_ns=parse_time(start_time), session_id=session_id,
+                          columns=columns, csv_rate_hz=rate_hz, write_raw=not no_raw,
+                          reorder_window=reorder_window)
+    command = None  # provenance records the process's command line
+    if port:
+        if sources:
+            raise InputError("give either SOURCE files or --port DEV, not both")
+        _live(port, output, baud, duration_s, params, command)
+        return
+    if not sources:
+        raise InputError("no input: pass SD log files, a directory, a card image, a capture or a CSV, or --port DEV")
+    from headmon.ingest.core import ingest as run
+    rep = run(list(sources), output, params, command=command)
+    for m in rep.messages:
+        echo(f"Warning: {m}")
+    ls = rep.link_stats
+    gaps = ls.get("sequence_gaps", ls.get("time_gaps", 0))
+    miss = ls.get("missing_samples", ls.get("time_gap_estimated_missing_samples", 0))
+    extra = ""
+    if rep.format in ("sdlog", "image"):
+        extra = f", {ls['bad_blocks']} bad blocks, {ls['truncated_bytes']} truncated bytes"
+    elif rep.format == "serial":
+        extra = f", {ls['crc_errors']} CRC errors, {ls['bytes_skipped']} bytes skipped"
+    echo(f"{output}: {rep.samples:,} samples from {len(rep.files)} {rep.format} file(s); "
+         f"{gaps} gaps ({miss} samples missing){extra}")
+
+
+def _live(port, output, baud, duration_s, params, command):
+    from headmon.ingest.livecap import capture
+    stop = {"signal": None}
+
+    def handler(signum, frame):
+        stop["signal"] = signum
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        echo(f"Recording {port} at {baud} baud" + (f" for {duration_s} s" if duration_s else " until Ctrl-C") + " ...")
+        res = capture(port, output, baud=baud, duration_s=duration_s, params=params,
+                      should_stop=lambda: stop["signal"] is not None, command=command)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    ls = res.link_stats
+    if res.reason == "unplugged":
+        echo(f"Warning: {res.message}")
+    elif stop["signal"] is not None:
+        echo(f"Stopped by {signal.Signals(stop['signal']).name}.")
+    echo(f"{output}: {res.samples:,} samples in {res.duration_s:.1f} s; {ls['sequence_gaps']} gaps "
+         f"({ls['missing_samples']} samples missing), {ls['crc_errors']} CRC errors; "
+         f"stop command {'sent' if res.stop_sent else 'not sent'}"
+         + (" and acknowledged" if res.stop_acked else ""))

@@ -1,0 +1,476 @@
+"""``headmon ingest``: device recordings and CSV exports -> raw.mcap.
+
+Sources (``schemas/device-protocol.md`` for the device bytes):
+
+- ``sdlog``: SD-card log files of one session (any order, any names: ordered by block
+  sequence), or a directory holding them;
+- ``image``: a raw card image or block device, scanned for log headers;
+- ``serial``: capture files of the UART/radio link (garbage, partial frames, bad CRCs and
+  dropped packets between good frames);
+- ``csv``: x-io style exports (:mod:`headmon.ingest.csvin`);
+- a live port: :mod:`headmon.ingest.livecap`.
+
+Output (through :class:`headmon.mcapio.StageWriter`, atomic):
+
+- ``/imu`` (Imu): nominal SI values (:func:`headmon.device.counts_to_si`), time
+  ``start_time_ns + sample_index * 1e9 / rate`` (CSV: the file's own times);
+- ``/imu_raw`` (RawImu): the int16 counts as the device logged them (device sources only);
+- ``/events``: gaps (first missing index, how many), CRC errors, resyncs and bad blocks at
+  byte offsets, duplicates, out-of-order samples; at most ``max_events_per_kind`` per kind,
+  the rest summarised (an ``events_truncated`` event) and counted in ``link_stats``;
+- metadata ``device`` (descriptor, start time and where it came from), ``link_stats``
+  (flat counters: frames, skipped bytes, CRC failures, gaps, duplicates, blocks ...; per-file
+  details in ``files``), ``source`` (format, files, sizes, sha256).
+
+Gaps are never filled. Every source is read in chunks; memory does not grow with length.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from headmon.device import DEFAULT_DESCRIPTOR, DeviceDescriptor, counts_to_si
+from headmon.errors import CorruptInput, InputError
+from headmon.ingest import csvin, sdcard, serialcap
+from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
+
+FORMATS = ("auto", "sdlog", "serial", "csv", "image")
+SUPPORTED_TEXT = ("SD-card log files (start with the HMLOG header; --format sdlog), a directory of SD logs, "
+                  "a raw card image or block device (--format image), a serial capture of the device's "
+                  "packets (--format serial), a CSV export with unit-bearing column names such as "
+                  "'Time (s)', 'Accelerometer X (g)' (--format csv), or a live port (--port DEV)")
+DETECT_BYTES = 1 << 20
+
+
+@dataclass(frozen=True)
+class IngestParams:
+    """What ``headmon ingest`` does with its sources (every field has the CLI option's default).
+
+    format: ``auto`` detects; else one of ``sdlog``, ``serial``, ``csv``, ``image``.
+    strict: any corrupt byte (bad block, truncated block, CRC failure, skipped bytes,
+        unknown packet, malformed payload) raises :class:`CorruptInput` with the file and
+        byte offset of the first problem, instead of being skipped and counted.
+    start_time_ns: Unix time (ns) of sample index 0 (device sources) or of time 0 (CSV).
+        None: the SD header's time, the capture's TIME_SYNC_REPLY, else the epoch (0).
+    session_id: which session when SD logs of several sessions are given.
+    blocks_per_chunk: SD blocks decoded per step (65536 = 32 MiB, 1.77 M samples); bounds memory.
+    reorder_window: samples a late sample may trail the newest one and still be sorted in.
+    max_events_per_kind: bound of /events per kind (a bad day-long link would give millions).
+    columns, csv_rate_hz: CSV column mapping and sample rate (see :mod:`headmon.ingest.csvin`).
+    write_raw: also write /imu_raw (device sources).
+    """
+
+    format: str = "auto"
+    strict: bool = False
+    start_time_ns: int | None = None
+    session_id: int | None = None
+    blocks_per_chunk: int = 1 << 16
+    reorder_window: int = 256
+    max_events_per_kind: int = 1000
+    columns: str | None = None
+    csv_rate_hz: float | None = None
+    write_raw: bool = True
+
+
+def parse_time(text) -> int:
+    """Unix time in ns from an integer (ns), a float with a unit suffix, or ISO 8601 (UTC if no zone)."""
+    if text is None:
+        return None
+    if isinstance(text, (int, np.integer)):
+        return int(text)
+    s = str(text).strip()
+    if re.fullmatch(r"-?\d+", s):
+        return int(s)
+    m = re.fullmatch(r"(-?\d+(?:\.\d*)?)\s*(ns|us|ms|s)", s)
+    if m:
+        return int(round(float(m.group(1)) * {"ns": 1, "us": 1e3, "ms": 1e6, "s": 1e9}[m.group(2)]))
+    try:
+        d = _dt.datetime.fromisoformat(s.replace("Z", "+00:00"))
+    except ValueError:
+        raise InputError(f"--start-time: cannot read '{s}'; give ISO 8601 (2026-12-12T10:00:00Z) "
+                         f"or an integer of ns since the Unix epoch") from None
+    if d.tzinfo is None:
+        d = d.replace(tzinfo=_dt.timezone.utc)
+    delta = d - _dt.datetime(1970, 1, 1, tzinfo=_dt.timezone.utc)
+    return (delta.days * 86400 + delta.seconds) * 10**9 + delta.microseconds * 1000
+
+
+# --- format detection ------------------------------------------------------------------------
+
+def detect_format(path) -> str:
+    """``sdlog``, ``image``, ``csv`` or ``serial`` for one source; InputError if none fits."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such file or directory")
+    if path.is_dir():
+        return "sdlog"
+    if sdcard.is_block_device(path):
+        return "image"
+    if not path.is_file():
+        raise InputError(f"{path}: not a regular file, directory or block device")
+    if path.stat().st_size == 0:
+        raise InputError(f"{path}: empty file (0 bytes)")
+    if sdcard.has_log_magic(path):
+        return "sdlog"
+    if csvin.looks_like_csv(path):
+        return "csv"
+    if path.stat().st_size % sdcard.SECTOR == 0 and sdcard.image_has_logs(path):
+        return "image"
+    with open(path, "rb") as f:
+        head = f.read(DETECT_BYTES)
+    if serialcap.first_frame_offset(head) is not None:
+        return "serial"
+    raise InputError(f"{path}: unrecognised input (not an SD log, card image, serial capture or CSV "
+                     f"in its first {DETECT_BYTES >> 20} MiB); supported: {SUPPORTED_TEXT}; "
+                     f"force one with --format")
+
+
+# --- the device stream: tracker -> times -> SI -> writer -------------------------------------
+
+class DeviceStream:
+    """Order and account a device's samples and write them (shared by files and the live port).
+
+    Set ``descriptor`` and ``start_time_ns`` before the first samples come out (the tracker
+    holds the newest ``reorder_window`` samples back, so a DEVICE_INFO that arrives just
+    after the first SAMPLES still counts).
+    """
+
+    def __init__(self, writer, params: IngestParams, events: EventLog):
+        self.w = writer
+        self.params = params
+        self.events = events
+        self.tracker = SequenceTracker(window=params.reorder_window)
+        self.descriptor: DeviceDescriptor = DEFAULT_DESCRIPTOR
+        self.start_time_ns: int = 0
+        self.written = 0
+        self.last_t: int | None = None
+        self._locked = False
+
+    @property
+    def rate_mhz(self) -> int:
+        return int(round(self.descriptor.sample_rate_hz * 1000))
+
+    def now_ns(self) -> int:
+        return self.last_t if self.last_t is not None else self.start_time_ns
+
+    def push(self, idx_u32, raw):
+        if len(idx_u32):
+            self._emit(*self.tracker.feed(idx_u32, raw))
+
+    def close(self):
+        self._emit(*self.tracker.finish())
+
+    def _emit(self, idx, raw):
+        tr = self.tracker
+        for kind, at, n in tr.new_anomalies:
+            self.events.add(kind, self._t(at), at, samples=n)
+        if len(idx) == 0:
+            return
+        self._locked = True
+        t = sample_times_ns(idx, self.start_time_ns, self.rate_mhz)
+        for first, n in tr.new_gaps:
+            self.events.add("gap", int(sample_times_ns(np.array([first]), self.start_time_ns, self.rate_mhz)[0]),
+                            first, first_missing_index=int(first), missing_samples=int(n),
+                            duration_s=n / self.descriptor.sample_rate_hz)
+        accel, gyro, mag = counts_to_si(raw, self.descriptor)
+        idx32 = (idx & 0xFFFFFFFF).astype(np.uint32)
+        self.w.write("/imu", "Imu", t, sample_index=idx32, accel=accel, gyro=gyro, mag=mag)
+        if self.params.write_raw:
+            self.w.write("/imu_raw", "RawImu", t, sample_index=idx32, accel=raw[:, 0:3], gyro=raw[:, 3:6],
+                         mag=raw[:, 6:9])
+        self.written += len(idx)
+        self.last_t = int(t[-1])
+
+    def _t(self, index) -> int:
+        return int(sample_times_ns(np.array([index]), self.start_time_ns, self.rate_mhz)[0])
+
+
+# --- source collection -------------------------------------------------------------------------
+
+@dataclass
+class _Report:
+    format: str
+    files: list = field(default_factory=list)
+    samples: int = 0
+    link_stats: dict = field(default_factory=dict)
+    device: dict = field(default_factory=dict)
+    messages: list = field(default_factory=list)   # human-readable notes for the CLI
+
+
+def _file_info(path: Path) -> dict:
+    from headmon.mcapio import file_sha256
+    d = {"path": str(path)}
+    if sdcard.is_block_device(path):
+        d.update(bytes=sdcard._size(path), sha256=None, note="block device: not hashed")
+    else:
+        d.update(bytes=path.stat().st_size, sha256=file_sha256(path))
+    return d
+
+
+def _resolve_format(sources: list[Path], fmt: str) -> str:
+    if fmt not in FORMATS:
+        raise InputError(f"--format {fmt}: unknown; use one of {', '.join(FORMATS)}")
+    for p in sources:
+        if not Path(p).exists():
+            raise InputError(f"{p}: no such file or directory")
+    if fmt != "auto":
+        return fmt
+    found = {p: detect_format(p) for p in sources}
+    kinds = set(found.values())
+    if len(kinds) > 1:
+        desc = ", ".join(f"{p} ({k})" for p, k in found.items())
+        raise InputError(f"sources of different formats were given: {desc}; ingest one recording at a time")
+    return kinds.pop()
+
+
+def ingest(sources, output, params: IngestParams = IngestParams(), command: str | None = None) -> _Report:
+    """Ingest ``sources`` (paths of one recording) into the MCAP ``output``; returns a report.
+
+    Raises InputError (missing, unrecognised, wrong version, CSV header problems) and, with
+    ``params.strict``, CorruptInput at the first corrupt byte.
+    """
+    from headmon.mcapio import StageWriter, provenance
+    sources = [Path(s) for s in sources]
+    if not sources:
+        raise InputError("no input given; pass SD log files, a directory, a capture, a CSV or --port DEV")
+    fmt = _resolve_format(sources, params.format)
+    events = EventLog(params.max_events_per_kind)
+    if fmt == "sdlog":
+        parts = _sd_parts(sources, params)
+        files = [p.path for p in parts]
+    elif fmt == "image":
+        parts = []
+        for s in sources:
+            found = sdcard.scan_image(s)
+            if not found:
+                raise InputError(f"{s}: no headmon SD log header found in any 512-byte sector of this image")
+            parts += found
+        parts = sdcard.select_session(parts, params.session_id, str(sources[0]))
+        files = sources
+    elif fmt == "csv":
+        if len(sources) != 1:
+            raise InputError(f"CSV: give one file at a time ({len(sources)} given)")
+        files = sources
+    elif fmt == "serial":
+        for s in sources:
+            if s.is_dir():
+                raise InputError(f"{s}: is a directory; a serial capture is one file of raw bytes")
+        files = sources
+    else:  # pragma: no cover
+        raise AssertionError(fmt)
+    file_infos = [_file_info(Path(p)) for p in files]
+    prov = provenance(command, ())
+    prov["inputs"] = [{"path": d["path"], "sha256": d["sha256"]} for d in file_infos]
+
+    report = _Report(format=fmt, files=file_infos)
+    with StageWriter(output, command=command) as w:
+        if fmt in ("sdlog", "image"):
+            _ingest_sd(parts, w, params, events, report)
+        elif fmt == "serial":
+            _ingest_serial(files, w, params, events, report)
+        else:
+            _ingest_csv(files[0], w, params, events, report)
+        events.finalise(report.device.get("end_time_ns") or 0)
+        t, idx, kinds, details = events.sorted_arrays()
+        w.write_events("/events", t, idx, kinds, details)
+        report.link_stats["events_by_kind"] = dict(sorted(events.counts.items()))
+        w.add_metadata("device", report.device)
+        w.add_metadata("link_stats", report.link_stats)
+        w.add_metadata("source", {"format": fmt, "files": file_infos,
+                                  "bytes": sum(d["bytes"] for d in file_infos)})
+        w.add_metadata("provenance", prov)
+    return report
+
+
+# --- SD ----------------------------------------------------------------------------------------
+
+def _sd_parts(sources, params) -> list[sdcard.LogPart]:
+    parts = []
+    for s in sources:
+        if s.is_dir():
+            parts += sdcard.find_logs_in_dir(s)
+        else:
+            parts.append(sdcard.open_log_file(s))
+    return sdcard.select_session(parts, params.session_id, str(sources[0]))
+
+
+def _device_meta(desc: DeviceDescriptor, source: str, start_ns: int, start_source: str, **extra) -> dict:
+    d = desc.to_dict()
+    d.update(descriptor_source=source, start_time_ns=int(start_ns), start_time_source=start_source, **extra)
+    return d
+
+
+def _ingest_sd(parts, w, params, events, report):
+    first = parts[0].header
+    stream = DeviceStream(w, params, events)
+    stream.descriptor = first.descriptor
+    if params.start_time_ns is not None:
+        stream.start_time_ns, start_src = params.start_time_ns, "--start-time"
+    else:
+        stream.start_time_ns = first.start_time_ns
+        start_src = "log header (set by TIME_SYNC)" if first.flags & 1 else "log header (device clock guess, not synced)"
+    for p in parts[1:]:
+        h = p.header
+        if h.descriptor != first.descriptor or h.start_time_ns != first.start_time_ns:
+            events.add("header_mismatch", stream.now_ns(), 0, file=str(p.where),
+                       note="descriptor or start time differs from the session's first file; the first is used")
+    prev_end_seq = None
+    for p in parts:
+        if prev_end_seq is not None and p.header.first_block_seq != prev_end_seq:
+            missing = p.header.first_block_seq - prev_end_seq
+            events.add("file_sequence_gap", stream.now_ns(), 0, file=p.where, expected_block_seq=prev_end_seq,
+                       first_block_seq=p.header.first_block_seq, missing_blocks=missing)
+        st = p.stats
+        last_seq = None
+        for idx, raw, seq in _sd_chunks(p, params, events, stream):
+            stream.push(idx, raw)
+            if len(seq):
+                last_seq = int(seq[-1])
+        n_full = (p.size - sdlog_header_size()) // 512
+        prev_end_seq = (last_seq + 1) if last_seq is not None else p.header.first_block_seq + n_full
+        if st.truncated_bytes:
+            report.messages.append(f"{p.where}: {st.truncated_bytes} bytes after the last whole block "
+                                   f"(power cut mid-write?) were not used")
+    stream.close()
+    files = [p.stats_dict() for p in parts]
+    tr = stream.tracker.to_dict()
+    ls = {"source_format": "sdlog", "files": len(parts),
+          "blocks": sum(f["blocks"] for f in files), "bad_blocks": sum(f["bad_blocks"] for f in files),
+          "empty_blocks": sum(f["empty_blocks"] for f in files),
+          "truncated_bytes": sum(f["truncated_bytes"] for f in files),
+          "first_problem": next(({"file": f["path"], "offset": f["first_problem_offset"]} for f in files
+                                 if f["first_problem_offset"] is not None), None)}
+    ls.update(tr)
+    ls["per_file"] = files
+    report.link_stats = ls
+    report.samples = stream.written
+    report.device = _device_meta(stream.descriptor, "SD log header", stream.start_time_ns, start_src,
+                                 session_id=first.session_id, end_time_ns=stream.last_t)
+
+
+def sdlog_header_size():
+    from headmon.sdlog import HEADER_SIZE
+    return HEADER_SIZE
+
+
+def _sd_chunks(p, params, events, stream):
+    st = p.stats
+    seen_bad = seen_offs = 0
+    trunc_seen = False
+    data_start = p.offset + sdlog_header_size()
+    anchor = None   # (block position in the file, its first sample index) of a good block
+    for idx, raw, seq, first in sdcard.iter_part_chunks(p, params.blocks_per_chunk, params.strict):
+        if len(seq):
+            anchor = (int(seq[0]) - p.header.first_block_seq, int(first[0]))
+        if st.bad_blocks > seen_bad:
+            new_offs = st.bad_block_offsets[seen_offs:]
+            for off in new_offs:
+                pos = (int(off) - data_start) // 512
+                if anchor is not None:  # where the lost block's samples would have been
+                    at = max(0, anchor[1] + (pos - anchor[0]) * 27)
+                    t = stream._t(at)
+                else:
+                    at, t = 0, stream.now_ns()
+                events.add("bad_block", t, at, file=str(p.path), offset=int(off), block=pos)
+            events.count_only("bad_block", (st.bad_blocks - seen_bad) - len(new_offs))
+            seen_bad, seen_offs = st.bad_blocks, len(st.bad_block_offsets)
+        if st.truncated_bytes and not trunc_seen:
+            trunc_seen = True
+            end = p.end if p.end is not None else p.offset + p.size
+            events.add("truncated_block", stream.now_ns(), 0, file=str(p.path), offset=int(end - st.truncated_bytes),
+                       lost_bytes=int(st.truncated_bytes))
+        yield idx, raw, seq
+
+
+# --- serial ------------------------------------------------------------------------------------
+
+def _ingest_serial(files, w, params, events, report):
+    stream = DeviceStream(w, params, events)
+    readers = []
+    desc_source, start_src = "assumed default (no DEVICE_INFO in the capture)", None
+    for path in files:
+        reader = serialcap.LinkReader(path, strict=params.strict)
+        readers.append(reader)
+        for k, (idx, raw) in enumerate(serialcap.iter_capture_chunks(Path(path), reader)):
+            if not stream._locked:
+                if reader.descriptor is not None:
+                    stream.descriptor = reader.descriptor
+                    desc_source = "DEVICE_INFO packet"
+                if params.start_time_ns is not None:
+                    stream.start_time_ns, start_src = params.start_time_ns, "--start-time"
+                elif reader.time_sync is not None:
+                    host_ns, at_idx = reader.time_sync
+                    stream.start_time_ns = host_ns - int(sample_times_ns(np.array([at_idx]), 0, stream.rate_mhz)[0])
+                    start_src = "TIME_SYNC_REPLY in the capture"
+                else:
+                    stream.start_time_ns, start_src = csvin.DEFAULT_EPOCH_NS, \
+                        "default epoch (no TIME_SYNC_REPLY in the capture; pass --start-time)"
+            _link_events(reader, events, stream, path)
+            stream.push(idx, raw)
+        _link_events(reader, events, stream, path, final=True)
+    stream.close()
+    report.link_stats = _serial_stats(readers, files, stream)
+    report.samples = stream.written
+    report.device = _device_meta(stream.descriptor, desc_source, stream.start_time_ns, start_src or "default epoch",
+                                 end_time_ns=stream.last_t)
+
+
+def _link_events(reader, events, stream, path, final=False):
+    for kind, off, detail, index in reader.events.take(final):
+        if kind in ("device_info", "time_sync_reply"):
+            continue
+        if index is None:
+            t, index = stream.now_ns(), 0
+        else:
+            t = stream._t(index)
+        events.add(kind, t, index, file=str(path), offset=off, **detail)
+
+
+_SUM_KEYS = ("bytes_in", "frames", "frame_bytes", "skipped_bytes", "resyncs", "crc_errors", "length_errors",
+             "unknown_type", "truncated_tail_bytes", "bad_payload", "lost_frames", "seq_jumps",
+             "orientation_frames", "samples_decoded")
+
+
+def _serial_stats(readers, files, stream) -> dict:
+    per = [dict(r.stats_dict(), path=str(p)) for r, p in zip(readers, files)]
+    ls = {"source_format": "serial", "files": len(per)}
+    for k in _SUM_KEYS:
+        ls[k] = sum(d.get(k, 0) for d in per)
+    ls["frames_decoded"] = ls.pop("frames")
+    ls["bytes_skipped"] = ls.pop("skipped_bytes")
+    ls["unknown_types"] = ls.pop("unknown_type")
+    ls["first_problem"] = next(({"file": d["path"], "offset": d["first_problem_offset"]} for d in per
+                                if d["first_problem_offset"] is not None), None)
+    ls.update(stream.tracker.to_dict())
+    ls["per_file"] = per
+    return ls
+
+
+# --- CSV ---------------------------------------------------------------------------------------
+
+def _ingest_csv(path, w, params, events, report):
+    src = csvin.CsvSource(path, columns=params.columns, start_time_ns=params.start_time_ns,
+                          rate_hz=params.csv_rate_hz)
+    last_t = None
+    for t, idx, accel, gyro, mag in src.batches():
+        w.write("/imu", "Imu", t, sample_index=(idx & 0xFFFFFFFF).astype(np.uint32), accel=accel, gyro=gyro, mag=mag)
+        for row, t_prev, miss in src.time_gaps:
+            events.add("gap", t_prev, row, row=row, estimated_missing_samples=miss,
+                       note="from the time column (a CSV has no sample counter)")
+        src.time_gaps.clear()
+        last_t = int(t[-1])
+    ls = {"source_format": "csv", "files": 1, "samples_written": src.rows}
+    ls.update(src.stats_dict())
+    report.link_stats = ls
+    report.samples = src.rows
+    report.device = {"device_id": f"csv:{Path(path).name}", "descriptor_source": "none (CSV export)",
+                     "sample_rate_hz": src.estimated_rate_hz, "units": {"accel": "m/s^2", "gyro": "rad/s",
+                                                                        "mag": "uT"},
+                     "columns": src.describe(), "start_time_ns": src.start_time_ns,
+                     "start_time_source": src.start_time_source, "end_time_ns": last_t,
+                     "has_mag": "mag_x" in src.spec, "calibrated": "unknown (CSV export)"}

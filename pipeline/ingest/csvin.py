@@ -1,0 +1,299 @@
+"""CSV exports of other devices: x-io style headers with the unit in each column name.
+
+``Time (s), Gyroscope X (deg/s), ..., Accelerometer X (g), ..., Magnetometer X (uT)`` is read as
+it is. A column name is ``QUANTITY AXIS (UNIT)`` (brackets ``[...]`` work too); quantities and
+units recognised:
+
+============  ===============================================================
+time          s, ms, us (µs), ns; ``samples`` (a sample counter, needs a rate)
+accelerometer g, mg, m/s^2 (m/s², m/s2)
+gyroscope     deg/s (°/s, dps), rad/s, mdps
+magnetometer  uT (µT), nT, mT, T, gauss (G, Ga), mgauss (mG)
+============  ===============================================================
+
+Other headers are mapped with ``columns``: comma-separated ``FIELD=COLUMN[@UNIT]`` where
+FIELD is ``time``, ``accel_x`` ... ``mag_z``, or ``accel``/``gyro``/``mag`` with three column
+names separated by ``;`` (e.g. ``time=n_samples@samples,accel=acc_x;acc_y;acc_z@m/s^2``).
+
+Times: ``t_ns = start_time_ns + time`` (the file's own times are kept, jitter included).
+x-io exports count time from the start of the recording, so with no start time given the
+recording starts at the Unix epoch (1970-01-01T00:00:00Z, ``DEFAULT_EPOCH_NS = 0``); an
+absolute Unix-time column therefore comes through unchanged. The sample index is the data
+row number (0 = first row). A missing magnetometer is written as NaN.
+
+The file is read in blocks (pyarrow's streaming CSV reader), so its length does not matter.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from headmon.errors import InputError
+
+DEFAULT_EPOCH_NS = 0
+G = 9.80665
+
+QUANTITIES = {
+    "time": ("time", "timestamp", "t", "time stamp"),
+    "accel": ("accelerometer", "acceleration", "accel", "acc", "linear acceleration"),
+    "gyro": ("gyroscope", "gyro", "gyr", "angular velocity", "angular rate", "rate of turn"),
+    "mag": ("magnetometer", "magnetic field", "mag", "magnetic flux density"),
+}
+_Q_LOOKUP = {alias: q for q, aliases in QUANTITIES.items() for alias in aliases}
+
+# unit -> factor to SI (ns for time, m/s^2, rad/s, uT)
+UNITS = {
+    "time": {"s": 1e9, "sec": 1e9, "seconds": 1e9, "ms": 1e6, "us": 1e3, "µs": 1e3, "μs": 1e3, "ns": 1.0,
+             "samples": None},
+    "accel": {"g": G, "mg": G / 1000, "m/s^2": 1.0, "m/s²": 1.0, "m/s2": 1.0, "ms^-2": 1.0, "m/sec^2": 1.0},
+    "gyro": {"deg/s": math.pi / 180, "°/s": math.pi / 180, "dps": math.pi / 180, "degrees/s": math.pi / 180,
+             "rad/s": 1.0, "mdps": math.pi / 180 / 1000},
+    "mag": {"ut": 1.0, "µt": 1.0, "μt": 1.0, "microtesla": 1.0, "nt": 1e-3, "mt": 1e3, "t": 1e6,
+            "gauss": 100.0, "g": 100.0, "ga": 100.0, "mgauss": 0.1, "mg": 0.1},
+}
+_NAME_RE = re.compile(r"^\s*(?P<name>.*?)\s*[\(\[](?P<unit>[^\)\]]*)[\)\]]\s*$")
+FIELDS = ["accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z", "mag_x", "mag_y", "mag_z"]
+
+
+@dataclass
+class ColumnSpec:
+    column: str
+    unit: str
+    factor: float | None
+
+
+def _norm_unit(q: str, unit: str) -> str:
+    return unit.strip().replace(" ", "").lower()
+
+
+def _unit_factor(q: str, unit: str, where: str) -> float | None:
+    u = _norm_unit(q, unit)
+    table = UNITS[q]
+    if u not in table:
+        known = ", ".join(k for k in table if k.isascii())
+        raise InputError(f"{where}: unknown unit '{unit}' for {q}; known: {known} "
+                         f"(or map the column with --columns FIELD=COLUMN@UNIT)")
+    return table[u]
+
+
+def parse_header(names: list[str], path) -> dict[str, ColumnSpec]:
+    """Map x-io style column names to fields; raises InputError on unknown units."""
+    out: dict[str, ColumnSpec] = {}
+    for col in names:
+        m = _NAME_RE.match(col)
+        if not m:
+            continue
+        name, unit = m.group("name").lower().replace("_", " ").replace("-", " ").split(), m.group("unit")
+        if not name:
+            continue
+        axis = None
+        if name[-1] in ("x", "y", "z") and len(name) > 1:
+            axis, name = name[-1], name[:-1]
+        q = _Q_LOOKUP.get(" ".join(name))
+        if q is None:
+            continue
+        where = f"{path}: line 1: column '{col}'"
+        if q == "time":
+            if axis is None and "time" not in out:
+                out["time"] = ColumnSpec(col, unit, _unit_factor("time", unit, where))
+            continue
+        if axis is None:
+            continue
+        out[f"{q}_{axis}"] = ColumnSpec(col, unit, _unit_factor(q, unit, where))
+    return out
+
+
+def parse_columns_option(spec: str, names: list[str], path) -> dict[str, ColumnSpec]:
+    """Parse ``--columns`` (see module docstring) against the file's column names."""
+    out: dict[str, ColumnSpec] = {}
+    for item in [s for s in spec.split(",") if s.strip()]:
+        if "=" not in item:
+            raise InputError(f"--columns: '{item}' is not FIELD=COLUMN[@UNIT]")
+        field, rest = (s.strip() for s in item.split("=", 1))
+        cols, _, unit = rest.rpartition("@") if "@" in rest else (rest, "", "")
+        if field in ("accel", "gyro", "mag"):
+            parts = [c.strip() for c in cols.split(";")]
+            if len(parts) != 3:
+                raise InputError(f"--columns: {field}= needs three columns separated by ';', got '{cols}'")
+            targets = [(f"{field}_{a}", c) for a, c in zip("xyz", parts)]
+        elif field == "time" or field in FIELDS:
+            targets = [(field, cols.strip())]
+        else:
+            raise InputError(f"--columns: unknown field '{field}'; use time, accel, gyro, mag or {', '.join(FIELDS)}")
+        for f, c in targets:
+            if c not in names:
+                raise InputError(f"{path}: line 1: no column '{c}' (for {f}); columns are: {', '.join(names)}")
+            q = "time" if f == "time" else f.split("_")[0]
+            if not unit:
+                m = _NAME_RE.match(c)
+                u = m.group("unit") if m else None
+                if u is None:
+                    raise InputError(f"--columns: give the unit of '{c}' as {f}={c}@UNIT")
+            else:
+                u = unit
+            out[f] = ColumnSpec(c, u, _unit_factor(q, u, f"--columns {f}={c}"))
+    return out
+
+
+def _read_header_line(path: Path) -> tuple[list[str], str]:
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 16)
+    text = head.decode("utf-8-sig", errors="replace")
+    first = text.splitlines()[0] if text else ""
+    delim = max([",", ";", "\t"], key=first.count)
+    import csv
+    names = next(csv.reader([first], delimiter=delim)) if first else []
+    return [n.strip() for n in names], delim
+
+
+def looks_like_csv(path: Path) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return False
+    if not head or b"\0" in head:
+        return False
+    try:
+        text = head.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        return False
+    first = text.splitlines()[0] if text.splitlines() else ""
+    return any(d in first for d in ",;\t") and sum(ch.isprintable() or ch in "\t\r\n" for ch in text) > 0.98 * len(text)
+
+
+class CsvSource:
+    """Iterate an x-io style CSV in batches: ``for t_ns, idx, accel, gyro, mag in src.batches(): ...``."""
+
+    def __init__(self, path, columns: str | None = None, start_time_ns: int | None = None,
+                 rate_hz: float | None = None, block_bytes: int = 16 << 20):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise InputError(f"{self.path}: no such file")
+        names, self.delimiter = _read_header_line(self.path)
+        if not names or not any(names):
+            raise InputError(f"{self.path}: line 1: empty CSV header")
+        self.names = names
+        spec = parse_header(names, self.path)
+        if columns:
+            spec.update(parse_columns_option(columns, names, self.path))
+        if "time" not in spec:
+            raise InputError(f"{self.path}: line 1: no time column (looked for a column like 'Time (s)' "
+                             f"among: {', '.join(names[:12])}); map one with --columns time=COLUMN@s")
+        for q in ("accel", "gyro", "mag"):
+            have = [f"{q}_{a}" in spec for a in "xyz"]
+            if any(have) and not all(have):
+                missing = [f"{q}_{a}" for a, h in zip("xyz", have) if not h]
+                raise InputError(f"{self.path}: line 1: {q} has some axes but not {', '.join(missing)}; "
+                                 f"map them with --columns")
+        if not any(f"{q}_x" in spec for q in ("accel", "gyro")):
+            raise InputError(f"{self.path}: line 1: no accelerometer or gyroscope columns recognised "
+                             f"(columns: {', '.join(names[:12])}); map them with --columns")
+        self.spec = spec
+        if spec["time"].factor is None and not rate_hz:
+            raise InputError(f"{self.path}: the time column '{spec['time'].column}' counts samples; "
+                             f"give the sample rate with --rate HZ")
+        self.rate_hz = rate_hz
+        self.start_time_ns = DEFAULT_EPOCH_NS if start_time_ns is None else int(start_time_ns)
+        self.start_time_source = "default epoch (1970-01-01T00:00:00Z)" if start_time_ns is None else "--start-time"
+        self.block_bytes = block_bytes
+        self.rows = 0
+        self.dropped_backwards = 0
+        self.sorted_rows = 0
+        self.nan_rows = 0
+        self.estimated_rate_hz: float | None = None
+        self.time_gaps: list[tuple[int, int, int]] = []   # (row, t_ns of the row before, estimated missing samples)
+        self.time_gap_count = 0
+        self.time_gap_samples = 0
+
+    def describe(self) -> dict:
+        return {f: {"column": s.column, "unit": s.unit} for f, s in self.spec.items()}
+
+    def batches(self):
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+        cols = sorted({s.column for s in self.spec.values()}, key=self.names.index)
+        try:
+            reader = pacsv.open_csv(
+                self.path,
+                read_options=pacsv.ReadOptions(block_size=self.block_bytes, encoding="utf8"),
+                parse_options=pacsv.ParseOptions(delimiter=self.delimiter),
+                convert_options=pacsv.ConvertOptions(include_columns=cols,
+                                                     column_types={c: pa.float64() for c in cols}))
+        except (pa.ArrowInvalid, OSError) as e:
+            raise InputError(f"{self.path}: cannot read as CSV ({str(e).splitlines()[0]})") from None
+        last_t = None
+        period_ns = None
+        row0 = 0
+        while True:
+            try:
+                batch = reader.read_next_batch()
+            except StopIteration:
+                break
+            except pa.ArrowInvalid as e:
+                raise InputError(f"{self.path}: after data row {row0}: {str(e).splitlines()[0]} "
+                                 f"(fix the file or map other columns with --columns)") from None
+            n = batch.num_rows
+            if n == 0:
+                continue
+            get = {c: batch.column(c).to_numpy(zero_copy_only=False) for c in cols}
+            ts = self.spec["time"]
+            tv = get[ts.column]
+            if ts.factor is None:
+                t_rel = np.rint(tv * (1e9 / self.rate_hz))
+            else:
+                t_rel = np.rint(tv * ts.factor)
+            good_t = np.isfinite(t_rel)
+            t = np.where(good_t, t_rel, 0).astype(np.int64) + self.start_time_ns
+            idx = np.arange(row0, row0 + n, dtype=np.int64)
+            vecs = {}
+            for q in ("accel", "gyro", "mag"):
+                if f"{q}_x" in self.spec:
+                    vecs[q] = np.stack([get[self.spec[f"{q}_{a}"].column] * self.spec[f"{q}_{a}"].factor
+                                        for a in "xyz"], axis=1)
+                else:
+                    vecs[q] = np.full((n, 3), np.nan)
+            keep = good_t
+            self.nan_rows += int((~good_t).sum())
+            if last_t is not None:
+                back = keep & (t < last_t)
+                self.dropped_backwards += int(back.sum())
+                keep &= ~back
+            if not keep.all():
+                t, idx = t[keep], idx[keep]
+                vecs = {k: v[keep] for k, v in vecs.items()}
+            if len(t) > 1 and np.any(np.diff(t) < 0):
+                o = np.argsort(t, kind="stable")
+                self.sorted_rows += int((o != np.arange(len(o))).sum())
+                t, idx = t[o], idx[o]
+                vecs = {k: v[o] for k, v in vecs.items()}
+            if len(t):
+                if period_ns is None and len(t) > 2:
+                    period_ns = float(np.median(np.diff(t)))
+                    if period_ns > 0:
+                        self.estimated_rate_hz = 1e9 / period_ns
+                if period_ns and period_ns > 0:
+                    dt = np.diff(t, prepend=t[0] if last_t is None else last_t)
+                    where = np.flatnonzero(dt > 1.5 * period_ns)
+                    if len(where):
+                        miss = np.rint(dt[where] / period_ns).astype(np.int64) - 1
+                        self.time_gap_count += len(where)
+                        self.time_gap_samples += int(miss.sum())
+                        prev_t = t[where] - dt[where]
+                        self.time_gaps.extend(zip(idx[where].tolist(), prev_t.tolist(), miss.tolist()))
+                last_t = int(t[-1])
+                self.rows += len(t)
+                yield t, idx, vecs["accel"], vecs["gyro"], vecs["mag"]
+            row0 += n
+        if self.rows == 0:
+            raise InputError(f"{self.path}: no data rows after the header")
+
+    def stats_dict(self) -> dict:
+        return {"rows_written": self.rows, "rows_without_time": self.nan_rows,
+                "rows_sorted_by_time": self.sorted_rows, "rows_dropped_time_backwards": self.dropped_backwards,
+                "time_gaps": self.time_gap_count, "time_gap_estimated_missing_samples": self.time_gap_samples,
+                "estimated_rate_hz": self.estimated_rate_hz}

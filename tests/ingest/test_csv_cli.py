@@ -1,0 +1,127 @@
+"""CSV import and the command line: x-io data as it is, units, mappings, and one-line errors."""
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from headmon import sdlog
+from headmon.device import DEFAULT_DESCRIPTOR
+from headmon.errors import InputError
+from headmon.ingest.core import IngestParams, ingest
+from headmon.mcapio import StageFile
+
+DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
+XIO = DATA / "xio" / "sensor_data.csv"
+
+
+def run_cli(*args):
+    p = subprocess.run([sys.executable, "-m", "headmon.cli.main", "ingest", *map(str, args)],
+                       capture_output=True, text=True, timeout=120)
+    return p.returncode, p.stderr
+
+
+@pytest.mark.skipif(not XIO.exists(), reason="shared data (../shared/data/xio) not available")
+def test_xio_sensor_data_ingests_as_it_is(tmp_path):
+    out = tmp_path / "raw.mcap"
+    code, err = run_cli(XIO, "-o", out)
+    assert code == 0, err
+    f = StageFile(out)
+    d = f.read("/imu")
+    assert len(d["log_time"]) == 13514 and "/imu_raw" not in f.topics
+    first = np.loadtxt(XIO, delimiter=",", skiprows=1, max_rows=2)
+    np.testing.assert_allclose(d["gyro"][0], first[0, 1:4] * math.pi / 180)
+    np.testing.assert_allclose(d["accel"][0], first[0, 4:7] * 9.80665)
+    np.testing.assert_allclose(d["mag"][0], first[0, 7:10])
+    assert d["log_time"][1] == round(first[1, 0] * 1e9)          # its own times, epoch 0
+    assert 9.5 < np.linalg.norm(d["accel"][:100].mean(axis=0)) < 10.1
+    dev = f.metadata["device"]
+    assert 95 < dev["sample_rate_hz"] < 105 and dev["start_time_ns"] == 0
+    code, err = run_cli(XIO, "-o", tmp_path / "t.mcap", "--start-time", "2026-12-12T10:00:00Z")
+    assert code == 0, err
+    assert StageFile(tmp_path / "t.mcap").read("/imu")["log_time"][0] == 1_797_069_600_000_000_000
+
+
+def _write(path, text):
+    path.write_text(text)
+    return path
+
+
+def test_units_are_converted(tmp_path):
+    csv = _write(tmp_path / "u.csv",
+                 "Time (ms),Accelerometer X (m/s^2),Accelerometer Y (mg),Accelerometer Z (g),"
+                 "Gyroscope X (rad/s),Gyroscope Y (deg/s),Gyroscope Z (dps),"
+                 "Magnetometer X (nT),Magnetometer Y (T),Magnetometer Z (gauss)\n"
+                 "0,1,1000,1,1,180,90,1000,0.00001,0.5\n10,2,0,0,0,0,0,0,0,0\n20,3,0,0,0,0,0,0,0,0\n")
+    ingest([csv], tmp_path / "o.mcap")
+    d = StageFile(tmp_path / "o.mcap").read("/imu")
+    np.testing.assert_allclose(d["accel"][0], [1, 9.80665, 9.80665])
+    np.testing.assert_allclose(d["gyro"][0], [1, math.pi, math.pi / 2])
+    np.testing.assert_allclose(d["mag"][0], [1, 10, 50])
+    assert d["log_time"].tolist() == [0, 10_000_000, 20_000_000]
+
+
+def test_columns_mapping_and_sample_counter_time(tmp_path):
+    csv = _write(tmp_path / "imucal.csv", "n_samples,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z\n"
+                 + "".join(f"{i},0,0,9.8,{i},0,0\n" for i in range(5)))
+    ingest([csv], tmp_path / "o.mcap", IngestParams(
+        columns="time=n_samples@samples,accel=acc_x;acc_y;acc_z@m/s^2,gyro=gyr_x;gyr_y;gyr_z@deg/s",
+        csv_rate_hz=102.4))
+    d = StageFile(tmp_path / "o.mcap").read("/imu")
+    assert d["log_time"].tolist() == [0, 9_765_625, 19_531_250, 29_296_875, 39_062_500]
+    np.testing.assert_allclose(d["gyro"][:, 0], np.arange(5) * math.pi / 180)
+    assert np.isnan(d["mag"]).all()                  # no magnetometer: NaN, not zeros
+
+
+def test_one_line_errors(tmp_path):
+    cases = []
+    cases.append(((tmp_path / "missing.hmlog",), "missing.hmlog: no such file"))
+    empty_dir = tmp_path / "nologs"
+    empty_dir.mkdir()
+    (empty_dir / "notes.txt").write_text("hello")
+    cases.append(((empty_dir,), "nologs: no headmon SD logs in this directory"))
+    v2 = bytearray(sdlog.encode_log(np.zeros((27, 9), np.int16), DEFAULT_DESCRIPTOR)[0])
+    v2[8] = 2
+    (tmp_path / "v2.hmlog").write_bytes(bytes(v2))
+    cases.append(((tmp_path / "v2.hmlog",), "v2.hmlog: byte 8: SD log format version 2 is not supported"))
+    _write(tmp_path / "unit.csv", "Time (s),Accelerometer X (furlong/s^2),Accelerometer Y (g),Accelerometer Z (g)\n0,1,2,3\n")
+    cases.append(((tmp_path / "unit.csv",), "unit.csv: line 1: column 'Accelerometer X (furlong/s^2)': unknown unit"))
+    _write(tmp_path / "notime.csv", "Accelerometer X (g),Accelerometer Y (g),Accelerometer Z (g)\n0,1,2\n")
+    cases.append(((tmp_path / "notime.csv",), "notime.csv: line 1: no time column"))
+    (tmp_path / "noise.bin").write_bytes(bytes(range(256)) * 4)
+    cases.append(((tmp_path / "noise.bin",), "noise.bin: unrecognised input"))
+    for args, want in cases:
+        code, err = run_cli(*args, "-o", tmp_path / "out.mcap")
+        lines = err.strip().splitlines()
+        assert code == 1, (args, err)
+        assert len(lines) == 1 and lines[0].startswith("Error: ") and want in lines[0], (want, err)
+        assert not (tmp_path / "out.mcap").exists()
+    # the unknown-format message lists what is supported
+    code, err = run_cli(tmp_path / "noise.bin", "-o", tmp_path / "out.mcap")
+    for word in ("SD-card log", "card image", "serial capture", "CSV", "--port"):
+        assert word in err
+
+
+def test_strict_cli_exit_code_and_offset(tmp_path):
+    raw = np.zeros((54, 9), np.int16)
+    data = bytearray(sdlog.encode_log(raw, DEFAULT_DESCRIPTOR)[0])
+    data[512 + 512 + 7] ^= 1
+    (tmp_path / "bad.hmlog").write_bytes(bytes(data))
+    code, err = run_cli(tmp_path / "bad.hmlog", "-o", tmp_path / "o.mcap", "--strict")
+    assert code == 1 and "bad.hmlog: byte 1024: bad block" in err and not (tmp_path / "o.mcap").exists()
+    code, err = run_cli(tmp_path / "bad.hmlog", "-o", tmp_path / "o.mcap")
+    assert code == 0 and "1 bad blocks" in err
+
+
+def test_help_names_input_and_output():
+    p = subprocess.run([sys.executable, "-m", "headmon.cli.main", "ingest", "--help"], capture_output=True, text=True)
+    assert p.returncode == 0 and "-> raw.mcap" in p.stdout and "Example:" in p.stdout
+
+
+def test_mixed_formats_refused(tmp_path):
+    (tmp_path / "a.hmlog").write_bytes(sdlog.encode_log(np.zeros((3, 9), np.int16), DEFAULT_DESCRIPTOR)[0])
+    _write(tmp_path / "b.csv", "Time (s),Gyroscope X (deg/s),Gyroscope Y (deg/s),Gyroscope Z (deg/s)\n0,1,2,3\n")
+    with pytest.raises(InputError, match="different formats"):
+        ingest([tmp_path / "a.hmlog", tmp_path / "b.csv"], tmp_path / "o.mcap")

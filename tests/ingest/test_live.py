@@ -1,0 +1,94 @@
+"""Live capture over a pseudo-terminal driven by the device emulator."""
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from headmon.ingest.core import IngestParams
+from headmon.ingest.emulator import DeviceEmulator
+from headmon.ingest.livecap import capture
+from headmon.mcapio import StageFile
+from headmon.protocol import PacketType
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs pseudo-terminals")
+
+
+def _start(port, out, *extra):
+    return subprocess.Popen([sys.executable, "-m", "headmon.cli.main", "ingest", "--port", port, "-o", str(out),
+                             *extra], stderr=subprocess.PIPE, text=True)
+
+
+def test_sigint_leaves_complete_mcap_with_what_was_sent_and_stop_sent(tmp_path):
+    out = tmp_path / "live.mcap"
+    with DeviceEmulator(speed=4) as dev:
+        p = _start(dev.port, out)
+        assert dev.start_received.wait(15), "host never sent START_TRANSMIT"
+        time.sleep(1.5)
+        sent_at_signal = dev.samples_sent
+        p.send_signal(signal.SIGINT)
+        err = p.communicate(timeout=30)[1]
+        assert dev.error is None
+        total_sent = dev.samples_sent
+    assert p.returncode == 0, err
+    assert "Stopped by SIGINT" in err and "stop command sent and acknowledged" in err
+    cmds = [t for t, _ in dev.commands]
+    assert cmds[:3] == [PacketType.GET_INFO, PacketType.TIME_SYNC, PacketType.START_TRANSMIT]
+    assert cmds[-1] == PacketType.STOP_TRANSMIT and dev.stop_received.is_set()
+    f = StageFile(out)                                  # a complete file: summary, indexes, metadata
+    n = f.topics["/imu"][1]
+    assert n == total_sent, (n, total_sent, sent_at_signal)   # every sample sent before STOP arrived, no more
+    # the frames in flight: the host stops within its 50 ms read timeout (allow 1 s of a loaded CI machine)
+    assert sent_at_signal <= n <= sent_at_signal + 4 * 100, (n, sent_at_signal)
+    d = f.read("/imu")
+    assert np.all(np.diff(d["sample_index"].astype(np.int64)) == 1)
+    assert np.all(np.diff(d["log_time"]) == 10_000_000)
+    assert abs(d["log_time"][-1] - time.time_ns()) < 60e9     # synchronised to the host clock
+    meta = f.metadata
+    assert meta["device"]["descriptor_source"] == "DEVICE_INFO reply"
+    assert meta["link_stats"]["capture"]["stop_acked"] is True
+    assert meta["link_stats"]["crc_errors"] == 0
+
+
+def test_unplugged_device_ends_cleanly_with_a_message(tmp_path):
+    out = tmp_path / "unplugged.mcap"
+    with DeviceEmulator(speed=4) as dev:
+        p = _start(dev.port, out)
+        assert dev.start_received.wait(15)
+        time.sleep(1.0)
+        dev.unplug()
+        sent = dev.samples_sent
+        err = p.communicate(timeout=30)[1]
+    assert p.returncode == 0, err
+    assert "vanished" in err and "kept the samples received" in err
+    f = StageFile(out)
+    n = f.topics["/imu"][1]
+    assert 0 < n <= sent and n >= sent - 40
+    assert f.metadata["link_stats"]["capture"]["end_reason"] == "unplugged"
+
+
+def test_port_that_appears_late_and_faulty_link(tmp_path):
+    link = tmp_path / "ttyLATE"
+    out = tmp_path / "late.mcap"
+    with DeviceEmulator(speed=8, drop_prob=0.05, corrupt_prob=0.05, garbage_prob=0.1, seed=3) as dev:
+        threading.Timer(0.6, lambda: os.symlink(dev.port, link)).start()
+        res = capture(str(link), out, duration_s=1.5, params=IngestParams())
+        lost = dev.dropped_packets + dev.corrupted_packets
+    assert res.reason == "duration" and res.stop_acked
+    f = StageFile(out)
+    ls = f.metadata["link_stats"]
+    assert lost > 0 and ls["crc_errors"] + ls["bytes_skipped"] > 0
+    assert ls["lost_frames"] >= dev.dropped_packets        # link loss seen in the packet sequence numbers
+    # every sample that was not dropped or corrupted arrived exactly once; the rest are reported gaps
+    assert ls["missing_samples"] >= 10 * lost - 10
+    assert f.topics["/imu"][1] + ls["missing_samples"] == ls["last_sample_index"] - ls["first_sample_index"] + 1
+
+
+def test_missing_port_is_a_clear_error(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "headmon.cli.main", "ingest", "--port", str(tmp_path / "nope"),
+                        "-o", str(tmp_path / "o.mcap")], capture_output=True, text=True, timeout=30)
+    assert p.returncode == 1 and "cannot open the serial port" in p.stderr and len(p.stderr.strip().splitlines()) == 2
