@@ -7,14 +7,14 @@ Synthesizes a day of 9-axis samples (one synthetic hour, headmon.fuse.synth, til
 continuous clock), then on the same samples in the same run:
 
 - ours: ``headmon.fuse.Fuser`` with the default method (online 9-axis VQF through its C++
-  batch path) fed in batches as ``fuse_file`` does, including everything fuse_file computes
+  batch path) fed as ``fuse_file`` does (1 M-sample reads cut into ``Fuser.SUB_BATCH`` pieces), including everything fuse_file computes
   per sample (gap/NaN checks, FIR of all nine channels, rpy, gravity-free ENU acceleration);
 - imufusion (xioTechnologies Fusion, C) through its Python API, whose fastest path is one
   ``Ahrs.update(gyro_deg_s, acc_g, mag, dt)`` call per sample (no batch API in 1.3).
 
+The two run batch by batch, interleaved, so that load from other jobs falls on both alike.
 Prints samples/s of each, the ratio, and the peak memory of our processing (tracemalloc
-peak of numpy/Python allocations during the run, beyond the input arrays) and the process's
-peak RSS.
+peak of numpy/Python allocations, beyond the input arrays) and the process's peak RSS.
 """
 from __future__ import annotations
 
@@ -37,26 +37,23 @@ def day(hours):
     return t, np.arange(n, dtype=np.int64), tile(s.gyro), tile(s.accel), tile(s.mag)
 
 
-def ours(t, idx, gyr, acc, mag, batch):
+def make_ours():
     from headmon.fuse.core import Fuser, FuseParams
 
-    f = Fuser(FuseParams(), rate_hz=100.0)
-    n_out = 0
-    for a in range(0, len(t), batch):
-        b = a + batch
-        o = f.update(t[a:b], idx[a:b], gyr[a:b], acc[a:b], mag[a:b])
-        n_out += len(o["orientation"]["log_time"])
-    n_out += len(f.finish()["orientation"]["log_time"])
-    return n_out
+    return Fuser(FuseParams(), rate_hz=100.0)
 
 
-def imufusion_run(gyr, acc, mag):
+def make_imufusion():
     import imufusion
 
     ahrs = imufusion.Ahrs()
     ahrs.set_settings(imufusion.AhrsSettings(convention=imufusion.CONVENTION_ENU, gain=0.5, gyroscope_range=2000,
                                              acceleration_rejection=10, magnetic_rejection=10,
                                              rejection_timeout=500, sample_rate=100))
+    return ahrs
+
+
+def imufusion_batch(ahrs, gyr, acc, mag):
     g = np.rad2deg(gyr)
     a = acc / 9.80665
     upd = ahrs.update
@@ -76,24 +73,49 @@ def main():
     print(f"synthesized {n:,} samples ({a.hours:g} h at 100 Hz) in {time.perf_counter() - t0:.1f} s")
     import vqf, imufusion  # noqa: F401,E401  (import cost outside the timings)
 
+    # Throughput: the two run batch by batch, interleaved, so that load from other jobs on
+    # the machine falls on both alike.
+    f, ahrs = make_ours(), make_imufusion()
+    sub = f.SUB_BATCH
+    w_ours = w_if = c_ours = c_if = 0.0
+    n_out = 0
+    clocks = (time.perf_counter, time.process_time)
+    for s0 in range(0, n, a.batch):
+        s1 = s0 + a.batch
+        w0, p0 = (c() for c in clocks)
+        for u0 in range(s0, min(s1, n), sub):  # as fuse_file feeds the Fuser
+            u1 = min(u0 + sub, s1)
+            o = f.update(t[u0:u1], idx[u0:u1], gyr[u0:u1], acc[u0:u1], mag[u0:u1])
+            n_out += len(o["orientation"]["log_time"])
+        w1, p1 = (c() for c in clocks)
+        imufusion_batch(ahrs, gyr[s0:s1], acc[s0:s1], mag[s0:s1])
+        w2, p2 = (c() for c in clocks)
+        w_ours, c_ours, w_if, c_if = w_ours + w1 - w0, c_ours + p1 - p0, w_if + w2 - w1, c_if + p2 - p1
+    w0, p0 = (c() for c in clocks)
+    n_out += len(f.finish()["orientation"]["log_time"])
+    w1, p1 = (c() for c in clocks)
+    w_ours, c_ours = w_ours + w1 - w0, c_ours + p1 - p0
+    assert n_out == n
+    print(f"ours (Fuser, default vqf 9-axis + FIR of 9 channels + rpy + accel_world): "
+          f"{w_ours:.1f} s wall, {n / w_ours / 1e6:.2f} M samples/s (CPU {c_ours:.1f} s, {n / c_ours / 1e6:.2f} M/s)")
+    print(f"imufusion (Ahrs.update per sample): {w_if:.1f} s wall, {n / w_if / 1e6:.2f} M samples/s "
+          f"(CPU {c_if:.1f} s, {n / c_if / 1e6:.2f} M/s)")
+    print(f"ratio ours/imufusion samples/s: {w_if / w_ours:.2f}x wall, {c_if / c_ours:.2f}x CPU")
+
+    # Memory: what our processing allocates beyond the inputs (numpy registers its buffers
+    # with tracemalloc); per batch, so it does not grow with the recording.
     tracemalloc.start()
-    tracemalloc.reset_peak()
     base = tracemalloc.get_traced_memory()[0]
-    t0 = time.perf_counter()
-    n_out = ours(t, idx, gyr, acc, mag, a.batch)
-    dt_ours = time.perf_counter() - t0
+    f = make_ours()
+    for s0 in range(0, min(n, 3 * a.batch), f.SUB_BATCH):
+        s1 = s0 + f.SUB_BATCH
+        f.update(t[s0:s1], idx[s0:s1], gyr[s0:s1], acc[s0:s1], mag[s0:s1])
+    f.finish()
     peak = tracemalloc.get_traced_memory()[1] - base
     tracemalloc.stop()
-    assert n_out == n
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"ours (fuse, vqf 9-axis, + FIR, rpy, accel_world): {dt_ours:.1f} s, {n / dt_ours / 1e6:.2f} M samples/s; "
-          f"peak memory of the run {peak / 2**20:.0f} MiB (batch {a.batch:,}); process peak RSS {rss:.0f} MiB "
-          f"(inputs {5 * n * 8 * 2.6 / 2**20:.0f} MiB)")
-    t0 = time.perf_counter()
-    imufusion_run(gyr, acc, mag)
-    dt_if = time.perf_counter() - t0
-    print(f"imufusion (Ahrs.update per sample): {dt_if:.1f} s, {n / dt_if / 1e6:.2f} M samples/s")
-    print(f"ratio ours/imufusion: {dt_if / dt_ours:.2f}x")
+    print(f"peak memory of our processing: {peak / 2**20:.1f} MiB beyond the inputs (sub-batches of {f.SUB_BATCH:,}); "
+          f"process peak RSS {rss:.0f} MiB including {5 * n * 8 * 2.6 / 2**20:.0f} MiB of synthesized inputs")
 
 
 if __name__ == "__main__":

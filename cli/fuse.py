@@ -26,7 +26,8 @@ from headmon.cli.common import echo, output_option, progress
 @click.option("--rate-hz", type=float, default=None,
               help="Sample rate in Hz. Default: from the device metadata, else the time stamps.")
 @click.option("--tau-acc", type=float, default=3.0, show_default=True,
-              help="VQF accelerometer time constant, s (small: trust accelerometer).")
+              help="VQF accelerometer time constant, s (small: trust accelerometer). Use 10-20 for speed "
+                   "skating: sustained centripetal acceleration in the turns (docs/fuse-accuracy.md).")
 @click.option("--tau-mag", type=float, default=9.0, show_default=True,
               help="VQF magnetometer time constant, s (small: trust magnetometer).")
 @click.option("--fir-order", type=int, default=28, show_default=True,

@@ -92,5 +92,20 @@ def to_world(q, v):
 
 
 def gravity_free(q, acc):
-    """Gravity-free ENU acceleration (N, 3) m/s^2: ``R(q) a - (0, 0, g)`` (specific force minus 1 g up)."""
-    return Q.rotate(q, acc) + GRAVITY_ENU
+    """Gravity-free ENU acceleration (N, 3) m/s^2: ``R(q) a - (0, 0, g)`` (specific force minus 1 g up).
+
+    Same as ``headmon.quat.rotate(q, acc) + (0, 0, -g)`` for unit ``q`` (tested), written out
+    with fewer temporaries because it runs on every sample of a day.
+    """
+    q = np.asarray(q, dtype=float)
+    acc = np.asarray(acc, dtype=float)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    ax, ay, az = acc[:, 0], acc[:, 1], acc[:, 2]
+    tx = 2.0 * (y * az - z * ay)
+    ty = 2.0 * (z * ax - x * az)
+    tz = 2.0 * (x * ay - y * ax)
+    out = np.empty((len(q), 3))
+    out[:, 0] = ax + w * tx + (y * tz - z * ty)
+    out[:, 1] = ay + w * ty + (z * tx - x * tz)
+    out[:, 2] = az + w * tz + (x * ty - y * tx) - Q.GRAVITY
+    return out

@@ -191,7 +191,7 @@ class Fuser:
         reasons = {int(i): f"time gap of {dt_s[i]:.3g} s" for i in np.flatnonzero(brk)}
         if idx is not None:
             pi = np.concatenate([[self._last_idx if self._last_idx is not None else idx[0]], idx[:-1]])
-            di = idx.astype(np.int64) - pi.astype(np.int64)
+            di = idx - pi
             b2 = (di > self._gap_samples) | (di < 0)
             for i in np.flatnonzero(b2 & ~brk):
                 reasons[int(i)] = f"sample index jump of {di[i]}"
@@ -217,9 +217,20 @@ class Fuser:
         return brk, reasons
 
     # ---------------------------------------------------------------- update
+    #: rows processed per internal step: large batches are cut into cache-sized pieces
+    #: (several times faster than whole-megasample temporaries; results are identical)
+    SUB_BATCH = 32768
+
     def update(self, t_ns, sample_index, gyro, accel, mag=None):
         t = np.asarray(t_ns, dtype=np.int64)
         n = len(t)
+        if n > self.SUB_BATCH:
+            outs = []
+            for a in range(0, n, self.SUB_BATCH):
+                b = a + self.SUB_BATCH
+                outs.append(self.update(t[a:b], None if sample_index is None else sample_index[a:b], gyro[a:b],
+                                        accel[a:b], None if mag is None else mag[a:b]))
+            return {k: _merge([o[k] for o in outs]) for k in ("orientation", "imu_filtered")}
         idx = None if sample_index is None else np.asarray(sample_index, dtype=np.int64)
         gyr = np.asarray(gyro, dtype=float).reshape(n, 3)
         acc = np.asarray(accel, dtype=float).reshape(n, 3)
@@ -308,7 +319,7 @@ class Fuser:
             self._since_init = 0
         k = np.arange(self._since_init, self._since_init + n)
         self._since_init += n
-        return np.where(k < self._init_samples, FLAG_INIT, 0).astype(np.uint8)
+        return (k < self._init_samples).view(np.uint8) * np.uint8(FLAG_INIT)
 
     def _online_step(self, t, idx, gyr, acc, mg, valid, restart):
         n = len(t)
@@ -334,11 +345,11 @@ class Fuser:
             r = self._est.update(gyr[vi], acc[vi], None if mg is None else mg[vi])
             q[vi], bias[vi], rest[vi], dist[vi] = r["q"], r["bias"], r["rest"], r["mag_dist"]
             _hold(q, bias, valid, self._q_hold, self._b_hold)
-            flags |= np.where(valid, 0, FLAG_INVALID).astype(np.uint8)
+            flags |= (~valid).view(np.uint8) * np.uint8(FLAG_INVALID)
         if n:
             self._q_hold, self._b_hold = q[-1].copy(), bias[-1].copy()
-        flags |= np.where(rest, FLAG_REST, 0).astype(np.uint8)
-        flags |= np.where(dist, FLAG_MAG_REJECTED, 0).astype(np.uint8)
+        flags |= rest.view(np.uint8) * np.uint8(FLAG_REST)
+        flags |= dist.view(np.uint8) * np.uint8(FLAG_MAG_REJECTED)
         return self._rows(t, idx, q, bias, flags, acc)
 
     def _rows(self, t, idx, q, bias, flags, acc):
@@ -412,8 +423,8 @@ class Fuser:
         _hold(q, bias, valid, self._q_hold, self._b_hold)
         if len(q):
             self._q_hold, self._b_hold = q[-1].copy(), bias[-1].copy()
-        flags = B["flags"][:W] | np.where(valid, 0, FLAG_INVALID).astype(np.uint8)
-        flags |= np.where(rest, FLAG_REST, 0).astype(np.uint8) | np.where(dist, FLAG_MAG_REJECTED, 0).astype(np.uint8)
+        flags = B["flags"][:W] | (~valid).view(np.uint8) * np.uint8(FLAG_INVALID)
+        flags |= rest.view(np.uint8) * np.uint8(FLAG_REST) | dist.view(np.uint8) * np.uint8(FLAG_MAG_REJECTED)
         rows = self._rows(B["t"][:W], B["idx"][:W], q, bias, flags, B["acc"][:W])
         if O:
             ks = max(0, W - O)

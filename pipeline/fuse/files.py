@@ -122,7 +122,11 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
         for d in f.iter_batches("/imu", batch_size=batch_size):
             w.write("/imu", "Imu", d["log_time"], sample_index=d["sample_index"], accel=d["accel"],
                     gyro=d["gyro"], mag=d["mag"])
-            put(fuser.update(d["log_time"], d["sample_index"], d["gyro"], d["accel"], d.get("mag")))
+            m = d.get("mag")
+            for a in range(0, len(d["log_time"]), fuser.SUB_BATCH):  # cache-sized pieces, written as they come
+                b = a + fuser.SUB_BATCH
+                put(fuser.update(d["log_time"][a:b], d["sample_index"][a:b], d["gyro"][a:b], d["accel"][a:b],
+                                 None if m is None else m[a:b]))
             n_done += len(d["log_time"])
             if on_batch:
                 on_batch(n_done, n_total)

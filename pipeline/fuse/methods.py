@@ -58,11 +58,11 @@ class VqfEstimator:
             return _empty_out()
         if self.use_mag and mag is not None:
             r = self._vqf.updateBatch(_c(gyr), _c(acc), _c(mag))
-            q, dist = r["quat9D"], r["magDistDetected"].astype(bool)
+            q, dist = r["quat9D"], np.asarray(r["magDistDetected"], bool)
         else:
             r = self._vqf.updateBatch(_c(gyr), _c(acc))
             q, dist = r["quat6D"], np.zeros(n, bool)
-        return {"q": q, "bias": r["bias"], "rest": r["restDetected"].astype(bool), "mag_dist": dist}
+        return {"q": q, "bias": r["bias"], "rest": np.asarray(r["restDetected"], bool), "mag_dist": dist}
 
 
 def vqf_offline(gyr, acc, mag, ts_s, params=None):
@@ -74,10 +74,10 @@ def vqf_offline(gyr, acc, mag, ts_s, params=None):
         return _empty_out()
     r = offlineVQF(_c(gyr), _c(acc), _c(mag), float(ts_s), dict(params) if params else None)
     if mag is not None:
-        q, dist = r["quat9D"], r["magDistDetected"].astype(bool)
+        q, dist = r["quat9D"], np.asarray(r["magDistDetected"], bool)
     else:
         q, dist = r["quat6D"], np.zeros(n, bool)
-    return {"q": q, "bias": r["bias"], "rest": r["restDetected"].astype(bool), "mag_dist": dist}
+    return {"q": q, "bias": r["bias"], "rest": np.asarray(r["restDetected"], bool), "mag_dist": dist}
 
 
 def _empty_out():

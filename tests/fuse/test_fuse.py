@@ -38,6 +38,8 @@ def test_alignment_recovers_random_orientations():
         assert np.rad2deg(Q.angle_between(initial_orientation(acc[k:k + 1], mag[k:k + 1]), q[k])) < 1e-6
     # at rest the gravity-free world acceleration is zero
     assert np.allclose(gravity_free(q, acc), 0, atol=1e-9)
+    v = rng.normal(size=(50, 3))
+    assert np.allclose(gravity_free(q, v), Q.rotate(q, v) - [0, 0, Q.GRAVITY], atol=1e-12)
 
 
 def test_still_gives_level_orientation_and_zero_world_accel():
@@ -241,3 +243,15 @@ def test_rate_from_time_stamps_and_config_errors(synth):
         fuse(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
     with pytest.raises(DegenerateInput):
         Fuser().update([0], [0], np.zeros((1, 3)), np.zeros((1, 3)))
+
+
+@pytest.mark.parametrize("p", [FuseParams(), FuseParams(offline=True, offline_window_s=20, offline_overlap_s=3),
+                               FuseParams(fir_mode="zero_phase")], ids=["vqf", "offline", "zero_phase"])
+def test_internal_sub_batches_change_nothing(synth, p, monkeypatch):
+    n = 5000
+    args = (synth.t_ns[:n], synth.sample_index[:n], synth.gyro[:n], synth.accel[:n], synth.mag[:n])
+    ref = fuse(*(args[0], args[2], args[3], args[4], args[1]), params=p)
+    monkeypatch.setattr(Fuser, "SUB_BATCH", 333)
+    small = fuse(*(args[0], args[2], args[3], args[4], args[1]), params=p)
+    assert np.array_equal(ref.orientation, small.orientation) and np.array_equal(ref.flags, small.flags)
+    assert np.array_equal(ref.imu_filtered["accel"], small.imu_filtered["accel"])
