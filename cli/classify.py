@@ -120,10 +120,13 @@ def _only(ds, only):
               help="With --unsupervised: labelled windows per class used to name the clusters (0: cluster_<k>).")
 @click.option("--priors", type=click.Choice(["equal", "empirical"]), default="equal", show_default=True,
               help="Class priors of a supervised model.")
+@click.option("--min-sd", type=click.Choice(["default", "none"]), default="default", show_default=True,
+              help="Smallest class spread per feature (window-level models; see DEFAULT_MIN_SD), so that a model "
+                   "trained on clean simulated data accepts real recordings; none: the plain sample covariances.")
 @seed_option
 @_handle
 def train(sessions, output, labels, level, feature_names, log_features, naive_bayes, only, window, hop, min_purity,
-          subject, unsupervised, n_classes, name_windows, priors, seed):
+          subject, unsupervised, n_classes, name_windows, priors, min_sd, seed):
     """SESSIONS -> model.json: train a Gaussian activity model.
 
     SESSIONS are simulator session folders (truth.parquet with label/subject), fused MCAPs
@@ -150,7 +153,8 @@ def train(sessions, output, labels, level, feature_names, log_features, naive_ba
              f"log-likelihood {r.loglik:.6g}; clusters {', '.join(model.classes)}")
     else:
         model = train_supervised(ds, level=level, features=feats, log_features=logf, covariance=cov,
-                                 min_purity=min_purity, priors=priors, name=output.stem)
+                                 min_purity=min_purity, priors=priors, name=output.stem,
+                                 min_sd=None if min_sd == "none" else "default")
     model.training["inputs"] = [str(s) for s in sessions]
     model.save(output)
     echo(f"wrote {output}: {len(model.classes)} classes ({', '.join(model.classes)}), "
@@ -166,8 +170,10 @@ def train(sessions, output, labels, level, feature_names, log_features, naive_ba
               help="Classify this CSV (column window + the model's features, one row per event) instead of FUSED.")
 @click.option("--window", type=float, default=None, help="Window length in s [default: the model's, 2.0].")
 @click.option("--hop", type=float, default=None, help="Window start-to-start distance in s [default: = --window].")
+@click.option("--smooth", type=int, default=0, show_default=True,
+              help="Majority filter over +-N neighbouring windows (label_raw keeps each window's own); 0: off.")
 @_handle
-def predict(fused, model_spec, output, features_csv, window, hop):
+def predict(fused, model_spec, output, features_csv, window, hop, smooth):
     """FUSED.mcap -> activities.parquet: label every window with a model.
 
     Writes per window: window, t_start_ns, t_end_ns, label, loglik_<class> (natural log of
@@ -184,6 +190,8 @@ def predict(fused, model_spec, output, features_csv, window, hop):
     from headmon.classify.io import read_features_csv, read_fused, write_activities
     from headmon.classify.model import load_model, predict_table
 
+    if smooth < 0:
+        raise ConfigError("--smooth must be >= 0 (windows)")
     model = load_model(model_spec)
     if (fused is None) == (features_csv is None):
         raise ConfigError("give either FUSED.mcap or --features FILE.csv (exactly one)")
@@ -194,9 +202,9 @@ def predict(fused, model_spec, output, features_csv, window, hop):
     else:
         d = read_fused(fused)
         params = _params(window, hop, model.params)
-        out = classify_arrays(model, d["t_ns"], d["accel_world"], d["gyro"], d["quat"], params)
+        out = classify_arrays(model, d["t_ns"], d["accel_world"], d["gyro"], d["quat"], params, smooth=smooth)
         src = str(fused)
-    units = {"window": "1", "t_start_ns": "ns", "t_end_ns": "ns", "label": "",
+    units = {"window": "1", "t_start_ns": "ns", "t_end_ns": "ns", "label": "", "label_raw": "",
              **{f"loglik_{c}": "ln(p(E|class)) in the features' units" for c in model.classes},
              **{f"posterior_{c}": "1" for c in model.classes}, **WINDOW_UNITS,
              **{f"{k}_mean": u for k, u in EVENT_UNITS.items()}}

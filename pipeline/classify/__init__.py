@@ -21,14 +21,22 @@ from headmon.classify.train import (Dataset, build_dataset, confusion, loso, tra
                                     train_supervised)
 
 
-def classify_arrays(model, t_ns, accel_world, gyro, quat_wxyz=None, params=None):
+def classify_arrays(model, t_ns, accel_world, gyro, quat_wxyz=None, params=None, smooth=0):
     """Label the windows of one recording: the activities table as a dict of columns.
 
     t_ns (N,) int64 ns; accel_world (N, 3) gravity-free ENU m/s^2; gyro (N, 3) rad/s body;
     quat_wxyz (N, 4) sensor-to-ENU or None. params: :class:`FeatureParams` (default: the
-    model's). See :func:`headmon.classify.model.predict` for the columns.
+    model's). A recording at an integer multiple of the model's training rate is first
+    decimated to it (:func:`headmon.classify.features.resample_to`). smooth: see
+    :func:`headmon.classify.model.smooth_labels` (0: every window on its own, as the
+    thesis's). See :func:`headmon.classify.model.predict` for the columns.
     """
+    from headmon.classify.features import resample_to
+
     model = load_model(model)
     params = params or model.params
+    rate = model.training.get("rate_hz") if isinstance(model.training, dict) else None
+    if rate:
+        t_ns, accel_world, gyro, quat_wxyz = resample_to(rate, t_ns, accel_world, gyro, quat_wxyz)
     windows, events = extract(t_ns, accel_world, gyro, quat_wxyz, params)
-    return predict(model, windows, events)
+    return predict(model, windows, events, smooth=smooth)

@@ -6,26 +6,37 @@ acceleration (``/accel_world``, ENU, m/s^2, vertical = z) and the body-frame gyr
 
 Per-event features (the thesis's)
 ---------------------------------
-An *event* is a local minimum of the vertical (world z) gravity-free head acceleration,
-as marked in the thesis's Figure 5.2 ("Local minima observed in vertical acceleration").
-During running the head is in free fall between foot contacts, so these minima approach
--1 g; during walking they are shallower (Table 5.1: about 1040 mg and 370 mg).
+An *event* is a step's extreme of the vertical (world z) gravity-free head acceleration,
+the spikes of the thesis's Figure 5.2. Heel strike (and in running push-off) decelerates the
+head's downward motion, i.e. accelerates it *upward*: in ENU these are maxima. The thesis's
+Figure 5.2 calls them "local minima" because its sensor z axis pointed down; the team's
+simulator models them the same way (upward peaks of 369 mg walking and 1043 mg running,
+Table 5.1). :attr:`FeatureParams.polarity` ``"down"`` detects ENU minima instead.
 
 ======================  =====  ==========================================================
 column                  unit   meaning
 ======================  =====  ==========================================================
-``peak_mg``             mg     depth of the minimum: ``-a_z`` at the event, 1 mg = 9.80665e-3 m/s^2
-``period_ms``           ms     time since the previous event (the thesis's "period")
+``peak_mg``             mg     height of the peak: ``a_z`` at the event (``-a_z`` for
+                               polarity "down"), 1 mg = 9.80665e-3 m/s^2
+``period_ms``           ms     time since the previous event (the thesis's "period"; with
+                               one event per step this is the step time)
 ``t_ns``                ns     time of the event (Unix epoch)
 ``window``              --     index of the evidence window that holds the event
 ======================  =====  ==========================================================
 
 The thesis does not specify its detector. Here ``a_z`` is low-passed (zero-phase
 Butterworth, :attr:`FeatureParams.lowpass_hz`), its moving average
-over :attr:`FeatureParams.detrend_s` is removed (offsets), and minima deeper than
+over :attr:`FeatureParams.detrend_s` is removed (offsets), and peaks higher than
 :attr:`FeatureParams.min_peak_mg` with a prominence of at least
 :attr:`FeatureParams.min_prominence_mg`, at least :attr:`FeatureParams.min_event_gap_s`
 apart, are events. The first event of a recording has no period and is not reported.
+
+Table 5.1's walking period (264 ms) is about half a walking step (0.48-0.59 s), whereas its
+running period (356 ms) is a running step; the thesis does not say how it measured it.
+Here the period is always the time between consecutive events, so models trained here have
+walking periods near the step time, and the built-in ``thesis-table-5.1`` model is meant
+for features measured as the thesis's (such as its Table 5.2) rather than for this
+detector's walking events.
 
 Per-window features (modern additions)
 --------------------------------------
@@ -40,7 +51,9 @@ column                  unit     meaning
 ``period_ms_mean``      ms       mean ``period_ms`` of the window's events (NaN if none)
 ``cadence_spm``         1/min    steps per minute: 60 / lag of the dominant peak of the
                                  vertical acceleration's autocorrelation in the step-period
-                                 range 0.22-1.0 s (the first peak reaching 60 % of the highest; Moe-Nilssen & Helbostad 2004)
+                                 range 0.22-1.0 s (the first peak reaching 60 % of the
+                                 highest; Moe-Nilssen & Helbostad 2004); 0 when there is
+                                 no such peak or no signal (no rhythm)
 ``step_regularity``     --       the (unbiased, normalised) autocorrelation at that lag,
                                  1 = perfectly periodic, ~0 = aperiodic
 ``acc_rms_e/n/u``       m/s^2    RMS of the gravity-free acceleration per world axis
@@ -79,6 +92,8 @@ WINDOW_UNITS = {
     "turn_rate_dps": "deg/s", "jerk_rms": "m/s^3",
 }
 WINDOW_FEATURES = tuple(WINDOW_UNITS)
+RMS_FLOOR = 1e-3  # m/s^2: below this the vertical acceleration has no rhythm to measure (cadence 0)
+LOG_FLOOR = 1e-3  # features used as logarithms are clipped to at least this (in their own unit)
 
 
 @dataclass(frozen=True)
@@ -89,12 +104,22 @@ class FeatureParams:
         Longer windows give steadier features but blur transitions.
     hop_s: start-to-start distance of windows, s (default = window_s, no overlap).
     lowpass_hz: cut-off of the zero-phase low-pass applied to vertical acceleration
-        before event detection, Hz (default 8). Lower merges the two closely spaced
-        running extrema the thesis describes; higher lets sensor noise make events.
-    min_peak_mg: an event's minimum must be at least this deep, mg (default 80).
+        before event detection, Hz (default 20). Lower flattens the running peaks (an
+        8 Hz cut-off takes about a quarter off them); higher lets sensor noise make events.
+        Fused data has already been through the thesis's 6 Hz FIR (§4.5.1).
+    polarity: "up" (default): events are maxima of the ENU vertical acceleration; "down":
+        minima (the thesis's z-down view of the same thing is "up" here).
+    min_peak_mg: an event's peak must be at least this high, mg (default 80).
     min_prominence_mg: and stand out by at least this much from its surroundings, mg
         (default 80); larger values ignore small wobbles.
     min_event_gap_s: events are at least this far apart, s (default 0.2).
+    min_relative_height: an event must also reach this fraction of the highest peak within
+        +-1 s (default 0.5): this keeps one event per step, dropping walking's small
+        single-support bump and running's impact peak just before push-off (Figure 5.2's
+        double extremum), whose period would otherwise mix half steps in.
+    max_period_s: a longer time since the previous event is not a step period (the
+        previous event ended another bout); such events get period NaN and are not used by
+        event-level models, s (default 1.5).
     step_lag_min_s, step_lag_max_s: step-period search range of the autocorrelation, s
         (defaults 0.22 and 1.0: 60 to 270 steps/min).
     min_coverage: a window needs this fraction of its nominal samples, else it is dropped
@@ -108,10 +133,13 @@ class FeatureParams:
 
     window_s: float = 2.0
     hop_s: float | None = None
-    lowpass_hz: float = 8.0
+    polarity: str = "up"
+    lowpass_hz: float = 20.0
     min_peak_mg: float = 80.0
     min_prominence_mg: float = 80.0
     min_event_gap_s: float = 0.2
+    min_relative_height: float = 0.5
+    max_period_s: float = 1.5
     step_lag_min_s: float = 0.22
     step_lag_max_s: float = 1.0
     min_coverage: float = 0.9
@@ -146,7 +174,7 @@ def detect_events(t_ns, accel_world, params: FeatureParams = FeatureParams()):
     t_ns: (N,) int64 sample times, ns. accel_world: (N, 3) gravity-free ENU acceleration,
     m/s^2 (or (N,) vertical component only).
     Returns a dict of (M,) arrays ``t_ns`` (ns), ``index`` (sample), ``peak_mg`` (mg,
-    positive depth of the minimum) and ``period_ms`` (ms since the previous event); the
+    height of the peak, positive) and ``period_ms`` (ms since the previous event); the
     first detected event, which has no period, is left out.
     """
     t_ns = np.asarray(t_ns, dtype=np.int64)
@@ -159,12 +187,22 @@ def detect_events(t_ns, accel_world, params: FeatureParams = FeatureParams()):
 
         size = max(1, int(round(params.detrend_s * fs)))
         azf = azf - uniform_filter1d(azf, size, mode="reflect")
-    depth = -azf / MG  # mg, minima become maxima
+    if params.polarity not in ("up", "down"):
+        from headmon.errors import ConfigError
+
+        raise ConfigError(f"polarity must be 'up' or 'down', not {params.polarity!r}")
+    depth = (azf if params.polarity == "up" else -azf) / MG  # mg
     idx, _ = signal.find_peaks(
         depth, height=params.min_peak_mg, prominence=params.min_prominence_mg,
         distance=max(1, int(round(params.min_event_gap_s * fs))))
+    if params.min_relative_height and idx.size:
+        from scipy.ndimage import maximum_filter1d
+
+        local = maximum_filter1d(depth, size=int(round(2.0 * fs)) | 1, mode="nearest")
+        idx = idx[depth[idx] >= params.min_relative_height * local[idx]]
     te = t_ns[idx]
     period_ms = np.diff(te) / 1e6
+    period_ms = np.where(period_ms <= params.max_period_s * 1e3, period_ms, np.nan)
     return {"t_ns": te[1:], "index": idx[1:], "peak_mg": depth[idx[1:]], "period_ms": period_ms}
 
 
@@ -240,8 +278,8 @@ def _autocorr_cadence(az_w, fs, params):
     off = np.clip(off, -0.5, 0.5)
     lag_s = (kc + lo + off) / fs
     reg = seg[np.arange(W), k]
-    valid = np.isfinite(cand[np.arange(W), k]) & (var[:, 0] > 0)
-    cadence = np.where(valid, 60.0 / lag_s, np.nan)
+    valid = np.isfinite(cand[np.arange(W), k]) & (var[:, 0] > RMS_FLOOR**2)
+    cadence = np.where(valid, 60.0 / lag_s, 0.0)
     reg = np.where(valid, reg, 0.0)
     return cadence, reg
 
@@ -300,16 +338,37 @@ def window_features(t_ns, accel_world, gyro, quat_wxyz=None, params: FeaturePara
     ev_win = np.where(inside, k, -1)
     events = dict(events)
     events["window"] = ev_win
+    per = np.asarray(events["period_ms"], float)
+    good = inside & np.isfinite(per)
     cnt = np.bincount(ev_win[inside], minlength=W).astype(float)
     sp = np.bincount(ev_win[inside], weights=np.asarray(events["peak_mg"])[inside], minlength=W)
-    spp = np.bincount(ev_win[inside], weights=np.asarray(events["period_ms"])[inside], minlength=W)
+    cntp = np.bincount(ev_win[good], minlength=W).astype(float)
+    spp = np.bincount(ev_win[good], weights=per[good], minlength=W)
     with np.errstate(invalid="ignore", divide="ignore"):
         out["n_events"] = cnt
         out["peak_mg_mean"] = np.where(cnt > 0, sp / np.maximum(cnt, 1), np.nan)
-        out["period_ms_mean"] = np.where(cnt > 0, spp / np.maximum(cnt, 1), np.nan)
+        out["period_ms_mean"] = np.where(cntp > 0, spp / np.maximum(cntp, 1), np.nan)
     windows = {"window": np.arange(W, dtype=np.int64), "t_start_ns": ts, "t_end_ns": te}
     windows.update(out)
     return windows, events
+
+
+def resample_to(rate_hz, t_ns, accel_world, gyro, quat_wxyz=None):
+    """Decimate a recording to ``rate_hz`` when its rate is an integer multiple of it.
+
+    Features such as jerk depend on the sample rate, so a model is applied at the rate it
+    was trained at. Acceleration and angular rate go through scipy's zero-phase
+    anti-aliasing decimation; times and orientations are subsampled. Rates that are not
+    an integer multiple (or lower) are returned unchanged.
+    """
+    fs = sample_rate(t_ns)
+    k = int(round(fs / rate_hz)) if rate_hz else 1
+    if k < 2 or abs(fs / k - rate_hz) > 0.02 * rate_hz:
+        return t_ns, accel_world, gyro, quat_wxyz
+    a = signal.decimate(np.asarray(accel_world, float), k, axis=0, zero_phase=True)
+    g = signal.decimate(np.asarray(gyro, float), k, axis=0, zero_phase=True)
+    q = None if quat_wxyz is None else np.asarray(quat_wxyz, float)[::k]
+    return np.asarray(t_ns)[::k], a, g, q
 
 
 def extract(t_ns, accel_world, gyro, quat_wxyz=None, params: FeatureParams = FeatureParams()):

@@ -59,12 +59,15 @@ def _regularise(cov, reg):
     return cov + reg[..., None] * np.eye(d) if np.ndim(reg) else cov + reg * np.eye(d)
 
 
-def fit_supervised(X, y, classes=None, covariance="full", reg_rel=1e-6):
+def fit_supervised(X, y, classes=None, covariance="full", reg_rel=1e-6, min_sd=None):
     """Per-class mean vectors and covariance matrices from labelled rows (supervised training).
 
     X: (N, d) features; y: (N,) class names. covariance: "full" (eq. 23) or "diag"
     (naive Bayes, eq. 22). reg_rel: a ridge of ``reg_rel * variance`` per feature keeps
-    covariances invertible. Returns ``(classes, means (K,d), covs (K,d,d), counts (K,))``.
+    covariances invertible. min_sd: (d,) smallest standard deviation per feature; a class
+    whose spread is narrower gets its variance raised to it (diagonal loading), so that a
+    model trained on clean data (a simulator) still accepts real recordings' spread.
+    Returns ``(classes, means (K,d), covs (K,d,d), counts (K,))``.
     """
     X = np.atleast_2d(np.asarray(X, float))
     y = np.asarray(y).astype(str)
@@ -84,6 +87,8 @@ def fit_supervised(X, y, classes=None, covariance="full", reg_rel=1e-6):
         S = D.T @ D / Xc.shape[0]
         if covariance == "diag":
             S = np.diag(np.diag(S))
+        if min_sd is not None:
+            S = S + np.diag(np.maximum(0.0, np.asarray(min_sd, float) ** 2 - np.diag(S)))
         means.append(m)
         covs.append(S + np.diag(ridge))
         counts.append(Xc.shape[0])

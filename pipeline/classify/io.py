@@ -50,18 +50,25 @@ def _atomic(path):
 
 
 def read_fused(path):
-    """Arrays of a fused MCAP: ``t_ns``, ``accel_world`` (N,3), ``gyro`` (N,3), ``quat`` (N,4) or None."""
+    """Arrays of a fused MCAP: ``t_ns``, ``accel_world`` (N,3), ``gyro`` (N,3), ``quat`` (N,4) or None.
+
+    The gyro comes from ``/imu_filtered`` (the FIR-filtered IMU that ``headmon fuse`` wrote
+    beside the orientation) when present, else ``/imu``.
+    """
     from headmon.mcapio import StageFile
 
     f = StageFile(path)
     if "/accel_world" not in f.topics:
         raise InputError(f"{path}: no /accel_world topic (topics: {', '.join(f.topics) or 'none'}); "
                          "run `headmon fuse` on it first")
-    if "/imu" not in f.topics:
+    gtopic = "/imu_filtered" if "/imu_filtered" in f.topics else "/imu"
+    if gtopic not in f.topics:
         raise InputError(f"{path}: no /imu topic with the gyroscope; use the output of `headmon fuse`")
     aw = f.read("/accel_world")
     t = np.asarray(aw["log_time"], dtype=np.int64)
-    imu = f.read("/imu")
+    if t.size == 0:
+        raise InputError(f"{path}: /accel_world is empty")
+    imu = f.read(gtopic)
     out = {"t_ns": t, "accel_world": np.asarray(aw["accel"], float),
            "gyro": _align(t, imu["log_time"], imu["gyro"]), "quat": None,
            "metadata": f.metadata, "path": str(path)}
@@ -86,11 +93,11 @@ def _align(t, ts, x):
 
 def _vec(table, names, base, n=3):
     """A (N, n) array from columns ``base_x..`` / ``base_w..`` or a list column ``base``."""
-    sfx = ["x", "y", "z"] if n == 3 else ["w", "x", "y", "z"]
-    for pattern in ("{b}_{s}", "{b}.{s}", "{b}{s}"):
-        cols = [pattern.format(b=base, s=s) for s in sfx]
-        if all(c in names for c in cols):
-            return np.column_stack([table.column(c).to_numpy() for c in cols]).astype(float)
+    for sfx in ([["x", "y", "z"], ["e", "n", "u"]] if n == 3 else [["w", "x", "y", "z"]]):
+        for pattern in ("{b}_{s}", "{b}.{s}", "{b}{s}"):
+            cols = [pattern.format(b=base, s=s) for s in sfx]
+            if all(c in names for c in cols):
+                return np.column_stack([table.column(c).to_numpy() for c in cols]).astype(float)
     if base in names:
         col = table.column(base).combine_chunks()
         return np.asarray(col.flatten().to_numpy(zero_copy_only=False), float).reshape(-1, n)
@@ -99,25 +106,49 @@ def _vec(table, names, base, n=3):
 
 def read_truth(path):
     """A simulator ``truth.parquet``: ``t_ns``, ``label``, ``subject`` and, when present, the
-    true ``accel_world`` (gravity-free ENU, m/s^2), ``gyro`` (rad/s) and ``quat``."""
+    true ``accel_world`` (gravity-free ENU, m/s^2), ``gyro`` (rad/s) and ``quat``.
+
+    Session folders written by ``headmon simulate`` are read with the simulator's own
+    reader (``headmon.simulate.read_truth``); other tables need ``t_ns`` and ``label``
+    columns and may hold vectors as ``<name>_x/_y/_z`` (or ``_e/_n/_u``, ``_w..``) columns.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such truth table")
+    if (path.parent / "truth.json").exists():
+        try:
+            from headmon.simulate import read_truth as sim_read
+        except ImportError:  # pragma: no cover - simulator not installed
+            sim_read = None
+        if sim_read is not None:
+            try:
+                tr, _ = sim_read(path.parent)
+            except Exception as e:  # noqa: BLE001 - report any reader failure as bad input
+                raise InputError(f"{path}: cannot read the simulator's truth ({type(e).__name__}: {e})") from e
+            if "label" not in tr:
+                raise InputError(f"{path}: the truth has no `label` column; simulate an `activities` session "
+                                 "or pass --labels")
+            subj = tr.get("subject")
+            return {"t_ns": np.asarray(tr["t_ns"], dtype=np.int64), "label": np.asarray(tr["label"]).astype(str),
+                    "subject": np.asarray(subj).astype(str) if subj is not None else path.parent.name,
+                    "accel_world": tr.get("accel_world"), "gyro": tr.get("gyro"), "quat": tr.get("quat"),
+                    "path": str(path)}
     import pyarrow.parquet as pq
 
-    path = Path(path)
     try:
         tb = pq.read_table(path)
     except Exception as e:  # pyarrow raises several kinds
         raise InputError(f"{path}: not a readable Parquet file ({e})") from e
     names = tb.column_names
-    tcol = next((c for c in ("t_ns", "log_time", "time_ns", "timestamp_ns", "t") if c in names), None)
+    tcol = next((c for c in ("t_ns", "log_time", "time_ns", "timestamp_ns") if c in names), None)
     if tcol is None or "label" not in names:
         raise InputError(f"{path}: a truth table needs a time column (t_ns) and a `label` column; has {names}")
     t = np.asarray(tb.column(tcol).to_numpy(), dtype=np.int64)
-    out = {"t_ns": t, "label": np.asarray(tb.column("label").to_pylist(), dtype=object).astype(str),
-           "subject": (np.asarray(tb.column("subject").to_pylist()).astype(str) if "subject" in names
-                       else path.parent.name),
-           "accel_world": _vec(tb, names, "accel_world"), "gyro": _vec(tb, names, "gyro"),
-           "quat": _vec(tb, names, "quat", 4), "path": str(path)}
-    return out
+    return {"t_ns": t, "label": np.asarray(tb.column("label").to_pylist(), dtype=object).astype(str),
+            "subject": (np.asarray(tb.column("subject").to_pylist()).astype(str) if "subject" in names
+                        else path.parent.name),
+            "accel_world": _vec(tb, names, "accel_world"), "gyro": _vec(tb, names, "gyro"),
+            "quat": _vec(tb, names, "quat", 4), "path": str(path)}
 
 
 def read_labels_csv(path):

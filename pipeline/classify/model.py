@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 from scipy.special import logsumexp
 
-from headmon.classify.features import EVENT_UNITS, WINDOW_UNITS, FeatureParams
+from headmon.classify.features import LOG_FLOOR, EVENT_UNITS, WINDOW_UNITS, FeatureParams
 from headmon.classify.gaussian import class_logliks, gaussian_logpdf
 from headmon.errors import ConfigError, InputError
 
@@ -166,7 +166,7 @@ def _matrix(model: Model, table: dict, what: str):
         else np.empty((0, len(model.features)))
     for j, f in enumerate(model.features):
         if f in model.log_features:
-            X[:, j] = np.log(np.maximum(X[:, j], 1e-12))
+            X[:, j] = np.log(np.maximum(X[:, j], LOG_FLOOR))
     return X
 
 
@@ -234,12 +234,14 @@ def decide(model: Model, loglik):
     return post, labels
 
 
-def predict(model: Model, windows: dict | None = None, events: dict | None = None, n_windows=None):
+def predict(model: Model, windows: dict | None = None, events: dict | None = None, n_windows=None, smooth=0):
     """Classify windows: returns a dict of columns, one row per window.
 
     Columns: ``window``, ``t_start_ns``/``t_end_ns`` (if in ``windows``), ``label``,
     ``loglik_<class>`` (natural log of p(E|class)), ``posterior_<class>`` and the window
     features (for event-level models also ``n_events`` and the events' feature means).
+    With ``smooth`` > 0 ``label`` is the majority over +-smooth windows
+    (:func:`smooth_labels`) and ``label_raw`` the window's own decision.
     """
     if windows is not None and n_windows is None:
         n_windows = len(windows["window"])
@@ -250,7 +252,13 @@ def predict(model: Model, windows: dict | None = None, events: dict | None = Non
         out.update({k: windows[k] for k in ("window", "t_start_ns", "t_end_ns") if k in windows})
     else:
         out["window"] = np.arange(ll.shape[0], dtype=np.int64)
-    out["label"] = labels.astype(str)
+    if smooth and smooth > 0:
+        ts = windows.get("t_start_ns") if windows is not None else None
+        te = windows.get("t_end_ns") if windows is not None else None
+        out["label"] = smooth_labels(labels.astype(str), int(smooth), ts, te)
+        out["label_raw"] = labels.astype(str)
+    else:
+        out["label"] = labels.astype(str)
     for k, c in enumerate(model.classes):
         out[f"loglik_{c}"] = ll[:, k]
     for k, c in enumerate(model.classes):
@@ -308,3 +316,37 @@ def likelihood_ratio(model: Model, events: dict, num: str, den: str, window=0):
 
 __all__ = ["Model", "load_model", "thesis_table_5_1", "predict", "predict_table", "window_logliks",
            "decide", "likelihood_ratio", "gaussian_logpdf", "FORMAT", "VERSION", "UNKNOWN"]
+
+
+def smooth_labels(labels, k, t_start_ns=None, t_end_ns=None):
+    """Majority (mode) filter over each window and its ``k`` neighbours on either side.
+
+    Activities last longer than one evidence window; a window whose label differs from
+    most of its neighbours (a head turn in the middle of a walk) takes theirs. Ties keep
+    the window's own label; ``unknown`` windows count like any label. With ``t_start_ns``
+    and ``t_end_ns`` the filter does not reach across gaps between windows. ``k=0`` returns
+    the labels unchanged.
+    """
+    labels = np.asarray(labels).astype(str)
+    if k <= 0 or labels.size == 0:
+        return labels
+    names, code = np.unique(labels, return_inverse=True)
+    code = code.reshape(-1)
+    W, K = labels.size, names.size
+    seg = np.zeros(W, dtype=np.int64)
+    if t_start_ns is not None and t_end_ns is not None and W > 1:
+        ts, te = np.asarray(t_start_ns), np.asarray(t_end_ns)
+        hop = np.median(np.diff(ts))
+        seg[1:] = np.cumsum(np.diff(ts) > 1.5 * hop)
+    onehot = np.zeros((W + 1, K))
+    onehot[np.arange(1, W + 1), code] = 1.0
+    cs = np.cumsum(onehot, axis=0)  # cs[i] = counts of windows [0, i)
+    idx = np.arange(W)
+    # segment bounds
+    first = np.searchsorted(seg, seg, side="left")
+    last = np.searchsorted(seg, seg, side="right")
+    lo = np.maximum(idx - k, first)
+    hi = np.minimum(idx + k + 1, last)
+    counts = cs[hi] - cs[lo]
+    counts[idx, code] += 0.5  # ties: keep own label
+    return names[np.argmax(counts, axis=1)]

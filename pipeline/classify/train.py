@@ -11,15 +11,25 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from headmon.classify.features import FeatureParams, extract
+from headmon.classify.features import LOG_FLOOR, FeatureParams, extract, sample_rate
 from headmon.classify.gaussian import class_logliks, em, fit_supervised, name_clusters
 from headmon.classify.model import Model, UNKNOWN, predict
 from headmon.errors import ConfigError, DegenerateInput, InputError
 
 THESIS_FEATURES = ("peak_mg", "period_ms")
-DEFAULT_WINDOW_FEATURES = ("acc_rms_u", "acc_rms_h", "gyro_rms_h", "turn_rate_dps", "jerk_rms",
-                           "cadence_spm", "step_regularity")
+# Window features of the default model: step rate, vertical and horizontal acceleration
+# energy, jerk and nodding/tilting rate. Step regularity and head-turn rate are computed and
+# written but left out by default: real walking turns (eargait: a 180-degree turn in every
+# bout) and is less regular than the simulator's, and with them a model trained on
+# simulated data mistook real turning windows for driving or cycling.
+DEFAULT_WINDOW_FEATURES = ("cadence_spm", "acc_rms_u", "acc_rms_h", "jerk_rms", "gyro_rms_h")
 DEFAULT_LOG_FEATURES = ("acc_rms_u", "acc_rms_h", "gyro_rms_h", "turn_rate_dps", "jerk_rms")
+# Smallest class spread per feature (diagonal loading, see fit_supervised): what one
+# person's gait varies by from day to day and device to device, so that a model trained on
+# the simulator's clean bouts still accepts real recordings. "log" applies to every log
+# feature (0.25 = +-28 %).
+DEFAULT_MIN_SD = {"cadence_spm": 8.0, "step_regularity": 0.08, "peak_mg": 60.0, "period_ms": 30.0,
+                  "peak_mg_mean": 60.0, "period_ms_mean": 30.0, "n_events": 1.0, "log": 0.25}
 
 
 @dataclass
@@ -29,6 +39,7 @@ class Dataset:
     windows: dict
     events: dict
     params: FeatureParams = field(default_factory=FeatureParams)
+    rate_hz: float | None = None  # sample rate of the recordings (the lowest, if they differ)
 
     @property
     def subjects(self):
@@ -46,7 +57,7 @@ class Dataset:
         w = {k: np.asarray(v)[window_mask] for k, v in self.windows.items()}
         em_ = np.isin(np.asarray(self.events["window"]), keep_ids)
         e = {k: np.asarray(v)[em_] for k, v in self.events.items()}
-        return Dataset(w, e, self.params)
+        return Dataset(w, e, self.params, self.rate_hz)
 
 
 def window_labels(t_start_ns, t_end_ns, t_ns, labels):
@@ -73,10 +84,11 @@ def build_dataset(recordings, params: FeatureParams = FeatureParams()):
     ENU gravity-free, ``gyro`` (N, 3) rad/s body, optional ``quat`` (N, 4), ``label`` (N,)
     activity names per sample, ``subject`` (N,) or a scalar, optional ``session`` name.
     """
-    W, E = [], []
+    W, E, rates = [], [], []
     offset = 0
     for i, r in enumerate(recordings):
         t = np.asarray(r["t_ns"], dtype=np.int64)
+        rates.append(sample_rate(t))
         win, ev = extract(t, r["accel_world"], r["gyro"], r.get("quat"), params)
         nW = len(win["window"])
         lab, pur = window_labels(win["t_start_ns"], win["t_end_ns"], t, r["label"])
@@ -100,14 +112,14 @@ def build_dataset(recordings, params: FeatureParams = FeatureParams()):
     if not W:
         raise InputError("no labelled recordings given")
     cat = lambda parts: {k: np.concatenate([np.asarray(p[k]) for p in parts]) for k in parts[0]}
-    return Dataset(cat(W), cat(E), params)
+    return Dataset(cat(W), cat(E), params, float(min(rates)))
 
 
 def _rows(table, features, log_features):
     X = np.column_stack([np.asarray(table[f], float) for f in features])
     for j, f in enumerate(features):
         if f in log_features:
-            X[:, j] = np.log(np.maximum(X[:, j], 1e-12))
+            X[:, j] = np.log(np.maximum(X[:, j], LOG_FLOOR))
     return X
 
 
@@ -129,13 +141,18 @@ def _training_rows(ds: Dataset, level, features, log_features, min_purity):
 
 
 def train_supervised(ds: Dataset, level="window", features=None, log_features=None, covariance="full",
-                     classes=None, min_purity=0.8, priors="equal", name="") -> Model:
+                     classes=None, min_purity=0.8, priors="equal", name="", min_sd="default") -> Model:
     """Supervised training (§2.4.2): per-class mean and covariance from labelled data.
 
     level: "event" (features of the detected events, default ``peak_mg, period_ms``) or
     "window" (default :data:`DEFAULT_WINDOW_FEATURES`). covariance "full" (eq. 23) or
     "diag" (naive Bayes). Windows whose majority label covers less than ``min_purity``
     of their samples are left out. priors: "equal" or "empirical" (class frequencies).
+    min_sd: {feature: smallest standard deviation} (in the feature's unit, or natural-log
+    units for log features); "default" uses :data:`DEFAULT_MIN_SD` for window-level models
+    and none for event-level ones (whose covariances stay the sample covariances, as the
+    thesis's), None none. See
+    :func:`headmon.classify.gaussian.fit_supervised`.
     """
     features, log_features = _defaults(level, features, log_features)
     X, y = _training_rows(ds, level, features, log_features, min_purity)
@@ -143,13 +160,16 @@ def train_supervised(ds: Dataset, level="window", features=None, log_features=No
         classes = sorted(set(y.tolist()) - {UNKNOWN})
     if not classes:
         raise DegenerateInput("no labelled training data (every window impure or unlabelled)")
-    classes, means, covs, counts = fit_supervised(X, y, classes, covariance)
+    msd = _min_sd(features, log_features, min_sd if (level == "window" or min_sd != "default") else None)
+    classes, means, covs, counts = fit_supervised(X, y, classes, covariance, min_sd=msd)
     pri = np.full(len(classes), 1.0 / len(classes)) if priors == "equal" else counts / counts.sum()
     return Model(classes, list(features), means, covs, pri, level=level, covariance=covariance,
                  aggregation="mean", log_features=list(log_features), counts=counts.tolist(), name=name,
                  feature_params=asdict(ds.params),
                  training={"method": "supervised", "subjects": ds.subjects, "min_purity": min_purity,
-                           "samples": int(X.shape[0])})
+                           "rate_hz": ds.rate_hz,
+                           "samples": int(X.shape[0]),
+                           "min_sd": None if msd is None else dict(zip(features, msd.tolist()))})
 
 
 def train_em(ds: Dataset, K, level="event", features=None, log_features=None, covariance="full",
@@ -196,8 +216,21 @@ def train_em(ds: Dataset, K, level="event", features=None, log_features=None, co
                   feature_params=asdict(ds.params),
                   training={"method": "em", "classes": K, "iterations": r.n_iter, "converged": r.converged,
                             "loglik": r.loglik, "samples": int(fin.sum()), "named_from_windows": used,
-                            "seed": seed, "subjects": ds.subjects})
+                            "seed": seed, "subjects": ds.subjects, "rate_hz": ds.rate_hz})
     return model, r
+
+
+def _min_sd(features, log_features, min_sd):
+    if min_sd is None:
+        return None
+    table = DEFAULT_MIN_SD if isinstance(min_sd, str) and min_sd == "default" else dict(min_sd)
+    out = []
+    for f in features:
+        if f in log_features:
+            out.append(table.get(f"log:{f}", table.get("log", 0.0)))
+        else:
+            out.append(table.get(f, 0.0))
+    return np.asarray(out, float)
 
 
 def _defaults(level, features, log_features):

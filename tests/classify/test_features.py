@@ -25,7 +25,7 @@ def test_cadence_and_events_of_a_pure_step_oscillation(cadence):
     assert np.all(w["step_regularity"] > 0.95)
     # one event per step, period = 60000/cadence ms, peak = the depth of the minima
     np.testing.assert_allclose(e["period_ms"][1:-1], 60000 / cadence, atol=10.1)  # 100 Hz: 10 ms steps
-    np.testing.assert_allclose(e["peak_mg"][1:-1], 350, rtol=0.03)
+    np.testing.assert_allclose(e["peak_mg"][1:-1], 350, rtol=0.05)  # the 8 Hz low-pass takes 3 % at 3.3 Hz
     n_steps = 20 * cadence / 60
     assert abs(len(e["t_ns"]) - (n_steps - 1)) <= 1.5
 
@@ -101,10 +101,14 @@ def test_offset_in_gravity_free_data_does_not_change_events():
     np.testing.assert_allclose(e0["peak_mg"], e1["peak_mg"], atol=3)
 
 
-def test_synthetic_walk_and_run_events_look_like_the_thesis(synth_fn):
-    walk = synth_fn("walk", 30, seed=1)
-    run = synth_fn("run", 30, seed=2)
+def test_events_are_upward_peaks_one_per_step(synth_fn):
+    walk = synth_fn("walk", 30, seed=1, cadence_spm=110)
+    run = synth_fn("run", 30, seed=2, cadence_spm=170)
     ew = detect_events(walk["t_ns"], walk["accel_world"])
     er = detect_events(run["t_ns"], run["accel_world"])
-    assert 250 < np.mean(ew["peak_mg"]) < 450  # Table 5.1: walk 369 mg
-    assert 900 < np.mean(er["peak_mg"]) < 1150  # free fall between steps: run 1043 mg
+    assert np.median(ew["period_ms"]) == pytest.approx(60000 / 110, abs=15)
+    assert np.median(er["period_ms"]) == pytest.approx(60000 / 170, abs=15)
+    assert np.mean(er["peak_mg"]) > 2 * np.mean(ew["peak_mg"])
+    # "down" finds the minima instead: free fall between running steps is close to -1 g
+    ed = detect_events(run["t_ns"], run["accel_world"], FeatureParams(polarity="down"))
+    assert 900 < np.median(ed["peak_mg"]) < 1200

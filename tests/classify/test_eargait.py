@@ -1,0 +1,129 @@
+"""Real ear-worn walking (shared/data/eargait): cadence, and walking recognised by a model
+trained only on simulated data.
+
+The hearing-aid frame is mapped onto FLU by :func:`headmon.classify.tilt.mount_rotation`
+(up = mean specific force, forward = main horizontal axis of the step-band acceleration),
+the 200 Hz recordings are decimated to the headmon device's 100 Hz, and headmon.fuse (VQF,
+6-axis) removes gravity. Every walking bout of the data set is a walk down a corridor, a
+180-degree turn (about 2 s at 60-85 deg/s) and the walk back.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from headmon import quat as Q
+from headmon.classify.features import FeatureParams, extract
+from headmon.classify.model import predict
+from headmon.classify.tilt import gravity_free, load_eargait, mount_rotation
+
+EAR = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "eargait"
+pytestmark = pytest.mark.skipif(not (EAR / "mat_files").exists(), reason=f"eargait data not found at {EAR}")
+RECORDINGS = list(itertools.product(["slow", "normal", "fast"], ["left", "right"]))
+
+
+@pytest.fixture(scope="module")
+def ear():
+    from headmon.fuse import FuseParams, fuse
+
+    out = {}
+    for speed, side in RECORDINGS:
+        r = load_eargait(EAR, speed, side)
+        acc = signal.decimate(r["accel"], 2, axis=0, zero_phase=True)
+        gyr = signal.decimate(r["gyro"], 2, axis=0, zero_phase=True)
+        t = r["t_ns"][::2]
+        m = mount_rotation(acc, r["fs"] / 2)
+        fz = fuse(t, Q.rotate(m, gyr), Q.rotate(m, acc), None, params=FuseParams(use_mag=False))
+        out[speed, side] = {"t_ns": fz.log_time, "accel_world": fz.accel_world, "gyro": fz.imu_filtered["gyro"],
+                            "quat": fz.orientation, "bouts_ns": [(r["t_ns"][a], r["t_ns"][b]) for a, b in r["bouts"]],
+                            "raw": r, "mount": m}
+    return out
+
+
+def bout_windows(w, bouts_ns):
+    inb = np.zeros(len(w["window"]), bool)
+    for a, b in bouts_ns:
+        inb |= (w["t_start_ns"] >= a) & (w["t_end_ns"] <= b)
+    return inb
+
+
+def test_cadence_agrees_with_the_step_rate_in_the_spectrum(ear):
+    """Per bout: the median of the windows' cadence_spm (autocorrelation, 2 s windows) vs
+    60 x the frequency of the highest peak of the bout's vertical-acceleration spectrum in
+    0.8-3.5 Hz (Welch, 4 s segments, 0.003 Hz bins). And left vs right ear, two sensors."""
+    med = {}
+    for key, d in ear.items():
+        w, _ = extract(d["t_ns"], d["accel_world"], d["gyro"], d["quat"])
+        per_bout = []
+        for a, b in d["bouts_ns"]:
+            sel = (w["t_start_ns"] >= a) & (w["t_end_ns"] <= b)
+            s = (d["t_ns"] >= a) & (d["t_ns"] < b)
+            az = d["accel_world"][s, 2]
+            f, P = signal.welch(az - az.mean(), fs=100.0, nperseg=400, nfft=2**15)
+            band = (f > 0.8) & (f < 3.5)
+            spectral = 60 * f[band][np.argmax(P[band])]
+            cad = np.median(w["cadence_spm"][sel])
+            assert cad == pytest.approx(spectral, rel=0.03), (key, a)
+            per_bout.append(cad)
+        med[key] = np.median(per_bout)
+    for speed in ("slow", "normal", "fast"):
+        assert med[speed, "left"] == pytest.approx(med[speed, "right"], rel=0.02)
+    assert 90 < med["slow", "left"] < med["normal", "left"] < med["fast", "left"] < 130
+
+
+def test_tilt_estimate_matches_fuse(ear):
+    """The simple tilt estimate gives the same vertical acceleration as headmon.fuse."""
+    d = ear["normal", "left"]
+    r = d["raw"]
+    acc = signal.decimate(r["accel"], 2, axis=0, zero_phase=True)
+    gyr = signal.decimate(r["gyro"], 2, axis=0, zero_phase=True)
+    aw, _, _, m = gravity_free(acc, gyr, 100.0)
+    np.testing.assert_allclose(Q.rotate(m, [0, 0, 1.0]), Q.rotate(d["mount"], [0, 0, 1.0]), atol=1e-9)
+    a, b = d["bouts_ns"][0]
+    s = (d["t_ns"] >= a) & (d["t_ns"] < b)
+    assert np.corrcoef(aw[s, 2], d["accel_world"][s, 2])[0, 1] > 0.99
+    # gravity is gone: the vertical acceleration averages to ~0 over a bout
+    assert abs(np.mean(d["accel_world"][s, 2])) < 0.15
+
+
+@pytest.fixture(scope="module")
+def sim_record():
+    pytest.importorskip("headmon.simulate.activities")
+    from headmon.classify.simdata import simulated_session
+
+    return simulated_session(seed=1, subjects=8, source="pipeline")
+
+
+def _walk_share(ear, model, params, smooth=0):
+    n = k = 0
+    for d in ear.values():
+        w, e = extract(d["t_ns"], d["accel_world"], d["gyro"], d["quat"], params)
+        lab = np.asarray(predict(model, w, e, smooth=smooth)["label"])[bout_windows(w, d["bouts_ns"])]
+        n += np.sum(lab == "walk")
+        k += lab.size
+    return n / k, k
+
+
+def test_real_walking_is_walking_for_a_model_trained_on_simulated_data(ear, sim_record, capsys):
+    from headmon.classify.train import build_dataset, train_supervised
+
+    six = ["walk", "run", "sprint", "bike", "drive", "jump"]
+    figures = {}
+    for window_s in (4.0, 2.0):
+        p = replace(FeatureParams(), window_s=window_s)
+        ds = build_dataset([sim_record], p)
+        model = train_supervised(ds.subset(np.isin(ds.windows["label"], six)))
+        figures[window_s] = (_walk_share(ear, model, p), _walk_share(ear, model, p, smooth=1))
+    with capsys.disabled():
+        for wnd, ((raw, n), (sm, _)) in figures.items():
+            print(f"\neargait walking-bout windows ({wnd:g} s, {n}): walk {raw:.3f}, with +-1 window smoothing {sm:.3f}")
+    # 4 s windows: the bouts' 180-degree turns share their window with steps
+    assert figures[4.0][0][0] >= 0.95
+    # the thesis's 2 s windows: a whole window can be turning in place (low, irregular
+    # vertical acceleration: closer to the simulator's cycling/driving than to its walks)
+    assert figures[2.0][0][0] >= 0.85 and figures[2.0][1][0] >= 0.92
