@@ -45,6 +45,7 @@ SUPPORTED_TEXT = ("SD-card log files (start with the HMLOG header; --format sdlo
                   "packets (--format serial), a CSV export with unit-bearing column names such as "
                   "'Time (s)', 'Accelerometer X (g)' (--format csv), or a live port (--port DEV)")
 DETECT_BYTES = 1 << 20
+EMIT_BATCH = 1 << 16   # samples converted and written per StageWriter.write call
 
 
 @dataclass(frozen=True)
@@ -69,7 +70,7 @@ class IngestParams:
     strict: bool = False
     start_time_ns: int | None = None
     session_id: int | None = None
-    blocks_per_chunk: int = 1 << 16
+    blocks_per_chunk: int = 8192
     reorder_window: int = 256
     max_events_per_kind: int = 1000
     columns: str | None = None
@@ -172,19 +173,22 @@ class DeviceStream:
         if len(idx) == 0:
             return
         self._locked = True
-        t = sample_times_ns(idx, self.start_time_ns, self.rate_mhz)
         for first, n in tr.new_gaps:
-            self.events.add("gap", int(sample_times_ns(np.array([first]), self.start_time_ns, self.rate_mhz)[0]),
-                            first, first_missing_index=int(first), missing_samples=int(n),
+            self.events.add("gap", self._t(first), first, first_missing_index=int(first), missing_samples=int(n),
                             duration_s=n / self.descriptor.sample_rate_hz)
-        accel, gyro, mag = counts_to_si(raw, self.descriptor)
-        idx32 = (idx & 0xFFFFFFFF).astype(np.uint32)
-        self.w.write("/imu", "Imu", t, sample_index=idx32, accel=accel, gyro=gyro, mag=mag)
-        if self.params.write_raw:
-            self.w.write("/imu_raw", "RawImu", t, sample_index=idx32, accel=raw[:, 0:3], gyro=raw[:, 3:6],
-                         mag=raw[:, 6:9])
+        # convert and write in cache-sized batches: the arrays of a whole chunk would not fit
+        step = EMIT_BATCH
+        for s in range(0, len(idx), step):
+            i, r = idx[s:s + step], raw[s:s + step]
+            t = sample_times_ns(i, self.start_time_ns, self.rate_mhz)
+            accel, gyro, mag = counts_to_si(r, self.descriptor)
+            idx32 = (i & 0xFFFFFFFF).astype(np.uint32)
+            self.w.write("/imu", "Imu", t, sample_index=idx32, accel=accel, gyro=gyro, mag=mag)
+            if self.params.write_raw:
+                self.w.write("/imu_raw", "RawImu", t, sample_index=idx32, accel=r[:, 0:3], gyro=r[:, 3:6],
+                             mag=r[:, 6:9])
+            self.last_t = int(t[-1])
         self.written += len(idx)
-        self.last_t = int(t[-1])
 
     def _t(self, index) -> int:
         return int(sample_times_ns(np.array([index]), self.start_time_ns, self.rate_mhz)[0])
