@@ -94,3 +94,26 @@ def test_cli(imu_mcap, tmp_path):
     assert md["mag"] is False and md["offline"] is True and md["parameters"]["fir_mode"] == "zero_phase"
     r = CliRunner().invoke(cli, ["fuse", str(src), "-o", str(out), "--method", "kalman", "--offline"])
     assert r.exit_code != 0
+
+
+def test_noise_json_from_calibrate_noise_sets_kalman_process_noise(imu_mcap, tmp_path):
+    import json
+
+    from headmon.fuse.files import load_noise, params_with_noise
+
+    noise_mod = pytest.importorskip("headmon.calibrate.noise")
+    rng = np.random.default_rng(0)
+    n = 7000  # 70 s still at 100 Hz
+    still = noise_mod.noise(rng.normal(0, 0.02, (n, 3)) + [0, 0, 9.81], rng.normal(0, 0.004, (n, 3)),
+                            rng.normal(0, 0.3, (n, 3)), 100.0)
+    path = tmp_path / "noise.json"
+    path.write_text(json.dumps(still))
+    p = params_with_noise(FuseParams(method="kalman"), load_noise(path))
+    # gyro white noise 0.004 rad/s per sample at 100 Hz -> density^2 = 0.004^2 / 100
+    assert p.kalman_noise.angle_rw_rad2_s == pytest.approx(0.004 ** 2 / 100, rel=0.3)
+    assert p.kalman_noise.acc_angle_var_rad2 == FuseParams().kalman_noise.acc_angle_var_rad2
+    src, s = imu_mcap
+    summary = fuse_file(src, tmp_path / "k.mcap", FuseParams(method="kalman"), noise=load_noise(path))
+    assert summary["noise_file_used"] and summary["parameters"]["kalman_noise"]["angle_rw_rad2_s"] < 1e-5
+    with pytest.raises(InputError):
+        load_noise(tmp_path / "missing.json")
