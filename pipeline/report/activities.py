@@ -2,13 +2,16 @@
 
 Inputs: ``activities.parquet`` (``window``, ``t_start_ns``, ``t_end_ns``, ``label``,
 ``loglik_<class>``, and the model's feature columns when the classifier wrote them) and the
-activity model (``model.json``: each class's mean and covariance, thesis §2.4.1 eq. 23).
+activity model (``model.json``, else the copy `classify predict` stores in the table's metadata:
+each class's mean and covariance, thesis §2.4.1 eq. 23).
 
 - timeline: the label of every window, consecutive windows of one label merged;
 - time per activity: the summed window durations per label (figure and table);
 - Figure 5.3: the windows' features (the model's first two) coloured by label, with each
   class Gaussian's 1, 2 and 3 standard-deviation contours (the ellipses
-  ``(x - mu)^T Sigma^-1 (x - mu) = k^2`` from the eigen-decomposition of Sigma). Features
+  ``(x - mu)^T Sigma^-1 (x - mu) = k^2`` from the eigen-decomposition of Sigma); an
+  event-level model's windows are drawn at the mean of their events (columns
+  ``<feature>_mean``, the point the thesis's Table 5.2 evaluates). Features
   the model takes as logarithms (``log_features``) are plotted on a log axis.
 """
 from __future__ import annotations
@@ -128,8 +131,10 @@ def _scatter_fig(model, cols, colours):
     logf = set(model.get("log_features", []))
     units = model.get("units", {})
     pts = None
-    if cols is not None and len(feats) == 2 and all(f in cols for f in feats):
-        X = np.column_stack([np.asarray(cols[f], float) for f in feats])
+    # window-level models: the feature columns themselves; event-level ones: the window means
+    names = [f if (cols is not None and f in cols) else f"{f}_mean" for f in feats]
+    if cols is not None and len(feats) == 2 and all(c in cols for c in names):
+        X = np.column_stack([np.asarray(cols[c], float) for c in names])
         labels = np.asarray(cols["label"]).astype(str)
         ok = np.isfinite(X).all(axis=1)
         pts = (X[ok], labels[ok])

@@ -1,0 +1,117 @@
+"""The folder Makefile (pipeline/recordings.mk): two recordings, make -j2, minimal rebuilds.
+
+Recordings are device SD logs (headmon.sdlog.encode_log) of the synthetic skating signals of
+conftest, so this test needs only `headmon ingest`, `fuse`, `classify` and `report` (and
+`laps` when it is installed; the analyses then include it).
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+MK = Path(__file__).resolve().parents[2] / "pipeline" / "recordings.mk"
+HEADMON = Path(sys.executable).with_name("headmon")
+
+
+def have(stage):
+    r = subprocess.run([str(HEADMON), stage, "--help"], capture_output=True)
+    return r.returncode == 0
+
+
+def write_recording(folder: Path, skate_signals, seed, duration_s=30.0):
+    from headmon.device import DEFAULT_DESCRIPTOR, si_to_counts
+    from headmon.sdlog import encode_log
+    S = skate_signals(duration_s=duration_s, seed=seed)
+    raw = si_to_counts(S["accel"], S["gyro"], S["mag"], DEFAULT_DESCRIPTOR)
+    sd = folder / "sd"
+    sd.mkdir(parents=True)
+    for i, b in enumerate(encode_log(raw, DEFAULT_DESCRIPTOR, start_time_ns=1_765_000_000_000_000_000 + seed,
+                                     session_id=seed, samples_per_file=2000)):
+        (sd / f"log{i:04d}.hmlog").write_bytes(b)
+
+
+def make(args, cwd, env=None):
+    e = dict(os.environ, PATH=f"{HEADMON.parent}:{os.environ['PATH']}", **(env or {}))
+    return subprocess.run(["make", "--no-print-directory", "-f", str(MK), *args], cwd=cwd, env=e,
+                          capture_output=True, text=True, timeout=600)
+
+
+def _setup(tmp_path, names):
+    missing = [s for s in ("ingest", "fuse", "classify", "report") if not have(s)]
+    if missing:
+        pytest.skip(f"the folder pipeline needs `headmon {'`, `'.join(missing)}`, not installed in this checkout")
+    if shutil.which("make") is None:
+        pytest.skip("GNU make not installed")
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("report_conftest", Path(__file__).with_name("conftest.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    for i, name in enumerate(names):
+        write_recording(tmp_path / "rec" / name, mod.skate_signals, seed=i + 1)
+    return tmp_path
+
+
+def mtimes(out):
+    return {str(p.relative_to(out)): p.stat().st_mtime_ns for p in sorted(out.glob("*/*")) if p.is_file()}
+
+
+@pytest.mark.slow
+def test_folder_pipeline_parallel_and_minimal_rebuilds(tmp_path):
+    root = _setup(tmp_path, ("alice", "bob"))
+    analyses = "laps activities" if have("laps") else "activities"
+    args = ["-j2", f"ANALYSES={analyses}"]
+    r = make(args, root)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert r.stderr == "" and r.stdout == ""                 # not a terminal: quiet (cron)
+    out = root / "out"
+    for name in ("alice", "bob"):
+        html = (out / name / "report.html").read_text()
+        assert 'id="fig-accel"' in html and 'id="fig-activity-timeline"' in html
+        if "laps" in analyses:
+            assert 'id="fig-halflap-speed"' in html
+    log = (root / "out" / "pipeline.log").read_text().splitlines()
+    assert sum(" ok   " in ln for ln in log) == 2 * (4 + ("laps" in analyses)) and not any("FAIL" in ln for ln in log)
+    # nothing to do the second time
+    r = make(args + ["-q"], root)
+    assert r.returncode == 0, "make -q: targets should be up to date"
+    before = mtimes(out)
+    time.sleep(0.05)
+    os.utime(root / "rec" / "alice" / "sd" / "log0001.hmlog")   # touch one input of one recording
+    r = make(["-n"] + args, root)
+    assert "alice" in r.stdout and "bob" not in r.stdout
+    r = make(args, root)
+    assert r.returncode == 0, r.stdout + r.stderr
+    after = mtimes(out)
+    changed = {k for k in after if after[k] != before.get(k)}
+    assert {k for k in changed if k.startswith("bob/")} == set()
+    assert {"alice/raw.mcap", "alice/fused.mcap", "alice/activities.parquet", "alice/report.html"} <= changed
+
+
+def test_failure_exits_nonzero_and_says_why(tmp_path):
+    root = _setup(tmp_path, ("bob",))
+    (root / "rec" / "bob" / "sd" / "log0000.hmlog").write_bytes(b"garbage" * 100)
+    for p in (root / "rec" / "bob" / "sd").glob("log000[1-9].hmlog"):
+        p.unlink()
+    r = make(["-j2", "ANALYSES=activities"], root)
+    assert r.returncode != 0
+    assert "headmon pipeline: ingest of bob failed" in r.stderr and "Error: " in r.stderr
+    assert not (root / "out" / "bob" / "raw.mcap").exists()        # no half-written target
+    log = (root / "out" / "pipeline.log").read_text()
+    assert "FAIL bob ingest" in log and (root / "out" / "bob" / "log" / "ingest.log").exists()
+
+
+def test_list_and_per_recording_analyses(tmp_path):
+    root = _setup(tmp_path, ("alice", "bob"))
+    (root / "rec" / "bob" / "analyses").write_text("activities\n")
+    r = make(["list", "ANALYSES=laps activities"], root)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines() == ["alice: laps activities", "bob: activities"]
+    r = make(["-n", "out/bob/report.html"], root)
+    assert "laps" not in r.stdout and "classify predict" in r.stdout
