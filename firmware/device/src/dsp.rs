@@ -46,7 +46,7 @@ pub struct Calibration {
 
 impl Calibration {
     /// The descriptor's nominal sensitivities, no bias or cross-axis terms.
-    pub fn nominal(d: &protocol::Descriptor) -> Self {
+    pub const fn nominal(d: &protocol::Descriptor) -> Self {
         Calibration { accel: Triad::diagonal(d.accel_sens), gyro: Triad::diagonal(d.gyro_sens), mag: Triad::diagonal(d.mag_sens) }
     }
 
@@ -109,8 +109,13 @@ pub struct Fir<const C: usize> {
 }
 
 impl<const C: usize> Fir<C> {
-    pub fn new(taps: [f32; FIR_TAPS]) -> Self {
+    pub const fn new(taps: [f32; FIR_TAPS]) -> Self {
         Fir { taps, hist: [[0.0; FIR_TAPS]; C], pos: 0, filled: 0 }
+    }
+
+    pub fn set_taps(&mut self, taps: [f32; FIR_TAPS]) {
+        self.taps = taps;
+        self.reset();
     }
 
     pub fn thesis(fs_hz: f32) -> Self {
@@ -169,9 +174,15 @@ pub struct KfNoise {
     pub mag_angle: f32,
 }
 
+impl KfNoise {
+    /// Defaults tuned on the synthetic motion (mean error ~1.6°): a gyro-dominated filter,
+    /// since the accelerometer and magnetometer angles arrive through the FIR, 140 ms late.
+    pub const DEFAULT: KfNoise = KfNoise { angle: [1e-6; 3], bias: [1e-9; 3], acc_angle: 0.2, mag_angle: 0.2 };
+}
+
 impl Default for KfNoise {
     fn default() -> Self {
-        KfNoise { angle: [1e-6; 3], bias: [1e-9; 3], acc_angle: 0.2, mag_angle: 0.2 }
+        Self::DEFAULT
     }
 }
 
@@ -225,7 +236,7 @@ pub fn mag_yaw(m: [f32; 3], roll: f32, pitch: f32) -> f32 {
 }
 
 impl OrientationKf {
-    pub fn new(dt: f32, noise: KfNoise) -> Self {
+    pub const fn new(dt: f32, noise: KfNoise) -> Self {
         OrientationKf { dt, noise, angle: [0.0; 3], bias: [0.0; 3], p: [[[1.0, 0.0], [0.0, 1e-3]]; 3], initialised: false }
     }
 

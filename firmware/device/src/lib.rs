@@ -93,11 +93,11 @@ pub struct Config {
 }
 
 impl Config {
-    pub fn new(descriptor: Descriptor) -> Self {
+    pub const fn new(descriptor: Descriptor) -> Self {
         Config {
             descriptor,
             calibration: dsp::Calibration::nominal(&descriptor),
-            noise: dsp::KfNoise::default(),
+            noise: dsp::KfNoise::DEFAULT,
             has_storage: true,
             blocks_per_file: 13_333,
             session_seed: 0x4D48_0001,
@@ -145,6 +145,7 @@ pub struct Device<const TXQ: usize, const SDQ: usize> {
     time_synced: bool,
     // data process
     fir: dsp::Fir<6>,
+    fir_ready: bool,
     kf: dsp::OrientationKf,
     batch: [RawSample; SAMPLES_PER_PACKET],
     quats: [[i16; 4]; SAMPLES_PER_PACKET],
@@ -162,10 +163,15 @@ pub struct Device<const TXQ: usize, const SDQ: usize> {
     txq: Deque<u8, TXQ>,
     sdq: Deque<SdOp, SDQ>,
     pub counters: Counters,
+    /// Set while a local (button / power-on) command runs: its answer is not sent.
+    quiet: bool,
 }
 
 impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
-    pub fn new(cfg: Config) -> Self {
+    /// A `const fn`, so a platform with little RAM can place the device in a static
+    /// (`static mut DEV: Device<..> = Device::new(CFG)`) instead of building it on the stack.
+    /// The FIR taps are computed on first use.
+    pub const fn new(cfg: Config) -> Self {
         let fs = cfg.descriptor.sample_rate_mhz as f32 / 1000.0;
         Device {
             cfg,
@@ -180,7 +186,8 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
             rx_last: 0,
             time_offset_ns: 0,
             time_synced: false,
-            fir: dsp::Fir::thesis(fs),
+            fir: dsp::Fir::new([0.0; dsp::FIR_TAPS]),
+            fir_ready: false,
             kf: dsp::OrientationKf::new(1.0 / fs, cfg.noise),
             batch: [[0; 9]; SAMPLES_PER_PACKET],
             quats: [[0; 4]; SAMPLES_PER_PACKET],
@@ -195,7 +202,8 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
             blocks_in_file: 0,
             txq: Deque::new(),
             sdq: Deque::new(),
-            counters: Counters::default(),
+            counters: Counters { dropped_samples: 0, sd_blocks_written: 0, sd_errors: 0, commands: 0, frames_sent: 0, tx_overflows: 0 },
+            quiet: false,
         }
     }
 
@@ -249,6 +257,9 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
     /// Queue one frame built by `build` (which gets the sequence number). Whole frames only:
     /// a frame that does not fit is dropped and counted, never sent in part.
     fn send(&mut self, build: impl FnOnce(u16, &mut [u8]) -> Result<usize, packet::EncodeError>) -> bool {
+        if self.quiet {
+            return true;
+        }
         let mut buf = [0u8; MAX_FRAME];
         let seq = self.tx_seq;
         let n = match build(seq, &mut buf) {
@@ -463,6 +474,11 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
 
     /// Calibration, FIR on accelerometer and magnetometer, Kalman filter → Q14 quaternion.
     pub fn orientation_step(&mut self, raw: &RawSample) -> [i16; 4] {
+        if !self.fir_ready {
+            let fs = self.cfg.descriptor.sample_rate_mhz as f32 / 1000.0;
+            self.fir.set_taps(dsp::kaiser_lowpass(dsp::FIR_CUTOFF_HZ, fs, dsp::FIR_BETA));
+            self.fir_ready = true;
+        }
         let (a, g, m) = self.cfg.calibration.apply(raw);
         let f = self.fir.push([a[0], a[1], a[2], m[0], m[1], m[2]]);
         let rpy = self.kf.update(g, [f[0], f[1], f[2]], [f[3], f[4], f[5]]);
@@ -552,6 +568,15 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
             RxState::Wait
         };
         self.rx_last = self.sample_index;
+    }
+
+    /// A command from the device itself (a button, power-on defaults, the end of a host-sim
+    /// run): handled exactly like one from the host, but its answer is not sent.
+    pub fn local_command(&mut self, ptype: u8, payload: &[u8]) {
+        self.quiet = true;
+        self.handle(ptype, 0, payload, payload.len());
+        self.counters.commands -= 1;
+        self.quiet = false;
     }
 
     fn ack(&mut self, t: u8, s: u16) {

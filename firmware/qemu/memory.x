@@ -1,0 +1,6 @@
+/* STM32F100RB as QEMU's stm32vldiscovery models it: 128 KB flash, 8 KB SRAM */
+MEMORY
+{
+  FLASH : ORIGIN = 0x08000000, LENGTH = 128K
+  RAM   : ORIGIN = 0x20000000, LENGTH = 8K
+}
