@@ -1,0 +1,100 @@
+"""`headmon laps`: speed-skating half laps, speeds, track position and skating-aware orientation."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from headmon.cli.common import echo, output_option
+
+
+def _compare(value):
+    if value is None:
+        return None
+    from headmon.errors import ConfigError
+    parts = [p.strip() for p in value.split(",") if p.strip()]
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        return int(parts[0]), int(parts[1])
+    except ValueError:
+        raise ConfigError(f"--compare takes two half-lap numbers separated by a comma, e.g. 3,7 (got {value!r})") from None
+
+
+@click.command()
+@click.argument("input", type=click.Path(dir_okay=False, path_type=Path))
+@output_option("Output Parquet (laps.parquet): one row per half lap.")
+@click.option("--track", "track_spec", default="short", show_default=True,
+              help="Track: 'short' (111.12 m, curve radius 8.5 m, straights 28.856 m), 'long' (400 m, radius "
+                   "26.5 m, straights 116.75 m) or a lap length in metres.")
+@click.option("--radius", "radius_m", type=float, default=None,
+              help="Curve radius of the skating line, m. Default: 8.5 (short, lengths < 200 m) or 26.5.")
+@click.option("--start-offset", "start_offset_m", type=float, default=0.0, show_default=True,
+              help="Start line position, m along the track after a curve exit (0: the start line is at a curve "
+                   "exit, as on the simulator's track).")
+@click.option("--speed-out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="MCAP with /speed (Kalman speed, variance, track position, forward acceleration, half lap per "
+                   "sample), the corrected /orientation and /accel_world. Default: OUTPUT with suffix .speed.mcap.")
+@click.option("--no-speed-out", is_flag=True, help="Do not write the speed MCAP.")
+@click.option("--compare", "compare_spec", default=None,
+              help="Two half laps to compare, e.g. 3,7. Default: the fastest and the slowest.")
+@click.option("--compare-out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Parquet of the two half laps' head-motion traces aligned on distance (500 rows each). "
+                   "Default: not written.")
+@click.option("--event", type=click.Choice(["lateral_exit", "lateral_min", "yaw_exit", "heading"]),
+              default="lateral_exit", show_default=True,
+              help="Half-lap boundary: middle of the lateral-acceleration drop at the curve exit, the thesis's "
+                   "minimum after it, the yaw-rate drop, or pi of heading.")
+@click.option("--passes", type=click.IntRange(1, 5), default=2, show_default=True,
+              help="Orientation passes: 1 = the input's orientation only, 2 = one skating-aware pass.")
+@click.option("--centripetal", type=click.Choice(["yaw", "track"]), default="yaw", show_default=True,
+              help="Centripetal model of the skating-aware pass: speed x yaw rate, or speed^2 x track curvature.")
+@click.option("--min-speed", "min_speed", type=float, default=2.0, show_default=True,
+              help="Slowest skating that counts, m/s (sets the curve detector's yaw-rate threshold).")
+@click.option("--causal", is_flag=True, help="Forward Kalman filter only (no backward smoothing), as a live "
+                                             "display would show. Default: smoothed.")
+def laps(input, output, track_spec, radius_m, start_offset_m, speed_out, no_speed_out, compare_spec, compare_out,
+         event, passes, centripetal, min_speed, causal):
+    """FUSED.mcap -> LAPS.parquet: half laps, speed per half lap, continuous Kalman speed and
+    track position, skating-aware orientation (thesis §5.3).
+
+    Reads /imu and /orientation from `headmon fuse` (or /imu from `ingest` / `calibrate
+    apply`; the first orientation pass is then computed here). A session without skating
+    gives an empty laps table and a message, not an error.
+
+    \b
+    Example:
+      headmon laps fused.mcap -o laps.parquet
+      headmon laps fused.mcap -o laps.parquet --track long --compare 3,7 --compare-out cmp.parquet
+      headmon laps fused.mcap -o laps.parquet --track 111.12 --start-offset 14.4 --speed-out speed.mcap
+    """
+    import dataclasses
+    import sys
+
+    from headmon.laps.core import LapsParams
+    from headmon.laps.files import laps_file
+    from headmon.laps.halflaps import DetectParams
+    from headmon.laps.speed import SpeedParams
+    from headmon.laps.track import make_track
+
+    track = make_track(track_spec, start_offset_m=start_offset_m, radius_m=radius_m)
+    params = LapsParams(detect=DetectParams(event=event, min_speed_mps=min_speed),
+                        speed=dataclasses.replace(SpeedParams(), causal=causal), passes=passes,
+                        centripetal=centripetal)
+    if speed_out is None and not no_speed_out:
+        speed_out = output.with_name(output.stem + ".speed.mcap")
+    command = "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon laps"
+    s = laps_file(input, output, speed_out=None if no_speed_out else speed_out, compare_out=compare_out,
+                  compare=_compare(compare_spec), track=track, params=params, command=command)
+    for m in s["messages"]:
+        echo(f"{input}: {m}")
+    if s["n_half_laps"]:
+        v = s["speeds_mps"]
+        echo(f"{output}: {s['n_half_laps']} half laps on a {s['track']['length_m']:g} m track, "
+             f"{min(v):.2f}-{max(v):.2f} m/s (mean {sum(v) / len(v):.2f}); {len(s['passes'])} orientation pass(es)")
+    else:
+        echo(f"{output}: empty laps table (no half laps)")
+    if s.get("speed_out"):
+        echo(f"{s['speed_out']}: /speed, /orientation, /accel_world")
+    if s.get("compare_out"):
+        echo(f"{s['compare_out']}: half laps {s['compared'][0]} and {s['compared'][-1]} aligned on distance")

@@ -1,0 +1,525 @@
+"""``headmon.laps`` core: half laps, speeds and skating-aware orientation on whole arrays.
+
+:func:`analyse` is the array-level entry point (the file wrapper
+:func:`headmon.laps.files.laps_file` and ``headmon laps`` call it). The steps, each a
+function of its own module:
+
+1. First-pass orientation: given (``headmon fuse``'s ``/orientation``), or computed here
+   with :func:`headmon.fuse.core.fuse` (VQF by default).
+2. Half-lap boundaries (:mod:`headmon.laps.halflaps`, thesis §5.3.1, Figure 5.6): minima of
+   the lateral head acceleration at the curve exits, gated by the turning of the head.
+3. Speed per half lap, ``(L/2) / (t_{k+1} - t_k)`` (§5.3.3, Figure 5.10), and the continuous
+   Kalman speed fusing the half laps with the forward acceleration
+   (:mod:`headmon.laps.speed`, §5.3.3, Figure 5.12, Appendix B's modified state).
+4. Track position of every sample (for the track map of Figure 5.14) from the Kalman
+   distance, anchored at the curve exits.
+5. Skating-aware second pass (:mod:`headmon.laps.orient`): subtract the track's centripetal
+   and tangential acceleration from the accelerometer and fuse again; then steps 3-4 again
+   with the corrected forward acceleration.
+6. Per half lap statistics (:func:`half_lap_table`): times, duration, distance, mean speed,
+   the Kalman speed's mean and spread, peak lateral acceleration, roll and pitch ranges
+   (of the corrected orientation; thesis Figure 5.8) and stroke rate.
+
+Stroke rate: the head sways sideways once per stride (a left and a right push); the
+dominant frequency of the lateral acceleration (after removing the track's centripetal
+part) between 0.3 and 2.5 Hz is the stride rate, and ``stroke_rate_spm`` = 2 x that
+(pushes per minute); ``stride_rate_hz`` is reported too.
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from headmon import quat as Q
+from headmon.errors import DegenerateInput, HeadmonWarning, InputError
+from headmon.laps.halflaps import DetectParams, HalfLapBoundaries, detect_half_laps, lowpass
+from headmon.laps.orient import corrected_specific_force, rink_heading, solve_tilt, track_acceleration
+from headmon.laps.speed import SpeedParams, distance_fixes, integrate_speed, kalman_speed
+from headmon.laps.track import Track
+
+GRAVITY_ENU = np.array([0.0, 0.0, -Q.GRAVITY])
+
+
+@dataclass(frozen=True)
+class LapsParams:
+    """Tuning of ``headmon laps``. ``passes``: orientation passes in total (1 = the general
+    filter only, 2 = one skating-aware pass (default), 3 = refine once more)."""
+
+    detect: DetectParams = DetectParams()
+    speed: SpeedParams = SpeedParams()
+    passes: int = 2
+    centripetal: str = "yaw"           # "yaw": v * (low-passed world yaw rate); "track": kappa(s) v^2
+    travel_cutoff_hz: float = 0.5      # low-pass of heading / yaw rate for the direction of travel
+    rink_window_s: float = 30.0        # low-pass window of the rink-heading estimate ("track")
+    track_accel_cutoff_hz: float = 1.0  # smoothing of the modelled track acceleration
+    still_gyro_rad_s: float = 0.1      # standing still: mean rotation below this ...
+    still_accel_m_s2: float = 0.15     # ... and accelerometer sd below this, over still_window_s
+    still_window_s: float = 1.0
+    onset_accel_m_s2: float = 0.3      # motion onset after a still start: accelerometer change ...
+    onset_gyro_rad_s: float = 0.3      # ... or rotation above these
+    fuse_params: object = None         # headmon.fuse FuseParams for the orientation passes (None: defaults)
+
+
+@dataclass
+class LapsResult:
+    """Output of :func:`analyse`. Per half lap: ``table`` (dict of columns, see
+    :func:`half_lap_table`). Per sample (N,): ``speed`` (m/s), ``speed_variance``
+    ((m/s)^2), ``track_position`` (m from the start line, wraps at the lap), ``distance``
+    (m since the first boundary), ``forward_accel`` (m/s^2), ``half_lap`` (int, 0 outside),
+    ``orientation`` (N, 4) corrected, ``orientation_first`` (N, 4) first pass, ``rpy`` (N, 3),
+    ``accel_world`` (N, 3) corrected, ``lateral_accel`` (N,) (m/s^2, towards the curve
+    centre), ``speed_integrated`` (N,) the acceleration-only baseline. ``boundaries`` the
+    detector's output; ``messages`` human-readable notes (e.g. no skating found)."""
+
+    t_ns: np.ndarray
+    table: dict
+    speed: np.ndarray
+    speed_variance: np.ndarray
+    track_position: np.ndarray
+    distance: np.ndarray
+    forward_accel: np.ndarray
+    half_lap: np.ndarray
+    orientation: np.ndarray
+    orientation_first: np.ndarray
+    rpy: np.ndarray
+    gyro_bias: np.ndarray
+    flags: np.ndarray
+    accel_world: np.ndarray
+    lateral_accel: np.ndarray
+    speed_integrated: np.ndarray
+    boundaries: HalfLapBoundaries
+    track: Track
+    rate_hz: float
+    passes: list = field(default_factory=list)
+    messages: list = field(default_factory=list)
+
+    @property
+    def n_half_laps(self) -> int:
+        return len(self.table["half_lap"])
+
+
+# ------------------------------------------------------------------------------ orientation
+def orientation_pass(t_ns, gyro, accel, mag=None, sample_index=None, fuse_params=None, rate_hz=None):
+    """One orientation pass: ``(q (N, 4), gyro_bias (N, 3), flags (N,))``.
+
+    Uses ``headmon.fuse`` (its :func:`fuse` array API); if that stage is not installed,
+    falls back to the ``vqf`` package's offline VQF with its default tuning.
+    """
+    try:
+        from headmon.fuse.core import FuseParams, fuse
+    except ImportError:  # pragma: no cover - fuse not there yet
+        fuse = None
+    if fuse is not None:
+        p = fuse_params if fuse_params is not None else FuseParams()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", HeadmonWarning)
+            r = fuse(t_ns, gyro, accel, mag, sample_index=sample_index, params=p, rate_hz=rate_hz)
+        if len(r.orientation) != len(t_ns):
+            raise DegenerateInput(f"orientation pass returned {len(r.orientation)} rows for {len(t_ns)} samples")
+        return r.orientation, r.gyro_bias, r.flags
+    from vqf import offlineVQF  # pragma: no cover
+    ts = 1.0 / (rate_hz or 100.0)
+    out = offlineVQF(np.ascontiguousarray(gyro, float), np.ascontiguousarray(accel, float),
+                     None if mag is None else np.ascontiguousarray(mag, float), ts)
+    q = out["quat9D"] if mag is not None else out["quat6D"]
+    return q, out["bias"], np.zeros(len(q), np.uint8)
+
+
+def _rate(t_ns, sample_index=None):
+    from headmon.fuse.core import estimate_rate_hz
+    return estimate_rate_hz(t_ns, sample_index)
+
+
+def _rolling(x, w):
+    from scipy.ndimage import uniform_filter1d
+    return uniform_filter1d(np.asarray(x, dtype=float), size=max(1, int(w)), axis=0, mode="nearest")
+
+
+def _rolling_std(x, w):
+    m = _rolling(x, w)
+    v = _rolling(np.asarray(x, dtype=float) ** 2, w) - m * m
+    return np.sqrt(np.maximum(np.sum(np.atleast_2d(v.T).T, axis=-1) if v.ndim > 1 else v, 0.0))
+
+
+def still_mask(gyro, accel, rate_hz, gyro_tol=0.1, accel_tol=0.15, window_s=1.0):
+    """Samples where the head is still, robust to sensor noise: over a centred ``window_s``
+    the mean rotation is below ``gyro_tol`` (rad/s) and the spread (sd, all axes) of the
+    accelerometer and of the gyroscope below ``accel_tol`` (m/s^2) and 0.05 rad/s, or below
+    2.5x the session's own noise floor (their 2nd percentile) if that is higher."""
+    w = max(3, int(round(window_s * rate_hz)))
+    g = np.nan_to_num(gyro)
+    a = np.nan_to_num(accel)
+    a_sd = _rolling_std(a, w)
+    g_sd = _rolling_std(g, w)
+    g_mean = np.linalg.norm(_rolling(g, w), axis=1)
+    a_floor = float(np.percentile(a_sd, 2)) if len(a_sd) else 0.0
+    g_floor = float(np.percentile(g_sd, 2)) if len(g_sd) else 0.0
+    return ((a_sd < max(accel_tol, 2.5 * a_floor)) & (g_sd < max(0.05, 2.5 * g_floor))
+            & (g_mean < max(gyro_tol, 2.5 * g_floor)))
+
+
+# ------------------------------------------------------------------------------ main entry
+def analyse(t_ns, gyro, accel, mag=None, orientation=None, gyro_bias=None, sample_index=None,
+            track: Track = Track(), params: LapsParams = LapsParams(), rate_hz=None) -> LapsResult:
+    """Half laps, speeds, track positions and skating-aware orientation of a session.
+
+    ``t_ns`` (N,) int64 ns; ``gyro`` (N, 3) rad/s, ``accel`` (N, 3) m/s^2 (calibrated,
+    sensor FLU), ``mag`` (N, 3) uT or None; ``orientation`` (N, 4) first-pass sensor-to-ENU
+    quaternions (None: computed with ``headmon.fuse``), ``gyro_bias`` (N, 3) its bias
+    estimate (None: zero or the fuse pass's).
+    """
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    n = len(t_ns)
+    if n < 2:
+        raise DegenerateInput("laps: the session has fewer than two samples")
+    gyro = np.asarray(gyro, dtype=float)
+    accel = np.asarray(accel, dtype=float)
+    if gyro.shape != (n, 3) or accel.shape != (n, 3):
+        raise InputError(f"laps: gyro and accel must be (N, 3) with N = {n} (got {gyro.shape}, {accel.shape})")
+    rate = float(rate_hz or _rate(t_ns, sample_index))
+    t = (t_ns - t_ns[0]) / 1e9
+    p = params
+    fp = p.fuse_params
+    passes = []
+    flags = np.zeros(n, np.uint8)
+    if orientation is None:
+        q1, bias, flags = orientation_pass(t_ns, gyro, accel, mag, sample_index, fp, rate)
+        passes.append("fuse (first pass, computed here)")
+    else:
+        q1 = Q.normalize(np.asarray(orientation, dtype=float))
+        bias = np.zeros((n, 3)) if gyro_bias is None else np.asarray(gyro_bias, dtype=float)
+        passes.append("input orientation (first pass)")
+    bias = np.nan_to_num(bias)
+    still = still_mask(gyro - bias, accel, rate, p.still_gyro_rad_s, p.still_accel_m_s2, p.still_window_s)
+
+    # -- detection on the first pass
+    aw1 = Q.rotate(q1, accel) + GRAVITY_ENU
+    yaw1 = Q.to_rpy(q1)[:, 2]
+    left1 = np.stack([-np.sin(yaw1), np.cos(yaw1), np.zeros(n)], axis=1)
+    lat1 = np.sum(aw1 * left1, axis=1)
+    wz = Q.rotate(q1, gyro - bias)[:, 2]
+    b = detect_half_laps(t, lat1, wz, rate, track.radius_m, track.straight_m, p.detect)
+    messages = []
+    _add_start(b, t, gyro - bias, accel, still, rate, track, p)
+    pairs = b.pairs()
+    if len(pairs) == 0:
+        msg = ("no skating found: no two consecutive curve exits (half a turn of the head each, "
+               f"at over {p.detect.min_speed_mps:g} m/s on a {track.radius_m:g} m radius) in "
+               f"{t[-1]:.1f} s; the laps table is empty")
+        messages.append(msg)
+        return _empty_result(t_ns, q1, bias, flags, aw1, lat1, b, track, rate, passes, messages,
+                             integrate_speed(t, np.sum(aw1 * np.stack([np.cos(yaw1), np.sin(yaw1), np.zeros(n)], 1), 1)))
+    direction = b.direction
+    trk = track if direction == track.direction else _with_direction(track, direction)
+    tb = b.t_s
+    # -- first-pass forward acceleration along the head's heading, first speed estimate
+    fwd1 = np.stack([np.cos(yaw1), np.sin(yaw1), np.zeros(n)], axis=1)
+    a_fwd = np.sum(aw1 * fwd1, axis=1)
+    est = _speed(t, a_fwd, b, trk, still, p)
+    q, aw = q1, aw1
+    for k in range(1, max(1, p.passes)):
+        s_origin = _origin_position(est.distance, trk)
+        theta_w, omega = _travel(t, q, gyro - bias, s_origin, trk, rate, p)
+        v = np.maximum(est.speed, 0.0)
+        if p.centripetal == "track":
+            kappa = lowpass(trk.curvature(s_origin), rate, p.track_accel_cutoff_hz)
+            a_c = kappa * v * v
+        else:
+            a_c = v * omega
+        dv = lowpass(np.gradient(est.speed, t), rate, p.track_accel_cutoff_hz)
+        dv = np.where(still, 0.0, dv)
+        a_tr = track_acceleration(theta_w, a_c, dv)
+        q_tilt = solve_tilt(Q.to_rpy(q)[:, 2], accel, a_tr)
+        f_corr = corrected_specific_force(q_tilt, accel, a_tr)
+        q, bias_k, flags = orientation_pass(t_ns, gyro, f_corr, mag, sample_index, fp, rate)
+        if gyro_bias is None or orientation is None:
+            bias = np.nan_to_num(bias_k)
+        passes.append(f"skating-aware pass {k + 1} ({p.centripetal} centripetal model)")
+        aw = Q.rotate(q, accel) + GRAVITY_ENU
+        theta_w, omega = _travel(t, q, gyro - bias, s_origin, trk, rate, p)
+        T = np.stack([np.cos(theta_w), np.sin(theta_w), np.zeros(n)], axis=1)
+        a_fwd = np.sum(aw * T, axis=1)
+        est = _speed(t, a_fwd, b, trk, still, p)
+    s_origin = _origin_position(est.distance, trk)
+    theta_w, omega = _travel(t, q, gyro - bias, s_origin, trk, rate, p)
+    N = np.stack([-np.sin(theta_w), np.cos(theta_w), np.zeros(n)], axis=1) * direction
+    lat = np.sum(aw * N, axis=1)
+    half_lap = np.zeros(n, np.int32)
+    for j, (k0, k1) in enumerate(pairs):
+        i0, i1 = np.searchsorted(t, [tb[k0], tb[k1]])
+        half_lap[i0:i1] = j + 1
+    rpy = Q.to_rpy(q)
+    table = half_lap_table(t_ns, t, b, pairs, trk, est.speed, est.variance, lat, rpy, s_origin, kappa_v2=None,
+                           rate_hz=rate, curvature=trk.curvature(s_origin))
+    v_int = integrate_speed(t, a_fwd)
+    return LapsResult(t_ns=t_ns, table=table, speed=est.speed, speed_variance=est.variance,
+                      track_position=trk.from_start(s_origin), distance=est.distance, forward_accel=a_fwd,
+                      half_lap=half_lap, orientation=q, orientation_first=q1, rpy=rpy, gyro_bias=bias, flags=flags,
+                      accel_world=aw, lateral_accel=lat, speed_integrated=v_int, boundaries=b, track=trk,
+                      rate_hz=rate, passes=passes, messages=messages)
+
+
+def start_distance(track: Track) -> float:
+    """Distance (m) from the start line to the first curve exit reached after it."""
+    first_exit = track.half_lap_m if track.start_offset_m < track.half_lap_m else track.length_m
+    return first_exit - track.start_offset_m
+
+
+def motion_onset(t, gyro, accel, i_still_end, rate_hz, accel_tol=0.3, gyro_tol=0.3, smooth_s=0.1):
+    """Time (s) the head starts moving after the still run ending at ``i_still_end``: the
+    first sample whose accelerometer (centred ``smooth_s`` moving average) deviates from its
+    mean over the last still second by more than ``accel_tol`` (m/s^2, or 4 sd of that
+    average's noise if higher), or whose mean rotation exceeds ``gyro_tol`` (rad/s),
+    interpolated to the threshold crossing."""
+    i0 = max(0, i_still_end - int(rate_hz))
+    w = max(1, int(round(smooth_s * rate_hz)))
+    ref = np.mean(accel[i0:i_still_end + 1], axis=0)
+    noise = float(np.sqrt(np.sum(np.var(accel[i0:i_still_end + 1], axis=0)) / w))
+    accel_tol = max(accel_tol, 4 * noise)
+    seg = slice(max(0, i_still_end - w), None)
+    off = i_still_end - max(0, i_still_end - w)
+    dev = np.linalg.norm(_rolling(accel[seg], w)[off:] - ref, axis=1)
+    g = np.linalg.norm(_rolling(gyro[seg], w)[off:], axis=1)
+    score = np.maximum(dev / accel_tol, g / gyro_tol)
+    k = np.flatnonzero(score > 1.0)
+    if len(k) == 0:
+        return None
+    j = i_still_end + int(k[0])
+    if j > 0:
+        s0, s1 = max(dev[k[0] - 1] / accel_tol, g[k[0] - 1] / gyro_tol) if k[0] > 0 else 0.0, score[k[0]]
+        f = (1.0 - s0) / (s1 - s0) if s1 > s0 else 0.0
+        return float(t[j - 1] + np.clip(f, 0, 1) * (t[j] - t[j - 1]))
+    return float(t[j])
+
+
+def _add_start(b, t, gyro, accel, still, rate, track, p):
+    """Set ``b.d_m`` (distance of every boundary, 0 at the first curve exit) and, when the
+    skater stood still shortly before the first curve exit (a standing start on the start
+    line), prepend a boundary at the motion onset (``source="start"``), so the first half
+    lap (start line to first exit, :func:`start_distance`) is counted too."""
+    k = len(b.t_s)
+    b.d_m = np.zeros(k)
+    if k == 0:
+        return
+    # distances within bouts (each bout restarts; the filter releases the distance there)
+    d = np.zeros(k)
+    for i in range(1, k):
+        d[i] = d[i - 1] + track.half_lap_m
+    b.d_m = d
+    t1 = b.t_s[0]
+    i1 = int(np.searchsorted(t, t1))
+    st = np.flatnonzero(still[:i1])
+    if len(st) == 0:
+        return
+    i_end = int(st[-1])
+    # the still run must be real (>= still_window_s) and the start close enough to the exit
+    run = i_end - (np.flatnonzero(~still[:i_end + 1])[-1] + 1 if (~still[:i_end + 1]).any() else 0)
+    if run < int(p.still_window_s * rate):
+        return
+    on = motion_onset(t, gyro, accel, i_end, rate, p.onset_accel_m_s2, p.onset_gyro_rad_s)
+    if on is None or on >= t1:
+        return
+    dist0 = start_distance(track)
+    v_mean = dist0 / (t1 - on)
+    if not (p.detect.min_speed_mps * 0.5 <= v_mean <= 20.0):
+        return
+    b.t_s = np.concatenate([[on], b.t_s])
+    b.index = np.concatenate([[min(int(np.searchsorted(t, on)), len(t) - 1)], b.index])
+    b.source = np.concatenate([np.array(["start"], dtype=b.source.dtype), b.source])
+    b.bout = np.concatenate([[b.bout[0]], b.bout])
+    b.entry_t_s = np.concatenate([[np.nan], b.entry_t_s])
+    b.d_m = np.concatenate([[-dist0], b.d_m])
+
+
+def _with_direction(track, direction):
+    from dataclasses import replace
+    return replace(track, direction=int(direction))
+
+
+def _speed(t, a_fwd, b, trk, still, p):
+    ft, fd, fs, resets = distance_fixes(b.t_s, b.d_m, b.bout, b.entry_t_s, trk.curve_m, p.speed)
+    return kalman_speed(t, a_fwd, ft, fd, fs, still=still, reset_t_s=resets, params=p.speed)
+
+
+def _origin_position(distance, trk):
+    """Track coordinate (from the curve-2 exit) of every sample: the first boundary is the
+    exit of the curve reached first after the start line (the skater starts there)."""
+    first_exit = trk.half_lap_m if trk.start_offset_m < trk.half_lap_m else trk.length_m
+    return np.mod(first_exit + distance, trk.length_m)
+
+
+def _travel(t, q, gyro, s_origin, trk, rate, p):
+    """Direction of travel in ENU (rad) and its turn rate (rad/s) per sample.
+
+    ``centripetal="track"``: the track tangent at the estimated position plus the rink's
+    heading in ENU (:func:`headmon.laps.orient.rink_heading`), and the track curvature.
+    ``"yaw"``: the head's heading and world yaw rate low-passed at ``travel_cutoff_hz``
+    (the head's own yaw sway averages out; no position needed)."""
+    yaw = Q.to_rpy(q)[:, 2]
+    if p.centripetal == "track":
+        tang = trk.tangent_angle(s_origin)
+        phi = rink_heading(t, yaw, tang, rate, p.rink_window_s)
+        return tang + phi, None
+    th = lowpass(np.unwrap(yaw), rate, p.travel_cutoff_hz)
+    wz = lowpass(Q.rotate(q, gyro)[:, 2], rate, p.travel_cutoff_hz)
+    return th, wz
+
+
+def _stride_rate(x, rate_hz, fmin=0.3, fmax=2.5):
+    """Dominant frequency (Hz) of ``x`` between ``fmin`` and ``fmax`` (Hann-windowed FFT,
+    zero-padded to 0.01 Hz resolution), NaN when too short."""
+    n = len(x)
+    if n < 2 * rate_hz / fmin:
+        if n < rate_hz * 2:
+            return float("nan")
+    x = (x - np.mean(x)) * np.hanning(n)
+    nfft = max(n, int(rate_hz / 0.01))
+    f = np.fft.rfftfreq(nfft, 1 / rate_hz)
+    s = np.abs(np.fft.rfft(x, nfft))
+    m = (f >= fmin) & (f <= fmax)
+    if not m.any():
+        return float("nan")
+    return float(f[m][np.argmax(s[m])])
+
+
+HALF_LAP_UNITS = {
+    "half_lap": "1-based half-lap number", "lap": "1-based lap number (two half laps)",
+    "bout": "skating bout (half laps only join boundaries of one bout)",
+    "t_start_ns": "ns since the Unix epoch (curve exit)", "t_end_ns": "ns since the Unix epoch (next curve exit)",
+    "duration_s": "s", "distance_m": "m (half the lap length)", "speed_mps": "m/s, distance / duration",
+    "kalman_speed_mean_mps": "m/s, mean of the Kalman speed", "kalman_speed_sd_mps": "m/s, sd of the Kalman speed",
+    "kalman_speed_min_mps": "m/s", "kalman_speed_max_mps": "m/s",
+    "speed_sd_mps": "m/s, mean Kalman error sd", "peak_lateral_accel_mps2": "m/s^2, towards the curve centre",
+    "roll_range_deg": "deg, max - min of roll", "pitch_range_deg": "deg, max - min of pitch",
+    "roll_mean_deg": "deg", "pitch_mean_deg": "deg",
+    "stride_rate_hz": "Hz, lateral head sway (one per stride)", "stroke_rate_spm": "pushes per minute (2 per stride)",
+    "start_position_m": "m from the start line", "start_source": "how the start boundary was found",
+    "end_source": "how the end boundary was found",
+}
+
+
+def half_lap_table(t_ns, t, b, pairs, trk, speed, variance, lat, rpy, s_origin, kappa_v2, rate_hz, curvature):
+    """Per half lap columns (see :data:`HALF_LAP_UNITS`)."""
+    cols = {k: [] for k in HALF_LAP_UNITS}
+    tb = b.t_s
+    dist = (b.d_m[pairs[:, 1]] - b.d_m[pairs[:, 0]]) if len(pairs) else np.zeros(0)
+    hv = dist / (tb[pairs[:, 1]] - tb[pairs[:, 0]]) if len(pairs) else np.zeros(0)
+    t0 = int(t_ns[0])
+    # lateral acceleration minus the modelled centripetal part (for the stride rate)
+    sway = lat - curvature * trk.direction * speed ** 2
+    for j, (k0, k1) in enumerate(pairs):
+        i0, i1 = np.searchsorted(t, [tb[k0], tb[k1]])
+        i1 = max(i1, i0 + 1)
+        sl = slice(i0, i1)
+        cols["half_lap"].append(j + 1)
+        cols["lap"].append(j // 2 + 1)
+        cols["bout"].append(int(b.bout[k0]))
+        cols["t_start_ns"].append(t0 + int(round(tb[k0] * 1e9)))
+        cols["t_end_ns"].append(t0 + int(round(tb[k1] * 1e9)))
+        cols["duration_s"].append(float(tb[k1] - tb[k0]))
+        cols["distance_m"].append(float(dist[j]))
+        cols["speed_mps"].append(float(hv[j]))
+        v = speed[sl]
+        cols["kalman_speed_mean_mps"].append(float(np.mean(v)))
+        cols["kalman_speed_sd_mps"].append(float(np.std(v)))
+        cols["kalman_speed_min_mps"].append(float(np.min(v)))
+        cols["kalman_speed_max_mps"].append(float(np.max(v)))
+        cols["speed_sd_mps"].append(float(np.sqrt(np.mean(np.maximum(variance[sl], 0)))))
+        cols["peak_lateral_accel_mps2"].append(float(np.max(lowpass(lat[sl], rate_hz, 5.0))) if i1 - i0 > 16
+                                               else float(np.max(lat[sl])))
+        r, pch = np.degrees(rpy[sl, 0]), np.degrees(rpy[sl, 1])
+        cols["roll_range_deg"].append(float(np.ptp(r)))
+        cols["pitch_range_deg"].append(float(np.ptp(pch)))
+        cols["roll_mean_deg"].append(float(np.mean(r)))
+        cols["pitch_mean_deg"].append(float(np.mean(pch)))
+        fs = _stride_rate(sway[sl], rate_hz)
+        cols["stride_rate_hz"].append(fs)
+        cols["stroke_rate_spm"].append(2 * 60 * fs)
+        cols["start_position_m"].append(float(trk.from_start(s_origin[i0])))
+        cols["start_source"].append(str(b.source[k0]))
+        cols["end_source"].append(str(b.source[k1]))
+    return cols
+
+
+def _empty_result(t_ns, q1, bias, flags, aw1, lat1, b, track, rate, passes, messages, v_int):
+    n = len(t_ns)
+    table = {k: [] for k in HALF_LAP_UNITS}
+    z = np.zeros(n)
+    return LapsResult(t_ns=t_ns, table=table, speed=z.copy(), speed_variance=np.full(n, np.nan),
+                      track_position=np.full(n, np.nan), distance=np.full(n, np.nan), forward_accel=z.copy(),
+                      half_lap=np.zeros(n, np.int32), orientation=q1, orientation_first=q1, rpy=Q.to_rpy(q1),
+                      gyro_bias=bias, flags=flags, accel_world=aw1, lateral_accel=lat1, speed_integrated=v_int,
+                      boundaries=b, track=track, rate_hz=rate, passes=passes, messages=messages)
+
+
+# ------------------------------------------------------------------------------ comparison
+COMPARE_UNITS = {
+    "half_lap": "half-lap number", "phase": "fraction of the half lap's distance (0..1)",
+    "time_s": "s since the half lap's start", "distance_m": "m since the half lap's start",
+    "track_position_m": "m from the start line", "speed_mps": "m/s (Kalman)",
+    "accel_lateral_mps2": "m/s^2 world frame, towards the curve centre",
+    "accel_forward_mps2": "m/s^2 world frame, along the track", "accel_up_mps2": "m/s^2 world frame, gravity-free",
+    "roll_deg": "deg", "pitch_deg": "deg",
+    "gyro_x_rad_s": "rad/s sensor frame", "gyro_y_rad_s": "rad/s", "gyro_z_rad_s": "rad/s",
+}
+
+
+def pick_compare(result: LapsResult, which=None):
+    """The two half laps to compare: ``which`` (two 1-based numbers) or the fastest and the slowest."""
+    hl = np.asarray(result.table["half_lap"])
+    if len(hl) == 0:
+        raise DegenerateInput("no half laps to compare: the session has no skating")
+    if which:
+        a, c = (int(x) for x in which)
+        for x in (a, c):
+            if x not in hl:
+                raise InputError(f"--compare: there is no half lap {x} (the session has half laps 1-{hl.max()})")
+        return a, c
+    v = np.asarray(result.table["speed_mps"])
+    return int(hl[np.argmax(v)]), int(hl[np.argmin(v)])
+
+
+def compare_traces(result: LapsResult, gyro, which=None, points=500):
+    """Head-motion traces of two half laps aligned on distance (thesis §5.3.4, Figure 5.13):
+    a dict of equal-length columns (:data:`COMPARE_UNITS`), ``points`` rows per half lap."""
+    sel = pick_compare(result, which)
+    t = (result.t_ns - result.t_ns[0]) / 1e9
+    cols = {k: [] for k in COMPARE_UNITS}
+    rpy = np.degrees(result.rpy)
+    for h in sel:
+        j = list(result.table["half_lap"]).index(h)
+        ts = (result.table["t_start_ns"][j] - result.t_ns[0]) / 1e9
+        te = (result.table["t_end_ns"][j] - result.t_ns[0]) / 1e9
+        i0, i1 = np.searchsorted(t, [ts, te])
+        sl = slice(i0, max(i1, i0 + 2))
+        d = result.distance[sl] - np.interp(ts, t, result.distance)
+        d = np.maximum.accumulate(d)
+        dist_total = result.track.half_lap_m
+        ph = np.linspace(0, 1, points)
+        dq = ph * dist_total
+        # interpolate on distance (monotone), fall back to time where the distance stalls
+        tq = np.interp(dq, d, t[sl]) if d[-1] > d[0] else np.linspace(ts, te, points)
+
+        def at(x):
+            return np.interp(tq, t, x)
+        aw = result.accel_world
+        # forward = along the direction of travel: tangent from the lateral/forward split
+        fwd = result.forward_accel
+        cols["half_lap"].append(np.full(points, h))
+        cols["phase"].append(ph)
+        cols["time_s"].append(tq - ts)
+        cols["distance_m"].append(dq)
+        cols["track_position_m"].append(np.mod(result.table["start_position_m"][j] + dq, result.track.length_m))
+        cols["speed_mps"].append(at(result.speed))
+        cols["accel_lateral_mps2"].append(at(result.lateral_accel))
+        cols["accel_forward_mps2"].append(at(fwd))
+        cols["accel_up_mps2"].append(at(aw[:, 2]))
+        cols["roll_deg"].append(at(rpy[:, 0]))
+        cols["pitch_deg"].append(at(rpy[:, 1]))
+        g = np.asarray(gyro)
+        cols["gyro_x_rad_s"].append(at(g[:, 0]))
+        cols["gyro_y_rad_s"].append(at(g[:, 1]))
+        cols["gyro_z_rad_s"].append(at(g[:, 2]))
+    return {k: np.concatenate(v) for k, v in cols.items()}

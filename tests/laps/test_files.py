@@ -1,0 +1,119 @@
+"""End to end on files: simulate -> write_session -> ingest -> fuse -> laps (the CLI), plus
+the laps stage's own file handling (no /orientation, no skating, bad input)."""
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from click.testing import CliRunner
+
+from headmon.cli.main import cli
+from headmon.mcapio import StageFile
+
+sim = pytest.importorskip("headmon.simulate", reason="headmon.simulate not available")
+
+
+def run(*args):
+    r = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+    return r
+
+
+@pytest.fixture(scope="module")
+def skate_files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("skate")
+    sess = sim.simulate("skate", seed=11, errors=False, laps=3)
+    sim.write_session(sess, d / "sess")
+    r = run("ingest", d / "sess" / "sd", "-o", d / "raw.mcap")
+    if r.exit_code != 0:
+        pytest.skip(f"headmon ingest failed/unavailable: {r.output}")
+    r = run("fuse", d / "raw.mcap", "-o", d / "fused.mcap")
+    assert r.exit_code == 0, r.output
+    return d, sess
+
+
+def test_cli_end_to_end_on_a_simulated_session(skate_files):
+    d, sess = skate_files
+    r = run("laps", d / "fused.mcap", "-o", d / "laps.parquet", "--compare-out", d / "cmp.parquet")
+    assert r.exit_code == 0, r.output
+    assert "half laps" in r.output
+    tab = pq.read_table(d / "laps.parquet")
+    for col in ("half_lap", "t_start_ns", "t_end_ns", "duration_s", "distance_m", "speed_mps"):
+        assert col in tab.column_names
+    units = json.loads(tab.schema.metadata[b"units"])
+    assert units["speed_mps"].startswith("m/s") and units["duration_s"] == "s"
+    assert json.loads(tab.schema.metadata[b"track"])["length_m"] == pytest.approx(111.12)
+    hl = sess.truth_meta["half_laps"]
+    assert tab.num_rows == len(hl)
+    v = tab.column("speed_mps").to_numpy()
+    vt = np.array([h["mean_speed_mps"] for h in hl])
+    assert np.max(np.abs(v / vt - 1)) < 0.05
+    # default speed MCAP beside the output
+    sp = StageFile(d / "laps.speed.mcap")
+    assert {"/speed", "/orientation", "/accel_world"} <= set(sp.topics)
+    s = sp.read("/speed")
+    assert len(s["speed"]) == sess.n
+    assert np.sqrt(np.mean((s["speed"] - sess.truth["speed"]) ** 2)) < 0.8
+    assert set(np.unique(s["half_lap"])) == set(range(0, len(hl) + 1))
+    assert sp.metadata["track"]["radius_m"] == 8.5
+    assert sp.metadata["laps"]["n_half_laps"] == len(hl)
+    # the comparison: fastest and slowest, 500 aligned rows each
+    c = pq.read_table(d / "cmp.parquet")
+    h = c.column("half_lap").to_numpy()
+    assert c.num_rows == 1000 and set(h) == {int(np.argmax(v)) + 1, int(np.argmin(v)) + 1}
+    assert "accel_lateral_mps2" in c.column_names and b"units" in c.schema.metadata
+
+
+def test_cli_compare_explicit_and_bad(skate_files, tmp_path):
+    d, sess = skate_files
+    r = run("laps", d / "fused.mcap", "-o", tmp_path / "l.parquet", "--no-speed-out",
+            "--compare", "2,3", "--compare-out", tmp_path / "c.parquet")
+    assert r.exit_code == 0, r.output
+    assert set(pq.read_table(tmp_path / "c.parquet").column("half_lap").to_numpy()) == {2, 3}
+    assert not (tmp_path / "l.speed.mcap").exists()
+    for bad in ("2", "a,b", "1,2,3"):
+        r = CliRunner().invoke(cli, ["laps", str(d / "fused.mcap"), "-o", str(tmp_path / "x.parquet"),
+                                     "--compare", bad, "--compare-out", str(tmp_path / "y.parquet")])
+        assert r.exit_code != 0 and "--compare" in str(r.exception or r.output)
+    r = CliRunner().invoke(cli, ["laps", str(d / "fused.mcap"), "-o", str(tmp_path / "x.parquet"),
+                                 "--compare", "2,99", "--compare-out", str(tmp_path / "y.parquet")])
+    assert r.exit_code != 0 and "no half lap 99" in str(r.exception)
+
+
+def test_ingest_output_directly_runs_the_first_pass_itself(skate_files, tmp_path):
+    d, sess = skate_files
+    r = run("laps", d / "raw.mcap", "-o", tmp_path / "l.parquet", "--speed-out", tmp_path / "s.mcap")
+    assert r.exit_code == 0, r.output
+    assert pq.read_table(tmp_path / "l.parquet").num_rows == len(sess.truth_meta["half_laps"])
+    assert "fuse (first pass, computed here)" in StageFile(tmp_path / "s.mcap").metadata["laps"]["passes"]
+
+
+def test_no_skating_gives_an_empty_valid_table_and_a_message(tmp_path):
+    sess = sim.simulate("static", seed=2, duration=40, errors=False)
+    sim.write_session(sess, tmp_path / "sess")
+    assert run("ingest", tmp_path / "sess" / "sd", "-o", tmp_path / "raw.mcap").exit_code == 0
+    r = run("laps", tmp_path / "raw.mcap", "-o", tmp_path / "laps.parquet")
+    assert r.exit_code == 0, r.output
+    assert "no skating found" in r.output and "empty laps table" in r.output
+    tab = pq.read_table(tmp_path / "laps.parquet")
+    assert tab.num_rows == 0 and "speed_mps" in tab.column_names and "half_lap" in tab.column_names
+    assert json.loads(tab.schema.metadata[b"headmon"])["n_half_laps"] == 0
+
+
+def test_bad_inputs_are_clear_errors(tmp_path):
+    p = tmp_path / "not.mcap"
+    p.write_bytes(b"hello")
+    r = CliRunner().invoke(cli, ["laps", str(p), "-o", str(tmp_path / "l.parquet")])
+    assert r.exit_code != 0 and "not an MCAP" in str(r.exception)
+    assert not (tmp_path / "l.parquet").exists()
+    r = CliRunner().invoke(cli, ["laps", str(tmp_path / "missing.mcap"), "-o", str(tmp_path / "l.parquet")])
+    assert r.exit_code != 0 and "no such file" in str(r.exception)
+    r = CliRunner().invoke(cli, ["laps", str(p), "-o", str(tmp_path / "l.parquet"), "--track", "fast"])
+    assert r.exit_code != 0 and "--track" in str(r.exception)
+
+
+def test_help_states_units_and_example():
+    r = run("laps", "--help")
+    assert r.exit_code == 0
+    assert "Example:" in r.output and "headmon laps fused.mcap -o laps.parquet" in r.output
+    for word in ("111.12 m", "m/s", "Default"):
+        assert word in r.output
