@@ -255,3 +255,15 @@ def test_internal_sub_batches_change_nothing(synth, p, monkeypatch):
     small = fuse(*(args[0], args[2], args[3], args[4], args[1]), params=p)
     assert np.array_equal(ref.orientation, small.orientation) and np.array_equal(ref.flags, small.flags)
     assert np.array_equal(ref.imu_filtered["accel"], small.imu_filtered["accel"])
+
+
+def test_zero_phase_fir_restarts_at_gaps_and_keeps_every_row():
+    t, idx, gyr, acc, mag, _, n1 = _two_sessions(gap_s=120)
+    r = fuse(t, gyr, acc, mag, idx, params=FuseParams(fir_mode="zero_phase"))
+    f = r.imu_filtered
+    assert np.array_equal(f["log_time"], t) and np.array_equal(f["sample_index"], idx)
+    from headmon.fuse.fir import fir_filter, kaiser_taps
+    h = kaiser_taps()
+    # each side of the gap is filtered on its own (no smearing across the gap)
+    assert np.allclose(f["accel"][:n1], fir_filter(acc[:n1], h, "zero_phase"))
+    assert np.allclose(f["accel"][n1:], fir_filter(acc[n1:], h, "zero_phase"))
