@@ -154,7 +154,11 @@ class DeviceStream:
 
     @property
     def rate_mhz(self) -> int:
-        return int(round(self.descriptor.sample_rate_hz * 1000))
+        r = int(round(self.descriptor.sample_rate_hz * 1000))
+        if r <= 0:
+            raise InputError(f"device descriptor ({self.descriptor.device_id!r}) gives a sample rate of "
+                             f"{self.descriptor.sample_rate_hz} Hz; cannot time the samples (pass a log with a valid header)")
+        return r
 
     def now_ns(self) -> int:
         return self.last_t if self.last_t is not None else self.start_time_ns
@@ -437,6 +441,7 @@ def _link_events(reader, events, stream, path, final=False):
 
 _SUM_KEYS = ("bytes_in", "frames", "frame_bytes", "skipped_bytes", "resyncs", "crc_errors", "length_errors",
              "unknown_type", "truncated_tail_bytes", "bad_payload", "lost_frames", "seq_jumps",
+             "duplicate_frames", "out_of_order_frames",
              "orientation_frames", "samples_decoded")
 
 

@@ -212,3 +212,26 @@ class DeviceEmulator:
                 self._stream()
         except BaseException as e:  # report in the test, do not die silently
             self.error = e
+
+
+def main(argv=None):
+    """``python -m headmon.ingest.emulator [--speed X] [--streaming]``: run a fake device, print its port."""
+    import argparse
+    ap = argparse.ArgumentParser(description="A fake headmon device on a pseudo-terminal (Ctrl-C to stop).")
+    ap.add_argument("--speed", type=float, default=1.0, help="time factor (1 = real time, default)")
+    ap.add_argument("--streaming", action="store_true", help="stream SAMPLES from power-on, unasked")
+    ap.add_argument("--drop", type=float, default=0.0, help="probability of dropping a SAMPLES packet")
+    ap.add_argument("--corrupt", type=float, default=0.0, help="probability of flipping a bit in a packet")
+    a = ap.parse_args(argv)
+    with DeviceEmulator(speed=a.speed, streaming=a.streaming, drop_prob=a.drop, corrupt_prob=a.corrupt) as dev:
+        print(dev.port, flush=True)
+        try:
+            while True:
+                time.sleep(1)
+        except KeyboardInterrupt:
+            pass
+        print(f"sent {dev.samples_sent} samples in {dev.packets_sent} packets; commands {dev.commands}")
+
+
+if __name__ == "__main__":
+    main()

@@ -138,6 +138,9 @@ class LinkReader:
         self.acks: list[tuple[int, int]] = []           # (acked type, acked seq)
         self.errors: list[dict] = []
         self._last_seq: int | None = None
+        self._newest_first: int | None = None
+        self.duplicate_frames = 0
+        self.out_of_order_frames = 0
         self.samples = 0
 
     # -- decoder callbacks ------------------------------------------------------------
@@ -216,6 +219,7 @@ class LinkReader:
         firsts = np.array([struct.unpack_from("<I", p)[0] for n in by_len for p in by_len[n]], dtype=np.int64)
         o = np.argsort(offs)
         self.events.resolve(offs[o], firsts[o])
+        self._frame_order(firsts[o].tolist(), offs[o].tolist())
         # bulk decode per payload length, then restore stream order
         keys = []
         for n, payloads in by_len.items():
@@ -235,6 +239,23 @@ class LinkReader:
             idx, raw = np.concatenate(idx_parts)[o], np.concatenate(raw_parts)[o]
         self.samples += len(idx)
         return idx.astype(np.uint32), raw.astype(np.int16, copy=False)
+
+    def _frame_order(self, firsts, offsets):
+        """Count SAMPLES frames that repeat (same first index) or go back (below the newest)."""
+        newest = self._newest_first
+        for first, off in zip(firsts, offsets):
+            if newest is not None:
+                d = ((first - newest + (1 << 31)) & 0xFFFFFFFF) - (1 << 31)   # signed, wrap-aware
+                if d == 0:
+                    self.duplicate_frames += 1
+                    continue
+                if d < 0:
+                    self.out_of_order_frames += 1
+                    if d > -(1 << 20):
+                        self.events.add("out_of_order_frame", off, index=first, behind_samples=-d)
+                    continue
+            newest = first
+        self._newest_first = newest
 
     def _other(self, f):
         t = f.type
@@ -269,6 +290,7 @@ class LinkReader:
         s["frames_by_type"] = {(PacketType(k).name if k in protocol.KNOWN_TYPES else f"0x{k:02X}"): v
                                for k, v in sorted(by_type.items())}
         s.update(bad_payload=self.bad_payload, lost_frames=self.lost_frames, seq_jumps=self.seq_jumps,
+                 duplicate_frames=self.duplicate_frames, out_of_order_frames=self.out_of_order_frames,
                  orientation_frames=self.orientation_frames, samples_decoded=self.samples)
         if self.last_status is not None:
             s["device_status"] = self.last_status

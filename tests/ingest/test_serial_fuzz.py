@@ -79,3 +79,24 @@ def test_ingest_of_frames_in_garbage_writes_exactly_their_samples(tmp_path):
     ls = f.metadata["link_stats"]
     assert ls["bytes_in"] == len(data) == ls["frame_bytes"] + ls["bytes_skipped"]
     assert ls["frames_decoded"] == 50 and ls["sequence_gaps"] == 0
+
+
+def test_duplicated_and_reordered_frames_are_counted_sorted_and_dropped(tmp_path):
+    raw = np.arange(200 * 9, dtype=np.int16).reshape(200, 9)
+    pk = [protocol.encode_packet(protocol.PacketType.SAMPLES, protocol.samples_payload(k * 10, raw[k * 10:k * 10 + 10]), k)
+          for k in range(20)]
+    order = list(range(20))
+    order[5], order[6] = order[6], order[5]       # a radio retry overtaken by the next packet
+    order.insert(10, 9)                           # packet 9 received twice
+    cap = tmp_path / "c.cap"
+    cap.write_bytes(b"".join(pk[k] for k in order))
+    ingest([cap], tmp_path / "o.mcap")
+    f = StageFile(tmp_path / "o.mcap")
+    d = f.read("/imu_raw")
+    assert d["sample_index"].tolist() == list(range(200))
+    np.testing.assert_array_equal(np.concatenate([d["accel"], d["gyro"], d["mag"]], axis=1), raw)
+    ls = f.metadata["link_stats"]
+    assert (ls["duplicate_frames"], ls["out_of_order_frames"]) == (1, 1)
+    assert (ls["duplicates"], ls["out_of_order"], ls["sequence_gaps"]) == (10, 10, 0)
+    kinds = {e["kind"] for e in f.events()}
+    assert {"duplicate", "out_of_order", "out_of_order_frame"} <= kinds
