@@ -185,9 +185,8 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
       headmon classify predict --features table52.csv --model thesis-table-5.1 -o t52.parquet
     """
     from headmon import __version__
-    from headmon.classify import classify_arrays
     from headmon.classify.features import EVENT_UNITS, WINDOW_UNITS
-    from headmon.classify.io import read_features_csv, read_fused, write_activities
+    from headmon.classify.io import classify_file, read_features_csv, write_activities
     from headmon.classify.model import load_model, predict_table
 
     if smooth < 0:
@@ -198,19 +197,16 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
     if features_csv is not None:
         table = read_features_csv(features_csv)
         out = predict_table(model, table)
-        src = str(features_csv)
+        units = {"window": "1", "label": "", **{f"loglik_{c}": "ln(p(E|class)) in the features' units"
+                                                  for c in model.classes},
+                 **{f"posterior_{c}": "1" for c in model.classes}, **WINDOW_UNITS,
+                 **{f"{k}_mean": u for k, u in EVENT_UNITS.items()}}
+        meta = {"headmon_version": __version__, "command": "headmon classify predict --features",
+                "input": str(features_csv), "model": model.to_dict()}
+        write_activities(output, out, units, meta)
     else:
-        d = read_fused(fused)
-        params = _params(window, hop, model.params)
-        out = classify_arrays(model, d["t_ns"], d["accel_world"], d["gyro"], d["quat"], params, smooth=smooth)
-        src = str(fused)
-    units = {"window": "1", "t_start_ns": "ns", "t_end_ns": "ns", "label": "", "label_raw": "",
-             **{f"loglik_{c}": "ln(p(E|class)) in the features' units" for c in model.classes},
-             **{f"posterior_{c}": "1" for c in model.classes}, **WINDOW_UNITS,
-             **{f"{k}_mean": u for k, u in EVENT_UNITS.items()}}
-    meta = {"headmon_version": __version__, "command": "headmon classify predict", "input": src,
-            "model": model.to_dict()}
-    write_activities(output, out, units, meta)
+        out = classify_file(fused, model, output, _params(window, hop, model.params), smooth=smooth,
+                            command="headmon classify predict")
     import numpy as np
 
     labels, counts = np.unique(np.asarray(out["label"]), return_counts=True)

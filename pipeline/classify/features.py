@@ -206,12 +206,14 @@ def detect_events(t_ns, accel_world, params: FeatureParams = FeatureParams()):
     return {"t_ns": te[1:], "index": idx[1:], "peak_mg": depth[idx[1:]], "period_ms": period_ms}
 
 
-def window_starts(t_ns, params: FeatureParams = FeatureParams()):
+def window_starts(t_ns, params: FeatureParams = FeatureParams(), origin_ns=None, keep=None):
     """Start/end times (ns) and first sample indices of the windows over ``t_ns``.
 
-    Returns ``(t_start_ns, t_end_ns, i0, n)``: windows ``[t_start, t_end)`` every hop_s,
-    ``i0`` their first samples, ``n`` nominal samples per window. Windows that cover less
-    than ``min_coverage`` of the nominal samples (gaps, recording end) are dropped.
+    Returns ``(t_start_ns, t_end_ns, i0, n)``: windows ``[t_start, t_end)`` every hop_s from
+    ``origin_ns`` (default: the first sample), ``i0`` their first samples, ``n`` nominal
+    samples per window. Windows that cover less than ``min_coverage`` of the nominal
+    samples (gaps, recording end) are dropped. ``keep=(a, b)`` keeps only windows starting
+    in ``[a, b)`` and returns empty arrays instead of raising (processing in chunks).
     Raises DegenerateInput if the recording is shorter than one window.
     """
     t_ns = np.asarray(t_ns, dtype=np.int64)
@@ -221,17 +223,29 @@ def window_starts(t_ns, params: FeatureParams = FeatureParams()):
     H = int(round(params.hop * 1e9))
     if n < 8 or W <= 0 or H <= 0:
         raise DegenerateInput(f"window of {params.window_s} s at {fs:.1f} Hz is too short; use a longer --window")
-    span = int(t_ns[-1] - t_ns[0]) + int(round(1e9 / fs))
-    if span < W:
+    dt = int(round(1e9 / fs))
+    span = int(t_ns[-1] - t_ns[0]) + dt
+    empty = (np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, np.int64), n)
+    if span < W and keep is None:
         raise DegenerateInput(
             f"recording is {span / 1e9:.2f} s long, shorter than one {params.window_s:g} s window; "
             "record longer or pass a shorter --window")
-    ts = t_ns[0] + H * np.arange((span - W) // H + 1, dtype=np.int64)
+    origin = int(t_ns[0]) if origin_ns is None else int(origin_ns)
+    lo_t = int(t_ns[0]) if keep is None else max(int(t_ns[0]), int(keep[0]))
+    k0 = -(-(lo_t - origin) // H)  # ceil
+    k1 = (int(t_ns[-1]) + dt - W - origin) // H  # last window that ends by the data's end
+    if keep is not None:
+        k1 = min(k1, -(-(int(keep[1]) - origin) // H) - 1)
+    if k1 < k0:
+        return empty
+    ts = origin + H * np.arange(k0, k1 + 1, dtype=np.int64)
     te = ts + W
     i0 = np.searchsorted(t_ns, ts)
     i1 = np.searchsorted(t_ns, te)
     ok = ((i1 - i0) >= params.min_coverage * n) & (i0 + n <= t_ns.size)
     if not ok.any():
+        if keep is not None:
+            return empty
         raise DegenerateInput("no window has enough samples (gaps everywhere?)")
     return ts[ok], te[ok], i0[ok], n
 
@@ -285,13 +299,14 @@ def _autocorr_cadence(az_w, fs, params):
 
 
 def window_features(t_ns, accel_world, gyro, quat_wxyz=None, params: FeatureParams = FeatureParams(),
-                    events=None, chunk_windows: int = 4096):
+                    events=None, chunk_windows: int = 4096, origin_ns=None, keep=None):
     """Per-window features (see the module docstring for names and units).
 
     t_ns: (N,) int64 ns; accel_world: (N, 3) gravity-free ENU acceleration, m/s^2;
     gyro: (N, 3) body-frame angular rate, rad/s; quat_wxyz: (N, 4) sensor-to-ENU
     orientation or None (then the body z axis stands in for the world vertical).
-    events: the output of :func:`detect_events` (computed if None).
+    events: the output of :func:`detect_events` (computed if None). origin_ns, keep: see
+    :func:`window_starts` (chunked processing: windows and events starting in ``keep``).
     Returns ``(windows, events)``: ``windows`` a dict of (W,) arrays (``window``,
     ``t_start_ns``, ``t_end_ns`` and every name of :data:`WINDOW_FEATURES`), ``events`` the
     event dict with a ``window`` column added (-1 for events in no window).
@@ -302,9 +317,12 @@ def window_features(t_ns, accel_world, gyro, quat_wxyz=None, params: FeaturePara
     if a.shape != (t_ns.size, 3) or g.shape != (t_ns.size, 3):
         raise InputError(f"accel_world {a.shape} and gyro {g.shape} must both be ({t_ns.size}, 3)")
     fs = sample_rate(t_ns)
-    ts, te, i0, n = window_starts(t_ns, params)
+    ts, te, i0, n = window_starts(t_ns, params, origin_ns, keep)
     if events is None:
         events = detect_events(t_ns, a, params)
+    if keep is not None:
+        sel = (events["t_ns"] >= keep[0]) & (events["t_ns"] < keep[1])
+        events = {k: np.asarray(v)[sel] for k, v in events.items()}
     W = ts.size
     out = {k: np.empty(W) for k in WINDOW_FEATURES}
     for c0 in range(0, W, chunk_windows):
@@ -334,7 +352,7 @@ def window_features(t_ns, accel_world, gyro, quat_wxyz=None, params: FeaturePara
     # events -> windows (with overlapping windows an event goes to the first window holding it)
     et = np.asarray(events["t_ns"], dtype=np.int64)
     k = np.searchsorted(ts, et, side="right") - 1
-    inside = (k >= 0) & (et < te[np.clip(k, 0, W - 1)])
+    inside = (k >= 0) & (et < te[np.clip(k, 0, W - 1)]) if W else np.zeros(et.size, bool)
     ev_win = np.where(inside, k, -1)
     events = dict(events)
     events["window"] = ev_win
@@ -371,6 +389,7 @@ def resample_to(rate_hz, t_ns, accel_world, gyro, quat_wxyz=None):
     return np.asarray(t_ns)[::k], a, g, q
 
 
-def extract(t_ns, accel_world, gyro, quat_wxyz=None, params: FeatureParams = FeatureParams()):
+def extract(t_ns, accel_world, gyro, quat_wxyz=None, params: FeatureParams = FeatureParams(), origin_ns=None,
+            keep=None):
     """Both feature levels at once: ``(windows, events)``; see :func:`window_features`."""
-    return window_features(t_ns, accel_world, gyro, quat_wxyz, params)
+    return window_features(t_ns, accel_world, gyro, quat_wxyz, params, origin_ns=origin_ns, keep=keep)

@@ -313,3 +313,88 @@ def load_labelled(path, spans=None, subject=None):
     if subject:
         rec["subject"] = subject
     return rec
+
+
+def _read_span(f, topics, a, b):
+    """The fused topics between a and b (ns, inclusive), aligned on /accel_world's times."""
+    aw = f.read("/accel_world", a, b)
+    t = np.asarray(aw["log_time"], dtype=np.int64)
+    if t.size == 0:
+        return None
+    imu = f.read(topics["gyro"], a, b)
+    d = {"t_ns": t, "accel_world": np.asarray(aw["accel"], float), "gyro": _align(t, imu["log_time"], imu["gyro"]),
+         "quat": None}
+    if topics["quat"]:
+        o = f.read("/orientation", a, b)
+        if len(o["log_time"]):
+            d["quat"] = _align(t, o["log_time"], o["orientation"])
+    return d
+
+
+def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, margin_s=20.0, command=None):
+    """fused.mcap -> activities table (dict of columns), written to ``dst`` if given.
+
+    Streams the recording in chunks of about ``chunk_s`` seconds (aligned to the window
+    grid, with ``margin_s`` of context either side for the filters and the period of a
+    chunk's first event), so memory stays bounded on day-long recordings; the result
+    equals classifying the whole recording at once.
+    """
+    from headmon import __version__
+    from headmon.classify.features import EVENT_UNITS, WINDOW_UNITS, extract, resample_to
+    from headmon.classify.model import load_model, predict, smooth_labels
+    from headmon.mcapio import StageFile
+
+    model = load_model(model)
+    params = params or model.params
+    f = StageFile(src)
+    if "/accel_world" not in f.topics:
+        raise InputError(f"{src}: no /accel_world topic (topics: {', '.join(f.topics) or 'none'}); "
+                         "run `headmon fuse` on it first")
+    gtopic = "/imu_filtered" if "/imu_filtered" in f.topics else "/imu"
+    if gtopic not in f.topics:
+        raise InputError(f"{src}: no /imu topic with the gyroscope; use the output of `headmon fuse`")
+    topics = {"gyro": gtopic, "quat": "/orientation" in f.topics}
+    first = next(f.iter_batches("/accel_world", batch_size=1), None)
+    if first is None or len(first["log_time"]) == 0:
+        raise InputError(f"{src}: /accel_world is empty")
+    origin = int(first["log_time"][0])
+    t_end = int(f.time_range[1]) if f.time_range else origin
+    H = int(round(params.hop * 1e9))
+    W = int(round(params.window_s * 1e9))
+    step = max(1, int(chunk_s * 1e9) // H) * H
+    M = int(margin_s * 1e9) + W
+    rate = model.training.get("rate_hz") if isinstance(model.training, dict) else None
+    parts, nwin = [], 0
+    a = origin
+    while a <= t_end:
+        d = _read_span(f, topics, a - M, a + step + M)
+        if d is not None and d["t_ns"].size > 8:
+            t, acc, gyr, q = d["t_ns"], d["accel_world"], d["gyro"], d["quat"]
+            if rate:
+                t, acc, gyr, q = resample_to(rate, t, acc, gyr, q)
+            w, e = extract(t, acc, gyr, q, params, origin_ns=origin, keep=(a, a + step))
+            if len(w["window"]):
+                out = predict(model, w, e)
+                out["window"] = np.asarray(out["window"]) + nwin
+                parts.append(out)
+                nwin += len(w["window"])
+        a += step
+    if not parts:
+        span = (t_end - origin) / 1e9 + (1.0 / rate if rate else 0.01)
+        if span < params.window_s:
+            raise DegenerateInput(f"{src}: recording is {span:.2f} s long, shorter than one {params.window_s:g} s "
+                                  "window; record longer or pass a shorter --window")
+        raise DegenerateInput(f"{src}: no {params.window_s:g} s window without gaps; pass a shorter --window")
+    table = {k: np.concatenate([np.asarray(p[k]) for p in parts]) for k in parts[0]}
+    if smooth and smooth > 0:
+        table["label_raw"] = table["label"].copy()
+        table["label"] = smooth_labels(table["label"], int(smooth), table["t_start_ns"], table["t_end_ns"])
+    if dst is not None:
+        units = {"window": "1", "t_start_ns": "ns", "t_end_ns": "ns", "label": "", "label_raw": "",
+                 **{f"loglik_{c}": "ln(p(E|class)) in the features' units" for c in model.classes},
+                 **{f"posterior_{c}": "1" for c in model.classes}, **WINDOW_UNITS,
+                 **{f"{k}_mean": u for k, u in EVENT_UNITS.items()}}
+        meta = {"headmon_version": __version__, "command": command or "headmon classify predict",
+                "input": str(src), "model": model.to_dict(), "smooth": int(smooth or 0)}
+        write_activities(dst, table, units, meta)
+    return table

@@ -156,3 +156,28 @@ def test_training_without_labels_says_what_to_do(tmp_path, fused_sessions):
     p = shutil.copy(fused_sessions[0][0], tmp_path / "lonely.mcap")
     r = run(["classify", "train", str(p), "-o", str(tmp_path / "m.json")])
     assert r.exit_code == 1 and "--labels" in r.output
+
+
+@pytest.mark.parametrize("model_name", ["window", "thesis-table-5.1"])
+def test_streamed_file_equals_whole_arrays(tmp_path, fused_sessions, model_name):
+    """classify_file in 30 s chunks gives the table of classifying all samples at once."""
+    from headmon.classify import classify_arrays
+    from headmon.classify.io import classify_file, read_fused, read_labels_csv, load_labelled
+    from headmon.classify.train import build_dataset, train_supervised
+
+    paths, labels = fused_sessions
+    if model_name == "window":
+        spans = read_labels_csv(labels)
+        model = train_supervised(build_dataset([load_labelled(p, spans) for p in paths[:3]]))
+    else:
+        model = load_model(model_name)
+    d = read_fused(paths[3])
+    whole = classify_arrays(model, d["t_ns"], d["accel_world"], d["gyro"], d["quat"])
+    streamed = classify_file(paths[3], model, tmp_path / "a.parquet", chunk_s=30.0, margin_s=15.0)
+    assert set(whole) == set(streamed)
+    for k in whole:
+        a, b = np.asarray(whole[k]), np.asarray(streamed[k])
+        if a.dtype.kind in "fc":
+            np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-9, equal_nan=True, err_msg=k)
+        else:
+            assert a.tolist() == b.tolist(), k
