@@ -24,7 +24,9 @@ Per input sample the outputs are:
 Gaps: a jump of more than ``max_gap_s`` in the time stamps or in the device sample index
 (or a sample index going backwards) restarts everything (filter, FIR, initial alignment):
 nothing is integrated across a gap. Shorter jumps (a few dropped samples) are bridged at
-the nominal rate. A run of invalid (NaN) samples longer than ``max_gap_s`` is a gap too.
+the nominal rate: online, the gyro rate is held over the missing sample periods (no
+accelerometer/magnetometer update for them), so a dropped radio packet does not cost the
+rotation it spanned. A run of invalid (NaN) samples longer than ``max_gap_s`` is a gap too.
 A NaN magnetometer row just skips the magnetometer for that sample.
 """
 from __future__ import annotations
@@ -76,6 +78,7 @@ class FuseParams:
     fir_mode: str = "causal"  # "causal" (as on the device, delay M/2) or "zero_phase"
     # gaps and (re)initialisation
     max_gap_s: float = 1.0  # longer jumps in time/sample index restart the filter
+    bridge_drops: bool = True  # online: hold the gyro rate over shorter drops (see Fuser._estimate)
     init_s: float = 2.0  # initial alignment window (still seconds) and FLAG_INIT duration
     offline_window_s: float = 3600.0  # offline: samples processed per window (bounds memory)
     offline_overlap_s: float = 60.0  # offline: context each side of a window
@@ -159,6 +162,7 @@ class Fuser:
         self._invalid_run = 0
         self._q_hold = np.full(4, np.nan)
         self._b_hold = np.zeros(3)
+        self._prev_pos = None
         self._fir_pending_t = np.empty(0, np.int64)
         self._fir_pending_i = np.empty(0, np.int64)
         # offline buffers
@@ -332,18 +336,18 @@ class Fuser:
                 if q0 is not None:
                     self._est.set_initial(q0)
         flags = self._flags_init(n, restart)
+        if restart:
+            self._prev_pos = None
         if valid.all():
-            r = self._est.update(gyr, acc, mg)
-            q, bias = r["q"], r["bias"]
-            rest, dist = r["rest"], r["mag_dist"]
+            q, bias, rest, dist = self._estimate(t, idx, gyr, acc, mg)
         else:
             q = np.empty((n, 4))
             bias = np.empty((n, 3))
             rest = np.zeros(n, bool)
             dist = np.zeros(n, bool)
             vi = np.flatnonzero(valid)
-            r = self._est.update(gyr[vi], acc[vi], None if mg is None else mg[vi])
-            q[vi], bias[vi], rest[vi], dist[vi] = r["q"], r["bias"], r["rest"], r["mag_dist"]
+            q[vi], bias[vi], rest[vi], dist[vi] = self._estimate(
+                t[vi], None if idx is None else idx[vi], gyr[vi], acc[vi], None if mg is None else mg[vi])
             _hold(q, bias, valid, self._q_hold, self._b_hold)
             flags |= (~valid).view(np.uint8) * np.uint8(FLAG_INVALID)
         if n:
@@ -351,6 +355,48 @@ class Fuser:
         flags |= rest.view(np.uint8) * np.uint8(FLAG_REST)
         flags |= dist.view(np.uint8) * np.uint8(FLAG_MAG_REJECTED)
         return self._rows(t, idx, q, bias, flags, acc)
+
+    def _estimate(self, t, idx, gyr, acc, mg):
+        """Run the estimator on valid rows; dropped samples in between are bridged.
+
+        A step of ``d > 1`` sample periods since the previous valid sample (dropped packets,
+        NaN rows; longer than ``max_gap_s`` is a restart instead) is integrated over its real
+        length: the gyro rate is held over the ``d - 1`` missing periods (zero-order hold,
+        as any integration assumes within a step), with no accelerometer or magnetometer
+        update for them. Only the real samples' estimates are returned; nothing is invented
+        in the output.
+        """
+        n = len(t)
+        if n == 0:
+            e = np.empty((0,))
+            return np.empty((0, 4)), np.empty((0, 3)), e.astype(bool), e.astype(bool)
+        if idx is not None and np.all(idx >= 0):
+            pos = np.asarray(idx, dtype=np.int64)
+            prev = self._prev_pos if self._prev_pos is not None else pos[0] - 1
+            steps = np.diff(pos, prepend=prev)
+        else:
+            ts_ns = 1e9 * self.ts
+            pos = np.asarray(t, dtype=np.int64)
+            prev = self._prev_pos if self._prev_pos is not None else pos[0] - ts_ns
+            steps = np.round(np.diff(pos.astype(float), prepend=float(prev)) / ts_ns).astype(np.int64)
+        self._prev_pos = int(pos[-1])
+        steps = np.clip(steps, 1, None)
+        if self.p.bridge_drops and np.any(steps > 1):
+            rep = np.repeat(np.arange(n), steps)
+            last = np.cumsum(steps) - 1
+            pad = np.ones(len(rep), bool)
+            pad[last] = False
+            g2 = gyr[rep]
+            a2 = acc[rep]
+            a2[pad] = 0.0  # VQF (and our filters) skip all-zero accelerometer/magnetometer rows
+            m2 = None
+            if mg is not None:
+                m2 = mg[rep]
+                m2[pad] = 0.0
+            r = self._est.update(g2, a2, m2)
+            return r["q"][last], r["bias"][last], r["rest"][last], r["mag_dist"][last]
+        r = self._est.update(gyr, acc, mg)
+        return r["q"], r["bias"], r["rest"], r["mag_dist"]
 
     def _rows(self, t, idx, q, bias, flags, acc):
         if self.p.declination_deg and self.p.use_mag:

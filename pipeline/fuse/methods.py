@@ -87,6 +87,9 @@ def _empty_out():
 def _measured_angles(acc, mag, use_mag):
     """Per-sample roll, pitch (eqs. 11-12) and tilt-compensated yaw (eqs. 13-16) or NaN yaw."""
     roll, pitch = roll_pitch_from_accel(acc)
+    no_acc = np.all(np.asarray(acc) == 0, axis=1)  # all-zero rows: no accelerometer update
+    roll = np.where(no_acc, np.nan, roll)
+    pitch = np.where(no_acc, np.nan, pitch)
     if use_mag and mag is not None:
         yaw = tilt_compensated_yaw(mag, roll, pitch)
         yaw = np.where(np.all(np.asarray(mag) == 0, axis=1), np.nan, yaw)

@@ -267,3 +267,24 @@ def test_zero_phase_fir_restarts_at_gaps_and_keeps_every_row():
     # each side of the gap is filtered on its own (no smearing across the gap)
     assert np.allclose(f["accel"][:n1], fir_filter(acc[:n1], h, "zero_phase"))
     assert np.allclose(f["accel"][n1:], fir_filter(acc[n1:], h, "zero_phase"))
+
+
+@pytest.mark.parametrize("method", ["vqf", "complementary", "kalman"])
+def test_dropped_packets_are_bridged_not_lost(method):
+    s = synthetic_imu(120, 100, seed=11, yaw_turns_per_min=10.0)
+    keep = np.ones(len(s.t_ns), bool)
+    packets = np.arange(len(s.t_ns)) // 10
+    keep[(packets % 17 == 5) & (packets > 40)] = False  # 6 % of the 10-sample radio packets lost
+    def drift(keep, bridge=True, with_index=True):
+        r = fuse(s.t_ns[keep], s.gyro[keep], s.accel[keep], None, s.sample_index[keep] if with_index else None,
+                 params=FuseParams(method=method, use_mag=False, bridge_drops=bridge), rate_hz=100.0)
+        assert len(r.restarts) == 1 and len(r.orientation) == keep.sum()
+        e = Q.mul(r.orientation, Q.conj(s.q_true[keep]))
+        heading = np.unwrap(2 * np.arctan2(e[:, 3], e[:, 0]))
+        return np.rad2deg(heading[-1] - heading[500])  # 6-axis heading drift, deg
+
+    ref = drift(np.ones(len(keep), bool))  # no drops (the filter's own drift: gyro bias)
+    # without bridging each lost packet costs the rotation it spanned (10 turns/min: 6 deg each)
+    assert abs(drift(keep, bridge=False) - ref) > 100
+    assert abs(drift(keep) - ref) < 3
+    assert abs(drift(keep, with_index=False) - ref) < 3  # steps read from the time stamps
