@@ -1,1 +1,117 @@
-"""headmon.simulate"""
+"""headmon.simulate: physically grounded head-motion sessions with ground truth, in the
+device's own byte formats.
+
+Motion first (head trajectory and orientation, with exact derivatives), physics second
+(specific force ``R^T (a - g)``, body angular rate from the orientation's derivative,
+magnetic field ``R^T (B_earth + disturbances)``), sensor errors last (misalignment and scale
+matrices and biases of the thesis's §4.1 size, MEMS noise densities, gyro bias drift, hard
+and soft iron, clock drift and jitter, quantisation and saturation with
+``headmon.device.si_to_counts``; optionally radio packet loss and corrupted serial bytes).
+
+>>> from headmon.simulate import simulate, write_session, SCENARIOS
+>>> sess = simulate("skate", seed=1, laps=4)          # lazy; arrays are made on first access
+>>> sess.raw.shape[1], sess.truth["quat"].shape[1]
+(9, 4)
+>>> write_session(sess, "out/")                        # doctest: +SKIP
+
+Scenarios and their options (see each module's docstring for the physics and sources):
+
+=============  ===============================================================================
+skate          ``laps`` (4), ``subjects`` — :mod:`headmon.simulate.skate`
+activities     ``subjects`` (3), ``activities`` (all six), ``bout_s`` — :mod:`.activities`
+calibration    ``part`` ("combined" | "six-pose" | "turntable" | "mag" | "multi-pose"), ``poses`` (16)
+static         ``duration`` (500 s)
+dizzyfix       ``side`` ("right"), ``repeats`` (1)
+=============  ===============================================================================
+
+Options every scenario takes: ``seed``, ``duration`` (s; not calibration), ``noise`` (True:
+white noise on; False keeps every deterministic error), ``errors`` (True: the device's
+matrices, biases, drift and clock errors; False: an ideal device, only quantisation),
+``packet_loss`` (fraction of radio packets lost, bursty), ``loss_burst`` (mean burst, packets),
+``corrupt_rate`` (probability per serial byte of corruption), ``start_time_ns``, ``rate_hz``.
+"""
+from __future__ import annotations
+
+import inspect
+
+from headmon.errors import ConfigError
+from headmon.simulate.session import CHUNK, Session, read_reference, read_truth, write_session
+from headmon.simulate.sensor import invert
+
+
+def _skate(**kw):
+    from headmon.simulate.skate import Skate
+    return Skate(**kw)
+
+
+def _activities(**kw):
+    from headmon.simulate.activities import Activities
+    return Activities(**kw)
+
+
+def _calibration(**kw):
+    from headmon.simulate.procedures import Calibration
+    return Calibration(**kw)
+
+
+def _static(**kw):
+    from headmon.simulate.procedures import Static
+    return Static(**kw)
+
+
+def _dizzyfix(**kw):
+    from headmon.simulate.procedures import Dizzyfix
+    return Dizzyfix(**kw)
+
+
+SCENARIOS = {
+    "skate": _skate,
+    "activities": _activities,
+    "calibration": _calibration,
+    "static": _static,
+    "dizzyfix": _dizzyfix,
+}
+CALIBRATION_PARTS = ("six-pose", "turntable", "mag", "multi-pose")
+SESSION_OPTIONS = ("noise", "errors", "packet_loss", "loss_burst", "corrupt_rate", "start_time_ns",
+                   "samples_per_file")
+
+
+def _scenario_class(name):
+    import importlib
+    module, cls = {"skate": ("skate", "Skate"), "activities": ("activities", "Activities"),
+                   "calibration": ("procedures", "Calibration"), "static": ("procedures", "Static"),
+                   "dizzyfix": ("procedures", "Dizzyfix")}[name]
+    return getattr(importlib.import_module(f"headmon.simulate.{module}"), cls)
+
+
+def scenario_options(name) -> dict:
+    """``{option: default}`` of one scenario's own options (besides the common ones)."""
+    sig = inspect.signature(_scenario_class(name).__init__)
+    return {k: p.default for k, p in sig.parameters.items() if k not in ("self", "seed", "duration", "rate_hz")}
+
+
+def simulate(scenario: str, seed: int = 0, duration: float | None = None, **options) -> Session:
+    """A simulated session of ``scenario`` (a key of :data:`SCENARIOS`).
+
+    Returns a :class:`~headmon.simulate.session.Session`: ``t_ns`` (N,) int64 true sample
+    instants, ``sample_index`` (N,) uint32, ``raw`` (N, 9) int16 device counts, ``descriptor``,
+    ``start_time_ns``, ``truth`` (dict of per-sample arrays) and ``truth_meta`` (JSON-able).
+    Same seed and options -> identical arrays and files.
+    """
+    if scenario not in SCENARIOS:
+        raise ConfigError(f"unknown scenario {scenario!r}; choose one of {', '.join(SCENARIOS)}")
+    sess_kw = {k: options.pop(k) for k in list(options) if k in SESSION_OPTIONS}
+    allowed = scenario_options(scenario)
+    unknown = sorted(set(options) - set(allowed) - {"rate_hz"})
+    if unknown:
+        raise ConfigError(f"scenario {scenario!r} has no option {', '.join(unknown)}; its options: "
+                          f"{', '.join(sorted(allowed)) or 'none'}")
+    kw = dict(options, seed=seed)
+    if duration is not None or scenario != "calibration":
+        kw["duration"] = duration
+    sc = SCENARIOS[scenario](**kw)
+    return Session(sc, seed=seed, **sess_kw)
+
+
+__all__ = ["simulate", "write_session", "read_truth", "read_reference", "invert", "SCENARIOS", "Session", "CHUNK",
+           "CALIBRATION_PARTS", "scenario_options"]

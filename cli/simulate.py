@@ -1,0 +1,93 @@
+"""``headmon simulate``: device-format recordings with ground truth."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from headmon.cli.common import echo, seed_option
+
+SCENARIO_NAMES = ["skate", "activities", "calibration", "static", "dizzyfix"]
+CAL_PARTS = ["six-pose", "turntable", "mag", "multi-pose"]
+
+
+@click.command()
+@click.argument("scenario", type=click.Choice(SCENARIO_NAMES))
+@click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Output folder (created; files in it are replaced).")
+@seed_option
+@click.option("--duration", type=float, default=None,
+              help="Session length, s. Default per scenario: skate its laps (~80 s for 4), activities one "
+                   "bout of every activity per subject (~20 min), static 500 s, dizzyfix the manoeuvre "
+                   "(~3.5 min). Not for calibration.")
+@click.option("--laps", type=int, default=None, help="skate: laps (111.12 m each). [default: 4, or as many as fit --duration]")
+@click.option("--head-lean-ratio", type=float, default=None,
+              help="skate: head roll / body lean atan(v^2/(r g)). [default: 0.85]")
+@click.option("--subjects", type=int, default=None, help="activities: number of subjects. [default: 3]")
+@click.option("--activities", "activity_list", default=None,
+              help="activities: comma-separated subset of walk,run,sprint,bike,drive,jump. [default: all]")
+@click.option("--bout-s", type=float, default=None, help="activities: every bout this long, s. [default: per activity, 14-90 s]")
+@click.option("--part", type=click.Choice(CAL_PARTS + ["combined"]), default=None,
+              help="calibration: write only this part (DIR/<part>/); 'combined' = all parts in one session "
+                   "(DIR/combined/). [default: every part, one folder each]")
+@click.option("--poses", type=int, default=None, help="calibration multi-pose: still poses (>= 12). [default: 16]")
+@click.option("--side", type=click.Choice(["right", "left"]), default=None, help="dizzyfix: affected ear. [default: right]")
+@click.option("--repeats", type=int, default=None, help="dizzyfix: manoeuvres in a row. [default: 1]")
+@click.option("--no-noise", is_flag=True, help="No white noise (every other error stays).")
+@click.option("--ideal", is_flag=True, help="An ideal device: no scale/misalignment/bias/iron/clock errors "
+                                            "(quantisation and saturation remain).")
+@click.option("--packet-loss", type=float, default=0.0, show_default=True,
+              help="Fraction of radio packets missing from serial.cap (bursty).")
+@click.option("--loss-burst", type=float, default=2.0, show_default=True, help="Mean length of a loss burst, packets.")
+@click.option("--corrupt-rate", type=float, default=0.0, show_default=True,
+              help="Probability per serial.cap byte of being corrupted.")
+@click.option("--csv", "write_csv", is_flag=True, help="Also write session.csv (x-io style columns; slow for long sessions).")
+@click.option("--truth-float32", is_flag=True, help="Store truth.parquet floats as float32 (half the size).")
+def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, subjects, activity_list, bout_s, part, poses,
+             side, repeats, no_noise, ideal, packet_loss, loss_burst, corrupt_rate, write_csv, truth_float32):
+    """nothing -> DIR/sd/*.hmlog, DIR/serial.cap, DIR/truth.parquet, DIR/truth.json
+
+    Simulates a head-worn IMU session (the thesis's board: +-8 g, +-1200/1200/300 deg/s,
+    1.3 gauss, 100 Hz) with known truth, in the device's own byte formats. The same seed gives
+    the same bytes and the same device (its error parameters), whatever the scenario.
+    `calibration` writes one folder per part: DIR/six-pose, DIR/turntable (with
+    reference.csv, the turntable reference rate), DIR/mag, DIR/multi-pose.
+
+    \b
+    Example:
+      headmon simulate skate -o skate/ --seed 1 --laps 4
+      headmon simulate activities -o day/ --seed 2 --duration 86400
+      headmon simulate calibration -o cal/ --seed 1
+    """
+    from headmon.errors import ConfigError
+    from headmon.simulate import simulate as sim
+    from headmon.simulate import write_session
+
+    opts = {"laps": laps, "head_lean_ratio": head_lean_ratio, "subjects": subjects, "activities": activity_list,
+            "bout_s": bout_s, "poses": poses, "side": side, "repeats": repeats}
+    opts = {k: v for k, v in opts.items() if v is not None}
+    common = {"noise": not no_noise, "errors": not ideal, "packet_loss": packet_loss, "loss_burst": loss_burst,
+              "corrupt_rate": corrupt_rate}
+    if scenario != "calibration" and part is not None:
+        raise ConfigError(f"--part applies to calibration only, not {scenario}")
+    if scenario == "calibration":
+        if duration is not None:
+            raise ConfigError("calibration sessions have a fixed length; --duration does not apply "
+                              "(choose one with --part)")
+        jobs = [(p, out_dir / p) for p in ([part] if part else CAL_PARTS)]
+    else:
+        jobs = [(None, out_dir)]
+    for p, folder in jobs:
+        kw = dict(opts, **common)
+        if p is not None:
+            kw["part"] = p
+        sess = sim(scenario, seed=seed, duration=duration, **kw)
+        echo(f"simulating {scenario}{'/' + p if p else ''}: {sess.n} samples ({sess.n / sess.rate_hz:.1f} s)")
+        res = write_session(sess, folder, csv=write_csv, truth_float32=truth_float32)
+        for f in res["files"]:
+            size = Path(f).stat().st_size
+            click.echo(f"{f}\t{size}")
+        link = res["link"]
+        if link.get("packets_lost") or link.get("packets_corrupted"):
+            echo(f"  serial.cap: {link['packets_lost']} of {link['packets_sent']} packets lost, "
+                 f"{link['packets_corrupted']} corrupted")
