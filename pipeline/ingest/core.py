@@ -198,6 +198,58 @@ class DeviceStream:
         return int(sample_times_ns(np.array([index]), self.start_time_ns, self.rate_mhz)[0])
 
 
+class AsyncWriter:
+    """Run a StageWriter's calls in a worker thread, in order, so that decoding the next chunk
+    overlaps encoding and compressing the last one (zstd and most numpy work release the GIL).
+
+    At most ``depth`` calls wait in the queue (bounded memory). An error in the worker is
+    raised by the next call or by :meth:`join`.
+    """
+
+    def __init__(self, writer, depth: int = 4):
+        import queue
+        import threading
+        self.w = writer
+        self.q = queue.Queue(maxsize=depth)
+        self.error: BaseException | None = None
+        self.t = threading.Thread(target=self._run, name="headmon-ingest-writer", daemon=True)
+        self.t.start()
+
+    def _run(self):
+        while True:
+            item = self.q.get()
+            if item is None:
+                return
+            if self.error is not None:
+                continue
+            name, args, kw = item
+            try:
+                getattr(self.w, name)(*args, **kw)
+            except BaseException as e:  # re-raised in the caller's thread
+                self.error = e
+
+    def _call(self, name, *args, **kw):
+        if self.error is not None:
+            raise self.error
+        self.q.put((name, args, kw))
+
+    def write(self, *a, **k):
+        self._call("write", *a, **k)
+
+    def write_events(self, *a, **k):
+        self._call("write_events", *a, **k)
+
+    def add_metadata(self, *a, **k):
+        self._call("add_metadata", *a, **k)
+
+    def join(self):
+        """Wait for every queued call; raise the worker's error if there was one."""
+        self.q.put(None)
+        self.t.join()
+        if self.error is not None:
+            raise self.error
+
+
 # --- source collection -------------------------------------------------------------------------
 
 @dataclass
@@ -276,13 +328,21 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
     prov["inputs"] = [{"path": d["path"], "sha256": d["sha256"]} for d in file_infos]
 
     report = _Report(format=fmt, files=file_infos)
-    with StageWriter(output, command=command) as w:
-        if fmt in ("sdlog", "image"):
-            _ingest_sd(parts, w, params, events, report)
-        elif fmt == "serial":
-            _ingest_serial(files, w, params, events, report)
-        else:
-            _ingest_csv(files[0], w, params, events, report)
+    with StageWriter(output, command=command) as sw:
+        w = AsyncWriter(sw)
+        try:
+            if fmt in ("sdlog", "image"):
+                _ingest_sd(parts, w, params, events, report)
+            elif fmt == "serial":
+                _ingest_serial(files, w, params, events, report)
+            else:
+                _ingest_csv(files[0], w, params, events, report)
+        finally:
+            w.join()
+        w = sw
+        if report.samples == 0:
+            report.messages.append(f"no samples found in {', '.join(str(s) for s in sources)} "
+                                   f"(read as {fmt}; see the link statistics, or force another --format)")
         events.finalise(report.device.get("end_time_ns") or 0)
         t, idx, kinds, details = events.sorted_arrays()
         w.write_events("/events", t, idx, kinds, details)

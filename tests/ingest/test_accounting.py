@@ -120,3 +120,30 @@ def test_event_log_bounded_and_summarised():
     assert summary == [{"kind": "crc_error", "total": 100, "kept": 5,
                         "note": "the link_stats metadata has the full counts"}]
     assert np.all(np.diff(t) >= 0)
+
+
+def test_async_writer_keeps_order_and_reraises_worker_errors():
+    import pytest
+    from headmon.ingest.core import AsyncWriter
+
+    class Rec:
+        def __init__(self):
+            self.calls = []
+
+        def write(self, *a, **k):
+            if a and a[0] == "boom":
+                raise ValueError("log times must not decrease")
+            self.calls.append(a)
+
+    r = Rec()
+    w = AsyncWriter(r, depth=2)
+    for i in range(50):
+        w.write(i)
+    w.join()
+    assert r.calls == [(i,) for i in range(50)]
+    w = AsyncWriter(Rec())
+    w.write("boom")
+    with pytest.raises(ValueError, match="decrease"):
+        for i in range(100):
+            w.write(i)
+        w.join()
