@@ -10,11 +10,15 @@ from headmon.cli.main import cli, main
 
 def test_cli_report_and_pdf(skate_dir, tmp_path):
     out = tmp_path / "r.html"
-    r = CliRunner().invoke(cli, ["report", str(skate_dir), "-o", str(out), "--pdf"])
+    r = CliRunner().invoke(cli, ["report", str(skate_dir / "laps.parquet"), str(skate_dir / "speed.mcap"),
+                                 "-o", str(out), "--pdf"])
     assert r.exit_code == 0, r.output
-    assert "12 figures" in r.output
+    assert "2 figures, sections skating" in r.output
     assert out.exists() and (tmp_path / "r.pdf").read_bytes()[:5] == b"%PDF-"
-    assert (out.stat().st_mode & 0o777) != 0o600 or True  # mode follows the umask
+    import os
+    mask = os.umask(0)
+    os.umask(mask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~mask   # a file to share, not mkstemp's 0600
 
 
 def test_cli_compare_files_grouped_by_folder(skate_dir, skate_dir_b, tmp_path):

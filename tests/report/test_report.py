@@ -32,8 +32,13 @@ def test_detect_kind(skate_dir):
     assert {n: detect_kind(skate_dir / n) for n in want} == want
 
 
-def test_full_report_has_every_figure(skate_dir):
-    html = build_html([skate_dir])
+@pytest.fixture(scope="module")
+def full_html(skate_dir):
+    return build_html([skate_dir])
+
+
+def test_full_report_has_every_figure(full_html):
+    html = full_html
     assert figures(html) == ALL_FIGURES
     assert sections(html) == ["recording", "motion", "skating", "activities", "inputs"]
     # thesis figure numbers ride along for the checks and the reader
@@ -96,23 +101,26 @@ def test_track_map_positions_from_half_laps_alone(skate_dir):
     assert "fig-track-map" in figures(html) and "fig-fast-slow" in figures(html)
 
 
-def test_same_inputs_same_bytes(skate_dir, tmp_path, monkeypatch):
+def test_same_inputs_same_bytes(skate_dir, full_html, tmp_path, monkeypatch):
     monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
-    a, b = tmp_path / "a.html", tmp_path / "b.html"
-    report_file([skate_dir], a, pdf=tmp_path / "a.pdf")
-    report_file([skate_dir], b, pdf=tmp_path / "b.pdf")
-    assert a.read_bytes() == b.read_bytes()
-    assert (tmp_path / "a.pdf").read_bytes() == (tmp_path / "b.pdf").read_bytes()
-    assert (tmp_path / "a.pdf").read_bytes()[:5] == b"%PDF-"
-    assert b"CreationDate" not in (tmp_path / "a.pdf").read_bytes()
-    text = a.read_text()
-    assert "Built " not in text
+    a = tmp_path / "a.html"
+    report_file([skate_dir], a)
+    assert a.read_text() == full_html                  # an earlier run in this process
+    assert "Built " not in full_html
+    # the PDF too (on a smaller input set: PDF rendering is the slow part)
+    small = [skate_dir / "laps.parquet", skate_dir / "activities.parquet", skate_dir / "model.json"]
+    report_file(small, tmp_path / "b.html", pdf=tmp_path / "b.pdf")
+    report_file(small, tmp_path / "c.html", pdf=tmp_path / "c.pdf")
+    assert (tmp_path / "b.html").read_bytes() == (tmp_path / "c.html").read_bytes()
+    pdf = (tmp_path / "b.pdf").read_bytes()
+    assert pdf == (tmp_path / "c.pdf").read_bytes()
+    assert pdf[:5] == b"%PDF-" and b"CreationDate" not in pdf
     # a copy of the inputs elsewhere gives the same report up to the paths shown
     other = tmp_path / "copy" / skate_dir.name
     shutil.copytree(skate_dir, other)
-    c = tmp_path / "c.html"
-    report_file([other], c)
-    assert c.read_text().replace(str(other), "X") == text.replace(str(skate_dir), "X")
+    d = tmp_path / "d.html"
+    report_file([other / "laps.parquet", other / "activities.parquet", other / "model.json"], d)
+    assert d.read_text().replace(str(other), "X") == (tmp_path / "b.html").read_text().replace(str(skate_dir), "X")
 
 
 def test_source_date_epoch(skate_dir, monkeypatch):
@@ -121,8 +129,8 @@ def test_source_date_epoch(skate_dir, monkeypatch):
     assert "Built 2025-12-06 05:46:40.000 UTC (SOURCE_DATE_EPOCH)" in html
 
 
-def test_self_contained(skate_dir):
-    html = build_html([skate_dir])
+def test_self_contained(full_html):
+    html = full_html
     assert "<script" not in html
     assert not re.search(r'(src|href)="(?!#|data:)', html)      # no external resource of any kind
     assert "default-src 'none'" in html
