@@ -99,6 +99,8 @@ def _live(port, output, baud, duration_s, params, command):
     ls = res.link_stats
     if res.reason == "unplugged":
         echo(f"Warning: {res.message}")
+    if res.samples == 0:
+        echo(f"Warning: no samples received from {port} (is the device on, and the baud rate {baud} right?)")
     elif stop["signal"] is not None:
         echo(f"Stopped by {signal.Signals(stop['signal']).name}.")
     echo(f"{output}: {res.samples:,} samples in {res.duration_s:.1f} s; {ls['sequence_gaps']} gaps "

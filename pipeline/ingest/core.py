@@ -507,12 +507,15 @@ _SUM_KEYS = ("bytes_in", "frames", "frame_bytes", "skipped_bytes", "resyncs", "c
 
 def _serial_stats(readers, files, stream) -> dict:
     per = [dict(r.stats_dict(), path=str(p)) for r, p in zip(readers, files)]
-    ls = {"source_format": "serial", "files": len(per)}
-    for k in _SUM_KEYS:
-        ls[k] = sum(d.get(k, 0) for d in per)
-    ls["frames_decoded"] = ls.pop("frames")
-    ls["bytes_skipped"] = ls.pop("skipped_bytes")
-    ls["unknown_types"] = ls.pop("unknown_type")
+    total = {k: sum(d.get(k, 0) for d in per) for k in _SUM_KEYS}
+    ls = {"source_format": "serial", "files": len(per), "bytes_in": total["bytes_in"],
+          "frames_decoded": total["frames"], "frame_bytes": total["frame_bytes"],
+          "bytes_skipped": total["skipped_bytes"], "resyncs": total["resyncs"], "crc_errors": total["crc_errors"],
+          "length_errors": total["length_errors"], "unknown_types": total["unknown_type"],
+          "truncated_tail_bytes": total["truncated_tail_bytes"], "bad_payload": total["bad_payload"],
+          "lost_frames": total["lost_frames"], "seq_jumps": total["seq_jumps"],
+          "duplicate_frames": total["duplicate_frames"], "out_of_order_frames": total["out_of_order_frames"],
+          "orientation_frames": total["orientation_frames"], "samples_decoded": total["samples_decoded"]}
     ls["first_problem"] = next(({"file": d["path"], "offset": d["first_problem_offset"]} for d in per
                                 if d["first_problem_offset"] is not None), None)
     ls.update(stream.tracker.to_dict())

@@ -23,19 +23,20 @@ def _start(port, out, *extra):
                              *extra], stderr=subprocess.PIPE, text=True)
 
 
-def test_sigint_leaves_complete_mcap_with_what_was_sent_and_stop_sent(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_leaves_complete_mcap_with_what_was_sent_and_stop_sent(tmp_path, sig):
     out = tmp_path / "live.mcap"
     with DeviceEmulator(speed=4) as dev:
         p = _start(dev.port, out)
         assert dev.start_received.wait(15), "host never sent START_TRANSMIT"
         time.sleep(1.5)
         sent_at_signal = dev.samples_sent
-        p.send_signal(signal.SIGINT)
+        p.send_signal(sig)
         err = p.communicate(timeout=30)[1]
         assert dev.error is None
         total_sent = dev.samples_sent
     assert p.returncode == 0, err
-    assert "Stopped by SIGINT" in err and "stop command sent and acknowledged" in err
+    assert f"Stopped by {sig.name}" in err and "stop command sent and acknowledged" in err
     cmds = [t for t, _ in dev.commands]
     assert cmds[:3] == [PacketType.GET_INFO, PacketType.TIME_SYNC, PacketType.START_TRANSMIT]
     assert cmds[-1] == PacketType.STOP_TRANSMIT and dev.stop_received.is_set()
