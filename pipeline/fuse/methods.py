@@ -248,9 +248,13 @@ class KalmanEstimator:
       ill-defined (gimbal lock) and this filter is inaccurate there -- one reason it is not
       the default.
     - Without a magnetometer (6-axis) the heading is not corrected (H has two rows).
+    - The bias states are clipped to +-``bias_clip_rad_s`` (default 2 deg/s, VQF's
+      ``biasClip``): fast rotations near gimbal lock otherwise push model error into them
+      and the filter stays wrong long after the motion ends.
     """
 
-    def __init__(self, ts_s, use_mag=True, noise=KalmanNoise(), euler_rates=True):
+    def __init__(self, ts_s, use_mag=True, noise=KalmanNoise(), euler_rates=True, bias_clip_rad_s=0.035):
+        self.bias_clip_rad_s = float(bias_clip_rad_s)
         self.ts_s = float(ts_s)
         self.use_mag = bool(use_mag)
         self.noise = noise
@@ -294,6 +298,7 @@ class KalmanEstimator:
         x, P = self.x, self.P
         sin, cos, tan, isnan = math.sin, math.cos, math.tan, math.isnan
         er = self.euler_rates
+        bclip = self.bias_clip_rad_s
         for k in range(n):
             p, qq, r = G[k]
             if er:
@@ -345,6 +350,10 @@ class KalmanEstimator:
                     p00, p01, p11 = (1 - k0) * p00, (1 - k0) * p01, p11 - k1 * p01
                 if i != 1:
                     a = _wrap(a)
+                if b > bclip:
+                    b = bclip
+                elif b < -bclip:
+                    b = -bclip
                 xi[0], xi[1] = a, b
                 Pi[0], Pi[1], Pi[2] = p00, p01, p11
                 rpy[k, i] = a
