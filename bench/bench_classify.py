@@ -15,7 +15,7 @@ Prints:
 4. The real ear-worn walking recordings (shared/data/eargait), model trained only on
    simulated data: share of walking-bout windows labelled walk; cadence vs the spectral
    step rate per bout.
-5. Feature extraction + classification of a day at 100 Hz (8.64 M samples): time, peak RSS.
+5. `classify predict` on a day-long fused MCAP at 100 Hz (8.64 M samples): time, peak RSS.
 """
 from __future__ import annotations
 
@@ -147,14 +147,9 @@ def eargait(sim_record):
     print(f"  largest cadence difference from the spectral step rate: {100 * worst:.1f} %")
 
 
-def day_throughput(hours):
-    from headmon.classify import classify_arrays, load_model
-    from headmon.classify.features import extract
-
-    n = int(hours * 3600 * 100)
-    rng = np.random.default_rng(0)
-    t = 1_700_000_000_000_000_000 + np.arange(n, dtype=np.int64) * 10_000_000
-    ph = 2 * np.pi * 1.85 * np.arange(n) / 100.0
+def _day_chunk(i0, n, rng):
+    t = 1_700_000_000_000_000_000 + (i0 + np.arange(n, dtype=np.int64)) * 10_000_000
+    ph = 2 * np.pi * 1.85 * (i0 + np.arange(n)) / 100.0
     a = np.empty((n, 3))
     a[:, 0] = 0.8 * np.sin(ph / 2)
     a[:, 1] = 0.5 * np.cos(ph)
@@ -163,16 +158,70 @@ def day_throughput(hours):
     g = 0.2 * rng.standard_normal((n, 3))
     q = np.zeros((n, 4))
     q[:, 0] = 1.0
-    model = load_model("thesis-table-5.1")
-    print(f"5. A day's recording: {n / 1e6:.2f} M samples at 100 Hz (synthetic), peak RSS so far {peak_rss_mb():.0f} MB")
+    return t, a, g, q
+
+
+def write_day(path, hours):
+    """A synthetic fused MCAP of ``hours`` at 100 Hz (walking-like vertical oscillation + noise)."""
+    from headmon.mcapio import StageWriter
+
+    n = int(hours * 3600 * 100)
+    rng = np.random.default_rng(0)
+    step = 360_000
+    with StageWriter(path, command="bench_classify") as w:
+        for i0 in range(0, n, step):
+            m = min(step, n - i0)
+            t, a, g, q = _day_chunk(i0, m, rng)
+            idx = (i0 + np.arange(m)).astype(np.uint32)
+            w.write("/imu_filtered", "Imu", t, sample_index=idx, accel=a + [0, 0, 9.80665], gyro=g, mag=np.zeros((m, 3)))
+            w.write("/orientation", "Orientation", t, sample_index=idx, orientation=q, rpy=np.zeros((m, 3)),
+                    gyro_bias=np.zeros((m, 3)), flags=np.zeros(m, np.uint8))
+            w.write("/accel_world", "AccelWorld", t, sample_index=idx, accel=a)
+    return n
+
+
+def classify_day_file(path, model):
+    """Run in a fresh process (common.run_isolated): time and peak RSS of classify_file."""
+    from headmon.classify.io import classify_file
+
     t0 = time.perf_counter()
-    w, e = extract(t, a, g, q)
-    t1 = time.perf_counter()
-    out = classify_arrays(model, t, a, g, q)
-    t2 = time.perf_counter()
-    print(f"  features (events + {len(w['window'])} windows)   {t1 - t0:7.2f} s, {n / (t1 - t0) / 1e6:.2f} M samples/s")
-    print(f"  features + classification            {t2 - t1:7.2f} s ({len(out['label'])} windows)")
-    print(f"  peak RSS {peak_rss_mb():.0f} MB (inputs alone: {(a.nbytes + g.nbytes + q.nbytes + t.nbytes) / 1e6:.0f} MB)")
+    out = classify_file(path, model, Path(path).with_suffix(".parquet"))
+    dt = time.perf_counter() - t0
+    print(f"{dt:.3f} {len(out['label'])} {peak_rss_mb():.0f}")
+
+
+def day_throughput(hours):
+    import tempfile
+
+    from common import run_isolated
+
+    print(f"5. A day's recording through `classify predict` (classify_file, 1 h chunks), {hours:g} h at 100 Hz")
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "day.mcap"
+        t0 = time.perf_counter()
+        n = write_day(path, hours)
+        print(f"  wrote a synthetic fused MCAP of {n / 1e6:.2f} M samples in {time.perf_counter() - t0:.1f} s "
+              f"({path.stat().st_size / 1e6:.0f} MB)")
+        for model in ("thesis-table-5.1",):
+            dt, nw, rss = run_isolated("bench_classify:classify_day_file", path, model).split()
+            print(f"  model {model}: {float(dt):6.1f} s for {int(nw)} windows = {n / float(dt) / 1e6:.2f} M samples/s, "
+                  f"peak RSS {rss} MB (the samples alone would be {n * 8 * 11 / 1e6:.0f} MB)")
+        # a window-level model trained on the first hour's windows labelled all 'walk'/'other' at random
+        from headmon.classify.io import read_fused  # noqa: F401
+        from headmon.classify.train import Dataset, train_supervised
+        from headmon.classify.features import extract
+
+        t, a, g, q = _day_chunk(0, 360_000, np.random.default_rng(1))
+        w, e = extract(t, a, g, q)
+        w["label"] = np.where(np.arange(len(w["window"])) % 2, "walk", "other")
+        w["purity"] = np.ones(len(w["window"]))
+        w["subject"] = np.full(len(w["window"]), "x", dtype=object)
+        m = train_supervised(Dataset(w, e, rate_hz=100.0))
+        mp = Path(d) / "m.json"
+        m.save(mp)
+        dt, nw, rss = run_isolated("bench_classify:classify_day_file", path, mp).split()
+        print(f"  window-level model (5 features): {float(dt):6.1f} s = {n / float(dt) / 1e6:.2f} M samples/s, "
+              f"peak RSS {rss} MB")
 
 
 def main():

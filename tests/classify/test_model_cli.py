@@ -181,3 +181,30 @@ def test_streamed_file_equals_whole_arrays(tmp_path, fused_sessions, model_name)
             np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-9, equal_nan=True, err_msg=k)
         else:
             assert a.tolist() == b.tolist(), k
+
+
+def test_evaluate_a_fixed_model_and_unknown_feature_names(tmp_path, fused_sessions):
+    paths, labels = fused_sessions
+    r = run(["classify", "evaluate", *map(str, paths), "--labels", str(labels), "--model", "thesis-table-5.1",
+             "--only", "walk,run"])
+    assert r.exit_code == 0, r.output
+    assert "fixed model thesis-table-5.1" in r.output and "precision" in r.output and "recall" in r.output
+    r = run(["classify", "train", str(paths[0]), "--labels", str(labels), "--features", "cadence_spm,nope",
+             "-o", str(tmp_path / "m.json")])
+    assert r.exit_code == 1 and "unknown window feature(s) nope" in r.output
+    r = run(["classify", "train", str(paths[0]), "--labels", str(labels), "--unsupervised", "-o", str(tmp_path / "m.json")])
+    assert r.exit_code == 1 and "--classes K" in r.output
+
+
+def test_smoothing_fills_a_lone_window():
+    from headmon.classify.model import smooth_labels
+
+    lab = np.array(["walk"] * 4 + ["drive"] + ["walk"] * 4 + ["run"] * 5)
+    out = smooth_labels(lab, 1)
+    assert out.tolist() == ["walk"] * 9 + ["run"] * 5
+    ts = np.arange(10) * 2_000_000_000
+    ts[6:] += 60_000_000_000  # a gap after window 5: the filter does not reach across it
+    lab2 = np.array(["walk"] * 5 + ["drive"] + ["walk"] * 4)
+    assert smooth_labels(lab2, 1)[5] == "walk"
+    assert smooth_labels(lab2, 1, ts, ts + 2_000_000_000)[5] == "drive"
+    assert smooth_labels(lab, 0).tolist() == lab.tolist()
