@@ -116,8 +116,8 @@ class SensorCalibration:
         """Calibrate (N, 3) raw values; the gyroscope also takes the calibrated accel (N, 3)."""
         x = np.asarray(raw, dtype=float) - self.bias
         if self.g_sensitivity is not None and accel_cal is not None and np.any(self.g_sensitivity):
-            x = x - np.asarray(accel_cal, dtype=float) @ self.g_sensitivity.T
-        return x @ self.matrix.T
+            x -= _rows_times(np.asarray(accel_cal, dtype=float), self.g_sensitivity)
+        return _rows_times(x, self.matrix)
 
 
 @dataclass
@@ -190,6 +190,11 @@ class Calibration:
         out.date = other.date
         out.history = list(self.history) + list(other.history)
         return out
+
+
+def _rows_times(x, M):
+    """``x @ M.T`` for (N, 3) x: einsum is several times faster than BLAS for this thin shape."""
+    return np.einsum("ij,kj->ik", x, M)
 
 
 def identity(device_id=None) -> Calibration:

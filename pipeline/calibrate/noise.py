@@ -41,10 +41,14 @@ def pearson_kurtosis(x, axis=0):
         return np.where(m2 > 0, m4 / np.where(m2 > 0, m2 * m2, 1), np.nan)
 
 
-def allan_deviation(x, fs_hz, n_taus=60, min_clusters=9):
+def allan_deviation(x, fs_hz, n_taus=60, min_clusters=9, overlap=8):
     """Overlapping Allan deviation of (N,) or (N, k) ``x`` at log-spaced cluster times.
 
     Returns ``(taus_s (T,), adev (T, k))``; the largest tau leaves ``min_clusters`` clusters.
+    For a cluster of ``m`` samples the sums run over every ``max(1, m // overlap)``-th start
+    instead of every start: still ``overlap`` overlapping clusters per cluster length (the
+    estimate's variance grows by well under 1 % for overlap 8), but a day-long recording costs a
+    few passes over the data instead of one pass per cluster time.
     """
     x = np.asarray(x, float)
     if x.ndim == 1:
@@ -55,12 +59,20 @@ def allan_deviation(x, fs_hz, n_taus=60, min_clusters=9):
     if m_max < 1:
         raise DegenerateInput(f"{n} samples are too few for an Allan deviation")
     ms = np.unique(np.round(np.logspace(0, np.log10(m_max), n_taus)).astype(np.int64))
-    theta = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x - x.mean(axis=0), axis=0) * dt])
+    # integrated signal, one contiguous row per channel (strided slices below are views)
+    theta = np.zeros((x.shape[1], n + 1))
+    np.cumsum((x - x.mean(axis=0)).T, axis=1, out=theta[:, 1:])
+    theta *= dt
     out = np.empty((len(ms), x.shape[1]))
     for i, m in enumerate(ms):
-        d = theta[2 * m:] - 2 * theta[m:-m] + theta[:-2 * m]
+        m = int(m)
+        step = max(1, m // overlap) if overlap else 1
+        L = len(range(0, n + 1 - 2 * m, step))
+        end = (L - 1) * step + 1
+        d = theta[:, 2 * m:2 * m + end:step] - 2 * theta[:, m:m + end:step]
+        d += theta[:, 0:end:step]
         tau = m * dt
-        out[i] = np.sqrt(np.sum(d * d, axis=0) / (2 * tau * tau * (n - 2 * m)))
+        out[i] = np.sqrt(np.einsum("ij,ij->i", d, d) / (2 * tau * tau * L))
     return ms * dt, out
 
 
