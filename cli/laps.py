@@ -45,8 +45,8 @@ def _compare(value):
               default="lateral_exit", show_default=True,
               help="Half-lap boundary: middle of the lateral-acceleration drop at the curve exit, the thesis's "
                    "minimum after it, the yaw-rate drop, or pi of heading.")
-@click.option("--passes", type=click.IntRange(1, 5), default=2, show_default=True,
-              help="Orientation passes: 1 = the input's orientation only, 2 = one skating-aware pass.")
+@click.option("--passes", type=click.IntRange(1, 5), default=3, show_default=True,
+              help="Orientation passes: 1 = the input orientation only, 2 = one skating-aware pass, 3 = two (the second with the better speed and the estimated heading offset).")
 @click.option("--centripetal", type=click.Choice(["yaw", "track"]), default="yaw", show_default=True,
               help="Centripetal model of the skating-aware pass: speed x yaw rate, or speed^2 x track curvature.")
 @click.option("--min-speed", "min_speed", type=float, default=2.0, show_default=True,

@@ -48,10 +48,10 @@ class LapsParams:
     filter only, 2 = one skating-aware pass (default), 3 = refine once more)."""
 
     detect: DetectParams = DetectParams()
-    speed: SpeedParams = SpeedParams()
-    passes: int = 2
+    speed: SpeedParams = SpeedParams(accel_noise=1.0)
+    passes: int = 3
     centripetal: str = "yaw"           # "yaw": v * (low-passed world yaw rate); "track": kappa(s) v^2
-    travel_cutoff_hz: float = 0.5      # low-pass of heading / yaw rate for the direction of travel
+    travel_cutoff_hz: float = 1.5      # low-pass of heading / yaw rate for the direction of travel
     rink_window_s: float = 30.0        # low-pass window of the rink-heading estimate ("track")
     track_accel_cutoff_hz: float = 1.0  # smoothing of the modelled track acceleration
     still_gyro_rad_s: float = 0.1      # standing still: mean rotation below this ...
@@ -60,6 +60,7 @@ class LapsParams:
     onset_accel_m_s2: float = 0.3      # motion onset after a still start: accelerometer change ...
     onset_gyro_rad_s: float = 0.3      # ... or rotation above these
     fuse_params: object = None         # headmon.fuse FuseParams for the orientation passes (None: defaults)
+    aware_tau_acc_s: float | None = 10.0  # VQF tau_acc (s) of the skating-aware passes (None: the first pass's)
 
 
 @dataclass
@@ -70,7 +71,9 @@ class LapsResult:
     (m since the first boundary), ``forward_accel`` (m/s^2), ``half_lap`` (int, 0 outside),
     ``orientation`` (N, 4) corrected, ``orientation_first`` (N, 4) first pass, ``rpy`` (N, 3),
     ``accel_world`` (N, 3) corrected, ``lateral_accel`` (N,) (m/s^2, towards the curve
-    centre), ``speed_integrated`` (N,) the acceleration-only baseline. ``boundaries`` the
+    centre), ``speed_integrated`` (N,) the acceleration-only baseline (the corrected forward
+    acceleration integrated from rest), ``speed_integrated_first`` the same with the first
+    pass's forward acceleration (along the head's heading). ``boundaries`` the
     detector's output; ``messages`` human-readable notes (e.g. no skating found)."""
 
     t_ns: np.ndarray
@@ -92,6 +95,7 @@ class LapsResult:
     boundaries: HalfLapBoundaries
     track: Track
     rate_hz: float
+    speed_integrated_first: np.ndarray | None = None
     passes: list = field(default_factory=list)
     messages: list = field(default_factory=list)
 
@@ -216,36 +220,44 @@ def analyse(t_ns, gyro, accel, mag=None, orientation=None, gyro_bias=None, sampl
     tb = b.t_s
     # -- first-pass forward acceleration along the head's heading, first speed estimate
     fwd1 = np.stack([np.cos(yaw1), np.sin(yaw1), np.zeros(n)], axis=1)
-    a_fwd = np.sum(aw1 * fwd1, axis=1)
+    a_fwd = a_fwd1 = np.sum(aw1 * fwd1, axis=1)
     est = _speed(t, a_fwd, b, trk, still, p)
     q, aw = q1, aw1
+    skating = (t >= tb[0]) & (t <= tb[-1]) & ~still
+    eps = 0.0   # heading of the sensor's x axis relative to the direction of travel (rad)
     for k in range(1, max(1, p.passes)):
         s_origin = _origin_position(est.distance, trk)
         theta_w, omega = _travel(t, q, gyro - bias, s_origin, trk, rate, p)
+        theta_w = theta_w - eps
         v = np.maximum(est.speed, 0.0)
-        if p.centripetal == "track":
-            kappa = lowpass(trk.curvature(s_origin), rate, p.track_accel_cutoff_hz)
-            a_c = kappa * v * v
-        else:
-            a_c = v * omega
+        a_c = _centripetal(p, trk, s_origin, v, omega, rate)
         dv = lowpass(np.gradient(est.speed, t), rate, p.track_accel_cutoff_hz)
         dv = np.where(still, 0.0, dv)
         a_tr = track_acceleration(theta_w, a_c, dv)
         q_tilt = solve_tilt(Q.to_rpy(q)[:, 2], accel, a_tr)
         f_corr = corrected_specific_force(q_tilt, accel, a_tr)
-        q, bias_k, flags = orientation_pass(t_ns, gyro, f_corr, mag, sample_index, fp, rate)
+        q, bias_k, flags = orientation_pass(t_ns, gyro, f_corr, mag, sample_index, _aware_params(fp, p), rate)
         if gyro_bias is None or orientation is None:
             bias = np.nan_to_num(bias_k)
         passes.append(f"skating-aware pass {k + 1} ({p.centripetal} centripetal model)")
         aw = Q.rotate(q, accel) + GRAVITY_ENU
         theta_w, omega = _travel(t, q, gyro - bias, s_origin, trk, rate, p)
+        if k >= 2 or p.passes == 2:
+            # forward acceleration must not follow the centripetal one: what does is the
+            # sensor's heading offset from the direction of travel (mount yaw, head turned)
+            T = np.stack([np.cos(theta_w - eps), np.sin(theta_w - eps), np.zeros(n)], axis=1)
+            eps += heading_offset(np.sum(aw * T, axis=1), a_c, skating, rate)
+        theta_w = theta_w - eps
         T = np.stack([np.cos(theta_w), np.sin(theta_w), np.zeros(n)], axis=1)
         a_fwd = np.sum(aw * T, axis=1)
         est = _speed(t, a_fwd, b, trk, still, p)
     s_origin = _origin_position(est.distance, trk)
     theta_w, omega = _travel(t, q, gyro - bias, s_origin, trk, rate, p)
+    theta_w = theta_w - eps
     N = np.stack([-np.sin(theta_w), np.cos(theta_w), np.zeros(n)], axis=1) * direction
     lat = np.sum(aw * N, axis=1)
+    if eps:
+        messages.append(f"sensor heading {np.degrees(eps):+.1f} deg from the direction of travel (estimated)")
     half_lap = np.zeros(n, np.int32)
     for j, (k0, k1) in enumerate(pairs):
         i0, i1 = np.searchsorted(t, [tb[k0], tb[k1]])
@@ -254,11 +266,12 @@ def analyse(t_ns, gyro, accel, mag=None, orientation=None, gyro_bias=None, sampl
     table = half_lap_table(t_ns, t, b, pairs, trk, est.speed, est.variance, lat, rpy, s_origin, kappa_v2=None,
                            rate_hz=rate, curvature=trk.curvature(s_origin))
     v_int = integrate_speed(t, a_fwd)
+    v_int1 = integrate_speed(t, a_fwd1)
     return LapsResult(t_ns=t_ns, table=table, speed=est.speed, speed_variance=est.variance,
                       track_position=trk.from_start(s_origin), distance=est.distance, forward_accel=a_fwd,
                       half_lap=half_lap, orientation=q, orientation_first=q1, rpy=rpy, gyro_bias=bias, flags=flags,
-                      accel_world=aw, lateral_accel=lat, speed_integrated=v_int, boundaries=b, track=trk,
-                      rate_hz=rate, passes=passes, messages=messages)
+                      accel_world=aw, lateral_accel=lat, speed_integrated=v_int, speed_integrated_first=v_int1,
+                      boundaries=b, track=trk, rate_hz=rate, passes=passes, messages=messages)
 
 
 def start_distance(track: Track) -> float:
@@ -348,6 +361,38 @@ def _origin_position(distance, trk):
     exit of the curve reached first after the start line (the skater starts there)."""
     first_exit = trk.half_lap_m if trk.start_offset_m < trk.half_lap_m else trk.length_m
     return np.mod(first_exit + distance, trk.length_m)
+
+
+def _aware_params(fp, p):
+    """Fuse parameters of the skating-aware passes: the first pass's, with VQF's
+    accelerometer time constant set to ``aware_tau_acc_s`` when given."""
+    if p.aware_tau_acc_s is None:
+        return fp
+    from dataclasses import replace
+
+    from headmon.fuse.core import FuseParams
+    base = fp if fp is not None else FuseParams()
+    return replace(base, tau_acc_s=float(p.aware_tau_acc_s))
+
+
+def _centripetal(p, trk, s_origin, v, omega, rate):
+    if p.centripetal == "track":
+        return lowpass(trk.curvature(s_origin), rate, p.track_accel_cutoff_hz) * v * v
+    return v * omega
+
+
+def heading_offset(a_fwd, a_c, mask, rate_hz, cutoff_hz=0.5, limit=0.35):
+    """Least-squares angle (rad) by which the assumed direction of travel is turned left of
+    the true one: ``a_fwd = a_t + eps a_c`` (forward acceleration picks up ``eps`` of the
+    centripetal one), fitted on low-passed signals over ``mask``; clipped to +-``limit``."""
+    if not np.any(mask):
+        return 0.0
+    af = lowpass(a_fwd, rate_hz, cutoff_hz)[mask]
+    ac = lowpass(a_c, rate_hz, cutoff_hz)[mask]
+    den = float(np.sum(ac * ac))
+    if den <= 0:
+        return 0.0
+    return float(np.clip(np.sum(af * ac) / den, -limit, limit))
 
 
 def _travel(t, q, gyro, s_origin, trk, rate, p):

@@ -31,7 +31,7 @@ def session(seed, variant, laps=4):
 
 
 @functools.lru_cache(maxsize=None)
-def result(seed, variant, passes=2):
+def result(seed, variant, passes=3):
     s, a, g, m = session(seed, variant)
     return analyse(s.t_ns, g, a, m, sample_index=s.sample_index, params=LapsParams(passes=passes))
 
@@ -80,18 +80,20 @@ def test_half_lap_speed_error_mean_2pct_max_5pct():
 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_kalman_speed_rmse_beats_integration(variant):
-    k, i = [], []
+    k, i, i1 = [], [], []
     for seed in SEEDS:
         s = session(seed, variant)[0]
         r = result(seed, variant)
         v = s.truth["speed"]
         k.append(np.sqrt(np.mean((r.speed - v) ** 2)))
         i.append(np.sqrt(np.mean((r.speed_integrated - v) ** 2)))
-    print(f"{variant}: Kalman speed RMSE mean {np.mean(k):.3f} max {np.max(k):.3f} m/s; "
-          f"integration alone mean {np.mean(i):.2f} m/s")
-    assert np.max(k) < 0.75          # measured max 0.58 m/s (docs/laps-accuracy.md)
+        i1.append(np.sqrt(np.mean((r.speed_integrated_first - v) ** 2)))
+    print(f"{variant}: Kalman speed RMSE mean {np.mean(k):.3f} max {np.max(k):.3f} m/s; integration alone "
+          f"(corrected forward acceleration) mean {np.mean(i):.2f} m/s, (first pass) {np.mean(i1):.1f} m/s")
+    assert np.max(k) < 0.3           # measured max 0.22 m/s (docs/laps-accuracy.md)
     assert np.all(np.array(k) < np.array(i))
     assert np.mean(k) < np.mean(i) / 3
+    assert np.all(np.array(i1) > 10 * np.array(k))
 
 
 @pytest.mark.parametrize("variant", ("clean", "noisy"))
@@ -105,8 +107,9 @@ def test_skating_aware_pass_cuts_inclination_error(variant):
         first.append(np.degrees(np.sqrt(np.mean(Q.heading_inclination_error(r.orientation_first, q_true)[2][sl] ** 2))))
         second.append(np.degrees(np.sqrt(np.mean(Q.heading_inclination_error(r.orientation, q_true)[2][sl] ** 2))))
     print(f"{variant}: inclination RMSE first pass {np.mean(first):.2f} deg, skating-aware {np.mean(second):.2f} deg")
-    assert np.all(np.array(second) < np.array(first) / 3)
-    assert np.mean(second) < 3.5     # measured 2.6 deg
+    assert np.all(np.array(second) < np.array(first) / 8)
+    assert np.mean(second) < 1.0     # measured 0.55 deg
+    assert np.max(second) < 1.5
     assert np.mean(first) > 9        # the problem is real: general VQF ~12 deg
 
 
@@ -115,7 +118,7 @@ def test_roll_and_pitch_in_the_curves_are_right_after_the_second_pass():
     r = result(1, "noisy")
     curve = np.abs(r.boundaries.yaw_rate) > 0.5
     rpy_t = Q.to_rpy(s.truth["quat"])
-    for qq, lim in ((r.orientation_first, None), (r.orientation, 4.0)):
+    for qq, lim in ((r.orientation_first, None), (r.orientation, 1.5)):
         e = np.degrees(np.abs(Q.to_rpy(qq)[curve, :2] - rpy_t[curve, :2]))
         if lim is None:
             first = e.mean(axis=0)
