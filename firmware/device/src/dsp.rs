@@ -22,7 +22,10 @@ pub struct Triad {
 
 impl Triad {
     pub const fn diagonal(s: [f32; 3]) -> Self {
-        Triad { m: [[s[0], 0.0, 0.0], [0.0, s[1], 0.0], [0.0, 0.0, s[2]]], b: [0.0; 3] }
+        Triad {
+            m: [[s[0], 0.0, 0.0], [0.0, s[1], 0.0], [0.0, 0.0, s[2]]],
+            b: [0.0; 3],
+        }
     }
 
     #[inline]
@@ -47,12 +50,20 @@ pub struct Calibration {
 impl Calibration {
     /// The descriptor's nominal sensitivities, no bias or cross-axis terms.
     pub const fn nominal(d: &protocol::Descriptor) -> Self {
-        Calibration { accel: Triad::diagonal(d.accel_sens), gyro: Triad::diagonal(d.gyro_sens), mag: Triad::diagonal(d.mag_sens) }
+        Calibration {
+            accel: Triad::diagonal(d.accel_sens),
+            gyro: Triad::diagonal(d.gyro_sens),
+            mag: Triad::diagonal(d.mag_sens),
+        }
     }
 
     #[inline]
     pub fn apply(&self, raw: &protocol::RawSample) -> ([f32; 3], [f32; 3], [f32; 3]) {
-        (self.accel.apply(&raw[0..3]), self.gyro.apply(&raw[3..6]), self.mag.apply(&raw[6..9]))
+        (
+            self.accel.apply(&raw[0..3]),
+            self.gyro.apply(&raw[3..6]),
+            self.mag.apply(&raw[6..9]),
+        )
     }
 }
 
@@ -87,7 +98,11 @@ pub fn kaiser_lowpass(cutoff_hz: f32, fs_hz: f32, beta: f32) -> [f32; FIR_TAPS] 
     let mut sum = 0.0;
     for (n, hn) in h.iter_mut().enumerate() {
         let t = n as f32 - mid;
-        let sinc = if t == 0.0 { wc } else { sinf(core::f32::consts::PI * wc * t) / (core::f32::consts::PI * t) };
+        let sinc = if t == 0.0 {
+            wc
+        } else {
+            sinf(core::f32::consts::PI * wc * t) / (core::f32::consts::PI * t)
+        };
         let r = t / mid;
         let w = bessel_i0(beta * sqrtf((1.0 - r * r).max(0.0))) / i0b;
         *hn = sinc * w;
@@ -110,7 +125,12 @@ pub struct Fir<const C: usize> {
 
 impl<const C: usize> Fir<C> {
     pub const fn new(taps: [f32; FIR_TAPS]) -> Self {
-        Fir { taps, hist: [[0.0; FIR_TAPS]; C], pos: 0, filled: 0 }
+        Fir {
+            taps,
+            hist: [[0.0; FIR_TAPS]; C],
+            pos: 0,
+            filled: 0,
+        }
     }
 
     pub fn set_taps(&mut self, taps: [f32; FIR_TAPS]) {
@@ -177,7 +197,12 @@ pub struct KfNoise {
 impl KfNoise {
     /// Defaults tuned on the synthetic motion (mean error ~1.6°): a gyro-dominated filter,
     /// since the accelerometer and magnetometer angles arrive through the FIR, 140 ms late.
-    pub const DEFAULT: KfNoise = KfNoise { angle: [1e-6; 3], bias: [1e-9; 3], acc_angle: 0.2, mag_angle: 0.2 };
+    pub const DEFAULT: KfNoise = KfNoise {
+        angle: [1e-6; 3],
+        bias: [1e-9; 3],
+        acc_angle: 0.2,
+        mag_angle: 0.2,
+    };
 }
 
 impl Default for KfNoise {
@@ -222,7 +247,10 @@ fn wrap_pi(a: f32) -> f32 {
 
 /// Roll and pitch (rad) of the gravity direction measured by an accelerometer at rest.
 pub fn accel_roll_pitch(a: [f32; 3]) -> (f32, f32) {
-    (atan2f(a[1], a[2]), atan2f(-a[0], sqrtf(a[1] * a[1] + a[2] * a[2])))
+    (
+        atan2f(a[1], a[2]),
+        atan2f(-a[0], sqrtf(a[1] * a[1] + a[2] * a[2])),
+    )
 }
 
 /// Tilt-compensated yaw (rad, ENU: 0 = x axis east, π/2 = north) from the magnetometer.
@@ -237,7 +265,14 @@ pub fn mag_yaw(m: [f32; 3], roll: f32, pitch: f32) -> f32 {
 
 impl OrientationKf {
     pub const fn new(dt: f32, noise: KfNoise) -> Self {
-        OrientationKf { dt, noise, angle: [0.0; 3], bias: [0.0; 3], p: [[[1.0, 0.0], [0.0, 1e-3]]; 3], initialised: false }
+        OrientationKf {
+            dt,
+            noise,
+            angle: [0.0; 3],
+            bias: [0.0; 3],
+            p: [[[1.0, 0.0], [0.0, 1e-3]]; 3],
+            initialised: false,
+        }
     }
 
     pub fn reset(&mut self) {
@@ -255,12 +290,24 @@ impl OrientationKf {
         }
         let dt = self.dt;
         // prediction, eq. (25) with Euler-angle rates
-        let w = [gyro[0] - self.bias[0], gyro[1] - self.bias[1], gyro[2] - self.bias[2]];
+        let w = [
+            gyro[0] - self.bias[0],
+            gyro[1] - self.bias[1],
+            gyro[2] - self.bias[2],
+        ];
         let (sr, cr) = (sinf(self.angle[0]), cosf(self.angle[0]));
         let cp = cosf(self.angle[1]);
-        let cp = if fabsf(cp) < 1e-3 { 1e-3f32.copysign(cp) } else { cp };
+        let cp = if fabsf(cp) < 1e-3 {
+            1e-3f32.copysign(cp)
+        } else {
+            cp
+        };
         let tp = sinf(self.angle[1]) / cp;
-        let rates = [w[0] + (w[1] * sr + w[2] * cr) * tp, w[1] * cr - w[2] * sr, (w[1] * sr + w[2] * cr) / cp];
+        let rates = [
+            w[0] + (w[1] * sr + w[2] * cr) * tp,
+            w[1] * cr - w[2] * sr,
+            (w[1] * sr + w[2] * cr) / cp,
+        ];
         for k in 0..3 {
             self.angle[k] = wrap_pi(self.angle[k] + rates[k] * dt);
             // P = A P A^T + Q, A = [[1, -dt], [0, 1]]
@@ -273,7 +320,11 @@ impl OrientationKf {
         }
         // correction: z = (roll_acc, pitch_acc, yaw_mag), H picks the angles
         let z = [r_acc, p_acc, y_mag];
-        let r = [self.noise.acc_angle, self.noise.acc_angle, self.noise.mag_angle];
+        let r = [
+            self.noise.acc_angle,
+            self.noise.acc_angle,
+            self.noise.mag_angle,
+        ];
         for k in 0..3 {
             let p = self.p[k];
             let innov = wrap_pi(z[k] - self.angle[k]);
@@ -283,7 +334,10 @@ impl OrientationKf {
             self.angle[k] = wrap_pi(self.angle[k] + k0 * innov);
             self.bias[k] += k1 * innov;
             // P = (I - K H) P
-            self.p[k] = [[(1.0 - k0) * p[0][0], (1.0 - k0) * p[0][1]], [p[1][0] - k1 * p[0][0], p[1][1] - k1 * p[0][1]]];
+            self.p[k] = [
+                [(1.0 - k0) * p[0][0], (1.0 - k0) * p[0][1]],
+                [p[1][0] - k1 * p[0][0], p[1][1] - k1 * p[0][1]],
+            ];
         }
         self.angle
     }

@@ -13,12 +13,16 @@
 //! ([`Device::tx_pop`]), card operations into a queue the storage task drains
 //! ([`Device::sd_pop`]). Every host command is answered as `schemas/device-protocol.md` says.
 #![cfg_attr(not(test), no_std)]
+// index loops read like the equations they implement
+#![allow(clippy::needless_range_loop)]
 
 pub mod dsp;
 pub mod synth;
 
 use heapless::Deque;
-use protocol::packet::{self, error_code, PacketType, Payload, Status, MAX_FRAME, STATE_ORIENTATION_MODE};
+use protocol::packet::{
+    self, error_code, PacketType, Payload, Status, MAX_FRAME, STATE_ORIENTATION_MODE,
+};
 use protocol::packet::{STATE_RECORDING, STATE_TRANSMITTING};
 use protocol::sdlog::{BlockAssembler, LogHeader, BLOCK_SIZE, FLAG_TIME_SYNCED, HEADER_SIZE};
 use protocol::{Descriptor, RawSample, StreamDecoder};
@@ -70,7 +74,11 @@ pub enum RxState {
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum SdOp {
     /// Create file `file_index` of session `session_id` and write this header.
-    Open { session_id: u32, file_index: u16, header: [u8; HEADER_SIZE] },
+    Open {
+        session_id: u32,
+        file_index: u16,
+        header: [u8; HEADER_SIZE],
+    },
     /// Append one block to the open file.
     Block([u8; BLOCK_SIZE]),
     /// Close (sync) the open file.
@@ -202,7 +210,14 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
             blocks_in_file: 0,
             txq: Deque::new(),
             sdq: Deque::new(),
-            counters: Counters { dropped_samples: 0, sd_blocks_written: 0, sd_errors: 0, commands: 0, frames_sent: 0, tx_overflows: 0 },
+            counters: Counters {
+                dropped_samples: 0,
+                sd_blocks_written: 0,
+                sd_errors: 0,
+                commands: 0,
+                frames_sent: 0,
+                tx_overflows: 0,
+            },
             quiet: false,
         }
     }
@@ -256,7 +271,10 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
 
     /// Queue one frame built by `build` (which gets the sequence number). Whole frames only:
     /// a frame that does not fit is dropped and counted, never sent in part.
-    fn send(&mut self, build: impl FnOnce(u16, &mut [u8]) -> Result<usize, packet::EncodeError>) -> bool {
+    fn send(
+        &mut self,
+        build: impl FnOnce(u16, &mut [u8]) -> Result<usize, packet::EncodeError>,
+    ) -> bool {
         if self.quiet {
             return true;
         }
@@ -334,7 +352,11 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
         h.session_id = self.session_id;
         h.file_index = self.file_index;
         h.start_time_ns = self.time_offset_ns;
-        h.flags = if self.time_synced { FLAG_TIME_SYNCED } else { 0 };
+        h.flags = if self.time_synced {
+            FLAG_TIME_SYNCED
+        } else {
+            0
+        };
         h.first_block_seq = first_block_seq;
         h.encode()
     }
@@ -356,7 +378,9 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
             return Err(error_code::BUSY);
         }
         // a new session: random-ish id, block sequence from 0, file 0
-        let mut x = self.cfg.session_seed ^ self.sample_index.wrapping_mul(0x9E37_79B9) ^ (self.time_offset_ns as u32);
+        let mut x = self.cfg.session_seed
+            ^ self.sample_index.wrapping_mul(0x9E37_79B9)
+            ^ (self.time_offset_ns as u32);
         x ^= x << 13;
         x ^= x >> 17;
         x ^= x << 5;
@@ -365,7 +389,11 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
         self.blocks_in_file = 0;
         self.asm = BlockAssembler::new(0);
         let header = self.header(0);
-        self.sd_push(SdOp::Open { session_id: self.session_id, file_index: 0, header });
+        self.sd_push(SdOp::Open {
+            session_id: self.session_id,
+            file_index: 0,
+            header,
+        });
         self.record = RecordState::Opening;
         Ok(())
     }
@@ -395,7 +423,11 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
                 self.blocks_in_file = 0;
                 // the block being logged is the first of the new file
                 let header = self.header(self.asm.next_seq.wrapping_sub(1));
-                self.sd_push(SdOp::Open { session_id: self.session_id, file_index: self.file_index, header });
+                self.sd_push(SdOp::Open {
+                    session_id: self.session_id,
+                    file_index: self.file_index,
+                    header,
+                });
             } else {
                 self.counters.dropped_samples += count;
                 return;
@@ -430,17 +462,26 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
             let mut blk = [0u8; BLOCK_SIZE];
             let before = self.asm.pending() as u32;
             if self.asm.push(idx, raw, &mut blk) == 1 {
-                let n = if self.asm.pending() == 0 { before + 1 } else { before };
+                let n = if self.asm.pending() == 0 {
+                    before + 1
+                } else {
+                    before
+                };
                 self.log_block(blk, n);
             }
         }
         // process
-        let q = if self.mode == ProcessMode::ComputeOrientation { Some(self.orientation_step(&raw)) } else { None };
+        let q = if self.mode == ProcessMode::ComputeOrientation {
+            Some(self.orientation_step(&raw))
+        } else {
+            None
+        };
         // batch for the transmit task
         if self.transmitting {
             if !self.ready
                 && self.batch_len > 0
-                && (self.batch_mode != self.mode || idx != self.batch_first.wrapping_add(self.batch_len as u32))
+                && (self.batch_mode != self.mode
+                    || idx != self.batch_first.wrapping_add(self.batch_len as u32))
             {
                 // a mode change or a gap closes the batch: queue it short, now
                 self.ready = true;
@@ -476,7 +517,8 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
     pub fn orientation_step(&mut self, raw: &RawSample) -> [i16; 4] {
         if !self.fir_ready {
             let fs = self.cfg.descriptor.sample_rate_mhz as f32 / 1000.0;
-            self.fir.set_taps(dsp::kaiser_lowpass(dsp::FIR_CUTOFF_HZ, fs, dsp::FIR_BETA));
+            self.fir
+                .set_taps(dsp::kaiser_lowpass(dsp::FIR_CUTOFF_HZ, fs, dsp::FIR_BETA));
             self.fir_ready = true;
         }
         let (a, g, m) = self.cfg.calibration.apply(raw);
@@ -538,7 +580,11 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
                 for (t, s, p, n) in cmds {
                     self.handle(t, s, &p[..n.min(8)], n);
                 }
-                self.rx = if self.decoder.pending() > 1 { RxState::Receiving { since: now } } else { RxState::Wait };
+                self.rx = if self.decoder.pending() > 1 {
+                    RxState::Receiving { since: now }
+                } else {
+                    RxState::Wait
+                };
             }
         }
     }
@@ -562,7 +608,9 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
         self.rx = if self.decoder.pending() > 1 {
             match self.rx {
                 RxState::Receiving { since } => RxState::Receiving { since },
-                RxState::Wait => RxState::Receiving { since: self.sample_index },
+                RxState::Wait => RxState::Receiving {
+                    since: self.sample_index,
+                },
             }
         } else {
             RxState::Wait

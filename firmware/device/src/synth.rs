@@ -54,7 +54,11 @@ impl Synth {
 
     /// The true (roll, pitch, yaw) in rad at sample `i` (100 Hz).
     pub fn rpy(&self, i: u32) -> [f32; 3] {
-        [0.3 * sinf(phase(i, 200)), 0.2 * sinf(phase(i, 400) + 1.0), 0.785 + 1.0 * sinf(phase(i, 1000))]
+        [
+            0.3 * sinf(phase(i, 200)),
+            0.2 * sinf(phase(i, 400) + 1.0),
+            0.785 + 1.0 * sinf(phase(i, 1000)),
+        ]
     }
 
     /// SI values (accel m/s², gyro rad/s, mag µT) at sample `i`.
@@ -65,7 +69,11 @@ impl Synth {
         let dp = 0.2 * TAU * 0.25 * cosf(phase(i, 400) + 1.0);
         let dy = 1.0 * TAU * 0.1 * cosf(phase(i, 1000));
         let (sr, cr, sp, cp, sy, cy) = (sinf(r), cosf(r), sinf(p), cosf(p), sinf(y), cosf(y));
-        let gyro = [dr - dy * sp, dp * cr + dy * cp * sr, -dp * sr + dy * cp * cr];
+        let gyro = [
+            dr - dy * sp,
+            dp * cr + dy * cp * sr,
+            -dp * sr + dy * cp * cr,
+        ];
         // body = Rx^T Ry^T Rz^T world
         let to_body = |v: [f32; 3]| -> [f32; 3] {
             let a = [cy * v[0] + sy * v[1], -sy * v[0] + cy * v[1], v[2]];

@@ -27,7 +27,13 @@ fn drain(d: &mut Dev, dec: &mut StreamDecoder) -> Vec<F> {
         bytes.push(b);
     }
     let mut out = Vec::new();
-    dec.feed(&bytes, |f| out.push(F { ptype: f.ptype, seq: f.seq, payload: f.payload.to_vec() }));
+    dec.feed(&bytes, |f| {
+        out.push(F {
+            ptype: f.ptype,
+            seq: f.seq,
+            payload: f.payload.to_vec(),
+        })
+    });
     out
 }
 
@@ -58,7 +64,11 @@ fn run_tx(d: &mut Dev, s: &Synth, n: u32, ops: &mut Vec<SdOp>, mut tx: Option<&m
 
 fn setup() -> (Dev, Synth, StreamDecoder) {
     let desc = Descriptor::thesis_default();
-    (Dev::new(Config::new(desc)), Synth::new(&desc, 1), StreamDecoder::new())
+    (
+        Dev::new(Config::new(desc)),
+        Synth::new(&desc, 1),
+        StreamDecoder::new(),
+    )
 }
 
 fn acked(f: &F, t: u8, seq: u16) -> bool {
@@ -81,7 +91,13 @@ fn transmit_streams_10_samples_per_packet_without_gaps() {
         bytes.push(b);
     }
     let mut frames = Vec::new();
-    dec.feed(&bytes, |f| frames.push(F { ptype: f.ptype, seq: f.seq, payload: f.payload.to_vec() }));
+    dec.feed(&bytes, |f| {
+        frames.push(F {
+            ptype: f.ptype,
+            seq: f.seq,
+            payload: f.payload.to_vec(),
+        })
+    });
     assert!(acked(frames.last().unwrap(), 0x02, 8));
     let mut idx = Vec::new();
     let mut status = 0;
@@ -136,23 +152,40 @@ fn every_command_is_answered() {
     let f = drain(&mut d, &mut dec);
     assert_eq!(f.len(), 8, "{f:?}");
     match packet::decode_payload(f[0].ptype, &f[0].payload).unwrap() {
-        Payload::DeviceInfo { descriptor, sample_index, state } => {
+        Payload::DeviceInfo {
+            descriptor,
+            sample_index,
+            state,
+        } => {
             assert_eq!(descriptor, Descriptor::thesis_default());
             assert_eq!((sample_index, state), (10, 0));
         }
         p => panic!("{p:?}"),
     }
     match packet::decode_payload(f[1].ptype, &f[1].payload).unwrap() {
-        Payload::TimeSyncReply { host_time_ns, sample_index } => {
-            assert_eq!((host_time_ns, sample_index), (1_765_555_200_000_000_000, 10))
+        Payload::TimeSyncReply {
+            host_time_ns,
+            sample_index,
+        } => {
+            assert_eq!(
+                (host_time_ns, sample_index),
+                (1_765_555_200_000_000_000, 10)
+            )
         }
         p => panic!("{p:?}"),
     }
-    assert_eq!(d.start_time_ns(), (1_765_555_200_000_000_000 - 10 * 10_000_000, true));
+    assert_eq!(
+        d.start_time_ns(),
+        (1_765_555_200_000_000_000 - 10 * 10_000_000, true)
+    );
     assert!(acked(&f[2], 0x04, 3));
     assert_eq!(d.mode, ProcessMode::ComputeOrientation);
     let err = |f: &F| match packet::decode_payload(f.ptype, &f.payload).unwrap() {
-        Payload::Error { code, offending_type, offending_seq } => (code, offending_type, offending_seq),
+        Payload::Error {
+            code,
+            offending_type,
+            offending_seq,
+        } => (code, offending_type, offending_seq),
         p => panic!("{p:?}"),
     };
     assert_eq!(err(&f[3]), (error_code::BAD_PAYLOAD, 0x04, 4));
@@ -172,7 +205,14 @@ fn no_card_means_sd_failure() {
     let mut dec = StreamDecoder::new();
     d.on_rx(&cmd(0x01, 3, &[]));
     let f = drain(&mut d, &mut dec);
-    assert_eq!(packet::decode_payload(f[0].ptype, &f[0].payload).unwrap(), Payload::Error { code: 3, offending_type: 1, offending_seq: 3 });
+    assert_eq!(
+        packet::decode_payload(f[0].ptype, &f[0].payload).unwrap(),
+        Payload::Error {
+            code: 3,
+            offending_type: 1,
+            offending_seq: 3
+        }
+    );
     assert_eq!(d.record, RecordState::Idle);
 }
 

@@ -22,7 +22,8 @@ use std::time::{Duration, Instant};
 use device::{synth::Synth, Config, Device, RecordState, SdOp};
 use protocol::Descriptor;
 
-const USAGE: &str = "usage: host-sim [--pty | --stdio | --no-link] [--sd-dir DIR] [--record] [--transmit]
+const USAGE: &str =
+    "usage: host-sim [--pty | --stdio | --no-link] [--sd-dir DIR] [--record] [--transmit]
                 [--orientation] [--duration SECONDS] [--fast] [--samples-csv FILE]
                 [--blocks-per-file N] [--seed N] [--device-id ID]
        host-sim synth [--first N] [--count N] [--seed N]
@@ -67,7 +68,8 @@ fn die(msg: &str) -> ! {
 }
 
 fn parse<T: std::str::FromStr>(v: Option<String>, name: &str) -> T {
-    v.and_then(|s| s.parse().ok()).unwrap_or_else(|| die(&format!("{name} needs a number\n{USAGE}")))
+    v.and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| die(&format!("{name} needs a number\n{USAGE}")))
 }
 
 fn synth_main(args: Vec<String>) {
@@ -87,7 +89,12 @@ fn synth_main(args: Vec<String>) {
     writeln!(w, "sample_index,ax,ay,az,gx,gy,gz,mx,my,mz").unwrap();
     for i in first..first.wrapping_add(count) {
         let r = s.sample(i);
-        writeln!(w, "{i},{},{},{},{},{},{},{},{},{}", r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8]).unwrap();
+        writeln!(
+            w,
+            "{i},{},{},{},{},{},{},{},{},{}",
+            r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8]
+        )
+        .unwrap();
     }
 }
 
@@ -98,16 +105,24 @@ fn open_pty() -> (RawFd, RawFd, String) {
     unsafe {
         let m = libc::posix_openpt(libc::O_RDWR | libc::O_NOCTTY);
         if m < 0 || libc::grantpt(m) != 0 || libc::unlockpt(m) != 0 {
-            die(&format!("cannot open a pseudo-terminal: {}", io::Error::last_os_error()));
+            die(&format!(
+                "cannot open a pseudo-terminal: {}",
+                io::Error::last_os_error()
+            ));
         }
         let mut name = [0 as libc::c_char; 128];
         if libc::ptsname_r(m, name.as_mut_ptr(), name.len()) != 0 {
             die("ptsname failed");
         }
-        let path = std::ffi::CStr::from_ptr(name.as_ptr()).to_string_lossy().into_owned();
+        let path = std::ffi::CStr::from_ptr(name.as_ptr())
+            .to_string_lossy()
+            .into_owned();
         let s = libc::open(name.as_ptr(), libc::O_RDWR | libc::O_NOCTTY);
         if s < 0 {
-            die(&format!("cannot open {path}: {}", io::Error::last_os_error()));
+            die(&format!(
+                "cannot open {path}: {}",
+                io::Error::last_os_error()
+            ));
         }
         for fd in [m, s] {
             let mut t: libc::termios = std::mem::zeroed();
@@ -133,15 +148,24 @@ impl Card {
     fn apply(&mut self, op: SdOp) -> bool {
         let r: io::Result<()> = (|| {
             match op {
-                SdOp::Open { session_id, file_index, header } => {
-                    let path = self.dir.join(format!("{session_id:08X}.{:03}", file_index % 1000));
+                SdOp::Open {
+                    session_id,
+                    file_index,
+                    header,
+                } => {
+                    let path = self
+                        .dir
+                        .join(format!("{session_id:08X}.{:03}", file_index % 1000));
                     let mut f = BufWriter::new(File::create(&path)?);
                     f.write_all(&header)?;
                     self.file = Some((path, f));
                     self.files += 1;
                 }
                 SdOp::Block(b) => {
-                    let (_, f) = self.file.as_mut().ok_or_else(|| io::Error::other("no open file"))?;
+                    let (_, f) = self
+                        .file
+                        .as_mut()
+                        .ok_or_else(|| io::Error::other("no open file"))?;
                     f.write_all(&b)?;
                 }
                 SdOp::Close => {
@@ -203,19 +227,29 @@ fn main() {
         }
     }
     if let Some(d) = &o.sd_dir {
-        std::fs::create_dir_all(d).unwrap_or_else(|e| die(&format!("cannot create {}: {e}", d.display())));
+        std::fs::create_dir_all(d)
+            .unwrap_or_else(|e| die(&format!("cannot create {}: {e}", d.display())));
     }
 
-    let desc = Descriptor { device_id: protocol::descriptor::ascii16(&o.device_id), ..Descriptor::thesis_default() };
+    let desc = Descriptor {
+        device_id: protocol::descriptor::ascii16(&o.device_id),
+        ..Descriptor::thesis_default()
+    };
     let mut cfg = Config::new(desc);
     cfg.has_storage = o.sd_dir.is_some();
     cfg.blocks_per_file = o.blocks_per_file;
     cfg.session_seed ^= o.seed;
     let mut dev: Box<Device<16384, 64>> = Box::new(Device::new(cfg));
     let synth = Synth::new(&desc, o.seed);
-    let mut card = o.sd_dir.clone().map(|dir| Card { dir, file: None, files: 0 });
+    let mut card = o.sd_dir.clone().map(|dir| Card {
+        dir,
+        file: None,
+        files: 0,
+    });
     let mut csv = o.samples_csv.as_ref().map(|p| {
-        let mut w = BufWriter::new(File::create(p).unwrap_or_else(|e| die(&format!("cannot create {}: {e}", p.display()))));
+        let mut w = BufWriter::new(
+            File::create(p).unwrap_or_else(|e| die(&format!("cannot create {}: {e}", p.display()))),
+        );
         writeln!(w, "sample_index,ax,ay,az,gx,gy,gz,mx,my,mz").unwrap();
         w
     });
@@ -256,7 +290,9 @@ fn main() {
             std::thread::spawn(move || {
                 let mut buf = [0u8; 512];
                 loop {
-                    let n = unsafe { libc::read(mfd, buf.as_mut_ptr() as *mut libc::c_void, buf.len()) };
+                    let n = unsafe {
+                        libc::read(mfd, buf.as_mut_ptr() as *mut libc::c_void, buf.len())
+                    };
                     if n > 0 {
                         if txc.send(buf[..n as usize].to_vec()).is_err() {
                             break;
@@ -302,8 +338,12 @@ fn main() {
         let ev = dev.on_sample(Some(raw));
         if recording {
             if let Some(w) = csv.as_mut() {
-                writeln!(w, "{i},{},{},{},{},{},{},{},{},{}", raw[0], raw[1], raw[2], raw[3], raw[4], raw[5], raw[6], raw[7], raw[8])
-                    .unwrap();
+                writeln!(
+                    w,
+                    "{i},{},{},{},{},{},{},{},{},{}",
+                    raw[0], raw[1], raw[2], raw[3], raw[4], raw[5], raw[6], raw[7], raw[8]
+                )
+                .unwrap();
             }
         }
         // wireless transmit
@@ -335,7 +375,11 @@ fn main() {
     );
 }
 
-fn flush_link<const A: usize, const B: usize>(dev: &mut Device<A, B>, out: &mut Box<dyn Write>, buf: &mut [u8]) {
+fn flush_link<const A: usize, const B: usize>(
+    dev: &mut Device<A, B>,
+    out: &mut Box<dyn Write>,
+    buf: &mut [u8],
+) {
     let k = dev.tx_take(buf);
     if k > 0 {
         // a link nobody listens to loses the bytes, as a radio would

@@ -61,13 +61,21 @@ impl Descriptor {
             accel_range_g: 8,
             mag_range_mgauss: 1300,
             gyro_range_dps: [1200, 1200, 300],
-            accel_sens: [(0.0039 * G) as f32, (0.0039 * G) as f32, (0.0039 * G) as f32],
+            accel_sens: [
+                (0.0039 * G) as f32,
+                (0.0039 * G) as f32,
+                (0.0039 * G) as f32,
+            ],
             gyro_sens: [
                 (1200.0 / 2048.0 * DEG) as f32,
                 (1200.0 / 2048.0 * DEG) as f32,
                 (300.0 / 2048.0 * DEG) as f32,
             ],
-            mag_sens: [(100.0 / 1100.0) as f32, (100.0 / 1100.0) as f32, (100.0 / 980.0) as f32],
+            mag_sens: [
+                (100.0 / 1100.0) as f32,
+                (100.0 / 1100.0) as f32,
+                (100.0 / 980.0) as f32,
+            ],
         }
     }
 

@@ -18,8 +18,8 @@ pub mod sdlog;
 
 pub use descriptor::{Descriptor, DESCRIPTOR_SIZE};
 pub use packet::{
-    decode_payload, encode_frame, DecodeError, Frame, FrameBuilder, Payload, PacketType, StreamDecoder,
-    StreamStats,
+    decode_payload, encode_frame, DecodeError, Frame, FrameBuilder, PacketType, Payload,
+    StreamDecoder, StreamStats,
 };
 
 /// One raw sample: accelerometer x, y, z; gyroscope x, y, z; magnetometer x, y, z (int16 counts,

@@ -9,7 +9,9 @@
 //! 6    L     payload
 //! 6+L  2     crc      CRC-16/CCITT-FALSE over bytes 2 .. 6+L
 //! ```
-use crate::{crc16, i64_at, sample_from_bytes, sample_to_bytes, u16_at, u32_at, Descriptor, RawSample};
+use crate::{
+    crc16, i64_at, sample_from_bytes, sample_to_bytes, u16_at, u32_at, Descriptor, RawSample,
+};
 use crate::{DESCRIPTOR_SIZE, SAMPLE_SIZE};
 
 pub const SYNC: [u8; 2] = [0x55, 0x0E];
@@ -107,7 +109,12 @@ pub enum EncodeError {
 }
 
 /// Write one framed packet into `out`; returns the frame length (8 + payload).
-pub fn encode_frame(ptype: u8, seq: u16, payload: &[u8], out: &mut [u8]) -> Result<usize, EncodeError> {
+pub fn encode_frame(
+    ptype: u8,
+    seq: u16,
+    payload: &[u8],
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
     let mut b = FrameBuilder::new(out, ptype, seq)?;
     b.extend(payload)?;
     Ok(b.finish())
@@ -153,7 +160,12 @@ impl<'a> FrameBuilder<'a> {
 }
 
 /// SAMPLES frame: u32 first sample index, u8 count (1..13), count × 18-byte samples.
-pub fn samples_frame(seq: u16, first: u32, samples: &[RawSample], out: &mut [u8]) -> Result<usize, EncodeError> {
+pub fn samples_frame(
+    seq: u16,
+    first: u32,
+    samples: &[RawSample],
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
     if samples.is_empty() || samples.len() > MAX_SAMPLES_PER_PACKET {
         return Err(EncodeError::PayloadTooLong);
     }
@@ -169,7 +181,12 @@ pub fn samples_frame(seq: u16, first: u32, samples: &[RawSample], out: &mut [u8]
 }
 
 /// ORIENTATION frame: u32 first sample index, u8 count, count × (w, x, y, z) i16 Q14.
-pub fn orientation_frame(seq: u16, first: u32, quats: &[[i16; 4]], out: &mut [u8]) -> Result<usize, EncodeError> {
+pub fn orientation_frame(
+    seq: u16,
+    first: u32,
+    quats: &[[i16; 4]],
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
     if quats.is_empty() || quats.len() > MAX_QUATS_PER_PACKET {
         return Err(EncodeError::PayloadTooLong);
     }
@@ -184,14 +201,30 @@ pub fn orientation_frame(seq: u16, first: u32, quats: &[[i16; 4]], out: &mut [u8
     Ok(b.finish())
 }
 
-pub fn ack_frame(seq: u16, acked_type: u8, acked_seq: u16, out: &mut [u8]) -> Result<usize, EncodeError> {
+pub fn ack_frame(
+    seq: u16,
+    acked_type: u8,
+    acked_seq: u16,
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
     let s = acked_seq.to_le_bytes();
     encode_frame(PacketType::Ack as u8, seq, &[acked_type, s[0], s[1]], out)
 }
 
-pub fn error_frame(seq: u16, code: u8, bad_type: u8, bad_seq: u16, out: &mut [u8]) -> Result<usize, EncodeError> {
+pub fn error_frame(
+    seq: u16,
+    code: u8,
+    bad_type: u8,
+    bad_seq: u16,
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
     let s = bad_seq.to_le_bytes();
-    encode_frame(PacketType::Error as u8, seq, &[code, bad_type, s[0], s[1]], out)
+    encode_frame(
+        PacketType::Error as u8,
+        seq,
+        &[code, bad_type, s[0], s[1]],
+        out,
+    )
 }
 
 pub fn device_info_frame(
@@ -208,7 +241,12 @@ pub fn device_info_frame(
     Ok(b.finish())
 }
 
-pub fn time_sync_reply_frame(seq: u16, host_time_ns: i64, sample_index: u32, out: &mut [u8]) -> Result<usize, EncodeError> {
+pub fn time_sync_reply_frame(
+    seq: u16,
+    host_time_ns: i64,
+    sample_index: u32,
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
     let mut b = FrameBuilder::new(out, PacketType::TimeSyncReply as u8, seq)?;
     b.extend(&host_time_ns.to_le_bytes())?;
     b.extend(&sample_index.to_le_bytes())?;
@@ -246,13 +284,31 @@ pub enum Payload<'a> {
     StartRecord,
     StopTransmit,
     StartTransmit,
-    ComputeOrientation { enable: u8 },
+    ComputeOrientation {
+        enable: u8,
+    },
     GetInfo,
-    TimeSync { host_time_ns: i64 },
-    Error { code: u8, offending_type: u8, offending_seq: u16 },
-    Ack { acked_type: u8, acked_seq: u16 },
-    DeviceInfo { descriptor: Descriptor, sample_index: u32, state: u8 },
-    TimeSyncReply { host_time_ns: i64, sample_index: u32 },
+    TimeSync {
+        host_time_ns: i64,
+    },
+    Error {
+        code: u8,
+        offending_type: u8,
+        offending_seq: u16,
+    },
+    Ack {
+        acked_type: u8,
+        acked_seq: u16,
+    },
+    DeviceInfo {
+        descriptor: Descriptor,
+        sample_index: u32,
+        state: u8,
+    },
+    TimeSyncReply {
+        host_time_ns: i64,
+        sample_index: u32,
+    },
     Samples(Records<'a, SAMPLE_SIZE>),
     Orientation(Records<'a, 8>),
     Status(Status),
@@ -287,7 +343,10 @@ impl<'a> Records<'a, 8> {
 pub enum PayloadError {
     UnknownType(u8),
     /// Wrong payload length for the type (or a record count that does not match).
-    BadLength { expected: usize, got: usize },
+    BadLength {
+        expected: usize,
+        got: usize,
+    },
 }
 
 /// Decode a frame's payload; the rules of `headmon.protocol.decode_payload`.
@@ -295,7 +354,10 @@ pub fn decode_payload(ptype: u8, p: &[u8]) -> Result<Payload<'_>, PayloadError> 
     let t = PacketType::from_u8(ptype).ok_or(PayloadError::UnknownType(ptype))?;
     if let Some(want) = t.payload_len() {
         if p.len() != want {
-            return Err(PayloadError::BadLength { expected: want, got: p.len() });
+            return Err(PayloadError::BadLength {
+                expected: want,
+                got: p.len(),
+            });
         }
     }
     use PacketType as T;
@@ -306,15 +368,27 @@ pub fn decode_payload(ptype: u8, p: &[u8]) -> Result<Payload<'_>, PayloadError> 
         T::StartTransmit => Payload::StartTransmit,
         T::GetInfo => Payload::GetInfo,
         T::ComputeOrientation => Payload::ComputeOrientation { enable: p[0] },
-        T::TimeSync => Payload::TimeSync { host_time_ns: i64_at(p, 0) },
-        T::Error => Payload::Error { code: p[0], offending_type: p[1], offending_seq: u16_at(p, 2) },
-        T::Ack => Payload::Ack { acked_type: p[0], acked_seq: u16_at(p, 1) },
+        T::TimeSync => Payload::TimeSync {
+            host_time_ns: i64_at(p, 0),
+        },
+        T::Error => Payload::Error {
+            code: p[0],
+            offending_type: p[1],
+            offending_seq: u16_at(p, 2),
+        },
+        T::Ack => Payload::Ack {
+            acked_type: p[0],
+            acked_seq: u16_at(p, 1),
+        },
         T::DeviceInfo => Payload::DeviceInfo {
             descriptor: Descriptor::decode(p).unwrap(),
             sample_index: u32_at(p, DESCRIPTOR_SIZE),
             state: p[DESCRIPTOR_SIZE + 4],
         },
-        T::TimeSyncReply => Payload::TimeSyncReply { host_time_ns: i64_at(p, 0), sample_index: u32_at(p, 8) },
+        T::TimeSyncReply => Payload::TimeSyncReply {
+            host_time_ns: i64_at(p, 0),
+            sample_index: u32_at(p, 8),
+        },
         T::Status => Payload::Status(Status {
             sample_index: u32_at(p, 0),
             state: p[4],
@@ -325,19 +399,33 @@ pub fn decode_payload(ptype: u8, p: &[u8]) -> Result<Payload<'_>, PayloadError> 
         }),
         T::Samples | T::Orientation => {
             if p.len() < 5 {
-                return Err(PayloadError::BadLength { expected: 5, got: p.len() });
+                return Err(PayloadError::BadLength {
+                    expected: 5,
+                    got: p.len(),
+                });
             }
             let count = p[4];
             let size = if t == T::Samples { SAMPLE_SIZE } else { 8 };
             let want = 5 + count as usize * size;
             if count == 0 || p.len() != want {
-                return Err(PayloadError::BadLength { expected: want.max(5 + size), got: p.len() });
+                return Err(PayloadError::BadLength {
+                    expected: want.max(5 + size),
+                    got: p.len(),
+                });
             }
             let first_sample_index = u32_at(p, 0);
             if t == T::Samples {
-                Payload::Samples(Records { first_sample_index, count, data: &p[5..] })
+                Payload::Samples(Records {
+                    first_sample_index,
+                    count,
+                    data: &p[5..],
+                })
             } else {
-                Payload::Orientation(Records { first_sample_index, count, data: &p[5..] })
+                Payload::Orientation(Records {
+                    first_sample_index,
+                    count,
+                    data: &p[5..],
+                })
             }
         }
     })
@@ -521,7 +609,12 @@ impl StreamDecoder {
                     self.stats.first_problem_offset = Some(self.base);
                 }
             }
-            on_frame(Frame { offset: self.base, ptype, seq, payload: &self.buf[HEADER_SIZE..HEADER_SIZE + length] });
+            on_frame(Frame {
+                offset: self.base,
+                ptype,
+                seq,
+                payload: &self.buf[HEADER_SIZE..HEADER_SIZE + length],
+            });
             self.buf.copy_within(end..self.len, 0);
             self.len -= end;
             self.base += end as u64;

@@ -1,7 +1,9 @@
 //! The SD-card log (spec section "SD-card log"): a 512-byte header, then 512-byte blocks of
 //! up to 27 raw samples, each with its own sequence number and CRC-32, so a power cut or a bad
 //! sector costs at most one block.
-use crate::{crc32, i64_at, sample_from_bytes, sample_to_bytes, u16_at, u32_at, Descriptor, RawSample};
+use crate::{
+    crc32, i64_at, sample_from_bytes, sample_to_bytes, u16_at, u32_at, Descriptor, RawSample,
+};
 use crate::{DESCRIPTOR_SIZE, SAMPLE_SIZE};
 
 pub const MAGIC: [u8; 8] = *b"HMLOG\r\n\x1a";
@@ -103,7 +105,12 @@ impl LogHeader {
 
 /// Write one block of 1..=27 samples into `out`. Panics on an out-of-range count (a programming
 /// error: the assembler never makes one).
-pub fn encode_block(seq: u32, first_sample_index: u32, samples: &[RawSample], out: &mut [u8; BLOCK_SIZE]) {
+pub fn encode_block(
+    seq: u32,
+    first_sample_index: u32,
+    samples: &[RawSample],
+    out: &mut [u8; BLOCK_SIZE],
+) {
     assert!(!samples.is_empty() && samples.len() <= SAMPLES_PER_BLOCK);
     out.fill(0);
     out[0..2].copy_from_slice(&BLOCK_MAGIC);
@@ -112,7 +119,10 @@ pub fn encode_block(seq: u32, first_sample_index: u32, samples: &[RawSample], ou
     out[4..8].copy_from_slice(&seq.to_le_bytes());
     out[8..12].copy_from_slice(&first_sample_index.to_le_bytes());
     for (k, s) in samples.iter().enumerate() {
-        sample_to_bytes(s, &mut out[12 + k * SAMPLE_SIZE..12 + (k + 1) * SAMPLE_SIZE]);
+        sample_to_bytes(
+            s,
+            &mut out[12 + k * SAMPLE_SIZE..12 + (k + 1) * SAMPLE_SIZE],
+        );
     }
     let c = crc32(&out[..508]);
     out[508..512].copy_from_slice(&c.to_le_bytes());
@@ -149,7 +159,12 @@ pub fn decode_block(b: &[u8; BLOCK_SIZE]) -> BlockStatus<'_> {
         && b[3] == KIND_RAW
         && crc32(&b[..508]) == u32_at(b, 508);
     if ok {
-        BlockStatus::Good(Block { seq: u32_at(b, 4), first_sample_index: u32_at(b, 8), count, data: &b[..] })
+        BlockStatus::Good(Block {
+            seq: u32_at(b, 4),
+            first_sample_index: u32_at(b, 8),
+            count,
+            data: &b[..],
+        })
     } else if b.iter().all(|&x| x == 0) || b.iter().all(|&x| x == 0xFF) {
         BlockStatus::Empty
     } else {
@@ -171,9 +186,15 @@ pub struct LogStats {
 
 /// Read a whole log held in memory: checks the header, then calls `on_block` for every good
 /// block in file order and returns the accounting (same rules as `headmon.sdlog.decode_log`).
-pub fn read_log<'a>(data: &'a [u8], mut on_block: impl FnMut(Block<'a>)) -> Result<(LogHeader, LogStats), HeaderError> {
+pub fn read_log<'a>(
+    data: &'a [u8],
+    mut on_block: impl FnMut(Block<'a>),
+) -> Result<(LogHeader, LogStats), HeaderError> {
     let header = LogHeader::decode(data)?;
-    let mut st = LogStats { bytes_in: data.len() as u64, ..Default::default() };
+    let mut st = LogStats {
+        bytes_in: data.len() as u64,
+        ..Default::default()
+    };
     let body = &data[HEADER_SIZE..];
     let mut chunks = body.chunks_exact(BLOCK_SIZE);
     let mut off = HEADER_SIZE as u64;
@@ -214,7 +235,12 @@ pub struct BlockAssembler {
 
 impl BlockAssembler {
     pub const fn new(first_seq: u32) -> Self {
-        BlockAssembler { samples: [[0; 9]; SAMPLES_PER_BLOCK], count: 0, first: 0, next_seq: first_seq }
+        BlockAssembler {
+            samples: [[0; 9]; SAMPLES_PER_BLOCK],
+            count: 0,
+            first: 0,
+            next_seq: first_seq,
+        }
     }
 
     pub fn pending(&self) -> usize {

@@ -9,9 +9,15 @@ fn decode(data: &[u8], chunks: &[usize]) -> (Vec<(u64, u8, u16, Vec<u8>)>, proto
     let mut rest = data;
     let mut k = 0;
     while !rest.is_empty() {
-        let n = if chunks.is_empty() { rest.len() } else { chunks[k % chunks.len()].clamp(1, rest.len()) };
+        let n = if chunks.is_empty() {
+            rest.len()
+        } else {
+            chunks[k % chunks.len()].clamp(1, rest.len())
+        };
         k += 1;
-        dec.feed(&rest[..n], |f| out.push((f.offset, f.ptype, f.seq, f.payload.to_vec())));
+        dec.feed(&rest[..n], |f| {
+            out.push((f.offset, f.ptype, f.seq, f.payload.to_vec()))
+        });
         rest = &rest[n..];
     }
     (out, dec.finish())

@@ -7,13 +7,19 @@ use serde_json::Value;
 use std::path::PathBuf;
 
 fn load(name: &str) -> Value {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../schemas/vectors").join(name);
-    let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("cannot read {}: {e}", p.display()));
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../schemas/vectors")
+        .join(name);
+    let text =
+        std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("cannot read {}: {e}", p.display()));
     serde_json::from_str(&text).unwrap()
 }
 
 fn unhex(s: &str) -> Vec<u8> {
-    (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap()).collect()
+    (0..s.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap())
+        .collect()
 }
 
 fn hex(b: &[u8]) -> String {
@@ -25,38 +31,109 @@ fn opt(v: &Value) -> Option<u64> {
 }
 
 fn check_descriptor(d: &Descriptor, want: &Value, ctx: &str) {
-    assert_eq!(field_str(&d.device_id), want["device_id"].as_str().unwrap(), "{ctx}");
-    assert_eq!(field_str(&d.firmware_version), want["firmware_version"].as_str().unwrap(), "{ctx}");
-    assert_eq!(d.protocol_version as u64, want["protocol_version"].as_u64().unwrap(), "{ctx}");
-    assert_eq!(d.log_format_version as u64, want["log_format_version"].as_u64().unwrap(), "{ctx}");
-    assert_eq!(d.sample_rate_mhz as u64, want["sample_rate_mhz"].as_u64().unwrap(), "{ctx}");
-    assert_eq!(d.accel_range_g as u64, want["accel_range_g"].as_u64().unwrap(), "{ctx}");
-    assert_eq!(d.mag_range_mgauss as u64, want["mag_range_mgauss"].as_u64().unwrap(), "{ctx}");
+    assert_eq!(
+        field_str(&d.device_id),
+        want["device_id"].as_str().unwrap(),
+        "{ctx}"
+    );
+    assert_eq!(
+        field_str(&d.firmware_version),
+        want["firmware_version"].as_str().unwrap(),
+        "{ctx}"
+    );
+    assert_eq!(
+        d.protocol_version as u64,
+        want["protocol_version"].as_u64().unwrap(),
+        "{ctx}"
+    );
+    assert_eq!(
+        d.log_format_version as u64,
+        want["log_format_version"].as_u64().unwrap(),
+        "{ctx}"
+    );
+    assert_eq!(
+        d.sample_rate_mhz as u64,
+        want["sample_rate_mhz"].as_u64().unwrap(),
+        "{ctx}"
+    );
+    assert_eq!(
+        d.accel_range_g as u64,
+        want["accel_range_g"].as_u64().unwrap(),
+        "{ctx}"
+    );
+    assert_eq!(
+        d.mag_range_mgauss as u64,
+        want["mag_range_mgauss"].as_u64().unwrap(),
+        "{ctx}"
+    );
     for k in 0..3 {
-        assert_eq!(d.gyro_range_dps[k] as u64, want["gyro_range_dps"][k].as_u64().unwrap(), "{ctx}");
+        assert_eq!(
+            d.gyro_range_dps[k] as u64,
+            want["gyro_range_dps"][k].as_u64().unwrap(),
+            "{ctx}"
+        );
         // the vectors hold the float32 values exactly (as decimal of the f64 widening)
-        assert_eq!(d.accel_sens[k] as f64, want["accel_sens"][k].as_f64().unwrap(), "{ctx}");
-        assert_eq!(d.gyro_sens[k] as f64, want["gyro_sens"][k].as_f64().unwrap(), "{ctx}");
-        assert_eq!(d.mag_sens[k] as f64, want["mag_sens"][k].as_f64().unwrap(), "{ctx}");
+        assert_eq!(
+            d.accel_sens[k] as f64,
+            want["accel_sens"][k].as_f64().unwrap(),
+            "{ctx}"
+        );
+        assert_eq!(
+            d.gyro_sens[k] as f64,
+            want["gyro_sens"][k].as_f64().unwrap(),
+            "{ctx}"
+        );
+        assert_eq!(
+            d.mag_sens[k] as f64,
+            want["mag_sens"][k].as_f64().unwrap(),
+            "{ctx}"
+        );
     }
 }
 
 fn check_fields(ptype: u8, payload: &[u8], want: &Value, ctx: &str) {
     let p = packet::decode_payload(ptype, payload).unwrap_or_else(|e| panic!("{ctx}: {e:?}"));
-    let u = |k: &str| want[k].as_u64().unwrap_or_else(|| panic!("{ctx}: field {k}"));
+    let u = |k: &str| {
+        want[k]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{ctx}: field {k}"))
+    };
     let i = |k: &str| want[k].as_i64().unwrap();
     match p {
-        Payload::StopRecord | Payload::StartRecord | Payload::StopTransmit | Payload::StartTransmit | Payload::GetInfo => {
+        Payload::StopRecord
+        | Payload::StartRecord
+        | Payload::StopTransmit
+        | Payload::StartTransmit
+        | Payload::GetInfo => {
             assert!(want.as_object().unwrap().is_empty(), "{ctx}")
         }
         Payload::ComputeOrientation { enable } => assert_eq!(enable as u64, u("enable")),
         Payload::TimeSync { host_time_ns } => assert_eq!(host_time_ns, i("host_time_ns")),
-        Payload::Error { code, offending_type, offending_seq } => {
-            assert_eq!((code as u64, offending_type as u64, offending_seq as u64), (u("code"), u("offending_type"), u("offending_seq")))
+        Payload::Error {
+            code,
+            offending_type,
+            offending_seq,
+        } => {
+            assert_eq!(
+                (code as u64, offending_type as u64, offending_seq as u64),
+                (u("code"), u("offending_type"), u("offending_seq"))
+            )
         }
-        Payload::Ack { acked_type, acked_seq } => assert_eq!((acked_type as u64, acked_seq as u64), (u("acked_type"), u("acked_seq"))),
-        Payload::TimeSyncReply { host_time_ns, sample_index } => {
-            assert_eq!((host_time_ns, sample_index as u64), (i("host_time_ns"), u("sample_index")))
+        Payload::Ack {
+            acked_type,
+            acked_seq,
+        } => assert_eq!(
+            (acked_type as u64, acked_seq as u64),
+            (u("acked_type"), u("acked_seq"))
+        ),
+        Payload::TimeSyncReply {
+            host_time_ns,
+            sample_index,
+        } => {
+            assert_eq!(
+                (host_time_ns, sample_index as u64),
+                (i("host_time_ns"), u("sample_index"))
+            )
         }
         Payload::Status(s) => {
             assert_eq!(s.sample_index as u64, u("sample_index"));
@@ -66,14 +143,24 @@ fn check_fields(ptype: u8, payload: &[u8], want: &Value, ctx: &str) {
             assert_eq!(s.sd_blocks_written as u64, u("sd_blocks_written"));
             assert_eq!(s.sd_errors as u64, u("sd_errors"));
         }
-        Payload::DeviceInfo { descriptor, sample_index, state } => {
+        Payload::DeviceInfo {
+            descriptor,
+            sample_index,
+            state,
+        } => {
             check_descriptor(&descriptor, &want["descriptor"], ctx);
-            assert_eq!((sample_index as u64, state as u64), (u("sample_index"), u("state")));
+            assert_eq!(
+                (sample_index as u64, state as u64),
+                (u("sample_index"), u("state"))
+            );
         }
         Payload::Samples(r) => {
             assert_eq!(r.first_sample_index as u64, u("first_sample_index"));
             assert_eq!(r.count as u64, u("count"));
-            let rows: Vec<Vec<i64>> = r.iter().map(|s| s.iter().map(|&v| v as i64).collect()).collect();
+            let rows: Vec<Vec<i64>> = r
+                .iter()
+                .map(|s| s.iter().map(|&v| v as i64).collect())
+                .collect();
             let want_rows: Vec<Vec<i64>> = serde_json::from_value(want["samples"].clone()).unwrap();
             assert_eq!(rows, want_rows, "{ctx}");
         }
@@ -83,7 +170,11 @@ fn check_fields(ptype: u8, payload: &[u8], want: &Value, ctx: &str) {
             for k in 0..r.count as usize {
                 let q = r.quat_q14(k);
                 for j in 0..4 {
-                    assert_eq!(q[j] as f64 / 16384.0, want["quaternions"][k][j].as_f64().unwrap(), "{ctx}");
+                    assert_eq!(
+                        q[j] as f64 / 16384.0,
+                        want["quaternions"][k][j].as_f64().unwrap(),
+                        "{ctx}"
+                    );
                 }
             }
         }
@@ -93,9 +184,15 @@ fn check_fields(ptype: u8, payload: &[u8], want: &Value, ctx: &str) {
 #[test]
 fn crc_check_values_from_vectors() {
     let p = load("packets.json");
-    assert_eq!(crc16(p["crc16_check"]["input_ascii"].as_str().unwrap().as_bytes()) as u64, p["crc16_check"]["crc"].as_u64().unwrap());
+    assert_eq!(
+        crc16(p["crc16_check"]["input_ascii"].as_str().unwrap().as_bytes()) as u64,
+        p["crc16_check"]["crc"].as_u64().unwrap()
+    );
     let s = load("sdlog.json");
-    assert_eq!(crc32(s["crc32_check"]["input_ascii"].as_str().unwrap().as_bytes()) as u64, s["crc32_check"]["crc"].as_u64().unwrap());
+    assert_eq!(
+        crc32(s["crc32_check"]["input_ascii"].as_str().unwrap().as_bytes()) as u64,
+        s["crc32_check"]["crc"].as_u64().unwrap()
+    );
 }
 
 struct Got {
@@ -109,7 +206,14 @@ fn decode_all(data: &[u8], chunk: usize) -> (Vec<Got>, protocol::StreamStats) {
     let mut dec = StreamDecoder::new();
     let mut got = Vec::new();
     for c in data.chunks(chunk.max(1)) {
-        dec.feed(c, |f| got.push(Got { offset: f.offset, ptype: f.ptype, seq: f.seq, payload: f.payload.to_vec() }));
+        dec.feed(c, |f| {
+            got.push(Got {
+                offset: f.offset,
+                ptype: f.ptype,
+                seq: f.seq,
+                payload: f.payload.to_vec(),
+            })
+        });
     }
     let st = dec.finish();
     (got, st)
@@ -139,7 +243,11 @@ fn packet_vectors() {
                     // and our encoder makes exactly these bytes
                     let mut out = [0u8; packet::MAX_FRAME];
                     let n = packet::encode_frame(g.ptype, g.seq, &g.payload, &mut out).unwrap();
-                    assert_eq!(&out[..n], &data[g.offset as usize..g.offset as usize + n], "{ctx}: re-encode");
+                    assert_eq!(
+                        &out[..n],
+                        &data[g.offset as usize..g.offset as usize + n],
+                        "{ctx}: re-encode"
+                    );
                 }
             }
             let ws = &v["expect"]["stats"];
@@ -151,10 +259,22 @@ fn packet_vectors() {
             assert_eq!(st.crc_errors, u("crc_errors"), "{ctx}: crc_errors");
             assert_eq!(st.length_errors, u("length_errors"), "{ctx}: length_errors");
             assert_eq!(st.unknown_type, u("unknown_type"), "{ctx}: unknown_type");
-            assert_eq!(st.truncated_tail_bytes, u("truncated_tail_bytes"), "{ctx}: truncated_tail_bytes");
+            assert_eq!(
+                st.truncated_tail_bytes,
+                u("truncated_tail_bytes"),
+                "{ctx}: truncated_tail_bytes"
+            );
             assert_eq!(st.resyncs, u("resyncs"), "{ctx}: resyncs");
-            assert_eq!(st.first_problem_offset, opt(&ws["first_problem_offset"]), "{ctx}: first_problem_offset");
-            assert_eq!(st.bytes_in, st.frame_bytes + st.skipped_bytes, "{ctx}: accounting");
+            assert_eq!(
+                st.first_problem_offset,
+                opt(&ws["first_problem_offset"]),
+                "{ctx}: first_problem_offset"
+            );
+            assert_eq!(
+                st.bytes_in,
+                st.frame_bytes + st.skipped_bytes,
+                "{ctx}: accounting"
+            );
         }
     }
 }
@@ -163,7 +283,12 @@ fn packet_vectors() {
 fn typed_encoders_match_vectors() {
     let p = load("packets.json");
     let by_name = |n: &str| {
-        let v = p["vectors"].as_array().unwrap().iter().find(|v| v["name"] == n).unwrap();
+        let v = p["vectors"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|v| v["name"] == n)
+            .unwrap();
         unhex(v["hex"].as_str().unwrap())
     };
     let mut out = [0u8; packet::MAX_FRAME];
@@ -173,13 +298,25 @@ fn typed_encoders_match_vectors() {
     assert_eq!(&out[..n], &by_name("error")[..]);
     let n = packet::time_sync_reply_frame(9, 1765555200123456789, 4242, &mut out).unwrap();
     assert_eq!(&out[..n], &by_name("time_sync_reply")[..]);
-    let st = packet::Status { sample_index: 1000, state: 3, battery_mv: 3700, dropped_samples: 2, sd_blocks_written: 37, sd_errors: 0 };
+    let st = packet::Status {
+        sample_index: 1000,
+        state: 3,
+        battery_mv: 3700,
+        dropped_samples: 2,
+        sd_blocks_written: 37,
+        sd_errors: 0,
+    };
     let n = packet::status_frame(10, &st, &mut out).unwrap();
     assert_eq!(&out[..n], &by_name("status")[..]);
-    let rows = [[0, 1, 2, 3, 4, 5, 6, 7, 8], [-1, -32768, 32767, 0, 256, -256, 1000, -1000, 5], [200, 201, 202, 203, 204, 205, 206, 207, 208]];
+    let rows = [
+        [0, 1, 2, 3, 4, 5, 6, 7, 8],
+        [-1, -32768, 32767, 0, 256, -256, 1000, -1000, 5],
+        [200, 201, 202, 203, 204, 205, 206, 207, 208],
+    ];
     let n = packet::samples_frame(513, 5000, &rows, &mut out).unwrap();
     assert_eq!(&out[..n], &by_name("samples_3")[..]);
-    let n = packet::orientation_frame(3, 77, &[[16384, 0, 0, 0], [11585, 11585, 0, 0]], &mut out).unwrap();
+    let n = packet::orientation_frame(3, 77, &[[16384, 0, 0, 0], [11585, 11585, 0, 0]], &mut out)
+        .unwrap();
     assert_eq!(&out[..n], &by_name("orientation_2")[..]);
     // DEVICE_INFO: the vector's descriptor (rounded sensitivities), re-encoded from its fields
     let di = by_name("device_info");
@@ -219,11 +356,31 @@ fn sdlog_vectors() {
         }
         let (h, st) = r.unwrap_or_else(|e| panic!("{name}: {e:?}"));
         let wh = &e["header"];
-        assert_eq!(h.format_version as u64, wh["format_version"].as_u64().unwrap(), "{name}");
-        assert_eq!(h.session_id as u64, wh["session_id"].as_u64().unwrap(), "{name}");
-        assert_eq!(h.file_index as u64, wh["file_index"].as_u64().unwrap(), "{name}");
-        assert_eq!(h.start_time_ns, wh["start_time_ns"].as_i64().unwrap(), "{name}");
-        assert_eq!(h.first_block_seq as u64, wh["first_block_seq"].as_u64().unwrap(), "{name}");
+        assert_eq!(
+            h.format_version as u64,
+            wh["format_version"].as_u64().unwrap(),
+            "{name}"
+        );
+        assert_eq!(
+            h.session_id as u64,
+            wh["session_id"].as_u64().unwrap(),
+            "{name}"
+        );
+        assert_eq!(
+            h.file_index as u64,
+            wh["file_index"].as_u64().unwrap(),
+            "{name}"
+        );
+        assert_eq!(
+            h.start_time_ns,
+            wh["start_time_ns"].as_i64().unwrap(),
+            "{name}"
+        );
+        assert_eq!(
+            h.first_block_seq as u64,
+            wh["first_block_seq"].as_u64().unwrap(),
+            "{name}"
+        );
         assert_eq!(h.flags as u64, wh["flags"].as_u64().unwrap(), "{name}");
         check_descriptor(&h.descriptor, &wh["descriptor"], name);
         // our header encoder reproduces the vector's header bytes
@@ -232,7 +389,13 @@ fn sdlog_vectors() {
             .as_array()
             .unwrap()
             .iter()
-            .map(|b| (b["seq"].as_u64().unwrap(), b["first_sample_index"].as_u64().unwrap(), b["count"].as_u64().unwrap()))
+            .map(|b| {
+                (
+                    b["seq"].as_u64().unwrap(),
+                    b["first_sample_index"].as_u64().unwrap(),
+                    b["count"].as_u64().unwrap(),
+                )
+            })
             .collect();
         assert_eq!(blocks, wb, "{name}");
         let ws: Vec<Vec<i64>> = serde_json::from_value(e["samples"].clone()).unwrap();
@@ -241,21 +404,44 @@ fn sdlog_vectors() {
         let es = &e["stats"];
         let u = |k: &str| es[k].as_u64().unwrap();
         assert_eq!(
-            (st.blocks, st.bad_blocks, st.empty_blocks, st.truncated_bytes, st.samples),
-            (u("blocks"), u("bad_blocks"), u("empty_blocks"), u("truncated_bytes"), u("samples")),
+            (
+                st.blocks,
+                st.bad_blocks,
+                st.empty_blocks,
+                st.truncated_bytes,
+                st.samples
+            ),
+            (
+                u("blocks"),
+                u("bad_blocks"),
+                u("empty_blocks"),
+                u("truncated_bytes"),
+                u("samples")
+            ),
             "{name}"
         );
-        assert_eq!(st.first_problem_offset, opt(&es["first_problem_offset"]), "{name}");
+        assert_eq!(
+            st.first_problem_offset,
+            opt(&es["first_problem_offset"]),
+            "{name}"
+        );
     }
 }
 
 #[test]
 fn block_encoder_matches_vector() {
     let s = load("sdlog.json");
-    let v = s["vectors"].as_array().unwrap().iter().find(|v| v["name"] == "three_blocks").unwrap();
+    let v = s["vectors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|v| v["name"] == "three_blocks")
+        .unwrap();
     let data = unhex(v["hex"].as_str().unwrap());
     let rows = |first: i32, n: i32| -> Vec<[i16; 9]> {
-        (0..n).map(|k| core::array::from_fn(|j| (((first + k) % 1000) - 500 + j as i32) as i16)).collect()
+        (0..n)
+            .map(|k| core::array::from_fn(|j| (((first + k) % 1000) - 500 + j as i32) as i16))
+            .collect()
     };
     let mut asm = sdlog::BlockAssembler::new(0);
     let mut out = [0u8; 512];

@@ -71,7 +71,9 @@ fn main() -> ! {
     let n = 2000;
     let mut sink = 0i32;
     let empty = measure("empty loop", n, |i| sink = sink.wrapping_add(i as i32));
-    let syn = measure("synthetic source (not on the real board)", n, |i| sink ^= synth.sample(i)[0] as i32);
+    let syn = measure("synthetic source (not on the real board)", n, |i| {
+        sink ^= synth.sample(i)[0] as i32
+    });
     let raws: [[i16; 9]; 16] = core::array::from_fn(|i| synth.sample(i as u32));
 
     let mut dev: Device<1024, 1> = Device::new(Config::new(desc));
@@ -86,12 +88,16 @@ fn main() -> ! {
     });
     let k = packet::encode_frame(0x04, 2, &[1], &mut cmd).unwrap();
     dev.on_rx(&cmd[..k]);
-    let orient = measure("orientation mode: calibration + FIR + Kalman + transmit, per sample", n, |i| {
-        if dev.on_sample(Some(raws[i as usize % 16])).tx_ready {
-            dev.transmit();
-        }
-        while dev.tx_pop().is_some() {}
-    });
+    let orient = measure(
+        "orientation mode: calibration + FIR + Kalman + transmit, per sample",
+        n,
+        |i| {
+            if dev.on_sample(Some(raws[i as usize % 16])).tx_ready {
+                dev.transmit();
+            }
+            while dev.tx_pop().is_some() {}
+        },
+    );
     let mut frame = [0u8; MAX_FRAME];
     let fl = packet::samples_frame(7, 0, &raws[..10], &mut frame).unwrap();
     let mut dec = StreamDecoder::new();
@@ -109,5 +115,7 @@ fn main() -> ! {
     );
     let _ = (syn, raw_tx, decode, sink);
     debug::exit(debug::EXIT_SUCCESS);
-    loop {}
+    loop {
+        cortex_m::asm::wfi();
+    }
 }

@@ -14,9 +14,9 @@ use core::sync::atomic::{AtomicU32, AtomicU8, Ordering};
 
 use cortex_m::peripheral::{scb::SystemHandler, syst::SystClkSource};
 use cortex_m_rt::{entry, exception};
+use pac::{interrupt, Interrupt};
 use panic_halt as _;
 use stm32f1::stm32f100 as pac;
-use pac::{interrupt, Interrupt};
 
 use device::{synth::Synth, Config, Device};
 use protocol::descriptor::ascii16;
@@ -26,7 +26,10 @@ use protocol::Descriptor;
 const SYSCLK_HZ: u32 = 24_000_000;
 const BAUD: u32 = 115_200;
 
-const DESC: Descriptor = Descriptor { device_id: ascii16("HM-QEMU"), ..Descriptor::thesis_default() };
+const DESC: Descriptor = Descriptor {
+    device_id: ascii16("HM-QEMU"),
+    ..Descriptor::thesis_default()
+};
 const CFG: Config = {
     let mut c = Config::new(DESC);
     c.has_storage = false; // no SD card on this machine
@@ -82,10 +85,22 @@ fn main() -> ! {
     let dp = pac::Peripherals::take().unwrap();
 
     // USART1 on PA9/PA10, 115200 8N1 (clock enables matter on silicon; QEMU ignores RCC)
-    dp.RCC.apb2enr().modify(|_, w| w.usart1en().set_bit().iopaen().set_bit().afioen().set_bit());
+    dp.RCC
+        .apb2enr()
+        .modify(|_, w| w.usart1en().set_bit().iopaen().set_bit().afioen().set_bit());
     let u = &dp.USART1;
-    u.brr().write(|w| unsafe { w.bits((SYSCLK_HZ / BAUD) as u16) });
-    u.cr1().write(|w| w.ue().set_bit().te().set_bit().re().set_bit().rxneie().set_bit());
+    u.brr()
+        .write(|w| unsafe { w.bits((SYSCLK_HZ / BAUD) as u16) });
+    u.cr1().write(|w| {
+        w.ue()
+            .set_bit()
+            .te()
+            .set_bit()
+            .re()
+            .set_bit()
+            .rxneie()
+            .set_bit()
+    });
 
     // The device lives in a static (8 KB of RAM: no room for it on the stack); only `main`
     // touches it, the interrupt handlers talk to main through TICKS and the receive ring.
@@ -139,7 +154,9 @@ fn main() -> ! {
                 None => break,
             }
         }
-        if dev.tx_pending() == 0 && RX_HEAD.load(Ordering::Acquire) == RX_TAIL.load(Ordering::Relaxed) {
+        if dev.tx_pending() == 0
+            && RX_HEAD.load(Ordering::Acquire) == RX_TAIL.load(Ordering::Relaxed)
+        {
             cortex_m::asm::wfi();
         }
     }
