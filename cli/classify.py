@@ -15,7 +15,7 @@ def _split(s):
 
 
 def _params(window, hop, base=None):
-    from dataclasses import asdict, replace
+    from dataclasses import replace
 
     from headmon.classify.features import FeatureParams
 

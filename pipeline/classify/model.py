@@ -78,7 +78,10 @@ class Model:
 
     @property
     def params(self) -> FeatureParams:
-        return FeatureParams(**self.feature_params)
+        from dataclasses import fields
+
+        known = {f.name for f in fields(FeatureParams)}
+        return FeatureParams(**{k: v for k, v in self.feature_params.items() if k in known})
 
     def units(self):
         u = {**EVENT_UNITS, **WINDOW_UNITS}

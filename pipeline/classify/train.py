@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from headmon.classify.features import LOG_FLOOR, FeatureParams, extract, sample_rate
-from headmon.classify.gaussian import class_logliks, em, fit_supervised, name_clusters
+from headmon.classify.gaussian import em, fit_supervised, name_clusters
 from headmon.classify.model import Model, UNKNOWN, predict
 from headmon.errors import ConfigError, DegenerateInput, InputError
 
@@ -203,9 +203,10 @@ def train_em(ds: Dataset, K, level="event", features=None, log_features=None, co
             rl = np.array([lut[w] for w in ew[sel]], dtype=str)
             resp = r.resp[sel]
         else:
-            idx = np.searchsorted(np.asarray(ds.windows["window"])[fin], wid)
-            keep = idx < fin.sum()
-            resp, rl = r.resp[idx[keep]], wlab[keep]
+            row = {w: i for i, w in enumerate(np.asarray(ds.windows["window"])[fin].tolist())}
+            keep = np.array([w in row for w in wid.tolist()], bool)
+            resp = r.resp[[row[w] for w in wid[keep].tolist()]] if keep.any() else r.resp[:0]
+            rl = wlab[keep]
         if len(rl):
             names = name_clusters(resp, rl)
             used = int(len(set(wid.tolist())))

@@ -208,3 +208,13 @@ def test_smoothing_fills_a_lone_window():
     assert smooth_labels(lab2, 1)[5] == "walk"
     assert smooth_labels(lab2, 1, ts, ts + 2_000_000_000)[5] == "drive"
     assert smooth_labels(lab, 0).tolist() == lab.tolist()
+
+
+def test_em_on_window_features_names_clusters(synth_fn, concat_fn):
+    from headmon.classify.train import build_dataset, train_em
+
+    recs = [concat_fn([synth_fn("walk", 30, seed=s), synth_fn("run", 30, seed=10 + s)]) for s in range(3)]
+    ds = build_dataset(recs)
+    m, r = train_em(ds, 2, level="window", features=["acc_rms_u", "cadence_spm"], log_features=["acc_rms_u"])
+    assert sorted(m.classes) == ["run", "walk"] and r.converged
+    assert m.training["named_from_windows"] == 10
