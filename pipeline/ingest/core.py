@@ -76,6 +76,7 @@ class IngestParams:
     columns: str | None = None
     csv_rate_hz: float | None = None
     write_raw: bool = True
+    csv_block_bytes: int = 16 << 20
 
 
 def parse_time(text) -> int:
@@ -527,7 +528,7 @@ def _serial_stats(readers, files, stream) -> dict:
 
 def _ingest_csv(path, w, params, events, report):
     src = csvin.CsvSource(path, columns=params.columns, start_time_ns=params.start_time_ns,
-                          rate_hz=params.csv_rate_hz)
+                          rate_hz=params.csv_rate_hz, strict=params.strict, block_bytes=params.csv_block_bytes)
     last_t = None
     for t, idx, accel, gyro, mag in src.batches():
         w.write("/imu", "Imu", t, sample_index=(idx & 0xFFFFFFFF).astype(np.uint32), accel=accel, gyro=gyro, mag=mag)

@@ -170,8 +170,9 @@ class CsvSource:
     """Iterate an x-io style CSV in batches: ``for t_ns, idx, accel, gyro, mag in src.batches(): ...``."""
 
     def __init__(self, path, columns: str | None = None, start_time_ns: int | None = None,
-                 rate_hz: float | None = None, block_bytes: int = 16 << 20):
+                 rate_hz: float | None = None, block_bytes: int = 16 << 20, strict: bool = False):
         self.path = Path(path)
+        self.strict = strict
         if not self.path.exists():
             raise InputError(f"{self.path}: no such file")
         names, self.delimiter = _read_header_line(self.path)
@@ -259,10 +260,17 @@ class CsvSource:
                     vecs[q] = np.full((n, 3), np.nan)
             keep = good_t
             self.nan_rows += int((~good_t).sum())
+            if self.strict and not good_t.all():
+                raise InputError(f"{self.path}: line {row0 + 2 + int(np.flatnonzero(~good_t)[0])}: no time value "
+                                 f"(rerun without --strict to skip and count such rows)")
             if last_t is not None:
                 back = keep & (t < last_t)
                 self.dropped_backwards += int(back.sum())
                 keep &= ~back
+            if self.strict and len(t) > 1 and (np.any(np.diff(t[keep]) < 0) or not keep[good_t].all()):
+                d = np.diff(np.r_[last_t if last_t is not None else t[0], t])
+                raise InputError(f"{self.path}: line {row0 + 2 + int(np.flatnonzero(d < 0)[0])}: time goes "
+                                 f"backwards (rerun without --strict to sort or drop such rows)")
             if not keep.all():
                 t, idx = t[keep], idx[keep]
                 vecs = {k: v[keep] for k, v in vecs.items()}

@@ -125,3 +125,44 @@ def test_mixed_formats_refused(tmp_path):
     _write(tmp_path / "b.csv", "Time (s),Gyroscope X (deg/s),Gyroscope Y (deg/s),Gyroscope Z (deg/s)\n0,1,2,3\n")
     with pytest.raises(InputError, match="different formats"):
         ingest([tmp_path / "a.hmlog", tmp_path / "b.csv"], tmp_path / "o.mcap")
+
+
+def test_csv_read_in_blocks_time_problems_counted_or_strict(tmp_path):
+    rows = ["Time (s),Gyroscope X (deg/s),Gyroscope Y (deg/s),Gyroscope Z (deg/s)"]
+    times = [i * 0.01 for i in range(3000)]
+    times[1000:1010] = []                          # a 0.1 s hole
+    times.insert(2000, 5.0)                        # one row back in time
+    rows += [f"{t:.2f},{k},0,0" for k, t in enumerate(times)]
+    rows.insert(1500, ",1,2,3")                    # a row without a time
+    csv = _write(tmp_path / "b.csv", "\n".join(rows) + "\n")
+    ingest([csv], tmp_path / "o.mcap", IngestParams(csv_block_bytes=4096))   # many blocks
+    f = StageFile(tmp_path / "o.mcap")
+    d = f.read("/imu")
+    assert np.all(np.diff(d["log_time"]) >= 0)
+    ls = f.metadata["link_stats"]
+    assert ls["rows_without_time"] == 1
+    assert ls["rows_sorted_by_time"] + ls["rows_dropped_time_backwards"] >= 1
+    assert ls["time_gaps"] >= 1 and ls["time_gap_estimated_missing_samples"] >= 10
+    gap = [e for e in f.events() if e["kind"] == "gap" and e["detail"]["estimated_missing_samples"] >= 10]
+    assert gap and gap[0]["log_time"] == 9_990_000_000
+    with pytest.raises(InputError, match=r"b.csv: line 1501: no time value"):
+        ingest([csv], tmp_path / "s.mcap", IngestParams(strict=True, csv_block_bytes=4096))
+
+
+def test_event_count_is_bounded_for_a_bad_link(tmp_path):
+    from headmon import protocol
+    raw = np.zeros((10, 9), np.int16)
+    good = [protocol.encode_packet(protocol.PacketType.SAMPLES, protocol.samples_payload(k * 10, raw), k)
+            for k in range(3000)]
+    data = b"".join(p if k % 2 else p[:-1] + bytes([p[-1] ^ 1]) for k, p in enumerate(good))   # every other CRC bad
+    cap = tmp_path / "bad.cap"
+    cap.write_bytes(data)
+    ingest([cap], tmp_path / "o.mcap", IngestParams(max_events_per_kind=20))
+    f = StageFile(tmp_path / "o.mcap")
+    ev = f.events()
+    kinds = [e["kind"] for e in ev]
+    assert kinds.count("crc_error") == 20 and kinds.count("gap") == 20
+    summary = {e["detail"]["kind"]: e["detail"]["total"] for e in ev if e["kind"] == "events_truncated"}
+    assert summary["crc_error"] == 1500 and summary["gap"] == 1499
+    ls = f.metadata["link_stats"]
+    assert ls["crc_errors"] == 1500 and ls["sequence_gaps"] == 1499 and ls["events_by_kind"]["crc_error"] == 1500

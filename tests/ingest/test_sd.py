@@ -124,3 +124,30 @@ def test_start_time_override(tmp_path):
     f = StageFile(tmp_path / "raw.mcap")
     assert f.read("/imu")["log_time"][:2].tolist() == [5_000_000_000, 5_010_000_000]
     assert f.metadata["device"]["start_time_source"] == "--start-time"
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(st.lists(st.tuples(st.integers(512, 512 + 512 * 20 - 1), st.integers(0, 255)), max_size=8),
+       st.integers(0, 511), st.booleans())
+def test_damaged_log_never_crashes_and_keeps_only_intact_blocks(tmp_path_factory, flips, cut, truncate):
+    raw = _raw(27 * 20, 9)
+    data = bytearray(sdlog.encode_log(raw, DEFAULT_DESCRIPTOR, start_time_ns=T0)[0])
+    for pos, val in flips:
+        data[pos] ^= val
+    if truncate:
+        data = data[: len(data) - cut]
+    d = tmp_path_factory.mktemp("dmg")
+    (d / "x.hmlog").write_bytes(bytes(data))
+    ingest([d / "x.hmlog"], d / "o.mcap")
+    f = StageFile(d / "o.mcap")
+    ls = f.metadata["link_stats"]
+    if f.topics.get("/imu_raw", (None, 0))[1]:
+        got = f.read("/imu_raw")
+        idx = got["sample_index"].astype(np.int64)
+        np.testing.assert_array_equal(_counts(got), raw[idx])          # nothing invented or altered
+    damaged = {(p - 512) // 512 for p, v in flips if v}
+    assert ls["blocks"] >= 20 - len(damaged) - (1 if truncate and cut else 0)
+    assert 512 + 512 * (ls["blocks"] + ls["bad_blocks"] + ls["empty_blocks"]) + ls["truncated_bytes"] == len(data)
