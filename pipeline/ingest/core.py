@@ -6,7 +6,8 @@ Sources (``schemas/device-protocol.md`` for the device bytes):
   sequence), or a directory holding them;
 - ``image``: a raw card image or block device, scanned for log headers;
 - ``serial``: capture files of the UART/radio link (garbage, partial frames, bad CRCs and
-  dropped packets between good frames);
+  dropped packets between good frames); several files are decoded one after the other, each
+  as its own byte stream (offsets per file), into one sample sequence;
 - ``csv``: x-io style exports (:mod:`headmon.ingest.csvin`);
 - a live port: :mod:`headmon.ingest.livecap`.
 

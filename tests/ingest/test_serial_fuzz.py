@@ -100,3 +100,19 @@ def test_duplicated_and_reordered_frames_are_counted_sorted_and_dropped(tmp_path
     assert (ls["duplicates"], ls["out_of_order"], ls["sequence_gaps"]) == (10, 10, 0)
     kinds = {e["kind"] for e in f.events()}
     assert {"duplicate", "out_of_order", "out_of_order_frame"} <= kinds
+
+
+def test_capture_split_over_two_files_mid_frame(tmp_path):
+    raw = np.random.default_rng(2).integers(-99, 99, size=(300, 9)).astype(np.int16)
+    data = protocol.encode_sample_stream(raw)
+    cut = 193 * 12 + 77                                   # the cut falls inside a frame
+    (tmp_path / "a.cap").write_bytes(data[:cut])
+    (tmp_path / "b.cap").write_bytes(data[cut:])
+    ingest([tmp_path / "a.cap", tmp_path / "b.cap"], tmp_path / "o.mcap")
+    f = StageFile(tmp_path / "o.mcap")
+    ls = f.metadata["link_stats"]
+    # each file is its own stream: the frame cut in two is lost (counted), nothing else
+    assert f.read("/imu")["sample_index"].tolist() == list(range(120)) + list(range(130, 300))
+    assert ls["files"] == 2 and ls["sequence_gaps"] == 1 and ls["missing_samples"] == 10
+    assert ls["truncated_tail_bytes"] == 77 and ls["bytes_in"] == len(data)
+    assert [p["path"] for p in ls["per_file"]] == [str(tmp_path / "a.cap"), str(tmp_path / "b.cap")]
