@@ -163,6 +163,7 @@ class Fuser:
         self._q_hold = np.full(4, np.nan)
         self._b_hold = np.zeros(3)
         self._prev_pos = None
+        self._bias_carry = np.zeros(3)
         self._fir_pending_t = np.empty(0, np.int64)
         self._fir_pending_i = np.empty(0, np.int64)
         # offline buffers
@@ -417,6 +418,7 @@ class Fuser:
             self._ctx = None
             self._q_hold = np.full(4, np.nan)
             self._b_hold = np.zeros(3)
+            self._bias_carry = np.zeros(3)
         flags = self._flags_init(len(t), restart)
         idx = idx_all[sl] if idx_all is not None else np.full(len(t), -1, np.int64)
         m = mg if mg is not None else np.zeros_like(acc)
@@ -453,9 +455,13 @@ class Fuser:
         rest = np.zeros(nt, bool)
         dist = np.zeros(nt, bool)
         if len(vi):
-            r = vqf_offline(take["gyr"][vi], take["acc"][vi], take["mag"][vi] if self.p.use_mag else None,
+            # carry the bias learnt so far into this window: the offline estimator starts from
+            # zero bias, and without a rest period (or, 6-axis, at all for the vertical axis)
+            # it cannot learn it again, so it runs on pre-compensated rates
+            carry = self._bias_carry
+            r = vqf_offline(take["gyr"][vi] - carry, take["acc"][vi], take["mag"][vi] if self.p.use_mag else None,
                             self.ts, self.p.vqf_kwargs())
-            q[vi], bias[vi], rest[vi], dist[vi] = r["q"], r["bias"], r["rest"], r["mag_dist"]
+            q[vi], bias[vi], rest[vi], dist[vi] = r["q"], r["bias"] + carry, r["rest"], r["mag_dist"]
         if ctx is not None and not self.p.use_mag:
             # 6-axis heading is arbitrary per window: align it to what was already emitted
             e = Q.mul(ctx["q"], Q.conj(q[:nc]))
@@ -466,6 +472,8 @@ class Fuser:
                 q = Q.mul(Q.from_axis_angle(np.array([0.0, 0.0, 1.0]), off), q)
         q, bias, rest, dist = q[nc:nc + W], bias[nc:nc + W], rest[nc:nc + W], dist[nc:nc + W]
         valid = B["valid"][:W]
+        if valid.any():
+            self._bias_carry = bias[np.flatnonzero(valid)[-1]].copy()
         _hold(q, bias, valid, self._q_hold, self._b_hold)
         if len(q):
             self._q_hold, self._b_hold = q[-1].copy(), bias[-1].copy()

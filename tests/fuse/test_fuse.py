@@ -288,3 +288,21 @@ def test_dropped_packets_are_bridged_not_lost(method):
     assert abs(drift(keep, bridge=False) - ref) > 100
     assert abs(drift(keep) - ref) < 3
     assert abs(drift(keep, with_index=False) - ref) < 3  # steps read from the time stamps
+
+
+def test_offline_windows_are_continuous_and_carry_the_bias():
+    from headmon.fuse.evaluate import broad_rmse
+
+    s = synthetic_imu(300, 100, seed=3)  # still only in the first 3 s: later windows cannot relearn the bias
+    mask = np.arange(len(s.t_ns)) >= 500
+    for use_mag, limit in ((False, 3.0), (True, 0.2)):
+        whole = fuse(s.t_ns, s.gyro, s.accel, s.mag if use_mag else None, s.sample_index,
+                     params=FuseParams(offline=True, use_mag=use_mag))
+        win = fuse(s.t_ns, s.gyro, s.accel, s.mag if use_mag else None, s.sample_index,
+                   params=FuseParams(offline=True, use_mag=use_mag, offline_window_s=60, offline_overlap_s=20))
+        step = np.rad2deg(Q.angle_between(win.orientation[1:], win.orientation[:-1]))
+        ref_step = np.rad2deg(Q.angle_between(whole.orientation[1:], whole.orientation[:-1]))
+        assert np.max(np.abs(step - ref_step)) < 0.5  # no jumps at the window joins
+        err = broad_rmse(win.orientation, s.q_true, mask, six_axis=not use_mag)["total_rmse_deg"]
+        assert err < limit, (use_mag, err)
+        assert np.allclose(win.gyro_bias[-1, :2], s.gyro_bias[:2], atol=1e-3)
