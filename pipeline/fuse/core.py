@@ -149,6 +149,15 @@ class Fuser:
     ``sample_index`` because offline VQF and the zero-phase FIR emit their rows late. Online
     methods with a causal FIR return every row they are given at once. Call :meth:`finish`
     after the last batch to flush what is still buffered.
+
+    Live use (``headmon live``): one Fuser per stream, fed whatever batches arrive::
+
+        f = Fuser(FuseParams(), rate_hz=100.0)
+        out = f.update(t_ns, sample_index, gyro, accel, mag)  # (n,) / (n, 3) arrays, any n
+        q = out["orientation"]["orientation"]                 # (n, 4) w, x, y, z, sensor-to-ENU
+        flags = out["orientation"]["flags"]
+
+    ``f.restarts`` lists (log_time, sample_index, reason) of the start and every restart.
     """
 
     def __init__(self, params: FuseParams = FuseParams(), rate_hz: float | None = None):
