@@ -117,3 +117,19 @@ def test_noise_json_from_calibrate_noise_sets_kalman_process_noise(imu_mcap, tmp
     assert summary["noise_file_used"] and summary["parameters"]["kalman_noise"]["angle_rw_rad2_s"] < 1e-5
     with pytest.raises(InputError):
         load_noise(tmp_path / "missing.json")
+
+
+def test_cli_error_line_and_exit_code(tmp_path, capsys):
+    from headmon.cli.main import main
+
+    p = tmp_path / "noimu.mcap"
+    with StageWriter(p) as w:
+        w.write("/accel_world", "AccelWorld", np.arange(3), sample_index=np.arange(3), accel=np.zeros((3, 3)))
+    with pytest.raises(SystemExit) as e:
+        main(["fuse", str(p), "-o", str(tmp_path / "out.mcap")])
+    assert e.value.code == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("Error: ") and "no /imu channel" in err[-1]
+    with pytest.raises(SystemExit) as e:
+        main(["fuse", str(p), "-o", str(tmp_path / "out.mcap"), "--method", "madgwick"])
+    assert e.value.code == 2  # bad flag
