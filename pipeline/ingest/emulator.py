@@ -12,7 +12,8 @@ from power-on (:meth:`start`) like the device's.
 ...     dev.samples_sent, dev.commands
 
 :meth:`unplug` closes the pty as a pulled USB cable does: the host's next read fails.
-Optional faults (``drop_prob``, ``corrupt_prob``, ``garbage_prob``, seeded) exercise the
+``boot_delay_s`` models a device that is still booting when the host opens the port (its
+first commands are lost). Optional faults (``drop_prob``, ``corrupt_prob``, ``garbage_prob``, seeded) exercise the
 host's resynchronisation; what was dropped or corrupted is counted.
 """
 from __future__ import annotations
@@ -48,7 +49,7 @@ class DeviceEmulator:
     def __init__(self, raw=None, descriptor: DeviceDescriptor = DEFAULT_DESCRIPTOR, speed: float = 1.0,
                  samples_per_packet: int = 10, first_sample_index: int = 0, streaming: bool = False,
                  drop_prob: float = 0.0, corrupt_prob: float = 0.0, garbage_prob: float = 0.0, seed: int = 0,
-                 answer_commands: bool = True, max_samples: int | None = None):
+                 answer_commands: bool = True, max_samples: int | None = None, boot_delay_s: float = 0.0):
         self.descriptor = descriptor
         self.rate_hz = descriptor.sample_rate_hz
         self.speed = float(speed)
@@ -59,6 +60,8 @@ class DeviceEmulator:
         self.drop_prob, self.corrupt_prob, self.garbage_prob = drop_prob, corrupt_prob, garbage_prob
         self.answer_commands = answer_commands
         self.max_samples = max_samples
+        self.boot_delay_s = float(boot_delay_s)   # bytes received before this (real) time are lost
+        self.ignored_bytes = 0
         self.rng = np.random.default_rng(seed)
         self.port: str | None = None
         self.commands: list[tuple[int, int]] = []      # (type, seq) of every command received
@@ -207,6 +210,9 @@ class DeviceEmulator:
                     except OSError:
                         data = b""  # no host has the slave open right now (EIO): nothing to read
                         time.sleep(0.005)
+                    if time.monotonic() - self._t0 < self.boot_delay_s:
+                        self.ignored_bytes += len(data)   # still booting: the UART is not listening
+                        continue
                     for f in dec.feed(data):
                         self._handle(f)
                 self._stream()

@@ -4,7 +4,8 @@ Sequence (``schemas/device-protocol.md``): open the port (retrying for ``open_ti
 so a pty or USB device that appears a moment late is found), send GET_INFO and TIME_SYNC and
 wait up to ``info_timeout_s`` for DEVICE_INFO and TIME_SYNC_REPLY, send START_TRANSMIT, record
 until ``duration_s`` passes or ``should_stop()`` turns true (the CLI sets it on Ctrl-C and
-SIGTERM), send STOP_TRANSMIT and keep reading until its ACK (the frames still in flight) or
+SIGTERM; START_TRANSMIT, GET_INFO and TIME_SYNC are repeated every ``retry_s`` while
+the device neither acknowledges nor streams, for a device still booting), send STOP_TRANSMIT and keep reading until its ACK (the frames still in flight) or
 ``drain_timeout_s``. The MCAP is finalised in every case, through the same accounting as a
 capture file; a device that vanishes (unplugged: the read fails) ends the capture with what
 was received and says so in :attr:`CaptureResult.message`.
@@ -38,6 +39,7 @@ class CaptureResult:
     duration_s: float = 0.0
     stop_sent: bool = False
     stop_acked: bool = False
+    start_retries: int = 0        # START_TRANSMIT repeated because the device did not answer
     link_stats: dict = field(default_factory=dict)
     device: dict = field(default_factory=dict)
 
@@ -78,7 +80,7 @@ class _Link:
 def capture(port: str, output, baud: int = 115200, duration_s: float | None = None,
             params: IngestParams = IngestParams(), should_stop=lambda: False, command: str | None = None,
             open_timeout_s: float = 2.0, info_timeout_s: float = 1.0, drain_timeout_s: float = 2.0,
-            batch_s: float = 0.5, on_status=None) -> CaptureResult:
+            batch_s: float = 0.5, retry_s: float = 1.0, on_status=None) -> CaptureResult:
     """Record a live device into the MCAP ``output`` (see module docstring)."""
     import serial
     from headmon.mcapio import StageWriter, provenance
@@ -95,20 +97,40 @@ def capture(port: str, output, baud: int = 115200, duration_s: float | None = No
         start_src = None
         desc_src = "assumed default (no DEVICE_INFO reply)"
         first_arrival = None
+        first_sync = None   # (host time echoed, device index, host time of arrival) of the first reply
 
         def take(data):
-            nonlocal first_arrival
+            nonlocal first_arrival, first_sync
             idx, raw = reader.feed(data)
+            if first_sync is None and reader.time_sync is not None:
+                first_sync = (*reader.time_sync, time.time_ns())
             if len(idx):
                 if first_arrival is None:
                     first_arrival = (time.time_ns(), int(idx[-1]))
                 pend_idx.append(idx)
                 pend_raw.append(raw)
 
+        def apply_info():
+            """Descriptor and start time, as long as no sample has been written."""
+            nonlocal desc_src, start_src
+            if stream._locked:
+                return
+            if reader.descriptor is not None:
+                stream.descriptor = reader.descriptor
+                desc_src = "DEVICE_INFO reply"
+            if params.start_time_ns is not None:
+                stream.start_time_ns, start_src = params.start_time_ns, "--start-time"
+            elif first_sync is not None:
+                host, at, recv = first_sync
+                mid = (host + recv) // 2          # the device read its counter about half-way
+                stream.start_time_ns = mid - int(sample_times_ns(np.array([at]), 0, stream.rate_mhz)[0])
+                start_src = "TIME_SYNC round trip (midpoint)"
+
         def flush():
             nonlocal start_src
             if not pend_idx:
                 return
+            apply_info()
             if start_src is None:   # no TIME_SYNC_REPLY: anchor on the host clock at first arrival
                 host, at = first_arrival
                 stream.start_time_ns = host - int(sample_times_ns(np.array([at]), 0, stream.rate_mhz)[0])
@@ -118,39 +140,42 @@ def capture(port: str, output, baud: int = 115200, duration_s: float | None = No
             pend_raw.clear()
             _link_events(reader, events, stream, port)
 
+        def hello():
+            if reader.descriptor is None:
+                link.send(PacketType.GET_INFO)
+            if first_sync is None:
+                link.send(PacketType.TIME_SYNC, struct.pack("<q", time.time_ns()))
+
         try:
             # 1. who are you, what time is it
-            link.send(PacketType.GET_INFO)
-            t_send = time.time_ns()
-            link.send(PacketType.TIME_SYNC, struct.pack("<q", t_send))
+            hello()
             deadline = time.monotonic() + info_timeout_s
-            while time.monotonic() < deadline and (reader.descriptor is None or reader.time_sync is None):
+            while time.monotonic() < deadline and (reader.descriptor is None or first_sync is None):
                 if should_stop():
                     break
                 take(link.read())
-            t_recv = time.time_ns()
-            if reader.descriptor is not None:
-                stream.descriptor = reader.descriptor
-                desc_src = "DEVICE_INFO reply"
-            if params.start_time_ns is not None:
-                stream.start_time_ns, start_src = params.start_time_ns, "--start-time"
-            elif reader.time_sync is not None:
-                host, at = reader.time_sync
-                mid = (host + t_recv) // 2
-                stream.start_time_ns = mid - int(sample_times_ns(np.array([at]), 0, stream.rate_mhz)[0])
-                start_src = "TIME_SYNC round trip (midpoint)"
-            # 2. stream until told to stop
+            apply_info()
+            # 2. stream until told to stop; a device that is still booting (QEMU, a USB
+            #    adapter that enumerated first) missed the commands: repeat them until it answers
+            start_seq = None
             if not should_stop():
-                link.send(PacketType.START_TRANSMIT)
+                start_seq = link.send(PacketType.START_TRANSMIT)
             t_loop = time.monotonic()
-            last_flush = t_loop
+            last_flush = last_start = t_loop
             res.reason = "stopped"
             while not should_stop():
-                if duration_s is not None and time.monotonic() - t_loop >= duration_s:
+                now = time.monotonic()
+                if duration_s is not None and now - t_loop >= duration_s:
                     res.reason = "duration"
                     break
                 take(link.read())
-                if time.monotonic() - last_flush >= batch_s:
+                if (start_seq is not None and reader.samples == 0 and now - last_start >= retry_s
+                        and (int(PacketType.START_TRANSMIT), start_seq) not in reader.acks):
+                    hello()
+                    start_seq = link.send(PacketType.START_TRANSMIT)
+                    last_start = now
+                    res.start_retries += 1
+                if now - last_flush >= batch_s:
                     flush()
                     last_flush = time.monotonic()
                     if on_status:
@@ -187,7 +212,8 @@ def capture(port: str, output, baud: int = 115200, duration_s: float | None = No
         ls = _serial_stats([reader], [port], stream)
         ls["source_format"] = "live"
         ls["capture"] = {"port": port, "baud": baud, "end_reason": res.reason, "duration_s": round(res.duration_s, 3),
-                         "stop_sent": res.stop_sent, "stop_acked": res.stop_acked}
+                         "stop_sent": res.stop_sent, "stop_acked": res.stop_acked,
+                         "start_retries": res.start_retries}
         ls["events_by_kind"] = dict(sorted(events.counts.items()))
         events.finalise(stream.last_t or stream.start_time_ns)
         t, idx, kinds, details = events.sorted_arrays()

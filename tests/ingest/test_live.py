@@ -93,3 +93,16 @@ def test_missing_port_is_a_clear_error(tmp_path):
     p = subprocess.run([sys.executable, "-m", "headmon.cli.main", "ingest", "--port", str(tmp_path / "nope"),
                         "-o", str(tmp_path / "o.mcap")], capture_output=True, text=True, timeout=30)
     assert p.returncode == 1 and "cannot open the serial port" in p.stderr and len(p.stderr.strip().splitlines()) == 2
+
+
+def test_device_still_booting_gets_the_commands_again(tmp_path):
+    out = tmp_path / "boot.mcap"
+    with DeviceEmulator(speed=4, boot_delay_s=1.3) as dev:
+        res = capture(dev.port, out, duration_s=3.0, info_timeout_s=0.5)
+        ignored = dev.ignored_bytes
+        sent = dev.samples_sent
+    assert ignored > 0 and res.start_retries >= 1 and res.stop_acked
+    f = StageFile(out)
+    assert f.topics["/imu"][1] == sent > 0
+    assert f.metadata["device"]["descriptor_source"] == "DEVICE_INFO reply"
+    assert f.metadata["device"]["start_time_source"] == "TIME_SYNC round trip (midpoint)"
