@@ -126,7 +126,7 @@ def eargait(sim_record):
                 n += np.sum(lab == "walk")
                 k += lab.size
                 for x in lab[lab != "walk"]:
-                    other[x] = other.get(x, 0) + 1
+                    other[str(x)] = other.get(str(x), 0) + 1
             print(f"  {window_s:g} s windows, smoothing +-{smooth}: walk in {n}/{k} bout windows = {n / k:.3f}"
                   f"  (others: {other or 'none'})")
     worst = 0.0
