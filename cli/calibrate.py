@@ -73,11 +73,17 @@ def calibrate():
 @click.option("--gravity", type=float, default=9.80665, show_default=True, help="Local gravity, m/s^2.")
 @click.option("--field-ut", type=float, default=None,
               help="mag: local magnetic field strength, uT. Default: the fitted ellipsoid's mean radius.")
+@click.option("--pure-eq5", is_flag=True,
+              help="six-pose: the thesis's eq. 5 alone. Default: then refine gains and bias on the gravity norm, "
+                   "which pose-levelling errors do not disturb.")
+@click.option("--imucal-bias", is_flag=True,
+              help="ferraris: one gyro bias from the poses for the turns, exactly as imucal. Default: the bias "
+                   "measured still just before and after each turn (follows drift).")
 @click.option("--min-still-s", type=float, default=2.0, show_default=True, help="Shortest still period used, s.")
 @click.option("--window-s", type=float, default=0.5, show_default=True,
               help="Moving window of the still detector, s.")
-def fit(sessions, method, output, update, force, reference, regions, rotation_deg, gravity, field_ut, min_still_s,
-        window_s):
+def fit(sessions, method, output, update, force, reference, regions, rotation_deg, gravity, field_ut, pure_eq5,
+        imucal_bias, min_still_s, window_s):
     """SESSION.mcap... -> CAL.json: fit a calibration for one device.
 
     Each method replaces only the sensors it calibrates, so one file can hold the
@@ -101,7 +107,8 @@ def fit(sessions, method, output, update, force, reference, regions, rotation_de
     params = StaticParams(min_still_s=min_still_s, window_s=window_s)
     with _warnings_to_stderr():
         cal = fit_file(method, list(sessions), base=base, params=params, gravity=gravity, regions=regions,
-                       rotation_deg=rotation_deg, reference=list(reference) or None, field_uT=field_ut, force=force)
+                       rotation_deg=rotation_deg, reference=list(reference) or None, field_uT=field_ut,
+                       refine_norm=not pure_eq5, local_bias=not imucal_bias, force=force)
     dst = output or update
     save_json(cal.to_json(), dst)
     echo(f"{dst}: {method} calibration of {cal.device_id or 'unknown device'} "

@@ -239,13 +239,15 @@ def load_regions(path):
 
 def fit_file(method, paths, *, base: Calibration | None = None, params: StaticParams = StaticParams(),
              gravity=GRAVITY, regions=None, rotation_deg=None, reference=None, field_uT=None,
-             force=False) -> Calibration:
+             refine_norm=True, local_bias=True, force=False) -> Calibration:
     """Fit ``method`` on the sessions ``paths`` and return the (merged) calibration.
 
     base: an existing calibration to update (only this method's sensors are replaced);
     regions: Ferraris section list (imucal JSON path) for a single session; rotation_deg:
     Ferraris turn angle (None = one turn, sign measured); reference: turntable reference file
-    (one per session, or one for a single session); field_uT: local magnetic field strength.
+    (one per session, or one for a single session); field_uT: local magnetic field strength;
+    refine_norm: six-pose gains and bias refined on the gravity norm (False: pure eq. 5);
+    local_bias: Ferraris turns integrated against the still periods around them (False: imucal).
     """
     if method not in METHODS:
         raise ConfigError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
@@ -267,7 +269,8 @@ def fit_file(method, paths, *, base: Calibration | None = None, params: StaticPa
     fsa, fsg, fsm = (_full_scale(recs[0], s) for s in ("accel", "gyro", "mag"))
     sensors = {}
     if method == "six-pose":
-        sensors["accel"] = six_pose(accel, fs, gyro, params=params, gravity=gravity, full_scale=fsa, where=where)
+        sensors["accel"] = six_pose(accel, fs, gyro, params=params, gravity=gravity, full_scale=fsa,
+                                    refine_norm=refine_norm, where=where)
     elif method == "ferraris":
         if len(recs) > 1 and regions is not None:
             raise ConfigError("--regions applies to a single session; give one session file")
@@ -275,7 +278,7 @@ def fit_file(method, paths, *, base: Calibration | None = None, params: StaticPa
         rot = None if rotation_deg is None else np.radians(rotation_deg)
         sensors["accel"], sensors["gyro"] = ferraris(accel, gyro, fs, reg, params=params, gravity=gravity,
                                                      rotation_rad=rot, accel_full_scale=fsa, gyro_full_scale=fsg,
-                                                     where=where)
+                                                     local_bias=local_bias, where=where)
     elif method == "multi-pose":
         sensors["accel"], sensors["gyro"] = multi_pose(accel, gyro, fs, params=params, gravity=gravity,
                                                        accel_full_scale=fsa, gyro_full_scale=fsg, where=where)
