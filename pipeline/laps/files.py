@@ -18,7 +18,7 @@ Outputs (each atomic, through :func:`headmon.mcapio.atomic_path`):
 
 A skating session is minutes long, so the stage reads the whole input into memory (a
 day-long recording of 8.64 M samples needs about 1.5 GB here; the heavy parts are
-vectorised, and the Kalman filter runs at 10 Hz).
+vectorised, and the Kalman filter steps at 5 Hz).
 """
 from __future__ import annotations
 

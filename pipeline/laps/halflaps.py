@@ -50,6 +50,7 @@ are only looked for where a curve ends, and curves are found from the turning of
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -117,14 +118,20 @@ class HalfLapBoundaries:
         return np.stack([k, k + 1], axis=1)
 
 
+@lru_cache(maxsize=64)
+def _butter(order, cutoff_hz, rate_hz):
+    from scipy.signal import butter
+    return butter(order, cutoff_hz, fs=rate_hz, output="sos")
+
+
 def lowpass(x, rate_hz, cutoff_hz, order=2):
     """Zero-phase Butterworth low-pass along axis 0 (scipy ``sosfiltfilt``)."""
-    from scipy.signal import butter, sosfiltfilt
+    from scipy.signal import sosfiltfilt
 
     x = np.asarray(x, dtype=float)
     if cutoff_hz >= rate_hz / 2 or len(x) < 16:
         return x.copy()
-    sos = butter(order, cutoff_hz, fs=rate_hz, output="sos")
+    sos = _butter(int(order), float(cutoff_hz), float(rate_hz))
     return sosfiltfilt(sos, x, axis=0, padlen=min(len(x) - 1, 3 * int(rate_hz / cutoff_hz)))
 
 

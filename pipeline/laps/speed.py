@@ -35,9 +35,9 @@ By default the filter (``filterpy.kalman.KalmanFilter.batch_filter``) runs forwa
 then smoothed backwards (Rauch-Tung-Striebel, with the control input that filterpy's own
 ``rts_smoother`` leaves out): a half lap's average is known only at its
 end, so a recorded session is best served acausally; ``causal=True`` gives the forward
-filter alone (what a live display could show). The filter steps at ``rate_hz`` (10 Hz by
+filter alone (what a live display could show). The filter steps at ``rate_hz`` (5 Hz by
 default; the forward acceleration is averaged over each step exactly, by a cumulative sum)
-plus one step at every boundary time, and the result is interpolated back to the samples.
+plus one step at every distance fix, and the result is interpolated back to the samples.
 """
 from __future__ import annotations
 
@@ -52,7 +52,7 @@ from headmon.errors import DegenerateInput
 class SpeedParams:
     """Kalman tuning. Units in the names."""
 
-    rate_hz: float = 10.0            # filter step rate (plus one step at every boundary)
+    rate_hz: float = 5.0             # filter step rate (plus one step at every distance fix)
     accel_noise: float = 0.05        # (m/s^2)^2/Hz: white noise on the forward acceleration input
     bias_noise: float = 1e-4         # (m/s^2)^2/s: random walk of the forward-acceleration bias
     bias_sd0: float = 0.5            # m/s^2: prior sd of that bias
@@ -207,9 +207,9 @@ def kalman_speed(t_s, a_fwd, fix_t_s, fix_d_m, fix_sd_m, still=None, reset_t_s=(
     kf.P = np.diag([1e8, p.speed_sd0 ** 2, p.bias_sd0 ** 2])
     us = [np.array([[ui]]) for ui in u]
     Fl, Ql = list(Fs), list(Qs)
-    means, covs, _, _ = kf.batch_filter(zs, Fs=Fl, Qs=Ql, Hs=Hs, Rs=Rs, Bs=list(Bs), us=us)
+    means, covs, means_p, covs_p = kf.batch_filter(zs, Fs=Fl, Qs=Ql, Hs=Hs, Rs=Rs, Bs=list(Bs), us=us)
     if not p.causal:
-        means, covs, _, _ = _rts(means, covs, Fs, Qs, Bs, u)
+        means, covs, _, _ = _rts(means, covs, means_p, covs_p, Fs)
     means = means.reshape(m, 3)
     return SpeedEstimate(
         speed=np.interp(t, grid, means[:, 1]),
@@ -220,19 +220,26 @@ def kalman_speed(t_s, a_fwd, fix_t_s, fix_d_m, fix_sd_m, still=None, reset_t_s=(
     )
 
 
-def _rts(means, covs, Fs, Qs, Bs, u):
-    """Rauch-Tung-Striebel smoother with the control input (filterpy's ``rts_smoother``
-    omits ``B u`` from the prediction, which matters here: the input is the acceleration)."""
+def _rts(means, covs, means_p, covs_p, Fs):
+    """Rauch-Tung-Striebel smoother using the filter's own predictions (``means_p``,
+    ``covs_p`` of :meth:`filterpy.kalman.KalmanFilter.batch_filter`, which include the
+    control input ``B u``; filterpy's ``rts_smoother`` recomputes them without it, which is
+    wrong here where the input is the acceleration). Gains are computed in one batch."""
     n = len(means)
     x = means.reshape(n, 3).copy()
     P = covs.copy()
+    xp = means_p.reshape(n, 3)
+    if n < 2:
+        return x, P, None, None
+    # K_k = P_k F_{k+1}^T Pp_{k+1}^-1 for all k at once
+    PFt = np.einsum("kij,klj->kil", covs[:-1], Fs[1:])
+    K = np.linalg.solve(np.transpose(covs_p[1:], (0, 2, 1)), np.transpose(PFt, (0, 2, 1)))
+    K = np.transpose(K, (0, 2, 1))
+    Pp = covs_p[1:]
     for k in range(n - 2, -1, -1):
-        F = Fs[k + 1]
-        xp = F @ x[k] + Bs[k + 1, :, 0] * u[k + 1]
-        Pp = F @ P[k] @ F.T + Qs[k + 1]
-        K = P[k] @ F.T @ np.linalg.inv(Pp)
-        x[k] = x[k] + K @ (x[k + 1] - xp)
-        P[k] = P[k] + K @ (P[k + 1] - Pp) @ K.T
+        Kk = K[k]
+        x[k] += Kk @ (x[k + 1] - xp[k + 1])
+        P[k] += Kk @ (P[k + 1] - Pp[k]) @ Kk.T
     return x, P, None, None
 
 
