@@ -1,9 +1,13 @@
 """End to end on an emulated Cortex-M3: QEMU's stm32vldiscovery runs the firmware with
 USART1 on a pseudo-terminal, `headmon ingest --port` records it.
 
-QEMU's SysTick follows the host clock only approximately: on a loaded 2-core machine it was
-measured at 75-100 % of real time (its periodic timer restarts late), so "about 500 samples
-in 5 s" is checked as 300..650 — the firmware's own pacing is exact in emulated time. What
+QEMU's SysTick follows the host clock only approximately. Its timer is drift-free in virtual
+time, but when the host runs QEMU late by more than a period, timer expiries catch up back to
+back and the guest sees one pending SysTick exception for several (the NVIC pending bit is
+one bit): on a loaded 2-core machine the firmware counted 64-100 samples per real second.
+(`-icount shift=auto` overshoots instead, up to 130 %.) So "about 500 samples in 5 s" is
+checked as 250..650; the firmware's pacing itself is exact in emulated time (one sample per
+SysTick period of 240 000 cycles at 24 MHz), and what must be exact is checked exactly. What
 must be exact is checked exactly: no CRC errors, no gaps, commands acknowledged, and the
 samples are bit for bit the synthetic motion the host computes (soft float on the M3 and
 x86-64 SSE give the same f32 results).
@@ -46,6 +50,9 @@ def qemu(qemu_bin, thumb_builds):
     while not up and time.monotonic() < deadline:
         s.write(P.encode_packet(P.PacketType.GET_INFO, b"", 0))
         up = any(f.type == P.PacketType.DEVICE_INFO for f in dec.feed(s.read(256)))
+    t_end = time.monotonic() + 0.5  # let late answers to the repeated GET_INFO arrive
+    while time.monotonic() < t_end:
+        s.read(256)
     s.close()
     assert up, "the QEMU firmware did not answer GET_INFO"
     yield m.group(1)
@@ -71,7 +78,7 @@ def test_qemu_streams_to_headmon_ingest(qemu, headmon_cli, host_sim, tmp_path):
     raw = f.read("/imu_raw")
     idx = raw["sample_index"].astype(np.int64)
     print(f"QEMU: {len(idx)} samples in the 5 s capture")
-    assert 300 <= len(idx) <= 650, len(idx)
+    assert 250 <= len(idx) <= 650, len(idx)
     assert np.all(np.diff(idx) == 1), "gaps in the sample index"
     ls = f.metadata["link_stats"]
     assert ls["crc_errors"] == 0 and ls["bytes_skipped"] == 0 and ls["sequence_gaps"] == 0

@@ -79,6 +79,15 @@ fn SysTick() {
     TICKS.fetch_add(1, Ordering::Release);
 }
 
+/// The UART drains the transmit queue (QEMU sends a byte as soon as DR is written; on
+/// silicon this waits for TXE byte by byte).
+fn drain_tx<const A: usize, const B: usize>(u: &pac::USART1, dev: &mut Device<A, B>) {
+    while let Some(b) = dev.tx_pop() {
+        while u.sr().read().txe().bit_is_clear() {}
+        u.dr().write(|w| unsafe { w.bits(b as u16) });
+    }
+}
+
 #[entry]
 fn main() -> ! {
     let mut cp = cortex_m::Peripherals::take().unwrap();
@@ -136,6 +145,8 @@ fn main() -> ! {
             dev.on_rx(&chunk[..n]);
         }
         // data process task: one sample per elapsed 10 ms tick; transmit task at 10 Hz
+        // (after a late wake-up several ticks are due: the UART is drained after each one,
+        // so a burst of catch-up samples cannot overflow the transmit queue)
         let now = TICKS.load(Ordering::Acquire);
         while done != now {
             done = done.wrapping_add(1);
@@ -144,16 +155,9 @@ fn main() -> ! {
             if ev.tx_ready {
                 dev.transmit();
             }
+            drain_tx(u, dev);
         }
-        // the UART drains the transmit queue (QEMU sends a byte as soon as DR is written)
-        while u.sr().read().txe().bit_is_set() {
-            match dev.tx_pop() {
-                Some(b) => {
-                    u.dr().write(|w| unsafe { w.bits(b as u16) });
-                }
-                None => break,
-            }
-        }
+        drain_tx(u, dev);
         if dev.tx_pending() == 0
             && RX_HEAD.load(Ordering::Acquire) == RX_TAIL.load(Ordering::Relaxed)
         {
