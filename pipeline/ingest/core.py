@@ -28,7 +28,6 @@ Gaps are never filled. Every source is read in chunks; memory does not grow with
 from __future__ import annotations
 
 import datetime as _dt
-import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,9 +35,10 @@ from pathlib import Path
 import numpy as np
 
 from headmon.device import DEFAULT_DESCRIPTOR, DeviceDescriptor, counts_to_si
-from headmon.errors import CorruptInput, InputError
+from headmon.errors import InputError
 from headmon.ingest import csvin, sdcard, serialcap
 from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
+from headmon.sdlog import HEADER_SIZE as SD_HEADER_SIZE
 
 FORMATS = ("auto", "sdlog", "serial", "csv", "image")
 SUPPORTED_TEXT = ("SD-card log files (start with the HMLOG header; --format sdlog), a directory of SD logs, "
@@ -401,7 +401,7 @@ def _ingest_sd(parts, w, params, events, report):
             stream.push(idx, raw)
             if len(seq):
                 last_seq = int(seq[-1])
-        n_full = (p.size - sdlog_header_size()) // 512
+        n_full = (p.size - SD_HEADER_SIZE) // 512
         prev_end_seq = (last_seq + 1) if last_seq is not None else p.header.first_block_seq + n_full
         if st.truncated_bytes:
             report.messages.append(f"{p.where}: {st.truncated_bytes} bytes after the last whole block "
@@ -423,16 +423,11 @@ def _ingest_sd(parts, w, params, events, report):
                                  session_id=first.session_id, end_time_ns=stream.last_t)
 
 
-def sdlog_header_size():
-    from headmon.sdlog import HEADER_SIZE
-    return HEADER_SIZE
-
-
 def _sd_chunks(p, params, events, stream):
     st = p.stats
     seen_bad = seen_offs = 0
     trunc_seen = False
-    data_start = p.offset + sdlog_header_size()
+    data_start = p.offset + SD_HEADER_SIZE
     anchor = None   # (block position in the file, its first sample index) of a good block
     for idx, raw, seq, first in sdcard.iter_part_chunks(p, params.blocks_per_chunk, params.strict):
         if len(seq):
@@ -452,8 +447,9 @@ def _sd_chunks(p, params, events, stream):
         if st.truncated_bytes and not trunc_seen:
             trunc_seen = True
             end = p.end if p.end is not None else p.offset + p.size
-            events.add("truncated_block", stream.now_ns(), 0, file=str(p.path), offset=int(end - st.truncated_bytes),
-                       lost_bytes=int(st.truncated_bytes))
+            at = int(idx[-1]) + 1 if len(idx) else 0          # the lost block would have come next
+            events.add("truncated_block", stream._t(at) if len(idx) else stream.now_ns(), at, file=str(p.path),
+                       offset=int(end - st.truncated_bytes), lost_bytes=int(st.truncated_bytes))
         yield idx, raw, seq
 
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 import struct
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 

@@ -322,6 +322,3 @@ def first_frame_offset(data: bytes) -> int | None:
         if f.known:
             return f.offset
     return None
-
-
-TIME_SYNC_STRUCT = struct.Struct("<q")
