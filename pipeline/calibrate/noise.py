@@ -35,8 +35,10 @@ def pearson_kurtosis(x, axis=0):
     """Kurtosis (not excess: 3 for a Gaussian) along ``axis``; NaN for a constant signal."""
     x = np.asarray(x, float)
     d = x - x.mean(axis=axis, keepdims=True)
-    m2 = np.mean(d * d, axis=axis)
-    m4 = np.mean(d ** 4, axis=axis)
+    d *= d
+    m2 = np.mean(d, axis=axis)
+    d *= d
+    m4 = np.mean(d, axis=axis)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(m2 > 0, m4 / np.where(m2 > 0, m2 * m2, 1), np.nan)
 
@@ -64,12 +66,15 @@ def allan_deviation(x, fs_hz, n_taus=60, min_clusters=9, overlap=8):
     np.cumsum((x - x.mean(axis=0)).T, axis=1, out=theta[:, 1:])
     theta *= dt
     out = np.empty((len(ms), x.shape[1]))
+    buf = np.empty_like(theta)   # one work buffer for every cluster time (no allocation per tau)
     for i, m in enumerate(ms):
         m = int(m)
         step = max(1, m // overlap) if overlap else 1
         L = len(range(0, n + 1 - 2 * m, step))
         end = (L - 1) * step + 1
-        d = theta[:, 2 * m:2 * m + end:step] - 2 * theta[:, m:m + end:step]
+        d = buf[:, :L]
+        np.multiply(theta[:, m:m + end:step], -2.0, out=d)
+        d += theta[:, 2 * m:2 * m + end:step]
         d += theta[:, 0:end:step]
         tau = m * dt
         out[i] = np.sqrt(np.einsum("ij,ij->i", d, d) / (2 * tau * tau * L))
@@ -128,7 +133,7 @@ def noise(accel, gyro, mag, fs_hz, *, n_taus=60, min_duration_s=60.0, lsb=None, 
         out["sensors"][name] = {
             "unit": unit, "mean": x.mean(axis=0).tolist(), "variance": var.tolist(), "std": np.sqrt(var).tolist(),
             "kurtosis": pearson_kurtosis(x).tolist(),
-            "distinct_values": [int(len(np.unique(x[:, i]))) for i in range(x.shape[1])],
+            "distinct_values_first_1M": [int(len(np.unique(x[:1_000_000, i]))) for i in range(x.shape[1])],
             "white_noise_density": [r["white_noise_density"] for r in ro],
             "white_noise_density_unit": f"{unit}/sqrt(Hz)",
             "noise_density_one_sided": [float(np.sqrt(2) * r["white_noise_density"]) for r in ro],
