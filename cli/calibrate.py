@@ -181,6 +181,43 @@ def apply(input, cal_path, output, force, batch_size):
     echo(f"{output}: {s['samples']} samples calibrated with {cal_path} ({s['method']}, device {s['device_id']})")
 
 
+@calibrate.command()
+@click.argument("input", type=_PATH)
+@click.option("--cal", "cal_path", required=True, type=_PATH, help="Calibration JSON to check.")
+@click.option("--expect-mg", default="-707.1,-707.1,0", show_default=True,
+              help="Known acceleration of the still validation pose, mg, x,y,z (thesis: 45 deg, -707,-707,0).")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+def check(input, cal_path, expect_mg, as_json):
+    """VALIDATION.mcap -> Table 4.1 on stdout: a still pose of known acceleration, before and
+    after calibration, and the error in %.
+
+    \b
+    Example:
+      headmon calibrate check pose45.mcap --cal cal.json
+      headmon calibrate check flat.mcap --cal cal.json --expect-mg 0,0,1000
+    """
+    from headmon.calibrate.files import check_file, load_calibration
+    from headmon.errors import ConfigError
+
+    try:
+        exp = [float(v) for v in expect_mg.split(",")]
+        if len(exp) != 3:
+            raise ValueError
+    except ValueError:
+        raise ConfigError(f"--expect-mg takes three numbers x,y,z in mg, got {expect_mg!r}") from None
+    with _warnings_to_stderr():
+        r = check_file(input, load_calibration(cal_path), exp)
+    if as_json:
+        click.echo(json.dumps(r, indent=2))
+        return
+    fmt = lambda v: "n/a" if v is None else f"{v:.2f}"  # noqa: E731
+    click.echo(f"{'axis':<18}{'X':>12}{'Y':>12}{'Z':>12}")
+    click.echo(f"{'expected (mg)':<18}" + "".join(f"{v:>12.1f}" for v in r["expected_mg"]))
+    click.echo(f"{'pre-calibration':<18}" + "".join(f"{v:>12.4f}" for v in r["pre_calibration_mg"]))
+    click.echo(f"{'post-calibration':<18}" + "".join(f"{v:>12.4f}" for v in r["post_calibration_mg"]))
+    click.echo(f"{'error (%)':<18}" + "".join(f"{fmt(v):>12}" for v in r["error_pct"]))
+
+
 @calibrate.command(name="noise")
 @click.argument("input", type=_PATH)
 @output_option("Noise JSON (noise.json): variance, kurtosis, Allan deviation, filter noise values.")

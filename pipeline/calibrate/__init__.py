@@ -16,7 +16,8 @@ from headmon.calibrate.model import (Calibration, SensorCalibration, apply_calib
 from headmon.calibrate.static import (StaticParams, StillPeriod, find_still_periods,  # noqa: F401
                                       identify_six_poses, label_pose, still_mask)
 from headmon.calibrate.accel import (detect_ferraris_regions, ferraris, ferraris_from_regions,  # noqa: F401
-                                     multi_pose_accel, six_pose, six_pose_from_means)
+                                     multi_pose_accel, six_pose, six_pose_from_means,
+                                     validation_table)
 from headmon.calibrate.gyro import multi_pose_gyro, turntable  # noqa: F401
 from headmon.calibrate.mag import compass_heading, heading_check, mag_fit  # noqa: F401
 from headmon.calibrate.noise import allan_deviation, filter_noise, noise, pearson_kurtosis  # noqa: F401

@@ -374,3 +374,28 @@ def multi_pose_accel(periods, gravity=GRAVITY, min_poses=9, min_spread=0.05, whe
                      "raw_norm_error_mg": ((np.linalg.norm(means, axis=1) - gravity) / GRAVITY * 1000).tolist()})
     _check_plausible(sc, "multi-pose")
     return sc
+
+
+# ----------------------------------------------------------------------------- validation
+
+def validation_table(accel_raw, accel_cal, expected_mps2, fs_hz, gyro=None, params: StaticParams = StaticParams(),
+                     where="session"):
+    """The thesis's Table 4.1 check on a still validation pose (e.g. 45 deg: -707, -707, 0 mg).
+
+    Takes the longest still period of the recording; returns the mean readings before and
+    after calibration (mg), and the error in % of the expected value per axis (None where the
+    expected value is below 10 mg: the thesis wrote "n/a" for its z axis).
+    """
+    periods = find_still_periods(accel_raw, gyro, fs_hz, params)
+    if not periods:
+        raise DegenerateInput(f"{where}: no still period of at least {params.min_still_s} s; the validation pose "
+                              "must be held still")
+    p = max(periods, key=lambda q: q.n)
+    pre = np.asarray(accel_raw, float)[p.start:p.stop].mean(axis=0) / GRAVITY * 1000
+    post = np.asarray(accel_cal, float)[p.start:p.stop].mean(axis=0) / GRAVITY * 1000
+    exp = np.asarray(expected_mps2, float) / GRAVITY * 1000
+    err = [None if abs(e) < 10 else float(abs(q - e) / abs(e) * 100) for q, e in zip(post, exp)]
+    err_pre = [None if abs(e) < 10 else float(abs(q - e) / abs(e) * 100) for q, e in zip(pre, exp)]
+    return {"samples": [p.start, p.stop], "expected_mg": exp.tolist(), "pre_calibration_mg": pre.tolist(),
+            "post_calibration_mg": post.tolist(), "error_pct": err, "pre_error_pct": err_pre,
+            "post_error_mg": (post - exp).tolist()}

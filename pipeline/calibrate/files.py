@@ -418,6 +418,22 @@ def apply_file(src, cal: Calibration, dst, *, force=False, command=None, batch_s
     return {k: v for k, v in summary.items() if k != "calibration"}
 
 
+# ----------------------------------------------------------------------------- check
+
+def check_file(src, cal: Calibration, expected_mg=(-707.1, -707.1, 0.0), params: StaticParams = StaticParams()):
+    """Table 4.1 of the thesis for a still validation recording: pre/post means and error %."""
+    from headmon.calibrate.accel import validation_table
+
+    if "accel" not in cal.sensors:
+        raise ConfigError("the calibration has no accelerometer to check")
+    rec = read_imu(src)
+    a_cal, _, _ = apply_calibration(rec["accel"], None, None, cal)
+    exp = np.asarray(expected_mg, float) / 1000 * GRAVITY
+    out = validation_table(rec["accel"], a_cal, exp, rec["fs"], rec["gyro"], params, where=str(src))
+    out["source"] = str(src)
+    return out
+
+
 # ----------------------------------------------------------------------------- noise
 
 def noise_file(src, dst=None, *, min_duration_s=60.0, calibration: Calibration | None = None):

@@ -34,7 +34,7 @@ def sessions(tmp_path_factory, sim):
 
 
 def test_help(capsys):
-    for sub in ("fit", "apply", "noise", "show", "import", "export"):
+    for sub in ("fit", "apply", "check", "noise", "show", "import", "export"):
         code, out, _ = run(capsys, "calibrate", sub, "--help")
         assert code == 0 and "Example:" in out and "->" in out.splitlines()[2]
 
@@ -134,3 +134,28 @@ def test_noise_command(capsys, sim, tmp_path):
     params_with_noise(FuseParams(method="kalman"), d)
     code, _, err = run(capsys, "calibrate", "noise", str(raw), "-o", str(out), "--min-duration-s", "600")
     assert code == 1 and "needs at least 600 s" in err
+
+
+def test_table_4_1_check(capsys, sim, tmp_path):
+    """Six-pose on a levelled fixture, then the thesis's 45 deg validation pose of the same device."""
+    from headmon.simulate.base import PoseScenario, PoseSequence, pose_up
+    from headmon.simulate.session import Session
+
+    seed = 11
+    six = sim.write_raw_mcap(sim.fixture_session(seed, turns=False), tmp_path / "six.mcap")
+    seq = PoseSequence(pose_up([-1.0, -1.0, 0.0], 0.7), p0=(0, 0, 0.75))
+    seq.hold("pose-45", 30.0)
+    sc = PoseScenario(seq, rate_hz=100.0)
+    sc.name = sc.stream_name = "validation-45"
+    sc.meta = {}
+    val = sim.write_raw_mcap(Session(sc, seed=seed), tmp_path / "pose45.mcap")
+    cal = tmp_path / "cal.json"
+    assert run(capsys, "calibrate", "fit", "--method", "six-pose", str(six), "-o", str(cal))[0] == 0
+    code, out, err = run(capsys, "calibrate", "check", str(val), "--cal", str(cal), "--json")
+    assert code == 0, err
+    r = json.loads(out)
+    assert r["error_pct"][0] <= 0.1 and r["error_pct"][1] <= 0.1 and r["error_pct"][2] is None
+    assert abs(r["post_error_mg"][2]) <= 1.0
+    assert max(r["pre_error_pct"][:2]) > 1.0       # the nominal sensitivities are a few % off
+    code, out, _ = run(capsys, "calibrate", "check", str(val), "--cal", str(cal))
+    assert code == 0 and out.splitlines()[0].split() == ["axis", "X", "Y", "Z"] and "n/a" in out
