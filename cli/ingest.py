@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import echo, output_option, strict_option
+from headmon.cli.common import echo, output_option, progress, strict_option
 from headmon.errors import InputError
 
 FORMATS = ("auto", "sdlog", "serial", "csv", "image")
@@ -65,8 +65,16 @@ def ingest(sources, output, fmt, strict, start_time, session_id, columns, rate_h
         return
     if not sources:
         raise InputError("no input: pass SD log files, a directory, a card image, a capture or a CSV, or --port DEV")
-    from headmon.ingest.core import ingest as run
-    rep = run(list(sources), output, params, command=command)
+    from headmon.ingest.core import ingest as run, total_bytes
+    total = max(1, total_bytes(sources))
+    done = [0]
+
+    with progress(length=total, label="ingest") as bar:
+        def step(n):
+            done[0] += n
+            bar.update(n)
+        rep = run(list(sources), output, params, command=command, progress=step)
+        bar.update(max(0, total - done[0]))   # parts of a card image that hold no log
     for m in rep.messages:
         echo(f"Warning: {m}")
     ls = rep.link_stats

@@ -262,6 +262,7 @@ class _Report:
     link_stats: dict = field(default_factory=dict)
     device: dict = field(default_factory=dict)
     messages: list = field(default_factory=list)   # human-readable notes for the CLI
+    progress: object = None                          # callable(bytes done since the last call)
 
 
 def _file_info(path: Path) -> dict:
@@ -290,8 +291,22 @@ def _resolve_format(sources: list[Path], fmt: str) -> str:
     return kinds.pop()
 
 
-def ingest(sources, output, params: IngestParams = IngestParams(), command: str | None = None) -> _Report:
+def total_bytes(sources) -> int:
+    """Bytes a progress bar for :func:`ingest` counts to (regular files and directories' files)."""
+    n = 0
+    for s in map(Path, sources):
+        if s.is_dir():
+            n += sum(p.stat().st_size for p in s.rglob("*") if p.is_file())
+        elif s.exists():
+            n += sdcard._size(s)
+    return n
+
+
+def ingest(sources, output, params: IngestParams = IngestParams(), command: str | None = None,
+           progress=None) -> _Report:
     """Ingest ``sources`` (paths of one recording) into the MCAP ``output``; returns a report.
+
+    ``progress``: called with the number of input bytes done since its last call.
 
     Raises InputError (missing, unrecognised, wrong version, CSV header problems) and, with
     ``params.strict``, CorruptInput at the first corrupt byte.
@@ -330,6 +345,9 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
     prov["inputs"] = [{"path": d["path"], "sha256": d["sha256"]} for d in file_infos]
 
     report = _Report(format=fmt, files=file_infos)
+    report.progress = progress or (lambda n: None)
+    if fmt in ("sdlog", "image"):
+        report.progress(SD_HEADER_SIZE * len(parts))
     with StageWriter(output, command=command) as sw:
         w = AsyncWriter(sw)
         try:
@@ -397,8 +415,12 @@ def _ingest_sd(parts, w, params, events, report):
                        first_block_seq=p.header.first_block_seq, missing_blocks=missing)
         st = p.stats
         last_seq = None
+        done = 0
         for idx, raw, seq in _sd_chunks(p, params, events, stream):
             stream.push(idx, raw)
+            now = 512 * (st.blocks + st.bad_blocks + st.empty_blocks) + st.truncated_bytes
+            report.progress(now - done)
+            done = now
             if len(seq):
                 last_seq = int(seq[-1])
         n_full = (p.size - SD_HEADER_SIZE) // 512
@@ -462,7 +484,10 @@ def _ingest_serial(files, w, params, events, report):
     for path in files:
         reader = serialcap.LinkReader(path, strict=params.strict)
         readers.append(reader)
+        done = 0
         for k, (idx, raw) in enumerate(serialcap.iter_capture_chunks(Path(path), reader)):
+            report.progress(reader.dec.stats.bytes_in - done)
+            done = reader.dec.stats.bytes_in
             if not stream._locked:
                 if reader.descriptor is not None:
                     stream.descriptor = reader.descriptor
