@@ -166,3 +166,26 @@ def test_event_count_is_bounded_for_a_bad_link(tmp_path):
     assert summary["crc_error"] == 1500 and summary["gap"] == 1499
     ls = f.metadata["link_stats"]
     assert ls["crc_errors"] == 1500 and ls["sequence_gaps"] == 1499 and ls["events_by_kind"]["crc_error"] == 1500
+
+
+@pytest.mark.parametrize("columns, want", [
+    ("time=t@s,accel=ax;ay@g", "accel= needs three columns"),
+    ("time=nope@s", "no column 'nope'"),
+    ("speed=t@s", "unknown field 'speed'"),
+    ("time=t@fortnights", "unknown unit 'fortnights' for time"),
+    ("time", "is not FIELD=COLUMN"),
+])
+def test_columns_option_errors(tmp_path, columns, want):
+    csv = _write(tmp_path / "c.csv", "t,ax,ay,az\n0,1,2,3\n")
+    with pytest.raises(InputError, match=want):
+        ingest([csv], tmp_path / "o.mcap", IngestParams(columns=columns))
+
+
+def test_start_time_forms():
+    from headmon.ingest.core import parse_time
+    assert parse_time("2026-12-12T10:00:00Z") == parse_time("2026-12-12T10:00:00") == 1_797_069_600_000_000_000
+    assert parse_time("2026-12-12T11:00:00+01:00") == 1_797_069_600_000_000_000
+    assert parse_time("1797069600000000000") == 1_797_069_600_000_000_000
+    assert parse_time("1.5s") == 1_500_000_000
+    with pytest.raises(InputError, match="--start-time: cannot read 'yesterday'"):
+        parse_time("yesterday")
