@@ -267,6 +267,9 @@ def fit_file(method, paths, *, base: Calibration | None = None, params: StaticPa
     where = ", ".join(str(p) for p in paths)
     accel, gyro, mag = _concat(recs, "accel"), _concat(recs, "gyro"), _concat(recs, "mag")
     fsa, fsg, fsm = (_full_scale(recs[0], s) for s in ("accel", "gyro", "mag"))
+    if method in ("ferraris", "multi-pose") and len(recs) > 1:
+        raise ConfigError(f"{method} integrates the gyroscope between still periods, which needs one continuous "
+                          f"recording; got {len(recs)} session files (record the procedure in one go)")
     sensors = {}
     if method == "six-pose":
         sensors["accel"] = six_pose(accel, fs, gyro, params=params, gravity=gravity, full_scale=fsa,
