@@ -209,14 +209,20 @@ def analyse(t_ns, gyro, accel, mag=None, orientation=None, gyro_bias=None, sampl
     _add_start(b, t, gyro - bias, accel, still, rate, track, p)
     pairs = b.pairs()
     if len(pairs) == 0:
-        msg = ("no skating found: no two consecutive curve exits (half a turn of the head each, "
-               f"at over {p.detect.min_speed_mps:g} m/s on a {track.radius_m:g} m radius) in "
-               f"{t[-1]:.1f} s; the laps table is empty")
+        msg = (f"no skating found in {t[-1]:.1f} s: {len(b.curves)} curve(s) (half a turn of the head while "
+               "accelerating towards the curve centre, over "
+               f"{p.detect.min_speed_mps:g} m/s on a {track.radius_m:g} m radius) and no two consecutive curve "
+               "exits; the laps table is empty (wrong --track, or not a skating session?)")
         messages.append(msg)
         return _empty_result(t_ns, q1, bias, flags, aw1, lat1, b, track, rate, passes, messages,
                              integrate_speed(t, np.sum(aw1 * np.stack([np.cos(yaw1), np.sin(yaw1), np.zeros(n)], 1), 1)))
     direction = b.direction
     trk = track if direction == track.direction else _with_direction(track, direction)
+    rr = b.curve_radius_m / track.radius_m
+    if np.isfinite(rr) and not 0.6 <= rr <= 1.6:
+        messages.append(f"the curves were skated on a radius of about {b.curve_radius_m:.1f} m, not the "
+                        f"{track.radius_m:g} m of the {track.length_m:g} m track: check --track / --radius "
+                        "(half-lap distances and speeds assume that track)")
     tb = b.t_s
     # -- first-pass forward acceleration along the head's heading, first speed estimate
     fwd1 = np.stack([np.cos(yaw1), np.sin(yaw1), np.zeros(n)], axis=1)
@@ -512,7 +518,9 @@ COMPARE_UNITS = {
 
 
 def pick_compare(result: LapsResult, which=None):
-    """The two half laps to compare: ``which`` (two 1-based numbers) or the fastest and the slowest."""
+    """The two half laps to compare: ``which`` (two 1-based numbers) or the fastest and the
+    slowest — of the flying half laps (a standing-start half lap is left out of the default
+    choice when there are at least two others, since it is slow for another reason)."""
     hl = np.asarray(result.table["half_lap"])
     if len(hl) == 0:
         raise DegenerateInput("no half laps to compare: the session has no skating")
@@ -522,7 +530,10 @@ def pick_compare(result: LapsResult, which=None):
             if x not in hl:
                 raise InputError(f"--compare: there is no half lap {x} (the session has half laps 1-{hl.max()})")
         return a, c
-    v = np.asarray(result.table["speed_mps"])
+    v = np.asarray(result.table["speed_mps"], dtype=float)
+    flying = np.asarray(result.table["start_source"]) != "start"
+    if flying.sum() >= 2:
+        hl, v = hl[flying], v[flying]
     return int(hl[np.argmax(v)]), int(hl[np.argmin(v)])
 
 

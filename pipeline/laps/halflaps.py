@@ -12,9 +12,12 @@ are only looked for where a curve ends, and curves are found from the turning of
    skater at speed ``v`` turns at ``v / r`` in the curves and hardly at all on the straights.
    A curve is a run with yaw rate above ``min_speed_mps / r`` (runs closer than
    ``merge_s`` merged) whose heading change is half a turn (``pi``, accepted within
-   ``heading_tol``). The skating direction (counter-clockwise normally) is the sign of the
-   turning. A pirouette, a look around while standing or a wobble fail the heading test;
-   so does the partial curve of a cool-down glide.
+   ``heading_tol``) and whose median lateral acceleration reaches ``centripetal_frac`` of
+   ``omega^2 r`` (moving on the curve, the head accelerates towards its centre at
+   ``v^2 / r = omega^2 r``; a turn on the spot, as walkers make at the end of a corridor,
+   turns as much with almost none). The skating direction (counter-clockwise normally) is
+   the sign of the turning. A pirouette, a look around while standing or a wobble fail the
+   heading test; so does the partial curve of a cool-down glide.
 2. Yaw exit. Where the yaw rate falls through half of the curve's median rate (linear
    interpolation between samples, so sub-sample timing).
 3. Boundary (``event``):
@@ -44,8 +47,11 @@ are only looked for where a curve ends, and curves are found from the turning of
    ``pi`` (``source="filled"``). Intervals too long for skating (``max_period_frac`` of the
    period), without half a turn, or whose mean speed ``(L/2) / duration`` differs by more
    than ``speed_tol`` from the speed at which the head turned in the curve (``omega r``; a
-   cool-down glide that ends in a curve, or the wrong ``--track``) separate skating bouts:
-   no half lap spans them.
+   cool-down glide that ends in a curve) separate skating bouts: no half lap spans them.
+
+The radius of the curves the head moved on, ``lateral / omega^2`` (median over the curves),
+is reported (``curve_radius_m``): it tells a wrong ``--track`` (which the timing alone
+cannot, as every oval's half lap is about 6.5-7.5 curve radii long).
 """
 from __future__ import annotations
 
@@ -75,6 +81,7 @@ class DetectParams:
     min_period_frac: float = 0.55      # intervals shorter than this x the period are extras
     max_period_frac: float = 1.8       # intervals longer than this x the period end a skating bout
     speed_tol: float = 0.35            # half-lap mean speed vs curve speed (omega r): allowed relative mismatch
+    centripetal_frac: float = 0.4      # a curve's lateral acceleration must reach this x omega^2 r
 
     def __post_init__(self):
         if self.event not in EVENTS:
@@ -109,6 +116,7 @@ class HalfLapBoundaries:
     entry_t_s: np.ndarray | None = None   # (K,) entry time of the curve each boundary ends (NaN: filled)
     d_m: np.ndarray | None = None         # (K,) distance of each boundary (m, 0 at the first exit; set by laps.core)
     speed_ratio: np.ndarray | None = None  # half-lap mean speed / curve speed (omega r) of the accepted intervals
+    curve_radius_m: float = float("nan")  # radius of the curves the head moved on: median of lateral / omega^2
 
     def pairs(self):
         """(k, k+1) index pairs of consecutive boundaries that form a half lap."""
@@ -203,8 +211,14 @@ def detect_half_laps(t_s, lateral, yaw_rate, rate_hz, radius_m, straight_m,
     curves = []
     for a, b in zip(starts, ends):
         dpsi = heading[b - 1] - (heading[a - 1] if a > 0 else 0.0)
-        if abs(dpsi - np.pi) <= p.heading_tol * np.pi:
-            curves.append((int(a), int(b)))
+        if abs(dpsi - np.pi) > p.heading_tol * np.pi:
+            continue
+        # on a curve of radius r the head accelerates sideways at omega^2 r (= v^2 / r);
+        # a turn on the spot (walking, standing) turns as much with almost none
+        wmed = float(np.median(w[a:b]))
+        if np.median(lat[a:b]) < p.centripetal_frac * wmed * wmed * radius_m:
+            continue
+        curves.append((int(a), int(b)))
     if not curves:
         out = HalfLapBoundaries(np.zeros(0), np.zeros(0, np.int64), np.zeros(0, "U12"), np.zeros(0, np.int64),
                                 0, yaw_rate=w, lateral=lat, heading=heading, rejected=len(starts))
@@ -289,13 +303,14 @@ def detect_half_laps(t_s, lateral, yaw_rate, rate_hz, radius_m, straight_m,
                 bt[k] = _time_at_heading(t, heading, np.interp(bt[k - 1], t, heading) + np.pi, bt[k - 1])
         bsrc = ["heading"] * len(bt)
     idx = np.clip(np.searchsorted(t, bt), 0, n - 1)
+    radius_est = float(np.median([np.median(lat[a:b]) / np.median(w[a:b]) ** 2 for a, b in curves]))
     same = np.diff(np.array(bout)) == 0 if len(bout) > 1 else np.zeros(0, bool)
     if same.any():
         period = float(np.median(np.diff(bt)[same]))
     return HalfLapBoundaries(bt, idx.astype(np.int64), np.array(bsrc, dtype="U12"), np.array(bout, np.int64),
                              direction, curves=curves, period_s=period, yaw_rate=w, lateral=lat, heading=heading,
                              rejected=rejected, entry_t_s=np.array(bentry, dtype=float),
-                             speed_ratio=np.array(ratios, dtype=float))
+                             speed_ratio=np.array(ratios, dtype=float), curve_radius_m=radius_est)
 
 
 def _crossing_up(t, y, level, i0, i1):

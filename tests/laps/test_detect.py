@@ -4,14 +4,15 @@ import numpy as np
 import pytest
 
 from headmon.laps.halflaps import DetectParams, detect_half_laps, lowpass
-from headmon.laps.track import Track
+from headmon.laps.track import Track, make_track
 
 TRACK = Track()
 RATE = 100.0
 
 
-def signals(n_half=8, v=8.0, seed=0, noise=0.0, stroke=1.5, pre_s=5.0):
+def signals(n_half=8, v=8.0, seed=0, noise=0.0, stroke=1.5, pre_s=5.0, track=None):
     """Yaw rate and lateral acceleration of a skater at constant speed, with true exit times."""
+    TRACK = track or globals()["TRACK"]
     rng = np.random.default_rng(seed)
     L2 = TRACK.half_lap_m
     dur = pre_s + n_half * L2 / v + 5.0
@@ -42,6 +43,16 @@ def test_every_exit_found_once(noise):
     assert b.period_s == pytest.approx(TRACK.half_lap_m / 8.0, rel=0.02)
 
 
+def test_long_track():
+    lt = make_track("long")
+    t, lat, yaw, exits = signals(v=12.0, track=lt, noise=0.5)
+    b = detect_half_laps(t, lat, yaw, RATE, lt.radius_m, lt.straight_m, DetectParams())
+    assert len(b.t_s) == len(exits) and np.max(np.abs(b.t_s - exits)) < 0.15
+    assert b.curve_radius_m == pytest.approx(26.5, rel=0.1)
+    # the curves' radius tells a wrong --track (laps.core warns)
+    assert detect(t, lat, yaw).curve_radius_m == pytest.approx(26.5, rel=0.1)
+
+
 def test_clockwise_skating_is_detected_too():
     t, lat, yaw, exits = signals()
     b = detect(t, -lat, -yaw)
@@ -61,8 +72,8 @@ def test_spurious_dips_on_the_straights_do_not_add_boundaries():
 def test_missing_lateral_drop_falls_back_to_the_yaw_exit():
     t, lat, yaw, exits = signals()
     k = 3
-    m = (t > exits[k] - 4) & (t < exits[k] + 2)
-    lat[m] = 0.0  # no lateral signal around this exit (e.g. a flat-lined axis)
+    m = (t > exits[k] - 1.2) & (t < exits[k] + 2)
+    lat[m] = 8.0 ** 2 / 8.5  # no lateral drop within the search window (e.g. a stuck axis)
     b = detect(t, lat, yaw)
     assert len(b.t_s) == len(exits)
     assert b.source[k] == "yaw_exit"

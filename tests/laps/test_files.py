@@ -56,10 +56,12 @@ def test_cli_end_to_end_on_a_simulated_session(skate_files):
     assert set(np.unique(s["half_lap"])) == set(range(0, len(hl) + 1))
     assert sp.metadata["track"]["radius_m"] == 8.5
     assert sp.metadata["laps"]["n_half_laps"] == len(hl)
-    # the comparison: fastest and slowest, 500 aligned rows each
+    # the comparison: fastest and slowest flying half lap (not the standing start), 500 rows each
     c = pq.read_table(d / "cmp.parquet")
     h = c.column("half_lap").to_numpy()
-    assert c.num_rows == 1000 and set(h) == {int(np.argmax(v)) + 1, int(np.argmin(v)) + 1}
+    assert c.num_rows == 1000 and set(h) == {int(np.argmax(v[1:])) + 2, int(np.argmin(v[1:])) + 2}
+    ph = c.column("phase").to_numpy()
+    assert ph.min() == 0 and ph.max() == 1
     assert "accel_lateral_mps2" in c.column_names and b"units" in c.schema.metadata
 
 

@@ -167,3 +167,29 @@ def test_session_without_skating_gives_empty_table_and_message():
     assert r.messages and "no skating" in r.messages[0]
     assert all(len(v) == 0 for v in r.table.values())
     assert np.all(r.half_lap == 0)
+
+
+def test_start_offset_moves_the_start_line():
+    from headmon.laps import make_track
+    s, a, g, m = session(2, "noisy")
+    r0 = result(2, "noisy")
+    r = analyse(s.t_ns, g, a, m, sample_index=s.sample_index, track=make_track("short", start_offset_m=10.0))
+    # the standing start is taken to be on the start line, 10 m past a curve exit: the first
+    # half lap is 10 m shorter, positions are counted from the start line
+    assert r.table["distance_m"][0] == pytest.approx(55.56 - 10)
+    assert r.table["distance_m"][1] == pytest.approx(55.56)
+    after = r.t_ns >= r.table["t_end_ns"][0]  # after the first exit (before it, both stand on their start line)
+    d = np.mod(r.track_position - (r0.track_position - 10.0) + 55.56, 111.12) - 55.56
+    assert np.percentile(np.abs(d[after]), 99) < 0.5
+    pre = r.track_position[r.t_ns < r.table["t_start_ns"][0]]
+    assert np.all(np.minimum(pre, 111.12 - pre) < 0.5)
+    assert np.allclose(r.table["t_start_ns"], r0.table["t_start_ns"])
+
+
+def test_wrong_track_is_reported():
+    from headmon.laps import make_track
+    s, a, g, m = session(1, "noisy")
+    r = analyse(s.t_ns, g, a, m, sample_index=s.sample_index, track=make_track("long"))
+    assert r.n_half_laps == 0 and "--track" in r.messages[0]
+    r = analyse(s.t_ns, g, a, m, sample_index=s.sample_index, track=make_track("short", radius_m=5.0))
+    assert any("radius of about 8" in x for x in r.messages)
