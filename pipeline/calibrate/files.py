@@ -413,12 +413,12 @@ def apply_file(src, cal: Calibration, dst, *, force=False, command=None, batch_s
             if name in ("provenance", "calibration"):
                 continue
             w.add_metadata(name, val)
-        summary = {"method": cal.method, "device_id": cal.device_id, "date": cal.date,
-                   "sensors": sorted(cal.sensors), "uncalibrated": missing, "samples": n,
-                   "forced": bool(force and cal.device_id and dev_id and cal.device_id != dev_id),
-                   "calibration": cal.to_dict()}
-        w.add_metadata("calibration", summary)
-    return {k: v for k, v in summary.items() if k != "calibration"}
+        applied = {"samples": n, "uncalibrated": missing, "file_device_id": dev_id,
+                   "forced": bool(force and cal.device_id and dev_id and cal.device_id != dev_id)}
+        # the whole calibration file, so the output says exactly what was applied
+        w.add_metadata("calibration", {**cal.to_dict(), "applied": applied})
+    return {"method": cal.method, "device_id": cal.device_id, "date": cal.date, "sensors": sorted(cal.sensors),
+            **applied}
 
 
 # ----------------------------------------------------------------------------- check

@@ -98,4 +98,9 @@ def test_apply_in_batches_and_copy_through(tmp_path):
     np.testing.assert_array_equal(f.read("/accel_world")["accel"], a * 0.5)
     assert [e["detail"] for e in f.events()] == [{"k": 1}, {"k": 2}]
     assert f.metadata["link_stats"] == {"gaps": 0}
-    assert f.metadata["calibration"]["uncalibrated"] == ["mag"]
+    assert f.metadata["calibration"]["applied"]["uncalibrated"] == ["mag"]
+    assert f.metadata["calibration"]["format"] == "headmon-calibration"
+    # the report stage reads it as a calibration
+    from headmon.report.recording import calibration_rows
+    rows, res = calibration_rows(f.metadata["calibration"])
+    assert [r[0] for r in rows] == ["accel", "gyro", "mag"] and rows[2][1].startswith("not calibrated")
