@@ -146,9 +146,11 @@ class Fuser:
 
     ``outputs`` is a dict with ``orientation`` (the rows for ``log_time``/``sample_index``,
     see the module doc) and ``imu_filtered``; both carry their own ``log_time`` and
-    ``sample_index`` because offline VQF and the zero-phase FIR emit their rows late. Online
-    methods with a causal FIR return every row they are given at once. Call :meth:`finish`
-    after the last batch to flush what is still buffered.
+    ``sample_index`` because some rows are emitted late: offline VQF works in windows, the
+    zero-phase FIR lags M/2 samples, and complementary/Kalman hold back the first ``init_s``
+    seconds after a (re)start until their initial alignment window is complete. The default
+    (online VQF, causal FIR) returns every row it is given at once. Call :meth:`finish` after
+    the last batch to flush what is still buffered.
 
     Live use (``headmon live``): one Fuser per stream, fed whatever batches arrive::
 
@@ -172,6 +174,7 @@ class Fuser:
         self._q_hold = np.full(4, np.nan)
         self._b_hold = np.zeros(3)
         self._prev_pos = None
+        self._init_buf = None
         self._bias_carry = np.zeros(3)
         self._fir_pending_t = np.empty(0, np.int64)
         self._fir_pending_i = np.empty(0, np.int64)
@@ -283,7 +286,7 @@ class Fuser:
         """Flush buffered rows (offline VQF windows, the zero-phase FIR tail)."""
         if self._fir is None:
             return self._empty()
-        ori = self._offline_flush() if self.p.offline else None
+        ori = self._offline_flush() if self.p.offline else self._init_flush()
         fir = self._fir_flush()
         return {"orientation": ori if ori is not None else _merge([]), "imu_filtered": fir if fir is not None else _merge([])}
 
@@ -336,6 +339,33 @@ class Fuser:
         return (k < self._init_samples).view(np.uint8) * np.uint8(FLAG_INIT)
 
     def _online_step(self, t, idx, gyr, acc, mg, valid, restart):
+        """VQF: process at once. Complementary/Kalman start from the initial alignment of the
+        first ``init_s`` seconds (eqs. 11-16), so after a (re)start their rows are held back
+        until that window is complete (or the segment ends): the result never depends on how
+        the stream was cut into batches."""
+        if isinstance(self._est, VqfEstimator):
+            return self._online_process(t, idx, gyr, acc, mg, valid, restart)
+        parts = []
+        if restart:
+            parts.append(self._init_flush())
+            self._init_buf = {"t": t, "idx": idx, "gyr": gyr, "acc": acc, "mg": mg, "valid": valid}
+        elif self._init_buf is not None:
+            B = self._init_buf
+            new = {"t": t, "idx": idx, "gyr": gyr, "acc": acc, "mg": mg, "valid": valid}
+            self._init_buf = {k: None if B[k] is None else np.concatenate([B[k], new[k]]) for k in B}
+        else:
+            return self._online_process(t, idx, gyr, acc, mg, valid, False)
+        if len(self._init_buf["t"]) >= max(1, self._init_samples):
+            parts.append(self._init_flush())
+        return _merge(parts)
+
+    def _init_flush(self):
+        B, self._init_buf = self._init_buf, None
+        if B is None or not len(B["t"]):
+            return None
+        return self._online_process(B["t"], B["idx"], B["gyr"], B["acc"], B["mg"], B["valid"], True)
+
+    def _online_process(self, t, idx, gyr, acc, mg, valid, restart):
         n = len(t)
         if restart:
             self._est.reset()

@@ -120,6 +120,9 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
                         accel=i["accel"], gyro=i["gyro"], mag=i["mag"])
 
         for d in f.iter_batches("/imu", batch_size=batch_size):
+            if fuser.rate_hz is None and len(d["log_time"]) > 1:  # from the whole first read batch
+                from headmon.fuse.core import estimate_rate_hz
+                fuser.rate_hz = estimate_rate_hz(d["log_time"], d["sample_index"])
             w.write("/imu", "Imu", d["log_time"], sample_index=d["sample_index"], accel=d["accel"],
                     gyro=d["gyro"], mag=d["mag"])
             m = d.get("mag")
