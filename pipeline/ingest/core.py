@@ -262,7 +262,7 @@ class _Report:
     link_stats: dict = field(default_factory=dict)
     device: dict = field(default_factory=dict)
     messages: list = field(default_factory=list)   # human-readable notes for the CLI
-    progress: object = None                          # callable(bytes done since the last call)
+    progress: object = staticmethod(lambda n: None)  # callable(bytes done since the last call)
 
 
 def _file_info(path: Path) -> dict:
