@@ -313,43 +313,82 @@ def motion_onset(t, gyro, accel, i_still_end, rate_hz, accel_tol=0.3, gyro_tol=0
     return float(t[j])
 
 
+def _standing_start(t, gyro, accel, still, rate, t_lo, t_first, dist0, p):
+    """Motion onset (s) of a standing start between ``t_lo`` and the first exit ``t_first``
+    of a bout, or None: the skater stood still (a run of at least ``still_window_s``) and
+    then reached the exit at a plausible mean speed."""
+    i_lo, i1 = int(np.searchsorted(t, t_lo)), int(np.searchsorted(t, t_first))
+    st = np.flatnonzero(still[i_lo:i1])
+    if len(st) == 0:
+        return None
+    i_end = i_lo + int(st[-1])
+    moving = np.flatnonzero(~still[i_lo:i_end + 1])
+    run = i_end - (i_lo + int(moving[-1]) + 1 if len(moving) else i_lo)
+    if run < int(p.still_window_s * rate):
+        return None
+    on = motion_onset(t, gyro, accel, i_end, rate, p.onset_accel_m_s2, p.onset_gyro_rad_s)
+    if on is None or on >= t_first:
+        return None
+    if not (p.detect.min_speed_mps * 0.5 <= dist0 / (t_first - on) <= 20.0):
+        return None
+    return on
+
+
 def _add_start(b, t, gyro, accel, still, rate, track, p):
-    """Set ``b.d_m`` (distance of every boundary, 0 at the first curve exit) and, when the
-    skater stood still shortly before the first curve exit (a standing start on the start
-    line), prepend a boundary at the motion onset (``source="start"``), so the first half
-    lap (start line to first exit, :func:`start_distance`) is counted too."""
+    """Add standing starts and set the distance of every boundary (``b.d_m``).
+
+    When the skater stood still shortly before the first curve exit of a skating bout (a
+    standing start on the start line), a boundary is put at the motion onset
+    (``source="start"``) so that half lap (start line to first exit,
+    :func:`start_distance`) is counted too. Distances: 0 at the first curve exit of the
+    session, ``L/2`` per half lap; a later bout that starts standing starts again on the
+    start line (the next distance that is the start line's), one without a standing start
+    simply continues (the distance between bouts is released in the filter anyway)."""
     k = len(b.t_s)
     b.d_m = np.zeros(k)
     if k == 0:
         return
-    # distances within bouts (each bout restarts; the filter releases the distance there)
-    d = np.zeros(k)
-    for i in range(1, k):
-        d[i] = d[i - 1] + track.half_lap_m
-    b.d_m = d
-    t1 = b.t_s[0]
-    i1 = int(np.searchsorted(t, t1))
-    st = np.flatnonzero(still[:i1])
-    if len(st) == 0:
-        return
-    i_end = int(st[-1])
-    # the still run must be real (>= still_window_s) and the start close enough to the exit
-    run = i_end - (np.flatnonzero(~still[:i_end + 1])[-1] + 1 if (~still[:i_end + 1]).any() else 0)
-    if run < int(p.still_window_s * rate):
-        return
-    on = motion_onset(t, gyro, accel, i_end, rate, p.onset_accel_m_s2, p.onset_gyro_rad_s)
-    if on is None or on >= t1:
-        return
+    L, L2 = track.length_m, track.half_lap_m
     dist0 = start_distance(track)
-    v_mean = dist0 / (t1 - on)
-    if not (p.detect.min_speed_mps * 0.5 <= v_mean <= 20.0):
-        return
-    b.t_s = np.concatenate([[on], b.t_s])
-    b.index = np.concatenate([[min(int(np.searchsorted(t, on)), len(t) - 1)], b.index])
-    b.source = np.concatenate([np.array(["start"], dtype=b.source.dtype), b.source])
-    b.bout = np.concatenate([[b.bout[0]], b.bout])
-    b.entry_t_s = np.concatenate([[np.nan], b.entry_t_s])
-    b.d_m = np.concatenate([[-dist0], b.d_m])
+    first_exit = track.half_lap_m if track.start_offset_m < track.half_lap_m else track.length_m
+    cols = {"t_s": [], "index": [], "source": [], "bout": [], "entry_t_s": [], "d_m": []}
+    last_d = None
+    bouts = list(dict.fromkeys(b.bout.tolist()))
+    for j, bo in enumerate(bouts):
+        idx = np.flatnonzero(b.bout == bo)
+        t_lo = t[0] if j == 0 else b.t_s[np.flatnonzero(b.bout == bouts[j - 1])[-1]]
+        on = _standing_start(t, gyro, accel, still, rate, t_lo, b.t_s[idx[0]], dist0, p)
+        if last_d is None:
+            d_first = 0.0
+        elif on is not None:
+            # the start line's distance: s(origin) = first_exit + d = start_offset (mod L)
+            d_start = last_d + np.mod(track.start_offset_m - first_exit - last_d, L)
+            if d_start - last_d < 1.0:
+                d_start += L
+            d_first = d_start + dist0
+        else:
+            d_first = last_d + L2
+        if on is not None:
+            cols["t_s"].append(on)
+            cols["index"].append(min(int(np.searchsorted(t, on)), len(t) - 1))
+            cols["source"].append("start")
+            cols["bout"].append(bo)
+            cols["entry_t_s"].append(np.nan)
+            cols["d_m"].append(d_first - dist0)
+        for n_i, i in enumerate(idx):
+            cols["t_s"].append(b.t_s[i])
+            cols["index"].append(b.index[i])
+            cols["source"].append(b.source[i])
+            cols["bout"].append(bo)
+            cols["entry_t_s"].append(b.entry_t_s[i])
+            cols["d_m"].append(d_first + n_i * L2)
+        last_d = cols["d_m"][-1]
+    b.t_s = np.array(cols["t_s"], dtype=float)
+    b.index = np.array(cols["index"], dtype=np.int64)
+    b.source = np.array(cols["source"], dtype=b.source.dtype)
+    b.bout = np.array(cols["bout"], dtype=np.int64)
+    b.entry_t_s = np.array(cols["entry_t_s"], dtype=float)
+    b.d_m = np.array(cols["d_m"], dtype=float)
 
 
 def _with_direction(track, direction):

@@ -193,3 +193,24 @@ def test_wrong_track_is_reported():
     assert r.n_half_laps == 0 and "--track" in r.messages[0]
     r = analyse(s.t_ns, g, a, m, sample_index=s.sample_index, track=make_track("short", radius_m=5.0))
     assert any("radius of about 8" in x for x in r.messages)
+
+
+def test_two_skating_bouts_with_a_rest_between():
+    """Two efforts with standing starts and 20 s standing between: each bout's half laps,
+    including both standing starts, and no half lap across the rest."""
+    A, a1, g1, m1 = session(1, "noisy")
+    B, a2, g2, m2 = session(2, "noisy")
+    rest = 2000
+    a = np.vstack([a1, np.repeat(a1[-1:], rest, 0), a2])
+    g = np.vstack([g1, np.zeros((rest, 3)), g2])
+    m = np.vstack([m1, np.repeat(m1[-1:], rest, 0), m2])
+    t_ns = A.start_time_ns + np.arange(len(a), dtype=np.int64) * 10_000_000
+    r = analyse(t_ns, g, a, m, rate_hz=100.0)
+    vt = np.array([h["mean_speed_mps"] for h in A.truth_meta["half_laps"] + B.truth_meta["half_laps"]])
+    v = np.array(r.table["speed_mps"])
+    assert len(v) == len(vt)
+    assert np.max(np.abs(v / vt - 1)) < 0.05
+    assert r.table["start_source"].count("start") == 2
+    assert sorted(set(r.table["bout"])) == [0, 1]
+    vtrue = np.concatenate([A.truth["speed"], np.zeros(rest), B.truth["speed"]])
+    assert np.sqrt(np.mean((r.speed - vtrue) ** 2)) < 0.3
