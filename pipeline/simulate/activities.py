@@ -46,7 +46,9 @@ from headmon import quat as Q
 from headmon.errors import ConfigError
 from headmon.quat import GRAVITY
 from headmon.simulate.base import DEG, Scenario, small_rotation
-from headmon.simulate.kinematics import Categorical, Motion, chain, runs, envelope, harmonic, smoothstep, smoothstep_integral
+from headmon.simulate.kinematics import (Categorical, Motion, axis_angle, euler_zyx, qmul,
+                                        rotate_inverse, runs, envelope, harmonic, smoothstep,
+                                        smoothstep_integral)
 
 ACTIVITIES = ("walk", "run", "sprint", "bike", "drive", "jump")
 LABELS = ["still", *ACTIVITIES]
@@ -412,9 +414,21 @@ class Activities(Scenario):
             if "field" in b:
                 e, _, _ = envelope(tau, 0.0, b["dur"], RAMP_S)
                 field[sel] = e[:, None] * np.asarray(b["field"])
-        ez, ey, ex = np.array([0, 0, 1.0]), np.array([0, 1.0, 0]), np.array([1.0, 0, 0])
-        q, gyro = chain([("rot", ez, psi, dpsi), ("rot", ey, pit, dpit), ("rot", ex, rol, drol),
-                         ("const", mq), ("rot", max_, mth, dmth)], n)
+        # head: Rz(heading) Ry(pitch) Rx(roll); then the subject's mount (constant within a bout;
+        # during a hand-over qa * exp(u theta(t)) from one subject's mount to the next)
+        qh, wh = euler_zyx(psi, dpsi, pit, dpit, rol, drol)
+        q = np.empty((n, 4))
+        gyro = np.empty((n, 3))
+        for i, a0, b0 in runs(k):
+            sel = slice(a0, b0)
+            qm = mq[a0]
+            if np.any(mth[sel]) or np.any(dmth[sel]):
+                qme = qmul(np.broadcast_to(qm, (b0 - a0, 4)), axis_angle(max_[sel], mth[sel]))
+                q[sel] = qmul(qh[sel], qme)
+                gyro[sel] = rotate_inverse(qme, wh[sel]) + max_[sel] * dmth[sel][:, None]
+            else:
+                q[sel] = qmul(qh[sel], qm)
+                gyro[sel] = wh[sel] @ Q.to_matrix(qm)
         return Motion(pos=pos, vel=vel, acc=acc, quat=q, gyro=gyro, field=field,
                       extra={"label": Categorical(label, LABELS),
                              "subject": Categorical(subject, [s["name"] for s in self.subjects])})

@@ -47,6 +47,21 @@ TRUTH_COLUMNS = {  # truth key -> parquet column names
 EXTRA_UNITS = {"speed": "speed_mps", "track_position": "track_position_m", "reference_rate": "reference_rate_rad_s"}
 
 
+def si_to_counts_fast(accel, gyro, mag, desc):
+    """``headmon.device.si_to_counts`` without the concatenation copies (same counts; a test
+    checks it): round to the LSB, saturate at the sensor's full scale, int16."""
+    sens = desc.sensitivities
+    limit = np.minimum(np.floor(desc.full_scale_si / sens), 32767)
+    n = len(accel)
+    out = np.empty((n, 9), np.int16)
+    for j, (x, k) in enumerate(((accel, 0), (gyro, 3), (mag, 6))):
+        c = np.divide(x, sens[k:k + 3])
+        np.rint(c, out=c)
+        np.clip(c, -limit[k:k + 3] - 1, limit[k:k + 3], out=c)
+        out[:, k:k + 3] = c
+    return out
+
+
 def _seq(*parts):
     return np.random.default_rng(np.random.SeedSequence([int(p) & 0xFFFFFFFF for p in parts]))
 
@@ -102,12 +117,17 @@ class Session:
             t_rel = np.rint(idx * (dt * 1e9 * (1 + sens.clock_drift_ppm * 1e-6)) + jit).astype(np.int64)
             mo = sc.evaluate(t_rel / 1e9)
             q = mo["quat"]
-            f = specific_force(q, mo["acc"])
             field = earth + (mo["field"] if mo.get("field") is not None else 0.0)
-            b = magnetic_field(q, np.broadcast_to(field, (m, 3)))
+            if m > 1 and not np.any(mo["acc"]) and np.ndim(field) == 1 and (q == q[0]).all():
+                # still for the whole chunk (static recordings): rotate once
+                f = np.tile(specific_force(q[:1], mo["acc"][:1]), (m, 1))
+                b = np.tile(magnetic_field(q[:1], field[None]), (m, 1))
+            else:
+                f = specific_force(q, mo["acc"])
+                b = magnetic_field(q, np.broadcast_to(field, (m, 3)))
             bias, state = sens.bias_path(rng, m, dt, state)
             ma, mg, mm = sens.measure(f, mo["gyro"], b, bias, rng, rate)
-            raw = si_to_counts(ma, mg, mm, self.descriptor)
+            raw = si_to_counts_fast(ma, mg, mm, self.descriptor)
             link = self._link_chunk(ci, m)
             truth = {"quat": q, "gyro": mo["gyro"], "specific_force": f, "mag": b, "accel_world": mo["acc"],
                      "position": mo["pos"], "velocity": mo["vel"], "gyro_bias": bias}
@@ -190,6 +210,7 @@ class Session:
     @property
     def truth_meta(self) -> dict:
         meta = {
+            "format": "headmon-simulate-truth/1",
             "scenario": self.scenario.name,
             "seed": self.seed,
             "n_samples": self.n,
@@ -361,6 +382,46 @@ def encode_samples_fast(raw, first_sample_index=0, seq_start=0):
     return out
 
 
+def _prefetch(iterator, depth=2):
+    """Iterate ``iterator`` in a background thread, ``depth`` items ahead: the next chunk is
+    simulated while this one is encoded and written (numpy, zstd and file I/O release the
+    GIL, so the two overlap on a 2-core machine). Order and content are unchanged."""
+    import queue
+    import threading
+    q = queue.Queue(maxsize=depth)
+    done = object()
+    stop = threading.Event()
+
+    def run():
+        try:
+            for item in iterator:
+                while not stop.is_set():
+                    try:
+                        q.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            q.put(done)
+        except BaseException as e:  # re-raised in the consumer
+            q.put(e)
+
+    th = threading.Thread(target=run, name="headmon-simulate", daemon=True)
+    th.start()
+    try:
+        while True:
+            item = q.get()
+            if item is done:
+                break
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        th.join(timeout=5)
+
+
 def _serial_bytes(chunk, seq_start):
     """The chunk's SAMPLES packets as the host captured them: lost packets missing, corrupted
     bytes XOR-ed."""
@@ -434,7 +495,7 @@ def write_session(sess: Session, out_dir, csv: bool = False, truth_float32: bool
         ref_fh = None
         writer = None
         links = []
-        for chunk in sess.iter_chunks():
+        for chunk in _prefetch(sess.iter_chunks()):
             sd.write(chunk["raw"], chunk["i0"])
             ser.write(_serial_bytes(chunk, 1 + chunk["i0"] // PACKET_SAMPLES))
             table = truth_table(chunk, float32=truth_float32)

@@ -66,3 +66,23 @@ def test_static_noise_matches_table_4_2_character(static):
     _, _, m = counts_to_si(static.raw, static.descriptor)
     k_m = kurtosis(m, axis=0, fisher=False)
     assert np.all(np.abs(k_m - 3) < 0.5), k_m
+
+
+def test_fast_paths_equal_the_reference_functions():
+    from headmon.device import DEFAULT_DESCRIPTOR, si_to_counts
+    from headmon.simulate.kinematics import chain, euler_zyx, rotate_inverse
+    from headmon.simulate.session import si_to_counts_fast
+    from headmon import quat as Q
+    rng = np.random.default_rng(1)
+    n = 5000
+    a, g, m = rng.normal(0, 60, (n, 3)), rng.normal(0, 15, (n, 3)), rng.normal(0, 150, (n, 3))  # many saturate
+    np.testing.assert_array_equal(si_to_counts_fast(a, g, m, DEFAULT_DESCRIPTOR), si_to_counts(a, g, m, DEFAULT_DESCRIPTOR))
+    q = Q.normalize(rng.normal(size=(n, 4)))
+    v = rng.normal(size=(n, 3))
+    np.testing.assert_allclose(rotate_inverse(q, v), Q.rotate_inverse(q, v), atol=1e-12)
+    ang = rng.uniform(-3, 3, (6, n))
+    q1, w1 = euler_zyx(*ang)
+    ez, ey, ex = np.eye(3)[2], np.eye(3)[1], np.eye(3)[0]
+    q2, w2 = chain([("rot", ez, ang[0], ang[1]), ("rot", ey, ang[2], ang[3]), ("rot", ex, ang[4], ang[5])], n)
+    np.testing.assert_allclose(q1, q2, atol=1e-12)
+    np.testing.assert_allclose(w1, w2, atol=1e-12)
