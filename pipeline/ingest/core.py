@@ -143,8 +143,9 @@ class DeviceStream:
     after the first SAMPLES still counts).
     """
 
-    def __init__(self, writer, params: IngestParams, events: EventLog):
+    def __init__(self, writer, params: IngestParams, events: EventLog, tap=None):
         self.w = writer
+        self.tap = tap      # optional callable(t_ns, sample_index, accel, gyro, mag, raw) per written batch
         self.params = params
         self.events = events
         self.tracker = SequenceTracker(window=params.reorder_window)
@@ -193,6 +194,8 @@ class DeviceStream:
             if self.params.write_raw:
                 self.w.write("/imu_raw", "RawImu", t, sample_index=idx32, accel=r[:, 0:3], gyro=r[:, 3:6],
                              mag=r[:, 6:9])
+            if self.tap is not None:
+                self.tap(t, idx32, accel, gyro, mag, r)
             self.last_t = int(t[-1])
         self.written += len(idx)
 

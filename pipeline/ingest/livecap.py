@@ -79,8 +79,13 @@ class _Link:
 def capture(port: str, output, baud: int = 115200, duration_s: float | None = None,
             params: IngestParams = IngestParams(), should_stop=lambda: False, command: str | None = None,
             open_timeout_s: float = 2.0, info_timeout_s: float = 1.0, drain_timeout_s: float = 2.0,
-            batch_s: float = 0.5, retry_s: float = 1.0, on_status=None) -> CaptureResult:
-    """Record a live device into the MCAP ``output`` (see module docstring)."""
+            batch_s: float = 0.5, retry_s: float = 1.0, on_status=None, on_batch=None) -> CaptureResult:
+    """Record a live device into the MCAP ``output`` (see module docstring).
+
+    ``on_status(samples_written, reader)`` is called every ``batch_s``; ``on_batch(t_ns,
+    sample_index, accel, gyro, mag, raw)`` with every batch as it is written (ordered,
+    de-duplicated, nominal SI: what ``headmon live`` forwards to a viewer).
+    """
     import serial
     from headmon.mcapio import StageWriter, provenance
     ser = open_port(port, baud, open_timeout_s)
@@ -91,7 +96,7 @@ def capture(port: str, output, baud: int = 115200, duration_s: float | None = No
     lost = (serial.SerialException, OSError)
     t_start = time.monotonic()
     with StageWriter(output, command=command) as w:
-        stream = DeviceStream(w, params, events)
+        stream = DeviceStream(w, params, events, tap=on_batch)
         pend_idx, pend_raw = [], []
         start_src = None
         desc_src = "assumed default (no DEVICE_INFO reply)"
