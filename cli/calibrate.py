@@ -143,7 +143,8 @@ def _summary_lines(cal, only=None):
         else:
             hc = c.fit_quality.get("heading_check") or []
             h = "; ".join(f"heading vs gyro {x['raw_vs_gyro_rms_deg']:.1f} -> {x['calibrated_vs_gyro_rms_deg']:.1f} deg "
-                          "RMS (raw -> calibrated)" for x in hc)
+                          "RMS (raw -> calibrated)" if "skipped" not in x else f"heading check skipped: {x['skipped']}"
+                          for x in hc)
             b = ", ".join(f"{v:+.1f}" for v in c.bias)
             out.append(f"mag ({c.method}, {c.fit_quality.get('fit')}): hard iron {b} uT" + (f"; {h}" if h else ""))
     return out

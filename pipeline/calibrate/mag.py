@@ -166,24 +166,65 @@ def gyro_heading(accel, gyro, fs_hz, heading0_deg):
     return (90.0 - np.degrees(np.arctan2(x_w[:, 1], x_w[:, 0]))) % 360.0
 
 
-def heading_check(accel_cal, gyro_cal, mag_raw, mag_cal, fs_hz, true_heading_deg=None):
+def level_run(accel, fs_hz, gyro=None, max_tilt_deg=30.0, min_s=10.0):
+    """(start, stop) of the near-level stretch (z axis within ``max_tilt_deg`` of vertical, 1 s
+    moving mean of the accelerometer, at least ``min_s``) that turns furthest about z (range of
+    the integrated z rate; the longest stretch without ``gyro``), or None."""
+    from headmon.calibrate.static import moving_mean, runs
+
+    a = moving_mean(np.asarray(accel, float), max(1, int(fs_hz)))
+    cos = a[:, 2] / np.linalg.norm(a, axis=1)
+    cands = [r for r in runs(cos >= np.cos(np.radians(max_tilt_deg))) if r[1] - r[0] >= min_s * fs_hz]
+    if not cands:
+        return None
+    if gyro is None:
+        best = max(cands, key=lambda r: r[1] - r[0])
+    else:
+        gz = np.asarray(gyro, float)[:, 2]
+
+        def turned(r):
+            c = np.cumsum(gz[r[0]:r[1]])
+            return c.max() - c.min()
+        best = max(cands, key=turned)
+    return int(best[0]), int(best[1])
+
+
+def heading_check(accel_cal, gyro_cal, mag_raw, mag_cal, fs_hz, true_heading_deg=None, level_only=True):
     """The thesis's check (Figure 4.5): magnetometer heading, raw and calibrated, vs the gyro's.
 
-    The gyroscope heading starts at the calibrated magnetometer's heading of the first samples.
-    Returns a dict of RMS and max differences in deg (and against ``true_heading_deg``,
-    (N,) compass deg, when given — the simulator's truth).
+    The heading of the x axis is only defined while the device is near level, and the
+    gyroscope heading drifts with time, so the check runs on the near-level stretch (z axis
+    within 30 deg of vertical, at least 10 s) that turns furthest about z — the thesis's
+    rotation on a table — unless ``level_only`` is False. The gyroscope heading starts at the calibrated magnetometer's
+    heading of its first samples. Returns a dict of RMS and max differences in deg (and
+    against ``true_heading_deg``, (N,) compass deg, when given — the simulator's truth).
     """
+    n = len(mag_raw)
+    a, b = 0, n
+    if level_only:
+        run = level_run(accel_cal, fs_hz, gyro_cal)
+        if run is None:
+            return {"skipped": "no near-level stretch of 10 s (z axis within 30 deg of vertical): the heading "
+                               "check needs the device turned about its z axis on a table"}
+        a, b = run
+    accel_cal, gyro_cal, mag_raw, mag_cal = (np.asarray(x, float)[a:b] for x in (accel_cal, gyro_cal, mag_raw, mag_cal))
+    if true_heading_deg is not None:
+        true_heading_deg = np.asarray(true_heading_deg, float)[a:b]
     h_raw = compass_heading(accel_cal, mag_raw)
     h_cal = compass_heading(accel_cal, mag_cal)
     h0 = float(np.degrees(np.angle(np.mean(np.exp(1j * np.radians(h_cal[:20]))))) % 360)
     h_gyr = gyro_heading(accel_cal, gyro_cal, fs_hz, h0)
-    out = {"start_heading_deg": h0}
+    # tilt compensation needs gravity alone: score only samples whose |accel| is within 1 % of its
+    # median (a turntable's lever arm or a hand's jerk tilts the apparent vertical)
+    an = np.linalg.norm(accel_cal, axis=1)
+    ok = np.abs(an / np.median(an) - 1) <= 0.01
+    out = {"samples": [a, b], "start_heading_deg": h0, "scored_fraction": float(ok.mean())}
     for name, h in (("raw", h_raw), ("calibrated", h_cal)):
-        d = wrap_deg(h - h_gyr)
+        d = wrap_deg(h - h_gyr)[ok]
         out[f"{name}_vs_gyro_rms_deg"] = float(np.sqrt(np.mean(d ** 2)))
         out[f"{name}_vs_gyro_max_deg"] = float(np.max(np.abs(d)))
         if true_heading_deg is not None:
-            t = wrap_deg(h - np.asarray(true_heading_deg, float))
+            t = wrap_deg(h - np.asarray(true_heading_deg, float))[ok]
             out[f"{name}_vs_truth_rms_deg"] = float(np.sqrt(np.mean(t ** 2)))
     turned = np.cumsum(wrap_deg(np.diff(h_gyr)))
     out["gyro_turned_deg"] = {"min": float(turned.min(initial=0)), "max": float(turned.max(initial=0))}
