@@ -14,7 +14,7 @@ import json
 import numpy as np
 import pytest
 
-from headmon.calibrate import (Calibration, apply_calibration, detect_ferraris_regions, ferraris,
+from headmon.calibrate import (apply_calibration, detect_ferraris_regions, ferraris,
                                ferraris_from_regions, from_imucal, to_imucal)
 from headmon.calibrate.accel import FERRARIS_SECTIONS
 
