@@ -73,3 +73,14 @@ def test_rust_encoder_output_decodes_in_python(host_sim):
     assert np.all(np.diff(idx.astype(np.int64)) == 1)
     seqs = [f.seq for f in frames]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+
+
+def test_device_fir_is_the_pipelines_kaiser_design(host_sim):
+    """The on-device FIR (thesis §4.5.1: M = 28, beta = 4.11, 6 Hz at 100 Hz), computed in f32 on the
+    device, equals the pipeline's scipy design (headmon.fuse.fir.kaiser_taps) to f32 precision."""
+    from headmon.fuse.fir import kaiser_taps
+    r = subprocess.run([str(host_sim), "fir"], capture_output=True, text=True, check=True)
+    taps = np.array([float(x) for x in r.stdout.split()])
+    want = kaiser_taps()
+    assert len(taps) == len(want) == 29
+    np.testing.assert_allclose(taps, want, atol=2e-7)

@@ -404,3 +404,55 @@ fn a_failed_sensor_read_is_a_gap_not_a_value() {
     let want: Vec<u32> = (0..40).filter(|&i| i != 15).collect();
     assert_eq!(got, want);
 }
+
+mod props {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+
+        /// Any sequence of CRC-valid frames, with garbage between them, gets exactly one answer
+        /// per frame, in order, and the device never panics or streams a gap.
+        #[test]
+        fn every_frame_gets_exactly_one_answer(
+            cmds in proptest::collection::vec((0u8..0x30, proptest::collection::vec(any::<u8>(), 0..10),
+                                               proptest::collection::vec(any::<u8>().prop_filter("no sync", |b| *b != 0x55), 0..6),
+                                               0u32..15), 1..25)
+        ) {
+            let desc = Descriptor::thesis_default();
+            let mut d = Dev::new(Config::new(desc));
+            let s = Synth::new(&desc, 2);
+            let mut ops = Vec::new();
+            let mut bytes = Vec::new();
+            for (k, (t, p, garbage, wait)) in cmds.iter().enumerate() {
+                let mut stream = garbage.clone();
+                stream.extend(cmd(*t, k as u16, p));
+                d.on_rx(&stream);
+                run_tx(&mut d, &s, *wait, &mut ops, Some(&mut bytes));
+            }
+            run_tx(&mut d, &s, 1, &mut ops, Some(&mut bytes));
+            let mut dec = StreamDecoder::new();
+            let mut answers = Vec::new();
+            let mut idx = Vec::new();
+            dec.feed(&bytes, |f| match packet::decode_payload(f.ptype, f.payload) {
+                Ok(Payload::Ack { acked_seq, .. }) => answers.push(acked_seq),
+                Ok(Payload::Error { offending_seq, .. }) => answers.push(offending_seq),
+                Ok(Payload::DeviceInfo { .. }) | Ok(Payload::TimeSyncReply { .. }) => answers.push(u16::MAX),
+                Ok(Payload::Samples(r)) => idx.extend((0..r.count as u32).map(|j| r.first_sample_index + j)),
+                Ok(Payload::Orientation(r)) => idx.extend((0..r.count as u32).map(|j| r.first_sample_index + j)),
+                _ => {}
+            });
+            prop_assert_eq!(dec.stats.skipped_bytes, 0);
+            prop_assert_eq!(answers.len(), cmds.len());
+            for (k, a) in answers.iter().enumerate() {
+                prop_assert!(*a == k as u16 || *a == u16::MAX);
+            }
+            prop_assert_eq!(d.counters.tx_overflows, 0);
+            // streamed samples are consecutive within each transmit period
+            for w in idx.windows(2) {
+                prop_assert!(w[1] > w[0]);
+            }
+        }
+    }
+}

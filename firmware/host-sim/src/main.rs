@@ -27,6 +27,7 @@ const USAGE: &str =
                 [--orientation] [--duration SECONDS] [--fast] [--samples-csv FILE]
                 [--blocks-per-file N] [--seed N] [--device-id ID]
        host-sim synth [--first N] [--count N] [--seed N]
+       host-sim fir                 # the on-device FIR taps
 
   --pty              speak the protocol on a new pseudo-terminal; prints 'PTY <path>' on stdout
   --stdio            speak it on stdin/stdout (default)
@@ -189,6 +190,18 @@ fn main() {
     if args.first().map(|s| s.as_str()) == Some("synth") {
         args.remove(0);
         return synth_main(args);
+    }
+    if args.first().map(|s| s.as_str()) == Some("fir") {
+        // the on-device FIR taps (f32), one per line
+        let mut w = io::stdout().lock();
+        for t in
+            device::dsp::kaiser_lowpass(device::dsp::FIR_CUTOFF_HZ, 100.0, device::dsp::FIR_BETA)
+        {
+            if writeln!(w, "{t:e}").is_err() {
+                return;
+            }
+        }
+        return;
     }
     let mut o = Opts {
         link: Link::Stdio,
