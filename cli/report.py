@@ -9,13 +9,13 @@ from headmon.cli.common import echo, output_option
 
 
 def _group_compare(inputs):
-    """Two sessions from the inputs: two paths, or files grouped by their folder."""
+    """Two sessions from the inputs: two paths, files from two folders, else by provenance."""
     if len(inputs) == 2:
         return [[inputs[0]], [inputs[1]]]
     groups = {}
     for p in inputs:
         groups.setdefault(str(Path(p).parent), []).append(p)
-    return list(groups.values())
+    return list(groups.values()) if len(groups) == 2 else inputs
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})

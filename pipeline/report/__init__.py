@@ -142,17 +142,28 @@ def _compare_section(a: Session, b: Session):
     return Section("compare", f"Comparison: {a.name} vs {b.name}", blocks)
 
 
-def build_document(sessions, title=None):
-    """The :class:`~headmon.report.document.Document` of one session, or of two side by side."""
+def build_document(sessions, title=None, compare=False):
+    """The :class:`~headmon.report.document.Document` of the sessions: one after the other, or
+    (``compare``) two side by side."""
     from headmon.report.document import Document, Section
     builders = _builders()
-    if len(sessions) not in (1, 2):
-        raise ValueError("a report shows one session, or two with compare")
+    if compare and len(sessions) != 2:
+        raise ValueError("compare shows exactly two sessions")
     per = [{name: fn(s) for name, fn in builders.items()} for s in sessions]
     if len(sessions) == 1:
         sections = [sec for sec in per[0].values() if sec is not None]
         s = sessions[0]
         subtitle = f"Session {s.name}: " + ", ".join(s.kinds)
+    elif not compare:
+        sections = []
+        for k, (s, secs) in enumerate(zip(sessions, per)):
+            for sec in secs.values():
+                if sec is not None:
+                    sec.title = f"{sec.title}: {s.name}"
+                    sec.suffix = f"-{k + 1}"
+                    sec.session = s.name
+                    sections.append(sec)
+        subtitle = f"{len(sessions)} sessions: " + "; ".join(f"{s.name} ({', '.join(s.kinds)})" for s in sessions)
     else:
         a, b = sessions
         sections = [_compare_section(a, b)]
@@ -173,21 +184,35 @@ def build_document(sessions, title=None):
 
 
 def sessions_from(inputs, compare=False, names=None):
-    """Sessions from inputs: one session of all inputs, or (compare) two, one per input folder
-    or per input group.
+    """Sessions from inputs.
 
-    With ``compare`` the inputs are two folders (``before/ after/``), or two groups of files
-    given as lists.
+    Without ``compare``: the inputs' sessions (:func:`~headmon.report.inputs.split_sessions`:
+    usually one; several recordings passed together are shown one after the other). With
+    ``compare``: two sessions, from two groups of inputs (lists) or two folders
+    (``before/ after/``), or else from the inputs' provenance.
     """
     from headmon.errors import InputError
+    from headmon.report.inputs import split_sessions
     if not compare:
-        return [gather(inputs, names[0] if names else None)]
-    groups = [g if isinstance(g, (list, tuple)) else [g] for g in inputs]
-    if len(groups) != 2:
-        raise InputError(f"--compare needs exactly two sessions (two folders such as before/ after/), got "
-                         f"{len(groups)} inputs")
-    out = [gather(g, names[i] if names else None) for i, g in enumerate(groups)]
-    if out[0].name == out[1].name:
+        out = split_sessions([p for g in inputs for p in (g if isinstance(g, (list, tuple)) else [g])])
+    elif all(isinstance(g, (list, tuple)) for g in inputs) or (len(inputs) == 2 and all(Path(p).is_dir()
+                                                                                        for p in inputs)):
+        groups = [g if isinstance(g, (list, tuple)) else [g] for g in inputs]
+        if len(groups) != 2:
+            raise InputError(f"--compare needs exactly two sessions (two folders such as before/ after/), got "
+                             f"{len(groups)}")
+        out = [gather(g) for g in groups]
+    else:
+        out = split_sessions(inputs)
+        if len(out) != 2:
+            raise InputError(f"--compare needs exactly two sessions; these inputs hold {len(out)} "
+                             f"({', '.join(s.name for s in out)}); pass two folders such as before/ after/")
+    if names:
+        if len(names) != len(out):
+            raise InputError(f"{len(names)} --name given for {len(out)} sessions ({', '.join(s.name for s in out)})")
+        for s, n in zip(out, names):
+            s.name = n
+    if len(out) == 2 and out[0].name == out[1].name:
         out[0].name, out[1].name = f"{out[0].name} (A)", f"{out[1].name} (B)"
     return out
 
@@ -195,7 +220,7 @@ def sessions_from(inputs, compare=False, names=None):
 def build_html(inputs, compare=False, title=None, names=None) -> str:
     """The report as an HTML string (see the module doc)."""
     from headmon.report.document import HtmlRenderer
-    doc = build_document(sessions_from(inputs, compare, names), title)
+    doc = build_document(sessions_from(inputs, compare, names), title, compare)
     return HtmlRenderer().document(doc)
 
 
@@ -211,7 +236,7 @@ def report_file(inputs, output, pdf=None, compare=False, title=None, names=None)
     from headmon.mcapio import atomic_path
     from headmon.report.document import HtmlRenderer, write_pdf
     sessions = sessions_from(inputs, compare, names)
-    doc = build_document(sessions, title)
+    doc = build_document(sessions, title, compare)
     r = HtmlRenderer()
     text = r.document(doc)
     with atomic_path(output, suffix=".html") as tmp:

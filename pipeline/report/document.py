@@ -51,6 +51,8 @@ class Section:
     title: str
     blocks: list = field(default_factory=list)
     columns: list | None = None   # side by side: [(label, [blocks]), ...] (--compare)
+    suffix: str = ""        # appended to the section's and its blocks' ids (several sessions in one report)
+    session: str = ""       # the session it shows, when the report holds several
 
 
 @dataclass
@@ -140,8 +142,10 @@ class HtmlRenderer:
         raise TypeError(type(b))
 
     def section(self, s: Section) -> str:
-        out = [f'<section id="sec-{esc(s.id)}" data-section="{esc(s.id)}">', f"<h2>{esc(s.title)}</h2>"]
-        out += [self.block(b) for b in s.blocks]
+        sess = f' data-session="{esc(s.session)}"' if s.session else ""
+        out = [f'<section id="sec-{esc(s.id + s.suffix)}" data-section="{esc(s.id)}"{sess}>',
+               f"<h2>{esc(s.title)}</h2>"]
+        out += [self.block(b, s.suffix) for b in s.blocks]
         if s.columns:
             out.append('<div class="cols">')
             for i, (label, blocks) in enumerate(s.columns):
@@ -155,7 +159,7 @@ class HtmlRenderer:
 
     def document(self, d: Document) -> str:
         body = [self.section(s) for s in d.sections]
-        nav = "".join(f'<li><a href="#sec-{esc(s.id)}">{esc(s.title)}</a></li>' for s in d.sections)
+        nav = "".join(f'<li><a href="#sec-{esc(s.id + s.suffix)}">{esc(s.title)}</a></li>' for s in d.sections)
         inputs = Table("tab-inputs", "", ["session", "kind", "file", "bytes", "sha256"], d.inputs, max_rows=1000)
         return "\n".join([
             "<!DOCTYPE html>",
@@ -257,22 +261,28 @@ def _text_page(title, lines):
     return fig
 
 
-def _table_pages(title, t: Table, rows_per_page=40):
+def _table_pages(title, t: Table, rows_per_page=40, cols_per_page=9):
+    """Pages of a table; a wide one is split into column groups (the first column repeated)."""
     rows = [[str(v) for v in r] for r in t.rows] or [["(no rows)"] + [""] * (len(t.columns) - 1)]
-    for start in range(0, len(rows), rows_per_page):
-        chunk = rows[start:start + rows_per_page]
-        fig, ax = render.new_figure(11.69, 8.27)
-        ax = ax[0, 0]
-        ax.axis("off")
-        suffix = f" (rows {start + 1}-{start + len(chunk)} of {len(rows)})" if len(rows) > rows_per_page else ""
-        ax.set_title(title + suffix, loc="left")
-        cols = [str(c) for c in t.columns]
-        tab = ax.table(cellText=[[_clip(v) for v in r] for r in chunk], colLabels=[_clip(c) for c in cols],
-                       loc="upper left", cellLoc="right")
-        tab.auto_set_font_size(False)
-        tab.set_fontsize(7 if len(cols) < 10 else 5.5)
-        tab.scale(1, 1.15)
-        yield fig
+    cols = [str(c) for c in t.columns]
+    groups = [list(range(len(cols)))] if len(cols) <= cols_per_page else \
+        [[0] + list(range(j, min(len(cols), j + cols_per_page - 1))) for j in range(1, len(cols), cols_per_page - 1)]
+    for gi, g in enumerate(groups):
+        for start in range(0, len(rows), rows_per_page):
+            chunk = rows[start:start + rows_per_page]
+            fig, ax = render.new_figure(11.69, 8.27)
+            ax = ax[0, 0]
+            ax.axis("off")
+            suffix = f" (rows {start + 1}-{start + len(chunk)} of {len(rows)})" if len(rows) > rows_per_page else ""
+            if len(groups) > 1:
+                suffix += f" (columns, part {gi + 1} of {len(groups)})"
+            ax.set_title(title + suffix, loc="left")
+            tab = ax.table(cellText=[[_clip(r[j]) for j in g] for r in chunk], colLabels=[_clip(cols[j]) for j in g],
+                           loc="upper left", cellLoc="right")
+            tab.auto_set_font_size(False)
+            tab.set_fontsize(7)
+            tab.scale(1, 1.15)
+            yield fig
 
 
 def _clip(s, n=40):

@@ -18,6 +18,14 @@ Kinds (the stage outputs of DESIGN.md):
 A folder given as input stands for the recognised files in it (a pipeline output folder
 such as ``out/NAME/``); files in a folder that are not stage outputs are skipped, while a
 file named explicitly must be recognised.
+
+Inputs from several recordings (``make demo`` passes a skating and an activity session
+together) are split into sessions by :func:`split_sessions`, from the provenance every
+stage stamps: an MCAP's ``provenance`` metadata lists its inputs with their sha256, and
+``laps.parquet`` / ``activities.parquet`` name their input MCAP. Files linked that way form
+one session; a file with no link joins the session whose time range overlaps its own most
+(and lacks its kind). Calibration and noise files join every session with IMU data, a
+model every session with activities.
 """
 from __future__ import annotations
 
@@ -164,6 +172,176 @@ def _expand(inputs):
         else:
             raise InputError(f"{p}: no such file or folder")
     return out
+
+
+def _time_range(kind, path):
+    if kind in ("raw", "imu", "fused", "speed"):
+        from headmon.mcapio import StageFile
+        return StageFile(path).time_range
+    if kind in ("laps", "activities"):
+        import pyarrow.parquet as pq
+        tb = pq.read_table(path, columns=["t_start_ns", "t_end_ns"])
+        if tb.num_rows == 0:
+            return None
+        import pyarrow.compute as pc
+        return int(pc.min(tb.column("t_start_ns")).as_py()), int(pc.max(tb.column("t_end_ns")).as_py())
+    return None
+
+
+def _parents(kind, path):
+    """(sha256s, paths) of the inputs a stage output says it was made from."""
+    shas, paths = set(), []
+    if kind in ("raw", "imu", "fused", "speed"):
+        from headmon.mcapio import StageFile
+        prov = StageFile(path).metadata.get("provenance") or {}
+        for i in prov.get("inputs", []) if isinstance(prov, dict) else []:
+            if isinstance(i, dict):
+                if i.get("sha256"):
+                    shas.add(i["sha256"])
+                if i.get("path"):
+                    paths.append(str(i["path"]))
+    elif kind in ("laps", "activities"):
+        import pyarrow.parquet as pq
+        meta = pq.read_schema(path).metadata or {}
+        for key in (b"headmon", b"input", b"provenance"):
+            raw = meta.get(key)
+            if not raw:
+                continue
+            try:
+                v = json.loads(raw)
+            except ValueError:
+                v = raw.decode(errors="replace")
+            if isinstance(v, str):
+                paths.append(v)
+            elif isinstance(v, dict):
+                for k in ("input", "inputs"):
+                    x = v.get(k)
+                    for y in (x if isinstance(x, list) else [x]):
+                        if isinstance(y, str):
+                            paths.append(y)
+                        elif isinstance(y, dict) and y.get("path"):
+                            paths.append(str(y["path"]))
+                            if y.get("sha256"):
+                                shas.add(y["sha256"])
+    return shas, paths
+
+
+def _common_name(paths):
+    """NAME of files named NAME.kind.ext (``skate.fused.mcap``), else their common folder's name."""
+    names = {Path(p).name.split(".")[0] for p in paths if len(Path(p).name.split(".")) >= 3}
+    if len(names) == 1:
+        return names.pop()
+    parents = {Path(p).parent.name for p in paths}
+    if len(parents) == 1 and parents != {""}:
+        return parents.pop()
+    return None
+
+
+def split_sessions(inputs) -> list:
+    """Sessions of a mixed set of inputs (see the module doc); one Session when all belong together."""
+    from headmon.mcapio import file_sha256
+    inputs = [Path(p) for p in inputs]
+    if not inputs:
+        raise InputError("no inputs given; pass stage outputs (raw.mcap, fused.mcap, laps.parquet, ...) or a folder")
+    items = []
+    seen = set()
+    for p, explicit in _expand(inputs):
+        key = p.resolve()
+        if key in seen:
+            raise InputError(f"{p}: given twice")
+        seen.add(key)
+        try:
+            kind = detect_kind(p)
+        except InputError:
+            if explicit:
+                raise
+            continue
+        if kind is None:
+            if explicit:
+                raise InputError(f"{p}: not a headmon stage output that a report can show (expected raw/imu/fused/"
+                                 "speed MCAP, laps or activities Parquet, or a calibration, noise or model JSON)")
+            continue
+        items.append({"path": p, "kind": kind, "sha": file_sha256(p), "range": _time_range(kind, p),
+                      "links": _parents(kind, p)})
+    if not items:
+        raise InputError(f"no stage outputs among {', '.join(map(str, inputs))}")
+    timed = [i for i in items if i["kind"] not in ("cal", "noise", "model")]
+    parent = list(range(len(timed)))
+
+    def find(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    by_sha = {it["sha"]: k for k, it in enumerate(timed)}
+    by_path = {}
+    for k, it in enumerate(timed):
+        by_path[str(it["path"])] = k
+        by_path[str(it["path"].resolve())] = k
+    linked = set()
+    for k, it in enumerate(timed):
+        shas, paths = it["links"]
+        for j in [by_sha.get(h) for h in shas] + [by_path.get(q, by_path.get(str(Path(q).resolve()))) for q in paths]:
+            if j is not None and j != k:
+                parent[find(j)] = find(k)
+                linked.update((j, k))
+
+    def groups():
+        g = {}
+        for k in range(len(timed)):
+            g.setdefault(find(k), []).append(k)
+        return sorted(g.values(), key=lambda ks: min(ks))
+
+    # unlinked files join the group they overlap most in time (one of each kind per session)
+    for k in range(len(timed)):
+        if k in linked or timed[k]["range"] is None:
+            continue
+        a0, a1 = timed[k]["range"]
+        best, best_ov = None, 0
+        for g in groups():
+            if k in g or any(timed[j]["kind"] == timed[k]["kind"] for j in g):
+                continue
+            for j in g:
+                if timed[j]["range"] is None:
+                    continue
+                ov = min(a1, timed[j]["range"][1]) - max(a0, timed[j]["range"][0])
+                if ov > best_ov:
+                    best, best_ov = g[0], ov
+        if best is not None:
+            parent[find(k)] = find(best)
+    sessions = []
+    for g in groups():
+        s = Session(name="")
+        for j in g:
+            it = timed[j]
+            if it["kind"] in s.paths:
+                raise InputError(f"{it['path']}: a second {it['kind']} input of one recording (first: "
+                                 f"{s.paths[it['kind']]}); a report shows each recording once — use --compare A B "
+                                 "for two sessions")
+            s.paths[it["kind"]] = it["path"]
+        sessions.append(s)
+    shared = [i for i in items if i["kind"] in ("cal", "noise", "model")]
+    if not sessions:
+        sessions = [Session(name="")]
+    for it in shared:
+        want = ("activities",) if it["kind"] == "model" else ("raw", "imu", "fused")
+        targets = [s for s in sessions if any(k in s.paths for k in want)] or sessions[:1]
+        for s in targets:
+            if it["kind"] in s.paths:
+                raise InputError(f"{it['path']}: a second {it['kind']} input (first: {s.paths[it['kind']]})")
+            s.paths[it["kind"]] = it["path"]
+    names = []
+    for k, s in enumerate(sessions):
+        n = _common_name([s.paths[x] for x in s.kinds if x not in ("cal", "noise", "model")] or list(s.paths.values()))
+        if n is None and len(inputs) == 1:
+            n = inputs[0].name if inputs[0].is_dir() else (inputs[0].parent.name or inputs[0].stem)
+        n = n or f"session {k + 1}"
+        while n in names:
+            n = f"{n} ({k + 1})"
+        names.append(n)
+        s.name = n
+    return sessions
 
 
 def gather(inputs, name=None) -> Session:

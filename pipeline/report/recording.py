@@ -13,7 +13,7 @@ import numpy as np
 from headmon.report import render, util
 from headmon.report.document import Figure, Note, Section, Table
 
-COVERAGE_BINS = 600
+COVERAGE_BINS = 600   # at most; bins are whole seconds
 
 
 def sample_stats(f, topic, nbins=COVERAGE_BINS):
@@ -23,7 +23,10 @@ def sample_stats(f, topic, nbins=COVERAGE_BINS):
     if not n_total or tr is None:
         return None
     t0, t1 = tr
-    span = max(1, t1 - t0 + 1)
+    # bins of whole seconds (a whole number of samples each at any integer rate), at most nbins
+    bin_ns = max(1, int(np.ceil((t1 - t0 + 1) / nbins / 1e9))) * 1_000_000_000
+    nbins = max(1, int(np.ceil((t1 - t0 + 1) / bin_ns)))
+    span = nbins * bin_ns
     per_bin = np.zeros(nbins, np.int64)
     gaps = []             # (t_ns before the gap, sample_index before, lost samples, gap seconds)
     n_gaps = lost = backwards = 0

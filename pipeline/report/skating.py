@@ -13,7 +13,8 @@ calibrated) MCAP for the head's lateral acceleration.
   at each position (0.5 m bins of the track position of ``/speed``; without ``/speed`` the
   position is interpolated in time within each half lap).
 
-"Lateral" is the head's y axis (left, FLU). With a fused input the acceleration is the
+"Lateral" is the head's y axis (left, FLU). With the laps stage's MCAP (which carries its
+skating-aware ``/orientation`` and ``/accel_world``) or a fused input the acceleration is the
 gravity-free head-frame one (``rotate_inverse(q, a_world)``); otherwise the specific force
 of ``/imu``, whose y component also holds the gravity of a rolled head, as the caption says.
 
@@ -97,12 +98,14 @@ def track_of(session):
 def lateral(session, start_ns=None, end_ns=None):
     """(t_ns, lateral acceleration m/s^2, description) of the head, or None."""
     fused = session.stage("fused")
-    if fused is not None and "/orientation" in fused.topics and "/accel_world" in fused.topics:
-        o = fused.read("/orientation", start_ns=start_ns, end_ns=end_ns)
-        a = fused.read("/accel_world", start_ns=start_ns, end_ns=end_ns)
-        if len(o["log_time"]) and np.array_equal(o["log_time"], a["log_time"]):
-            y = quat.rotate_inverse(o["orientation"], a["accel"])[:, 1]
-            return o["log_time"], y, "gravity-free head-frame lateral (y, left) acceleration"
+    # the laps stage's skating-aware orientation first, then the fused one
+    for f, what in ((session.stage("speed"), "laps-corrected orientation"), (fused, "fused orientation")):
+        if f is not None and "/orientation" in f.topics and "/accel_world" in f.topics:
+            o = f.read("/orientation", start_ns=start_ns, end_ns=end_ns)
+            a = f.read("/accel_world", start_ns=start_ns, end_ns=end_ns)
+            if len(o["log_time"]) and np.array_equal(o["log_time"], a["log_time"]):
+                y = quat.rotate_inverse(o["orientation"], a["accel"])[:, 1]
+                return o["log_time"], y, f"gravity-free head-frame lateral (y, left) acceleration ({what})"
     for f, topic in ((fused, "/imu_filtered"), (session.stage("imu"), "/imu"), (fused, "/imu"),
                      (session.stage("raw"), "/imu")):
         if f is not None and topic in f.topics:
@@ -167,7 +170,16 @@ def _kalman_fig(sp, cols, t0):
                       label="half-lap average")
         ax.set_xlabel("time (s)")
         ax.set_ylabel("speed (m/s)")
-        ax.set_ylim(bottom=0)
+        top = float(np.nanmax(v + 1.96 * sd)) if len(v) else 1.0
+        if cols is not None and len(ts):
+            # the half laps are what the filter is anchored to: frame them, not the run-up and stop
+            span = te.max() - ts.min()
+            x0, x1 = ts.min() - 0.1 * span, te.max() + 0.1 * span
+            ax.set_xlim(max(x0, t[0]), min(x1, t[-1]))
+            inside = (t >= x0) & (t <= x1)
+            if inside.any():
+                top = float(np.nanmax((v + 1.96 * sd)[inside]))
+        ax.set_ylim(0, max(1.0, 1.1 * top))
         ax.legend(loc="lower right", ncols=3)
         return fig
     return build
@@ -312,6 +324,9 @@ def section(session) -> Section | None:
     cols = _laps_columns(tb) if tb is not None and tb.num_rows else None
     sp = spf.read("/speed") if spf is not None and spf.topics.get("/speed", ("", 0))[1] else None
     track = track_of(session)
+    if tb is not None and cols is None:
+        blocks.append(Note(f"{session.paths['laps']}: no half laps were detected (the laps stage found no skating "
+                           "with curve exits in this recording)."))
     if cols is not None:
         valid = _valid_rows(cols)
         iv = np.flatnonzero(valid)
@@ -328,7 +343,8 @@ def section(session) -> Section | None:
     if sp is not None:
         blocks.append(Figure("fig-kalman-speed", "Continuous speed (Kalman)", _kalman_fig(sp, cols, t0),
                              "Kalman-filter speed with its 95 % band (1.96 standard deviations of the filter's "
-                             "error variance) over the half-lap averages.", thesis="5.12"))
+                             "error variance) over the half-lap averages"
+                             + (", framed on the half laps." if cols is not None else "."), thesis="5.12"))
     elif cols is not None:
         blocks.append(Note("No /speed input (the laps stage's MCAP): the continuous Kalman speed (thesis Figure "
                            "5.12) is not shown."))

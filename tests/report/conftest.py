@@ -116,12 +116,12 @@ def write_skate_session(folder: Path, duration_s=60.0, v_mean=9.0, seed=0, gap=(
             w.add_metadata("link_stats", {"blocks": 120, "crc_errors": 1, "resyncs": 0})
             w.add_metadata("source", {"kind": "sdcard", "files": ["LOG0001.HML"]})
     if "imu" in kinds:
-        with StageWriter(folder / "imu.mcap", command="test imu") as w:
+        with StageWriter(folder / "imu.mcap", command="test imu", inputs=[folder / "raw.mcap"]) as w:
             w.write("/imu", "Imu", tns, sample_index=idx, accel=acc, gyro=gyr, mag=mag)
             w.add_metadata("device", device)
             w.add_metadata("calibration", cal)
     if "fused" in kinds:
-        with StageWriter(folder / "fused.mcap", command="test fuse") as w:
+        with StageWriter(folder / "fused.mcap", command="test fuse", inputs=[folder / "imu.mcap"]) as w:
             w.write("/imu", "Imu", tns, sample_index=idx, accel=acc, gyro=gyr, mag=mag)
             w.write("/imu_filtered", "Imu", tns, sample_index=idx, accel=acc, gyro=gyr, mag=mag)
             w.write("/orientation", "Orientation", tns, sample_index=idx, orientation=S["q"][keep],
@@ -133,7 +133,7 @@ def write_skate_session(folder: Path, duration_s=60.0, v_mean=9.0, seed=0, gap=(
     edges = S["edges"]
     tb_ns = T0_NS + (S["t"][edges] * 1e9).round().astype(np.int64)
     if "speed" in kinds:
-        with StageWriter(folder / "speed.mcap", command="test laps") as w:
+        with StageWriter(folder / "speed.mcap", command="test laps", inputs=[folder / "fused.mcap"]) as w:
             sd = np.full(len(idx), 0.3)
             w.write("/speed", "Speed", tns, sample_index=idx, speed=S["v"][keep] + 0.05, speed_variance=sd ** 2,
                     track_position=tr.from_start(S["s"][keep]), forward_accel=np.gradient(S["v"])[keep] * RATE,
@@ -144,7 +144,8 @@ def write_skate_session(folder: Path, duration_s=60.0, v_mean=9.0, seed=0, gap=(
         tab = pa.table({"half_lap": np.arange(1, len(tb_ns), dtype=np.int64), "t_start_ns": tb_ns[:-1],
                         "t_end_ns": tb_ns[1:], "duration_s": dur, "distance_m": np.full(len(dur), tr.half_lap_m),
                         "speed_mps": tr.half_lap_m / dur})
-        pq.write_table(tab.replace_schema_metadata({"track": json.dumps(tr.to_dict())}), folder / "laps.parquet",
+        meta = {"track": json.dumps(tr.to_dict()), "headmon": json.dumps({"input": str(folder / "fused.mcap")})}
+        pq.write_table(tab.replace_schema_metadata(meta), folder / "laps.parquet",
                        compression="zstd")
     if "activities" in kinds:
         rng = np.random.default_rng(seed + 1)
@@ -158,6 +159,7 @@ def write_skate_session(folder: Path, duration_s=60.0, v_mean=9.0, seed=0, gap=(
                         "t_end_ns": T0_NS + (w0 + 2) * 1_000_000_000, "label": labels.tolist(),
                         "loglik_walk": rng.standard_normal(len(w0)), "loglik_run": rng.standard_normal(len(w0)),
                         "peak_mg": peak, "period_ms": per})
+        tab = tab.replace_schema_metadata({"input": str(folder / "fused.mcap")})
         pq.write_table(tab, folder / "activities.parquet", compression="zstd")
     if "cal" in kinds:
         (folder / "cal.json").write_text(json.dumps(cal, indent=1))

@@ -1,8 +1,9 @@
 """The folder Makefile (pipeline/recordings.mk): two recordings, make -j2, minimal rebuilds.
 
-Recordings are device SD logs (headmon.sdlog.encode_log) of the synthetic skating signals of
-conftest, so this test needs only `headmon ingest`, `fuse`, `classify` and `report` (and
-`laps` when it is installed; the analyses then include it).
+Recordings are the SD logs of `headmon simulate skate --laps 2` when the simulator is
+installed (and the analyses then include `laps`), else device logs (headmon.sdlog.encode_log)
+of conftest's synthetic signals with the activities analysis only; the test needs
+`headmon ingest`, `fuse`, `classify` and `report`.
 """
 from __future__ import annotations
 
@@ -43,7 +44,7 @@ def make(args, cwd, env=None):
                           capture_output=True, text=True, timeout=600)
 
 
-def _setup(tmp_path, names):
+def _setup(tmp_path, names, simulate=False):
     missing = [s for s in ("ingest", "fuse", "classify", "report") if not have(s)]
     if missing:
         pytest.skip(f"the folder pipeline needs `headmon {'`, `'.join(missing)}`, not installed in this checkout")
@@ -54,7 +55,16 @@ def _setup(tmp_path, names):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     for i, name in enumerate(names):
-        write_recording(tmp_path / "rec" / name, mod.skate_signals, seed=i + 1)
+        if simulate:
+            # the simulator's skating session (2 laps) as the device logs it
+            sim = tmp_path / "sim" / name
+            r = subprocess.run([str(HEADMON), "-q", "simulate", "skate", "-o", str(sim), "--seed", str(i + 1),
+                                "--laps", "2"], capture_output=True, text=True)
+            assert r.returncode == 0, r.stderr
+            (tmp_path / "rec" / name).mkdir(parents=True)
+            shutil.copytree(sim / "sd", tmp_path / "rec" / name / "sd")
+        else:
+            write_recording(tmp_path / "rec" / name, mod.skate_signals, seed=i + 1)
     return tmp_path
 
 
@@ -64,8 +74,9 @@ def mtimes(out):
 
 @pytest.mark.slow
 def test_folder_pipeline_parallel_and_minimal_rebuilds(tmp_path):
-    root = _setup(tmp_path, ("alice", "bob"))
-    analyses = "laps activities" if have("laps") else "activities"
+    sim = have("simulate") and have("laps")
+    root = _setup(tmp_path, ("alice", "bob"), simulate=sim)
+    analyses = "laps activities" if sim else "activities"
     args = ["-j2", f"ANALYSES={analyses}"]
     r = make(args, root)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -83,7 +94,7 @@ def test_folder_pipeline_parallel_and_minimal_rebuilds(tmp_path):
     assert r.returncode == 0, "make -q: targets should be up to date"
     before = mtimes(out)
     time.sleep(0.05)
-    os.utime(root / "rec" / "alice" / "sd" / "log0001.hmlog")   # touch one input of one recording
+    os.utime(sorted((root / "rec" / "alice" / "sd").glob("*.hmlog"))[-1])   # touch one input of one recording
     r = make(["-n"] + args, root)
     assert "alice" in r.stdout and "bob" not in r.stdout
     r = make(args, root)

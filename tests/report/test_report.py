@@ -156,7 +156,7 @@ def test_input_errors(skate_dir, tmp_path):
     junk.write_text(json.dumps({"hello": 1}))
     with pytest.raises(InputError, match="not a headmon stage output"):
         build_html([junk])
-    with pytest.raises(InputError, match="a second fused input"):
+    with pytest.raises(InputError, match="given twice"):
         build_html([skate_dir / "fused.mcap", skate_dir / "fused.mcap"])
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"not an mcap")
@@ -211,3 +211,32 @@ def test_fallback_oval_matches_laps_track():
     a, b = track.make_track("short", start_offset_m=7.0), _Oval(start_offset_m=7.0)
     assert np.allclose(a.xy(s), b.xy(s), atol=1e-9)
     assert np.allclose(a.curve_exits_m, b.curve_exits_m)
+
+
+def test_several_recordings_in_one_report(skate_dir, skate_dir_b):
+    """As `make demo` does: files of two recordings in one call are split by their provenance."""
+    from headmon.report.inputs import split_sessions
+    files = [skate_dir / "fused.mcap", skate_dir / "laps.parquet", skate_dir / "speed.mcap",
+             skate_dir_b / "fused.mcap", skate_dir_b / "activities.parquet", skate_dir / "cal.json",
+             skate_dir / "model.json"]
+    ss = split_sessions(files)
+    assert [s.name for s in ss] == ["sk1", "sk2"]
+    assert ss[0].kinds == ["fused", "speed", "laps", "cal"]
+    assert ss[1].kinds == ["fused", "activities", "cal", "model"]
+    html = build_html(files)
+    assert sections(html) == ["recording-1", "motion-1", "skating-1", "recording-2", "motion-2", "activities-2",
+                              "inputs"]
+    f = figures(html)
+    assert {"fig-kalman-speed-1", "fig-track-map-1", "fig-feature-scatter-2", "fig-orientation-1",
+            "fig-orientation-2"} <= f
+    assert len(re.findall(r'data-figure="fig-accel"', html)) == 2
+
+
+def test_unlinked_files_join_by_time(skate_dir, tmp_path):
+    """Without provenance links, a table joins the recording it overlaps in time."""
+    import pyarrow.parquet as pq
+    from headmon.report.inputs import split_sessions
+    t = pq.read_table(skate_dir / "laps.parquet").replace_schema_metadata({})
+    pq.write_table(t, tmp_path / "laps.parquet")
+    ss = split_sessions([skate_dir / "raw.mcap", tmp_path / "laps.parquet"])
+    assert len(ss) == 1 and ss[0].kinds == ["raw", "laps"]
