@@ -1,0 +1,130 @@
+"""`headmon live`: a streaming device -> live head view (terminal, Foxglove) and live.mcap."""
+from __future__ import annotations
+
+import signal
+import sys
+from pathlib import Path
+
+import click
+
+from headmon.cli.common import echo, is_interactive, output_option
+from headmon.errors import InputError
+
+
+@click.command()
+@click.option("--port", default=None, metavar="DEV",
+              help="Serial port of the device (e.g. /dev/ttyUSB0, /dev/serial/by-id/...). Reopened with "
+                   "back-off if it disappears.")
+@click.option("--sim", "sim", default=None, metavar="SCENARIO",
+              help="Instead of --port: a built-in simulated device on a pty streaming a `headmon simulate` "
+                   "scenario in real time (dizzyfix, skate, activities, static, calibration).")
+@click.option("--sim-seed", type=int, default=0, show_default=True, help="--sim: random seed of the scenario.")
+@output_option("Output MCAP (live.mcap): /imu, /imu_raw, /orientation, /accel_world, /events; metadata "
+               "device, link_stats, live. Finalised on Ctrl-C / SIGTERM.")
+@click.option("--baud", type=int, default=115200, show_default=True, help="Baud rate, bit/s.")
+@click.option("--device-orientation", is_flag=True,
+              help="Ask the device to stream its own orientation (compute-orientation mode, the firmware's "
+                   "Kalman filter) instead of raw samples fused on the host. Default: raw samples.")
+@click.option("--foxglove-port", type=int, default=8765, show_default=True,
+              help="TCP port of the Foxglove WebSocket server (0: any free port).")
+@click.option("--foxglove-host", default="127.0.0.1", show_default=True,
+              help="Address the Foxglove server binds to (default loopback only).")
+@click.option("--no-foxglove", is_flag=True, help="Do not start the Foxglove WebSocket server.")
+@click.option("--json-lines", is_flag=True,
+              help="Print one JSON object per status update (and per link event) on stdout, for scripts.")
+@click.option("--no-view", is_flag=True, help="No terminal status line (it is shown only on a TTY anyway).")
+@click.option("--status-hz", type=float, default=4.0, show_default=True, help="Status updates per second.")
+@click.option("--duration", "duration_s", type=float, default=None,
+              help="Stop after this many seconds. Default: until Ctrl-C or SIGTERM.")
+@click.option("--reconnect-timeout", "reconnect_timeout_s", type=float, default=None,
+              help="End the session after this many seconds without a device. Default: keep retrying.")
+@click.option("--method", type=click.Choice(["vqf", "complementary", "kalman"]), default="vqf", show_default=True,
+              help="Host orientation filter (as `headmon fuse --method`).")
+@click.option("--no-mag", is_flag=True, help="6-axis fusion on the host (heading drifts). Default: 9-axis.")
+@click.option("--declination-deg", type=float, default=None,
+              help="Magnetic declination, degrees east (heading to true north). Default: 0, or the "
+                   "simulator's field with --sim.")
+@click.option("--flush-s", type=float, default=1.0, show_default=True,
+              help="Seconds of data written to the MCAP per batch (memory stays bounded).")
+def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, foxglove_host, no_foxglove, json_lines,
+         no_view, status_hz, duration_s, reconnect_timeout_s, method, no_mag, declination_deg, flush_s):
+    """DEVICE (--port or --sim) -> live view (terminal, Foxglove) + LIVE.mcap
+
+    Puts the device in streaming mode (GET_INFO, TIME_SYNC, START_TRANSMIT), runs the
+    orientation filter of `headmon fuse` on each packet as it arrives, shows roll, pitch,
+    yaw, rates, sample rate and link quality, publishes the head pose and a head model to
+    the Foxglove app (open ws://127.0.0.1:8765 in it), and records everything at once.
+    Unplugging the device keeps the session: the port is reopened when it comes back.
+
+    \b
+    Example:
+      headmon live --port /dev/ttyUSB0 -o session.mcap
+      headmon live --sim dizzyfix -o demo.mcap --duration 60
+      headmon live --port /dev/ttyUSB0 --json-lines --no-foxglove -o s.mcap | jq .yaw_deg
+    """
+    if bool(port) == bool(sim):
+        raise InputError("give either --port DEV (a device) or --sim SCENARIO (a simulated one)")
+    from headmon.fuse import FuseParams
+    from headmon.live.session import LiveParams, run_live
+    from headmon.live.view import JsonLinesView, TerminalView
+
+    simdev = None
+    if sim:
+        from headmon.live.simdev import SimDevice
+        from headmon.simulate import SCENARIOS
+        if sim not in SCENARIOS:
+            raise InputError(f"--sim {sim}: unknown scenario; choose one of {', '.join(SCENARIOS)}")
+        simdev = SimDevice(sim, seed=sim_seed).start()
+        port = simdev.port
+        if declination_deg is None:
+            declination_deg = simdev.declination_deg
+    params = LiveParams(baud=baud, device_orientation=device_orientation,
+                        fuse=FuseParams(method=method, use_mag=not no_mag, declination_deg=declination_deg or 0.0),
+                        flush_s=flush_s, status_s=1.0 / max(status_hz, 0.1), duration_s=duration_s,
+                        reconnect_timeout_s=reconnect_timeout_s)
+    sinks = []
+    term = None
+    fox = None
+    stop = {"signal": None}
+
+    def handler(signum, frame):
+        stop["signal"] = signum
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        if not no_foxglove:
+            from headmon.live.foxpub import FoxglovePublisher
+            fox = FoxglovePublisher(foxglove_host, foxglove_port)
+            sinks.append(fox)
+            echo(f"Foxglove: {fox.url} (open it in the Foxglove app: Open connection -> Foxglove WebSocket)")
+        if json_lines:
+            sinks.append(JsonLinesView(sys.stdout))
+        ctx = click.get_current_context(silent=True)
+        quiet = bool(ctx and ctx.find_root().obj and ctx.find_root().obj.get("quiet"))
+        if not no_view and not quiet and is_interactive():
+            term = TerminalView(sys.stderr)
+            sinks.append(term)
+        what = f"simulated {sim} device on {port}" if sim else port
+        echo(f"Live: {what} -> {output}" + (f" for {duration_s:g} s" if duration_s else " until Ctrl-C"))
+        res = run_live(port, output, params, sinks, should_stop=lambda: stop["signal"] is not None)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if term is not None:
+            term.close()
+        if fox is not None:
+            fox.close()
+        if simdev is not None:
+            simdev.close()
+    ls = res.link_stats
+    lat = res.latency_ms
+    if res.message and res.reason not in ("stopped", "duration"):
+        echo(f"Warning: {res.message}")
+    if stop["signal"] is not None:
+        echo(f"Stopped by {signal.Signals(stop['signal']).name}.")
+    if res.samples == 0 and res.orientations == 0:
+        echo(f"Warning: no samples received from {port} (is the device on, and the baud rate {baud} right?)")
+    echo(f"{output}: {res.samples:,} samples, {res.orientations:,} orientations in {res.duration_s:.1f} s; "
+         f"{ls.get('sequence_gaps', 0)} gaps ({ls.get('missing_samples', 0)} samples missing), "
+         f"{ls.get('crc_errors', 0)} CRC errors, {res.disconnects} disconnect(s)"
+         + (f"; latency median {lat['median']:.1f} ms, p95 {lat['p95']:.1f} ms" if lat.get("count") else ""))

@@ -1,0 +1,657 @@
+"""``headmon live`` core: a streaming device -> orientation -> recording, views and Foxglove.
+
+The thesis's real-time head view (§5.1, Appendix C: the DizzyFIX assistant showed the
+patient's head in Panda3D while the physician guided the repositioning manoeuvre) rebuilt on
+the pipeline's own parts, imported, not copied:
+
+- the link: :func:`headmon.ingest.livecap.open_port` and its ``_Link`` (commands with the
+  host's sequence counter), :class:`headmon.ingest.serialcap.LinkReader` (frames, CRC
+  errors, resyncs, lost packets; here subclassed only to keep the ORIENTATION payloads of
+  the device's compute-orientation mode);
+- the recording: :class:`headmon.ingest.core.DeviceStream` (ordering, duplicates, gaps as
+  events, nominal SI, /imu and /imu_raw exactly as ``headmon ingest --port`` writes them)
+  behind :class:`headmon.ingest.core.AsyncWriter`, so compression never stalls the view;
+- the orientation: one :class:`headmon.fuse.Fuser` per session (the same code as
+  ``headmon fuse``), fed each packet's samples as they arrive.
+
+Session sequence (``schemas/device-protocol.md``): open the port, send GET_INFO, TIME_SYNC
+and COMPUTE_ORIENTATION (0 = raw samples, 1 = the device's own orientation), wait up to
+``info_timeout_s`` for DEVICE_INFO and TIME_SYNC_REPLY, send START_TRANSMIT (repeated with
+GET_INFO/TIME_SYNC every ``retry_s`` until the device streams: it may still be booting), then
+per read: decode, fuse, hand the pose to the sinks (terminal, Foxglove) at once; every
+``flush_s`` hand the batch to the recorder (bounded memory for a recording of any length).
+
+Two paths, one stream:
+
+- *live*: a :class:`~headmon.ingest.accounting.SequenceTracker` with a zero reorder window
+  (unwraps the u32 counter, drops duplicates and late samples at once) feeds the Fuser and
+  the sinks, so a pose is published within milliseconds of its packet's arrival;
+- *recording*: DeviceStream's tracker holds back ``reorder_window`` samples to sort late
+  ones in, as ingest does. /orientation and /accel_world hold the live path's rows (what
+  the user saw).
+
+Unplugging: a failed read ends the connection, not the session. What was received is kept
+(pending rows are handed to the recorder at once, a ``disconnected`` event is written) and
+the port is reopened with exponential back-off (``reconnect_min_s`` doubling to
+``reconnect_max_s``; a pty re-created at the same path, a /dev/serial/by-id link that comes
+back). A device that kept running continues its counter: the recording continues with a
+``gap`` event for the samples lost meanwhile. A device that restarted (counter back to a
+lower value, or another device id) starts a new time anchor from its new TIME_SYNC_REPLY
+(kept strictly after what was already written, so every topic stays in time order).
+
+The MCAP (atomic temp file + rename, see :func:`headmon.mcapio.atomic_path`) is finalised
+when the session ends for any reason: ``should_stop()`` (the CLI sets it on Ctrl-C and
+SIGTERM), ``duration_s``, or ``reconnect_timeout_s`` without a device.
+
+Latency: for every published pose, the time from the read that delivered its sample's bytes
+(``time.time_ns()`` right after the read) to the return of the last sink's publish call;
+median, 95th percentile and maximum go into the ``live`` metadata and the status.
+"""
+from __future__ import annotations
+
+import collections
+import math
+import struct
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from headmon import quat as Q
+from headmon.device import counts_to_si
+from headmon.errors import InputError
+from headmon.fuse import Fuser, FuseParams
+from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
+from headmon.ingest.core import AsyncWriter, DeviceStream, IngestParams, _device_meta, _link_events, _serial_stats
+from headmon.ingest.livecap import _Link, open_port
+from headmon.ingest.serialcap import LinkReader
+from headmon.protocol import PacketType
+
+Q14 = 16384.0
+
+
+@dataclass(frozen=True)
+class LiveParams:
+    """What ``headmon live`` does (every field has the CLI option's default).
+
+    device_orientation: ask the device to stream its own orientation (COMPUTE_ORIENTATION 1,
+        the firmware's Appendix B Kalman filter) instead of raw samples fused on the host.
+    fuse: the host filter (``headmon fuse``'s parameters).
+    flush_s: seconds of data handed to the recorder per batch (bounded memory).
+    status_s: seconds between status updates (terminal line, JSON line, /live/status).
+    info_timeout_s: wait for DEVICE_INFO / TIME_SYNC_REPLY after opening the port.
+    retry_s: repeat START_TRANSMIT (and GET_INFO/TIME_SYNC) while the device does not stream.
+    open_timeout_s: the first open of the port may retry this long (a device appearing late).
+    reconnect_min_s, reconnect_max_s: back-off between reopen attempts after an unplug.
+    reconnect_timeout_s: end the session after this long without a device (None: wait).
+    duration_s: end after this long (None: until ``should_stop()``).
+    drain_timeout_s: after STOP_TRANSMIT, read frames still in flight for at most this long.
+    ingest: recording options shared with ``headmon ingest`` (reorder window, /imu_raw, events).
+    """
+
+    baud: int = 115200
+    device_orientation: bool = False
+    fuse: FuseParams = FuseParams()
+    flush_s: float = 1.0
+    status_s: float = 0.25
+    info_timeout_s: float = 1.0
+    retry_s: float = 1.0
+    open_timeout_s: float = 2.0
+    reconnect_min_s: float = 0.1
+    reconnect_max_s: float = 5.0
+    reconnect_timeout_s: float | None = None
+    duration_s: float | None = None
+    drain_timeout_s: float = 0.5
+    ingest: IngestParams = IngestParams()
+
+
+@dataclass
+class PoseUpdate:
+    """What the sinks get per read that brought samples (arrays in stream order)."""
+
+    arrival_ns: int                 # host time right after the read that delivered the bytes
+    t_ns: np.ndarray                # (n,) int64 sample times
+    sample_index: np.ndarray        # (n,) int64 unwrapped device counter
+    orientation: np.ndarray         # (n, 4) w, x, y, z sensor-to-ENU
+    rpy: np.ndarray                 # (n, 3) rad (headmon.quat.to_rpy)
+    gyro: np.ndarray | None         # (n, 3) rad/s (None in device-orientation mode)
+    accel: np.ndarray | None        # (n, 3) m/s^2
+    mag: np.ndarray | None          # (n, 3) uT
+    flags: np.ndarray               # (n,) uint8 headmon.fuse FLAG_*
+    source: str = "host"            # "host" (Fuser) or "device" (ORIENTATION packets)
+
+
+@dataclass
+class LiveResult:
+    samples: int = 0                # /imu rows written
+    orientations: int = 0           # /orientation rows written
+    reason: str = ""                # "stopped", "duration", "no_device"
+    message: str = ""
+    duration_s: float = 0.0
+    connections: int = 0
+    disconnects: int = 0
+    start_retries: int = 0
+    latency_ms: dict = field(default_factory=dict)
+    link_stats: dict = field(default_factory=dict)
+    device: dict = field(default_factory=dict)
+
+
+class OrientationLinkReader(LinkReader):
+    """LinkReader that also decodes ORIENTATION payloads (u32 first index, u8 count, Q14 w,x,y,z).
+
+    ``take_orientation()`` returns and clears (index u32 (n,), q (n, 4)) of the frames fed so far.
+    """
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self._oi, self._oq = [], []
+
+    def _other(self, f):
+        super()._other(f)
+        if f.type == PacketType.ORIENTATION:
+            p = f.payload
+            if len(p) < 5 or (len(p) - 5) % 8 or p[4] != (len(p) - 5) // 8:
+                return   # decode_payload accepted it; the layout did not fit: not used
+            first, n = struct.unpack_from("<IB", p)
+            q = np.frombuffer(p, dtype="<i2", offset=5, count=4 * n).reshape(n, 4) / Q14
+            self._oi.append((first + np.arange(n, dtype=np.int64)) & 0xFFFFFFFF)
+            self._oq.append(q)
+
+    def take_orientation(self):
+        if not self._oi:
+            return np.zeros(0, np.uint32), np.zeros((0, 4))
+        i, q = np.concatenate(self._oi).astype(np.uint32), np.concatenate(self._oq)
+        self._oi, self._oq = [], []
+        return i, q
+
+
+class _Latency:
+    """Arrival -> publication delays (ns): a bounded reservoir of the newest ones plus totals."""
+
+    def __init__(self, keep=20000):
+        self.recent = collections.deque(maxlen=keep)
+        self.count = 0
+        self.max_ns = 0
+
+    def add(self, ns):
+        self.recent.append(ns)
+        self.count += 1
+        self.max_ns = max(self.max_ns, ns)
+
+    def summary(self) -> dict:
+        if not self.recent:
+            return {"count": 0}
+        a = np.asarray(self.recent, dtype=float) / 1e6
+        return {"count": self.count, "median": round(float(np.median(a)), 3),
+                "p95": round(float(np.percentile(a, 95)), 3), "max": round(self.max_ns / 1e6, 3),
+                "window": len(a)}
+
+
+class _Segment:
+    """One connection: the port, its byte stream reader, and the time anchor it uses."""
+
+    def __init__(self, ser, port, base_offset=0):
+        self.link = _Link(ser)
+        self.reader = OrientationLinkReader(port, strict=False, base_offset=base_offset)
+        self.opened_ns = time.time_ns()
+        self.first_sync = None      # (host time echoed, device index u32, host time at arrival)
+        self.first_arrival = None   # (host ns, index u32) of the first sample frame
+        self.start_seq = None
+        self.last_start = 0.0
+        self.start_retries = 0
+        self.checked = False        # continuity with the previous connection decided
+
+
+class LiveSession:
+    """Run one live session (see the module docstring). ``sinks`` get ``pose(PoseUpdate)`` and
+    ``status(dict)`` calls (either may be missing); ``on_event(kind, detail)`` is optional too."""
+
+    def __init__(self, port: str, output, params: LiveParams = LiveParams(), sinks=(), command=None,
+                 should_stop=lambda: False):
+        self.port = port
+        self.output = output
+        self.p = params
+        self.sinks = list(sinks)
+        self.command = command
+        self.should_stop = should_stop
+        self.events = EventLog(params.ingest.max_events_per_kind)
+        self.fuser = Fuser(params.fuse, rate_hz=None)
+        self.latency = _Latency()
+        self.result = LiveResult()
+        self.readers: list[LinkReader] = []
+        self.streams: list[DeviceStream] = []   # one per time anchor (a restarted device starts another)
+        self.stream: DeviceStream | None = None
+        self.live_tracker: SequenceTracker | None = None
+        self.anchor_src = None
+        self.desc_src = "assumed default (no DEVICE_INFO reply)"
+        self._pend_idx, self._pend_raw = [], []
+        self._pend_ori = []
+        self._ori_last_t = None
+        self._last_u32 = None            # last live sample's raw counter (continuity across reconnects)
+        self._device_id = None
+        self._rate_win = collections.deque()   # (monotonic s, samples) of the last seconds
+        self.last_pose: PoseUpdate | None = None
+        self.bytes_base = 0
+        self.connected = False
+        self.disconnected_since = None
+        self.t_start = time.monotonic()
+        self.w = None
+
+    # ------------------------------------------------------------------ entry
+    def run(self) -> LiveResult:
+        from headmon.mcapio import StageWriter
+        ser = open_port(self.port, self.p.baud, self.p.open_timeout_s)   # InputError if the port never appears
+        with StageWriter(self.output, command=self.command) as sw:
+            self.w = AsyncWriter(sw)
+            try:
+                self._loop(ser)
+            finally:
+                try:
+                    self._finalise()
+                finally:
+                    self.w.join()
+            self._write_summary(sw)
+        return self.result
+
+    def _loop(self, ser):
+        res = self.result
+        backoff = self.p.reconnect_min_s
+        while True:
+            seg = _Segment(ser, self.port, self.bytes_base)
+            self.readers.append(seg.reader)
+            res.connections += 1
+            if res.connections > 1:
+                down = (time.monotonic() - self.disconnected_since) if self.disconnected_since else 0.0
+                self._event("reconnected", port=self.port, downtime_s=round(down, 3), connection=res.connections)
+            self.connected = True
+            why = self._run_segment(seg)
+            self.connected = False
+            self.bytes_base = seg.reader.dec.base + len(seg.reader.dec.buf)
+            self._close_segment(seg)
+            if why != "unplugged":
+                res.reason = why
+                return
+            res.disconnects += 1
+            self.disconnected_since = time.monotonic()
+            self._event("disconnected", port=self.port, connection=res.connections,
+                        message="the port read failed (unplugged?); reopening with back-off")
+            self._flush()   # what was received is handed to the recorder now
+            self._status(force=True)
+            ser = None
+            backoff = self.p.reconnect_min_s
+            while ser is None:
+                if self.should_stop():
+                    res.reason = "stopped"
+                    return
+                if self._duration_over():
+                    res.reason = "duration"
+                    return
+                if (self.p.reconnect_timeout_s is not None
+                        and time.monotonic() - self.disconnected_since >= self.p.reconnect_timeout_s):
+                    res.reason = "no_device"
+                    res.message = (f"{self.port}: no device for {self.p.reconnect_timeout_s:g} s after the unplug; "
+                                   f"ended the session")
+                    return
+                t_wait = time.monotonic() + backoff
+                while time.monotonic() < t_wait and not self.should_stop():
+                    time.sleep(0.02)
+                    self._status()
+                try:
+                    ser = open_port(self.port, self.p.baud, 0.0)
+                except InputError:
+                    backoff = min(self.p.reconnect_max_s, backoff * 2)
+
+    def _duration_over(self):
+        return self.p.duration_s is not None and time.monotonic() - self.t_start >= self.p.duration_s
+
+    # ------------------------------------------------------------------ one connection
+    def _hello(self, seg):
+        if seg.reader.descriptor is None:
+            seg.link.send(PacketType.GET_INFO)
+        if seg.first_sync is None:
+            seg.link.send(PacketType.TIME_SYNC, struct.pack("<q", time.time_ns()))
+
+    def _run_segment(self, seg) -> str:
+        import serial
+        lost = (serial.SerialException, OSError)
+        try:
+            self._hello(seg)
+            seg.link.send(PacketType.COMPUTE_ORIENTATION, bytes([1 if self.p.device_orientation else 0]))
+            deadline = time.monotonic() + self.p.info_timeout_s
+            while (time.monotonic() < deadline and (seg.reader.descriptor is None or seg.first_sync is None)
+                   and not self.should_stop()):
+                self._take(seg)
+            if self.should_stop():
+                return "stopped"
+            seg.start_seq = seg.link.send(PacketType.START_TRANSMIT)
+            seg.last_start = last_flush = time.monotonic()
+            while True:
+                if self.should_stop():
+                    why = "stopped"
+                    break
+                if self._duration_over():
+                    why = "duration"
+                    break
+                got = self._take(seg)
+                now = time.monotonic()
+                if (got == 0 and seg.reader.samples == 0 and seg.reader.orientation_frames == 0
+                        and now - seg.last_start >= self.p.retry_s
+                        and (int(PacketType.START_TRANSMIT), seg.start_seq) not in seg.reader.acks):
+                    self._hello(seg)
+                    seg.start_seq = seg.link.send(PacketType.START_TRANSMIT)
+                    seg.last_start = now
+                    seg.start_retries += 1
+                if now - last_flush >= self.p.flush_s:
+                    self._flush()
+                    last_flush = now
+                self._status()
+            # stop the device and read what is still in flight
+            stop_seq = seg.link.send(PacketType.STOP_TRANSMIT)
+            deadline = time.monotonic() + self.p.drain_timeout_s
+            while time.monotonic() < deadline:
+                self._take(seg)
+                if (int(PacketType.STOP_TRANSMIT), stop_seq) in seg.reader.acks:
+                    break
+            return why
+        except lost:
+            return "unplugged"
+
+    def _read(self, seg) -> bytes:
+        ser = seg.link.ser
+        n = ser.in_waiting
+        return ser.read(n if n else 1)
+
+    def _take(self, seg) -> int:
+        """Read once, decode, fuse, publish. Returns the number of new live samples."""
+        data = self._read(seg)
+        arrival = time.time_ns()
+        if not data:
+            return 0
+        idx, raw = seg.reader.feed(data)
+        if seg.first_sync is None and seg.reader.time_sync is not None:
+            seg.first_sync = (*seg.reader.time_sync, arrival)
+        oi, oq = seg.reader.take_orientation()
+        n = 0
+        if len(idx):
+            if seg.first_arrival is None:
+                seg.first_arrival = (arrival, int(idx[-1]))
+            self._ensure_stream(seg, int(idx[0]))
+            self._pend_idx.append(idx)
+            self._pend_raw.append(raw)
+            n = self._live_samples(idx, raw, arrival)
+        if len(oi):
+            if seg.first_arrival is None:
+                seg.first_arrival = (arrival, int(oi[-1]))
+            self._ensure_stream(seg, int(oi[0]))
+            n += self._live_orientation(oi, oq, arrival)
+        if n:
+            self._rate_win.append((time.monotonic(), n))
+        return n
+
+    # ------------------------------------------------------------------ time anchor and streams
+    def _anchor(self, seg, stream):
+        """Descriptor and start time for ``stream`` from this connection's replies."""
+        r = seg.reader
+        if r.descriptor is not None:
+            stream.descriptor = r.descriptor
+            self.desc_src = "DEVICE_INFO reply"
+        ip = self.p.ingest
+        if ip.start_time_ns is not None and not self.streams:
+            stream.start_time_ns, src = ip.start_time_ns, "--start-time"
+        elif seg.first_sync is not None:
+            host, at, recv = seg.first_sync
+            mid = (host + recv) // 2      # the device read its counter about half-way
+            stream.start_time_ns = mid - int(sample_times_ns(np.array([at]), 0, stream.rate_mhz)[0])
+            src = "TIME_SYNC round trip (midpoint)"
+        else:
+            host, at = seg.first_arrival
+            stream.start_time_ns = host - int(sample_times_ns(np.array([at]), 0, stream.rate_mhz)[0])
+            src = "host clock at the first packet (no TIME_SYNC_REPLY)"
+        return src
+
+    def _ensure_stream(self, seg, first_u32):
+        """Keep the current stream if the device simply continued; else start a new anchor."""
+        if seg.checked:
+            return
+        seg.checked = True
+        dev_id = seg.reader.descriptor.device_id if seg.reader.descriptor is not None else self._device_id
+        if self.stream is not None:
+            step = (first_u32 - self._last_u32) & 0xFFFFFFFF if self._last_u32 is not None else 1
+            if 0 < step < (1 << 31) and dev_id == self._device_id:
+                return
+            # the device restarted (or another one answers): new anchor, after what was written
+            self._flush()
+            self.stream.close()
+            self._event("device_restarted", previous_last_index=self._last_u32, first_index=first_u32,
+                        device_id=dev_id)
+        prev_last = max([s.last_t for s in self.streams if s.last_t is not None] + [self._ori_last_t or 0]) \
+            if self.streams else None
+        st = DeviceStream(self.w, self.p.ingest, self.events)
+        src = self._anchor(seg, st)
+        if prev_last is not None:
+            first_t = st._t(first_u32)
+            if first_t <= prev_last:
+                shift = prev_last - first_t + int(1e9 / st.descriptor.sample_rate_hz)
+                st.start_time_ns += shift
+                src += f"; shifted {shift} ns to stay after the previous connection's samples"
+        self.anchor_src = src
+        self.stream = st
+        self.streams.append(st)
+        self.live_tracker = SequenceTracker(window=0)
+        self._device_id = dev_id
+        self._rate_mhz = st.rate_mhz
+
+    # ------------------------------------------------------------------ live path
+    def _live_samples(self, idx, raw, arrival) -> int:
+        st = self.stream
+        li, lr = self.live_tracker.feed(idx, raw)
+        if len(li) == 0:
+            return 0
+        self._last_u32 = int(li[-1]) & 0xFFFFFFFF
+        t = sample_times_ns(li, st.start_time_ns, self._rate_mhz)
+        accel, gyro, mag = counts_to_si(lr, st.descriptor)
+        if self.fuser.rate_hz is None:
+            self.fuser.rate_hz = st.descriptor.sample_rate_hz
+        out = self.fuser.update(t, li, gyro, accel, mag)["orientation"]
+        if len(out["log_time"]) == 0:
+            return 0
+        self._pend_ori.append(out)
+        upd = PoseUpdate(arrival, out["log_time"], out["sample_index"], out["orientation"], out["rpy"],
+                         gyro, accel, mag, out["flags"], "host")
+        self._publish(upd)
+        return len(li)
+
+    def _live_orientation(self, oi, oq, arrival) -> int:
+        st = self.stream
+        packed = np.zeros((len(oi), 9), np.int16)
+        packed[:, :4] = np.clip(np.rint(oq * Q14), -32768, 32767)
+        li, lp = self.live_tracker.feed(oi, packed)
+        if len(li) == 0:
+            return 0
+        self._last_u32 = int(li[-1]) & 0xFFFFFFFF
+        t = sample_times_ns(li, st.start_time_ns, self._rate_mhz)
+        q = Q.canonical(Q.normalize(lp[:, :4].astype(float) / Q14))
+        n = len(li)
+        out = {"log_time": t, "sample_index": li, "orientation": q, "rpy": Q.to_rpy(q),
+               "gyro_bias": np.zeros((n, 3)), "flags": np.zeros(n, np.uint8), "accel_world": None}
+        self._pend_ori.append(out)
+        self._publish(PoseUpdate(arrival, t, li, q, out["rpy"], None, None, None, out["flags"], "device"))
+        return n
+
+    def _publish(self, upd: PoseUpdate):
+        self.last_pose = upd
+        for s in self.sinks:
+            f = getattr(s, "pose", None)
+            if f is not None:
+                f(upd)
+        self.latency.add(time.time_ns() - upd.arrival_ns)
+
+    # ------------------------------------------------------------------ recording
+    def _flush(self):
+        st = self.stream
+        if st is not None and self._pend_idx:
+            st.push(np.concatenate(self._pend_idx), np.concatenate(self._pend_raw))
+            for r in self.readers[-1:]:
+                _link_events(r, self.events, st, self.port)
+        self._pend_idx.clear()
+        self._pend_raw.clear()
+        if self._pend_ori:
+            parts = self._pend_ori
+            self._pend_ori = []
+            o = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if parts[0][k] is not None}
+            t = o["log_time"]
+            if self._ori_last_t is not None:
+                keep = t > self._ori_last_t   # time order per topic (a restart anchored later, see above)
+                o = {k: v[keep] for k, v in o.items()}
+                t = o["log_time"]
+            if len(t):
+                idx32 = (o["sample_index"] & 0xFFFFFFFF).astype(np.uint32)
+                self.w.write("/orientation", "Orientation", t, sample_index=idx32, orientation=o["orientation"],
+                             rpy=o["rpy"], gyro_bias=o["gyro_bias"], flags=o["flags"])
+                if "accel_world" in o:
+                    self.w.write("/accel_world", "AccelWorld", t, sample_index=idx32, accel=o["accel_world"])
+                self._ori_last_t = int(t[-1])
+                self.result.orientations += len(t)
+
+    def _close_segment(self, seg):
+        try:
+            seg.link.ser.close()
+        except Exception:
+            pass
+        idx, raw = seg.reader.finish()
+        if len(idx) and self.stream is not None:
+            self._pend_idx.append(idx)
+            self._pend_raw.append(raw)
+        self.result.start_retries += seg.start_retries
+        if self.stream is not None:
+            _link_events(seg.reader, self.events, self.stream, self.port, final=True)
+
+    def _finalise(self):
+        self._flush()
+        for s in self.streams:
+            if s is self.stream:
+                s.close()
+        res = self.result
+        res.samples = sum(s.written for s in self.streams)
+        res.duration_s = time.monotonic() - self.t_start
+        last_t = max([s.last_t for s in self.streams if s.last_t is not None] + [self._ori_last_t or 0]) or 0
+        self.events.finalise(last_t)
+        t, idx, kinds, details = self.events.sorted_arrays()
+        self.w.write_events("/events", t, idx, kinds, details)
+
+    def _write_summary(self, w):
+        res = self.result
+        st = self.stream or DeviceStream(None, self.p.ingest, self.events)
+        ls = _serial_stats(self.readers, [self.port] * len(self.readers), st)
+        ls.update(_merge_trackers(self.streams) if self.streams else {})
+        ls["source_format"] = "live"
+        ls["connections"] = res.connections
+        ls["disconnects"] = res.disconnects
+        ls["events_by_kind"] = dict(sorted(self.events.counts.items()))
+        res.latency_ms = self.latency.summary()
+        ls["capture"] = {"port": self.port, "baud": self.p.baud, "end_reason": res.reason,
+                         "duration_s": round(res.duration_s, 3), "start_retries": res.start_retries}
+        res.link_stats = ls
+        res.device = _device_meta(st.descriptor, self.desc_src, st.start_time_ns, self.anchor_src or "none (no samples)",
+                                  end_time_ns=st.last_t, time_anchors=len(self.streams))
+        w.add_metadata("device", res.device)
+        w.add_metadata("link_stats", ls)
+        w.add_metadata("source", {"format": "live", "port": self.port, "baud": self.p.baud, "files": [],
+                                  "bytes": sum(r.dec.stats.bytes_in for r in self.readers)})
+        w.add_metadata("live", {"mode": "device-orientation" if self.p.device_orientation else "host-fusion",
+                                "latency_ms": res.latency_ms, "orientation_rows": res.orientations,
+                                "fuser_restarts": [list(r) for r in self.fuser.restarts[:100]]})
+        if not self.p.device_orientation:
+            w.add_metadata("fusion", {"params": _jsonable(self.p.fuse.to_dict()), "source": "headmon live",
+                                      "input": "nominal SI (uncalibrated device counts)"})
+        if not res.message:
+            res.message = {"duration": f"recorded {self.p.duration_s} s", "stopped": "stopped on request"
+                           }.get(res.reason, "")
+
+    # ------------------------------------------------------------------ status
+    def _event(self, kind, **detail):
+        st = self.stream
+        t = time.time_ns() if st is None else max(st.now_ns(), self._ori_last_t or 0)
+        at = (self._last_u32 or 0) if st is None else (st.tracker.last_index or 0)
+        self.events.add(kind, t, at, **detail)
+        for s in self.sinks:
+            f = getattr(s, "event", None)
+            if f is not None:
+                f(kind, detail)
+
+    _last_status = 0.0
+
+    def status(self) -> dict:
+        """The numbers the views show (JSON-able)."""
+        now = time.monotonic()
+        while self._rate_win and now - self._rate_win[0][0] > 2.0:
+            self._rate_win.popleft()
+        span = min(2.0, now - self.t_start) if self._rate_win else 0.0
+        rate = sum(n for _, n in self._rate_win) / span if span > 0.2 else 0.0
+        crc = sum(r.dec.stats.crc_errors for r in self.readers)
+        lost = sum(r.lost_frames for r in self.readers)
+        skipped = sum(r.dec.stats.skipped_bytes for r in self.readers)
+        gaps = sum(s.tracker.gaps for s in self.streams)
+        missing = sum(s.tracker.missing_samples for s in self.streams)
+        d = {"time_ns": time.time_ns(), "elapsed_s": round(now - self.t_start, 3),
+             "connected": self.connected, "connections": self.result.connections,
+             "samples": sum(r.samples for r in self.readers),
+             "sample_rate_hz": round(rate, 2), "crc_errors": crc, "lost_frames": lost, "bytes_skipped": skipped,
+             "gaps": gaps, "missing_samples": missing,
+             "latency_ms": self.latency.summary()}
+        lp = self.last_pose
+        if lp is not None:
+            r = np.rad2deg(lp.rpy[-1])
+            q = lp.orientation[-1]
+            d.update(sample_index=int(lp.sample_index[-1]), t_ns=int(lp.t_ns[-1]),
+                     roll_deg=round(float(r[0]), 2), pitch_deg=round(float(r[1]), 2), yaw_deg=round(float(r[2]), 2),
+                     quat_wxyz=[round(float(x), 6) for x in q], flags=int(lp.flags[-1]), source=lp.source)
+            if lp.gyro is not None:
+                g = np.rad2deg(lp.gyro[-1])
+                d["gyro_dps"] = [round(float(x), 2) for x in g]
+        return d
+
+    def _status(self, force=False):
+        now = time.monotonic()
+        if not force and now - self._last_status < self.p.status_s:
+            return
+        self._last_status = now
+        if not any(getattr(s, "status", None) for s in self.sinks):
+            return
+        d = self.status()
+        for s in self.sinks:
+            f = getattr(s, "status", None)
+            if f is not None:
+                f(d)
+
+
+def _merge_trackers(streams) -> dict:
+    ds = [s.tracker.to_dict() for s in streams]
+    out = dict(ds[-1])
+    for k in ("samples_received", "samples_written", "sequence_gaps", "missing_samples", "duplicates",
+              "out_of_order", "out_of_window"):
+        out[k] = sum(d[k] for d in ds)
+    out["first_sample_index"] = ds[0]["first_sample_index"]
+    gl = [g for d in ds for g in d["gap_list"]]
+    out["gap_list"] = gl[:100]
+    out["gap_list_truncated"] = any(d["gap_list_truncated"] for d in ds) or len(gl) > 100
+    out["time_anchors"] = len(ds)
+    return out
+
+
+def _jsonable(o):
+    if isinstance(o, dict):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, (np.floating, float)):
+        return None if not math.isfinite(float(o)) else float(o)
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    return o
+
+
+def run_live(port, output, params: LiveParams = LiveParams(), sinks=(), command=None,
+             should_stop=lambda: False) -> LiveResult:
+    """Run a live session on ``port`` recording into ``output`` (see the module docstring)."""
+    return LiveSession(port, output, params, sinks, command, should_stop).run()

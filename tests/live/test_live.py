@@ -1,0 +1,298 @@
+"""headmon live: a pty device emulator -> live session -> Foxglove WebSocket client and MCAP.
+
+Every test uses free ports (port 0) and its own pty, so ``pytest -n 2`` runs do not collide.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from headmon import quat as Q
+from headmon.fuse import FuseParams
+from headmon.ingest.emulator import DeviceEmulator
+from headmon.live.foxpub import FoxglovePublisher
+from headmon.live.session import LiveParams, run_live
+from headmon.live.simdev import SimDevice
+from headmon.live.wsclient import FoxgloveClient
+from headmon.mcapio import StageFile
+from headmon.protocol import PacketType
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+class RecordingEmulator(DeviceEmulator):
+    """DeviceEmulator that remembers (first sample index, host time) of every SAMPLES packet it wrote."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.sent = []
+
+    def _send(self, ptype, payload=b"", faults=False):
+        ok = super()._send(ptype, payload, faults)
+        if ok and ptype == PacketType.SAMPLES:
+            self.sent.append((struct.unpack_from("<I", payload)[0], time.time_ns()))
+        return ok
+
+
+class Counter:
+    """Sink counting the samples the session published."""
+
+    def __init__(self):
+        self.samples = 0
+        self.last_index = None
+
+    def pose(self, u):
+        self.samples += len(u.t_ns)
+        self.last_index = int(u.sample_index[-1])
+
+
+def start_session(port, out, params, sinks):
+    stop = threading.Event()
+    box = {}
+
+    def target():
+        try:
+            box["result"] = run_live(port, out, params, sinks, should_stop=stop.is_set)
+        except BaseException as e:  # re-raised by the test
+            box["error"] = e
+
+    th = threading.Thread(target=target, name="live-session", daemon=True)
+    th.start()
+    return stop, th, box
+
+
+def finish_session(stop, th, box, timeout=15):
+    stop.set()
+    th.join(timeout)
+    assert not th.is_alive(), "the live session did not stop"
+    if "error" in box:
+        raise box["error"]
+    return box["result"]
+
+
+def wait_until(cond, timeout, what):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def test_pose_over_websocket_matches_truth_and_is_fast(tmp_path, capsys):
+    """Client-side pose vs the emulator's truth during a 45-degree head turn; arrival -> receipt latency."""
+    sim = SimDevice("dizzyfix", seed=1, start_s=8.0)      # 3 s sitting still, then the turn toward the ear
+    sim.start(RecordingEmulator)
+    fox = FoxglovePublisher("127.0.0.1", 0)
+    out = tmp_path / "live.mcap"
+    params = LiveParams(fuse=FuseParams(declination_deg=sim.declination_deg), flush_s=0.5)
+    try:
+        with FoxgloveClient(fox.url, ["/tf", "/live/pose"]) as client:
+            stop, th, box = start_session(sim.port, out, params, [fox])
+            # 3 s still + 1.5 s turn + hold: about 7 s of stream
+            poses = client.wait_for("/live/pose", 70, timeout=20)
+            res = finish_session(stop, th, box)
+            tfs = client.messages("/tf")
+    finally:
+        fox.close()
+        sim.close()
+    assert len(poses) >= 60, len(poses)
+    idx = np.array([p["data"]["sample_index"] for p in poses])
+    q = np.array([[p["data"]["quat"][k] for k in "wxyz"] for p in poses])
+    truth = sim.truth_quat(idx)
+    err = np.rad2deg(Q.angle_between(q, truth))
+    settled = idx >= idx[0] + 100                        # after the filter's first second
+    yaw_true = np.rad2deg(Q.to_rpy(truth)[:, 2])
+    yaw_est = np.rad2deg(np.array([p["data"]["rpy_deg"]["yaw"] for p in poses]))
+    yaw_est = np.array([p["data"]["rpy_deg"]["yaw"] for p in poses])
+    assert np.ptp(yaw_true) > 40, "the received stretch must contain the head turn"
+    assert np.max(err[settled]) < 4.0, f"max error {np.max(err[settled]):.2f} deg"
+    assert abs((yaw_est[-1] - yaw_est[0]) - (yaw_true[-1] - yaw_true[0])) < 4.0
+    # the transform carries the same orientation (world -> head) at the same time stamps
+    by_t = {m["data"]["timestamp_ns"]: m["data"] for m in tfs}
+    matched = 0
+    for p in poses:
+        tf = by_t.get(p["data"]["t_ns"])
+        if tf is None:
+            continue
+        matched += 1
+        assert tf["parent_frame_id"] == "world" and tf["child_frame_id"] == "head"
+        r = tf["rotation"]
+        qt = np.array([r["w"], r["x"], r["y"], r["z"]])
+        qp = np.array([p["data"]["quat"][k] for k in "wxyz"])
+        assert abs(abs(qt @ qp) - 1) < 1e-9
+    assert matched >= len(poses) - 2
+    assert len(tfs) >= 9 * len(poses)        # one transform per sample, one pose summary per packet
+    # latency: host arrival of the sample's bytes -> the client has the message (same clock)
+    e2e = np.array([(p["recv_ns"] - p["data"]["arrival_ns"]) / 1e6 for p in poses])
+    srv = np.array([(p["data"]["publish_ns"] - p["data"]["arrival_ns"]) / 1e6 for p in poses])
+    with capsys.disabled():
+        print(f"\n[live] arrival -> WebSocket client: median {np.median(e2e):.2f} ms, p95 "
+              f"{np.percentile(e2e, 95):.2f} ms, max {e2e.max():.2f} ms; arrival -> publish median "
+              f"{np.median(srv):.2f} ms; session median {res.latency_ms['median']:.2f} ms over "
+              f"{res.latency_ms['count']} updates; pose error after 1 s: median {np.median(err[settled]):.2f}, "
+              f"max {err[settled].max():.2f} deg")
+    assert np.median(e2e) <= 50.0
+    assert res.latency_ms["median"] <= 50.0
+    # the recording holds the same stream
+    f = StageFile(out)
+    imu = f.read("/imu")
+    ori = f.read("/orientation")
+    assert len(imu["log_time"]) == len(ori["log_time"]) == res.samples > 0
+    assert np.all(np.diff(imu["sample_index"].astype(np.int64)) == 1)
+    assert set(idx.tolist()) <= set(ori["sample_index"].tolist())
+    assert f.metadata["device"]["device_id"] == sim.descriptor.device_id
+    assert f.metadata["live"]["latency_ms"]["count"] == res.latency_ms["count"]
+    assert f.metadata["link_stats"]["crc_errors"] == 0
+
+
+@pytest.mark.parametrize("device", ["continued", "restarted"])
+def test_unplug_and_replug_keeps_the_session(tmp_path, device):
+    """Close the pty (pulled cable), re-create the port at the same path: the session goes on;
+    the MCAP holds every sample received before the unplug and those after."""
+    link = tmp_path / "ttyHM0"          # like a /dev/serial/by-id/ link that udev re-creates
+    a = RecordingEmulator(speed=1.0).start()
+    os.symlink(a.port, link)
+    counter = Counter()
+    out = tmp_path / "live.mcap"
+    params = LiveParams(flush_s=0.3, reconnect_min_s=0.05, reconnect_max_s=0.4)
+    stop, th, box = start_session(str(link), out, params, [counter])
+    b = None
+    try:
+        wait_until(lambda: counter.samples >= 100, 15, "100 samples before the unplug")
+        a.unplug()
+        os.unlink(link)
+        n_before = counter.samples
+        time.sleep(0.6)                 # the session notices and retries meanwhile
+        first = a.current_index() if device == "continued" else 0
+        b = RecordingEmulator(speed=1.0, first_sample_index=first).start()
+        os.symlink(b.port, link)
+        wait_until(lambda: counter.samples >= n_before + 100, 15, "100 samples after the replug")
+        res = finish_session(stop, th, box)
+    finally:
+        stop.set()
+        a.close()
+        if b is not None:
+            b.close()
+    assert res.connections == 2 and res.disconnects == 1
+    f = StageFile(out)
+    imu = f.read("/imu")
+    idx = imu["sample_index"].astype(np.int64)
+    t = imu["log_time"]
+    assert np.all(np.diff(t) > 0), "one time line across the reconnect"
+    ls = f.metadata["link_stats"]
+    got_before = ls["per_file"][0]["samples_decoded"]
+    seg1 = idx[:got_before]
+    # complete up to the unplug: every sample the host received, in order, no gap
+    assert np.all(np.diff(seg1) == 1)
+    sent_a = np.array([i for i, _ in a.sent])
+    received_a = set(seg1.tolist())
+    lost_in_flight = [i for i in sent_a if i not in received_a]
+    assert len(lost_in_flight) <= 1, f"packets lost beyond the one in flight at the unplug: {lost_in_flight}"
+    assert seg1[0] == sent_a[0]
+    # after the replug
+    seg2 = idx[got_before:]
+    assert len(seg2) >= 80 and np.all(np.diff(seg2) == 1)
+    assert seg2[0] == b.sent[0][0]
+    kinds = [e["kind"] for e in f.events()]
+    assert "disconnected" in kinds and "reconnected" in kinds
+    if device == "continued":
+        assert seg2[0] > seg1[-1]
+        assert "gap" in kinds                   # the samples lost while unplugged, never filled
+        assert f.metadata["device"]["time_anchors"] == 1
+    else:
+        assert seg2[0] < seg1[-1]
+        assert "device_restarted" in kinds
+        assert f.metadata["device"]["time_anchors"] == 2
+    ori = f.read("/orientation")
+    assert len(ori["log_time"]) == len(idx) and np.all(np.diff(ori["log_time"]) > 0)
+
+
+def _headmon(*args):
+    return [sys.executable, "-m", "headmon.cli.main", *map(str, args)]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_leaves_a_valid_mcap(tmp_path, sig):
+    out = tmp_path / "session.mcap"
+    p = subprocess.Popen(_headmon("live", "--sim", "dizzyfix", "-o", out, "--json-lines", "--foxglove-port", 0,
+                                  "--status-hz", 10),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    last = None
+    try:
+        deadline = time.monotonic() + 25
+        while time.monotonic() < deadline:
+            line = p.stdout.readline()
+            if not line:
+                break
+            d = json.loads(line)
+            if d["type"] == "status" and d["samples"] >= 150:
+                last = d
+                break
+        assert last is not None, p.stderr.read() if p.poll() is not None else "no status lines"
+        p.send_signal(sig)
+        rest, err = p.communicate(timeout=20)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0, err
+    assert f"Stopped by {sig.name}" in err
+    assert "ws://127.0.0.1:" in err
+    for key in ("roll_deg", "pitch_deg", "yaw_deg", "gyro_dps", "sample_rate_hz", "crc_errors", "gaps"):
+        assert key in last
+    f = StageFile(out)
+    assert f.topics["/imu"][1] >= last["samples"]
+    assert f.topics["/orientation"][1] == f.topics["/imu"][1]
+    assert f.topics["/imu_raw"][1] == f.topics["/imu"][1]
+    assert f.metadata["link_stats"]["capture"]["end_reason"] == "stopped"
+    assert f.metadata["device"]["start_time_source"].startswith("TIME_SYNC")
+    assert not [x for x in os.listdir(tmp_path) if x.startswith(".session.mcap")], "temp file left behind"
+
+
+def test_port_and_sim_are_exclusive(tmp_path):
+    r = subprocess.run(_headmon("live", "-o", tmp_path / "x.mcap", "--no-foxglove"), capture_output=True, text=True)
+    assert r.returncode == 1 and "--port DEV" in r.stderr
+    r = subprocess.run(_headmon("live", "--sim", "nope", "-o", tmp_path / "x.mcap", "--no-foxglove"),
+                       capture_output=True, text=True)
+    assert r.returncode == 1 and "unknown scenario" in r.stderr
+    r = subprocess.run(_headmon("live", "--port", tmp_path / "absent", "-o", tmp_path / "x.mcap", "--no-foxglove"),
+                       capture_output=True, text=True)
+    assert r.returncode == 1 and "cannot open the serial port" in r.stderr
+    assert not (tmp_path / "x.mcap").exists()
+
+
+HOST_SIM = REPO / "firmware" / "target" / "release" / "host-sim"
+
+
+@pytest.mark.skipif(not HOST_SIM.exists(), reason="firmware host simulator not built (cargo build --release -p host-sim)")
+def test_device_orientation_mode_with_the_firmware_host_sim(tmp_path):
+    """--device-orientation against the firmware's own host build: its ORIENTATION packets are recorded."""
+    p = subprocess.Popen([str(HOST_SIM), "--pty"], stdout=subprocess.PIPE, text=True)
+    try:
+        line = p.stdout.readline().split()
+        assert line and line[0] == "PTY", line
+        counter = Counter()
+        out = tmp_path / "dev.mcap"
+        stop, th, box = start_session(line[1], out, LiveParams(device_orientation=True, flush_s=0.3), [counter])
+        wait_until(lambda: counter.samples >= 50, 15, "50 device orientations")
+        res = finish_session(stop, th, box)
+    finally:
+        p.terminate()
+        p.wait(5)
+    f = StageFile(out)
+    ori = f.read("/orientation")
+    assert len(ori["log_time"]) == res.orientations >= 50
+    assert np.allclose(np.linalg.norm(ori["orientation"], axis=1), 1.0, atol=1e-9)
+    assert np.all(np.diff(ori["sample_index"].astype(np.int64)) > 0)
+    assert f.metadata["link_stats"]["orientation_frames"] > 0
+    assert f.metadata["live"]["mode"] == "device-orientation"
