@@ -94,6 +94,9 @@ class SequenceTracker:
             return np.zeros(0, np.int64), np.zeros((0, 9), np.int16)
         raw = np.asarray(raw, dtype=np.int16).reshape(-1, 9)
         self.received += len(idx_u32)
+        fast = self._continues(idx_u32)
+        if fast is not None:       # the common case: the next samples, in order, none missing
+            return self._emit_in_order(fast, raw)
         a = self._unwrap(idx_u32)
 
         # out of order: below the newest index received before it (stream order)
@@ -146,6 +149,37 @@ class SequenceTracker:
         cut = np.searchsorted(all_idx, self._max_abs - self.window, side="right")
         out_idx, out_raw = all_idx[:cut], all_raw[:cut]
         self._pend_idx, self._pend_raw = all_idx[cut:], all_raw[cut:]
+        self._account(out_idx)
+        return out_idx, out_raw
+
+    def _continues(self, idx_u32: np.ndarray):
+        """Unwrapped indices if this chunk simply continues the stream (+1 each), else None."""
+        if self._last_u32 is None or self._max_abs != self._last_abs:
+            return None
+        n = len(idx_u32)
+        first = int(idx_u32[0])
+        if first != (self._last_u32 + 1) & 0xFFFFFFFF or int(idx_u32[-1]) != (first + n - 1) & 0xFFFFFFFF:
+            return None
+        if n > 1 and not np.all(np.diff(idx_u32.astype(np.int64)) % U32 == 1):
+            return None
+        a = self._last_abs + 1 + np.arange(n, dtype=np.int64)
+        self._last_u32, self._last_abs = int(idx_u32[-1]), int(a[-1])
+        return a
+
+    def _emit_in_order(self, a: np.ndarray, raw: np.ndarray):
+        self._max_abs = int(a[-1])
+        limit = self._max_abs - self.window
+        npend = len(self._pend_idx)
+        cut_new = int(np.searchsorted(a, limit, side="right"))
+        if npend:
+            out_idx = np.concatenate([self._pend_idx, a[:cut_new]])
+            out_raw = np.concatenate([self._pend_raw, raw[:cut_new]])
+        else:
+            out_idx, out_raw = a[:cut_new], raw[:cut_new]
+        keep_pend = int(np.searchsorted(out_idx, limit, side="right"))
+        self._pend_idx = np.concatenate([out_idx[keep_pend:], a[cut_new:]])
+        self._pend_raw = np.concatenate([out_raw[keep_pend:], raw[cut_new:]])
+        out_idx, out_raw = out_idx[:keep_pend], out_raw[:keep_pend]
         self._account(out_idx)
         return out_idx, out_raw
 

@@ -218,5 +218,9 @@ def iter_part_chunks(part: LogPart, blocks_per_chunk: int = 1 << 16, strict: boo
                     what = "bad block (CRC, magic, kind or count wrong)"
                 raise CorruptInput(part.path, off, what)
             pos += len(data)
-            idx, raw = sdlog.expand_blocks(first, counts, samples)
+            if len(counts) and np.all(counts == sdlog.SAMPLES_PER_BLOCK):   # full blocks: no masking needed
+                idx = ((first.astype(np.int64)[:, None] + np.arange(sdlog.SAMPLES_PER_BLOCK)) & 0xFFFFFFFF)
+                idx, raw = idx.reshape(-1).astype(np.uint32), samples.reshape(-1, 9)
+            else:
+                idx, raw = sdlog.expand_blocks(first, counts, samples)
             yield idx, raw, seq, first
