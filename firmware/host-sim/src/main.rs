@@ -87,16 +87,19 @@ fn synth_main(args: Vec<String>) {
     let s = Synth::new(&Descriptor::thesis_default(), seed);
     let out = io::stdout();
     let mut w = BufWriter::new(out.lock());
-    writeln!(w, "sample_index,ax,ay,az,gx,gy,gz,mx,my,mz").unwrap();
+    let _ = writeln!(w, "sample_index,ax,ay,az,gx,gy,gz,mx,my,mz");
     for i in first..first.wrapping_add(count) {
         let r = s.sample(i);
-        writeln!(
+        let line = writeln!(
             w,
             "{i},{},{},{},{},{},{},{},{},{}",
             r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8]
-        )
-        .unwrap();
+        );
+        if line.is_err() {
+            return; // a closed pipe (| head) ends the listing
+        }
     }
+    let _ = w.flush();
 }
 
 /// A pseudo-terminal in raw mode; the master is non-blocking. The slave stays open here too,
