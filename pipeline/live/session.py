@@ -241,16 +241,23 @@ class LiveSession:
     def run(self) -> LiveResult:
         from headmon.mcapio import StageWriter
         ser = open_port(self.port, self.p.baud, self.p.open_timeout_s)   # InputError if the port never appears
+        interrupted = False
         with StageWriter(self.output, command=self.command) as sw:
             self.w = AsyncWriter(sw)
             try:
                 self._loop(ser)
+            except KeyboardInterrupt:
+                # a caller without a should_stop() hook: still finalise the recording, then re-raise
+                interrupted = True
+                self.result.reason = "interrupted"
             finally:
                 try:
                     self._finalise()
                 finally:
                     self.w.join()
             self._write_summary(sw)
+        if interrupted:
+            raise KeyboardInterrupt
         return self.result
 
     def _loop(self, ser):
@@ -385,7 +392,10 @@ class LiveSession:
             self._ensure_stream(seg, int(oi[0]))
             n += self._live_orientation(oi, oq, arrival)
         if n:
-            self._rate_win.append((time.monotonic(), n))
+            now = time.monotonic()
+            self._rate_win.append((now, n))
+            while now - self._rate_win[0][0] > 2.0:
+                self._rate_win.popleft()
         return n
 
     # ------------------------------------------------------------------ time anchor and streams

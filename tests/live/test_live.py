@@ -218,6 +218,31 @@ def test_unplug_and_replug_keeps_the_session(tmp_path, device):
     assert len(ori["log_time"]) == len(idx) and np.all(np.diff(ori["log_time"]) > 0)
 
 
+def test_stop_while_unplugged_keeps_everything_received(tmp_path):
+    """Ctrl-C while the device is away: the MCAP is valid and complete up to the unplug."""
+    a = RecordingEmulator(speed=1.0).start()
+    counter = Counter()
+    out = tmp_path / "live.mcap"
+    stop, th, box = start_session(a.port, out, LiveParams(flush_s=5.0, reconnect_min_s=0.05), [counter])
+    try:
+        wait_until(lambda: counter.samples >= 120, 15, "120 samples")
+        a.unplug()
+        time.sleep(0.5)
+        res = finish_session(stop, th, box)
+    finally:
+        stop.set()
+        a.close()
+    assert res.reason == "stopped" and res.connections == 1 and res.disconnects == 1
+    f = StageFile(out)
+    idx = f.read("/imu")["sample_index"].astype(np.int64)
+    sent = [i for i, _ in a.sent]
+    # flush_s 5 s: nothing had been handed to the recorder by the unplug; all of it is there
+    assert len(idx) == counter.samples == f.topics["/orientation"][1]
+    assert np.all(np.diff(idx) == 1) and idx[0] == sent[0]
+    assert idx[-1] >= sent[-1] - 1         # at most the packet in flight at the unplug is lost
+    assert [e["kind"] for e in f.events()].count("disconnected") == 1
+
+
 def _headmon(*args):
     return [sys.executable, "-m", "headmon.cli.main", *map(str, args)]
 
