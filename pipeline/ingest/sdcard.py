@@ -84,8 +84,13 @@ def open_log_file(path: Path) -> LogPart:
         raise InputError(f"{path}: is a directory, not a log file")
     with open(path, "rb") as f:
         head = f.read(sdlog.HEADER_SIZE)
-    header = sdlog.LogHeader.unpack(head, str(path))
     size = _size(path)
+    try:
+        header = sdlog.LogHeader.unpack(head, str(path))
+    except InputError as e:
+        if head[:8] != sdlog.MAGIC and len(head) == sdlog.HEADER_SIZE and size % SECTOR == 0:
+            raise InputError(f"{e}; if this is a card image, pass --format image") from None
+        raise
     return LogPart(path=path, header=header, size=size, stats=sdlog.LogStats(bytes_in=size))
 
 
