@@ -98,13 +98,40 @@ footer{margin-top:3em;color:var(--muted);font-size:.85em;border-top:1px solid va
 """
 
 
+def share_limits(figs):
+    """Give figures of the same kind (side by side, --compare) common y limits per axes and
+    common colour limits, so that the two sessions are read on one scale."""
+    figs = [f for f in figs if f is not None]
+    if len(figs) < 2:
+        return
+    axes = [[ax for ax in f.axes if not hasattr(ax, "_colorbar")] for f in figs]
+    if len({len(a) for a in axes}) != 1:
+        return
+    for group in zip(*axes):
+        if any(ax.get_yscale() != "linear" for ax in group):
+            continue
+        lims = [ax.get_ylim() for ax in group]
+        lo, hi = min(min(l) for l in lims), max(max(l) for l in lims)
+        inverted = lims[0][0] > lims[0][1]
+        for ax in group:
+            ax.set_ylim((hi, lo) if inverted else (lo, hi))
+    # colour scales (the track map): one norm for both
+    mappables = [[c for ax in a for c in ax.collections if c.get_array() is not None] for a in axes]
+    if all(len(m) == 1 for m in mappables):
+        clims = [m[0].get_clim() for m in mappables]
+        lo, hi = min(c[0] for c in clims), max(c[1] for c in clims)
+        for m in mappables:
+            m[0].set_clim(lo, hi)
+
+
 class HtmlRenderer:
     def __init__(self):
         self.figure_ids: list[str] = []
+        self._prebuilt: dict = {}
 
     def figure(self, b: Figure, suffix="") -> str:
         fid = b.id + suffix
-        fig = b.build()
+        fig = self._prebuilt.pop(fid, None) or b.build()
         try:
             svg = render.to_svg(fig, fid)
         finally:
@@ -148,8 +175,10 @@ class HtmlRenderer:
         out += [self.block(b, s.suffix) for b in s.blocks]
         if s.columns:
             out.append('<div class="cols">')
+            sfxs = [f"-{'ab'[i]}" if len(s.columns) == 2 else f"-{i}" for i in range(len(s.columns))]
+            self._prebuilt.update(prebuild_shared(s.columns, sfxs, s.suffix))
             for i, (label, blocks) in enumerate(s.columns):
-                sfx = f"-{'ab'[i]}" if len(s.columns) == 2 else f"-{i}"
+                sfx = sfxs[i]
                 out.append(f'<div data-session="{esc(label)}"><h3 class="session">{esc(label)}</h3>')
                 out += [self.block(b, sfx) for b in blocks]
                 out.append("</div>")
@@ -190,6 +219,22 @@ class HtmlRenderer:
         ])
 
 
+def prebuild_shared(columns, suffixes, extra=""):
+    """Build the figures that appear in every column and share their limits: {id+suffix: Figure}."""
+    ids = [[b.id for b in blocks if isinstance(b, Figure)] for _label, blocks in columns]
+    common = set(ids[0]).intersection(*ids[1:]) if ids else set()
+    out = {}
+    for fid in sorted(common):
+        figs = []
+        for (label, blocks), sfx in zip(columns, suffixes):
+            b = next(x for x in blocks if isinstance(x, Figure) and x.id == fid)
+            f = b.build()
+            out[fid + sfx + extra] = f
+            figs.append(f)
+        share_limits(figs)
+    return out
+
+
 def _numeric(v) -> bool:
     s = str(v).strip().replace(",", "").replace("%", "").replace("\u2212", "-")
     if not s:
@@ -220,14 +265,18 @@ def write_pdf(d: Document, path):
             render.to_pdf_page(pdf, _text_page(d.title, [d.subtitle, "", *[f"- {s.title}" for s in d.sections],
                                                          "", d.footer]))
             for s in d.sections:
-                items = [(None, b) for b in s.blocks]
-                for label, blocks in (s.columns or []):
-                    items += [(label, b) for b in blocks]
+                items = [(None, "", b) for b in s.blocks]
+                prebuilt = {}
+                if s.columns:
+                    sfxs = [f"-{i}" for i in range(len(s.columns))]
+                    prebuilt = prebuild_shared(s.columns, sfxs)
+                    for (label, blocks), sfx in zip(s.columns, sfxs):
+                        items += [(label, sfx, b) for b in blocks]
                 notes = []
-                for label, b in items:
+                for label, sfx, b in items:
                     head = f"{s.title}" + (f" — {label}" if label else "")
                     if isinstance(b, Figure):
-                        fig = b.build()
+                        fig = prebuilt.pop(b.id + sfx, None) or b.build()
                         try:
                             fig.suptitle(f"{head}: {b.title}" + (f" (thesis Figure {b.thesis})" if b.thesis else ""),
                                          fontsize=10)

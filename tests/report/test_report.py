@@ -240,3 +240,16 @@ def test_unlinked_files_join_by_time(skate_dir, tmp_path):
     pq.write_table(t, tmp_path / "laps.parquet")
     ss = split_sessions([skate_dir / "raw.mcap", tmp_path / "laps.parquet"])
     assert len(ss) == 1 and ss[0].kinds == ["raw", "laps"]
+
+
+def test_compare_shares_scales():
+    from headmon.report import render
+    from headmon.report.document import share_limits
+    figs = []
+    for k in (1.0, 3.0):
+        fig, ax = render.new_figure()
+        ax[0, 0].plot([0, 1], [0, k])
+        figs.append(fig)
+    share_limits(figs)
+    assert figs[0].axes[0].get_ylim() == figs[1].axes[0].get_ylim()
+    assert figs[0].axes[0].get_ylim()[1] >= 3.0
