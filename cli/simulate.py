@@ -23,6 +23,8 @@ CAL_PARTS = ["six-pose", "turntable", "mag", "multi-pose"]
 @click.option("--laps", type=int, default=None, help="skate: laps (111.12 m each). [default: 4, or as many as fit --duration]")
 @click.option("--head-lean-ratio", type=float, default=None,
               help="skate: head roll / body lean atan(v^2/(r g)). [default: 0.85]")
+@click.option("--rink-field", "rink_field_uT", type=float, default=None,
+              help="skate: magnetic disturbance of the rink's steel, uT (sd per wave). [default: 0]")
 @click.option("--subjects", type=int, default=None, help="activities: number of subjects. [default: 3]")
 @click.option("--activities", "activity_list", default=None,
               help="activities: comma-separated subset of walk,run,sprint,bike,drive,jump. [default: all]")
@@ -43,7 +45,7 @@ CAL_PARTS = ["six-pose", "turntable", "mag", "multi-pose"]
               help="Probability per serial.cap byte of being corrupted.")
 @click.option("--csv", "write_csv", is_flag=True, help="Also write session.csv (x-io style columns; slow for long sessions).")
 @click.option("--truth-float32", is_flag=True, help="Store truth.parquet floats as float32 (half the size).")
-def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, subjects, activity_list, bout_s, part, poses,
+def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, rink_field_uT, subjects, activity_list, bout_s, part, poses,
              side, repeats, no_noise, ideal, packet_loss, loss_burst, corrupt_rate, write_csv, truth_float32):
     """nothing -> DIR/sd/*.hmlog, DIR/serial.cap, DIR/truth.parquet, DIR/truth.json
 
@@ -63,7 +65,7 @@ def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, subjects,
     from headmon.simulate import simulate as sim
     from headmon.simulate import write_session
 
-    opts = {"laps": laps, "head_lean_ratio": head_lean_ratio, "subjects": subjects, "activities": activity_list,
+    opts = {"laps": laps, "head_lean_ratio": head_lean_ratio, "rink_field_uT": rink_field_uT, "subjects": subjects, "activities": activity_list,
             "bout_s": bout_s, "poses": poses, "side": side, "repeats": repeats}
     opts = {k: v for k, v in opts.items() if v is not None}
     common = {"noise": not no_noise, "errors": not ideal, "packet_loss": packet_loss, "loss_burst": loss_burst,

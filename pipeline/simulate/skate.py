@@ -37,6 +37,10 @@ Motion:
   the gravity-free ENU acceleration the exit is the falling edge of the centripetal
   acceleration (v^2 kappa, ~1 g in the curves) instead.
 - the device sits on the helmet a few degrees off the head axes (sd 4 deg per axis).
+- magnetic field: the earth's, plus with ``rink_field_uT`` > 0 (default 0: off) the rink's
+  steel (pipes and rebar under the ice): four smooth spatial waves (8-30 m wavelength,
+  sd ``rink_field_uT`` per component at 1 m height, falling as 1/height); at 2 uT the
+  magnetometer heading wanders by a few degrees around the track.
 
 All motion is sampled on a 200 Hz grid and represented by quintic splines, so the position,
 velocity, acceleration, angles and angular rates the engine uses are exactly consistent.
@@ -131,7 +135,7 @@ def _offset(s):
 class Skate(Scenario):
     name = "skate"
 
-    def __init__(self, seed=0, laps=None, head_lean_ratio=0.85, duration=None, rate_hz=100.0):
+    def __init__(self, seed=0, laps=None, head_lean_ratio=0.85, rink_field_uT=0.0, duration=None, rate_hz=100.0):
         super().__init__()
         self.rate_hz = float(rate_hz)
         rng = np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(b"skate"), 1]))
@@ -142,6 +146,16 @@ class Skate(Scenario):
         self.head_lean_ratio = float(head_lean_ratio)
         self.rink_heading = float(rng.uniform(-np.pi, np.pi))
         self.mount = small_rotation(rng, 4.0)
+        # rink disturbance: 4 spatial waves, wavelengths 8-30 m, rink_field_uT each at 1 m height
+        # (its own random stream, so the option changes nothing else)
+        self._rink_waves = []
+        rng_rink = np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(b"skate/rink"), 1]))
+        for _ in range(4):
+            lam, ang = rng_rink.uniform(8, 30), rng_rink.uniform(0, np.pi)
+            k = 2 * np.pi / lam * np.array([np.cos(ang), np.sin(ang)])
+            amp = rng_rink.normal(0, 1.0, 3) * float(rink_field_uT)
+            self._rink_waves.append((k, float(rng_rink.uniform(0, 2 * np.pi)), amp))
+        self.rink_field_uT = float(rink_field_uT)
         targets = self._targets(rng, 400)
         n_laps = 4 if laps is None else int(laps)
         if duration is not None and laps is None:
@@ -315,9 +329,23 @@ class Skate(Scenario):
                        "them (8.5 m), 111.12 m long -> straights (111.12 - 2 pi 8.5) / 2 = 28.856 m",
             },
             "head_lean_ratio": self.head_lean_ratio,
+            "rink_field": {"doc": "B_dist(p) = sum_i amp_i cos(k_i . p_xy + phase_i) / max(p_z, 0.3 m), uT",
+                           "waves": [{"k_per_m": k.tolist(), "phase": ph, "amp_uT": a.tolist()}
+                                     for k, ph, a in self._rink_waves]},
             "mount_quat_sensor_to_head": self.mount.tolist(),
             "t_go_s": t_go, "t_stop_s": float(sim["t_stop"]),
         }
+
+    def rink_field(self, pos):
+        """World-frame magnetic disturbance (uT) at head positions (N, 3): the steel of the
+        rink (refrigeration pipes and rebar under the ice, boards), modelled as a few smooth
+        spatial waves whose amplitude falls off with height above the ice."""
+        out = np.zeros_like(pos)
+        h = np.clip(pos[:, 2], 0.3, None)
+        for k, ph, amp in self._rink_waves:
+            arg = pos[:, :2] @ k + ph
+            out += np.outer(np.cos(arg), amp)
+        return out * (1.0 / h)[:, None]
 
     # -------------------------------------------------------------- evaluation
     def evaluate(self, t):
@@ -336,4 +364,5 @@ class Skate(Scenario):
         h = np.searchsorted(self._half_bounds, s, side="left")
         h = np.where((t >= PRE_S) & (h <= 2 * self.n_laps) & (s > 0), h, 0).astype(np.int16)
         return Motion(pos=pos, vel=vel, acc=acc, quat=q, gyro=gyro,
+                      field=self.rink_field(pos) if self.rink_field_uT else None,
                       extra={"speed": v, "track_position": np.mod(s, TRACK_M), "distance_m": s, "half_lap": h})

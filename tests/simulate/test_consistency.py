@@ -92,8 +92,10 @@ def test_specific_force_and_field_are_rotated_world_vectors(name, request):
     np.testing.assert_allclose(f_world, tr["accel_world"] + [0, 0, GRAVITY], atol=1e-9)
     b_world = Q.rotate(tr["quat"], tr["mag"])
     earth = np.array(sess.truth_meta["earth_field_enu_uT"])
-    if name != "acts":  # activities adds the car's field while driving
-        np.testing.assert_allclose(b_world, np.broadcast_to(earth, b_world.shape), atol=1e-9)
+    # disturbances (the car in activities, the rink's steel in skate) come from the scenario
+    dist = sess.scenario.evaluate((sess.t_ns - sess.start_time_ns) / 1e9).get("field")
+    dist = 0.0 if dist is None else dist
+    np.testing.assert_allclose(b_world, np.broadcast_to(earth + dist, b_world.shape), atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(tr["quat"], axis=1), 1.0, atol=1e-12)
 
 

@@ -237,3 +237,11 @@ def test_dizzyfix_epley_sequence(dizzy):
     assert np.degrees(np.arcsin(side)) < -20   # nose toward the floor on the side
     assert tr["position"][seg == "hanging"][:, 2].mean() < 0.8  # the head travelled down
     assert np.linalg.norm(hang) == pytest.approx(1.0)
+
+
+def test_rink_field_option_disturbs_the_magnetometer_only():
+    a = simulate("skate", seed=2, laps=1)
+    b = simulate("skate", seed=2, laps=1, rink_field_uT=2.0)
+    np.testing.assert_array_equal(a.truth["quat"], b.truth["quat"])
+    d = np.linalg.norm(Q.rotate(b.truth["quat"], b.truth["mag"]) - Q.rotate(a.truth["quat"], a.truth["mag"]), axis=1)
+    assert 0.5 < d.mean() < 10
