@@ -69,7 +69,13 @@ def synth(host_sim, first, count):
     return np.array([line.split(",") for line in r.stdout.splitlines()[1:]], dtype=np.int64)[:, 1:]
 
 
-def test_qemu_streams_to_headmon_ingest(qemu, headmon_cli, host_sim, tmp_path):
+def test_qemu_end_to_end(qemu, headmon_cli, host_sim, tmp_path):
+    """One QEMU instance for both parts (two at once would slow each other's emulated clock)."""
+    streams_to_headmon_ingest(qemu, headmon_cli, host_sim, tmp_path)
+    answers_every_command(qemu)
+
+
+def streams_to_headmon_ingest(qemu, headmon_cli, host_sim, tmp_path):
     out = tmp_path / "qemu.mcap"
     r = subprocess.run([*headmon_cli, "ingest", "--port", qemu, "--duration", "5", "-o", str(out)],
                        capture_output=True, text=True, timeout=90)
@@ -89,7 +95,7 @@ def test_qemu_streams_to_headmon_ingest(qemu, headmon_cli, host_sim, tmp_path):
     np.testing.assert_array_equal(got, synth(host_sim, int(idx[0]), len(idx)))
 
 
-def test_qemu_answers_every_command(qemu):
+def answers_every_command(qemu):
     import serial
     s = serial.Serial(qemu, 115200, timeout=0.05)
     dec = P.StreamDecoder()
@@ -104,7 +110,9 @@ def test_qemu_answers_every_command(qemu):
             (P.PacketType.START_TRANSMIT, b""), (0x42, b"")]
     for seq, (t, p) in enumerate(cmds):
         s.write(P.encode_packet(t, p, seq))
-    read(1.5)
+    deadline = time.monotonic() + 10  # at least 5 ORIENTATION packets, however slow the host
+    while time.monotonic() < deadline and sum(f.type == P.PacketType.ORIENTATION for f in frames) < 5:
+        read(0.2)
     s.write(P.encode_packet(P.PacketType.STOP_TRANSMIT, b"", 5))
     read(0.5)
     answers = [(f.type, P.decode_payload(f.type, f.payload)) for f in frames
