@@ -57,6 +57,7 @@ class LapsParams:
     still_gyro_rad_s: float = 0.1      # standing still: mean rotation below this ...
     still_accel_m_s2: float = 0.15     # ... and accelerometer sd below this, over still_window_s
     still_window_s: float = 1.0
+    max_gap_s: float = 1.0             # no half lap spans a gap in the data longer than this (s)
     onset_accel_m_s2: float = 0.3      # motion onset after a still start: accelerometer change ...
     onset_gyro_rad_s: float = 0.3      # ... or rotation above these
     fuse_params: object = None         # headmon.fuse FuseParams for the orientation passes (None: defaults)
@@ -165,6 +166,42 @@ def still_mask(gyro, accel, rate_hz, gyro_tol=0.1, accel_tol=0.15, window_s=1.0)
 
 
 # ------------------------------------------------------------------------------ main entry
+def fill_gaps(t_ns, rate_hz, arrays, max_gap_s=None):
+    """Put interpolated samples into the gaps of a stream (lost packets, a bad SD block).
+
+    Returns ``(t_filled, arrays_filled, pos, gaps)``: ``pos`` (N,) the positions of the
+    original samples in the filled stream, ``gaps`` a list of (t_before_ns, t_after_ns) of
+    every gap. The filters of this stage assume uniform sampling; values inside a gap are
+    linear interpolations and never reported (outputs are taken at ``pos``)."""
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    dt = np.diff(t_ns)
+    step = 1e9 / rate_hz
+    g = np.flatnonzero(dt > 1.5 * step)
+    if len(g) == 0:
+        return t_ns, arrays, np.arange(len(t_ns)), []
+    extra = np.rint(dt[g] / step).astype(np.int64) - 1
+    inc = np.ones(len(t_ns), np.int64)
+    inc[0] = 0
+    inc[g + 1] += extra
+    pos = np.cumsum(inc)
+    m = int(pos[-1]) + 1
+    k = np.arange(m)
+    t_f = np.interp(k, pos, t_ns.astype(float)).astype(np.int64)
+    t_f[pos] = t_ns
+    out = []
+    for a in arrays:
+        if a is None:
+            out.append(None)
+            continue
+        a = np.asarray(a, dtype=float)
+        if a.ndim == 1:
+            out.append(np.interp(k, pos, a))
+        else:
+            out.append(np.stack([np.interp(k, pos, a[:, j]) for j in range(a.shape[1])], axis=1))
+    gaps = [(int(t_ns[i]), int(t_ns[i + 1])) for i in g]
+    return t_f, out, pos, gaps
+
+
 def analyse(t_ns, gyro, accel, mag=None, orientation=None, gyro_bias=None, sample_index=None,
             track: Track = Track(), params: LapsParams = LapsParams(), rate_hz=None) -> LapsResult:
     """Half laps, speeds, track positions and skating-aware orientation of a session.
@@ -173,6 +210,12 @@ def analyse(t_ns, gyro, accel, mag=None, orientation=None, gyro_bias=None, sampl
     sensor FLU), ``mag`` (N, 3) uT or None; ``orientation`` (N, 4) first-pass sensor-to-ENU
     quaternions (None: computed with ``headmon.fuse``), ``gyro_bias`` (N, 3) its bias
     estimate (None: zero or the fuse pass's).
+
+    Gaps in the time stamps (lost packets, bad blocks) are filled by interpolation for the
+    filters (:func:`fill_gaps`; the first orientation pass is then recomputed over the
+    filled stream, since a general filter restarts at a gap); no boundary is taken inside a
+    gap, and no half lap spans a gap longer than ``params.max_gap_s``. Every per-sample
+    output is at the input samples.
     """
     t_ns = np.asarray(t_ns, dtype=np.int64)
     n = len(t_ns)
@@ -182,7 +225,33 @@ def analyse(t_ns, gyro, accel, mag=None, orientation=None, gyro_bias=None, sampl
     accel = np.asarray(accel, dtype=float)
     if gyro.shape != (n, 3) or accel.shape != (n, 3):
         raise InputError(f"laps: gyro and accel must be (N, 3) with N = {n} (got {gyro.shape}, {accel.shape})")
+    if np.any(np.diff(t_ns) <= 0):
+        raise InputError("laps: time stamps must increase (sort the samples and drop duplicates first)")
     rate = float(rate_hz or _rate(t_ns, sample_index))
+    t_f, (g_f, a_f, m_f), pos, gaps = fill_gaps(t_ns, rate, [gyro, accel, mag])
+    if not gaps:
+        return _analyse(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, track, params, rate, [])
+    r = _analyse(t_f, g_f, a_f, m_f, None, None, None, track, params, rate, gaps)
+    r.messages.append(f"{len(gaps)} gap(s) in the time stamps ({sum(b - a for a, b in gaps) / 1e9:.2f} s) "
+                      "bridged by interpolation for the filters; first orientation pass recomputed")
+    for name in ("speed", "speed_variance", "track_position", "distance", "forward_accel", "half_lap", "orientation",
+                 "orientation_first", "rpy", "gyro_bias", "flags", "accel_world", "lateral_accel", "speed_integrated",
+                 "speed_integrated_first"):
+        v = getattr(r, name)
+        if v is not None and len(v) == len(t_f):
+            setattr(r, name, v[pos])
+    r.t_ns = t_ns
+    bd = r.boundaries
+    for name in ("yaw_rate", "lateral", "heading"):
+        v = getattr(bd, name)
+        if v is not None and len(v) == len(t_f):
+            setattr(bd, name, v[pos])
+    bd.index = np.clip(np.searchsorted(t_ns, t_ns[0] + np.round(bd.t_s * 1e9).astype(np.int64)), 0, n - 1)
+    return r
+
+
+def _analyse(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, track, params, rate, gaps):
+    n = len(t_ns)
     t = (t_ns - t_ns[0]) / 1e9
     p = params
     fp = p.fuse_params
@@ -204,7 +273,10 @@ def analyse(t_ns, gyro, accel, mag=None, orientation=None, gyro_bias=None, sampl
     left1 = np.stack([-np.sin(yaw1), np.cos(yaw1), np.zeros(n)], axis=1)
     lat1 = np.sum(aw1 * left1, axis=1)
     wz = Q.rotate(q1, gyro - bias)[:, 2]
-    b = detect_half_laps(t, lat1, wz, rate, track.radius_m, track.straight_m, p.detect)
+    gaps_s = (np.array(gaps, dtype=np.int64).reshape(-1, 2) - t_ns[0]) / 1e9
+    b = detect_half_laps(t, lat1, wz, rate, track.radius_m, track.straight_m, p.detect, gaps_s=[tuple(g) for g in gaps_s])
+    if gaps:
+        _respect_gaps(b, (np.array(gaps, dtype=np.int64) - t_ns[0]) / 1e9, p.max_gap_s)
     messages = []
     _add_start(b, t, gyro - bias, accel, still, rate, track, p)
     pairs = b.pairs()
@@ -278,6 +350,32 @@ def analyse(t_ns, gyro, accel, mag=None, orientation=None, gyro_bias=None, sampl
                       half_lap=half_lap, orientation=q, orientation_first=q1, rpy=rpy, gyro_bias=bias, flags=flags,
                       accel_world=aw, lateral_accel=lat, speed_integrated=v_int, speed_integrated_first=v_int1,
                       boundaries=b, track=trk, rate_hz=rate, passes=passes, messages=messages)
+
+
+def _respect_gaps(b, gaps_s, max_gap_s, short_s=0.5):
+    """Gaps in the data: a boundary inside a gap longer than ``short_s`` is dropped (its time
+    would be an interpolation's) and, like every gap longer than ``max_gap_s``, ends the
+    skating bout, so no half lap spans it; boundaries in shorter gaps are kept."""
+    if len(b.t_s) == 0:
+        return
+    drop = np.zeros(len(b.t_s), bool)
+    breaks = []
+    for a, c in gaps_s:
+        inside = (b.t_s > a) & (b.t_s < c)
+        if c - a > short_s and inside.any():
+            drop |= inside
+            breaks.append(c)
+        elif c - a > max_gap_s:
+            breaks.append(c)
+    if not breaks:
+        return
+    bump = np.searchsorted(np.sort(np.array(breaks)), b.t_s, side="right")
+    keep = ~drop
+    b.t_s, b.index, b.source = b.t_s[keep], b.index[keep], b.source[keep]
+    b.bout = (b.bout + bump)[keep]
+    b.entry_t_s = b.entry_t_s[keep]
+    if len(b.bout):
+        _, b.bout = np.unique(b.bout, return_inverse=True)
 
 
 def start_distance(track: Track) -> float:
@@ -397,7 +495,11 @@ def _with_direction(track, direction):
 
 
 def _speed(t, a_fwd, b, trk, still, p):
-    ft, fd, fs, resets = distance_fixes(b.t_s, b.d_m, b.bout, b.entry_t_s, trk.curve_m, p.speed)
+    # a lone boundary (a bout of one: e.g. a cool-down glide that ended in a partial curve)
+    # makes no half lap and its distance is unknown: it gives the filter no fix
+    _, inv, cnt = np.unique(b.bout, return_inverse=True, return_counts=True)
+    ok = cnt[inv] >= 2
+    ft, fd, fs, resets = distance_fixes(b.t_s[ok], b.d_m[ok], b.bout[ok], b.entry_t_s[ok], trk.curve_m, p.speed)
     return kalman_speed(t, a_fwd, ft, fd, fs, still=still, reset_t_s=resets, params=p.speed)
 
 

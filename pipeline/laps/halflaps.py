@@ -24,7 +24,7 @@ are only looked for where a curve ends, and curves are found from the turning of
 
    - ``"lateral_exit"`` (default): where the lateral acceleration (low-passed at
      ``lateral_cutoff_hz``, below the stroke rate) falls through half of its median over the
-     curve, within -1.0/+1.5 s of the yaw exit. This is the same signal as the thesis's and
+     curve, within -1.0/+1.5 s of the yaw exit (the crossing nearest to it). This is the same signal as the thesis's and
      the same place (the end of the centripetal acceleration), but the middle of the falling
      edge is a sharper time mark than the minimum after it: on the simulator's sessions
      (``headmon.simulate`` skate, 5 seeds, 40 exits) it lies +0.02 s (sd 0.04 s) from the
@@ -149,14 +149,16 @@ def _runs(mask):
     return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
 
 
-def _crossing_down(t, y, level, i0, i1, default="end"):
-    """Time of the last downward crossing of ``level`` by ``y`` in [i0, i1] (interpolated);
-    none: ``t[i1]`` (``default="end"``) or None."""
+def _crossing_down(t, y, level, i0, i1, default="end", near=None):
+    """Time of the last downward crossing of ``level`` by ``y`` in [i0, i1] (interpolated),
+    or the one nearest to time ``near``; none: ``t[i1]`` (``default="end"``) or None."""
     seg = y[i0:i1 + 1]
     above = seg > level
     k = np.flatnonzero(above[:-1] & ~above[1:])
     if len(k) == 0:
         return t[min(i1, len(t) - 1)] if default == "end" else None
+    if near is not None:
+        k = k[[int(np.argmin(np.abs(t[i0 + k] - near)))]]
     j = i0 + k[-1]
     y0, y1 = y[j], y[j + 1]
     f = (y0 - level) / (y0 - y1) if y0 != y1 else 0.0
@@ -174,12 +176,14 @@ def _parabolic_min(t, y, j):
 
 
 def detect_half_laps(t_s, lateral, yaw_rate, rate_hz, radius_m, straight_m,
-                     params: DetectParams = DetectParams()) -> HalfLapBoundaries:
+                     params: DetectParams = DetectParams(), gaps_s=()) -> HalfLapBoundaries:
     """Find the half-lap boundaries of a skating session (see the module docs).
 
     ``t_s`` (N,) s; ``lateral`` (N,) m/s^2 lateral head acceleration, world frame, gravity
     free, positive to the left of the head's heading; ``yaw_rate`` (N,) rad/s world z rate;
-    ``radius_m`` and ``straight_m`` the track's curve radius and straight length.
+    ``radius_m`` and ``straight_m`` the track's curve radius and straight length;
+    ``gaps_s`` (start, end) times of gaps in the data (filled by interpolation): a curve that
+    touches one may have turned there at its own rate, so its heading test allows for that.
     """
     p = params
     t = np.asarray(t_s, dtype=float)
@@ -211,11 +215,16 @@ def detect_half_laps(t_s, lateral, yaw_rate, rate_hz, radius_m, straight_m,
     curves = []
     for a, b in zip(starts, ends):
         dpsi = heading[b - 1] - (heading[a - 1] if a > 0 else 0.0)
-        if abs(dpsi - np.pi) > p.heading_tol * np.pi:
+        wmed = float(np.median(w[a:b]))
+        allowance = 0.0
+        for g0, g1 in gaps_s:  # turning the data could not show: the gap at the curve's rate
+            ov = min(g1, t[b - 1] + 1.0) - max(g0, t[a] - 1.0)
+            if ov > 0:
+                allowance += ov * wmed
+        if not (np.pi * (1 - p.heading_tol) - allowance <= dpsi <= np.pi * (1 + p.heading_tol)):
             continue
         # on a curve of radius r the head accelerates sideways at omega^2 r (= v^2 / r);
         # a turn on the spot (walking, standing) turns as much with almost none
-        wmed = float(np.median(w[a:b]))
         if np.median(lat[a:b]) < p.centripetal_frac * wmed * wmed * radius_m:
             continue
         curves.append((int(a), int(b)))
@@ -238,7 +247,7 @@ def detect_half_laps(t_s, lateral, yaw_rate, rate_hz, radius_m, straight_m,
             hi = min(n - 1, int(np.searchsorted(t, t_exit + 1.5)))
             if ci + 1 < len(curves):
                 hi = min(hi, curves[ci + 1][0])
-            tl = _crossing_down(t, lat, 0.5 * plateau, lo, hi, default=None)
+            tl = _crossing_down(t, lat, 0.5 * plateau, lo, hi, default=None, near=t_exit)
             if tl is not None:
                 tc, src = tl, "lateral_exit"
         elif p.event == "lateral_min":

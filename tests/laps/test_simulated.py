@@ -214,3 +214,45 @@ def test_two_skating_bouts_with_a_rest_between():
     assert sorted(set(r.table["bout"])) == [0, 1]
     vtrue = np.concatenate([A.truth["speed"], np.zeros(rest), B.truth["speed"]])
     assert np.sqrt(np.mean((r.speed - vtrue) ** 2)) < 0.3
+
+
+def _drop(seed, loss=0.0, burst=10, gap_in_half_lap=None):
+    s, a, g, m = session(seed, "noisy")
+    n = len(a)
+    keep = np.ones(n, bool)
+    rng = np.random.default_rng(seed)
+    if loss:
+        for st in rng.choice(n, int(loss * n / burst), replace=False):
+            keep[st:st + burst] = False
+    hl = s.truth_meta["half_laps"]
+    if gap_in_half_lap is not None:
+        h = hl[gap_in_half_lap]
+        i = int((h["t_start_s"] + h["t_end_s"]) / 2 * 100)
+        keep[i:i + 200] = False
+    r = analyse(s.t_ns[keep], g[keep], a[keep], m[keep], sample_index=s.sample_index[keep])
+    ts = np.array([h["t_start_s"] for h in hl])
+    vt = np.array([h["mean_speed_mps"] for h in hl])
+    es = (np.array(r.table["t_start_ns"]) - s.start_time_ns) / 1e9
+    j = np.array([int(np.argmin(np.abs(ts - x))) for x in es])
+    return r, keep, j, np.abs(np.array(r.table["speed_mps"]) / vt[j] - 1), len(vt)
+
+
+@pytest.mark.parametrize("seed", (1, 2, 3))
+def test_bursty_sample_loss_is_bridged(seed):
+    """5 % of the samples lost in bursts of 0.3 s (radio): every half lap, errors < 2.5 %."""
+    r, keep, j, err, n_true = _drop(seed, loss=0.05, burst=30)
+    assert list(j) == list(range(n_true))
+    assert err.max() < 0.025
+    assert len(r.speed) == keep.sum()
+    assert any("gap(s)" in m for m in r.messages)
+
+
+@pytest.mark.parametrize("seed", (1, 2))
+def test_a_long_gap_drops_the_half_lap_it_falls_in(seed):
+    """A 2 s hole in the middle of half lap 4: that half lap is not reported (its end points
+    are fine, but its inside is unknown and the stage does not bridge gaps over 1 s); no two
+    half laps are joined across it; the rest are found."""
+    r, keep, j, err, n_true = _drop(seed, gap_in_half_lap=3)
+    assert 3 not in j and len(j) == n_true - 1 and len(set(j)) == len(j)
+    assert np.all(np.array(r.table["duration_s"]) < 10)
+    assert err.max() < 0.06
