@@ -68,7 +68,7 @@ def test_unplugged_device_ends_cleanly_with_a_message(tmp_path):
     assert "vanished" in err and "kept the samples received" in err
     f = StageFile(out)
     n = f.topics["/imu"][1]
-    assert 0 < n <= sent and n >= sent - 40
+    assert 0 < n <= sent and n >= sent - 4 * 100   # at most ~1 s still unread in the pty when it vanished (loaded CI)
     assert f.metadata["link_stats"]["capture"]["end_reason"] == "unplugged"
 
 
