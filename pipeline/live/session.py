@@ -231,6 +231,7 @@ class LiveSession:
         self._device_id = None
         self._rate_win = collections.deque()   # (monotonic s, samples) of the last seconds
         self.last_pose: PoseUpdate | None = None
+        self.live_count = 0              # samples (or device orientations) shown live
         self.bytes_base = 0
         self.connected = False
         self.disconnected_since = None
@@ -377,6 +378,9 @@ class LiveSession:
         idx, raw = seg.reader.feed(data)
         if seg.first_sync is None and seg.reader.time_sync is not None:
             seg.first_sync = (*seg.reader.time_sync, arrival)
+        return self._handle(seg, idx, raw, arrival)
+
+    def _handle(self, seg, idx, raw, arrival) -> int:
         oi, oq = seg.reader.take_orientation()
         n = 0
         if len(idx):
@@ -392,6 +396,7 @@ class LiveSession:
             self._ensure_stream(seg, int(oi[0]))
             n += self._live_orientation(oi, oq, arrival)
         if n:
+            self.live_count += n
             now = time.monotonic()
             self._rate_win.append((now, n))
             while now - self._rate_win[0][0] > 2.0:
@@ -528,10 +533,8 @@ class LiveSession:
             seg.link.ser.close()
         except Exception:
             pass
-        idx, raw = seg.reader.finish()
-        if len(idx) and self.stream is not None:
-            self._pend_idx.append(idx)
-            self._pend_raw.append(raw)
+        idx, raw = seg.reader.finish()      # frames a false sync word hid at the end of the stream
+        self._handle(seg, idx, raw, time.time_ns())
         self.result.start_retries += seg.start_retries
         if self.stream is not None:
             _link_events(seg.reader, self.events, self.stream, self.port, final=True)
@@ -605,7 +608,7 @@ class LiveSession:
         missing = sum(s.tracker.missing_samples for s in self.streams)
         d = {"time_ns": time.time_ns(), "elapsed_s": round(now - self.t_start, 3),
              "connected": self.connected, "connections": self.result.connections,
-             "samples": sum(r.samples for r in self.readers),
+             "samples": self.live_count,
              "sample_rate_hz": round(rate, 2), "crc_errors": crc, "lost_frames": lost, "bytes_skipped": skipped,
              "gaps": gaps, "missing_samples": missing,
              "latency_ms": self.latency.summary()}

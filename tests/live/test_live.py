@@ -221,12 +221,15 @@ def test_unplug_and_replug_keeps_the_session(tmp_path, device):
 def test_stop_while_unplugged_keeps_everything_received(tmp_path):
     """Ctrl-C while the device is away: the MCAP is valid and complete up to the unplug."""
     a = RecordingEmulator(speed=1.0).start()
+    link = tmp_path / "ttyHM0"          # /dev/pts numbers are machine-wide: another process may reuse ours
+    os.symlink(a.port, link)
     counter = Counter()
     out = tmp_path / "live.mcap"
-    stop, th, box = start_session(a.port, out, LiveParams(flush_s=5.0, reconnect_min_s=0.05), [counter])
+    stop, th, box = start_session(str(link), out, LiveParams(flush_s=5.0, reconnect_min_s=0.05), [counter])
     try:
         wait_until(lambda: counter.samples >= 120, 15, "120 samples")
         a.unplug()
+        os.unlink(link)
         time.sleep(0.5)
         res = finish_session(stop, th, box)
     finally:
@@ -241,6 +244,41 @@ def test_stop_while_unplugged_keeps_everything_received(tmp_path):
     assert np.all(np.diff(idx) == 1) and idx[0] == sent[0]
     assert idx[-1] >= sent[-1] - 1         # at most the packet in flight at the unplug is lost
     assert [e["kind"] for e in f.events()].count("disconnected") == 1
+
+
+def test_link_quality_on_a_bad_link(tmp_path):
+    """Corrupted, dropped and garbage-padded packets: counted in the status and the MCAP, never invented."""
+    a = DeviceEmulator(speed=2.0, drop_prob=0.05, corrupt_prob=0.05, garbage_prob=0.05, seed=3).start()
+    counter = Counter()
+    statuses = []
+
+    class Status:
+        def status(self, d):
+            statuses.append(d)
+
+    out = tmp_path / "bad.mcap"
+    stop, th, box = start_session(a.port, out, LiveParams(flush_s=0.3, status_s=0.1), [counter, Status()])
+    try:
+        wait_until(lambda: counter.samples >= 400, 20, "400 samples over a bad link")
+        wait_until(lambda: statuses and statuses[-1]["crc_errors"] > 0 and statuses[-1]["gaps"] > 0, 10,
+                   "CRC errors and gaps in the status")
+        res = finish_session(stop, th, box)
+    finally:
+        stop.set()
+        a.close()
+    assert a.corrupted_packets > 0 and a.dropped_packets > 0
+    last = statuses[-1]
+    assert last["crc_errors"] > 0 and last["lost_frames"] > 0 and last["bytes_skipped"] > 0
+    f = StageFile(out)
+    ls = f.metadata["link_stats"]
+    assert ls["crc_errors"] >= last["crc_errors"] and ls["sequence_gaps"] > 0
+    imu = f.read("/imu")
+    ori = f.read("/orientation")
+    idx = imu["sample_index"].astype(np.int64)
+    assert len(idx) == res.samples and np.all(np.diff(idx) >= 1)
+    assert ls["missing_samples"] == idx[-1] - idx[0] + 1 - len(idx)      # gaps counted, never filled
+    assert len(ori["log_time"]) == len(idx) and np.all(np.isfinite(ori["orientation"]))
+    assert "crc_error" in {e["kind"] for e in f.events()}
 
 
 def _headmon(*args):
