@@ -37,7 +37,8 @@ def _compare(value):
                    "sample), the corrected /orientation and /accel_world. Default: OUTPUT with suffix .speed.mcap.")
 @click.option("--no-speed-out", is_flag=True, help="Do not write the speed MCAP.")
 @click.option("--compare", "compare_spec", default=None,
-              help="Two half laps to compare, e.g. 3,7. Default: the fastest and the slowest.")
+              help="Two half laps to compare, e.g. 3,7. Default: the fastest and the slowest flying half lap "
+                   "(a standing-start half lap is left out).")
 @click.option("--compare-out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Parquet of the two half laps' head-motion traces aligned on distance (500 rows each). "
                    "Default: not written.")
@@ -49,12 +50,15 @@ def _compare(value):
               help="Orientation passes: 1 = the input orientation only, 2 = one skating-aware pass, 3 = two (the second with the better speed and the estimated heading offset).")
 @click.option("--centripetal", type=click.Choice(["yaw", "track"]), default="yaw", show_default=True,
               help="Centripetal model of the skating-aware pass: speed x yaw rate, or speed^2 x track curvature.")
+@click.option("--aware-tau-acc", "aware_tau_acc", type=float, default=10.0, show_default=True,
+              help="VQF accelerometer time constant, s, of the skating-aware passes (the first pass keeps "
+                   "its own): the corrected accelerometer still carries the head's stroke sway.")
 @click.option("--min-speed", "min_speed", type=float, default=2.0, show_default=True,
               help="Slowest skating that counts, m/s (sets the curve detector's yaw-rate threshold).")
 @click.option("--causal", is_flag=True, help="Forward Kalman filter only (no backward smoothing), as a live "
                                              "display would show. Default: smoothed.")
 def laps(input, output, track_spec, radius_m, start_offset_m, speed_out, no_speed_out, compare_spec, compare_out,
-         event, passes, centripetal, min_speed, causal):
+         event, passes, centripetal, aware_tau_acc, min_speed, causal):
     """FUSED.mcap -> LAPS.parquet: half laps, speed per half lap, continuous Kalman speed and
     track position, skating-aware orientation (thesis §5.3).
 
@@ -80,7 +84,7 @@ def laps(input, output, track_spec, radius_m, start_offset_m, speed_out, no_spee
     track = make_track(track_spec, start_offset_m=start_offset_m, radius_m=radius_m)
     params = LapsParams(detect=DetectParams(event=event, min_speed_mps=min_speed),
                         speed=dataclasses.replace(SpeedParams(), causal=causal), passes=passes,
-                        centripetal=centripetal)
+                        centripetal=centripetal, aware_tau_acc_s=aware_tau_acc)
     if speed_out is None and not no_speed_out:
         speed_out = output.with_name(output.stem + ".speed.mcap")
     command = "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon laps"

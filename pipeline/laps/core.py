@@ -63,6 +63,15 @@ class LapsParams:
     fuse_params: object = None         # headmon.fuse FuseParams for the orientation passes (None: defaults)
     aware_tau_acc_s: float | None = 10.0  # VQF tau_acc (s) of the skating-aware passes (None: the first pass's)
 
+    def __post_init__(self):
+        from headmon.errors import ConfigError
+        if self.passes < 1:
+            raise ConfigError(f"passes must be at least 1 (got {self.passes})")
+        if self.centripetal not in ("yaw", "track"):
+            raise ConfigError(f"centripetal model must be 'yaw' or 'track', not {self.centripetal!r}")
+        if self.aware_tau_acc_s is not None and not self.aware_tau_acc_s > 0:
+            raise ConfigError(f"--aware-tau-acc must be a positive number of seconds (got {self.aware_tau_acc_s})")
+
 
 @dataclass
 class LapsResult:
