@@ -35,10 +35,15 @@ Head motion per bout, in the bout's heading frame, all in closed form (see kinem
   head pitch/roll/yaw oscillations of a few degrees (walking literature: Pozzo et al. 1990,
   head pitch +-2-4 deg, yaw +-3-6 deg).
 
+While still, the head sways a little (three tones at 0.15-0.6 Hz, ~3 mm and ~0.3 deg each:
+quiet-standing postural sway), so "still" is not numerically frozen.
+
 Labels per bout are in ``truth["label"]`` and ``truth_meta["bouts"]``; subjects in
 ``truth["subject"]`` and ``truth_meta["subjects"]``.
 """
 from __future__ import annotations
+
+import zlib
 
 import numpy as np
 
@@ -55,6 +60,8 @@ LABELS = ["still", *ACTIVITIES]
 NHARM = 12
 RAMP_S = 1.5
 STILL_S = 14.0
+SWAY_M = 0.003           # postural sway while still: ~3 mm per tone horizontally (1 mm vertically)
+SWAY_RAD = 0.3 * np.pi / 180  # and ~0.3 deg per tone of head rotation
 DEFAULT_BOUT_S = {"walk": 60.0, "run": 45.0, "sprint": 14.0, "bike": 60.0, "drive": 90.0, "jump": 15.0}
 
 # posture: head height (m) above the floor and baseline pitch (rad, nose down) per activity
@@ -141,11 +148,17 @@ class Activities(Scenario):
             raise ConfigError(f"unknown activity {', '.join(bad) or '(none given)'}; choose from {', '.join(ACTIVITIES)}")
         if int(subjects) < 1:
             raise ConfigError(f"subjects must be at least 1, got {subjects}")
-        import zlib
         rng = np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(b"activities"), 1]))
         self.subjects = [_draw_subject(rng, i) for i in range(int(subjects))]
         self._mounts = [np.asarray(s["mount_quat_sensor_to_head"]) for s in self.subjects]
         self._build_schedule(rng, list(activities), bout_s, duration)
+        # postural sway while still (its own random stream: the rest of the session is unchanged)
+        rs = np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(b"activities/sway"), 1]))
+        for b in self.bouts:
+            if b["label"] == "still":
+                b["sway"] = [(float(rs.uniform(0.15, 0.6)), float(rs.uniform(0, 2 * np.pi)),
+                              rs.normal(0, 1.0, 3) * [SWAY_M, SWAY_M, SWAY_M / 3],
+                              rs.normal(0, 1.0, 3) * SWAY_RAD) for _ in range(3)]
         self.n_samples = int(round(self.duration_s * self.rate_hz))
         self.meta = {"bouts": [self._bout_meta(b) for b in self.bouts if b["label"] != "still"],
                      "segments": [self._bout_meta(b) for b in self.bouts],
@@ -389,6 +402,21 @@ class Activities(Scenario):
                 dpsi[sel] = (b["heading1"] - b["heading0"]) * ds / T
                 pit[sel] = b["pitch0"] + (b["pitch1"] - b["pitch0"]) * s
                 dpit[sel] = (b["pitch1"] - b["pitch0"]) * ds / T
+                # postural sway: three slow tones (0.15-0.6 Hz), faded in and out over 1 s
+                e, de, dde = envelope(tau, 0.0, b["dur"], 1.0)
+                for f, ph, dp, da in b.get("sway", ()):
+                    w = 2 * np.pi * f
+                    c_, s2 = np.cos(w * tau + ph), np.sin(w * tau + ph)
+                    x, dx, ddx = e * c_, de * c_ - e * w * s2, dde * c_ - 2 * de * w * s2 - e * w * w * c_
+                    pos[sel] += np.outer(x, dp)
+                    vel[sel] += np.outer(dx, dp)
+                    acc[sel] += np.outer(ddx, dp)
+                    psi[sel] += x * da[2]
+                    dpsi[sel] += dx * da[2]
+                    pit[sel] += x * da[1]
+                    dpit[sel] += dx * da[1]
+                    rol[sel] += x * da[0]
+                    drol[sel] += dx * da[0]
                 qa, qb = self._mounts[b["prev_subject"]], self._mounts[b["subject"]]
                 rel = Q.to_rotvec(Q.mul(Q.conj(qa), qb))
                 ang = float(np.linalg.norm(rel))
