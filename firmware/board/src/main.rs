@@ -5,11 +5,15 @@
 //! RTIC v2 tasks over the `device` crate, with the thesis's priority layout (§4.4.1,
 //! Figure 4.9): wireless receive highest, sampling (data process) above wireless transmit;
 //! the card is written at the lowest level, below transmit, so a card that is slow to
-//! program a sector (up to hundreds of ms) delays neither the samples nor the radio.
+//! program a sector (up to hundreds of ms) delays neither the samples nor the radio. The
+//! receive interrupt never takes the device lock (which the sample task holds for up to
+//! ~1.2 ms in orientation mode, ~14 bytes at 115 200 baud): it only queues bytes, so none
+//! are overrun; the command task decodes them at the sampling priority.
 //!
 //! | task        | binds / kind          | prio | does                                           |
 //! |-------------|-----------------------|------|------------------------------------------------|
-//! | `rx`        | USART2 (RXNE)         | 4    | feed bytes to the decoder, answer commands     |
+//! | `rx`        | USART2 (RXNE)         | 4    | move bytes into a lock-free queue (never waits)|
+//! | `command`   | software              | 3    | feed the decoder, answer commands              |
 //! | `sample`    | TIM2 update, 100 Hz   | 3    | I2C accel+mag, ADC scan DMA gyros, `on_sample` |
 //! | `transmit`  | software              | 2    | queue → DMA1 channel 7 → USART2 (Listing 3/4)  |
 //! | `tx_done`   | DMA1_CHANNEL7 (TC)    | 2    | transfer complete: start the next one          |
@@ -30,10 +34,11 @@ use panic_halt as _;
 
 mod hw;
 
-#[rtic::app(device = stm32f1xx_hal::pac, peripherals = true, dispatchers = [EXTI0, EXTI1])]
+#[rtic::app(device = stm32f1xx_hal::pac, peripherals = true, dispatchers = [EXTI0, EXTI1, EXTI2])]
 mod app {
     use crate::hw::{self, Card, Sensors};
     use device::{Config, Device, SdOp};
+    use heapless::spsc::{Consumer, Producer, Queue};
     use protocol::Descriptor;
     use stm32f1xx_hal::{
         adc::Adc,
@@ -58,13 +63,16 @@ mod app {
     #[local]
     struct Local {
         rx: Rx<pac::USART2>,
+        rxq_in: Producer<'static, u8>,
+        rxq_out: Consumer<'static, u8>,
         timer: CounterHz<pac::TIM2>,
         sensors: Sensors,
         card: Option<Card>,
     }
 
-    #[init]
+    #[init(local = [rxq: Queue<u8, 512> = Queue::new()])]
     fn init(cx: init::Context) -> (Shared, Local) {
+        let (rxq_in, rxq_out) = cx.local.rxq.split();
         let mut core = cx.core;
         let dp = cx.device;
         // 72 MHz from the 8 MHz crystal; APB1 36 MHz; ADC 12 MHz
@@ -153,6 +161,8 @@ mod app {
             },
             Local {
                 rx,
+                rxq_in,
+                rxq_out,
                 timer,
                 sensors,
                 card,
@@ -167,30 +177,44 @@ mod app {
         }
     }
 
-    /// Wireless receive (Figure 4.13), highest priority: commands take effect at once.
-    #[task(binds = USART2, priority = 4, shared = [dev], local = [rx])]
-    fn rx(mut cx: rx::Context) {
-        let mut buf = [0u8; 16];
-        let mut n = 0;
+    /// Wireless receive (Figure 4.13), highest priority: take the byte out of the UART at once.
+    #[task(binds = USART2, priority = 4, local = [rx, rxq_in, overruns: u32 = 0])]
+    fn rx(cx: rx::Context) {
         loop {
             match cx.local.rx.read() {
                 Ok(b) => {
-                    buf[n] = b;
-                    n += 1;
-                    if n == buf.len() {
-                        cx.shared.dev.lock(|d| d.on_rx(&buf));
-                        n = 0;
+                    if cx.local.rxq_in.enqueue(b).is_err() {
+                        *cx.local.overruns += 1; // the decoder's CRC check catches the damage
                     }
                 }
                 Err(nb::Error::WouldBlock) => break,
-                Err(nb::Error::Other(_)) => {} // overrun / framing: the CRC catches the damage
+                Err(nb::Error::Other(_)) => *cx.local.overruns += 1,
             }
         }
-        let pending = cx.shared.dev.lock(|d| {
-            d.on_rx(&buf[..n]);
-            d.tx_pending() > 0
-        });
-        if pending {
+        command::spawn().ok();
+    }
+
+    /// Command processing: decode the queued bytes, answer every command.
+    #[task(priority = 3, shared = [dev], local = [rxq_out])]
+    async fn command(mut cx: command::Context) {
+        let mut buf = [0u8; 32];
+        loop {
+            let mut n = 0;
+            while n < buf.len() {
+                match cx.local.rxq_out.dequeue() {
+                    Some(b) => {
+                        buf[n] = b;
+                        n += 1;
+                    }
+                    None => break,
+                }
+            }
+            if n == 0 {
+                break;
+            }
+            cx.shared.dev.lock(|d| d.on_rx(&buf[..n]));
+        }
+        if cx.shared.dev.lock(|d| d.tx_pending() > 0) {
             transmit::spawn().ok();
         }
     }
