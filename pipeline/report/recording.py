@@ -117,6 +117,54 @@ def calibration_rows(cal: dict):
     return rows, res
 
 
+NOISE_COLUMNS = (("mean", "mean"), ("std", "std"), ("variance", "variance"), ("kurtosis", "kurtosis"),
+                 ("white_noise_density", "white noise density"), ("bias_instability", "bias instability"))
+
+
+def noise_blocks(noise: dict, src):
+    """The noise figures of ``headmon calibrate noise`` (thesis Table 4.2) and Allan deviations."""
+    sensors = noise.get("sensors")
+    if not isinstance(sensors, dict):
+        return [Table("tab-noise", "Noise figures", ["quantity", "value"], util.flatten(noise),
+                      caption=f"From {src}")]
+    rows = []
+    for name, sd in sensors.items():
+        if not isinstance(sd, dict):
+            continue
+        unit = sd.get("unit", "")
+        for j, ax in enumerate("xyz"):
+            row = [f"{name} {ax}"]
+            for key, _ in NOISE_COLUMNS:
+                v = sd.get(key)
+                row.append(util.num(v[j]) if isinstance(v, list) and len(v) > j else "")
+            rows.append(row)
+        rows.append([f"{name} units", unit, unit, f"({unit})^2", "1 (3: Gaussian)",
+                     sd.get("white_noise_density_unit", ""), unit])
+    blocks = [Table("tab-noise", "Noise figures (still recording)", ["axis"] + [c for _, c in NOISE_COLUMNS], rows,
+                    caption=f"From {src}: {util.num(noise.get('duration_s'))} s at {util.num(noise.get('sample_rate_hz'))}"
+                            f" Hz, {'calibrated' if noise.get('calibrated') else 'uncalibrated (nominal)'} samples; "
+                            "kurtosis as in thesis Table 4.2 (Pearson, 3 for a Gaussian).")]
+    curves = {n: sd["allan"] for n, sd in sensors.items() if isinstance(sd, dict) and isinstance(sd.get("allan"), dict)
+              and sd["allan"].get("tau_s") and sd["allan"].get("adev")}
+    if curves:
+        def build():
+            fig, axes = render.new_figure(9.0, 3.0, 1, len(curves))
+            for k, (n, c) in enumerate(curves.items()):
+                ax = axes[0, k]
+                tau = np.asarray(c["tau_s"], float)
+                adev = np.asarray(c["adev"], float).reshape(-1, len(tau))
+                for j in range(adev.shape[0]):
+                    ax.loglog(tau, adev[j], color=render.AXIS_COLOURS[j % 3], label="xyz"[j % 3])
+                ax.set_title(f"{n} ({sensors[n].get('unit', '')})", loc="left")
+                ax.set_xlabel("tau (s)")
+                ax.legend(loc="upper right")
+            axes[0, 0].set_ylabel("Allan deviation")
+            return fig
+        blocks.append(Figure("fig-allan", "Allan deviation", build,
+                             "Overlapping Allan deviation of each axis (IEEE Std 952), from the still recording."))
+    return blocks
+
+
 def section(session) -> Section | None:
     blocks = []
     t0 = session.t0_ns()
@@ -175,9 +223,10 @@ def section(session) -> Section | None:
                 blocks.append(Note("No gaps: every sample index from the first to the last is present."))
     cal = session.json("cal")
     cal_src = str(session.paths.get("cal", ""))
-    if cal is None and session.stage("imu") is not None:
-        cal = session.stage("imu").metadata.get("calibration")
-        cal_src = f"{session.paths['imu']} (metadata)"
+    for k in ("imu", "fused", "speed"):   # later stages copy the calibration record through
+        if cal is None and session.stage(k) is not None and session.stage(k).metadata.get("calibration"):
+            cal = session.stage(k).metadata.get("calibration")
+            cal_src = f"{session.paths[k]} (metadata)"
     if isinstance(cal, dict) and cal:
         rows, res = calibration_rows(cal)
         dev_id = cal.get("device_id", "")
@@ -189,8 +238,7 @@ def section(session) -> Section | None:
             blocks.append(Table("tab-cal-residuals", "Calibration residuals", ["sensor", "quantity", "value"], res))
     noise = session.json("noise")
     if isinstance(noise, dict):
-        blocks.append(Table("tab-noise", "Noise figures", ["quantity", "value"], util.flatten(noise),
-                            caption=f"From {session.paths['noise']}"))
+        blocks += noise_blocks(noise, session.paths["noise"])
     if not blocks:
         return None
     return Section("recording", "Recording", blocks)

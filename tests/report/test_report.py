@@ -253,3 +253,23 @@ def test_compare_shares_scales():
     share_limits(figs)
     assert figs[0].axes[0].get_ylim() == figs[1].axes[0].get_ylim()
     assert figs[0].axes[0].get_ylim()[1] >= 3.0
+
+
+def test_noise_figures(tmp_path, skate_dir):
+    tau = [0.01 * 2 ** k for k in range(10)]
+    sensor = lambda unit: {"unit": unit, "mean": [0.1, 0.2, 9.8], "std": [0.02, 0.02, 0.03],
+                           "variance": [4e-4, 4e-4, 9e-4], "kurtosis": [3.1, 2.9, 1240.0],
+                           "white_noise_density": [2e-3, 2e-3, 3e-3], "white_noise_density_unit": f"{unit}/sqrt(Hz)",
+                           "bias_instability": [1e-3, 1e-3, 2e-3],
+                           "allan": {"tau_s": tau, "adev": [[0.01 / (t ** 0.5) for t in tau]] * 3}}
+    noise = {"format": "headmon-noise", "version": 1, "duration_s": 500.0, "sample_rate_hz": 100.0,
+             "calibrated": False, "sensors": {"accel": sensor("m/s^2"), "gyro": sensor("rad/s")}}
+    p = tmp_path / "noise.json"
+    p.write_text(json.dumps(noise))
+    assert detect_kind(p) == "noise"
+    html = build_html([p])
+    assert figures(html) == {"fig-allan"}
+    assert "<td>1240</td>" in html and "500 s at 100 Hz, uncalibrated" in html
+    # with a recording, the noise file joins it (one session)
+    html = build_html([skate_dir / "raw.mcap", p])
+    assert {"fig-allan", "fig-coverage"} <= figures(html) and sections(html)[0] == "recording"
