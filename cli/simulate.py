@@ -35,6 +35,8 @@ CAL_PARTS = ["six-pose", "turntable", "mag", "multi-pose"]
 @click.option("--poses", type=int, default=None, help="calibration multi-pose: still poses (>= 12). [default: 16]")
 @click.option("--side", type=click.Choice(["right", "left"]), default=None, help="dizzyfix: affected ear. [default: right]")
 @click.option("--repeats", type=int, default=None, help="dizzyfix: manoeuvres in a row. [default: 1]")
+@click.option("--rate", "rate_hz", type=float, default=100.0, show_default=True,
+              help="Sample rate, Hz (the thesis's board: 100).")
 @click.option("--no-noise", is_flag=True, help="No white noise (every other error stays).")
 @click.option("--ideal", is_flag=True, help="An ideal device: no scale/misalignment/bias/iron/clock errors "
                                             "(quantisation and saturation remain).")
@@ -46,7 +48,7 @@ CAL_PARTS = ["six-pose", "turntable", "mag", "multi-pose"]
 @click.option("--csv", "write_csv", is_flag=True, help="Also write session.csv (x-io style columns; slow for long sessions).")
 @click.option("--truth-float32", is_flag=True, help="Store truth.parquet floats as float32 (half the size).")
 def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, rink_field_uT, subjects, activity_list, bout_s, part, poses,
-             side, repeats, no_noise, ideal, packet_loss, loss_burst, corrupt_rate, write_csv, truth_float32):
+             side, repeats, rate_hz, no_noise, ideal, packet_loss, loss_burst, corrupt_rate, write_csv, truth_float32):
     """nothing -> DIR/sd/*.hmlog, DIR/serial.cap, DIR/truth.parquet, DIR/truth.json
 
     Simulates a head-worn IMU session (the thesis's board: +-8 g, +-1200/1200/300 deg/s,
@@ -68,7 +70,7 @@ def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, rink_fiel
     opts = {"laps": laps, "head_lean_ratio": head_lean_ratio, "rink_field_uT": rink_field_uT, "subjects": subjects, "activities": activity_list,
             "bout_s": bout_s, "poses": poses, "side": side, "repeats": repeats}
     opts = {k: v for k, v in opts.items() if v is not None}
-    common = {"noise": not no_noise, "errors": not ideal, "packet_loss": packet_loss, "loss_burst": loss_burst,
+    common = {"rate_hz": rate_hz, "noise": not no_noise, "errors": not ideal, "packet_loss": packet_loss, "loss_burst": loss_burst,
               "corrupt_rate": corrupt_rate}
     if scenario != "calibration" and part is not None:
         raise ConfigError(f"--part applies to calibration only, not {scenario}")

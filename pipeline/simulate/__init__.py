@@ -17,18 +17,40 @@ and soft iron, clock drift and jitter, quantisation and saturation with
 Scenarios and their options (see each module's docstring for the physics and sources):
 
 =============  ===============================================================================
-skate          ``laps`` (4), ``subjects`` — :mod:`headmon.simulate.skate`
+skate          ``laps`` (4), ``head_lean_ratio`` (0.85), ``rink_field_uT`` (0) — :mod:`.skate`
 activities     ``subjects`` (3), ``activities`` (all six), ``bout_s`` — :mod:`.activities`
 calibration    ``part`` ("combined" | "six-pose" | "turntable" | "mag" | "multi-pose"), ``poses`` (16)
-static         ``duration`` (500 s)
-dizzyfix       ``side`` ("right"), ``repeats`` (1)
+static         ``duration`` (500 s) — :mod:`.procedures`
+dizzyfix       ``side`` ("right"), ``repeats`` (1) — :mod:`.procedures`
 =============  ===============================================================================
 
 Options every scenario takes: ``seed``, ``duration`` (s; not calibration), ``noise`` (True:
 white noise on; False keeps every deterministic error), ``errors`` (True: the device's
 matrices, biases, drift and clock errors; False: an ideal device, only quantisation),
 ``packet_loss`` (fraction of radio packets lost, bursty), ``loss_burst`` (mean burst, packets),
-``corrupt_rate`` (probability per serial byte of corruption), ``start_time_ns``, ``rate_hz``.
+``corrupt_rate`` (probability per serial byte of corruption), ``start_time_ns``, ``rate_hz``,
+``samples_per_file`` (SD log file size, default one hour).
+
+The device: its error parameters depend on the seed only, so every scenario with the same seed
+is recorded by the same board — fit a calibration on ``calibration --seed 7`` and apply it to
+``skate --seed 7``. ``truth_meta["sensor"]`` holds them (forward ``m = S x + o`` and the
+thesis's inverse form ``x = C m + c``); :func:`invert` undoes them.
+
+Calibration: the thesis recorded its procedures separately, so ``part`` selects one
+(``"six-pose"``, ``"turntable"``, ``"mag"``, ``"multi-pose"``) and ``headmon simulate
+calibration -o DIR`` writes DIR/<part>/ for each; ``part="combined"`` (the library default)
+is all four back to back in one session, segment names prefixed by the part. The turntable
+reference rate is the truth column ``reference_rate`` (rad/s, about the table axis;
+``reference_axis`` names the sensor axis on it), also ``reference.csv`` in the folder, and
+:func:`read_reference` reads it.
+
+A session folder (:func:`write_session`): ``sd/log0000.hmlog`` ... (one file per hour, as the
+firmware writes them, ``headmon.sdlog``), ``serial.cap`` (a DEVICE_INFO packet then the SAMPLES
+packets, ``headmon.protocol``; lost packets missing, corrupted bytes as received),
+``truth.parquet`` (per sample: ``t_ns``, ``sample_index``, the truth vectors with units in the
+column names and schema metadata, scenario columns, ``serial_received``), ``truth.json``
+(``truth_meta``) and, for turntable sessions, ``reference.csv``. :func:`read_truth` reads a
+folder back into the same dicts.
 """
 from __future__ import annotations
 

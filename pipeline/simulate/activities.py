@@ -22,10 +22,13 @@ Head motion per bout, in the bout's heading frame, all in closed form (see kinem
     peaks of 450 +- 180 mg at 0.50-0.55 s, so this is realistic. Note: Table 5.1's walking
     "period" (264 ms) is about half a step; read it as peak-to-trough time, not step time.
   * run: the double extremum of Figure 5.2 — heel-strike impact peak and, 70-90 ms later, the
-    larger push-off (active) peak — then the flight phase near free fall (about -0.9 g).
+    larger push-off (active) peak — then the flight phase (-0.55 to -0.65 g: a periodic
+    vertical motion has zero mean acceleration, so with a 1 g peak and a 45 % stance the
+    flight cannot be deeper; the head is also cushioned by the neck).
     Peak: Table 5.1, 1043 mg, sd 111 mg; step period 356 ms sd 32 ms (2.6-3.1 Hz), 2.8-3.8 m/s.
   * sprint: as run, 3.5-4.2 steps/s, 5.5-7.5 m/s, peak 1.6-2.0 g, head pitched 15 deg down.
-  * jump: two-footed hops in place, 1.8-2.4 Hz, flight near -1 g, landing peak 2.5-3 g.
+  * jump: two-footed hops in place, 1.8-2.4 Hz, landing peak 2.5-3 g, flight about -1.4 g
+    relative to the mean (i.e. close to free fall once the 1 g mean is accounted for).
   * bike: pedalling 70-90 rpm (head bounce at twice the cadence, 40 mg) plus road vibration
     (6 tones 6-25 Hz, 45 mg RMS), 4.5-7 m/s, head pitched 20 deg down, sitting height.
   * drive: seated, 10-20 m/s with slow speed changes (+-0.5 m/s^2), road vibration (2-15 Hz,

@@ -80,7 +80,8 @@ class Session:
         self.scenario = scenario
         self.seed = int(seed)
         self.descriptor = descriptor or DeviceDescriptor(device_id=f"SIM-{self.seed & 0xFFFFFFFF:08X}"[:16],
-                                                          firmware_version="headmon-sim 0.1")
+                                                          firmware_version="headmon-sim 0.1",
+                                                          sample_rate_hz=float(scenario.rate_hz))
         if abs(self.descriptor.sample_rate_hz - scenario.rate_hz) > 1e-9:
             raise ConfigError(f"descriptor rate {self.descriptor.sample_rate_hz} Hz differs from the scenario's "
                               f"{scenario.rate_hz} Hz")
