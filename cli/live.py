@@ -44,10 +44,13 @@ from headmon.errors import InputError
 @click.option("--declination-deg", type=float, default=None,
               help="Magnetic declination, degrees east (heading to true north). Default: 0, or the "
                    "simulator's field with --sim.")
+@click.option("--cal", "cal_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Calibration file (headmon calibrate fit) applied before fusing and showing; /imu is "
+                   "recorded uncalibrated as ingest writes it. Default: nominal sensitivities.")
 @click.option("--flush-s", type=float, default=1.0, show_default=True,
               help="Seconds of data written to the MCAP per batch (memory stays bounded).")
 def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, foxglove_host, no_foxglove, json_lines,
-         no_view, status_hz, duration_s, reconnect_timeout_s, method, no_mag, declination_deg, flush_s):
+         no_view, status_hz, duration_s, reconnect_timeout_s, method, no_mag, declination_deg, cal_path, flush_s):
     """DEVICE (--port or --sim) -> live view (terminal, Foxglove) + LIVE.mcap
 
     Puts the device in streaming mode (GET_INFO, TIME_SYNC, START_TRANSMIT), runs the
@@ -68,6 +71,10 @@ def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, f
     from headmon.live.session import LiveParams, run_live
     from headmon.live.view import JsonLinesView, TerminalView
 
+    cal = None
+    if cal_path is not None:
+        from headmon.calibrate.files import load_calibration
+        cal = load_calibration(cal_path)
     simdev = None
     if sim:
         from headmon.live.simdev import SimDevice
@@ -81,7 +88,7 @@ def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, f
     params = LiveParams(baud=baud, device_orientation=device_orientation,
                         fuse=FuseParams(method=method, use_mag=not no_mag, declination_deg=declination_deg or 0.0),
                         flush_s=flush_s, status_s=1.0 / max(status_hz, 0.1), duration_s=duration_s,
-                        reconnect_timeout_s=reconnect_timeout_s)
+                        reconnect_timeout_s=reconnect_timeout_s, calibration=cal)
     sinks = []
     term = None
     fox = None
@@ -122,6 +129,9 @@ def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, f
         echo(f"Warning: {res.message}")
     if stop["signal"] is not None:
         echo(f"Stopped by {signal.Signals(stop['signal']).name}.")
+    if cal is not None and "calibration_not_applied" in ls.get("events_by_kind", {}):
+        echo(f"Warning: {cal_path} is for device {cal.device_id!r}, not {res.device.get('device_id')!r}: "
+             f"not applied (fused nominal SI values)")
     if res.samples == 0 and res.orientations == 0:
         echo(f"Warning: no samples received from {port} (is the device on, and the baud rate {baud} right?)")
     echo(f"{output}: {res.samples:,} samples, {res.orientations:,} orientations in {res.duration_s:.1f} s; "

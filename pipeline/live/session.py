@@ -87,6 +87,11 @@ class LiveParams:
     duration_s: end after this long (None: until ``should_stop()``).
     drain_timeout_s: after STOP_TRANSMIT, read frames still in flight for at most this long.
     ingest: recording options shared with ``headmon ingest`` (reorder window, /imu_raw, events).
+    calibration: a :class:`headmon.calibrate.Calibration` (``headmon calibrate fit``) applied
+        with :func:`headmon.calibrate.apply_calibration` to what is fused and shown; /imu stays
+        as ``ingest`` writes it (nominal SI), so ``calibrate apply`` works on the recording as on
+        any raw.mcap. A calibration made for another device id is not applied (a
+        ``calibration_not_applied`` event says so): a wrong correction is worse than none.
     """
 
     baud: int = 115200
@@ -103,6 +108,7 @@ class LiveParams:
     duration_s: float | None = None
     drain_timeout_s: float = 0.5
     ingest: IngestParams = IngestParams()
+    calibration: object = None   # headmon.calibrate.Calibration applied before fusing (None: nominal SI)
 
 
 @dataclass
@@ -232,6 +238,7 @@ class LiveSession:
         self._rate_win = collections.deque()   # (monotonic s, samples) of the last seconds
         self.last_pose: PoseUpdate | None = None
         self.live_count = 0              # samples (or device orientations) shown live
+        self.cal_active = None           # the calibration in use (None: nominal SI)
         self.bytes_base = 0
         self.connected = False
         self.disconnected_since = None
@@ -455,6 +462,14 @@ class LiveSession:
         self.live_tracker = SequenceTracker(window=0)
         self._device_id = dev_id
         self._rate_mhz = st.rate_mhz
+        cal = self.p.calibration
+        self.cal_active = None
+        if cal is not None:
+            if cal.device_id and dev_id and cal.device_id != dev_id:
+                self._event("calibration_not_applied", calibration_device_id=cal.device_id, device_id=dev_id,
+                            message="the calibration was made for another device; fusing nominal SI values")
+            else:
+                self.cal_active = cal
 
     # ------------------------------------------------------------------ live path
     def _live_samples(self, idx, raw, arrival) -> int:
@@ -465,6 +480,9 @@ class LiveSession:
         self._last_u32 = int(li[-1]) & 0xFFFFFFFF
         t = sample_times_ns(li, st.start_time_ns, self._rate_mhz)
         accel, gyro, mag = counts_to_si(lr, st.descriptor)
+        if self.cal_active is not None:
+            from headmon.calibrate import apply_calibration
+            accel, gyro, mag = apply_calibration(accel, gyro, mag, self.cal_active)
         if self.fuser.rate_hz is None:
             self.fuser.rate_hz = st.descriptor.sample_rate_hz
         out = self.fuser.update(t, li, gyro, accel, mag)["orientation"]
@@ -575,8 +593,14 @@ class LiveSession:
                                 "latency_ms": res.latency_ms, "orientation_rows": res.orientations,
                                 "fuser_restarts": [list(r) for r in self.fuser.restarts[:100]]})
         if not self.p.device_orientation:
+            cal = self.cal_active
             w.add_metadata("fusion", {"params": _jsonable(self.p.fuse.to_dict()), "source": "headmon live",
-                                      "input": "nominal SI (uncalibrated device counts)"})
+                                      "input": "nominal SI (uncalibrated device counts)" if cal is None else
+                                      f"calibrated ({cal.method}, device {cal.device_id})"})
+            if cal is not None:
+                # not "calibration": /imu is uncalibrated, and `calibrate apply` must still accept the file
+                w.add_metadata("live_calibration", {"applied_to": "/orientation, /accel_world and the live views "
+                                                             "(not /imu)", **_jsonable(cal.to_dict())})
         if not res.message:
             res.message = {"duration": f"recorded {self.p.duration_s} s", "stopped": "stopped on request"
                            }.get(res.reason, "")

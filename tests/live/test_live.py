@@ -281,6 +281,52 @@ def test_link_quality_on_a_bad_link(tmp_path):
     assert "crc_error" in {e["kind"] for e in f.events()}
 
 
+@pytest.mark.parametrize("which", ["this device", "another device"])
+def test_calibration_is_applied_before_fusing(tmp_path, which):
+    """A hard-iron offset on the magnetometer turns the heading; the device's calibration removes it."""
+    from headmon.calibrate import Calibration, SensorCalibration
+    sim = SimDevice("dizzyfix", seed=2, start_s=1.0)
+    offset = np.array([400, -300, 250])                           # counts of hard iron
+    sim.raw = sim.raw.copy()
+    sim.raw[:, 6:9] += offset.astype(np.int16)
+    bias_ut = offset * np.asarray(sim.descriptor.mag_sens)
+    dev_id = sim.descriptor.device_id if which == "this device" else "HM-OTHER"
+    cal = Calibration(device_id=dev_id, sensors={"mag": SensorCalibration("mag", "test", bias=bias_ut)})
+    sim.start()
+    counter = Counter()
+    poses = []
+
+    class Keep:
+        def pose(self, u):
+            poses.append((u.sample_index.copy(), u.orientation.copy()))
+
+    out = tmp_path / "cal.mcap"
+    params = LiveParams(fuse=FuseParams(declination_deg=sim.declination_deg), calibration=cal, flush_s=0.5)
+    stop, th, box = start_session(sim.port, out, params, [counter, Keep()])
+    try:
+        wait_until(lambda: counter.samples >= 300, 15, "300 samples")
+        finish_session(stop, th, box)
+    finally:
+        stop.set()
+        sim.close()
+    idx = np.concatenate([i for i, _ in poses])
+    q = np.concatenate([x for _, x in poses])
+    err = np.rad2deg(Q.angle_between(q, sim.truth_quat(idx)))[idx >= idx[0] + 200]
+    f = StageFile(out)
+    kinds = {e["kind"] for e in f.events()}
+    if which == "this device":
+        assert np.max(err) < 3.0, np.max(err)
+        assert f.metadata["live_calibration"]["device_id"] == dev_id
+        assert "calibration_not_applied" not in kinds
+    else:
+        assert np.median(err) > 10.0                              # the hard iron is still there
+        assert "calibration_not_applied" in kinds and "live_calibration" not in f.metadata
+    # /imu is recorded as ingest writes it (nominal SI, hard iron included)
+    imu = f.read("/imu")
+    rows = sim.raw[imu["sample_index"].astype(np.int64) % len(sim.raw)]
+    assert np.allclose(imu["mag"], rows[:, 6:9] * np.asarray(sim.descriptor.mag_sens))
+
+
 def _headmon(*args):
     return [sys.executable, "-m", "headmon.cli.main", *map(str, args)]
 
@@ -331,6 +377,9 @@ def test_port_and_sim_are_exclusive(tmp_path):
     r = subprocess.run(_headmon("live", "--port", tmp_path / "absent", "-o", tmp_path / "x.mcap", "--no-foxglove"),
                        capture_output=True, text=True)
     assert r.returncode == 1 and "cannot open the serial port" in r.stderr
+    r = subprocess.run(_headmon("live", "--sim", "static", "--cal", tmp_path / "nocal.json", "-o", tmp_path / "x.mcap",
+                                "--no-foxglove"), capture_output=True, text=True)
+    assert r.returncode == 1 and "no such calibration file" in r.stderr
     assert not (tmp_path / "x.mcap").exists()
 
 
