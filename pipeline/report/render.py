@@ -19,6 +19,7 @@ from __future__ import annotations
 import io
 import re
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 
@@ -58,9 +59,32 @@ MAX_POINTS = 20_000   # above this, draw an envelope instead of the samples
 ENVELOPE_BINS = 1500  # bins of a min/max envelope across the plot's width
 
 
+_FONT_PINNED = False
+
+
+def pin_font():
+    """Make "DejaVu Sans" resolve to matplotlib's own copy (mpl-data), never to a system
+    DejaVu of another version (Debian's chromium pulls one in): the glyph outlines written
+    into the SVG must not depend on the machine. Returns the font file used."""
+    global _FONT_PINNED
+    import matplotlib
+    from matplotlib import font_manager as fm
+    data = str(Path(matplotlib.get_data_path()) / "fonts" / "ttf")
+    if not _FONT_PINNED:
+        ours = [f for f in fm.fontManager.ttflist if f.fname.startswith(data)]
+        if ours and fm.fontManager.ttflist[:len(ours)] != ours:
+            # findfont keeps the first of equally good matches: put the bundled fonts first
+            fm.fontManager.ttflist = ours + [f for f in fm.fontManager.ttflist if not f.fname.startswith(data)]
+            fm.fontManager._findfont_cached.cache_clear() if hasattr(fm.fontManager, "_findfont_cached") else None
+            fm._findfont_cached.cache_clear() if hasattr(fm, "_findfont_cached") else None
+        _FONT_PINNED = True
+    return fm.findfont(fm.FontProperties(family="DejaVu Sans"))
+
+
 @contextmanager
 def style():
     import matplotlib
+    pin_font()
     with matplotlib.rc_context(STYLE):
         yield
 

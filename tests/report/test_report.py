@@ -273,3 +273,9 @@ def test_noise_figures(tmp_path, skate_dir):
     # with a recording, the noise file joins it (one session)
     html = build_html([skate_dir / "raw.mcap", p])
     assert {"fig-allan", "fig-coverage"} <= figures(html) and sections(html)[0] == "recording"
+
+
+def test_font_is_matplotlibs_own():
+    import matplotlib
+    from headmon.report.render import pin_font
+    assert pin_font().startswith(matplotlib.get_data_path())
