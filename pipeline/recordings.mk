@@ -4,7 +4,7 @@
 #   make -f recordings.mk REC=rec OUT=out out/sk1/report.html     # one recording
 #   make -f recordings.mk REC=rec OUT=out -n         # what would run
 #
-# Layout (one folder per recording; NAME is the folder's name):
+# Layout (one folder per recording; NAME is the folder's name, without spaces):
 #
 #   $(REC)/NAME/sd/*.hmlog          the device's SD-card log files (required)
 #   $(REC)/NAME/cal.json            optional: this device's calibration (else $(CAL), else none)
@@ -83,7 +83,9 @@ define run
 endef
 
 .PHONY: all list clean-outputs
+# (a recipe, so that an up-to-date run prints nothing, not "Nothing to be done": cron mails output)
 all: $(REPORTS)
+	@:
 
 list:
 	@$(foreach n,$(NAMES),echo '$(n): $(strip $(call analyses_of,$(n)))';) true

@@ -89,9 +89,11 @@ def test_folder_pipeline_parallel_and_minimal_rebuilds(tmp_path):
             assert 'id="fig-halflap-speed"' in html
     log = (root / "out" / "pipeline.log").read_text().splitlines()
     assert sum(" ok   " in ln for ln in log) == 2 * (4 + ("laps" in analyses)) and not any("FAIL" in ln for ln in log)
-    # nothing to do the second time
+    # nothing to do the second time, and nothing said
     r = make(args + ["-q"], root)
     assert r.returncode == 0, "make -q: targets should be up to date"
+    r = make(args, root)
+    assert r.returncode == 0 and r.stdout == "" and r.stderr == ""
     before = mtimes(out)
     time.sleep(0.05)
     os.utime(sorted((root / "rec" / "alice" / "sd").glob("*.hmlog"))[-1])   # touch one input of one recording
