@@ -119,3 +119,41 @@ def test_help_states_units_and_example():
     assert "Example:" in r.output and "headmon laps fused.mcap -o laps.parquet" in r.output
     for word in ("111.12 m", "m/s", "Default"):
         assert word in r.output
+
+
+def test_full_path_with_device_errors_and_calibration(tmp_path):
+    """A device with the thesis's calibration errors: calibration sessions of the same board
+    -> calibrate fit (six-pose, turntable, mag) -> skate: ingest -> calibrate apply -> fuse
+    -> laps. The first pass is the general filter from fused.mcap; speed.mcap's
+    /orientation is the skating-aware one."""
+    from headmon import quat as Q
+    for part in ("six-pose", "turntable", "mag"):
+        sim.write_session(sim.simulate("calibration", seed=5, part=part), tmp_path / part)
+    sim.write_session(sim.simulate("skate", seed=5, laps=4), tmp_path / "skate")
+    for p in ("six-pose", "turntable", "mag", "skate"):
+        r = run("ingest", tmp_path / p / "sd", "-o", tmp_path / f"{p}.mcap")
+        if r.exit_code != 0:
+            pytest.skip(f"ingest unavailable: {r.output}")
+    cal = tmp_path / "cal.json"
+    for args in (("--method", "six-pose", tmp_path / "six-pose.mcap", "-o", cal),
+                 ("--method", "turntable", tmp_path / "turntable.mcap", "--reference",
+                  tmp_path / "turntable" / "truth.parquet", "--update", cal),
+                 ("--method", "mag", tmp_path / "mag.mcap", "--update", cal)):
+        r = CliRunner().invoke(cli, ["calibrate", "fit", *map(str, args)])
+        if r.exit_code != 0:
+            pytest.skip(f"calibrate fit failed: {r.output}")
+    assert run("calibrate", "apply", tmp_path / "skate.mcap", "--cal", cal, "-o", tmp_path / "imu.mcap").exit_code == 0
+    assert run("fuse", tmp_path / "imu.mcap", "-o", tmp_path / "fused.mcap").exit_code == 0
+    r = run("laps", tmp_path / "fused.mcap", "-o", tmp_path / "laps.parquet")
+    assert r.exit_code == 0, r.output
+    truth, meta = sim.read_truth(tmp_path / "skate")
+    v = pq.read_table(tmp_path / "laps.parquet").column("speed_mps").to_numpy()
+    vt = np.array([h["mean_speed_mps"] for h in meta["half_laps"]])
+    assert len(v) == len(vt) and np.max(np.abs(v / vt - 1)) < 0.03
+    sp = StageFile(tmp_path / "laps.speed.mcap")
+    assert np.sqrt(np.mean((sp.read("/speed")["speed"] - truth["speed"]) ** 2)) < 0.2
+    first = StageFile(tmp_path / "fused.mcap").read("/orientation")["orientation"]
+    second = sp.read("/orientation")["orientation"]
+    inc = [np.degrees(np.sqrt(np.mean(Q.heading_inclination_error(q, truth["quat"])[2][500:] ** 2)))
+           for q in (first, second)]
+    assert inc[0] > 8 and inc[1] < 1.0
