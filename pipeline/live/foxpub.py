@@ -24,6 +24,8 @@ topic              message (encoding)                   content
                                                         and ``arrival_ns`` / ``publish_ns`` (host
                                                         clock) for latency measurements
 ``/live/status``   JSON                                 the terminal view's numbers
+``/live/log``      foxglove.Log (protobuf)              link events (disconnected, reconnected,
+                                                        device restarted) for the Log panel
 =================  ===================================  ==========================================
 
 Log times are the samples' own time stamps (host clock via TIME_SYNC); the server binds to
@@ -109,6 +111,8 @@ class FoxglovePublisher:
         self.pose_ch = foxglove.Channel("/live/pose", schema=POSE_SCHEMA, message_encoding="json", context=self.ctx)
         self.status_ch = foxglove.Channel("/live/status", schema=STATUS_SCHEMA, message_encoding="json",
                                           context=self.ctx)
+        from foxglove.channels import LogChannel
+        self.log_ch = LogChannel("/live/log", context=self.ctx)
         self._scene_at = 0.0
         self.published = 0
 
@@ -162,6 +166,13 @@ class FoxglovePublisher:
 
     def status(self, d: dict):
         self.status_ch.log(json.dumps(d).encode())
+
+    def event(self, kind, detail):
+        from foxglove.messages import Log, LogLevel
+        level = LogLevel.Warning if kind in ("disconnected", "device_restarted", "calibration_not_applied") \
+            else LogLevel.Info
+        text = f"{kind}: " + ", ".join(f"{k}={v}" for k, v in detail.items())
+        self.log_ch.log(Log(timestamp=_ts(time.time_ns()), level=level, message=text, name="headmon live"))
 
     def close(self):
         try:

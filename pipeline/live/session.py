@@ -589,7 +589,9 @@ class LiveSession:
         w.add_metadata("link_stats", ls)
         w.add_metadata("source", {"format": "live", "port": self.port, "baud": self.p.baud, "files": [],
                                   "bytes": sum(r.dec.stats.bytes_in for r in self.readers)})
-        w.add_metadata("live", {"mode": "device-orientation" if self.p.device_orientation else "host-fusion",
+        dev_frames = sum(r.orientation_frames for r in self.readers)
+        w.add_metadata("live", {"mode": "device-orientation" if dev_frames else "host-fusion",
+                                "device_orientation_requested": self.p.device_orientation,
                                 "latency_ms": res.latency_ms, "orientation_rows": res.orientations,
                                 "fuser_restarts": [list(r) for r in self.fuser.restarts[:100]]})
         if not self.p.device_orientation:

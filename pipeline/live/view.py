@@ -43,7 +43,9 @@ class TerminalView:
         self._drawn = False
 
     def status(self, d: dict):
-        self.stream.write("\r\x1b[K" + format_status(d))
+        import shutil
+        width = shutil.get_terminal_size((160, 24)).columns - 1   # a wrapped line could not be redrawn
+        self.stream.write("\r\x1b[K" + format_status(d)[:max(width, 20)])
         self.stream.flush()
         self._drawn = True
 

@@ -97,12 +97,13 @@ def test_pose_over_websocket_matches_truth_and_is_fast(tmp_path, capsys):
     out = tmp_path / "live.mcap"
     params = LiveParams(fuse=FuseParams(declination_deg=sim.declination_deg), flush_s=0.5)
     try:
-        with FoxgloveClient(fox.url, ["/tf", "/live/pose"]) as client:
+        with FoxgloveClient(fox.url, ["/tf", "/live/pose", "/head"]) as client:
             stop, th, box = start_session(sim.port, out, params, [fox])
             # 3 s still + 1.5 s turn + hold: about 7 s of stream
             poses = client.wait_for("/live/pose", 70, timeout=20)
             res = finish_session(stop, th, box)
             tfs = client.messages("/tf")
+            scenes = client.messages("/head")
     finally:
         fox.close()
         sim.close()
@@ -133,6 +134,7 @@ def test_pose_over_websocket_matches_truth_and_is_fast(tmp_path, capsys):
         assert abs(abs(qt @ qp) - 1) < 1e-9
     assert matched >= len(poses) - 2
     assert len(tfs) >= 9 * len(poses)        # one transform per sample, one pose summary per packet
+    assert len(scenes) >= 3 and b"head" in scenes[0]["data"]      # the head model, re-sent every second
     # latency: host arrival of the sample's bytes -> the client has the message (same clock)
     e2e = np.array([(p["recv_ns"] - p["data"]["arrival_ns"]) / 1e6 for p in poses])
     srv = np.array([(p["data"]["publish_ns"] - p["data"]["arrival_ns"]) / 1e6 for p in poses])
@@ -166,7 +168,9 @@ def test_unplug_and_replug_keeps_the_session(tmp_path, device):
     counter = Counter()
     out = tmp_path / "live.mcap"
     params = LiveParams(flush_s=0.3, reconnect_min_s=0.05, reconnect_max_s=0.4)
-    stop, th, box = start_session(str(link), out, params, [counter])
+    fox = FoxglovePublisher("127.0.0.1", 0)
+    client = FoxgloveClient(fox.url, ["/live/log"]).__enter__()
+    stop, th, box = start_session(str(link), out, params, [counter, fox])
     b = None
     try:
         wait_until(lambda: counter.samples >= 100, 15, "100 samples before the unplug")
@@ -179,12 +183,16 @@ def test_unplug_and_replug_keeps_the_session(tmp_path, device):
         os.symlink(b.port, link)
         wait_until(lambda: counter.samples >= n_before + 100, 15, "100 samples after the replug")
         res = finish_session(stop, th, box)
+        logs = b"".join(m["data"] for m in client.wait_for("/live/log", 2, timeout=5))
     finally:
         stop.set()
+        client.close()
+        fox.close()
         a.close()
         if b is not None:
             b.close()
     assert res.connections == 2 and res.disconnects == 1
+    assert b"disconnected" in logs and b"reconnected" in logs          # the Foxglove Log panel sees them
     f = StageFile(out)
     imu = f.read("/imu")
     idx = imu["sample_index"].astype(np.int64)
@@ -368,18 +376,20 @@ def test_signal_leaves_a_valid_mcap(tmp_path, sig):
     assert not [x for x in os.listdir(tmp_path) if x.startswith(".session.mcap")], "temp file left behind"
 
 
-def test_port_and_sim_are_exclusive(tmp_path):
+def test_command_line_errors(tmp_path):
+    """Bad invocations: one line "Error: ...", exit 1, no output file."""
     r = subprocess.run(_headmon("live", "-o", tmp_path / "x.mcap", "--no-foxglove"), capture_output=True, text=True)
-    assert r.returncode == 1 and "--port DEV" in r.stderr
-    r = subprocess.run(_headmon("live", "--sim", "nope", "-o", tmp_path / "x.mcap", "--no-foxglove"),
-                       capture_output=True, text=True)
-    assert r.returncode == 1 and "unknown scenario" in r.stderr
-    r = subprocess.run(_headmon("live", "--port", tmp_path / "absent", "-o", tmp_path / "x.mcap", "--no-foxglove"),
-                       capture_output=True, text=True)
-    assert r.returncode == 1 and "cannot open the serial port" in r.stderr
-    r = subprocess.run(_headmon("live", "--sim", "static", "--cal", tmp_path / "nocal.json", "-o", tmp_path / "x.mcap",
-                                "--no-foxglove"), capture_output=True, text=True)
-    assert r.returncode == 1 and "no such calibration file" in r.stderr
+    assert r.returncode == 1 and r.stderr.startswith("Error: ") and "--port DEV" in r.stderr
+    from click.testing import CliRunner
+
+    from headmon.cli.main import cli
+    from headmon.errors import HeadmonError
+    cases = [(["--sim", "nope"], "unknown scenario"),
+             (["--port", str(tmp_path / "absent")], "cannot open the serial port"),
+             (["--sim", "static", "--cal", str(tmp_path / "nocal.json")], "no such calibration file")]
+    for args, msg in cases:
+        res = CliRunner().invoke(cli, ["live", *args, "-o", str(tmp_path / "x.mcap"), "--no-foxglove"])
+        assert isinstance(res.exception, HeadmonError) and msg in str(res.exception), (args, res.output)
     assert not (tmp_path / "x.mcap").exists()
 
 
