@@ -51,6 +51,8 @@ def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, rink_fiel
              side, repeats, rate_hz, no_noise, ideal, packet_loss, loss_burst, corrupt_rate, write_csv, truth_float32):
     """nothing -> DIR/sd/*.hmlog, DIR/serial.cap, DIR/truth.parquet, DIR/truth.json
 
+    Prints each file written with its size in bytes (tab-separated) on stdout (not with -q).
+
     Simulates a head-worn IMU session (the thesis's board: +-8 g, +-1200/1200/300 deg/s,
     1.3 gauss, 100 Hz) with known truth, in the device's own byte formats. The same seed gives
     the same bytes and the same device (its error parameters), whatever the scenario.
@@ -65,6 +67,9 @@ def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, rink_fiel
     """
     from headmon.errors import ConfigError
     from headmon.simulate import simulate as sim
+
+    ctx = click.get_current_context(silent=True)
+    quiet = bool(ctx and ctx.find_root().obj and ctx.find_root().obj.get("quiet"))
     from headmon.simulate import write_session
 
     opts = {"laps": laps, "head_lean_ratio": head_lean_ratio, "rink_field_uT": rink_field_uT, "subjects": subjects, "activities": activity_list,
@@ -88,9 +93,9 @@ def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, rink_fiel
         sess = sim(scenario, seed=seed, duration=duration, **kw)
         echo(f"simulating {scenario}{'/' + p if p else ''}: {sess.n} samples ({sess.n / sess.rate_hz:.1f} s)")
         res = write_session(sess, folder, csv=write_csv, truth_float32=truth_float32)
-        for f in res["files"]:
-            size = Path(f).stat().st_size
-            click.echo(f"{f}\t{size}")
+        if not quiet:
+            for f in res["files"]:
+                click.echo(f"{f}\t{Path(f).stat().st_size}")
         link = res["link"]
         if link.get("packets_lost") or link.get("packets_corrupted"):
             echo(f"  serial.cap: {link['packets_lost']} of {link['packets_sent']} packets lost, "

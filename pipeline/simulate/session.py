@@ -536,6 +536,9 @@ def write_session(sess: Session, out_dir, csv: bool = False, truth_float32: bool
         for old in (out / "sd").glob("log*.hmlog"):
             if old.name not in sd.names:
                 old.unlink()
+        for name, written in (("session.csv", csv_fh is not None), ("reference.csv", ref_fh is not None)):
+            if not written and (out / name).exists():
+                (out / name).unlink()
         atomic.commit()
     except BaseException:
         atomic.abort()

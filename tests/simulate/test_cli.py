@@ -52,3 +52,9 @@ def test_duration_and_link_options(tmp_path):
     assert meta["n_samples"] == 1200 and meta["link"]["packets_lost"] > 0
     lines = (tmp_path / "session.csv").read_text().splitlines()
     assert lines[0].startswith("Time (s),Gyroscope X (deg/s)") and len(lines) == 1201
+
+
+def test_quiet_prints_nothing(tmp_path):
+    r = run("-q", "simulate", "static", "-o", tmp_path, "--duration", 2)
+    assert r.exit_code == 0 and r.output == ""
+    assert (tmp_path / "truth.json").is_file()
