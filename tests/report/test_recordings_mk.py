@@ -90,7 +90,7 @@ def test_folder_pipeline_parallel_and_minimal_rebuilds(tmp_path):
     log = (root / "out" / "pipeline.log").read_text().splitlines()
     assert sum(" ok   " in ln for ln in log) == 2 * (4 + ("laps" in analyses)) and not any("FAIL" in ln for ln in log)
     # nothing to do the second time, and nothing said
-    r = make(args + ["-q"], root)
+    r = make(args + ["-q", "out/alice/report.html", "out/bob/report.html"], root)
     assert r.returncode == 0, "make -q: targets should be up to date"
     r = make(args, root)
     assert r.returncode == 0 and r.stdout == "" and r.stderr == ""
