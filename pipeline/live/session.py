@@ -288,9 +288,9 @@ class LiveSession:
                 return
             res.disconnects += 1
             self.disconnected_since = time.monotonic()
+            self._flush()   # what was received is handed to the recorder now
             self._event("disconnected", port=self.port, connection=res.connections,
                         message="the port read failed (unplugged?); reopening with back-off")
-            self._flush()   # what was received is handed to the recorder now
             self._status(force=True)
             ser = None
             backoff = self.p.reconnect_min_s
@@ -609,10 +609,11 @@ class LiveSession:
 
     # ------------------------------------------------------------------ status
     def _event(self, kind, **detail):
-        st = self.stream
-        t = time.time_ns() if st is None else max(st.now_ns(), self._ori_last_t or 0)
-        at = (self._last_u32 or 0) if st is None else (st.tracker.last_index or 0)
-        self.events.add(kind, t, at, **detail)
+        """A session event at the host clock (the samples' time base, via TIME_SYNC), next to the
+        newest sample shown."""
+        lp = self.last_pose
+        at = int(lp.sample_index[-1]) if lp is not None else 0
+        self.events.add(kind, time.time_ns(), at, **detail)
         for s in self.sinks:
             f = getattr(s, "event", None)
             if f is not None:
@@ -625,8 +626,11 @@ class LiveSession:
         now = time.monotonic()
         while self._rate_win and now - self._rate_win[0][0] > 2.0:
             self._rate_win.popleft()
-        span = min(2.0, now - self.t_start) if self._rate_win else 0.0
-        rate = sum(n for _, n in self._rate_win) / span if span > 0.2 else 0.0
+        rate = 0.0
+        w = self._rate_win
+        if len(w) >= 2:   # samples after the first entry over the time they took (decays when stalled)
+            span = max(w[-1][0] - w[0][0], now - w[0][0] - 0.25)
+            rate = (sum(n for _, n in w) - w[0][1]) / span if span > 0 else 0.0
         crc = sum(r.dec.stats.crc_errors for r in self.readers)
         lost = sum(r.lost_frames for r in self.readers)
         skipped = sum(r.dec.stats.skipped_bytes for r in self.readers)
