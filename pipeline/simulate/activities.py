@@ -322,12 +322,22 @@ class Activities(Scenario):
         if f0 > 0:
             w0 = 2 * np.pi * f0
             if b["shape"] is not None:
+                # z = A(t) sum_k a_k cos(k theta + beta_k): with P = sum a_k cos, Q = sum k a_k sin,
+                # R = sum k^2 a_k cos (powers of exp(i theta) by recurrence, no trig per harmonic)
+                #   dz = A' P - A theta' Q,  d2z = A'' P - (2 A' theta' + A theta'') Q - A theta'^2 R
+                e1 = np.exp(1j * th)
+                zk = np.ones_like(e1)
+                P, Qs, R = np.zeros(n), np.zeros(n), np.zeros(n)
                 for k, ck in enumerate(b["shape"], start=1):
+                    zk = zk * e1
                     amp = -b["peak"] * abs(ck) / (k * w0) ** 2
-                    z, dz, ddz = harmonic(amp * A, amp * dA, amp * ddA, k * th + np.angle(ck), k * dth, k * ddth)
-                    pos[:, 2] += z
-                    vel[:, 2] += dz
-                    acc[:, 2] += ddz
+                    w = zk * np.exp(1j * np.angle(ck))
+                    P += amp * w.real
+                    Qs += (amp * k) * w.imag
+                    R += (amp * k * k) * w.real
+                pos[:, 2] += A * P
+                vel[:, 2] += dA * P - A * dth * Qs
+                acc[:, 2] += ddA * P - (2 * dA * dth + A * ddth) * Qs - A * dth**2 * R
             else:  # bike: sinusoidal bounce at the pedal-stroke rate
                 amp = -b["peak"] / w0**2
                 z, dz, ddz = harmonic(amp * A, amp * dA, amp * ddA, th, dth, ddth)
