@@ -71,7 +71,12 @@ def scenario_code(name: str) -> int:
 
 
 class Session:
-    """A simulated recording. See :func:`headmon.simulate.simulate` for the attributes."""
+    """A simulated recording. See :func:`headmon.simulate.simulate` for the attributes.
+
+    ``t_ns``, ``sample_index``, ``raw`` and ``truth`` are generated on first access and kept
+    (a 24 h session's truth is ~2 GB in memory); :meth:`iter_chunks` and :func:`write_session`
+    stream instead, one 131 220-sample chunk at a time, in bounded memory.
+    """
 
     def __init__(self, scenario, seed: int, noise: bool = True, errors: bool = True,
                  packet_loss: float = 0.0, loss_burst: float = 2.0, corrupt_rate: float = 0.0,
