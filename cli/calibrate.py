@@ -43,7 +43,7 @@ def calibrate():
     Example:
       headmon calibrate fit --method six-pose poses.mcap -o cal.json
       headmon calibrate fit --method turntable tt.mcap --reference truth.parquet --update cal.json
-      headmon calibrate fit --method mag turn.mcap --update cal.json
+      headmon calibrate fit --method mag poses.mcap turn.mcap --field-ut 56.4 --update cal.json
       headmon calibrate apply raw.mcap --cal cal.json -o imu.mcap
       headmon calibrate noise still.mcap -o noise.json
     """
@@ -55,7 +55,10 @@ def calibrate():
               help="six-pose: accel, thesis eq. 5 (six still poses, each axis up and down). ferraris: accel + gyro "
                    "(six poses and one full turn about each axis). multi-pose: accel + gyro without equipment (>= 9 "
                    "arbitrary still poses joined by movements). turntable: gyro, thesis eq. 24 (needs --reference). "
-                   "mag: hard/soft iron while turning the device, with the thesis's heading check.")
+                   "mag: hard/soft iron while turning the device, with the thesis's heading check; give a session "
+                   "whose field directions span 3-D (turns about several axes, many still poses: e.g. multi-pose "
+                   "plus the rotation session) for the full ellipsoid; one rotation axis fits that plane only "
+                   "(warned; the axis stays as --update's calibration, or nominal).")
 @output_option("Calibration JSON to write. Default with --update: the file being updated.", required=False)
 @click.option("--update", "update", type=_PATH, default=None,
               help="Existing calibration JSON: keep its other sensors and replace only those this method fits "
@@ -72,7 +75,8 @@ def calibrate():
                    "Default: one full turn with the measured sign.")
 @click.option("--gravity", type=float, default=9.80665, show_default=True, help="Local gravity, m/s^2.")
 @click.option("--field-ut", type=float, default=None,
-              help="mag: local magnetic field strength, uT. Default: the fitted ellipsoid's mean radius.")
+              help="mag: local magnetic field strength, uT (a geomagnetic model's total intensity) to scale the "
+                   "3-D fit to. Default: the fitted ellipsoid's mean radius (the nominal sensitivities' scale).")
 @click.option("--pure-eq5", is_flag=True,
               help="six-pose: the thesis's eq. 5 alone. Default: then refine gains and bias on the gravity norm, "
                    "which pose-levelling errors do not disturb.")
@@ -94,7 +98,7 @@ def fit(sessions, method, output, update, force, reference, regions, rotation_de
     Example:
       headmon calibrate fit --method six-pose poses.mcap -o cal.json
       headmon calibrate fit --method turntable tt.mcap --reference sim/truth.parquet --update cal.json
-      headmon calibrate fit --method mag turn.mcap --update cal.json
+      headmon calibrate fit --method mag poses.mcap turn.mcap --field-ut 56.4 --update cal.json
       headmon calibrate fit --method ferraris session.mcap -o cal.json
     """
     from headmon.calibrate.files import fit_file, load_calibration, save_json
@@ -146,7 +150,12 @@ def _summary_lines(cal, only=None):
                           "RMS (raw -> calibrated)" if "skipped" not in x else f"heading check skipped: {x['skipped']}"
                           for x in hc)
             b = ", ".join(f"{v:+.1f}" for v in c.bias)
-            out.append(f"mag ({c.method}, {c.fit_quality.get('fit')}): hard iron {b} uT" + (f"; {h}" if h else ""))
+            fit = c.fit_quality.get("fit")
+            if c.extra.get("observed") == "plane":
+                fit = f"{fit}, axis {c.extra.get('unobservable_axis')} not observed: kept {c.extra.get('unobservable_kept')}"
+            elif c.extra.get("field_uT") is not None:
+                fit = f"{fit}, field {c.extra['field_uT']:.1f} uT"
+            out.append(f"mag ({c.method}, {fit}): hard iron {b} uT" + (f"; {h}" if h else ""))
     return out
 
 

@@ -295,7 +295,10 @@ def fit_file(method, paths, *, base: Calibration | None = None, params: StaticPa
         ref = np.concatenate([load_reference(rf, r, r["gyro"]) for rf, r in zip(refs, recs)])
         sensors["gyro"] = turntable(gyro, ref, full_scale=fsg, where=where)
     elif method == "mag":
-        sc = mag_fit(mag, field_uT=field_uT, full_scale=fsm, where=where)
+        # a planar (one-axis) session keeps the rotation axis of the calibration being updated
+        prior = base.sensors.get("mag") if base is not None else None
+        a_cal_all = apply_calibration(accel, None, None, base if base is not None else Calibration())[0]
+        sc = mag_fit(mag, field_uT=field_uT, full_scale=fsm, prior=prior, up=a_cal_all.mean(axis=0), where=where)
         # the thesis's check against the calibrated gyroscope, per session
         cal_src = base if base is not None else Calibration()
         checks = []

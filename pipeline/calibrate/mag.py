@@ -5,14 +5,19 @@ metal, proportional to the Earth's: a 3x3 distortion) turn the sphere that an id
 magnetometer traces while the device turns into an ellipsoid. :func:`mag_fit` fits
 ``x^T A x + 2 b^T x = 1`` to the raw readings by linear least squares, and returns
 ``matrix = F A'^(1/2)`` and ``bias = -A^-1 b`` (``A' = A / (1 + c^T A c)``, ``F`` the field
-strength), so calibrated readings lie on a sphere of radius ``F``.
+strength), so calibrated readings lie on a sphere of radius ``F``. That needs field
+directions that span 3-D: turns about several axes or still poses in many orientations
+(headmon.simulate's ``multi-pose`` calibration part, or several sessions fitted together).
 
 The thesis turned the device only about its z axis (130 deg start, 300 deg clockwise, 600
 deg counter-clockwise, 300 deg clockwise back). Such readings lie in a plane: the ellipsoid is
-not determined, only the ellipse in that plane. :func:`mag_fit` sees this (the spread of the
-readings along their least-spread direction) and then fits the 2-D ellipse in the plane,
-leaves the offset along the plane's normal at zero (it is not observable) and says so in
-``fit_quality``. That is enough for heading while the device stays near that plane.
+not determined, only the ellipse in that plane; the offset and gain along the rotation axis
+cannot be told from the vertical component of the Earth's field. :func:`mag_fit` sees this
+(the spread of the readings along their least-spread direction), fits the 2-D ellipse in the
+plane (hard and soft iron there, area-preserving), keeps the rotation axis exactly as the
+previous (or the nominal) calibration has it, warns, and records it in the calibration
+(``observed: "plane"``, ``unobservable_axis``). That is enough for heading while the device
+stays near that plane, but it does not correct the field norm.
 
 The thesis checked the result by comparing the heading from the magnetometer (eqs. 13-16,
 tilt-compensated with the accelerometer) with the heading from the calibrated gyroscope
@@ -71,14 +76,50 @@ def _sqrtm_spd(A):
     return (V * np.sqrt(w)) @ V.T
 
 
-def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, where="session") -> SensorCalibration:
+def _unobservable_axis(normal, snap_deg=15.0):
+    """The direction a planar session cannot calibrate: the sensor axis nearest the plane's
+    normal when within ``snap_deg`` of it (a device turned flat on a table: z), else the normal."""
+    k = int(np.argmax(np.abs(normal)))
+    if np.abs(normal[k]) >= np.cos(np.radians(snap_deg)):
+        u = np.zeros(3)
+        u[k] = 1.0
+        return u, "xyz"[k]
+    return normal / np.linalg.norm(normal), None
+
+
+def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, weak_ratio=0.3, prior=None, up=None,
+            where="session") -> SensorCalibration:
     """Hard- and soft-iron fit of raw magnetometer readings (N, 3) uT taken while turning.
 
-    field_uT: the local field strength (uT) to scale to; None keeps the fitted ellipsoid's
-    mean radius (then only the shape and offset are corrected, not the absolute scale).
-    planar_ratio: readings whose spread along their thinnest direction is below this fraction
-    of their spread along the widest are treated as planar (2-D ellipse fit).
+    The readings' spread along their principal directions decides what can be fitted:
+
+    - 3-D (the field directions span a sphere: turns about several axes, still poses in many
+      orientations, e.g. headmon.simulate's multi-pose part, or several sessions together):
+      the full ellipsoid, hard iron and symmetric soft iron, scaled so the calibrated field norm
+      is ``field_uT`` (the local field, e.g. from a geomagnetic model), or without it the
+      ellipsoid's own mean radius (then the absolute scale is that of the nominal
+      sensitivities: the geometric mean of the three axes' gain errors remains).
+    - planar (spread along the thinnest direction below ``planar_ratio`` of the widest: one
+      rotation axis, the thesis's §4.1.3 session): only the ellipse in the rotation plane is
+      observable. The fit corrects hard and soft iron in that plane, area-preserving (the
+      in-plane scale stays that of ``prior``), and leaves the unobservable axis (the sensor
+      axis nearest the plane normal, or the normal itself) exactly as ``prior`` has it: offset
+      and gain along it, and its coupling to the plane. ``prior``: a previous magnetometer
+      :class:`SensorCalibration`, or None for the nominal one (identity, zero offset). The
+      result says so in ``extra`` (``observed``, ``unobservable_axis``, ``unobservable_kept``)
+      and a :class:`HeadmonWarning` is issued; it never invents the vertical offset (which
+      would remove the vertical component of the Earth's field from every reading).
+
+    up: (3,) the sensor-frame up direction during a planar session (mean calibrated
+    accelerometer), used when the rotation axis is within 10 deg of it: the in-plane hard iron
+    is then freed of the vertical field's leakage into the plane (see the code).
+    weak_ratio: a 3-D fit whose thinnest spread is below this fraction of the widest is
+    poorly determined along that direction: warned about.
     """
+    import warnings
+
+    from headmon.errors import HeadmonWarning
+
     m = np.asarray(mag, float)
     m = m[np.all(np.isfinite(m), axis=1)]
     if len(m) < 50:
@@ -92,12 +133,19 @@ def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, where="se
         raise DegenerateInput(f"{where}: the magnetometer readings barely change (spread {np.round(spread, 2).tolist()} "
                               "uT along their principal directions); turn the device through a full circle, "
                               "ideally about several axes")
-    quality = {"samples": int(len(m)), "spread_uT": spread[::-1].tolist()}
+    quality = {"samples": int(len(m)), "spread_uT": spread[::-1].tolist(),
+               "thinnest_direction": V[:, 0].tolist()}
+    extra = {}
     if spread[0] < planar_ratio * spread[2]:
-        # planar: fit the ellipse in the plane of the two widest directions
-        E = V[:, 1:]            # (3, 2) in-plane basis
-        nrm = V[:, 0]
-        p = (m - c0) @ E
+        M0 = np.eye(3) if prior is None else np.asarray(prior.matrix, float)
+        b0 = np.zeros(3) if prior is None else np.asarray(prior.bias, float)
+        y = (m - b0) @ M0.T                          # readings through the prior calibration
+        cy = y.mean(axis=0)
+        sy, Vy = np.linalg.eigh(np.cov((y - cy).T))
+        u, axis_name = _unobservable_axis(Vy[:, 0])
+        # orthonormal basis E (3, 2) of the plane perpendicular to u; readings projected along u
+        E = np.linalg.svd(np.eye(3) - np.outer(u, u))[0][:, :2]
+        p = (y - cy) @ E
         A2, b2 = _ellipse(p)
         try:
             c2 = -np.linalg.solve(A2, b2)
@@ -108,17 +156,50 @@ def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, where="se
             raise DegenerateInput(f"{where}: the magnetometer readings do not trace an ellipse; turn the device "
                                   "through a full circle")
         W2 = _sqrtm_spd(A2n)                         # maps the ellipse to the unit circle
-        radius = float(np.mean(np.linalg.norm((p - c2) @ W2.T, axis=1)))
-        rad_uT = float(np.sqrt(1 / np.sqrt(np.linalg.det(A2n))))
-        F = field_uT if field_uT is not None else rad_uT
-        M = E @ (F * W2) @ E.T + np.outer(nrm, nrm) * (F * np.sqrt(np.sqrt(np.linalg.det(A2n))))
-        bias = c0 + E @ c2
+        K = W2 / np.sqrt(np.linalg.det(W2))          # ... to the circle of the same area
+        C = E @ K @ E.T + np.outer(u, u)             # identity along u
+        c3 = E @ (E.T @ cy + c2) + u * (u @ cy)      # centre of the traced circle (3-D)
+        d = E @ (E.T @ c3)                           # its in-plane part, none along u
+        leak = None
+        if up is not None:
+            # the circle's centre is hard iron + the field along the rotation axis (for a turn
+            # about the vertical: the field's vertical component along ``up``, the accelerometer's
+            # up direction); remove that component's leakage into the plane (a table tilted by
+            # a degree puts ~1 uT of it into x/y, 2-3 deg of heading at a 74 deg dip), its size
+            # taken along u from the kept (prior) calibration
+            a = np.asarray(up, float) / np.linalg.norm(up)
+            a = a if a @ Vy[:, 0] >= 0 else -a
+            if abs(a @ Vy[:, 0]) >= np.cos(np.radians(10.0)):
+                a = a if a @ u >= 0 else -a
+                bv = (u @ c3) / (u @ a)
+                d = E @ (E.T @ (c3 - bv * a))
+                leak = float(np.linalg.norm(E.T @ (bv * a)))
+        M = C @ M0
+        bias = b0 + np.linalg.solve(M0, d)
         cal = (m - bias) @ M.T
         r = np.linalg.norm(cal @ E, axis=1)
-        quality.update({"fit": "planar ellipse", "plane_normal": nrm.tolist(),
-                        "unobservable": "the offset and scale along plane_normal (turn about other axes to fit them)"})
-        residuals = {"unit": "uT", "in_plane_radius_rms_error": float(np.sqrt(np.mean((r - F) ** 2))),
-                     "radius_uT": F, "unit_circle_mean": radius}
+        nrm = np.linalg.norm(cal, axis=1)
+        ax_txt = f"the sensor {axis_name} axis" if axis_name else f"the direction {np.round(u, 3).tolist()}"
+        kept = ("nominal (offset 0 uT, gain 1, no cross-coupling)" if prior is None else
+                f"the previous magnetometer calibration ({prior.method}, {prior.date or 'undated'})")
+        quality["vertical_field_leakage_removed_uT"] = leak if leak is not None else (
+            "not corrected (no up direction given, or the rotation axis is not vertical)")
+        quality.update({"fit": "planar ellipse", "plane_normal": Vy[:, 0].tolist(),
+                        "unobservable": f"offset and gain along {ax_txt}: kept from {kept}"})
+        extra.update({"observed": "plane", "unobservable_axis": axis_name or u.tolist(), "unobservable_kept": kept})
+        if prior is not None and "field_uT" in prior.extra:
+            extra["field_uT"] = prior.extra["field_uT"]
+        residuals = {"unit": "uT", "in_plane_radius_mean": float(r.mean()),
+                     "in_plane_radius_rms_error": float(np.sqrt(np.mean((r - r.mean()) ** 2))),
+                     "field_norm_mean": float(nrm.mean()), "field_norm_std": float(nrm.std())}
+        if field_uT is not None:
+            residuals["field_norm_error_vs_field_uT"] = float(nrm.mean() - field_uT)
+        warnings.warn(
+            f"{where}: the magnetometer turned about one axis only (spread {spread[0]:.2f} uT across the rotation "
+            f"plane vs {spread[2]:.1f} uT in it): fitted hard and soft iron in that plane only; the offset and gain "
+            f"along {ax_txt} are not observable and are kept from {kept}, so the field norm is not corrected. "
+            "For a full calibration also fit a session that turns the device about several axes (e.g. "
+            "`headmon calibrate fit --method mag poses.mcap turn.mcap`)", HeadmonWarning, stacklevel=2)
     else:
         A, b = _ellipsoid(m - c0)
         try:
@@ -130,16 +211,23 @@ def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, where="se
             raise DegenerateInput(f"{where}: the magnetometer readings do not trace an ellipsoid (disturbed field or "
                                   "too little rotation); turn the device about several axes away from metal")
         W = _sqrtm_spd(An)
-        F = field_uT if field_uT is not None else float(np.linalg.det(An) ** (-1 / 6))
+        F = float(field_uT) if field_uT is not None else float(np.linalg.det(An) ** (-1 / 6))
         M = F * W
         bias = c0 + c
         cal = (m - bias) @ M.T
         r = np.linalg.norm(cal, axis=1)
-        quality.update({"fit": "ellipsoid"})
-        residuals = {"unit": "uT", "radius_rms_error": float(np.sqrt(np.mean((r - F) ** 2))), "radius_uT": F}
+        quality.update({"fit": "ellipsoid", "scale_from": "field_uT" if field_uT is not None else
+                        "the ellipsoid's mean radius (nominal sensitivities; give field_uT for the absolute scale)"})
+        extra.update({"observed": "3-D", "field_uT": F})
+        residuals = {"unit": "uT", "radius_rms_error": float(np.sqrt(np.mean((r - F) ** 2))), "radius_uT": F,
+                     "field_norm_mean": float(r.mean()), "field_norm_std": float(r.std())}
+        if spread[0] < weak_ratio * spread[2]:
+            quality["weakly_determined_direction"] = V[:, 0].tolist()
+            warnings.warn(f"{where}: the magnetometer readings spread little along {np.round(V[:, 0], 2).tolist()} "
+                          f"({spread[0]:.1f} uT vs {spread[2]:.1f} uT): the offset and gain along it are poorly "
+                          "determined; turn the device about more axes", HeadmonWarning, stacklevel=2)
     quality["condition_number"] = float(np.linalg.cond(M))
-    return SensorCalibration("mag", "mag", M, bias, residuals=residuals, fit_quality=quality,
-                             extra={"field_uT": F})
+    return SensorCalibration("mag", "mag", M, bias, residuals=residuals, fit_quality=quality, extra=extra)
 
 
 def gyro_heading(accel, gyro, fs_hz, heading0_deg):

@@ -49,6 +49,7 @@ def test_fit_update_apply(capsys, sessions, sim, tmp_path):
     code, _, err = run(capsys, "calibrate", "fit", "--method", "mag", str(sessions["mag"]), "--update", str(cal))
     assert code == 0, err
     assert "heading vs gyro" in err
+    assert "Warning:" in err and "one axis only" in err and "axis z not observed" in err
     d = json.loads(cal.read_text())
     assert d["format"] == "headmon-calibration" and d["version"] == 1
     assert d["device_id"] == "SIM-00000005"

@@ -6,7 +6,7 @@ from headmon import quat
 from headmon.calibrate import (allan_deviation, compass_heading, heading_check, mag_fit, noise, pearson_kurtosis,
                                turntable)
 from headmon.calibrate.noise import allan_readouts
-from headmon.errors import DegenerateInput
+from headmon.errors import DegenerateInput, HeadmonWarning
 
 DEG = np.pi / 180
 
@@ -84,15 +84,46 @@ def test_mag_ellipsoid_fit(truth):
 
 def test_mag_planar_rotation_and_heading(truth):
     raw, m, q = _turn_session(truth, axes_3d=False)
-    sc = mag_fit(raw)
+    with pytest.warns(HeadmonWarning, match="one axis only"):
+        sc = mag_fit(raw)
     assert sc.fit_quality["fit"] == "planar ellipse"
+    assert sc.extra["observed"] == "plane" and sc.extra["unobservable_axis"] == "z"
+    # z is not observable: kept nominal (no offset, unit gain, no coupling), never set to the mean
+    assert sc.bias[2] == 0.0
+    np.testing.assert_array_equal(sc.matrix[2], [0, 0, 1])
+    np.testing.assert_array_equal(sc.matrix[:, 2], [0, 0, 1])
     cal = sc.apply(raw)
+    np.testing.assert_array_equal(cal[:, 2], raw[:, 2])
+    # the in-plane hard iron is the truth's (the vertical field does not leak: the device is level)
+    np.testing.assert_allclose(sc.bias[:2], truth.bm[:2] + (np.linalg.inv(truth.Mm) @ [0, 0, m[0, 2]])[:2], atol=0.3)
     up = np.tile([0.0, 0, 9.81], (len(raw), 1))
     true_h = (90 - np.degrees(quat.to_rpy(q)[:, 2])) % 360
     err = (compass_heading(up, cal) - true_h + 180) % 360 - 180
     assert np.sqrt(np.mean(err ** 2)) < 1.0
     raw_err = (compass_heading(up, raw) - true_h + 180) % 360 - 180
     assert np.sqrt(np.mean(raw_err ** 2)) > 5.0
+
+
+def test_mag_planar_keeps_the_prior_axis(truth):
+    """A planar session on top of a full fit: calibrated z exactly as before, the norm stays right."""
+    raw3, _, _ = _turn_session(truth)
+    full = mag_fit(raw3, field_uT=truth.field_uT)
+    raw, m, q = _turn_session(truth, axes_3d=False, seed=1)
+    with pytest.warns(HeadmonWarning, match="kept from the previous magnetometer calibration"):
+        sc = mag_fit(raw, prior=full, up=[0, 0, 9.81])
+    assert sc.extra["unobservable_kept"].startswith("the previous") and sc.extra["field_uT"] == truth.field_uT
+    np.testing.assert_allclose(sc.apply(raw)[:, 2], full.apply(raw)[:, 2], atol=1e-9)
+    assert abs(np.mean(np.linalg.norm(sc.apply(raw), axis=1)) / truth.field_uT - 1) < 0.01
+    assert isinstance(sc.fit_quality["vertical_field_leakage_removed_uT"], float)
+
+
+def test_mag_ellipsoid_default_scale(truth):
+    raw, m, _ = _turn_session(truth)
+    sc = mag_fit(raw)
+    r = np.linalg.norm(sc.apply(raw), axis=1)
+    # without field_uT: the ellipsoid's mean radius, i.e. the field times the nominal-gain error
+    assert abs(r.mean() - sc.extra["field_uT"]) < 0.1
+    assert abs(sc.extra["field_uT"] / (truth.field_uT / np.linalg.det(truth.Mm) ** (1 / 3)) - 1) < 0.005
 
 
 def test_compass_heading_conventions():
@@ -124,7 +155,8 @@ def test_heading_check_against_gyro(truth):
     m = quat.rotate_inverse(q, 50 * np.array([0.0, np.cos(inc), -np.sin(inc)]))
     raw = m @ np.linalg.inv(truth.Mm).T + truth.bm
     a = quat.rotate_inverse(q, np.array([0, 0, 9.81]))
-    sc = mag_fit(raw)
+    with pytest.warns(HeadmonWarning, match="one axis only"):
+        sc = mag_fit(raw, up=a.mean(axis=0))
     hc = heading_check(a, w, raw, sc.apply(raw), fs)
     assert hc["calibrated_vs_gyro_rms_deg"] < 0.5 < 5 < hc["raw_vs_gyro_rms_deg"]
     assert abs(hc["start_heading_deg"] - 130) < 0.5

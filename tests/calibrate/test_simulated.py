@@ -14,6 +14,7 @@ import pytest
 
 from headmon import quat
 from headmon.calibrate import ferraris, heading_check, mag_fit, multi_pose, noise, six_pose, turntable
+from headmon.errors import HeadmonWarning
 from headmon.quat import GRAVITY
 
 DEG = np.pi / 180
@@ -102,7 +103,11 @@ def test_mag_heading_within_2_deg(sim, seed):
     tr = sess.truth
     a_cal = (a - t.ba) @ t.Ma.T
     g_cal = (g - tr["gyro_bias"].mean(axis=0)) @ t.Mg.T
-    sc = mag_fit(m)
+    # one rotation axis: the plane only, warned; the up direction frees the in-plane hard iron of
+    # the vertical field (the table is tilted ~1 deg), as `calibrate fit` passes it
+    with pytest.warns(HeadmonWarning, match="one axis only"):
+        sc = mag_fit(m, up=a_cal.mean(axis=0))
+    assert sc.fit_quality["fit"] == "planar ellipse" and sc.bias[2] == 0.0
     E = sess.truth_meta["earth_field_enu_uT"]
     decl = np.degrees(np.arctan2(E[0], E[1]))
     true_mag_heading = (90 - np.degrees(quat.to_rpy(tr["quat"])[:, 2]) - decl) % 360
