@@ -245,3 +245,24 @@ def test_rink_field_option_disturbs_the_magnetometer_only():
     np.testing.assert_array_equal(a.truth["quat"], b.truth["quat"])
     d = np.linalg.norm(Q.rotate(b.truth["quat"], b.truth["mag"]) - Q.rotate(a.truth["quat"], a.truth["mag"]), axis=1)
     assert 0.5 < d.mean() < 10
+
+
+def test_simulated_walking_resembles_the_real_ear_worn_recording(acts):
+    """shared/data/eargait (a real hearing-aid IMU, walking): its upward vertical-acceleration
+    peaks and step period fall inside the ranges the simulated walkers are drawn from."""
+    import csv
+    from pathlib import Path
+    path = (Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "eargait"
+            / "aligned_calibrated_earframe_50Hz_walking_data_single_walkingbout.csv")
+    if not path.is_file():
+        pytest.skip(f"shared test data not found at {path}")
+    rows = [r for r in csv.DictReader(path.open()) if r["side"] == "left"]
+    a = -np.array([float(r["acc_si"]) for r in rows])       # superior-inferior: up positive
+    v = (a - a.mean()) / GRAVITY * 1000
+    p, _ = find_peaks(v, prominence=200)
+    real_peak, real_period_ms = v[p].mean(), np.median(np.diff(p)) * 20
+    sim = [b for b in acts.truth_meta["bouts"] if b["label"] == "walk"]
+    periods = [b["step_period_ms"] for b in sim]
+    assert 1000 / 2.1 <= real_period_ms <= 1000 / 1.7          # the simulator's cadence range
+    assert min(periods) < real_period_ms * 1.1 and max(periods) > real_period_ms * 0.9
+    assert 220 <= real_peak <= 560 + 100                        # the simulator's peak range (+ sd)
