@@ -43,8 +43,8 @@ def _inputs_rows(sessions):
     rows = []
     for s in sessions:
         for k in s.kinds:
-            p = Path(s.paths[k])
-            rows.append([s.name, k, str(s.paths[k]), f"{p.stat().st_size:,}", file_sha256(p)[:16]])
+            for p in [s.paths[k], *s.extra.get(k, [])]:
+                rows.append([s.name, k, str(p), f"{Path(p).stat().st_size:,}", file_sha256(p)[:16]])
     return rows
 
 

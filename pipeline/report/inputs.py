@@ -24,7 +24,9 @@ together) are split into sessions by :func:`split_sessions`, from the provenance
 stage stamps: an MCAP's ``provenance`` metadata lists its inputs with their sha256, and
 ``laps.parquet`` / ``activities.parquet`` name their input MCAP. Files linked that way form
 one session; a file with no link joins the session whose time range overlaps its own most
-(and lacks its kind). Calibration and noise files join every session with IMU data, a
+(and lacks its kind). Several fused files of one recording (fusion methods side by side, as
+the thesis's Figures 5.8 and 5.9 compare the complementary and the Kalman filter) are kept:
+the first is the session's, the others are overlaid on its orientation figures. Calibration and noise files join every session with IMU data, a
 model every session with activities.
 """
 from __future__ import annotations
@@ -92,6 +94,7 @@ class Session:
 
     name: str
     paths: dict = field(default_factory=dict)  # kind -> Path
+    extra: dict = field(default_factory=dict)  # kind -> [Path]: more fused files (other methods) of the recording
     _cache: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -109,6 +112,14 @@ class Session:
         if key not in self._cache:
             from headmon.mcapio import StageFile
             self._cache[key] = StageFile(self.paths[kind])
+        return self._cache[key]
+
+    def extra_stages(self, kind):
+        """StageFiles of the further inputs of a kind (other fusion methods of one recording)."""
+        from headmon.mcapio import StageFile
+        key = ("extra", kind)
+        if key not in self._cache:
+            self._cache[key] = [StageFile(p) for p in self.extra.get(kind, [])]
         return self._cache[key]
 
     def table(self, kind):
@@ -315,6 +326,9 @@ def split_sessions(inputs) -> list:
         s = Session(name="")
         for j in g:
             it = timed[j]
+            if it["kind"] == "fused" and "fused" in s.paths:
+                s.extra.setdefault("fused", []).append(it["path"])   # another fusion method, overlaid
+                continue
             if it["kind"] in s.paths:
                 raise InputError(f"{it['path']}: a second {it['kind']} input of one recording (first: "
                                  f"{s.paths[it['kind']]}); a report shows each recording once — use --compare A B "

@@ -75,6 +75,34 @@ def _three_axes(series: render.Series, scale, unit, names, title_src):
     return build
 
 
+LINESTYLES = ("-", "--", ":", "-.")
+
+
+def _method(f, k):
+    m = (f.metadata.get("fusion") or {}).get("method")
+    return str(m) if m else f"fused {k + 1}"
+
+
+def _orientation_fig(series, methods):
+    def build():
+        fig, axes = render.new_figure(9.0, 5.4, 3, 1, sharex=True)
+        s0 = series[0]
+        span = float(s0.t[-1] - s0.t[0]) if len(s0.t) else 0.0
+        div, tunit = render.time_axis(span)
+        for k, s in enumerate(series):
+            s2 = render.Series(s.t / div, s.y, s.lo, s.hi, s.mean, s.n_samples)
+            for j, nm in enumerate(("roll", "pitch", "yaw")):
+                s2.plot(axes[j, 0], j, color=render.AXIS_COLOURS[j], scale=DEG, linestyle=LINESTYLES[k % 4],
+                        label=methods[k])
+                axes[j, 0].set_ylabel(f"{nm} (deg)")
+        if len(series) > 1:
+            axes[0, 0].legend(loc="upper right", ncols=len(series))
+        axes[-1, 0].set_xlabel(f"time ({tunit})")
+        axes[0, 0].set_title(f"orientation ({', '.join(methods)})", loc="left")
+        return fig
+    return build
+
+
 def _decimation_note(series, what):
     if series.decimated:
         return (f" {series.n_samples:,} samples drawn as the min/max band (and mean line) of "
@@ -114,34 +142,42 @@ def section(session) -> Section | None:
                              + _decimation_note(gyr, "gyro"), thesis="5.7"))
     # -- Figures 5.8, 5.9: orientation --------------------------------------------------------
     if fused is not None and fused.topics.get("/orientation", ("", 0))[1]:
-        method = (fused.metadata.get("fusion") or {}).get("method", "")
-        rpy = render.stream_series(fused, "/orientation", "rpy", t0)
-        label = f"orientation ({method})" if method else "orientation"
+        files = [f for f in [fused, *session.extra_stages("fused")] if f.topics.get("/orientation", ("", 0))[1]]
+        methods = [_method(f, k) for k, f in enumerate(files)]
+        series = [render.stream_series(f, "/orientation", "rpy", t0) for f in files]
+        label = f"orientation ({', '.join(methods)})"
+        several = len(files) > 1
         blocks.append(Figure("fig-orientation", "Head orientation",
-                             _three_axes(rpy, DEG, "deg", ("roll", "pitch", "yaw"), label),
-                             "The thesis's roll, pitch and yaw (z-y'-x'' angles of the sensor-to-ENU quaternion)."
-                             + _decimation_note(rpy, "rpy"), thesis="5.8"))
+                             _orientation_fig(series, methods),
+                             "The thesis's roll, pitch and yaw (z-y'-x'' angles of the sensor-to-ENU quaternion)"
+                             + (f"; {' vs '.join(methods)} (line styles)." if several else ".")
+                             + _decimation_note(series[0], "rpy"), thesis="5.8"))
         tr = fused.time_range
         mid = (tr[0] + tr[1]) // 2
         half = int(ZOOM_S / 2 * 1e9)
         z0, z1 = max(tr[0], mid - half), min(tr[1], mid + half)
-        d = fused.read("/orientation", start_ns=z0, end_ns=z1)
-        if len(d["log_time"]) > 1:
-            zs = render.Series((d["log_time"] - t0) / 1e9, d["rpy"])
-
+        zs = []
+        for f in files:
+            d = f.read("/orientation", start_ns=z0, end_ns=z1)
+            zs.append(render.Series((d["log_time"] - t0) / 1e9, d["rpy"]) if len(d["log_time"]) > 1 else None)
+        if zs[0] is not None:
             def build_zoom(zs=zs, label=label):
                 fig, axes = render.new_figure(9.0, 3.2, 1, 1)
                 ax = axes[0, 0]
-                for j, nm in enumerate(("roll", "pitch", "yaw")):
-                    zs.plot(ax, j, color=render.AXIS_COLOURS[j], label=nm, scale=DEG)
+                for k, z in enumerate(zs):
+                    if z is None:
+                        continue
+                    for j, nm in enumerate(("roll", "pitch", "yaw")):
+                        z.plot(ax, j, color=render.AXIS_COLOURS[j], scale=DEG, linestyle=LINESTYLES[k % 4],
+                               label=nm + (f" ({methods[k]})" if several else ""))
                 ax.set_xlabel("time (s)")
                 ax.set_ylabel("angle (deg)")
                 ax.set_title(f"{label}, magnified", loc="left")
-                ax.legend(loc="upper right", ncols=3)
+                ax.legend(loc="upper right", ncols=3, fontsize=7)
                 return fig
             blocks.append(Figure("fig-orientation-zoom", "Head orientation, magnified", build_zoom,
                                  f"{(z1 - z0) / 1e9:.1f} s from the middle of the recording at full resolution "
-                                 f"({len(d['log_time'])} samples).", thesis="5.9"))
+                                 f"({len(zs[0].t)} samples).", thesis="5.9"))
     elif fused is None:
         blocks.append(Note("No fused input: run `headmon fuse` and pass fused.mcap for the orientation figures "
                            "(thesis Figures 5.8, 5.9)."))

@@ -207,13 +207,14 @@ class Series:
                       None if self.lo is None else self.lo[:, [j]], None if self.hi is None else self.hi[:, [j]],
                       None if self.mean is None else self.mean[:, [j]], self.n_samples)
 
-    def plot(self, ax, j=0, color=None, label=None, scale=1.0):
+    def plot(self, ax, j=0, color=None, label=None, scale=1.0, linestyle="-"):
         if self.y is not None:
-            ax.plot(self.t, self.y[:, j] * scale, color=color, label=label)
+            ax.plot(self.t, self.y[:, j] * scale, color=color, label=label, linestyle=linestyle)
         else:
-            ax.fill_between(self.t, self.lo[:, j] * scale, self.hi[:, j] * scale, color=color, alpha=0.35,
-                            linewidth=0, step="mid")
-            ax.plot(self.t, self.mean[:, j] * scale, color=color, label=label, linewidth=0.6)
+            if linestyle == "-":   # the band of the first series only; others as mean lines
+                ax.fill_between(self.t, self.lo[:, j] * scale, self.hi[:, j] * scale, color=color, alpha=0.35,
+                                linewidth=0, step="mid")
+            ax.plot(self.t, self.mean[:, j] * scale, color=color, label=label, linewidth=0.6, linestyle=linestyle)
 
 
 def stream_series(stagefile, topic, field, t0_ns, fn=None, max_points=MAX_POINTS, nbins=ENVELOPE_BINS,

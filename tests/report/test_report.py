@@ -279,3 +279,19 @@ def test_font_is_matplotlibs_own():
     import matplotlib
     from headmon.report.render import pin_font
     assert pin_font().startswith(matplotlib.get_data_path())
+
+
+def test_two_fusion_methods_overlaid(skate_dir, tmp_path):
+    """Figures 5.8/5.9 compare fusion methods: a second fused file of the recording is overlaid."""
+    from headmon.mcapio import StageFile, StageWriter
+    f = StageFile(skate_dir / "fused.mcap")
+    o = f.read("/orientation")
+    with StageWriter(tmp_path / "fused-kalman.mcap", inputs=[skate_dir / "imu.mcap"]) as w:
+        w.write("/orientation", "Orientation", o["log_time"], sample_index=o["sample_index"],
+                orientation=o["orientation"], rpy=o["rpy"] * 0.9, gyro_bias=o["gyro_bias"], flags=o["flags"])
+        w.add_metadata("fusion", {"method": "kalman"})
+    html = build_html([skate_dir / "raw.mcap", skate_dir / "imu.mcap", skate_dir / "fused.mcap",
+                       tmp_path / "fused-kalman.mcap"])
+    assert sections(html) == ["recording", "motion", "inputs"]
+    assert "vqf vs kalman (line styles)" in html
+    assert str(tmp_path / "fused-kalman.mcap") in html
