@@ -397,16 +397,19 @@ HOST_SIM = REPO / "firmware" / "target" / "release" / "host-sim"
 
 
 @pytest.mark.skipif(not HOST_SIM.exists(), reason="firmware host simulator not built (cargo build --release -p host-sim)")
-def test_device_orientation_mode_with_the_firmware_host_sim(tmp_path):
-    """--device-orientation against the firmware's own host build: its ORIENTATION packets are recorded."""
+@pytest.mark.parametrize("device_orientation", [True, False], ids=["device-orientation", "raw"])
+def test_firmware_host_sim(tmp_path, device_orientation):
+    """Against the firmware's own host build: raw samples fused on the host, or (--device-orientation)
+    its ORIENTATION packets (the on-device Kalman filter) recorded as they come."""
     p = subprocess.Popen([str(HOST_SIM), "--pty"], stdout=subprocess.PIPE, text=True)
     try:
         line = p.stdout.readline().split()
         assert line and line[0] == "PTY", line
         counter = Counter()
         out = tmp_path / "dev.mcap"
-        stop, th, box = start_session(line[1], out, LiveParams(device_orientation=True, flush_s=0.3), [counter])
-        wait_until(lambda: counter.samples >= 50, 15, "50 device orientations")
+        stop, th, box = start_session(line[1], out, LiveParams(device_orientation=device_orientation, flush_s=0.3),
+                                      [counter])
+        wait_until(lambda: counter.samples >= 50, 15, "50 live samples")
         res = finish_session(stop, th, box)
     finally:
         p.terminate()
@@ -416,5 +419,12 @@ def test_device_orientation_mode_with_the_firmware_host_sim(tmp_path):
     assert len(ori["log_time"]) == res.orientations >= 50
     assert np.allclose(np.linalg.norm(ori["orientation"], axis=1), 1.0, atol=1e-9)
     assert np.all(np.diff(ori["sample_index"].astype(np.int64)) > 0)
-    assert f.metadata["link_stats"]["orientation_frames"] > 0
-    assert f.metadata["live"]["mode"] == "device-orientation"
+    ls = f.metadata["link_stats"]
+    assert ls["crc_errors"] == 0 and ls["bytes_skipped"] == 0
+    if device_orientation:
+        assert ls["orientation_frames"] > 0 and res.samples == 0
+        assert f.metadata["live"]["mode"] == "device-orientation"
+    else:
+        assert ls["orientation_frames"] == 0 and res.samples == len(ori["log_time"])
+        assert f.metadata["live"]["mode"] == "host-fusion"
+        assert f.metadata["device"]["descriptor_source"] == "DEVICE_INFO reply"
