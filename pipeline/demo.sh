@@ -15,7 +15,7 @@ fi
 say "simulating a calibration, a skating and an activity session in $DEMO/sim"
 headmon -q simulate calibration -o "$DEMO/sim/calibration" --seed "$SEED"
 headmon -q simulate skate -o "$DEMO/sim/skate" --seed "$SEED"
-headmon -q simulate activities -o "$DEMO/sim/activities" --seed "$SEED" --duration 600
+headmon -q simulate activities -o "$DEMO/sim/activities" --seed "$SEED"
 outputs=()
 if has ingest; then
   for s in skate activities; do headmon -q ingest "$DEMO/sim/$s/sd" -o "$DEMO/$s.raw.mcap"; done
@@ -25,8 +25,8 @@ fi
 imu_skate="$DEMO/skate.raw.mcap"; imu_act="$DEMO/activities.raw.mcap"
 if has calibrate && has ingest; then
   headmon -q calibrate fit --method six-pose "$DEMO/cal-six-pose.raw.mcap" -o "$DEMO/cal.json"
-  headmon -q calibrate fit --method turntable "$DEMO/cal-turntable.raw.mcap" --update "$DEMO/cal.json" -o "$DEMO/cal.json"
-  headmon -q calibrate fit --method mag "$DEMO/cal-mag.raw.mcap" --update "$DEMO/cal.json" -o "$DEMO/cal.json"
+  headmon -q calibrate fit --method turntable "$DEMO/cal-turntable.raw.mcap" --reference "$DEMO/sim/calibration/turntable/truth.parquet" --update "$DEMO/cal.json"
+  headmon -q calibrate fit --method mag "$DEMO/cal-mag.raw.mcap" --update "$DEMO/cal.json"
   for s in skate activities; do headmon -q calibrate apply "$DEMO/$s.raw.mcap" --cal "$DEMO/cal.json" -o "$DEMO/$s.imu.mcap"; done
   imu_skate="$DEMO/skate.imu.mcap"; imu_act="$DEMO/activities.imu.mcap"
   outputs+=("$DEMO/cal.json")
@@ -41,10 +41,11 @@ if has laps && [ -f "$DEMO/skate.fused.mcap" ]; then
   outputs+=("$DEMO/laps.parquet" "$DEMO/speed.mcap")
 fi
 if has classify && [ -f "$DEMO/activities.fused.mcap" ]; then
-  headmon -q simulate activities -o "$DEMO/sim/train" --seed $((SEED + 100)) --duration 900
-  headmon -q ingest "$DEMO/sim/train/sd" -o "$DEMO/train.raw.mcap"
-  headmon -q fuse "$DEMO/train.raw.mcap" -o "$DEMO/train.fused.mcap"
-  headmon -q classify train "$DEMO/train.fused.mcap" --labels-from "$DEMO/sim/train/truth.parquet" -o "$DEMO/model.json"
+  # train on other simulated subjects (another seed), through the same device -> fuse path
+  headmon -q simulate activities -o "$DEMO/sim/train" --seed $((SEED + 100))
+  headmon -q ingest "$DEMO/sim/train/sd" -o "$DEMO/sim/train/raw.mcap"
+  headmon -q fuse "$DEMO/sim/train/raw.mcap" -o "$DEMO/sim/train/fused.mcap"
+  headmon -q classify train "$DEMO/sim/train/" -o "$DEMO/model.json"
   headmon -q classify predict "$DEMO/activities.fused.mcap" --model "$DEMO/model.json" -o "$DEMO/activities.parquet"
   outputs+=("$DEMO/model.json" "$DEMO/activities.parquet")
 fi
