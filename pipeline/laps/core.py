@@ -160,8 +160,10 @@ def _rolling_std(x, w):
 def still_mask(gyro, accel, rate_hz, gyro_tol=0.1, accel_tol=0.15, window_s=1.0):
     """Samples where the head is still, robust to sensor noise: over a centred ``window_s``
     the mean rotation is below ``gyro_tol`` (rad/s) and the spread (sd, all axes) of the
-    accelerometer and of the gyroscope below ``accel_tol`` (m/s^2) and 0.05 rad/s, or below
-    2.5x the session's own noise floor (their 2nd percentile) if that is higher."""
+    accelerometer and of the gyroscope below ``accel_tol`` (m/s^2) and 0.05 rad/s — or below
+    2.5x the recording's own noise floor (their 2nd percentile) if that is higher, up to
+    1 m/s^2 and 0.15 rad/s (so that a stretch of recording without any stillness, whose
+    "floor" is motion, is not taken as still)."""
     w = max(3, int(round(window_s * rate_hz)))
     g = np.nan_to_num(gyro)
     a = np.nan_to_num(accel)
@@ -170,8 +172,9 @@ def still_mask(gyro, accel, rate_hz, gyro_tol=0.1, accel_tol=0.15, window_s=1.0)
     g_mean = np.linalg.norm(_rolling(g, w), axis=1)
     a_floor = float(np.percentile(a_sd, 2)) if len(a_sd) else 0.0
     g_floor = float(np.percentile(g_sd, 2)) if len(g_sd) else 0.0
-    return ((a_sd < max(accel_tol, 2.5 * a_floor)) & (g_sd < max(0.05, 2.5 * g_floor))
-            & (g_mean < max(gyro_tol, 2.5 * g_floor)))
+    a_thr = max(accel_tol, min(2.5 * a_floor, 1.0))
+    g_thr = max(0.05, min(2.5 * g_floor, 0.15))
+    return (a_sd < a_thr) & (g_sd < g_thr) & (g_mean < max(gyro_tol, min(2.5 * g_floor, 0.15)))
 
 
 # ------------------------------------------------------------------------------ main entry

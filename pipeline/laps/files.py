@@ -16,9 +16,11 @@ Outputs (each atomic, through :func:`headmon.mcapio.atomic_path`):
 - ``compare.parquet`` (optional): two half laps' head-motion traces aligned on distance
   (:func:`headmon.laps.core.compare_traces`).
 
-A skating session is minutes long, so the stage reads the whole input into memory (a
-day-long recording of 8.64 M samples needs about 1.5 GB here; the heavy parts are
-vectorised, and the Kalman filter steps at 5 Hz).
+A recording up to ``window_s + 2 overlap_s`` (80 minutes by default) is analysed in one
+piece; longer ones in windows of an hour with 10 minutes of context each side, so memory
+stays bounded for day-long files (8 h: peak RSS 380 MiB). The overlap is far longer than a
+half lap and than the orientation filters' convergence, so a half lap near a window edge
+is seen whole by the window it starts in.
 """
 from __future__ import annotations
 
@@ -66,29 +68,32 @@ def fuse_params_from_metadata(meta: dict):
         return None
 
 
-def read_input(src) -> dict:
+def read_input(src, start_ns=None, end_ns=None, f=None) -> dict:
     """Arrays of a fused (or ingest/calibrate) MCAP: t_ns, sample_index, accel, gyro, mag and,
-    when present, orientation and gyro_bias aligned to the /imu samples; plus metadata."""
+    when present, orientation and gyro_bias aligned to the /imu samples; plus metadata.
+    ``start_ns``/``end_ns`` limit the time range (inclusive)."""
     from headmon.mcapio import StageFile
 
-    f = StageFile(src)
+    f = f or StageFile(src)
     topics = f.topics
     if "/imu" not in topics:
         have = ", ".join(sorted(topics)) or "no topics"
         raise InputError(f"{src}: no /imu channel ({have}); laps needs the output of `headmon fuse` "
                          "(or of `headmon ingest` / `calibrate apply`)")
-    imu = f.read("/imu")
+    imu = f.read("/imu", start_ns=start_ns, end_ns=end_ns)
     n = len(imu["log_time"])
-    if n == 0:
+    if n == 0 and start_ns is None:
         raise InputError(f"{src}: /imu has no samples")
     out = {"t_ns": imu["log_time"], "sample_index": imu["sample_index"], "accel": imu["accel"],
            "gyro": imu["gyro"], "mag": imu.get("mag"), "orientation": None, "gyro_bias": None,
            "metadata": f.metadata, "topics": topics}
     if out["mag"] is not None and not np.isfinite(out["mag"]).any():
         out["mag"] = None
-    if "/orientation" in topics and topics["/orientation"][1]:
-        o = f.read("/orientation")
+    if "/orientation" in topics and topics["/orientation"][1] and n:
+        o = f.read("/orientation", start_ns=start_ns, end_ns=end_ns)
         # align on log time (fuse writes one orientation per /imu sample)
+        if len(o["log_time"]) == 0:
+            return out
         pos = np.searchsorted(o["log_time"], imu["log_time"])
         pos = np.clip(pos, 0, len(o["log_time"]) - 1)
         exact = o["log_time"][pos] == imu["log_time"]
@@ -139,12 +144,21 @@ def _table_types():
 
 
 def laps_file(src, dst, speed_out=None, compare_out=None, compare=None, track: Track = Track(),
-              params: LapsParams = LapsParams(), command=None) -> dict:
+              params: LapsParams = LapsParams(), command=None, window_s=3600.0, overlap_s=600.0) -> dict:
     """Run :func:`headmon.laps.core.analyse` on ``src`` and write the outputs; returns a
-    summary dict (``n_half_laps``, ``messages``, ``passes``, per-half-lap speeds ...)."""
-    from headmon.mcapio import StageWriter
+    summary dict (``n_half_laps``, ``messages``, ``passes``, per-half-lap speeds ...).
 
-    d = read_input(src)
+    Recordings longer than ``window_s + 2 overlap_s`` are processed in windows of
+    ``window_s`` with ``overlap_s`` of context each side (:func:`_laps_windowed`), so memory
+    does not grow with the recording."""
+    from headmon.mcapio import StageFile, StageWriter
+
+    f = StageFile(src)
+    tr = f.time_range
+    if tr is not None and (tr[1] - tr[0]) / 1e9 > window_s + 2 * overlap_s and "/imu" in f.topics:
+        return _laps_windowed(src, f, dst, speed_out, compare_out, compare, track, params, command,
+                              window_s, overlap_s)
+    d = read_input(src, f=f)
     fp = params.fuse_params if params.fuse_params is not None else fuse_params_from_metadata(d["metadata"])
     if fp is not None:
         params = dataclasses.replace(params, fuse_params=fp)
@@ -185,3 +199,144 @@ def laps_file(src, dst, speed_out=None, compare_out=None, compare=None, track: T
         summary["compare_out"] = str(compare_out)
         summary["compared"] = sel
     return summary
+
+
+def _laps_windowed(src, f, dst, speed_out, compare_out, compare, track, params, command, window_s, overlap_s):
+    """Windowed :func:`laps_file`: each window ``[c0, c1)`` is analysed with ``overlap_s`` of
+    context each side; it contributes the half laps that start in it and the per-sample
+    outputs of its samples. Track positions of a window are put on the same half of the lap
+    as the previous window's (compared over the overlap); half laps are numbered again."""
+    from headmon.mcapio import StageWriter
+
+    d0 = read_input(src, f=f, start_ns=f.time_range[0], end_ns=f.time_range[0])
+    fp = params.fuse_params if params.fuse_params is not None else fuse_params_from_metadata(d0["metadata"])
+    if fp is not None:
+        params = dataclasses.replace(params, fuse_params=fp)
+    t_first, t_last = f.time_range
+    W, O = int(window_s * 1e9), int(overlap_s * 1e9)
+    L = track.length_m
+    rows = {k: [] for k in HALF_LAP_UNITS}
+    messages, passes, n_samples, rate, direction, bout_off = [], [], 0, None, 1, 0
+    prev_tail = None
+    trk_out = track
+    writer = StageWriter(speed_out, command=command, inputs=[src]).__enter__() if speed_out is not None else None
+    try:
+        c0 = t_first
+        while c0 <= t_last:
+            c1 = min(c0 + W, t_last + 1)
+            d = read_input(src, f=f, start_ns=c0 - O, end_ns=c1 + O - 1)
+            if len(d["t_ns"]) < 2:
+                c0 = c1
+                continue
+            r = analyse(d["t_ns"], d["gyro"], d["accel"], d["mag"], orientation=d["orientation"],
+                        gyro_bias=d["gyro_bias"], sample_index=d["sample_index"], track=track, params=params)
+            rate = rate or r.rate_hz
+            passes = passes or r.passes
+            tp = r.track_position.copy()
+            if r.n_half_laps:
+                direction, trk_out = r.boundaries.direction, r.track
+            # same half of the lap as the previous window over the overlap
+            flip = False
+            if prev_tail is not None and len(prev_tail[0]) and r.n_half_laps:
+                cur = np.interp(prev_tail[0], r.t_ns, np.unwrap(tp * 2 * np.pi / L)) * L / (2 * np.pi)
+                diff = np.angle(np.exp(2j * np.pi * (cur - prev_tail[1]) / L)) * L / (2 * np.pi)
+                ok = np.isfinite(diff)
+                if ok.any() and abs(abs(np.median(diff[ok])) - L / 2) < L / 4:
+                    flip = True
+                    tp = np.mod(tp + L / 2, L)
+            ts = np.array(r.table["t_start_ns"], dtype=np.int64)
+            mine = np.flatnonzero((ts >= c0) & (ts < c1))
+            for j in mine:
+                for k in HALF_LAP_UNITS:
+                    v = r.table[k][j]
+                    if k == "start_position_m" and flip:
+                        v = float(np.mod(v + L / 2, L))
+                    if k == "bout":
+                        v = int(v) + bout_off
+                    rows[k].append(v)
+            if r.n_half_laps:
+                bout_off = (max(rows["bout"]) + 1) if rows["bout"] else bout_off
+            messages += [m for m in r.messages if not m.startswith("no skating") and m not in messages]
+            core = (r.t_ns >= c0) & (r.t_ns < c1)
+            n_samples += int(core.sum())
+            if writer is not None and core.any():
+                t = r.t_ns[core]
+                starts = np.array(rows["t_start_ns"], dtype=np.int64)
+                ends = np.array(rows["t_end_ns"], dtype=np.int64)
+                k = np.searchsorted(starts, t, side="right") - 1
+                inside = (k >= 0) & (t < ends[np.clip(k, 0, None)]) if len(starts) else np.zeros(len(t), bool)
+                half = np.where(inside, k + 1, 0).astype(np.int32)
+                writer.write("/speed", "Speed", t, sample_index=d["sample_index"][core], speed=r.speed[core],
+                             speed_variance=np.nan_to_num(r.speed_variance[core], nan=0.0),
+                             track_position=np.nan_to_num(tp[core], nan=0.0), forward_accel=r.forward_accel[core],
+                             half_lap=half)
+                writer.write("/orientation", "Orientation", t, sample_index=d["sample_index"][core],
+                             orientation=r.orientation[core], rpy=r.rpy[core],
+                             gyro_bias=np.nan_to_num(r.gyro_bias[core]), flags=np.asarray(r.flags[core], np.uint8))
+                writer.write("/accel_world", "AccelWorld", t, sample_index=d["sample_index"][core],
+                             accel=r.accel_world[core])
+            tail = (r.t_ns >= c1 - O) & (r.t_ns < c1)
+            prev_tail = (r.t_ns[tail], tp[tail]) if r.n_half_laps else None
+            del r, d
+            c0 = c1
+        rows["half_lap"] = list(range(1, len(rows["t_start_ns"]) + 1))
+        rows["lap"] = [(h - 1) // 2 + 1 for h in rows["half_lap"]]
+        if not rows["half_lap"]:
+            messages.insert(0, f"no skating found in {(t_last - t_first) / 1e9:.1f} s; the laps table is empty")
+        summary = {
+            "input": str(src), "n_samples": n_samples, "rate_hz": rate, "n_half_laps": len(rows["half_lap"]),
+            "track": trk_out.to_dict(), "passes": passes, "messages": messages,
+            "direction": "counter-clockwise" if direction >= 0 else "clockwise",
+            "windows": {"window_s": window_s, "overlap_s": overlap_s},
+            "speeds_mps": [round(float(v), 4) for v in rows["speed_mps"]],
+            "params": {"centripetal": params.centripetal, "passes": params.passes,
+                       "detect": dataclasses.asdict(params.detect), "speed": dataclasses.asdict(params.speed)},
+        }
+        _write_parquet(dst, rows, HALF_LAP_UNITS, summary, _table_types())
+        if writer is not None:
+            for name, val in d0["metadata"].items():
+                if name not in ("provenance", "laps", "track"):
+                    writer.add_metadata(name, val)
+            writer.add_metadata("laps", _jsonable(summary))
+            writer.add_metadata("track", _jsonable(trk_out.to_dict()))
+            writer.__exit__(None, None, None)
+            writer = None
+            summary["speed_out"] = str(speed_out)
+    except BaseException as e:
+        if writer is not None:
+            writer.__exit__(type(e), e, e.__traceback__)
+        raise
+    if compare_out is not None and rows["half_lap"]:
+        _compare_windowed(src, f, compare_out, compare, rows, track, params, overlap_s, summary)
+    return summary
+
+
+def _compare_windowed(src, f, compare_out, compare, rows, track, params, overlap_s, summary):
+    """The comparison of a windowed run: each chosen half lap analysed again with context."""
+    from headmon.laps.core import LapsResult  # noqa: F401  (documentation of the type used)
+
+    class _T:  # the minimal result pick_compare needs
+        table = rows
+    from headmon.laps.core import pick_compare
+    sel = pick_compare(_T, compare)
+    parts = []
+    O = int(overlap_s * 1e9)
+    for h in sel:
+        j = h - 1
+        d = read_input(src, f=f, start_ns=rows["t_start_ns"][j] - O, end_ns=rows["t_end_ns"][j] + O)
+        r = analyse(d["t_ns"], d["gyro"], d["accel"], d["mag"], orientation=d["orientation"],
+                    gyro_bias=d["gyro_bias"], sample_index=d["sample_index"], track=track, params=params)
+        ts = np.array(r.table["t_start_ns"], dtype=np.int64)
+        if len(ts) == 0:
+            continue
+        loc = int(r.table["half_lap"][int(np.argmin(np.abs(ts - rows["t_start_ns"][j])))])
+        c = compare_traces(r, d["gyro"], which=(loc, loc))
+        m = len(c["half_lap"]) // 2
+        c = {k: v[:m] for k, v in c.items()}
+        c["half_lap"] = np.full(m, h)
+        parts.append(c)
+    if parts:
+        cols = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        _write_parquet(compare_out, cols, COMPARE_UNITS, {"half_laps": list(sel), "input": str(src)})
+        summary["compare_out"] = str(compare_out)
+        summary["compared"] = list(sel)

@@ -157,3 +157,35 @@ def test_full_path_with_device_errors_and_calibration(tmp_path):
     inc = [np.degrees(np.sqrt(np.mean(Q.heading_inclination_error(q, truth["quat"])[2][500:] ** 2)))
            for q in (first, second)]
     assert inc[0] > 8 and inc[1] < 1.0
+
+
+def test_long_recordings_are_processed_in_windows(tmp_path):
+    """The windowed path (for day-long files; here tiny windows on a 2.5-minute session)
+    gives the same half laps and, away from the first seconds of each window's context,
+    the same per-sample outputs as one pass over the whole file."""
+    from headmon.laps.files import laps_file
+    sess = sim.simulate("skate", seed=12, errors=False, laps=8)
+    sim.write_session(sess, tmp_path / "sess")
+    if run("ingest", tmp_path / "sess" / "sd", "-o", tmp_path / "raw.mcap").exit_code != 0:
+        pytest.skip("ingest unavailable")
+    assert run("fuse", tmp_path / "raw.mcap", "-o", tmp_path / "fused.mcap").exit_code == 0
+    one = laps_file(tmp_path / "fused.mcap", tmp_path / "a.parquet", speed_out=tmp_path / "a.mcap")
+    win = laps_file(tmp_path / "fused.mcap", tmp_path / "b.parquet", speed_out=tmp_path / "b.mcap",
+                    compare_out=tmp_path / "c.parquet", window_s=40.0, overlap_s=40.0)
+    assert "windows" in win and "windows" not in one
+    ta, tb = pq.read_table(tmp_path / "a.parquet").to_pydict(), pq.read_table(tmp_path / "b.parquet").to_pydict()
+    assert ta["half_lap"] == tb["half_lap"] and len(ta["half_lap"]) == len(sess.truth_meta["half_laps"])
+    assert np.allclose(ta["speed_mps"], tb["speed_mps"], rtol=1e-3)
+    assert np.allclose(ta["t_start_ns"], tb["t_start_ns"], atol=2e7)
+    sa, sb = StageFile(tmp_path / "a.mcap").read("/speed"), StageFile(tmp_path / "b.mcap").read("/speed")
+    assert np.array_equal(sa["log_time"], sb["log_time"])
+    assert np.mean(sa["half_lap"] == sb["half_lap"]) > 0.99
+    # each window's filter has its own context; inside the half laps the fixes pin the speed
+    # (the cool-down, with none, is where they differ most): compare both to the truth
+    inside = sa["half_lap"] > 0
+    for s_ in (sa, sb):
+        assert np.sqrt(np.mean((s_["speed"][inside] - sess.truth["speed"][inside]) ** 2)) < 0.2
+        assert np.sqrt(np.mean((s_["speed"] - sess.truth["speed"]) ** 2)) < 0.5
+    d = np.abs(np.angle(np.exp(2j * np.pi * (sa["track_position"] - sb["track_position"]) / 111.12))) * 111.12 / (2 * np.pi)
+    assert np.percentile(d[inside], 95) < 1.0
+    assert pq.read_table(tmp_path / "c.parquet").num_rows == 1000
