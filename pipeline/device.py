@@ -143,10 +143,15 @@ def si_to_counts(accel, gyro, mag, desc: DeviceDescriptor = DEFAULT_DESCRIPTOR):
     """Raw int16 counts (N, 9) of SI values: rounded, and saturated at the sensor's full scale.
 
     This is the device's quantisation and saturation; use it last in a sensor model.
+    Works sensor by sensor into one output array (no (N, 9) float temporaries).
     """
-    x = np.concatenate([np.asarray(accel, float), np.asarray(gyro, float), np.asarray(mag, float)], axis=1)
     sens = desc.sensitivities
     limit = np.minimum(np.floor(desc.full_scale_si / sens), 32767)
-    c = np.rint(x / sens)
-    c = np.clip(c, -limit - 1, limit)
-    return c.astype(np.int16)
+    accel = np.asarray(accel, dtype=float)
+    out = np.empty((len(accel), 9), np.int16)
+    for k, x in ((0, accel), (3, gyro), (6, mag)):
+        c = np.divide(np.asarray(x, dtype=float), sens[k:k + 3])
+        np.rint(c, out=c)
+        np.clip(c, -limit[k:k + 3] - 1, limit[k:k + 3], out=c)
+        out[:, k:k + 3] = c
+    return out

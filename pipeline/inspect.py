@@ -39,6 +39,9 @@ def summarize(path) -> dict:
         return _summarize_parquet(path)
     if head == MAGIC or path.suffix == ".mcap":
         return _summarize_mcap(path)
+    from headmon import sdlog
+    if head == sdlog.MAGIC:
+        return _summarize_sdlog(path)
     if head[:1] in (b"{", b"["):
         try:
             data = json.loads(path.read_text())
@@ -48,7 +51,62 @@ def summarize(path) -> dict:
                 "keys": sorted(data)[:50] if isinstance(data, dict) else None}
     if path.stat().st_size == 0:
         raise InputError(f"{path}: empty file (0 bytes)")
-    raise InputError(f"{path}: byte 0: not a headmon file (expected MCAP, Parquet or JSON)")
+    serial = _summarize_serial(path)
+    if serial is not None:
+        return serial
+    raise InputError(f"{path}: byte 0: not a headmon file (expected MCAP, Parquet, JSON, an SD-card log "
+                     "or a serial capture)")
+
+
+def _summarize_sdlog(path) -> dict:
+    """Header and block accounting of one device SD-card log file (read in chunks)."""
+    from headmon import sdlog
+    size = path.stat().st_size
+    with open(path, "rb") as f:
+        header = sdlog.LogHeader.unpack(f.read(sdlog.HEADER_SIZE), str(path))
+        stats = sdlog.LogStats(bytes_in=size)
+        first = last = None
+        seq_first = seq_last = None
+        offset = sdlog.HEADER_SIZE
+        while True:
+            buf = f.read(sdlog.BLOCK_SIZE * 8192)
+            if not buf:
+                break
+            seq, fi, counts, _samples, stats = sdlog.decode_blocks(buf, offset, stats)
+            if len(seq):
+                first = int(fi[0]) if first is None else first
+                last = int(fi[-1]) + int(counts[-1]) - 1
+                seq_first = int(seq[0]) if seq_first is None else seq_first
+                seq_last = int(seq[-1])
+            offset += len(buf)
+    d = header.descriptor
+    rate = d.sample_rate_hz
+    return {"path": str(path), "kind": "sdlog", "bytes": size, "format_version": header.format_version,
+            "session_id": header.session_id, "file_index": header.file_index,
+            "start_time_ns": header.start_time_ns, "device": d.to_dict(),
+            "first_sample_index": first, "last_sample_index": last, "block_seq": [seq_first, seq_last],
+            "duration_s": (last - first + 1) / rate if first is not None else 0.0, "stats": stats.to_dict()}
+
+
+def _summarize_serial(path, limit=64 << 20):
+    """Frame accounting of a serial capture (first 64 MB), or None if no frame decodes."""
+    from headmon import protocol
+    with open(path, "rb") as f:
+        data = f.read(limit)
+    frames, stats = protocol.decode_stream(data)
+    if not frames:
+        return None
+    idx, _raw = protocol.samples_from_frames(frames)
+    names = {}
+    for t, c in stats.by_type.items():
+        try:
+            names[protocol.PacketType(t).name] = c
+        except ValueError:
+            names[f"0x{t:02x}"] = c
+    return {"path": str(path), "kind": "serial", "bytes": path.stat().st_size, "bytes_read": len(data),
+            "samples": int(len(idx)), "first_sample_index": int(idx[0]) if len(idx) else None,
+            "last_sample_index": int(idx[-1]) if len(idx) else None, "frames_by_type": names,
+            "stats": {k: v for k, v in stats.to_dict().items() if k != "by_type"}}
 
 
 def _summarize_mcap(path) -> dict:
@@ -149,6 +207,23 @@ def format_summary(s: dict) -> str:
         others = [k for k in s["metadata"] if k not in ("device", "link_stats")]
         if others:
             lines.append("  metadata: " + ", ".join(others))
+    elif s["kind"] == "sdlog":
+        dev = s["device"]
+        lines.append(f"  SD-card log v{s['format_version']}, session {s['session_id']}, file {s['file_index']}, "
+                     f"{s['bytes']:,} bytes")
+        lines.append(f"  device {dev['device_id']}  firmware {dev['firmware_version']}  {dev['sample_rate_hz']} Hz")
+        st = s["stats"]
+        lines.append(f"  samples {st['samples']:,} (index {s['first_sample_index']} .. {s['last_sample_index']}), "
+                     f"{s['duration_s']:.2f} s")
+        lines.append(f"  blocks {st['blocks']:,} good, {st['bad_blocks']} bad, {st['empty_blocks']} empty, "
+                     f"{st['truncated_bytes']} truncated bytes")
+    elif s["kind"] == "serial":
+        st = s["stats"]
+        lines.append(f"  serial capture, {s['bytes']:,} bytes" + (f" (first {s['bytes_read']:,} read)" if s["bytes_read"] < s["bytes"] else ""))
+        lines.append(f"  frames {st['frames']:,}: " + ", ".join(f"{k} {v}" for k, v in sorted(s["frames_by_type"].items())))
+        lines.append(f"  samples {s['samples']:,} (index {s['first_sample_index']} .. {s['last_sample_index']})")
+        lines.append(f"  skipped {st['skipped_bytes']:,} bytes in {st['resyncs']} resyncs; CRC errors {st['crc_errors']}, "
+                     f"length errors {st['length_errors']}, unknown types {st['unknown_type']}")
     elif s["kind"] == "parquet":
         lines.append(f"  {s['rows']:,} rows; columns: {', '.join(s['columns'])}")
     else:

@@ -312,22 +312,30 @@ def encode_sample_stream(raw, first_sample_index: int = 0, seq_start: int = 0,
     """Bytes of consecutive SAMPLES packets for (N, 9) int16 counts (as the device streams).
 
     The thesis's transmit task runs at 10 Hz, so 10 samples of 100 Hz data per packet.
+    Whole packets are built as one numpy structured array; only the CRCs loop (in C).
     """
     raw = np.ascontiguousarray(np.asarray(raw, dtype="<i2").reshape(-1, 9))
     n = len(raw)
     k = samples_per_packet
     if not 1 <= k <= MAX_SAMPLES_PER_PACKET:
         raise ValueError(f"samples_per_packet must be 1..{MAX_SAMPLES_PER_PACKET}")
-    parts = []
-    seq = seq_start
-    head = struct.Struct("<BBHIB")
-    crc_s = struct.Struct("<H")
-    for start in range(0, n, k):
-        chunk = raw[start:start + k]
-        body = head.pack(5 + len(chunk) * SAMPLE_SIZE, PacketType.SAMPLES, seq & 0xFFFF,
-                         (first_sample_index + start) & 0xFFFFFFFF, len(chunk)) + chunk.tobytes()
-        parts.append(SYNC)
-        parts.append(body)
-        parts.append(crc_s.pack(binascii.crc_hqx(body, 0xFFFF)))
-        seq += 1
-    return b"".join(parts)
+    full, rest = divmod(n, k)
+    size = HEADER_SIZE + 5 + k * SAMPLE_SIZE + CRC_SIZE
+    dt = np.dtype([("sync", "u1", (2,)), ("length", "u1"), ("type", "u1"), ("seq", "<u2"), ("first", "<u4"),
+                   ("count", "u1"), ("samples", "<i2", (k, 9)), ("crc", "<u2")])
+    assert dt.itemsize == size
+    pk = np.zeros(full, dt)
+    pk["sync"] = np.frombuffer(SYNC, np.uint8)
+    pk["length"] = 5 + k * SAMPLE_SIZE
+    pk["type"] = int(PacketType.SAMPLES)
+    pk["seq"] = (seq_start + np.arange(full, dtype=np.int64)) & 0xFFFF
+    pk["first"] = (first_sample_index + k * np.arange(full, dtype=np.int64)) & 0xFFFFFFFF
+    pk["count"] = k
+    pk["samples"] = raw[: full * k].reshape(full, k, 9)
+    body = pk.view(np.uint8).reshape(full, size)[:, 2:size - 2]
+    pk["crc"] = [binascii.crc_hqx(row.tobytes(), 0xFFFF) for row in body]
+    out = pk.tobytes()
+    if rest:
+        payload = samples_payload((first_sample_index + full * k) & 0xFFFFFFFF, raw[full * k:])
+        out += encode_packet(PacketType.SAMPLES, payload, (seq_start + full) & 0xFFFF)
+    return out

@@ -81,3 +81,23 @@ def test_verbose_shows_traceback(headmon, tmp_path):
     (tmp_path / "empty.mcap").write_bytes(b"")
     r = headmon("-v", "info", tmp_path / "empty.mcap")
     assert r.returncode == 1 and "Traceback" in r.stderr
+
+
+def test_info_on_device_files(headmon, tmp_path):
+    """SD-card logs and serial captures are summarised with their accounting, bad bytes counted."""
+    from headmon import protocol, sdlog
+    from headmon.device import DEFAULT_DESCRIPTOR
+    raw = (np.arange(300 * 9).reshape(300, 9) % 2000 - 1000).astype(np.int16)
+    (log,) = sdlog.encode_log(raw, DEFAULT_DESCRIPTOR, start_time_ns=T0, session_id=42)
+    bad = bytearray(log)
+    bad[512 + 512 + 40] ^= 1  # corrupt the second block
+    (tmp_path / "s.hmlog").write_bytes(bytes(bad))
+    j = json.loads(headmon("info", "--json", tmp_path / "s.hmlog").stdout)
+    assert j["kind"] == "sdlog" and j["session_id"] == 42
+    assert j["stats"]["blocks"] == 11 and j["stats"]["bad_blocks"] == 1 and j["stats"]["samples"] == 300 - 27
+    cap = b"\x00junk" + protocol.encode_sample_stream(raw) + b"\x55"
+    (tmp_path / "serial.cap").write_bytes(cap)
+    r = headmon("info", tmp_path / "serial.cap")
+    assert r.returncode == 0 and "SAMPLES 30" in r.stdout and "samples 300" in r.stdout
+    j = json.loads(headmon("info", "--json", tmp_path / "serial.cap").stdout)
+    assert j["stats"]["skipped_bytes"] == 6 and j["stats"]["frames"] == 30
