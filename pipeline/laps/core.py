@@ -285,10 +285,10 @@ def _analyse(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, track
     left1 = np.stack([-np.sin(yaw1), np.cos(yaw1), np.zeros(n)], axis=1)
     lat1 = np.sum(aw1 * left1, axis=1)
     wz = Q.rotate(q1, gyro - bias)[:, 2]
-    gaps_s = (np.array(gaps, dtype=np.int64).reshape(-1, 2) - t_ns[0]) / 1e9
-    b = detect_half_laps(t, lat1, wz, rate, track.radius_m, track.straight_m, p.detect, gaps_s=[tuple(g) for g in gaps_s])
-    if gaps:
-        _respect_gaps(b, (np.array(gaps, dtype=np.int64) - t_ns[0]) / 1e9, p.max_gap_s)
+    gaps_s = [tuple(g) for g in (np.array(gaps, dtype=np.int64).reshape(-1, 2) - t_ns[0]) / 1e9]
+    b = detect_half_laps(t, lat1, wz, rate, track.radius_m, track.straight_m, p.detect, gaps_s=gaps_s)
+    if gaps_s:
+        _respect_gaps(b, gaps_s, p.max_gap_s)
     messages = []
     _add_start(b, t, gyro - bias, accel, still, rate, track, p)
     pairs = b.pairs()
@@ -327,8 +327,7 @@ def _analyse(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, track
         q_tilt = solve_tilt(Q.to_rpy(q)[:, 2], accel, a_tr)
         f_corr = corrected_specific_force(q_tilt, accel, a_tr)
         q, bias_k, flags = orientation_pass(t_ns, gyro, f_corr, mag, sample_index, _aware_params(fp, p), rate)
-        if gyro_bias is None or orientation is None:
-            bias = np.nan_to_num(bias_k)
+        bias = np.nan_to_num(bias_k)
         passes.append(f"skating-aware pass {k + 1} ({p.centripetal} centripetal model)")
         aw = Q.rotate(q, accel) + GRAVITY_ENU
         theta_w, omega = _travel(t, q, gyro - bias, s_origin, trk, rate, p)
@@ -353,7 +352,7 @@ def _analyse(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, track
         i0, i1 = np.searchsorted(t, [tb[k0], tb[k1]])
         half_lap[i0:i1] = j + 1
     rpy = Q.to_rpy(q)
-    table = half_lap_table(t_ns, t, b, pairs, trk, est.speed, est.variance, lat, rpy, s_origin, kappa_v2=None,
+    table = half_lap_table(t_ns, t, b, pairs, trk, est.speed, est.variance, lat, rpy, s_origin,
                            rate_hz=rate, curvature=trk.curvature(s_origin))
     v_int = integrate_speed(t, a_fwd)
     v_int1 = integrate_speed(t, a_fwd1)
@@ -604,7 +603,7 @@ HALF_LAP_UNITS = {
 }
 
 
-def half_lap_table(t_ns, t, b, pairs, trk, speed, variance, lat, rpy, s_origin, kappa_v2, rate_hz, curvature):
+def half_lap_table(t_ns, t, b, pairs, trk, speed, variance, lat, rpy, s_origin, rate_hz, curvature):
     """Per half lap columns (see :data:`HALF_LAP_UNITS`)."""
     cols = {k: [] for k in HALF_LAP_UNITS}
     tb = b.t_s

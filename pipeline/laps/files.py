@@ -313,11 +313,10 @@ def _laps_windowed(src, f, dst, speed_out, compare_out, compare, track, params, 
 
 def _compare_windowed(src, f, compare_out, compare, rows, track, params, overlap_s, summary):
     """The comparison of a windowed run: each chosen half lap analysed again with context."""
-    from headmon.laps.core import LapsResult  # noqa: F401  (documentation of the type used)
-
-    class _T:  # the minimal result pick_compare needs
-        table = rows
     from headmon.laps.core import pick_compare
+
+    class _T:  # what pick_compare reads of a LapsResult
+        table = rows
     sel = pick_compare(_T, compare)
     parts = []
     O = int(overlap_s * 1e9)
