@@ -58,6 +58,7 @@ class LapsParams:
     still_accel_m_s2: float = 0.15     # ... and accelerometer sd below this, over still_window_s
     still_window_s: float = 1.0
     max_gap_s: float = 1.0             # no half lap spans a gap in the data longer than this (s)
+    max_rest_bias_dps: float = 1.5     # a gyro bias at rest above this (deg/s) is removed, first pass redone
     onset_accel_m_s2: float = 0.3      # motion onset after a still start: accelerometer change ...
     onset_gyro_rad_s: float = 0.3      # ... or rotation above these
     fuse_params: object = None         # headmon.fuse FuseParams for the orientation passes (None: defaults)
@@ -262,12 +263,31 @@ def analyse(t_ns, gyro, accel, mag=None, orientation=None, gyro_bias=None, sampl
     return r
 
 
+def rest_gyro_bias(gyro, accel, rate_hz, min_rest_s=2.0):
+    """Gyroscope bias (rad/s, (3,)) measured where the head is at rest (accelerometer and
+    gyroscope both quiet, whatever the mean rate), or None without ``min_rest_s`` of rest."""
+    rest = still_mask(gyro, accel, rate_hz, gyro_tol=np.inf)
+    if rest.sum() < min_rest_s * rate_hz:
+        return None
+    return np.median(np.asarray(gyro)[rest], axis=0)
+
+
 def _analyse(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, track, params, rate, gaps):
     n = len(t_ns)
     t = (t_ns - t_ns[0]) / 1e9
     p = params
     fp = p.fuse_params
     passes = []
+    pre_messages = []
+    b0 = rest_gyro_bias(gyro, accel, rate)
+    if b0 is not None and np.linalg.norm(b0) > np.radians(p.max_rest_bias_dps):
+        # larger than an orientation filter's bias estimate follows (VQF clips at 2 deg/s):
+        # an uncalibrated gyroscope; remove it and run the first pass again
+        gyro = gyro - b0
+        pre_messages.append(f"removed a gyroscope bias of ({', '.join(f'{x:+.2f}' for x in np.degrees(b0))}) deg/s "
+                            "measured at rest: the device looks uncalibrated (run `headmon calibrate apply`)")
+        if orientation is not None:
+            orientation, gyro_bias = None, None
     flags = np.zeros(n, np.uint8)
     if orientation is None:
         q1, bias, flags = orientation_pass(t_ns, gyro, accel, mag, sample_index, fp, rate)
@@ -289,7 +309,7 @@ def _analyse(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, track
     b = detect_half_laps(t, lat1, wz, rate, track.radius_m, track.straight_m, p.detect, gaps_s=gaps_s)
     if gaps_s:
         _respect_gaps(b, gaps_s, p.max_gap_s)
-    messages = []
+    messages = pre_messages
     _add_start(b, t, gyro - bias, accel, still, rate, track, p)
     pairs = b.pairs()
     if len(pairs) == 0:
