@@ -41,7 +41,8 @@ from headmon.errors import InputError
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "ros2"
 DEFAULT_CHUNK_BYTES = 4 << 20
-# Level 1 in two threads: ~2x the throughput of level 3 for ~15 % larger chunks (bench_mcapio).
+# Level 1: ~2x the throughput of level 3 for ~5-15 % larger chunks (bench_mcapio); chunks are
+# compressed by two worker threads while the caller encodes the next batch.
 ZSTD_LEVEL = 1
 ZSTD_THREADS = 2
 
@@ -138,7 +139,11 @@ class StageWriter:
         self._last_time: dict[int, int] = {}
         self._t0 = None
         self._t1 = None
-        self._cctx = zstandard.ZstdCompressor(level=ZSTD_LEVEL, threads=ZSTD_THREADS)
+        import collections
+        import threading
+        from concurrent.futures import ThreadPoolExecutor
+        self._pool = ThreadPoolExecutor(max_workers=ZSTD_THREADS, thread_name_prefix="mcap-zstd")
+        self._pending = collections.deque()
 
     # -- lifecycle --------------------------------------------------------------------------
     def __enter__(self):
@@ -154,6 +159,8 @@ class StageWriter:
             if exc_type is None:
                 self.finish()
             else:
+                self._pending.clear()
+                self._pool.shutdown(wait=True, cancel_futures=True)
                 self._f.close()
         finally:
             return self._ctx.__exit__(exc_type, exc, tb)
@@ -230,15 +237,35 @@ class StageWriter:
         rec["log"] = log_time
         rec["pub"] = log_time
         rec["cdr"] = msgdefs.CDR_HEADER
-        self._append_chunk(cid, log_time, rec.tobytes(), np.arange(n, dtype=np.uint64) * rdt.itemsize)
+        self._append_chunk(cid, log_time, memoryview(rec).cast("B"), np.arange(n, dtype=np.uint64) * rdt.itemsize)
         self._seq[cid] = seq0 + n
 
-    def _append_chunk(self, cid, log_time, raw: bytes, offsets):
+    def _append_chunk(self, cid, log_time, raw, offsets):
+        """Queue a chunk: compressed by a worker thread (zstd releases the GIL), written in order.
+
+        Encoding the next batch and compressing the last ones overlap on the two cores.
+        """
+        job = self._pool.submit(_compress, raw)
+        self._pending.append((job, cid, log_time, raw, offsets))
+        while len(self._pending) > self.MAX_PENDING:
+            self._write_pending()
+
+    MAX_PENDING = 3
+
+    def _drain(self):
+        while self._pending:
+            self._write_pending()
+
+    def _write_pending(self):
+        job, cid, log_time, raw, offsets = self._pending.popleft()
+        compressed = job.result()
         n = len(log_time)
-        compressed = self._cctx.compress(raw)
+        size = raw.nbytes if isinstance(raw, memoryview) else len(raw)
         t0, t1 = int(log_time[0]), int(log_time[-1])
-        chunk = Chunk(message_start_time=t0, message_end_time=t1, uncompressed_size=len(raw),
-                      uncompressed_crc=zlib.crc32(raw), compression="zstd", data=compressed)
+        # Integrity: the zstd frame carries its own content checksum (xxhash64, checked on every
+        # decompression, ~10x cheaper than CRC-32), so the chunk's optional CRC is left 0 (= absent).
+        chunk = Chunk(message_start_time=t0, message_end_time=t1, uncompressed_size=size,
+                      uncompressed_crc=0, compression="zstd", data=compressed)
         start = self._emit(chunk)
         mi_start = self._f.tell()
         # MessageIndex record built in bulk: u16 channel, u32 byte length, then (time, offset) pairs
@@ -251,7 +278,7 @@ class StageWriter:
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=t0, message_end_time=t1, chunk_start_offset=start, chunk_length=mi_start - start,
             message_index_offsets={cid: mi_start}, message_index_length=end - mi_start, compression="zstd",
-            compressed_size=len(compressed), uncompressed_size=len(raw)))
+            compressed_size=len(compressed), uncompressed_size=size))
         self._counts[cid] += n
         self._t0 = t0 if self._t0 is None else min(self._t0, t0)
         self._t1 = t1 if self._t1 is None else max(self._t1, t1)
@@ -290,6 +317,8 @@ class StageWriter:
 
     # -- summary --------------------------------------------------------------------------------
     def finish(self):
+        self._drain()
+        self._pool.shutdown()
         if self._want_provenance and "provenance" not in self._metadata:
             self._metadata["provenance"] = provenance(self.command, self.inputs)
         for name, data in self._metadata.items():
@@ -336,6 +365,11 @@ class StageWriter:
         self._f.write(footer_head + struct.pack("<I", crc))
         self._f.write(MAGIC)
         self._f.close()
+
+
+def _compress(raw) -> bytes:
+    # a compressor per call: ZstdCompressor objects must not be shared between threads
+    return zstandard.ZstdCompressor(level=ZSTD_LEVEL, write_checksum=True).compress(raw)
 
 
 def _json_default(o):
@@ -496,7 +530,12 @@ class StageFile:
                 rec = np.frombuffer(data, rdt)
                 if (np.all(rec["op"] == Opcode.MESSAGE) and np.all(rec["len"] == rdt.itemsize - 9)
                         and np.all(rec["chan"] == cid)):
-                    return rec["log"].astype(np.int64), np.frombuffer(rec["body"].tobytes(), lay.dtype)
+                    # a strided view of the bodies inside the records: no copy
+                    body_dt = np.dtype({"names": list(lay.dtype.names),
+                                        "formats": [lay.dtype.fields[k][0] for k in lay.dtype.names],
+                                        "offsets": [lay.dtype.fields[k][1] + 35 for k in lay.dtype.names],
+                                        "itemsize": rdt.itemsize})
+                    return rec["log"].astype(np.int64), np.frombuffer(data, body_dt)
         # general path: walk the records
         times, bodies = [], []
         pos, n = 0, len(data)
@@ -557,11 +596,12 @@ class StageFile:
     @staticmethod
     def _finish_batch(msgtype, ts, bs):
         t = np.concatenate(ts)
-        b = np.concatenate(bs)
+        parts = [msgdefs.decode_batch(msgtype, b) for b in bs]
+        d = {k: np.concatenate([p[k] for p in parts]) if len(parts) > 1 else parts[0][k] for k in parts[0]}
         if len(t) > 1 and np.any(np.diff(t) < 0):  # chunks from other writers may interleave
             o = np.argsort(t, kind="stable")
-            t, b = t[o], b[o]
-        d = msgdefs.decode_batch(msgtype, b)
+            t = t[o]
+            d = {k: v[o] for k, v in d.items()}
         d["log_time"] = t
         return d
 
