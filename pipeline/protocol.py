@@ -269,11 +269,24 @@ class StreamDecoder:
                     self.stats.first_problem_offset = frame.offset
             out.append(frame)
 
+    def finish_frames(self) -> list[Frame]:
+        """End of stream (spec rule 3): give up an incomplete candidate one byte at a time.
+
+        As after a CRC failure, so that a complete frame hidden inside it (a false sync word
+        with a large length byte near the end) is still recovered; returns such frames. The
+        bytes skipped here are the truncated tail.
+        """
+        frames = []
+        before = self.stats.skipped_bytes
+        while self.buf:
+            self._skip(1)
+            frames += self.feed(b"")
+        self.stats.truncated_tail_bytes += self.stats.skipped_bytes - before
+        return frames
+
     def finish(self) -> StreamStats:
-        """End of stream: whatever is left is a truncated frame (or garbage)."""
-        if self.buf:
-            self.stats.truncated_tail_bytes = len(self.buf)
-            self._skip(len(self.buf))
+        """End of stream; frames recovered from the tail are kept in ``tail_frames``."""
+        self.tail_frames = self.finish_frames()
         return self.stats
 
 
@@ -281,7 +294,8 @@ def decode_stream(data: bytes) -> tuple[list[Frame], StreamStats]:
     """All frames in a complete byte stream, and its accounting."""
     dec = StreamDecoder()
     frames = dec.feed(data)
-    return frames, dec.finish()
+    frames += dec.finish_frames()
+    return frames, dec.stats
 
 
 def samples_from_frames(frames) -> tuple[np.ndarray, np.ndarray]:

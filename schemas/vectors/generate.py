@@ -158,6 +158,11 @@ def packet_vectors():
         [at(f1, len(garbage)), at(f2, len(garbage) + len(good1) + 4)],
         stats(len(b), 2, len(good1) + len(good2), skipped=len(garbage) + 4 + 1, crc=1, tail=1, resyncs=3, first=0))
 
+    b = b"\x55\x0e\xf0\x20\x07\x00" + good1
+    add("frame_inside_truncated_candidate",
+        "a false sync with length 240 at the end of the stream hides a complete frame: it is still found", b,
+        [at(f1, 6)], stats(len(b), 1, len(good1), skipped=6, tail=6, resyncs=1, first=0))
+
     b = b""
     add("empty", "an empty stream", b, [], stats(0, 0, 0))
     return v

@@ -61,6 +61,7 @@ def test_packet_vector_byte_by_byte(vec):
     for i in range(len(data)):
         frames += dec.feed(data[i:i + 1])
     stats = dec.finish()
+    frames += dec.tail_frames
     whole, wstats = protocol.decode_stream(data)
     assert [(f.offset, f.type, f.seq, f.payload) for f in frames] == [(f.offset, f.type, f.seq, f.payload) for f in whole]
     assert stats.to_dict() == wstats.to_dict()

@@ -632,12 +632,22 @@ impl StreamDecoder {
         }
     }
 
-    /// End of stream: whatever is left is a truncated tail.
-    pub fn finish(&mut self) -> StreamStats {
-        if self.len > 0 {
-            self.stats.truncated_tail_bytes = self.len as u64;
-            self.skip(self.len);
+    /// End of stream (spec rule 3): an incomplete candidate frame is given up one byte at a
+    /// time, as after a CRC failure, so that a complete frame hidden inside it (a false sync
+    /// word with a large length byte near the end) is still delivered. The bytes skipped here
+    /// are the truncated tail.
+    pub fn finish_with(&mut self, mut on_frame: impl FnMut(Frame<'_>)) -> StreamStats {
+        let before = self.stats.skipped_bytes;
+        while self.len > 0 {
+            self.skip(1);
+            self.process(&mut on_frame);
         }
+        self.stats.truncated_tail_bytes += self.stats.skipped_bytes - before;
         self.stats
+    }
+
+    /// [`finish_with`](Self::finish_with) for callers that only need the accounting.
+    pub fn finish(&mut self) -> StreamStats {
+        self.finish_with(|_| {})
     }
 }

@@ -215,7 +215,14 @@ fn decode_all(data: &[u8], chunk: usize) -> (Vec<Got>, protocol::StreamStats) {
             })
         });
     }
-    let st = dec.finish();
+    let st = dec.finish_with(|f| {
+        got.push(Got {
+            offset: f.offset,
+            ptype: f.ptype,
+            seq: f.seq,
+            payload: f.payload.to_vec(),
+        })
+    });
     (got, st)
 }
 
