@@ -8,6 +8,7 @@ Prints, for the same synthetic day of 9-axis raw samples:
 - ``apply_calibration`` on the arrays (samples/s): the per-sample work of ``calibrate apply``;
 - ``apply_file`` raw.mcap -> imu.mcap through headmon.mcapio, batch by batch (samples/s,
   including reading, decoding, encoding and writing; the raw file is written first);
+- ``mag_fit`` (ellipsoid and planar ellipse) on up to 1 M samples of a turning session;
 - ``noise`` (variances, kurtosis, overlapping Allan deviation at 60 cluster times) on the
   whole day;
 - peak RSS of the process.
@@ -68,6 +69,27 @@ def main():
             s = apply_file(raw, cal, Path(d) / "imu.mcap", command="bench", batch_size=args.batch)
             dt = time.perf_counter() - t0
             print(f"apply_file raw.mcap -> imu.mcap: {dt:.2f} s, {s['samples'] / dt / 1e6:.2f} M samples/s")
+
+    # mag fit on a long turning session (field directions over the sphere): the ellipsoid least squares
+    import warnings
+
+    from headmon import quat
+    from headmon.calibrate import mag_fit
+    nm = min(n, 1_000_000)
+    tt = np.arange(nm) / 100.0
+    qm = quat.from_rotvec(np.stack([np.sin(0.21 * tt) * 2.5, np.cos(0.13 * tt) * 2.0, np.sin(0.07 * tt) * 3.0], axis=1))
+    mm = quat.rotate_inverse(qm, np.array([0.0, 15.1, -54.2])) * [1.03, 0.97, 1.0] + [12, -28, 8]
+    mm += rng.normal(0, 0.3, mm.shape)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t0 = time.perf_counter()
+        sc = mag_fit(mm, field_uT=56.4)
+        dt = time.perf_counter() - t0
+        flat = quat.rotate_inverse(quat.from_axis_angle(np.array([0, 0, 1.0]), tt), np.array([0.0, 15.1, -54.2]))
+        t1 = time.perf_counter()
+        mag_fit(flat + rng.normal(0, 0.3, flat.shape), up=[0, 0, 9.81])
+    print(f"mag_fit on {nm:,} samples: ellipsoid {dt:.2f} s (hard iron error "
+          f"{np.abs(sc.bias - [12, -28, 8]).max():.2f} uT), planar ellipse {time.perf_counter() - t1:.2f} s")
 
     t0 = time.perf_counter()
     r = noise(a, g, m, 100.0)

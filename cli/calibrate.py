@@ -146,13 +146,16 @@ def _summary_lines(cal, only=None):
             out.append(f"gyro ({c.method}): gains {', '.join(f'{v:.4f}' for v in d)}; bias {b} deg/s")
         else:
             hc = c.fit_quality.get("heading_check") or []
+            if any("skipped" not in x for x in hc):
+                hc = [x for x in hc if "skipped" not in x]    # sessions without a level turn: not checked
             h = "; ".join(f"heading vs gyro {x['raw_vs_gyro_rms_deg']:.1f} -> {x['calibrated_vs_gyro_rms_deg']:.1f} deg "
                           "RMS (raw -> calibrated)" if "skipped" not in x else f"heading check skipped: {x['skipped']}"
                           for x in hc)
             b = ", ".join(f"{v:+.1f}" for v in c.bias)
             fit = c.fit_quality.get("fit")
             if c.extra.get("observed") == "plane":
-                fit = f"{fit}, axis {c.extra.get('unobservable_axis')} not observed: kept {c.extra.get('unobservable_kept')}"
+                ax, kept = c.extra.get("unobservable_axis"), c.extra.get("unobservable_kept")
+                fit = f"{fit}, axis {ax} not observed: kept {kept}"
             elif c.extra.get("field_uT") is not None:
                 fit = f"{fit}, field {c.extra['field_uT']:.1f} uT"
             out.append(f"mag ({c.method}, {fit}): hard iron {b} uT" + (f"; {h}" if h else ""))

@@ -2,10 +2,12 @@
 
 Hard iron (a constant field of the board: the bias) and soft iron (a field induced in nearby
 metal, proportional to the Earth's: a 3x3 distortion) turn the sphere that an ideal
-magnetometer traces while the device turns into an ellipsoid. :func:`mag_fit` fits
-``x^T A x + 2 b^T x = 1`` to the raw readings by linear least squares, and returns
-``matrix = F A'^(1/2)`` and ``bias = -A^-1 b`` (``A' = A / (1 + c^T A c)``, ``F`` the field
-strength), so calibrated readings lie on a sphere of radius ``F``. That needs field
+magnetometer traces while the device turns into an ellipsoid. :func:`mag_fit` fits the
+quadric ``x^T A x + 2 b^T x + k = 0`` to the raw readings (algebraic total least squares on
+the readings thinned to one per 0.5 uT cell, so held poses count once), refines it by
+Gauss-Newton on the readings' distances to it, and returns ``matrix = F A'^(1/2)`` and
+``bias = c = -A^-1 b`` (``A' = A / (c^T A c - k)``, ``F`` the field strength), so calibrated
+readings lie on a sphere of radius ``F``. That needs field
 directions that span 3-D: turns about several axes or still poses in many orientations
 (headmon.simulate's ``multi-pose`` calibration part, or several sessions fitted together).
 
@@ -56,24 +58,150 @@ def wrap_deg(x):
     return (np.asarray(x, float) + 180.0) % 360.0 - 180.0
 
 
-def _ellipsoid(m):
-    D = np.column_stack([m[:, 0] ** 2, m[:, 1] ** 2, m[:, 2] ** 2, 2 * m[:, 0] * m[:, 1], 2 * m[:, 0] * m[:, 2],
-                         2 * m[:, 1] * m[:, 2], 2 * m[:, 0], 2 * m[:, 1], 2 * m[:, 2]])
-    v, *_ = np.linalg.lstsq(D, np.ones(len(m)), rcond=None)
-    A = np.array([[v[0], v[3], v[4]], [v[3], v[1], v[5]], [v[4], v[5], v[2]]])
-    b = v[6:9]
-    return A, b
+def _thin(x, cell=0.5):
+    """One mean reading per occupied ``cell``-sized (uT) grid cell: long still periods (a pose
+    held for seconds, thousands of readings at one point) would otherwise dominate the
+    algebraic fit and bias it by their noise; thinning weights the field directions evenly."""
+    k = np.floor(x / cell).astype(np.int64)
+    _, inv, cnt = np.unique(k, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    out = np.empty((len(cnt), x.shape[1]))
+    for j in range(x.shape[1]):
+        out[:, j] = np.bincount(inv, weights=x[:, j], minlength=len(cnt)) / cnt
+    return out
 
 
-def _ellipse(p):
-    D = np.column_stack([p[:, 0] ** 2, p[:, 1] ** 2, 2 * p[:, 0] * p[:, 1], 2 * p[:, 0], 2 * p[:, 1]])
-    v, *_ = np.linalg.lstsq(D, np.ones(len(p)), rcond=None)
-    return np.array([[v[0], v[2]], [v[2], v[1]]]), v[3:5]
+def _quadric(D, where, what):
+    """Algebraic quadric fit: the unit vector v minimising |D v| (D built from readings scaled
+    to unit RMS radius). The constant term is free, so the fit does not depend on
+    where the data's mean lies (a "= 1" normalisation breaks down when the mean of unevenly
+    covered readings lies near the surface)."""
+    w, V = np.linalg.eigh(D.T @ D)
+    v = V[:, 0]
+    if not np.all(np.isfinite(v)):
+        raise DegenerateInput(f"{where}: the magnetometer {what} fit failed (non-finite values)")
+    return v
+
+
+def _ellipsoid(m, where="session"):
+    """(An, c) with ``(x - c)^T An (x - c) = 1`` fitted to (N, 3) readings (best centred and thinned)."""
+    s = float(np.sqrt(np.mean(np.sum(m ** 2, axis=1)))) or 1.0
+    x = m / s
+    D = np.column_stack([x[:, 0] ** 2, x[:, 1] ** 2, x[:, 2] ** 2, 2 * x[:, 0] * x[:, 1], 2 * x[:, 0] * x[:, 2],
+                         2 * x[:, 1] * x[:, 2], 2 * x[:, 0], 2 * x[:, 1], 2 * x[:, 2], np.ones(len(x))])
+    v = _quadric(D, where, "ellipsoid")
+    A = np.array([[v[0], v[3], v[4]], [v[3], v[1], v[5]], [v[4], v[5], v[2]]]) / s ** 2
+    return _normalise(A, v[6:9] / s, v[9], where, "ellipsoid")
+
+
+def _ellipse(p, where="session"):
+    """(A2n, c2) with ``(x - c2)^T A2n (x - c2) = 1`` fitted to (N, 2) points."""
+    p = _thin(p)
+    s = float(np.sqrt(np.mean(np.sum(p ** 2, axis=1)))) or 1.0
+    x = p / s
+    D = np.column_stack([x[:, 0] ** 2, x[:, 1] ** 2, 2 * x[:, 0] * x[:, 1], 2 * x[:, 0], 2 * x[:, 1],
+                         np.ones(len(x))])
+    v = _quadric(D, where, "ellipse")
+    A = np.array([[v[0], v[2]], [v[2], v[1]]]) / s ** 2
+    return _normalise(A, v[3:5] / s, v[5], where, "ellipse")
+
+
+def _normalise(A, b, k, where, what):
+    """``x^T A x + 2 b^T x + k = 0`` -> (An, c): ``(x - c)^T An (x - c) = 1``, An positive definite."""
+    try:
+        c = -np.linalg.solve(A, b)
+    except np.linalg.LinAlgError as e:
+        raise DegenerateInput(f"{where}: the magnetometer {what} fit failed ({e})") from e
+    r = c @ A @ c - k
+    if r == 0 or not np.isfinite(r):
+        raise DegenerateInput(f"{where}: the magnetometer {what} fit failed (degenerate quadric)")
+    An = A / r
+    if np.any(np.linalg.eigvalsh(An) <= 0):
+        hint = ("turn the device through a full circle" if what == "ellipse" else
+                "disturbed field or too little rotation; turn the device about several axes away from metal")
+        raise DegenerateInput(f"{where}: the magnetometer readings do not trace an {what} ({hint})")
+    return An, c
 
 
 def _sqrtm_spd(A):
     w, V = np.linalg.eigh(A)
     return (V * np.sqrt(w)) @ V.T
+
+
+_SYM = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+
+
+def _unpack(v):
+    W = np.empty((3, 3))
+    for (j, k), x in zip(_SYM, v[:6]):
+        W[j, k] = W[k, j] = x
+    return W, v[6:]
+
+
+def _distances(xs, v):
+    """Approximate orthogonal distances (uT) of readings to the ellipsoid ``|W (x - c)| = 1``:
+    ``(|y| - 1) / |W n|``, ``y = W (x - c)``, ``n = y / |y|`` (first order in the residual)."""
+    W, c = _unpack(v)
+    y = (xs - c) @ W.T
+    ny = np.linalg.norm(y, axis=1)
+    g = np.linalg.norm((y / ny[:, None]) @ W, axis=1)
+    return (ny - 1.0) / g
+
+
+def _sphere_residuals(xs, c, W):
+    """Distances and their Jacobian (forward differences) in (W's 6 entries, c)."""
+    v = np.concatenate([[W[j, k] for j, k in _SYM], c])
+    r = _distances(xs, v)
+    J = np.empty((len(r), 9))
+    for i in range(9):
+        h = 1e-6 * max(abs(v[i]), 1e-3 * np.max(np.abs(v[:6])) if i < 6 else 1e-3)
+        dv = v.copy()
+        dv[i] += h
+        J[:, i] = (_distances(xs, dv) - r) / h
+    return r, J
+
+
+def _refine(x, c, W, max_rows=200_000, iters=20):
+    """Gauss-Newton (Levenberg-damped) refinement of the algebraic ellipsoid on the readings'
+    distances to it (:func:`_distances`): the algebraic fit is biased by noise when the readings cover
+    only part of the sphere (tens of uT on a cap), this is not. Returns (c, W, cov_c): the
+    centre's covariance (uT^2) with the offset/shape correlation included, from at most
+    ``max_rows`` evenly spaced rows (scaled to all of them)."""
+    step = max(1, len(x) // max_rows)
+    xs = x[::step]
+    r, J = _sphere_residuals(xs, c, W)
+    cost = float(r @ r)
+    lam = 1e-6
+    for _ in range(iters):
+        H = J.T @ J
+        g = J.T @ r
+        try:
+            delta = -np.linalg.solve(H + lam * np.diag(np.diag(H)), g)
+        except np.linalg.LinAlgError:
+            break
+        W2 = W.copy()
+        for (j, k), v in zip(_SYM, delta[:6]):
+            W2[j, k] += v
+            if j != k:
+                W2[k, j] += v
+        c2 = c + delta[6:]
+        r2, J2 = _sphere_residuals(xs, c2, W2)
+        cost2 = float(r2 @ r2)
+        if np.isfinite(cost2) and cost2 < cost:
+            done = cost - cost2 < 1e-10 * cost
+            c, W, r, J, cost = c2, W2, r2, J2, cost2
+            lam = max(lam / 10, 1e-12)
+            if done:
+                break
+        else:
+            lam *= 10
+            if lam > 1e6:
+                break
+    try:
+        cov = np.linalg.inv(J.T @ J)[6:, 6:] * float(np.mean(r ** 2)) * step
+    except np.linalg.LinAlgError:
+        cov = np.full((3, 3), np.inf)
+    return c, W, cov
 
 
 def _unobservable_axis(normal, snap_deg=15.0):
@@ -87,8 +215,8 @@ def _unobservable_axis(normal, snap_deg=15.0):
     return normal / np.linalg.norm(normal), None
 
 
-def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, weak_ratio=0.3, prior=None, up=None,
-            where="session") -> SensorCalibration:
+def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, max_centre_sd_uT=1.0, prior=None,
+            up=None, where="session") -> SensorCalibration:
     """Hard- and soft-iron fit of raw magnetometer readings (N, 3) uT taken while turning.
 
     The readings' spread along their principal directions decides what can be fitted:
@@ -113,8 +241,10 @@ def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, weak_rati
     up: (3,) the sensor-frame up direction during a planar session (mean calibrated
     accelerometer), used when the rotation axis is within 10 deg of it: the in-plane hard iron
     is then freed of the vertical field's leakage into the plane (see the code).
-    weak_ratio: a 3-D fit whose thinnest spread is below this fraction of the widest is
-    poorly determined along that direction: warned about.
+    The 3-D fit is algebraic (free constant term) on the readings thinned to one per 0.5 uT cell
+    (held poses count once), then refined by Gauss-Newton on the distances to the ellipsoid;
+    the hard iron's 1-sd uncertainty is reported (``hard_iron_sd_uT``) and warned about above
+    ``max_centre_sd_uT`` (too little of the sphere covered).
     """
     import warnings
 
@@ -126,14 +256,17 @@ def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, weak_rati
         raise DegenerateInput(f"{where}: {len(m)} magnetometer readings; the fit needs at least 50, taken while "
                               "turning the device")
     check_saturation(m, full_scale, "magnetometer", where)
-    c0 = m.mean(axis=0)
-    s, V = np.linalg.eigh(np.cov((m - c0).T))
+    # coverage of field directions: the spread of the thinned readings (a held pose counts once)
+    mt = _thin(m)
+    c0 = mt.mean(axis=0)
+    s, V = np.linalg.eigh(np.cov((mt - c0).T)) if len(mt) > 3 else (np.zeros(3), np.eye(3))
     spread = np.sqrt(np.maximum(s, 0))
     if spread[2] < 1e-3 or spread[1] < 0.05 * spread[2] or spread[2] < 1.0:
         raise DegenerateInput(f"{where}: the magnetometer readings barely change (spread {np.round(spread, 2).tolist()} "
                               "uT along their principal directions); turn the device through a full circle, "
                               "ideally about several axes")
-    quality = {"samples": int(len(m)), "spread_uT": spread[::-1].tolist(),
+    quality = {"samples": int(len(m)), "thinned_readings": int(len(mt)), "thin_cell_uT": 0.5,
+               "spread_uT": spread[::-1].tolist(),
                "thinnest_direction": V[:, 0].tolist()}
     extra = {}
     if spread[0] < planar_ratio * spread[2]:
@@ -141,20 +274,12 @@ def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, weak_rati
         b0 = np.zeros(3) if prior is None else np.asarray(prior.bias, float)
         y = (m - b0) @ M0.T                          # readings through the prior calibration
         cy = y.mean(axis=0)
-        sy, Vy = np.linalg.eigh(np.cov((y - cy).T))
+        _, Vy = np.linalg.eigh(np.cov((y - cy).T))
         u, axis_name = _unobservable_axis(Vy[:, 0])
         # orthonormal basis E (3, 2) of the plane perpendicular to u; readings projected along u
         E = np.linalg.svd(np.eye(3) - np.outer(u, u))[0][:, :2]
         p = (y - cy) @ E
-        A2, b2 = _ellipse(p)
-        try:
-            c2 = -np.linalg.solve(A2, b2)
-        except np.linalg.LinAlgError as e:
-            raise DegenerateInput(f"{where}: the magnetometer ellipse fit failed ({e})") from e
-        A2n = A2 / (1 + c2 @ A2 @ c2)
-        if np.any(np.linalg.eigvalsh(A2n) <= 0):
-            raise DegenerateInput(f"{where}: the magnetometer readings do not trace an ellipse; turn the device "
-                                  "through a full circle")
+        A2n, c2 = _ellipse(p, where)
         W2 = _sqrtm_spd(A2n)                         # maps the ellipse to the unit circle
         K = W2 / np.sqrt(np.linalg.det(W2))          # ... to the circle of the same area
         C = E @ K @ E.T + np.outer(u, u)             # identity along u
@@ -201,15 +326,16 @@ def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, weak_rati
             "For a full calibration also fit a session that turns the device about several axes (e.g. "
             "`headmon calibrate fit --method mag poses.mcap turn.mcap`)", HeadmonWarning, stacklevel=2)
     else:
-        A, b = _ellipsoid(m - c0)
-        try:
-            c = -np.linalg.solve(A, b)
-        except np.linalg.LinAlgError as e:
-            raise DegenerateInput(f"{where}: the magnetometer ellipsoid fit failed ({e})") from e
-        An = A / (1 + c @ A @ c)
-        if np.any(np.linalg.eigvalsh(An) <= 0):
+        An, c = _ellipsoid(mt - c0, where)
+        c, W, cov = _refine(mt - c0, c, _sqrtm_spd(An))
+        if np.any(np.linalg.eigvalsh(W) <= 0):
             raise DegenerateInput(f"{where}: the magnetometer readings do not trace an ellipsoid (disturbed field or "
                                   "too little rotation); turn the device about several axes away from metal")
+        An = W @ W
+        ew, ev = np.linalg.eigh(cov)
+        sd = float(np.sqrt(max(ew[-1], 0.0))) if np.all(np.isfinite(ew)) else float("inf")
+        quality["hard_iron_sd_uT"] = sd
+        quality["hard_iron_sd_direction"] = ev[:, -1].tolist()
         W = _sqrtm_spd(An)
         F = float(field_uT) if field_uT is not None else float(np.linalg.det(An) ** (-1 / 6))
         M = F * W
@@ -221,11 +347,11 @@ def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, weak_rati
         extra.update({"observed": "3-D", "field_uT": F})
         residuals = {"unit": "uT", "radius_rms_error": float(np.sqrt(np.mean((r - F) ** 2))), "radius_uT": F,
                      "field_norm_mean": float(r.mean()), "field_norm_std": float(r.std())}
-        if spread[0] < weak_ratio * spread[2]:
-            quality["weakly_determined_direction"] = V[:, 0].tolist()
-            warnings.warn(f"{where}: the magnetometer readings spread little along {np.round(V[:, 0], 2).tolist()} "
-                          f"({spread[0]:.1f} uT vs {spread[2]:.1f} uT): the offset and gain along it are poorly "
-                          "determined; turn the device about more axes", HeadmonWarning, stacklevel=2)
+        if sd > max_centre_sd_uT:
+            warnings.warn(f"{where}: the magnetometer readings cover too little of the sphere: the hard iron along "
+                          f"{np.round(ev[:, -1], 2).tolist()} is determined only to +-{sd:.1f} uT (1 sd); turn the "
+                          "device about more axes (or hold still poses in more orientations)", HeadmonWarning,
+                          stacklevel=2)
     quality["condition_number"] = float(np.linalg.cond(M))
     return SensorCalibration("mag", "mag", M, bias, residuals=residuals, fit_quality=quality, extra=extra)
 

@@ -117,6 +117,38 @@ def test_mag_planar_keeps_the_prior_axis(truth):
     assert isinstance(sc.fit_quality["vertical_field_leakage_removed_uT"], float)
 
 
+def test_mag_planar_about_another_axis(truth):
+    """The device on its side (x up) turned about the vertical: x is the unobservable axis."""
+    rng = np.random.default_rng(2)
+    n = 4000
+    yaw = np.radians(300) * np.sin(2 * np.pi * np.arange(n) / 100 / 40)
+    side = quat.from_axis_angle(np.array([0, 1.0, 0]), -np.pi / 2)        # sensor x -> world up
+    q = quat.mul(quat.from_axis_angle(np.array([0, 0, 1.0]), yaw), side)
+    inc = np.radians(truth.inclination_deg)
+    m = quat.rotate_inverse(q, truth.field_uT * np.array([0.0, np.cos(inc), -np.sin(inc)]))
+    raw = m @ np.linalg.inv(truth.Mm).T + truth.bm + rng.normal(0, truth.mag_noise, (n, 3))
+    a = quat.rotate_inverse(q, np.array([0, 0, 9.81]))
+    with pytest.warns(HeadmonWarning, match="sensor x axis"):
+        sc = mag_fit(raw, up=a.mean(axis=0))
+    assert sc.extra["unobservable_axis"] == "x" and sc.bias[0] == 0.0
+    np.testing.assert_array_equal(sc.apply(raw)[:, 0], raw[:, 0])
+    # (the x axis points up, so its compass heading is undefined): the calibrated field seen in
+    # the world frame points north, within the noise
+    w = quat.rotate(q, sc.apply(raw))
+    err = np.degrees(np.arctan2(w[:, 0], w[:, 1]))
+    assert np.sqrt(np.mean(err ** 2)) < 2.0
+
+
+def test_mag_ellipsoid_mean_near_the_surface(truth):
+    """Long still periods in one pose pull the readings' mean onto the ellipsoid's surface; the
+    fit (free constant term) does not depend on where the mean lies."""
+    raw, m, _ = _turn_session(truth)
+    still = np.repeat(raw[:1], 60_000, axis=0) + np.random.default_rng(7).normal(0, truth.mag_noise, (60_000, 3))
+    sc = mag_fit(np.vstack([raw, still]), field_uT=truth.field_uT)
+    assert sc.fit_quality["fit"] == "ellipsoid"
+    np.testing.assert_allclose(sc.bias, truth.bm, atol=0.5)
+
+
 def test_mag_ellipsoid_default_scale(truth):
     raw, m, _ = _turn_session(truth)
     sc = mag_fit(raw)

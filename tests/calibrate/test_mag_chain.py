@@ -62,7 +62,8 @@ def chain(tmp_path_factory):
     tr = pq.read_table(d / "C" / "mag" / "truth.parquet").to_pydict()
     q = np.column_stack([tr[f"quat_{c}"] for c in "wxyz"])
     decl = np.degrees(np.arctan2(E[0], E[1]))
-    return {"dir": d, "field": float(np.linalg.norm(E)), "true_heading": (90 - np.degrees(quat.to_rpy(q)[:, 2]) - decl) % 360}
+    true_heading = (90 - np.degrees(quat.to_rpy(q)[:, 2]) - decl) % 360
+    return {"dir": d, "field": float(np.linalg.norm(E)), "true_heading": true_heading}
 
 
 def _fit_apply(capsys, chain, name, *sessions, field=None, base="cal-ag.json"):
@@ -70,7 +71,8 @@ def _fit_apply(capsys, chain, name, *sessions, field=None, base="cal-ag.json"):
     cal = d / f"{name}.json"
     cal.write_text((d / base).read_text())
     extra = ["--field-ut", field] if field is not None else []
-    code, _, err = run(capsys, "calibrate", "fit", "--method", "mag", *[d / s for s in sessions], "--update", cal, *extra)
+    code, _, err = run(capsys, "calibrate", "fit", "--method", "mag", *[d / s for s in sessions], "--update", cal,
+                       *extra)
     assert code == 0, err
     out = {}
     for s in ("skate", "cal-mag"):
