@@ -1,0 +1,45 @@
+"""The docs are tested too: every command has help with an example and a README section."""
+import re
+
+import click
+import pytest
+from click.testing import CliRunner
+
+from headmon.cli.main import SUBCOMMANDS, cli
+
+
+def _commands():
+    ctx = click.Context(cli)
+    out = []
+    for name in cli.list_commands(ctx):
+        cmd = cli.get_command(ctx, name)
+        out.append((name, cmd))
+        if isinstance(cmd, click.Group):
+            sub = click.Context(cmd, parent=ctx)
+            out += [(f"{name} {s}", cmd.get_command(sub, s)) for s in cmd.list_commands(sub)]
+    return out
+
+
+def test_every_stage_is_installed():
+    ctx = click.Context(cli)
+    assert set(cli.list_commands(ctx)) == set(SUBCOMMANDS)
+
+
+@pytest.mark.parametrize("name,cmd", _commands(), ids=[n for n, _ in _commands()])
+def test_command_has_help_with_example(name, cmd):
+    r = CliRunner().invoke(cli, name.split() + ["--help"])
+    assert r.exit_code == 0, r.output
+    assert (cmd.help or "").strip(), f"{name} has no help"
+    if not isinstance(cmd, click.Group) or name.count(" ") == 0:
+        assert "Example" in r.output, f"`headmon {name} --help` shows no example"
+    for p in cmd.params:
+        if isinstance(p, click.Option) and not p.hidden and p.name not in ("help",):
+            assert p.help, f"`headmon {name}` option {p.opts[0]} has no help text"
+
+
+def test_readme_starts_with_the_two_commands_and_covers_every_command(repo):
+    text = (repo / "README.md").read_text()
+    first_block = re.search(r"```sh\n(.*?)```", text, re.S).group(1)
+    assert [line.split()[0:2] for line in first_block.strip().splitlines()] == [["make", "demo"], ["make", "test"]]
+    for name in SUBCOMMANDS:
+        assert f"headmon {name}" in text, f"README does not mention `headmon {name}`"
