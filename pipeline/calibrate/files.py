@@ -22,7 +22,7 @@ from headmon.calibrate.accel import FERRARIS_SECTIONS, ferraris, six_pose
 from headmon.calibrate.fit import multi_pose
 from headmon.calibrate.gyro import turntable
 from headmon.calibrate.mag import heading_check, mag_fit
-from headmon.calibrate.model import Calibration, apply_calibration, from_imucal, to_imucal, utc_now_iso
+from headmon.calibrate.model import Calibration, apply_calibration, from_imucal, iso_from_ns, to_imucal, utc_now_iso
 from headmon.calibrate.noise import noise
 from headmon.calibrate.static import StaticParams
 from headmon.errors import ConfigError, DegenerateInput, HeadmonWarning, InputError
@@ -69,6 +69,7 @@ def read_imu(path, topic="/imu") -> Recording:
     if not fs:
         fs = 1e9 / float(np.median(np.diff(d["log_time"])))
     rec["fs"] = float(fs)
+    rec["t0_ns"] = int(d["log_time"][0])
     si = np.asarray(d["sample_index"], np.int64)
     gaps = np.flatnonzero(np.diff(si) > 1)
     if len(gaps):
@@ -317,7 +318,9 @@ def fit_file(method, paths, *, base: Calibration | None = None, params: StaticPa
     sessions = [{"path": str(p), "sha256": file_sha256(p)} for p in paths]
     for s in sensors.values():
         s.sessions = sessions
-    now = utc_now_iso()
+    # The calibration's date is when its session was recorded (its first sample), not when the
+    # fit ran: meaningful for traceability, and the same inputs then give the same file.
+    now = iso_from_ns(min(r["t0_ns"] for r in recs)) if recs else utc_now_iso()
     new = Calibration(device_id=device_id, sensors=sensors, date=now,
                       history=[{"date": now, "method": method, "sensors": sorted(sensors),
                                 "sessions": [str(p) for p in paths]}])

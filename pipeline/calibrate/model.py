@@ -53,7 +53,17 @@ DEG = math.pi / 180.0
 
 
 def utc_now_iso() -> str:
+    """Now, or SOURCE_DATE_EPOCH when set (reproducible builds), as ISO 8601 UTC."""
+    import os
+    if os.environ.get("SOURCE_DATE_EPOCH"):
+        return iso_from_ns(int(os.environ["SOURCE_DATE_EPOCH"]) * 1_000_000_000)
     return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat().replace("+00:00", "Z")
+
+
+def iso_from_ns(t_ns: int) -> str:
+    """ISO 8601 UTC (seconds) of a time in ns since the Unix epoch."""
+    t = _dt.datetime.fromtimestamp(t_ns / 1e9, _dt.timezone.utc).replace(microsecond=0)
+    return t.isoformat().replace("+00:00", "Z")
 
 
 @dataclass
