@@ -316,11 +316,12 @@ def fit_file(method, paths, *, base: Calibration | None = None, params: StaticPa
         sensors["mag"] = sc
     from headmon.mcapio import file_sha256
     sessions = [{"path": str(p), "sha256": file_sha256(p)} for p in paths]
-    for s in sensors.values():
-        s.sessions = sessions
     # The calibration's date is when its session was recorded (its first sample), not when the
     # fit ran: meaningful for traceability, and the same inputs then give the same file.
     now = iso_from_ns(min(r["t0_ns"] for r in recs)) if recs else utc_now_iso()
+    for s in sensors.values():
+        s.sessions = sessions
+        s.date = now
     new = Calibration(device_id=device_id, sensors=sensors, date=now,
                       history=[{"date": now, "method": method, "sensors": sorted(sensors),
                                 "sessions": [str(p) for p in paths]}])
