@@ -37,7 +37,8 @@ $(JS_STAMP): tests/js/package.json
 
 js-deps: $(JS_STAMP)
 
-test: test-python test-firmware
+# firmware first, so the run ends with pytest's summary line
+test: test-firmware test-python
 
 test-python: $(STAMP)
 	-@$(MAKE) --no-print-directory js-deps
