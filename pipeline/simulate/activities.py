@@ -37,6 +37,54 @@ Head motion per bout, in the bout's heading frame, all in closed form (see kinem
 - lateral sway at the stride rate (half the step rate), forward surge at the step rate,
   head pitch/roll/yaw oscillations of a few degrees (walking literature: Pozzo et al. 1990,
   head pitch +-2-4 deg, yaw +-3-6 deg).
+- each subject walks with their own step waveform: the heel-strike width, the single-support
+  bump and the mid-stance trough of the walk shape are drawn per subject (WALK_SHAPE,
+  WALK_SHAPE_SPREAD: x0.65-1.35 of the generic walker's), peak height still the subject's
+  Table 5.1 peak. Without this every simulated walker had the same waveform, scaled, and
+  ratios such as jerk / vertical energy were identical for all of them (a model trained on
+  them learnt that as a law; real walkers differ).
+
+Turns (walking and running bouts; TURNS, TURN_PAD_S)
+----------------------------------------------------
+People walking in a corridor or around a course turn: at a corridor's end by 180 deg, at
+corners by about 90 deg. Daily-life walking is full of turns (Glaister et al. 2007, Gait &
+Posture 25:289, counted 35-45 % of steps in everyday tasks as turning steps). Here a walking
+bout turns after every straight stretch of 6-20 s (corridors of 8-30 m at 1.1-1.5 m/s;
+running: 10-25 s), by 180 deg (half the turns: a corridor's end) or 90-180 deg, left or
+right at random. Assumptions and sources:
+
+- turning rate: a 180 deg turn while walking takes about 2-3 s (mean rate 55-90 deg/s; the
+  real ear-worn walks of shared/data/eargait turn at 60-85 deg/s, which is where these
+  ranges were checked); running turns 70-120 deg/s. The rate profile is flat-topped
+  (heading H(u) = the normalised integral of W(u) = (1 - (2u - 1)^4)^3), so the rate is
+  near constant through the turn and its value, slope and curvature are continuous.
+- the head leads the body: head yaw follows the same profile 0.15-0.35 s earlier (running:
+  0.1-0.25 s). Gaze and head anticipate a change of walking direction by a step or so
+  (Grasso et al. 1996, NeuroReport 7:1170; Hollands, Patla & Vickers 2002, Exp Brain Res
+  143:221; Imai et al. 2001, Exp Brain Res 136:1; they report head-before-trunk leads of a
+  fraction of a second; 0.1-0.35 s here is an assumption in that range).
+- slower, shorter, less regular steps (Hase & Stein 1999, J Neurophysiol 81:2914, and
+  Glaister et al.: turning steps are shorter and slower): over the turn and TURN_PAD_S =
+  0.4 s either side, with the bump W(u), step length drops to r = 30-80 % of the straight
+  step for a 180 deg turn (+20 points at 90 deg; running 45-70 %), cadence by 8-20 %
+  (running 3-10 %). Forward speed = step length x cadence, so it drops by 1 - r (1 - k).
+  Vertical acceleration: the inverted pendulum's vertical excursion grows with step
+  length^2 and its acceleration with excursion x cadence^2, so the pendular part of the
+  step shape (harmonics 1-2) scales by (r (1 - k))^2; the heel-strike transients
+  (harmonics 3 and up) only by r (assumption: the foot still lands on every step). The
+  rhythm gets irregular: two phase-jitter tones (0.4-1.2 Hz, 0.1-0.3 rad; running 0.05-0.15)
+  and two step-to-step amplitude tones (0.7-2 Hz, 15-35 % of the remaining amplitude),
+  both faded in and out with W(u).
+- the path: the walking direction turns with H(u), so the head accelerates centripetally
+  (v dpsi/dt, ~0.5-1.5 m/s^2 at the reduced speed); sway and surge turn with the walking
+  direction. Position is the integral of speed x direction: closed form between turns, and
+  over a turn a 24-point Gauss-Legendre quadrature of an analytic integrand (exact to
+  rounding), so velocity and acceleration stay the exact derivatives of position.
+
+Turns are listed per bout in ``truth_meta["bouts"][i]["turns"]`` (start, duration, angle,
+head lead, speed/amplitude/cadence drops). The subjects' waveforms and the turns come from
+their own random stream (``activities/gait``), so everything else in a session is drawn as
+before; a bout ends at the heading it turned to, and the next still period starts there.
 
 While still, the head sways a little (three tones at 0.15-0.6 Hz, ~3 mm and ~0.3 deg each:
 quiet-standing postural sway), so "still" is not numerically frozen.
@@ -65,6 +113,26 @@ RAMP_S = 1.5
 STILL_S = 14.0
 SWAY_M = 0.003           # postural sway while still: ~3 mm per tone horizontally (1 mm vertically)
 SWAY_RAD = 0.3 * np.pi / 180  # and ~0.3 deg per tone of head rotation
+# turns within walking and running bouts (see the module docstring): per activity the
+# straight stretch between turns (s), mean turning rate (deg/s), and at mid-turn the fraction
+# to which step length shrinks (a fraction of the straight-line step), by which cadence drops,
+# the step-phase jitter (rad) and the head's lead over the body (s)
+TURNS = {
+    "walk": {"straight_s": (6.0, 20.0), "rate_dps": (55.0, 90.0), "step_length": (0.3, 0.8),
+             "cadence": (0.08, 0.2), "jitter_rad": (0.1, 0.3), "lead_s": (0.15, 0.35)},
+    "run": {"straight_s": (10.0, 25.0), "rate_dps": (70.0, 120.0), "step_length": (0.45, 0.7),
+            "cadence": (0.03, 0.1), "jitter_rad": (0.05, 0.15), "lead_s": (0.1, 0.25)},
+}
+TURN_MARGIN_S = 0.5   # a turn (and the head's lead) keeps this far from the bout's speed ramps
+TURN_PAD_S = 0.4      # steps slow down and shorten this long before the turn (and recover after)
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(24)
+# turn profiles on u in [0, 1]: the bump W(u) = (1 - (2u - 1)^4)^3 (flat-topped, 1 at mid-turn;
+# value, slope and curvature 0 at both ends) shapes the slow-down, and the turning *rate*
+# (heading H(u) = int W / int_0^1 W: a near-constant rate through the turn, smooth at its ends)
+_W = (1 - np.polynomial.Polynomial([-1, 2]) ** 4) ** 3
+_W1, _W2, _WI = _W.deriv(), _W.deriv(2), _W.integ()
+_H = _WI / _WI(1.0)
+_H1, _H2 = _H.deriv(), _H.deriv(2)
 DEFAULT_BOUT_S = {"walk": 60.0, "run": 45.0, "sprint": 14.0, "bike": 60.0, "drive": 90.0, "jump": 15.0}
 
 # posture: head height (m) above the floor and baseline pitch (rad, nose down) per activity
@@ -77,12 +145,20 @@ def _bump(phi, c, w):
     return np.exp(-0.5 * (d / w) ** 2)
 
 
-def _shape(kind, rng=None):
+# a walker's own vertical-acceleration waveform: (heel-strike width, single-support bump height,
+# position and width, mid-stance trough depth, position and width); the defaults are the
+# generic walker, each subject's are drawn around them (WALK_SHAPE_SPREAD: multipliers)
+WALK_SHAPE = (0.07, 0.32, 0.52, 0.09, 0.55, 0.30, 0.12)
+WALK_SHAPE_SPREAD = ((0.75, 1.35), (0.65, 1.05), (0.92, 1.08), (0.8, 1.25), (0.8, 1.2), (0.88, 1.12), (0.8, 1.25))
+
+
+def _shape(kind, walk=WALK_SHAPE):
     """Fourier coefficients (k=1..NHARM, complex) of a zero-mean per-step acceleration shape
     with maximum 1 (unit: the peak)."""
     phi = np.arange(512) / 512
     if kind == "walk":
-        a = _bump(phi, 0.05, 0.07) + 0.32 * _bump(phi, 0.52, 0.09) - 0.55 * _bump(phi, 0.30, 0.12)
+        w1, h2, c2, w2, h3, c3, w3 = walk
+        a = _bump(phi, 0.05, w1) + h2 * _bump(phi, c2, w2) - h3 * _bump(phi, c3, w3)
     elif kind in ("run", "sprint"):
         # impact (heel strike) then the larger active (push-off) peak ~0.23 step later, then flight
         stance = 0.45 if kind == "run" else 0.38
@@ -154,6 +230,14 @@ class Activities(Scenario):
         rng = np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(b"activities"), 1]))
         self.subjects = [_draw_subject(rng, i) for i in range(int(subjects))]
         self._mounts = [np.asarray(s["mount_quat_sensor_to_head"]) for s in self.subjects]
+        # each subject's walking waveform and the turns within walking and running bouts:
+        # their own random stream (the schedule, subjects and every other
+        # bout parameter are drawn as without them)
+        self._gait_rng = np.random.default_rng(
+            np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(b"activities/gait"), 1]))
+        for subj in self.subjects:
+            subj["walk_shape"] = [float(v * self._gait_rng.uniform(*r)) for v, r in zip(WALK_SHAPE, WALK_SHAPE_SPREAD)]
+        self._walk_shapes = [_shape("walk", subj["walk_shape"]) for subj in self.subjects]
         self._build_schedule(rng, list(activities), bout_s, duration)
         # postural sway while still (its own random stream: the rest of the session is unchanged)
         rs = np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(b"activities/sway"), 1]))
@@ -203,7 +287,9 @@ class Activities(Scenario):
                     heading = new_heading
                     b = self._draw_bout(rng, act, si, t, dur, heading, pos.copy(), h + subj["height_m"], p)
                     bouts.append(b)
-                    pos = pos + b["advance"] * np.array([np.cos(heading), np.sin(heading)])
+                    c, s_ = np.cos(heading), np.sin(heading)
+                    pos = pos + np.array([[c, -s_], [s_, c]]) @ b["advance"]
+                    heading = heading + b["turned"]
                     t += dur
                     prev = {"label": act, "pitch": p, "height": h + subj["height_m"], "subject": si}
                 if done:
@@ -235,7 +321,9 @@ class Activities(Scenario):
         if act in ("walk", "run", "sprint", "jump"):
             f = s[f"{act}_hz"]
             peak = s[f"{act}_peak_mg"] / 1000 * GRAVITY
-            b.update(step_hz=f, peak=peak, shape=_band_limited(SHAPES[act], f), v=s.get(f"{act}_mps", 0.0),
+            v = s.get(f"{act}_mps", 0.0)
+            shape = self._walk_shapes[si] if act == "walk" else SHAPES[act]
+            b.update(step_hz=f, peak=peak, shape=_band_limited(shape, f), v=v,
                      sway=s["sway_m"] * (0.0 if act == "jump" else (0.6 if act != "walk" else 1.0)),
                      surge=0.01 if act != "jump" else 0.0)
         elif act == "bike":
@@ -257,8 +345,111 @@ class Activities(Scenario):
                             for t in np.arange(rng.uniform(4, 10), dur - 6, rng.uniform(9, 15))]
             mag = rng.normal(0, 1, 3)
             b["field"] = (mag / np.linalg.norm(mag) * rng.uniform(10, 25)).tolist()
-        b["advance"] = self._forward(b, np.array([dur]))[0][0]
+        b["turns"] = self._draw_turns(act, b) if act in TURNS else []
+        b["turned"] = float(sum(tn["angle"] for tn in b["turns"]))
+        if b["turns"]:
+            self._turn_knots(b)
+        b["advance"] = self._path(b, np.array([dur]))[0][0]  # (2,) bout frame: forward, left
         return b
+
+    def _draw_turns(self, act, b):
+        """Turns of a walking or running bout: 90-180 deg (half of them 180 deg: the end of a
+        corridor), left or right at random, each after a straight stretch."""
+        rng, c = self._gait_rng, TURNS[act]
+        turns = []
+        t = RAMP_S + TURN_MARGIN_S
+        while True:
+            t += float(rng.uniform(*c["straight_s"]))
+            ang = np.pi if rng.random() < 0.5 else float(rng.uniform(0.5 * np.pi, np.pi))
+            ang = float(ang * rng.choice([-1.0, 1.0]))
+            T = abs(ang) / (float(rng.uniform(*c["rate_dps"])) * DEG)
+            lead = float(rng.uniform(*c["lead_s"]))
+            # sharper turns, shorter steps: the range is for 180 deg, +0.2 at 90 deg
+            r_len = min(0.95, float(rng.uniform(*c["step_length"])) + 0.2 * (np.pi - abs(ang)) / (0.5 * np.pi))
+            k_cad = float(rng.uniform(*c["cadence"]))
+            # speed = step length x cadence; vertical acceleration ~ excursion x cadence^2 with the
+            # inverted pendulum's excursion ~ step length^2
+            amp = 1 - (r_len * (1 - k_cad)) ** 2
+            tn = {"t0": t, "T": T, "angle": ang, "lead": lead, "slow": 1 - r_len * (1 - k_cad),
+                  "amp": amp, "amp_impact": 1 - r_len, "cadence": k_cad, "step_length": r_len,
+                  # step-to-step irregularity while turning: two tones each of phase and amplitude
+                  "jitter": [(float(2 * np.pi * rng.uniform(0.4, 1.2)), float(rng.uniform(*c["jitter_rad"])),
+                              float(rng.uniform(0, 2 * np.pi))) for _ in range(2)],
+                  "amp_jitter": [(float(2 * np.pi * rng.uniform(0.7, 2.0)), float(rng.uniform(0.15, 0.35)),
+                                  float(rng.uniform(0, 2 * np.pi))) for _ in range(2)]}
+            tn["b0"], tn["Tb"] = t - TURN_PAD_S, T + 2 * TURN_PAD_S
+            if (t - max(lead, TURN_PAD_S) < RAMP_S + TURN_MARGIN_S
+                    or t + T + TURN_PAD_S > b["dur"] - RAMP_S - TURN_MARGIN_S):
+                break
+            turns.append(tn)
+            t += T + TURN_PAD_S
+        return turns
+
+    # ------------------------------------------------------------------- turns
+    @staticmethod
+    def _turn_u(tn, tau):
+        """Phase (0..1) of the slow-down around a turn (TURN_PAD_S either side of the heading change)."""
+        return np.clip((tau - tn["b0"]) / tn["Tb"], 0.0, 1.0)
+
+    def _heading(self, b, tau, lead=False):
+        """Walking direction (or, with ``lead``, the head's yaw, which turns ``lead`` s earlier)
+        relative to the bout heading: psi, dpsi, ddpsi (rad, rad/s, rad/s^2)."""
+        n = tau.size
+        psi, dpsi, ddpsi = np.zeros(n), np.zeros(n), np.zeros(n)
+        for tn in b["turns"]:
+            T = tn["T"]
+            u = np.clip((tau - tn["t0"] + (tn["lead"] if lead else 0.0)) / T, 0.0, 1.0)
+            s, ds, dds = _H(u), _H1(u), _H2(u)
+            psi += tn["angle"] * s
+            dpsi += tn["angle"] * ds / T
+            ddpsi += tn["angle"] * dds / T**2
+        return psi, dpsi, ddpsi
+
+    def _turn_knots(self, b):
+        """Path (bout frame, complex x + iy) at each turn's start and end."""
+        D = 0j
+        s_prev = 0.0
+        psi = 0.0
+        for tn in b["turns"]:
+            s0 = float(self._forward(b, np.array([tn["t0"]]))[0][0])
+            D = D + (s0 - s_prev) * np.exp(1j * psi)  # straight, at the bout heading + psi
+            tn["psi0"], tn["D0"] = psi, D
+            D = D + self._turn_integral(b, tn, np.array([1.0]), psi)[0]
+            tn["D1"] = D
+            s_prev = float(self._forward(b, np.array([tn["t0"] + tn["T"]]))[0][0])
+            psi += tn["angle"]
+
+    def _turn_integral(self, b, tn, u, psi0):
+        """int_0^u v (1 - slow W(u')) exp(i (psi0 + angle S(u'))) T du' (24-point Gauss-Legendre:
+        the integrand is analytic on the turn, so this is exact to rounding)."""
+        uu = u[:, None] * (_GL_X[None, :] + 1) / 2
+        ub = (tn["t0"] - tn["b0"] + tn["T"] * uu) / tn["Tb"]
+        f = (1 - tn["slow"] * _W(ub)) * np.exp(1j * (psi0 + tn["angle"] * _H(uu)))
+        return b["v"] * tn["T"] * u / 2 * (f @ _GL_W)
+
+    def _path(self, b, tau):
+        """Walking path in the bout frame: position (n, 2), velocity, acceleration."""
+        x, dx, ddx = self._forward(b, tau)
+        n = tau.size
+        if not b.get("turns"):
+            z = np.zeros(n)
+            return np.column_stack([x, z]), np.column_stack([dx, z]), np.column_stack([ddx, z])
+        psi, dpsi, _ = self._heading(b, tau)
+        u_dir = np.exp(1j * psi)
+        D = x.astype(complex)  # before the first turn
+        for tn in b["turns"]:
+            after = tau >= tn["t0"] + tn["T"]
+            inside = (tau > tn["t0"]) & ~after
+            if np.any(after):
+                s1 = float(self._forward(b, np.array([tn["t0"] + tn["T"]]))[0][0])
+                D[after] = tn["D1"] + (x[after] - s1) * np.exp(1j * (tn["psi0"] + tn["angle"]))
+            if np.any(inside):
+                u = np.clip((tau[inside] - tn["t0"]) / tn["T"], 0.0, 1.0)
+                D[inside] = tn["D0"] + self._turn_integral(b, tn, u, tn["psi0"])
+        V = dx * u_dir
+        A = ddx * u_dir + 1j * dx * dpsi * u_dir
+        c = lambda z: np.column_stack([z.real, z.imag])
+        return c(D), c(V), c(A)
 
     @staticmethod
     def _vibration(rng, n, f_lo, f_hi, rms):
@@ -274,6 +465,12 @@ class Activities(Scenario):
         if b["label"] in ("walk", "run", "sprint", "jump"):
             d.update(step_hz=b["step_hz"], step_period_ms=1000 / b["step_hz"], peak_mg=b["peak"] / GRAVITY * 1000,
                      speed_mps=b["v"])
+            if b.get("turns"):
+                d["turns"] = [{"t_start_s": b["t0"] + tn["t0"], "duration_s": tn["T"],
+                               "angle_deg": float(np.degrees(tn["angle"])), "head_lead_s": tn["lead"],
+                               "speed_drop": tn["slow"], "step_length_ratio": tn["step_length"],
+                               "step_amplitude_drop": tn["amp"],
+                               "cadence_drop": tn["cadence"]} for tn in b["turns"]]
         elif b["label"] == "bike":
             d.update(cadence_rpm=b["step_hz"] * 30, speed_mps=b["v"])
         elif b["label"] == "drive":
@@ -289,6 +486,13 @@ class Activities(Scenario):
         E = np.where(mid, r * smoothstep_integral(tau / r),
                      r * smoothstep_integral((dur - r) / r) + r * (0.5 - smoothstep_integral(np.clip((dur - tau) / r, 0, 1))))
         x, dx, ddx = v * E, v * e, v * de
+        for tn in b.get("turns", ()):
+            # turns lie inside the envelope's plateau (e = 1): speed v (1 - slow W(u))
+            u = self._turn_u(tn, tau)
+            k, T = tn["slow"] * v, tn["Tb"]
+            x = x - k * T * _WI(u)
+            dx = dx - k * _W(u)
+            ddx = ddx - k * _W1(u) / T
         if "speed_mod" in b:
             W, X1 = b["speed_mod"]
             u = np.clip(tau - r, 0.0, dur - 2 * r)
@@ -310,15 +514,49 @@ class Activities(Scenario):
             m += eps * np.sin(w * tau + ph)
             dm += eps * w * np.cos(w * tau + ph)
             ddm -= eps * w * w * np.sin(w * tau + ph)
+        turns = b.get("turns", ())
         A, dA, ddA = e * m, de * m + e * dm, dde * m + 2 * de * dm + e * ddm
+        Ah, dAh, ddAh = A, dA, ddA  # the same for the step shape's impact harmonics (k >= 3)
+        for tn in turns:
+            # turning: smaller steps, uneven from step to step: gains 1 - drop W(u) + W(u) sum b sin
+            # for the pendular (k <= 2) and the impact (k >= 3) harmonics of the step shape
+            u = self._turn_u(tn, tau)
+            T = tn["Tb"]
+            w_, dw_, ddw_ = _W(u), _W1(u) / T, _W2(u) / T**2
+            for key in ("amp", "amp_impact"):
+                g, dg, ddg = 1 - tn[key] * w_, -tn[key] * dw_, -tn[key] * ddw_
+                for om, bj, ph in tn["amp_jitter"]:
+                    bj = bj * (1 - tn[key])
+                    sn, cs = np.sin(om * tau + ph), np.cos(om * tau + ph)
+                    g = g + bj * w_ * sn
+                    dg = dg + bj * (dw_ * sn + w_ * om * cs)
+                    ddg = ddg + bj * (ddw_ * sn + 2 * dw_ * om * cs - w_ * om * om * sn)
+                if key == "amp":
+                    A, dA, ddA = A * g, dA * g + A * dg, ddA * g + 2 * dA * dg + A * ddg
+                else:
+                    Ah, dAh, ddAh = Ah * g, dAh * g + Ah * dg, ddAh * g + 2 * dAh * dg + Ah * ddg
         f0 = b["step_hz"]
         fm, dlt = b["fm"]
         wm = 2 * np.pi * fm
         th = 2 * np.pi * f0 * tau + (2 * np.pi * f0 * dlt / wm) * np.sin(wm * tau) + b["phase0"]
         dth = 2 * np.pi * f0 * (1 + dlt * np.cos(wm * tau))
         ddth = -2 * np.pi * f0 * dlt * wm * np.sin(wm * tau)
-        x, dx, ddx = self._forward(b, tau)
-        pos[:, 0], vel[:, 0], acc[:, 0] = x, dx, ddx
+        for tn in turns:
+            # turning: slower steps (cadence -cadence W(u)) with an irregular rhythm (phase jitter)
+            u = self._turn_u(tn, tau)
+            T = tn["Tb"]
+            w_, dw_, ddw_ = _W(u), _W1(u) / T, _W2(u) / T**2
+            k = 2 * np.pi * f0 * tn["cadence"]
+            th = th - k * T * _WI(u)
+            dth = dth - k * w_
+            ddth = ddth - k * dw_
+            for om, aj, ph in tn["jitter"]:
+                sn, cs = np.sin(om * tau + ph), np.cos(om * tau + ph)
+                th = th + aj * w_ * sn
+                dth = dth + aj * (dw_ * sn + w_ * om * cs)
+                ddth = ddth + aj * (ddw_ * sn + 2 * dw_ * om * cs - w_ * om * om * sn)
+        # surge (forward) and sway (left) oscillations in the walking direction's frame
+        osc, dosc, ddosc = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2))
         if f0 > 0:
             w0 = 2 * np.pi * f0
             if b["shape"] is not None:
@@ -327,17 +565,19 @@ class Activities(Scenario):
                 #   dz = A' P - A theta' Q,  d2z = A'' P - (2 A' theta' + A theta'') Q - A theta'^2 R
                 e1 = np.exp(1j * th)
                 zk = np.ones_like(e1)
-                P, Qs, R = np.zeros(n), np.zeros(n), np.zeros(n)
+                P, Qs, R = np.zeros((2, n)), np.zeros((2, n)), np.zeros((2, n))
                 for k, ck in enumerate(b["shape"], start=1):
                     zk = zk * e1
                     amp = -b["peak"] * abs(ck) / (k * w0) ** 2
                     w = zk * np.exp(1j * np.angle(ck))
-                    P += amp * w.real
-                    Qs += (amp * k) * w.imag
-                    R += (amp * k * k) * w.real
-                pos[:, 2] += A * P
-                vel[:, 2] += dA * P - A * dth * Qs
-                acc[:, 2] += ddA * P - (2 * dA * dth + A * ddth) * Qs - A * dth**2 * R
+                    j = 0 if k <= 2 else 1
+                    P[j] += amp * w.real
+                    Qs[j] += (amp * k) * w.imag
+                    R[j] += (amp * k * k) * w.real
+                for j, (a_, da_, dda_) in enumerate(((A, dA, ddA), (Ah, dAh, ddAh))):
+                    pos[:, 2] += a_ * P[j]
+                    vel[:, 2] += da_ * P[j] - a_ * dth * Qs[j]
+                    acc[:, 2] += dda_ * P[j] - (2 * da_ * dth + a_ * ddth) * Qs[j] - a_ * dth**2 * R[j]
             else:  # bike: sinusoidal bounce at the pedal-stroke rate
                 amp = -b["peak"] / w0**2
                 z, dz, ddz = harmonic(amp * A, amp * dA, amp * ddA, th, dth, ddth)
@@ -346,15 +586,28 @@ class Activities(Scenario):
                 acc[:, 2] += ddz
             if b["sway"]:
                 y, dy, ddy = harmonic(b["sway"] * A, b["sway"] * dA, b["sway"] * ddA, th / 2, dth / 2, ddth / 2)
-                pos[:, 1] += y
-                vel[:, 1] += dy
-                acc[:, 1] += ddy
+                osc[:, 1], dosc[:, 1], ddosc[:, 1] = y, dy, ddy
             if b["surge"]:
                 s0 = b["surge"]
                 xx, dxx, ddxx = harmonic(s0 * A, s0 * dA, s0 * ddA, th + 1.3, dth, ddth)
-                pos[:, 0] += xx
-                vel[:, 0] += dxx
-                acc[:, 0] += ddxx
+                osc[:, 0], dosc[:, 0], ddosc[:, 0] = xx, dxx, ddxx
+        # the walking path (straight, or turning) plus the oscillations carried along with it
+        P, V, Acc = self._path(b, tau)
+        if turns:
+            psi_b, dpsi_b, ddpsi_b = self._heading(b, tau)
+            c, s_ = np.cos(psi_b), np.sin(psi_b)
+            rot = lambda z: np.column_stack([c * z[:, 0] - s_ * z[:, 1], s_ * z[:, 0] + c * z[:, 1]])
+            perp = lambda z: np.column_stack([-z[:, 1], z[:, 0]])  # J z (90 deg to the left)
+            Ro, Rdo, Rddo = rot(osc), rot(dosc), rot(ddosc)
+            P = P + Ro
+            V = V + Rdo + dpsi_b[:, None] * perp(Ro)
+            Acc = (Acc + Rddo + 2 * dpsi_b[:, None] * perp(Rdo) + ddpsi_b[:, None] * perp(Ro)
+                   - (dpsi_b**2)[:, None] * Ro)
+        else:
+            P, V, Acc = P + osc, V + dosc, Acc + ddosc
+        pos[:, :2] += P
+        vel[:, :2] += V
+        acc[:, :2] += Acc
         for fv, av, ax, ph in b["vib"]:
             w = 2 * np.pi * fv
             amp = -av / w**2
@@ -370,6 +623,11 @@ class Activities(Scenario):
             yaw, dyaw, _ = harmonic(o["yaw"] * A, o["yaw"] * dA, o["yaw"] * ddA, th / 2 + 2.0, dth / 2, ddth / 2)
         else:
             pitch = dpitch = roll = droll = yaw = dyaw = np.zeros(n)
+        if turns:
+            # the head turns with the body, 'lead' s ahead of it (it anticipates the new direction)
+            hy, dhy, _ = self._heading(b, tau, lead=True)
+            yaw = yaw + hy
+            dyaw = dyaw + dhy
         if b.get("glances"):
             yaw = yaw.copy()
             dyaw = dyaw.copy()

@@ -266,3 +266,89 @@ def test_simulated_walking_resembles_the_real_ear_worn_recording(acts):
     assert 1000 / 2.1 <= real_period_ms <= 1000 / 1.7          # the simulator's cadence range
     assert min(periods) < real_period_ms * 1.1 and max(periods) > real_period_ms * 0.9
     assert 220 <= real_peak <= 560 + 100                        # the simulator's peak range (+ sd)
+
+
+# ------------------------------------------------------------------ turns while walking
+def _turn_windows(acts, label):
+    for b in acts.truth_meta["bouts"]:
+        if b["label"] == label:
+            for tn in b.get("turns", ()):
+                yield b, tn
+
+
+def test_walks_and_runs_turn_90_to_180_degrees(acts):
+    walks = [b for b in acts.truth_meta["bouts"] if b["label"] == "walk"]
+    assert walks and all(len(b.get("turns", ())) >= 1 for b in walks)
+    tr = acts.truth
+    t = (acts.t_ns - acts.t_ns[0]) / 1e9
+    yaw = np.unwrap(Q.to_rpy(tr["quat"])[:, 2])
+    for b, tn in list(_turn_windows(acts, "walk")) + list(_turn_windows(acts, "run")):
+        assert 90 <= abs(tn["angle_deg"]) <= 180
+        t0, t1 = tn["t_start_s"], tn["t_start_s"] + tn["duration_s"]
+        assert b["t_start_s"] + 1.5 < t0 - tn["head_lead_s"] and t1 < b["t_end_s"] - 1.5
+        # the walking direction (velocity) turns by the angle; so does the head. Both averaged
+        # over a stride (about 1 s: the sway and head oscillations are at the stride rate)
+        pre = (t > t0 - 1.6) & (t < t0 - 0.5)
+        post = (t > t1 + 0.5) & (t < t1 + 1.6)
+        v0, v1 = tr["velocity"][pre, :2].mean(axis=0), tr["velocity"][post, :2].mean(axis=0)
+        course = np.degrees(np.arctan2(v0[0] * v1[1] - v0[1] * v1[0], v0 @ v1))
+        if abs(tn["angle_deg"]) < 175:  # the sign of a 180-degree course change is ambiguous
+            assert course == pytest.approx(tn["angle_deg"], abs=5)
+        assert np.degrees(yaw[post].mean() - yaw[pre].mean()) == pytest.approx(tn["angle_deg"], abs=5)
+        # a 180-degree turn in 1-3.5 s: mean rate 50-180 deg/s
+        assert 50 <= abs(tn["angle_deg"]) / tn["duration_s"] <= 180
+
+
+def test_turning_steps_are_slower_smaller_and_the_head_leads(acts):
+    tr = acts.truth
+    t = (acts.t_ns - acts.t_ns[0]) / 1e9
+    az = tr["accel_world"][:, 2]
+    speed = np.linalg.norm(tr["velocity"][:, :2], axis=1)
+    yaw = np.unwrap(Q.to_rpy(tr["quat"])[:, 2])
+    checked = 0
+    for b, tn in _turn_windows(acts, "walk"):
+        t0, t1 = tn["t_start_s"], tn["t_start_s"] + tn["duration_s"]
+        mid = (t > t0 + 0.25 * tn["duration_s"]) & (t < t1 - 0.25 * tn["duration_s"])
+        before = (t > t0 - 5) & (t < t0 - 1.5) & (t > b["t_start_s"] + 2)
+        if before.sum() < 150:
+            continue
+        assert np.mean(speed[mid]) < (1 - 0.5 * tn["speed_drop"]) * np.mean(speed[before])
+        assert np.std(az[mid]) < 0.8 * np.std(az[before])
+        # the head is half-way through the turn head_lead_s before the walking direction is
+        # (both averaged over one stride, which removes the stride-rate sway and yaw wobble)
+        sel = (t > t0 - 3) & (t < t1 + 3)
+        v = tr["velocity"][sel, :2]
+        stride = np.ones(int(round(2 / b["step_hz"] * acts.rate_hz))) / int(round(2 / b["step_hz"] * acts.rate_hz))
+        course = np.convolve(np.unwrap(np.arctan2(v[:, 1], v[:, 0])), stride, "same")
+        head = np.convolve(yaw[sel], stride, "same")
+        ts = t[sel]
+        half = np.radians(tn["angle_deg"]) / 2
+
+        def crossing(x):
+            m = len(stride)
+            x, tt = (x[m:-m] - x[m]) * np.sign(half), ts[m:-m]  # away from the filter's edges
+            i = int(np.argmax(x >= abs(half)))
+            return tt[i - 1] + (abs(half) - x[i - 1]) / (x[i] - x[i - 1]) * (tt[i] - tt[i - 1])
+
+        assert crossing(course) - crossing(head) == pytest.approx(tn["head_lead_s"], abs=0.05)
+        checked += 1
+    assert checked >= 3
+
+
+def test_a_turn_is_exact_at_1khz(acts):
+    """Over a turn (the quadrature part of the path) acceleration double-integrates to the
+    position and the gyro integrates to the orientation."""
+    from scipy.integrate import cumulative_simpson
+
+    b, tn = next(_turn_windows(acts, "walk"))
+    t = tn["t_start_s"] - 1.0 + np.arange(int((tn["duration_s"] + 2.0) * 1000)) / 1000.0
+    mo = acts.scenario.evaluate(t)
+    v = mo["vel"][0] + cumulative_simpson(mo["acc"], x=t, axis=0, initial=0)
+    p = mo["pos"][0] + cumulative_simpson(mo["vel"], x=t, axis=0, initial=0)
+    assert np.abs(v - mo["vel"]).max() < 1e-5
+    assert np.abs(p - mo["pos"]).max() < 1e-6
+    # bout ends where the integrated path says (advance vector and heading carried over)
+    tt = np.array([b["t_end_s"] - 1e-6, b["t_end_s"] + 1e-6])
+    m2 = acts.scenario.evaluate(tt)
+    assert np.abs(m2["pos"][1] - m2["pos"][0]).max() < 1e-4
+    assert Q.angle_between(m2["quat"][:1], m2["quat"][1:])[0] < 1e-4
