@@ -113,8 +113,8 @@ def eargait(sim_record):
     for window_s in (2.0, 3.0, 4.0):
         p = replace(FeatureParams(), window_s=window_s)
         ds = build_dataset([sim_record], p)
-        model = train_supervised(ds.subset(np.isin(ds.windows["label"], SIX)))
-        for smooth in (0, 1):
+        for cov, smooth in (("full", 0), ("full", 1), ("diag", 0)):
+            model = train_supervised(ds.subset(np.isin(ds.windows["label"], SIX)), covariance=cov)
             n = k = 0
             other = {}
             for fz, bouts in recs.values():
@@ -127,7 +127,8 @@ def eargait(sim_record):
                 k += lab.size
                 for x in lab[lab != "walk"]:
                     other[str(x)] = other.get(str(x), 0) + 1
-            print(f"  {window_s:g} s windows, smoothing +-{smooth}: walk in {n}/{k} bout windows = {n / k:.3f}"
+            print(f"  {window_s:g} s windows, {'naive Bayes' if cov == 'diag' else 'full covariance'}, "
+                  f"smoothing +-{smooth}: walk in {n}/{k} bout windows = {n / k:.3f}"
                   f"  (others: {other or 'none'})")
     worst = 0.0
     for (speed, side), (fz, bouts) in recs.items():

@@ -78,15 +78,14 @@ _common_train = [
                  help="Feature level: per-window features, or per-event peak_mg/period_ms (the thesis's)."),
     click.option("--features", "feature_names", default=None,
                  help="Comma-separated feature names (units: headmon.classify.features). Default: peak_mg,period_ms "
-                      "(event level) or cadence_spm,acc_rms_u,acc_rms_h,jerk_rms,gyro_rms_h (window level)."),
+                      "(event level) or cadence_spm,acc_rms_u,acc_rms_h,gyro_rms_h,turn_rate_dps (window level)."),
     click.option("--log-features", default=None,
                  help="Comma-separated features used as natural logs. Default: acc_rms_u,acc_rms_h,gyro_rms_h,"
-                      "turn_rate_dps,jerk_rms where used (window level), none (event level)."),
+                      "jerk_rms where used (window level), none (event level)."),
     click.option("--naive-bayes", is_flag=True, help="Diagonal covariances (naive Bayes, eq. 22) instead of full (eq. 23)."),
     click.option("--only", default=None, help="Comma-separated classes to keep (e.g. walk,run); other windows are ignored."),
     click.option("--window", type=float, default=None,
-                 help="Evidence window length in s [default: 2.0, the thesis's; 4 s keeps a head turn together "
-                      "with steps]."),
+                 help="Evidence window length in s [default: 2.0, the thesis's evidence windows]."),
     click.option("--hop", type=float, default=None, help="Window start-to-start distance in s [default: = --window]."),
     click.option("--min-purity", type=float, default=0.8, show_default=True,
                  help="Use only windows whose majority label covers at least this fraction of samples."),

@@ -15,6 +15,19 @@ from __future__ import annotations
 import numpy as np
 
 
+def turn_spans_ns(sess, pad_s=1.0):
+    """``(start_ns, end_ns)`` of every turn within the session's walking and running bouts
+    (``truth_meta["bouts"][i]["turns"]``), widened by ``pad_s`` either side (the steps slow
+    down before a turn and the head turns ahead of the body)."""
+    t0 = int(sess.start_time_ns)
+    spans = []
+    for b in sess.truth_meta.get("bouts", []):
+        for tn in b.get("turns", ()):
+            spans.append((t0 + int(round((tn["t_start_s"] - pad_s) * 1e9)),
+                          t0 + int(round((tn["t_start_s"] + tn["duration_s"] + pad_s) * 1e9))))
+    return spans
+
+
 def simulated_session(seed=1, subjects=8, activities=None, source="truth", fuse_params=None, **sim_kw):
     """One simulated ``activities`` session as a labelled recording dict (see
     :func:`headmon.classify.train.build_dataset`); labels and subjects per sample."""
@@ -27,7 +40,7 @@ def simulated_session(seed=1, subjects=8, activities=None, source="truth", fuse_
     tr = sess.truth
     t = np.asarray(sess.t_ns, dtype=np.int64)
     rec = {"t_ns": t, "label": np.asarray(tr["label"]).astype(str), "subject": np.asarray(tr["subject"]).astype(str),
-           "session": f"sim-activities-seed{seed}"}
+           "session": f"sim-activities-seed{seed}", "turns_ns": turn_spans_ns(sess)}
     if source == "truth":
         rec.update(accel_world=tr["accel_world"], gyro=tr["gyro"], quat=tr["quat"])
         return rec

@@ -18,17 +18,29 @@ from headmon.errors import ConfigError, DegenerateInput, InputError
 
 THESIS_FEATURES = ("peak_mg", "period_ms")
 # Window features of the default model: step rate, vertical and horizontal acceleration
-# energy, jerk and nodding/tilting rate. Step regularity and head-turn rate are computed and
-# written but left out by default: real walking turns (eargait: a 180-degree turn in every
-# bout) and is less regular than the simulator's, and with them a model trained on
-# simulated data mistook real turning windows for driving or cycling.
-DEFAULT_WINDOW_FEATURES = ("cadence_spm", "acc_rms_u", "acc_rms_h", "jerk_rms", "gyro_rms_h")
-DEFAULT_LOG_FEATURES = ("acc_rms_u", "acc_rms_h", "gyro_rms_h", "turn_rate_dps", "jerk_rms")
+# energy, nodding/tilting rate and head-turn rate.
+# - Turn rate: the simulator's walks and runs turn (90-180 deg, with slower, shorter and
+#   less regular steps, see headmon.simulate.activities), so a window turning at 60-90
+#   deg/s with little vertical bounce is walking in the training data, and the turn rate is
+#   what tells it from driving or cycling (whose heads turn only in brief glances). It is
+#   used on a linear scale: it is near 0 for most windows of every class, and a logarithm
+#   would stretch meaningless differences between 0.3 and 3 deg/s (sensor noise, fusion
+#   residue) over a wide range. (Simulated leave-one-subject-out, 2 s windows: turning walk
+#   windows recognised 100 % with it, 82 % without.)
+# - Jerk and step regularity are computed and written but left out by default. Jerk is
+#   set by the highest frequencies the sensor chain passes (anti-alias filter, sample rate,
+#   the fusion's FIR) and by the mount (ear, forehead, headband), more than by the
+#   activity, so a model for other devices should not lean on it; with it, a model trained
+#   on simulated data rejected real ear-worn walking whose jerk-to-bounce ratio differs
+#   from the simulated walkers'. Without it the simulated six-activity accuracy drops from
+#   ~0.99 to ~0.97 (cycling vs driving, bike recall ~0.93).
+DEFAULT_WINDOW_FEATURES = ("cadence_spm", "acc_rms_u", "acc_rms_h", "gyro_rms_h", "turn_rate_dps")
+DEFAULT_LOG_FEATURES = ("acc_rms_u", "acc_rms_h", "gyro_rms_h", "jerk_rms")
 # Smallest class spread per feature (diagonal loading, see fit_supervised): what one
 # person's gait varies by from day to day and device to device, so that a model trained on
 # the simulator's clean bouts still accepts real recordings. "log" applies to every log
 # feature (0.25 = +-28 %).
-DEFAULT_MIN_SD = {"cadence_spm": 8.0, "step_regularity": 0.08, "peak_mg": 60.0, "period_ms": 30.0,
+DEFAULT_MIN_SD = {"cadence_spm": 8.0, "step_regularity": 0.08, "turn_rate_dps": 5.0, "peak_mg": 60.0, "period_ms": 30.0,
                   "peak_mg_mean": 60.0, "period_ms_mean": 30.0, "n_events": 1.0, "log": 0.25}
 
 

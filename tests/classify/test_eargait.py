@@ -6,6 +6,9 @@ The hearing-aid frame is mapped onto FLU by :func:`headmon.classify.tilt.mount_r
 the 200 Hz recordings are decimated to the headmon device's 100 Hz, and headmon.fuse (VQF,
 6-axis) removes gravity. Every walking bout of the data set is a walk down a corridor, a
 180-degree turn (about 2 s at 60-85 deg/s) and the walk back.
+
+The model is trained on the simulator's data only (its default window features, 2 s
+windows); nothing of the eargait data is used to fit it.
 """
 from __future__ import annotations
 
@@ -122,8 +125,9 @@ def test_real_walking_is_walking_for_a_model_trained_on_simulated_data(ear, sim_
     with capsys.disabled():
         for wnd, ((raw, n), (sm, _)) in figures.items():
             print(f"\neargait walking-bout windows ({wnd:g} s, {n}): walk {raw:.3f}, with +-1 window smoothing {sm:.3f}")
-    # 4 s windows: the bouts' 180-degree turns share their window with steps
+    # the thesis's 2 s windows, raw (no smoothing): a whole window can be inside the bout's
+    # 180-degree turn (60-85 deg/s, little and irregular vertical acceleration); the
+    # simulator's walks turn too, so such windows are walking to the model (issue 8: >= 95 %)
+    assert figures[2.0][0][0] >= 0.95
+    # 4 s windows: the turns share their window with steps
     assert figures[4.0][0][0] >= 0.95
-    # the thesis's 2 s windows: a whole window can be turning in place (low, irregular
-    # vertical acceleration: closer to the simulator's cycling/driving than to its walks)
-    assert figures[2.0][0][0] >= 0.85 and figures[2.0][1][0] >= 0.92

@@ -32,9 +32,23 @@ def _thesis_gaps():
 
 
 @pytest.fixture(scope="module")
-def sim_truth():
+def sim_truth_record():
     """Eight subjects, every activity once (about 50 min at 100 Hz), true signals."""
-    return build_dataset([simulated_session(seed=1, subjects=8, source="truth")])
+    return simulated_session(seed=1, subjects=8, source="truth")
+
+
+@pytest.fixture(scope="module")
+def sim_truth(sim_truth_record):
+    return build_dataset([sim_truth_record])
+
+
+def _turning(ds, rec):
+    """Windows that overlap a turn of a walking or running bout."""
+    w = ds.windows
+    out = np.zeros(len(w["window"]), bool)
+    for a, b in rec["turns_ns"]:
+        out |= (w["t_start_ns"] < b) & (w["t_end_ns"] > a)
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -50,11 +64,15 @@ def test_thesis_gaps_are_what_table_5_1_shows():
     assert corr == pytest.approx(0.0106, rel=0.01)        # run covariance -213 vs -251
 
 
-def test_table_5_1_in_kind_em_agrees_with_supervised(sim_truth):
+def test_table_5_1_in_kind_em_agrees_with_supervised(sim_truth, sim_truth_record):
     """Eight simulated subjects' walk and run events: EM (Figure 2.6, no labels) finds the
-    same Gaussians as supervised training, at least as closely as the thesis's did."""
+    same Gaussians as supervised training, at least as closely as the thesis's did.
+    Steady gait, as Table 5.1's: windows overlapping a turn (whose short, slow steps are
+    neither class's Gaussian) are left out."""
     ds = sim_truth
-    wr = ds.subset(np.isin(ds.windows["label"], ["walk", "run"]) & (ds.windows["purity"] >= 0.99))
+    turning = _turning(ds, sim_truth_record)
+    assert 0.03 < turning[ds.windows["label"] == "walk"].mean() < 0.4  # the walks do turn
+    wr = ds.subset(np.isin(ds.windows["label"], ["walk", "run"]) & (ds.windows["purity"] >= 0.99) & ~turning)
     sup = train_supervised(wr, level="event", min_sd=None)
     em, r = train_em(wr, 2, level="event")
     assert r.converged and r.n_iter >= 2 and np.isfinite(r.loglik)
