@@ -49,13 +49,18 @@ def table_5_2():
     print(f"  ratio {r:.4e} (thesis 3.9327e7, {100 * (r / 3.9327e7 - 1):+.2f} %)")
 
 
-def table_5_1(ds):
+def table_5_1(ds, rec):
     from headmon.classify.train import train_em, train_supervised
 
-    wr = ds.subset(np.isin(ds.windows["label"], ["walk", "run"]) & (ds.windows["purity"] >= 0.99))
+    # steady gait, as Table 5.1's: windows overlapping a turn of a walking/running bout are left out
+    w = ds.windows
+    turning = np.zeros(len(w["window"]), bool)
+    for a, b in rec["turns_ns"]:
+        turning |= (w["t_start_ns"] < b) & (w["t_end_ns"] > a)
+    wr = ds.subset(np.isin(w["label"], ["walk", "run"]) & (w["purity"] >= 0.99) & ~turning)
     sup = train_supervised(wr, level="event", min_sd=None)
     em, r = train_em(wr, 2, level="event")
-    print("2. Table 5.1 in kind (simulated, 8 subjects, true signals): supervised | EM"
+    print("2. Table 5.1 in kind (simulated, 8 subjects, true signals, steady gait): supervised | EM"
           f" ({r.n_iter} iterations, log-likelihood {r.loglik:.1f}, converged {r.converged})")
     thesis = {"walk": ((369.3, 263.58, 10460, 931, -521), (368.36, 263.59, 9632.8, 917.5, -527.1)),
               "run": ((1043.1, 356.3, 12431, 1040, -213), (1043.7, 356.3, 12205, 1057, -251))}
@@ -237,7 +242,7 @@ def main():
     table_5_2()
     truth = simulated_session(seed=1, subjects=args.subjects, source="truth")
     ds_truth = build_dataset([truth])
-    table_5_1(ds_truth)
+    table_5_1(ds_truth, truth)
     loso_block(f"simulated activities, {args.subjects} subjects, true signals", ds_truth)
     pipe = simulated_session(seed=1, subjects=args.subjects, source="pipeline")
     loso_block(f"simulated activities, {args.subjects} subjects, counts -> headmon.fuse -> features",
