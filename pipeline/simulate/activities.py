@@ -133,6 +133,16 @@ _W = (1 - np.polynomial.Polynomial([-1, 2]) ** 4) ** 3
 _W1, _W2, _WI = _W.deriv(), _W.deriv(2), _W.integ()
 _H = _WI / _WI(1.0)
 _H1, _H2 = _H.deriv(), _H.deriv(2)
+
+
+def _pv(P, u):
+    """Polynomial ``P`` at ``u`` (clipped to [0, 1]), evaluated only inside (0, 1): a bout's
+    samples are mostly outside its turns, where the value is P(0) or P(1)."""
+    out = np.where(u >= 1.0, P(1.0), P(0.0))
+    inside = (u > 0.0) & (u < 1.0)
+    if inside.any():
+        out[inside] = P(u[inside])
+    return out
 DEFAULT_BOUT_S = {"walk": 60.0, "run": 45.0, "sprint": 14.0, "bike": 60.0, "drive": 90.0, "jump": 15.0}
 
 # posture: head height (m) above the floor and baseline pitch (rad, nose down) per activity
@@ -399,7 +409,7 @@ class Activities(Scenario):
         for tn in b["turns"]:
             T = tn["T"]
             u = np.clip((tau - tn["t0"] + (tn["lead"] if lead else 0.0)) / T, 0.0, 1.0)
-            s, ds, dds = _H(u), _H1(u), _H2(u)
+            s, ds, dds = _pv(_H, u), _pv(_H1, u), _pv(_H2, u)
             psi += tn["angle"] * s
             dpsi += tn["angle"] * ds / T
             ddpsi += tn["angle"] * dds / T**2
@@ -490,9 +500,9 @@ class Activities(Scenario):
             # turns lie inside the envelope's plateau (e = 1): speed v (1 - slow W(u))
             u = self._turn_u(tn, tau)
             k, T = tn["slow"] * v, tn["Tb"]
-            x = x - k * T * _WI(u)
-            dx = dx - k * _W(u)
-            ddx = ddx - k * _W1(u) / T
+            x = x - k * T * _pv(_WI, u)
+            dx = dx - k * _pv(_W, u)
+            ddx = ddx - k * _pv(_W1, u) / T
         if "speed_mod" in b:
             W, X1 = b["speed_mod"]
             u = np.clip(tau - r, 0.0, dur - 2 * r)
@@ -522,7 +532,7 @@ class Activities(Scenario):
             # for the pendular (k <= 2) and the impact (k >= 3) harmonics of the step shape
             u = self._turn_u(tn, tau)
             T = tn["Tb"]
-            w_, dw_, ddw_ = _W(u), _W1(u) / T, _W2(u) / T**2
+            w_, dw_, ddw_ = _pv(_W, u), _pv(_W1, u) / T, _pv(_W2, u) / T**2
             for key in ("amp", "amp_impact"):
                 g, dg, ddg = 1 - tn[key] * w_, -tn[key] * dw_, -tn[key] * ddw_
                 for om, bj, ph in tn["amp_jitter"]:
@@ -545,9 +555,9 @@ class Activities(Scenario):
             # turning: slower steps (cadence -cadence W(u)) with an irregular rhythm (phase jitter)
             u = self._turn_u(tn, tau)
             T = tn["Tb"]
-            w_, dw_, ddw_ = _W(u), _W1(u) / T, _W2(u) / T**2
+            w_, dw_, ddw_ = _pv(_W, u), _pv(_W1, u) / T, _pv(_W2, u) / T**2
             k = 2 * np.pi * f0 * tn["cadence"]
-            th = th - k * T * _WI(u)
+            th = th - k * T * _pv(_WI, u)
             dth = dth - k * w_
             ddth = ddth - k * dw_
             for om, aj, ph in tn["jitter"]:
