@@ -32,8 +32,10 @@ THESIS_FEATURES = ("peak_mg", "period_ms")
 #   the fusion's FIR) and by the mount (ear, forehead, headband), more than by the
 #   activity, so a model for other devices should not lean on it; with it, a model trained
 #   on simulated data rejected real ear-worn walking whose jerk-to-bounce ratio differs
-#   from the simulated walkers'. Without it the simulated six-activity accuracy drops from
-#   ~0.99 to ~0.97 (cycling vs driving, bike recall ~0.93).
+#   from the simulated walkers'. The cost, on simulated data (leave-one-subject-out,
+#   through headmon.fuse): six activities 0.978 instead of ~0.99, and with "still" as a
+#   seventh class driving recall 0.83 instead of 0.99 (a car's road vibration is what jerk
+#   sees); pass features=(..., "jerk_rms") for a model that only sees this device.
 DEFAULT_WINDOW_FEATURES = ("cadence_spm", "acc_rms_u", "acc_rms_h", "gyro_rms_h", "turn_rate_dps")
 DEFAULT_LOG_FEATURES = ("acc_rms_u", "acc_rms_h", "gyro_rms_h", "jerk_rms")
 # Smallest class spread per feature (diagonal loading, see fit_supervised): what one
