@@ -113,6 +113,12 @@ def _walk_share(ear, model, params, smooth=0):
 
 
 def test_real_walking_is_walking_for_a_model_trained_on_simulated_data(ear, sim_record, capsys):
+    """Full covariance (eq. 23, the default) and naive Bayes. With the full covariance the
+    figure depends on the simulated cohort it was trained on (2 s windows, simulation seeds
+    1-6: 0.87-0.97; seed 1, used here: 0.968): the real fast walkers bounce more than most
+    simulated ones, and a cohort without a vigorous walker calls some of their windows
+    running. Naive Bayes, which does not carry the simulator's feature correlations over to
+    another device, gave 0.978-0.986 for every one of those seeds."""
     from headmon.classify.train import build_dataset, train_supervised
 
     six = ["walk", "run", "sprint", "bike", "drive", "jump"]
@@ -120,14 +126,17 @@ def test_real_walking_is_walking_for_a_model_trained_on_simulated_data(ear, sim_
     for window_s in (4.0, 2.0):
         p = replace(FeatureParams(), window_s=window_s)
         ds = build_dataset([sim_record], p)
-        model = train_supervised(ds.subset(np.isin(ds.windows["label"], six)))
-        figures[window_s] = (_walk_share(ear, model, p), _walk_share(ear, model, p, smooth=1))
+        train = ds.subset(np.isin(ds.windows["label"], six))
+        model = train_supervised(train)
+        nb = train_supervised(train, covariance="diag")
+        figures[window_s] = (_walk_share(ear, model, p), _walk_share(ear, model, p, smooth=1), _walk_share(ear, nb, p))
     with capsys.disabled():
-        for wnd, ((raw, n), (sm, _)) in figures.items():
-            print(f"\neargait walking-bout windows ({wnd:g} s, {n}): walk {raw:.3f}, with +-1 window smoothing {sm:.3f}")
+        for wnd, ((raw, n), (sm, _), (nbr, _)) in figures.items():
+            print(f"\neargait walking-bout windows ({wnd:g} s, {n}): walk {raw:.3f}, with +-1 window smoothing {sm:.3f},"
+                  f" naive Bayes {nbr:.3f}")
     # the thesis's 2 s windows, raw (no smoothing): a whole window can be inside the bout's
     # 180-degree turn (60-85 deg/s, little and irregular vertical acceleration); the
     # simulator's walks turn too, so such windows are walking to the model (issue 8: >= 95 %)
-    assert figures[2.0][0][0] >= 0.95
+    assert figures[2.0][0][0] >= 0.95 and figures[2.0][2][0] >= 0.95
     # 4 s windows: the turns share their window with steps
-    assert figures[4.0][0][0] >= 0.95
+    assert figures[4.0][0][0] >= 0.95 and figures[4.0][2][0] >= 0.95
