@@ -497,8 +497,9 @@ class StageFile:
 
     # -- messages -------------------------------------------------------------------------------
     def _chunk_records(self, f, ci) -> bytes:
-        f.seek(ci.chunk_start_offset)
-        raw = f.read(ci.chunk_length)
+        """The decompressed records of one chunk. Thread-safe (pread, a decompressor per call),
+        so the next chunks decompress in worker threads while the caller decodes this one."""
+        raw = os.pread(f.fileno(), ci.chunk_length, ci.chunk_start_offset)
         if len(raw) < ci.chunk_length:
             raise InputError(f"{self.path}: byte {ci.chunk_start_offset}: chunk runs past the end of the file")
         op, _ = struct.unpack_from("<BQ", raw)
@@ -511,7 +512,7 @@ class StageFile:
         (rlen,) = struct.unpack_from("<Q", raw, pos)
         data = raw[pos + 8:pos + 8 + rlen]
         if comp == "zstd":
-            data = self._dctx.decompress(data, max_output_size=usize)
+            data = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
         elif comp == "lz4":
             import lz4.frame
             data = lz4.frame.decompress(data)
@@ -557,15 +558,12 @@ class StageFile:
         if lay is None:
             raise InputError(f"{self.path}: {topic} ({sname}) is not a fixed-layout message; use events()")
         pend_t, pend_b, pend_n = [], [], 0
+        wanted = [ci for ci in self.chunk_indexes if cid in ci.message_index_offsets
+                  and (start_ns is None or ci.message_end_time >= start_ns)
+                  and (end_ns is None or ci.message_start_time <= end_ns)]
         with open(self.path, "rb") as f:
-            for ci in self.chunk_indexes:
-                if cid not in ci.message_index_offsets:
-                    continue
-                if start_ns is not None and ci.message_end_time < start_ns:
-                    continue
-                if end_ns is not None and ci.message_start_time > end_ns:
-                    continue
-                t, b = self._decode_chunk(self._chunk_records(f, ci), cid, msgtype)
+            for data in _prefetched(lambda ci: self._chunk_records(f, ci), wanted):
+                t, b = self._decode_chunk(data, cid, msgtype)
                 if isinstance(b, list):
                     b = self._bodies_to_array(b, lay)
                 if start_ns is not None or end_ns is not None:
@@ -595,9 +593,8 @@ class StageFile:
 
     @staticmethod
     def _finish_batch(msgtype, ts, bs):
-        t = np.concatenate(ts)
-        parts = [msgdefs.decode_batch(msgtype, b) for b in bs]
-        d = {k: np.concatenate([p[k] for p in parts]) if len(parts) > 1 else parts[0][k] for k in parts[0]}
+        t = np.concatenate(ts) if len(ts) > 1 else ts[0]
+        d = msgdefs.decode_batch(msgtype, list(bs))
         if len(t) > 1 and np.any(np.diff(t) < 0):  # chunks from other writers may interleave
             o = np.argsort(t, kind="stable")
             t = t[o]
@@ -635,6 +632,29 @@ class StageFile:
                     out.append({"log_time": int(lt), "sample_index": m["sample_index"], "kind": m["kind"], "detail": detail})
         out.sort(key=lambda e: e["log_time"])
         return out
+
+
+def _prefetched(fn, items, workers=2, ahead=3):
+    """``map(fn, items)`` with up to ``ahead`` calls running in worker threads, in order."""
+    import collections
+    import itertools
+    from concurrent.futures import ThreadPoolExecutor
+    if len(items) <= 1:
+        yield from map(fn, items)
+        return
+    it = iter(items)
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="mcap-read") as pool:
+        pending = collections.deque(pool.submit(fn, x) for x in itertools.islice(it, ahead))
+        try:
+            while pending:
+                fut = pending.popleft()
+                nxt = next(it, None)
+                if nxt is not None:
+                    pending.append(pool.submit(fn, nxt))
+                yield fut.result()
+        finally:
+            for fut in pending:
+                fut.cancel()
 
 
 def _read_stream(raw):

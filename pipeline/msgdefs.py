@@ -232,17 +232,40 @@ def fill_batch(arr: np.ndarray, msgtype: str, log_time, fields: dict):
             v[:] = np.asarray(fields[name]).reshape(v.shape)
 
 
-def decode_batch(msgtype: str, arr: np.ndarray) -> dict:
-    """API arrays from a structured array of message bodies (inverse of encode_batch)."""
+def decode_batch(msgtype: str, arr) -> dict:
+    """API arrays from a structured array of message bodies (inverse of encode_batch).
+
+    ``arr`` may also be a list of such arrays (the chunks of one batch): each field is then
+    copied once, straight into its output array.
+    """
     lay = layout(msgtype)
+    parts = arr if isinstance(arr, list) else [arr]
+    n = sum(len(p) for p in parts)
     out = {}
     for name, kind in lay.api.items():
         if kind == "time":
-            out[name] = field_view(arr, f"{name}.sec").astype(np.int64) * 1_000_000_000 + field_view(arr, f"{name}.nanosec")
+            sec = _gather(parts, f"{name}.sec", n, np.int64)
+            sec *= 1_000_000_000
+            sec += _gather(parts, f"{name}.nanosec", n, np.int64)
+            out[name] = sec
         elif kind == "quat":
-            out[name] = field_view(arr, name)[:, _XYZW_TO_WXYZ]
+            out[name] = _gather(parts, name, n)[:, _XYZW_TO_WXYZ]
         else:
-            out[name] = field_view(arr, name).copy()
+            out[name] = _gather(parts, name, n)
+    return out
+
+
+def _gather(parts, name, n, dtype=None):
+    first = field_view(parts[0], name) if parts else None
+    if first is None:
+        raise ValueError("no parts")
+    out = np.empty((n,) + first.shape[1:], dtype or first.dtype)
+    pos = 0
+    for p in parts:
+        v = field_view(p, name) if len(p) else None
+        if v is not None:
+            out[pos:pos + len(v)] = v
+            pos += len(v)
     return out
 
 
