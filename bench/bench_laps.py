@@ -3,7 +3,7 @@
 
     .venv/bin/python bench/bench_laps.py [--seeds 6] [--laps 4] [--long-laps 60] [--no-accuracy]
 
-Accuracy (the figures of docs/laps-accuracy.md), for ``headmon.simulate`` skate sessions
+Accuracy (the figures of pipeline/laps/ACCURACY.md), for ``headmon.simulate`` skate sessions
 (ideal device: ``errors=False``), seeds 1..N, three noise variants (clean: quantisation only;
 noisy: the simulator's sensor noise; heavy: plus 0.5 m/s^2 and 0.02 rad/s white noise):
 

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
-"""Make the accuracy table of docs/fuse-accuracy.md: every fuse method on the BROAD trials.
+"""Make the accuracy table of pipeline/fuse/ACCURACY.md: every fuse method on the BROAD trials.
 
     .venv/bin/python bench/broad_table.py            # print the markdown table
-    .venv/bin/python bench/broad_table.py --write    # also rewrite docs/fuse-accuracy.md's table
+    .venv/bin/python bench/broad_table.py --write    # also rewrite pipeline/fuse/ACCURACY.md's table
 
 Scored as BROAD's own evaluation code does (headmon.fuse.evaluate): total / heading /
 inclination RMSE in degrees over the movement samples; 6-axis after removing one constant
@@ -20,7 +20,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / ".." / "shared" / "data" / "broad"
-DOC = ROOT / "docs" / "fuse-accuracy.md"
+DOC = ROOT / "pipeline" / "fuse" / "ACCURACY.md"
 BEGIN, END = "<!-- broad-table:begin -->", "<!-- broad-table:end -->"
 
 

@@ -27,7 +27,7 @@ from headmon.cli.common import echo, output_option, progress
               help="Sample rate in Hz. Default: from the device metadata, else the time stamps.")
 @click.option("--tau-acc", type=float, default=3.0, show_default=True,
               help="VQF accelerometer time constant, s (small: trust accelerometer). Use 10-20 for speed "
-                   "skating: sustained centripetal acceleration in the turns (docs/fuse-accuracy.md).")
+                   "skating: sustained centripetal acceleration in the turns (pipeline/fuse/ACCURACY.md).")
 @click.option("--tau-mag", type=float, default=9.0, show_default=True,
               help="VQF magnetometer time constant, s (small: trust magnetometer).")
 @click.option("--fir-order", type=int, default=28, show_default=True,

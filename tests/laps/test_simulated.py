@@ -1,5 +1,5 @@
 """Accuracy against the simulator's truth (headmon.simulate skate sessions, several seeds,
-clean and noisy). Figures are stated in docs/laps-accuracy.md; the limits here are the
+clean and noisy). Figures are stated in pipeline/laps/ACCURACY.md; the limits here are the
 issue's (half-lap speed) or the measured figures with margin (Kalman speed, inclination)."""
 import functools
 
@@ -90,7 +90,7 @@ def test_kalman_speed_rmse_beats_integration(variant):
         i1.append(np.sqrt(np.mean((r.speed_integrated_first - v) ** 2)))
     print(f"{variant}: Kalman speed RMSE mean {np.mean(k):.3f} max {np.max(k):.3f} m/s; integration alone "
           f"(corrected forward acceleration) mean {np.mean(i):.2f} m/s, (first pass) {np.mean(i1):.1f} m/s")
-    assert np.max(k) < 0.3           # measured max 0.22 m/s (docs/laps-accuracy.md)
+    assert np.max(k) < 0.3           # measured max 0.22 m/s (pipeline/laps/ACCURACY.md)
     assert np.all(np.array(k) < np.array(i))
     assert np.mean(k) < np.mean(i) / 3
     assert np.all(np.array(i1) > 10 * np.array(k))
