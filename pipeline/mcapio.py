@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import zstandard
 
-from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, MessageIndex, Metadata,
+from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Header, Metadata,
                           MetadataIndex, Schema, Statistics, SummaryOffset)
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -140,7 +140,6 @@ class StageWriter:
         self._t0 = None
         self._t1 = None
         import collections
-        import threading
         from concurrent.futures import ThreadPoolExecutor
         self._pool = ThreadPoolExecutor(max_workers=ZSTD_THREADS, thread_name_prefix="mcap-zstd")
         self._pending = collections.deque()

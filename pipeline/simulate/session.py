@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from headmon.device import DEFAULT_DESCRIPTOR, DeviceDescriptor, si_to_counts
+from headmon.device import DeviceDescriptor, si_to_counts
 from headmon.errors import ConfigError
 from headmon.simulate.kinematics import Categorical, magnetic_field, specific_force
 from headmon.simulate.sensor import SensorModel
@@ -48,18 +48,8 @@ EXTRA_UNITS = {"speed": "speed_mps", "track_position": "track_position_m", "refe
 
 
 def si_to_counts_fast(accel, gyro, mag, desc):
-    """``headmon.device.si_to_counts`` without the concatenation copies (same counts; a test
-    checks it): round to the LSB, saturate at the sensor's full scale, int16."""
-    sens = desc.sensitivities
-    limit = np.minimum(np.floor(desc.full_scale_si / sens), 32767)
-    n = len(accel)
-    out = np.empty((n, 9), np.int16)
-    for j, (x, k) in enumerate(((accel, 0), (gyro, 3), (mag, 6))):
-        c = np.divide(x, sens[k:k + 3])
-        np.rint(c, out=c)
-        np.clip(c, -limit[k:k + 3] - 1, limit[k:k + 3], out=c)
-        out[:, k:k + 3] = c
-    return out
+    """The device's quantisation and saturation (``headmon.device.si_to_counts``, vectorised there)."""
+    return si_to_counts(accel, gyro, mag, desc)
 
 
 def _seq(*parts):
@@ -356,36 +346,10 @@ class _SdWriter:
         self.fh.close()
 
 
-_PACKET_DTYPE = np.dtype([("sync", "u1", (2,)), ("length", "u1"), ("type", "u1"), ("seq", "<u2"),
-                          ("first", "<u4"), ("count", "u1"), ("samples", "<i2", (PACKET_SAMPLES, 9)),
-                          ("crc", "<u2")])
-assert _PACKET_DTYPE.itemsize == PACKET_BYTES
-
-
 def encode_samples_fast(raw, first_sample_index=0, seq_start=0):
-    """Vectorised ``headmon.protocol.encode_sample_stream(raw, ..., samples_per_packet=10)``:
-    the same bytes (a test checks it), built as one structured array; only the CRCs loop."""
-    import binascii
-    from headmon.protocol import SYNC, PacketType, encode_sample_stream
-    raw = np.ascontiguousarray(np.asarray(raw, dtype="<i2").reshape(-1, 9))
-    n = len(raw)
-    full = n // PACKET_SAMPLES
-    pk = np.zeros(full, _PACKET_DTYPE)
-    pk["sync"] = np.frombuffer(SYNC, np.uint8)
-    pk["length"] = 5 + PACKET_SAMPLES * 18
-    pk["type"] = int(PacketType.SAMPLES)
-    pk["seq"] = (seq_start + np.arange(full)) & 0xFFFF
-    pk["first"] = (first_sample_index + PACKET_SAMPLES * np.arange(full, dtype=np.int64)) & 0xFFFFFFFF
-    pk["count"] = PACKET_SAMPLES
-    pk["samples"] = raw[: full * PACKET_SAMPLES].reshape(full, PACKET_SAMPLES, 9)
-    view = pk.view(np.uint8).reshape(full, PACKET_BYTES)
-    body = view[:, 2:PACKET_BYTES - 2]
-    pk["crc"] = [binascii.crc_hqx(row.tobytes(), 0xFFFF) for row in body]
-    out = pk.tobytes()
-    if n > full * PACKET_SAMPLES:
-        out += encode_sample_stream(raw[full * PACKET_SAMPLES:], first_sample_index + full * PACKET_SAMPLES,
-                                    seq_start + full, PACKET_SAMPLES)
-    return out
+    """SAMPLES packets of 10 samples (``headmon.protocol.encode_sample_stream``, vectorised there)."""
+    from headmon.protocol import encode_sample_stream
+    return encode_sample_stream(raw, first_sample_index, seq_start, PACKET_SAMPLES)
 
 
 def _prefetch(iterator, depth=2):
