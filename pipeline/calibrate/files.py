@@ -26,6 +26,7 @@ from headmon.calibrate.model import Calibration, apply_calibration, from_imucal,
 from headmon.calibrate.noise import noise
 from headmon.calibrate.static import StaticParams
 from headmon.errors import ConfigError, DegenerateInput, HeadmonWarning, InputError
+from headmon.jsonvalues import read_json
 from headmon.quat import GRAVITY
 
 METHODS = ("six-pose", "ferraris", "multi-pose", "turntable", "mag")
@@ -221,12 +222,9 @@ def load_reference(path, rec, gyro):
 
 def load_regions(path):
     """imucal's session list JSON ({"x_p": {"start": i, "end": j}, ...}) -> {name: (start, stop)}."""
-    try:
-        d = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such regions file") from None
-    except ValueError as e:
-        raise InputError(f"{path}: not JSON ({e})") from None
+    d = read_json(path, "regions file", hint=" (imucal's session list: {\"x_p\": {\"start\": i, \"end\": j}, ...})")
+    if not isinstance(d, dict):
+        raise InputError(f"{path}: a regions file is a JSON object of sections ({', '.join(FERRARIS_SECTIONS)})")
     out = {}
     for k in FERRARIS_SECTIONS:
         v = d.get(k)
@@ -467,12 +465,7 @@ def noise_file(src, dst=None, *, min_duration_s=60.0, calibration: Calibration |
 # ----------------------------------------------------------------------------- imucal
 
 def import_imucal(path, device_id=None, sens_from=None) -> Calibration:
-    try:
-        d = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except ValueError as e:
-        raise InputError(f"{path}: not JSON ({e})") from None
+    d = read_json(path, "imucal calibration file")
     accel_sens = gyro_sens = None
     if sens_from is not None:
         rec_meta = _device_meta(sens_from)

@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from headmon.errors import ConfigError, InputError
+from headmon.jsonvalues import jsonable
 
 FORMAT = "headmon-calibration"
 VERSION = 1
@@ -102,7 +103,7 @@ class SensorCalibration:
         if self.g_sensitivity is not None:
             d["g_sensitivity"] = self.g_sensitivity.tolist()
             d["g_sensitivity_unit"] = "rad/s per m/s^2"
-        d.update(_jsonable(self.extra))
+        d.update(jsonable(self.extra))
         if self.sessions:
             d["sessions"] = list(self.sessions)
         return d
@@ -150,9 +151,9 @@ class Calibration:
             "device_id": self.device_id, "date": self.date, "method": self.method,
             "model": MODEL_TEXT, "comment": self.comment,
             "sensors": {s: self.sensors[s].to_dict() for s in SENSORS if s in self.sensors},
-            "residuals": {s: _jsonable(self.sensors[s].residuals) for s in SENSORS if s in self.sensors},
-            "fit_quality": {s: _jsonable(self.sensors[s].fit_quality) for s in SENSORS if s in self.sensors},
-            "history": _jsonable(self.history),
+            "residuals": {s: jsonable(self.sensors[s].residuals) for s in SENSORS if s in self.sensors},
+            "fit_quality": {s: jsonable(self.sensors[s].fit_quality) for s in SENSORS if s in self.sensors},
+            "history": jsonable(self.history),
         }
 
     def to_json(self) -> str:
@@ -322,21 +323,3 @@ def from_imucal(d: dict, device_id=None, accel_sens=None, gyro_sens=None, where=
     }
     return Calibration(device_id=device_id, sensors=sensors, date=when,
                        history=[{"date": when, "method": "import imucal", "sensors": ["accel", "gyro"]}])
-
-
-def _jsonable(x):
-    """Numpy scalars/arrays to plain JSON values (NaN/inf to None)."""
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x

@@ -11,12 +11,9 @@ event on ``/events``.
 """
 from __future__ import annotations
 
-import json
-import math
-from pathlib import Path
-
 from headmon.errors import ConfigError, InputError
 from headmon.fuse.core import FLAG_INIT, FLAG_INVALID, FLAG_MAG_REJECTED, FLAG_REST, Fuser, FuseParams
+from headmon.jsonvalues import jsonable, read_json
 
 
 def params_with_noise(params: FuseParams, noise: dict) -> FuseParams:
@@ -51,22 +48,7 @@ def params_with_noise(params: FuseParams, noise: dict) -> FuseParams:
 
 
 def load_noise(path) -> dict:
-    try:
-        return json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such noise file") from None
-    except ValueError as e:
-        raise InputError(f"{path}: not JSON ({e}); write it with `headmon calibrate noise`") from None
-
-
-def _jsonable(o):
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    if isinstance(o, dict):
-        return {k: _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    return o
+    return read_json(path, "noise file", hint="; write it with `headmon calibrate noise`")
 
 
 def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=None, batch_size=1_000_000,
@@ -154,7 +136,7 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
             "flag_counts": n_flags,
             "flags": {"bit0": "rest detected", "bit1": "magnetic disturbance detected / magnetometer rejected",
                       "bit2": "(re)initialising", "bit3": "invalid (NaN) input, estimate held"},
-            "parameters": _jsonable(params.to_dict()),
+            "parameters": jsonable(params.to_dict()),
             "noise_file_used": noise is not None,
         }
         w.add_metadata("fusion", summary)

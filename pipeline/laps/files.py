@@ -26,25 +26,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 
 import numpy as np
 
 from headmon.errors import InputError
 from headmon.laps.core import COMPARE_UNITS, HALF_LAP_UNITS, LapsParams, analyse, compare_traces
 from headmon.laps.track import Track
-
-
-def _jsonable(o):
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, np.generic):
-        return _jsonable(o.item())
-    return o
+from headmon.jsonvalues import jsonable
 
 
 def fuse_params_from_metadata(meta: dict):
@@ -127,9 +115,9 @@ def _write_parquet(path, cols: dict, units: dict, extra_meta: dict, types=None):
             arrays[k] = pa.array(v if isinstance(v, np.ndarray) else list(v))
     table = pa.table(arrays)
     meta = {b"units": json.dumps({k: units[k] for k in cols}).encode(),
-            b"headmon": json.dumps(_jsonable(extra_meta), sort_keys=True).encode()}
+            b"headmon": json.dumps(jsonable(extra_meta), sort_keys=True).encode()}
     if isinstance(extra_meta.get("track"), dict):
-        meta[b"track"] = json.dumps(_jsonable(extra_meta["track"]), sort_keys=True).encode()
+        meta[b"track"] = json.dumps(jsonable(extra_meta["track"]), sort_keys=True).encode()
     table = table.replace_schema_metadata(meta)
     with atomic_path(path, suffix=".parquet.tmp") as tmp:
         pq.write_table(table, tmp, compression="zstd")
@@ -189,8 +177,8 @@ def laps_file(src, dst, speed_out=None, compare_out=None, compare=None, track: T
                 if name in ("provenance", "laps", "track"):
                     continue
                 w.add_metadata(name, val)
-            w.add_metadata("laps", _jsonable(summary))
-            w.add_metadata("track", _jsonable(r.track.to_dict()))
+            w.add_metadata("laps", jsonable(summary))
+            w.add_metadata("track", jsonable(r.track.to_dict()))
         summary["speed_out"] = str(speed_out)
     if compare_out is not None and r.n_half_laps:
         cols = compare_traces(r, d["gyro"], which=compare)
@@ -297,8 +285,8 @@ def _laps_windowed(src, f, dst, speed_out, compare_out, compare, track, params, 
             for name, val in d0["metadata"].items():
                 if name not in ("provenance", "laps", "track"):
                     writer.add_metadata(name, val)
-            writer.add_metadata("laps", _jsonable(summary))
-            writer.add_metadata("track", _jsonable(trk_out.to_dict()))
+            writer.add_metadata("laps", jsonable(summary))
+            writer.add_metadata("track", jsonable(trk_out.to_dict()))
             writer.__exit__(None, None, None)
             writer = None
             summary["speed_out"] = str(speed_out)

@@ -50,7 +50,6 @@ median, 95th percentile and maximum go into the ``live`` metadata and the status
 from __future__ import annotations
 
 import collections
-import math
 import struct
 import time
 from dataclasses import dataclass, field
@@ -66,6 +65,7 @@ from headmon.ingest.core import AsyncWriter, DeviceStream, IngestParams, _device
 from headmon.ingest.livecap import _Link, open_port
 from headmon.ingest.serialcap import LinkReader
 from headmon.protocol import PacketType
+from headmon.jsonvalues import jsonable
 
 Q14 = 16384.0
 
@@ -596,13 +596,13 @@ class LiveSession:
                                 "fuser_restarts": [list(r) for r in self.fuser.restarts[:100]]})
         if not self.p.device_orientation:
             cal = self.cal_active
-            w.add_metadata("fusion", {"params": _jsonable(self.p.fuse.to_dict()), "source": "headmon live",
+            w.add_metadata("fusion", {"params": jsonable(self.p.fuse.to_dict()), "source": "headmon live",
                                       "input": "nominal SI (uncalibrated device counts)" if cal is None else
                                       f"calibrated ({cal.method}, device {cal.device_id})"})
             if cal is not None:
                 # not "calibration": /imu is uncalibrated, and `calibrate apply` must still accept the file
                 w.add_metadata("live_calibration", {"applied_to": "/orientation, /accel_world and the live views "
-                                                             "(not /imu)", **_jsonable(cal.to_dict())})
+                                                             "(not /imu)", **jsonable(cal.to_dict())})
         if not res.message:
             res.message = {"duration": f"recorded {self.p.duration_s} s", "stopped": "stopped on request"
                            }.get(res.reason, "")
@@ -680,18 +680,6 @@ def _merge_trackers(streams) -> dict:
     out["gap_list_truncated"] = any(d["gap_list_truncated"] for d in ds) or len(gl) > 100
     out["time_anchors"] = len(ds)
     return out
-
-
-def _jsonable(o):
-    if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, (np.floating, float)):
-        return None if not math.isfinite(float(o)) else float(o)
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    return o
 
 
 def run_live(port, output, params: LiveParams = LiveParams(), sinks=(), command=None,

@@ -26,6 +26,7 @@ from headmon.device import DeviceDescriptor, si_to_counts
 from headmon.errors import ConfigError
 from headmon.simulate.kinematics import Categorical, magnetic_field, specific_force
 from headmon.simulate.sensor import SensorModel
+from headmon.jsonvalues import jsonable
 
 CHUNK = 131_220            # samples per chunk: a multiple of 27 (SD block) and 10 (radio packet)
 PACKET_SAMPLES = 10        # the thesis's 10 Hz transmit task at 100 Hz
@@ -499,7 +500,7 @@ def write_session(sess: Session, out_dir, csv: bool = False, truth_float32: bool
         if ref_fh is not None:
             meta["files"]["reference"] = "reference.csv"
         jf, _ = atomic.open(out / "truth.json")
-        jf.write((json.dumps(_jsonable(meta), indent=1, sort_keys=True) + "\n").encode())
+        jf.write((json.dumps(jsonable(meta), indent=1, sort_keys=True) + "\n").encode())
         jf.close()
         # a shorter rerun into the same folder must not leave stale log files behind
         for old in (out / "sd").glob("log*.hmlog"):
@@ -553,22 +554,6 @@ def read_reference(out_dir):
     axis = axis.cast(axis.type.value_type) if hasattr(axis.type, "value_type") else axis
     return (tab.column("t_ns").to_numpy(), tab.column("sample_index").to_numpy(),
             tab.column("reference_rate_rad_s").to_numpy(), axis.to_numpy(zero_copy_only=False))
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.floating,)):
-        return float(x)
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    return x
 
 
 def read_truth(out_dir):
