@@ -49,6 +49,21 @@ def _atomic(path):
             os.unlink(tmp)
 
 
+def _gyro_topic(f, path) -> str:
+    """The topic a fused file's gyroscope comes from; a clear error when it is not a fused file.
+
+    ``/imu_filtered`` (the FIR-filtered IMU that ``headmon fuse`` wrote beside the
+    orientation) when present, else ``/imu``.
+    """
+    if "/accel_world" not in f.topics:
+        raise InputError(f"{path}: no /accel_world topic (topics: {', '.join(f.topics) or 'none'}); "
+                         "run `headmon fuse` on it first")
+    gtopic = "/imu_filtered" if "/imu_filtered" in f.topics else "/imu"
+    if gtopic not in f.topics:
+        raise InputError(f"{path}: no /imu topic with the gyroscope; use the output of `headmon fuse`")
+    return gtopic
+
+
 def read_fused(path):
     """Arrays of a fused MCAP: ``t_ns``, ``accel_world`` (N,3), ``gyro`` (N,3), ``quat`` (N,4) or None.
 
@@ -58,12 +73,7 @@ def read_fused(path):
     from headmon.mcapio import StageFile
 
     f = StageFile(path)
-    if "/accel_world" not in f.topics:
-        raise InputError(f"{path}: no /accel_world topic (topics: {', '.join(f.topics) or 'none'}); "
-                         "run `headmon fuse` on it first")
-    gtopic = "/imu_filtered" if "/imu_filtered" in f.topics else "/imu"
-    if gtopic not in f.topics:
-        raise InputError(f"{path}: no /imu topic with the gyroscope; use the output of `headmon fuse`")
+    gtopic = _gyro_topic(f, path)
     aw = f.read("/accel_world")
     t = np.asarray(aw["log_time"], dtype=np.int64)
     if t.size == 0:
@@ -347,12 +357,7 @@ def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, m
     model = load_model(model)
     params = params or model.params
     f = StageFile(src)
-    if "/accel_world" not in f.topics:
-        raise InputError(f"{src}: no /accel_world topic (topics: {', '.join(f.topics) or 'none'}); "
-                         "run `headmon fuse` on it first")
-    gtopic = "/imu_filtered" if "/imu_filtered" in f.topics else "/imu"
-    if gtopic not in f.topics:
-        raise InputError(f"{src}: no /imu topic with the gyroscope; use the output of `headmon fuse`")
+    gtopic = _gyro_topic(f, src)
     topics = {"gyro": gtopic, "quat": "/orientation" in f.topics}
     first = next(f.iter_batches("/accel_world", batch_size=1), None)
     if first is None or len(first["log_time"]) == 0:

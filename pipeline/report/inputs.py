@@ -185,6 +185,27 @@ def _expand(inputs):
     return out
 
 
+def _stage_inputs(inputs):
+    """``(path, kind)`` for every stage output among ``inputs`` (files, and folders expanded).
+
+    A file named on the command line must be a stage output (else a clear error); a
+    folder's other files are passed over, so a recordings folder can hold anything else.
+    """
+    for p, explicit in _expand(inputs):
+        try:
+            kind = detect_kind(p)
+        except InputError:
+            if explicit:
+                raise
+            continue
+        if kind is None:
+            if explicit:
+                raise InputError(f"{p}: not a headmon stage output that a report can show (expected raw/imu/fused/"
+                                 "speed MCAP, laps or activities Parquet, or a calibration, noise or model JSON)")
+            continue
+        yield p, kind
+
+
 def _time_range(kind, path):
     if kind in ("raw", "imu", "fused", "speed"):
         from headmon.mcapio import StageFile
@@ -256,22 +277,11 @@ def split_sessions(inputs) -> list:
         raise InputError("no inputs given; pass stage outputs (raw.mcap, fused.mcap, laps.parquet, ...) or a folder")
     items = []
     seen = set()
-    for p, explicit in _expand(inputs):
+    for p, kind in _stage_inputs(inputs):
         key = p.resolve()
         if key in seen:
             raise InputError(f"{p}: given twice")
         seen.add(key)
-        try:
-            kind = detect_kind(p)
-        except InputError:
-            if explicit:
-                raise
-            continue
-        if kind is None:
-            if explicit:
-                raise InputError(f"{p}: not a headmon stage output that a report can show (expected raw/imu/fused/"
-                                 "speed MCAP, laps or activities Parquet, or a calibration, noise or model JSON)")
-            continue
         items.append({"path": p, "kind": kind, "sha": file_sha256(p), "range": _time_range(kind, p),
                       "links": _parents(kind, p)})
     if not items:
@@ -367,18 +377,7 @@ def gather(inputs, name=None) -> Session:
         first = inputs[0]
         name = first.name if first.is_dir() else (first.parent.name or first.stem)
     s = Session(name=name)
-    for p, explicit in _expand(inputs):
-        try:
-            kind = detect_kind(p)
-        except InputError:
-            if explicit:
-                raise
-            continue
-        if kind is None:
-            if explicit:
-                raise InputError(f"{p}: not a headmon stage output that a report can show (expected raw/imu/fused/"
-                                 "speed MCAP, laps or activities Parquet, or a calibration, noise or model JSON)")
-            continue
+    for p, kind in _stage_inputs(inputs):
         if kind in s.paths:
             raise InputError(f"{p}: a second {kind} input (first: {s.paths[kind]}); a report shows one session — "
                              "use --compare A B for two sessions")
