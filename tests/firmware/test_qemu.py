@@ -7,8 +7,7 @@ back and the guest sees one pending SysTick exception for several (the NVIC pend
 one bit): on a loaded 2-core machine the firmware counted 64-100 samples per real second.
 (`-icount shift=auto` overshoots instead, up to 130 %.) So "about 500 samples in 5 s" is
 checked as 250..650; the firmware's pacing itself is exact in emulated time (one sample per
-SysTick period of 240 000 cycles at 24 MHz), and what must be exact is checked exactly. What
-must be exact is checked exactly: no CRC errors, no gaps, commands acknowledged, and the
+SysTick period of 240 000 cycles at 24 MHz). What must be exact is checked exactly: no CRC errors, no gaps, commands acknowledged, and the
 samples are bit for bit the synthetic motion the host computes (soft float on the M3 and
 x86-64 SSE give the same f32 results).
 """
