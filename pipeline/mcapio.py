@@ -59,8 +59,15 @@ def atomic_path(path, suffix=None):
     A killed or failed stage never leaves a file that make would take as up to date.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or ".tmp", dir=path.parent)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; give the name of the file to write")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or ".tmp", dir=path.parent)
+    except (PermissionError, FileExistsError, NotADirectoryError, OSError) as e:
+        why = {PermissionError: "permission denied", FileExistsError: "a file stands where a folder is needed",
+               NotADirectoryError: "a file stands where a folder is needed"}.get(type(e), e.strerror or str(e))
+        raise InputError(f"cannot write {path}: {why} in {path.parent}; choose a folder you can write to") from None
     os.close(fd)
     tmp = Path(tmp)
     try:
@@ -154,15 +161,23 @@ class StageWriter:
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        try:
-            if exc_type is None:
+        if exc_type is None:
+            try:
                 self.finish()
-            else:
-                self._pending.clear()
-                self._pool.shutdown(wait=True, cancel_futures=True)
-                self._f.close()
-        finally:
-            return self._ctx.__exit__(exc_type, exc, tb)
+            except BaseException as e:
+                # a file that could not be finished must not be renamed into place: let the
+                # temporary-file context see the error (it deletes the file), then raise it
+                self._abort()
+                self._ctx.__exit__(type(e), e, e.__traceback__)
+                raise
+            return self._ctx.__exit__(None, None, None)
+        self._abort()
+        return self._ctx.__exit__(exc_type, exc, tb)
+
+    def _abort(self):
+        self._pending.clear()
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._f.close()
 
     def _emit(self, record) -> int:
         b = RecordBuilder()

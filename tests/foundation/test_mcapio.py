@@ -151,6 +151,19 @@ def test_atomic_output_leaves_nothing_on_failure(tmp_path):
     assert not target.exists() and list(tmp_path.iterdir()) == []
 
 
+
+def test_an_error_while_finishing_is_raised_and_leaves_no_file(tmp_path):
+    """The summary is written on leaving the block; if that fails, no half file is renamed into place."""
+    target = tmp_path / "out.mcap"
+    with pytest.raises(OSError, match="disk full"):
+        with StageWriter(target) as w:
+            w.write("/imu", "Imu", np.array([T0]), sample_index=[0], accel=[[0, 0, 9.8]], gyro=[[0, 0, 0]], mag=[[1, 2, 3]])
+
+            def full():
+                raise OSError("disk full")
+            w.finish = full
+    assert list(tmp_path.iterdir()) == []
+
 def test_decreasing_times_rejected(tmp_path):
     with pytest.raises(ValueError, match="must not decrease"):
         with StageWriter(tmp_path / "x.mcap") as w:
