@@ -72,24 +72,36 @@ class LogHeader:
         return body + struct.pack("<I", zlib.crc32(body))
 
     @classmethod
-    def unpack(cls, data: bytes, where: str = "header") -> "LogHeader":
-        """Parse and check a header; raises InputError saying what is wrong."""
+    def unpack(cls, data: bytes, where: str = "header", check_crc: bool = True) -> "LogHeader":
+        """Parse and check a header; raises InputError saying what is wrong.
+
+        The CRC is checked before any field is interpreted (a flipped version byte is
+        corruption, :class:`HeaderCorrupt`, not a newer format). ``check_crc=False`` parses the
+        fields of a header known to be corrupt (their values are unverified).
+        """
         if len(data) < HEADER_SIZE:
             raise InputError(f"{where}: file too short for a log header ({len(data)} of {HEADER_SIZE} bytes)")
         if data[:8] != MAGIC:
             raise InputError(f"{where}: byte 0: not a headmon SD log (magic {data[:8]!r})")
+        if check_crc:
+            (crc,) = struct.unpack_from("<I", data, 508)
+            if zlib.crc32(data[:508]) != crc:
+                raise HeaderCorrupt(f"{where}: byte 508: log header CRC mismatch (header corrupt)")
         v = HEADER_STRUCT.unpack_from(data)
-        if v[1] != FORMAT_VERSION:
+        if not check_crc:     # a corrupt header: take what its fields say, unverified
+            pass
+        elif v[1] != FORMAT_VERSION:
             raise InputError(f"{where}: byte 8: SD log format version {v[1]} is not supported "
                              f"(this headmon reads version {FORMAT_VERSION}); upgrade headmon")
-        (crc,) = struct.unpack_from("<I", data, 508)
-        if zlib.crc32(data[:508]) != crc:
-            raise InputError(f"{where}: byte 508: log header CRC mismatch (header corrupt)")
-        if v[2] != HEADER_SIZE or v[3] != BLOCK_SIZE:
+        elif v[2] != HEADER_SIZE or v[3] != BLOCK_SIZE:
             raise InputError(f"{where}: byte 10: unsupported header/block size {v[2]}/{v[3]}")
         desc = DeviceDescriptor.unpack(data[40:40 + DESCRIPTOR_SIZE])
         return cls(descriptor=desc, flags=v[4], session_id=v[5], file_index=v[6], start_time_ns=v[8],
                    first_block_seq=v[9], format_version=v[1])
+
+
+class HeaderCorrupt(InputError):
+    "A log header whose CRC does not match (its blocks may still be intact: each has its own CRC)"
 
 
 def encode_block(seq: int, first_sample_index: int, raw) -> bytes:

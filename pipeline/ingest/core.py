@@ -119,6 +119,10 @@ def detect_format(path) -> str:
     if path.stat().st_size == 0:
         raise InputError(f"{path}: empty file (0 bytes)")
     if sdcard.has_log_magic(path):
+        # a card image (or concatenated logs) may start with a log header: never take several
+        # logs for one, that would mix files or sessions
+        if sdcard.count_log_headers(path) > 1:
+            return "image"
         return "sdlog"
     if csvin.looks_like_csv(path):
         return "csv"
@@ -188,6 +192,10 @@ class DeviceStream:
         for s in range(0, len(idx), step):
             i, r = idx[s:s + step], raw[s:s + step]
             t = sample_times_ns(i, self.start_time_ns, self.rate_mhz)
+            if t[0] < 0:
+                raise InputError(f"sample index {int(i[0])} would be stamped {int(t[0])} ns, before "
+                                 f"1970-01-01T00:00:00Z (start time {self.start_time_ns} ns); an MCAP cannot hold "
+                                 f"it: pass --start-time with a later time")
             accel, gyro, mag = counts_to_si(r, self.descriptor)
             idx32 = (i & 0xFFFFFFFF).astype(np.uint32)
             self.w.write("/imu", "Imu", t, sample_index=idx32, accel=accel, gyro=gyro, mag=mag)
@@ -320,8 +328,9 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
         raise InputError("no input given; pass SD log files, a directory, a capture, a CSV or --port DEV")
     fmt = _resolve_format(sources, params.format)
     events = EventLog(params.max_events_per_kind)
+    skipped: list[tuple[Path, str]] = []
     if fmt == "sdlog":
-        parts = _sd_parts(sources, params)
+        parts = _sd_parts(sources, params, skipped)
         files = [p.path for p in parts]
     elif fmt == "image":
         parts = []
@@ -349,6 +358,10 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
 
     report = _Report(format=fmt, files=file_infos)
     report.progress = progress or (lambda n: None)
+    if skipped:
+        names = ", ".join(f"{p.name} ({why})" for p, why in skipped[:5])
+        more = f" and {len(skipped) - 5} more" if len(skipped) > 5 else ""
+        report.messages.append(f"skipped {len(skipped)} file(s) that are not readable SD logs: {names}{more}")
     if fmt in ("sdlog", "image"):
         report.progress(SD_HEADER_SIZE * len(parts))
     with StageWriter(output, command=command) as sw:
@@ -370,6 +383,9 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
         t, idx, kinds, details = events.sorted_arrays()
         w.write_events("/events", t, idx, kinds, details)
         report.link_stats["events_by_kind"] = dict(sorted(events.counts.items()))
+        if fmt == "sdlog":
+            report.link_stats["skipped_files"] = len(skipped)
+            report.link_stats["skipped_file_list"] = [{"path": str(p), "reason": why} for p, why in skipped[:100]]
         w.add_metadata("device", report.device)
         w.add_metadata("link_stats", report.link_stats)
         w.add_metadata("source", {"format": fmt, "files": file_infos,
@@ -380,13 +396,14 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
 
 # --- SD ----------------------------------------------------------------------------------------
 
-def _sd_parts(sources, params) -> list[sdcard.LogPart]:
+def _sd_parts(sources, params, skipped=None) -> list[sdcard.LogPart]:
     parts = []
     for s in sources:
         if s.is_dir():
-            parts += sdcard.find_logs_in_dir(s)
+            parts += sdcard.find_logs_in_dir(s, strict=params.strict, skipped=skipped)
         else:
-            parts.append(sdcard.open_log_file(s))
+            parts.append(sdcard.open_log_file(s, strict=params.strict))
+    sdcard.adopt_damaged(parts)
     return sdcard.select_session(parts, params.session_id, str(sources[0]))
 
 
@@ -397,16 +414,27 @@ def _device_meta(desc: DeviceDescriptor, source: str, start_ns: int, start_sourc
 
 
 def _ingest_sd(parts, w, params, events, report):
-    first = parts[0].header
+    ref = next((p for p in parts if not p.header_damaged), parts[0])
+    first = ref.header
     stream = DeviceStream(w, params, events)
     stream.descriptor = first.descriptor
+    desc_src = "SD log header" if not ref.header_damaged else ref.facts_from
     if params.start_time_ns is not None:
         stream.start_time_ns, start_src = params.start_time_ns, "--start-time"
     else:
         stream.start_time_ns = first.start_time_ns
         start_src = "log header (set by TIME_SYNC)" if first.flags & 1 else "log header (device clock guess, not synced)"
-    for p in parts[1:]:
+        if ref.header_damaged:
+            start_src = f"{ref.facts_from}; {start_src}"
+    for p in parts:
+        if p.header_damaged:
+            events.add("header_corrupt", stream.now_ns(), 0, file=str(p.where), offset=508,
+                       note=f"log header CRC mismatch; blocks read anyway (each has its own CRC); "
+                            f"first_block_seq from the blocks, session facts from {p.facts_from}")
+    for p in parts:
         h = p.header
+        if p is ref or p.header_damaged:
+            continue
         if h.descriptor != first.descriptor or h.start_time_ns != first.start_time_ns:
             events.add("header_mismatch", stream.now_ns(), 0, file=str(p.where),
                        note="descriptor or start time differs from the session's first file; the first is used")
@@ -428,6 +456,10 @@ def _ingest_sd(parts, w, params, events, report):
                 last_seq = int(seq[-1])
         n_full = (p.size - SD_HEADER_SIZE) // 512
         prev_end_seq = (last_seq + 1) if last_seq is not None else p.header.first_block_seq + n_full
+        if p.header_damaged:
+            report.messages.append(f"{p.where}: byte 508: log header corrupt (CRC mismatch); its {st.blocks} "
+                                   f"good blocks ({st.samples:,} samples) were read anyway, each checked by its own "
+                                   f"CRC; session facts from {p.facts_from}")
         if st.truncated_bytes:
             report.messages.append(f"{p.where}: {st.truncated_bytes} bytes after the last whole block "
                                    f"(power cut mid-write?) were not used")
@@ -438,13 +470,14 @@ def _ingest_sd(parts, w, params, events, report):
           "blocks": sum(f["blocks"] for f in files), "bad_blocks": sum(f["bad_blocks"] for f in files),
           "empty_blocks": sum(f["empty_blocks"] for f in files),
           "truncated_bytes": sum(f["truncated_bytes"] for f in files),
+          "damaged_headers": sum(bool(f["header_damaged"]) for f in files),
           "first_problem": next(({"file": f["path"], "offset": f["first_problem_offset"]} for f in files
                                  if f["first_problem_offset"] is not None), None)}
     ls.update(tr)
     ls["per_file"] = files
     report.link_stats = ls
     report.samples = stream.written
-    report.device = _device_meta(stream.descriptor, "SD log header", stream.start_time_ns, start_src,
+    report.device = _device_meta(stream.descriptor, desc_src, stream.start_time_ns, start_src,
                                  session_id=first.session_id, end_time_ns=stream.last_t)
 
 
@@ -507,7 +540,18 @@ def _ingest_serial(files, w, params, events, report):
             _link_events(reader, events, stream, path)
             stream.push(idx, raw)
         _link_events(reader, events, stream, path, final=True)
+    n_bytes = sum(r.dec.stats.bytes_in for r in readers)
+    if sum(r.dec.stats.frames for r in readers) == 0:
+        raise InputError(f"{', '.join(map(str, files))}: no device frames found in {n_bytes:,} bytes read as a "
+                         f"serial capture (no sync word 55 0E followed by a CRC-valid packet); this is not a "
+                         f"capture of the device's link. Supported: {SUPPORTED_TEXT}")
     stream.close()
+    if params.start_time_ns is None and not any(r.time_sync for r in readers) and stream.written:
+        report.messages.append(
+            "the capture has no TIME_SYNC_REPLY, so sample times are device-relative: sample index / rate "
+            "counted from the Unix epoch (1970-01-01T00:00:00Z), not wall-clock time; for wall-clock times "
+            "pass --start-time TIME (Unix time of sample index 0), or ingest the session's SD logs (their header "
+            "holds the start time), or record with --port (which sends TIME_SYNC)")
     report.link_stats = _serial_stats(readers, files, stream)
     report.samples = stream.written
     report.device = _device_meta(stream.descriptor, desc_source, stream.start_time_ns, start_src or "default epoch",
@@ -561,9 +605,18 @@ def _ingest_csv(path, w, params, events, report):
             events.add("gap", t_prev, row, row=row, estimated_missing_samples=miss,
                        note="from the time column (a CSV has no sample counter)")
         src.time_gaps.clear()
+        for line, expected, got in src.new_bad_rows:
+            events.add("bad_row", int(t[0]), 0, line=line, expected_columns=expected, columns=got,
+                       note="malformed CSV row skipped")
+        src.new_bad_rows.clear()
         last_t = int(t[-1])
     ls = {"source_format": "csv", "files": 1, "samples_written": src.rows}
     ls.update(src.stats_dict())
+    if src.bad_rows:
+        line, expected, got = src.first_bad_row
+        report.messages.append(f"{path}: skipped {src.bad_rows} malformed row(s) (first at line {line}: expected "
+                               f"{expected} columns, got {got}); the other {src.rows:,} rows were kept "
+                               f"(--strict fails instead)")
     report.link_stats = ls
     report.samples = src.rows
     report.device = {"device_id": f"csv:{Path(path).name}", "descriptor_source": "none (CSV export)",

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from headmon.errors import InputError
+from headmon.errors import ConfigError, InputError
 
 DEFAULT_EPOCH_NS = 0
 G = 9.80665
@@ -195,7 +195,9 @@ class CsvSource:
             raise InputError(f"{self.path}: line 1: no accelerometer or gyroscope columns recognised "
                              f"(columns: {', '.join(names[:12])}); map them with --columns")
         self.spec = spec
-        if spec["time"].factor is None and not rate_hz:
+        if rate_hz is not None and not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ConfigError(f"--rate {rate_hz}: the sample rate must be a positive number of Hz (e.g. --rate 100)")
+        if spec["time"].factor is None and rate_hz is None:
             raise InputError(f"{self.path}: the time column '{spec['time'].column}' counts samples; "
                              f"give the sample rate with --rate HZ")
         self.rate_hz = rate_hz
@@ -210,6 +212,13 @@ class CsvSource:
         self.time_gaps: list[tuple[int, int, int]] = []   # (row, t_ns of the row before, estimated missing samples)
         self.time_gap_count = 0
         self.time_gap_samples = 0
+        self.bad_rows = 0                 # malformed rows (wrong number of columns), skipped and counted
+        self.first_bad_row: tuple[int, int, int] | None = None   # (line, expected columns, got)
+        self.new_bad_rows: list[tuple[int, int, int]] = []      # since the caller last cleared it
+        self._bad_texts: list[tuple[str, int, int]] = []        # from the parser, lines not located yet
+        self._bad_data_rows: list[int] = []                     # data row numbers of the bad rows
+        self._locate_pos = 0
+        self._locate_line = 1
 
     def describe(self) -> dict:
         return {f: {"column": s.column, "unit": s.unit} for f, s in self.spec.items()}
@@ -222,7 +231,7 @@ class CsvSource:
             reader = pacsv.open_csv(
                 self.path,
                 read_options=pacsv.ReadOptions(block_size=self.block_bytes, encoding="utf8"),
-                parse_options=pacsv.ParseOptions(delimiter=self.delimiter),
+                parse_options=pacsv.ParseOptions(delimiter=self.delimiter, invalid_row_handler=self._bad_row),
                 convert_options=pacsv.ConvertOptions(include_columns=cols,
                                                      column_types={c: pa.float64() for c in cols}))
         except (pa.ArrowInvalid, OSError) as e:
@@ -239,6 +248,11 @@ class CsvSource:
                 raise InputError(f"{self.path}: after data row {row0}: {str(e).splitlines()[0]} "
                                  f"(fix the file or map other columns with --columns)") from None
             n = batch.num_rows
+            new_bad = self._locate_bad_rows()
+            if new_bad and self.strict:
+                line, expected, got = new_bad[0]
+                raise InputError(f"{self.path}: line {line}: malformed row: expected {expected} columns, got {got} "
+                                 f"(fix the line, or rerun without --strict to skip and count bad rows)")
             if n == 0:
                 continue
             get = {c: batch.column(c).to_numpy(zero_copy_only=False) for c in cols}
@@ -251,6 +265,14 @@ class CsvSource:
             good_t = np.isfinite(t_rel)
             t = np.where(good_t, t_rel, 0).astype(np.int64) + self.start_time_ns
             idx = np.arange(row0, row0 + n, dtype=np.int64)
+            if self._bad_data_rows:   # keep the sample index = the data row number across skipped rows
+                b = np.asarray(self._bad_data_rows, dtype=np.int64)
+                idx = idx + np.searchsorted(b - np.arange(len(b)), idx, side="right")
+            if np.any(good_t & (t < 0)):
+                k = int(np.flatnonzero(good_t & (t < 0))[0])
+                raise InputError(f"{self.path}: line {int(idx[k]) + 2}: time {int(t[k])} ns is before "
+                                 f"1970-01-01T00:00:00Z, which an MCAP cannot hold; pass --start-time with a later "
+                                 f"time (the file's times are added to it)")
             vecs = {}
             for q in ("accel", "gyro", "mag"):
                 if f"{q}_x" in self.spec:
@@ -297,11 +319,55 @@ class CsvSource:
                 self.rows += len(t)
                 yield t, idx, vecs["accel"], vecs["gyro"], vecs["mag"]
             row0 += n
+        self._locate_bad_rows()
         if self.rows == 0:
-            raise InputError(f"{self.path}: no data rows after the header")
+            bad = (f" ({self.bad_rows} malformed rows skipped, first at line {self.first_bad_row[0]})"
+                   if self.bad_rows else "")
+            raise InputError(f"{self.path}: no data rows after the header{bad}")
+
+    def _bad_row(self, row):
+        """pyarrow's invalid_row_handler: remember the row (its line is found later), skip it."""
+        self._bad_texts.append((row.text, row.expected_columns, row.actual_columns))
+        return "skip"
+
+    def _locate_bad_rows(self) -> list[tuple[int, int, int]]:
+        """Line numbers of the rows the parser rejected since the last call (pyarrow's streaming
+        reader gives the text, not the line). Bad rows come in file order, so the file is scanned
+        once, forward from the last one found."""
+        if not self._bad_texts:
+            return []
+        import mmap
+        out = []
+        with open(self.path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            for text, expected, got in self._bad_texts:
+                needle = b"\n" + text.rstrip("\r").encode("utf-8")
+                at = self._locate_pos
+                line = None
+                while True:
+                    k = mm.find(needle, at)
+                    if k < 0:
+                        break
+                    end = k + len(needle)
+                    if end >= len(mm) or mm[end:end + 1] in (b"\n", b"\r"):
+                        self._locate_line += mm[self._locate_pos:k + 1].count(b"\n")
+                        self._locate_pos = k + 1
+                        line = self._locate_line
+                        break
+                    at = k + 1
+                if line is None:     # not found (e.g. a quoted field with a newline): count it at the last line
+                    line = self._locate_line
+                out.append((line, expected, got))
+                self._bad_data_rows.append(line - 2)
+        self._bad_texts = []
+        self.bad_rows += len(out)
+        if self.first_bad_row is None:
+            self.first_bad_row = out[0]
+        self.new_bad_rows.extend(out)
+        return out
 
     def stats_dict(self) -> dict:
         return {"rows_written": self.rows, "rows_without_time": self.nan_rows,
                 "rows_sorted_by_time": self.sorted_rows, "rows_dropped_time_backwards": self.dropped_backwards,
                 "time_gaps": self.time_gap_count, "time_gap_estimated_missing_samples": self.time_gap_samples,
-                "estimated_rate_hz": self.estimated_rate_hz}
+                "estimated_rate_hz": self.estimated_rate_hz, "rows_malformed_skipped": self.bad_rows,
+                "first_malformed_line": self.first_bad_row[0] if self.first_bad_row else None}

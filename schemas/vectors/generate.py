@@ -240,7 +240,7 @@ def sdlog_vectors():
         {"error": "version"})
     h = bytearray(header())
     h[60] ^= 1
-    add("bad_header_crc", "a corrupted header: rejected", bytes(h) + b0, {"error": "crc"})
+    add("bad_header_crc", "a corrupted header: the codec reports a CRC error (ingest then recovers the blocks)", bytes(h) + b0, {"error": "crc"})
     add("not_a_log", "text, not a log", b"Time (s),Gyroscope X (deg/s)\n" + bytes(600), {"error": "magic"})
     add("short_header", "a file shorter than the header", header()[:100], {"error": "short"})
     return v

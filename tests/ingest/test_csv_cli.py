@@ -2,6 +2,7 @@
 import math
 import subprocess
 import sys
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -83,7 +84,8 @@ def test_one_line_errors(tmp_path):
     (empty_dir / "notes.txt").write_text("hello")
     cases.append(((empty_dir,), "nologs: no headmon SD logs in this directory"))
     v2 = bytearray(sdlog.encode_log(np.zeros((27, 9), np.int16), DEFAULT_DESCRIPTOR)[0])
-    v2[8] = 2
+    v2[8] = 2                                         # a genuine version-2 header: its CRC matches
+    v2[508:512] = zlib.crc32(bytes(v2[:508])).to_bytes(4, "little")
     (tmp_path / "v2.hmlog").write_bytes(bytes(v2))
     cases.append(((tmp_path / "v2.hmlog",), "v2.hmlog: byte 8: SD log format version 2 is not supported"))
     _write(tmp_path / "unit.csv", "Time (s),Accelerometer X (furlong/s^2),Accelerometer Y (g),Accelerometer Z (g)\n0,1,2,3\n")

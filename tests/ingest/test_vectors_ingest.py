@@ -38,6 +38,11 @@ def test_packet_vector_through_ingest(vec, tmp_path):
     cap.write_bytes(bytes.fromhex(vec["hex"]))
     out = tmp_path / "raw.mcap"
     want = vec["expect"]
+    if want["stats"]["frames"] == 0:     # no frame at all: not a capture of the link (an error, no output)
+        with pytest.raises(InputError, match="no device frames found in"):
+            ingest([cap], out, IngestParams(format="serial"))
+        assert not out.exists()
+        return
     ingest([cap], out, IngestParams(format="serial"))
     f = StageFile(out)
     ls = f.metadata["link_stats"]
@@ -85,6 +90,18 @@ def test_sdlog_vector_through_ingest(vec, tmp_path):
     log.write_bytes(bytes.fromhex(vec["hex"]))
     want = vec["expect"]
     out = tmp_path / "raw.mcap"
+    if want.get("error") == "crc":
+        # a corrupt header fails --strict, naming the header ...
+        with pytest.raises(CorruptInput, match="header CRC mismatch") as e:
+            ingest([log], out, IngestParams(format="sdlog", strict=True))
+        assert str(log) in str(e.value) and "byte 508" in str(e.value)
+        assert not out.exists()
+        # ... and otherwise costs no data: the blocks carry their own CRCs
+        rep = ingest([log], out, IngestParams(format="sdlog"))
+        ls = StageFile(out).metadata["link_stats"]
+        assert ls["damaged_headers"] == 1 and ls["blocks"] == 1 and ls["bad_blocks"] == 0 and rep.samples > 0
+        assert any("header corrupt" in m for m in rep.messages)
+        return
     if "error" in want:
         with pytest.raises(InputError) as e:
             ingest([log], out, IngestParams(format="sdlog"))
