@@ -5,12 +5,17 @@ from headmon.cli.common import echo, output_option
 from headmon.inspect import export as export_topic
 
 
+#: output suffixes that name a format (other suffixes need --format)
+SUFFIX_FORMATS = {".parquet": "parquet", ".pq": "parquet", ".csv": "csv"}
+
+
 @click.command()
 @click.argument("mcap_file", type=click.Path(path_type=str))
 @output_option("Output table: .parquet or .csv (one row per message).")
 @click.option("--topic", "-t", default=None, help="Topic to export. Default: /imu if present, else the first topic.")
 @click.option("--format", "fmt", type=click.Choice(["parquet", "csv"]), default=None,
-              help="Output format. Default: from the output's suffix.")
+              help="Output format. Default: from the output's suffix (.parquet or .csv; another suffix "
+                   "needs --format, and --format must agree with .parquet/.pq/.csv).")
 def export(mcap_file, output, topic, fmt):
     """IN.mcap -> OUT.parquet | OUT.csv: a table of one topic, vectors split into _x/_y/_z columns.
 
@@ -19,5 +24,10 @@ def export(mcap_file, output, topic, fmt):
       headmon export fused.mcap --topic /orientation -o orientation.parquet
       headmon export raw.mcap -o imu.csv
     """
+    suffix_fmt = SUFFIX_FORMATS.get(output.suffix.lower())
+    if fmt is not None and suffix_fmt is not None and suffix_fmt != fmt:
+        raise click.BadParameter(f"--format {fmt} contradicts the output's suffix {output.suffix} ({output}); "
+                                 f"name the output {output.with_suffix('.' + fmt).name} or leave --format out "
+                                 "(nothing was written)", param_hint="'--format'")
     r = export_topic(mcap_file, output, topic=topic, fmt=fmt)
     echo(f"wrote {r['rows']:,} rows of {r['topic']} to {r['output']}")

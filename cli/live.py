@@ -21,11 +21,12 @@ from headmon.errors import InputError
 @click.option("--sim-seed", type=int, default=0, show_default=True, help="--sim: random seed of the scenario.")
 @output_option("Output MCAP (live.mcap): /imu, /imu_raw, /orientation, /accel_world, /events; metadata "
                "device, link_stats, live. Finalised on Ctrl-C / SIGTERM.")
-@click.option("--baud", type=int, default=115200, show_default=True, help="Baud rate, bit/s.")
+@click.option("--baud", type=click.IntRange(min=1), default=115200, show_default=True, help="Baud rate, bit/s.")
 @click.option("--device-orientation", is_flag=True,
               help="Ask the device to stream its own orientation (compute-orientation mode, the firmware's "
-                   "Kalman filter) instead of raw samples fused on the host. Default: raw samples.")
-@click.option("--foxglove-port", type=int, default=8765, show_default=True,
+                   "Kalman filter) instead of raw samples fused on the host. Default: raw samples. The --sim "
+                   "device streams raw samples only (fused on the host, with a warning).")
+@click.option("--foxglove-port", type=click.IntRange(0, 65535), default=8765, show_default=True,
               help="TCP port of the Foxglove WebSocket server (0: any free port).")
 @click.option("--foxglove-host", default="127.0.0.1", show_default=True,
               help="Address the Foxglove server binds to (default loopback only).")
@@ -33,21 +34,21 @@ from headmon.errors import InputError
 @click.option("--json-lines", is_flag=True,
               help="Print one JSON object per status update (and per link event) on stdout, for scripts.")
 @click.option("--no-view", is_flag=True, help="No terminal status line (it is shown only on a TTY anyway).")
-@click.option("--status-hz", type=float, default=4.0, show_default=True, help="Status updates per second.")
-@click.option("--duration", "duration_s", type=float, default=None,
+@click.option("--status-hz", type=click.FloatRange(min=0, min_open=True), default=4.0, show_default=True, help="Status updates per second.")
+@click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Stop after this many seconds. Default: until Ctrl-C or SIGTERM.")
-@click.option("--reconnect-timeout", "reconnect_timeout_s", type=float, default=None,
+@click.option("--reconnect-timeout", "reconnect_timeout_s", type=click.FloatRange(min=0, min_open=True), default=None,
               help="End the session after this many seconds without a device. Default: keep retrying.")
 @click.option("--method", type=click.Choice(["vqf", "complementary", "kalman"]), default="vqf", show_default=True,
               help="Host orientation filter (as `headmon fuse --method`).")
 @click.option("--no-mag", is_flag=True, help="6-axis fusion on the host (heading drifts). Default: 9-axis.")
-@click.option("--declination-deg", type=float, default=None,
+@click.option("--declination-deg", type=click.FloatRange(-180, 180), default=None,
               help="Magnetic declination, degrees east (heading to true north). Default: 0, or the "
                    "simulator's field with --sim.")
 @click.option("--cal", "cal_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Calibration file (headmon calibrate fit) applied before fusing and showing; /imu is "
                    "recorded uncalibrated as ingest writes it. Default: nominal sensitivities.")
-@click.option("--flush-s", type=float, default=1.0, show_default=True,
+@click.option("--flush-s", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
               help="Seconds of data written to the MCAP per batch (memory stays bounded).")
 def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, foxglove_host, no_foxglove, json_lines,
          no_view, status_hz, duration_s, reconnect_timeout_s, method, no_mag, declination_deg, cal_path, flush_s):
@@ -81,14 +82,21 @@ def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, f
         from headmon.simulate import SCENARIOS
         if sim not in SCENARIOS:
             raise InputError(f"--sim {sim}: unknown scenario; choose one of {', '.join(SCENARIOS)}")
-        simdev = SimDevice(sim, seed=sim_seed).start()
-        port = simdev.port
+        simdev = SimDevice(sim, seed=sim_seed)  # started once every option is checked
         if declination_deg is None:
             declination_deg = simdev.declination_deg
     params = LiveParams(baud=baud, device_orientation=device_orientation,
                         fuse=FuseParams(method=method, use_mag=not no_mag, declination_deg=declination_deg or 0.0),
-                        flush_s=flush_s, status_s=1.0 / max(status_hz, 0.1), duration_s=duration_s,
+                        flush_s=flush_s, status_s=1.0 / status_hz, duration_s=duration_s,
                         reconnect_timeout_s=reconnect_timeout_s, calibration=cal)
+    if sim and device_orientation:
+        # the simulated device (headmon.ingest.emulator) acknowledges COMPUTE_ORIENTATION but has
+        # no on-board filter: say so once instead of silently recording host fusion
+        echo(f"Warning: --device-orientation: the simulated device (--sim {sim}) streams raw samples only; "
+             "they are fused on the host (live mode host-fusion)")
+    if simdev is not None:
+        simdev.start()
+        port = simdev.port
     sinks = []
     term = None
     fox = None
@@ -125,6 +133,9 @@ def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, f
             simdev.close()
     ls = res.link_stats
     lat = res.latency_ms
+    if device_orientation and not sim and res.mode == "host-fusion" and res.samples:
+        echo(f"Warning: --device-orientation: {port} sent raw samples, no orientation frames; they were fused "
+             "on the host (live mode host-fusion)")
     if res.message and res.reason not in ("stopped", "duration"):
         echo(f"Warning: {res.message}")
     if stop["signal"] is not None:

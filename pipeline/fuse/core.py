@@ -90,10 +90,35 @@ class FuseParams:
             raise ConfigError(f"--offline is available for --method vqf only (got {self.method})")
         if self.fir_mode not in F.MODES:
             raise ConfigError(f"FIR mode {self.fir_mode!r} is not one of {', '.join(F.MODES)}")
-        if self.max_gap_s <= 0 or self.init_s < 0:
-            raise ConfigError("max_gap_s must be > 0 and init_s >= 0")
-        if self.rate_hz is not None and self.rate_hz <= 0:
-            raise ConfigError(f"rate_hz must be positive (got {self.rate_hz})")
+        # messages name the `headmon fuse` options (the library field in parentheses where
+        # there is no option), so a user of the CLI can act on them as they are
+        _positive("--tau-acc", self.tau_acc_s, "s")
+        _positive("--tau-mag", self.tau_mag_s, "s")
+        _positive("comp_tau_acc_s", self.comp_tau_acc_s, "s")
+        _positive("comp_tau_mag_s", self.comp_tau_mag_s, "s")
+        _check_vqf_params(self.vqf_params)
+        if isinstance(self.fir_order, bool) or not isinstance(self.fir_order, (int, np.integer)) \
+                or self.fir_order < 2 or self.fir_order % 2:
+            raise ConfigError(f"--fir-order must be an even whole number >= 2 (got {self.fir_order!r}) so the "
+                              "FIR delay is a whole number of samples (order/2); the thesis uses 28")
+        if not (_finite(self.fir_beta) and self.fir_beta >= 0):
+            raise ConfigError(f"--fir-beta (Kaiser window shape) must be a number >= 0 (got {self.fir_beta!r}); "
+                              "the thesis uses 4.11")
+        _positive("--fir-cutoff-hz", self.fir_cutoff_hz, "Hz")
+        _positive("--max-gap", self.max_gap_s, "s")
+        if not (_finite(self.init_s) and self.init_s >= 0):
+            raise ConfigError(f"init_s (the initial alignment window) must be >= 0 s (got {self.init_s!r})")
+        _positive("offline_window_s", self.offline_window_s, "s")
+        if not (_finite(self.offline_overlap_s) and self.offline_overlap_s >= 0):
+            raise ConfigError(f"offline_overlap_s must be >= 0 s (got {self.offline_overlap_s!r})")
+        if self.rate_hz is not None:
+            _positive("--rate-hz", self.rate_hz, "Hz")
+            if self.fir_cutoff_hz >= self.rate_hz / 2:
+                raise ConfigError(f"--fir-cutoff-hz {self.fir_cutoff_hz:g} Hz must be below the Nyquist frequency "
+                                  f"({self.rate_hz / 2:g} Hz at --rate-hz {self.rate_hz:g})")
+        if not (_finite(self.declination_deg) and -180 <= self.declination_deg <= 180):
+            raise ConfigError(f"--declination-deg must lie in [-180, 180] degrees (east positive; got "
+                              f"{self.declination_deg!r})")
 
     def vqf_kwargs(self):
         kw = {"tauAcc": self.tau_acc_s, "tauMag": self.tau_mag_s}
@@ -103,6 +128,51 @@ class FuseParams:
     def to_dict(self):
         d = dataclasses.asdict(self)
         return d
+
+
+def _finite(v) -> bool:
+    try:
+        return bool(np.isfinite(float(v)))
+    except (TypeError, ValueError):
+        return False
+
+
+def _positive(name, v, unit):
+    if isinstance(v, bool) or not (_finite(v) and float(v) > 0):
+        raise ConfigError(f"{name} must be > 0 {unit} (got {v!r})")
+
+
+#: VQF's time constants (s): filterCoeffs() asserts tau > 0 for some (an abort in C++, not an
+#: exception), others divide by them; <= 0 switches a few of them off in VQF, which our
+#: options never mean, so every one must be positive here
+VQF_TIME_CONSTANTS = ("tauAcc", "tauMag", "restFilterTau", "biasForgettingTime", "magCurrentTau", "magRefTau")
+#: VQF's durations (s): >= 0
+VQF_DURATIONS = ("restMinT", "magNewTime", "magNewFirstTime", "magMinUndisturbedTime", "magMaxRejectionTime")
+_VQF_OPTION = {"tauAcc": "--tau-acc", "tauMag": "--tau-mag"}
+
+
+def _check_vqf_params(vp):
+    if not isinstance(vp, dict):
+        raise ConfigError(f"vqf_params must be a dict of VQF parameters (got {type(vp).__name__})")
+    known = None
+    if vp:
+        try:
+            from vqf import VQF
+            known = set(VQF(0.01).params)
+        except Exception:  # pragma: no cover - vqf is a dependency
+            pass
+    if known is not None:
+        unknown = sorted(set(vp) - known)
+        if unknown:
+            raise ConfigError(f"vqf_params: unknown VQF parameter(s) {', '.join(unknown)}; VQF's are "
+                              f"{', '.join(sorted(known))}")
+    for k in VQF_TIME_CONSTANTS:
+        if k in vp:
+            name = f"vqf_params[{k!r}]" + (f" ({_VQF_OPTION[k]})" if k in _VQF_OPTION else "")
+            _positive(name, vp[k], "s")
+    for k in VQF_DURATIONS:
+        if k in vp and (isinstance(vp[k], bool) or not (_finite(vp[k]) and float(vp[k]) >= 0)):
+            raise ConfigError(f"vqf_params[{k!r}] must be >= 0 s (got {vp[k]!r})")
 
 
 def estimate_rate_hz(t_ns, sample_index=None):

@@ -11,7 +11,9 @@ event on ``/events``.
 """
 from __future__ import annotations
 
-from headmon.errors import ConfigError, InputError
+import warnings
+
+from headmon.errors import ConfigError, HeadmonWarning, InputError
 from headmon.fuse.core import FLAG_INIT, FLAG_INVALID, FLAG_MAG_REJECTED, FLAG_REST, Fuser, FuseParams
 from headmon.jsonvalues import jsonable, read_json
 
@@ -47,6 +49,64 @@ def params_with_noise(params: FuseParams, noise: dict) -> FuseParams:
     return dataclasses.replace(params, kalman_noise=dataclasses.replace(kn, **changes))
 
 
+#: topics fuse writes; everything else but /imu and /events is not carried over
+FUSED_TOPICS = ("/orientation", "/accel_world", "/imu_filtered")
+
+
+def _warn_refuse(src, dst, topics, meta):
+    """A warning when ``src`` was fused already: its orientation is recomputed, not kept.
+
+    Re-fusing is a normal way to try other filter settings (the output is another file, the
+    input is never changed), so this warns instead of refusing; it says that the new file's
+    results replace the old ones, and which later-stage topics it does not carry over.
+    """
+    old = [t for t in FUSED_TOPICS if t in topics]
+    if not old:
+        return
+    prev = meta.get("fusion") if isinstance(meta.get("fusion"), dict) else {}
+    how = f" (fused by {prev['method']})" if isinstance(prev.get("method"), str) else ""
+    dropped = sorted(t for t in topics if t not in FUSED_TOPICS + ("/imu", "/events"))
+    drop = f"; {', '.join(dropped)} are not copied" if dropped else ""
+    warnings.warn(f"{src} already has {', '.join(old)}{how}: {dst} gets them recomputed from its /imu with these "
+                  f"options, replacing the old ones{drop} ({src} is unchanged)", HeadmonWarning, stacklevel=3)
+
+
+def uncalibrated_sensors(meta) -> list | None:
+    """Sensors ``calibrate apply`` left uncorrected (from the ``calibration`` metadata), or None
+    when the file has no calibration record (ingest output: every sensor nominal)."""
+    cal = meta.get("calibration")
+    if not isinstance(cal, dict):
+        return None
+    applied = cal.get("applied") if isinstance(cal.get("applied"), dict) else {}
+    if isinstance(applied.get("uncalibrated"), list):
+        return [str(s) for s in applied["uncalibrated"]]
+    if isinstance(cal.get("sensors"), dict):
+        return [s for s in ("accel", "gyro", "mag") if s not in cal["sensors"]]
+    return None  # not a `calibrate apply` record: nothing to say
+
+
+HOW_TO_FIT = {"accel": "six-pose|ferraris|multi-pose", "gyro": "turntable|ferraris|multi-pose", "mag": "mag"}
+
+
+def _warn_partial_calibration(src, meta, params):
+    """Name the sensors a partial calibration left uncorrected that the filter uses."""
+    missing = uncalibrated_sensors(meta)
+    if not missing:
+        return
+    used = [s for s in missing if s != "mag" or params.use_mag]
+    if not used:
+        return
+    have = [s for s in ("accel", "gyro", "mag") if s not in missing]
+    cal = meta["calibration"]
+    what = f"the {cal['method']} calibration" if isinstance(cal.get("method"), str) else "the calibration"
+    effect = {"accel": "tilt errors", "gyro": "drift from gyro bias", "mag": "magnetometer rejection"}
+    fits = ", ".join(f"{s}: --method {HOW_TO_FIT[s]}" for s in used)
+    warnings.warn(f"{src}: no {' and '.join(used)} calibration ({what} applied to /imu covers "
+                  f"{', '.join(have) or 'no sensor'} only; expect {' and '.join(effect[s] for s in used)}): fit "
+                  f"{'it' if len(used) == 1 else 'them'} with `headmon calibrate fit ... --update cal.json` ({fits}) "
+                  "and run `headmon calibrate apply` again", HeadmonWarning, stacklevel=3)
+
+
 def load_noise(path) -> dict:
     return read_json(path, "noise file", hint="; write it with `headmon calibrate noise`")
 
@@ -60,6 +120,8 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
     """
     from headmon.mcapio import StageFile, StageWriter
 
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ConfigError(f"--batch-size must be a whole number of samples >= 1 (got {batch_size!r})")
     f = StageFile(src)
     topics = f.topics
     if "/imu" not in topics:
@@ -70,8 +132,6 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
     n_total = topics["/imu"][1]
     if n_total == 0:
         raise InputError(f"{src}: /imu has no samples; nothing to fuse")
-    if noise is not None:
-        params = params_with_noise(params, noise)
     meta = f.metadata
     rate = params.rate_hz
     if rate is None:
@@ -80,6 +140,17 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
             if isinstance(dev.get(k), (int, float)) and dev[k] > 0:
                 rate = float(dev[k])
                 break
+    if rate is not None and params.fir_cutoff_hz >= rate / 2:  # before anything is written or warned
+        raise ConfigError(f"{src}: --fir-cutoff-hz {params.fir_cutoff_hz:g} Hz must be below the Nyquist frequency "
+                          f"({rate / 2:g} Hz: the file is sampled at {rate:g} Hz)")
+    noise_used = noise is not None and params.method == "kalman"
+    if noise is not None:
+        params = params_with_noise(params, noise)  # checks the file even when it is not used
+        if not noise_used:
+            warnings.warn(f"--noise sets only the kalman method's process noise; --method {params.method} does not "
+                          "use it (ignored): add --method kalman to use it", HeadmonWarning, stacklevel=2)
+    _warn_refuse(src, dst, topics, meta)
+    _warn_partial_calibration(src, meta, params)
     fuser = Fuser(params, rate)
     n_done = 0
     n_flags = {"rest": 0, "mag_rejected": 0, "initialising": 0, "invalid": 0}
@@ -137,7 +208,9 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
             "flags": {"bit0": "rest detected", "bit1": "magnetic disturbance detected / magnetometer rejected",
                       "bit2": "(re)initialising", "bit3": "invalid (NaN) input, estimate held"},
             "parameters": jsonable(params.to_dict()),
-            "noise_file_used": noise is not None,
+            "noise_file_used": noise_used,
+            # sensors calibrate apply left uncorrected (None: no calibration record), for later stages
+            "input_uncalibrated": uncalibrated_sensors(meta),
         }
         w.add_metadata("fusion", summary)
     return summary

@@ -90,7 +90,8 @@ def kaiser_taps(order=THESIS_ORDER, beta=THESIS_BETA, cutoff_hz=THESIS_CUTOFF_HZ
         raise ConfigError(f"FIR order must be an even number >= 2 (got {order}) so the delay is a whole "
                           "number of samples (order/2)")
     if not 0 < cutoff_hz < rate_hz / 2:
-        raise ConfigError(f"FIR cut-off {cutoff_hz} Hz must lie between 0 and Nyquist ({rate_hz / 2} Hz)")
+        raise ConfigError(f"FIR cut-off {cutoff_hz:g} Hz (--fir-cutoff-hz) must lie between 0 and the Nyquist frequency "
+                          f"({rate_hz / 2:g} Hz at {rate_hz:g} Hz sampling)")
     return scipy.signal.firwin(order + 1, cutoff_hz, window=("kaiser", float(beta)), fs=rate_hz)
 
 

@@ -214,6 +214,18 @@ class KalmanNoise:
     acc_angle_var_rad2: float = 0.03  # R: roll/pitch from the accelerometer, incl. motion, rad^2
     mag_angle_var_rad2: float = 0.1  # R: heading from the magnetometer, rad^2
 
+    def __post_init__(self):
+        from headmon.errors import ConfigError
+        for name in ("angle_rw_rad2_s", "bias_rw_rad2_s3", "acc_angle_var_rad2", "mag_angle_var_rad2"):
+            v = getattr(self, name)
+            try:
+                ok = not isinstance(v, bool) and math.isfinite(float(v)) and float(v) > 0
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise ConfigError(f"Kalman noise {name} must be a positive variance (got {v!r}); "
+                                  "check the --noise file (`headmon calibrate noise` writes it)")
+
 
 def _wrap(a):
     return (a + math.pi) % (2 * math.pi) - math.pi

@@ -50,6 +50,7 @@ median, 95th percentile and maximum go into the ``live`` metadata and the status
 from __future__ import annotations
 
 import collections
+import math
 import struct
 import time
 from dataclasses import dataclass, field
@@ -110,6 +111,34 @@ class LiveParams:
     ingest: IngestParams = IngestParams()
     calibration: object = None   # headmon.calibrate.Calibration applied before fusing (None: nominal SI)
 
+    def __post_init__(self):
+        # messages name the `headmon live` options (the field where there is none)
+        if isinstance(self.baud, bool) or not isinstance(self.baud, int) or self.baud < 1:
+            _config(f"--baud must be a positive whole number of bit/s (got {self.baud!r}); the device's default is 115200")
+        _positive("--flush-s", self.flush_s)
+        _positive("status_s (1 / --status-hz)", self.status_s)
+        if self.duration_s is not None:
+            _positive("--duration", self.duration_s, "; leave it out to record until Ctrl-C")
+        if self.reconnect_timeout_s is not None:
+            _positive("--reconnect-timeout", self.reconnect_timeout_s, "; leave it out to keep retrying")
+        for name in ("info_timeout_s", "retry_s", "open_timeout_s", "reconnect_min_s", "reconnect_max_s",
+                     "drain_timeout_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                _config(f"{name} must be >= 0 s (got {v!r})")
+        if self.reconnect_max_s < self.reconnect_min_s:
+            _config(f"reconnect_max_s ({self.reconnect_max_s}) must be >= reconnect_min_s ({self.reconnect_min_s})")
+
+
+def _config(msg):
+    from headmon.errors import ConfigError
+    raise ConfigError(msg)
+
+
+def _positive(name, v, hint=""):
+    if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+        _config(f"{name} must be a positive number of seconds (got {v!r}){hint}")
+
 
 @dataclass
 class PoseUpdate:
@@ -140,6 +169,7 @@ class LiveResult:
     latency_ms: dict = field(default_factory=dict)
     link_stats: dict = field(default_factory=dict)
     device: dict = field(default_factory=dict)
+    mode: str = ""                  # "device-orientation" (ORIENTATION frames came) or "host-fusion"
 
 
 class OrientationLinkReader(LinkReader):
@@ -590,7 +620,8 @@ class LiveSession:
         w.add_metadata("source", {"format": "live", "port": self.port, "baud": self.p.baud, "files": [],
                                   "bytes": sum(r.dec.stats.bytes_in for r in self.readers)})
         dev_frames = sum(r.orientation_frames for r in self.readers)
-        w.add_metadata("live", {"mode": "device-orientation" if dev_frames else "host-fusion",
+        res.mode = "device-orientation" if dev_frames else "host-fusion"
+        w.add_metadata("live", {"mode": res.mode,
                                 "device_orientation_requested": self.p.device_orientation,
                                 "latency_ms": res.latency_ms, "orientation_rows": res.orientations,
                                 "fuser_restarts": [list(r) for r in self.fuser.restarts[:100]]})

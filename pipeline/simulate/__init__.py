@@ -122,6 +122,8 @@ def simulate(scenario: str, seed: int = 0, duration: float | None = None, **opti
     """
     if scenario not in SCENARIOS:
         raise ConfigError(f"unknown scenario {scenario!r}; choose one of {', '.join(SCENARIOS)}")
+    from headmon.simulate.session import check_rate
+    check_rate(options.get("rate_hz", 100.0))  # before a scenario divides by it
     sess_kw = {k: options.pop(k) for k in list(options) if k in SESSION_OPTIONS}
     allowed = scenario_options(scenario)
     unknown = sorted(set(options) - set(allowed) - {"rate_hz"})
@@ -132,6 +134,9 @@ def simulate(scenario: str, seed: int = 0, duration: float | None = None, **opti
     if duration is not None or scenario != "calibration":
         kw["duration"] = duration
     sc = SCENARIOS[scenario](**kw)
+    if int(sc.n_samples) < 1:
+        raise ConfigError(f"{scenario}: --duration {getattr(sc, 'duration_s', duration)!r} s at --rate {sc.rate_hz:g} Hz "
+                          "is not one sample; give a longer --duration or a higher --rate")
     return Session(sc, seed=seed, **sess_kw)
 
 

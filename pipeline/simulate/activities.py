@@ -100,6 +100,7 @@ import numpy as np
 
 from headmon import quat as Q
 from headmon.errors import ConfigError
+from headmon.simulate import limits as _limits
 from headmon.quat import GRAVITY
 from headmon.simulate.base import DEG, Scenario, small_rotation
 from headmon.simulate.kinematics import (Categorical, Motion, axis_angle, euler_zyx, qmul,
@@ -111,6 +112,7 @@ LABELS = ["still", *ACTIVITIES]
 NHARM = 12
 RAMP_S = 1.5
 STILL_S = 14.0
+MIN_BOUT_S = _limits.MIN_BOUT_S  # shortest bout: ramp in, 2 s of the activity, ramp out (2 * RAMP_S + 2)
 SWAY_M = 0.003           # postural sway while still: ~3 mm per tone horizontally (1 mm vertically)
 SWAY_RAD = 0.3 * np.pi / 180  # and ~0.3 deg per tone of head rotation
 # turns within walking and running bouts (see the module docstring): per activity the
@@ -236,7 +238,10 @@ class Activities(Scenario):
         if bad or not activities:
             raise ConfigError(f"unknown activity {', '.join(bad) or '(none given)'}; choose from {', '.join(ACTIVITIES)}")
         if int(subjects) < 1:
-            raise ConfigError(f"subjects must be at least 1, got {subjects}")
+            raise ConfigError(f"--subjects (subjects) must be at least 1, got {subjects}")
+        if bout_s is not None and not float(bout_s) >= MIN_BOUT_S:
+            raise ConfigError(f"--bout-s (bout_s) must be at least {MIN_BOUT_S:g} s (the ramps in and out of a bout "
+                              f"and 2 s between them; got {bout_s!r})")
         rng = np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(b"activities"), 1]))
         self.subjects = [_draw_subject(rng, i) for i in range(int(subjects))]
         self._mounts = [np.asarray(s["mount_quat_sensor_to_head"]) for s in self.subjects]
@@ -272,7 +277,7 @@ class Activities(Scenario):
         pos = np.zeros(2)
         total = None if duration is None else float(duration)
         if total is not None and total <= 0:
-            raise ConfigError(f"duration must be positive, got {total} s")
+            raise ConfigError(f"--duration must be positive, got {total} s")
         prev = {"label": "still", "heading": heading, "pitch": POSTURE["still"][1], "height": POSTURE["still"][0],
                 "subject": 0}
         cycle = 0
@@ -282,7 +287,7 @@ class Activities(Scenario):
                 order = [acts[i] for i in rng.permutation(len(acts))]
                 for act in order:
                     dur = float(bout_s) if bout_s else DEFAULT_BOUT_S[act] * rng.uniform(0.8, 1.2)
-                    dur = max(dur, 2 * RAMP_S + 2)
+                    dur = max(dur, MIN_BOUT_S)
                     still = STILL_S * rng.uniform(0.8, 1.3)
                     if total is not None and t + still + dur > total:
                         done = True

@@ -71,7 +71,7 @@ class PoseScenario(Scenario):
         self.mount = Q.normalize(np.asarray(mount, float))
         d = seq.duration if duration is None else float(duration)
         if d <= 0:
-            raise ConfigError(f"duration must be positive, got {d} s")
+            raise ConfigError(f"--duration must be positive, got {d} s")
         self.n_samples = int(round(d * self.rate_hz))
         self.duration_s = d
 

@@ -24,7 +24,7 @@ calibration (thesis §4.1.1-4.1.3, plus a session without equipment)
     - mag: device level, z up, turned by hand on a table about the vertical: start 130 deg
       (compass heading, i.e. ENU yaw -40 deg), 300 deg clockwise, 600 deg counter-clockwise,
       300 deg clockwise back to the start (§4.1.3), at about 40-45 deg/s, 4 s still between.
-    - multi-pose: ``poses`` (default 16, at least 12) still poses spread over the sphere
+    - multi-pose: ``poses`` (default 16, at least 9) still poses spread over the sphere
       (spherical Fibonacci directions of the up axis, random heading, jitter), 6 s each, with
       3 s hand-held turns between (the head position moves too) — calibration without equipment.
 
@@ -136,9 +136,12 @@ def _fibonacci(n):
     return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
 
 
+from headmon.simulate.limits import MIN_POSES  # noqa: E402  (calibrate fit --method multi-pose accepts 9)
+
+
 def _multi_pose(seq, rng, poses=16, prefix=""):
-    if poses < 12:
-        raise ConfigError(f"multi-pose calibration needs at least 12 poses, got {poses}")
+    if poses < MIN_POSES:
+        raise ConfigError(f"--poses (poses): multi-pose calibration needs at least {MIN_POSES} still poses, got {poses}")
     ups = _fibonacci(poses)
     ups = ups[rng.permutation(poses)]
     out = []
@@ -203,7 +206,9 @@ class Dizzyfix(PoseScenario):
 
     def __init__(self, seed=0, side="right", repeats=1, duration=None, rate_hz=100.0):
         if side not in ("right", "left"):
-            raise ConfigError(f"side must be right or left, got {side!r}")
+            raise ConfigError(f"--side (side) must be right or left, got {side!r}")
+        if isinstance(repeats, bool) or int(repeats) != repeats or repeats < 1:
+            raise ConfigError(f"--repeats (repeats) must be a whole number >= 1, got {repeats!r}")
         rng = _rng(seed, "dizzyfix")
         s = -1.0 if side == "right" else 1.0   # yaw toward the affected ear (right = negative ENU yaw)
         z, y = np.array([0, 0, 1.0]), np.array([0, 1.0, 0])

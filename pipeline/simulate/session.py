@@ -61,6 +61,23 @@ def scenario_code(name: str) -> int:
     return zlib.crc32(name.encode())
 
 
+from headmon.simulate.limits import RATE_MAX_HZ, RATE_MIN_HZ  # noqa: E402  (u32 millihertz in the header)
+
+
+def check_rate(rate_hz):
+    """Refuse a sample rate the device header (u32 millihertz) cannot carry exactly."""
+    try:
+        r = float(rate_hz)
+    except (TypeError, ValueError):
+        raise ConfigError(f"--rate must be a number of Hz (got {rate_hz!r})") from None
+    if not RATE_MIN_HZ <= r <= RATE_MAX_HZ:  # also NaN
+        raise ConfigError(f"--rate {rate_hz!r} Hz is outside what the device header carries "
+                          f"({RATE_MIN_HZ:g} to {RATE_MAX_HZ:.3f} Hz, a u32 in millihertz); the thesis's board: 100")
+    if abs(r * 1000 - round(r * 1000)) > 1e-6 * max(1.0, r):
+        raise ConfigError(f"--rate {rate_hz!r} Hz is not a whole number of millihertz, which the device header "
+                          "stores; round it to 0.001 Hz")
+
+
 class Session:
     """A simulated recording. See :func:`headmon.simulate.simulate` for the attributes.
 
@@ -75,6 +92,7 @@ class Session:
                  samples_per_file: int | None = None):
         self.scenario = scenario
         self.seed = int(seed)
+        check_rate(scenario.rate_hz)
         self.descriptor = descriptor or DeviceDescriptor(device_id=f"SIM-{self.seed & 0xFFFFFFFF:08X}"[:16],
                                                           firmware_version="headmon-sim 0.1",
                                                           sample_rate_hz=float(scenario.rate_hz))
@@ -84,8 +102,12 @@ class Session:
         self.sensor = SensorModel.draw(_seq(self.seed, DEVICE_STREAM), noise=noise, errors=errors)
         self.start_time_ns = int(START_TIME_NS if start_time_ns is None else start_time_ns)
         self.session_id = zlib.crc32(f"{scenario.name}:{self.seed}".encode()) & 0xFFFFFFFF
-        if not 0 <= packet_loss < 1 or not 0 <= corrupt_rate < 0.1 or loss_burst < 1:
-            raise ConfigError("packet_loss must be in [0, 1), corrupt_rate in [0, 0.1), loss_burst >= 1")
+        if not 0 <= packet_loss < 1:
+            raise ConfigError(f"--packet-loss (packet_loss) must be a fraction in [0, 1) (got {packet_loss!r})")
+        if not 0 <= corrupt_rate < 0.1:
+            raise ConfigError(f"--corrupt-rate (corrupt_rate) must be in [0, 0.1) per byte (got {corrupt_rate!r})")
+        if not loss_burst >= 1:
+            raise ConfigError(f"--loss-burst (loss_burst) must be >= 1 packet (got {loss_burst!r})")
         self.link = {"packet_loss": float(packet_loss), "loss_burst_packets": float(loss_burst),
                      "corrupt_byte_rate": float(corrupt_rate), "samples_per_packet": PACKET_SAMPLES}
         rate = scenario.rate_hz

@@ -132,6 +132,9 @@ def _offset(s):
     return o, do, ddo
 
 
+from headmon.simulate.limits import HEAD_LEAN_MAX  # noqa: E402
+
+
 class Skate(Scenario):
     name = "skate"
 
@@ -140,9 +143,14 @@ class Skate(Scenario):
         self.rate_hz = float(rate_hz)
         rng = np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(b"skate"), 1]))
         if laps is not None and int(laps) < 1:
-            raise ConfigError(f"laps must be at least 1, got {laps}")
+            raise ConfigError(f"--laps (laps) must be at least 1, got {laps}")
         if duration is not None and float(duration) < 30:
             raise ConfigError(f"a skating session needs at least 30 s (one lap and the stops), got {duration} s")
+        if not 0 <= float(head_lean_ratio) <= HEAD_LEAN_MAX:
+            raise ConfigError(f"--head-lean-ratio (head_lean_ratio) must be in [0, {HEAD_LEAN_MAX:g}] (head roll as a "
+                              f"fraction of the body's lean; 0: head upright, 1: with the body; got {head_lean_ratio!r})")
+        if not float(rink_field_uT) >= 0:
+            raise ConfigError(f"--rink-field (rink_field_uT) must be >= 0 uT (got {rink_field_uT!r})")
         self.head_lean_ratio = float(head_lean_ratio)
         self.rink_heading = float(rng.uniform(-np.pi, np.pi))
         self.mount = small_rotation(rng, 4.0)

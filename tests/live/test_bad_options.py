@@ -1,0 +1,82 @@
+"""`headmon live` refuses bad options before it starts anything, and says so when
+--device-orientation falls back to host fusion (audit findings). Fast: no real session runs."""
+import pytest
+
+from headmon.errors import ConfigError
+from headmon.live.session import LiveParams, LiveResult
+
+
+def main_exit(capsys, *args):
+    from headmon.cli.main import main
+    with pytest.raises(SystemExit) as e:
+        main(list(map(str, args)))
+    return e.value.code, capsys.readouterr().err
+
+
+BAD = [(["--duration", "0"], "--duration"), (["--duration", "-5"], "--duration"), (["--baud", "0"], "--baud"),
+       (["--status-hz", "0"], "--status-hz"), (["--flush-s", "0"], "--flush-s"), (["--flush-s", "-1"], "--flush-s"),
+       (["--reconnect-timeout", "0"], "--reconnect-timeout"), (["--foxglove-port", "70000"], "--foxglove-port"),
+       (["--declination-deg", "200"], "--declination-deg")]
+
+
+@pytest.mark.parametrize("args,option", BAD, ids=[" ".join(a) for a, _ in BAD])
+def test_bad_option_is_refused_before_the_session(tmp_path, capsys, monkeypatch, args, option):
+    import headmon.live.session as session
+    monkeypatch.setattr(session, "run_live", lambda *a, **k: pytest.fail("the session ran"))
+    code, err = main_exit(capsys, "live", "--sim", "static", "--no-foxglove", "-o", tmp_path / "l.mcap", *args)
+    last = err.strip().splitlines()[-1]
+    assert code == 2 and last.startswith("Error: ") and option in last, err
+    assert "until Ctrl-C" not in err and list(tmp_path.iterdir()) == []
+
+
+LIB = [({"duration_s": 0}, "--duration"), ({"duration_s": -5}, "--duration"), ({"baud": 0}, "--baud"),
+       ({"flush_s": 0}, "--flush-s"), ({"status_s": 0}, "--status-hz"), ({"reconnect_timeout_s": 0}, "--reconnect-timeout"),
+       ({"retry_s": -1}, "retry_s"), ({"reconnect_min_s": 2, "reconnect_max_s": 1}, "reconnect_max_s")]
+
+
+@pytest.mark.parametrize("kw,name", LIB, ids=[str(k) for k, _ in LIB])
+def test_live_params_name_the_option(kw, name):
+    with pytest.raises(ConfigError, match=name):
+        LiveParams(**kw)
+
+
+def _fake_run(mode):
+    def run_live(port, output, params, sinks, should_stop=None, **kw):
+        return LiveResult(samples=10, orientations=10, reason="duration", duration_s=0.1, mode=mode)
+    return run_live
+
+
+def test_sim_with_device_orientation_warns_once(tmp_path, capsys, monkeypatch):
+    import headmon.live.session as session
+    seen = {}
+
+    def run(port, output, params, sinks, should_stop=None, **kw):
+        seen["device_orientation"] = params.device_orientation
+        return _fake_run("host-fusion")(port, output, params, sinks)
+    monkeypatch.setattr(session, "run_live", run)
+    from headmon.cli.main import main
+    main(["live", "--sim", "static", "--no-foxglove", "--duration", "0.1", "--device-orientation",
+          "-o", str(tmp_path / "l.mcap")])
+    err = capsys.readouterr().err
+    w = [ln for ln in err.splitlines() if ln.startswith("Warning: ")]
+    assert len(w) == 1 and "--device-orientation" in w[0] and "host" in w[0], err
+    assert seen["device_orientation"] is True
+
+
+def test_sim_without_device_orientation_does_not_warn(tmp_path, capsys, monkeypatch):
+    import headmon.live.session as session
+    monkeypatch.setattr(session, "run_live", _fake_run("host-fusion"))
+    from headmon.cli.main import main
+    main(["live", "--sim", "static", "--no-foxglove", "--duration", "0.1", "-o", str(tmp_path / "l.mcap")])
+    assert "Warning" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("mode,warned", [("host-fusion", True), ("device-orientation", False)])
+def test_a_device_that_sends_no_orientation_frames_is_reported(tmp_path, capsys, monkeypatch, mode, warned):
+    import headmon.live.session as session
+    monkeypatch.setattr(session, "run_live", _fake_run(mode))
+    from headmon.cli.main import main
+    main(["live", "--port", str(tmp_path / "ttyFAKE"), "--no-foxglove", "--duration", "0.1", "--device-orientation",
+          "-o", str(tmp_path / "l.mcap")])
+    err = capsys.readouterr().err
+    assert ("no orientation frames" in err) is warned, err
