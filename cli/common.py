@@ -1,6 +1,8 @@
 """Options and helpers shared by every command, so names and help text never drift."""
 from __future__ import annotations
 
+import functools
+import os
 import sys
 from pathlib import Path
 
@@ -9,9 +11,71 @@ import click
 from headmon.errors import HeadmonError
 
 
+class OutputOption(click.Option):
+    """An option naming a file the command writes (checked against its inputs by guard_command)."""
+
+
+class InPlaceOption(click.Option):
+    """An input file the command may rewrite in place on purpose (``calibrate fit --update``)."""
+
+
 def output_option(help_text="Output file.", required=True):
-    return click.option("-o", "--output", "output", type=click.Path(dir_okay=False, path_type=Path),
+    return click.option("-o", "--output", "output", cls=OutputOption, type=click.Path(dir_okay=False, path_type=Path),
                         required=required, help=help_text)
+
+
+def _paths(value):
+    if value is None or value == "":
+        return []
+    if isinstance(value, (list, tuple)):
+        return [v for v in value if v not in (None, "")]
+    return [value]
+
+
+def _same(a, b) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet): compare the names
+        return Path(a).resolve() == Path(b).resolve()
+
+
+def check_paths(ctx: click.Context):
+    """Refuse an output that is one of the command's inputs, or two outputs that are one file.
+
+    Every stage writes to a temporary file and renames it over the target, so ``-o`` naming
+    an input would silently replace the recording with the stage's result.
+    """
+    params = [p for p in ctx.command.params if isinstance(p.type, click.Path)]
+    outputs = [(p, v) for p in params if isinstance(p, OutputOption) for v in _paths(ctx.params.get(p.name))]
+    inputs = [(p, v) for p in params if not isinstance(p, (OutputOption, InPlaceOption))
+              for v in _paths(ctx.params.get(p.name))]
+    for k, (op, out) in enumerate(outputs):
+        for ip, src in inputs:
+            if _same(out, src):
+                raise click.UsageError(f"{out}: {op.opts[-1]} names the input file ({ip.human_readable_name}); "
+                                       "write the output to another file (nothing was changed)", ctx)
+        for op2, out2 in outputs[k + 1:]:
+            if _same(out, out2):
+                raise click.UsageError(f"{out}: {op.opts[-1]} and {op2.opts[-1]} name the same file; "
+                                       "give them different names", ctx)
+
+
+def guard_command(cmd: click.Command) -> click.Command:
+    """Make ``cmd`` (and a group's subcommands) run :func:`check_paths` before its callback."""
+    if isinstance(cmd, click.Group):
+        for sub in cmd.commands.values():
+            guard_command(sub)
+    if cmd.callback is not None and not getattr(cmd.callback, "_paths_checked", False):
+        callback = cmd.callback
+
+        @functools.wraps(callback)
+        def checked(*args, **kwargs):
+            check_paths(click.get_current_context())
+            return callback(*args, **kwargs)
+
+        checked._paths_checked = True
+        cmd.callback = checked
+    return cmd
 
 
 def strict_option(f):

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib
 import logging
+import signal
 import sys
 
 import click
@@ -49,7 +50,8 @@ class LazyGroup(click.Group):
         if target is None or self._spec(name) is None:
             return None
         module, attr = target.split(":")
-        return getattr(importlib.import_module(module), attr)
+        from headmon.cli.common import guard_command
+        return guard_command(getattr(importlib.import_module(module), attr))
 
 
 @click.group(cls=LazyGroup, context_settings=CONTEXT_SETTINGS)
@@ -77,8 +79,20 @@ def cli(ctx, verbose, quiet):
     logging.basicConfig(level=level, format="%(levelname)s: %(message)s", stream=sys.stderr, force=True)
 
 
+def _terminated(signum, frame):
+    # SIGTERM (kill, make and cron timeouts) would otherwise end the process without
+    # unwinding, leaving the stage's temporary output beside the target; exiting through
+    # SystemExit runs every cleanup on the way out. 128 + 15 is the shell's convention.
+    raise SystemExit(143)
+
+
 def main(argv=None):
     """Entry point: run the CLI and turn library errors into one line and exit code 1."""
+    try:
+        if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+            signal.signal(signal.SIGTERM, _terminated)
+    except ValueError:  # not the main thread (an embedding application): leave its signals alone
+        pass
     verbose = any(a == "-v" or a == "--verbose" or (a.startswith("-v") and set(a[1:]) == {"v"}) for a in (argv or sys.argv[1:]))
     try:
         cli.main(args=argv, prog_name="headmon", standalone_mode=False)

@@ -1,0 +1,84 @@
+"""Outputs never replace inputs, unwritable targets say so, and a killed stage leaves no litter."""
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import click
+import pytest
+from click.testing import CliRunner
+
+from headmon.cli.common import InPlaceOption, guard_command, output_option
+from headmon.errors import InputError
+from headmon.mcapio import atomic_path
+
+
+@pytest.fixture
+def toy():
+    """A command shaped like a stage: inputs, -o, a second output and an in-place file."""
+    @click.command()
+    @click.argument("inputs", nargs=-1, type=click.Path(path_type=Path))
+    @output_option("out")
+    @click.option("--update", cls=InPlaceOption, type=click.Path(path_type=Path), default=None)
+    @click.option("--side", type=click.Path(path_type=str), default=None)
+    def cmd(inputs, output, update, side):
+        click.echo(f"ran {output}")
+    return guard_command(cmd)
+
+
+def test_output_naming_an_input_is_refused_before_anything_runs(toy, tmp_path):
+    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    a.write_bytes(b"A")
+    b.write_bytes(b"B")
+    for args in ([a, b, "-o", b], [a, "-o", tmp_path / "." / "a.mcap"], [b, "-o", a, "--side", str(a)]):
+        r = CliRunner().invoke(toy, list(map(str, args)))
+        assert r.exit_code == 2 and "names the input file" in r.output and "ran" not in r.output, r.output
+    assert a.read_bytes() == b"A" and b.read_bytes() == b"B"
+    r = CliRunner().invoke(toy, [str(a), "-o", str(tmp_path / "new.mcap")])
+    assert r.exit_code == 0 and "ran" in r.output
+
+
+def test_a_file_updated_in_place_may_be_the_output(toy, tmp_path):
+    cal = tmp_path / "cal.json"
+    cal.write_text("{}")
+    r = CliRunner().invoke(toy, [str(tmp_path / "s.mcap"), "--update", str(cal), "-o", str(cal)])
+    assert r.exit_code == 0, r.output
+
+
+def test_real_stages_refuse_to_overwrite_their_input(headmon, tmp_path):
+    src = tmp_path / "raw.mcap"
+    src.write_bytes(b"not even an MCAP")
+    for args in (["fuse", src, "-o", src], ["export", src, "-o", src], ["laps", src, "-o", src],
+                 ["laps", src, "-o", tmp_path / "l.parquet", "--speed-out", tmp_path / "l.parquet"],
+                 ["calibrate", "apply", src, "--cal", src, "-o", src], ["report", src, "-o", src]):
+        r = headmon(*args)
+        assert r.returncode == 2 and ("names the input file" in r.stderr or "name the same file" in r.stderr), \
+            (args, r.stderr)
+        assert src.read_bytes() == b"not even an MCAP"
+
+
+def test_unwritable_target_names_the_file_not_a_temporary(tmp_path):
+    blocker = tmp_path / "notafolder"
+    blocker.write_text("x")
+    with pytest.raises(InputError, match=r"cannot write .*notafolder/out\.mcap: a file stands where a folder"):
+        with atomic_path(blocker / "out.mcap"):
+            pass
+    with pytest.raises(InputError, match="is a folder"):
+        with atomic_path(tmp_path):
+            pass
+
+
+def test_sigterm_leaves_no_temporary_file_and_no_output(tmp_path):
+    exe = Path(sys.executable).with_name("headmon")
+    out = tmp_path / "day"
+    p = subprocess.Popen([str(exe), "simulate", "static", "-o", str(out), "--seed", "1", "--duration", "86400"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while not list(out.glob("**/*.tmp")) and time.monotonic() < deadline and p.poll() is None:
+        time.sleep(0.05)
+    assert list(out.glob("**/*.tmp")), "the simulator never started writing"
+    time.sleep(0.3)
+    p.send_signal(signal.SIGTERM)
+    assert p.wait(timeout=30) == 143, p.stderr.read()
+    assert not list(out.glob("**/*.tmp")) and not list(out.glob("**/*.hmlog")) and not (out / "truth.json").exists()
