@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import echo, output_option, progress
+from headmon.cli.common import InPlaceOption, echo, output_option, progress
 
 _PATH = click.Path(dir_okay=False, path_type=Path)
 
@@ -54,13 +54,14 @@ def calibrate():
 @click.option("--method", required=True, type=click.Choice(["six-pose", "ferraris", "multi-pose", "turntable", "mag"]),
               help="six-pose: accel, thesis eq. 5 (six still poses, each axis up and down). ferraris: accel + gyro "
                    "(six poses and one full turn about each axis). multi-pose: accel + gyro without equipment (>= 9 "
-                   "arbitrary still poses joined by movements). turntable: gyro, thesis eq. 24 (needs --reference). "
+                   "arbitrary still poses joined by movements; 12 or more recommended: with fewer the fit is "
+                   "less well determined and a warning says so). turntable: gyro, thesis eq. 24 (needs --reference). "
                    "mag: hard/soft iron while turning the device, with the thesis's heading check; give a session "
                    "whose field directions span 3-D (turns about several axes, many still poses: e.g. multi-pose "
                    "plus the rotation session) for the full ellipsoid; one rotation axis fits that plane only "
                    "(warned; the axis stays as --update's calibration, or nominal).")
 @output_option("Calibration JSON to write. Default with --update: the file being updated.", required=False)
-@click.option("--update", "update", type=_PATH, default=None,
+@click.option("--update", "update", cls=InPlaceOption, type=_PATH, default=None,
               help="Existing calibration JSON: keep its other sensors and replace only those this method fits "
                    "(and use its accel/gyro for the mag heading check). Default: start a new file.")
 @click.option("--force", is_flag=True, help="Merge even when the sessions' device id differs from --update's.")
@@ -73,8 +74,9 @@ def calibrate():
 @click.option("--rotation-deg", type=float, default=None,
               help="ferraris: angle of each turn, deg (imucal uses -360: clockwise seen from the axis tip). "
                    "Default: one full turn with the measured sign.")
-@click.option("--gravity", type=float, default=9.80665, show_default=True, help="Local gravity, m/s^2.")
-@click.option("--field-ut", type=float, default=None,
+@click.option("--gravity", type=click.FloatRange(9.7, 9.9), default=9.80665, show_default=True,
+              help="Local gravity, m/s^2 (9.78-9.83 anywhere on Earth's surface).")
+@click.option("--field-ut", type=click.FloatRange(0, min_open=True), default=None,
               help="mag: local magnetic field strength, uT (a geomagnetic model's total intensity) to scale the "
                    "3-D fit to. Default: the fitted ellipsoid's mean radius (the nominal sensitivities' scale).")
 @click.option("--pure-eq5", is_flag=True,
@@ -83,8 +85,8 @@ def calibrate():
 @click.option("--imucal-bias", is_flag=True,
               help="ferraris: one gyro bias from the poses for the turns, exactly as imucal. Default: the bias "
                    "measured still just before and after each turn (follows drift).")
-@click.option("--min-still-s", type=float, default=2.0, show_default=True, help="Shortest still period used, s.")
-@click.option("--window-s", type=float, default=0.5, show_default=True,
+@click.option("--min-still-s", type=click.FloatRange(0, min_open=True), default=2.0, show_default=True, help="Shortest still period used, s.")
+@click.option("--window-s", type=click.FloatRange(0, min_open=True), default=0.5, show_default=True,
               help="Moving window of the still detector, s.")
 def fit(sessions, method, output, update, force, reference, regions, rotation_deg, gravity, field_ut, pure_eq5,
         imucal_bias, min_still_s, window_s):
@@ -169,11 +171,13 @@ def _summary_lines(cal, only=None):
 @click.option("--force", is_flag=True,
               help="Apply even if the calibration's device id differs from the file's (prints a warning), or the "
                    "file is already calibrated.")
-@click.option("--batch-size", type=int, default=1_000_000, show_default=True, help="Samples per batch.")
+@click.option("--batch-size", type=click.IntRange(1), default=1_000_000, show_default=True, help="Samples per batch.")
 def apply(input, cal_path, output, force, batch_size):
     """RAW.mcap -> IMU.mcap: apply a calibration to /imu.
 
     The calibration must belong to the device that recorded the file (device metadata).
+    Apply it before `headmon fuse`: a fused file is refused, as its orientation was
+    computed from the uncalibrated readings (calibrate the ingest output, then fuse).
 
     \b
     Example:
@@ -236,10 +240,13 @@ def check(input, cal_path, expect_mg, as_json):
 @output_option("Noise JSON (noise.json): variance, kurtosis, Allan deviation, filter noise values.")
 @click.option("--cal", "cal_path", type=_PATH, default=None,
               help="Calibrate first with this calibration JSON. Default: use the file as it is.")
-@click.option("--min-duration-s", type=float, default=60.0, show_default=True,
+@click.option("--min-duration-s", type=click.FloatRange(0, min_open=True), default=60.0, show_default=True,
               help="Shortest recording accepted, s.")
 def noise_cmd(input, output, cal_path, min_duration_s):
     """STILL.mcap -> NOISE.json: sensor noise of a still recording (Table 4.2, Allan deviation).
+
+    The device must lie still for the whole recording: a recording whose accel or gyro
+    spread is far above sensor noise (it moved) is refused.
 
     \b
     Example:

@@ -60,7 +60,9 @@ def read_imu(path, topic="/imu") -> Recording:
     dev = meta.get("device") or {}
     rec["device"] = dev
     try:
-        rec["descriptor"] = DeviceDescriptor.from_dict(dev) if dev else None
+        # only a device header says the sensor ranges and LSB sizes; a CSV export does not, and the
+        # defaults (the thesis's board) would be a guess: no descriptor then
+        rec["descriptor"] = DeviceDescriptor.from_dict(dev) if dev and _DESCRIPTOR_KEYS <= set(dev) else None
     except (TypeError, ValueError):
         rec["descriptor"] = None
     n = len(d["log_time"])
@@ -77,6 +79,9 @@ def read_imu(path, topic="/imu") -> Recording:
         warnings.warn(f"{path}: {len(gaps)} gap(s) in the sample counter ({int((np.diff(si)[gaps] - 1).sum())} samples "
                       "missing); movements across a gap integrate wrongly", HeadmonWarning, stacklevel=2)
     return rec
+
+
+_DESCRIPTOR_KEYS = {"accel_range_g", "gyro_range_dps", "mag_range_gauss", "accel_sens", "gyro_sens", "mag_sens"}
 
 
 def _full_scale(rec, sensor):
@@ -139,7 +144,12 @@ def load_reference(path, rec, gyro):
     if path.suffix == ".parquet":
         import pyarrow as pa
         import pyarrow.parquet as pq
-        t = pq.read_table(path)
+        try:
+            t = pq.read_table(path)
+        except (pa.ArrowException, OSError) as e:
+            raise InputError(f"{path}: not a readable Parquet reference file ({str(e).splitlines()[0][:120]}); give "
+                             "a Parquet/CSV with sample_index and reference_rate_rad_s (e.g. a simulated session's "
+                             "truth.parquet)") from None
         cols = {}
         for c in t.column_names:
             col = t.column(c)
@@ -149,8 +159,12 @@ def load_reference(path, rec, gyro):
                 cols[c] = np.asarray(col.to_numpy(zero_copy_only=False))
     else:
         import csv
-        with open(path, newline="") as fh:
-            rows = list(csv.DictReader(fh))
+        try:
+            with open(path, newline="") as fh:
+                rows = list(csv.DictReader(fh))
+        except (UnicodeDecodeError, csv.Error) as e:
+            raise InputError(f"{path}: not a text (CSV) reference file ({e.__class__.__name__}); give a Parquet/CSV "
+                             "with sample_index and reference_rate_rad_s") from None
         if not rows:
             raise InputError(f"{path}: empty reference file")
         cols = {}
@@ -266,6 +280,14 @@ def fit_file(method, paths, *, base: Calibration | None = None, params: StaticPa
     where = ", ".join(str(p) for p in paths)
     accel, gyro, mag = _concat(recs, "accel"), _concat(recs, "gyro"), _concat(recs, "mag")
     fsa, fsg, fsm = (_full_scale(recs[0], s) for s in ("accel", "gyro", "mag"))
+    if recs[0].get("descriptor") is None:
+        # sensor ranges unknown (e.g. a CSV export): look for clipped (flat-topped) readings instead
+        from headmon.calibrate.static import check_flat_top
+        used = {"six-pose": ("accel",), "turntable": ("gyro",), "mag": ("mag",)}.get(method, ("accel", "gyro"))
+        names = {"accel": "accelerometer", "gyro": "gyroscope", "mag": "magnetometer"}
+        for s_name, x in (("accel", accel), ("gyro", gyro), ("mag", mag)):
+            if s_name in used:
+                check_flat_top(x, names[s_name], where)
     if method in ("ferraris", "multi-pose") and len(recs) > 1:
         raise ConfigError(f"{method} integrates the gyroscope between still periods, which needs one continuous "
                           f"recording; got {len(recs)} session files (record the procedure in one go)")
@@ -370,6 +392,13 @@ def apply_file(src, cal: Calibration, dst, *, force=False, command=None, batch_s
     if not f.has_topic("/imu"):
         raise InputError(f"{src}: no /imu topic (topics: {', '.join(f.topics) or 'none'}); give the output of "
                          "`headmon ingest`")
+    # /orientation is what `headmon fuse` (and laps' speed MCAP) adds; the rest derive from it
+    derived = [t for t in ("/orientation", "/accel_world", "/imu_filtered", "/speed") if f.has_topic(t)]
+    if f.has_topic("/orientation"):
+        raise InputError(f"{src} is already fused ({', '.join(derived)} computed from the uncalibrated /imu, which "
+                         "calibrating /imu alone would leave stale); calibrate apply belongs before fuse: apply the "
+                         "calibration to the `headmon ingest` output, then run `headmon fuse` on the result "
+                         "(nothing was written)")
     meta = f.metadata
     if "calibration" in meta and not force:
         raise InputError(f"{src} is already calibrated ({meta['calibration'].get('method')}); calibrating twice "
@@ -428,6 +457,8 @@ def apply_file(src, cal: Calibration, dst, *, force=False, command=None, batch_s
 
 # ----------------------------------------------------------------------------- check
 
+POSE_MISMATCH_DEG = 10.0   # the validation pose is held by hand to a degree or two
+
 def check_file(src, cal: Calibration, expected_mg=(-707.1, -707.1, 0.0), params: StaticParams = StaticParams()):
     """Table 4.1 of the thesis for a still validation recording: pre/post means and error %."""
     from headmon.calibrate.accel import validation_table
@@ -439,6 +470,17 @@ def check_file(src, cal: Calibration, expected_mg=(-707.1, -707.1, 0.0), params:
     exp = np.asarray(expected_mg, float) / 1000 * GRAVITY
     out = validation_table(rec["accel"], a_cal, exp, rec["fs"], rec["gyro"], params, where=str(src))
     out["source"] = str(src)
+    # the error % only means something if the pose held is the expected one
+    post = np.asarray(out["post_calibration_mg"], float)
+    e = np.asarray(out["expected_mg"], float)
+    if np.linalg.norm(post) > 0 and np.linalg.norm(e) > 0:
+        ang = float(np.degrees(np.arccos(np.clip(post @ e / np.linalg.norm(post) / np.linalg.norm(e), -1, 1))))
+        out["direction_mismatch_deg"] = ang
+        if ang > POSE_MISMATCH_DEG:
+            warnings.warn(f"{src}: the measured gravity direction ({', '.join(f'{v:.0f}' for v in post)} mg) is "
+                          f"{ang:.0f} deg from the expected pose ({', '.join(f'{v:.1f}' for v in e)} mg): the "
+                          "recording is not that pose, so the error % compares different poses; give the pose's "
+                          "acceleration with --expect-mg X,Y,Z", HeadmonWarning, stacklevel=2)
     return out
 
 

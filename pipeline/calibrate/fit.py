@@ -1,12 +1,19 @@
 """Methods that combine several sensors' fits on one recording."""
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from headmon.calibrate.accel import multi_pose_accel
 from headmon.calibrate.gyro import multi_pose_gyro
 from headmon.calibrate.static import StaticParams, check_saturation, find_still_periods
+from headmon.errors import HeadmonWarning
 from headmon.quat import GRAVITY
+
+# Tedaldi et al. (2014) need at least nine arbitrary still poses; more poses average down
+# the pose-levelling noise, and twelve or more is what headmon recommends.
+RECOMMENDED_POSES = 12
 
 
 def multi_pose(accel, gyro, fs_hz, *, params: StaticParams = StaticParams(), gravity=GRAVITY, min_poses=9,
@@ -22,6 +29,11 @@ def multi_pose(accel, gyro, fs_hz, *, params: StaticParams = StaticParams(), gra
     for p in periods:
         check_saturation(accel[p.start:p.stop], accel_full_scale, "accelerometer", where)
     acc = multi_pose_accel(periods, gravity=gravity, min_poses=min_poses, where=where)
+    if len(periods) < RECOMMENDED_POSES:
+        warnings.warn(f"{where}: {len(periods)} still poses: enough for the multi-pose fit (at least {min_poses}), "
+                      f"but with fewer than {RECOMMENDED_POSES} its 9 accelerometer parameters are less well "
+                      f"determined (residual {acc.residuals.get('rms_mg', float('nan')):.2f} mg RMS); record "
+                      f"{RECOMMENDED_POSES} or more for the best accuracy", HeadmonWarning, stacklevel=2)
     acc.fit_quality["pose_samples"] = [[p.start, p.stop] for p in periods]
     if gyro is None:
         return acc, None

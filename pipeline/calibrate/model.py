@@ -109,19 +109,43 @@ class SensorCalibration:
         return d
 
     @classmethod
-    def from_dict(cls, sensor: str, d: dict, residuals=None, fit_quality=None) -> "SensorCalibration":
+    def from_dict(cls, sensor: str, d: dict, residuals=None, fit_quality=None,
+                  where: str = "calibration") -> "SensorCalibration":
+        fix = " (an entry holds \"matrix\" 3x3 and \"bias\" 3 numbers); refit it with `headmon calibrate fit`"
+        if not isinstance(d, dict):
+            raise InputError(f"{where}: malformed {sensor} calibration: sensors.{sensor} is {type(d).__name__}, not an object{fix}")
+        for key, shape in (("matrix", (3, 3)), ("bias", (3,)), ("g_sensitivity", (3, 3))):
+            if key not in d or (key == "g_sensitivity" and d[key] is None):
+                if key == "g_sensitivity":
+                    continue
+                raise InputError(f"{where}: malformed {sensor} calibration: sensors.{sensor} has no {key}{fix}")
+            try:
+                arr = np.asarray(d[key], dtype=float)
+            except (ValueError, TypeError):
+                arr = None
+            if arr is None or arr.shape != shape:
+                got = "not numbers" if arr is None else "x".join(map(str, arr.shape)) or "a scalar"
+                raise InputError(f"{where}: malformed {sensor} calibration: sensors.{sensor}.{key} is {got}, expected "
+                                 f"{'x'.join(map(str, shape))}{fix}")
+            if not np.all(np.isfinite(arr)):
+                raise InputError(f"{where}: malformed {sensor} calibration: sensors.{sensor}.{key} has non-finite values{fix}")
+        sv = np.linalg.svd(np.asarray(d["matrix"], float), compute_uv=False)
+        if sv[-1] < 1e-3 or sv[-1] < 1e-6 * sv[0]:
+            raise InputError(f"{where}: the {sensor} matrix is singular or near zero (smallest singular value "
+                             f"{sv[-1]:.3g}; a calibration's gains are near 1): it would erase the readings; "
+                             "refit it with `headmon calibrate fit`")
         try:
             known = {"method", "date", "unit", "matrix", "bias", "g_sensitivity", "g_sensitivity_unit", "sessions"}
             unit = d.get("unit", UNITS[sensor])
             if unit != UNITS[sensor]:
-                raise ConfigError(f"{sensor} calibration is in {unit}; headmon calibration files use {UNITS[sensor]}")
+                raise ConfigError(f"{where}: {sensor} calibration is in {unit}; headmon calibration files use {UNITS[sensor]}")
             return cls(sensor=sensor, method=d.get("method", "unknown"), matrix=d["matrix"], bias=d["bias"],
                        g_sensitivity=d.get("g_sensitivity"), residuals=dict(residuals or {}),
                        fit_quality=dict(fit_quality or {}),
                        extra={k: v for k, v in d.items() if k not in known},
                        date=d.get("date", ""), sessions=list(d.get("sessions", [])))
         except (KeyError, ValueError, TypeError) as e:
-            raise ConfigError(f"{sensor} calibration entry is malformed ({e}); expected matrix (3x3) and bias (3)") from e
+            raise InputError(f"{where}: {sensor} calibration entry is malformed ({e}){fix}") from e
 
     def apply(self, raw, accel_cal=None):
         """Calibrate (N, 3) raw values; the gyroscope also takes the calibrated accel (N, 3)."""
@@ -173,11 +197,23 @@ class Calibration:
             raise InputError(f"{where}: calibration file version {d.get('version')!r} is not supported "
                              f"(this headmon reads version {VERSION})")
         sensors = {}
-        for s, sd in (d.get("sensors") or {}).items():
+        raw_sensors = d.get("sensors") or {}
+        if not isinstance(raw_sensors, dict):
+            raise InputError(f"{where}: \"sensors\" is {type(raw_sensors).__name__}, expected an object "
+                             f"{{\"accel\": {{...}}, ...}}; refit it with `headmon calibrate fit`")
+        extras = {}
+        for key in ("residuals", "fit_quality"):
+            extras[key] = d.get(key) or {}
+            if not isinstance(extras[key], dict):
+                raise InputError(f"{where}: \"{key}\" is {type(extras[key]).__name__}, expected an object")
+        for s, sd in raw_sensors.items():
             if s not in SENSORS:
                 raise InputError(f"{where}: unknown sensor {s!r} (expected {', '.join(SENSORS)})")
-            sensors[s] = SensorCalibration.from_dict(s, sd, (d.get("residuals") or {}).get(s),
-                                                     (d.get("fit_quality") or {}).get(s))
+            res, fq = extras["residuals"].get(s), extras["fit_quality"].get(s)
+            sensors[s] = SensorCalibration.from_dict(s, sd, res if isinstance(res, dict) else None,
+                                                     fq if isinstance(fq, dict) else None, where=where)
+        if not isinstance(d.get("history") or [], list):
+            raise InputError(f"{where}: \"history\" is {type(d.get('history')).__name__}, expected a list")
         return cls(device_id=d.get("device_id"), sensors=sensors, date=d.get("date", ""),
                    history=list(d.get("history") or []), comment=d.get("comment"))
 

@@ -100,6 +100,37 @@ def allan_readouts(taus, adev):
             "rate_random_walk": K, "white_points": int(np.count_nonzero(white))}
 
 
+# A still recording's spread is its sensor noise plus slow bias drift: a few mg and a tenth of
+# a deg/s. Motion spreads it by orders of magnitude. Refuse when an axis's standard deviation
+# is above both the absolute limit and STILL_NOISE_RATIO x its white noise (estimated from
+# successive differences, which motion barely affects), so a quantisation-limited recording
+# (almost no white noise) with a tiny spread still passes.
+STILL_LIMITS = {"accel": (0.05, "m/s^2", 1.0 / 9.80665 * 1000, "mg"), "gyro": (0.01, "rad/s", 57.29577951308232, "deg/s")}
+STILL_NOISE_RATIO = 10.0
+
+
+def check_still(arrays, fs_hz, where="session"):
+    """Raise DegenerateInput if the accel or gyro readings show that the device moved."""
+    for name, (limit, _unit, scale, shown) in STILL_LIMITS.items():
+        x = arrays.get(name)
+        if x is None:
+            continue
+        x = np.asarray(x, float)
+        x = x[np.all(np.isfinite(x), axis=1)]
+        if len(x) < 3:
+            continue
+        sd = x.std(axis=0)
+        white = np.diff(x, axis=0).std(axis=0) / np.sqrt(2)
+        bad = (sd > limit) & (sd > STILL_NOISE_RATIO * white)
+        if np.any(bad):
+            k = int(np.argmax(np.where(bad, sd / np.maximum(white, 1e-12), -1)))
+            raise DegenerateInput(
+                f"{where}: the device was not still: the {name} spread on axis {'xyz'[k]} is {sd[k] * scale:.3g} "
+                f"{shown} (sensor noise about {white[k] * scale:.2g} {shown}, still limit {limit * scale:.3g} {shown}); "
+                "noise characterisation needs a recording of the device lying still (the thesis: 500 s on a "
+                "table). Record one, or cut the still part out first")
+
+
 def noise(accel, gyro, mag, fs_hz, *, n_taus=60, min_duration_s=60.0, lsb=None, where="session"):
     """Noise figures of a still recording: (N, 3) arrays (any may be None), SI units.
 
@@ -116,9 +147,12 @@ def noise(accel, gyro, mag, fs_hz, *, n_taus=60, min_duration_s=60.0, lsb=None, 
     out = {"sample_rate_hz": float(fs_hz), "sensors": {}}
     arrays = {"accel": accel, "gyro": gyro, "mag": mag}
     n = max((len(v) for v in arrays.values() if v is not None), default=0)
+    # n samples at fs cover n / fs s (n sample periods); compared unrounded, printed unrounded
     if n / fs_hz < min_duration_s:
-        raise DegenerateInput(f"{where}: {n / fs_hz:.1f} s of data; noise characterisation needs at least "
-                              f"{min_duration_s:.0f} s still (the thesis used 500 s: 50 000 samples at 100 Hz)")
+        raise DegenerateInput(f"{where}: {n} samples at {fs_hz:g} Hz = {n / fs_hz:.2f} s of data; noise "
+                              f"characterisation needs at least {min_duration_s:g} s still (the thesis used 500 s: "
+                              "50 000 samples at 100 Hz); record longer, or lower --min-duration-s")
+    check_still(arrays, fs_hz, where)
     out["duration_s"] = n / fs_hz
     for name, x in arrays.items():
         if x is None:

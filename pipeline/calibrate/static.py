@@ -200,6 +200,42 @@ def check_saturation(x, full_scale, what, where="session", margin=1.5, lsb=None)
             "or with a larger sensor range.")
 
 
+def check_flat_top(x, what, where="session", min_run=3, jump_factor=10.0):
+    """Raise DegenerateInput if (N, 3) ``x`` looks clipped although the sensor's range is unknown.
+
+    A clipped reading holds the axis's largest (or smallest) value of the recording for
+    ``min_run`` or more samples in a row, entered or left by a step much larger than the
+    axis's usual sample-to-sample change (``jump_factor`` x the median); a still pose that
+    happens to be the extreme changes by about the noise there, and an unclipped peak is
+    not held. Used when the device header (full scale) is missing, e.g. for CSV exports.
+    """
+    x = np.asarray(x, float)
+    if x.ndim != 2 or len(x) < min_run + 2:
+        return
+    for k in range(x.shape[1]):
+        col = x[:, k]
+        ok = np.isfinite(col)
+        if not ok.all():
+            continue
+        typical = float(np.median(np.abs(np.diff(col))))
+        for sign in (1.0, -1.0):
+            v = sign * col
+            m = float(v.max())
+            if m <= 0:
+                continue
+            at = v >= m - 1e-9 * max(abs(m), 1.0)
+            for a, b in runs(at):
+                if b - a < min_run:
+                    continue
+                step = max(abs(v[a] - v[a - 1]) if a > 0 else 0.0, abs(v[b - 1] - v[b]) if b < len(v) else 0.0)
+                if step > jump_factor * max(typical, 1e-12):
+                    raise DegenerateInput(
+                        f"{where}: the {what} looks saturated on axis {AXIS_NAMES[k]}: it holds its extreme value "
+                        f"{sign * m:.6g} for {b - a} samples from sample {a} (the file does not say the sensor's "
+                        "range, so clipping is detected as a flat top); a clipped reading says nothing about the "
+                        "true value. Repeat the recording more gently or with a larger sensor range.")
+
+
 def gravity_norm_spread(periods):
     """Relative spread (max-min)/g of the raw gravity norm over still periods (a quality figure)."""
     norms = np.array([np.linalg.norm(p.accel_mean) for p in periods])
