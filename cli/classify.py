@@ -77,17 +77,18 @@ _common_train = [
     click.option("--level", type=click.Choice(["window", "event"]), default="window", show_default=True,
                  help="Feature level: per-window features, or per-event peak_mg/period_ms (the thesis's)."),
     click.option("--features", "feature_names", default=None,
-                 help="Comma-separated feature names (units: headmon.classify.features). Default: peak_mg,period_ms "
-                      "(event level) or cadence_spm,acc_rms_u,acc_rms_h,gyro_rms_h,turn_rate_dps (window level)."),
+                 help="Comma-separated feature names (units: headmon.classify.features). Default: peak_mg, "
+                      "period_ms (event level) or cadence_spm, acc_rms_u, acc_rms_h, gyro_rms_h, turn_rate_dps "
+                      "(window level)."),
     click.option("--log-features", default=None,
-                 help="Comma-separated features used as natural logs. Default: acc_rms_u,acc_rms_h,gyro_rms_h,"
+                 help="Comma-separated features used as natural logs. Default: acc_rms_u, acc_rms_h, gyro_rms_h, "
                       "jerk_rms where used (window level), none (event level)."),
     click.option("--naive-bayes", is_flag=True, help="Diagonal covariances (naive Bayes, eq. 22) instead of full (eq. 23)."),
     click.option("--only", default=None, help="Comma-separated classes to keep (e.g. walk,run); other windows are ignored."),
     click.option("--window", type=float, default=None,
                  help="Evidence window length in s [default: 2.0, the thesis's evidence windows]."),
     click.option("--hop", type=float, default=None, help="Window start-to-start distance in s [default: = --window]."),
-    click.option("--min-purity", type=float, default=0.8, show_default=True,
+    click.option("--min-purity", type=click.FloatRange(0.0, 1.0), default=0.8, show_default=True,
                  help="Use only windows whose majority label covers at least this fraction of samples."),
     click.option("--subject", default=None, help="Subject name for every input (default: from the labels)."),
 ]
@@ -99,6 +100,44 @@ def _apply(opts):
             f = o(f)
         return f
     return deco
+
+
+def _check_features(names, level, option):
+    """Refuse unknown feature names at once, listing the valid ones for the level."""
+    from headmon.classify.features import EVENT_UNITS, WINDOW_FEATURES
+
+    if not names:
+        return
+    valid = ("peak_mg", "period_ms") if level == "event" else WINDOW_FEATURES
+    bad = [n for n in names if n not in valid]
+    if bad:
+        other = "" if level == "event" or not any(n in EVENT_UNITS for n in bad) else \
+            " (peak_mg and period_ms are event-level features: add --level event)"
+        raise ConfigError(f"{option}: unknown {level} feature(s) {', '.join(bad)}{other}; valid {level} features: "
+                          f"{', '.join(valid)}")
+
+
+def _writable(output):
+    """Fail before the work when OUTPUT cannot be written (cheap check, nothing written).
+
+    Mirrors the final write, which creates missing folders: the nearest existing folder on
+    the way must be a folder and writable.
+    """
+    import os
+
+    if output is None:
+        return
+    out = Path(output)
+    if out.is_dir():
+        raise ConfigError(f"{out}: is a folder; give the name of the JSON file to write (nothing was done)")
+    d = out.parent
+    while not d.exists() and d != d.parent:
+        d = d.parent
+    if not d.is_dir():
+        raise ConfigError(f"cannot write {out}: {d} is a file where a folder is needed; write elsewhere "
+                          "(nothing was done)")
+    if not os.access(d, os.W_OK | os.X_OK):
+        raise ConfigError(f"cannot write {out}: permission denied in {d}; write elsewhere (nothing was done)")
 
 
 def _only(ds, only):
@@ -142,10 +181,12 @@ def train(sessions, output, labels, level, feature_names, log_features, naive_ba
     """
     from headmon.classify.train import train_em, train_supervised
 
+    feats, logf = _split(feature_names), _split(log_features)
+    _check_features(feats, level, "--features")
+    _check_features(logf, level, "--log-features")
     params = _params(window, hop)
     ds = _only(_dataset(sessions, labels, params, subject), _split(only))
     cov = "diag" if naive_bayes else "full"
-    feats, logf = _split(feature_names), _split(log_features)
     if unsupervised:
         if not n_classes or n_classes < 1:
             raise ConfigError("--unsupervised needs --classes K (the number of clusters, K >= 1)")
@@ -198,7 +239,7 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
         raise ConfigError("give either FUSED.mcap or --features FILE.csv (exactly one)")
     if features_csv is not None:
         table = read_features_csv(features_csv)
-        out = predict_table(model, table)
+        out = predict_table(model, table, where=str(features_csv))
         units = {"window": "1", "label": "", **{f"loglik_{c}": "ln(p(E|class)) in the features' units"
                                                   for c in model.classes},
                  **{f"posterior_{c}": "1" for c in model.classes}, **WINDOW_UNITS,
@@ -218,7 +259,8 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
 @classify.command()
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
 @click.option("--model", "model_spec", default=None,
-              help="Evaluate this fixed model (JSON or thesis-table-5.1) instead of leave-one-subject-out training.")
+              help="Evaluate this fixed model (JSON, or thesis-table-5.1: for thesis-style features only, see "
+                   "above) instead of leave-one-subject-out training.")
 @_apply(_common_train)
 @output_option("Also write the results as JSON here.", required=False)
 @_handle
@@ -230,10 +272,16 @@ def evaluate(sessions, model_spec, labels, level, feature_names, log_features, n
     subject (leave-one-subject-out cross-validation); with --model, tests that model on
     all windows.
 
+    The built-in thesis-table-5.1 model fits features measured as the thesis's (its Table
+    5.2, via `predict --features`), not this detector's: its walking period (264 ms) is half
+    a walking step, while headmon's period is the whole step (about 530 ms), so on
+    recordings it calls walking running. Evaluate a model trained here instead.
+
     \b
     Example:
       headmon classify evaluate sess*/ --only walk,run --level event
-      headmon classify evaluate sess*/ --model thesis-table-5.1 --only walk,run
+      headmon classify train sess1/ --level event --only walk,run -o walkrun.json
+      headmon classify evaluate sess2/ --model walkrun.json --only walk,run
     """
     import numpy as np
 
@@ -242,6 +290,9 @@ def evaluate(sessions, model_spec, labels, level, feature_names, log_features, n
 
     only_l = _split(only)
     cov = "diag" if naive_bayes else "full"
+    _writable(output)
+    _check_features(_split(feature_names), level, "--features")
+    _check_features(_split(log_features), level, "--log-features")
     if model_spec:
         model = load_model(model_spec)
         ds = _only(_dataset(sessions, labels, _params(window, hop, model.params), subject), only_l)
@@ -258,7 +309,7 @@ def evaluate(sessions, model_spec, labels, level, feature_names, log_features, n
     click.echo(res["mode"])
     click.echo(format_confusion(res))
     if output:
-        from headmon.classify.io import _atomic
+        from headmon.mcapio import atomic_path
 
-        with _atomic(output) as tmp:
+        with atomic_path(output) as tmp:
             Path(tmp).write_text(json.dumps(res, indent=1, default=float) + "\n")

@@ -18,35 +18,11 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import tempfile
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
 from headmon.errors import DegenerateInput, InputError
-
-
-@contextmanager
-def _atomic(path):
-    try:
-        from headmon.mcapio import atomic_path  # the team's helper, when present
-    except ImportError:
-        atomic_path = None
-    if atomic_path is not None:
-        with atomic_path(path) as tmp:
-            yield Path(tmp)
-        return
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent if str(path.parent) else ".")
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _gyro_topic(f, path) -> str:
@@ -171,6 +147,9 @@ def read_labels_csv(path):
             rows = list(csv.DictReader(f))
     except OSError as e:
         raise InputError(f"{path}: cannot read labels ({e})") from e
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise InputError(f"{path}: not a text CSV labels file ({type(e).__name__}); give a CSV with columns label "
+                         "and t_start_ns,t_end_ns (or start_s,end_s)") from None
     if not rows:
         raise InputError(f"{path}: no label rows")
     cols = set(rows[0])
@@ -216,6 +195,9 @@ def read_features_csv(path):
             rows = list(csv.reader(f))
     except OSError as e:
         raise InputError(f"{path}: cannot read features ({e})") from e
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise InputError(f"{path}: not a text CSV feature table ({type(e).__name__}); give a CSV with a `window` "
+                         "column and the model's features") from None
     if len(rows) < 2:
         raise InputError(f"{path}: the feature table has no data rows")
     head = [h.strip() for h in rows[0]]
@@ -257,7 +239,8 @@ def write_activities(path, table: dict, units: dict, metadata: dict | None = Non
         meta[k] = v if isinstance(v, str) else json.dumps(v, default=str)
     schema = pa.schema(fields, metadata=meta)
     tb = pa.Table.from_arrays(arrays, schema=schema)
-    with _atomic(path) as tmp:
+    from headmon.mcapio import atomic_path
+    with atomic_path(path) as tmp:
         pq.write_table(tb, tmp, compression="zstd")
 
 

@@ -28,8 +28,6 @@ extraction parameters; a file of another format or version is refused with a cle
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -126,17 +124,10 @@ class Model:
 
     def save(self, path):
         """Write the model JSON atomically (temporary file beside ``path``, then rename)."""
-        path = Path(path)
+        from headmon.mcapio import atomic_path
         text = json.dumps(self.to_dict(), indent=1) + "\n"
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(text)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with atomic_path(path) as tmp:
+            Path(tmp).write_text(text)
 
 
 def load_model(spec) -> Model:
@@ -147,10 +138,15 @@ def load_model(spec) -> Model:
     path = BUILTIN.get(name, Path(name))
     if not path.exists():
         raise InputError(f"model {name!r}: no such file, and not a built-in model ({', '.join(BUILTIN)})")
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; --model takes a model JSON file (from `headmon classify train`) "
+                         f"or a built-in model ({', '.join(BUILTIN)})")
     try:
         d = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise InputError(f"{path}: not a JSON activity model ({e})") from e
+    except OSError as e:
+        raise InputError(f"{path}: cannot read the model ({e.strerror or e})") from e
     return Model.from_dict(d, where=str(path) if name not in BUILTIN else name)
 
 
@@ -163,8 +159,10 @@ def thesis_table_5_1() -> Model:
 def _matrix(model: Model, table: dict, what: str):
     missing = [f for f in model.features if f not in table]
     if missing:
+        has = sorted(table)
+        shown = ", ".join(has[:12]) + (f", ... ({len(has)} columns)" if len(has) > 12 else "")
         raise InputError(f"{what} lacks the model's feature(s) {', '.join(missing)} (has: "
-                         f"{', '.join(sorted(table))}); compute them or use a model trained on these features")
+                         f"{shown}); compute them or use a model trained on these features")
     X = np.column_stack([np.asarray(table[f], float) for f in model.features]) if len(table[model.features[0]]) \
         else np.empty((0, len(model.features)))
     for j, f in enumerate(model.features):
@@ -282,7 +280,7 @@ def predict(model: Model, windows: dict | None = None, events: dict | None = Non
     return out
 
 
-def predict_table(model: Model, table: dict):
+def predict_table(model: Model, table: dict, where: str = "feature table"):
     """Classify a feature table given directly (``--features FILE.csv``).
 
     ``table``: columns ``window`` plus the model's features; one row per event for an
@@ -290,9 +288,9 @@ def predict_table(model: Model, table: dict):
     any integers; the output has one row per distinct window, in ascending order.
     """
     if "window" not in table:
-        raise InputError("feature table lacks the `window` column (one row per event, `window` says which "
-                         "evidence window it belongs to)")
-    _matrix(model, table, "feature table")  # checks names first
+        raise InputError(f"{where} lacks the `window` column (one row per event, `window` says which "
+                         f"evidence window it belongs to; has: {', '.join(sorted(table)) or 'no columns'})")
+    _matrix(model, table, where)  # checks names first
     wid = np.asarray(table["window"])
     uniq, inv = np.unique(wid, return_inverse=True)
     if model.level == "event":
