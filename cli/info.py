@@ -1,5 +1,6 @@
 """``headmon info``: what is in a headmon file."""
 import json
+import sys
 
 import click
 
@@ -19,8 +20,25 @@ def info(files, as_json):
       headmon info raw.mcap
       headmon info --json fused.mcap | jq .topics
     """
-    summaries = [summarize(f) for f in files]
+    from headmon.errors import HeadmonError
+
+    if len(files) == 1:           # one file: its summary, or its error (exit 1) as every command
+        s = summarize(files[0])
+        click.echo(json.dumps(s, indent=2, default=str) if as_json else format_summary(s))
+        return
+    # several files: every good one is printed; each bad one is one error line on stderr; exit 1 at the end
+    summaries, bad = [], 0
+    for f in files:
+        try:
+            s = summarize(f)
+        except (HeadmonError, OSError, ValueError) as e:
+            bad += 1
+            click.echo(f"Error: {e}" if str(f) in str(e) else f"Error: {f}: {e}", err=True)
+            continue
+        summaries.append(s)
+        if not as_json:
+            click.echo(("\n" if len(summaries) > 1 else "") + format_summary(s))
     if as_json:
-        click.echo(json.dumps(summaries[0] if len(summaries) == 1 else summaries, indent=2, default=str))
-    else:
-        click.echo("\n\n".join(format_summary(s) for s in summaries))
+        click.echo(json.dumps(summaries, indent=2, default=str))
+    if bad:
+        sys.exit(1)

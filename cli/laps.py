@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import echo, output_option
+from headmon.cli.common import OutputOption, echo, output_option
 
 
 def _compare(value):
@@ -29,17 +29,17 @@ def _compare(value):
                    "26.5 m, straights 116.75 m) or a lap length in metres.")
 @click.option("--radius", "radius_m", type=float, default=None,
               help="Curve radius of the skating line, m. Default: 8.5 (short, lengths < 200 m) or 26.5.")
-@click.option("--start-offset", "start_offset_m", type=float, default=0.0, show_default=True,
-              help="Start line position, m along the track after a curve exit (0: the start line is at a curve "
-                   "exit, as on the simulator's track).")
-@click.option("--speed-out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+@click.option("--start-offset", "start_offset_m", type=click.FloatRange(0.0), default=0.0, show_default=True,
+              help="Start line position, m along the track after a curve exit, in [0, lap length) (0: the start "
+                   "line is at a curve exit, as on the simulator's track).")
+@click.option("--speed-out", cls=OutputOption, type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="MCAP with /speed (Kalman speed, variance, track position, forward acceleration, half lap per "
                    "sample), the corrected /orientation and /accel_world. Default: OUTPUT with suffix .speed.mcap.")
 @click.option("--no-speed-out", is_flag=True, help="Do not write the speed MCAP.")
 @click.option("--compare", "compare_spec", default=None,
               help="Two half laps to compare, e.g. 3,7. Default: the fastest and the slowest flying half lap "
                    "(a standing-start half lap is left out).")
-@click.option("--compare-out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+@click.option("--compare-out", cls=OutputOption, type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Parquet of the two half laps' head-motion traces aligned on distance (500 rows each). "
                    "Default: not written.")
 @click.option("--event", type=click.Choice(["lateral_exit", "lateral_min", "yaw_exit", "heading"]),
@@ -53,7 +53,7 @@ def _compare(value):
 @click.option("--aware-tau-acc", "aware_tau_acc", type=float, default=10.0, show_default=True,
               help="VQF accelerometer time constant, s, of the skating-aware passes (the first pass keeps "
                    "its own): the corrected accelerometer still carries the head's stroke sway.")
-@click.option("--min-speed", "min_speed", type=float, default=2.0, show_default=True,
+@click.option("--min-speed", "min_speed", type=click.FloatRange(0.0, min_open=True), default=2.0, show_default=True,
               help="Slowest skating that counts, m/s (sets the curve detector's yaw-rate threshold).")
 @click.option("--causal", is_flag=True, help="Forward Kalman filter only (no backward smoothing), as a live "
                                              "display would show. Default: smoothed.")
@@ -73,6 +73,7 @@ def laps(input, output, track_spec, radius_m, start_offset_m, speed_out, no_spee
       headmon laps fused.mcap -o laps.parquet --track 111.12 --start-offset 14.4 --speed-out speed.mcap
     """
     import dataclasses
+    import os
     import sys
 
     from headmon.laps.core import LapsParams
@@ -82,11 +83,18 @@ def laps(input, output, track_spec, radius_m, start_offset_m, speed_out, no_spee
     from headmon.laps.track import make_track
 
     track = make_track(track_spec, start_offset_m=start_offset_m, radius_m=radius_m)
+    if not 0.0 <= start_offset_m < track.length_m:
+        raise click.BadParameter(f"{start_offset_m:g} m is not on the track: give a position in [0, "
+                                 f"{track.length_m:g}) m (the lap length of --track {track_spec})",
+                                 param_hint="'--start-offset'")
     params = LapsParams(detect=DetectParams(event=event, min_speed_mps=min_speed),
                         speed=dataclasses.replace(SpeedParams(), causal=causal), passes=passes,
                         centripetal=centripetal, aware_tau_acc_s=aware_tau_acc)
     if speed_out is None and not no_speed_out:
         speed_out = output.with_name(output.stem + ".speed.mcap")
+        if speed_out.exists() and os.path.samefile(speed_out, input):
+            raise click.UsageError(f"{input}: the default --speed-out ({speed_out.name}) is the input; name the "
+                                   "speed MCAP with --speed-out or pass --no-speed-out (nothing was changed)")
     command = "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon laps"
     s = laps_file(input, output, speed_out=None if no_speed_out else speed_out, compare_out=compare_out,
                   compare=_compare(compare_spec), track=track, params=params, command=command)

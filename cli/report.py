@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import echo, output_option
+from headmon.cli.common import OutputOption, echo, output_option
 
 
 def _group_compare(inputs):
@@ -21,7 +21,7 @@ def _group_compare(inputs):
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
 @output_option("HTML file to write (self-contained: inline SVG figures, no network needed).")
-@click.option("--pdf", "pdf", is_flag=False, flag_value="", default=None, metavar="[PDF]",
+@click.option("--pdf", "pdf", cls=OutputOption, type=click.Path(dir_okay=False), is_flag=False, flag_value="", default=None, metavar="[PDF]",
               help="Also write a PDF of the same report (default name: OUTPUT with .pdf). Default: no PDF.")
 @click.option("--compare", is_flag=True,
               help="Two sessions side by side (before/after): INPUTS are two folders, or files from two folders.")

@@ -285,7 +285,8 @@ def _analyse(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, track
         # an uncalibrated gyroscope; remove it and run the first pass again
         gyro = gyro - b0
         pre_messages.append(f"removed a gyroscope bias of ({', '.join(f'{x:+.2f}' for x in np.degrees(b0))}) deg/s "
-                            "measured at rest: the device looks uncalibrated (run `headmon calibrate apply`)")
+                            "measured at rest: the gyroscope looks uncalibrated (fit it with `headmon calibrate fit "
+                            "--method turntable|ferraris|multi-pose`, then `headmon calibrate apply`)")
         if orientation is not None:
             orientation, gyro_bias = None, None
     flags = np.zeros(n, np.uint8)

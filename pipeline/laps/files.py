@@ -26,10 +26,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+from pathlib import Path
 
 import numpy as np
 
-from headmon.errors import InputError
+from headmon.errors import HeadmonError, InputError
 from headmon.laps.core import COMPARE_UNITS, HALF_LAP_UNITS, LapsParams, analyse, compare_traces
 from headmon.laps.track import Track
 from headmon.jsonvalues import jsonable
@@ -47,12 +49,12 @@ def fuse_params_from_metadata(meta: dict):
         return None
     names = {f.name for f in dataclasses.fields(FuseParams)}
     kw = {k: v for k, v in par.items() if k in names and k != "kalman_noise"}
-    if isinstance(par.get("kalman_noise"), dict):
-        kn = {f.name for f in dataclasses.fields(KalmanNoise)}
-        kw["kalman_noise"] = KalmanNoise(**{k: v for k, v in par["kalman_noise"].items() if k in kn})
     try:
+        if isinstance(par.get("kalman_noise"), dict):
+            kn = {f.name for f in dataclasses.fields(KalmanNoise)}
+            kw["kalman_noise"] = KalmanNoise(**{k: v for k, v in par["kalman_noise"].items() if k in kn})
         return FuseParams(**kw)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, HeadmonError):  # an older or hand-edited record: the defaults
         return None
 
 
@@ -136,16 +138,75 @@ def laps_file(src, dst, speed_out=None, compare_out=None, compare=None, track: T
     """Run :func:`headmon.laps.core.analyse` on ``src`` and write the outputs; returns a
     summary dict (``n_half_laps``, ``messages``, ``passes``, per-half-lap speeds ...).
 
+    All or nothing: every output is written to a temporary file beside it (created first,
+    so an unwritable folder fails before the analysis) and all are renamed into place only
+    when every one was written; on any error none of them is created or replaced.
+
     Recordings longer than ``window_s + 2 overlap_s`` are processed in windows of
     ``window_s`` with ``overlap_s`` of context each side (:func:`_laps_windowed`), so memory
     does not grow with the recording."""
+    targets = {"dst": dst, "speed_out": speed_out, "compare_out": compare_out}
+    tmp = _temporaries(targets)
+    try:
+        summary = _laps_file(src, tmp["dst"], tmp["speed_out"], tmp["compare_out"], compare, track, params,
+                             command, window_s, overlap_s, names=targets)
+        written = {"dst"} | {k for k in ("speed_out", "compare_out") if k in summary}
+        umask = os.umask(0)
+        os.umask(umask)
+        for k, t in tmp.items():
+            if t is not None and k in written:
+                os.chmod(t, 0o666 & ~umask)
+        for k, t in tmp.items():
+            if t is not None and k in written:
+                os.replace(t, targets[k])
+                if k != "dst":
+                    summary[k] = str(targets[k])
+    finally:
+        for t in tmp.values():
+            if t is not None:
+                t.unlink(missing_ok=True)
+    return summary
+
+
+def _temporaries(targets):
+    """An empty temporary file beside each target path (None stays None); fails, creating
+    nothing, when a target is a folder or its folder cannot be written."""
+    import tempfile
+
+    out = {}
+    try:
+        for k, path in targets.items():
+            if path is None:
+                out[k] = None
+                continue
+            path = Path(path)
+            if path.is_dir():
+                raise InputError(f"{path}: is a folder; give the name of the file to write (nothing was written)")
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                fd, t = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            except OSError as e:
+                why = "permission denied" if isinstance(e, PermissionError) else (e.strerror or str(e))
+                raise InputError(f"cannot write {path}: {why} in {path.parent}; choose a folder you can write to "
+                                 "(nothing was written)") from None
+            os.close(fd)
+            out[k] = Path(t)
+    except BaseException:
+        for t in out.values():
+            if t is not None:
+                t.unlink(missing_ok=True)
+        raise
+    return out
+
+
+def _laps_file(src, dst, speed_out, compare_out, compare, track, params, command, window_s, overlap_s, names):
     from headmon.mcapio import StageFile, StageWriter
 
     f = StageFile(src)
     tr = f.time_range
     if tr is not None and (tr[1] - tr[0]) / 1e9 > window_s + 2 * overlap_s and "/imu" in f.topics:
         return _laps_windowed(src, f, dst, speed_out, compare_out, compare, track, params, command,
-                              window_s, overlap_s)
+                              window_s, overlap_s, names)
     d = read_input(src, f=f)
     fp = params.fuse_params if params.fuse_params is not None else fuse_params_from_metadata(d["metadata"])
     if fp is not None:
@@ -161,6 +222,8 @@ def laps_file(src, dst, speed_out=None, compare_out=None, compare=None, track: T
         "params": {"centripetal": params.centripetal, "passes": params.passes,
                    "detect": dataclasses.asdict(params.detect), "speed": dataclasses.asdict(params.speed)},
     }
+    # the half laps to compare are checked before anything is written
+    cmp_cols = compare_traces(r, d["gyro"], which=compare) if compare_out is not None and r.n_half_laps else None
     _write_parquet(dst, r.table, HALF_LAP_UNITS, summary, _table_types())
     if speed_out is not None:
         with StageWriter(speed_out, command=command, inputs=[src]) as w:
@@ -180,8 +243,8 @@ def laps_file(src, dst, speed_out=None, compare_out=None, compare=None, track: T
             w.add_metadata("laps", jsonable(summary))
             w.add_metadata("track", jsonable(r.track.to_dict()))
         summary["speed_out"] = str(speed_out)
-    if compare_out is not None and r.n_half_laps:
-        cols = compare_traces(r, d["gyro"], which=compare)
+    if cmp_cols is not None:
+        cols = cmp_cols
         sel = sorted(set(int(x) for x in cols["half_lap"]), key=list(cols["half_lap"]).index)
         _write_parquet(compare_out, cols, COMPARE_UNITS, {"half_laps": sel, "input": str(src)})
         summary["compare_out"] = str(compare_out)
@@ -189,7 +252,8 @@ def laps_file(src, dst, speed_out=None, compare_out=None, compare=None, track: T
     return summary
 
 
-def _laps_windowed(src, f, dst, speed_out, compare_out, compare, track, params, command, window_s, overlap_s):
+def _laps_windowed(src, f, dst, speed_out, compare_out, compare, track, params, command, window_s, overlap_s,
+                   names=None):
     """Windowed :func:`laps_file`: each window ``[c0, c1)`` is analysed with ``overlap_s`` of
     context each side; it contributes the half laps that start in it and the per-sample
     outputs of its samples. Track positions of a window are put on the same half of the lap

@@ -232,17 +232,26 @@ def _share(path):
 
 
 def report_file(inputs, output, pdf=None, compare=False, title=None, names=None) -> dict:
-    """Write ``output`` (HTML) and optionally ``pdf``, atomically; returns a summary dict."""
+    """Write ``output`` (HTML) and optionally ``pdf``, atomically; returns a summary dict.
+
+    All or nothing: both temporary files are created first (an unwritable folder fails
+    before any work), and both are renamed into place only when both were written.
+    """
+    import contextlib
+
     from headmon.mcapio import atomic_path
     from headmon.report.document import HtmlRenderer, write_pdf
-    sessions = sessions_from(inputs, compare, names)
-    doc = build_document(sessions, title, compare)
-    r = HtmlRenderer()
-    text = r.document(doc)
-    with atomic_path(output, suffix=".html") as tmp:
+    with contextlib.ExitStack() as stack:
+        tmp = stack.enter_context(atomic_path(output, suffix=".html"))
+        tmp_pdf = stack.enter_context(atomic_path(pdf, suffix=".pdf")) if pdf is not None else None
+        sessions = sessions_from(inputs, compare, names)
+        doc = build_document(sessions, title, compare)
+        r = HtmlRenderer()
+        text = r.document(doc)
         Path(tmp).write_text(text, encoding="utf-8")
         _share(tmp)
-    if pdf is not None:
-        write_pdf(doc, pdf)
+        if tmp_pdf is not None:
+            write_pdf(doc, tmp_pdf)
+            _share(tmp_pdf)
     return {"output": str(output), "pdf": str(pdf) if pdf else None, "sections": [s.id for s in doc.sections],
             "figures": r.figure_ids, "bytes": len(text.encode("utf-8"))}

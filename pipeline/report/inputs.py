@@ -65,9 +65,12 @@ def detect_kind(path) -> str | None:
             names = pq.read_schema(path).names
         except Exception as e:  # pyarrow raises several kinds
             raise InputError(f"{path}: not a readable Parquet file ({e})") from e
-        if "half_lap" in names:
+        # the columns a report reads, not one telltale column: a laps --compare-out table also has
+        # half_lap, and `classify predict --features` output or a truth table also has label
+        cols = set(names)
+        if {"half_lap", "t_start_ns", "t_end_ns", "speed_mps"} <= cols:
             return "laps"
-        if "window" in names and "label" in names:
+        if {"window", "label", "t_start_ns", "t_end_ns"} <= cols:
             return "activities"
         return None
     if suf == ".json":
@@ -200,10 +203,30 @@ def _stage_inputs(inputs):
             continue
         if kind is None:
             if explicit:
-                raise InputError(f"{p}: not a headmon stage output that a report can show (expected raw/imu/fused/"
-                                 "speed MCAP, laps or activities Parquet, or a calibration, noise or model JSON)")
+                raise InputError(f"{p}: not a headmon stage output that a report can show{_what_it_is(p)} (expected "
+                                 "raw/imu/fused/speed MCAP, laps or activities Parquet, or a calibration, noise or "
+                                 "model JSON)")
             continue
         yield p, kind
+
+
+def _what_it_is(path) -> str:
+    """A hint naming a known non-report Parquet table ('' when unknown)."""
+    if Path(path).suffix.lower() != ".parquet":
+        return ""
+    try:
+        import pyarrow.parquet as pq
+        cols = set(pq.read_schema(path).names)
+    except Exception:  # noqa: BLE001 - only a hint
+        return ""
+    if {"half_lap", "phase", "distance_m"} <= cols:
+        return ": it is a `laps --compare-out` table; give laps.parquet"
+    if {"window", "label"} <= cols:
+        return (": it is a `classify predict --features` table (no window times); give the activities.parquet of "
+                "`classify predict FUSED.mcap`")
+    if {"t_ns", "quat_w"} <= cols:
+        return ": it is a simulator truth table; give the session's stage outputs"
+    return ""
 
 
 def _time_range(kind, path):

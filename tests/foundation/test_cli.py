@@ -101,3 +101,26 @@ def test_info_on_device_files(headmon, tmp_path):
     assert r.returncode == 0 and "SAMPLES 30" in r.stdout and "samples 300" in r.stdout
     j = json.loads(headmon("info", "--json", tmp_path / "serial.cap").stdout)
     assert j["stats"]["skipped_bytes"] == 6 and j["stats"]["frames"] == 30
+
+
+def test_info_several_files_prints_every_good_one(headmon, tmp_path):
+    """A bad file among several: the good ones are all printed, each bad one is one error line,
+    and the exit code is 1 at the end (text and --json)."""
+    good, other = tmp_path / "good.mcap", tmp_path / "other.mcap"
+    _imu_file(good)
+    _imu_file(other, n=200)
+    (tmp_path / "notes.txt").write_text("hello, not a recording\n")
+    files = [good, tmp_path / "missing.mcap", other, tmp_path / "notes.txt"]
+    r = headmon("info", *files)
+    assert r.returncode == 1
+    assert r.stdout.count("/imu") == 2 and str(good) in r.stdout and str(other) in r.stdout
+    err = r.stderr.strip().splitlines()
+    assert len(err) == 2 and all(e.startswith("Error: ") for e in err) and "Traceback" not in r.stderr
+    assert "missing.mcap: no such file" in err[0] and "notes.txt" in err[1]
+    r = headmon("info", "--json", *files)
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 2
+    j = json.loads(r.stdout)
+    assert [d["path"] for d in j] == [str(good), str(other)]
+    assert [d["topics"]["/imu"]["messages"] for d in j] == [300, 200]
+    r = headmon("info", good, other)
+    assert r.returncode == 0 and r.stderr == ""

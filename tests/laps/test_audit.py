@@ -1,0 +1,87 @@
+"""Audit fixes: `headmon laps` writes all of its outputs or none, and rejects a negative
+--min-speed and a --start-offset off the track at parsing."""
+from __future__ import annotations
+
+import os
+
+import pytest
+
+import headmon.simulate as sim
+from headmon.cli.main import main
+
+
+def run(capsys, *argv):
+    try:
+        main([str(a) for a in argv])
+        code = 0
+    except SystemExit as e:
+        code = e.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def fused(tmp_path_factory):
+    d = tmp_path_factory.mktemp("skate")
+    sess = sim.simulate("skate", seed=11, errors=False, laps=2)
+    sim.write_session(sess, d / "sess")
+    main(["-q", "ingest", str(d / "sess" / "sd"), "-o", str(d / "raw.mcap")])
+    main(["-q", "fuse", str(d / "raw.mcap"), "-o", str(d / "fused.mcap")])
+    return d / "fused.mcap"
+
+
+def _files(d):
+    return sorted(p.name for p in d.iterdir())
+
+
+def test_bad_compare_writes_nothing(capsys, tmp_path, fused):
+    code, _, err = run(capsys, "laps", fused, "-o", tmp_path / "laps.parquet", "--compare", "1,99",
+                       "--compare-out", tmp_path / "c.parquet")
+    assert code == 1 and "no half lap 99" in err
+    assert _files(tmp_path) == []          # neither laps.parquet nor laps.speed.mcap nor a temporary
+
+
+@pytest.mark.parametrize("bad", ["speed", "compare"])
+def test_unwritable_output_writes_nothing(capsys, tmp_path, fused, bad):
+    out = tmp_path / "out"
+    out.mkdir()
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("x")                # a file where a folder is needed: unwritable even for root
+    argv = ["laps", fused, "-o", out / "laps.parquet", "--compare-out",
+            (blocker / "c.parquet") if bad == "compare" else (out / "c.parquet")]
+    argv += ["--speed-out", (blocker / "s.mcap") if bad == "speed" else (out / "s.mcap")]
+    code, _, err = run(capsys, *argv)
+    assert code == 1 and err.startswith("Error: cannot write") and "not-a-folder" in err
+    assert _files(out) == []
+
+
+def test_previous_outputs_survive_a_failed_run(capsys, tmp_path, fused):
+    code, _, err = run(capsys, "laps", fused, "-o", tmp_path / "laps.parquet", "--compare-out", tmp_path / "c.parquet")
+    assert code == 0, err
+    before = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
+    assert set(before) == {"laps.parquet", "laps.speed.mcap", "c.parquet"}
+    code, _, err = run(capsys, "laps", fused, "-o", tmp_path / "laps.parquet", "--compare", "1,99",
+                       "--compare-out", tmp_path / "c.parquet")
+    assert code == 1
+    assert {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()} == before
+    assert oct(os.stat(tmp_path / "laps.parquet").st_mode & 0o777) != "0o600"   # not mkstemp's mode
+
+
+@pytest.mark.parametrize("argv,option", [
+    (["--min-speed", "-2"], "--min-speed"),
+    (["--min-speed", "0"], "--min-speed"),
+    (["--start-offset", "-1"], "--start-offset"),
+    (["--start-offset", "111.12"], "--start-offset"),
+    (["--track", "long", "--start-offset", "400"], "--start-offset"),
+])
+def test_bad_values_rejected_at_parsing(capsys, tmp_path, fused, argv, option):
+    code, _, err = run(capsys, "laps", fused, "-o", tmp_path / "laps.parquet", *argv)
+    assert code == 2 and f"Invalid value for '{option}'" in err
+    assert _files(tmp_path) == []
+
+
+def test_start_offset_inside_the_lap_is_accepted(capsys, tmp_path, fused):
+    code, _, err = run(capsys, "laps", fused, "-o", tmp_path / "laps.parquet", "--start-offset", "111.1",
+                       "--no-speed-out")
+    assert code == 0, err
+    assert _files(tmp_path) == ["laps.parquet"]
