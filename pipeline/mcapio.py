@@ -45,6 +45,7 @@ DEFAULT_CHUNK_BYTES = 4 << 20
 # compressed by two worker threads while the caller encodes the next batch.
 ZSTD_LEVEL = 1
 ZSTD_THREADS = 2
+READ_BATCH = 1 << 20  # messages decoded at a time by StageFile.read
 
 
 def _library():
@@ -617,7 +618,36 @@ class StageFile:
         return d
 
     def read(self, topic: str, start_ns=None, end_ns=None) -> dict:
-        """All messages of a topic as one dict of arrays (see :meth:`iter_batches`)."""
+        """All messages of a topic as one dict of arrays (see :meth:`iter_batches`).
+
+        The result arrays are allocated once from the file's message count and filled batch
+        by batch, so the peak memory is the result plus one batch, not the result plus every
+        undecoded record (a day of /imu: 0.8 GB of arrays instead of 2 GB at the peak).
+        """
+        total = self.topics.get(topic, ("", 0))[1]
+        out, k = None, 0
+        for d in self.iter_batches(topic, batch_size=READ_BATCH, start_ns=start_ns, end_ns=end_ns):
+            n = len(d["log_time"])
+            if out is None:
+                if k + n > total or not all(isinstance(v, np.ndarray) for v in d.values()):
+                    return self._read_at_once(topic, start_ns, end_ns)   # no usable count: the simple way
+                out = {name: np.empty((total,) + v.shape[1:], v.dtype) for name, v in d.items()}
+            elif k + n > total:
+                return self._read_at_once(topic, start_ns, end_ns)
+            for name, v in d.items():
+                out[name][k:k + n] = v
+            k += n
+        if out is not None:
+            if k < total:   # a time window: keep what was read (copy, so the rest is freed)
+                out = {name: v[:k].copy() for name, v in out.items()}
+            t = out["log_time"]
+            if len(t) > 1 and np.any(t[1:] < t[:-1]):   # chunks of other writers may interleave across batches
+                o = np.argsort(t, kind="stable")
+                out = {name: v[o] for name, v in out.items()}
+            return out
+        return self._read_at_once(topic, start_ns, end_ns)
+
+    def _read_at_once(self, topic, start_ns, end_ns) -> dict:
         parts = list(self.iter_batches(topic, batch_size=1 << 62, start_ns=start_ns, end_ns=end_ns))
         if parts:
             return parts[0]

@@ -192,6 +192,8 @@ def field_view(arr: np.ndarray, name: str) -> np.ndarray:
     dt, off = arr.dtype.fields[name][:2]
     base = dt.base if dt.subdtype else dt
     shape = (len(arr),) + (dt.shape if dt.subdtype else ())
+    if len(arr) == 0:   # no buffer to view into (an offset into 0 bytes is out of bounds)
+        return np.empty(shape, base)
     strides = (arr.dtype.itemsize,) + ((base.itemsize,) if dt.subdtype else ())
     return np.ndarray(shape, base, buffer=arr, offset=off, strides=strides)
 

@@ -61,23 +61,25 @@ def allan_deviation(x, fs_hz, n_taus=60, min_clusters=9, overlap=8):
     if m_max < 1:
         raise DegenerateInput(f"{n} samples are too few for an Allan deviation")
     ms = np.unique(np.round(np.logspace(0, np.log10(m_max), n_taus)).astype(np.int64))
-    # integrated signal, one contiguous row per channel (strided slices below are views)
-    theta = np.zeros((x.shape[1], n + 1))
-    np.cumsum((x - x.mean(axis=0)).T, axis=1, out=theta[:, 1:])
-    theta *= dt
     out = np.empty((len(ms), x.shape[1]))
-    buf = np.empty_like(theta)   # one work buffer for every cluster time (no allocation per tau)
-    for i, m in enumerate(ms):
-        m = int(m)
-        step = max(1, m // overlap) if overlap else 1
-        L = len(range(0, n + 1 - 2 * m, step))
-        end = (L - 1) * step + 1
-        d = buf[:, :L]
-        np.multiply(theta[:, m:m + end:step], -2.0, out=d)
-        d += theta[:, 2 * m:2 * m + end:step]
-        d += theta[:, 0:end:step]
-        tau = m * dt
-        out[i] = np.sqrt(np.einsum("ij,ij->i", d, d) / (2 * tau * tau * L))
+    # one channel at a time: two (N+1) buffers, not two per channel (a day is 8.64 M samples)
+    theta = np.zeros(n + 1)      # integrated signal (strided slices below are views)
+    buf = np.empty(n + 1)        # one work buffer for every cluster time (no allocation per tau)
+    for c in range(x.shape[1]):
+        col = x[:, c]
+        np.cumsum(col - col.mean(), out=theta[1:])
+        theta *= dt
+        for i, m in enumerate(ms):
+            m = int(m)
+            step = max(1, m // overlap) if overlap else 1
+            L = len(range(0, n + 1 - 2 * m, step))
+            end = (L - 1) * step + 1
+            d = buf[:L]
+            np.multiply(theta[m:m + end:step], -2.0, out=d)
+            d += theta[2 * m:2 * m + end:step]
+            d += theta[0:end:step]
+            tau = m * dt
+            out[i, c] = np.sqrt(np.dot(d, d) / (2 * tau * tau * L))
     return ms * dt, out
 
 
@@ -116,11 +118,13 @@ def check_still(arrays, fs_hz, where="session"):
         if x is None:
             continue
         x = np.asarray(x, float)
-        x = x[np.all(np.isfinite(x), axis=1)]
+        finite = np.isfinite(x).all(axis=1)
+        if not finite.all():   # copy only when there is something to drop
+            x = x[finite]
         if len(x) < 3:
             continue
-        sd = x.std(axis=0)
-        white = np.diff(x, axis=0).std(axis=0) / np.sqrt(2)
+        sd = np.array([x[:, k].std() for k in range(x.shape[1])])   # per axis: no (N, 3) temporaries
+        white = np.array([np.diff(x[:, k]).std() for k in range(x.shape[1])]) / np.sqrt(2)
         bad = (sd > limit) & (sd > STILL_NOISE_RATIO * white)
         if np.any(bad):
             k = int(np.argmax(np.where(bad, sd / np.maximum(white, 1e-12), -1)))
@@ -158,15 +162,16 @@ def noise(accel, gyro, mag, fs_hz, *, n_taus=60, min_duration_s=60.0, lsb=None, 
         if x is None:
             continue
         x = np.asarray(x, float)
-        if not np.all(np.isfinite(x)):
-            x = x[np.all(np.isfinite(x), axis=1)]
+        finite = np.isfinite(x).all(axis=1)
+        if not finite.all():
+            x = x[finite]
         taus, adev = allan_deviation(x, fs_hz, n_taus=n_taus)
         ro = [allan_readouts(taus, adev[:, i]) for i in range(x.shape[1])]
-        var = x.var(axis=0)
+        var = np.array([x[:, k].var() for k in range(x.shape[1])])
         unit = SENSOR_UNITS[name]
         out["sensors"][name] = {
             "unit": unit, "mean": x.mean(axis=0).tolist(), "variance": var.tolist(), "std": np.sqrt(var).tolist(),
-            "kurtosis": pearson_kurtosis(x).tolist(),
+            "kurtosis": [float(pearson_kurtosis(x[:, k])) for k in range(x.shape[1])],
             "distinct_values_first_1M": [int(len(np.unique(x[:1_000_000, i]))) for i in range(x.shape[1])],
             "white_noise_density": [r["white_noise_density"] for r in ro],
             "white_noise_density_unit": f"{unit}/sqrt(Hz)",

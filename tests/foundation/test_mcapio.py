@@ -176,3 +176,26 @@ def test_schema_text_carries_dependencies():
     text = schema_text("Orientation")
     assert "MSG: builtin_interfaces/Time" in text and "MSG: geometry_msgs/Quaternion" in text
     assert "MSG: geometry_msgs/Vector3" in text
+
+
+def test_read_in_batches_equals_the_file(tmp_path, monkeypatch):
+    """read() fills arrays sized from the message count batch by batch; with batches smaller
+    than a chunk and a time window the result is still every message, in order, once."""
+    import headmon.mcapio as mcapio
+
+    p = tmp_path / "x.mcap"
+    d = _write_sample(p, n=5000, chunk_bytes=16 << 10)
+    monkeypatch.setattr(mcapio, "READ_BATCH", 700)
+    f = StageFile(p)
+    imu = f.read("/imu")
+    np.testing.assert_array_equal(imu["log_time"], d["t"])
+    np.testing.assert_array_equal(imu["sample_index"], d["idx"])
+    np.testing.assert_array_equal(imu["accel"], d["a"])
+    np.testing.assert_array_equal(imu["mag"], d["m"])
+    lo, hi = int(d["t"][1234]), int(d["t"][3456])
+    win = f.read("/orientation", start_ns=lo, end_ns=hi)
+    np.testing.assert_array_equal(win["sample_index"], d["idx"][1234:3457])
+    np.testing.assert_array_equal(win["orientation"], d["q"][1234:3457])
+    assert win["orientation"].base is None or win["orientation"].base.shape[0] == 3457 - 1234  # window freed the rest
+    empty = f.read("/imu", start_ns=int(d["t"][-1]) + 1)
+    assert len(empty["log_time"]) == 0 and empty["accel"].shape == (0, 3)
