@@ -54,6 +54,10 @@ def summarize(path) -> dict:
     serial = _summarize_serial(path)
     if serial is not None:
         return serial
+    from headmon.ingest import csvin
+    if csvin.looks_like_csv(path):
+        raise InputError(f"{path}: a CSV table, not a headmon file; if it is an IMU export, ingest it: "
+                         f"`headmon ingest {path} -o raw.mcap` (then `headmon info raw.mcap`)")
     raise InputError(f"{path}: byte 0: not a headmon file (expected MCAP, Parquet, JSON, an SD-card log "
                      "or a serial capture)")
 
@@ -177,6 +181,17 @@ def _summarize_parquet(path) -> dict:
             "columns": [f.name for f in pf.schema_arrow], "metadata": meta}
 
 
+def _value(v, width=100):
+    """One statistic for the text view: floats to 6 significant digits, long JSON cut with an
+    ellipsis (``--json`` has every value in full)."""
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, (dict, list)):
+        text = json.dumps(v)
+        return text if len(text) <= width else text[:width - 1] + "…"
+    return v
+
+
 def format_summary(s: dict) -> str:
     """Human-readable text of :func:`summarize`'s result."""
     lines = [f"{s['path']}  ({s['kind']})"]
@@ -186,7 +201,7 @@ def format_summary(s: dict) -> str:
         dev = s["metadata"].get("device")
         if dev:
             lines.append(f"  device {dev.get('device_id', '?')}  firmware {dev.get('firmware_version', '?')}  "
-                         f"{dev.get('sample_rate_hz', '?')} Hz")
+                         f"{_value(dev.get('sample_rate_hz', '?'))} Hz")
         lines.append("  topics:")
         for t, e in s["topics"].items():
             extra = ""
@@ -199,9 +214,7 @@ def format_summary(s: dict) -> str:
         if ls:
             lines.append("  link/log statistics:")
             for k, v in ls.items():
-                if isinstance(v, (dict, list)):
-                    v = json.dumps(v)[:100]
-                lines.append(f"    {k}: {v}")
+                lines.append(f"    {k}: {_value(v)}")
         if s.get("events"):
             lines.append("  events: " + ", ".join(f"{k} {v}" for k, v in sorted(s["events"].items())))
         others = [k for k in s["metadata"] if k not in ("device", "link_stats")]

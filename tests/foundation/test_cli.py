@@ -75,6 +75,8 @@ def test_info_bad_inputs(headmon, tmp_path):
     assert "no such file" in _one_line_error(headmon("info", tmp_path / "missing.mcap"))
     (tmp_path / "fake.mcap").write_bytes(b"PK\x03\x04" + bytes(100))
     assert "not an MCAP file" in _one_line_error(headmon("info", tmp_path / "fake.mcap"))
+    (tmp_path / "export.csv").write_text("Time (s),Gyroscope X (deg/s)\n0.00,1.5\n0.01,1.6\n")
+    assert "headmon ingest" in _one_line_error(headmon("info", tmp_path / "export.csv"))
 
 
 def test_verbose_shows_traceback(headmon, tmp_path):
