@@ -90,4 +90,10 @@ def fuse(input, output, method, no_mag, offline, noise_path, declination_deg, ra
     fc = s["flag_counts"]
     echo(f"{output}: {s['samples']} samples fused ({s['method']}, {'9' if s['mag'] else '6'}-axis"
          f"{', offline' if s['offline'] else ''}, {s['rate_hz']:.4g} Hz); {len(s['restarts'])} restart(s) at gaps; "
-         f"rest {fc['rest']}, magnetometer rejected {fc['mag_rejected']}, invalid {fc['invalid']} samples")
+         f"rest {fc['rest']}, magnetic field not trusted {fc['mag_rejected']}, invalid {fc['invalid']} samples")
+    if s["mag"] and s["method"] == "vqf" and fc["mag_rejected"] > 0.5 * max(s["samples"], 1):
+        # VQF takes a field as its reference only after seconds of turning (>= 20 deg/s); on a
+        # still or a gently moving recording it keeps flagging it, and heading then leans on the gyro
+        echo(f"{output}: the magnetic field was not trusted for {100 * fc['mag_rejected'] / s['samples']:.0f} % of "
+             "the samples (disturbed, or not yet confirmed: VQF confirms a field while the head turns); heading "
+             "there follows the gyroscope and corrects slowly")
