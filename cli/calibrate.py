@@ -75,7 +75,7 @@ def calibrate():
               help="ferraris: angle of each turn, deg (imucal uses -360: clockwise seen from the axis tip). "
                    "Default: one full turn with the measured sign.")
 @click.option("--gravity", type=click.FloatRange(9.7, 9.9), default=9.80665, show_default=True,
-              help="Local gravity, m/s^2 (9.78-9.83 anywhere on Earth's surface).")
+              help="Local gravity, m/s^2 (9.76-9.84 anywhere on Earth's surface, high mountains included).")
 @click.option("--field-ut", type=click.FloatRange(0, min_open=True), default=None,
               help="mag: local magnetic field strength, uT (a geomagnetic model's total intensity) to scale the "
                    "3-D fit to. Default: the fitted ellipsoid's mean radius (the nominal sensitivities' scale).")

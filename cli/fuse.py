@@ -28,7 +28,7 @@ from headmon.cli.common import echo, output_option, progress
 @click.option("--tau-acc", type=click.FloatRange(min=0, min_open=True), default=3.0, show_default=True,
               help="VQF accelerometer time constant, s (small: trust accelerometer). Use 10-20 for speed "
                    "skating: sustained centripetal acceleration in the turns (pipeline/fuse/ACCURACY.md).")
-@click.option("--tau-mag", type=click.FloatRange(min=0, min_open=True), default=9.0, show_default=True,
+@click.option("--tau-mag", type=click.FloatRange(min=0), default=9.0, show_default=True,
               help="VQF magnetometer time constant, s (small: trust magnetometer).")
 @click.option("--fir-order", type=click.IntRange(min=2), default=28, show_default=True,
               help="FIR order M (even; delay M/2 samples). Thesis: 28.")

@@ -52,7 +52,7 @@ class PositiveFloat(click.FloatRange):
 @click.option("--duration", "duration_s", type=PositiveFloat(), default=None,
               help="Live port: stop after this many seconds. Default: until Ctrl-C or SIGTERM.")
 @click.option("--no-raw", is_flag=True, help="Do not write /imu_raw (the int16 counts).")
-@click.option("--window", "reorder_window", type=click.IntRange(min=0, min_open=True), default=256,
+@click.option("--window", "reorder_window", type=click.IntRange(min=0), default=256,
               show_default=True,
               help="Samples a late sample may trail the newest one and still be sorted in.")
 def ingest(sources, output, fmt, strict, start_time, session_id, columns, rate_hz, port, baud, duration_s,

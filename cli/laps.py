@@ -29,9 +29,9 @@ def _compare(value):
                    "26.5 m, straights 116.75 m) or a lap length in metres.")
 @click.option("--radius", "radius_m", type=float, default=None,
               help="Curve radius of the skating line, m. Default: 8.5 (short, lengths < 200 m) or 26.5.")
-@click.option("--start-offset", "start_offset_m", type=click.FloatRange(0.0), default=0.0, show_default=True,
-              help="Start line position, m along the track after a curve exit, in [0, lap length) (0: the start "
-                   "line is at a curve exit, as on the simulator's track).")
+@click.option("--start-offset", "start_offset_m", type=float, default=0.0, show_default=True,
+              help="Start line position, m along the track after a curve exit, taken modulo the lap (-14.4 is "
+                   "14.4 m before it; 0: the start line is at a curve exit, as on the simulator's track).")
 @click.option("--speed-out", cls=OutputOption, type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="MCAP with /speed (Kalman speed, variance, track position, forward acceleration, half lap per "
                    "sample), the corrected /orientation and /accel_world. Default: OUTPUT with suffix .speed.mcap.")
@@ -83,10 +83,6 @@ def laps(input, output, track_spec, radius_m, start_offset_m, speed_out, no_spee
     from headmon.laps.track import make_track
 
     track = make_track(track_spec, start_offset_m=start_offset_m, radius_m=radius_m)
-    if not 0.0 <= start_offset_m < track.length_m:
-        raise click.BadParameter(f"{start_offset_m:g} m is not on the track: give a position in [0, "
-                                 f"{track.length_m:g}) m (the lap length of --track {track_spec})",
-                                 param_hint="'--start-offset'")
     params = LapsParams(detect=DetectParams(event=event, min_speed_mps=min_speed),
                         speed=dataclasses.replace(SpeedParams(), causal=causal), passes=passes,
                         centripetal=centripetal, aware_tau_acc_s=aware_tau_acc)

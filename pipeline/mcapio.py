@@ -83,6 +83,21 @@ def atomic_path(path, suffix=None):
         raise
 
 
+def refuse_overwrite(output, inputs):
+    """InputError if ``output`` is one of ``inputs`` (files a stage found itself, e.g. the logs
+    of a folder): the rename at the end would silently replace what the stage read."""
+    output = Path(output)
+    if not output.exists():
+        return
+    for src in inputs:
+        try:
+            same = os.path.samefile(output, src)
+        except OSError:
+            continue
+        if same:
+            raise InputError(f"{output}: is one of the inputs ({src}); write the output to another file "
+                             "(nothing was changed)")
+
 def file_sha256(path, limit=None) -> str:
     """sha256 of a file (streamed)."""
     h = hashlib.sha256()

@@ -26,7 +26,7 @@ from headmon.calibrate.model import Calibration, apply_calibration, from_imucal,
 from headmon.calibrate.noise import noise
 from headmon.calibrate.static import StaticParams
 from headmon.errors import ConfigError, DegenerateInput, HeadmonWarning, InputError
-from headmon.jsonvalues import read_json
+from headmon.jsonvalues import jsonable, read_json
 from headmon.quat import GRAVITY
 
 METHODS = ("six-pose", "ferraris", "multi-pose", "turntable", "mag")
@@ -118,7 +118,7 @@ def load_calibration(path) -> Calibration:
 def save_json(obj, dst):
     from headmon.mcapio import atomic_path
 
-    text = obj if isinstance(obj, str) else json.dumps(obj, indent=2, allow_nan=False) + "\n"
+    text = obj if isinstance(obj, str) else json.dumps(jsonable(obj), indent=2, allow_nan=False) + "\n"
     with atomic_path(dst) as tmp:
         Path(tmp).write_text(text)
 

@@ -200,41 +200,44 @@ def check_saturation(x, full_scale, what, where="session", margin=1.5, lsb=None)
             "or with a larger sensor range.")
 
 
-def check_flat_top(x, what, where="session", min_run=3, jump_factor=10.0):
+def check_flat_top(x, what, where="session", min_run=3, false_alarm=1e-4):
     """Raise DegenerateInput if (N, 3) ``x`` looks clipped although the sensor's range is unknown.
 
-    A clipped reading holds the axis's largest (or smallest) value of the recording for
-    ``min_run`` or more samples in a row, entered or left by a step much larger than the
-    axis's usual sample-to-sample change (``jump_factor`` x the median); a still pose that
-    happens to be the extreme changes by about the noise there, and an unclipped peak is
-    not held. Used when the device header (full scale) is missing, e.g. for CSV exports.
+    A clipped axis repeats its largest (or smallest) value exactly, sample after sample.
+    Whether a run of repeats means anything depends on how often the signal repeats itself
+    elsewhere: with noise above the quantisation step (fraction ``p0`` of repeated readings
+    away from the extremes near 0) three equal readings at the extreme are a flat top; with
+    coarse quantisation they are common, so the run must be long enough that ``p0`` to its
+    length is below ``false_alarm``; where most readings repeat (``p0`` > 0.5: no noise, or
+    steps coarser than the noise) flat runs are normal and the axis is not judged. Used when
+    the device header (full scale) is missing, e.g. for CSV exports.
     """
     x = np.asarray(x, float)
     if x.ndim != 2 or len(x) < min_run + 2:
         return
     for k in range(x.shape[1]):
         col = x[:, k]
-        ok = np.isfinite(col)
-        if not ok.all():
+        if not np.isfinite(col).all():
             continue
-        typical = float(np.median(np.abs(np.diff(col))))
-        for sign in (1.0, -1.0):
-            v = sign * col
-            m = float(v.max())
-            if m <= 0:
-                continue
-            at = v >= m - 1e-9 * max(abs(m), 1.0)
+        hi, lo = float(col.max()), float(col.min())
+        tol = 1e-9 * max(abs(hi), abs(lo), 1.0)
+        at_ext = (col >= hi - tol) | (col <= lo + tol)
+        mid = ~(at_ext[:-1] | at_ext[1:])
+        if np.count_nonzero(mid) < 10:
+            continue
+        p0 = float(np.mean(np.diff(col)[mid] == 0))
+        if p0 > 0.5:
+            continue
+        need = min_run if p0 == 0 else max(min_run, int(np.ceil(1 + np.log(false_alarm) / np.log(p0))))
+        for sign, m in ((1.0, hi), (-1.0, lo)):
+            at = np.abs(col - m) <= tol
             for a, b in runs(at):
-                if b - a < min_run:
-                    continue
-                step = max(abs(v[a] - v[a - 1]) if a > 0 else 0.0, abs(v[b - 1] - v[b]) if b < len(v) else 0.0)
-                if step > jump_factor * max(typical, 1e-12):
+                if b - a >= need:
                     raise DegenerateInput(
                         f"{where}: the {what} looks saturated on axis {AXIS_NAMES[k]}: it holds its extreme value "
-                        f"{sign * m:.6g} for {b - a} samples from sample {a} (the file does not say the sensor's "
+                        f"{m:.6g} for {b - a} samples from sample {a} (the file does not say the sensor's "
                         "range, so clipping is detected as a flat top); a clipped reading says nothing about the "
                         "true value. Repeat the recording more gently or with a larger sensor range.")
-
 
 def gravity_norm_spread(periods):
     """Relative spread (max-min)/g of the raw gravity norm over still periods (a quality figure)."""

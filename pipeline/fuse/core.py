@@ -93,7 +93,9 @@ class FuseParams:
         # messages name the `headmon fuse` options (the library field in parentheses where
         # there is no option), so a user of the CLI can act on them as they are
         _positive("--tau-acc", self.tau_acc_s, "s")
-        _positive("--tau-mag", self.tau_mag_s, "s")
+        if isinstance(self.tau_mag_s, bool) or not (_finite(self.tau_mag_s) and float(self.tau_mag_s) >= 0):
+            raise ConfigError(f"--tau-mag must be >= 0 s (got {self.tau_mag_s!r}; 0 trusts the magnetometer's "
+                              "heading at once; --no-mag ignores it)")
         _positive("comp_tau_acc_s", self.comp_tau_acc_s, "s")
         _positive("comp_tau_mag_s", self.comp_tau_mag_s, "s")
         _check_vqf_params(self.vqf_params)
@@ -145,9 +147,9 @@ def _positive(name, v, unit):
 #: VQF's time constants (s): filterCoeffs() asserts tau > 0 for some (an abort in C++, not an
 #: exception), others divide by them; <= 0 switches a few of them off in VQF, which our
 #: options never mean, so every one must be positive here
-VQF_TIME_CONSTANTS = ("tauAcc", "tauMag", "restFilterTau", "biasForgettingTime", "magCurrentTau", "magRefTau")
-#: VQF's durations (s): >= 0
-VQF_DURATIONS = ("restMinT", "magNewTime", "magNewFirstTime", "magMinUndisturbedTime", "magMaxRejectionTime")
+VQF_TIME_CONSTANTS = ("tauAcc", "restFilterTau", "biasForgettingTime", "magCurrentTau", "magRefTau")
+#: VQF's durations (s), and tauMag (0: the heading follows the magnetometer at once): >= 0
+VQF_DURATIONS = ("tauMag", "restMinT", "magNewTime", "magNewFirstTime", "magMinUndisturbedTime", "magMaxRejectionTime")
 _VQF_OPTION = {"tauAcc": "--tau-acc", "tauMag": "--tau-mag"}
 
 

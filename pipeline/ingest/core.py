@@ -322,7 +322,7 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
     Raises InputError (missing, unrecognised, wrong version, CSV header problems) and, with
     ``params.strict``, CorruptInput at the first corrupt byte.
     """
-    from headmon.mcapio import StageWriter, provenance
+    from headmon.mcapio import StageWriter, provenance, refuse_overwrite
     sources = [Path(s) for s in sources]
     if not sources:
         raise InputError("no input given; pass SD log files, a directory, a capture, a CSV or --port DEV")
@@ -352,16 +352,20 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
         files = sources
     else:  # pragma: no cover
         raise AssertionError(fmt)
+    refuse_overwrite(output, files)
     file_infos = [_file_info(Path(p)) for p in files]
     prov = provenance(command, ())
     prov["inputs"] = [{"path": d["path"], "sha256": d["sha256"]} for d in file_infos]
 
     report = _Report(format=fmt, files=file_infos)
     report.progress = progress or (lambda n: None)
-    if skipped:
-        names = ", ".join(f"{p.name} ({why})" for p, why in skipped[:5])
-        more = f" and {len(skipped) - 5} more" if len(skipped) > 5 else ""
-        report.messages.append(f"skipped {len(skipped)} file(s) that are not readable SD logs: {names}{more}")
+    # every skipped file is counted in link_stats; a warning names those that look like they were
+    # meant to be logs (a folder also holds our own outputs and the card's other files)
+    suspicious = [(p, why) for p, why in skipped if _looks_like_a_log_name(p)]
+    if suspicious:
+        names = ", ".join(f"{p.name} ({why})" for p, why in suspicious[:5])
+        more = f" and {len(suspicious) - 5} more" if len(suspicious) > 5 else ""
+        report.messages.append(f"skipped {len(suspicious)} file(s) that are not readable SD logs: {names}{more}")
     if fmt in ("sdlog", "image"):
         report.progress(SD_HEADER_SIZE * len(parts))
     with StageWriter(output, command=command) as sw:
@@ -395,6 +399,11 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
 
 
 # --- SD ----------------------------------------------------------------------------------------
+
+def _looks_like_a_log_name(path: Path) -> bool:
+    """The device's names (logNNNN.hmlog; LOGNNNN.HML on an 8.3 card) and the usual log suffixes."""
+    return path.suffix.lower() in (".hmlog", ".hml", ".log", ".bin", ".dat") or path.name.lower().startswith("log")
+
 
 def _sd_parts(sources, params, skipped=None) -> list[sdcard.LogPart]:
     parts = []

@@ -239,12 +239,16 @@ def report_file(inputs, output, pdf=None, compare=False, title=None, names=None)
     """
     import contextlib
 
-    from headmon.mcapio import atomic_path
+    from headmon.mcapio import atomic_path, refuse_overwrite
     from headmon.report.document import HtmlRenderer, write_pdf
     with contextlib.ExitStack() as stack:
         tmp = stack.enter_context(atomic_path(output, suffix=".html"))
         tmp_pdf = stack.enter_context(atomic_path(pdf, suffix=".pdf")) if pdf is not None else None
         sessions = sessions_from(inputs, compare, names)
+        read = [p for s in sessions for p in list(s.paths.values()) + [q for v in s.extra.values() for q in v]]
+        for target in (output, pdf):
+            if target is not None:
+                refuse_overwrite(target, read)
         doc = build_document(sessions, title, compare)
         r = HtmlRenderer()
         text = r.document(doc)

@@ -199,3 +199,20 @@ def test_multi_pose_accepts_nine_poses_with_a_warning(synth, truth):
         multi_pose(r["accel"], r["gyro"], r["fs"])
     with pytest.raises(DegenerateInput, match="at least 9"):
         multi_pose(*(synth.random_pose_session(truth, n_poses=8, seed=4)[k] for k in ("accel", "gyro", "fs")))
+
+
+def test_flat_top_check_does_not_mistake_quantisation_or_silence_for_clipping():
+    from headmon.calibrate.static import check_flat_top
+
+    rng = np.random.default_rng(5)
+    n = 6000
+    poses = np.repeat(rng.normal(0, 5, (6, 3)), n // 6, axis=0)          # six still poses, m/s^2
+    quiet = poses + rng.normal(0, 0.01, (n, 3))
+    check_flat_top(np.round(quiet / 0.0765) * 0.0765, "accelerometer")   # 7.8 mg steps: most readings repeat
+    check_flat_top(poses, "accelerometer")                               # no noise at all: every pose is flat
+    coarse = np.round(quiet / 0.02) * 0.02                               # some repeats, some changes
+    check_flat_top(coarse, "accelerometer")
+    clipped = coarse.copy()
+    clipped[3000:3040, 1] = clipped[:, 1].max() + 1.0                    # 40 samples pinned at a new extreme
+    with pytest.raises(DegenerateInput, match="saturated on axis y"):
+        check_flat_top(clipped, "accelerometer")

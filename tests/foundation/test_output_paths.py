@@ -82,3 +82,21 @@ def test_sigterm_leaves_no_temporary_file_and_no_output(tmp_path):
     p.send_signal(signal.SIGTERM)
     assert p.wait(timeout=30) == 143, p.stderr.read()
     assert not list(out.glob("**/*.tmp")) and not list(out.glob("**/*.hmlog")) and not (out / "truth.json").exists()
+
+
+def test_outputs_are_checked_against_the_files_found_in_a_folder(headmon, tmp_path):
+    """A folder input is read file by file: an output naming one of those files is refused too."""
+    sim = tmp_path / "sim"
+    headmon("simulate", "static", "-o", sim, "--seed", "3", "--duration", "20", check=True)
+    log = sorted((sim / "sd").glob("*.hmlog"))[0]
+    before = log.read_bytes()
+    r = headmon("ingest", sim / "sd", "-o", log)
+    assert r.returncode == 1 and "is one of the inputs" in r.stderr and log.read_bytes() == before, r.stderr
+    raw = sim / "sd" / "raw.mcap"
+    headmon("ingest", sim / "sd", "-o", raw, check=True)
+    r = headmon("ingest", sim / "sd", "-o", raw)        # a rerun beside the logs is fine
+    assert r.returncode == 0 and "not readable SD logs" not in r.stderr, r.stderr
+    kept = raw.read_bytes()
+    r = headmon("report", sim / "sd", "-o", sim / "sd" / "r.html", "--pdf", raw)
+    assert r.returncode == 1 and "is one of the inputs" in r.stderr and raw.read_bytes() == kept, r.stderr
+    assert not (sim / "sd" / "r.html").exists()

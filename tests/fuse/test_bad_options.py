@@ -44,7 +44,7 @@ def main_exit(capsys, *args):
 
 BAD_CLI = [
     (["--tau-acc", "-3"], "--tau-acc"), (["--tau-acc", "0"], "--tau-acc"), (["--tau-acc", "nan"], "--tau-acc"),
-    (["--tau-mag", "0"], "--tau-mag"), (["--tau-mag", "-1"], "--tau-mag"),
+    (["--tau-mag", "-1"], "--tau-mag"),
     (["--fir-beta", "-1"], "--fir-beta"), (["--fir-order", "0"], "--fir-order"), (["--fir-order", "27"], "--fir-order"),
     (["--fir-cutoff-hz", "0"], "--fir-cutoff-hz"), (["--fir-cutoff-hz", "60", "--rate-hz", "100"], "--fir-cutoff-hz"),
     (["--batch-size", "0"], "--batch-size"), (["--batch-size", "-5"], "--batch-size"),
@@ -72,7 +72,7 @@ def test_negative_tau_acc_no_longer_aborts_the_process(imu, tmp_path, headmon):
 
 
 BAD_PARAMS = [
-    ({"tau_acc_s": -3}, "--tau-acc"), ({"tau_mag_s": 0}, "--tau-mag"), ({"rate_hz": -1}, "--rate-hz"),
+    ({"tau_acc_s": -3}, "--tau-acc"), ({"tau_mag_s": -1}, "--tau-mag"), ({"rate_hz": -1}, "--rate-hz"),
     ({"max_gap_s": -1}, "--max-gap"), ({"init_s": -1}, "init_s"), ({"fir_beta": -1}, "--fir-beta"),
     ({"fir_order": 5}, "--fir-order"), ({"fir_cutoff_hz": 0}, "--fir-cutoff-hz"),
     ({"declination_deg": 181}, "--declination-deg"), ({"comp_tau_acc_s": 0}, "comp_tau_acc_s"),
