@@ -38,7 +38,7 @@ DEFAULT_EPOCH_NS = 0
 G = 9.80665
 
 QUANTITIES = {
-    "time": ("time", "timestamp", "t", "time stamp"),
+    "time": ("time", "timestamp", "t", "time stamp", "log time ns", "log time"),  # log_time_ns: `headmon export`
     "accel": ("accelerometer", "acceleration", "accel", "acc", "linear acceleration"),
     "gyro": ("gyroscope", "gyro", "gyr", "angular velocity", "angular rate", "rate of turn"),
     "mag": ("magnetometer", "magnetic field", "mag", "magnetic flux density"),
@@ -227,13 +227,18 @@ class CsvSource:
         import pyarrow as pa
         import pyarrow.csv as pacsv
         cols = sorted({s.column for s in self.spec.values()}, key=self.names.index)
+        types = {c: pa.float64() for c in cols}
+        if self.spec["time"].factor == 1.0:
+            # Unix nanoseconds (e.g. `headmon export`'s log_time_ns) need 61 bits: as float64
+            # they would be rounded to 256 ns, so read them as integers
+            types[self.spec["time"].column] = pa.int64()
         try:
             reader = pacsv.open_csv(
                 self.path,
                 read_options=pacsv.ReadOptions(block_size=self.block_bytes, encoding="utf8"),
                 parse_options=pacsv.ParseOptions(delimiter=self.delimiter, invalid_row_handler=self._bad_row),
                 convert_options=pacsv.ConvertOptions(include_columns=cols,
-                                                     column_types={c: pa.float64() for c in cols}))
+                                                     column_types=types))
         except (pa.ArrowInvalid, OSError) as e:
             raise InputError(f"{self.path}: cannot read as CSV ({str(e).splitlines()[0]})") from None
         last_t = None
@@ -258,12 +263,13 @@ class CsvSource:
             get = {c: batch.column(c).to_numpy(zero_copy_only=False) for c in cols}
             ts = self.spec["time"]
             tv = get[ts.column]
-            if ts.factor is None:
-                t_rel = np.rint(tv * (1e9 / self.rate_hz))
+            if tv.dtype.kind == "i":   # integer nanoseconds, exact
+                good_t = np.ones(n, bool)
+                t = tv.astype(np.int64) + self.start_time_ns
             else:
-                t_rel = np.rint(tv * ts.factor)
-            good_t = np.isfinite(t_rel)
-            t = np.where(good_t, t_rel, 0).astype(np.int64) + self.start_time_ns
+                t_rel = np.rint(tv * (1e9 / self.rate_hz)) if ts.factor is None else np.rint(tv * ts.factor)
+                good_t = np.isfinite(t_rel)
+                t = np.where(good_t, t_rel, 0).astype(np.int64) + self.start_time_ns
             idx = np.arange(row0, row0 + n, dtype=np.int64)
             if self._bad_data_rows:   # keep the sample index = the data row number across skipped rows
                 b = np.asarray(self._bad_data_rows, dtype=np.int64)
