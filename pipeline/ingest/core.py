@@ -615,7 +615,9 @@ def _ingest_csv(path, w, params, events, report):
                        note="from the time column (a CSV has no sample counter)")
         src.time_gaps.clear()
         for line, expected, got in src.new_bad_rows:
-            events.add("bad_row", int(t[0]), 0, line=line, expected_columns=expected, columns=got,
+            row = line - 2    # line 1 is the header; the sample index is the data row number
+            at = min(int(np.searchsorted(idx, row)), len(t) - 1)   # stamped like the sample that follows it
+            events.add("bad_row", int(t[at]), row, line=line, expected_columns=expected, columns=got,
                        note="malformed CSV row skipped")
         src.new_bad_rows.clear()
         last_t = int(t[-1])

@@ -186,7 +186,8 @@ def test_a_malformed_csv_row_is_skipped_counted_and_located(tmp_path):
     assert d["sample_index"].tolist() == [i for i in range(6000) if i != 2999]   # index = data row number
     ls = f.metadata["link_stats"]
     assert ls["rows_malformed_skipped"] == 1 and ls["first_malformed_line"] == 3001
-    assert [e["detail"]["line"] for e in f.events() if e["kind"] == "bad_row"] == [3001]
+    bad = [e for e in f.events() if e["kind"] == "bad_row"]
+    assert [e["detail"]["line"] for e in bad] == [3001] and bad[0]["sample_index"] == 2999
 
 
 # --- 4, 5: serial bytes with no frame; the --strict hint for SD blocks -----------------------------------
