@@ -117,29 +117,6 @@ def _check_features(names, level, option):
                           f"{', '.join(valid)}")
 
 
-def _writable(output):
-    """Fail before the work when OUTPUT cannot be written (cheap check, nothing written).
-
-    Mirrors the final write, which creates missing folders: the nearest existing folder on
-    the way must be a folder and writable.
-    """
-    import os
-
-    if output is None:
-        return
-    out = Path(output)
-    if out.is_dir():
-        raise ConfigError(f"{out}: is a folder; give the name of the JSON file to write (nothing was done)")
-    d = out.parent
-    while not d.exists() and d != d.parent:
-        d = d.parent
-    if not d.is_dir():
-        raise ConfigError(f"cannot write {out}: {d} is a file where a folder is needed; write elsewhere "
-                          "(nothing was done)")
-    if not os.access(d, os.W_OK | os.X_OK):
-        raise ConfigError(f"cannot write {out}: permission denied in {d}; write elsewhere (nothing was done)")
-
-
 def _only(ds, only):
     import numpy as np
 
@@ -283,16 +260,33 @@ def evaluate(sessions, model_spec, labels, level, feature_names, log_features, n
       headmon classify train sess1/ --level event --only walk,run -o walkrun.json
       headmon classify evaluate sess2/ --model walkrun.json --only walk,run
     """
-    import numpy as np
-
-    from headmon.classify.model import load_model
-    from headmon.classify.train import confusion, format_confusion, loso, predict_dataset
+    from headmon.classify.train import format_confusion
 
     only_l = _split(only)
     cov = "diag" if naive_bayes else "full"
-    _writable(output)
     _check_features(_split(feature_names), level, "--features")
     _check_features(_split(log_features), level, "--log-features")
+    import contextlib
+
+    from headmon.mcapio import atomic_path
+    with contextlib.ExitStack() as stack:
+        # the output's temporary file first: an unwritable -o fails before the evaluation runs
+        tmp = stack.enter_context(atomic_path(output)) if output else None
+        res = _evaluate(sessions, labels, model_spec, window, hop, subject, only_l, min_purity, level,
+                        feature_names, log_features, cov)
+        click.echo(res["mode"])
+        click.echo(format_confusion(res))
+        if tmp is not None:
+            Path(tmp).write_text(json.dumps(res, indent=1, default=float) + "\n")
+
+
+def _evaluate(sessions, labels, model_spec, window, hop, subject, only_l, min_purity, level, feature_names,
+              log_features, cov):
+    import numpy as np
+
+    from headmon.classify.model import load_model
+    from headmon.classify.train import confusion, loso, predict_dataset
+
     if model_spec:
         model = load_model(model_spec)
         ds = _only(_dataset(sessions, labels, _params(window, hop, model.params), subject), only_l)
@@ -306,10 +300,4 @@ def evaluate(sessions, model_spec, labels, level, feature_names, log_features, n
         res = loso(ds, classes=only_l, min_purity=min_purity, level=level, features=_split(feature_names),
                    log_features=_split(log_features), covariance=cov)
         res["mode"] = "leave-one-subject-out"
-    click.echo(res["mode"])
-    click.echo(format_confusion(res))
-    if output:
-        from headmon.mcapio import atomic_path
-
-        with atomic_path(output) as tmp:
-            Path(tmp).write_text(json.dumps(res, indent=1, default=float) + "\n")
+    return res

@@ -136,7 +136,7 @@ def test_evaluate_checks_its_output_folder_first(capsys, tmp_path, sessions):
     blocker.write_text("x")                      # a file where a folder is needed: unwritable even for root
     code, out, err = run(capsys, "classify", "evaluate", *map(str, paths), "--labels", str(labels),
                          "-o", str(blocker / "sub" / "r.json"))
-    _one_error_line(code, err, "cannot write", "not-a-folder is a file where a folder is needed")
+    _one_error_line(code, err, "cannot write", "a file stands where a folder is needed")
     assert "recall" not in out and "samples" not in err      # nothing was read or evaluated
     code, out, err = run(capsys, "classify", "evaluate", *map(str, paths), "--labels", str(labels),
                          "-o", str(tmp_path / "new" / "r.json"))
