@@ -36,3 +36,19 @@ def run_headmon(*args, check=False, **kw):
 @pytest.fixture
 def headmon():
     return run_headmon
+
+
+@pytest.fixture
+def run_main(capsys):
+    """``headmon``'s main() in this process: ``run_main(*argv) -> (exit code, stdout, stderr)``."""
+    from headmon.cli.main import main
+
+    def run(*argv):
+        try:
+            main([str(a) for a in argv])
+            code = 0
+        except SystemExit as e:
+            code = e.code
+        out, err = capsys.readouterr()
+        return code, out, err
+    return run

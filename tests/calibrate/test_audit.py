@@ -16,16 +16,6 @@ DEG = np.pi / 180
 FERRARIS_COLUMNS = "time=n_samples@samples,gyro=gyr_x;gyr_y;gyr_z@deg/s,accel=acc_x;acc_y;acc_z@m/s^2"
 
 
-def run(capsys, *argv):
-    try:
-        main(list(argv))
-        code = 0
-    except SystemExit as e:
-        code = e.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
 def _write(path, a, g, m=None, fs=100.0, orientation=False, device=None):
     n = len(a)
     t = 1_600_000_000_000_000_000 + np.arange(n, dtype=np.int64) * int(1e9 / fs)
@@ -51,7 +41,7 @@ def _good_cal():
     (lambda d: d["sensors"]["accel"].update(matrix=[[0, 0, 0]] * 3), "singular or near zero"),
     (lambda d: d["sensors"]["accel"].update(matrix=[[1, 0, 0], [0, 1, 0], [1, 0, 0]]), "singular or near zero"),
 ])
-def test_malformed_calibration_named_in_one_line(capsys, tmp_path, change, msg):
+def test_malformed_calibration_named_in_one_line(run_main, tmp_path, change, msg):
     d = _good_cal()
     change(d)
     cal = tmp_path / "broken-cal.json"
@@ -61,13 +51,13 @@ def test_malformed_calibration_named_in_one_line(capsys, tmp_path, change, msg):
     raw = _write(tmp_path / "raw.mcap", np.tile([0, 0, 9.8], (200, 1)), np.zeros((200, 3)))
     for argv in (("calibrate", "show", str(cal)), ("calibrate", "apply", str(raw), "--cal", str(cal), "-o",
                                                      str(tmp_path / "imu.mcap"))):
-        code, _, err = run(capsys, *argv)
+        code, _, err = run_main(*argv)
         assert code == 1 and err.startswith("Error: ") and "broken-cal.json" in err and msg in err
         assert "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "imu.mcap").exists()
 
 
-def test_noise_refuses_a_moving_recording(capsys, tmp_path):
+def test_noise_refuses_a_moving_recording(run_main, tmp_path):
     fs, n = 100.0, 7000
     rng = np.random.default_rng(0)
     t = np.arange(n) / fs
@@ -76,28 +66,28 @@ def test_noise_refuses_a_moving_recording(capsys, tmp_path):
     moving_g = still_g + np.stack([np.sin(2 * np.pi * 0.5 * t)] * 3, axis=1) * 2.0   # head turns, rad/s
     _write(tmp_path / "still.mcap", still_a, still_g)
     _write(tmp_path / "moving.mcap", still_a, moving_g)
-    code, _, err = run(capsys, "calibrate", "noise", str(tmp_path / "moving.mcap"), "-o", str(tmp_path / "n.json"))
+    code, _, err = run_main("calibrate", "noise", str(tmp_path / "moving.mcap"), "-o", str(tmp_path / "n.json"))
     assert code == 1 and "not still" in err and "gyro" in err and "moving.mcap" in err
     assert not (tmp_path / "n.json").exists()
-    code, _, err = run(capsys, "calibrate", "noise", str(tmp_path / "still.mcap"), "-o", str(tmp_path / "n.json"))
+    code, _, err = run_main("calibrate", "noise", str(tmp_path / "still.mcap"), "-o", str(tmp_path / "n.json"))
     assert code == 0, err
 
 
-def test_noise_minimum_duration_is_not_rounded(capsys, tmp_path):
+def test_noise_minimum_duration_is_not_rounded(run_main, tmp_path):
     n = 5999                                          # 59.99 s at 100 Hz
     rng = np.random.default_rng(1)
     _write(tmp_path / "short.mcap", np.tile([0, 0, 9.8], (n, 1)) + rng.normal(0, 0.02, (n, 3)),
            rng.normal(0, 0.004, (n, 3)))
-    code, _, err = run(capsys, "calibrate", "noise", str(tmp_path / "short.mcap"), "-o", str(tmp_path / "n.json"))
+    code, _, err = run_main("calibrate", "noise", str(tmp_path / "short.mcap"), "-o", str(tmp_path / "n.json"))
     assert code == 1 and "59.99 s of data" in err and "at least 60 s" in err
 
 
-def test_apply_refuses_a_fused_file(capsys, tmp_path):
+def test_apply_refuses_a_fused_file(run_main, tmp_path):
     src = _write(tmp_path / "fused.mcap", np.tile([0, 0, 9.8], (300, 1)), np.zeros((300, 3)), orientation=True)
     cal = tmp_path / "cal.json"
     cal.write_text(json.dumps(_good_cal()))
     for extra in ((), ("--force",)):
-        code, _, err = run(capsys, "calibrate", "apply", str(src), "--cal", str(cal), "-o", str(tmp_path / "o.mcap"),
+        code, _, err = run_main("calibrate", "apply", str(src), "--cal", str(cal), "-o", str(tmp_path / "o.mcap"),
                            *extra)
         assert code == 1 and "fused.mcap is already fused" in err and "before fuse" in err
     assert not (tmp_path / "o.mcap").exists()
@@ -105,15 +95,15 @@ def test_apply_refuses_a_fused_file(capsys, tmp_path):
         apply_file(src, Calibration.from_dict(_good_cal()), tmp_path / "o.mcap")
 
 
-def test_check_warns_when_the_pose_is_not_the_expected_one(capsys, tmp_path):
+def test_check_warns_when_the_pose_is_not_the_expected_one(run_main, tmp_path):
     rng = np.random.default_rng(2)
     a = np.tile([0, 0, 9.80665], (1000, 1)) + rng.normal(0, 0.01, (1000, 3))     # flat, z up
     src = _write(tmp_path / "flat.mcap", a, rng.normal(0, 0.001, (1000, 3)))
     cal = tmp_path / "cal.json"
     cal.write_text(json.dumps(_good_cal()))
-    code, _, err = run(capsys, "calibrate", "check", str(src), "--cal", str(cal))      # default: the 45 deg pose
+    code, _, err = run_main("calibrate", "check", str(src), "--cal", str(cal))      # default: the 45 deg pose
     assert code == 0 and "Warning:" in err and "90 deg from the expected pose" in err and "--expect-mg" in err
-    code, out, err = run(capsys, "calibrate", "check", str(src), "--cal", str(cal), "--expect-mg", "0,0,1000")
+    code, out, err = run_main("calibrate", "check", str(src), "--cal", str(cal), "--expect-mg", "0,0,1000")
     assert code == 0 and "Warning" not in err
 
 
@@ -125,18 +115,18 @@ def test_check_warns_when_the_pose_is_not_the_expected_one(capsys, tmp_path):
     (("apply", "--cal", "c.json", "--batch-size", "0"), "--batch-size"),
     (("noise", "--min-duration-s", "-1"), "--min-duration-s"),
 ])
-def test_bad_option_values_rejected_at_parsing(capsys, tmp_path, argv, option):
+def test_bad_option_values_rejected_at_parsing(run_main, tmp_path, argv, option):
     src = _write(tmp_path / "raw.mcap", np.tile([0, 0, 9.8], (200, 1)), np.zeros((200, 3)))
-    code, _, err = run(capsys, "calibrate", *argv, str(src), "-o", str(tmp_path / "out"))
+    code, _, err = run_main("calibrate", *argv, str(src), "-o", str(tmp_path / "out"))
     assert code == 2 and f"Invalid value for '{option}'" in err
     assert not (tmp_path / "out").exists()
 
 
-def test_turntable_reference_that_is_not_parquet(capsys, tmp_path):
+def test_turntable_reference_that_is_not_parquet(run_main, tmp_path):
     src = _write(tmp_path / "tt.mcap", np.tile([0, 0, 9.8], (200, 1)), np.zeros((200, 3)))
     ref = tmp_path / "random.parquet"
     ref.write_bytes(np.random.default_rng(0).bytes(3000))
-    code, _, err = run(capsys, "calibrate", "fit", "--method", "turntable", str(src), "--reference", str(ref),
+    code, _, err = run_main("calibrate", "fit", "--method", "turntable", str(src), "--reference", str(ref),
                        "-o", str(tmp_path / "c.json"))
     assert code == 1 and "random.parquet: not a readable Parquet reference file" in err
     assert len(err.strip().splitlines()) == 1
@@ -153,7 +143,7 @@ def ferraris_mcap(tmp_path_factory, shared_data):
 
 
 @pytest.mark.parametrize("regions", [False, True])
-def test_ferraris_cli_on_a_csv_session_agrees_with_the_library(capsys, tmp_path, ferraris_mcap, shared_data, regions):
+def test_ferraris_cli_on_a_csv_session_agrees_with_the_library(run_main, tmp_path, ferraris_mcap, shared_data, regions):
     """CSV ingest says no sensor range: no false saturation at 895 deg/s (the thesis board's 300
     deg/s is not assumed), and the CLI result equals the library's (tests/calibrate/test_imucal.py)
     on the same numbers within float32-free round-off: gains rtol 1e-6, biases 1e-6 m/s^2 / rad/s."""
@@ -162,7 +152,7 @@ def test_ferraris_cli_on_a_csv_session_agrees_with_the_library(capsys, tmp_path,
     listed = shared_data / "imucal" / "example_ferraris_session_list.json"
     out = tmp_path / "c.json"
     extra = ["--regions", str(listed)] if regions else []
-    code, _, err = run(capsys, "calibrate", "fit", "--method", "ferraris", str(mcap), "-o", str(out),
+    code, _, err = run_main("calibrate", "fit", "--method", "ferraris", str(mcap), "-o", str(out),
                        "--imucal-bias", "--rotation-deg", "-360", *extra)
     assert code == 0, err
     cli = Calibration.from_json(out.read_text())
@@ -174,7 +164,7 @@ def test_ferraris_cli_on_a_csv_session_agrees_with_the_library(capsys, tmp_path,
         np.testing.assert_allclose(mine.bias, lib.bias, rtol=1e-6, atol=1e-9)
 
 
-def test_clipped_gyro_is_still_found_without_a_sensor_range(capsys, tmp_path):
+def test_clipped_gyro_is_still_found_without_a_sensor_range(run_main, tmp_path):
     n = 3000
     rng = np.random.default_rng(3)
     g = rng.normal(0, 0.003, (n, 3))
@@ -182,7 +172,7 @@ def test_clipped_gyro_is_still_found_without_a_sensor_range(capsys, tmp_path):
     g[:, 2] = np.clip(g[:, 2] + 12 * np.sin(2 * np.pi * 0.2 * t), -5.2, 5.2)     # clipped at 5.2 rad/s
     a = np.tile([0, 0, 9.8], (n, 1)) + rng.normal(0, 0.01, (n, 3))
     src = _write(tmp_path / "clip.mcap", a, g)
-    code, _, err = run(capsys, "calibrate", "fit", "--method", "ferraris", str(src), "-o", str(tmp_path / "c.json"))
+    code, _, err = run_main("calibrate", "fit", "--method", "ferraris", str(src), "-o", str(tmp_path / "c.json"))
     assert code == 1 and "looks saturated on axis z" in err and "flat top" in err
 
 

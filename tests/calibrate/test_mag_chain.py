@@ -27,16 +27,6 @@ from headmon.mcapio import StageFile
 SEED = 1
 
 
-def run(capsys, *argv):
-    try:
-        main([str(a) for a in argv])
-        code = 0
-    except SystemExit as e:
-        code = e.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
 @pytest.fixture(scope="module")
 def chain(tmp_path_factory):
     """Simulated sessions ingested, and accel + gyro calibrated (cal-ag.json), as the demo does."""
@@ -66,18 +56,18 @@ def chain(tmp_path_factory):
     return {"dir": d, "field": float(np.linalg.norm(E)), "true_heading": true_heading}
 
 
-def _fit_apply(capsys, chain, name, *sessions, field=None, base="cal-ag.json"):
+def _fit_apply(run_main, chain, name, *sessions, field=None, base="cal-ag.json"):
     d = chain["dir"]
     cal = d / f"{name}.json"
     cal.write_text((d / base).read_text())
     extra = ["--field-ut", field] if field is not None else []
-    code, _, err = run(capsys, "calibrate", "fit", "--method", "mag", *[d / s for s in sessions], "--update", cal,
+    code, _, err = run_main("calibrate", "fit", "--method", "mag", *[d / s for s in sessions], "--update", cal,
                        *extra)
     assert code == 0, err
     out = {}
     for s in ("skate", "cal-mag"):
         dst = d / f"{name}-{s}.imu.mcap"
-        code, _, e2 = run(capsys, "calibrate", "apply", d / f"{s}.raw.mcap", "--cal", cal, "-o", dst)
+        code, _, e2 = run_main("calibrate", "apply", d / f"{s}.raw.mcap", "--cal", cal, "-o", dst)
         assert code == 0, e2
         out[s] = StageFile(dst).read("/imu")
     return json.loads(cal.read_text()), out, err
@@ -89,9 +79,9 @@ def _heading_rms(chain, imu):
     return float(np.sqrt(np.mean(e ** 2)))
 
 
-def test_full_ellipsoid_gives_the_local_field(capsys, chain):
+def test_full_ellipsoid_gives_the_local_field(run_main, chain):
     F = chain["field"]
-    cal, imu, err = _fit_apply(capsys, chain, "full", "cal-multi-pose.raw.mcap", "cal-mag.raw.mcap", field=F)
+    cal, imu, err = _fit_apply(run_main, chain, "full", "cal-multi-pose.raw.mcap", "cal-mag.raw.mcap", field=F)
     m = cal["sensors"]["mag"]
     assert cal["fit_quality"]["mag"]["fit"] == "ellipsoid" and m["observed"] == "3-D"
     assert "one axis only" not in err
@@ -105,9 +95,9 @@ def test_full_ellipsoid_gives_the_local_field(capsys, chain):
     assert hc["cal-mag.raw.mcap"]["calibrated_vs_gyro_rms_deg"] <= 2.0
 
 
-def test_full_ellipsoid_without_field_keeps_the_nominal_scale(capsys, chain):
+def test_full_ellipsoid_without_field_keeps_the_nominal_scale(run_main, chain):
     F = chain["field"]
-    cal, imu, _ = _fit_apply(capsys, chain, "nominal", "cal-multi-pose.raw.mcap")
+    cal, imu, _ = _fit_apply(run_main, chain, "nominal", "cal-multi-pose.raw.mcap")
     norm = np.linalg.norm(imu["skate"]["mag"], axis=1)
     fitted = cal["sensors"]["mag"]["field_uT"]
     # the norm is the ellipsoid's mean radius: constant, and as right as the nominal sensitivities (sd 3 % per axis)
@@ -116,9 +106,9 @@ def test_full_ellipsoid_without_field_keeps_the_nominal_scale(capsys, chain):
     assert _heading_rms(chain, imu["cal-mag"]) <= 2.0
 
 
-def test_planar_session_fits_the_plane_only(capsys, chain):
+def test_planar_session_fits_the_plane_only(run_main, chain):
     raw = {s: StageFile(chain["dir"] / f"{s}.raw.mcap").read("/imu") for s in ("skate", "cal-mag")}
-    cal, imu, err = _fit_apply(capsys, chain, "planar", "cal-mag.raw.mcap")
+    cal, imu, err = _fit_apply(run_main, chain, "planar", "cal-mag.raw.mcap")
     m = cal["sensors"]["mag"]
     assert "Warning:" in err and "one axis only" in err and "sensor z axis" in err
     assert cal["fit_quality"]["mag"]["fit"] == "planar ellipse"
@@ -134,10 +124,10 @@ def test_planar_session_fits_the_plane_only(capsys, chain):
     assert hc["calibrated_vs_gyro_rms_deg"] <= 2.0 < hc["raw_vs_gyro_rms_deg"]
 
 
-def test_planar_update_keeps_a_previous_full_fit(capsys, chain):
+def test_planar_update_keeps_a_previous_full_fit(run_main, chain):
     F = chain["field"]
-    full, imu_full, _ = _fit_apply(capsys, chain, "full2", "cal-multi-pose.raw.mcap", field=F)
-    cal, imu, err = _fit_apply(capsys, chain, "full2-planar", "cal-mag.raw.mcap", base="full2.json")
+    full, imu_full, _ = _fit_apply(run_main, chain, "full2", "cal-multi-pose.raw.mcap", field=F)
+    cal, imu, err = _fit_apply(run_main, chain, "full2-planar", "cal-mag.raw.mcap", base="full2.json")
     m = cal["sensors"]["mag"]
     assert "one axis only" in err and m["unobservable_kept"].startswith("the previous magnetometer calibration")
     assert m["field_uT"] == pytest.approx(F)

@@ -71,6 +71,26 @@ def concat(recs, gap_s=0.0):
     return res
 
 
+def write_fused(path, rec):
+    from headmon.mcapio import StageWriter
+
+    t = rec["t_ns"]
+    idx = np.arange(t.size, dtype=np.uint32)
+    with StageWriter(path, command="test") as w:
+        w.write("/imu", "Imu", t, sample_index=idx, accel=rec["accel_world"] + [0, 0, 9.80665],
+                gyro=rec["gyro"], mag=np.zeros((t.size, 3)))
+        w.write("/orientation", "Orientation", t, sample_index=idx, orientation=rec["quat"],
+                rpy=np.zeros((t.size, 3)), gyro_bias=np.zeros((t.size, 3)), flags=np.zeros(t.size, np.uint8))
+        w.write("/accel_world", "AccelWorld", t, sample_index=idx, accel=rec["accel_world"])
+    return path
+
+
+@pytest.fixture(scope="session")
+def write_fused_fn():
+    """``write_fused(path, rec)``: a synthetic recording as a minimal fused MCAP."""
+    return write_fused
+
+
 @pytest.fixture(scope="session")
 def synth_fn():
     return synth

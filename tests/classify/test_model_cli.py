@@ -11,29 +11,15 @@ from headmon.classify.model import Model, load_model, predict_table
 from headmon.errors import InputError
 
 
-def write_fused(path, rec):
-    from headmon.mcapio import StageWriter
-
-    t = rec["t_ns"]
-    idx = np.arange(t.size, dtype=np.uint32)
-    with StageWriter(path, command="test") as w:
-        w.write("/imu", "Imu", t, sample_index=idx, accel=rec["accel_world"] + [0, 0, 9.80665],
-                gyro=rec["gyro"], mag=np.zeros((t.size, 3)))
-        w.write("/orientation", "Orientation", t, sample_index=idx, orientation=rec["quat"],
-                rpy=np.zeros((t.size, 3)), gyro_bias=np.zeros((t.size, 3)), flags=np.zeros(t.size, np.uint8))
-        w.write("/accel_world", "AccelWorld", t, sample_index=idx, accel=rec["accel_world"])
-    return path
-
-
 @pytest.fixture(scope="module")
-def fused_sessions(tmp_path_factory, synth_fn, concat_fn):
+def fused_sessions(tmp_path_factory, synth_fn, concat_fn, write_fused_fn):
     """Four subjects, each one fused MCAP of 40 s walk, 40 s run, 20 s still, and a labels CSV."""
     d = tmp_path_factory.mktemp("fused")
     rows = ["file,subject,start_s,end_s,label"]
     paths = []
     for s in range(4):
         rec = concat_fn([synth_fn("walk", 40, seed=s), synth_fn("run", 40, seed=10 + s), synth_fn("still", 20, seed=20 + s)])
-        p = write_fused(d / f"subj{s}.mcap", rec)
+        p = write_fused_fn(d / f"subj{s}.mcap", rec)
         paths.append(p)
         rows += [f"{p.name},S{s},0,40,walk", f"{p.name},S{s},40,80,run", f"{p.name},S{s},80,100,still"]
     labels = d / "labels.csv"
@@ -133,8 +119,8 @@ def test_missing_features_are_named(tmp_path):
     assert r.exit_code == 1 and "window" in r.output
 
 
-def test_too_short_session_is_a_clear_error(tmp_path, synth_fn):
-    p = write_fused(tmp_path / "short.mcap", synth_fn("walk", 1.2))
+def test_too_short_session_is_a_clear_error(tmp_path, synth_fn, write_fused_fn):
+    p = write_fused_fn(tmp_path / "short.mcap", synth_fn("walk", 1.2))
     out = tmp_path / "o.parquet"
     r = run(["classify", "predict", str(p), "--model", "thesis-table-5.1", "-o", str(out)])
     assert r.exit_code == 1

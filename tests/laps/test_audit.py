@@ -10,16 +10,6 @@ import headmon.simulate as sim
 from headmon.cli.main import main
 
 
-def run(capsys, *argv):
-    try:
-        main([str(a) for a in argv])
-        code = 0
-    except SystemExit as e:
-        code = e.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
 @pytest.fixture(scope="module")
 def fused(tmp_path_factory):
     d = tmp_path_factory.mktemp("skate")
@@ -34,15 +24,15 @@ def _files(d):
     return sorted(p.name for p in d.iterdir())
 
 
-def test_bad_compare_writes_nothing(capsys, tmp_path, fused):
-    code, _, err = run(capsys, "laps", fused, "-o", tmp_path / "laps.parquet", "--compare", "1,99",
+def test_bad_compare_writes_nothing(run_main, tmp_path, fused):
+    code, _, err = run_main("laps", fused, "-o", tmp_path / "laps.parquet", "--compare", "1,99",
                        "--compare-out", tmp_path / "c.parquet")
     assert code == 1 and "no half lap 99" in err
     assert _files(tmp_path) == []          # neither laps.parquet nor laps.speed.mcap nor a temporary
 
 
 @pytest.mark.parametrize("bad", ["speed", "compare"])
-def test_unwritable_output_writes_nothing(capsys, tmp_path, fused, bad):
+def test_unwritable_output_writes_nothing(run_main, tmp_path, fused, bad):
     out = tmp_path / "out"
     out.mkdir()
     blocker = tmp_path / "not-a-folder"
@@ -50,17 +40,17 @@ def test_unwritable_output_writes_nothing(capsys, tmp_path, fused, bad):
     argv = ["laps", fused, "-o", out / "laps.parquet", "--compare-out",
             (blocker / "c.parquet") if bad == "compare" else (out / "c.parquet")]
     argv += ["--speed-out", (blocker / "s.mcap") if bad == "speed" else (out / "s.mcap")]
-    code, _, err = run(capsys, *argv)
+    code, _, err = run_main(*argv)
     assert code == 1 and err.startswith("Error: cannot write") and "not-a-folder" in err
     assert _files(out) == []
 
 
-def test_previous_outputs_survive_a_failed_run(capsys, tmp_path, fused):
-    code, _, err = run(capsys, "laps", fused, "-o", tmp_path / "laps.parquet", "--compare-out", tmp_path / "c.parquet")
+def test_previous_outputs_survive_a_failed_run(run_main, tmp_path, fused):
+    code, _, err = run_main("laps", fused, "-o", tmp_path / "laps.parquet", "--compare-out", tmp_path / "c.parquet")
     assert code == 0, err
     before = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
     assert set(before) == {"laps.parquet", "laps.speed.mcap", "c.parquet"}
-    code, _, err = run(capsys, "laps", fused, "-o", tmp_path / "laps.parquet", "--compare", "1,99",
+    code, _, err = run_main("laps", fused, "-o", tmp_path / "laps.parquet", "--compare", "1,99",
                        "--compare-out", tmp_path / "c.parquet")
     assert code == 1
     assert {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()} == before
@@ -72,17 +62,17 @@ def test_previous_outputs_survive_a_failed_run(capsys, tmp_path, fused):
     (["--min-speed", "0"], "--min-speed"),
     (["--start-offset", "nan"], "--start-offset"),
 ])
-def test_bad_values_rejected_at_parsing(capsys, tmp_path, fused, argv, option):
-    code, _, err = run(capsys, "laps", fused, "-o", tmp_path / "laps.parquet", *argv)
+def test_bad_values_rejected_at_parsing(run_main, tmp_path, fused, argv, option):
+    code, _, err = run_main("laps", fused, "-o", tmp_path / "laps.parquet", *argv)
     assert code in (1, 2) and option in err
     assert _files(tmp_path) == []
 
 
 @pytest.mark.parametrize("offset,on_track", [("111.1", 111.1), ("-14.4", 111.12 - 14.4), ("125.52", 14.4)])
-def test_start_offset_is_taken_modulo_the_lap(capsys, tmp_path, fused, offset, on_track):
+def test_start_offset_is_taken_modulo_the_lap(run_main, tmp_path, fused, offset, on_track):
     from headmon.laps.track import make_track
     assert make_track("short", start_offset_m=float(offset)).start_offset_m == pytest.approx(on_track)
-    code, _, err = run(capsys, "laps", fused, "-o", tmp_path / "laps.parquet", "--start-offset", offset,
+    code, _, err = run_main("laps", fused, "-o", tmp_path / "laps.parquet", "--start-offset", offset,
                        "--no-speed-out")
     assert code == 0, err
     assert _files(tmp_path) == ["laps.parquet"]

@@ -7,31 +7,20 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from headmon.cli.main import main
 from headmon.report.inputs import detect_kind
 
 
-def run(capsys, *argv):
-    try:
-        main([str(a) for a in argv])
-        code = 0
-    except SystemExit as e:
-        code = e.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def test_unwritable_pdf_writes_no_html(capsys, tmp_path, skate_dir):
+def test_unwritable_pdf_writes_no_html(run_main, tmp_path, skate_dir):
     blocker = tmp_path / "not-a-folder"
     blocker.write_text("x")                       # a file where a folder is needed: unwritable even for root
     out = tmp_path / "r.html"
-    code, _, err = run(capsys, "report", skate_dir / "laps.parquet", "-o", out, "--pdf", blocker / "r.pdf")
+    code, _, err = run_main("report", skate_dir / "laps.parquet", "-o", out, "--pdf", blocker / "r.pdf")
     assert code == 1 and err.startswith("Error: cannot write") and "r.pdf" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["not-a-folder"]
 
 
-def test_html_and_pdf_written_together(capsys, tmp_path, skate_dir):
-    code, _, err = run(capsys, "report", skate_dir / "laps.parquet", "-o", tmp_path / "r.html", "--pdf")
+def test_html_and_pdf_written_together(run_main, tmp_path, skate_dir):
+    code, _, err = run_main("report", skate_dir / "laps.parquet", "-o", tmp_path / "r.html", "--pdf")
     assert code == 0, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.html", "r.pdf"]
     assert (tmp_path / "r.pdf").read_bytes()[:5] == b"%PDF-"
@@ -56,10 +45,10 @@ TABLES = {
 
 @pytest.mark.parametrize("name,hint", [("t52.parquet", "classify predict --features"),
                                        ("truth.parquet", "simulator truth"), ("c.parquet", "laps --compare-out")])
-def test_tables_that_are_not_report_inputs(capsys, tmp_path, name, hint):
+def test_tables_that_are_not_report_inputs(run_main, tmp_path, name, hint):
     p = _table(tmp_path / name, TABLES[name])
     assert detect_kind(p) is None
-    code, _, err = run(capsys, "report", p, "-o", tmp_path / "r.html")
+    code, _, err = run_main("report", p, "-o", tmp_path / "r.html")
     assert code == 1 and err.startswith(f"Error: {p}: not a headmon stage output that a report can show")
     assert hint in err and len(err.strip().splitlines()) == 1 and "FieldRef" not in err
     assert not (tmp_path / "r.html").exists()
