@@ -1,34 +1,15 @@
 """`headmon calibrate`: fit, apply and inspect sensor calibrations; noise figures."""
 from __future__ import annotations
 
-import contextlib
 import json
 import sys
-import warnings
 from pathlib import Path
 
 import click
 
-from headmon.cli.common import InPlaceOption, echo, output_option, progress
+from headmon.cli.common import FloatRange, InPlaceOption, echo, output_option, positive, progress
 
 _PATH = click.Path(dir_okay=False, path_type=Path)
-
-
-@contextlib.contextmanager
-def _warnings_to_stderr():
-    """Print HeadmonWarnings as one 'Warning: ...' line each (not Python's file:line form)."""
-    from headmon.errors import HeadmonWarning
-
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", HeadmonWarning)
-        try:
-            yield
-        finally:
-            for w in caught:
-                if issubclass(w.category, HeadmonWarning):
-                    click.echo(f"Warning: {w.message}", err=True)
-                else:
-                    warnings.showwarning(w.message, w.category, w.filename, w.lineno)
 
 
 def _command():
@@ -74,9 +55,9 @@ def calibrate():
 @click.option("--rotation-deg", type=float, default=None,
               help="ferraris: angle of each turn, deg (imucal uses -360: clockwise seen from the axis tip). "
                    "Default: one full turn with the measured sign.")
-@click.option("--gravity", type=click.FloatRange(9.7, 9.9), default=9.80665, show_default=True,
+@click.option("--gravity", type=FloatRange(9.7, 9.9), default=9.80665, show_default=True,
               help="Local gravity, m/s^2 (9.76-9.84 anywhere on Earth's surface, high mountains included).")
-@click.option("--field-ut", type=click.FloatRange(0, min_open=True), default=None,
+@click.option("--field-ut", type=positive(), default=None,
               help="mag: local magnetic field strength, uT (a geomagnetic model's total intensity) to scale the "
                    "3-D fit to. Default: the fitted ellipsoid's mean radius (the nominal sensitivities' scale).")
 @click.option("--pure-eq5", is_flag=True,
@@ -85,8 +66,8 @@ def calibrate():
 @click.option("--imucal-bias", is_flag=True,
               help="ferraris: one gyro bias from the poses for the turns, exactly as imucal. Default: the bias "
                    "measured still just before and after each turn (follows drift).")
-@click.option("--min-still-s", type=click.FloatRange(0, min_open=True), default=2.0, show_default=True, help="Shortest still period used, s.")
-@click.option("--window-s", type=click.FloatRange(0, min_open=True), default=0.5, show_default=True,
+@click.option("--min-still-s", type=positive(), default=2.0, show_default=True, help="Shortest still period used, s.")
+@click.option("--window-s", type=positive(), default=0.5, show_default=True,
               help="Moving window of the still detector, s.")
 def fit(sessions, method, output, update, force, reference, regions, rotation_deg, gravity, field_ut, pure_eq5,
         imucal_bias, min_still_s, window_s):
@@ -111,10 +92,9 @@ def fit(sessions, method, output, update, force, reference, regions, rotation_de
         raise ConfigError("give -o CAL.json (or --update CAL.json to update a file in place)")
     base = load_calibration(update) if update is not None else None
     params = StaticParams(min_still_s=min_still_s, window_s=window_s)
-    with _warnings_to_stderr():
-        cal = fit_file(method, list(sessions), base=base, params=params, gravity=gravity, regions=regions,
-                       rotation_deg=rotation_deg, reference=list(reference) or None, field_uT=field_ut,
-                       refine_norm=not pure_eq5, local_bias=not imucal_bias, force=force)
+    cal = fit_file(method, list(sessions), base=base, params=params, gravity=gravity, regions=regions,
+                   rotation_deg=rotation_deg, reference=list(reference) or None, field_uT=field_ut,
+                   refine_norm=not pure_eq5, local_bias=not imucal_bias, force=force)
     dst = output or update
     save_json(cal.to_json(), dst)
     echo(f"{dst}: {method} calibration of {cal.device_id or 'unknown device'} "
@@ -186,7 +166,7 @@ def apply(input, cal_path, output, force, batch_size):
     from headmon.calibrate.files import apply_file, load_calibration
 
     cal = load_calibration(cal_path)
-    with _warnings_to_stderr(), progress(length=100, label="calibrating") as bar:
+    with progress(length=100, label="calibrating") as bar:
         state = {"pct": 0}
 
         def on_batch(done, total):
@@ -222,8 +202,7 @@ def check(input, cal_path, expect_mg, as_json):
             raise ValueError
     except ValueError:
         raise ConfigError(f"--expect-mg takes three numbers x,y,z in mg, got {expect_mg!r}") from None
-    with _warnings_to_stderr():
-        r = check_file(input, load_calibration(cal_path), exp)
+    r = check_file(input, load_calibration(cal_path), exp)
     if as_json:
         click.echo(json.dumps(r, indent=2))
         return
@@ -240,7 +219,7 @@ def check(input, cal_path, expect_mg, as_json):
 @output_option("Noise JSON (noise.json): variance, kurtosis, Allan deviation, filter noise values.")
 @click.option("--cal", "cal_path", type=_PATH, default=None,
               help="Calibrate first with this calibration JSON. Default: use the file as it is.")
-@click.option("--min-duration-s", type=click.FloatRange(0, min_open=True), default=60.0, show_default=True,
+@click.option("--min-duration-s", type=positive(), default=60.0, show_default=True,
               help="Shortest recording accepted, s.")
 def noise_cmd(input, output, cal_path, min_duration_s):
     """STILL.mcap -> NOISE.json: sensor noise of a still recording (Table 4.2, Allan deviation).
@@ -256,8 +235,7 @@ def noise_cmd(input, output, cal_path, min_duration_s):
     from headmon.calibrate.files import load_calibration, noise_file
 
     cal = load_calibration(cal_path) if cal_path else None
-    with _warnings_to_stderr():
-        r = noise_file(input, output, min_duration_s=min_duration_s, calibration=cal)
+    r = noise_file(input, output, min_duration_s=min_duration_s, calibration=cal)
     echo(f"{output}: {r['duration_s']:.0f} s still at {r['sample_rate_hz']:.4g} Hz")
     for name, s in r["sensors"].items():
         k = ", ".join(f"{v:.4g}" for v in s["kurtosis"])

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import echo, output_option, seed_option
+from headmon.cli.common import FloatRange, echo, output_option, seed_option
 from headmon.errors import ConfigError, HeadmonError
 
 
@@ -88,7 +88,7 @@ _common_train = [
     click.option("--window", type=float, default=None,
                  help="Evidence window length in s [default: 2.0, the thesis's evidence windows]."),
     click.option("--hop", type=float, default=None, help="Window start-to-start distance in s [default: = --window]."),
-    click.option("--min-purity", type=click.FloatRange(0.0, 1.0), default=0.8, show_default=True,
+    click.option("--min-purity", type=FloatRange(0.0, 1.0), default=0.8, show_default=True,
                  help="Use only windows whose majority label covers at least this fraction of samples."),
     click.option("--subject", default=None, help="Subject name for every input (default: from the labels)."),
 ]
@@ -260,28 +260,26 @@ def evaluate(sessions, model_spec, labels, level, feature_names, log_features, n
       headmon classify train sess1/ --level event --only walk,run -o walkrun.json
       headmon classify evaluate sess2/ --model walkrun.json --only walk,run
     """
-    from headmon.classify.train import format_confusion
-
-    only_l = _split(only)
-    cov = "diag" if naive_bayes else "full"
-    _check_features(_split(feature_names), level, "--features")
-    _check_features(_split(log_features), level, "--log-features")
     import contextlib
 
+    from headmon.classify.train import format_confusion
     from headmon.mcapio import atomic_path
+
+    feats, logf = _split(feature_names), _split(log_features)
+    _check_features(feats, level, "--features")
+    _check_features(logf, level, "--log-features")
     with contextlib.ExitStack() as stack:
         # the output's temporary file first: an unwritable -o fails before the evaluation runs
         tmp = stack.enter_context(atomic_path(output)) if output else None
-        res = _evaluate(sessions, labels, model_spec, window, hop, subject, only_l, min_purity, level,
-                        feature_names, log_features, cov)
+        res = _evaluate(sessions, labels, model_spec, window, hop, subject, _split(only), min_purity, level,
+                        feats, logf, "diag" if naive_bayes else "full")
         click.echo(res["mode"])
         click.echo(format_confusion(res))
         if tmp is not None:
             Path(tmp).write_text(json.dumps(res, indent=1, default=float) + "\n")
 
 
-def _evaluate(sessions, labels, model_spec, window, hop, subject, only_l, min_purity, level, feature_names,
-              log_features, cov):
+def _evaluate(sessions, labels, model_spec, window, hop, subject, only_l, min_purity, level, feats, logf, cov):
     import numpy as np
 
     from headmon.classify.model import load_model
@@ -297,7 +295,7 @@ def _evaluate(sessions, labels, model_spec, window, hop, subject, only_l, min_pu
         res["mode"] = f"fixed model {model_spec}"
     else:
         ds = _only(_dataset(sessions, labels, _params(window, hop), subject), only_l)
-        res = loso(ds, classes=only_l, min_purity=min_purity, level=level, features=_split(feature_names),
-                   log_features=_split(log_features), covariance=cov)
+        res = loso(ds, classes=only_l, min_purity=min_purity, level=level, features=feats, log_features=logf,
+                   covariance=cov)
         res["mode"] = "leave-one-subject-out"
     return res

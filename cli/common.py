@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import functools
+import math
 import os
 import sys
 from pathlib import Path
@@ -9,6 +10,22 @@ from pathlib import Path
 import click
 
 from headmon.errors import HeadmonError
+
+
+class FloatRange(click.FloatRange):
+    """click's FloatRange that also refuses NaN and infinity (every comparison with NaN is false,
+    so click lets it through any range). Every numeric option of headmon uses this one."""
+
+    def convert(self, value, param, ctx):
+        rv = super().convert(value, param, ctx)
+        if not math.isfinite(rv):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return rv
+
+
+def positive():
+    """A finite float > 0."""
+    return FloatRange(min=0, min_open=True)
 
 
 class OutputOption(click.Option):

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import echo, output_option, progress
+from headmon.cli.common import FloatRange, echo, output_option, positive, progress
 
 
 @click.command()
@@ -21,23 +21,23 @@ from headmon.cli.common import echo, output_option, progress
 @click.option("--noise", "noise_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="noise.json from `headmon calibrate noise`: sets the Kalman filter's process noise "
                    "(--method kalman only; other methods ignore it, with a warning). Default: built-in figures.")
-@click.option("--declination-deg", type=click.FloatRange(-180, 180), default=0.0, show_default=True,
+@click.option("--declination-deg", type=FloatRange(-180, 180), default=0.0, show_default=True,
               help="Magnetic declination, degrees east: 9-axis heading to true north (0: magnetic north).")
-@click.option("--rate-hz", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--rate-hz", type=positive(), default=None,
               help="Sample rate in Hz. Default: from the device metadata, else the time stamps.")
-@click.option("--tau-acc", type=click.FloatRange(min=0, min_open=True), default=3.0, show_default=True,
+@click.option("--tau-acc", type=positive(), default=3.0, show_default=True,
               help="VQF accelerometer time constant, s (small: trust accelerometer). Use 10-20 for speed "
                    "skating: sustained centripetal acceleration in the turns (pipeline/fuse/ACCURACY.md).")
-@click.option("--tau-mag", type=click.FloatRange(min=0), default=9.0, show_default=True,
+@click.option("--tau-mag", type=FloatRange(min=0), default=9.0, show_default=True,
               help="VQF magnetometer time constant, s (small: trust magnetometer).")
 @click.option("--fir-order", type=click.IntRange(min=2), default=28, show_default=True,
               help="FIR order M (even; delay M/2 samples). Thesis: 28.")
-@click.option("--fir-beta", type=click.FloatRange(min=0), default=4.11, show_default=True, help="Kaiser window beta. Thesis: 4.11.")
-@click.option("--fir-cutoff-hz", type=click.FloatRange(min=0, min_open=True), default=6.0, show_default=True,
+@click.option("--fir-beta", type=FloatRange(min=0), default=4.11, show_default=True, help="Kaiser window beta. Thesis: 4.11.")
+@click.option("--fir-cutoff-hz", type=positive(), default=6.0, show_default=True,
               help="FIR cut-off (-6 dB point), Hz. Thesis: 6 Hz.")
 @click.option("--fir-mode", type=click.Choice(["causal", "zero_phase"]), default="causal", show_default=True,
               help="causal: as on the device (delay M/2 samples); zero_phase: delay-compensated.")
-@click.option("--max-gap", "max_gap_s", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
+@click.option("--max-gap", "max_gap_s", type=positive(), default=1.0, show_default=True,
               help="Gaps in time or sample index longer than this (s) restart the filter.")
 @click.option("--batch-size", type=click.IntRange(min=1), default=1_000_000, show_default=True,
               help="Samples per processing batch (memory vs. speed).")
@@ -56,9 +56,7 @@ def fuse(input, output, method, no_mag, offline, noise_path, declination_deg, ra
       headmon fuse imu.mcap -o thesis.mcap --method kalman --noise noise.json
     """
     import sys
-    import warnings
 
-    from headmon.errors import HeadmonWarning
     from headmon.fuse.core import FuseParams
     from headmon.fuse.files import fuse_file, load_noise
 
@@ -67,18 +65,7 @@ def fuse(input, output, method, no_mag, offline, noise_path, declination_deg, ra
                         fir_mode=fir_mode, max_gap_s=max_gap_s)
     noise = load_noise(noise_path) if noise_path else None
     command = "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon fuse"
-    with warnings.catch_warnings(), progress(length=100, label="fusing") as bar:
-        # library warnings (HeadmonWarning) as one "Warning: ..." line each, when they happen
-        warnings.simplefilter("always", HeadmonWarning)
-        show = warnings.showwarning
-
-        def one_line(message, category, *a, **kw):
-            if issubclass(category, HeadmonWarning):
-                echo(f"Warning: {message}")  # stderr; not with -q ("only errors")
-            else:
-                show(message, category, *a, **kw)
-
-        warnings.showwarning = one_line
+    with progress(length=100, label="fusing") as bar:
         state = {"pct": 0}
 
         def on_batch(done, total):

@@ -1,31 +1,15 @@
 """``headmon ingest``: device recordings, captures, a live port or CSV -> raw.mcap."""
 from __future__ import annotations
 
-import math
 import signal
 from pathlib import Path
 
 import click
 
-from headmon.cli.common import echo, output_option, progress, strict_option
+from headmon.cli.common import echo, output_option, positive, progress, strict_option
 from headmon.errors import InputError
 
 FORMATS = ("auto", "sdlog", "serial", "csv", "image")
-
-
-class PositiveFloat(click.FloatRange):
-    """A finite float > 0 (click's FloatRange lets NaN through: every comparison with it is false)."""
-
-    name = "positive number"
-
-    def __init__(self):
-        super().__init__(min=0, min_open=True)
-
-    def convert(self, value, param, ctx):
-        rv = super().convert(value, param, ctx)
-        if not math.isfinite(rv):
-            self.fail(f"{value!r} is not a finite number; give a number > 0", param, ctx)
-        return rv
 
 
 @click.command()
@@ -44,12 +28,12 @@ class PositiveFloat(click.FloatRange):
 @click.option("--columns", default=None, metavar="MAP",
               help="CSV column mapping FIELD=COLUMN[@UNIT],... with FIELD time, accel, gyro, mag (three "
                    "columns joined by ';') or accel_x..mag_z. Default: x-io style names with units.")
-@click.option("--rate", "rate_hz", type=PositiveFloat(), default=None,
+@click.option("--rate", "rate_hz", type=positive(), default=None,
               help="CSV only: sample rate in Hz when the time column counts samples (unit 'samples').")
 @click.option("--port", default=None, metavar="DEV",
               help="Record a live device on this serial port (e.g. /dev/ttyUSB0) instead of reading files.")
 @click.option("--baud", type=int, default=115200, show_default=True, help="Live port: baud rate, bit/s.")
-@click.option("--duration", "duration_s", type=PositiveFloat(), default=None,
+@click.option("--duration", "duration_s", type=positive(), default=None,
               help="Live port: stop after this many seconds. Default: until Ctrl-C or SIGTERM.")
 @click.option("--no-raw", is_flag=True, help="Do not write /imu_raw (the int16 counts).")
 @click.option("--window", "reorder_window", type=click.IntRange(min=0), default=256,

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import OutputOption, echo, output_option
+from headmon.cli.common import OutputOption, echo, output_option, positive
 
 
 def _compare(value):
@@ -53,7 +53,7 @@ def _compare(value):
 @click.option("--aware-tau-acc", "aware_tau_acc", type=float, default=10.0, show_default=True,
               help="VQF accelerometer time constant, s, of the skating-aware passes (the first pass keeps "
                    "its own): the corrected accelerometer still carries the head's stroke sway.")
-@click.option("--min-speed", "min_speed", type=click.FloatRange(0.0, min_open=True), default=2.0, show_default=True,
+@click.option("--min-speed", "min_speed", type=positive(), default=2.0, show_default=True,
               help="Slowest skating that counts, m/s (sets the curve detector's yaw-rate threshold).")
 @click.option("--causal", is_flag=True, help="Forward Kalman filter only (no backward smoothing), as a live "
                                              "display would show. Default: smoothed.")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import echo, is_interactive, output_option
+from headmon.cli.common import FloatRange, echo, is_interactive, output_option, positive
 from headmon.errors import InputError
 
 
@@ -34,21 +34,21 @@ from headmon.errors import InputError
 @click.option("--json-lines", is_flag=True,
               help="Print one JSON object per status update (and per link event) on stdout, for scripts.")
 @click.option("--no-view", is_flag=True, help="No terminal status line (it is shown only on a TTY anyway).")
-@click.option("--status-hz", type=click.FloatRange(min=0, min_open=True), default=4.0, show_default=True, help="Status updates per second.")
-@click.option("--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--status-hz", type=positive(), default=4.0, show_default=True, help="Status updates per second.")
+@click.option("--duration", "duration_s", type=positive(), default=None,
               help="Stop after this many seconds. Default: until Ctrl-C or SIGTERM.")
-@click.option("--reconnect-timeout", "reconnect_timeout_s", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--reconnect-timeout", "reconnect_timeout_s", type=positive(), default=None,
               help="End the session after this many seconds without a device. Default: keep retrying.")
 @click.option("--method", type=click.Choice(["vqf", "complementary", "kalman"]), default="vqf", show_default=True,
               help="Host orientation filter (as `headmon fuse --method`).")
 @click.option("--no-mag", is_flag=True, help="6-axis fusion on the host (heading drifts). Default: 9-axis.")
-@click.option("--declination-deg", type=click.FloatRange(-180, 180), default=None,
+@click.option("--declination-deg", type=FloatRange(-180, 180), default=None,
               help="Magnetic declination, degrees east (heading to true north). Default: 0, or the "
                    "simulator's field with --sim.")
 @click.option("--cal", "cal_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Calibration file (headmon calibrate fit) applied before fusing and showing; /imu is "
                    "recorded uncalibrated as ingest writes it. Default: nominal sensitivities.")
-@click.option("--flush-s", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
+@click.option("--flush-s", type=positive(), default=1.0, show_default=True,
               help="Seconds of data written to the MCAP per batch (memory stays bounded).")
 def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, foxglove_host, no_foxglove, json_lines,
          no_view, status_hz, duration_s, reconnect_timeout_s, method, no_mag, declination_deg, cal_path, flush_s):

@@ -5,10 +5,12 @@ numpy do not pay for importing matplotlib, scipy or pyserial.
 """
 from __future__ import annotations
 
+import contextlib
 import importlib
 import logging
 import signal
 import sys
+import warnings
 
 import click
 
@@ -73,6 +75,7 @@ def cli(ctx, verbose, quiet):
       headmon info raw.mcap
     """
     ctx.ensure_object(dict)
+    ctx.with_resource(_warnings_as_lines())
     ctx.obj["verbose"] = verbose
     ctx.obj["quiet"] = quiet
     level = logging.ERROR if quiet else (logging.DEBUG if verbose > 1 else (logging.INFO if verbose else logging.WARNING))
@@ -84,6 +87,28 @@ def _terminated(signum, frame):
     # unwinding, leaving the stage's temporary output beside the target; exiting through
     # SystemExit runs every cleanup on the way out. 128 + 15 is the shell's convention.
     raise SystemExit(143)
+
+
+@contextlib.contextmanager
+def _warnings_as_lines():
+    """For the command's run: every library warning (HeadmonWarning) as one 'Warning: ...'
+    line on stderr when it happens (not with -q), other warnings as before; the previous
+    warning settings come back afterwards (the CLI may run inside another program)."""
+    from headmon.cli.common import echo
+    from headmon.errors import HeadmonWarning
+
+    with warnings.catch_warnings():
+        previous = warnings.showwarning
+
+        def show(message, category, *args, **kwargs):
+            if issubclass(category, HeadmonWarning):
+                echo(f"Warning: {message}")
+            else:
+                previous(message, category, *args, **kwargs)
+
+        warnings.simplefilter("always", HeadmonWarning)
+        warnings.showwarning = show
+        yield
 
 
 def main(argv=None):

@@ -5,14 +5,9 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import echo, seed_option
+from headmon.cli.common import FloatRange, echo, positive, seed_option
 
-# the library's limits (headmon.simulate.limits, checked equal by tests/simulate/test_bad_options.py),
-# repeated here so that `headmon --help` does not import the simulator
-RATE_MIN_HZ, RATE_MAX_HZ = 0.001, 0xFFFFFFFF / 1000.0  # the device header's u32 millihertz
-HEAD_LEAN_MAX = 2.0
-MIN_BOUT_S = 5.0
-MIN_POSES = 9
+from headmon.simulate.limits import HEAD_LEAN_MAX, MIN_BOUT_S, MIN_POSES, RATE_MAX_HZ, RATE_MIN_HZ
 
 SCENARIO_NAMES = ["skate", "activities", "calibration", "static", "dizzyfix"]
 CAL_PARTS = ["six-pose", "turntable", "mag", "multi-pose"]
@@ -23,20 +18,20 @@ CAL_PARTS = ["six-pose", "turntable", "mag", "multi-pose"]
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Output folder (created; files in it are replaced).")
 @seed_option
-@click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--duration", type=positive(), default=None,
               help="Session length, s. Default per scenario: skate its laps (~80 s for 4), activities one "
                    "bout of every activity per subject (~20 min), static 500 s, dizzyfix the manoeuvre "
                    "(~3.5 min). Not for calibration.")
 @click.option("--laps", type=click.IntRange(min=1), default=None, help="skate: laps (111.12 m each). [default: 4, or as many as fit --duration]")
-@click.option("--head-lean-ratio", type=click.FloatRange(0, HEAD_LEAN_MAX), default=None,
+@click.option("--head-lean-ratio", type=FloatRange(0, HEAD_LEAN_MAX), default=None,
               help=f"skate: head roll / body lean atan(v^2/(r g)), 0-{HEAD_LEAN_MAX:g} (0: head upright, "
                    "1: with the body). [default: 0.85]")
-@click.option("--rink-field", "rink_field_uT", type=click.FloatRange(min=0), default=None,
+@click.option("--rink-field", "rink_field_uT", type=FloatRange(min=0), default=None,
               help="skate: magnetic disturbance of the rink's steel, uT (sd per wave). [default: 0]")
 @click.option("--subjects", type=click.IntRange(min=1), default=None, help="activities: number of subjects. [default: 3]")
 @click.option("--activities", "activity_list", default=None,
               help="activities: comma-separated subset of walk,run,sprint,bike,drive,jump. [default: all]")
-@click.option("--bout-s", type=click.FloatRange(min=MIN_BOUT_S), default=None,
+@click.option("--bout-s", type=FloatRange(min=MIN_BOUT_S), default=None,
               help=f"activities: every bout this long, s (>= {MIN_BOUT_S:g}). [default: per activity, 14-90 s]")
 @click.option("--part", type=click.Choice(CAL_PARTS + ["combined"]), default=None,
               help="calibration: write only this part (DIR/<part>/); 'combined' = all parts in one session "
@@ -45,16 +40,16 @@ CAL_PARTS = ["six-pose", "turntable", "mag", "multi-pose"]
               help=f"calibration multi-pose: still poses (>= {MIN_POSES}). [default: 16]")
 @click.option("--side", type=click.Choice(["right", "left"]), default=None, help="dizzyfix: affected ear. [default: right]")
 @click.option("--repeats", type=click.IntRange(min=1), default=None, help="dizzyfix: manoeuvres in a row. [default: 1]")
-@click.option("--rate", "rate_hz", type=click.FloatRange(RATE_MIN_HZ, RATE_MAX_HZ), default=100.0, show_default=True,
+@click.option("--rate", "rate_hz", type=FloatRange(RATE_MIN_HZ, RATE_MAX_HZ), default=100.0, show_default=True,
               help=f"Sample rate, Hz, {RATE_MIN_HZ:g} to {RATE_MAX_HZ:.3f} in steps of 0.001 (the device header's "
                    "u32 millihertz; the thesis's board: 100).")
 @click.option("--no-noise", is_flag=True, help="No white noise (every other error stays).")
 @click.option("--ideal", is_flag=True, help="An ideal device: no scale/misalignment/bias/iron/clock errors "
                                             "(quantisation and saturation remain).")
-@click.option("--packet-loss", type=click.FloatRange(0, 1, max_open=True), default=0.0, show_default=True,
+@click.option("--packet-loss", type=FloatRange(0, 1, max_open=True), default=0.0, show_default=True,
               help="Fraction of radio packets missing from serial.cap (bursty).")
-@click.option("--loss-burst", type=click.FloatRange(min=1), default=2.0, show_default=True, help="Mean length of a loss burst, packets.")
-@click.option("--corrupt-rate", type=click.FloatRange(0, 0.1, max_open=True), default=0.0, show_default=True,
+@click.option("--loss-burst", type=FloatRange(min=1), default=2.0, show_default=True, help="Mean length of a loss burst, packets.")
+@click.option("--corrupt-rate", type=FloatRange(0, 0.1, max_open=True), default=0.0, show_default=True,
               help="Probability per serial.cap byte of being corrupted.")
 @click.option("--csv", "write_csv", is_flag=True, help="Also write session.csv (x-io style columns; slow for long sessions).")
 @click.option("--truth-float32", is_flag=True, help="Store truth.parquet floats as float32 (half the size).")

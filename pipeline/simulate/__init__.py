@@ -54,11 +54,21 @@ folder back into the same dicts.
 """
 from __future__ import annotations
 
+import importlib
 import inspect
 
 from headmon.errors import ConfigError
-from headmon.simulate.session import CHUNK, Session, read_reference, read_truth, write_session
-from headmon.simulate.sensor import invert
+
+# the session writer and sensor model (numpy, scipy, pyarrow) load on first use, so that
+# `headmon.simulate.limits` (the CLI's option ranges) costs nothing to import
+_LAZY = {"CHUNK": "session", "Session": "session", "read_reference": "session", "read_truth": "session",
+         "write_session": "session", "invert": "sensor"}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        return getattr(importlib.import_module(f"headmon.simulate.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _skate(**kw):
@@ -122,7 +132,7 @@ def simulate(scenario: str, seed: int = 0, duration: float | None = None, **opti
     """
     if scenario not in SCENARIOS:
         raise ConfigError(f"unknown scenario {scenario!r}; choose one of {', '.join(SCENARIOS)}")
-    from headmon.simulate.session import check_rate
+    from headmon.simulate.session import Session, check_rate
     check_rate(options.get("rate_hz", 100.0))  # before a scenario divides by it
     sess_kw = {k: options.pop(k) for k in list(options) if k in SESSION_OPTIONS}
     allowed = scenario_options(scenario)

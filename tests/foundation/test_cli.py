@@ -3,6 +3,7 @@ import json
 
 import numpy as np
 import pyarrow.parquet as pq
+import pytest
 
 from headmon.mcapio import StageWriter
 
@@ -126,3 +127,17 @@ def test_info_several_files_prints_every_good_one(headmon, tmp_path):
     assert [d["topics"]["/imu"]["messages"] for d in j] == [300, 200]
     r = headmon("info", good, other)
     assert r.returncode == 0 and r.stderr == ""
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "static", "-o", "x", "--rate", "nan"],
+    ["calibrate", "fit", "--method", "six-pose", "s.mcap", "-o", "c.json", "--gravity", "nan"],
+    ["live", "--sim", "static", "-o", "l.mcap", "--status-hz", "inf"],
+    ["fuse", "f.mcap", "-o", "g.mcap", "--declination-deg", "nan"],
+])
+def test_numeric_options_refuse_nan_and_infinity(run_main, tmp_path, monkeypatch, argv):
+    """click's FloatRange lets NaN through every range; headmon's does not (one type for all)."""
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_main(*argv)
+    assert code == 2 and "is not a finite number" in err, err
+    assert list(tmp_path.iterdir()) == []

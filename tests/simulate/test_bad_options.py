@@ -81,12 +81,9 @@ def test_poses_help_says_nine(capsys):
     assert "(>= 9)" in " ".join(r.output.split())
 
 
-def test_cli_limits_match_the_library():
-    import headmon.cli.simulate as c
+def test_shortest_bout_is_the_ramps_plus_two_seconds_of_activity():
     from headmon.simulate import limits
     from headmon.simulate.activities import RAMP_S
-    for name in ("RATE_MIN_HZ", "RATE_MAX_HZ", "HEAD_LEAN_MAX", "MIN_BOUT_S", "MIN_POSES"):
-        assert getattr(c, name) == getattr(limits, name), name
     assert limits.MIN_BOUT_S == 2 * RAMP_S + 2
 
 
