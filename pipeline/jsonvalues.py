@@ -53,7 +53,7 @@ def read_json(path, what: str = "JSON file", hint: str = ""):
     except FileNotFoundError:
         raise InputError(f"{path}: no such {what}") from None
     except IsADirectoryError:
-        raise InputError(f"{path}: is a directory, not a {what}") from None
+        raise InputError(f"{path}: is a directory, not a {what}{hint}") from None
     except UnicodeDecodeError:
         raise InputError(f"{path}: not a text file, so not a {what}{hint}") from None
     try:

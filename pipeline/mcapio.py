@@ -53,6 +53,29 @@ def _library():
     return f"headmon {__version__}"
 
 
+def _temporary_beside(path: Path, suffix=None) -> Path:
+    """An empty temporary file in ``path``'s folder (created if missing), named after it."""
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; give the name of the file to write")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or ".tmp", dir=path.parent)
+    except OSError as e:
+        why = {PermissionError: "permission denied", FileExistsError: "a file stands where a folder is needed",
+               NotADirectoryError: "a file stands where a folder is needed"}.get(type(e), e.strerror or str(e))
+        raise InputError(f"cannot write {path}: {why} in {path.parent}; choose a folder you can write to") from None
+    os.close(fd)
+    return Path(tmp)
+
+
+def _publish(tmp: Path, path: Path):
+    # mkstemp creates 0600; give the output the mode any new file would get (0666 - umask)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    os.replace(tmp, path)
+
+
 @contextmanager
 def atomic_path(path, suffix=None):
     """Yield a temporary path beside ``path``; rename it into place only on success.
@@ -60,27 +83,36 @@ def atomic_path(path, suffix=None):
     A killed or failed stage never leaves a file that make would take as up to date.
     """
     path = Path(path)
-    if path.is_dir():
-        raise InputError(f"{path}: is a folder; give the name of the file to write")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or ".tmp", dir=path.parent)
-    except (PermissionError, FileExistsError, NotADirectoryError, OSError) as e:
-        why = {PermissionError: "permission denied", FileExistsError: "a file stands where a folder is needed",
-               NotADirectoryError: "a file stands where a folder is needed"}.get(type(e), e.strerror or str(e))
-        raise InputError(f"cannot write {path}: {why} in {path.parent}; choose a folder you can write to") from None
-    os.close(fd)
-    tmp = Path(tmp)
+    tmp = _temporary_beside(path, suffix)
     try:
         yield tmp
-        # mkstemp creates 0600; give the output the mode any new file would get (0666 - umask)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
+        _publish(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+@contextmanager
+def atomic_outputs(*paths, suffixes=None):
+    """All or nothing for a stage with several outputs: yields a temporary path beside each of
+    ``paths`` (None for None), all created before any work, so an unwritable target fails
+    first. When the block succeeds, every temporary file that was written to (not empty) is
+    renamed into place and the others are dropped (an optional output the stage had nothing
+    for); when it fails, none of the targets is created or replaced."""
+    paths = [None if p is None else Path(p) for p in paths]
+    suffixes = suffixes or [None] * len(paths)
+    temps = []
+    try:
+        for p, sfx in zip(paths, suffixes):
+            temps.append(None if p is None else _temporary_beside(p, sfx))
+        yield tuple(temps)
+        for t, p in zip(temps, paths):
+            if t is not None and t.stat().st_size > 0:
+                _publish(t, p)
+    finally:
+        for t in temps:
+            if t is not None:
+                t.unlink(missing_ok=True)
 
 
 def refuse_overwrite(output, inputs):

@@ -115,8 +115,8 @@ class SensorCalibration:
         if not isinstance(d, dict):
             raise InputError(f"{where}: malformed {sensor} calibration: sensors.{sensor} is {type(d).__name__}, not an object{fix}")
         for key, shape in (("matrix", (3, 3)), ("bias", (3,)), ("g_sensitivity", (3, 3))):
-            if key not in d or (key == "g_sensitivity" and d[key] is None):
-                if key == "g_sensitivity":
+            if d.get(key) is None:
+                if key == "g_sensitivity":   # optional (gyroscope only)
                     continue
                 raise InputError(f"{where}: malformed {sensor} calibration: sensors.{sensor} has no {key}{fix}")
             try:

@@ -239,6 +239,7 @@ def check_flat_top(x, what, where="session", min_run=3, false_alarm=1e-4):
                         "range, so clipping is detected as a flat top); a clipped reading says nothing about the "
                         "true value. Repeat the recording more gently or with a larger sensor range.")
 
+
 def gravity_norm_spread(periods):
     """Relative spread (max-min)/g of the raw gravity norm over still periods (a quality figure)."""
     norms = np.array([np.linalg.norm(p.accel_mean) for p in periods])

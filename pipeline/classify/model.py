@@ -37,6 +37,7 @@ from scipy.special import logsumexp
 from headmon.classify.features import LOG_FLOOR, EVENT_UNITS, WINDOW_UNITS, FeatureParams
 from headmon.classify.gaussian import class_logliks, gaussian_logpdf
 from headmon.errors import ConfigError, InputError
+from headmon.jsonvalues import read_json
 
 FORMAT = "headmon-activity-model"
 VERSION = 1
@@ -138,15 +139,8 @@ def load_model(spec) -> Model:
     path = BUILTIN.get(name, Path(name))
     if not path.exists():
         raise InputError(f"model {name!r}: no such file, and not a built-in model ({', '.join(BUILTIN)})")
-    if path.is_dir():
-        raise InputError(f"{path}: is a folder; --model takes a model JSON file (from `headmon classify train`) "
-                         f"or a built-in model ({', '.join(BUILTIN)})")
-    try:
-        d = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: not a JSON activity model ({e})") from e
-    except OSError as e:
-        raise InputError(f"{path}: cannot read the model ({e.strerror or e})") from e
+    d = read_json(path, "model JSON file", hint=f"; --model takes a model JSON file (from `headmon classify train`) "
+                  f"or a built-in model ({', '.join(BUILTIN)})")
     return Model.from_dict(d, where=str(path) if name not in BUILTIN else name)
 
 

@@ -26,8 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-from pathlib import Path
 
 import numpy as np
 
@@ -145,68 +143,24 @@ def laps_file(src, dst, speed_out=None, compare_out=None, compare=None, track: T
     Recordings longer than ``window_s + 2 overlap_s`` are processed in windows of
     ``window_s`` with ``overlap_s`` of context each side (:func:`_laps_windowed`), so memory
     does not grow with the recording."""
-    targets = {"dst": dst, "speed_out": speed_out, "compare_out": compare_out}
-    tmp = _temporaries(targets)
-    try:
-        summary = _laps_file(src, tmp["dst"], tmp["speed_out"], tmp["compare_out"], compare, track, params,
-                             command, window_s, overlap_s, names=targets)
-        written = {"dst"} | {k for k in ("speed_out", "compare_out") if k in summary}
-        umask = os.umask(0)
-        os.umask(umask)
-        for k, t in tmp.items():
-            if t is not None and k in written:
-                os.chmod(t, 0o666 & ~umask)
-        for k, t in tmp.items():
-            if t is not None and k in written:
-                os.replace(t, targets[k])
-                if k != "dst":
-                    summary[k] = str(targets[k])
-    finally:
-        for t in tmp.values():
-            if t is not None:
-                t.unlink(missing_ok=True)
+    from headmon.mcapio import atomic_outputs
+
+    with atomic_outputs(dst, speed_out, compare_out) as (t_dst, t_speed, t_compare):
+        summary = _laps_file(src, t_dst, t_speed, t_compare, compare, track, params, command, window_s, overlap_s)
+    for key, target in (("speed_out", speed_out), ("compare_out", compare_out)):
+        if key in summary:   # it names the temporary file it was written to
+            summary[key] = str(target)
     return summary
 
 
-def _temporaries(targets):
-    """An empty temporary file beside each target path (None stays None); fails, creating
-    nothing, when a target is a folder or its folder cannot be written."""
-    import tempfile
-
-    out = {}
-    try:
-        for k, path in targets.items():
-            if path is None:
-                out[k] = None
-                continue
-            path = Path(path)
-            if path.is_dir():
-                raise InputError(f"{path}: is a folder; give the name of the file to write (nothing was written)")
-            try:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                fd, t = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-            except OSError as e:
-                why = "permission denied" if isinstance(e, PermissionError) else (e.strerror or str(e))
-                raise InputError(f"cannot write {path}: {why} in {path.parent}; choose a folder you can write to "
-                                 "(nothing was written)") from None
-            os.close(fd)
-            out[k] = Path(t)
-    except BaseException:
-        for t in out.values():
-            if t is not None:
-                t.unlink(missing_ok=True)
-        raise
-    return out
-
-
-def _laps_file(src, dst, speed_out, compare_out, compare, track, params, command, window_s, overlap_s, names):
+def _laps_file(src, dst, speed_out, compare_out, compare, track, params, command, window_s, overlap_s):
     from headmon.mcapio import StageFile, StageWriter
 
     f = StageFile(src)
     tr = f.time_range
     if tr is not None and (tr[1] - tr[0]) / 1e9 > window_s + 2 * overlap_s and "/imu" in f.topics:
         return _laps_windowed(src, f, dst, speed_out, compare_out, compare, track, params, command,
-                              window_s, overlap_s, names)
+                              window_s, overlap_s)
     d = read_input(src, f=f)
     fp = params.fuse_params if params.fuse_params is not None else fuse_params_from_metadata(d["metadata"])
     if fp is not None:
@@ -252,8 +206,7 @@ def _laps_file(src, dst, speed_out, compare_out, compare, track, params, command
     return summary
 
 
-def _laps_windowed(src, f, dst, speed_out, compare_out, compare, track, params, command, window_s, overlap_s,
-                   names=None):
+def _laps_windowed(src, f, dst, speed_out, compare_out, compare, track, params, command, window_s, overlap_s):
     """Windowed :func:`laps_file`: each window ``[c0, c1)`` is analysed with ``overlap_s`` of
     context each side; it contributes the half laps that start in it and the per-sample
     outputs of its samples. Track positions of a window are put on the same half of the lap

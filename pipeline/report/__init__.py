@@ -224,26 +224,15 @@ def build_html(inputs, compare=False, title=None, names=None) -> str:
     return HtmlRenderer().document(doc)
 
 
-def _share(path):
-    """Reports are for sharing: the usual file mode (0666 less the umask), not mkstemp's 0600."""
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(path, 0o666 & ~mask)
-
-
 def report_file(inputs, output, pdf=None, compare=False, title=None, names=None) -> dict:
     """Write ``output`` (HTML) and optionally ``pdf``, atomically; returns a summary dict.
 
     All or nothing: both temporary files are created first (an unwritable folder fails
     before any work), and both are renamed into place only when both were written.
     """
-    import contextlib
-
-    from headmon.mcapio import atomic_path, refuse_overwrite
+    from headmon.mcapio import atomic_outputs, refuse_overwrite
     from headmon.report.document import HtmlRenderer, write_pdf
-    with contextlib.ExitStack() as stack:
-        tmp = stack.enter_context(atomic_path(output, suffix=".html"))
-        tmp_pdf = stack.enter_context(atomic_path(pdf, suffix=".pdf")) if pdf is not None else None
+    with atomic_outputs(output, pdf, suffixes=[".html", ".pdf"]) as (tmp, tmp_pdf):
         sessions = sessions_from(inputs, compare, names)
         read = [p for s in sessions for p in list(s.paths.values()) + [q for v in s.extra.values() for q in v]]
         for target in (output, pdf):
@@ -253,9 +242,7 @@ def report_file(inputs, output, pdf=None, compare=False, title=None, names=None)
         r = HtmlRenderer()
         text = r.document(doc)
         Path(tmp).write_text(text, encoding="utf-8")
-        _share(tmp)
         if tmp_pdf is not None:
             write_pdf(doc, tmp_pdf)
-            _share(tmp_pdf)
     return {"output": str(output), "pdf": str(pdf) if pdf else None, "sections": [s.id for s in doc.sections],
             "figures": r.figure_ids, "bytes": len(text.encode("utf-8"))}

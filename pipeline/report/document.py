@@ -293,8 +293,6 @@ def write_pdf(d: Document, path):
             inputs = Table("tab-inputs", "Inputs", ["session", "kind", "file", "bytes", "sha256"], d.inputs)
             for page in _table_pages("Inputs", inputs):
                 render.to_pdf_page(pdf, page)
-        from headmon.report import _share
-        _share(tmp)
 
 
 def _text_page(title, lines):

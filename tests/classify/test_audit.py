@@ -59,7 +59,7 @@ def test_predict_bad_feature_tables_and_model_folder(run_main, tmp_path, session
                        "-o", str(out))
     _one_error_line(code, err, "session.csv lacks the model's feature(s) period_ms")
     code, _, err = run_main("classify", "predict", str(paths[0]), "--model", str(tmp_path), "-o", str(out))
-    _one_error_line(code, err, "is a folder", "--model takes a model JSON file")
+    _one_error_line(code, err, "is a directory, not a model JSON file", "--model takes a model JSON file")
     assert "Errno" not in err and not out.exists()
 
 

@@ -199,3 +199,22 @@ def test_read_in_batches_equals_the_file(tmp_path, monkeypatch):
     assert win["orientation"].base is None or win["orientation"].base.shape[0] == 3457 - 1234  # window freed the rest
     empty = f.read("/imu", start_ns=int(d["t"][-1]) + 1)
     assert len(empty["log_time"]) == 0 and empty["accel"].shape == (0, 3)
+
+
+def test_atomic_outputs_are_all_or_nothing(tmp_path):
+    from headmon.mcapio import atomic_outputs
+
+    a, b, c = tmp_path / "a.parquet", tmp_path / "b.mcap", tmp_path / "c.parquet"
+    a.write_text("old a")
+    with pytest.raises(RuntimeError):
+        with atomic_outputs(a, b, None) as (ta, tb, tc):
+            assert tc is None and ta.parent == tmp_path
+            ta.write_text("new a")
+            raise RuntimeError("the second output failed")
+    assert a.read_text() == "old a" and sorted(p.name for p in tmp_path.iterdir()) == ["a.parquet"]
+    with atomic_outputs(a, b, c) as (ta, tb, tc):
+        ta.write_text("new a")
+        tb.write_bytes(b"mcap")       # c: nothing to write (an optional output) -> not created
+    assert a.read_text() == "new a" and b.read_bytes() == b"mcap" and not c.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.parquet", "b.mcap"]
+    assert oct(b.stat().st_mode & 0o777) != "0o600"
