@@ -1,6 +1,4 @@
 """Shared fixtures: paths to the repository, to shared/data, and a CLI runner."""
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path

@@ -330,7 +330,7 @@ def smooth_labels(labels, k, t_start_ns=None, t_end_ns=None):
     W, K = labels.size, names.size
     seg = np.zeros(W, dtype=np.int64)
     if t_start_ns is not None and t_end_ns is not None and W > 1:
-        ts, te = np.asarray(t_start_ns), np.asarray(t_end_ns)
+        ts = np.asarray(t_start_ns)
         hop = np.median(np.diff(ts))
         seg[1:] = np.cumsum(np.diff(ts) > 1.5 * hop)
     onehot = np.zeros((W + 1, K))

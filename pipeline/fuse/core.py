@@ -32,13 +32,12 @@ A NaN magnetometer row just skips the magnetometer for that sample.
 from __future__ import annotations
 
 import dataclasses
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from headmon import quat as Q
-from headmon.errors import ConfigError, DegenerateInput, HeadmonWarning
+from headmon.errors import ConfigError, DegenerateInput, check_number
 from headmon.fuse import fir as F
 from headmon.fuse.align import gravity_free, initial_orientation
 from headmon.fuse.methods import (ComplementaryEstimator, KalmanEstimator, KalmanNoise, VqfEstimator,
@@ -92,35 +91,29 @@ class FuseParams:
             raise ConfigError(f"FIR mode {self.fir_mode!r} is not one of {', '.join(F.MODES)}")
         # messages name the `headmon fuse` options (the library field in parentheses where
         # there is no option), so a user of the CLI can act on them as they are
-        _positive("--tau-acc", self.tau_acc_s, "s")
-        if isinstance(self.tau_mag_s, bool) or not (_finite(self.tau_mag_s) and float(self.tau_mag_s) >= 0):
-            raise ConfigError(f"--tau-mag must be >= 0 s (got {self.tau_mag_s!r}; 0 trusts the magnetometer's "
-                              "heading at once; --no-mag ignores it)")
-        _positive("comp_tau_acc_s", self.comp_tau_acc_s, "s")
-        _positive("comp_tau_mag_s", self.comp_tau_mag_s, "s")
+        check_number("--tau-acc", self.tau_acc_s, above=0, unit="s")
+        check_number("--tau-mag", self.tau_mag_s, at_least=0, unit="s",
+                     hint="; 0 trusts the magnetometer's heading at once; --no-mag ignores it")
+        check_number("comp_tau_acc_s", self.comp_tau_acc_s, above=0, unit="s")
+        check_number("comp_tau_mag_s", self.comp_tau_mag_s, above=0, unit="s")
         _check_vqf_params(self.vqf_params)
         if isinstance(self.fir_order, bool) or not isinstance(self.fir_order, (int, np.integer)) \
                 or self.fir_order < 2 or self.fir_order % 2:
             raise ConfigError(f"--fir-order must be an even whole number >= 2 (got {self.fir_order!r}) so the "
                               "FIR delay is a whole number of samples (order/2); the thesis uses 28")
-        if not (_finite(self.fir_beta) and self.fir_beta >= 0):
-            raise ConfigError(f"--fir-beta (Kaiser window shape) must be a number >= 0 (got {self.fir_beta!r}); "
-                              "the thesis uses 4.11")
-        _positive("--fir-cutoff-hz", self.fir_cutoff_hz, "Hz")
-        _positive("--max-gap", self.max_gap_s, "s")
-        if not (_finite(self.init_s) and self.init_s >= 0):
-            raise ConfigError(f"init_s (the initial alignment window) must be >= 0 s (got {self.init_s!r})")
-        _positive("offline_window_s", self.offline_window_s, "s")
-        if not (_finite(self.offline_overlap_s) and self.offline_overlap_s >= 0):
-            raise ConfigError(f"offline_overlap_s must be >= 0 s (got {self.offline_overlap_s!r})")
+        check_number("--fir-beta", self.fir_beta, at_least=0, hint=" (the Kaiser window's shape; the thesis uses 4.11)")
+        check_number("--fir-cutoff-hz", self.fir_cutoff_hz, above=0, unit="Hz")
+        check_number("--max-gap", self.max_gap_s, above=0, unit="s")
+        check_number("init_s", self.init_s, at_least=0, unit="s", hint=" (the initial alignment window)")
+        check_number("offline_window_s", self.offline_window_s, above=0, unit="s")
+        check_number("offline_overlap_s", self.offline_overlap_s, at_least=0, unit="s")
         if self.rate_hz is not None:
-            _positive("--rate-hz", self.rate_hz, "Hz")
+            check_number("--rate-hz", self.rate_hz, above=0, unit="Hz")
             if self.fir_cutoff_hz >= self.rate_hz / 2:
                 raise ConfigError(f"--fir-cutoff-hz {self.fir_cutoff_hz:g} Hz must be below the Nyquist frequency "
                                   f"({self.rate_hz / 2:g} Hz at --rate-hz {self.rate_hz:g})")
-        if not (_finite(self.declination_deg) and -180 <= self.declination_deg <= 180):
-            raise ConfigError(f"--declination-deg must lie in [-180, 180] degrees (east positive; got "
-                              f"{self.declination_deg!r})")
+        check_number("--declination-deg", self.declination_deg, at_least=-180, at_most=180, unit="degrees",
+                     hint=" (east positive)")
 
     def vqf_kwargs(self):
         kw = {"tauAcc": self.tau_acc_s, "tauMag": self.tau_mag_s}
@@ -130,18 +123,6 @@ class FuseParams:
     def to_dict(self):
         d = dataclasses.asdict(self)
         return d
-
-
-def _finite(v) -> bool:
-    try:
-        return bool(np.isfinite(float(v)))
-    except (TypeError, ValueError):
-        return False
-
-
-def _positive(name, v, unit):
-    if isinstance(v, bool) or not (_finite(v) and float(v) > 0):
-        raise ConfigError(f"{name} must be > 0 {unit} (got {v!r})")
 
 
 #: VQF's time constants (s): filterCoeffs() asserts tau > 0 for some (an abort in C++, not an
@@ -171,10 +152,11 @@ def _check_vqf_params(vp):
     for k in VQF_TIME_CONSTANTS:
         if k in vp:
             name = f"vqf_params[{k!r}]" + (f" ({_VQF_OPTION[k]})" if k in _VQF_OPTION else "")
-            _positive(name, vp[k], "s")
+            check_number(name, vp[k], above=0, unit="s")
     for k in VQF_DURATIONS:
-        if k in vp and (isinstance(vp[k], bool) or not (_finite(vp[k]) and float(vp[k]) >= 0)):
-            raise ConfigError(f"vqf_params[{k!r}] must be >= 0 s (got {vp[k]!r})")
+        if k in vp:
+            check_number(f"vqf_params[{k!r}]" + (f" ({_VQF_OPTION[k]})" if k in _VQF_OPTION else ""), vp[k],
+                         at_least=0, unit="s")
 
 
 def estimate_rate_hz(t_ns, sample_index=None):

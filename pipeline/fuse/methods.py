@@ -215,16 +215,10 @@ class KalmanNoise:
     mag_angle_var_rad2: float = 0.1  # R: heading from the magnetometer, rad^2
 
     def __post_init__(self):
-        from headmon.errors import ConfigError
+        from headmon.errors import check_number
         for name in ("angle_rw_rad2_s", "bias_rw_rad2_s3", "acc_angle_var_rad2", "mag_angle_var_rad2"):
-            v = getattr(self, name)
-            try:
-                ok = not isinstance(v, bool) and math.isfinite(float(v)) and float(v) > 0
-            except (TypeError, ValueError):
-                ok = False
-            if not ok:
-                raise ConfigError(f"Kalman noise {name} must be a positive variance (got {v!r}); "
-                                  "check the --noise file (`headmon calibrate noise` writes it)")
+            check_number(f"Kalman noise {name}", getattr(self, name), above=0,
+                         hint="; check the --noise file (`headmon calibrate noise` writes it)")
 
 
 def _wrap(a):
@@ -308,7 +302,7 @@ class KalmanEstimator:
         rpy = np.empty((n, 3))
         bias = np.empty((n, 3))
         x, P = self.x, self.P
-        sin, cos, tan, isnan = math.sin, math.cos, math.tan, math.isnan
+        sin, cos, isnan = math.sin, math.cos, math.isnan
         er = self.euler_rates
         bclip = self.bias_clip_rad_s
         for k in range(n):

@@ -50,7 +50,6 @@ median, 95th percentile and maximum go into the ``live`` metadata and the status
 from __future__ import annotations
 
 import collections
-import math
 import struct
 import time
 from dataclasses import dataclass, field
@@ -113,31 +112,23 @@ class LiveParams:
 
     def __post_init__(self):
         # messages name the `headmon live` options (the field where there is none)
+        from headmon.errors import ConfigError, check_number
         if isinstance(self.baud, bool) or not isinstance(self.baud, int) or self.baud < 1:
-            _config(f"--baud must be a positive whole number of bit/s (got {self.baud!r}); the device's default is 115200")
-        _positive("--flush-s", self.flush_s)
-        _positive("status_s (1 / --status-hz)", self.status_s)
+            raise ConfigError(f"--baud must be a positive whole number of bit/s (got {self.baud!r}); the device's "
+                              "default is 115200")
+        check_number("--flush-s", self.flush_s, above=0, unit="s")
+        check_number("status_s (1 / --status-hz)", self.status_s, above=0, unit="s")
         if self.duration_s is not None:
-            _positive("--duration", self.duration_s, "; leave it out to record until Ctrl-C")
+            check_number("--duration", self.duration_s, above=0, unit="s", hint="; leave it out to record until Ctrl-C")
         if self.reconnect_timeout_s is not None:
-            _positive("--reconnect-timeout", self.reconnect_timeout_s, "; leave it out to keep retrying")
+            check_number("--reconnect-timeout", self.reconnect_timeout_s, above=0, unit="s",
+                         hint="; leave it out to keep retrying")
         for name in ("info_timeout_s", "retry_s", "open_timeout_s", "reconnect_min_s", "reconnect_max_s",
                      "drain_timeout_s"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                _config(f"{name} must be >= 0 s (got {v!r})")
+            check_number(name, getattr(self, name), at_least=0, unit="s")
         if self.reconnect_max_s < self.reconnect_min_s:
-            _config(f"reconnect_max_s ({self.reconnect_max_s}) must be >= reconnect_min_s ({self.reconnect_min_s})")
-
-
-def _config(msg):
-    from headmon.errors import ConfigError
-    raise ConfigError(msg)
-
-
-def _positive(name, v, hint=""):
-    if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-        _config(f"{name} must be a positive number of seconds (got {v!r}){hint}")
+            raise ConfigError(f"reconnect_max_s ({self.reconnect_max_s}) must be >= reconnect_min_s "
+                              f"({self.reconnect_min_s})")
 
 
 @dataclass

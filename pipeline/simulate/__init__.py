@@ -56,8 +56,12 @@ from __future__ import annotations
 
 import importlib
 import inspect
+from typing import TYPE_CHECKING
 
 from headmon.errors import ConfigError
+
+if TYPE_CHECKING:
+    from headmon.simulate.session import Session
 
 # the session writer and sensor model (numpy, scipy, pyarrow) load on first use, so that
 # `headmon.simulate.limits` (the CLI's option ranges) costs nothing to import

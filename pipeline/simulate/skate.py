@@ -54,7 +54,6 @@ from functools import lru_cache
 
 from scipy.interpolate import CubicSpline, make_interp_spline
 
-from headmon import quat as Q
 from headmon.errors import ConfigError
 from headmon.quat import GRAVITY
 from headmon.simulate.base import DEG, Scenario, small_rotation

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from headmon.classify.model import Model, load_model, predict_table
+from headmon.classify.model import load_model, predict_table
 from headmon.errors import InputError
 
 
