@@ -12,7 +12,7 @@ Prints:
    pipeline path: device counts -> headmon.fuse -> features): walk vs run with the thesis's
    event features (peak_mg, period_ms) and with window features; the six activities; the
    six plus "still".
-4. The real ear-worn walking recordings (shared/data/eargait), model trained only on
+4. The real ear-worn walking recordings (tests/data/eargait), model trained only on
    simulated data: share of walking-bout windows labelled walk; cadence vs the spectral
    step rate per bout.
 5. `classify predict` on a day-long fused MCAP at 100 Hz (8.64 M samples): time, peak RSS.
@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import peak_rss_mb  # noqa: E402
 
 SIX = ["walk", "run", "sprint", "bike", "drive", "jump"]
-EAR = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "eargait"
+EAR = Path(__file__).resolve().parents[1] / "tests" / "data" / "eargait"
 
 
 def table_5_2():
@@ -102,9 +102,6 @@ def eargait(sim_record):
     from headmon.classify.train import build_dataset, train_supervised
     from headmon.fuse import FuseParams, fuse
 
-    if not (EAR / "mat_files").exists():
-        print(f"4. eargait: data not found at {EAR}, skipped")
-        return
     recs = {}
     for speed, side in itertools.product(["slow", "normal", "fast"], ["left", "right"]):
         r = load_eargait(EAR, speed, side)

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT / ".." / "shared" / "data" / "broad"
+DATA = ROOT / "tests" / "data" / "broad"
 DOC = ROOT / "pipeline" / "fuse" / "ACCURACY.md"
 BEGIN, END = "<!-- broad-table:begin -->", "<!-- broad-table:end -->"
 

@@ -1,4 +1,4 @@
-"""Shared fixtures: paths to the repository, to shared/data, and a CLI runner."""
+"""Shared fixtures: paths to the repository, to the real recordings in tests/data, and a CLI runner."""
 import subprocess
 import sys
 from pathlib import Path
@@ -6,7 +6,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_DATA = (REPO / ".." / "shared" / "data").resolve()
+# real recordings kept in the repository (tests/data/PROVENANCE.md), so a clone alone runs every test
+DATA = REPO / "tests" / "data"
 
 
 @pytest.fixture(scope="session")
@@ -15,10 +16,8 @@ def repo():
 
 
 @pytest.fixture(scope="session")
-def shared_data():
-    if not SHARED_DATA.is_dir():
-        pytest.skip(f"shared test data not found at {SHARED_DATA} (it sits beside the repository clone)")
-    return SHARED_DATA
+def real_data():
+    return DATA
 
 
 def run_headmon(*args, check=False, **kw):

@@ -18,7 +18,7 @@ Head motion per bout, in the bout's heading frame, all in closed form (see kinem
   * walk: one dominant peak per step (heel strike into double support), a small secondary
     bump (< 35 %) in single support. Peak: thesis Table 5.1, 369 mg, sd 102 mg (subject
     means sd 60 mg, step-to-step the rest). Step rate 1.7-2.1 Hz (0.48-0.59 s), speed
-    1.1-1.5 m/s. The real ear-worn walking recording in shared/data/eargait shows upward
+    1.1-1.5 m/s. The real ear-worn walking recording in tests/data/eargait shows upward
     peaks of 450 +- 180 mg at 0.50-0.55 s, so this is realistic. Note: Table 5.1's walking
     "period" (264 ms) is about half a step; read it as peak-to-trough time, not step time.
   * run: the double extremum of Figure 5.2 — heel-strike impact peak and, 70-90 ms later, the
@@ -54,7 +54,7 @@ running: 10-25 s), by 180 deg (half the turns: a corridor's end) or 90-180 deg, 
 right at random. Assumptions and sources:
 
 - turning rate: a 180 deg turn while walking takes about 2-3 s (mean rate 55-90 deg/s; the
-  real ear-worn walks of shared/data/eargait turn at 60-85 deg/s, which is where these
+  real ear-worn walks of tests/data/eargait turn at 60-85 deg/s, which is where these
   ranges were checked); running turns 70-120 deg/s. The rate profile is flat-topped
   (heading H(u) = the normalised integral of W(u) = (1 - (2u - 1)^4)^3), so the rate is
   near constant through the turn and its value, slope and curvature are continuous.

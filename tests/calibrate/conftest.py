@@ -7,7 +7,6 @@ white noise of a real MEMS part, quantised with the board's LSB sizes (headmon.d
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +15,6 @@ from headmon import quat
 from headmon.quat import GRAVITY
 
 DEG = np.pi / 180
-DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
 
 # thesis §4.1.1: cal[g] = ACC raw[g] + ACC0
 THESIS_ACC = np.array([[0.9593, 0.0044, 0.005], [0.0487, 0.9624, 0.0068], [-0.0046, -0.0149, 0.9607]])
@@ -169,13 +167,6 @@ def validation_error_pct(M, b, truth: Truth):
 @pytest.fixture
 def truth():
     return Truth()
-
-
-@pytest.fixture(scope="session")
-def shared_data():
-    if not DATA.is_dir():
-        pytest.skip(f"shared data folder {DATA} not found (CI clones the repo beside shared/)")
-    return DATA
 
 
 @pytest.fixture(scope="session")

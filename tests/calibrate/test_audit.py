@@ -133,23 +133,21 @@ def test_turntable_reference_that_is_not_parquet(run_main, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def ferraris_mcap(tmp_path_factory, shared_data):
-    csv = shared_data / "imucal" / "example_ferraris_session.csv"
-    if not csv.exists():
-        pytest.skip("shared data not available")
+def ferraris_mcap(tmp_path_factory, real_data):
+    csv = real_data / "imucal" / "example_ferraris_session.csv"
     out = tmp_path_factory.mktemp("ferr") / "ferr.mcap"
     main(["-q", "ingest", str(csv), "--columns", FERRARIS_COLUMNS, "--rate", "102.4", "-o", str(out)])
     return out, csv
 
 
 @pytest.mark.parametrize("regions", [False, True])
-def test_ferraris_cli_on_a_csv_session_agrees_with_the_library(run_main, tmp_path, ferraris_mcap, shared_data, regions):
+def test_ferraris_cli_on_a_csv_session_agrees_with_the_library(run_main, tmp_path, ferraris_mcap, real_data, regions):
     """CSV ingest says no sensor range: no false saturation at 895 deg/s (the thesis board's 300
     deg/s is not assumed), and the CLI result equals the library's (tests/calibrate/test_imucal.py)
     on the same numbers within float32-free round-off: gains rtol 1e-6, biases 1e-6 m/s^2 / rad/s."""
     from headmon.calibrate import ferraris
     mcap, csv = ferraris_mcap
-    listed = shared_data / "imucal" / "example_ferraris_session_list.json"
+    listed = real_data / "imucal" / "example_ferraris_session_list.json"
     out = tmp_path / "c.json"
     extra = ["--regions", str(listed)] if regions else []
     code, _, err = run_main("calibrate", "fit", "--method", "ferraris", str(mcap), "-o", str(out),

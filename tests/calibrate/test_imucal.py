@@ -22,8 +22,8 @@ DEG = np.pi / 180
 
 
 @pytest.fixture(scope="module")
-def annotated(shared_data):
-    with open(shared_data / "imucal" / "annotated_session.csv", newline="") as fh:
+def annotated(real_data):
+    with open(real_data / "imucal" / "annotated_session.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     reg = {}
     for part in FERRARIS_SECTIONS:
@@ -35,8 +35,8 @@ def annotated(shared_data):
 
 
 @pytest.fixture(scope="module")
-def reference(shared_data):
-    return json.loads((shared_data / "imucal" / "example_cal_reference.json").read_text())
+def reference(real_data):
+    return json.loads((real_data / "imucal" / "example_cal_reference.json").read_text())
 
 
 def test_matches_imucal_reference(annotated, reference):
@@ -86,11 +86,11 @@ def test_counts_import_needs_sensitivities(reference):
         from_imucal(reference)
 
 
-def test_example_session_sections_found_automatically(shared_data):
-    d = np.loadtxt(shared_data / "imucal" / "example_ferraris_session.csv", delimiter=",", skiprows=1)
+def test_example_session_sections_found_automatically(real_data):
+    d = np.loadtxt(real_data / "imucal" / "example_ferraris_session.csv", delimiter=",", skiprows=1)
     acc, gyr = d[:, 4:7], d[:, 1:4] * DEG
     fs = 102.4
-    listed = json.loads((shared_data / "imucal" / "example_ferraris_session_list.json").read_text())
+    listed = json.loads((real_data / "imucal" / "example_ferraris_session_list.json").read_text())
     found, _ = detect_ferraris_regions(acc, gyr, fs)
     for k in FERRARIS_SECTIONS:
         a, b = found[k]
@@ -116,9 +116,9 @@ def test_example_session_sections_found_automatically(shared_data):
     assert np.allclose(signed_g.matrix, auto_g.matrix)
 
 
-def test_reference_is_not_from_the_102hz_session(shared_data, reference):
+def test_reference_is_not_from_the_102hz_session(real_data, reference):
     """Documents the provenance finding above (so nobody 'fixes' the test to that file)."""
-    d = np.loadtxt(shared_data / "imucal" / "example_ferraris_session.csv", delimiter=",", skiprows=1)
+    d = np.loadtxt(real_data / "imucal" / "example_ferraris_session.csv", delimiter=",", skiprows=1)
     a, _ = ferraris(d[:, 4:7], d[:, 1:4] * DEG, 102.4, rotation_rad=-2 * np.pi, local_bias=False)
     K_a = np.array(reference["K_a"])
     assert np.all(np.diag(K_a) > 100)            # counts per m/s^2

@@ -1,13 +1,11 @@
 """Fixtures: small synthetic head-motion signals with known step rate (no simulator needed)."""
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 G = 9.80665
-SHARED = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
 T0 = 1_700_000_000_000_000_000
 
 
@@ -99,8 +97,3 @@ def synth_fn():
 @pytest.fixture(scope="session")
 def concat_fn():
     return concat
-
-
-@pytest.fixture(scope="session")
-def shared_data():
-    return SHARED

@@ -1,4 +1,4 @@
-"""Real ear-worn walking (shared/data/eargait): cadence, and walking recognised by a model
+"""Real ear-worn walking (tests/data/eargait): cadence, and walking recognised by a model
 trained only on simulated data.
 
 The hearing-aid frame is mapped onto FLU by :func:`headmon.classify.tilt.mount_rotation`
@@ -25,8 +25,7 @@ from headmon.classify.features import FeatureParams, extract
 from headmon.classify.model import predict
 from headmon.classify.tilt import gravity_free, load_eargait, mount_rotation
 
-EAR = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "eargait"
-pytestmark = pytest.mark.skipif(not (EAR / "mat_files").exists(), reason=f"eargait data not found at {EAR}")
+EAR = Path(__file__).resolve().parents[1] / "data" / "eargait"
 RECORDINGS = list(itertools.product(["slow", "normal", "fast"], ["left", "right"]))
 
 

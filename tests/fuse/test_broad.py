@@ -8,14 +8,12 @@ from headmon import quat as Q
 from headmon.fuse.core import FuseParams, fuse
 from headmon.fuse.evaluate import broad_rmse, load_broad
 
-DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "broad"
+DATA = Path(__file__).resolve().parents[1] / "data" / "broad"
 TRIALS = ["02_undisturbed_slow_rotation_B", "15_undisturbed_fast_translation_A", "21_undisturbed_fast_combined",
           "25_disturbed_tapping_B", "32_disturbed_attached_magnet_1cm"]
 # PROVENANCE.md: vqf total RMSE, 9-axis / 6-axis, on these trials
 QUOTED_9 = [1.38, 2.31, 4.08, 1.62, 7.67]
 QUOTED_6 = [0.63, 1.51, 4.22, 1.74, 2.09]
-
-pytestmark = pytest.mark.skipif(not DATA.is_dir(), reason=f"BROAD data not found at {DATA}")
 
 
 def _broad_errors(imu_quat, opt_quat):

@@ -6,8 +6,7 @@ import pytest
 
 from headmon.fuse.core import FLAG_MAG_REJECTED, FuseParams, fuse
 
-CSV = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "xio" / "sensor_data.csv"
-pytestmark = pytest.mark.skipif(not CSV.exists(), reason=f"xio data not found at {CSV}")
+CSV = Path(__file__).resolve().parents[1] / "data" / "xio" / "sensor_data.csv"
 
 
 @pytest.mark.parametrize("offline", [False, True], ids=["online", "offline"])

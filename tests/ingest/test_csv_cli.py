@@ -14,7 +14,7 @@ from headmon.errors import InputError
 from headmon.ingest.core import IngestParams, ingest
 from headmon.mcapio import StageFile
 
-DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 XIO = DATA / "xio" / "sensor_data.csv"
 
 
@@ -24,7 +24,6 @@ def run_cli(*args):
     return p.returncode, p.stderr
 
 
-@pytest.mark.skipif(not XIO.exists(), reason="shared data (../shared/data/xio) not available")
 def test_xio_sensor_data_ingests_as_it_is(tmp_path):
     out = tmp_path / "raw.mcap"
     code, err = run_cli(XIO, "-o", out)

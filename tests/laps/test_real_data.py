@@ -1,4 +1,4 @@
-"""Real recordings that are not skating (shared data, see its PROVENANCE.md): the stage must
+"""Real recordings that are not skating (tests/data, see its PROVENANCE.md): the stage must
 say so and give an empty table, not invent half laps from walking turns or handling."""
 from pathlib import Path
 
@@ -10,19 +10,13 @@ from click.testing import CliRunner
 from headmon.cli.main import cli
 from headmon.laps import analyse
 
-DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
-
-
-def _need(p):
-    if not p.exists():
-        pytest.skip(f"shared test data not found: {p}")
-    return p
+DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 @pytest.mark.parametrize("speed", ["slow", "normal", "fast"])
 def test_ear_worn_walking_is_not_skating(speed):
     sio = pytest.importorskip("scipy.io")
-    p = _need(DATA / "eargait" / "mat_files" / speed / "data_left.mat")
+    p = DATA / "eargait" / "mat_files" / speed / "data_left.mat"
     x = sio.loadmat(p, squeeze_me=True, struct_as_record=False)["deviceData"].data
     acc = np.array([[e.x, e.y, e.z] for e in x], float) * 9.80665        # g -> m/s^2
     gyr = np.radians(np.array([[e.hiGyrX, e.hiGyrY, e.hiGyrZ] for e in x], float))
@@ -35,11 +29,10 @@ def test_ear_worn_walking_is_not_skating(speed):
 
 
 def test_handheld_9_axis_csv_through_ingest_is_not_skating(tmp_path):
-    p = _need(DATA / "xio" / "sensor_data.csv")
+    p = DATA / "xio" / "sensor_data.csv"
     runner = CliRunner()
     r = runner.invoke(cli, ["ingest", str(p), "-o", str(tmp_path / "raw.mcap")])
-    if r.exit_code != 0:
-        pytest.skip(f"ingest of the CSV failed: {r.output}")
+    assert r.exit_code == 0, r.output
     r = runner.invoke(cli, ["laps", str(tmp_path / "raw.mcap"), "-o", str(tmp_path / "laps.parquet")])
     assert r.exit_code == 0, r.output
     assert "no skating found" in r.output

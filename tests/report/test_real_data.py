@@ -1,4 +1,4 @@
-"""A report on real data: the x-io 9-axis recording (shared/data/xio, PROVENANCE.md) ingested
+"""A report on real data: the x-io 9-axis recording (tests/data/xio, PROVENANCE.md) ingested
 from CSV and fused by the real stages."""
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from click.testing import CliRunner
 
 from headmon.cli.main import cli
 
-XIO = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "xio" / "sensor_data.csv"
+XIO = Path(__file__).resolve().parents[1] / "data" / "xio" / "sensor_data.csv"
 
 
 def run(*args):
@@ -20,8 +20,6 @@ def run(*args):
 
 
 def test_report_on_xio_recording(tmp_path):
-    if not XIO.exists():
-        pytest.skip(f"shared test data not found at {XIO} (see shared/data/PROVENANCE.md)")
     for stage in ("ingest", "fuse"):
         if CliRunner().invoke(cli, [stage, "--help"]).exit_code != 0:
             pytest.skip(f"`headmon {stage}` is not installed in this checkout")

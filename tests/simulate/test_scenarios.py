@@ -248,14 +248,12 @@ def test_rink_field_option_disturbs_the_magnetometer_only():
 
 
 def test_simulated_walking_resembles_the_real_ear_worn_recording(acts):
-    """shared/data/eargait (a real hearing-aid IMU, walking): its upward vertical-acceleration
+    """tests/data/eargait (a real hearing-aid IMU, walking): its upward vertical-acceleration
     peaks and step period fall inside the ranges the simulated walkers are drawn from."""
     import csv
     from pathlib import Path
-    path = (Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "eargait"
+    path = (Path(__file__).resolve().parents[1] / "data" / "eargait"
             / "aligned_calibrated_earframe_50Hz_walking_data_single_walkingbout.csv")
-    if not path.is_file():
-        pytest.skip(f"shared test data not found at {path}")
     rows = [r for r in csv.DictReader(path.open()) if r["side"] == "left"]
     a = -np.array([float(r["acc_si"]) for r in rows])       # superior-inferior: up positive
     v = (a - a.mean()) / GRAVITY * 1000
