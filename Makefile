@@ -21,11 +21,16 @@ help:
 	@echo "make bench  - benchmarks that print throughput and peak memory"
 
 # A virtual environment with headmon installed (editable) and the test tools.
+# setuptools says "Editable installation ... same name as your package" on every editable
+# install of a package-dir mapping (pipeline/ -> headmon); it is advice, not a problem here
+# (no folder named headmon), so that one warning is filtered in pip and its build backend.
+PIP_QUIET_ENV := PYTHONWARNINGS="ignore:Editable installation"
 $(STAMP): pyproject.toml
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[dev]'
-	touch $@
+	@echo "setup: $(VENV) with headmon (editable) and the test tools"
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@$(BIN)/python -m pip install -q --upgrade pip
+	@$(PIP_QUIET_ENV) $(BIN)/python -m pip install -q -e '.[dev]'
+	@touch $@
 
 setup: $(STAMP)
 
