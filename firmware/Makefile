@@ -1,7 +1,10 @@
 # headmon firmware: host tests, Cortex-M3 builds, size report, QEMU run and benchmark.
-# Needs: cargo (stable), `rustup target add thumbv7m-none-eabi`; for `qemu`/`bench`: qemu-system-arm.
+# Needs: cargo (stable); the thumbv7m-none-eabi target (added here with rustup when missing);
+# for `qemu`/`bench`: qemu-system-arm.
 # Build products stay in firmware/target (gitignored), so warm runs are incremental.
 CARGO   ?= cargo
+RUSTC   ?= rustc
+RUSTUP  ?= rustup
 QEMU    ?= qemu-system-arm
 PYTHON  ?= python3
 TARGET  := thumbv7m-none-eabi
@@ -10,24 +13,37 @@ ELF_QEMU  := $(OUT)/qemu
 ELF_BENCH := $(OUT)/qemu-bench
 ELF_BOARD := $(OUT)/board
 
-.PHONY: all test host-test build build-qemu build-board host-sim size qemu bench fmt clean
+.PHONY: all test host-test target build build-qemu build-board host-sim size qemu bench fmt clean
+
+# The target's core library is there (rustup's or a distribution's), or rustup adds it. Without
+# it the Cortex-M builds fail with "can't find crate for `core`".
+HAVE_TARGET := [ -d "$$($(RUSTC) --print target-libdir --target $(TARGET) 2>/dev/null)" ]
+ADD_TARGET  := $(HAVE_TARGET) || { command -v $(RUSTUP) >/dev/null 2>&1 && \
+               echo "firmware: adding the $(TARGET) target (rustup)" && $(RUSTUP) target add $(TARGET); }
 
 all: test size
 
 ## test: cargo tests of the protocol and device-logic crates (shared vectors, properties),
-##       the host simulator, and both Cortex-M3 builds
-test: host-test build
+##       the host simulator, and both Cortex-M3 builds (skipped, saying so, when the target is
+##       missing and rustup cannot add it)
+test: host-test
+	@if $(ADD_TARGET); then $(MAKE) --no-print-directory build; \
+	else echo "firmware: Cortex-M3 builds skipped: no $(TARGET) target, and no rustup to add it or it failed (host crates tested)"; fi
 
 host-test:
 	$(CARGO) test -p protocol -p device
 	$(CARGO) build --release -p host-sim
 
+## target: the Cortex-M3 target, added with rustup when it is missing
+target:
+	@$(ADD_TARGET) || { echo "firmware: no $(TARGET) target: install it (rustup target add $(TARGET))" >&2; exit 1; }
+
 build: build-qemu build-board
 
-build-qemu:
+build-qemu: target
 	$(CARGO) build --release -p qemu --target $(TARGET)
 
-build-board:
+build-board: target
 	$(CARGO) build --release -p board --target $(TARGET)
 
 host-sim:
