@@ -22,6 +22,12 @@ class FloatRange(click.FloatRange):
             self.fail(f"{value!r} is not a finite number", param, ctx)
         return rv
 
+    def _describe_range(self):
+        # click would show "x<=None" for a range without bounds
+        if self.min is None and self.max is None:
+            return "finite"
+        return super()._describe_range()
+
 
 def positive():
     """A finite float > 0."""

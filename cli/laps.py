@@ -5,7 +5,9 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import OutputOption, echo, output_option, positive
+from headmon.cli.common import FloatRange, OutputOption, echo, output_option
+from headmon.cli.params import param_options
+from headmon.laps.core import LapsParams
 
 
 def _compare(value):
@@ -27,9 +29,9 @@ def _compare(value):
 @click.option("--track", "track_spec", default="short", show_default=True,
               help="Track: 'short' (111.12 m, curve radius 8.5 m, straights 28.856 m), 'long' (400 m, radius "
                    "26.5 m, straights 116.75 m) or a lap length in metres.")
-@click.option("--radius", "radius_m", type=float, default=None,
+@click.option("--radius", "radius_m", type=FloatRange(), default=None,
               help="Curve radius of the skating line, m. Default: 8.5 (short, lengths < 200 m) or 26.5.")
-@click.option("--start-offset", "start_offset_m", type=float, default=0.0, show_default=True,
+@click.option("--start-offset", "start_offset_m", type=FloatRange(), default=0.0, show_default=True,
               help="Start line position, m along the track after a curve exit, taken modulo the lap (-14.4 is "
                    "14.4 m before it; 0: the start line is at a curve exit, as on the simulator's track).")
 @click.option("--speed-out", cls=OutputOption, type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -42,23 +44,9 @@ def _compare(value):
 @click.option("--compare-out", cls=OutputOption, type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Parquet of the two half laps' head-motion traces aligned on distance (500 rows each). "
                    "Default: not written.")
-@click.option("--event", type=click.Choice(["lateral_exit", "lateral_min", "yaw_exit", "heading"]),
-              default="lateral_exit", show_default=True,
-              help="Half-lap boundary: middle of the lateral-acceleration drop at the curve exit, the thesis's "
-                   "minimum after it, the yaw-rate drop, or pi of heading.")
-@click.option("--passes", type=click.IntRange(1, 5), default=3, show_default=True,
-              help="Orientation passes: 1 = the input orientation only, 2 = one skating-aware pass, 3 = two (the second with the better speed and the estimated heading offset).")
-@click.option("--centripetal", type=click.Choice(["yaw", "track"]), default="yaw", show_default=True,
-              help="Centripetal model of the skating-aware pass: speed x yaw rate, or speed^2 x track curvature.")
-@click.option("--aware-tau-acc", "aware_tau_acc", type=float, default=10.0, show_default=True,
-              help="VQF accelerometer time constant, s, of the skating-aware passes (the first pass keeps "
-                   "its own): the corrected accelerometer still carries the head's stroke sway.")
-@click.option("--min-speed", "min_speed", type=positive(), default=2.0, show_default=True,
-              help="Slowest skating that counts, m/s (sets the curve detector's yaw-rate threshold).")
-@click.option("--causal", is_flag=True, help="Forward Kalman filter only (no backward smoothing), as a live "
-                                             "display would show. Default: smoothed.")
+@param_options(LapsParams)
 def laps(input, output, track_spec, radius_m, start_offset_m, speed_out, no_speed_out, compare_spec, compare_out,
-         event, passes, centripetal, aware_tau_acc, min_speed, causal):
+         params):
     """FUSED.mcap -> LAPS.parquet: half laps, speed per half lap, continuous Kalman speed and
     track position, skating-aware orientation (thesis §5.3).
 
@@ -72,20 +60,13 @@ def laps(input, output, track_spec, radius_m, start_offset_m, speed_out, no_spee
       headmon laps fused.mcap -o laps.parquet --track long --compare 3,7 --compare-out cmp.parquet
       headmon laps fused.mcap -o laps.parquet --track 111.12 --start-offset 14.4 --speed-out speed.mcap
     """
-    import dataclasses
     import os
     import sys
 
-    from headmon.laps.core import LapsParams
     from headmon.laps.files import laps_file
-    from headmon.laps.halflaps import DetectParams
-    from headmon.laps.speed import SpeedParams
     from headmon.laps.track import make_track
 
     track = make_track(track_spec, start_offset_m=start_offset_m, radius_m=radius_m)
-    params = LapsParams(detect=DetectParams(event=event, min_speed_mps=min_speed),
-                        speed=dataclasses.replace(SpeedParams(), causal=causal), passes=passes,
-                        centripetal=centripetal, aware_tau_acc_s=aware_tau_acc)
     if speed_out is None and not no_speed_out:
         speed_out = output.with_name(output.stem + ".speed.mcap")
         if speed_out.exists() and os.path.samefile(speed_out, input):

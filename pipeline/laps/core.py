@@ -13,7 +13,8 @@ function of its own module:
    (:mod:`headmon.laps.speed`, §5.3.3, Figure 5.12, Appendix B's modified state).
 4. Track position of every sample (for the track map of Figure 5.14) from the Kalman
    distance, anchored at the curve exits.
-5. Skating-aware second pass (:mod:`headmon.laps.orient`): subtract the track's centripetal
+5. Skating-aware passes (:mod:`headmon.laps.orient`; ``LapsParams.passes`` in all, default 3:
+   the general one and two skating-aware): subtract the track's centripetal
    and tangential acceleration from the accelerometer and fuse again; then steps 3-4 again
    with the corrected forward acceleration.
 6. Per half lap statistics (:func:`half_lap_table`): times, duration, distance, mean speed,
@@ -38,19 +39,24 @@ from headmon.laps.halflaps import DetectParams, HalfLapBoundaries, detect_half_l
 from headmon.laps.orient import corrected_specific_force, rink_heading, solve_tilt, track_acceleration
 from headmon.laps.speed import SpeedParams, distance_fixes, integrate_speed, kalman_speed
 from headmon.laps.track import Track
+from headmon.params import check, param
 
 GRAVITY_ENU = np.array([0.0, 0.0, -Q.GRAVITY])
 
 
 @dataclass(frozen=True)
 class LapsParams:
-    """Tuning of ``headmon laps``. ``passes``: orientation passes in total (1 = the general
-    filter only, 2 = one skating-aware pass (default), 3 = refine once more)."""
+    """Tuning of ``headmon laps``: the one place its defaults live (the command's options are
+    generated from the :func:`headmon.params.param` fields here and in ``detect`` and
+    ``speed``, so ``headmon laps`` with no options is :func:`analyse` with ``LapsParams()``)."""
 
     detect: DetectParams = DetectParams()
-    speed: SpeedParams = SpeedParams(accel_noise=1.0)
-    passes: int = 3
-    centripetal: str = "yaw"           # "yaw": v * (low-passed world yaw rate); "track": kappa(s) v^2
+    speed: SpeedParams = SpeedParams()
+    passes: int = param(3, "Orientation passes: 1 = the input orientation only, 2 = one skating-aware pass, "
+                           "3 = two (the second with the better speed and the estimated heading offset).",
+                        range={"at_least": 1, "at_most": 5})
+    centripetal: str = param("yaw", "Centripetal model of the skating-aware pass: speed x yaw rate (v * low-passed "
+                                    "world yaw rate), or speed^2 x track curvature.", choices=("yaw", "track"))
     travel_cutoff_hz: float = 1.5      # low-pass of heading / yaw rate for the direction of travel
     rink_window_s: float = 30.0        # low-pass window of the rink-heading estimate ("track")
     track_accel_cutoff_hz: float = 1.0  # smoothing of the modelled track acceleration
@@ -62,16 +68,14 @@ class LapsParams:
     onset_accel_m_s2: float = 0.3      # motion onset after a still start: accelerometer change ...
     onset_gyro_rad_s: float = 0.3      # ... or rotation above these
     fuse_params: object = None         # headmon.fuse FuseParams for the orientation passes (None: defaults)
-    aware_tau_acc_s: float | None = 10.0  # VQF tau_acc (s) of the skating-aware passes (None: the first pass's)
+    # None: the first pass's tau_acc
+    aware_tau_acc_s: float | None = param(10.0, "VQF accelerometer time constant of the skating-aware passes (the "
+                                                "first pass keeps its own): the corrected accelerometer still "
+                                                "carries the head's stroke sway.", unit="s", range={"above": 0},
+                                          option="--aware-tau-acc")
 
     def __post_init__(self):
-        from headmon.errors import ConfigError
-        if self.passes < 1:
-            raise ConfigError(f"passes must be at least 1 (got {self.passes})")
-        if self.centripetal not in ("yaw", "track"):
-            raise ConfigError(f"centripetal model must be 'yaw' or 'track', not {self.centripetal!r}")
-        if self.aware_tau_acc_s is not None and not self.aware_tau_acc_s > 0:
-            raise ConfigError(f"--aware-tau-acc must be a positive number of seconds (got {self.aware_tau_acc_s})")
+        check(self)
 
 
 @dataclass

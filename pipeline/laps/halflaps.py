@@ -60,7 +60,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from headmon.errors import ConfigError
+from headmon.params import check, param
 
 EVENTS = ("lateral_exit", "lateral_min", "yaw_exit", "heading")
 
@@ -69,10 +69,13 @@ EVENTS = ("lateral_exit", "lateral_min", "yaw_exit", "heading")
 class DetectParams:
     """Half-lap detector tuning. Units in the names; fractions are dimensionless."""
 
-    event: str = "lateral_exit"
+    event: str = param("lateral_exit", "Half-lap boundary: middle of the lateral-acceleration drop at the curve "
+                       "exit, the thesis's minimum after it, the yaw-rate drop, or pi of heading.",
+                       choices=EVENTS)
     turn_cutoff_hz: float = 0.4        # low-pass of the world yaw rate
     lateral_cutoff_hz: float = 0.6     # low-pass of the lateral acceleration (below the stroke rate)
-    min_speed_mps: float = 2.0         # slowest skating that counts (sets the curve yaw-rate threshold)
+    min_speed_mps: float = param(2.0, "Slowest skating that counts (sets the curve detector's yaw-rate "
+                                 "threshold).", unit="m/s", range={"above": 0}, option="--min-speed")
     merge_s: float = 1.0               # yaw-rate runs closer than this are one curve
     heading_tol: float = 0.45          # accepted curve heading change: pi * (1 +- heading_tol)
     window_before: float = 0.35        # of the curve duration, before the exit crossing
@@ -84,8 +87,7 @@ class DetectParams:
     centripetal_frac: float = 0.4      # a curve's lateral acceleration must reach this x omega^2 r
 
     def __post_init__(self):
-        if self.event not in EVENTS:
-            raise ConfigError(f"half-lap event must be one of {', '.join(EVENTS)}, not {self.event!r}")
+        check(self)
 
 
 @dataclass

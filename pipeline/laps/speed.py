@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from headmon.errors import DegenerateInput
+from headmon.params import check, param
 
 
 @dataclass(frozen=True)
@@ -53,14 +54,22 @@ class SpeedParams:
     """Kalman tuning. Units in the names."""
 
     rate_hz: float = 5.0             # filter step rate (plus one step at every distance fix)
-    accel_noise: float = 0.05        # (m/s^2)^2/Hz: white noise on the forward acceleration input
+    # (m/s^2)^2/Hz: white noise on the forward acceleration input. Large on purpose: the
+    # thesis (§5.3.3) gives the half-lap speed the weight and the integrated acceleration
+    # little; 1.0 is what pipeline/laps/ACCURACY.md measured (0.05 trusted the head's
+    # acceleration, sway included, too much).
+    accel_noise: float = 1.0
     bias_noise: float = 1e-4         # (m/s^2)^2/s: random walk of the forward-acceleration bias
     bias_sd0: float = 0.5            # m/s^2: prior sd of that bias
     speed_sd0: float = 3.0           # m/s: prior sd of the speed at the start (0 prior mean)
     boundary_sd_s: float = 0.08      # s: timing sd of one detected half-lap boundary
     entry_sd_s: float = 0.25         # s: timing sd of a curve entry (0: do not use entries)
     still_speed_sd: float = 0.05     # m/s: sd of the zero-speed measurement while standing still
-    causal: bool = False             # True: forward filter only (no RTS smoothing)
+    causal: bool = param(False, "Forward Kalman filter only (no backward smoothing), as a live display would "
+                               "show. Default: smoothed.")
+
+    def __post_init__(self):
+        check(self)
 
 
 def half_lap_speeds(t_bound_s, half_lap_m):
