@@ -20,7 +20,7 @@ import numpy as np
 
 from headmon.calibrate.accel import FERRARIS_SECTIONS, ferraris, six_pose
 from headmon.calibrate.fit import multi_pose
-from headmon.calibrate.gyro import turntable
+from headmon.calibrate.gyro import rezero_gyro, turntable
 from headmon.calibrate.mag import heading_check, mag_fit
 from headmon.calibrate.model import Calibration, apply_calibration, from_imucal, iso_from_ns, to_imucal, utc_now_iso
 from headmon.calibrate.noise import noise
@@ -350,28 +350,6 @@ def fit_file(method, paths, *, base: Calibration | None = None, params: StaticPa
     if force and base.device_id and device_id and base.device_id != device_id:
         new.device_id = base.device_id
     return base.merged(new)
-
-
-def rezero_gyro(accel, gyro, fs, params):
-    """Remove the gyro reading of the session's still periods (interpolated between them).
-
-    A MEMS gyro bias drifts between sessions by a tenth of a deg/s — 6 deg of heading per
-    minute — so the heading check re-zeroes the gyro on the still periods of the rotation
-    session itself, as the thesis's procedure (still at the start and between turns) allows.
-    """
-    from headmon.calibrate.static import find_still_periods
-
-    try:
-        periods = find_still_periods(accel, gyro, fs, params)
-    except DegenerateInput:
-        periods = []
-    if not periods:
-        return gyro, "no still period found: not re-zeroed"
-    c = np.array([(p.start + p.stop) / 2 for p in periods])
-    b = np.array([p.gyro_mean for p in periods])
-    t = np.arange(len(gyro))
-    drift = np.stack([np.interp(t, c, b[:, i]) for i in range(3)], axis=1)
-    return gyro - drift, f"on {len(periods)} still period(s), mean {np.degrees(b.mean(0)).round(3).tolist()} deg/s"
 
 
 # ----------------------------------------------------------------------------- apply

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from headmon.calibrate.model import SensorCalibration
-from headmon.calibrate.static import AXIS_NAMES, check_saturation
+from headmon.calibrate.static import AXIS_NAMES, check_saturation, find_still_periods
 from headmon.errors import DegenerateInput
 from headmon import quat
 
@@ -149,3 +149,23 @@ def multi_pose_gyro(gyro, fs_hz, periods, up_dirs, *, min_moves=6, where="sessio
         raise DegenerateInput(f"{where}: the multi-pose gyroscope fit failed (gains {np.round(d, 3).tolist()}, "
                               f"condition number {cond:.2g}); turn the device about different axes between poses")
     return sc
+
+
+def rezero_gyro(accel, gyro, fs, params):
+    """Remove the gyro reading of the session's still periods (interpolated between them).
+
+    A MEMS gyro bias drifts between sessions by a tenth of a deg/s — 6 deg of heading per
+    minute — so the heading check re-zeroes the gyro on the still periods of the rotation
+    session itself, as the thesis's procedure (still at the start and between turns) allows.
+    """
+    try:
+        periods = find_still_periods(accel, gyro, fs, params)
+    except DegenerateInput:
+        periods = []
+    if not periods:
+        return gyro, "no still period found: not re-zeroed"
+    c = np.array([(p.start + p.stop) / 2 for p in periods])
+    b = np.array([p.gyro_mean for p in periods])
+    t = np.arange(len(gyro))
+    drift = np.stack([np.interp(t, c, b[:, i]) for i in range(3)], axis=1)
+    return gyro - drift, f"on {len(periods)} still period(s), mean {np.degrees(b.mean(0)).round(3).tolist()} deg/s"
