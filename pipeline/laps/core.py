@@ -51,7 +51,11 @@ class LapsParams:
     ``speed``, so ``headmon laps`` with no options is :func:`analyse` with ``LapsParams()``)."""
 
     detect: DetectParams = DetectParams()
-    speed: SpeedParams = SpeedParams()
+    # accel_noise 1.0 (m/s^2)^2/Hz, not the filter's 0.05: the thesis (§5.3.3) gives the
+    # half-lap speeds the weight and the integrated acceleration little, and it is the tuning
+    # pipeline/laps/ACCURACY.md measured (on the simulator 0.05 is as good or better in some
+    # sessions: see there)
+    speed: SpeedParams = SpeedParams(accel_noise=1.0)
     passes: int = param(3, "Orientation passes: 1 = the input orientation only, 2 = one skating-aware pass, "
                            "3 = two (the second with the better speed and the estimated heading offset).",
                         range={"at_least": 1, "at_most": 5})

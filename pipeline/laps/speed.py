@@ -54,11 +54,9 @@ class SpeedParams:
     """Kalman tuning. Units in the names."""
 
     rate_hz: float = 5.0             # filter step rate (plus one step at every distance fix)
-    # (m/s^2)^2/Hz: white noise on the forward acceleration input. Large on purpose: the
-    # thesis (§5.3.3) gives the half-lap speed the weight and the integrated acceleration
-    # little; 1.0 is what pipeline/laps/ACCURACY.md measured (0.05 trusted the head's
-    # acceleration, sway included, too much).
-    accel_noise: float = 1.0
+    # (m/s^2)^2/Hz: white noise on the forward acceleration input (the filter's own default;
+    # ``headmon laps`` uses LapsParams.speed, which sets its own)
+    accel_noise: float = 0.05
     bias_noise: float = 1e-4         # (m/s^2)^2/s: random walk of the forward-acceleration bias
     bias_sd0: float = 0.5            # m/s^2: prior sd of that bias
     speed_sd0: float = 3.0           # m/s: prior sd of the speed at the start (0 prior mean)

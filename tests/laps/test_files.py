@@ -206,3 +206,51 @@ def test_uncalibrated_device_straight_from_ingest(tmp_path):
     v = pq.read_table(tmp_path / "laps.parquet").column("speed_mps").to_numpy()
     vt = np.array([h["mean_speed_mps"] for h in meta["half_laps"]])
     assert len(v) == len(vt) and np.max(np.abs(v / vt - 1)) < 0.03
+
+
+def test_cli_without_options_is_the_library_with_default_parameters(skate_files, tmp_path):
+    """One parameter source: `headmon laps` with no options and ``laps_file(src, dst)`` with
+    its defaults write the same laps table and the same speed MCAP (the command used to build
+    its own Kalman tuning, 0.05 instead of the library's 1.0)."""
+    from headmon.laps import laps_file
+
+    d, _ = skate_files
+    r = run("laps", d / "fused.mcap", "-o", tmp_path / "cli.parquet", "--speed-out", tmp_path / "cli.mcap")
+    assert r.exit_code == 0, r.output
+    laps_file(d / "fused.mcap", tmp_path / "lib.parquet", speed_out=tmp_path / "lib.mcap")
+    assert (tmp_path / "cli.parquet").read_bytes() == (tmp_path / "lib.parquet").read_bytes()
+    cli_f, lib_f = StageFile(tmp_path / "cli.mcap"), StageFile(tmp_path / "lib.mcap")
+    assert set(cli_f.topics) == set(lib_f.topics) == {"/speed", "/orientation", "/accel_world"}
+    for topic in cli_f.topics:
+        a, b = cli_f.read(topic), lib_f.read(topic)
+        assert set(a) == set(b)
+        for k in a:
+            assert np.array_equal(a[k], b[k]), (topic, k)
+    strip = {"provenance"}   # the command line differs, nothing else
+    assert {k: v for k, v in cli_f.metadata.items() if k not in strip} == \
+        {k: v for k, v in lib_f.metadata.items() if k not in strip}
+
+
+def test_options_are_generated_from_the_parameter_dataclass():
+    """Every user field of LapsParams is an option with the dataclass's default, and the
+    option's check is the library's: a value the library refuses is refused at parsing."""
+    import dataclasses
+
+    from headmon.cli.laps import laps
+    from headmon.errors import ConfigError
+    from headmon.laps.core import LapsParams
+
+    opts = {o.opts[0]: o for o in laps.params}
+    p = LapsParams()
+    assert opts["--passes"].default == p.passes == 3
+    assert opts["--aware-tau-acc"].default == p.aware_tau_acc_s
+    assert opts["--min-speed"].default == p.detect.min_speed_mps
+    assert opts["--event"].default == p.detect.event
+    assert opts["--causal"].default is p.speed.causal is False
+    for bad in ({"passes": 0}, {"aware_tau_acc_s": 0.0}, {"centripetal": "left"}, {"aware_tau_acc_s": float("nan")}):
+        with pytest.raises(ConfigError):
+            dataclasses.replace(p, **bad)
+    for argv, option in ((["--passes", "0"], "--passes"), (["--aware-tau-acc", "inf"], "--aware-tau-acc"),
+                         (["--centripetal", "left"], "--centripetal")):
+        r = CliRunner().invoke(cli, ["laps", "x.mcap", "-o", "y.parquet", *argv])
+        assert r.exit_code == 2 and option in r.output
