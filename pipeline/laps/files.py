@@ -17,15 +17,15 @@ Outputs (each atomic, through :func:`headmon.mcapio.atomic_path`):
   (:func:`headmon.laps.core.compare_traces`).
 
 A recording up to ``window_s + 2 overlap_s`` (80 minutes by default) is analysed in one
-piece; longer ones in windows of an hour with 10 minutes of context each side, so memory
-stays bounded for day-long files (8 h: peak RSS 380 MiB). The overlap is far longer than a
-half lap and than the orientation filters' convergence, so a half lap near a window edge
-is seen whole by the window it starts in.
+piece; longer ones in windows of an hour with 10 minutes of context each side
+(:mod:`headmon.laps.windowed`), so memory stays bounded for day-long files (8 h: peak RSS
+380 MiB).
 """
 from __future__ import annotations
 
 import dataclasses
 import json
+from contextlib import nullcontext
 
 import numpy as np
 
@@ -153,8 +153,53 @@ def laps_file(src, dst, speed_out=None, compare_out=None, compare=None, track: T
     return summary
 
 
+def _summary(src, params, *, n_samples, rate_hz, n_half_laps, track, passes, messages, direction, speeds, **extra):
+    """The run summary stored in the laps table and the speed MCAP (one builder for both paths)."""
+    return {
+        "input": str(src), "n_samples": int(n_samples), "rate_hz": rate_hz, "n_half_laps": int(n_half_laps),
+        "track": track.to_dict(), "passes": passes, "messages": messages,
+        "direction": "counter-clockwise" if direction >= 0 else "clockwise", **extra,
+        "speeds_mps": [round(float(v), 4) for v in speeds],
+        "params": {"centripetal": params.centripetal, "passes": params.passes,
+                   "detect": dataclasses.asdict(params.detect), "speed": dataclasses.asdict(params.speed)},
+    }
+
+
+def _write_samples(w, s, idx):
+    """One stretch of per-sample outputs (a :class:`headmon.laps.windowed.WindowSamples` or a
+    :class:`headmon.laps.core.LapsResult`) with their sample indices into the speed MCAP."""
+    t = s.t_ns
+    w.write("/speed", "Speed", t, sample_index=idx, speed=s.speed,
+            speed_variance=np.nan_to_num(s.speed_variance, nan=0.0),
+            track_position=np.nan_to_num(s.track_position, nan=0.0), forward_accel=s.forward_accel,
+            half_lap=np.asarray(s.half_lap, np.int32))
+    w.write("/orientation", "Orientation", t, sample_index=idx, orientation=s.orientation, rpy=s.rpy,
+            gyro_bias=np.nan_to_num(s.gyro_bias), flags=np.asarray(s.flags, np.uint8))
+    w.write("/accel_world", "AccelWorld", t, sample_index=idx, accel=s.accel_world)
+
+
+def _speed_writer(speed_out, command, src):
+    from headmon.mcapio import StageWriter
+    return StageWriter(speed_out, command=command, inputs=[src]) if speed_out is not None else nullcontext()
+
+
+def _finish_speed(w, metadata, summary, track):
+    """The speed MCAP's metadata: the input's (not its provenance or an older laps run), the
+    summary and the track."""
+    for name, val in metadata.items():
+        if name not in ("provenance", "laps", "track"):
+            w.add_metadata(name, val)
+    w.add_metadata("laps", jsonable(summary))
+    w.add_metadata("track", jsonable(track.to_dict()))
+
+
+def _with_fuse_params(params, metadata):
+    fp = params.fuse_params if params.fuse_params is not None else fuse_params_from_metadata(metadata)
+    return dataclasses.replace(params, fuse_params=fp) if fp is not None else params
+
+
 def _laps_file(src, dst, speed_out, compare_out, compare, track, params, command, window_s, overlap_s):
-    from headmon.mcapio import StageFile, StageWriter
+    from headmon.mcapio import StageFile
 
     f = StageFile(src)
     tr = f.time_range
@@ -162,40 +207,20 @@ def _laps_file(src, dst, speed_out, compare_out, compare, track, params, command
         return _laps_windowed(src, f, dst, speed_out, compare_out, compare, track, params, command,
                               window_s, overlap_s)
     d = read_input(src, f=f)
-    fp = params.fuse_params if params.fuse_params is not None else fuse_params_from_metadata(d["metadata"])
-    if fp is not None:
-        params = dataclasses.replace(params, fuse_params=fp)
+    params = _with_fuse_params(params, d["metadata"])
     r = analyse(d["t_ns"], d["gyro"], d["accel"], d["mag"], orientation=d["orientation"],
                 gyro_bias=d["gyro_bias"], sample_index=d["sample_index"], track=track, params=params)
-    summary = {
-        "input": str(src), "n_samples": int(len(r.t_ns)), "rate_hz": r.rate_hz, "n_half_laps": r.n_half_laps,
-        "track": r.track.to_dict(), "passes": r.passes, "messages": r.messages,
-        "direction": "counter-clockwise" if r.boundaries.direction >= 0 else "clockwise",
-        "half_lap_period_s": r.boundaries.period_s, "rejected_candidates": int(r.boundaries.rejected),
-        "speeds_mps": [round(float(v), 4) for v in r.table["speed_mps"]],
-        "params": {"centripetal": params.centripetal, "passes": params.passes,
-                   "detect": dataclasses.asdict(params.detect), "speed": dataclasses.asdict(params.speed)},
-    }
+    summary = _summary(src, params, n_samples=len(r.t_ns), rate_hz=r.rate_hz, n_half_laps=r.n_half_laps,
+                       track=r.track, passes=r.passes, messages=r.messages, direction=r.boundaries.direction,
+                       half_lap_period_s=r.boundaries.period_s, rejected_candidates=int(r.boundaries.rejected),
+                       speeds=r.table["speed_mps"])
     # the half laps to compare are checked before anything is written
     cmp_cols = compare_traces(r, d["gyro"], which=compare) if compare_out is not None and r.n_half_laps else None
     _write_parquet(dst, r.table, HALF_LAP_UNITS, summary, _table_types())
     if speed_out is not None:
-        with StageWriter(speed_out, command=command, inputs=[src]) as w:
-            t = r.t_ns
-            idx = d["sample_index"]
-            tp = np.nan_to_num(r.track_position, nan=0.0)
-            w.write("/speed", "Speed", t, sample_index=idx, speed=r.speed,
-                    speed_variance=np.nan_to_num(r.speed_variance, nan=0.0), track_position=tp,
-                    forward_accel=r.forward_accel, half_lap=r.half_lap.astype(np.int32))
-            w.write("/orientation", "Orientation", t, sample_index=idx, orientation=r.orientation, rpy=r.rpy,
-                    gyro_bias=np.nan_to_num(r.gyro_bias), flags=np.asarray(r.flags, np.uint8))
-            w.write("/accel_world", "AccelWorld", t, sample_index=idx, accel=r.accel_world)
-            for name, val in d["metadata"].items():
-                if name in ("provenance", "laps", "track"):
-                    continue
-                w.add_metadata(name, val)
-            w.add_metadata("laps", jsonable(summary))
-            w.add_metadata("track", jsonable(r.track.to_dict()))
+        with _speed_writer(speed_out, command, src) as w:
+            _write_samples(w, r, d["sample_index"])
+            _finish_speed(w, d["metadata"], summary, r.track)
         summary["speed_out"] = str(speed_out)
     if cmp_cols is not None:
         cols = cmp_cols
@@ -207,110 +232,32 @@ def _laps_file(src, dst, speed_out, compare_out, compare, track, params, command
 
 
 def _laps_windowed(src, f, dst, speed_out, compare_out, compare, track, params, command, window_s, overlap_s):
-    """Windowed :func:`laps_file`: each window ``[c0, c1)`` is analysed with ``overlap_s`` of
-    context each side; it contributes the half laps that start in it and the per-sample
-    outputs of its samples. Track positions of a window are put on the same half of the lap
-    as the previous window's (compared over the overlap); half laps are numbered again."""
-    from headmon.mcapio import StageWriter
+    """Windowed :func:`laps_file` (:class:`headmon.laps.windowed.WindowedLaps`): reads one
+    window at a time and writes its samples before reading the next."""
+    from headmon.laps.windowed import WindowedLaps
 
-    d0 = read_input(src, f=f, start_ns=f.time_range[0], end_ns=f.time_range[0])
-    fp = params.fuse_params if params.fuse_params is not None else fuse_params_from_metadata(d0["metadata"])
-    if fp is not None:
-        params = dataclasses.replace(params, fuse_params=fp)
     t_first, t_last = f.time_range
-    W, O = int(window_s * 1e9), int(overlap_s * 1e9)
-    L = track.length_m
-    rows = {k: [] for k in HALF_LAP_UNITS}
-    messages, passes, n_samples, rate, direction, bout_off = [], [], 0, None, 1, 0
-    prev_tail = None
-    trk_out = track
-    writer = StageWriter(speed_out, command=command, inputs=[src]).__enter__() if speed_out is not None else None
-    try:
-        c0 = t_first
-        while c0 <= t_last:
-            c1 = min(c0 + W, t_last + 1)
-            d = read_input(src, f=f, start_ns=c0 - O, end_ns=c1 + O - 1)
-            if len(d["t_ns"]) < 2:
-                c0 = c1
-                continue
-            r = analyse(d["t_ns"], d["gyro"], d["accel"], d["mag"], orientation=d["orientation"],
-                        gyro_bias=d["gyro_bias"], sample_index=d["sample_index"], track=track, params=params)
-            rate = rate or r.rate_hz
-            passes = passes or r.passes
-            tp = r.track_position.copy()
-            if r.n_half_laps:
-                direction, trk_out = r.boundaries.direction, r.track
-            # same half of the lap as the previous window over the overlap
-            flip = False
-            if prev_tail is not None and len(prev_tail[0]) and r.n_half_laps:
-                cur = np.interp(prev_tail[0], r.t_ns, np.unwrap(tp * 2 * np.pi / L)) * L / (2 * np.pi)
-                diff = np.angle(np.exp(2j * np.pi * (cur - prev_tail[1]) / L)) * L / (2 * np.pi)
-                ok = np.isfinite(diff)
-                if ok.any() and abs(abs(np.median(diff[ok])) - L / 2) < L / 4:
-                    flip = True
-                    tp = np.mod(tp + L / 2, L)
-            ts = np.array(r.table["t_start_ns"], dtype=np.int64)
-            mine = np.flatnonzero((ts >= c0) & (ts < c1))
-            for j in mine:
-                for k in HALF_LAP_UNITS:
-                    v = r.table[k][j]
-                    if k == "start_position_m" and flip:
-                        v = float(np.mod(v + L / 2, L))
-                    if k == "bout":
-                        v = int(v) + bout_off
-                    rows[k].append(v)
-            if r.n_half_laps:
-                bout_off = (max(rows["bout"]) + 1) if rows["bout"] else bout_off
-            messages += [m for m in r.messages if not m.startswith("no skating") and m not in messages]
-            core = (r.t_ns >= c0) & (r.t_ns < c1)
-            n_samples += int(core.sum())
-            if writer is not None and core.any():
-                t = r.t_ns[core]
-                starts = np.array(rows["t_start_ns"], dtype=np.int64)
-                ends = np.array(rows["t_end_ns"], dtype=np.int64)
-                k = np.searchsorted(starts, t, side="right") - 1
-                inside = (k >= 0) & (t < ends[np.clip(k, 0, None)]) if len(starts) else np.zeros(len(t), bool)
-                half = np.where(inside, k + 1, 0).astype(np.int32)
-                writer.write("/speed", "Speed", t, sample_index=d["sample_index"][core], speed=r.speed[core],
-                             speed_variance=np.nan_to_num(r.speed_variance[core], nan=0.0),
-                             track_position=np.nan_to_num(tp[core], nan=0.0), forward_accel=r.forward_accel[core],
-                             half_lap=half)
-                writer.write("/orientation", "Orientation", t, sample_index=d["sample_index"][core],
-                             orientation=r.orientation[core], rpy=r.rpy[core],
-                             gyro_bias=np.nan_to_num(r.gyro_bias[core]), flags=np.asarray(r.flags[core], np.uint8))
-                writer.write("/accel_world", "AccelWorld", t, sample_index=d["sample_index"][core],
-                             accel=r.accel_world[core])
-            tail = (r.t_ns >= c1 - O) & (r.t_ns < c1)
-            prev_tail = (r.t_ns[tail], tp[tail]) if r.n_half_laps else None
-            del r, d
-            c0 = c1
-        rows["half_lap"] = list(range(1, len(rows["t_start_ns"]) + 1))
-        rows["lap"] = [(h - 1) // 2 + 1 for h in rows["half_lap"]]
+    d0 = read_input(src, f=f, start_ns=t_first, end_ns=t_first)
+    params = _with_fuse_params(params, d0["metadata"])
+    stitch = WindowedLaps(track, params, window_s, overlap_s)
+    with _speed_writer(speed_out, command, src) as w:
+        for c0, c1, lo, hi in stitch.windows(t_first, t_last):
+            part = stitch.add(read_input(src, f=f, start_ns=lo, end_ns=hi), c0, c1)
+            if w is not None and part is not None:
+                _write_samples(w, part, part.sample_index)
+        rows = stitch.table()
+        messages = stitch.messages
         if not rows["half_lap"]:
             messages.insert(0, f"no skating found in {(t_last - t_first) / 1e9:.1f} s; the laps table is empty")
-        summary = {
-            "input": str(src), "n_samples": n_samples, "rate_hz": rate, "n_half_laps": len(rows["half_lap"]),
-            "track": trk_out.to_dict(), "passes": passes, "messages": messages,
-            "direction": "counter-clockwise" if direction >= 0 else "clockwise",
-            "windows": {"window_s": window_s, "overlap_s": overlap_s},
-            "speeds_mps": [round(float(v), 4) for v in rows["speed_mps"]],
-            "params": {"centripetal": params.centripetal, "passes": params.passes,
-                       "detect": dataclasses.asdict(params.detect), "speed": dataclasses.asdict(params.speed)},
-        }
+        summary = _summary(src, params, n_samples=stitch.n_samples, rate_hz=stitch.rate_hz,
+                           n_half_laps=len(rows["half_lap"]), track=stitch.track_out, passes=stitch.passes,
+                           messages=messages, direction=stitch.direction,
+                           windows={"window_s": window_s, "overlap_s": overlap_s}, speeds=rows["speed_mps"])
         _write_parquet(dst, rows, HALF_LAP_UNITS, summary, _table_types())
-        if writer is not None:
-            for name, val in d0["metadata"].items():
-                if name not in ("provenance", "laps", "track"):
-                    writer.add_metadata(name, val)
-            writer.add_metadata("laps", jsonable(summary))
-            writer.add_metadata("track", jsonable(trk_out.to_dict()))
-            writer.__exit__(None, None, None)
-            writer = None
-            summary["speed_out"] = str(speed_out)
-    except BaseException as e:
-        if writer is not None:
-            writer.__exit__(type(e), e, e.__traceback__)
-        raise
+        if w is not None:
+            _finish_speed(w, d0["metadata"], summary, stitch.track_out)
+    if speed_out is not None:
+        summary["speed_out"] = str(speed_out)
     if compare_out is not None and rows["half_lap"]:
         _compare_windowed(src, f, compare_out, compare, rows, track, params, overlap_s, summary)
     return summary
