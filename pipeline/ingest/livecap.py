@@ -1,33 +1,30 @@
 """Live capture from a serial port (``headmon ingest --port DEV``).
 
-Sequence (``schemas/device-protocol.md``): open the port (retrying for ``open_timeout_s``,
-so a pty or USB device that appears a moment late is found), send GET_INFO and TIME_SYNC and
-wait up to ``info_timeout_s`` for DEVICE_INFO and TIME_SYNC_REPLY, send START_TRANSMIT, record
-until ``duration_s`` passes or ``should_stop()`` turns true (the CLI sets it on Ctrl-C and
-SIGTERM; START_TRANSMIT, GET_INFO and TIME_SYNC are repeated every ``retry_s`` while
-the device neither acknowledges nor streams, for a device still booting), send STOP_TRANSMIT and keep reading until its ACK (the frames still in flight) or
-``drain_timeout_s``. The MCAP is finalised in every case, through the same accounting as a
-capture file; a device that vanishes (unplugged: the read fails) ends the capture with what
-was received and says so in :attr:`CaptureResult.message`.
+The device session (:class:`headmon.ingest.device_session.DeviceSession`, the one ``headmon
+live`` runs too) opens the port, does the handshake (GET_INFO, TIME_SYNC), streams until
+``duration_s`` passes or ``should_stop()`` turns true (the CLI sets it on Ctrl-C and
+SIGTERM), sends STOP_TRANSMIT and reads the frames still in flight. This module records what
+it reads: every ``batch_s`` the samples go through :class:`headmon.ingest.core.DeviceStream`,
+the same accounting as a capture file. The MCAP is finalised in every case; a device that
+vanishes (unplugged: the read fails) ends the capture with what was received and says so in
+:attr:`CaptureResult.message`.
 
-Time stamps: sample index ``i`` is at ``start_time_ns + i / rate`` where
-``start_time_ns = host_time_at_reply - index_in_reply / rate``, the host time taken as the
-midpoint of the TIME_SYNC round trip. Without a reply, the host clock when the first
-SAMPLES packet arrives anchors the newest sample of that packet.
+Time stamps: sample index ``i`` is at ``start_time_ns + i / rate``, anchored by
+:meth:`~headmon.ingest.device_session.Connection.anchor` (the TIME_SYNC round trip's
+midpoint, else the host clock at the first SAMPLES packet) unless ``params.start_time_ns``
+is given.
 """
 from __future__ import annotations
 
-import struct
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from headmon.errors import CorruptInput, InputError
-from headmon.ingest.accounting import EventLog, sample_times_ns
+from headmon.errors import CorruptInput
+from headmon.ingest.accounting import EventLog
 from headmon.ingest.core import DeviceStream, IngestParams, _device_meta, _link_events, _serial_stats
-from headmon.ingest.serialcap import LinkReader
-from headmon.protocol import PacketType, encode_packet
+from headmon.ingest.device_session import DeviceSession
 
 
 @dataclass
@@ -43,177 +40,39 @@ class CaptureResult:
     device: dict = field(default_factory=dict)
 
 
-def open_port(port: str, baud: int, open_timeout_s: float = 2.0):
-    """A pyserial port, retrying until ``open_timeout_s`` (InputError after that)."""
-    import serial
-    deadline = time.monotonic() + open_timeout_s
-    while True:
-        try:
-            return serial.Serial(port, baudrate=baud, timeout=0.05, write_timeout=1.0)
-        except (serial.SerialException, OSError, ValueError) as e:
-            if time.monotonic() >= deadline:
-                raise InputError(f"{port}: cannot open the serial port ({e}); check that the device is "
-                                 f"plugged in and the path (e.g. /dev/ttyUSB0) is right") from None
-            time.sleep(0.1)
-
-
-class _Link:
-    """The port plus the host's packet sequence counter."""
-
-    def __init__(self, ser):
-        self.ser = ser
-        self.seq = 0
-
-    def send(self, ptype, payload=b"") -> int:
-        seq = self.seq
-        self.ser.write(encode_packet(ptype, payload, seq))
-        self.ser.flush()
-        self.seq = (self.seq + 1) & 0xFFFF
-        return seq
-
-    def read(self) -> bytes:
-        n = self.ser.in_waiting
-        return self.ser.read(n if n else 1)
-
-
 def capture(port: str, output, baud: int = 115200, duration_s: float | None = None,
             params: IngestParams = IngestParams(), should_stop=lambda: False, command: str | None = None,
             open_timeout_s: float = 2.0, info_timeout_s: float = 1.0, drain_timeout_s: float = 2.0,
-            batch_s: float = 0.5, retry_s: float = 1.0, on_status=None, on_batch=None) -> CaptureResult:
-    """Record a live device into the MCAP ``output`` (see module docstring).
-
-    ``on_status(samples_written, reader)`` is called every ``batch_s``; ``on_batch(t_ns,
-    sample_index, accel, gyro, mag, raw)`` with every batch as it is written (ordered,
-    de-duplicated, nominal SI: what ``headmon live`` forwards to a viewer).
-    """
-    import serial
+            batch_s: float = 0.5, retry_s: float = 1.0) -> CaptureResult:
+    """Record a live device into the MCAP ``output`` (see the module docstring)."""
     from headmon.mcapio import StageWriter, provenance
-    ser = open_port(port, baud, open_timeout_s)
-    link = _Link(ser)
-    reader = LinkReader(port, strict=False)
+
+    session = DeviceSession(port, baud, should_stop=should_stop, duration_s=duration_s,
+                            open_timeout_s=open_timeout_s, info_timeout_s=info_timeout_s, retry_s=retry_s,
+                            drain_timeout_s=drain_timeout_s)
     events = EventLog(params.max_events_per_kind)
     res = CaptureResult()
-    lost = (serial.SerialException, OSError)
-    t_start = time.monotonic()
     with StageWriter(output, command=command) as w:
-        stream = DeviceStream(w, params, events, tap=on_batch)
-        pend_idx, pend_raw = [], []
-        start_src = None
-        desc_src = "assumed default (no DEVICE_INFO reply)"
-        first_arrival = None
-        first_sync = None   # (host time echoed, device index, host time of arrival) of the first reply
-
-        def take(data):
-            nonlocal first_arrival, first_sync
-            idx, raw = reader.feed(data)
-            if first_sync is None and reader.time_sync is not None:
-                first_sync = (*reader.time_sync, time.time_ns())
-            if len(idx):
-                if first_arrival is None:
-                    first_arrival = (time.time_ns(), int(idx[-1]))
-                pend_idx.append(idx)
-                pend_raw.append(raw)
-
-        def apply_info():
-            """Descriptor and start time, as long as no sample has been written."""
-            nonlocal desc_src, start_src
-            if stream._locked:
-                return
-            if reader.descriptor is not None:
-                stream.descriptor = reader.descriptor
-                desc_src = "DEVICE_INFO reply"
-            if params.start_time_ns is not None:
-                stream.start_time_ns, start_src = params.start_time_ns, "--start-time"
-            elif first_sync is not None:
-                host, at, recv = first_sync
-                mid = (host + recv) // 2          # the device read its counter about half-way
-                stream.start_time_ns = mid - int(sample_times_ns(np.array([at]), 0, stream.rate_mhz)[0])
-                start_src = "TIME_SYNC round trip (midpoint)"
-
-        def flush():
-            nonlocal start_src
-            if not pend_idx:
-                return
-            apply_info()
-            if start_src is None:   # no TIME_SYNC_REPLY: anchor on the host clock at first arrival
-                host, at = first_arrival
-                stream.start_time_ns = host - int(sample_times_ns(np.array([at]), 0, stream.rate_mhz)[0])
-                start_src = "host clock at the first SAMPLES packet (no TIME_SYNC_REPLY)"
-            stream.push(np.concatenate(pend_idx), np.concatenate(pend_raw))
-            pend_idx.clear()
-            pend_raw.clear()
-            _link_events(reader, events, stream, port)
-
-        def hello():
-            if reader.descriptor is None:
-                link.send(PacketType.GET_INFO)
-            if first_sync is None:
-                link.send(PacketType.TIME_SYNC, struct.pack("<q", time.time_ns()))
-
-        try:
-            # 1. who are you, what time is it
-            hello()
-            deadline = time.monotonic() + info_timeout_s
-            while time.monotonic() < deadline and (reader.descriptor is None or first_sync is None):
-                if should_stop():
-                    break
-                take(link.read())
-            apply_info()
-            # 2. stream until told to stop; a device that is still booting (QEMU, a USB
-            #    adapter that enumerated first) missed the commands: repeat them until it answers
-            start_seq = None
-            if not should_stop():
-                start_seq = link.send(PacketType.START_TRANSMIT)
-            t_loop = time.monotonic()
-            last_flush = last_start = t_loop
-            res.reason = "stopped"
-            while not should_stop():
-                now = time.monotonic()
-                if duration_s is not None and now - t_loop >= duration_s:
-                    res.reason = "duration"
-                    break
-                take(link.read())
-                if (start_seq is not None and reader.samples == 0 and now - last_start >= retry_s
-                        and (int(PacketType.START_TRANSMIT), start_seq) not in reader.acks):
-                    hello()
-                    start_seq = link.send(PacketType.START_TRANSMIT)
-                    last_start = now
-                    res.start_retries += 1
-                if now - last_flush >= batch_s:
-                    flush()
-                    last_flush = time.monotonic()
-                    if on_status:
-                        on_status(stream.written, reader)
-            # 3. stop, and read what is still in flight
-            stop_seq = link.send(PacketType.STOP_TRANSMIT)
-            res.stop_sent = True
-            deadline = time.monotonic() + drain_timeout_s
-            while time.monotonic() < deadline:
-                take(link.read())
-                if (int(PacketType.STOP_TRANSMIT), stop_seq) in reader.acks:
-                    res.stop_acked = True
-                    take(link.read())
-                    break
-        except lost as e:
-            res.reason = "unplugged"
-            res.message = (f"{port}: the device vanished after {time.monotonic() - t_start:.1f} s ({e}); "
-                           f"kept the samples received up to then")
-        finally:
-            try:
-                ser.close()
-            except Exception:
-                pass
-        idx, raw = reader.finish()
-        if len(idx):
-            if first_arrival is None:
-                first_arrival = (time.time_ns(), int(idx[-1]))
-            pend_idx.append(idx)
-            pend_raw.append(raw)
-        flush()
-        _link_events(reader, events, stream, port, final=True)
+        stream = DeviceStream(w, params, events)
+        rec = _Recorder(stream, events, params, port)
+        last_flush = time.monotonic()
+        for r in session.reads():
+            if r.kind == "connected":
+                rec.conn = r.conn
+            elif r.kind == "data" and len(r.index):
+                rec.pend_idx.append(r.index)
+                rec.pend_raw.append(r.raw)
+            if time.monotonic() - last_flush >= batch_s:
+                rec.flush()
+                last_flush = time.monotonic()
+        rec.flush()
+        conn = session.connection
+        _link_events(conn.reader, events, stream, port, final=True)
         stream.close()
-        res.duration_s = time.monotonic() - t_start
-        ls = _serial_stats([reader], [port], stream)
+        res.reason, res.message = session.reason, session.message
+        res.stop_sent, res.stop_acked, res.start_retries = conn.stop_sent, conn.stop_acked, session.start_retries
+        res.duration_s = time.monotonic() - session.t_start
+        ls = _serial_stats([conn.reader], [port], stream)
         ls["source_format"] = "live"
         ls["capture"] = {"port": port, "baud": baud, "end_reason": res.reason, "duration_s": round(res.duration_s, 3),
                          "stop_sent": res.stop_sent, "stop_acked": res.stop_acked,
@@ -224,16 +83,52 @@ def capture(port: str, output, baud: int = 115200, duration_s: float | None = No
         w.write_events("/events", t, idx, kinds, details)
         res.samples = stream.written
         res.link_stats = ls
-        res.device = _device_meta(stream.descriptor, desc_src, stream.start_time_ns, start_src or "none (no samples)",
-                                  end_time_ns=stream.last_t)
+        res.device = _device_meta(stream.descriptor, rec.desc_src, stream.start_time_ns,
+                                  rec.start_src or "none (no samples)", end_time_ns=stream.last_t)
         w.add_metadata("device", res.device)
         w.add_metadata("link_stats", ls)
         w.add_metadata("source", {"format": "live", "port": port, "baud": baud, "files": [],
-                                  "bytes": reader.dec.stats.bytes_in})
+                                  "bytes": conn.reader.dec.stats.bytes_in})
         w.add_metadata("provenance", provenance(command, ()))
     if not res.message:
         res.message = {"duration": f"recorded {duration_s} s", "stopped": "stopped on request"}.get(res.reason, "")
-    if params.strict and reader.dec.stats.corrupt:
-        raise CorruptInput(port, reader.dec.stats.first_problem_offset,
+    if params.strict and conn.reader.dec.stats.corrupt:
+        raise CorruptInput(port, conn.reader.dec.stats.first_problem_offset,
                            f"corrupt bytes on the link (the capture was written to {output} anyway)")
     return res
+
+
+class _Recorder:
+    """The samples read so far, handed to the DeviceStream per batch once the descriptor and
+    the time anchor are known (they are fixed by the first sample written)."""
+
+    def __init__(self, stream, events, params, port):
+        self.stream, self.events, self.params, self.port = stream, events, params, port
+        self.conn = None
+        self.pend_idx, self.pend_raw = [], []
+        self.desc_src = "assumed default (no DEVICE_INFO reply)"
+        self.start_src = None
+
+    def apply_info(self):
+        """Descriptor and start time, as long as no sample has been written."""
+        st = self.stream
+        if st._locked:
+            return
+        if self.conn.reader.descriptor is not None:
+            st.descriptor = self.conn.reader.descriptor
+            self.desc_src = "DEVICE_INFO reply"
+        if self.params.start_time_ns is not None:
+            st.start_time_ns, self.start_src = self.params.start_time_ns, "--start-time"
+        elif self.conn.first_sync is not None:
+            st.start_time_ns, self.start_src = self.conn.anchor(st.rate_mhz)
+
+    def flush(self):
+        if not self.pend_idx:
+            return
+        self.apply_info()
+        if self.start_src is None:   # no TIME_SYNC_REPLY: anchor on the host clock at the first arrival
+            self.stream.start_time_ns, self.start_src = self.conn.anchor(self.stream.rate_mhz)
+        self.stream.push(np.concatenate(self.pend_idx), np.concatenate(self.pend_raw))
+        self.pend_idx.clear()
+        self.pend_raw.clear()
+        _link_events(self.conn.reader, self.events, self.stream, self.port)

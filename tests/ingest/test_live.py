@@ -77,9 +77,7 @@ def test_port_that_appears_late_and_faulty_link(tmp_path):
     out = tmp_path / "late.mcap"
     with DeviceEmulator(speed=8, drop_prob=0.05, corrupt_prob=0.05, garbage_prob=0.1, seed=3) as dev:
         threading.Timer(0.6, lambda: os.symlink(dev.port, link)).start()
-        seen = []
-        res = capture(str(link), out, duration_s=1.5, params=IngestParams(),
-                      on_batch=lambda t, idx, a, g, m, raw: seen.append(len(t)))
+        res = capture(str(link), out, duration_s=1.5, params=IngestParams())
         lost = dev.dropped_packets + dev.corrupted_packets
     assert res.reason == "duration" and res.stop_acked
     f = StageFile(out)
@@ -89,7 +87,6 @@ def test_port_that_appears_late_and_faulty_link(tmp_path):
     # every sample that was not dropped or corrupted arrived exactly once; the rest are reported gaps
     assert ls["missing_samples"] >= 10 * lost - 10
     assert f.topics["/imu"][1] + ls["missing_samples"] == ls["last_sample_index"] - ls["first_sample_index"] + 1
-    assert sum(seen) == f.topics["/imu"][1]
 
 
 def test_missing_port_is_a_clear_error(tmp_path):
