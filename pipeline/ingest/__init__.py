@@ -13,6 +13,8 @@ Modules (one concept each):
 - :mod:`~headmon.ingest.sdcard`: SD log files, folders, card images and block devices;
 - :mod:`~headmon.ingest.serialcap`: the packet stream (capture files and live bytes);
 - :mod:`~headmon.ingest.csvin`: x-io style CSV exports (units in column names);
+- :mod:`~headmon.ingest.device_session`: one device on a serial port (handshake, stream,
+  stop, reconnect), run by ``ingest --port`` and ``live``;
 - :mod:`~headmon.ingest.livecap`: recording a live serial port;
 - :mod:`~headmon.ingest.emulator`: a pty-backed fake device for tests
   (``python -m headmon.ingest.emulator`` runs one and prints its port).

@@ -4,22 +4,22 @@ The thesis's real-time head view (§5.1, Appendix C: the DizzyFIX assistant show
 patient's head in Panda3D while the physician guided the repositioning manoeuvre) rebuilt on
 the pipeline's own parts, imported, not copied:
 
-- the link: :func:`headmon.ingest.livecap.open_port` and its ``_Link`` (commands with the
-  host's sequence counter), :class:`headmon.ingest.serialcap.LinkReader` (frames, CRC
-  errors, resyncs, lost packets; here subclassed only to keep the ORIENTATION payloads of
-  the device's compute-orientation mode);
+- the link: :class:`headmon.ingest.device_session.DeviceSession` (the one ``headmon ingest
+  --port`` runs: handshake, START retries, STOP and drain, reconnect with back-off, the
+  TIME_SYNC time anchor) reading through
+  :class:`headmon.ingest.serialcap.LinkReader` (frames, CRC errors, resyncs, lost packets;
+  here subclassed only to keep the ORIENTATION payloads of the device's compute-orientation
+  mode);
 - the recording: :class:`headmon.ingest.core.DeviceStream` (ordering, duplicates, gaps as
   events, nominal SI, /imu and /imu_raw exactly as ``headmon ingest --port`` writes them)
   behind :class:`headmon.ingest.core.AsyncWriter`, so compression never stalls the view;
 - the orientation: one :class:`headmon.fuse.Fuser` per session (the same code as
   ``headmon fuse``), fed each packet's samples as they arrive.
 
-Session sequence (``schemas/device-protocol.md``): open the port, send GET_INFO, TIME_SYNC
-and COMPUTE_ORIENTATION (0 = raw samples, 1 = the device's own orientation), wait up to
-``info_timeout_s`` for DEVICE_INFO and TIME_SYNC_REPLY, send START_TRANSMIT (repeated with
-GET_INFO/TIME_SYNC every ``retry_s`` until the device streams: it may still be booting), then
-per read: decode, fuse, hand the pose to the sinks (terminal, Foxglove) at once; every
-``flush_s`` hand the batch to the recorder (bounded memory for a recording of any length).
+Session sequence: the device session's (its handshake with COMPUTE_ORIENTATION added: 0 =
+raw samples, 1 = the device's own orientation), then per read: decode, fuse, hand the pose to
+the sinks (terminal, Foxglove) at once; every ``flush_s`` hand the batch to the recorder
+(bounded memory for a recording of any length).
 
 Two paths, one stream:
 
@@ -32,7 +32,7 @@ Two paths, one stream:
 
 Unplugging: a failed read ends the connection, not the session. What was received is kept
 (pending rows are handed to the recorder at once, a ``disconnected`` event is written) and
-the port is reopened with exponential back-off (``reconnect_min_s`` doubling to
+the device session reopens the port with exponential back-off (``reconnect_min_s`` doubling to
 ``reconnect_max_s``; a pty re-created at the same path, a /dev/serial/by-id link that comes
 back). A device that kept running continues its counter: the recording continues with a
 ``gap`` event for the samples lost meanwhile. A device that restarted (counter back to a
@@ -50,6 +50,7 @@ median, 95th percentile and maximum go into the ``live`` metadata and the status
 from __future__ import annotations
 
 import collections
+import itertools
 import struct
 import time
 from dataclasses import dataclass, field
@@ -58,11 +59,10 @@ import numpy as np
 
 from headmon import quat as Q
 from headmon.device import counts_to_si
-from headmon.errors import InputError
 from headmon.fuse import Fuser, FuseParams
 from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
+from headmon.ingest.device_session import DeviceSession
 from headmon.ingest.core import AsyncWriter, DeviceStream, IngestParams, _device_meta, _link_events, _serial_stats
-from headmon.ingest.livecap import _Link, open_port
 from headmon.ingest.serialcap import LinkReader
 from headmon.protocol import PacketType
 from headmon.jsonvalues import jsonable
@@ -214,21 +214,6 @@ class _Latency:
                 "window": len(a)}
 
 
-class _Segment:
-    """One connection: the port, its byte stream reader, and the time anchor it uses."""
-
-    def __init__(self, ser, port, base_offset=0):
-        self.link = _Link(ser)
-        self.reader = OrientationLinkReader(port, strict=False, base_offset=base_offset)
-        self.opened_ns = time.time_ns()
-        self.first_sync = None      # (host time echoed, device index u32, host time at arrival)
-        self.first_arrival = None   # (host ns, index u32) of the first sample frame
-        self.start_seq = None
-        self.last_start = 0.0
-        self.start_retries = 0
-        self.checked = False        # continuity with the previous connection decided
-
-
 class LiveSession:
     """Run one live session (see the module docstring). ``sinks`` get ``pose(PoseUpdate)`` and
     ``status(dict)`` calls (either may be missing); ``on_event(kind, detail)`` is optional too."""
@@ -245,7 +230,8 @@ class LiveSession:
         self.fuser = Fuser(params.fuse, rate_hz=None)
         self.latency = _Latency()
         self.result = LiveResult()
-        self.readers: list[LinkReader] = []
+        self.session: DeviceSession | None = None
+        self._checked = None             # the connection whose continuity with the previous one is decided
         self.streams: list[DeviceStream] = []   # one per time anchor (a restarted device starts another)
         self.stream: DeviceStream | None = None
         self.live_tracker: SequenceTracker | None = None
@@ -260,21 +246,33 @@ class LiveSession:
         self.last_pose: PoseUpdate | None = None
         self.live_count = 0              # samples (or device orientations) shown live
         self.cal_active = None           # the calibration in use (None: nominal SI)
-        self.bytes_base = 0
         self.connected = False
-        self.disconnected_since = None
         self.t_start = time.monotonic()
         self.w = None
+
+    @property
+    def readers(self) -> list[LinkReader]:
+        """One byte-stream reader per connection so far."""
+        return self.session.readers if self.session is not None else []
 
     # ------------------------------------------------------------------ entry
     def run(self) -> LiveResult:
         from headmon.mcapio import StageWriter
-        ser = open_port(self.port, self.p.baud, self.p.open_timeout_s)   # InputError if the port never appears
+        p = self.p
+        self.session = DeviceSession(
+            self.port, p.baud, should_stop=self.should_stop, duration_s=p.duration_s,
+            open_timeout_s=p.open_timeout_s, info_timeout_s=p.info_timeout_s, retry_s=p.retry_s,
+            drain_timeout_s=p.drain_timeout_s,
+            commands=[(PacketType.COMPUTE_ORIENTATION, bytes([1 if p.device_orientation else 0]))],
+            reconnect=True, reconnect_min_s=p.reconnect_min_s, reconnect_max_s=p.reconnect_max_s,
+            reconnect_timeout_s=p.reconnect_timeout_s, reader_factory=OrientationLinkReader)
+        reads = self.session.reads()
+        first = next(reads)     # opens the port: InputError, and no file, if it never appears
         interrupted = False
         with StageWriter(self.output, command=self.command) as sw:
             self.w = AsyncWriter(sw)
             try:
-                self._loop(ser)
+                self._loop(itertools.chain([first], reads))
             except KeyboardInterrupt:
                 # a caller without a should_stop() hook: still finalise the recording, then re-raise
                 interrupted = True
@@ -289,126 +287,45 @@ class LiveSession:
             raise KeyboardInterrupt
         return self.result
 
-    def _loop(self, ser):
+    def _loop(self, reads):
+        """Decode, fuse and publish every read at once; hand batches to the recorder every
+        ``flush_s``; note the unplugs and reconnects."""
         res = self.result
-        backoff = self.p.reconnect_min_s
-        while True:
-            seg = _Segment(ser, self.port, self.bytes_base)
-            self.readers.append(seg.reader)
-            res.connections += 1
-            if res.connections > 1:
-                down = (time.monotonic() - self.disconnected_since) if self.disconnected_since else 0.0
-                self._event("reconnected", port=self.port, downtime_s=round(down, 3), connection=res.connections)
-            self.connected = True
-            why = self._run_segment(seg)
-            self.connected = False
-            self.bytes_base = seg.reader.dec.base + len(seg.reader.dec.buf)
-            self._close_segment(seg)
-            if why != "unplugged":
-                res.reason = why
-                return
-            res.disconnects += 1
-            self.disconnected_since = time.monotonic()
-            self._flush()   # what was received is handed to the recorder now
-            self._event("disconnected", port=self.port, connection=res.connections,
-                        message="the port read failed (unplugged?); reopening with back-off")
-            self._status(force=True)
-            ser = None
-            backoff = self.p.reconnect_min_s
-            while ser is None:
-                if self.should_stop():
-                    res.reason = "stopped"
-                    return
-                if self._duration_over():
-                    res.reason = "duration"
-                    return
-                if (self.p.reconnect_timeout_s is not None
-                        and time.monotonic() - self.disconnected_since >= self.p.reconnect_timeout_s):
-                    res.reason = "no_device"
-                    res.message = (f"{self.port}: no device for {self.p.reconnect_timeout_s:g} s after the unplug; "
-                                   f"ended the session")
-                    return
-                t_wait = time.monotonic() + backoff
-                while time.monotonic() < t_wait and not self.should_stop():
-                    time.sleep(0.02)
-                    self._status()
-                try:
-                    ser = open_port(self.port, self.p.baud, 0.0)
-                except InputError:
-                    backoff = min(self.p.reconnect_max_s, backoff * 2)
-
-    def _duration_over(self):
-        return self.p.duration_s is not None and time.monotonic() - self.t_start >= self.p.duration_s
-
-    # ------------------------------------------------------------------ one connection
-    def _hello(self, seg):
-        if seg.reader.descriptor is None:
-            seg.link.send(PacketType.GET_INFO)
-        if seg.first_sync is None:
-            seg.link.send(PacketType.TIME_SYNC, struct.pack("<q", time.time_ns()))
-
-    def _run_segment(self, seg) -> str:
-        import serial
-        lost = (serial.SerialException, OSError)
-        try:
-            self._hello(seg)
-            seg.link.send(PacketType.COMPUTE_ORIENTATION, bytes([1 if self.p.device_orientation else 0]))
-            deadline = time.monotonic() + self.p.info_timeout_s
-            while (time.monotonic() < deadline and (seg.reader.descriptor is None or seg.first_sync is None)
-                   and not self.should_stop()):
-                self._take(seg)
-            if self.should_stop():
-                return "stopped"
-            seg.start_seq = seg.link.send(PacketType.START_TRANSMIT)
-            seg.last_start = last_flush = time.monotonic()
-            while True:
-                if self.should_stop():
-                    why = "stopped"
-                    break
-                if self._duration_over():
-                    why = "duration"
-                    break
-                got = self._take(seg)
-                now = time.monotonic()
-                if (got == 0 and seg.reader.samples == 0 and seg.reader.orientation_frames == 0
-                        and now - seg.last_start >= self.p.retry_s
-                        and (int(PacketType.START_TRANSMIT), seg.start_seq) not in seg.reader.acks):
-                    self._hello(seg)
-                    seg.start_seq = seg.link.send(PacketType.START_TRANSMIT)
-                    seg.last_start = now
-                    seg.start_retries += 1
-                if now - last_flush >= self.p.flush_s:
+        last_flush = time.monotonic()
+        for r in reads:
+            if r.kind == "connected":
+                res.connections = r.conn.number
+                if r.conn.number > 1:
+                    since = self.session.disconnected_since
+                    down = time.monotonic() - since if since else 0.0
+                    self._event("reconnected", port=self.port, downtime_s=round(down, 3), connection=res.connections)
+                self.connected = True
+                last_flush = time.monotonic()
+            elif r.kind == "data":
+                self._handle(r.conn, r.index, r.raw, r.arrival_ns)
+                if time.monotonic() - last_flush >= self.p.flush_s:
                     self._flush()
-                    last_flush = now
+                    last_flush = time.monotonic()
                 self._status()
-            # stop the device and read what is still in flight
-            stop_seq = seg.link.send(PacketType.STOP_TRANSMIT)
-            deadline = time.monotonic() + self.p.drain_timeout_s
-            while time.monotonic() < deadline:
-                self._take(seg)
-                if (int(PacketType.STOP_TRANSMIT), stop_seq) in seg.reader.acks:
-                    break
-            return why
-        except lost:
-            return "unplugged"
-
-    def _read(self, seg) -> bytes:
-        ser = seg.link.ser
-        n = ser.in_waiting
-        return ser.read(n if n else 1)
-
-    def _take(self, seg) -> int:
-        """Read once, decode, fuse, publish. Returns the number of new live samples."""
-        data = self._read(seg)
-        arrival = time.time_ns()
-        if not data:
-            return 0
-        idx, raw = seg.reader.feed(data)
-        if seg.first_sync is None and seg.reader.time_sync is not None:
-            seg.first_sync = (*seg.reader.time_sync, arrival)
-        return self._handle(seg, idx, raw, arrival)
+            elif r.kind == "closed":
+                self.connected = False
+                if self.stream is not None:
+                    _link_events(r.conn.reader, self.events, self.stream, self.port, final=True)
+                if r.unplugged:
+                    res.disconnects += 1
+                    self._flush()   # what was received is handed to the recorder now
+                    self._event("disconnected", port=self.port, connection=res.connections,
+                                message="the port read failed (unplugged?); reopening with back-off")
+                    self._status(force=True)
+            else:   # waiting for the port to come back
+                self._status()
+        res.reason = self.session.reason
+        res.message = res.message or self.session.message
+        res.start_retries = self.session.start_retries
 
     def _handle(self, seg, idx, raw, arrival) -> int:
+        """Decode, fuse, publish one read's samples (and device orientations) of connection
+        ``seg``. Returns the number of new live samples."""
         oi, oq = seg.reader.take_orientation()
         n = 0
         if len(idx):
@@ -441,22 +358,15 @@ class LiveSession:
         ip = self.p.ingest
         if ip.start_time_ns is not None and not self.streams:
             stream.start_time_ns, src = ip.start_time_ns, "--start-time"
-        elif seg.first_sync is not None:
-            host, at, recv = seg.first_sync
-            mid = (host + recv) // 2      # the device read its counter about half-way
-            stream.start_time_ns = mid - int(sample_times_ns(np.array([at]), 0, stream.rate_mhz)[0])
-            src = "TIME_SYNC round trip (midpoint)"
         else:
-            host, at = seg.first_arrival
-            stream.start_time_ns = host - int(sample_times_ns(np.array([at]), 0, stream.rate_mhz)[0])
-            src = "host clock at the first packet (no TIME_SYNC_REPLY)"
+            stream.start_time_ns, src = seg.anchor(stream.rate_mhz)
         return src
 
     def _ensure_stream(self, seg, first_u32):
         """Keep the current stream if the device simply continued; else start a new anchor."""
-        if seg.checked:
+        if self._checked is seg:
             return
-        seg.checked = True
+        self._checked = seg
         dev_id = seg.reader.descriptor.device_id if seg.reader.descriptor is not None else self._device_id
         if self.stream is not None:
             step = (first_u32 - self._last_u32) & 0xFFFFFFFF if self._last_u32 is not None else 1
@@ -566,17 +476,6 @@ class LiveSession:
                     self.w.write("/accel_world", "AccelWorld", t, sample_index=idx32, accel=o["accel_world"])
                 self._ori_last_t = int(t[-1])
                 self.result.orientations += len(t)
-
-    def _close_segment(self, seg):
-        try:
-            seg.link.ser.close()
-        except Exception:
-            pass
-        idx, raw = seg.reader.finish()      # frames a false sync word hid at the end of the stream
-        self._handle(seg, idx, raw, time.time_ns())
-        self.result.start_retries += seg.start_retries
-        if self.stream is not None:
-            _link_events(seg.reader, self.events, self.stream, self.port, final=True)
 
     def _finalise(self):
         self._flush()
