@@ -280,116 +280,146 @@ def rest_gyro_bias(gyro, accel, rate_hz, min_rest_s=2.0):
     return np.median(np.asarray(gyro)[rest], axis=0)
 
 
-def _analyse(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, track, params, rate, gaps):
+def _horizontal(angle):
+    """Unit vectors (N, 3) in ENU along the horizontal direction ``angle`` (rad from east)."""
+    return np.stack([np.cos(angle), np.sin(angle), np.zeros(len(angle))], axis=1)
+
+
+def _left_of(angle):
+    """Unit vectors (N, 3) in ENU a quarter turn left of the horizontal direction ``angle``."""
+    return np.stack([-np.sin(angle), np.cos(angle), np.zeros(len(angle))], axis=1)
+
+
+def _first_pass(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, rate, p):
+    """The general filter's orientation: ``(gyro, q, bias, flags, passes, messages)``.
+
+    A gyroscope bias at rest larger than an orientation filter's bias estimate follows (VQF
+    clips at 2 deg/s) means an uncalibrated gyroscope: it is removed (``gyro`` comes back
+    corrected) and the first pass is computed here even when an orientation was given."""
     n = len(t_ns)
-    t = (t_ns - t_ns[0]) / 1e9
-    p = params
-    fp = p.fuse_params
-    passes = []
-    pre_messages = []
-    b0 = rest_gyro_bias(gyro, accel, rate)
-    if b0 is not None and np.linalg.norm(b0) > np.radians(p.max_rest_bias_dps):
-        # larger than an orientation filter's bias estimate follows (VQF clips at 2 deg/s):
-        # an uncalibrated gyroscope; remove it and run the first pass again
-        gyro = gyro - b0
-        pre_messages.append(f"removed a gyroscope bias of ({', '.join(f'{x:+.2f}' for x in np.degrees(b0))}) deg/s "
-                            "measured at rest: the gyroscope looks uncalibrated (fit it with `headmon calibrate fit "
-                            "--method turntable|ferraris|multi-pose`, then `headmon calibrate apply`)")
-        if orientation is not None:
-            orientation, gyro_bias = None, None
+    passes, messages = [], []
+    rest_bias = rest_gyro_bias(gyro, accel, rate)
+    if rest_bias is not None and np.linalg.norm(rest_bias) > np.radians(p.max_rest_bias_dps):
+        gyro = gyro - rest_bias
+        messages.append(f"removed a gyroscope bias of ({', '.join(f'{x:+.2f}' for x in np.degrees(rest_bias))}) "
+                        "deg/s measured at rest: the gyroscope looks uncalibrated (fit it with `headmon calibrate "
+                        "fit --method turntable|ferraris|multi-pose`, then `headmon calibrate apply`)")
+        orientation, gyro_bias = None, None
     flags = np.zeros(n, np.uint8)
     if orientation is None:
-        q1, bias, flags = orientation_pass(t_ns, gyro, accel, mag, sample_index, fp, rate)
+        q, bias, flags = orientation_pass(t_ns, gyro, accel, mag, sample_index, p.fuse_params, rate)
         passes.append("fuse (first pass, computed here)")
     else:
-        q1 = Q.normalize(np.asarray(orientation, dtype=float))
+        q = Q.normalize(np.asarray(orientation, dtype=float))
         bias = np.zeros((n, 3)) if gyro_bias is None else np.asarray(gyro_bias, dtype=float)
         passes.append("input orientation (first pass)")
-    bias = np.nan_to_num(bias)
-    still = still_mask(gyro - bias, accel, rate, p.still_gyro_rad_s, p.still_accel_m_s2, p.still_window_s)
+    return gyro, q, np.nan_to_num(bias), flags, passes, messages
 
-    # -- detection on the first pass
-    aw1 = Q.rotate(q1, accel) + GRAVITY_ENU
-    yaw1 = Q.to_rpy(q1)[:, 2]
-    left1 = np.stack([-np.sin(yaw1), np.cos(yaw1), np.zeros(n)], axis=1)
-    lat1 = np.sum(aw1 * left1, axis=1)
-    wz = Q.rotate(q1, gyro - bias)[:, 2]
-    gaps_s = [tuple(g) for g in (np.array(gaps, dtype=np.int64).reshape(-1, 2) - t_ns[0]) / 1e9]
-    b = detect_half_laps(t, lat1, wz, rate, track.radius_m, track.straight_m, p.detect, gaps_s=gaps_s)
-    if gaps_s:
-        _respect_gaps(b, gaps_s, p.max_gap_s)
-    messages = pre_messages
-    _add_start(b, t, gyro - bias, accel, still, rate, track, p)
-    pairs = b.pairs()
-    if len(pairs) == 0:
-        msg = (f"no skating found in {t[-1]:.1f} s: {len(b.curves)} curve(s) (half a turn of the head while "
-               "accelerating towards the curve centre, over "
-               f"{p.detect.min_speed_mps:g} m/s on a {track.radius_m:g} m radius) and no two consecutive curve "
-               "exits; the laps table is empty (wrong --track, or not a skating session?)")
-        messages.append(msg)
-        return _empty_result(t_ns, q1, bias, flags, aw1, lat1, b, track, rate, passes, messages,
-                             integrate_speed(t, np.sum(aw1 * np.stack([np.cos(yaw1), np.sin(yaw1), np.zeros(n)], 1), 1)))
-    direction = b.direction
-    trk = track if direction == track.direction else _with_direction(track, direction)
-    rr = b.curve_radius_m / track.radius_m
-    if np.isfinite(rr) and not 0.6 <= rr <= 1.6:
-        messages.append(f"the curves were skated on a radius of about {b.curve_radius_m:.1f} m, not the "
-                        f"{track.radius_m:g} m of the {track.length_m:g} m track: check --track / --radius "
-                        "(half-lap distances and speeds assume that track)")
-    tb = b.t_s
-    # -- first-pass forward acceleration along the head's heading, first speed estimate
-    fwd1 = np.stack([np.cos(yaw1), np.sin(yaw1), np.zeros(n)], axis=1)
-    a_fwd = a_fwd1 = np.sum(aw1 * fwd1, axis=1)
-    est = _speed(t, a_fwd, b, trk, still, p)
-    q, aw = q1, aw1
-    skating = (t >= tb[0]) & (t <= tb[-1]) & ~still
-    eps = 0.0   # heading of the sensor's x axis relative to the direction of travel (rad)
+
+def _skating_aware_passes(t, t_ns, gyro, accel, mag, sample_index, q, bias, flags, accel_world, forward_accel,
+                          bounds, trk, still, rate, p, passes):
+    """Passes 2..``p.passes`` (thesis §5.3.3 needs the forward acceleration right; the general
+    filter leans into every curve): from the current speed and track position model the
+    skater's acceleration (centripetal + tangential), remove it from the accelerometer, fuse
+    again, and estimate the speed again from the new forward acceleration. From the third
+    pass on (or in a two-pass run) the sensor's heading offset from the direction of travel
+    is estimated too. Returns ``(q, bias, flags, accel_world, forward_accel, speed,
+    heading_offset_rad)``."""
+    speed = _speed(t, forward_accel, bounds, trk, still, p)
+    t_bound = bounds.t_s
+    skating = (t >= t_bound[0]) & (t <= t_bound[-1]) & ~still
+    heading_offset_rad = 0.0   # of the sensor's x axis from the direction of travel
+    aware_params = _aware_params(p.fuse_params, p)
     for k in range(1, max(1, p.passes)):
-        s_origin = _origin_position(est.distance, trk)
-        theta_w, omega = _travel(t, q, gyro - bias, s_origin, trk, rate, p)
-        theta_w = theta_w - eps
-        v = np.maximum(est.speed, 0.0)
-        a_c = _centripetal(p, trk, s_origin, v, omega, rate)
-        dv = lowpass(np.gradient(est.speed, t), rate, p.track_accel_cutoff_hz)
-        dv = np.where(still, 0.0, dv)
-        a_tr = track_acceleration(theta_w, a_c, dv)
-        q_tilt = solve_tilt(Q.to_rpy(q)[:, 2], accel, a_tr)
-        f_corr = corrected_specific_force(q_tilt, accel, a_tr)
-        q, bias_k, flags = orientation_pass(t_ns, gyro, f_corr, mag, sample_index, _aware_params(fp, p), rate)
-        bias = np.nan_to_num(bias_k)
+        s_origin = _origin_position(speed.distance, trk)
+        travel, turn_rate = _travel(t, q, gyro - bias, s_origin, trk, rate, p)
+        travel = travel - heading_offset_rad
+        a_centripetal = _centripetal(p, trk, s_origin, np.maximum(speed.speed, 0.0), turn_rate, rate)
+        dv_dt = lowpass(np.gradient(speed.speed, t), rate, p.track_accel_cutoff_hz)
+        dv_dt = np.where(still, 0.0, dv_dt)
+        a_track = track_acceleration(travel, a_centripetal, dv_dt)
+        q_tilt = solve_tilt(Q.to_rpy(q)[:, 2], accel, a_track)
+        specific_force = corrected_specific_force(q_tilt, accel, a_track)
+        q, bias, flags = orientation_pass(t_ns, gyro, specific_force, mag, sample_index, aware_params, rate)
+        bias = np.nan_to_num(bias)
         passes.append(f"skating-aware pass {k + 1} ({p.centripetal} centripetal model)")
-        aw = Q.rotate(q, accel) + GRAVITY_ENU
-        theta_w, omega = _travel(t, q, gyro - bias, s_origin, trk, rate, p)
+        accel_world = Q.rotate(q, accel) + GRAVITY_ENU
+        travel, turn_rate = _travel(t, q, gyro - bias, s_origin, trk, rate, p)
         if k >= 2 or p.passes == 2:
             # forward acceleration must not follow the centripetal one: what does is the
             # sensor's heading offset from the direction of travel (mount yaw, head turned)
-            T = np.stack([np.cos(theta_w - eps), np.sin(theta_w - eps), np.zeros(n)], axis=1)
-            eps += heading_offset(np.sum(aw * T, axis=1), a_c, skating, rate)
-        theta_w = theta_w - eps
-        T = np.stack([np.cos(theta_w), np.sin(theta_w), np.zeros(n)], axis=1)
-        a_fwd = np.sum(aw * T, axis=1)
-        est = _speed(t, a_fwd, b, trk, still, p)
-    s_origin = _origin_position(est.distance, trk)
-    theta_w, omega = _travel(t, q, gyro - bias, s_origin, trk, rate, p)
-    theta_w = theta_w - eps
-    N = np.stack([-np.sin(theta_w), np.cos(theta_w), np.zeros(n)], axis=1) * direction
-    lat = np.sum(aw * N, axis=1)
-    if eps:
-        messages.append(f"sensor heading {np.degrees(eps):+.1f} deg from the direction of travel (estimated)")
+            along = np.sum(accel_world * _horizontal(travel - heading_offset_rad), axis=1)
+            heading_offset_rad += heading_offset(along, a_centripetal, skating, rate)
+        forward_accel = np.sum(accel_world * _horizontal(travel - heading_offset_rad), axis=1)
+        speed = _speed(t, forward_accel, bounds, trk, still, p)
+    return q, bias, flags, accel_world, forward_accel, speed, heading_offset_rad
+
+
+def _analyse(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, track, params, rate, gaps):
+    """:func:`analyse` on a gap-free stream (``gaps``: the filled gaps, (t0_ns, t1_ns) each)."""
+    n = len(t_ns)
+    t = (t_ns - t_ns[0]) / 1e9
+    p = params
+    gyro, q_first, bias, flags, passes, messages = _first_pass(t_ns, gyro, accel, mag, orientation, gyro_bias,
+                                                               sample_index, rate, p)
+    still = still_mask(gyro - bias, accel, rate, p.still_gyro_rad_s, p.still_accel_m_s2, p.still_window_s)
+
+    # -- detection on the first pass: lateral acceleration (left of the head's heading) and
+    #    world yaw rate
+    accel_world_first = Q.rotate(q_first, accel) + GRAVITY_ENU
+    heading_first = Q.to_rpy(q_first)[:, 2]
+    lateral_first = np.sum(accel_world_first * _left_of(heading_first), axis=1)
+    yaw_rate_world = Q.rotate(q_first, gyro - bias)[:, 2]
+    gaps_s = [tuple(g) for g in (np.array(gaps, dtype=np.int64).reshape(-1, 2) - t_ns[0]) / 1e9]
+    bounds = detect_half_laps(t, lateral_first, yaw_rate_world, rate, track.radius_m, track.straight_m, p.detect,
+                              gaps_s=gaps_s)
+    if gaps_s:
+        _respect_gaps(bounds, gaps_s, p.max_gap_s)
+    _add_start(bounds, t, gyro - bias, accel, still, rate, track, p)
+    pairs = bounds.pairs()
+    forward_accel_first = np.sum(accel_world_first * _horizontal(heading_first), axis=1)
+    if len(pairs) == 0:
+        messages.append(f"no skating found in {t[-1]:.1f} s: {len(bounds.curves)} curve(s) (half a turn of the head "
+                        "while accelerating towards the curve centre, over "
+                        f"{p.detect.min_speed_mps:g} m/s on a {track.radius_m:g} m radius) and no two consecutive "
+                        "curve exits; the laps table is empty (wrong --track, or not a skating session?)")
+        return _empty_result(t_ns, q_first, bias, flags, accel_world_first, lateral_first, bounds, track, rate,
+                             passes, messages, integrate_speed(t, forward_accel_first))
+    direction = bounds.direction
+    trk = track if direction == track.direction else _with_direction(track, direction)
+    radius_ratio = bounds.curve_radius_m / track.radius_m
+    if np.isfinite(radius_ratio) and not 0.6 <= radius_ratio <= 1.6:
+        messages.append(f"the curves were skated on a radius of about {bounds.curve_radius_m:.1f} m, not the "
+                        f"{track.radius_m:g} m of the {track.length_m:g} m track: check --track / --radius "
+                        "(half-lap distances and speeds assume that track)")
+
+    # -- speed from the first pass's forward acceleration, then the skating-aware passes
+    q, bias, flags, accel_world, forward_accel, speed, heading_offset_rad = _skating_aware_passes(
+        t, t_ns, gyro, accel, mag, sample_index, q_first, bias, flags, accel_world_first, forward_accel_first,
+        bounds, trk, still, rate, p, passes)
+
+    # -- per sample and per half lap outputs of the last pass
+    s_origin = _origin_position(speed.distance, trk)
+    travel, _ = _travel(t, q, gyro - bias, s_origin, trk, rate, p)
+    towards_centre = _left_of(travel - heading_offset_rad) * direction
+    lateral = np.sum(accel_world * towards_centre, axis=1)
+    if heading_offset_rad:
+        messages.append(f"sensor heading {np.degrees(heading_offset_rad):+.1f} deg from the direction of travel "
+                        "(estimated)")
     half_lap = np.zeros(n, np.int32)
     for j, (k0, k1) in enumerate(pairs):
-        i0, i1 = np.searchsorted(t, [tb[k0], tb[k1]])
+        i0, i1 = np.searchsorted(t, [bounds.t_s[k0], bounds.t_s[k1]])
         half_lap[i0:i1] = j + 1
     rpy = Q.to_rpy(q)
-    table = half_lap_table(t_ns, t, b, pairs, trk, est.speed, est.variance, lat, rpy, s_origin,
+    table = half_lap_table(t_ns, t, bounds, pairs, trk, speed.speed, speed.variance, lateral, rpy, s_origin,
                            rate_hz=rate, curvature=trk.curvature(s_origin))
-    v_int = integrate_speed(t, a_fwd)
-    v_int1 = integrate_speed(t, a_fwd1)
-    return LapsResult(t_ns=t_ns, table=table, speed=est.speed, speed_variance=est.variance,
-                      track_position=trk.from_start(s_origin), distance=est.distance, forward_accel=a_fwd,
-                      half_lap=half_lap, orientation=q, orientation_first=q1, rpy=rpy, gyro_bias=bias, flags=flags,
-                      accel_world=aw, lateral_accel=lat, speed_integrated=v_int, speed_integrated_first=v_int1,
-                      boundaries=b, track=trk, rate_hz=rate, passes=passes, messages=messages)
+    return LapsResult(t_ns=t_ns, table=table, speed=speed.speed, speed_variance=speed.variance,
+                      track_position=trk.from_start(s_origin), distance=speed.distance, forward_accel=forward_accel,
+                      half_lap=half_lap, orientation=q, orientation_first=q_first, rpy=rpy, gyro_bias=bias,
+                      flags=flags, accel_world=accel_world, lateral_accel=lateral,
+                      speed_integrated=integrate_speed(t, forward_accel),
+                      speed_integrated_first=integrate_speed(t, forward_accel_first),
+                      boundaries=bounds, track=trk, rate_hz=rate, passes=passes, messages=messages)
 
 
 def _respect_gaps(b, gaps_s, max_gap_s, short_s=0.5):
