@@ -16,6 +16,8 @@ is given.
 """
 from __future__ import annotations
 
+import contextlib
+import itertools
 import time
 from dataclasses import dataclass, field
 
@@ -52,11 +54,13 @@ def capture(port: str, output, baud: int = 115200, duration_s: float | None = No
                             drain_timeout_s=drain_timeout_s)
     events = EventLog(params.max_events_per_kind)
     res = CaptureResult()
-    with StageWriter(output, command=command) as w:
+    reads = session.reads()
+    first = next(reads)         # opens the port: InputError, and no file, if it never appears
+    with contextlib.closing(reads), StageWriter(output, command=command) as w:
         stream = DeviceStream(w, params, events)
         rec = _Recorder(stream, events, params, port)
         last_flush = time.monotonic()
-        for r in session.reads():
+        for r in itertools.chain([first], reads):
             if r.kind == "connected":
                 rec.conn = r.conn
             elif r.kind == "data" and len(r.index):

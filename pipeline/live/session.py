@@ -50,6 +50,7 @@ median, 95th percentile and maximum go into the ``live`` metadata and the status
 from __future__ import annotations
 
 import collections
+import contextlib
 import itertools
 import struct
 import time
@@ -269,7 +270,7 @@ class LiveSession:
         reads = self.session.reads()
         first = next(reads)     # opens the port: InputError, and no file, if it never appears
         interrupted = False
-        with StageWriter(self.output, command=self.command) as sw:
+        with contextlib.closing(reads), StageWriter(self.output, command=self.command) as sw:
             self.w = AsyncWriter(sw)
             try:
                 self._loop(itertools.chain([first], reads))

@@ -93,6 +93,7 @@ def test_missing_port_is_a_clear_error(tmp_path):
     p = subprocess.run([sys.executable, "-m", "headmon.cli.main", "ingest", "--port", str(tmp_path / "nope"),
                         "-o", str(tmp_path / "o.mcap")], capture_output=True, text=True, timeout=30)
     assert p.returncode == 1 and "cannot open the serial port" in p.stderr and len(p.stderr.strip().splitlines()) == 2
+    assert list(tmp_path.iterdir()) == []        # no output, no temporary file
 
 
 def test_device_still_booting_gets_the_commands_again(tmp_path):
