@@ -13,7 +13,7 @@ from headmon.cli.common import FloatRange, echo, output_option, positive, progre
 @output_option("Output MCAP (fused.mcap): /orientation, /accel_world, /imu_filtered, /imu copied through.")
 @click.option("--method", type=click.Choice(["vqf", "complementary", "kalman"]), default="vqf", show_default=True,
               help="Orientation filter: vqf (VQF 2023, most accurate), complementary (thesis Fig. 2.3), "
-                   "kalman (thesis App. B).")
+                   "kalman (thesis App. B; the device's filter, schemas/kalman.md).")
 @click.option("--no-mag", is_flag=True, help="6-axis fusion (ignore the magnetometer; heading then drifts). "
                                               "Default: 9-axis.")
 @click.option("--offline", is_flag=True, help="Acausal offline VQF (uses future samples; recorded sessions "
@@ -21,6 +21,10 @@ from headmon.cli.common import FloatRange, echo, output_option, positive, progre
 @click.option("--noise", "noise_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="noise.json from `headmon calibrate noise`: sets the Kalman filter's process noise "
                    "(--method kalman only; other methods ignore it, with a warning). Default: built-in figures.")
+@click.option("--kalman-tilt", type=click.Choice(["euler", "thesis"]), default="euler", show_default=True,
+              help="--method kalman: roll/pitch from the accelerometer as exact Euler angles (atan2) or as "
+                   "thesis eqs. 11-12 print them (the device's COMPUTE_ORIENTATION has the same choice; "
+                   "schemas/kalman.md).")
 @click.option("--declination-deg", type=FloatRange(-180, 180), default=0.0, show_default=True,
               help="Magnetic declination, degrees east: 9-axis heading to true north (0: magnetic north).")
 @click.option("--rate-hz", type=positive(), default=None,
@@ -41,7 +45,7 @@ from headmon.cli.common import FloatRange, echo, output_option, positive, progre
               help="Gaps in time or sample index longer than this (s) restart the filter.")
 @click.option("--batch-size", type=click.IntRange(min=1), default=1_000_000, show_default=True,
               help="Samples per processing batch (memory vs. speed).")
-def fuse(input, output, method, no_mag, offline, noise_path, declination_deg, rate_hz, tau_acc, tau_mag, fir_order, fir_beta,
+def fuse(input, output, method, no_mag, offline, noise_path, kalman_tilt, declination_deg, rate_hz, tau_acc, tau_mag, fir_order, fir_beta,
          fir_cutoff_hz, fir_mode, max_gap_s, batch_size):
     """IMU.mcap -> FUSED.mcap: head orientation (sensor-to-ENU), gyro bias, flags,
     FIR-filtered IMU and gravity-free ENU acceleration.
@@ -62,7 +66,7 @@ def fuse(input, output, method, no_mag, offline, noise_path, declination_deg, ra
 
     params = FuseParams(method=method, use_mag=not no_mag, offline=offline, declination_deg=declination_deg, rate_hz=rate_hz, tau_acc_s=tau_acc,
                         tau_mag_s=tau_mag, fir_order=fir_order, fir_beta=fir_beta, fir_cutoff_hz=fir_cutoff_hz,
-                        fir_mode=fir_mode, max_gap_s=max_gap_s)
+                        fir_mode=fir_mode, max_gap_s=max_gap_s, kalman_tilt=kalman_tilt)
     noise = load_noise(noise_path) if noise_path else None
     command = "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon fuse"
     with progress(length=100, label="fusing") as bar:

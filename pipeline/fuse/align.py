@@ -7,13 +7,29 @@ project later measurements onto the world frame.
 
 Frames here (see ``headmon.quat``): sensor FLU, world ENU, intrinsic z-y'-x'' angles,
 ``q = Rz(yaw) Ry(pitch) Rx(roll)`` -- i.e. ``R = Rz(gamma) Ry(beta) Rx(alpha)`` with the
-thesis's eqs. (17)-(19). The thesis writes eqs. (11)-(12) for its own board axes; in FLU,
-with the full-range ``atan2`` instead of ``atan`` of a ratio, they read
+thesis's eqs. (17)-(19).
 
-- roll  ``alpha = atan2(a_y, a_z)``                       (eq. 11 in FLU)
-- pitch ``beta  = atan2(-a_x, sqrt(a_y^2 + a_z^2))``      (eq. 12 in FLU; + = nose down)
+Roll and pitch: the thesis prints ``roll = atan(A_x / sqrt(A_y^2 + A_z^2))`` (eq. 11) and
+``pitch = atan(A_y / sqrt(A_x^2 + A_z^2))`` (eq. 12) for its board axes. Reading its A_x as
+the lateral axis (our y) and A_y as the forward axis (our x) -- our inference, from roll and
+pitch being rotations about the forward and lateral axes -- they are, in FLU,
 
-and eqs. (13)-(14) (de-rotating the magnetometer by roll and pitch) become
+- eq. (11) ``roll  = atan(a_y / sqrt(a_x^2 + a_z^2))``
+- eq. (12) ``pitch = atan(-a_x / sqrt(a_y^2 + a_z^2))`` (sign: + = nose down)
+
+each the angle of one axis to the horizontal (:func:`roll_pitch_thesis`). Our default
+(:func:`roll_pitch_from_accel`) is **not** eq. (11) as printed but the exact z-y'-x'' angles
+of the gravity direction, with the full-range ``atan2``:
+
+- roll  ``alpha = atan2(a_y, a_z)``                       (the Euler roll; differs from eq. 11)
+- pitch ``beta  = atan2(-a_x, sqrt(a_y^2 + a_z^2))``      (eq. 12 in FLU, identical)
+
+The two rolls agree when either angle is small and differ by about 4 deg at roll = pitch =
+30 deg; eq. (11) is also limited to +-90 deg. The Euler form is what the quaternion needs;
+the printed form is offered where the thesis's tilt is reproduced (``fuse --method kalman
+--kalman-tilt thesis`` and the firmware's filter, ``schemas/kalman.md``).
+
+Eqs. (13)-(14) (de-rotating the magnetometer by roll and pitch) become
 ``m_h = Ry(beta) Rx(alpha) m``; the heading of eqs. (15)-(16) -- compass degrees from
 north, clockwise, ``gamma = 90 - atan(M'x/M'y)`` with the quadrant fixed by the sign of
 M'y -- is ``atan2`` in one line. We return the ENU yaw (counter-clockwise from east, the
@@ -33,12 +49,34 @@ GRAVITY_ENU = np.array([0.0, 0.0, -Q.GRAVITY])  # gravity; an accelerometer at r
 
 
 def roll_pitch_from_accel(acc):
-    """Roll and pitch (rad) from specific force (..., 3) in FLU (thesis eqs. 11-12)."""
+    """Roll and pitch (rad) from specific force (..., 3) in FLU: the exact z-y'-x'' angles.
+
+    Pitch is thesis eq. (12); roll is ``atan2(a_y, a_z)``, *not* eq. (11) as printed (that is
+    :func:`roll_pitch_thesis`); see the module docstring.
+    """
     acc = np.asarray(acc, dtype=float)
     ax, ay, az = acc[..., 0], acc[..., 1], acc[..., 2]
     roll = np.arctan2(ay, az)
     pitch = np.arctan2(-ax, np.hypot(ay, az))
     return roll, pitch
+
+
+def roll_pitch_thesis(acc):
+    """Roll and pitch (rad) by thesis eqs. (11)-(12) as printed, in FLU.
+
+    ``roll = atan(a_y / sqrt(a_x^2 + a_z^2))``, ``pitch = atan(-a_x / sqrt(a_y^2 + a_z^2))``:
+    each axis' angle to the horizontal, both within +-90 deg. The pitch equals
+    :func:`roll_pitch_from_accel`'s; the roll is not the z-y'-x'' roll once both angles are large.
+    """
+    acc = np.asarray(acc, dtype=float)
+    ax, ay, az = acc[..., 0], acc[..., 1], acc[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        roll = np.arctan(ay / np.hypot(ax, az))
+        pitch = np.arctan(-ax / np.hypot(ay, az))
+    return roll, pitch
+
+
+TILT_FORMS = {"euler": roll_pitch_from_accel, "thesis": roll_pitch_thesis}
 
 
 def tilt_compensated_yaw(mag, roll, pitch):

@@ -40,8 +40,8 @@ from headmon import quat as Q
 from headmon.errors import ConfigError, DegenerateInput, check_number
 from headmon.fuse import fir as F
 from headmon.fuse.align import gravity_free, initial_orientation
-from headmon.fuse.methods import (ComplementaryEstimator, KalmanEstimator, KalmanNoise, VqfEstimator,
-                                  vqf_offline)
+from headmon.fuse.methods import (KALMAN_TILTS, ComplementaryEstimator, KalmanEstimator, KalmanNoise,
+                                  VqfEstimator, vqf_offline)
 
 FLAG_REST = 1
 FLAG_MAG_REJECTED = 2
@@ -49,6 +49,9 @@ FLAG_INIT = 4
 FLAG_INVALID = 8
 
 METHODS = ("vqf", "complementary", "kalman")
+# estimators that start from their own first samples (VQF; the Kalman filter as schemas/kalman.md
+# defines it, like the device); the others start from the alignment of the first init_s seconds
+SELF_STARTING = (VqfEstimator, KalmanEstimator)
 
 
 @dataclass(frozen=True)
@@ -70,6 +73,8 @@ class FuseParams:
     comp_tau_acc_s: float = 1.0
     comp_tau_mag_s: float = 5.0
     kalman_noise: KalmanNoise = KalmanNoise()
+    # Kalman roll/pitch from the accelerometer: "euler" (atan2, exact) or "thesis" (eqs. 11-12 as printed)
+    kalman_tilt: str = "euler"
     # FIR (thesis §4.5.1): order M (even), Kaiser beta, cut-off (-6 dB point), mode
     fir_order: int = F.THESIS_ORDER
     fir_beta: float = F.THESIS_BETA
@@ -87,6 +92,8 @@ class FuseParams:
             raise ConfigError(f"unknown fuse method {self.method!r}: use one of {', '.join(METHODS)}")
         if self.offline and self.method != "vqf":
             raise ConfigError(f"--offline is available for --method vqf only (got {self.method})")
+        if self.kalman_tilt not in KALMAN_TILTS:
+            raise ConfigError(f"Kalman tilt form {self.kalman_tilt!r} is not one of {', '.join(KALMAN_TILTS)}")
         if self.fir_mode not in F.MODES:
             raise ConfigError(f"FIR mode {self.fir_mode!r} is not one of {', '.join(F.MODES)}")
         # messages name the `headmon fuse` options (the library field in parentheses where
@@ -185,7 +192,9 @@ def _make_estimator(p: FuseParams, ts):
         return VqfEstimator(ts, p.use_mag, p.vqf_kwargs())
     if p.method == "complementary":
         return ComplementaryEstimator(ts, p.use_mag, p.comp_tau_acc_s, p.comp_tau_mag_s)
-    return KalmanEstimator(ts, p.use_mag, p.kalman_noise)
+    # schemas/kalman.md: the FIR of §4.5.1 (causal, as on the device) on accelerometer and magnetometer
+    taps = F.kaiser_taps(p.fir_order, p.fir_beta, p.fir_cutoff_hz, 1.0 / ts)
+    return KalmanEstimator(ts, p.use_mag, p.kalman_noise, taps=taps, tilt=p.kalman_tilt)
 
 
 def _cat(parts, width, dtype=float):
@@ -397,7 +406,7 @@ class Fuser:
         first ``init_s`` seconds (eqs. 11-16), so after a (re)start their rows are held back
         until that window is complete (or the segment ends): the result never depends on how
         the stream was cut into batches."""
-        if isinstance(self._est, VqfEstimator):
+        if isinstance(self._est, SELF_STARTING):
             return self._online_process(t, idx, gyr, acc, mg, valid, restart)
         parts = []
         if restart:
@@ -425,7 +434,7 @@ class Fuser:
             self._est.reset()
             self._q_hold = np.full(4, np.nan)
             self._b_hold = np.zeros(3)
-            if not isinstance(self._est, VqfEstimator):  # VQF initialises itself from the first samples
+            if not isinstance(self._est, SELF_STARTING):
                 q0 = self._initial_q(gyr, acc, mg, valid)
                 if q0 is not None:
                     self._est.set_initial(q0)

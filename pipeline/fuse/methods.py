@@ -16,7 +16,8 @@ zero.
   motion, magnetic disturbance detection and rejection. The default method.
 - :func:`vqf_offline`: VQF's acausal offline variant (``vqf.offlineVQF``) for recorded data.
 - :class:`ComplementaryEstimator`: thesis §2.3.3, Figure 2.3.
-- :class:`KalmanEstimator`: thesis §4.5.2 eqs. (25)-(26) and Appendix B.
+- :class:`KalmanEstimator`: thesis §4.5.2 eqs. (25)-(26) and Appendix B, as defined in
+  ``schemas/kalman.md`` (the device's filter too).
 
 Units: rad/s, m/s^2, microtesla (only directions and the field's norm/dip matter).
 """
@@ -28,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from headmon import quat as Q
-from headmon.fuse.align import initial_orientation, roll_pitch_from_accel, tilt_compensated_yaw
+from headmon.fuse.align import initial_orientation, tilt_compensated_yaw
 
 # --------------------------------------------------------------------------------------
 # VQF
@@ -82,20 +83,6 @@ def vqf_offline(gyr, acc, mag, ts_s, params=None):
 
 def _empty_out():
     return {"q": np.empty((0, 4)), "bias": np.empty((0, 3)), "rest": np.empty(0, bool), "mag_dist": np.empty(0, bool)}
-
-
-def _measured_angles(acc, mag, use_mag):
-    """Per-sample roll, pitch (eqs. 11-12) and tilt-compensated yaw (eqs. 13-16) or NaN yaw."""
-    roll, pitch = roll_pitch_from_accel(acc)
-    no_acc = np.all(np.asarray(acc) == 0, axis=1)  # all-zero rows: no accelerometer update
-    roll = np.where(no_acc, np.nan, roll)
-    pitch = np.where(no_acc, np.nan, pitch)
-    if use_mag and mag is not None:
-        yaw = tilt_compensated_yaw(mag, roll, pitch)
-        yaw = np.where(np.all(np.asarray(mag) == 0, axis=1), np.nan, yaw)
-    else:
-        yaw = np.full(len(acc), np.nan)
-    return roll, pitch, yaw
 
 
 # --------------------------------------------------------------------------------------
@@ -197,22 +184,21 @@ class ComplementaryEstimator:
 
 @dataclass(frozen=True)
 class KalmanNoise:
-    """Noise figures of the thesis's Kalman filter (Appendix B), continuous-time.
+    """Noise figures of the Kalman filter (Appendix B as read in ``schemas/kalman.md``).
 
-    Appendix B fills Q with the accelerometer noise variances aX, aY, aZ on the angle
-    states and the gyro noise variances gX, gY, gZ on the bias states (off-diagonal
-    gX*dt^2), and R with the variances of the accelerometer and magnetometer angles. Those
-    per-step numbers only make sense at the thesis's 100 Hz and in its units; we keep the
-    structure and scale by the sample period: per step, Q_angle = angle_rw_rad2_s * dt,
-    Q_bias = bias_rw_rad2_s3 * dt, Q_cross = Q_bias * dt^2 (Appendix B's gX*dt^2, mirrored so
-    Q is a covariance: the printed Q is not symmetric). Defaults are physically sized for a
-    consumer MEMS IMU on a moving head; ``calibrate noise`` figures can replace them.
+    Q per step = [[q_a, q_c], [q_c, q_b]] per axis with q_a = angle_rw_rad2_s * dt,
+    q_b = bias_rw_rad2_s3 * dt, q_c = q_b * dt^2 (Appendix B's gX*dt^2, mirrored: the printed
+    Q is not symmetric). Appendix B's figures are per step at 100 Hz; these are per second
+    so another rate means the same filter. R = diag(acc, acc, mag) (the printed R's stray
+    "1" is a typo; see schemas/kalman.md). The defaults are the device's (the same numbers in
+    ``firmware/device/src/dsp.rs``, ``KfNoise::DEFAULT``); ``calibrate noise`` figures can
+    replace the process noise.
     """
 
-    angle_rw_rad2_s: float = 1e-4  # angle process noise (gyro noise + model error), rad^2/s
+    angle_rw_rad2_s: float = 1e-5  # angle process noise (gyro noise + model error), rad^2/s
     bias_rw_rad2_s3: float = 1e-8  # gyro bias random walk, (rad/s)^2/s
-    acc_angle_var_rad2: float = 0.03  # R: roll/pitch from the accelerometer, incl. motion, rad^2
-    mag_angle_var_rad2: float = 0.1  # R: heading from the magnetometer, rad^2
+    acc_angle_var_rad2: float = 0.2  # R: roll/pitch from the (FIR-filtered) accelerometer, rad^2
+    mag_angle_var_rad2: float = 1.0  # R: heading from the (FIR-filtered) magnetometer, rad^2
 
     def __post_init__(self):
         from headmon.errors import check_number
@@ -222,53 +208,55 @@ class KalmanNoise:
 
 
 def _wrap(a):
-    return (a + math.pi) % (2 * math.pi) - math.pi
+    """Wrap to (-pi, pi] (as the device's ``wrap_pi``)."""
+    a = math.fmod(a + math.pi, 2 * math.pi)
+    if a <= 0:
+        a += 2 * math.pi
+    return a - math.pi
+
+
+KALMAN_TILTS = ("euler", "thesis")
+KALMAN_P0 = (0.1, 0.0, 1e-4)  # initial (p00, p01, p11) per axis: rad^2, -, (rad/s)^2
+KALMAN_BIAS_CLIP_RAD_S = 0.035
 
 
 class KalmanEstimator:
-    """The thesis's 6-state Kalman filter: x = [th_x b_x th_y b_y th_z b_z] (eq. 26).
+    """The orientation Kalman filter of thesis §4.5.2 (eqs. 25-26) and Appendix B, exactly as
+    ``schemas/kalman.md`` defines it -- the same filter as the device's COMPUTE_ORIENTATION
+    mode (``firmware/device/src/dsp.rs``, ``OrientationKf``; agreement tested end to end).
 
-    Predict (eq. 25, Appendix B's A and B): ``th += (omega - b) dt``, using only the gyro;
-    correct with H = [angles] by roll/pitch from the accelerometer (eqs. 11-12) and the
-    tilt-compensated magnetic heading (eqs. 13-16; tilt from the filter's own roll and
-    pitch, not the accelerometer's, so linear acceleration does not corrupt the heading). The angles are the thesis's
-    roll/pitch/yaw (z-y'-x''), output as a quaternion.
-
-    Our reading of Appendix B (documented choices):
-
-    - R is printed with a stray "1" at row 2, column 3 (pitch-heading). A measurement
-      covariance must be symmetric, and 1 rad^2 of correlation between the accelerometer's
-      pitch and the magnetometer's heading would dwarf both variances; it is a typo. R is
-      diagonal: diag(accAngleNoise, accAngleNoise, magAngleNoise).
-    - With A, Q and R block-diagonal the filter is three independent 2-state filters (angle
-      and bias per axis), which is how it is implemented.
-    - Q's printed off-diagonal is one-sided; it is mirrored (see :class:`KalmanNoise`).
-    - Eq. (25) adds body rates to Euler angles, exact only near level. With
-      ``euler_rates=True`` (default) the body rates are first mapped to z-y'-x'' angle rates
-      with the current estimate (identical to eq. 25 near level); the bias states are
-      then the bias of those angle rates (reported as the sensor-frame bias, which they
-      equal near level). Innovations of roll and yaw are wrapped to (-pi, pi] so heading
-      wrap-around does not kick the filter, and a pitch passing +-90 deg is re-expressed in
-      the canonical range (roll + pi, pi - pitch, yaw + pi) so the accelerometer's
-      |pitch| <= 90 deg measurement stays comparable. Near pitch +-90 deg roll and yaw are
-      ill-defined (gimbal lock) and this filter is inaccurate there -- one reason it is not
-      the default.
-    - Without a magnetometer (6-axis) the heading is not corrected (H has two rows).
-    - The bias states are clipped to +-``bias_clip_rad_s`` (default 2 deg/s, VQF's
-      ``biasClip``): fast rotations near gimbal lock otherwise push model error into them
-      and the filter stays wrong long after the motion ends.
+    In short: the accelerometer and magnetometer through the causal Kaiser FIR of §4.5.1
+    (``taps``; the gyroscope is not filtered); state x = [th_x b_x th_y b_y th_z b_z]
+    (eq. 26) as three 2-state filters (A, Q, R are block-diagonal; R's stray "1" is a typo);
+    prediction th += (u - b) dt (eq. 25 with the body rates mapped to z-y'-x'' angle rates);
+    correction by roll/pitch from the accelerometer (``tilt="euler"``: atan2, the exact
+    Euler angles, default; ``tilt="thesis"``: eqs. 11-12 as printed) and the heading
+    tilt-compensated (eqs. 13-16) with the filter's own just-corrected roll and pitch.
+    Initialised from the first sample (the filter starts itself: :meth:`set_initial` is not
+    used by ``headmon fuse``). Near pitch +-90 deg roll and yaw are ill-defined (gimbal lock)
+    and this filter is inaccurate there -- one reason it is not the default method.
     """
 
-    def __init__(self, ts_s, use_mag=True, noise=KalmanNoise(), euler_rates=True, bias_clip_rad_s=0.035):
+    def __init__(self, ts_s, use_mag=True, noise=KalmanNoise(), taps=None, tilt="euler",
+                 bias_clip_rad_s=KALMAN_BIAS_CLIP_RAD_S):
+        from headmon.fuse import fir as F
+        from headmon.fuse.align import TILT_FORMS
+        if tilt not in KALMAN_TILTS:
+            raise ValueError(f"Kalman tilt form {tilt!r} is not one of {', '.join(KALMAN_TILTS)}")
         self.bias_clip_rad_s = float(bias_clip_rad_s)
         self.ts_s = float(ts_s)
         self.use_mag = bool(use_mag)
         self.noise = noise
-        self.euler_rates = bool(euler_rates)
+        self.tilt = tilt
+        self._tilt_fn = TILT_FORMS[tilt]
+        if taps is None:
+            taps = F.kaiser_taps(rate_hz=1.0 / self.ts_s)
+        self.taps = np.asarray(taps, dtype=float)
+        self._fir_acc = F.FirFilter(self.taps)
+        self._fir_mag = F.FirFilter(self.taps)
         dt = self.ts_s
-        qa = noise.angle_rw_rad2_s * dt
         qb = noise.bias_rw_rad2_s3 * dt
-        self.Qm = (qa, qb * dt * dt, qb)  # (Q00, Q01 = Q10, Q11)
+        self.Qm = (noise.angle_rw_rad2_s * dt, qb * dt * dt, qb)  # (Q00, Q01 = Q10, Q11)
         self.R = (noise.acc_angle_var_rad2, noise.acc_angle_var_rad2, noise.mag_angle_var_rad2)
         self.x = None  # [[angle, bias] * 3]
         self.P = None  # per axis (p00, p01, p11)
@@ -276,53 +264,71 @@ class KalmanEstimator:
     def reset(self):
         self.x = None
         self.P = None
+        self._fir_acc.reset()
+        self._fir_mag.reset()
 
     def set_initial(self, q0):
-        """Start from ``q0`` (e.g. the initial alignment of eqs. 11-16) instead of the first sample."""
+        """Start from ``q0`` instead of the first sample (not part of schemas/kalman.md)."""
         rpy0 = Q.to_rpy(q0)
         self.x = [[float(rpy0[i]), 0.0] for i in range(3)]
-        self.P = [[0.1, 0.0, 1e-4] for _ in range(3)]
+        self.P = [list(KALMAN_P0) for _ in range(3)]
+
+    def _filtered(self, fir, x, present):
+        """FIR over the rows that hold a measurement (absent rows stay absent: NaN)."""
+        out = np.full(x.shape, np.nan)
+        if present.any():
+            out[present] = fir.update(x[present])
+        return out
 
     def update(self, gyr, acc, mag=None):
         n = len(gyr)
         if n == 0:
             return _empty_out()
         use_mag = self.use_mag and mag is not None
-        roll_m, pitch_m, yaw_m = _measured_angles(acc, mag, use_mag)
+        G = np.asarray(gyr, dtype=float)
+        A = np.asarray(acc, dtype=float)
+        Af = self._filtered(self._fir_acc, A, ~np.all(A == 0, axis=1))
+        roll_m, pitch_m = self._tilt_fn(Af)
+        if use_mag:
+            Mr = np.asarray(mag, dtype=float)
+            Mg = self._filtered(self._fir_mag, Mr, ~np.all(Mr == 0, axis=1))
+        else:
+            Mg = np.full((n, 3), np.nan)
+        start = 0
+        rpy = np.empty((n, 3))
+        bias = np.empty((n, 3))
         if self.x is None:
-            rpy0 = Q.to_rpy(initial_orientation(acc[:1], mag[:1] if use_mag else None))
-            self.x = [[float(rpy0[i]), 0.0] for i in range(3)]
-            self.P = [[0.1, 0.0, 1e-4] for _ in range(3)]
+            if np.isnan(roll_m[0]):
+                raise ValueError("the Kalman filter starts from its first sample's accelerometer, which is all zero")
+            yaw0 = 0.0
+            if not np.isnan(Mg[0, 0]):
+                yaw0 = float(tilt_compensated_yaw(Mg[0], roll_m[0], pitch_m[0]))
+            self.x = [[float(roll_m[0]), 0.0], [float(pitch_m[0]), 0.0], [_wrap(yaw0), 0.0]]
+            self.P = [list(KALMAN_P0) for _ in range(3)]
+            rpy[0] = [v[0] for v in self.x]
+            bias[0] = 0.0
+            start = 1
         dt = self.ts_s
         q00, q01, q11 = self.Qm
         R = self.R
-        G = np.asarray(gyr, dtype=float)
-        Mg = np.asarray(mag, dtype=float) if use_mag else None
-        meas = np.stack([roll_m, pitch_m, yaw_m], axis=1)
-        rpy = np.empty((n, 3))
-        bias = np.empty((n, 3))
         x, P = self.x, self.P
-        sin, cos, isnan = math.sin, math.cos, math.isnan
-        er = self.euler_rates
+        sin, cos, isnan, atan2 = math.sin, math.cos, math.isnan, math.atan2
         bclip = self.bias_clip_rad_s
-        for k in range(n):
+        for k in range(start, n):
             p, qq, r = G[k]
-            if er:
-                phi, th = x[0][0], x[1][0]
-                cth = cos(th)
-                if abs(cth) < 1e-3:
-                    cth = math.copysign(1e-3, cth)
-                sp, cp = sin(phi), cos(phi)
-                tth = sin(th) / cth
-                u = (p + sp * tth * qq + cp * tth * r, cp * qq - sp * r, (sp * qq + cp * r) / cth)
-            else:
-                u = (p, qq, r)
-            mk = meas[k]
-            th = x[1][0] + u[1] * dt
-            if abs(th) > 0.5 * math.pi:
-                # the same orientation in the canonical angle range |pitch| <= 90 deg:
-                # (roll, pitch, yaw) == (roll + pi, pi - pitch, yaw + pi)
-                x[1][0] = math.copysign(math.pi, th) - x[1][0]
+            # body rates -> z-y'-x'' angle rates with the estimate before the step
+            phi, th = x[0][0], x[1][0]
+            cth = cos(th)
+            if abs(cth) < 1e-3:
+                cth = math.copysign(1e-3, cth)
+            sp, cp = sin(phi), cos(phi)
+            tth = sin(th) / cth
+            u = (p + (sp * qq + cp * r) * tth, cp * qq - sp * r, (sp * qq + cp * r) / cth)
+            thp = x[1][0] + (u[1] - x[1][1]) * dt
+            if abs(thp) > 0.5 * math.pi:
+                # the same orientation in the canonical range |pitch| <= 90 deg:
+                # (roll, pitch, yaw) == (roll + pi, +-pi - pitch, yaw + pi)
+                x[1][0] = math.copysign(math.pi, thp) - x[1][0]
                 x[0][0] = _wrap(x[0][0] + math.pi)
                 x[2][0] = _wrap(x[2][0] + math.pi)
                 u = (u[0], -u[1], u[2])
@@ -334,17 +340,19 @@ class KalmanEstimator:
                 p00 = Pi[0] - dt * 2 * Pi[1] + dt * dt * Pi[2] + q00
                 p01 = Pi[1] - dt * Pi[2] + q01
                 p11 = Pi[2] + q11
-                y = mk[i]
-                if i == 2 and use_mag:
-                    # eqs. (13)-(16) with the filter's own (just corrected) roll and pitch,
-                    # which, unlike the accelerometer's, are not thrown by linear acceleration
+                if i == 0:
+                    y = roll_m[k]
+                elif i == 1:
+                    y = pitch_m[k]
+                else:
                     mx, my, mz = Mg[k]
-                    if mx != 0 or my != 0 or mz != 0:
-                        sr, cr = sin(x[0][0]), cos(x[0][0])
-                        sp_, cp_ = sin(x[1][0]), cos(x[1][0])
-                        y = math.atan2(cp_ * mx + sp_ * (sr * my + cr * mz), cr * my - sr * mz)
-                    else:
+                    if isnan(mx):
                         y = math.nan
+                    else:
+                        # eqs. (13)-(16) with the filter's own, just corrected roll and pitch
+                        sr, cr = sin(x[0][0]), cos(x[0][0])
+                        sq, cq = sin(x[1][0]), cos(x[1][0])
+                        y = atan2(cq * mx + sq * (sr * my + cr * mz), cr * my - sr * mz)
                 if not isnan(y):
                     inn = y - a
                     if i != 1:

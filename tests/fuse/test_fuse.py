@@ -79,7 +79,9 @@ def test_accuracy_against_synthetic_truth(synth, p):
     tot, head, incl = Q.heading_inclination_error(q, synth.q_true)
     sl = slice(500, None)
     # stated accuracy on this synthetic stream (3 turns/min of yaw, +-40 deg nods, 0.5 m/s^2)
-    limits = {"vqf": (1.0, 0.3), "complementary": (2.0, 1.0), "kalman": (2.0, 1.0)}[p.method]
+    # kalman: its measured angles come through the thesis's FIR, 140 ms late (schemas/kalman.md),
+    # 2.5 deg of heading lag at this stream's 18 deg/s of turning
+    limits = {"vqf": (1.0, 0.3), "complementary": (2.0, 1.0), "kalman": (2.5, 1.0)}[p.method]
     lim_total = limits[0] if p.use_mag else 15.0
     assert rmse_deg(incl[sl]) < limits[1], p
     assert rmse_deg(tot[sl]) < lim_total, p
