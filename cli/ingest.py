@@ -90,6 +90,8 @@ def ingest(sources, output, fmt, strict, start_time, session_id, columns, rate_h
             extra += f", {ls['skipped_files']} file(s) skipped"
     elif rep.format == "serial":
         extra = f", {ls['crc_errors']} CRC errors, {ls['bytes_skipped']} bytes skipped"
+        if rep.orientation_samples:
+            extra += f"; {rep.orientation_samples:,} device orientation samples (/device_orientation)"
     echo(f"{output}: {rep.samples:,} samples from {len(rep.files)} {rep.format} file(s); "
          f"{gaps} gaps ({miss} samples missing){extra}")
 

@@ -211,6 +211,43 @@ class DeviceStream:
         return int(sample_times_ns(np.array([index]), self.start_time_ns, self.rate_mhz)[0])
 
 
+class DeviceOrientationStream:
+    """Write the device's own orientation (ORIENTATION packets, COMPUTE_ORIENTATION mode) as
+    ``/device_orientation``, timed like ``/imu`` by the sample stream's descriptor and start time.
+
+    Samples are written in stream order; one whose index is not after the last written (a
+    repeated or late packet) is not written again but counted (``out_of_order``). Gaps stay gaps.
+    """
+
+    def __init__(self, writer, stream: DeviceStream):
+        self.w = writer
+        self.stream = stream
+        self.written = 0
+        self.out_of_order = 0
+        self._last: int | None = None    # last written index, unwrapped
+
+    def push(self, idx_u32, q14):
+        if not len(idx_u32):
+            return
+        # unwrap the u32 counter: each step taken as the shortest signed step from the one before
+        prev = self._last if self._last is not None else int(idx_u32[0])
+        d = np.diff(np.concatenate([[prev & 0xFFFFFFFF], idx_u32.astype(np.int64)]))
+        idx = prev + np.cumsum(((d + (1 << 31)) & 0xFFFFFFFF) - (1 << 31))
+        # keep strictly increasing indices only (repeats and late packets are counted)
+        run_max = np.maximum.accumulate(np.concatenate([[self._last if self._last is not None else -1], idx]))[:-1]
+        keep = idx > run_max
+        self.out_of_order += int(np.count_nonzero(~keep))
+        idx, q14 = idx[keep], q14[keep]
+        if not len(idx):
+            return
+        self.stream._locked = True   # the start time and descriptor are now in use
+        t = sample_times_ns(idx, self.stream.start_time_ns, self.stream.rate_mhz)
+        self.w.write("/device_orientation", "DeviceOrientation", t, sample_index=(idx & 0xFFFFFFFF).astype(np.uint32),
+                     orientation=q14.astype(np.float64) / 16384.0)
+        self.written += len(idx)
+        self._last = int(idx[-1])
+
+
 class AsyncWriter:
     """Run a StageWriter's calls in a worker thread, in order, so that decoding the next chunk
     overlaps encoding and compressing the last one (zstd and most numpy work release the GIL).
@@ -270,6 +307,7 @@ class _Report:
     format: str
     files: list = field(default_factory=list)
     samples: int = 0
+    orientation_samples: int = 0   # /device_orientation rows (orientation-mode captures)
     link_stats: dict = field(default_factory=dict)
     device: dict = field(default_factory=dict)
     messages: list = field(default_factory=list)   # human-readable notes for the CLI
@@ -380,7 +418,7 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
         finally:
             w.join()
         w = sw
-        if report.samples == 0:
+        if report.samples == 0 and report.orientation_samples == 0:
             report.messages.append(f"no samples found in {', '.join(str(s) for s in sources)} "
                                    f"(read as {fmt}; see the link statistics, or force another --format)")
         events.finalise(report.device.get("end_time_ns") or 0)
@@ -524,6 +562,7 @@ def _sd_chunks(p, params, events, stream):
 
 def _ingest_serial(files, w, params, events, report):
     stream = DeviceStream(w, params, events)
+    orient = DeviceOrientationStream(w, stream)
     readers = []
     desc_source, start_src = "assumed default (no DEVICE_INFO in the capture)", None
     for path in files:
@@ -548,6 +587,7 @@ def _ingest_serial(files, w, params, events, report):
                         "default epoch (no TIME_SYNC_REPLY in the capture; pass --start-time)"
             _link_events(reader, events, stream, path)
             stream.push(idx, raw)
+            orient.push(*reader.take_orientation())
         _link_events(reader, events, stream, path, final=True)
     n_bytes = sum(r.dec.stats.bytes_in for r in readers)
     if sum(r.dec.stats.frames for r in readers) == 0:
@@ -562,7 +602,10 @@ def _ingest_serial(files, w, params, events, report):
             "pass --start-time TIME (Unix time of sample index 0), or ingest the session's SD logs (their header "
             "holds the start time), or record with --port (which sends TIME_SYNC)")
     report.link_stats = _serial_stats(readers, files, stream)
+    report.link_stats["device_orientation_written"] = orient.written
+    report.link_stats["device_orientation_out_of_order"] = orient.out_of_order
     report.samples = stream.written
+    report.orientation_samples = orient.written
     report.device = _device_meta(stream.descriptor, desc_source, stream.start_time_ns, start_src or "default epoch",
                                  end_time_ns=stream.last_t)
 
@@ -581,7 +624,7 @@ def _link_events(reader, events, stream, path, final=False):
 _SUM_KEYS = ("bytes_in", "frames", "frame_bytes", "skipped_bytes", "resyncs", "crc_errors", "length_errors",
              "unknown_type", "truncated_tail_bytes", "bad_payload", "lost_frames", "seq_jumps",
              "duplicate_frames", "out_of_order_frames",
-             "orientation_frames", "samples_decoded")
+             "orientation_frames", "orientation_samples", "samples_decoded")
 
 
 def _serial_stats(readers, files, stream) -> dict:
@@ -594,7 +637,8 @@ def _serial_stats(readers, files, stream) -> dict:
           "truncated_tail_bytes": total["truncated_tail_bytes"], "bad_payload": total["bad_payload"],
           "lost_frames": total["lost_frames"], "seq_jumps": total["seq_jumps"],
           "duplicate_frames": total["duplicate_frames"], "out_of_order_frames": total["out_of_order_frames"],
-          "orientation_frames": total["orientation_frames"], "samples_decoded": total["samples_decoded"]}
+          "orientation_frames": total["orientation_frames"], "orientation_samples": total["orientation_samples"],
+          "samples_decoded": total["samples_decoded"]}
     ls["first_problem"] = next(({"file": d["path"], "offset": d["first_problem_offset"]} for d in per
                                 if d["first_problem_offset"] is not None), None)
     ls.update(stream.tracker.to_dict())

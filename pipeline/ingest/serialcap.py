@@ -135,6 +135,9 @@ class LinkReader:
         self.lost_frames = 0
         self.seq_jumps = 0
         self.orientation_frames = 0
+        self.orientation_samples = 0
+        # ORIENTATION payloads decoded since the last take_orientation(): (first index, (n, 4) Q14)
+        self._orientation: list[tuple[int, np.ndarray]] = []
         self.acks: list[tuple[int, int]] = []           # (acked type, acked seq)
         self.errors: list[dict] = []
         self._last_seq: int | None = None
@@ -283,6 +286,18 @@ class LinkReader:
             self.acks.append((fields["acked_type"], fields["acked_seq"]))
         elif t == PacketType.ORIENTATION:
             self.orientation_frames += 1
+            q = np.frombuffer(f.payload, dtype="<i2", offset=5).reshape(-1, 4).astype(np.int16)
+            self.orientation_samples += len(q)
+            self._orientation.append((int(fields["first_sample_index"]), q))
+
+    def take_orientation(self):
+        """The ORIENTATION samples decoded since the last call, in stream order:
+        (sample_index u32 (N,), Q14 w, x, y, z int16 (N, 4))."""
+        parts, self._orientation = self._orientation, []
+        if not parts:
+            return np.zeros(0, np.uint32), np.zeros((0, 4), np.int16)
+        idx = np.concatenate([(first + np.arange(len(q))) & 0xFFFFFFFF for first, q in parts])
+        return idx.astype(np.uint32), np.concatenate([q for _, q in parts])
 
     def stats_dict(self) -> dict:
         s = self.dec.stats.to_dict()
@@ -291,7 +306,8 @@ class LinkReader:
                                for k, v in sorted(by_type.items())}
         s.update(bad_payload=self.bad_payload, lost_frames=self.lost_frames, seq_jumps=self.seq_jumps,
                  duplicate_frames=self.duplicate_frames, out_of_order_frames=self.out_of_order_frames,
-                 orientation_frames=self.orientation_frames, samples_decoded=self.samples)
+                 orientation_frames=self.orientation_frames, orientation_samples=self.orientation_samples,
+                 samples_decoded=self.samples)
         if self.last_status is not None:
             s["device_status"] = self.last_status
         if self.errors:

@@ -6,10 +6,11 @@
 //!   (eqs. 6–8): order M = 28 (29 taps), β = 4.11, cut-off 6 Hz at 100 Hz. The window-method
 //!   cut-off is the −6 dB point as in Matlab's `fir1`, gain normalised to 1 at DC. Group delay
 //!   M/2 = 14 samples = 140 ms, the delay the thesis's Figure 4.14 shows.
-//! * [`OrientationKf`]: the Kalman filter of thesis §4.5.2 / Appendix B: state
+//! * [`OrientationKf`]: the Kalman filter of thesis §4.5.2 / Appendix B as `schemas/kalman.md`
+//!   defines it for the device and `headmon fuse --method kalman` alike: state
 //!   `[θx, bx, θy, by, θz, bz]` (eq. 26), prediction from the gyroscope (eq. 25), correction by
 //!   roll/pitch from the accelerometer and tilt-compensated yaw from the magnetometer.
-use libm::{atan2f, cosf, fabsf, sinf, sqrtf};
+use libm::{atan2f, atanf, cosf, fabsf, sinf, sqrtf};
 
 /// Matrix + bias calibration of one triad, thesis eq. (4).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -180,14 +181,16 @@ impl<const C: usize> Fir<C> {
     }
 }
 
-/// Noise parameters of Appendix B: Q from the accelerometer (angle) and gyroscope (bias)
-/// variances, R from the variance of the accelerometer / magnetometer angles.
+/// Noise parameters of Appendix B as `schemas/kalman.md` reads them (the same numbers as
+/// `headmon.fuse.methods.KalmanNoise`): Q per step `[[qa, qc], [qc, qb]]` per axis with
+/// `qa = angle·Δt`, `qb = bias·Δt`, `qc = qb·Δt²` (the printed Q's one-sided `gX·Δt²`,
+/// mirrored: a covariance is symmetric); R = diag(acc, acc, mag).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KfNoise {
-    /// aX, aY, aZ: process noise on the angles, rad² per step.
-    pub angle: [f32; 3],
-    /// gX, gY, gZ: process noise on the biases, (rad/s)² per step.
-    pub bias: [f32; 3],
+    /// Angle process noise, rad²/s (Appendix B's aX, aY, aZ per second).
+    pub angle_rw: f32,
+    /// Gyroscope bias random walk, (rad/s)²/s (gX, gY, gZ per second).
+    pub bias_rw: f32,
     /// accAngleNoise, rad².
     pub acc_angle: f32,
     /// magAngleNoise, rad².
@@ -195,13 +198,13 @@ pub struct KfNoise {
 }
 
 impl KfNoise {
-    /// Defaults tuned on the synthetic motion (mean error ~1.6°): a gyro-dominated filter,
-    /// since the accelerometer and magnetometer angles arrive through the FIR, 140 ms late.
+    /// A gyro-dominated filter, since the accelerometer and magnetometer angles arrive through
+    /// the FIR, 140 ms late (schemas/kalman.md says how they were chosen).
     pub const DEFAULT: KfNoise = KfNoise {
-        angle: [1e-6; 3],
-        bias: [1e-9; 3],
+        angle_rw: 1e-5,
+        bias_rw: 1e-8,
         acc_angle: 0.2,
-        mag_angle: 0.2,
+        mag_angle: 1.0,
     };
 }
 
@@ -211,28 +214,44 @@ impl Default for KfNoise {
     }
 }
 
-/// The orientation Kalman filter of Appendix B.
-///
-/// A, B, H, Q and R of Appendix B are block-diagonal in (θ, bias) pairs, so the filter is run
-/// as three 2-state filters — the same arithmetic without the zero blocks (the stray `1` in
-/// the printed R at (2,3) is taken for a typo; R is diagonal). Q is used as printed, with
-/// its `g·Δt²` coupling term above the diagonal. Two changes a careful engineer makes today,
-/// both documented: the body rates `ω − b` are turned into Euler-angle rates before eq. (25)
-/// (the thesis's per-axis integration is exact only near level), and angle innovations are
-/// wrapped to (−π, π] so yaw does not jump at ±180°. Angles follow `headmon.quat.to_rpy`:
-/// `q = Rz(yaw)·Ry(pitch)·Rx(roll)`, sensor to ENU.
+/// How roll and pitch are measured from the accelerometer (schemas/kalman.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Tilt {
+    /// `atan2(a_y, a_z)`, `atan2(−a_x, √(a_y² + a_z²))`: the exact z-y′-x″ angles (default).
+    Euler,
+    /// Thesis eqs. (11)–(12) as printed, in FLU: `atan(a_y / √(a_x² + a_z²))`,
+    /// `atan(−a_x / √(a_y² + a_z²))`.
+    Thesis,
+}
+
+/// Initial covariance per axis (p00 rad², p01, p11 (rad/s)²).
+const P0: [f32; 3] = [0.1, 0.0, 1e-4];
+/// Bias states are clipped to ±2°/s (VQF's `biasClip`).
+pub const BIAS_CLIP: f32 = 0.035;
+
+/// The orientation Kalman filter of thesis §4.5.2 / Appendix B, exactly as `schemas/kalman.md`
+/// defines it (and `headmon fuse --method kalman` implements it; agreement is tested end to
+/// end through host-sim): three 2-state filters `[θ, b]` (A, Q, R are block-diagonal; the
+/// stray `1` of the printed R is a typo), prediction `θ += (u − b)Δt` with the body rates
+/// mapped to z-y′-x″ angle rates, correction by the accelerometer's roll/pitch ([`Tilt`]) and
+/// the heading tilt-compensated with the filter's own just-corrected roll and pitch. The
+/// inputs are the FIR-filtered accelerometer and magnetometer (the caller filters). Angles
+/// follow `headmon.quat.to_rpy`: `q = Rz(yaw)·Ry(pitch)·Rx(roll)`, sensor to ENU.
 #[derive(Clone, Debug)]
 pub struct OrientationKf {
     pub dt: f32,
     pub noise: KfNoise,
+    pub tilt: Tilt,
     /// θx, θy, θz = roll, pitch, yaw (rad).
     pub angle: [f32; 3],
-    /// Gyroscope bias estimates (rad/s).
+    /// Bias of the angle rates (rad/s).
     pub bias: [f32; 3],
-    p: [[[f32; 2]; 2]; 3],
+    /// Per axis (p00, p01 = p10, p11).
+    p: [[f32; 3]; 3],
     initialised: bool,
 }
 
+/// Wrap to (−π, π].
 fn wrap_pi(a: f32) -> f32 {
     let pi = core::f32::consts::PI;
     let mut a = a;
@@ -245,56 +264,65 @@ fn wrap_pi(a: f32) -> f32 {
     a
 }
 
-/// Roll and pitch (rad) of the gravity direction measured by an accelerometer at rest.
-pub fn accel_roll_pitch(a: [f32; 3]) -> (f32, f32) {
-    (
-        atan2f(a[1], a[2]),
-        atan2f(-a[0], sqrtf(a[1] * a[1] + a[2] * a[2])),
-    )
+/// Roll and pitch (rad) of the gravity direction measured by an accelerometer.
+pub fn accel_roll_pitch(a: [f32; 3], tilt: Tilt) -> (f32, f32) {
+    match tilt {
+        Tilt::Euler => (
+            atan2f(a[1], a[2]),
+            atan2f(-a[0], sqrtf(a[1] * a[1] + a[2] * a[2])),
+        ),
+        Tilt::Thesis => (
+            atanf(a[1] / sqrtf(a[0] * a[0] + a[2] * a[2])),
+            atanf(-a[0] / sqrtf(a[1] * a[1] + a[2] * a[2])),
+        ),
+    }
 }
 
-/// Tilt-compensated yaw (rad, ENU: 0 = x axis east, π/2 = north) from the magnetometer.
+/// Tilt-compensated yaw (rad, ENU: 0 = x axis east, π/2 = north) from the magnetometer,
+/// eqs. (13)–(16): `m_h = Ry(pitch)·Rx(roll)·m`, `yaw = atan2(m_h,x, m_h,y)`.
 pub fn mag_yaw(m: [f32; 3], roll: f32, pitch: f32) -> f32 {
     let (sr, cr, sp, cp) = (sinf(roll), cosf(roll), sinf(pitch), cosf(pitch));
-    // horizontal components: Ry(pitch)·Rx(roll)·m
-    let my = cr * m[1] - sr * m[2];
-    let mz = sr * m[1] + cr * m[2];
-    let mx = cp * m[0] + sp * mz;
-    core::f32::consts::FRAC_PI_2 - atan2f(my, mx)
+    atan2f(cp * m[0] + sp * (sr * m[1] + cr * m[2]), cr * m[1] - sr * m[2])
 }
 
 impl OrientationKf {
-    pub const fn new(dt: f32, noise: KfNoise) -> Self {
+    pub const fn new(dt: f32, noise: KfNoise, tilt: Tilt) -> Self {
         OrientationKf {
             dt,
             noise,
+            tilt,
             angle: [0.0; 3],
             bias: [0.0; 3],
-            p: [[[1.0, 0.0], [0.0, 1e-3]]; 3],
+            p: [P0; 3],
             initialised: false,
         }
     }
 
     pub fn reset(&mut self) {
-        *self = Self::new(self.dt, self.noise);
+        *self = Self::new(self.dt, self.noise, self.tilt);
     }
 
-    /// One step: gyro (rad/s), accel (m/s²), mag (any unit). Returns (roll, pitch, yaw).
+    /// One step: gyro (rad/s), FIR-filtered accel (m/s²) and mag (any unit). Returns (roll,
+    /// pitch, yaw).
     pub fn update(&mut self, gyro: [f32; 3], accel: [f32; 3], mag: [f32; 3]) -> [f32; 3] {
-        let (r_acc, p_acc) = accel_roll_pitch(accel);
-        let y_mag = mag_yaw(mag, r_acc, p_acc);
+        let (r_acc, p_acc) = accel_roll_pitch(accel, self.tilt);
         if !self.initialised {
-            self.angle = [r_acc, p_acc, wrap_pi(y_mag)];
+            // the first sample starts the filter; no filter estimate yet to tilt the heading with
+            self.angle = [r_acc, p_acc, wrap_pi(mag_yaw(mag, r_acc, p_acc))];
+            self.bias = [0.0; 3];
+            self.p = [P0; 3];
             self.initialised = true;
             return self.angle;
         }
         let dt = self.dt;
-        // prediction, eq. (25) with Euler-angle rates
-        let w = [
-            gyro[0] - self.bias[0],
-            gyro[1] - self.bias[1],
-            gyro[2] - self.bias[2],
+        let qb = self.noise.bias_rw * dt;
+        let (q00, q01, q11) = (self.noise.angle_rw * dt, qb * dt * dt, qb);
+        let r = [
+            self.noise.acc_angle,
+            self.noise.acc_angle,
+            self.noise.mag_angle,
         ];
+        // body rates -> z-y'-x'' angle rates with the estimate before the step
         let (sr, cr) = (sinf(self.angle[0]), cosf(self.angle[0]));
         let cp = cosf(self.angle[1]);
         let cp = if fabsf(cp) < 1e-3 {
@@ -303,41 +331,49 @@ impl OrientationKf {
             cp
         };
         let tp = sinf(self.angle[1]) / cp;
-        let rates = [
-            w[0] + (w[1] * sr + w[2] * cr) * tp,
-            w[1] * cr - w[2] * sr,
-            (w[1] * sr + w[2] * cr) / cp,
+        let (wx, wy, wz) = (gyro[0], gyro[1], gyro[2]);
+        let mut u = [
+            wx + (wy * sr + wz * cr) * tp,
+            wy * cr - wz * sr,
+            (wy * sr + wz * cr) / cp,
         ];
-        for k in 0..3 {
-            self.angle[k] = wrap_pi(self.angle[k] + rates[k] * dt);
-            // P = A P A^T + Q, A = [[1, -dt], [0, 1]]
-            let p = self.p[k];
-            let p00 = p[0][0] - dt * (p[1][0] + p[0][1]) + dt * dt * p[1][1] + self.noise.angle[k];
-            let p01 = p[0][1] - dt * p[1][1] + self.noise.bias[k] * dt * dt;
-            let p10 = p[1][0] - dt * p[1][1];
-            let p11 = p[1][1] + self.noise.bias[k];
-            self.p[k] = [[p00, p01], [p10, p11]];
+        let pitch_pred = self.angle[1] + (u[1] - self.bias[1]) * dt;
+        if fabsf(pitch_pred) > core::f32::consts::FRAC_PI_2 {
+            // the same orientation in the canonical range |pitch| <= 90 deg:
+            // (roll, pitch, yaw) == (roll + pi, +-pi - pitch, yaw + pi)
+            let pi = core::f32::consts::PI;
+            self.angle[1] = pi.copysign(pitch_pred) - self.angle[1];
+            self.angle[0] = wrap_pi(self.angle[0] + pi);
+            self.angle[2] = wrap_pi(self.angle[2] + pi);
+            u[1] = -u[1];
         }
-        // correction: z = (roll_acc, pitch_acc, yaw_mag), H picks the angles
-        let z = [r_acc, p_acc, y_mag];
-        let r = [
-            self.noise.acc_angle,
-            self.noise.acc_angle,
-            self.noise.mag_angle,
-        ];
         for k in 0..3 {
-            let p = self.p[k];
-            let innov = wrap_pi(z[k] - self.angle[k]);
-            let s = p[0][0] + r[k];
-            let k0 = p[0][0] / s;
-            let k1 = p[1][0] / s;
-            self.angle[k] = wrap_pi(self.angle[k] + k0 * innov);
-            self.bias[k] += k1 * innov;
+            // predict: A = [[1, -dt], [0, 1]], B = [dt, 0]; P = A P A^T + Q
+            let [p00, p01, p11] = self.p[k];
+            let mut a = self.angle[k] + (u[k] - self.bias[k]) * dt;
+            let mut b = self.bias[k];
+            let mut p00 = p00 - dt * 2.0 * p01 + dt * dt * p11 + q00;
+            let mut p01 = p01 - dt * p11 + q01;
+            let mut p11 = p11 + q11;
+            let z = match k {
+                0 => r_acc,
+                1 => p_acc,
+                // eqs. (13)-(16) with the filter's own, just corrected roll and pitch
+                _ => mag_yaw(mag, self.angle[0], self.angle[1]),
+            };
+            let innov = if k == 1 { z - a } else { wrap_pi(z - a) };
+            let s = p00 + r[k];
+            let (k0, k1) = (p00 / s, p01 / s);
+            a += k0 * innov;
+            b += k1 * innov;
             // P = (I - K H) P
-            self.p[k] = [
-                [(1.0 - k0) * p[0][0], (1.0 - k0) * p[0][1]],
-                [p[1][0] - k1 * p[0][0], p[1][1] - k1 * p[0][1]],
-            ];
+            (p00, p01, p11) = ((1.0 - k0) * p00, (1.0 - k0) * p01, p11 - k1 * p01);
+            if k != 1 {
+                a = wrap_pi(a);
+            }
+            self.angle[k] = a;
+            self.bias[k] = b.clamp(-BIAS_CLIP, BIAS_CLIP);
+            self.p[k] = [p00, p01, p11];
         }
         self.angle
     }

@@ -90,6 +90,8 @@ pub struct Config {
     pub descriptor: Descriptor,
     pub calibration: dsp::Calibration,
     pub noise: dsp::KfNoise,
+    /// Roll/pitch form of the orientation filter (schemas/kalman.md).
+    pub tilt: dsp::Tilt,
     /// The platform has a card: START_RECORD answers ERROR 3 (SD failure) otherwise.
     pub has_storage: bool,
     /// Start a new file after this many blocks (0: one file per session). 13 333 blocks ≈ 1 h.
@@ -106,6 +108,7 @@ impl Config {
             descriptor,
             calibration: dsp::Calibration::nominal(&descriptor),
             noise: dsp::KfNoise::DEFAULT,
+            tilt: dsp::Tilt::Euler,
             has_storage: true,
             blocks_per_file: 13_333,
             session_seed: 0x4D48_0001,
@@ -196,7 +199,7 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
             time_synced: false,
             fir: dsp::Fir::new([0.0; dsp::FIR_TAPS]),
             fir_ready: false,
-            kf: dsp::OrientationKf::new(1.0 / fs, cfg.noise),
+            kf: dsp::OrientationKf::new(1.0 / fs, cfg.noise, cfg.tilt),
             batch: [[0; 9]; SAMPLES_PER_PACKET],
             quats: [[0; 4]; SAMPLES_PER_PACKET],
             batch_len: 0,

@@ -25,7 +25,7 @@ use protocol::Descriptor;
 const USAGE: &str =
     "usage: host-sim [--pty | --stdio | --no-link] [--sd-dir DIR] [--record] [--transmit]
                 [--orientation] [--duration SECONDS] [--fast] [--samples-csv FILE]
-                [--blocks-per-file N] [--seed N] [--device-id ID]
+                [--blocks-per-file N] [--seed N] [--device-id ID] [--tilt euler|thesis]
        host-sim synth [--first N] [--count N] [--seed N]
        host-sim fir                 # the on-device FIR taps
 
@@ -40,7 +40,10 @@ const USAGE: &str =
   --fast             do not wait for the clock (run as fast as possible)
   --samples-csv FILE every sample given to the device while recording: index + 9 counts
   --blocks-per-file N  start a new log file every N blocks (default 13333, about an hour)
-  --seed N           seed of the synthetic motion (default 1)";
+  --seed N           seed of the synthetic motion (default 1)
+  --device-id ID     the descriptor's device id (default HM-SIM)
+  --tilt FORM        roll/pitch of the orientation filter: euler (default, atan2) or thesis
+                     (eqs. 11-12 as printed); schemas/kalman.md";
 
 #[derive(PartialEq)]
 enum Link {
@@ -61,6 +64,7 @@ struct Opts {
     blocks_per_file: u32,
     seed: u32,
     device_id: String,
+    tilt: device::dsp::Tilt,
 }
 
 fn die(msg: &str) -> ! {
@@ -218,6 +222,7 @@ fn main() {
         blocks_per_file: 13_333,
         seed: 1,
         device_id: "HM-SIM".into(),
+        tilt: device::dsp::Tilt::Euler,
     };
     let mut it = args.into_iter();
     while let Some(a) = it.next() {
@@ -235,6 +240,13 @@ fn main() {
             "--blocks-per-file" => o.blocks_per_file = parse(it.next(), "--blocks-per-file"),
             "--seed" => o.seed = parse(it.next(), "--seed"),
             "--device-id" => o.device_id = it.next().unwrap_or_else(|| die(USAGE)),
+            "--tilt" => {
+                o.tilt = match it.next().as_deref() {
+                    Some("euler") => device::dsp::Tilt::Euler,
+                    Some("thesis") => device::dsp::Tilt::Thesis,
+                    _ => die(&format!("--tilt needs euler or thesis\n{USAGE}")),
+                }
+            }
             "-h" | "--help" => {
                 println!("{USAGE}");
                 return;
@@ -253,6 +265,7 @@ fn main() {
     };
     let mut cfg = Config::new(desc);
     cfg.has_storage = o.sd_dir.is_some();
+    cfg.tilt = o.tilt;
     cfg.blocks_per_file = o.blocks_per_file;
     cfg.session_seed ^= o.seed;
     let mut dev: Box<Device<16384, 64>> = Box::new(Device::new(cfg));
