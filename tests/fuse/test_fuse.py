@@ -308,3 +308,17 @@ def test_offline_windows_are_continuous_and_carry_the_bias():
         err = broad_rmse(win.orientation, s.q_true, mask, six_axis=not use_mag)["total_rmse_deg"]
         assert err < limit, (use_mag, err)
         assert np.allclose(win.gyro_bias[-1, :2], s.gyro_bias[:2], atol=1e-3)
+
+
+def test_thesis_tilt_is_eq_11_as_printed_and_differs_from_the_euler_roll():
+    from headmon.fuse.align import roll_pitch_thesis
+    q = Q.from_rpy(np.deg2rad([[30.0, 30.0, 0.0], [10.0, 0.0, 0.0], [0.0, -20.0, 0.0]]))
+    acc = Q.rotate_inverse(q, np.array([0, 0, Q.GRAVITY]))
+    roll_e, pitch_e = roll_pitch_from_accel(acc)
+    roll_t, pitch_t = roll_pitch_thesis(acc)
+    np.testing.assert_allclose(np.rad2deg(roll_e), [30, 10, 0], atol=1e-9)
+    np.testing.assert_allclose(pitch_t, pitch_e, atol=1e-12)   # eq. (12) is the Euler pitch
+    # eq. (11): atan(a_y / sqrt(a_x^2 + a_z^2)) = asin(sin(roll) cos(pitch)): 25.66 deg at 30/30,
+    # the same as the Euler roll when the other angle is zero
+    np.testing.assert_allclose(np.rad2deg(roll_t), [np.rad2deg(np.arcsin(0.5 * np.cos(np.deg2rad(30)))), 10, 0], atol=1e-9)
+    assert np.rad2deg(roll_e[0] - roll_t[0]) == pytest.approx(4.34, abs=0.01)

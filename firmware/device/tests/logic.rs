@@ -456,3 +456,16 @@ mod props {
         }
     }
 }
+
+#[test]
+fn tilt_forms_euler_is_exact_and_thesis_is_eq_11_as_printed() {
+    // gravity seen by a sensor at roll = pitch = 30 deg (q = Rz Ry Rx): a = g (-sin p, sin r cos p, cos r cos p)
+    let (r, p) = (30f32.to_radians(), 30f32.to_radians());
+    let a = [-p.sin(), r.sin() * p.cos(), r.cos() * p.cos()].map(|v| v * 9.81);
+    let (re, pe) = dsp::accel_roll_pitch(a, dsp::Tilt::Euler);
+    assert!((re - r).abs() < 1e-5 && (pe - p).abs() < 1e-5, "{re} {pe}");
+    let (rt, pt) = dsp::accel_roll_pitch(a, dsp::Tilt::Thesis);
+    // eq. (11): atan(a_y / sqrt(a_x^2 + a_z^2)) = asin(sin r cos p) = 25.66 deg; eq. (12) = pitch
+    assert!((rt.to_degrees() - 25.659).abs() < 0.01, "{}", rt.to_degrees());
+    assert!((pt - p).abs() < 1e-5);
+}
