@@ -1,11 +1,21 @@
 """A fake headmon device on a pseudo-terminal, for tests of ``headmon ingest --port`` and ``headmon live``.
 
-It speaks ``schemas/device-protocol.md``: every host command is answered (ACK for 0x00-0x04,
-DEVICE_INFO for GET_INFO, TIME_SYNC_REPLY for TIME_SYNC, ERROR 1 for anything else), and
-after START_TRANSMIT it streams SAMPLES packets of ``samples_per_packet`` samples at the
+It speaks ``schemas/device-protocol.md`` and answers every command as the firmware does
+(``firmware/device/src/lib.rs``, ``Device::handle``; the same command sequence is checked on
+both in ``tests/firmware/test_emulator_agrees.py``): ACK for 0x00-0x04, DEVICE_INFO for
+GET_INFO, TIME_SYNC_REPLY for TIME_SYNC; ERROR 1 (unknown command) for a type that is not a
+command, ERROR 2 (bad payload) for a command whose payload is malformed (wrong length,
+COMPUTE_ORIENTATION other than 0/1), ERROR 3 (SD failure) for START_RECORD without a card
+(``has_card=False``, the default, as host-sim without ``--sd-dir``). With ``has_card=True``
+START_RECORD is acknowledged and the recording state bit set, but nothing is written.
+
+After START_TRANSMIT it streams SAMPLES packets of ``samples_per_packet`` samples at the
 descriptor's rate (10 samples every 100 ms at 100 Hz, as the thesis's 10 Hz transmit task),
-paced in real time or ``speed`` times faster, until STOP_TRANSMIT. Its sample counter runs
-from power-on (:meth:`start`) like the device's.
+and a STATUS packet after every 100 samples, paced in real time or ``speed`` times faster,
+until STOP_TRANSMIT. After COMPUTE_ORIENTATION 1 it streams ORIENTATION packets instead,
+computed by the device's filter (``schemas/kalman.md``, :class:`headmon.fuse.methods.KalmanEstimator`)
+on the nominal SI values of its samples, restarted when the mode is switched on. Its sample
+counter runs from power-on (:meth:`start`) like the device's.
 
 >>> with DeviceEmulator(speed=5) as dev:          # dev.port is e.g. /dev/pts/7
 ...     subprocess.run(["headmon", "ingest", "--port", dev.port, "--duration", "2", "-o", "raw.mcap"])
@@ -49,7 +59,8 @@ class DeviceEmulator:
     def __init__(self, raw=None, descriptor: DeviceDescriptor = DEFAULT_DESCRIPTOR, speed: float = 1.0,
                  samples_per_packet: int = 10, first_sample_index: int = 0, streaming: bool = False,
                  drop_prob: float = 0.0, corrupt_prob: float = 0.0, garbage_prob: float = 0.0, seed: int = 0,
-                 answer_commands: bool = True, max_samples: int | None = None, boot_delay_s: float = 0.0):
+                 answer_commands: bool = True, max_samples: int | None = None, boot_delay_s: float = 0.0,
+                 has_card: bool = False, status_every: int = 100):
         self.descriptor = descriptor
         self.rate_hz = descriptor.sample_rate_hz
         self.speed = float(speed)
@@ -61,6 +72,12 @@ class DeviceEmulator:
         self.answer_commands = answer_commands
         self.max_samples = max_samples
         self.boot_delay_s = float(boot_delay_s)   # bytes received before this (real) time are lost
+        self.has_card = bool(has_card)
+        self.recording = False
+        self.orientation_mode = False
+        self._kf = None                               # the orientation filter, while in that mode
+        self.status_every = int(status_every)         # samples between STATUS packets (0: never)
+        self._since_status = 0
         self.ignored_bytes = 0
         self.rng = np.random.default_rng(seed)
         self.port: str | None = None
@@ -84,6 +101,11 @@ class DeviceEmulator:
 
     # -- lifecycle -----------------------------------------------------------------------
     def start(self):
+        # the orientation filter's modules load here, not in the protocol thread (an import of
+        # scipy there would hold every answer back for seconds)
+        from headmon.fuse import fir as F
+        from headmon.fuse.methods import KalmanEstimator
+        self._kalman, self._taps = KalmanEstimator, F.kaiser_taps(rate_hz=self.rate_hz)
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)          # no echo, no line editing: the host sees bytes as sent
         self.port = os.ttyname(self._slave)
@@ -130,7 +152,9 @@ class DeviceEmulator:
         return self.first_sample_index + int((time.monotonic() - self._t0) * self.rate_hz * self.speed)
 
     def state(self) -> int:
-        return protocol.STATE_TRANSMITTING if self.transmitting else 0
+        return ((protocol.STATE_RECORDING if self.recording else 0)
+                | (protocol.STATE_TRANSMITTING if self.transmitting else 0)
+                | (protocol.STATE_ORIENTATION_MODE if self.orientation_mode else 0))
 
     def _send(self, ptype, payload=b"", faults=False):
         pkt = encode_packet(ptype, payload, self._seq)
@@ -153,46 +177,95 @@ class DeviceEmulator:
             view = view[n:]
         return True
 
+    def _ack(self, f):
+        self._send(PacketType.ACK, struct.pack("<BH", f.type, f.seq))
+
+    def _error(self, code, f):
+        self._send(PacketType.ERROR, struct.pack("<BBH", code, f.type, f.seq))
+
     def _handle(self, f):
+        """Answer one command as ``Device::handle`` of the firmware does."""
         self.commands.append((f.type, f.seq))
         if not self.answer_commands:
             return
         t = f.type
+        if t > PacketType.TIME_SYNC or t not in protocol.KNOWN_TYPES:   # not a command (0x00-0x06)
+            return self._error(protocol.ErrorCode.UNKNOWN_COMMAND, f)
+        try:
+            fields = protocol.decode_payload(t, f.payload)   # checks the payload's length
+        except ValueError:
+            return self._error(protocol.ErrorCode.BAD_PAYLOAD, f)
         if t == PacketType.GET_INFO:
             self._send(PacketType.DEVICE_INFO,
                        protocol.device_info_payload(self.descriptor, self.current_index() & 0xFFFFFFFF, self.state()))
-        elif t == PacketType.TIME_SYNC and len(f.payload) == 8:
-            (host,) = struct.unpack("<q", f.payload)
-            self._send(PacketType.TIME_SYNC_REPLY, struct.pack("<qI", host, self.current_index() & 0xFFFFFFFF))
-        elif t in (PacketType.STOP_RECORD, PacketType.START_RECORD, PacketType.STOP_TRANSMIT,
-                   PacketType.START_TRANSMIT, PacketType.COMPUTE_ORIENTATION):
-            if t == PacketType.START_TRANSMIT:
-                if not self.transmitting:
-                    self._next_idx = self.current_index()
-                self.transmitting = True
-                self.start_received.set()
-            elif t == PacketType.STOP_TRANSMIT:
-                self.transmitting = False
-                self.stop_received.set()
-            self._send(PacketType.ACK, struct.pack("<BH", t, f.seq))
-        else:
-            self._send(PacketType.ERROR, struct.pack("<BBH", protocol.ErrorCode.UNKNOWN_COMMAND, t, f.seq))
+        elif t == PacketType.TIME_SYNC:
+            self._send(PacketType.TIME_SYNC_REPLY,
+                       struct.pack("<qI", fields["host_time_ns"], self.current_index() & 0xFFFFFFFF))
+        elif t == PacketType.START_RECORD:
+            if not self.has_card:
+                return self._error(protocol.ErrorCode.SD_FAILURE, f)
+            self.recording = True
+            self._ack(f)
+        elif t == PacketType.STOP_RECORD:
+            self.recording = False
+            self._ack(f)
+        elif t == PacketType.START_TRANSMIT:
+            if not self.transmitting:
+                self._next_idx = self.current_index()
+                self._since_status = 0
+            self.transmitting = True
+            self.start_received.set()
+            self._ack(f)
+        elif t == PacketType.STOP_TRANSMIT:
+            if self.transmitting:
+                self._stream(flush=True)   # as the firmware: what is batched goes out, then the ACK
+            self.transmitting = False
+            self.stop_received.set()
+            self._ack(f)
+        elif t == PacketType.COMPUTE_ORIENTATION:
+            if fields["enable"] not in (0, 1):
+                return self._error(protocol.ErrorCode.BAD_PAYLOAD, f)
+            on = fields["enable"] == 1
+            if on and not self.orientation_mode:
+                self._kf = self._new_filter()     # the firmware restarts FIR and filter here
+            self.orientation_mode = on
+            self._ack(f)
 
-    def _stream(self):
+    def _new_filter(self):
+        return self._kalman(1.0 / self.rate_hz, taps=self._taps)
+
+    def _orientation_payload(self, i0, rows):
+        from headmon.device import counts_to_si
+        accel, gyro, mag = counts_to_si(rows, self.descriptor)
+        q = self._kf.update(gyro, accel, mag)["q"]
+        return protocol.orientation_payload(i0 & 0xFFFFFFFF, q)
+
+    def _stream(self, flush=False):
+        """Send the packets that are due; ``flush``: also the short one of the samples so far."""
         if not self.transmitting or self._next_idx is None:
             return
         now = self.current_index()
-        while self.transmitting and now >= self._next_idx + self.k:
+        while self.transmitting and (now >= self._next_idx + self.k or (flush and now > self._next_idx)):
             if self.max_samples is not None and self.samples_sent >= self.max_samples:
                 return
             i0 = self._next_idx
+            n = min(self.k, now - i0)
             pos = (i0 - self.first_sample_index) % len(self.raw)
-            rows = np.take(self.raw, np.arange(pos, pos + self.k), axis=0, mode="wrap")
-            sent = self._send(PacketType.SAMPLES, protocol.samples_payload(i0 & 0xFFFFFFFF, rows), faults=True)
-            self._next_idx += self.k
+            rows = np.take(self.raw, np.arange(pos, pos + n), axis=0, mode="wrap")
+            if self.orientation_mode:
+                sent = self._send(PacketType.ORIENTATION, self._orientation_payload(i0, rows), faults=True)
+            else:
+                sent = self._send(PacketType.SAMPLES, protocol.samples_payload(i0 & 0xFFFFFFFF, rows), faults=True)
+            self._next_idx += n
             self.packets_sent += 1
             if sent:
-                self.samples_sent += self.k
+                self.samples_sent += n
+            self._since_status += n
+            if self.status_every and self._since_status >= self.status_every:
+                self._since_status = 0
+                self._send(PacketType.STATUS, protocol.STATUS_STRUCT.pack(
+                    # dropped/SD counters are the device's own: packets the link loses are not among them
+                    (i0 + n) & 0xFFFFFFFF, self.state(), 0, 0, 0, 0, 0))
 
     def _run(self):
         dec = StreamDecoder()
