@@ -16,6 +16,8 @@ Output (through :class:`headmon.mcapio.StageWriter`, atomic):
 - ``/imu`` (Imu): nominal SI values (:func:`headmon.device.counts_to_si`), time
   ``start_time_ns + sample_index * 1e9 / rate`` (CSV: the file's own times);
 - ``/imu_raw`` (RawImu): the int16 counts as the device logged them (device sources only);
+- ``/device_orientation`` (DeviceOrientation): a serial capture's ORIENTATION packets (the
+  device in COMPUTE_ORIENTATION mode, ``schemas/kalman.md``), Q14 / 16384, timed like ``/imu``;
 - ``/events``: gaps (first missing index, how many), CRC errors, resyncs and bad blocks at
   byte offsets, duplicates, out-of-order samples; at most ``max_events_per_kind`` per kind,
   the rest summarised (an ``events_truncated`` event) and counted in ``link_stats``;
