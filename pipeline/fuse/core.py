@@ -402,8 +402,9 @@ class Fuser:
         return (k < self._init_samples).view(np.uint8) * np.uint8(FLAG_INIT)
 
     def _online_step(self, t, idx, gyr, acc, mg, valid, restart):
-        """VQF: process at once. Complementary/Kalman start from the initial alignment of the
-        first ``init_s`` seconds (eqs. 11-16), so after a (re)start their rows are held back
+        """VQF and Kalman (schemas/kalman.md: it starts from its first sample, as on the device):
+        process at once. Complementary starts from the initial alignment of the first
+        ``init_s`` seconds (``headmon.fuse.align``, eqs. 12-16), so after a (re)start its rows are held back
         until that window is complete (or the segment ends): the result never depends on how
         the stream was cut into batches."""
         if isinstance(self._est, SELF_STARTING):

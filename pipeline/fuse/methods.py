@@ -100,7 +100,8 @@ class ComplementaryEstimator:
         q_gyro = q[k-1] * exp(omega[k] dt)             (gyro path: integration)
         q[k]   = slerp(q_gyro, q_meas[k], dt / (tau + dt))   (measurement path: low-pass)
 
-    where ``q_meas`` is the orientation of eqs. (11)-(16) from that sample's accelerometer
+    where ``q_meas`` is the orientation of ``headmon.fuse.align`` (eqs. 12-16 and the Euler
+    form of eq. 11) from that sample's accelerometer
     (and magnetometer). The correction is split: inclination (roll/pitch) with time
     constant ``tau_acc_s``, heading with ``tau_mag_s``. Without a magnetometer only the
     inclination is corrected. No bias estimation (bias output is zero). A per-sample
@@ -118,7 +119,7 @@ class ComplementaryEstimator:
         self.q = None
 
     def set_initial(self, q0):
-        """Start from ``q0`` (e.g. the initial alignment of eqs. 11-16) instead of the first sample."""
+        """Start from ``q0`` (e.g. the initial alignment of ``headmon.fuse.align``) instead of the first sample."""
         self.q = tuple(float(v) for v in Q.normalize(q0))
 
     def update(self, gyr, acc, mag=None):
@@ -233,7 +234,8 @@ class KalmanEstimator:
     Euler angles, default; ``tilt="thesis"``: eqs. 11-12 as printed) and the heading
     tilt-compensated (eqs. 13-16) with the filter's own just-corrected roll and pitch.
     Initialised from the first sample (the filter starts itself: :meth:`set_initial` is not
-    used by ``headmon fuse``). Near pitch +-90 deg roll and yaw are ill-defined (gimbal lock)
+    used by ``headmon fuse``). The ``bias`` output is the bias states: biases of the angle
+    rates, which equal the sensor-frame gyro bias near level. Near pitch +-90 deg roll and yaw are ill-defined (gimbal lock)
     and this filter is inaccurate there -- one reason it is not the default method.
     """
 

@@ -45,7 +45,8 @@ vector pair the physics gives: the measured specific force ``f`` must point alon
     Ry(theta) Rx(phi) u = w    ->  theta = atan2(v_z, v_x) - atan2(w_z, w_x),  v = Rx(phi) u
 
 (the root nearest the first pass's roll is taken). Without ``a_track`` this is the
-thesis's accelerometer tilt (eqs. 11-12). The per-sample solution carries the stroke and
+accelerometer tilt of ``headmon.fuse.align.roll_pitch_from_accel`` (eq. 12 and
+the exact Euler form of eq. 11, not eq. 11 as printed). The per-sample solution carries the stroke and
 sway accelerations the model does not know; the orientation filter fed with ``f'``
 smooths them exactly as it smooths any accelerometer. So ``f' = f - R_solved^T a_track``
 has no contraction problem: one skating-aware pass removes the centripetal error.
