@@ -282,7 +282,10 @@ pub fn accel_roll_pitch(a: [f32; 3], tilt: Tilt) -> (f32, f32) {
 /// eqs. (13)–(16): `m_h = Ry(pitch)·Rx(roll)·m`, `yaw = atan2(m_h,x, m_h,y)`.
 pub fn mag_yaw(m: [f32; 3], roll: f32, pitch: f32) -> f32 {
     let (sr, cr, sp, cp) = (sinf(roll), cosf(roll), sinf(pitch), cosf(pitch));
-    atan2f(cp * m[0] + sp * (sr * m[1] + cr * m[2]), cr * m[1] - sr * m[2])
+    atan2f(
+        cp * m[0] + sp * (sr * m[1] + cr * m[2]),
+        cr * m[1] - sr * m[2],
+    )
 }
 
 impl OrientationKf {

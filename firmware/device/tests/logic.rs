@@ -466,6 +466,10 @@ fn tilt_forms_euler_is_exact_and_thesis_is_eq_11_as_printed() {
     assert!((re - r).abs() < 1e-5 && (pe - p).abs() < 1e-5, "{re} {pe}");
     let (rt, pt) = dsp::accel_roll_pitch(a, dsp::Tilt::Thesis);
     // eq. (11): atan(a_y / sqrt(a_x^2 + a_z^2)) = asin(sin r cos p) = 25.66 deg; eq. (12) = pitch
-    assert!((rt.to_degrees() - 25.659).abs() < 0.01, "{}", rt.to_degrees());
+    assert!(
+        (rt.to_degrees() - 25.659).abs() < 0.01,
+        "{}",
+        rt.to_degrees()
+    );
     assert!((pt - p).abs() < 1e-5);
 }
