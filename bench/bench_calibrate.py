@@ -78,14 +78,14 @@ def main():
     nm = min(n, 1_000_000)
     tt = np.arange(nm) / 100.0
     qm = quat.from_rotvec(np.stack([np.sin(0.21 * tt) * 2.5, np.cos(0.13 * tt) * 2.0, np.sin(0.07 * tt) * 3.0], axis=1))
-    mm = quat.rotate_inverse(qm, np.array([0.0, 15.1, -54.2])) * [1.03, 0.97, 1.0] + [12, -28, 8]
+    mm = quat.rotate_inverse(qm, np.array([-4.65, 17.49, -51.36])) * [1.03, 0.97, 1.0] + [12, -28, 8]
     mm += rng.normal(0, 0.3, mm.shape)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         t0 = time.perf_counter()
-        sc = mag_fit(mm, field_uT=56.4)
+        sc = mag_fit(mm, field_uT=54.46)
         dt = time.perf_counter() - t0
-        flat = quat.rotate_inverse(quat.from_axis_angle(np.array([0, 0, 1.0]), tt), np.array([0.0, 15.1, -54.2]))
+        flat = quat.rotate_inverse(quat.from_axis_angle(np.array([0, 0, 1.0]), tt), np.array([-4.65, 17.49, -51.36]))
         t1 = time.perf_counter()
         mag_fit(flat + rng.normal(0, 0.3, flat.shape), up=[0, 0, 9.81])
     print(f"mag_fit on {nm:,} samples: ellipsoid {dt:.2f} s (hard iron error "

@@ -24,7 +24,7 @@ def calibrate():
     Example:
       headmon calibrate fit --method six-pose poses.mcap -o cal.json
       headmon calibrate fit --method turntable tt.mcap --reference truth.parquet --update cal.json
-      headmon calibrate fit --method mag poses.mcap turn.mcap --field-ut 56.4 --update cal.json
+      headmon calibrate fit --method mag poses.mcap turn.mcap --field-ut 54.5 --update cal.json
       headmon calibrate apply raw.mcap --cal cal.json -o imu.mcap
       headmon calibrate noise still.mcap -o noise.json
     """
@@ -81,7 +81,7 @@ def fit(sessions, method, output, update, force, reference, regions, rotation_de
     Example:
       headmon calibrate fit --method six-pose poses.mcap -o cal.json
       headmon calibrate fit --method turntable tt.mcap --reference sim/truth.parquet --update cal.json
-      headmon calibrate fit --method mag poses.mcap turn.mcap --field-ut 56.4 --update cal.json
+      headmon calibrate fit --method mag poses.mcap turn.mcap --field-ut 54.5 --update cal.json
       headmon calibrate fit --method ferraris session.mcap -o cal.json
     """
     from headmon.calibrate.files import fit_file, load_calibration, save_json

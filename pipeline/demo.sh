@@ -27,8 +27,8 @@ if has calibrate && has ingest; then
   headmon -q calibrate fit --method six-pose "$DEMO/cal-six-pose.raw.mcap" -o "$DEMO/cal.json"
   headmon -q calibrate fit --method turntable "$DEMO/cal-turntable.raw.mcap" --reference "$DEMO/sim/calibration/turntable/truth.parquet" --update "$DEMO/cal.json"
   # magnetometer: the multi-pose session spans 3-D field directions, the rotation session adds the
-  # thesis heading check; 56.4 uT is the simulated site's total field intensity (a geomagnetic model gives it)
-  headmon -q calibrate fit --method mag "$DEMO/cal-multi-pose.raw.mcap" "$DEMO/cal-mag.raw.mcap" --field-ut 56.4 --update "$DEMO/cal.json"
+  # thesis heading check; 54.5 uT is the simulated site's total field intensity (Montreal, WMM2010)
+  headmon -q calibrate fit --method mag "$DEMO/cal-multi-pose.raw.mcap" "$DEMO/cal-mag.raw.mcap" --field-ut 54.5 --update "$DEMO/cal.json"
   for s in skate activities; do headmon -q calibrate apply "$DEMO/$s.raw.mcap" --cal "$DEMO/cal.json" -o "$DEMO/$s.imu.mcap"; done
   imu_skate="$DEMO/skate.imu.mcap"; imu_act="$DEMO/activities.imu.mcap"
   outputs+=("$DEMO/cal.json")

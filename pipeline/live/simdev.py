@@ -10,8 +10,8 @@ stream that far into the session (e.g. just before a manoeuvre).
 
 The device is ideal (``errors=False``: no misalignment, bias or hard iron, only white noise
 and quantisation) because the live path fuses nominal, uncalibrated SI values; the
-simulator's geomagnetic field points 15.2 deg east of north (its declination; Calgary), which
-:attr:`SimDevice.declination_deg` gives for the filter.
+simulator's geomagnetic field points 14.9 deg west of north (its declination: Montreal's, see
+:mod:`headmon.simulate.base`), which :attr:`SimDevice.declination_deg` gives for the filter.
 """
 from __future__ import annotations
 

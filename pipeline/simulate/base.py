@@ -5,9 +5,12 @@ A scenario is an object with ``name``, ``stream_name`` (seeds its random streams
 ``truth_meta``) and ``evaluate(t_s) -> Motion`` for any (N,) array of times in seconds since
 the session start (the engine calls it chunk by chunk, at the true, jittered sample instants).
 
-Earth field: WMM2010 at Calgary (51.05 N, 114.07 W) for 2011 — the thesis's work was done
-with the Canadian national speed-skating team — total 56.4 uT, inclination 73.9 deg (down),
-declination 15.2 deg east: ENU (3.84, 14.9, -54.2) uT.
+Earth field: Montreal (45.50 N, 73.57 W, 50 m), where the thesis was written (McGill
+University, May 2012), from the World Magnetic Model WMM2010 at epoch 2011.5 (the middle of
+the work's 2011-2012): total intensity 54.46 uT, inclination 70.59 deg (down), declination
+14.90 deg west (-14.90): ENU (-4.65, 17.49, -51.36) uT. (Computed from the WMM2010
+coefficients as published by NOAA/BGS; the IGRF's definitive DGRF 2010-2015 coefficients give
+the same to 0.02 deg and 0.01 uT.)
 """
 from __future__ import annotations
 
@@ -17,7 +20,7 @@ from headmon import quat as Q
 from headmon.errors import ConfigError
 from headmon.simulate.kinematics import Motion, PoseSequence, chain, earth_field_enu, rotate_inverse
 
-EARTH_FIELD_UT = earth_field_enu(56.4, 73.9, 15.2)
+EARTH_FIELD_UT = earth_field_enu(54.46, 70.59, -14.90)
 DEG = np.pi / 180.0
 
 

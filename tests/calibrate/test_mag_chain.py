@@ -6,7 +6,7 @@ six-pose, turntable, mag -> `calibrate apply` on the skating session and the rot
 - The recommended mag fit (the multi-pose part, whose still poses span the sphere, together
   with the thesis's rotation session) is a full ellipsoid: on the skating session the
   calibrated field norm equals the simulator's local field (truth.json ``earth_field_enu_uT``,
-  56.4 uT) within 2 % with ``--field-ut``, and within the nominal sensitivities' geometric-mean
+  54.5 uT) within 2 % with ``--field-ut``, and within the nominal sensitivities' geometric-mean
   gain error (<= 3 %) without it; the tilt-compensated heading follows the truth within 2 deg
   RMS on the rotation session.
 - The rotation session alone (one rotation axis, thesis §4.1.3) fits only the plane: it warns,
