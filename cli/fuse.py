@@ -37,12 +37,15 @@ from headmon.cli.common import FloatRange, echo, output_option, positive, progre
               help="FIR cut-off (-6 dB point), Hz. Thesis: 6 Hz.")
 @click.option("--fir-mode", type=click.Choice(["causal", "zero_phase"]), default="causal", show_default=True,
               help="causal: as on the device (delay M/2 samples); zero_phase: delay-compensated.")
+@click.option("--fir-gyro", is_flag=True,
+              help="Low-pass the gyroscope in /imu_filtered too. Default: accelerometer and magnetometer "
+                   "only, as the thesis (§4.5.1) and the device.")
 @click.option("--max-gap", "max_gap_s", type=positive(), default=1.0, show_default=True,
               help="Gaps in time or sample index longer than this (s) restart the filter.")
 @click.option("--batch-size", type=click.IntRange(min=1), default=1_000_000, show_default=True,
               help="Samples per processing batch (memory vs. speed).")
 def fuse(input, output, method, no_mag, offline, noise_path, declination_deg, rate_hz, tau_acc, tau_mag, fir_order, fir_beta,
-         fir_cutoff_hz, fir_mode, max_gap_s, batch_size):
+         fir_cutoff_hz, fir_mode, fir_gyro, max_gap_s, batch_size):
     """IMU.mcap -> FUSED.mcap: head orientation (sensor-to-ENU), gyro bias, flags,
     FIR-filtered IMU and gravity-free ENU acceleration.
 
@@ -62,7 +65,7 @@ def fuse(input, output, method, no_mag, offline, noise_path, declination_deg, ra
 
     params = FuseParams(method=method, use_mag=not no_mag, offline=offline, declination_deg=declination_deg, rate_hz=rate_hz, tau_acc_s=tau_acc,
                         tau_mag_s=tau_mag, fir_order=fir_order, fir_beta=fir_beta, fir_cutoff_hz=fir_cutoff_hz,
-                        fir_mode=fir_mode, max_gap_s=max_gap_s)
+                        fir_mode=fir_mode, fir_gyro=fir_gyro, max_gap_s=max_gap_s)
     noise = load_noise(noise_path) if noise_path else None
     command = "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon fuse"
     with progress(length=100, label="fusing") as bar:

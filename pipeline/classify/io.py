@@ -28,8 +28,8 @@ from headmon.errors import DegenerateInput, InputError
 def _gyro_topic(f, path) -> str:
     """The topic a fused file's gyroscope comes from; a clear error when it is not a fused file.
 
-    ``/imu_filtered`` (the FIR-filtered IMU that ``headmon fuse`` wrote beside the
-    orientation) when present, else ``/imu``.
+    ``/imu_filtered`` (the IMU that ``headmon fuse`` wrote beside the orientation; its gyro is
+    unfiltered, as in the thesis, unless fused with ``--fir-gyro``) when present, else ``/imu``.
     """
     if "/accel_world" not in f.topics:
         raise InputError(f"{path}: no /accel_world topic (topics: {', '.join(f.topics) or 'none'}); "
@@ -43,8 +43,8 @@ def _gyro_topic(f, path) -> str:
 def read_fused(path):
     """Arrays of a fused MCAP: ``t_ns``, ``accel_world`` (N,3), ``gyro`` (N,3), ``quat`` (N,4) or None.
 
-    The gyro comes from ``/imu_filtered`` (the FIR-filtered IMU that ``headmon fuse`` wrote
-    beside the orientation) when present, else ``/imu``.
+    The gyro comes from ``/imu_filtered`` (the IMU that ``headmon fuse`` wrote beside the
+    orientation; FIR-filtered only with ``fuse --fir-gyro``) when present, else ``/imu``.
     """
     from headmon.mcapio import StageFile
 

@@ -18,8 +18,11 @@ Per input sample the outputs are:
 - ``accel_world`` (N, 3): gravity-free ENU acceleration ``R(q) a - (0, 0, g)`` (thesis
   §2.3.4 eqs. 17-19 and gravity removal; with the current orientation, not only the initial
   one as the thesis did);
-- ``imu_filtered`` (accel, gyro, mag): the Kaiser FIR of §2.3.2/§4.5.1 applied to the input
-  (in ``zero_phase`` mode these rows are emitted M/2 samples late, each with its own time).
+- ``imu_filtered`` (accel, gyro, mag): the Kaiser FIR of §2.3.2/§4.5.1 applied to the
+  accelerometer and magnetometer, as the thesis (and the firmware) filter them; the gyroscope
+  is passed through unfiltered unless ``fir_gyro`` (§4.5.1 filters only the accelerometer and
+  magnetometer, whose angles are noisy; the gyro is integrated, which already smooths it). In
+  ``zero_phase`` mode these rows are emitted M/2 samples late, each with its own time.
 
 Gaps: a jump of more than ``max_gap_s`` in the time stamps or in the device sample index
 (or a sample index going backwards) restarts everything (filter, FIR, initial alignment):
@@ -75,6 +78,7 @@ class FuseParams:
     fir_beta: float = F.THESIS_BETA
     fir_cutoff_hz: float = F.THESIS_CUTOFF_HZ
     fir_mode: str = "causal"  # "causal" (as on the device, delay M/2) or "zero_phase"
+    fir_gyro: bool = False  # True: low-pass the gyroscope too (not in the thesis, §4.5.1)
     # gaps and (re)initialisation
     max_gap_s: float = 1.0  # longer jumps in time/sample index restart the filter
     bridge_drops: bool = True  # online: hold the gyro rate over shorter drops (see Fuser._estimate)
@@ -232,6 +236,7 @@ class Fuser:
         self._bias_carry = np.zeros(3)
         self._fir_pending_t = np.empty(0, np.int64)
         self._fir_pending_i = np.empty(0, np.int64)
+        self._fir_pending_g = np.empty((0, 3))  # the unfiltered gyro rows, when not fir_gyro
         # offline buffers
         self._buf = None
         self._ctx = None
@@ -360,7 +365,11 @@ class Fuser:
         k = len(y)
         t, i = self._fir_pending_t[:k], self._fir_pending_i[:k]
         self._fir_pending_t, self._fir_pending_i = self._fir_pending_t[k:], self._fir_pending_i[k:]
-        return {"log_time": t, "sample_index": i, "accel": y[:, 0:3], "gyro": y[:, 3:6], "mag": y[:, 6:9]}
+        if self.p.fir_gyro:
+            return {"log_time": t, "sample_index": i, "accel": y[:, 0:3], "gyro": y[:, 3:6], "mag": y[:, 6:9]}
+        # the gyro of each row is its own sample's, as the device keeps it (no delay, no filter)
+        g, self._fir_pending_g = self._fir_pending_g[:k], self._fir_pending_g[k:]
+        return {"log_time": t, "sample_index": i, "accel": y[:, 0:3], "gyro": g, "mag": y[:, 3:6]}
 
     def _fir_step(self, t, idx, gyr, acc, mg, restart):
         parts = []
@@ -372,7 +381,11 @@ class Fuser:
         self._fir_pending_t = np.concatenate([self._fir_pending_t, t])
         self._fir_pending_i = np.concatenate([self._fir_pending_i, idx if idx is not None else np.full(len(t), -1)])
         m = mg if mg is not None else np.zeros_like(acc)
-        y = self._fir.update(np.concatenate([acc, gyr, m], axis=1))
+        if self.p.fir_gyro:
+            y = self._fir.update(np.concatenate([acc, gyr, m], axis=1))
+        else:
+            self._fir_pending_g = np.concatenate([self._fir_pending_g, np.asarray(gyr, float)])
+            y = self._fir.update(np.concatenate([acc, m], axis=1))
         if len(y):
             parts.append(self._fir_rows(y))
         return _merge(parts)

@@ -4,7 +4,8 @@ Reads ``/imu`` (the output of ``calibrate apply``, or ``ingest``'s output direct
 batch (``StageFile.iter_batches``) through one :class:`~headmon.fuse.core.Fuser`, so a
 day-long file never has to fit in memory and the filter state carries across batches.
 Writes ``/orientation`` (Orientation), ``/accel_world`` (AccelWorld), ``/imu_filtered``
-(Imu, Kaiser-FIR filtered), copies ``/imu``, ``/events`` and every metadata record through
+(Imu: accelerometer and magnetometer Kaiser-FIR filtered as in §4.5.1, gyro as it came
+unless ``--fir-gyro``), copies ``/imu``, ``/events`` and every metadata record through
 (so later stages need only fused.mcap), adds ``fusion`` metadata (method and every
 parameter, the sample rate, the restarts at gaps) and, for each restart, a ``fuse_restart``
 event on ``/events``.

@@ -44,13 +44,31 @@ def test_fuse_file_writes_topics_and_copies_inputs(imu_mcap, tmp_path):
     filt = f.read("/imu_filtered")
     from headmon.fuse.fir import fir_filter, kaiser_taps
     assert np.allclose(filt["accel"], fir_filter(s.accel, kaiser_taps()), atol=1e-12)
-    assert np.allclose(filt["gyro"], fir_filter(s.gyro, kaiser_taps()), atol=1e-12)
+    assert np.allclose(filt["mag"], fir_filter(s.mag, kaiser_taps()), atol=1e-12)
+    # §4.5.1 filters the accelerometer and magnetometer only: the gyro passes through as it came
+    assert np.array_equal(filt["gyro"], s.gyro)
     assert f.read("/accel_world")["accel"].shape == (n, 3)
     md = f.metadata
     assert md["device"]["device_id"] == "HM-TEST" and md["calibration"] == {"source": "test"}
     assert md["fusion"]["method"] == "vqf" and md["fusion"]["parameters"]["fir_order"] == 28
     assert summary["samples"] == n and summary["rate_hz"] == 100.0
     assert [e["kind"] for e in f.events()] == ["start_record"]
+
+
+def test_fir_gyro_option_filters_the_gyroscope_too(imu_mcap, tmp_path):
+    from headmon.cli.main import cli
+
+    src, s = imu_mcap
+    out = tmp_path / "g.mcap"
+    r = CliRunner().invoke(cli, ["fuse", str(src), "-o", str(out), "--fir-gyro"])
+    assert r.exit_code == 0, r.output
+    from headmon.fuse.fir import fir_filter, kaiser_taps
+    f = StageFile(out)
+    filt = f.read("/imu_filtered")
+    assert np.allclose(filt["gyro"], fir_filter(s.gyro, kaiser_taps()), atol=1e-12)
+    assert not np.allclose(filt["gyro"], s.gyro, atol=1e-3)  # the synthetic gyro has content above 6 Hz
+    assert np.allclose(filt["accel"], fir_filter(s.accel, kaiser_taps()), atol=1e-12)
+    assert f.metadata["fusion"]["parameters"]["fir_gyro"] is True
 
 
 def test_no_imu_channel_is_a_clear_input_error(tmp_path):

@@ -267,6 +267,10 @@ def test_zero_phase_fir_restarts_at_gaps_and_keeps_every_row():
     # each side of the gap is filtered on its own (no smearing across the gap)
     assert np.allclose(f["accel"][:n1], fir_filter(acc[:n1], h, "zero_phase"))
     assert np.allclose(f["accel"][n1:], fir_filter(acc[n1:], h, "zero_phase"))
+    assert np.array_equal(f["gyro"], gyr)  # not filtered (thesis §4.5.1), each row its own sample's
+    g = fuse(t, gyr, acc, mag, idx, params=FuseParams(fir_mode="zero_phase", fir_gyro=True)).imu_filtered
+    assert np.allclose(g["gyro"][n1:], fir_filter(gyr[n1:], h, "zero_phase"))
+    assert np.array_equal(g["accel"], f["accel"]) and np.array_equal(g["mag"], f["mag"])
 
 
 @pytest.mark.parametrize("method", ["vqf", "complementary", "kalman"])
