@@ -21,10 +21,18 @@ offset size   field                 meaning
 
 The nominal sensitivities of the thesis's board (iNEMO STEVAL-MKI062V2, thesis §2.2.2):
 LSM303DLH accelerometer at +-8 g, 3.9 mg/LSB (12-bit data); LPR430AL (roll, pitch,
-+-1200 deg/s) and LPR430AH (yaw, +-300 deg/s) analog gyroscopes on a 12-bit ADC centred at
-zero, so full scale over 2048 counts; LSM303DLH magnetometer at +-1.3 gauss, 1100 LSB/gauss
-(x, y) and 980 LSB/gauss (z). Calibration (headmon calibrate) corrects what the nominal
-values get wrong.
++-1200 deg/s) and LPR430AH (yaw, +-300 deg/s; the thesis's names for the two gyroscopes)
+analog gyroscopes on the STM32F103's 12-bit ADC centred at zero, so full scale over 2048
+counts; LSM303DLH magnetometer at +-1.3 gauss, 1100 LSB/gauss (x, y) and 980 LSB/gauss (z).
+Calibration (headmon calibrate) corrects what the nominal values get wrong.
+
+Resolution: the thesis (§2.2.2 and Table 2.2, citing the iNEMO data brief [24]) gives the
+accelerometer "14-bit fixed point accuracy" and the gyroscopes 14 bits. We use 12 bits for
+both, as the parts give them: the LSM303DLH datasheet's sensitivity at +-8 g is 3.9 mg/digit,
+i.e. 4096 levels over 16 g, delivered left-justified in 16-bit output registers (the low 4
+bits are zero; the firmware shifts them out), and the analog gyroscopes are read by the
+microcontroller's 12-bit ADC. The thesis's 14 is the board brief's figure, not what a sample
+holds; the counts in a log and these sensitivities are the 12-bit ones.
 """
 from __future__ import annotations
 

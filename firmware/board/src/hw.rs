@@ -68,7 +68,8 @@ impl Sensors {
     pub fn read(&mut self) -> Option<RawSample> {
         let mut acc = [0u8; 6];
         let mut mag = [0u8; 6];
-        // OUT_X_L_A with the auto-increment bit; 12-bit left-justified little-endian
+        // OUT_X_L_A with the auto-increment bit; 12-bit left-justified little-endian (the
+        // datasheet's 3.9 mg/digit at ±8 g is 12 bits; the thesis's "14-bit" is the board brief's)
         let a = self.i2c.write_read(ACC_ADDR, &[0x28 | 0x80], &mut acc);
         // OUT_X_H_M: X, Y, Z big-endian (LSM303DLH order)
         let m = self.i2c.write_read(MAG_ADDR, &[0x03], &mut mag);

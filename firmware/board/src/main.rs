@@ -1,6 +1,7 @@
 //! headmon firmware for the thesis's board: the iNEMO V2 (STM32F103RE, LSM303DLH
-//! accelerometer/magnetometer on I2C, LPR430AL/LY330ALH-class analog gyroscopes, micro-SD
-//! socket, STM32W radio module on USART2).
+//! accelerometer/magnetometer on I2C, LPR430AL (roll, pitch) and LPR430AH (yaw) analog
+//! gyroscopes as the thesis names them (§2.2.2), micro-SD socket, STM32W radio module on
+//! USART2).
 //!
 //! RTIC v2 tasks over the `device` crate, with the thesis's priority layout (§4.4.1,
 //! Figure 4.9): wireless receive highest, sampling (data process) above wireless transmit;

@@ -48,9 +48,11 @@ const G: f64 = 9.80665;
 const DEG: f64 = core::f64::consts::PI / 180.0;
 
 impl Descriptor {
-    /// The thesis's board (iNEMO V2): 100 Hz, LSM303DLH accel ±8 g at 3.9 mg/LSB, LPR430AL/AH
-    /// gyros ±1200/±1200/±300 °/s over 2048 counts, magnetometer ±1.3 gauss at 1100/1100/980
-    /// LSB/gauss. Same values as `headmon.device.DEFAULT_DESCRIPTOR`.
+    /// The thesis's board (iNEMO V2): 100 Hz, LSM303DLH accel ±8 g at 3.9 mg/LSB (12-bit data:
+    /// the datasheet's sensitivity; the thesis's "14-bit" is the board brief's figure, see
+    /// `headmon.device`), LPR430AL (roll, pitch) and LPR430AH (yaw) gyros ±1200/±1200/±300 °/s
+    /// over 2048 counts of the 12-bit ADC, magnetometer ±1.3 gauss at 1100/1100/980 LSB/gauss.
+    /// Same values as `headmon.device.DEFAULT_DESCRIPTOR`.
     pub const fn thesis_default() -> Self {
         Descriptor {
             device_id: ascii16("HM-0001"),
