@@ -384,7 +384,8 @@ def validation_table(accel_raw, accel_cal, expected_mps2, fs_hz, gyro=None, para
 
     Takes the longest still period of the recording; returns the mean readings before and
     after calibration (mg), and the error in % of the expected value per axis (None where the
-    expected value is below 10 mg: the thesis wrote "n/a" for its z axis).
+    expected value is below 10 mg, where a percentage means nothing; Table 4.1 prints "n/a"
+    for its z axis, whose expected value is 0 mg; the 10 mg threshold is ours).
     """
     periods = find_still_periods(accel_raw, gyro, fs_hz, params)
     if not periods:

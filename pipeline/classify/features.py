@@ -9,8 +9,8 @@ Per-event features (the thesis's)
 An *event* is a step's extreme of the vertical (world z) gravity-free head acceleration,
 the spikes of the thesis's Figure 5.2. Heel strike (and in running push-off) decelerates the
 head's downward motion, i.e. accelerates it *upward*: in ENU these are maxima. The thesis's
-Figure 5.2 calls them "local minima" because its sensor z axis pointed down; the team's
-simulator models them the same way (upward peaks of 369 mg walking and 1043 mg running,
+Figure 5.2 calls them "local minima"; it does not say why (our reading: its vertical axis
+pointed down). The team's simulator models them as upward peaks (upward peaks of 369 mg walking and 1043 mg running,
 Table 5.1). :attr:`FeatureParams.polarity` ``"down"`` detects ENU minima instead.
 
 ======================  =====  ==========================================================

@@ -12,8 +12,8 @@ Head motion per bout, in the bout's heading frame, all in closed form (see kinem
   its peak equals the subject's peak; position is its double integral, so gravity-compensated
   vertical acceleration is exactly that shape (times a slow +-8 % step-to-step amplitude
   modulation and a +-4 % cadence modulation, which give the features their spread).
-  Peaks are *upward* (ENU) maxima; the thesis's Figure 5.2 plots them as minima because its
-  z axis pointed down.
+  Peaks are *upward* (ENU) maxima; the thesis's Figure 5.2 calls them "local minima" (it
+  does not say why; our reading is that its vertical axis pointed down).
 
   * walk: one dominant peak per step (heel strike into double support), a small secondary
     bump (< 35 %) in single support. Peak: thesis Table 5.1, 369 mg, sd 102 mg (subject
