@@ -32,7 +32,8 @@ def calibrate():
 
 @calibrate.command(short_help="SESSION.mcap... -> CAL.json: fit a calibration for one device.")
 @click.argument("sessions", nargs=-1, required=True, type=_PATH)
-@click.option("--method", required=True, type=click.Choice(["six-pose", "ferraris", "multi-pose", "turntable", "mag"]),
+@click.option("--method", required=True,
+              type=click.Choice(["six-pose", "ferraris", "multi-pose", "turntable", "mag", "mag-gyro"]),
               help="six-pose: accel, thesis eq. 5 (six still poses, each axis up and down). ferraris: accel + gyro "
                    "(six poses and one full turn about each axis). multi-pose: accel + gyro without equipment (>= 9 "
                    "arbitrary still poses joined by movements; 12 or more recommended: with fewer the fit is "
@@ -40,7 +41,10 @@ def calibrate():
                    "mag: hard/soft iron while turning the device, with the thesis's heading check; give a session "
                    "whose field directions span 3-D (turns about several axes, many still poses: e.g. multi-pose "
                    "plus the rotation session) for the full ellipsoid; one rotation axis fits that plane only "
-                   "(warned; the axis stays as --update's calibration, or nominal).")
+                   "(warned; the axis stays as --update's calibration, or nominal). mag-gyro: the thesis's "
+                   "§4.1.3 method: scale and offset of x and y by least squares against the heading of the "
+                   "calibrated gyroscope (--update's) while the device turns level about z; z stays as "
+                   "--update's calibration, or nominal.")
 @output_option("Calibration JSON to write. Default with --update: the file being updated.", required=False)
 @click.option("--update", "update", cls=InPlaceOption, type=_PATH, default=None,
               help="Existing calibration JSON: keep its other sensors and replace only those this method fits "
@@ -82,6 +86,7 @@ def fit(sessions, method, output, update, force, reference, regions, rotation_de
       headmon calibrate fit --method six-pose poses.mcap -o cal.json
       headmon calibrate fit --method turntable tt.mcap --reference sim/truth.parquet --update cal.json
       headmon calibrate fit --method mag poses.mcap turn.mcap --field-ut 54.5 --update cal.json
+      headmon calibrate fit --method mag-gyro turn.mcap --update cal.json -o cal-thesis.json
       headmon calibrate fit --method ferraris session.mcap -o cal.json
     """
     from headmon.calibrate.files import fit_file, load_calibration, save_json
@@ -135,12 +140,18 @@ def _summary_lines(cal, only=None):
                           for x in hc)
             b = ", ".join(f"{v:+.1f}" for v in c.bias)
             fit = c.fit_quality.get("fit")
+            if c.method == "mag-gyro":
+                amp = c.fit_quality.get("amplitude_uT") or []
+                fit = f"{fit}, x/y gains {', '.join(f'{v:.4f}' for v in d[:2])}" + (
+                    f" (amplitudes {', '.join(f'{v:.2f}' for v in amp)} uT)" if amp else "")
             if c.extra.get("observed") == "plane":
                 ax, kept = c.extra.get("unobservable_axis"), c.extra.get("unobservable_kept")
                 fit = f"{fit}, axis {ax} not observed: kept {kept}"
             elif c.extra.get("field_uT") is not None:
                 fit = f"{fit}, field {c.extra['field_uT']:.1f} uT"
-            out.append(f"mag ({c.method}, {fit}): hard iron {b} uT" + (f"; {h}" if h else ""))
+            # mag-gyro's offsets also hold the soft iron's share of the vertical field (level device)
+            what = "offset" if c.method == "mag-gyro" else "hard iron"
+            out.append(f"mag ({c.method}, {fit}): {what} {b} uT" + (f"; {h}" if h else ""))
     return out
 
 

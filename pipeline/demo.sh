@@ -29,6 +29,9 @@ if has calibrate && has ingest; then
   # magnetometer: the multi-pose session spans 3-D field directions, the rotation session adds the
   # thesis heading check; 54.5 uT is the simulated site's total field intensity (Montreal, WMM2010)
   headmon -q calibrate fit --method mag "$DEMO/cal-multi-pose.raw.mcap" "$DEMO/cal-mag.raw.mcap" --field-ut 54.5 --update "$DEMO/cal.json"
+  # the thesis's own method (§4.1.3, against the gyro heading) on the rotation session, beside the ellipsoid
+  headmon -q calibrate fit --method mag-gyro "$DEMO/cal-mag.raw.mcap" --update "$DEMO/cal.json" -o "$DEMO/cal-mag-gyro.json"
+  for c in cal cal-mag-gyro; do say "$(headmon calibrate show "$DEMO/$c.json" | grep '^mag (')"; done
   for s in skate activities; do headmon -q calibrate apply "$DEMO/$s.raw.mcap" --cal "$DEMO/cal.json" -o "$DEMO/$s.imu.mcap"; done
   imu_skate="$DEMO/skate.imu.mcap"; imu_act="$DEMO/activities.imu.mcap"
   outputs+=("$DEMO/cal.json")

@@ -5,7 +5,8 @@ Functions on arrays (SI units, sensor frame FLU):
 - :func:`six_pose` (thesis eq. 5), :func:`ferraris` (Ferraris 1995 as imucal computes it),
   :func:`multi_pose_accel` + :func:`multi_pose_gyro` (Tedaldi 2014, no equipment),
   :func:`turntable` (thesis eq. 24), :func:`mag_fit` + :func:`heading_check` (thesis §4.1.3,
-  eqs. 13-16), :func:`noise` (Table 4.2, Allan deviation);
+  eqs. 13-16), :func:`mag_gyro_fit` (§4.1.3's own fit against the gyroscope's heading),
+  :func:`noise` (Table 4.2, Allan deviation);
 - :func:`apply_calibration` and the calibration file (:class:`Calibration`, JSON
   ``headmon-calibration`` v1; imucal import/export with :func:`from_imucal`/:func:`to_imucal`).
 
@@ -19,6 +20,6 @@ from headmon.calibrate.accel import (detect_ferraris_regions, ferraris, ferraris
                                      multi_pose_accel, six_pose, six_pose_from_means,
                                      validation_table)
 from headmon.calibrate.gyro import multi_pose_gyro, turntable  # noqa: F401
-from headmon.calibrate.mag import compass_heading, heading_check, mag_fit  # noqa: F401
+from headmon.calibrate.mag import compass_heading, heading_check, mag_fit, mag_gyro_fit  # noqa: F401
 from headmon.calibrate.noise import allan_deviation, filter_noise, noise, pearson_kurtosis  # noqa: F401
 from headmon.calibrate.fit import multi_pose  # noqa: F401

@@ -4,7 +4,8 @@
   optionally merged into an existing calibration (``base``): each method replaces only the
   sensors it calibrates, so accel from six-pose, gyro from turntable and mag from the
   rotation session end in one file; methods that need another sensor's calibration (the
-  mag heading check needs the calibrated accel and gyro) take it from ``base``.
+  mag heading check and mag-gyro's reference heading need the calibrated accel and gyro)
+  take it from ``base``.
 - :func:`apply_file` — calibrate ``/imu`` batch by batch (day-long files in constant memory),
   check the device id, copy every other topic and metadata record through, and add a
   ``calibration`` metadata record.
@@ -21,7 +22,7 @@ import numpy as np
 from headmon.calibrate.accel import FERRARIS_SECTIONS, ferraris, six_pose
 from headmon.calibrate.fit import multi_pose
 from headmon.calibrate.gyro import turntable
-from headmon.calibrate.mag import heading_check, mag_fit
+from headmon.calibrate.mag import heading_check, level_turn_heading, mag_fit, mag_gyro_fit
 from headmon.calibrate.model import Calibration, apply_calibration, from_imucal, iso_from_ns, to_imucal, utc_now_iso
 from headmon.calibrate.noise import noise
 from headmon.calibrate.static import StaticParams
@@ -29,9 +30,9 @@ from headmon.errors import ConfigError, DegenerateInput, HeadmonWarning, InputEr
 from headmon.jsonvalues import jsonable, read_json
 from headmon.quat import GRAVITY
 
-METHODS = ("six-pose", "ferraris", "multi-pose", "turntable", "mag")
+METHODS = ("six-pose", "ferraris", "multi-pose", "turntable", "mag", "mag-gyro")
 METHOD_SENSORS = {"six-pose": ("accel",), "ferraris": ("accel", "gyro"), "multi-pose": ("accel", "gyro"),
-                  "turntable": ("gyro",), "mag": ("mag",)}
+                  "turntable": ("gyro",), "mag": ("mag",), "mag-gyro": ("mag",)}
 
 
 # ----------------------------------------------------------------------------- reading
@@ -283,7 +284,8 @@ def fit_file(method, paths, *, base: Calibration | None = None, params: StaticPa
     if recs[0].get("descriptor") is None:
         # sensor ranges unknown (e.g. a CSV export): look for clipped (flat-topped) readings instead
         from headmon.calibrate.static import check_flat_top
-        used = {"six-pose": ("accel",), "turntable": ("gyro",), "mag": ("mag",)}.get(method, ("accel", "gyro"))
+        used = {"six-pose": ("accel",), "turntable": ("gyro",), "mag": ("mag",),
+                "mag-gyro": ("mag",)}.get(method, ("accel", "gyro"))
         names = {"accel": "accelerometer", "gyro": "gyroscope", "mag": "magnetometer"}
         for s_name, x in (("accel", accel), ("gyro", gyro), ("mag", mag)):
             if s_name in used:
@@ -315,13 +317,16 @@ def fit_file(method, paths, *, base: Calibration | None = None, params: StaticPa
             raise ConfigError(f"{len(recs)} session(s) but {len(refs)} reference file(s); give one per session")
         ref = np.concatenate([load_reference(rf, r, r["gyro"]) for rf, r in zip(refs, recs)])
         sensors["gyro"] = turntable(gyro, ref, full_scale=fsg, where=where)
-    elif method == "mag":
+    elif method in ("mag", "mag-gyro"):
         # a planar (one-axis) session keeps the rotation axis of the calibration being updated
         prior = base.sensors.get("mag") if base is not None else None
-        a_cal_all = apply_calibration(accel, None, None, base if base is not None else Calibration())[0]
-        sc = mag_fit(mag, field_uT=field_uT, full_scale=fsm, prior=prior, up=a_cal_all.mean(axis=0), where=where)
-        # the thesis's check against the calibrated gyroscope, per session
         cal_src = base if base is not None else Calibration()
+        if method == "mag":
+            a_cal_all = apply_calibration(accel, None, None, cal_src)[0]
+            sc = mag_fit(mag, field_uT=field_uT, full_scale=fsm, prior=prior, up=a_cal_all.mean(axis=0), where=where)
+        else:
+            sc = _mag_gyro(recs, cal_src, prior, params, fsm, where)
+        # the thesis's check against the calibrated gyroscope, per session
         checks = []
         for r in recs:
             a_cal, g_cal, _ = apply_calibration(r["accel"], r["gyro"], None, cal_src)
@@ -350,6 +355,42 @@ def fit_file(method, paths, *, base: Calibration | None = None, params: StaticPa
     if force and base.device_id and device_id and base.device_id != device_id:
         new.device_id = base.device_id
     return base.merged(new)
+
+
+def _mag_gyro(recs, cal_src, prior, params, full_scale, where):
+    """The thesis's §4.1.3 fit on the level turns of ``recs``: the gyro heading of each session's
+    near-level stretch that turns furthest (calibrated with ``cal_src``, re-zeroed on its still
+    periods), then :func:`~headmon.calibrate.mag.mag_gyro_fit` on the readings of all of them."""
+    from headmon.calibrate.static import check_saturation
+
+    if "gyro" not in cal_src.sensors:
+        warnings.warn(f"{where}: mag-gyro takes its reference heading from the gyroscope, which is not calibrated "
+                      "here: its gain error goes into the magnetometer's; give --update cal.json with a gyroscope "
+                      "calibration (e.g. from --method turntable)", HeadmonWarning, stacklevel=3)
+    mags, heads, labels, ups, skipped = [], [], [], [], []
+    for i, r in enumerate(recs):
+        a_cal, g_cal, _ = apply_calibration(r["accel"], r["gyro"], None, cal_src)
+        g_cal, _ = rezero_gyro(a_cal, g_cal, r["fs"], params)
+        turn = level_turn_heading(a_cal, g_cal, r["fs"])
+        if turn is None:
+            skipped.append(r["path"])
+            continue
+        a, b, h = turn
+        mags.append(np.asarray(r["mag"], float)[a:b])
+        heads.append(h)
+        labels.append(np.full(b - a, i))
+        ups.append(a_cal[a:b])
+    if not mags:
+        raise DegenerateInput(f"{where}: no level turn about z of at least 300 deg (10 s or more with the z axis within "
+                              "30 deg of vertical): mag-gyro needs the thesis's rotation session, the device turned "
+                              "on a table")
+    if skipped:
+        warnings.warn(f"{', '.join(skipped)}: no level turn about z of at least 300 deg; not used by mag-gyro",
+                      HeadmonWarning, stacklevel=3)
+    m = np.concatenate(mags)
+    check_saturation(m, full_scale, "magnetometer", where)
+    return mag_gyro_fit(m, np.concatenate(heads), session=np.concatenate(labels),
+                        up=np.concatenate(ups).mean(axis=0), prior=prior, where=where)
 
 
 def rezero_gyro(accel, gyro, fs, params):

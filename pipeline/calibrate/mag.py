@@ -1,4 +1,5 @@
-"""Magnetometer calibration (thesis §4.1.3): hard/soft-iron ellipsoid fit and the heading check.
+"""Magnetometer calibration (thesis §4.1.3): hard/soft-iron ellipsoid fit, the heading check,
+and the thesis's own fit against the gyroscope's heading (:func:`mag_gyro_fit`).
 
 Hard iron (a constant field of the board: the bias) and soft iron (a field induced in nearby
 metal, proportional to the Earth's: a 3x3 distortion) turn the sphere that an ideal
@@ -443,3 +444,147 @@ def heading_check(accel_cal, gyro_cal, mag_raw, mag_cal, fs_hz, true_heading_deg
     turned = np.cumsum(wrap_deg(np.diff(h_gyr)))
     out["gyro_turned_deg"] = {"min": float(turned.min(initial=0)), "max": float(turned.max(initial=0))}
     return out
+
+
+# ----------------------------------------------------------------------------- thesis §4.1.3
+
+def level_turn_heading(accel_cal, gyro_cal, fs_hz, *, min_turn_deg=300.0):
+    """The gyroscope's heading during a level turn about z: ``(start, stop, heading_deg)`` or None.
+
+    The near-level stretch that turns furthest (:func:`level_run`), and the compass heading
+    (deg, clockwise) of the x axis integrated from the calibrated gyroscope over it, starting
+    at 0 (the start heading is unknown; :func:`mag_gyro_fit` finds it). None when there is no
+    such stretch or it turns through less than ``min_turn_deg`` (the thesis's first turn: 300).
+    """
+    run = level_run(accel_cal, fs_hz, gyro_cal)
+    if run is None:
+        return None
+    a, b = run
+    h = gyro_heading(np.asarray(accel_cal, float)[a:b], np.asarray(gyro_cal, float)[a:b], fs_hz, 0.0)
+    turned = np.degrees(np.unwrap(np.radians(h)))
+    if turned.max() - turned.min() < min_turn_deg:
+        return None
+    return a, b, h
+
+
+def _circle_lstsq(x, c, s, onehot):
+    """Least squares of x (N, k) on per-session [cos, sin] columns and one shared constant:
+    returns (coef (2 * n_sessions + 1, k), residual rows (N, k))."""
+    D = np.column_stack([np.column_stack([c * w, s * w]) for w in onehot.T] + [np.ones(len(c))])
+    coef, *_ = np.linalg.lstsq(D, x, rcond=None)
+    return coef, x - D @ coef
+
+
+def mag_gyro_fit(mag, heading_deg, *, session=None, up=None, prior=None, where="session") -> SensorCalibration:
+    """The thesis's magnetometer calibration (§4.1.3): scale and offset per horizontal axis, by
+    least squares against the heading integrated from the calibrated gyroscope.
+
+    mag: (N, 3) raw readings, uT, taken while the device, near level (z up), turns about its z
+    axis (the thesis: 300 deg clockwise, 600 counter-clockwise, 300 back); heading_deg: (N,)
+    the gyroscope's compass heading of the x axis (deg, clockwise; any start, e.g.
+    :func:`level_turn_heading`); session: (N,) labels when several turns are fitted together
+    (each has its own, unknown, start heading); up: (3,) the sensor-frame up direction (mean
+    calibrated accelerometer); prior: the magnetometer calibration to keep for z (or None:
+    nominal).
+
+    Model. With the device level and turned to compass heading ``psi``, the Earth's horizontal
+    field H reads ``m_x = g_x cos(psi) + o_x`` and ``m_y = g_y sin(psi) + o_y`` (FLU axes); the
+    gyro gives ``psi = psi0 + heading_deg`` up to the start heading ``psi0``. Written as
+    ``m_x = a1 cos(h) + a2 sin(h) + o_x`` (and so for y) this is linear: one least-squares
+    solve per axis (the thesis's eq. 5 relation, against a reference from the gyroscope
+    instead of gravity), giving the amplitude ``g = |(a1, a2)|``, the offset ``o`` and the
+    start heading per axis (the two agree unless the axes are skewed; a disagreement near 180
+    deg means the gyroscope and the magnetometer turn opposite ways, an error).
+
+    The result calibrates x and y as ``(m - o) * k / g`` per axis (no cross-coupling, as the
+    thesis's model), with ``k`` the geometric mean of the two amplitudes read through
+    ``prior`` (the horizontal field as the prior scales it: nominal or, after a full 3-D fit,
+    that fit's field strength), and keeps z (offset, gain, coupling) exactly as ``prior``:
+    a turn about z cannot observe it. ``up`` removes the vertical field's leakage into x and y
+    when the table is not level (``bv * up_xy``, ``bv`` the field along up as read through
+    ``prior``), which is the table's tilt, not the device's offset.
+    Unlike :func:`mag_fit`'s ellipse, this uses the gyroscope as the reference, so it needs a
+    calibrated gyroscope (a z gain error of 1 % bends a 600 deg turn by 6 deg), but not a
+    full circle of evenly spread readings.
+    """
+    import warnings
+
+    from headmon.errors import HeadmonWarning
+
+    m = np.asarray(mag, float)
+    h = np.radians(np.asarray(heading_deg, float))
+    lab = np.zeros(len(m), np.int64) if session is None else np.unique(np.asarray(session), return_inverse=True)[1]
+    ok = np.all(np.isfinite(m), axis=1) & np.isfinite(h)
+    m, h, lab = m[ok], h[ok], lab[ok]
+    if m.shape[0] < 50:
+        raise DegenerateInput(f"{where}: {m.shape[0]} magnetometer readings during a level turn; the mag-gyro fit "
+                              "needs at least 50, taken while turning the device about its z axis on a table")
+    onehot = np.eye(int(lab.max()) + 1)[lab]
+    c, s = np.cos(h), np.sin(h)
+    coef, res = _circle_lstsq(m[:, :2], c, s, onehot)
+    ns = onehot.shape[1]
+    a = coef[:2 * ns].reshape(ns, 2, 2)                    # [session, (cos, sin), axis]
+    w = onehot.sum(axis=0) / len(m)
+    amp = np.array([w @ np.hypot(a[:, 0, j], a[:, 1, j]) for j in range(2)])
+    if np.any(amp < 1.0):
+        raise DegenerateInput(f"{where}: the horizontal magnetometer readings do not follow the gyroscope's heading "
+                              f"(amplitude {np.round(amp, 2).tolist()} uT); turn the device about its z axis, level, "
+                              "away from metal")
+    psi0_x = np.degrees(np.arctan2(-a[:, 1, 0], a[:, 0, 0]))
+    psi0_y = np.degrees(np.arctan2(a[:, 0, 1], a[:, 1, 1]))
+    skew = wrap_deg(psi0_y - psi0_x)
+    if np.any(np.abs(skew) > 90):
+        raise DegenerateInput(f"{where}: the magnetometer's x and y turn the opposite way to the gyroscope's z "
+                              f"(start headings differ by {np.abs(skew).max():.0f} deg): a mirrored axis or a gyro of "
+                              "the wrong sign; check the sensor axes")
+    if np.any(np.abs(skew) > 10):
+        warnings.warn(f"{where}: the x and y magnetometer axes disagree on the start heading by "
+                      f"{np.abs(skew).max():.1f} deg (strong soft iron or skewed axes), which the per-axis model of "
+                      "the thesis cannot correct; `--method mag` with a multi-axis session fits the full ellipsoid",
+                      HeadmonWarning, stacklevel=2)
+    offset = coef[-1].copy()
+    M0 = np.eye(3) if prior is None else np.asarray(prior.matrix, float)
+    b0 = np.zeros(3) if prior is None else np.asarray(prior.bias, float)
+    y = (m - b0) @ M0.T                                     # readings through the prior calibration
+    coef_p, _ = _circle_lstsq(y, c, s, onehot)
+    ap = coef_p[:2 * ns].reshape(ns, 2, 3)
+    k = float(np.sqrt(np.prod([w @ np.hypot(ap[:, 0, j], ap[:, 1, j]) for j in range(2)])))
+    leak = None
+    if up is not None:
+        u = np.asarray(up, float) / np.linalg.norm(up)
+        if u[2] >= np.cos(np.radians(10.0)):
+            bv = coef_p[-1, 2] / u[2]                      # the field along up, as read through the prior
+            offset -= (amp / k) * bv * u[:2]
+            leak = float(np.linalg.norm(bv * u[:2]))
+    d = k / amp
+    M = M0.copy()
+    M[0] = [d[0], 0.0, 0.0]
+    M[1] = [0.0, d[1], 0.0]
+    bias = b0.copy()
+    bias[:2] = offset
+    # z keeps the prior's row: M0[2] . (m - bias) must equal M0[2] . (m - b0)
+    bias[2] = b0[2] - (M0[2, 0] * (offset[0] - b0[0]) + M0[2, 1] * (offset[1] - b0[1])) / M0[2, 2]
+    cal = (m - bias) @ M.T
+    psi0 = np.degrees(np.angle(np.exp(1j * np.radians(psi0_x)) + np.exp(1j * np.radians(psi0_y))))
+    level_heading = np.degrees(np.arctan2(cal[:, 1], cal[:, 0]))
+    hres = wrap_deg(level_heading - (psi0[lab] + np.degrees(h)))
+    kept = ("nominal (offset 0 uT, gain 1, no cross-coupling)" if prior is None else
+            f"the previous magnetometer calibration ({prior.method}, {prior.date or 'undated'})")
+    residuals = {"unit": "uT", "axis_rms_error_uT": np.sqrt(np.mean(res ** 2, axis=0)).tolist(),
+                 "heading_vs_gyro_rms_deg": float(np.sqrt(np.mean(hres ** 2))),
+                 "heading_vs_gyro_max_deg": float(np.max(np.abs(hres))),
+                 "horizontal_field_uT": k}
+    quality = {"fit": "per-axis scale and offset against the gyro heading",
+               "samples": int(len(m)), "sessions": int(ns),
+               "amplitude_uT": amp.tolist(), "offset_uT": offset.tolist(),
+               "start_heading_deg": (psi0 % 360).tolist(), "axes_skew_deg": skew.tolist(),
+               "scale_from": "the horizontal field as read through the previous calibration" if prior is not None
+               else "the nominal sensitivities (geometric mean of the two amplitudes)",
+               "vertical_field_leakage_removed_uT": leak if leak is not None else
+               "not corrected (no up direction given, or the device was not within 10 deg of level)",
+               "unobservable": f"offset and gain along the sensor z axis: kept from {kept}"}
+    extra = {"observed": "plane", "unobservable_axis": "z", "unobservable_kept": kept}
+    if prior is not None and "field_uT" in prior.extra:
+        extra["field_uT"] = prior.extra["field_uT"]
+    quality["condition_number"] = float(np.linalg.cond(M))
+    return SensorCalibration("mag", "mag-gyro", M, bias, residuals=residuals, fit_quality=quality, extra=extra)
