@@ -131,8 +131,8 @@ def check_still(arrays, fs_hz, where="session"):
             raise DegenerateInput(
                 f"{where}: the device was not still: the {name} spread on axis {'xyz'[k]} is {sd[k] * scale:.3g} "
                 f"{shown} (sensor noise about {white[k] * scale:.2g} {shown}, still limit {limit * scale:.3g} {shown}); "
-                "noise characterisation needs a recording of the device lying still (the thesis: 500 s on a "
-                "table). Record one, or cut the still part out first")
+                "noise characterisation needs a recording of the device lying still (the thesis: 50 000 samples, "
+                "500 s at 100 Hz). Record one, or cut the still part out first")
 
 
 def noise(accel, gyro, mag, fs_hz, *, n_taus=60, min_duration_s=60.0, lsb=None, where="session"):

@@ -106,9 +106,10 @@ class FeatureParams:
     lowpass_hz: cut-off of the zero-phase low-pass applied to vertical acceleration
         before event detection, Hz (default 20). Lower flattens the running peaks (an
         8 Hz cut-off takes about a quarter off them); higher lets sensor noise make events.
-        Fused data has already been through the thesis's 6 Hz FIR (§4.5.1).
+        (``/accel_world`` is computed from the unfiltered accelerometer; the 6 Hz FIR of
+        §4.5.1 feeds ``/imu_filtered`` only, so this is the only low-pass on it.)
     polarity: "up" (default): events are maxima of the ENU vertical acceleration; "down":
-        minima (the thesis's z-down view of the same thing is "up" here).
+        minima (the thesis's "local minima" of Figure 5.2 are, we take it, "up" here).
     min_peak_mg: an event's peak must be at least this high, mg (default 80).
     min_prominence_mg: and stand out by at least this much from its surroundings, mg
         (default 80); larger values ignore small wobbles.

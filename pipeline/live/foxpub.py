@@ -1,7 +1,8 @@
 """The live head in the Foxglove app: a WebSocket server (foxglove-sdk) fed by a live session.
 
-What the thesis showed in Panda3D (§5.1, Appendix C: a head model turned by the measured
-orientation, for the physician guiding a repositioning manoeuvre), published as standard
+What the thesis showed in Panda3D (§5.1, Appendix C: a model, its ``DizzyFixActor``, turned
+by the device's roll, pitch and yaw, so that patients and physicians see the head motion in
+real time; a head model here is our choice), published as standard
 Foxglove messages so that the app's 3D panel shows the head turning and its Plot panel the
 signals:
 

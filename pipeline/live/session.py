@@ -1,8 +1,8 @@
 """``headmon live`` core: a streaming device -> orientation -> recording, views and Foxglove.
 
-The thesis's real-time head view (§5.1, Appendix C: the DizzyFIX assistant showed the
-patient's head in Panda3D while the physician guided the repositioning manoeuvre) rebuilt on
-the pipeline's own parts, imported, not copied:
+The thesis's real-time head view (§5.1, Appendix C: the DizzyFIX assistant replicated the
+head motion on screen with Panda3D, for patients and physicians to see in real time) rebuilt
+on the pipeline's own parts, imported, not copied:
 
 - the link: :func:`headmon.ingest.livecap.open_port` and its ``_Link`` (commands with the
   host's sequence counter), :class:`headmon.ingest.serialcap.LinkReader` (frames, CRC

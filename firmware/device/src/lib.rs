@@ -29,8 +29,9 @@ use protocol::{Descriptor, RawSample, StreamDecoder};
 
 /// Samples per SAMPLES / ORIENTATION packet: 10 Hz transmission of 100 Hz data (thesis §4.4).
 pub const SAMPLES_PER_PACKET: usize = 10;
-/// The sampling period, µs (100 Hz). The thesis set its task period to 9 ms with a software
-/// timer; here a hardware timer (SysTick / TIM) paces exactly 10 ms.
+/// The sampling period, µs (100 Hz). The thesis set its data-process task period to 9 ms
+/// (§4.4.1, how it was timed is not said); here a hardware timer (SysTick / TIM) paces
+/// exactly 10 ms.
 pub const SAMPLE_PERIOD_US: u32 = 10_000;
 /// Receive time-out (Figure 4.13: "until the reception is complete or the allocated time runs
 /// out"), in sample periods: 50 ms, longer than a whole 248-byte frame at 115200 baud (22 ms).
