@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from headmon.errors import InputError
+from headmon.jsonvalues import jsonable
 from headmon.mcapio import MAGIC, StageFile, atomic_path
 
 
@@ -264,10 +265,76 @@ UNITS = {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT", "rpy": "rad", "gyro_bia
          "speed": "m/s", "speed_variance": "(m/s)^2", "track_position": "m", "forward_accel": "m/s^2"}
 
 
+def _is_parquet(path) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(4) == b"PAR1"
+    except OSError:
+        return False
+
+
+def table_to_csv(src, out, batch_rows: int = 65536) -> dict:
+    """One of our Parquet tables (laps, activities, stats, an export) -> CSV with the units of
+    the schema metadata (``units``: a JSON object column -> unit) in the header, ``name (unit)``
+    as the CSV import reads them. Streamed by row groups (memory flat in the table's length)."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+    try:
+        pf = pq.ParquetFile(src)
+    except (pa.ArrowException, OSError) as e:
+        raise InputError(f"{src}: not a readable Parquet table ({str(e).splitlines()[0][:120]})") from None
+    meta = pf.schema_arrow.metadata or {}
+    try:
+        units = json.loads(meta.get(b"units", b"{}"))
+    except ValueError:
+        units = {}
+    if not isinstance(units, dict):
+        units = {}
+    names = pf.schema_arrow.names
+    header = [f"{c} ({units[c]})" if units.get(c) not in (None, "", "1") else c for c in names]
+    rows = 0
+    with atomic_path(out) as tmp:
+        with open(tmp, "wb") as fh:
+            w = None
+            for batch in pf.iter_batches(batch_size=batch_rows):
+                cols = []
+                for c in batch.columns:   # nested (list/struct) values as JSON text, dictionaries as strings
+                    if pa.types.is_list(c.type) or pa.types.is_struct(c.type) or pa.types.is_large_list(c.type):
+                        c = pa.array([None if v is None else json.dumps(v) for v in c.to_pylist()], pa.string())
+                    elif pa.types.is_dictionary(c.type):
+                        c = c.cast(c.type.value_type)
+                    cols.append(c)
+                b = pa.record_batch(cols, names=header)
+                if w is None:
+                    w = pacsv.CSVWriter(fh, b.schema)
+                w.write_batch(b)
+                rows += b.num_rows
+            if w is None:   # no rows: the header alone
+                fh.write((",".join(header) + "\n").encode())
+            else:
+                w.close()
+    return {"topic": None, "table": str(src), "rows": rows, "output": str(out), "units": units}
+
+
 def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
-    """Write one topic of an MCAP as Parquet or CSV (one row per message). Returns a summary."""
+    """Write one topic of an MCAP as Parquet or CSV (one row per message), or one of our
+    Parquet tables as CSV (:func:`table_to_csv`). Returns a summary.
+
+    The CSV of an MCAP topic starts with a ``# headmon {...}`` comment holding the recording's
+    ``device`` metadata (device id, rate, start time, descriptor), so that ``headmon ingest``
+    of the CSV gives the recording back as it was."""
     import pyarrow as pa
     import pyarrow.parquet as pq
+    if _is_parquet(path):
+        out = Path(out)
+        fmt = fmt or out.suffix.lstrip(".").lower()
+        if fmt != "csv":
+            raise InputError(f"{path}: a Parquet table exports to CSV only; name the output "
+                             f"{out.with_suffix('.csv').name}")
+        if topic is not None:
+            raise InputError(f"{path}: --topic applies to an MCAP; a Parquet table is exported whole")
+        return table_to_csv(path, out)
     f = StageFile(path)
     topics = list(f.topics)
     if topic is None:
@@ -309,6 +376,9 @@ def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
                 else:
                     if csvf is None:
                         csvf = open(tmp, "w", newline="")
+                        facts = {"format": "headmon-export", "topic": topic,
+                                 "device": f.metadata.get("device") if isinstance(f.metadata.get("device"), dict) else {}}
+                        csvf.write("# headmon " + json.dumps(jsonable(facts), separators=(",", ":")) + "\n")
                         w = csv.writer(csvf)
                         w.writerow([f"{c} ({units[c]})" if units[c] else c for c in cols])
                     arr = np.column_stack([np.asarray(v, dtype=object) if v.dtype.kind in "iu" else v for v in cols.values()])

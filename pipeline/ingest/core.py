@@ -40,7 +40,7 @@ from headmon.ingest import csvin, sdcard, serialcap
 from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
 from headmon.sdlog import HEADER_SIZE as SD_HEADER_SIZE
 
-FORMATS = ("auto", "sdlog", "serial", "csv", "image")
+FORMATS = ("auto", "sdlog", "serial", "csv", "image", "thesis")
 SUPPORTED_TEXT = ("SD-card log files (start with the HMLOG header; --format sdlog), a directory of SD logs, "
                   "a raw card image or block device (--format image), a serial capture of the device's "
                   "packets (--format serial), a CSV export with unit-bearing column names such as "
@@ -63,8 +63,15 @@ class IngestParams:
     blocks_per_chunk: SD blocks decoded per step (65536 = 32 MiB, 1.77 M samples); bounds memory.
     reorder_window: samples a late sample may trail the newest one and still be sorted in.
     max_events_per_kind: bound of /events per kind (a bad day-long link would give millions).
-    columns, csv_rate_hz: CSV column mapping and sample rate (see :mod:`headmon.ingest.csvin`).
+    columns, csv_rate_hz: CSV column mapping and sample rate (see :mod:`headmon.ingest.csvin`);
+        the rate is also the time base of ``--format thesis`` (default 100 Hz).
     write_raw: also write /imu_raw (device sources).
+    device_id: the device's id for every source (a CSV's default is ``csv:FILENAME``), so that
+        a calibration fitted on one device's files applies to its other recordings.
+    where: ``(column, value)``: a CSV's rows of one sensor when the file holds several.
+    trust_units: the unit plausibility checks (:mod:`headmon.ingest.plausible`) warn instead
+        of refusing.
+    mount: ``--mount`` spec, the rotation sensor -> FLU applied to /imu (:mod:`headmon.ingest.mount`).
     """
 
     format: str = "auto"
@@ -78,6 +85,11 @@ class IngestParams:
     csv_rate_hz: float | None = None
     write_raw: bool = True
     csv_block_bytes: int = 16 << 20
+    device_id: str | None = None
+    where: tuple | None = None
+    trust_units: bool = False
+    mount: str | None = None
+    check_units: bool = True   # False for the live port (a recording in progress is never refused)
 
 
 def parse_time(text) -> int:
@@ -137,6 +149,63 @@ def detect_format(path) -> str:
                      f"force one with --format")
 
 
+# --- unit plausibility and mount, shared by every source ------------------------------------
+
+class UnitCheck:
+    """Feed the first samples (SI) of a recording; at ``CHECK_SAMPLES`` (or at the end) run
+    :func:`headmon.ingest.plausible.check_sensors`: a refusal raises InputError naming
+    ``where`` (unless ``trust``: then it is a warning), a milder doubt becomes a message."""
+
+    def __init__(self, where: str, claims: dict, fs, trust: bool, messages: list):
+        from headmon.ingest.plausible import CHECK_SAMPLES
+        self.where, self.claims, self.fs, self.trust, self.messages = where, claims, fs, trust, messages
+        self.limit = CHECK_SAMPLES
+        self.parts: list = []
+        self.n = 0
+        self.done = not claims
+
+    def feed(self, accel, gyro, mag):
+        if self.done:
+            return
+        take = min(len(accel), self.limit - self.n)
+        self.parts.append((np.array(accel[:take]), np.array(gyro[:take]), np.array(mag[:take])))
+        self.n += take
+        if self.n >= self.limit:
+            self.finish()
+
+    def finish(self):
+        if self.done:
+            return
+        self.done = True
+        from headmon.ingest.plausible import check_sensors
+        if not self.parts:
+            return
+        a, g, m = (np.concatenate([p[k] for p in self.parts]) for k in range(3))
+        self.parts = []
+        fs = self.fs() if callable(self.fs) else self.fs
+        for f in check_sensors(a, g, m, fs, self.claims):
+            if f.level == "refuse" and not self.trust:
+                raise InputError(f"{self.where}: {f.message}")
+            self.messages.append(f"{self.where}: {f.message}" + (" (--trust-units: kept)" if f.level == "refuse" else ""))
+
+
+def _device_claims(desc: DeviceDescriptor) -> dict:
+    """What a device log claims: counts times its header's sensitivities are SI."""
+    def fix(sensor):
+        return lambda u: (f"the log header's {sensor} sensitivity is off by the factor between the two units: "
+                          f"correct the device's configuration")
+    return {"accel": ("accelerometer counts x the header's accel_sens", "m/s^2", 1.0, fix("accel")),
+            "gyro": ("gyroscope counts x the header's gyro_sens", "rad/s", 1.0, fix("gyro")),
+            "mag": ("magnetometer counts x the header's mag_sens", "uT", 1.0, fix("mag"))}
+
+
+def _mount_matrix(params: IngestParams):
+    if params.mount is None:
+        return None
+    from headmon.ingest.mount import parse_mount
+    return parse_mount(params.mount)
+
+
 # --- the device stream: tracker -> times -> SI -> writer -------------------------------------
 
 class DeviceStream:
@@ -158,6 +227,8 @@ class DeviceStream:
         self.written = 0
         self.last_t: int | None = None
         self._locked = False
+        self.check: UnitCheck | None = None      # set by file sources (never refuses a live recording)
+        self.mount_R = _mount_matrix(params)
 
     @property
     def rate_mhz(self) -> int:
@@ -176,6 +247,8 @@ class DeviceStream:
 
     def close(self):
         self._emit(*self.tracker.finish())
+        if self.check is not None:
+            self.check.finish()
 
     def _emit(self, idx, raw):
         tr = self.tracker
@@ -197,6 +270,11 @@ class DeviceStream:
                                  f"1970-01-01T00:00:00Z (start time {self.start_time_ns} ns); an MCAP cannot hold "
                                  f"it: pass --start-time with a later time")
             accel, gyro, mag = counts_to_si(r, self.descriptor)
+            if self.check is not None:
+                self.check.feed(accel, gyro, mag)
+            if self.mount_R is not None:
+                from headmon.ingest.mount import apply as apply_mount
+                accel, gyro, mag = apply_mount(self.mount_R, accel, gyro, mag)
             idx32 = (i & 0xFFFFFFFF).astype(np.uint32)
             self.w.write("/imu", "Imu", t, sample_index=idx32, accel=accel, gyro=gyro, mag=mag)
             if self.params.write_raw:
@@ -341,9 +419,13 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
             parts += found
         parts = sdcard.select_session(parts, params.session_id, str(sources[0]))
         files = sources
-    elif fmt == "csv":
-        if len(sources) != 1:
-            raise InputError(f"CSV: give one file at a time ({len(sources)} given)")
+    elif fmt in ("csv", "thesis"):
+        for s in sources:
+            if s.is_dir():
+                raise InputError(f"{s}: is a directory; give the {fmt.upper() if fmt == 'csv' else 'capture'} "
+                                 f"file(s) themselves (e.g. {s}/*.csv)")
+        if fmt == "thesis" and len(sources) != 1:
+            raise InputError(f"--format thesis: give one capture at a time ({len(sources)} given)")
         files = sources
     elif fmt == "serial":
         for s in sources:
@@ -352,6 +434,9 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
         files = sources
     else:  # pragma: no cover
         raise AssertionError(fmt)
+    if params.device_id is not None and not str(params.device_id).strip():
+        raise InputError("--device-id: give a non-empty id (e.g. the serial number printed on the device)")
+    _mount_matrix(params)   # a bad --mount fails before anything is read
     refuse_overwrite(output, files)
     file_infos = [_file_info(Path(p)) for p in files]
     prov = provenance(command, ())
@@ -375,8 +460,11 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
                 _ingest_sd(parts, w, params, events, report)
             elif fmt == "serial":
                 _ingest_serial(files, w, params, events, report)
+            elif fmt == "thesis":
+                from headmon.ingest.thesis import ingest_thesis
+                ingest_thesis(files[0], w, params, events, report)
             else:
-                _ingest_csv(files[0], w, params, events, report)
+                _ingest_csv(files, w, params, events, report)
         finally:
             w.join()
         w = sw
@@ -387,6 +475,13 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
         t, idx, kinds, details = events.sorted_arrays()
         w.write_events("/events", t, idx, kinds, details)
         report.link_stats["events_by_kind"] = dict(sorted(events.counts.items()))
+        if params.device_id is not None:
+            report.device["device_id_from_file"] = report.device.get("device_id")
+            report.device["device_id"] = params.device_id
+            report.device["device_id_source"] = "--device-id"
+        if params.mount is not None:
+            from headmon.ingest.mount import mount_meta
+            report.device["mount"] = mount_meta(params.mount, _mount_matrix(params))
         if fmt == "sdlog":
             report.link_stats["skipped_files"] = len(skipped)
             report.link_stats["skipped_file_list"] = [{"path": str(p), "reason": why} for p, why in skipped[:100]]
@@ -427,6 +522,9 @@ def _ingest_sd(parts, w, params, events, report):
     first = ref.header
     stream = DeviceStream(w, params, events)
     stream.descriptor = first.descriptor
+    if params.check_units:
+        stream.check = UnitCheck(str(ref.where), _device_claims(first.descriptor), first.descriptor.sample_rate_hz,
+                                 params.trust_units, report.messages)
     desc_src = "SD log header" if not ref.header_damaged else ref.facts_from
     if params.start_time_ns is not None:
         stream.start_time_ns, start_src = params.start_time_ns, "--start-time"
@@ -524,6 +622,9 @@ def _sd_chunks(p, params, events, stream):
 
 def _ingest_serial(files, w, params, events, report):
     stream = DeviceStream(w, params, events)
+    if params.check_units:
+        stream.check = UnitCheck(", ".join(map(str, files)), _device_claims(stream.descriptor),
+                                 lambda: stream.descriptor.sample_rate_hz, params.trust_units, report.messages)
     readers = []
     desc_source, start_src = "assumed default (no DEVICE_INFO in the capture)", None
     for path in files:
@@ -604,35 +705,112 @@ def _serial_stats(readers, files, stream) -> dict:
 
 # --- CSV ---------------------------------------------------------------------------------------
 
-def _ingest_csv(path, w, params, events, report):
-    src = csvin.CsvSource(path, columns=params.columns, start_time_ns=params.start_time_ns,
-                          rate_hz=params.csv_rate_hz, strict=params.strict, block_bytes=params.csv_block_bytes)
+SEGMENT_GAP_NS = 1_000_000_000   # between the files of one ingest whose times overlap
+
+
+def _csv_claims(src) -> dict:
+    """What a CSV header claims for each sensor: (columns, unit, factor, how to fix it)."""
+    out = {}
+    for q in ("accel", "gyro", "mag"):
+        if f"{q}_x" not in src.spec:
+            continue
+        sp = [src.spec[f"{q}_{a}"] for a in "xyz"]
+        cols = ";".join(("-" if c.sign < 0 else "") + c.column for c in sp)
+        out[q] = (" / ".join(c.column for c in sp), sp[0].unit, sp[0].factor,
+                  (lambda u, q=q, cols=cols: f"--columns {q}={cols}@{u}"))
+    return out
+
+
+def _ingest_csv(paths, w, params, events, report):
+    """One or more CSV files, each its own segment: a file whose times start before the
+    previous one ended (per-pose files that each count from 0) is shifted to start
+    ``SEGMENT_GAP_NS`` after it, so the segments follow each other in time with a gap that
+    every later stage sees (fuse restarts; calibrate finds each pose on its own); the sample
+    index runs on across files. Each segment is a ``segment`` event and a ``segments``
+    record of the device metadata (file, first index, rows, time shift)."""
+    R = _mount_matrix(params)
+    segments, per_file = [], []
     last_t = None
-    for t, idx, accel, gyro, mag in src.batches():
-        w.write("/imu", "Imu", t, sample_index=(idx & 0xFFFFFFFF).astype(np.uint32), accel=accel, gyro=gyro, mag=mag)
-        for row, t_prev, miss in src.time_gaps:
-            events.add("gap", t_prev, row, row=row, estimated_missing_samples=miss,
-                       note="from the time column (a CSV has no sample counter)")
-        src.time_gaps.clear()
-        for line, expected, got in src.new_bad_rows:
-            row = line - 2    # line 1 is the header; the sample index is the data row number
-            at = min(int(np.searchsorted(idx, row)), len(t) - 1)   # stamped like the sample that follows it
-            events.add("bad_row", int(t[at]), row, line=line, expected_columns=expected, columns=got,
-                       note="malformed CSV row skipped")
-        src.new_bad_rows.clear()
-        last_t = int(t[-1])
-    ls = {"source_format": "csv", "files": 1, "samples_written": src.rows}
-    ls.update(src.stats_dict())
-    if src.bad_rows:
-        line, expected, got = src.first_bad_row
-        report.messages.append(f"{path}: skipped {src.bad_rows} malformed row(s) (first at line {line}: expected "
-                               f"{expected} columns, got {got}); the other {src.rows:,} rows were kept "
-                               f"(--strict fails instead)")
+    first_src = None
+    index0 = 0
+    for k, path in enumerate(paths):
+        start_ns = params.start_time_ns
+        src = csvin.CsvSource(path, columns=params.columns, start_time_ns=start_ns, rate_hz=params.csv_rate_hz,
+                              strict=params.strict, block_bytes=params.csv_block_bytes, where=params.where,
+                              trust_units=params.trust_units)
+        first_src = first_src or src
+        check = UnitCheck(str(path), _csv_claims(src), lambda src=src: src.estimated_rate_hz, params.trust_units,
+                          report.messages) if params.check_units and not src.facts else None
+        # (a `headmon export` CSV carries its units by construction: SI, as our MCAP holds them)
+        shift = 0
+        seg_first_t = None
+        for t, idx, accel, gyro, mag in src.batches():
+            if seg_first_t is None:
+                if last_t is not None and int(t[0]) <= last_t:
+                    shift = last_t + SEGMENT_GAP_NS - int(t[0])
+                seg_first_t = int(t[0]) + shift
+                if len(paths) > 1:
+                    events.add("segment", seg_first_t, index0, file=str(path), segment=k, time_shift_ns=shift,
+                               note="start of a file of a several-file CSV ingest")
+            t = t + shift
+            idx = idx + index0
+            if check is not None:
+                check.feed(accel, gyro, mag)
+            accel, gyro, mag = (accel, gyro, mag) if R is None else tuple(v @ R.T for v in (accel, gyro, mag))
+            w.write("/imu", "Imu", t, sample_index=(idx & 0xFFFFFFFF).astype(np.uint32), accel=accel, gyro=gyro,
+                    mag=mag)
+            for row, t_prev, miss in src.time_gaps:
+                events.add("gap", t_prev + shift, row + index0, row=row, estimated_missing_samples=miss,
+                           note="from the time column (a CSV has no sample counter)")
+            src.time_gaps.clear()
+            for line, expected, got in src.new_bad_rows:
+                row = line - src.line0   # the sample index is the data row number
+                at = min(int(np.searchsorted(idx, row + index0)), len(t) - 1)   # stamped like the next sample
+                events.add("bad_row", int(t[at]), row + index0, line=line, expected_columns=expected, columns=got,
+                           file=str(path), note="malformed CSV row skipped")
+            src.new_bad_rows.clear()
+            last_t = int(t[-1])
+            n_last = int(idx[-1]) + 1
+        if check is not None:
+            check.finish()
+        segments.append({"file": str(path), "first_index": index0, "rows": src.rows, "time_shift_ns": shift,
+                         "t_start_ns": seg_first_t, "t_end_ns": last_t})
+        index0 = n_last
+        if src.bad_rows:
+            line, expected, got = src.first_bad_row
+            report.messages.append(f"{path}: skipped {src.bad_rows} malformed row(s) (first at line {line}: expected "
+                                   f"{expected} columns, got {got}); the other {src.rows:,} rows were kept "
+                                   f"(--strict fails instead)")
+        per_file.append(dict(src.stats_dict(), path=str(path)))
+    src = first_src
+    rows = sum(f["rows_written"] for f in per_file)
+    ls = {"source_format": "csv", "files": len(paths), "samples_written": rows}
+    if len(per_file) == 1:
+        ls.update(per_file[0])
+        ls.pop("path")
+    else:
+        for key in ("rows_without_time", "rows_sorted_by_time", "rows_dropped_time_backwards", "time_gaps",
+                    "time_gap_estimated_missing_samples", "rows_malformed_skipped"):
+            ls[key] = sum(f[key] for f in per_file)
+        ls["rows_written"] = rows
+        ls["estimated_rate_hz"] = per_file[0]["estimated_rate_hz"]
+        ls["per_file"] = per_file
     report.link_stats = ls
-    report.samples = src.rows
-    report.device = {"device_id": f"csv:{Path(path).name}", "descriptor_source": "none (CSV export)",
-                     "sample_rate_hz": src.estimated_rate_hz, "units": {"accel": "m/s^2", "gyro": "rad/s",
-                                                                        "mag": "uT"},
-                     "columns": src.describe(), "start_time_ns": src.start_time_ns,
-                     "start_time_source": src.start_time_source, "end_time_ns": last_t,
-                     "has_mag": "mag_x" in src.spec, "calibrated": "unknown (CSV export)"}
+    report.samples = rows
+    name = Path(paths[0]).name if len(paths) == 1 else f"{Path(paths[0]).name} (+{len(paths) - 1} files)"
+    device = {"device_id": f"csv:{name}", "descriptor_source": "none (CSV export)",
+              "sample_rate_hz": src.estimated_rate_hz, "units": {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT"},
+              "columns": src.describe(), "start_time_ns": src.start_time_ns,
+              "start_time_source": src.start_time_source, "end_time_ns": last_t,
+              "has_mag": "mag_x" in src.spec, "calibrated": "unknown (CSV export)"}
+    facts = (src.facts or {}).get("device")
+    if isinstance(facts, dict):
+        # `headmon export`'s CSV: the recording's own device facts come back (export -> ingest lossless)
+        keep = {k: device[k] for k in ("columns", "end_time_ns", "has_mag")}
+        device = dict(facts, **keep, descriptor_source=facts.get("descriptor_source", "headmon export"))
+        device["exported_as"] = "CSV (headmon export)"
+    if params.where is not None:
+        device["where"] = {"column": params.where[0], "value": params.where[1]}
+    if len(paths) > 1:
+        device["segments"] = segments
+    report.device = device

@@ -64,6 +64,7 @@ class ColumnSpec:
     column: str
     unit: str
     factor: float | None
+    sign: float = 1.0        # -1: a leading '-' in --columns (an axis that points the other way)
 
 
 def _norm_unit(q: str, unit: str) -> str:
@@ -83,6 +84,8 @@ def _unit_factor(q: str, unit: str, where: str) -> float | None:
 def parse_header(names: list[str], path) -> dict[str, ColumnSpec]:
     """Map x-io style column names to fields; raises InputError on unknown units."""
     out: dict[str, ColumnSpec] = {}
+    if "sample_index" in names:   # `headmon export`'s device sample counter comes back as it was
+        out["index"] = ColumnSpec("sample_index", "", 1.0)
     for col in names:
         m = _NAME_RE.match(col)
         if not m:
@@ -125,8 +128,12 @@ def parse_columns_option(spec: str, names: list[str], path) -> dict[str, ColumnS
         else:
             raise InputError(f"--columns: unknown field '{field}'; use time, accel, gyro, mag or {', '.join(FIELDS)}")
         for f, c in targets:
+            sign = 1.0
+            if c not in names and c[:1] in "-+" and c[1:].strip() in names:
+                sign, c = (-1.0 if c[0] == "-" else 1.0), c[1:].strip()
             if c not in names:
-                raise InputError(f"{path}: line 1: no column '{c}' (for {f}); columns are: {', '.join(names)}")
+                raise InputError(f"{path}: line 1: no column '{c}' (for {f}); columns are: {', '.join(names)}"
+                                 + (" (a leading '-' negates a column: accel=ax;ay;-az)" if c[:1] in "-+" else ""))
             q = "time" if f == "time" else f.split("_")[0]
             if not unit:
                 m = _NAME_RE.match(c)
@@ -135,19 +142,67 @@ def parse_columns_option(spec: str, names: list[str], path) -> dict[str, ColumnS
                     raise InputError(f"--columns: give the unit of '{c}' as {f}={c}@UNIT")
             else:
                 u = unit
-            out[f] = ColumnSpec(c, u, _unit_factor(q, u, f"--columns {f}={c}"))
+            out[f] = ColumnSpec(c, u, _unit_factor(q, u, f"--columns {f}={c}"), sign)
     return out
 
 
-def _read_header_line(path: Path) -> tuple[list[str], str]:
+HEADMON_COMMENT = "# headmon "   # `headmon export`'s first line: the session facts as JSON
+
+
+def _read_header_line(path: Path) -> tuple[list[str], str, int, dict | None]:
+    """Column names, delimiter, the number of comment lines before the header, and the
+    session facts of a ``# headmon {...}`` comment (``headmon export``), if any."""
     with open(path, "rb") as fh:
         head = fh.read(1 << 16)
     text = head.decode("utf-8-sig", errors="replace")
-    first = text.splitlines()[0] if text else ""
+    lines = text.splitlines()
+    skip = 0
+    facts = None
+    while skip < len(lines) and lines[skip].startswith("#"):
+        if lines[skip].startswith(HEADMON_COMMENT):
+            import json
+            try:
+                facts = json.loads(lines[skip][len(HEADMON_COMMENT):])
+            except ValueError:
+                raise InputError(f"{path}: line {skip + 1}: the '# headmon' comment is not valid JSON (an edited "
+                                 f"export? remove the line to read the file as a plain CSV)") from None
+        skip += 1
+    first = lines[skip] if skip < len(lines) else ""
     delim = max([",", ";", "\t"], key=first.count)
     import csv
     names = next(csv.reader([first], delimiter=delim)) if first else []
-    return [n.strip() for n in names], delim
+    return [n.strip() for n in names], delim, skip, facts
+
+
+def _num(v: str) -> float:
+    try:
+        return float(v)
+    except ValueError:
+        return math.nan
+
+
+def column_values(path, column: str, limit: int = 64) -> list[str]:
+    """The distinct values of one column, in order of appearance (for ``--split-by``); the
+    file is streamed, at most ``limit`` values."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+    path = Path(path)
+    names, delim, skip, _ = _read_header_line(path)
+    if column not in names:
+        raise InputError(f"{path}: --split-by {column}: no column '{column}'; columns are: {', '.join(names)}")
+    reader = pacsv.open_csv(path, read_options=pacsv.ReadOptions(skip_rows=skip),
+                            parse_options=pacsv.ParseOptions(delimiter=delim, invalid_row_handler=lambda r: "skip"),
+                            convert_options=pacsv.ConvertOptions(include_columns=[column],
+                                                                 column_types={column: pa.string()}))
+    seen: dict[str, None] = {}
+    for batch in reader:
+        for v in batch.column(0).unique().to_pylist():
+            if v is not None:
+                seen.setdefault(v.strip(), None)
+        if len(seen) > limit:
+            raise InputError(f"{path}: --split-by {column}: more than {limit} distinct values; that column does "
+                             f"not tell sensors apart")
+    return list(seen)
 
 
 def looks_like_csv(path: Path) -> bool:
@@ -162,7 +217,8 @@ def looks_like_csv(path: Path) -> bool:
         text = head.decode("utf-8-sig")
     except UnicodeDecodeError:
         return False
-    first = text.splitlines()[0] if text.splitlines() else ""
+    lines = [ln for ln in text.splitlines() if not ln.startswith("#")]
+    first = lines[0] if lines else ""
     return any(d in first for d in ",;\t") and sum(ch.isprintable() or ch in "\t\r\n" for ch in text) > 0.98 * len(text)
 
 
@@ -170,12 +226,17 @@ class CsvSource:
     """Iterate an x-io style CSV in batches: ``for t_ns, idx, accel, gyro, mag in src.batches(): ...``."""
 
     def __init__(self, path, columns: str | None = None, start_time_ns: int | None = None,
-                 rate_hz: float | None = None, block_bytes: int = 16 << 20, strict: bool = False):
+                 rate_hz: float | None = None, block_bytes: int = 16 << 20, strict: bool = False,
+                 where: tuple[str, str] | None = None, trust_units: bool = False):
         self.path = Path(path)
         self.strict = strict
+        self.where = where
+        self.trust_units = trust_units
+        self.findings = []       # plausibility warnings (headmon.ingest.plausible.Finding)
         if not self.path.exists():
             raise InputError(f"{self.path}: no such file")
-        names, self.delimiter = _read_header_line(self.path)
+        names, self.delimiter, self.comment_lines, self.facts = _read_header_line(self.path)
+        self.line0 = 2 + self.comment_lines       # file line of data row 0
         if not names or not any(names):
             raise InputError(f"{self.path}: line 1: empty CSV header")
         self.names = names
@@ -203,6 +264,13 @@ class CsvSource:
         self.rate_hz = rate_hz
         self.start_time_ns = DEFAULT_EPOCH_NS if start_time_ns is None else int(start_time_ns)
         self.start_time_source = "default epoch (1970-01-01T00:00:00Z)" if start_time_ns is None else "--start-time"
+        if self.facts and start_time_ns is None:
+            self.start_time_source = (self.facts.get("device") or {}).get("start_time_source") or \
+                "the export's own Unix times (headmon export)"
+        if where is not None and where[0] not in names:
+            raise InputError(f"{self.path}: line {self.line0 - 1}: --where {where[0]}={where[1]}: no column "
+                             f"'{where[0]}'; columns are: {', '.join(names)}")
+        self._prescan()
         self.block_bytes = block_bytes
         self.rows = 0
         self.dropped_backwards = 0
@@ -218,7 +286,81 @@ class CsvSource:
         self._bad_texts: list[tuple[str, int, int]] = []        # from the parser, lines not located yet
         self._bad_data_rows: list[int] = []                     # data row numbers of the bad rows
         self._locate_pos = 0
-        self._locate_line = 1
+        self._locate_line = self.line0 - 1
+
+    PRESCAN_BYTES = 4 << 20   # the head of the file that the layout checks look at
+
+    def _prescan(self):
+        """Look at the file's head (``PRESCAN_BYTES``) before anything is written: several
+        sensors in one file (rows with repeated or backward time stamps, and a column with a few
+        values that separates them, like eargait's ``side``), and the sample rate the time
+        column implies (:func:`headmon.ingest.plausible.check_time`)."""
+        import csv as _csv
+        import io
+
+        from headmon.ingest import plausible
+        self._where_rows = 0
+        self._values_seen = []
+        with open(self.path, "rb") as fh:
+            head = fh.read(self.PRESCAN_BYTES)
+        complete = len(head) < self.PRESCAN_BYTES
+        text = head.decode("utf-8-sig", errors="replace")
+        if not complete:
+            text = text[: text.rfind("\n") + 1]
+        rows = list(_csv.reader(io.StringIO(text), delimiter=self.delimiter))[self.comment_lines + 1:]
+        rows = [r for r in rows if len(r) == len(self.names)]
+        if len(rows) < 3:
+            return
+        col = {c: [r[i].strip() for r in rows] for i, c in enumerate(self.names)}
+        used = {sp.column for sp in self.spec.values()}
+        ts = self.spec["time"]
+
+        def times(values):
+            t = np.array([_num(v) for v in values])
+            return t * (ts.factor if ts.factor is not None else 1e9 / self.rate_hz)
+
+        if self.where:
+            wc, wv = self.where
+            self._values_seen = sorted(set(col[wc]))[:20]
+            keep = [v == wv for v in col[wc]]
+            if not any(keep) and complete:
+                raise InputError(f"{self.path}: --where {wc}={wv}: no row has {wc}={wv}; its values are: "
+                                 f"{', '.join(self._values_seen)}")
+            t = times([v for v, k in zip(col[ts.column], keep) if k])
+        else:
+            t = times(col[ts.column])
+            d = np.diff(t[np.isfinite(t)])
+            repeats, backs = int((d == 0).sum()), int((d < 0).sum())
+            if repeats > max(2, 0.01 * len(d)) or backs:
+                self._refuse_mixed(col, used, t, repeats, backs, len(d))
+        if self.trust_units:
+            return
+        unit_fix = lambda u: f"--columns time={ts.column}@{u}"  # noqa: E731
+        f = plausible.check_time(t, ts.column, ts.unit, ts.factor, fix=unit_fix)
+        if f is not None:
+            raise InputError(f"{self.path}: {f.message}")
+
+    def _refuse_mixed(self, col, used, t, repeats, backs, n):
+        """Time repeats or goes back: refuse, naming the column that tells the sensors apart."""
+        ts = self.spec["time"]
+        what = (f"the time column '{ts.column}' repeats in {repeats} of {n} rows" if repeats else
+                f"the time column '{ts.column}' goes back {backs} time(s)")
+        for c, values in col.items():
+            if c in used:
+                continue
+            distinct = sorted(set(values))
+            if not 2 <= len(distinct) <= 16:
+                continue
+            changes = np.flatnonzero(np.array(values[1:]) != np.array(values[:-1]))
+            d = np.diff(t)
+            # the value changes where the time repeats or jumps back: the rows are several streams
+            if len(changes) and np.any(d[changes] <= 0):
+                vals = ", ".join(distinct[:6])
+                raise InputError(f"{self.path}: rows of several sensors in one file: column '{c}' takes the values "
+                                 f"{vals} in a repeating pattern and {what}; pick one with --where {c}={distinct[0]}, "
+                                 f"or write one MCAP per value with --split-by {c} -o 'out_{{value}}.mcap'")
+        raise InputError(f"{self.path}: {what} (in the first {n + 1} rows): several sensors or recordings in one "
+                         f"file? pick one with --where COLUMN=VALUE, or map another time column with --columns time=...")
 
     def describe(self) -> dict:
         return {f: {"column": s.column, "unit": s.unit} for f, s in self.spec.items()}
@@ -226,8 +368,13 @@ class CsvSource:
     def batches(self):
         import pyarrow as pa
         import pyarrow.csv as pacsv
-        cols = sorted({s.column for s in self.spec.values()}, key=self.names.index)
+        cols = sorted({s.column for s in self.spec.values()} | ({self.where[0]} if self.where else set()),
+                      key=self.names.index)
         types = {c: pa.float64() for c in cols}
+        if self.where:
+            types[self.where[0]] = pa.string()
+        if "index" in self.spec:
+            types["sample_index"] = pa.int64()
         if self.spec["time"].factor == 1.0:
             # Unix nanoseconds (e.g. `headmon export`'s log_time_ns) need 61 bits: as float64
             # they would be rounded to 256 ns, so read them as integers
@@ -235,7 +382,8 @@ class CsvSource:
         try:
             reader = pacsv.open_csv(
                 self.path,
-                read_options=pacsv.ReadOptions(block_size=self.block_bytes, encoding="utf8"),
+                read_options=pacsv.ReadOptions(block_size=self.block_bytes, encoding="utf8",
+                                               skip_rows=self.comment_lines),
                 parse_options=pacsv.ParseOptions(delimiter=self.delimiter, invalid_row_handler=self._bad_row),
                 convert_options=pacsv.ConvertOptions(include_columns=cols,
                                                      column_types=types))
@@ -261,6 +409,14 @@ class CsvSource:
             if n == 0:
                 continue
             get = {c: batch.column(c).to_numpy(zero_copy_only=False) for c in cols}
+            if self.where:
+                # one sensor of several in the file: its rows only; the sample index counts its rows
+                sel = get[self.where[0]] == self.where[1]
+                get = {c: v[sel] for c, v in get.items()}
+                n_file, n = n, int(sel.sum())
+                if n == 0:
+                    row0 += n_file
+                    continue
             ts = self.spec["time"]
             tv = get[ts.column]
             if tv.dtype.kind == "i":   # integer nanoseconds, exact
@@ -270,26 +426,30 @@ class CsvSource:
                 t_rel = np.rint(tv * (1e9 / self.rate_hz)) if ts.factor is None else np.rint(tv * ts.factor)
                 good_t = np.isfinite(t_rel)
                 t = np.where(good_t, t_rel, 0).astype(np.int64) + self.start_time_ns
-            idx = np.arange(row0, row0 + n, dtype=np.int64)
-            if self._bad_data_rows:   # keep the sample index = the data row number across skipped rows
+            idx = np.arange(row0, row0 + n, dtype=np.int64) if not self.where else \
+                np.arange(self._where_rows, self._where_rows + n, dtype=np.int64)
+            if "index" in self.spec:
+                idx = get["sample_index"].astype(np.int64)
+            elif self._bad_data_rows and not self.where:   # keep the sample index = the data row number across skipped rows
                 b = np.asarray(self._bad_data_rows, dtype=np.int64)
                 idx = idx + np.searchsorted(b - np.arange(len(b)), idx, side="right")
             if np.any(good_t & (t < 0)):
                 k = int(np.flatnonzero(good_t & (t < 0))[0])
-                raise InputError(f"{self.path}: line {int(idx[k]) + 2}: time {int(t[k])} ns is before "
+                raise InputError(f"{self.path}: line {int(idx[k]) + self.line0}: time {int(t[k])} ns is before "
                                  f"1970-01-01T00:00:00Z, which an MCAP cannot hold; pass --start-time with a later "
                                  f"time (the file's times are added to it)")
             vecs = {}
             for q in ("accel", "gyro", "mag"):
                 if f"{q}_x" in self.spec:
-                    vecs[q] = np.stack([get[self.spec[f"{q}_{a}"].column] * self.spec[f"{q}_{a}"].factor
+                    vecs[q] = np.stack([get[self.spec[f"{q}_{a}"].column]
+                                        * (self.spec[f"{q}_{a}"].factor * self.spec[f"{q}_{a}"].sign)
                                         for a in "xyz"], axis=1)
                 else:
                     vecs[q] = np.full((n, 3), np.nan)
             keep = good_t
             self.nan_rows += int((~good_t).sum())
             if self.strict and not good_t.all():
-                raise InputError(f"{self.path}: line {row0 + 2 + int(np.flatnonzero(~good_t)[0])}: no time value "
+                raise InputError(f"{self.path}: line {row0 + self.line0 + int(np.flatnonzero(~good_t)[0])}: no time value "
                                  f"(rerun without --strict to skip and count such rows)")
             if last_t is not None:
                 back = keep & (t < last_t)
@@ -297,7 +457,7 @@ class CsvSource:
                 keep &= ~back
             if self.strict and len(t) > 1 and (np.any(np.diff(t[keep]) < 0) or not keep[good_t].all()):
                 d = np.diff(np.r_[last_t if last_t is not None else t[0], t])
-                raise InputError(f"{self.path}: line {row0 + 2 + int(np.flatnonzero(d < 0)[0])}: time goes "
+                raise InputError(f"{self.path}: line {row0 + self.line0 + int(np.flatnonzero(d < 0)[0])}: time goes "
                                  f"backwards (rerun without --strict to sort or drop such rows)")
             if not keep.all():
                 t, idx = t[keep], idx[keep]
@@ -324,8 +484,15 @@ class CsvSource:
                 last_t = int(t[-1])
                 self.rows += len(t)
                 yield t, idx, vecs["accel"], vecs["gyro"], vecs["mag"]
-            row0 += n
+            if self.where:
+                self._where_rows += n
+                row0 += n_file
+            else:
+                row0 += n
         self._locate_bad_rows()
+        if self.rows == 0 and self.where:
+            raise InputError(f"{self.path}: no rows with {self.where[0]}={self.where[1]} (--where); values seen "
+                             f"near the start: {', '.join(self._values_seen) or 'none'}")
         if self.rows == 0:
             bad = (f" ({self.bad_rows} malformed rows skipped, first at line {self.first_bad_row[0]})"
                    if self.bad_rows else "")
@@ -363,7 +530,7 @@ class CsvSource:
                 if line is None:     # not found (e.g. a quoted field with a newline): count it at the last line
                     line = self._locate_line
                 out.append((line, expected, got))
-                self._bad_data_rows.append(line - 2)
+                self._bad_data_rows.append(line - self.line0)
         self._bad_texts = []
         self.bad_rows += len(out)
         if self.first_bad_row is None:

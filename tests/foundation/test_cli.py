@@ -53,7 +53,9 @@ def test_export_parquet_and_csv(headmon, tmp_path):
     r = headmon("export", p, "-o", tmp_path / "imu.csv")
     assert r.returncode == 0
     lines = (tmp_path / "imu.csv").read_text().splitlines()
-    assert len(lines) == 301 and lines[0].startswith("log_time_ns (ns),sample_index,accel_x (m/s^2)")
+    # line 1: the recording's device facts for `headmon ingest` (export -> ingest is lossless)
+    assert lines[0].startswith("# headmon ") and json.loads(lines[0][10:])["device"]["device_id"] == "HM-7"
+    assert len(lines) == 302 and lines[1].startswith("log_time_ns (ns),sample_index,accel_x (m/s^2)")
 
 
 def _one_line_error(r):
