@@ -9,7 +9,7 @@ import click
 from headmon.cli.common import echo, output_option, positive, progress, strict_option
 from headmon.errors import InputError
 
-FORMATS = ("auto", "sdlog", "serial", "csv", "image")
+FORMATS = ("auto", "sdlog", "serial", "csv", "image", "thesis")
 
 
 @click.command()
@@ -17,7 +17,7 @@ FORMATS = ("auto", "sdlog", "serial", "csv", "image")
 @output_option("Output MCAP file (raw.mcap): /imu, /imu_raw, /events, device and link statistics.")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default="auto", show_default=True,
               help="Source format; auto detects SD logs (HMLOG header), directories of them, card images, "
-                   "CSV and serial captures.")
+                   "CSV and serial captures. thesis: the 2012 device's orientation stream (Appendix C).")
 @strict_option
 @click.option("--start-time", "start_time", default=None, metavar="TIME",
               help="Unix time of sample index 0 (device) or of time 0 (CSV): ISO 8601 (UTC if no zone) or "
@@ -29,7 +29,21 @@ FORMATS = ("auto", "sdlog", "serial", "csv", "image")
               help="CSV column mapping FIELD=COLUMN[@UNIT],... with FIELD time, accel, gyro, mag (three "
                    "columns joined by ';') or accel_x..mag_z. Default: x-io style names with units.")
 @click.option("--rate", "rate_hz", type=positive(), default=None,
-              help="CSV only: sample rate in Hz when the time column counts samples (unit 'samples').")
+              help="CSV: sample rate in Hz when the time column counts samples (unit 'samples'); --format "
+                   "thesis: the stream's frame rate [default: 100].")
+@click.option("--device-id", "device_id", default=None, metavar="ID",
+              help="The device's id, for any source (a CSV's default is csv:FILENAME), so a calibration fitted "
+                   "on this device's files applies to its other recordings.")
+@click.option("--where", "where", default=None, metavar="COLUMN=VALUE",
+              help="CSV: only the rows with COLUMN=VALUE (one sensor of a file that holds several, e.g. side=left).")
+@click.option("--split-by", "split_by", default=None, metavar="COLUMN",
+              help="CSV: one MCAP per value of COLUMN; -o must contain {value} (e.g. -o ear_{value}.mcap).")
+@click.option("--mount", default=None, metavar="SPEC",
+              help="Fixed rotation sensor -> head frame (FLU) applied to /imu: a preset (ear-pa-ml-si, frd, rfu, "
+                   "flu), axes (x,-y,-z), 9 matrix numbers or a quaternion w,x,y,z. Recorded in the metadata.")
+@click.option("--trust-units", is_flag=True,
+              help="Keep the units the file claims even when the data do not look like them (warn instead of "
+                   "refusing).")
 @click.option("--port", default=None, metavar="DEV",
               help="Record a live device on this serial port (e.g. /dev/ttyUSB0) instead of reading files.")
 @click.option("--baud", type=int, default=115200, show_default=True, help="Live port: baud rate, bit/s.")
@@ -39,8 +53,8 @@ FORMATS = ("auto", "sdlog", "serial", "csv", "image")
 @click.option("--window", "reorder_window", type=click.IntRange(min=0), default=256,
               show_default=True,
               help="Samples a late sample may trail the newest one and still be sorted in.")
-def ingest(sources, output, fmt, strict, start_time, session_id, columns, rate_hz, port, baud, duration_s,
-           no_raw, reorder_window):
+def ingest(sources, output, fmt, strict, start_time, session_id, columns, rate_hz, device_id, where, split_by, mount,
+           trust_units, port, baud, duration_s, no_raw, reorder_window):
     """SD logs / card image / serial capture / CSV / live port -> raw.mcap
 
     Gaps stay visible (never filled); corrupt frames and blocks are skipped and counted
@@ -52,17 +66,39 @@ def ingest(sources, output, fmt, strict, start_time, session_id, columns, rate_h
       headmon ingest card.img --format image --session 3 -o raw.mcap
       headmon ingest serial.cap -o raw.mcap --strict
       headmon ingest sensor_data.csv --start-time 2026-12-12T10:00:00Z -o raw.mcap
+      headmon ingest poses/*.csv --device-id XIO-1 -o poses.mcap
+      headmon ingest ears.csv --where side=left --mount ear-pa-ml-si --columns ... -o left.mcap
+      headmon ingest dizzyfix.bin --format thesis --rate 100 -o orientation.mcap
       headmon ingest --port /dev/ttyUSB0 --duration 60 -o raw.mcap
     """
     from headmon.ingest.core import IngestParams, parse_time
+    if where is not None:
+        col, eq, val = where.partition("=")
+        if not eq or not col.strip():
+            raise click.BadParameter(f"'{where}' is not COLUMN=VALUE (e.g. side=left)", param_hint="'--where'")
+        where = (col.strip(), val.strip())
+    if split_by is not None and where is not None:
+        raise click.UsageError("give --where (one sensor) or --split-by (one file per sensor), not both")
+    if split_by is not None and "{value}" not in output.name:
+        raise click.BadParameter(f"with --split-by the output names one file per value: put {{value}} in it "
+                                 f"(e.g. -o {output.stem}_{{value}}{output.suffix or '.mcap'})", param_hint="'-o'")
+    if split_by is None and "{value}" in output.name:
+        raise click.BadParameter("{value} in the output is for --split-by COLUMN", param_hint="'-o'")
     params = IngestParams(format=fmt, strict=strict, start_time_ns=parse_time(start_time), session_id=session_id,
                           columns=columns, csv_rate_hz=rate_hz, write_raw=not no_raw,
-                          reorder_window=reorder_window)
+                          reorder_window=reorder_window, device_id=device_id, where=where, trust_units=trust_units,
+                          mount=mount)
     command = None  # provenance records the process's command line
     if port:
         if sources:
             raise InputError("give either SOURCE files or --port DEV, not both")
-        _live(port, output, baud, duration_s, params, command)
+        if where or split_by:
+            raise InputError("--where and --split-by select rows of a CSV; a live port has one sensor")
+        from dataclasses import replace
+        _live(port, output, baud, duration_s, replace(params, check_units=False), command)
+        return
+    if split_by is not None:
+        _split(list(sources), output, split_by, params, command)
         return
     if not sources:
         raise InputError("no input: pass SD log files, a directory, a card image, a capture or a CSV, or --port DEV")
@@ -90,8 +126,33 @@ def ingest(sources, output, fmt, strict, start_time, session_id, columns, rate_h
             extra += f", {ls['skipped_files']} file(s) skipped"
     elif rep.format == "serial":
         extra = f", {ls['crc_errors']} CRC errors, {ls['bytes_skipped']} bytes skipped"
+    elif rep.format == "thesis":
+        echo(f"{output}: {rep.samples:,} orientation frames from {rep.files[0]['path']} at "
+             f"{rep.device['sample_rate_hz']:g} Hz; {ls['bytes_skipped']} bytes skipped, {ls['bad_frames']} bad frames")
+        return
     echo(f"{output}: {rep.samples:,} samples from {len(rep.files)} {rep.format} file(s); "
          f"{gaps} gaps ({miss} samples missing){extra}")
+
+
+def _split(sources, output, column, params, command):
+    """--split-by: one MCAP per value of the column, all or nothing."""
+    from dataclasses import replace
+
+    from headmon.ingest.core import ingest as run
+    from headmon.ingest.csvin import column_values
+    from headmon.mcapio import atomic_outputs
+    values = column_values(sources[0], column)
+    for v in values:
+        if not v or "/" in v or v in (".", ".."):
+            raise InputError(f"{sources[0]}: --split-by {column}: the value {v!r} cannot name a file; use --where "
+                             f"{column}=VALUE -o NAME.mcap for it")
+    outs = [output.with_name(output.name.replace("{value}", v)) for v in values]
+    with atomic_outputs(*outs) as temps:
+        reps = [run(sources, tmp, replace(params, where=(column, v)), command=command) for v, tmp in zip(values, temps)]
+    for v, o, rep in zip(values, outs, reps):
+        for m in rep.messages:
+            echo(f"Warning: {m}")
+        echo(f"{o}: {rep.samples:,} samples with {column}={v}")
 
 
 def _live(port, output, baud, duration_s, params, command):
