@@ -41,7 +41,8 @@ def calibrate():
                    "whose field directions span 3-D (turns about several axes, many still poses: e.g. multi-pose "
                    "plus the rotation session) for the full ellipsoid; one rotation axis fits that plane only "
                    "(warned; the axis stays as --update's calibration, or nominal).")
-@output_option("Calibration JSON to write. Default with --update: the file being updated.", required=False)
+@output_option("Calibration JSON to write. Default with --update: the file being updated.", required=False,
+               formats=("json",))
 @click.option("--update", "update", cls=InPlaceOption, type=_PATH, default=None,
               help="Existing calibration JSON: keep its other sensors and replace only those this method fits "
                    "(and use its accel/gyro for the mag heading check). Default: start a new file.")
@@ -147,7 +148,7 @@ def _summary_lines(cal, only=None):
 @calibrate.command()
 @click.argument("input", type=_PATH)
 @click.option("--cal", "cal_path", required=True, type=_PATH, help="Calibration JSON from `headmon calibrate fit`.")
-@output_option("Calibrated MCAP (imu.mcap): /imu calibrated, other topics and metadata copied.")
+@output_option("Calibrated MCAP (imu.mcap): /imu calibrated, other topics and metadata copied.", formats=("mcap",))
 @click.option("--force", is_flag=True,
               help="Apply even if the calibration's device id differs from the file's (prints a warning), or the "
                    "file is already calibrated.")
@@ -216,7 +217,8 @@ def check(input, cal_path, expect_mg, as_json):
 
 @calibrate.command(name="noise")
 @click.argument("input", type=_PATH)
-@output_option("Noise JSON (noise.json): variance, kurtosis, Allan deviation, filter noise values.")
+@output_option("Noise JSON (noise.json): variance, kurtosis, Allan deviation, filter noise values.",
+               formats=("json",))
 @click.option("--cal", "cal_path", type=_PATH, default=None,
               help="Calibrate first with this calibration JSON. Default: use the file as it is.")
 @click.option("--min-duration-s", type=positive(), default=60.0, show_default=True,
@@ -276,7 +278,7 @@ def show(cal_path, as_json):
 
 @calibrate.command(name="import")
 @click.argument("imucal_path", metavar="IMUCAL.json", type=_PATH)
-@output_option("headmon calibration JSON to write.")
+@output_option("headmon calibration JSON to write.", formats=("json",))
 @click.option("--device-id", default=None, help="Device id to record. Default: from --sens-from, else none.")
 @click.option("--sens-from", type=_PATH, default=None,
               help="A raw.mcap of the device: its nominal sensitivities convert an imucal calibration of raw "
@@ -297,7 +299,7 @@ def import_cmd(imucal_path, output, device_id, sens_from):
 
 @calibrate.command(name="export")
 @click.argument("cal_path", metavar="CAL.json", type=_PATH)
-@output_option("imucal JSON to write (format 2.0, cal_type Ferraris, from m/s^2 and deg/s).")
+@output_option("imucal JSON to write (format 2.0, cal_type Ferraris, from m/s^2 and deg/s).", formats=("json",))
 def export_cmd(cal_path, output):
     """CAL.json -> IMUCAL.json: write the accel and gyro calibration in imucal's format.
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import FloatRange, echo, output_option, seed_option
+from headmon.cli.common import FloatRange, echo, output_option, seed_option, table_output
 from headmon.errors import ConfigError, HeadmonError
 
 
@@ -130,7 +130,7 @@ def _only(ds, only):
 
 @classify.command()
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
-@output_option("Model JSON to write.")
+@output_option("Model JSON to write.", formats=("json",))
 @_apply(_common_train)
 @click.option("--unsupervised", is_flag=True, help="Train by EM (Figure 2.6) without using the labels.")
 @click.option("--classes", "n_classes", type=int, default=None, help="Number of EM clusters (with --unsupervised).")
@@ -185,7 +185,8 @@ def train(sessions, output, labels, level, feature_names, log_features, naive_ba
 @click.argument("fused", required=False, type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--model", "model_spec", required=True,
               help="Model JSON, or the built-in thesis-table-5.1 (walk/run Gaussians of Table 5.1).")
-@output_option("activities.parquet to write (one row per window).")
+@output_option("activities.parquet to write (one row per window; a .csv name writes CSV, units in the "
+               "header).", formats=("parquet", "csv"))
 @click.option("--features", "features_csv", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="Classify this CSV (column window + the model's features, one row per event) instead of FUSED.")
 @click.option("--window", type=float, default=None, help="Window length in s [default: the model's, 2.0].")
@@ -223,10 +224,12 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
                  **{f"{k}_mean": u for k, u in EVENT_UNITS.items()}}
         meta = {"headmon_version": __version__, "command": "headmon classify predict --features",
                 "input": str(features_csv), "model": model.to_dict()}
-        write_activities(output, out, units, meta)
+        with table_output(output) as table_path:   # activities.csv: CSV, units in the header
+            write_activities(table_path, out, units, meta)
     else:
-        out = classify_file(fused, model, output, _params(window, hop, model.params), smooth=smooth,
-                            command="headmon classify predict")
+        with table_output(output) as table_path:
+            out = classify_file(fused, model, table_path, _params(window, hop, model.params), smooth=smooth,
+                                command="headmon classify predict")
     import numpy as np
 
     labels, counts = np.unique(np.asarray(out["label"]), return_counts=True)
@@ -239,7 +242,7 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
               help="Evaluate this fixed model (JSON, or thesis-table-5.1: for thesis-style features only, see "
                    "above) instead of leave-one-subject-out training.")
 @_apply(_common_train)
-@output_option("Also write the results as JSON here.", required=False)
+@output_option("Also write the results as JSON here.", required=False, formats=("json",))
 @_handle
 def evaluate(sessions, model_spec, labels, level, feature_names, log_features, naive_bayes, only, window, hop,
              min_purity, subject, output):

@@ -1,6 +1,7 @@
 """Options and helpers shared by every command, so names and help text never drift."""
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
@@ -29,16 +30,65 @@ def positive():
 
 
 class OutputOption(click.Option):
-    """An option naming a file the command writes (checked against its inputs by guard_command)."""
+    """An option naming a file the command writes (checked against its inputs by guard_command).
+
+    ``formats``: what the command writes there (mcap, parquet, csv, json, html, pdf); a suffix
+    that names another format is refused with the right one (a table command that lists csv
+    writes CSV for a .csv name, see :func:`table_output`)."""
+
+    def __init__(self, *args, formats=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.formats = tuple(formats) if formats else None
+
+
+#: suffixes that name a format
+SUFFIX_FORMATS = {".mcap": "mcap", ".parquet": "parquet", ".pq": "parquet", ".csv": "csv", ".json": "json",
+                  ".html": "html", ".htm": "html", ".pdf": "pdf"}
+
+
+def check_suffix(ctx, param, path):
+    """UsageError when ``path``'s suffix names a format ``param`` does not write."""
+    if path in (None, "") or not getattr(param, "formats", None):
+        return
+    fmt = SUFFIX_FORMATS.get(Path(str(path)).suffix.lower())
+    if fmt is None or fmt in param.formats:
+        return
+    right = " or ".join(f".{f}" for f in param.formats)
+    raise click.UsageError(f"{path}: {param.opts[-1]} names a {fmt.upper()} file, but `{ctx.command_path}` writes "
+                           f"{'/'.join(f.upper() for f in param.formats)} there: name it "
+                           f"{Path(str(path)).with_suffix('.' + param.formats[0]).name} ({right}; nothing was written)",
+                           ctx)
+
+
+@contextlib.contextmanager
+def table_output(output):
+    """Where a table command writes its Parquet: ``output`` itself, or, for a ``.csv`` name, a
+    temporary Parquet beside it that becomes the CSV (units in the header) when the block
+    succeeds; nothing is left on failure."""
+    output = Path(output)
+    if output.suffix.lower() != ".csv":
+        yield output
+        return
+    import tempfile
+
+    from headmon.inspect import table_to_csv
+    fd, tmp = tempfile.mkstemp(prefix=f".{output.name}.", suffix=".parquet", dir=output.parent or ".")
+    os.close(fd)
+    os.unlink(tmp)   # the stage creates it (and refuses to write over an existing file in some cases)
+    try:
+        yield Path(tmp)
+        table_to_csv(tmp, output)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
 
 
 class InPlaceOption(click.Option):
     """An input file the command may rewrite in place on purpose (``calibrate fit --update``)."""
 
 
-def output_option(help_text="Output file.", required=True):
+def output_option(help_text="Output file.", required=True, formats=None):
     return click.option("-o", "--output", "output", cls=OutputOption, type=click.Path(dir_okay=False, path_type=Path),
-                        required=required, help=help_text)
+                        required=required, help=help_text, formats=formats)
 
 
 def _paths(value):
@@ -75,10 +125,43 @@ def check_paths(ctx: click.Context):
             if _same(out, out2):
                 raise click.UsageError(f"{out}: {op.opts[-1]} and {op2.opts[-1]} name the same file; "
                                        "give them different names", ctx)
+    for op, out in outputs:
+        check_suffix(ctx, op, out)
+
+
+def _set_global(ctx, param, value):
+    """-q/-v given after the subcommand: the same as before it (the root context holds them)."""
+    if not value:
+        return
+    import logging
+    root = ctx.find_root()
+    root.ensure_object(dict)
+    if param.name == "quiet_after":
+        root.obj["quiet"] = True
+        logging.getLogger().setLevel(logging.ERROR)
+    else:
+        root.obj["verbose"] = root.obj.get("verbose", 0) + value
+        if not root.obj.get("quiet"):
+            logging.getLogger().setLevel(logging.DEBUG if root.obj["verbose"] > 1 else logging.INFO)
+
+
+def _add_global_options(cmd: click.Command):
+    names = {o for p in cmd.params for o in getattr(p, "opts", [])}
+    if "-q" not in names and "--quiet" not in names:
+        cmd.params.append(click.Option(["-q", "--quiet", "quiet_after"], is_flag=True, expose_value=False,
+                                       callback=_set_global, is_eager=True, help="Only errors (as headmon -q)."))
+    if "-v" not in names and "--verbose" not in names:
+        cmd.params.append(click.Option(["-v", "--verbose", "verbose_after"], count=True, expose_value=False,
+                                       callback=_set_global, is_eager=True,
+                                       help="More output; tracebacks on errors (as headmon -v)."))
 
 
 def guard_command(cmd: click.Command) -> click.Command:
-    """Make ``cmd`` (and a group's subcommands) run :func:`check_paths` before its callback."""
+    """Make ``cmd`` (and a group's subcommands) run :func:`check_paths` before its callback,
+    and take the global options -q and -v after the subcommand too."""
+    if getattr(cmd, "_globals_added", False) is False:
+        _add_global_options(cmd)
+        cmd._globals_added = True
     if isinstance(cmd, click.Group):
         for sub in cmd.commands.values():
             guard_command(sub)

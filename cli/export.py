@@ -1,4 +1,4 @@
-"""``headmon export``: one MCAP topic as a Parquet or CSV table."""
+"""``headmon export``: one MCAP topic as a Parquet or CSV table, or one of our Parquet tables as CSV."""
 import click
 
 from headmon.cli.common import echo, output_option
@@ -10,19 +10,24 @@ SUFFIX_FORMATS = {".parquet": "parquet", ".pq": "parquet", ".csv": "csv"}
 
 
 @click.command()
-@click.argument("mcap_file", type=click.Path(path_type=str))
-@output_option("Output table: .parquet or .csv (one row per message).")
+@click.argument("mcap_file", metavar="IN", type=click.Path(path_type=str))
+@output_option("Output table: .parquet or .csv (one row per message).", formats=("parquet", "csv"))
 @click.option("--topic", "-t", default=None, help="Topic to export. Default: /imu if present, else the first topic.")
 @click.option("--format", "fmt", type=click.Choice(["parquet", "csv"]), default=None,
               help="Output format. Default: from the output's suffix (.parquet or .csv; another suffix "
                    "needs --format, and --format must agree with .parquet/.pq/.csv).")
 def export(mcap_file, output, topic, fmt):
-    """IN.mcap -> OUT.parquet | OUT.csv: a table of one topic, vectors split into _x/_y/_z columns.
+    """IN.mcap -> OUT.parquet | OUT.csv: a table of one topic, vectors split into _x/_y/_z columns;
+    IN.parquet (laps, activities, stats) -> OUT.csv with the units in the header.
+
+    An MCAP's CSV starts with a '# headmon {...}' line holding the recording's device facts, so
+    `headmon ingest OUT.csv` gives the recording back (device id, times, sample index).
 
     \b
     Example:
       headmon export fused.mcap --topic /orientation -o orientation.parquet
       headmon export raw.mcap -o imu.csv
+      headmon export laps.parquet -o laps.csv
     """
     suffix_fmt = SUFFIX_FORMATS.get(output.suffix.lower())
     if fmt is not None and suffix_fmt is not None and suffix_fmt != fmt:
@@ -30,4 +35,4 @@ def export(mcap_file, output, topic, fmt):
                                  f"name the output {output.with_suffix('.' + fmt).name} or leave --format out "
                                  "(nothing was written)", param_hint="'--format'")
     r = export_topic(mcap_file, output, topic=topic, fmt=fmt)
-    echo(f"wrote {r['rows']:,} rows of {r['topic']} to {r['output']}")
+    echo(f"wrote {r['rows']:,} rows of {r['topic'] or r.get('table')} to {r['output']}")

@@ -10,7 +10,8 @@ from headmon.cli.common import FloatRange, echo, output_option, positive, progre
 
 @click.command()
 @click.argument("input", type=click.Path(dir_okay=False, path_type=Path))
-@output_option("Output MCAP (fused.mcap): /orientation, /accel_world, /imu_filtered, /imu copied through.")
+@output_option("Output MCAP (fused.mcap): /orientation, /accel_world, /imu_filtered, /imu copied through.",
+               formats=("mcap",))
 @click.option("--method", type=click.Choice(["vqf", "complementary", "kalman"]), default="vqf", show_default=True,
               help="Orientation filter: vqf (VQF 2023, most accurate), complementary (thesis Fig. 2.3), "
                    "kalman (thesis App. B).")
@@ -75,7 +76,9 @@ def fuse(input, output, method, no_mag, offline, noise_path, declination_deg, ra
 
         s = fuse_file(input, output, params, noise=noise, command=command, batch_size=batch_size, on_batch=on_batch)
     fc = s["flag_counts"]
-    echo(f"{output}: {s['samples']} samples fused ({s['method']}, {'9' if s['mag'] else '6'}-axis"
+    axes = "6-axis (no magnetometer in the input)" if s.get("no_magnetometer_in_input") else \
+        f"{'9' if s['mag'] else '6'}-axis"
+    echo(f"{output}: {s['samples']} samples fused ({s['method']}, {axes}"
          f"{', offline' if s['offline'] else ''}, {s['rate_hz']:.4g} Hz); {len(s['restarts'])} restart(s) at gaps; "
          f"rest {fc['rest']}, magnetic field not trusted {fc['mag_rejected']}, invalid {fc['invalid']} samples")
     if s["mag"] and s["method"] == "vqf" and fc["mag_rejected"] > 0.5 * max(s["samples"], 1):

@@ -14,7 +14,8 @@ FORMATS = ("auto", "sdlog", "serial", "csv", "image", "thesis")
 
 @click.command()
 @click.argument("sources", nargs=-1, type=click.Path(path_type=Path))
-@output_option("Output MCAP file (raw.mcap): /imu, /imu_raw, /events, device and link statistics.")
+@output_option("Output MCAP file (raw.mcap): /imu, /imu_raw, /events, device and link statistics.",
+               formats=("mcap",))
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default="auto", show_default=True,
               help="Source format; auto detects SD logs (HMLOG header), directories of them, card images, "
                    "CSV and serial captures. thesis: the 2012 device's orientation stream (Appendix C).")

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import OutputOption, echo, output_option, positive
+from headmon.cli.common import OutputOption, echo, output_option, positive, table_output
 
 
 def _compare(value):
@@ -23,7 +23,8 @@ def _compare(value):
 
 @click.command()
 @click.argument("input", type=click.Path(dir_okay=False, path_type=Path))
-@output_option("Output Parquet (laps.parquet): one row per half lap.")
+@output_option("Output Parquet (laps.parquet): one row per half lap; a .csv name writes CSV (units in the header).",
+               formats=("parquet", "csv"))
 @click.option("--track", "track_spec", default="short", show_default=True,
               help="Track: 'short' (111.12 m, curve radius 8.5 m, straights 28.856 m), 'long' (400 m, radius "
                    "26.5 m, straights 116.75 m) or a lap length in metres.")
@@ -33,6 +34,7 @@ def _compare(value):
               help="Start line position, m along the track after a curve exit, taken modulo the lap (-14.4 is "
                    "14.4 m before it; 0: the start line is at a curve exit, as on the simulator's track).")
 @click.option("--speed-out", cls=OutputOption, type=click.Path(dir_okay=False, path_type=Path), default=None,
+              formats=("mcap",),
               help="MCAP with /speed (Kalman speed, variance, track position, forward acceleration, half lap per "
                    "sample), the corrected /orientation and /accel_world. Default: OUTPUT with suffix .speed.mcap.")
 @click.option("--no-speed-out", is_flag=True, help="Do not write the speed MCAP.")
@@ -40,6 +42,7 @@ def _compare(value):
               help="Two half laps to compare, e.g. 3,7. Default: the fastest and the slowest flying half lap "
                    "(a standing-start half lap is left out).")
 @click.option("--compare-out", cls=OutputOption, type=click.Path(dir_okay=False, path_type=Path), default=None,
+              formats=("parquet",),
               help="Parquet of the two half laps' head-motion traces aligned on distance (500 rows each). "
                    "Default: not written.")
 @click.option("--event", type=click.Choice(["lateral_exit", "lateral_min", "yaw_exit", "heading"]),
@@ -92,8 +95,9 @@ def laps(input, output, track_spec, radius_m, start_offset_m, speed_out, no_spee
             raise click.UsageError(f"{input}: the default --speed-out ({speed_out.name}) is the input; name the "
                                    "speed MCAP with --speed-out or pass --no-speed-out (nothing was changed)")
     command = "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon laps"
-    s = laps_file(input, output, speed_out=None if no_speed_out else speed_out, compare_out=compare_out,
-                  compare=_compare(compare_spec), track=track, params=params, command=command)
+    with table_output(output) as table_path:   # laps.csv: the same table as CSV, units in the header
+        s = laps_file(input, table_path, speed_out=None if no_speed_out else speed_out, compare_out=compare_out,
+                      compare=_compare(compare_spec), track=track, params=params, command=command)
     for m in s["messages"]:
         echo(f"{input}: {m}")
     if s["n_half_laps"]:

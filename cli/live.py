@@ -20,7 +20,7 @@ from headmon.errors import InputError
                    "scenario in real time (dizzyfix, skate, activities, static, calibration).")
 @click.option("--sim-seed", type=int, default=0, show_default=True, help="--sim: random seed of the scenario.")
 @output_option("Output MCAP (live.mcap): /imu, /imu_raw, /orientation, /accel_world, /events; metadata "
-               "device, link_stats, live. Finalised on Ctrl-C / SIGTERM.")
+               "device, link_stats, live. Finalised on Ctrl-C / SIGTERM.", formats=("mcap",))
 @click.option("--baud", type=click.IntRange(min=1), default=115200, show_default=True, help="Baud rate, bit/s.")
 @click.option("--device-orientation", is_flag=True,
               help="Ask the device to stream its own orientation (compute-orientation mode, the firmware's "

@@ -20,7 +20,7 @@ def _group_compare(inputs):
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
-@output_option("HTML file to write (self-contained: inline SVG figures, no network needed).")
+@output_option("HTML file to write (self-contained: inline SVG figures, no network needed).", formats=("html",))
 @click.option("--pdf", "pdf", cls=OutputOption, type=click.Path(dir_okay=False), is_flag=False, flag_value="", default=None, metavar="[PDF]",
               help="Also write a PDF of the same report (default name: OUTPUT with .pdf). Default: no PDF.")
 @click.option("--compare", is_flag=True,

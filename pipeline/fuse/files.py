@@ -11,6 +11,7 @@ event on ``/events``.
 """
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 from headmon.errors import ConfigError, HeadmonWarning, InputError
@@ -111,6 +112,17 @@ def load_noise(path) -> dict:
     return read_json(path, "noise file", hint="; write it with `headmon calibrate noise`")
 
 
+def _no_magnetometer(f, meta) -> bool:
+    """True when the input has no magnetometer: ingest says so (``device.has_mag``) or the
+    first samples' field is all NaN (how a CSV without one is written)."""
+    dev = meta.get("device") if isinstance(meta.get("device"), dict) else {}
+    if dev.get("has_mag") is False:
+        return True
+    import numpy as np
+    first = next(iter(f.iter_batches("/imu", batch_size=1000)), None)
+    return first is not None and "mag" in first and bool(np.all(np.isnan(first["mag"])))
+
+
 def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=None, batch_size=1_000_000,
               on_batch=None) -> dict:
     """Fuse ``src`` (MCAP with /imu) into ``dst``; returns a summary dict.
@@ -150,6 +162,9 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
             warnings.warn(f"--noise sets only the kalman method's process noise; --method {params.method} does not "
                           "use it (ignored): add --method kalman to use it", HeadmonWarning, stacklevel=2)
     _warn_refuse(src, dst, topics, meta)
+    no_mag_input = params.use_mag and _no_magnetometer(f, meta)
+    if no_mag_input:   # a recording without a magnetometer (a CSV with accel and gyro only): 6-axis
+        params = dataclasses.replace(params, use_mag=False)
     _warn_partial_calibration(src, meta, params)
     fuser = Fuser(params, rate)
     n_done = 0
@@ -202,6 +217,7 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
             w.add_metadata(name, val)
         summary = {
             "method": params.method, "mag": params.use_mag, "offline": params.offline,
+            "no_magnetometer_in_input": no_mag_input,
             "rate_hz": fuser.rate_hz, "samples": n_done,
             "restarts": [{"log_time": t, "sample_index": i, "reason": why} for t, i, why in restarts],
             "flag_counts": n_flags,

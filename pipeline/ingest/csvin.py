@@ -332,7 +332,8 @@ class CsvSource:
             d = np.diff(t[np.isfinite(t)])
             repeats, backs = int((d == 0).sum()), int((d < 0).sum())
             if repeats > max(2, 0.01 * len(d)) or backs:
-                self._refuse_mixed(col, used, t, repeats, backs, len(d))
+                self._refuse_mixed(col, used, t, repeats, backs, len(d),
+                                   heavy=repeats > max(2, 0.01 * len(d)) or backs > max(2, 0.01 * len(d)))
         if self.trust_units:
             return
         unit_fix = lambda u: f"--columns time={ts.column}@{u}"  # noqa: E731
@@ -340,8 +341,10 @@ class CsvSource:
         if f is not None:
             raise InputError(f"{self.path}: {f.message}")
 
-    def _refuse_mixed(self, col, used, t, repeats, backs, n):
-        """Time repeats or goes back: refuse, naming the column that tells the sensors apart."""
+    def _refuse_mixed(self, col, used, t, repeats, backs, n, heavy=True):
+        """Time repeats or goes back: refuse, naming the column that tells the sensors apart
+        (a column of a few values that changes where the time does); with no such column, only
+        when it happens often (``heavy``); a few late rows are sorted or dropped and counted."""
         ts = self.spec["time"]
         what = (f"the time column '{ts.column}' repeats in {repeats} of {n} rows" if repeats else
                 f"the time column '{ts.column}' goes back {backs} time(s)")
@@ -359,6 +362,8 @@ class CsvSource:
                 raise InputError(f"{self.path}: rows of several sensors in one file: column '{c}' takes the values "
                                  f"{vals} in a repeating pattern and {what}; pick one with --where {c}={distinct[0]}, "
                                  f"or write one MCAP per value with --split-by {c} -o 'out_{{value}}.mcap'")
+        if not heavy:
+            return
         raise InputError(f"{self.path}: {what} (in the first {n + 1} rows): several sensors or recordings in one "
                          f"file? pick one with --where COLUMN=VALUE, or map another time column with --columns time=...")
 

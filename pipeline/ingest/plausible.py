@@ -7,7 +7,8 @@ goes through every later stage silently: accelerometer data in g read as m/s^2 m
 ``CHECK_SAMPLES``, so memory and time do not depend on its length) and compare each sensor
 with what physics allows:
 
-- accelerometer: the magnitude while still is 1 g (the specific force of gravity);
+- accelerometer: the magnitude while still is 1 g (the specific force of gravity); data with
+  no still period (the spread of |a| in its stillest windows above 5 %) gives no conclusion;
 - gyroscope: while the head tilts, the direction of gravity in the sensor frame turns as the
   gyroscope says, ``d(a_hat)/dt = a_hat x omega`` (a_hat: unit specific force; from
   ``d(R^T g)/dt = -omega x (R^T g)``, R sensor-to-world). The least-squares scale ``s`` in
@@ -17,7 +18,8 @@ with what physics allows:
   low-pass make the tilt look slower. The check only has to tell 1 from 57, so it accepts
   0.2-3 and names a unit only when one is 57x (or 1000x) off. Rotation about the vertical turns no tilt and
   does not enter; linear acceleration is reduced by low-passing at 2 Hz;
-- magnetometer: the magnitude of the Earth's field is 20-70 uT everywhere on the surface;
+- magnetometer: the magnitude of the Earth's field is 20-70 uT everywhere on the surface
+  (checked when the magnitude is steady: interquartile range within 30 % of the median);
 - time: the sample rate the time column implies is between 1 Hz and 10 kHz.
 
 Each check gives a ``Finding`` (``refuse`` or ``warn``) whose message names the column, the
@@ -32,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 G = 9.80665
+MIN_SECONDS = 2.0           # less data than this gives no conclusion
 CHECK_SAMPLES = 60_000      # 10 min at 100 Hz: enough still and moving periods, bounded cost
 RATE_RANGE_HZ = (1.0, 10_000.0)
 MAG_RANGE_UT = (20.0, 70.0)         # the Earth's field, anywhere on the surface
@@ -81,13 +84,28 @@ def _still(accel: np.ndarray, fs: float) -> np.ndarray:
     return np.r_[np.repeat(still_w, w), np.zeros(n - k * w, bool)]
 
 
-def check_accel(accel, fs, column: str, unit: str, factor: float, fix=None) -> Finding | None:
+def _rest_magnitude(accel, fs) -> float | None:
+    """Median |a| over the stillest windows, or None when nothing in the data is still (the
+    spread of |a| there above 5 % of it: not a body at rest, e.g. random test counts)."""
     a = np.asarray(accel, float)
     ok = np.all(np.isfinite(a), axis=1)
     if ok.sum() < 10:
         return None
     a = a[ok]
-    m = float(np.median(np.linalg.norm(a[_still(a, fs)], axis=1)))
+    still = _still(a, fs)
+    mag = np.linalg.norm(a[still], axis=1)
+    if len(mag) < 5:
+        return None
+    m = float(np.median(mag))
+    if not m > 0 or float(np.std(mag)) > 0.05 * m:
+        return None
+    return m
+
+
+def check_accel(accel, fs, column: str, unit: str, factor: float, fix=None) -> Finding | None:
+    m = _rest_magnitude(accel, fs)
+    if m is None:
+        return None
     r = m / G
     if ACCEL_OK[0] <= r <= ACCEL_OK[1]:
         return None
@@ -155,7 +173,10 @@ def check_mag(mag, column: str, unit: str, factor: float, fix=None) -> Finding |
     ok = np.all(np.isfinite(m), axis=1)
     if ok.sum() < 10:
         return None
-    med = float(np.median(np.linalg.norm(m[ok], axis=1)))
+    norm = np.linalg.norm(m[ok], axis=1)
+    med = float(np.median(norm))
+    if not med > 0 or float(np.percentile(norm, 75) - np.percentile(norm, 25)) > 0.3 * med:
+        return None   # the magnitude is not steady: not a field seen by a turning sensor (no conclusion)
     if MAG_RANGE_UT[0] <= med <= MAG_RANGE_UT[1]:
         return None
     si = f" ({med:.4g} uT)" if unit != "uT" else ""
@@ -212,13 +233,15 @@ def check_sensors(accel, gyro, mag, fs, claims: dict) -> list[Finding]:
     """Every sensor check that applies. ``claims``: ``{"accel": (column, unit, factor, fix), ...}``
     for the sensors present (SI arrays in: m/s^2, rad/s, uT)."""
     out = []
-    if fs is None or not (fs > 0 and math.isfinite(fs)):
-        return out
+    if fs is None or not (fs > 0 and math.isfinite(fs)) or len(accel) < MIN_SECONDS * fs:
+        return out   # a few samples (a test vector, a cut file) are not enough to judge
     if "accel" in claims:
         f = check_accel(accel, fs, *claims["accel"])
         if f:
             out.append(f)
-    if "accel" in claims and "gyro" in claims and not any(x.sensor == "accel" and x.level == "refuse" for x in out):
+    # the gyroscope is checked against gravity's direction: only when the accelerometer has rest
+    # periods and the right scale
+    if "accel" in claims and "gyro" in claims and not out and _rest_magnitude(accel, fs) is not None:
         f = check_gyro(accel, gyro, fs, *claims["gyro"])
         if f:
             out.append(f)

@@ -39,4 +39,5 @@ def test_agreeing_or_neutral_suffixes_still_work(raw, tmp_path, capsys):
                  ["-o", tmp_path / "b.csv"]):
         main(["export", str(raw), *map(str, args)])   # returns (no SystemExit) on success
     assert pq.read_table(tmp_path / "a.parquet").num_rows == 50
-    assert (tmp_path / "a.txt").read_text().startswith("log_time_ns")
+    # a '# headmon {...}' line of device facts, then the header
+    assert (tmp_path / "a.txt").read_text().splitlines()[1].startswith("log_time_ns")
