@@ -144,6 +144,12 @@ def detect_format(path) -> str:
         head = f.read(DETECT_BYTES)
     if serialcap.first_frame_offset(head) is not None:
         return "serial"
+    from headmon.ingest import thesis
+    rpy, _, _, _, _ = thesis.decode(head)
+    if len(rpy) >= 8 and len(rpy) * thesis.FRAME > len(head) // 2:
+        # no checksum to be sure of it, so it is named rather than taken
+        raise InputError(f"{path}: looks like the 2012 device's orientation stream ({len(rpy)} frames 55 0E 0C "
+                         f"in the first {len(head):,} bytes); ingest it with --format thesis [--rate HZ]")
     raise InputError(f"{path}: unrecognised input (not an SD log, card image, serial capture or CSV "
                      f"in its first {DETECT_BYTES >> 20} MiB); supported: {SUPPORTED_TEXT}; "
                      f"force one with --format")
@@ -434,6 +440,9 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
         files = sources
     else:  # pragma: no cover
         raise AssertionError(fmt)
+    if params.where is not None and fmt != "csv":
+        raise InputError(f"--where {params.where[0]}={params.where[1]} selects rows of a CSV; {sources[0]} is read as "
+                         f"{fmt}, which holds one sensor")
     if params.device_id is not None and not str(params.device_id).strip():
         raise InputError("--device-id: give a non-empty id (e.g. the serial number printed on the device)")
     _mount_matrix(params)   # a bad --mount fails before anything is read

@@ -112,10 +112,10 @@ def check_accel(accel, fs, column: str, unit: str, factor: float, fix=None) -> F
     likely = _likely(m, G, factor, ACCEL_UNITS)
     looks = f"its magnitude while still is {m / factor:.4g} {unit} ({r:.3g} g, where gravity alone gives 1 g)"
     if ACCEL_WARN[0] <= r <= ACCEL_WARN[1]:
-        return Finding("warn", "accel", f"accelerometer column '{column}' ({unit}): {looks}; an uncalibrated or "
+        return Finding("warn", "accel", f"accelerometer {_col(column)} ({unit}): {looks}; an uncalibrated or "
                        "mis-scaled sensor? (calibrate it: headmon calibrate fit --method six-pose)")
     hint = f"it looks like {likely}" if likely and likely != unit else "no known unit fits"
-    return Finding("refuse", "accel", f"accelerometer column '{column}' claims {unit}, but {looks}: {hint}; "
+    return Finding("refuse", "accel", f"accelerometer {_col(column)} claims {unit}, but {looks}: {hint}; "
                    f"give the right unit ({_how(fix, likely)}) or --trust-units to keep {unit}")
 
 
@@ -150,7 +150,7 @@ def check_gyro(accel, gyro, fs, column: str, unit: str, factor: float, fix=None)
     if GYRO_OK[0] <= s <= GYRO_OK[1]:
         return None
     if -GYRO_OK[1] <= s <= -GYRO_OK[0]:
-        return Finding("warn", "gyro", f"gyroscope column '{column}': the accelerometer's tilt turns against the "
+        return Finding("warn", "gyro", f"gyroscope {_col(column)}: the accelerometer's tilt turns against the "
                        "gyroscope's rotation (a mirrored axis set: one axis of one sensor has the wrong sign?); "
                        "flip it with a leading '-' in --columns, e.g. gyro=gx;gy;-gz")
     looks = (f"the accelerometer's tilt changes at {abs(s):.3g} x the rate the gyroscope gives "
@@ -163,8 +163,8 @@ def check_gyro(accel, gyro, fs, column: str, unit: str, factor: float, fix=None)
         best = min(GYRO_UNITS, key=lambda u: abs(math.log(GYRO_UNITS[u] / want)))
         likely = best if abs(math.log(GYRO_UNITS[best] / want)) < math.log(4.0) else None
     if likely is None or likely == unit:
-        return Finding("warn", "gyro", f"gyroscope column '{column}' ({unit}): {looks}; check its unit and axes")
-    return Finding("refuse", "gyro", f"gyroscope column '{column}' claims {unit}, but {looks}: it looks like {likely}; "
+        return Finding("warn", "gyro", f"gyroscope {_col(column)} ({unit}): {looks}; check its unit and axes")
+    return Finding("refuse", "gyro", f"gyroscope {_col(column)} claims {unit}, but {looks}: it looks like {likely}; "
                    f"give the right unit ({_how(fix, likely)}) or --trust-units to keep {unit}")
 
 
@@ -182,11 +182,11 @@ def check_mag(mag, column: str, unit: str, factor: float, fix=None) -> Finding |
     si = f" ({med:.4g} uT)" if unit != "uT" else ""
     looks = f"its magnitude is {med / factor:.4g} {unit}{si}, where the Earth's field is 20-70 uT"
     if MAG_WARN_UT[0] <= med <= MAG_WARN_UT[1]:
-        return Finding("warn", "mag", f"magnetometer column '{column}' ({unit}): {looks}; a disturbed place or an "
+        return Finding("warn", "mag", f"magnetometer {_col(column)} ({unit}): {looks}; a disturbed place or an "
                        "uncalibrated sensor (headmon calibrate fit --method mag)")
     likely = _likely(med, 45.0, factor, MAG_UNITS)
     hint = f"it looks like {likely}" if likely and likely != unit else "no known unit fits"
-    return Finding("refuse", "mag", f"magnetometer column '{column}' claims {unit}, but {looks}: {hint}; "
+    return Finding("refuse", "mag", f"magnetometer {_col(column)} claims {unit}, but {looks}: {hint}; "
                    f"give the right unit ({_how(fix, likely)}) or --trust-units to keep {unit}")
 
 
@@ -220,6 +220,12 @@ def check_time(t_rel_claimed_ns, column: str, unit: str, factor: float | None, f
     return Finding("refuse", "time", f"time column '{column}' claims {unit}, but its values step by {raw_step:.4g} "
                    f"per row, a sample rate of {rate:.4g} Hz (outside 1 Hz-10 kHz); {hint}; give the right unit "
                    f"({_how(fix, likely)}) or --trust-units to keep {unit}")
+
+
+def _col(column: str) -> str:
+    """``column 'X'`` or, for a sensor's three columns, ``columns 'X', 'Y', 'Z'``."""
+    parts = column.split(" / ")
+    return f"column '{column}'" if len(parts) == 1 else "columns " + ", ".join(f"'{p}'" for p in parts)
 
 
 def _how(fix, unit: str | None) -> str:

@@ -49,7 +49,7 @@ def test_accelerometer_in_g_with_a_m_s2_header_is_refused_naming_the_column_and_
     bad = _with_header(xio, tmp_path / "g.csv", "Accelerometer X (g),Accelerometer Y (g),Accelerometer Z (g)",
                        "Accelerometer X (m/s^2),Accelerometer Y (m/s^2),Accelerometer Z (m/s^2)")
     msg = _refused(run_main, "ingest", bad, "-o", tmp_path / "g.mcap")
-    assert "Accelerometer X (m/s^2)" in msg and "claims m/s^2" in msg and "looks like g" in msg
+    assert "columns 'Accelerometer X (m/s^2)', 'Accelerometer Y (m/s^2)'" in msg and "claims m/s^2" in msg and "looks like g" in msg
     assert "--trust-units" in msg and "0.99" in msg
     assert not (tmp_path / "g.mcap").exists() and sorted(p.name for p in tmp_path.iterdir()) == ["g.csv"]
     # the fix it names works, and gives gravity 1 g
@@ -407,6 +407,8 @@ def test_thesis_orientation_stream_as_appendix_c_reads_it(run_main, tmp_path):
     # --strict refuses the garbage; a file with no frames is refused, naming what it looked for
     assert "--strict" in _refused(run_main, "ingest", tmp_path / "dizzyfix.bin", "--format", "thesis", "--strict",
                                   "-o", tmp_path / "s.mcap")
+    # --format auto names it (no checksum to be sure, so it is not taken unasked)
+    assert "--format thesis" in _refused(run_main, "ingest", tmp_path / "dizzyfix.bin", "-o", tmp_path / "a.mcap")
     (tmp_path / "noise.bin").write_bytes(bytes(range(256)) * 4)
     assert "55 0E 0C" in _refused(run_main, "ingest", tmp_path / "noise.bin", "--format", "thesis",
                                   "-o", tmp_path / "n.mcap")
@@ -455,3 +457,8 @@ def test_eargait_per_ear_is_an_upright_head_that_walks(run_main, ear, tmp_path):
         assert code == 0, err
         labels = pq.read_table(act).column("label").to_pylist()
         assert len(labels) >= 7 and labels.count("walk") >= len(labels) - 1, (side, labels)
+    # the same table as CSV for a .csv name, units in the header
+    code, _, err = run_main("classify", "predict", fused, "--model", tmp_path / "model.json", "-o", tmp_path / "a.csv")
+    assert code == 0, err
+    lines = (tmp_path / "a.csv").read_text().splitlines()
+    assert '"t_start_ns (ns)"' in lines[0] and len(lines) == len(labels) + 1
