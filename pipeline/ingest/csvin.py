@@ -35,6 +35,7 @@ import numpy as np
 from headmon.errors import ConfigError, InputError
 
 DEFAULT_EPOCH_NS = 0
+RESTART_ROWS = 100   # rows earlier than the ones before them beyond which a CSV is refused, not sorted
 G = 9.80665
 
 QUANTITIES = {
@@ -277,6 +278,7 @@ class CsvSource:
         self.sorted_rows = 0
         self.nan_rows = 0
         self.estimated_rate_hz: float | None = None
+        self._first_back_line: int | None = None
         self.time_gaps: list[tuple[int, int, int]] = []   # (row, t_ns of the row before, estimated missing samples)
         self.time_gap_count = 0
         self.time_gap_samples = 0
@@ -458,8 +460,18 @@ class CsvSource:
                                  f"(rerun without --strict to skip and count such rows)")
             if last_t is not None:
                 back = keep & (t < last_t)
+                if back.any() and self._first_back_line is None:
+                    self._first_back_line = int(idx[np.flatnonzero(back)[0]]) + self.line0
                 self.dropped_backwards += int(back.sum())
                 keep &= ~back
+                if self.dropped_backwards > max(RESTART_ROWS, 0.01 * (self.rows + n)):
+                    # not a few late rows: the clock starts again (a second sensor or recording
+                    # appended after the part the layout checks saw); dropping it would hide it
+                    raise InputError(f"{self.path}: line {self._first_back_line}: the time column "
+                                     f"'{self.spec['time'].column}' goes back and {self.dropped_backwards} rows "
+                                     f"from there are earlier than the rows before: a second sensor or recording "
+                                     f"in the file? pick one with --where COLUMN=VALUE (e.g. a side or sensor "
+                                     f"column), or split the file")
             if self.strict and len(t) > 1 and (np.any(np.diff(t[keep]) < 0) or not keep[good_t].all()):
                 d = np.diff(np.r_[last_t if last_t is not None else t[0], t])
                 raise InputError(f"{self.path}: line {row0 + self.line0 + int(np.flatnonzero(d < 0)[0])}: time goes "

@@ -462,3 +462,15 @@ def test_eargait_per_ear_is_an_upright_head_that_walks(run_main, ear, tmp_path):
     assert code == 0, err
     lines = (tmp_path / "a.csv").read_text().splitlines()
     assert '"t_start_ns (ns)"' in lines[0] and len(lines) == len(labels) + 1
+
+
+def test_a_second_sensor_after_the_checked_head_is_refused_not_dropped(ear, tmp_path, monkeypatch):
+    """Beyond the head the layout checks read (here made 20 kB), the right ear's rows start the
+    clock again: refused at the line where that happens, not dropped as late rows."""
+    from headmon.errors import InputError
+    from headmon.ingest import csvin
+    from headmon.ingest.core import IngestParams, ingest
+    monkeypatch.setattr(csvin.CsvSource, "PRESCAN_BYTES", 20_000)
+    with pytest.raises(InputError, match=r"line 804: the time column 'n_samples' goes back .*--where COLUMN=VALUE"):
+        ingest([ear], tmp_path / "e.mcap", IngestParams(columns=EAR_COLUMNS, csv_rate_hz=50, csv_block_bytes=30_000))
+    assert not (tmp_path / "e.mcap").exists()
