@@ -205,6 +205,20 @@ def _device_claims(desc: DeviceDescriptor) -> dict:
             "mag": ("magnetometer counts x the header's mag_sens", "uT", 1.0, fix("mag"))}
 
 
+def device_identity(device: dict, params: IngestParams) -> dict:
+    """The ``device`` metadata with ``--device-id`` (the source's own id kept beside it) and
+    ``--mount`` recorded (every source, the live port included)."""
+    device = dict(device)
+    if params.device_id is not None:
+        device["device_id_from_source"] = device.get("device_id")
+        device["device_id"] = params.device_id
+        device["device_id_source"] = "--device-id"
+    if params.mount is not None:
+        from headmon.ingest.mount import mount_meta
+        device["mount"] = mount_meta(params.mount, _mount_matrix(params))
+    return device
+
+
 def _mount_matrix(params: IngestParams):
     if params.mount is None:
         return None
@@ -484,13 +498,7 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
         t, idx, kinds, details = events.sorted_arrays()
         w.write_events("/events", t, idx, kinds, details)
         report.link_stats["events_by_kind"] = dict(sorted(events.counts.items()))
-        if params.device_id is not None:
-            report.device["device_id_from_file"] = report.device.get("device_id")
-            report.device["device_id"] = params.device_id
-            report.device["device_id_source"] = "--device-id"
-        if params.mount is not None:
-            from headmon.ingest.mount import mount_meta
-            report.device["mount"] = mount_meta(params.mount, _mount_matrix(params))
+        report.device = device_identity(report.device, params)
         if fmt == "sdlog":
             report.link_stats["skipped_files"] = len(skipped)
             report.link_stats["skipped_file_list"] = [{"path": str(p), "reason": why} for p, why in skipped[:100]]

@@ -25,7 +25,8 @@ import numpy as np
 
 from headmon.errors import CorruptInput, InputError
 from headmon.ingest.accounting import EventLog, sample_times_ns
-from headmon.ingest.core import DeviceStream, IngestParams, _device_meta, _link_events, _serial_stats
+from headmon.ingest.core import (DeviceStream, IngestParams, _device_meta, _link_events, _serial_stats,
+                                 device_identity)
 from headmon.ingest.serialcap import LinkReader
 from headmon.protocol import PacketType, encode_packet
 
@@ -224,8 +225,8 @@ def capture(port: str, output, baud: int = 115200, duration_s: float | None = No
         w.write_events("/events", t, idx, kinds, details)
         res.samples = stream.written
         res.link_stats = ls
-        res.device = _device_meta(stream.descriptor, desc_src, stream.start_time_ns, start_src or "none (no samples)",
-                                  end_time_ns=stream.last_t)
+        res.device = device_identity(_device_meta(stream.descriptor, desc_src, stream.start_time_ns,
+                                                  start_src or "none (no samples)", end_time_ns=stream.last_t), params)
         w.add_metadata("device", res.device)
         w.add_metadata("link_stats", ls)
         w.add_metadata("source", {"format": "live", "port": port, "baud": baud, "files": [],

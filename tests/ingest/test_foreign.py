@@ -124,8 +124,10 @@ def test_an_sd_log_whose_header_sensitivity_is_wrong_is_refused(run_main, tmp_pa
     msg = _refused(run_main, "ingest", bad, "-o", tmp_path / "bad.mcap")
     assert "accel_sens" in msg and "looks like g" in msg and "--trust-units" in msg
     assert not (tmp_path / "bad.mcap").exists()
-    code, _, err = run_main("ingest", log, "-o", tmp_path / "good.mcap")   # the right header passes
-    assert code == 0, err
+    code, _, err = run_main("ingest", log, "--device-id", "HM-BENCH-2", "-o", tmp_path / "good.mcap")
+    assert code == 0, err          # the right header passes; --device-id names any source's device
+    dev = StageFile(tmp_path / "good.mcap").metadata["device"]
+    assert dev["device_id"] == "HM-BENCH-2" and dev["device_id_from_source"] == h.descriptor.device_id
 
 
 # --- several sensors in one file --------------------------------------------------------------
