@@ -110,7 +110,8 @@ def check_accel(accel, fs, column: str, unit: str, factor: float, fix=None) -> F
     if ACCEL_OK[0] <= r <= ACCEL_OK[1]:
         return None
     likely = _likely(m, G, factor, ACCEL_UNITS)
-    looks = f"its magnitude while still is {m / factor:.4g} {unit} ({r:.3g} g, where gravity alone gives 1 g)"
+    in_g = f" ({r:.3g} g, " if unit != "g" else " ("
+    looks = f"its magnitude while still is {m / factor:.4g} {unit}{in_g}where gravity alone gives 1 g)"
     if ACCEL_WARN[0] <= r <= ACCEL_WARN[1]:
         return Finding("warn", "accel", f"accelerometer {_col(column)} ({unit}): {looks}; an uncalibrated or "
                        "mis-scaled sensor? (calibrate it: headmon calibrate fit --method six-pose)")

@@ -476,3 +476,15 @@ def test_a_second_sensor_after_the_checked_head_is_refused_not_dropped(ear, tmp_
     with pytest.raises(InputError, match=r"line 804: the time column 'n_samples' goes back .*--where COLUMN=VALUE"):
         ingest([ear], tmp_path / "e.mcap", IngestParams(columns=EAR_COLUMNS, csv_rate_hz=50, csv_block_bytes=30_000))
     assert not (tmp_path / "e.mcap").exists()
+
+
+def test_a_milder_doubt_is_a_warning_and_the_file_is_written(run_main, xio, tmp_path):
+    """An accelerometer 30 % off (an uncalibrated sensor, not a wrong unit): a warning."""
+    d = np.loadtxt(xio, delimiter=",", skiprows=1)
+    d[:, 4:7] *= 1.3
+    f = tmp_path / "gain.csv"
+    np.savetxt(f, d, delimiter=",", header=xio.read_text().splitlines()[0], comments="", fmt="%.9g")
+    code, _, err = run_main("ingest", f, "-o", tmp_path / "g.mcap")
+    assert code == 0 and (tmp_path / "g.mcap").exists()
+    warn = [ln for ln in err.splitlines() if ln.startswith("Warning:")]
+    assert len(warn) == 1 and "1.292 g (where gravity alone gives 1 g)" in warn[0] and "calibrate fit --method six-pose" in warn[0], err
