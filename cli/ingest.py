@@ -28,7 +28,8 @@ FORMATS = ("auto", "sdlog", "serial", "csv", "image", "thesis")
               help="SD session id to ingest when logs of several sessions are given. Default: the only one.")
 @click.option("--columns", default=None, metavar="MAP",
               help="CSV column mapping FIELD=COLUMN[@UNIT],... with FIELD time, accel, gyro, mag (three "
-                   "columns joined by ';') or accel_x..mag_z. Default: x-io style names with units.")
+                   "columns joined by ';') or accel_x..mag_z; a leading '-' negates a column "
+                   "(accel=ax;ay;-az@g). Default: x-io style names with units.")
 @click.option("--rate", "rate_hz", type=positive(), default=None,
               help="CSV: sample rate in Hz when the time column counts samples (unit 'samples'); --format "
                    "thesis: the stream's frame rate [default: 100].")
@@ -140,8 +141,11 @@ def _split(sources, output, column, params, command):
     from dataclasses import replace
 
     from headmon.ingest.core import ingest as run
-    from headmon.ingest.csvin import column_values
+    from headmon.ingest.csvin import column_values, looks_like_csv
     from headmon.mcapio import atomic_outputs
+    for s in sources:
+        if not Path(s).is_file() or not looks_like_csv(Path(s)):
+            raise InputError(f"{s}: --split-by {column} splits the rows of a CSV; this is not a CSV file")
     values = column_values(sources[0], column)
     for v in values:
         if not v or "/" in v or v in (".", ".."):

@@ -13,7 +13,17 @@ magnetometer  uT (µT), nT, mT, T, gauss (G, Ga), mgauss (mG)
 
 Other headers are mapped with ``columns``: comma-separated ``FIELD=COLUMN[@UNIT]`` where
 FIELD is ``time``, ``accel_x`` ... ``mag_z``, or ``accel``/``gyro``/``mag`` with three column
-names separated by ``;`` (e.g. ``time=n_samples@samples,accel=acc_x;acc_y;acc_z@m/s^2``).
+names separated by ``;`` (e.g. ``time=n_samples@samples,accel=acc_x;acc_y;acc_z@m/s^2``); a
+leading ``-`` negates a column (``accel=acc_pa;acc_ml;-acc_si@m/s^2``: an axis that points the
+other way).
+
+Layout checks on the file's head, before anything is written (:meth:`CsvSource._prescan`):
+rows of several sensors (repeated or backward time stamps, and a column of a few values that
+changes where the time does, like eargait's ``side``) are refused naming that column unless
+``where=(COLUMN, VALUE)`` selects one; the rate the time column implies must be plausible
+(:mod:`headmon.ingest.plausible`). A clock that starts again later in the file is refused at
+its line. A ``# headmon {...}`` first line (``headmon export``) gives back the device facts,
+and a ``sample_index`` column the device's sample counter.
 
 Times: ``t_ns = start_time_ns + time`` (the file's own times are kept, jitter included).
 x-io exports count time from the start of the recording, so with no start time given the

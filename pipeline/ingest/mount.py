@@ -26,7 +26,6 @@ PRESETS = {
     "ear-pa-ml-si": "x,-y,-z",  # eargait's ear frame (pa forward, ml right, si down)
     "frd": "x,-y,-z",           # forward-right-down (aerospace body axes)
     "rfu": "y,-x,z",            # x right, y forward, z up (a phone in portrait, screen up, top forward)
-    "flu-upside-down": "x,-y,-z",
 }
 
 
