@@ -722,7 +722,7 @@ def _serial_stats(readers, files, stream) -> dict:
 
 # --- CSV ---------------------------------------------------------------------------------------
 
-SEGMENT_GAP_NS = 1_000_000_000   # between the files of one ingest whose times overlap
+SEGMENT_GAP_NS = 10_000_000_000   # between the files of one ingest whose times overlap (> fuse --max-gap)
 
 
 def _csv_claims(src) -> dict:
