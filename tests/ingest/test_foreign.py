@@ -105,8 +105,8 @@ def test_magnetometer_in_nT_with_a_uT_header_is_refused(run_main, xio, tmp_path)
     assert "Magnetometer X (uT)" in msg and "20-70 uT" in msg and "looks like nT" in msg
 
 
-def test_an_sd_log_whose_header_sensitivity_is_wrong_is_refused(run_main, tmp_path):
-    """A device whose firmware wrote g/LSB where the header says m/s^2/LSB."""
+def test_an_sd_log_or_capture_whose_sensitivity_is_wrong_is_refused(run_main, tmp_path):
+    """A device whose firmware wrote g/LSB where its log header (and DEVICE_INFO) says m/s^2/LSB."""
     import dataclasses
 
     from headmon.sdlog import HEADER_SIZE, LogHeader
@@ -124,6 +124,20 @@ def test_an_sd_log_whose_header_sensitivity_is_wrong_is_refused(run_main, tmp_pa
     msg = _refused(run_main, "ingest", bad, "-o", tmp_path / "bad.mcap")
     assert "accel_sens" in msg and "looks like g" in msg and "--trust-units" in msg
     assert not (tmp_path / "bad.mcap").exists()
+    # the serial capture of the same session, whose DEVICE_INFO packet says the same
+    from headmon.protocol import HEADER_SIZE as PH
+    from headmon.protocol import PacketType, encode_packet
+    cap = (tmp_path / "s" / "serial.cap").read_bytes()
+    good = LogHeader.unpack(log.read_bytes()[:HEADER_SIZE]).descriptor.pack()
+    at = cap.find(good)
+    assert at > 0
+    seq = struct.unpack_from("<H", cap, at - 2)[0]
+    n = cap[at - PH + 2]
+    payload = h.descriptor.pack() + cap[at + len(good):at - PH + PH + n]
+    pkt = encode_packet(PacketType.DEVICE_INFO, payload, seq)
+    (tmp_path / "bad.cap").write_bytes(cap[:at - PH] + pkt + cap[at - PH + len(pkt):])
+    msg = _refused(run_main, "ingest", tmp_path / "bad.cap", "-o", tmp_path / "badcap.mcap")
+    assert "accel_sens" in msg and "looks like g" in msg and not (tmp_path / "badcap.mcap").exists()
     code, _, err = run_main("ingest", log, "--device-id", "HM-BENCH-2", "-o", tmp_path / "good.mcap")
     assert code == 0, err          # the right header passes; --device-id names any source's device
     dev = StageFile(tmp_path / "good.mcap").metadata["device"]
