@@ -1,7 +1,7 @@
 """Other devices' files (issue 16): each mistake a new user makes with a real export either
 works or is refused with one line naming the column/option and what to do, nothing left behind.
 
-The files are the real x-io and eargait exports (shared/data), edited the way people get them
+The files are the real x-io and eargait exports (tests/data), edited the way people get them
 wrong, and CSVs written from simulated sessions.
 """
 from __future__ import annotations
@@ -20,13 +20,13 @@ EAR_COLUMNS = "time=n_samples@samples,accel=acc_pa;acc_ml;acc_si@m/s^2,gyro=gyr_
 
 
 @pytest.fixture
-def xio(shared_data):
-    return shared_data / "xio" / "sensor_data.csv"
+def xio(real_data):
+    return real_data / "xio" / "sensor_data.csv"
 
 
 @pytest.fixture
-def ear(shared_data):
-    return shared_data / "eargait" / "aligned_calibrated_earframe_50Hz_walking_data_single_walkingbout.csv"
+def ear(real_data):
+    return real_data / "eargait" / "aligned_calibrated_earframe_50Hz_walking_data_single_walkingbout.csv"
 
 
 def _with_header(src, dst, old, new):
