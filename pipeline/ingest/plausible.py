@@ -16,8 +16,8 @@ with what physics allows:
   and -1 for a mirrored (left-handed) axis set. On real head and hand motion (the x-io and
   eargait recordings) the right unit gives 0.4-0.5, not 1: linear acceleration and the
   low-pass make the tilt look slower. The check only has to tell 1 from 57, so it accepts
-  0.2-3 and names a unit only when one is 57x (or 1000x) off. Rotation about the vertical turns no tilt and
-  does not enter; linear acceleration is reduced by low-passing at 2 Hz;
+  0.2-3 and names a unit only when one is 57x (or 1000x) off. Rotation about the vertical
+  turns no tilt and does not enter; linear acceleration is reduced by low-passing at 2 Hz;
 - magnetometer: the magnitude of the Earth's field is 20-70 uT everywhere on the surface
   (checked when the magnitude is steady: interquartile range within 30 % of the median);
 - time: the sample rate the time column implies is between 1 Hz and 10 kHz.
