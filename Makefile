@@ -11,7 +11,7 @@ PYTEST_ARGS ?=
 HAVE_CARGO := $(shell command -v cargo 2>/dev/null)
 HAVE_NPM := $(shell command -v npm 2>/dev/null)
 
-.PHONY: all setup test test-python test-firmware demo bench clean help js-deps
+.PHONY: all setup test test-python test-firmware demo bench clean help js-deps default-model
 
 all: test
 
@@ -19,6 +19,7 @@ help:
 	@echo "make demo   - set up, simulate sessions, run every stage, write $(DEMO)/report.html"
 	@echo "make test   - set up and run the whole test suite (Python, JavaScript decode check, firmware)"
 	@echo "make bench  - benchmarks that print throughput and peak memory"
+	@echo "make default-model - retrain the built-in activity model from its recorded recipe"
 
 # A virtual environment with headmon installed (editable) and the test tools.
 $(STAMP): pyproject.toml
@@ -52,6 +53,11 @@ test-firmware:
 # The whole pipeline on built-in simulated sessions, ending with a report.
 demo: $(STAMP)
 	@PATH="$(abspath $(BIN)):$$PATH" DEMO="$(DEMO)" SEED="$(SEED)" bash pipeline/demo.sh
+
+# The built-in activity model headmon-default: simulate, ingest, fuse and train as recorded in
+# pipeline/classify/default_model.py (and in the model file's training.recipe); ~15 s.
+default-model: $(STAMP)
+	$(BIN)/python -m headmon.classify.default_model -o pipeline/classify/headmon-default.json
 
 bench: $(STAMP)
 	@for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

@@ -30,13 +30,15 @@ def _params(window, hop, base=None):
 
 
 def _dataset(sessions, labels, params, subject=None):
-    from headmon.classify.io import load_labelled, read_labels_csv
+    from headmon.classify.io import load_labelled, read_labels_csv, read_truth
     from headmon.classify.train import build_dataset
 
-    spans = read_labels_csv(labels) if labels else None
+    # --labels: a CSV of spans, or a simulator truth.parquet (labels and subjects per sample)
+    truth = read_truth(labels) if labels and labels.suffix == ".parquet" else None
+    spans = read_labels_csv(labels) if labels and truth is None else None
     recs = []
     for s in sessions:
-        r = load_labelled(s, spans, subject)
+        r = load_labelled(s, spans, subject, truth)
         echo(f"{s}: {len(r['t_ns'])} samples")
         recs.append(r)
     return build_dataset(recs, params)
@@ -73,7 +75,8 @@ def classify():
 _common_train = [
     click.option("--labels", type=click.Path(exists=True, dir_okay=False, path_type=Path),
                  help="CSV of time spans -> activities (columns label, t_start_ns, t_end_ns or start_s, end_s; "
-                      "optional subject, file). Default: the simulator's truth.parquet beside each input."),
+                      "optional subject, file), or a simulator truth.parquet. Default: the simulator's "
+                      "truth.parquet beside each input."),
     click.option("--level", type=click.Choice(["window", "event"]), default="window", show_default=True,
                  help="Feature level: per-window features, or per-event peak_mg/period_ms (the thesis's)."),
     click.option("--features", "feature_names", default=None,
@@ -183,8 +186,10 @@ def train(sessions, output, labels, level, feature_names, log_features, naive_ba
 
 @classify.command()
 @click.argument("fused", required=False, type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option("--model", "model_spec", required=True,
-              help="Model JSON, or the built-in thesis-table-5.1 (walk/run Gaussians of Table 5.1).")
+@click.option("--model", "model_spec", default="headmon-default", show_default=True,
+              help="Model JSON, or a built-in model: headmon-default (six activities, trained on simulated "
+                   "subjects) or thesis-table-5.1 (walk/run Gaussians of Table 5.1, for thesis-style features "
+                   "via --features).")
 @output_option("activities.parquet to write (one row per window).")
 @click.option("--features", "features_csv", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="Classify this CSV (column window + the model's features, one row per event) instead of FUSED.")
@@ -199,8 +204,12 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
     Writes per window: window, t_start_ns, t_end_ns, label, loglik_<class> (natural log of
     p(E|class)), posterior_<class> and the features.
 
+    Without --model the built-in headmon-default labels walk, run, sprint, bike, drive and
+    jump (trained on the simulator's subjects only; `make default-model` remakes it).
+
     \b
     Example:
+      headmon classify predict fused.mcap -o activities.parquet
       headmon classify predict fused.mcap --model model.json -o activities.parquet
       headmon classify predict --features table52.csv --model thesis-table-5.1 -o t52.parquet
     """
@@ -282,11 +291,12 @@ def evaluate(sessions, model_spec, labels, level, feature_names, log_features, n
 def _evaluate(sessions, labels, model_spec, window, hop, subject, only_l, min_purity, level, feats, logf, cov):
     import numpy as np
 
-    from headmon.classify.model import load_model
+    from headmon.classify.model import load_model, warn_if_thesis_features
     from headmon.classify.train import confusion, loso, predict_dataset
 
     if model_spec:
         model = load_model(model_spec)
+        warn_if_thesis_features(model, ", ".join(map(str, sessions)))
         ds = _only(_dataset(sessions, labels, _params(window, hop, model.params), subject), only_l)
         pure = np.asarray(ds.windows["purity"]) >= min_purity
         sub = ds.subset(pure)

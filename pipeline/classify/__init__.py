@@ -6,8 +6,9 @@ Functions on arrays; the file wrappers are in :mod:`headmon.classify.io` and the
 - :mod:`~headmon.classify.features`: step events (peak_mg, period_ms; Figure 5.2) and
   per-window features (cadence, step regularity, energies, head-turn rate, jerk).
 - :mod:`~headmon.classify.gaussian`: eq. (23) Gaussians, naive Bayes, EM (Figure 2.6).
-- :mod:`~headmon.classify.model`: the model JSON, the built-in ``thesis-table-5.1`` and
-  prediction (Table 5.2).
+- :mod:`~headmon.classify.model`: the model JSON, the built-in models (``headmon-default``,
+  the default, and ``thesis-table-5.1``) and prediction (Table 5.2).
+- :mod:`~headmon.classify.default_model`: how ``headmon-default`` is trained (``make default-model``).
 - :mod:`~headmon.classify.train`: labelled datasets, training, leave-one-subject-out.
 - :mod:`~headmon.classify.tilt`: gravity removal for recordings without a fused
   orientation (a simple tilt estimate), used for the ear-worn walking data.
@@ -32,8 +33,10 @@ def classify_arrays(model, t_ns, accel_world, gyro, quat_wxyz=None, params=None,
     thesis's). See :func:`headmon.classify.model.predict` for the columns.
     """
     from headmon.classify.features import resample_to
+    from headmon.classify.model import warn_if_thesis_features
 
     model = load_model(model)
+    warn_if_thesis_features(model, "classify_arrays")
     params = params or model.params
     rate = model.training.get("rate_hz") if isinstance(model.training, dict) else None
     if rate:

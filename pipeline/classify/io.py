@@ -262,25 +262,25 @@ def _find_truth(path: Path):
     return None
 
 
-def load_labelled(path, spans=None, subject=None):
+def load_labelled(path, spans=None, subject=None, truth=None):
     """One labelled recording (a dict for :func:`headmon.classify.train.build_dataset`).
 
-    path: a fused ``.mcap`` (labels from ``spans`` of a labels file, else from a
-    ``truth.parquet`` beside it or one folder up); a simulator session folder (its
-    ``fused.mcap`` if present, else the true signals of its ``truth.parquet``); or a
-    ``truth.parquet`` itself. subject: overrides the subject name.
+    path: a fused ``.mcap`` (labels from ``spans`` of a labels file, else from ``truth``, a
+    :func:`read_truth` table, else from a ``truth.parquet`` beside it or one folder up); a
+    simulator session folder (its ``fused.mcap`` if present, else the true signals of its
+    ``truth.parquet``); or a ``truth.parquet`` itself. subject: overrides the subject name.
     """
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such file or folder")
     if path.is_dir():
         fused = path / "fused.mcap"
-        truth = path / "truth.parquet"
+        own_truth = path / "truth.parquet"
         if fused.exists():
-            return load_labelled(fused, spans, subject)
-        if not truth.exists():
+            return load_labelled(fused, spans, subject, truth)
+        if not own_truth.exists():
             raise InputError(f"{path}: a session folder needs truth.parquet (or fused.mcap with --labels)")
-        path = truth
+        path = own_truth
     if path.suffix == ".parquet":
         tr = read_truth(path)
         if tr["accel_world"] is None or tr["gyro"] is None:
@@ -291,12 +291,16 @@ def load_labelled(path, spans=None, subject=None):
         if spans:
             rec["label"], s = apply_labels(tr["t_ns"], spans, path.name)
             rec["subject"] = s or rec["subject"]
+        elif truth is not None:
+            rec["label"], rec["subject"] = _labels_at(tr["t_ns"], truth)
     else:
         rec = read_fused(path)
         rec["session"] = path.stem
         if spans:
             rec["label"], s = apply_labels(rec["t_ns"], spans, path.name)
             rec["subject"] = s or path.stem
+        elif truth is not None:
+            rec["label"], rec["subject"] = _labels_at(rec["t_ns"], truth)
         else:
             tp = _find_truth(path)
             if tp is None:
@@ -334,10 +338,11 @@ def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, m
     """
     from headmon import __version__
     from headmon.classify.features import EVENT_UNITS, WINDOW_UNITS, extract, resample_to
-    from headmon.classify.model import load_model, predict, smooth_labels
+    from headmon.classify.model import load_model, predict, smooth_labels, warn_if_thesis_features
     from headmon.mcapio import StageFile
 
     model = load_model(model)
+    warn_if_thesis_features(model, str(src))
     params = params or model.params
     f = StageFile(src)
     gtopic = _gyro_topic(f, src)

@@ -1,4 +1,14 @@
-"""Activity models: the JSON file, the built-in ``thesis-table-5.1`` and prediction.
+"""Activity models: the JSON file, the built-in models and prediction.
+
+Built-in models (``--model NAME``):
+
+- ``headmon-default`` (:data:`DEFAULT_MODEL`, used when no model is given): window-level
+  naive Bayes over six simulated activities; how it is made is recorded in the file and in
+  :mod:`headmon.classify.default_model`.
+- ``thesis-table-5.1``: the thesis's walk/run Gaussians of Table 5.1, for features measured
+  as the thesis's (its Table 5.2). Its walking period (264 ms) is half a walking step, while
+  this detector's period is the whole step, so on a recording's own events it calls
+  walking running; :func:`warn_if_thesis_features` says so in one line.
 
 A model is a set of Gaussian classes (§2.4.1) over named features at one of two levels:
 
@@ -42,7 +52,8 @@ from headmon.jsonvalues import read_json
 FORMAT = "headmon-activity-model"
 VERSION = 1
 UNKNOWN = "unknown"
-BUILTIN = {"thesis-table-5.1": Path(__file__).with_name("thesis-table-5.1.json")}
+DEFAULT_MODEL = "headmon-default"
+BUILTIN = {name: Path(__file__).with_name(f"{name}.json") for name in (DEFAULT_MODEL, "thesis-table-5.1")}
 
 
 @dataclass
@@ -105,7 +116,7 @@ class Model:
     def from_dict(cls, d, where="model"):
         if not isinstance(d, dict) or d.get("format") != FORMAT:
             raise InputError(f"{where}: not a headmon activity model (expected \"format\": \"{FORMAT}\"); "
-                             "train one with `headmon classify train` or use --model thesis-table-5.1")
+                             f"train one with `headmon classify train` or use the built-in --model {DEFAULT_MODEL}")
         if d.get("version") != VERSION:
             raise InputError(f"{where}: activity model version {d.get('version')!r} is not supported by this "
                              f"headmon (it reads version {VERSION}); retrain it with `headmon classify train`")
@@ -132,7 +143,7 @@ class Model:
 
 
 def load_model(spec) -> Model:
-    """A :class:`Model` from a JSON path or a built-in name (``thesis-table-5.1``)."""
+    """A :class:`Model` from a JSON path or a built-in name (:data:`BUILTIN`)."""
     if isinstance(spec, Model):
         return spec
     name = str(spec)
@@ -147,6 +158,20 @@ def load_model(spec) -> Model:
 def thesis_table_5_1() -> Model:
     """The walk/run Gaussians of the thesis's Table 5.1 (supervised column)."""
     return load_model("thesis-table-5.1")
+
+
+def warn_if_thesis_features(model: Model, where: str):
+    """One-line warning when a model made for the thesis's features (``training`` has
+    ``"thesis_features": true``, as ``thesis-table-5.1``) labels a recording's own events."""
+    import warnings
+
+    from headmon.errors import HeadmonWarning
+
+    if isinstance(model.training, dict) and model.training.get("thesis_features"):
+        warnings.warn(f"{where}: model {model.name or 'thesis-table-5.1'} is for features measured as the thesis's "
+                      "(Table 5.2; its walking period is half a step), so on a recording it calls walking 'run'; "
+                      f"use the default model {DEFAULT_MODEL} or one from `headmon classify train`",
+                      HeadmonWarning, stacklevel=3)
 
 
 # -- prediction ---------------------------------------------------------------------------
@@ -309,7 +334,8 @@ def likelihood_ratio(model: Model, events: dict, num: str, den: str, window=0):
     return float(np.exp(ll[window, k[num]] - ll[window, k[den]]))
 
 
-__all__ = ["Model", "load_model", "thesis_table_5_1", "predict", "predict_table", "window_logliks",
+__all__ = ["Model", "load_model", "thesis_table_5_1", "warn_if_thesis_features", "DEFAULT_MODEL", "BUILTIN",
+           "predict", "predict_table", "window_logliks",
            "decide", "likelihood_ratio", "gaussian_logpdf", "FORMAT", "VERSION", "UNKNOWN"]
 
 

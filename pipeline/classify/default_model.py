@@ -1,0 +1,117 @@
+"""The built-in ``headmon-default`` activity model: how it is made, and how to remake it.
+
+``headmon-default`` (``headmon/classify/headmon-default.json``) is what ``headmon classify
+predict`` uses when no ``--model`` is given. It is a window-level naive-Bayes model (one
+Gaussian per class with diagonal covariance, eq. 22 with eq. 23 per feature; §2.4.1) over
+the default window features (:data:`headmon.classify.train.DEFAULT_WINDOW_FEATURES`) of 2 s
+windows (the thesis's evidence windows, §5.2.2), trained supervised (§2.4.2) on the
+simulator's six activities only. Nothing of any real recording is used to fit it.
+
+Naive Bayes rather than full covariance: the full-covariance model carries the simulated
+walkers' feature correlations over to other devices, and on real ear-worn walking
+(eargait) the fraction of walking windows it recognises depends on which simulated cohort
+it was trained on (see tests/classify/test_eargait.py); naive Bayes does not.
+
+The training data are not stored: they are regenerated from the simulator's seed, through
+the path a user's files take (device counts -> ``headmon ingest`` -> ``headmon fuse`` ->
+features). :data:`COMMANDS` is the recipe; :func:`build` runs it in a temporary folder and
+writes the model with the recipe, the seed and a sha256 of the simulated SD-card logs in
+its ``training`` record, so the file says how it was made. Regenerate it with::
+
+    make default-model          # = python -m headmon.classify.default_model -o pipeline/classify/headmon-default.json
+
+tests/classify/test_default_model.py runs the commands recorded in the shipped file and
+checks that they give the same model.
+"""
+from __future__ import annotations
+
+import hashlib
+import shlex
+import sys
+import tempfile
+from pathlib import Path
+
+NAME = "headmon-default"
+PATH = Path(__file__).with_name(f"{NAME}.json")
+SEED = 2012            # the thesis's year; not a seed the demo or the tests simulate otherwise
+SUBJECTS = 8           # as many as the thesis's Table 5.1 cohort (eight healthy subjects)
+ACTIVITIES = "walk,run,sprint,bike,drive,jump"
+
+# {work} is an empty folder, {output} the model file to write. Commands of `headmon`.
+COMMANDS = [
+    f"-q simulate activities -o {{work}}/sim --seed {SEED} --subjects {SUBJECTS}",
+    "-q ingest {work}/sim/sd -o {work}/sim/raw.mcap",
+    "-q fuse {work}/sim/raw.mcap -o {work}/sim/fused.mcap",
+    f"-q classify train {{work}}/sim --only {ACTIVITIES} --naive-bayes -o {{output}}",
+]
+
+DESCRIPTION = (
+    "headmon's built-in activity model (the default of `headmon classify predict`): naive-Bayes Gaussians "
+    "(diagonal covariance) of six activities over 2 s window features (cadence, vertical and horizontal "
+    "acceleration energy, head nodding/tilting rate, head-turn rate), trained on simulated subjects only "
+    "(headmon simulate activities, seed and commands in training.recipe) through ingest and fuse. "
+    "Regenerate with `make default-model`.")
+
+
+def run_commands(commands, work, output):
+    """Run ``headmon`` commands (strings, ``{work}``/``{output}`` filled in) in this process."""
+    from headmon.cli.main import cli
+
+    for c in commands:
+        argv = shlex.split(c.format(work=work, output=output))
+        cli.main(args=argv, prog_name="headmon", standalone_mode=False)
+
+
+def data_sha256(sd_dir):
+    """sha256 over the simulated SD-card logs (sorted by name): tells a changed simulator
+    from a changed training when a regenerated model differs."""
+    h = hashlib.sha256()
+    for p in sorted(Path(sd_dir).glob("*.hmlog")):
+        h.update(p.name.encode() + b"\0" + p.read_bytes())
+    return h.hexdigest()
+
+
+def build(output=PATH, commands=COMMANDS):
+    """Run the recipe in a temporary folder and write the model to ``output``."""
+    import numpy as np
+    import scipy
+
+    from headmon import __version__
+    from headmon.classify.model import load_model
+
+    output = Path(output)
+    with tempfile.TemporaryDirectory(prefix="headmon-default-") as work:
+        trained = Path(work) / "model.json"
+        run_commands(commands, work, trained)
+        digest = data_sha256(Path(work) / "sim" / "sd")
+        model = load_model(trained)
+    model.name = NAME
+    model.description = DESCRIPTION
+    model.training["inputs"] = ["{work}/sim"]
+    model.training["recipe"] = {
+        "commands": [f"headmon {c}" for c in commands],
+        "work": "{work}: an empty folder; {output}: the model file the last command writes",
+        "simulator": {"scenario": "activities", "seed": SEED, "subjects": SUBJECTS, "activities": ACTIVITIES},
+        "data_sha256": digest,
+        "regenerate": "make default-model (python -m headmon.classify.default_model -o FILE)",
+        "made_with": {"headmon": __version__, "python": sys.version.split()[0], "numpy": np.__version__,
+                      "scipy": scipy.__version__},
+    }
+    model.save(output)
+    return model
+
+
+def main(argv=None):
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m headmon.classify.default_model",
+                                 description="Regenerate the built-in headmon-default activity model.")
+    ap.add_argument("-o", "--output", type=Path, default=PATH, help=f"model JSON to write [default: {PATH}]")
+    args = ap.parse_args(argv)
+    m = build(args.output)
+    counts = ", ".join(f"{c} {n}" for c, n in zip(m.classes, m.counts or []))
+    print(f"wrote {args.output}: {NAME}, {m.training['samples']} training windows ({counts})")
+
+
+if __name__ == "__main__":
+    main()
