@@ -55,7 +55,7 @@ demo: $(STAMP)
 	@PATH="$(abspath $(BIN)):$$PATH" DEMO="$(DEMO)" SEED="$(SEED)" bash pipeline/demo.sh
 
 # The built-in activity model headmon-default: simulate, ingest, fuse and train as recorded in
-# pipeline/classify/default_model.py (and in the model file's training.recipe); ~15 s.
+# pipeline/classify/default_model.py (and in the model file's training.recipe); about 20 s.
 default-model: $(STAMP)
 	$(BIN)/python -m headmon.classify.default_model -o pipeline/classify/headmon-default.json
 

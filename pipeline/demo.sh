@@ -43,13 +43,11 @@ if has laps && [ -f "$DEMO/skate.fused.mcap" ]; then
   outputs+=("$DEMO/laps.parquet" "$DEMO/speed.mcap")
 fi
 if has classify && [ -f "$DEMO/activities.fused.mcap" ]; then
-  # train on other simulated subjects (another seed), through the same device -> fuse path
-  headmon -q simulate activities -o "$DEMO/sim/train" --seed $((SEED + 100))
-  headmon -q ingest "$DEMO/sim/train/sd" -o "$DEMO/sim/train/raw.mcap"
-  headmon -q fuse "$DEMO/sim/train/raw.mcap" -o "$DEMO/sim/train/fused.mcap"
-  headmon -q classify train "$DEMO/sim/train/" -o "$DEMO/model.json"
-  headmon -q classify predict "$DEMO/activities.fused.mcap" --model "$DEMO/model.json" -o "$DEMO/activities.parquet"
-  outputs+=("$DEMO/model.json" "$DEMO/activities.parquet")
+  # the built-in model headmon-default (trained on other simulated subjects), checked against the truth
+  headmon -q classify predict "$DEMO/activities.fused.mcap" -o "$DEMO/activities.parquet"
+  say "activities vs the simulated truth: $(headmon -q classify evaluate "$DEMO/activities.fused.mcap" \
+    --labels "$DEMO/sim/activities/truth.parquet" --model headmon-default | tail -n 1)"
+  outputs+=("$DEMO/activities.parquet")
 fi
 if has report; then
   headmon -q report "${outputs[@]}" "$DEMO/activities.fused.mcap" -o "$DEMO/report.html"

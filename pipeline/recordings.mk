@@ -10,6 +10,9 @@
 #   $(REC)/NAME/cal.json            optional: this device's calibration (else $(CAL), else none)
 #   $(REC)/NAME/analyses            optional: words among "laps activities" (else $(ANALYSES))
 #
+# MODEL: the activity model, a JSON file from `headmon classify train` or a built-in name
+# (default headmon-default: six activities, trained on simulated subjects).
+#
 #   $(OUT)/NAME/raw.mcap            headmon ingest       $(REC)/NAME/sd/
 #   $(OUT)/NAME/imu.mcap            headmon calibrate apply   (only with a calibration)
 #   $(OUT)/NAME/fused.mcap          headmon fuse
@@ -34,7 +37,7 @@ REC      ?= rec
 OUT      ?= out
 HEADMON  ?= headmon
 CAL      ?=
-MODEL    ?= thesis-table-5.1
+MODEL    ?= headmon-default
 ANALYSES ?= laps activities
 INGEST_ARGS   ?=
 CALIB_ARGS    ?=

@@ -14,7 +14,16 @@ it was trained on (see tests/classify/test_eargait.py); naive Bayes does not.
 
 The training data are not stored: they are regenerated from the simulator's seed, through
 the path a user's files take (device counts -> ``headmon ingest`` -> ``headmon fuse`` ->
-features). :data:`COMMANDS` is the recipe; :func:`build` runs it in a temporary folder and
+features). The same eight subjects are recorded twice, by an ideal device (``--ideal``: no
+scale, misalignment, bias or iron errors, as after ``headmon calibrate apply``) and by the
+simulated device with its errors left in (an uncalibrated recording). A model trained on
+one of them only suits that one: the uncalibrated device's fused orientation is tilted by
+about 25 degrees (its gyro biases), which leaks the jumps' vertical acceleration into the
+horizontal, so a model trained on it alone called every calibrated jump "drive" (demo
+session, seed 1: accuracy 0.92 calibrated against 0.98 uncalibrated); trained on both it
+gives 0.995 and 0.978, and the ideal device alone 0.998 and 0.944.
+
+:data:`COMMANDS` is the recipe; :func:`build` runs it in a temporary folder and
 writes the model with the recipe, the seed and a sha256 of the simulated SD-card logs in
 its ``training`` record, so the file says how it was made. Regenerate it with::
 
@@ -38,18 +47,21 @@ SUBJECTS = 8           # as many as the thesis's Table 5.1 cohort (eight healthy
 ACTIVITIES = "walk,run,sprint,bike,drive,jump"
 
 # {work} is an empty folder, {output} the model file to write. Commands of `headmon`.
-COMMANDS = [
-    f"-q simulate activities -o {{work}}/sim --seed {SEED} --subjects {SUBJECTS}",
-    "-q ingest {work}/sim/sd -o {work}/sim/raw.mcap",
-    "-q fuse {work}/sim/raw.mcap -o {work}/sim/fused.mcap",
-    f"-q classify train {{work}}/sim --only {ACTIVITIES} --naive-bayes -o {{output}}",
-]
+# folder: (extra simulate options, what the recording stands for)
+DEVICES = {"ideal": (" --ideal", "no scale, misalignment, bias or iron errors: a calibrated device"),
+           "device": ("", "the simulated device's errors left in: an uncalibrated device")}
+COMMANDS = [c for d, (extra, _) in DEVICES.items() for c in (
+    f"-q simulate activities -o {{work}}/{d} --seed {SEED} --subjects {SUBJECTS}{extra}",
+    f"-q ingest {{work}}/{d}/sd -o {{work}}/{d}/raw.mcap",
+    f"-q fuse {{work}}/{d}/raw.mcap -o {{work}}/{d}/fused.mcap")] + [
+    f"-q classify train {' '.join(f'{{work}}/{d}' for d in DEVICES)} --only {ACTIVITIES} --naive-bayes -o {{output}}"]
 
 DESCRIPTION = (
     "headmon's built-in activity model (the default of `headmon classify predict`): naive-Bayes Gaussians "
     "(diagonal covariance) of six activities over 2 s window features (cadence, vertical and horizontal "
     "acceleration energy, head nodding/tilting rate, head-turn rate), trained on simulated subjects only "
-    "(headmon simulate activities, seed and commands in training.recipe) through ingest and fuse. "
+    "(headmon simulate activities, recorded by an ideal and by an uncalibrated simulated device; seed and "
+    "commands in training.recipe) through ingest and fuse. "
     "Regenerate with `make default-model`.")
 
 
@@ -62,12 +74,13 @@ def run_commands(commands, work, output):
         cli.main(args=argv, prog_name="headmon", standalone_mode=False)
 
 
-def data_sha256(sd_dir):
-    """sha256 over the simulated SD-card logs (sorted by name): tells a changed simulator
-    from a changed training when a regenerated model differs."""
+def data_sha256(work):
+    """sha256 over the simulated SD-card logs under ``work`` (``*/sd/*.hmlog``, sorted by
+    path): tells a changed simulator from a changed training when a regenerated model differs."""
+    work = Path(work)
     h = hashlib.sha256()
-    for p in sorted(Path(sd_dir).glob("*.hmlog")):
-        h.update(p.name.encode() + b"\0" + p.read_bytes())
+    for p in sorted(work.glob("*/sd/*.hmlog")):
+        h.update(p.relative_to(work).as_posix().encode() + b"\0" + p.read_bytes())
     return h.hexdigest()
 
 
@@ -83,15 +96,16 @@ def build(output=PATH, commands=COMMANDS):
     with tempfile.TemporaryDirectory(prefix="headmon-default-") as work:
         trained = Path(work) / "model.json"
         run_commands(commands, work, trained)
-        digest = data_sha256(Path(work) / "sim" / "sd")
+        digest = data_sha256(work)
         model = load_model(trained)
     model.name = NAME
     model.description = DESCRIPTION
-    model.training["inputs"] = ["{work}/sim"]
+    model.training["inputs"] = [f"{{work}}/{d}" for d in DEVICES]
     model.training["recipe"] = {
         "commands": [f"headmon {c}" for c in commands],
         "work": "{work}: an empty folder; {output}: the model file the last command writes",
-        "simulator": {"scenario": "activities", "seed": SEED, "subjects": SUBJECTS, "activities": ACTIVITIES},
+        "simulator": {"scenario": "activities", "seed": SEED, "subjects": SUBJECTS, "activities": ACTIVITIES,
+                      "devices": {d: what for d, (_, what) in DEVICES.items()}},
         "data_sha256": digest,
         "regenerate": "make default-model (python -m headmon.classify.default_model -o FILE)",
         "made_with": {"headmon": __version__, "python": sys.version.split()[0], "numpy": np.__version__,

@@ -140,3 +140,48 @@ def test_real_walking_is_walking_for_a_model_trained_on_simulated_data(ear, sim_
     assert figures[2.0][0][0] >= 0.95 and figures[2.0][2][0] >= 0.95
     # 4 s windows: the turns share their window with steps
     assert figures[4.0][0][0] >= 0.95 and figures[4.0][2][0] >= 0.95
+
+
+def test_real_walking_is_walking_for_the_built_in_default_model(ear):
+    """headmon-default (trained on simulated subjects only, see headmon.classify.default_model)
+    on every walking bout of the six recordings, 2 s windows, no smoothing (0.986 when made)."""
+    from headmon.classify.model import DEFAULT_MODEL, load_model
+
+    share, n = _walk_share(ear, load_model(DEFAULT_MODEL), FeatureParams())
+    assert n > 250 and share >= 0.95
+
+
+SINGLE_BOUT = EAR / "aligned_calibrated_earframe_50Hz_walking_data_single_walkingbout.csv"
+# its columns: n_samples (a 50 Hz counter), acc_pa/ml/si (m/s^2), gyr_pa/ml/si (deg/s), side.
+# The ear frame (pa, ml, si) reads -9.8 m/s^2 on si at rest (si points down) and is right-handed
+# (its angular rate explains how its gravity direction turns), which is all headmon.fuse needs:
+# the features are world-vertical and world-horizontal, so the axes are ingested as they are.
+SINGLE_BOUT_COLUMNS = "time=n_samples@samples,accel=acc_pa;acc_ml;acc_si@m/s^2,gyro=gyr_pa;gyr_ml;gyr_si@deg/s"
+
+
+def test_the_single_walking_bout_is_walking_through_the_command_line(tmp_path, run_main):
+    """The data set's 50 Hz ear-frame CSV (one 16 s bout, both ears) through the CLI: ingest
+    (--columns), fuse --no-mag, classify predict without --model: every window but at most 5 %
+    is walk. The thesis's Table 5.1 Gaussians call the same windows running (and warn)."""
+    import pyarrow.parquet as pq
+
+    lines = SINGLE_BOUT.read_text().splitlines()
+    share = {}
+    for side in ("left", "right"):
+        part = tmp_path / f"{side}.csv"  # one ear per file: ingest takes one recording at a time
+        part.write_text("\n".join([lines[0]] + [r for r in lines[1:] if r.endswith("," + side)]) + "\n")
+        raw, fused = tmp_path / f"{side}.raw.mcap", tmp_path / f"{side}.fused.mcap"
+        for argv in (("ingest", part, "--columns", SINGLE_BOUT_COLUMNS, "--rate", "50", "-o", raw),
+                     ("fuse", raw, "--no-mag", "-o", fused),
+                     ("classify", "predict", fused, "-o", tmp_path / f"{side}.parquet"),
+                     ("classify", "predict", fused, "--model", "thesis-table-5.1", "-o", tmp_path / f"{side}.t51.parquet")):
+            code, _, err = run_main(*argv)
+            assert code == 0, (argv, err)
+        assert "Warning:" in err and "thesis-table-5.1" in err
+        for m in ("", ".t51"):
+            lab = pq.read_table(tmp_path / f"{side}{m}.parquet").column("label").to_pylist()
+            share.setdefault(m, []).extend(lab)
+    default, thesis = np.array(share[""]), np.array(share[".t51"])
+    assert default.size == 16  # 2 x 16 s in 2 s windows
+    assert np.mean(default == "walk") >= 0.95, default.tolist()
+    assert np.mean(thesis == "run") >= 0.9, thesis.tolist()

@@ -1,6 +1,7 @@
 """Model files, bad input, and the train/predict/evaluate commands on fused MCAPs."""
 from __future__ import annotations
 
+import contextlib
 import json
 
 import numpy as np
@@ -8,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from headmon.classify.model import load_model, predict_table
-from headmon.errors import InputError
+from headmon.errors import HeadmonWarning, InputError
 
 
 @pytest.fixture(scope="module")
@@ -158,8 +159,13 @@ def test_streamed_file_equals_whole_arrays(tmp_path, fused_sessions, model_name)
     else:
         model = load_model(model_name)
     d = read_fused(paths[3])
-    whole = classify_arrays(model, d["t_ns"], d["accel_world"], d["gyro"], d["quat"])
-    streamed = classify_file(paths[3], model, tmp_path / "a.parquet", chunk_s=30.0, margin_s=15.0)
+
+    def warns():  # the thesis's model on a recording's own events warns (its walking period is half a step)
+        return contextlib.nullcontext() if model_name == "window" else pytest.warns(HeadmonWarning, match="half a step")
+    with warns():
+        whole = classify_arrays(model, d["t_ns"], d["accel_world"], d["gyro"], d["quat"])
+    with warns():
+        streamed = classify_file(paths[3], model, tmp_path / "a.parquet", chunk_s=30.0, margin_s=15.0)
     assert set(whole) == set(streamed)
     for k in whole:
         a, b = np.asarray(whole[k]), np.asarray(streamed[k])
