@@ -187,8 +187,8 @@ def train(sessions, output, labels, level, feature_names, log_features, naive_ba
 @classify.command()
 @click.argument("fused", required=False, type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--model", "model_spec", default="headmon-default", show_default=True,
-              help="Model JSON, or a built-in model: headmon-default (six activities, trained on simulated "
-                   "subjects) or thesis-table-5.1 (walk/run Gaussians of Table 5.1, for thesis-style features "
+              help="Model JSON, or a built-in model: headmon-default (six activities and still, trained on "
+                   "simulated subjects) or thesis-table-5.1 (walk/run Gaussians of Table 5.1, for thesis-style features "
                    "via --features).")
 @output_option("activities.parquet to write (one row per window).")
 @click.option("--features", "features_csv", type=click.Path(exists=True, dir_okay=False, path_type=Path),
@@ -204,8 +204,9 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
     Writes per window: window, t_start_ns, t_end_ns, label, loglik_<class> (natural log of
     p(E|class)), posterior_<class> and the features.
 
-    Without --model the built-in headmon-default labels walk, run, sprint, bike, drive and
-    jump (trained on the simulator's subjects only; `make default-model` remakes it).
+    Without --model the built-in headmon-default labels walk, run, sprint, bike, drive,
+    jump and still (trained on the simulator's subjects only; `make default-model` remakes
+    it).
 
     \b
     Example:
@@ -245,8 +246,8 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
 @classify.command()
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
 @click.option("--model", "model_spec", default=None,
-              help="Evaluate this fixed model (JSON, or thesis-table-5.1: for thesis-style features only, see "
-                   "above) instead of leave-one-subject-out training.")
+              help="Evaluate this fixed model (JSON, or a built-in: headmon-default, or thesis-table-5.1 for "
+                   "thesis-style features only, see above) instead of leave-one-subject-out training.")
 @_apply(_common_train)
 @output_option("Also write the results as JSON here.", required=False)
 @_handle
@@ -261,11 +262,13 @@ def evaluate(sessions, model_spec, labels, level, feature_names, log_features, n
     The built-in thesis-table-5.1 model fits features measured as the thesis's (its Table
     5.2, via `predict --features`), not this detector's: its walking period (264 ms) is half
     a walking step, while headmon's period is the whole step (about 530 ms), so on
-    recordings it calls walking running. Evaluate a model trained here instead.
+    recordings it calls walking running (and says so). Evaluate headmon-default (the default
+    of `predict`) or a model trained here instead.
 
     \b
     Example:
       headmon classify evaluate sess*/ --only walk,run --level event
+      headmon classify evaluate day.fused.mcap --labels day/truth.parquet --model headmon-default
       headmon classify train sess1/ --level event --only walk,run -o walkrun.json
       headmon classify evaluate sess2/ --model walkrun.json --only walk,run
     """

@@ -11,7 +11,7 @@
 #   $(REC)/NAME/analyses            optional: words among "laps activities" (else $(ANALYSES))
 #
 # MODEL: the activity model, a JSON file from `headmon classify train` or a built-in name
-# (default headmon-default: six activities, trained on simulated subjects).
+# (default headmon-default: six activities and still, trained on simulated subjects).
 #
 #   $(OUT)/NAME/raw.mcap            headmon ingest       $(REC)/NAME/sd/
 #   $(OUT)/NAME/imu.mcap            headmon calibrate apply   (only with a calibration)

@@ -4,8 +4,11 @@
 predict`` uses when no ``--model`` is given. It is a window-level naive-Bayes model (one
 Gaussian per class with diagonal covariance, eq. 22 with eq. 23 per feature; §2.4.1) over
 the default window features (:data:`headmon.classify.train.DEFAULT_WINDOW_FEATURES`) of 2 s
-windows (the thesis's evidence windows, §5.2.2), trained supervised (§2.4.2) on the
-simulator's six activities only. Nothing of any real recording is used to fit it.
+windows (the thesis's evidence windows, §5.2.2), trained supervised (§2.4.2) on simulated
+data only: the simulator's six activities (walk, run, sprint, bike, drive, jump) and the
+``still`` rests between its bouts. Nothing of any real recording is used to fit it.
+``still`` is a class because a day is mostly not moving: without it the rests (a quarter of
+the demo's simulated day) were all called ``drive``, the quietest of the six.
 
 Naive Bayes rather than full covariance: the full-covariance model carries the simulated
 walkers' feature correlations over to other devices, and on real ear-worn walking
@@ -19,9 +22,10 @@ scale, misalignment, bias or iron errors, as after ``headmon calibrate apply``) 
 simulated device with its errors left in (an uncalibrated recording). A model trained on
 one of them only suits that one: the uncalibrated device's fused orientation is tilted by
 about 25 degrees (its gyro biases), which leaks the jumps' vertical acceleration into the
-horizontal, so a model trained on it alone called every calibrated jump "drive" (demo
-session, seed 1: accuracy 0.92 calibrated against 0.98 uncalibrated); trained on both it
-gives 0.995 and 0.978, and the ideal device alone 0.998 and 0.944.
+horizontal, so a model trained on it alone called every calibrated jump and drive
+something else (demo session, seed 1, seven classes: accuracy 0.71 calibrated against 0.96
+uncalibrated); trained on both it gives 0.993 and 0.958, the ideal device alone 0.991 and
+0.915. (Full covariances instead of naive Bayes: 0.991 and 0.958, but eargait walking 0.83.)
 
 :data:`COMMANDS` is the recipe; :func:`build` runs it in a temporary folder and
 writes the model with the recipe, the seed and a sha256 of the simulated SD-card logs in
@@ -44,7 +48,7 @@ NAME = "headmon-default"
 PATH = Path(__file__).with_name(f"{NAME}.json")
 SEED = 2012            # the thesis's year; not a seed the demo or the tests simulate otherwise
 SUBJECTS = 8           # as many as the thesis's Table 5.1 cohort (eight healthy subjects)
-ACTIVITIES = "walk,run,sprint,bike,drive,jump"
+ACTIVITIES = "walk,run,sprint,bike,drive,jump,still"
 
 # {work} is an empty folder, {output} the model file to write. Commands of `headmon`.
 # folder: (extra simulate options, what the recording stands for)
@@ -58,7 +62,7 @@ COMMANDS = [c for d, (extra, _) in DEVICES.items() for c in (
 
 DESCRIPTION = (
     "headmon's built-in activity model (the default of `headmon classify predict`): naive-Bayes Gaussians "
-    "(diagonal covariance) of six activities over 2 s window features (cadence, vertical and horizontal "
+    "(diagonal covariance) of six activities and still over 2 s window features (cadence, vertical and horizontal "
     "acceleration energy, head nodding/tilting rate, head-turn rate), trained on simulated subjects only "
     "(headmon simulate activities, recorded by an ideal and by an uncalibrated simulated device; seed and "
     "commands in training.recipe) through ingest and fuse. "

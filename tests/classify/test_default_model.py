@@ -12,13 +12,13 @@ import pytest
 from headmon.classify.default_model import PATH, data_sha256, run_commands
 from headmon.classify.model import DEFAULT_MODEL, load_model
 
-SIX = ["bike", "drive", "jump", "run", "sprint", "walk"]
+CLASSES = ["bike", "drive", "jump", "run", "sprint", "still", "walk"]  # six activities and still
 
 
 def test_the_shipped_file_is_the_default_six_activity_window_model():
     m = load_model(DEFAULT_MODEL)
     assert m.name == DEFAULT_MODEL and m.level == "window" and m.covariance == "diag"
-    assert m.classes == SIX and np.allclose(m.priors, 1 / 6)
+    assert m.classes == CLASSES and np.allclose(m.priors, 1 / 7)
     assert m.features == ["cadence_spm", "acc_rms_u", "acc_rms_h", "gyro_rms_h", "turn_rate_dps"]
     assert m.params.window_s == 2.0 and m.training["rate_hz"] == 100.0
     r = m.training["recipe"]
@@ -65,7 +65,7 @@ def test_predict_without_model_uses_headmon_default(tmp_path, synth_fn, concat_f
     ta, tb = pq.read_table(a), pq.read_table(b)
     assert json.loads(ta.schema.metadata[b"model"])["name"] == DEFAULT_MODEL
     assert ta.column("label").to_pylist() == tb.column("label").to_pylist()
-    assert sorted(c[len("posterior_"):] for c in ta.column_names if c.startswith("posterior_")) == SIX
+    assert sorted(c[len("posterior_"):] for c in ta.column_names if c.startswith("posterior_")) == CLASSES
 
 
 def test_thesis_model_warns_in_one_line_on_a_recording_not_on_thesis_features(tmp_path, synth_fn, write_fused_fn,
