@@ -208,7 +208,7 @@ def day_throughput(hours):
         n = write_day(path, hours)
         print(f"  wrote a synthetic fused MCAP of {n / 1e6:.2f} M samples in {time.perf_counter() - t0:.1f} s "
               f"({path.stat().st_size / 1e6:.0f} MB)")
-        for model in ("thesis-table-5.1",):
+        for model in ("headmon-default", "thesis-table-5.1"):
             dt, nw, rss = run_isolated("bench_classify:classify_day_file", path, model).split()
             print(f"  model {model}: {float(dt):6.1f} s for {int(nw)} windows = {n / float(dt) / 1e6:.2f} M samples/s, "
                   f"peak RSS {rss} MB (the samples alone would be {n * 8 * 11 / 1e6:.0f} MB)")

@@ -56,8 +56,8 @@ def main():
     run("calibrate apply", ["calibrate", "apply", work / "raw.mcap", "--cal", work / "cal.json", "-o",
                             work / "imu.mcap"], rows, n)
     run("fuse (vqf)", ["fuse", work / "imu.mcap", "-o", work / "fused.mcap"], rows, n)
-    run("classify predict (thesis-table-5.1)", ["classify", "predict", work / "fused.mcap", "--model",
-                                                "thesis-table-5.1", "-o", work / "activities.parquet"], rows, n)
+    run("classify predict (headmon-default)", ["classify", "predict", work / "fused.mcap",
+                                               "-o", work / "activities.parquet"], rows, n)
     run("report", ["report", work / "raw.mcap", work / "fused.mcap", work / "activities.parquet", "-o",
                    work / "report.html"], rows, n)
     stages = [r for r in rows if not r[0].startswith(("simulate", "ingest calibration", "calibrate fit"))]
