@@ -2,18 +2,19 @@
 
 ``headmon-default`` (``headmon/classify/headmon-default.json``) is what ``headmon classify
 predict`` uses when no ``--model`` is given. It is a window-level naive-Bayes model (one
-Gaussian per class with diagonal covariance, eq. 22 with eq. 23 per feature; §2.4.1) over
+Gaussian per class with diagonal covariance: naive Bayes, eq. 22; §2.4.1) over
 the default window features (:data:`headmon.classify.train.DEFAULT_WINDOW_FEATURES`) of 2 s
 windows (the thesis's evidence windows, §5.2.2), trained supervised (§2.4.2) on simulated
 data only: the simulator's six activities (walk, run, sprint, bike, drive, jump) and the
 ``still`` rests between its bouts. Nothing of any real recording is used to fit it.
-``still`` is a class because a day is mostly not moving: without it the rests (a quarter of
+``still`` is a class because recordings hold rests too: without it the rests (a quarter of
 the demo's simulated day) were all called ``drive``, the quietest of the six.
 
 Naive Bayes rather than full covariance: the full-covariance model carries the simulated
 walkers' feature correlations over to other devices, and on real ear-worn walking
 (eargait) the fraction of walking windows it recognises depends on which simulated cohort
-it was trained on (see tests/classify/test_eargait.py); naive Bayes does not.
+it was trained on (0.87-0.97 over six seeds, see tests/classify/test_eargait.py); naive
+Bayes's does not (0.978-0.986).
 
 The training data are not stored: they are regenerated from the simulator's seed, through
 the path a user's files take (device counts -> ``headmon ingest`` -> ``headmon fuse`` ->
@@ -21,7 +22,7 @@ features). The same eight subjects are recorded twice, by an ideal device (``--i
 scale, misalignment, bias or iron errors, as after ``headmon calibrate apply``) and by the
 simulated device with its errors left in (an uncalibrated recording). A model trained on
 one of them only suits that one: the uncalibrated device's fused orientation is tilted by
-about 25 degrees (its gyro biases), which leaks the jumps' vertical acceleration into the
+about 25 degrees (mostly its gyroscope biases, up to 10 deg/s here), which leaks the jumps' vertical acceleration into the
 horizontal, so a model trained on it alone called every calibrated jump and drive
 something else (demo session, seed 1, seven classes: accuracy 0.71 calibrated against 0.96
 uncalibrated); trained on both it gives 0.993 and 0.958, the ideal device alone 0.991 and
