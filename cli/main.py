@@ -26,6 +26,7 @@ SUBCOMMANDS = {
     "fuse": "headmon.cli.fuse:fuse",
     "classify": "headmon.cli.classify:classify",
     "laps": "headmon.cli.laps:laps",
+    "stats": "headmon.cli.stats:stats",
     "report": "headmon.cli.report:report",
     "export": "headmon.cli.export:export",
     "info": "headmon.cli.info:info",

@@ -1,0 +1,453 @@
+"""Head-motion statistics per activity, after Carriot, Jamali, Chacron & Cullen 2014
+("Statistics of the vestibular input experienced during natural self-motion", J Neurosci
+34:8347): for each motion dimension, its distribution (SD, percentiles, skewness, kurtosis)
+and its power spectrum fitted by two power laws joined at a transition frequency.
+
+Signals (:data:`SIGNALS`), all in the head frame FLU (x forward, y left, z up):
+
+- ``angvel_x/y/z`` (deg/s): the gyroscope minus the fusion's gyro-bias estimate; x is the
+  roll, y the pitch and z the yaw axis of the head;
+- ``linacc_x/y/z`` (m/s^2): gravity-free linear acceleration, the fused ``/accel_world``
+  (ENU) rotated back into the head frame with the orientation, ``q^-1 a_w q``;
+- ``pitch``, ``roll`` (deg): head orientation relative to gravity, the z-y'-x'' angles of
+  the orientation (:func:`headmon.quat.to_rpy`; pitch positive nose down, roll positive
+  right ear down), as Sinnott et al. report head orientation; they do not depend on yaw.
+
+Per (scope, signal), from one pass in batches with memory that does not grow with the
+recording (:class:`StatsAccumulator`):
+
+- exact moments (:class:`~headmon.stats.accumulate.Moments`): mean, SD, RMS, skewness and
+  Pearson's kurtosis (3 for a Gaussian; natural head motion is heavy-tailed, well above 3);
+- percentiles p01..p99 from a log-binned histogram
+  (:class:`~headmon.stats.accumulate.LogHistogram`), within 0.2 % of the value (or 1e-4 of
+  the unit near zero) of the exact sample percentile;
+- the Welch spectrum (:class:`~headmon.stats.spectrum.Welch`, segments of ``segment_s``) and
+  its two-power-law fit over ``fit_low_hz``..``fit_high_hz``
+  (:func:`~headmon.stats.spectrum.fit_two_power_laws`): ``psd_low_slope``,
+  ``psd_high_slope`` (d log S / d log f, negative for falling power) and
+  ``psd_transition_hz``;
+- envelope statistics of the six motion signals (Schneider, Cullen & Chacron 2017, PLOS ONE
+  12:e0178664, "Envelope statistics of self-motion signals"): the envelope is the rectified
+  signal low-passed at ``envelope_cutoff_hz`` (2nd-order Butterworth, causal, state carried
+  across batches) and scaled by pi/2, so a sinusoid of amplitude A has envelope A (the
+  magnitude of its analytic signal; a Hilbert transform needs the whole record);
+- yaw head turns (``angvel_z`` rows): a turn is a stretch of one sign of yaw rate above
+  ``turn_end_dps`` whose peak reaches ``turn_threshold_dps`` and whose angle (the integral of
+  the rate over the stretch) reaches ``turn_min_amplitude_deg``; counted per hour, with the
+  50th and 95th percentiles of their peak velocity and amplitude. A turn belongs to the
+  scope of its middle sample.
+
+Scopes: ``all`` (every valid sample) and one per activity label (the samples inside that
+label's windows; where windows overlap, the latest-starting one decides). A scope shorter
+than ``min_duration_s`` gets NaN statistics and a ``note``. Samples the fusion flags as
+(re)initialising or invalid are left out of every scope; a gap (a jump of the sample index
+or of more than 1.5 sample periods in time) ends a run, so no spectrum segment, envelope or
+turn spans it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from headmon.errors import ConfigError, check_number
+from headmon.stats.accumulate import LogHistogram, Moments
+from headmon.stats.spectrum import Welch, fit_two_power_laws
+
+SIGNALS = ("angvel_x", "angvel_y", "angvel_z", "linacc_x", "linacc_y", "linacc_z", "pitch", "roll")
+SIGNAL_UNITS = {"angvel_x": "deg/s", "angvel_y": "deg/s", "angvel_z": "deg/s", "linacc_x": "m/s^2",
+                "linacc_y": "m/s^2", "linacc_z": "m/s^2", "pitch": "deg", "roll": "deg"}
+N_MOTION = 6      # the first six signals are motion (envelopes); pitch and roll are orientation
+YAW = 2           # column of angvel_z
+PERCENTILES = (1, 5, 25, 50, 75, 95, 99)
+ENVELOPE_PERCENTILES = (50, 95, 99)
+
+#: stats.parquet columns and their units ("signal" = the row's ``unit``)
+STATS_UNITS = {
+    "recording": None, "device": None, "session": None, "scope": None, "signal": None, "unit": None,
+    "n_samples": "1", "duration_s": "s", "mean": "signal", "sd": "signal", "rms": "signal",
+    **{f"p{p:02d}": "signal" for p in PERCENTILES},
+    "skewness": "1", "kurtosis": "1 (Pearson, 3 for a Gaussian)",
+    "psd_low_slope": "1 (d log10 S / d log10 f)", "psd_high_slope": "1 (d log10 S / d log10 f)",
+    "psd_transition_hz": "Hz", "psd_n_segments": "1",
+    "env_mean": "signal", **{f"env_p{p:02d}": "signal" for p in ENVELOPE_PERCENTILES}, "env_max": "signal",
+    "turns_n": "1", "turns_per_h": "1/h", "turn_peak_p50_dps": "deg/s", "turn_peak_p95_dps": "deg/s",
+    "turn_amp_p50_deg": "deg", "turn_amp_p95_deg": "deg",
+    "note": None,
+}
+#: spectra.parquet columns and their units
+SPECTRA_UNITS = {"recording": None, "device": None, "session": None, "scope": None, "signal": None,
+                 "unit": None, "freq_hz": "Hz", "psd": "signal^2/Hz"}
+
+
+@dataclass(frozen=True)
+class StatsParams:
+    """Parameters of :class:`StatsAccumulator`. Units are in the names.
+
+    min_duration_s: a scope with less valid data gets NaN statistics and a note (default 10 s).
+    segment_s: Welch segment length, s (default 5.12: 512 samples at 100 Hz, 0.2 Hz
+        resolution). Longer: finer low-frequency resolution but fewer segments, and stretches
+        shorter than a segment (short activity bouts) add nothing to the spectrum.
+    fit_low_hz, fit_high_hz: frequency range of the two-power-law fit (default 0.5-25 Hz, the
+        range Carriot et al. 2014 fitted; fit_high_hz must not exceed the Nyquist frequency).
+    fit_bins_per_decade: log-spaced bins the spectrum is averaged into before the fit (20).
+    turn_threshold_dps: a yaw turn's peak rate must reach this, deg/s (default 40: well above
+        the yaw sway of walking, below the 60-85 deg/s of a turn while walking).
+    turn_end_dps: a turn lasts while the yaw rate keeps its sign above this, deg/s (10).
+    turn_min_amplitude_deg: and turns the head at least this far, deg (default 10).
+    envelope_cutoff_hz: low-pass cutoff of the envelope, Hz (default 1: the envelope follows
+        changes of intensity slower than a second, not the oscillation of each step).
+    quantile_rel: relative bin width of the percentile histograms (default 0.002).
+    """
+
+    min_duration_s: float = 10.0
+    segment_s: float = 5.12
+    fit_low_hz: float = 0.5
+    fit_high_hz: float = 25.0
+    fit_bins_per_decade: int = 20
+    turn_threshold_dps: float = 40.0
+    turn_end_dps: float = 10.0
+    turn_min_amplitude_deg: float = 10.0
+    envelope_cutoff_hz: float = 1.0
+    quantile_rel: float = 0.002
+
+    def __post_init__(self):
+        check_number("--min-duration", self.min_duration_s, at_least=0, unit="s")
+        check_number("--segment", self.segment_s, above=0, unit="s")
+        check_number("--fit-low", self.fit_low_hz, above=0, unit="Hz")
+        check_number("--fit-high", self.fit_high_hz, above=self.fit_low_hz, unit="Hz",
+                     hint=" (above --fit-low)")
+        check_number("fit_bins_per_decade", self.fit_bins_per_decade, at_least=2)
+        check_number("--turn-threshold", self.turn_threshold_dps, above=0, unit="deg/s")
+        check_number("--turn-end", self.turn_end_dps, at_least=0, at_most=self.turn_threshold_dps, unit="deg/s",
+                     hint=" (at most --turn-threshold)")
+        check_number("--turn-min-amplitude", self.turn_min_amplitude_deg, at_least=0, unit="deg")
+        check_number("--envelope-cutoff", self.envelope_cutoff_hz, above=0, unit="Hz")
+        check_number("quantile_rel", self.quantile_rel, above=0, at_most=0.1)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def check_rate(self, rate_hz: float, where=""):
+        """ConfigError when the frequencies do not fit the sampling rate."""
+        nyq = rate_hz / 2
+        at = f"{where}: " if where else ""
+        if self.fit_high_hz > nyq:
+            raise ConfigError(f"{at}--fit-high {self.fit_high_hz:g} Hz is above the Nyquist frequency ({nyq:g} Hz at "
+                              f"{rate_hz:g} Hz sampling): pass --fit-high {nyq:g} or lower")
+        if self.envelope_cutoff_hz >= nyq:
+            raise ConfigError(f"{at}--envelope-cutoff {self.envelope_cutoff_hz:g} Hz must be below the Nyquist "
+                              f"frequency ({nyq:g} Hz)")
+        if int(round(self.segment_s * rate_hz)) < 16:
+            raise ConfigError(f"{at}--segment {self.segment_s:g} s is under 16 samples at {rate_hz:g} Hz; "
+                              "pass a longer segment")
+
+
+def head_signals(gyro_rad_s, accel_world, orientation, gyro_bias=None) -> np.ndarray:
+    """The eight signals (n, 8) in the order of :data:`SIGNALS` from fused arrays.
+
+    ``gyro_rad_s`` (n, 3) sensor frame; ``accel_world`` (n, 3) m/s^2 gravity-free ENU;
+    ``orientation`` (n, 4) sensor-to-ENU quaternions (w, x, y, z); ``gyro_bias`` (n, 3) rad/s
+    or None. Angular velocity in deg/s, linear acceleration rotated into the head frame,
+    pitch and roll in deg.
+    """
+    from headmon import quat as Q
+
+    g = np.asarray(gyro_rad_s, float)
+    if gyro_bias is not None:
+        g = g - gyro_bias
+    q = np.asarray(orientation, float)
+    out = np.empty((len(g), 8))
+    out[:, 0:3] = np.degrees(g)
+    out[:, 3:6] = Q.rotate_inverse(q, accel_world)
+    rpy = Q.to_rpy(q)
+    out[:, 6] = np.degrees(rpy[:, 1])
+    out[:, 7] = np.degrees(rpy[:, 0])
+    return out
+
+
+def scope_of(t_ns, win_start_ns, win_end_ns, win_label):
+    """Label index (n,) of the window ``[start, end)`` holding each time, -1 outside every window.
+
+    Windows must be sorted by start; where they overlap the latest-starting one decides."""
+    t_ns = np.asarray(t_ns)
+    pos = np.searchsorted(win_start_ns, t_ns, side="right") - 1
+    ok = pos >= 0
+    p = np.maximum(pos, 0)
+    inside = ok & (t_ns < np.asarray(win_end_ns)[p]) if len(win_start_ns) else np.zeros(len(t_ns), bool)
+    return np.where(inside, np.asarray(win_label)[p] if len(win_start_ns) else -1, -1)
+
+
+def _runs(mask, brk):
+    """(starts, ends) of the maximal stretches of ``mask`` with no break inside; ``brk[i]``:
+    sample i does not follow sample i-1 (a gap)."""
+    begin = mask.copy()
+    begin[1:] &= ~mask[:-1] | brk[1:]
+    end = mask.copy()
+    end[:-1] &= ~mask[1:] | brk[1:]
+    return np.flatnonzero(begin), np.flatnonzero(end) + 1
+
+
+class StatsAccumulator:
+    """The streaming core: ``update()`` batch by batch, then ``result()``.
+
+    ``rate_hz``: the sampling rate (Welch, envelope filter, durations); ``labels``: the
+    activity labels (scope indices 0..L-1 in ``update``'s ``scope``). State is bounded: per
+    scope a few histograms of ~20,000 bins and one spectrum, plus one unfinished Welch
+    segment and envelope filter state; any split of a stream into batches gives the same
+    result (the turn and Welch states carry across).
+    """
+
+    def __init__(self, rate_hz: float, labels=(), params: StatsParams = StatsParams()):
+        from scipy import signal
+
+        check_number("sample rate", rate_hz, above=0, unit="Hz")
+        params.check_rate(rate_hz)
+        self.p, self.rate = params, float(rate_hz)
+        self.scopes = ["all", *[str(s) for s in labels]]
+        if len(set(self.scopes)) != len(self.scopes):
+            raise ConfigError(f"activity labels must be distinct and not 'all' (got {list(labels)})")
+        S = len(self.scopes)
+        rel = params.quantile_rel
+        self.moments = [Moments(8) for _ in range(S)]
+        self.hist = [LogHistogram(8, rel=rel) for _ in range(S)]
+        self.env_moments = [Moments(N_MOTION) for _ in range(S)]
+        self.env_hist = [LogHistogram(N_MOTION, rel=rel) for _ in range(S)]
+        self.turn_peak = [LogHistogram(1, rel=rel) for _ in range(S)]
+        self.turn_amp = [LogHistogram(1, rel=rel) for _ in range(S)]
+        self.turns_n = np.zeros(S, np.int64)
+        self.nperseg = int(round(params.segment_s * self.rate))
+        self.welch = [Welch(8, self.nperseg, self.rate) for _ in range(S)]
+        self._sos = signal.butter(2, params.envelope_cutoff_hz, fs=self.rate, output="sos")
+        self._sos_zi = signal.sosfilt_zi(self._sos)  # (sections, 2) steady state for a unit step
+        self._zi = None           # envelope filter state of the run in progress
+        self._turn = None         # the turn in progress at the end of the last batch
+        self._last_t = None
+        self._last_idx = None
+        self._last_member = np.zeros(S, bool)
+        self.n_seen = 0
+        self.n_excluded = 0
+        self.n_gaps = 0
+
+    # ------------------------------------------------------------------ update
+    def update(self, t_ns, x, scope=None, sample_index=None, valid=None):
+        """Add a batch: ``t_ns`` (n,) int64, ``x`` (n, 8) signals (:func:`head_signals`),
+        ``scope`` (n,) label index or -1 (None: no activities), ``sample_index`` (n,) or None,
+        ``valid`` (n,) bool or None (samples to leave out, e.g. the fusion's initialising)."""
+        t_ns = np.asarray(t_ns, np.int64)
+        x = np.asarray(x, float)
+        n = len(t_ns)
+        if n == 0:
+            return
+        ok = np.isfinite(x).all(axis=1)
+        if valid is not None:
+            ok &= np.asarray(valid, bool)
+        self.n_seen += n
+        self.n_excluded += int(n - ok.sum())
+        brk = self._breaks(t_ns, sample_index)
+        self.n_gaps += int(brk[1:].sum() + (brk[0] and self._last_t is not None))
+        sc = np.full(n, -1, np.int64) if scope is None else np.asarray(scope, np.int64)
+        masks = [ok] + [ok & (sc == j) for j in range(len(self.scopes) - 1)]
+        env = self._envelope(x, ok, brk)
+        self._turns(x[:, YAW], ok, brk, sc)
+        for s, m in enumerate(masks):
+            if not m.any():
+                continue
+            xs = x[m]
+            self.moments[s].update(xs)
+            self.hist[s].update(xs)
+            self.env_moments[s].update(env[m])
+            self.env_hist[s].update(env[m])
+            starts, ends = _runs(m, brk)
+            for r, (a, b) in enumerate(zip(starts, ends)):
+                cont = r == 0 and a == 0 and not brk[0] and self._last_member[s]
+                self.welch[s].update(x[a:b], cont)
+        self._last_member = np.array([m[-1] for m in masks])
+        self._last_t = int(t_ns[-1])
+        self._last_idx = None if sample_index is None else int(np.asarray(sample_index)[-1])
+
+    def _breaks(self, t_ns, sample_index):
+        """brk[i]: sample i does not follow sample i-1 (brk[0]: the last sample of the previous batch)."""
+        n = len(t_ns)
+        brk = np.zeros(n, bool)
+        prev_t = np.empty(n, np.int64)
+        prev_t[1:] = t_ns[:-1]
+        prev_t[0] = t_ns[0] - int(round(1e9 / self.rate)) if self._last_t is None else self._last_t
+        dt = t_ns - prev_t
+        brk |= (dt <= 0) | (dt > 1.5e9 / self.rate)
+        if sample_index is not None:
+            idx = np.asarray(sample_index, np.int64)
+            di = np.empty(n, np.int64)
+            di[1:] = np.diff(idx)
+            di[0] = 1 if self._last_idx is None else idx[0] - self._last_idx
+            brk |= di != 1
+        if self._last_t is None:
+            brk[0] = True
+        return brk
+
+    def _envelope(self, x, ok, brk):
+        """pi/2 x low-passed |signal| of the six motion columns, (n, 6); NaN where not ok."""
+        from scipy import signal
+
+        env = np.full((len(x), N_MOTION), np.nan)
+        starts, ends = _runs(ok, brk)
+        for r, (a, b) in enumerate(zip(starts, ends)):
+            v = np.abs(x[a:b, :N_MOTION])
+            cont = r == 0 and a == 0 and not brk[0] and self._last_member[0] and self._zi is not None
+            zi = self._zi if cont else self._sos_zi[:, :, None] * v[0][None, None, :]
+            y, self._zi = signal.sosfilt(self._sos, v, axis=0, zi=zi)
+            env[a:b] = (math.pi / 2) * y
+        return env
+
+    def _turns(self, w, ok, brk, sc):
+        """Find yaw turns in this batch's runs (deg/s), carrying the turn in progress."""
+        p = self.p
+        starts, ends = _runs(ok, brk)
+        n = len(w)
+        if len(starts) == 0 or starts[0] != 0 or brk[0] or not self._last_member[0]:
+            self._finish_turn()
+        for a, b in zip(starts, ends):
+            if a != 0:
+                self._finish_turn()
+            seg = w[a:b]
+            s = np.sign(seg) * (np.abs(seg) > p.turn_end_dps)
+            change = np.flatnonzero(np.diff(s) != 0) + 1
+            e_start = np.r_[0, change]
+            e_end = np.r_[change, len(seg)]
+            peak = np.maximum.reduceat(np.abs(seg), e_start)
+            amp = np.add.reduceat(seg, e_start) / self.rate
+            sign = s[e_start]
+            mid_scope = sc[a + (e_start + e_end - 1) // 2]
+            keep = sign != 0
+            idx = np.flatnonzero(keep)
+            if len(idx) == 0:
+                self._finish_turn()
+                continue
+            first = idx[0]
+            # the turn in progress continues only into an event of its sign starting at sample 0
+            if self._turn is not None and not (e_start[first] == 0 and sign[first] == self._turn[0]):
+                self._finish_turn()
+            if self._turn is not None:
+                t_sign, t_peak, t_amp, t_scope = self._turn
+                peak[first] = max(peak[first], t_peak)
+                amp[first] += t_amp
+                mid_scope[first] = t_scope
+                self._turn = None
+            last = idx[-1]
+            open_end = b == n and e_end[last] == len(seg)   # may continue into the next batch
+            done = idx[:-1] if open_end else idx
+            self._count(peak[done], amp[done], mid_scope[done])
+            if open_end:
+                self._turn = (int(sign[last]), float(peak[last]), float(amp[last]), int(mid_scope[last]))
+
+    def _finish_turn(self):
+        if self._turn is not None:
+            _, peak, amp, scope = self._turn
+            self._count(np.array([peak]), np.array([amp]), np.array([scope]))
+            self._turn = None
+
+    def _count(self, peak, amp, scope):
+        p = self.p
+        real = (peak >= p.turn_threshold_dps) & (np.abs(amp) >= p.turn_min_amplitude_deg)
+        if not real.any():
+            return
+        peak, amp, scope = peak[real], np.abs(amp[real]), scope[real]
+        for s, m in [(0, np.ones(len(peak), bool))] + [(j + 1, scope == j) for j in range(len(self.scopes) - 1)]:
+            if m.any():
+                self.turns_n[s] += int(m.sum())
+                self.turn_peak[s].update(peak[m])
+                self.turn_amp[s].update(amp[m])
+
+    # ------------------------------------------------------------------ result
+    def result(self):
+        """``(table, spectra)``: dicts of columns (:data:`STATS_UNITS` without the identity
+        columns; :data:`SPECTRA_UNITS`' scope, signal, unit, freq_hz, psd)."""
+        self._finish_turn()
+        p = self.p
+        cols = {k: [] for k in STATS_UNITS if k not in ("recording", "device", "session")}
+        spec = {"scope": [], "signal": [], "unit": [], "freq_hz": [], "psd": []}
+        freqs = self.welch[0].freqs_hz
+        q = np.array(PERCENTILES) / 100
+        qe = np.array(ENVELOPE_PERCENTILES) / 100
+        for s, scope in enumerate(self.scopes):
+            mom = self.moments[s].result()
+            pct = self.hist[s].quantiles(q)
+            env = self.env_moments[s].result()
+            env_pct = self.env_hist[s].quantiles(qe)
+            psd = self.welch[s].psd()
+            nseg = self.welch[s].n_segments
+            for c, name in enumerate(SIGNALS):
+                n = int(mom["n"][c])
+                dur = n / self.rate
+                row = {"scope": scope, "signal": name, "unit": SIGNAL_UNITS[name], "n_samples": n,
+                       "duration_s": dur, "psd_n_segments": nseg, "note": None}
+                nan = float("nan")
+                for k in cols:
+                    row.setdefault(k, nan)
+                if dur < p.min_duration_s:
+                    row["note"] = (f"too little data: {dur:.1f} s < {p.min_duration_s:g} s (--min-duration)"
+                                   if n else "no data in this scope")
+                    row["turns_n"] = 0 if c == YAW else None
+                else:
+                    row.update(mean=mom["mean"][c], sd=mom["sd"][c], rms=mom["rms"][c],
+                               skewness=mom["skewness"][c], kurtosis=mom["kurtosis"][c])
+                    row.update({f"p{pp:02d}": pct[c, i] for i, pp in enumerate(PERCENTILES)})
+                    if nseg:
+                        lo, hi, ft = fit_two_power_laws(freqs, psd[c], p.fit_low_hz, p.fit_high_hz,
+                                                        p.fit_bins_per_decade)
+                        row.update(psd_low_slope=lo, psd_high_slope=hi, psd_transition_hz=ft)
+                        if not math.isfinite(ft):
+                            row["note"] = "spectrum too coarse for the two-power-law fit (a longer --segment)"
+                    else:
+                        row["note"] = (f"no spectrum: no stretch of {p.segment_s:g} s without a gap or a change "
+                                       "of activity (--segment)")
+                    if c < N_MOTION:
+                        row.update(env_mean=env["mean"][c], env_max=self.env_hist[s].hi[c])
+                        row.update({f"env_p{pp:02d}": env_pct[c, i] for i, pp in enumerate(ENVELOPE_PERCENTILES)})
+                    if c == YAW:
+                        k = int(self.turns_n[s])
+                        tp = self.turn_peak[s].quantiles([0.5, 0.95])[0]
+                        ta = self.turn_amp[s].quantiles([0.5, 0.95])[0]
+                        row.update(turns_n=k, turns_per_h=k / (dur / 3600.0), turn_peak_p50_dps=tp[0],
+                                   turn_peak_p95_dps=tp[1], turn_amp_p50_deg=ta[0], turn_amp_p95_deg=ta[1])
+                    else:
+                        row["turns_n"] = None
+                for k in cols:
+                    cols[k].append(row[k])
+                if nseg and dur >= p.min_duration_s:
+                    m = len(freqs)
+                    spec["scope"] += [scope] * m
+                    spec["signal"] += [name] * m
+                    spec["unit"] += [f"({SIGNAL_UNITS[name]})^2/Hz"] * m
+                    spec["freq_hz"].append(freqs)
+                    spec["psd"].append(psd[c])
+        spec["freq_hz"] = np.concatenate(spec["freq_hz"]) if spec["freq_hz"] else np.zeros(0)
+        spec["psd"] = np.concatenate(spec["psd"]) if spec["psd"] else np.zeros(0)
+        return cols, spec
+
+
+def estimate_rate_hz(t_ns) -> float:
+    """The sampling rate from the median time step (ConfigError with fewer than 2 samples)."""
+    t_ns = np.asarray(t_ns, np.int64)
+    d = np.diff(t_ns)
+    d = d[d > 0]
+    if d.size == 0:
+        raise ConfigError("cannot tell the sampling rate from fewer than two time stamps; pass rate_hz")
+    return 1e9 / float(np.median(d))
+
+
+def stats(t_ns, signals, scope=None, labels=(), sample_index=None, valid=None, rate_hz=None,
+          params: StatsParams = StatsParams()):
+    """Head-motion statistics of arrays: the one-shot form of :class:`StatsAccumulator`.
+
+    ``t_ns`` (n,) int64; ``signals`` (n, 8) in the order of :data:`SIGNALS`
+    (:func:`head_signals` makes them from fused arrays); ``scope`` (n,) index into
+    ``labels`` or -1 (see :func:`scope_of`); ``rate_hz`` None: from the median time step.
+    Returns ``(table, spectra)`` as :meth:`StatsAccumulator.result`.
+    """
+    rate = estimate_rate_hz(t_ns) if rate_hz is None else rate_hz
+    acc = StatsAccumulator(rate, labels, params)
+    acc.update(t_ns, signals, scope=scope, sample_index=sample_index, valid=valid)
+    return acc.result()

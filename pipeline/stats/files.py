@@ -1,0 +1,219 @@
+"""File wrapper of ``headmon stats``: fused.mcap (+ activities.parquet) -> stats.parquet
+(+ spectra.parquet), in one pass over the file in batches.
+
+Reads ``/imu`` (gyro, sample index), ``/orientation`` (quaternion, gyro bias, flags) and
+``/accel_world`` of ``headmon fuse``'s output, aligned on their log times batch by batch, so
+a day-long file is never held in memory; the signals and statistics are those of
+:mod:`headmon.stats.core`. Both outputs are written all or nothing
+(:func:`headmon.mcapio.atomic_outputs`), with the units in the Parquet schema metadata
+(``units``: column -> unit, where ``signal`` means the row's ``unit`` column; each field
+also carries its own ``unit``) and the parameters and input under ``headmon``.
+"""
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from headmon.errors import HeadmonWarning, InputError
+from headmon.jsonvalues import jsonable
+from headmon.stats.core import SIGNAL_UNITS, SIGNALS, SPECTRA_UNITS, STATS_UNITS, StatsAccumulator, \
+    StatsParams, estimate_rate_hz, head_signals, scope_of
+
+TOPICS = ("/imu", "/orientation", "/accel_world")
+
+
+def read_activities(path) -> dict:
+    """``t_start_ns``, ``t_end_ns`` (sorted by start), ``label`` (str) of an activities.parquet,
+    plus ``labels`` (the distinct labels, sorted). InputError for a file that is not one."""
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file (--activities takes the output of `headmon classify predict`)")
+    try:
+        tb = pq.read_table(path)
+    except Exception as e:  # pyarrow raises several kinds for a file that is not Parquet
+        raise InputError(f"{path}: not a Parquet file ({e}); --activities takes the output of "
+                         "`headmon classify predict`") from None
+    need = ("t_start_ns", "t_end_ns", "label")
+    missing = [c for c in need if c not in tb.column_names]
+    if missing:
+        raise InputError(f"{path}: no column {', '.join(missing)} (an activities table has window, t_start_ns, "
+                         "t_end_ns, label): pass the output of `headmon classify predict`")
+    a = np.asarray(tb.column("t_start_ns").to_numpy(zero_copy_only=False), np.int64)
+    b = np.asarray(tb.column("t_end_ns").to_numpy(zero_copy_only=False), np.int64)
+    lab = np.array([None if v is None else str(v) for v in tb.column("label").to_pylist()], dtype=object)
+    keep = np.array([v is not None for v in lab], bool) & (b > a)
+    a, b, lab = a[keep], b[keep], lab[keep]
+    o = np.argsort(a, kind="stable")
+    a, b, lab = a[o], b[o], lab[o]
+    labels = sorted(set(lab.tolist()))
+    if "all" in labels:
+        raise InputError(f"{path}: an activity is labelled 'all', the name of the whole-recording scope; "
+                         "rename it in the activities table")
+    index = {k: i for i, k in enumerate(labels)}
+    return {"t_start_ns": a, "t_end_ns": b, "label": lab, "labels": labels,
+            "label_index": np.array([index[v] for v in lab], np.int64)}
+
+
+def _aligned_batches(f, batch_size, unmatched):
+    """Dicts of the /imu, /orientation and /accel_world fields for the log times all three
+    have, batch by batch (each topic read by its own iterator; at most about two batches
+    of each held). ``unmatched[0]`` counts the samples of one topic that no other has."""
+    its = {tp: f.iter_batches(tp, batch_size=batch_size) for tp in TOPICS}
+    buf = {tp: None for tp in TOPICS}
+    done = {tp: False for tp in TOPICS}
+
+    def empty(tp):
+        return buf[tp] is None or len(buf[tp]["log_time"]) == 0
+
+    while True:
+        for tp in TOPICS:
+            while empty(tp) and not done[tp]:
+                try:
+                    buf[tp] = next(its[tp])
+                except StopIteration:
+                    done[tp] = True
+        if any(empty(tp) for tp in TOPICS):
+            unmatched[0] += sum(0 if empty(tp) else len(buf[tp]["log_time"]) for tp in TOPICS)
+            for tp in TOPICS:   # what is left of the others cannot match: count it, unread
+                if not done[tp]:
+                    unmatched[0] += sum(len(d["log_time"]) for d in its[tp])
+            return
+        cut = min(int(buf[tp]["log_time"][-1]) for tp in TOPICS)
+        take = {}
+        for tp in TOPICS:
+            d = buf[tp]
+            k = int(np.searchsorted(d["log_time"], cut, side="right"))
+            take[tp] = {name: v[:k] for name, v in d.items()}
+            buf[tp] = {name: v[k:] for name, v in d.items()}
+        t = take["/imu"]["log_time"]
+        for tp in TOPICS[1:]:
+            t = np.intersect1d(t, take[tp]["log_time"], assume_unique=True)
+        unmatched[0] += sum(len(take[tp]["log_time"]) - len(t) for tp in TOPICS)
+        if len(t) == 0:
+            continue
+        pos = {tp: np.searchsorted(take[tp]["log_time"], t) for tp in TOPICS}
+        imu, ori, acc = (take[tp] for tp in TOPICS)
+        yield {"t_ns": t, "sample_index": imu["sample_index"][pos["/imu"]], "gyro": imu["gyro"][pos["/imu"]],
+               "orientation": ori["orientation"][pos["/orientation"]],
+               "gyro_bias": ori["gyro_bias"][pos["/orientation"]], "flags": ori["flags"][pos["/orientation"]],
+               "accel_world": acc["accel"][pos["/accel_world"]]}
+
+
+def _rate_from_metadata(meta):
+    for rec, keys in (("fusion", ("rate_hz",)), ("device", ("sample_rate_hz", "rate_hz", "sampling_rate_hz"))):
+        d = meta.get(rec)
+        if isinstance(d, dict):
+            for k in keys:
+                v = d.get(k)
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0:
+                    return float(v)
+    return None
+
+
+def recording_name(path) -> str:
+    """The default recording id: the file name up to its first dot (``s1.fused.mcap`` -> ``s1``)."""
+    return Path(path).name.split(".")[0] or Path(path).name
+
+
+def _table(cols: dict, units: dict, meta: dict):
+    import pyarrow as pa
+
+    ints = {"n_samples", "psd_n_segments", "turns_n"}
+    strs = {"recording", "device", "session", "scope", "signal", "unit", "note"}
+    fields, arrays = [], []
+    for k, v in cols.items():
+        if k in strs:
+            arr = pa.array([None if x is None else str(x) for x in v], pa.string())
+        elif k in ints:
+            arr = pa.array([None if x is None else int(x) for x in v], pa.int64())
+        else:
+            arr = pa.array(np.asarray(v, float), pa.float64())
+        u = units.get(k)
+        fields.append(pa.field(k, arr.type, metadata={"unit": u} if u else None))
+        arrays.append(arr)
+    schema = pa.schema(fields, metadata={"units": json.dumps({k: u for k, u in units.items() if u}),
+                                         "signal_units": json.dumps({s: SIGNAL_UNITS[s] for s in SIGNALS}),
+                                         "headmon": json.dumps(jsonable(meta), sort_keys=True)})
+    return pa.Table.from_arrays(arrays, schema=schema)
+
+
+def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams = StatsParams(), recording=None,
+               session=None, command=None, batch_size=1_000_000) -> dict:
+    """Statistics of ``src`` (fused MCAP) into ``dst`` (stats.parquet) and, when given,
+    ``spectra_out`` (spectra.parquet); ``activities``: an activities.parquet path or None.
+    Returns a summary dict (rate, samples, scopes, excluded samples, gaps, rows)."""
+    import pyarrow.parquet as pq
+
+    from headmon.mcapio import StageFile, atomic_outputs
+
+    f = StageFile(src)
+    topics = f.topics
+    missing = [tp for tp in TOPICS if tp not in topics]
+    if missing:
+        have = ", ".join(sorted(topics)) or "no topics"
+        raise InputError(f"{src}: no {', '.join(missing)} ({have}); stats needs the output of `headmon fuse` "
+                         f"(run `headmon fuse {src} -o fused.mcap` first)")
+    if topics["/imu"][1] == 0 or topics["/orientation"][1] == 0:
+        raise InputError(f"{src}: /imu or /orientation has no samples; nothing to summarise")
+    act = read_activities(activities) if activities is not None else None
+    labels = act["labels"] if act else []
+    meta = f.metadata
+    rate = _rate_from_metadata(meta)
+    if rate is not None:
+        params.check_rate(rate, str(src))
+    dev = meta.get("device") if isinstance(meta.get("device"), dict) else {}
+    device = dev.get("device_id")
+    recording = recording_name(src) if recording is None else recording
+    acc = None
+    unmatched = [0]
+    t_first = t_last = None
+    n_in_windows = 0
+    from headmon.fuse.core import FLAG_INIT, FLAG_INVALID
+    for d in _aligned_batches(f, batch_size, unmatched):
+        if acc is None:
+            if rate is None:
+                rate = estimate_rate_hz(d["t_ns"])
+                params.check_rate(rate, str(src))
+            acc = StatsAccumulator(rate, labels, params)
+        x = head_signals(d["gyro"], d["accel_world"], d["orientation"], d["gyro_bias"])
+        sc = None
+        if act is not None:
+            sc = scope_of(d["t_ns"], act["t_start_ns"], act["t_end_ns"], act["label_index"])
+            n_in_windows += int((sc >= 0).sum())
+        valid = (d["flags"] & (FLAG_INIT | FLAG_INVALID)) == 0
+        acc.update(d["t_ns"], x, scope=sc, sample_index=d["sample_index"], valid=valid)
+        t_first = int(d["t_ns"][0]) if t_first is None else t_first
+        t_last = int(d["t_ns"][-1])
+    if acc is None:
+        raise InputError(f"{src}: /imu, /orientation and /accel_world share no log time; stats needs the three "
+                         "topics of one `headmon fuse` run")
+    if act is not None and n_in_windows == 0:
+        warnings.warn(f"{activities}: no activity window overlaps {src} (windows and recording are at different "
+                      "times): only the 'all' scope has data; pass the activities of this recording",
+                      HeadmonWarning, stacklevel=2)
+    cols, spec = acc.result()
+    n_rows = len(cols["scope"])
+    ident = {"recording": [recording] * n_rows, "device": [device] * n_rows, "session": [session] * n_rows}
+    summary = {"source": str(src), "activities": None if activities is None else str(activities),
+               "rate_hz": rate, "samples": acc.n_seen, "excluded_samples": acc.n_excluded,
+               "unmatched_samples": unmatched[0], "gaps": acc.n_gaps, "t_start_ns": t_first, "t_end_ns": t_last,
+               "scopes": acc.scopes, "segment_samples": acc.nperseg, "parameters": params.to_dict(),
+               "command": command, "method": "Carriot, Jamali, Chacron & Cullen 2014 (J Neurosci 34:8347)",
+               "quantile_resolution": f"within {params.quantile_rel:.2%} of the value (1e-4 of the unit near 0)"}
+    table = _table({**ident, **cols}, STATS_UNITS, summary)
+    n_spec = len(spec["scope"])
+    stable = _table({"recording": [recording] * n_spec, "device": [device] * n_spec,
+                     "session": [session] * n_spec, **spec}, SPECTRA_UNITS, summary) if spectra_out else None
+    with atomic_outputs(dst, spectra_out, suffixes=[".parquet.tmp", ".parquet.tmp"]) as (t_dst, t_spec):
+        pq.write_table(table, t_dst, compression="zstd")
+        if t_spec is not None:
+            pq.write_table(stable, t_spec, compression="zstd")
+    summary["rows"] = n_rows
+    summary["spectra_rows"] = n_spec if spectra_out else None
+    summary["table"] = {k: cols[k] for k in ("scope", "signal", "sd", "kurtosis", "psd_transition_hz", "note")}
+    return summary
