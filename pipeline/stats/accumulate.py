@@ -16,7 +16,6 @@ class Moments:
     state with the pairwise update of Pébay (2008, "Formulas for robust, one-pass parallel
     computation of covariances and arbitrary-order statistical moments", eqs. 3.1), which is
     numerically stable (no sums of raw powers) and exact: any split equals the whole.
-    NaN values are skipped per column.
     """
 
     def __init__(self, k: int):
@@ -27,35 +26,35 @@ class Moments:
         self.m4 = np.zeros(k)
 
     def update(self, x):
-        """Add the rows of ``x`` (n, k)."""
+        """Add the rows of ``x`` (n, k), all finite (the caller leaves out invalid samples)."""
         x = np.asarray(x, float)
         if x.shape[0] == 0:
             return
-        ok = np.isfinite(x)
-        nb = ok.sum(axis=0).astype(float)
-        xs = np.where(ok, x, 0.0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            mb = np.where(nb > 0, xs.sum(axis=0) / np.maximum(nb, 1), 0.0)
-            d = np.where(ok, x - mb, 0.0)
-            d2 = d * d
-            m2b, m3b, m4b = d2.sum(axis=0), (d2 * d).sum(axis=0), (d2 * d2).sum(axis=0)
+        mb = x.mean(axis=0)
+        d = x - mb
+        d2 = d * d
+        self._merge(float(x.shape[0]), mb, d2.sum(axis=0), np.einsum("ij,ij->j", d2, d),
+                    np.einsum("ij,ij->j", d2, d2))
+
+    def _merge(self, nb, mb, m2b, m3b, m4b):
         na = self.n
-        n = na + nb
-        safe = np.maximum(n, 1)
+        n = np.maximum(na + nb, 1e-300)   # 0/0 only where both are empty: stays 0
         delta = mb - self.mean
-        m4 = (self.m4 + m4b + delta ** 4 * na * nb * (na * na - na * nb + nb * nb) / safe ** 3
-              + 6 * delta ** 2 * (na * na * m2b + nb * nb * self.m2) / safe ** 2
-              + 4 * delta * (na * m3b - nb * self.m3) / safe)
-        m3 = (self.m3 + m3b + delta ** 3 * na * nb * (na - nb) / safe ** 2
-              + 3 * delta * (na * m2b - nb * self.m2) / safe)
-        m2 = self.m2 + m2b + delta ** 2 * na * nb / safe
-        mean = self.mean + delta * nb / safe
-        upd = nb > 0
-        self.m4 = np.where(upd, m4, self.m4)
-        self.m3 = np.where(upd, m3, self.m3)
-        self.m2 = np.where(upd, m2, self.m2)
-        self.mean = np.where(upd, mean, self.mean)
-        self.n = n
+        self.m4 = (self.m4 + m4b + delta ** 4 * na * nb * (na * na - na * nb + nb * nb) / n ** 3
+                   + 6 * delta ** 2 * (na * na * m2b + nb * nb * self.m2) / n ** 2
+                   + 4 * delta * (na * m3b - nb * self.m3) / n)
+        self.m3 = self.m3 + m3b + delta ** 3 * na * nb * (na - nb) / n ** 2 + 3 * delta * (na * m2b - nb * self.m2) / n
+        self.m2 = self.m2 + m2b + delta ** 2 * na * nb / n
+        self.mean = self.mean + delta * nb / n
+        self.n = na + nb
+
+    @classmethod
+    def combined(cls, parts):
+        """The moments of the union of the streams of ``parts`` (exact, as one stream)."""
+        out = cls(len(parts[0].n))
+        for p in parts:
+            out._merge(p.n, p.mean, p.m2, p.m3, p.m4)
+        return out
 
     def result(self) -> dict:
         """``n, mean, sd, rms, skewness, kurtosis`` per column (arrays; NaN where n == 0).
@@ -96,25 +95,41 @@ class LogHistogram:
     def index(self, x):
         """Bin indices of values ``x`` (any shape, finite)."""
         a = np.abs(x)
-        with np.errstate(divide="ignore"):
-            j = np.floor(np.log(np.maximum(a, self.floor) / self.floor) * self._scale).astype(np.int64) + 1
-        j = np.where(a < self.floor, 0, np.minimum(j, self.m))
+        j = (np.log(np.maximum(a, self.floor) * (1 / self.floor)) * self._scale).astype(np.int64) + 1
+        j[a < self.floor] = 0
+        np.minimum(j, self.m, out=j)
         return self.m + np.where(x < 0, -j, j)
 
     def update(self, x):
-        """Add the rows of ``x`` (n, k); NaN values are skipped."""
+        """Add the rows of ``x`` (n, k) (or (n,) for one column), all finite."""
         x = np.asarray(x, float)
         if x.ndim == 1:
             x = x[:, None]
-        nb = self.counts.shape[1]
-        for c in range(x.shape[1]):
-            v = x[:, c]
-            v = v[np.isfinite(v)]
-            if v.size == 0:
-                continue
-            self.counts[c] += np.bincount(self.index(v), minlength=nb)
-            self.lo[c] = min(self.lo[c], v.min())
-            self.hi[c] = max(self.hi[c], v.max())
+        if x.shape[0] == 0:
+            return
+        self.add(self.index(x), x.min(axis=0), x.max(axis=0))
+
+    def add(self, b, lo, hi):
+        """Add samples by their bin indices ``b`` (n, k) (from :meth:`index` of a histogram with
+        the same bins: several histograms of one stream share one computation) and their
+        columns' minimum ``lo`` and maximum ``hi`` (k,)."""
+        k, nb = self.counts.shape
+        if b.shape[0] == 0:
+            return
+        b = b + np.arange(k) * nb   # one bincount for every column
+        self.counts += np.bincount(b.ravel(), minlength=k * nb).reshape(k, nb)
+        self.lo = np.minimum(self.lo, lo)
+        self.hi = np.maximum(self.hi, hi)
+
+    @classmethod
+    def combined(cls, parts):
+        """The histogram of the union of the streams of ``parts`` (same bins)."""
+        out = cls.__new__(cls)
+        out.__dict__.update(parts[0].__dict__)
+        out.counts = sum(p.counts for p in parts)
+        out.lo = np.min([p.lo for p in parts], axis=0)
+        out.hi = np.max([p.hi for p in parts], axis=0)
+        return out
 
     def _edges(self, b):
         """Lower and upper edges of bins ``b`` (arrays)."""

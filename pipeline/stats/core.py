@@ -211,10 +211,13 @@ class StatsAccumulator:
             raise ConfigError(f"activity labels must be distinct and not 'all' (got {list(labels)})")
         S = len(self.scopes)
         rel = params.quantile_rel
-        self.moments = [Moments(8) for _ in range(S)]
-        self.hist = [LogHistogram(8, rel=rel) for _ in range(S)]
-        self.env_moments = [Moments(N_MOTION) for _ in range(S)]
-        self.env_hist = [LogHistogram(N_MOTION, rel=rel) for _ in range(S)]
+        # distributions per group: each label, then "outside every window"; the 'all' scope's
+        # are their union (merged exactly at the end), so every sample is counted once
+        G = S
+        self.moments = [Moments(8) for _ in range(G)]
+        self.hist = [LogHistogram(8, rel=rel) for _ in range(G)]
+        self.env_sum = np.zeros((G, N_MOTION))   # the envelope's mean: its sum over the group's samples
+        self.env_hist = [LogHistogram(N_MOTION, rel=rel) for _ in range(G)]
         self.turn_peak = [LogHistogram(1, rel=rel) for _ in range(S)]
         self.turn_amp = [LogHistogram(1, rel=rel) for _ in range(S)]
         self.turns_n = np.zeros(S, np.int64)
@@ -252,14 +255,25 @@ class StatsAccumulator:
         masks = [ok] + [ok & (sc == j) for j in range(len(self.scopes) - 1)]
         env = self._envelope(x, ok, brk)
         self._turns(x[:, YAW], ok, brk, sc)
+        L = len(self.scopes) - 1
+        group = np.where(ok, np.where(sc >= 0, sc, L), L + 1)       # L + 1: left out
+        order = np.argsort(group, kind="stable")
+        bounds = np.searchsorted(group[order], np.arange(L + 2))
+        order = order[:bounds[L + 1]]              # the samples kept, grouped
+        xo, eo = x[order], env[order]
+        xi, ei = self.hist[0].index(xo), self.env_hist[0].index(eo)   # bins once, shared by the groups
+        for g in range(L + 1):
+            a, b = bounds[g], bounds[g + 1]
+            if a == b:
+                continue
+            xs, es = xo[a:b], eo[a:b]
+            self.moments[g].update(xs)
+            self.hist[g].add(xi[a:b], xs.min(axis=0), xs.max(axis=0))
+            self.env_sum[g] += es.sum(axis=0)
+            self.env_hist[g].add(ei[a:b], es.min(axis=0), es.max(axis=0))
         for s, m in enumerate(masks):
             if not m.any():
                 continue
-            xs = x[m]
-            self.moments[s].update(xs)
-            self.hist[s].update(xs)
-            self.env_moments[s].update(env[m])
-            self.env_hist[s].update(env[m])
             starts, ends = _runs(m, brk)
             for r, (a, b) in enumerate(zip(starts, ends)):
                 cont = r == 0 and a == 0 and not brk[0] and self._last_member[s]
@@ -372,10 +386,16 @@ class StatsAccumulator:
         q = np.array(PERCENTILES) / 100
         qe = np.array(ENVELOPE_PERCENTILES) / 100
         for s, scope in enumerate(self.scopes):
-            mom = self.moments[s].result()
-            pct = self.hist[s].quantiles(q)
-            env = self.env_moments[s].result()
-            env_pct = self.env_hist[s].quantiles(qe)
+            if s == 0:   # all: the union of every group (labels and outside the windows)
+                mom_acc, hist, env_hist = (Moments.combined(self.moments), LogHistogram.combined(self.hist),
+                                           LogHistogram.combined(self.env_hist))
+                env_sum = self.env_sum.sum(axis=0)
+            else:
+                g = s - 1
+                mom_acc, hist, env_hist, env_sum = self.moments[g], self.hist[g], self.env_hist[g], self.env_sum[g]
+            mom = mom_acc.result()
+            pct = hist.quantiles(q)
+            env_pct = env_hist.quantiles(qe)
             psd = self.welch[s].psd()
             nseg = self.welch[s].n_segments
             for c, name in enumerate(SIGNALS):
@@ -404,7 +424,7 @@ class StatsAccumulator:
                         row["note"] = (f"no spectrum: no stretch of {p.segment_s:g} s without a gap or a change "
                                        "of activity (--segment)")
                     if c < N_MOTION:
-                        row.update(env_mean=env["mean"][c], env_max=self.env_hist[s].hi[c])
+                        row.update(env_mean=env_sum[c] / n, env_max=env_hist.hi[c])
                         row.update({f"env_p{pp:02d}": env_pct[c, i] for i, pp in enumerate(ENVELOPE_PERCENTILES)})
                     if c == YAW:
                         k = int(self.turns_n[s])

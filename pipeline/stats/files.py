@@ -91,12 +91,15 @@ def _aligned_batches(f, batch_size, unmatched):
             take[tp] = {name: v[:k] for name, v in d.items()}
             buf[tp] = {name: v[k:] for name, v in d.items()}
         t = take["/imu"]["log_time"]
-        for tp in TOPICS[1:]:
-            t = np.intersect1d(t, take[tp]["log_time"], assume_unique=True)
-        unmatched[0] += sum(len(take[tp]["log_time"]) - len(t) for tp in TOPICS)
+        if all(np.array_equal(t, take[tp]["log_time"]) for tp in TOPICS[1:]):
+            pos = {tp: slice(None) for tp in TOPICS}   # fuse's own output: one row per sample in each
+        else:
+            for tp in TOPICS[1:]:
+                t = np.intersect1d(t, take[tp]["log_time"], assume_unique=True)
+            unmatched[0] += sum(len(take[tp]["log_time"]) - len(t) for tp in TOPICS)
+            pos = {tp: np.searchsorted(take[tp]["log_time"], t) for tp in TOPICS}
         if len(t) == 0:
             continue
-        pos = {tp: np.searchsorted(take[tp]["log_time"], t) for tp in TOPICS}
         imu, ori, acc = (take[tp] for tp in TOPICS)
         yield {"t_ns": t, "sample_index": imu["sample_index"][pos["/imu"]], "gyro": imu["gyro"][pos["/imu"]],
                "orientation": ori["orientation"][pos["/orientation"]],
@@ -143,7 +146,7 @@ def _table(cols: dict, units: dict, meta: dict):
 
 
 def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams = StatsParams(), recording=None,
-               session=None, command=None, batch_size=1_000_000) -> dict:
+               session=None, command=None, batch_size=250_000) -> dict:
     """Statistics of ``src`` (fused MCAP) into ``dst`` (stats.parquet) and, when given,
     ``spectra_out`` (spectra.parquet); ``activities``: an activities.parquet path or None.
     Returns a summary dict (rate, samples, scopes, excluded samples, gaps, rows)."""

@@ -33,6 +33,11 @@ class Welch:
         self.hop = self.nperseg // 2
         self.window = np.hanning(self.nperseg + 1)[:-1]  # periodic Hann, as scipy's 'hann'
         self.scale = 1.0 / (self.fs * np.sum(self.window ** 2))
+        # removing a segment's mean before windowing = subtracting mean x FFT(window) after it,
+        # which is non-zero only at DC and the first bin for a Hann window: one pass less
+        wf = np.fft.rfft(self.window)
+        self._wbins = np.flatnonzero(np.abs(wf) > 1e-9 * self.nperseg)
+        self._wf = wf[self._wbins]
         self.sum = np.zeros((k, self.nperseg // 2 + 1))
         self.n_segments = 0
         self._tail = np.zeros((0, k))
@@ -44,6 +49,8 @@ class Welch:
     def update(self, x, continues: bool):
         """Add one run ``x`` (n, k). ``continues``: it follows the previous run's last sample
         without a gap (the previous call's unfinished segment is completed with it)."""
+        from scipy import fft as sfft
+
         x = np.asarray(x, float)
         if continues and len(self._tail):
             x = np.concatenate([self._tail, x])
@@ -52,9 +59,9 @@ class Welch:
             view = np.lib.stride_tricks.sliding_window_view(x, self.nperseg, axis=0)[::self.hop]  # (n_seg, k, nperseg)
             for a in range(0, n_seg, self.MAX_SEGMENTS):
                 seg = view[a:a + self.MAX_SEGMENTS]
-                seg = (seg - seg.mean(axis=-1, keepdims=True)) * self.window
-                p = np.abs(np.fft.rfft(seg, axis=-1)) ** 2
-                self.sum += p.sum(axis=0)
+                X = sfft.rfft(seg * self.window, axis=-1)
+                X[..., self._wbins] -= seg.mean(axis=-1, keepdims=True) * self._wf
+                self.sum += (X.real ** 2).sum(axis=0) + (X.imag ** 2).sum(axis=0)
             self.n_segments += n_seg
         self._tail = x[n_seg * self.hop:].copy() if n_seg else x.copy()
         if len(self._tail) >= self.nperseg:  # cannot happen; a guard for the invariant
@@ -90,11 +97,14 @@ def log_binned(f, s, low_hz, high_hz, bins_per_decade=20):
     return x, y
 
 
-def _hinge_sse(x, y, x0):
-    A = np.column_stack([np.ones_like(x), np.minimum(x - x0, 0), np.maximum(x - x0, 0)])
-    coef, *_ = np.linalg.lstsq(A, y, rcond=None)
-    r = y - A @ coef
-    return float(r @ r), coef
+def _hinge_fits(x, y, x0):
+    """Least-squares hinge fits at each breakpoint of ``x0`` (g,): (sse (g,), coef (g, 3)) of
+    ``y = c0 + c1 min(x - x0, 0) + c2 max(x - x0, 0)``, solved as batched normal equations."""
+    d = x[None, :] - x0[:, None]
+    A = np.stack([np.ones_like(d), np.minimum(d, 0), np.maximum(d, 0)], axis=-1)   # (g, m, 3)
+    coef = np.linalg.solve(A.transpose(0, 2, 1) @ A, (A.transpose(0, 2, 1) @ y)[..., None])[..., 0]
+    r = y[None, :] - np.einsum("gmk,gk->gm", A, coef)
+    return np.einsum("gm,gm->g", r, r), coef
 
 
 def fit_two_power_laws(f, s, low_hz=0.5, high_hz=25.0, bins_per_decade=20, min_points=3):
@@ -113,10 +123,9 @@ def fit_two_power_laws(f, s, low_hz=0.5, high_hz=25.0, bins_per_decade=20, min_p
     if not hi > lo:
         return nan
     grid = np.linspace(lo, hi, 61)
-    sse = [(_hinge_sse(x, y, g)[0], g) for g in grid]
-    best = min(sse)[1]
+    best = grid[np.argmin(_hinge_fits(x, y, grid)[0])]
     step = grid[1] - grid[0]
     fine = np.linspace(max(lo, best - step), min(hi, best + step), 41)
-    err, x0 = min((_hinge_sse(x, y, g)[0], g) for g in fine)
-    _, coef = _hinge_sse(x, y, x0)
-    return float(coef[1]), float(coef[2]), float(10 ** x0)
+    sse, coef = _hinge_fits(x, y, fine)
+    k = int(np.argmin(sse))
+    return float(coef[k, 1]), float(coef[k, 2]), float(10 ** fine[k])
