@@ -146,7 +146,7 @@ def _table(cols: dict, units: dict, meta: dict):
 
 
 def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams = StatsParams(), recording=None,
-               session=None, command=None, batch_size=250_000) -> dict:
+               session=None, command=None, batch_size=100_000) -> dict:
     """Statistics of ``src`` (fused MCAP) into ``dst`` (stats.parquet) and, when given,
     ``spectra_out`` (spectra.parquet); ``activities``: an activities.parquet path or None.
     Returns a summary dict (rate, samples, scopes, excluded samples, gaps, rows)."""
