@@ -38,7 +38,7 @@ class Moments:
 
     def _merge(self, nb, mb, m2b, m3b, m4b):
         na = self.n
-        n = np.maximum(na + nb, 1e-300)   # 0/0 only where both are empty: stays 0
+        n = np.where(na + nb > 0, na + nb, 1.0)   # both empty: every term is 0, not 0/0
         delta = mb - self.mean
         self.m4 = (self.m4 + m4b + delta ** 4 * na * nb * (na * na - na * nb + nb * nb) / n ** 3
                    + 6 * delta ** 2 * (na * na * m2b + nb * nb * self.m2) / n ** 2
