@@ -61,7 +61,7 @@ def test_welch_equals_scipy_and_a_split_run_equals_the_whole():
 
 
 def test_two_power_law_fit_recovers_a_noiseless_spectrum():
-    f = np.linspace(0, 50, 2049)
+    f = np.linspace(0, 50, 2049)[1:]
     s = np.where(f < 3.7, (f / 3.7) ** -0.4, (f / 3.7) ** -3.2)
     lo, hi, ft = fit_two_power_laws(f, s)
     assert lo == pytest.approx(-0.4, abs=0.02) and hi == pytest.approx(-3.2, abs=0.02)

@@ -1,0 +1,98 @@
+"""`headmon stats` on the real ear-worn walking recordings (shared/data/eargait): written as an
+imu.mcap (the hearing-aid frame mapped onto FLU and decimated to 100 Hz as in
+tests/classify/test_eargait.py), fused by `headmon fuse --no-mag`, then `headmon stats` with
+the data set's walking bouts as the 'walk' activity. The figures must be those of walking:
+vertical head acceleration of a few m/s^2 whose power falls fast above the step frequency,
+the step frequency rising from slow to fast walking, and the 180-degree turn of every bout."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+EAR = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "eargait"
+pytestmark = pytest.mark.skipif(not (EAR / "mat_files").exists(), reason=f"eargait data not found at {EAR}")
+T0 = 1_700_000_000_000_000_000
+
+
+def _run(main, *argv):
+    main([str(a) for a in argv])
+
+
+@pytest.fixture(scope="module")
+def walks(tmp_path_factory):
+    import pyarrow as pa
+    from scipy import signal
+
+    from headmon import quat as Q
+    from headmon.classify.tilt import load_eargait, mount_rotation
+    from headmon.cli.main import main
+    from headmon.mcapio import StageWriter
+
+    d = tmp_path_factory.mktemp("eargait")
+    out = {}
+    for speed in ("slow", "normal", "fast"):
+        r = load_eargait(EAR, speed, "left")
+        acc = signal.decimate(r["accel"], 2, axis=0, zero_phase=True)
+        gyr = signal.decimate(r["gyro"], 2, axis=0, zero_phase=True)
+        t = T0 + r["t_ns"][::2]
+        m = mount_rotation(acc, r["fs"] / 2)
+        n = len(t)
+        with StageWriter(d / f"{speed}.imu.mcap", command="test") as w:
+            w.write("/imu", "Imu", t, sample_index=np.arange(n, dtype=np.uint32), accel=Q.rotate(m, acc),
+                    gyro=Q.rotate(m, gyr), mag=np.full((n, 3), np.nan))
+            w.add_metadata("device", {"device_id": "eargait-left", "sample_rate_hz": 100.0})
+        _run(main, "fuse", d / f"{speed}.imu.mcap", "-o", d / f"{speed}.fused.mcap", "--no-mag")
+        bouts = [(T0 + r["t_ns"][a], T0 + r["t_ns"][b]) for a, b in r["bouts"]]
+        pq.write_table(pa.table({"window": np.arange(len(bouts)), "t_start_ns": [a for a, _ in bouts],
+                                 "t_end_ns": [b for _, b in bouts], "label": ["walk"] * len(bouts)}),
+                       d / f"{speed}.act.parquet")
+        _run(main, "stats", d / f"{speed}.fused.mcap", "--activities", d / f"{speed}.act.parquet",
+             "-o", d / f"{speed}.stats.parquet", "--spectra", d / f"{speed}.spectra.parquet")
+        rows = {(x["scope"], x["signal"]): x for x in pq.read_table(d / f"{speed}.stats.parquet").to_pylist()}
+        sp = pq.read_table(d / f"{speed}.spectra.parquet").to_pydict()
+        out[speed] = {"rows": rows, "spectra": {k: np.array(v) for k, v in sp.items()}, "n_bouts": len(bouts)}
+    return out
+
+
+def _step_hz(spectra, sig="linacc_z"):
+    """The highest peak of the walking spectrum in 0.8-3.5 Hz: the step frequency."""
+    s = (spectra["scope"] == "walk") & (spectra["signal"] == sig) & (spectra["freq_hz"] > 0.8) & \
+        (spectra["freq_hz"] < 3.5)
+    return spectra["freq_hz"][s][np.argmax(spectra["psd"][s])]
+
+
+def test_vertical_acceleration_of_walking(walks):
+    sd = {}
+    for speed, w in walks.items():
+        walk, whole = w["rows"]["walk", "linacc_z"], w["rows"]["all", "linacc_z"]
+        assert 1.0 < walk["sd"] < 4.5, speed                  # m/s^2: about 0.1-0.45 g
+        assert walk["sd"] > whole["sd"], speed               # the recording also holds standing
+        assert walk["p95"] > 1.5 and walk["p05"] < -1.5, speed
+        sd[speed] = walk["sd"]
+    assert sd["slow"] < sd["normal"] < sd["fast"]
+
+
+def test_power_falls_fast_above_the_step_frequency(walks):
+    steps = {}
+    for speed, w in walks.items():
+        f_step = _step_hz(w["spectra"])
+        steps[speed] = f_step
+        assert 1.4 < f_step < 2.4, speed                     # 85-145 steps per minute
+        r = w["rows"]["walk", "linacc_z"]
+        assert r["psd_transition_hz"] == pytest.approx(f_step, rel=0.3), speed
+        assert r["psd_high_slope"] < -1.5, speed
+    assert steps["slow"] < steps["normal"] < steps["fast"]
+
+
+def test_every_bout_turns_the_head_by_half_a_turn(walks):
+    for speed, w in walks.items():
+        r = w["rows"]["walk", "angvel_z"]
+        assert r["turns_n"] >= w["n_bouts"], speed
+        assert 130 < r["turn_amp_p95_deg"] < 200, speed
+        assert 60 < r["turn_peak_p95_dps"] < 300, speed
+        assert r["kurtosis"] > 3, speed                         # the turns make yaw heavy-tailed
+        for sig in ("pitch", "roll"):
+            assert w["rows"]["walk", sig]["sd"] < 15, (speed, sig)
