@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The demo behind `make demo`: simulate -> ingest -> calibrate -> fuse -> laps -> classify -> report.
+# The demo behind `make demo`: simulate -> ingest -> calibrate -> fuse -> laps -> classify -> stats -> report.
 # Each step runs only when its stage is installed, so the demo grows as stages land.
 set -euo pipefail
 DEMO=${DEMO:-demo}
@@ -50,6 +50,10 @@ if has classify && [ -f "$DEMO/activities.fused.mcap" ]; then
   headmon -q classify train "$DEMO/sim/train/" -o "$DEMO/model.json"
   headmon -q classify predict "$DEMO/activities.fused.mcap" --model "$DEMO/model.json" -o "$DEMO/activities.parquet"
   outputs+=("$DEMO/model.json" "$DEMO/activities.parquet")
+fi
+if has stats && [ -f "$DEMO/activities.parquet" ]; then
+  # head-motion statistics per activity; not in "${outputs[@]}" until the report reads them
+  headmon -q stats "$DEMO/activities.fused.mcap" --activities "$DEMO/activities.parquet" -o "$DEMO/stats.parquet" --spectra "$DEMO/spectra.parquet"
 fi
 if has report; then
   headmon -q report "${outputs[@]}" "$DEMO/activities.fused.mcap" -o "$DEMO/report.html"

@@ -51,7 +51,8 @@ def test_real_stages_refuse_to_overwrite_their_input(headmon, tmp_path):
     src.write_bytes(b"not even an MCAP")
     for args in (["fuse", src, "-o", src], ["export", src, "-o", src], ["laps", src, "-o", src],
                  ["laps", src, "-o", tmp_path / "l.parquet", "--speed-out", tmp_path / "l.parquet"],
-                 ["calibrate", "apply", src, "--cal", src, "-o", src], ["report", src, "-o", src]):
+                 ["calibrate", "apply", src, "--cal", src, "-o", src], ["report", src, "-o", src],
+                 ["stats", src, "-o", src], ["stats", src, "-o", tmp_path / "s.parquet", "--spectra", src]):
         r = headmon(*args)
         assert r.returncode == 2 and ("names the input file" in r.stderr or "name the same file" in r.stderr), \
             (args, r.stderr)
