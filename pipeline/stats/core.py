@@ -35,7 +35,7 @@ recording (:class:`StatsAccumulator`):
   ``turn_end_dps`` whose peak reaches ``turn_threshold_dps`` and whose angle (the integral of
   the rate over the stretch) reaches ``turn_min_amplitude_deg``; counted per hour, with the
   50th and 95th percentiles of their peak velocity and amplitude. A turn belongs to the
-  scope of its middle sample.
+  scope of its peak sample.
 
 Scopes: ``all`` (every valid sample) and one per activity label (the samples inside that
 label's windows; where windows overlap, the latest-starting one decides). A scope shorter
@@ -330,10 +330,14 @@ class StatsAccumulator:
             change = np.flatnonzero(np.diff(s) != 0) + 1
             e_start = np.r_[0, change]
             e_end = np.r_[change, len(seg)]
-            peak = np.maximum.reduceat(np.abs(seg), e_start)
+            absw = np.abs(seg)
+            peak = np.maximum.reduceat(absw, e_start)
             amp = np.add.reduceat(seg, e_start) / self.rate
             sign = s[e_start]
-            mid_scope = sc[a + (e_start + e_end - 1) // 2]
+            # the scope of each event's (first) peak sample: exact however the stream is split
+            is_peak = np.flatnonzero(absw == np.repeat(peak, e_end - e_start))
+            event_of = np.searchsorted(e_start, is_peak, side="right") - 1
+            peak_scope = sc[a + is_peak[np.unique(event_of, return_index=True)[1]]]
             keep = sign != 0
             idx = np.flatnonzero(keep)
             if len(idx) == 0:
@@ -345,16 +349,16 @@ class StatsAccumulator:
                 self._finish_turn()
             if self._turn is not None:
                 t_sign, t_peak, t_amp, t_scope = self._turn
-                peak[first] = max(peak[first], t_peak)
+                if t_peak >= peak[first]:   # the earlier sample wins a tie, as in one piece
+                    peak[first], peak_scope[first] = t_peak, t_scope
                 amp[first] += t_amp
-                mid_scope[first] = t_scope
                 self._turn = None
             last = idx[-1]
             open_end = b == n and e_end[last] == len(seg)   # may continue into the next batch
             done = idx[:-1] if open_end else idx
-            self._count(peak[done], amp[done], mid_scope[done])
+            self._count(peak[done], amp[done], peak_scope[done])
             if open_end:
-                self._turn = (int(sign[last]), float(peak[last]), float(amp[last]), int(mid_scope[last]))
+                self._turn = (int(sign[last]), float(peak[last]), float(amp[last]), int(peak_scope[last]))
 
     def _finish_turn(self):
         if self._turn is not None:

@@ -77,6 +77,8 @@ def _recording(rng, n=40000):
     x = rng.standard_normal((n, 8)) * [30, 20, 50, 1, 1, 2, 5, 3]
     x[5000:5100, 2] += 120                          # a head turn
     x[24950:25050, 2] += 80                         # one that the gap cuts
+    x[6900:7100, 2] += 400 * (1 - np.abs(np.arange(200) - 120) / 120)   # one across a change of scope at 7000,
+    #                                                                      peaking after the batch cut at 6990
     scope = np.where((np.arange(n) // 200) % 3 == 0, -1, (np.arange(n) // 700) % 2)
     valid = np.ones(n, bool)
     valid[100:300] = False
@@ -90,7 +92,7 @@ def test_any_split_of_the_stream_gives_the_same_table():
     t, x, scope, idx, valid = _recording(rng)
     whole, spec_whole = stats(t, x, scope=scope, labels=["a", "b"], sample_index=idx, valid=valid, rate_hz=100.0)
     acc = StatsAccumulator(100.0, ["a", "b"])
-    cuts = [0, 1, 257, 5050, 5051, 17000, 24999, 25000, 25001, 33333, len(t)]
+    cuts = [0, 1, 257, 5050, 5051, 6990, 17000, 24999, 25000, 25001, 33333, len(t)]
     for a, b in zip(cuts[:-1], cuts[1:]):
         acc.update(t[a:b], x[a:b], scope=scope[a:b], sample_index=idx[a:b], valid=valid[a:b])
     split, spec_split = acc.result()
@@ -105,7 +107,9 @@ def test_any_split_of_the_stream_gives_the_same_table():
             np.testing.assert_allclose(np.array(split[k], float), np.array(v, float), rtol=1e-7, atol=1e-9,
                                        err_msg=k)
     np.testing.assert_allclose(spec_split["psd"], spec_whole["psd"], rtol=1e-10)
-    assert whole["turns_n"][2] >= 2   # the turn before the gap and the one it cuts are both seen
+    assert whole["turns_n"][2] >= 3   # the turn before the gap and the one it cuts are both seen
+    labels = whole["scope"][2::len(SIGNALS)]
+    assert sum(whole["turns_n"][2 + len(SIGNALS) * k] for k in range(1, len(labels))) >= 1
 
 
 def test_bad_parameters_are_refused_with_the_option_name():
