@@ -17,7 +17,8 @@ Per (scope, signal), from one pass in batches with memory that does not grow wit
 recording (:class:`StatsAccumulator`):
 
 - exact moments (:class:`~headmon.stats.accumulate.Moments`): mean, SD, RMS, skewness and
-  Pearson's kurtosis (3 for a Gaussian; natural head motion is heavy-tailed, well above 3);
+  Pearson's kurtosis (3 for a Gaussian, the convention of the thesis's §4.1.4 and Table 4.2 and
+  of ``calibrate noise``; natural head motion is heavy-tailed, well above 3);
 - percentiles p01..p99 from a log-binned histogram
   (:class:`~headmon.stats.accumulate.LogHistogram`), within 0.2 % of the value (or 1e-4 of
   the unit near zero) of the exact sample percentile;
@@ -348,7 +349,7 @@ class StatsAccumulator:
             if self._turn is not None and not (e_start[first] == 0 and sign[first] == self._turn[0]):
                 self._finish_turn()
             if self._turn is not None:
-                t_sign, t_peak, t_amp, t_scope = self._turn
+                _, t_peak, t_amp, t_scope = self._turn
                 if t_peak >= peak[first]:   # the earlier sample wins a tie, as in one piece
                     peak[first], peak_scope[first] = t_peak, t_scope
                 amp[first] += t_amp

@@ -63,9 +63,8 @@ class Welch:
                 X[..., self._wbins] -= seg.mean(axis=-1, keepdims=True) * self._wf
                 self.sum += (X.real ** 2).sum(axis=0) + (X.imag ** 2).sum(axis=0)
             self.n_segments += n_seg
+        # the unfinished segment: fewer than nperseg samples, from the next segment's start
         self._tail = x[n_seg * self.hop:].copy() if n_seg else x.copy()
-        if len(self._tail) >= self.nperseg:  # cannot happen; a guard for the invariant
-            self._tail = self._tail[-(self.nperseg - 1):]
 
     def psd(self) -> np.ndarray:
         """The averaged one-sided density (k, nperseg // 2 + 1); NaN before the first segment."""
