@@ -65,22 +65,23 @@ YAW = 2           # column of angvel_z
 PERCENTILES = (1, 5, 25, 50, 75, 95, 99)
 ENVELOPE_PERCENTILES = (50, 95, 99)
 
-#: stats.parquet columns and their units ("signal" = the row's ``unit``)
+#: stats.parquet columns and their units (ROW_UNIT: the row's ``unit`` column)
+ROW_UNIT = "per row: see column unit"
 STATS_UNITS = {
     "recording": None, "device": None, "session": None, "scope": None, "signal": None, "unit": None,
-    "n_samples": "1", "duration_s": "s", "mean": "signal", "sd": "signal", "rms": "signal",
-    **{f"p{p:02d}": "signal" for p in PERCENTILES},
+    "n_samples": "1", "duration_s": "s", "mean": ROW_UNIT, "sd": ROW_UNIT, "rms": ROW_UNIT,
+    **{f"p{p:02d}": ROW_UNIT for p in PERCENTILES},
     "skewness": "1", "kurtosis": "1 (Pearson, 3 for a Gaussian)",
     "psd_low_slope": "1 (d log10 S / d log10 f)", "psd_high_slope": "1 (d log10 S / d log10 f)",
     "psd_transition_hz": "Hz", "psd_n_segments": "1",
-    "env_mean": "signal", **{f"env_p{p:02d}": "signal" for p in ENVELOPE_PERCENTILES}, "env_max": "signal",
+    "env_mean": ROW_UNIT, **{f"env_p{p:02d}": ROW_UNIT for p in ENVELOPE_PERCENTILES}, "env_max": ROW_UNIT,
     "turns_n": "1", "turns_per_h": "1/h", "turn_peak_p50_dps": "deg/s", "turn_peak_p95_dps": "deg/s",
     "turn_amp_p50_deg": "deg", "turn_amp_p95_deg": "deg",
     "note": None,
 }
 #: spectra.parquet columns and their units
 SPECTRA_UNITS = {"recording": None, "device": None, "session": None, "scope": None, "signal": None,
-                 "unit": None, "freq_hz": "Hz", "psd": "signal^2/Hz"}
+                 "unit": None, "freq_hz": "Hz", "psd": ROW_UNIT}
 
 
 @dataclass(frozen=True)

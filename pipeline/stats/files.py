@@ -6,8 +6,10 @@ Reads ``/imu`` (gyro, sample index), ``/orientation`` (quaternion, gyro bias, fl
 a day-long file is never held in memory; the signals and statistics are those of
 :mod:`headmon.stats.core`. Both outputs are written all or nothing
 (:func:`headmon.mcapio.atomic_outputs`), with the units in the Parquet schema metadata
-(``units``: column -> unit, where ``signal`` means the row's ``unit`` column; each field
-also carries its own ``unit``) and the parameters and input under ``headmon``.
+(``units``: column -> unit, where ``per row: see column unit`` means the row's ``unit``
+column; each field also carries its own ``unit``; ``signal_units``: signal -> unit) and the
+parameters, counts and provenance (headmon version, command, sha256 of the inputs) under
+``headmon``.
 """
 from __future__ import annotations
 
@@ -152,7 +154,7 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
     Returns a summary dict (rate, samples, scopes, excluded samples, gaps, rows)."""
     import pyarrow.parquet as pq
 
-    from headmon.mcapio import StageFile, atomic_outputs
+    from headmon.mcapio import StageFile, atomic_outputs, provenance
 
     f = StageFile(src)
     topics = f.topics
@@ -206,7 +208,8 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
                "rate_hz": rate, "samples": acc.n_seen, "excluded_samples": acc.n_excluded,
                "unmatched_samples": unmatched[0], "gaps": acc.n_gaps, "t_start_ns": t_first, "t_end_ns": t_last,
                "scopes": acc.scopes, "segment_samples": acc.nperseg, "parameters": params.to_dict(),
-               "command": command, "method": "Carriot, Jamali, Chacron & Cullen 2014 (J Neurosci 34:8347)",
+               "provenance": provenance(command, [p for p in (src, activities) if p is not None]),
+               "method": "Carriot, Jamali, Chacron & Cullen 2014 (J Neurosci 34:8347)",
                "quantile_resolution": f"within {params.quantile_rel:.2%} of the value (1e-4 of the unit near 0)"}
     table = _table({**ident, **cols}, STATS_UNITS, summary)
     n_spec = len(spec["scope"])

@@ -113,9 +113,12 @@ def test_table_layout_units_and_identity(recording, result):
     assert {r["unit"] for r in rows if r["signal"].startswith("angvel")} == {"deg/s"}
     assert {r["unit"] for r in rows if r["signal"].startswith("linacc")} == {"m/s^2"}
     units = json.loads(table.schema.metadata[b"units"])
-    assert units["psd_transition_hz"] == "Hz" and units["duration_s"] == "s" and units["sd"] == "signal"
+    assert units["psd_transition_hz"] == "Hz" and units["duration_s"] == "s" and units["sd"] == "per row: see column unit"
     assert json.loads(table.schema.metadata[b"signal_units"])["pitch"] == "deg"
     assert table.schema.field("turns_per_h").metadata[b"unit"] == b"1/h"
+    from headmon.mcapio import file_sha256
+    prov = json.loads(table.schema.metadata[b"headmon"])["provenance"]
+    assert prov["inputs"] == [{"path": str(recording["src"]), "sha256": file_sha256(recording["src"])}]
     assert rows[0]["n_samples"] == len(recording["t"]) and rows[0]["duration_s"] == pytest.approx(DURATION_S)
     # spectra: long format, one spectrum per (scope, signal), frequencies 0..Nyquist
     sp = spectra.to_pydict()
