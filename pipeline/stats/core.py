@@ -285,7 +285,8 @@ class StatsAccumulator:
         self._last_idx = None if sample_index is None else int(np.asarray(sample_index)[-1])
 
     def _breaks(self, t_ns, sample_index):
-        """brk[i]: sample i does not follow sample i-1 (brk[0]: the last sample of the previous batch)."""
+        """brk[i]: sample i does not follow sample i-1 (brk[0]: the last sample of the previous batch):
+        a time step of 0, negative or over 1.5 sample periods, or a jump of the sample index."""
         n = len(t_ns)
         brk = np.zeros(n, bool)
         prev_t = np.empty(n, np.int64)
@@ -298,7 +299,9 @@ class StatsAccumulator:
             di = np.empty(n, np.int64)
             di[1:] = np.diff(idx)
             di[0] = 1 if self._last_idx is None else idx[0] - self._last_idx
-            brk |= di != 1
+            # dropped samples or a counter reset; an index that stays put (a source without a
+            # counter) says nothing, and the time stamps still tell
+            brk |= (di > 1) | (di < 0)
         if self._last_t is None:
             brk[0] = True
         return brk
