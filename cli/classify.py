@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import FloatRange, echo, output_option, seed_option
+from headmon.cli.common import FloatRange, echo, output_option, seed_option, table_output
 from headmon.errors import ConfigError, HeadmonError
 
 
@@ -30,13 +30,15 @@ def _params(window, hop, base=None):
 
 
 def _dataset(sessions, labels, params, subject=None):
-    from headmon.classify.io import load_labelled, read_labels_csv
+    from headmon.classify.io import load_labelled, read_labels_csv, read_truth
     from headmon.classify.train import build_dataset
 
-    spans = read_labels_csv(labels) if labels else None
+    # --labels: a CSV of spans, or a simulator truth.parquet (labels and subjects per sample)
+    truth = read_truth(labels) if labels and labels.suffix == ".parquet" else None
+    spans = read_labels_csv(labels) if labels and truth is None else None
     recs = []
     for s in sessions:
-        r = load_labelled(s, spans, subject)
+        r = load_labelled(s, spans, subject, truth)
         echo(f"{s}: {len(r['t_ns'])} samples")
         recs.append(r)
     return build_dataset(recs, params)
@@ -73,7 +75,8 @@ def classify():
 _common_train = [
     click.option("--labels", type=click.Path(exists=True, dir_okay=False, path_type=Path),
                  help="CSV of time spans -> activities (columns label, t_start_ns, t_end_ns or start_s, end_s; "
-                      "optional subject, file). Default: the simulator's truth.parquet beside each input."),
+                      "optional subject, file), or a simulator truth.parquet. Default: the simulator's "
+                      "truth.parquet beside each input."),
     click.option("--level", type=click.Choice(["window", "event"]), default="window", show_default=True,
                  help="Feature level: per-window features, or per-event peak_mg/period_ms (the thesis's)."),
     click.option("--features", "feature_names", default=None,
@@ -130,7 +133,7 @@ def _only(ds, only):
 
 @classify.command()
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
-@output_option("Model JSON to write.")
+@output_option("Model JSON to write.", formats=("json",))
 @_apply(_common_train)
 @click.option("--unsupervised", is_flag=True, help="Train by EM (Figure 2.6) without using the labels.")
 @click.option("--classes", "n_classes", type=int, default=None, help="Number of EM clusters (with --unsupervised).")
@@ -183,9 +186,12 @@ def train(sessions, output, labels, level, feature_names, log_features, naive_ba
 
 @classify.command()
 @click.argument("fused", required=False, type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option("--model", "model_spec", required=True,
-              help="Model JSON, or the built-in thesis-table-5.1 (walk/run Gaussians of Table 5.1).")
-@output_option("activities.parquet to write (one row per window).")
+@click.option("--model", "model_spec", default="headmon-default", show_default=True,
+              help="Model JSON, or a built-in model: headmon-default (six activities and still, trained on "
+                   "simulated subjects) or thesis-table-5.1 (walk/run Gaussians of Table 5.1, for thesis-style features "
+                   "via --features).")
+@output_option("activities.parquet to write (one row per window; a .csv name writes CSV, units in the "
+               "header).", formats=("parquet", "csv"))
 @click.option("--features", "features_csv", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="Classify this CSV (column window + the model's features, one row per event) instead of FUSED.")
 @click.option("--window", type=float, default=None, help="Window length in s [default: the model's, 2.0].")
@@ -199,8 +205,13 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
     Writes per window: window, t_start_ns, t_end_ns, label, loglik_<class> (natural log of
     p(E|class)), posterior_<class> and the features.
 
+    Without --model the built-in headmon-default labels walk, run, sprint, bike, drive,
+    jump and still (trained on the simulator's subjects only; `make default-model` remakes
+    it).
+
     \b
     Example:
+      headmon classify predict fused.mcap -o activities.parquet
       headmon classify predict fused.mcap --model model.json -o activities.parquet
       headmon classify predict --features table52.csv --model thesis-table-5.1 -o t52.parquet
     """
@@ -223,10 +234,12 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
                  **{f"{k}_mean": u for k, u in EVENT_UNITS.items()}}
         meta = {"headmon_version": __version__, "command": "headmon classify predict --features",
                 "input": str(features_csv), "model": model.to_dict()}
-        write_activities(output, out, units, meta)
+        with table_output(output) as table_path:   # activities.csv: CSV, units in the header
+            write_activities(table_path, out, units, meta)
     else:
-        out = classify_file(fused, model, output, _params(window, hop, model.params), smooth=smooth,
-                            command="headmon classify predict")
+        with table_output(output) as table_path:
+            out = classify_file(fused, model, table_path, _params(window, hop, model.params), smooth=smooth,
+                                command="headmon classify predict")
     import numpy as np
 
     labels, counts = np.unique(np.asarray(out["label"]), return_counts=True)
@@ -236,10 +249,10 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
 @classify.command()
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
 @click.option("--model", "model_spec", default=None,
-              help="Evaluate this fixed model (JSON, or thesis-table-5.1: for thesis-style features only, see "
-                   "above) instead of leave-one-subject-out training.")
+              help="Evaluate this fixed model (JSON, or a built-in: headmon-default, or thesis-table-5.1 for "
+                   "thesis-style features only, see above) instead of leave-one-subject-out training.")
 @_apply(_common_train)
-@output_option("Also write the results as JSON here.", required=False)
+@output_option("Also write the results as JSON here.", required=False, formats=("json",))
 @_handle
 def evaluate(sessions, model_spec, labels, level, feature_names, log_features, naive_bayes, only, window, hop,
              min_purity, subject, output):
@@ -252,11 +265,13 @@ def evaluate(sessions, model_spec, labels, level, feature_names, log_features, n
     The built-in thesis-table-5.1 model fits features measured as the thesis's (its Table
     5.2, via `predict --features`), not this detector's: its walking period (264 ms) is half
     a walking step, while headmon's period is the whole step (about 530 ms), so on
-    recordings it calls walking running. Evaluate a model trained here instead.
+    recordings it calls walking running (and says so). Evaluate headmon-default (the default
+    of `predict`) or a model trained here instead.
 
     \b
     Example:
       headmon classify evaluate sess*/ --only walk,run --level event
+      headmon classify evaluate day.fused.mcap --labels day/truth.parquet --model headmon-default
       headmon classify train sess1/ --level event --only walk,run -o walkrun.json
       headmon classify evaluate sess2/ --model walkrun.json --only walk,run
     """
@@ -282,11 +297,12 @@ def evaluate(sessions, model_spec, labels, level, feature_names, log_features, n
 def _evaluate(sessions, labels, model_spec, window, hop, subject, only_l, min_purity, level, feats, logf, cov):
     import numpy as np
 
-    from headmon.classify.model import load_model
+    from headmon.classify.model import load_model, warn_if_thesis_features
     from headmon.classify.train import confusion, loso, predict_dataset
 
     if model_spec:
         model = load_model(model_spec)
+        warn_if_thesis_features(model, ", ".join(map(str, sessions)))
         ds = _only(_dataset(sessions, labels, _params(window, hop, model.params), subject), only_l)
         pure = np.asarray(ds.windows["purity"]) >= min_purity
         sub = ds.subset(pure)

@@ -18,8 +18,11 @@ Per input sample the outputs are:
 - ``accel_world`` (N, 3): gravity-free ENU acceleration ``R(q) a - (0, 0, g)`` (thesis
   §2.3.4 eqs. 17-19 and gravity removal; with the current orientation, not only the initial
   one as the thesis did);
-- ``imu_filtered`` (accel, gyro, mag): the Kaiser FIR of §2.3.2/§4.5.1 applied to the input
-  (in ``zero_phase`` mode these rows are emitted M/2 samples late, each with its own time).
+- ``imu_filtered`` (accel, gyro, mag): the Kaiser FIR of §2.3.2/§4.5.1 applied to the
+  accelerometer and magnetometer, as the thesis (and the firmware) filter them; the gyroscope
+  is passed through unfiltered unless ``fir_gyro`` (§4.5.1 filters only the accelerometer and
+  magnetometer, whose angles are noisy; the gyro is integrated, which already smooths it). In
+  ``zero_phase`` mode these rows are emitted M/2 samples late, each with its own time.
 
 Gaps: a jump of more than ``max_gap_s`` in the time stamps or in the device sample index
 (or a sample index going backwards) restarts everything (filter, FIR, initial alignment):
@@ -40,8 +43,8 @@ from headmon import quat as Q
 from headmon.errors import ConfigError, DegenerateInput, check_number
 from headmon.fuse import fir as F
 from headmon.fuse.align import gravity_free, initial_orientation
-from headmon.fuse.methods import (ComplementaryEstimator, KalmanEstimator, KalmanNoise, VqfEstimator,
-                                  vqf_offline)
+from headmon.fuse.methods import (KALMAN_TILTS, ComplementaryEstimator, KalmanEstimator, KalmanNoise,
+                                  VqfEstimator, vqf_offline)
 
 FLAG_REST = 1
 FLAG_MAG_REJECTED = 2
@@ -49,6 +52,9 @@ FLAG_INIT = 4
 FLAG_INVALID = 8
 
 METHODS = ("vqf", "complementary", "kalman")
+# estimators that start from their own first samples (VQF; the Kalman filter as schemas/kalman.md
+# defines it, like the device); the others start from the alignment of the first init_s seconds
+SELF_STARTING = (VqfEstimator, KalmanEstimator)
 
 
 @dataclass(frozen=True)
@@ -70,11 +76,14 @@ class FuseParams:
     comp_tau_acc_s: float = 1.0
     comp_tau_mag_s: float = 5.0
     kalman_noise: KalmanNoise = KalmanNoise()
+    # Kalman roll/pitch from the accelerometer: "euler" (atan2, exact) or "thesis" (eqs. 11-12 as printed)
+    kalman_tilt: str = "euler"
     # FIR (thesis §4.5.1): order M (even), Kaiser beta, cut-off (-6 dB point), mode
     fir_order: int = F.THESIS_ORDER
     fir_beta: float = F.THESIS_BETA
     fir_cutoff_hz: float = F.THESIS_CUTOFF_HZ
     fir_mode: str = "causal"  # "causal" (as on the device, delay M/2) or "zero_phase"
+    fir_gyro: bool = False  # True: low-pass the gyroscope too (not in the thesis, §4.5.1)
     # gaps and (re)initialisation
     max_gap_s: float = 1.0  # longer jumps in time/sample index restart the filter
     bridge_drops: bool = True  # online: hold the gyro rate over shorter drops (see Fuser._estimate)
@@ -87,6 +96,8 @@ class FuseParams:
             raise ConfigError(f"unknown fuse method {self.method!r}: use one of {', '.join(METHODS)}")
         if self.offline and self.method != "vqf":
             raise ConfigError(f"--offline is available for --method vqf only (got {self.method})")
+        if self.kalman_tilt not in KALMAN_TILTS:
+            raise ConfigError(f"Kalman tilt form {self.kalman_tilt!r} is not one of {', '.join(KALMAN_TILTS)}")
         if self.fir_mode not in F.MODES:
             raise ConfigError(f"FIR mode {self.fir_mode!r} is not one of {', '.join(F.MODES)}")
         # messages name the `headmon fuse` options (the library field in parentheses where
@@ -185,7 +196,9 @@ def _make_estimator(p: FuseParams, ts):
         return VqfEstimator(ts, p.use_mag, p.vqf_kwargs())
     if p.method == "complementary":
         return ComplementaryEstimator(ts, p.use_mag, p.comp_tau_acc_s, p.comp_tau_mag_s)
-    return KalmanEstimator(ts, p.use_mag, p.kalman_noise)
+    # schemas/kalman.md: the FIR of §4.5.1 (causal, as on the device) on accelerometer and magnetometer
+    taps = F.kaiser_taps(p.fir_order, p.fir_beta, p.fir_cutoff_hz, 1.0 / ts)
+    return KalmanEstimator(ts, p.use_mag, p.kalman_noise, taps=taps, tilt=p.kalman_tilt)
 
 
 def _cat(parts, width, dtype=float):
@@ -232,6 +245,7 @@ class Fuser:
         self._bias_carry = np.zeros(3)
         self._fir_pending_t = np.empty(0, np.int64)
         self._fir_pending_i = np.empty(0, np.int64)
+        self._fir_pending_g = np.empty((0, 3))  # the unfiltered gyro rows, when not fir_gyro
         # offline buffers
         self._buf = None
         self._ctx = None
@@ -360,7 +374,11 @@ class Fuser:
         k = len(y)
         t, i = self._fir_pending_t[:k], self._fir_pending_i[:k]
         self._fir_pending_t, self._fir_pending_i = self._fir_pending_t[k:], self._fir_pending_i[k:]
-        return {"log_time": t, "sample_index": i, "accel": y[:, 0:3], "gyro": y[:, 3:6], "mag": y[:, 6:9]}
+        if self.p.fir_gyro:
+            return {"log_time": t, "sample_index": i, "accel": y[:, 0:3], "gyro": y[:, 3:6], "mag": y[:, 6:9]}
+        # the gyro of each row is its own sample's, as the device keeps it (no delay, no filter)
+        g, self._fir_pending_g = self._fir_pending_g[:k], self._fir_pending_g[k:]
+        return {"log_time": t, "sample_index": i, "accel": y[:, 0:3], "gyro": g, "mag": y[:, 3:6]}
 
     def _fir_step(self, t, idx, gyr, acc, mg, restart):
         parts = []
@@ -372,7 +390,11 @@ class Fuser:
         self._fir_pending_t = np.concatenate([self._fir_pending_t, t])
         self._fir_pending_i = np.concatenate([self._fir_pending_i, idx if idx is not None else np.full(len(t), -1)])
         m = mg if mg is not None else np.zeros_like(acc)
-        y = self._fir.update(np.concatenate([acc, gyr, m], axis=1))
+        if self.p.fir_gyro:
+            y = self._fir.update(np.concatenate([acc, gyr, m], axis=1))
+        else:
+            self._fir_pending_g = np.concatenate([self._fir_pending_g, np.asarray(gyr, float)])
+            y = self._fir.update(np.concatenate([acc, m], axis=1))
         if len(y):
             parts.append(self._fir_rows(y))
         return _merge(parts)
@@ -393,11 +415,12 @@ class Fuser:
         return (k < self._init_samples).view(np.uint8) * np.uint8(FLAG_INIT)
 
     def _online_step(self, t, idx, gyr, acc, mg, valid, restart):
-        """VQF: process at once. Complementary/Kalman start from the initial alignment of the
-        first ``init_s`` seconds (eqs. 11-16), so after a (re)start their rows are held back
+        """VQF and Kalman (schemas/kalman.md: it starts from its first sample, as on the device):
+        process at once. Complementary starts from the initial alignment of the first
+        ``init_s`` seconds (``headmon.fuse.align``, eqs. 12-16), so after a (re)start its rows are held back
         until that window is complete (or the segment ends): the result never depends on how
         the stream was cut into batches."""
-        if isinstance(self._est, VqfEstimator):
+        if isinstance(self._est, SELF_STARTING):
             return self._online_process(t, idx, gyr, acc, mg, valid, restart)
         parts = []
         if restart:
@@ -425,7 +448,7 @@ class Fuser:
             self._est.reset()
             self._q_hold = np.full(4, np.nan)
             self._b_hold = np.zeros(3)
-            if not isinstance(self._est, VqfEstimator):  # VQF initialises itself from the first samples
+            if not isinstance(self._est, SELF_STARTING):
                 q0 = self._initial_q(gyr, acc, mg, valid)
                 if q0 is not None:
                     self._est.set_initial(q0)
