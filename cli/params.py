@@ -23,6 +23,7 @@ import functools
 import click
 
 from headmon.cli.common import FloatRange
+from headmon.errors import HeadmonError
 from headmon.params import nested_fields, option_name, user_fields
 
 
@@ -38,6 +39,10 @@ def _key(path) -> str:
     return "_param__" + "__".join(path)
 
 
+def _kind(f):
+    return f.metadata.get("kind", type(f.default))
+
+
 def _click_type(f):
     md = f.metadata
     r = md["range"]
@@ -45,22 +50,42 @@ def _click_type(f):
     bounds = dict(min=lo, max=r.get("at_most"), min_open="above" in r)
     if md["choices"] is not None:
         return click.Choice(md["choices"])
-    if isinstance(f.default, bool):
-        return None
-    if isinstance(f.default, int):
+    if md.get("parse") is not None or _kind(f) is str:
+        return click.STRING
+    if _kind(f) is int:
         return click.IntRange(**bounds)
     return FloatRange(**bounds)
+
+
+def _parser(parse):
+    """A click callback that turns the option's text into the field's value with the library's
+    ``parse`` (a message it raises becomes click's 'Invalid value for --x: ...')."""
+    def callback(ctx, param, value):
+        if value is None:
+            return None
+        try:
+            return parse(value)
+        except (HeadmonError, ValueError) as e:
+            raise click.BadParameter(str(e), ctx, param) from None
+    return callback
 
 
 def _option(path, f):
     md = f.metadata
     name = option_name(f)
     help_text = md["help"] + (f" Unit: {md['unit']}." if md["unit"] else "")
-    if isinstance(f.default, bool):
+    if _kind(f) is bool:
         decl = [name] if not f.default else [f"{name}/--no-{name[2:]}"]
         return click.option(*decl, _key(path), is_flag=True, default=f.default, help=help_text,
-                            show_default=f.default)
-    return click.option(name, _key(path), type=_click_type(f), default=f.default, show_default=True, help=help_text)
+                            show_default=bool(f.default))
+    extra = {}
+    if md.get("metavar"):
+        extra["metavar"] = md["metavar"]
+    if md.get("parse") is not None:
+        extra["callback"] = _parser(md["parse"])
+    # a None default means "decided later" (the help says by what): nothing to show
+    return click.option(name, _key(path), type=_click_type(f), default=f.default, show_default=f.default is not None,
+                        help=help_text, **extra)
 
 
 def build(base, values: dict, prefix=()):

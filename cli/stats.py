@@ -5,11 +5,9 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import FloatRange, OutputOption, echo, output_option, positive
-
+from headmon.cli.common import OutputOption, echo, output_option
+from headmon.cli.params import param_options
 from headmon.stats.core import StatsParams
-
-D = StatsParams()  # the defaults live in the dataclass only
 
 
 @click.command()
@@ -21,28 +19,11 @@ D = StatsParams()  # the defaults live in the dataclass only
 @click.option("--spectra", "spectra_out", cls=OutputOption, type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="Also write the Welch spectra (scope, signal, freq_hz, psd; long format) to this "
                                  "Parquet file. Default: not written.")
-@click.option("--min-duration", "min_duration_s", type=FloatRange(min=0), default=D.min_duration_s,
-              show_default=True, help="Shortest scope with statistics, s; a shorter one gets NaN and a note.")
-@click.option("--segment", "segment_s", type=positive(), default=D.segment_s,
-              show_default=True, help="Welch segment length, s (frequency resolution 1/segment).")
-@click.option("--fit-low", "fit_low_hz", type=positive(), default=D.fit_low_hz,
-              show_default=True, help="Lowest frequency of the two-power-law fit, Hz.")
-@click.option("--fit-high", "fit_high_hz", type=positive(), default=D.fit_high_hz,
-              show_default=True, help="Highest frequency of the two-power-law fit, Hz (at most the Nyquist frequency).")
-@click.option("--turn-threshold", "turn_threshold_dps", type=positive(),
-              default=D.turn_threshold_dps, show_default=True,
-              help="Peak yaw rate a head turn must reach, deg/s.")
-@click.option("--turn-min-amplitude", "turn_min_amplitude_deg", type=FloatRange(min=0),
-              default=D.turn_min_amplitude_deg, show_default=True,
-              help="Smallest head-turn angle counted, deg.")
-@click.option("--envelope-cutoff", "envelope_cutoff_hz", type=positive(),
-              default=D.envelope_cutoff_hz, show_default=True,
-              help="Low-pass cutoff of the envelope (rectified signal), Hz.")
 @click.option("--recording", default=None, help="Recording id in every row. Default: the input file name up to its "
                                                  "first dot.")
 @click.option("--session", default=None, help="Session id in every row (e.g. pre, post). Default: empty.")
-def stats(input, output, activities, spectra_out, min_duration_s, segment_s, fit_low_hz, fit_high_hz,
-          turn_threshold_dps, turn_min_amplitude_deg, envelope_cutoff_hz, recording, session):
+@param_options(StatsParams)
+def stats(input, output, activities, spectra_out, recording, session, params):
     """FUSED.mcap [--activities ACTIVITIES.parquet] -> STATS.parquet: head-motion statistics per
     activity after Carriot, Jamali, Chacron & Cullen 2014 (J Neurosci 34:8347).
 
@@ -61,9 +42,6 @@ def stats(input, output, activities, spectra_out, min_duration_s, segment_s, fit
 
     from headmon.stats.files import stats_file
 
-    params = StatsParams(min_duration_s=min_duration_s, segment_s=segment_s, fit_low_hz=fit_low_hz,
-                         fit_high_hz=fit_high_hz, turn_threshold_dps=turn_threshold_dps,
-                         turn_min_amplitude_deg=turn_min_amplitude_deg, envelope_cutoff_hz=envelope_cutoff_hz)
     command = "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon stats"
     s = stats_file(input, output, activities=activities, spectra_out=spectra_out, params=params,
                    recording=recording, session=session, command=command)

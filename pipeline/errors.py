@@ -50,4 +50,6 @@ def check_number(name, value, *, above=None, at_least=None, at_most=None, unit="
         low = f"> {above:g}" if above is not None else f">= {at_least:g}" if at_least is not None else None
         high = f"<= {at_most:g}" if at_most is not None else None
         bound = " and ".join(b for b in (low, high) if b) or "a finite number"
+        if above == 0 and high is None:
+            bound = "a positive number" + (" of" if unit else "")
         raise ConfigError(f"{name} must be {bound}{' ' + unit if unit else ''} (got {value!r}){hint}")

@@ -29,15 +29,22 @@ import dataclasses
 from headmon.errors import ConfigError, check_number
 
 
-def param(default, help, *, unit="", range=None, choices=None, option=None):
+def param(default, help, *, unit="", range=None, choices=None, option=None, kind=None, metavar=None, parse=None):
     """A dataclass field a user may set: ``help`` (one sentence or two, without the unit),
     ``unit`` (e.g. ``"s"``, ``"m/s"``; shown after the help), ``range`` the keywords of
     :func:`headmon.errors.check_number` (``above``, ``at_least``, ``at_most``), ``choices`` a
     tuple of allowed strings, ``option`` the command-line name (default: ``--`` and the field
-    name with dashes)."""
+    name with dashes; for a boolean that defaults to true, ``--x`` gives ``--x/--no-x``).
+
+    ``kind`` (``int``, ``float``, ``str``, ``bool``) is the value's type where the default
+    (None) does not tell; ``metavar`` the option's placeholder; ``parse`` a library function
+    that turns the option's text into the field's value (e.g. an ISO time into ns), raising
+    :class:`headmon.errors.HeadmonError` or ValueError with a message for text it cannot read."""
+    if kind is None and default is not None:
+        kind = type(default)
     return dataclasses.field(default=default, metadata={
         "help": help, "unit": unit, "range": dict(range or {}), "choices": tuple(choices) if choices else None,
-        "option": option})
+        "option": option, "kind": kind, "metavar": metavar, "parse": parse})
 
 
 def option_name(f: dataclasses.Field) -> str:
@@ -67,17 +74,18 @@ def check(obj) -> None:
     for f in user_fields(obj):
         v = getattr(obj, f.name)
         md = f.metadata
+        kind = md.get("kind", type(f.default))
         if v is None and _optional(f):
             continue
         if md["choices"] is not None:
             if v not in md["choices"]:
                 raise ConfigError(f"{option_name(f)} must be one of {', '.join(md['choices'])} (got {v!r})")
-        elif isinstance(f.default, bool):
+        elif kind is bool:
             if not isinstance(v, bool):
                 raise ConfigError(f"{option_name(f)} must be true or false (got {v!r})")
-        elif isinstance(f.default, int):
+        elif kind is int:
             if isinstance(v, bool) or not isinstance(v, int):
                 raise ConfigError(f"{option_name(f)} must be a whole number (got {v!r})")
             check_number(option_name(f), v, unit=md["unit"], **md["range"])
-        elif isinstance(f.default, float) or md["range"]:
+        elif kind is float or md["range"]:
             check_number(option_name(f), v, unit=md["unit"], **md["range"])

@@ -49,3 +49,55 @@ def run_main(capsys):
         out, err = capsys.readouterr()
         return code, out, err
     return run
+
+
+def _without_provenance(v):
+    """``v`` (JSON-like) with every "provenance" entry left out, at any depth: the command line
+    and the time of the run differ between two runs, nothing else may."""
+    if isinstance(v, dict):
+        return {k: _without_provenance(x) for k, x in v.items() if k != "provenance"}
+    if isinstance(v, list):
+        return [_without_provenance(x) for x in v]
+    return v
+
+
+def assert_same_output(a, b):
+    """Two files a stage wrote (MCAP, Parquet or JSON) hold the same data and metadata apart from
+    provenance (the command line): the check behind "the command with no options is the library
+    call with default parameters"."""
+    import json
+
+    import numpy as np
+
+    a, b = Path(a), Path(b)
+    if a.suffix == ".parquet":
+        import pyarrow.parquet as pq
+        ta, tb = pq.read_table(a), pq.read_table(b)
+        assert ta.schema.names == tb.schema.names
+        for name in ta.schema.names:   # column by column: NaN (no value) equals NaN here
+            ca, cb = ta.column(name).to_pylist(), tb.column(name).to_pylist()
+            assert len(ca) == len(cb) and all(x == y or (x != x and y != y) for x, y in zip(ca, cb)), name
+        ma, mb = (dict(t.schema.metadata or {}) for t in (ta, tb))
+        assert ma.keys() == mb.keys()
+        for k in ma:
+            if k == b"headmon":
+                assert _without_provenance(json.loads(ma[k])) == _without_provenance(json.loads(mb[k]))
+            else:
+                assert ma[k] == mb[k], k
+    elif a.suffix == ".json":
+        assert _without_provenance(json.loads(a.read_text())) == _without_provenance(json.loads(b.read_text()))
+    else:
+        from headmon.mcapio import StageFile
+        fa, fb = StageFile(a), StageFile(b)
+        assert set(fa.topics) == set(fb.topics)
+        for topic in fa.topics:
+            ra, rb = fa.read(topic), fb.read(topic)
+            assert set(ra) == set(rb), topic
+            for k in ra:
+                assert np.array_equal(ra[k], rb[k]), (topic, k)
+        assert _without_provenance(fa.metadata) == _without_provenance(fb.metadata)
+
+
+@pytest.fixture(scope="session")
+def same_output():
+    return assert_same_output

@@ -54,6 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from headmon.errors import ConfigError, check_number
+from headmon.params import check, param
 from headmon.stats.accumulate import LogHistogram, Moments
 from headmon.stats.spectrum import Welch, fit_two_power_laws
 
@@ -86,7 +87,9 @@ SPECTRA_UNITS = {"recording": None, "device": None, "session": None, "scope": No
 
 @dataclass(frozen=True)
 class StatsParams:
-    """Parameters of :class:`StatsAccumulator`. Units are in the names.
+    """Parameters of :class:`StatsAccumulator`, the one place their defaults live (``headmon
+    stats``'s options are generated from the :func:`headmon.params.param` fields). Units are
+    in the names; why each default is what it is:
 
     min_duration_s: a scope with less valid data gets NaN statistics and a note (default 10 s).
     segment_s: Welch segment length, s (default 5.12: 512 samples at 100 Hz, 0.2 Hz
@@ -104,29 +107,32 @@ class StatsParams:
     quantile_rel: relative bin width of the percentile histograms (default 0.002).
     """
 
-    min_duration_s: float = 10.0
-    segment_s: float = 5.12
-    fit_low_hz: float = 0.5
-    fit_high_hz: float = 25.0
+    min_duration_s: float = param(10.0, "Shortest scope with statistics; a shorter one gets NaN and a note.",
+                                  unit="s", range={"at_least": 0}, option="--min-duration")
+    segment_s: float = param(5.12, "Welch segment length (frequency resolution 1/segment).", unit="s",
+                             range={"above": 0}, option="--segment")
+    fit_low_hz: float = param(0.5, "Lowest frequency of the two-power-law fit.", unit="Hz", range={"above": 0},
+                              option="--fit-low")
+    fit_high_hz: float = param(25.0, "Highest frequency of the two-power-law fit (at most the Nyquist frequency).",
+                               unit="Hz", range={"above": 0}, option="--fit-high")
     fit_bins_per_decade: int = 20
-    turn_threshold_dps: float = 40.0
-    turn_end_dps: float = 10.0
-    turn_min_amplitude_deg: float = 10.0
-    envelope_cutoff_hz: float = 1.0
+    turn_threshold_dps: float = param(40.0, "Peak yaw rate a head turn must reach.", unit="deg/s",
+                                      range={"above": 0}, option="--turn-threshold")
+    turn_end_dps: float = param(10.0, "A head turn lasts while the yaw rate keeps its sign above this (at most "
+                                      "--turn-threshold).", unit="deg/s", range={"at_least": 0}, option="--turn-end")
+    turn_min_amplitude_deg: float = param(10.0, "Smallest head-turn angle counted.", unit="deg",
+                                          range={"at_least": 0}, option="--turn-min-amplitude")
+    envelope_cutoff_hz: float = param(1.0, "Low-pass cutoff of the envelope (rectified signal).", unit="Hz",
+                                      range={"above": 0}, option="--envelope-cutoff")
     quantile_rel: float = 0.002
 
     def __post_init__(self):
-        check_number("--min-duration", self.min_duration_s, at_least=0, unit="s")
-        check_number("--segment", self.segment_s, above=0, unit="s")
-        check_number("--fit-low", self.fit_low_hz, above=0, unit="Hz")
+        check(self)   # the ranges of the option fields; then what relates two of them
         check_number("--fit-high", self.fit_high_hz, above=self.fit_low_hz, unit="Hz",
                      hint=" (above --fit-low)")
         check_number("fit_bins_per_decade", self.fit_bins_per_decade, at_least=2)
-        check_number("--turn-threshold", self.turn_threshold_dps, above=0, unit="deg/s")
         check_number("--turn-end", self.turn_end_dps, at_least=0, at_most=self.turn_threshold_dps, unit="deg/s",
                      hint=" (at most --turn-threshold)")
-        check_number("--turn-min-amplitude", self.turn_min_amplitude_deg, at_least=0, unit="deg")
-        check_number("--envelope-cutoff", self.envelope_cutoff_hz, above=0, unit="Hz")
         check_number("quantile_rel", self.quantile_rel, above=0, at_most=0.1)
 
     def to_dict(self) -> dict:
