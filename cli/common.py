@@ -184,11 +184,6 @@ def guard_command(cmd: click.Command) -> click.Command:
     return cmd
 
 
-def strict_option(f):
-    return click.option("--strict", is_flag=True,
-                        help="Fail (exit 1) on the first corrupt frame or block instead of skipping and counting it.")(f)
-
-
 def seed_option(f):
     return click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")(f)
 

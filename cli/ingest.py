@@ -6,57 +6,25 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import echo, output_option, positive, progress, strict_option
+from headmon.cli.common import echo, output_option, positive, progress
+from headmon.cli.params import param_options
 from headmon.errors import InputError
-
-FORMATS = ("auto", "sdlog", "serial", "csv", "image", "thesis")
+from headmon.ingest.core import IngestParams
 
 
 @click.command()
 @click.argument("sources", nargs=-1, type=click.Path(path_type=Path))
 @output_option("Output MCAP file (raw.mcap): /imu, /imu_raw, /events, device and link statistics.",
                formats=("mcap",))
-@click.option("--format", "fmt", type=click.Choice(FORMATS), default="auto", show_default=True,
-              help="Source format; auto detects SD logs (HMLOG header), directories of them, card images, "
-                   "CSV and serial captures. thesis: the 2012 device's orientation stream (Appendix C).")
-@strict_option
-@click.option("--start-time", "start_time", default=None, metavar="TIME",
-              help="Unix time of sample index 0 (device) or of time 0 (CSV): ISO 8601 (UTC if no zone) or "
-                   "integer ns. Default: the SD header's time, the capture's TIME_SYNC_REPLY, else the "
-                   "Unix epoch 1970-01-01T00:00:00Z.")
-@click.option("--session", "session_id", type=int, default=None,
-              help="SD session id to ingest when logs of several sessions are given. Default: the only one.")
-@click.option("--columns", default=None, metavar="MAP",
-              help="CSV column mapping FIELD=COLUMN[@UNIT],... with FIELD time, accel, gyro, mag (three "
-                   "columns joined by ';') or accel_x..mag_z; a leading '-' negates a column "
-                   "(accel=ax;ay;-az@g). Default: x-io style names with units.")
-@click.option("--rate", "rate_hz", type=positive(), default=None,
-              help="CSV: sample rate in Hz when the time column counts samples (unit 'samples'); --format "
-                   "thesis: the stream's frame rate [default: 100].")
-@click.option("--device-id", "device_id", default=None, metavar="ID",
-              help="The device's id, for any source (a CSV's default is csv:FILENAME), so a calibration fitted "
-                   "on this device's files applies to its other recordings.")
-@click.option("--where", "where", default=None, metavar="COLUMN=VALUE",
-              help="CSV: only the rows with COLUMN=VALUE (one sensor of a file that holds several, e.g. side=left).")
 @click.option("--split-by", "split_by", default=None, metavar="COLUMN",
               help="CSV: one MCAP per value of COLUMN; -o must contain {value} (e.g. -o ear_{value}.mcap).")
-@click.option("--mount", default=None, metavar="SPEC",
-              help="Fixed rotation sensor -> head frame (FLU) applied to /imu: a preset (ear-pa-ml-si, frd, rfu, "
-                   "flu), axes (x,-y,-z), 9 matrix numbers or a quaternion w,x,y,z. Recorded in the metadata.")
-@click.option("--trust-units", is_flag=True,
-              help="Keep the units the file claims even when the data do not look like them (warn instead of "
-                   "refusing).")
 @click.option("--port", default=None, metavar="DEV",
               help="Record a live device on this serial port (e.g. /dev/ttyUSB0) instead of reading files.")
 @click.option("--baud", type=int, default=115200, show_default=True, help="Live port: baud rate, bit/s.")
 @click.option("--duration", "duration_s", type=positive(), default=None,
               help="Live port: stop after this many seconds. Default: until Ctrl-C or SIGTERM.")
-@click.option("--no-raw", is_flag=True, help="Do not write /imu_raw (the int16 counts).")
-@click.option("--window", "reorder_window", type=click.IntRange(min=0), default=256,
-              show_default=True,
-              help="Samples a late sample may trail the newest one and still be sorted in.")
-def ingest(sources, output, fmt, strict, start_time, session_id, columns, rate_hz, device_id, where, split_by, mount,
-           trust_units, port, baud, duration_s, no_raw, reorder_window):
+@param_options(IngestParams)
+def ingest(sources, output, split_by, port, baud, duration_s, params):
     """SD logs / card image / serial capture / CSV / live port -> raw.mcap
 
     Gaps stay visible (never filled); corrupt frames and blocks are skipped and counted
@@ -73,12 +41,7 @@ def ingest(sources, output, fmt, strict, start_time, session_id, columns, rate_h
       headmon ingest dizzyfix.bin --format thesis --rate 100 -o orientation.mcap
       headmon ingest --port /dev/ttyUSB0 --duration 60 -o raw.mcap
     """
-    from headmon.ingest.core import IngestParams, parse_time
-    if where is not None:
-        col, eq, val = where.partition("=")
-        if not eq or not col.strip():
-            raise click.BadParameter(f"'{where}' is not COLUMN=VALUE (e.g. side=left)", param_hint="'--where'")
-        where = (col.strip(), val.strip())
+    where = params.where
     if split_by is not None and where is not None:
         raise click.UsageError("give --where (one sensor) or --split-by (one file per sensor), not both")
     if split_by is not None and "{value}" not in output.name:
@@ -86,10 +49,6 @@ def ingest(sources, output, fmt, strict, start_time, session_id, columns, rate_h
                                  f"(e.g. -o {output.stem}_{{value}}{output.suffix or '.mcap'})", param_hint="'-o'")
     if split_by is None and "{value}" in output.name:
         raise click.BadParameter("{value} in the output is for --split-by COLUMN", param_hint="'-o'")
-    params = IngestParams(format=fmt, strict=strict, start_time_ns=parse_time(start_time), session_id=session_id,
-                          columns=columns, csv_rate_hz=rate_hz, write_raw=not no_raw,
-                          reorder_window=reorder_window, device_id=device_id, where=where, trust_units=trust_units,
-                          mount=mount)
     command = None  # provenance records the process's command line
     if port:
         if sources:

@@ -66,7 +66,10 @@ def _parser(parse):
         try:
             return parse(value)
         except (HeadmonError, ValueError) as e:
-            raise click.BadParameter(str(e), ctx, param) from None
+            msg = str(e)
+            for name in param.opts:   # click names the option already
+                msg = msg.removeprefix(f"{name}: ")
+            raise click.BadParameter(msg, ctx, param) from None
     return callback
 
 

@@ -90,7 +90,10 @@ def assert_same_output(a, b):
         from headmon.mcapio import StageFile
         fa, fb = StageFile(a), StageFile(b)
         assert set(fa.topics) == set(fb.topics)
-        for topic in fa.topics:
+        for topic, (schema, _) in fa.topics.items():
+            if schema.endswith("/Event"):   # variable-length messages
+                assert fa.events(topic) == fb.events(topic), topic
+                continue
             ra, rb = fa.read(topic), fb.read(topic)
             assert set(ra) == set(rb), topic
             for k in ra:

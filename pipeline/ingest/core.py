@@ -37,9 +37,10 @@ from pathlib import Path
 import numpy as np
 
 from headmon.device import DEFAULT_DESCRIPTOR, DeviceDescriptor, counts_to_si
-from headmon.errors import InputError
+from headmon.errors import ConfigError, InputError
 from headmon.ingest import csvin, sdcard, serialcap
 from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
+from headmon.params import check, param
 from headmon.sdlog import HEADER_SIZE as SD_HEADER_SIZE
 
 FORMATS = ("auto", "sdlog", "serial", "csv", "image", "thesis")
@@ -49,49 +50,6 @@ SUPPORTED_TEXT = ("SD-card log files (start with the HMLOG header; --format sdlo
                   "'Time (s)', 'Accelerometer X (g)' (--format csv), or a live port (--port DEV)")
 DETECT_BYTES = 1 << 20
 EMIT_BATCH = 1 << 16   # samples converted and written per StageWriter.write call
-
-
-@dataclass(frozen=True)
-class IngestParams:
-    """What ``headmon ingest`` does with its sources (every field has the CLI option's default).
-
-    format: ``auto`` detects; else one of ``sdlog``, ``serial``, ``csv``, ``image``.
-    strict: any corrupt byte (bad block, truncated block, CRC failure, skipped bytes,
-        unknown packet, malformed payload) raises :class:`CorruptInput` with the file and
-        byte offset of the first problem, instead of being skipped and counted.
-    start_time_ns: Unix time (ns) of sample index 0 (device sources) or of time 0 (CSV).
-        None: the SD header's time, the capture's TIME_SYNC_REPLY, else the epoch (0).
-    session_id: which session when SD logs of several sessions are given.
-    blocks_per_chunk: SD blocks decoded per step (65536 = 32 MiB, 1.77 M samples); bounds memory.
-    reorder_window: samples a late sample may trail the newest one and still be sorted in.
-    max_events_per_kind: bound of /events per kind (a bad day-long link would give millions).
-    columns, csv_rate_hz: CSV column mapping and sample rate (see :mod:`headmon.ingest.csvin`);
-        the rate is also the time base of ``--format thesis`` (default 100 Hz).
-    write_raw: also write /imu_raw (device sources).
-    device_id: the device's id for every source (a CSV's default is ``csv:FILENAME``), so that
-        a calibration fitted on one device's files applies to its other recordings.
-    where: ``(column, value)``: a CSV's rows of one sensor when the file holds several.
-    trust_units: the unit plausibility checks (:mod:`headmon.ingest.plausible`) warn instead
-        of refusing.
-    mount: ``--mount`` spec, the rotation sensor -> FLU applied to /imu (:mod:`headmon.ingest.mount`).
-    """
-
-    format: str = "auto"
-    strict: bool = False
-    start_time_ns: int | None = None
-    session_id: int | None = None
-    blocks_per_chunk: int = 8192
-    reorder_window: int = 256
-    max_events_per_kind: int = 1000
-    columns: str | None = None
-    csv_rate_hz: float | None = None
-    write_raw: bool = True
-    csv_block_bytes: int = 16 << 20
-    device_id: str | None = None
-    where: tuple | None = None
-    trust_units: bool = False
-    mount: str | None = None
-    check_units: bool = True   # False for the live port (a recording in progress is never refused)
 
 
 def parse_time(text) -> int:
@@ -115,6 +73,82 @@ def parse_time(text) -> int:
         d = d.replace(tzinfo=_dt.timezone.utc)
     delta = d - _dt.datetime(1970, 1, 1, tzinfo=_dt.timezone.utc)
     return (delta.days * 86400 + delta.seconds) * 10**9 + delta.microseconds * 1000
+
+
+def parse_where(text):
+    """``COLUMN=VALUE`` (``--where``) as ``(column, value)``."""
+    if text is None or isinstance(text, tuple):
+        return text
+    col, eq, val = str(text).partition("=")
+    if not eq or not col.strip():
+        raise ConfigError(f"'{text}' is not COLUMN=VALUE (e.g. side=left)")
+    return col.strip(), val.strip()
+
+
+@dataclass(frozen=True)
+class IngestParams:
+    """What ``headmon ingest`` does with its sources: the one place its defaults live (the
+    command's options are generated from the :func:`headmon.params.param` fields).
+
+    format: ``auto`` detects; else one of ``sdlog``, ``serial``, ``csv``, ``image``.
+    strict: any corrupt byte (bad block, truncated block, CRC failure, skipped bytes,
+        unknown packet, malformed payload) raises :class:`CorruptInput` with the file and
+        byte offset of the first problem, instead of being skipped and counted.
+    start_time_ns: Unix time (ns) of sample index 0 (device sources) or of time 0 (CSV).
+        None: the SD header's time, the capture's TIME_SYNC_REPLY, else the epoch (0).
+    session_id: which session when SD logs of several sessions are given.
+    blocks_per_chunk: SD blocks decoded per step (65536 = 32 MiB, 1.77 M samples); bounds memory.
+    reorder_window: samples a late sample may trail the newest one and still be sorted in.
+    max_events_per_kind: bound of /events per kind (a bad day-long link would give millions).
+    columns, csv_rate_hz: CSV column mapping and sample rate (see :mod:`headmon.ingest.csvin`);
+        the rate is also the time base of ``--format thesis`` (default 100 Hz).
+    write_raw: also write /imu_raw (device sources).
+    device_id: the device's id for every source (a CSV's default is ``csv:FILENAME``), so that
+        a calibration fitted on one device's files applies to its other recordings.
+    where: ``(column, value)``: a CSV's rows of one sensor when the file holds several.
+    trust_units: the unit plausibility checks (:mod:`headmon.ingest.plausible`) warn instead
+        of refusing.
+    mount: ``--mount`` spec, the rotation sensor -> FLU applied to /imu (:mod:`headmon.ingest.mount`).
+    """
+
+    format: str = param("auto", "Source format; auto detects SD logs (HMLOG header), directories of them, card "
+                                "images, CSV and serial captures. thesis: the 2012 device's orientation stream "
+                                "(Appendix C).", choices=FORMATS)
+    strict: bool = param(False, "Fail (exit 1) on the first corrupt frame or block instead of skipping and "
+                                "counting it.")
+    start_time_ns: int | None = param(None, "Unix time of sample index 0 (device) or of time 0 (CSV): ISO 8601 "
+                                            "(UTC if no zone) or integer ns. Default: the SD header's time, the "
+                                            "capture's TIME_SYNC_REPLY, else the Unix epoch 1970-01-01T00:00:00Z.",
+                                      kind=int, option="--start-time", metavar="TIME", parse=parse_time)
+    session_id: int | None = param(None, "SD session id to ingest when logs of several sessions are given. "
+                                         "Default: the only one.", kind=int, option="--session")
+    blocks_per_chunk: int = 8192
+    reorder_window: int = param(256, "Samples a late sample may trail the newest one and still be sorted in.",
+                                range={"at_least": 0}, option="--window")
+    max_events_per_kind: int = 1000
+    columns: str | None = param(None, "CSV column mapping FIELD=COLUMN[@UNIT],... with FIELD time, accel, gyro, "
+                                      "mag (three columns joined by ';') or accel_x..mag_z; a leading '-' negates "
+                                      "a column (accel=ax;ay;-az@g). Default: x-io style names with units.",
+                                kind=str, metavar="MAP")
+    csv_rate_hz: float | None = param(None, "CSV: sample rate when the time column counts samples (unit "
+                                            "'samples'); --format thesis: the stream's frame rate [default: 100].",
+                                      unit="Hz", range={"above": 0}, kind=float, option="--rate")
+    write_raw: bool = param(True, "Write /imu_raw (the int16 counts); --no-raw leaves it out.", option="--raw")
+    csv_block_bytes: int = 16 << 20
+    device_id: str | None = param(None, "The device's id, for any source (a CSV's default is csv:FILENAME), so a "
+                                        "calibration fitted on this device's files applies to its other "
+                                        "recordings.", kind=str, metavar="ID")
+    where: tuple | None = param(None, "CSV: only the rows with COLUMN=VALUE (one sensor of a file that holds "
+                                      "several, e.g. side=left).", metavar="COLUMN=VALUE", parse=parse_where)
+    trust_units: bool = param(False, "Keep the units the file claims even when the data do not look like them "
+                                     "(warn instead of refusing).")
+    mount: str | None = param(None, "Fixed rotation sensor -> head frame (FLU) applied to /imu: a preset "
+                                    "(ear-pa-ml-si, frd, rfu, flu), axes (x,-y,-z), 9 matrix numbers or a "
+                                    "quaternion w,x,y,z. Recorded in the metadata.", kind=str, metavar="SPEC")
+    check_units: bool = True   # False for the live port (a recording in progress is never refused)
+
+    def __post_init__(self):
+        check(self)
 
 
 # --- format detection ------------------------------------------------------------------------
