@@ -6,27 +6,14 @@ from pathlib import Path
 
 import click
 
+from headmon.classify.features import FeatureParams
 from headmon.cli.common import FloatRange, echo, output_option, seed_option, table_output
+from headmon.cli.params import param_options
 from headmon.errors import ConfigError, HeadmonError
 
 
 def _split(s):
     return [x.strip() for x in s.split(",") if x.strip()] if s else None
-
-
-def _params(window, hop, base=None):
-    from dataclasses import replace
-
-    from headmon.classify.features import FeatureParams
-
-    p = base or FeatureParams()
-    if window is not None:
-        p = replace(p, window_s=window)
-    if hop is not None:
-        p = replace(p, hop_s=hop)
-    if p.window_s <= 0 or p.hop <= 0:
-        raise ConfigError("--window and --hop must be positive (seconds)")
-    return p
 
 
 def _dataset(sessions, labels, params, subject=None):
@@ -88,9 +75,6 @@ _common_train = [
                       "jerk_rms where used (window level), none (event level)."),
     click.option("--naive-bayes", is_flag=True, help="Diagonal covariances (naive Bayes, eq. 22) instead of full (eq. 23)."),
     click.option("--only", default=None, help="Comma-separated classes to keep (e.g. walk,run); other windows are ignored."),
-    click.option("--window", type=float, default=None,
-                 help="Evidence window length in s [default: 2.0, the thesis's evidence windows]."),
-    click.option("--hop", type=float, default=None, help="Window start-to-start distance in s [default: = --window]."),
     click.option("--min-purity", type=FloatRange(0.0, 1.0), default=0.8, show_default=True,
                  help="Use only windows whose majority label covers at least this fraction of samples."),
     click.option("--subject", default=None, help="Subject name for every input (default: from the labels)."),
@@ -145,9 +129,10 @@ def _only(ds, only):
               help="Smallest class spread per feature (window-level models; see DEFAULT_MIN_SD), so that a model "
                    "trained on clean simulated data accepts real recordings; none: the plain sample covariances.")
 @seed_option
+@param_options(FeatureParams)
 @_handle
-def train(sessions, output, labels, level, feature_names, log_features, naive_bayes, only, window, hop, min_purity,
-          subject, unsupervised, n_classes, name_windows, priors, min_sd, seed):
+def train(sessions, output, labels, level, feature_names, log_features, naive_bayes, only, min_purity,
+          subject, unsupervised, n_classes, name_windows, priors, min_sd, seed, params):
     """SESSIONS -> model.json: train a Gaussian activity model.
 
     SESSIONS are simulator session folders (truth.parquet with label/subject), fused MCAPs
@@ -164,7 +149,6 @@ def train(sessions, output, labels, level, feature_names, log_features, naive_ba
     feats, logf = _split(feature_names), _split(log_features)
     _check_features(feats, level, "--features")
     _check_features(logf, level, "--log-features")
-    params = _params(window, hop)
     ds = _only(_dataset(sessions, labels, params, subject), _split(only))
     cov = "diag" if naive_bayes else "full"
     if unsupervised:
@@ -194,12 +178,11 @@ def train(sessions, output, labels, level, feature_names, log_features, naive_ba
                "header).", formats=("parquet", "csv"))
 @click.option("--features", "features_csv", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="Classify this CSV (column window + the model's features, one row per event) instead of FUSED.")
-@click.option("--window", type=float, default=None, help="Window length in s [default: the model's, 2.0].")
-@click.option("--hop", type=float, default=None, help="Window start-to-start distance in s [default: = --window].")
-@click.option("--smooth", type=int, default=0, show_default=True,
+@click.option("--smooth", type=click.IntRange(min=0), default=0, show_default=True,
               help="Majority filter over +-N neighbouring windows (label_raw keeps each window's own); 0: off.")
+@param_options(FeatureParams, onto="the model's")
 @_handle
-def predict(fused, model_spec, output, features_csv, window, hop, smooth):
+def predict(fused, model_spec, output, features_csv, smooth, params):
     """FUSED.mcap -> activities.parquet: label every window with a model.
 
     Writes per window: window, t_start_ns, t_end_ns, label, loglik_<class> (natural log of
@@ -220,8 +203,6 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
     from headmon.classify.io import classify_file, read_features_csv, write_activities
     from headmon.classify.model import load_model, predict_table
 
-    if smooth < 0:
-        raise ConfigError("--smooth must be >= 0 (windows)")
     model = load_model(model_spec)
     if (fused is None) == (features_csv is None):
         raise ConfigError("give either FUSED.mcap or --features FILE.csv (exactly one)")
@@ -238,7 +219,7 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
             write_activities(table_path, out, units, meta)
     else:
         with table_output(output) as table_path:
-            out = classify_file(fused, model, table_path, _params(window, hop, model.params), smooth=smooth,
+            out = classify_file(fused, model, table_path, params(model.params), smooth=smooth,
                                 command="headmon classify predict")
     import numpy as np
 
@@ -253,9 +234,10 @@ def predict(fused, model_spec, output, features_csv, window, hop, smooth):
                    "thesis-style features only, see above) instead of leave-one-subject-out training.")
 @_apply(_common_train)
 @output_option("Also write the results as JSON here.", required=False, formats=("json",))
+@param_options(FeatureParams, onto="the model's with --model, else as `classify train`")
 @_handle
-def evaluate(sessions, model_spec, labels, level, feature_names, log_features, naive_bayes, only, window, hop,
-             min_purity, subject, output):
+def evaluate(sessions, model_spec, labels, level, feature_names, log_features, naive_bayes, only,
+             min_purity, subject, output, params):
     """SESSIONS -> confusion matrix, precision/recall and accuracy (leave-one-subject-out).
 
     Without --model, trains on all subjects but one and tests on that one, for every
@@ -286,7 +268,7 @@ def evaluate(sessions, model_spec, labels, level, feature_names, log_features, n
     with contextlib.ExitStack() as stack:
         # the output's temporary file first: an unwritable -o fails before the evaluation runs
         tmp = stack.enter_context(atomic_path(output)) if output else None
-        res = _evaluate(sessions, labels, model_spec, window, hop, subject, _split(only), min_purity, level,
+        res = _evaluate(sessions, labels, model_spec, params, subject, _split(only), min_purity, level,
                         feats, logf, "diag" if naive_bayes else "full")
         click.echo(res["mode"])
         click.echo(format_confusion(res))
@@ -294,7 +276,8 @@ def evaluate(sessions, model_spec, labels, level, feature_names, log_features, n
             Path(tmp).write_text(json.dumps(res, indent=1, default=float) + "\n")
 
 
-def _evaluate(sessions, labels, model_spec, window, hop, subject, only_l, min_purity, level, feats, logf, cov):
+def _evaluate(sessions, labels, model_spec, params, subject, only_l, min_purity, level, feats, logf, cov):
+    """``params(base)``: the feature parameters with the options given put in."""
     import numpy as np
 
     from headmon.classify.model import load_model, warn_if_thesis_features
@@ -303,14 +286,14 @@ def _evaluate(sessions, labels, model_spec, window, hop, subject, only_l, min_pu
     if model_spec:
         model = load_model(model_spec)
         warn_if_thesis_features(model, ", ".join(map(str, sessions)))
-        ds = _only(_dataset(sessions, labels, _params(window, hop, model.params), subject), only_l)
+        ds = _only(_dataset(sessions, labels, params(model.params), subject), only_l)
         pure = np.asarray(ds.windows["purity"]) >= min_purity
         sub = ds.subset(pure)
         pred = predict_dataset(model, sub)
         res = confusion(sub.windows["label"], pred, only_l or model.classes)
         res["mode"] = f"fixed model {model_spec}"
     else:
-        ds = _only(_dataset(sessions, labels, _params(window, hop), subject), only_l)
+        ds = _only(_dataset(sessions, labels, params(FeatureParams()), subject), only_l)
         res = loso(ds, classes=only_l, min_purity=min_purity, level=level, features=feats, log_features=logf,
                    covariance=cov)
         res["mode"] = "leave-one-subject-out"

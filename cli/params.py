@@ -73,10 +73,16 @@ def _parser(parse):
     return callback
 
 
-def _option(path, f):
+def _option(path, f, onto=None):
     md = f.metadata
     name = option_name(f)
     help_text = md["help"] + (f" Unit: {md['unit']}." if md["unit"] else "")
+    if onto is not None:
+        if _kind(f) is bool:
+            raise TypeError(f"{name}: a flag cannot take its default from {onto}")
+        return click.option(name, _key(path), type=_click_type(f), default=None, metavar=md.get("metavar"),
+                            help=f"{help_text} [default: {onto}]",
+                            callback=_parser(md["parse"]) if md.get("parse") else None)
     if _kind(f) is bool:
         decl = [name] if not f.default else [f"{name}/--no-{name[2:]}"]
         return click.option(*decl, _key(path), is_flag=True, default=f.default, help=help_text,
@@ -100,18 +106,26 @@ def build(base, values: dict, prefix=()):
     return dataclasses.replace(base, **kw)
 
 
-def param_options(cls):
+def param_options(cls, onto=None):
     """Decorator: one click option per :func:`headmon.params.param` field of ``cls`` (nested
-    ones too); the command function receives ``params=cls(...)`` instead of them."""
+    ones too); the command function receives ``params=cls(...)`` instead of them.
+
+    ``onto``: where the defaults come from when it is not ``cls()`` (e.g. ``"the model's"``:
+    ``classify predict`` windows as the model was trained). Every option then defaults to
+    None, its help says "[default: ONTO]" and the command receives ``params`` as a function
+    ``params(base) -> base`` with the options given put in."""
     fields = list(_walk(cls))
 
     def decorate(fn):
         @functools.wraps(fn)
         def run(*args, **kwargs):
             values = {path: kwargs.pop(_key(path)) for path, _ in fields}
-            return fn(*args, params=build(cls(), values), **kwargs)
+            if onto is None:
+                return fn(*args, params=build(cls(), values), **kwargs)
+            given = {p: v for p, v in values.items() if v is not None}
+            return fn(*args, params=lambda base: build(base, given), **kwargs)
 
         for path, f in reversed(fields):
-            run = _option(path, f)(run)
+            run = _option(path, f, onto)(run)
         return run
     return decorate

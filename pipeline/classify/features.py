@@ -80,6 +80,7 @@ from scipy import signal
 
 from headmon import quat
 from headmon.errors import DegenerateInput, InputError
+from headmon.params import check, param
 
 MG = quat.GRAVITY / 1000.0  # m/s^2 per mg
 
@@ -98,7 +99,8 @@ LOG_FLOOR = 1e-3  # features used as logarithms are clipped to at least this (in
 
 @dataclass(frozen=True)
 class FeatureParams:
-    """Tuning of the feature extraction (units in the names).
+    """Tuning of the feature extraction (units in the names); the one place its defaults live
+    (``classify``'s --window and --hop are generated from the :func:`headmon.params.param` fields).
 
     window_s: evidence window length, s (default 2.0, the thesis's two-second interval).
         Longer windows give steadier features but blur transitions.
@@ -132,8 +134,10 @@ class FeatureParams:
         rates of 1 Hz and more it changes the minima by at most 1/(pi f L) = 3 %.
     """
 
-    window_s: float = 2.0
-    hop_s: float | None = None
+    window_s: float = param(2.0, "Evidence window length (the thesis's evidence windows).", unit="s",
+                            range={"above": 0}, option="--window")
+    hop_s: float | None = param(None, "Window start-to-start distance. Default: = --window.", unit="s",
+                                range={"above": 0}, kind=float, option="--hop")
     polarity: str = "up"
     lowpass_hz: float = 20.0
     min_peak_mg: float = 80.0
@@ -145,6 +149,9 @@ class FeatureParams:
     step_lag_max_s: float = 1.0
     min_coverage: float = 0.9
     detrend_s: float = 10.0
+
+    def __post_init__(self):
+        check(self)
 
     @property
     def hop(self) -> float:
