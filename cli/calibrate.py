@@ -7,7 +7,9 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import FloatRange, InPlaceOption, echo, output_option, positive, progress
+from headmon.calibrate.files import CheckParams, FitParams, NoiseParams
+from headmon.cli.common import InPlaceOption, echo, output_option, progress
+from headmon.cli.params import param_options
 
 _PATH = click.Path(dir_okay=False, path_type=Path)
 
@@ -57,25 +59,8 @@ def calibrate():
 @click.option("--regions", type=_PATH, default=None,
               help="ferraris: imucal-style section list JSON ({'x_p': {'start':..,'end':..}, ...}) in samples. "
                    "Default: found automatically.")
-@click.option("--rotation-deg", type=float, default=None,
-              help="ferraris: angle of each turn, deg (imucal uses -360: clockwise seen from the axis tip). "
-                   "Default: one full turn with the measured sign.")
-@click.option("--gravity", type=FloatRange(9.7, 9.9), default=9.80665, show_default=True,
-              help="Local gravity, m/s^2 (9.76-9.84 anywhere on Earth's surface, high mountains included).")
-@click.option("--field-ut", type=positive(), default=None,
-              help="mag: local magnetic field strength, uT (a geomagnetic model's total intensity) to scale the "
-                   "3-D fit to. Default: the fitted ellipsoid's mean radius (the nominal sensitivities' scale).")
-@click.option("--pure-eq5", is_flag=True,
-              help="six-pose: the thesis's eq. 5 alone. Default: then refine gains and bias on the gravity norm, "
-                   "which pose-levelling errors do not disturb.")
-@click.option("--imucal-bias", is_flag=True,
-              help="ferraris: one gyro bias from the poses for the turns, exactly as imucal. Default: the bias "
-                   "measured still just before and after each turn (follows drift).")
-@click.option("--min-still-s", type=positive(), default=2.0, show_default=True, help="Shortest still period used, s.")
-@click.option("--window-s", type=positive(), default=0.5, show_default=True,
-              help="Moving window of the still detector, s.")
-def fit(sessions, method, output, update, force, reference, regions, rotation_deg, gravity, field_ut, pure_eq5,
-        imucal_bias, min_still_s, window_s):
+@param_options(FitParams)
+def fit(sessions, method, output, update, force, reference, regions, params):
     """SESSION.mcap... -> CAL.json: fit a calibration for one device.
 
     Each method replaces only the sensors it calibrates, so one file can hold the
@@ -91,16 +76,13 @@ def fit(sessions, method, output, update, force, reference, regions, rotation_de
       headmon calibrate fit --method ferraris session.mcap -o cal.json
     """
     from headmon.calibrate.files import fit_file, load_calibration, save_json
-    from headmon.calibrate.static import StaticParams
     from headmon.errors import ConfigError
 
     if output is None and update is None:
         raise ConfigError("give -o CAL.json (or --update CAL.json to update a file in place)")
     base = load_calibration(update) if update is not None else None
-    params = StaticParams(min_still_s=min_still_s, window_s=window_s)
-    cal = fit_file(method, list(sessions), base=base, params=params, gravity=gravity, regions=regions,
-                   rotation_deg=rotation_deg, reference=list(reference) or None, field_uT=field_ut,
-                   refine_norm=not pure_eq5, local_bias=not imucal_bias, force=force)
+    cal = fit_file(method, list(sessions), base=base, params=params, regions=regions,
+                   reference=list(reference) or None, force=force)
     dst = output or update
     save_json(cal.to_json(), dst)
     echo(f"{dst}: {method} calibration of {cal.device_id or 'unknown device'} "
@@ -193,10 +175,9 @@ def apply(input, cal_path, output, force, batch_size):
 @calibrate.command()
 @click.argument("input", type=_PATH)
 @click.option("--cal", "cal_path", required=True, type=_PATH, help="Calibration JSON to check.")
-@click.option("--expect-mg", default="-707.1,-707.1,0", show_default=True,
-              help="Known acceleration of the still validation pose, mg, x,y,z (thesis: 45 deg, -707,-707,0).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
-def check(input, cal_path, expect_mg, as_json):
+@param_options(CheckParams)
+def check(input, cal_path, as_json, params):
     """VALIDATION.mcap -> Table 4.1 on stdout: a still pose of known acceleration, before and
     after calibration, and the error in %.
 
@@ -206,15 +187,8 @@ def check(input, cal_path, expect_mg, as_json):
       headmon calibrate check flat.mcap --cal cal.json --expect-mg 0,0,1000
     """
     from headmon.calibrate.files import check_file, load_calibration
-    from headmon.errors import ConfigError
 
-    try:
-        exp = [float(v) for v in expect_mg.split(",")]
-        if len(exp) != 3:
-            raise ValueError
-    except ValueError:
-        raise ConfigError(f"--expect-mg takes three numbers x,y,z in mg, got {expect_mg!r}") from None
-    r = check_file(input, load_calibration(cal_path), exp)
+    r = check_file(input, load_calibration(cal_path), params)
     if as_json:
         click.echo(json.dumps(r, indent=2))
         return
@@ -232,9 +206,8 @@ def check(input, cal_path, expect_mg, as_json):
                formats=("json",))
 @click.option("--cal", "cal_path", type=_PATH, default=None,
               help="Calibrate first with this calibration JSON. Default: use the file as it is.")
-@click.option("--min-duration-s", type=positive(), default=60.0, show_default=True,
-              help="Shortest recording accepted, s.")
-def noise_cmd(input, output, cal_path, min_duration_s):
+@param_options(NoiseParams)
+def noise_cmd(input, output, cal_path, params):
     """STILL.mcap -> NOISE.json: sensor noise of a still recording (Table 4.2, Allan deviation).
 
     The device must lie still for the whole recording: a recording whose accel or gyro
@@ -248,7 +221,7 @@ def noise_cmd(input, output, cal_path, min_duration_s):
     from headmon.calibrate.files import load_calibration, noise_file
 
     cal = load_calibration(cal_path) if cal_path else None
-    r = noise_file(input, output, min_duration_s=min_duration_s, calibration=cal)
+    r = noise_file(input, output, params=params, calibration=cal)
     echo(f"{output}: {r['duration_s']:.0f} s still at {r['sample_rate_hz']:.4g} Hz")
     for name, s in r["sensors"].items():
         k = ", ".join(f"{v:.4g}" for v in s["kurtosis"])

@@ -87,13 +87,16 @@ def _option(path, f, onto=None):
         decl = [name] if not f.default else [f"{name}/--no-{name[2:]}"]
         return click.option(*decl, _key(path), is_flag=True, default=f.default, help=help_text,
                             show_default=bool(f.default))
+    default, show = f.default, f.default is not None   # None: "decided later", the help says by what
     extra = {}
     if md.get("metavar"):
         extra["metavar"] = md["metavar"]
     if md.get("parse") is not None:
+        # the option takes text: its default as one would type it, read by the same parse
         extra["callback"] = _parser(md["parse"])
-    # a None default means "decided later" (the help says by what): nothing to show
-    return click.option(name, _key(path), type=_click_type(f), default=f.default, show_default=f.default is not None,
+        if isinstance(f.default, (tuple, list)):
+            default = ",".join(f"{v:g}" for v in f.default)
+    return click.option(name, _key(path), type=_click_type(f), default=default, show_default=show,
                         help=help_text, **extra)
 
 
@@ -120,9 +123,9 @@ def param_options(cls, onto=None):
         @functools.wraps(fn)
         def run(*args, **kwargs):
             values = {path: kwargs.pop(_key(path)) for path, _ in fields}
-            if onto is None:
-                return fn(*args, params=build(cls(), values), **kwargs)
             given = {p: v for p, v in values.items() if v is not None}
+            if onto is None:
+                return fn(*args, params=build(cls(), given), **kwargs)
             return fn(*args, params=lambda base: build(base, given), **kwargs)
 
         for path, f in reversed(fields):

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from headmon.calibrate.noise import noise
 from headmon.calibrate.static import StaticParams
 from headmon.errors import ConfigError, DegenerateInput, HeadmonWarning, InputError
 from headmon.jsonvalues import jsonable, read_json
+from headmon.params import check, param
 from headmon.quat import GRAVITY
 
 METHODS = ("six-pose", "ferraris", "multi-pose", "turntable", "mag", "mag-gyro")
@@ -251,18 +253,43 @@ def load_regions(path):
 
 # ----------------------------------------------------------------------------- fit
 
-def fit_file(method, paths, *, base: Calibration | None = None, params: StaticParams = StaticParams(),
-             gravity=GRAVITY, regions=None, rotation_deg=None, reference=None, field_uT=None,
-             refine_norm=True, local_bias=True, force=False) -> Calibration:
+@dataclass(frozen=True)
+class FitParams:
+    """Tuning of ``headmon calibrate fit``: the one place its defaults live (the command's
+    options are generated from the :func:`headmon.params.param` fields here and in ``still``)."""
+
+    still: StaticParams = StaticParams()
+    gravity: float = param(GRAVITY, "Local gravity (9.76-9.84 anywhere on Earth's surface, high mountains "
+                                    "included).", unit="m/s^2", range={"at_least": 9.7, "at_most": 9.9})
+    field_uT: float | None = param(None, "mag: local magnetic field strength (a geomagnetic model's total "
+                                         "intensity) to scale the 3-D fit to. Default: the fitted ellipsoid's "
+                                         "mean radius (the nominal sensitivities' scale).",
+                                   unit="uT", range={"above": 0}, kind=float, option="--field-ut")
+    rotation_deg: float | None = param(None, "ferraris: angle of each turn (imucal uses -360: clockwise seen "
+                                             "from the axis tip). Default: one full turn with the measured sign.",
+                                       unit="deg", kind=float)
+    pure_eq5: bool = param(False, "six-pose: the thesis's eq. 5 alone. Default: then refine gains and bias on "
+                                  "the gravity norm, which pose-levelling errors do not disturb.")
+    imucal_bias: bool = param(False, "ferraris: one gyro bias from the poses for the turns, exactly as imucal. "
+                                     "Default: the bias measured still just before and after each turn (follows "
+                                     "drift).")
+
+    def __post_init__(self):
+        check(self)
+
+
+def fit_file(method, paths, *, base: Calibration | None = None, params: FitParams = FitParams(), regions=None,
+             reference=None, force=False) -> Calibration:
     """Fit ``method`` on the sessions ``paths`` and return the (merged) calibration.
 
     base: an existing calibration to update (only this method's sensors are replaced);
-    regions: Ferraris section list (imucal JSON path) for a single session; rotation_deg:
-    Ferraris turn angle (None = one turn, sign measured); reference: turntable reference file
-    (one per session, or one for a single session); field_uT: local magnetic field strength;
-    refine_norm: six-pose gains and bias refined on the gravity norm (False: pure eq. 5);
-    local_bias: Ferraris turns integrated against the still periods around them (False: imucal).
+    params: see :class:`FitParams`; regions: Ferraris section list (imucal JSON path) for a
+    single session; reference: turntable reference file (one per session, or one for a
+    single session).
     """
+    fit = params
+    params, gravity, field_uT, rotation_deg = fit.still, fit.gravity, fit.field_uT, fit.rotation_deg
+    refine_norm, local_bias = not fit.pure_eq5, not fit.imucal_bias
     if method not in METHODS:
         raise ConfigError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     if not paths:
@@ -478,9 +505,38 @@ def apply_file(src, cal: Calibration, dst, *, force=False, command=None, batch_s
 
 POSE_MISMATCH_DEG = 10.0   # the validation pose is held by hand to a degree or two
 
-def check_file(src, cal: Calibration, expected_mg=(-707.1, -707.1, 0.0), params: StaticParams = StaticParams()):
+def parse_mg3(text):
+    """``x,y,z`` (``--expect-mg``) as three floats."""
+    if isinstance(text, (tuple, list)):
+        return tuple(float(v) for v in text)
+    try:
+        exp = tuple(float(v) for v in str(text).split(","))
+        if len(exp) != 3 or not all(np.isfinite(exp)):
+            raise ValueError
+    except ValueError:
+        raise ConfigError(f"--expect-mg takes three numbers x,y,z in mg, got {text!r}") from None
+    return exp
+
+
+@dataclass(frozen=True)
+class CheckParams:
+    """Tuning of ``headmon calibrate check`` (its options come from these fields)."""
+
+    expected_mg: tuple = param((-707.1, -707.1, 0.0), "Known acceleration of the still validation pose, x,y,z "
+                                                      "(thesis: 45 deg, -707,-707,0).", unit="mg",
+                               option="--expect-mg", parse=parse_mg3)
+    still: StaticParams = StaticParams()
+
+    def __post_init__(self):
+        check(self)
+        object.__setattr__(self, "expected_mg", parse_mg3(self.expected_mg))
+
+
+def check_file(src, cal: Calibration, params: CheckParams = CheckParams()):
     """Table 4.1 of the thesis for a still validation recording: pre/post means and error %."""
     from headmon.calibrate.accel import validation_table
+
+    expected_mg, params = params.expected_mg, params.still
 
     if "accel" not in cal.sensors:
         raise ConfigError("the calibration has no accelerometer to check")
@@ -505,8 +561,19 @@ def check_file(src, cal: Calibration, expected_mg=(-707.1, -707.1, 0.0), params:
 
 # ----------------------------------------------------------------------------- noise
 
-def noise_file(src, dst=None, *, min_duration_s=60.0, calibration: Calibration | None = None):
+@dataclass(frozen=True)
+class NoiseParams:
+    """Tuning of ``headmon calibrate noise`` (its options come from these fields)."""
+
+    min_duration_s: float = param(60.0, "Shortest recording accepted.", unit="s", range={"above": 0})
+
+    def __post_init__(self):
+        check(self)
+
+
+def noise_file(src, dst=None, *, params: NoiseParams = NoiseParams(), calibration: Calibration | None = None):
     """Noise figures (dict, also written to ``dst`` as JSON) of a still recording."""
+    min_duration_s = params.min_duration_s
     rec = read_imu(src)
     a, g, m = rec["accel"], rec["gyro"], rec["mag"]
     if calibration is not None:

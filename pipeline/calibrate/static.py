@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from headmon.errors import DegenerateInput
+from headmon.params import check, param
 from headmon.quat import GRAVITY
 
 AXIS_NAMES = ("x", "y", "z")
@@ -38,13 +39,18 @@ class StaticParams:
     gyro_rate_max_rad_s: largest |mean rate - bias| of a still window, rad/s (default 0.05, ~3 deg/s).
     """
 
-    window_s: float = 0.5
-    min_still_s: float = 2.0
+    window_s: float = param(0.5, "Moving window of the still detector.", unit="s", range={"above": 0},
+                            option="--window-s")
+    min_still_s: float = param(2.0, "Shortest still period used.", unit="s", range={"above": 0},
+                               option="--min-still-s")
     trim_s: float = 0.25
     noise_factor: float = 4.0
     accel_std_range_mps2: tuple = (0.01, 0.15)
     gyro_std_range_rad_s: tuple = (0.003, 0.05)
     gyro_rate_max_rad_s: float = 0.05
+
+    def __post_init__(self):
+        check(self)
 
 
 @dataclass
