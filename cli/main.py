@@ -17,21 +17,28 @@ import click
 from headmon import __version__
 from headmon.errors import HeadmonError
 
-# name -> "module:attribute" of a click.Command; a module that does not exist yet (its
-# stage has not landed) is simply not listed.
-SUBCOMMANDS = {
-    "simulate": "headmon.cli.simulate:simulate",
-    "ingest": "headmon.cli.ingest:ingest",
-    "calibrate": "headmon.cli.calibrate:calibrate",
-    "fuse": "headmon.cli.fuse:fuse",
-    "classify": "headmon.cli.classify:classify",
-    "laps": "headmon.cli.laps:laps",
-    "stats": "headmon.cli.stats:stats",
-    "report": "headmon.cli.report:report",
-    "export": "headmon.cli.export:export",
-    "info": "headmon.cli.info:info",
-    "live": "headmon.cli.live:live",
-}
+#: modules of cli/ that are not commands
+_HELPERS = {"main", "common", "params"}
+#: the order ``headmon --help`` lists the stages in (the data flow); a command not named here
+#: comes after them, alphabetically
+_ORDER = ("simulate", "ingest", "calibrate", "fuse", "classify", "laps", "stats", "report", "export", "info", "live")
+
+
+def _discover() -> dict:
+    """name -> "module:attribute" of every command: each module ``cli/NAME.py`` (other than the
+    helpers) defines the click command ``NAME``, so adding a stage's cli module is all it takes.
+    Found from the file names, without importing the modules (``headmon --help`` stays fast)."""
+    import pkgutil
+
+    import headmon.cli
+
+    names = [m.name for m in pkgutil.iter_modules(headmon.cli.__path__)
+             if not m.name.startswith("_") and m.name not in _HELPERS]
+    names.sort(key=lambda n: (_ORDER.index(n) if n in _ORDER else len(_ORDER), n))
+    return {n: f"headmon.cli.{n}:{n}" for n in names}
+
+
+SUBCOMMANDS = _discover()
 
 CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 
