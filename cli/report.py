@@ -18,29 +18,46 @@ def _group_compare(inputs):
     return list(groups.values()) if len(groups) == 2 else inputs
 
 
+def _pair(value):
+    if value is None:
+        return None
+    parts = [p.strip() for p in str(value).split(",")]
+    if len(parts) != 2 or not all(p.isdigit() and int(p) > 0 for p in parts):
+        raise click.BadParameter(f"{value!r}: give two half-lap numbers as A,B (e.g. 3,8)")
+    return int(parts[0]), int(parts[1])
+
+
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
 @output_option("HTML file to write (self-contained: inline SVG figures, no network needed).")
 @click.option("--pdf", "pdf", cls=OutputOption, type=click.Path(dir_okay=False), is_flag=False, flag_value="", default=None, metavar="[PDF]",
               help="Also write a PDF of the same report (default name: OUTPUT with .pdf). Default: no PDF.")
 @click.option("--compare", is_flag=True,
-              help="Two sessions side by side (before/after): INPUTS are two folders, or files from two folders.")
+              help="Two sessions of one person side by side (pre/post surgery, two training days): INPUTS are two "
+                   "folders (A/ B/), or files from two folders. The summary then shows the statistics of both with "
+                   "differences and effect sizes per signal and activity, the distributions and spectra overlaid.")
+@click.option("--compare-pair", "pair", default=None, metavar="A,B", callback=lambda c, p, v: _pair(v),
+              help="The two half laps to compare (fastest vs slowest figure). Default: the pair `headmon laps` "
+                   "chooses, the fastest and the slowest flying half lap.")
 @click.option("--title", default=None, help="Report title. Default: 'headmon report: SESSION'.")
 @click.option("--name", "names", multiple=True,
               help="Session name (repeat for --compare). Default: the input folder's name.")
-def report(inputs, output, pdf, compare, title, names):
+def report(inputs, output, pdf, compare, pair, title, names):
     """INPUT... -> report.html
 
-    Sections follow the inputs: raw/imu/fused MCAP (recording, motion), laps.parquet and the
-    laps MCAP with /speed (skating), activities.parquet and model.json (activities),
-    cal.json and noise.json (calibration). A folder stands for the stage outputs in it.
+    The summary comes first (half-lap times and splits; time per activity and head-motion
+    statistics with spectra). Sections follow the inputs: raw/imu/fused MCAP (motion, and the
+    recording appendix), laps.parquet and the laps MCAP with /speed (skating),
+    activities.parquet and model.json (activities), stats.parquet and spectra.parquet of
+    `headmon stats` (statistics), cal.json and noise.json (calibration, in the appendix). A folder stands for the stage outputs in it.
     The same inputs give a byte-identical file (set SOURCE_DATE_EPOCH to print a build time).
 
     \b
     Example:
       headmon report out/sk1/ -o out/sk1/report.html
       headmon report fused.mcap speed.mcap laps.parquet -o report.html --pdf
-      headmon report --compare out/before/ out/after/ -o compare.html
+      headmon report --compare out/pre/ out/post/ --name pre --name post -o compare.html
+      headmon report out/sk1/ --compare-pair 3,8 -o report.html
     """
     from headmon.report import report_file
 
@@ -48,6 +65,6 @@ def report(inputs, output, pdf, compare, title, names):
     if pdf is not None:
         pdf_path = Path(pdf) if pdf else output.with_suffix(".pdf")
     ins = _group_compare(list(inputs)) if compare else list(inputs)
-    res = report_file(ins, output, pdf=pdf_path, compare=compare, title=title, names=list(names) or None)
+    res = report_file(ins, output, pdf=pdf_path, compare=compare, title=title, names=list(names) or None, pair=pair)
     echo(f"{output}: {len(res['figures'])} figures, sections {', '.join(res['sections'])}, {res['bytes']:,} bytes"
          + (f"; {pdf_path}" if pdf_path else ""))

@@ -1,9 +1,14 @@
 """headmon.report: one self-contained, reproducible HTML (or PDF) report from stage outputs.
 
-The reports replace the thesis's GUI (§5.3.5). Sections are chosen by the inputs given
-(:mod:`headmon.report.inputs` detects each file's kind):
+The reports replace the thesis's GUI (§5.3.5). The first section answers the reader's
+question (:mod:`~headmon.report.summary`, ``<section id="summary">``: half-lap times and
+splits for skating, time per activity and head-motion statistics with spectra for
+activities); the other sections are chosen by the inputs given (:mod:`headmon.report.inputs`
+detects each file's kind), and the recording's details are the appendix at the end:
 
-- recording (:mod:`~headmon.report.recording`): device, duration, link/log statistics, gaps,
+- stats (:mod:`~headmon.report.stats`): every statistic of ``headmon stats``, head
+  orientation relative to gravity;
+- recording (appendix) (:mod:`~headmon.report.recording`): device, duration, link/log statistics, gaps,
   calibration used and its residuals, noise figures;
 - motion (:mod:`~headmon.report.motion`): accelerations and angular rates (Figures 5.6, 5.7),
   orientation (Figures 5.8, 5.9);
@@ -29,13 +34,14 @@ import numpy as np
 
 from headmon.report.inputs import Session, detect_kind, gather  # noqa: F401
 
-SECTION_BUILDERS = ("recording", "motion", "skating", "activities")
+SECTION_BUILDERS = ("motion", "skating", "activities", "stats", "recording")   # after the summary; recording last
+APPENDIX = ("recording",)
 
 
-def _builders():
-    from headmon.report import activities, motion, recording, skating
-    return {"recording": recording.section, "motion": motion.section, "skating": skating.section,
-            "activities": activities.section}
+def _builders(pair=None):
+    from headmon.report import activities, motion, recording, skating, stats
+    return {"motion": motion.section, "skating": lambda s: skating.section(s, pair), "activities": activities.section,
+            "stats": stats.section, "recording": recording.section}
 
 
 def _inputs_rows(sessions):
@@ -74,7 +80,7 @@ def session_summary(s: Session) -> dict:
             st = recording.sample_stats(f, topic)
             if st:
                 out["samples"] = f"{st['n']:,}"
-                out["samples lost in gaps"] = f"{st['lost']:,} in {st['n_gaps']} gaps"
+                out["samples lost in sample-counter gaps"] = f"{st['lost']:,} in {st['n_gaps']} gaps"
     tb = s.table("laps")
     if tb is not None and tb.num_rows:
         v = np.asarray(tb.column("speed_mps").to_numpy(zero_copy_only=False), float)
@@ -142,44 +148,53 @@ def _compare_section(a: Session, b: Session):
     return Section("compare", f"Comparison: {a.name} vs {b.name}", blocks)
 
 
-def build_document(sessions, title=None, compare=False):
-    """The :class:`~headmon.report.document.Document` of the sessions: one after the other, or
-    (``compare``) two side by side."""
+def build_document(sessions, title=None, compare=False, pair=None):
+    """The :class:`~headmon.report.document.Document` of the sessions: the summary first, then
+    each session's sections one after the other, or (``compare``) two side by side; the
+    appendix (recording, device, link, calibration) last. ``pair``: the two half laps to compare
+    (``--compare-pair``), else the pair ``laps`` chooses."""
+    from headmon.report import summary
     from headmon.report.document import Document, Section
-    builders = _builders()
+    builders = _builders(pair)
     if compare and len(sessions) != 2:
         raise ValueError("compare shows exactly two sessions")
     per = [{name: fn(s) for name, fn in builders.items()} for s in sessions]
+    if not any(sec is not None for secs in per for sec in secs.values()):
+        from headmon.errors import InputError
+        raise InputError("nothing to report for these inputs")
+    head = [summary.section(sessions, compare, pair)]
     if len(sessions) == 1:
-        sections = [sec for sec in per[0].values() if sec is not None]
         s = sessions[0]
+        body = [sec for sec in per[0].values() if sec is not None]
         subtitle = f"Session {s.name}: " + ", ".join(s.kinds)
     elif not compare:
-        sections = []
-        for k, (s, secs) in enumerate(zip(sessions, per)):
-            for sec in secs.values():
+        body = []
+        order = [n for n in builders if n not in APPENDIX] + list(APPENDIX)
+        for name in order:
+            for k, (s, secs) in enumerate(zip(sessions, per)):
+                sec = secs[name]
                 if sec is not None:
                     sec.title = f"{sec.title}: {s.name}"
                     sec.suffix = f"-{k + 1}"
                     sec.session = s.name
-                    sections.append(sec)
+                    body.append(sec)
+        # each session's sections together, the appendices together at the end
+        body.sort(key=lambda sec: (sec.id in APPENDIX, 0 if sec.id in APPENDIX else
+                                   [x.name for x in sessions].index(sec.session)))
         subtitle = f"{len(sessions)} sessions: " + "; ".join(f"{s.name} ({', '.join(s.kinds)})" for s in sessions)
     else:
         a, b = sessions
-        sections = [_compare_section(a, b)]
+        body = [_compare_section(a, b)]
         for name in builders:
             sa, sb = per[0][name], per[1][name]
             if sa is None and sb is None:
                 continue
             cols = [(x.name, sec.blocks if sec is not None else []) for x, sec in ((a, sa), (b, sb))]
             title_s = (sa or sb).title
-            sections.append(Section(name, title_s, [], columns=cols))
+            body.append(Section(name, title_s, [], columns=cols))
         subtitle = f"Sessions {a.name} and {b.name}, side by side"
-    if not sections:
-        from headmon.errors import InputError
-        raise InputError("nothing to report for these inputs")
     title = title or ("headmon report: " + " vs ".join(s.name for s in sessions))
-    return Document(title=title, subtitle=subtitle, sections=sections, inputs=_inputs_rows(sessions),
+    return Document(title=title, subtitle=subtitle, sections=head + body, inputs=_inputs_rows(sessions),
                     footer=_footer())
 
 
@@ -217,14 +232,14 @@ def sessions_from(inputs, compare=False, names=None):
     return out
 
 
-def build_html(inputs, compare=False, title=None, names=None) -> str:
+def build_html(inputs, compare=False, title=None, names=None, pair=None) -> str:
     """The report as an HTML string (see the module doc)."""
     from headmon.report.document import HtmlRenderer
-    doc = build_document(sessions_from(inputs, compare, names), title, compare)
+    doc = build_document(sessions_from(inputs, compare, names), title, compare, pair)
     return HtmlRenderer().document(doc)
 
 
-def report_file(inputs, output, pdf=None, compare=False, title=None, names=None) -> dict:
+def report_file(inputs, output, pdf=None, compare=False, title=None, names=None, pair=None) -> dict:
     """Write ``output`` (HTML) and optionally ``pdf``, atomically; returns a summary dict.
 
     All or nothing: both temporary files are created first (an unwritable folder fails
@@ -238,7 +253,7 @@ def report_file(inputs, output, pdf=None, compare=False, title=None, names=None)
         for target in (output, pdf):
             if target is not None:
                 refuse_overwrite(target, read)
-        doc = build_document(sessions, title, compare)
+        doc = build_document(sessions, title, compare, pair)
         r = HtmlRenderer()
         text = r.document(doc)
         Path(tmp).write_text(text, encoding="utf-8")

@@ -47,12 +47,17 @@ class Note:
 
 @dataclass
 class Section:
-    id: str                 # recording | motion | skating | activities | compare
+    id: str                 # summary | motion | skating | activities | stats | compare | recording
     title: str
     blocks: list = field(default_factory=list)
     columns: list | None = None   # side by side: [(label, [blocks]), ...] (--compare)
     suffix: str = ""        # appended to the section's and its blocks' ids (several sessions in one report)
     session: str = ""       # the session it shows, when the report holds several
+    anchor: str = ""        # the HTML id when not sec-<id><suffix> (the summary is id="summary")
+
+    @property
+    def html_id(self) -> str:
+        return self.anchor or f"sec-{self.id}{self.suffix}"
 
 
 @dataclass
@@ -89,6 +94,8 @@ th{background:#f4f4f4;text-align:left}
 td.t,th.t{text-align:left}
 .tablewrap{max-width:100%;overflow-x:auto}
 .note{color:var(--muted);font-size:.92em}
+p.session{font-weight:bold;color:var(--accent);font-size:1.05em;margin:1.2em 0 .3em}
+#summary h3{margin-top:.8em}
 .warning{color:#8a4b00;background:#fff4e0;border-left:3px solid #e69500;padding:.3em .6em}
 .cols{display:grid;grid-template-columns:repeat(2,minmax(0,1fr));gap:1.5em}
 .cols>div{min-width:0}
@@ -170,7 +177,7 @@ class HtmlRenderer:
 
     def section(self, s: Section) -> str:
         sess = f' data-session="{esc(s.session)}"' if s.session else ""
-        out = [f'<section id="sec-{esc(s.id + s.suffix)}" data-section="{esc(s.id)}"{sess}>',
+        out = [f'<section id="{esc(s.html_id)}" data-section="{esc(s.id)}"{sess}>',
                f"<h2>{esc(s.title)}</h2>"]
         out += [self.block(b, s.suffix) for b in s.blocks]
         if s.columns:
@@ -188,7 +195,7 @@ class HtmlRenderer:
 
     def document(self, d: Document) -> str:
         body = [self.section(s) for s in d.sections]
-        nav = "".join(f'<li><a href="#sec-{esc(s.id + s.suffix)}">{esc(s.title)}</a></li>' for s in d.sections)
+        nav = "".join(f'<li><a href="#{esc(s.html_id)}">{esc(s.title)}</a></li>' for s in d.sections)
         inputs = Table("tab-inputs", "", ["session", "kind", "file", "bytes", "sha256"], d.inputs, max_rows=1000)
         return "\n".join([
             "<!DOCTYPE html>",

@@ -10,6 +10,9 @@ Kinds (the stage outputs of DESIGN.md):
 ``speed``        MCAP from ``headmon laps``: ``/speed``
 ``laps``         Parquet with ``half_lap`` (one row per half lap)
 ``activities``   Parquet with ``window`` and ``label`` (one row per window)
+``stats``        Parquet from ``headmon stats``: ``scope``, ``signal``, ``sd``, ``psd_transition_hz``
+                 (one row per scope and signal)
+``spectra``      Parquet from ``headmon stats --spectra``: ``scope``, ``signal``, ``freq_hz``, ``psd``
 ``cal``          JSON ``format: "headmon-calibration"``
 ``noise``        JSON noise figures (``headmon calibrate noise``)
 ``model``        JSON ``format: "headmon-activity-model"``
@@ -24,10 +27,18 @@ together) are split into sessions by :func:`split_sessions`, from the provenance
 stage stamps: an MCAP's ``provenance`` metadata lists its inputs with their sha256, and
 ``laps.parquet`` / ``activities.parquet`` name their input MCAP. Files linked that way form
 one session; a file with no link joins the session whose time range overlaps its own most
-(and lacks its kind). Several fused files of one recording (fusion methods side by side, as
+(and lacks its kind); a stats or spectra table (which has no time columns) with no link joins
+the session whose activities name its scopes, else the only session with a fused file, and a
+spectra table the session holding its stats. Several fused files of one recording (fusion methods side by side, as
 the thesis's Figures 5.8 and 5.9 compare the complementary and the Kalman filter) are kept:
 the first is the session's, the others are overlaid on its orientation figures. Calibration and noise files join every session with IMU data, a
 model every session with activities.
+
+A folder's files that form a group of their own with no name of their own (not named
+``NAME.kind.ext``, no provenance link to, and no time overlap with, the folder's session) are
+not a session the report can name: a stray ``poses.mcap`` beside a session's outputs is
+skipped with a warning, not shown as "session 2". Files named on the command line are always
+shown.
 """
 from __future__ import annotations
 
@@ -37,7 +48,8 @@ from pathlib import Path
 
 from headmon.errors import InputError
 
-KINDS = ("raw", "imu", "fused", "speed", "laps", "activities", "cal", "noise", "model")
+KINDS = ("raw", "imu", "fused", "speed", "laps", "activities", "stats", "spectra", "cal", "noise", "model")
+TABLE_KINDS = ("laps", "activities", "stats", "spectra")
 SUFFIXES = (".mcap", ".parquet", ".json")
 
 
@@ -72,6 +84,10 @@ def detect_kind(path) -> str | None:
             return "laps"
         if {"window", "label", "t_start_ns", "t_end_ns"} <= cols:
             return "activities"
+        if {"scope", "signal", "freq_hz", "psd"} <= cols:
+            return "spectra"
+        if {"scope", "signal", "sd", "psd_transition_hz"} <= cols:
+            return "stats"
         return None
     if suf == ".json":
         try:
@@ -193,6 +209,7 @@ def _stage_inputs(inputs):
 
     A file named on the command line must be a stage output (else a clear error); a
     folder's other files are passed over, so a recordings folder can hold anything else.
+    Yields ``(path, kind, explicit)``: explicit when named on the command line.
     """
     for p, explicit in _expand(inputs):
         try:
@@ -204,10 +221,10 @@ def _stage_inputs(inputs):
         if kind is None:
             if explicit:
                 raise InputError(f"{p}: not a headmon stage output that a report can show{_what_it_is(p)} (expected "
-                                 "raw/imu/fused/speed MCAP, laps or activities Parquet, or a calibration, noise or "
-                                 "model JSON)")
+                                 "raw/imu/fused/speed MCAP, laps, activities, stats or spectra Parquet, or a "
+                                 "calibration, noise or model JSON)")
             continue
-        yield p, kind
+        yield p, kind, explicit
 
 
 def _what_it_is(path) -> str:
@@ -255,7 +272,7 @@ def _parents(kind, path):
                     shas.add(i["sha256"])
                 if i.get("path"):
                     paths.append(str(i["path"]))
-    elif kind in ("laps", "activities"):
+    elif kind in TABLE_KINDS:
         import pyarrow.parquet as pq
         meta = pq.read_schema(path).metadata or {}
         for key in (b"headmon", b"input", b"provenance"):
@@ -300,13 +317,13 @@ def split_sessions(inputs) -> list:
         raise InputError("no inputs given; pass stage outputs (raw.mcap, fused.mcap, laps.parquet, ...) or a folder")
     items = []
     seen = set()
-    for p, kind in _stage_inputs(inputs):
+    for p, kind, explicit in _stage_inputs(inputs):
         key = p.resolve()
         if key in seen:
             raise InputError(f"{p}: given twice")
         seen.add(key)
         items.append({"path": p, "kind": kind, "sha": file_sha256(p), "range": _time_range(kind, p),
-                      "links": _parents(kind, p)})
+                      "links": _parents(kind, p), "explicit": explicit})
     if not items:
         raise InputError(f"no stage outputs among {', '.join(map(str, inputs))}")
     timed = [i for i in items if i["kind"] not in ("cal", "noise", "model")]
@@ -354,8 +371,19 @@ def split_sessions(inputs) -> list:
                     best, best_ov = g[0], ov
         if best is not None:
             parent[find(k)] = find(best)
-    sessions = []
+    _join_untimed_tables(timed, linked, groups, find, parent)
+    kept = []
     for g in groups():
+        reason = _unnamed_stray(g, timed, groups())
+        if reason:
+            import warnings
+            warnings.warn(reason, stacklevel=2)
+            continue
+        kept.append(g)
+    if not kept and timed:
+        kept = groups()
+    sessions = []
+    for g in kept:
         s = Session(name="")
         for j in g:
             it = timed[j]
@@ -391,6 +419,67 @@ def split_sessions(inputs) -> list:
     return sessions
 
 
+def _labels_of(path):
+    import pyarrow.parquet as pq
+    tb = pq.read_table(path, columns=["label"])
+    return {str(x) for x in tb.column("label").to_pylist()}
+
+
+def _scopes_of(path):
+    import pyarrow.parquet as pq
+    tb = pq.read_table(path, columns=["scope"])
+    return {str(x) for x in tb.column("scope").to_pylist()}
+
+
+def _join_untimed_tables(timed, linked, groups, find, parent):
+    """Unlinked stats join the session whose activities name their scopes (else the only one with
+    a fused file); unlinked spectra join the session holding stats (see the module doc)."""
+    for kind in ("stats", "spectra"):
+        for k, it in enumerate(timed):
+            if it["kind"] != kind or k in linked:
+                continue
+            gs = [g for g in groups() if k not in g and not any(timed[j]["kind"] == kind for j in g)]
+            best = None
+            if kind == "spectra":
+                with_stats = [g for g in gs if any(timed[j]["kind"] == "stats" for j in g)]
+                best = with_stats[0] if len(with_stats) == 1 else None
+            if best is None:
+                scopes = _scopes_of(it["path"]) - {"all"}
+                if scopes:
+                    hits = [g for g in gs for j in g if timed[j]["kind"] == "activities"
+                            and scopes <= _labels_of(timed[j]["path"])]
+                    best = hits[0] if len(hits) == 1 else None
+            if best is None:
+                fused = [g for g in gs if any(timed[j]["kind"] == "fused" for j in g)]
+                best = fused[0] if len(fused) == 1 else None
+            if best is not None:
+                parent[find(k)] = find(best[0])
+
+
+def _unnamed_stray(g, timed, all_groups):
+    """Why group ``g`` is not a session the report can name ('' when it is): all of its files
+    come from a folder, none is named NAME.kind.ext, and another group of that folder is its
+    session."""
+    files = [timed[j] for j in g]
+    if any(f["explicit"] for f in files) or _stem_name([f["path"] for f in files]):
+        return ""
+    folders = {f["path"].parent for f in files}
+    others = [h for h in all_groups if h != g and any(timed[j]["path"].parent in folders for j in h)]
+    if not others:
+        return ""
+    size = (len(g), -min(g))
+    if all((len(h), -min(h)) < size for h in others):
+        return ""      # the largest group of the folder is the folder's session
+    return (f"skipped {', '.join(str(f['path']) for f in files)}: not part of a session the report can name (no "
+            "provenance link to, and no time overlap with, the other files of its folder); name it on the command "
+            "line to show it")
+
+
+def _stem_name(paths):
+    names = {Path(p).name.split(".")[0] for p in paths if len(Path(p).name.split(".")) >= 3}
+    return names.pop() if len(names) == 1 else None
+
+
 def gather(inputs, name=None) -> Session:
     """A :class:`Session` from files and folders; each kind at most once."""
     inputs = [Path(p) for p in inputs]
@@ -400,7 +489,7 @@ def gather(inputs, name=None) -> Session:
         first = inputs[0]
         name = first.name if first.is_dir() else (first.parent.name or first.stem)
     s = Session(name=name)
-    for p, kind in _stage_inputs(inputs):
+    for p, kind, _explicit in _stage_inputs(inputs):
         if kind in s.paths:
             raise InputError(f"{p}: a second {kind} input (first: {s.paths[kind]}); a report shows one session — "
                              "use --compare A B for two sessions")

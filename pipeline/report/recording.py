@@ -58,7 +58,20 @@ def sample_stats(f, topic, nbins=COVERAGE_BINS):
     dt = np.concatenate(dts) if dts else np.zeros(0)
     dt = dt[dt > 0]
     rate = 1e9 / float(np.median(dt)) if dt.size else float("nan")
-    return {"n": n_total, "t0": t0, "t1": t1, "first_index": first_idx, "last_index": last_idx,
+    # time-stamp gaps: a step of more than 1.5 sample periods, whatever the counter says (a CSV's
+    # "counter" is its row number, so only its time column can show lost samples)
+    n_tgaps = t_missing = 0
+    if np.isfinite(rate):
+        period = 1e9 / rate
+        prev = None
+        for d in f.iter_batches(topic, batch_size=1_000_000):
+            t = d["log_time"]
+            step = np.diff(t if prev is None else np.r_[prev, t]).astype(float)
+            big = step[step > 1.5 * period]
+            n_tgaps += len(big)
+            t_missing += int(np.sum(np.rint(big / period) - 1))
+            prev = int(t[-1])
+    return {"n_time_gaps": n_tgaps, "time_missing": t_missing, "n": n_total, "t0": t0, "t1": t1, "first_index": first_idx, "last_index": last_idx,
             "n_gaps": n_gaps, "lost": lost, "backwards": backwards, "gaps": gaps, "per_bin": per_bin,
             "bin_s": span / nbins / 1e9, "rate_hz": rate}
 
@@ -83,8 +96,14 @@ def _coverage_figure(st, rate_hz, events, t0):
         expected = rate_hz * st["bin_s"]
         frac = np.clip(st["per_bin"] / expected, 0, 1.2) * 100 if expected > 0 else st["per_bin"] * 0.0
         ax.stairs(frac, edges / div, fill=True, color="#1f77b4", alpha=0.6)
+        kinds = sorted({k for _t, k in events})
+        colours = {k: render.CLASS_COLOURS[3 + i % 7] for i, k in enumerate(kinds)}
         for ev_t, kind in events[:500]:
-            ax.axvline((ev_t - t0) / 1e9 / div, color="#d62728", linewidth=0.5, alpha=0.6)
+            ax.axvline((ev_t - t0) / 1e9 / div, color=colours[kind], linewidth=0.5, alpha=0.6)
+        for k in kinds:   # one legend entry per kind of event
+            ax.plot([], [], color=colours[k], linewidth=1.0, label=f"{k} event")
+        if kinds:
+            ax.legend(loc="lower left", fontsize=7, ncols=min(4, len(kinds)))
         ax.set_ylim(0, 110)
         ax.set_ylabel("samples received (%)")
         ax.set_xlabel(f"time ({unit})")
@@ -92,7 +111,8 @@ def _coverage_figure(st, rate_hz, events, t0):
         return fig
     return Figure("fig-coverage", "Data coverage", build,
                   f"Samples received per {util.num(st['bin_s'])} s bin against the nominal {util.num(rate_hz)} Hz; "
-                  "red lines mark device and pipeline events (gaps, CRC errors, resyncs).")
+                  "vertical lines mark device and pipeline events by kind (see the events table: a gap event "
+                  "of a CSV comes from its time column, a device's from its sample counter).")
 
 
 def calibration_rows(cal: dict):
@@ -165,6 +185,33 @@ def noise_blocks(noise: dict, src):
     return blocks
 
 
+def _is_csv(raw_md) -> bool:
+    ls = raw_md.get("link_stats") or {}
+    return ls.get("source_format") == "csv" or "CSV" in str((raw_md.get("device") or {}).get("descriptor_source", ""))
+
+
+def gap_rows(st, csv, expected):
+    """Rows that say which kind of gap each count is (sample counter, time stamps)."""
+    if csv:
+        counter = "cannot show lost samples: a CSV's sample index is its row number"
+    else:
+        counter = (f"{st['n_gaps']:,} {'gap' if st['n_gaps'] == 1 else 'gaps'}, {st['lost']:,} samples lost "
+                   f"({util.num(100.0 * st['lost'] / max(1, expected), 3)} %)")
+    tg = st["n_time_gaps"]
+    times = (f"{tg:,} {'gap' if tg == 1 else 'gaps'} longer than 1.5 sample periods, about "
+             f"{st['time_missing']:,} samples' time" if tg else "none longer than 1.5 sample periods")
+    return [["gaps in the sample counter", counter], ["gaps in the time stamps", times]]
+
+
+def gap_note(st, csv):
+    tg = st["n_time_gaps"]
+    times = (f"the time stamps have {tg:,} {'gap' if tg == 1 else 'gaps'} (about {st['time_missing']:,} samples' "
+             "time; the gap events mark them)" if tg else "the time stamps have no gap either")
+    if csv:
+        return f"A CSV export has no sample counter (its sample index is the row number); {times}."
+    return f"No gaps in the sample counter: every sample index from the first to the last is present; {times}."
+
+
 def section(session) -> Section | None:
     blocks = []
     t0 = session.t0_ns()
@@ -188,17 +235,15 @@ def section(session) -> Section | None:
                      ["samples", f"{st['n']:,}"], ["sample rate", f"{util.num(rate)} Hz"
                                                    + (" (device)" if _device_rate(raw_md) else " (measured)")],
                      ["sample index", f"{st['first_index']} .. {st['last_index']} ({expected:,} expected)"],
-                     ["gaps", f"{st['n_gaps']:,} gaps, {st['lost']:,} samples lost "
-                              f"({util.num(100.0 * st['lost'] / max(1, expected), 3)} %)"]]
+                     *gap_rows(st, _is_csv(raw_md), expected)]
             if st["backwards"]:
                 rows.append(["counter anomalies", f"{st['backwards']} repeated or backward sample indexes"])
         blocks.append(Table("tab-recording", "Recording", ["item", "value"], rows))
-        if dev:
-            blocks.append(Table("tab-device", "Device", ["field", "value"], util.flatten(dev)))
-        for name, title in (("link_stats", "Link and log statistics"), ("source", "Source")):
-            if raw_md.get(name):
-                blocks.append(Table(f"tab-{name.replace('_', '-')}", title, ["field", "value"],
-                                    util.flatten(raw_md[name])))
+        for name, tid, title, d in (("device", "tab-device", "Device", dev),
+                                    ("link_stats", "tab-link-stats", "Link and log statistics", raw_md.get("link_stats")),
+                                    ("source", "tab-source", "Source", raw_md.get("source"))):
+            if d:
+                blocks += people_tables(tid, title, d)
         events = []
         evf = session.stage("raw") or f
         evs = evf.events() if evf.has_topic("/events") else []
@@ -207,8 +252,13 @@ def section(session) -> Section | None:
             for e in evs:
                 kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
                 events.append((e["log_time"], e["kind"]))
-            blocks.append(Table("tab-events", "Events", ["kind", "count"],
-                                [[k, str(v)] for k, v in sorted(kinds.items())]))
+            notes = {}
+            for e in evs:
+                n = e["detail"].get("note") if isinstance(e.get("detail"), dict) else None
+                if n and e["kind"] not in notes:
+                    notes[e["kind"]] = util.tidy(n)
+            blocks.append(Table("tab-events", "Events", ["kind", "count", "what"],
+                                [[k, str(v), notes.get(k, "")] for k, v in sorted(kinds.items())]))
         if st:
             rate = _device_rate(raw_md) or st["rate_hz"]
             blocks.append(_coverage_figure(st, rate, events, t0))
@@ -217,10 +267,10 @@ def section(session) -> Section | None:
                                     ["time from start (s)", "sample index before", "samples lost", "gap (s)"],
                                     [[util.fixed((g[0] - t0) / 1e9, 3), str(g[1]), str(g[2]), util.fixed(g[3], 3)]
                                      for g in st["gaps"]],
-                                    caption=f"{st['n_gaps']} gaps in all" + (" (first 200 listed)"
+                                    caption=f"{st['n_gaps']} gaps in the sample counter in all" + (" (first 200 listed)"
                                                                              if st["n_gaps"] > 200 else "")))
             else:
-                blocks.append(Note("No gaps: every sample index from the first to the last is present."))
+                blocks.append(Note(gap_note(st, _is_csv(raw_md))))
     cal = session.json("cal")
     cal_src = str(session.paths.get("cal", ""))
     for k in ("imu", "fused", "speed"):   # later stages copy the calibration record through
@@ -236,9 +286,22 @@ def section(session) -> Section | None:
                                     (f"; model: {cal['model']}" if cal.get("model") else "")))
         if res:
             blocks.append(Table("tab-cal-residuals", "Calibration residuals", ["sensor", "quantity", "value"], res))
+        for s_name, r in list((cal.get("residuals") or {}).items()) + list((cal.get("fit_quality") or {}).items()):
+            if isinstance(r, dict):
+                for key, cols, rws in util.record_tables(r):
+                    blocks.append(Table(f"tab-cal-{s_name}-{key.replace('.', '-').replace('_', '-')}",
+                                        f"Calibration, {s_name}: {key}", cols, rws))
     noise = session.json("noise")
     if isinstance(noise, dict):
         blocks += noise_blocks(noise, session.paths["noise"])
     if not blocks:
         return None
-    return Section("recording", "Recording", blocks)
+    return Section("recording", "Appendix: recording, device, link and calibration", blocks)
+
+
+def people_tables(tid, title, d):
+    """A dict as a field/value table, and each list of dicts in it as a table of its own."""
+    out = [Table(tid, title, ["field", "value"], util.flatten(d))]
+    for key, cols, rows in util.record_tables(d):
+        out.append(Table(f"{tid}-{key.replace('.', '-').replace('_', '-')}", f"{title}: {key}", cols, rows))
+    return out

@@ -128,7 +128,111 @@ def _valid_rows(cols):
     return v
 
 
-def _halflap_speed_fig(cols, valid):
+def standing_start(cols):
+    """Rows of half laps from the start line (the laps stage's ``start_source == "start"``)."""
+    if "start_source" not in cols:
+        return np.zeros(len(cols["half_lap"]), bool)
+    return np.asarray(cols["start_source"]).astype(str) == "start"
+
+
+def compared_pair(cols, which=None):
+    """Row indices (first, second) of the two half laps the report compares, and the rows that
+    could be chosen: ``which`` (two half-lap numbers, ``--compare-pair``) or the fastest and the
+    slowest that :func:`headmon.laps.core.pick_compare` chooses — the same pair ``laps``
+    compares, so a standing-start half lap is never the default "slowest". Invalid rows (no
+    finite speed, a false validity flag) are never candidates. None when fewer than two."""
+    from headmon.errors import InputError
+    from headmon.laps.core import pick_compare
+    hl = np.asarray(cols["half_lap"]).astype(int)
+    ok = _valid_rows(cols)
+    if which:
+        a, b = (int(x) for x in which)
+        rows = []
+        for x in (a, b):
+            m = np.flatnonzero(hl == x)
+            if not m.size:
+                raise InputError(f"--compare-pair {a},{b}: there is no half lap {x} (the session has half laps "
+                                 f"{hl.min()}-{hl.max()})")
+            rows.append(int(m[0]))
+        return rows[0], rows[1], ok
+    if np.count_nonzero(ok) < 2:
+        return None, None, ok
+    iv = np.flatnonzero(ok)
+
+    class _Result:   # what pick_compare reads of a LapsResult
+        table = {"half_lap": hl[iv], "speed_mps": np.asarray(cols["speed_mps"], float)[iv],
+                 "start_source": np.where(standing_start(cols)[iv], "start", "")}
+    fast, slow = pick_compare(_Result)
+    cand = ok & ~standing_start(cols) if np.count_nonzero(ok & ~standing_start(cols)) >= 2 else ok
+    return int(np.flatnonzero(hl == fast)[0]), int(np.flatnonzero(hl == slow)[0]), cand
+
+
+def mmss(seconds) -> str:
+    """mm:ss.ss (a split as the skating world writes it)."""
+    s = float(seconds)
+    if not np.isfinite(s):
+        return ""
+    m, sec = divmod(round(s, 2), 60)
+    return f"{int(m):02d}:{sec:05.2f}"
+
+
+def summary_blocks(session, pair=None, tid="summary-halflaps"):
+    """The answer for a skating session: a sentence and the half-lap table with lap times and
+    splits (``summary-halflaps``); None without half laps."""
+    tb = session.table("laps")
+    if tb is None or not tb.num_rows:
+        return None
+    cols = _laps_columns(tb)
+    hl = np.asarray(cols["half_lap"]).astype(int)
+    dur = (np.asarray(cols["duration_s"], float) if "duration_s" in cols else
+           (np.asarray(cols["t_end_ns"], np.int64) - np.asarray(cols["t_start_ns"], np.int64)) / 1e9)
+    speed = np.asarray(cols["speed_mps"], float)
+    lap = np.asarray(cols["lap"]).astype(int) if "lap" in cols else (hl - 1) // 2 + 1
+    bout = np.asarray(cols["bout"]).astype(int) if "bout" in cols else np.zeros(len(hl), int)
+    ts = np.asarray(cols["t_start_ns"], np.int64)
+    te = np.asarray(cols["t_end_ns"], np.int64)
+    a, b, cand = compared_pair(cols, None)
+    start = standing_start(cols)
+    valid = _valid_rows(cols)
+    rows = []
+    for i in range(len(hl)):
+        # the lap time on a lap's second half lap, when both halves belong to one lap and one bout
+        same = np.flatnonzero((lap == lap[i]) & (bout == bout[i]))
+        lap_t = float(dur[same].sum()) if len(same) == 2 and i == same[-1] else None
+        first = int(np.flatnonzero(bout == bout[i])[0])
+        mark = []
+        if i == a:
+            mark.append("fastest")
+        if i == b:
+            mark.append("slowest")
+        if start[i]:
+            mark.append("standing start (not ranked)")
+        if not valid[i]:
+            mark.append("excluded")
+        rows.append([str(hl[i]), str(lap[i]), util.fixed(dur[i], 2), mmss(dur[i]),
+                     util.fixed(lap_t, 2) if lap_t is not None else "", mmss(lap_t) if lap_t is not None else "",
+                     mmss((te[i] - ts[first]) / 1e9), util.fixed(speed[i], 2), util.fixed(3.6 * speed[i], 1),
+                     ", ".join(mark)])
+    iv = np.flatnonzero(valid)
+    text = f"{len(hl)} half laps ({len(set(zip(lap.tolist(), bout.tolist())))} laps)"
+    if iv.size:
+        text += f", mean speed {np.mean(speed[iv]):.2f} m/s ({3.6 * np.mean(speed[iv]):.1f} km/h)"
+    if a is not None:
+        text += (f"; fastest half lap {hl[a]} in {dur[a]:.2f} s ({speed[a]:.2f} m/s), slowest half lap {hl[b]} in "
+                 f"{dur[b]:.2f} s ({speed[b]:.2f} m/s)")
+    if start.any():
+        text += "; the half lap from the standing start is not ranked"
+    blocks = [Note(text + "."),
+              Table(tid, "Half laps and laps" + (f": {session.name}" if session.name else ""),
+                    ["half lap", "lap", "half-lap time (s)", "half-lap time (mm:ss.ss)", "lap time (s)",
+                     "lap time (mm:ss.ss)", "split (mm:ss.ss)", "speed (m/s)", "speed (km/h)", ""], rows,
+                    caption="Lap time on a lap's second half lap; split: time from the start of the bout's first "
+                            "half lap to the end of this one. Fastest and slowest among the flying half laps, the "
+                            "pair `headmon laps` compares.")]
+    return blocks
+
+
+def _halflap_speed_fig(cols, valid, pair):
     def build():
         fig, ax = render.new_figure(9.0, 3.2)
         ax = ax[0, 0]
@@ -136,10 +240,12 @@ def _halflap_speed_fig(cols, valid):
         sp = np.asarray(cols["speed_mps"], float)
         colours = np.array(["#1f77b4"] * len(hl), dtype=object)
         colours[~valid] = "#bbbbbb"
+        if pair[0] is not None:
+            faster, slower = sorted(pair, key=lambda i: -sp[i])
+            colours[faster] = "#2ca02c"
+            colours[slower] = "#d62728"
         if valid.any():
             iv = np.flatnonzero(valid)
-            colours[iv[np.argmax(sp[iv])]] = "#2ca02c"
-            colours[iv[np.argmin(sp[iv])]] = "#d62728"
             ax.axhline(np.mean(sp[iv]), color="#555555", linestyle="--", linewidth=0.8,
                        label=f"mean {np.mean(sp[iv]):.2f} m/s")
             ax.legend(loc="lower right")
@@ -185,10 +291,9 @@ def _kalman_fig(sp, cols, t0):
     return build
 
 
-def _fast_slow_fig(session, cols, valid, sp):
-    iv = np.flatnonzero(valid)
+def _fast_slow_fig(session, cols, pair, sp, chosen=False):
     speeds = np.asarray(cols["speed_mps"], float)
-    fast, slow = iv[np.argmax(speeds[iv])], iv[np.argmin(speeds[iv])]
+    fast, slow = pair
     parts = []
     desc = ""
     for k, colour in ((fast, "#2ca02c"), (slow, "#d62728")):
@@ -216,8 +321,13 @@ def _fast_slow_fig(session, cols, valid, sp):
             axes[1, 0].set_ylabel("Kalman speed (m/s)")
         axes[-1, 0].set_xlabel("time since the half lap began (s)")
         return fig
-    cap = (f"Fastest (half lap {parts[0][0]}, {parts[0][1]:.2f} m/s) against slowest (half lap {parts[1][0]}, "
-           f"{parts[1][1]:.2f} m/s); {desc}.")
+    if chosen:
+        cap = (f"Half lap {parts[0][0]} ({parts[0][1]:.2f} m/s, green) against half lap {parts[1][0]} "
+               f"({parts[1][1]:.2f} m/s, red), chosen with --compare-pair; {desc}.")
+    else:
+        cap = (f"Fastest (half lap {parts[0][0]}, {parts[0][1]:.2f} m/s) against slowest (half lap {parts[1][0]}, "
+               f"{parts[1][1]:.2f} m/s) of the flying half laps, the pair `headmon laps` compares (a half lap from "
+               f"the standing start is slow for another reason); {desc}.")
     return build, cap
 
 
@@ -314,7 +424,7 @@ def halflap_table(cols, t0):
     return header, rows
 
 
-def section(session) -> Section | None:
+def section(session, pair=None) -> Section | None:
     tb = session.table("laps")
     spf = session.stage("speed")
     if tb is None and spf is None:
@@ -329,17 +439,27 @@ def section(session) -> Section | None:
                            "with curve exits in this recording)."))
     if cols is not None:
         valid = _valid_rows(cols)
+        fast, slow, cand = compared_pair(cols, pair)
         iv = np.flatnonzero(valid)
         sp_v = np.asarray(cols["speed_mps"], float)
-        summary = f"{len(cols['half_lap'])} half laps"
+        hl = cols["half_lap"]
+        summary = f"{len(hl)} half laps"
         if iv.size:
-            summary += (f"; average {np.mean(sp_v[iv]):.2f} m/s, fastest {np.max(sp_v[iv]):.2f} m/s "
-                        f"(half lap {cols['half_lap'][iv[np.argmax(sp_v[iv])]]}), slowest {np.min(sp_v[iv]):.2f} m/s "
-                        f"(half lap {cols['half_lap'][iv[np.argmin(sp_v[iv])]]})")
+            summary += f"; average {np.mean(sp_v[iv]):.2f} m/s"
+        if fast is not None and not pair:
+            summary += (f", fastest {sp_v[fast]:.2f} m/s (half lap {hl[fast]}), slowest {sp_v[slow]:.2f} m/s "
+                        f"(half lap {hl[slow]})")
+        elif pair:
+            summary += f"; compared: half laps {hl[fast]} and {hl[slow]} (--compare-pair)"
         blocks.append(Note(summary + "."))
-        blocks.append(Figure("fig-halflap-speed", "Speed per half lap", _halflap_speed_fig(cols, valid),
-                             "Average speed of each half lap (half the lap length over its duration); green fastest, "
-                             "red slowest, grey excluded.", thesis="5.10"))
+        start = standing_start(cols)
+        grey = "grey: excluded (no valid speed)" + ("; the standing-start half lap is blue but not ranked"
+                                                    if start.any() else "")
+        what = (f"green and red: the compared half laps {hl[fast]} and {hl[slow]} (--compare-pair)" if pair else
+                "green fastest, red slowest of the flying half laps")
+        blocks.append(Figure("fig-halflap-speed", "Speed per half lap", _halflap_speed_fig(cols, valid, (fast, slow)),
+                             f"Average speed of each half lap (half the lap length over its duration); {what}; "
+                             f"{grey}.", thesis="5.10"))
     if sp is not None:
         blocks.append(Figure("fig-kalman-speed", "Continuous speed (Kalman)", _kalman_fig(sp, cols, t0),
                              "Kalman-filter speed with its 95 % band (1.96 standard deviations of the filter's "
@@ -348,8 +468,8 @@ def section(session) -> Section | None:
     elif cols is not None:
         blocks.append(Note("No /speed input (the laps stage's MCAP): the continuous Kalman speed (thesis Figure "
                            "5.12) is not shown."))
-    if cols is not None and np.count_nonzero(valid) >= 2:
-        build, cap = _fast_slow_fig(session, cols, valid, sp)
+    if cols is not None and fast is not None:
+        build, cap = _fast_slow_fig(session, cols, (fast, slow), sp, chosen=bool(pair))
         if build is not None:
             blocks.append(Figure("fig-fast-slow", "Fastest vs slowest half lap", build, cap, thesis="5.13"))
         else:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+import re
 
 import numpy as np
 
@@ -56,26 +57,55 @@ def utc(t_ns) -> str:
     return t.strftime("%Y-%m-%d %H:%M:%S") + f".{ms:03d} UTC"
 
 
+_NUMLIST = re.compile(r"\[\s*(-?[\d.]+(?:e[-+]?\d+)?(?:\s*,\s*-?[\d.]+(?:e[-+]?\d+)?)*)\s*\]")
+
+
+def tidy(text) -> str:
+    """Text from another stage for people: a bracketed list of numbers loses its brackets,
+    Python's None/True/False become words."""
+    t = _NUMLIST.sub(lambda m: m.group(1), str(text))
+    return {"None": "none", "True": "yes", "False": "no"}.get(t, t)
+
+
+def is_records(v) -> bool:
+    """A non-empty list of dicts (shown as a table of its own, never as text)."""
+    return isinstance(v, (list, tuple)) and bool(v) and all(isinstance(x, dict) for x in v)
+
+
 def value_text(v, max_items=6) -> str:
+    """A value as text for people: numbers to 4 digits, booleans yes/no, None 'none', lists
+    as comma-separated items (long numeric ones summarised), dicts as 'key value; ...'.
+    Never Python's own notation (no brackets, braces or quotes)."""
+    if v is None:
+        return "none"
     if isinstance(v, dict):
-        return "{" + ", ".join(f"{k}: {value_text(x, max_items)}" for k, x in list(v.items())[:max_items]) + \
-            (", …" if len(v) > max_items else "") + "}"
+        if not v:
+            return "none"
+        items = list(v.items())
+        text = "; ".join(f"{k} {value_text(x, max_items)}" for k, x in items[:max_items])
+        return text + (f"; … ({len(items)} in all)" if len(items) > max_items else "")
     if isinstance(v, (list, tuple, np.ndarray)):
         arr = list(np.asarray(v, dtype=object).reshape(-1)) if not isinstance(v, (list, tuple)) else list(v)
-        if arr and all(isinstance(x, (int, float, np.number)) and not isinstance(x, bool) for x in arr):
+        if not arr:
+            return "none"
+        if is_records(arr):
+            return f"{len(arr)} entries (see the table)"
+        if all(isinstance(x, (int, float, np.number)) and not isinstance(x, (bool, np.bool_)) for x in arr):
             if len(arr) <= max_items:
-                return "[" + ", ".join(num(x) for x in arr) + "]"
+                return ", ".join(num(x) for x in arr)
             a = np.asarray(arr, float)
             return f"{len(arr)} values, mean {num(np.nanmean(a))}, max |x| {num(np.nanmax(np.abs(a)))}"
-        if any(isinstance(x, (list, tuple)) for x in arr):
-            return "[" + ", ".join(value_text(x, max_items) for x in arr[:max_items]) + (", …]" if len(arr) > max_items
-                                                                                         else "]")
-        return "[" + ", ".join(str(x) for x in arr[:max_items]) + (", …]" if len(arr) > max_items else "]")
-    return num(v) if isinstance(v, (int, float, np.number, bool)) else str(v)
+        sep = "; " if any(isinstance(x, (list, tuple, dict)) for x in arr) else ", "
+        text = sep.join(value_text(x, max_items) for x in arr[:max_items])
+        return text + (f"{sep}… ({len(arr)} in all)" if len(arr) > max_items else "")
+    if isinstance(v, (int, float, np.number, bool, np.bool_)):
+        return num(v)
+    return tidy(v)
 
 
 def flatten(d, prefix="", depth=3):
-    """Rows (key path, value text) of a nested dict, nested dicts expanded ``depth`` levels."""
+    """Rows (key path, value text) of a nested dict, nested dicts expanded ``depth`` levels.
+    Lists of dicts are left to :func:`record_tables` (their row says so)."""
     rows = []
     for k, v in (d or {}).items():
         key = f"{prefix}{k}"
@@ -84,3 +114,18 @@ def flatten(d, prefix="", depth=3):
         else:
             rows.append([key, value_text(v)])
     return rows
+
+
+def record_tables(d, prefix="", depth=3):
+    """(key path, columns, rows) of every list of dicts inside ``d``: each becomes a table."""
+    out = []
+    for k, v in (d or {}).items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and depth > 0:
+            out += record_tables(v, key + ".", depth - 1)
+        elif is_records(v):
+            cols = []
+            for r in v:
+                cols += [c for c in r if c not in cols]
+            out.append((key, cols, [[value_text(r.get(c, "")) if c in r else "" for c in cols] for r in v]))
+    return out

@@ -168,6 +168,68 @@ def write_skate_session(folder: Path, duration_s=60.0, v_mean=9.0, seed=0, gap=(
     return S
 
 
+STAT_SIGNALS = {"angvel_x": "deg/s", "angvel_y": "deg/s", "angvel_z": "deg/s", "linacc_x": "m/s^2",
+                 "linacc_y": "m/s^2", "linacc_z": "m/s^2", "pitch": "deg", "roll": "deg"}
+
+
+def stats_truth(scope, signal, scale=1.0):
+    """Known statistics of the fixture's (scope, signal): SD, transition frequency, slopes."""
+    base = {"all": 1.0, "walk": 1.3, "run": 2.6, "unknown": 0.5}[scope]
+    k = list(STAT_SIGNALS).index(signal)
+    sd = scale * base * (20.0 + 5 * k if signal.startswith("angvel") else 1.2 + 0.3 * k if signal.startswith("linacc")
+                         else 4.0 + k)
+    return {"sd": sd, "ft": 2.0 + 0.5 * k + base, "low": -0.3 - 0.05 * k, "high": -3.0 - 0.1 * k,
+            "mean": (-8.0 * scale if signal == "pitch" else 0.0)}
+
+
+def write_stats(folder, scopes=("all", "walk", "run"), scale=1.0, link=True, spectra=True):
+    """stats.parquet and spectra.parquet with the columns of `headmon stats` (issue 17), from
+    :func:`stats_truth`: Gaussian percentiles, kurtosis 5, a two-power-law spectrum."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from scipy.stats import norm
+
+    folder = Path(folder)
+    rows = {c: [] for c in ("scope", "signal", "unit", "n_samples", "duration_s", "mean", "sd", "rms", "p01", "p05",
+                            "p25", "p50", "p75", "p95", "p99", "skewness", "kurtosis", "psd_low_slope",
+                            "psd_high_slope", "psd_transition_hz", "recording")}
+    spec = {c: [] for c in ("scope", "signal", "freq_hz", "psd")}
+    f = np.geomspace(0.1, 50.0, 120)
+    dur = {"all": 60.0, "walk": 20.0, "run": 20.0, "unknown": 18.0}
+    for sc in scopes:
+        for sig, unit in STAT_SIGNALS.items():
+            t = stats_truth(sc, sig, scale)
+            rows["scope"].append(sc)
+            rows["signal"].append(sig)
+            rows["unit"].append(unit)
+            rows["n_samples"].append(int(dur[sc] * RATE))
+            rows["duration_s"].append(dur[sc])
+            rows["mean"].append(t["mean"])
+            rows["sd"].append(t["sd"])
+            rows["rms"].append(float(np.hypot(t["sd"], t["mean"])))
+            for p in (1, 5, 25, 50, 75, 95, 99):
+                rows[f"p{p:02d}"].append(float(t["mean"] + t["sd"] * norm.ppf(p / 100)))
+            rows["skewness"].append(0.0)
+            rows["kurtosis"].append(5.0)
+            rows["psd_low_slope"].append(t["low"])
+            rows["psd_high_slope"].append(t["high"])
+            rows["psd_transition_hz"].append(t["ft"])
+            rows["recording"].append(folder.name)
+            if sig in ("pitch", "roll"):
+                continue
+            psd = np.where(f < t["ft"], (f / t["ft"]) ** t["low"], (f / t["ft"]) ** t["high"]) * t["sd"] ** 2 / 10
+            spec["scope"] += [sc] * len(f)
+            spec["signal"] += [sig] * len(f)
+            spec["freq_hz"] += f.tolist()
+            spec["psd"] += psd.tolist()
+    meta = {"units": json.dumps(STAT_SIGNALS)}
+    if link:
+        meta["headmon"] = json.dumps({"input": str(folder / "fused.mcap")})
+    pq.write_table(pa.table(rows).replace_schema_metadata(meta), folder / "stats.parquet", compression="zstd")
+    if spectra:
+        pq.write_table(pa.table(spec).replace_schema_metadata(meta), folder / "spectra.parquet", compression="zstd")
+
+
 @pytest.fixture(scope="session")
 def skate_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("skate") / "sk1"
@@ -317,6 +379,19 @@ def chromium():
         pytest.skip(f"{CHROMIUM} not installed (Debian's chromium; .ci/run installs it with apt)")
     pytest.importorskip("websockets", reason="the websockets package drives Chromium's DevTools protocol")
     return render_in_chromium
+
+
+@pytest.fixture(scope="session")
+def stats_dirs(tmp_path_factory):
+    """Two sessions of one person (pre, post) with stats and spectra: post moves 1.5 times as much."""
+    root = tmp_path_factory.mktemp("stats")
+    out = []
+    for name, scale, seed in (("pre", 1.0, 5), ("post", 1.5, 6)):
+        d = root / name
+        write_skate_session(d, seed=seed, gap=None, kinds=("fused", "activities", "model"))
+        write_stats(d, scale=scale)
+        out.append(d)
+    return out
 
 
 @pytest.fixture(scope="session")

@@ -1,0 +1,87 @@
+"""Report section "summary": the answer first (``<section id="summary">``).
+
+- skating: a sentence and ``summary-halflaps`` (half-lap and lap times in s and mm:ss.ss,
+  splits, speeds, the fastest and slowest half lap: :func:`headmon.report.skating.summary_blocks`);
+- activities: ``summary-activities`` (time and share per activity, from the activities table,
+  else from the stats table's durations) and ``summary-stats`` with a log-log spectrum
+  figure per activity (:func:`headmon.report.stats.summary_blocks`);
+- two sessions (``--compare``): the statistics side by side with differences and effect
+  sizes, the distributions and spectra overlaid, then each session's summary in a column.
+
+Everything else (motion, skating and activity figures) follows; recording, device, link and
+calibration details are the appendix at the end.
+"""
+from __future__ import annotations
+
+from headmon.report import activities, skating, stats, util
+from headmon.report.document import Note, Section, Table
+
+
+def activity_table(session, tid="summary-activities"):
+    tb = session.table("activities")
+    title = "Time per activity" + (f": {session.name}" if session.name else "")
+    if tb is not None and tb.num_rows:
+        cols = {c: tb.column(c).to_numpy(zero_copy_only=False) for c in ("t_start_ns", "t_end_ns", "label")}
+        tpl = activities.time_per_label(cols)
+        total = sum(v[1] for v in tpl.values())
+        order = sorted(tpl, key=lambda k: -tpl[k][1])
+        return Table(tid, title, ["activity", "time", "time (s)", "share (%)", "windows"],
+                     [[k, util.duration(tpl[k][1]), util.fixed(tpl[k][1], 1),
+                       util.fixed(100 * tpl[k][1] / total if total else 0, 1), str(tpl[k][0])] for k in order],
+                     caption=f"Summed window durations of the activity labels; {util.duration(total)} in all.")
+    times = stats.activity_times(session)
+    acts = {k: v for k, v in times.items() if k != "all"}
+    if not acts:
+        return None
+    total = times.get("all") or sum(acts.values())
+    order = sorted(acts, key=lambda k: -acts[k])
+    return Table(tid, title, ["activity", "time", "time (s)", "share (%)"],
+                 [[k, util.duration(acts[k]), util.fixed(acts[k], 1), util.fixed(100 * acts[k] / total, 1)]
+                  for k in order],
+                 caption=f"From the stats table's durations (no activities table given); {util.duration(total)} "
+                         "in all.")
+
+
+def session_blocks(session, pair=None, suffix=""):
+    """The summary blocks of one session (ids carry ``suffix`` when several sessions share a report)."""
+    blocks = []
+    sk = skating.summary_blocks(session, pair, tid="summary-halflaps" + suffix)
+    if sk:
+        blocks += sk
+    act = activity_table(session, "summary-activities" + suffix)
+    if act is not None:
+        blocks.append(act)
+    blocks += stats.summary_blocks(session, suffix)
+    return blocks
+
+
+def _suffixes(sessions, pair):
+    """Ids stay plain for the first session that has them, '-k' after."""
+    out, seen = [], set()
+    for k, s in enumerate(sessions):
+        kinds = {x for x in ("laps", "act", "stats") if (x == "laps" and s.has("laps")) or
+                 (x == "act" and (s.has("activities") or s.has("stats"))) or (x == "stats" and s.has("stats"))}
+        out.append("" if not (kinds & seen) else f"-{k + 1}")
+        seen |= kinds
+    return out
+
+
+def section(sessions, compare=False, pair=None) -> Section:
+    if compare:
+        a, b = sessions
+        blocks = stats.compare_blocks(a, b)
+        if not blocks:
+            blocks = [Note("Both sessions need a stats table (`headmon stats`) for the statistics side by side.")]
+        cols = [(s.name, session_blocks(s, pair) or [Note("Nothing to summarise: no half laps, activities or "
+                                                          "statistics among the inputs.")]) for s in (a, b)]
+        return Section("summary", f"Summary: {a.name} vs {b.name}", blocks, columns=cols, anchor="summary")
+    blocks = []
+    for s, sfx in zip(sessions, _suffixes(sessions, pair)):
+        bl = session_blocks(s, pair, sfx)
+        if bl and len(sessions) > 1:
+            bl.insert(0, Note(f"Session {s.name}:", kind="session"))
+        blocks += bl
+    if not blocks:
+        blocks = [Note("Nothing to summarise: the inputs hold no half laps, activities or statistics; the figures "
+                       "and the appendix below describe the recording.")]
+    return Section("summary", "Summary", blocks, anchor="summary")
