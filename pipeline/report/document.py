@@ -255,7 +255,9 @@ def _numeric(v) -> bool:
 
 # ----------------------------------------------------------------------------------------- PDF
 def write_pdf(d: Document, path):
-    """The same report as a PDF: a title page, then every figure and table as pages.
+    """The same report as a PDF: page 1 is the summary (title, then the summary section's
+    notes and tables, as many rows as fit; a table cut short follows in full), then every
+    figure and table as pages.
 
     Deterministic: no CreationDate unless SOURCE_DATE_EPOCH is set (matplotlib then uses it).
     """
@@ -267,10 +269,11 @@ def write_pdf(d: Document, path):
     meta = {"Title": d.title, "Subject": d.subtitle, "Creator": "headmon report", "Producer": "headmon report"}
     if not os.environ.get("SOURCE_DATE_EPOCH"):
         meta["CreationDate"] = None
+    first = d.sections[0] if d.sections and d.sections[0].id == "summary" else None
     with atomic_path(path, suffix=".pdf") as tmp, render.style():
         with PdfPages(tmp, metadata=meta) as pdf:
-            render.to_pdf_page(pdf, _text_page(d.title, [d.subtitle, "", *[f"- {s.title}" for s in d.sections],
-                                                         "", d.footer]))
+            page, shown = summary_page(d, first)
+            render.to_pdf_page(pdf, page)
             for s in d.sections:
                 items = [(None, "", b) for b in s.blocks]
                 prebuilt = {}
@@ -281,6 +284,8 @@ def write_pdf(d: Document, path):
                         items += [(label, sfx, b) for b in blocks]
                 notes = []
                 for label, sfx, b in items:
+                    if s is first and (isinstance(b, Note) or id(b) in shown):
+                        continue          # already on page 1
                     head = f"{s.title}" + (f" — {label}" if label else "")
                     if isinstance(b, Figure):
                         fig = prebuilt.pop(b.id + sfx, None) or b.build()
@@ -291,15 +296,88 @@ def write_pdf(d: Document, path):
                         finally:
                             render.close(fig)
                     elif isinstance(b, Table):
-                        for page in _table_pages(f"{head}: {b.title or b.id}", b):
-                            render.to_pdf_page(pdf, page)
+                        for pg in _table_pages(f"{head}: {b.title or b.id}", b):
+                            render.to_pdf_page(pdf, pg)
                     elif isinstance(b, Note):
                         notes.append(b.text)
                 if notes:
                     render.to_pdf_page(pdf, _text_page(f"{s.title}: notes", notes))
             inputs = Table("tab-inputs", "Inputs", ["session", "kind", "file", "bytes", "sha256"], d.inputs)
-            for page in _table_pages("Inputs", inputs):
-                render.to_pdf_page(pdf, page)
+            for pg in _table_pages("Inputs", inputs):
+                render.to_pdf_page(pdf, pg)
+
+
+def summary_page(d: Document, summary: Section | None):
+    """Page 1 of the PDF: the title and the summary's notes and tables (A4 portrait).
+
+    Returns (figure, ids of the tables shown whole), so that only the tables cut short are
+    printed again in full after it."""
+    import textwrap
+    fig, ax = render.new_figure(8.27, 11.69)
+    ax = ax[0, 0]
+    ax.axis("off")
+    y = 1.0
+    ax.text(0.0, y, d.title, fontsize=14, va="top", ha="left", transform=ax.transAxes, weight="bold")
+    y -= 0.03
+    contents = "Contents: " + ", ".join(s.title for s in d.sections)
+    text = "\n".join(textwrap.wrap(d.subtitle, 110) + textwrap.wrap(contents, 110))
+    ax.text(0.0, y, text, fontsize=7.5, va="top", ha="left", transform=ax.transAxes, color="#555555")
+    y -= 0.014 * (text.count("\n") + 1) + 0.015
+    shown = set()
+    if summary is None:
+        return fig, shown
+    items = [(None, b) for b in summary.blocks]
+    for label, blocks in summary.columns or []:
+        items += [(label, b) for b in blocks]
+    row_h = 0.0165
+    last_label = None
+    for label, b in items:
+        if y < 0.06:
+            break
+        if label and label != last_label:
+            ax.text(0.0, y, label, fontsize=10, va="top", ha="left", transform=ax.transAxes, weight="bold",
+                    color="#1f77b4")
+            y -= 0.022
+            last_label = label
+        if isinstance(b, Note):
+            lines = textwrap.wrap(b.text, 115)
+            ax.text(0.0, y, "\n".join(lines), fontsize=8, va="top", ha="left", transform=ax.transAxes,
+                    weight="bold" if b.kind == "session" else "normal")
+            y -= 0.0135 * len(lines) + 0.008
+        elif isinstance(b, Table):
+            ax.text(0.0, y, b.title or b.id, fontsize=9.5, va="top", ha="left", transform=ax.transAxes,
+                    weight="bold")
+            y -= 0.02
+            fit = max(0, int((y - 0.05) / row_h) - 1)
+            rows = [[_clip(v, 34) for v in r] for r in b.rows[:fit]]
+            if not rows:
+                break
+            h = row_h * (len(rows) + 1)
+            heads = [str(c) for c in b.columns]
+            # columns as wide as their text (a header may wrap onto two lines)
+            chars = [max([len(r[j]) for r in rows] + [min(len(heads[j]), 14), 3]) for j in range(len(heads))]
+            width = min(1.0, sum(chars) * 0.0125)
+            heads = ["\n".join(textwrap.wrap(c, max(chars[j], 6))[:2]) for j, c in enumerate(heads)]
+            tab = ax.table(cellText=rows, colLabels=heads, cellLoc="right", colWidths=[c / sum(chars) for c in chars],
+                           bbox=[0.0, y - h, width, h])
+            tab.auto_set_font_size(False)
+            tab.set_fontsize(6.5)
+            for (r, c), cell in tab.get_celld().items():
+                cell.set_linewidth(0.3)
+                if r == 0:
+                    cell.get_text().set_horizontalalignment("left" if c == 0 else "center")
+                elif c == 0 or not _numeric(cell.get_text().get_text()):
+                    cell.get_text().set_horizontalalignment("left")
+                if r == 0:
+                    cell.set_facecolor("#f0f0f0")
+            y -= h + 0.012
+            if len(rows) < len(b.rows):
+                ax.text(0.0, y, f"First {len(rows)} of {len(b.rows)} rows; the whole table follows.", fontsize=7,
+                        va="top", ha="left", transform=ax.transAxes, color="#555555")
+                y -= 0.016
+            else:
+                shown.add(id(b))
+    return fig, shown
 
 
 def _text_page(title, lines):

@@ -214,7 +214,9 @@ def summary_blocks(session, pair=None, tid="summary-halflaps"):
                      mmss((te[i] - ts[first]) / 1e9), util.fixed(speed[i], 2), util.fixed(3.6 * speed[i], 1),
                      ", ".join(mark)])
     iv = np.flatnonzero(valid)
-    text = f"{len(hl)} half laps ({len(set(zip(lap.tolist(), bout.tolist())))} laps)"
+    pairs = list(zip(lap.tolist(), bout.tolist()))
+    complete = sum(1 for k in set(pairs) if pairs.count(k) == 2)
+    text = f"{len(hl)} half laps ({complete} complete {'lap' if complete == 1 else 'laps'})"
     if iv.size:
         text += f", mean speed {np.mean(speed[iv]):.2f} m/s ({3.6 * np.mean(speed[iv]):.1f} km/h)"
     if a is not None:

@@ -259,7 +259,13 @@ PAGE_PROBE = """
   });
   const tables = [...document.querySelectorAll('table[data-table]')].map(t => ({id: t.id, rows: t.rows.length}));
   const sections = [...document.querySelectorAll('section[data-section]')].map(s => s.dataset.section);
-  return JSON.stringify({figs, tables, sections, title: document.title,
+  const tops = [...document.querySelectorAll('section[data-section]')].map(s => ({id: s.id,
+    top: s.getBoundingClientRect().top + window.scrollY, height: s.getBoundingClientRect().height}));
+  const summary = [...document.querySelectorAll('#summary table, #summary figure')].map(t => ({id: t.id,
+    tag: t.tagName.toLowerCase(), rows: t.rows ? t.rows.length : 0,
+    cells: t.rows ? [...t.rows].slice(0, 3).map(r => [...r.cells].map(c => c.textContent)) : [],
+    width: t.getBoundingClientRect().width, height: t.getBoundingClientRect().height}));
+  return JSON.stringify({figs, tables, sections, tops, summary, title: document.title,
                          height: document.documentElement.scrollHeight});
 })()
 """
@@ -379,6 +385,12 @@ def chromium():
         pytest.skip(f"{CHROMIUM} not installed (Debian's chromium; .ci/run installs it with apt)")
     pytest.importorskip("websockets", reason="the websockets package drives Chromium's DevTools protocol")
     return render_in_chromium
+
+
+@pytest.fixture(scope="session", name="write_stats")
+def write_stats_fixture():
+    """write_stats(folder, **kw): stats.parquet and spectra.parquet of known statistics."""
+    return write_stats
 
 
 @pytest.fixture(scope="session")
