@@ -341,10 +341,16 @@ def split_sessions(inputs) -> list:
         by_path[str(it["path"])] = k
         by_path[str(it["path"].resolve())] = k
     linked = set()
+    shared_parent = {}   # outputs of one parent not among the inputs (laps and stats of one fused.mcap)
     for k, it in enumerate(timed):
         shas, paths = it["links"]
         for j in [by_sha.get(h) for h in shas] + [by_path.get(q, by_path.get(str(Path(q).resolve()))) for q in paths]:
             if j is not None and j != k:
+                parent[find(j)] = find(k)
+                linked.update((j, k))
+        for key in [("sha", h) for h in shas] + [("path", str(Path(q).resolve())) for q in paths]:
+            j = shared_parent.setdefault(key, k)
+            if j != k and timed[j]["kind"] != it["kind"]:
                 parent[find(j)] = find(k)
                 linked.update((j, k))
 
@@ -451,7 +457,7 @@ def _join_untimed_tables(timed, linked, groups, find, parent):
                     best = hits[0] if len(hits) == 1 else None
             if best is None:
                 fused = [g for g in gs if any(timed[j]["kind"] == "fused" for j in g)]
-                best = fused[0] if len(fused) == 1 else None
+                best = fused[0] if len(fused) == 1 else (gs[0] if len(gs) == 1 else None)
             if best is not None:
                 parent[find(k)] = find(best[0])
 

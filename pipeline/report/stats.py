@@ -70,7 +70,7 @@ def _f(v):
     return x
 
 
-def _cell(v, scale=1.0, digits=3):
+def _cell(v, scale=1.0, digits=4):
     x = _f(v) * scale
     return "—" if not np.isfinite(x) else util.num(x, digits)
 

@@ -387,6 +387,12 @@ def chromium():
     return render_in_chromium
 
 
+@pytest.fixture(scope="session", name="stats_truth")
+def stats_truth_fixture():
+    """stats_truth(scope, signal, scale=1): the fixture stats' known values."""
+    return stats_truth
+
+
 @pytest.fixture(scope="session", name="write_stats")
 def write_stats_fixture():
     """write_stats(folder, **kw): stats.parquet and spectra.parquet of known statistics."""

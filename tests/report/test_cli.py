@@ -13,7 +13,7 @@ def test_cli_report_and_pdf(skate_dir, tmp_path):
     r = CliRunner().invoke(cli, ["report", str(skate_dir / "laps.parquet"), str(skate_dir / "speed.mcap"),
                                  "-o", str(out), "--pdf"])
     assert r.exit_code == 0, r.output
-    assert "2 figures, sections skating" in r.output
+    assert "2 figures, sections summary, skating" in r.output
     assert out.exists() and (tmp_path / "r.pdf").read_bytes()[:5] == b"%PDF-"
     import os
     mask = os.umask(0)

@@ -23,7 +23,8 @@ def figures(html):
 
 
 def sections(html):
-    return re.findall(r'<section id="sec-([^"]+)"', html)
+    """Section ids in order, without the sec- prefix (the summary's id is plain "summary")."""
+    return [i[4:] if i.startswith("sec-") else i for i in re.findall(r'<section id="([^"]+)"', html)]
 
 
 def test_detect_kind(skate_dir):
@@ -40,7 +41,7 @@ def full_html(skate_dir):
 def test_full_report_has_every_figure(full_html):
     html = full_html
     assert figures(html) == ALL_FIGURES
-    assert sections(html) == ["recording", "motion", "skating", "activities", "inputs"]
+    assert sections(html) == ["summary", "motion", "skating", "activities", "recording", "inputs"]
     # thesis figure numbers ride along for the checks and the reader
     for fid, num in (("fig-accel", "5.6"), ("fig-gyro", "5.7"), ("fig-orientation", "5.8"),
                      ("fig-orientation-zoom", "5.9"), ("fig-halflap-speed", "5.10"), ("fig-kalman-speed", "5.12"),
@@ -54,7 +55,8 @@ def test_full_report_has_every_figure(full_html):
 def test_recording_numbers(skate_dir):
     html = build_html([skate_dir / "raw.mcap", skate_dir / "cal.json"])
     assert figures(html) == {"fig-coverage", "fig-accel", "fig-gyro"}  # motion from /imu, no orientation
-    assert "1 gaps, 50 samples lost (0.83 %)" in html          # 50 of 6000 cut out in the fixture
+    assert "1 gap, 50 samples lost (0.83 %)" in html           # 50 of 6000 cut out in the fixture
+    assert "1 gap longer than 1.5 sample periods, about 50 samples' time" in html   # the time stamps agree
     assert "0 .. 5999 (6,000 expected)" in html
     assert "HM-TEST" in html and "six-pose" in html and "rms_mg" in html
     assert "specific force of /imu (gravity included)" in html
@@ -63,7 +65,7 @@ def test_recording_numbers(skate_dir):
 def test_halflap_table_matches_laps_parquet(skate_dir):
     import pyarrow.parquet as pq
     html = build_html([skate_dir / "laps.parquet"])
-    assert sections(html) == ["skating", "inputs"]
+    assert sections(html) == ["summary", "skating", "inputs"]
     assert figures(html) == {"fig-halflap-speed"}             # no /speed, no head signal, no track positions
     tb = pq.read_table(skate_dir / "laps.parquet").to_pydict()
     table = html[html.index('id="tab-halflaps"'):]
@@ -143,7 +145,7 @@ def test_compare(skate_dir, skate_dir_b, tmp_path):
     out = tmp_path / "cmp.html"
     res = report_file([[skate_dir], [skate_dir_b]], out, compare=True)
     html = out.read_text()
-    assert sections(html) == ["compare", "recording", "motion", "skating", "activities", "inputs"]
+    assert sections(html) == ["summary", "compare", "motion", "skating", "activities", "recording", "inputs"]
     f = figures(html)
     assert {"fig-compare-halflap-speed", "fig-compare-activity-time"} <= f
     assert {fid + "-a" for fid in ALL_FIGURES} <= f and {fid + "-b" for fid in ALL_FIGURES - {"fig-coverage"}} <= f
@@ -224,8 +226,9 @@ def test_several_recordings_in_one_report(skate_dir, skate_dir_b):
     assert ss[0].kinds == ["fused", "speed", "laps", "cal"]
     assert ss[1].kinds == ["fused", "activities", "cal", "model"]
     html = build_html(files)
-    assert sections(html) == ["recording-1", "motion-1", "skating-1", "recording-2", "motion-2", "activities-2",
-                              "inputs"]
+    # the summary first, each session's sections together, the appendices at the end
+    assert sections(html) == ["summary", "motion-1", "skating-1", "motion-2", "activities-2", "recording-1",
+                              "recording-2", "inputs"]
     f = figures(html)
     assert {"fig-kalman-speed-1", "fig-track-map-1", "fig-feature-scatter-2", "fig-orientation-1",
             "fig-orientation-2"} <= f
@@ -272,7 +275,8 @@ def test_noise_figures(tmp_path, skate_dir):
     assert "<td>1240</td>" in html and "500 s at 100 Hz, uncalibrated" in html
     # with a recording, the noise file joins it (one session)
     html = build_html([skate_dir / "raw.mcap", p])
-    assert {"fig-allan", "fig-coverage"} <= figures(html) and sections(html)[0] == "recording"
+    assert {"fig-allan", "fig-coverage"} <= figures(html)
+    assert sections(html)[:2] == ["summary", "motion"] and "recording" in sections(html)
 
 
 def test_font_is_matplotlibs_own():
@@ -292,6 +296,6 @@ def test_two_fusion_methods_overlaid(skate_dir, tmp_path):
         w.add_metadata("fusion", {"method": "kalman"})
     html = build_html([skate_dir / "raw.mcap", skate_dir / "imu.mcap", skate_dir / "fused.mcap",
                        tmp_path / "fused-kalman.mcap"])
-    assert sections(html) == ["recording", "motion", "inputs"]
+    assert sections(html) == ["summary", "motion", "recording", "inputs"]
     assert "vqf vs kalman (line styles)" in html
     assert str(tmp_path / "fused-kalman.mcap") in html
