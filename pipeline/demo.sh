@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The demo behind `make demo`: simulate -> ingest -> calibrate -> fuse -> laps -> classify -> report.
+# The demo behind `make demo`: simulate -> ingest -> calibrate -> fuse -> laps -> classify -> stats -> report.
 # Each step runs only when its stage is installed, so the demo grows as stages land.
 set -euo pipefail
 DEMO=${DEMO:-demo}
@@ -50,6 +50,12 @@ if has classify && [ -f "$DEMO/activities.fused.mcap" ]; then
   headmon -q classify train "$DEMO/sim/train/" -o "$DEMO/model.json"
   headmon -q classify predict "$DEMO/activities.fused.mcap" --model "$DEMO/model.json" -o "$DEMO/activities.parquet"
   outputs+=("$DEMO/model.json" "$DEMO/activities.parquet")
+fi
+if has stats && [ -f "$DEMO/activities.fused.mcap" ]; then
+  # head-motion statistics per activity (Carriot et al. 2014), the labels from classify when there
+  act=(); [ -f "$DEMO/activities.parquet" ] && act=(--activities "$DEMO/activities.parquet")
+  headmon -q stats "$DEMO/activities.fused.mcap" "${act[@]}" -o "$DEMO/stats.parquet" --spectra "$DEMO/spectra.parquet"
+  outputs+=("$DEMO/stats.parquet" "$DEMO/spectra.parquet")
 fi
 if has report; then
   headmon -q report "${outputs[@]}" "$DEMO/activities.fused.mcap" -o "$DEMO/report.html"

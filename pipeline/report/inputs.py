@@ -257,6 +257,15 @@ def _time_range(kind, path):
             return None
         import pyarrow.compute as pc
         return int(pc.min(tb.column("t_start_ns")).as_py()), int(pc.max(tb.column("t_end_ns")).as_py())
+    if kind in ("stats", "spectra"):
+        # `headmon stats` stamps the time range it covered in its "headmon" metadata
+        import pyarrow.parquet as pq
+        try:
+            v = json.loads((pq.read_schema(path).metadata or {}).get(b"headmon", b"{}"))
+            a, b = int(v["t_start_ns"]), int(v["t_end_ns"])
+        except (ValueError, KeyError, TypeError, AttributeError):
+            return None
+        return (a, b) if b >= a else None
     return None
 
 
@@ -286,7 +295,7 @@ def _parents(kind, path):
             if isinstance(v, str):
                 paths.append(v)
             elif isinstance(v, dict):
-                for k in ("input", "inputs"):
+                for k in ("input", "inputs", "source"):   # stats names its fused input "source"
                     x = v.get(k)
                     for y in (x if isinstance(x, list) else [x]):
                         if isinstance(y, str):

@@ -47,12 +47,14 @@ def rows_of(session):
 
 
 def scopes_of(rows):
-    """The table's scopes: ``all`` first, then the activities in the table's order."""
-    out = []
-    for sc, _sig in rows:
+    """The table's scopes: ``all`` first, then the activities, the longest first."""
+    out, dur = [], {}
+    for (sc, _sig), r in rows.items():
         if sc not in out:
             out.append(sc)
-    return sorted(out, key=lambda s: (s != "all", out.index(s)))
+        x = _f((r or {}).get("duration_s"))
+        dur[sc] = max(dur.get(sc, 0.0), x if np.isfinite(x) else 0.0)
+    return sorted(out, key=lambda s: (s != "all", -dur[s], out.index(s)))
 
 
 def display(signal, unit):
@@ -94,22 +96,28 @@ def _too_little(r):
 
 
 def summary_table(rows, tid="summary-stats", title="Head-motion statistics per activity"):
+    """One row per activity and quantity (angular velocity, linear acceleration), the three
+    head axes side by side: SD, p95, the spectrum's transition frequency."""
     body = []
     for sc in scopes_of(rows):
-        for sig in MOTION:
-            r = rows.get((sc, sig))
-            if r is None:
+        for quantity, group in (("angular velocity", ANGVEL), ("linear acceleration", LINACC)):
+            rs = [rows.get((sc, sig)) for sig in group]
+            if all(r is None for r in rs):
                 continue
-            scale, unit = display(sig, r.get("unit"))
-            body.append([sc, signal_label(sig), unit, _cell(r.get("sd"), scale), _cell(r.get("p95"), scale),
-                         _cell(r.get("kurtosis")), _cell(r.get("psd_transition_hz")),
-                         _cell(r.get("psd_low_slope")), _cell(r.get("psd_high_slope")), _too_little(r)])
-    return Table(tid, title, ["activity", "signal", "unit", "SD", "p95", "kurtosis", "transition (Hz)",
-                              "low-f slope", "high-f slope", ""], body,
-                 caption="SD and 95th percentile of each signal over the activity's samples (head frame; linear "
-                         "acceleration gravity-free, in G = 9.80665 m/s^2); kurtosis Pearson (3 for a Gaussian: "
-                         "natural head motion is heavy-tailed); the spectrum fitted by two power laws that meet at "
-                         "the transition frequency, slopes d log S / d log f (Carriot et al. 2014).")
+            rs = [r or {} for r in rs]
+            scale, unit = display(group[0], rs[0].get("unit"))
+            notes = sorted({n for n in (_too_little(r) for r in rs) if n})
+            dur = max(_f(r.get("duration_s")) for r in rs)
+            body.append([sc, quantity, unit, *[_cell(r.get("sd"), scale) for r in rs],
+                         *[_cell(r.get("p95"), scale) for r in rs], *[_cell(r.get("psd_transition_hz")) for r in rs],
+                         "; ".join(notes) or (util.duration(dur) if np.isfinite(dur) else "")])
+    return Table(tid, title, ["activity", "quantity", "unit", "SD x", "SD y", "SD z", "p95 x", "p95 y", "p95 z",
+                              "transition x (Hz)", "transition y (Hz)", "transition z (Hz)", "data"], body,
+                 caption="Head frame FLU: x the roll axis (forward), y pitch (left), z yaw (up). SD and 95th "
+                         "percentile of each axis over the activity's samples; linear acceleration gravity-free, in "
+                         "G = 9.80665 m/s^2 as the literature gives it; transition: where the two power laws "
+                         "fitted to the spectrum meet (Carriot et al. 2014). Kurtosis, slopes and every other "
+                         "statistic are in the statistics section.")
 
 
 def spectra_of(session):
@@ -132,14 +140,26 @@ def spectra_of(session):
     return out
 
 
-def fit_lines(f, psd, r):
+def fit_band(session):
+    """The band ``headmon stats`` fitted (its "headmon" metadata's parameters), else the default."""
+    import json
+    tb = session.table("stats")
+    try:
+        p = json.loads((tb.schema.metadata or {}).get(b"headmon", b"{}")).get("parameters") or {}
+        lo, hi = float(p["fit_low_hz"]), float(p["fit_high_hz"])
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return FIT_BAND_HZ
+    return (lo, hi) if 0 < lo < hi else FIT_BAND_HZ
+
+
+def fit_lines(f, psd, r, band=FIT_BAND_HZ):
     """The two power laws of a stats row over the fit band: [(freq, psd)], anchored on the
     spectrum at the transition frequency (the table has slopes and the breakpoint only)."""
     ft, lo, hi = _f(r.get("psd_transition_hz")), _f(r.get("psd_low_slope")), _f(r.get("psd_high_slope"))
     ok = (f > 0) & (psd > 0) & np.isfinite(psd)
     if not (np.isfinite(ft) and np.isfinite(lo) and np.isfinite(hi) and ft > 0 and ok.sum() > 2):
         return []
-    f0, f1 = max(FIT_BAND_HZ[0], f[ok].min()), min(FIT_BAND_HZ[1], f[ok].max())
+    f0, f1 = max(band[0], f[ok].min()), min(band[1], f[ok].max())
     if not f0 < ft < f1:
         return []
     s_t = float(np.exp(np.interp(np.log(ft), np.log(f[ok]), np.log(psd[ok]))))
@@ -154,7 +174,7 @@ def _slug(s):
     return re.sub(r"[^a-z0-9]+", "-", str(s).lower()).strip("-") or "x"
 
 
-def spectrum_figure(scope, rows, spectra, fid=None, overlay=None):
+def spectrum_figure(scope, rows, spectra, fid=None, overlay=None, band=FIT_BAND_HZ):
     """Carriot-style log-log spectra of one scope: angular velocity and linear acceleration
     panels, the three axes in their colours, the fitted power laws dashed. ``overlay``: a second
     session's (rows, spectra, label, own label) drawn thinner for --compare."""
@@ -181,7 +201,7 @@ def spectrum_figure(scope, rows, spectra, fid=None, overlay=None):
                     ax.loglog(f[m], p[m] * scale ** 2, color=render.AXIS_COLOURS[j], linestyle=ls,
                               label=f"{sig[-1]}" + (f" {lab}" if lab else ""))
                     if overlay is None:
-                        for x, y in fit_lines(f, p, r):
+                        for x, y in fit_lines(f, p, r, band):
                             ax.loglog(x, y * scale ** 2, color="black", linestyle="--", linewidth=0.7)
             ax.set_xlabel("frequency (Hz)")
             ax.set_ylabel(f"PSD (({unit})²/Hz)")
@@ -212,7 +232,7 @@ def summary_blocks(session, suffix=""):
     blocks = [summary_table(rows, "summary-stats" + suffix)]
     spectra = spectra_of(session)
     for sc in spectrum_scopes(rows, spectra):
-        f = spectrum_figure(sc, rows, spectra, fid=f"fig-spectrum-{_slug(sc)}{suffix}")
+        f = spectrum_figure(sc, rows, spectra, fid=f"fig-spectrum-{_slug(sc)}{suffix}", band=fit_band(session))
         if f is not None:
             blocks.append(f)
     if not spectra:
@@ -261,9 +281,11 @@ def section(session) -> Section | None:
             units = json.loads(meta[b"units"])
         except ValueError:
             units = {}
-    cap = "Every row and column of the stats table, in its own units" + (
-        ": " + "; ".join(f"{k} {v}" for k, v in units.items() if isinstance(v, str)) if isinstance(units, dict)
-        and units else "") + ". `headmon export` or pyarrow reads the same table for a spreadsheet."
+    named = {k: v for k, v in (units.items() if isinstance(units, dict) else []) if isinstance(v, str) and
+             v not in ("signal", "1") and k in cols}
+    cap = ("Every row and column of the stats table; values in the row's unit" +
+           ("; " + "; ".join(f"{k} {v}" for k, v in named.items()) if named else "") +
+           ". pyarrow (or any Parquet reader) opens the same table for a spreadsheet.")
     blocks = [Table("tab-stats", "All statistics", cols, body, caption=cap, max_rows=500)]
     orient = [[sc, sig, _cell(r.get("mean")), _cell(r.get("sd")), _cell(r.get("p05")), _cell(r.get("p95"))]
               for sc in scopes_of(rows) for sig in ORIENT if (r := rows.get((sc, sig))) is not None]

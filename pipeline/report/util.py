@@ -89,7 +89,7 @@ def value_text(v, max_items=6) -> str:
         if not arr:
             return "none"
         if is_records(arr):
-            return f"{len(arr)} entries (see the table)"
+            return f"{len(arr)} {'entry' if len(arr) == 1 else 'entries'} (see the table)"
         if all(isinstance(x, (int, float, np.number)) and not isinstance(x, (bool, np.bool_)) for x in arr):
             if len(arr) <= max_items:
                 return ", ".join(num(x) for x in arr)

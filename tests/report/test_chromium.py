@@ -52,7 +52,7 @@ def test_report_renders_in_chromium(skate_dir, tmp_path, chromium, write_stats):
     assert summ["summary-halflaps"]["rows"] == n_half + 1                       # header + one per half lap
     assert summ["summary-halflaps"]["cells"][0][:3] == ["half lap", "lap", "half-lap time (s)"]
     assert summ["summary-activities"]["rows"] == 4                              # walk, run, unknown
-    assert summ["summary-stats"]["rows"] == 1 + 3 * 6                           # all, walk, run x six signals
+    assert summ["summary-stats"]["rows"] == 1 + 3 * 2          # all, walk, run x angular velocity, acceleration
     assert all(t["width"] > 200 and t["height"] > 50 for t in summ.values())    # laid out, not collapsed
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 50_000
 

@@ -89,16 +89,32 @@ def test_summary_comes_first_with_every_answer(stats_session):
 def test_summary_stats_values(stats_session, stats_truth):
     rows = table(build_html([stats_session]), "summary-stats")
     head, body = rows[0], rows[1:]
-    assert head[:7] == ["activity", "signal", "unit", "SD", "p95", "kurtosis", "transition (Hz)"]
+    assert head[:9] == ["activity", "quantity", "unit", "SD x", "SD y", "SD z", "p95 x", "p95 y", "p95 z"]
+    assert [(r[0], r[1]) for r in body] == [(sc, q) for sc in ("all", "walk", "run")    # walk, run: 20 s each
+                                            for q in ("angular velocity", "linear acceleration")]
     got = {(r[0], r[1]): r for r in body}
-    assert len(body) == 3 * 6                      # all, walk, run x six motion signals (no pitch/roll here)
-    r = got[("walk", "angular velocity z (yaw axis)")]
+    r = got[("walk", "angular velocity")]
     t = stats_truth("walk", "angvel_z")
-    assert r[2] == "deg/s" and math.isclose(float(r[3]), t["sd"], rel_tol=1e-3)
-    assert math.isclose(float(r[4]), t["sd"] * 1.6449, rel_tol=2e-3)          # Gaussian p95 of the fixture
-    assert math.isclose(float(r[6]), t["ft"], rel_tol=1e-3)
-    r = got[("run", "linear acceleration x (roll axis)")]                     # shown in G, as the literature does
+    assert r[2] == "deg/s" and math.isclose(float(r[5]), t["sd"], rel_tol=1e-3)
+    assert math.isclose(float(r[8]), t["sd"] * 1.6449, rel_tol=2e-3)          # Gaussian p95 of the fixture
+    assert math.isclose(float(r[11]), t["ft"], rel_tol=1e-3)
+    r = got[("run", "linear acceleration")]                                   # shown in G, as the literature does
     assert r[2] == "G" and math.isclose(float(r[3]), stats_truth("run", "linacc_x")["sd"] / 9.80665, rel_tol=2e-3)
+    assert r[-1] == "20.00 s"
+
+
+def test_summary_stats_says_too_little_data(tmp_path, write_stats):
+    write_stats(tmp_path)
+    tb = pq.read_table(tmp_path / "stats.parquet")
+    d = tb.to_pydict()
+    short = [i for i, sc in enumerate(d["scope"]) if sc == "run"]
+    for i in short:
+        d["sd"][i] = float("nan")
+    d["note"] = ["too little data: 4.0 s < 10 s (--min-duration)" if i in short else None for i in range(tb.num_rows)]
+    pq.write_table(pa.table(d).replace_schema_metadata(tb.schema.metadata), tmp_path / "stats.parquet")
+    got = {(r[0], r[1]): r for r in table(build_html([tmp_path / "stats.parquet"]), "summary-stats")[1:]}
+    assert got[("run", "angular velocity")][3] == "—"
+    assert got[("run", "angular velocity")][-1] == "too little data: 4.0 s < 10 s (--min-duration)"
 
 
 def test_activity_times_from_the_activities_table(stats_session):
@@ -224,7 +240,7 @@ def test_no_python_values_in_the_appendix(tmp_path):
     html = build_html([tmp_path / "x.raw.mcap"])
     assert python_values(html) == []
     rows = {r[0]: r[1] for r in table(html, "tab-link-stats")}
-    assert rows["first_malformed_line"] == "none" and rows["per_file"] == "1 entries (see the table)"
+    assert rows["first_malformed_line"] == "none" and rows["per_file"] == "1 entry (see the table)"
     per = table(html, "tab-link-stats-per-file")
     assert dict(zip(per[0], per[1])) == {"path": "x.csv", "rows": "3000", "header_damaged": "no"}
     assert table(html, "tab-device")[1:][-1] == ["columns", "t, ax, ay"]
@@ -283,7 +299,7 @@ def test_pdf_first_page_is_the_summary(stats_session, tmp_path, monkeypatch):
     assert "Half laps and laps: sk1" in first and "Head-motion statistics per activity" in first
     tb = pq.read_table(stats_session / "laps.parquet").to_pydict()
     assert f"{tb['duration_s'][0]:.2f}" in first and "fastest" in first and "slowest" in first
-    assert "angular velocity z (yaw axis)" in first
+    assert "angular velocity" in first and "p95 z" in first
     assert (tmp_path / "r.pdf").read_bytes()[:5] == b"%PDF-"
     assert document.summary_page is not None
 
