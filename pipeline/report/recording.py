@@ -30,8 +30,8 @@ def sample_stats(f, topic, nbins=COVERAGE_BINS):
     per_bin = np.zeros(nbins, np.int64)
     gaps = []             # (t_ns before the gap, sample_index before, lost samples, gap seconds)
     n_gaps = lost = backwards = 0
-    first_idx = last_idx = last_t = None
-    dts = []
+    first_idx = last_idx = last_t = period = None
+    n_tgaps = t_missing = 0
     for d in f.iter_batches(topic, batch_size=1_000_000):
         t = d["log_time"]
         si = np.asarray(d["sample_index"], np.int64)
@@ -52,26 +52,21 @@ def sample_stats(f, topic, nbins=COVERAGE_BINS):
         backwards += int(np.sum(step <= 0))
         for k in g[:max(0, 200 - len(gaps))]:
             gaps.append((int(t_all[k]), int(si_all[k]), int(step[k] - 1), (int(t_all[k + 1]) - int(t_all[k])) / 1e9))
-        if len(dts) < 100_000:
-            dts.append(np.diff(t_all)[:100_000])
-        last_idx, last_t = int(si[-1]), int(t[-1])
-    dt = np.concatenate(dts) if dts else np.zeros(0)
-    dt = dt[dt > 0]
-    rate = 1e9 / float(np.median(dt)) if dt.size else float("nan")
-    # time-stamp gaps: a step of more than 1.5 sample periods, whatever the counter says (a CSV's
-    # "counter" is its row number, so only its time column can show lost samples)
-    n_tgaps = t_missing = 0
-    if np.isfinite(rate):
-        period = 1e9 / rate
-        prev = None
-        for d in f.iter_batches(topic, batch_size=1_000_000):
-            t = d["log_time"]
-            step = np.diff(t if prev is None else np.r_[prev, t]).astype(float)
-            big = step[step > 1.5 * period]
+        dt_all = np.diff(t_all)
+        if period is None:
+            # the sample period from the first 100,000 steps (the median ignores the gaps)
+            pos = dt_all[:100_000][dt_all[:100_000] > 0]
+            period = float(np.median(pos)) if pos.size else float("nan")
+        # time-stamp gaps: a step of more than 1.5 sample periods, whatever the counter says (a
+        # CSV's "counter" is its row number, so only its time column can show lost samples)
+        if np.isfinite(period):
+            big = dt_all[dt_all > 1.5 * period].astype(float)
             n_tgaps += len(big)
             t_missing += int(np.sum(np.rint(big / period) - 1))
-            prev = int(t[-1])
-    return {"n_time_gaps": n_tgaps, "time_missing": t_missing, "n": n_total, "t0": t0, "t1": t1, "first_index": first_idx, "last_index": last_idx,
+        last_idx, last_t = int(si[-1]), int(t[-1])
+    rate = 1e9 / period if period and np.isfinite(period) else float("nan")
+    return {"n_time_gaps": n_tgaps, "time_missing": t_missing, "n": n_total, "t0": t0, "t1": t1,
+            "first_index": first_idx, "last_index": last_idx,
             "n_gaps": n_gaps, "lost": lost, "backwards": backwards, "gaps": gaps, "per_bin": per_bin,
             "bin_s": span / nbins / 1e9, "rate_hz": rate}
 
@@ -199,14 +194,15 @@ def gap_rows(st, csv, expected):
                    f"({util.num(100.0 * st['lost'] / max(1, expected), 3)} %)")
     tg = st["n_time_gaps"]
     times = (f"{tg:,} {'gap' if tg == 1 else 'gaps'} longer than 1.5 sample periods, about "
-             f"{st['time_missing']:,} samples' time" if tg else "none longer than 1.5 sample periods")
+             f"{st['time_missing']:,} samples missing" if tg else "none longer than 1.5 sample periods")
     return [["gaps in the sample counter", counter], ["gaps in the time stamps", times]]
 
 
 def gap_note(st, csv):
     tg = st["n_time_gaps"]
-    times = (f"the time stamps have {tg:,} {'gap' if tg == 1 else 'gaps'} (about {st['time_missing']:,} samples' "
-             "time; the gap events mark them)" if tg else "the time stamps have no gap either")
+    times = (f"the time stamps have {tg:,} {'gap' if tg == 1 else 'gaps'} (about {st['time_missing']:,} samples "
+             "missing" + ("; the gap events mark them)" if csv else ")") if tg else
+             "the time stamps have no gap either")
     if csv:
         return f"A CSV export has no sample counter (its sample index is the row number); {times}."
     return f"No gaps in the sample counter: every sample index from the first to the last is present; {times}."

@@ -56,7 +56,7 @@ def test_recording_numbers(skate_dir):
     html = build_html([skate_dir / "raw.mcap", skate_dir / "cal.json"])
     assert figures(html) == {"fig-coverage", "fig-accel", "fig-gyro"}  # motion from /imu, no orientation
     assert "1 gap, 50 samples lost (0.83 %)" in html           # 50 of 6000 cut out in the fixture
-    assert "1 gap longer than 1.5 sample periods, about 50 samples' time" in html   # the time stamps agree
+    assert "1 gap longer than 1.5 sample periods, about 50 samples missing" in html   # the time stamps agree
     assert "0 .. 5999 (6,000 expected)" in html
     assert "HM-TEST" in html and "six-pose" in html and "rms_mg" in html
     assert "specific force of /imu (gravity included)" in html

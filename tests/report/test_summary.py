@@ -228,7 +228,7 @@ def test_gap_statements_agree(tmp_path):
     html = build_html([tmp_path / "x.raw.mcap"])
     rows = {r[0]: r[1] for r in table(html, "tab-recording")}
     assert rows["gaps in the sample counter"].startswith("cannot show lost samples")
-    assert rows["gaps in the time stamps"].startswith("3 gaps longer than 1.5 sample periods, about 60 samples")
+    assert rows["gaps in the time stamps"].startswith("3 gaps longer than 1.5 sample periods, about 60 samples missing")
     assert "0 gaps" not in visible_text(html)
     assert "A CSV export has no sample counter" in html and "the time stamps have 3 gaps" in html
     ev = {r[0]: r for r in table(html, "tab-events")[1:]}
