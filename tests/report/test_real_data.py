@@ -36,3 +36,14 @@ def test_report_on_xio_recording(tmp_path):
     m = re.search(r"<td[^>]*>duration</td><td[^>]*>2 min (\d\d\.\d) s</td>", html)
     assert m and 14.0 <= float(m.group(1)) <= 16.0, re.findall(r"duration</td><td[^>]*>[^<]*", html)
     assert "2026-12-12 10:00:00.000 UTC" in html
+    # the gap statements agree: ingest counted time gaps in the CSV's time column, and the report
+    # says that kind of gap (a CSV has no sample counter), never "0 gaps" beside them
+    import html as h
+    text = h.unescape(html)
+    n = int(re.search(r"time_gaps</td><td[^>]*>(\d+)<", text).group(1))
+    missing = int(re.search(r"time_gap_estimated_missing_samples</td><td[^>]*>(\d+)<", text).group(1))
+    assert n > 0
+    assert f"{n} gaps longer than 1.5 sample periods, about {missing} samples missing" in text
+    assert "cannot show lost samples: a CSV's sample index is its row number" in text
+    assert re.search(rf'<td class="t">gap</td><td>{n}</td><td class="t">from the time column', text)
+    assert not re.search(r"\b0 gaps", text)

@@ -229,7 +229,7 @@ def test_gap_statements_agree(tmp_path):
     rows = {r[0]: r[1] for r in table(html, "tab-recording")}
     assert rows["gaps in the sample counter"].startswith("cannot show lost samples")
     assert rows["gaps in the time stamps"].startswith("3 gaps longer than 1.5 sample periods, about 60 samples missing")
-    assert "0 gaps" not in visible_text(html)
+    assert not re.search(r"\b0 gaps", visible_text(html))
     assert "A CSV export has no sample counter" in html and "the time stamps have 3 gaps" in html
     ev = {r[0]: r for r in table(html, "tab-events")[1:]}
     assert ev["gap"][1] == "3" and "time column" in ev["gap"][2]
