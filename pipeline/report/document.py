@@ -345,13 +345,13 @@ def summary_page(d: Document, summary: Section | None):
                     weight="bold" if b.kind == "session" else "normal")
             y -= 0.0135 * len(lines) + 0.008
         elif isinstance(b, Table):
+            fit = max(0, int((y - 0.02 - 0.05) / row_h) - 1)
+            if fit < min(3, len(b.rows)):
+                break             # no room for a useful part of it: it follows on its own pages
             ax.text(0.0, y, b.title or b.id, fontsize=9.5, va="top", ha="left", transform=ax.transAxes,
                     weight="bold")
             y -= 0.02
-            fit = max(0, int((y - 0.05) / row_h) - 1)
             rows = [[_clip(v, 34) for v in r] for r in b.rows[:fit]]
-            if not rows:
-                break
             h = row_h * (len(rows) + 1)
             heads = [str(c) for c in b.columns]
             # columns as wide as their text (a header may wrap onto two lines)
