@@ -284,7 +284,7 @@ def write_pdf(d: Document, path):
                         items += [(label, sfx, b) for b in blocks]
                 notes = []
                 for label, sfx, b in items:
-                    if s is first and (isinstance(b, Note) or id(b) in shown):
+                    if s is first and id(b) in shown:
                         continue          # already on page 1
                     head = f"{s.title}" + (f" — {label}" if label else "")
                     if isinstance(b, Figure):
@@ -310,8 +310,8 @@ def write_pdf(d: Document, path):
 def summary_page(d: Document, summary: Section | None):
     """Page 1 of the PDF: the title and the summary's notes and tables (A4 portrait).
 
-    Returns (figure, ids of the tables shown whole), so that only the tables cut short are
-    printed again in full after it."""
+    Returns (figure, ids of the notes and tables shown whole), so that only what did not fit
+    (or was cut short) is printed after it."""
     import textwrap
     fig, ax = render.new_figure(8.27, 11.69)
     ax = ax[0, 0]
@@ -344,6 +344,7 @@ def summary_page(d: Document, summary: Section | None):
             ax.text(0.0, y, "\n".join(lines), fontsize=8, va="top", ha="left", transform=ax.transAxes,
                     weight="bold" if b.kind == "session" else "normal")
             y -= 0.0135 * len(lines) + 0.008
+            shown.add(id(b))
         elif isinstance(b, Table):
             fit = max(0, int((y - 0.02 - 0.05) / row_h) - 1)
             if fit < min(3, len(b.rows)):
