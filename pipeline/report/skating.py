@@ -295,7 +295,7 @@ def _kalman_fig(sp, cols, t0):
 
 def _fast_slow_fig(session, cols, pair, sp, chosen=False):
     speeds = np.asarray(cols["speed_mps"], float)
-    fast, slow = pair
+    fast, slow = sorted(pair, key=lambda i: -speeds[i])   # the faster green, as in the bar chart
     parts = []
     desc = ""
     for k, colour in ((fast, "#2ca02c"), (slow, "#d62728")):
@@ -325,7 +325,7 @@ def _fast_slow_fig(session, cols, pair, sp, chosen=False):
         return fig
     if chosen:
         cap = (f"Half lap {parts[0][0]} ({parts[0][1]:.2f} m/s, green) against half lap {parts[1][0]} "
-               f"({parts[1][1]:.2f} m/s, red), chosen with --compare-pair; {desc}.")
+               f"({parts[1][1]:.2f} m/s, red), chosen with --compare-pair; {desc}.")   # faster first
     else:
         cap = (f"Fastest (half lap {parts[0][0]}, {parts[0][1]:.2f} m/s) against slowest (half lap {parts[1][0]}, "
                f"{parts[1][1]:.2f} m/s) of the flying half laps, the pair `headmon laps` compares (a half lap from "

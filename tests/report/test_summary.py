@@ -188,7 +188,12 @@ def test_compare_pair_option(skate_dir, tmp_path):
     html = build_html([skate_dir / "laps.parquet", skate_dir / "fused.mcap"], pair=(2, 5))
     cap = html[html.index('id="fig-fast-slow"'):]
     cap = cap[cap.index("<figcaption>"):cap.index("</figcaption>")]
-    assert "Half lap 2 (" in cap and "half lap 5 (" in cap and "--compare-pair" in cap
+    v = dict(zip(*pq.read_table(skate_dir / "laps.parquet", columns=["half_lap", "speed_mps"]).to_pydict().values()))
+    faster, slower = sorted((2, 5), key=lambda h: -v[h])               # the faster one green, first
+    assert f"Half lap {faster} ({v[faster]:.2f} m/s, green) against half lap {slower} ({v[slower]:.2f} m/s, red)" in cap
+    assert "--compare-pair" in cap
+    html = build_html([skate_dir / "laps.parquet", skate_dir / "fused.mcap"], pair=(5, 2))      # either order
+    assert f"Half lap {faster} ({v[faster]:.2f} m/s, green)" in html
     with pytest.raises(InputError, match="there is no half lap 99"):
         build_html([skate_dir / "laps.parquet"], pair=(2, 99))
 
