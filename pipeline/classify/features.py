@@ -9,8 +9,8 @@ Per-event features (the thesis's)
 An *event* is a step's extreme of the vertical (world z) gravity-free head acceleration,
 the spikes of the thesis's Figure 5.2. Heel strike (and in running push-off) decelerates the
 head's downward motion, i.e. accelerates it *upward*: in ENU these are maxima. The thesis's
-Figure 5.2 calls them "local minima" because its sensor z axis pointed down; the team's
-simulator models them the same way (upward peaks of 369 mg walking and 1043 mg running,
+Figure 5.2 calls them "local minima"; it does not say why (our reading: its vertical axis
+pointed down). The team's simulator models them as upward peaks (upward peaks of 369 mg walking and 1043 mg running,
 Table 5.1). :attr:`FeatureParams.polarity` ``"down"`` detects ENU minima instead.
 
 ======================  =====  ==========================================================
@@ -106,9 +106,10 @@ class FeatureParams:
     lowpass_hz: cut-off of the zero-phase low-pass applied to vertical acceleration
         before event detection, Hz (default 20). Lower flattens the running peaks (an
         8 Hz cut-off takes about a quarter off them); higher lets sensor noise make events.
-        Fused data has already been through the thesis's 6 Hz FIR (§4.5.1).
+        (``/accel_world`` is computed from the unfiltered accelerometer; the 6 Hz FIR of
+        §4.5.1 feeds ``/imu_filtered`` only, so this is the only low-pass on it.)
     polarity: "up" (default): events are maxima of the ENU vertical acceleration; "down":
-        minima (the thesis's z-down view of the same thing is "up" here).
+        minima (the thesis's "local minima" of Figure 5.2 are, we take it, "up" here).
     min_peak_mg: an event's peak must be at least this high, mg (default 80).
     min_prominence_mg: and stand out by at least this much from its surroundings, mg
         (default 80); larger values ignore small wobbles.

@@ -79,7 +79,9 @@ def test_accuracy_against_synthetic_truth(synth, p):
     tot, head, incl = Q.heading_inclination_error(q, synth.q_true)
     sl = slice(500, None)
     # stated accuracy on this synthetic stream (3 turns/min of yaw, +-40 deg nods, 0.5 m/s^2)
-    limits = {"vqf": (1.0, 0.3), "complementary": (2.0, 1.0), "kalman": (2.0, 1.0)}[p.method]
+    # kalman: its measured angles come through the thesis's FIR, 140 ms late (schemas/kalman.md),
+    # 2.5 deg of heading lag at this stream's 18 deg/s of turning
+    limits = {"vqf": (1.0, 0.3), "complementary": (2.0, 1.0), "kalman": (2.5, 1.0)}[p.method]
     lim_total = limits[0] if p.use_mag else 15.0
     assert rmse_deg(incl[sl]) < limits[1], p
     assert rmse_deg(tot[sl]) < lim_total, p
@@ -267,6 +269,10 @@ def test_zero_phase_fir_restarts_at_gaps_and_keeps_every_row():
     # each side of the gap is filtered on its own (no smearing across the gap)
     assert np.allclose(f["accel"][:n1], fir_filter(acc[:n1], h, "zero_phase"))
     assert np.allclose(f["accel"][n1:], fir_filter(acc[n1:], h, "zero_phase"))
+    assert np.array_equal(f["gyro"], gyr)  # not filtered (thesis §4.5.1), each row its own sample's
+    g = fuse(t, gyr, acc, mag, idx, params=FuseParams(fir_mode="zero_phase", fir_gyro=True)).imu_filtered
+    assert np.allclose(g["gyro"][n1:], fir_filter(gyr[n1:], h, "zero_phase"))
+    assert np.array_equal(g["accel"], f["accel"]) and np.array_equal(g["mag"], f["mag"])
 
 
 @pytest.mark.parametrize("method", ["vqf", "complementary", "kalman"])
@@ -306,3 +312,17 @@ def test_offline_windows_are_continuous_and_carry_the_bias():
         err = broad_rmse(win.orientation, s.q_true, mask, six_axis=not use_mag)["total_rmse_deg"]
         assert err < limit, (use_mag, err)
         assert np.allclose(win.gyro_bias[-1, :2], s.gyro_bias[:2], atol=1e-3)
+
+
+def test_thesis_tilt_is_eq_11_as_printed_and_differs_from_the_euler_roll():
+    from headmon.fuse.align import roll_pitch_thesis
+    q = Q.from_rpy(np.deg2rad([[30.0, 30.0, 0.0], [10.0, 0.0, 0.0], [0.0, -20.0, 0.0]]))
+    acc = Q.rotate_inverse(q, np.array([0, 0, Q.GRAVITY]))
+    roll_e, pitch_e = roll_pitch_from_accel(acc)
+    roll_t, pitch_t = roll_pitch_thesis(acc)
+    np.testing.assert_allclose(np.rad2deg(roll_e), [30, 10, 0], atol=1e-9)
+    np.testing.assert_allclose(pitch_t, pitch_e, atol=1e-12)   # eq. (12) is the Euler pitch
+    # eq. (11): atan(a_y / sqrt(a_x^2 + a_z^2)) = asin(sin(roll) cos(pitch)): 25.66 deg at 30/30,
+    # the same as the Euler roll when the other angle is zero
+    np.testing.assert_allclose(np.rad2deg(roll_t), [np.rad2deg(np.arcsin(0.5 * np.cos(np.deg2rad(30)))), 10, 0], atol=1e-9)
+    assert np.rad2deg(roll_e[0] - roll_t[0]) == pytest.approx(4.34, abs=0.01)
