@@ -51,8 +51,11 @@ def session_blocks(session, pair=None, suffix=""):
     act = activity_table(session, "summary-activities" + suffix)
     if act is not None:
         blocks.append(act)
-    blocks += stats.summary_blocks(session, suffix)
-    return blocks
+    st = stats.summary_blocks(session, suffix)
+    if not st and session.has("activities"):
+        st = [Note("No stats input: `headmon stats fused.mcap --activities activities.parquet -o stats.parquet "
+                   "--spectra spectra.parquet` gives the head-motion statistics and spectra per activity.")]
+    return blocks + st
 
 
 def _suffixes(sessions, pair):
