@@ -54,10 +54,9 @@ if has classify && [ -f "$DEMO/activities.fused.mcap" ]; then
   headmon -q classify predict "$DEMO/activities.fused.mcap" --model "$DEMO/model.json" -o "$DEMO/activities.parquet"
   outputs+=("$DEMO/model.json" "$DEMO/activities.parquet")
 fi
-if has stats && [ -f "$DEMO/activities.fused.mcap" ]; then
-  # head-motion statistics per activity (Carriot et al. 2014), the labels from classify when there
-  act=(); [ -f "$DEMO/activities.parquet" ] && act=(--activities "$DEMO/activities.parquet")
-  headmon -q stats "$DEMO/activities.fused.mcap" "${act[@]}" -o "$DEMO/stats.parquet" --spectra "$DEMO/spectra.parquet"
+if has stats && [ -f "$DEMO/activities.parquet" ]; then
+  # head-motion statistics per activity (Carriot et al. 2014); the report's summary shows them
+  headmon -q stats "$DEMO/activities.fused.mcap" --activities "$DEMO/activities.parquet" -o "$DEMO/stats.parquet" --spectra "$DEMO/spectra.parquet"
   outputs+=("$DEMO/stats.parquet" "$DEMO/spectra.parquet")
 fi
 if has report; then
