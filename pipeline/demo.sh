@@ -46,13 +46,15 @@ if has laps && [ -f "$DEMO/skate.fused.mcap" ]; then
   outputs+=("$DEMO/laps.parquet" "$DEMO/speed.mcap")
 fi
 if has classify && [ -f "$DEMO/activities.fused.mcap" ]; then
-  # train on other simulated subjects (another seed), through the same device -> fuse path
-  headmon -q simulate activities -o "$DEMO/sim/train" --seed $((SEED + 100))
-  headmon -q ingest "$DEMO/sim/train/sd" -o "$DEMO/sim/train/raw.mcap"
-  headmon -q fuse "$DEMO/sim/train/raw.mcap" -o "$DEMO/sim/train/fused.mcap"
-  headmon -q classify train "$DEMO/sim/train/" -o "$DEMO/model.json"
-  headmon -q classify predict "$DEMO/activities.fused.mcap" --model "$DEMO/model.json" -o "$DEMO/activities.parquet"
-  outputs+=("$DEMO/model.json" "$DEMO/activities.parquet")
+  # the built-in model headmon-default (trained on other simulated subjects), checked against the truth
+  headmon -q classify predict "$DEMO/activities.fused.mcap" -o "$DEMO/activities.parquet"
+  say "activities vs the simulated truth: $(headmon -q classify evaluate "$DEMO/activities.fused.mcap" \
+    --labels "$DEMO/sim/activities/truth.parquet" --model headmon-default | tail -n 1)"
+  outputs+=("$DEMO/activities.parquet")
+fi
+if has stats && [ -f "$DEMO/activities.parquet" ]; then
+  # head-motion statistics per activity; not in "${outputs[@]}" until the report reads them
+  headmon -q stats "$DEMO/activities.fused.mcap" --activities "$DEMO/activities.parquet" -o "$DEMO/stats.parquet" --spectra "$DEMO/spectra.parquet"
 fi
 if has stats && [ -f "$DEMO/activities.parquet" ]; then
   # head-motion statistics per activity (Carriot et al. 2014); the report's summary shows them
