@@ -53,10 +53,6 @@ if has classify && [ -f "$DEMO/activities.fused.mcap" ]; then
   outputs+=("$DEMO/activities.parquet")
 fi
 if has stats && [ -f "$DEMO/activities.parquet" ]; then
-  # head-motion statistics per activity; not in "${outputs[@]}" until the report reads them
-  headmon -q stats "$DEMO/activities.fused.mcap" --activities "$DEMO/activities.parquet" -o "$DEMO/stats.parquet" --spectra "$DEMO/spectra.parquet"
-fi
-if has stats && [ -f "$DEMO/activities.parquet" ]; then
   # head-motion statistics per activity (Carriot et al. 2014); the report's summary shows them
   headmon -q stats "$DEMO/activities.fused.mcap" --activities "$DEMO/activities.parquet" -o "$DEMO/stats.parquet" --spectra "$DEMO/spectra.parquet"
   outputs+=("$DEMO/stats.parquet" "$DEMO/spectra.parquet")
