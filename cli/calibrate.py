@@ -56,7 +56,7 @@ def calibrate():
 @click.option("--regions", type=_PATH, default=None,
               help="ferraris: imucal-style section list JSON ({'x_p': {'start':..,'end':..}, ...}) in samples. "
                    "Default: found automatically.")
-@click.option("--rotation-deg", type=float, default=None,
+@click.option("--rotation-deg", type=FloatRange(), default=None,
               help="ferraris: angle of each turn, deg (imucal uses -360: clockwise seen from the axis tip). "
                    "Default: one full turn with the measured sign.")
 @click.option("--gravity", type=FloatRange(9.7, 9.9), default=9.80665, show_default=True,

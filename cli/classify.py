@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import FloatRange, echo, output_option, seed_option
+from headmon.cli.common import FloatRange, echo, output_option, positive, seed_option
 from headmon.errors import ConfigError, HeadmonError
 
 
@@ -85,9 +85,9 @@ _common_train = [
                       "jerk_rms where used (window level), none (event level)."),
     click.option("--naive-bayes", is_flag=True, help="Diagonal covariances (naive Bayes, eq. 22) instead of full (eq. 23)."),
     click.option("--only", default=None, help="Comma-separated classes to keep (e.g. walk,run); other windows are ignored."),
-    click.option("--window", type=float, default=None,
+    click.option("--window", type=positive(), default=None,
                  help="Evidence window length in s [default: 2.0, the thesis's evidence windows]."),
-    click.option("--hop", type=float, default=None, help="Window start-to-start distance in s [default: = --window]."),
+    click.option("--hop", type=positive(), default=None, help="Window start-to-start distance in s [default: = --window]."),
     click.option("--min-purity", type=FloatRange(0.0, 1.0), default=0.8, show_default=True,
                  help="Use only windows whose majority label covers at least this fraction of samples."),
     click.option("--subject", default=None, help="Subject name for every input (default: from the labels)."),
@@ -188,8 +188,8 @@ def train(sessions, output, labels, level, feature_names, log_features, naive_ba
 @output_option("activities.parquet to write (one row per window).")
 @click.option("--features", "features_csv", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="Classify this CSV (column window + the model's features, one row per event) instead of FUSED.")
-@click.option("--window", type=float, default=None, help="Window length in s [default: the model's, 2.0].")
-@click.option("--hop", type=float, default=None, help="Window start-to-start distance in s [default: = --window].")
+@click.option("--window", type=positive(), default=None, help="Window length in s [default: the model's, 2.0].")
+@click.option("--hop", type=positive(), default=None, help="Window start-to-start distance in s [default: = --window].")
 @click.option("--smooth", type=int, default=0, show_default=True,
               help="Majority filter over +-N neighbouring windows (label_raw keeps each window's own); 0: off.")
 @_handle

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import OutputOption, echo, output_option, positive
+from headmon.cli.common import FloatRange, OutputOption, echo, output_option, positive
 
 
 def _compare(value):
@@ -27,9 +27,9 @@ def _compare(value):
 @click.option("--track", "track_spec", default="short", show_default=True,
               help="Track: 'short' (111.12 m, curve radius 8.5 m, straights 28.856 m), 'long' (400 m, radius "
                    "26.5 m, straights 116.75 m) or a lap length in metres.")
-@click.option("--radius", "radius_m", type=float, default=None,
+@click.option("--radius", "radius_m", type=positive(), default=None,
               help="Curve radius of the skating line, m. Default: 8.5 (short, lengths < 200 m) or 26.5.")
-@click.option("--start-offset", "start_offset_m", type=float, default=0.0, show_default=True,
+@click.option("--start-offset", "start_offset_m", type=FloatRange(), default=0.0, show_default=True,
               help="Start line position, m along the track after a curve exit, taken modulo the lap (-14.4 is "
                    "14.4 m before it; 0: the start line is at a curve exit, as on the simulator's track).")
 @click.option("--speed-out", cls=OutputOption, type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -50,7 +50,7 @@ def _compare(value):
               help="Orientation passes: 1 = the input orientation only, 2 = one skating-aware pass, 3 = two (the second with the better speed and the estimated heading offset).")
 @click.option("--centripetal", type=click.Choice(["yaw", "track"]), default="yaw", show_default=True,
               help="Centripetal model of the skating-aware pass: speed x yaw rate, or speed^2 x track curvature.")
-@click.option("--aware-tau-acc", "aware_tau_acc", type=float, default=10.0, show_default=True,
+@click.option("--aware-tau-acc", "aware_tau_acc", type=positive(), default=10.0, show_default=True,
               help="VQF accelerometer time constant, s, of the skating-aware passes (the first pass keeps "
                    "its own): the corrected accelerometer still carries the head's stroke sway.")
 @click.option("--min-speed", "min_speed", type=positive(), default=2.0, show_default=True,
