@@ -6,12 +6,18 @@ from pathlib import Path
 import click
 
 from headmon.cli.common import FloatRange, echo, output_option, positive, progress
+from headmon.fuse.core import METHODS, FuseParams
+from headmon.fuse.fir import MODES as FIR_MODES
+from headmon.fuse.methods import KALMAN_TILTS
+
+# every default below is FuseParams's, so `headmon fuse IN -o OUT` is fuse_file(IN, OUT)
+_D = FuseParams()
 
 
 @click.command()
 @click.argument("input", type=click.Path(dir_okay=False, path_type=Path))
 @output_option("Output MCAP (fused.mcap): /orientation, /accel_world, /imu_filtered, /imu copied through.")
-@click.option("--method", type=click.Choice(["vqf", "complementary", "kalman"]), default="vqf", show_default=True,
+@click.option("--method", type=click.Choice(METHODS), default=_D.method, show_default=True,
               help="Orientation filter: vqf (VQF 2023, most accurate), complementary (thesis Fig. 2.3), "
                    "kalman (thesis App. B; the device's filter, schemas/kalman.md).")
 @click.option("--no-mag", is_flag=True, help="6-axis fusion (ignore the magnetometer; heading then drifts). "
@@ -21,30 +27,30 @@ from headmon.cli.common import FloatRange, echo, output_option, positive, progre
 @click.option("--noise", "noise_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="noise.json from `headmon calibrate noise`: sets the Kalman filter's process noise "
                    "(--method kalman only; other methods ignore it, with a warning). Default: built-in figures.")
-@click.option("--kalman-tilt", type=click.Choice(["euler", "thesis"]), default="euler", show_default=True,
+@click.option("--kalman-tilt", type=click.Choice(KALMAN_TILTS), default=_D.kalman_tilt, show_default=True,
               help="--method kalman: roll/pitch from the accelerometer as exact Euler angles (atan2) or as "
                    "thesis eqs. 11-12 print them (the device's COMPUTE_ORIENTATION has the same choice; "
                    "schemas/kalman.md).")
-@click.option("--declination-deg", type=FloatRange(-180, 180), default=0.0, show_default=True,
+@click.option("--declination-deg", type=FloatRange(-180, 180), default=_D.declination_deg, show_default=True,
               help="Magnetic declination, degrees east: 9-axis heading to true north (0: magnetic north).")
-@click.option("--rate-hz", type=positive(), default=None,
+@click.option("--rate-hz", type=positive(), default=_D.rate_hz,
               help="Sample rate in Hz. Default: from the device metadata, else the time stamps.")
-@click.option("--tau-acc", type=positive(), default=3.0, show_default=True,
+@click.option("--tau-acc", type=positive(), default=_D.tau_acc_s, show_default=True,
               help="VQF accelerometer time constant, s (small: trust accelerometer). Use 10-20 for speed "
                    "skating: sustained centripetal acceleration in the turns (pipeline/fuse/ACCURACY.md).")
-@click.option("--tau-mag", type=FloatRange(min=0), default=9.0, show_default=True,
+@click.option("--tau-mag", type=FloatRange(min=0), default=_D.tau_mag_s, show_default=True,
               help="VQF magnetometer time constant, s (small: trust magnetometer).")
-@click.option("--fir-order", type=click.IntRange(min=2), default=28, show_default=True,
+@click.option("--fir-order", type=click.IntRange(min=2), default=_D.fir_order, show_default=True,
               help="FIR order M (even; delay M/2 samples). Thesis: 28.")
-@click.option("--fir-beta", type=FloatRange(min=0), default=4.11, show_default=True, help="Kaiser window beta. Thesis: 4.11.")
-@click.option("--fir-cutoff-hz", type=positive(), default=6.0, show_default=True,
+@click.option("--fir-beta", type=FloatRange(min=0), default=_D.fir_beta, show_default=True, help="Kaiser window beta. Thesis: 4.11.")
+@click.option("--fir-cutoff-hz", type=positive(), default=_D.fir_cutoff_hz, show_default=True,
               help="FIR cut-off (-6 dB point), Hz. Thesis: 6 Hz.")
-@click.option("--fir-mode", type=click.Choice(["causal", "zero_phase"]), default="causal", show_default=True,
+@click.option("--fir-mode", type=click.Choice(FIR_MODES), default=_D.fir_mode, show_default=True,
               help="causal: as on the device (delay M/2 samples); zero_phase: delay-compensated.")
 @click.option("--fir-gyro", is_flag=True,
               help="Low-pass the gyroscope in /imu_filtered too. Default: accelerometer and magnetometer "
                    "only, as the thesis (§4.5.1) and the device.")
-@click.option("--max-gap", "max_gap_s", type=positive(), default=1.0, show_default=True,
+@click.option("--max-gap", "max_gap_s", type=positive(), default=_D.max_gap_s, show_default=True,
               help="Gaps in time or sample index longer than this (s) restart the filter.")
 @click.option("--batch-size", type=click.IntRange(min=1), default=1_000_000, show_default=True,
               help="Samples per processing batch (memory vs. speed).")
@@ -64,7 +70,6 @@ def fuse(input, output, method, no_mag, offline, noise_path, kalman_tilt, declin
     """
     import sys
 
-    from headmon.fuse.core import FuseParams
     from headmon.fuse.files import fuse_file, load_noise
 
     params = FuseParams(method=method, use_mag=not no_mag, offline=offline, declination_deg=declination_deg, rate_hz=rate_hz, tau_acc_s=tau_acc,

@@ -9,6 +9,7 @@ import click
 
 from headmon.cli.common import FloatRange, echo, is_interactive, output_option, positive
 from headmon.errors import InputError
+from headmon.fuse.core import METHODS, FuseParams
 
 
 @click.command()
@@ -39,7 +40,7 @@ from headmon.errors import InputError
               help="Stop after this many seconds. Default: until Ctrl-C or SIGTERM.")
 @click.option("--reconnect-timeout", "reconnect_timeout_s", type=positive(), default=None,
               help="End the session after this many seconds without a device. Default: keep retrying.")
-@click.option("--method", type=click.Choice(["vqf", "complementary", "kalman"]), default="vqf", show_default=True,
+@click.option("--method", type=click.Choice(METHODS), default=FuseParams().method, show_default=True,
               help="Host orientation filter (as `headmon fuse --method`).")
 @click.option("--no-mag", is_flag=True, help="6-axis fusion on the host (heading drifts). Default: 9-axis.")
 @click.option("--declination-deg", type=FloatRange(-180, 180), default=None,

@@ -36,8 +36,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.ndimage
-import scipy.signal
 
 from headmon.errors import ConfigError
 
@@ -92,6 +90,9 @@ def kaiser_taps(order=THESIS_ORDER, beta=THESIS_BETA, cutoff_hz=THESIS_CUTOFF_HZ
     if not 0 < cutoff_hz < rate_hz / 2:
         raise ConfigError(f"FIR cut-off {cutoff_hz:g} Hz (--fir-cutoff-hz) must lie between 0 and the Nyquist frequency "
                           f"({rate_hz / 2:g} Hz at {rate_hz:g} Hz sampling)")
+    # scipy is imported where it is used: it takes seconds, and the CLI reads FuseParams for its help
+    import scipy.signal
+
     return scipy.signal.firwin(order + 1, cutoff_hz, window=("kaiser", float(beta)), fs=rate_hz)
 
 
@@ -131,6 +132,8 @@ class FirFilter:
         # ext: (order + n, C) -> (n, C) valid convolution with the taps
         # scipy.ndimage.correlate1d works along axis 0 in C without per-column copies (about
         # twice as fast as np.convolve per column); the flipped taps make it a convolution.
+        import scipy.ndimage  # see kaiser_taps
+
         h = self.order // 2
         y = scipy.ndimage.correlate1d(ext, self.taps[::-1], axis=0, mode="constant", origin=0)
         return y[h:ext.shape[0] - h] if ext.shape[0] - 2 * h > 0 else np.empty((0, ext.shape[1]))
