@@ -30,7 +30,6 @@ SEED = 1
 @pytest.fixture(scope="module")
 def chain(tmp_path_factory):
     """Simulated sessions ingested, and accel + gyro calibrated (cal-ag.json), as the demo does."""
-    pytest.importorskip("headmon.simulate")
     d = tmp_path_factory.mktemp("magchain")
 
     def cli(*argv):

@@ -29,7 +29,6 @@ SEEDS = (1, 3)
 def sessions(request, tmp_path_factory):
     """Calibration sessions of one simulated device, ingested, with accel (six-pose) and gyro
     (turntable) calibrated as the demo does (cal-ag.json), and the truth of its magnetometer."""
-    pytest.importorskip("headmon.simulate")
     from headmon.cli.main import main
 
     seed = request.param

@@ -95,7 +95,6 @@ def test_tilt_estimate_matches_fuse(ear):
 
 @pytest.fixture(scope="module")
 def sim_record():
-    pytest.importorskip("headmon.simulate.activities")
     from headmon.classify.simdata import simulated_session
 
     return simulated_session(seed=1, subjects=8, source="pipeline")

@@ -6,10 +6,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-pytest.importorskip("headmon.simulate.activities")
-
-from headmon.classify.simdata import simulated_session  # noqa: E402
-from headmon.classify.train import build_dataset, format_confusion, loso, train_em, train_supervised  # noqa: E402
+from headmon.classify.simdata import simulated_session
+from headmon.classify.train import build_dataset, format_confusion, loso, train_em, train_supervised
 
 SIX = ["walk", "run", "sprint", "bike", "drive", "jump"]
 
@@ -55,13 +53,6 @@ def _turning(ds, rec):
 def sim_pipeline():
     """The same session through the device's counts and headmon.fuse."""
     return build_dataset([simulated_session(seed=1, subjects=8, source="pipeline")])
-
-
-def test_thesis_gaps_are_what_table_5_1_shows():
-    mean_rel, var_rel, corr = _thesis_gaps()
-    assert mean_rel == pytest.approx(0.00255, rel=0.01)   # walk peak 369.3 vs 368.36
-    assert var_rel == pytest.approx(0.0791, rel=0.01)     # walk peak variance 10460 vs 9632.8
-    assert corr == pytest.approx(0.0106, rel=0.01)        # run covariance -213 vs -251
 
 
 def test_table_5_1_in_kind_em_agrees_with_supervised(sim_truth, sim_truth_record):

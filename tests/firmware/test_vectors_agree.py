@@ -14,8 +14,17 @@ import pytest
 from headmon import protocol as P
 from headmon import sdlog
 from headmon.device import DEFAULT_DESCRIPTOR, DESCRIPTOR_SIZE
+from headmon.errors import InputError
 
 VEC = Path(__file__).resolve().parents[2] / "schemas" / "vectors"
+# sdlog.json's error kinds -> the exception the Python codec raises and words of its message
+# (a bug that raised, say, an IndexError must not count as the header check)
+SD_ERRORS = {
+    "short": (InputError, "too short for a log header"),
+    "magic": (InputError, "not a headmon SD log"),
+    "crc": (sdlog.HeaderCorrupt, "CRC mismatch"),
+    "version": (InputError, "format version .* is not supported"),
+}
 
 
 def test_rust_protocol_crate_passes_every_vector(cargo_test):
@@ -41,7 +50,10 @@ def test_python_codec_passes_the_same_vectors():
     for v in sd["vectors"]:
         data = bytes.fromhex(v["hex"])
         if "error" in v["expect"]:
-            with pytest.raises(Exception):
+            kind = v["expect"]["error"]
+            assert kind in SD_ERRORS, f"{v['name']}: unknown error kind {kind!r} in sdlog.json"
+            cls, words = SD_ERRORS[kind]
+            with pytest.raises(cls, match=words):
                 sdlog.decode_log(data)
             continue
         _, idx, raw, seq, st = sdlog.decode_log(data)

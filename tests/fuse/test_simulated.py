@@ -2,10 +2,9 @@
 import numpy as np
 import pytest
 
+import headmon.simulate as simulate_mod
 from headmon import quat as Q
 from headmon.fuse.core import FuseParams, fuse
-
-simulate_mod = pytest.importorskip("headmon.simulate", reason="headmon.simulate not available")
 
 
 def _session(name, **kw):

@@ -2,12 +2,9 @@
 import numpy as np
 import pytest
 
+import headmon.simulate as sim
 from headmon.ingest.core import ingest
 from headmon.mcapio import StageFile
-
-sim = pytest.importorskip("headmon.simulate")
-if not all(hasattr(sim, n) for n in ("simulate", "write_session", "read_truth")):
-    pytest.skip("headmon.simulate has no write_session/read_truth yet", allow_module_level=True)
 
 
 @pytest.fixture(scope="module")

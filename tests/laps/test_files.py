@@ -7,10 +7,9 @@ import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
 
+import headmon.simulate as sim
 from headmon.cli.main import cli
 from headmon.mcapio import StageFile
-
-sim = pytest.importorskip("headmon.simulate", reason="headmon.simulate not available")
 
 
 def run(*args):

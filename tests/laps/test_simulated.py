@@ -6,11 +6,10 @@ import functools
 import numpy as np
 import pytest
 
+import headmon.simulate as sim
 from headmon import quat as Q
+from headmon.device import counts_to_si
 from headmon.laps.core import LapsParams, analyse
-
-sim = pytest.importorskip("headmon.simulate", reason="headmon.simulate not available")
-from headmon.device import counts_to_si  # noqa: E402
 
 SEEDS = (1, 2, 3, 4, 5, 6)
 # noise: "clean" = no white noise (deterministic errors only: quantisation); "noisy" = the

@@ -204,8 +204,7 @@ def test_long_recording_is_decimated(tmp_path):
 
 
 def test_fallback_oval_matches_laps_track():
-    import pytest
-    track = pytest.importorskip("headmon.laps.track", reason="headmon.laps not present")
+    import headmon.laps.track as track
     from headmon.report.skating import _Oval
     s = np.linspace(0, 300, 2001)
     a, b = track.make_track("short", start_offset_m=7.0), _Oval(start_offset_m=7.0)
