@@ -117,12 +117,12 @@ def test_cli(imu_mcap, tmp_path):
 def test_noise_json_from_calibrate_noise_sets_kalman_process_noise(imu_mcap, tmp_path):
     import json
 
-    import headmon.calibrate.noise as noise_mod
+    from headmon.calibrate.noise import noise
     from headmon.fuse.files import load_noise, params_with_noise
 
     rng = np.random.default_rng(0)
     n = 7000  # 70 s still at 100 Hz
-    still = noise_mod.noise(rng.normal(0, 0.02, (n, 3)) + [0, 0, 9.81], rng.normal(0, 0.004, (n, 3)),
+    still = noise(rng.normal(0, 0.02, (n, 3)) + [0, 0, 9.81], rng.normal(0, 0.004, (n, 3)),
                             rng.normal(0, 0.3, (n, 3)), 100.0)
     path = tmp_path / "noise.json"
     path.write_text(json.dumps(still))
