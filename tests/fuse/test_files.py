@@ -123,7 +123,7 @@ def test_noise_json_from_calibrate_noise_sets_kalman_process_noise(imu_mcap, tmp
     rng = np.random.default_rng(0)
     n = 7000  # 70 s still at 100 Hz
     still = noise(rng.normal(0, 0.02, (n, 3)) + [0, 0, 9.81], rng.normal(0, 0.004, (n, 3)),
-                            rng.normal(0, 0.3, (n, 3)), 100.0)
+                  rng.normal(0, 0.3, (n, 3)), 100.0)
     path = tmp_path / "noise.json"
     path.write_text(json.dumps(still))
     p = params_with_noise(FuseParams(method="kalman"), load_noise(path))
