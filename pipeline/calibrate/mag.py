@@ -385,7 +385,8 @@ def level_run(accel, fs_hz, gyro=None, max_tilt_deg=30.0, min_s=10.0):
     """(start, stop) of the near-level stretch (z axis within ``max_tilt_deg`` of vertical, 1 s
     moving mean of the accelerometer, at least ``min_s``) that turns furthest about z (range of
     the integrated z rate; the longest stretch without ``gyro``), or None."""
-    from headmon.calibrate.static import moving_mean, runs
+    from headmon.calibrate.static import runs
+    from headmon.stillness import moving_mean
 
     a = moving_mean(np.asarray(accel, float), max(1, int(fs_hz)))
     cos = a[:, 2] / np.linalg.norm(a, axis=1)

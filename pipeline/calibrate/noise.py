@@ -27,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from headmon.errors import DegenerateInput
+from headmon.stillness import StillParams, still_mask
 
 SENSOR_UNITS = {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT"}
 
@@ -109,6 +110,12 @@ def allan_readouts(taus, adev):
 # (almost no white noise) with a tiny spread still passes.
 STILL_LIMITS = {"accel": (0.05, "m/s^2", 1.0 / 9.80665 * 1000, "mg"), "gyro": (0.01, "rad/s", 57.29577951308232, "deg/s")}
 STILL_NOISE_RATIO = 10.0
+# the shared detector (headmon.stillness) with one window over the recording and the white
+# noise of successive differences as the floor: still <=> sd <= max(limit, ratio x white), per axis
+_STILL = {name: StillParams(window_s=None, noise_factor=STILL_NOISE_RATIO, floor="diff",
+                            accel_sd_range=(limit, np.inf) if name == "accel" else None,
+                            gyro_sd_range=(limit, np.inf) if name == "gyro" else None, gyro_rate_max=None)
+          for name, (limit, *_) in STILL_LIMITS.items()}
 
 
 def check_still(arrays, fs_hz, where="session"):
@@ -123,6 +130,10 @@ def check_still(arrays, fs_hz, where="session"):
             x = x[finite]
         if len(x) < 3:
             continue
+        if still_mask(x if name == "accel" else None, x if name == "gyro" else None, fs_hz,
+                      _STILL[name])[0]:   # one window: the whole recording
+            continue
+        # the figures for the message
         sd = np.array([x[:, k].std() for k in range(x.shape[1])])   # per axis: no (N, 3) temporaries
         white = np.array([np.diff(x[:, k]).std() for k in range(x.shape[1])]) / np.sqrt(2)
         bad = (sd > limit) & (sd > STILL_NOISE_RATIO * white)

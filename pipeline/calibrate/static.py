@@ -18,8 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from headmon import stillness
 from headmon.errors import DegenerateInput
 from headmon.quat import GRAVITY
+from headmon.stillness import StillParams, window_samples
 
 AXIS_NAMES = ("x", "y", "z")
 
@@ -46,6 +48,13 @@ class StaticParams:
     gyro_std_range_rad_s: tuple = (0.003, 0.05)
     gyro_rate_max_rad_s: float = 0.05
 
+    def still(self) -> StillParams:
+        """The shared detector's parameters (headmon.stillness) for these."""
+        return StillParams(window_s=self.window_s, noise_factor=self.noise_factor, floor="percentile",
+                           floor_percentile=10.0, accel_sd_range=self.accel_std_range_mps2,
+                           gyro_sd_range=self.gyro_std_range_rad_s, gyro_rate_max=self.gyro_rate_max_rad_s,
+                           gyro_bias="median")
+
 
 @dataclass
 class StillPeriod:
@@ -64,48 +73,13 @@ class StillPeriod:
         return self.stop - self.start
 
 
-def moving_mean(x, w):
-    """Centred moving mean of (N, k) ``x`` over ``w`` samples (edges use a shorter window)."""
-    x = np.asarray(x, dtype=float)
-    n = x.shape[0]
-    c = np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x, axis=0)])
-    h = w // 2
-    lo = np.clip(np.arange(n) - h, 0, n)
-    hi = np.clip(np.arange(n) - h + w, 0, n)
-    return (c[hi] - c[lo]) / (hi - lo)[:, None]
-
-
-def moving_std(x, w):
-    x = np.asarray(x, dtype=float)
-    x0 = x - np.mean(x, axis=0)  # better conditioning of the cumulative sums
-    m = moving_mean(x0, w)
-    m2 = moving_mean(x0 * x0, w)
-    return np.sqrt(np.maximum(m2 - m * m, 0.0))
-
-
 def still_mask(accel, gyro, fs_hz, params: StaticParams = StaticParams()):
     """Boolean (N,) mask of still samples (see the module docstring)."""
-    accel = np.asarray(accel, dtype=float)
-    n = accel.shape[0]
-    w = max(3, int(round(params.window_s * fs_hz)))
-    if n < w:
+    n = np.asarray(accel).shape[0]
+    if n < window_samples(params.window_s, fs_hz):
         raise DegenerateInput(f"recording has {n} samples ({n / fs_hz:.2f} s); finding still periods needs at "
                               f"least one window of {params.window_s} s")
-    sa = moving_std(accel, w).max(axis=1)
-    lo, hi = params.accel_std_range_mps2
-    thr_a = np.clip(params.noise_factor * np.percentile(sa, 10), lo, hi)
-    ok = sa <= thr_a
-    if gyro is not None:
-        gyro = np.asarray(gyro, dtype=float)
-        sg = moving_std(gyro, w).max(axis=1)
-        lo, hi = params.gyro_std_range_rad_s
-        thr_g = np.clip(params.noise_factor * np.percentile(sg, 10), lo, hi)
-        ok &= sg <= thr_g
-        if np.any(ok):
-            mg = moving_mean(gyro, w)
-            bias = np.median(mg[ok], axis=0)
-            ok &= np.linalg.norm(mg - bias, axis=1) <= params.gyro_rate_max_rad_s
-    return ok
+    return stillness.still_mask(accel, gyro, fs_hz, params.still())
 
 
 def runs(mask):

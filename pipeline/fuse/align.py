@@ -44,6 +44,7 @@ import numpy as np
 
 from headmon import quat as Q
 from headmon.errors import DegenerateInput, HeadmonWarning
+from headmon.stillness import StillParams, still_mask
 
 GRAVITY_ENU = np.array([0.0, 0.0, -Q.GRAVITY])  # gravity; an accelerometer at rest reads -GRAVITY_ENU
 
@@ -115,10 +116,14 @@ def still_window(gyro, acc, rate_hz, seconds=2.0, gyro_tol_rad_s=0.1, acc_tol_m_
     ``acc_tol_m_s2`` of its median.
     """
     n = max(1, min(len(acc), int(round(seconds * rate_hz))))
-    g = np.linalg.norm(np.asarray(gyro[:n], dtype=float), axis=1)
-    a = np.linalg.norm(np.asarray(acc[:n], dtype=float), axis=1)
-    ok = np.isfinite(g) & np.isfinite(a)
-    if ok.any() and (np.nanmax(g[ok]) > gyro_tol_rad_s or np.nanmax(np.abs(a[ok] - np.nanmedian(a[ok]))) > acc_tol_m_s2):
+    g = np.asarray(gyro[:n], dtype=float)
+    a = np.asarray(acc[:n], dtype=float)
+    ok = np.isfinite(g).all(axis=1) & np.isfinite(a).all(axis=1)
+    # the shared detector sample by sample: |gyro| and the accelerometer norm's distance from its median
+    p = StillParams(window_s=0, accel_sd_range=None, gyro_sd_range=None, gyro_rate_max=gyro_tol_rad_s,
+                    gyro_bias="zero", accel_norm_tol=acc_tol_m_s2)
+    if ok.any() and not still_mask(a[ok], g[ok], rate_hz, p).all():
+        g = np.linalg.norm(g, axis=1)
         warnings.warn(f"the first {n / rate_hz:.1f} s are not still (max gyro {np.nanmax(g[ok]):.2f} rad/s): "
                       "the initial orientation may be off until the filter converges", HeadmonWarning, stacklevel=3)
     return n
