@@ -2,6 +2,7 @@
 import subprocess
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 
@@ -35,17 +36,34 @@ def headmon():
     return run_headmon
 
 
+class CliRun(NamedTuple):
+    """One run of ``headmon``: exit code, stdout, stderr (unpacks as that tuple)."""
+
+    code: int
+    out: str
+    err: str
+
+    @property
+    def output(self) -> str:
+        return self.out + self.err
+
+
 @pytest.fixture
 def run_main(capsys):
-    """``headmon``'s main() in this process: ``run_main(*argv) -> (exit code, stdout, stderr)``."""
+    """``headmon``'s main() in this process, as a user runs it (one-line errors, exit codes):
+    ``run_main(*argv) -> CliRun(code, out, err)``. The one way tests run the CLI; a subprocess
+    only where a real process is the point (signals, ttys, the installed console script)."""
     from headmon.cli.main import main
 
-    def run(*argv):
+    def run(*argv, check=False):
+        capsys.readouterr()  # what the test printed before is not this run's output
         try:
             main([str(a) for a in argv])
             code = 0
         except SystemExit as e:
             code = e.code
-        out, err = capsys.readouterr()
-        return code, out, err
+        r = CliRun(code, *capsys.readouterr())
+        if check and code != 0:
+            raise AssertionError(f"headmon {' '.join(map(str, argv))} failed ({code}):\n{r.out}\n{r.err}")
+        return r
     return run

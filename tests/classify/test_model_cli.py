@@ -5,7 +5,6 @@ import json
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from headmon.classify.model import load_model, predict_table
 from headmon.errors import InputError
@@ -27,24 +26,18 @@ def fused_sessions(tmp_path_factory, synth_fn, concat_fn, write_fused_fn):
     return paths, labels
 
 
-def run(args):
-    from headmon.cli.main import cli
-
-    return CliRunner().invoke(cli, args)
-
-
-def test_train_predict_evaluate(tmp_path, fused_sessions):
+def test_train_predict_evaluate(tmp_path, fused_sessions, run_main):
     import pyarrow.parquet as pq
 
     paths, labels = fused_sessions
     model = tmp_path / "m.json"
-    r = run(["classify", "train", *map(str, paths[:3]), "--labels", str(labels), "-o", str(model)])
-    assert r.exit_code == 0, r.output
+    r = run_main(*["classify", "train", *map(str, paths[:3]), "--labels", str(labels), "-o", str(model)])
+    assert r.code == 0, r.output
     m = load_model(model)
     assert m.classes == ["run", "still", "walk"] and m.level == "window"
     out = tmp_path / "act.parquet"
-    r = run(["classify", "predict", str(paths[3]), "--model", str(model), "-o", str(out)])
-    assert r.exit_code == 0, r.output
+    r = run_main(*["classify", "predict", str(paths[3]), "--model", str(model), "-o", str(out)])
+    assert r.code == 0, r.output
     tb = pq.read_table(out)
     cols = tb.column_names
     for c in ("window", "t_start_ns", "t_end_ns", "label", "loglik_run", "loglik_still", "loglik_walk",
@@ -61,25 +54,25 @@ def test_train_predict_evaluate(tmp_path, fused_sessions):
     # (Its walk Gaussian has a 264 ms period: two minima per walking step, heel strike and
     # push-off; the smooth synthetic walk here has one, so its walk windows are not checked.)
     out2 = tmp_path / "thesis.parquet"
-    r = run(["classify", "predict", str(paths[3]), "--model", "thesis-table-5.1", "-o", str(out2)])
-    assert r.exit_code == 0, r.output
+    r = run_main(*["classify", "predict", str(paths[3]), "--model", "thesis-table-5.1", "-o", str(out2)])
+    assert r.code == 0, r.output
     lab2 = pq.read_table(out2).column("label").to_pylist()
     assert lab2[21:40] == ["run"] * 19 and set(lab2[41:]) == {"unknown"} and "unknown" not in lab2[:40]
     # leave-one-subject-out
     res = tmp_path / "eval.json"
-    r = run(["classify", "evaluate", *map(str, paths), "--labels", str(labels), "-o", str(res)])
-    assert r.exit_code == 0, r.output
+    r = run_main(*["classify", "evaluate", *map(str, paths), "--labels", str(labels), "-o", str(res)])
+    assert r.code == 0, r.output
     assert "leave-one-subject-out" in r.output and "accuracy 1.0000" in r.output
     j = json.loads(res.read_text())
     assert j["accuracy"] == 1.0 and set(j["per_subject"]) == {"S0", "S1", "S2", "S3"}
 
 
-def test_unsupervised_training_names_clusters(tmp_path, fused_sessions):
+def test_unsupervised_training_names_clusters(tmp_path, fused_sessions, run_main):
     paths, labels = fused_sessions
     model = tmp_path / "em.json"
-    r = run(["classify", "train", *map(str, paths), "--labels", str(labels), "--only", "walk,run", "--level", "event",
+    r = run_main(*["classify", "train", *map(str, paths), "--labels", str(labels), "--only", "walk,run", "--level", "event",
              "--unsupervised", "--classes", "2", "-o", str(model)])
-    assert r.exit_code == 0, r.output
+    assert r.code == 0, r.output
     assert "EM:" in r.output and "iterations" in r.output and "log-likelihood" in r.output
     m = load_model(model)
     assert sorted(m.classes) == ["run", "walk"] and m.training["method"] == "em" and m.training["converged"]
@@ -89,15 +82,15 @@ def test_unsupervised_training_names_clusters(tmp_path, fused_sessions):
     assert walk[0] < run_[0]  # run has the deeper minima (Table 5.1)
 
 
-def test_model_of_another_version_is_refused(tmp_path):
+def test_model_of_another_version_is_refused(tmp_path, run_main):
     d = load_model("thesis-table-5.1").to_dict()
     d["version"] = 2
     p = tmp_path / "v2.json"
     p.write_text(json.dumps(d))
     with pytest.raises(InputError, match="version 2 is not supported.*retrain"):
         load_model(p)
-    r = run(["classify", "predict", "--features", str(p), "--model", str(p), "-o", str(tmp_path / "x.parquet")])
-    assert r.exit_code == 1 and "version 2 is not supported" in r.output
+    r = run_main(*["classify", "predict", "--features", str(p), "--model", str(p), "-o", str(tmp_path / "x.parquet")])
+    assert r.code == 1 and "version 2 is not supported" in r.output
     p.write_text(json.dumps({"hello": 1}))
     with pytest.raises(InputError, match="not a headmon activity model"):
         load_model(p)
@@ -105,25 +98,25 @@ def test_model_of_another_version_is_refused(tmp_path):
         load_model(tmp_path / "missing.json")
 
 
-def test_missing_features_are_named(tmp_path):
+def test_missing_features_are_named(tmp_path, run_main):
     m = load_model("thesis-table-5.1")
     with pytest.raises(InputError, match="lacks the model's feature.*period_ms"):
         predict_table(m, {"window": [0, 0], "peak_mg": [600.0, 500.0]})
     csv = tmp_path / "f.csv"
     csv.write_text("window,peak_mg\n0,600\n")
     out = tmp_path / "o.parquet"
-    r = run(["classify", "predict", "--features", str(csv), "--model", "thesis-table-5.1", "-o", str(out)])
-    assert r.exit_code == 1 and "period_ms" in r.output and not out.exists()
+    r = run_main(*["classify", "predict", "--features", str(csv), "--model", "thesis-table-5.1", "-o", str(out)])
+    assert r.code == 1 and "period_ms" in r.output and not out.exists()
     csv.write_text("peak_mg,period_ms\n600,400\n")
-    r = run(["classify", "predict", "--features", str(csv), "--model", "thesis-table-5.1", "-o", str(out)])
-    assert r.exit_code == 1 and "window" in r.output
+    r = run_main(*["classify", "predict", "--features", str(csv), "--model", "thesis-table-5.1", "-o", str(out)])
+    assert r.code == 1 and "window" in r.output
 
 
-def test_too_short_session_is_a_clear_error(tmp_path, synth_fn, write_fused_fn):
+def test_too_short_session_is_a_clear_error(tmp_path, synth_fn, write_fused_fn, run_main):
     p = write_fused_fn(tmp_path / "short.mcap", synth_fn("walk", 1.2))
     out = tmp_path / "o.parquet"
-    r = run(["classify", "predict", str(p), "--model", "thesis-table-5.1", "-o", str(out)])
-    assert r.exit_code == 1
+    r = run_main(*["classify", "predict", str(p), "--model", "thesis-table-5.1", "-o", str(out)])
+    assert r.code == 1
     assert "1.20 s long, shorter than one 2 s window" in r.output and not out.exists()
 
 
@@ -136,12 +129,12 @@ def test_json_round_trip(tmp_path):
     assert json.loads(p.read_text())["format"] == "headmon-activity-model"
 
 
-def test_training_without_labels_says_what_to_do(tmp_path, fused_sessions):
+def test_training_without_labels_says_what_to_do(tmp_path, fused_sessions, run_main):
     import shutil
 
     p = shutil.copy(fused_sessions[0][0], tmp_path / "lonely.mcap")
-    r = run(["classify", "train", str(p), "-o", str(tmp_path / "m.json")])
-    assert r.exit_code == 1 and "--labels" in r.output
+    r = run_main(*["classify", "train", str(p), "-o", str(tmp_path / "m.json")])
+    assert r.code == 1 and "--labels" in r.output
 
 
 @pytest.mark.parametrize("model_name", ["window", "thesis-table-5.1"])
@@ -169,17 +162,17 @@ def test_streamed_file_equals_whole_arrays(tmp_path, fused_sessions, model_name)
             assert a.tolist() == b.tolist(), k
 
 
-def test_evaluate_a_fixed_model_and_unknown_feature_names(tmp_path, fused_sessions):
+def test_evaluate_a_fixed_model_and_unknown_feature_names(tmp_path, fused_sessions, run_main):
     paths, labels = fused_sessions
-    r = run(["classify", "evaluate", *map(str, paths), "--labels", str(labels), "--model", "thesis-table-5.1",
+    r = run_main(*["classify", "evaluate", *map(str, paths), "--labels", str(labels), "--model", "thesis-table-5.1",
              "--only", "walk,run"])
-    assert r.exit_code == 0, r.output
+    assert r.code == 0, r.output
     assert "fixed model thesis-table-5.1" in r.output and "precision" in r.output and "recall" in r.output
-    r = run(["classify", "train", str(paths[0]), "--labels", str(labels), "--features", "cadence_spm,nope",
+    r = run_main(*["classify", "train", str(paths[0]), "--labels", str(labels), "--features", "cadence_spm,nope",
              "-o", str(tmp_path / "m.json")])
-    assert r.exit_code == 1 and "unknown window feature(s) nope" in r.output
-    r = run(["classify", "train", str(paths[0]), "--labels", str(labels), "--unsupervised", "-o", str(tmp_path / "m.json")])
-    assert r.exit_code == 1 and "--classes K" in r.output
+    assert r.code == 1 and "unknown window feature(s) nope" in r.output
+    r = run_main(*["classify", "train", str(paths[0]), "--labels", str(labels), "--unsupervised", "-o", str(tmp_path / "m.json")])
+    assert r.code == 1 and "--classes K" in r.output
 
 
 def test_smoothing_fills_a_lone_window():

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from headmon.classify.simdata import simulated_session
 from headmon.classify.train import build_dataset, format_confusion, loso, train_em, train_supervised
@@ -111,25 +110,22 @@ def test_naive_bayes_variant(sim_truth):
 
 
 @pytest.mark.slow
-def test_command_line_on_a_simulated_session(tmp_path):
+def test_command_line_on_a_simulated_session(tmp_path, run_main):
     """headmon simulate -> ingest -> fuse -> classify train/predict/evaluate."""
     import pyarrow.parquet as pq
 
-    from headmon.cli.main import cli
-
-    r = CliRunner()
     sess = tmp_path / "sess"
     for args in (["simulate", "activities", "-o", str(sess), "--seed", "3", "--subjects", "3"],
                  ["ingest", str(sess / "sd"), "-o", str(sess / "raw.mcap")],
                  ["fuse", str(sess / "raw.mcap"), "-o", str(sess / "fused.mcap")]):
-        res = r.invoke(cli, args)
-        assert res.exit_code == 0, (args, res.output, res.exception)
+        res = run_main(*args)
+        assert res.code == 0, (args, res.output)
     model = tmp_path / "m.json"
-    res = r.invoke(cli, ["classify", "train", str(sess), "-o", str(model)])  # folder: its fused.mcap + truth
-    assert res.exit_code == 0, res.output
+    res = run_main(*["classify", "train", str(sess), "-o", str(model)])  # folder: its fused.mcap + truth
+    assert res.code == 0, res.output
     out = tmp_path / "act.parquet"
-    res = r.invoke(cli, ["classify", "predict", str(sess / "fused.mcap"), "--model", str(model), "-o", str(out)])
-    assert res.exit_code == 0, res.output
+    res = run_main(*["classify", "predict", str(sess / "fused.mcap"), "--model", str(model), "-o", str(out)])
+    assert res.code == 0, res.output
     tb = pq.read_table(out)
     from headmon.classify.io import read_truth
     from headmon.classify.train import window_labels
@@ -139,6 +135,6 @@ def test_command_line_on_a_simulated_session(tmp_path):
     pred = np.asarray(tb.column("label").to_pylist())
     ok = pur >= 0.8
     assert np.mean(pred[ok] == lab[ok]) >= 0.9  # resubstitution on the training session
-    res = r.invoke(cli, ["classify", "evaluate", str(sess), "--only", "walk,run", "--level", "event"])
-    assert res.exit_code == 0, res.output
+    res = run_main(*["classify", "evaluate", str(sess), "--only", "walk,run", "--level", "event"])
+    assert res.code == 0, res.output
     assert "leave-one-subject-out" in res.output

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 from scipy.stats import multivariate_normal
 
 from headmon.classify.model import likelihood_ratio, load_model, predict_table, window_logliks
@@ -60,17 +59,16 @@ def test_how_the_thesis_computed_it():
     np.testing.assert_allclose(np.exp(ll[0]), product, rtol=1e-9)
 
 
-def test_table_5_2_through_the_command_line(tmp_path):
+def test_table_5_2_through_the_command_line(tmp_path, run_main):
     import pyarrow.parquet as pq
 
-    from headmon.cli.main import cli
 
     csv = tmp_path / "table52.csv"
     csv.write_text("window,peak_mg,period_ms\n" + "".join(f"7,{p},{d}\n" for p, d in zip(PEAK_MG, PERIOD_MS)))
     out = tmp_path / "t52.parquet"
-    r = CliRunner().invoke(cli, ["classify", "predict", "--features", str(csv), "--model", "thesis-table-5.1",
+    r = run_main(*["classify", "predict", "--features", str(csv), "--model", "thesis-table-5.1",
                                  "-o", str(out)])
-    assert r.exit_code == 0, r.output
+    assert r.code == 0, r.output
     tb = pq.read_table(out)
     row = tb.to_pylist()[0]
     assert row["window"] == 7 and row["label"] == "run"

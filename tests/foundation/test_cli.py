@@ -23,6 +23,7 @@ def _imu_file(path, n=300, gap_at=None):
 
 
 def test_help_and_version(headmon):
+    # a real process: the installed console script itself (every other test runs main() in-process)
     r = headmon("--help")
     assert r.returncode == 0 and "info" in r.stdout and "export" in r.stdout
     assert headmon("-h").returncode == 0
@@ -30,63 +31,64 @@ def test_help_and_version(headmon):
     assert r.returncode == 0 and r.stdout.startswith("headmon, version ")
 
 
-def test_info_text_and_json(headmon, tmp_path):
+def test_info_text_and_json(run_main, tmp_path):
     p = tmp_path / "raw.mcap"
     _imu_file(p, gap_at=100)
-    r = headmon("info", p)
-    assert r.returncode == 0, r.stderr
-    assert "/imu" in r.stdout and "HM-7" in r.stdout and "gaps 1 (5 samples missing)" in r.stdout
-    j = json.loads(headmon("info", "--json", p).stdout)
+    r = run_main("info", p)
+    assert r.code == 0, r.err
+    assert "/imu" in r.out and "HM-7" in r.out and "gaps 1 (5 samples missing)" in r.out
+    j = json.loads(run_main("info", "--json", p).out)
     assert j["topics"]["/imu"]["messages"] == 300
     assert j["topics"]["/imu"]["gaps"]["missing_samples"] == 5
     assert j["metadata"]["device"]["device_id"] == "HM-7"
 
 
-def test_export_parquet_and_csv(headmon, tmp_path):
+def test_export_parquet_and_csv(run_main, tmp_path):
     p = tmp_path / "raw.mcap"
     _imu_file(p)
-    r = headmon("export", p, "-o", tmp_path / "imu.parquet")
-    assert r.returncode == 0, r.stderr
+    r = run_main("export", p, "-o", tmp_path / "imu.parquet")
+    assert r.code == 0, r.err
     t = pq.read_table(tmp_path / "imu.parquet")
     assert t.num_rows == 300 and t.column("accel_z").to_pylist()[0] == 9.81
     assert json.loads(t.schema.metadata[b"units"])["accel_z"] == "m/s^2"
-    r = headmon("export", p, "-o", tmp_path / "imu.csv")
-    assert r.returncode == 0
+    r = run_main("export", p, "-o", tmp_path / "imu.csv")
+    assert r.code == 0
     lines = (tmp_path / "imu.csv").read_text().splitlines()
     assert len(lines) == 301 and lines[0].startswith("log_time_ns (ns),sample_index,accel_x (m/s^2)")
 
 
 def _one_line_error(r):
-    assert r.returncode == 1, (r.returncode, r.stdout, r.stderr)
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("Error: "), r.stderr
-    assert "Traceback" not in r.stderr
+    assert r.code == 1, (r.code, r.out, r.err)
+    lines = r.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: "), r.err
+    assert "Traceback" not in r.err
     return lines[0]
 
 
-def test_info_bad_inputs(headmon, tmp_path):
+def test_info_bad_inputs(run_main, tmp_path):
     (tmp_path / "notes.txt").write_text("hello, not a recording\n")
-    assert "not a headmon file" in _one_line_error(headmon("info", tmp_path / "notes.txt"))
+    assert "not a headmon file" in _one_line_error(run_main("info", tmp_path / "notes.txt"))
     (tmp_path / "empty.mcap").write_bytes(b"")
-    assert "empty file" in _one_line_error(headmon("info", tmp_path / "empty.mcap"))
+    assert "empty file" in _one_line_error(run_main("info", tmp_path / "empty.mcap"))
     good = tmp_path / "good.mcap"
     _imu_file(good)
     (tmp_path / "cut.mcap").write_bytes(good.read_bytes()[:2000])
-    assert "truncated MCAP" in _one_line_error(headmon("info", tmp_path / "cut.mcap"))
-    assert "no such file" in _one_line_error(headmon("info", tmp_path / "missing.mcap"))
+    assert "truncated MCAP" in _one_line_error(run_main("info", tmp_path / "cut.mcap"))
+    assert "no such file" in _one_line_error(run_main("info", tmp_path / "missing.mcap"))
     (tmp_path / "fake.mcap").write_bytes(b"PK\x03\x04" + bytes(100))
-    assert "not an MCAP file" in _one_line_error(headmon("info", tmp_path / "fake.mcap"))
+    assert "not an MCAP file" in _one_line_error(run_main("info", tmp_path / "fake.mcap"))
     (tmp_path / "export.csv").write_text("Time (s),Gyroscope X (deg/s)\n0.00,1.5\n0.01,1.6\n")
-    assert "headmon ingest" in _one_line_error(headmon("info", tmp_path / "export.csv"))
+    assert "headmon ingest" in _one_line_error(run_main("info", tmp_path / "export.csv"))
 
 
 def test_verbose_shows_traceback(headmon, tmp_path):
+    # a real process: with -v the exception leaves main(), as the user then sees it
     (tmp_path / "empty.mcap").write_bytes(b"")
     r = headmon("-v", "info", tmp_path / "empty.mcap")
     assert r.returncode == 1 and "Traceback" in r.stderr
 
 
-def test_info_on_device_files(headmon, tmp_path):
+def test_info_on_device_files(run_main, tmp_path):
     """SD-card logs and serial captures are summarised with their accounting, bad bytes counted."""
     from headmon import protocol, sdlog
     from headmon.device import DEFAULT_DESCRIPTOR
@@ -95,18 +97,18 @@ def test_info_on_device_files(headmon, tmp_path):
     bad = bytearray(log)
     bad[512 + 512 + 40] ^= 1  # corrupt the second block
     (tmp_path / "s.hmlog").write_bytes(bytes(bad))
-    j = json.loads(headmon("info", "--json", tmp_path / "s.hmlog").stdout)
+    j = json.loads(run_main("info", "--json", tmp_path / "s.hmlog").out)
     assert j["kind"] == "sdlog" and j["session_id"] == 42
     assert j["stats"]["blocks"] == 11 and j["stats"]["bad_blocks"] == 1 and j["stats"]["samples"] == 300 - 27
     cap = b"\x00junk" + protocol.encode_sample_stream(raw) + b"\x55"
     (tmp_path / "serial.cap").write_bytes(cap)
-    r = headmon("info", tmp_path / "serial.cap")
-    assert r.returncode == 0 and "SAMPLES 30" in r.stdout and "samples 300" in r.stdout
-    j = json.loads(headmon("info", "--json", tmp_path / "serial.cap").stdout)
+    r = run_main("info", tmp_path / "serial.cap")
+    assert r.code == 0 and "SAMPLES 30" in r.out and "samples 300" in r.out
+    j = json.loads(run_main("info", "--json", tmp_path / "serial.cap").out)
     assert j["stats"]["skipped_bytes"] == 6 and j["stats"]["frames"] == 30
 
 
-def test_info_several_files_prints_every_good_one(headmon, tmp_path):
+def test_info_several_files_prints_every_good_one(run_main, tmp_path):
     """A bad file among several: the good ones are all printed, each bad one is one error line,
     and the exit code is 1 at the end (text and --json)."""
     good, other = tmp_path / "good.mcap", tmp_path / "other.mcap"
@@ -114,19 +116,19 @@ def test_info_several_files_prints_every_good_one(headmon, tmp_path):
     _imu_file(other, n=200)
     (tmp_path / "notes.txt").write_text("hello, not a recording\n")
     files = [good, tmp_path / "missing.mcap", other, tmp_path / "notes.txt"]
-    r = headmon("info", *files)
-    assert r.returncode == 1
-    assert r.stdout.count("/imu") == 2 and str(good) in r.stdout and str(other) in r.stdout
-    err = r.stderr.strip().splitlines()
-    assert len(err) == 2 and all(e.startswith("Error: ") for e in err) and "Traceback" not in r.stderr
+    r = run_main("info", *files)
+    assert r.code == 1
+    assert r.out.count("/imu") == 2 and str(good) in r.out and str(other) in r.out
+    err = r.err.strip().splitlines()
+    assert len(err) == 2 and all(e.startswith("Error: ") for e in err) and "Traceback" not in r.err
     assert "missing.mcap: no such file" in err[0] and "notes.txt" in err[1]
-    r = headmon("info", "--json", *files)
-    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 2
-    j = json.loads(r.stdout)
+    r = run_main("info", "--json", *files)
+    assert r.code == 1 and len(r.err.strip().splitlines()) == 2
+    j = json.loads(r.out)
     assert [d["path"] for d in j] == [str(good), str(other)]
     assert [d["topics"]["/imu"]["messages"] for d in j] == [300, 200]
-    r = headmon("info", good, other)
-    assert r.returncode == 0 and r.stderr == ""
+    r = run_main("info", good, other)
+    assert r.code == 0 and r.err == ""
 
 
 @pytest.mark.parametrize("argv", [

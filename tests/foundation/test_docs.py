@@ -3,7 +3,6 @@ import re
 
 import click
 import pytest
-from click.testing import CliRunner
 
 from headmon.cli.main import SUBCOMMANDS, cli
 
@@ -26,9 +25,9 @@ def test_every_stage_is_installed():
 
 
 @pytest.mark.parametrize("name,cmd", _commands(), ids=[n for n, _ in _commands()])
-def test_command_has_help_with_example(name, cmd):
-    r = CliRunner().invoke(cli, name.split() + ["--help"])
-    assert r.exit_code == 0, r.output
+def test_command_has_help_with_example(name, cmd, run_main):
+    r = run_main(*name.split(), "--help")
+    assert r.code == 0, r.output
     assert (cmd.help or "").strip(), f"{name} has no help"
     if not isinstance(cmd, click.Group) or name.count(" ") == 0:
         assert "Example" in r.output, f"`headmon {name} --help` shows no example"

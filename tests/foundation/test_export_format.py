@@ -18,16 +18,9 @@ def raw(tmp_path_factory):
     return p
 
 
-def main_exit(capsys, *args):
-    from headmon.cli.main import main
-    with pytest.raises(SystemExit) as e:
-        main(list(map(str, args)))
-    return e.value.code, capsys.readouterr().err
-
-
 @pytest.mark.parametrize("fmt,name", [("csv", "x.parquet"), ("parquet", "x.csv"), ("csv", "x.PQ"), ("parquet", "X.CSV")])
-def test_format_contradicting_the_suffix_is_refused(raw, tmp_path, capsys, fmt, name):
-    code, err = main_exit(capsys, "export", raw, "--format", fmt, "-o", tmp_path / name)
+def test_format_contradicting_the_suffix_is_refused(raw, tmp_path, run_main, fmt, name):
+    code, _, err = run_main("export", raw, "--format", fmt, "-o", tmp_path / name)
     last = err.strip().splitlines()[-1]
     assert code == 2 and "--format" in last and "suffix" in last and name in last, err
     assert list(tmp_path.iterdir()) == []

@@ -46,15 +46,15 @@ def test_a_file_updated_in_place_may_be_the_output(toy, tmp_path):
     assert r.exit_code == 0, r.output
 
 
-def test_real_stages_refuse_to_overwrite_their_input(headmon, tmp_path):
+def test_real_stages_refuse_to_overwrite_their_input(run_main, tmp_path):
     src = tmp_path / "raw.mcap"
     src.write_bytes(b"not even an MCAP")
     for args in (["fuse", src, "-o", src], ["export", src, "-o", src], ["laps", src, "-o", src],
                  ["laps", src, "-o", tmp_path / "l.parquet", "--speed-out", tmp_path / "l.parquet"],
                  ["calibrate", "apply", src, "--cal", src, "-o", src], ["report", src, "-o", src]):
-        r = headmon(*args)
-        assert r.returncode == 2 and ("names the input file" in r.stderr or "name the same file" in r.stderr), \
-            (args, r.stderr)
+        r = run_main(*args)
+        assert r.code == 2 and ("names the input file" in r.err or "name the same file" in r.err), \
+            (args, r.err)
         assert src.read_bytes() == b"not even an MCAP"
 
 
@@ -84,19 +84,19 @@ def test_sigterm_leaves_no_temporary_file_and_no_output(tmp_path):
     assert not list(out.glob("**/*.tmp")) and not list(out.glob("**/*.hmlog")) and not (out / "truth.json").exists()
 
 
-def test_outputs_are_checked_against_the_files_found_in_a_folder(headmon, tmp_path):
+def test_outputs_are_checked_against_the_files_found_in_a_folder(run_main, tmp_path):
     """A folder input is read file by file: an output naming one of those files is refused too."""
     sim = tmp_path / "sim"
-    headmon("simulate", "static", "-o", sim, "--seed", "3", "--duration", "20", check=True)
+    run_main("simulate", "static", "-o", sim, "--seed", "3", "--duration", "20", check=True)
     log = sorted((sim / "sd").glob("*.hmlog"))[0]
     before = log.read_bytes()
-    r = headmon("ingest", sim / "sd", "-o", log)
-    assert r.returncode == 1 and "is one of the inputs" in r.stderr and log.read_bytes() == before, r.stderr
+    r = run_main("ingest", sim / "sd", "-o", log)
+    assert r.code == 1 and "is one of the inputs" in r.err and log.read_bytes() == before, r.err
     raw = sim / "sd" / "raw.mcap"
-    headmon("ingest", sim / "sd", "-o", raw, check=True)
-    r = headmon("ingest", sim / "sd", "-o", raw)        # a rerun beside the logs is fine
-    assert r.returncode == 0 and "not readable SD logs" not in r.stderr, r.stderr
+    run_main("ingest", sim / "sd", "-o", raw, check=True)
+    r = run_main("ingest", sim / "sd", "-o", raw)        # a rerun beside the logs is fine
+    assert r.code == 0 and "not readable SD logs" not in r.err, r.err
     kept = raw.read_bytes()
-    r = headmon("report", sim / "sd", "-o", sim / "sd" / "r.html", "--pdf", raw)
-    assert r.returncode == 1 and "is one of the inputs" in r.stderr and raw.read_bytes() == kept, r.stderr
+    r = run_main("report", sim / "sd", "-o", sim / "sd" / "r.html", "--pdf", raw)
+    assert r.code == 1 and "is one of the inputs" in r.err and raw.read_bytes() == kept, r.err
     assert not (sim / "sd" / "r.html").exists()

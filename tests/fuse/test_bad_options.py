@@ -4,9 +4,7 @@ import dataclasses
 import warnings
 
 import pytest
-from click.testing import CliRunner
 
-from headmon.cli.main import cli
 from headmon.errors import ConfigError, HeadmonWarning
 from headmon.fuse.core import FuseParams
 from headmon.fuse.files import fuse_file
@@ -30,18 +28,6 @@ def imu(tmp_path_factory):
     return _write(tmp_path_factory.mktemp("bad") / "imu.mcap")
 
 
-def run(*args):
-    return CliRunner().invoke(cli, list(map(str, args)))
-
-
-def main_exit(capsys, *args):
-    """Run the real entry point (HeadmonError -> "Error: ..." and exit 1); (code, stderr)."""
-    from headmon.cli.main import main
-    with pytest.raises(SystemExit) as e:
-        main(list(map(str, args)))
-    return e.value.code, capsys.readouterr().err
-
-
 BAD_CLI = [
     (["--tau-acc", "-3"], "--tau-acc"), (["--tau-acc", "0"], "--tau-acc"), (["--tau-acc", "nan"], "--tau-acc"),
     (["--tau-mag", "-1"], "--tau-mag"),
@@ -55,8 +41,8 @@ BAD_CLI = [
 
 
 @pytest.mark.parametrize("args,option", BAD_CLI, ids=[" ".join(a) for a, _ in BAD_CLI])
-def test_bad_option_is_refused_naming_it_and_nothing_is_written(imu, tmp_path, capsys, args, option):
-    code, err = main_exit(capsys, "fuse", imu, "-o", tmp_path / "f.mcap", *args)
+def test_bad_option_is_refused_naming_it_and_nothing_is_written(imu, tmp_path, run_main, args, option):
+    code, _, err = run_main("fuse", imu, "-o", tmp_path / "f.mcap", *args)
     assert code in (1, 2)
     last = err.strip().splitlines()[-1]
     assert last.startswith("Error: ") and option in last and "Traceback" not in err, err
@@ -121,29 +107,29 @@ def test_noise_with_kalman_is_used_without_warning(imu, tmp_path):
     assert s["noise_file_used"] is True
 
 
-def test_cli_noise_warning_is_one_line(imu, tmp_path):
+def test_cli_noise_warning_is_one_line(imu, tmp_path, run_main):
     import json
     (tmp_path / "noise.json").write_text(json.dumps(NOISE))
-    r = run("fuse", imu, "-o", tmp_path / "f.mcap", "--noise", tmp_path / "noise.json")
-    assert r.exit_code == 0, r.output
+    r = run_main("fuse", imu, "-o", tmp_path / "f.mcap", "--noise", tmp_path / "noise.json")
+    assert r.code == 0, r.output
     lines = [ln for ln in r.output.splitlines() if ln.startswith("Warning: ")]
     assert len(lines) == 1 and "--noise" in lines[0] and "kalman" in lines[0]
 
 
-def test_refusing_a_fused_file_warns_that_its_results_are_replaced(imu, tmp_path):
+def test_refusing_a_fused_file_warns_that_its_results_are_replaced(imu, tmp_path, run_main):
     fused = tmp_path / "fused.mcap"
     fuse_file(imu, fused)
-    r = run("fuse", fused, "-o", tmp_path / "again.mcap", "--tau-acc", "15")
-    assert r.exit_code == 0, r.output
+    r = run_main("fuse", fused, "-o", tmp_path / "again.mcap", "--tau-acc", "15")
+    assert r.code == 0, r.output
     w = [ln for ln in r.output.splitlines() if ln.startswith("Warning: ")]
     assert len(w) == 1 and "/orientation" in w[0] and "/accel_world" in w[0] and "replacing" in w[0], r.output
     f = StageFile(tmp_path / "again.mcap")
     assert f.metadata["fusion"]["parameters"]["tau_acc_s"] == 15.0
 
 
-def test_fusing_an_unfused_file_does_not_warn(imu, tmp_path):
-    r = run("fuse", imu, "-o", tmp_path / "f.mcap")
-    assert r.exit_code == 0 and "Warning" not in r.output, r.output
+def test_fusing_an_unfused_file_does_not_warn(imu, tmp_path, run_main):
+    r = run_main("fuse", imu, "-o", tmp_path / "f.mcap")
+    assert r.code == 0 and "Warning" not in r.output, r.output
 
 
 def test_accel_only_calibration_names_the_uncalibrated_sensors(tmp_path):
@@ -158,8 +144,8 @@ def test_accel_only_calibration_names_the_uncalibrated_sensors(tmp_path):
     assert not any("mag calibration" in str(w.message) for w in rec)
 
 
-def test_cutoff_above_the_files_nyquist_is_refused_before_writing(imu, tmp_path, capsys):
+def test_cutoff_above_the_files_nyquist_is_refused_before_writing(imu, tmp_path, run_main):
     """The rate comes from the file's metadata (100 Hz): still checked before the output opens."""
-    code, err = main_exit(capsys, "fuse", imu, "-o", tmp_path / "f.mcap", "--fir-cutoff-hz", "60")
+    code, _, err = run_main("fuse", imu, "-o", tmp_path / "f.mcap", "--fir-cutoff-hz", "60")
     assert code == 1 and "--fir-cutoff-hz" in err.strip().splitlines()[-1] and "Nyquist" in err, err
     assert list(tmp_path.iterdir()) == []

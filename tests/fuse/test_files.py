@@ -1,7 +1,6 @@
 """fuse_file and `headmon fuse`: MCAP in, MCAP out, errors."""
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from headmon import quat as Q
 from headmon.errors import InputError
@@ -55,13 +54,11 @@ def test_fuse_file_writes_topics_and_copies_inputs(imu_mcap, tmp_path):
     assert [e["kind"] for e in f.events()] == ["start_record"]
 
 
-def test_fir_gyro_option_filters_the_gyroscope_too(imu_mcap, tmp_path):
-    from headmon.cli.main import cli
-
+def test_fir_gyro_option_filters_the_gyroscope_too(imu_mcap, tmp_path, run_main):
     src, s = imu_mcap
     out = tmp_path / "g.mcap"
-    r = CliRunner().invoke(cli, ["fuse", str(src), "-o", str(out), "--fir-gyro"])
-    assert r.exit_code == 0, r.output
+    r = run_main("fuse", src, "-o", out, "--fir-gyro")
+    assert r.code == 0, r.output
     from headmon.fuse.fir import fir_filter, kaiser_taps
     f = StageFile(out)
     filt = f.read("/imu_filtered")
@@ -99,19 +96,17 @@ def test_gap_in_file_gives_restart_event(tmp_path):
     assert [e["kind"] for e in ev] == ["fuse_restart"] and ev[0]["sample_index"] == idx[2000]
 
 
-def test_cli(imu_mcap, tmp_path):
-    from headmon.cli.main import cli
-
+def test_cli(imu_mcap, tmp_path, run_main):
     src, _ = imu_mcap
-    r = CliRunner().invoke(cli, ["fuse", "--help"])
-    assert r.exit_code == 0 and "IMU.mcap -> FUSED.mcap" in r.output and "Example:" in r.output
+    r = run_main("fuse", "--help")
+    assert r.code == 0 and "IMU.mcap -> FUSED.mcap" in r.output and "Example:" in r.output
     out = tmp_path / "f.mcap"
-    r = CliRunner().invoke(cli, ["fuse", str(src), "-o", str(out), "--no-mag", "--offline", "--fir-mode", "zero_phase"])
-    assert r.exit_code == 0, r.output
+    r = run_main("fuse", src, "-o", out, "--no-mag", "--offline", "--fir-mode", "zero_phase")
+    assert r.code == 0, r.output
     md = StageFile(out).metadata["fusion"]
     assert md["mag"] is False and md["offline"] is True and md["parameters"]["fir_mode"] == "zero_phase"
-    r = CliRunner().invoke(cli, ["fuse", str(src), "-o", str(out), "--method", "kalman", "--offline"])
-    assert r.exit_code != 0
+    r = run_main("fuse", src, "-o", out, "--method", "kalman", "--offline")
+    assert r.code != 0
 
 
 def test_noise_json_from_calibrate_noise_sets_kalman_process_noise(imu_mcap, tmp_path):
@@ -137,17 +132,12 @@ def test_noise_json_from_calibrate_noise_sets_kalman_process_noise(imu_mcap, tmp
         load_noise(tmp_path / "missing.json")
 
 
-def test_cli_error_line_and_exit_code(tmp_path, capsys):
-    from headmon.cli.main import main
-
+def test_cli_error_line_and_exit_code(tmp_path, run_main):
     p = tmp_path / "noimu.mcap"
     with StageWriter(p) as w:
         w.write("/accel_world", "AccelWorld", np.arange(3), sample_index=np.arange(3), accel=np.zeros((3, 3)))
-    with pytest.raises(SystemExit) as e:
-        main(["fuse", str(p), "-o", str(tmp_path / "out.mcap")])
-    assert e.value.code == 1
-    err = capsys.readouterr().err.strip().splitlines()
+    code, _, err = run_main("fuse", p, "-o", tmp_path / "out.mcap")
+    assert code == 1
+    err = err.strip().splitlines()
     assert err[-1].startswith("Error: ") and "no /imu channel" in err[-1]
-    with pytest.raises(SystemExit) as e:
-        main(["fuse", str(p), "-o", str(tmp_path / "out.mcap"), "--method", "madgwick"])
-    assert e.value.code == 2  # bad flag
+    assert run_main("fuse", p, "-o", tmp_path / "out.mcap", "--method", "madgwick").code == 2  # bad flag

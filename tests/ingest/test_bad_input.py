@@ -5,7 +5,6 @@ import zlib
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from headmon import protocol, sdlog
 from headmon.cli.ingest import ingest as ingest_cmd
@@ -92,11 +91,11 @@ def test_times_before_1970_are_an_error_not_a_truncated_file(tmp_path):
 @pytest.mark.parametrize("args", [["--rate", "-100"], ["--rate", "0"], ["--rate", "nan"],
                                   ["--window", "-3"], ["--duration", "-5", "--port", "/dev/null"],
                                   ["--duration", "0", "--port", "/dev/null"]])
-def test_cli_rejects_non_positive_rate_window_and_duration_at_parsing(tmp_path, args):
+def test_cli_rejects_non_positive_rate_window_and_duration_at_parsing(tmp_path, args, run_main):
     csv = _samples_csv(tmp_path / "s.csv", n=50)
     src = [] if "--port" in args else [str(csv), "--columns", "time=Sample@samples"]
-    r = CliRunner().invoke(ingest_cmd, [*src, *args, "-o", str(tmp_path / "o.mcap")])
-    assert r.exit_code == 2, r.output
+    r = run_main("ingest", *src, *args, "-o", tmp_path / "o.mcap")
+    assert r.code == 2, r.output
     assert f"Invalid value for '{args[0]}'" in r.output
     assert "Recording" not in r.output and "give the sample rate" not in r.output
     assert not (tmp_path / "o.mcap").exists()

@@ -6,13 +6,6 @@ from headmon.errors import ConfigError
 from headmon.live.session import LiveParams, LiveResult
 
 
-def main_exit(capsys, *args):
-    from headmon.cli.main import main
-    with pytest.raises(SystemExit) as e:
-        main(list(map(str, args)))
-    return e.value.code, capsys.readouterr().err
-
-
 BAD = [(["--duration", "0"], "--duration"), (["--duration", "-5"], "--duration"), (["--baud", "0"], "--baud"),
        (["--status-hz", "0"], "--status-hz"), (["--flush-s", "0"], "--flush-s"), (["--flush-s", "-1"], "--flush-s"),
        (["--reconnect-timeout", "0"], "--reconnect-timeout"), (["--foxglove-port", "70000"], "--foxglove-port"),
@@ -20,10 +13,10 @@ BAD = [(["--duration", "0"], "--duration"), (["--duration", "-5"], "--duration")
 
 
 @pytest.mark.parametrize("args,option", BAD, ids=[" ".join(a) for a, _ in BAD])
-def test_bad_option_is_refused_before_the_session(tmp_path, capsys, monkeypatch, args, option):
+def test_bad_option_is_refused_before_the_session(tmp_path, run_main, monkeypatch, args, option):
     import headmon.live.session as session
     monkeypatch.setattr(session, "run_live", lambda *a, **k: pytest.fail("the session ran"))
-    code, err = main_exit(capsys, "live", "--sim", "static", "--no-foxglove", "-o", tmp_path / "l.mcap", *args)
+    code, _, err = run_main("live", "--sim", "static", "--no-foxglove", "-o", tmp_path / "l.mcap", *args)
     last = err.strip().splitlines()[-1]
     assert code == 2 and last.startswith("Error: ") and option in last, err
     assert "until Ctrl-C" not in err and list(tmp_path.iterdir()) == []

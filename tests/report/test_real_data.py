@@ -6,23 +6,15 @@ import re
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
-
-from headmon.cli.main import cli
 
 XIO = Path(__file__).resolve().parents[1] / "data" / "xio" / "sensor_data.csv"
 
 
-def run(*args):
-    r = CliRunner().invoke(cli, ["-q", *map(str, args)])
-    assert r.exit_code == 0, (args, r.output, r.exception)
-    return r
+def test_report_on_xio_recording(tmp_path, run_main):
+    def run(*args):
+        r = run_main("-q", *args)
+        assert r.code == 0, (args, r.output)
 
-
-def test_report_on_xio_recording(tmp_path):
-    for stage in ("ingest", "fuse"):
-        if CliRunner().invoke(cli, [stage, "--help"]).exit_code != 0:
-            pytest.skip(f"`headmon {stage}` is not installed in this checkout")
     run("ingest", XIO, "-o", tmp_path / "raw.mcap", "--start-time", "2026-12-12T10:00:00Z")
     run("fuse", tmp_path / "raw.mcap", "-o", tmp_path / "fused.mcap")
     run("report", tmp_path, "-o", tmp_path / "report.html")

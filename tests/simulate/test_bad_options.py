@@ -6,13 +6,6 @@ from headmon.errors import ConfigError
 from headmon.simulate import simulate
 
 
-def main_exit(capsys, *args):
-    from headmon.cli.main import main
-    with pytest.raises(SystemExit) as e:
-        main(list(map(str, args)))
-    return e.value.code, capsys.readouterr().err
-
-
 BAD = [
     (["static", "--rate", "0"], "--rate"), (["static", "--rate", "-100"], "--rate"),
     (["static", "--rate", "1e9"], "--rate"), (["static", "--rate", "nan"], "--rate"),
@@ -29,9 +22,9 @@ BAD = [
 
 
 @pytest.mark.parametrize("args,option", BAD, ids=[" ".join(a) for a, _ in BAD])
-def test_bad_option_names_itself_and_creates_no_folder(tmp_path, capsys, args, option):
+def test_bad_option_names_itself_and_creates_no_folder(tmp_path, run_main, args, option):
     out = tmp_path / "out"
-    code, err = main_exit(capsys, "simulate", *args, "-o", out)
+    code, _, err = run_main("simulate", *args, "-o", out)
     assert code in (1, 2)
     last = err.strip().splitlines()[-1]
     assert last.startswith("Error: ") and option in last and "Traceback" not in err, err
@@ -40,12 +33,12 @@ def test_bad_option_names_itself_and_creates_no_folder(tmp_path, capsys, args, o
     assert not out.exists()
 
 
-def test_calibration_checks_every_part_before_writing_any(tmp_path, capsys, monkeypatch):
+def test_calibration_checks_every_part_before_writing_any(tmp_path, run_main, monkeypatch):
     """A library check that fails only the multi-pose part (the last one) must leave nothing:
     the six-pose, turntable and mag folders were written before it."""
     import headmon.simulate.procedures as procedures
     monkeypatch.setattr(procedures, "MIN_POSES", 20)   # passes the CLI's range, fails the library
-    code, err = main_exit(capsys, "simulate", "calibration", "--poses", "12", "-o", tmp_path / "cal")
+    code, _, err = run_main("simulate", "calibration", "--poses", "12", "-o", tmp_path / "cal")
     assert code == 1 and "--poses" in err.strip().splitlines()[-1], err
     assert not (tmp_path / "cal").exists()
 
@@ -73,11 +66,8 @@ def test_nine_poses_are_enough():
     assert len(s.truth_meta["multi_pose"]) == 9
 
 
-def test_poses_help_says_nine(capsys):
-    from click.testing import CliRunner
-
-    from headmon.cli.main import cli
-    r = CliRunner().invoke(cli, ["simulate", "--help"])
+def test_poses_help_says_nine(run_main):
+    r = run_main("simulate", "--help")
     assert "(>= 9)" in " ".join(r.output.split())
 
 
@@ -97,7 +87,7 @@ def test_rates_the_header_carries_still_work(tmp_path):
 
 
 @pytest.mark.parametrize("args", [["--rate", "0.001"], ["--duration", "0.001"]])
-def test_a_session_of_no_sample_is_refused(tmp_path, capsys, args):
-    code, err = main_exit(capsys, "simulate", "static", *args, "-o", tmp_path / "out")
+def test_a_session_of_no_sample_is_refused(tmp_path, run_main, args):
+    code, _, err = run_main("simulate", "static", *args, "-o", tmp_path / "out")
     assert code == 1 and "not one sample" in err and "--duration" in err and "--rate" in err, err
     assert not (tmp_path / "out").exists()
