@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import FloatRange, InPlaceOption, echo, output_option, positive, progress
+from headmon.cli.common import FloatRange, InPlaceOption, batch_progress, echo, output_option, positive
 
 _PATH = click.Path(dir_okay=False, path_type=Path)
 
@@ -177,14 +177,7 @@ def apply(input, cal_path, output, force, batch_size):
     from headmon.calibrate.files import apply_file, load_calibration
 
     cal = load_calibration(cal_path)
-    with progress(length=100, label="calibrating") as bar:
-        state = {"pct": 0}
-
-        def on_batch(done, total):
-            pct = int(100 * done / max(total, 1))
-            bar.update(pct - state["pct"])
-            state["pct"] = pct
-
+    with batch_progress("calibrating") as on_batch:
         s = apply_file(input, cal, output, force=force, command=_command(), batch_size=batch_size, on_batch=on_batch)
     echo(f"{output}: {s['samples']} samples calibrated with {cal_path} ({s['method']}, device {s['device_id']})")
 

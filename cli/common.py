@@ -1,6 +1,7 @@
 """Options and helpers shared by every command, so names and help text never drift."""
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
@@ -119,6 +120,21 @@ def progress(iterable=None, length=None, label="", ctx=None):
     if quiet or not is_interactive():
         return _Silent(iterable)
     return click.progressbar(iterable, length=length, label=label, file=sys.stderr)
+
+
+@contextlib.contextmanager
+def batch_progress(label):
+    """A percent progress bar (:func:`progress`) fed by a stage's ``on_batch(done, total)``
+    callback, which this yields."""
+    with progress(length=100, label=label) as bar:
+        shown = [0]
+
+        def on_batch(done, total):
+            pct = int(100 * done / max(total, 1))
+            bar.update(pct - shown[0])
+            shown[0] = pct
+
+        yield on_batch
 
 
 class _Silent:

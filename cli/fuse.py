@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import FloatRange, echo, output_option, positive, progress
+from headmon.cli.common import FloatRange, batch_progress, echo, output_option, positive
 from headmon.fuse.core import METHODS, FuseParams
 from headmon.fuse.fir import MODES as FIR_MODES
 from headmon.fuse.methods import KALMAN_TILTS
@@ -77,14 +77,7 @@ def fuse(input, output, method, no_mag, offline, noise_path, kalman_tilt, declin
                         fir_mode=fir_mode, fir_gyro=fir_gyro, max_gap_s=max_gap_s, kalman_tilt=kalman_tilt)
     noise = load_noise(noise_path) if noise_path else None
     command = "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon fuse"
-    with progress(length=100, label="fusing") as bar:
-        state = {"pct": 0}
-
-        def on_batch(done, total):
-            pct = int(100 * done / max(total, 1))
-            bar.update(pct - state["pct"])
-            state["pct"] = pct
-
+    with batch_progress("fusing") as on_batch:
         s = fuse_file(input, output, params, noise=noise, command=command, batch_size=batch_size, on_batch=on_batch)
     fc = s["flag_counts"]
     echo(f"{output}: {s['samples']} samples fused ({s['method']}, {'9' if s['mag'] else '6'}-axis"
