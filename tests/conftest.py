@@ -48,22 +48,36 @@ class CliRun(NamedTuple):
         return self.out + self.err
 
 
+def _main(argv):
+    """main() on ``argv`` in this process; its exit code."""
+    from headmon.cli.main import main
+    try:
+        main([str(a) for a in argv])
+        return 0
+    except SystemExit as e:
+        return e.code
+
+
 @pytest.fixture
 def run_main(capsys):
     """``headmon``'s main() in this process, as a user runs it (one-line errors, exit codes):
     ``run_main(*argv) -> CliRun(code, out, err)``. The one way tests run the CLI; a subprocess
     only where a real process is the point (signals, ttys, the installed console script)."""
-    from headmon.cli.main import main
-
     def run(*argv, check=False):
         capsys.readouterr()  # what the test printed before is not this run's output
-        try:
-            main([str(a) for a in argv])
-            code = 0
-        except SystemExit as e:
-            code = e.code
+        code = _main(argv)
         r = CliRun(code, *capsys.readouterr())
         if check and code != 0:
             raise AssertionError(f"headmon {' '.join(map(str, argv))} failed ({code}):\n{r.out}\n{r.err}")
         return r
+    return run
+
+
+@pytest.fixture(scope="session")
+def run_main_ok():
+    """run_main for fixtures wider than one test (capsys is per test): ``run_main_ok(*argv)``
+    runs main() in-process and fails unless it exits 0; the output is not kept."""
+    def run(*argv):
+        code = _main(argv)
+        assert code == 0, f"headmon {' '.join(map(str, argv))} exited {code}"
     return run

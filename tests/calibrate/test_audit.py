@@ -8,7 +8,6 @@ import pytest
 
 from headmon.calibrate import Calibration, SensorCalibration, multi_pose
 from headmon.calibrate.files import apply_file
-from headmon.cli.main import main
 from headmon.errors import DegenerateInput, HeadmonWarning, InputError
 from headmon.mcapio import StageWriter
 
@@ -133,10 +132,10 @@ def test_turntable_reference_that_is_not_parquet(run_main, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def ferraris_mcap(tmp_path_factory, real_data):
+def ferraris_mcap(tmp_path_factory, real_data, run_main_ok):
     csv = real_data / "imucal" / "example_ferraris_session.csv"
     out = tmp_path_factory.mktemp("ferr") / "ferr.mcap"
-    main(["-q", "ingest", str(csv), "--columns", FERRARIS_COLUMNS, "--rate", "102.4", "-o", str(out)])
+    run_main_ok("-q", "ingest", csv, "--columns", FERRARIS_COLUMNS, "--rate", "102.4", "-o", out)
     return out, csv
 
 

@@ -21,23 +21,16 @@ import pytest
 
 from headmon import quat
 from headmon.calibrate import compass_heading
-from headmon.cli.main import main
 from headmon.mcapio import StageFile
 
 SEED = 1
 
 
 @pytest.fixture(scope="module")
-def chain(tmp_path_factory):
+def chain(tmp_path_factory, run_main_ok):
     """Simulated sessions ingested, and accel + gyro calibrated (cal-ag.json), as the demo does."""
     d = tmp_path_factory.mktemp("magchain")
-
-    def cli(*argv):
-        try:
-            main([str(a) for a in argv])
-        except SystemExit as e:
-            assert e.code == 0, argv
-
+    cli = run_main_ok
     cli("-q", "simulate", "calibration", "-o", d / "C", "--seed", SEED)
     cli("-q", "simulate", "skate", "-o", d / "S", "--seed", SEED)
     for part in ("six-pose", "turntable", "mag", "multi-pose"):

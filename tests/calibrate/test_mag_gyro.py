@@ -26,19 +26,12 @@ SEEDS = (1, 3)
 
 
 @pytest.fixture(scope="module", params=SEEDS)
-def sessions(request, tmp_path_factory):
+def sessions(request, tmp_path_factory, run_main_ok):
     """Calibration sessions of one simulated device, ingested, with accel (six-pose) and gyro
     (turntable) calibrated as the demo does (cal-ag.json), and the truth of its magnetometer."""
-    from headmon.cli.main import main
-
     seed = request.param
     d = tmp_path_factory.mktemp(f"maggyro{seed}")
-
-    def cli(*argv):
-        try:
-            main([str(a) for a in argv])
-        except SystemExit as e:
-            assert e.code == 0, argv
+    cli = run_main_ok
 
     cli("-q", "simulate", "calibration", "-o", d / "C", "--seed", seed)
     for part in ("six-pose", "turntable", "mag", "multi-pose"):

@@ -26,10 +26,9 @@ def test_format_contradicting_the_suffix_is_refused(raw, tmp_path, run_main, fmt
     assert list(tmp_path.iterdir()) == []
 
 
-def test_agreeing_or_neutral_suffixes_still_work(raw, tmp_path, capsys):
-    from headmon.cli.main import main
+def test_agreeing_or_neutral_suffixes_still_work(raw, tmp_path, run_main):
     for args in (["--format", "parquet", "-o", tmp_path / "a.parquet"], ["--format", "csv", "-o", tmp_path / "a.txt"],
                  ["-o", tmp_path / "b.csv"]):
-        main(["export", str(raw), *map(str, args)])   # returns (no SystemExit) on success
+        run_main("export", raw, *args, check=True)
     assert pq.read_table(tmp_path / "a.parquet").num_rows == 50
     assert (tmp_path / "a.txt").read_text().startswith("log_time_ns")

@@ -39,7 +39,7 @@ def _fake_run(mode):
     return run_live
 
 
-def test_sim_with_device_orientation_warns_once(tmp_path, capsys, monkeypatch):
+def test_sim_with_device_orientation_warns_once(tmp_path, run_main, monkeypatch):
     import headmon.live.session as session
     seen = {}
 
@@ -47,29 +47,24 @@ def test_sim_with_device_orientation_warns_once(tmp_path, capsys, monkeypatch):
         seen["device_orientation"] = params.device_orientation
         return _fake_run("host-fusion")(port, output, params, sinks)
     monkeypatch.setattr(session, "run_live", run)
-    from headmon.cli.main import main
-    main(["live", "--sim", "static", "--no-foxglove", "--duration", "0.1", "--device-orientation",
-          "-o", str(tmp_path / "l.mcap")])
-    err = capsys.readouterr().err
+    err = run_main("live", "--sim", "static", "--no-foxglove", "--duration", "0.1", "--device-orientation",
+                   "-o", tmp_path / "l.mcap", check=True).err
     w = [ln for ln in err.splitlines() if ln.startswith("Warning: ")]
     assert len(w) == 1 and "--device-orientation" in w[0] and "host" in w[0], err
     assert seen["device_orientation"] is True
 
 
-def test_sim_without_device_orientation_does_not_warn(tmp_path, capsys, monkeypatch):
+def test_sim_without_device_orientation_does_not_warn(tmp_path, run_main, monkeypatch):
     import headmon.live.session as session
     monkeypatch.setattr(session, "run_live", _fake_run("host-fusion"))
-    from headmon.cli.main import main
-    main(["live", "--sim", "static", "--no-foxglove", "--duration", "0.1", "-o", str(tmp_path / "l.mcap")])
-    assert "Warning" not in capsys.readouterr().err
+    r = run_main("live", "--sim", "static", "--no-foxglove", "--duration", "0.1", "-o", tmp_path / "l.mcap", check=True)
+    assert "Warning" not in r.err
 
 
 @pytest.mark.parametrize("mode,warned", [("host-fusion", True), ("device-orientation", False)])
-def test_a_device_that_sends_no_orientation_frames_is_reported(tmp_path, capsys, monkeypatch, mode, warned):
+def test_a_device_that_sends_no_orientation_frames_is_reported(tmp_path, run_main, monkeypatch, mode, warned):
     import headmon.live.session as session
     monkeypatch.setattr(session, "run_live", _fake_run(mode))
-    from headmon.cli.main import main
-    main(["live", "--port", str(tmp_path / "ttyFAKE"), "--no-foxglove", "--duration", "0.1", "--device-orientation",
-          "-o", str(tmp_path / "l.mcap")])
-    err = capsys.readouterr().err
+    err = run_main("live", "--port", tmp_path / "ttyFAKE", "--no-foxglove", "--duration", "0.1", "--device-orientation",
+                   "-o", tmp_path / "l.mcap", check=True).err
     assert ("no orientation frames" in err) is warned, err
