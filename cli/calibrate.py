@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import FloatRange, InPlaceOption, echo, output_option, positive, progress
+from headmon.cli.common import FloatRange, InPlaceOption, batch_progress, echo, output_option, positive
 
 _PATH = click.Path(dir_okay=False, path_type=Path)
 
@@ -57,7 +57,7 @@ def calibrate():
 @click.option("--regions", type=_PATH, default=None,
               help="ferraris: imucal-style section list JSON ({'x_p': {'start':..,'end':..}, ...}) in samples. "
                    "Default: found automatically.")
-@click.option("--rotation-deg", type=float, default=None,
+@click.option("--rotation-deg", type=FloatRange(), default=None,
               help="ferraris: angle of each turn, deg (imucal uses -360: clockwise seen from the axis tip). "
                    "Default: one full turn with the measured sign.")
 @click.option("--gravity", type=FloatRange(9.7, 9.9), default=9.80665, show_default=True,
@@ -178,14 +178,7 @@ def apply(input, cal_path, output, force, batch_size):
     from headmon.calibrate.files import apply_file, load_calibration
 
     cal = load_calibration(cal_path)
-    with progress(length=100, label="calibrating") as bar:
-        state = {"pct": 0}
-
-        def on_batch(done, total):
-            pct = int(100 * done / max(total, 1))
-            bar.update(pct - state["pct"])
-            state["pct"] = pct
-
+    with batch_progress("calibrating") as on_batch:
         s = apply_file(input, cal, output, force=force, command=_command(), batch_size=batch_size, on_batch=on_batch)
     echo(f"{output}: {s['samples']} samples calibrated with {cal_path} ({s['method']}, device {s['device_id']})")
 

@@ -18,26 +18,18 @@ def raw(tmp_path_factory):
     return p
 
 
-def main_exit(capsys, *args):
-    from headmon.cli.main import main
-    with pytest.raises(SystemExit) as e:
-        main(list(map(str, args)))
-    return e.value.code, capsys.readouterr().err
-
-
 @pytest.mark.parametrize("fmt,name", [("csv", "x.parquet"), ("parquet", "x.csv"), ("csv", "x.PQ"), ("parquet", "X.CSV")])
-def test_format_contradicting_the_suffix_is_refused(raw, tmp_path, capsys, fmt, name):
-    code, err = main_exit(capsys, "export", raw, "--format", fmt, "-o", tmp_path / name)
+def test_format_contradicting_the_suffix_is_refused(raw, tmp_path, run_main, fmt, name):
+    code, _, err = run_main("export", raw, "--format", fmt, "-o", tmp_path / name)
     last = err.strip().splitlines()[-1]
     assert code == 2 and "--format" in last and "suffix" in last and name in last, err
     assert list(tmp_path.iterdir()) == []
 
 
-def test_agreeing_or_neutral_suffixes_still_work(raw, tmp_path, capsys):
-    from headmon.cli.main import main
+def test_agreeing_or_neutral_suffixes_still_work(raw, tmp_path, run_main):
     for args in (["--format", "parquet", "-o", tmp_path / "a.parquet"], ["--format", "csv", "-o", tmp_path / "a.txt"],
                  ["-o", tmp_path / "b.csv"]):
-        main(["export", str(raw), *map(str, args)])   # returns (no SystemExit) on success
+        run_main("export", raw, *args, check=True)
     assert pq.read_table(tmp_path / "a.parquet").num_rows == 50
     # a '# headmon {...}' line of device facts, then the header
     assert (tmp_path / "a.txt").read_text().splitlines()[1].startswith("log_time_ns")
