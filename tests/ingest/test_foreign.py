@@ -447,18 +447,8 @@ def test_thesis_frames_split_across_read_chunks(tmp_path, monkeypatch):
 # --- the eargait file, per ear, end to end --------------------------------------------------------
 
 def test_eargait_per_ear_is_an_upright_head_that_walks(run_main, ear, tmp_path):
-    """`--where side=...` and `--mount ear-pa-ml-si` through ingest, fuse and classify predict.
-    The model is the one classify trains by default (full-covariance Gaussians, 2 s windows)
-    on the simulator's six activities (simulation seed 1, as tests/classify/test_eargait.py),
-    since no built-in model of today has those classes (thesis-table-5.1 is Table 5.1's walk
-    and run only, whose walking period is a 263 ms half step)."""
-    pytest.importorskip("headmon.simulate.activities")
-    from headmon.classify.features import FeatureParams
-    from headmon.classify.simdata import simulated_session
-    from headmon.classify.train import build_dataset, train_supervised
-    ds = build_dataset([simulated_session(seed=1, subjects=8, source="pipeline")], FeatureParams())
-    six = ["walk", "run", "sprint", "bike", "drive", "jump"]
-    train_supervised(ds.subset(np.isin(ds.windows["label"], six))).save(tmp_path / "model.json")
+    """`--where side=...` and `--mount ear-pa-ml-si` through ingest, fuse and classify predict
+    with the built-in model (headmon-default, trained on simulated subjects only)."""
     for side in ("left", "right"):
         raw, fused, act = (tmp_path / f"{side}.{k}" for k in ("mcap", "fused.mcap", "parquet"))
         code, _, err = run_main("ingest", ear, "--columns", EAR_COLUMNS, "--rate", "50", "--where", f"side={side}",
@@ -469,12 +459,12 @@ def test_eargait_per_ear_is_an_upright_head_that_walks(run_main, ear, tmp_path):
         o = StageFile(fused).read("/orientation")
         rpy = np.degrees(o["rpy"][len(o["rpy"]) // 4:])       # after the filter has settled
         assert abs(np.median(rpy[:, 0])) < 8 and abs(np.median(rpy[:, 1])) < 8, (side, np.median(rpy, axis=0))
-        code, _, err = run_main("classify", "predict", fused, "--model", tmp_path / "model.json", "-o", act)
+        code, _, err = run_main("classify", "predict", fused, "-o", act)
         assert code == 0, err
         labels = pq.read_table(act).column("label").to_pylist()
         assert len(labels) >= 7 and labels.count("walk") >= len(labels) - 1, (side, labels)
     # the same table as CSV for a .csv name, units in the header
-    code, _, err = run_main("classify", "predict", fused, "--model", tmp_path / "model.json", "-o", tmp_path / "a.csv")
+    code, _, err = run_main("classify", "predict", fused, "-o", tmp_path / "a.csv")
     assert code == 0, err
     lines = (tmp_path / "a.csv").read_text().splitlines()
     assert '"t_start_ns (ns)"' in lines[0] and len(lines) == len(labels) + 1
