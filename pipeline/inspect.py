@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from headmon.errors import InputError
-from headmon.mcapio import MAGIC, StageFile, atomic_path
+from headmon.mcapio import MAGIC, StageFile, TableWriter, atomic_path, write_table
 
 
 def _gaps(t_ns: np.ndarray, sample_index: np.ndarray | None, rate_hz: float | None):
@@ -267,7 +267,6 @@ UNITS = {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT", "rpy": "rad", "gyro_bia
 def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
     """Write one topic of an MCAP as Parquet or CSV (one row per message). Returns a summary."""
     import pyarrow as pa
-    import pyarrow.parquet as pq
     f = StageFile(path)
     topics = list(f.topics)
     if topic is None:
@@ -289,7 +288,8 @@ def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
                               "kind": [e["kind"] for e in evs], "detail": [json.dumps(e["detail"]) for e in evs]})
             rows = table.num_rows
             if fmt == "parquet":
-                pq.write_table(table, tmp, compression="zstd")
+                write_table(tmp, {k: table[k] for k in table.column_names}, {"log_time_ns": "ns"},
+                            {"topic": topic, "source": str(path)}, atomic=False)
             else:
                 import pyarrow.csv as pacsv
                 pacsv.write_csv(table, tmp)
@@ -298,14 +298,11 @@ def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
             csvf = None
             for b in f.iter_batches(topic, batch_size=1_000_000):
                 cols = _flatten(b)
-                table = pa.table(cols)
                 units = {c: UNITS.get(c.rsplit("_", 1)[0], UNITS.get(c, "")) for c in cols}
                 if fmt == "parquet":
                     if writer is None:
-                        schema = table.schema.with_metadata({"units": json.dumps(units), "topic": topic,
-                                                             "source": str(path)})
-                        writer = pq.ParquetWriter(tmp, schema, compression="zstd")
-                    writer.write_table(table.cast(writer.schema))
+                        writer = TableWriter(tmp, units, {"topic": topic, "source": str(path)})
+                    writer.write(cols)
                 else:
                     if csvf is None:
                         csvf = open(tmp, "w", newline="")
@@ -313,7 +310,7 @@ def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
                         w.writerow([f"{c} ({units[c]})" if units[c] else c for c in cols])
                     arr = np.column_stack([np.asarray(v, dtype=object) if v.dtype.kind in "iu" else v for v in cols.values()])
                     w.writerows(arr.tolist())
-                rows += table.num_rows
+                rows += len(cols["log_time_ns"])
             if writer is not None:
                 writer.close()
             if csvf is not None:

@@ -219,29 +219,10 @@ def read_features_csv(path):
 
 def write_activities(path, table: dict, units: dict, metadata: dict | None = None):
     """Write ``activities.parquet`` atomically (zstd; ``units`` and ``metadata`` in the schema)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
+    from headmon.mcapio import write_table
     if not table or len(next(iter(table.values()))) == 0:
         raise DegenerateInput("no windows to write")
-    arrays, fields = [], []
-    for k, v in table.items():
-        v = np.asarray(v)
-        if v.dtype.kind in "OUS":
-            arr = pa.array(v.astype(str).tolist(), pa.string())
-        else:
-            arr = pa.array(v)
-        u = units.get(k)
-        fields.append(pa.field(k, arr.type, metadata={"unit": u} if u else None))
-        arrays.append(arr)
-    meta = {"units": json.dumps({k: u for k, u in units.items() if k in table})}
-    for k, v in (metadata or {}).items():
-        meta[k] = v if isinstance(v, str) else json.dumps(v, default=str)
-    schema = pa.schema(fields, metadata=meta)
-    tb = pa.Table.from_arrays(arrays, schema=schema)
-    from headmon.mcapio import atomic_path
-    with atomic_path(path) as tmp:
-        pq.write_table(tb, tmp, compression="zstd")
+    write_table(path, table, {k: u for k, u in units.items() if k in table}, metadata)
 
 
 def _labels_at(t_ns, truth):

@@ -40,6 +40,7 @@ from headmon.device import DEFAULT_DESCRIPTOR, DeviceDescriptor, counts_to_si
 from headmon.errors import InputError
 from headmon.ingest import csvin, sdcard, serialcap
 from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
+from headmon.mcapio import AsyncWriter  # noqa: F401  (moved beside StageWriter; still imported from here)
 from headmon.sdlog import HEADER_SIZE as SD_HEADER_SIZE
 
 FORMATS = ("auto", "sdlog", "serial", "csv", "image")
@@ -250,54 +251,6 @@ class DeviceOrientationStream:
         self._last = int(idx[-1])
 
 
-class AsyncWriter:
-    """Run a StageWriter's calls in a worker thread, in order, so that decoding the next chunk
-    overlaps encoding and compressing the last one (zstd and most numpy work release the GIL).
-
-    At most ``depth`` calls wait in the queue (bounded memory). An error in the worker is
-    raised by the next call or by :meth:`join`.
-    """
-
-    def __init__(self, writer, depth: int = 4):
-        import queue
-        import threading
-        self.w = writer
-        self.q = queue.Queue(maxsize=depth)
-        self.error: BaseException | None = None
-        self.t = threading.Thread(target=self._run, name="headmon-ingest-writer", daemon=True)
-        self.t.start()
-
-    def _run(self):
-        while True:
-            item = self.q.get()
-            if item is None:
-                return
-            if self.error is not None:
-                continue
-            name, args, kw = item
-            try:
-                getattr(self.w, name)(*args, **kw)
-            except BaseException as e:  # re-raised in the caller's thread
-                self.error = e
-
-    def _call(self, name, *args, **kw):
-        if self.error is not None:
-            raise self.error
-        self.q.put((name, args, kw))
-
-    def write(self, *a, **k):
-        self._call("write", *a, **k)
-
-    def write_events(self, *a, **k):
-        self._call("write_events", *a, **k)
-
-    def add_metadata(self, *a, **k):
-        self._call("add_metadata", *a, **k)
-
-    def join(self):
-        """Wait for every queued call; raise the worker's error if there was one."""
-        self.q.put(None)
-        self.t.join()
         if self.error is not None:
             raise self.error
 

@@ -101,26 +101,11 @@ def read_input(src, start_ns=None, end_ns=None, f=None) -> dict:
 
 
 def _write_parquet(path, cols: dict, units: dict, extra_meta: dict, types=None):
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    from headmon.mcapio import atomic_path
-
-    arrays = {}
-    for k, v in cols.items():
-        t = (types or {}).get(k)
-        if t is not None:
-            arrays[k] = pa.array(list(v) if not isinstance(v, np.ndarray) else v, type=t)
-        else:
-            arrays[k] = pa.array(v if isinstance(v, np.ndarray) else list(v))
-    table = pa.table(arrays)
-    meta = {b"units": json.dumps({k: units[k] for k in cols}).encode(),
-            b"headmon": json.dumps(jsonable(extra_meta), sort_keys=True).encode()}
+    from headmon.mcapio import write_table
+    meta = {"headmon": extra_meta}
     if isinstance(extra_meta.get("track"), dict):
-        meta[b"track"] = json.dumps(jsonable(extra_meta["track"]), sort_keys=True).encode()
-    table = table.replace_schema_metadata(meta)
-    with atomic_path(path, suffix=".parquet.tmp") as tmp:
-        pq.write_table(table, tmp, compression="zstd")
+        meta["track"] = extra_meta["track"]
+    write_table(path, cols, {k: units[k] for k in cols}, meta, types)
 
 
 def _table_types():

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zlib
 from pathlib import Path
 
@@ -286,29 +285,24 @@ def _link_stats(links):
 
 
 # ---------------------------------------------------------------------- writing
-def _umask():
-    m = os.umask(0)
-    os.umask(m)
-    return m
-
-
 class _Atomic:
-    """Files written under temporary names in their target folder, renamed at commit()."""
+    """Files written under temporary names in their target folder, renamed at commit() (the
+    temporary files and the rename are :mod:`headmon.mcapio.outputs`'s, as for every stage)."""
 
     def __init__(self):
         self.pending = []
 
     def open(self, path: Path):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        os.chmod(tmp, 0o666 & ~_umask())
-        fh = os.fdopen(fd, "wb")
+        from headmon.mcapio import temporary_beside
+        tmp = temporary_beside(path)
+        fh = open(tmp, "wb")
         self.pending.append((tmp, path))
         return fh, tmp
 
     def commit(self):
+        from headmon.mcapio import publish
         for tmp, path in self.pending:
-            os.replace(tmp, path)
+            publish(tmp, path)
         self.pending = []
 
     def abort(self):
@@ -473,7 +467,7 @@ def write_session(sess: Session, out_dir, csv: bool = False, truth_float32: bool
     every file appears only when complete. Returns ``{"files": [...], "n_samples": ...}``.
     """
     import pyarrow as pa
-    import pyarrow.parquet as pq
+    from headmon.mcapio import TableWriter
     from headmon.protocol import PacketType, device_info_payload, encode_packet
 
     out = Path(out_dir)
@@ -493,12 +487,11 @@ def write_session(sess: Session, out_dir, csv: bool = False, truth_float32: bool
             ser.write(_serial_bytes(chunk, 1 + chunk["i0"] // PACKET_SAMPLES))
             table = truth_table(chunk, float32=truth_float32)
             if writer is None:
-                meta = {b"units": json.dumps(UNITS_META).encode(), b"headmon": b"simulate truth"}
-                dict_cols = [f.name for f in table.schema if pa.types.is_dictionary(f.type)]
-                float_cols = [f.name for f in table.schema if pa.types.is_floating(f.type)]
-                writer = pq.ParquetWriter(tr_fh, table.schema.with_metadata(meta), compression="zstd",
-                                          use_dictionary=dict_cols or False, use_byte_stream_split=float_cols)
-            writer.write_table(table.replace_schema_metadata(writer.schema.metadata))
+                writer = TableWriter(
+                    tr_fh, UNITS_META, {"headmon": "simulate truth"},
+                    use_dictionary=lambda s: [f.name for f in s if pa.types.is_dictionary(f.type)],
+                    use_byte_stream_split=lambda s: [f.name for f in s if pa.types.is_floating(f.type)])
+            writer.write({name: table[name] for name in table.column_names})
             if csv_fh is not None:
                 _write_csv(csv_fh, chunk, sess, header=chunk["i0"] == 0)
             if "turntable" in sess.scenario.meta:

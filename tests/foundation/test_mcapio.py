@@ -181,11 +181,11 @@ def test_schema_text_carries_dependencies():
 def test_read_in_batches_equals_the_file(tmp_path, monkeypatch):
     """read() fills arrays sized from the message count batch by batch; with batches smaller
     than a chunk and a time window the result is still every message, in order, once."""
-    import headmon.mcapio as mcapio
+    import headmon.mcapio.reader as reader
 
     p = tmp_path / "x.mcap"
     d = _write_sample(p, n=5000, chunk_bytes=16 << 10)
-    monkeypatch.setattr(mcapio, "READ_BATCH", 700)
+    monkeypatch.setattr(reader, "READ_BATCH", 700)
     f = StageFile(p)
     imu = f.read("/imu")
     np.testing.assert_array_equal(imu["log_time"], d["t"])
@@ -218,3 +218,29 @@ def test_atomic_outputs_are_all_or_nothing(tmp_path):
     assert a.read_text() == "new a" and b.read_bytes() == b"mcap" and not c.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.parquet", "b.mcap"]
     assert oct(b.stat().st_mode & 0o777) != "0o600"
+
+
+def test_table_writer_keeps_units_and_metadata_and_is_atomic(tmp_path):
+    """The one Parquet writer: units in the schema (JSON) and on each field, streamed batches
+    cast to the first batch's schema, and nothing left behind when a batch fails."""
+    import pyarrow.parquet as pq
+    from headmon.mcapio import TableWriter, write_table
+
+    out = tmp_path / "t.parquet"
+    with TableWriter(out, {"speed": "m/s"}, {"topic": "/speed", "track": {"length_m": 400}}, atomic=True) as w:
+        w.write({"speed": np.array([1.0, 2.0]), "name": np.array(["a", "b"])})
+        w.write({"speed": np.array([3.0]), "name": np.array(["c"])})
+    tb = pq.read_table(out)
+    assert tb["speed"].to_pylist() == [1.0, 2.0, 3.0] and tb["name"].to_pylist() == ["a", "b", "c"]
+    meta = tb.schema.metadata
+    assert json.loads(meta[b"units"]) == {"speed": "m/s"}
+    assert meta[b"topic"] == b"/speed" and json.loads(meta[b"track"]) == {"length_m": 400}
+    assert tb.schema.field("speed").metadata == {b"unit": b"m/s"} and not tb.schema.field("name").metadata
+
+    bad = tmp_path / "bad.parquet"
+    with pytest.raises(Exception):
+        with TableWriter(bad, {}, atomic=True) as w:
+            w.write({"x": np.arange(3)})
+            w.write({"x": np.array(["not", "an", "int"])})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.parquet"]
+    assert write_table(tmp_path / "one.parquet", {"x": np.arange(4)}, {"x": "count"}) == 4

@@ -1,0 +1,28 @@
+"""Bulk MCAP stage files: write and read fixed-layout messages as numpy arrays.
+
+Every MCAP headmon writes is a standard file (profile ``ros2``, schema encoding ``ros2msg``
+with the full schema text inside, message encoding ``cdr``, zstd chunks, message indexes,
+chunk indexes and statistics in the summary), so Foxglove, ``mcap``/``mcap_ros2`` and the
+JavaScript decoders read it with nothing of ours installed. What is ours is the speed: a
+batch of N fixed-size messages is encoded as one numpy structured array of whole Message
+records — header fields and CDR body together — and decoded the same way, instead of one
+Python call per message (``mcap.Writer.add_message`` / ``iter_messages`` manage about
+0.25 M and 0.1 M messages/s here; see ``make bench``).
+
+Each chunk holds the messages of one channel, in time order; chunks of different channels
+may overlap in time, which the format allows and readers handle.
+
+Metadata records map names to string values; headmon stores every value JSON-encoded so
+that numbers, lists and nested objects survive (``StageFile.metadata`` decodes them).
+
+The module is split by concept: :mod:`~headmon.mcapio.outputs` (atomic outputs, provenance),
+:mod:`~headmon.mcapio.writer` (:class:`StageWriter`, :class:`AsyncWriter`),
+:mod:`~headmon.mcapio.reader` (:class:`StageFile`) and :mod:`~headmon.mcapio.tables` (the one
+Parquet table writer). Every name is importable from ``headmon.mcapio`` itself.
+"""
+from headmon.mcapio.outputs import (atomic_outputs, atomic_path, file_sha256, provenance, publish,  # noqa: F401
+                                    refuse_overwrite, temporary_beside, _publish, _temporary_beside)
+from headmon.mcapio.writer import (DEFAULT_CHUNK_BYTES, MAGIC, PROFILE, ZSTD_LEVEL, ZSTD_THREADS,  # noqa: F401
+                                   AsyncWriter, StageWriter, _compress, _json_default, _library, _record_dtype)
+from headmon.mcapio.reader import READ_BATCH, StageFile, _prefetched, _read_stream  # noqa: F401
+from headmon.mcapio.tables import TableWriter, write_table  # noqa: F401

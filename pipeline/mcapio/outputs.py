@@ -1,0 +1,125 @@
+"""Atomic stage outputs and provenance: what every stage uses to publish its files.
+
+A stage writes each output under a temporary name in the target's folder and renames it into
+place only when the whole output is complete, so a killed or failed stage never leaves a file
+that make would take as up to date.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+from headmon.errors import InputError
+
+
+def temporary_beside(path: Path, suffix=None) -> Path:
+    """An empty temporary file in ``path``'s folder (created if missing), named after it."""
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; give the name of the file to write")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or ".tmp", dir=path.parent)
+    except OSError as e:
+        why = {PermissionError: "permission denied", FileExistsError: "a file stands where a folder is needed",
+               NotADirectoryError: "a file stands where a folder is needed"}.get(type(e), e.strerror or str(e))
+        raise InputError(f"cannot write {path}: {why} in {path.parent}; choose a folder you can write to") from None
+    os.close(fd)
+    return Path(tmp)
+
+
+def publish(tmp: Path, path: Path):
+    # mkstemp creates 0600; give the output the mode any new file would get (0666 - umask)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    os.replace(tmp, path)
+
+
+@contextmanager
+def atomic_path(path, suffix=None):
+    """Yield a temporary path beside ``path``; rename it into place only on success.
+
+    A killed or failed stage never leaves a file that make would take as up to date.
+    """
+    path = Path(path)
+    tmp = temporary_beside(path, suffix)
+    try:
+        yield tmp
+        publish(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+@contextmanager
+def atomic_outputs(*paths, suffixes=None):
+    """All or nothing for a stage with several outputs: yields a temporary path beside each of
+    ``paths`` (None for None), all created before any work, so an unwritable target fails
+    first. When the block succeeds, every temporary file that was written to (not empty) is
+    renamed into place and the others are dropped (an optional output the stage had nothing
+    for); when it fails, none of the targets is created or replaced."""
+    paths = [None if p is None else Path(p) for p in paths]
+    suffixes = suffixes or [None] * len(paths)
+    temps = []
+    try:
+        for p, sfx in zip(paths, suffixes):
+            temps.append(None if p is None else temporary_beside(p, sfx))
+        yield tuple(temps)
+        for t, p in zip(temps, paths):
+            if t is not None and t.stat().st_size > 0:
+                publish(t, p)
+    finally:
+        for t in temps:
+            if t is not None:
+                t.unlink(missing_ok=True)
+
+
+def refuse_overwrite(output, inputs):
+    """InputError if ``output`` is one of ``inputs`` (files a stage found itself, e.g. the logs
+    of a folder): the rename at the end would silently replace what the stage read."""
+    output = Path(output)
+    if not output.exists():
+        return
+    for src in inputs:
+        try:
+            same = os.path.samefile(output, src)
+        except OSError:
+            continue
+        if same:
+            raise InputError(f"{output}: is one of the inputs ({src}); write the output to another file "
+                             "(nothing was changed)")
+
+def file_sha256(path, limit=None) -> str:
+    """sha256 of a file (streamed)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while True:
+            b = f.read(1 << 20)
+            if not b:
+                break
+            h.update(b)
+    return h.hexdigest()
+
+
+def provenance(command=None, inputs=()) -> dict:
+    """The provenance metadata every stage stamps: version, command line, input hashes.
+
+    No wall-clock time, so that the same inputs give the same bytes (CI rebuilds
+    byte for byte); ``SOURCE_DATE_EPOCH`` is recorded when set.
+    """
+    from headmon import __version__
+    d = {"headmon_version": __version__,
+         "command": command if command is not None else " ".join(["headmon"] + sys.argv[1:]),
+         "inputs": [{"path": str(p), "sha256": file_sha256(p)} for p in inputs if Path(p).is_file()]}
+    if os.environ.get("SOURCE_DATE_EPOCH"):
+        d["source_date_epoch"] = int(os.environ["SOURCE_DATE_EPOCH"])
+    return d
+
+
+# the names used before the split (other modules may still import them)
+_temporary_beside = temporary_beside
+_publish = publish

@@ -1,0 +1,326 @@
+"""The bulk MCAP reader: a stage file (ours or any ros2/cdr MCAP with a summary) -> numpy arrays."""
+from __future__ import annotations
+
+import json
+import os
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+import zstandard
+
+from mcap.records import Channel, ChunkIndex, Metadata, MetadataIndex, Schema, Statistics
+from mcap.opcode import Opcode
+
+from headmon import msgdefs
+from headmon.errors import InputError
+from headmon.mcapio.writer import MAGIC, _record_dtype
+
+READ_BATCH = 1 << 20  # messages decoded at a time by StageFile.read
+
+
+class StageFile:
+    """Read a stage file (ours or any ros2/cdr MCAP with a summary) into numpy arrays.
+
+    Raises :class:`InputError` naming the file and the problem for non-MCAP, empty and
+    truncated files.
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise InputError(f"{self.path}: no such file")
+        if self.path.is_dir():
+            raise InputError(f"{self.path}: is a directory, not an MCAP file")
+        size = self.path.stat().st_size
+        if size == 0:
+            raise InputError(f"{self.path}: empty file (0 bytes), not an MCAP file")
+        with open(self.path, "rb") as f:
+            head = f.read(8)
+            if head != MAGIC:
+                raise InputError(f"{self.path}: byte 0: not an MCAP file (no MCAP magic); "
+                                 "headmon stage files are MCAP, see `headmon info --help`")
+            f.seek(max(0, size - 8))
+            tail = f.read(8)
+            if size < 8 + 9 + 8 + 20 or tail != MAGIC:
+                raise InputError(f"{self.path}: truncated MCAP ({size} bytes, no footer): the writer was "
+                                 "interrupted; re-run the stage that wrote it, or recover it with `mcap recover`")
+            f.seek(size - 8 - 20 - 9)
+            op, _len, summary_start, summary_offset_start, _crc = struct.unpack("<BQQQI", f.read(29))
+            if op != Opcode.FOOTER:
+                raise InputError(f"{self.path}: byte {size - 37}: corrupt MCAP footer")
+            self.size = size
+            self.schemas, self.channels, self.chunk_indexes, self.metadata_indexes = {}, {}, [], []
+            self.statistics = None
+            if summary_start == 0:
+                raise InputError(f"{self.path}: MCAP without a summary section; rewrite it with `mcap recover`")
+            f.seek(summary_start)
+            summary = f.read(size - 8 - 29 - summary_start)
+        self._parse_summary(summary)
+        self._metadata = None
+        self._dctx = zstandard.ZstdDecompressor()
+
+    def _parse_summary(self, buf):
+        from mcap.stream_reader import StreamReader
+        import io
+        reader = StreamReader(io.BytesIO(MAGIC + buf + b""), skip_magic=False, emit_chunks=True)
+        try:
+            for rec in reader.records:
+                if isinstance(rec, Schema):
+                    self.schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    self.channels[rec.id] = rec
+                elif isinstance(rec, ChunkIndex):
+                    self.chunk_indexes.append(rec)
+                elif isinstance(rec, MetadataIndex):
+                    self.metadata_indexes.append(rec)
+                elif isinstance(rec, Statistics):
+                    self.statistics = rec
+        except Exception as e:  # the stream ends without a footer: expected here
+            if not self.channels and not self.chunk_indexes:
+                raise InputError(f"{self.path}: corrupt MCAP summary ({e})") from None
+        self.chunk_indexes.sort(key=lambda c: (c.message_start_time, c.chunk_start_offset))
+
+    # -- overview -------------------------------------------------------------------------------
+    @property
+    def topics(self) -> dict:
+        """{topic: (schema name, message count)}"""
+        counts = self.statistics.channel_message_counts if self.statistics else {}
+        out = {}
+        for cid, ch in sorted(self.channels.items()):
+            sch = self.schemas.get(ch.schema_id)
+            out[ch.topic] = (sch.name if sch else "", int(counts.get(cid, 0)))
+        return out
+
+    @property
+    def time_range(self):
+        if self.statistics is None or not self.statistics.message_count:
+            return None
+        return int(self.statistics.message_start_time), int(self.statistics.message_end_time)
+
+    @property
+    def metadata(self) -> dict:
+        if self._metadata is None:
+            self._metadata = {}
+            with open(self.path, "rb") as f:
+                for mi in self.metadata_indexes:
+                    f.seek(mi.offset)
+                    raw = f.read(mi.length)
+                    rec = Metadata.read(_read_stream(raw[9:]))
+                    vals = {}
+                    for k, v in rec.metadata.items():
+                        try:
+                            vals[k] = json.loads(v)
+                        except (ValueError, TypeError):
+                            vals[k] = v
+                    self._metadata[rec.name] = vals
+        return self._metadata
+
+    def has_topic(self, topic) -> bool:
+        return any(c.topic == topic for c in self.channels.values())
+
+    def _channel_for(self, topic):
+        for cid, ch in self.channels.items():
+            if ch.topic == topic:
+                sch = self.schemas[ch.schema_id]
+                if ch.message_encoding != "cdr" or sch.encoding != "ros2msg":
+                    raise InputError(f"{self.path}: topic {topic} is {ch.message_encoding}/{sch.encoding}, not cdr/ros2msg")
+                return cid, sch.name
+        raise InputError(f"{self.path}: no topic {topic} (topics: {', '.join(self.topics) or 'none'})")
+
+    # -- messages -------------------------------------------------------------------------------
+    def _chunk_records(self, f, ci) -> bytes:
+        """The decompressed records of one chunk. Thread-safe (pread, a decompressor per call),
+        so the next chunks decompress in worker threads while the caller decodes this one."""
+        raw = os.pread(f.fileno(), ci.chunk_length, ci.chunk_start_offset)
+        if len(raw) < ci.chunk_length:
+            raise InputError(f"{self.path}: byte {ci.chunk_start_offset}: chunk runs past the end of the file")
+        op, _ = struct.unpack_from("<BQ", raw)
+        pos = 9 + 8 + 8
+        usize, ucrc = struct.unpack_from("<QI", raw, pos)
+        pos += 12
+        (clen,) = struct.unpack_from("<I", raw, pos)
+        comp = raw[pos + 4:pos + 4 + clen].decode()
+        pos += 4 + clen
+        (rlen,) = struct.unpack_from("<Q", raw, pos)
+        data = raw[pos + 8:pos + 8 + rlen]
+        if comp == "zstd":
+            data = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
+        elif comp == "lz4":
+            import lz4.frame
+            data = lz4.frame.decompress(data)
+        elif comp != "":
+            raise InputError(f"{self.path}: unsupported chunk compression {comp!r}")
+        if ucrc and zlib.crc32(data) != ucrc:
+            raise InputError(f"{self.path}: byte {ci.chunk_start_offset}: chunk CRC mismatch (file corrupt)")
+        return data
+
+    def _decode_chunk(self, data: bytes, cid: int, msgtype: str):
+        """(log_time, bodies structured array) of channel ``cid`` in one chunk's records."""
+        lay = msgdefs.layout(msgtype) if msgtype else None
+        if lay is not None:
+            rdt = _record_dtype(lay.size)
+            if len(data) % rdt.itemsize == 0 and len(data):
+                rec = np.frombuffer(data, rdt)
+                if (np.all(rec["op"] == Opcode.MESSAGE) and np.all(rec["len"] == rdt.itemsize - 9)
+                        and np.all(rec["chan"] == cid)):
+                    # a strided view of the bodies inside the records: no copy
+                    body_dt = np.dtype({"names": list(lay.dtype.names),
+                                        "formats": [lay.dtype.fields[k][0] for k in lay.dtype.names],
+                                        "offsets": [lay.dtype.fields[k][1] + 35 for k in lay.dtype.names],
+                                        "itemsize": rdt.itemsize})
+                    return rec["log"].astype(np.int64), np.frombuffer(data, body_dt)
+        # general path: walk the records
+        times, bodies = [], []
+        pos, n = 0, len(data)
+        while pos + 9 <= n:
+            op, ln = struct.unpack_from("<BQ", data, pos)
+            if op == Opcode.MESSAGE:
+                ch, _seq, lt, _pt = struct.unpack_from("<HIQQ", data, pos + 9)
+                if ch == cid:
+                    times.append(lt)
+                    bodies.append(data[pos + 9 + 22:pos + 9 + ln])
+            pos += 9 + ln
+        return np.array(times, np.int64), bodies
+
+    def iter_batches(self, topic: str, batch_size: int = 1_000_000, start_ns=None, end_ns=None):
+        """Yield dicts of arrays (``log_time`` plus the API fields) of about ``batch_size`` messages."""
+        cid, sname = self._channel_for(topic)
+        msgtype = sname
+        lay = msgdefs.layout(msgtype)
+        if lay is None:
+            raise InputError(f"{self.path}: {topic} ({sname}) is not a fixed-layout message; use events()")
+        pend_t, pend_b, pend_n = [], [], 0
+        wanted = [ci for ci in self.chunk_indexes if cid in ci.message_index_offsets
+                  and (start_ns is None or ci.message_end_time >= start_ns)
+                  and (end_ns is None or ci.message_start_time <= end_ns)]
+        with open(self.path, "rb") as f:
+            for data in _prefetched(lambda ci: self._chunk_records(f, ci), wanted):
+                t, b = self._decode_chunk(data, cid, msgtype)
+                if isinstance(b, list):
+                    b = self._bodies_to_array(b, lay)
+                if start_ns is not None or end_ns is not None:
+                    m = np.ones(len(t), bool)
+                    if start_ns is not None:
+                        m &= t >= start_ns
+                    if end_ns is not None:
+                        m &= t <= end_ns
+                    t, b = t[m], b[m]
+                pend_t.append(t)
+                pend_b.append(b)
+                pend_n += len(t)
+                if pend_n >= batch_size:
+                    yield self._finish_batch(msgtype, pend_t, pend_b)
+                    pend_t, pend_b, pend_n = [], [], 0
+        if pend_n or not pend_t:
+            if pend_t:
+                yield self._finish_batch(msgtype, pend_t, pend_b)
+
+    @staticmethod
+    def _bodies_to_array(bodies, lay):
+        arr = np.empty(len(bodies), lay.dtype)
+        raw = arr.view(np.uint8).reshape(len(bodies), lay.size) if len(bodies) else None
+        for i, b in enumerate(bodies):
+            raw[i] = np.frombuffer(b[4:4 + lay.size], np.uint8)
+        return arr
+
+    @staticmethod
+    def _finish_batch(msgtype, ts, bs):
+        t = np.concatenate(ts) if len(ts) > 1 else ts[0]
+        d = msgdefs.decode_batch(msgtype, list(bs))
+        if len(t) > 1 and np.any(np.diff(t) < 0):  # chunks from other writers may interleave
+            o = np.argsort(t, kind="stable")
+            t = t[o]
+            d = {k: v[o] for k, v in d.items()}
+        d["log_time"] = t
+        return d
+
+    def read(self, topic: str, start_ns=None, end_ns=None) -> dict:
+        """All messages of a topic as one dict of arrays (see :meth:`iter_batches`).
+
+        The result arrays are allocated once from the file's message count and filled batch
+        by batch, so the peak memory is the result plus one batch, not the result plus every
+        undecoded record (a day of /imu: 0.8 GB of arrays instead of 2 GB at the peak).
+        """
+        total = self.topics.get(topic, ("", 0))[1]
+        out, k = None, 0
+        for d in self.iter_batches(topic, batch_size=READ_BATCH, start_ns=start_ns, end_ns=end_ns):
+            n = len(d["log_time"])
+            if out is None:
+                if k + n > total or not all(isinstance(v, np.ndarray) for v in d.values()):
+                    return self._read_at_once(topic, start_ns, end_ns)   # no usable count: the simple way
+                out = {name: np.empty((total,) + v.shape[1:], v.dtype) for name, v in d.items()}
+            elif k + n > total:
+                return self._read_at_once(topic, start_ns, end_ns)
+            for name, v in d.items():
+                out[name][k:k + n] = v
+            k += n
+        if out is not None:
+            if k < total:   # a time window: keep what was read (copy, so the rest is freed)
+                out = {name: v[:k].copy() for name, v in out.items()}
+            t = out["log_time"]
+            if len(t) > 1 and np.any(t[1:] < t[:-1]):   # chunks of other writers may interleave across batches
+                o = np.argsort(t, kind="stable")
+                out = {name: v[o] for name, v in out.items()}
+            return out
+        return self._read_at_once(topic, start_ns, end_ns)
+
+    def _read_at_once(self, topic, start_ns, end_ns) -> dict:
+        parts = list(self.iter_batches(topic, batch_size=1 << 62, start_ns=start_ns, end_ns=end_ns))
+        if parts:
+            return parts[0]
+        cid, sname = self._channel_for(topic)
+        d = msgdefs.decode_batch(sname, np.zeros(0, msgdefs.layout(sname).dtype))
+        d["log_time"] = np.zeros(0, np.int64)
+        return d
+
+    def events(self, topic: str = "/events") -> list[dict]:
+        """Messages of an Event topic as dicts: log_time, sample_index, kind, detail (parsed JSON)."""
+        if not self.has_topic(topic):
+            return []
+        cid, sname = self._channel_for(topic)
+        out = []
+        with open(self.path, "rb") as f:
+            for ci in self.chunk_indexes:
+                if cid not in ci.message_index_offsets:
+                    continue
+                t, bodies = self._decode_chunk(self._chunk_records(f, ci), cid, None)
+                for lt, body in zip(t, bodies):
+                    m = msgdefs.decode_one(sname, body)
+                    try:
+                        detail = json.loads(m["detail"])
+                    except ValueError:
+                        detail = m["detail"]
+                    out.append({"log_time": int(lt), "sample_index": m["sample_index"], "kind": m["kind"], "detail": detail})
+        out.sort(key=lambda e: e["log_time"])
+        return out
+
+
+def _prefetched(fn, items, workers=2, ahead=3):
+    """``map(fn, items)`` with up to ``ahead`` calls running in worker threads, in order."""
+    import collections
+    import itertools
+    from concurrent.futures import ThreadPoolExecutor
+    if len(items) <= 1:
+        yield from map(fn, items)
+        return
+    it = iter(items)
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="mcap-read") as pool:
+        pending = collections.deque(pool.submit(fn, x) for x in itertools.islice(it, ahead))
+        try:
+            while pending:
+                fut = pending.popleft()
+                nxt = next(it, None)
+                if nxt is not None:
+                    pending.append(pool.submit(fn, nxt))
+                yield fut.result()
+        finally:
+            for fut in pending:
+                fut.cancel()
+
+
+def _read_stream(raw):
+    from mcap.data_stream import ReadDataStream
+    import io
+    return ReadDataStream(io.BytesIO(raw))
