@@ -10,7 +10,7 @@ from headmon.cli.common import FloatRange, echo, output_option, positive, progre
 
 @click.command()
 @click.argument("input", type=click.Path(dir_okay=False, path_type=Path))
-@output_option("Output MCAP (fused.mcap): /orientation, /accel_world, /imu_filtered, /imu copied through.")
+@output_option("Output MCAP (fused.mcap): /orientation, /accel_world, /imu_filtered; /imu linked to INPUT (read from it; keep it beside).")
 @click.option("--method", type=click.Choice(["vqf", "complementary", "kalman"]), default="vqf", show_default=True,
               help="Orientation filter: vqf (VQF 2023, most accurate), complementary (thesis Fig. 2.3), "
                    "kalman (thesis App. B; the device's filter, schemas/kalman.md).")

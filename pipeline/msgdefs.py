@@ -81,8 +81,23 @@ def definition(msgtype: str) -> str:
     return path.read_text()
 
 
-def fields_of(msgtype: str) -> list[Field]:
-    return [Field(_qualify(f.type), f.name, f.count) for f in _parse(definition(msgtype))]
+def fields_of(msgtype: str, defs: dict | None = None) -> list[Field]:
+    """Fields of a type, from ``defs`` (short name -> text, a file's own schema) when it has
+    the type, else from our definitions."""
+    short = msgtype.replace("/msg/", "/")
+    text = defs[short] if defs and short in defs else definition(msgtype)
+    return [Field(_qualify(f.type), f.name, f.count) for f in _parse(text)]
+
+
+def split_schema(text: str) -> tuple[str, dict]:
+    """(the main definition, {dependency short name: text}) of a full ros2msg schema text."""
+    blocks = re.split(r"^={10,}\s*$", text, flags=re.M)
+    deps = {}
+    for b in blocks[1:]:
+        lines = b.strip("\n").split("\n")
+        if lines and lines[0].startswith("MSG:"):
+            deps[lines[0][4:].strip().replace("/msg/", "/")] = "\n".join(lines[1:]) + "\n"
+    return blocks[0], deps
 
 
 def schema_name(msgtype: str) -> str:
@@ -124,14 +139,35 @@ def _align(off, a):
     return (off + a - 1) // a * a
 
 
+VECTOR_FIELDS = {("x", "y", "z"): "vec3", ("x", "y", "z", "w"): "quat"}
+
+
+def _vector_kind(t: str, defs=None):
+    """("vec3"|"quat", float dtype) when ``t`` is a message of 3 or 4 float fields x, y, z(, w)
+    of one type (geometry_msgs Vector3/Quaternion, or our float32 Vector3f/Quaternionf)."""
+    if t in PRIMITIVES or t == "string":
+        return None
+    try:
+        fs = fields_of(t, defs)
+    except KeyError:
+        return None
+    kind = VECTOR_FIELDS.get(tuple(f.name for f in fs))
+    types = {f.type for f in fs}
+    if kind and len(types) == 1 and types <= {"float32", "float64"} and all(f.count is None for f in fs):
+        return kind, np.dtype(PRIMITIVES[types.pop()])
+    return None
+
+
 @lru_cache(maxsize=None)
-def layout(msgtype: str) -> Layout | None:
+def layout(msgtype: str, schema: str | None = None) -> Layout | None:
     """The fixed layout, or None when the message has strings (variable size).
 
-    Vector3 and Quaternion fields become (3,) and (4,) float64 sub-arrays of the dtype
-    (Quaternion in message order x, y, z, w), so a batch is filled with one assignment
-    per field.
+    Vector-like fields (3 or 4 floats x, y, z(, w)) become (3,) and (4,) sub-arrays of the
+    dtype (quaternions in message order x, y, z, w), so a batch is filled with one
+    assignment per field. ``schema``: the full schema text stored in a file; the layout then
+    follows the file's own definitions (files of earlier format versions read as written).
     """
+    main, defs = split_schema(schema) if schema else (None, None)
     names, formats, offsets = [], [], []
     api = {}
 
@@ -145,29 +181,31 @@ def layout(msgtype: str) -> Layout | None:
             formats.append((dt, (count,)) if count else dt)
             offsets.append(off)
             return off + dt.itemsize * (count or 1)
-        if t in ("geometry_msgs/Vector3", "geometry_msgs/Quaternion") and not count:
-            k = 3 if t.endswith("Vector3") else 4
-            off = _align(off, 8)
+        vk = None if count else _vector_kind(t, defs)
+        if vk:
+            k = 3 if vk[0] == "vec3" else 4
+            off = _align(off, vk[1].itemsize)
             names.append(prefix)
-            formats.append((np.dtype("<f8"), (k,)))
+            formats.append((vk[1], (k,)))
             offsets.append(off)
-            return off + 8 * k
+            return off + vk[1].itemsize * k
         if count:
             for i in range(count):
                 off = add(f"{prefix}_{i}", t, None, off)
             return off
-        for f in fields_of(t):
+        for f in fields_of(t, defs):
             off = add(f"{prefix}.{f.name}", f.type, f.count, off)
         return off
 
     off = 0
+    top = ([Field(_qualify(f.type), f.name, f.count) for f in _parse(main)] if main is not None
+           else fields_of(msgtype))
     try:
-        for f in fields_of(msgtype):
+        for f in top:
             off = add(f.name, f.type, f.count, off)
-            if f.type == "geometry_msgs/Vector3" and not f.count:
-                api[f.name] = "vec3"
-            elif f.type == "geometry_msgs/Quaternion" and not f.count:
-                api[f.name] = "quat"
+            vk = None if f.count else _vector_kind(f.type, defs)
+            if vk:
+                api[f.name] = vk[0]
             elif f.type == "builtin_interfaces/Time" and not f.count:
                 api[f.name] = "time"
             elif f.type in PRIMITIVES:
@@ -202,10 +240,46 @@ _WXYZ_TO_XYZW = [1, 2, 3, 0]
 _XYZW_TO_WXYZ = [3, 0, 1, 2]
 
 
+def _to_rpy(d):
+    from headmon.quat import to_rpy
+    return to_rpy(d["orientation"])
+
+
+# Fields a writer accepts but does not store, because readers derive them exactly from what is
+# stored (format version 2): {message: {field: function of the decoded fields}}.
+DERIVED = {"Orientation": {"rpy": _to_rpy}}
+
+
+def derived(msgtype: str, decoded: dict, lay: Layout | None = None) -> dict:
+    """Add the derived fields (:data:`DERIVED`) that the stored layout lacks to ``decoded``."""
+    lay = lay or layout(msgtype)
+    for name, fn in DERIVED.get(msgtype.split("/")[-1], {}).items():
+        if name not in lay.api and name not in decoded:
+            decoded[name] = fn(decoded)
+    return decoded
+
+
+@lru_cache(maxsize=None)
+def quanta(msgtype: str) -> dict:
+    """{field: step} of fields stored rounded to a multiple of a power of two, as declared in
+    the .msg comment (``multiple of 2^-N``): the stored error is at most step / 2."""
+    out = {}
+    for line in definition(msgtype).splitlines():
+        m = re.match(r"\s*\S+\s+(\w+)\s*#.*multiple of 2\^-(\d+)", line)
+        if m:
+            out[m.group(1)] = 2.0 ** -int(m.group(2))
+    return out
+
+
+def _quantized(x, step):
+    # x / step and back are exact in binary floating point (step is a power of two)
+    return np.rint(np.asarray(x, dtype=np.float64) * (1.0 / step)) * step
+
+
 def encode_batch(msgtype: str, log_time: np.ndarray, fields: dict) -> np.ndarray:
     """A (N,) structured array of message bodies; ``stamp`` defaults to ``log_time``."""
     lay = layout(msgtype)
-    unknown = set(fields) - set(lay.api)
+    unknown = set(fields) - set(lay.api) - set(DERIVED.get(msgtype, {}))
     if unknown:
         raise KeyError(f"{msgtype} has no field(s) {sorted(unknown)}; fields: {sorted(lay.api)}")
     arr = np.zeros(len(log_time), lay.dtype)
@@ -214,8 +288,11 @@ def encode_batch(msgtype: str, log_time: np.ndarray, fields: dict) -> np.ndarray
 
 
 def fill_batch(arr: np.ndarray, msgtype: str, log_time, fields: dict):
-    """Write the fields into ``arr``, a structured array (or view) with the layout's fields."""
+    """Write the fields into ``arr``, a structured array (or view) with the layout's fields.
+    Fields declared with a quantum (:func:`quanta`) are rounded to it; derived fields are not
+    stored."""
     lay = layout(msgtype)
+    q = quanta(msgtype)
     n = len(log_time)
     for name, kind in lay.api.items():
         if kind == "time":
@@ -226,21 +303,26 @@ def fill_batch(arr: np.ndarray, msgtype: str, log_time, fields: dict):
         elif name not in fields:
             continue  # zero-filled; e.g. optional flags
         elif kind == "vec3":
-            field_view(arr, name)[:] = np.asarray(fields[name], dtype=np.float64).reshape(n, 3)
+            v = fields[name] if name not in q else _quantized(fields[name], q[name])
+            field_view(arr, name)[:] = np.asarray(v, dtype=np.float64).reshape(n, 3)
         elif kind == "quat":  # API order w, x, y, z; message order x, y, z, w
             field_view(arr, name)[:] = np.asarray(fields[name], dtype=np.float64).reshape(n, 4)[:, _WXYZ_TO_XYZW]
         else:
             v = field_view(arr, name)
-            v[:] = np.asarray(fields[name]).reshape(v.shape)
+            x = fields[name] if name not in q else _quantized(fields[name], q[name])
+            v[:] = np.asarray(x).reshape(v.shape)
 
 
-def decode_batch(msgtype: str, arr) -> dict:
+def decode_batch(msgtype: str, arr, lay: Layout | None = None) -> dict:
     """API arrays from a structured array of message bodies (inverse of encode_batch).
 
     ``arr`` may also be a list of such arrays (the chunks of one batch): each field is then
-    copied once, straight into its output array.
+    copied once, straight into its output array. ``lay``: the layout the bodies have (a
+    file's own, :func:`layout` with its schema); default ours. Floating-point fields come
+    back as float64 whatever their stored width, so every computation downstream is the
+    same as with float64 files; derived fields (:data:`DERIVED`) are added.
     """
-    lay = layout(msgtype)
+    lay = lay or layout(msgtype)
     parts = arr if isinstance(arr, list) else [arr]
     n = sum(len(p) for p in parts)
     out = {}
@@ -251,10 +333,11 @@ def decode_batch(msgtype: str, arr) -> dict:
             sec += _gather(parts, f"{name}.nanosec", n, np.int64)
             out[name] = sec
         elif kind == "quat":
-            out[name] = _gather(parts, name, n)[:, _XYZW_TO_WXYZ]
+            out[name] = _gather(parts, name, n, np.float64)[:, _XYZW_TO_WXYZ]
         else:
-            out[name] = _gather(parts, name, n)
-    return out
+            base = lay.dtype.fields[name][0].base
+            out[name] = _gather(parts, name, n, np.float64 if base.kind == "f" else None)
+    return derived(msgtype, out, lay)
 
 
 def _gather(parts, name, n, dtype=None):

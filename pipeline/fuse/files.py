@@ -4,7 +4,7 @@ Reads ``/imu`` (the output of ``calibrate apply``, or ``ingest``'s output direct
 batch (``StageFile.iter_batches``) through one :class:`~headmon.fuse.core.Fuser`, so a
 day-long file never has to fit in memory and the filter state carries across batches.
 Writes ``/orientation`` (Orientation), ``/accel_world`` (AccelWorld), ``/imu_filtered``
-(Imu, Kaiser-FIR filtered), copies ``/imu``, ``/events`` and every metadata record through
+(Imu, Kaiser-FIR filtered), links ``/imu`` to the input (not copied: StageFile reads it from there), copies ``/events`` and every metadata record through
 (so later stages need only fused.mcap), adds ``fusion`` metadata (method and every
 parameter, the sample rate, the restarts at gaps) and, for each restart, a ``fuse_restart``
 event on ``/events``.
@@ -155,6 +155,8 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
     n_done = 0
     n_flags = {"rest": 0, "mag_rejected": 0, "initialising": 0, "invalid": 0}
     with StageWriter(dst, command=command, inputs=[src]) as w:
+        # /imu is not copied (format version 2): readers take it from the input, beside this file
+        w.link_topic("/imu", src, n_total, topics["/imu"][0])
         def put(out):
             o = out["orientation"]
             if len(o["log_time"]):
@@ -176,8 +178,6 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
             if fuser.rate_hz is None and len(d["log_time"]) > 1:  # from the whole first read batch
                 from headmon.fuse.core import estimate_rate_hz
                 fuser.rate_hz = estimate_rate_hz(d["log_time"], d["sample_index"])
-            w.write("/imu", "Imu", d["log_time"], sample_index=d["sample_index"], accel=d["accel"],
-                    gyro=d["gyro"], mag=d["mag"])
             m = d.get("mag")
             for a in range(0, len(d["log_time"]), fuser.SUB_BATCH):  # cache-sized pieces, written as they come
                 b = a + fuser.SUB_BATCH

@@ -157,6 +157,7 @@ class DeviceStream:
         self.events = events
         self.tracker = SequenceTracker(window=params.reorder_window)
         self.descriptor: DeviceDescriptor = DEFAULT_DESCRIPTOR
+        self._derived = False   # /imu registered as derived from /imu_raw
         self.start_time_ns: int = 0
         self.written = 0
         self.last_t: int | None = None
@@ -201,7 +202,14 @@ class DeviceStream:
                                  f"it: pass --start-time with a later time")
             accel, gyro, mag = counts_to_si(r, self.descriptor)
             idx32 = (i & 0xFFFFFFFF).astype(np.uint32)
-            self.w.write("/imu", "Imu", t, sample_index=idx32, accel=accel, gyro=gyro, mag=mag)
+            if self.params.write_raw and hasattr(self.w, "derive_topic"):
+                # /imu is counts x nominal sensitivity: readers compute it from /imu_raw (format 2)
+                if not self._derived:
+                    s = self.descriptor.sensitivities
+                    self.w.derive_topic("/imu", "/imu_raw", {"accel": s[0:3], "gyro": s[3:6], "mag": s[6:9]}, "Imu")
+                    self._derived = True
+            else:
+                self.w.write("/imu", "Imu", t, sample_index=idx32, accel=accel, gyro=gyro, mag=mag)
             if self.params.write_raw:
                 self.w.write("/imu_raw", "RawImu", t, sample_index=idx32, accel=r[:, 0:3], gyro=r[:, 3:6],
                              mag=r[:, 6:9])

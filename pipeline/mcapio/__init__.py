@@ -22,7 +22,7 @@ Parquet table writer). Every name is importable from ``headmon.mcapio`` itself.
 """
 from headmon.mcapio.outputs import (atomic_outputs, atomic_path, file_sha256, provenance, publish,  # noqa: F401
                                     refuse_overwrite, temporary_beside, _publish, _temporary_beside)
-from headmon.mcapio.writer import (DEFAULT_CHUNK_BYTES, MAGIC, PROFILE, ZSTD_LEVEL, ZSTD_THREADS,  # noqa: F401
+from headmon.mcapio.writer import (DEFAULT_CHUNK_BYTES, FORMAT_VERSION, MAGIC, PROFILE, ZSTD_LEVEL, ZSTD_THREADS,  # noqa: F401
                                    AsyncWriter, StageWriter, _compress, _json_default, _library, _record_dtype)
 from headmon.mcapio.reader import READ_BATCH, StageFile, _prefetched, _read_stream  # noqa: F401
 from headmon.mcapio.tables import TableWriter, write_table  # noqa: F401

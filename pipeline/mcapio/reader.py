@@ -59,6 +59,8 @@ class StageFile:
             summary = f.read(size - 8 - 29 - summary_start)
         self._parse_summary(summary)
         self._metadata = None
+        self._chunk_cids = None
+        self._linked_files = {}
         self._dctx = zstandard.ZstdDecompressor()
 
     def _parse_summary(self, buf):
@@ -91,6 +93,11 @@ class StageFile:
         for cid, ch in sorted(self.channels.items()):
             sch = self.schemas.get(ch.schema_id)
             out[ch.topic] = (sch.name if sch else "", int(counts.get(cid, 0)))
+        for topic, ent in self._linked().items():
+            out.setdefault(topic, (str(ent.get("schema", "")), int(ent.get("messages", 0))))
+        for topic, ent in self._derived().items():
+            if ent.get("from") in out:
+                out.setdefault(topic, (str(ent.get("schema", "")), out[ent["from"]][1]))
         return out
 
     @property
@@ -99,8 +106,23 @@ class StageFile:
             return None
         return int(self.statistics.message_start_time), int(self.statistics.message_end_time)
 
+    # records the writer keeps for its readers, not the stage's: hidden from ``metadata`` (so a
+    # stage copying its input's metadata never copies them)
+    INTERNAL_METADATA = ("chunk_channels", "linked_topics", "derived_topics")
+
     @property
     def metadata(self) -> dict:
+        if self._metadata is None:
+            self._load_metadata()
+        return {k: v for k, v in self._metadata.items() if k not in self.INTERNAL_METADATA}
+
+    def _internal(self, name) -> dict:
+        if self._metadata is None:
+            self._load_metadata()
+        v = self._metadata.get(name)
+        return v if isinstance(v, dict) else {}
+
+    def _load_metadata(self):
         if self._metadata is None:
             self._metadata = {}
             with open(self.path, "rb") as f:
@@ -115,10 +137,65 @@ class StageFile:
                         except (ValueError, TypeError):
                             vals[k] = v
                     self._metadata[rec.name] = vals
-        return self._metadata
 
     def has_topic(self, topic) -> bool:
-        return any(c.topic == topic for c in self.channels.values())
+        return any(c.topic == topic for c in self.channels.values()) or topic in self._linked() \
+            or topic in self.topics
+
+    def _chunk_has(self, ci, cid) -> bool:
+        """Whether chunk ``ci`` may hold messages of channel ``cid``: from its message index, or
+        for chunks without one from the writer's "chunk_channels" record; a chunk of a file
+        with neither may hold any channel (it is scanned)."""
+        if ci.message_index_offsets:
+            return cid in ci.message_index_offsets
+        if self._chunk_cids is None:
+            pairs = self._internal("chunk_channels").get("chunk_start_offset_channel", [])
+            self._chunk_cids = {}
+            for off, ch in pairs:
+                self._chunk_cids.setdefault(int(off), set()).add(int(ch))
+        cids = self._chunk_cids.get(ci.chunk_start_offset)
+        return cids is None or cid in cids
+
+    # -- topics stored in another file ----------------------------------------------------------
+    def _linked(self) -> dict:
+        """{topic: {"path": file relative to this one's folder, "messages": count}}: topics this
+        file does not copy but reads from its input (fused.mcap's /imu, format version 2)."""
+        return {t: v for t, v in self._internal("linked_topics").items() if isinstance(v, dict)}
+
+    def linked_file(self, topic) -> "StageFile":
+        """The file a linked topic is read from (opened once), or InputError naming it."""
+        ent = self._linked()[topic]
+        if topic not in self._linked_files:
+            p = Path(ent["path"])
+            p = p if p.is_absolute() else self.path.parent / p
+            if not p.is_file():
+                raise InputError(f"{self.path}: {topic} is not copied into this file but read from {p} (the input of "
+                                 f"the stage that wrote it), which is missing; put that file back beside it, or "
+                                 "re-run the stage")
+            other = StageFile(p)
+            have = other.topics.get(topic, ("", -1))[1]
+            if have != ent.get("messages", have):
+                raise InputError(f"{self.path}: {topic} is read from {p}, which has {have} messages there, not the "
+                                 f"{ent['messages']} this file was made from (the file was replaced); re-run the stage")
+            self._linked_files[topic] = other
+        return self._linked_files[topic]
+
+    def _own(self, topic) -> bool:
+        return any(c.topic == topic for c in self.channels.values()) or topic not in self._linked()
+
+    # -- topics computed from another topic of this file ----------------------------------------
+    def _derived(self) -> dict:
+        """{topic: {"from": source topic, "schema": ..., "scale": {field: [k...]}}}: topics not
+        stored but computed from a stored one (raw.mcap's /imu from /imu_raw, format version 2)."""
+        return {t: v for t, v in self._internal("derived_topics").items()
+                if isinstance(v, dict) and not any(c.topic == t for c in self.channels.values())}
+
+    def _derive(self, topic, d: dict) -> dict:
+        ent = self._derived()[topic]
+        out = dict(d)
+        for k, s in ent["scale"].items():
+            out[k] = np.multiply(d[k], np.asarray(s, dtype=np.float64))
+        return out
 
     def _channel_for(self, topic):
         for cid, ch in self.channels.items():
@@ -156,9 +233,25 @@ class StageFile:
             raise InputError(f"{self.path}: byte {ci.chunk_start_offset}: chunk CRC mismatch (file corrupt)")
         return data
 
-    def _decode_chunk(self, data: bytes, cid: int, msgtype: str):
+    def layout(self, topic: str):
+        """The fixed layout of a topic's messages as the file defines them (its schema text),
+        or None for variable-size messages (Event)."""
+        if not self._own(topic):
+            return self.linked_file(topic).layout(topic)
+        if topic in self._derived():
+            return msgdefs.layout(self._derived()[topic]["schema"])
+        cid, sname = self._channel_for(topic)
+        return self._layout(cid)
+
+    def _layout(self, cid):
+        sch = self.schemas[self.channels[cid].schema_id]
+        try:
+            return msgdefs.layout(sch.name, sch.data.decode())
+        except (KeyError, ValueError) as e:
+            raise InputError(f"{self.path}: schema {sch.name}: {e}") from None
+
+    def _decode_chunk(self, data: bytes, cid: int, msgtype: str, lay=None):
         """(log_time, bodies structured array) of channel ``cid`` in one chunk's records."""
-        lay = msgdefs.layout(msgtype) if msgtype else None
         if lay is not None:
             rdt = _record_dtype(lay.size)
             if len(data) % rdt.itemsize == 0 and len(data):
@@ -186,18 +279,25 @@ class StageFile:
 
     def iter_batches(self, topic: str, batch_size: int = 1_000_000, start_ns=None, end_ns=None):
         """Yield dicts of arrays (``log_time`` plus the API fields) of about ``batch_size`` messages."""
+        if not self._own(topic):
+            yield from self.linked_file(topic).iter_batches(topic, batch_size, start_ns, end_ns)
+            return
+        if topic in self._derived():
+            for d in self.iter_batches(self._derived()[topic]["from"], batch_size, start_ns, end_ns):
+                yield self._derive(topic, d)
+            return
         cid, sname = self._channel_for(topic)
         msgtype = sname
-        lay = msgdefs.layout(msgtype)
+        lay = self._layout(cid)
         if lay is None:
             raise InputError(f"{self.path}: {topic} ({sname}) is not a fixed-layout message; use events()")
         pend_t, pend_b, pend_n = [], [], 0
-        wanted = [ci for ci in self.chunk_indexes if cid in ci.message_index_offsets
+        wanted = [ci for ci in self.chunk_indexes if self._chunk_has(ci, cid)
                   and (start_ns is None or ci.message_end_time >= start_ns)
                   and (end_ns is None or ci.message_start_time <= end_ns)]
         with open(self.path, "rb") as f:
             for data in _prefetched(lambda ci: self._chunk_records(f, ci), wanted):
-                t, b = self._decode_chunk(data, cid, msgtype)
+                t, b = self._decode_chunk(data, cid, msgtype, lay)
                 if isinstance(b, list):
                     b = self._bodies_to_array(b, lay)
                 if start_ns is not None or end_ns is not None:
@@ -211,11 +311,11 @@ class StageFile:
                 pend_b.append(b)
                 pend_n += len(t)
                 if pend_n >= batch_size:
-                    yield self._finish_batch(msgtype, pend_t, pend_b)
+                    yield self._finish_batch(msgtype, pend_t, pend_b, lay)
                     pend_t, pend_b, pend_n = [], [], 0
         if pend_n or not pend_t:
             if pend_t:
-                yield self._finish_batch(msgtype, pend_t, pend_b)
+                yield self._finish_batch(msgtype, pend_t, pend_b, lay)
 
     @staticmethod
     def _bodies_to_array(bodies, lay):
@@ -226,9 +326,9 @@ class StageFile:
         return arr
 
     @staticmethod
-    def _finish_batch(msgtype, ts, bs):
+    def _finish_batch(msgtype, ts, bs, lay=None):
         t = np.concatenate(ts) if len(ts) > 1 else ts[0]
-        d = msgdefs.decode_batch(msgtype, list(bs))
+        d = msgdefs.decode_batch(msgtype, list(bs), lay)
         if len(t) > 1 and np.any(np.diff(t) < 0):  # chunks from other writers may interleave
             o = np.argsort(t, kind="stable")
             t = t[o]
@@ -242,7 +342,12 @@ class StageFile:
         The result arrays are allocated once from the file's message count and filled batch
         by batch, so the peak memory is the result plus one batch, not the result plus every
         undecoded record (a day of /imu: 0.8 GB of arrays instead of 2 GB at the peak).
+        A linked topic (:meth:`linked_file`) is read from its file.
         """
+        if not self._own(topic):
+            return self.linked_file(topic).read(topic, start_ns, end_ns)
+        if topic in self._derived():
+            return self._derive(topic, self.read(self._derived()[topic]["from"], start_ns, end_ns))
         total = self.topics.get(topic, ("", 0))[1]
         out, k = None, 0
         for d in self.iter_batches(topic, batch_size=READ_BATCH, start_ns=start_ns, end_ns=end_ns):
@@ -271,7 +376,8 @@ class StageFile:
         if parts:
             return parts[0]
         cid, sname = self._channel_for(topic)
-        d = msgdefs.decode_batch(sname, np.zeros(0, msgdefs.layout(sname).dtype))
+        lay = self._layout(cid)
+        d = msgdefs.decode_batch(sname, np.zeros(0, lay.dtype), lay)
         d["log_time"] = np.zeros(0, np.int64)
         return d
 
@@ -283,7 +389,7 @@ class StageFile:
         out = []
         with open(self.path, "rb") as f:
             for ci in self.chunk_indexes:
-                if cid not in ci.message_index_offsets:
+                if not self._chunk_has(ci, cid):
                     continue
                 t, bodies = self._decode_chunk(self._chunk_records(f, ci), cid, None)
                 for lt, body in zip(t, bodies):

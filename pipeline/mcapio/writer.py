@@ -23,6 +23,11 @@ from headmon import msgdefs
 from headmon.mcapio.outputs import atomic_path, provenance
 
 MAGIC = b"\x89MCAP0\r\n"
+# Version of headmon's stage-file format, in every file's "format" metadata. 1 (no "format"
+# record): float64 messages, rpy stored. 2: float32 vectors rounded to the steps their .msg
+# states, rpy derived on read. Readers take each file's layout from its own schema text, so
+# every version reads.
+FORMAT_VERSION = 2
 PROFILE = "ros2"
 DEFAULT_CHUNK_BYTES = 4 << 20
 # Level 1: ~2x the throughput of level 3 for ~5-15 % larger chunks (bench_mcapio); chunks are
@@ -54,7 +59,8 @@ class StageWriter:
     stream); log times must not decrease within a topic.
     """
 
-    def __init__(self, path, command=None, inputs=(), chunk_bytes=DEFAULT_CHUNK_BYTES, provenance_meta=True):
+    def __init__(self, path, command=None, inputs=(), chunk_bytes=DEFAULT_CHUNK_BYTES, provenance_meta=True,
+                 message_indexes=True):
         self.path = Path(path)
         self.command = command
         self.inputs = list(inputs)
@@ -67,6 +73,14 @@ class StageWriter:
         self._schema_records = []
         self._channel_records = []
         self._chunk_indexes = []
+        # Message Index records (16 bytes per message, uncompressed: a third of a compressed
+        # file) are optional in MCAP; without them every reader scans the chunks of the time
+        # range it wants, which it decompresses anyway. Which channel each chunk holds is kept
+        # in the "chunk_channels" metadata, so StageFile still reads one topic's chunks only.
+        self.message_indexes = message_indexes
+        self._chunk_channels = []
+        self._links = {}
+        self._derived = {}
         self._metadata_indexes = []
         self._metadata = {}
         self._counts: dict[int, int] = {}
@@ -155,7 +169,7 @@ class StageWriter:
                             "formats": [lay.dtype.fields[k][0] for k in lay.dtype.names],
                             "offsets": [lay.dtype.fields[k][1] + 35 for k in lay.dtype.names],
                             "itemsize": rdt.itemsize})
-        unknown = set(fields) - set(lay.api)
+        unknown = set(fields) - set(lay.api) - set(msgdefs.DERIVED.get(msgtype, {}))
         if unknown:
             raise KeyError(f"{msgtype} has no field(s) {sorted(unknown)}; fields: {sorted(lay.api)}")
         fields = {k: np.asarray(v) for k, v in fields.items()}
@@ -173,7 +187,9 @@ class StageWriter:
         rec["len"] = rdt.itemsize - 9
         rec["chan"] = cid
         seq0 = self._seq[cid]
-        rec["seq"] = (seq0 + np.arange(n, dtype=np.int64)) & 0xFFFFFFFF
+        # sequence 0 = "not assigned" (optional in MCAP): a counter costs 3 compressed bytes per
+        # message, and sample_index already counts the samples (format version 2)
+        rec["seq"] = 0
         rec["log"] = log_time
         rec["pub"] = log_time
         rec["cdr"] = msgdefs.CDR_HEADER
@@ -208,16 +224,19 @@ class StageWriter:
                       uncompressed_crc=0, compression="zstd", data=compressed)
         start = self._emit(chunk)
         mi_start = self._f.tell()
-        # MessageIndex record built in bulk: u16 channel, u32 byte length, then (time, offset) pairs
-        pairs = np.empty((n, 2), "<u8")
-        pairs[:, 0] = log_time
-        pairs[:, 1] = offsets
-        payload = struct.pack("<HI", cid, pairs.nbytes) + pairs.tobytes()
-        self._f.write(struct.pack("<BQ", Opcode.MESSAGE_INDEX, len(payload)) + payload)
+        if self.message_indexes:
+            # MessageIndex record built in bulk: u16 channel, u32 byte length, then (time, offset) pairs
+            pairs = np.empty((n, 2), "<u8")
+            pairs[:, 0] = log_time
+            pairs[:, 1] = offsets
+            payload = struct.pack("<HI", cid, pairs.nbytes) + pairs.tobytes()
+            self._f.write(struct.pack("<BQ", Opcode.MESSAGE_INDEX, len(payload)) + payload)
         end = self._f.tell()
+        self._chunk_channels.append([start, cid])
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=t0, message_end_time=t1, chunk_start_offset=start, chunk_length=mi_start - start,
-            message_index_offsets={cid: mi_start}, message_index_length=end - mi_start, compression="zstd",
+            message_index_offsets={cid: mi_start} if self.message_indexes else {},
+            message_index_length=end - mi_start, compression="zstd",
             compressed_size=len(compressed), uncompressed_size=size))
         self._counts[cid] += n
         self._t0 = t0 if self._t0 is None else min(self._t0, t0)
@@ -251,6 +270,25 @@ class StageWriter:
         self._seq[cid] = seq
         self._append_chunk(cid, np.array(times, np.int64), b"".join(parts), np.array(offsets, np.uint64))
 
+    def derive_topic(self, topic: str, source: str, scale: dict, schema: str):
+        """Record that ``topic`` is not stored but computed by readers from ``source``, a topic of
+        this file with the same messages: every field of ``scale`` is ``source``'s field (int
+        counts) times the scale, in float64, and the other fields (stamp, sample_index) are
+        copied. raw.mcap's /imu (nominal SI) from /imu_raw (counts): the values are exactly
+        those a stored float64 /imu had, for no bytes."""
+        ent = {"from": source, "schema": msgdefs.schema_name(schema),
+               "scale": {k: [float(x) for x in np.asarray(v, dtype=np.float64).reshape(-1)] for k, v in scale.items()}}
+        if self._derived.setdefault(topic, ent) != ent:
+            raise ValueError(f"{topic} is already derived from {source} with other scales")
+
+    def link_topic(self, topic: str, path, messages: int, schema: str = ""):
+        """Record that ``topic`` is not copied into this file but read from ``path`` (the stage's
+        input; stored relative to this file's folder): :class:`StageFile` reads it from there
+        as if it were here. ``messages``: its message count, checked when it is read."""
+        import os
+        rel = os.path.relpath(Path(path).resolve(), self.path.resolve().parent)
+        self._links[topic] = {"path": rel, "messages": int(messages), "schema": schema}
+
     def add_metadata(self, name: str, data: dict):
         """A Metadata record; every value is stored JSON-encoded."""
         self._metadata[name] = data
@@ -259,6 +297,14 @@ class StageWriter:
     def finish(self):
         self._drain()
         self._pool.shutdown()
+        # always this writer's own (a stage copies its input's metadata records)
+        self._metadata["format"] = {"version": FORMAT_VERSION, "doc": "README.md, Formats"}
+        self._metadata["chunk_channels"] = {"chunk_start_offset_channel": self._chunk_channels}
+        for name, val in (("linked_topics", self._links), ("derived_topics", self._derived)):
+            if val:
+                self._metadata[name] = val
+            else:
+                self._metadata.pop(name, None)
         if self._want_provenance and "provenance" not in self._metadata:
             self._metadata["provenance"] = provenance(self.command, self.inputs)
         for name, data in self._metadata.items():
@@ -365,6 +411,9 @@ class AsyncWriter:
 
     def add_metadata(self, *a, **k):
         self._call("add_metadata", *a, **k)
+
+    def derive_topic(self, *a, **k):
+        self._call("derive_topic", *a, **k)
 
     def join(self):
         """Wait for every queued call; raise the worker's error if there was one."""
