@@ -19,6 +19,10 @@ def _write_sample(path, n=5000, chunk_bytes=64 << 10):
     a, g, m = rng.normal(size=(3, n, 3))
     q = rng.normal(size=(n, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
+    # values on the storage grid of format version 2 (Imu.msg: accel 2^-12, gyro 2^-16, mag 2^-8;
+    # float32 quaternions), so that every decoder must give them back exactly
+    a, g, m = np.rint(a * 2**12) / 2**12, np.rint(g * 2**16) / 2**16, np.rint(m * 2**8) / 2**8
+    q = q.astype(np.float32).astype(np.float64)
     raw = rng.integers(-32768, 32767, size=(n, 9)).astype(np.int16)
     with StageWriter(path, command="test", chunk_bytes=chunk_bytes) as w:
         # two batches per topic: a day-long stream arrives in pieces
@@ -174,8 +178,8 @@ def test_decreasing_times_rejected(tmp_path):
 def test_schema_text_carries_dependencies():
     from headmon.msgdefs import schema_text
     text = schema_text("Orientation")
-    assert "MSG: builtin_interfaces/Time" in text and "MSG: geometry_msgs/Quaternion" in text
-    assert "MSG: geometry_msgs/Vector3" in text
+    assert "MSG: builtin_interfaces/Time" in text and "MSG: headmon_msgs/Quaternionf" in text
+    assert "MSG: headmon_msgs/Vector3f" in text
 
 
 def test_read_in_batches_equals_the_file(tmp_path, monkeypatch):

@@ -1,0 +1,116 @@
+"""Stage-file format version 2 (README, Formats): stored precision, derived and linked topics,
+and files of format version 1 (tests/data/format_v1, written by the code before it) still read."""
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from headmon.errors import InputError
+from headmon.mcapio import FORMAT_VERSION, StageFile, StageWriter
+
+V1 = Path(__file__).resolve().parents[1] / "data" / "format_v1"
+T0 = 1_765_555_200_000_000_000
+
+
+def _sens(f):
+    d = f.metadata["device"]
+    return np.concatenate([np.asarray(d[k], dtype=np.float64).reshape(-1) for k in ("accel_sens", "gyro_sens", "mag_sens")])
+
+
+def test_stored_values_keep_the_stated_error_bounds(tmp_path):
+    """Each field within half its .msg step (and float32 quaternions unit to 1e-6); times and
+    indexes exact; rpy (not stored) derived from the stored quaternion; values come back float64."""
+    from headmon import msgdefs
+    from headmon.quat import to_rpy
+    rng = np.random.default_rng(3)
+    n = 20_000
+    t = T0 + np.cumsum(rng.integers(1, 20_000_001, n)).astype(np.int64)   # irregular ns stamps
+    idx = np.arange(n, dtype=np.uint32) * 3 + 5
+    a = rng.normal(0, 30, (n, 3))
+    g = rng.normal(0, 5, (n, 3))
+    m = rng.normal(0, 60, (n, 3))
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    bias = rng.normal(0, 0.01, (n, 3))
+    with StageWriter(tmp_path / "x.mcap") as w:
+        w.write("/imu", "Imu", t, sample_index=idx, accel=a, gyro=g, mag=m)
+        w.write("/orientation", "Orientation", t, sample_index=idx, orientation=q, rpy=to_rpy(q), gyro_bias=bias)
+        w.write("/accel_world", "AccelWorld", t, sample_index=idx, accel=a)
+    f = StageFile(tmp_path / "x.mcap")
+    assert f.metadata["format"]["version"] == FORMAT_VERSION == 2
+    imu, o, aw = f.read("/imu"), f.read("/orientation"), f.read("/accel_world")
+    np.testing.assert_array_equal(imu["log_time"], t)
+    np.testing.assert_array_equal(imu["stamp"], t)
+    np.testing.assert_array_equal(o["sample_index"], idx)
+    steps = msgdefs.quanta("Imu")
+    assert steps == {"accel": 2**-12, "gyro": 2**-16, "mag": 2**-8}
+    for name, x in (("accel", a), ("gyro", g), ("mag", m)):
+        assert imu[name].dtype == np.float64
+        err = np.abs(imu[name] - x).max()
+        assert err <= steps[name] / 2 and err > steps[name] / 8   # rounded to the step, not finer
+    assert np.abs(aw["accel"] - a).max() <= 2**-13
+    assert np.abs(o["gyro_bias"] - bias).max() <= 2**-25
+    assert np.abs(o["orientation"] - q).max() < 1e-7
+    assert np.abs(np.linalg.norm(o["orientation"], axis=1) - 1).max() < 1e-6
+    assert "rpy" not in f.layout("/orientation").api                      # not stored ...
+    np.testing.assert_allclose(o["rpy"], to_rpy(o["orientation"]), atol=0)  # ... derived on read
+    assert np.abs(o["rpy"] - to_rpy(q)).max() < 1e-5
+
+
+def test_the_chain_reads_version_1_files():
+    """raw.mcap and fused.mcap written by the code before format version 2 (float64, rpy stored,
+    /imu copied into fused.mcap) read with their own layouts, and feed today's stages."""
+    from headmon.laps.files import read_input
+    raw, fused = StageFile(V1 / "raw.mcap"), StageFile(V1 / "fused.mcap")
+    assert "format" not in raw.metadata
+    assert raw.layout("/imu").dtype.fields["accel"][0].base == np.float64
+    imu = raw.read("/imu")
+    counts = raw.read("/imu_raw")
+    sens = _sens(raw)
+    np.testing.assert_array_equal(imu["accel"], counts["accel"] * sens[0:3])   # float64 as written
+    assert "rpy" in fused.layout("/orientation").api
+    o = fused.read("/orientation")
+    assert len(o["log_time"]) == 200 and np.abs(np.linalg.norm(o["orientation"], axis=1) - 1).max() < 1e-12
+    d = read_input(V1 / "fused.mcap")
+    np.testing.assert_array_equal(d["accel"], imu["accel"])
+    np.testing.assert_array_equal(d["orientation"], o["orientation"])
+
+
+def test_fuse_of_a_version_1_file_matches_its_version_1_output(tmp_path, headmon):
+    """Fusing the old raw.mcap today gives the old orientations to float32 precision, and a
+    fused.mcap whose /imu is the old file's (linked, not copied)."""
+    src = tmp_path / "raw.mcap"
+    shutil.copy(V1 / "raw.mcap", src)
+    r = headmon("fuse", src, "-o", tmp_path / "fused.mcap")
+    assert r.returncode == 0, r.stderr
+    new, old = StageFile(tmp_path / "fused.mcap"), StageFile(V1 / "fused.mcap")
+    assert "/imu" in new.topics and not any(c.topic == "/imu" for c in new.channels.values())
+    np.testing.assert_array_equal(new.read("/imu")["accel"], old.read("/imu")["accel"])
+    qn, qo = new.read("/orientation")["orientation"], old.read("/orientation")["orientation"]
+    assert np.abs(qn - qo).max() < 1e-6
+
+
+def test_raw_imu_is_derived_exactly_and_fused_imu_is_linked(tmp_path, headmon):
+    """ingest stores /imu_raw only and /imu reads as counts x nominal sensitivity, bit for bit;
+    fuse links /imu to its input; a missing input is one clear error."""
+    sim = tmp_path / "s"
+    assert headmon("simulate", "activities", "--duration", "3", "-o", sim).returncode == 0
+    raw, fused = tmp_path / "raw.mcap", tmp_path / "fused.mcap"
+    assert headmon("ingest", sim / "sd", "-o", raw).returncode == 0
+    f = StageFile(raw)
+    assert [c.topic for c in f.channels.values() if c.topic.startswith("/imu")] == ["/imu_raw"]
+    assert f.topics["/imu"] == ("headmon_msgs/msg/Imu", f.topics["/imu_raw"][1])
+    sens = _sens(f)
+    c, imu = f.read("/imu_raw"), f.read("/imu")
+    for k, s in (("accel", sens[0:3]), ("gyro", sens[3:6]), ("mag", sens[6:9])):
+        np.testing.assert_array_equal(imu[k], c[k].astype(np.float64) * s)
+    np.testing.assert_array_equal(np.concatenate([b["gyro"] for b in f.iter_batches("/imu", batch_size=70)]),
+                                  imu["gyro"])
+    assert headmon("fuse", raw, "-o", fused).returncode == 0
+    np.testing.assert_array_equal(StageFile(fused).read("/imu")["mag"], imu["mag"])
+    moved = tmp_path / "elsewhere"
+    moved.mkdir()
+    shutil.move(fused, moved / "fused.mcap")
+    with pytest.raises(InputError, match=r"/imu is not copied into this file but read from .*raw.mcap.*missing"):
+        StageFile(moved / "fused.mcap").read("/imu")
