@@ -259,10 +259,6 @@ class DeviceOrientationStream:
         self._last = int(idx[-1])
 
 
-        if self.error is not None:
-            raise self.error
-
-
 # --- source collection -------------------------------------------------------------------------
 
 @dataclass

@@ -419,3 +419,5 @@ class AsyncWriter:
         """Wait for every queued call; raise the worker's error if there was one."""
         self.q.put(None)
         self.t.join()
+        if self.error is not None:
+            raise self.error
