@@ -48,7 +48,7 @@ def test_export_parquet_and_csv(headmon, tmp_path):
     r = headmon("export", p, "-o", tmp_path / "imu.parquet")
     assert r.returncode == 0, r.stderr
     t = pq.read_table(tmp_path / "imu.parquet")
-    assert t.num_rows == 300 and t.column("accel_z").to_pylist()[0] == 9.81
+    assert t.num_rows == 300 and abs(t.column("accel_z").to_pylist()[0] - 9.81) <= 2**-13   # Imu.msg: step 2^-12
     assert json.loads(t.schema.metadata[b"units"])["accel_z"] == "m/s^2"
     r = headmon("export", p, "-o", tmp_path / "imu.csv")
     assert r.returncode == 0

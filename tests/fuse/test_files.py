@@ -33,18 +33,20 @@ def test_fuse_file_writes_topics_and_copies_inputs(imu_mcap, tmp_path):
         assert f.topics[topic][1] == n, topic
     o = f.read("/orientation")
     assert np.array_equal(o["log_time"], s.t_ns) and np.array_equal(o["sample_index"], s.sample_index)
-    whole = fuse(s.t_ns, s.gyro, s.accel, s.mag, s.sample_index, rate_hz=100.0)
-    assert np.allclose(o["orientation"], whole.orientation, atol=1e-12)
+    # the input as stored (format 2: values on Imu.msg's steps); the output as stored: float32
+    inp = StageFile(src).read("/imu")
+    whole = fuse(inp["log_time"], inp["gyro"], inp["accel"], inp["mag"], inp["sample_index"], rate_hz=100.0)
+    assert np.allclose(o["orientation"], whole.orientation, atol=1e-7)
     assert np.allclose(o["rpy"], Q.to_rpy(o["orientation"]), atol=1e-9)
     assert np.array_equal(o["flags"], whole.flags)
     tot, _, _ = Q.heading_inclination_error(o["orientation"], s.q_true)
     assert np.rad2deg(np.sqrt(np.mean(tot[500:] ** 2))) < 1.0
     imu = f.read("/imu")
-    assert np.array_equal(imu["accel"], s.accel)
+    assert np.array_equal(imu["accel"], inp["accel"]) and np.abs(imu["accel"] - s.accel).max() <= 2**-13
     filt = f.read("/imu_filtered")
     from headmon.fuse.fir import fir_filter, kaiser_taps
-    assert np.allclose(filt["accel"], fir_filter(s.accel, kaiser_taps()), atol=1e-12)
-    assert np.allclose(filt["gyro"], fir_filter(s.gyro, kaiser_taps()), atol=1e-12)
+    assert np.abs(filt["accel"] - fir_filter(inp["accel"], kaiser_taps())).max() <= 2**-13   # Imu.msg steps / 2
+    assert np.abs(filt["gyro"] - fir_filter(inp["gyro"], kaiser_taps())).max() <= 2**-17
     assert f.read("/accel_world")["accel"].shape == (n, 3)
     md = f.metadata
     assert md["device"]["device_id"] == "HM-TEST" and md["calibration"] == {"source": "test"}

@@ -32,9 +32,9 @@ def test_xio_sensor_data_ingests_as_it_is(tmp_path):
     d = f.read("/imu")
     assert len(d["log_time"]) == 13514 and "/imu_raw" not in f.topics
     first = np.loadtxt(XIO, delimiter=",", skiprows=1, max_rows=2)
-    np.testing.assert_allclose(d["gyro"][0], first[0, 1:4] * math.pi / 180)
-    np.testing.assert_allclose(d["accel"][0], first[0, 4:7] * 9.80665)
-    np.testing.assert_allclose(d["mag"][0], first[0, 7:10])
+    np.testing.assert_allclose(d["gyro"][0], first[0, 1:4] * math.pi / 180, rtol=0, atol=2**-17)
+    np.testing.assert_allclose(d["accel"][0], first[0, 4:7] * 9.80665, rtol=0, atol=2**-13)
+    np.testing.assert_allclose(d["mag"][0], first[0, 7:10], rtol=0, atol=2**-9)
     assert d["log_time"][1] == round(first[1, 0] * 1e9)          # its own times, epoch 0
     assert 9.5 < np.linalg.norm(d["accel"][:100].mean(axis=0)) < 10.1
     dev = f.metadata["device"]
@@ -57,9 +57,9 @@ def test_units_are_converted(tmp_path):
                  "0,1,1000,1,1,180,90,1000,0.00001,0.5\n10,2,0,0,0,0,0,0,0,0\n20,3,0,0,0,0,0,0,0,0\n")
     ingest([csv], tmp_path / "o.mcap")
     d = StageFile(tmp_path / "o.mcap").read("/imu")
-    np.testing.assert_allclose(d["accel"][0], [1, 9.80665, 9.80665])
-    np.testing.assert_allclose(d["gyro"][0], [1, math.pi, math.pi / 2])
-    np.testing.assert_allclose(d["mag"][0], [1, 10, 50])
+    np.testing.assert_allclose(d["accel"][0], [1, 9.80665, 9.80665], rtol=0, atol=2**-13)  # Imu.msg steps / 2
+    np.testing.assert_allclose(d["gyro"][0], [1, math.pi, math.pi / 2], rtol=0, atol=2**-17)
+    np.testing.assert_allclose(d["mag"][0], [1, 10, 50], rtol=0, atol=2**-9)
     assert d["log_time"].tolist() == [0, 10_000_000, 20_000_000]
 
 
@@ -71,7 +71,7 @@ def test_columns_mapping_and_sample_counter_time(tmp_path):
         csv_rate_hz=102.4))
     d = StageFile(tmp_path / "o.mcap").read("/imu")
     assert d["log_time"].tolist() == [0, 9_765_625, 19_531_250, 29_296_875, 39_062_500]
-    np.testing.assert_allclose(d["gyro"][:, 0], np.arange(5) * math.pi / 180)
+    np.testing.assert_allclose(d["gyro"][:, 0], np.arange(5) * math.pi / 180, rtol=0, atol=2**-17)
     assert np.isnan(d["mag"]).all()                  # no magnetometer: NaN, not zeros
 
 
