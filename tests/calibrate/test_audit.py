@@ -4,6 +4,8 @@ import json
 import warnings
 
 import numpy as np
+
+from headmon.mcapio import StageFile
 import pytest
 
 from headmon.calibrate import Calibration, SensorCalibration, multi_pose
@@ -154,9 +156,11 @@ def test_ferraris_cli_on_a_csv_session_agrees_with_the_library(run_main, tmp_pat
                        "--imucal-bias", "--rotation-deg", "-360", *extra)
     assert code == 0, err
     cli = Calibration.from_json(out.read_text())
-    d = np.loadtxt(csv, delimiter=",", skiprows=1)
+    # the library on the numbers the CLI reads: the CSV as ingest stored it (Imu.msg's steps)
+    d = StageFile(mcap).read("/imu")
+    assert np.abs(d["gyro"] - np.loadtxt(csv, delimiter=",", skiprows=1)[:, 1:4] * DEG).max() <= 2**-17
     reg = {k: (v["start"], v["end"]) for k, v in json.loads(listed.read_text()).items()} if regions else None
-    lib_a, lib_g = ferraris(d[:, 4:7], d[:, 1:4] * DEG, 102.4, reg, rotation_rad=-2 * np.pi, local_bias=False)
+    lib_a, lib_g = ferraris(d["accel"], d["gyro"], 102.4, reg, rotation_rad=-2 * np.pi, local_bias=False)
     for mine, lib in ((cli.sensors["accel"], lib_a), (cli.sensors["gyro"], lib_g)):
         np.testing.assert_allclose(mine.matrix, lib.matrix, rtol=1e-6, atol=1e-9)
         np.testing.assert_allclose(mine.bias, lib.bias, rtol=1e-6, atol=1e-9)

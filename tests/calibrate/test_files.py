@@ -92,10 +92,13 @@ def test_apply_in_batches_and_copy_through(tmp_path):
     r1, r2 = StageFile(out1).read("/imu"), StageFile(out2).read("/imu")
     for k in ("accel", "gyro", "mag", "log_time", "sample_index"):
         np.testing.assert_array_equal(r1[k], r2[k])
-    np.testing.assert_allclose(r1["mag"], m)    # no mag calibration: unchanged
+    # no mag calibration: unchanged (the input's stored values, on Imu.msg's 2^-8 uT step)
+    np.testing.assert_array_equal(r1["mag"], StageFile(src).read("/imu")["mag"])
+    assert np.abs(r1["mag"] - m).max() <= 2**-9
     f = StageFile(out1)
     assert f.topics["/accel_world"][1] == n
-    np.testing.assert_array_equal(f.read("/accel_world")["accel"], a * 0.5)
+    np.testing.assert_array_equal(f.read("/accel_world")["accel"], StageFile(src).read("/accel_world")["accel"])
+    assert np.abs(f.read("/accel_world")["accel"] - a * 0.5).max() <= 2**-13
     assert [e["detail"] for e in f.events()] == [{"k": 1}, {"k": 2}]
     assert f.metadata["link_stats"] == {"gaps": 0}
     assert f.metadata["calibration"]["applied"]["uncalibrated"] == ["mag"]

@@ -114,9 +114,10 @@ def test_planar_session_fits_the_plane_only(run_main, chain):
     assert cal["fit_quality"]["mag"]["fit"] == "planar ellipse"
     assert m["observed"] == "plane" and m["unobservable_axis"] == "z" and m["unobservable_kept"].startswith("nominal")
     assert m["bias"][2] == 0.0 and m["matrix"][2] == [0.0, 0.0, 1.0]
-    # z untouched: the calibrated z reading is the raw one, sample for sample
+    # z untouched: the calibrated z reading is the raw one, sample for sample (to imu.mcap's
+    # stored step, 2^-8 uT: Imu.msg)
     for s in ("skate", "cal-mag"):
-        np.testing.assert_array_equal(imu[s]["mag"][:, 2], raw[s]["mag"][:, 2])
+        assert np.abs(imu[s]["mag"][:, 2] - raw[s]["mag"][:, 2]).max() <= 2**-9
     # the vertical field is not removed (the bug: z offset = the session's mean z, norm ~20 uT)
     assert np.mean(np.abs(imu["skate"]["mag"][:, 2])) > 30.0
     assert _heading_rms(chain, imu["cal-mag"]) <= 2.0
