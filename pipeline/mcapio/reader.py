@@ -59,7 +59,6 @@ class StageFile:
             summary = f.read(size - 8 - 29 - summary_start)
         self._parse_summary(summary)
         self._metadata = None
-        self._chunk_cids = None
         self._linked_files = {}
         self._dctx = zstandard.ZstdDecompressor()
 
@@ -108,7 +107,7 @@ class StageFile:
 
     # records the writer keeps for its readers, not the stage's: hidden from ``metadata`` (so a
     # stage copying its input's metadata never copies them)
-    INTERNAL_METADATA = ("chunk_channels", "linked_topics", "derived_topics")
+    INTERNAL_METADATA = ("linked_topics", "derived_topics")
 
     @property
     def metadata(self) -> dict:
@@ -142,19 +141,11 @@ class StageFile:
         return any(c.topic == topic for c in self.channels.values()) or topic in self._linked() \
             or topic in self.topics
 
-    def _chunk_has(self, ci, cid) -> bool:
-        """Whether chunk ``ci`` may hold messages of channel ``cid``: from its message index, or
-        for chunks without one from the writer's "chunk_channels" record; a chunk of a file
-        with neither may hold any channel (it is scanned)."""
-        if ci.message_index_offsets:
-            return cid in ci.message_index_offsets
-        if self._chunk_cids is None:
-            pairs = self._internal("chunk_channels").get("chunk_start_offset_channel", [])
-            self._chunk_cids = {}
-            for off, ch in pairs:
-                self._chunk_cids.setdefault(int(off), set()).add(int(ch))
-        cids = self._chunk_cids.get(ci.chunk_start_offset)
-        return cids is None or cid in cids
+    @staticmethod
+    def _chunk_has(ci, cid) -> bool:
+        """Whether chunk ``ci`` may hold messages of channel ``cid``: from its message index; a
+        chunk without one (optional in MCAP) may hold any channel, so it is scanned."""
+        return not ci.message_index_offsets or cid in ci.message_index_offsets
 
     # -- topics stored in another file ----------------------------------------------------------
     def _linked(self) -> dict:

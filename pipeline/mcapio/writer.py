@@ -59,8 +59,7 @@ class StageWriter:
     stream); log times must not decrease within a topic.
     """
 
-    def __init__(self, path, command=None, inputs=(), chunk_bytes=DEFAULT_CHUNK_BYTES, provenance_meta=True,
-                 message_indexes=True):
+    def __init__(self, path, command=None, inputs=(), chunk_bytes=DEFAULT_CHUNK_BYTES, provenance_meta=True):
         self.path = Path(path)
         self.command = command
         self.inputs = list(inputs)
@@ -73,12 +72,6 @@ class StageWriter:
         self._schema_records = []
         self._channel_records = []
         self._chunk_indexes = []
-        # Message Index records (16 bytes per message, uncompressed: a third of a compressed
-        # file) are optional in MCAP; without them every reader scans the chunks of the time
-        # range it wants, which it decompresses anyway. Which channel each chunk holds is kept
-        # in the "chunk_channels" metadata, so StageFile still reads one topic's chunks only.
-        self.message_indexes = message_indexes
-        self._chunk_channels = []
         self._links = {}
         self._derived = {}
         self._metadata_indexes = []
@@ -224,19 +217,18 @@ class StageWriter:
                       uncompressed_crc=0, compression="zstd", data=compressed)
         start = self._emit(chunk)
         mi_start = self._f.tell()
-        if self.message_indexes:
-            # MessageIndex record built in bulk: u16 channel, u32 byte length, then (time, offset) pairs
-            pairs = np.empty((n, 2), "<u8")
-            pairs[:, 0] = log_time
-            pairs[:, 1] = offsets
-            payload = struct.pack("<HI", cid, pairs.nbytes) + pairs.tobytes()
-            self._f.write(struct.pack("<BQ", Opcode.MESSAGE_INDEX, len(payload)) + payload)
+        # MessageIndex record built in bulk: u16 channel, u32 byte length, then (time, offset) pairs.
+        # 16 uncompressed bytes per message, but the JavaScript reader Foxglove uses refuses
+        # chunks without them (measured for format version 2), so they stay.
+        pairs = np.empty((n, 2), "<u8")
+        pairs[:, 0] = log_time
+        pairs[:, 1] = offsets
+        payload = struct.pack("<HI", cid, pairs.nbytes) + pairs.tobytes()
+        self._f.write(struct.pack("<BQ", Opcode.MESSAGE_INDEX, len(payload)) + payload)
         end = self._f.tell()
-        self._chunk_channels.append([start, cid])
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=t0, message_end_time=t1, chunk_start_offset=start, chunk_length=mi_start - start,
-            message_index_offsets={cid: mi_start} if self.message_indexes else {},
-            message_index_length=end - mi_start, compression="zstd",
+            message_index_offsets={cid: mi_start}, message_index_length=end - mi_start, compression="zstd",
             compressed_size=len(compressed), uncompressed_size=size))
         self._counts[cid] += n
         self._t0 = t0 if self._t0 is None else min(self._t0, t0)
@@ -299,7 +291,6 @@ class StageWriter:
         self._pool.shutdown()
         # always this writer's own (a stage copies its input's metadata records)
         self._metadata["format"] = {"version": FORMAT_VERSION, "doc": "README.md, Formats"}
-        self._metadata["chunk_channels"] = {"chunk_start_offset_channel": self._chunk_channels}
         for name, val in (("linked_topics", self._links), ("derived_topics", self._derived)):
             if val:
                 self._metadata[name] = val
