@@ -16,7 +16,7 @@ _D = FuseParams()
 
 @click.command()
 @click.argument("input", type=click.Path(dir_okay=False, path_type=Path))
-@output_option("Output MCAP (fused.mcap): /orientation, /accel_world, /imu_filtered, /imu copied through.",
+@output_option("Output MCAP (fused.mcap): /orientation, /accel_world, /imu_filtered; /imu linked to INPUT (read from it; keep it beside).",
                formats=("mcap",))
 @click.option("--method", type=click.Choice(METHODS), default=_D.method, show_default=True,
               help="Orientation filter: vqf (VQF 2023, most accurate), complementary (thesis Fig. 2.3), "

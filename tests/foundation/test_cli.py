@@ -49,7 +49,7 @@ def test_export_parquet_and_csv(run_main, tmp_path):
     r = run_main("export", p, "-o", tmp_path / "imu.parquet")
     assert r.code == 0, r.err
     t = pq.read_table(tmp_path / "imu.parquet")
-    assert t.num_rows == 300 and t.column("accel_z").to_pylist()[0] == 9.81
+    assert t.num_rows == 300 and abs(t.column("accel_z").to_pylist()[0] - 9.81) <= 2**-13   # Imu.msg: step 2^-12
     assert json.loads(t.schema.metadata[b"units"])["accel_z"] == "m/s^2"
     r = run_main("export", p, "-o", tmp_path / "imu.csv")
     assert r.code == 0
