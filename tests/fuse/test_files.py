@@ -63,10 +63,10 @@ def test_fir_gyro_option_filters_the_gyroscope_too(imu_mcap, tmp_path, run_main)
     assert r.code == 0, r.output
     from headmon.fuse.fir import fir_filter, kaiser_taps
     f = StageFile(out)
-    filt = f.read("/imu_filtered")
-    assert np.allclose(filt["gyro"], fir_filter(s.gyro, kaiser_taps()), atol=1e-12)
-    assert not np.allclose(filt["gyro"], s.gyro, atol=1e-3)  # the synthetic gyro has content above 6 Hz
-    assert np.allclose(filt["accel"], fir_filter(s.accel, kaiser_taps()), atol=1e-12)
+    filt, inp = f.read("/imu_filtered"), StageFile(src).read("/imu")
+    assert np.abs(filt["gyro"] - fir_filter(inp["gyro"], kaiser_taps())).max() <= 2**-17   # Imu.msg steps / 2
+    assert not np.allclose(filt["gyro"], inp["gyro"], atol=1e-3)  # the synthetic gyro has content above 6 Hz
+    assert np.abs(filt["accel"] - fir_filter(inp["accel"], kaiser_taps())).max() <= 2**-13
     assert f.metadata["fusion"]["parameters"]["fir_gyro"] is True
 
 

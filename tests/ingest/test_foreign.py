@@ -325,8 +325,12 @@ def test_export_csv_ingests_back_with_the_device_id_and_the_session_facts(run_ma
     for k in ("sample_rate_hz", "start_time_ns", "accel_sens", "firmware_version"):
         assert b.metadata["device"][k] == a.metadata["device"][k], k
     ia, ib = a.read("/imu"), b.read("/imu")
-    for k in ("log_time", "sample_index", "accel", "gyro", "mag"):
+    for k in ("log_time", "sample_index"):
         np.testing.assert_array_equal(ib[k], ia[k])
+    # the ingested CSV is stored as format 2's float32 on fixed steps (schemas/msg/Imu.msg):
+    # each value within half a step of the exported one
+    for k, step in (("accel", 2**-12), ("gyro", 2**-16), ("mag", 2**-8)):
+        assert np.abs(ib[k] - ia[k]).max() <= step / 2 + 1e-12, k
 
 
 # --- output suffixes, tables, global options ------------------------------------------------------

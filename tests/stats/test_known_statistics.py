@@ -88,11 +88,13 @@ def test_moments_and_percentiles_agree_with_numpy(recording, result):
     rows = _rows(result[0])
     for name, x in recording["signals"].items():
         r = rows["all", name]
-        assert r["mean"] == pytest.approx(x.mean(), abs=1e-9 * x.std() + 1e-12)
-        assert r["sd"] == pytest.approx(x.std(), rel=1e-9)
-        assert r["rms"] == pytest.approx(np.sqrt(np.mean(x ** 2)), rel=1e-9)
-        assert r["skewness"] == pytest.approx(sps.skew(x), abs=1e-6)
-        assert r["kurtosis"] == pytest.approx(sps.kurtosis(x, fisher=False), rel=1e-9)
+        # the file stores float32 on fixed steps (format 2: 2^-16 rad/s, 2^-12 m/s^2, each value
+        # within half a step, about 5e-4 in deg/s or m/s^2): the figures agree to that rounding
+        assert r["mean"] == pytest.approx(x.mean(), abs=1e-9 * x.std() + 5e-4)
+        assert r["sd"] == pytest.approx(x.std(), rel=1e-4)
+        assert r["rms"] == pytest.approx(np.sqrt(np.mean(x ** 2)), rel=1e-4)
+        assert r["skewness"] == pytest.approx(sps.skew(x), abs=1e-3)
+        assert r["kurtosis"] == pytest.approx(sps.kurtosis(x, fisher=False), rel=1e-4)
         for p in (1, 5, 25, 50, 75, 95, 99):
             exact = np.percentile(x, p)
             assert r[f"p{p:02d}"] == pytest.approx(exact, rel=0.002, abs=1e-3 * x.std()), (name, p)

@@ -41,9 +41,9 @@ def test_activity_scopes_and_a_too_short_one(synth, run_main, tmp_path):
     rows = _rows(tmp_path / "s.parquet")
     assert {s for s, _ in rows} == {"all", "walk", "still", "jump"}
     assert rows["walk", "angvel_z"]["n_samples"] == n_w - 600
-    assert rows["walk", "angvel_z"]["sd"] == pytest.approx(np.std(yaw_walk), rel=1e-9)
+    assert rows["walk", "angvel_z"]["sd"] == pytest.approx(np.std(yaw_walk), rel=1e-4)   # float32 storage on 2^-16 rad/s steps
     assert rows["still", "angvel_z"]["sd"] == pytest.approx(2.0, rel=0.03)
-    assert rows["all", "angvel_z"]["sd"] == pytest.approx(np.std(yaw), rel=1e-9)
+    assert rows["all", "angvel_z"]["sd"] == pytest.approx(np.std(yaw), rel=1e-4)   # float32 storage on 2^-16 rad/s steps
     jump = rows["jump", "angvel_z"]
     assert jump["n_samples"] == 600 and jump["duration_s"] == pytest.approx(6.0)
     assert np.isnan(jump["sd"]) and np.isnan(jump["psd_transition_hz"]) and "too little data" in jump["note"]
@@ -52,7 +52,7 @@ def test_activity_scopes_and_a_too_short_one(synth, run_main, tmp_path):
     code, _, err = run_main("stats", src, "--activities", act, "-o", tmp_path / "s5.parquet", "--min-duration", "5")
     assert code == 0, err
     assert _rows(tmp_path / "s5.parquet")["jump", "angvel_z"]["sd"] == pytest.approx(np.std(yaw[20000:20600]),
-                                                                                      rel=1e-9)
+                                                                                      rel=1e-4)   # float32 storage on 2^-16 rad/s steps
 
 
 def _min_jerk_turn(angle_deg, dur_s, fs=100):
@@ -119,6 +119,6 @@ def test_no_spectrum_segment_spans_a_gap_and_flagged_samples_are_left_out(synth,
     assert code == 0, err
     r = _rows(tmp_path / "f.parquet")["all", "angvel_x"]
     assert r["n_samples"] == n - 100
-    assert r["sd"] == pytest.approx(np.std(np.delete(ang[:, 0], np.s_[n1:n1 + 100])), rel=1e-9)
+    assert r["sd"] == pytest.approx(np.std(np.delete(ang[:, 0], np.s_[n1:n1 + 100])), rel=1e-4)   # float32 storage on 2^-16 rad/s steps
     assert r["psd_n_segments"] == 10 + 8   # the 2400 samples after them still hold 8 segments
     assert r["p99"] < 100
