@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from headmon.calibrate.files import CheckParams, FitParams, NoiseParams
-from headmon.cli.common import InPlaceOption, echo, output_option, progress
+from headmon.cli.common import InPlaceOption, batch_progress, echo, output_option
 from headmon.cli.params import param_options
 
 _PATH = click.Path(dir_okay=False, path_type=Path)
@@ -160,14 +160,7 @@ def apply(input, cal_path, output, force, batch_size):
     from headmon.calibrate.files import apply_file, load_calibration
 
     cal = load_calibration(cal_path)
-    with progress(length=100, label="calibrating") as bar:
-        state = {"pct": 0}
-
-        def on_batch(done, total):
-            pct = int(100 * done / max(total, 1))
-            bar.update(pct - state["pct"])
-            state["pct"] = pct
-
+    with batch_progress("calibrating") as on_batch:
         s = apply_file(input, cal, output, force=force, command=_command(), batch_size=batch_size, on_batch=on_batch)
     echo(f"{output}: {s['samples']} samples calibrated with {cal_path} ({s['method']}, device {s['device_id']})")
 

@@ -205,6 +205,21 @@ def progress(iterable=None, length=None, label="", ctx=None):
     return click.progressbar(iterable, length=length, label=label, file=sys.stderr)
 
 
+@contextlib.contextmanager
+def batch_progress(label):
+    """A percent progress bar (:func:`progress`) fed by a stage's ``on_batch(done, total)``
+    callback, which this yields."""
+    with progress(length=100, label=label) as bar:
+        shown = [0]
+
+        def on_batch(done, total):
+            pct = int(100 * done / max(total, 1))
+            bar.update(pct - shown[0])
+            shown[0] = pct
+
+        yield on_batch
+
+
 class _Silent:
     def __init__(self, iterable):
         self.iterable = iterable

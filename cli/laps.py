@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import FloatRange, OutputOption, echo, output_option, table_output
+from headmon.cli.common import FloatRange, OutputOption, echo, output_option, positive, table_output
 from headmon.cli.params import param_options
 from headmon.laps.core import LapsParams
 
@@ -30,7 +30,7 @@ def _compare(value):
 @click.option("--track", "track_spec", default="short", show_default=True,
               help="Track: 'short' (111.12 m, curve radius 8.5 m, straights 28.856 m), 'long' (400 m, radius "
                    "26.5 m, straights 116.75 m) or a lap length in metres.")
-@click.option("--radius", "radius_m", type=FloatRange(), default=None,
+@click.option("--radius", "radius_m", type=positive(), default=None,
               help="Curve radius of the skating line, m. Default: 8.5 (short, lengths < 200 m) or 26.5.")
 @click.option("--start-offset", "start_offset_m", type=FloatRange(), default=0.0, show_default=True,
               help="Start line position, m along the track after a curve exit, taken modulo the lap (-14.4 is "

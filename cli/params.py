@@ -35,8 +35,10 @@ def _walk(cls, prefix=()):
         yield from _walk(type(f.default), prefix + (f.name,))
 
 
-def _key(path) -> str:
-    return "_param__" + "__".join(path)
+def _key(f) -> str:
+    # the parameter's name as click would give it (--hop -> hop): what error messages and
+    # tests that walk the options see; the command function never receives it (see below)
+    return option_name(f)[2:].replace("-", "_")
 
 
 def _kind(f):
@@ -80,12 +82,12 @@ def _option(path, f, onto=None):
     if onto is not None:
         if _kind(f) is bool:
             raise TypeError(f"{name}: a flag cannot take its default from {onto}")
-        return click.option(name, _key(path), type=_click_type(f), default=None, metavar=md.get("metavar"),
+        return click.option(name, _key(f), type=_click_type(f), default=None, metavar=md.get("metavar"),
                             help=f"{help_text} [default: {onto}]",
                             callback=_parser(md["parse"]) if md.get("parse") else None)
     if _kind(f) is bool:
         decl = [name] if not f.default else [f"{name}/--no-{name[2:]}"]
-        return click.option(*decl, _key(path), is_flag=True, default=f.default, help=help_text,
+        return click.option(*decl, _key(f), is_flag=True, default=f.default, help=help_text,
                             show_default=bool(f.default))
     default, show = f.default, f.default is not None   # None: "decided later", the help says by what
     extra = {}
@@ -96,7 +98,7 @@ def _option(path, f, onto=None):
         extra["callback"] = _parser(md["parse"])
         if isinstance(f.default, (tuple, list)):
             default = ",".join(f"{v:g}" for v in f.default)
-    return click.option(name, _key(path), type=_click_type(f), default=default, show_default=show,
+    return click.option(name, _key(f), type=_click_type(f), default=default, show_default=show,
                         help=help_text, **extra)
 
 
@@ -122,7 +124,7 @@ def param_options(cls, onto=None):
     def decorate(fn):
         @functools.wraps(fn)
         def run(*args, **kwargs):
-            values = {path: kwargs.pop(_key(path)) for path, _ in fields}
+            values = {path: kwargs.pop(_key(f)) for path, f in fields}
             given = {p: v for p, v in values.items() if v is not None}
             if onto is None:
                 return fn(*args, params=build(cls(), given), **kwargs)
@@ -130,5 +132,9 @@ def param_options(cls, onto=None):
 
         for path, f in reversed(fields):
             run = _option(path, f, onto)(run)
+        names = [p.name for p in getattr(run, "__click_params__", [])]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise TypeError(f"{fn.__name__}: options named twice: {', '.join(twice)}")
         return run
     return decorate

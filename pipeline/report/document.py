@@ -47,12 +47,17 @@ class Note:
 
 @dataclass
 class Section:
-    id: str                 # recording | motion | skating | activities | compare
+    id: str                 # summary | motion | skating | activities | stats | compare | recording
     title: str
     blocks: list = field(default_factory=list)
     columns: list | None = None   # side by side: [(label, [blocks]), ...] (--compare)
     suffix: str = ""        # appended to the section's and its blocks' ids (several sessions in one report)
     session: str = ""       # the session it shows, when the report holds several
+    anchor: str = ""        # the HTML id when not sec-<id><suffix> (the summary is id="summary")
+
+    @property
+    def html_id(self) -> str:
+        return self.anchor or f"sec-{self.id}{self.suffix}"
 
 
 @dataclass
@@ -89,6 +94,8 @@ th{background:#f4f4f4;text-align:left}
 td.t,th.t{text-align:left}
 .tablewrap{max-width:100%;overflow-x:auto}
 .note{color:var(--muted);font-size:.92em}
+p.session{font-weight:bold;color:var(--accent);font-size:1.05em;margin:1.2em 0 .3em}
+#summary h3{margin-top:.8em}
 .warning{color:#8a4b00;background:#fff4e0;border-left:3px solid #e69500;padding:.3em .6em}
 .cols{display:grid;grid-template-columns:repeat(2,minmax(0,1fr));gap:1.5em}
 .cols>div{min-width:0}
@@ -170,7 +177,7 @@ class HtmlRenderer:
 
     def section(self, s: Section) -> str:
         sess = f' data-session="{esc(s.session)}"' if s.session else ""
-        out = [f'<section id="sec-{esc(s.id + s.suffix)}" data-section="{esc(s.id)}"{sess}>',
+        out = [f'<section id="{esc(s.html_id)}" data-section="{esc(s.id)}"{sess}>',
                f"<h2>{esc(s.title)}</h2>"]
         out += [self.block(b, s.suffix) for b in s.blocks]
         if s.columns:
@@ -188,7 +195,7 @@ class HtmlRenderer:
 
     def document(self, d: Document) -> str:
         body = [self.section(s) for s in d.sections]
-        nav = "".join(f'<li><a href="#sec-{esc(s.id + s.suffix)}">{esc(s.title)}</a></li>' for s in d.sections)
+        nav = "".join(f'<li><a href="#{esc(s.html_id)}">{esc(s.title)}</a></li>' for s in d.sections)
         inputs = Table("tab-inputs", "", ["session", "kind", "file", "bytes", "sha256"], d.inputs, max_rows=1000)
         return "\n".join([
             "<!DOCTYPE html>",
@@ -248,7 +255,9 @@ def _numeric(v) -> bool:
 
 # ----------------------------------------------------------------------------------------- PDF
 def write_pdf(d: Document, path):
-    """The same report as a PDF: a title page, then every figure and table as pages.
+    """The same report as a PDF: page 1 is the summary (title, then the summary section's
+    notes and tables, as many rows as fit; a table cut short follows in full), then every
+    figure and table as pages.
 
     Deterministic: no CreationDate unless SOURCE_DATE_EPOCH is set (matplotlib then uses it).
     """
@@ -260,10 +269,11 @@ def write_pdf(d: Document, path):
     meta = {"Title": d.title, "Subject": d.subtitle, "Creator": "headmon report", "Producer": "headmon report"}
     if not os.environ.get("SOURCE_DATE_EPOCH"):
         meta["CreationDate"] = None
+    first = d.sections[0] if d.sections and d.sections[0].id == "summary" else None
     with atomic_path(path, suffix=".pdf") as tmp, render.style():
         with PdfPages(tmp, metadata=meta) as pdf:
-            render.to_pdf_page(pdf, _text_page(d.title, [d.subtitle, "", *[f"- {s.title}" for s in d.sections],
-                                                         "", d.footer]))
+            page, shown = summary_page(d, first)
+            render.to_pdf_page(pdf, page)
             for s in d.sections:
                 items = [(None, "", b) for b in s.blocks]
                 prebuilt = {}
@@ -274,6 +284,8 @@ def write_pdf(d: Document, path):
                         items += [(label, sfx, b) for b in blocks]
                 notes = []
                 for label, sfx, b in items:
+                    if s is first and id(b) in shown:
+                        continue          # already on page 1
                     head = f"{s.title}" + (f" — {label}" if label else "")
                     if isinstance(b, Figure):
                         fig = prebuilt.pop(b.id + sfx, None) or b.build()
@@ -284,15 +296,89 @@ def write_pdf(d: Document, path):
                         finally:
                             render.close(fig)
                     elif isinstance(b, Table):
-                        for page in _table_pages(f"{head}: {b.title or b.id}", b):
-                            render.to_pdf_page(pdf, page)
+                        for pg in _table_pages(f"{head}: {b.title or b.id}", b):
+                            render.to_pdf_page(pdf, pg)
                     elif isinstance(b, Note):
                         notes.append(b.text)
                 if notes:
                     render.to_pdf_page(pdf, _text_page(f"{s.title}: notes", notes))
             inputs = Table("tab-inputs", "Inputs", ["session", "kind", "file", "bytes", "sha256"], d.inputs)
-            for page in _table_pages("Inputs", inputs):
-                render.to_pdf_page(pdf, page)
+            for pg in _table_pages("Inputs", inputs):
+                render.to_pdf_page(pdf, pg)
+
+
+def summary_page(d: Document, summary: Section | None):
+    """Page 1 of the PDF: the title and the summary's notes and tables (A4 portrait).
+
+    Returns (figure, ids of the notes and tables shown whole), so that only what did not fit
+    (or was cut short) is printed after it."""
+    import textwrap
+    fig, ax = render.new_figure(8.27, 11.69)
+    ax = ax[0, 0]
+    ax.axis("off")
+    y = 1.0
+    ax.text(0.0, y, d.title, fontsize=14, va="top", ha="left", transform=ax.transAxes, weight="bold")
+    y -= 0.03
+    contents = "Contents: " + ", ".join(s.title for s in d.sections)
+    text = "\n".join(textwrap.wrap(d.subtitle, 110) + textwrap.wrap(contents, 110))
+    ax.text(0.0, y, text, fontsize=7.5, va="top", ha="left", transform=ax.transAxes, color="#555555")
+    y -= 0.014 * (text.count("\n") + 1) + 0.015
+    shown = set()
+    if summary is None:
+        return fig, shown
+    items = [(None, b) for b in summary.blocks]
+    for label, blocks in summary.columns or []:
+        items += [(label, b) for b in blocks]
+    row_h = 0.0165
+    last_label = None
+    for label, b in items:
+        if y < 0.06:
+            break
+        if label and label != last_label:
+            ax.text(0.0, y, label, fontsize=10, va="top", ha="left", transform=ax.transAxes, weight="bold",
+                    color="#1f77b4")
+            y -= 0.022
+            last_label = label
+        if isinstance(b, Note):
+            lines = textwrap.wrap(b.text, 115)
+            ax.text(0.0, y, "\n".join(lines), fontsize=8, va="top", ha="left", transform=ax.transAxes,
+                    weight="bold" if b.kind == "session" else "normal")
+            y -= 0.0135 * len(lines) + 0.008
+            shown.add(id(b))
+        elif isinstance(b, Table):
+            fit = max(0, int((y - 0.02 - 0.05) / row_h) - 1)
+            if fit < min(3, len(b.rows)):
+                break             # no room for a useful part of it: it follows on its own pages
+            ax.text(0.0, y, b.title or b.id, fontsize=9.5, va="top", ha="left", transform=ax.transAxes,
+                    weight="bold")
+            y -= 0.02
+            rows = [[_clip(v, 34) for v in r] for r in b.rows[:fit]]
+            h = row_h * (len(rows) + 1)
+            heads = [str(c) for c in b.columns]
+            # columns as wide as their text (a header may wrap onto two lines)
+            chars = [max([len(r[j]) for r in rows] + [min(len(heads[j]), 14), 3]) for j in range(len(heads))]
+            width = min(1.0, sum(chars) * 0.0125)
+            heads = ["\n".join(textwrap.wrap(c, max(chars[j], 6))[:2]) for j, c in enumerate(heads)]
+            tab = ax.table(cellText=rows, colLabels=heads, cellLoc="right", colWidths=[c / sum(chars) for c in chars],
+                           bbox=[0.0, y - h, width, h])
+            tab.auto_set_font_size(False)
+            tab.set_fontsize(6.5)
+            for (r, c), cell in tab.get_celld().items():
+                cell.set_linewidth(0.3)
+                if r == 0:
+                    cell.get_text().set_horizontalalignment("left" if c == 0 else "center")
+                elif c == 0 or not _numeric(cell.get_text().get_text()):
+                    cell.get_text().set_horizontalalignment("left")
+                if r == 0:
+                    cell.set_facecolor("#f0f0f0")
+            y -= h + 0.012
+            if len(rows) < len(b.rows):
+                ax.text(0.0, y, f"First {len(rows)} of {len(b.rows)} rows; the whole table follows.", fontsize=7,
+                        va="top", ha="left", transform=ax.transAxes, color="#555555")
+                y -= 0.016
+            else:
+                shown.add(id(b))
+    return fig, shown
 
 
 def _text_page(title, lines):

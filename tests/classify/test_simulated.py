@@ -4,12 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-pytest.importorskip("headmon.simulate.activities")
-
-from headmon.classify.simdata import simulated_session  # noqa: E402
-from headmon.classify.train import build_dataset, format_confusion, loso, train_em, train_supervised  # noqa: E402
+from headmon.classify.simdata import simulated_session
+from headmon.classify.train import build_dataset, format_confusion, loso, train_em, train_supervised
 
 SIX = ["walk", "run", "sprint", "bike", "drive", "jump"]
 
@@ -55,13 +52,6 @@ def _turning(ds, rec):
 def sim_pipeline():
     """The same session through the device's counts and headmon.fuse."""
     return build_dataset([simulated_session(seed=1, subjects=8, source="pipeline")])
-
-
-def test_thesis_gaps_are_what_table_5_1_shows():
-    mean_rel, var_rel, corr = _thesis_gaps()
-    assert mean_rel == pytest.approx(0.00255, rel=0.01)   # walk peak 369.3 vs 368.36
-    assert var_rel == pytest.approx(0.0791, rel=0.01)     # walk peak variance 10460 vs 9632.8
-    assert corr == pytest.approx(0.0106, rel=0.01)        # run covariance -213 vs -251
 
 
 def test_table_5_1_in_kind_em_agrees_with_supervised(sim_truth, sim_truth_record):
@@ -120,25 +110,22 @@ def test_naive_bayes_variant(sim_truth):
 
 
 @pytest.mark.slow
-def test_command_line_on_a_simulated_session(tmp_path):
+def test_command_line_on_a_simulated_session(tmp_path, run_main):
     """headmon simulate -> ingest -> fuse -> classify train/predict/evaluate."""
     import pyarrow.parquet as pq
 
-    from headmon.cli.main import cli
-
-    r = CliRunner()
     sess = tmp_path / "sess"
     for args in (["simulate", "activities", "-o", str(sess), "--seed", "3", "--subjects", "3"],
                  ["ingest", str(sess / "sd"), "-o", str(sess / "raw.mcap")],
                  ["fuse", str(sess / "raw.mcap"), "-o", str(sess / "fused.mcap")]):
-        res = r.invoke(cli, args)
-        assert res.exit_code == 0, (args, res.output, res.exception)
+        res = run_main(*args)
+        assert res.code == 0, (args, res.output)
     model = tmp_path / "m.json"
-    res = r.invoke(cli, ["classify", "train", str(sess), "-o", str(model)])  # folder: its fused.mcap + truth
-    assert res.exit_code == 0, res.output
+    res = run_main(*["classify", "train", str(sess), "-o", str(model)])  # folder: its fused.mcap + truth
+    assert res.code == 0, res.output
     out = tmp_path / "act.parquet"
-    res = r.invoke(cli, ["classify", "predict", str(sess / "fused.mcap"), "--model", str(model), "-o", str(out)])
-    assert res.exit_code == 0, res.output
+    res = run_main(*["classify", "predict", str(sess / "fused.mcap"), "--model", str(model), "-o", str(out)])
+    assert res.code == 0, res.output
     tb = pq.read_table(out)
     from headmon.classify.io import read_truth
     from headmon.classify.train import window_labels
@@ -148,6 +135,6 @@ def test_command_line_on_a_simulated_session(tmp_path):
     pred = np.asarray(tb.column("label").to_pylist())
     ok = pur >= 0.8
     assert np.mean(pred[ok] == lab[ok]) >= 0.9  # resubstitution on the training session
-    res = r.invoke(cli, ["classify", "evaluate", str(sess), "--only", "walk,run", "--level", "event"])
-    assert res.exit_code == 0, res.output
+    res = run_main(*["classify", "evaluate", str(sess), "--only", "walk,run", "--level", "event"])
+    assert res.code == 0, res.output
     assert "leave-one-subject-out" in res.output

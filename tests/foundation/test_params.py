@@ -1,11 +1,10 @@
-"""One mechanism for options: every numeric option refuses NaN and infinity, and the options a
-command generates from its parameter dataclass carry the dataclass's default and help."""
+"""One mechanism for options: the options a command generates from its parameter dataclass carry
+the dataclass's default and help (test_numeric_options.py: none takes NaN or infinity)."""
 import math
 
 import click
 import pytest
 
-from headmon.cli.common import FloatRange
 from headmon.cli.main import cli
 
 
@@ -22,16 +21,6 @@ def _commands():
 
 
 COMMANDS = list(_commands())
-
-
-@pytest.mark.parametrize("name,cmd", COMMANDS, ids=[n for n, _ in COMMANDS])
-def test_no_option_takes_nan_or_infinity(name, cmd):
-    for p in cmd.params:
-        if isinstance(p.type, click.types.FloatParamType):
-            assert isinstance(p.type, FloatRange), f"`headmon {name}` {p.opts[0]} is a plain float (takes nan)"
-            for bad in ("nan", "inf", "-inf"):
-                with pytest.raises(click.BadParameter):
-                    p.type.convert(bad, p, None)
 
 
 def test_generated_options_show_the_dataclass_default():

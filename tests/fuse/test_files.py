@@ -1,7 +1,6 @@
 """fuse_file and `headmon fuse`: MCAP in, MCAP out, errors."""
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from headmon import quat as Q
 from headmon.errors import InputError
@@ -33,20 +32,22 @@ def test_fuse_file_writes_topics_and_copies_inputs(imu_mcap, tmp_path):
         assert f.topics[topic][1] == n, topic
     o = f.read("/orientation")
     assert np.array_equal(o["log_time"], s.t_ns) and np.array_equal(o["sample_index"], s.sample_index)
-    whole = fuse(s.t_ns, s.gyro, s.accel, s.mag, s.sample_index, rate_hz=100.0)
-    assert np.allclose(o["orientation"], whole.orientation, atol=1e-12)
+    # the input as stored (format 2: values on Imu.msg's steps); the output as stored: float32
+    inp = StageFile(src).read("/imu")
+    whole = fuse(inp["log_time"], inp["gyro"], inp["accel"], inp["mag"], inp["sample_index"], rate_hz=100.0)
+    assert np.allclose(o["orientation"], whole.orientation, atol=1e-7)
     assert np.allclose(o["rpy"], Q.to_rpy(o["orientation"]), atol=1e-9)
     assert np.array_equal(o["flags"], whole.flags)
     tot, _, _ = Q.heading_inclination_error(o["orientation"], s.q_true)
     assert np.rad2deg(np.sqrt(np.mean(tot[500:] ** 2))) < 1.0
     imu = f.read("/imu")
-    assert np.array_equal(imu["accel"], s.accel)
+    assert np.array_equal(imu["accel"], inp["accel"]) and np.abs(imu["accel"] - s.accel).max() <= 2**-13
     filt = f.read("/imu_filtered")
     from headmon.fuse.fir import fir_filter, kaiser_taps
-    assert np.allclose(filt["accel"], fir_filter(s.accel, kaiser_taps()), atol=1e-12)
-    assert np.allclose(filt["mag"], fir_filter(s.mag, kaiser_taps()), atol=1e-12)
+    assert np.abs(filt["accel"] - fir_filter(inp["accel"], kaiser_taps())).max() <= 2**-13   # Imu.msg steps / 2
+    assert np.abs(filt["mag"] - fir_filter(inp["mag"], kaiser_taps())).max() <= 2**-9
     # §4.5.1 filters the accelerometer and magnetometer only: the gyro passes through as it came
-    assert np.array_equal(filt["gyro"], s.gyro)
+    assert np.abs(filt["gyro"] - inp["gyro"]).max() <= 2**-17
     assert f.read("/accel_world")["accel"].shape == (n, 3)
     md = f.metadata
     assert md["device"]["device_id"] == "HM-TEST" and md["calibration"] == {"source": "test"}
@@ -55,19 +56,17 @@ def test_fuse_file_writes_topics_and_copies_inputs(imu_mcap, tmp_path):
     assert [e["kind"] for e in f.events()] == ["start_record"]
 
 
-def test_fir_gyro_option_filters_the_gyroscope_too(imu_mcap, tmp_path):
-    from headmon.cli.main import cli
-
+def test_fir_gyro_option_filters_the_gyroscope_too(imu_mcap, tmp_path, run_main):
     src, s = imu_mcap
     out = tmp_path / "g.mcap"
-    r = CliRunner().invoke(cli, ["fuse", str(src), "-o", str(out), "--fir-gyro"])
-    assert r.exit_code == 0, r.output
+    r = run_main("fuse", src, "-o", out, "--fir-gyro")
+    assert r.code == 0, r.output
     from headmon.fuse.fir import fir_filter, kaiser_taps
     f = StageFile(out)
-    filt = f.read("/imu_filtered")
-    assert np.allclose(filt["gyro"], fir_filter(s.gyro, kaiser_taps()), atol=1e-12)
-    assert not np.allclose(filt["gyro"], s.gyro, atol=1e-3)  # the synthetic gyro has content above 6 Hz
-    assert np.allclose(filt["accel"], fir_filter(s.accel, kaiser_taps()), atol=1e-12)
+    filt, inp = f.read("/imu_filtered"), StageFile(src).read("/imu")
+    assert np.abs(filt["gyro"] - fir_filter(inp["gyro"], kaiser_taps())).max() <= 2**-17   # Imu.msg steps / 2
+    assert not np.allclose(filt["gyro"], inp["gyro"], atol=1e-3)  # the synthetic gyro has content above 6 Hz
+    assert np.abs(filt["accel"] - fir_filter(inp["accel"], kaiser_taps())).max() <= 2**-13
     assert f.metadata["fusion"]["parameters"]["fir_gyro"] is True
 
 
@@ -99,31 +98,29 @@ def test_gap_in_file_gives_restart_event(tmp_path):
     assert [e["kind"] for e in ev] == ["fuse_restart"] and ev[0]["sample_index"] == idx[2000]
 
 
-def test_cli(imu_mcap, tmp_path):
-    from headmon.cli.main import cli
-
+def test_cli(imu_mcap, tmp_path, run_main):
     src, _ = imu_mcap
-    r = CliRunner().invoke(cli, ["fuse", "--help"])
-    assert r.exit_code == 0 and "IMU.mcap -> FUSED.mcap" in r.output and "Example:" in r.output
+    r = run_main("fuse", "--help")
+    assert r.code == 0 and "IMU.mcap -> FUSED.mcap" in r.output and "Example:" in r.output
     out = tmp_path / "f.mcap"
-    r = CliRunner().invoke(cli, ["fuse", str(src), "-o", str(out), "--no-mag", "--offline", "--fir-mode", "zero_phase"])
-    assert r.exit_code == 0, r.output
+    r = run_main("fuse", src, "-o", out, "--no-mag", "--offline", "--fir-mode", "zero_phase")
+    assert r.code == 0, r.output
     md = StageFile(out).metadata["fusion"]
     assert md["mag"] is False and md["offline"] is True and md["parameters"]["fir_mode"] == "zero_phase"
-    r = CliRunner().invoke(cli, ["fuse", str(src), "-o", str(out), "--method", "kalman", "--offline"])
-    assert r.exit_code != 0
+    r = run_main("fuse", src, "-o", out, "--method", "kalman", "--offline")
+    assert r.code != 0
 
 
 def test_noise_json_from_calibrate_noise_sets_kalman_process_noise(imu_mcap, tmp_path):
     import json
 
+    from headmon.calibrate.noise import noise
     from headmon.fuse.files import load_noise, params_with_noise
 
-    noise_mod = pytest.importorskip("headmon.calibrate.noise")
     rng = np.random.default_rng(0)
     n = 7000  # 70 s still at 100 Hz
-    still = noise_mod.noise(rng.normal(0, 0.02, (n, 3)) + [0, 0, 9.81], rng.normal(0, 0.004, (n, 3)),
-                            rng.normal(0, 0.3, (n, 3)), 100.0)
+    still = noise(rng.normal(0, 0.02, (n, 3)) + [0, 0, 9.81], rng.normal(0, 0.004, (n, 3)),
+                  rng.normal(0, 0.3, (n, 3)), 100.0)
     path = tmp_path / "noise.json"
     path.write_text(json.dumps(still))
     p = params_with_noise(FuseParams(method="kalman"), load_noise(path))
@@ -137,17 +134,12 @@ def test_noise_json_from_calibrate_noise_sets_kalman_process_noise(imu_mcap, tmp
         load_noise(tmp_path / "missing.json")
 
 
-def test_cli_error_line_and_exit_code(tmp_path, capsys):
-    from headmon.cli.main import main
-
+def test_cli_error_line_and_exit_code(tmp_path, run_main):
     p = tmp_path / "noimu.mcap"
     with StageWriter(p) as w:
         w.write("/accel_world", "AccelWorld", np.arange(3), sample_index=np.arange(3), accel=np.zeros((3, 3)))
-    with pytest.raises(SystemExit) as e:
-        main(["fuse", str(p), "-o", str(tmp_path / "out.mcap")])
-    assert e.value.code == 1
-    err = capsys.readouterr().err.strip().splitlines()
+    code, _, err = run_main("fuse", p, "-o", tmp_path / "out.mcap")
+    assert code == 1
+    err = err.strip().splitlines()
     assert err[-1].startswith("Error: ") and "no /imu channel" in err[-1]
-    with pytest.raises(SystemExit) as e:
-        main(["fuse", str(p), "-o", str(tmp_path / "out.mcap"), "--method", "madgwick"])
-    assert e.value.code == 2  # bad flag
+    assert run_main("fuse", p, "-o", tmp_path / "out.mcap", "--method", "madgwick").code == 2  # bad flag
