@@ -1,6 +1,6 @@
 """Click options generated from a stage's parameter dataclass (:mod:`headmon.params`).
 
-How a stage adopts it (``headmon laps`` does):
+How a stage adopts it (ingest, calibrate fit/check/noise, classify, laps and stats do):
 
 1. In the library, declare each user-settable field of the stage's parameter dataclass with
    :func:`headmon.params.param` (default, help, unit, range or choices, option name) and call
@@ -10,6 +10,10 @@ How a stage adopts it (``headmon laps`` does):
    its default. Pass it to the library's file wrapper unchanged.
 3. Add a test that the command with no options writes what the library's file wrapper
    writes with default parameters (``tests/laps/test_files.py`` has one).
+
+A field whose value is read from text (``ingest --start-time``, ``--where``) names the library
+function that reads it (``param(..., parse=...)``); a command whose defaults come from
+elsewhere (``classify predict``: the model's windows) uses ``param_options(cls, onto=...)``.
 
 Numbers get the project's NaN/inf-refusing :class:`headmon.cli.common.FloatRange` (or an
 ``IntRange``) with the field's range, strings with choices a ``click.Choice``, booleans a flag
