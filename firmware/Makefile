@@ -13,7 +13,7 @@ ELF_QEMU  := $(OUT)/qemu
 ELF_BENCH := $(OUT)/qemu-bench
 ELF_BOARD := $(OUT)/board
 
-.PHONY: all test host-test target build build-qemu build-board host-sim size qemu bench fmt clean
+.PHONY: all test host-test lint lint-target target build build-qemu build-board host-sim size qemu bench fmt clean
 
 # The target's core library is there (rustup's or a distribution's), or rustup adds it. Without
 # it the Cortex-M builds fail with "can't find crate for `core`".
@@ -21,14 +21,37 @@ HAVE_TARGET := [ -d "$$($(RUSTC) --print target-libdir --target $(TARGET) 2>/dev
 ADD_TARGET  := $(HAVE_TARGET) || { command -v $(RUSTUP) >/dev/null 2>&1 && \
                echo "firmware: adding the $(TARGET) target (rustup)" && $(RUSTUP) target add $(TARGET); }
 
+# rustfmt and clippy are rustup components of the toolchain; rustup adds them when missing (a
+# distribution's cargo without them cannot lint: said so, and the tests still run).
+HAVE_LINT := $(CARGO) fmt --version >/dev/null 2>&1 && $(CARGO) clippy --version >/dev/null 2>&1
+ADD_LINT  := $(HAVE_LINT) || { command -v $(RUSTUP) >/dev/null 2>&1 && \
+             echo "firmware: adding the rustfmt and clippy components (rustup)" && \
+             $(RUSTUP) component add rustfmt clippy && $(HAVE_LINT); }
+CLIPPY_HOST := $(CARGO) clippy -p protocol -p device -p host-sim --all-targets -- -D warnings
+
 all: test size
 
-## test: cargo tests of the protocol and device-logic crates (shared vectors, properties),
-##       the host simulator, and both Cortex-M3 builds (skipped, saying so, when the target is
-##       missing and rustup cannot add it)
-test: host-test
-	@if $(ADD_TARGET); then $(MAKE) --no-print-directory build; \
+## test: lint (rustfmt, clippy), cargo tests of the protocol and device-logic crates (shared
+##       vectors, properties), the host simulator, and both Cortex-M3 builds and their clippy
+##       (skipped, saying so, when the target is missing and rustup cannot add it)
+test: lint host-test
+	@if $(ADD_TARGET); then $(MAKE) --no-print-directory build lint-target; \
 	else echo "firmware: Cortex-M3 builds skipped: no $(TARGET) target, and no rustup to add it or it failed (host crates tested)"; fi
+
+## lint: `cargo fmt --check` over the workspace and clippy with warnings as errors on the host
+##       crates (`make fmt` rewrites the formatting)
+lint:
+	@if $(ADD_LINT); then \
+	  echo "$(CARGO) fmt --all --check" && $(CARGO) fmt --all --check && \
+	  echo "$(CLIPPY_HOST)" && $(CLIPPY_HOST); \
+	else echo "firmware: lint skipped: no rustfmt/clippy, and no rustup to add them or it failed"; fi
+
+## lint-target: clippy with warnings as errors on the Cortex-M3 crates (qemu, board)
+lint-target: target
+	@if $(HAVE_LINT); then \
+	  echo "$(CARGO) clippy --release --target $(TARGET) -p qemu -p board -- -D warnings" && \
+	  $(CARGO) clippy --release --target $(TARGET) -p qemu -p board -- -D warnings; \
+	else echo "firmware: Cortex-M3 lint skipped: no clippy"; fi
 
 host-test:
 	$(CARGO) test -p protocol -p device

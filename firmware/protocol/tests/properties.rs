@@ -3,7 +3,10 @@ use proptest::prelude::*;
 use protocol::packet::{self, Payload, StreamDecoder, MAX_FRAME};
 use protocol::sdlog::{self, BlockStatus};
 
-fn decode(data: &[u8], chunks: &[usize]) -> (Vec<(u64, u8, u16, Vec<u8>)>, protocol::StreamStats) {
+/// One decoded frame: (stream offset, packet type, sequence number, payload).
+type Frame = (u64, u8, u16, Vec<u8>);
+
+fn decode(data: &[u8], chunks: &[usize]) -> (Vec<Frame>, protocol::StreamStats) {
     let mut dec = StreamDecoder::new();
     let mut out = Vec::new();
     let mut rest = data;
