@@ -24,7 +24,7 @@ def sections(path):
     hdrs = [struct.unpack_from("<IIIIIIIIII", data, shoff + i * shentsize) for i in range(shnum)]
     strtab_off = hdrs[shstrndx][4]
     out = []
-    for name_off, stype, flags, addr, off, size, *_ in hdrs:
+    for name_off, stype, flags, addr, _off, size, *_ in hdrs:
         end = data.index(b"\0", strtab_off + name_off)
         out.append((data[strtab_off + name_off:end].decode(), stype, flags, addr, size))
     return out
@@ -32,7 +32,7 @@ def sections(path):
 
 def usage(path):
     flash = ram = 0
-    for name, stype, flags, addr, size in sections(path):
+    for _name, stype, flags, addr, size in sections(path):
         if not flags & SHF_ALLOC or size == 0:
             continue
         in_ram = 0x20000000 <= addr < 0x40000000

@@ -273,7 +273,7 @@ def fit_file(method, paths, *, base: Calibration | None = None, params: StaticPa
         if not force:
             raise ConfigError(f"the sessions are from device {device_id!r} but the calibration to update is for "
                               f"{base.device_id!r}; use another file, or --force to merge anyway")
-        warnings.warn(f"merging a {device_id!r} fit into a calibration of {base.device_id!r} (--force)", HeadmonWarning)
+        warnings.warn(f"merging a {device_id!r} fit into a calibration of {base.device_id!r} (--force)", HeadmonWarning, stacklevel=2)
     fss = {round(r["fs"], 6) for r in recs}
     if len(fss) > 1:
         raise InputError(f"the sessions have different sample rates ({sorted(fss)} Hz)")
@@ -468,7 +468,7 @@ def apply_file(src, cal: Calibration, dst, *, force=False, command=None, batch_s
             n += len(d["log_time"])
             if on_batch:
                 on_batch(n, n_total)
-        for topic, (schema, count) in topics.items():
+        for topic, (schema, _count) in topics.items():
             if topic == "/imu":
                 continue
             msgtype = schema.split("/")[-1]

@@ -229,7 +229,7 @@ def check_flat_top(x, what, where="session", min_run=3, false_alarm=1e-4):
         if p0 > 0.5:
             continue
         need = min_run if p0 == 0 else max(min_run, int(np.ceil(1 + np.log(false_alarm) / np.log(p0))))
-        for sign, m in ((1.0, hi), (-1.0, lo)):
+        for m in (hi, lo):
             at = np.abs(col - m) <= tol
             for a, b in runs(at):
                 if b - a >= need:

@@ -139,14 +139,14 @@ def em(X, K, covariance="full", max_iter=1000, tol=1e-9, seed=0, n_init=5, init_
     rng = np.random.default_rng(seed)
     best = None
     starts = 1 if init_means is not None else max(1, n_init)
-    for s in range(starts):
+    for _s in range(starts):
         means = ((np.asarray(init_means, float) - mu0) / sd0) if init_means is not None else _kmeanspp(Z, K, rng)
         covs = np.repeat(np.cov(Z.T, bias=True).reshape(1, d, d), K, axis=0)
         priors = np.full(K, 1.0 / K)  # Figure 2.6: P(c_m) = 1/M
         hist = []
         converged = False
         ll_old = -np.inf
-        for it in range(1, max_iter + 1):
+        for _it in range(1, max_iter + 1):
             # estimation step
             try:
                 lj = class_logliks(Z, means, covs) + np.log(priors)

@@ -689,7 +689,7 @@ def _ingest_serial(files, w, params, events, report):
         reader = serialcap.LinkReader(path, strict=params.strict)
         readers.append(reader)
         done = 0
-        for k, (idx, raw) in enumerate(serialcap.iter_capture_chunks(Path(path), reader)):
+        for _k, (idx, raw) in enumerate(serialcap.iter_capture_chunks(Path(path), reader)):
             report.progress(reader.dec.stats.bytes_in - done)
             done = reader.dec.stats.bytes_in
             if not stream._locked:

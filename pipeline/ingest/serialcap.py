@@ -170,7 +170,6 @@ class LinkReader:
     def finish(self):
         """End of stream: returns the last samples; a trailing incomplete frame is counted
         (``truncated_tail_bytes``)."""
-        before = self.dec.base
         tail = len(self.dec.buf)
         frames = self.dec.finish_frames()
         out = self._handle(frames) if frames else (np.zeros(0, np.uint32), np.zeros((0, 9), np.int16))

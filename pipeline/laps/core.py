@@ -731,7 +731,7 @@ def compare_traces(result: LapsResult, gyro, which=None, points=500):
         # interpolate on distance (monotone), fall back to time where the distance stalls
         tq = np.interp(dq, d, t[sl]) if d[-1] > d[0] else np.linspace(ts, te, points)
 
-        def at(x):
+        def at(x, tq=tq):
             return np.interp(tq, t, x)
         aw = result.accel_world
         # forward = along the direction of travel: tangent from the lateral/forward split

@@ -226,7 +226,7 @@ def prebuild_shared(columns, suffixes, extra=""):
     out = {}
     for fid in sorted(common):
         figs = []
-        for (label, blocks), sfx in zip(columns, suffixes):
+        for (_label, blocks), sfx in zip(columns, suffixes):
             b = next(x for x in blocks if isinstance(x, Figure) and x.id == fid)
             f = b.build()
             out[fid + sfx + extra] = f

@@ -83,7 +83,7 @@ def _coverage_figure(st, rate_hz, events, t0):
         expected = rate_hz * st["bin_s"]
         frac = np.clip(st["per_bin"] / expected, 0, 1.2) * 100 if expected > 0 else st["per_bin"] * 0.0
         ax.stairs(frac, edges / div, fill=True, color="#1f77b4", alpha=0.6)
-        for ev_t, kind in events[:500]:
+        for ev_t, _kind in events[:500]:
             ax.axvline((ev_t - t0) / 1e9 / div, color="#d62728", linewidth=0.5, alpha=0.6)
         ax.set_ylim(0, 110)
         ax.set_ylabel("samples received (%)")

@@ -733,7 +733,7 @@ class Activities(Scenario):
         qh, wh = euler_zyx(psi, dpsi, pit, dpit, rol, drol)
         q = np.empty((n, 4))
         gyro = np.empty((n, 3))
-        for i, a0, b0 in runs(k):
+        for _, a0, b0 in runs(k):
             sel = slice(a0, b0)
             qm = mq[a0]
             if np.any(mth[sel]) or np.any(dmth[sel]):

@@ -87,7 +87,7 @@ def _six_pose(seq, rng, prefix=""):
     order = [("x_up", [1, 0, 0]), ("x_down", [-1, 0, 0]), ("y_up", [0, 1, 0]), ("y_down", [0, -1, 0]),
              ("z_up", [0, 0, 1]), ("z_down", [0, 0, -1])]
     poses = []
-    for i, (name, up) in enumerate(order):
+    for _i, (name, up) in enumerate(order):
         q = pose_up(up, rng.uniform(-np.pi, np.pi), tilt=rng.normal(0, 0.2 * DEG, 2))
         _goto(seq, f"{prefix}turn-to-{name}", 4.0, q)
         seq.hold(f"{prefix}{name}", 30.0, axis_up=name[0], sign=1 if name.endswith("up") else -1)

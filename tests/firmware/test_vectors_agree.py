@@ -14,6 +14,7 @@ import pytest
 from headmon import protocol as P
 from headmon import sdlog
 from headmon.device import DEFAULT_DESCRIPTOR, DESCRIPTOR_SIZE
+from headmon.errors import InputError
 
 VEC = Path(__file__).resolve().parents[2] / "schemas" / "vectors"
 
@@ -41,7 +42,7 @@ def test_python_codec_passes_the_same_vectors():
     for v in sd["vectors"]:
         data = bytes.fromhex(v["hex"])
         if "error" in v["expect"]:
-            with pytest.raises(Exception):
+            with pytest.raises(InputError):
                 sdlog.decode_log(data)
             continue
         _, idx, raw, seq, st = sdlog.decode_log(data)

@@ -78,7 +78,7 @@ def test_mcap_ros2_decodes_every_message_identically(tmp_path):
         assert reader.get_header().profile == "ros2"
         assert all(s.encoding == "ros2msg" for s in summary.schemas.values())
         assert summary.statistics.message_count == 3 * 5000 + 2
-        for schema, channel, message, m in reader.iter_decoded_messages(log_time_order=False):
+        for _schema, channel, message, m in reader.iter_decoded_messages(log_time_order=False):
             i = n.get(channel.topic, 0)
             n[channel.topic] = i + 1
             assert m.stamp.sec * 10**9 + m.stamp.nanosec == message.log_time

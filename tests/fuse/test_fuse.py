@@ -1,6 +1,4 @@
 """Orientation fusion: known answers, synthetic truth, streaming, gaps, NaNs."""
-import dataclasses
-import warnings
 
 import numpy as np
 import pytest

@@ -14,6 +14,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from headmon.errors import InputError
 from headmon.mcapio import StageFile
 
 EAR_COLUMNS = "time=n_samples@samples,accel=acc_pa;acc_ml;acc_si@m/s^2,gyro=gyr_pa;gyr_ml;gyr_si@deg/s"
@@ -376,7 +377,7 @@ def test_global_options_work_after_the_subcommand(run_main, xio, tmp_path):
     assert code == 0 and "13,514 samples" in err
     code, _, err = run_main("export", tmp_path / "x.mcap", "-o", tmp_path / "x.csv", "-q")
     assert code == 0 and err == ""
-    with pytest.raises(Exception):      # -v after the subcommand: the traceback, as before it
+    with pytest.raises(InputError):     # -v after the subcommand: the traceback, as before it
         from headmon.cli.main import main
         main(["export", str(tmp_path / "missing.mcap"), "-o", str(tmp_path / "m.csv"), "-v"])
 

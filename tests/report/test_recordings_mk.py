@@ -14,7 +14,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 MK = Path(__file__).resolve().parents[2] / "pipeline" / "recordings.mk"

@@ -185,7 +185,7 @@ def test_turntable_oscillations_and_reference_rate(cal):
 
 
 def test_magnetometer_rotation_profile(cal):
-    tr, m = cal.truth, cal.truth_meta
+    tr = cal.truth
     sel = np.char.startswith(tr["segment"].astype(str), "mag/") & (tr["segment"] != "mag/place")
     yaw = np.unwrap(Q.to_rpy(tr["quat"][sel])[:, 2])
     yaw0 = yaw[0]
@@ -322,7 +322,7 @@ def test_turning_steps_are_slower_smaller_and_the_head_leads(acts):
         ts = t[sel]
         half = np.radians(tn["angle_deg"]) / 2
 
-        def crossing(x):
+        def crossing(x, stride=stride, half=half, ts=ts):
             m = len(stride)
             x, tt = (x[m:-m] - x[m]) * np.sign(half), ts[m:-m]  # away from the filter's edges
             i = int(np.argmax(x >= abs(half)))
