@@ -11,13 +11,14 @@ PYTEST_ARGS ?=
 HAVE_CARGO := $(shell command -v cargo 2>/dev/null)
 HAVE_NPM := $(shell command -v npm 2>/dev/null)
 
-.PHONY: all setup test test-python test-firmware demo bench clean help js-deps default-model
+.PHONY: all setup lint test test-python test-firmware demo bench clean help js-deps default-model
 
 all: test
 
 help:
 	@echo "make demo   - set up, simulate sessions, run every stage, write $(DEMO)/report.html"
-	@echo "make test   - set up and run the whole test suite (Python, JavaScript decode check, firmware)"
+	@echo "make test   - set up and run the linters and the whole test suite (Python, JavaScript decode check, firmware)"
+	@echo "make lint   - ruff over the Python (the firmware lints in make -C firmware lint)"
 	@echo "make bench  - benchmarks that print throughput and peak memory"
 	@echo "make default-model - retrain the built-in activity model from its recorded recipe"
 
@@ -43,8 +44,13 @@ $(JS_STAMP): tests/js/package.json
 
 js-deps: $(JS_STAMP)
 
-# firmware first, so the run ends with pytest's summary line
-test: test-firmware test-python
+# lint and firmware first, so the run ends with pytest's summary line
+test: lint test-firmware test-python
+
+# ruff (rules and their reasons in pyproject.toml [tool.ruff]); the firmware's rustfmt and
+# clippy run in its own test target
+lint: $(STAMP)
+	$(BIN)/ruff check .
 
 test-python: $(STAMP)
 	-@$(MAKE) --no-print-directory js-deps
