@@ -23,6 +23,12 @@ class FloatRange(click.FloatRange):
             self.fail(f"{value!r} is not a finite number", param, ctx)
         return rv
 
+    def _describe_range(self):
+        # click would show "x<=None" for a range without bounds
+        if self.min is None and self.max is None:
+            return "finite"
+        return super()._describe_range()
+
 
 def positive():
     """A finite float > 0."""
@@ -202,6 +208,21 @@ def progress(iterable=None, length=None, label="", ctx=None):
     if quiet or not is_interactive():
         return _Silent(iterable)
     return click.progressbar(iterable, length=length, label=label, file=sys.stderr)
+
+
+@contextlib.contextmanager
+def batch_progress(label):
+    """A percent progress bar (:func:`progress`) fed by a stage's ``on_batch(done, total)``
+    callback, which this yields."""
+    with progress(length=100, label=label) as bar:
+        shown = [0]
+
+        def on_batch(done, total):
+            pct = int(100 * done / max(total, 1))
+            bar.update(pct - shown[0])
+            shown[0] = pct
+
+        yield on_batch
 
 
 class _Silent:

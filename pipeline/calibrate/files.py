@@ -21,7 +21,7 @@ import numpy as np
 
 from headmon.calibrate.accel import FERRARIS_SECTIONS, ferraris, six_pose
 from headmon.calibrate.fit import multi_pose
-from headmon.calibrate.gyro import turntable
+from headmon.calibrate.gyro import rezero_gyro, turntable
 from headmon.calibrate.mag import heading_check, level_turn_heading, mag_fit, mag_gyro_fit
 from headmon.calibrate.model import Calibration, apply_calibration, from_imucal, iso_from_ns, to_imucal, utc_now_iso
 from headmon.calibrate.noise import noise
@@ -391,28 +391,6 @@ def _mag_gyro(recs, cal_src, prior, params, full_scale, where):
     check_saturation(m, full_scale, "magnetometer", where)
     return mag_gyro_fit(m, np.concatenate(heads), session=np.concatenate(labels),
                         up=np.concatenate(ups).mean(axis=0), prior=prior, where=where)
-
-
-def rezero_gyro(accel, gyro, fs, params):
-    """Remove the gyro reading of the session's still periods (interpolated between them).
-
-    A MEMS gyro bias drifts between sessions by a tenth of a deg/s — 6 deg of heading per
-    minute — so the heading check re-zeroes the gyro on the still periods of the rotation
-    session itself, as the thesis's procedure (still at the start and between turns) allows.
-    """
-    from headmon.calibrate.static import find_still_periods
-
-    try:
-        periods = find_still_periods(accel, gyro, fs, params)
-    except DegenerateInput:
-        periods = []
-    if not periods:
-        return gyro, "no still period found: not re-zeroed"
-    c = np.array([(p.start + p.stop) / 2 for p in periods])
-    b = np.array([p.gyro_mean for p in periods])
-    t = np.arange(len(gyro))
-    drift = np.stack([np.interp(t, c, b[:, i]) for i in range(3)], axis=1)
-    return gyro - drift, f"on {len(periods)} still period(s), mean {np.degrees(b.mean(0)).round(3).tolist()} deg/s"
 
 
 # ----------------------------------------------------------------------------- apply

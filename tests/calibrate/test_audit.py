@@ -4,11 +4,12 @@ import json
 import warnings
 
 import numpy as np
+
+from headmon.mcapio import StageFile
 import pytest
 
 from headmon.calibrate import Calibration, SensorCalibration, multi_pose
 from headmon.calibrate.files import apply_file
-from headmon.cli.main import main
 from headmon.errors import DegenerateInput, HeadmonWarning, InputError
 from headmon.mcapio import StageWriter
 
@@ -133,10 +134,10 @@ def test_turntable_reference_that_is_not_parquet(run_main, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def ferraris_mcap(tmp_path_factory, real_data):
+def ferraris_mcap(tmp_path_factory, real_data, run_main_ok):
     csv = real_data / "imucal" / "example_ferraris_session.csv"
     out = tmp_path_factory.mktemp("ferr") / "ferr.mcap"
-    main(["-q", "ingest", str(csv), "--columns", FERRARIS_COLUMNS, "--rate", "102.4", "-o", str(out)])
+    run_main_ok("-q", "ingest", csv, "--columns", FERRARIS_COLUMNS, "--rate", "102.4", "-o", out)
     return out, csv
 
 
@@ -154,9 +155,11 @@ def test_ferraris_cli_on_a_csv_session_agrees_with_the_library(run_main, tmp_pat
                        "--imucal-bias", "--rotation-deg", "-360", *extra)
     assert code == 0, err
     cli = Calibration.from_json(out.read_text())
-    d = np.loadtxt(csv, delimiter=",", skiprows=1)
+    # the library on the numbers the CLI reads: the CSV as ingest stored it (Imu.msg's steps)
+    d = StageFile(mcap).read("/imu")
+    assert np.abs(d["gyro"] - np.loadtxt(csv, delimiter=",", skiprows=1)[:, 1:4] * DEG).max() <= 2**-17
     reg = {k: (v["start"], v["end"]) for k, v in json.loads(listed.read_text()).items()} if regions else None
-    lib_a, lib_g = ferraris(d[:, 4:7], d[:, 1:4] * DEG, 102.4, reg, rotation_rad=-2 * np.pi, local_bias=False)
+    lib_a, lib_g = ferraris(d["accel"], d["gyro"], 102.4, reg, rotation_rad=-2 * np.pi, local_bias=False)
     for mine, lib in ((cli.sensors["accel"], lib_a), (cli.sensors["gyro"], lib_g)):
         np.testing.assert_allclose(mine.matrix, lib.matrix, rtol=1e-6, atol=1e-9)
         np.testing.assert_allclose(mine.bias, lib.bias, rtol=1e-6, atol=1e-9)
