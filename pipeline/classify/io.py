@@ -17,7 +17,6 @@ metadata) through a temporary file that is renamed into place only when complete
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 
 import numpy as np

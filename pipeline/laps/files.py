@@ -24,7 +24,6 @@ piece; longer ones in windows of an hour with 10 minutes of context each side
 from __future__ import annotations
 
 import dataclasses
-import json
 from contextlib import nullcontext
 
 import numpy as np

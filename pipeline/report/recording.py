@@ -235,7 +235,7 @@ def section(session) -> Section | None:
             if st["backwards"]:
                 rows.append(["counter anomalies", f"{st['backwards']} repeated or backward sample indexes"])
         blocks.append(Table("tab-recording", "Recording", ["item", "value"], rows))
-        for name, tid, title, d in (("device", "tab-device", "Device", dev),
+        for _name, tid, title, d in (("device", "tab-device", "Device", dev),
                                     ("link_stats", "tab-link-stats", "Link and log statistics", raw_md.get("link_stats")),
                                     ("source", "tab-source", "Source", raw_md.get("source"))):
             if d:

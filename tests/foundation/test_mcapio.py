@@ -242,7 +242,7 @@ def test_table_writer_keeps_units_and_metadata_and_is_atomic(tmp_path):
     assert tb.schema.field("speed").metadata == {b"unit": b"m/s"} and not tb.schema.field("name").metadata
 
     bad = tmp_path / "bad.parquet"
-    with pytest.raises(Exception):
+    with pytest.raises(ValueError):   # pyarrow.ArrowInvalid: a string column where ints were
         with TableWriter(bad, {}, atomic=True) as w:
             w.write({"x": np.arange(3)})
             w.write({"x": np.array(["not", "an", "int"])})

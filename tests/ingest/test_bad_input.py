@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from headmon import protocol, sdlog
-from headmon.cli.ingest import ingest as ingest_cmd
 from headmon.device import DEFAULT_DESCRIPTOR
 from headmon.errors import ConfigError, CorruptInput, InputError
 from headmon.ingest.core import IngestParams, ingest
