@@ -3,7 +3,6 @@ the dataclass's default and help (test_numeric_options.py: none takes NaN or inf
 import math
 
 import click
-import pytest
 
 from headmon.cli.main import cli
 
