@@ -185,7 +185,7 @@ def write_day(path, hours):
 
 def classify_day_file(path, model):
     """Run in a fresh process (common.run_isolated): time and peak RSS of classify_file."""
-    from headmon.classify.io import classify_file
+    from headmon.classify.files import classify_file
 
     t0 = time.perf_counter()
     out = classify_file(path, model, Path(path).with_suffix(".parquet"))
@@ -210,7 +210,7 @@ def day_throughput(hours):
             print(f"  model {model}: {float(dt):6.1f} s for {int(nw)} windows = {n / float(dt) / 1e6:.2f} M samples/s, "
                   f"peak RSS {rss} MB (the samples alone would be {n * 8 * 11 / 1e6:.0f} MB)")
         # a window-level model trained on the first hour's windows labelled all 'walk'/'other' at random
-        from headmon.classify.io import read_fused  # noqa: F401
+        from headmon.classify.files import read_fused  # noqa: F401
         from headmon.classify.train import Dataset, train_supervised
         from headmon.classify.features import extract
 

@@ -17,7 +17,7 @@ def _split(s):
 
 
 def _dataset(sessions, labels, params, subject=None):
-    from headmon.classify.io import load_labelled, read_labels_csv, read_truth
+    from headmon.classify.files import load_labelled, read_labels_csv, read_truth
     from headmon.classify.train import build_dataset
 
     # --labels: a CSV of spans, or a simulator truth.parquet (labels and subjects per sample)
@@ -200,7 +200,7 @@ def predict(fused, model_spec, output, features_csv, smooth, params):
     """
     from headmon import __version__
     from headmon.classify.features import EVENT_UNITS, WINDOW_UNITS
-    from headmon.classify.io import classify_file, read_features_csv, write_activities
+    from headmon.classify.files import classify_file, read_features_csv, write_activities
     from headmon.classify.model import load_model, predict_table
 
     model = load_model(model_spec)

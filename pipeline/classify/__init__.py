@@ -1,6 +1,6 @@
 """headmon.classify: activity recognition from head motion (thesis §2.4, §5.2).
 
-Functions on arrays; the file wrappers are in :mod:`headmon.classify.io` and the command in
+Functions on arrays; the file wrappers are in :mod:`headmon.classify.files` and the command in
 ``headmon.cli.classify``.
 
 - :mod:`~headmon.classify.features`: step events (peak_mg, period_ms; Figure 5.2) and

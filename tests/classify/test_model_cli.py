@@ -142,7 +142,7 @@ def test_training_without_labels_says_what_to_do(tmp_path, fused_sessions, run_m
 def test_streamed_file_equals_whole_arrays(tmp_path, fused_sessions, model_name):
     """classify_file in 30 s chunks gives the table of classifying all samples at once."""
     from headmon.classify import classify_arrays
-    from headmon.classify.io import classify_file, read_fused, read_labels_csv, load_labelled
+    from headmon.classify.files import classify_file, read_fused, read_labels_csv, load_labelled
     from headmon.classify.train import build_dataset, train_supervised
 
     paths, labels = fused_sessions

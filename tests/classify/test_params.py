@@ -18,7 +18,7 @@ def fused(tmp_path_factory, synth_fn, concat_fn, write_fused_fn):
 
 def test_predict_without_options_is_the_library_with_default_parameters(fused, run_main, same_output, tmp_path):
     from headmon.classify.features import FeatureParams
-    from headmon.classify.io import classify_file
+    from headmon.classify.files import classify_file
 
     src, _ = fused
     code, _, err = run_main("classify", "predict", src, "-o", tmp_path / "cli.parquet")

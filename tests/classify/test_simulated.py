@@ -127,7 +127,7 @@ def test_command_line_on_a_simulated_session(tmp_path, run_main):
     res = run_main(*["classify", "predict", str(sess / "fused.mcap"), "--model", str(model), "-o", str(out)])
     assert res.code == 0, res.output
     tb = pq.read_table(out)
-    from headmon.classify.io import read_truth
+    from headmon.classify.files import read_truth
     from headmon.classify.train import window_labels
 
     tr = read_truth(sess / "truth.parquet")
