@@ -1,65 +1,46 @@
 #!/usr/bin/env bash
 # The demo behind `make demo`: simulate -> ingest -> calibrate -> fuse -> laps -> classify -> stats -> report.
-# Each step runs only when its stage is installed, so the demo grows as stages land.
+# Every stage runs; a failing one stops the demo (set -e) with its own error line.
 set -euo pipefail
 DEMO=${DEMO:-demo}
 SEED=${SEED:-1}
 mkdir -p "$DEMO"
-has() { headmon "$1" --help >/dev/null 2>&1; }
 say() { echo "demo: $*"; }
 start=$(date +%s)
 
-if ! has simulate; then
-  say "headmon simulate is not available yet; nothing to demo"; exit 0
-fi
 say "simulating a calibration, a skating and an activity session in $DEMO/sim"
 headmon -q simulate calibration -o "$DEMO/sim/calibration" --seed "$SEED"
 headmon -q simulate skate -o "$DEMO/sim/skate" --seed "$SEED"
 headmon -q simulate activities -o "$DEMO/sim/activities" --seed "$SEED"
 outputs=()
-if has ingest; then
-  for s in skate activities; do headmon -q ingest "$DEMO/sim/$s/sd" -o "$DEMO/$s.raw.mcap"; done
-  for p in "$DEMO"/sim/calibration/*/; do n=$(basename "$p"); headmon -q ingest "$p/sd" -o "$DEMO/cal-$n.raw.mcap"; done
-  outputs+=("$DEMO/skate.raw.mcap")
-fi
-imu_skate="$DEMO/skate.raw.mcap"; imu_act="$DEMO/activities.raw.mcap"
-if has calibrate && has ingest; then
-  headmon -q calibrate fit --method six-pose "$DEMO/cal-six-pose.raw.mcap" -o "$DEMO/cal.json"
-  headmon -q calibrate fit --method turntable "$DEMO/cal-turntable.raw.mcap" --reference "$DEMO/sim/calibration/turntable/truth.parquet" --update "$DEMO/cal.json"
-  # magnetometer: the multi-pose session spans 3-D field directions, the rotation session adds the
-  # thesis heading check; 54.5 uT is the simulated site's total field intensity (Montreal, WMM2010)
-  headmon -q calibrate fit --method mag "$DEMO/cal-multi-pose.raw.mcap" "$DEMO/cal-mag.raw.mcap" --field-ut 54.5 --update "$DEMO/cal.json"
-  # the thesis's own method (§4.1.3, against the gyro heading) on the rotation session, beside the ellipsoid
-  headmon -q calibrate fit --method mag-gyro "$DEMO/cal-mag.raw.mcap" --update "$DEMO/cal.json" -o "$DEMO/cal-mag-gyro.json"
-  for c in cal cal-mag-gyro; do say "$(headmon calibrate show "$DEMO/$c.json" | grep '^mag (')"; done
-  for s in skate activities; do headmon -q calibrate apply "$DEMO/$s.raw.mcap" --cal "$DEMO/cal.json" -o "$DEMO/$s.imu.mcap"; done
-  imu_skate="$DEMO/skate.imu.mcap"; imu_act="$DEMO/activities.imu.mcap"
-  outputs+=("$DEMO/cal.json")
-fi
-if has fuse && has ingest; then
-  headmon -q fuse "$imu_skate" -o "$DEMO/skate.fused.mcap"
-  headmon -q fuse "$imu_act" -o "$DEMO/activities.fused.mcap"
-  outputs+=("$DEMO/skate.fused.mcap")
-fi
-if has laps && [ -f "$DEMO/skate.fused.mcap" ]; then
-  headmon -q laps "$DEMO/skate.fused.mcap" -o "$DEMO/laps.parquet" --speed-out "$DEMO/speed.mcap"
-  outputs+=("$DEMO/laps.parquet" "$DEMO/speed.mcap")
-fi
-if has classify && [ -f "$DEMO/activities.fused.mcap" ]; then
-  # the built-in model headmon-default (trained on other simulated subjects), checked against the truth
-  headmon -q classify predict "$DEMO/activities.fused.mcap" -o "$DEMO/activities.parquet"
-  say "activities vs the simulated truth: $(headmon -q classify evaluate "$DEMO/activities.fused.mcap" \
-    --labels "$DEMO/sim/activities/truth.parquet" --model headmon-default | tail -n 1)"
-  outputs+=("$DEMO/activities.parquet")
-fi
-if has stats && [ -f "$DEMO/activities.parquet" ]; then
-  # head-motion statistics per activity (Carriot et al. 2014); the report's summary shows them
-  headmon -q stats "$DEMO/activities.fused.mcap" --activities "$DEMO/activities.parquet" -o "$DEMO/stats.parquet" --spectra "$DEMO/spectra.parquet"
-  outputs+=("$DEMO/stats.parquet" "$DEMO/spectra.parquet")
-fi
-if has report; then
-  headmon -q report "${outputs[@]}" "$DEMO/activities.fused.mcap" -o "$DEMO/report.html"
-  say "report: $DEMO/report.html"
-fi
+for s in skate activities; do headmon -q ingest "$DEMO/sim/$s/sd" -o "$DEMO/$s.raw.mcap"; done
+for p in "$DEMO"/sim/calibration/*/; do n=$(basename "$p"); headmon -q ingest "$p/sd" -o "$DEMO/cal-$n.raw.mcap"; done
+outputs+=("$DEMO/skate.raw.mcap")
+headmon -q calibrate fit --method six-pose "$DEMO/cal-six-pose.raw.mcap" -o "$DEMO/cal.json"
+headmon -q calibrate fit --method turntable "$DEMO/cal-turntable.raw.mcap" --reference "$DEMO/sim/calibration/turntable/truth.parquet" --update "$DEMO/cal.json"
+# magnetometer: the multi-pose session spans 3-D field directions, the rotation session adds the
+# thesis heading check; 54.5 uT is the simulated site's total field intensity (Montreal, WMM2010)
+headmon -q calibrate fit --method mag "$DEMO/cal-multi-pose.raw.mcap" "$DEMO/cal-mag.raw.mcap" --field-ut 54.5 --update "$DEMO/cal.json"
+# the thesis's own method (§4.1.3, against the gyro heading) on the rotation session, beside the ellipsoid
+headmon -q calibrate fit --method mag-gyro "$DEMO/cal-mag.raw.mcap" --update "$DEMO/cal.json" -o "$DEMO/cal-mag-gyro.json"
+for c in cal cal-mag-gyro; do say "$(headmon calibrate show "$DEMO/$c.json" | grep '^mag (')"; done
+for s in skate activities; do headmon -q calibrate apply "$DEMO/$s.raw.mcap" --cal "$DEMO/cal.json" -o "$DEMO/$s.imu.mcap"; done
+imu_skate="$DEMO/skate.imu.mcap"; imu_act="$DEMO/activities.imu.mcap"
+outputs+=("$DEMO/cal.json")
+headmon -q fuse "$imu_skate" -o "$DEMO/skate.fused.mcap"
+headmon -q fuse "$imu_act" -o "$DEMO/activities.fused.mcap"
+outputs+=("$DEMO/skate.fused.mcap")
+headmon -q laps "$DEMO/skate.fused.mcap" -o "$DEMO/laps.parquet" --speed-out "$DEMO/speed.mcap"
+outputs+=("$DEMO/laps.parquet" "$DEMO/speed.mcap")
+# the built-in model headmon-default (trained on other simulated subjects), checked against the truth
+headmon -q classify predict "$DEMO/activities.fused.mcap" -o "$DEMO/activities.parquet"
+say "activities vs the simulated truth: $(headmon -q classify evaluate "$DEMO/activities.fused.mcap" \
+  --labels "$DEMO/sim/activities/truth.parquet" --model headmon-default | tail -n 1)"
+outputs+=("$DEMO/activities.parquet")
+# head-motion statistics per activity (Carriot et al. 2014); the report's summary shows them
+headmon -q stats "$DEMO/activities.fused.mcap" --activities "$DEMO/activities.parquet" -o "$DEMO/stats.parquet" --spectra "$DEMO/spectra.parquet"
+outputs+=("$DEMO/stats.parquet" "$DEMO/spectra.parquet")
+headmon -q report "${outputs[@]}" "$DEMO/activities.fused.mcap" -o "$DEMO/report.html"
+say "report: $DEMO/report.html"
 say "done in $(( $(date +%s) - start )) s; outputs in $DEMO/:"
 ls -1 "$DEMO" | sed 's/^/  /'
