@@ -30,6 +30,7 @@ SUBCOMMANDS = {
     "export": "headmon.cli.export:export",
     "info": "headmon.cli.info:info",
     "live": "headmon.cli.live:live",
+    "study": "headmon.cli.study:study",
 }
 
 CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"], "max_content_width": 100}

@@ -1,0 +1,133 @@
+"""`headmon study`: a sheet of recordings through the whole chain on Snakemake, then a
+DuckDB dataset and a study report."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from headmon.cli.common import is_interactive, output_option
+
+
+@click.group()
+def study():
+    """Studies: a sheet of recordings (subject, session, source, ...) through every stage, into one
+    hive-partitioned Parquet dataset, queried with DuckDB and summarised in one report.
+
+    \b
+    Example:
+      headmon study run study.csv -o out/ --cores 2
+      headmon study query out/ "SELECT subject, label, sum(duration_s) FROM activities GROUP BY ALL"
+      headmon study report out/ -o study.html
+    """
+
+
+@study.command("run", context_settings={"ignore_unknown_options": True})
+@click.argument("sheet", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Study folder: recordings/<subject>/<session>/ (stage files), tables/ (the dataset), "
+                   "failures.csv.")
+@click.option("--cores", type=click.IntRange(1), default=1, show_default=True,
+              help="Local: steps run at once (recordings in parallel). SLURM: ignored (see --jobs).")
+@click.option("--executor", type=click.Choice(["local", "slurm"]), default="local", show_default=True,
+              help="Where steps run: this machine, or SLURM jobs (sbatch) through snakemake-executor-plugin-slurm.")
+@click.option("--jobs", type=click.IntRange(1), default=None,
+              help="SLURM: jobs queued at once. [default: 100]")
+@click.option("--profile", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
+              help="A Snakemake profile folder (config.yaml): a site's partition, account, limits.")
+@click.option("--model", default=None,
+              help="classify predict --model for every recording (a model JSON or a built-in name). "
+                   "[default: thesis-table-5.1]")
+@click.option("--fuse-args", default="", help="Extra `headmon fuse` options for every recording, e.g. '--method kalman'.")
+@click.option("--classify-args", default="", help="Extra `classify predict` options.")
+@click.option("--laps-args", default="", help="Extra `headmon laps` options, e.g. '--track long'.")
+@click.option("--calibrate-args", default="", help="Extra `calibrate apply` options.")
+@click.option("--stats-args", default="", help="Extra `headmon stats` options.")
+@click.option("--report-args", default="", help="Extra `headmon report` options.")
+@click.option("-n", "--dry-run", is_flag=True, help="Show what would run; run nothing.")
+@click.argument("snakemake_args", nargs=-1, type=click.UNPROCESSED)
+@click.pass_context
+def run(ctx, sheet, out, cores, executor, jobs, profile, model, fuse_args, classify_args, laps_args,
+        calibrate_args, stats_args, report_args, dry_run, snakemake_args):
+    """STUDY.csv -> OUT/: every recording through ingest, calibrate apply, fuse, classify / laps,
+    stats and report, on Snakemake; then OUT/tables/ and OUT/failures.csv.
+
+    The sheet is checked whole first (columns, one row per subject and session, sources that
+    exist). A failing recording does not stop the others; it is named in OUT/failures.csv with
+    its step and error, and the exit code is 1. Reruns redo only what changed (files, options,
+    the headmon version). Quiet unless stderr is a terminal. Options after `--` go to snakemake.
+
+    \b
+    Example:
+      headmon study run study.csv -o out/ --cores 2
+      headmon study run study.csv -o out/ --executor slurm --profile ~/.config/snakemake/site
+      headmon study run study.csv -o out/ --executor slurm -- --slurm-init-seconds-before-status-checks 5
+    """
+    from headmon.study.run import run_study
+    root = ctx.find_root().obj or {}
+    quiet = bool(root.get("quiet")) or not is_interactive()
+    rc, failures = run_study(sheet, out, cores=cores, executor=executor, profile=profile, jobs=jobs, model=model,
+                             step_args={"fuse": fuse_args, "classify": classify_args, "laps": laps_args,
+                                        "calibrate": calibrate_args, "stats": stats_args, "report": report_args},
+                             quiet=quiet, dry_run=dry_run, extra=snakemake_args)
+    for f in failures:
+        click.echo(f"failed: {f['recording']} at {f['step']}: {f['error']}", err=True)
+    if failures:
+        raise click.ClickException(f"{len(failures)} recording{'s' if len(failures) > 1 else ''} failed; "
+                                   f"see {out / 'failures.csv'} and the logs it names")
+    if rc != 0:
+        raise click.ClickException(f"snakemake exited with {rc} (its message is above)")
+
+
+@study.command("snakefile")
+def snakefile():
+    """Print the path of the packaged Snakefile (for snakemake -s).
+
+    \b
+    Example:
+      snakemake -s "$(headmon study snakefile)" --config sheet=study.csv out=out --cores 2 --keep-going
+    """
+    from headmon.study.run import snakefile as path
+    click.echo(str(path()))
+
+
+@study.command("query")
+@click.argument("out", type=click.Path(file_okay=False, exists=True, path_type=Path))
+@click.argument("sql")
+@click.option("-f", "--format", "fmt", type=click.Choice(["table", "csv", "parquet"]), default="table",
+              show_default=True, help="Result as an aligned table, CSV, or Parquet (needs -o).")
+@output_option("Write the result here instead of stdout.", required=False)
+def query(out, sql, fmt, output):
+    """Run DuckDB SQL over a study's dataset: views activities, laps, stats, recordings.
+
+    Every row has subject, session, condition and recording.
+
+    \b
+    Example:
+      headmon study query out/ "SELECT subject, condition, label, sum(duration_s)/3600 AS hours
+                                FROM activities GROUP BY ALL ORDER BY ALL"
+      headmon study query out/ "SELECT * FROM recordings WHERE status <> 'ok'" -f csv
+    """
+    from headmon.study.query import query as run_query
+    text = run_query(out, sql, fmt, output)
+    if text:
+        click.echo(text, nl=False)
+
+
+@study.command("report")
+@click.argument("out", type=click.Path(file_okay=False, exists=True, path_type=Path))
+@output_option("study.html to write.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the bootstrap confidence intervals.")
+@click.option("--statistic", default="sd", show_default=True,
+              help="The stats column compared between conditions (sd, rms, p95, kurtosis, ...).")
+def report(out, output, seed, statistic):
+    """OUT/ -> study.html: per subject, pre vs post (or session by session): time per activity,
+    head-motion statistics per activity with the change, effect size and bootstrap CI; skaters'
+    half-lap speeds over sessions; failed recordings and large gaps. Deterministic.
+
+    \b
+    Example:
+      headmon study report out/ -o study.html
+    """
+    from headmon.study.report import write_report
+    write_report(out, output, seed=seed, statistic=statistic)

@@ -1,0 +1,161 @@
+"""The study sheet: a CSV with one row per recording, checked whole before anything runs.
+
+Columns: ``subject``, ``session``, ``source`` (required); ``condition``, ``date``, ``kind``,
+``device_id``, ``calibration``, ``ingest_args`` (optional). Paths are relative to the sheet.
+"""
+from __future__ import annotations
+
+import csv
+import datetime
+import re
+import shlex
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from headmon.errors import ConfigError
+
+REQUIRED = ("subject", "session", "source")
+OPTIONAL = ("condition", "date", "kind", "device_id", "calibration", "ingest_args")
+KINDS = ("activities", "skating")
+# subject and session become folder names and hive partition values (subject=S/session=X):
+# keep them to characters that need no escaping in a path, a URL or a shell
+NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*\Z")
+
+
+class SheetError(ConfigError):
+    "The study sheet is malformed (a column, a row or a path in it)"
+
+
+@dataclass(frozen=True)
+class Recording:
+    """One row of the sheet. ``source`` and ``calibration`` are absolute paths."""
+    subject: str
+    session: str
+    source: Path
+    line: int
+    condition: str = ""
+    date: str = ""
+    kind: str = ""          # "" = both analyses (laps finds nothing in a session without skating)
+    device_id: str = ""
+    calibration: Path | None = None
+    ingest_args: tuple[str, ...] = field(default=())
+
+    @property
+    def id(self) -> str:
+        return f"{self.subject}/{self.session}"
+
+    @property
+    def analyses(self) -> tuple[str, ...]:
+        return {"activities": ("activities",), "skating": ("laps",)}.get(self.kind, ("activities", "laps"))
+
+    def input_files(self) -> list[str]:
+        """The files whose content the recording's ingest depends on: every file under a folder
+        (whatever the case of its name: LOG0000.HMLOG too), else the source itself."""
+        if self.source.is_dir():
+            return sorted(str(p) for p in self.source.rglob("*") if p.is_file())
+        return [str(self.source)]
+
+    def source_bytes(self) -> int:
+        return sum(Path(p).stat().st_size for p in self.input_files())
+
+
+def _resolve(base: Path, value: str) -> Path:
+    p = Path(value).expanduser()
+    return p if p.is_absolute() else (base / p)
+
+
+def read_sheet(path) -> list[Recording]:
+    """Read and check a study sheet; SheetError naming the line and what to fix on the first problem."""
+    path = Path(path)
+    if not path.is_file():
+        raise SheetError(f"{path}: no such study sheet (a CSV with columns {', '.join(REQUIRED)})")
+    base = path.resolve().parent
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            reader = csv.DictReader(f)
+            header = [h.strip() for h in (reader.fieldnames or [])]
+            missing = [c for c in REQUIRED if c not in header]
+            if missing:
+                raise SheetError(f"{path}: line 1: missing column{'s' if len(missing) > 1 else ''} "
+                                 f"{', '.join(missing)} (the sheet needs {', '.join(REQUIRED)}; "
+                                 f"optional: {', '.join(OPTIONAL)})")
+            unknown = [h for h in header if h not in REQUIRED + OPTIONAL]
+            if unknown:
+                raise SheetError(f"{path}: line 1: unknown column{'s' if len(unknown) > 1 else ''} "
+                                 f"{', '.join(map(repr, unknown))} (known: {', '.join(REQUIRED + OPTIONAL)})")
+            reader.fieldnames = header
+            rows = [(reader.line_num, row) for row in reader]
+    except UnicodeDecodeError as e:
+        raise SheetError(f"{path}: not a UTF-8 CSV ({e})") from None
+    except csv.Error as e:
+        raise SheetError(f"{path}: not a readable CSV ({e})") from None
+    seen: dict[tuple[str, str], int] = {}
+    out = []
+    for line, row in rows:
+        v = {k: (row.get(k) or "").strip() for k in REQUIRED + OPTIONAL}
+        if not any(v.values()):
+            continue  # a blank line
+        where = f"{path}: line {line}"
+        for k in REQUIRED:
+            if not v[k]:
+                raise SheetError(f"{where}: empty {k} (every row needs {', '.join(REQUIRED)})")
+        for k in ("subject", "session"):
+            if not NAME.match(v[k]):
+                raise SheetError(f"{where}: {k} {v[k]!r}: use letters, digits, '_', '.' and '-' only "
+                                 "(it becomes a folder name), starting with a letter or digit")
+        key = (v["subject"], v["session"])
+        if key in seen:
+            raise SheetError(f"{where}: subject {key[0]!r} session {key[1]!r} is already on line {seen[key]} "
+                             "(one row per recording: give the session another name)")
+        seen[key] = line
+        source = _resolve(base, v["source"])
+        if not source.exists():
+            raise SheetError(f"{where}: source {v['source']!r} does not exist ({source}); paths are relative "
+                             "to the sheet's folder")
+        cal = None
+        if v["calibration"]:
+            cal = _resolve(base, v["calibration"])
+            if not cal.is_file():
+                raise SheetError(f"{where}: calibration {v['calibration']!r} does not exist ({cal})")
+        if v["kind"] and v["kind"] not in KINDS:
+            raise SheetError(f"{where}: kind {v['kind']!r}: use {' or '.join(KINDS)}, or leave it empty "
+                             "(both analyses)")
+        if v["date"]:
+            try:
+                datetime.date.fromisoformat(v["date"])
+            except ValueError:
+                raise SheetError(f"{where}: date {v['date']!r}: write it as YYYY-MM-DD") from None
+        try:
+            args = tuple(shlex.split(v["ingest_args"]))
+        except ValueError as e:
+            raise SheetError(f"{where}: ingest_args {v['ingest_args']!r}: {e} (quote it as in a shell)") from None
+        if "-o" in args or "--output" in args:
+            raise SheetError(f"{where}: ingest_args must not name the output (-o); the study places it")
+        out.append(Recording(subject=v["subject"], session=v["session"], source=source.resolve(), line=line,
+                             condition=v["condition"], date=v["date"], kind=v["kind"], device_id=v["device_id"],
+                             calibration=cal.resolve() if cal else None, ingest_args=args))
+    if not out:
+        raise SheetError(f"{path}: no recordings (one row per recording under the header "
+                         f"{','.join(REQUIRED)})")
+    return out
+
+
+# Bytes per sample of the device's SD log (18 data bytes plus block framing) and of a text
+# export, to estimate a recording's length from its files before it is read.
+_BYTES_PER_SAMPLE_SD = 19.0
+_BYTES_PER_SAMPLE_TEXT = 80.0
+
+
+def estimated_hours(rec: Recording, rate_hz: float = 100.0) -> float:
+    """A recording's length, hours, guessed from its size (for the cluster's memory and time)."""
+    n = rec.source_bytes()
+    text = not rec.source.is_dir() and rec.source.suffix.lower() in (".csv", ".txt", ".tsv")
+    return n / (_BYTES_PER_SAMPLE_TEXT if text else _BYTES_PER_SAMPLE_SD) / rate_hz / 3600.0
+
+
+def resources(rec: Recording) -> dict:
+    """Memory (MB) and run time (minutes) asked of a scheduler for one step of ``rec``: a
+    fixed part for the interpreter and libraries, plus a part that grows with the length
+    (the stages stream, so memory grows slowly; a day's recording takes minutes per step)."""
+    h = estimated_hours(rec)
+    return {"mem_mb": int(1500 + 150 * h), "runtime": int(10 + 3 * h)}

@@ -1,0 +1,234 @@
+"""The study dataset: per-recording partitions of four long-format tables, and failures.csv.
+
+``OUT/tables/<table>/subject=S/session=X/part-0.parquet`` for ``activities`` (one row per
+window), ``laps`` (one row per half lap), ``stats`` (one row per scope and signal) and
+``recordings`` (one row per recording). Every row carries subject, session, condition and
+recording (``subject/session``). Class-dependent columns (``loglik_<class>``) are reduced to
+the winning class's value, so a query never unions columns by name.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from headmon.study.sheet import Recording
+
+TABLES = ("activities", "laps", "stats", "recordings")
+ID_COLUMNS = ("subject", "session", "condition", "recording")
+# The chain in order; a recording failed at the first step whose output is missing.
+STEPS = ("ingest", "calibrate", "fuse", "classify", "laps", "stats", "report", "tables")
+# A gap longer than this (s, total of missing samples) puts a recording on the report's list.
+LARGE_GAP_S = 1.0
+
+
+def recording_dir(out, rec: Recording) -> Path:
+    return Path(out) / "recordings" / rec.subject / rec.session
+
+
+def partition(out, table: str, rec: Recording) -> Path:
+    return Path(out) / "tables" / table / f"subject={rec.subject}" / f"session={rec.session}" / "part-0.parquet"
+
+
+def step_outputs(out, rec: Recording, have_stats: bool) -> dict[str, Path]:
+    """The file each step of ``rec``'s chain writes (only the steps the recording has)."""
+    d = recording_dir(out, rec)
+    steps = {"ingest": d / "raw.mcap"}
+    if rec.calibration:
+        steps["calibrate"] = d / "imu.mcap"
+    steps["fuse"] = d / "fused.mcap"
+    if "activities" in rec.analyses:
+        steps["classify"] = d / "activities.parquet"
+    if "laps" in rec.analyses:
+        steps["laps"] = d / "laps.parquet"
+    if have_stats:
+        steps["stats"] = d / "stats.parquet"
+    steps["report"] = d / "report.html"
+    steps["tables"] = partition(out, "recordings", rec)
+    return steps
+
+
+def _write_if_changed(table: pa.Table, path: Path):
+    """Write Parquet through a temporary file; leave the file (and its time) alone when the
+    bytes would be the same, so a rerun that changes nothing rewrites nothing."""
+    buf = io.BytesIO()
+    pq.write_table(table, buf, compression="zstd")
+    data = buf.getvalue()
+    if path.is_file() and path.read_bytes() == data:
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def _with_ids(table: pa.Table, rec: Recording) -> pa.Table:
+    n = table.num_rows
+    ids = {"subject": rec.subject, "session": rec.session, "condition": rec.condition, "recording": rec.id}
+    for i, (k, v) in enumerate(ids.items()):
+        if k in table.column_names:
+            table = table.drop_columns([k])
+        table = table.add_column(i, k, pa.array([v] * n, pa.string()))
+    return table
+
+
+# The columns each table keeps from its stage file, in order; a stage file lacking one
+# (an older version) gets nulls, so every partition of a table has the same schema.
+ACTIVITY_COLUMNS = {"window": pa.int64(), "t_start_ns": pa.int64(), "t_end_ns": pa.int64(),
+                    "duration_s": pa.float64(), "label": pa.string(), "loglik": pa.float64(),
+                    "posterior": pa.float64()}
+LAP_COLUMNS = {"half_lap": pa.int64(), "lap": pa.int64(), "bout": pa.int64(), "t_start_ns": pa.int64(),
+               "t_end_ns": pa.int64(), "duration_s": pa.float64(), "distance_m": pa.float64(),
+               "speed_mps": pa.float64(), "start_source": pa.string()}
+STATS_KEY_COLUMNS = {"scope": pa.string(), "signal": pa.string(), "unit": pa.string()}
+
+
+def _conform(table: pa.Table | None, columns: dict) -> pa.Table:
+    arrays = []
+    for name, typ in columns.items():
+        if table is not None and name in table.column_names:
+            arrays.append(table[name].cast(typ))
+        else:
+            arrays.append(pa.nulls(0 if table is None else table.num_rows, typ))
+    return pa.table(dict(zip(columns, arrays)))
+
+
+def activities_table(path: Path | None) -> pa.Table:
+    """Windows in long form: label, its log-likelihood and posterior (not one column per class)."""
+    if path is None or not path.is_file():
+        return _conform(None, ACTIVITY_COLUMNS)
+    t = pq.read_table(path)
+    labels = t["label"].to_pylist() if "label" in t.column_names else [None] * t.num_rows
+    picked = {}
+    for kind in ("loglik", "posterior"):
+        vals = np.full(t.num_rows, np.nan)
+        for cls in set(labels) - {None}:
+            col = f"{kind}_{cls}"
+            if col in t.column_names:
+                mask = np.array([lab == cls for lab in labels])
+                vals[mask] = t[col].to_numpy(zero_copy_only=False)[mask]
+        picked[kind] = pa.array(vals, pa.float64(), mask=np.isnan(vals))
+    dur = (t["t_end_ns"].to_numpy().astype(np.int64) - t["t_start_ns"].to_numpy().astype(np.int64)) / 1e9
+    t = t.append_column("duration_s", pa.array(dur)).append_column("loglik", picked["loglik"]) \
+         .append_column("posterior", picked["posterior"])
+    return _conform(t, ACTIVITY_COLUMNS)
+
+
+def laps_table(path: Path | None) -> pa.Table:
+    return _conform(pq.read_table(path) if path is not None and path.is_file() else None, LAP_COLUMNS)
+
+
+def stats_table(path: Path | None) -> pa.Table:
+    """The stats stage's table is long already (one row per scope and signal); its numeric
+    columns are kept as float64 whatever they are called."""
+    if path is None or not path.is_file():
+        return _conform(None, STATS_KEY_COLUMNS)
+    t = pq.read_table(path)
+    cols = dict(STATS_KEY_COLUMNS)
+    for f in t.schema:
+        if f.name not in cols and (pa.types.is_floating(f.type) or pa.types.is_integer(f.type)):
+            cols[f.name] = pa.float64()
+    return _conform(t, cols)
+
+
+RECORDING_COLUMNS = {"date": pa.string(), "kind": pa.string(), "source": pa.string(), "device_id": pa.string(),
+                     "firmware": pa.string(), "calibration": pa.string(), "start_ns": pa.int64(),
+                     "duration_s": pa.float64(), "n_samples": pa.int64(), "rate_hz": pa.float64(),
+                     "gap_count": pa.int64(), "missing_samples": pa.int64(), "missing_s": pa.float64(),
+                     "status": pa.string(), "failed_step": pa.string(), "error": pa.string(),
+                     "headmon_version": pa.string()}
+
+
+def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="", error="") -> pa.Table:
+    """One row: the device, length and gaps (from ingest's /imu) and how the chain went."""
+    from headmon import __version__
+    row = {"date": rec.date, "kind": rec.kind, "source": str(rec.source), "device_id": rec.device_id,
+           "calibration": str(rec.calibration) if rec.calibration else "", "status": status,
+           "failed_step": failed_step, "error": error, "headmon_version": __version__}
+    if raw is not None and raw.is_file():
+        from headmon.inspect import summarize
+        s = summarize(raw)
+        imu = s["topics"].get("/imu", {})
+        dev = s.get("metadata", {}).get("device", {})
+        rate = dev.get("sample_rate_hz") or imu.get("rate_hz")
+        gaps = imu.get("gaps", {})
+        row.update({"device_id": rec.device_id or str(dev.get("device_id", "") or ""),
+                    "firmware": str(dev.get("firmware_version", "") or ""), "start_ns": imu.get("start_ns"),
+                    "duration_s": imu.get("duration_s"), "n_samples": imu.get("messages"),
+                    "rate_hz": float(rate) if rate else None, "gap_count": gaps.get("count"),
+                    "missing_samples": gaps.get("missing_samples"),
+                    "missing_s": gaps.get("missing_samples", 0) / float(rate) if rate else None})
+    return _conform(pa.Table.from_pylist([row]), RECORDING_COLUMNS)
+
+
+def write_recording_tables(rec: Recording, out):
+    """All four partitions of one recording whose chain succeeded (the ``tables`` step)."""
+    d = recording_dir(out, rec)
+    built = {"activities": activities_table(d / "activities.parquet"),
+             "laps": laps_table(d / "laps.parquet"),
+             "stats": stats_table(d / "stats.parquet"),
+             "recordings": recording_row(rec, d / "raw.mcap")}
+    # the recordings partition last: it is the step's declared output, so its presence means all four
+    for name in TABLES:
+        _write_if_changed(_with_ids(built[name], rec), partition(out, name, rec))
+
+
+def _one_line_error(log: Path) -> str:
+    """The error a step's log ends with: its last 'Error: ...' line, else its last line."""
+    if not log.is_file():
+        return "did not run (an earlier step or the scheduler failed; see the run's output)"
+    lines = [ln.strip() for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
+    errors = [ln for ln in lines if ln.startswith("Error:")]
+    line = (errors or lines or ["failed with no message"])[-1]
+    line = line[len("Error:"):].strip() if line.startswith("Error:") else line
+    return line[:300]
+
+
+def collect(recordings: list[Recording], out, have_stats: bool) -> list[dict]:
+    """After a run: the failed recordings (first step whose output is missing, with its log's
+    error line) into OUT/failures.csv, and their ``recordings`` rows with status ``failed``.
+    Returns the failures. Files are rewritten only when their content changes."""
+    out = Path(out)
+    failures = []
+    for rec in recordings:
+        steps = step_outputs(out, rec, have_stats)
+        missing = [s for s, p in steps.items() if not p.is_file()]
+        if not missing:
+            continue
+        step = missing[0]
+        log = recording_dir(out, rec) / "log" / f"{step}.log"
+        failures.append({"subject": rec.subject, "session": rec.session, "recording": rec.id, "step": step,
+                         "error": _one_line_error(log), "log": str(log.relative_to(out)) if log.is_file() else ""})
+        raw = steps["ingest"]
+        _write_if_changed(_with_ids(recording_row(rec, raw if raw.is_file() else None, "failed", step,
+                                                  failures[-1]["error"]), rec), partition(out, "recordings", rec))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, ["subject", "session", "recording", "step", "error", "log"], lineterminator="\n")
+    w.writeheader()
+    w.writerows(failures)
+    target = out / "failures.csv"
+    if not (target.is_file() and target.read_text() == buf.getvalue()):
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = target.with_name(f".failures.csv.{os.getpid()}.tmp")
+        tmp.write_text(buf.getvalue())
+        os.replace(tmp, target)
+    return failures
+
+
+def main(argv=None):
+    """``python -m headmon.study.tables SHEET OUT SUBJECT SESSION``: the Snakefile's tables step."""
+    import sys
+    from headmon.study.sheet import read_sheet
+    args = sys.argv[1:] if argv is None else argv
+    sheet, out, subject, session = args
+    rec = next(r for r in read_sheet(sheet) if (r.subject, r.session) == (subject, session))
+    write_recording_tables(rec, out)
+
+
+if __name__ == "__main__":
+    main()
