@@ -79,9 +79,13 @@ def _with_ids(table: pa.Table, rec: Recording) -> pa.Table:
 
 # The columns each table keeps from its stage file, in order; a stage file lacking one
 # (an older version) gets nulls, so every partition of a table has the same schema.
+# (window features whose names do not depend on the model, for per-window comparisons:
+# cadence 1/min, acc_rms_* m/s^2 world frame, gyro_rms_h rad/s, turn_rate_dps deg/s, jerk_rms m/s^3)
 ACTIVITY_COLUMNS = {"window": pa.int64(), "t_start_ns": pa.int64(), "t_end_ns": pa.int64(),
                     "duration_s": pa.float64(), "label": pa.string(), "loglik": pa.float64(),
-                    "posterior": pa.float64()}
+                    "posterior": pa.float64(), "cadence_spm": pa.float64(), "acc_rms_u": pa.float64(),
+                    "acc_rms_h": pa.float64(), "gyro_rms_h": pa.float64(), "turn_rate_dps": pa.float64(),
+                    "jerk_rms": pa.float64()}
 LAP_COLUMNS = {"half_lap": pa.int64(), "lap": pa.int64(), "bout": pa.int64(), "t_start_ns": pa.int64(),
                "t_end_ns": pa.int64(), "duration_s": pa.float64(), "distance_m": pa.float64(),
                "speed_mps": pa.float64(), "start_source": pa.string()}
