@@ -33,6 +33,9 @@ def study():
               help="Where steps run: this machine, or SLURM jobs (sbatch) through snakemake-executor-plugin-slurm.")
 @click.option("--jobs", type=click.IntRange(1), default=None,
               help="SLURM: jobs queued at once. [default: 100]")
+@click.option("--job-per", type=click.Choice(["step", "recording"]), default="step", show_default=True,
+              help="SLURM: a job per step of each recording, or one job per recording running its steps in order "
+                   "(fewer, longer jobs: for sites that limit job counts, and less scheduling delay).")
 @click.option("--profile", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
               help="A Snakemake profile folder (config.yaml): a site's partition, account, limits.")
 @click.option("--model", default=None,
@@ -47,7 +50,7 @@ def study():
 @click.option("-n", "--dry-run", is_flag=True, help="Show what would run; run nothing.")
 @click.argument("snakemake_args", nargs=-1, type=click.UNPROCESSED)
 @click.pass_context
-def run(ctx, sheet, out, cores, executor, jobs, profile, model, fuse_args, classify_args, laps_args,
+def run(ctx, sheet, out, cores, executor, jobs, job_per, profile, model, fuse_args, classify_args, laps_args,
         calibrate_args, stats_args, report_args, dry_run, snakemake_args):
     """STUDY.csv -> OUT/: every recording through ingest, calibrate apply, fuse, classify / laps,
     stats and report, on Snakemake; then OUT/tables/ and OUT/failures.csv.
@@ -69,7 +72,7 @@ def run(ctx, sheet, out, cores, executor, jobs, profile, model, fuse_args, class
     rc, failures = run_study(sheet, out, cores=cores, executor=executor, profile=profile, jobs=jobs, model=model,
                              step_args={"fuse": fuse_args, "classify": classify_args, "laps": laps_args,
                                         "calibrate": calibrate_args, "stats": stats_args, "report": report_args},
-                             quiet=quiet, dry_run=dry_run, extra=snakemake_args)
+                             quiet=quiet, dry_run=dry_run, extra=snakemake_args, job_per=job_per)
     for f in failures:
         click.echo(f"failed: {f['recording']} at {f['step']}: {f['error']}", err=True)
     if failures:

@@ -15,6 +15,7 @@ from headmon.study import tables
 from headmon.study.sheet import read_sheet
 
 EXECUTORS = ("local", "slurm")
+RULES = ("ingest", "calibrate", "fuse", "classify", "laps", "stats", "report", "tables")
 
 
 def snakefile() -> Path:
@@ -33,7 +34,7 @@ def config_args(sheet, out, model=None, step_args=None) -> list[str]:
 
 
 def snakemake_command(sheet, out, cores=1, executor="local", profile=None, jobs=None, model=None,
-                      step_args=None, quiet=True, dry_run=False, extra=()) -> list[str]:
+                      step_args=None, quiet=True, dry_run=False, extra=(), job_per="step") -> list[str]:
     """The snakemake command line of a study run (``extra``: more snakemake options, verbatim)."""
     if executor not in EXECUTORS:
         raise ConfigError(f"--executor {executor!r}: use {' or '.join(EXECUTORS)} (or a --profile naming another)")
@@ -47,6 +48,10 @@ def snakemake_command(sheet, out, cores=1, executor="local", profile=None, jobs=
                               "snakemake-executor-plugin-slurm")
         # on a cluster --cores is per job; --jobs is how many are queued at once
         cmd += ["--executor", "slurm", "--jobs", str(jobs or 100)]
+        if job_per == "recording":
+            # one group for every rule: Snakemake submits each connected part of the graph (one
+            # recording's chain) as one job, its steps run in order inside it
+            cmd += ["--groups", *(f"{r}=recording" for r in RULES)]
     else:
         cmd += ["--cores", str(cores)]
     if profile:
@@ -59,7 +64,7 @@ def snakemake_command(sheet, out, cores=1, executor="local", profile=None, jobs=
 
 
 def run_study(sheet, out, cores=1, executor="local", profile=None, jobs=None, model=None, step_args=None,
-              quiet=True, dry_run=False, extra=()) -> tuple[int, list[dict]]:
+              quiet=True, dry_run=False, extra=(), job_per="step") -> tuple[int, list[dict]]:
     """Check the sheet, run the workflow, collect failures. Returns (snakemake's exit code,
     the failed recordings as in OUT/failures.csv)."""
     recordings = read_sheet(sheet)  # refused here, before anything runs
@@ -67,7 +72,10 @@ def run_study(sheet, out, cores=1, executor="local", profile=None, jobs=None, mo
     if out.exists() and not out.is_dir():
         raise ConfigError(f"{out}: exists and is not a folder; give -o a folder for the study's outputs")
     out.mkdir(parents=True, exist_ok=True)
-    cmd = snakemake_command(sheet, out, cores, executor, profile, jobs, model, step_args, quiet, dry_run, extra)
+    if job_per not in ("step", "recording"):
+        raise ConfigError(f"--job-per {job_per!r}: use step or recording")
+    cmd = snakemake_command(sheet, out, cores, executor, profile, jobs, model, step_args, quiet, dry_run, extra,
+                            job_per)
     rc = subprocess.run(cmd).returncode
     if dry_run:
         return rc, []

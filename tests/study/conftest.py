@@ -1,0 +1,70 @@
+"""A small study: two simulated activity sessions of one subject (SD logs, and a CSV export),
+a skater's session and a damaged recording (random bytes where the SD logs should be)."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+HEADMON = Path(sys.executable).with_name("headmon")
+
+
+def headmon(*args, **kw):
+    r = subprocess.run([str(HEADMON), *map(str, args)], capture_output=True, text=True, **kw)
+    return r
+
+
+@pytest.fixture(scope="session")
+def sources(tmp_path_factory):
+    """Simulated sources, made once per test session (copied into each test's folder)."""
+    root = tmp_path_factory.mktemp("study-sources")
+    for args in (("activities", "-o", root / "a1", "--seed", 1, "--duration", 30, "--subjects", 1),
+                 ("activities", "-o", root / "a2", "--seed", 2, "--duration", 30, "--subjects", 1, "--csv"),
+                 ("skate", "-o", root / "sk", "--seed", 3, "--laps", 1)):
+        r = headmon("-q", "simulate", *args)
+        assert r.returncode == 0, r.stderr
+    (root / "bad").mkdir()
+    (root / "bad" / "log0000.hmlog").write_bytes(os.urandom(3000))
+    return root
+
+
+SHEET = """subject,session,source,condition,date,kind
+P01,s1,src/a1/sd,pre,2026-01-05,activities
+P01,s2,src/a2/session.csv,post,2026-02-05,activities
+K01,s1,src/sk/sd,,2026-01-07,skating
+P09,s1,src/bad,pre,2026-01-08,
+"""
+
+
+@pytest.fixture
+def study(tmp_path, sources):
+    """tmp_path/study.csv over a copy of the sources; returns the sheet's path."""
+    shutil.copytree(sources, tmp_path / "src")
+    sheet = tmp_path / "study.csv"
+    sheet.write_text(SHEET)
+    return sheet
+
+
+@pytest.fixture
+def hm():
+    """Run the installed headmon (a child process, as cron would: no terminal)."""
+    return headmon
+
+
+@pytest.fixture
+def files_of():
+    return _files_of
+
+
+def _files_of(out: Path) -> dict[str, tuple[int, bytes]]:
+    """Every output file of a study (not Snakemake's own state, not step logs): mtime, bytes."""
+    got = {}
+    for p in sorted(out.rglob("*")):
+        rel = p.relative_to(out)
+        if p.is_file() and rel.parts[0] != ".snakemake" and "log" not in rel.parts[:-1]:
+            got[str(rel)] = (p.stat().st_mtime_ns, p.read_bytes())
+    return got

@@ -1,0 +1,53 @@
+"""The study sheet is checked whole before anything runs, each refusal naming the line."""
+from __future__ import annotations
+
+import pytest
+
+from headmon.study.sheet import SheetError, read_sheet, resources
+
+
+def write(tmp_path, text, make=("rec1", "rec2")):
+    for name in make:
+        (tmp_path / name).mkdir(exist_ok=True)
+        (tmp_path / name / "LOG0000.HMLOG").write_bytes(b"x" * 1000)
+    p = tmp_path / "study.csv"
+    p.write_text(text)
+    return p
+
+
+def test_good_sheet_resolves_paths_relative_to_it(tmp_path):
+    p = write(tmp_path, "subject,session,source,condition,ingest_args\nP1,pre,rec1,pre,\nP1,post,rec2,post,"
+                        "\"--columns 'a b'\"\n")
+    recs = read_sheet(p)
+    assert [r.id for r in recs] == ["P1/pre", "P1/post"]
+    assert recs[0].source == (tmp_path / "rec1").resolve()
+    assert recs[1].ingest_args == ("--columns", "a b")
+    # an upper-case log name is an input of ingest like any other file of the folder
+    assert recs[0].input_files() == [str((tmp_path / "rec1" / "LOG0000.HMLOG").resolve())]
+    assert recs[0].analyses == ("activities", "laps")
+    assert resources(recs[0])["mem_mb"] >= 1000
+
+
+@pytest.mark.parametrize("text, expect", [
+    ("subject,source\nP1,rec1\n", "line 1: missing column session"),
+    ("subject,session,source,colour\nP1,a,rec1,red\n", "unknown column 'colour'"),
+    ("subject,session,source\nP1,a,rec1\nP1,a,rec2\n", "line 3: subject 'P1' session 'a' is already on line 2"),
+    ("subject,session,source\nP1,a,rec1\nP2,a,nowhere\n", "line 3: source 'nowhere' does not exist"),
+    ("subject,session,source,kind\nP1,a,rec1,running\n", "line 2: kind 'running'"),
+    ("subject,session,source\nP 1,a,rec1\n", "line 2: subject 'P 1'"),
+    ("subject,session,source,date\nP1,a,rec1,5/1/2026\n", "line 2: date '5/1/2026'"),
+    ("subject,session,source,calibration\nP1,a,rec1,cal.json\n", "line 2: calibration 'cal.json' does not exist"),
+    ("subject,session,source\nP1,,rec1\n", "line 2: empty session"),
+    ("subject,session,source\n", "no recordings"),
+])
+def test_bad_sheets_are_refused_naming_the_row(tmp_path, text, expect):
+    with pytest.raises(SheetError, match=expect.replace("(", r"\(")):
+        read_sheet(write(tmp_path, text))
+
+
+def test_cli_refuses_before_anything_runs(tmp_path, run_main):
+    p = write(tmp_path, "subject,session,source\nP1,a,rec1\nP1,a,rec2\n")
+    code, out, err = run_main("study", "run", p, "-o", tmp_path / "out")
+    assert code == 1
+    assert "line 3" in err and "already on line 2" in err
+    assert not (tmp_path / "out").exists()
