@@ -134,3 +134,26 @@ def report(out, output, seed, statistic):
     """
     from headmon.study.report import write_report
     write_report(out, output, seed=seed, statistic=statistic)
+
+
+@study.command("tables", hidden=True)
+@click.option("--stage-dir", type=click.Path(file_okay=False, exists=True, path_type=Path), required=True,
+              help="The recording's stage files (raw.mcap, activities.parquet, laps.parquet, stats.parquet).")
+@click.option("--tables", "tables_dir", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="The dataset's root (OUT/tables).")
+@click.option("--subject", required=True)
+@click.option("--session", required=True)
+@click.option("--source", required=True)
+@click.option("--condition", default="")
+@click.option("--date", default="")
+@click.option("--kind", default="")
+@click.option("--device-id", default="")
+@click.option("--calibration", default="")
+def tables(stage_dir, tables_dir, subject, session, source, condition, date, kind, device_id, calibration):
+    """One recording's partitions of the study dataset (the last step of the study's chain and
+    of recordings.mk)."""
+    from headmon.study.sheet import Recording
+    from headmon.study.tables import write_recording_tables
+    rec = Recording(subject=subject, session=session, source=Path(source), line=0, condition=condition, date=date,
+                    kind=kind, device_id=device_id, calibration=Path(calibration) if calibration else None)
+    write_recording_tables(rec, stage_dir, tables_dir)

@@ -31,8 +31,10 @@ def recording_dir(out, rec: Recording) -> Path:
     return Path(out) / "recordings" / rec.subject / rec.session
 
 
-def partition(out, table: str, rec: Recording) -> Path:
-    return Path(out) / "tables" / table / f"subject={rec.subject}" / f"session={rec.session}" / "part-0.parquet"
+def partition(out, table: str, rec: Recording, tables_dir=None) -> Path:
+    """A recording's partition of ``table``, under OUT/tables/ (or ``tables_dir``)."""
+    root = Path(tables_dir) if tables_dir is not None else Path(out) / "tables"
+    return root / table / f"subject={rec.subject}" / f"session={rec.session}" / "part-0.parquet"
 
 
 def step_outputs(out, rec: Recording, have_stats: bool) -> dict[str, Path]:
@@ -170,16 +172,17 @@ def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="",
     return _conform(pa.Table.from_pylist([row]), RECORDING_COLUMNS)
 
 
-def write_recording_tables(rec: Recording, out):
-    """All four partitions of one recording whose chain succeeded (the ``tables`` step)."""
-    d = recording_dir(out, rec)
+def write_recording_tables(rec: Recording, stage_dir, tables_dir):
+    """All four partitions of one recording whose chain succeeded (the ``tables`` step), from
+    its stage files in ``stage_dir``, under ``tables_dir``."""
+    d = Path(stage_dir)
     built = {"activities": activities_table(d / "activities.parquet"),
              "laps": laps_table(d / "laps.parquet"),
              "stats": stats_table(d / "stats.parquet"),
              "recordings": recording_row(rec, d / "raw.mcap")}
     # the recordings partition last: it is the step's declared output, so its presence means all four
     for name in TABLES:
-        _write_if_changed(_with_ids(built[name], rec), partition(out, name, rec))
+        _write_if_changed(_with_ids(built[name], rec), partition(None, name, rec, tables_dir))
 
 
 def _one_line_error(log: Path) -> str:
@@ -222,17 +225,3 @@ def collect(recordings: list[Recording], out, have_stats: bool) -> list[dict]:
         tmp.write_text(buf.getvalue())
         os.replace(tmp, target)
     return failures
-
-
-def main(argv=None):
-    """``python -m headmon.study.tables SHEET OUT SUBJECT SESSION``: the Snakefile's tables step."""
-    import sys
-    from headmon.study.sheet import read_sheet
-    args = sys.argv[1:] if argv is None else argv
-    sheet, out, subject, session = args
-    rec = next(r for r in read_sheet(sheet) if (r.subject, r.session) == (subject, session))
-    write_recording_tables(rec, out)
-
-
-if __name__ == "__main__":
-    main()
