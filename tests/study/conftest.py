@@ -61,10 +61,10 @@ def files_of():
 
 
 def _files_of(out: Path) -> dict[str, tuple[int, bytes]]:
-    """Every output file of a study (not Snakemake's own state, not step logs): mtime, bytes."""
+    """Every output file of a study (not Snakemake's own state, step logs or step timings): mtime, bytes."""
     got = {}
     for p in sorted(out.rglob("*")):
         rel = p.relative_to(out)
-        if p.is_file() and rel.parts[0] != ".snakemake" and "log" not in rel.parts[:-1]:
+        if p.is_file() and rel.parts[0] != ".snakemake" and not {"log", "benchmarks"} & set(rel.parts[:-1]):
             got[str(rel)] = (p.stat().st_mtime_ns, p.read_bytes())
     return got
