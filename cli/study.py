@@ -141,17 +141,22 @@ def report(out, output, seed, statistic):
               help="The recording's stage files (raw.mcap, activities.parquet, laps.parquet, stats.parquet).")
 @click.option("--tables", "tables_dir", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="The dataset's root (OUT/tables).")
-@click.option("--subject", required=True)
-@click.option("--session", required=True)
-@click.option("--source", required=True)
-@click.option("--condition", default="")
-@click.option("--date", default="")
-@click.option("--kind", default="")
-@click.option("--device-id", default="")
-@click.option("--calibration", default="")
+@click.option("--subject", required=True, help="The recording's subject (a column and a partition).")
+@click.option("--session", required=True, help="The recording's session (a column and a partition).")
+@click.option("--source", required=True, help="The recording's source, as the study sheet names it.")
+@click.option("--condition", default="", help="Condition column (e.g. pre/post).")
+@click.option("--date", default="", help="Date column, YYYY-MM-DD.")
+@click.option("--kind", default="", help="activities, skating or empty (both).")
+@click.option("--device-id", default="", help="Device id (else the one ingest found).")
+@click.option("--calibration", default="", help="The calibration file applied, if any.")
 def tables(stage_dir, tables_dir, subject, session, source, condition, date, kind, device_id, calibration):
     """One recording's partitions of the study dataset (the last step of the study's chain and
-    of recordings.mk)."""
+    of recordings.mk).
+
+    \b
+    Example:
+      headmon study tables --stage-dir out/recordings/P01/pre --tables out/tables --subject P01 --session pre --source rec/sd
+    """
     from headmon.study.sheet import Recording
     from headmon.study.tables import write_recording_tables
     rec = Recording(subject=subject, session=session, source=Path(source), line=0, condition=condition, date=date,

@@ -6,6 +6,7 @@ it the test is skipped, saying why.
 """
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -15,16 +16,23 @@ import pytest
 pytestmark = pytest.mark.slow
 
 
+def skip(reason):
+    # .ci/run sets HEADMON_REQUIRE_SLURM once its cluster is up: then a missing piece is a failure
+    if os.environ.get("HEADMON_REQUIRE_SLURM") == "1":
+        pytest.fail(f"HEADMON_REQUIRE_SLURM=1 but {reason}")
+    pytest.skip(reason)
+
+
 def cluster_or_skip():
     for tool in ("sbatch", "sacct", "sinfo"):
         if shutil.which(tool) is None:
-            pytest.skip(f"{tool} not installed (bring a cluster up with .ci/slurm-up.sh)")
+            skip(f"{tool} not installed (bring a cluster up with .ci/slurm-up.sh)")
     r = subprocess.run(["sinfo", "-h", "-o", "%T"], capture_output=True, text=True)
     if r.returncode != 0 or not re.search(r"idle|mixed|allocated", r.stdout):
-        pytest.skip(f"no SLURM node answers (sinfo: {(r.stderr or r.stdout).strip()[:200]}); run .ci/slurm-up.sh")
+        skip(f"no SLURM node answers (sinfo: {(r.stderr or r.stdout).strip()[:200]}); run .ci/slurm-up.sh")
     r = subprocess.run(["sacct", "-n", "-X", "-S", "now-1minutes", "-o", "jobid"], capture_output=True, text=True)
     if r.returncode != 0:
-        pytest.skip(f"sacct does not answer ({r.stderr.strip()[:200]}): accounting (slurmdbd) is not up")
+        skip(f"sacct does not answer ({r.stderr.strip()[:200]}): accounting (slurmdbd) is not up")
 
 
 def test_study_through_slurm_equals_local(study, tmp_path, hm, files_of):
