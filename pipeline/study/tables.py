@@ -92,6 +92,10 @@ LAP_COLUMNS = {"half_lap": pa.int64(), "lap": pa.int64(), "bout": pa.int64(), "t
                "t_end_ns": pa.int64(), "duration_s": pa.float64(), "distance_m": pa.float64(),
                "speed_mps": pa.float64(), "start_source": pa.string()}
 STATS_KEY_COLUMNS = {"scope": pa.string(), "signal": pa.string(), "unit": pa.string()}
+# the stats stage's contract columns (DESIGN.md), present even in a partition without statistics
+STATS_COLUMNS = {**STATS_KEY_COLUMNS, **{c: pa.float64() for c in (
+    "n_samples", "duration_s", "mean", "sd", "rms", "p05", "p50", "p95", "skewness", "kurtosis",
+    "psd_low_slope", "psd_high_slope", "psd_transition_hz")}}
 
 
 def _conform(table: pa.Table | None, columns: dict) -> pa.Table:
@@ -133,9 +137,9 @@ def stats_table(path: Path | None) -> pa.Table:
     """The stats stage's table is long already (one row per scope and signal); its numeric
     columns are kept as float64 whatever they are called."""
     if path is None or not path.is_file():
-        return _conform(None, STATS_KEY_COLUMNS)
+        return _conform(None, STATS_COLUMNS)
     t = pq.read_table(path)
-    cols = dict(STATS_KEY_COLUMNS)
+    cols = dict(STATS_COLUMNS)
     for f in t.schema:
         if f.name not in cols and (pa.types.is_floating(f.type) or pa.types.is_integer(f.type)):
             cols[f.name] = pa.float64()
