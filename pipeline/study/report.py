@@ -43,6 +43,17 @@ def _signed(v, digits=3):
     return s if s == "n/a" or s.startswith("-") or float(v) == 0 else "+" + s
 
 
+def _percent(b, a):
+    if not a or not np.isfinite(a) or not np.isfinite(b):
+        return "n/a"
+    p = 100 * (b - a) / abs(a)
+    return f"{p:+.0f} %" if abs(p) >= 10 else f"{p:+.1f} %"
+
+
+def _interval(lo, hi):
+    return "n/a" if not (np.isfinite(lo) and np.isfinite(hi)) else f"{_fmt(lo)} to {_fmt(hi)}"
+
+
 def bootstrap_diff(a, b, rng, n=BOOTSTRAP, level=0.95):
     """Percentile bootstrap CI of mean(b) - mean(a), resampling each group with replacement
     (in blocks of resamples, so memory stays flat in the number of windows)."""
@@ -189,7 +200,7 @@ def build_document(data: dict, seed=0, title="headmon study report"):
                     continue
                 lo, hi = bootstrap_diff(a, b, rng)
                 rows.append([s, lab, f"{name}, {unit}", _fmt(a.mean()), _fmt(b.mean()), _signed(b.mean() - a.mean()),
-                             _fmt(cohens_d(a, b), 2), f"{_fmt(lo)} to {_fmt(hi)}", f"{len(a)} / {len(b)}"])
+                             _fmt(cohens_d(a, b), 2), _interval(lo, hi), f"{len(a)} / {len(b)}"])
     blocks.append(Table("summary-stats", "Head motion per activity: first vs last phase",
                         ["subject", "activity", "measure", "first", "last", "change", "Cohen's d", "95% CI of change",
                          "windows"], rows,
@@ -214,7 +225,7 @@ def build_document(data: dict, seed=0, title="headmon study report"):
             a, b = float(np.mean(va)), float(np.mean(vb))
             paired.setdefault((sc, sg, unit), []).append(b - a)
             rows.append([s, sc, f"{sg}, {unit}" if unit else sg, _fmt(a), _fmt(b), _signed(b - a),
-                         _signed(100 * (b - a) / a, 2) + " %" if a else "n/a"])
+                         _percent(b, a)])
     if data["stats"]:
         blocks.append(Table("summary-headstats", f"Head-motion statistics ({stat}) per activity and signal",
                             ["subject", "activity", "signal", "first", "last", "change", "change, %"], rows,
@@ -225,7 +236,7 @@ def build_document(data: dict, seed=0, title="headmon study report"):
             dz = float(d.mean() / d.std(ddof=1)) if len(d) > 1 and d.std(ddof=1) > 0 else np.nan
             lo, hi = bootstrap_mean(d, rng)
             crow.append([sc, f"{sg}, {unit}" if unit else sg, str(len(d)), _signed(d.mean()), _fmt(dz, 2),
-                         f"{_fmt(lo)} to {_fmt(hi)}"])
+                         _interval(lo, hi)])
         blocks.append(Table("summary-cohort", f"Over subjects: paired change of {stat}",
                             ["activity", "signal", "subjects", "mean change", "d_z", "95% CI of mean change"], crow,
                             caption=f"d_z: mean / SD of the subjects' changes; percentile bootstrap over subjects "
