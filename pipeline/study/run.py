@@ -56,7 +56,7 @@ def snakemake_command(sheet, out, cores=1, executor="local", profile=None, jobs=
         cmd += ["--cores", str(cores)]
     if profile:
         cmd += ["--profile", str(profile)]
-    if quiet:
+    if quiet and not dry_run:  # a dry run is asked for its list of jobs
         cmd += ["--quiet", "all"]
     if dry_run:
         cmd += ["--dry-run"]
