@@ -27,8 +27,11 @@ if has calibrate && has ingest; then
   headmon -q calibrate fit --method six-pose "$DEMO/cal-six-pose.raw.mcap" -o "$DEMO/cal.json"
   headmon -q calibrate fit --method turntable "$DEMO/cal-turntable.raw.mcap" --reference "$DEMO/sim/calibration/turntable/truth.parquet" --update "$DEMO/cal.json"
   # magnetometer: the multi-pose session spans 3-D field directions, the rotation session adds the
-  # thesis heading check; 56.4 uT is the simulated site's total field intensity (a geomagnetic model gives it)
-  headmon -q calibrate fit --method mag "$DEMO/cal-multi-pose.raw.mcap" "$DEMO/cal-mag.raw.mcap" --field-ut 56.4 --update "$DEMO/cal.json"
+  # thesis heading check; 54.5 uT is the simulated site's total field intensity (Montreal, WMM2010)
+  headmon -q calibrate fit --method mag "$DEMO/cal-multi-pose.raw.mcap" "$DEMO/cal-mag.raw.mcap" --field-ut 54.5 --update "$DEMO/cal.json"
+  # the thesis's own method (§4.1.3, against the gyro heading) on the rotation session, beside the ellipsoid
+  headmon -q calibrate fit --method mag-gyro "$DEMO/cal-mag.raw.mcap" --update "$DEMO/cal.json" -o "$DEMO/cal-mag-gyro.json"
+  for c in cal cal-mag-gyro; do say "$(headmon calibrate show "$DEMO/$c.json" | grep '^mag (')"; done
   for s in skate activities; do headmon -q calibrate apply "$DEMO/$s.raw.mcap" --cal "$DEMO/cal.json" -o "$DEMO/$s.imu.mcap"; done
   imu_skate="$DEMO/skate.imu.mcap"; imu_act="$DEMO/activities.imu.mcap"
   outputs+=("$DEMO/cal.json")
@@ -43,13 +46,11 @@ if has laps && [ -f "$DEMO/skate.fused.mcap" ]; then
   outputs+=("$DEMO/laps.parquet" "$DEMO/speed.mcap")
 fi
 if has classify && [ -f "$DEMO/activities.fused.mcap" ]; then
-  # train on other simulated subjects (another seed), through the same device -> fuse path
-  headmon -q simulate activities -o "$DEMO/sim/train" --seed $((SEED + 100))
-  headmon -q ingest "$DEMO/sim/train/sd" -o "$DEMO/sim/train/raw.mcap"
-  headmon -q fuse "$DEMO/sim/train/raw.mcap" -o "$DEMO/sim/train/fused.mcap"
-  headmon -q classify train "$DEMO/sim/train/" -o "$DEMO/model.json"
-  headmon -q classify predict "$DEMO/activities.fused.mcap" --model "$DEMO/model.json" -o "$DEMO/activities.parquet"
-  outputs+=("$DEMO/model.json" "$DEMO/activities.parquet")
+  # the built-in model headmon-default (trained on other simulated subjects), checked against the truth
+  headmon -q classify predict "$DEMO/activities.fused.mcap" -o "$DEMO/activities.parquet"
+  say "activities vs the simulated truth: $(headmon -q classify evaluate "$DEMO/activities.fused.mcap" \
+    --labels "$DEMO/sim/activities/truth.parquet" --model headmon-default | tail -n 1)"
+  outputs+=("$DEMO/activities.parquet")
 fi
 if has stats && [ -f "$DEMO/activities.parquet" ]; then
   # head-motion statistics per activity; not in "${outputs[@]}" until the report reads them

@@ -15,6 +15,9 @@
 #
 # A folder name may hold spaces: its outputs go to $(OUT)/NAME with each space as '_'.
 #
+# MODEL: the activity model, a JSON file from `headmon classify train` or a built-in name
+# (default headmon-default: six activities and still, trained on simulated subjects).
+#
 #   $(OUT)/NAME/raw.mcap            headmon ingest       $(REC)/NAME/sd/
 #   $(OUT)/NAME/imu.mcap            headmon calibrate apply   (only with a calibration)
 #   $(OUT)/NAME/fused.mcap          headmon fuse
@@ -51,7 +54,7 @@ REC      ?= rec
 OUT      ?= out
 HEADMON  ?= headmon
 CAL      ?=
-MODEL    ?= thesis-table-5.1
+MODEL    ?= headmon-default
 ANALYSES ?= laps activities
 INGEST_ARGS   ?=
 CALIB_ARGS    ?=

@@ -29,8 +29,9 @@ use protocol::{Descriptor, RawSample, StreamDecoder};
 
 /// Samples per SAMPLES / ORIENTATION packet: 10 Hz transmission of 100 Hz data (thesis §4.4).
 pub const SAMPLES_PER_PACKET: usize = 10;
-/// The sampling period, µs (100 Hz). The thesis set its task period to 9 ms with a software
-/// timer; here a hardware timer (SysTick / TIM) paces exactly 10 ms.
+/// The sampling period, µs (100 Hz). The thesis set its data-process task period to 9 ms
+/// (§4.4.1, how it was timed is not said); here a hardware timer (SysTick / TIM) paces
+/// exactly 10 ms.
 pub const SAMPLE_PERIOD_US: u32 = 10_000;
 /// Receive time-out (Figure 4.13: "until the reception is complete or the allocated time runs
 /// out"), in sample periods: 50 ms, longer than a whole 248-byte frame at 115200 baud (22 ms).
@@ -90,6 +91,8 @@ pub struct Config {
     pub descriptor: Descriptor,
     pub calibration: dsp::Calibration,
     pub noise: dsp::KfNoise,
+    /// Roll/pitch form of the orientation filter (schemas/kalman.md).
+    pub tilt: dsp::Tilt,
     /// The platform has a card: START_RECORD answers ERROR 3 (SD failure) otherwise.
     pub has_storage: bool,
     /// Start a new file after this many blocks (0: one file per session). 13 333 blocks ≈ 1 h.
@@ -106,6 +109,7 @@ impl Config {
             descriptor,
             calibration: dsp::Calibration::nominal(&descriptor),
             noise: dsp::KfNoise::DEFAULT,
+            tilt: dsp::Tilt::Euler,
             has_storage: true,
             blocks_per_file: 13_333,
             session_seed: 0x4D48_0001,
@@ -196,7 +200,7 @@ impl<const TXQ: usize, const SDQ: usize> Device<TXQ, SDQ> {
             time_synced: false,
             fir: dsp::Fir::new([0.0; dsp::FIR_TAPS]),
             fir_ready: false,
-            kf: dsp::OrientationKf::new(1.0 / fs, cfg.noise),
+            kf: dsp::OrientationKf::new(1.0 / fs, cfg.noise, cfg.tilt),
             batch: [[0; 9]; SAMPLES_PER_PACKET],
             quats: [[0; 4]; SAMPLES_PER_PACKET],
             batch_len: 0,
