@@ -40,7 +40,7 @@ def study():
               help="A Snakemake profile folder (config.yaml): a site's partition, account, limits.")
 @click.option("--model", default=None,
               help="classify predict --model for every recording (a model JSON or a built-in name). "
-                   "[default: thesis-table-5.1]")
+                   "[default: headmon-default]")
 @click.option("--fuse-args", default="", help="Extra `headmon fuse` options for every recording, e.g. '--method kalman'.")
 @click.option("--classify-args", default="", help="Extra `classify predict` options.")
 @click.option("--laps-args", default="", help="Extra `headmon laps` options, e.g. '--track long'.")

@@ -88,7 +88,9 @@ def test_folder_pipeline_parallel_and_minimal_rebuilds(tmp_path):
         if "laps" in analyses:
             assert 'id="fig-halflap-speed"' in html
     log = (root / "out" / "pipeline.log").read_text().splitlines()
-    assert sum(" ok   " in ln for ln in log) == 2 * (4 + ("laps" in analyses)) and not any("FAIL" in ln for ln in log)
+    # ingest, fuse, classify, report, tables (+ laps, + stats where installed) per recording
+    steps = 5 + ("laps" in analyses) + have("stats")
+    assert sum(" ok   " in ln for ln in log) == 2 * steps and not any("FAIL" in ln for ln in log)
     # nothing to do the second time, and nothing said
     r = make(args + ["-q", "out/alice/report.html", "out/bob/report.html"], root)
     assert r.returncode == 0, "make -q: targets should be up to date"
@@ -128,3 +130,35 @@ def test_list_and_per_recording_analyses(tmp_path):
     assert r.stdout.splitlines() == ["alice: laps activities", "bob: activities"]
     r = make(["-n", "out/bob/report.html"], root)
     assert "laps" not in r.stdout and "classify predict" in r.stdout
+
+
+@pytest.mark.slow
+def test_keep_going_spaces_upper_case_logs_and_changed_options(tmp_path):
+    """The folder problems of issue 18: a bad recording does not stop the others (no -k needed),
+    a folder name with a space works, an upper-case LOG0000.HMLOG is an input, a changed
+    FUSE_ARGS rebuilds fuse onwards."""
+    root = _setup(tmp_path, ("alice", "bob"))
+    (root / "rec" / "alice").rename(root / "rec" / "alice smith")
+    sd = root / "rec" / "alice smith" / "sd"
+    for p in sorted(sd.glob("*.hmlog")):
+        p.rename(p.with_name(p.name.upper()))
+    for p in (root / "rec" / "bob" / "sd").glob("*.hmlog"):
+        p.write_bytes(b"garbage" * 100)
+    r = make(["-j2", "ANALYSES=activities"], root)
+    assert r.returncode != 0 and "ingest of bob failed" in r.stderr
+    out = root / "out"
+    assert (out / "alice_smith" / "report.html").is_file()
+    assert (out / "tables" / "activities" / "subject=rec" / "session=alice_smith" / "part-0.parquet").is_file()
+    import pyarrow.parquet as pq
+    t = pq.read_table(out / "tables" / "activities" / "subject=rec" / "session=alice_smith" / "part-0.parquet")
+    assert set(t["recording"].to_pylist()) == {"rec/alice_smith"} and t.num_rows > 0
+    r = make(["-n", "ANALYSES=activities", "out/alice_smith/report.html"], root)
+    assert "ingest" not in r.stdout and "fuse" not in r.stdout             # up to date
+    time.sleep(0.05)
+    os.utime(sorted(sd.glob("*.HMLOG"))[-1])
+    r = make(["-n", "ANALYSES=activities", "out/alice_smith/report.html"], root)
+    assert "headmon -q ingest" in r.stdout
+    r = make(["ANALYSES=activities", "out/alice_smith/report.html"], root)
+    assert r.returncode == 0, r.stderr
+    r = make(["-n", "ANALYSES=activities", "FUSE_ARGS=--method complementary", "out/alice_smith/report.html"], root)
+    assert "headmon -q fuse" in r.stdout and "--method complementary" in r.stdout and "headmon -q ingest" not in r.stdout
