@@ -19,6 +19,9 @@ def test_wheel_install_has_package_data(repo, tmp_path):
         from headmon.schemas import MSG_DIR, VECTOR_DIR
         assert headmon.__file__.startswith(%r), headmon.__file__
         assert (MSG_DIR / "Imu.msg").exists() and (VECTOR_DIR / "packets.json").exists()
+        import pathlib, headmon.study.run
+        assert headmon.study.run.snakefile().is_file()       # the study workflow ships as package data
+        assert (pathlib.Path(headmon.__file__).parent / "recordings-deps.sh").is_file()
         print("ok")
     """ % str(target))
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
