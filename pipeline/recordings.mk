@@ -107,7 +107,8 @@ kind_of     = $(if $(filter laps,$(call analyses_of,$(1))),$(if $(filter activit
 report_in   = $(OUT)/$(1)/raw.mcap $(if $(call cal_of,$(1)),$(OUT)/$(1)/imu.mcap $(2)) \
               $(OUT)/$(1)/fused.mcap \
               $(if $(filter laps,$(call analyses_of,$(1))),$(OUT)/$(1)/laps.parquet $(OUT)/$(1)/speed.mcap) \
-              $(if $(filter activities,$(call analyses_of,$(1))),$(OUT)/$(1)/activities.parquet $(MODEL_FILE))
+              $(if $(filter activities,$(call analyses_of,$(1))),$(OUT)/$(1)/activities.parquet $(MODEL_FILE)) \
+              $(if $(HAVE_STATS),$(OUT)/$(1)/stats.parquet)
 table_in    = $(OUT)/$(1)/raw.mcap $(OUT)/$(1)/report.html \
               $(if $(filter activities,$(call analyses_of,$(1))),$(OUT)/$(1)/activities.parquet) \
               $(if $(filter laps,$(call analyses_of,$(1))),$(OUT)/$(1)/laps.parquet) \
