@@ -21,7 +21,8 @@ from headmon.errors import HeadmonError
 _HELPERS = {"main", "common", "params"}
 #: the order ``headmon --help`` lists the stages in (the data flow); a command not named here
 #: comes after them, alphabetically
-_ORDER = ("simulate", "ingest", "calibrate", "fuse", "classify", "laps", "stats", "report", "export", "info", "live")
+_ORDER = ("simulate", "ingest", "calibrate", "fuse", "classify", "laps", "stats", "report", "export", "info", "live",
+          "study")
 
 
 def _discover() -> dict:

@@ -72,6 +72,9 @@ def test_wheel_in_a_clean_venv_imports_every_module_and_has_package_data(repo, t
         assert (MSG_DIR / "Imu.msg").exists() and (VECTOR_DIR / "packets.json").exists()
         from importlib.resources import files
         assert files("headmon").joinpath("recordings.mk").is_file()
+        import pathlib, headmon.study.run
+        assert headmon.study.run.snakefile().is_file()       # the study workflow ships as package data
+        assert (pathlib.Path(headmon.__file__).parent / "recordings-deps.sh").is_file()
         print("ok")
     """ % (site, modules))
     r = subprocess.run([str(py), "-c", code], capture_output=True, text=True, cwd=tmp_path,
