@@ -182,7 +182,7 @@ def build_document(data: dict, seed=0, title="headmon study report"):
 
     # per-window head-motion measures
     rows = []
-    for s, (what, ph) in plan.items():
+    for s, (_what, ph) in plan.items():
         if len(ph) < 2:
             continue
         (a_name, a_ids), (b_name, b_ids) = ph[0], ph[-1]
@@ -193,7 +193,7 @@ def build_document(data: dict, seed=0, title="headmon study report"):
             if not wa or not wb:
                 continue
             A, B = np.array(wa, float), np.array(wb, float)
-            for j, (col, name, unit, scale) in enumerate(data["measures"]):
+            for j, (_col, name, unit, scale) in enumerate(data["measures"]):
                 a, b = A[:, j] * scale, B[:, j] * scale
                 a, b = a[np.isfinite(a)], b[np.isfinite(b)]
                 if not len(a) or not len(b):
@@ -211,7 +211,7 @@ def build_document(data: dict, seed=0, title="headmon study report"):
     stat = data["statistic"]
     value = {(r["recording"], r["scope"], r["signal"]): (r["value"], r["unit"]) for r in data["stats"]}
     rows, paired = [], {}
-    for s, (what, ph) in plan.items():
+    for s, (_what, ph) in plan.items():
         if len(ph) < 2:
             continue
         (a_name, a_ids), (b_name, b_ids) = ph[0], ph[-1]
