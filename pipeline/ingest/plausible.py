@@ -17,7 +17,10 @@ with what physics allows:
   eargait recordings) the right unit gives 0.4-0.5, not 1: linear acceleration and the
   low-pass make the tilt look slower. The check only has to tell 1 from 57, so it accepts
   0.2-3 and names a unit only when one is 57x (or 1000x) off. Rotation about the vertical
-  turns no tilt and does not enter; linear acceleration is reduced by low-passing at 2 Hz;
+  turns no tilt and does not enter; linear acceleration is reduced by low-passing at 2 Hz; the
+  median rate (an uncalibrated gyroscope's bias) is taken off first; where the tilt hardly
+  follows the gyroscope (correlation below 0.2: running, vehicles) no scale is concluded, and
+  only angular speeds beyond any head's (99th percentile above 2000 deg/s) are refused;
 - magnetometer: the magnitude of the Earth's field is 20-70 uT everywhere on the surface
   (checked when the magnitude is steady: interquartile range within 30 % of the median);
 - time: the sample rate the time column implies is between 1 Hz and 10 kHz.
@@ -43,6 +46,8 @@ ACCEL_OK = (0.85, 1.15)             # |a| at rest / g
 ACCEL_WARN = (0.6, 1.5)
 GYRO_OK = (0.2, 3.0)                # tilt-change / gyro scale (module docstring)
 TILT_MIN_RAD = 0.5                  # total tilt change needed before the gyro check says anything
+GYRO_MIN_CORR = 0.2                 # tilt change vs a_hat x omega: below this no conclusion (real: 0.3-0.9)
+GYRO_MAX_RAD_S = math.radians(2000)  # 99th percentile of |omega| beyond any head (envelopes ~450 deg/s) and most gyros' range
 
 # candidate units (SI factor) to name the likely one
 ACCEL_UNITS = {"m/s^2": 1.0, "g": G, "mg": G / 1000}
@@ -136,17 +141,39 @@ def gyro_tilt_scale(accel, gyro, fs) -> tuple[float | None, float]:
     n = np.linalg.norm(a, axis=1, keepdims=True)
     ah = a / np.where(n > 0, n, 1)
     da = np.gradient(ah, axis=0) * fs
-    pred = np.cross(ah, g)
+    # an uncalibrated gyroscope's bias (MEMS: several deg/s; the simulator draws up to 10) turns
+    # no tilt but enters a_hat x omega all the time, pulling the scale towards 0 on a mostly
+    # still recording: the median rate (head motion averages out over minutes) is taken off
+    pred = np.cross(ah, g - np.median(g, axis=0))
     den = float(np.sum(pred * pred))
     tilt = float(np.sum(np.linalg.norm(da, axis=1)) / fs)
     if den <= 0 or tilt < TILT_MIN_RAD:
         return None, tilt
+    # where the tilt hardly follows the gyroscope at all (linear acceleration dominates the
+    # low-passed accelerometer: running, vehicles), the scale says nothing about the unit
+    corr = float(np.sum(da * pred) / math.sqrt(den * float(np.sum(da * da)) or 1.0))
+    if abs(corr) < GYRO_MIN_CORR:
+        return None, tilt
     return float(np.sum(da * pred) / den), tilt
+
+
+def gyro_rate_p99(gyro) -> float | None:
+    """99th percentile of the angular speed (claimed unit times its factor: rad/s), bias off."""
+    g = np.asarray(gyro, float)
+    g = g[np.all(np.isfinite(g), axis=1)]
+    if len(g) < 50:
+        return None
+    return float(np.percentile(np.linalg.norm(g - np.median(g, axis=0), axis=1), 99))
 
 
 def check_gyro(accel, gyro, fs, column: str, unit: str, factor: float, fix=None) -> Finding | None:
     s, tilt = gyro_tilt_scale(accel, gyro, fs)
     if s is None:
+        p99 = gyro_rate_p99(gyro)
+        if p99 is not None and p99 > GYRO_MAX_RAD_S and unit != "deg/s":
+            return Finding("refuse", "gyro", f"gyroscope {_col(column)} claims {unit}, but 1 % of its samples turn "
+                           f"faster than {math.degrees(p99):.0f} deg/s (a head reaches about 450): it looks like "
+                           f"deg/s; give the right unit ({_how(fix, 'deg/s')}) or --trust-units to keep {unit}")
         return None
     if GYRO_OK[0] <= s <= GYRO_OK[1]:
         return None

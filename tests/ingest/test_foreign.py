@@ -497,3 +497,35 @@ def test_a_milder_doubt_is_a_warning_and_the_file_is_written(run_main, xio, tmp_
     assert code == 0 and (tmp_path / "g.mcap").exists()
     warn = [ln for ln in err.splitlines() if ln.startswith("Warning:")]
     assert len(warn) == 1 and "1.292 g (where gravity alone gives 1 g)" in warn[0] and "calibrate fit --method six-pose" in warn[0], err
+
+
+# --- the gyroscope check on the simulator's own short sessions ------------------------------------
+
+@pytest.mark.parametrize("seed", [1, 4, 5, 6])
+def test_an_uncalibrated_devices_short_session_is_not_refused_for_its_gyro_bias(run_main, tmp_path, seed):
+    """These 30 s sessions (biases up to 10 deg/s, mostly still) were refused as 'deg/s read as
+    rad/s' while the bias was fitted as rotation; with the right unit nothing is refused, and
+    the same rates in deg/s labelled rad/s still are."""
+    from headmon.ingest.plausible import check_gyro
+    code, _, err = run_main("simulate", "activities", "--duration", "30", "--subjects", "1", "--seed", str(seed),
+                            "-o", tmp_path / "s", "-q")
+    assert code == 0, err
+    code, _, err = run_main("ingest", tmp_path / "s" / "sd", "-o", tmp_path / "raw.mcap")
+    assert code == 0 and "gyroscope" not in err, err
+    imu = StageFile(tmp_path / "raw.mcap").read("/imu")
+    wrong = check_gyro(imu["accel"], np.degrees(imu["gyro"]), 100.0, "gx;gy;gz", "rad/s", 1.0)
+    assert wrong is not None and wrong.level == "refuse" and "deg/s" in wrong.message, wrong
+
+
+def test_deg_s_read_as_rad_s_is_refused_where_the_tilt_says_nothing(tmp_path):
+    """Running and vehicles: the low-passed accelerometer hardly follows the gyroscope, so no
+    scale is concluded; rates beyond any head's are refused all the same."""
+    from headmon.ingest.plausible import check_gyro, gyro_tilt_scale
+    rng = np.random.default_rng(0)
+    n, fs = 6000, 100.0
+    accel = np.tile([0.0, 0.0, 9.81], (n, 1)) + rng.normal(0, 3.0, (n, 3))   # impacts, no tilt signal
+    gyro = np.radians(rng.normal(0, 80.0, (n, 3)))                          # up to ~250 deg/s
+    assert gyro_tilt_scale(accel, gyro, fs)[0] is None
+    assert check_gyro(accel, gyro, fs, "g", "rad/s", 1.0) is None
+    f = check_gyro(accel, np.degrees(gyro), fs, "g", "rad/s", 1.0)
+    assert f is not None and f.level == "refuse" and "deg/s" in f.message, f
