@@ -5,20 +5,22 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import OutputOption, echo, output_option
+from headmon.cli.common import OutputOption, echo, output_option, table_output
 from headmon.cli.params import param_options
 from headmon.stats.core import StatsParams
 
 
 @click.command()
 @click.argument("input", type=click.Path(dir_okay=False, path_type=Path))
-@output_option("Output Parquet (stats.parquet): one row per (scope, signal).")
+@output_option("Output Parquet (stats.parquet): one row per (scope, signal); a .csv name writes CSV, units in the "
+               "header.", formats=("parquet", "csv"))
 @click.option("--activities", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="activities.parquet from `headmon classify predict`: adds a scope per activity label (the "
                    "samples inside that label's windows). Default: the 'all' scope only.")
 @click.option("--spectra", "spectra_out", cls=OutputOption, type=click.Path(dir_okay=False, path_type=Path),
-              default=None, help="Also write the Welch spectra (scope, signal, freq_hz, psd; long format) to this "
-                                 "Parquet file. Default: not written.")
+              default=None, formats=("parquet", "csv"),
+              help="Also write the Welch spectra (scope, signal, freq_hz, psd; long format) to this "
+                   "Parquet file (a .csv name: CSV). Default: not written.")
 @click.option("--recording", default=None, help="Recording id in every row. Default: the input file name up to its "
                                                  "first dot.")
 @click.option("--session", default=None, help="Session id in every row (e.g. pre, post). Default: empty.")
@@ -38,13 +40,17 @@ def stats(input, output, activities, spectra_out, recording, session, params):
       headmon stats fused.mcap -o stats.parquet
       headmon stats fused.mcap --activities activities.parquet -o stats.parquet --spectra spectra.parquet
     """
+    import contextlib
     import sys
 
     from headmon.stats.files import stats_file
 
     command = "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon stats"
-    s = stats_file(input, output, activities=activities, spectra_out=spectra_out, params=params,
-                   recording=recording, session=session, command=command)
+    with contextlib.ExitStack() as stack:   # stats.csv / spectra.csv: the same tables as CSV, units in the header
+        table_path = stack.enter_context(table_output(output))
+        spectra_path = stack.enter_context(table_output(spectra_out)) if spectra_out is not None else None
+        s = stats_file(input, table_path, activities=activities, spectra_out=spectra_path, params=params,
+                       recording=recording, session=session, command=command)
     t = s["table"]
     echo(f"{output}: {s['rows']} rows, scopes {', '.join(s['scopes'])}; {s['samples']} samples at "
          f"{s['rate_hz']:g} Hz ({s['excluded_samples']} left out, {s['gaps']} gaps)")

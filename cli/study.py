@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from headmon.cli.common import is_interactive, output_option
+from headmon.errors import HeadmonError
 
 
 @click.group()
@@ -67,6 +68,16 @@ def run(ctx, sheet, out, cores, executor, jobs, job_per, profile, model, fuse_ar
       headmon study run study.csv -o out/ --executor slurm -- --slurm-init-seconds-before-status-checks 5
     """
     from headmon.study.run import run_study
+    if model is not None:
+        # checked and made absolute before anything runs: the workflow runs inside OUT/, where a
+        # path relative to here would name nothing (and every recording would fail at classify)
+        from headmon.classify.model import BUILTIN, load_model
+        if model not in BUILTIN:
+            model = str(Path(model).resolve())
+        try:
+            load_model(model)
+        except HeadmonError as e:
+            raise click.BadParameter(str(e), param_hint="--model") from None
     root = ctx.find_root().obj or {}
     quiet = bool(root.get("quiet")) or not is_interactive()
     rc, failures = run_study(sheet, out, cores=cores, executor=executor, profile=profile, jobs=jobs, model=model,

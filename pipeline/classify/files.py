@@ -17,11 +17,12 @@ metadata) through a temporary file that is renamed into place only when complete
 from __future__ import annotations
 
 import csv
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from headmon.errors import DegenerateInput, InputError
+from headmon.errors import DegenerateInput, HeadmonWarning, InputError
 
 
 def _gyro_topic(f, path) -> str:
@@ -266,6 +267,11 @@ def load_labelled(path, spans=None, subject=None, truth=None):
         if tr["accel_world"] is None or tr["gyro"] is None:
             raise InputError(f"{path}: the truth table has no accel_world/gyro columns to compute features from; "
                              "fuse the session and pass the fused .mcap instead")
+        # the simulator's ideal signals carry none of a device's noise, bias, FIR delay or fusion
+        # error: a model fitted on them scored 0.56 on the same session's fused recording
+        warnings.warn(f"{path}: features from the simulator's ideal signals, not a device's; a model trained "
+                      "on them does not transfer to recordings: ingest and fuse the session and give the fused "
+                      ".mcap with --labels truth.parquet", HeadmonWarning, stacklevel=2)
         rec = {"t_ns": tr["t_ns"], "accel_world": tr["accel_world"], "gyro": tr["gyro"], "quat": tr["quat"],
                "label": tr["label"], "subject": tr["subject"], "session": str(path.parent.name)}
         if spans:

@@ -46,7 +46,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from headmon.errors import InputError
+from headmon.errors import HeadmonWarning, InputError
 
 KINDS = ("raw", "imu", "fused", "speed", "laps", "activities", "stats", "spectra", "cal", "noise", "model")
 TABLE_KINDS = ("laps", "activities", "stats", "spectra")
@@ -392,7 +392,7 @@ def split_sessions(inputs) -> list:
         reason = _unnamed_stray(g, timed, groups())
         if reason:
             import warnings
-            warnings.warn(reason, stacklevel=2)
+            warnings.warn(reason, HeadmonWarning, stacklevel=2)
             continue
         kept.append(g)
     if not kept and timed:

@@ -96,6 +96,9 @@ def read_sheet(path) -> list[Recording]:
         if not any(v.values()):
             continue  # a blank line
         where = f"{path}: line {line}"
+        if row.get(None):   # csv.DictReader's home for fields beyond the header
+            raise SheetError(f"{where}: {len(header) + len(row[None])} fields, the header has {len(header)} "
+                             f"(an unquoted comma? quote a value that holds commas, e.g. \"--columns a,b\")")
         for k in REQUIRED:
             if not v[k]:
                 raise SheetError(f"{where}: empty {k} (every row needs {', '.join(REQUIRED)})")

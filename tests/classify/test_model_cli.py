@@ -203,3 +203,15 @@ def test_em_on_window_features_names_clusters(synth_fn, concat_fn):
     m, r = train_em(ds, 2, level="window", features=["acc_rms_u", "cadence_spm"], log_features=["acc_rms_u"])
     assert sorted(m.classes) == ["run", "walk"] and r.converged
     assert m.training["named_from_windows"] == 10
+
+
+def test_training_on_the_simulators_ideal_signals_warns(run_main, tmp_path):
+    """A simulator folder's truth.parquet holds ideal signals: a model fitted on them does not
+    transfer to a device's recording, so the user is told to train on the fused recording."""
+    code, _, err = run_main("simulate", "activities", "--duration", "60", "--subjects", "1", "--seed", "3",
+                            "-o", tmp_path / "day", "-q")
+    assert code == 0, err
+    from headmon.classify.files import load_labelled
+    from headmon.errors import HeadmonWarning
+    with pytest.warns(HeadmonWarning, match="ideal signals"):
+        load_labelled(tmp_path / "day")

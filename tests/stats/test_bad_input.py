@@ -82,3 +82,16 @@ def test_activities_elsewhere_in_time_warn(fused, synth, run_main, tmp_path):
     import pyarrow.parquet as pq
     rows = pq.read_table(tmp_path / "s.parquet").to_pylist()
     assert [r["note"] for r in rows if r["scope"] == "walk"] == ["no data in this scope"] * 8
+
+
+def test_a_suffix_that_names_another_format_is_refused_and_csv_is_honoured(fused, run_main, tmp_path):
+    for args in (["-o", tmp_path / "s.mcap"], ["-o", tmp_path / "s.parquet", "--spectra", tmp_path / "sp.json"]):
+        code, _, err = run_main("stats", fused, *args)
+        assert code == 2 and "nothing was written" in err, err
+    assert not list(tmp_path.glob("s*.*"))
+    code, _, err = run_main("stats", fused, "-o", tmp_path / "s.csv", "--spectra", tmp_path / "sp.csv")
+    assert code == 0, err
+    head = (tmp_path / "s.csv").read_text().splitlines()[0]
+    assert head.startswith('"recording"') and '"duration_s (s)"' in head
+    assert (tmp_path / "sp.csv").read_text().splitlines()[0].count("freq_hz (Hz)") == 1
+    assert not list(tmp_path.glob(".*.parquet"))   # the temporary tables are gone

@@ -38,6 +38,7 @@ def test_good_sheet_resolves_paths_relative_to_it(tmp_path):
     ("subject,session,source,date\nP1,a,rec1,5/1/2026\n", "line 2: date '5/1/2026'"),
     ("subject,session,source,calibration\nP1,a,rec1,cal.json\n", "line 2: calibration 'cal.json' does not exist"),
     ("subject,session,source\nP1,,rec1\n", "line 2: empty session"),
+    ("subject,session,source,condition\nP1,pre,rec1,pre,oops\n", "line 2: 5 fields, the header has 4"),
     ("subject,session,source\n", "no recordings"),
 ])
 def test_bad_sheets_are_refused_naming_the_row(tmp_path, text, expect):
@@ -50,4 +51,13 @@ def test_cli_refuses_before_anything_runs(tmp_path, run_main):
     code, out, err = run_main("study", "run", p, "-o", tmp_path / "out")
     assert code == 1
     assert "line 3" in err and "already on line 2" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_relative_model_is_checked_before_anything_runs(tmp_path, run_main, monkeypatch):
+    """--model names a file relative to where the command runs (the workflow runs inside OUT/)."""
+    p = write(tmp_path, "subject,session,source\nP1,a,rec1\n")
+    monkeypatch.chdir(tmp_path)
+    r = run_main("study", "run", p, "-o", tmp_path / "out", "--model", "nope.json")
+    assert r.code == 2 and "--model" in r.err and "nope.json" in r.err, r.err
     assert not (tmp_path / "out").exists()
