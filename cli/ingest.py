@@ -114,7 +114,11 @@ def _split(sources, output, column, params, command):
                              f"{column}=VALUE -o NAME.mcap for it")
     outs = [output.with_name(output.name.replace("{value}", v)) for v in values]
     with atomic_outputs(*outs) as temps:
-        reps = [run(sources, tmp, replace(params, where=(column, v)), command=command) for v, tmp in zip(values, temps)]
+        # each value is its own sensor: without --device-id each gets its own id, so one ear's
+        # calibration is not taken for the other's
+        ids = [params.device_id or f"csv:{Path(sources[0]).name}:{column}={v}" for v in values]
+        reps = [run(sources, tmp, replace(params, where=(column, v), device_id=i), command=command)
+                for v, tmp, i in zip(values, temps, ids)]
     for v, o, rep in zip(values, outs, reps):
         for m in rep.messages:
             echo(f"Warning: {m}")

@@ -110,8 +110,9 @@ def snakefile():
 @click.argument("sql")
 @click.option("-f", "--format", "fmt", type=click.Choice(["table", "csv", "parquet"]), default="table",
               show_default=True, help="Result as an aligned table, CSV, or Parquet (needs -o).")
-@output_option("Write the result here instead of stdout.", required=False)
-def query(out, sql, fmt, output):
+@output_option("Write the result here instead of stdout (a .csv or .parquet name sets -f).", required=False)
+@click.pass_context
+def query(ctx, out, sql, fmt, output):
     """Run DuckDB SQL over a study's dataset: views activities, laps, stats, recordings.
 
     Every row has subject, session, condition and recording.
@@ -123,6 +124,15 @@ def query(out, sql, fmt, output):
       headmon study query out/ "SELECT * FROM recordings WHERE status <> 'ok'" -f csv
     """
     from headmon.study.query import query as run_query
+    if output is not None:   # the output's name and -f agree, or -f follows the name
+        named = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}.get(output.suffix.lower())
+        given = ctx.get_parameter_source("fmt") is not click.core.ParameterSource.DEFAULT
+        if named and not given:
+            fmt = named
+        elif named and named != fmt or (fmt == "parquet" and not named):
+            raise click.UsageError(f"{output}: -f {fmt} does not write a {named or output.suffix or 'suffix-less'} "
+                                   f"file: name it {output.with_suffix('.' + fmt if fmt != 'table' else '.txt').name}"
+                                   " (nothing was written)", ctx)
     text = run_query(out, sql, fmt, output)
     if text:
         click.echo(text, nl=False)
@@ -130,7 +140,7 @@ def query(out, sql, fmt, output):
 
 @study.command("report")
 @click.argument("out", type=click.Path(file_okay=False, exists=True, path_type=Path))
-@output_option("study.html to write.")
+@output_option("study.html to write.", formats=("html",))
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the bootstrap confidence intervals.")
 @click.option("--statistic", default="sd", show_default=True,
               help="The stats column compared between conditions (sd, rms, p95, kurtosis, ...).")

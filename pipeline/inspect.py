@@ -126,6 +126,13 @@ def _summarize_mcap(path) -> dict:
             lay = msgdefs.layout(schema)
         except KeyError:
             lay = None
+        try:
+            if topic in f._linked():
+                f.linked_file(topic)
+        except InputError as e:   # a linked topic whose file is gone: the rest of the file still summarised
+            entry["unreadable"] = str(e).split(": ", 1)[-1]
+            topics[topic] = entry
+            continue
         if lay is not None and count and "sample_index" in lay.api:
             t0 = t1 = None
             prev_idx = prev_t = None
@@ -210,6 +217,8 @@ def format_summary(s: dict) -> str:
                 extra = f"  {e['rate_hz']} Hz"
             if e.get("gaps", {}).get("count"):
                 extra += f"  gaps {e['gaps']['count']} ({e['gaps']['missing_samples']} samples missing)"
+            if e.get("unreadable"):
+                extra += f"  UNREADABLE: {e['unreadable']}"
             lines.append(f"    {t:<16} {e['messages']:>10,}  {e['schema']}{extra}")
         ls = s["metadata"].get("link_stats")
         if ls:

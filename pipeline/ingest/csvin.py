@@ -346,11 +346,14 @@ class CsvSource:
             if repeats > max(2, 0.01 * len(d)) or backs:
                 self._refuse_mixed(col, used, t, repeats, backs, len(d),
                                    heavy=repeats > max(2, 0.01 * len(d)) or backs > max(2, 0.01 * len(d)))
-        if self.trust_units:
-            return
         unit_fix = lambda u: f"--columns time={ts.column}@{u}"  # noqa: E731
         f = plausible.check_time(t, ts.column, ts.unit, ts.factor, fix=unit_fix)
-        if f is not None:
+        if f is not None and self.trust_units:   # kept as claimed, but said, as for the sensors
+            import warnings
+
+            from headmon.errors import HeadmonWarning
+            warnings.warn(f"{self.path}: {f.message} (--trust-units: kept)", HeadmonWarning, stacklevel=2)
+        elif f is not None:
             raise InputError(f"{self.path}: {f.message}")
 
     def _refuse_mixed(self, col, used, t, repeats, backs, n, heavy=True):

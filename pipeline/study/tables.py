@@ -197,7 +197,9 @@ def _one_line_error(log: Path) -> str:
     errors = [ln for ln in lines if ln.startswith("Error:")]
     line = (errors or lines or ["failed with no message"])[-1]
     line = line[len("Error:"):].strip() if line.startswith("Error:") else line
-    return line[:300]
+    # headmon's error lines say what, where and what to do: keep them whole (a runaway line, e.g.
+    # a traceback's repr, is cut, visibly)
+    return line if len(line) <= 2000 else line[:1999] + "…"
 
 
 def collect(recordings: list[Recording], out, have_stats: bool) -> list[dict]:

@@ -114,3 +114,8 @@ def test_raw_imu_is_derived_exactly_and_fused_imu_is_linked(tmp_path, headmon):
     shutil.move(fused, moved / "fused.mcap")
     with pytest.raises(InputError, match=r"/imu is not copied into this file but read from .*raw.mcap.*missing"):
         StageFile(moved / "fused.mcap").read("/imu")
+    # info, the diagnostic tool, still summarises such a file and names the broken link
+    r = headmon("info", moved / "fused.mcap")
+    assert r.returncode == 0, r.stderr
+    line = next(ln for ln in r.stdout.splitlines() if ln.strip().startswith("/imu "))
+    assert "UNREADABLE" in line and "raw.mcap" in line and "/orientation" in r.stdout

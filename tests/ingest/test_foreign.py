@@ -95,6 +95,9 @@ def test_time_in_seconds_with_a_ms_header_is_refused_naming_s(run_main, xio, tmp
     code, _, err = run_main("ingest", bad, "--columns", "time=Time (ms)@s", "-o", tmp_path / "ok.mcap")
     assert code == 0, err
     assert StageFile(tmp_path / "ok.mcap").metadata["device"]["sample_rate_hz"] == pytest.approx(99.2, abs=0.5)
+    # --trust-units keeps the claimed unit, and says so, as it does for the sensors
+    code, _, err = run_main("ingest", bad, "--trust-units", "-o", tmp_path / "kept.mcap")
+    assert code == 0 and "Warning:" in err and "claims ms" in err and "(--trust-units: kept)" in err, err
 
 
 def test_magnetometer_in_nT_with_a_uT_header_is_refused(run_main, xio, tmp_path):
@@ -165,6 +168,8 @@ def test_two_ears_in_one_file_are_refused_naming_side_then_where_and_split_by(ru
     r = StageFile(tmp_path / "ear_right.mcap").read("/imu")
     assert len(r["log_time"]) == 802 and not np.allclose(r["accel"], imu["accel"])
     np.testing.assert_array_equal(StageFile(tmp_path / "ear_left.mcap").read("/imu")["accel"], imu["accel"])
+    ids = {StageFile(tmp_path / f"ear_{v}.mcap").metadata["device"]["device_id"] for v in ("left", "right")}
+    assert len(ids) == 2 and all(i.endswith(("side=left", "side=right")) for i in ids), ids   # one sensor each
     code, _, err = run_main("ingest", ear, "--columns", EAR_COLUMNS, "--rate", "50", "--split-by", "side",
                             "-o", tmp_path / "ear.mcap")
     assert code == 2 and "{value}" in err

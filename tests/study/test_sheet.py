@@ -61,3 +61,23 @@ def test_a_relative_model_is_checked_before_anything_runs(tmp_path, run_main, mo
     r = run_main("study", "run", p, "-o", tmp_path / "out", "--model", "nope.json")
     assert r.code == 2 and "--model" in r.err and "nope.json" in r.err, r.err
     assert not (tmp_path / "out").exists()
+
+
+def test_query_and_report_outputs_agree_with_their_names(tmp_path, run_main):
+    out = tmp_path / "out"
+    out.mkdir()
+    r = run_main("study", "query", out, "SELECT 1", "-f", "parquet", "-o", tmp_path / "q.csv")
+    assert r.code == 2 and "nothing was written" in r.err, r.err
+    r = run_main("study", "query", out, "SELECT 1", "-f", "table", "-o", tmp_path / "q.parquet")
+    assert r.code == 2 and "q.txt" in r.err, r.err
+    r = run_main("study", "report", out, "-o", tmp_path / "study.pdf")
+    assert r.code == 2 and "study.html" in r.err, r.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_a_steps_error_line_is_kept_whole(tmp_path):
+    from headmon.study.tables import _one_line_error
+    msg = "x.hmlog: " + "not a device log, a card image or " * 12 + "a serial capture of the device's; what to do"
+    log = tmp_path / "ingest.log"
+    log.write_text("progress...\nError: " + msg + "\n")
+    assert len(msg) > 300 and _one_line_error(log) == msg
