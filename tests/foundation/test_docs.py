@@ -42,3 +42,17 @@ def test_readme_starts_with_the_two_commands_and_covers_every_command(repo):
     assert [line.split()[0:2] for line in first_block.strip().splitlines()] == [["make", "demo"], ["make", "test"]]
     for name in SUBCOMMANDS:
         assert f"headmon {name}" in text, f"README does not mention `headmon {name}`"
+
+
+def test_no_test_or_benchmark_reads_data_beside_the_repository():
+    """The recordings the tests use live in tests/data (with their licences): a clone alone runs
+    every test, so no test, fixture or benchmark may reach for ../shared."""
+    import re
+    from pathlib import Path
+    repo = Path(__file__).resolve().parents[2]
+    here = Path(__file__).resolve()
+    pattern = re.compile(r"""["'/]shared["'/]|\.\./shared|parents\[\d\]\s*/\s*["']\.\.["']""")
+    hits = [f"{p.relative_to(repo)}:{i}" for p in sorted([*(repo / "tests").rglob("*.py"), *(repo / "bench").rglob("*.py")])
+            if p != here and "node_modules" not in p.parts
+            for i, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
+    assert hits == [], "reads data outside the repository: " + ", ".join(hits)

@@ -1,4 +1,4 @@
-"""`headmon stats` on the real ear-worn walking recordings (shared/data/eargait): written as an
+"""`headmon stats` on the real ear-worn walking recordings (tests/data/eargait): written as an
 imu.mcap (the hearing-aid frame mapped onto FLU and decimated to 100 Hz as in
 tests/classify/test_eargait.py), fused by `headmon fuse --no-mag`, then `headmon stats` with
 the data set's walking bouts as the 'walk' activity. The figures must be those of walking:
@@ -6,35 +6,26 @@ vertical head acceleration of a few m/s^2 whose power falls fast above the step 
 the step frequency rising from slow to fast walking, and the 180-degree turn of every bout."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-EAR = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "eargait"
-pytestmark = pytest.mark.skipif(not (EAR / "mat_files").exists(), reason=f"eargait data not found at {EAR}")
 T0 = 1_700_000_000_000_000_000
 
 
-def _run(main, *argv):
-    main([str(a) for a in argv])
-
-
 @pytest.fixture(scope="module")
-def walks(tmp_path_factory):
+def walks(tmp_path_factory, real_data, run_main_ok):
     import pyarrow as pa
     from scipy import signal
 
     from headmon import quat as Q
     from headmon.classify.tilt import load_eargait, mount_rotation
-    from headmon.cli.main import main
     from headmon.mcapio import StageWriter
 
     d = tmp_path_factory.mktemp("eargait")
     out = {}
     for speed in ("slow", "normal", "fast"):
-        r = load_eargait(EAR, speed, "left")
+        r = load_eargait(real_data / "eargait", speed, "left")
         acc = signal.decimate(r["accel"], 2, axis=0, zero_phase=True)
         gyr = signal.decimate(r["gyro"], 2, axis=0, zero_phase=True)
         t = T0 + r["t_ns"][::2]
@@ -44,13 +35,13 @@ def walks(tmp_path_factory):
             w.write("/imu", "Imu", t, sample_index=np.arange(n, dtype=np.uint32), accel=Q.rotate(m, acc),
                     gyro=Q.rotate(m, gyr), mag=np.full((n, 3), np.nan))
             w.add_metadata("device", {"device_id": "eargait-left", "sample_rate_hz": 100.0})
-        _run(main, "fuse", d / f"{speed}.imu.mcap", "-o", d / f"{speed}.fused.mcap", "--no-mag")
+        run_main_ok("fuse", d / f"{speed}.imu.mcap", "-o", d / f"{speed}.fused.mcap", "--no-mag")
         bouts = [(T0 + r["t_ns"][a], T0 + r["t_ns"][b]) for a, b in r["bouts"]]
         pq.write_table(pa.table({"window": np.arange(len(bouts)), "t_start_ns": [a for a, _ in bouts],
                                  "t_end_ns": [b for _, b in bouts], "label": ["walk"] * len(bouts)}),
                        d / f"{speed}.act.parquet")
-        _run(main, "stats", d / f"{speed}.fused.mcap", "--activities", d / f"{speed}.act.parquet",
-             "-o", d / f"{speed}.stats.parquet", "--spectra", d / f"{speed}.spectra.parquet")
+        run_main_ok("stats", d / f"{speed}.fused.mcap", "--activities", d / f"{speed}.act.parquet",
+                    "-o", d / f"{speed}.stats.parquet", "--spectra", d / f"{speed}.spectra.parquet")
         rows = {(x["scope"], x["signal"]): x for x in pq.read_table(d / f"{speed}.stats.parquet").to_pylist()}
         sp = pq.read_table(d / f"{speed}.spectra.parquet").to_pydict()
         out[speed] = {"rows": rows, "spectra": {k: np.array(v) for k, v in sp.items()}, "n_bouts": len(bouts)}
