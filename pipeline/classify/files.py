@@ -137,19 +137,26 @@ def read_truth(path):
             "quat": _vec(tb, names, "quat", 4), "path": str(path)}
 
 
+def _csv_rows(path: Path, what: str, give: str, reader) -> list:
+    """Every row of a CSV file (``reader``: csv.reader or csv.DictReader), or one InputError
+    naming the file and what to give instead."""
+    try:
+        with open(path, newline="") as f:
+            return list(reader(f))
+    except OSError as e:
+        raise InputError(f"{path}: cannot read {what} ({e})") from e
+    except (UnicodeDecodeError, csv.Error) as e:
+        name = {"labels": "labels file", "features": "feature table"}.get(what, what)
+        raise InputError(f"{path}: not a text CSV {name} ({type(e).__name__}); give {give}") from None
+
+
 def read_labels_csv(path):
     """Time spans and their activities: columns ``label`` and ``t_start_ns``/``t_end_ns``
     (Unix ns) or ``start_s``/``end_s`` (seconds from the recording's first sample); optional
     ``subject`` and ``file`` (the input file name the row applies to; blank = every input)."""
     path = Path(path)
-    try:
-        with open(path, newline="") as f:
-            rows = list(csv.DictReader(f))
-    except OSError as e:
-        raise InputError(f"{path}: cannot read labels ({e})") from e
-    except (UnicodeDecodeError, csv.Error) as e:
-        raise InputError(f"{path}: not a text CSV labels file ({type(e).__name__}); give a CSV with columns label "
-                         "and t_start_ns,t_end_ns (or start_s,end_s)") from None
+    rows = _csv_rows(path, "labels", "a CSV with columns label and t_start_ns,t_end_ns (or start_s,end_s)",
+                     csv.DictReader)
     if not rows:
         raise InputError(f"{path}: no label rows")
     cols = set(rows[0])
@@ -190,14 +197,7 @@ def apply_labels(t_ns, spans, file_name=""):
 def read_features_csv(path):
     """A feature table (one row per event, or per window): dict of columns; ``window`` as int."""
     path = Path(path)
-    try:
-        with open(path, newline="") as f:
-            rows = list(csv.reader(f))
-    except OSError as e:
-        raise InputError(f"{path}: cannot read features ({e})") from e
-    except (UnicodeDecodeError, csv.Error) as e:
-        raise InputError(f"{path}: not a text CSV feature table ({type(e).__name__}); give a CSV with a `window` "
-                         "column and the model's features") from None
+    rows = _csv_rows(path, "features", "a CSV with a `window` column and the model's features", csv.reader)
     if len(rows) < 2:
         raise InputError(f"{path}: the feature table has no data rows")
     head = [h.strip() for h in rows[0]]
