@@ -127,7 +127,7 @@ def _summarize_mcap(path) -> dict:
         except KeyError:
             lay = None
         try:
-            if topic in f._linked():
+            if f.is_linked(topic):
                 f.linked_file(topic)
         except InputError as e:   # a linked topic whose file is gone: the rest of the file still summarised
             entry["unreadable"] = str(e).split(": ", 1)[-1]

@@ -171,6 +171,10 @@ class StageFile:
             self._linked_files[topic] = other
         return self._linked_files[topic]
 
+    def is_linked(self, topic) -> bool:
+        """Whether ``topic`` is read from another file (:meth:`linked_file`) rather than this one."""
+        return not self._own(topic)
+
     def _own(self, topic) -> bool:
         return any(c.topic == topic for c in self.channels.values()) or topic not in self._linked()
 
