@@ -334,8 +334,9 @@ class DeviceStream:
                 from headmon.ingest.mount import apply as apply_mount
                 accel, gyro, mag = apply_mount(self.mount_R, accel, gyro, mag)
             idx32 = (i & 0xFFFFFFFF).astype(np.uint32)
-            if self.params.write_raw and hasattr(self.w, "derive_topic"):
-                # /imu is counts x nominal sensitivity: readers compute it from /imu_raw (format 2)
+            if self.params.write_raw and self.mount_R is None and hasattr(self.w, "derive_topic"):
+                # /imu is counts x nominal sensitivity: readers compute it from /imu_raw (format 2);
+                # a --mount rotation is not a per-axis scale, so a mounted /imu is stored
                 if not self._derived:
                     s = self.descriptor.sensitivities
                     self.w.derive_topic("/imu", "/imu_raw", {"accel": s[0:3], "gyro": s[3:6], "mag": s[6:9]}, "Imu")

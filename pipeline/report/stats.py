@@ -27,14 +27,15 @@ import numpy as np
 from headmon import quat
 from headmon.report import render, util
 from headmon.report.document import Figure, Note, Section, Table
+from headmon.stats import core as _stats
 
 ANGVEL = ("angvel_x", "angvel_y", "angvel_z")
 LINACC = ("linacc_x", "linacc_y", "linacc_z")
 MOTION = ANGVEL + LINACC
 ORIENT = ("pitch", "roll")
-PERCENTILES = ("p01", "p05", "p25", "p50", "p75", "p95", "p99")
+PERCENTILES = tuple(f"p{q:02d}" for q in _stats.PERCENTILES)   # the stats table's percentile columns
 AXIS_NAME = {"x": "x (roll axis)", "y": "y (pitch axis)", "z": "z (yaw axis)"}
-FIT_BAND_HZ = (0.5, 25.0)    # the band `headmon stats` fits by default
+FIT_BAND_HZ = (_stats.StatsParams().fit_low_hz, _stats.StatsParams().fit_high_hz)   # stats' default band
 
 
 def rows_of(session):

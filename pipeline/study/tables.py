@@ -10,19 +10,17 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from headmon.mcapio import atomic_path
 from headmon.study.sheet import Recording
 
 TABLES = ("activities", "laps", "stats", "recordings")
 ID_COLUMNS = ("subject", "session", "condition", "recording")
-# The chain in order; a recording failed at the first step whose output is missing.
-STEPS = ("ingest", "calibrate", "fuse", "classify", "laps", "stats", "report", "tables")
 # A gap longer than this (s, total of missing samples) puts a recording on the report's list.
 LARGE_GAP_S = 1.0
 
@@ -55,18 +53,21 @@ def step_outputs(out, rec: Recording, have_stats: bool) -> dict[str, Path]:
     return steps
 
 
-def _write_if_changed(table: pa.Table, path: Path):
-    """Write Parquet through a temporary file; leave the file (and its time) alone when the
-    bytes would be the same, so a rerun that changes nothing rewrites nothing."""
-    buf = io.BytesIO()
-    pq.write_table(table, buf, compression="zstd")
-    data = buf.getvalue()
+def _write_bytes_if_changed(data: bytes, path: Path):
+    """Write through the project's atomic output (headmon.mcapio.atomic_path); leave the file
+    (and its time) alone when the bytes would be the same, so a rerun that changes nothing
+    rewrites nothing."""
     if path.is_file() and path.read_bytes() == data:
         return
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+
+
+def _write_if_changed(table: pa.Table, path: Path):
+    buf = io.BytesIO()
+    pq.write_table(table, buf, compression="zstd")
+    _write_bytes_if_changed(buf.getvalue(), path)
 
 
 def _with_ids(table: pa.Table, rec: Recording) -> pa.Table:
@@ -114,13 +115,14 @@ def activities_table(path: Path | None) -> pa.Table:
         return _conform(None, ACTIVITY_COLUMNS)
     t = pq.read_table(path)
     labels = t["label"].to_pylist() if "label" in t.column_names else [None] * t.num_rows
+    labs = np.asarray(labels, dtype=object)
+    masks = {cls: labs == cls for cls in set(labels) - {None}}   # once, for both kinds
     picked = {}
     for kind in ("loglik", "posterior"):
         vals = np.full(t.num_rows, np.nan)
-        for cls in set(labels) - {None}:
+        for cls, mask in masks.items():
             col = f"{kind}_{cls}"
             if col in t.column_names:
-                mask = np.array([lab == cls for lab in labels])
                 vals[mask] = t[col].to_numpy(zero_copy_only=False)[mask]
         picked[kind] = pa.array(vals, pa.float64(), mask=np.isnan(vals))
     dur = (t["t_end_ns"].to_numpy().astype(np.int64) - t["t_start_ns"].to_numpy().astype(np.int64)) / 1e9
@@ -224,10 +226,5 @@ def collect(recordings: list[Recording], out, have_stats: bool) -> list[dict]:
     w = csv.DictWriter(buf, ["subject", "session", "recording", "step", "error", "log"], lineterminator="\n")
     w.writeheader()
     w.writerows(failures)
-    target = out / "failures.csv"
-    if not (target.is_file() and target.read_text() == buf.getvalue()):
-        out.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_name(f".failures.csv.{os.getpid()}.tmp")
-        tmp.write_text(buf.getvalue())
-        os.replace(tmp, target)
+    _write_bytes_if_changed(buf.getvalue().encode(), out / "failures.csv")
     return failures

@@ -534,3 +534,18 @@ def test_deg_s_read_as_rad_s_is_refused_where_the_tilt_says_nothing(tmp_path):
     assert check_gyro(accel, gyro, fs, "g", "rad/s", 1.0) is None
     f = check_gyro(accel, np.degrees(gyro), fs, "g", "rad/s", 1.0)
     assert f is not None and f.level == "refuse" and "deg/s" in f.message, f
+
+
+def test_mount_rotates_an_sd_logs_imu_too(run_main, tmp_path):
+    """An SD log's /imu is normally derived from /imu_raw on read (counts x sensitivity); a
+    --mount rotation is not a per-axis scale, so a mounted /imu must be stored rotated."""
+    code, _, err = run_main("simulate", "activities", "--duration", "20", "--subjects", "1", "--seed", "3",
+                            "-o", tmp_path / "s", "-q")
+    assert code == 0, err
+    for name, extra in (("plain", []), ("frd", ["--mount", "frd"])):
+        code, _, err = run_main("ingest", tmp_path / "s" / "sd", *extra, "-o", tmp_path / f"{name}.mcap")
+        assert code == 0, err
+    plain, frd = (StageFile(tmp_path / f"{n}.mcap").read("/imu") for n in ("plain", "frd"))
+    for k in ("accel", "gyro", "mag"):   # FRD -> FLU: y and z change sign, x stays
+        np.testing.assert_allclose(frd[k], plain[k] * [1, -1, -1], atol=2.0**-8, err_msg=k)
+    assert np.mean(plain["accel"][:, 2]) > 9.0 > -9.0 > np.mean(frd["accel"][:, 2])
