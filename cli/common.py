@@ -47,16 +47,14 @@ class OutputOption(click.Option):
         self.formats = tuple(formats) if formats else None
 
 
-#: suffixes that name a format
-SUFFIX_FORMATS = {".mcap": "mcap", ".parquet": "parquet", ".pq": "parquet", ".csv": "csv", ".json": "json",
-                  ".html": "html", ".htm": "html", ".pdf": "pdf"}
 
 
 def check_suffix(ctx, param, path):
     """UsageError when ``path``'s suffix names a format ``param`` does not write."""
     if path in (None, "") or not getattr(param, "formats", None):
         return
-    fmt = SUFFIX_FORMATS.get(Path(str(path)).suffix.lower())
+    from headmon.mcapio.outputs import format_of
+    fmt = format_of(path)
     if fmt is None or fmt in param.formats:
         return
     right = " or ".join(f".{f}" for f in param.formats)

@@ -6,7 +6,6 @@ from headmon.inspect import export as export_topic
 
 
 #: output suffixes that name a format (other suffixes need --format)
-SUFFIX_FORMATS = {".parquet": "parquet", ".pq": "parquet", ".csv": "csv"}
 
 
 @click.command()
@@ -29,7 +28,8 @@ def export(mcap_file, output, topic, fmt):
       headmon export raw.mcap -o imu.csv
       headmon export laps.parquet -o laps.csv
     """
-    suffix_fmt = SUFFIX_FORMATS.get(output.suffix.lower())
+    from headmon.mcapio.outputs import format_of
+    suffix_fmt = format_of(output)
     if fmt is not None and suffix_fmt is not None and suffix_fmt != fmt:
         raise click.BadParameter(f"--format {fmt} contradicts the output's suffix {output.suffix} ({output}); "
                                  f"name the output {output.with_suffix('.' + fmt).name} or leave --format out "

@@ -9,7 +9,7 @@ import numpy as np
 
 from headmon.errors import InputError
 from headmon.jsonvalues import jsonable
-from headmon.mcapio import MAGIC, StageFile, TableWriter, atomic_path, write_table
+from headmon.mcapio import MAGIC, StageFile, TableWriter, atomic_path, format_of, write_table
 
 
 def _gaps(t_ns: np.ndarray, sample_index: np.ndarray | None, rate_hz: float | None):
@@ -336,7 +336,7 @@ def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
     import pyarrow as pa
     if _is_parquet(path):
         out = Path(out)
-        fmt = fmt or out.suffix.lstrip(".").lower()
+        fmt = fmt or format_of(out) or out.suffix.lstrip(".").lower()
         if fmt != "csv":
             raise InputError(f"{path}: a Parquet table exports to CSV only; name the output "
                              f"{out.with_suffix('.csv').name}")
@@ -353,7 +353,7 @@ def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
         else:
             raise InputError(f"{path}: no topics to export")
     out = Path(out)
-    fmt = fmt or out.suffix.lstrip(".").lower()
+    fmt = fmt or format_of(out) or out.suffix.lstrip(".").lower()
     if fmt not in ("parquet", "csv"):
         raise InputError(f"{out}: unknown export format {fmt!r}; use a .parquet or .csv output (or --format)")
     rows = 0

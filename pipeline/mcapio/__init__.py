@@ -25,7 +25,7 @@ The module is split by concept: :mod:`~headmon.mcapio.outputs` (atomic outputs, 
 :mod:`~headmon.mcapio.reader` (:class:`StageFile`) and :mod:`~headmon.mcapio.tables` (the one
 Parquet table writer). Every name is importable from ``headmon.mcapio`` itself.
 """
-from headmon.mcapio.outputs import (atomic_outputs, atomic_path, file_sha256, provenance, publish,  # noqa: F401
+from headmon.mcapio.outputs import (SUFFIX_FORMATS, atomic_outputs, atomic_path, format_of, file_sha256, provenance, publish,  # noqa: F401
                                     refuse_overwrite, temporary_beside, _publish, _temporary_beside)
 from headmon.mcapio.writer import (DEFAULT_CHUNK_BYTES, FORMAT_VERSION, MAGIC, PROFILE, ZSTD_LEVEL, ZSTD_THREADS,  # noqa: F401
                                    AsyncWriter, StageWriter, _compress, _json_default, _library, _record_dtype)

@@ -39,6 +39,17 @@ def publish(tmp: Path, path: Path):
     os.replace(tmp, path)
 
 
+#: file suffixes that name a format: the one table the CLI's output checks and the library's
+#: format choice (export) both read
+SUFFIX_FORMATS = {".mcap": "mcap", ".parquet": "parquet", ".pq": "parquet", ".csv": "csv", ".json": "json",
+                  ".html": "html", ".htm": "html", ".pdf": "pdf"}
+
+
+def format_of(path) -> str | None:
+    """The format ``path``'s suffix names (SUFFIX_FORMATS), or None."""
+    return SUFFIX_FORMATS.get(Path(str(path)).suffix.lower())
+
+
 @contextmanager
 def atomic_path(path, suffix=None):
     """Yield a temporary path beside ``path``; rename it into place only on success.

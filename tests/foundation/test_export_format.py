@@ -33,3 +33,10 @@ def test_agreeing_or_neutral_suffixes_still_work(raw, tmp_path, run_main):
     assert pq.read_table(tmp_path / "a.parquet").num_rows == 50
     # a '# headmon {...}' line of device facts, then the header
     assert (tmp_path / "a.txt").read_text().splitlines()[1].startswith("log_time_ns")
+
+
+def test_a_pq_name_writes_parquet_as_the_suffix_table_says(raw, tmp_path, run_main):
+    """.pq names Parquet for the CLI's check (headmon.mcapio.SUFFIX_FORMATS): the library's
+    format choice reads the same table (it took 'pq' for an unknown format)."""
+    run_main("export", raw, "-o", tmp_path / "a.pq", check=True)
+    assert pq.read_table(tmp_path / "a.pq").num_rows == 50
