@@ -46,20 +46,21 @@ class StaticParams:
     min_still_s: float = param(2.0, "Shortest still period used.", unit="s", range={"above": 0},
                                option="--min-still-s")
     trim_s: float = 0.25
-    noise_factor: float = 4.0
-    accel_std_range_mps2: tuple = (0.01, 0.15)
-    gyro_std_range_rad_s: tuple = (0.003, 0.05)
-    gyro_rate_max_rad_s: float = 0.05
+    # the shared detector's own defaults (headmon.stillness), not copies of them
+    noise_factor: float = StillParams.noise_factor
+    accel_std_range_mps2: tuple = StillParams.accel_sd_range
+    gyro_std_range_rad_s: tuple = StillParams.gyro_sd_range
+    gyro_rate_max_rad_s: float = StillParams.gyro_rate_max
 
     def __post_init__(self):
         check(self)
 
     def still(self) -> StillParams:
-        """The shared detector's parameters (headmon.stillness) for these."""
-        return StillParams(window_s=self.window_s, noise_factor=self.noise_factor, floor="percentile",
-                           floor_percentile=10.0, accel_sd_range=self.accel_std_range_mps2,
-                           gyro_sd_range=self.gyro_std_range_rad_s, gyro_rate_max=self.gyro_rate_max_rad_s,
-                           gyro_bias="median")
+        """The shared detector's parameters (headmon.stillness) for these; the floor (10th
+        percentile) and the median gyro bias are its defaults."""
+        return StillParams(window_s=self.window_s, noise_factor=self.noise_factor,
+                           accel_sd_range=self.accel_std_range_mps2, gyro_sd_range=self.gyro_std_range_rad_s,
+                           gyro_rate_max=self.gyro_rate_max_rad_s)
 
 
 @dataclass
