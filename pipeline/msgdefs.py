@@ -75,6 +75,8 @@ def definition(msgtype: str) -> str:
         return BUILTIN_DEFS[short]
     name = short.split("/")[-1]
     path = MSG_DIR / f"{name}.msg"
+    if not path.exists() and name.endswith(BLOCK_SUFFIX) and (MSG_DIR / f"{name[:-len(BLOCK_SUFFIX)]}.msg").exists():
+        return block_definition(name[:-len(BLOCK_SUFFIX)])
     if not path.exists():
         known = sorted(p.stem for p in MSG_DIR.glob("*.msg"))
         raise KeyError(f"unknown message type {msgtype!r}; known: {', '.join(known)}")
@@ -411,3 +413,185 @@ def decode_one(msgtype: str, data: bytes) -> dict:
         return {f.name: get(f.type, f.count) for f in fields_of(t)}
 
     return {f.name: get(f.type, f.count) for f in fields_of(msgtype)}
+
+
+# --- sample blocks (format version 3) ---------------------------------------------------
+# A stage file stores a high-rate topic as messages of up to BLOCK_SAMPLES consecutive samples,
+# one fixed-size array ("column") per field component. One MCAP message per sample costs a
+# 31-byte record header and a 16-byte uncompressed message-index entry beside its values
+# (Foxglove's reader needs the index): more than the values themselves once they compress.
+# A block message of 100 samples shares that cost 100 ways, and columns of one component
+# compress better than interleaved records (README, Formats: 9.3x -> under 4x the SD log).
+BLOCK_SAMPLES = 100
+BLOCK_SUFFIX = "Block"
+# time steps and counter steps are uint32: a longer step than this starts a new block
+MAX_BLOCK_STEP = 0xFFFFFFFF
+_AXES = {"vec3": "xyz", "quat": "xyzw"}
+_PRIMITIVE_NAMES = {"u1": "uint8", "i1": "int8", "<u2": "uint16", "<i2": "int16", "<u4": "uint32",
+                    "<i4": "int32", "<u8": "uint64", "<i8": "int64", "<f4": "float32", "<f8": "float64"}
+
+
+def _short(msgtype: str) -> str:
+    return msgtype.replace("/msg/", "/").split("/")[-1]
+
+
+def block_type(msgtype: str) -> str:
+    """'Imu' or 'headmon_msgs/msg/Imu' -> 'ImuBlock'."""
+    return _short(msgtype) + BLOCK_SUFFIX
+
+
+def sample_type(block_schema: str) -> str:
+    """'headmon_msgs/msg/ImuBlock' -> 'headmon_msgs/msg/Imu'."""
+    return schema_name(_short(block_schema)[: -len(BLOCK_SUFFIX)])
+
+
+def is_block(schema_name_: str, lay: Layout | None) -> bool:
+    """Whether messages of this schema (name and the file's layout of it) are sample blocks."""
+    return (lay is not None and schema_name_.endswith(BLOCK_SUFFIX)
+            and {"count", "dt_ns", "d_sample_index"} <= set(lay.api))
+
+
+@lru_cache(maxsize=None)
+def blockable(msgtype: str) -> bool:
+    """Fixed-size messages with a ``stamp`` and a uint32 ``sample_index`` (every headmon
+    sample message) are stored in blocks; Event (strings) is not."""
+    if msgtype.endswith(BLOCK_SUFFIX):
+        return False
+    lay = layout(msgtype)
+    return (lay is not None and lay.api.get("stamp") == "time" and lay.api.get("sample_index") == "scalar"
+            and lay.dtype.fields["sample_index"][0] == np.dtype("<u4"))
+
+
+def _field_comments(msgtype: str) -> dict:
+    out = {}
+    for line in definition(msgtype).splitlines():
+        m = re.match(r"\s*\S+\s+(\w+)\s*#\s*(.*)", line)
+        if m:
+            out[m.group(1)] = m.group(2).strip()
+    return out
+
+
+@lru_cache(maxsize=None)
+def block_columns(msgtype: str) -> tuple:
+    """((column, field, component index or None, primitive type), ...) of a block type:
+    ``accel`` (a 3-vector) -> accel_x, accel_y, accel_z; a quaternion -> _x, _y, _z, _w (message
+    order); ``int16[3] accel`` -> accel_0..accel_2; a scalar keeps its name."""
+    lay = layout(msgtype)
+    cols = []
+    for f in fields_of(msgtype):
+        if f.name in ("stamp", "sample_index"):
+            continue
+        kind = lay.api[f.name]
+        base = lay.dtype.fields[f.name][0].base
+        prim = _PRIMITIVE_NAMES[base.str if base.itemsize > 1 else base.str[1:]]
+        if kind in _AXES:
+            cols += [(f"{f.name}_{a}", f.name, i, prim) for i, a in enumerate(_AXES[kind])]
+        elif kind == "array":
+            cols += [(f"{f.name}_{i}", f.name, i, prim) for i in range(f.count)]
+        else:
+            cols.append((f.name, f.name, None, prim))
+    return tuple(cols)
+
+
+def block_definition(msgtype: str, n: int = BLOCK_SAMPLES) -> str:
+    """The .msg text of ``msgtype``'s block type (generated: the rule is the same for every
+    sample message, so the columns cannot drift from the sample definition)."""
+    name = schema_name(msgtype)
+    comments = _field_comments(msgtype)
+    cols = block_columns(msgtype)
+    groups = ", ".join(sorted({f for _c, f, _i, _p in cols}, key=[f for _c, f, _i, _p in cols].index))
+    lines = [
+        f"# {schema_name(block_type(msgtype))}: up to {n} consecutive samples of {name} in one message,",
+        "# one column per field component (headmon stage-file format version 3; README, Formats).",
+        "# Sample i < count: time = stamp + dt_ns[0] + ... + dt_ns[i] ns (also its log time);",
+        "# sample_index = sample_index + d_sample_index[0] + ... + d_sample_index[i] (mod 2^32);",
+        f"# its {groups}: column[i] (vectors as _x, _y, _z(, _w), arrays as _0, _1, ...).",
+        "# Entries from count on are 0. Values as in the sample message, steps and errors included.",
+        "builtin_interfaces/Time stamp     # time of sample 0 (the message's log time), exact ns",
+        "uint32 sample_index               # device sample counter of sample 0",
+        f"uint16 count                      # samples in this block, 1..{n}",
+        f"uint32[{n}] dt_ns                 # ns since the previous sample; dt_ns[0] = 0",
+        f"uint32[{n}] d_sample_index        # counter minus the previous sample's, mod 2^32; d_sample_index[0] = 0",
+    ]
+    for col, field, _i, prim in cols:
+        c = comments.get(field, "")
+        lines.append(f"{prim}[{n}] {col}".ljust(34) + (f"# {field}: {c}" if c else f"# {field}"))
+    return "\n".join(lines) + "\n"
+
+
+def to_blocks(msgtype: str, body: np.ndarray, t: np.ndarray, n_per_block: int = BLOCK_SAMPLES):
+    """(log times, block messages) of one run of samples: ``body`` the (n,) sample bodies
+    (:func:`fill_batch`'s layout, values already on their steps), ``t`` their int64 ns times,
+    no step longer than :data:`MAX_BLOCK_STEP`. Blocks of ``n_per_block`` from the first
+    sample; the last may be partial."""
+    n = len(t)
+    blay = layout(block_type(msgtype))
+    nb = -(-n // n_per_block)
+    starts = np.arange(0, n, n_per_block)
+    out = np.zeros(nb, blay.dtype)
+    field_view(out, "count")[:] = np.minimum(n_per_block, n - starts)
+    sec, nsec = np.divmod(t[starts], 1_000_000_000)
+    field_view(out, "stamp.sec")[:] = sec
+    field_view(out, "stamp.nanosec")[:] = nsec
+    idx = field_view(body, "sample_index").astype(np.int64)
+    field_view(out, "sample_index")[:] = idx[starts]
+
+    def column(values, dtype):
+        buf = np.zeros(nb * n_per_block, dtype)
+        buf[:n] = values
+        return buf.reshape(nb, n_per_block)
+
+    for name, x in (("dt_ns", t), ("d_sample_index", idx)):
+        d = column(np.diff(x, prepend=x[:1]) & MAX_BLOCK_STEP, np.uint32)
+        d[:, 0] = 0
+        field_view(out, name)[:] = d
+    for col, field, i, _prim in block_columns(msgtype):
+        v = field_view(body, field)
+        field_view(out, col)[:] = column(v if i is None else v[:, i], v.dtype)
+    return t[starts].astype(np.int64), out
+
+
+def from_blocks(msgtype: str, parts: list, blay: Layout) -> dict:
+    """The API arrays (as :func:`decode_batch` gives them, plus ``log_time``) of the samples in
+    block messages: ``parts`` structured arrays of blocks in the layout ``blay`` (the file's
+    own), ``msgtype`` the sample type."""
+    def cat(name):
+        vs = [field_view(p, name) for p in parts if len(p)]
+        return np.concatenate(vs) if vs else np.zeros((0,) + blay.dtype.fields[name][0].shape,
+                                                      blay.dtype.fields[name][0].base)
+
+    count = cat("count").astype(np.int64)
+    width = blay.dtype.fields["dt_ns"][0].shape[0]
+    valid = (np.arange(width) < count[:, None]).reshape(-1)
+    t0 = cat("stamp.sec").astype(np.int64) * 1_000_000_000 + cat("stamp.nanosec")
+    t = (t0[:, None] + np.cumsum(cat("dt_ns").astype(np.int64), axis=1)).reshape(-1)[valid]
+    i0 = cat("sample_index").astype(np.int64)
+    idx = ((i0[:, None] + np.cumsum(cat("d_sample_index").astype(np.int64), axis=1)) & MAX_BLOCK_STEP)
+    out = {"stamp": t, "sample_index": idx.reshape(-1)[valid].astype(np.uint32)}
+    groups: dict = {}
+    for col in blay.api:
+        if col in ("stamp", "sample_index", "count", "dt_ns", "d_sample_index"):
+            continue
+        base, _, suffix = col.rpartition("_")
+        if base and (suffix.isdigit() or (len(suffix) == 1 and suffix in "xyzw")):
+            groups.setdefault(base, []).append((suffix, col))
+        else:
+            groups.setdefault(col, []).append((None, col))
+    for field, cols in groups.items():
+        dt = blay.dtype.fields[cols[0][1]][0].base
+        want = np.float64 if dt.kind == "f" else dt
+        if cols[0][0] is None:
+            out[field] = cat(cols[0][1]).reshape(-1)[valid].astype(want)
+            continue
+        suffixes = [s for s, _c in cols]
+        if set(suffixes) == set("xyzw"):   # quaternion: API order w, x, y, z
+            cols = sorted(cols, key=lambda sc: "wxyz".index(sc[0]))
+        arr = np.empty((int(valid.sum()), len(cols)), want)
+        for j, (_s, col) in enumerate(cols):
+            arr[:, j] = cat(col).reshape(-1)[valid]
+        out[field] = arr
+    out["log_time"] = t
+    for name, fn in DERIVED.get(_short(msgtype), {}).items():
+        if name not in out:
+            out[name] = fn(out)
+    return out

@@ -88,9 +88,13 @@ class StageFile:
     def topics(self) -> dict:
         """{topic: (schema name, message count)}"""
         counts = self.statistics.channel_message_counts if self.statistics else {}
+        blocked = self._blocked()
         out = {}
         for cid, ch in sorted(self.channels.items()):
             sch = self.schemas.get(ch.schema_id)
+            if ch.topic in blocked:   # sample blocks: the samples, and the schema of one sample
+                out[ch.topic] = (str(blocked[ch.topic].get("schema", "")), int(blocked[ch.topic].get("samples", 0)))
+                continue
             out[ch.topic] = (sch.name if sch else "", int(counts.get(cid, 0)))
         for topic, ent in self._linked().items():
             out.setdefault(topic, (str(ent.get("schema", "")), int(ent.get("messages", 0))))
@@ -103,11 +107,13 @@ class StageFile:
     def time_range(self):
         if self.statistics is None or not self.statistics.message_count:
             return None
-        return int(self.statistics.message_start_time), int(self.statistics.message_end_time)
+        # a block's log time is its first sample's: the last samples are in the blocked_topics record
+        ends = [int(v.get("end_ns", 0)) for v in self._blocked().values()]
+        return int(self.statistics.message_start_time), max([int(self.statistics.message_end_time), *ends])
 
     # records the writer keeps for its readers, not the stage's: hidden from ``metadata`` (so a
     # stage copying its input's metadata never copies them)
-    INTERNAL_METADATA = ("linked_topics", "derived_topics")
+    INTERNAL_METADATA = ("linked_topics", "derived_topics", "blocked_topics")
 
     @property
     def metadata(self) -> dict:
@@ -177,6 +183,12 @@ class StageFile:
 
     def _own(self, topic) -> bool:
         return any(c.topic == topic for c in self.channels.values()) or topic not in self._linked()
+
+    # -- topics stored as sample blocks (format version 3) -------------------------------------
+    def _blocked(self) -> dict:
+        """{topic: {"schema": one sample's schema, "samples": n, "end_ns": last sample's time,
+        "max_block_span_ns": ...}} of the topics stored as blocks (:func:`msgdefs.to_blocks`)."""
+        return {t: v for t, v in self._internal("blocked_topics").items() if isinstance(v, dict)}
 
     # -- topics computed from another topic of this file ----------------------------------------
     def _derived(self) -> dict:
@@ -286,6 +298,9 @@ class StageFile:
         lay = self._layout(cid)
         if lay is None:
             raise InputError(f"{self.path}: {topic} ({sname}) is not a fixed-layout message; use events()")
+        if msgdefs.is_block(sname, lay):
+            yield from self._iter_blocks(topic, cid, sname, lay, batch_size, start_ns, end_ns)
+            return
         pend_t, pend_b, pend_n = [], [], 0
         wanted = [ci for ci in self.chunk_indexes if self._chunk_has(ci, cid)
                   and (start_ns is None or ci.message_end_time >= start_ns)
@@ -311,6 +326,40 @@ class StageFile:
         if pend_n or not pend_t:
             if pend_t:
                 yield self._finish_batch(msgtype, pend_t, pend_b, lay)
+
+    def _iter_blocks(self, topic, cid, sname, lay, batch_size, start_ns, end_ns):
+        """iter_batches of a topic stored as sample blocks: about ``batch_size`` samples a batch."""
+        span = int(self._blocked().get(topic, {}).get("max_block_span_ns", 99 * msgdefs.MAX_BLOCK_STEP))
+        wanted = [ci for ci in self.chunk_indexes if self._chunk_has(ci, cid)
+                  and (start_ns is None or ci.message_end_time + span >= start_ns)
+                  and (end_ns is None or ci.message_start_time <= end_ns)]
+        sample = msgdefs.sample_type(sname)
+        pend, pend_n = [], 0
+
+        def batch():
+            d = msgdefs.from_blocks(sample, pend, lay)
+            if start_ns is not None or end_ns is not None:
+                t = d["log_time"]
+                m = np.ones(len(t), bool)
+                if start_ns is not None:
+                    m &= t >= start_ns
+                if end_ns is not None:
+                    m &= t <= end_ns
+                d = {k: v[m] for k, v in d.items()}
+            return d
+
+        with open(self.path, "rb") as f:
+            for data in _prefetched(lambda ci: self._chunk_records(f, ci), wanted):
+                _t, b = self._decode_chunk(data, cid, sname, lay)
+                if isinstance(b, list):
+                    b = self._bodies_to_array(b, lay)
+                pend.append(b)
+                pend_n += int(msgdefs.field_view(b, "count").sum()) if len(b) else 0
+                if pend_n >= batch_size:
+                    yield batch()
+                    pend, pend_n = [], 0
+        if pend:
+            yield batch()
 
     @staticmethod
     def _bodies_to_array(bodies, lay):
@@ -372,6 +421,8 @@ class StageFile:
             return parts[0]
         cid, sname = self._channel_for(topic)
         lay = self._layout(cid)
+        if msgdefs.is_block(sname, lay):
+            return msgdefs.from_blocks(msgdefs.sample_type(sname), [np.zeros(0, lay.dtype)], lay)
         d = msgdefs.decode_batch(sname, np.zeros(0, lay.dtype), lay)
         d["log_time"] = np.zeros(0, np.int64)
         return d

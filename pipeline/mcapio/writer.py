@@ -25,9 +25,10 @@ from headmon.mcapio.outputs import atomic_path, provenance
 MAGIC = b"\x89MCAP0\r\n"
 # Version of headmon's stage-file format, in every file's "format" metadata. 1 (no "format"
 # record): float64 messages, rpy stored. 2: float32 vectors rounded to the steps their .msg
-# states, rpy derived on read. Readers take each file's layout from its own schema text, so
+# states, rpy derived on read. 3: sample topics stored as blocks of up to 100 samples per
+# message (msgdefs.to_blocks). Readers take each file's layout from its own schema text, so
 # every version reads.
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 PROFILE = "ros2"
 DEFAULT_CHUNK_BYTES = 4 << 20
 # Level 1: ~2x the throughput of level 3 for ~5-15 % larger chunks (bench_mcapio); chunks are
@@ -83,6 +84,8 @@ class StageWriter:
         self._t1 = None
         self._pool = ThreadPoolExecutor(max_workers=ZSTD_THREADS, thread_name_prefix="mcap-zstd")
         self._pending = collections.deque()
+        self._block_tail: dict[str, tuple] = {}   # topic -> (msgtype, bodies, times) not yet a whole block
+        self._blocked: dict[str, dict] = {}       # topic -> facts readers need (the blocked_topics record)
 
     # -- lifecycle --------------------------------------------------------------------------
     def __enter__(self):
@@ -145,15 +148,33 @@ class StageWriter:
 
     # -- messages -------------------------------------------------------------------------------
     def write(self, topic: str, msgtype: str, log_time, **fields):
-        """Write a batch of N fixed-layout messages: ``log_time`` (N,) int64 ns, fields as arrays."""
+        """Write a batch of N fixed-layout messages: ``log_time`` (N,) int64 ns, fields as arrays.
+
+        Sample messages (a ``stamp`` and a ``sample_index``: :func:`msgdefs.blockable`) are
+        stored as blocks of up to :data:`msgdefs.BLOCK_SAMPLES` samples (format version 3);
+        a batch's last partial block waits for the next batch or :meth:`finish`, so the blocks
+        do not depend on how the caller batches."""
         log_time = np.ascontiguousarray(log_time, dtype=np.int64).reshape(-1)
         n = len(log_time)
-        cid = self._channel(topic, msgtype)
+        blocked = msgdefs.blockable(msgtype)
+        cid = self._channel(topic, msgdefs.block_type(msgtype) if blocked else msgtype)
         if n == 0:
             return
         if np.any(np.diff(log_time) < 0) or log_time[0] < self._last_time.get(cid, log_time[0]):
             raise ValueError(f"log times on {topic} must not decrease")
         lay = msgdefs.layout(msgtype)
+        unknown = set(fields) - set(lay.api) - set(msgdefs.DERIVED.get(msgtype, {}))
+        if unknown:
+            raise KeyError(f"{msgtype} has no field(s) {sorted(unknown)}; fields: {sorted(lay.api)}")
+        fields = {k: np.asarray(v) for k, v in fields.items()}
+        self._last_time[cid] = int(log_time[-1])
+        if blocked:
+            if "stamp" in fields and not np.array_equal(np.broadcast_to(fields["stamp"], (n,)), log_time):
+                raise ValueError(f"{topic}: a block's samples are stamped with their log times; stamp differs")
+            body = np.zeros(n, lay.dtype)
+            msgdefs.fill_batch(body, msgtype, log_time, fields)
+            self._write_blocks(topic, cid, msgtype, body, log_time)
+            return
         rdt = _record_dtype(lay.size)
         per_chunk = max(1, self.chunk_bytes // rdt.itemsize)
         # Whole Message records are built in one reusable buffer per chunk: the body fields are
@@ -162,17 +183,49 @@ class StageWriter:
                             "formats": [lay.dtype.fields[k][0] for k in lay.dtype.names],
                             "offsets": [lay.dtype.fields[k][1] + 35 for k in lay.dtype.names],
                             "itemsize": rdt.itemsize})
-        unknown = set(fields) - set(lay.api) - set(msgdefs.DERIVED.get(msgtype, {}))
-        if unknown:
-            raise KeyError(f"{msgtype} has no field(s) {sorted(unknown)}; fields: {sorted(lay.api)}")
-        fields = {k: np.asarray(v) for k, v in fields.items()}
         for s in range(0, n, per_chunk):
             e = min(n, s + per_chunk)
             part = {k: (v[s:e] if v.ndim and len(v) == n else v) for k, v in fields.items()}
             rec = np.zeros(e - s, rdt)
             msgdefs.fill_batch(rec.view(body_dt), msgtype, log_time[s:e], part)
             self._write_records(cid, log_time[s:e], rec, rdt)
-        self._last_time[cid] = int(log_time[-1])
+
+    def _write_blocks(self, topic, cid, msgtype, body, t, final=False):
+        """Blocks of whole runs of samples; the last run's partial block is kept back unless
+        ``final``. A run ends where a time step does not fit a block's uint32 steps (a gap
+        > 4.29 s); counter steps are stored mod 2^32, so any counter sequence fits."""
+        if topic in self._block_tail:
+            _mt, b0, t0 = self._block_tail.pop(topic)
+            body, t = np.concatenate([b0, body]), np.concatenate([t0, t])
+        cuts = np.flatnonzero(np.diff(t) > msgdefs.MAX_BLOCK_STEP) + 1
+        bounds = [0, *cuts.tolist(), len(t)]
+        B = msgdefs.BLOCK_SAMPLES
+        for k, (s, e) in enumerate(zip(bounds[:-1], bounds[1:])):
+            if k == len(bounds) - 2 and not final:
+                keep = (e - s) % B
+                if keep:
+                    self._block_tail[topic] = (msgtype, body[e - keep:e].copy(), t[e - keep:e].copy())
+                    e -= keep
+            if e > s:
+                bt, blocks = msgdefs.to_blocks(msgtype, body[s:e], t[s:e])
+                self._write_bodies(cid, bt, blocks)
+                facts = self._blocked.setdefault(topic, {"schema": msgdefs.schema_name(msgtype), "samples": 0,
+                                                         "end_ns": int(t[e - 1]), "max_block_span_ns": 0})
+                facts["samples"] += e - s
+                facts["end_ns"] = int(t[e - 1])
+                span = t[s:e][np.minimum(np.arange(0, e - s, B) + B, e - s) - 1] - bt
+                facts["max_block_span_ns"] = max(facts["max_block_span_ns"], int(span.max()))
+
+    def _write_bodies(self, cid, log_time, bodies):
+        """Message records of ready-made bodies (a structured array of one fixed layout)."""
+        rdt = _record_dtype(bodies.dtype.itemsize)
+        per_chunk = max(1, self.chunk_bytes // rdt.itemsize)
+        raw = np.ascontiguousarray(bodies).view(np.dtype((np.void, bodies.dtype.itemsize)))
+        for s in range(0, len(log_time), per_chunk):
+            e = min(len(log_time), s + per_chunk)
+            rec = np.zeros(e - s, rdt)
+            rec["body"] = raw[s:e]
+            self._write_records(cid, log_time[s:e], rec, rdt)
 
     def _write_records(self, cid, log_time, rec, rdt):
         n = len(log_time)
@@ -287,11 +340,15 @@ class StageWriter:
 
     # -- summary --------------------------------------------------------------------------------
     def finish(self):
+        for topic in list(self._block_tail):
+            msgtype, body, t = self._block_tail.pop(topic)
+            self._write_blocks(topic, self.channels[topic][0], msgtype, body, t, final=True)
         self._drain()
         self._pool.shutdown()
         # always this writer's own (a stage copies its input's metadata records)
         self._metadata["format"] = {"version": FORMAT_VERSION, "doc": "README.md, Formats"}
-        for name, val in (("linked_topics", self._links), ("derived_topics", self._derived)):
+        for name, val in (("linked_topics", self._links), ("derived_topics", self._derived),
+                          ("blocked_topics", self._blocked)):
             if val:
                 self._metadata[name] = val
             else:

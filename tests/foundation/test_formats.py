@@ -1,5 +1,6 @@
-"""Stage-file format version 2 (README, Formats): stored precision, derived and linked topics,
-and files of format version 1 (tests/data/format_v1, written by the code before it) still read."""
+"""Stage-file formats (README, Formats): stored precision, derived, linked and blocked topics
+(version 3), and files of format versions 1 and 2 (tests/data/format_v1, format_v2, written by
+the code before) still read."""
 import shutil
 from pathlib import Path
 
@@ -10,6 +11,7 @@ from headmon.errors import InputError
 from headmon.mcapio import FORMAT_VERSION, StageFile, StageWriter
 
 V1 = Path(__file__).resolve().parents[1] / "data" / "format_v1"
+V2 = Path(__file__).resolve().parents[1] / "data" / "format_v2"
 T0 = 1_765_555_200_000_000_000
 
 
@@ -38,7 +40,7 @@ def test_stored_values_keep_the_stated_error_bounds(tmp_path):
         w.write("/orientation", "Orientation", t, sample_index=idx, orientation=q, rpy=to_rpy(q), gyro_bias=bias)
         w.write("/accel_world", "AccelWorld", t, sample_index=idx, accel=a)
     f = StageFile(tmp_path / "x.mcap")
-    assert f.metadata["format"]["version"] == FORMAT_VERSION == 2
+    assert f.metadata["format"]["version"] == FORMAT_VERSION == 3
     imu, o, aw = f.read("/imu"), f.read("/orientation"), f.read("/accel_world")
     np.testing.assert_array_equal(imu["log_time"], t)
     np.testing.assert_array_equal(imu["stamp"], t)
@@ -75,6 +77,50 @@ def test_the_chain_reads_version_1_files():
     d = read_input(V1 / "fused.mcap")
     np.testing.assert_array_equal(d["accel"], imu["accel"])
     np.testing.assert_array_equal(d["orientation"], o["orientation"])
+
+
+def test_the_chain_reads_version_2_files(tmp_path, headmon):
+    """raw.mcap and fused.mcap of format version 2 (a message per sample) read as written, and
+    fusing the old raw.mcap today gives the old orientations to float32 precision."""
+    from headmon.laps.files import read_input
+    raw, fused = StageFile(V2 / "raw.mcap"), StageFile(V2 / "fused.mcap")
+    assert raw.metadata["format"]["version"] == fused.metadata["format"]["version"] == 2
+    assert raw.topics["/imu_raw"] == ("headmon_msgs/msg/RawImu", 200)
+    assert fused.statistics.channel_message_counts[fused._channel_for("/orientation")[0]] == 200   # per sample
+    counts, imu = raw.read("/imu_raw"), raw.read("/imu")
+    np.testing.assert_array_equal(imu["accel"], counts["accel"] * _sens(raw)[0:3])
+    o = fused.read("/orientation")
+    np.testing.assert_array_equal(o["sample_index"], counts["sample_index"])
+    d = read_input(V2 / "fused.mcap")
+    np.testing.assert_array_equal(d["accel"], imu["accel"])
+    src = tmp_path / "raw.mcap"
+    shutil.copy(V2 / "raw.mcap", src)
+    assert headmon("fuse", src, "-o", tmp_path / "fused.mcap").returncode == 0
+    new = StageFile(tmp_path / "fused.mcap")
+    assert new.metadata["format"]["version"] == 3
+    assert np.abs(new.read("/orientation")["orientation"] - o["orientation"]).max() < 1e-6
+    np.testing.assert_array_equal(new.read("/accel_world")["accel"], fused.read("/accel_world")["accel"])
+
+
+def test_blocks_hold_samples_not_messages(tmp_path):
+    """Format version 3: one MCAP message per block of <= 100 samples; readers see samples
+    (counts, times, the time range to the last sample, time windows across block edges)."""
+    n = 1234
+    t = T0 + np.arange(n, dtype=np.int64) * 10_000_000
+    idx = (np.arange(n, dtype=np.int64) + 2**32 - 600).astype(np.uint32)   # the counter wraps
+    a = np.zeros((n, 3))
+    with StageWriter(tmp_path / "x.mcap") as w:
+        for s in range(0, n, 333):
+            w.write("/accel_world", "AccelWorld", t[s:s + 333], sample_index=idx[s:s + 333], accel=a[s:s + 333])
+    f = StageFile(tmp_path / "x.mcap")
+    assert f.topics["/accel_world"] == ("headmon_msgs/msg/AccelWorld", n)
+    assert f.statistics.message_count == 13
+    assert f.time_range == (int(t[0]), int(t[-1]))
+    np.testing.assert_array_equal(f.read("/accel_world")["sample_index"], idx)
+    part = f.read("/accel_world", start_ns=int(t[150]), end_ns=int(t[1210]))
+    np.testing.assert_array_equal(part["log_time"], t[150:1211])
+    sizes = [len(b["log_time"]) for b in f.iter_batches("/accel_world", batch_size=500)]
+    assert sum(sizes) == n and len(sizes) > 1 and min(sizes[:-1]) >= 500   # whole chunks, about 500
 
 
 def test_fuse_of_a_version_1_file_matches_its_version_1_output(tmp_path, headmon):

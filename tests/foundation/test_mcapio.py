@@ -15,6 +15,7 @@ T0 = 1_765_555_200_000_000_000
 def _write_sample(path, n=5000, chunk_bytes=64 << 10):
     rng = np.random.default_rng(1)
     t = T0 + np.arange(n, dtype=np.int64) * 10_000_000
+    t[n * 3 // 5 + 11:] += 10_000_000_000   # a 10 s gap: too long for a block's uint32 time steps
     idx = np.arange(n, dtype=np.uint32) + 7
     a, g, m = rng.normal(size=(3, n, 3))
     q = rng.normal(size=(n, 4))
@@ -26,7 +27,8 @@ def _write_sample(path, n=5000, chunk_bytes=64 << 10):
     raw = rng.integers(-32768, 32767, size=(n, 9)).astype(np.int16)
     with StageWriter(path, command="test", chunk_bytes=chunk_bytes) as w:
         # two batches per topic: a day-long stream arrives in pieces
-        for s in (slice(0, n // 2), slice(n // 2, n)):
+        # (not at a block boundary: a partial block waits for the next batch)
+        for s in (slice(0, n // 2 + 37), slice(n // 2 + 37, n)):
             w.write("/imu", "Imu", t[s], sample_index=idx[s], accel=a[s], gyro=g[s], mag=m[s])
             w.write("/orientation", "Orientation", t[s], sample_index=idx[s], orientation=q[s], rpy=a[s],
                     gyro_bias=g[s], flags=(idx[s] % 8).astype(np.uint8))
@@ -69,42 +71,62 @@ def test_same_inputs_same_bytes(tmp_path):
     assert (tmp_path / "a.mcap").read_bytes() == (tmp_path / "b.mcap").read_bytes()
 
 
+def unblock(m: dict) -> list[dict]:
+    """The samples of one decoded block message (format version 3; a dict of its fields, arrays
+    as lists), by the rule its schema text states: times and counters from their steps."""
+    k = int(m["count"])
+    t = int(m["stamp"]["sec"]) * 10**9 + int(m["stamp"]["nanosec"]) + np.cumsum([int(x) for x in m["dt_ns"][:k]])
+    idx = (int(m["sample_index"]) + np.cumsum([int(x) for x in m["d_sample_index"][:k]])) % 2**32
+    cols = [c for c, v in m.items() if isinstance(v, list) and c not in ("dt_ns", "d_sample_index")]
+    return [{"log_time": int(t[i]), "sample_index": int(idx[i]), **{c: m[c][i] for c in cols}} for i in range(k)]
+
+
+def _check_samples(samples: dict, d: dict):
+    """Every sample of /imu, /orientation and /imu_raw, as an independent decoder gave them."""
+    for topic, rows in samples.items():
+        assert [r["sample_index"] for r in rows] == (d["idx"]).tolist(), topic
+        assert [r["log_time"] for r in rows] == d["t"].tolist(), topic
+    for r, a, g, mg in zip(samples["/imu"], d["a"], d["g"], d["m"]):
+        assert [r[f"accel_{c}"] for c in "xyz"] == a.tolist()
+        assert [r[f"gyro_{c}"] for c in "xyz"] == g.tolist()
+        assert [r[f"mag_{c}"] for c in "xyz"] == mg.tolist()
+    for r, q, i in zip(samples["/orientation"], d["q"], d["idx"]):
+        assert [r[f"orientation_{c}"] for c in "wxyz"] == q.tolist()
+        assert r["flags"] == i % 8
+    for r, raw in zip(samples["/imu_raw"], d["raw"]):
+        assert [r[f"{f}_{i}"] for f in ("accel", "gyro", "mag") for i in range(3)] == raw.tolist()
+
+
 def test_mcap_ros2_decodes_every_message_identically(tmp_path):
-    """The mcap + mcap-ros2-support packages (an independent client), message for message."""
+    """The mcap + mcap-ros2-support packages (an independent client), sample for sample."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     p = tmp_path / "x.mcap"
     d = _write_sample(p)
-    n = {}
+    samples, events = {}, []
     with open(p, "rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         assert reader.get_header().profile == "ros2"
         assert all(s.encoding == "ros2msg" for s in summary.schemas.values())
-        assert summary.statistics.message_count == 3 * 5000 + 2
+        # 5000 samples a topic in blocks of <= 100; the gap after sample 3011 starts a new block: 51
+        assert summary.statistics.channel_message_counts == {1: 51, 2: 51, 3: 51, 4: 2}
         for _schema, channel, message, m in reader.iter_decoded_messages(log_time_order=False):
-            i = n.get(channel.topic, 0)
-            n[channel.topic] = i + 1
             assert m.stamp.sec * 10**9 + m.stamp.nanosec == message.log_time
-            if channel.topic == "/imu":
-                k = m.sample_index - 7
-                assert message.log_time == d["t"][k]
-                assert [m.accel.x, m.accel.y, m.accel.z] == d["a"][k].tolist()
-                assert [m.gyro.x, m.gyro.y, m.gyro.z] == d["g"][k].tolist()
-                assert [m.mag.x, m.mag.y, m.mag.z] == d["m"][k].tolist()
-            elif channel.topic == "/orientation":
-                k = m.sample_index - 7
-                q = m.orientation
-                assert [q.w, q.x, q.y, q.z] == d["q"][k].tolist()
-                assert m.flags == (m.sample_index % 8)
-            elif channel.topic == "/imu_raw":
-                k = m.sample_index - 7
-                assert list(m.accel) + list(m.gyro) + list(m.mag) == d["raw"][k].tolist()
-            elif channel.topic == "/events":
+            if channel.topic == "/events":
                 assert m.kind in ("gap", "crc_error") and json.loads(m.detail)
+                events.append(m.kind)
+                continue
+            # (uint8 arrays decode as bytes)
+            fields = {k: (list(v) if isinstance(v, (list, tuple, bytes)) else v) for k, v in
+                      ((name, getattr(m, name)) for name in m.__slots__)}
+            fields["stamp"] = {"sec": m.stamp.sec, "nanosec": m.stamp.nanosec}
+            samples.setdefault(channel.topic, []).extend(unblock(fields))
         metas = {md.name: md.metadata for md in reader.iter_metadata()}
-    assert n == {"/imu": 5000, "/orientation": 5000, "/imu_raw": 5000, "/events": 2}
+    _check_samples(samples, d)
+    assert events == ["gap", "crc_error"]
     assert json.loads(metas["device"]["device_id"]) == "HM-0001"
+    assert json.loads(metas["blocked_topics"]["/imu"])["samples"] == 5000
 
 
 JS_DIR = Path(__file__).resolve().parents[1] / "js"
@@ -118,27 +140,19 @@ def test_foxglove_javascript_decoders(tmp_path):
     if not (JS_DIR / "node_modules" / "@mcap" / "core").is_dir():
         pytest.skip("npm packages absent: run `npm install --prefix tests/js` (.ci/run and make test do)")
     p = tmp_path / "x.mcap"
-    d = _write_sample(p, n=1200)
+    d = _write_sample(p)
     out = subprocess.run([node, str(JS_DIR / "decode.mjs"), str(p)], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     lines = [json.loads(x) for x in out.stdout.splitlines()]
     footer = lines.pop()
-    assert footer["counts"] == {"/imu": 1200, "/orientation": 1200, "/imu_raw": 1200, "/events": 2}
-    seen = 0
+    assert footer["counts"] == {"/imu": 51, "/orientation": 51, "/imu_raw": 51, "/events": 2}
+    samples = {}
     for rec in lines:
         m = rec["message"]
         assert int(rec["log_time"]) == m["stamp"]["sec"] * 10**9 + m["stamp"]["nanosec"]
-        k = m["sample_index"] - 7
-        if rec["topic"] == "/imu":
-            assert [m["accel"][c] for c in "xyz"] == d["a"][k].tolist()
-            assert [m["mag"][c] for c in "xyz"] == d["m"][k].tolist()
-            seen += 1
-        elif rec["topic"] == "/orientation":
-            assert [m["orientation"][c] for c in "wxyz"] == d["q"][k].tolist()
-        elif rec["topic"] == "/imu_raw":
-            vals = [m["accel"][str(i)] for i in range(3)] + [m["gyro"][str(i)] for i in range(3)]
-            assert vals == d["raw"][k, :6].tolist()
-    assert seen == 1200
+        if rec["topic"] != "/events":
+            samples.setdefault(rec["topic"], []).extend(unblock(m))
+    _check_samples(samples, d)
 
 
 def test_atomic_output_leaves_nothing_on_failure(tmp_path):

@@ -39,7 +39,8 @@ for await (const msg of reader.readMessages()) {
   if (n >= maxPerTopic) continue;
   const decoded = readers.get(msg.channelId).readMessage(msg.data);
   out.push(JSON.stringify({ topic: ch.topic, log_time: msg.logTime.toString(), message: decoded },
-    (k, v) => (typeof v === "bigint" ? v.toString() : v)));
+    (k, v) => (typeof v === "bigint" ? v.toString()
+      : ArrayBuffer.isView(v) ? Array.from(v, (x) => (typeof x === "bigint" ? x.toString() : x)) : v)));
 }
 out.push(JSON.stringify({ counts: Object.fromEntries(counts), metadata: [...(reader.metadataIndexes ?? [])].map((m) => m.name) }));
 process.stdout.write(out.join("\n") + "\n");
