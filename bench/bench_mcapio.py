@@ -105,9 +105,9 @@ def main():
         w_s, w_rss, size = map(float, run_isolated("bench_mcapio:ours_write", p, n).split())
         r_s, r_rss, cnt = map(float, run_isolated("bench_mcapio:ours_read", p).split())
         assert int(cnt) == n
-        print(f"headmon.mcapio, {n:,} Imu messages ({size / 1e6:.0f} MB file):")
-        print(f"  write {n / w_s / 1e6:6.2f} M msg/s  ({n / w_s / lib_w:5.1f}x add_message)  peak RSS {w_rss:6.0f} MB")
-        print(f"  read  {n / r_s / 1e6:6.2f} M msg/s  ({n / r_s / lib_r:5.1f}x iter_messages) peak RSS {r_rss:6.0f} MB")
+        print(f"headmon.mcapio, {n:,} Imu samples ({size / 1e6:.0f} MB file; format version 3 stores them in blocks of 100 per message):")
+        print(f"  write {n / w_s / 1e6:6.2f} M samples/s  ({n / w_s / lib_w:5.1f}x add_message, a message per sample)  peak RSS {w_rss:6.0f} MB")
+        print(f"  read  {n / r_s / 1e6:6.2f} M samples/s  ({n / r_s / lib_r:5.1f}x iter_messages, a message per sample) peak RSS {r_rss:6.0f} MB")
         p.unlink()
     tmp.rmdir()
 

@@ -12,10 +12,13 @@ Python call per message (``mcap.Writer.add_message`` / ``iter_messages`` manage 
 Each chunk holds the messages of one channel, in time order; chunks of different channels
 may overlap in time, which the format allows and readers handle.
 
-Format version 2 (``FORMAT_VERSION``, the ``format`` metadata record; README, Formats): our
-float32 message definitions with values on stated steps, ``rpy`` derived on read, raw.mcap's
-``/imu`` derived from ``/imu_raw`` and fused.mcap's ``/imu`` linked to its input. The reader
-takes every file's layout from the schema text inside it, so version-1 files read as written.
+Format version 3 (``FORMAT_VERSION``, the ``format`` metadata record; README, Formats): sample
+topics stored as blocks of up to 100 samples per message, a column per field component
+(:func:`headmon.msgdefs.to_blocks`; readers get samples back); since version 2, our float32
+message definitions with values on stated steps, ``rpy`` derived on read, raw.mcap's ``/imu``
+derived from ``/imu_raw`` and fused.mcap's ``/imu`` linked to its input. The reader takes
+every file's layout from the schema text inside it, so files of versions 1 and 2 read as
+written.
 
 Metadata records map names to string values; headmon stores every value JSON-encoded so
 that numbers, lists and nested objects survive (``StageFile.metadata`` decodes them).

@@ -272,7 +272,8 @@ class StageWriter:
         mi_start = self._f.tell()
         # MessageIndex record built in bulk: u16 channel, u32 byte length, then (time, offset) pairs.
         # 16 uncompressed bytes per message, but the JavaScript reader Foxglove uses refuses
-        # chunks without them (measured for format version 2), so they stay.
+        # chunks without them (measured for format version 2), so they stay: since version 3
+        # a message is a block of up to 100 samples, so they cost 0.16 bytes a sample.
         pairs = np.empty((n, 2), "<u8")
         pairs[:, 0] = log_time
         pairs[:, 1] = offsets
