@@ -1,8 +1,9 @@
 """Bytes per stage file per hour of recording, and raw.mcap + fused.mcap against the SD log.
 
 Simulates an activities session (default one day, as `make bench` runs it), then runs the
-commands users run (ingest, fuse) and prints each file's size, its bytes per hour of
-recording, and the ratio (raw.mcap + fused.mcap) / SD log bytes (issue 19's goal: <= 4).
+commands users run (ingest, fuse, classify predict, stats) and prints each file's size, its
+bytes per hour of recording, and the ratio (raw.mcap + fused.mcap) / SD log bytes (issue 19's
+goal: <= 4; the tables are small beside them and printed for completeness).
 
     python bench/bench_sizes.py [--duration 3600] [--keep DIR]
 """
@@ -38,15 +39,21 @@ def main(argv=None):
         times = {"simulate": run("simulate", "activities", "--duration", a.duration, "--seed", a.seed, "-o", d / "sim")}
         times["ingest"] = run("ingest", d / "sim" / "sd", "-o", d / "raw.mcap")
         times["fuse"] = run("fuse", d / "raw.mcap", "-o", d / "fused.mcap")
+        times["classify"] = run("classify", "predict", d / "fused.mcap", "-o", d / "activities.parquet")
+        times["stats"] = run("stats", d / "fused.mcap", "--activities", d / "activities.parquet", "-o", d / "stats.parquet")
         sd = sum(p.stat().st_size for p in (d / "sim" / "sd").glob("*.hmlog"))
         rows = [("SD log (sd/*.hmlog)", sd, None), ("raw.mcap", os.path.getsize(d / "raw.mcap"), "ingest"),
                 ("fused.mcap", os.path.getsize(d / "fused.mcap"), "fuse")]
+        tables = [("activities.parquet", os.path.getsize(d / "activities.parquet"), "classify"),
+                  ("stats.parquet", os.path.getsize(d / "stats.parquet"), "stats")]
         print(f"  {'file':<22} {'bytes':>14} {'bytes/hour':>14} {'x SD log':>9} {'stage s':>8}")
         for name, b, stage in rows:
             st = f"{times[stage]:8.1f}" if stage else ""
             print(f"  {name:<22} {b:>14,} {b / hours:>14,.0f} {b / sd:>9.2f} {st}")
         both = rows[1][1] + rows[2][1]
         print(f"  {'raw + fused':<22} {both:>14,} {both / hours:>14,.0f} {both / sd:>9.2f}")
+        for name, b, stage in tables:
+            print(f"  {name:<22} {b:>14,} {b / hours:>14,.0f} {b / sd:>9.2f} {times[stage]:8.1f}")
         print(f"ratio (raw.mcap + fused.mcap) / SD log = {both / sd:.2f} (goal <= 4)")
 
 

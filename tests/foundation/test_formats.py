@@ -165,3 +165,20 @@ def test_raw_imu_is_derived_exactly_and_fused_imu_is_linked(tmp_path, headmon):
     assert r.returncode == 0, r.stderr
     line = next(ln for ln in r.stdout.splitlines() if ln.strip().startswith("/imu "))
     assert "UNREADABLE" in line and "raw.mcap" in line and "/orientation" in r.stdout
+
+
+def test_raw_and_fused_cost_under_four_times_the_sd_log(tmp_path, headmon):
+    """Issue 19's goal through the commands users run, on two minutes of simulated activities
+    (bench_sizes.py measures the hour and the day: 2.93x): raw.mcap + fused.mcap <= 4x the SD
+    log, and the blocks read back as every sample."""
+    sim = tmp_path / "s"
+    assert headmon("simulate", "activities", "--duration", "120", "--seed", "2", "-o", sim).returncode == 0
+    raw, fused = tmp_path / "raw.mcap", tmp_path / "fused.mcap"
+    assert headmon("ingest", sim / "sd", "-o", raw).returncode == 0
+    assert headmon("fuse", raw, "-o", fused).returncode == 0
+    sd = sum(p.stat().st_size for p in (sim / "sd").glob("*.hmlog"))
+    assert (raw.stat().st_size + fused.stat().st_size) / sd <= 4.0
+    f = StageFile(fused)
+    assert f.metadata["format"]["version"] == 3
+    assert f.topics["/orientation"][1] == f.topics["/accel_world"][1] == 12_000
+    assert f.statistics.channel_message_counts[f._channel_for("/orientation")[0]] == 120   # 100 a block
