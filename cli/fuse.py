@@ -5,58 +5,22 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import FloatRange, batch_progress, echo, output_option, positive
-from headmon.fuse.core import METHODS, FuseParams
-from headmon.fuse.fir import MODES as FIR_MODES
-from headmon.fuse.methods import KALMAN_TILTS
-
-# every default below is FuseParams's, so `headmon fuse IN -o OUT` is fuse_file(IN, OUT)
-_D = FuseParams()
+from headmon.cli.common import batch_progress, echo, output_option
+from headmon.cli.params import param_options
+from headmon.fuse.core import FuseParams
 
 
 @click.command()
 @click.argument("input", type=click.Path(dir_okay=False, path_type=Path))
 @output_option("Output MCAP (fused.mcap): /orientation, /accel_world, /imu_filtered; /imu linked to INPUT (read from it; keep it beside).",
                formats=("mcap",))
-@click.option("--method", type=click.Choice(METHODS), default=_D.method, show_default=True,
-              help="Orientation filter: vqf (VQF 2023, most accurate), complementary (thesis Fig. 2.3), "
-                   "kalman (thesis App. B; the device's filter, schemas/kalman.md).")
-@click.option("--no-mag", is_flag=True, help="6-axis fusion (ignore the magnetometer; heading then drifts). "
-                                              "Default: 9-axis.")
-@click.option("--offline", is_flag=True, help="Acausal offline VQF (uses future samples; recorded sessions "
-                                               "only). Default: online, as live.")
 @click.option("--noise", "noise_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="noise.json from `headmon calibrate noise`: sets the Kalman filter's process noise "
                    "(--method kalman only; other methods ignore it, with a warning). Default: built-in figures.")
-@click.option("--kalman-tilt", type=click.Choice(KALMAN_TILTS), default=_D.kalman_tilt, show_default=True,
-              help="--method kalman: roll/pitch from the accelerometer as exact Euler angles (atan2) or as "
-                   "thesis eqs. 11-12 print them (the device's COMPUTE_ORIENTATION has the same choice; "
-                   "schemas/kalman.md).")
-@click.option("--declination-deg", type=FloatRange(-180, 180), default=_D.declination_deg, show_default=True,
-              help="Magnetic declination, degrees east: 9-axis heading to true north (0: magnetic north).")
-@click.option("--rate-hz", type=positive(), default=_D.rate_hz,
-              help="Sample rate in Hz. Default: from the device metadata, else the time stamps.")
-@click.option("--tau-acc", type=positive(), default=_D.tau_acc_s, show_default=True,
-              help="VQF accelerometer time constant, s (small: trust accelerometer). Use 10-20 for speed "
-                   "skating: sustained centripetal acceleration in the turns (pipeline/fuse/ACCURACY.md).")
-@click.option("--tau-mag", type=FloatRange(min=0), default=_D.tau_mag_s, show_default=True,
-              help="VQF magnetometer time constant, s (small: trust magnetometer).")
-@click.option("--fir-order", type=click.IntRange(min=2), default=_D.fir_order, show_default=True,
-              help="FIR order M (even; delay M/2 samples). Thesis: 28.")
-@click.option("--fir-beta", type=FloatRange(min=0), default=_D.fir_beta, show_default=True, help="Kaiser window beta. Thesis: 4.11.")
-@click.option("--fir-cutoff-hz", type=positive(), default=_D.fir_cutoff_hz, show_default=True,
-              help="FIR cut-off (-6 dB point), Hz. Thesis: 6 Hz.")
-@click.option("--fir-mode", type=click.Choice(FIR_MODES), default=_D.fir_mode, show_default=True,
-              help="causal: as on the device (delay M/2 samples); zero_phase: delay-compensated.")
-@click.option("--fir-gyro", is_flag=True,
-              help="Low-pass the gyroscope in /imu_filtered too. Default: accelerometer and magnetometer "
-                   "only, as the thesis (§4.5.1) and the device.")
-@click.option("--max-gap", "max_gap_s", type=positive(), default=_D.max_gap_s, show_default=True,
-              help="Gaps in time or sample index longer than this (s) restart the filter.")
+@param_options(FuseParams)
 @click.option("--batch-size", type=click.IntRange(min=1), default=1_000_000, show_default=True,
               help="Samples per processing batch (memory vs. speed).")
-def fuse(input, output, method, no_mag, offline, noise_path, kalman_tilt, declination_deg, rate_hz, tau_acc, tau_mag, fir_order, fir_beta,
-         fir_cutoff_hz, fir_mode, fir_gyro, max_gap_s, batch_size):
+def fuse(input, output, noise_path, params, batch_size):
     """IMU.mcap -> FUSED.mcap: head orientation (sensor-to-ENU), gyro bias, flags,
     FIR-filtered IMU and gravity-free ENU acceleration.
 
@@ -73,9 +37,6 @@ def fuse(input, output, method, no_mag, offline, noise_path, kalman_tilt, declin
 
     from headmon.fuse.files import fuse_file, load_noise
 
-    params = FuseParams(method=method, use_mag=not no_mag, offline=offline, declination_deg=declination_deg, rate_hz=rate_hz, tau_acc_s=tau_acc,
-                        tau_mag_s=tau_mag, fir_order=fir_order, fir_beta=fir_beta, fir_cutoff_hz=fir_cutoff_hz,
-                        fir_mode=fir_mode, fir_gyro=fir_gyro, max_gap_s=max_gap_s, kalman_tilt=kalman_tilt)
     noise = load_noise(noise_path) if noise_path else None
     command = "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon fuse"
     with batch_progress("fusing") as on_batch:

@@ -41,6 +41,7 @@ import numpy as np
 
 from headmon import quat as Q
 from headmon.errors import ConfigError, DegenerateInput, check_number
+from headmon.params import check, param
 from headmon.fuse import fir as F
 from headmon.fuse.align import gravity_free, initial_orientation
 from headmon.fuse.methods import (KALMAN_TILTS, ComplementaryEstimator, KalmanEstimator, KalmanNoise,
@@ -61,70 +62,72 @@ SELF_STARTING = (VqfEstimator, KalmanEstimator)
 class FuseParams:
     """Tuning of ``headmon fuse``. Units are in the names; defaults are the recommended ones."""
 
-    method: str = "vqf"  # "vqf" (default, VQF 2023), "complementary" (Fig. 2.3), "kalman" (App. B)
-    use_mag: bool = True  # False: 6-axis (gyro + accelerometer), heading drifts freely
+    # param() fields are the `headmon fuse` options (headmon.params; cli/fuse.py generates them)
+    method: str = param("vqf", "Orientation filter: vqf (VQF 2023, most accurate), complementary (thesis Fig. 2.3), "
+                        "kalman (thesis App. B; the device's filter, schemas/kalman.md).", choices=METHODS)
+    use_mag: bool = param(True, "9-axis fusion with the magnetometer; --no-mag: 6-axis (gyro and accelerometer; "
+                          "heading then drifts).", option="--mag")
     # magnetic declination (deg, east positive): 9-axis headings refer to magnetic north; this
     # turns them to true-north ENU (q_enu = Rz(-declination) q_magnetic). 0: magnetic north.
-    declination_deg: float = 0.0
-    offline: bool = False  # vqf only: acausal offline VQF (uses future samples; recorded data)
-    rate_hz: float | None = None  # sample rate; None: from the time stamps (median interval)
+    declination_deg: float = param(0.0, "Magnetic declination, east positive: 9-axis heading to true north "
+                                   "(0: magnetic north).", unit="degrees", range={"at_least": -180, "at_most": 180})
+    offline: bool = param(False, "Acausal offline VQF (uses future samples; recorded sessions only). Default: "
+                          "online, as live.")
+    rate_hz: float | None = param(None, "Sample rate. Default: from the device metadata, else the time stamps.",
+                                  unit="Hz", range={"above": 0}, kind=float)
     # VQF: time constants (small = trust accelerometer/magnetometer, large = trust gyro)
-    tau_acc_s: float = 3.0
-    tau_mag_s: float = 9.0
+    tau_acc_s: float = param(3.0, "VQF accelerometer time constant (small: trust the accelerometer). Use 10-20 "
+                             "for speed skating: sustained centripetal acceleration in the turns "
+                             "(pipeline/fuse/ACCURACY.md).", unit="s", range={"above": 0}, option="--tau-acc")
+    tau_mag_s: float = param(9.0, "VQF magnetometer time constant (small: trust the magnetometer; 0 trusts its "
+                             "heading at once; --no-mag ignores it).", unit="s", range={"at_least": 0},
+                             option="--tau-mag")
     vqf_params: dict = field(default_factory=dict)  # any further VQF parameter (VQFParams names)
     # complementary filter time constants
     comp_tau_acc_s: float = 1.0
     comp_tau_mag_s: float = 5.0
     kalman_noise: KalmanNoise = KalmanNoise()
     # Kalman roll/pitch from the accelerometer: "euler" (atan2, exact) or "thesis" (eqs. 11-12 as printed)
-    kalman_tilt: str = "euler"
+    kalman_tilt: str = param("euler", "--method kalman: roll/pitch from the accelerometer as exact Euler angles "
+                             "(atan2) or as thesis eqs. 11-12 print them (the device's COMPUTE_ORIENTATION has the "
+                             "same choice; schemas/kalman.md).", choices=KALMAN_TILTS)
     # FIR (thesis §4.5.1): order M (even), Kaiser beta, cut-off (-6 dB point), mode
-    fir_order: int = F.THESIS_ORDER
-    fir_beta: float = F.THESIS_BETA
-    fir_cutoff_hz: float = F.THESIS_CUTOFF_HZ
-    fir_mode: str = "causal"  # "causal" (as on the device, delay M/2) or "zero_phase"
-    fir_gyro: bool = False  # True: low-pass the gyroscope too (not in the thesis, §4.5.1)
+    fir_order: int = param(F.THESIS_ORDER, "FIR order M (even; delay M/2 samples). Thesis: 28.",
+                           range={"at_least": 2})
+    fir_beta: float = param(F.THESIS_BETA, "Kaiser window beta (the window's shape). Thesis: 4.11.",
+                            range={"at_least": 0})
+    fir_cutoff_hz: float = param(F.THESIS_CUTOFF_HZ, "FIR cut-off (-6 dB point). Thesis: 6 Hz.", unit="Hz",
+                                 range={"above": 0})
+    fir_mode: str = param("causal", "causal: as on the device (delay M/2 samples); zero_phase: "
+                          "delay-compensated.", choices=F.MODES)
+    fir_gyro: bool = param(False, "Low-pass the gyroscope in /imu_filtered too. Default: accelerometer and "
+                           "magnetometer only, as the thesis (§4.5.1) and the device.")
     # gaps and (re)initialisation
-    max_gap_s: float = 1.0  # longer jumps in time/sample index restart the filter
+    max_gap_s: float = param(1.0, "Gaps in time or sample index longer than this restart the filter.", unit="s",
+                             range={"above": 0}, option="--max-gap")
     bridge_drops: bool = True  # online: hold the gyro rate over shorter drops (see Fuser._estimate)
     init_s: float = 2.0  # initial alignment window (still seconds) and FLAG_INIT duration
     offline_window_s: float = 3600.0  # offline: samples processed per window (bounds memory)
     offline_overlap_s: float = 60.0  # offline: context each side of a window
 
     def __post_init__(self):
-        if self.method not in METHODS:
-            raise ConfigError(f"unknown fuse method {self.method!r}: use one of {', '.join(METHODS)}")
+        # messages name the `headmon fuse` options (the library field where there is no option),
+        # so a user of the CLI can act on them as they are
+        check(self)
         if self.offline and self.method != "vqf":
             raise ConfigError(f"--offline is available for --method vqf only (got {self.method})")
-        if self.kalman_tilt not in KALMAN_TILTS:
-            raise ConfigError(f"Kalman tilt form {self.kalman_tilt!r} is not one of {', '.join(KALMAN_TILTS)}")
-        if self.fir_mode not in F.MODES:
-            raise ConfigError(f"FIR mode {self.fir_mode!r} is not one of {', '.join(F.MODES)}")
-        # messages name the `headmon fuse` options (the library field in parentheses where
-        # there is no option), so a user of the CLI can act on them as they are
-        check_number("--tau-acc", self.tau_acc_s, above=0, unit="s")
-        check_number("--tau-mag", self.tau_mag_s, at_least=0, unit="s",
-                     hint="; 0 trusts the magnetometer's heading at once; --no-mag ignores it")
         check_number("comp_tau_acc_s", self.comp_tau_acc_s, above=0, unit="s")
         check_number("comp_tau_mag_s", self.comp_tau_mag_s, above=0, unit="s")
         _check_vqf_params(self.vqf_params)
-        if isinstance(self.fir_order, bool) or not isinstance(self.fir_order, (int, np.integer)) \
-                or self.fir_order < 2 or self.fir_order % 2:
+        if self.fir_order % 2:
             raise ConfigError(f"--fir-order must be an even whole number >= 2 (got {self.fir_order!r}) so the "
                               "FIR delay is a whole number of samples (order/2); the thesis uses 28")
-        check_number("--fir-beta", self.fir_beta, at_least=0, hint=" (the Kaiser window's shape; the thesis uses 4.11)")
-        check_number("--fir-cutoff-hz", self.fir_cutoff_hz, above=0, unit="Hz")
-        check_number("--max-gap", self.max_gap_s, above=0, unit="s")
         check_number("init_s", self.init_s, at_least=0, unit="s", hint=" (the initial alignment window)")
         check_number("offline_window_s", self.offline_window_s, above=0, unit="s")
         check_number("offline_overlap_s", self.offline_overlap_s, at_least=0, unit="s")
-        if self.rate_hz is not None:
-            check_number("--rate-hz", self.rate_hz, above=0, unit="Hz")
-            if self.fir_cutoff_hz >= self.rate_hz / 2:
-                raise ConfigError(f"--fir-cutoff-hz {self.fir_cutoff_hz:g} Hz must be below the Nyquist frequency "
-                                  f"({self.rate_hz / 2:g} Hz at --rate-hz {self.rate_hz:g})")
-        check_number("--declination-deg", self.declination_deg, at_least=-180, at_most=180, unit="degrees",
-                     hint=" (east positive)")
+        if self.rate_hz is not None and self.fir_cutoff_hz >= self.rate_hz / 2:
+            raise ConfigError(f"--fir-cutoff-hz {self.fir_cutoff_hz:g} Hz must be below the Nyquist frequency "
+                              f"({self.rate_hz / 2:g} Hz at --rate-hz {self.rate_hz:g})")
 
     def vqf_kwargs(self):
         kw = {"tauAcc": self.tau_acc_s, "tauMag": self.tau_mag_s}
