@@ -156,25 +156,41 @@ RECORDING_COLUMNS = {"date": pa.string(), "kind": pa.string(), "source": pa.stri
                      "headmon_version": pa.string()}
 
 
+def _gaps(link_stats: dict) -> tuple[int | None, int | None]:
+    """(gaps, missing samples) as ingest counted them: from the sample counter of an SD log
+    or capture (``sequence_gaps``, ``missing_samples``), else from a CSV's time column
+    (``time_gaps``, ``time_gap_estimated_missing_samples``) -- the same keys ``headmon ingest``
+    prints from. (None, None) for a file whose ingest recorded neither (unknown, not 0)."""
+    for gaps, missing in (("sequence_gaps", "missing_samples"),
+                          ("time_gaps", "time_gap_estimated_missing_samples")):
+        if gaps in link_stats:
+            return int(link_stats[gaps]), int(link_stats.get(missing) or 0)
+    return None, None
+
+
 def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="", error="") -> pa.Table:
-    """One row: the device, length and gaps (from ingest's /imu) and how the chain went."""
+    """One row: the device, length and gaps (what ingest recorded in raw.mcap's ``device`` and
+    ``link_stats`` metadata and its summary; no topic is read, so a day-long file costs the
+    same as a short one) and how the chain went."""
     from headmon import __version__
+    from headmon.mcapio import StageFile
     row = {"date": rec.date, "kind": rec.kind, "source": str(rec.source), "device_id": rec.device_id,
            "calibration": str(rec.calibration) if rec.calibration else "", "status": status,
            "failed_step": failed_step, "error": error, "headmon_version": __version__}
     if raw is not None and raw.is_file():
-        from headmon.inspect import summarize
-        s = summarize(raw)
-        imu = s["topics"].get("/imu", {})
-        dev = s.get("metadata", {}).get("device", {})
-        rate = dev.get("sample_rate_hz") or imu.get("rate_hz")
-        gaps = imu.get("gaps", {})
+        f = StageFile(raw)
+        md = f.metadata
+        dev, ls = md.get("device", {}), md.get("link_stats", {})
+        n = f.topics.get("/imu", ("", 0))[1]
+        t0, t1 = f.time_range or (None, None)
+        duration = (t1 - t0) / 1e9 if t0 is not None else None
+        rate = dev.get("sample_rate_hz") or ((n - 1) / duration if n > 1 and duration else None)
+        gaps, missing = _gaps(ls)
         row.update({"device_id": rec.device_id or str(dev.get("device_id", "") or ""),
-                    "firmware": str(dev.get("firmware_version", "") or ""), "start_ns": imu.get("start_ns"),
-                    "duration_s": imu.get("duration_s"), "n_samples": imu.get("messages"),
-                    "rate_hz": float(rate) if rate else None, "gap_count": gaps.get("count"),
-                    "missing_samples": gaps.get("missing_samples"),
-                    "missing_s": gaps.get("missing_samples", 0) / float(rate) if rate else None})
+                    "firmware": str(dev.get("firmware_version", "") or ""), "start_ns": t0,
+                    "duration_s": duration, "n_samples": n, "rate_hz": float(rate) if rate else None,
+                    "gap_count": gaps, "missing_samples": missing,
+                    "missing_s": missing / float(rate) if rate and missing is not None else None})
     return _conform(pa.Table.from_pylist([row]), RECORDING_COLUMNS)
 
 

@@ -50,13 +50,13 @@ def study(tmp_path, sources):
     return sheet
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def hm():
     """Run the installed headmon (a child process, as cron would: no terminal)."""
     return headmon
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def files_of():
     return _files_of
 
