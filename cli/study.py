@@ -8,6 +8,10 @@ import click
 
 from headmon.cli.common import is_interactive, output_option
 from headmon.errors import HeadmonError
+from headmon.mcapio import format_of
+from headmon.study.query import FORMATS
+from headmon.study.run import EXECUTORS, JOB_PER
+from headmon.study.tables import OPTION_STEPS
 
 
 @click.group()
@@ -23,6 +27,15 @@ def study():
     """
 
 
+def step_options(f):
+    """--calibrate-args ... --report-args: one option per step that takes extra options
+    (headmon.study.tables.OPTION_STEPS), each into the run's ``step_args``."""
+    for step, command in reversed(OPTION_STEPS.items()):
+        f = click.option(f"--{step}-args", f"{step}_args", default="", metavar="OPTIONS",
+                         help=f"Extra `headmon {command}` options for every recording.")(f)
+    return f
+
+
 @study.command("run", context_settings={"ignore_unknown_options": True})
 @click.argument("sheet", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
@@ -30,11 +43,11 @@ def study():
                    "failures.csv.")
 @click.option("--cores", type=click.IntRange(1), default=1, show_default=True,
               help="Local: steps run at once (recordings in parallel). SLURM: ignored (see --jobs).")
-@click.option("--executor", type=click.Choice(["local", "slurm"]), default="local", show_default=True,
+@click.option("--executor", type=click.Choice(EXECUTORS), default=EXECUTORS[0], show_default=True,
               help="Where steps run: this machine, or SLURM jobs (sbatch) through snakemake-executor-plugin-slurm.")
 @click.option("--jobs", type=click.IntRange(1), default=None,
               help="SLURM: jobs queued at once. [default: 100]")
-@click.option("--job-per", type=click.Choice(["step", "recording"]), default="step", show_default=True,
+@click.option("--job-per", type=click.Choice(JOB_PER), default=JOB_PER[0], show_default=True,
               help="SLURM: a job per step of each recording, or one job per recording running its steps in order "
                    "(fewer, longer jobs: for sites that limit job counts, and less scheduling delay).")
 @click.option("--profile", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
@@ -42,17 +55,11 @@ def study():
 @click.option("--model", default=None,
               help="classify predict --model for every recording (a model JSON or a built-in name). "
                    "[default: headmon-default]")
-@click.option("--fuse-args", default="", help="Extra `headmon fuse` options for every recording, e.g. '--method kalman'.")
-@click.option("--classify-args", default="", help="Extra `classify predict` options.")
-@click.option("--laps-args", default="", help="Extra `headmon laps` options, e.g. '--track long'.")
-@click.option("--calibrate-args", default="", help="Extra `calibrate apply` options.")
-@click.option("--stats-args", default="", help="Extra `headmon stats` options.")
-@click.option("--report-args", default="", help="Extra `headmon report` options.")
+@step_options
 @click.option("-n", "--dry-run", is_flag=True, help="Show what would run; run nothing.")
 @click.argument("snakemake_args", nargs=-1, type=click.UNPROCESSED)
 @click.pass_context
-def run(ctx, sheet, out, cores, executor, jobs, job_per, profile, model, fuse_args, classify_args, laps_args,
-        calibrate_args, stats_args, report_args, dry_run, snakemake_args):
+def run(ctx, sheet, out, cores, executor, jobs, job_per, profile, model, dry_run, snakemake_args, **step_args):
     """STUDY.csv -> OUT/: every recording through ingest, calibrate apply, fuse, classify / laps,
     stats and report, on Snakemake; then OUT/tables/ and OUT/failures.csv.
 
@@ -64,6 +71,7 @@ def run(ctx, sheet, out, cores, executor, jobs, job_per, profile, model, fuse_ar
     \b
     Example:
       headmon study run study.csv -o out/ --cores 2
+      headmon study run study.csv -o out/ --fuse-args '--method kalman' --laps-args '--track long'
       headmon study run study.csv -o out/ --executor slurm --profile ~/.config/snakemake/site
       headmon study run study.csv -o out/ --executor slurm -- --slurm-init-seconds-before-status-checks 5
     """
@@ -81,8 +89,7 @@ def run(ctx, sheet, out, cores, executor, jobs, job_per, profile, model, fuse_ar
     root = ctx.find_root().obj or {}
     quiet = bool(root.get("quiet")) or not is_interactive()
     rc, failures = run_study(sheet, out, cores=cores, executor=executor, profile=profile, jobs=jobs, model=model,
-                             step_args={"fuse": fuse_args, "classify": classify_args, "laps": laps_args,
-                                        "calibrate": calibrate_args, "stats": stats_args, "report": report_args},
+                             step_args={s: step_args[f"{s}_args"] for s in OPTION_STEPS},
                              quiet=quiet, dry_run=dry_run, extra=snakemake_args, job_per=job_per)
     for f in failures:
         click.echo(f"failed: {f['recording']} at {f['step']}: {f['error']}", err=True)
@@ -108,7 +115,7 @@ def snakefile():
 @study.command("query")
 @click.argument("out", type=click.Path(file_okay=False, exists=True, path_type=Path))
 @click.argument("sql")
-@click.option("-f", "--format", "fmt", type=click.Choice(["table", "csv", "parquet"]), default="table",
+@click.option("-f", "--format", "fmt", type=click.Choice(FORMATS), default=FORMATS[0],
               show_default=True, help="Result as an aligned table, CSV, or Parquet (needs -o).")
 @output_option("Write the result here instead of stdout (a .csv or .parquet name sets -f).", required=False)
 @click.pass_context
@@ -125,7 +132,7 @@ def query(ctx, out, sql, fmt, output):
     """
     from headmon.study.query import query as run_query
     if output is not None:   # the output's name and -f agree, or -f follows the name
-        named = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}.get(output.suffix.lower())
+        named = format_of(output) if format_of(output) in FORMATS else None
         given = ctx.get_parameter_source("fmt") is not click.core.ParameterSource.DEFAULT
         if named and not given:
             fmt = named

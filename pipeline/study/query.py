@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from headmon.errors import ConfigError, InputError
-from headmon.study.tables import TABLES
+from headmon.study.tables import TABLES, tables_root
 
 FORMATS = ("table", "csv", "parquet")
 
@@ -15,13 +15,14 @@ def connect(out):
     is an empty view (so a query over a study without skaters still runs)."""
     import duckdb
     out = Path(out)
-    if not (out / "tables").is_dir():
-        raise InputError(f"{out}: no study tables here (expected {out}/tables/); run `headmon study run` first")
+    root = tables_root(out)
+    if not root.is_dir():
+        raise InputError(f"{out}: no study tables here (expected {root}/); run `headmon study run` first")
     con = duckdb.connect()
     for name in TABLES:
-        files = sorted((out / "tables" / name).glob("subject=*/session=*/part-0.parquet"))
+        files = sorted((root / name).glob("subject=*/session=*/part-0.parquet"))
         if files:
-            glob = str(out / "tables" / name / "**" / "*.parquet").replace("'", "''")
+            glob = str(root / name / "**" / "*.parquet").replace("'", "''")
             # the files carry subject and session themselves (as text): no type guessing from paths
             con.execute(f"CREATE VIEW {name} AS SELECT * FROM read_parquet('{glob}', hive_partitioning=true, "
                         "hive_types_autocast=false, union_by_name=true)")

@@ -15,7 +15,7 @@ from headmon.study import tables
 from headmon.study.sheet import read_sheet
 
 EXECUTORS = ("local", "slurm")
-RULES = ("ingest", "calibrate", "fuse", "classify", "laps", "stats", "report", "tables")
+JOB_PER = ("step", "recording")   # SLURM: a job per step, or one per recording running its steps in order
 
 
 def snakefile() -> Path:
@@ -28,6 +28,8 @@ def config_args(sheet, out, model=None, step_args=None) -> list[str]:
     if model:
         cfg.append(f"model={model}")
     for step, value in sorted((step_args or {}).items()):
+        if step not in tables.OPTION_STEPS:
+            raise ConfigError(f"extra options for {step!r}: only {', '.join(tables.OPTION_STEPS)} take them")
         if value:
             cfg.append(f"{step}_args={value}")
     return ["--config", *cfg]
@@ -51,7 +53,7 @@ def snakemake_command(sheet, out, cores=1, executor="local", profile=None, jobs=
         if job_per == "recording":
             # one group for every rule: Snakemake submits each connected part of the graph (one
             # recording's chain) as one job, its steps run in order inside it
-            cmd += ["--groups", *(f"{r}=recording" for r in RULES)]
+            cmd += ["--groups", *(f"{r}=recording" for r in tables.STEPS)]
     else:
         cmd += ["--cores", str(cores)]
     if profile:
@@ -72,14 +74,13 @@ def run_study(sheet, out, cores=1, executor="local", profile=None, jobs=None, mo
     if out.exists() and not out.is_dir():
         raise ConfigError(f"{out}: exists and is not a folder; give -o a folder for the study's outputs")
     out.mkdir(parents=True, exist_ok=True)
-    if job_per not in ("step", "recording"):
-        raise ConfigError(f"--job-per {job_per!r}: use step or recording")
+    if job_per not in JOB_PER:
+        raise ConfigError(f"--job-per {job_per!r}: use {' or '.join(JOB_PER)}")
     cmd = snakemake_command(sheet, out, cores, executor, profile, jobs, model, step_args, quiet, dry_run, extra,
                             job_per)
     rc = subprocess.run(cmd).returncode
     if dry_run:
         return rc, []
     # Snakemake's onsuccess/onerror do this too; again here for a run that stopped before them
-    have_stats = importlib.util.find_spec("headmon.cli.stats") is not None
-    failures = tables.collect(recordings, out, have_stats)
+    failures = tables.collect(recordings, out, tables.have_stats())
     return rc, failures

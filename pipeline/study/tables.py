@@ -9,6 +9,7 @@ the winning class's value, so a query never unions columns by name.
 from __future__ import annotations
 
 import csv
+import importlib.util
 import io
 from pathlib import Path
 
@@ -25,32 +26,53 @@ ID_COLUMNS = ("subject", "session", "condition", "recording")
 LARGE_GAP_S = 1.0
 
 
+# The chain of one recording, in order: each step and the file it writes in
+# OUT/recordings/<subject>/<session>/; the last step, tables, writes the dataset's partitions
+# (its declared output: the recordings partition). The Snakefile's rules are these steps.
+STEP_FILES = {"ingest": "raw.mcap", "calibrate": "imu.mcap", "fuse": "fused.mcap", "classify": "activities.parquet",
+              "laps": "laps.parquet", "stats": "stats.parquet", "report": "report.html"}
+SPEED_FILE = "speed.mcap"   # the laps step's second output
+STEPS = (*STEP_FILES, "tables")
+# the steps a run gives extra options (--fuse-args, config fuse_args, ...): the headmon command each runs
+OPTION_STEPS = {"calibrate": "calibrate apply", "fuse": "fuse", "classify": "classify predict", "laps": "laps",
+                "stats": "stats", "report": "report"}
+
+
+def have_stats() -> bool:
+    """Whether this headmon has the stats stage (then it joins the chain)."""
+    return importlib.util.find_spec("headmon.cli.stats") is not None
+
+
 def recording_dir(out, rec: Recording) -> Path:
     return Path(out) / "recordings" / rec.subject / rec.session
 
 
+def tables_root(out) -> Path:
+    """The dataset's folder: OUT/tables."""
+    return Path(out) / "tables"
+
+
 def partition(out, table: str, rec: Recording, tables_dir=None) -> Path:
     """A recording's partition of ``table``, under OUT/tables/ (or ``tables_dir``)."""
-    root = Path(tables_dir) if tables_dir is not None else Path(out) / "tables"
+    root = Path(tables_dir) if tables_dir is not None else tables_root(out)
     return root / table / f"subject={rec.subject}" / f"session={rec.session}" / "part-0.parquet"
+
+
+def step_output(out, rec: Recording, step: str) -> Path:
+    """The file ``step`` writes for ``rec``."""
+    return partition(out, "recordings", rec) if step == "tables" else recording_dir(out, rec) / STEP_FILES[step]
+
+
+def step_log(out, rec: Recording, step: str) -> Path:
+    """Where ``step``'s output and errors go (its last error line is the failure's)."""
+    return recording_dir(out, rec) / "log" / f"{step}.log"
 
 
 def step_outputs(out, rec: Recording, have_stats: bool) -> dict[str, Path]:
     """The file each step of ``rec``'s chain writes (only the steps the recording has)."""
-    d = recording_dir(out, rec)
-    steps = {"ingest": d / "raw.mcap"}
-    if rec.calibration:
-        steps["calibrate"] = d / "imu.mcap"
-    steps["fuse"] = d / "fused.mcap"
-    if "activities" in rec.analyses:
-        steps["classify"] = d / "activities.parquet"
-    if "laps" in rec.analyses:
-        steps["laps"] = d / "laps.parquet"
-    if have_stats:
-        steps["stats"] = d / "stats.parquet"
-    steps["report"] = d / "report.html"
-    steps["tables"] = partition(out, "recordings", rec)
-    return steps
+    skip = {"calibrate": not rec.calibration, "classify": "activities" not in rec.analyses,
+            "laps": "laps" not in rec.analyses, "stats": not have_stats}
+    return {step: step_output(out, rec, step) for step in STEPS if not skip.get(step)}
 
 
 def _write_bytes_if_changed(data: bytes, path: Path):
@@ -198,10 +220,10 @@ def write_recording_tables(rec: Recording, stage_dir, tables_dir):
     """All four partitions of one recording whose chain succeeded (the ``tables`` step), from
     its stage files in ``stage_dir``, under ``tables_dir``."""
     d = Path(stage_dir)
-    built = {"activities": activities_table(d / "activities.parquet"),
-             "laps": laps_table(d / "laps.parquet"),
-             "stats": stats_table(d / "stats.parquet"),
-             "recordings": recording_row(rec, d / "raw.mcap")}
+    built = {"activities": activities_table(d / STEP_FILES["classify"]),
+             "laps": laps_table(d / STEP_FILES["laps"]),
+             "stats": stats_table(d / STEP_FILES["stats"]),
+             "recordings": recording_row(rec, d / STEP_FILES["ingest"])}
     # the recordings partition last: it is the step's declared output, so its presence means all four
     for name in TABLES:
         _write_if_changed(_with_ids(built[name], rec), partition(None, name, rec, tables_dir))
@@ -232,7 +254,7 @@ def collect(recordings: list[Recording], out, have_stats: bool) -> list[dict]:
         if not missing:
             continue
         step = missing[0]
-        log = recording_dir(out, rec) / "log" / f"{step}.log"
+        log = step_log(out, rec, step)
         failures.append({"subject": rec.subject, "session": rec.session, "recording": rec.id, "step": step,
                          "error": _one_line_error(log), "log": str(log.relative_to(out)) if log.is_file() else ""})
         raw = steps["ingest"]

@@ -81,3 +81,19 @@ def test_a_steps_error_line_is_kept_whole(tmp_path):
     log = tmp_path / "ingest.log"
     log.write_text("progress...\nError: " + msg + "\n")
     assert len(msg) > 300 and _one_line_error(log) == msg
+
+
+def test_the_snakefile_rules_are_the_steps(tmp_path):
+    """The workflow's rules are headmon.study.tables.STEPS (what --job-per recording groups and
+    failures.csv names), no more, no fewer."""
+    import subprocess
+    import sys
+
+    from headmon.study.run import snakefile
+    from headmon.study.tables import STEPS
+    p = write(tmp_path, "subject,session,source\nP1,a,rec1\n")
+    r = subprocess.run([sys.executable, "-m", "snakemake", "-s", str(snakefile()), "--list-rules", "--directory",
+                        str(tmp_path), "--config", f"sheet={p}", f"out={tmp_path / 'out'}"],
+                       capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert sorted(r.stdout.split()) == sorted([*STEPS, "all"])
