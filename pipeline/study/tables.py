@@ -9,6 +9,7 @@ the winning class's value, so a query never unions columns by name.
 from __future__ import annotations
 
 import csv
+import importlib.util
 import io
 from pathlib import Path
 
@@ -25,32 +26,53 @@ ID_COLUMNS = ("subject", "session", "condition", "recording")
 LARGE_GAP_S = 1.0
 
 
+# The chain of one recording, in order: each step and the file it writes in
+# OUT/recordings/<subject>/<session>/; the last step, tables, writes the dataset's partitions
+# (its declared output: the recordings partition). The Snakefile's rules are these steps.
+STEP_FILES = {"ingest": "raw.mcap", "calibrate": "imu.mcap", "fuse": "fused.mcap", "classify": "activities.parquet",
+              "laps": "laps.parquet", "stats": "stats.parquet", "report": "report.html"}
+SPEED_FILE = "speed.mcap"   # the laps step's second output
+STEPS = (*STEP_FILES, "tables")
+# the steps a run gives extra options (--fuse-args, config fuse_args, ...): the headmon command each runs
+OPTION_STEPS = {"calibrate": "calibrate apply", "fuse": "fuse", "classify": "classify predict", "laps": "laps",
+                "stats": "stats", "report": "report"}
+
+
+def have_stats() -> bool:
+    """Whether this headmon has the stats stage (then it joins the chain)."""
+    return importlib.util.find_spec("headmon.cli.stats") is not None
+
+
 def recording_dir(out, rec: Recording) -> Path:
     return Path(out) / "recordings" / rec.subject / rec.session
 
 
+def tables_root(out) -> Path:
+    """The dataset's folder: OUT/tables."""
+    return Path(out) / "tables"
+
+
 def partition(out, table: str, rec: Recording, tables_dir=None) -> Path:
     """A recording's partition of ``table``, under OUT/tables/ (or ``tables_dir``)."""
-    root = Path(tables_dir) if tables_dir is not None else Path(out) / "tables"
+    root = Path(tables_dir) if tables_dir is not None else tables_root(out)
     return root / table / f"subject={rec.subject}" / f"session={rec.session}" / "part-0.parquet"
+
+
+def step_output(out, rec: Recording, step: str) -> Path:
+    """The file ``step`` writes for ``rec``."""
+    return partition(out, "recordings", rec) if step == "tables" else recording_dir(out, rec) / STEP_FILES[step]
+
+
+def step_log(out, rec: Recording, step: str) -> Path:
+    """Where ``step``'s output and errors go (its last error line is the failure's)."""
+    return recording_dir(out, rec) / "log" / f"{step}.log"
 
 
 def step_outputs(out, rec: Recording, have_stats: bool) -> dict[str, Path]:
     """The file each step of ``rec``'s chain writes (only the steps the recording has)."""
-    d = recording_dir(out, rec)
-    steps = {"ingest": d / "raw.mcap"}
-    if rec.calibration:
-        steps["calibrate"] = d / "imu.mcap"
-    steps["fuse"] = d / "fused.mcap"
-    if "activities" in rec.analyses:
-        steps["classify"] = d / "activities.parquet"
-    if "laps" in rec.analyses:
-        steps["laps"] = d / "laps.parquet"
-    if have_stats:
-        steps["stats"] = d / "stats.parquet"
-    steps["report"] = d / "report.html"
-    steps["tables"] = partition(out, "recordings", rec)
-    return steps
+    skip = {"calibrate": not rec.calibration, "classify": "activities" not in rec.analyses,
+            "laps": "laps" not in rec.analyses, "stats": not have_stats}
+    return {step: step_output(out, rec, step) for step in STEPS if not skip.get(step)}
 
 
 def _write_bytes_if_changed(data: bytes, path: Path):
@@ -156,25 +178,41 @@ RECORDING_COLUMNS = {"date": pa.string(), "kind": pa.string(), "source": pa.stri
                      "headmon_version": pa.string()}
 
 
+def _gaps(link_stats: dict) -> tuple[int | None, int | None]:
+    """(gaps, missing samples) as ingest counted them: from the sample counter of an SD log
+    or capture (``sequence_gaps``, ``missing_samples``), else from a CSV's time column
+    (``time_gaps``, ``time_gap_estimated_missing_samples``) -- the same keys ``headmon ingest``
+    prints from. (None, None) for a file whose ingest recorded neither (unknown, not 0)."""
+    for gaps, missing in (("sequence_gaps", "missing_samples"),
+                          ("time_gaps", "time_gap_estimated_missing_samples")):
+        if gaps in link_stats:
+            return int(link_stats[gaps]), int(link_stats.get(missing) or 0)
+    return None, None
+
+
 def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="", error="") -> pa.Table:
-    """One row: the device, length and gaps (from ingest's /imu) and how the chain went."""
+    """One row: the device, length and gaps (what ingest recorded in raw.mcap's ``device`` and
+    ``link_stats`` metadata and its summary; no topic is read, so a day-long file costs the
+    same as a short one) and how the chain went."""
     from headmon import __version__
+    from headmon.mcapio import StageFile
     row = {"date": rec.date, "kind": rec.kind, "source": str(rec.source), "device_id": rec.device_id,
            "calibration": str(rec.calibration) if rec.calibration else "", "status": status,
            "failed_step": failed_step, "error": error, "headmon_version": __version__}
     if raw is not None and raw.is_file():
-        from headmon.inspect import summarize
-        s = summarize(raw)
-        imu = s["topics"].get("/imu", {})
-        dev = s.get("metadata", {}).get("device", {})
-        rate = dev.get("sample_rate_hz") or imu.get("rate_hz")
-        gaps = imu.get("gaps", {})
+        f = StageFile(raw)
+        md = f.metadata
+        dev, ls = md.get("device", {}), md.get("link_stats", {})
+        n = f.topics.get("/imu", ("", 0))[1]
+        t0, t1 = f.time_range or (None, None)
+        duration = (t1 - t0) / 1e9 if t0 is not None else None
+        rate = dev.get("sample_rate_hz") or ((n - 1) / duration if n > 1 and duration else None)
+        gaps, missing = _gaps(ls)
         row.update({"device_id": rec.device_id or str(dev.get("device_id", "") or ""),
-                    "firmware": str(dev.get("firmware_version", "") or ""), "start_ns": imu.get("start_ns"),
-                    "duration_s": imu.get("duration_s"), "n_samples": imu.get("messages"),
-                    "rate_hz": float(rate) if rate else None, "gap_count": gaps.get("count"),
-                    "missing_samples": gaps.get("missing_samples"),
-                    "missing_s": gaps.get("missing_samples", 0) / float(rate) if rate else None})
+                    "firmware": str(dev.get("firmware_version", "") or ""), "start_ns": t0,
+                    "duration_s": duration, "n_samples": n, "rate_hz": float(rate) if rate else None,
+                    "gap_count": gaps, "missing_samples": missing,
+                    "missing_s": missing / float(rate) if rate and missing is not None else None})
     return _conform(pa.Table.from_pylist([row]), RECORDING_COLUMNS)
 
 
@@ -182,10 +220,10 @@ def write_recording_tables(rec: Recording, stage_dir, tables_dir):
     """All four partitions of one recording whose chain succeeded (the ``tables`` step), from
     its stage files in ``stage_dir``, under ``tables_dir``."""
     d = Path(stage_dir)
-    built = {"activities": activities_table(d / "activities.parquet"),
-             "laps": laps_table(d / "laps.parquet"),
-             "stats": stats_table(d / "stats.parquet"),
-             "recordings": recording_row(rec, d / "raw.mcap")}
+    built = {"activities": activities_table(d / STEP_FILES["classify"]),
+             "laps": laps_table(d / STEP_FILES["laps"]),
+             "stats": stats_table(d / STEP_FILES["stats"]),
+             "recordings": recording_row(rec, d / STEP_FILES["ingest"])}
     # the recordings partition last: it is the step's declared output, so its presence means all four
     for name in TABLES:
         _write_if_changed(_with_ids(built[name], rec), partition(None, name, rec, tables_dir))
@@ -216,7 +254,7 @@ def collect(recordings: list[Recording], out, have_stats: bool) -> list[dict]:
         if not missing:
             continue
         step = missing[0]
-        log = recording_dir(out, rec) / "log" / f"{step}.log"
+        log = step_log(out, rec, step)
         failures.append({"subject": rec.subject, "session": rec.session, "recording": rec.id, "step": step,
                          "error": _one_line_error(log), "log": str(log.relative_to(out)) if log.is_file() else ""})
         raw = steps["ingest"]
