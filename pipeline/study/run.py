@@ -40,7 +40,9 @@ def snakemake_command(sheet, out, cores=1, executor="local", profile=None, jobs=
     """The snakemake command line of a study run (``extra``: more snakemake options, verbatim)."""
     if executor not in EXECUTORS:
         raise ConfigError(f"--executor {executor!r}: use {' or '.join(EXECUTORS)} (or a --profile naming another)")
-    cmd = [sys.executable, "-m", "snakemake", "-s", str(snakefile()), "--directory", str(Path(out).resolve()),
+    # -P: not the caller's folder first on sys.path (a source checkout's stale headmon.egg-info
+    # there would give the workflow another headmon version than the installed one)
+    cmd = [sys.executable, "-P", "-m", "snakemake", "-s", str(snakefile()), "--directory", str(Path(out).resolve()),
            *config_args(sheet, out, model, step_args),
            # a failed recording does not stop the others; a run killed half-way is redone
            "--keep-going", "--rerun-incomplete"]

@@ -4,6 +4,7 @@ reruns nothing when nothing changed but every step when the headmon version chan
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import re
 import shutil
 
@@ -88,13 +89,13 @@ def test_rerun_redoes_nothing_unchanged_and_every_step_for_a_new_headmon_version
 
     # another headmon version, as the code reads it (the installed distribution's metadata):
     # a distribution of that version earlier on the path, for the workflow and its steps (run
-    # from tmp_path: `python -m snakemake` puts the working folder first on its path, and a
-    # source tree's headmon.egg-info there would name the old version)
+    # from the source tree: study run starts snakemake with -P, so a headmon.egg-info in the
+    # working folder does not name another version)
     dist = tmp_path / "site" / "headmon-99.0.dist-info"
     dist.mkdir(parents=True)
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: headmon\nVersion: 99.0\n")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(dist.parent), os.environ.get("PYTHONPATH")])))
-    r = hm("study", "run", sheet, "-o", out, "--cores", "2", env=env, cwd=tmp_path)
+    r = hm("study", "run", sheet, "-o", out, "--cores", "2", env=env, cwd=Path(__file__).resolve().parents[2])
     assert r.returncode == 0, r.stderr
     after = _mtimes(out)
     for rec in read_sheet(sheet):
