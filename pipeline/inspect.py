@@ -326,9 +326,46 @@ def table_to_csv(src, out, batch_rows: int = 65536) -> dict:
     return {"topic": None, "table": str(src), "rows": rows, "output": str(out), "units": units}
 
 
+def export_mcap(path, out, topic: str | None = None) -> dict:
+    """An MCAP stage file (any format version) -> an MCAP with one message per sample (every
+    topic, or ``topic``), its metadata records copied: for Foxglove's Plot panel, which plots a
+    value per message (stage files keep 100 samples a message, README Formats). Topics linked
+    to or derived from another are written out as stored topics, so the copy stands alone."""
+    from headmon import msgdefs
+    from headmon.mcapio import StageWriter
+    f = StageFile(path)
+    topics = f.topics
+    if topic is not None and topic not in topics:
+        raise InputError(f"{path}: no topic {topic} (topics: {', '.join(topics) or 'none'})")
+    samples = 0
+    with StageWriter(out, command=f"headmon export {path}", inputs=[path], blocks=False) as w:
+        for name, (schema, _count) in topics.items():
+            if topic is not None and name != topic:
+                continue
+            msgtype = schema.replace("/msg/", "/").split("/")[-1]
+            if msgtype == "Event":
+                evs = f.events(name)
+                w.write_events(name, [e["log_time"] for e in evs], [e["sample_index"] for e in evs],
+                               [e["kind"] for e in evs], [e["detail"] for e in evs])
+                continue
+            try:
+                api = set(msgdefs.layout(msgtype).api) | set(msgdefs.DERIVED.get(msgtype, {}))
+            except KeyError:
+                raise InputError(f"{path}: topic {name} has schema {schema}, not a headmon message; export it "
+                                 "to Parquet or CSV instead") from None
+            for b in f.iter_batches(name, batch_size=1_000_000):
+                w.write(name, msgtype, b["log_time"], **{k: v for k, v in b.items() if k in api and k != "stamp"})
+                samples += len(b["log_time"])
+        for name, data in f.metadata.items():
+            if name not in ("provenance", "format"):
+                w.add_metadata(name, data)
+    return {"topic": topic, "rows": samples, "output": str(out), "table": "every topic" if topic is None else None}
+
+
 def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
-    """Write one topic of an MCAP as Parquet or CSV (one row per message), or one of our
-    Parquet tables as CSV (:func:`table_to_csv`). Returns a summary.
+    """Write one topic of an MCAP as Parquet or CSV (one row per sample), or one of our
+    Parquet tables as CSV (:func:`table_to_csv`), or an MCAP as an MCAP of a message per sample
+    (:func:`export_mcap`). Returns a summary.
 
     The CSV of an MCAP topic starts with a ``# headmon {...}`` comment holding the recording's
     ``device`` metadata (device id, rate, start time, descriptor), so that ``headmon ingest``
@@ -343,6 +380,10 @@ def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
         if topic is not None:
             raise InputError(f"{path}: --topic applies to an MCAP; a Parquet table is exported whole")
         return table_to_csv(path, out)
+    out = Path(out)
+    fmt = fmt or format_of(out) or out.suffix.lstrip(".").lower()
+    if fmt == "mcap":
+        return export_mcap(path, out, topic)
     f = StageFile(path)
     topics = list(f.topics)
     if topic is None:
@@ -352,10 +393,8 @@ def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
             topic = topics[0]
         else:
             raise InputError(f"{path}: no topics to export")
-    out = Path(out)
-    fmt = fmt or format_of(out) or out.suffix.lstrip(".").lower()
     if fmt not in ("parquet", "csv"):
-        raise InputError(f"{out}: unknown export format {fmt!r}; use a .parquet or .csv output (or --format)")
+        raise InputError(f"{out}: unknown export format {fmt!r}; use a .parquet, .csv or .mcap output (or --format)")
     rows = 0
     with atomic_path(out) as tmp:
         if topic in topics and f.topics[topic][0].endswith("/Event"):

@@ -60,8 +60,12 @@ class StageWriter:
     stream); log times must not decrease within a topic.
     """
 
-    def __init__(self, path, command=None, inputs=(), chunk_bytes=DEFAULT_CHUNK_BYTES, provenance_meta=True):
+    def __init__(self, path, command=None, inputs=(), chunk_bytes=DEFAULT_CHUNK_BYTES, provenance_meta=True,
+                 blocks=True):
+        """``blocks=False``: a message per sample, as before format version 3 (``headmon export
+        -o X.mcap``: Foxglove's Plot panel plots messages, so it then plots every sample)."""
         self.path = Path(path)
+        self.blocks = blocks
         self.command = command
         self.inputs = list(inputs)
         self.chunk_bytes = chunk_bytes
@@ -156,7 +160,7 @@ class StageWriter:
         do not depend on how the caller batches."""
         log_time = np.ascontiguousarray(log_time, dtype=np.int64).reshape(-1)
         n = len(log_time)
-        blocked = msgdefs.blockable(msgtype)
+        blocked = self.blocks and msgdefs.blockable(msgtype)
         cid = self._channel(topic, msgdefs.block_type(msgtype) if blocked else msgtype)
         if n == 0:
             return

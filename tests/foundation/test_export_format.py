@@ -40,3 +40,34 @@ def test_a_pq_name_writes_parquet_as_the_suffix_table_says(raw, tmp_path, run_ma
     format choice reads the same table (it took 'pq' for an unknown format)."""
     run_main("export", raw, "-o", tmp_path / "a.pq", check=True)
     assert pq.read_table(tmp_path / "a.pq").num_rows == 50
+
+
+def test_export_to_mcap_writes_a_message_per_sample(tmp_path, run_main):
+    """`export fused.mcap -o x.mcap`: every topic with one MCAP message per sample (Foxglove's
+    Plot panel plots a value per message), linked /imu written out, values as stored (within
+    the .msg steps for /imu, derived as float64 in raw.mcap), events and device facts kept."""
+    from headmon.mcapio import StageFile
+    sim = tmp_path / "s"
+    run_main("simulate", "activities", "--duration", "3", "-o", sim, check=True)
+    run_main("ingest", sim / "sd", "-o", tmp_path / "raw.mcap", check=True)
+    run_main("fuse", tmp_path / "raw.mcap", "-o", tmp_path / "fused.mcap", check=True)
+    code, out, err = run_main("export", tmp_path / "fused.mcap", "-o", tmp_path / "plot.mcap")
+    assert code == 0, err
+    src, dst = StageFile(tmp_path / "fused.mcap"), StageFile(tmp_path / "plot.mcap")
+    assert set(dst.topics) == set(src.topics) and not dst.is_linked("/imu")
+    for topic, (schema, n) in src.topics.items():
+        cid = dst._channel_for(topic)[0]
+        assert dst.statistics.channel_message_counts[cid] == n == 300, topic   # a message per sample
+        assert dst.topics[topic] == (schema, n)
+        a, b = src.read(topic), dst.read(topic)
+        assert set(b) == set(a)
+        for k in a:
+            if topic == "/imu" and k in ("accel", "gyro", "mag"):
+                step = {"accel": 2**-12, "gyro": 2**-16, "mag": 2**-8}[k]
+                assert np.abs(a[k] - b[k]).max() <= step / 2, k
+            else:
+                np.testing.assert_array_equal(a[k], b[k], err_msg=f"{topic} {k}")
+    assert dst.metadata["device"] == src.metadata["device"]
+    assert "wrote 1,200 samples" in out + err
+    code, _, err = run_main("export", tmp_path / "fused.mcap", "--topic", "/nope", "-o", tmp_path / "x.mcap")
+    assert code != 0 and "no topic /nope" in err and not (tmp_path / "x.mcap").exists()
