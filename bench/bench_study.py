@@ -93,6 +93,17 @@ def synthesise_tables(root: Path, n_recordings: int, hours: float = 1.0):
     return n * n_recordings
 
 
+def slurm_probe_seconds():
+    """How long `scontrol show config` takes: Snakemake's SLURM executor plugin runs it when it is
+    imported, i.e. at every snakemake start, local runs too. With SLURM's tools installed but no
+    controller answering it waits about 10 s, which every run here (and a rerun's time) then pays."""
+    if shutil.which("scontrol") is None:
+        return None
+    t = time.perf_counter()
+    subprocess.run(["scontrol", "show", "config"], capture_output=True, timeout=60)
+    return time.perf_counter() - t
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--recordings", type=int, default=100)
@@ -106,6 +117,11 @@ def main():
     work.mkdir(parents=True, exist_ok=True)
     try:
         print(f"study: {args.recordings} simulated recordings of {args.hours:g} h, --cores {args.cores}", flush=True)
+        probe = slurm_probe_seconds()
+        if probe is not None and probe > 1:
+            print(f"  note: `scontrol show config` took {probe:.1f} s (SLURM tools without a controller): the SLURM "
+                  "plugin's import-time probe adds that to every snakemake start; start the controller "
+                  "(.ci/slurm-up.sh here) for figures without it", flush=True)
         sim = work / "sim"
         if not (sim / "sd").is_dir():
             r = subprocess.run([HEADMON, "-q", "simulate", "activities", "-o", str(sim), "--seed", "1",
