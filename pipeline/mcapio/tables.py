@@ -166,7 +166,7 @@ def read_table(path, columns=None, hint: str = "", rows: int | None = None):
         return _read_parquet(path, columns, hint, rows)
     if path.suffix.lower() == ".csv":
         return _read_csv(path, columns, hint, rows)
-    raise InputError(f"{path}: neither a Parquet table nor a .csv table{_where(hint)}")
+    raise InputError(f"{path}: not a Parquet file (no PAR1 magic), nor a table named .csv{_where(hint)}")
 
 
 def _missing(path, names, columns, hint):

@@ -54,6 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from headmon.errors import ConfigError, check_number
+from headmon.fuse.core import estimate_rate_hz  # the one rate estimate (fuse's): median time step
 from headmon.params import check, param
 from headmon.stats.accumulate import LogHistogram, Moments
 from headmon.stats.spectrum import Welch, fit_two_power_laws
@@ -461,16 +462,6 @@ class StatsAccumulator:
         spec["freq_hz"] = np.concatenate(spec["freq_hz"]) if spec["freq_hz"] else np.zeros(0)
         spec["psd"] = np.concatenate(spec["psd"]) if spec["psd"] else np.zeros(0)
         return cols, spec
-
-
-def estimate_rate_hz(t_ns) -> float:
-    """The sampling rate from the median time step (ConfigError with fewer than 2 samples)."""
-    t_ns = np.asarray(t_ns, np.int64)
-    d = np.diff(t_ns)
-    d = d[d > 0]
-    if d.size == 0:
-        raise ConfigError("cannot tell the sampling rate from fewer than two time stamps; pass rate_hz")
-    return 1e9 / float(np.median(d))
 
 
 def stats(t_ns, signals, scope=None, labels=(), sample_index=None, valid=None, rate_hz=None,

@@ -20,31 +20,22 @@ from pathlib import Path
 import numpy as np
 
 from headmon.errors import HeadmonWarning, InputError
-from headmon.jsonvalues import jsonable
+from headmon.fuse.core import FLAG_INIT, FLAG_INVALID, estimate_rate_hz
+from headmon.mcapio.tables import read_table, write_table
 from headmon.stats.core import SIGNAL_UNITS, SIGNALS, SPECTRA_UNITS, STATS_UNITS, StatsAccumulator, \
-    StatsParams, estimate_rate_hz, head_signals, scope_of
+    StatsParams, head_signals, scope_of
 
 TOPICS = ("/imu", "/orientation", "/accel_world")
 
 
 def read_activities(path) -> dict:
-    """``t_start_ns``, ``t_end_ns`` (sorted by start), ``label`` (str) of an activities.parquet,
-    plus ``labels`` (the distinct labels, sorted). InputError for a file that is not one."""
-    import pyarrow.parquet as pq
-
+    """``t_start_ns``, ``t_end_ns`` (sorted by start), ``label`` (str) of an activities table
+    (Parquet, or the CSV of ``classify predict -o activities.csv``), plus ``labels`` (the
+    distinct labels, sorted). InputError for a file that is not one."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such file (--activities takes the output of `headmon classify predict`)")
-    try:
-        tb = pq.read_table(path)
-    except Exception as e:  # pyarrow raises several kinds for a file that is not Parquet
-        raise InputError(f"{path}: not a Parquet file ({e}); --activities takes the output of "
-                         "`headmon classify predict`") from None
-    need = ("t_start_ns", "t_end_ns", "label")
-    missing = [c for c in need if c not in tb.column_names]
-    if missing:
-        raise InputError(f"{path}: no column {', '.join(missing)} (an activities table has window, t_start_ns, "
-                         "t_end_ns, label): pass the output of `headmon classify predict`")
+    tb = read_table(path, columns=("t_start_ns", "t_end_ns", "label"),
+                    hint="--activities takes the output of `headmon classify predict` (an activities table has "
+                         "window, t_start_ns, t_end_ns, label)")
     a = np.asarray(tb.column("t_start_ns").to_numpy(zero_copy_only=False), np.int64)
     b = np.asarray(tb.column("t_end_ns").to_numpy(zero_copy_only=False), np.int64)
     lab = np.array([None if v is None else str(v) for v in tb.column("label").to_pylist()], dtype=object)
@@ -125,26 +116,25 @@ def recording_name(path) -> str:
     return Path(path).name.split(".")[0] or Path(path).name
 
 
-def _table(cols: dict, units: dict, meta: dict):
+_INTS = {"n_samples", "psd_n_segments", "turns_n"}
+_STRS = {"recording", "device", "session", "scope", "signal", "unit", "note"}
+
+
+def _write(path, cols: dict, units: dict, meta: dict):
+    """One stats or spectra table through the one table writer: text, integer and float
+    columns as such, the units and ``signal_units`` and the summary (``headmon``) in its schema."""
     import pyarrow as pa
 
-    ints = {"n_samples", "psd_n_segments", "turns_n"}
-    strs = {"recording", "device", "session", "scope", "signal", "unit", "note"}
-    fields, arrays = [], []
+    out, types = {}, {}
     for k, v in cols.items():
-        if k in strs:
-            arr = pa.array([None if x is None else str(x) for x in v], pa.string())
-        elif k in ints:
-            arr = pa.array([None if x is None else int(x) for x in v], pa.int64())
+        if k in _STRS:
+            out[k], types[k] = [None if x is None else str(x) for x in v], pa.string()
+        elif k in _INTS:
+            out[k], types[k] = [None if x is None else int(x) for x in v], pa.int64()
         else:
-            arr = pa.array(np.asarray(v, float), pa.float64())
-        u = units.get(k)
-        fields.append(pa.field(k, arr.type, metadata={"unit": u} if u else None))
-        arrays.append(arr)
-    schema = pa.schema(fields, metadata={"units": json.dumps({k: u for k, u in units.items() if u}),
-                                         "signal_units": json.dumps({s: SIGNAL_UNITS[s] for s in SIGNALS}),
-                                         "headmon": json.dumps(jsonable(meta), sort_keys=True)})
-    return pa.Table.from_arrays(arrays, schema=schema)
+            out[k], types[k] = np.asarray(v, float), pa.float64()
+    write_table(path, out, {k: u for k, u in units.items() if u}, atomic=False, types=types,
+                metadata={"signal_units": json.dumps({s: SIGNAL_UNITS[s] for s in SIGNALS}), "headmon": meta})
 
 
 def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams = StatsParams(), recording=None,
@@ -152,8 +142,6 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
     """Statistics of ``src`` (fused MCAP) into ``dst`` (stats.parquet) and, when given,
     ``spectra_out`` (spectra.parquet); ``activities``: an activities.parquet path or None.
     Returns a summary dict (rate, samples, scopes, excluded samples, gaps, rows)."""
-    import pyarrow.parquet as pq
-
     from headmon.mcapio import StageFile, atomic_outputs, provenance
 
     f = StageFile(src)
@@ -178,7 +166,6 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
     unmatched = [0]
     t_first = t_last = None
     n_in_windows = 0
-    from headmon.fuse.core import FLAG_INIT, FLAG_INVALID
     for d in _aligned_batches(f, batch_size, unmatched):
         if acc is None:
             if rate is None:
@@ -211,14 +198,12 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
                "provenance": provenance(command, [p for p in (src, activities) if p is not None]),
                "method": "Carriot, Jamali, Chacron & Cullen 2014 (J Neurosci 34:8347)",
                "quantile_resolution": f"within {params.quantile_rel:.2%} of the value (1e-4 of the unit near 0)"}
-    table = _table({**ident, **cols}, STATS_UNITS, summary)
     n_spec = len(spec["scope"])
-    stable = _table({"recording": [recording] * n_spec, "device": [device] * n_spec,
-                     "session": [session] * n_spec, **spec}, SPECTRA_UNITS, summary) if spectra_out else None
     with atomic_outputs(dst, spectra_out, suffixes=[".parquet.tmp", ".parquet.tmp"]) as (t_dst, t_spec):
-        pq.write_table(table, t_dst, compression="zstd")
+        _write(t_dst, {**ident, **cols}, STATS_UNITS, summary)
         if t_spec is not None:
-            pq.write_table(stable, t_spec, compression="zstd")
+            _write(t_spec, {"recording": [recording] * n_spec, "device": [device] * n_spec,
+                            "session": [session] * n_spec, **spec}, SPECTRA_UNITS, summary)
     summary["rows"] = n_rows
     summary["spectra_rows"] = n_spec if spectra_out else None
     summary["table"] = {k: cols[k] for k in ("scope", "signal", "sd", "kurtosis", "psd_transition_hz", "note")}
