@@ -183,7 +183,7 @@ def _read_parquet(path, columns, hint, rows):
         pf = pq.ParquetFile(path)
         schema = pf.schema_arrow
     except (pa.ArrowException, OSError) as e:
-        raise InputError(f"{path}: not a readable Parquet table ({str(e).splitlines()[0][:120]}){_where(hint)}") \
+        raise InputError(f"{path}: not a readable Parquet file ({str(e).splitlines()[0][:120]}){_where(hint)}") \
             from None
     if columns is not None:
         _missing(path, schema.names, columns, hint)
@@ -193,7 +193,7 @@ def _read_parquet(path, columns, hint, rows):
             return tb.select(list(columns)) if columns is not None else tb
         tb = pf.read(columns=None if columns is None else list(columns))
     except (pa.ArrowException, OSError) as e:
-        raise InputError(f"{path}: not a readable Parquet table ({str(e).splitlines()[0][:120]}){_where(hint)}") \
+        raise InputError(f"{path}: not a readable Parquet file ({str(e).splitlines()[0][:120]}){_where(hint)}") \
             from None
     return tb if rows is None else tb.slice(0, rows)
 

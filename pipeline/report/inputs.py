@@ -8,15 +8,19 @@ Kinds (the stage outputs of DESIGN.md):
 ``imu``          MCAP from ``headmon calibrate apply``: ``/imu`` with a ``calibration`` metadata
 ``fused``        MCAP from ``headmon fuse``: ``/orientation``, ``/accel_world``, ``/imu_filtered``
 ``speed``        MCAP from ``headmon laps``: ``/speed``
-``laps``         Parquet with ``half_lap`` (one row per half lap)
-``activities``   Parquet with ``window`` and ``label`` (one row per window)
-``stats``        Parquet from ``headmon stats``: ``scope``, ``signal``, ``sd``, ``psd_transition_hz``
+``laps``         table with ``half_lap`` (one row per half lap)
+``activities``   table with ``window`` and ``label`` (one row per window)
+``stats``        table from ``headmon stats``: ``scope``, ``signal``, ``sd``, ``psd_transition_hz``
                  (one row per scope and signal)
-``spectra``      Parquet from ``headmon stats --spectra``: ``scope``, ``signal``, ``freq_hz``, ``psd``
+``spectra``      table from ``headmon stats --spectra``: ``scope``, ``signal``, ``freq_hz``, ``psd``
 ``cal``          JSON ``format: "headmon-calibration"``
 ``noise``        JSON noise figures (``headmon calibrate noise``)
 ``model``        JSON ``format: "headmon-activity-model"``
 ===============  ===========================================================================
+
+A table is Parquet or the CSV its command writes for a ``.csv`` name (units in the header), read
+by :func:`headmon.mcapio.tables.read_table`; a CSV table carries no provenance, so it joins its
+session by time overlap (laps, activities) or by its scopes (stats).
 
 A folder given as input stands for the recognised files in it (a pipeline output folder
 such as ``out/NAME/``); files in a folder that are not stage outputs are skipped, while a
@@ -50,7 +54,14 @@ from headmon.errors import HeadmonWarning, InputError
 
 KINDS = ("raw", "imu", "fused", "speed", "laps", "activities", "stats", "spectra", "cal", "noise", "model")
 TABLE_KINDS = ("laps", "activities", "stats", "spectra")
-SUFFIXES = (".mcap", ".parquet", ".json")
+SUFFIXES = (".mcap", ".parquet", ".csv", ".json")
+TABLE_HINT = "a report takes the laps, activities, stats or spectra table of headmon's commands (.parquet or .csv)"
+
+
+def _columns(path) -> set:
+    """The column names of a table file (its header: the rows are not read)."""
+    from headmon.mcapio.tables import read_table
+    return set(read_table(path, rows=0, hint=TABLE_HINT).column_names)
 
 
 def detect_kind(path) -> str | None:
@@ -71,15 +82,10 @@ def detect_kind(path) -> str | None:
                 return "imu"
             return "raw"
         return None
-    if suf == ".parquet":
-        import pyarrow.parquet as pq
-        try:
-            names = pq.read_schema(path).names
-        except Exception as e:  # pyarrow raises several kinds
-            raise InputError(f"{path}: not a readable Parquet file ({e})") from e
+    if suf in (".parquet", ".csv"):
         # the columns a report reads, not one telltale column: a laps --compare-out table also has
         # half_lap, and `classify predict --features` output or a truth table also has label
-        cols = set(names)
+        cols = _columns(path)
         if {"half_lap", "t_start_ns", "t_end_ns", "speed_mps"} <= cols:
             return "laps"
         if {"window", "label", "t_start_ns", "t_end_ns"} <= cols:
@@ -147,11 +153,8 @@ class Session:
             return None
         key = ("table", kind)
         if key not in self._cache:
-            import pyarrow.parquet as pq
-            try:
-                self._cache[key] = pq.read_table(self.paths[kind])
-            except Exception as e:
-                raise InputError(f"{self.paths[kind]}: not a readable Parquet file ({e})") from e
+            from headmon.mcapio.tables import read_table
+            self._cache[key] = read_table(self.paths[kind], hint=TABLE_HINT)
         return self._cache[key]
 
     def json(self, kind):
@@ -194,8 +197,11 @@ def _expand(inputs):
         if p.is_dir():
             files = sorted(q for q in p.iterdir() if q.is_file() and q.suffix.lower() in SUFFIXES
                            and not q.name.startswith("."))
+            # a table exported beside its Parquet (`headmon export laps.parquet -o laps.csv`) is the
+            # same table: the Parquet (with its provenance) stands for both
+            files = [q for q in files if not (q.suffix.lower() == ".csv" and q.with_suffix(".parquet") in files)]
             if not files:
-                raise InputError(f"{p}: folder holds no stage outputs (.mcap, .parquet, .json)")
+                raise InputError(f"{p}: folder holds no stage outputs (.mcap, .parquet, .csv, .json)")
             out.extend((q, False) for q in files)
         elif p.exists():
             out.append((p, True))
@@ -221,20 +227,21 @@ def _stage_inputs(inputs):
         if kind is None:
             if explicit:
                 raise InputError(f"{p}: not a headmon stage output that a report can show{_what_it_is(p)} (expected "
-                                 "raw/imu/fused/speed MCAP, laps, activities, stats or spectra Parquet, or a "
+                                 "raw/imu/fused/speed MCAP, laps, activities, stats or spectra table (Parquet or "
+                                 "CSV), or a "
                                  "calibration, noise or model JSON)")
             continue
         yield p, kind, explicit
 
 
 def _what_it_is(path) -> str:
-    """A hint naming a known non-report Parquet table ('' when unknown)."""
-    if Path(path).suffix.lower() != ".parquet":
+    """A hint naming a known non-report table, or the columns a table of a report's kind lacks
+    ('' when unknown)."""
+    if Path(path).suffix.lower() not in (".parquet", ".csv"):
         return ""
     try:
-        import pyarrow.parquet as pq
-        cols = set(pq.read_schema(path).names)
-    except Exception:  # noqa: BLE001 - only a hint
+        cols = _columns(path)
+    except InputError:  # only a hint
         return ""
     if {"half_lap", "phase", "distance_m"} <= cols:
         return ": it is a `laps --compare-out` table; give laps.parquet"
@@ -243,6 +250,13 @@ def _what_it_is(path) -> str:
                 "`classify predict FUSED.mcap`")
     if {"t_ns", "quat_w"} <= cols:
         return ": it is a simulator truth table; give the session's stage outputs"
+    for kind, need, mark in (("laps", ("half_lap", "t_start_ns", "t_end_ns", "speed_mps"), "half_lap"),
+                             ("activities", ("window", "label", "t_start_ns", "t_end_ns"), "label"),
+                             ("spectra", ("scope", "signal", "freq_hz", "psd"), "freq_hz"),
+                             ("stats", ("scope", "signal", "sd", "psd_transition_hz"), "scope")):
+        if mark in cols:
+            return (f": a {kind} table needs columns {', '.join(need)} and it has no "
+                    f"{', '.join(c for c in need if c not in cols)}")
     return ""
 
 
@@ -251,17 +265,17 @@ def _time_range(kind, path):
         from headmon.mcapio import StageFile
         return StageFile(path).time_range
     if kind in ("laps", "activities"):
-        import pyarrow.parquet as pq
-        tb = pq.read_table(path, columns=["t_start_ns", "t_end_ns"])
+        from headmon.mcapio.tables import read_table
+        tb = read_table(path, columns=["t_start_ns", "t_end_ns"], hint=TABLE_HINT)
         if tb.num_rows == 0:
             return None
         import pyarrow.compute as pc
         return int(pc.min(tb.column("t_start_ns")).as_py()), int(pc.max(tb.column("t_end_ns")).as_py())
     if kind in ("stats", "spectra"):
-        # `headmon stats` stamps the time range it covered in its "headmon" metadata
-        import pyarrow.parquet as pq
+        # `headmon stats` stamps the time range it covered in its "headmon" metadata (Parquet only)
+        from headmon.mcapio.tables import read_table
         try:
-            v = json.loads((pq.read_schema(path).metadata or {}).get(b"headmon", b"{}"))
+            v = json.loads((read_table(path, rows=0).schema.metadata or {}).get(b"headmon", b"{}"))
             a, b = int(v["t_start_ns"]), int(v["t_end_ns"])
         except (ValueError, KeyError, TypeError, AttributeError):
             return None
@@ -282,8 +296,8 @@ def _parents(kind, path):
                 if i.get("path"):
                     paths.append(str(i["path"]))
     elif kind in TABLE_KINDS:
-        import pyarrow.parquet as pq
-        meta = pq.read_schema(path).metadata or {}
+        from headmon.mcapio.tables import read_table
+        meta = read_table(path, rows=0).schema.metadata or {}   # a CSV table has none: no links
         for key in (b"headmon", b"input", b"provenance"):
             raw = meta.get(key)
             if not raw:
@@ -435,14 +449,14 @@ def split_sessions(inputs) -> list:
 
 
 def _labels_of(path):
-    import pyarrow.parquet as pq
-    tb = pq.read_table(path, columns=["label"])
+    from headmon.mcapio.tables import read_table
+    tb = read_table(path, columns=["label"], hint=TABLE_HINT)
     return {str(x) for x in tb.column("label").to_pylist()}
 
 
 def _scopes_of(path):
-    import pyarrow.parquet as pq
-    tb = pq.read_table(path, columns=["scope"])
+    from headmon.mcapio.tables import read_table
+    tb = read_table(path, columns=["scope"], hint=TABLE_HINT)
     return {str(x) for x in tb.column("scope").to_pylist()}
 
 
