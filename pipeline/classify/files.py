@@ -91,7 +91,7 @@ def _vec(table, names, base, n=3):
 
 
 def read_truth(path):
-    """A simulator ``truth.parquet``: ``t_ns``, ``label``, ``subject`` and, when present, the
+    """A simulator ``truth.parquet`` (or a truth table as CSV): ``t_ns``, ``label``, ``subject`` and, when present, the
     true ``accel_world`` (gravity-free ENU, m/s^2), ``gyro`` (rad/s) and ``quat``.
 
     Session folders written by ``headmon simulate`` are read with the simulator's own
@@ -119,12 +119,9 @@ def read_truth(path):
                     "subject": np.asarray(subj).astype(str) if subj is not None else path.parent.name,
                     "accel_world": tr.get("accel_world"), "gyro": tr.get("gyro"), "quat": tr.get("quat"),
                     "path": str(path)}
-    import pyarrow.parquet as pq
+    from headmon.mcapio.tables import read_table
 
-    try:
-        tb = pq.read_table(path)
-    except Exception as e:  # pyarrow raises several kinds
-        raise InputError(f"{path}: not a readable Parquet file ({e})") from e
+    tb = read_table(path, hint="give a truth table (Parquet or CSV) with t_ns and label columns, or a labels CSV")
     names = tb.column_names
     tcol = next((c for c in ("t_ns", "log_time", "time_ns", "timestamp_ns") if c in names), None)
     if tcol is None or "label" not in names:

@@ -162,7 +162,7 @@ def build_document(sessions, title=None, compare=False, pair=None):
     if not any(sec is not None for secs in per for sec in secs.values()):
         from headmon.errors import InputError
         raise InputError("nothing to report for these inputs")
-    head = [summary.section(sessions, compare, pair)]
+    head = [summary.section(sessions, compare)]
     if len(sessions) == 1:
         s = sessions[0]
         body = [sec for sec in per[0].values() if sec is not None]

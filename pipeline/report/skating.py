@@ -136,11 +136,11 @@ def standing_start(cols):
 
 
 def compared_pair(cols, which=None):
-    """Row indices (first, second) of the two half laps the report compares, and the rows that
-    could be chosen: ``which`` (two half-lap numbers, ``--compare-pair``) or the fastest and the
-    slowest that :func:`headmon.laps.core.pick_compare` chooses — the same pair ``laps``
-    compares, so a standing-start half lap is never the default "slowest". Invalid rows (no
-    finite speed, a false validity flag) are never candidates. None when fewer than two."""
+    """Row indices (first, second) of the two half laps the report compares: ``which`` (two
+    half-lap numbers, ``--compare-pair``) or the fastest and the slowest that
+    :func:`headmon.laps.core.pick_compare` chooses — the same pair ``laps`` compares, so a
+    standing-start half lap is never the default "slowest". Invalid rows (no finite speed, a
+    false validity flag) are never candidates. (None, None) when fewer than two."""
     from headmon.errors import InputError
     from headmon.laps.core import pick_compare
     hl = np.asarray(cols["half_lap"]).astype(int)
@@ -154,17 +154,16 @@ def compared_pair(cols, which=None):
                 raise InputError(f"--compare-pair {a},{b}: there is no half lap {x} (the session has half laps "
                                  f"{hl.min()}-{hl.max()})")
             rows.append(int(m[0]))
-        return rows[0], rows[1], ok
+        return rows[0], rows[1]
     if np.count_nonzero(ok) < 2:
-        return None, None, ok
+        return None, None
     iv = np.flatnonzero(ok)
 
     class _Result:   # what pick_compare reads of a LapsResult
         table = {"half_lap": hl[iv], "speed_mps": np.asarray(cols["speed_mps"], float)[iv],
                  "start_source": np.where(standing_start(cols)[iv], "start", "")}
     fast, slow = pick_compare(_Result)
-    cand = ok & ~standing_start(cols) if np.count_nonzero(ok & ~standing_start(cols)) >= 2 else ok
-    return int(np.flatnonzero(hl == fast)[0]), int(np.flatnonzero(hl == slow)[0]), cand
+    return int(np.flatnonzero(hl == fast)[0]), int(np.flatnonzero(hl == slow)[0])
 
 
 def mmss(seconds) -> str:
@@ -176,9 +175,10 @@ def mmss(seconds) -> str:
     return f"{int(m):02d}:{sec:05.2f}"
 
 
-def summary_blocks(session, pair=None, tid="summary-halflaps"):
+def summary_blocks(session, tid="summary-halflaps"):
     """The answer for a skating session: a sentence and the half-lap table with lap times and
-    splits (``summary-halflaps``); None without half laps."""
+    splits (``summary-halflaps``), marking the fastest and the slowest flying half lap (whatever
+    ``--compare-pair`` chose for the figures); None without half laps."""
     tb = session.table("laps")
     if tb is None or not tb.num_rows:
         return None
@@ -191,7 +191,7 @@ def summary_blocks(session, pair=None, tid="summary-halflaps"):
     bout = np.asarray(cols["bout"]).astype(int) if "bout" in cols else np.zeros(len(hl), int)
     ts = np.asarray(cols["t_start_ns"], np.int64)
     te = np.asarray(cols["t_end_ns"], np.int64)
-    a, b, cand = compared_pair(cols, None)
+    a, b = compared_pair(cols, None)
     start = standing_start(cols)
     valid = _valid_rows(cols)
     rows = []
@@ -441,7 +441,7 @@ def section(session, pair=None) -> Section | None:
                            "with curve exits in this recording)."))
     if cols is not None:
         valid = _valid_rows(cols)
-        fast, slow, cand = compared_pair(cols, pair)
+        fast, slow = compared_pair(cols, pair)
         iv = np.flatnonzero(valid)
         sp_v = np.asarray(cols["speed_mps"], float)
         hl = cols["half_lap"]

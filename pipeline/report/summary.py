@@ -42,10 +42,10 @@ def activity_table(session, tid="summary-activities"):
                          "in all.")
 
 
-def session_blocks(session, pair=None, suffix=""):
+def session_blocks(session, suffix=""):
     """The summary blocks of one session (ids carry ``suffix`` when several sessions share a report)."""
     blocks = []
-    sk = skating.summary_blocks(session, pair, tid="summary-halflaps" + suffix)
+    sk = skating.summary_blocks(session, tid="summary-halflaps" + suffix)
     if sk:
         blocks += sk
     act = activity_table(session, "summary-activities" + suffix)
@@ -58,7 +58,7 @@ def session_blocks(session, pair=None, suffix=""):
     return blocks + st
 
 
-def _suffixes(sessions, pair):
+def _suffixes(sessions):
     """Ids stay plain for the first session that has them, '-k' after."""
     out, seen = [], set()
     for k, s in enumerate(sessions):
@@ -69,18 +69,18 @@ def _suffixes(sessions, pair):
     return out
 
 
-def section(sessions, compare=False, pair=None) -> Section:
+def section(sessions, compare=False) -> Section:
     if compare:
         a, b = sessions
         blocks = stats.compare_blocks(a, b)
         if not blocks:
             blocks = [Note("Both sessions need a stats table (`headmon stats`) for the statistics side by side.")]
-        cols = [(s.name, session_blocks(s, pair) or [Note("Nothing to summarise: no half laps, activities or "
+        cols = [(s.name, session_blocks(s) or [Note("Nothing to summarise: no half laps, activities or "
                                                           "statistics among the inputs.")]) for s in (a, b)]
         return Section("summary", f"Summary: {a.name} vs {b.name}", blocks, columns=cols, anchor="summary")
     blocks = []
-    for s, sfx in zip(sessions, _suffixes(sessions, pair)):
-        bl = session_blocks(s, pair, sfx)
+    for s, sfx in zip(sessions, _suffixes(sessions)):
+        bl = session_blocks(s, sfx)
         if bl and len(sessions) > 1:
             bl.insert(0, Note(f"Session {s.name}:", kind="session"))
         blocks += bl

@@ -17,6 +17,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from headmon.mcapio import atomic_path
+from headmon.mcapio.tables import read_table
 from headmon.study.sheet import Recording
 
 TABLES = ("activities", "laps", "stats", "recordings")
@@ -113,7 +114,7 @@ def activities_table(path: Path | None) -> pa.Table:
     """Windows in long form: label, its log-likelihood and posterior (not one column per class)."""
     if path is None or not path.is_file():
         return _conform(None, ACTIVITY_COLUMNS)
-    t = pq.read_table(path)
+    t = read_table(path)
     labels = t["label"].to_pylist() if "label" in t.column_names else [None] * t.num_rows
     labs = np.asarray(labels, dtype=object)
     masks = {cls: labs == cls for cls in set(labels) - {None}}   # once, for both kinds
@@ -132,7 +133,7 @@ def activities_table(path: Path | None) -> pa.Table:
 
 
 def laps_table(path: Path | None) -> pa.Table:
-    return _conform(pq.read_table(path) if path is not None and path.is_file() else None, LAP_COLUMNS)
+    return _conform(read_table(path) if path is not None and path.is_file() else None, LAP_COLUMNS)
 
 
 def stats_table(path: Path | None) -> pa.Table:
@@ -140,7 +141,7 @@ def stats_table(path: Path | None) -> pa.Table:
     columns are kept as float64 whatever they are called."""
     if path is None or not path.is_file():
         return _conform(None, STATS_COLUMNS)
-    t = pq.read_table(path)
+    t = read_table(path)
     cols = dict(STATS_COLUMNS)
     for f in t.schema:
         if f.name not in cols and (pa.types.is_floating(f.type) or pa.types.is_integer(f.type)):
