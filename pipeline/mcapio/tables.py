@@ -283,8 +283,7 @@ def _read_csv(path, columns, hint, rows):
         msg = str(e).splitlines()[0]
         m = re.search(r"In CSV column #(\d+): CSV conversion error to (\w+): invalid value '(.*)'", msg)
         if m:
-            col = int(m.group(1))
-            col = names.index(keep[col]) if col < len(keep) else col
+            col = int(m.group(1))   # counted over the file's columns, not the ones read
             at = _line_of_value(path, line_no, col, m.group(3))
             raise InputError(f"{path}{f', line {at}' if at else ''}: column {names[col]} holds {m.group(3)!r}, "
                              f"not {'an integer' if m.group(2).startswith('int') else m.group(2)} "
