@@ -49,7 +49,9 @@ def report(inputs, output, pdf, compare, pair, title, names):
     statistics with spectra). Sections follow the inputs: raw/imu/fused MCAP (motion, and the
     recording appendix), laps.parquet and the laps MCAP with /speed (skating),
     activities.parquet and model.json (activities), stats.parquet and spectra.parquet of
-    `headmon stats` (statistics), cal.json and noise.json (calibration, in the appendix). A folder stands for the stage outputs in it.
+    `headmon stats` (statistics), cal.json and noise.json (calibration, in the appendix). Each table may
+    also be the CSV its command writes for a .csv name (laps.csv, ...). A folder stands for the stage outputs
+    in it.
     The same inputs give a byte-identical file (set SOURCE_DATE_EPOCH to print a build time).
 
     \b

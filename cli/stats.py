@@ -15,8 +15,8 @@ from headmon.stats.core import StatsParams
 @output_option("Output Parquet (stats.parquet): one row per (scope, signal); a .csv name writes CSV, units in the "
                "header.", formats=("parquet", "csv"))
 @click.option("--activities", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="activities.parquet from `headmon classify predict`: adds a scope per activity label (the "
-                   "samples inside that label's windows). Default: the 'all' scope only.")
+              help="activities.parquet (or its .csv) from `headmon classify predict`: adds a scope per activity "
+                   "label (the samples inside that label's windows). Default: the 'all' scope only.")
 @click.option("--spectra", "spectra_out", cls=OutputOption, type=click.Path(dir_okay=False, path_type=Path),
               default=None, formats=("parquet", "csv"),
               help="Also write the Welch spectra (scope, signal, freq_hz, psd; long format) to this "
