@@ -33,4 +33,4 @@ from headmon.mcapio.outputs import (SUFFIX_FORMATS, atomic_outputs, atomic_path,
 from headmon.mcapio.writer import (DEFAULT_CHUNK_BYTES, FORMAT_VERSION, MAGIC, PROFILE, ZSTD_LEVEL, ZSTD_THREADS,  # noqa: F401
                                    AsyncWriter, StageWriter, _compress, _json_default, _library, _record_dtype)
 from headmon.mcapio.reader import READ_BATCH, StageFile, _prefetched, _read_stream  # noqa: F401
-from headmon.mcapio.tables import TableWriter, write_table  # noqa: F401
+from headmon.mcapio.tables import TableWriter, read_table, write_table  # noqa: F401
