@@ -20,13 +20,14 @@ from headmon.fuse.core import METHODS, FuseParams
               help="Instead of --port: a built-in simulated device on a pty streaming a `headmon simulate` "
                    "scenario in real time (dizzyfix, skate, activities, static, calibration).")
 @click.option("--sim-seed", type=int, default=0, show_default=True, help="--sim: random seed of the scenario.")
-@output_option("Output MCAP (live.mcap): /imu, /imu_raw, /orientation, /accel_world, /events; metadata "
+@output_option("Output MCAP (live.mcap): /imu, /imu_raw, /orientation, /accel_world, /events (with "
+               "--device-orientation: /device_orientation, as `headmon ingest` writes it, and /events); metadata "
                "device, link_stats, live. Finalised on Ctrl-C / SIGTERM.", formats=("mcap",))
 @click.option("--baud", type=click.IntRange(min=1), default=115200, show_default=True, help="Baud rate, bit/s.")
 @click.option("--device-orientation", is_flag=True,
               help="Ask the device to stream its own orientation (compute-orientation mode, the firmware's "
-                   "Kalman filter) instead of raw samples fused on the host. Default: raw samples. The --sim "
-                   "device streams raw samples only (fused on the host, with a warning).")
+                   "Kalman filter) instead of raw samples fused on the host; recorded as /device_orientation. "
+                   "Default: raw samples. The --sim device runs the same filter.")
 @click.option("--foxglove-port", type=click.IntRange(0, 65535), default=8765, show_default=True,
               help="TCP port of the Foxglove WebSocket server (0: any free port).")
 @click.option("--foxglove-host", default="127.0.0.1", show_default=True,
@@ -90,11 +91,6 @@ def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, f
                         fuse=FuseParams(method=method, use_mag=not no_mag, declination_deg=declination_deg or 0.0),
                         flush_s=flush_s, status_s=1.0 / status_hz, duration_s=duration_s,
                         reconnect_timeout_s=reconnect_timeout_s, calibration=cal)
-    if sim and device_orientation:
-        # the simulated device (headmon.ingest.emulator) acknowledges COMPUTE_ORIENTATION but has
-        # no on-board filter: say so once instead of silently recording host fusion
-        echo(f"Warning: --device-orientation: the simulated device (--sim {sim}) streams raw samples only; "
-             "they are fused on the host (live mode host-fusion)")
     if simdev is not None:
         simdev.start()
         port = simdev.port
@@ -134,7 +130,7 @@ def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, f
             simdev.close()
     ls = res.link_stats
     lat = res.latency_ms
-    if device_orientation and not sim and res.mode == "host-fusion" and res.samples:
+    if device_orientation and res.mode == "host-fusion" and res.samples:
         echo(f"Warning: --device-orientation: {port} sent raw samples, no orientation frames; they were fused "
              "on the host (live mode host-fusion)")
     if res.message and res.reason not in ("stopped", "duration"):

@@ -368,6 +368,7 @@ class DeviceOrientationStream:
         self.stream = stream
         self.written = 0
         self.out_of_order = 0
+        self.last_t: int | None = None   # time of the last row written
         self._last: int | None = None    # last written index, unwrapped
 
     def push(self, idx_u32, q14):
@@ -390,6 +391,7 @@ class DeviceOrientationStream:
                      orientation=q14.astype(np.float64) / 16384.0)
         self.written += len(idx)
         self._last = int(idx[-1])
+        self.last_t = int(t[-1])
 
 
 # --- source collection -------------------------------------------------------------------------

@@ -7,12 +7,13 @@ on the pipeline's own parts, imported, not copied:
 - the link: :class:`headmon.ingest.device_session.DeviceSession` (the one ``headmon ingest
   --port`` runs: handshake, START retries, STOP and drain, reconnect with back-off, the
   TIME_SYNC time anchor) reading through
-  :class:`headmon.ingest.serialcap.LinkReader` (frames, CRC errors, resyncs, lost packets;
-  here subclassed only to keep the ORIENTATION payloads of the device's compute-orientation
-  mode);
+  :class:`headmon.ingest.serialcap.LinkReader` (frames, CRC errors, resyncs, lost packets,
+  the ORIENTATION payloads of the device's compute-orientation mode);
 - the recording: :class:`headmon.ingest.core.DeviceStream` (ordering, duplicates, gaps as
-  events, nominal SI, /imu and /imu_raw exactly as ``headmon ingest --port`` writes them)
-  behind :class:`headmon.ingest.core.AsyncWriter`, so compression never stalls the view;
+  events, nominal SI, /imu and /imu_raw exactly as ``headmon ingest --port`` writes them) and
+  :class:`headmon.ingest.core.DeviceOrientationStream` (the device's own orientation as
+  ``/device_orientation``, exactly as ``headmon ingest`` writes it from a capture), behind
+  :class:`headmon.ingest.core.AsyncWriter`, so compression never stalls the view;
 - the orientation: one :class:`headmon.fuse.Fuser` per session (the same code as
   ``headmon fuse``), fed each packet's samples as they arrive.
 
@@ -28,7 +29,9 @@ Two paths, one stream:
   the sinks, so a pose is published within milliseconds of its packet's arrival;
 - *recording*: DeviceStream's tracker holds back ``reorder_window`` samples to sort late
   ones in, as ingest does. /orientation and /accel_world hold the live path's rows (what
-  the user saw).
+  the user saw). In device-orientation mode there is no host estimate: the file holds
+  ``/device_orientation`` (Q14 / 16384 as the device sent it; /orientation is the pipeline's
+  own estimate, DESIGN.md), and the views show the same estimate normalised.
 
 Unplugging: a failed read ends the connection, not the session. What was received is kept
 (pending rows are handed to the recorder at once, a ``disconnected`` event is written) and
@@ -52,7 +55,6 @@ from __future__ import annotations
 import collections
 import contextlib
 import itertools
-import struct
 import time
 from dataclasses import dataclass, field
 
@@ -63,7 +65,8 @@ from headmon.device import counts_to_si
 from headmon.fuse import Fuser, FuseParams
 from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
 from headmon.ingest.device_session import DeviceSession
-from headmon.ingest.core import AsyncWriter, DeviceStream, IngestParams, _device_meta, _link_events, _serial_stats
+from headmon.ingest.core import (AsyncWriter, DeviceOrientationStream, DeviceStream, IngestParams, _device_meta,
+                                 _link_events, _serial_stats)
 from headmon.ingest.serialcap import LinkReader
 from headmon.protocol import PacketType
 from headmon.jsonvalues import jsonable
@@ -151,7 +154,7 @@ class PoseUpdate:
 @dataclass
 class LiveResult:
     samples: int = 0                # /imu rows written
-    orientations: int = 0           # /orientation rows written
+    orientations: int = 0           # /orientation (host fusion) or /device_orientation rows written
     reason: str = ""                # "stopped", "duration", "no_device"
     message: str = ""
     duration_s: float = 0.0
@@ -162,35 +165,6 @@ class LiveResult:
     link_stats: dict = field(default_factory=dict)
     device: dict = field(default_factory=dict)
     mode: str = ""                  # "device-orientation" (ORIENTATION frames came) or "host-fusion"
-
-
-class OrientationLinkReader(LinkReader):
-    """LinkReader that also decodes ORIENTATION payloads (u32 first index, u8 count, Q14 w,x,y,z).
-
-    ``take_orientation()`` returns and clears (index u32 (n,), q (n, 4)) of the frames fed so far.
-    """
-
-    def __init__(self, *a, **kw):
-        super().__init__(*a, **kw)
-        self._oi, self._oq = [], []
-
-    def _other(self, f):
-        super()._other(f)
-        if f.type == PacketType.ORIENTATION:
-            p = f.payload
-            if len(p) < 5 or (len(p) - 5) % 8 or p[4] != (len(p) - 5) // 8:
-                return   # decode_payload accepted it; the layout did not fit: not used
-            first, n = struct.unpack_from("<IB", p)
-            q = np.frombuffer(p, dtype="<i2", offset=5, count=4 * n).reshape(n, 4) / Q14
-            self._oi.append((first + np.arange(n, dtype=np.int64)) & 0xFFFFFFFF)
-            self._oq.append(q)
-
-    def take_orientation(self):
-        if not self._oi:
-            return np.zeros(0, np.uint32), np.zeros((0, 4))
-        i, q = np.concatenate(self._oi).astype(np.uint32), np.concatenate(self._oq)
-        self._oi, self._oq = [], []
-        return i, q
 
 
 class _Latency:
@@ -235,11 +209,13 @@ class LiveSession:
         self._checked = None             # the connection whose continuity with the previous one is decided
         self.streams: list[DeviceStream] = []   # one per time anchor (a restarted device starts another)
         self.stream: DeviceStream | None = None
+        self.dev_streams: list[DeviceOrientationStream] = []   # /device_orientation, one per time anchor
         self.live_tracker: SequenceTracker | None = None
         self.anchor_src = None
         self.desc_src = "assumed default (no DEVICE_INFO reply)"
         self._pend_idx, self._pend_raw = [], []
         self._pend_ori = []
+        self._pend_dev_idx, self._pend_dev_q = [], []   # ORIENTATION samples (u32, Q14) for the recorder
         self._ori_last_t = None
         self._last_u32 = None            # last live sample's raw counter (continuity across reconnects)
         self._device_id = None
@@ -266,7 +242,7 @@ class LiveSession:
             drain_timeout_s=p.drain_timeout_s,
             commands=[(PacketType.COMPUTE_ORIENTATION, bytes([1 if p.device_orientation else 0]))],
             reconnect=True, reconnect_min_s=p.reconnect_min_s, reconnect_max_s=p.reconnect_max_s,
-            reconnect_timeout_s=p.reconnect_timeout_s, reader_factory=OrientationLinkReader)
+            reconnect_timeout_s=p.reconnect_timeout_s)
         reads = self.session.reads()
         first = next(reads)     # opens the port: InputError, and no file, if it never appears
         interrupted = False
@@ -327,7 +303,7 @@ class LiveSession:
     def _handle(self, seg, idx, raw, arrival) -> int:
         """Decode, fuse, publish one read's samples (and device orientations) of connection
         ``seg``. Returns the number of new live samples."""
-        oi, oq = seg.reader.take_orientation()
+        oi, q14 = seg.reader.take_orientation()
         n = 0
         if len(idx):
             if seg.first_arrival is None:
@@ -340,7 +316,7 @@ class LiveSession:
             if seg.first_arrival is None:
                 seg.first_arrival = (arrival, int(oi[-1]))
             self._ensure_stream(seg, int(oi[0]))
-            n += self._live_orientation(oi, oq, arrival)
+            n += self._live_orientation(oi, q14, arrival)
         if n:
             self.live_count += n
             now = time.monotonic()
@@ -378,8 +354,7 @@ class LiveSession:
             self.stream.close()
             self._event("device_restarted", previous_last_index=self._last_u32, first_index=first_u32,
                         device_id=dev_id)
-        prev_last = max([s.last_t for s in self.streams if s.last_t is not None] + [self._ori_last_t or 0]) \
-            if self.streams else None
+        prev_last = self._last_t() if self.streams else None
         st = DeviceStream(self.w, self.p.ingest, self.events)
         src = self._anchor(seg, st)
         if prev_last is not None:
@@ -391,6 +366,7 @@ class LiveSession:
         self.anchor_src = src
         self.stream = st
         self.streams.append(st)
+        self.dev_streams.append(DeviceOrientationStream(self.w, st))
         self.live_tracker = SequenceTracker(window=0)
         self._device_id = dev_id
         self._rate_mhz = st.rate_mhz
@@ -426,21 +402,22 @@ class LiveSession:
         self._publish(upd)
         return len(li)
 
-    def _live_orientation(self, oi, oq, arrival) -> int:
+    def _live_orientation(self, oi, q14, arrival) -> int:
+        """Show the device's own estimates (Q14 w, x, y, z) at once; keep them for the recorder,
+        which writes them as ``headmon ingest`` does (/device_orientation, not renormalised)."""
         st = self.stream
-        packed = np.zeros((len(oi), 9), np.int16)
-        packed[:, :4] = np.clip(np.rint(oq * Q14), -32768, 32767)
+        self._pend_dev_idx.append(oi)
+        self._pend_dev_q.append(q14)
+        packed = np.zeros((len(oi), 9), np.int16)   # the tracker carries 9 int16 per sample
+        packed[:, :4] = q14
         li, lp = self.live_tracker.feed(oi, packed)
         if len(li) == 0:
             return 0
         self._last_u32 = int(li[-1]) & 0xFFFFFFFF
         t = sample_times_ns(li, st.start_time_ns, self._rate_mhz)
-        q = Q.canonical(Q.normalize(lp[:, :4].astype(float) / Q14))
+        q = Q.canonical(Q.normalize(lp[:, :4].astype(float) / Q14))   # the views need a unit quaternion
         n = len(li)
-        out = {"log_time": t, "sample_index": li, "orientation": q, "rpy": Q.to_rpy(q),
-               "gyro_bias": np.zeros((n, 3)), "flags": np.zeros(n, np.uint8), "accel_world": None}
-        self._pend_ori.append(out)
-        self._publish(PoseUpdate(arrival, t, li, q, out["rpy"], None, None, None, out["flags"], "device"))
+        self._publish(PoseUpdate(arrival, t, li, q, Q.to_rpy(q), None, None, None, np.zeros(n, np.uint8), "device"))
         return n
 
     def _publish(self, upd: PoseUpdate):
@@ -460,6 +437,13 @@ class LiveSession:
                 _link_events(r, self.events, st, self.port)
         self._pend_idx.clear()
         self._pend_raw.clear()
+        if self._pend_dev_idx:
+            dev = self.dev_streams[-1]
+            before = dev.written
+            dev.push(np.concatenate(self._pend_dev_idx), np.concatenate(self._pend_dev_q))
+            self.result.orientations += dev.written - before
+            self._pend_dev_idx.clear()
+            self._pend_dev_q.clear()
         if self._pend_ori:
             parts = self._pend_ori
             self._pend_ori = []
@@ -486,10 +470,14 @@ class LiveSession:
         res = self.result
         res.samples = sum(s.written for s in self.streams)
         res.duration_s = time.monotonic() - self.t_start
-        last_t = max([s.last_t for s in self.streams if s.last_t is not None] + [self._ori_last_t or 0]) or 0
-        self.events.finalise(last_t)
+        self.events.finalise(self._last_t())
         t, idx, kinds, details = self.events.sorted_arrays()
         self.w.write_events("/events", t, idx, kinds, details)
+
+    def _last_t(self) -> int:
+        """Time of the newest row written to any sample topic so far (0: none)."""
+        ts = [s.last_t for s in self.streams + self.dev_streams if s.last_t is not None]
+        return max(ts + [self._ori_last_t or 0])
 
     def _write_summary(self, w):
         res = self.result
@@ -497,6 +485,8 @@ class LiveSession:
         ls = _serial_stats(self.readers, [self.port] * len(self.readers), st)
         ls.update(_merge_trackers(self.streams) if self.streams else {})
         ls["source_format"] = "live"
+        ls["device_orientation_written"] = sum(d.written for d in self.dev_streams)
+        ls["device_orientation_out_of_order"] = sum(d.out_of_order for d in self.dev_streams)
         ls["connections"] = res.connections
         ls["disconnects"] = res.disconnects
         ls["events_by_kind"] = dict(sorted(self.events.counts.items()))

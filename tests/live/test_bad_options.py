@@ -39,18 +39,19 @@ def _fake_run(mode):
     return run_live
 
 
-def test_sim_with_device_orientation_warns_once(tmp_path, run_main, monkeypatch):
+def test_sim_with_device_orientation_asks_the_simulated_device(tmp_path, run_main, monkeypatch):
+    """The simulated device runs the device's filter (headmon.ingest.emulator; test_live.py records
+    it): no warning unless it sent raw samples after all."""
     import headmon.live.session as session
     seen = {}
 
     def run(port, output, params, sinks, should_stop=None, **kw):
         seen["device_orientation"] = params.device_orientation
-        return _fake_run("host-fusion")(port, output, params, sinks)
+        return _fake_run("device-orientation")(port, output, params, sinks)
     monkeypatch.setattr(session, "run_live", run)
     err = run_main("live", "--sim", "static", "--no-foxglove", "--duration", "0.1", "--device-orientation",
                    "-o", tmp_path / "l.mcap", check=True).err
-    w = [ln for ln in err.splitlines() if ln.startswith("Warning: ")]
-    assert len(w) == 1 and "--device-orientation" in w[0] and "host" in w[0], err
+    assert "Warning" not in err, err
     assert seen["device_orientation"] is True
 
 
@@ -61,10 +62,11 @@ def test_sim_without_device_orientation_does_not_warn(tmp_path, run_main, monkey
     assert "Warning" not in r.err
 
 
+@pytest.mark.parametrize("source", [["--port", "ttyFAKE"], ["--sim", "static"]], ids=["port", "sim"])
 @pytest.mark.parametrize("mode,warned", [("host-fusion", True), ("device-orientation", False)])
-def test_a_device_that_sends_no_orientation_frames_is_reported(tmp_path, run_main, monkeypatch, mode, warned):
+def test_a_device_that_sends_no_orientation_frames_is_reported(tmp_path, run_main, monkeypatch, mode, warned, source):
     import headmon.live.session as session
     monkeypatch.setattr(session, "run_live", _fake_run(mode))
-    err = run_main("live", "--port", tmp_path / "ttyFAKE", "--no-foxglove", "--duration", "0.1", "--device-orientation",
+    err = run_main("live", *source, "--no-foxglove", "--duration", "0.1", "--device-orientation",
                    "-o", tmp_path / "l.mcap", check=True).err
     assert ("no orientation frames" in err) is warned, err

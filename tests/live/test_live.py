@@ -158,6 +158,57 @@ def test_pose_over_websocket_matches_truth_and_is_fast(tmp_path, capsys):
     assert f.metadata["link_stats"]["crc_errors"] == 0
 
 
+def test_device_orientation_is_recorded_as_ingest_writes_it_and_shown(tmp_path):
+    """--device-orientation: the device's own filter (the emulator runs it) streams ORIENTATION
+    packets. The file holds them as /device_orientation, as `headmon ingest` writes a capture
+    (Q14 / 16384, not renormalised), not /orientation (the pipeline's own estimate); the 3D
+    view (/tf) gets the same estimates, normalised, at the same times."""
+    sim = SimDevice("static", seed=2)
+    sim.start()
+    fox = FoxglovePublisher("127.0.0.1", 0)
+    counter = Counter()
+    out = tmp_path / "dev.mcap"
+    try:
+        with FoxgloveClient(fox.url, ["/tf", "/live/pose"]) as client:
+            stop, th, box = start_session(sim.port, out, LiveParams(device_orientation=True, flush_s=0.3),
+                                          [counter, fox])
+            client.wait_for("/live/pose", 20, timeout=20)
+            wait_until(lambda: counter.samples >= 200, 15, "200 device orientations")
+            res = finish_session(stop, th, box)
+            tfs = client.messages("/tf")
+            poses = client.messages("/live/pose")
+    finally:
+        fox.close()
+        sim.close()
+    f = StageFile(out)
+    assert set(f.topics) == {"/device_orientation", "/events"}, f.topics
+    assert f.topics["/device_orientation"][0] == "headmon_msgs/msg/DeviceOrientation"
+    dev = f.read("/device_orientation")
+    assert set(dev) == {"log_time", "stamp", "sample_index", "orientation"}
+    q, idx, t = dev["orientation"], dev["sample_index"].astype(np.int64), dev["log_time"]
+    assert len(t) == res.orientations >= counter.samples >= 200
+    ls = f.metadata["link_stats"]
+    assert ls["device_orientation_written"] == len(t) == ls["orientation_samples"]
+    assert ls["device_orientation_out_of_order"] == 0
+    assert f.metadata["live"]["mode"] == "device-orientation" and res.samples == 0
+    assert np.all(np.diff(idx) == 1) and np.all(np.diff(t) > 0)
+    assert np.array_equal(q * 16384, np.rint(q * 16384))       # the device's Q14 values, not renormalised
+    assert np.abs(np.linalg.norm(q, axis=1) - 1).max() < 1e-3
+    # the device's filter is right about the head's tilt (static scenario; heading is magnetic)
+    rpy, truth = Q.to_rpy(q), Q.to_rpy(sim.truth_quat(idx))
+    settled = idx >= idx[0] + 100
+    assert np.rad2deg(np.abs(rpy[settled, :2] - truth[settled, :2])).max() < 3.0
+    # what the 3D view shows is the recorded estimate, normalised, at the recorded times
+    assert poses and all(p["data"]["source"] == "device" for p in poses)
+    by_t = dict(zip(t.tolist(), Q.normalize(q)))
+    assert len(tfs) >= 200
+    for m in tfs:    # every pose shown is in the file (what was pending is written at the stop)
+        d = m["data"]
+        assert (d["parent_frame_id"], d["child_frame_id"]) == ("world", "head")
+        r = d["rotation"]
+        assert abs(abs(np.array([r["w"], r["x"], r["y"], r["z"]]) @ by_t[d["timestamp_ns"]]) - 1) < 1e-9
+
+
 @pytest.mark.parametrize("device", ["continued", "restarted"])
 def test_unplug_and_replug_keeps_the_session(tmp_path, device):
     """Close the pty (pulled cable), re-create the port at the same path: the session goes on;
@@ -415,14 +466,17 @@ def test_firmware_host_sim(tmp_path, device_orientation):
         p.terminate()
         p.wait(5)
     f = StageFile(out)
-    ori = f.read("/orientation")
+    # the device's own estimate is /device_orientation (as ingest writes it, Q14 not renormalised)
+    ori = f.read("/device_orientation" if device_orientation else "/orientation")
+    assert ("/orientation" in f.topics) is not device_orientation
     assert len(ori["log_time"]) == res.orientations >= 50
-    assert np.allclose(np.linalg.norm(ori["orientation"], axis=1), 1.0, atol=1e-9)
+    assert np.allclose(np.linalg.norm(ori["orientation"], axis=1), 1.0, atol=1e-3 if device_orientation else 1e-9)
     assert np.all(np.diff(ori["sample_index"].astype(np.int64)) > 0)
     ls = f.metadata["link_stats"]
     assert ls["crc_errors"] == 0 and ls["bytes_skipped"] == 0
     if device_orientation:
         assert ls["orientation_frames"] > 0 and res.samples == 0
+        assert ls["device_orientation_written"] == res.orientations
         assert f.metadata["live"]["mode"] == "device-orientation"
     else:
         assert ls["orientation_frames"] == 0 and res.samples == len(ori["log_time"])

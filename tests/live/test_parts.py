@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from headmon import protocol
-from headmon.live.session import OrientationLinkReader
+from headmon.ingest.serialcap import LinkReader
 from headmon.live.view import JsonLinesView, TerminalView, format_status
 from headmon.live.wsclient import decode_frame_transform
 from headmon.protocol import PacketType, encode_packet
@@ -63,12 +63,12 @@ def test_frame_transform_decoder_reads_foxglove_encoding():
 def test_orientation_packets_are_decoded_and_counted():
     q = np.array([[1.0, 0, 0, 0], [0.70710678, 0, 0, 0.70710678], [0.5, 0.5, -0.5, 0.5]])
     data = encode_packet(PacketType.ORIENTATION, protocol.orientation_payload(4294967294, q), 7)
-    r = OrientationLinkReader()
+    r = LinkReader()     # the reader headmon live's device session uses, as ingest's
     idx, raw = r.feed(data[:9])
     assert len(idx) == 0
     r.feed(data[9:])
     i, got = r.take_orientation()
     assert i.tolist() == [4294967294, 4294967295, 0]     # the u32 counter wraps
-    assert np.allclose(got, q, atol=1 / 16384)
+    assert got.dtype == np.int16 and np.allclose(got / 16384, q, atol=1 / 16384)   # Q14 as sent
     assert r.orientation_frames == 1
-    assert len(r.take_orientation()[0]) == 0
+    assert len(r.take_orientation()[0]) == 0   # taken once: nothing piles up in a long session
