@@ -41,6 +41,19 @@ def sample_times_ns(index, start_time_ns: int, rate_mhz: int) -> np.ndarray:
     return np.int64(start_time_ns) + q * np.int64(10**12) + (rem * np.int64(10**12) + r // 2) // r
 
 
+def unwrap_u32(idx_u32, last_u32: int | None = None, last_abs: int | None = None) -> np.ndarray:
+    """The device's u32 counter as int64: each value taken as the shortest signed step
+    (-2**31 .. 2**31-1) from the one before, the first from ``last_u32`` (whose unwrapped value
+    is ``last_abs``); without them the first value is its own. The one unwrap of every device
+    stream (samples, the device's orientation)."""
+    idx = np.asarray(idx_u32).astype(np.int64)
+    if last_u32 is None:
+        last_u32 = last_abs = int(idx[0])
+    d = np.diff(idx, prepend=last_u32)
+    d = (d + (U32 >> 1)) % U32 - (U32 >> 1)
+    return last_abs + np.cumsum(d)
+
+
 class SequenceTracker:
     """Order, de-duplicate and account a device's sample stream (see module docstring).
 
@@ -74,14 +87,7 @@ class SequenceTracker:
 
     # -- unwrapping ------------------------------------------------------------------
     def _unwrap(self, idx32: np.ndarray) -> np.ndarray:
-        idx32 = idx32.astype(np.int64)
-        if self._last_u32 is None:
-            prev_u32, prev_abs = int(idx32[0]), int(idx32[0])
-        else:
-            prev_u32, prev_abs = self._last_u32, self._last_abs
-        d = np.diff(idx32, prepend=prev_u32)
-        d = (d + (U32 >> 1)) % U32 - (U32 >> 1)     # signed step in -2**31 .. 2**31-1
-        absidx = prev_abs + np.cumsum(d)
+        absidx = unwrap_u32(idx32, self._last_u32, self._last_abs)
         self._last_u32, self._last_abs = int(idx32[-1]), int(absidx[-1])
         return absidx
 

@@ -39,7 +39,7 @@ import numpy as np
 from headmon.device import DEFAULT_DESCRIPTOR, DeviceDescriptor, counts_to_si
 from headmon.errors import ConfigError, InputError
 from headmon.ingest import csvin, sdcard, serialcap
-from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
+from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns, unwrap_u32
 from headmon.mcapio import AsyncWriter  # noqa: F401  (moved beside StageWriter; still imported from here)
 from headmon.params import check, param
 from headmon.sdlog import HEADER_SIZE as SD_HEADER_SIZE
@@ -374,10 +374,8 @@ class DeviceOrientationStream:
     def push(self, idx_u32, q14):
         if not len(idx_u32):
             return
-        # unwrap the u32 counter: each step taken as the shortest signed step from the one before
-        prev = self._last if self._last is not None else int(idx_u32[0])
-        d = np.diff(np.concatenate([[prev & 0xFFFFFFFF], idx_u32.astype(np.int64)]))
-        idx = prev + np.cumsum(((d + (1 << 31)) & 0xFFFFFFFF) - (1 << 31))
+        # unwrapped from the last index written (a dropped repeat does not move it)
+        idx = unwrap_u32(idx_u32, None if self._last is None else self._last & 0xFFFFFFFF, self._last)
         # keep strictly increasing indices only (repeats and late packets are counted)
         run_max = np.maximum.accumulate(np.concatenate([[self._last if self._last is not None else -1], idx]))[:-1]
         keep = idx > run_max

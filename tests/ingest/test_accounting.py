@@ -2,7 +2,7 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
+from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns, unwrap_u32
 
 
 def _raw_for(idx):
@@ -67,6 +67,15 @@ def test_u32_wrap_is_unwrapped():
     tr, idx, _ = _run(seq, chunks=3)
     assert idx.tolist() == list(range(start, start + 100))
     assert tr.gaps == 0
+
+
+def test_unwrap_u32_continues_across_calls_and_steps_back():
+    """The one unwrap (SequenceTracker and the device-orientation stream): across the wrap in
+    two calls, and a late value a little behind comes out behind, not 2**32 ahead."""
+    a = unwrap_u32(np.array([2**32 - 2, 2**32 - 1], np.uint32))
+    assert a.tolist() == [2**32 - 2, 2**32 - 1]
+    b = unwrap_u32(np.array([0, 1, 2**32 - 3, 5], np.uint32), last_u32=2**32 - 1, last_abs=int(a[-1]))
+    assert b.tolist() == [2**32, 2**32 + 1, 2**32 - 3, 2**32 + 5]
 
 
 def test_restarted_counter_is_out_of_window():
