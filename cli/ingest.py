@@ -55,8 +55,7 @@ def ingest(sources, output, split_by, port, baud, duration_s, params):
             raise InputError("give either SOURCE files or --port DEV, not both")
         if where or split_by:
             raise InputError("--where and --split-by select rows of a CSV; a live port has one sensor")
-        from dataclasses import replace
-        _live(port, output, baud, duration_s, replace(params, check_units=False), command)
+        _live(port, output, baud, duration_s, params, command)
         return
     if split_by is not None:
         _split(list(sources), output, split_by, params, command)

@@ -109,7 +109,8 @@ class IngestParams:
     where: ``(column, value)``: a CSV's rows of one sensor when the file holds several.
     trust_units: the unit plausibility checks (:mod:`headmon.ingest.plausible`) warn instead
         of refusing.
-    mount: ``--mount`` spec, the rotation sensor -> FLU applied to /imu (:mod:`headmon.ingest.mount`).
+    mount: ``--mount`` spec, the rotation sensor -> FLU applied to /imu (:mod:`headmon.ingest.mount`);
+        a run reads it once (:func:`mount_rotation`) and hands the matrix on.
     """
 
     format: str = param("auto", "Source format; auto detects SD logs (HMLOG header), directories of them, card "
@@ -146,7 +147,6 @@ class IngestParams:
     mount: str | None = param(None, "Fixed rotation sensor -> head frame (FLU) applied to /imu: a preset "
                                     "(ear-pa-ml-si, frd, rfu, flu), axes (x,-y,-z), 9 matrix numbers or a "
                                     "quaternion w,x,y,z. Recorded in the metadata.", kind=str, metavar="SPEC")
-    check_units: bool = True   # False for the live port (a recording in progress is never refused)
 
     def __post_init__(self):
         check(self)
@@ -242,9 +242,20 @@ def _device_claims(desc: DeviceDescriptor) -> dict:
             "mag": ("magnetometer counts x the header's mag_sens", "uT", 1.0, fix("mag"))}
 
 
-def device_identity(device: dict, params: IngestParams) -> dict:
+def mount_rotation(params: IngestParams) -> np.ndarray | None:
+    """``params.mount`` read: the rotation (3, 3), ``v_flu = R @ v_sensor``, or None without one.
+    Each run calls it once, before it opens anything (a bad spec fails first), and hands the
+    matrix to :class:`DeviceStream` and :func:`device_identity`."""
+    if params.mount is None:
+        return None
+    from headmon.ingest.mount import parse_mount
+    return parse_mount(params.mount)
+
+
+def device_identity(device: dict, params: IngestParams, mount: np.ndarray | None) -> dict:
     """The ``device`` metadata with ``--device-id`` (the source's own id kept beside it) and
-    ``--mount`` recorded (every source, the live port included)."""
+    ``--mount`` recorded (every source, the live port included); ``mount`` is
+    :func:`mount_rotation` of ``params``."""
     device = dict(device)
     if params.device_id is not None:
         device["device_id_from_source"] = device.get("device_id")
@@ -252,15 +263,8 @@ def device_identity(device: dict, params: IngestParams) -> dict:
         device["device_id_source"] = "--device-id"
     if params.mount is not None:
         from headmon.ingest.mount import mount_meta
-        device["mount"] = mount_meta(params.mount, _mount_matrix(params))
+        device["mount"] = mount_meta(params.mount, mount)
     return device
-
-
-def _mount_matrix(params: IngestParams):
-    if params.mount is None:
-        return None
-    from headmon.ingest.mount import parse_mount
-    return parse_mount(params.mount)
 
 
 # --- the device stream: tracker -> times -> SI -> writer -------------------------------------
@@ -270,10 +274,14 @@ class DeviceStream:
 
     Set ``descriptor`` and ``start_time_ns`` before the first samples come out (the tracker
     holds the newest ``reorder_window`` samples back, so a DEVICE_INFO that arrives just
-    after the first SAMPLES still counts).
+    after the first SAMPLES still counts). ``mount``: :func:`mount_rotation` of ``params``,
+    applied to /imu.
     """
 
-    def __init__(self, writer, params: IngestParams, events: EventLog, tap=None):
+    def __init__(self, writer, params: IngestParams, events: EventLog, tap=None, mount: np.ndarray | None = None):
+        if (mount is None) != (params.mount is None):
+            raise ValueError(f"DeviceStream: params.mount is {params.mount!r}; pass its rotation as mount= "
+                             "(headmon.ingest.core.mount_rotation), read once per run")
         self.w = writer
         self.tap = tap      # optional callable(t_ns, sample_index, accel, gyro, mag, raw) per written batch
         self.params = params
@@ -285,8 +293,8 @@ class DeviceStream:
         self.written = 0
         self.last_t: int | None = None
         self._locked = False
-        self.check: UnitCheck | None = None      # set by file sources (never refuses a live recording)
-        self.mount_R = _mount_matrix(params)
+        self.check: UnitCheck | None = None      # set by file sources: a live recording is never refused
+        self.mount_R = mount
 
     @property
     def rate_mhz(self) -> int:
@@ -491,7 +499,7 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
                          f"{fmt}, which holds one sensor")
     if params.device_id is not None and not str(params.device_id).strip():
         raise InputError("--device-id: give a non-empty id (e.g. the serial number printed on the device)")
-    _mount_matrix(params)   # a bad --mount fails before anything is read
+    mount = mount_rotation(params)   # read once, and a bad --mount fails before anything is read
     refuse_overwrite(output, files)
     file_infos = [_file_info(Path(p)) for p in files]
     prov = provenance(command, ())
@@ -512,14 +520,14 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
         w = AsyncWriter(sw)
         try:
             if fmt in ("sdlog", "image"):
-                _ingest_sd(parts, w, params, events, report)
+                _ingest_sd(parts, w, params, events, report, mount)
             elif fmt == "serial":
-                _ingest_serial(files, w, params, events, report)
+                _ingest_serial(files, w, params, events, report, mount)
             elif fmt == "thesis":
                 from headmon.ingest.thesis import ingest_thesis
                 ingest_thesis(files[0], w, params, events, report)
             else:
-                _ingest_csv(files, w, params, events, report)
+                _ingest_csv(files, w, params, events, report, mount)
         finally:
             w.join()
         w = sw
@@ -530,7 +538,7 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
         t, idx, kinds, details = events.sorted_arrays()
         w.write_events("/events", t, idx, kinds, details)
         report.link_stats["events_by_kind"] = dict(sorted(events.counts.items()))
-        report.device = device_identity(report.device, params)
+        report.device = device_identity(report.device, params, mount)
         if fmt == "sdlog":
             report.link_stats["skipped_files"] = len(skipped)
             report.link_stats["skipped_file_list"] = [{"path": str(p), "reason": why} for p, why in skipped[:100]]
@@ -566,14 +574,13 @@ def _device_meta(desc: DeviceDescriptor, source: str, start_ns: int, start_sourc
     return d
 
 
-def _ingest_sd(parts, w, params, events, report):
+def _ingest_sd(parts, w, params, events, report, mount):
     ref = next((p for p in parts if not p.header_damaged), parts[0])
     first = ref.header
-    stream = DeviceStream(w, params, events)
+    stream = DeviceStream(w, params, events, mount=mount)
     stream.descriptor = first.descriptor
-    if params.check_units:
-        stream.check = UnitCheck(str(ref.where), _device_claims(first.descriptor), first.descriptor.sample_rate_hz,
-                                 params.trust_units, report.messages)
+    stream.check = UnitCheck(str(ref.where), _device_claims(first.descriptor), first.descriptor.sample_rate_hz,
+                             params.trust_units, report.messages)
     desc_src = "SD log header" if not ref.header_damaged else ref.facts_from
     if params.start_time_ns is not None:
         stream.start_time_ns, start_src = params.start_time_ns, "--start-time"
@@ -669,11 +676,10 @@ def _sd_chunks(p, params, events, stream):
 
 # --- serial ------------------------------------------------------------------------------------
 
-def _ingest_serial(files, w, params, events, report):
-    stream = DeviceStream(w, params, events)
-    if params.check_units:
-        stream.check = UnitCheck(", ".join(map(str, files)), _device_claims(stream.descriptor),
-                                 lambda: stream.descriptor.sample_rate_hz, params.trust_units, report.messages)
+def _ingest_serial(files, w, params, events, report, mount):
+    stream = DeviceStream(w, params, events, mount=mount)
+    stream.check = UnitCheck(", ".join(map(str, files)), _device_claims(stream.descriptor),
+                             lambda: stream.descriptor.sample_rate_hz, params.trust_units, report.messages)
     orient = DeviceOrientationStream(w, stream)
     readers = []
     desc_source, start_src = "assumed default (no DEVICE_INFO in the capture)", None
@@ -776,14 +782,14 @@ def _csv_claims(src) -> dict:
     return out
 
 
-def _ingest_csv(paths, w, params, events, report):
+def _ingest_csv(paths, w, params, events, report, mount):
     """One or more CSV files, each its own segment: a file whose times start before the
     previous one ended (per-pose files that each count from 0) is shifted to start
     ``SEGMENT_GAP_NS`` after it, so the segments follow each other in time with a gap that
     every later stage sees (fuse restarts; calibrate finds each pose on its own); the sample
     index runs on across files. Each segment is a ``segment`` event and a ``segments``
     record of the device metadata (file, first index, rows, time shift)."""
-    R = _mount_matrix(params)
+    from headmon.ingest.mount import apply as apply_mount
     segments, per_file = [], []
     last_t = None
     first_src = None
@@ -795,7 +801,7 @@ def _ingest_csv(paths, w, params, events, report):
                               trust_units=params.trust_units)
         first_src = first_src or src
         check = UnitCheck(str(path), _csv_claims(src), lambda src=src: src.estimated_rate_hz, params.trust_units,
-                          report.messages) if params.check_units and not src.facts else None
+                          report.messages) if not src.facts else None
         # (a `headmon export` CSV carries its units by construction: SI, as our MCAP holds them)
         shift = 0
         seg_first_t = None
@@ -811,7 +817,7 @@ def _ingest_csv(paths, w, params, events, report):
             idx = idx + index0
             if check is not None:
                 check.feed(accel, gyro, mag)
-            accel, gyro, mag = (accel, gyro, mag) if R is None else tuple(v @ R.T for v in (accel, gyro, mag))
+            accel, gyro, mag = apply_mount(mount, accel, gyro, mag)
             w.write("/imu", "Imu", t, sample_index=(idx & 0xFFFFFFFF).astype(np.uint32), accel=accel, gyro=gyro,
                     mag=mag)
             for row, t_prev, miss in src.time_gaps:

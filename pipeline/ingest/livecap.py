@@ -26,7 +26,7 @@ import numpy as np
 from headmon.errors import CorruptInput
 from headmon.ingest.accounting import EventLog
 from headmon.ingest.core import (DeviceStream, IngestParams, _device_meta, _link_events, _serial_stats,
-                                 device_identity)
+                                 device_identity, mount_rotation)
 from headmon.ingest.device_session import DeviceSession
 
 
@@ -50,6 +50,7 @@ def capture(port: str, output, baud: int = 115200, duration_s: float | None = No
     """Record a live device into the MCAP ``output`` (see the module docstring)."""
     from headmon.mcapio import StageWriter, provenance
 
+    mount = mount_rotation(params)   # read once, before the port is opened
     session = DeviceSession(port, baud, should_stop=should_stop, duration_s=duration_s,
                             open_timeout_s=open_timeout_s, info_timeout_s=info_timeout_s, retry_s=retry_s,
                             drain_timeout_s=drain_timeout_s)
@@ -58,7 +59,7 @@ def capture(port: str, output, baud: int = 115200, duration_s: float | None = No
     reads = session.reads()
     first = next(reads)         # opens the port: InputError, and no file, if it never appears
     with contextlib.closing(reads), StageWriter(output, command=command) as w:
-        stream = DeviceStream(w, params, events)
+        stream = DeviceStream(w, params, events, mount=mount)
         rec = _Recorder(stream, events, params, port)
         last_flush = time.monotonic()
         for r in itertools.chain([first], reads):
@@ -90,7 +91,7 @@ def capture(port: str, output, baud: int = 115200, duration_s: float | None = No
         res.link_stats = ls
         res.device = device_identity(_device_meta(stream.descriptor, rec.desc_src, stream.start_time_ns,
                                                   rec.start_src or "none (no samples)", end_time_ns=stream.last_t),
-                                     params)
+                                     params, mount)
         w.add_metadata("device", res.device)
         w.add_metadata("link_stats", ls)
         w.add_metadata("source", {"format": "live", "port": port, "baud": baud, "files": [],

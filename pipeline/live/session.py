@@ -66,7 +66,7 @@ from headmon.fuse import Fuser, FuseParams
 from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
 from headmon.ingest.device_session import DeviceSession
 from headmon.ingest.core import (AsyncWriter, DeviceOrientationStream, DeviceStream, IngestParams, _device_meta,
-                                 _link_events, _serial_stats)
+                                 _link_events, _serial_stats, mount_rotation)
 from headmon.ingest.serialcap import LinkReader
 from headmon.protocol import PacketType
 from headmon.jsonvalues import jsonable
@@ -202,6 +202,7 @@ class LiveSession:
         self.command = command
         self.should_stop = should_stop
         self.events = EventLog(params.ingest.max_events_per_kind)
+        self.mount = mount_rotation(params.ingest)   # read once; every time anchor's stream applies it
         self.fuser = Fuser(params.fuse, rate_hz=None)
         self.latency = _Latency()
         self.result = LiveResult()
@@ -355,7 +356,7 @@ class LiveSession:
             self._event("device_restarted", previous_last_index=self._last_u32, first_index=first_u32,
                         device_id=dev_id)
         prev_last = self._last_t() if self.streams else None
-        st = DeviceStream(self.w, self.p.ingest, self.events)
+        st = DeviceStream(self.w, self.p.ingest, self.events, mount=self.mount)
         src = self._anchor(seg, st)
         if prev_last is not None:
             first_t = st._t(first_u32)
@@ -481,7 +482,7 @@ class LiveSession:
 
     def _write_summary(self, w):
         res = self.result
-        st = self.stream or DeviceStream(None, self.p.ingest, self.events)
+        st = self.stream or DeviceStream(None, self.p.ingest, self.events, mount=self.mount)
         ls = _serial_stats(self.readers, [self.port] * len(self.readers), st)
         ls.update(_merge_trackers(self.streams) if self.streams else {})
         ls["source_format"] = "live"

@@ -546,6 +546,7 @@ def test_mount_rotates_an_sd_logs_imu_too(run_main, tmp_path):
         code, _, err = run_main("ingest", tmp_path / "s" / "sd", *extra, "-o", tmp_path / f"{name}.mcap")
         assert code == 0, err
     plain, frd = (StageFile(tmp_path / f"{n}.mcap").read("/imu") for n in ("plain", "frd"))
+    assert StageFile(tmp_path / "frd.mcap").metadata["device"]["mount"]["spec"] == "frd"
     for k in ("accel", "gyro", "mag"):   # FRD -> FLU: y and z change sign, x stays
         np.testing.assert_allclose(frd[k], plain[k] * [1, -1, -1], atol=2.0**-8, err_msg=k)
     assert np.mean(plain["accel"][:, 2]) > 9.0 > -9.0 > np.mean(frd["accel"][:, 2])

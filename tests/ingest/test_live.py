@@ -107,3 +107,24 @@ def test_device_still_booting_gets_the_commands_again(tmp_path):
     assert f.topics["/imu"][1] == sent > 0
     assert f.metadata["device"]["descriptor_source"] == "DEVICE_INFO reply"
     assert f.metadata["device"]["start_time_source"] == "TIME_SYNC round trip (midpoint)"
+
+
+def test_mount_on_the_live_port_rotates_imu_and_is_read_before_the_port(tmp_path, monkeypatch):
+    """`ingest --port --mount` applies the rotation read once at the start (a bad one fails
+    before the port is opened) and records it, as the file sources do."""
+    import headmon.ingest.mount as mount
+    calls = []
+    real = mount.parse_mount
+    monkeypatch.setattr(mount, "parse_mount", lambda spec: calls.append(spec) or real(spec))
+    with DeviceEmulator(speed=4) as dev:
+        res = capture(dev.port, tmp_path / "frd.mcap", duration_s=1.0, params=IngestParams(mount="frd"))
+        sens = np.asarray(dev.descriptor.sensitivities)
+    assert calls == ["frd"] and res.samples > 0
+    f = StageFile(tmp_path / "frd.mcap")
+    imu, raw = f.read("/imu"), f.read("/imu_raw")
+    np.testing.assert_allclose(imu["accel"], raw["accel"] * sens[0:3] * [1, -1, -1], atol=2.0**-8)   # FRD -> FLU
+    assert f.metadata["device"]["mount"]["spec"] == "frd"
+    p = subprocess.run([sys.executable, "-m", "headmon.cli.main", "ingest", "--port", str(tmp_path / "nope"),
+                        "--mount", "x,y,-z", "-o", str(tmp_path / "m.mcap")], capture_output=True, text=True, timeout=30)
+    assert p.returncode == 1 and "--mount x,y,-z" in p.stderr and "serial port" not in p.stderr, p.stderr
+    assert not (tmp_path / "m.mcap").exists()
