@@ -133,6 +133,15 @@ def check_paths(ctx: click.Context):
         check_suffix(ctx, op, out)
 
 
+def log_level(quiet: bool, verbose: int) -> int:
+    """The logging level of ``-q`` / ``-v`` (before or after the subcommand): errors only with
+    -q, INFO with -v, DEBUG with -vv, else WARNING."""
+    import logging
+    if quiet:
+        return logging.ERROR
+    return logging.DEBUG if verbose > 1 else (logging.INFO if verbose else logging.WARNING)
+
+
 def _set_global(ctx, param, value):
     """-q/-v given after the subcommand: the same as before it (the root context holds them)."""
     if not value:
@@ -142,11 +151,9 @@ def _set_global(ctx, param, value):
     root.ensure_object(dict)
     if param.name == "quiet_after":
         root.obj["quiet"] = True
-        logging.getLogger().setLevel(logging.ERROR)
     else:
         root.obj["verbose"] = root.obj.get("verbose", 0) + value
-        if not root.obj.get("quiet"):
-            logging.getLogger().setLevel(logging.DEBUG if root.obj["verbose"] > 1 else logging.INFO)
+    logging.getLogger().setLevel(log_level(root.obj.get("quiet", False), root.obj.get("verbose", 0)))
 
 
 def _add_global_options(cmd: click.Command):

@@ -391,6 +391,18 @@ def test_global_options_work_after_the_subcommand(run_main, xio, tmp_path):
         main(["export", str(tmp_path / "missing.mcap"), "-o", str(tmp_path / "m.csv"), "-v"])
 
 
+
+@pytest.mark.parametrize("opts,level", [([], "WARNING"), (["-v"], "INFO"), (["-vv"], "DEBUG"), (["-q"], "ERROR"),
+                                        (["-q", "-v"], "ERROR")])
+def test_log_level_is_the_same_before_and_after_the_subcommand(run_main, xio, tmp_path, opts, level):
+    import logging
+    run_main("ingest", xio, "-o", tmp_path / "x.mcap", check=True)
+    seen = []
+    for args in ([*opts, "info", tmp_path / "x.mcap"], ["info", tmp_path / "x.mcap", *opts]):
+        assert run_main(*args)[0] == 0
+        seen.append(logging.getLevelName(logging.getLogger().level))
+    assert seen == [level, level]
+
 # --- the thesis's own stream ------------------------------------------------------------------------
 
 def _thesis_stream(rpy_deg, garbage_every=50, seed=0):
