@@ -87,8 +87,9 @@ def cli(ctx, verbose, quiet):
     ctx.with_resource(_warnings_as_lines())
     ctx.obj["verbose"] = verbose
     ctx.obj["quiet"] = quiet
-    level = logging.ERROR if quiet else (logging.DEBUG if verbose > 1 else (logging.INFO if verbose else logging.WARNING))
-    logging.basicConfig(level=level, format="%(levelname)s: %(message)s", stream=sys.stderr, force=True)
+    from headmon.cli.common import log_level
+    logging.basicConfig(level=log_level(quiet, verbose), format="%(levelname)s: %(message)s", stream=sys.stderr,
+                        force=True)
 
 
 def _terminated(signum, frame):
