@@ -287,7 +287,11 @@ class LinkReader:
             self.orientation_frames += 1
             q = np.frombuffer(f.payload, dtype="<i2", offset=5).reshape(-1, 4).astype(np.int16)
             self.orientation_samples += len(q)
-            self._orientation.append((int(fields["first_sample_index"]), q))
+            first = int(fields["first_sample_index"])
+            self._orientation.append((first, q))
+            # the events before it are next to its first sample, as with SAMPLES frames (in
+            # orientation mode no SAMPLES come: they would otherwise wait for the end of the stream)
+            self.events.resolve(np.array([f.offset]), np.array([first]))
 
     def take_orientation(self):
         """The ORIENTATION samples decoded since the last call, in stream order:

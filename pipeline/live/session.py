@@ -434,8 +434,6 @@ class LiveSession:
         st = self.stream
         if st is not None and self._pend_idx:
             st.push(np.concatenate(self._pend_idx), np.concatenate(self._pend_raw))
-            for r in self.readers[-1:]:
-                _link_events(r, self.events, st, self.port)
         self._pend_idx.clear()
         self._pend_raw.clear()
         if self._pend_dev_idx:
@@ -445,6 +443,9 @@ class LiveSession:
             self.result.orientations += dev.written - before
             self._pend_dev_idx.clear()
             self._pend_dev_q.clear()
+        if st is not None:   # the link's events so far (in either mode), so none piles up in the reader
+            for r in self.readers[-1:]:
+                _link_events(r, self.events, st, self.port)
         if self._pend_ori:
             parts = self._pend_ori
             self._pend_ori = []

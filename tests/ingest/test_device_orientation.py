@@ -46,3 +46,18 @@ def test_raw_captures_have_no_device_orientation(tmp_path):
     f = StageFile(tmp_path / "raw.mcap")
     assert "/device_orientation" not in f.topics
     assert f.metadata["link_stats"]["device_orientation_written"] == 0
+
+
+def test_link_events_of_an_orientation_stream_are_placed_as_they_come():
+    """A STATUS (or CRC error) between ORIENTATION frames is next to the following frame's first
+    sample at once, as between SAMPLES frames; in orientation mode no SAMPLES come, and the
+    events would otherwise wait in the reader until the end of a day-long stream."""
+    from headmon.ingest.serialcap import LinkReader
+    q = np.tile([1.0, 0, 0, 0], (10, 1))
+    status = protocol.STATUS_STRUCT.pack(10, 0, 0, 0, 0, 0, 0)
+    r = LinkReader()
+    r.feed(capture([(T.ORIENTATION, protocol.orientation_payload(0, q)), (T.STATUS, status),
+                    (T.ORIENTATION, protocol.orientation_payload(10, q))]))
+    ev = r.events.take()
+    assert [(k, i) for k, _, _, i in ev] == [("status", 10)]
+    assert r.events.items == [] and r.events.unresolved == []

@@ -193,6 +193,10 @@ def test_device_orientation_is_recorded_as_ingest_writes_it_and_shown(tmp_path):
     assert f.metadata["live"]["mode"] == "device-orientation" and res.samples == 0
     assert np.all(np.diff(idx) == 1) and np.all(np.diff(t) > 0)
     assert np.array_equal(q * 16384, np.rint(q * 16384))       # the device's Q14 values, not renormalised
+    # the device's STATUS packets are placed at the next frame's first sample, as in raw mode
+    status = [e for e in f.events() if e["kind"] == "status"]
+    assert len(status) >= 2
+    assert all(e["sample_index"] == e["detail"]["sample_index"] for e in status[:-1]), status[:3]
     assert np.abs(np.linalg.norm(q, axis=1) - 1).max() < 1e-3
     # the device's filter is right about the head's tilt (static scenario; heading is magnetic)
     rpy, truth = Q.to_rpy(q), Q.to_rpy(sim.truth_quat(idx))
