@@ -189,6 +189,41 @@ def guard_command(cmd: click.Command) -> click.Command:
     return cmd
 
 
+class StopRequest:
+    """What :func:`stop_on_signals` yields: the signal that asked the session to stop (None
+    while none came); calling it is the session's ``should_stop()``."""
+
+    def __init__(self):
+        self.signal = None
+
+    def __call__(self) -> bool:
+        return self.signal is not None
+
+    @property
+    def name(self) -> str:
+        import signal
+        return signal.Signals(self.signal).name
+
+
+@contextlib.contextmanager
+def stop_on_signals():
+    """While the block runs, Ctrl-C (SIGINT) and SIGTERM ask a device session (``ingest --port``,
+    ``live``) to stop, so it finalises its recording, instead of ending the process; the
+    previous handlers come back afterwards."""
+    import signal
+    stop = StopRequest()
+
+    def handler(signum, frame):
+        stop.signal = signum
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
 def seed_option(f):
     return click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")(f)
 

@@ -1,12 +1,11 @@
 """``headmon ingest``: device recordings, captures, a live port or CSV -> raw.mcap."""
 from __future__ import annotations
 
-import signal
 from pathlib import Path
 
 import click
 
-from headmon.cli.common import echo, output_option, positive, progress
+from headmon.cli.common import echo, output_option, positive, progress, stop_on_signals
 from headmon.cli.params import param_options
 from headmon.errors import InputError
 from headmon.ingest.core import IngestParams
@@ -126,26 +125,17 @@ def _split(sources, output, column, params, command):
 
 def _live(port, output, baud, duration_s, params, command):
     from headmon.ingest.livecap import capture
-    stop = {"signal": None}
-
-    def handler(signum, frame):
-        stop["signal"] = signum
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with stop_on_signals() as stop:
         echo(f"Recording {port} at {baud} baud" + (f" for {duration_s} s" if duration_s else " until Ctrl-C") + " ...")
-        res = capture(port, output, baud=baud, duration_s=duration_s, params=params,
-                      should_stop=lambda: stop["signal"] is not None, command=command)
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+        res = capture(port, output, baud=baud, duration_s=duration_s, params=params, should_stop=stop,
+                      command=command)
     ls = res.link_stats
     if res.reason == "unplugged":
         echo(f"Warning: {res.message}")
     if res.samples == 0:
         echo(f"Warning: no samples received from {port} (is the device on, and the baud rate {baud} right?)")
-    elif stop["signal"] is not None:
-        echo(f"Stopped by {signal.Signals(stop['signal']).name}.")
+    elif stop():
+        echo(f"Stopped by {stop.name}.")
     echo(f"{output}: {res.samples:,} samples in {res.duration_s:.1f} s; {ls['sequence_gaps']} gaps "
          f"({ls['missing_samples']} samples missing), {ls['crc_errors']} CRC errors; "
          f"stop command {'sent' if res.stop_sent else 'not sent'}"

@@ -1,13 +1,12 @@
 """`headmon live`: a streaming device -> live head view (terminal, Foxglove) and live.mcap."""
 from __future__ import annotations
 
-import signal
 import sys
 from pathlib import Path
 
 import click
 
-from headmon.cli.common import FloatRange, echo, is_interactive, output_option, positive
+from headmon.cli.common import FloatRange, echo, is_interactive, output_option, positive, stop_on_signals
 from headmon.errors import InputError
 from headmon.fuse.core import METHODS, FuseParams
 
@@ -97,31 +96,24 @@ def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, f
     sinks = []
     term = None
     fox = None
-    stop = {"signal": None}
-
-    def handler(signum, frame):
-        stop["signal"] = signum
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        if not no_foxglove:
-            from headmon.live.foxpub import FoxglovePublisher
-            fox = FoxglovePublisher(foxglove_host, foxglove_port)
-            sinks.append(fox)
-            echo(f"Foxglove: {fox.url} (open it in the Foxglove app: Open connection -> Foxglove WebSocket)")
-        if json_lines:
-            sinks.append(JsonLinesView(sys.stdout))
-        ctx = click.get_current_context(silent=True)
-        quiet = bool(ctx and ctx.find_root().obj and ctx.find_root().obj.get("quiet"))
-        if not no_view and not quiet and is_interactive():
-            term = TerminalView(sys.stderr)
-            sinks.append(term)
-        what = f"simulated {sim} device on {port}" if sim else port
-        echo(f"Live: {what} -> {output}" + (f" for {duration_s:g} s" if duration_s else " until Ctrl-C"))
-        res = run_live(port, output, params, sinks, should_stop=lambda: stop["signal"] is not None)
+        with stop_on_signals() as stop:
+            if not no_foxglove:
+                from headmon.live.foxpub import FoxglovePublisher
+                fox = FoxglovePublisher(foxglove_host, foxglove_port)
+                sinks.append(fox)
+                echo(f"Foxglove: {fox.url} (open it in the Foxglove app: Open connection -> Foxglove WebSocket)")
+            if json_lines:
+                sinks.append(JsonLinesView(sys.stdout))
+            ctx = click.get_current_context(silent=True)
+            quiet = bool(ctx and ctx.find_root().obj and ctx.find_root().obj.get("quiet"))
+            if not no_view and not quiet and is_interactive():
+                term = TerminalView(sys.stderr)
+                sinks.append(term)
+            what = f"simulated {sim} device on {port}" if sim else port
+            echo(f"Live: {what} -> {output}" + (f" for {duration_s:g} s" if duration_s else " until Ctrl-C"))
+            res = run_live(port, output, params, sinks, should_stop=stop)
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
         if term is not None:
             term.close()
         if fox is not None:
@@ -135,8 +127,8 @@ def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, f
              "on the host (live mode host-fusion)")
     if res.message and res.reason not in ("stopped", "duration"):
         echo(f"Warning: {res.message}")
-    if stop["signal"] is not None:
-        echo(f"Stopped by {signal.Signals(stop['signal']).name}.")
+    if stop():
+        echo(f"Stopped by {stop.name}.")
     if cal is not None and "calibration_not_applied" in ls.get("events_by_kind", {}):
         echo(f"Warning: {cal_path} is for device {cal.device_id!r}, not {res.device.get('device_id')!r}: "
              f"not applied (fused nominal SI values)")
