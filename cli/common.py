@@ -133,6 +133,15 @@ def check_paths(ctx: click.Context):
         check_suffix(ctx, op, out)
 
 
+def log_level(quiet: bool, verbose: int) -> int:
+    """The logging level of ``-q`` / ``-v`` (before or after the subcommand): errors only with
+    -q, INFO with -v, DEBUG with -vv, else WARNING."""
+    import logging
+    if quiet:
+        return logging.ERROR
+    return logging.DEBUG if verbose > 1 else (logging.INFO if verbose else logging.WARNING)
+
+
 def _set_global(ctx, param, value):
     """-q/-v given after the subcommand: the same as before it (the root context holds them)."""
     if not value:
@@ -142,11 +151,9 @@ def _set_global(ctx, param, value):
     root.ensure_object(dict)
     if param.name == "quiet_after":
         root.obj["quiet"] = True
-        logging.getLogger().setLevel(logging.ERROR)
     else:
         root.obj["verbose"] = root.obj.get("verbose", 0) + value
-        if not root.obj.get("quiet"):
-            logging.getLogger().setLevel(logging.DEBUG if root.obj["verbose"] > 1 else logging.INFO)
+    logging.getLogger().setLevel(log_level(root.obj.get("quiet", False), root.obj.get("verbose", 0)))
 
 
 def _add_global_options(cmd: click.Command):
@@ -180,6 +187,41 @@ def guard_command(cmd: click.Command) -> click.Command:
         checked._paths_checked = True
         cmd.callback = checked
     return cmd
+
+
+class StopRequest:
+    """What :func:`stop_on_signals` yields: the signal that asked the session to stop (None
+    while none came); calling it is the session's ``should_stop()``."""
+
+    def __init__(self):
+        self.signal = None
+
+    def __call__(self) -> bool:
+        return self.signal is not None
+
+    @property
+    def name(self) -> str:
+        import signal
+        return signal.Signals(self.signal).name
+
+
+@contextlib.contextmanager
+def stop_on_signals():
+    """While the block runs, Ctrl-C (SIGINT) and SIGTERM ask a device session (``ingest --port``,
+    ``live``) to stop, so it finalises its recording, instead of ending the process; the
+    previous handlers come back afterwards."""
+    import signal
+    stop = StopRequest()
+
+    def handler(signum, frame):
+        stop.signal = signum
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def seed_option(f):
