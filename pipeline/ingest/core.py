@@ -486,6 +486,10 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
                                  f"file(s) themselves (e.g. {s}/*.csv)")
         if fmt == "thesis" and len(sources) != 1:
             raise InputError(f"--format thesis: give one capture at a time ({len(sources)} given)")
+        if fmt == "thesis" and params.mount is not None:
+            # the stream holds the device's roll, pitch and yaw, no sensor vectors to rotate
+            raise InputError(f"{sources[0]}: --mount rotates the sensor vectors of /imu; a --format thesis capture "
+                             "holds the 2012 device's orientation only (no /imu): leave --mount out")
         files = sources
     elif fmt == "serial":
         for s in sources:

@@ -451,6 +451,10 @@ def test_thesis_orientation_stream_as_appendix_c_reads_it(run_main, tmp_path):
     assert "55 0E 0C" in _refused(run_main, "ingest", tmp_path / "noise.bin", "--format", "thesis",
                                   "-o", tmp_path / "n.mcap")
     assert not (tmp_path / "s.mcap").exists() and not (tmp_path / "n.mcap").exists()
+    # no sensor vectors to rotate: --mount is refused rather than recorded as applied
+    msg = _refused(run_main, "ingest", tmp_path / "dizzyfix.bin", "--format", "thesis", "--mount", "ear-pa-ml-si",
+                   "-o", tmp_path / "m.mcap")
+    assert "--mount" in msg and "orientation only" in msg and not (tmp_path / "m.mcap").exists()
 
 
 def test_thesis_frames_split_across_read_chunks(tmp_path, monkeypatch):
