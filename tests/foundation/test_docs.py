@@ -56,3 +56,35 @@ def test_no_test_or_benchmark_reads_data_beside_the_repository():
             if p != here and "node_modules" not in p.parts
             for i, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
     assert hits == [], "reads data outside the repository: " + ", ".join(hits)
+
+
+def test_readme_block_decoder_without_headmon_gives_the_samples(repo, tmp_path):
+    """The README's snippet (Formats) that reads sample blocks with mcap + mcap_ros2 only gives
+    every sample as StageFile does: times, counters (across a 10 s gap and a counter wrap) and
+    values."""
+    import numpy as np
+
+    from headmon.mcapio import StageFile, StageWriter
+    text = (repo / "README.md").read_text()
+    block = re.search(r"```python\n(.*?def samples\(path, topic\):.*?)```", text, re.S).group(1)
+    code = "\n".join(ln[4:] if ln.startswith("    ") else ln for ln in block.splitlines())
+    code = code.split("\nt, sample_index, c = samples(")[0]   # the definitions, not the example call
+    n = 1234
+    t = 1_765_555_200_000_000_000 + np.arange(n, dtype=np.int64) * 10_000_000
+    t[700:] += 10_000_000_000
+    idx = ((np.arange(n, dtype=np.int64) + 2**32 - 300) % 2**32).astype(np.uint32)
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    p = tmp_path / "fused.mcap"
+    with StageWriter(p) as w:
+        w.write("/orientation", "Orientation", t, sample_index=idx, orientation=q, gyro_bias=np.zeros((n, 3)),
+                flags=(np.arange(n) % 4).astype(np.uint8))
+    env = {}
+    exec(compile(code, "README.md", "exec"), env)
+    tt, ii, c = env["samples"](p, "/orientation")
+    ref = StageFile(p).read("/orientation")
+    np.testing.assert_array_equal(tt, ref["log_time"])
+    np.testing.assert_array_equal(ii, ref["sample_index"])
+    np.testing.assert_array_equal(np.column_stack([c[f"orientation_{k}"] for k in "wxyz"]), ref["orientation"])
+    np.testing.assert_array_equal(c["flags"], ref["flags"])
