@@ -551,10 +551,12 @@ def to_blocks(msgtype: str, body: np.ndarray, t: np.ndarray, n_per_block: int = 
     return t[starts].astype(np.int64), out
 
 
-def from_blocks(msgtype: str, parts: list, blay: Layout) -> dict:
+def from_blocks(msgtype: str, parts: list, blay: Layout, base_ns: list | None = None) -> dict:
     """The API arrays (as :func:`decode_batch` gives them, plus ``log_time``) of the samples in
     block messages: ``parts`` structured arrays of blocks in the layout ``blay`` (the file's
-    own), ``msgtype`` the sample type."""
+    own), ``msgtype`` the sample type. ``base_ns``: the blocks' MCAP log times (arrays like
+    ``parts``), the first sample's time in uint64 ns; without them ``stamp``, whose int32
+    seconds end in 2038."""
     def cat(name):
         vs = [field_view(p, name) for p in parts if len(p)]
         return np.concatenate(vs) if vs else np.zeros((0,) + blay.dtype.fields[name][0].shape,
@@ -563,7 +565,10 @@ def from_blocks(msgtype: str, parts: list, blay: Layout) -> dict:
     count = cat("count").astype(np.int64)
     width = blay.dtype.fields["dt_ns"][0].shape[0]
     valid = (np.arange(width) < count[:, None]).reshape(-1)
-    t0 = cat("stamp.sec").astype(np.int64) * 1_000_000_000 + cat("stamp.nanosec")
+    if base_ns is not None:
+        t0 = np.concatenate([np.asarray(b, np.int64) for b in base_ns]) if base_ns else np.zeros(0, np.int64)
+    else:
+        t0 = cat("stamp.sec").astype(np.int64) * 1_000_000_000 + cat("stamp.nanosec")
     t = (t0[:, None] + np.cumsum(cat("dt_ns").astype(np.int64), axis=1)).reshape(-1)[valid]
     i0 = cat("sample_index").astype(np.int64)
     idx = ((i0[:, None] + np.cumsum(cat("d_sample_index").astype(np.int64), axis=1)) & MAX_BLOCK_STEP)

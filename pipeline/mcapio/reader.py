@@ -59,6 +59,7 @@ class StageFile:
             summary = f.read(size - 8 - 29 - summary_start)
         self._parse_summary(summary)
         self._metadata = None
+        self._facts = None
         self._linked_files = {}
         self._dctx = zstandard.ZstdDecompressor()
 
@@ -88,12 +89,12 @@ class StageFile:
     def topics(self) -> dict:
         """{topic: (schema name, message count)}"""
         counts = self.statistics.channel_message_counts if self.statistics else {}
-        blocked = self._blocked()
+        blocked = self._block_facts()
         out = {}
         for cid, ch in sorted(self.channels.items()):
             sch = self.schemas.get(ch.schema_id)
             if ch.topic in blocked:   # sample blocks: the samples, and the schema of one sample
-                out[ch.topic] = (str(blocked[ch.topic].get("schema", "")), int(blocked[ch.topic].get("samples", 0)))
+                out[ch.topic] = (blocked[ch.topic]["schema"], blocked[ch.topic]["samples"])
                 continue
             out[ch.topic] = (sch.name if sch else "", int(counts.get(cid, 0)))
         for topic, ent in self._linked().items():
@@ -107,8 +108,8 @@ class StageFile:
     def time_range(self):
         if self.statistics is None or not self.statistics.message_count:
             return None
-        # a block's log time is its first sample's: the last samples are in the blocked_topics record
-        ends = [int(v.get("end_ns", 0)) for v in self._blocked().values()]
+        # a block's log time is its first sample's: the last sample of each is in the block facts
+        ends = [v["end_ns"] for v in self._block_facts().values() if v["end_ns"] is not None]
         return int(self.statistics.message_start_time), max([int(self.statistics.message_end_time), *ends])
 
     # records the writer keeps for its readers, not the stage's: hidden from ``metadata`` (so a
@@ -185,10 +186,70 @@ class StageFile:
         return any(c.topic == topic for c in self.channels.values()) or topic not in self._linked()
 
     # -- topics stored as sample blocks (format version 3) -------------------------------------
-    def _blocked(self) -> dict:
-        """{topic: {"schema": one sample's schema, "samples": n, "end_ns": last sample's time,
-        "max_block_span_ns": ...}} of the topics stored as blocks (:func:`msgdefs.to_blocks`)."""
-        return {t: v for t, v in self._internal("blocked_topics").items() if isinstance(v, dict)}
+    def _block_facts(self) -> dict:
+        """{topic: {"schema": one sample's schema, "samples": n, "end_ns": the last sample's time
+        (None without samples), "max_block_span_ns": ...}} of the topics stored as sample blocks
+        (:func:`msgdefs.to_blocks`). From the writer's ``blocked_topics`` record where it still
+        describes the file (its block count and last block time agree with the file's
+        statistics and chunk index); else, e.g. after another tool cut or merged the file, by
+        reading the blocks' counts and steps."""
+        if self._facts is not None:
+            return self._facts
+        rec = {t: v for t, v in self._internal("blocked_topics").items() if isinstance(v, dict)}
+        counts = self.statistics.channel_message_counts if self.statistics else {}
+        facts = {}
+        for cid, ch in self.channels.items():
+            sch = self.schemas.get(ch.schema_id)
+            if sch is None or not sch.name.endswith(msgdefs.BLOCK_SUFFIX):
+                continue
+            try:
+                lay = self._layout(cid)
+            except InputError:
+                continue
+            if not msgdefs.is_block(sch.name, lay):
+                continue
+            r = rec.get(ch.topic, {})
+            last = max((ci.message_end_time for ci in self.chunk_indexes if cid in ci.message_index_offsets),
+                       default=None)
+            if counts.get(cid) == 0:
+                facts[ch.topic] = {"samples": 0, "end_ns": None, "max_block_span_ns": 0}
+            elif r.get("blocks") == counts.get(cid) and r.get("last_block_ns") == last and "samples" in r:
+                facts[ch.topic] = {k: int(r[k]) for k in ("samples", "end_ns", "max_block_span_ns")}
+            else:
+                facts[ch.topic] = self._scan_blocks(cid, lay)
+            facts[ch.topic]["schema"] = msgdefs.sample_type(sch.name)
+        self._facts = facts
+        return facts
+
+    def _scan_blocks(self, cid, lay) -> dict:
+        """Samples, last sample time and longest block span of channel ``cid``, from its blocks."""
+        n, end, span = 0, None, 0
+        with open(self.path, "rb") as f:
+            for ci in self.chunk_indexes:
+                if not self._chunk_has(ci, cid):
+                    continue
+                t, b = self._decode_chunk(self._chunk_records(f, ci), cid, None, lay)
+                if isinstance(b, list):
+                    b = self._bodies_to_array(b, lay)
+                if not len(b):
+                    continue
+                c = self._checked_counts(b, lay, self.channels[cid].topic)
+                dt = msgdefs.field_view(b, "dt_ns").astype(np.int64)
+                width = dt.shape[1]
+                within = np.where(np.arange(width) < c[:, None], np.cumsum(dt, axis=1), 0).max(axis=1)
+                n += int(c.sum())
+                span = max(span, int(within.max()))
+                end = max(int((t + within).max()), end if end is not None else -1)
+        return {"samples": n, "end_ns": end, "max_block_span_ns": span}
+
+    def _checked_counts(self, b, lay, topic):
+        c = msgdefs.field_view(b, "count").astype(np.int64)
+        width = lay.dtype.fields["dt_ns"][0].shape[0]
+        bad = (c < 1) | (c > width)
+        if bad.any():
+            raise InputError(f"{self.path}: {topic}: a sample block says it holds {int(c[bad][0])} samples (1..{width}): "
+                             "the file is corrupt; re-run the stage that wrote it")
+        return c
 
     # -- topics computed from another topic of this file ----------------------------------------
     def _derived(self) -> dict:
@@ -329,15 +390,15 @@ class StageFile:
 
     def _iter_blocks(self, topic, cid, sname, lay, batch_size, start_ns, end_ns):
         """iter_batches of a topic stored as sample blocks: about ``batch_size`` samples a batch."""
-        span = int(self._blocked().get(topic, {}).get("max_block_span_ns", 99 * msgdefs.MAX_BLOCK_STEP))
+        span = int(self._block_facts().get(topic, {}).get("max_block_span_ns", 99 * msgdefs.MAX_BLOCK_STEP))
         wanted = [ci for ci in self.chunk_indexes if self._chunk_has(ci, cid)
                   and (start_ns is None or ci.message_end_time + span >= start_ns)
                   and (end_ns is None or ci.message_start_time <= end_ns)]
         sample = msgdefs.sample_type(sname)
-        pend, pend_n = [], 0
+        pend, pend_t, pend_n = [], [], 0
 
         def batch():
-            d = msgdefs.from_blocks(sample, pend, lay)
+            d = msgdefs.from_blocks(sample, pend, lay, base_ns=pend_t)
             if start_ns is not None or end_ns is not None:
                 t = d["log_time"]
                 m = np.ones(len(t), bool)
@@ -350,22 +411,29 @@ class StageFile:
 
         with open(self.path, "rb") as f:
             for data in _prefetched(lambda ci: self._chunk_records(f, ci), wanted):
-                _t, b = self._decode_chunk(data, cid, sname, lay)
+                t, b = self._decode_chunk(data, cid, sname, lay)
                 if isinstance(b, list):
                     b = self._bodies_to_array(b, lay)
                 pend.append(b)
-                pend_n += int(msgdefs.field_view(b, "count").sum()) if len(b) else 0
+                pend_t.append(t)
+                pend_n += int(self._checked_counts(b, lay, topic).sum()) if len(b) else 0
                 if pend_n >= batch_size:
-                    yield batch()
-                    pend, pend_n = [], 0
+                    d = batch()
+                    if len(d["log_time"]):   # a time window may leave nothing of these chunks
+                        yield d
+                    pend, pend_t, pend_n = [], [], 0
         if pend:
-            yield batch()
+            d = batch()
+            if len(d["log_time"]):
+                yield d
 
-    @staticmethod
-    def _bodies_to_array(bodies, lay):
+    def _bodies_to_array(self, bodies, lay):
         arr = np.empty(len(bodies), lay.dtype)
         raw = arr.view(np.uint8).reshape(len(bodies), lay.size) if len(bodies) else None
         for i, b in enumerate(bodies):
+            if len(b) < 4 + lay.size:
+                raise InputError(f"{self.path}: a message of {len(b)} bytes where its schema needs {4 + lay.size}: "
+                                 "the file is corrupt; re-run the stage that wrote it")
             raw[i] = np.frombuffer(b[4:4 + lay.size], np.uint8)
         return arr
 
@@ -422,7 +490,7 @@ class StageFile:
         cid, sname = self._channel_for(topic)
         lay = self._layout(cid)
         if msgdefs.is_block(sname, lay):
-            return msgdefs.from_blocks(msgdefs.sample_type(sname), [np.zeros(0, lay.dtype)], lay)
+            return msgdefs.from_blocks(msgdefs.sample_type(sname), [np.zeros(0, lay.dtype)], lay, base_ns=[])
         d = msgdefs.decode_batch(sname, np.zeros(0, lay.dtype), lay)
         d["log_time"] = np.zeros(0, np.int64)
         return d

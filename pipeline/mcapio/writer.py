@@ -204,6 +204,7 @@ class StageWriter:
         cuts = np.flatnonzero(np.diff(t) > msgdefs.MAX_BLOCK_STEP) + 1
         bounds = [0, *cuts.tolist(), len(t)]
         B = msgdefs.BLOCK_SAMPLES
+        times, parts = [], []
         for k, (s, e) in enumerate(zip(bounds[:-1], bounds[1:])):
             if k == len(bounds) - 2 and not final:
                 keep = (e - s) % B
@@ -212,16 +213,32 @@ class StageWriter:
                     e -= keep
             if e > s:
                 bt, blocks = msgdefs.to_blocks(msgtype, body[s:e], t[s:e])
-                self._write_bodies(cid, bt, blocks)
+                times.append(bt)
+                parts.append(blocks)
                 facts = self._blocked.setdefault(topic, {"schema": msgdefs.schema_name(msgtype), "samples": 0,
-                                                         "end_ns": int(t[e - 1]), "max_block_span_ns": 0})
+                                                         "blocks": 0, "max_block_span_ns": 0})
                 facts["samples"] += e - s
+                facts["blocks"] += len(bt)
                 facts["end_ns"] = int(t[e - 1])
+                facts["last_block_ns"] = int(bt[-1])
                 span = t[s:e][np.minimum(np.arange(0, e - s, B) + B, e - s) - 1] - bt
                 facts["max_block_span_ns"] = max(facts["max_block_span_ns"], int(span.max()))
+        if parts:   # every run of this call in the same chunks (a gappy stream is not a chunk a run)
+            blocks = parts[0]
+            if len(parts) > 1:
+                # not np.concatenate: it may pack a structured dtype, dropping the padding CDR needs
+                blocks = np.empty(sum(len(p) for p in parts), parts[0].dtype)
+                pos = 0
+                for p in parts:
+                    blocks[pos:pos + len(p)] = p
+                    pos += len(p)
+            self._write_bodies(cid, np.concatenate(times), blocks)
 
     def _write_bodies(self, cid, log_time, bodies):
         """Message records of ready-made bodies (a structured array of one fixed layout)."""
+        want = msgdefs.layout(next(t for c, t in self.channels.values() if c == cid)).dtype
+        if bodies.dtype != want:   # their bytes become the messages: they must be the schema's layout
+            raise AssertionError(f"message bodies of dtype {bodies.dtype}, not the schema's {want}")
         rdt = _record_dtype(bodies.dtype.itemsize)
         per_chunk = max(1, self.chunk_bytes // rdt.itemsize)
         raw = np.ascontiguousarray(bodies).view(np.dtype((np.void, bodies.dtype.itemsize)))
@@ -351,7 +368,8 @@ class StageWriter:
         self._drain()
         self._pool.shutdown()
         # always this writer's own (a stage copies its input's metadata records)
-        self._metadata["format"] = {"version": FORMAT_VERSION, "doc": "README.md, Formats"}
+        self._metadata["format"] = {"version": FORMAT_VERSION, "doc": "README.md, Formats",
+                                    "sample_blocks": bool(self.blocks)}
         for name, val in (("linked_topics", self._links), ("derived_topics", self._derived),
                           ("blocked_topics", self._blocked)):
             if val:

@@ -182,3 +182,85 @@ def test_raw_and_fused_cost_under_four_times_the_sd_log(tmp_path, headmon):
     assert f.metadata["format"]["version"] == 3
     assert f.topics["/orientation"][1] == f.topics["/accel_world"][1] == 12_000
     assert f.statistics.channel_message_counts[f._channel_for("/orientation")[0]] == 120   # 100 a block
+
+
+def _rewrite(src, dst, keep_metadata=True, t_end=None, edit_first=None):
+    """Copy an MCAP message by message with the mcap library's own Writer, as another tool
+    would (cutting at ``t_end``, dropping the metadata, or editing the first message's bytes)."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+    with open(src, "rb") as f, open(dst, "wb") as o:
+        r = make_reader(f)
+        w = Writer(o, compression=CompressionType.ZSTD)
+        w.start("ros2", "another tool")
+        summary = r.get_summary()
+        sids = {sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in summary.schemas.items()}
+        cids = {cid: w.register_channel(c.topic, c.message_encoding, sids[c.schema_id], c.metadata)
+                for cid, c in summary.channels.items()}
+        first = True
+        for _s, c, m in r.iter_messages():
+            if t_end is not None and m.log_time > t_end:
+                continue
+            data = m.data
+            if first and edit_first is not None:
+                data = edit_first(bytearray(data))
+            first = False
+            w.add_message(cids[c.id], m.log_time, bytes(data), m.publish_time, m.sequence)
+        if keep_metadata:
+            for md in r.iter_metadata():
+                w.add_metadata(md.name, dict(md.metadata))
+        w.finish()
+
+
+def _blocked_file(path, n=5000):
+    t = T0 + np.arange(n, dtype=np.int64) * 10_000_000
+    with StageWriter(path) as w:
+        w.write("/accel_world", "AccelWorld", t, sample_index=np.arange(n, dtype=np.uint32), accel=np.zeros((n, 3)))
+        w.write("/orientation", "Orientation", t[:3000], sample_index=np.arange(3000, dtype=np.uint32),
+                orientation=np.tile([1.0, 0, 0, 0], (3000, 1)))
+    return t
+
+
+def test_sample_counts_and_times_follow_the_file_after_another_tool_rewrote_it(tmp_path):
+    """The writer's blocked_topics record is used only while it describes the file: dropped
+    or made stale (a file cut by another tool), counts and time range come from the blocks."""
+    t = _blocked_file(tmp_path / "a.mcap")
+    _rewrite(tmp_path / "a.mcap", tmp_path / "nometa.mcap", keep_metadata=False)
+    _rewrite(tmp_path / "a.mcap", tmp_path / "cut.mcap", t_end=int(t[1999]))
+    for name, n_aw, n_o, end in (("a", 5000, 3000, t[-1]), ("nometa", 5000, 3000, t[-1]), ("cut", 2000, 2000, t[1999])):
+        f = StageFile(tmp_path / f"{name}.mcap")
+        assert f.topics == {"/accel_world": ("headmon_msgs/msg/AccelWorld", n_aw),
+                            "/orientation": ("headmon_msgs/msg/Orientation", n_o)}, name
+        assert f.time_range == (int(t[0]), int(end)), name
+        np.testing.assert_array_equal(f.read("/accel_world")["log_time"], t[:n_aw])
+
+
+def test_a_corrupt_block_is_a_clear_error(tmp_path):
+    _blocked_file(tmp_path / "a.mcap")
+
+    def count_150(b):   # CDR header 4, stamp 8, sample_index 4: the uint16 count
+        b[16:18] = (150).to_bytes(2, "little")
+        return b
+    _rewrite(tmp_path / "a.mcap", tmp_path / "bad.mcap", edit_first=count_150)
+    with pytest.raises(InputError, match=r"bad\.mcap: /accel_world: a sample block says it holds 150 samples"):
+        StageFile(tmp_path / "bad.mcap").read("/accel_world")
+
+
+def test_block_edge_cases(tmp_path):
+    """Times past 2038 (int32 stamp seconds) exact; a gappy stream is not a chunk a run; a
+    time window never yields an empty batch; an empty topic shows its sample type."""
+    t = 2**31 * 10**9 - 500_000_000 + np.arange(150, dtype=np.int64) * 10_000_000
+    sparse = T0 + np.arange(2000, dtype=np.int64) * 5_000_000_000        # a sample every 5 s
+    with StageWriter(tmp_path / "x.mcap") as w:
+        w.write("/accel_world", "AccelWorld", t, sample_index=np.arange(150, dtype=np.uint32), accel=np.zeros((150, 3)))
+        w.write("/imu", "Imu", sparse, sample_index=np.arange(2000, dtype=np.uint32))
+        w.write("/orientation", "Orientation", np.zeros(0, np.int64))
+    f = StageFile(tmp_path / "x.mcap")
+    np.testing.assert_array_equal(f.read("/accel_world")["log_time"], t)
+    imu_chunks = [ci for ci in f.chunk_indexes if f._channel_for("/imu")[0] in ci.message_index_offsets]
+    assert f.topics["/imu"][1] == 2000 and len(imu_chunks) <= 4
+    sizes = [len(b["log_time"]) for b in f.iter_batches("/imu", batch_size=10, start_ns=int(sparse[449]) + 1,
+                                                          end_ns=int(sparse[1500]))]
+    assert sum(sizes) == 1051 and min(sizes) > 0
+    assert list(f.iter_batches("/imu", batch_size=10, start_ns=int(sparse[449]) + 1, end_ns=int(sparse[449]) + 2)) == []
+    assert f.topics["/orientation"] == ("headmon_msgs/msg/Orientation", 0)
