@@ -3,7 +3,8 @@
 Simulates an activities session (default one day, as `make bench` runs it), then runs the
 commands users run (ingest, fuse, classify predict, stats) and prints each file's size, its
 bytes per hour of recording, and the ratio (raw.mcap + fused.mcap) / SD log bytes (issue 19's
-goal: <= 4; the tables are small beside them and printed for completeness).
+goal: <= 4; the tables are small beside them and printed for completeness), and what
+`headmon export fused.mcap -o per-sample.mcap` (a message per sample, for Foxglove's plots) costs.
 
     python bench/bench_sizes.py [--duration 3600] [--keep DIR]
 """
@@ -41,11 +42,14 @@ def main(argv=None):
         times["fuse"] = run("fuse", d / "raw.mcap", "-o", d / "fused.mcap")
         times["classify"] = run("classify", "predict", d / "fused.mcap", "-o", d / "activities.parquet")
         times["stats"] = run("stats", d / "fused.mcap", "--activities", d / "activities.parquet", "-o", d / "stats.parquet")
+        times["export"] = run("export", d / "fused.mcap", "-o", d / "per-sample.mcap")
         sd = sum(p.stat().st_size for p in (d / "sim" / "sd").glob("*.hmlog"))
         rows = [("SD log (sd/*.hmlog)", sd, None), ("raw.mcap", os.path.getsize(d / "raw.mcap"), "ingest"),
                 ("fused.mcap", os.path.getsize(d / "fused.mcap"), "fuse")]
         tables = [("activities.parquet", os.path.getsize(d / "activities.parquet"), "classify"),
-                  ("stats.parquet", os.path.getsize(d / "stats.parquet"), "stats")]
+                  ("stats.parquet", os.path.getsize(d / "stats.parquet"), "stats"),
+                  # for Foxglove's Plot panel: every topic, a message per sample, /imu written out
+                  ("export -o per-sample.mcap", os.path.getsize(d / "per-sample.mcap"), "export")]
         print(f"  {'file':<22} {'bytes':>14} {'bytes/hour':>14} {'x SD log':>9} {'stage s':>8}")
         for name, b, stage in rows:
             st = f"{times[stage]:8.1f}" if stage else ""

@@ -41,5 +41,4 @@ def export(mcap_file, output, topic, fmt):
                                  f"name the output {output.with_suffix('.' + fmt).name} or leave --format out "
                                  "(nothing was written)", param_hint="'--format'")
     r = export_topic(mcap_file, output, topic=topic, fmt=fmt)
-    what = "samples" if str(r["output"]).lower().endswith(".mcap") else "rows"
-    echo(f"wrote {r['rows']:,} {what} of {r['topic'] or r.get('table')} to {r['output']}")
+    echo(f"wrote {r['rows']:,} {r.get('unit', 'rows')} of {r['topic'] or r.get('table')} to {r['output']}")

@@ -342,7 +342,7 @@ def export_mcap(path, out, topic: str | None = None) -> dict:
         for name, (schema, _count) in topics.items():
             if topic is not None and name != topic:
                 continue
-            msgtype = schema.replace("/msg/", "/").split("/")[-1]
+            msgtype = msgdefs.short_name(schema)
             if msgtype == "Event":
                 evs = f.events(name)
                 w.write_events(name, [e["log_time"] for e in evs], [e["sample_index"] for e in evs],
@@ -359,7 +359,8 @@ def export_mcap(path, out, topic: str | None = None) -> dict:
         for name, data in f.metadata.items():
             if name not in ("provenance", "format"):
                 w.add_metadata(name, data)
-    return {"topic": topic, "rows": samples, "output": str(out), "table": "every topic" if topic is None else None}
+    return {"topic": topic, "rows": samples, "unit": "samples", "output": str(out),
+            "table": "every topic" if topic is None else None}
 
 
 def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:

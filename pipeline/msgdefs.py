@@ -278,12 +278,19 @@ def _quantized(x, step):
     return np.rint(np.asarray(x, dtype=np.float64) * (1.0 / step)) * step
 
 
-def encode_batch(msgtype: str, log_time: np.ndarray, fields: dict) -> np.ndarray:
-    """A (N,) structured array of message bodies; ``stamp`` defaults to ``log_time``."""
+def check_fields(msgtype: str, fields) -> Layout:
+    """The layout of ``msgtype``; KeyError naming any of ``fields`` it has no place for
+    (derived fields such as ``rpy`` are accepted: they are computed on read)."""
     lay = layout(msgtype)
     unknown = set(fields) - set(lay.api) - set(DERIVED.get(msgtype, {}))
     if unknown:
         raise KeyError(f"{msgtype} has no field(s) {sorted(unknown)}; fields: {sorted(lay.api)}")
+    return lay
+
+
+def encode_batch(msgtype: str, log_time: np.ndarray, fields: dict) -> np.ndarray:
+    """A (N,) structured array of message bodies; ``stamp`` defaults to ``log_time``."""
+    lay = check_fields(msgtype, fields)
     arr = np.zeros(len(log_time), lay.dtype)
     fill_batch(arr, msgtype, log_time, fields)
     return arr
@@ -431,18 +438,19 @@ _PRIMITIVE_NAMES = {"u1": "uint8", "i1": "int8", "<u2": "uint16", "<i2": "int16"
                     "<i4": "int32", "<u8": "uint64", "<i8": "int64", "<f4": "float32", "<f8": "float64"}
 
 
-def _short(msgtype: str) -> str:
+def short_name(msgtype: str) -> str:
+    """'headmon_msgs/msg/Imu' (a schema name) or 'Imu' -> 'Imu'."""
     return msgtype.replace("/msg/", "/").split("/")[-1]
 
 
 def block_type(msgtype: str) -> str:
     """'Imu' or 'headmon_msgs/msg/Imu' -> 'ImuBlock'."""
-    return _short(msgtype) + BLOCK_SUFFIX
+    return short_name(msgtype) + BLOCK_SUFFIX
 
 
 def sample_type(block_schema: str) -> str:
     """'headmon_msgs/msg/ImuBlock' -> 'headmon_msgs/msg/Imu'."""
-    return schema_name(_short(block_schema)[: -len(BLOCK_SUFFIX)])
+    return schema_name(short_name(block_schema)[: -len(BLOCK_SUFFIX)])
 
 
 def is_block(schema_name_: str, lay: Layout | None) -> bool:
@@ -596,7 +604,7 @@ def from_blocks(msgtype: str, parts: list, blay: Layout, base_ns: list | None = 
             arr[:, j] = cat(col).reshape(-1)[valid]
         out[field] = arr
     out["log_time"] = t
-    for name, fn in DERIVED.get(_short(msgtype), {}).items():
+    for name, fn in DERIVED.get(short_name(msgtype), {}).items():
         if name not in out:
             out[name] = fn(out)
     return out

@@ -26,11 +26,11 @@ that numbers, lists and nested objects survive (``StageFile.metadata`` decodes t
 The module is split by concept: :mod:`~headmon.mcapio.outputs` (atomic outputs, provenance),
 :mod:`~headmon.mcapio.writer` (:class:`StageWriter`, :class:`AsyncWriter`),
 :mod:`~headmon.mcapio.reader` (:class:`StageFile`) and :mod:`~headmon.mcapio.tables` (the one
-Parquet table writer). Every name is importable from ``headmon.mcapio`` itself.
+Parquet table writer). Every public name is importable from ``headmon.mcapio`` itself.
 """
-from headmon.mcapio.outputs import (SUFFIX_FORMATS, atomic_outputs, atomic_path, format_of, file_sha256, provenance, publish,  # noqa: F401
-                                    refuse_overwrite, temporary_beside, _publish, _temporary_beside)
-from headmon.mcapio.writer import (DEFAULT_CHUNK_BYTES, FORMAT_VERSION, MAGIC, PROFILE, ZSTD_LEVEL, ZSTD_THREADS,  # noqa: F401
-                                   AsyncWriter, StageWriter, _compress, _json_default, _library, _record_dtype)
-from headmon.mcapio.reader import READ_BATCH, StageFile, _prefetched, _read_stream  # noqa: F401
+from headmon.mcapio.outputs import (SUFFIX_FORMATS, atomic_outputs, atomic_path, file_sha256, format_of,  # noqa: F401
+                                    provenance, publish, refuse_overwrite, temporary_beside)
+from headmon.mcapio.writer import (DEFAULT_CHUNK_BYTES, FORMAT_VERSION, MAGIC, PROFILE, ZSTD_LEVEL,  # noqa: F401
+                                   AsyncWriter, StageWriter)
+from headmon.mcapio.reader import READ_BATCH, StageFile  # noqa: F401
 from headmon.mcapio.tables import TableWriter, read_table, write_table  # noqa: F401

@@ -104,7 +104,8 @@ def refuse_overwrite(output, inputs):
             raise InputError(f"{output}: is one of the inputs ({src}); write the output to another file "
                              "(nothing was changed)")
 
-def file_sha256(path, limit=None) -> str:
+
+def file_sha256(path) -> str:
     """sha256 of a file (streamed)."""
     h = hashlib.sha256()
     with open(path, "rb") as f:
@@ -129,8 +130,3 @@ def provenance(command=None, inputs=()) -> dict:
     if os.environ.get("SOURCE_DATE_EPOCH"):
         d["source_date_epoch"] = int(os.environ["SOURCE_DATE_EPOCH"])
     return d
-
-
-# the names used before the split (other modules may still import them)
-_temporary_beside = temporary_beside
-_publish = publish

@@ -15,7 +15,7 @@ from mcap.opcode import Opcode
 
 from headmon import msgdefs
 from headmon.errors import InputError
-from headmon.mcapio.writer import MAGIC, _record_dtype
+from headmon.mcapio.writer import MAGIC, _bodies_in_records, _record_dtype
 
 READ_BATCH = 1 << 20  # messages decoded at a time by StageFile.read
 
@@ -224,22 +224,15 @@ class StageFile:
     def _scan_blocks(self, cid, lay) -> dict:
         """Samples, last sample time and longest block span of channel ``cid``, from its blocks."""
         n, end, span = 0, None, 0
-        with open(self.path, "rb") as f:
-            for ci in self.chunk_indexes:
-                if not self._chunk_has(ci, cid):
-                    continue
-                t, b = self._decode_chunk(self._chunk_records(f, ci), cid, None, lay)
-                if isinstance(b, list):
-                    b = self._bodies_to_array(b, lay)
-                if not len(b):
-                    continue
-                c = self._checked_counts(b, lay, self.channels[cid].topic)
-                dt = msgdefs.field_view(b, "dt_ns").astype(np.int64)
-                width = dt.shape[1]
-                within = np.where(np.arange(width) < c[:, None], np.cumsum(dt, axis=1), 0).max(axis=1)
-                n += int(c.sum())
-                span = max(span, int(within.max()))
-                end = max(int((t + within).max()), end if end is not None else -1)
+        for t, b in self._bodies(cid, lay, self._chunks(cid)):
+            if not len(b):
+                continue
+            c = self._checked_counts(b, lay, self.channels[cid].topic)
+            dt = msgdefs.field_view(b, "dt_ns").astype(np.int64)
+            within = np.where(np.arange(dt.shape[1]) < c[:, None], np.cumsum(dt, axis=1), 0).max(axis=1)
+            n += int(c.sum())
+            span = max(span, int(within.max()))
+            end = max(int((t + within).max()), end if end is not None else -1)
         return {"samples": n, "end_ns": end, "max_block_span_ns": span}
 
     def _checked_counts(self, b, lay, topic):
@@ -318,7 +311,7 @@ class StageFile:
         except (KeyError, ValueError) as e:
             raise InputError(f"{self.path}: schema {sch.name}: {e}") from None
 
-    def _decode_chunk(self, data: bytes, cid: int, msgtype: str, lay=None):
+    def _decode_chunk(self, data: bytes, cid: int, lay=None):
         """(log_time, bodies structured array) of channel ``cid`` in one chunk's records."""
         if lay is not None:
             rdt = _record_dtype(lay.size)
@@ -327,11 +320,7 @@ class StageFile:
                 if (np.all(rec["op"] == Opcode.MESSAGE) and np.all(rec["len"] == rdt.itemsize - 9)
                         and np.all(rec["chan"] == cid)):
                     # a strided view of the bodies inside the records: no copy
-                    body_dt = np.dtype({"names": list(lay.dtype.names),
-                                        "formats": [lay.dtype.fields[k][0] for k in lay.dtype.names],
-                                        "offsets": [lay.dtype.fields[k][1] + 35 for k in lay.dtype.names],
-                                        "itemsize": rdt.itemsize})
-                    return rec["log"].astype(np.int64), np.frombuffer(data, body_dt)
+                    return rec["log"].astype(np.int64), np.frombuffer(data, _bodies_in_records(lay, rdt))
         # general path: walk the records
         times, bodies = [], []
         pos, n = 0, len(data)
@@ -363,69 +352,61 @@ class StageFile:
             yield from self._iter_blocks(topic, cid, sname, lay, batch_size, start_ns, end_ns)
             return
         pend_t, pend_b, pend_n = [], [], 0
-        wanted = [ci for ci in self.chunk_indexes if self._chunk_has(ci, cid)
-                  and (start_ns is None or ci.message_end_time >= start_ns)
-                  and (end_ns is None or ci.message_start_time <= end_ns)]
-        with open(self.path, "rb") as f:
-            for data in _prefetched(lambda ci: self._chunk_records(f, ci), wanted):
-                t, b = self._decode_chunk(data, cid, msgtype, lay)
-                if isinstance(b, list):
-                    b = self._bodies_to_array(b, lay)
-                if start_ns is not None or end_ns is not None:
-                    m = np.ones(len(t), bool)
-                    if start_ns is not None:
-                        m &= t >= start_ns
-                    if end_ns is not None:
-                        m &= t <= end_ns
-                    t, b = t[m], b[m]
-                pend_t.append(t)
-                pend_b.append(b)
-                pend_n += len(t)
-                if pend_n >= batch_size:
-                    yield self._finish_batch(msgtype, pend_t, pend_b, lay)
-                    pend_t, pend_b, pend_n = [], [], 0
-        if pend_n or not pend_t:
-            if pend_t:
+        for t, b in self._bodies(cid, lay, self._chunks(cid, start_ns, end_ns)):
+            m = _window(t, start_ns, end_ns)
+            if m is not None:
+                t, b = t[m], b[m]
+            pend_t.append(t)
+            pend_b.append(b)
+            pend_n += len(t)
+            if pend_n >= batch_size:
                 yield self._finish_batch(msgtype, pend_t, pend_b, lay)
+                pend_t, pend_b, pend_n = [], [], 0
+        if pend_t:
+            yield self._finish_batch(msgtype, pend_t, pend_b, lay)
 
     def _iter_blocks(self, topic, cid, sname, lay, batch_size, start_ns, end_ns):
-        """iter_batches of a topic stored as sample blocks: about ``batch_size`` samples a batch."""
+        """iter_batches of a topic stored as sample blocks: about ``batch_size`` samples a batch
+        (none empty: a time window may leave nothing of a chunk)."""
+        # a block's log time is its first sample's: a chunk ending before start_ns by less than
+        # the longest block may still hold samples in the window
         span = int(self._block_facts().get(topic, {}).get("max_block_span_ns", 99 * msgdefs.MAX_BLOCK_STEP))
-        wanted = [ci for ci in self.chunk_indexes if self._chunk_has(ci, cid)
-                  and (start_ns is None or ci.message_end_time + span >= start_ns)
-                  and (end_ns is None or ci.message_start_time <= end_ns)]
         sample = msgdefs.sample_type(sname)
         pend, pend_t, pend_n = [], [], 0
 
         def batch():
             d = msgdefs.from_blocks(sample, pend, lay, base_ns=pend_t)
-            if start_ns is not None or end_ns is not None:
-                t = d["log_time"]
-                m = np.ones(len(t), bool)
-                if start_ns is not None:
-                    m &= t >= start_ns
-                if end_ns is not None:
-                    m &= t <= end_ns
-                d = {k: v[m] for k, v in d.items()}
-            return d
+            m = _window(d["log_time"], start_ns, end_ns)
+            return d if m is None else {k: v[m] for k, v in d.items()}
 
-        with open(self.path, "rb") as f:
-            for data in _prefetched(lambda ci: self._chunk_records(f, ci), wanted):
-                t, b = self._decode_chunk(data, cid, sname, lay)
-                if isinstance(b, list):
-                    b = self._bodies_to_array(b, lay)
-                pend.append(b)
-                pend_t.append(t)
-                pend_n += int(self._checked_counts(b, lay, topic).sum()) if len(b) else 0
-                if pend_n >= batch_size:
-                    d = batch()
-                    if len(d["log_time"]):   # a time window may leave nothing of these chunks
-                        yield d
-                    pend, pend_t, pend_n = [], [], 0
+        for t, b in self._bodies(cid, lay, self._chunks(cid, start_ns, end_ns, span)):
+            pend.append(b)
+            pend_t.append(t)
+            pend_n += int(self._checked_counts(b, lay, topic).sum()) if len(b) else 0
+            if pend_n >= batch_size:
+                d = batch()
+                if len(d["log_time"]):
+                    yield d
+                pend, pend_t, pend_n = [], [], 0
         if pend:
             d = batch()
             if len(d["log_time"]):
                 yield d
+
+    def _chunks(self, cid, start_ns=None, end_ns=None, span=0) -> list:
+        """The chunks that may hold messages of channel ``cid`` in the time window (a message's
+        samples reaching up to ``span`` ns past its log time)."""
+        return [ci for ci in self.chunk_indexes if self._chunk_has(ci, cid)
+                and (start_ns is None or ci.message_end_time + span >= start_ns)
+                and (end_ns is None or ci.message_start_time <= end_ns)]
+
+    def _bodies(self, cid, lay, chunks):
+        """(log times, bodies structured array) of channel ``cid`` in each of ``chunks``; the next
+        chunks decompress in worker threads meanwhile."""
+        with open(self.path, "rb") as f:
+            for data in _prefetched(lambda ci: self._chunk_records(f, ci), chunks):
+                t, b = self._decode_chunk(data, cid, lay)
+                yield t, (self._bodies_to_array(b, lay) if isinstance(b, list) else b)
 
     def _bodies_to_array(self, bodies, lay):
         arr = np.empty(len(bodies), lay.dtype)
@@ -505,7 +486,7 @@ class StageFile:
             for ci in self.chunk_indexes:
                 if not self._chunk_has(ci, cid):
                     continue
-                t, bodies = self._decode_chunk(self._chunk_records(f, ci), cid, None)
+                t, bodies = self._decode_chunk(self._chunk_records(f, ci), cid)
                 for lt, body in zip(t, bodies):
                     m = msgdefs.decode_one(sname, body)
                     try:
@@ -544,3 +525,15 @@ def _read_stream(raw):
     from mcap.data_stream import ReadDataStream
     import io
     return ReadDataStream(io.BytesIO(raw))
+
+
+def _window(t, start_ns, end_ns):
+    """The mask of times ``t`` within [start_ns, end_ns] (either may be None), or None for all."""
+    if start_ns is None and end_ns is None:
+        return None
+    m = np.ones(len(t), bool)
+    if start_ns is not None:
+        m &= t >= start_ns
+    if end_ns is not None:
+        m &= t <= end_ns
+    return m

@@ -49,6 +49,15 @@ def _record_dtype(body_size: int) -> np.dtype:
                      ("pub", "<u8"), ("cdr", "S4"), ("body", f"V{body_size}")])
 
 
+def _bodies_in_records(lay, rdt: np.dtype) -> np.dtype:
+    """A structured dtype that views the message bodies (layout ``lay``) inside an array of
+    whole Message records (``rdt``): the body fields at their offsets past the 35-byte head."""
+    return np.dtype({"names": list(lay.dtype.names),
+                     "formats": [lay.dtype.fields[k][0] for k in lay.dtype.names],
+                     "offsets": [lay.dtype.fields[k][1] + 35 for k in lay.dtype.names],
+                     "itemsize": rdt.itemsize})
+
+
 class StageWriter:
     """Write a stage file; use as a context manager (atomic: renamed into place on success).
 
@@ -82,7 +91,7 @@ class StageWriter:
         self._metadata_indexes = []
         self._metadata = {}
         self._counts: dict[int, int] = {}
-        self._seq: dict[int, int] = {}
+        self._seq: dict[int, int] = {}   # Event messages' sequence numbers (sample messages use 0)
         self._last_time: dict[int, int] = {}
         self._t0 = None
         self._t1 = None
@@ -166,10 +175,7 @@ class StageWriter:
             return
         if np.any(np.diff(log_time) < 0) or log_time[0] < self._last_time.get(cid, log_time[0]):
             raise ValueError(f"log times on {topic} must not decrease")
-        lay = msgdefs.layout(msgtype)
-        unknown = set(fields) - set(lay.api) - set(msgdefs.DERIVED.get(msgtype, {}))
-        if unknown:
-            raise KeyError(f"{msgtype} has no field(s) {sorted(unknown)}; fields: {sorted(lay.api)}")
+        lay = msgdefs.check_fields(msgtype, fields)
         fields = {k: np.asarray(v) for k, v in fields.items()}
         self._last_time[cid] = int(log_time[-1])
         if blocked:
@@ -183,10 +189,7 @@ class StageWriter:
         per_chunk = max(1, self.chunk_bytes // rdt.itemsize)
         # Whole Message records are built in one reusable buffer per chunk: the body fields are
         # written straight into it through a structured view at the body's offset.
-        body_dt = np.dtype({"names": list(lay.dtype.names),
-                            "formats": [lay.dtype.fields[k][0] for k in lay.dtype.names],
-                            "offsets": [lay.dtype.fields[k][1] + 35 for k in lay.dtype.names],
-                            "itemsize": rdt.itemsize})
+        body_dt = _bodies_in_records(lay, rdt)
         for s in range(0, n, per_chunk):
             e = min(n, s + per_chunk)
             part = {k: (v[s:e] if v.ndim and len(v) == n else v) for k, v in fields.items()}
@@ -253,7 +256,6 @@ class StageWriter:
         rec["op"] = Opcode.MESSAGE
         rec["len"] = rdt.itemsize - 9
         rec["chan"] = cid
-        seq0 = self._seq[cid]
         # sequence 0 = "not assigned" (optional in MCAP): a counter costs 3 compressed bytes per
         # message, and sample_index already counts the samples (format version 2)
         rec["seq"] = 0
@@ -261,7 +263,6 @@ class StageWriter:
         rec["pub"] = log_time
         rec["cdr"] = msgdefs.CDR_HEADER
         self._append_chunk(cid, log_time, memoryview(rec).cast("B"), np.arange(n, dtype=np.uint64) * rdt.itemsize)
-        self._seq[cid] = seq0 + n
 
     def _append_chunk(self, cid, log_time, raw, offsets):
         """Queue a chunk: compressed by a worker thread (zstd releases the GIL), written in order.

@@ -46,7 +46,8 @@ def test_readme_starts_with_the_two_commands_and_covers_every_command(repo):
 
 def test_no_test_or_benchmark_reads_data_beside_the_repository():
     """The recordings the tests use live in tests/data (with their licences): a clone alone runs
-    every test, so no test, fixture or benchmark may reach for ../shared."""
+    every test, so no test, fixture or benchmark may reach for a folder beside the clone (the
+    pattern below finds such paths; `.ci/run` proves it on a clone with nothing beside it)."""
     import re
     from pathlib import Path
     repo = Path(__file__).resolve().parents[2]
