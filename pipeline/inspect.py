@@ -1,7 +1,6 @@
 """Summaries of headmon files (``headmon info``) and table exports (``headmon export``)."""
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
@@ -274,14 +273,6 @@ UNITS = {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT", "rpy": "rad", "gyro_bia
          "speed": "m/s", "speed_variance": "(m/s)^2", "track_position": "m", "forward_accel": "m/s^2"}
 
 
-def _is_parquet(path) -> bool:
-    try:
-        with open(path, "rb") as fh:
-            return fh.read(4) == b"PAR1"
-    except OSError:
-        return False
-
-
 def table_to_csv(src, out, batch_rows: int = 65536) -> dict:
     """One of our Parquet tables (laps, activities, stats, an export) -> CSV with the units of
     the schema metadata (``units``: a JSON object column -> unit) in the header, ``name (unit)``
@@ -372,17 +363,17 @@ def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
     ``device`` metadata (device id, rate, start time, descriptor), so that ``headmon ingest``
     of the CSV gives the recording back as it was."""
     import pyarrow as pa
-    if _is_parquet(path):
-        out = Path(out)
-        fmt = fmt or format_of(out) or out.suffix.lstrip(".").lower()
+
+    from headmon.mcapio.tables import is_parquet
+    out = Path(out)
+    fmt = fmt or format_of(out) or out.suffix.lstrip(".").lower()
+    if is_parquet(path):
         if fmt != "csv":
             raise InputError(f"{path}: a Parquet table exports to CSV only; name the output "
                              f"{out.with_suffix('.csv').name}")
         if topic is not None:
             raise InputError(f"{path}: --topic applies to an MCAP; a Parquet table is exported whole")
         return table_to_csv(path, out)
-    out = Path(out)
-    fmt = fmt or format_of(out) or out.suffix.lstrip(".").lower()
     if fmt == "mcap":
         return export_mcap(path, out, topic)
     f = StageFile(path)
@@ -420,19 +411,25 @@ def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
                         writer = TableWriter(tmp, units, {"topic": topic, "source": str(path)})
                     writer.write(cols)
                 else:
+                    import pyarrow.csv as pacsv
+                    batch = pa.record_batch([pa.array(v) for v in cols.values()],
+                                            names=[f"{c} ({units[c]})" if units[c] else c for c in cols])
                     if csvf is None:
-                        csvf = open(tmp, "w", newline="")
+                        csvf = open(tmp, "wb")
                         facts = {"format": "headmon-export", "topic": topic,
                                  "device": f.metadata.get("device") if isinstance(f.metadata.get("device"), dict) else {}}
-                        csvf.write("# headmon " + json.dumps(jsonable(facts), separators=(",", ":")) + "\n")
-                        w = csv.writer(csvf)
-                        w.writerow([f"{c} ({units[c]})" if units[c] else c for c in cols])
-                    arr = np.column_stack([np.asarray(v, dtype=object) if v.dtype.kind in "iu" else v for v in cols.values()])
-                    w.writerows(arr.tolist())
+                        csvf.write(("# headmon " + json.dumps(jsonable(facts), separators=(",", ":")) + "\n").encode())
+                        csvf.write((",".join(batch.schema.names) + "\n").encode())   # Arrow would quote it
+                        # Arrow's writer, not csv.writer row by row (a day is 8.64 M rows); floats in
+                        # their shortest round-trip form, as Python's repr
+                        w = pacsv.CSVWriter(csvf, batch.schema, write_options=pacsv.WriteOptions(
+                            include_header=False, quoting_style="needed"))
+                    w.write_batch(batch)
                 rows += len(cols["log_time_ns"])
             if writer is not None:
                 writer.close()
             if csvf is not None:
+                w.close()
                 csvf.close()
             if writer is None and csvf is None:
                 open(tmp, "w").close()

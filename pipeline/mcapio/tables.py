@@ -138,6 +138,18 @@ def _where(hint: str) -> str:
     return f"; {hint}" if hint else ""
 
 
+PARQUET_MAGIC = b"PAR1"
+
+
+def is_parquet(path) -> bool:
+    """Whether ``path`` is a Parquet file (its first bytes, not its name)."""
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(4) == PARQUET_MAGIC
+    except OSError:
+        return False
+
+
 def read_table(path, columns=None, hint: str = "", rows: int | None = None):
     """One of our tables as a pyarrow Table, from Parquet or from the CSV the table commands
     write for a ``.csv`` name (``headmon.inspect.table_to_csv``).
@@ -162,7 +174,7 @@ def read_table(path, columns=None, hint: str = "", rows: int | None = None):
             magic = fh.read(4)
     except OSError as e:
         raise InputError(f"{path}: cannot read ({e}){_where(hint)}") from None
-    if magic == b"PAR1":
+    if magic == PARQUET_MAGIC:
         return _read_parquet(path, columns, hint, rows)
     if path.suffix.lower() == ".csv":
         return _read_csv(path, columns, hint, rows)
