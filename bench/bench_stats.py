@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
-"""headmon stats: a day-long fused MCAP (8.64 M samples at 100 Hz) with activity labels
-through `stats_file`, its time and peak memory, beside a recording an eighth as long (the
-memory must not grow with the length).
+"""headmon stats: a day-long fused MCAP (8.64 M samples at 100 Hz; its /imu linked to an
+imu.mcap beside it, as `headmon fuse` writes it) with activity labels through `stats_file`,
+its time and peak memory, beside a recording an eighth as long (the memory must not grow
+with the length).
 
     .venv/bin/python bench/bench_stats.py [--hours 24]
 
@@ -46,28 +47,37 @@ def _chunk(i0, m, rng):
 
 
 def write_day(d, hours):
-    """fused.mcap and activities.parquet of ``hours`` at 100 Hz in ``d``; returns the sample count."""
+    """imu.mcap, fused.mcap (its /imu linked to imu.mcap) and activities.parquet of ``hours``
+    at 100 Hz in ``d``; returns the sample count."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from headmon import quat as Q
+    from headmon import msgdefs, quat as Q
     from headmon.mcapio import StageWriter
 
     n = int(hours * 3600 * 100)
     rng = np.random.default_rng(0)
     step = 360_000
-    with StageWriter(Path(d) / "day.fused.mcap", command="bench_stats") as w:
+    # as the chain lays it out: /imu in the calibrated day.imu.mcap, which day.fused.mcap links
+    # to (fuse's StageWriter.link_topic), so stats reads /imu from the other file as users' runs do
+    imu_path, fused_path = Path(d) / "day.imu.mcap", Path(d) / "day.fused.mcap"
+    device = {"device_id": "BENCH", "sample_rate_hz": 100.0}
+    with StageWriter(imu_path, command="bench_stats") as wi, StageWriter(fused_path, command="bench_stats") as w:
         for i0 in range(0, n, step):
             m = min(step, n - i0)
             t, g, acc_w, q = _chunk(i0, m, rng)
             idx = (i0 + np.arange(m)).astype(np.uint32)
             t = t + 3_000_000_000 * (i0 // 720_000)   # a 3 s gap every two hours
-            w.write("/imu", "Imu", t, sample_index=idx, accel=Q.rotate_inverse(q, acc_w + [0, 0, 9.80665]),
-                    gyro=g, mag=np.zeros((m, 3)))
+            imu = {"sample_index": idx, "accel": Q.rotate_inverse(q, acc_w + [0, 0, 9.80665]), "gyro": g,
+                   "mag": np.zeros((m, 3))}
+            wi.write("/imu", "Imu", t, **imu)
             w.write("/orientation", "Orientation", t, sample_index=idx, orientation=q, rpy=Q.to_rpy(q),
                     gyro_bias=np.zeros((m, 3)), flags=np.zeros(m, np.uint8))
             w.write("/accel_world", "AccelWorld", t, sample_index=idx, accel=acc_w)
-        w.add_metadata("device", {"device_id": "BENCH", "sample_rate_hz": 100.0})
+            w.write("/imu_filtered", "Imu", t, **imu)   # fuse stores it too (stats does not read it)
+        wi.add_metadata("device", device)
+        w.add_metadata("device", device)
+        w.link_topic("/imu", imu_path, n, msgdefs.schema_name("Imu"))
     nw = int(hours * 1800)
     a = T0 + np.arange(nw, dtype=np.int64) * 2_000_000_000
     a = a + 3_000_000_000 * ((np.arange(nw) * 200) // 720_000)
@@ -98,8 +108,9 @@ def main():
         with tempfile.TemporaryDirectory() as d:
             t0 = time.perf_counter()
             n = write_day(d, hours)
-            size = (Path(d) / "day.fused.mcap").stat().st_size
-            print(f"  {hours:g} h: wrote {n / 1e6:.2f} M samples ({size / 1e6:.0f} MB) in {time.perf_counter() - t0:.0f} s")
+            size, size_imu = ((Path(d) / f"day.{k}.mcap").stat().st_size for k in ("fused", "imu"))
+            print(f"  {hours:g} h: wrote {n / 1e6:.2f} M samples (fused.mcap {size / 1e6:.0f} MB, its linked "
+                  f"imu.mcap {size_imu / 1e6:.0f} MB) in {time.perf_counter() - t0:.0f} s")
             dt, cpu, ns, rows, gaps, rss = run_isolated("bench_stats:stats_run", d).split()
             print(f"  {hours:g} h: stats in {float(dt):6.1f} s ({float(cpu):.1f} s CPU; the machine's load average "
                   f"{os.getloadavg()[0]:.1f}) = {int(ns) / float(dt) / 1e6:.2f} M samples/s, "
