@@ -154,13 +154,15 @@ class StatsParams:
                               "pass a longer segment")
 
 
-def head_signals(gyro_rad_s, accel_world, orientation, gyro_bias=None) -> np.ndarray:
+def head_signals(gyro_rad_s, accel_world, orientation, gyro_bias=None, rpy=None) -> np.ndarray:
     """The eight signals (n, 8) in the order of :data:`SIGNALS` from fused arrays.
 
     ``gyro_rad_s`` (n, 3) sensor frame; ``accel_world`` (n, 3) m/s^2 gravity-free ENU;
     ``orientation`` (n, 4) sensor-to-ENU quaternions (w, x, y, z); ``gyro_bias`` (n, 3) rad/s
-    or None. Angular velocity in deg/s, linear acceleration rotated into the head frame,
-    pitch and roll in deg.
+    or None; ``rpy`` (n, 3) rad: :func:`headmon.quat.to_rpy` of ``orientation`` when the caller
+    has it (``StageFile`` derives it on every /orientation read), else computed here.
+    Angular velocity in deg/s, linear acceleration rotated into the head frame, pitch and
+    roll in deg.
     """
     from headmon import quat as Q
 
@@ -171,7 +173,7 @@ def head_signals(gyro_rad_s, accel_world, orientation, gyro_bias=None) -> np.nda
     out = np.empty((len(g), 8))
     out[:, 0:3] = np.degrees(g)
     out[:, 3:6] = Q.rotate_inverse(q, accel_world)
-    rpy = Q.to_rpy(q)
+    rpy = Q.to_rpy(q) if rpy is None else rpy
     out[:, 6] = np.degrees(rpy[:, 1])
     out[:, 7] = np.degrees(rpy[:, 0])
     return out

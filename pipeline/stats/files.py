@@ -95,7 +95,7 @@ def _aligned_batches(f, batch_size, unmatched):
             continue
         imu, ori, acc = (take[tp] for tp in TOPICS)
         yield {"t_ns": t, "sample_index": imu["sample_index"][pos["/imu"]], "gyro": imu["gyro"][pos["/imu"]],
-               "orientation": ori["orientation"][pos["/orientation"]],
+               "orientation": ori["orientation"][pos["/orientation"]], "rpy": ori["rpy"][pos["/orientation"]],
                "gyro_bias": ori["gyro_bias"][pos["/orientation"]], "flags": ori["flags"][pos["/orientation"]],
                "accel_world": acc["accel"][pos["/accel_world"]]}
 
@@ -172,7 +172,7 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
                 rate = estimate_rate_hz(d["t_ns"])
                 params.check_rate(rate, str(src))
             acc = StatsAccumulator(rate, labels, params)
-        x = head_signals(d["gyro"], d["accel_world"], d["orientation"], d["gyro_bias"])
+        x = head_signals(d["gyro"], d["accel_world"], d["orientation"], d["gyro_bias"], rpy=d["rpy"])
         sc = None
         if act is not None:
             sc = scope_of(d["t_ns"], act["t_start_ns"], act["t_end_ns"], act["label_index"])
