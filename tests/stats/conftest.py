@@ -47,9 +47,14 @@ def expected_of_burst(sd, gain):
 
 def write_fused(path, t_ns, angvel_dps, linacc_head, roll_deg=None, pitch_deg=None, yaw_deg=None,
                 sample_index=None, flags=None, device_id="HM-TEST"):
-    """A fused MCAP as `headmon fuse` writes it (/imu, /orientation, /accel_world) whose head-frame
-    angular velocity is ``angvel_dps``, head-frame linear acceleration ``linacc_head`` and
-    orientation the z-y'-x'' angles given (0 where None)."""
+    """A fused MCAP as `headmon fuse` writes it (/orientation, /accel_world, and /imu linked to
+    the imu.mcap beside it, ``<name up to its first dot>.imu.mcap``, so stats reads /imu the
+    way it does on the chain's files) whose head-frame angular velocity is ``angvel_dps``,
+    head-frame linear acceleration ``linacc_head`` and orientation the z-y'-x'' angles given
+    (0 where None)."""
+    from pathlib import Path
+
+    from headmon import msgdefs
     from headmon.mcapio import StageWriter
 
     n = len(t_ns)
@@ -59,13 +64,18 @@ def write_fused(path, t_ns, angvel_dps, linacc_head, roll_deg=None, pitch_deg=No
     q = Q.from_rpy(rpy)
     acc_w = Q.rotate(q, linacc_head)
     idx = np.arange(n, dtype=np.uint32) if sample_index is None else sample_index
-    with StageWriter(path, command="test") as w:
+    device = {"device_id": device_id, "sample_rate_hz": FS}
+    imu_path = Path(path).with_name(Path(path).name.split(".")[0] + ".imu.mcap")
+    with StageWriter(imu_path, command="test") as w:
         w.write("/imu", "Imu", t_ns, sample_index=idx, accel=Q.rotate_inverse(q, acc_w + [0, 0, Q.GRAVITY]),
                 gyro=np.radians(angvel_dps), mag=np.zeros((n, 3)))
+        w.add_metadata("device", device)
+    with StageWriter(path, command="test", inputs=[imu_path]) as w:
+        w.link_topic("/imu", imu_path, n, msgdefs.schema_name("Imu"))   # as fuse_file does
         w.write("/orientation", "Orientation", t_ns, sample_index=idx, orientation=q, rpy=Q.to_rpy(q),
                 gyro_bias=np.zeros((n, 3)), flags=np.zeros(n, np.uint8) if flags is None else flags)
         w.write("/accel_world", "AccelWorld", t_ns, sample_index=idx, accel=acc_w)
-        w.add_metadata("device", {"device_id": device_id, "sample_rate_hz": FS})
+        w.add_metadata("device", device)
     return path
 
 

@@ -95,3 +95,13 @@ def test_a_suffix_that_names_another_format_is_refused_and_csv_is_honoured(fused
     assert head.startswith('"recording"') and '"duration_s (s)"' in head
     assert (tmp_path / "sp.csv").read_text().splitlines()[0].count("freq_hz (Hz)") == 1
     assert not list(tmp_path.glob(".*.parquet"))   # the temporary tables are gone
+
+
+def test_a_fused_file_without_the_imu_mcap_it_links_to(fused, run_main, tmp_path):
+    """/imu is read from the fused file's input (as `headmon fuse` links it): moved away, the
+    error names the missing file and nothing is written."""
+    imu = tmp_path / "f.imu.mcap"
+    imu.rename(tmp_path / "elsewhere.mcap")
+    code, _, err = run_main("stats", fused, "-o", tmp_path / "s.parquet", "--spectra", tmp_path / "sp.parquet")
+    _one_line_error(code, err, str(fused), str(imu), "missing")
+    assert not (tmp_path / "s.parquet").exists() and not (tmp_path / "sp.parquet").exists()
