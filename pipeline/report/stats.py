@@ -86,14 +86,9 @@ def signal_label(sig):
 
 
 def _too_little(r):
-    for c in ("note", "status", "too_little_data"):
-        v = r.get(c)
-        if isinstance(v, bool):
-            if v:
-                return "too little data"
-        elif v:
-            return util.tidy(v)
-    return ""
+    """The row's ``note`` (``headmon stats`` says there why a figure is NaN), or ""."""
+    v = r.get("note")
+    return util.tidy(v) if v else ""
 
 
 def summary_table(rows, tid="summary-stats", title="Head-motion statistics per activity"):
