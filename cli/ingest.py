@@ -61,6 +61,7 @@ def ingest(sources, output, split_by, port, baud, duration_s, params):
         return
     if not sources:
         raise InputError("no input: pass SD log files, a directory, a card image, a capture or a CSV, or --port DEV")
+    from headmon.ingest import gap_summary
     from headmon.ingest.core import ingest as run, total_bytes
     total = max(1, total_bytes(sources))
     done = [0]
@@ -74,8 +75,7 @@ def ingest(sources, output, split_by, port, baud, duration_s, params):
     for m in rep.messages:
         echo(f"Warning: {m}")
     ls = rep.link_stats
-    gaps = ls.get("sequence_gaps", ls.get("time_gaps", 0))
-    miss = ls.get("missing_samples", ls.get("time_gap_estimated_missing_samples", 0))
+    gaps, miss = gap_summary(ls)
     extra = ""
     if rep.format in ("sdlog", "image"):
         extra = f", {ls['bad_blocks']} bad blocks, {ls['truncated_bytes']} truncated bytes"

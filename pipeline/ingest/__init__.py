@@ -19,8 +19,8 @@ Modules (one concept each):
 - :mod:`~headmon.ingest.emulator`: a pty-backed fake device for tests
   (``python -m headmon.ingest.emulator`` runs one and prints its port).
 """
-from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
+from headmon.ingest.accounting import EventLog, SequenceTracker, gap_summary, sample_times_ns
 from headmon.ingest.core import FORMATS, IngestParams, detect_format, ingest, parse_time
 
 __all__ = ["ingest", "IngestParams", "detect_format", "parse_time", "FORMATS", "SequenceTracker", "EventLog",
-           "sample_times_ns"]
+           "sample_times_ns", "gap_summary"]

@@ -54,6 +54,18 @@ def unwrap_u32(idx_u32, last_u32: int | None = None, last_abs: int | None = None
     return last_abs + np.cumsum(d)
 
 
+def gap_summary(link_stats: dict) -> tuple[int | None, int | None]:
+    """(gaps, missing samples) as ingest recorded them in ``link_stats``: from the device's
+    sample counter (SD log, capture, live port: ``sequence_gaps``, ``missing_samples``), else
+    from a CSV's time column (``time_gaps``, ``time_gap_estimated_missing_samples``).
+    (None, None) when neither was recorded (e.g. ``--format thesis``): unknown, not 0."""
+    for gaps, missing in (("sequence_gaps", "missing_samples"),
+                          ("time_gaps", "time_gap_estimated_missing_samples")):
+        if gaps in link_stats:
+            return int(link_stats[gaps]), int(link_stats.get(missing) or 0)
+    return None, None
+
+
 class SequenceTracker:
     """Order, de-duplicate and account a device's sample stream (see module docstring).
 

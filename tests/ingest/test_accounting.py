@@ -2,7 +2,7 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns, unwrap_u32
+from headmon.ingest.accounting import EventLog, SequenceTracker, gap_summary, sample_times_ns, unwrap_u32
 
 
 def _raw_for(idx):
@@ -156,3 +156,10 @@ def test_async_writer_keeps_order_and_reraises_worker_errors():
         for i in range(100):
             w.write(i)
         w.join()
+
+
+def test_gap_summary_reads_the_counter_then_the_time_column():
+    tr, _, _ = _run(np.r_[np.arange(0, 100), np.arange(130, 200)])
+    assert gap_summary(tr.to_dict()) == (1, 30)
+    assert gap_summary({"time_gaps": 2, "time_gap_estimated_missing_samples": 17}) == (2, 17)
+    assert gap_summary({"bytes_skipped": 0, "bad_frames": 0}) == (None, None)     # --format thesis: unknown

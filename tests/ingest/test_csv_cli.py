@@ -190,3 +190,17 @@ def test_start_time_forms():
     assert parse_time("1.5s") == 1_500_000_000
     with pytest.raises(InputError, match="--start-time: cannot read 'yesterday'"):
         parse_time("yesterday")
+
+
+def test_cli_summary_counts_a_csv_time_gap(tmp_path):
+    """A CSV has no sample counter: the printed gaps are the time column's, as link_stats holds them."""
+    rows = ["Time (s),Gyroscope X (deg/s),Gyroscope Y (deg/s),Gyroscope Z (deg/s)"]
+    times = [i * 0.01 for i in range(500)]
+    times[200:220] = []                            # a 0.2 s hole
+    rows += [f"{t:.2f},{k},0,0" for k, t in enumerate(times)]
+    csv = _write(tmp_path / "g.csv", "\n".join(rows) + "\n")
+    code, err = run_cli(csv, "-o", tmp_path / "o.mcap")
+    assert code == 0, err
+    ls = StageFile(tmp_path / "o.mcap").metadata["link_stats"]
+    assert ls["time_gaps"] == 1 and ls["time_gap_estimated_missing_samples"] >= 19
+    assert f"1 gaps ({ls['time_gap_estimated_missing_samples']} samples missing)" in err
