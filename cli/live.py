@@ -1,14 +1,24 @@
 """`headmon live`: a streaming device -> live head view (terminal, Foxglove) and live.mcap."""
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
 import click
 
-from headmon.cli.common import FloatRange, echo, is_interactive, output_option, positive, stop_on_signals
+from headmon.cli.common import echo, is_interactive, output_option, positive, stop_on_signals
+from headmon.cli.params import _option
 from headmon.errors import InputError
-from headmon.fuse.core import METHODS, FuseParams
+from headmon.fuse.core import FuseParams
+
+_FUSE_FIELDS = {f.name: f for f in dataclasses.fields(FuseParams)}
+
+
+def _fuse_option(name, onto=None):
+    """`headmon fuse`'s option for the FuseParams field ``name``, as cli/params.py generates it
+    there (choices, range, default, help): live's filter options cannot drift from fuse's."""
+    return _option((name,), _FUSE_FIELDS[name], onto)
 
 
 @click.command()
@@ -40,19 +50,16 @@ from headmon.fuse.core import METHODS, FuseParams
               help="Stop after this many seconds. Default: until Ctrl-C or SIGTERM.")
 @click.option("--reconnect-timeout", "reconnect_timeout_s", type=positive(), default=None,
               help="End the session after this many seconds without a device. Default: keep retrying.")
-@click.option("--method", type=click.Choice(METHODS), default=FuseParams().method, show_default=True,
-              help="Host orientation filter (as `headmon fuse --method`).")
-@click.option("--no-mag", is_flag=True, help="6-axis fusion on the host (heading drifts). Default: 9-axis.")
-@click.option("--declination-deg", type=FloatRange(-180, 180), default=None,
-              help="Magnetic declination, degrees east (heading to true north). Default: 0, or the "
-                   "simulator's field with --sim.")
+@_fuse_option("method")
+@_fuse_option("use_mag")
+@_fuse_option("declination_deg", onto=f"{FuseParams().declination_deg:g}, or the simulator's field with --sim")
 @click.option("--cal", "cal_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Calibration file (headmon calibrate fit) applied before fusing and showing; /imu is "
                    "recorded uncalibrated as ingest writes it. Default: nominal sensitivities.")
 @click.option("--flush-s", type=positive(), default=1.0, show_default=True,
               help="Seconds of data written to the MCAP per batch (memory stays bounded).")
 def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, foxglove_host, no_foxglove, json_lines,
-         no_view, status_hz, duration_s, reconnect_timeout_s, method, no_mag, declination_deg, cal_path, flush_s):
+         no_view, status_hz, duration_s, reconnect_timeout_s, method, mag, declination_deg, cal_path, flush_s):
     """DEVICE (--port or --sim) -> live view (terminal, Foxglove) + LIVE.mcap
 
     Puts the device in streaming mode (GET_INFO, TIME_SYNC, START_TRANSMIT), runs the
@@ -69,7 +76,6 @@ def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, f
     """
     if bool(port) == bool(sim):
         raise InputError("give either --port DEV (a device) or --sim SCENARIO (a simulated one)")
-    from headmon.fuse import FuseParams
     from headmon.live.session import LiveParams, run_live
     from headmon.live.view import JsonLinesView, TerminalView
 
@@ -86,8 +92,10 @@ def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, f
         simdev = SimDevice(sim, seed=sim_seed)  # started once every option is checked
         if declination_deg is None:
             declination_deg = simdev.declination_deg
+    if declination_deg is None:
+        declination_deg = FuseParams().declination_deg
     params = LiveParams(baud=baud, device_orientation=device_orientation,
-                        fuse=FuseParams(method=method, use_mag=not no_mag, declination_deg=declination_deg or 0.0),
+                        fuse=FuseParams(method=method, use_mag=mag, declination_deg=declination_deg),
                         flush_s=flush_s, status_s=1.0 / status_hz, duration_s=duration_s,
                         reconnect_timeout_s=reconnect_timeout_s, calibration=cal)
     if simdev is not None:

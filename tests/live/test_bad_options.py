@@ -9,7 +9,7 @@ from headmon.live.session import LiveParams, LiveResult
 BAD = [(["--duration", "0"], "--duration"), (["--duration", "-5"], "--duration"), (["--baud", "0"], "--baud"),
        (["--status-hz", "0"], "--status-hz"), (["--flush-s", "0"], "--flush-s"), (["--flush-s", "-1"], "--flush-s"),
        (["--reconnect-timeout", "0"], "--reconnect-timeout"), (["--foxglove-port", "70000"], "--foxglove-port"),
-       (["--declination-deg", "200"], "--declination-deg")]
+       (["--declination-deg", "200"], "--declination-deg"), (["--method", "madgwick"], "--method")]
 
 
 @pytest.mark.parametrize("args,option", BAD, ids=[" ".join(a) for a, _ in BAD])
@@ -70,3 +70,35 @@ def test_a_device_that_sends_no_orientation_frames_is_reported(tmp_path, run_mai
     err = run_main("live", *source, "--no-foxglove", "--duration", "0.1", "--device-orientation",
                    "-o", tmp_path / "l.mcap", check=True).err
     assert ("no orientation frames" in err) is warned, err
+
+
+@pytest.mark.parametrize("args,want", [
+    ([], {}),
+    (["--method", "kalman", "--no-mag", "--declination-deg", "3.5"],
+     {"method": "kalman", "use_mag": False, "declination_deg": 3.5})], ids=["defaults", "given"])
+def test_filter_options_are_fuses(tmp_path, run_main, monkeypatch, args, want):
+    """--method, --mag/--no-mag, --declination-deg are `headmon fuse`'s FuseParams options: no
+    option given is FuseParams() (declination 0 for a port: the simulator's own field is --sim's)."""
+    import headmon.live.session as session
+    from headmon.fuse import FuseParams
+    seen = {}
+
+    def run(port, output, params, sinks, should_stop=None, **kw):
+        seen["fuse"] = params.fuse
+        return _fake_run("host-fusion")(port, output, params, sinks)
+    monkeypatch.setattr(session, "run_live", run)
+    run_main("live", "--port", "ttyFAKE", "--no-foxglove", "--duration", "0.1", *args, "-o", tmp_path / "l.mcap",
+             check=True)
+    assert seen["fuse"] == FuseParams(**want)
+
+
+def test_filter_options_are_declared_as_fuse_declares_them():
+    from headmon.cli.fuse import fuse
+    from headmon.cli.live import live
+    fuse_opts, live_opts = ({p.name: p for p in cmd.params} for cmd in (fuse, live))
+    for name in ("method", "mag", "declination_deg"):
+        f, lv = fuse_opts[name], live_opts[name]
+        assert (lv.opts, lv.secondary_opts, str(lv.type)) == (f.opts, f.secondary_opts, str(f.type)), name
+        assert getattr(lv.type, "choices", None) == getattr(f.type, "choices", None)
+        assert lv.help.startswith(f.help), name
+    assert live_opts["method"].default == fuse_opts["method"].default and live_opts["mag"].default is True
