@@ -4,6 +4,7 @@ Every test uses free ports (port 0) and its own pty, so ``pytest -n 2`` runs do 
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -56,6 +57,19 @@ class Counter:
         self.last_index = int(u.sample_index[-1])
 
 
+@contextlib.contextmanager
+def foxglove_client(sim, topics):
+    """(a Foxglove server on a free port, a client subscribed to ``topics``); the client, the
+    server and the simulated device ``sim`` are closed after, however the block ends."""
+    fox = FoxglovePublisher("127.0.0.1", 0)
+    try:
+        with FoxgloveClient(fox.url, topics) as client:
+            yield fox, client
+    finally:
+        fox.close()
+        sim.close()
+
+
 def start_session(port, out, params, sinks):
     stop = threading.Event()
     box = {}
@@ -93,20 +107,15 @@ def test_pose_over_websocket_matches_truth_and_is_fast(tmp_path, capsys):
     """Client-side pose vs the emulator's truth during a 45-degree head turn; arrival -> receipt latency."""
     sim = SimDevice("dizzyfix", seed=1, start_s=8.0)      # 3 s sitting still, then the turn toward the ear
     sim.start(RecordingEmulator)
-    fox = FoxglovePublisher("127.0.0.1", 0)
     out = tmp_path / "live.mcap"
     params = LiveParams(fuse=FuseParams(declination_deg=sim.declination_deg), flush_s=0.5)
-    try:
-        with FoxgloveClient(fox.url, ["/tf", "/live/pose", "/head"]) as client:
-            stop, th, box = start_session(sim.port, out, params, [fox])
-            # 3 s still + 1.5 s turn + hold: about 7 s of stream
-            poses = client.wait_for("/live/pose", 70, timeout=20)
-            res = finish_session(stop, th, box)
-            tfs = client.messages("/tf")
-            scenes = client.messages("/head")
-    finally:
-        fox.close()
-        sim.close()
+    with foxglove_client(sim, ["/tf", "/live/pose", "/head"]) as (fox, client):
+        stop, th, box = start_session(sim.port, out, params, [fox])
+        # 3 s still + 1.5 s turn + hold: about 7 s of stream
+        poses = client.wait_for("/live/pose", 70, timeout=20)
+        res = finish_session(stop, th, box)
+        tfs = client.messages("/tf")
+        scenes = client.messages("/head")
     assert len(poses) >= 60, len(poses)
     idx = np.array([p["data"]["sample_index"] for p in poses])
     q = np.array([[p["data"]["quat"][k] for k in "wxyz"] for p in poses])
@@ -114,7 +123,6 @@ def test_pose_over_websocket_matches_truth_and_is_fast(tmp_path, capsys):
     err = np.rad2deg(Q.angle_between(q, truth))
     settled = idx >= idx[0] + 100                        # after the filter's first second
     yaw_true = np.rad2deg(Q.to_rpy(truth)[:, 2])
-    yaw_est = np.rad2deg(np.array([p["data"]["rpy_deg"]["yaw"] for p in poses]))
     yaw_est = np.array([p["data"]["rpy_deg"]["yaw"] for p in poses])
     assert np.ptp(yaw_true) > 40, "the received stretch must contain the head turn"
     assert np.max(err[settled]) < 4.0, f"max error {np.max(err[settled]):.2f} deg"
@@ -165,21 +173,16 @@ def test_device_orientation_is_recorded_as_ingest_writes_it_and_shown(tmp_path):
     view (/tf) gets the same estimates, normalised, at the same times."""
     sim = SimDevice("static", seed=2)
     sim.start()
-    fox = FoxglovePublisher("127.0.0.1", 0)
     counter = Counter()
     out = tmp_path / "dev.mcap"
-    try:
-        with FoxgloveClient(fox.url, ["/tf", "/live/pose"]) as client:
-            stop, th, box = start_session(sim.port, out, LiveParams(device_orientation=True, flush_s=0.3),
-                                          [counter, fox])
-            client.wait_for("/live/pose", 20, timeout=20)
-            wait_until(lambda: counter.samples >= 200, 15, "200 device orientations")
-            res = finish_session(stop, th, box)
-            tfs = client.messages("/tf")
-            poses = client.messages("/live/pose")
-    finally:
-        fox.close()
-        sim.close()
+    with foxglove_client(sim, ["/tf", "/live/pose"]) as (fox, client):
+        stop, th, box = start_session(sim.port, out, LiveParams(device_orientation=True, flush_s=0.3),
+                                      [counter, fox])
+        client.wait_for("/live/pose", 20, timeout=20)
+        wait_until(lambda: counter.samples >= 200, 15, "200 device orientations")
+        res = finish_session(stop, th, box)
+        tfs = client.messages("/tf")
+        poses = client.messages("/live/pose")
     f = StageFile(out)
     assert set(f.topics) == {"/device_orientation", "/events"}, f.topics
     assert f.topics["/device_orientation"][0] == "headmon_msgs/msg/DeviceOrientation"
