@@ -19,7 +19,7 @@ from headmon.ingest.core import IngestParams
               help="CSV: one MCAP per value of COLUMN; -o must contain {value} (e.g. -o ear_{value}.mcap).")
 @click.option("--port", default=None, metavar="DEV",
               help="Record a live device on this serial port (e.g. /dev/ttyUSB0) instead of reading files.")
-@click.option("--baud", type=int, default=115200, show_default=True, help="Live port: baud rate, bit/s.")
+@click.option("--baud", type=click.IntRange(min=1), default=115200, show_default=True, help="Live port: baud rate, bit/s.")
 @click.option("--duration", "duration_s", type=positive(), default=None,
               help="Live port: stop after this many seconds. Default: until Ctrl-C or SIGTERM.")
 @param_options(IngestParams)

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from headmon.errors import InputError
+from headmon.errors import ConfigError, InputError
 from headmon.ingest.accounting import sample_times_ns
 from headmon.ingest.serialcap import LinkReader
 from headmon.protocol import PacketType, encode_packet
@@ -54,6 +54,14 @@ def open_port(port: str, baud: int, open_timeout_s: float = 2.0):
                 raise InputError(f"{port}: cannot open the serial port ({e}); check that the device is "
                                  f"plugged in and the path (e.g. /dev/ttyUSB0) is right") from None
             time.sleep(0.1)
+
+
+def check_baud(baud) -> None:
+    """ConfigError naming --baud unless ``baud`` is a positive whole number (pyserial's own
+    refusal would surface only after the port-open retries, as "cannot open the port")."""
+    if isinstance(baud, bool) or not isinstance(baud, int) or baud < 1:
+        raise ConfigError(f"--baud must be a positive whole number of bit/s (got {baud!r}); the device's "
+                          "default is 115200")
 
 
 class Connection:
@@ -140,6 +148,7 @@ class DeviceSession:
                  open_timeout_s=2.0, info_timeout_s=1.0, retry_s=1.0, drain_timeout_s=2.0, commands=(),
                  reconnect=False, reconnect_min_s=0.1, reconnect_max_s=5.0, reconnect_timeout_s=None,
                  reader_factory=LinkReader):
+        check_baud(baud)
         self.port, self.baud = port, baud
         self.should_stop = should_stop
         self.duration_s = duration_s

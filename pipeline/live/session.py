@@ -64,7 +64,7 @@ from headmon import quat as Q
 from headmon.device import counts_to_si
 from headmon.fuse import Fuser, FuseParams
 from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
-from headmon.ingest.device_session import DeviceSession
+from headmon.ingest.device_session import DeviceSession, check_baud
 from headmon.ingest.core import (AsyncWriter, DeviceOrientationStream, DeviceStream, IngestParams, _device_meta,
                                  _link_events, _serial_stats, mount_rotation)
 from headmon.ingest.serialcap import LinkReader
@@ -117,9 +117,7 @@ class LiveParams:
     def __post_init__(self):
         # messages name the `headmon live` options (the field where there is none)
         from headmon.errors import ConfigError, check_number
-        if isinstance(self.baud, bool) or not isinstance(self.baud, int) or self.baud < 1:
-            raise ConfigError(f"--baud must be a positive whole number of bit/s (got {self.baud!r}); the device's "
-                              "default is 115200")
+        check_baud(self.baud)
         check_number("--flush-s", self.flush_s, above=0, unit="s")
         check_number("status_s (1 / --status-hz)", self.status_s, above=0, unit="s")
         if self.duration_s is not None:

@@ -96,6 +96,19 @@ def test_missing_port_is_a_clear_error(tmp_path):
     assert list(tmp_path.iterdir()) == []        # no output, no temporary file
 
 
+def test_bad_baud_is_refused_before_the_port_is_opened(tmp_path):
+    """--baud 0 was taken by ingest --port (live refused it) and ended, after the open retries,
+    as "cannot open the serial port ... check that the device is plugged in"."""
+    from headmon.errors import ConfigError
+    p = subprocess.run([sys.executable, "-m", "headmon.cli.main", "ingest", "--port", str(tmp_path / "nope"),
+                        "--baud", "0", "-o", str(tmp_path / "o.mcap")], capture_output=True, text=True, timeout=30)
+    assert p.returncode == 2 and "--baud" in p.stderr.strip().splitlines()[-1], p.stderr
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ConfigError, match="--baud"):
+        capture(str(tmp_path / "nope"), tmp_path / "o.mcap", baud=0)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_device_still_booting_gets_the_commands_again(tmp_path):
     out = tmp_path / "boot.mcap"
     with DeviceEmulator(speed=4, boot_delay_s=1.3) as dev:
