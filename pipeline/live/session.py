@@ -66,7 +66,7 @@ from headmon.fuse import Fuser, FuseParams
 from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
 from headmon.ingest.device_session import DeviceSession, check_baud
 from headmon.ingest.core import (AsyncWriter, DeviceOrientationStream, DeviceStream, IngestParams, _device_meta,
-                                 _link_events, _serial_stats, mount_rotation)
+                                 _link_events, _serial_stats, device_identity, mount_rotation)
 from headmon.ingest.serialcap import LinkReader
 from headmon.protocol import PacketType
 from headmon.jsonvalues import jsonable
@@ -494,8 +494,10 @@ class LiveSession:
         ls["capture"] = {"port": self.port, "baud": self.p.baud, "end_reason": res.reason,
                          "duration_s": round(res.duration_s, 3), "start_retries": res.start_retries}
         res.link_stats = ls
-        res.device = _device_meta(st.descriptor, self.desc_src, st.start_time_ns, self.anchor_src or "none (no samples)",
-                                  end_time_ns=st.last_t, time_anchors=len(self.streams))
+        # --device-id and --mount recorded as `ingest --port` records them (the mount rotated /imu)
+        res.device = device_identity(_device_meta(st.descriptor, self.desc_src, st.start_time_ns,
+                                                  self.anchor_src or "none (no samples)", end_time_ns=st.last_t,
+                                                  time_anchors=len(self.streams)), self.p.ingest, self.mount)
         w.add_metadata("device", res.device)
         w.add_metadata("link_stats", ls)
         w.add_metadata("source", {"format": "live", "port": self.port, "baud": self.p.baud, "files": [],

@@ -312,6 +312,30 @@ def test_stop_while_unplugged_keeps_everything_received(tmp_path):
     assert [e["kind"] for e in f.events()].count("disconnected") == 1
 
 
+def test_mount_and_device_id_are_recorded_as_ingest_records_them(tmp_path):
+    """LiveParams.ingest's mount rotates /imu (the DeviceStream of ingest) and is recorded in the
+    device metadata, as `ingest --port --mount` records it; the device id given too."""
+    from headmon.ingest.core import IngestParams
+    a = DeviceEmulator(speed=4).start()
+    counter = Counter()
+    out = tmp_path / "frd.mcap"
+    params = LiveParams(ingest=IngestParams(mount="frd", device_id="HEAD-1"), flush_s=0.3)
+    stop, th, box = start_session(a.port, out, params, [counter])
+    try:
+        wait_until(lambda: counter.samples >= 100, 20, "100 samples")
+        finish_session(stop, th, box)
+    finally:
+        stop.set()
+        a.close()
+    f = StageFile(out)
+    dev = f.metadata["device"]
+    assert dev["mount"]["spec"] == "frd" and dev["device_id"] == "HEAD-1"
+    assert dev["device_id_from_source"] == a.descriptor.device_id
+    imu, raw = f.read("/imu"), f.read("/imu_raw")
+    sens = np.asarray(a.descriptor.sensitivities)
+    np.testing.assert_allclose(imu["accel"], raw["accel"] * sens[0:3] * [1, -1, -1], atol=2.0**-8)   # FRD -> FLU
+
+
 def test_link_quality_on_a_bad_link(tmp_path):
     """Corrupted, dropped and garbage-padded packets: counted in the status and the MCAP, never invented."""
     a = DeviceEmulator(speed=2.0, drop_prob=0.05, corrupt_prob=0.05, garbage_prob=0.05, seed=3).start()
