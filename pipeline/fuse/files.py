@@ -114,15 +114,28 @@ def load_noise(path) -> dict:
     return read_json(path, "noise file", hint="; write it with `headmon calibrate noise`")
 
 
-def _no_magnetometer(f, meta) -> bool:
-    """True when the input has no magnetometer: ingest says so (``device.has_mag``) or the
-    first samples' field is all NaN (how a CSV without one is written)."""
+#: samples whose magnetometer field :func:`no_magnetometer` looks at
+FIRST_SAMPLES = 1000
+
+
+def no_magnetometer(f, meta=None) -> bool:
+    """True when the input (a :class:`~headmon.mcapio.StageFile` with ``/imu``) has no
+    magnetometer: ingest says so (``device.has_mag`` false, a CSV without mag columns), or
+    ``/imu`` has no mag field, or the first 1000 samples' field is all NaN (how a file
+    without one is written). The one rule of ``fuse`` and ``laps``; it reads one small batch,
+    not the file, so it costs the same for a day-long recording."""
+    import numpy as np
+
+    meta = f.metadata if meta is None else meta
     dev = meta.get("device") if isinstance(meta.get("device"), dict) else {}
     if dev.get("has_mag") is False:
         return True
-    import numpy as np
-    first = next(iter(f.iter_batches("/imu", batch_size=1000)), None)
-    return first is not None and "mag" in first and bool(np.all(np.isnan(first["mag"])))
+    first = next(iter(f.iter_batches("/imu", batch_size=FIRST_SAMPLES)), None)
+    if first is None:
+        return False
+    # a batch is "about" its size (a whole sample block): cut it, so the rule does not depend
+    # on how the file was chunked
+    return first.get("mag") is None or not bool(np.isfinite(first["mag"][:FIRST_SAMPLES]).any())
 
 
 def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=None, batch_size=1_000_000,
@@ -164,7 +177,7 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
             warnings.warn(f"--noise sets only the kalman method's process noise; --method {params.method} does not "
                           "use it (ignored): add --method kalman to use it", HeadmonWarning, stacklevel=2)
     _warn_refuse(src, dst, topics, meta)
-    no_mag_input = params.use_mag and _no_magnetometer(f, meta)
+    no_mag_input = params.use_mag and no_magnetometer(f, meta)
     if no_mag_input:   # a recording without a magnetometer (a CSV with accel and gyro only): 6-axis
         params = dataclasses.replace(params, use_mag=False)
     _warn_partial_calibration(src, meta, params)

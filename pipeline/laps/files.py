@@ -55,10 +55,13 @@ def fuse_params_from_metadata(meta: dict):
         return None
 
 
-def read_input(src, start_ns=None, end_ns=None, f=None) -> dict:
+def read_input(src, start_ns=None, end_ns=None, f=None, no_mag=None) -> dict:
     """Arrays of a fused (or ingest/calibrate) MCAP: t_ns, sample_index, accel, gyro, mag and,
     when present, orientation and gyro_bias aligned to the /imu samples; plus metadata.
-    ``start_ns``/``end_ns`` limit the time range (inclusive)."""
+    ``start_ns``/``end_ns`` limit the time range (inclusive). ``mag`` is None when the file has
+    no magnetometer by ``fuse``'s rule (:func:`headmon.fuse.files.no_magnetometer`; ``no_mag``:
+    its answer, when the caller has it already), whatever the range holds."""
+    from headmon.fuse.files import no_magnetometer
     from headmon.mcapio import StageFile
 
     f = f or StageFile(src)
@@ -74,7 +77,7 @@ def read_input(src, start_ns=None, end_ns=None, f=None) -> dict:
     out = {"t_ns": imu["log_time"], "sample_index": imu["sample_index"], "accel": imu["accel"],
            "gyro": imu["gyro"], "mag": imu.get("mag"), "orientation": None, "gyro_bias": None,
            "metadata": f.metadata, "topics": topics}
-    if out["mag"] is not None and not np.isfinite(out["mag"]).any():
+    if out["mag"] is not None and (no_magnetometer(f, out["metadata"]) if no_mag is None else no_mag):
         out["mag"] = None
     if "/orientation" in topics and topics["/orientation"][1] and n:
         o = f.read("/orientation", start_ns=start_ns, end_ns=end_ns)
@@ -220,13 +223,16 @@ def _laps_windowed(src, f, dst, speed_out, compare_out, compare, track, params, 
     window at a time and writes its samples before reading the next."""
     from headmon.laps.windowed import WindowedLaps
 
+    from headmon.fuse.files import no_magnetometer
+
     t_first, t_last = f.time_range
-    d0 = read_input(src, f=f, start_ns=t_first, end_ns=t_first)
+    no_mag = no_magnetometer(f)   # decided once for the file, not per window
+    d0 = read_input(src, f=f, start_ns=t_first, end_ns=t_first, no_mag=no_mag)
     params = _with_fuse_params(params, d0["metadata"])
     stitch = WindowedLaps(track, params, window_s, overlap_s)
     with _speed_writer(speed_out, command, src) as w:
         for c0, c1, lo, hi in stitch.windows(t_first, t_last):
-            part = stitch.add(read_input(src, f=f, start_ns=lo, end_ns=hi), c0, c1)
+            part = stitch.add(read_input(src, f=f, start_ns=lo, end_ns=hi, no_mag=no_mag), c0, c1)
             if w is not None and part is not None:
                 _write_samples(w, part, part.sample_index)
         rows = stitch.table()
@@ -243,11 +249,11 @@ def _laps_windowed(src, f, dst, speed_out, compare_out, compare, track, params, 
     if speed_out is not None:
         summary["speed_out"] = str(speed_out)
     if compare_out is not None and rows["half_lap"]:
-        _compare_windowed(src, f, compare_out, compare, rows, track, params, overlap_s, summary)
+        _compare_windowed(src, f, compare_out, compare, rows, track, params, overlap_s, summary, no_mag)
     return summary
 
 
-def _compare_windowed(src, f, compare_out, compare, rows, track, params, overlap_s, summary):
+def _compare_windowed(src, f, compare_out, compare, rows, track, params, overlap_s, summary, no_mag):
     """The comparison of a windowed run: each chosen half lap analysed again with context."""
     from headmon.laps.core import pick_compare
 
@@ -258,7 +264,7 @@ def _compare_windowed(src, f, compare_out, compare, rows, track, params, overlap
     O = int(overlap_s * 1e9)
     for h in sel:
         j = h - 1
-        d = read_input(src, f=f, start_ns=rows["t_start_ns"][j] - O, end_ns=rows["t_end_ns"][j] + O)
+        d = read_input(src, f=f, start_ns=rows["t_start_ns"][j] - O, end_ns=rows["t_end_ns"][j] + O, no_mag=no_mag)
         r = analyse(d["t_ns"], d["gyro"], d["accel"], d["mag"], orientation=d["orientation"],
                     gyro_bias=d["gyro_bias"], sample_index=d["sample_index"], track=track, params=params)
         ts = np.array(r.table["t_start_ns"], dtype=np.int64)

@@ -253,3 +253,32 @@ def test_options_are_generated_from_the_parameter_dataclass():
                          (["--centripetal", "left"], "--centripetal")):
         r = CliRunner().invoke(cli, ["laps", "x.mcap", "-o", "y.parquet", *argv])
         assert r.exit_code == 2 and option in r.output
+
+
+@pytest.mark.parametrize("case", ["device_says_none", "first_samples_nan"])
+def test_laps_and_fuse_agree_on_no_magnetometer(tmp_path, case):
+    """One rule (headmon.fuse.files.no_magnetometer) for both stages: ingest's device.has_mag
+    false, or a field that starts all NaN, is 'no magnetometer' in fuse's summary and in the
+    arrays laps analyses, though the rest of the file holds finite values."""
+    from headmon.fuse.files import fuse_file
+    from headmon.fuse.synth import synthetic_imu
+    from headmon.laps.files import read_input
+    from headmon.mcapio import StageWriter
+
+    s = synthetic_imu(30, 100, seed=5)
+    mag = np.array(s.mag, float)
+    device = {"device_id": "HM-TEST", "rate_hz": 100.0}
+    if case == "device_says_none":
+        device["has_mag"] = False
+    else:
+        mag[:1500] = np.nan
+    src = tmp_path / "imu.mcap"
+    with StageWriter(src, command="test") as w:
+        w.write("/imu", "Imu", s.t_ns, sample_index=s.sample_index, accel=s.accel, gyro=s.gyro, mag=mag)
+        w.add_metadata("device", device)
+    assert np.isfinite(StageFile(src).read("/imu")["mag"]).any()
+    summary = fuse_file(src, tmp_path / "fused.mcap")
+    assert summary["no_magnetometer_in_input"] is True and summary["mag"] is False
+    for path in (src, tmp_path / "fused.mcap"):
+        assert read_input(path)["mag"] is None, path
+        assert read_input(path, start_ns=int(s.t_ns[-500]), end_ns=int(s.t_ns[-1]))["mag"] is None, path
