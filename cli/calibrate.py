@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from headmon.calibrate.files import CheckParams, FitParams, NoiseParams
+from headmon.calibrate.files import METHODS, CheckParams, FitParams, NoiseParams
 from headmon.cli.common import InPlaceOption, batch_progress, echo, output_option
 from headmon.cli.params import param_options
 
@@ -35,7 +35,7 @@ def calibrate():
 @calibrate.command(short_help="SESSION.mcap... -> CAL.json: fit a calibration for one device.")
 @click.argument("sessions", nargs=-1, required=True, type=_PATH)
 @click.option("--method", required=True,
-              type=click.Choice(["six-pose", "ferraris", "multi-pose", "turntable", "mag", "mag-gyro"]),
+              type=click.Choice(METHODS),   # the library's list: a method added there is an option here
               help="six-pose: accel, thesis eq. 5 (six still poses, each axis up and down). ferraris: accel + gyro "
                    "(six poses and one full turn about each axis). multi-pose: accel + gyro without equipment (>= 9 "
                    "arbitrary still poses joined by movements; 12 or more recommended: with fewer the fit is "
