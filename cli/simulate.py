@@ -7,14 +7,12 @@ import click
 
 from headmon.cli.common import FloatRange, echo, positive, seed_option
 
+from headmon.simulate import CALIBRATION_PARTS, SCENARIOS
 from headmon.simulate.limits import HEAD_LEAN_MAX, MIN_BOUT_S, MIN_POSES, RATE_MAX_HZ, RATE_MIN_HZ
-
-SCENARIO_NAMES = ["skate", "activities", "calibration", "static", "dizzyfix"]
-CAL_PARTS = ["six-pose", "turntable", "mag", "multi-pose"]
 
 
 @click.command()
-@click.argument("scenario", type=click.Choice(SCENARIO_NAMES))
+@click.argument("scenario", type=click.Choice(list(SCENARIOS)))
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Output folder (created; files in it are replaced).")
 @seed_option
@@ -33,7 +31,7 @@ CAL_PARTS = ["six-pose", "turntable", "mag", "multi-pose"]
               help="activities: comma-separated subset of walk,run,sprint,bike,drive,jump. [default: all]")
 @click.option("--bout-s", type=FloatRange(min=MIN_BOUT_S), default=None,
               help=f"activities: every bout this long, s (>= {MIN_BOUT_S:g}). [default: per activity, 14-90 s]")
-@click.option("--part", type=click.Choice(CAL_PARTS + ["combined"]), default=None,
+@click.option("--part", type=click.Choice([*CALIBRATION_PARTS, "combined"]), default=None,
               help="calibration: write only this part (DIR/<part>/); 'combined' = all parts in one session "
                    "(DIR/combined/). [default: every part, one folder each]")
 @click.option("--poses", type=click.IntRange(min=MIN_POSES), default=None,
@@ -89,7 +87,7 @@ def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, rink_fiel
         if duration is not None:
             raise ConfigError("calibration sessions have a fixed length; --duration does not apply "
                               "(choose one with --part)")
-        jobs = [(p, out_dir / p) for p in ([part] if part else CAL_PARTS)]
+        jobs = [(p, out_dir / p) for p in ([part] if part else CALIBRATION_PARTS)]
     else:
         jobs = [(None, out_dir)]
     # every session is made (and so every option checked) before anything is written: a bad

@@ -43,10 +43,10 @@ import numpy as np
 
 from headmon import quat as Q
 from headmon.errors import ConfigError
+from headmon.simulate import CALIBRATION_PARTS as CAL_PARTS   # the one list, also the command's --part
 from headmon.simulate.base import DEG, PoseScenario, PoseSequence, pose_up, small_rotation
 from headmon.simulate.kinematics import Categorical
 
-CAL_PARTS = ("six-pose", "turntable", "mag", "multi-pose")
 AXES = {"x": np.array([1.0, 0, 0]), "y": np.array([0, 1.0, 0]), "z": np.array([0, 0, 1.0])}
 TABLE_Z = 0.75  # m, table height
 
