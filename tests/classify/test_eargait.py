@@ -140,12 +140,15 @@ def test_real_walking_is_walking_for_a_model_trained_on_simulated_data(ear, sim_
     assert figures[4.0][0][0] >= 0.95 and figures[4.0][2][0] >= 0.95
 
 
-def test_real_walking_is_walking_for_the_built_in_default_model(ear):
+def test_real_walking_is_walking_for_the_built_in_default_model(ear, capsys):
     """headmon-default (trained on simulated subjects only, see headmon.classify.default_model)
-    on every walking bout of the six recordings, 2 s windows, no smoothing (0.986 when made)."""
+    on every walking bout of the six recordings, 2 s windows, no smoothing (0.982, 278 windows;
+    printed: the README's figure)."""
     from headmon.classify.model import DEFAULT_MODEL, load_model
 
     share, n = _walk_share(ear, load_model(DEFAULT_MODEL), FeatureParams())
+    with capsys.disabled():
+        print(f"\neargait walking-bout windows (2 s, {n}), {DEFAULT_MODEL}: walk {share:.3f}")
     assert n > 250 and share >= 0.95
 
 
