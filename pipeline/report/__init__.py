@@ -72,15 +72,12 @@ def session_summary(s: Session) -> dict:
     """Key figures of one session for the comparison table (label -> text)."""
     from headmon.report import activities, recording, util
     out = {}
-    f = next((s.stage(k) for k in ("raw", "imu", "fused") if s.stage(k) is not None), None)
+    _kind, f, _topic, st = recording.source_stats(s)   # read once: the appendix uses it too
     if f is not None and f.time_range:
         out["duration"] = util.duration((f.time_range[1] - f.time_range[0]) / 1e9)
-        topic = "/imu_raw" if "/imu_raw" in f.topics else ("/imu" if "/imu" in f.topics else None)
-        if topic:
-            st = recording.sample_stats(f, topic)
-            if st:
-                out["samples"] = f"{st['n']:,}"
-                out["samples lost in sample-counter gaps"] = f"{st['lost']:,} in {st['n_gaps']} gaps"
+        if st:
+            out["samples"] = f"{st['n']:,}"
+            out["samples lost in sample-counter gaps"] = f"{st['lost']:,} in {st['n_gaps']} gaps"
     tb = s.table("laps")
     if tb is not None and tb.num_rows:
         v = np.asarray(tb.column("speed_mps").to_numpy(zero_copy_only=False), float)

@@ -208,16 +208,28 @@ def gap_note(st, csv):
     return f"No gaps in the sample counter: every sample index from the first to the last is present; {times}."
 
 
+def source_stats(session):
+    """``(kind, StageFile, topic, sample_stats)`` of the session's earliest IMU file (raw, imu
+    or fused; ``/imu_raw`` else ``/imu``), all None without one. Cached on the session:
+    :func:`sample_stats` reads the whole topic, and the appendix and the ``--compare`` table
+    both need it."""
+    key = ("sample_stats",)
+    if key not in session._cache:
+        kind = next((k for k in ("raw", "imu", "fused") if session.stage(k) is not None), None)
+        f = session.stage(kind) if kind else None
+        topic = None if f is None else ("/imu_raw" if "/imu_raw" in f.topics else ("/imu" if "/imu" in f.topics
+                                                                                  else None))
+        session._cache[key] = (kind, f, topic, sample_stats(f, topic) if topic else None)
+    return session._cache[key]
+
+
 def section(session) -> Section | None:
     blocks = []
     t0 = session.t0_ns()
-    src_kind = next((k for k in ("raw", "imu", "fused") if session.stage(k) is not None), None)
-    f = session.stage(src_kind) if src_kind else None
+    src_kind, f, topic, st = source_stats(session)
     if f is not None:
         md = f.metadata
         raw_md = session.stage("raw").metadata if session.stage("raw") is not None else md
-        topic = "/imu_raw" if "/imu_raw" in f.topics else ("/imu" if "/imu" in f.topics else None)
-        st = sample_stats(f, topic) if topic else None
         rows = [["source file", f"{session.paths[src_kind]} ({src_kind})"]]
         dev = raw_md.get("device") or {}
         for key in ("device_id", "firmware_version", "session_id"):

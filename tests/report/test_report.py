@@ -152,6 +152,18 @@ def test_compare(skate_dir, skate_dir_b, tmp_path):
     assert len(res["figures"]) == len(f)
 
 
+def test_compare_reads_each_recording_once(skate_dir, skate_dir_b, tmp_path, monkeypatch):
+    """The comparison table and the appendix both show the counter statistics: one pass over
+    each session's IMU topic (a day is 8.64 M samples), not one per section."""
+    from headmon.report import recording
+
+    calls = []
+    real = recording.sample_stats
+    monkeypatch.setattr(recording, "sample_stats", lambda f, topic, *a, **k: calls.append(f.path) or real(f, topic, *a, **k))
+    report_file([[skate_dir], [skate_dir_b]], tmp_path / "cmp.html", compare=True)
+    assert len(calls) == 2 and len(set(calls)) == 2, calls
+
+
 def test_input_errors(skate_dir, tmp_path):
     junk = tmp_path / "junk.json"
     junk.write_text(json.dumps({"hello": 1}))
