@@ -728,11 +728,15 @@ COMPARE_UNITS = {
 }
 
 
-def pick_compare(result: LapsResult, which=None):
+def pick_compare(table, which=None):
     """The two half laps to compare: ``which`` (two 1-based numbers) or the fastest and the
     slowest — of the flying half laps (a standing-start half lap is left out of the default
-    choice when there are at least two others, since it is slow for another reason)."""
-    hl = np.asarray(result.table["half_lap"])
+    choice when there are at least two others, since it is slow for another reason).
+
+    ``table``: the half-lap columns it reads (``half_lap``, ``speed_mps``, ``start_source``),
+    as a dict (a windowed run's rows, the report's table) or a :class:`LapsResult`."""
+    table = table.table if isinstance(table, LapsResult) else table
+    hl = np.asarray(table["half_lap"])
     if len(hl) == 0:
         raise DegenerateInput("no half laps to compare: the session has no skating")
     if which:
@@ -741,8 +745,8 @@ def pick_compare(result: LapsResult, which=None):
             if x not in hl:
                 raise InputError(f"--compare: there is no half lap {x} (the session has half laps 1-{hl.max()})")
         return a, c
-    v = np.asarray(result.table["speed_mps"], dtype=float)
-    flying = np.asarray(result.table["start_source"]) != "start"
+    v = np.asarray(table["speed_mps"], dtype=float)
+    flying = np.asarray(table["start_source"]) != "start"
     if flying.sum() >= 2:
         hl, v = hl[flying], v[flying]
     return int(hl[np.argmax(v)]), int(hl[np.argmin(v)])
@@ -751,7 +755,7 @@ def pick_compare(result: LapsResult, which=None):
 def compare_traces(result: LapsResult, gyro, which=None, points=500):
     """Head-motion traces of two half laps aligned on distance (thesis §5.3.4, Figure 5.13):
     a dict of equal-length columns (:data:`COMPARE_UNITS`), ``points`` rows per half lap."""
-    sel = pick_compare(result, which)
+    sel = pick_compare(result.table, which)
     t = (result.t_ns - result.t_ns[0]) / 1e9
     cols = {k: [] for k in COMPARE_UNITS}
     rpy = np.degrees(result.rpy)

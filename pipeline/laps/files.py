@@ -257,9 +257,7 @@ def _compare_windowed(src, f, compare_out, compare, rows, track, params, overlap
     """The comparison of a windowed run: each chosen half lap analysed again with context."""
     from headmon.laps.core import pick_compare
 
-    class _T:  # what pick_compare reads of a LapsResult
-        table = rows
-    sel = pick_compare(_T, compare)
+    sel = pick_compare(rows, compare)
     parts = []
     O = int(overlap_s * 1e9)
     for h in sel:

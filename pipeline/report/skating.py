@@ -159,10 +159,8 @@ def compared_pair(cols, which=None):
         return None, None
     iv = np.flatnonzero(ok)
 
-    class _Result:   # what pick_compare reads of a LapsResult
-        table = {"half_lap": hl[iv], "speed_mps": np.asarray(cols["speed_mps"], float)[iv],
-                 "start_source": np.where(standing_start(cols)[iv], "start", "")}
-    fast, slow = pick_compare(_Result)
+    fast, slow = pick_compare({"half_lap": hl[iv], "speed_mps": np.asarray(cols["speed_mps"], float)[iv],
+                               "start_source": np.where(standing_start(cols)[iv], "start", "")})
     return int(np.flatnonzero(hl == fast)[0]), int(np.flatnonzero(hl == slow)[0])
 
 

@@ -165,10 +165,7 @@ def _laps_with_standing_start(src, dst):
 def test_fast_slow_is_the_pair_laps_chooses(skate_dir, tmp_path):
     from headmon.laps.core import pick_compare
     tb = _laps_with_standing_start(skate_dir / "laps.parquet", tmp_path / "laps.parquet")
-
-    class R:
-        table = tb
-    fast, slow = pick_compare(R)
+    fast, slow = pick_compare(tb)
     assert slow != 1 and int(np.argmin(tb["speed_mps"])) == 0      # the standing start is slowest, not chosen
     html = build_html([tmp_path / "laps.parquet", skate_dir / "fused.mcap"])
     cap = html[html.index('id="fig-fast-slow"'):]
