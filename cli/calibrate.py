@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from headmon.calibrate.files import METHODS, CheckParams, FitParams, NoiseParams
+from headmon.calibrate.files import BATCH_SIZE, METHODS, CheckParams, FitParams, NoiseParams
 from headmon.cli.common import InPlaceOption, batch_progress, echo, output_option
 from headmon.cli.params import param_options
 
@@ -145,7 +145,7 @@ def _summary_lines(cal, only=None):
 @click.option("--force", is_flag=True,
               help="Apply even if the calibration's device id differs from the file's (prints a warning), or the "
                    "file is already calibrated.")
-@click.option("--batch-size", type=click.IntRange(1), default=1_000_000, show_default=True, help="Samples per batch.")
+@click.option("--batch-size", type=click.IntRange(1), default=BATCH_SIZE, show_default=True, help="Samples per batch.")
 def apply(input, cal_path, output, force, batch_size):
     """RAW.mcap -> IMU.mcap: apply a calibration to /imu.
 

@@ -8,6 +8,7 @@ import click
 from headmon.cli.common import batch_progress, echo, output_option
 from headmon.cli.params import param_options
 from headmon.fuse.core import FuseParams
+from headmon.fuse.files import BATCH_SIZE
 
 
 @click.command()
@@ -18,7 +19,7 @@ from headmon.fuse.core import FuseParams
               help="noise.json from `headmon calibrate noise`: sets the Kalman filter's process noise "
                    "(--method kalman only; other methods ignore it, with a warning). Default: built-in figures.")
 @param_options(FuseParams)
-@click.option("--batch-size", type=click.IntRange(min=1), default=1_000_000, show_default=True,
+@click.option("--batch-size", type=click.IntRange(min=1), default=BATCH_SIZE, show_default=True,
               help="Samples per processing batch (memory vs. speed).")
 def fuse(input, output, noise_path, params, batch_size):
     """IMU.mcap -> FUSED.mcap: head orientation (sensor-to-ENU), gyro bias, flags,

@@ -422,7 +422,11 @@ def _mag_gyro(recs, cal_src, prior, params, full_scale, where):
 
 # ----------------------------------------------------------------------------- apply
 
-def apply_file(src, cal: Calibration, dst, *, force=False, command=None, batch_size=1_000_000, on_batch=None):
+#: samples per read batch of apply_file (``calibrate apply --batch-size``'s default)
+BATCH_SIZE = 1_000_000
+
+
+def apply_file(src, cal: Calibration, dst, *, force=False, command=None, batch_size=BATCH_SIZE, on_batch=None):
     """Calibrate ``/imu`` of ``src`` into ``dst``; returns a summary dict.
 
     The calibration's device id must equal the file's ``device`` metadata ``device_id``

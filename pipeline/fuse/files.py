@@ -138,7 +138,11 @@ def no_magnetometer(f, meta=None) -> bool:
     return first.get("mag") is None or not bool(np.isfinite(first["mag"][:FIRST_SAMPLES]).any())
 
 
-def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=None, batch_size=1_000_000,
+#: samples per read batch of fuse_file (``--batch-size``'s default)
+BATCH_SIZE = 1_000_000
+
+
+def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=None, batch_size=BATCH_SIZE,
               on_batch=None) -> dict:
     """Fuse ``src`` (MCAP with /imu) into ``dst``; returns a summary dict.
 
