@@ -2,20 +2,15 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import click
 
 from headmon.calibrate.files import BATCH_SIZE, METHODS, CheckParams, FitParams, NoiseParams
-from headmon.cli.common import InPlaceOption, batch_progress, echo, output_option
+from headmon.cli.common import command_line, InPlaceOption, batch_progress, echo, output_option
 from headmon.cli.params import param_options
 
 _PATH = click.Path(dir_okay=False, path_type=Path)
-
-
-def _command():
-    return "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon calibrate"
 
 
 @click.group()
@@ -161,7 +156,7 @@ def apply(input, cal_path, output, force, batch_size):
 
     cal = load_calibration(cal_path)
     with batch_progress("calibrating") as on_batch:
-        s = apply_file(input, cal, output, force=force, command=_command(), batch_size=batch_size, on_batch=on_batch)
+        s = apply_file(input, cal, output, force=force, command=command_line("calibrate"), batch_size=batch_size, on_batch=on_batch)
     echo(f"{output}: {s['samples']} samples calibrated with {cal_path} ({s['method']}, device {s['device_id']})")
 
 

@@ -288,3 +288,9 @@ def echo(msg, ctx=None):
 def fail(msg):
     """Raise a one-line user error."""
     raise HeadmonError(msg)
+
+
+def command_line(name: str) -> str:
+    """The command line for an output's provenance: as typed when run as ``headmon``, else (a
+    test's CliRunner, ``python -m``) ``headmon NAME``, so the bytes do not depend on the runner."""
+    return "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else f"headmon {name}"

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import batch_progress, echo, output_option
+from headmon.cli.common import command_line, batch_progress, echo, output_option
 from headmon.cli.params import param_options
 from headmon.fuse.core import FuseParams
 from headmon.fuse.files import BATCH_SIZE
@@ -34,12 +34,11 @@ def fuse(input, output, noise_path, params, batch_size):
       headmon fuse imu.mcap -o fused6.mcap --no-mag --offline
       headmon fuse imu.mcap -o thesis.mcap --method kalman --noise noise.json
     """
-    import sys
 
     from headmon.fuse.files import fuse_file, load_noise
 
     noise = load_noise(noise_path) if noise_path else None
-    command = "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon fuse"
+    command = command_line("fuse")
     with batch_progress("fusing") as on_batch:
         s = fuse_file(input, output, params, noise=noise, command=command, batch_size=batch_size, on_batch=on_batch)
     fc = s["flag_counts"]

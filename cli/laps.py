@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import FloatRange, OutputOption, echo, output_option, positive, table_output
+from headmon.cli.common import command_line, FloatRange, OutputOption, echo, output_option, positive, table_output
 from headmon.cli.params import param_options
 from headmon.laps.core import LapsParams
 
@@ -64,7 +64,6 @@ def laps(input, output, track_spec, radius_m, start_offset_m, speed_out, no_spee
       headmon laps fused.mcap -o laps.parquet --track 111.12 --start-offset 14.4 --speed-out speed.mcap
     """
     import os
-    import sys
 
     from headmon.laps.files import laps_file
     from headmon.laps.track import make_track
@@ -75,7 +74,7 @@ def laps(input, output, track_spec, radius_m, start_offset_m, speed_out, no_spee
         if speed_out.exists() and os.path.samefile(speed_out, input):
             raise click.UsageError(f"{input}: the default --speed-out ({speed_out.name}) is the input; name the "
                                    "speed MCAP with --speed-out or pass --no-speed-out (nothing was changed)")
-    command = "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon laps"
+    command = command_line("laps")
     with table_output(output) as table_path:   # laps.csv: the same table as CSV, units in the header
         s = laps_file(input, table_path, speed_out=None if no_speed_out else speed_out, compare_out=compare_out,
                       compare=_compare(compare_spec), track=track, params=params, command=command)

@@ -1,24 +1,21 @@
 """`headmon live`: a streaming device -> live head view (terminal, Foxglove) and live.mcap."""
 from __future__ import annotations
 
-import dataclasses
 import sys
 from pathlib import Path
 
 import click
 
 from headmon.cli.common import echo, is_interactive, output_option, positive, stop_on_signals
-from headmon.cli.params import _option
+from headmon.cli.params import param_option
 from headmon.errors import InputError
 from headmon.fuse.core import FuseParams
 
-_FUSE_FIELDS = {f.name: f for f in dataclasses.fields(FuseParams)}
-
 
 def _fuse_option(name, onto=None):
-    """`headmon fuse`'s option for the FuseParams field ``name``, as cli/params.py generates it
-    there (choices, range, default, help): live's filter options cannot drift from fuse's."""
-    return _option((name,), _FUSE_FIELDS[name], onto)
+    """`headmon fuse`'s option for the FuseParams field ``name`` (choices, range, default, help):
+    live's filter options cannot drift from fuse's."""
+    return param_option(FuseParams, name, onto)
 
 
 @click.command()

@@ -106,6 +106,16 @@ def _option(path, f, onto=None):
                         help=help_text, **extra)
 
 
+def param_option(cls, name: str, onto=None):
+    """The click option :func:`param_options` makes for the top-level field ``name`` of
+    ``cls``, for a command that takes a few of another stage's parameters (``live``: fuse's
+    --method, --mag, --declination-deg), so they cannot drift from that stage's options."""
+    f = next((f for f in user_fields(cls) if f.name == name), None)
+    if f is None:
+        raise KeyError(f"{cls.__name__} has no parameter field {name!r}")
+    return _option((name,), f, onto)
+
+
 def build(base, values: dict, prefix=()):
     """``base`` (a parameter dataclass instance) with the values ``{path of field names:
     value}`` put in, nested parameter dataclasses included; other fields keep ``base``'s."""

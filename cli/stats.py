@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import OutputOption, echo, output_option, table_output
+from headmon.cli.common import command_line, OutputOption, echo, output_option, table_output
 from headmon.cli.params import param_options
 from headmon.stats.core import StatsParams
 
@@ -41,11 +41,10 @@ def stats(input, output, activities, spectra_out, recording, session, params):
       headmon stats fused.mcap --activities activities.parquet -o stats.parquet --spectra spectra.parquet
     """
     import contextlib
-    import sys
 
     from headmon.stats.files import stats_file
 
-    command = "headmon " + " ".join(sys.argv[1:]) if sys.argv and sys.argv[0].endswith("headmon") else "headmon stats"
+    command = command_line("stats")
     with contextlib.ExitStack() as stack:   # stats.csv / spectra.csv: the same tables as CSV, units in the header
         table_path = stack.enter_context(table_output(output))
         spectra_path = stack.enter_context(table_output(spectra_out)) if spectra_out is not None else None
