@@ -10,7 +10,7 @@ from headmon.cli.common import is_interactive, output_option
 from headmon.errors import HeadmonError
 from headmon.mcapio import format_of
 from headmon.study.query import FORMATS
-from headmon.study.run import EXECUTORS, JOB_PER
+from headmon.study.run import EXECUTORS, JOB_PER, SLURM_JOBS
 from headmon.study.tables import OPTION_STEPS
 
 
@@ -46,7 +46,7 @@ def step_options(f):
 @click.option("--executor", type=click.Choice(EXECUTORS), default=EXECUTORS[0], show_default=True,
               help="Where steps run: this machine, or SLURM jobs (sbatch) through snakemake-executor-plugin-slurm.")
 @click.option("--jobs", type=click.IntRange(1), default=None,
-              help="SLURM: jobs queued at once. [default: 100]")
+              help=f"SLURM: jobs queued at once. [default: {SLURM_JOBS}]")
 @click.option("--job-per", type=click.Choice(JOB_PER), default=JOB_PER[0], show_default=True,
               help="SLURM: a job per step of each recording, or one job per recording running its steps in order "
                    "(fewer, longer jobs: for sites that limit job counts, and less scheduling delay).")

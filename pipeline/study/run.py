@@ -16,6 +16,7 @@ from headmon.study.sheet import read_sheet
 
 EXECUTORS = ("local", "slurm")
 JOB_PER = ("step", "recording")   # SLURM: a job per step, or one per recording running its steps in order
+SLURM_JOBS = 100   # SLURM: jobs queued at once, without --jobs
 
 
 def snakefile() -> Path:
@@ -40,6 +41,8 @@ def snakemake_command(sheet, out, cores=1, executor="local", profile=None, jobs=
     """The snakemake command line of a study run (``extra``: more snakemake options, verbatim)."""
     if executor not in EXECUTORS:
         raise ConfigError(f"--executor {executor!r}: use {' or '.join(EXECUTORS)} (or a --profile naming another)")
+    if job_per not in JOB_PER:
+        raise ConfigError(f"--job-per {job_per!r}: use {' or '.join(JOB_PER)}")
     # -P: not the caller's folder first on sys.path (a source checkout's stale headmon.egg-info
     # there would give the workflow another headmon version than the installed one)
     cmd = [sys.executable, "-P", "-m", "snakemake", "-s", str(snakefile()), "--directory", str(Path(out).resolve()),
@@ -51,7 +54,7 @@ def snakemake_command(sheet, out, cores=1, executor="local", profile=None, jobs=
             raise ConfigError("--executor slurm needs the SLURM executor plugin: pip install "
                               "snakemake-executor-plugin-slurm")
         # on a cluster --cores is per job; --jobs is how many are queued at once
-        cmd += ["--executor", "slurm", "--jobs", str(jobs or 100)]
+        cmd += ["--executor", "slurm", "--jobs", str(jobs or SLURM_JOBS)]
         if job_per == "recording":
             # one group for every rule: Snakemake submits each connected part of the graph (one
             # recording's chain) as one job, its steps run in order inside it
@@ -75,11 +78,10 @@ def run_study(sheet, out, cores=1, executor="local", profile=None, jobs=None, mo
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"{out}: exists and is not a folder; give -o a folder for the study's outputs")
-    out.mkdir(parents=True, exist_ok=True)
-    if job_per not in JOB_PER:
-        raise ConfigError(f"--job-per {job_per!r}: use {' or '.join(JOB_PER)}")
+    # the command first: its options are checked before OUT/ is made
     cmd = snakemake_command(sheet, out, cores, executor, profile, jobs, model, step_args, quiet, dry_run, extra,
                             job_per)
+    out.mkdir(parents=True, exist_ok=True)
     rc = subprocess.run(cmd).returncode
     if dry_run:
         return rc, []

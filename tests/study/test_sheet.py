@@ -54,6 +54,16 @@ def test_cli_refuses_before_anything_runs(tmp_path, run_main):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("options", [{"executor": "pbs"}, {"job_per": "subject"}, {"step_args": {"ingest": "-x"}}])
+def test_bad_run_options_are_refused_before_out_is_made(tmp_path, options):
+    from headmon.errors import ConfigError
+    from headmon.study.run import run_study
+    p = write(tmp_path, "subject,session,source\nP1,a,rec1\n")
+    with pytest.raises(ConfigError):
+        run_study(p, tmp_path / "out", **options)
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_relative_model_is_checked_before_anything_runs(tmp_path, run_main, monkeypatch):
     """--model names a file relative to where the command runs (the workflow runs inside OUT/)."""
     p = write(tmp_path, "subject,session,source\nP1,a,rec1\n")
