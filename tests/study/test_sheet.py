@@ -107,3 +107,17 @@ def test_the_snakefile_rules_are_the_steps(tmp_path):
                        capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert sorted(r.stdout.split()) == sorted([*STEPS, "all"])
+
+
+def test_the_folder_makefile_keeps_the_options_of_every_step():
+    """recordings-deps.sh keeps OUT/.args/STEP for each step of headmon.study.tables.STEPS and
+    recordings.mk hands it each step's options (ARGS_STEP): the step list is written there again
+    (make and bash cannot import it), so a step added to the study must be added there too."""
+    import re
+
+    from headmon.study.run import snakefile
+    from headmon.study.tables import STEPS
+    here = snakefile().parent.parent
+    loop = re.search(r"^for step in ([a-z ]+); do$", (here / "recordings-deps.sh").read_text(), re.M)
+    assert loop and loop[1].split() == list(STEPS)
+    assert sorted(re.findall(r"\bARGS_([a-z]+)=", (here / "recordings.mk").read_text())) == sorted(STEPS)
