@@ -36,6 +36,13 @@ def headmon():
     return run_headmon
 
 
+@pytest.fixture(scope="session")
+def headmon_exe():
+    """``headmon`` (run_headmon: the installed console script, a child process) for fixtures
+    wider than one test, e.g. a study run shared by a module's tests."""
+    return run_headmon
+
+
 class CliRun(NamedTuple):
     """One run of ``headmon``: exit code, stdout, stderr (unpacks as that tuple)."""
 

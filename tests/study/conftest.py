@@ -4,30 +4,20 @@ from __future__ import annotations
 
 import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-HEADMON = Path(sys.executable).with_name("headmon")
-
-
-def headmon(*args, **kw):
-    r = subprocess.run([str(HEADMON), *map(str, args)], capture_output=True, text=True, **kw)
-    return r
-
 
 @pytest.fixture(scope="session")
-def sources(tmp_path_factory):
+def sources(tmp_path_factory, run_main_ok):
     """Simulated sources, made once per test session (copied into each test's folder). The seeds
     are ones whose 30 s SD logs ingest accepts: ingest's unit check refuses seeds 1, 4, 5 and 6."""
     root = tmp_path_factory.mktemp("study-sources")
     for args in (("activities", "-o", root / "a1", "--seed", 3, "--duration", 30, "--subjects", 1),
                  ("activities", "-o", root / "a2", "--seed", 7, "--duration", 30, "--subjects", 1, "--csv"),
                  ("skate", "-o", root / "sk", "--seed", 3, "--laps", 1)):
-        r = headmon("-q", "simulate", *args)
-        assert r.returncode == 0, r.stderr
+        run_main_ok("-q", "simulate", *args)
     (root / "bad").mkdir()
     (root / "bad" / "log0000.hmlog").write_bytes(os.urandom(3000))
     return root
@@ -48,12 +38,6 @@ def study(tmp_path, sources):
     sheet = tmp_path / "study.csv"
     sheet.write_text(SHEET)
     return sheet
-
-
-@pytest.fixture(scope="session")
-def hm():
-    """Run the installed headmon (a child process, as cron would: no terminal)."""
-    return headmon
 
 
 @pytest.fixture(scope="session")

@@ -14,7 +14,7 @@ pytestmark = pytest.mark.slow
 MK = Path(__file__).resolve().parents[2] / "pipeline" / "recordings.mk"
 
 
-def test_folder_makefile_gives_the_study_files(tmp_path, sources, hm, files_of):
+def test_folder_makefile_gives_the_study_files(tmp_path, sources, headmon, files_of):
     if shutil.which("make") is None:
         pytest.skip("GNU make not installed")
     rec = tmp_path / "rec" / "P01"
@@ -22,7 +22,7 @@ def test_folder_makefile_gives_the_study_files(tmp_path, sources, hm, files_of):
     sheet = tmp_path / "study.csv"
     sheet.write_text("subject,session,source\nP01,s1,rec/P01/s1/sd\n")
     out = tmp_path / "out"
-    r = hm("study", "run", sheet, "-o", out)
+    r = headmon("study", "run", sheet, "-o", out)
     assert r.returncode == 0, r.stderr
     out.rename(tmp_path / "out.study")   # the files record their own paths: the make run writes the same ones
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}")

@@ -18,7 +18,7 @@ GAPS = re.compile(r"(\d+) gaps \((\d+) samples missing\)")
 
 
 @pytest.fixture(scope="module")
-def gap_study(tmp_path_factory, sources, real_data, hm):
+def gap_study(tmp_path_factory, sources, real_data, headmon_exe, run_main_ok):
     """A study of recordings with gaps, run once: the x-io CSV (gaps in its time column), an SD
     log with three blocks cut out of it, a capture with lost packets; and a skater (no gaps)."""
     root = tmp_path_factory.mktemp("gap-study")
@@ -28,9 +28,8 @@ def gap_study(tmp_path_factory, sources, real_data, hm):
     log = (sources / "a1" / "sd" / "log0000.hmlog").read_bytes()
     (src / "cut").mkdir()
     (src / "cut" / "log0000.hmlog").write_bytes(log[:HEADER_SIZE + 10 * BLOCK_SIZE] + log[HEADER_SIZE + 13 * BLOCK_SIZE:])
-    r = hm("-q", "simulate", "activities", "-o", src / "lossy", "--seed", 3, "--duration", 30, "--subjects", 1,
-           "--packet-loss", 0.02)
-    assert r.returncode == 0, r.stderr
+    run_main_ok("-q", "simulate", "activities", "-o", src / "lossy", "--seed", 3, "--duration", 30, "--subjects", 1,
+                "--packet-loss", 0.02)
     shutil.copytree(sources / "sk" / "sd", src / "sk")
     sheet = root / "study.csv"
     sheet.write_text("subject,session,source,kind,device_id,ingest_args\n"
@@ -39,29 +38,29 @@ def gap_study(tmp_path_factory, sources, real_data, hm):
                      "C01,s1,src/lossy/serial.cap,activities,,--start-time 2026-01-01T00:00:00\n"
                      "K01,s1,src/sk,skating,,\n")
     out = root / "out"
-    r = hm("study", "run", sheet, "-o", out, "--cores", "2")
+    r = headmon_exe("study", "run", sheet, "-o", out, "--cores", "2")
     assert r.returncode == 0, r.stderr
     return root, sheet, out
 
 
-def _ingest_says(hm, tmp_path, *args) -> tuple[int, int]:
+def _ingest_says(headmon, tmp_path, *args) -> tuple[int, int]:
     """(gaps, samples missing) from `headmon ingest`'s own summary line."""
-    r = hm("ingest", *args, "-o", tmp_path / "raw.mcap")
+    r = headmon("ingest", *args, "-o", tmp_path / "raw.mcap")
     assert r.returncode == 0, r.stderr
     m = GAPS.search(r.stdout + r.stderr)
     assert m, r.stdout + r.stderr
     return int(m[1]), int(m[2])
 
 
-def test_recordings_table_has_the_gaps_ingest_reports(gap_study, hm, tmp_path):
+def test_recordings_table_has_the_gaps_ingest_reports(gap_study, headmon, tmp_path):
     root, _, out = gap_study
     rows = {rec: (g, m, s, rate) for rec, g, m, s, rate in duckdb.sql(
         f"SELECT recording, gap_count, missing_samples, missing_s, rate_hz FROM read_parquet("
         f"'{out}/tables/recordings/**/*.parquet', hive_partitioning=true)").fetchall()}
-    said = {"X01/s1": _ingest_says(hm, tmp_path, root / "src/xio.csv", "--device-id", "XIO-1"),
-            "P01/s1": _ingest_says(hm, tmp_path, root / "src/cut"),
-            "C01/s1": _ingest_says(hm, tmp_path, root / "src/lossy/serial.cap", "--start-time", "2026-01-01T00:00:00"),
-            "K01/s1": _ingest_says(hm, tmp_path, root / "src/sk")}
+    said = {"X01/s1": _ingest_says(headmon, tmp_path, root / "src/xio.csv", "--device-id", "XIO-1"),
+            "P01/s1": _ingest_says(headmon, tmp_path, root / "src/cut"),
+            "C01/s1": _ingest_says(headmon, tmp_path, root / "src/lossy/serial.cap", "--start-time", "2026-01-01T00:00:00"),
+            "K01/s1": _ingest_says(headmon, tmp_path, root / "src/sk")}
     # every damaged recording has gaps (the CSV's from its time column, where a sample counter
     # would see none), and the table has what ingest said
     assert all(said[k][0] > 0 for k in ("X01/s1", "P01/s1", "C01/s1")) and said["K01/s1"] == (0, 0)
@@ -78,12 +77,12 @@ def _mtimes(out):
             if p.is_file() and p.relative_to(out).parts[0] != ".snakemake"}
 
 
-def test_rerun_redoes_nothing_unchanged_and_every_step_for_a_new_headmon_version(gap_study, hm, tmp_path):
+def test_rerun_redoes_nothing_unchanged_and_every_step_for_a_new_headmon_version(gap_study, headmon, tmp_path):
     from headmon.study.sheet import read_sheet
     from headmon.study.tables import step_outputs
     _, sheet, out = gap_study
     before = _mtimes(out)
-    r = hm("study", "run", sheet, "-o", out, "--cores", "2")
+    r = headmon("study", "run", sheet, "-o", out, "--cores", "2")
     assert r.returncode == 0, r.stderr
     assert _mtimes(out) == before   # no step ran (their logs would be new), no table rewritten
 
@@ -95,7 +94,7 @@ def test_rerun_redoes_nothing_unchanged_and_every_step_for_a_new_headmon_version
     dist.mkdir(parents=True)
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: headmon\nVersion: 99.0\n")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(dist.parent), os.environ.get("PYTHONPATH")])))
-    r = hm("study", "run", sheet, "-o", out, "--cores", "2", env=env, cwd=Path(__file__).resolve().parents[2])
+    r = headmon("study", "run", sheet, "-o", out, "--cores", "2", env=env, cwd=Path(__file__).resolve().parents[2])
     assert r.returncode == 0, r.stderr
     after = _mtimes(out)
     for rec in read_sheet(sheet):

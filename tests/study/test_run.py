@@ -13,9 +13,9 @@ pytestmark = pytest.mark.slow
 GOOD = {("P01", "s1"), ("P01", "s2"), ("K01", "s1")}
 
 
-def test_study_local_run_rerun_query_report(study, tmp_path, hm, files_of):
+def test_study_local_run_rerun_query_report(study, tmp_path, headmon, files_of):
     out = tmp_path / "out"
-    r = hm("study", "run", study, "-o", out, "--cores", "2")
+    r = headmon("study", "run", study, "-o", out, "--cores", "2")
     # the damaged recording fails, is named (step and error) and the exit code says so ...
     assert r.returncode == 1, r.stderr
     assert r.stdout == ""
@@ -53,22 +53,22 @@ def test_study_local_run_rerun_query_report(study, tmp_path, hm, files_of):
 
     # a rerun with nothing changed rewrites nothing
     before = files_of(out)
-    r2 = hm("study", "run", study, "-o", out, "--cores", "2")
+    r2 = headmon("study", "run", study, "-o", out, "--cores", "2")
     assert r2.returncode == 1
     assert files_of(out) == before
 
     # query: the views, as a table and as CSV
-    q = hm("study", "query", out, "SELECT recording, status FROM recordings ORDER BY 1", "-f", "csv")
+    q = headmon("study", "query", out, "SELECT recording, status FROM recordings ORDER BY 1", "-f", "csv")
     assert q.returncode == 0, q.stderr
     assert q.stdout.splitlines() == ["recording,status", "K01/s1,ok", "P01/s1,ok", "P01/s2,ok", "P09/s1,failed"]
-    q = hm("study", "query", out, "SELECT condition, sum(duration_s) AS s FROM activities GROUP BY 1 ORDER BY 1")
+    q = headmon("study", "query", out, "SELECT condition, sum(duration_s) AS s FROM activities GROUP BY 1 ORDER BY 1")
     assert q.returncode == 0 and q.stdout.splitlines()[0].split() == ["condition", "s"]
-    bad = hm("study", "query", out, "SELECT nope FROM activities")
+    bad = headmon("study", "query", out, "SELECT nope FROM activities")
     assert bad.returncode == 1 and bad.stderr.startswith("Error: SQL:") and len(bad.stderr.splitlines()) == 1
 
     # the study report: summary first, the failure listed, the same bytes twice
     for name in ("a.html", "b.html"):
-        r = hm("study", "report", out, "-o", tmp_path / name)
+        r = headmon("study", "report", out, "-o", tmp_path / name)
         assert r.returncode == 0, r.stderr
     html = (tmp_path / "a.html").read_text()
     assert (tmp_path / "a.html").read_bytes() == (tmp_path / "b.html").read_bytes()
@@ -80,7 +80,7 @@ def test_study_local_run_rerun_query_report(study, tmp_path, hm, files_of):
 
     # a changed option reruns the steps it reaches, and only those
     fused = (out / "recordings/P01/s1/fused.mcap").stat().st_mtime_ns
-    r3 = hm("study", "run", study, "-o", out, "--cores", "2", "--fuse-args", "--method complementary")
+    r3 = headmon("study", "run", study, "-o", out, "--cores", "2", "--fuse-args", "--method complementary")
     assert r3.returncode == 1
     after = files_of(out)
     changed = {k for k in before if after[k][0] != before[k][0]}

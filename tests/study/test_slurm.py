@@ -35,15 +35,15 @@ def cluster_or_skip():
         skip(f"sacct does not answer ({r.stderr.strip()[:200]}): accounting (slurmdbd) is not up")
 
 
-def test_study_through_slurm_equals_local(study, tmp_path, hm, files_of):
+def test_study_through_slurm_equals_local(study, tmp_path, headmon, files_of):
     cluster_or_skip()
     out = tmp_path / "out"
-    local = hm("study", "run", study, "-o", out, "--cores", "2")
+    local = headmon("study", "run", study, "-o", out, "--cores", "2")
     assert local.returncode == 1, local.stderr        # the damaged recording
     out.rename(tmp_path / "out.local")                 # same path for both runs: the files record their paths
     # the plugin's first status check after 1 s instead of 40 (it then backs off by 10 s per idle check);
     # one job per recording keeps the chain's scheduling rounds to one
-    r = hm("study", "run", study, "-o", out, "--executor", "slurm", "--job-per", "recording", "--",
+    r = headmon("study", "run", study, "-o", out, "--executor", "slurm", "--job-per", "recording", "--",
            "--slurm-init-seconds-before-status-checks", "1", "--slurm-keep-successful-logs", timeout=900)
     assert r.returncode == 1, r.stderr
     assert "failed: P09/s1 at ingest" in r.stderr
