@@ -108,6 +108,24 @@ def _rows(con, sql, params=()):
     return [dict(zip(cols, r)) for r in rel.fetchall()]
 
 
+def _windows(con, columns) -> dict:
+    """{(recording, label): the windows' ``columns`` as a float array (a row per window, in
+    window order; NaN for no value)}: fetched as arrays, not as a Python row per window (a
+    study of day-long recordings has millions of windows)."""
+    cols = ", ".join(f'CAST("{c}" AS DOUBLE) AS "{c}"' for c in columns)
+    got = con.execute(f'SELECT recording, label, dense_rank() OVER (ORDER BY recording, label) AS "group", {cols} '
+                      'FROM activities ORDER BY recording, label, "window"').fetchnumpy()
+    group = np.asarray(got["group"])
+    if not len(group):
+        return {}
+    rec, lab = np.asarray(got["recording"]), np.ma.asarray(got["label"], dtype=object)
+    lab = np.where(np.ma.getmaskarray(lab), None, np.ma.getdata(lab))   # a NULL label is None, as a row's would be
+    values = np.column_stack([np.ma.asarray(got[c], dtype=float).filled(np.nan) for c in columns])
+    starts = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
+    ends = np.r_[starts[1:], len(group)]
+    return {(rec[a], lab[a]): values[a:b] for a, b in zip(starts, ends)}
+
+
 def gather(out, statistic="sd") -> dict:
     """Everything the report shows, as plain rows (so the HTML is a pure function of it)."""
     from headmon.errors import ConfigError
@@ -125,11 +143,7 @@ def gather(out, statistic="sd") -> dict:
     time = _rows(con, "SELECT recording, label, sum(duration_s) AS seconds FROM activities "
                       "GROUP BY ALL ORDER BY ALL") if "label" in act_cols else []
     measures = [m for m in MEASURES if m[0] in act_cols]
-    windows = {}
-    if measures:
-        cols = ", ".join(m[0] for m in measures)
-        for r in _rows(con, f"SELECT recording, label, {cols} FROM activities ORDER BY recording, \"window\""):
-            windows.setdefault((r["recording"], r["label"]), []).append([r[m[0]] for m in measures])
+    windows = _windows(con, [m[0] for m in measures]) if measures else {}
     stats = _rows(con, f'SELECT recording, scope, signal, unit, "{statistic}" AS value FROM stats '
                        "ORDER BY ALL") if have_stats else []
     laps_cols = [d[0] for d in con.execute("SELECT * FROM laps LIMIT 0").description]
@@ -188,11 +202,11 @@ def build_document(data: dict, seed=0, title="headmon study report"):
         (a_name, a_ids), (b_name, b_ids) = ph[0], ph[-1]
         labels = sorted({lab for (rid, lab) in data["windows"] if rid in a_ids + b_ids and lab is not None})
         for lab in labels:
-            wa = [w for rid in a_ids for w in data["windows"].get((rid, lab), [])]
-            wb = [w for rid in b_ids for w in data["windows"].get((rid, lab), [])]
+            wa = [data["windows"][(rid, lab)] for rid in a_ids if (rid, lab) in data["windows"]]
+            wb = [data["windows"][(rid, lab)] for rid in b_ids if (rid, lab) in data["windows"]]
             if not wa or not wb:
                 continue
-            A, B = np.array(wa, float), np.array(wb, float)
+            A, B = np.concatenate(wa), np.concatenate(wb)
             for j, (_col, name, unit, scale) in enumerate(data["measures"]):
                 a, b = A[:, j] * scale, B[:, j] * scale
                 a, b = a[np.isfinite(a)], b[np.isfinite(b)]
