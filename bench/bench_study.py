@@ -157,14 +157,15 @@ def main():
         q = work / "query"
         shutil.rmtree(q, ignore_errors=True)
         n = synthesise_tables(q, args.query_recordings)
-        from headmon.study.query import connect
+        from headmon.study.query import query
         sql = ("SELECT subject, condition, label, sum(duration_s) / 3600 AS hours FROM activities "
                "GROUP BY ALL ORDER BY ALL")
+        # the function `headmon study query` calls: the views, the query and the aligned table it prints
         t0 = time.perf_counter()
-        res = connect(q).execute(sql).fetchall()
+        text = query(q, sql, "table")
         dt = time.perf_counter() - t0
         print(f"  time per activity per subject and condition     {dt:8.3f} s   ({n / 1e6:.1f} M windows, "
-              f"{len(res)} rows; goal <= 1 s)")
+              f"{text.splitlines()[-1].strip('()')}; goal <= 1 s)")
     finally:
         if args.keep is None:
             shutil.rmtree(work, ignore_errors=True)
