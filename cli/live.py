@@ -8,6 +8,7 @@ import click
 
 from headmon.cli.common import echo, is_interactive, output_option, positive, stop_on_signals
 from headmon.cli.params import param_option
+from headmon.ingest.accounting import gap_summary
 from headmon.errors import InputError
 from headmon.fuse.core import FuseParams
 
@@ -139,7 +140,8 @@ def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, f
              f"not applied (fused nominal SI values)")
     if res.samples == 0 and res.orientations == 0:
         echo(f"Warning: no samples received from {port} (is the device on, and the baud rate {baud} right?)")
+    gaps, missing = gap_summary(ls)
     echo(f"{output}: {res.samples:,} samples, {res.orientations:,} orientations in {res.duration_s:.1f} s; "
-         f"{ls.get('sequence_gaps', 0)} gaps ({ls.get('missing_samples', 0)} samples missing), "
+         f"{gaps or 0} gaps ({missing or 0} samples missing), "
          f"{ls.get('crc_errors', 0)} CRC errors, {res.disconnects} disconnect(s)"
          + (f"; latency median {lat['median']:.1f} ms, p95 {lat['p95']:.1f} ms" if lat.get("count") else ""))

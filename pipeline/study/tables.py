@@ -17,6 +17,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from headmon.ingest.accounting import gap_summary
 from headmon.mcapio import atomic_path
 from headmon.mcapio.tables import read_table
 from headmon.study.sheet import Recording
@@ -179,18 +180,6 @@ RECORDING_COLUMNS = {"date": pa.string(), "kind": pa.string(), "source": pa.stri
                      "headmon_version": pa.string()}
 
 
-def _gaps(link_stats: dict) -> tuple[int | None, int | None]:
-    """(gaps, missing samples) as ingest counted them: from the sample counter of an SD log
-    or capture (``sequence_gaps``, ``missing_samples``), else from a CSV's time column
-    (``time_gaps``, ``time_gap_estimated_missing_samples``) -- the same keys ``headmon ingest``
-    prints from. (None, None) for a file whose ingest recorded neither (unknown, not 0)."""
-    for gaps, missing in (("sequence_gaps", "missing_samples"),
-                          ("time_gaps", "time_gap_estimated_missing_samples")):
-        if gaps in link_stats:
-            return int(link_stats[gaps]), int(link_stats.get(missing) or 0)
-    return None, None
-
-
 def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="", error="") -> pa.Table:
     """One row: the device, length and gaps (what ingest recorded in raw.mcap's ``device`` and
     ``link_stats`` metadata and its summary; no topic is read, so a day-long file costs the
@@ -208,7 +197,7 @@ def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="",
         t0, t1 = f.time_range or (None, None)
         duration = (t1 - t0) / 1e9 if t0 is not None else None
         rate = dev.get("sample_rate_hz") or ((n - 1) / duration if n > 1 and duration else None)
-        gaps, missing = _gaps(ls)
+        gaps, missing = gap_summary(ls)
         row.update({"device_id": rec.device_id or str(dev.get("device_id", "") or ""),
                     "firmware": str(dev.get("firmware_version", "") or ""), "start_ns": t0,
                     "duration_s": duration, "n_samples": n, "rate_hz": float(rate) if rate else None,
