@@ -66,11 +66,13 @@ def query(out, sql: str, fmt: str = "table", output=None) -> str | None:
     return text
 
 
-def _cell(v) -> str:
+def _cell(v, exact=False) -> str:
+    """A value as text: floats to 6 significant digits for a person (the table), or exactly
+    (shortest round-trip form) for CSV, which scripts read back."""
     if v is None:
         return ""
     if isinstance(v, float):
-        return f"{v:.6g}"
+        return repr(v) if exact else f"{v:.6g}"
     return str(v)
 
 
@@ -81,7 +83,7 @@ def _csv(table) -> str:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(table.column_names)
     for row in table.to_pylist():
-        w.writerow([_cell(v) for v in row.values()])
+        w.writerow([_cell(v, exact=True) for v in row.values()])
     return buf.getvalue()
 
 

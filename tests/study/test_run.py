@@ -61,6 +61,9 @@ def test_study_local_run_rerun_query_report(study, tmp_path, headmon, files_of):
     q = headmon("study", "query", out, "SELECT recording, status FROM recordings ORDER BY 1", "-f", "csv")
     assert q.returncode == 0, q.stderr
     assert q.stdout.splitlines() == ["recording,status", "K01/s1,ok", "P01/s1,ok", "P01/s2,ok", "P09/s1,failed"]
+    # CSV floats exact (the table view rounds for a person)
+    q = headmon("study", "query", out, "SELECT 1.0 / 3 AS third, pi() AS p", "-f", "csv")
+    assert q.returncode == 0 and q.stdout.splitlines()[1] == f"{1 / 3!r},{__import__('math').pi!r}", q.stdout
     q = headmon("study", "query", out, "SELECT condition, sum(duration_s) AS s FROM activities GROUP BY 1 ORDER BY 1")
     assert q.returncode == 0 and q.stdout.splitlines()[0].split() == ["condition", "s"]
     bad = headmon("study", "query", out, "SELECT nope FROM activities")
