@@ -47,9 +47,10 @@ def fuse(input, output, noise_path, params, batch_size):
     echo(f"{output}: {s['samples']} samples fused ({s['method']}, {axes}"
          f"{', offline' if s['offline'] else ''}, {s['rate_hz']:.4g} Hz); {len(s['restarts'])} restart(s) at gaps; "
          f"rest {fc['rest']}, magnetic field not trusted {fc['mag_rejected']}, invalid {fc['invalid']} samples")
-    if s["mag"] and s["method"] == "vqf" and fc["mag_rejected"] > 0.5 * max(s["samples"], 1):
-        # VQF takes a field as its reference only after seconds of turning (>= 20 deg/s); on a
-        # still or a gently moving recording it keeps flagging it, and heading then leans on the gyro
-        echo(f"{output}: the magnetic field was not trusted for {100 * fc['mag_rejected'] / s['samples']:.0f} % of "
-             "the samples (disturbed, or not yet confirmed: VQF confirms a field while the head turns); heading "
-             "there follows the gyroscope and corrects slowly")
+    b = s.get("gyro_bias") or {}
+    if b.get("estimated"):
+        echo(f"{output}: gyroscope bias ({', '.join(f'{v:+.2f}' for v in b['first_bias_dps'])}) deg/s measured on "
+             f"{b['still_spans']} still span(s) ({b['still_s']:g} s) and subtracted; it moved by {b['drift_dps']:.2f} "
+             "deg/s between them")
+    from headmon.fuse.quality import quality_line
+    echo(f"{output}: {quality_line(s.get('quality'))}")

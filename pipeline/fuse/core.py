@@ -105,6 +105,11 @@ class FuseParams:
     # gaps and (re)initialisation
     max_gap_s: float = param(1.0, "Gaps in time or sample index longer than this restart the filter.", unit="s",
                              range={"above": 0}, option="--max-gap")
+    # gyroscope bias from the recording's still spans (headmon.fuse.bias), subtracted before the filter
+    gyro_bias: str = param("auto", "Gyroscope bias: auto = measured on the recording's still spans (0.5 s blocks "
+                           "whose gyro and accelerometer spread is at the sensor's noise, >= 3 s) and subtracted "
+                           "before the filter, which tracks what remains; off = the filter's own estimate only "
+                           "(VQF clips it at 2 deg/s).", choices=("auto", "off"))
     bridge_drops: bool = True  # online: hold the gyro rate over shorter drops (see Fuser._estimate)
     init_s: float = 2.0  # initial alignment window (still seconds) and FLAG_INIT duration
     offline_window_s: float = 3600.0  # offline: samples processed per window (bounds memory)
@@ -232,9 +237,12 @@ class Fuser:
     ``f.restarts`` lists (log_time, sample_index, reason) of the start and every restart.
     """
 
-    def __init__(self, params: FuseParams = FuseParams(), rate_hz: float | None = None):
+    def __init__(self, params: FuseParams = FuseParams(), rate_hz: float | None = None, bias_schedule=None):
         self.p = params
         self.rate_hz = rate_hz or params.rate_hz
+        # headmon.fuse.bias.BiasSchedule or None: the bias subtracted before the filter (the
+        # caller measures it on the whole recording; live has none and relies on the filter)
+        self.bias_schedule = bias_schedule
         self._est = None
         self._fir = None
         self._last_t = None
@@ -330,6 +338,8 @@ class Fuser:
         valid = np.all(np.isfinite(gyr), axis=1) & np.all(np.isfinite(acc), axis=1)
         if mg is not None:
             mg = np.where(np.all(np.isfinite(mg), axis=1, keepdims=True), mg, 0.0)  # 0 = skip (VQF)
+        # the filter sees the rate less the measured bias; /imu_filtered keeps the gyro as it came
+        gyr_est = gyr if self.bias_schedule is None else gyr - self.bias_schedule.bias_at(t)
         brk, reasons = self._breaks(t, idx, valid)
         self._last_t = int(t[-1])
         if idx is not None:
@@ -346,10 +356,10 @@ class Fuser:
             fir_parts.append(self._fir_step(t[sl], None if idx is None else idx[sl], gyr[sl], acc[sl],
                                             None if mg is None else mg[sl], restart))
             if self.p.offline:
-                ori_parts.append(self._offline_step(t[sl], idx, sl, gyr[sl], acc[sl],
+                ori_parts.append(self._offline_step(t[sl], idx, sl, gyr_est[sl], acc[sl],
                                                     None if mg is None else mg[sl], valid[sl], restart))
             else:
-                ori_parts.append(self._online_step(t[sl], None if idx is None else idx[sl], gyr[sl], acc[sl],
+                ori_parts.append(self._online_step(t[sl], None if idx is None else idx[sl], gyr_est[sl], acc[sl],
                                                    None if mg is None else mg[sl], valid[sl], restart))
         return {"orientation": _merge(ori_parts), "imu_filtered": _merge(fir_parts)}
 
@@ -522,6 +532,8 @@ class Fuser:
         if self.p.declination_deg and self.p.use_mag:
             q = Q.mul(Q.from_axis_angle(np.array([0.0, 0.0, 1.0]), -np.deg2rad(self.p.declination_deg)), q)
         q = Q.canonical(q)
+        if self.bias_schedule is not None:  # the whole bias: measured before the filter + the filter's own
+            bias = bias + self.bias_schedule.bias_at(t)
         return {"log_time": t, "sample_index": idx if idx is not None else np.full(len(t), -1, np.int64),
                 "orientation": q, "rpy": Q.to_rpy(q), "gyro_bias": bias, "flags": flags,
                 "accel_world": gravity_free(q, acc)}
@@ -643,6 +655,7 @@ class Fused:
     imu_filtered: dict  # log_time, sample_index, accel, gyro, mag
     rate_hz: float
     restarts: list
+    still_spans: list = field(default_factory=list)  # headmon.fuse.bias.StillSpan, gyro_bias="auto"
 
 
 def fuse(t_ns, gyro, accel, mag=None, sample_index=None, params: FuseParams = FuseParams(), rate_hz=None) -> Fused:
@@ -653,10 +666,18 @@ def fuse(t_ns, gyro, accel, mag=None, sample_index=None, params: FuseParams = Fu
     """
     if len(t_ns) == 0:
         raise DegenerateInput("nothing to fuse: the IMU stream has no samples")
-    f = Fuser(params, rate_hz)
+    spans, schedule = [], None
+    if params.gyro_bias == "auto":
+        from headmon.fuse import bias as B
+
+        rate = rate_hz or params.rate_hz or estimate_rate_hz(t_ns, sample_index)
+        spans, schedule = B.estimate(t_ns, gyro, accel, rate, mag if params.use_mag else None,
+                                     max_gap_s=params.max_gap_s)
+        rate_hz = rate
+    f = Fuser(params, rate_hz, bias_schedule=schedule)
     a = f.update(t_ns, sample_index, gyro, accel, mag)
     b = f.finish()
     o = _merge([a["orientation"], b["orientation"]])
     i = _merge([a["imu_filtered"], b["imu_filtered"]])
     return Fused(o["log_time"], o["sample_index"], o["orientation"], o["rpy"], o["gyro_bias"], o["flags"],
-                 o["accel_world"], i, f.rate_hz, f.restarts)
+                 o["accel_world"], i, f.rate_hz, f.restarts, spans)

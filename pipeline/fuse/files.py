@@ -17,7 +17,9 @@ import dataclasses
 import warnings
 
 from headmon.errors import ConfigError, HeadmonWarning, InputError
-from headmon.fuse.core import FLAG_INIT, FLAG_INVALID, FLAG_MAG_REJECTED, FLAG_REST, Fuser, FuseParams
+from headmon.fuse.bias import StillBlocks, bias_schedule, bias_summary, still_spans
+from headmon.fuse.core import FLAG_INIT, FLAG_INVALID, FLAG_MAG_REJECTED, FLAG_REST, Fuser, FuseParams, estimate_rate_hz
+from headmon.fuse.quality import GravityResidual, quality
 from headmon.jsonvalues import jsonable, read_json
 
 
@@ -138,6 +140,25 @@ def no_magnetometer(f, meta=None) -> bool:
     return first.get("mag") is None or not bool(np.isfinite(first["mag"][:FIRST_SAMPLES]).any())
 
 
+def file_still_spans(f, rate, params: FuseParams, batch_size):
+    """Still spans of ``f``'s /imu (:mod:`headmon.fuse.bias`), read in batches (bounded memory:
+    one row of figures per 0.5 s block): ``(spans, rate_hz)``; the rate from the first batch
+    when ``rate`` is None, as the filter takes it."""
+    blocks = None
+    for d in f.iter_batches("/imu", batch_size=batch_size):
+        if blocks is None:
+            if rate is None:
+                if len(d["log_time"]) < 2:
+                    continue
+                rate = estimate_rate_hz(d["log_time"], d["sample_index"])
+            blocks = StillBlocks(rate, max_gap_s=params.max_gap_s)
+        m = d.get("mag") if params.use_mag else None
+        blocks.add(d["log_time"], d["gyro"], d["accel"], m)
+    if blocks is None:
+        return [], rate
+    return still_spans(blocks.blocks(), rate), rate
+
+
 #: samples per read batch of fuse_file (``--batch-size``'s default)
 BATCH_SIZE = 1_000_000
 
@@ -185,19 +206,28 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
     if no_mag_input:   # a recording without a magnetometer (a CSV with accel and gyro only): 6-axis
         params = dataclasses.replace(params, use_mag=False)
     _warn_partial_calibration(src, meta, params)
-    fuser = Fuser(params, rate)
+    spans, schedule = [], None
+    if params.gyro_bias == "auto":  # a first pass over /imu: the still spans and their bias
+        spans, rate = file_still_spans(f, rate, params, batch_size)
+        schedule = bias_schedule(spans)
+    fuser = Fuser(params, rate, bias_schedule=schedule)
+    gravity = None
     n_done = 0
     n_flags = {"rest": 0, "mag_rejected": 0, "initialising": 0, "invalid": 0}
     with StageWriter(dst, command=command, inputs=[src]) as w:
         # /imu is not copied (format version 2): readers take it from the input, beside this file
         w.link_topic("/imu", src, n_total, topics["/imu"][0])
         def put(out):
+            nonlocal gravity
             o = out["orientation"]
             if len(o["log_time"]):
                 w.write("/orientation", "Orientation", o["log_time"], sample_index=o["sample_index"],
                         orientation=o["orientation"], rpy=o["rpy"], gyro_bias=o["gyro_bias"], flags=o["flags"])
                 w.write("/accel_world", "AccelWorld", o["log_time"], sample_index=o["sample_index"],
                         accel=o["accel_world"])
+                if gravity is None:
+                    gravity = GravityResidual(fuser.rate_hz)
+                gravity.add(o["accel_world"])
                 fl = o["flags"]
                 n_flags["rest"] += int((fl & FLAG_REST).astype(bool).sum())
                 n_flags["mag_rejected"] += int((fl & FLAG_MAG_REJECTED).astype(bool).sum())
@@ -210,7 +240,6 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
 
         for d in f.iter_batches("/imu", batch_size=batch_size):
             if fuser.rate_hz is None and len(d["log_time"]) > 1:  # from the whole first read batch
-                from headmon.fuse.core import estimate_rate_hz
                 fuser.rate_hz = estimate_rate_hz(d["log_time"], d["sample_index"])
             m = d.get("mag")
             for a in range(0, len(d["log_time"]), fuser.SUB_BATCH):  # cache-sized pieces, written as they come
@@ -234,6 +263,13 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
             if name in ("provenance", "fusion"):
                 continue
             w.add_metadata(name, val)
+        uncal = uncalibrated_sensors(meta)
+        bias = bias_summary(spans) if params.gyro_bias == "auto" else {"method": "off (--gyro-bias off)"}
+        qual = quality(n_done, n_flags, params.use_mag, gravity.angles_deg() if gravity else [], bias,
+                       gyro_calibrated=None if uncal is None else "gyro" not in uncal,
+                       duration_s=n_done / fuser.rate_hz if fuser.rate_hz else float("inf"))
+        for line in qual["warnings"]:
+            warnings.warn(f"{src}: {line}", HeadmonWarning, stacklevel=2)
         summary = {
             "method": params.method, "mag": params.use_mag, "offline": params.offline,
             "no_magnetometer_in_input": no_mag_input,
@@ -245,7 +281,11 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
             "parameters": jsonable(params.to_dict()),
             "noise_file_used": noise_used,
             # sensors calibrate apply left uncorrected (None: no calibration record), for later stages
-            "input_uncalibrated": uncalibrated_sensors(meta),
+            "input_uncalibrated": uncal,
+            # the bias subtracted before the filter: every still span (headmon.fuse.bias)
+            "gyro_bias": bias,
+            # the self-check (headmon.fuse.quality): figures, thresholds, the warnings given
+            "quality": qual,
         }
         w.add_metadata("fusion", summary)
     return summary

@@ -1,0 +1,305 @@
+"""Gyroscope bias from the recording itself: still spans, their bias, a schedule for the filter.
+
+Most recordings reach ``fuse`` without a calibration session, and an uncalibrated MEMS
+gyroscope of the thesis's kind reads several deg/s at rest (the thesis's own board: biases of
+5.6, -12.8 and -0.2 deg/s, §4.1.2). VQF clips its bias estimate at 2 deg/s (its ``biasClip``)
+and its rest detector tests the rate's magnitude against 2 deg/s, so on such a gyroscope it
+never detects rest and never learns the bias: the orientation drifts by the bias, and the
+accelerometer correction only bends it back partly (tens of degrees of error on BROAD).
+
+The thesis removes the bias by averaging the gyroscope while the device lies still (§4.1.2,
+the offset of eq. 24 at zero rate). This module does the same on the recording's own still
+spans, found with a criterion a biased gyroscope passes:
+
+1. The recording is cut into blocks of ``block_s`` (0.5 s). A block is still when the
+   standard deviation of every gyroscope axis and of every accelerometer axis is at most
+   ``noise_factor`` x that sensor's noise floor (the ``floor_percentile`` percentile of the
+   blocks' largest per-axis standard deviation: the sensor's own white noise when the
+   recording has still parts), kept inside an absolute range (``gyro_sd_range``,
+   ``accel_sd_range``). The rate's mean is not tested: a bias of any size passes.
+2. A still span is a run of at least ``min_still_s`` of consecutive still blocks with no gap
+   between them and a steady mean: the block means of the gyroscope stay within
+   ``gyro_mean_tol`` of their median (a slow turn has a steady standard deviation but a
+   moving mean), the accelerometer's direction turns by less than ``tilt_tol_deg`` and, where
+   there is a magnetometer, so does the horizontal field's (the heading, ``mag_tol_deg``): a slow turn about
+   the vertical at a constant rate has a steady gyroscope and a steady accelerometer, and
+   only the field shows it (hard iron moves with the sensor, so an uncalibrated magnetometer
+   shows it too). Without a magnetometer such a turn cannot be told from a bias.
+3. The span's bias is the mean rate over its blocks; its spread is the standard deviation
+   of the block means (what the bias is known to, per axis).
+
+:func:`bias_schedule` turns the spans into what the filter subtracts: from the start of the
+recording to the start of the second span, the first span's bias; from the start of each
+later span, that span's bias (the filter's own bias estimate follows what changes between
+spans: VQF learns the remaining, small, bias at rest and in motion). Each span's bias is
+first replaced by the per-axis median of the spans within ``smooth_s`` of it (when there
+are at least three): a head "at
+rest" still sways (its 0.5 s means move by a deg/s or two), so one span knows the bias to a
+few tenths of a deg/s, and a slow turn the tests above let through is outvoted by its
+neighbours, while a bias that drifts over an hour is followed. The blocks are
+accumulated in one pass over the file (:class:`StillBlocks`, bounded memory: one row of
+figures per block, 172,800 rows for a day at 0.5 s).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from headmon.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class BiasParams:
+    """How still spans are found (module docstring). Units: s, rad/s, m/s^2, deg."""
+
+    block_s: float = 0.5
+    min_still_s: float = 3.0
+    noise_factor: float = 3.0
+    floor_percentile: float = 5.0
+    gyro_sd_range: tuple = (0.02, 0.035)
+    accel_sd_range: tuple = (0.05, 0.3)
+    gyro_mean_tol: float = 0.05
+    tilt_tol_deg: float = 3.0
+    max_span_s: float = 60.0
+    mag_tol_deg: float = 3.0
+    smooth_s: float = 600.0
+
+    def __post_init__(self):
+        for name in ("block_s", "min_still_s", "noise_factor", "gyro_mean_tol", "tilt_tol_deg", "max_span_s"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not v > 0:
+                raise ConfigError(f"BiasParams.{name} must be a number > 0 (got {v!r})")
+
+
+class StillBlocks:
+    """Per-block figures of a stream fed in batches: ``add(t_ns, gyro, accel)``, then ``blocks()``.
+
+    A block is ``n_block`` consecutive samples; a time step longer than ``max_gap_s`` or a NaN
+    sample makes its block unusable (never still). Any split of the stream into batches gives
+    the same blocks (the remainder of a batch waits for the next)."""
+
+    def __init__(self, rate_hz: float, params: BiasParams = BiasParams(), max_gap_s: float = 1.0):
+        self.p = params
+        self.rate_hz = float(rate_hz)
+        self.n_block = max(3, int(round(params.block_s * rate_hz)))
+        self.max_gap_ns = max_gap_s * 1e9
+        self._rest = None  # samples not yet in a block: (t, gyro, accel)
+        self._last_t = None
+        self._rows = []  # per batch: dict of per-block arrays
+
+    def add(self, t_ns, gyro, accel, mag=None):
+        t = np.asarray(t_ns, dtype=np.int64)
+        g = np.asarray(gyro, dtype=float).reshape(-1, 3)
+        a = np.asarray(accel, dtype=float).reshape(-1, 3)
+        mg = np.full_like(a, np.nan) if mag is None else np.asarray(mag, dtype=float).reshape(-1, 3)
+        if self._rest is not None:
+            t, g, a, mg = (np.concatenate([r, x]) for r, x in zip(self._rest, (t, g, a, mg)))
+        k = len(t) // self.n_block
+        m = k * self.n_block
+        self._rest = (t[m:], g[m:], a[m:], mg[m:])
+        if k == 0:
+            return
+        tb, gb, ab = t[:m], g[:m].reshape(k, self.n_block, 3), a[:m].reshape(k, self.n_block, 3)
+        mb = mg[:m].reshape(k, self.n_block, 3)
+        prev = self._last_t if self._last_t is not None else int(tb[0])
+        dt = np.diff(tb, prepend=prev).reshape(k, self.n_block)
+        gapped = (dt > self.max_gap_ns).any(axis=1)
+        self._last_t = int(tb[-1])
+        with np.errstate(invalid="ignore"):
+            row = {"t0": tb[::self.n_block].copy(), "t1": tb[self.n_block - 1::self.n_block].copy(),
+                   "gyro_mean": gb.mean(axis=1), "gyro_sd": gb.std(axis=1),
+                   "accel_mean": ab.mean(axis=1), "accel_sd": ab.std(axis=1), "gap_before": gapped,
+                   "mag_mean": mb.mean(axis=1)}  # NaN where a row has no field (no magnetometer)
+        bad = ~(np.isfinite(row["gyro_sd"]).all(axis=1) & np.isfinite(row["accel_sd"]).all(axis=1))
+        row["gyro_sd"][bad] = np.inf
+        row["accel_sd"][bad] = np.inf
+        self._rows.append(row)
+
+    def blocks(self) -> dict:
+        """Every whole block's figures, concatenated (the last partial block is left out)."""
+        if not self._rows:
+            return {"t0": np.empty(0, np.int64), "t1": np.empty(0, np.int64), "gyro_mean": np.empty((0, 3)),
+                    "gyro_sd": np.empty((0, 3)), "accel_mean": np.empty((0, 3)), "accel_sd": np.empty((0, 3)),
+                    "gap_before": np.empty(0, bool), "mag_mean": np.empty((0, 3))}
+        if len(self._rows) > 1:
+            self._rows = [{k: np.concatenate([r[k] for r in self._rows]) for k in self._rows[0]}]
+        return self._rows[0]
+
+
+@dataclass(frozen=True)
+class StillSpan:
+    """One still span: times (ns), the mean rate over it (the bias, rad/s) and its spread."""
+
+    t0_ns: int
+    t1_ns: int
+    bias: np.ndarray      # (3,) rad/s
+    spread: np.ndarray    # (3,) rad/s, standard deviation of the block means
+
+    @property
+    def duration_s(self) -> float:
+        return (self.t1_ns - self.t0_ns) / 1e9
+
+    def to_dict(self) -> dict:
+        return {"t0_ns": int(self.t0_ns), "t1_ns": int(self.t1_ns), "duration_s": round(self.duration_s, 3),
+                "bias_dps": [round(float(v), 4) for v in np.degrees(self.bias)],
+                "spread_dps": [round(float(v), 4) for v in np.degrees(self.spread)]}
+
+
+def _threshold(sd_max, rng, p):
+    finite = sd_max[np.isfinite(sd_max)]
+    floor = np.percentile(finite, p.floor_percentile) if len(finite) else np.inf
+    lo, hi = rng
+    return max(lo, min(p.noise_factor * floor, hi))
+
+
+def still_blocks_mask(b: dict, p: BiasParams = BiasParams()) -> np.ndarray:
+    """Boolean mask of the still blocks of :meth:`StillBlocks.blocks` (criterion 1)."""
+    gsd = b["gyro_sd"].max(axis=1) if len(b["t0"]) else np.empty(0)
+    asd = b["accel_sd"].max(axis=1) if len(b["t0"]) else np.empty(0)
+    return (gsd <= _threshold(gsd, p.gyro_sd_range, p)) & (asd <= _threshold(asd, p.accel_sd_range, p))
+
+
+def _runs(mask, brk):
+    """(start, end) block index pairs (end exclusive) of the runs of ``mask``; a run also ends
+    before a block with ``brk`` (a gap before it)."""
+    m = np.asarray(mask, bool)
+    begin = m & (np.r_[True, ~m[:-1]] | np.asarray(brk, bool))
+    end = m & np.r_[~m[1:] | np.asarray(brk, bool)[1:], True]
+    return list(zip(np.flatnonzero(begin).tolist(), (np.flatnonzero(end) + 1).tolist()))
+
+
+def _turn_deg(means):
+    """Angle (deg) of each block's mean accelerometer direction from the first block's."""
+    u = means / np.linalg.norm(means, axis=1, keepdims=True)
+    return np.degrees(np.arccos(np.clip(u @ u[0], -1.0, 1.0)))
+
+
+def _heading_turn_deg(mag_means, accel_means):
+    """Angle (deg) by which each block's horizontal field (the field less its part along the
+    block's mean accelerometer, i.e. the vertical) turned from the first block's: the
+    heading change. 0 where a block has no field (no magnetometer). The whole field's
+    direction would hide most of a turn under a steep dip (70 deg: a third of it)."""
+    m = np.asarray(mag_means, float)
+    if not np.isfinite(m).all() or not len(m):
+        return np.zeros(len(m))
+    u = accel_means / np.linalg.norm(accel_means, axis=1, keepdims=True)
+    h = m - np.sum(m * u, axis=1, keepdims=True) * u
+    nrm = np.linalg.norm(h, axis=1, keepdims=True)
+    if not (nrm > 0).all():
+        return np.zeros(len(m))
+    return np.degrees(np.arccos(np.clip((h / nrm) @ (h[0] / nrm[0]), -1.0, 1.0)))
+
+
+def still_spans(b: dict, rate_hz: float, p: BiasParams = BiasParams()) -> list:
+    """The still spans (:class:`StillSpan`, criteria 1-3 of the module docstring) of the blocks ``b``.
+
+    A still run longer than ``max_span_s`` is cut into spans of that length, so a bias that
+    drifts during hours on a table is followed, and the trimming below stays cheap."""
+    n = len(b["t0"])
+    if n == 0:
+        return []
+    block_s = (b["t1"][0] - b["t0"][0]) / 1e9 + 1.0 / rate_hz
+    need = max(1, int(np.ceil(p.min_still_s / block_s)))
+    longest = max(need, int(round(p.max_span_s / block_s)))
+    spans = []
+    for ra, re_ in _runs(still_blocks_mask(b, p), b["gap_before"]):
+        pieces = range(ra, re_, longest)
+        for a in pieces:
+            e = min(a + longest, re_)
+            if 0 < re_ - e < need:  # a short tail joins the piece before it
+                e = re_
+            elif a > ra and e - a < need:
+                continue
+            # trim a piece whose mean moves (a movement's onset or end): drop the end block
+            # farther from the median until the block means stay within gyro_mean_tol of it
+            # and the accelerometer direction holds
+            while e - a >= need:
+                gm = b["gyro_mean"][a:e]
+                dev = np.abs(gm - np.median(gm, axis=0)).max(axis=1)
+                if (dev.max() <= p.gyro_mean_tol and _turn_deg(b["accel_mean"][a:e]).max() <= p.tilt_tol_deg
+                        and _heading_turn_deg(b["mag_mean"][a:e], b["accel_mean"][a:e]).max() <= p.mag_tol_deg):
+                    spans.append(StillSpan(int(b["t0"][a]), int(b["t1"][e - 1]), gm.mean(axis=0),
+                                           gm.std(axis=0, ddof=1) if len(gm) > 1 else np.zeros(3)))
+                    break
+                if dev[0] >= dev[-1]:
+                    a += 1
+                else:
+                    e -= 1
+    return spans
+
+
+@dataclass(frozen=True)
+class BiasSchedule:
+    """What the filter subtracts: ``bias_at(t_ns)``; the spans it came from."""
+
+    starts_ns: np.ndarray   # (k,) from each start on, biases[i] applies (starts_ns[0] is the recording's start)
+    biases: np.ndarray      # (k, 3) rad/s
+    spans: list
+
+    def bias_at(self, t_ns) -> np.ndarray:
+        """(n, 3) bias at the times ``t_ns``."""
+        t = np.asarray(t_ns, dtype=np.int64)
+        i = np.clip(np.searchsorted(self.starts_ns, t, side="right") - 1, 0, len(self.starts_ns) - 1)
+        return self.biases[i]
+
+
+def smoothed_biases(spans, smooth_s: float = BiasParams.smooth_s) -> np.ndarray:
+    """(k, 3) per span: the per-axis median bias of the spans whose middles lie within
+    ``smooth_s`` of its own (module docstring), where there are at least three."""
+    if not spans:
+        return np.empty((0, 3))
+    mid = np.array([(s.t0_ns + s.t1_ns) / 2e9 for s in spans])
+    b = np.array([s.bias for s in spans])
+    lo = np.searchsorted(mid, mid - smooth_s, side="left")
+    hi = np.searchsorted(mid, mid + smooth_s, side="right")
+    # a median needs three to outvote one; with fewer neighbours each span keeps its own bias
+    return np.array([np.median(b[a:e], axis=0) if e - a >= 3 else b[i] for i, (a, e) in enumerate(zip(lo, hi))])
+
+
+def bias_schedule(spans, smooth_s: float = BiasParams.smooth_s) -> BiasSchedule | None:
+    """The schedule of the module docstring from the still spans (None: no span)."""
+    if not spans:
+        return None
+    starts = np.array([np.iinfo(np.int64).min] + [s.t0_ns for s in spans[1:]], dtype=np.int64)
+    return BiasSchedule(starts, smoothed_biases(spans, smooth_s), list(spans))
+
+
+def bias_drift(spans) -> float:
+    """How far the bias moved over the recording (rad/s): the norm of the difference between
+    the per-axis median bias of the last third of the spans and of the first third (one span
+    each when there are fewer than six); 0 with one span. The medians keep the sway of single
+    spans (their ``spread``) out of it."""
+    if len(spans) < 2:
+        return 0.0
+    b = np.array([s.bias for s in spans])
+    k = max(1, len(spans) // 3)
+    return float(np.linalg.norm(np.median(b[-k:], axis=0) - np.median(b[:k], axis=0)))
+
+
+def bias_summary(spans, max_listed: int = 200) -> dict:
+    """The ``fusion.gyro_bias`` record: method, every span (up to ``max_listed``, evenly
+    chosen on longer recordings; each with its own mean rate and spread), the first bias
+    subtracted (smoothed, as the schedule has it) and the drift (:func:`bias_drift`)."""
+    out = {"method": "still spans (headmon.fuse.bias)", "still_spans": len(spans),
+           "still_s": round(sum(s.duration_s for s in spans), 1)}
+    if not spans:
+        out.update(estimated=False)
+        return out
+    b = np.degrees(smoothed_biases(spans))
+    pick = np.unique(np.linspace(0, len(spans) - 1, min(len(spans), max_listed)).round().astype(int))
+    out.update(estimated=True, first_bias_dps=[round(float(v), 4) for v in b[0]],
+               bias_norm_dps=round(float(np.linalg.norm(b[0])), 4),
+               drift_dps=round(float(np.degrees(bias_drift(spans))), 4),
+               spans=[spans[i].to_dict() for i in pick])
+    if len(spans) > len(pick):
+        out["spans_listed"] = f"{len(pick)} of {len(spans)}, evenly spaced"
+    return out
+
+
+def estimate(t_ns, gyro, accel, rate_hz, mag=None, params: BiasParams = BiasParams(), max_gap_s: float = 1.0):
+    """Still spans and schedule of whole arrays: ``(spans, schedule or None)``."""
+    sb = StillBlocks(rate_hz, params, max_gap_s)
+    sb.add(t_ns, gyro, accel, mag)
+    spans = still_spans(sb.blocks(), rate_hz, params)
+    return spans, bias_schedule(spans)
