@@ -226,6 +226,14 @@ def format_summary(s: dict) -> str:
                 lines.append(f"    {k}: {_value(v)}")
         if s.get("events"):
             lines.append("  events: " + ", ".join(f"{k} {v}" for k, v in sorted(s["events"].items())))
+        fusion = s["metadata"].get("fusion")
+        if isinstance(fusion, dict):  # a fused file: its self-check (headmon.fuse.quality), or that it has none
+            from headmon.fuse.quality import quality_line
+
+            q = fusion.get("quality")
+            lines.append(f"  {quality_line(q)}")
+            for w in (q.get("warnings") or []) if isinstance(q, dict) else []:
+                lines.append(f"    warning: {w}")
         others = [k for k in s["metadata"] if k not in ("device", "link_stats")]
         if others:
             lines.append("  metadata: " + ", ".join(others))

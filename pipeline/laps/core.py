@@ -68,7 +68,6 @@ class LapsParams:
     still_accel_m_s2: float = 0.15     # ... and accelerometer sd below this, over still_window_s
     still_window_s: float = 1.0
     max_gap_s: float = 1.0             # no half lap spans a gap in the data longer than this (s)
-    max_rest_bias_dps: float = 1.5     # a gyro bias at rest above this (deg/s) is removed, first pass redone
     onset_accel_m_s2: float = 0.3      # motion onset after a still start: accelerometer change ...
     onset_gyro_rad_s: float = 0.3      # ... or rotation above these
     fuse_params: object = None         # headmon.fuse FuseParams for the orientation passes (None: defaults)
@@ -271,15 +270,6 @@ def analyse(t_ns, gyro, accel, mag=None, orientation=None, gyro_bias=None, sampl
     return r
 
 
-def rest_gyro_bias(gyro, accel, rate_hz, min_rest_s=2.0):
-    """Gyroscope bias (rad/s, (3,)) measured where the head is at rest (accelerometer and
-    gyroscope both quiet, whatever the mean rate), or None without ``min_rest_s`` of rest."""
-    rest = still_mask(gyro, accel, rate_hz, gyro_tol=np.inf)
-    if rest.sum() < min_rest_s * rate_hz:
-        return None
-    return np.median(np.asarray(gyro)[rest], axis=0)
-
-
 def _horizontal(angle):
     """Unit vectors (N, 3) in ENU along the horizontal direction ``angle`` (rad from east)."""
     return np.stack([np.cos(angle), np.sin(angle), np.zeros(len(angle))], axis=1)
@@ -293,18 +283,11 @@ def _left_of(angle):
 def _first_pass(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, rate, p):
     """The general filter's orientation: ``(gyro, q, bias, flags, passes, messages)``.
 
-    A gyroscope bias at rest larger than an orientation filter's bias estimate follows (VQF
-    clips at 2 deg/s) means an uncalibrated gyroscope: it is removed (``gyro`` comes back
-    corrected) and the first pass is computed here even when an orientation was given."""
+    The gyroscope bias is ``headmon fuse``'s (measured on the still spans,
+    :mod:`headmon.fuse.bias`): in the given orientation's ``gyro_bias``, or measured by
+    :func:`headmon.fuse.core.fuse` when the first pass is computed here."""
     n = len(t_ns)
     passes, messages = [], []
-    rest_bias = rest_gyro_bias(gyro, accel, rate)
-    if rest_bias is not None and np.linalg.norm(rest_bias) > np.radians(p.max_rest_bias_dps):
-        gyro = gyro - rest_bias
-        messages.append(f"removed a gyroscope bias of ({', '.join(f'{x:+.2f}' for x in np.degrees(rest_bias))}) "
-                        "deg/s measured at rest: the gyroscope looks uncalibrated (fit it with `headmon calibrate "
-                        "fit --method turntable|ferraris|multi-pose`, then `headmon calibrate apply`)")
-        orientation, gyro_bias = None, None
     flags = np.zeros(n, np.uint8)
     if orientation is None:
         q, bias, flags = orientation_pass(t_ns, gyro, accel, mag, sample_index, p.fuse_params, rate)

@@ -102,6 +102,17 @@ def read_input(src, start_ns=None, end_ns=None, f=None, no_mag=None) -> dict:
     return out
 
 
+def first_pass_input(d: dict):
+    """``(orientation, gyro_bias)`` for :func:`~headmon.laps.core.analyse` from
+    :func:`read_input`'s arrays: the fused file's, or (None, None) when it was fused by a
+    headmon that did not measure the gyro bias on still spans (VQF alone follows no bias
+    above 2 deg/s), so that the first pass is computed again here, with it."""
+    fusion = d["metadata"].get("fusion")
+    if d["orientation"] is not None and isinstance(fusion, dict) and "gyro_bias" not in fusion:
+        return None, None
+    return d["orientation"], d["gyro_bias"]
+
+
 def _write_parquet(path, cols: dict, units: dict, extra_meta: dict, types=None):
     from headmon.mcapio import write_table
     meta = {"headmon": extra_meta}
@@ -195,8 +206,9 @@ def _laps_file(src, dst, speed_out, compare_out, compare, track, params, command
                               window_s, overlap_s)
     d = read_input(src, f=f)
     params = _with_fuse_params(params, d["metadata"])
-    r = analyse(d["t_ns"], d["gyro"], d["accel"], d["mag"], orientation=d["orientation"],
-                gyro_bias=d["gyro_bias"], sample_index=d["sample_index"], track=track, params=params)
+    q, bias = first_pass_input(d)
+    r = analyse(d["t_ns"], d["gyro"], d["accel"], d["mag"], orientation=q, gyro_bias=bias,
+                sample_index=d["sample_index"], track=track, params=params)
     summary = _summary(src, params, n_samples=len(r.t_ns), rate_hz=r.rate_hz, n_half_laps=r.n_half_laps,
                        track=r.track, passes=r.passes, messages=r.messages, direction=r.boundaries.direction,
                        half_lap_period_s=r.boundaries.period_s, rejected_candidates=int(r.boundaries.rejected),
@@ -263,8 +275,9 @@ def _compare_windowed(src, f, compare_out, compare, rows, track, params, overlap
     for h in sel:
         j = h - 1
         d = read_input(src, f=f, start_ns=rows["t_start_ns"][j] - O, end_ns=rows["t_end_ns"][j] + O, no_mag=no_mag)
-        r = analyse(d["t_ns"], d["gyro"], d["accel"], d["mag"], orientation=d["orientation"],
-                    gyro_bias=d["gyro_bias"], sample_index=d["sample_index"], track=track, params=params)
+        q, bias = first_pass_input(d)
+        r = analyse(d["t_ns"], d["gyro"], d["accel"], d["mag"], orientation=q, gyro_bias=bias,
+                    sample_index=d["sample_index"], track=track, params=params)
         ts = np.array(r.table["t_start_ns"], dtype=np.int64)
         if len(ts) == 0:
             continue

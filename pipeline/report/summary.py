@@ -42,8 +42,31 @@ def activity_table(session, tid="summary-activities"):
                          "in all.")
 
 
+def quality_notes(session):
+    """The fused file's self-check (``fusion.quality``) as one line, and each of its warnings
+    (:mod:`headmon.fuse.quality`): whether the orientation behind every figure can be trusted."""
+    f = session.stage("fused")
+    fusion = f.metadata.get("fusion") if f is not None else None
+    if not isinstance(fusion, dict):
+        return []
+    from headmon.fuse.quality import quality_line
+
+    q = fusion.get("quality")
+    notes = [Note(quality_line(q)[0].upper() + quality_line(q)[1:] + ".")]
+    for w in (q.get("warnings") or []) if isinstance(q, dict) else []:
+        notes.append(Note(f"Orientation: {w}.", kind="warning"))
+    return notes
+
+
 def session_blocks(session, suffix=""):
-    """The summary blocks of one session (ids carry ``suffix`` when several sessions share a report)."""
+    """The summary blocks of one session (ids carry ``suffix`` when several sessions share a
+    report): the fused file's quality line, then :func:`content_blocks`."""
+    content = content_blocks(session, suffix)
+    return quality_notes(session) + content if content else []
+
+
+def content_blocks(session, suffix=""):
+    """The half-lap, activity and statistics blocks of one session."""
     blocks = []
     sk = skating.summary_blocks(session, tid="summary-halflaps" + suffix)
     if sk:
@@ -85,6 +108,7 @@ def section(sessions, compare=False) -> Section:
             bl.insert(0, Note(f"Session {s.name}:", kind="session"))
         blocks += bl
     if not blocks:
-        blocks = [Note("Nothing to summarise: the inputs hold no half laps, activities or statistics; the figures "
-                       "and the appendix below describe the recording.")]
+        blocks = [q for s in sessions for q in quality_notes(s)]
+        blocks.append(Note("Nothing to summarise: the inputs hold no half laps, activities or statistics; the "
+                           "figures and the appendix below describe the recording."))
     return Section("summary", "Summary", blocks, anchor="summary")

@@ -178,12 +178,40 @@ RECORDING_COLUMNS = {"date": pa.string(), "kind": pa.string(), "source": pa.stri
                      "gap_count": pa.int64(), "missing_samples": pa.int64(), "missing_s": pa.float64(),
                      "status": pa.string(), "failed_step": pa.string(), "error": pa.string(),
                      "headmon_version": pa.string()}
+# the fused file's self-check (headmon.fuse.quality): figures, and the warnings fuse gave
+QUALITY_COLUMNS = {"rest_share": pa.float64(), "gravity_residual_median_deg": pa.float64(),
+                   "gravity_residual_p95_deg": pa.float64(), "gyro_bias_estimated": pa.bool_(),
+                   "gyro_bias_dps": pa.float64(), "gyro_bias_drift_dps": pa.float64(),
+                   "mag_trusted_share": pa.float64(), "fusion_warnings": pa.int64(), "fusion_warning_text": pa.string()}
+RECORDING_COLUMNS.update(QUALITY_COLUMNS)
 
 
-def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="", error="") -> pa.Table:
+def fusion_quality_columns(fused: Path | None) -> dict:
+    """The fused file's self-check (``fusion.quality``, :mod:`headmon.fuse.quality`) as the
+    recordings table's columns; None where the file or its figures are absent (an older
+    headmon, or a recording that failed before fuse)."""
+    out = dict.fromkeys(QUALITY_COLUMNS)
+    if fused is None or not Path(fused).is_file():
+        return out
+    from headmon.mcapio import StageFile
+    q = (StageFile(fused).metadata.get("fusion") or {}).get("quality")
+    if not isinstance(q, dict):
+        return out
+    g, b = q.get("gravity_residual_deg") or {}, q.get("gyro_bias") or {}
+    w = q.get("warnings") or []
+    out.update({"rest_share": q.get("rest_share"), "gravity_residual_median_deg": g.get("median"),
+                "gravity_residual_p95_deg": g.get("p95"), "gyro_bias_estimated": b.get("estimated"),
+                "gyro_bias_dps": b.get("bias_norm_dps"), "gyro_bias_drift_dps": b.get("drift_dps"),
+                "mag_trusted_share": q.get("mag_trusted_share"), "fusion_warnings": len(w),
+                "fusion_warning_text": "\n".join(w)})
+    return out
+
+
+def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="", error="",
+                  fused: Path | None = None) -> pa.Table:
     """One row: the device, length and gaps (what ingest recorded in raw.mcap's ``device`` and
     ``link_stats`` metadata and its summary; no topic is read, so a day-long file costs the
-    same as a short one) and how the chain went."""
+    same as a short one), the fused file's quality figures and how the chain went."""
     from headmon import __version__
     from headmon.mcapio import StageFile
     row = {"date": rec.date, "kind": rec.kind, "source": str(rec.source), "device_id": rec.device_id,
@@ -203,6 +231,7 @@ def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="",
                     "duration_s": duration, "n_samples": n, "rate_hz": float(rate) if rate else None,
                     "gap_count": gaps, "missing_samples": missing,
                     "missing_s": missing / float(rate) if rate and missing is not None else None})
+    row.update(fusion_quality_columns(fused))
     return _conform(pa.Table.from_pylist([row]), RECORDING_COLUMNS)
 
 
@@ -213,7 +242,7 @@ def write_recording_tables(rec: Recording, stage_dir, tables_dir):
     built = {"activities": activities_table(d / STEP_FILES["classify"]),
              "laps": laps_table(d / STEP_FILES["laps"]),
              "stats": stats_table(d / STEP_FILES["stats"]),
-             "recordings": recording_row(rec, d / STEP_FILES["ingest"])}
+             "recordings": recording_row(rec, d / STEP_FILES["ingest"], fused=d / STEP_FILES["fuse"])}
     # the recordings partition last: it is the step's declared output, so its presence means all four
     for name in TABLES:
         _write_if_changed(_with_ids(built[name], rec), partition(None, name, rec, tables_dir))
@@ -230,6 +259,15 @@ def _one_line_error(log: Path) -> str:
     # headmon's error lines say what, where and what to do: keep them whole (a runaway line, e.g.
     # a traceback's repr, is cut, visibly)
     return line if len(line) <= 2000 else line[:1999] + "…"
+
+
+def _fused_before(steps: dict, failed: str) -> Path | None:
+    """The fused file of a recording that failed after its fuse step (None otherwise: an
+    earlier step's failure leaves nothing of this run's to report)."""
+    order = list(steps)
+    if "fuse" in order and failed in order and order.index(failed) > order.index("fuse"):
+        return steps["fuse"]
+    return None
 
 
 def collect(recordings: list[Recording], out, have_stats: bool) -> list[dict]:
@@ -249,7 +287,8 @@ def collect(recordings: list[Recording], out, have_stats: bool) -> list[dict]:
                          "error": _one_line_error(log), "log": str(log.relative_to(out)) if log.is_file() else ""})
         raw = steps["ingest"]
         _write_if_changed(_with_ids(recording_row(rec, raw if raw.is_file() else None, "failed", step,
-                                                  failures[-1]["error"]), rec), partition(out, "recordings", rec))
+                                                  failures[-1]["error"], fused=_fused_before(steps, step)), rec),
+                          partition(out, "recordings", rec))
     buf = io.StringIO()
     w = csv.DictWriter(buf, ["subject", "session", "recording", "step", "error", "log"], lineterminator="\n")
     w.writeheader()

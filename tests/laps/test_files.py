@@ -192,16 +192,20 @@ def test_long_recordings_are_processed_in_windows(tmp_path):
 
 def test_uncalibrated_device_straight_from_ingest(tmp_path):
     """The simulator's default device (the thesis's errors: gyro biases of 5-13 deg/s, beyond
-    what VQF's bias estimate follows) without calibration: the stage measures the gyro bias
-    at rest, says the device looks uncalibrated, and still gets the half laps right."""
+    what VQF's bias estimate follows) without calibration: fuse measures the gyro bias on the
+    still spans (the standing start), says so, and laps, which takes it from the fused file,
+    gets the half laps right."""
     assert run("simulate", "skate", "-o", tmp_path / "sess", "--seed", "3").exit_code == 0
     if run("ingest", tmp_path / "sess" / "sd", "-o", tmp_path / "raw.mcap").exit_code != 0:
         pytest.skip("ingest unavailable")
-    assert run("fuse", tmp_path / "raw.mcap", "-o", tmp_path / "fused.mcap").exit_code == 0
+    rf = run("fuse", tmp_path / "raw.mcap", "-o", tmp_path / "fused.mcap")
+    assert rf.exit_code == 0 and "gyroscope bias (" in rf.output and "measured on" in rf.output, rf.output
+    truth, meta = sim.read_truth(tmp_path / "sess")
+    b0 = np.degrees(np.asarray(meta["sensor"]["gyro"]["bias_t0"]))
+    first = np.asarray(StageFile(tmp_path / "fused.mcap").metadata["fusion"]["gyro_bias"]["first_bias_dps"])
+    assert np.linalg.norm(b0) > 5 and np.linalg.norm(first - b0) < 0.5, (first, b0)
     r = run("laps", tmp_path / "fused.mcap", "-o", tmp_path / "laps.parquet", "--no-speed-out")
     assert r.exit_code == 0, r.output
-    assert "looks uncalibrated" in r.output
-    truth, meta = sim.read_truth(tmp_path / "sess")
     v = pq.read_table(tmp_path / "laps.parquet").column("speed_mps").to_numpy()
     vt = np.array([h["mean_speed_mps"] for h in meta["half_laps"]])
     assert len(v) == len(vt) and np.max(np.abs(v / vt - 1)) < 0.03

@@ -104,3 +104,25 @@ def test_rerun_redoes_nothing_unchanged_and_every_step_for_a_new_headmon_version
     versions = duckdb.sql(f"SELECT DISTINCT headmon_version FROM read_parquet("
                           f"'{out}/tables/recordings/**/*.parquet')").fetchall()
     assert versions == [("99.0",)]
+
+
+def test_recordings_table_has_each_fused_files_quality_figures(gap_study):
+    """The fused file's self-check (`fusion.quality`) reaches the study: one column per figure
+    and the warnings fuse gave, equal to the file's own metadata."""
+    from headmon.mcapio import StageFile
+
+    _, _, out = gap_study
+    cols = ("rest_share", "gravity_residual_median_deg", "gyro_bias_estimated", "gyro_bias_dps", "fusion_warnings",
+            "fusion_warning_text")
+    rows = duckdb.sql(f"SELECT recording, {', '.join(cols)} FROM read_parquet('{out}/tables/recordings/**/*.parquet', "
+                      "hive_partitioning=true) ORDER BY recording").fetchall()
+    assert len(rows) == 4
+    for rec, rest, grav, est, bias, n_warn, text in rows:
+        q = StageFile(out / "recordings" / rec / "fused.mcap").metadata["fusion"]["quality"]
+        assert rest == q["rest_share"] and grav == q["gravity_residual_deg"]["median"], rec
+        assert est == q["gyro_bias"]["estimated"] and bias == q["gyro_bias"].get("bias_norm_dps"), rec
+        assert n_warn == len(q["warnings"]) and (text or "") == "\n".join(q["warnings"]), rec
+    # the simulated skater (the thesis's uncalibrated board) stands still at the start: its bias
+    # of several deg/s is measured there
+    sk = {r[0]: r for r in rows}["K01/s1"]
+    assert sk[3] is True and sk[4] > 5
