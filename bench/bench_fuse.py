@@ -102,6 +102,25 @@ def main():
           f"(CPU {c_if:.1f} s, {n / c_if / 1e6:.2f} M/s)")
     print(f"ratio ours/imufusion samples/s: {w_if / w_ours:.2f}x wall, {c_if / c_ours:.2f}x CPU")
 
+    # The first pass fuse_file makes with --gyro-bias auto (the default): still spans and their
+    # bias (headmon.fuse.bias), batch by batch as fuse_file reads /imu
+    from headmon.fuse.bias import StillBlocks, bias_schedule, still_spans
+
+    w0, p0 = (c() for c in clocks)
+    blocks = StillBlocks(100.0)
+    for s0 in range(0, n, a.batch):
+        s1 = s0 + a.batch
+        blocks.add(t[s0:s1], gyr[s0:s1], acc[s0:s1], mag[s0:s1])
+    spans = still_spans(blocks.blocks(), 100.0)
+    schedule = bias_schedule(spans)
+    w1, p1 = (c() for c in clocks)
+    if schedule is not None:  # what the Fuser then subtracts per sample
+        for s0 in range(0, n, a.batch):
+            schedule.bias_at(t[s0:s0 + a.batch])
+    w2, p2 = (c() for c in clocks)
+    print(f"still-span pass (--gyro-bias auto): {len(spans)} spans, {w1 - w0:.1f} s wall (CPU {p1 - p0:.1f} s, "
+          f"{n / max(p1 - p0, 1e-9) / 1e6:.1f} M samples/s); the schedule's per-sample lookup {p2 - p1:.2f} s CPU")
+
     # Memory: what our processing allocates beyond the inputs (numpy registers its buffers
     # with tracemalloc); per batch, so it does not grow with the recording.
     tracemalloc.start()
