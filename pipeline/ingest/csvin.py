@@ -383,7 +383,9 @@ class CsvSource:
                          f"file? pick one with --where COLUMN=VALUE, or map another time column with --columns time=...")
 
     def describe(self) -> dict:
-        return {f: {"column": s.column, "unit": s.unit} for f, s in self.spec.items()}
+        # "negated": a leading '-' in --columns, so the mapping recorded is the one applied
+        return {f: {"column": s.column, "unit": s.unit, **({"negated": True} if s.sign < 0 else {})}
+                for f, s in self.spec.items()}
 
     def batches(self):
         import pyarrow as pa

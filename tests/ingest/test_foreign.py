@@ -207,6 +207,8 @@ def test_minus_in_columns_negates_and_mount_rotates_to_an_upright_head(run_main,
     np.testing.assert_allclose(a_neg["accel"], a_mnt["accel"])
     np.testing.assert_allclose(a_neg["gyro"], a_mnt["gyro"])
     np.testing.assert_allclose(a_neg["accel"][:, 2], -a_raw["accel"][:, 2])
+    cols = StageFile(tmp_path / "neg.mcap").metadata["device"]["columns"]   # the mapping applied, signs included
+    assert cols["accel_z"] == {"column": "acc_si", "unit": "m/s^2", "negated": True} and "negated" not in cols["accel_x"]
     assert np.mean(a_mnt["accel"][:, 2]) > 9.0     # z up
     meta = StageFile(tmp_path / "mnt.mcap").metadata["device"]["mount"]
     assert meta["spec"] == "ear-pa-ml-si" and meta["matrix_sensor_to_flu"] == [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
