@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from headmon.calibrate.files import BATCH_SIZE, METHODS, CheckParams, FitParams, NoiseParams
+from headmon.calibrate.pair import PairParams
 from headmon.cli.common import command_line, InPlaceOption, batch_progress, echo, output_option
 from headmon.cli.params import param_options
 
@@ -24,6 +25,7 @@ def calibrate():
       headmon calibrate fit --method mag poses.mcap turn.mcap --field-ut 54.5 --update cal.json
       headmon calibrate apply raw.mcap --cal cal.json -o imu.mcap
       headmon calibrate noise still.mcap -o noise.json
+      headmon calibrate pair left.mcap right.mcap -o pair.json
     """
 
 
@@ -219,6 +221,92 @@ def noise_cmd(input, output, cal_path, params):
     if g:
         echo(f"  gyro: ARW {', '.join(f'{v:.3g}' for v in g['angle_random_walk_deg_per_sqrt_h'])} deg/sqrt(h); "
              f"bias instability {', '.join(f'{v:.3g}' for v in g['bias_instability_deg_per_h'])} deg/h")
+
+
+@calibrate.command(short_help="A.mcap B.mcap -> PAIR.json: the rotation between two sensors on one head; a mirror named.")
+@click.argument("a", metavar="A.mcap", type=_PATH)
+@click.argument("b", metavar="B.mcap", type=_PATH)
+@output_option("Pair JSON to write (every figure). Default: the summary only.", required=False, formats=("json",))
+@param_options(PairParams)
+def pair(a, b, output, params):
+    """A.mcap B.mcap -> summary (and PAIR.json): compare two recordings of one head over their
+    common time.
+
+    A rigid head turns both sensors alike, so their angular rates give the rotation from A's
+    axes to B's (omega_B = R omega_A; Wahba/Kabsch fit), its residual and the per-axis rate
+    correlations, before and after. The accelerometer must agree with the same rotation: when
+    it does only with some axes negated (a mirror image, e.g. a medio-lateral axis that points
+    the other way on one ear), the verdict is MIRRORED and names the axes to negate, as the
+    --columns option that ingests B (or A) again. Which of the two is right the pair cannot
+    tell: check each device's axis convention. Exit 0 for any verdict (a mirror is a finding);
+    too little common time or rotation is an error.
+
+    \b
+    Example:
+      headmon calibrate pair left.mcap right.mcap
+      headmon calibrate pair left.mcap right.mcap -o pair.json --min-rate-dps 10
+    """
+    import warnings
+
+    from headmon.calibrate.pair import pair_files
+    from headmon.errors import HeadmonWarning
+
+    r = pair_files(a, b, output, params=params)
+    for line in _pair_lines(r):
+        click.echo(line)
+    if r["verdict"] in ("mirrored", "inconsistent"):
+        fb, fa = r["fix"]["B"], r["fix"]["A"]
+        how = lambda f, p: (f"--columns '{f['columns']}'" if f.get("columns")  # noqa: E731
+                            else f"its {f['words']} negated") + f" ({p})"
+        warnings.warn(f"{r['verdict'].upper()}: {b} and {a} do not describe one rigid head: {b}'s "
+                      f"{fb['words']} point the other way relative to {a}'s; ingest {b} again with "
+                      f"{how(fb, 'B')}, or {a} with {how(fa, 'A')}, whichever device's axis convention is wrong",
+                      HeadmonWarning, stacklevel=1)
+    if output is not None:
+        echo(f"{output}: pair figures written")
+
+
+def _pair_lines(r):
+    """The human summary of :func:`headmon.calibrate.pair.pair_files`'s result."""
+    from headmon.calibrate.pair import axis_words
+
+    f3 = lambda v: ", ".join(f"{x:+.3f}" for x in v)  # noqa: E731
+    rot = r["rotation"]
+    about = f"{rot['angle_deg']:.1f} deg about {axis_words(rot['axis'])}"
+    c = r["common"]
+    out = [f"A {r['a']} ({r['device_a'] or 'unknown device'}), B {r['b']} ({r['device_b'] or 'unknown device'})",
+           f"common time {c['overlap_s']:.1f} s at {c['rate_hz']:.4g} Hz ({c['interpolated']} interpolated); "
+           f"{r['samples_used']} samples with rotation ({r['seconds_used']:.1f} s) used"]
+    lag = r["time_offset"]
+    if lag.get("offset_s") is not None:
+        off = lag["offset_s"]
+        out.append(f"time offset: B's rates {'lag' if off > 0 else 'lead'} A's by {abs(off):.3f} s "
+                   f"({abs(off) / lag['step_s']:.1f} samples{'; B shifted by it for the fit' if lag.get('applied') else ''})")
+    fixed = " (with the fix below)" if r["fix"] else ""
+    out += [f"rotation A -> B{fixed}: {about}; quaternion w,x,y,z {f3(rot['quaternion_wxyz'])}",
+            f"angular-rate residual: {r['residual_dps']:.2f} deg/s RMS, {100 * r['residual_share']:.1f} % of the rate "
+            f"RMS ({r['rate_rms_dps']:.1f} deg/s); best reflection {r['reflection']['residual_dps']:.2f} deg/s",
+            f"rate correlation x, y, z: as recorded {f3(r['correlation_before'])}; after the fit "
+            f"{f3(r['correlation_after'])}"]
+    if r.get("accel"):
+        out.append(f"accelerometer vs the rotation: {r['accel']['residual_m_s2']:.2f} m/s^2 RMS{fixed} "
+                   f"(as recorded {r['accel']['residual_as_recorded_m_s2']:.2f})")
+    v = r["verdict"]
+    if v == "same frame":
+        out.append(f"verdict: same frame (rotated by {about}, below {r['params']['same_frame_deg']:g} deg)")
+    elif v == "rotated":
+        out.append(f"verdict: rotated by {about}")
+    elif v == "no fit":
+        out.append(f"verdict: NO FIT: the rates disagree ({100 * r['residual_share']:.0f} % of their RMS left by "
+                   "the best fit): not one head, or not one time")
+    else:
+        fb, fa = r["fix"]["B"], r["fix"]["A"]
+        out.append(f"verdict: {v.upper()}: negate B's {fb['words']}"
+                   + (f" in --columns: {fb['columns']}" if fb.get("columns") else "")
+                   + f" (then rotated by {fb['remaining_rotation']['angle_deg']:.1f} deg)")
+        out.append(f"  or A's {fa['words']}" + (f" in --columns: {fa['columns']}" if fa.get("columns") else "")
+                   + "; the pair cannot tell which device's axes are wrong: check each one's axis convention")
+    return out
 
 
 @calibrate.command()

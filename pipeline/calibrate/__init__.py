@@ -6,7 +6,9 @@ Functions on arrays (SI units, sensor frame FLU):
   :func:`multi_pose_accel` + :func:`multi_pose_gyro` (Tedaldi 2014, no equipment),
   :func:`turntable` (thesis eq. 24), :func:`mag_fit` + :func:`heading_check` (thesis §4.1.3,
   eqs. 13-16), :func:`mag_gyro_fit` (§4.1.3's own fit against the gyroscope's heading),
-  :func:`noise` (Table 4.2, Allan deviation);
+  :func:`noise` (Table 4.2, Allan deviation), :func:`fit_pair_rotation` (two sensors on one
+  head: the rotation between them from their angular rates, and a mirrored frame named;
+  :mod:`headmon.calibrate.pair`, whose ``pair_files`` compares two stage files);
 - :func:`apply_calibration` and the calibration file (:class:`Calibration`, JSON
   ``headmon-calibration`` v1; imucal import/export with :func:`from_imucal`/:func:`to_imucal`).
 
@@ -23,3 +25,4 @@ from headmon.calibrate.gyro import multi_pose_gyro, turntable  # noqa: F401
 from headmon.calibrate.mag import compass_heading, heading_check, mag_fit, mag_gyro_fit  # noqa: F401
 from headmon.calibrate.noise import allan_deviation, filter_noise, noise, pearson_kurtosis  # noqa: F401
 from headmon.calibrate.fit import multi_pose  # noqa: F401
+from headmon.calibrate.pair import fit_pair_rotation  # noqa: F401
