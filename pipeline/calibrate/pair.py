@@ -52,6 +52,10 @@ FAR_BETTER = 0.5
 ACCEL_FLOOR = 0.1
 #: Accelerometer fits within this factor of the best (plus ACCEL_FLOOR) count as equally good.
 ACCEL_NEAR = 1.5
+#: The accelerometers are compared as moving averages over this long (s; with ``fs`` given).
+#: On eargait with the ears' 34 ms clock offset left in, the right sign pattern leaves 1.57
+#: m/s^2 RMS and the nearest wrong one 2.39 sample by sample, 0.50 and 1.35 averaged over 0.5 s.
+ACCEL_SMOOTH_S = 0.5
 #: A fit whose rate residual is above this share of the rate RMS explains nothing ("no fit").
 NO_FIT_SHARE = 0.5
 
@@ -140,8 +144,8 @@ def fit_pair_rotation(omega_a, omega_b, accel_a=None, accel_b=None, *, params: P
     Returns a JSON-able dict: ``rotation`` (``omega_B = R omega_A``), ``residual_dps``,
     ``residual_share`` (of the rate RMS), ``bias_difference_dps``, ``correlation_before`` /
     ``correlation_after`` (per axis), ``samples_used``, the ``proper`` and ``reflection`` fits,
-    the accelerometer check (``accel``: RMS of ``a_B - R a_A``, gravity included, as recorded
-    and with the fix), ``verdict`` and ``fix`` (the axes to negate, for B or for A). The
+    the accelerometer check (``accel``: RMS of ``a_B - R a_A``, gravity included, over
+    ``ACCEL_SMOOTH_S`` moving averages when ``fs`` is given, as recorded and with the fix), ``verdict`` and ``fix`` (the axes to negate, for B or for A). The
     correlations are over the samples used (those with rotation).
 
     Raises :class:`DegenerateInput` when too few samples turn or the head turned about one axis
@@ -186,7 +190,13 @@ def fit_pair_rotation(omega_a, omega_b, accel_a=None, accel_b=None, *, params: P
     fits = {1: (Rp, res_p), -1: (Ri, res_i)}
     best_g = min(res_p, res_i)
     if have_accel:
-        Aa, Ab = aa[finite], ab[finite]      # the accelerometer over the whole common time, gravity included
+        # the accelerometer over the whole common time, gravity included, as a moving average:
+        # what a clock offset, the lever arm and footfalls add is fast, a mirror's error is not
+        Aa, Ab = aa[finite], ab[finite]
+        if fs:
+            from scipy.ndimage import uniform_filter1d
+            k = max(1, int(round(ACCEL_SMOOTH_S * fs)))
+            Aa, Ab = (uniform_filter1d(x, k, axis=0, mode="nearest") for x in (Aa, Ab))
 
     # Candidates: a sign pattern on B's axes (accel E, gyro F) or on A's, with the gyro fit of
     # F's determinant class: F w_B = R w_A (B's side), or w_B = R F w_A (A's side).
