@@ -21,6 +21,19 @@ def real_data():
     return DATA
 
 
+@pytest.fixture(scope="session")
+def eargait_columns():
+    """``(LEFT, RIGHT)``: the --columns of the README's eargait recipe (its shell variables
+    expanded), so the tests run the recipe the README gives."""
+    import re
+    text = (REPO / "README.md").read_text()
+    block = next(b for b in re.findall(r"```sh\n(.*?)```", text, re.S) if "acc_pa" in b and "RIGHT=" in b)
+    env = {}
+    for name, value in re.findall(r"^(\w+)=['\"](.*?)['\"]$", block, re.M):
+        env[name] = re.sub(r"\$(\w+)", lambda m: env[m.group(1)], value)
+    return env["LEFT"], env["RIGHT"]
+
+
 def run_headmon(*args, check=False, **kw):
     """Run the installed ``headmon`` console script (the real entry point, exit codes and all)."""
     exe = Path(sys.executable).with_name("headmon")

@@ -4,9 +4,11 @@ A device worn any way round comes out in the frame of DESIGN.md (x forward, y le
 its mount is given once at ingest: every /imu vector is rotated, ``v_flu = R v_sensor``, and
 the rotation is recorded in the ``device`` metadata (``mount``). The spec is one of
 
-- a preset name (:data:`PRESETS`), e.g. ``ear-pa-ml-si`` for the ear frame of the eargait
-  data set (x posterior->anterior, y medio-lateral, z superior->inferior: a right-handed
-  frame whose z points down, so y points to the right; rotated 180 deg about x);
+- a preset name (:data:`PRESETS`), e.g. ``ear-pa-ml-si`` for an ear frame with x
+  posterior->anterior and z superior->inferior: right-handed, so y points to the right;
+  rotated 180 deg about x. (The eargait data set's "ear body frame" is that for the right
+  ear's accelerometer only: its left ear's ML axis points left and its gyroscope signs differ
+  per ear; the README's eargait recipe negates the columns that differ.)
 - axes: three signed sensor axes giving FLU's x, y, z, e.g. ``x,-y,-z`` or ``-y,x,z``;
 - a matrix: nine numbers, row by row (``R`` above);
 - a quaternion: four numbers ``w,x,y,z`` (Hamilton, sensor -> FLU).
@@ -23,7 +25,7 @@ from headmon.errors import ConfigError
 
 PRESETS = {
     "flu": "x,y,z",             # already the head frame
-    "ear-pa-ml-si": "x,-y,-z",  # eargait's ear frame (pa forward, ml right, si down)
+    "ear-pa-ml-si": "x,-y,-z",  # an ear frame: pa forward, ml right, si down
     "frd": "x,-y,-z",           # forward-right-down (aerospace body axes)
     "rfu": "y,-x,z",            # x right, y forward, z up (a phone in portrait, screen up, top forward)
 }

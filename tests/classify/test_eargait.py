@@ -154,9 +154,12 @@ def test_real_walking_is_walking_for_the_built_in_default_model(ear, capsys):
 
 SINGLE_BOUT = EAR / "aligned_calibrated_earframe_50Hz_walking_data_single_walkingbout.csv"
 # its columns: n_samples (a 50 Hz counter), acc_pa/ml/si (m/s^2), gyr_pa/ml/si (deg/s), side.
-# The ear frame (pa, ml, si) reads -9.8 m/s^2 on si at rest (si points down) and is right-handed
-# (its angular rate explains how its gravity direction turns), which is all headmon.fuse needs:
-# the features are world-vertical and world-horizontal, so the axes are ingested as they are.
+# The ear frame (pa, ml, si) reads -9.8 m/s^2 on si at rest (si points down). It is eargait's
+# "ear body frame", not a right-handed one (its ML axis points lateral on each ear and its yaw
+# rate has the other sign; the README's recipe fixes that per ear, tests/calibrate/
+# test_pair_eargait.py), but on both ears its rates about the two horizontal axes explain how
+# its gravity direction turns, and the features are world-vertical and world-horizontal
+# magnitudes, so here the axes are ingested as they are.
 SINGLE_BOUT_COLUMNS = "time=n_samples@samples,accel=acc_pa;acc_ml;acc_si@m/s^2,gyro=gyr_pa;gyr_ml;gyr_si@deg/s"
 
 

@@ -474,12 +474,14 @@ def test_thesis_frames_split_across_read_chunks(tmp_path, monkeypatch):
 
 # --- the eargait file, per ear, end to end --------------------------------------------------------
 
-def test_eargait_per_ear_is_an_upright_head_that_walks(run_main, ear, tmp_path):
-    """`--where side=...` and `--mount ear-pa-ml-si` through ingest, fuse and classify predict
-    with the built-in model (headmon-default, trained on simulated subjects only)."""
-    for side in ("left", "right"):
+def test_eargait_per_ear_is_an_upright_head_that_walks(run_main, ear, tmp_path, eargait_columns):
+    """The README's recipe (`--where side=...`, each ear's --columns, `--mount ear-pa-ml-si`)
+    through ingest, fuse and classify predict with the built-in model (headmon-default, trained
+    on simulated subjects only). That the two ears then give one head motion:
+    tests/calibrate/test_pair_eargait.py."""
+    for side, columns in zip(("left", "right"), eargait_columns):
         raw, fused, act = (tmp_path / f"{side}.{k}" for k in ("mcap", "fused.mcap", "parquet"))
-        code, _, err = run_main("ingest", ear, "--columns", EAR_COLUMNS, "--rate", "50", "--where", f"side={side}",
+        code, _, err = run_main("ingest", ear, "--columns", columns, "--rate", "50", "--where", f"side={side}",
                                 "--mount", "ear-pa-ml-si", "--device-id", f"EARGAIT-{side}", "-o", raw)
         assert code == 0, err
         code, _, err = run_main("fuse", raw, "-o", fused)
