@@ -17,6 +17,8 @@ import pytest
 from headmon.errors import InputError
 from headmon.mcapio import StageFile
 
+# one mapping for both ears, for ingest's mechanics (columns, --where, --split-by, --mount); the
+# frame-correct columns differ per ear (the README's eargait recipe, the eargait_columns fixture)
 EAR_COLUMNS = "time=n_samples@samples,accel=acc_pa;acc_ml;acc_si@m/s^2,gyro=gyr_pa;gyr_ml;gyr_si@deg/s"
 
 
