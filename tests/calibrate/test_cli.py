@@ -23,7 +23,7 @@ def sessions(tmp_path_factory, sim):
 
 
 def test_help(run_main):
-    for sub in ("fit", "apply", "check", "noise", "show", "import", "export"):
+    for sub in ("fit", "apply", "check", "noise", "show", "import", "export", "pair"):
         code, out, _ = run_main("calibrate", sub, "--help")
         assert code == 0 and "Example:" in out and "->" in out.splitlines()[2]
 
