@@ -262,6 +262,10 @@ def pair(a, b, output, params):
                       f"{fb['words']} point the other way relative to {a}'s; ingest {b} again with "
                       f"{how(fb, 'B')}, or {a} with {how(fa, 'A')}, whichever device's axis convention is wrong",
                       HeadmonWarning, stacklevel=1)
+    elif r["verdict"] == "no fit":
+        warnings.warn(f"NO FIT: {a} and {b} turn differently ({100 * r['residual_share']:.0f} % of the rate RMS left "
+                      "by the best rotation or reflection): not two sensors on one head over this time, or their "
+                      "clocks are further apart than --max-lag-s", HeadmonWarning, stacklevel=1)
     if output is not None:
         echo(f"{output}: pair figures written")
 

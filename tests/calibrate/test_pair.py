@@ -107,6 +107,13 @@ def test_different_rates_and_a_clock_offset_through_the_command(run_main, tmp_pa
     same_output(tmp_path / "cli.json", tmp_path / "lib.json")
 
 
+def test_two_heads_are_no_fit_and_say_so(run_main, tmp_path):
+    t, wa, _, aa, _ = _pair()
+    _, w2, a2 = _head(seed=7)                                   # another head's motion
+    r = run_main("calibrate", "pair", _write(tmp_path / "a.mcap", t, wa, aa), _write(tmp_path / "b.mcap", t, w2, a2))
+    assert r.code == 0 and "verdict: NO FIT" in r.out and "Warning: NO FIT" in r.err, r.output
+
+
 # --- (d) bad input: one line, exit 1 ------------------------------------------------------------
 
 def _write(path, t, w, a):
