@@ -293,7 +293,7 @@ def _pair_lines(r):
             f"rate correlation x, y, z: as recorded {f3(r['correlation_before'])}; after the fit "
             f"{f3(r['correlation_after'])}"]
     if r.get("accel"):
-        out.append(f"accelerometer vs the rotation: {r['accel']['residual_m_s2']:.2f} m/s^2 RMS{fixed} "
+        out.append(f"accelerometer vs the rotation (0.5 s averages): {r['accel']['residual_m_s2']:.2f} m/s^2 RMS{fixed} "
                    f"(as recorded {r['accel']['residual_as_recorded_m_s2']:.2f})")
     v = r["verdict"]
     if v == "same frame":
