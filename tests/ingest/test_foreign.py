@@ -17,6 +17,8 @@ import pytest
 from headmon.errors import InputError
 from headmon.mcapio import StageFile
 
+# one mapping for both ears, for ingest's mechanics (columns, --where, --split-by, --mount); the
+# frame-correct columns differ per ear (the README's eargait recipe, the eargait_columns fixture)
 EAR_COLUMNS = "time=n_samples@samples,accel=acc_pa;acc_ml;acc_si@m/s^2,gyro=gyr_pa;gyr_ml;gyr_si@deg/s"
 
 
@@ -207,6 +209,8 @@ def test_minus_in_columns_negates_and_mount_rotates_to_an_upright_head(run_main,
     np.testing.assert_allclose(a_neg["accel"], a_mnt["accel"])
     np.testing.assert_allclose(a_neg["gyro"], a_mnt["gyro"])
     np.testing.assert_allclose(a_neg["accel"][:, 2], -a_raw["accel"][:, 2])
+    cols = StageFile(tmp_path / "neg.mcap").metadata["device"]["columns"]   # the mapping applied, signs included
+    assert cols["accel_z"] == {"column": "acc_si", "unit": "m/s^2", "negated": True} and "negated" not in cols["accel_x"]
     assert np.mean(a_mnt["accel"][:, 2]) > 9.0     # z up
     meta = StageFile(tmp_path / "mnt.mcap").metadata["device"]["mount"]
     assert meta["spec"] == "ear-pa-ml-si" and meta["matrix_sensor_to_flu"] == [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
@@ -472,12 +476,14 @@ def test_thesis_frames_split_across_read_chunks(tmp_path, monkeypatch):
 
 # --- the eargait file, per ear, end to end --------------------------------------------------------
 
-def test_eargait_per_ear_is_an_upright_head_that_walks(run_main, ear, tmp_path):
-    """`--where side=...` and `--mount ear-pa-ml-si` through ingest, fuse and classify predict
-    with the built-in model (headmon-default, trained on simulated subjects only)."""
-    for side in ("left", "right"):
+def test_eargait_per_ear_is_an_upright_head_that_walks(run_main, ear, tmp_path, eargait_columns):
+    """The README's recipe (`--where side=...`, each ear's --columns, `--mount ear-pa-ml-si`)
+    through ingest, fuse and classify predict with the built-in model (headmon-default, trained
+    on simulated subjects only). That the two ears then give one head motion:
+    tests/calibrate/test_pair_eargait.py."""
+    for side, columns in zip(("left", "right"), eargait_columns):
         raw, fused, act = (tmp_path / f"{side}.{k}" for k in ("mcap", "fused.mcap", "parquet"))
-        code, _, err = run_main("ingest", ear, "--columns", EAR_COLUMNS, "--rate", "50", "--where", f"side={side}",
+        code, _, err = run_main("ingest", ear, "--columns", columns, "--rate", "50", "--where", f"side={side}",
                                 "--mount", "ear-pa-ml-si", "--device-id", f"EARGAIT-{side}", "-o", raw)
         assert code == 0, err
         code, _, err = run_main("fuse", raw, "-o", fused)
