@@ -105,6 +105,11 @@ class FuseParams:
     # gaps and (re)initialisation
     max_gap_s: float = param(1.0, "Gaps in time or sample index longer than this restart the filter.", unit="s",
                              range={"above": 0}, option="--max-gap")
+    # the sensor -> head rotation recorded for stats, classify and the report (headmon.fuse.headframe)
+    head_frame: str = param("none", "Head frame for the later stages: none (sensor axes as ingested, after its "
+                            "--mount), mount (the ingested frame is the head's: a known --mount), auto (estimated "
+                            "from the recording: vertical from upright still spans, forward from walking).",
+                            choices=("none", "mount", "auto"))
     bridge_drops: bool = True  # online: hold the gyro rate over shorter drops (see Fuser._estimate)
     init_s: float = 2.0  # initial alignment window (still seconds) and FLAG_INIT duration
     offline_window_s: float = 3600.0  # offline: samples processed per window (bounds memory)
