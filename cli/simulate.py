@@ -31,6 +31,11 @@ from headmon.simulate.limits import HEAD_LEAN_MAX, MIN_BOUT_S, MIN_POSES, RATE_M
               help="activities: comma-separated subset of walk,run,sprint,bike,drive,jump. [default: all]")
 @click.option("--bout-s", type=FloatRange(min=MIN_BOUT_S), default=None,
               help=f"activities: every bout this long, s (>= {MIN_BOUT_S:g}). [default: per activity, 14-90 s]")
+@click.option("--wear-offset", "wear_offset", default=None, metavar="PITCH,YAW",
+              help="activities: the sensor worn this far off the head's axes, deg (pitch nose down, yaw to the "
+                   "left), the same for every subject (recorded in truth.json as wear_offset; truth.parquet "
+                   "stays the sensor's: headmon.simulate.activities.head_truth gives the head's). "
+                   "[default: each subject's own small random mount, ~3 deg per axis]")
 @click.option("--part", type=click.Choice([*CALIBRATION_PARTS, "combined"]), default=None,
               help="calibration: write only this part (DIR/<part>/); 'combined' = all parts in one session "
                    "(DIR/combined/). [default: every part, one folder each]")
@@ -51,7 +56,7 @@ from headmon.simulate.limits import HEAD_LEAN_MAX, MIN_BOUT_S, MIN_POSES, RATE_M
               help="Probability per serial.cap byte of being corrupted.")
 @click.option("--csv", "write_csv", is_flag=True, help="Also write session.csv (x-io style columns; slow for long sessions).")
 @click.option("--truth-float32", is_flag=True, help="Store truth.parquet floats as float32 (half the size).")
-def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, rink_field_uT, subjects, activity_list, bout_s, part, poses,
+def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, rink_field_uT, subjects, activity_list, bout_s, wear_offset, part, poses,
              side, repeats, rate_hz, no_noise, ideal, packet_loss, loss_burst, corrupt_rate, write_csv, truth_float32):
     """nothing -> DIR/sd/*.hmlog, DIR/serial.cap, DIR/truth.parquet, DIR/truth.json
 
@@ -77,7 +82,7 @@ def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, rink_fiel
     from headmon.simulate import write_session
 
     opts = {"laps": laps, "head_lean_ratio": head_lean_ratio, "rink_field_uT": rink_field_uT, "subjects": subjects, "activities": activity_list,
-            "bout_s": bout_s, "poses": poses, "side": side, "repeats": repeats}
+            "bout_s": bout_s, "wear_offset": wear_offset, "poses": poses, "side": side, "repeats": repeats}
     opts = {k: v for k, v in opts.items() if v is not None}
     common = {"rate_hz": rate_hz, "noise": not no_noise, "errors": not ideal, "packet_loss": packet_loss, "loss_burst": loss_burst,
               "corrupt_rate": corrupt_rate}

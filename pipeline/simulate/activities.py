@@ -202,6 +202,64 @@ def _band_limited(c, step_hz):
     return c / recon.max()
 
 
+def parse_wear_offset(value):
+    """``--wear-offset PITCH,YAW`` (deg; text or a pair) as a float pair, or None."""
+    if value is None:
+        return None
+    try:
+        parts = [float(v) for v in (value.split(",") if isinstance(value, str) else value)]
+    except (TypeError, ValueError):
+        parts = []
+    if len(parts) != 2 or not all(np.isfinite(parts)) or not all(abs(v) <= 90 for v in parts):
+        raise ConfigError(f"--wear-offset (wear_offset) must be PITCH,YAW in degrees, each within +-90 "
+                          f"(got {value!r})")
+    return float(parts[0]), float(parts[1])
+
+
+def wear_offset_quat(pitch_deg, yaw_deg):
+    """The sensor -> head rotation of a sensor worn ``pitch_deg`` nose down and ``yaw_deg`` to the
+    left of the head's axes: its attitude in the head frame, z-y'-x'' angles (0, pitch, yaw)."""
+    return Q.from_rpy(np.radians([[0.0, pitch_deg, yaw_deg]]))[0]
+
+
+def head_truth(truth, truth_meta, upright=False):
+    """The truth in head axes: ``quat`` (head-to-ENU), ``gyro`` (rad/s, head frame) and
+    ``sensor_to_head`` (the mean rotation, (4,)) from a session's sensor truth and each subject's
+    mount (``truth_meta["subjects"]``); the samples of a hand-over between subjects take the
+    mount of the subject who then wears the device.
+
+    ``upright``: the head frame as the head is *held* while still, the one ``fuse --head-frame
+    auto`` estimates (z = up while upright and still): the simulated head's own mean pitch and
+    roll over the still samples (label still, true rate under 3 deg/s; POSTURE holds the head a
+    few degrees nose down) are taken out of the anatomical frame, ``q_upright = q_head (x)
+    conj(R(roll0, pitch0, 0))``. ``posture_rpy_deg`` says by how much."""
+    subj = np.asarray(truth["subject"]).astype(str)
+    q = np.asarray(truth["quat"], float)
+    g = np.asarray(truth["gyro"], float)
+    qh, gh = np.empty_like(q), np.empty_like(g)
+    names = [s["name"] for s in truth_meta["subjects"]]
+    for s in truth_meta["subjects"]:
+        m = subj == s["name"]
+        mq = np.asarray(s["mount_quat_sensor_to_head"], float)
+        qh[m] = Q.mul(q[m], np.broadcast_to(Q.conj(mq), (int(m.sum()), 4)))
+        gh[m] = g[m] @ Q.to_matrix(mq).T
+    rest = ~np.isin(subj, names)
+    qh[rest], gh[rest] = q[rest], g[rest]
+    mount = Q.normalize(np.mean([np.asarray(s["mount_quat_sensor_to_head"], float)
+                                 for s in truth_meta["subjects"]], axis=0))
+    out = {"quat": qh, "gyro": gh, "sensor_to_head": mount, "posture_rpy_deg": np.zeros(3)}
+    if upright:
+        lab = np.asarray(truth["label"]).astype(str)
+        still = (lab == "still") & (np.linalg.norm(gh, axis=1) < np.radians(3.0))
+        rpy = Q.to_rpy(qh[still])
+        p0 = Q.from_rpy(np.array([[np.mean(rpy[:, 0]), np.mean(rpy[:, 1]), 0.0]]))[0]
+        out["quat"] = Q.mul(qh, np.broadcast_to(Q.conj(p0), qh.shape))
+        out["gyro"] = gh @ Q.to_matrix(p0).T
+        out["sensor_to_head"] = Q.canonical(Q.mul(p0, mount))
+        out["posture_rpy_deg"] = np.degrees([np.mean(rpy[:, 0]), np.mean(rpy[:, 1]), 0.0])
+    return out
+
+
 class Subject(dict):
     pass
 
@@ -229,8 +287,10 @@ def _draw_subject(rng, i):
 class Activities(Scenario):
     name = "activities"
 
-    def __init__(self, seed=0, subjects=3, activities=ACTIVITIES, bout_s=None, duration=None, rate_hz=100.0):
+    def __init__(self, seed=0, subjects=3, activities=ACTIVITIES, bout_s=None, duration=None, rate_hz=100.0,
+                 wear_offset=None):
         super().__init__()
+        offset = parse_wear_offset(wear_offset)
         self.rate_hz = float(rate_hz)
         if isinstance(activities, str):
             activities = [a.strip() for a in activities.split(",") if a.strip()]
@@ -244,6 +304,12 @@ class Activities(Scenario):
                               f"and 2 s between them; got {bout_s!r})")
         rng = np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(b"activities"), 1]))
         self.subjects = [_draw_subject(rng, i) for i in range(int(subjects))]
+        if offset is not None:
+            # every subject wears the device this far off (drawn mounts replaced; the draw stays,
+            # so the rest of the session is the same as without the option)
+            q_off = wear_offset_quat(*offset)
+            for s_ in self.subjects:
+                s_["mount_quat_sensor_to_head"] = q_off.tolist()
         self._mounts = [np.asarray(s["mount_quat_sensor_to_head"]) for s in self.subjects]
         # each subject's walking waveform and the turns within walking and running bouts:
         # their own random stream (the schedule, subjects and every other
@@ -266,6 +332,13 @@ class Activities(Scenario):
                      "segments": [self._bout_meta(b) for b in self.bouts],
                      "subjects": [dict(s) for s in self.subjects],
                      "activities": list(activities),
+                     **({} if offset is None else {"wear_offset": {
+                         "pitch_deg": offset[0], "yaw_deg": offset[1],
+                         "sensor_to_head": wear_offset_quat(*offset).tolist(),
+                         "doc": "every subject's mount_quat_sensor_to_head: the sensor pitched pitch_deg (nose "
+                                "down positive) and turned yaw_deg (to the left positive) against the head; "
+                                "q_sensor = q_head * sensor_to_head, so truth quat and gyro are the sensor's and "
+                                "headmon.simulate.activities.head_truth gives the head's"}}),
                      "features_doc": "peak_mg: target maximum of upward gravity-free head acceleration per step; "
                                      "step_period_ms: mean time between steps (between peaks)"}
 
