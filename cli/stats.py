@@ -52,7 +52,8 @@ def stats(input, output, activities, spectra_out, recording, session, params):
                        recording=recording, session=session, command=command)
     t = s["table"]
     echo(f"{output}: {s['rows']} rows, scopes {', '.join(s['scopes'])}; {s['samples']} samples at "
-         f"{s['rate_hz']:g} Hz ({s['excluded_samples']} left out, {s['gaps']} gaps)")
+         f"{s['rate_hz']:g} Hz ({s['excluded_samples']} left out, {s['gaps']} gaps); axes: {s['frame']}"
+         + ("" if s["frame"] != "sensor" else " (fused without a head frame: fuse --head-frame auto or mount for head axes)"))
     for scope, sig, sd, ft, note in zip(t["scope"], t["signal"], t["sd"], t["psd_transition_hz"], t["note"]):
         if sig in ("angvel_z", "linacc_z"):
             echo(f"  {scope} {sig}: " + (note if note and not sd == sd else f"SD {sd:.3g}, transition {ft:.3g} Hz"))

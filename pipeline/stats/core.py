@@ -70,7 +70,7 @@ ENVELOPE_PERCENTILES = (50, 95, 99)
 #: stats.parquet columns and their units (ROW_UNIT: the row's ``unit`` column)
 ROW_UNIT = "per row: see column unit"
 STATS_UNITS = {
-    "recording": None, "device": None, "session": None, "scope": None, "signal": None, "unit": None,
+    "recording": None, "device": None, "session": None, "frame": None, "scope": None, "signal": None, "unit": None,
     "n_samples": "1", "duration_s": "s", "mean": ROW_UNIT, "sd": ROW_UNIT, "rms": ROW_UNIT,
     **{f"p{p:02d}": ROW_UNIT for p in PERCENTILES},
     "skewness": "1", "kurtosis": "1 (Pearson, 3 for a Gaussian)",
@@ -81,8 +81,10 @@ STATS_UNITS = {
     "turn_amp_p50_deg": "deg", "turn_amp_p95_deg": "deg",
     "note": None,
 }
+#: the columns stats_file fills per recording (not the accumulator): who, when, and in which axes
+IDENTITY_COLUMNS = ("recording", "device", "session", "frame")
 #: spectra.parquet columns and their units
-SPECTRA_UNITS = {"recording": None, "device": None, "session": None, "scope": None, "signal": None,
+SPECTRA_UNITS = {"recording": None, "device": None, "session": None, "frame": None, "scope": None, "signal": None,
                  "unit": None, "freq_hz": "Hz", "psd": ROW_UNIT}
 
 
@@ -154,22 +156,30 @@ class StatsParams:
                               "pass a longer segment")
 
 
-def head_signals(gyro_rad_s, accel_world, orientation, gyro_bias=None, rpy=None) -> np.ndarray:
+def head_signals(gyro_rad_s, accel_world, orientation, gyro_bias=None, rpy=None, sensor_to_head=None) -> np.ndarray:
     """The eight signals (n, 8) in the order of :data:`SIGNALS` from fused arrays.
 
     ``gyro_rad_s`` (n, 3) sensor frame; ``accel_world`` (n, 3) m/s^2 gravity-free ENU;
     ``orientation`` (n, 4) sensor-to-ENU quaternions (w, x, y, z); ``gyro_bias`` (n, 3) rad/s
     or None; ``rpy`` (n, 3) rad: :func:`headmon.quat.to_rpy` of ``orientation`` when the caller
     has it (``StageFile`` derives it on every /orientation read), else computed here.
+    ``sensor_to_head`` (4,): the rotation ``fuse --head-frame`` recorded
+    (:func:`headmon.fuse.headframe.sensor_to_head`); the signals are then in the head's axes
+    (``q_head = q_sensor (x) conj(sensor_to_head)``), else (None) in the sensor's.
     Angular velocity in deg/s, linear acceleration rotated into the head frame, pitch and
     roll in deg.
     """
     from headmon import quat as Q
+    from headmon.fuse.headframe import head_orientation, head_rates
 
     g = np.asarray(gyro_rad_s, float)
     if gyro_bias is not None:
         g = g - gyro_bias
     q = np.asarray(orientation, float)
+    if sensor_to_head is not None:
+        g = head_rates(g, sensor_to_head)
+        q = head_orientation(q, sensor_to_head)
+        rpy = None
     out = np.empty((len(g), 8))
     out[:, 0:3] = np.degrees(g)
     out[:, 3:6] = Q.rotate_inverse(q, accel_world)
@@ -398,7 +408,7 @@ class StatsAccumulator:
         columns; :data:`SPECTRA_UNITS`' scope, signal, unit, freq_hz, psd)."""
         self._finish_turn()
         p = self.p
-        cols = {k: [] for k in STATS_UNITS if k not in ("recording", "device", "session")}
+        cols = {k: [] for k in STATS_UNITS if k not in IDENTITY_COLUMNS}
         spec = {"scope": [], "signal": [], "unit": [], "freq_hz": [], "psd": []}
         freqs = self.welch[0].freqs_hz
         q = np.array(PERCENTILES) / 100

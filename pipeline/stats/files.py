@@ -21,6 +21,7 @@ import numpy as np
 
 from headmon.errors import HeadmonWarning, InputError
 from headmon.fuse.core import FLAG_INIT, FLAG_INVALID, estimate_rate_hz
+from headmon.fuse.headframe import frame_name, head_frame_meta, sensor_to_head
 from headmon.mcapio.tables import read_table, write_table
 from headmon.stats.core import SIGNAL_UNITS, SIGNALS, SPECTRA_UNITS, STATS_UNITS, StatsAccumulator, \
     StatsParams, head_signals, scope_of
@@ -117,7 +118,7 @@ def recording_name(path) -> str:
 
 
 _INTS = {"n_samples", "psd_n_segments", "turns_n"}
-_STRS = {"recording", "device", "session", "scope", "signal", "unit", "note"}
+_STRS = {"recording", "device", "session", "frame", "scope", "signal", "unit", "note"}
 
 
 def _write(path, cols: dict, units: dict, meta: dict):
@@ -162,6 +163,8 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
     dev = meta.get("device") if isinstance(meta.get("device"), dict) else {}
     device = dev.get("device_id")
     recording = recording_name(src) if recording is None else recording
+    q_s2h = sensor_to_head(meta)   # None: a file fused without a head frame (or before there was one)
+    frame = frame_name(meta)
     acc = None
     unmatched = [0]
     t_first = t_last = None
@@ -172,7 +175,8 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
                 rate = estimate_rate_hz(d["t_ns"])
                 params.check_rate(rate, str(src))
             acc = StatsAccumulator(rate, labels, params)
-        x = head_signals(d["gyro"], d["accel_world"], d["orientation"], d["gyro_bias"], rpy=d["rpy"])
+        x = head_signals(d["gyro"], d["accel_world"], d["orientation"], d["gyro_bias"], rpy=d["rpy"],
+                         sensor_to_head=q_s2h)
         sc = None
         if act is not None:
             sc = scope_of(d["t_ns"], act["t_start_ns"], act["t_end_ns"], act["label_index"])
@@ -190,10 +194,12 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
                       HeadmonWarning, stacklevel=2)
     cols, spec = acc.result()
     n_rows = len(cols["scope"])
-    ident = {"recording": [recording] * n_rows, "device": [device] * n_rows, "session": [session] * n_rows}
+    ident = {"recording": [recording] * n_rows, "device": [device] * n_rows, "session": [session] * n_rows,
+             "frame": [frame] * n_rows}
     summary = {"source": str(src), "activities": None if activities is None else str(activities),
                "rate_hz": rate, "samples": acc.n_seen, "excluded_samples": acc.n_excluded,
                "unmatched_samples": unmatched[0], "gaps": acc.n_gaps, "t_start_ns": t_first, "t_end_ns": t_last,
+               "frame": frame, "head_frame": head_frame_meta(meta),
                "scopes": acc.scopes, "segment_samples": acc.nperseg, "parameters": params.to_dict(),
                "provenance": provenance(command, [p for p in (src, activities) if p is not None]),
                "method": "Carriot, Jamali, Chacron & Cullen 2014 (J Neurosci 34:8347)",
@@ -203,7 +209,7 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
         _write(t_dst, {**ident, **cols}, STATS_UNITS, summary)
         if t_spec is not None:
             _write(t_spec, {"recording": [recording] * n_spec, "device": [device] * n_spec,
-                            "session": [session] * n_spec, **spec}, SPECTRA_UNITS, summary)
+                            "session": [session] * n_spec, "frame": [frame] * n_spec, **spec}, SPECTRA_UNITS, summary)
     summary["rows"] = n_rows
     summary["spectra_rows"] = n_spec if spectra_out else None
     summary["table"] = {k: cols[k] for k in ("scope", "signal", "sd", "kurtosis", "psd_transition_hz", "note")}
