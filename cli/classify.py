@@ -224,7 +224,13 @@ def predict(fused, model_spec, output, features_csv, smooth, params):
     import numpy as np
 
     labels, counts = np.unique(np.asarray(out["label"]), return_counts=True)
-    echo(f"wrote {output}: {len(out['label'])} windows (" + ", ".join(f"{l} {c}" for l, c in zip(labels, counts)) + ")")
+    axes = ""
+    if fused is not None:
+        from headmon.fuse.headframe import frame_name
+        from headmon.mcapio import StageFile
+        axes = f"; body-frame features in {frame_name(StageFile(fused).metadata)} axes"
+    echo(f"wrote {output}: {len(out['label'])} windows (" + ", ".join(f"{l} {c}" for l, c in zip(labels, counts))
+         + f"){axes}")
 
 
 @classify.command()

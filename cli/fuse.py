@@ -55,7 +55,5 @@ def fuse(input, output, noise_path, params, batch_size):
              "there follows the gyroscope and corrects slowly")
     hf = s.get("head_frame") or {}
     if hf.get("mode") == "auto":
-        echo(f"{output}: head frame (auto, confidence {hf['confidence']}): sensor pitched {hf['pitch_deg']:.1f} deg, "
-             f"rolled {hf['roll_deg']:.1f}, turned {hf['yaw_deg']:.1f} against the head (tilt {hf['tilt_deg']:.1f}); "
-             f"vertical from {hf['vertical_from_s']:g} s {hf['vertical_source']}, forward from "
-             f"{hf['forward_from_s']:g} s walking")
+        from headmon.fuse.headframe import describe
+        echo(f"{output}: {describe(hf)}")

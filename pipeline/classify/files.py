@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from headmon.fuse.headframe import frame_name, head_frame_meta, head_orientation, head_rates, sensor_to_head
+
 from headmon.errors import DegenerateInput, HeadmonWarning, InputError
 
 
@@ -55,12 +57,14 @@ def read_fused(path):
     if t.size == 0:
         raise InputError(f"{path}: /accel_world is empty")
     imu = f.read(gtopic)
+    meta = f.metadata
+    q_s2h = sensor_to_head(meta)   # the head frame fuse recorded, if any: features in head axes
     out = {"t_ns": t, "accel_world": np.asarray(aw["accel"], float),
-           "gyro": _align(t, imu["log_time"], imu["gyro"]), "quat": None,
-           "metadata": f.metadata, "path": str(path)}
+           "gyro": head_rates(_align(t, imu["log_time"], imu["gyro"]), q_s2h), "quat": None,
+           "metadata": meta, "path": str(path), "frame": frame_name(meta)}
     if "/orientation" in f.topics:
         o = f.read("/orientation")
-        out["quat"] = _align(t, o["log_time"], o["orientation"])
+        out["quat"] = head_orientation(_align(t, o["log_time"], o["orientation"]), q_s2h)
     return out
 
 
@@ -302,12 +306,13 @@ def _read_span(f, topics, a, b):
     if t.size == 0:
         return None
     imu = f.read(topics["gyro"], a, b)
-    d = {"t_ns": t, "accel_world": np.asarray(aw["accel"], float), "gyro": _align(t, imu["log_time"], imu["gyro"]),
-         "quat": None}
+    q_s2h = topics.get("sensor_to_head")
+    d = {"t_ns": t, "accel_world": np.asarray(aw["accel"], float),
+         "gyro": head_rates(_align(t, imu["log_time"], imu["gyro"]), q_s2h), "quat": None}
     if topics["quat"]:
         o = f.read("/orientation", a, b)
         if len(o["log_time"]):
-            d["quat"] = _align(t, o["log_time"], o["orientation"])
+            d["quat"] = head_orientation(_align(t, o["log_time"], o["orientation"]), q_s2h)
     return d
 
 
@@ -329,7 +334,9 @@ def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, m
     params = params or model.params
     f = StageFile(src)
     gtopic = _gyro_topic(f, src)
-    topics = {"gyro": gtopic, "quat": "/orientation" in f.topics}
+    meta = f.metadata
+    # the head frame fuse recorded (None: sensor axes, as a file fused without one or before there was one)
+    topics = {"gyro": gtopic, "quat": "/orientation" in f.topics, "sensor_to_head": sensor_to_head(meta)}
     first = next(f.iter_batches("/accel_world", batch_size=1), None)
     if first is None or len(first["log_time"]) == 0:
         raise InputError(f"{src}: /accel_world is empty")
@@ -371,6 +378,8 @@ def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, m
                  **{f"posterior_{c}": "1" for c in model.classes}, **WINDOW_UNITS,
                  **{f"{k}_mean": u for k, u in EVENT_UNITS.items()}}
         meta = {"headmon_version": __version__, "command": command or "headmon classify predict",
-                "input": str(src), "model": model.to_dict(), "smooth": int(smooth or 0)}
+                "input": str(src), "model": model.to_dict(), "smooth": int(smooth or 0),
+                # the axes of the body-frame features (gyro_rms_x/y/z): sensor, head (mount), head (auto)
+                "frame": frame_name(meta), "head_frame": head_frame_meta(meta)}
         write_activities(dst, table, units, meta)
     return table

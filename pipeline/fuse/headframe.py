@@ -367,3 +367,24 @@ def head_frame_of(f, mode: str, rate_hz: float, batch_size=1_000_000) -> dict:
     for w in hf.warnings:
         warnings.warn(f"{f.path}: {w}", HeadmonWarning, stacklevel=3)
     return hf.to_dict()
+
+
+def describe(hf: dict | None) -> str:
+    """One line for people about a ``head_frame`` record (None: a file without one)."""
+    if not isinstance(hf, dict):
+        return "sensor axes (the fused file has no head frame: fused before `fuse --head-frame` or without it)"
+    mode = hf.get("mode")
+    if mode == "none":
+        return "sensor axes (fused with --head-frame none: the axes ingest wrote, after its --mount if any)"
+    if mode == "mount":
+        return "head axes = the sensor's after ingest's --mount (fused with --head-frame mount)"
+
+    def num(k, fmt="{:.1f}"):
+        v = hf.get(k)
+        return fmt.format(v) if isinstance(v, (int, float)) else "?"
+    return (f"head axes estimated from the recording (--head-frame auto, confidence {hf.get('confidence', '?')}): "
+            f"the sensor sits pitched {num('pitch_deg')} deg (nose down +), rolled {num('roll_deg')} deg and turned "
+            f"{num('yaw_deg')} deg (left +) against the head; vertical from {num('vertical_from_s', '{:g}')} s "
+            f"{hf.get('vertical_source', '')} data (SE {num('vertical_se_deg', '{:.2f}')} deg), forward from "
+            f"{num('forward_from_s', '{:g}')} s of walking (SE {num('forward_se_deg', '{:.2f}')} deg)"
+            + (f"; {hf['note']}" if hf.get("note") and "no " in str(hf.get("note")) else ""))

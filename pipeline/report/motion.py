@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from headmon import quat
+from headmon.fuse.headframe import describe, head_frame_meta, head_orientation, head_rates, sensor_to_head
 from headmon.report import render
 from headmon.report.document import Figure, Note, Section
 
@@ -25,9 +26,10 @@ DEG = 180.0 / np.pi
 ZOOM_S = 20.0
 
 
-def head_accel_series(fused, t0, max_points=render.MAX_POINTS):
+def head_accel_series(fused, t0, max_points=render.MAX_POINTS, q_s2h=None):
     """Gravity-free head-frame acceleration (m/s^2) from a fused file, or None when the
-    orientation and world acceleration are not sample-aligned."""
+    orientation and world acceleration are not sample-aligned; ``q_s2h``: the file's head frame
+    (:func:`headmon.fuse.headframe.sensor_to_head`), None for the sensor's axes."""
     tp = fused.topics
     if "/orientation" not in tp or "/accel_world" not in tp or tp["/orientation"][1] != tp["/accel_world"][1]:
         return None
@@ -41,7 +43,7 @@ def head_accel_series(fused, t0, max_points=render.MAX_POINTS):
         a = fused.read("/accel_world", start_ns=int(to[0]), end_ns=int(to[-1]))
         if not np.array_equal(a["log_time"], to):
             return None
-        y = quat.rotate_inverse(o["orientation"], a["accel"])
+        y = quat.rotate_inverse(head_orientation(o["orientation"], q_s2h), a["accel"])
         if n <= max_points:
             ts.append(to)
             ys.append(y)
@@ -103,6 +105,13 @@ def _orientation_fig(series, methods):
     return build
 
 
+def _rpy_fn(q_s2h):
+    """The z-y'-x'' angles of a /orientation batch, of the head's orientation where the file has a head frame."""
+    if q_s2h is None:
+        return lambda d: d["rpy"]
+    return lambda d: quat.to_rpy(head_orientation(d["orientation"], q_s2h))
+
+
 def _decimation_note(series, what):
     if series.decimated:
         return (f" {series.n_samples:,} samples drawn as the min/max band (and mean line) of "
@@ -117,8 +126,13 @@ def section(session) -> Section | None:
         return None
     t0 = session.t0_ns()
     blocks = []
+    # the head frame fuse recorded: every figure here in its axes (None: the sensor's, as ingested)
+    meta = fused.metadata if fused is not None else {}
+    q_s2h = sensor_to_head(meta)
+    if fused is not None:
+        blocks.append(Note(f"Axes: {describe(head_frame_meta(meta))}."))
     # -- Figure 5.6: accelerations ------------------------------------------------------------
-    acc = head_accel_series(fused, t0) if fused is not None else None
+    acc = head_accel_series(fused, t0, q_s2h=q_s2h) if fused is not None else None
     if acc is not None:
         src = "gravity-free acceleration in the head frame (fused orientation)"
     else:
@@ -133,7 +147,9 @@ def section(session) -> Section | None:
     # -- Figure 5.7: angular rates ------------------------------------------------------------
     g_file, g_topic = (fused, "/imu_filtered") if fused is not None and "/imu_filtered" in fused.topics \
         else (imu, "/imu")
-    gyr = render.stream_series(g_file, g_topic, "gyro", t0) if g_file is not None else None
+    g_q = q_s2h if g_file is fused else None
+    gyr = render.stream_series(g_file, g_topic, "gyro", t0, fn=lambda d: head_rates(d["gyro"], g_q)) \
+        if g_file is not None else None
     if gyr is not None:
         blocks.append(Figure("fig-gyro", "Angular rates", _three_axes(gyr, DEG, "deg/s", ("roll (x)", "pitch (y)",
                                                                                           "yaw (z)"),
@@ -144,12 +160,13 @@ def section(session) -> Section | None:
     if fused is not None and fused.topics.get("/orientation", ("", 0))[1]:
         files = [f for f in [fused, *session.extra_stages("fused")] if f.topics.get("/orientation", ("", 0))[1]]
         methods = [_method(f, k) for k, f in enumerate(files)]
-        series = [render.stream_series(f, "/orientation", "rpy", t0) for f in files]
+        qs = [sensor_to_head(f.metadata) for f in files]
+        series = [render.stream_series(f, "/orientation", "rpy", t0, fn=_rpy_fn(q)) for f, q in zip(files, qs)]
         label = f"orientation ({', '.join(methods)})"
         several = len(files) > 1
         blocks.append(Figure("fig-orientation", "Head orientation",
                              _orientation_fig(series, methods),
-                             "The thesis's roll, pitch and yaw (z-y'-x'' angles of the sensor-to-ENU quaternion)"
+                             "The thesis's roll, pitch and yaw (z-y'-x'' angles of the orientation to ENU, in the axes above)"
                              + (f"; {' vs '.join(methods)} (line styles)." if several else ".")
                              + _decimation_note(series[0], "rpy"), thesis="5.8"))
         tr = fused.time_range
@@ -157,9 +174,9 @@ def section(session) -> Section | None:
         half = int(ZOOM_S / 2 * 1e9)
         z0, z1 = max(tr[0], mid - half), min(tr[1], mid + half)
         zs = []
-        for f in files:
+        for f, q in zip(files, qs):
             d = f.read("/orientation", start_ns=z0, end_ns=z1)
-            zs.append(render.Series((d["log_time"] - t0) / 1e9, d["rpy"]) if len(d["log_time"]) > 1 else None)
+            zs.append(render.Series((d["log_time"] - t0) / 1e9, _rpy_fn(q)(d)) if len(d["log_time"]) > 1 else None)
         if zs[0] is not None:
             def build_zoom(zs=zs, label=label):
                 fig, axes = render.new_figure(9.0, 3.2, 1, 1)

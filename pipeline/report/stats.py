@@ -47,6 +47,32 @@ def rows_of(session):
     return {(str(d["scope"][i]), str(d["signal"][i])): {c: d[c][i] for c in d} for i in range(tb.num_rows)}
 
 
+def frame_of(session) -> str:
+    """The axes the stats table's figures are in (its ``frame`` column): ``head (auto)``,
+    ``head (mount)``, ``sensor``; a table from before the column existed is in sensor axes."""
+    tb = session.table("stats")
+    if tb is None or "frame" not in tb.column_names or not tb.num_rows:
+        return "sensor"
+    vals = sorted({str(v) for v in tb.column("frame").to_pylist() if v is not None})
+    return ", ".join(vals) or "sensor"
+
+
+def frame_note(session) -> Note:
+    """One line: which axes the statistics are in, and how they were found."""
+    import json
+
+    frame = frame_of(session)
+    tb = session.table("stats")
+    hf = None
+    try:
+        hf = json.loads((tb.schema.metadata or {}).get(b"headmon", b"{}")).get("head_frame")
+    except (ValueError, AttributeError):
+        hf = None
+    from headmon.fuse.headframe import describe
+    how = describe(hf) if frame != "sensor" or hf is not None else describe(None)
+    return Note(f"Axes of the statistics: {frame}; {how}.")
+
+
 def scopes_of(rows):
     """The table's scopes: ``all`` first, then the activities, the longest first."""
     out, dur = [], {}
@@ -225,7 +251,7 @@ def summary_blocks(session, suffix=""):
     rows = rows_of(session)
     if rows is None:
         return []
-    blocks = [summary_table(rows, "summary-stats" + suffix)]
+    blocks = [summary_table(rows, "summary-stats" + suffix), frame_note(session)]
     spectra = spectra_of(session)
     for sc in spectrum_scopes(rows, spectra):
         f = spectrum_figure(sc, rows, spectra, fid=f"fig-spectrum-{_slug(sc)}{suffix}", band=fit_band(session))
@@ -290,6 +316,7 @@ def section(session) -> Section | None:
                                ["activity", "angle", "mean (deg)", "SD (deg)", "p05 (deg)", "p95 (deg)"], orient,
                                caption="Pitch (positive nose down in FLU) and roll of the head relative to gravity; "
                                        "pitch is usually the more variable and biased downward (Sinnott et al.)."))
+    blocks.insert(0, frame_note(session))
     return Section("stats", "Head-motion statistics", blocks)
 
 
