@@ -1,7 +1,8 @@
 """The study sheet: a CSV with one row per recording, checked whole before anything runs.
 
 Columns: ``subject``, ``session``, ``source`` (required); ``condition``, ``date``, ``kind``,
-``device_id``, ``calibration``, ``ingest_args`` (optional). Paths are relative to the sheet.
+``device_id``, ``calibration``, ``ingest_args``, ``head_frame`` (optional: ``none``, ``mount`` or
+``auto``, passed to ``fuse --head-frame``; empty: fuse's default). Paths are relative to the sheet.
 """
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ from pathlib import Path
 from headmon.errors import ConfigError
 
 REQUIRED = ("subject", "session", "source")
-OPTIONAL = ("condition", "date", "kind", "device_id", "calibration", "ingest_args")
+OPTIONAL = ("condition", "date", "kind", "device_id", "calibration", "ingest_args", "head_frame")
+HEAD_FRAMES = ("none", "mount", "auto")   # headmon.fuse.headframe.MODES
 KINDS = ("activities", "skating")
 # subject and session become folder names and hive partition values (subject=S/session=X):
 # keep them to characters that need no escaping in a path, a URL or a shell
@@ -39,6 +41,7 @@ class Recording:
     device_id: str = ""
     calibration: Path | None = None
     ingest_args: tuple[str, ...] = field(default=())
+    head_frame: str = ""    # fuse --head-frame (none, mount: a known ingest --mount, auto); "" = fuse's default
 
     @property
     def id(self) -> str:
@@ -128,6 +131,10 @@ def read_sheet(path) -> list[Recording]:
                 datetime.date.fromisoformat(v["date"])
             except ValueError:
                 raise SheetError(f"{where}: date {v['date']!r}: write it as YYYY-MM-DD") from None
+        if v["head_frame"] and v["head_frame"] not in HEAD_FRAMES:
+            raise SheetError(f"{where}: head_frame {v['head_frame']!r}: use {', '.join(HEAD_FRAMES)} (fuse "
+                             "--head-frame: mount for a known --mount in ingest_args, auto to estimate it), or leave "
+                             "it empty")
         try:
             args = tuple(shlex.split(v["ingest_args"]))
         except ValueError as e:
@@ -136,7 +143,8 @@ def read_sheet(path) -> list[Recording]:
             raise SheetError(f"{where}: ingest_args must not name the output (-o); the study places it")
         out.append(Recording(subject=v["subject"], session=v["session"], source=source.resolve(), line=line,
                              condition=v["condition"], date=v["date"], kind=v["kind"], device_id=v["device_id"],
-                             calibration=cal.resolve() if cal else None, ingest_args=args))
+                             calibration=cal.resolve() if cal else None, ingest_args=args,
+                             head_frame=v["head_frame"]))
     if not out:
         raise SheetError(f"{path}: no recordings (one row per recording under the header "
                          f"{','.join(REQUIRED)})")

@@ -40,6 +40,7 @@ def test_good_sheet_resolves_paths_relative_to_it(tmp_path):
     ("subject,session,source\nP1,,rec1\n", "line 2: empty session"),
     ("subject,session,source,condition\nP1,pre,rec1,pre,oops\n", "line 2: 5 fields, the header has 4"),
     ("subject,session,source\n", "no recordings"),
+    ("subject,session,source,head_frame\nP1,a,rec1,head\n", "line 2: head_frame 'head'"),
 ])
 def test_bad_sheets_are_refused_naming_the_row(tmp_path, text, expect):
     with pytest.raises(SheetError, match=expect.replace("(", r"\(")):
@@ -121,3 +122,23 @@ def test_the_folder_makefile_keeps_the_options_of_every_step():
     loop = re.search(r"^for step in ([a-z ]+); do$", (here / "recordings-deps.sh").read_text(), re.M)
     assert loop and loop[1].split() == list(STEPS)
     assert sorted(re.findall(r"\bARGS_([a-z]+)=", (here / "recordings.mk").read_text())) == sorted(STEPS)
+
+
+def test_the_head_frame_column_is_passed_to_fuse(tmp_path):
+    """A sheet's head_frame (none, mount, auto) becomes fuse's --head-frame for that row only."""
+    import subprocess
+    import sys
+
+    from headmon.study.run import snakefile
+    p = write(tmp_path, "subject,session,source,head_frame,ingest_args\nP1,a,rec1,auto,\nP1,b,rec2,mount,"
+                        "--mount frd\nP2,a,rec1,,\n")
+    recs = read_sheet(p)
+    assert [r.head_frame for r in recs] == ["auto", "mount", ""]
+    r = subprocess.run([sys.executable, "-m", "snakemake", "-s", str(snakefile()), "-n", "-p", "--directory",
+                        str(tmp_path), "--config", f"sheet={p}", f"out={tmp_path / 'out'}"],
+                       capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    fuse = {ln.split("/recordings/")[1].split("/")[0] + "/" + ln.split("/recordings/")[1].split("/")[1]: ln
+            for ln in r.stdout.splitlines() if " fuse " in ln and "/recordings/" in ln}
+    assert "--head-frame auto" in fuse["P1/a"] and "--head-frame mount" in fuse["P1/b"]
+    assert "--head-frame" not in fuse["P2/a"]
