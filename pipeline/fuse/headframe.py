@@ -10,11 +10,13 @@ on a stage file's ``/imu`` in batches, one pass, memory a few numbers per second
   accelerometer axis varies by less than ``still_accel_sd`` and every gyroscope axis by less
   than ``still_gyro_sd`` (standard deviations: a biased gyroscope passes, its mean is not
   looked at). Its mean accelerometer direction is where "up" is in the sensor frame;
-- *vertical*: the mean of the still windows' up directions that are *upright* (within
-  ``max_tilt_deg`` of the sensor's own +z after ``ingest --mount``: sitting or standing, not
-  lying), then again without the windows more than ``outlier_deg`` from that mean. The head's
-  z is that direction: the frame is the head *as held upright and still*; a habitual head
-  pitch while still (a few degrees nose down is common) is read as part of the mount;
+- *vertical*: of the still windows' up directions that are *upright* (within ``max_tilt_deg``
+  of the sensor's own +z after ``ingest --mount``: sitting or standing, not lying), the most
+  common one (:func:`mode_direction`: the peak of their histogram, then the mean of the
+  windows within ``cluster_deg`` of it), so the posture held most of the still time wins over
+  an occasional other (bent over handlebars). The head's z is that direction: the frame is
+  the head *as held upright and still*; a habitual head pitch while still (a few degrees nose
+  down is common) is read as part of the mount;
 - *forward*: in windows of gait (the accelerometer band-passed to the step band
   ``step_band_hz``, 1.3-4 Hz, with a vertical RMS of at least ``gait_min_rms``), the 3x3
   covariance of the band-passed acceleration is summed; at the end it is projected onto the
@@ -61,7 +63,7 @@ class HeadFrameParams:
     still_accel_sd: float = 0.15      # m/s^2, per axis
     still_gyro_sd: float = 0.05       # rad/s, per axis (about 3 deg/s: quiet standing sways ~1)
     max_tilt_deg: float = 30.0        # an upright still window's up is this close to the sensor's +z
-    outlier_deg: float = 10.0         # second pass: windows this far from the first mean are left out
+    cluster_deg: float = 5.0          # the vertical: mean of the still windows this close to the most common
     step_band_hz: tuple = (1.3, 4.0)  # band of the step rate (walking 1.6-2.2 Hz, running 2.5-3.5)
     gait_min_rms: float = 0.8         # m/s^2: vertical RMS in the band that makes a window gait
     gait_max_rms: float = 15.0        # m/s^2: above this, not gait (impacts, a dropped sensor)
@@ -182,7 +184,7 @@ class HeadFrameAccumulator:
         notes, warn = [], []
         v, v_src, v_n, v_spread, v_se = None, "none", 0, None, None
         if upright.any():
-            v, sel = _robust_mean_direction(u[upright], p.outlier_deg)
+            v, sel = mode_direction(u[upright], z_nom, p.cluster_deg, p.max_tilt_deg)
             v_n = int(sel.sum())
             d = np.degrees(np.arccos(np.clip(u[upright][sel] @ v, -1, 1)))
             v_spread = float(np.sqrt(np.mean(d ** 2)))
@@ -270,16 +272,34 @@ class HeadFrameAccumulator:
                          warnings=warn)
 
 
-def _robust_mean_direction(u, outlier_deg):
-    """Mean direction of unit vectors ``u`` (k, 3), again without those more than
-    ``outlier_deg`` from the first mean; returns (direction, mask of the vectors used)."""
-    m = u.mean(axis=0)
+def mode_direction(u, ref=(0.0, 0.0, 1.0), radius_deg=5.0, span_deg=90.0):
+    """The most common direction of unit vectors ``u`` (k, 3): the peak of their 1-deg histogram
+    (smoothed) in angles about ``ref``, then the mean of the vectors within ``radius_deg`` of it,
+    twice. Returns (direction, mask of the vectors used). A posture held most of the still time
+    (standing, sitting upright) wins over the occasional other (bent over a bike, lying back)."""
+    from scipy.ndimage import gaussian_filter
+
+    u = np.asarray(u, float)
+    r = np.asarray(ref, float)
+    e1 = np.cross([0.0, 1.0, 0.0], r) if abs(r[1]) < 0.9 else np.cross(r, [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(r, e1)
+    c = u @ r
+    a, b = np.degrees(np.arctan2(u @ e1, c)), np.degrees(np.arctan2(u @ e2, c))
+    edges = np.arange(-span_deg, span_deg + 1.0, 1.0)
+    H, _, _ = np.histogram2d(a, b, bins=[edges, edges])
+    H = gaussian_filter(H, 1.5, mode="constant")
+    ia, ib = np.unravel_index(int(np.argmax(H)), H.shape)
+    a0, b0 = np.radians(edges[ia] + 0.5), np.radians(edges[ib] + 0.5)
+    m = r + np.tan(a0) * e1 + np.tan(b0) * e2
     m /= np.linalg.norm(m)
+    cos_r = math.cos(math.radians(radius_deg))
     sel = np.ones(len(u), bool)
-    for _ in range(2):
-        sel = u @ m >= math.cos(math.radians(outlier_deg))
-        if not sel.any():
-            sel = np.ones(len(u), bool)
+    for _ in range(3):
+        near = u @ m >= cos_r
+        if not near.any():
+            break
+        sel = near
         m = u[sel].mean(axis=0)
         m /= np.linalg.norm(m)
     return m, sel
@@ -382,9 +402,11 @@ def describe(hf: dict | None) -> str:
     def num(k, fmt="{:.1f}"):
         v = hf.get(k)
         return fmt.format(v) if isinstance(v, (int, float)) else "?"
+    vert = (f"vertical from {num('vertical_from_s', '{:g}')} s of {hf.get('vertical_source')} data (SE "
+            f"{num('vertical_se_deg', '{:.2f}')} deg)" if hf.get("vertical_from_s") else
+            "vertical not estimated (no upright still span or walking: the sensor's z)")
+    fwd = (f"forward from {num('forward_from_s', '{:g}')} s of walking (SE {num('forward_se_deg', '{:.2f}')} deg)"
+           if hf.get("forward_from_s") else "forward not estimated (no walking: yaw 0, the sensor's +x laid level)")
     return (f"head axes estimated from the recording (--head-frame auto, confidence {hf.get('confidence', '?')}): "
             f"the sensor sits pitched {num('pitch_deg')} deg (nose down +), rolled {num('roll_deg')} deg and turned "
-            f"{num('yaw_deg')} deg (left +) against the head; vertical from {num('vertical_from_s', '{:g}')} s "
-            f"{hf.get('vertical_source', '')} data (SE {num('vertical_se_deg', '{:.2f}')} deg), forward from "
-            f"{num('forward_from_s', '{:g}')} s of walking (SE {num('forward_se_deg', '{:.2f}')} deg)"
-            + (f"; {hf['note']}" if hf.get("note") and "no " in str(hf.get("note")) else ""))
+            f"{num('yaw_deg')} deg (left +) against the head; {vert}, {fwd}")

@@ -229,10 +229,11 @@ def head_truth(truth, truth_meta, upright=False):
     mount of the subject who then wears the device.
 
     ``upright``: the head frame as the head is *held* while still, the one ``fuse --head-frame
-    auto`` estimates (z = up while upright and still): the simulated head's own mean pitch and
-    roll over the still samples (label still, true rate under 3 deg/s; POSTURE holds the head a
-    few degrees nose down) are taken out of the anatomical frame, ``q_upright = q_head (x)
-    conj(R(roll0, pitch0, 0))``. ``posture_rpy_deg`` says by how much."""
+    auto`` estimates (z = up while upright and still): the simulated head's most common pitch and
+    roll while still (label still, true rate under 3 deg/s; the mode of the up directions, as
+    auto takes it; POSTURE holds the head a few degrees nose down) are taken out of the
+    anatomical frame, ``q_upright = q_head (x) conj(R(roll0, pitch0, 0))``. ``posture_rpy_deg``
+    says by how much."""
     subj = np.asarray(truth["subject"]).astype(str)
     q = np.asarray(truth["quat"], float)
     g = np.asarray(truth["gyro"], float)
@@ -251,12 +252,16 @@ def head_truth(truth, truth_meta, upright=False):
     if upright:
         lab = np.asarray(truth["label"]).astype(str)
         still = (lab == "still") & (np.linalg.norm(gh, axis=1) < np.radians(3.0))
-        rpy = Q.to_rpy(qh[still])
-        p0 = Q.from_rpy(np.array([[np.mean(rpy[:, 0]), np.mean(rpy[:, 1]), 0.0]]))[0]
+        # the most common still posture (as auto finds it: the peak of the up directions' histogram)
+        from headmon.fuse.headframe import mode_direction
+        up = Q.rotate_inverse(qh[still], np.array([0.0, 0.0, 1.0]))   # the world's up in head axes
+        u, _ = mode_direction(up)
+        roll0, pitch0 = float(np.arctan2(u[1], u[2])), float(np.arcsin(np.clip(-u[0], -1, 1)))
+        p0 = Q.from_rpy(np.array([[roll0, pitch0, 0.0]]))[0]
         out["quat"] = Q.mul(qh, np.broadcast_to(Q.conj(p0), qh.shape))
         out["gyro"] = gh @ Q.to_matrix(p0).T
         out["sensor_to_head"] = Q.canonical(Q.mul(p0, mount))
-        out["posture_rpy_deg"] = np.degrees([np.mean(rpy[:, 0]), np.mean(rpy[:, 1]), 0.0])
+        out["posture_rpy_deg"] = np.degrees([roll0, pitch0, 0.0])
     return out
 
 
