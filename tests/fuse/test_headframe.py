@@ -8,7 +8,6 @@ frame auto defines (the head as held while still; the simulated heads are held a
 nose down, which the anatomical frame keeps)."""
 from __future__ import annotations
 
-
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
@@ -168,3 +167,11 @@ def test_any_split_into_batches_gives_the_same_estimate():
     split = parts.result()
     assert np.allclose(whole.sensor_to_head, split.sensor_to_head, atol=1e-12)
     assert np.degrees(Q.angle_between(np.asarray(whole.sensor_to_head)[None], q[None]))[0] < 0.3
+
+
+def test_the_study_dataset_keeps_the_frame(worn):
+    """The study's stats partition has the frame column, so a query can tell the axes apart."""
+    from headmon.study.tables import stats_table
+    assert set(stats_table(worn["dir"] / "s.stats.parquet")["frame"].to_pylist()) == {"head (auto)"}
+    assert set(stats_table(worn["dir"] / "n.stats.parquet")["frame"].to_pylist()) == {"sensor"}
+    assert stats_table(None).schema.field("frame").type == "string"
