@@ -36,8 +36,9 @@ total tilt in degrees, the seconds of still and gait data used, and its spread: 
 of the single windows' estimates about the result and the standard error of the result
 (SD / sqrt(windows)), for vertical and forward, and the ratio of the horizontal covariance's
 eigenvalues (1: no preferred direction, large: a clear forward axis). ``confidence`` is
-``good`` (both axes from at least ``min_good_s`` of data with standard errors under 0.5 deg),
-``fair`` (both estimated), ``vertical only``, ``forward only`` or ``none``.
+``good`` (the vertical from upright still windows and the forward axis from walking, each
+from at least ``min_good_s`` of data with standard errors under 0.5 deg), ``fair`` (both
+estimated, e.g. the vertical from walking), ``vertical only``, ``forward only`` or ``none``.
 """
 from __future__ import annotations
 
@@ -51,6 +52,8 @@ from headmon import quat as Q
 
 MODES = ("none", "mount", "auto")
 IDENTITY = (1.0, 0.0, 0.0, 0.0)
+#: samples per accumulator update when reading a file (the read batch is cut into these)
+SUB_BATCH = 65_536
 #: what ``frame`` says in stats.parquet, activities.parquet and the report, by mode
 FRAME_NAMES = {"none": "sensor", "mount": "head (mount)", "auto": "head (auto)"}
 
@@ -249,7 +252,7 @@ class HeadFrameAccumulator:
                 warn.append(f"head frame: no walking in the recording (no {p.window_s:g} s window with step-band "
                             f"vertical acceleration of {p.gait_min_rms:g} m/s^2 RMS or more): vertical only "
                             f"(from {v_n * p.window_s:g} s still), yaw 0; forward is the sensor's +x laid level")
-        if v_src == "none" and f_n:
+        if v_src == "gait":
             warn.append("head frame: no upright still span: the vertical is the mean accelerometer while walking "
                         "(less certain); record 10 s standing or sitting still for a better one")
         y = np.cross(v, f)
@@ -258,7 +261,7 @@ class HeadFrameAccumulator:
         rpy = np.degrees(Q.to_rpy(q[None])[0])         # the sensor's attitude in the head frame
         if v_src != "none" and f_n:
             conf = "fair"
-            if (v_n * p.window_s >= p.min_good_s and f_n * p.window_s >= p.min_good_s and v_se < 0.5
+            if (v_src == "still" and v_n * p.window_s >= p.min_good_s and f_n * p.window_s >= p.min_good_s and v_se < 0.5
                     and f_se < 0.5):
                 conf = "good"
         else:
@@ -319,7 +322,8 @@ def estimate_head_frame_file(f, rate_hz, params: HeadFrameParams = HeadFramePara
     (bounded memory for a day-long file). A gap only costs the window it falls in."""
     acc = HeadFrameAccumulator(rate_hz, params)
     for d in f.iter_batches("/imu", batch_size=batch_size):
-        acc.update(d["accel"], d["gyro"])
+        for a in range(0, len(d["accel"]), SUB_BATCH):   # cache-sized pieces: small temporaries
+            acc.update(d["accel"][a:a + SUB_BATCH], d["gyro"][a:a + SUB_BATCH])
     return acc.result("auto")
 
 

@@ -175,3 +175,24 @@ def test_the_study_dataset_keeps_the_frame(worn):
     assert set(stats_table(worn["dir"] / "s.stats.parquet")["frame"].to_pylist()) == {"head (auto)"}
     assert set(stats_table(worn["dir"] / "n.stats.parquet")["frame"].to_pylist()) == {"sensor"}
     assert stats_table(None).schema.field("frame").type == "string"
+
+
+def test_no_still_span_takes_the_vertical_from_walking_and_says_so():
+    """Walking throughout (no still window): the vertical is the mean accelerometer of the gait
+    windows, with a warning; nothing at all (a sensor shaken about): sensor axes, with a warning."""
+    rng = np.random.default_rng(1)
+    n, fs = 6000, 100.0
+    t = np.arange(n) / fs
+    q = Q.from_rpy(np.radians([[0.0, 6.0, 9.0]]))[0]
+    a_head = np.column_stack([1.5 * np.sin(2 * np.pi * 1.9 * t), 0.3 * np.sin(2 * np.pi * 0.95 * t),
+                              Q.GRAVITY + 2.0 * np.cos(2 * np.pi * 1.9 * t)])
+    acc = a_head @ Q.to_matrix(q) + 0.01 * rng.standard_normal((n, 3))
+    gyr = 0.3 * rng.standard_normal((n, 3))
+    hf = estimate_head_frame(acc, gyr, fs)
+    assert hf.vertical_source == "gait" and hf.vertical_from_s >= 50
+    assert hf.confidence == "fair" and hf.forward_from_s >= 50
+    assert any("no upright still span" in w for w in hf.warnings) and len(hf.warnings) == 1
+    assert np.degrees(Q.angle_between(np.asarray(hf.sensor_to_head)[None], q[None]))[0] < 0.5
+    shaken = estimate_head_frame(3.0 * rng.standard_normal((n, 3)), gyr, fs)
+    assert shaken.confidence == "none" and shaken.sensor_to_head == (1.0, 0.0, 0.0, 0.0)
+    assert len(shaken.warnings) == 1 and "could not be estimated" in shaken.warnings[0]
