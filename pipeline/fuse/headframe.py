@@ -38,7 +38,8 @@ of the single windows' estimates about the result and the standard error of the 
 eigenvalues (1: no preferred direction, large: a clear forward axis). ``confidence`` is
 ``good`` (the vertical from upright still windows and the forward axis from walking, each
 from at least ``min_good_s`` of data with standard errors under 0.5 deg), ``fair`` (both
-estimated, e.g. the vertical from walking), ``vertical only``, ``forward only`` or ``none``.
+estimated, e.g. the vertical from walking), ``vertical only``, ``forward only`` or ``none``
+(``given`` for ``--head-frame mount``).
 """
 from __future__ import annotations
 
@@ -213,10 +214,19 @@ class HeadFrameAccumulator:
         if v is None:
             v = z_nom
             notes.append("no upright still span and no walking: vertical not estimated (sensor z kept)")
-            warn.append(f"head frame: no upright still span (>= {p.window_s:g} s with the accelerometer steady "
-                        f"within {p.max_tilt_deg:g} deg of the sensor's +z) and no walking in the recording: the "
-                        "vertical could not be estimated, sensor z kept; record 10 s standing or sitting still, or "
-                        "give the mount (ingest --mount, fuse --head-frame mount)")
+            held = still & good
+            if held.any():   # still spans, but up is far from the sensor's +z: worn far from upright
+                m = u[held].mean(axis=0)
+                off = _angle_deg(m / np.linalg.norm(m), z_nom)
+                warn.append(f"head frame: the still spans' up is {off:.0f} deg from the sensor's +z (more than "
+                            f"{p.max_tilt_deg:g}): the sensor is worn far from upright; give ingest --mount so that "
+                            "+z is roughly up and +x forward (auto refines that), or the exact mount with fuse "
+                            "--head-frame mount; sensor z kept")
+            else:
+                warn.append(f"head frame: no upright still span (>= {p.window_s:g} s with the accelerometer steady "
+                            f"within {p.max_tilt_deg:g} deg of the sensor's +z) and no walking in the recording: "
+                            "the vertical could not be estimated, sensor z kept; record 10 s standing or sitting "
+                            "still, or give the mount (ingest --mount, fuse --head-frame mount)")
         # forward: principal axis of the horizontal band-passed acceleration during gait
         P = np.eye(3) - np.outer(v, v)
         f, f_n, f_spread, f_se, ratio = None, 0, None, None, None

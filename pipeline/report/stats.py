@@ -69,7 +69,10 @@ def frame_note(session) -> Note:
     except (ValueError, AttributeError):
         hf = None
     from headmon.fuse.headframe import describe
-    how = describe(hf) if frame != "sensor" or hf is not None else describe(None)
+    if hf is None and frame != "sensor":   # a CSV table: its frame column, no metadata
+        how = "how the head frame was found is in the fused file's fusion.head_frame (a CSV table carries no metadata)"
+    else:
+        how = describe(hf)
     return Note(f"Axes of the statistics: {frame}; {how}.")
 
 

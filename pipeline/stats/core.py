@@ -3,7 +3,9 @@
 34:8347): for each motion dimension, its distribution (SD, percentiles, skewness, kurtosis)
 and its power spectrum fitted by two power laws joined at a transition frequency.
 
-Signals (:data:`SIGNALS`), all in the head frame FLU (x forward, y left, z up):
+Signals (:data:`SIGNALS`), all in the head frame FLU (x forward, y left, z up) when the fused
+file has one (``fuse --head-frame auto|mount``; :func:`headmon.fuse.headframe.sensor_to_head`),
+else in the sensor's axes as ingested (``stats.parquet``'s ``frame`` column says which):
 
 - ``angvel_x/y/z`` (deg/s): the gyroscope minus the fusion's gyro-bias estimate; x is the
   roll, y the pitch and z the yaw axis of the head;

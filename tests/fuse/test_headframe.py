@@ -196,3 +196,15 @@ def test_no_still_span_takes_the_vertical_from_walking_and_says_so():
     shaken = estimate_head_frame(3.0 * rng.standard_normal((n, 3)), gyr, fs)
     assert shaken.confidence == "none" and shaken.sensor_to_head == (1.0, 0.0, 0.0, 0.0)
     assert len(shaken.warnings) == 1 and "could not be estimated" in shaken.warnings[0]
+
+
+def test_a_sensor_worn_far_from_upright_is_named():
+    """Still, but the sensor's +z is 90 deg from up (an ear sensor without its --mount): no
+    guess, one warning saying how far and what to give."""
+    rng = np.random.default_rng(2)
+    n, fs = 3000, 100.0
+    acc = np.tile([Q.GRAVITY, 0.0, 0.0], (n, 1)) + 0.01 * rng.standard_normal((n, 3))
+    hf = estimate_head_frame(acc, 0.002 * rng.standard_normal((n, 3)), fs)
+    assert hf.confidence == "none" and hf.sensor_to_head == (1.0, 0.0, 0.0, 0.0)
+    assert len(hf.warnings) == 1 and "90 deg from the sensor's +z" in hf.warnings[0]
+    assert "--mount" in hf.warnings[0]
