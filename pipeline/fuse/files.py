@@ -18,7 +18,6 @@ import warnings
 
 from headmon.errors import ConfigError, HeadmonWarning, InputError
 from headmon.fuse.core import FLAG_INIT, FLAG_INVALID, FLAG_MAG_REJECTED, FLAG_REST, Fuser, FuseParams
-from headmon.fuse.headframe import head_frame_of
 from headmon.jsonvalues import jsonable, read_json
 
 
@@ -248,6 +247,7 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
             # sensors calibrate apply left uncorrected (None: no calibration record), for later stages
             "input_uncalibrated": uncalibrated_sensors(meta),
         }
+        from headmon.fuse.headframe import head_frame_of   # fuse --head-frame: the rotation for the later stages
         summary["head_frame"] = head_frame_of(f, params.head_frame, fuser.rate_hz, batch_size)
         w.add_metadata("fusion", summary)
     return summary
