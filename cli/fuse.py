@@ -54,3 +54,7 @@ def fuse(input, output, noise_path, params, batch_size):
              "deg/s between them")
     from headmon.fuse.quality import quality_line
     echo(f"{output}: {quality_line(s.get('quality'))}")
+    hf = s.get("head_frame") or {}
+    if hf.get("mode") == "auto":
+        from headmon.fuse.headframe import describe
+        echo(f"{output}: {describe(hf)}")

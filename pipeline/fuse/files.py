@@ -287,5 +287,7 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
             # the self-check (headmon.fuse.quality): figures, thresholds, the warnings given
             "quality": qual,
         }
+        from headmon.fuse.headframe import head_frame_of   # fuse --head-frame: the rotation for the later stages
+        summary["head_frame"] = head_frame_of(f, params.head_frame, fuser.rate_hz, batch_size)
         w.add_metadata("fusion", summary)
     return summary
