@@ -24,7 +24,9 @@ spans, found with a criterion a biased gyroscope passes:
    there is a magnetometer, so does the horizontal field's (the heading, ``mag_tol_deg``): a slow turn about
    the vertical at a constant rate has a steady gyroscope and a steady accelerometer, and
    only the field shows it (hard iron moves with the sensor, so an uncalibrated magnetometer
-   shows it too). Without a magnetometer such a turn cannot be told from a bias.
+   shows it too). Without a magnetometer, or where the field's magnitude moves by more than
+   3 % over the span (a disturbance, which says nothing about rotation), such a turn cannot
+   be told from a bias.
 3. The span's bias is the mean rate over its blocks; its spread is the standard deviation
    of the block means (what the bias is known to, per axis).
 
@@ -47,6 +49,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from headmon.errors import ConfigError
+
+
+#: a field whose magnitude moves by more than this share over a span is disturbed: no heading test
+FIELD_STEADY_TOL = 0.03
 
 
 @dataclass(frozen=True)
@@ -182,6 +188,11 @@ def _heading_turn_deg(mag_means, accel_means):
     direction would hide most of a turn under a steep dip (70 deg: a third of it)."""
     m = np.asarray(mag_means, float)
     if not np.isfinite(m).all() or not len(m):
+        return np.zeros(len(m))
+    norm = np.linalg.norm(m, axis=1)
+    if norm.max() - norm.min() > FIELD_STEADY_TOL * np.median(norm):
+        # the field itself changes (a disturbance: a turn keeps its magnitude): it tells
+        # nothing about rotation here, and must not veto a still span
         return np.zeros(len(m))
     u = accel_means / np.linalg.norm(accel_means, axis=1, keepdims=True)
     h = m - np.sum(m * u, axis=1, keepdims=True) * u

@@ -104,7 +104,9 @@ def _warn_partial_calibration(src, meta, params):
     have = [s for s in ("accel", "gyro", "mag") if s not in missing]
     cal = meta["calibration"]
     what = f"the {cal['method']} calibration" if isinstance(cal.get("method"), str) else "the calibration"
-    effect = {"accel": "tilt errors", "gyro": "drift from gyro bias", "mag": "magnetometer rejection"}
+    effect = {"accel": "tilt errors", "mag": "magnetometer rejection",
+              "gyro": "gyro scale and axis errors (its bias is measured on the still spans)"
+              if params.gyro_bias == "auto" else "drift from gyro bias"}
     fits = ", ".join(f"{s}: --method {HOW_TO_FIT[s]}" for s in used)
     warnings.warn(f"{src}: no {' and '.join(used)} calibration ({what} applied to /imu covers "
                   f"{', '.join(have) or 'no sensor'} only; expect {' and '.join(effect[s] for s in used)}): fit "
@@ -267,7 +269,8 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
         bias = bias_summary(spans) if params.gyro_bias == "auto" else {"method": "off (--gyro-bias off)"}
         qual = quality(n_done, n_flags, params.use_mag, gravity.angles_deg() if gravity else [], bias,
                        gyro_calibrated=None if uncal is None else "gyro" not in uncal,
-                       duration_s=n_done / fuser.rate_hz if fuser.rate_hz else float("inf"))
+                       duration_s=n_done / fuser.rate_hz if fuser.rate_hz else float("inf"),
+                       mag_calibrated=None if uncal is None else "mag" not in uncal)
         for line in qual["warnings"]:
             warnings.warn(f"{src}: {line}", HeadmonWarning, stacklevel=2)
         summary = {

@@ -78,7 +78,7 @@ def _r(x, nd=4):
 
 
 def quality(n_samples: int, flag_counts: dict, use_mag: bool, gravity_angles_deg, bias: dict,
-            gyro_calibrated: bool | None, duration_s: float = float("inf")) -> dict:
+            gyro_calibrated: bool | None, duration_s: float = float("inf"), mag_calibrated: bool | None = None) -> dict:
     """The ``fusion.quality`` record (module docstring), with its ``warnings`` (lines)."""
     n = max(int(n_samples), 1)
     ang = np.asarray(gravity_angles_deg, float)
@@ -92,12 +92,16 @@ def quality(n_samples: int, flag_counts: dict, use_mag: bool, gravity_angles_deg
          "thresholds": {"gravity_residual_median_deg": GRAVITY_MEDIAN_MAX_DEG,
                         "gravity_residual_p95_deg": GRAVITY_P95_MAX_DEG, "bias_drift_dps": BIAS_DRIFT_MAX_DPS,
                         "calibrated_bias_dps": CAL_BIAS_MAX_DPS, "mag_trusted_share": MAG_TRUSTED_MIN}}
-    q["warnings"] = quality_warnings(q, bias, gyro_calibrated, duration_s)
+    q["warnings"] = quality_warnings(q, bias, gyro_calibrated, duration_s, mag_calibrated)
     return q
 
 
-def quality_warnings(q: dict, bias: dict, gyro_calibrated: bool | None, duration_s: float = float("inf")) -> list:
-    """One line per figure past its threshold: the figure, its value, the threshold, what to do."""
+def quality_warnings(q: dict, bias: dict, gyro_calibrated: bool | None, duration_s: float = float("inf"),
+                     mag_calibrated: bool | None = None) -> list:
+    """One line per figure past its threshold: the figure, its value, the threshold, what to do.
+    ``mag_calibrated`` False: a calibration was applied without a magnetometer part, which
+    ``fuse`` has warned about already (expect magnetometer rejection), so the field's share is
+    not warned a second time."""
     out = []
     g = q["gravity_residual_deg"]
     if g["median"] is not None and (g["median"] > GRAVITY_MEDIAN_MAX_DEG or g["p95"] > GRAVITY_P95_MAX_DEG):
@@ -127,7 +131,7 @@ def quality_warnings(q: dict, bias: dict, gyro_calibrated: bool | None, duration
                        "temperature; the bias measured on the still spans is subtracted, refit the gyroscope "
                        "calibration to use it for other recordings")
     m = q["mag_trusted_share"]
-    if m is not None and m < MAG_TRUSTED_MIN and duration_s >= MAG_WARN_MIN_S:
+    if m is not None and m < MAG_TRUSTED_MIN and duration_s >= MAG_WARN_MIN_S and mag_calibrated is not False:
         out.append(f"magnetic field trusted for {100 * m:.0f} % of the samples (limit {100 * MAG_TRUSTED_MIN:.0f} %: "
                    "disturbed, or not yet confirmed: VQF confirms a field while the head turns); heading there "
                    "follows the gyroscope and corrects slowly; calibrate the magnetometer (`headmon calibrate fit "

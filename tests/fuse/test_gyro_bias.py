@@ -166,6 +166,15 @@ def test_a_field_never_trusted_is_warned(broad, run_main, tmp_path):
     assert q["mag_trusted_share"] < 0.5 and "magnetic field trusted for" in r.output, (q, r.output)
     r, f = _fuse(run_main, tmp_path / "dist.mcap", tmp_path / "six.fused.mcap", "--no-mag")
     assert f.metadata["fusion"]["quality"]["mag_trusted_share"] is None and "magnetic field trusted" not in r.output
+    # a calibration without a magnetometer part: fuse says so once (expect magnetometer
+    # rejection), and the figure is recorded without a second warning about it
+    cal = {"calibration": {"method": "six-pose", "sensors": {"accel": {}}, "applied": {"uncalibrated": ["gyro", "mag"]}}}
+    src = write_imu(tmp_path / "cal.mcap", t, d["gyr"], d["acc"], d["mag"] + walk, d["rate_hz"], meta=cal)
+    r, f = _fuse(run_main, src, tmp_path / "cal.fused.mcap")
+    w = _warnings(r)
+    assert len(w) == 1 and "no gyro and mag calibration" in w[0] and "magnetometer rejection" in w[0], w
+    assert "its bias is measured on the still spans" in w[0]
+    assert f.metadata["fusion"]["quality"]["mag_trusted_share"] < 0.5
 
 
 @pytest.fixture(scope="module")
