@@ -51,7 +51,7 @@ def fuse(input, output, noise_path, params, batch_size):
     if b.get("estimated"):
         echo(f"{output}: gyroscope bias ({', '.join(f'{v:+.2f}' for v in b['first_bias_dps'])}) deg/s measured on "
              f"{b['still_spans']} still span(s) ({b['still_s']:g} s) and subtracted; it moved by {b['drift_dps']:.2f} "
-             "deg/s between them")
+             f"± {b.get('drift_se_dps', 0):.2f} deg/s between them")
     from headmon.fuse.quality import quality_line
     echo(f"{output}: {quality_line(s.get('quality'))}")
     hf = s.get("head_frame") or {}

@@ -276,16 +276,32 @@ def bias_schedule(spans, smooth_s: float = BiasParams.smooth_s) -> BiasSchedule 
     return BiasSchedule(starts, smoothed_biases(spans, smooth_s), list(spans))
 
 
-def bias_drift(spans) -> float:
-    """How far the bias moved over the recording (rad/s): the norm of the difference between
-    the per-axis median bias of the last third of the spans and of the first third (one span
-    each when there are fewer than six); 0 with one span. The medians keep the sway of single
-    spans (their ``spread``) out of it."""
+def bias_drift(spans) -> tuple[float, float]:
+    """How far the bias moved over the recording, and that figure's standard error (rad/s).
+
+    The drift is the norm of the difference between the per-axis median bias of the last
+    third of the spans and of the first third (one span each when there are fewer than six);
+    0 with one span. A head "at rest" sways, so each span's mean carries a few tenths of a
+    deg/s of real rotation: the standard error combines each span's own (``spread`` over the
+    square root of its 0.5 s blocks) with the scatter between the spans of a third (1.4826 x
+    their median absolute deviation, from three spans on), x 1.25 for a median (its
+    efficiency against a mean), so that a drift can be told from the sway."""
     if len(spans) < 2:
-        return 0.0
+        return 0.0, 0.0
     b = np.array([s.bias for s in spans])
+    se = np.array([s.spread / np.sqrt(max(1.0, s.duration_s / BiasParams.block_s)) for s in spans])
     k = max(1, len(spans) // 3)
-    return float(np.linalg.norm(np.median(b[-k:], axis=0) - np.median(b[:k], axis=0)))
+
+    def group(sl):
+        bb, ss = b[sl], se[sl]
+        med = np.median(bb, axis=0)
+        var = np.mean(ss ** 2, axis=0)
+        if len(bb) >= 3:
+            var = var + (1.4826 * np.median(np.abs(bb - med), axis=0)) ** 2
+        return med, 1.25 * np.sqrt(var / len(bb))
+
+    (m0, s0), (m1, s1) = group(slice(0, k)), group(slice(len(spans) - k, None))
+    return float(np.linalg.norm(m1 - m0)), float(np.linalg.norm(np.hypot(s0, s1)))
 
 
 def bias_summary(spans, max_listed: int = 200) -> dict:
@@ -298,10 +314,11 @@ def bias_summary(spans, max_listed: int = 200) -> dict:
         out.update(estimated=False)
         return out
     b = np.degrees(smoothed_biases(spans))
+    drift, drift_se = bias_drift(spans)
     pick = np.unique(np.linspace(0, len(spans) - 1, min(len(spans), max_listed)).round().astype(int))
     out.update(estimated=True, first_bias_dps=[round(float(v), 4) for v in b[0]],
                bias_norm_dps=round(float(np.linalg.norm(b[0])), 4),
-               drift_dps=round(float(np.degrees(bias_drift(spans))), 4),
+               drift_dps=round(float(np.degrees(drift)), 4), drift_se_dps=round(float(np.degrees(drift_se)), 4),
                spans=[spans[i].to_dict() for i in pick])
     if len(spans) > len(pick):
         out["spans_listed"] = f"{len(pick)} of {len(spans)}, evenly spaced"

@@ -14,8 +14,10 @@ These figures come from the fused file itself, without ground truth, and say whi
   two (the accelerometer's own errors, e.g. an uncalibrated cross-axis of a few %). Above
   ``GRAVITY_MEDIAN_MAX_DEG`` (median) or ``GRAVITY_P95_MAX_DEG`` (p95): warned.
 - ``gyro_bias``: the bias measured on the still spans (:mod:`headmon.fuse.bias`): the first
-  estimate and how far it moved between spans (``drift_dps``). No still span: warned (the
-  filter's own estimate is all there is). A drift above ``BIAS_DRIFT_MAX_DPS``: warned.
+  estimate and how far it moved between spans (``drift_dps``, with its standard error
+  ``drift_se_dps``: :func:`headmon.fuse.bias.bias_drift`). No still span: warned (the
+  filter's own estimate is all there is). A drift above ``BIAS_DRIFT_MAX_DPS`` and above
+  ``DRIFT_SIGNIFICANCE`` standard errors: warned.
   With a gyroscope calibration applied, a remaining bias above ``CAL_BIAS_MAX_DPS``: warned
   (the calibration is stale or the temperature differs).
 - ``mag_trusted_share`` (9-axis only): share of samples whose magnetic field the filter
@@ -33,6 +35,8 @@ from headmon import quat as Q
 GRAVITY_MEDIAN_MAX_DEG = 3.0
 GRAVITY_P95_MAX_DEG = 12.0
 BIAS_DRIFT_MAX_DPS = 1.0
+#: ... and more than this many standard errors (a swaying head's spans scatter by tenths of a deg/s)
+DRIFT_SIGNIFICANCE = 3.0
 CAL_BIAS_MAX_DPS = 1.0
 MAG_TRUSTED_MIN = 0.5
 #: shorter recordings are not warned about the field: VQF confirms a field only after seconds
@@ -87,7 +91,7 @@ def quality(n_samples: int, flag_counts: dict, use_mag: bool, gravity_angles_deg
     q = {"rest_share": _r(flag_counts.get("rest", 0) / n),
          "gravity_residual_deg": grav,
          "gyro_bias": {k: bias[k] for k in ("estimated", "still_spans", "still_s", "first_bias_dps", "bias_norm_dps",
-                                           "drift_dps") if k in bias},
+                                           "drift_dps", "drift_se_dps") if k in bias},
          "mag_trusted_share": _r(1.0 - flag_counts.get("mag_rejected", 0) / n) if use_mag else None,
          "thresholds": {"gravity_residual_median_deg": GRAVITY_MEDIAN_MAX_DEG,
                         "gravity_residual_p95_deg": GRAVITY_P95_MAX_DEG, "bias_drift_dps": BIAS_DRIFT_MAX_DPS,
@@ -120,8 +124,9 @@ def quality_warnings(q: dict, bias: dict, gyro_calibrated: bool | None, duration
                        "2 deg/s, so an uncalibrated gyroscope drifts; calibrate it (`headmon calibrate fit --method "
                        "turntable|ferraris|multi-pose`, then `calibrate apply`) or record 10 s still at the start")
     elif bias.get("estimated"):
-        if bias.get("drift_dps", 0) > BIAS_DRIFT_MAX_DPS:
-            out.append(f"gyroscope bias moved by {bias['drift_dps']:.2f} deg/s between the {bias['still_spans']} still "
+        drift, se = bias.get("drift_dps", 0), bias.get("drift_se_dps", 0)
+        if drift > BIAS_DRIFT_MAX_DPS and drift > DRIFT_SIGNIFICANCE * se:
+            out.append(f"gyroscope bias moved by {drift:.2f} ± {se:.2f} deg/s between the {bias['still_spans']} still "
                        f"spans (limit {BIAS_DRIFT_MAX_DPS:g} deg/s): orientation between far-apart spans may drift "
                        "(warming up, temperature); record still spans more often, or calibrate at the recording's "
                        "temperature")
@@ -152,7 +157,8 @@ def quality_line(q: dict | None) -> str:
     b = q.get("gyro_bias") or {}
     if b.get("estimated"):
         parts.append(f"gyro bias {b['bias_norm_dps']:.2f} deg/s from {b['still_spans']} still span(s), "
-                     f"drift {b['drift_dps']:.2f} deg/s")
+                     f"drift {b['drift_dps']:.2f}" + (f" ± {b['drift_se_dps']:.2f}" if "drift_se_dps" in b else "")
+                     + " deg/s")
     elif b.get("estimated") is False:
         parts.append("gyro bias not estimated (no still span)")
     if q.get("rest_share") is not None:

@@ -92,7 +92,8 @@ def test_a_gap_or_nan_keeps_a_block_out():
 def test_drift_and_the_summary():
     spans = [B.StillSpan(int(k * 60e9), int(k * 60e9 + 5e9), np.radians([1.0 + 0.1 * k, 0, 0]), np.zeros(3))
              for k in range(9)]
-    assert np.degrees(B.bias_drift(spans)) == pytest.approx(0.6, abs=1e-9)  # median of last 3 - first 3
+    drift, se = B.bias_drift(spans)
+    assert np.degrees(drift) == pytest.approx(0.6, abs=1e-9) and se > 0  # median of last 3 - first 3
     s = B.bias_summary(spans)
     assert s["estimated"] and s["still_spans"] == 9 and s["drift_dps"] == pytest.approx(0.6)
     assert B.bias_summary([]) == {"method": "still spans (headmon.fuse.bias)", "still_spans": 0, "still_s": 0,
