@@ -56,6 +56,25 @@ class LazyGroup(click.Group):
         module = target.split(":")[0]
         return importlib.util.find_spec(module)
 
+    def format_commands(self, ctx, formatter):
+        """The command list of ``headmon --help`` from each module's source, not by importing
+        it: importing every stage (classify pulls in scipy.signal) made ``--help`` take
+        seconds. The text is click's own short help of the command (its ``short_help=``, else
+        its docstring's first sentence), as ``headmon NAME -h`` shows it."""
+        names = self.list_commands(ctx)
+        limit = formatter.width - 6 - max((len(n) for n in names), default=0)  # as click.Group does
+        rows = []
+        for name in names:
+            text = _short_help(name, limit)
+            if text is None:  # a module whose source cannot be read: ask click
+                cmd = self.get_command(ctx, name)
+                text = cmd.get_short_help_str(limit) if cmd is not None and not cmd.hidden else None
+            if text is not None:
+                rows.append((name, text))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
     def get_command(self, ctx, name):
         target = SUBCOMMANDS.get(name)
         if target is None or self._spec(name) is None:
@@ -63,6 +82,32 @@ class LazyGroup(click.Group):
         module, attr = target.split(":")
         from headmon.cli.common import guard_command
         return guard_command(getattr(importlib.import_module(module), attr))
+
+
+def _short_help(name, limit=45):
+    """Short help of command ``name`` read from its module's source (the ``short_help=`` of its
+    ``@click.command``/``@click.group`` decorator, else its docstring), or None when the
+    source is not found; ``limit`` is click's default width for it."""
+    import ast
+
+    module, attr = SUBCOMMANDS[name].split(":")
+    spec = importlib.util.find_spec(module)
+    if spec is None or not spec.origin or not spec.origin.endswith(".py"):
+        return None
+    try:
+        tree = ast.parse(open(spec.origin, encoding="utf-8").read())
+    except (OSError, SyntaxError):
+        return None
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef) and node.name == attr:
+            for dec in node.decorator_list:
+                if isinstance(dec, ast.Call):
+                    for kw in dec.keywords:
+                        if kw.arg == "short_help" and isinstance(kw.value, ast.Constant):
+                            return kw.value.value
+            doc = ast.get_docstring(node, clean=True)
+            return click.utils.make_default_short_help(doc or "", limit) if doc else ""
+    return None
 
 
 @click.group(cls=LazyGroup, context_settings=CONTEXT_SETTINGS)

@@ -27,7 +27,8 @@ def _pair(value):
     return int(parts[0]), int(parts[1])
 
 
-@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.command(context_settings={"help_option_names": ["-h", "--help"]},
+               short_help="INPUT... -> REPORT.html: the answer first, then figures.")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
 @output_option("HTML file to write (self-contained: inline SVG figures, no network needed).", formats=("html",))
 @click.option("--pdf", "pdf", cls=OutputOption, type=click.Path(dir_okay=False), is_flag=False, flag_value="", default=None, metavar="[PDF]",

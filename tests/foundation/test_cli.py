@@ -145,3 +145,34 @@ def test_numeric_options_refuse_nan_and_infinity(run_main, tmp_path, monkeypatch
     code, _, err = run_main(*argv)
     assert code == 2 and "is not a finite number" in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_help_lists_every_command_with_its_own_short_help_without_importing_the_stages():
+    """`headmon --help` reads each command's short help from its module's source (importing
+    every stage made it take seconds: classify pulls in scipy.signal); what it lists is what
+    click says of each command, and no command is listed without a description."""
+    import subprocess
+    import sys
+
+    import click
+
+    from headmon.cli.main import SUBCOMMANDS, cli
+
+    code = ("import sys; from headmon.cli.main import main\n"
+            "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "print('IMPORTED', sorted(m for m in ('scipy', 'headmon.classify', 'matplotlib') if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "IMPORTED []" in r.stdout, r.stdout.splitlines()[-1]
+    listed = {}
+    for line in r.stdout.split("Commands:")[1].splitlines():
+        parts = line.split(None, 1)
+        if len(parts) == 2 and parts[0] in SUBCOMMANDS:
+            listed[parts[0]] = parts[1].strip()
+    assert set(listed) == set(SUBCOMMANDS) and all(listed.values()), listed
+    # the same text as click's own listing, which imports every command
+    ctx = click.Context(cli, info_name="headmon")
+    ours, clicks = ctx.make_formatter(), ctx.make_formatter()
+    cli.format_commands(ctx, ours)
+    click.Group.format_commands(cli, ctx, clicks)
+    assert ours.getvalue() == clicks.getvalue()
