@@ -59,7 +59,8 @@ def _click_type(f):
     if md.get("parse") is not None or _kind(f) is str:
         return click.STRING
     if _kind(f) is int:
-        return click.IntRange(**bounds)
+        # no bounds: a plain INTEGER (an IntRange with none shows "[x<=None]" in -h)
+        return click.IntRange(**bounds) if lo is not None or bounds["max"] is not None else click.INT
     return FloatRange(**bounds)
 
 

@@ -189,14 +189,28 @@ def _summarize_parquet(path) -> dict:
 
 
 def _value(v, width=100):
-    """One statistic for the text view: floats to 6 significant digits, long JSON cut with an
-    ellipsis (``--json`` has every value in full)."""
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    if isinstance(v, (dict, list)):
-        text = json.dumps(v)
-        return text if len(text) <= width else text[:width - 1] + "…"
-    return v
+    """One value for the text view, for people: floats to 6 significant digits, yes/no, "-"
+    for nothing, lists joined with commas, a list of records as its count, a record as
+    ``key value`` pairs; long text cut with an ellipsis (``--json`` has every value in full,
+    as JSON)."""
+    if isinstance(v, bool):
+        text = "yes" if v else "no"
+    elif v is None:
+        text = "-"
+    elif isinstance(v, float):
+        text = f"{v:.6g}"
+    elif isinstance(v, (list, tuple)):
+        if not v:
+            text = "none"
+        elif all(isinstance(x, (dict, list, tuple)) for x in v):
+            text = f"{len(v)} record(s) (headmon info --json lists them)"
+        else:
+            text = ", ".join(str(_value(x, width)) for x in v)
+    elif isinstance(v, dict):
+        text = ", ".join(f"{k} {_value(x, width)}" for k, x in v.items()) if v else "none"
+    else:
+        return v
+    return text if len(text) <= width else text[:width - 1] + "…"
 
 
 def format_summary(s: dict) -> str:

@@ -176,3 +176,24 @@ def test_help_lists_every_command_with_its_own_short_help_without_importing_the_
     cli.format_commands(ctx, ours)
     click.Group.format_commands(cli, ctx, clicks)
     assert ours.getvalue() == clicks.getvalue()
+
+
+def test_info_prints_values_for_people_not_python(run_main, tmp_path):
+    """No None, True/False, [] or {} in `info`'s text (--json has the values as JSON)."""
+    import re
+
+    p = tmp_path / "raw.mcap"
+    _imu_file(p, gap_at=100)
+    with StageWriter(tmp_path / "meta.mcap") as w:
+        w.write("/imu", "Imu", np.arange(3, dtype=np.int64), sample_index=np.arange(3, dtype=np.uint32),
+                accel=np.zeros((3, 3)), gyro=np.zeros((3, 3)), mag=np.zeros((3, 3)))
+        w.add_metadata("link_stats", {"first_problem": None, "gap_list": [], "gap_list_truncated": False,
+                                      "per_file": [{"blocks": 3, "bad_block_offsets": []}], "gaps": [[5, 2], [9, 1]],
+                                      "by_kind": {}, "columns": ["a", "b"], "rate": 99.123456789})
+    for f in (p, tmp_path / "meta.mcap"):
+        r = run_main("info", f)
+        assert r.code == 0, r.err
+        found = re.findall(r"\[\{|\{'|': |\bTrue\b|\bFalse\b|\bNone\b|\[\]|\{\}", r.out)
+        assert found == [], (found, r.out)
+    assert "first_problem: -" in r.out and "gap_list: none" in r.out and "gap_list_truncated: no" in r.out
+    assert "gaps: 2 record(s)" in r.out and "columns: a, b" in r.out and "rate: 99.1235" in r.out
