@@ -50,14 +50,21 @@ class OutputOption(click.Option):
 
 
 def check_suffix(ctx, param, path):
-    """UsageError when ``path``'s suffix names a format ``param`` does not write."""
+    """UsageError when ``path``'s suffix names a format ``param`` does not write, or none."""
     if path in (None, "") or not getattr(param, "formats", None):
         return
     from headmon.mcapio.outputs import format_of
     fmt = format_of(path)
-    if fmt is None or fmt in param.formats:
+    if fmt in param.formats:
         return
     right = " or ".join(f".{f}" for f in param.formats)
+    if fmt is None:  # no suffix, or one no format has: a file no other tool would know how to open
+        suffix = Path(str(path)).suffix
+        what = f"an unknown suffix ({suffix})" if suffix else "no suffix"
+        raise click.UsageError(f"{path}: {param.opts[-1]} has {what}; `{ctx.command_path}` writes "
+                               f"{'/'.join(f.upper() for f in param.formats)} there: name it "
+                               f"{Path(str(path)).with_suffix('.' + param.formats[0]).name} ({right}; nothing was "
+                               "written)", ctx)
     raise click.UsageError(f"{path}: {param.opts[-1]} names a {fmt.upper()} file, but `{ctx.command_path}` writes "
                            f"{'/'.join(f.upper() for f in param.formats)} there: name it "
                            f"{Path(str(path)).with_suffix('.' + param.formats[0]).name} ({right}; nothing was written)",

@@ -91,8 +91,8 @@ def test_outputs_are_checked_against_the_files_found_in_a_folder(run_main, tmp_p
     run_main("simulate", "static", "-o", sim, "--seed", "3", "--duration", "20", check=True)
     log = sorted((sim / "sd").glob("*.hmlog"))[0]
     before = log.read_bytes()
-    r = run_main("ingest", sim / "sd", "-o", log)
-    assert r.code == 1 and "is one of the inputs" in r.err and log.read_bytes() == before, r.err
+    r = run_main("ingest", sim / "sd", "-o", log)   # refused by its suffix now, before the folder is read
+    assert r.code == 2 and "name it log0000.mcap" in r.err and log.read_bytes() == before, r.err
     raw = sim / "sd" / "raw.mcap"
     run_main("ingest", sim / "sd", "-o", raw, check=True)
     r = run_main("ingest", sim / "sd", "-o", raw)        # a rerun beside the logs is fine
@@ -101,3 +101,21 @@ def test_outputs_are_checked_against_the_files_found_in_a_folder(run_main, tmp_p
     r = run_main("report", sim / "sd", "-o", sim / "sd" / "r.html", "--pdf", raw)
     assert r.code == 1 and "is one of the inputs" in r.err and raw.read_bytes() == kept, r.err
     assert not (sim / "sd" / "r.html").exists()
+
+
+@pytest.mark.parametrize("argv, right", [
+    (["ingest", "IN", "-o", "raw.xyz"], "raw.mcap"), (["ingest", "IN", "-o", "raw"], "raw.mcap"),
+    (["fuse", "IN", "-o", "f.xyz"], "f.mcap"), (["laps", "IN", "-o", "laps.txt"], "laps.parquet"),
+    (["report", "IN", "-o", "r.txt"], "r.html"), (["stats", "IN", "-o", "s"], "s.parquet"),
+    (["calibrate", "fit", "--method", "six-pose", "IN", "-o", "c.txt"], "c.json"),
+    (["classify", "predict", "IN", "-o", "a.tsv"], "a.parquet"),
+])
+def test_an_output_with_no_suffix_or_an_unknown_one_is_refused_naming_the_right_one(argv, right, run_main, tmp_path):
+    """Every stage names what it writes: a suffix no format has (or none) is a usage error
+    that says the name to give, before anything runs."""
+    src = tmp_path / "in.mcap"
+    src.write_bytes(b"not read: the output is checked first")
+    args = [src if a == "IN" else (tmp_path / a if a == argv[argv.index("-o") + 1] else a) for a in argv]
+    r = run_main(*args)
+    assert r.code == 2 and f"name it {right}" in r.output and "nothing was written" in r.output, r.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.mcap"]
