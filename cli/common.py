@@ -58,6 +58,8 @@ def check_suffix(ctx, param, path):
     if fmt in param.formats:
         return
     right = " or ".join(f".{f}" for f in param.formats)
+    if fmt is None and ctx.params.get("fmt"):
+        return  # the format is named (`export --format csv -o table.txt`): any name will do
     if fmt is None:  # no suffix, or one no format has: a file no other tool would know how to open
         suffix = Path(str(path)).suffix
         what = f"an unknown suffix ({suffix})" if suffix else "no suffix"
