@@ -476,6 +476,111 @@ class StageFile:
         d["log_time"] = np.zeros(0, np.int64)
         return d
 
+    # -- one contiguous array per column (headmon.open's Arrow tables) -------------------------
+    def read_columns(self, topic: str, start_ns=None, end_ns=None) -> dict:
+        """A topic as one contiguous 1-D array per column, in the precision the file stores it:
+        ``log_time`` (int64 ns), ``sample_index``, then each field component as ``export`` names
+        its columns (``accel_x``; quaternions ``_w, _x, _y, _z``; ``int16[3]`` as ``_x, _y, _z``),
+        and derived fields (``rpy_x/y/z`` of an Orientation, float64). Samples with
+        ``start_ns <= time <= end_ns`` (either may be None); a window outside the file gives
+        empty arrays of the same columns.
+
+        A topic stored as sample blocks is copied once, block columns straight into the result
+        arrays (allocated from the file's sample count when no window is given), without the
+        float64 arrays and (N, 3) stacks of :meth:`read`; so each array can be handed to Arrow
+        without another copy. Other layouts (format versions 1 and 2) go through :meth:`read`."""
+        if not self._own(topic):
+            return self.linked_file(topic).read_columns(topic, start_ns, end_ns)
+        if topic in self._derived():
+            ent = self._derived()[topic]
+            cols = self.read_columns(ent["from"], start_ns, end_ns)
+            for field, ks in ent["scale"].items():
+                names = _component_names(field, len(ks))
+                for name, k in zip(names, ks):
+                    cols[name] = np.multiply(cols[name], np.float64(k))
+            return cols
+        cid, sname = self._channel_for(topic)
+        lay = self._layout(cid)
+        if lay is None:
+            raise InputError(f"{self.path}: {topic} ({sname}) is not a fixed-layout message; use events()")
+        if not msgdefs.is_block(sname, lay):
+            return _split_columns(self.read(topic, start_ns, end_ns))
+        return self._block_columns(topic, cid, sname, lay, start_ns, end_ns)
+
+    def _block_columns(self, topic, cid, sname, lay, start_ns, end_ns) -> dict:
+        width = lay.dtype.fields["dt_ns"][0].shape[0]
+        groups: dict = {}
+        for col in lay.api:
+            if col in ("stamp", "sample_index", "count", "dt_ns", "d_sample_index"):
+                continue
+            base, _, suffix = col.rpartition("_")
+            if base and (suffix.isdigit() or (len(suffix) == 1 and suffix in "xyzw")):
+                groups.setdefault(base, []).append((suffix, col))
+            else:
+                groups.setdefault(col, []).append((None, col))
+        plan = [("log_time", None, np.dtype(np.int64)), ("sample_index", None, np.dtype(np.uint32))]
+        for field, cols in groups.items():
+            if cols[0][0] is None:
+                plan.append((field, cols[0][1], lay.dtype.fields[cols[0][1]][0].base))
+                continue
+            if {s for s, _c in cols} == set("xyzw"):   # quaternion: w, x, y, z as everywhere else
+                cols = sorted(cols, key=lambda sc: "wxyz".index(sc[0]))
+            names = [f"{field}_{s}" for s, _c in cols] if not cols[0][0].isdigit() else \
+                _component_names(field, len(cols))
+            plan += [(name, c, lay.dtype.fields[c][0].base) for name, (_s, c) in zip(names, cols)]
+        facts = self._block_facts().get(topic, {})
+        span = int(facts.get("max_block_span_ns", 99 * msgdefs.MAX_BLOCK_STEP))
+        window = start_ns is not None or end_ns is not None
+        cap = 0 if window else int(facts.get("samples", 0))
+        out = {name: np.empty(cap, dt) for name, _c, dt in plan}
+        parts: dict = {name: [] for name, _c, _dt in plan}   # windows, or a count that did not hold
+        k = 0
+        for t0, b in self._bodies(cid, lay, self._chunks(cid, start_ns, end_ns, span)):
+            nb = len(b)
+            if not nb:
+                continue
+            counts = self._checked_counts(b, lay, topic)
+            full = bool((counts == width).all())
+            n = int(counts.sum())
+            valid = None if full else (np.arange(width) < counts[:, None]).reshape(-1)
+            t = np.cumsum(msgdefs.field_view(b, "dt_ns"), axis=1, dtype=np.int64)
+            t += np.asarray(t0, np.int64)[:, None]
+            idx = np.cumsum(msgdefs.field_view(b, "d_sample_index"), axis=1, dtype=np.int64)
+            idx += msgdefs.field_view(b, "sample_index").astype(np.int64)[:, None]
+            idx &= msgdefs.MAX_BLOCK_STEP
+            mask = _window(t.reshape(-1) if full else t.reshape(-1)[valid], start_ns, end_ns)
+            into = k + n <= cap and mask is None
+            for name, col, dt in plan:
+                src = t if name == "log_time" else idx if name == "sample_index" else msgdefs.field_view(b, col)
+                if into and full:
+                    out[name][k:k + n].reshape(nb, width)[...] = src
+                    continue
+                v = src.reshape(-1) if full else src.reshape(-1)[valid]
+                if mask is not None:
+                    v = v[mask]
+                if into:
+                    out[name][k:k + n] = v
+                else:
+                    parts[name].append(np.asarray(v, dt))
+            if into:
+                k += n
+            elif not window and cap:   # more samples than the file's count said: go on in parts
+                for name in out:
+                    parts[name].insert(0, out[name][:k])
+                cap = 0
+        if parts["log_time"]:
+            out = {name: np.concatenate(parts[name]) for name in out}
+        elif k < cap:
+            out = {name: v[:k].copy() for name, v in out.items()}
+        t = out["log_time"]
+        if len(t) > 1 and np.any(t[1:] < t[:-1]):   # chunks of other writers may interleave
+            o = np.argsort(t, kind="stable")
+            out = {name: v[o] for name, v in out.items()}
+        if (msgdefs.short_name(msgdefs.sample_type(sname)) == "Orientation" and "rpy_x" not in out
+                and all(f"orientation_{c}" in out for c in "wxyz")):   # rpy is derived (msgdefs.DERIVED)
+            out.update(_rpy_columns(out))
+        return out
+
     def events(self, topic: str = "/events") -> list[dict]:
         """Messages of an Event topic as dicts: log_time, sample_index, kind, detail (parsed JSON)."""
         if not self.has_topic(topic):
@@ -496,6 +601,40 @@ class StageFile:
                     out.append({"log_time": int(lt), "sample_index": m["sample_index"], "kind": m["kind"], "detail": detail})
         out.sort(key=lambda e: e["log_time"])
         return out
+
+
+def _component_names(field, n) -> list:
+    """Column names of an ``n``-component field, as ``headmon export`` names them."""
+    names = "wxyz" if n == 4 else "xyz" if n == 3 else [str(i) for i in range(n)]
+    return [f"{field}_{c}" for c in names]
+
+
+def _split_columns(d: dict) -> dict:
+    """:meth:`StageFile.read`'s dict (vectors as (N, k)) -> one contiguous array per column."""
+    out = {"log_time": d["log_time"]}
+    for k, v in d.items():
+        if k in ("log_time", "stamp"):
+            continue
+        if v.ndim == 1:
+            out[k] = v
+        else:
+            for j, name in enumerate(_component_names(k, v.shape[1])):
+                out[name] = np.ascontiguousarray(v[:, j])
+    return out
+
+
+def _rpy_columns(cols: dict, batch: int = 1 << 20) -> dict:
+    """rpy_x, rpy_y, rpy_z (float64 rad: the thesis's roll, pitch, yaw) of the quaternion
+    columns, computed a batch at a time (no (N, 4) float64 copy of a day's quaternions)."""
+    from headmon.quat import to_rpy
+    n = len(cols["log_time"])
+    out = {f"rpy_{c}": np.empty(n, np.float64) for c in "xyz"}
+    for i in range(0, n, batch):
+        q = np.column_stack([cols[f"orientation_{c}"][i:i + batch] for c in "wxyz"]).astype(np.float64)
+        r = to_rpy(q)
+        for j, c in enumerate("xyz"):
+            out[f"rpy_{c}"][i:i + batch] = r[:, j]
+    return out
 
 
 def _prefetched(fn, items, workers=2, ahead=3):
