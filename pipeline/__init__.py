@@ -11,3 +11,20 @@ except PackageNotFoundError:  # running from a source tree without an install
     __version__ = "0.0.0+unknown"
 
 from headmon.errors import HeadmonError  # noqa: E402,F401
+
+
+def open(path):  # noqa: A001 (headmon.open, as the notebook API names it)
+    """A stage file (raw, imu, fused, speed MCAP) or table (laps, activities, stats, spectra)
+    for notebooks: ``.topics``, ``.to_arrow(topic, start, end)``, ``.to_pandas``, ``.to_polars``,
+    ``.metadata`` (:mod:`headmon.notebook`; imported here only when called, so ``import headmon``
+    stays cheap)."""
+    from headmon.notebook import open_file
+    return open_file(path)
+
+
+def __getattr__(name):
+    # ``headmon.study.open(OUT)`` after a bare ``import headmon``: the subpackage on first use
+    if name == "study":
+        import importlib
+        return importlib.import_module("headmon.study")
+    raise AttributeError(f"module 'headmon' has no attribute {name!r}")
