@@ -89,3 +89,44 @@ def test_readme_block_decoder_without_headmon_gives_the_samples(repo, tmp_path):
     np.testing.assert_array_equal(ii, ref["sample_index"])
     np.testing.assert_array_equal(np.column_stack([c[f"orientation_{k}"] for k in "wxyz"]), ref["orientation"])
     np.testing.assert_array_equal(c["flags"], ref["flags"])
+
+
+def test_readme_notebook_example_runs(repo, tmp_path, monkeypatch):
+    """The Notebooks section's example, on a small fused.mcap (a head nodding at 0.2 Hz, 15 min)
+    and a study dataset of two subjects' walking statistics, as `headmon stats` and `headmon
+    study run` lay them out; plots drawn off-screen."""
+    import matplotlib
+    import numpy as np
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from headmon import quat
+    from headmon.mcapio import StageWriter
+    pytest.importorskip("pandas")
+    matplotlib.use("Agg")
+    text = (repo / "README.md").read_text()
+    section = text.split("## Notebooks: Arrow, pandas and polars", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    n = 15 * 60 * 100
+    t = 1_765_555_200_000_000_000 + np.arange(n, dtype=np.int64) * 10_000_000
+    pitch = np.radians(10 + 5 * np.sin(2 * np.pi * 0.2 * np.arange(n) / 100))
+    q = quat.from_rpy(np.column_stack([np.zeros(n), pitch, np.zeros(n)]))
+    with StageWriter(tmp_path / "day.fused.mcap") as w:
+        w.write("/orientation", "Orientation", t, sample_index=np.arange(n, dtype=np.uint32), orientation=q,
+                gyro_bias=np.zeros((n, 3)), flags=np.zeros(n, np.uint8))
+        w.add_metadata("fusion", {"method": "vqf", "quality": {"gravity_residual_deg": {"median": 0.4, "p95": 1.1}}})
+    for subject, scale in (("P01", 1.0), ("P02", 1.4)):
+        part = tmp_path / "out" / "tables" / "stats" / f"subject={subject}" / "session=pre" / "part-0.parquet"
+        part.parent.mkdir(parents=True)
+        signals = ["angvel_x", "angvel_y", "angvel_z", "linacc_z"]
+        pq.write_table(pa.table({"subject": [subject] * 4, "session": ["pre"] * 4, "condition": ["pre"] * 4,
+                                 "recording": [f"{subject}/pre"] * 4, "scope": ["walk"] * 4, "signal": signals,
+                                 "sd": [scale * v for v in (20.0, 25.0, 30.0, 1.6)]}), part)
+    monkeypatch.chdir(tmp_path)
+    env = {}
+    exec(compile(code, "README.md", "exec"), env)
+    import matplotlib.pyplot as plt
+    plt.close("all")
+    assert env["quality"]["gravity_residual_deg"]["median"] == 0.4
+    assert len(env["pitch"]) == n and abs(env["pitch"].median() - 10) < 0.01
+    assert env["sd"].shape == (6, 3) and env["sd"]["sd"].max() == pytest.approx(42.0)
