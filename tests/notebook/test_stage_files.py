@@ -110,6 +110,23 @@ def test_the_arrays_become_arrow_columns_without_a_copy(chain, monkeypatch):
     assert tb["accel_x"].type == pa.float32()   # as stored: no float64 copy
 
 
+def test_to_pandas_takes_the_arrow_buffers_as_they_are(chain, monkeypatch):
+    pytest.importorskip("pandas")
+    seen = {}
+    real = StageData.to_arrow
+
+    def spy(self, *a, **kw):
+        tb = real(self, *a, **kw)
+        seen.update({n: tb[n].chunks[0].buffers()[1].address for n in ("accel_x", "sample_index", "time")})
+        return tb
+
+    monkeypatch.setattr(StageData, "to_arrow", spy)
+    df = headmon.open(chain["imu"]).to_pandas("/imu")
+    for name in ("accel_x", "sample_index"):
+        assert df[name].to_numpy().ctypes.data == seen[name], name
+    assert df["time"].array.asi8.ctypes.data == seen["time"]   # the int64 ns underneath, not a copy
+
+
 def test_topics_give_samples_span_and_source(chain):
     d = headmon.open(chain["fused"])
     ref = StageFile(chain["fused"]).read("/orientation")["log_time"]
