@@ -284,3 +284,22 @@ def test_import_headmon_stays_cheap():
             "assert callable(headmon.study.open); print(before)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "[]"
+
+
+def test_read_columns_keeps_every_sample_when_the_count_is_wrong(gappy, monkeypatch):
+    """The result arrays are allocated from the file's sample count; a count that does not hold
+    (a file another tool changed) still gives every sample, by the slower way."""
+    p, t = gappy
+    want = StageFile(p).read("/imu")
+    real = StageFile._block_facts
+
+    def fewer(self):
+        facts = {k: dict(v) for k, v in real(self).items()}
+        facts["/imu"]["samples"] = 250
+        return facts
+
+    monkeypatch.setattr(StageFile, "_block_facts", fewer)
+    got = StageFile(p).read_columns("/imu")
+    np.testing.assert_array_equal(got["log_time"], want["log_time"])
+    np.testing.assert_array_equal(got["sample_index"], want["sample_index"])
+    np.testing.assert_array_equal(got["gyro_y"], want["gyro"][:, 1])
