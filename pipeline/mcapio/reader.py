@@ -486,7 +486,8 @@ class StageFile:
         empty arrays of the same columns.
 
         A topic stored as sample blocks is copied once, block columns straight into the result
-        arrays (allocated from the file's sample count when no window is given), without the
+        arrays (allocated from the file's sample count; a window's are views of the part
+        filled, the pages never written never becoming memory), without the
         float64 arrays and (N, 3) stacks of :meth:`read`; so each array can be handed to Arrow
         without another copy. Other layouts (format versions 1 and 2) go through :meth:`read`."""
         if not self._own(topic):
@@ -530,10 +531,11 @@ class StageFile:
             plan += [(name, c, lay.dtype.fields[c][0].base) for name, (_s, c) in zip(names, cols)]
         facts = self._block_facts().get(topic, {})
         span = int(facts.get("max_block_span_ns", 99 * msgdefs.MAX_BLOCK_STEP))
-        window = start_ns is not None or end_ns is not None
-        cap = 0 if window else int(facts.get("samples", 0))
+        # the file's sample count bounds any window too: the arrays are allocated for it but only
+        # the pages written become memory, and the result is a view of what was filled
+        cap = int(facts.get("samples", 0))
         out = {name: np.empty(cap, dt) for name, _c, dt in plan}
-        parts: dict = {name: [] for name, _c, _dt in plan}   # windows, or a count that did not hold
+        parts: dict = {name: [] for name, _c, _dt in plan}   # only when the count did not hold
         k = 0
         for t0, b in self._bodies(cid, lay, self._chunks(cid, start_ns, end_ns, span)):
             nb = len(b)
@@ -541,7 +543,6 @@ class StageFile:
                 continue
             counts = self._checked_counts(b, lay, topic)
             full = bool((counts == width).all())
-            n = int(counts.sum())
             valid = None if full else (np.arange(width) < counts[:, None]).reshape(-1)
             t = np.cumsum(msgdefs.field_view(b, "dt_ns"), axis=1, dtype=np.int64)
             t += np.asarray(t0, np.int64)[:, None]
@@ -549,10 +550,19 @@ class StageFile:
             idx += msgdefs.field_view(b, "sample_index").astype(np.int64)[:, None]
             idx &= msgdefs.MAX_BLOCK_STEP
             mask = _window(t.reshape(-1) if full else t.reshape(-1)[valid], start_ns, end_ns)
-            into = k + n <= cap and mask is None
+            if mask is not None and mask.all():
+                mask = None
+            n = int(counts.sum()) if mask is None else int(mask.sum())
+            if not n:
+                continue
+            into = k + n <= cap
+            if not into and cap:   # more samples than the file's count said: go on in parts
+                for name in out:
+                    parts[name].append(out[name][:k])
+                cap = 0
             for name, col, dt in plan:
                 src = t if name == "log_time" else idx if name == "sample_index" else msgdefs.field_view(b, col)
-                if into and full:
+                if into and full and mask is None:
                     out[name][k:k + n].reshape(nb, width)[...] = src
                     continue
                 v = src.reshape(-1) if full else src.reshape(-1)[valid]
@@ -564,14 +574,10 @@ class StageFile:
                     parts[name].append(np.asarray(v, dt))
             if into:
                 k += n
-            elif not window and cap:   # more samples than the file's count said: go on in parts
-                for name in out:
-                    parts[name].insert(0, out[name][:k])
-                cap = 0
         if parts["log_time"]:
             out = {name: np.concatenate(parts[name]) for name in out}
         elif k < cap:
-            out = {name: v[:k].copy() for name, v in out.items()}
+            out = {name: v[:k] for name, v in out.items()}
         t = out["log_time"]
         if len(t) > 1 and np.any(t[1:] < t[:-1]):   # chunks of other writers may interleave
             o = np.argsort(t, kind="stable")
