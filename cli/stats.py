@@ -24,8 +24,12 @@ from headmon.stats.core import StatsParams
 @click.option("--recording", default=None, help="Recording id in every row. Default: the input file name up to its "
                                                  "first dot.")
 @click.option("--session", default=None, help="Session id in every row (e.g. pre, post). Default: empty.")
+@click.option("--noise", "noise_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="noise.json from `headmon calibrate noise`: the sensor's white-noise floor the fit band ends at. "
+                   "Default: the calibration's noise figures when the file has them, else the still spans fuse "
+                   "found (fusion.gyro_bias.spans), else no floor.")
 @param_options(StatsParams)
-def stats(input, output, activities, spectra_out, recording, session, params):
+def stats(input, output, activities, spectra_out, recording, session, noise_path, params):
     """FUSED.mcap [--activities ACTIVITIES.parquet] -> STATS.parquet: head-motion statistics per
     activity after Carriot, Jamali, Chacron & Cullen 2014 (J Neurosci 34:8347).
 
@@ -49,13 +53,20 @@ def stats(input, output, activities, spectra_out, recording, session, params):
         table_path = stack.enter_context(table_output(output))
         spectra_path = stack.enter_context(table_output(spectra_out)) if spectra_out is not None else None
         s = stats_file(input, table_path, activities=activities, spectra_out=spectra_path, params=params,
-                       recording=recording, session=session, command=command)
+                       recording=recording, session=session, command=command, noise=noise_path)
     t = s["table"]
     echo(f"{output}: {s['rows']} rows, scopes {', '.join(s['scopes'])}; {s['samples']} samples at "
          f"{s['rate_hz']:g} Hz ({s['excluded_samples']} left out, {s['gaps']} gaps); axes: {s['frame']}"
          + ("" if s["frame"] != "sensor" else " (fused without a head frame: fuse --head-frame auto or mount for head axes)"))
-    for scope, sig, sd, ft, note in zip(t["scope"], t["signal"], t["sd"], t["psd_transition_hz"], t["note"]):
+    echo(f"  noise floor: {s['spectrum']['noise_floor']}")
+    for scope, sig, sd, ft, lo, hi, note in zip(t["scope"], t["signal"], t["sd"], t["psd_transition_hz"],
+                                                t["psd_transition_lo_hz"], t["psd_transition_hi_hz"], t["note"]):
         if sig in ("angvel_z", "linacc_z"):
-            echo(f"  {scope} {sig}: " + (note if note and not sd == sd else f"SD {sd:.3g}, transition {ft:.3g} Hz"))
+            if not sd == sd:
+                echo(f"  {scope} {sig}: {note}")
+                continue
+            tr = f"transition {ft:.3g} Hz" + (f" (95 % {lo:.3g}-{hi:.3g})" if lo == lo else "") if ft == ft \
+                else "no transition"
+            echo(f"  {scope} {sig}: SD {sd:.3g}, {tr}" + (f"; {note}" if note else ""))
     if spectra_out is not None:
         echo(f"{spectra_out}: {s['spectra_rows']} spectrum rows")

@@ -59,7 +59,7 @@ from headmon.errors import ConfigError, check_number
 from headmon.fuse.core import estimate_rate_hz  # the one rate estimate (fuse's): median time step
 from headmon.params import check, param
 from headmon.stats.accumulate import LogHistogram, Moments
-from headmon.stats.spectrum import Welch, fit_two_power_laws
+from headmon.stats.spectrum import Welch, describe_spectrum
 
 SIGNALS = ("angvel_x", "angvel_y", "angvel_z", "linacc_x", "linacc_y", "linacc_z", "pitch", "roll")
 SIGNAL_UNITS = {"angvel_x": "deg/s", "angvel_y": "deg/s", "angvel_z": "deg/s", "linacc_x": "m/s^2",
@@ -71,13 +71,19 @@ ENVELOPE_PERCENTILES = (50, 95, 99)
 
 #: stats.parquet columns and their units (ROW_UNIT: the row's ``unit`` column)
 ROW_UNIT = "per row: see column unit"
+SLOPE = "1 (d log10 S / d log10 f)"
 STATS_UNITS = {
     "recording": None, "device": None, "session": None, "frame": None, "scope": None, "signal": None, "unit": None,
     "n_samples": "1", "duration_s": "s", "mean": ROW_UNIT, "sd": ROW_UNIT, "rms": ROW_UNIT,
     **{f"p{p:02d}": ROW_UNIT for p in PERCENTILES},
     "skewness": "1", "kurtosis": "1 (Pearson, 3 for a Gaussian)",
-    "psd_low_slope": "1 (d log10 S / d log10 f)", "psd_high_slope": "1 (d log10 S / d log10 f)",
-    "psd_transition_hz": "Hz", "psd_n_segments": "1",
+    "psd_low_slope": SLOPE, "psd_low_slope_lo": SLOPE, "psd_low_slope_hi": SLOPE,
+    "psd_high_slope": SLOPE, "psd_high_slope_lo": SLOPE, "psd_high_slope_hi": SLOPE,
+    "psd_transition_hz": "Hz", "psd_transition_lo_hz": "Hz", "psd_transition_hi_hz": "Hz",
+    "psd_fit_r2": "1 (R^2 of log10 S in log bins)", "psd_fit_rms_dec": "decades (RMS residual of log10 S)",
+    "psd_band_low_hz": "Hz", "psd_band_high_hz": "Hz", "psd_floor_density": "per row: (column unit)^2/Hz",
+    "psd_floor_source": None, "peak_hz": "Hz", "peak_share": "1 (share of the band's power)",
+    "psd_n_segments": "1",
     "env_mean": ROW_UNIT, **{f"env_p{p:02d}": ROW_UNIT for p in ENVELOPE_PERCENTILES}, "env_max": ROW_UNIT,
     "turns_n": "1", "turns_per_h": "1/h", "turn_peak_p50_dps": "deg/s", "turn_peak_p95_dps": "deg/s",
     "turn_amp_p50_deg": "deg", "turn_amp_p95_deg": "deg",
@@ -101,8 +107,20 @@ class StatsParams:
         resolution). Longer: finer low-frequency resolution but fewer segments, and stretches
         shorter than a segment (short activity bouts) add nothing to the spectrum.
     fit_low_hz, fit_high_hz: frequency range of the two-power-law fit (default 0.5-25 Hz, the
-        range Carriot et al. 2014 fitted; fit_high_hz must not exceed the Nyquist frequency).
+        range Carriot et al. 2014 fitted; fit_high_hz must not exceed the Nyquist frequency; by
+        default (None) it is 25 Hz or 0.8 x Nyquist, whichever is lower, so a 15 or 25 Hz
+        recording runs with the defaults). The noise floor may end the band lower (per row).
     fit_bins_per_decade: log-spaced bins the spectrum is averaged into before the fit (20).
+    floor_factor: the band ends at the first log bin whose mean log power is within this factor
+        of the noise floor's (default 10: there the floor adds at most a tenth, 0.04 decade).
+    min_segments: a spectrum of fewer Welch segments gets NaN figures and a note (default 10:
+        the log of a 10-segment average scatters by about 0.14 decade per linear bin).
+    min_fit_bins: log bins each side of the breakpoint at least (default 4).
+    gait_peak: ``exclude`` (default) leaves a dominant peak's bins out of the fit, ``flag``
+        only reports it (``peak_hz``, ``peak_share``; the note says which).
+    bootstrap, bootstrap_seed: replicates of the block bootstrap over Welch segments for the
+        95 % intervals (default 200; 0: no intervals) and its seed (fixed: the same file gives
+        the same table).
     turn_threshold_dps: a yaw turn's peak rate must reach this, deg/s (default 40: well above
         the yaw sway of walking, below the 60-85 deg/s of a turn while walking).
     turn_end_dps: a turn lasts while the yaw rate keeps its sign above this, deg/s (10).
@@ -118,9 +136,22 @@ class StatsParams:
                              range={"above": 0}, option="--segment")
     fit_low_hz: float = param(0.5, "Lowest frequency of the two-power-law fit.", unit="Hz", range={"above": 0},
                               option="--fit-low")
-    fit_high_hz: float = param(25.0, "Highest frequency of the two-power-law fit (at most the Nyquist frequency).",
-                               unit="Hz", range={"above": 0}, option="--fit-high")
+    fit_high_hz: float | None = param(None, "Highest frequency of the two-power-law fit (at most the Nyquist "
+                                      "frequency); the noise floor may end the band lower. Default: 25 Hz or 0.8 x "
+                                      "the Nyquist frequency, whichever is lower.", unit="Hz", range={"above": 0},
+                                      option="--fit-high", kind=float)
     fit_bins_per_decade: int = 20
+    floor_factor: float = param(10.0, "The fit band ends where the spectrum comes within this factor of the sensor's "
+                                      "noise floor.", unit="x", range={"above": 1}, option="--floor-factor")
+    min_segments: int = param(10, "Fewest Welch segments a spectral fit is made from (fewer: NaN and a note).",
+                              range={"at_least": 1}, option="--min-segments")
+    min_fit_bins: int = 4
+    gait_peak: str = param("exclude", "A dominant spectral peak (gait) and its harmonics: left out of the power-law "
+                                      "fit (exclude) or only reported (flag).", choices=("exclude", "flag"),
+                           option="--gait-peak")
+    bootstrap: int = param(200, "Bootstrap replicates over Welch segment blocks for the 95 % intervals (0: none).",
+                           range={"at_least": 0}, option="--bootstrap")
+    bootstrap_seed: int = 0
     turn_threshold_dps: float = param(40.0, "Peak yaw rate a head turn must reach.", unit="deg/s",
                                       range={"above": 0}, option="--turn-threshold")
     turn_end_dps: float = param(10.0, "A head turn lasts while the yaw rate keeps its sign above this (at most "
@@ -133,9 +164,11 @@ class StatsParams:
 
     def __post_init__(self):
         check(self)   # the ranges of the option fields; then what relates two of them
-        check_number("--fit-high", self.fit_high_hz, above=self.fit_low_hz, unit="Hz",
-                     hint=" (above --fit-low)")
+        if self.fit_high_hz is not None:
+            check_number("--fit-high", self.fit_high_hz, above=self.fit_low_hz, unit="Hz",
+                         hint=" (above --fit-low)")
         check_number("fit_bins_per_decade", self.fit_bins_per_decade, at_least=2)
+        check_number("min_fit_bins", self.min_fit_bins, at_least=2)
         check_number("--turn-end", self.turn_end_dps, at_least=0, at_most=self.turn_threshold_dps, unit="deg/s",
                      hint=" (at most --turn-threshold)")
         check_number("quantile_rel", self.quantile_rel, above=0, at_most=0.1)
@@ -143,11 +176,19 @@ class StatsParams:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    def fit_high_at(self, rate_hz: float) -> float:
+        """The fit band's upper limit at ``rate_hz``: ``--fit-high``, else 25 Hz or 0.8 x Nyquist
+        (an anti-alias filter bends the spectrum near Nyquist), whichever is lower."""
+        return self.fit_high_hz if self.fit_high_hz is not None else min(25.0, 0.4 * rate_hz)
+
     def check_rate(self, rate_hz: float, where=""):
         """ConfigError when the frequencies do not fit the sampling rate."""
         nyq = rate_hz / 2
         at = f"{where}: " if where else ""
-        if self.fit_high_hz > nyq:
+        if self.fit_high_hz is None and not self.fit_low_hz < self.fit_high_at(rate_hz):
+            raise ConfigError(f"{at}--fit-low {self.fit_low_hz:g} Hz is not below the fit band's default upper limit "
+                              f"({self.fit_high_at(rate_hz):g} Hz at {rate_hz:g} Hz sampling): pass a lower --fit-low")
+        if self.fit_high_hz is not None and self.fit_high_hz > nyq:
             raise ConfigError(f"{at}--fit-high {self.fit_high_hz:g} Hz is above the Nyquist frequency ({nyq:g} Hz at "
                               f"{rate_hz:g} Hz sampling): pass --fit-high {nyq:g} or lower")
         if self.envelope_cutoff_hz >= nyq:
@@ -223,7 +264,13 @@ class StatsAccumulator:
     result (the turn and Welch states carry across).
     """
 
-    def __init__(self, rate_hz: float, labels=(), params: StatsParams = StatsParams()):
+    #: still time the white-noise level is estimated from at least, s
+    MIN_STILL_S = 10.0
+
+    def __init__(self, rate_hz: float, labels=(), params: StatsParams = StatsParams(), noise_floor=None):
+        """``noise_floor``: None, or ``(densities (6,), source)``: the white-noise density of
+        the six motion signals in their units^2/Hz (e.g. from ``calibrate noise``) and where it
+        is from; without it the floor is estimated from the samples ``update`` marks ``still``."""
         from scipy import signal
 
         check_number("sample rate", rate_hz, above=0, unit="Hz")
@@ -256,12 +303,17 @@ class StatsAccumulator:
         self.n_seen = 0
         self.n_excluded = 0
         self.n_gaps = 0
+        self.noise_floor = noise_floor
+        self.still_d2 = np.zeros(8)     # sum of squared successive differences inside still spans
+        self.still_n = 0                # and their count
+        self._still_prev = None         # the last sample of the previous batch when it was still
 
     # ------------------------------------------------------------------ update
-    def update(self, t_ns, x, scope=None, sample_index=None, valid=None):
+    def update(self, t_ns, x, scope=None, sample_index=None, valid=None, still=None):
         """Add a batch: ``t_ns`` (n,) int64, ``x`` (n, 8) signals (:func:`head_signals`),
         ``scope`` (n,) label index or -1 (None: no activities), ``sample_index`` (n,) or None,
-        ``valid`` (n,) bool or None (samples to leave out, e.g. the fusion's initialising)."""
+        ``valid`` (n,) bool or None (samples to leave out, e.g. the fusion's initialising),
+        ``still`` (n,) bool or None: inside a still span of ``fuse`` (the noise floor's samples)."""
         t_ns = np.asarray(t_ns, np.int64)
         x = np.asarray(x, float)
         n = len(t_ns)
@@ -301,9 +353,55 @@ class StatsAccumulator:
             for r, (a, b) in enumerate(zip(starts, ends)):
                 cont = r == 0 and a == 0 and not brk[0] and self._last_member[s]
                 self.welch[s].update(x[a:b], cont)
+        self._still(x, ok, brk, still)
         self._last_member = np.array([m[-1] for m in masks])
         self._last_t = int(t_ns[-1])
         self._last_idx = None if sample_index is None else int(np.asarray(sample_index)[-1])
+
+    def _still(self, x, ok, brk, still):
+        """Successive differences of the signals inside still spans (never across a gap)."""
+        if still is None:
+            self._still_prev = None
+            return
+        m = ok & np.asarray(still, bool)
+        prev = np.empty_like(m)
+        prev[1:] = m[:-1]
+        prev[0] = self._still_prev is not None
+        pair = m & prev & ~brk
+        if pair.any():
+            xp = np.empty_like(x)
+            xp[1:] = x[:-1]
+            if self._still_prev is not None:
+                xp[0] = self._still_prev
+            d = x[pair] - xp[pair]
+            self.still_d2 += np.einsum("ij,ij->j", d, d)
+            self.still_n += int(pair.sum())
+        self._still_prev = x[-1].copy() if m[-1] else None
+
+    def floor(self):
+        """``(white (6,) or None, source)``: the white-noise density (unit^2/Hz) of the six
+        motion signals. From ``noise_floor`` when given; else from the still spans' successive
+        differences (for white noise of variance s^2, var(diff) = 2 s^2 and the one-sided
+        density is 2 s^2 / fs = var(diff) / fs; the slow sway of a head at rest hardly
+        changes a difference), when they hold at least :attr:`MIN_STILL_S`; else None."""
+        if self.noise_floor is not None:
+            return np.asarray(self.noise_floor[0], float), str(self.noise_floor[1])
+        still_s = self.still_n / self.rate
+        if still_s >= self.MIN_STILL_S:
+            white = self.still_d2[:N_MOTION] / self.still_n / self.rate
+            return white, f"still spans: white level from successive differences over {still_s:.0f} s"
+        return None, "none" if self.still_n == 0 else f"none (still spans hold {still_s:.1f} s < {self.MIN_STILL_S:g} s)"
+
+    def floor_density(self, c, freqs, white):
+        """The floor of signal ``c`` at ``freqs``: the white level of a motion signal; for pitch
+        (roll) the integrated rate noise of angvel_y (angvel_x), white / (2 pi f)^2."""
+        if white is None:
+            return None
+        if c < N_MOTION:
+            return np.full(len(freqs), white[c])
+        w = white[1] if SIGNALS[c] == "pitch" else white[0]
+        with np.errstate(divide="ignore"):
+            return w / (2 * np.pi * np.asarray(freqs, float)) ** 2
 
     def _breaks(self, t_ns, sample_index):
         """brk[i]: sample i does not follow sample i-1 (brk[0]: the last sample of the previous batch):
@@ -413,6 +511,7 @@ class StatsAccumulator:
         cols = {k: [] for k in STATS_UNITS if k not in IDENTITY_COLUMNS}
         spec = {"scope": [], "signal": [], "unit": [], "freq_hz": [], "psd": []}
         freqs = self.welch[0].freqs_hz
+        white, floor_source = self.floor()
         q = np.array(PERCENTILES) / 100
         qe = np.array(ENVELOPE_PERCENTILES) / 100
         for s, scope in enumerate(self.scopes):
@@ -435,7 +534,7 @@ class StatsAccumulator:
                        "duration_s": dur, "psd_n_segments": nseg, "note": None}
                 nan = float("nan")
                 for k in cols:
-                    row.setdefault(k, nan)
+                    row.setdefault(k, None if k == "psd_floor_source" else nan)
                 if dur < p.min_duration_s:
                     row["note"] = (f"too little data: {dur:.1f} s < {p.min_duration_s:g} s (--min-duration)"
                                    if n else "no data in this scope")
@@ -445,11 +544,18 @@ class StatsAccumulator:
                                skewness=mom["skewness"][c], kurtosis=mom["kurtosis"][c])
                     row.update({f"p{pp:02d}": pct[c, i] for i, pp in enumerate(PERCENTILES)})
                     if nseg:
-                        lo, hi, ft = fit_two_power_laws(freqs, psd[c], p.fit_low_hz, p.fit_high_hz,
-                                                        p.fit_bins_per_decade)
-                        row.update(psd_low_slope=lo, psd_high_slope=hi, psd_transition_hz=ft)
-                        if not math.isfinite(ft):
-                            row["note"] = "spectrum too coarse for the two-power-law fit (a longer --segment)"
+                        boot = None
+                        if p.bootstrap and nseg >= p.min_segments:
+                            rng = np.random.default_rng([p.bootstrap_seed, s, c])
+                            boot = self.welch[s].bootstrap(p.bootstrap, rng, c)
+                        fig, notes = describe_spectrum(
+                            freqs, psd[c], boot, self.floor_density(c, freqs, white), floor_source,
+                            low_hz=p.fit_low_hz, high_hz=p.fit_high_at(self.rate), bins_per_decade=p.fit_bins_per_decade,
+                            min_points=p.min_fit_bins, floor_factor=p.floor_factor, n_segments=nseg,
+                            min_segments=p.min_segments, peak=p.gait_peak)
+                        row.update(fig)
+                        row["psd_floor_source"] = floor_source
+                        row["note"] = "; ".join(notes) or None
                     else:
                         row["note"] = (f"no spectrum: no stretch of {p.segment_s:g} s without a gap or a change "
                                        "of activity (--segment)")

@@ -112,13 +112,52 @@ def _rate_from_metadata(meta):
     return None
 
 
+def still_spans_of(meta) -> list:
+    """``[(t0_ns, t1_ns)]`` of the still spans ``fuse`` measured the gyroscope bias on (its
+    ``fusion.gyro_bias.spans``; up to 200 listed, evenly spaced, on a long recording); []
+    for a file fused without them."""
+    fus = meta.get("fusion") if isinstance(meta.get("fusion"), dict) else {}
+    gb = fus.get("gyro_bias") if isinstance(fus.get("gyro_bias"), dict) else {}
+    out = []
+    for sp in gb.get("spans") or []:
+        try:
+            a, b = int(sp["t0_ns"]), int(sp["t1_ns"])
+        except (KeyError, TypeError, ValueError):
+            continue
+        if b > a:
+            out.append((a, b))
+    return sorted(out)
+
+
+def noise_floor_of(noise: dict, q_sensor_to_head=None, where="noise file"):
+    """The white-noise density (6,) of angvel_x/y/z ((deg/s)^2/Hz) and linacc_x/y/z
+    ((m/s^2)^2/Hz) from ``calibrate noise``'s figures: the one-sided density ``S`` per sensor
+    axis (``noise_density_one_sided``, unit/sqrt(Hz); ``S^2`` is the density), rotated into
+    the head axes when the file has a head frame (head axis i: sum_j R_ij^2 S_j^2)."""
+    from headmon.fuse.headframe import head_rates
+
+    sensors = noise.get("sensors") if isinstance(noise, dict) else None
+    try:
+        g = np.degrees(np.asarray(sensors["gyro"]["noise_density_one_sided"], float)) ** 2
+        a = np.asarray(sensors["accel"]["noise_density_one_sided"], float) ** 2
+        if g.shape != (3,) or a.shape != (3,) or not (np.isfinite(g).all() and np.isfinite(a).all()):
+            raise ValueError
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{where}: no gyro and accel noise_density_one_sided (3 axes each); --noise takes the JSON "
+                         "of `headmon calibrate noise still.mcap -o noise.json`") from None
+    if q_sensor_to_head is not None:
+        m2 = head_rates(np.eye(3), q_sensor_to_head) ** 2    # row j: sensor axis j in head axes
+        g, a = m2.T @ g, m2.T @ a
+    return np.concatenate([g, a])
+
+
 def recording_name(path) -> str:
     """The default recording id: the file name up to its first dot (``s1.fused.mcap`` -> ``s1``)."""
     return Path(path).name.split(".")[0] or Path(path).name
 
 
 _INTS = {"n_samples", "psd_n_segments", "turns_n"}
-_STRS = {"recording", "device", "session", "frame", "scope", "signal", "unit", "note"}
+_STRS = {"recording", "device", "session", "frame", "scope", "signal", "unit", "note", "psd_floor_source"}
 
 
 def _write(path, cols: dict, units: dict, meta: dict):
@@ -139,10 +178,13 @@ def _write(path, cols: dict, units: dict, meta: dict):
 
 
 def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams = StatsParams(), recording=None,
-               session=None, command=None, batch_size=100_000) -> dict:
+               session=None, command=None, batch_size=100_000, noise=None) -> dict:
     """Statistics of ``src`` (fused MCAP) into ``dst`` (stats.parquet) and, when given,
     ``spectra_out`` (spectra.parquet); ``activities``: an activities.parquet path or None.
-    Returns a summary dict (rate, samples, scopes, excluded samples, gaps, rows)."""
+    ``noise``: a noise.json path of ``calibrate noise`` (the spectra's noise floor; without
+    it, the floor comes from the file's calibration when that holds noise figures, else from
+    the still spans ``fuse`` found). Returns a summary dict (rate, samples, scopes, excluded
+    samples, gaps, rows)."""
     from headmon.mcapio import StageFile, atomic_outputs, provenance
 
     f = StageFile(src)
@@ -165,6 +207,16 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
     recording = recording_name(src) if recording is None else recording
     q_s2h = sensor_to_head(meta)   # None: a file fused without a head frame (or before there was one)
     frame = frame_name(meta)
+    floor = None   # the noise floor: --noise, else a calibration's noise figures, else still spans
+    if noise is not None:
+        from headmon.fuse.files import load_noise
+        floor = (noise_floor_of(load_noise(noise), q_s2h, str(noise)), f"calibrate noise ({Path(noise).name})")
+    elif isinstance(meta.get("calibration"), dict) and isinstance(meta["calibration"].get("noise"), dict):
+        floor = (noise_floor_of(meta["calibration"]["noise"], q_s2h, f"{src}: calibration.noise"),
+                 "calibrate noise (the calibration's figures)")
+    spans = still_spans_of(meta) if floor is None else []
+    span_a = np.array([a for a, _ in spans], np.int64)
+    span_b = np.array([b for _, b in spans], np.int64)
     acc = None
     unmatched = [0]
     t_first = t_last = None
@@ -174,7 +226,7 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
             if rate is None:
                 rate = estimate_rate_hz(d["t_ns"])
                 params.check_rate(rate, str(src))
-            acc = StatsAccumulator(rate, labels, params)
+            acc = StatsAccumulator(rate, labels, params, noise_floor=floor)
         x = head_signals(d["gyro"], d["accel_world"], d["orientation"], d["gyro_bias"], rpy=d["rpy"],
                          sensor_to_head=q_s2h)
         sc = None
@@ -182,7 +234,11 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
             sc = scope_of(d["t_ns"], act["t_start_ns"], act["t_end_ns"], act["label_index"])
             n_in_windows += int((sc >= 0).sum())
         valid = (d["flags"] & (FLAG_INIT | FLAG_INVALID)) == 0
-        acc.update(d["t_ns"], x, scope=sc, sample_index=d["sample_index"], valid=valid)
+        still = None
+        if spans:
+            pos = np.searchsorted(span_a, d["t_ns"], side="right") - 1
+            still = (pos >= 0) & (d["t_ns"] <= span_b[np.maximum(pos, 0)])
+        acc.update(d["t_ns"], x, scope=sc, sample_index=d["sample_index"], valid=valid, still=still)
         t_first = int(d["t_ns"][0]) if t_first is None else t_first
         t_last = int(d["t_ns"][-1])
     if acc is None:
@@ -203,6 +259,13 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
                "scopes": acc.scopes, "segment_samples": acc.nperseg, "parameters": params.to_dict(),
                "provenance": provenance(command, [p for p in (src, activities) if p is not None]),
                "method": "Carriot, Jamali, Chacron & Cullen 2014 (J Neurosci 34:8347)",
+               "spectrum": {"estimate": "Welch 1967 (Hann, 50 % overlap)",
+                            "fit": "two power laws joined at a breakpoint, least squares in log-log (Carriot et al. "
+                                   "2014; exhaustive breakpoint search, cf. Muggeo 2003)",
+                            "intervals": f"95 % percentile intervals, moving-block bootstrap over Welch segments "
+                                         f"(Kunsch 1989; Politis & Romano 1994), {params.bootstrap} replicates",
+                            "noise_floor": acc.floor()[1], "still_spans": len(spans),
+                            "fit_high_hz": params.fit_high_at(rate)},
                "quantile_resolution": f"within {params.quantile_rel:.2%} of the value (1e-4 of the unit near 0)"}
     n_spec = len(spec["scope"])
     with atomic_outputs(dst, spectra_out, suffixes=[".parquet.tmp", ".parquet.tmp"]) as (t_dst, t_spec):
@@ -212,5 +275,6 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
                             "session": [session] * n_spec, "frame": [frame] * n_spec, **spec}, SPECTRA_UNITS, summary)
     summary["rows"] = n_rows
     summary["spectra_rows"] = n_spec if spectra_out else None
-    summary["table"] = {k: cols[k] for k in ("scope", "signal", "sd", "kurtosis", "psd_transition_hz", "note")}
+    summary["table"] = {k: cols[k] for k in ("scope", "signal", "sd", "kurtosis", "psd_transition_hz",
+                                             "psd_transition_lo_hz", "psd_transition_hi_hz", "note")}
     return summary

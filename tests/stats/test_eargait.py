@@ -2,8 +2,8 @@
 imu.mcap (the hearing-aid frame mapped onto FLU and decimated to 100 Hz as in
 tests/classify/test_eargait.py), fused by `headmon fuse --no-mag`, then `headmon stats` with
 the data set's walking bouts as the 'walk' activity. The figures must be those of walking:
-vertical head acceleration of a few m/s^2 whose power falls fast above the step frequency,
-the step frequency rising from slow to fast walking, and the 180-degree turn of every bout."""
+vertical head acceleration of a few m/s^2 whose spectrum is the step peak (reported as a
+peak, not as power laws), the step frequency rising from slow to fast walking, and the 180-degree turn of every bout."""
 from __future__ import annotations
 
 import numpy as np
@@ -66,15 +66,28 @@ def test_vertical_acceleration_of_walking(walks):
     assert sd["slow"] < sd["normal"] < sd["fast"]
 
 
-def test_power_falls_fast_above_the_step_frequency(walks):
+def test_the_step_is_a_peak_not_a_power_law(walks):
+    """Vertical head acceleration while walking is the step frequency and its harmonics (issue
+    26): stats reports the peak (``peak_hz`` at the step frequency, most of the band's power)
+    and no power laws for it, where a fit used to put a "transition" on the step peak with a
+    rising low slope of +3.5."""
     steps = {}
     for speed, w in walks.items():
         f_step = _step_hz(w["spectra"])
         steps[speed] = f_step
         assert 1.4 < f_step < 2.4, speed                     # 85-145 steps per minute
         r = w["rows"]["walk", "linacc_z"]
-        assert r["psd_transition_hz"] == pytest.approx(f_step, rel=0.3), speed
-        assert r["psd_high_slope"] < -1.5, speed
+        assert r["peak_hz"] == pytest.approx(f_step, abs=0.2), speed
+        assert r["peak_share"] > 0.5, speed
+        assert np.isnan(r["psd_transition_hz"]) and np.isnan(r["psd_low_slope"]), speed
+        assert "gait peak" in r["note"] and "not two power laws" in r["note"], speed
+        # every fitted walking row that has a gait peak says what was done with it
+        for sig in ("angvel_x", "angvel_y", "angvel_z", "linacc_x", "linacc_y"):
+            x = w["rows"]["walk", sig]
+            if np.isfinite(x["peak_hz"]):
+                assert "gait peak" in x["note"], (speed, sig)
+            if np.isfinite(x["psd_transition_hz"]):
+                assert x["psd_transition_lo_hz"] <= x["psd_transition_hz"] <= x["psd_transition_hi_hz"], (speed, sig)
     assert steps["slow"] < steps["normal"] < steps["fast"]
 
 

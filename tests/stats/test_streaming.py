@@ -99,7 +99,7 @@ def test_any_split_of_the_stream_gives_the_same_table():
     assert split["scope"] == whole["scope"] and split["signal"] == whole["signal"]
     assert split["scope"][:len(SIGNALS)] == ["all"] * len(SIGNALS)
     for k, v in whole.items():
-        if k in ("scope", "signal", "unit", "note"):
+        if k in ("scope", "signal", "unit", "note", "psd_floor_source"):
             assert split[k] == v, k
         elif k in ("n_samples", "psd_n_segments", "turns_n"):
             assert split[k] == v, k
@@ -119,6 +119,13 @@ def test_bad_parameters_are_refused_with_the_option_name():
     with pytest.raises(ConfigError, match="--fit-high"):
         StatsParams(fit_low_hz=5, fit_high_hz=2)
     with pytest.raises(ConfigError, match="Nyquist"):
-        StatsAccumulator(40.0, params=StatsParams())
+        StatsAccumulator(40.0, params=StatsParams(fit_high_hz=25.0))
+    assert StatsParams().fit_high_at(40.0) == 16.0   # the default band follows the rate: 0.8 x Nyquist
+    StatsAccumulator(40.0, params=StatsParams())
+    with pytest.raises(ConfigError, match="--fit-low"):
+        StatsAccumulator(4.0, params=StatsParams(fit_low_hz=2.0, envelope_cutoff_hz=0.5))   # 0.8 x Nyquist: 1.6 Hz
+    for bad in (dict(floor_factor=1.0), dict(min_segments=0), dict(gait_peak="cut"), dict(bootstrap=-1)):
+        with pytest.raises(ConfigError, match="--" + next(iter(bad)).replace("_", "-")):
+            StatsParams(**bad)
     with pytest.raises(ConfigError, match="--turn-end"):
         StatsParams(turn_end_dps=50, turn_threshold_dps=40)
