@@ -46,12 +46,13 @@ def expected_of_burst(sd, gain):
 
 
 def write_fused(path, t_ns, angvel_dps, linacc_head, roll_deg=None, pitch_deg=None, yaw_deg=None,
-                sample_index=None, flags=None, device_id="HM-TEST"):
+                sample_index=None, flags=None, device_id="HM-TEST", fs=FS, fusion=None):
     """A fused MCAP as `headmon fuse` writes it (/orientation, /accel_world, and /imu linked to
     the imu.mcap beside it, ``<name up to its first dot>.imu.mcap``, so stats reads /imu the
     way it does on the chain's files) whose head-frame angular velocity is ``angvel_dps``,
     head-frame linear acceleration ``linacc_head`` and orientation the z-y'-x'' angles given
-    (0 where None)."""
+    (0 where None). ``fs``: the device's rate in its metadata; ``fusion``: a ``fusion``
+    metadata record (e.g. ``gyro_bias.spans``, as fuse writes it) or None."""
     from pathlib import Path
 
     from headmon import msgdefs
@@ -64,7 +65,7 @@ def write_fused(path, t_ns, angvel_dps, linacc_head, roll_deg=None, pitch_deg=No
     q = Q.from_rpy(rpy)
     acc_w = Q.rotate(q, linacc_head)
     idx = np.arange(n, dtype=np.uint32) if sample_index is None else sample_index
-    device = {"device_id": device_id, "sample_rate_hz": FS}
+    device = {"device_id": device_id, "sample_rate_hz": fs}
     imu_path = Path(path).with_name(Path(path).name.split(".")[0] + ".imu.mcap")
     with StageWriter(imu_path, command="test") as w:
         w.write("/imu", "Imu", t_ns, sample_index=idx, accel=Q.rotate_inverse(q, acc_w + [0, 0, Q.GRAVITY]),
@@ -76,6 +77,8 @@ def write_fused(path, t_ns, angvel_dps, linacc_head, roll_deg=None, pitch_deg=No
                 gyro_bias=np.zeros((n, 3)), flags=np.zeros(n, np.uint8) if flags is None else flags)
         w.write("/accel_world", "AccelWorld", t_ns, sample_index=idx, accel=acc_w)
         w.add_metadata("device", device)
+        if fusion is not None:
+            w.add_metadata("fusion", fusion)
     return path
 
 
