@@ -3,11 +3,12 @@
 Inputs: ``stats.parquet`` (one row per scope and signal: ``scope`` is ``all`` or an activity
 label, ``signal`` one of :data:`MOTION` or ``pitch``/``roll``; ``sd``, percentiles
 ``p01``..``p99``, ``kurtosis``, and the two-power-law fit of the Welch spectrum
-``psd_low_slope``, ``psd_high_slope``, ``psd_transition_hz``) and ``spectra.parquet`` (long
-format: ``scope, signal, freq_hz, psd``).
+``psd_low_slope``, ``psd_high_slope``, ``psd_transition_hz`` with their 95 % intervals
+(``_lo``/``_hi``), the band fitted, the floor and a gait peak, issue 26) and
+``spectra.parquet`` (long format: ``scope, signal, freq_hz, psd``).
 
 - summary table ``summary-stats``: per activity and motion signal the SD, the 95th percentile,
-  the kurtosis and the spectrum's transition frequency; linear acceleration in G as the
+  the kurtosis and the spectrum's transition frequency with its 95 % interval; linear acceleration in G as the
   literature gives it (Carriot 2014, Schneider 2017), angular velocity in deg/s;
 - one log-log spectrum figure per activity in the manner of Carriot 2014 (their Figure 3):
   the six motion dimensions' power spectra with the fitted two power laws drawn from the
@@ -35,7 +36,11 @@ MOTION = ANGVEL + LINACC
 ORIENT = ("pitch", "roll")
 PERCENTILES = tuple(f"p{q:02d}" for q in _stats.PERCENTILES)   # the stats table's percentile columns
 AXIS_NAME = {"x": "x (roll axis)", "y": "y (pitch axis)", "z": "z (yaw axis)"}
-FIT_BAND_HZ = (_stats.StatsParams().fit_low_hz, _stats.StatsParams().fit_high_hz)   # stats' default band
+FIT_BAND_HZ = (_stats.StatsParams().fit_low_hz, 25.0)   # stats' default band at 100 Hz (a table without its band)
+#: the stats table's spectral figures with their 95 % interval columns (issue 26)
+INTERVALS = {"psd_low_slope": ("psd_low_slope_lo", "psd_low_slope_hi"),
+             "psd_high_slope": ("psd_high_slope_lo", "psd_high_slope_hi"),
+             "psd_transition_hz": ("psd_transition_lo_hz", "psd_transition_hi_hz")}
 
 
 def rows_of(session):
@@ -107,6 +112,17 @@ def _cell(v, scale=1.0, digits=4):
     return "—" if not np.isfinite(x) else util.num(x, digits)
 
 
+def _with_interval(r, col, digits=3):
+    """A spectral figure with its 95 % interval, ``3.02 (2.9–3.1)``; the figure alone when the
+    table has no interval (an older table, or no bootstrap); "—" when NaN (the note says why)."""
+    x = _f(r.get(col))
+    if not np.isfinite(x):
+        return "—"
+    a, b = (_f(r.get(c)) for c in INTERVALS[col])
+    s = util.num(x, digits)
+    return s + (f" ({util.num(a, 2)}–{util.num(b, 2)})" if np.isfinite(a) and np.isfinite(b) else "")
+
+
 def signal_label(sig):
     if sig in MOTION:
         kind = "angular velocity" if sig.startswith("angvel") else "linear acceleration"
@@ -134,15 +150,17 @@ def summary_table(rows, tid="summary-stats", title="Head-motion statistics per a
             notes = sorted({n for n in (_too_little(r) for r in rs) if n})
             dur = max(_f(r.get("duration_s")) for r in rs)
             body.append([sc, quantity, unit, *[_cell(r.get("sd"), scale) for r in rs],
-                         *[_cell(r.get("p95"), scale) for r in rs], *[_cell(r.get("psd_transition_hz")) for r in rs],
+                         *[_cell(r.get("p95"), scale) for r in rs], *[_with_interval(r, "psd_transition_hz") for r in rs],
                          "; ".join(notes) or (util.duration(dur) if np.isfinite(dur) else "")])
     return Table(tid, title, ["activity", "quantity", "unit", "SD x", "SD y", "SD z", "p95 x", "p95 y", "p95 z",
                               "transition x (Hz)", "transition y (Hz)", "transition z (Hz)", "data"], body,
                  caption="Head frame FLU: x the roll axis (forward), y pitch (left), z yaw (up). SD and 95th "
                          "percentile of each axis over the activity's samples; linear acceleration gravity-free, in "
                          "G = 9.80665 m/s^2 as the literature gives it; transition: where the two power laws "
-                         "fitted to the spectrum meet (Carriot et al. 2014). Kurtosis, slopes and every other "
-                         "statistic are in the statistics section.")
+                         "fitted to the spectrum meet (Carriot et al. 2014), with its 95 % interval (block bootstrap "
+                         "over Welch segments) in brackets; — where there is none (the data column says why: too "
+                         "little data, a gait peak that is the spectrum, no transition inside the band). Kurtosis, "
+                         "slopes and every other statistic are in the statistics section.")
 
 
 def spectra_of(session):
@@ -177,9 +195,18 @@ def fit_band(session):
     return (lo, hi) if 0 < lo < hi else FIT_BAND_HZ
 
 
+def row_band(r, band=FIT_BAND_HZ):
+    """The band the row was fitted over (its ``psd_band_low_hz``/``psd_band_high_hz``: the
+    noise floor may have ended it), else ``band``."""
+    a, b = _f(r.get("psd_band_low_hz")), _f(r.get("psd_band_high_hz"))
+    return (a, b) if np.isfinite(a) and np.isfinite(b) and 0 < a < b else band
+
+
 def fit_lines(f, psd, r, band=FIT_BAND_HZ):
-    """The two power laws of a stats row over the fit band: [(freq, psd)], anchored on the
-    spectrum at the transition frequency (the table has slopes and the breakpoint only)."""
+    """The two power laws of a stats row over its fit band (:func:`row_band`): [(freq, psd)],
+    anchored on the spectrum at the transition frequency (the table has slopes and the
+    breakpoint only)."""
+    band = row_band(r, band)
     ft, lo, hi = _f(r.get("psd_transition_hz")), _f(r.get("psd_low_slope")), _f(r.get("psd_high_slope"))
     ok = (f > 0) & (psd > 0) & np.isfinite(psd)
     if not (np.isfinite(ft) and np.isfinite(lo) and np.isfinite(hi) and ft > 0 and ok.sum() > 2):
@@ -228,6 +255,12 @@ def spectrum_figure(scope, rows, spectra, fid=None, overlay=None, band=FIT_BAND_
                     if overlay is None:
                         for x, y in fit_lines(f, p, r, band):
                             ax.loglog(x, y * scale ** 2, color="black", linestyle="--", linewidth=0.7)
+                        a, b = _f(r.get("psd_transition_lo_hz")), _f(r.get("psd_transition_hi_hz"))
+                        if np.isfinite(a) and np.isfinite(b):   # the transition's 95 % interval
+                            ax.axvspan(a, b, color=render.AXIS_COLOURS[j], alpha=0.12, linewidth=0)
+                        fl = _f(r.get("psd_floor_density"))
+                        if np.isfinite(fl) and sig in MOTION:   # the white noise floor the band ended at
+                            ax.axhline(fl * scale ** 2, color=render.AXIS_COLOURS[j], linestyle=":", linewidth=0.6)
             ax.set_xlabel("frequency (Hz)")
             ax.set_ylabel(f"PSD (({unit})²/Hz)")
             ax.set_title("angular velocity" if k == 0 else "linear acceleration", loc="left")
@@ -235,7 +268,9 @@ def spectrum_figure(scope, rows, spectra, fid=None, overlay=None, band=FIT_BAND_
         return fig
     cap = (f"Power spectral density of the head's angular velocity and gravity-free linear acceleration, "
            f"{'whole recording' if scope == 'all' else scope}; ")
-    cap += ("dashed: the two fitted power laws meeting at the transition frequency (Carriot et al. 2014)."
+    cap += ("dashed: the two fitted power laws meeting at the transition frequency (Carriot et al. 2014), drawn "
+            "over the band each row was fitted on (it ends where the spectrum comes near the sensor's noise floor, "
+            "dotted); shaded: the transition's 95 % interval (block bootstrap over Welch segments)."
             if overlay is None else f"solid {overlay[3]}, dotted {overlay[2]}.")
     return Figure(fid or f"fig-spectrum-{_slug(scope)}", f"Spectra: {scope}", build, cap)
 
@@ -289,7 +324,8 @@ def section(session) -> Section | None:
     units = {}
     meta = tb.schema.metadata or {}
     cols = [c for c in ("scope", "signal", "unit", "n_samples", "duration_s", "mean", "sd", "rms", *PERCENTILES,
-                        "skewness", "kurtosis", "psd_low_slope", "psd_high_slope", "psd_transition_hz")
+                        "skewness", "kurtosis", *[x for k, v in INTERVALS.items() for x in (k, *v)], "psd_fit_r2",
+                        "psd_band_low_hz", "psd_band_high_hz", "peak_hz", "peak_share")
             if c in tb.column_names]
     cols += [c for c in tb.column_names if c not in cols and c not in ("recording", "device", "session", "subject")]
     body = []
@@ -353,7 +389,7 @@ def compare_table(ra, rb, name_a, name_b, tid="summary-compare-stats"):
             body.append([sc, signal_label(sig), unit, _cell(sa), _cell(sb), _cell(sb - sa),
                          "—" if not np.isfinite(pct) else f"{pct:+.1f} %", _cell(lnvr), _cell(d),
                          _cell(a.get("p95"), scale), _cell(b.get("p95"), scale),
-                         _cell(a.get("psd_transition_hz")), _cell(b.get("psd_transition_hz"))])
+                         _with_interval(a, "psd_transition_hz"), _with_interval(b, "psd_transition_hz")])
     return Table(tid, f"Statistics side by side: {name_a} (A) and {name_b} (B)",
                  ["activity", "signal", "unit", "SD A", "SD B", "SD B − A", "change", "lnVR", "d",
                   "p95 A", "p95 B", "transition A (Hz)", "transition B (Hz)"], body,

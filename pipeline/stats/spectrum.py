@@ -39,7 +39,9 @@ outside the band, and is reported as none (NaN), not as the edge.
    neighbouring segments, and the spread includes the recording's own changes over time;
 4. **goodness of fit**: R^2 of the binned log spectrum and the RMS residual in decades;
 5. **too little data**: fewer than ``min_segments`` Welch segments, or fewer than
-   ``min_points`` log bins either side of any allowed breakpoint, gives NaN with a note.
+   ``min_points`` log bins either side of any allowed breakpoint, gives NaN with a note; so
+   does a breakpoint whose two slopes the bootstrap cannot tell apart (the 95 % interval of
+   their difference holds 0: one power law).
 """
 from __future__ import annotations
 
@@ -248,8 +250,11 @@ def find_peak(f, s, band, search_hz=(0.5, 4.0), prominence=2.0, min_share=0.05, 
     The baseline is the running median of log10 S over +-``half_width_dec`` decades (at least
     +-3 bins). The peak is, among the bins of ``search_hz`` standing ``prominence`` times above
     the baseline (and three standard deviations of a log periodogram averaged over
-    ``n_segments``, 0.434 / sqrt(n) decades, when that is more), the one with the most power above it (the fundamental, not a harmonic); it
-    counts when its region holds at least ``min_share`` of the power in ``band``. Its region: around every multiple of half the peak frequency in the band
+    ``n_segments``, 0.434 / sqrt(n) decades, when that is more), the one with the most power
+    above it, or the prominent bin near half its frequency when that holds at least a quarter of
+    its power and is a local maximum (the fundamental, not a stronger second harmonic); it counts when its region
+    holds at least ``min_share`` of the power in ``band``. Its region: around every multiple of
+    half the peak frequency in the band
     (the stride, the step and their harmonics; searched within +-6 % of the multiple, as the
     cadence varies) the contiguous bins standing more than 1.5 times above the baseline (none where
     the spectrum does not rise there), and one bin more each side (the Hann window's main lobe
@@ -275,9 +280,15 @@ def find_peak(f, s, band, search_hz=(0.5, 4.0), prominence=2.0, min_share=0.05, 
     if not srch.any():
         return float("nan"), float("nan"), None
     # the prominent bin with the most power above the baseline: the fundamental, not a harmonic
-    j = int(np.flatnonzero(srch)[np.argmax((s[idx] - 10 ** base)[srch])])
-    if exc[j] < np.log10(prominence):
-        return float("nan"), float("nan"), None
+    over = s[idx] - 10 ** base
+    j = int(np.flatnonzero(srch)[np.argmax(over[srch])])
+    # a stronger second harmonic (vertical acceleration often peaks at twice the step rate): the
+    # fundamental is the prominent bin near half its frequency holding at least a quarter of its power
+    si = s[idx]
+    local_max = np.r_[False, (si[1:-1] >= si[:-2]) & (si[1:-1] >= si[2:]), False]
+    half = np.flatnonzero(srch & local_max & (np.abs(f[idx] - f[idx[j]] / 2) <= max(1.5 * df, 0.03 * f[idx[j]])))
+    if half.size and over[half].max() >= 0.25 * over[j]:
+        j = int(half[np.argmax(over[half])])
     f0 = float(f[idx[j]])
     high = exc > np.log10(1.5)
     region = np.zeros(idx.size, bool)
@@ -398,6 +409,12 @@ def describe_spectrum(f, s, boot=None, floor=None, floor_source="none", *, low_h
         xb, yb = log_binned(f, boot, low_hz, hi, bins_per_decade, keep)
         fb = _fit_binned(xb, yb, min_points) if xb.size == x.size else None
         if fb is not None:
+            d_lo, d_hi = np.percentile(fb[1] - fb[0], [2.5, 97.5])
+            if d_lo <= 0 <= d_hi:   # the two laws are one: no transition to report
+                notes.append(f"the two slopes do not differ (95 % interval of high - low slope {d_lo:.2f} to "
+                             f"{d_hi:.2f}): no transition inside {low_hz:g}-{hi:.3g} Hz")
+                return dict(out, **{k: NAN for k in COLUMNS if k.startswith("psd_") and not k.startswith(
+                    ("psd_band", "psd_floor"))}), notes
             for name, v in (("psd_low_slope", fb[0]), ("psd_high_slope", fb[1]), ("psd_transition", 10 ** fb[2])):
                 a, b = np.percentile(v, [2.5, 97.5])
                 if name == "psd_transition":

@@ -117,6 +117,32 @@ def test_summary_stats_says_too_little_data(tmp_path, write_stats):
     assert got[("run", "angular velocity")][-1] == "too little data: 4.0 s < 10 s (--min-duration)"
 
 
+def test_summary_stats_shows_the_transition_interval_and_the_row_band(tmp_path, write_stats):
+    """A stats table of issue 26 (intervals, the band each row was fitted on): the summary's
+    transition cells carry the 95 % interval, the fitted lines end where the row's band does."""
+    from headmon.report.stats import fit_lines
+    write_stats(tmp_path)
+    tb = pq.read_table(tmp_path / "stats.parquet")
+    d = tb.to_pydict()
+    n = tb.num_rows
+    d["psd_transition_lo_hz"] = [v * 0.9 for v in d["psd_transition_hz"]]
+    d["psd_transition_hi_hz"] = [v * 1.1 for v in d["psd_transition_hz"]]
+    d["psd_band_low_hz"], d["psd_band_high_hz"] = [0.5] * n, [12.0] * n
+    pq.write_table(pa.table(d).replace_schema_metadata(tb.schema.metadata), tmp_path / "stats.parquet")
+    html = build_html([tmp_path / "stats.parquet"])
+    got = {(r[0], r[1]): r for r in table(html, "summary-stats")[1:]}
+    cell = got[("walk", "angular velocity")][11]
+    ft = next(v for sc, sg, v in zip(d["scope"], d["signal"], d["psd_transition_hz"]) if (sc, sg) == ("walk", "angvel_z"))
+    assert re.fullmatch(r"[\d.]+ \([\d.]+–[\d.]+\)", cell), cell
+    assert math.isclose(float(cell.split()[0]), ft, rel_tol=1e-3)
+    assert "95 % interval" in visible_text(html)
+    f = np.geomspace(0.1, 50, 200)
+    psd = np.where(f < 4.0, (f / 4.0) ** -0.4, (f / 4.0) ** -3.0)
+    lines = fit_lines(f, psd, {"psd_transition_hz": 4.0, "psd_low_slope": -0.4, "psd_high_slope": -3.0,
+                               "psd_band_low_hz": 0.5, "psd_band_high_hz": 12.0})
+    assert math.isclose(lines[1][0][-1], 12.0)
+
+
 def test_activity_times_from_the_activities_table(stats_session):
     rows = table(build_html([stats_session]), "summary-activities")
     tb = pq.read_table(stats_session / "activities.parquet").to_pydict()
