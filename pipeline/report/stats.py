@@ -131,9 +131,11 @@ def signal_label(sig):
 
 
 def _too_little(r):
-    """The row's ``note`` (``headmon stats`` says there why a figure is NaN), or ""."""
+    """The row's ``note`` when the row has no statistics (``headmon stats`` says there why), or
+    "". A row with statistics may carry spectral notes (the band, a peak, why a spectral figure
+    is NaN): those are in the full table, not the summary."""
     v = r.get("note")
-    return util.tidy(v) if v else ""
+    return util.tidy(v) if v and not np.isfinite(_f(r.get("sd"))) else ""
 
 
 def summary_table(rows, tid="summary-stats", title="Head-motion statistics per activity"):
@@ -158,8 +160,9 @@ def summary_table(rows, tid="summary-stats", title="Head-motion statistics per a
                          "percentile of each axis over the activity's samples; linear acceleration gravity-free, in "
                          "G = 9.80665 m/s^2 as the literature gives it; transition: where the two power laws "
                          "fitted to the spectrum meet (Carriot et al. 2014), with its 95 % interval (block bootstrap "
-                         "over Welch segments) in brackets; — where there is none (the data column says why: too "
-                         "little data, a gait peak that is the spectrum, no transition inside the band). Kurtosis, "
+                         "over Welch segments) in brackets; — where there is none (the note column of the full "
+                         "table says why: too little data, a dominant peak that is the spectrum, no transition inside "
+                         "the band). Kurtosis, "
                          "slopes and every other statistic are in the statistics section.")
 
 

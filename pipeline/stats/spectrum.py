@@ -374,16 +374,16 @@ def describe_spectrum(f, s, boot=None, floor=None, floor_source="none", *, low_h
         if mask is not None:
             out.update(peak_hz=f0, peak_share=share)
             if peak == "exclude" and share >= DOMINANT_SHARE:
-                notes.append(f"the spectrum is a gait peak at {f0:.3g} Hz and its harmonics ({share:.0%} of the "
+                notes.append(f"the spectrum is a dominant peak at {f0:.3g} Hz and its harmonics ({share:.0%} of the "
                              f"band's power, at least {DOMINANT_SHARE:.0%}), not two power laws: no power-law figures "
                              "(--gait-peak flag fits them anyway)")
                 return out, notes
             if peak == "exclude":
                 keep = ~mask
-                notes.append(f"gait peak at {f0:.3g} Hz ({share:.0%} of the band's power): its bins and harmonics "
+                notes.append(f"dominant peak at {f0:.3g} Hz ({share:.0%} of the band's power): its bins and harmonics "
                              "left out of the power-law fit")
             else:
-                notes.append(f"gait peak at {f0:.3g} Hz ({share:.0%} of the band's power): flagged, fitted with the "
+                notes.append(f"dominant peak at {f0:.3g} Hz ({share:.0%} of the band's power): flagged, fitted with the "
                              "power laws (--gait-peak flag)")
     x, y = log_binned(f, s, low_hz, hi, bins_per_decade, keep)
     fit = _fit_binned(x, np.atleast_2d(y), min_points)
@@ -399,7 +399,7 @@ def describe_spectrum(f, s, boot=None, floor=None, floor_source="none", *, low_h
     if keep is not None and 0 < np.searchsorted(x, lx) < x.size:
         i = int(np.searchsorted(x, lx))
         if x[i] - x[i - 1] > 2.5 / bins_per_decade:   # inside a hole the peak left: the data do not place it
-            notes.append(f"the transition falls where the gait peak's bins were left out ({10 ** x[i - 1]:.3g}-"
+            notes.append(f"the transition falls where the dominant peak's bins were left out ({10 ** x[i - 1]:.3g}-"
                          f"{10 ** x[i]:.3g} Hz): not placed at this resolution (a longer --segment)")
             return out, notes
     sst = float(np.sum((y - y.mean()) ** 2))

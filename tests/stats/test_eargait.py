@@ -80,12 +80,12 @@ def test_the_step_is_a_peak_not_a_power_law(walks):
         assert r["peak_hz"] == pytest.approx(f_step, abs=0.2), speed
         assert r["peak_share"] > 0.5, speed
         assert np.isnan(r["psd_transition_hz"]) and np.isnan(r["psd_low_slope"]), speed
-        assert "gait peak" in r["note"] and "not two power laws" in r["note"], speed
+        assert "dominant peak" in r["note"] and "not two power laws" in r["note"], speed
         # every fitted walking row that has a gait peak says what was done with it
         for sig in ("angvel_x", "angvel_y", "angvel_z", "linacc_x", "linacc_y"):
             x = w["rows"]["walk", sig]
             if np.isfinite(x["peak_hz"]):
-                assert "gait peak" in x["note"], (speed, sig)
+                assert "dominant peak" in x["note"], (speed, sig)
             if np.isfinite(x["psd_transition_hz"]):
                 assert x["psd_transition_lo_hz"] <= x["psd_transition_hz"] <= x["psd_transition_hi_hz"], (speed, sig)
     assert steps["slow"] < steps["normal"] < steps["fast"]

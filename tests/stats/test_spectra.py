@@ -97,7 +97,7 @@ def test_the_floor_ends_the_band(sweep):
 def test_the_gait_peak_is_found_and_left_out(sweep):
     for _, _s, r in sweep["gait"]:
         assert r["peak_hz"] == pytest.approx(PEAK, abs=0.2) and 0.1 < r["peak_share"] < 0.5
-        assert "gait peak at" in r["note"] and "left out of the power-law fit" in r["note"]
+        assert "dominant peak at" in r["note"] and "left out of the power-law fit" in r["note"]
         if not np.isfinite(r["psd_transition_hz"]):   # at 2.56 s the peak's bins surround the transition
             assert any(w in r["note"] for w in ("not placed at this resolution", "no transition", "too few frequency "
                                                 "bins")), r["note"]
