@@ -142,7 +142,8 @@ class StatsParams:
                                       option="--fit-high", kind=float)
     fit_bins_per_decade: int = 20
     floor_factor: float = param(10.0, "The fit band ends where the spectrum comes within this factor of the sensor's "
-                                      "noise floor.", unit="x", range={"above": 1}, option="--floor-factor")
+                                      "noise floor (a ratio of densities).", range={"above": 1},
+                                option="--floor-factor")
     min_segments: int = param(10, "Fewest Welch segments a spectral fit is made from (fewer: NaN and a note).",
                               range={"at_least": 1}, option="--min-segments")
     min_fit_bins: int = 4

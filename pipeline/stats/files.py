@@ -210,7 +210,11 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
     floor = None   # the noise floor: --noise, else a calibration's noise figures, else still spans
     if noise is not None:
         from headmon.fuse.files import load_noise
-        floor = (noise_floor_of(load_noise(noise), q_s2h, str(noise)), f"calibrate noise ({Path(noise).name})")
+        try:
+            nz = load_noise(noise)
+        except InputError as e:   # a missing or unreadable file: the one line names the option too
+            raise InputError(f"--noise {e}") from None
+        floor = (noise_floor_of(nz, q_s2h, f"--noise {noise}"), f"calibrate noise ({Path(noise).name})")
     elif isinstance(meta.get("calibration"), dict) and isinstance(meta["calibration"].get("noise"), dict):
         floor = (noise_floor_of(meta["calibration"]["noise"], q_s2h, f"{src}: calibration.noise"),
                  "calibrate noise (the calibration's figures)")

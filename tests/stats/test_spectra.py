@@ -209,6 +209,9 @@ def test_a_bad_noise_file_is_one_line_naming_the_option(synth, run_main, tmp_pat
     lines = [x for x in err.strip().splitlines() if x]
     assert code == 1 and len(lines) == 1 and lines[0].startswith("Error") and "--noise" in lines[0], err
     assert str(tmp_path / "noise.json") in lines[0] and not (tmp_path / "s.parquet").exists()
+    code, _, err = run_main("stats", src, "-o", tmp_path / "s.parquet", "--noise", tmp_path / "missing.json")
+    lines = [x for x in err.strip().splitlines() if x]
+    assert code == 1 and len(lines) == 1 and "--noise" in lines[0] and "missing.json" in lines[0], err
     code, _, err = run_main("stats", src, "-o", tmp_path / "s.parquet", "--floor-factor", "0.5")
     assert code == 2 and "--floor-factor" in err
     code, _, err = run_main("stats", src, "-o", tmp_path / "s.parquet", "--gait-peak", "cut")
