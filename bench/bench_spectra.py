@@ -10,8 +10,9 @@ Three designed signals (headmon.stats.synth, Gaussian processes): two power laws
 12 Hz); and floor plus a gait peak at 1.8 Hz with two harmonics. Each is run through
 StatsAccumulator (100 Hz) over 27 settings: Welch segments 2.56 / 5.12 / 10.24 s, 10 / 20 /
 40 bins per decade, fit bands from 0.5 or 1 Hz to the default or 20 Hz (the floor given to
-the accumulator, as `calibrate noise` figures are). Then a 15 Hz and a 25 Hz recording run
-with the default parameters.
+the accumulator, as `calibrate noise` figures are). Then the transition's seed-to-seed spread
+against its intervals' width (30 seeds, defaults), and a 15 Hz and a 25 Hz recording run with
+the default parameters.
 """
 from __future__ import annotations
 
@@ -54,6 +55,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--duration", type=float, default=600.0)
+    ap.add_argument("--spread-seeds", type=int, default=30)
     args = ap.parse_args()
     t0 = time.perf_counter()
     res = {d: [] for d in DESIGNS}
@@ -83,6 +85,20 @@ def main():
         peak = np.array([r["peak_hz"] for _, r in rows])
         print(f"    band ends {np.nanmin(band):.1f}-{np.nanmax(band):.1f} Hz; gait peak found in "
               f"{np.mean(np.isfinite(peak)):.0%} of the rows (median {np.nanmedian(peak) if np.isfinite(peak).any() else float('nan'):.2f} Hz)")
+    # the intervals' width against the seed-to-seed spread, default settings, the plain design
+    ft, sd = [], []
+    for seed in range(100, 100 + args.spread_seeds):
+        rng = np.random.default_rng(seed)
+        n = int(args.duration * 100)
+        X = rng.standard_normal((n, 8))
+        X[:, 0] = gaussian_signal(n, 100.0, lambda f: designed_psd(f, FC, LO, HI), rng)
+        acc = StatsAccumulator(100.0)
+        acc.update((np.arange(n) * 10_000_000).astype(np.int64), X)
+        cols, _ = acc.result()
+        ft.append(cols["psd_transition_hz"][0])
+        sd.append((cols["psd_transition_hi_hz"][0] - cols["psd_transition_lo_hz"][0]) / 3.92)
+    print(f"  transition over {args.spread_seeds} seeds (defaults, power laws): SD across seeds "
+          f"{np.std(ft, ddof=1):.3f} Hz, the intervals' mean width / 3.92 {np.mean(sd):.3f} Hz")
     for fs in (15.0, 25.0):
         rng = np.random.default_rng(100)
         n = int(args.duration * fs)

@@ -170,6 +170,9 @@ class StatsParams:
                          hint=" (above --fit-low)")
         check_number("fit_bins_per_decade", self.fit_bins_per_decade, at_least=2)
         check_number("min_fit_bins", self.min_fit_bins, at_least=2)
+        if 0 < self.bootstrap < 20:
+            raise ConfigError(f"--bootstrap {self.bootstrap}: give 0 (no intervals) or at least 20 replicates "
+                              "(a 95 % interval needs its 2.5 % tails)")
         check_number("--turn-end", self.turn_end_dps, at_least=0, at_most=self.turn_threshold_dps, unit="deg/s",
                      hint=" (at most --turn-threshold)")
         check_number("quantile_rel", self.quantile_rel, above=0, at_most=0.1)

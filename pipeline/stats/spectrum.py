@@ -24,8 +24,8 @@ outside the band, and is reported as none (NaN), not as the edge.
 1. **the band** ends where the spectrum comes within ``floor_factor`` of the sensor's noise
    floor (a density per frequency, from still spans or ``calibrate noise``), so the high slope
    describes the head, not the corner into sensor noise; inside the band the floor is
-   subtracted (independent noise adds its power), which removes the bias it would leave near
-   the band's end;
+   subtracted (independent noise adds its power; a linear bin keeps at least
+   ``1 / floor_factor`` of its power), which removes the bias it would leave near the band's end;
 2. **a dominant peak** (gait: the step frequency and its harmonics, which are not a power law)
    is found against a running-median baseline of the log spectrum; the bins where the spectrum
    stands above the baseline at multiples of half the peak frequency are left out of the fit;
@@ -364,10 +364,10 @@ def describe_spectrum(f, s, boot=None, floor=None, floor_source="none", *, low_h
         notes.append(f"too little data for a spectral fit: {n_segments} Welch segments < {min_segments} (a longer "
                      "recording or a shorter --segment)")
         return out, notes
-    if floor is not None:   # independent noise adds its power: the head's is the difference
-        fl = np.where(np.isfinite(floor), floor, 0.0)
-        s = s - fl
-        boot = None if boot is None else boot - fl
+    if floor is not None:   # independent noise adds its power: the head's is the difference, kept
+        fl = np.where(np.isfinite(floor), floor, 0.0)   # at least 1/floor_factor of the measured (one
+        s = np.maximum(s - fl, s / floor_factor)          # noisy linear bin never goes to or below 0)
+        boot = None if boot is None else np.maximum(boot - fl, boot / floor_factor)
     keep = None
     if peak in ("exclude", "flag"):
         f0, share, mask = find_peak(f, s, (low_hz, hi), n_segments=n_segments)
@@ -407,8 +407,10 @@ def describe_spectrum(f, s, boot=None, floor=None, floor_source="none", *, low_h
                psd_fit_r2=1 - float(sse) / sst if sst > 0 else NAN, psd_fit_rms_dec=math.sqrt(float(sse) / x.size))
     if boot is not None and len(boot) >= 20:
         xb, yb = log_binned(f, boot, low_hz, hi, bins_per_decade, keep)
-        fb = _fit_binned(xb, yb, min_points) if xb.size == x.size else None
-        if fb is not None:
+        fb = _fit_binned(xb, yb, min_points) if np.array_equal(xb, x) else None
+        if fb is None:
+            notes.append("no intervals: a bootstrap replicate has no power in a bin the figure uses")
+        else:
             d_lo, d_hi = np.percentile(fb[1] - fb[0], [2.5, 97.5])
             if d_lo <= 0 <= d_hi:   # the two laws are one: no transition to report
                 notes.append(f"the two slopes do not differ (95 % interval of high - low slope {d_lo:.2f} to "

@@ -124,7 +124,8 @@ def test_bad_parameters_are_refused_with_the_option_name():
     StatsAccumulator(40.0, params=StatsParams())
     with pytest.raises(ConfigError, match="--fit-low"):
         StatsAccumulator(4.0, params=StatsParams(fit_low_hz=2.0, envelope_cutoff_hz=0.5))   # 0.8 x Nyquist: 1.6 Hz
-    for bad in (dict(floor_factor=1.0), dict(min_segments=0), dict(gait_peak="cut"), dict(bootstrap=-1)):
+    for bad in (dict(floor_factor=1.0), dict(min_segments=0), dict(gait_peak="cut"), dict(bootstrap=-1),
+                dict(bootstrap=5)):
         with pytest.raises(ConfigError, match="--" + next(iter(bad)).replace("_", "-")):
             StatsParams(**bad)
     with pytest.raises(ConfigError, match="--turn-end"):
