@@ -216,3 +216,21 @@ def test_a_bad_noise_file_is_one_line_naming_the_option(synth, run_main, tmp_pat
     assert code == 2 and "--floor-factor" in err
     code, _, err = run_main("stats", src, "-o", tmp_path / "s.parquet", "--gait-peak", "cut")
     assert code == 2 and "--gait-peak" in err
+
+
+def test_calibrate_noise_figures_turn_with_the_head_frame():
+    """A sensor worn turned 90 deg about z: its x noise is the head's y noise (densities rotate
+    as variances, sum_j R_ij^2 S_j^2)."""
+    from headmon import quat as Q
+    from headmon.stats.files import noise_floor_of
+
+    g = np.radians([0.01, 0.02, 0.03])
+    noise = {"sensors": {"gyro": {"noise_density_one_sided": g.tolist()},
+                         "accel": {"noise_density_one_sided": [1e-3, 2e-3, 3e-3]}}}
+    plain = noise_floor_of(noise)
+    np.testing.assert_allclose(plain, [1e-4, 4e-4, 9e-4, 1e-6, 4e-6, 9e-6])
+    q = Q.from_rpy(np.radians([[0.0, 0.0, 90.0]]))[0]
+    turned = noise_floor_of(noise, q)
+    np.testing.assert_allclose(sorted(turned[:2]), [1e-4, 4e-4])
+    np.testing.assert_allclose(turned[[0, 1]], plain[[1, 0]])
+    np.testing.assert_allclose(turned[[2, 5]], plain[[2, 5]])
