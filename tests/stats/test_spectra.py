@@ -187,6 +187,11 @@ def test_the_floor_from_still_spans_or_calibrate_noise(synth, run_main, tmp_path
     assert 12 < r["psd_band_high_hz"] < 17 and "noise floor" in r["note"]
     assert r["psd_transition_lo_hz"] <= FC <= r["psd_transition_hi_hz"]
     assert "noise floor: still spans" in err
+    # the study keeps every numeric column of stats.parquet: intervals, band, fit quality, peak reach it
+    from headmon.study.tables import stats_table
+    kept = stats_table(tmp_path / "s.parquet").column_names
+    assert {"psd_transition_lo_hz", "psd_transition_hi_hz", "psd_low_slope_lo", "psd_high_slope_hi", "psd_fit_r2",
+            "psd_band_high_hz", "psd_floor_density", "peak_hz", "peak_share"} <= set(kept)
     meta = json.loads(pq.read_table(tmp_path / "s.parquet").schema.metadata[b"headmon"])
     assert meta["spectrum"]["still_spans"] == 1 and "Welch 1967" in meta["spectrum"]["estimate"]
     # calibrate noise's figures instead (one-sided density S per axis; S^2 is the density)
