@@ -8,8 +8,10 @@ Modules:
   :class:`StatsAccumulator` and the array-level :func:`stats`;
 - :mod:`headmon.stats.accumulate`: exact running moments and the log-binned quantile
   histogram (bounded memory);
-- :mod:`headmon.stats.spectrum`: Welch's periodogram accumulated run by run and the
-  two-power-law fit with its transition frequency;
+- :mod:`headmon.stats.spectrum`: Welch's periodogram accumulated run by run (with blocks of
+  segments for the bootstrap) and the two-power-law description: noise-floor band, gait
+  peak, 95 % intervals, fit quality, NaN with a note where the data do not say;
+- :mod:`headmon.stats.synth`: signals of a designed spectrum (tests and bench_spectra);
 - :mod:`headmon.stats.files`: :func:`stats_file`, fused.mcap (+ activities.parquet) ->
   stats.parquet (+ spectra.parquet).
 """

@@ -24,11 +24,14 @@ recording (:class:`StatsAccumulator`):
 - percentiles p01..p99 from a log-binned histogram
   (:class:`~headmon.stats.accumulate.LogHistogram`), within 0.2 % of the value (or 1e-4 of
   the unit near zero) of the exact sample percentile;
-- the Welch spectrum (:class:`~headmon.stats.spectrum.Welch`, segments of ``segment_s``) and
-  its two-power-law fit over ``fit_low_hz``..``fit_high_hz``
-  (:func:`~headmon.stats.spectrum.fit_two_power_laws`): ``psd_low_slope``,
+- the Welch spectrum (Welch 1967; :class:`~headmon.stats.spectrum.Welch`, segments of
+  ``segment_s``) and its two-power-law description
+  (:func:`~headmon.stats.spectrum.describe_spectrum`): ``psd_low_slope``,
   ``psd_high_slope`` (d log S / d log f, negative for falling power) and
-  ``psd_transition_hz``;
+  ``psd_transition_hz`` with 95 % block-bootstrap intervals, R^2 and RMS residual, over a band
+  from ``fit_low_hz`` that the sensor's noise floor may end below ``fit_high_hz`` (the floor
+  from ``calibrate noise`` figures or fuse's still spans, :meth:`StatsAccumulator.floor`),
+  with a dominant gait peak (``peak_hz``, ``peak_share``) left out or flagged;
 - envelope statistics of the six motion signals (Schneider, Cullen & Chacron 2017, PLOS ONE
   12:e0178664, "Envelope statistics of self-motion signals"): the envelope is the rectified
   signal low-passed at ``envelope_cutoff_hz`` (2nd-order Butterworth, causal, state carried
