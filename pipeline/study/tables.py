@@ -178,7 +178,7 @@ RECORDING_COLUMNS = {"date": pa.string(), "kind": pa.string(), "source": pa.stri
                      "duration_s": pa.float64(), "n_samples": pa.int64(), "rate_hz": pa.float64(),
                      "gap_count": pa.int64(), "missing_samples": pa.int64(), "missing_s": pa.float64(),
                      "status": pa.string(), "failed_step": pa.string(), "error": pa.string(),
-                     "headmon_version": pa.string()}
+                     "warnings": pa.int64(), "warning_text": pa.string(), "headmon_version": pa.string()}
 # the fused file's self-check (headmon.fuse.quality): figures, and the warnings fuse gave
 QUALITY_COLUMNS = {"rest_share": pa.float64(), "gravity_residual_median_deg": pa.float64(),
                    "gravity_residual_p95_deg": pa.float64(), "gyro_bias_estimated": pa.bool_(),
@@ -208,16 +208,48 @@ def fusion_quality_columns(fused: Path | None) -> dict:
     return out
 
 
+WARNING_PREFIX = "Warning: "
+
+
+def step_warnings(logs: dict[str, Path]) -> list[str]:
+    """The warnings the steps printed ("Warning: ..." lines of their logs: headmon's CLI prints
+    every HeadmonWarning so, and the study runs its stages without -q), each as "step: text",
+    in chain order, a repeated line once."""
+    got = []
+    for step, log in logs.items():
+        if not log.is_file():
+            continue
+        for line in log.read_text(errors="replace").splitlines():
+            if line.startswith(WARNING_PREFIX):
+                w = f"{step}: {line[len(WARNING_PREFIX):].strip()}"
+                if w not in got:
+                    got.append(w)
+    return got
+
+
+def chain_logs(stage_dir, rec: Recording, have_stats: bool = True, upto: str | None = None) -> dict[str, Path]:
+    """The step logs of ``rec``'s chain (in ``stage_dir``/log/), in order; with ``upto`` only
+    the steps up to and including it (a failed chain: later logs are an earlier run's)."""
+    steps = [s for s in step_outputs(Path("."), rec, have_stats) if s != "tables"]
+    if upto is not None and upto in steps:
+        steps = steps[:steps.index(upto) + 1]
+    return {s: Path(stage_dir) / "log" / f"{s}.log" for s in steps}
+
+
 def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="", error="",
-                  fused: Path | None = None) -> pa.Table:
+                  fused: Path | None = None, warnings: list[str] = ()) -> pa.Table:
     """One row: the device, length and gaps (what ingest recorded in raw.mcap's ``device`` and
     ``link_stats`` metadata and its summary; no topic is read, so a day-long file costs the
-    same as a short one), the fused file's quality figures and how the chain went."""
+    same as a short one), the fused file's quality figures, the steps' warnings and how the
+    chain went (status ``ok``; ``warning`` when a step warned; ``failed``)."""
     from headmon import __version__
     from headmon.mcapio import StageFile
+    if status == "ok" and warnings:
+        status = "warning"
     row = {"date": rec.date, "kind": rec.kind, "source": str(rec.source), "device_id": rec.device_id,
            "calibration": str(rec.calibration) if rec.calibration else "", "status": status,
-           "failed_step": failed_step, "error": error, "headmon_version": __version__}
+           "failed_step": failed_step, "error": error, "warnings": len(warnings),
+           "warning_text": "\n".join(warnings), "headmon_version": __version__}
     if raw is not None and raw.is_file():
         f = StageFile(raw)
         md = f.metadata
@@ -238,12 +270,13 @@ def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="",
 
 def write_recording_tables(rec: Recording, stage_dir, tables_dir):
     """All four partitions of one recording whose chain succeeded (the ``tables`` step), from
-    its stage files in ``stage_dir``, under ``tables_dir``."""
+    its stage files in ``stage_dir`` (and the warnings of its step logs), under ``tables_dir``."""
     d = Path(stage_dir)
     built = {"activities": activities_table(d / STEP_FILES["classify"]),
              "laps": laps_table(d / STEP_FILES["laps"]),
              "stats": stats_table(d / STEP_FILES["stats"]),
-             "recordings": recording_row(rec, d / STEP_FILES["ingest"], fused=d / STEP_FILES["fuse"])}
+             "recordings": recording_row(rec, d / STEP_FILES["ingest"], fused=d / STEP_FILES["fuse"],
+                                         warnings=step_warnings(chain_logs(d, rec, have_stats())))}
     # the recordings partition last: it is the step's declared output, so its presence means all four
     for name in TABLES:
         _write_if_changed(_with_ids(built[name], rec), partition(None, name, rec, tables_dir))
@@ -271,12 +304,49 @@ def _fused_before(steps: dict, failed: str) -> Path | None:
     return None
 
 
+def drop_partitions(out, rec: Recording, tables=TABLES) -> list[Path]:
+    """Remove ``rec``'s partitions of ``tables``; returns the files removed."""
+    gone = []
+    for name in tables:
+        p = partition(out, name, rec)
+        if p.is_file():
+            p.unlink()
+            gone.append(p)
+    return gone
+
+
+def _partition_keys(out) -> set[tuple[str, str]]:
+    root = tables_root(out)
+    return {(p.parent.parent.name[len("subject="):], p.parent.name[len("session="):])
+            for p in root.glob("*/subject=*/session=*/part-0.parquet")}
+
+
+def remove_temporaries(out) -> list[Path]:
+    """The temporary files a killed step left beside its outputs (``.NAME.XXXX.*``, see
+    headmon.mcapio.temporary_beside) under OUT/recordings/ and OUT/tables/: removed. Call only
+    when no run is under way on ``out``."""
+    out = Path(out)
+    names = (*STEP_FILES.values(), SPEED_FILE, "part-0.parquet")
+    gone = []
+    for sub in ("recordings", "tables"):
+        for p in (out / sub).rglob(".*"):
+            if p.is_file() and any(p.name.startswith(f".{n}.") for n in names):
+                p.unlink()
+                gone.append(p)
+    return gone
+
+
 def collect(recordings: list[Recording], out, have_stats: bool) -> list[dict]:
     """After a run: the failed recordings (first step whose output is missing, with its log's
-    error line) into OUT/failures.csv, and their ``recordings`` rows with status ``failed``.
-    Returns the failures. Files are rewritten only when their content changes."""
+    error line) into OUT/failures.csv, and their ``recordings`` rows with status ``failed``
+    (and the warnings of the steps that ran); a failed recording keeps no other partition, and
+    a recording no longer on the sheet none at all (its stage files stay). Returns the
+    failures. Files are rewritten only when their content changes."""
     out = Path(out)
     failures = []
+    on_sheet = {(r.subject, r.session) for r in recordings}
+    for subject, session in sorted(_partition_keys(out) - on_sheet):
+        drop_partitions(out, Recording(subject, session, Path(), 0))
     for rec in recordings:
         steps = step_outputs(out, rec, have_stats)
         missing = [s for s, p in steps.items() if not p.is_file()]
@@ -286,9 +356,12 @@ def collect(recordings: list[Recording], out, have_stats: bool) -> list[dict]:
         log = step_log(out, rec, step)
         failures.append({"subject": rec.subject, "session": rec.session, "recording": rec.id, "step": step,
                          "error": _one_line_error(log), "log": str(log.relative_to(out)) if log.is_file() else ""})
+        drop_partitions(out, rec, [t for t in TABLES if t != "recordings"])
         raw = steps["ingest"]
+        warned = step_warnings(chain_logs(recording_dir(out, rec), rec, have_stats, upto=step))
         _write_if_changed(_with_ids(recording_row(rec, raw if raw.is_file() else None, "failed", step,
-                                                  failures[-1]["error"], fused=_fused_before(steps, step)), rec),
+                                                  failures[-1]["error"], fused=_fused_before(steps, step),
+                                                  warnings=warned), rec),
                           partition(out, "recordings", rec))
     buf = io.StringIO()
     w = csv.DictWriter(buf, ["subject", "session", "recording", "step", "error", "log"], lineterminator="\n")
