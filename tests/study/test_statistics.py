@@ -71,4 +71,4 @@ def test_moving_block_bootstrap_block_and_width():
     iid = 1.96 * math.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b)) * 2
     assert (hi - lo) > 2.5 * iid
     # too short for two blocks: no interval
-    assert math.isnan(S.block_bootstrap_diff(np.arange(12.0), np.arange(12.0) + 1, rng)[0])
+    assert math.isnan(S.block_bootstrap_diff(np.arange(3.0), np.arange(3.0) + 1, rng)[0])
