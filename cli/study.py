@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import is_interactive, output_option
+from headmon.cli.common import echo, is_interactive, output_option
 from headmon.errors import HeadmonError
 from headmon.mcapio import format_of
 from headmon.study.query import FORMATS
@@ -75,7 +75,10 @@ def run(ctx, sheet, out, cores, executor, jobs, job_per, profile, model, dry_run
       headmon study run study.csv -o out/ --executor slurm --profile ~/.config/snakemake/site
       headmon study run study.csv -o out/ --executor slurm -- --slurm-init-seconds-before-status-checks 5
     """
-    from headmon.study.run import run_study
+    import time
+
+    from headmon.study.run import elapsed, run_study
+    t0 = time.monotonic()
     if model is not None:
         # checked and made absolute before anything runs: the workflow runs inside OUT/, where a
         # path relative to here would name nothing (and every recording would fail at classify)
@@ -88,16 +91,30 @@ def run(ctx, sheet, out, cores, executor, jobs, job_per, profile, model, dry_run
             raise click.BadParameter(str(e), param_hint="--model") from None
     root = ctx.find_root().obj or {}
     quiet = bool(root.get("quiet")) or not is_interactive()
-    rc, failures = run_study(sheet, out, cores=cores, executor=executor, profile=profile, jobs=jobs, model=model,
-                             step_args={s: step_args[f"{s}_args"] for s in OPTION_STEPS},
-                             quiet=quiet, dry_run=dry_run, extra=snakemake_args, job_per=job_per)
+    rc, failures, notes = run_study(sheet, out, cores=cores, executor=executor, profile=profile, jobs=jobs,
+                                    model=model, step_args={s: step_args[f"{s}_args"] for s in OPTION_STEPS},
+                                    quiet=quiet, dry_run=dry_run, extra=snakemake_args, job_per=job_per)
+    if dry_run:
+        if rc != 0:
+            raise click.ClickException(f"snakemake exited with {rc} (its message is above)")
+        return
+    for n in notes:
+        echo(n)
     for f in failures:
         click.echo(f"failed: {f['recording']} at {f['step']}: {f['error']}", err=True)
+    from headmon.study.sheet import read_sheet
+    from headmon.study.tables import statuses, tables_root
+    got = list(statuses(read_sheet(sheet), out).values())
+    counts = ", ".join(f"{got.count(k)} {k}" for k in ("ok", "warning", "failed", "missing") if k in got or k != "missing")
+    echo(f"study: {len(got)} recording{'s' if len(got) != 1 else ''}: {counts}, in {elapsed(t0)}; dataset "
+         f"{tables_root(out)}/ (headmon study query {out} \"SELECT ... FROM recordings\")")
     if failures:
         raise click.ClickException(f"{len(failures)} recording{'s' if len(failures) > 1 else ''} failed; "
                                    f"see {out / 'failures.csv'} and the logs it names")
     if rc != 0:
-        raise click.ClickException(f"snakemake exited with {rc} (its message is above)")
+        from headmon.study.run import SNAKEMAKE_LOG
+        where = f"its output: {out / '.snakemake' / SNAKEMAKE_LOG}" if quiet else "its message is above"
+        raise click.ClickException(f"snakemake exited with {rc} ({where})")
 
 
 @study.command("snakefile")
@@ -161,7 +178,27 @@ def report(out, output, seed, statistic):
       headmon study report out/ -o study.html
     """
     from headmon.study.report import write_report
-    write_report(out, output, seed=seed, statistic=statistic)
+    r = write_report(out, output, seed=seed, statistic=statistic)
+    st = r["status"]
+    echo(f"{output}: {r['subjects']} subject{'s' if r['subjects'] != 1 else ''}, {r['recordings']} recordings "
+         f"({st['ok']} ok, {st['warning']} with warnings, {st['failed']} failed), {r['bytes']:,} bytes")
+
+
+@study.command("unlock")
+@click.argument("out", type=click.Path(file_okay=False, exists=True, path_type=Path))
+def unlock(out):
+    """Clear OUT/'s lock left by a study run that was killed (Snakemake's OUT/.snakemake/locks
+    and headmon's owner record), so the next `study run` can start. Refused while that run is
+    still running on this machine. `study run` clears a lock whose run it can see is gone by
+    itself; this is for one it cannot check (another host, or snakemake run directly).
+
+    \b
+    Example:
+      headmon study unlock out/
+    """
+    from headmon.study.run import unlock as clear
+    gone = clear(out)
+    echo(f"{out}: unlocked ({', '.join(gone)} removed)" if gone else f"{out}: not locked (nothing to remove)")
 
 
 @study.command("tables", hidden=True)

@@ -1,17 +1,17 @@
-"""``headmon study report``: one HTML page over a study's dataset, its summary first.
+"""``headmon study report``: one HTML page over a study's dataset, the answer first.
 
 Per subject, the first and the last *phase* are compared: the conditions when the subject's
 recordings have at least two (``pre`` before ``post``; other names by their first date), else
-the sessions in date order. Shown: time per activity; per-window head-motion measures per
-activity (the classify stage's window features) with the change, Cohen's d and a bootstrap
-95 % confidence interval of the change; the stats stage's statistic per activity and signal
-with its change (and, over subjects, the mean paired change with d_z and a bootstrap CI);
-skaters' half-lap speeds session by session; recordings that failed or have large gaps.
-
-Windows of one recording are not independent (neighbouring windows share the person's
-state), so the per-subject intervals are narrower than a model of that dependence would give;
-the cohort interval resamples subjects, the independent units. The same dataset and seed
-give the same file.
+the sessions in date order. The page opens with the cohort table — over subjects, the units of
+analysis: n, first, last, the mean paired change with its t-based CI, Hedges' g_z, a BCa
+bootstrap CI only from 10 subjects (:mod:`headmon.study.statistics` has the formulas and their
+references) — for time per activity and head angular-rate and acceleration SD per activity,
+lnVR of those SDs over subjects, paired figures (a line per subject, the group mean with its
+CI), then the problems (failed recordings, every stage's warnings, large gaps). Per-subject
+tables follow: time per activity; per-window head-motion measures with a moving-block
+bootstrap CI of the change (windows of one recording are not independent, so none resamples
+single windows); the stats stage's statistic; lnVR per subject; skaters' half-lap speeds.
+The same dataset and seed give the same file.
 """
 from __future__ import annotations
 
@@ -19,28 +19,45 @@ from pathlib import Path
 
 import numpy as np
 
+from headmon.study import statistics as S
 from headmon.study.tables import LARGE_GAP_S
 
-BOOTSTRAP = 2000
+BOOTSTRAP = S.BOOTSTRAP
 # per-window measures compared between phases: column, label, unit, scale to the shown unit
 MEASURES = (("acc_rms_h", "horizontal head acceleration RMS", "m/s^2", 1.0),
             ("gyro_rms_h", "horizontal head angular rate RMS", "deg/s", float(np.degrees(1.0))),
             ("turn_rate_dps", "head-turn rate", "deg/s", 1.0),
             ("jerk_rms", "jerk RMS", "m/s^3", 1.0))
+# the stats stage's signals of the cohort table and its figure: head angular rate and acceleration
+KEY_SIGNALS = ("angvel_", "linacc_")
+# lnVR's n per recording and scope: its 2 s windows (duration / WINDOW_S), taken as independent
+WINDOW_S = 2.0
 _ORDER = {"baseline": 0, "pre": 0, "before": 0, "post": 1, "after": 1, "followup": 2, "follow-up": 2}
+USABLE = ("ok", "warning")   # statuses whose data the report compares (warned recordings are listed)
 
 
 def _fmt(v, digits=3):
+    """A number for a person: thousands separated, no exponent for ordinary sizes, about
+    ``digits`` significant digits."""
     if v is None or (isinstance(v, float) and not np.isfinite(v)):
         return "n/a"
     if isinstance(v, (int, np.integer)):
         return f"{int(v):,}"
-    return f"{v:.{digits}g}" if abs(v) < 1e5 else f"{v:,.0f}"
+    v = float(v)
+    a = abs(v)
+    if a == 0:
+        return "0"
+    if a >= 10 ** (digits - 1):
+        return f"{v:,.0f}"
+    if a >= 1e-3:
+        dec = max(0, digits - 1 - int(np.floor(np.log10(a))))
+        return f"{v:,.{dec}f}"
+    return f"{v:.{digits}g}"
 
 
 def _signed(v, digits=3):
     s = _fmt(v, digits)
-    return s if s == "n/a" or s.startswith("-") or float(v) == 0 else "+" + s
+    return s if s in ("n/a", "0") or s.startswith("-") else "+" + s
 
 
 def _percent(b, a):
@@ -54,35 +71,9 @@ def _interval(lo, hi):
     return "n/a" if not (np.isfinite(lo) and np.isfinite(hi)) else f"{_fmt(lo)} to {_fmt(hi)}"
 
 
-def bootstrap_diff(a, b, rng, n=BOOTSTRAP, level=0.95):
-    """Percentile bootstrap CI of mean(b) - mean(a), resampling each group with replacement
-    (in blocks of resamples, so memory stays flat in the number of windows)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    if len(a) < 2 or len(b) < 2:
-        return (np.nan, np.nan)
-    diffs = np.empty(n)
-    step = max(1, int(2_000_000 // max(len(a), len(b))))
-    for i in range(0, n, step):
-        k = min(step, n - i)
-        ma = a[rng.integers(0, len(a), (k, len(a)))].mean(axis=1)
-        mb = b[rng.integers(0, len(b), (k, len(b)))].mean(axis=1)
-        diffs[i:i + k] = mb - ma
-    lo, hi = np.quantile(diffs, [(1 - level) / 2, (1 + level) / 2])
-    return float(lo), float(hi)
-
-
-def bootstrap_mean(d, rng, n=BOOTSTRAP, level=0.95):
-    """Percentile bootstrap CI of mean(d) (paired changes over subjects)."""
-    d = np.asarray(d, float)
-    if len(d) < 2:
-        return (np.nan, np.nan)
-    m = d[rng.integers(0, len(d), (n, len(d)))].mean(axis=1)
-    lo, hi = np.quantile(m, [(1 - level) / 2, (1 + level) / 2])
-    return float(lo), float(hi)
-
-
 def cohens_d(a, b):
-    """(mean(b) - mean(a)) / pooled standard deviation (Cohen 1988)."""
+    """(mean(b) - mean(a)) / pooled standard deviation (Cohen 1988): descriptive only when
+    the values are one recording's windows (not independent)."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     if len(a) < 2 or len(b) < 2:
         return np.nan
@@ -131,9 +122,13 @@ def gather(out, statistic="sd") -> dict:
     from headmon.errors import ConfigError
     from headmon.study.query import connect
     con = connect(out)
+    rec_cols = [d[0] for d in con.execute("SELECT * FROM recordings LIMIT 0").description]
     recs = _rows(con, "SELECT subject, session, coalesce(condition, '') AS condition, recording, "
                       "coalesce(date, '') AS date, coalesce(kind, '') AS kind, status, failed_step, error, "
-                      "duration_s, gap_count, missing_s, device_id FROM recordings ORDER BY subject, session")
+                      "duration_s, gap_count, missing_s, device_id, "
+                      + ("coalesce(warnings, 0) AS warnings, coalesce(warning_text, '') AS warning_text "
+                         if "warnings" in rec_cols else "0 AS warnings, '' AS warning_text ")
+                      + "FROM recordings ORDER BY subject, session")
     stat_cols = [d[0] for d in con.execute("SELECT * FROM stats LIMIT 0").description]
     have_stats = "scope" in stat_cols and con.execute("SELECT count(*) FROM stats").fetchone()[0] > 0
     if have_stats and statistic not in stat_cols:
@@ -144,8 +139,10 @@ def gather(out, statistic="sd") -> dict:
                       "GROUP BY ALL ORDER BY ALL") if "label" in act_cols else []
     measures = [m for m in MEASURES if m[0] in act_cols]
     windows = _windows(con, [m[0] for m in measures]) if measures else {}
-    stats = _rows(con, f'SELECT recording, scope, signal, unit, "{statistic}" AS value FROM stats '
-                       "ORDER BY ALL") if have_stats else []
+    sd = '"sd"' if "sd" in stat_cols else "NULL::DOUBLE"
+    span = '"duration_s"' if "duration_s" in stat_cols else "NULL::DOUBLE"
+    stats = _rows(con, f'SELECT recording, scope, signal, unit, "{statistic}" AS value, {sd} AS sd, '
+                       f"{span} AS duration_s FROM stats ORDER BY ALL") if have_stats else []
     laps_cols = [d[0] for d in con.execute("SELECT * FROM laps LIMIT 0").description]
     laps = _rows(con, "SELECT recording, count(*) AS n, median(speed_mps) AS median, max(speed_mps) AS best, "
                       "min(speed_mps) AS slowest FROM laps WHERE speed_mps IS NOT NULL GROUP BY recording "
@@ -158,48 +155,183 @@ def gather(out, statistic="sd") -> dict:
             "laps": laps, "statistic": statistic}
 
 
+def _paired_figure(fig_id, title, panels, ylabel_of, caption):
+    """A paired figure: a panel per (row, column) key, a grey line per subject from its first to
+    its last phase, the group mean of each phase with its t-based 95 % CI in black."""
+    from headmon.report.document import Figure
+    rows = sorted({r for r, _ in panels})
+    cols = sorted({c for _, c in panels})
+
+    def build(panels=panels, rows=rows, cols=cols):
+        from headmon.report import render
+        fig, axes = render.new_figure(min(2.2 * len(cols) + 1.0, 11.0), 2.1 * len(rows) + 0.4, len(rows), len(cols))
+        for i, r in enumerate(rows):
+            for j, c in enumerate(cols):
+                ax = axes[i, j]
+                pts = panels.get((r, c))
+                if not pts:
+                    ax.set_axis_off()
+                    continue
+                a = np.array([p[1] for p in pts])
+                b = np.array([p[2] for p in pts])
+                for x, y in zip(a, b):
+                    ax.plot([0, 1], [x, y], color="0.65", lw=1, marker="o", ms=3)
+                for k, v in enumerate((a, b)):
+                    lo, hi = S.t_interval(v) if len(v) > 1 else (np.nan, np.nan)
+                    m = v.mean()
+                    err = [[m - lo], [hi - m]] if np.isfinite(lo) else None
+                    ax.errorbar([k + (0.08 if k else -0.08)], [m], yerr=err, color="black", marker="s", ms=5,
+                                capsize=4, lw=1.6)
+                ax.set_xlim(-0.35, 1.35)
+                ax.set_xticks([0, 1], ["first", "last"])
+                ax.set_title(f"{c}" if len(rows) == 1 else f"{c}: {r}", fontsize=8)
+                if j == 0:
+                    ax.set_ylabel(ylabel_of(r), fontsize=8)
+        return fig
+    return Figure(fig_id, title, build, caption)
+
+
 def build_document(data: dict, seed=0, title="headmon study report"):
+    """The study report: the cohort table (over subjects) and its paired figures first, then
+    the problems, then per subject, then the recordings."""
     from headmon import __version__
     from headmon.report.document import Document, Figure, Note, Section, Table
     rng = np.random.default_rng(seed)
     recs = data["recordings"]
     by_subject: dict[str, list[dict]] = {}
     for r in recs:
-        if r["status"] == "ok":
+        if r["status"] in USABLE:
             by_subject.setdefault(r["subject"], []).append(r)
-    failed = [r for r in recs if r["status"] != "ok"]
+    failed = [r for r in recs if r["status"] not in USABLE]
+    warned = [r for r in recs if r["status"] == "warning"]
     subjects = sorted({r["subject"] for r in recs})
-    blocks = [Note(f"{len(subjects)} subject{'s' if len(subjects) != 1 else ''}, {len(recs)} recording"
-                   f"{'s' if len(recs) != 1 else ''} ({len(failed)} failed). Per subject the first and the last "
-                   "phase are compared: its conditions (pre before post) when it has two or more, else its "
-                   "sessions in date order.")]
     plan = {s: phases(v) for s, v in sorted(by_subject.items())}
+    pairs = [(s, what, ph[0], ph[-1]) for s, (what, ph) in plan.items() if len(ph) >= 2]
+    n_ok = len(recs) - len(failed) - len(warned)
+    intro = Note(f"{len(subjects)} subject{'s' if len(subjects) != 1 else ''}, {len(recs)} recording"
+                 f"{'s' if len(recs) != 1 else ''}: {n_ok} ok, {len(warned)} with warnings (compared, and listed "
+                 f"under Problems), {len(failed)} failed (left out). {len(pairs)} subject"
+                 f"{'s have' if len(pairs) != 1 else ' has'} a first and a last phase: the conditions (pre before "
+                 "post) when a subject has two or more, else its sessions in date order.")
 
-    # time per activity
-    secs = {}
+    # time per activity: minutes per subject and phase
+    secs: dict = {}
     for t in data["time"]:
-        secs[(t["recording"], t["label"])] = secs.get((t["recording"], t["label"]), 0.0) + (t["seconds"] or 0.0)
-    rows = []
-    for s, (what, ph) in plan.items():
-        if len(ph) < 2:
-            continue
-        (a_name, a_ids), (b_name, b_ids) = ph[0], ph[-1]
+        key = (t["recording"], t["label"])
+        secs[key] = secs.get(key, 0.0) + (t["seconds"] or 0.0)
+    time_rows, time_pairs = [], {}
+    for s, what, (a_name, a_ids), (b_name, b_ids) in pairs:
         labels = sorted({lab for (rid, lab) in secs if rid in a_ids + b_ids and lab is not None})
         for lab in labels:
             a = sum(secs.get((rid, lab), 0.0) for rid in a_ids) / 60
             b = sum(secs.get((rid, lab), 0.0) for rid in b_ids) / 60
-            rows.append([s, lab, f"{what} {a_name}", _fmt(a), f"{what} {b_name}", _fmt(b), _signed(b - a)])
-    blocks.append(Table("summary-time", "Time per activity (minutes)",
-                        ["subject", "activity", "first", "min", "last", "min", "change, min"], rows,
-                        caption="Minutes of windows classified as each activity, first and last phase."
-                        if rows else "No subject has two phases with classified windows."))
+            time_pairs.setdefault(lab, []).append((s, a, b))
+            time_rows.append([s, lab, f"{what} {a_name}", _fmt(a), f"{what} {b_name}", _fmt(b), _signed(b - a)])
 
-    # per-window head-motion measures
+    # the stats stage's statistic (and SD, for lnVR) per subject and phase
+    stat = data["statistic"]
+    value = {(r["recording"], r["scope"], r["signal"]): r for r in data["stats"]}
+    stat_rows, stat_pairs, lnvr_rows, lnvr_pairs = [], {}, [], {}
+    for s, _what, (_a, a_ids), (_b, b_ids) in pairs:
+        keys = sorted({(sc, sg) for (rid, sc, sg) in value if rid in a_ids + b_ids})
+        for sc, sg in keys:
+            ra = [value[(rid, sc, sg)] for rid in a_ids if (rid, sc, sg) in value]
+            rb = [value[(rid, sc, sg)] for rid in b_ids if (rid, sc, sg) in value]
+            va = [r["value"] for r in ra if r["value"] is not None]
+            vb = [r["value"] for r in rb if r["value"] is not None]
+            if not va or not vb:
+                continue
+            unit = next((r["unit"] for r in ra + rb if r["unit"]), "") or ""
+            a, b = float(np.mean(va)), float(np.mean(vb))
+            stat_pairs.setdefault((sc, sg, unit), []).append((s, a, b))
+            stat_rows.append([s, sc, f"{sg}, {unit}" if unit else sg, _fmt(a), _fmt(b), _signed(b - a),
+                              _percent(b, a)])
+            sa = [r["sd"] for r in ra if r["sd"] is not None]
+            sb = [r["sd"] for r in rb if r["sd"] is not None]
+            if sa and sb and sg.startswith(KEY_SIGNALS):
+                na = sum(r["duration_s"] or 0.0 for r in ra) / WINDOW_S
+                nb = sum(r["duration_s"] or 0.0 for r in rb) / WINDOW_S
+                est, var = S.lnvr(float(np.mean(sa)), na, float(np.mean(sb)), nb)
+                if np.isfinite(est):
+                    lo, hi = S.lnvr_interval(est, var)
+                    lnvr_pairs.setdefault((sc, sg), []).append(est)
+                    lnvr_rows.append([s, sc, sg, _fmt(float(np.mean(sa))), _fmt(float(np.mean(sb))),
+                                      f"{na:,.0f} / {nb:,.0f}", _signed(est), _interval(lo, hi)])
+
+    # the answer: over subjects
+    def cohort_row(measure, activity, pts, digits=3):
+        c = S.paired([p[1] for p in pts], [p[2] for p in pts], rng)
+        boot = _interval(c["bca_low"], c["bca_high"]) if c["n"] >= S.BOOTSTRAP_MIN_N else f"none (n < {S.BOOTSTRAP_MIN_N})"
+        note = f"n < {S.CAUTION_N}: read with caution" if c["caution"] else ""
+        return [measure, activity, str(c["n"]), _fmt(c["first"], digits), _fmt(c["last"], digits),
+                _signed(c["change"], digits), _interval(c["ci_low"], c["ci_high"]), _fmt(c["g_z"], 2), boot, note]
+
+    cohort = [cohort_row("time in activity, min", lab, pts) for lab, pts in sorted(time_pairs.items())]
+    cohort += [cohort_row(f"{sg} {stat}, {unit}" if unit else f"{sg} {stat}", sc, pts)
+               for (sc, sg, unit), pts in sorted(stat_pairs.items()) if sg.startswith(KEY_SIGNALS)]
+    other = [cohort_row(f"{sg} {stat}, {unit}" if unit else f"{sg} {stat}", sc, pts)
+             for (sc, sg, unit), pts in sorted(stat_pairs.items()) if not sg.startswith(KEY_SIGNALS)]
+    cohort_cols = ["measure", "activity", "n", "first", "last", "change", "95% CI of change (t)", "Hedges' g_z",
+                   "95% CI (BCa bootstrap)", "note"]
+    cohort_caption = (f"Subjects are the units: per subject the first and the last phase (a phase's recordings "
+                      f"summed for time, averaged for {stat}); n subjects; first, last: their means; change: the mean "
+                      "paired change with its t-based 95 % CI, mean ± t(0.975, n−1)·SD/√n. Effect size: Hedges' g_z = "
+                      "J·d_z, d_z = mean change / SD of the changes (Lakens 2013), J = 1 − 3/(4(n−1) − 1) (Hedges & "
+                      f"Olkin 1985). A bootstrap interval only with n ≥ {S.BOOTSTRAP_MIN_N} subjects, and then BCa "
+                      f"(Efron 1987; {BOOTSTRAP} resamples, seed {seed}). With n < {S.CAUTION_N} every interval is wide "
+                      "and the effect size unstable.")
+    blocks = [intro, Table("summary-cohort", "The answer: first vs last phase, over subjects", cohort_cols, cohort,
+                           caption=cohort_caption if cohort else "No subject has two phases to compare.",
+                           max_rows=100000)]
+    if lnvr_pairs:
+        rows = []
+        for (sc, sg), v in sorted(lnvr_pairs.items()):
+            v = np.array(v)
+            lo, hi = S.t_interval(v) if len(v) > 1 else (np.nan, np.nan)
+            rows.append([sc, sg, str(len(v)), _signed(float(v.mean())), _interval(lo, hi),
+                         _fmt(float(np.exp(v.mean())), 3), f"n < {S.CAUTION_N}: read with caution"
+                         if len(v) < S.CAUTION_N else ""])
+        blocks.append(Table("summary-lnvr", "Variability: lnVR of the head-motion SD, over subjects",
+                            ["activity", "signal", "n", "mean lnVR", "95% CI (t)", "SD ratio last/first", "note"],
+                            rows, max_rows=100000,
+                            caption="lnVR = ln(SD_last / SD_first) + 1/(2(n_last − 1)) − 1/(2(n_first − 1)) per "
+                                    "subject (Nakagawa et al. 2015); here the mean over subjects with its t-based "
+                                    "95 % CI (subjects as the units); the ratio is exp(mean lnVR). 0: no change."))
+    if time_pairs:
+        panels = {("time", lab): pts for lab, pts in time_pairs.items()}
+        blocks.append(_paired_figure("fig-study-time", "Time per activity, first vs last phase", panels,
+                                     lambda r: "minutes", "A grey line per subject; black: the group mean with "
+                                     "its t-based 95 % CI."))
+    key = {(f"{sg}, {unit}" if unit else sg, sc): pts for (sc, sg, unit), pts in stat_pairs.items()
+           if sg.startswith(KEY_SIGNALS)}
+    if key:
+        blocks.append(_paired_figure("fig-study-motion", f"Head angular rate and acceleration ({stat}) per activity",
+                                     key, lambda r: f"{stat} {r}", "A grey line per subject; black: the group "
+                                     "mean with its t-based 95 % CI."))
+
+    # problems: failures, warnings, large gaps
+    rows = [[r["recording"], "failed", f"{r['failed_step']}: {r['error']}"] for r in failed]
+    rows += [[r["recording"], "warning", w] for r in warned for w in (r["warning_text"] or "").splitlines()]
+    rows += [[r["recording"], "gaps", f"{_fmt(r['missing_s'])} s missing in {r['gap_count']} gaps"]
+             for r in recs if r["status"] in USABLE and (r["missing_s"] or 0) > LARGE_GAP_S]
+    blocks.append(Table("summary-problems", "Problems: failed recordings, warnings, large gaps",
+                        ["recording", "problem", "detail"], rows, max_rows=100000,
+                        caption="None." if not rows else
+                        f"Failed recordings are left out; recordings with warnings are compared (query "
+                        f"`status = 'ok'` to leave them out too). Large gaps: more than {LARGE_GAP_S:g} s of "
+                        "samples missing. A failed recording's log is named in failures.csv."))
+    if other:
+        blocks.append(Table("summary-cohort-other", f"Over subjects: the other signals' {stat}", cohort_cols, other,
+                            caption="As the first table.", max_rows=100000))
+    summary = Section("summary", "Summary", blocks)
+
+    # per subject
+    sub = [Table("summary-time", "Per subject: time per activity (minutes)",
+                 ["subject", "activity", "first", "min", "last", "min", "change, min"], time_rows, max_rows=100000,
+                 caption="Minutes of windows classified as each activity, first and last phase."
+                 if time_rows else "No subject has two phases with classified windows.")]
     rows = []
-    for s, (_what, ph) in plan.items():
-        if len(ph) < 2:
-            continue
-        (a_name, a_ids), (b_name, b_ids) = ph[0], ph[-1]
+    for s, _what, (_a, a_ids), (_b, b_ids) in pairs:
         labels = sorted({lab for (rid, lab) in data["windows"] if rid in a_ids + b_ids and lab is not None})
         for lab in labels:
             wa = [data["windows"][(rid, lab)] for rid in a_ids if (rid, lab) in data["windows"]]
@@ -212,51 +344,35 @@ def build_document(data: dict, seed=0, title="headmon study report"):
                 a, b = a[np.isfinite(a)], b[np.isfinite(b)]
                 if not len(a) or not len(b):
                     continue
-                lo, hi = bootstrap_diff(a, b, rng)
+                lo, hi, bl = S.block_bootstrap_diff(a, b, rng)
                 rows.append([s, lab, f"{name}, {unit}", _fmt(a.mean()), _fmt(b.mean()), _signed(b.mean() - a.mean()),
-                             _fmt(cohens_d(a, b), 2), _interval(lo, hi), f"{len(a)} / {len(b)}"])
-    blocks.append(Table("summary-stats", "Head motion per activity: first vs last phase",
-                        ["subject", "activity", "measure", "first", "last", "change", "Cohen's d", "95% CI of change",
-                         "windows"], rows,
-                        caption=f"Means over the activity's windows; the interval is a percentile bootstrap "
-                                f"({BOOTSTRAP} resamples of the windows, seed {seed})."))
-
-    # the stats stage's statistic, per subject and over subjects
-    stat = data["statistic"]
-    value = {(r["recording"], r["scope"], r["signal"]): (r["value"], r["unit"]) for r in data["stats"]}
-    rows, paired = [], {}
-    for s, (_what, ph) in plan.items():
-        if len(ph) < 2:
-            continue
-        (a_name, a_ids), (b_name, b_ids) = ph[0], ph[-1]
-        keys = sorted({(sc, sg) for (rid, sc, sg) in value if rid in a_ids + b_ids})
-        for sc, sg in keys:
-            va = [value[(rid, sc, sg)][0] for rid in a_ids if (rid, sc, sg) in value and value[(rid, sc, sg)][0] is not None]
-            vb = [value[(rid, sc, sg)][0] for rid in b_ids if (rid, sc, sg) in value and value[(rid, sc, sg)][0] is not None]
-            if not va or not vb:
-                continue
-            unit = next(value[(rid, sc, sg)][1] for rid in a_ids + b_ids if (rid, sc, sg) in value) or ""
-            a, b = float(np.mean(va)), float(np.mean(vb))
-            paired.setdefault((sc, sg, unit), []).append(b - a)
-            rows.append([s, sc, f"{sg}, {unit}" if unit else sg, _fmt(a), _fmt(b), _signed(b - a),
-                         _percent(b, a)])
+                             _fmt(cohens_d(a, b), 2), _interval(lo, hi) if np.isfinite(lo) else "none (too few blocks)",
+                             str(bl) if bl else "", f"{len(a):,} / {len(b):,}"])
+    sub.append(Table("summary-stats", "Per subject: head motion per activity, first vs last phase",
+                     ["subject", "activity", "measure", "first", "last", "change", "d (windows, descriptive)",
+                      "95% CI of change (moving-block bootstrap)", "block, windows", "windows"], rows,
+                     max_rows=100000,
+                     caption="Means over the activity's 2 s windows. Neighbouring windows are not independent, so no "
+                             "interval resamples single windows: the CI is a moving-block bootstrap (Künsch 1989) of "
+                             "the windows in time order, blocks at least as long as the series' decorrelation (first "
+                             "lag with autocorrelation below 1/e) and n^(1/3); none with fewer than two blocks per "
+                             f"phase ({BOOTSTRAP} resamples, seed {seed}). d: the difference over the windows' pooled "
+                             "SD, a description of this subject's windows, not a test."))
     if data["stats"]:
-        blocks.append(Table("summary-headstats", f"Head-motion statistics ({stat}) per activity and signal",
-                            ["subject", "activity", "signal", "first", "last", "change", "change, %"], rows,
-                            caption=f"headmon stats' {stat} of each recording (mean over a phase's recordings)."))
-        crow = []
-        for (sc, sg, unit), d in sorted(paired.items()):
-            d = np.array(d)
-            dz = float(d.mean() / d.std(ddof=1)) if len(d) > 1 and d.std(ddof=1) > 0 else np.nan
-            lo, hi = bootstrap_mean(d, rng)
-            crow.append([sc, f"{sg}, {unit}" if unit else sg, str(len(d)), _signed(d.mean()), _fmt(dz, 2),
-                         _interval(lo, hi)])
-        blocks.append(Table("summary-cohort", f"Over subjects: paired change of {stat}",
-                            ["activity", "signal", "subjects", "mean change", "d_z", "95% CI of mean change"], crow,
-                            caption=f"d_z: mean / SD of the subjects' changes; percentile bootstrap over subjects "
-                                    f"({BOOTSTRAP} resamples, seed {seed}); n/a with fewer than two subjects."))
+        sub.append(Table("summary-headstats", f"Per subject: head-motion statistics ({stat}) per activity and signal",
+                         ["subject", "activity", "signal", "first", "last", "change", "change, %"], stat_rows,
+                         max_rows=100000,
+                         caption=f"headmon stats' {stat} of each recording (mean over a phase's recordings)."))
+        if lnvr_rows:
+            sub.append(Table("summary-lnvr-subject", "Per subject: lnVR of the head-motion SD",
+                             ["subject", "activity", "signal", "SD first", "SD last", "n first / last", "lnVR",
+                              "95% CI"], lnvr_rows, max_rows=100000,
+                             caption=f"lnVR with Nakagawa et al. 2015's small-sample terms; n: the scope's "
+                                     f"duration in {WINDOW_S:g} s windows, taken as independent (an approximation: "
+                                     "the interval is narrower than one allowing for slower dependence; the "
+                                     "over-subjects table is the inference)."))
     else:
-        blocks.append(Note("No head-motion statistics in the dataset (the stats stage did not run)."))
+        sub.append(Note("No head-motion statistics in the dataset (the stats stage did not run)."))
 
     # skaters
     laps = {r["recording"]: r for r in data["laps"]}
@@ -269,9 +385,9 @@ def build_document(data: dict, seed=0, title="headmon study report"):
                      _fmt(L["slowest"])])
         series.setdefault(r["subject"], []).append((r["session"], L["median"], L["best"], L["slowest"]))
     if rows:
-        blocks.append(Table("summary-halflaps", "Skaters: half-lap speeds by session",
-                            ["subject", "session", "date", "half laps", "median, m/s", "best, m/s", "slowest, m/s"],
-                            rows))
+        sub.append(Table("summary-halflaps", "Skaters: half-lap speeds by session",
+                         ["subject", "session", "date", "half laps", "median, m/s", "best, m/s", "slowest, m/s"],
+                         rows))
 
         def build(series=series):
             from headmon.report import render
@@ -288,26 +404,19 @@ def build_document(data: dict, seed=0, title="headmon study report"):
             ax.set_ylabel("half-lap speed, m/s")
             ax.legend(loc="best", fontsize=8)
             return fig
-        blocks.append(Figure("fig-study-halflap-speed", "Half-lap speed over sessions", build,
-                             "Median per session; bars from the slowest to the fastest half lap."))
-
-    # problems
-    rows = [[r["recording"], "failed", f"{r['failed_step']}: {r['error']}"] for r in failed]
-    rows += [[r["recording"], "gaps", f"{_fmt(r['missing_s'])} s missing in {r['gap_count']} gaps"]
-             for r in recs if r["status"] == "ok" and (r["missing_s"] or 0) > LARGE_GAP_S]
-    blocks.append(Table("summary-problems", "Recordings that failed or have large gaps", ["recording", "problem", "detail"],
-                        rows, caption="None." if not rows else
-                        f"Large: more than {LARGE_GAP_S:g} s of samples missing. A failed recording's log is "
-                        "named in failures.csv."))
-    summary = Section("summary", "Summary", blocks)
+        sub.append(Figure("fig-study-halflap-speed", "Half-lap speed over sessions", build,
+                          "Median per session; bars from the slowest to the fastest half lap."))
+    subjects_section = Section("subjects", "Per subject", sub)
 
     detail = Table("tab-recordings", "Recordings",
-                   ["recording", "condition", "date", "kind", "device", "duration, s", "gaps", "missing, s", "status"],
+                   ["recording", "condition", "date", "kind", "device", "duration, s", "gaps", "missing, s", "warnings",
+                    "status"],
                    [[r["recording"], r["condition"], r["date"], r["kind"], r["device_id"] or "", _fmt(r["duration_s"]),
-                     _fmt(r["gap_count"]), _fmt(r["missing_s"]), r["status"]] for r in recs], max_rows=100000)
+                     _fmt(r["gap_count"]), _fmt(r["missing_s"]), _fmt(r["warnings"]), r["status"]] for r in recs],
+                   max_rows=100000)
     appendix = Section("recordings", "Appendix: recordings", [detail])
     return Document(title=title, subtitle=f"{len(subjects)} subjects, {len(recs)} recordings",
-                    sections=[summary, appendix], inputs=data["inputs"],
+                    sections=[summary, subjects_section, appendix], inputs=data["inputs"],
                     footer=f"headmon {__version__} study report. Reproducible: the same dataset and seed give the "
                            "same file.")
 
@@ -316,7 +425,11 @@ def write_report(out, output, seed=0, statistic="sd") -> dict:
     from headmon.mcapio import atomic_path
     from headmon.report.document import HtmlRenderer
     with atomic_path(output, ".html") as tmp:
-        doc = build_document(gather(out, statistic), seed=seed)
+        data = gather(out, statistic)
+        doc = build_document(data, seed=seed)
         text = HtmlRenderer().document(doc)
         Path(tmp).write_text(text, encoding="utf-8")
-    return {"output": str(output), "bytes": len(text.encode("utf-8"))}
+    recs = data["recordings"]
+    return {"output": str(output), "bytes": len(text.encode("utf-8")), "recordings": len(recs),
+            "subjects": len({r["subject"] for r in recs}),
+            "status": {k: sum(r["status"] == k for r in recs) for k in ("ok", "warning", "failed")}}

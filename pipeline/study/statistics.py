@@ -73,8 +73,9 @@ def d_z(d) -> float:
 
 
 def g_z(d) -> float:
-    """Hedges' g_z = J(n − 1) · d_z (Hedges & Olkin 1985's correction applied to d_z, Lakens 2013)."""
-    return hedges_j(len(d) - 1) * d_z(d)
+    """Hedges' g_z = J(n − 1) · d_z (Hedges & Olkin 1985's correction applied to d_z, Lakens 2013);
+    NaN below three values (J(1) = 0: two subjects give no effect size)."""
+    return hedges_j(len(d) - 1) * d_z(d) if len(d) >= 3 else math.nan
 
 
 def bca_interval(d, rng, n_boot=BOOTSTRAP, level=LEVEL, stat=np.mean) -> tuple[float, float]:

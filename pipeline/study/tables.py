@@ -336,6 +336,15 @@ def remove_temporaries(out) -> list[Path]:
     return gone
 
 
+def statuses(recordings: list[Recording], out) -> dict[str, str]:
+    """recording id -> its status in the dataset (``missing`` without a recordings row)."""
+    got = {}
+    for rec in recordings:
+        p = partition(out, "recordings", rec)
+        got[rec.id] = pq.read_table(p, columns=["status"])["status"][0].as_py() if p.is_file() else "missing"
+    return got
+
+
 def collect(recordings: list[Recording], out, have_stats: bool) -> list[dict]:
     """After a run: the failed recordings (first step whose output is missing, with its log's
     error line) into OUT/failures.csv, and their ``recordings`` rows with status ``failed``
