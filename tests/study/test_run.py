@@ -19,9 +19,10 @@ def test_study_local_run_rerun_query_report(study, tmp_path, headmon, files_of):
     # the damaged recording fails, is named (step and error) and the exit code says so ...
     assert r.returncode == 1, r.stderr
     assert r.stdout == ""
-    # not a terminal: nothing but the failure lines and the error (no snakemake progress)
+    # not a terminal: nothing but the failure lines, the closing line and the error (no snakemake progress)
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 2 and lines[0].startswith("failed: P09/s1 at ingest: ") and "no headmon SD logs" in lines[0]
+    assert len(lines) == 3 and lines[0].startswith("failed: P09/s1 at ingest: ") and "no headmon SD logs" in lines[0]
+    assert lines[1].startswith("study: 4 recordings: ") and lines[1].count(" failed") == 1, lines[1]
     fails = list(csv.DictReader(open(out / "failures.csv")))
     assert [(f["recording"], f["step"]) for f in fails] == [("P09/s1", "ingest")]
     assert "HMLOG" in fails[0]["error"] and (out / fails[0]["log"]).is_file()
@@ -45,8 +46,9 @@ def test_study_local_run_rerun_query_report(study, tmp_path, headmon, files_of):
     assert part.num_rows == n_windows > 0
     recs = duckdb.sql(f"SELECT recording, status, failed_step, duration_s FROM read_parquet("
                       f"'{out}/tables/recordings/**/*.parquet', hive_partitioning=true) ORDER BY 1").fetchall()
-    assert [(a, b, c) for a, b, c, _ in recs] == [("K01/s1", "ok", ""), ("P01/s1", "ok", ""), ("P01/s2", "ok", ""),
-                                                  ("P09/s1", "failed", "ingest")]
+    # (the simulated recordings warn, about their units or their fusion: "warning", not "ok")
+    assert [(a, b if b != "warning" else "ok", c) for a, b, c, _ in recs] == [
+        ("K01/s1", "ok", ""), ("P01/s1", "ok", ""), ("P01/s2", "ok", ""), ("P09/s1", "failed", "ingest")]
     assert 25 < recs[1][3] < 35  # the 30 s simulated session
     laps = duckdb.sql(f"SELECT count(*), min(subject) FROM read_parquet('{out}/tables/laps/**/*.parquet')").fetchall()[0]
     assert laps[0] == pq.read_table(out / "recordings/K01/s1/laps.parquet").num_rows > 0 and laps[1] == "K01"
@@ -60,7 +62,8 @@ def test_study_local_run_rerun_query_report(study, tmp_path, headmon, files_of):
     # query: the views, as a table and as CSV
     q = headmon("study", "query", out, "SELECT recording, status FROM recordings ORDER BY 1", "-f", "csv")
     assert q.returncode == 0, q.stderr
-    assert q.stdout.splitlines() == ["recording,status", "K01/s1,ok", "P01/s1,ok", "P01/s2,ok", "P09/s1,failed"]
+    assert [ln.replace(",warning", ",ok") for ln in q.stdout.splitlines()] == [
+        "recording,status", "K01/s1,ok", "P01/s1,ok", "P01/s2,ok", "P09/s1,failed"]
     # CSV floats exact (the table view rounds for a person)
     q = headmon("study", "query", out, "SELECT 1.0 / 3 AS third, pi() AS p", "-f", "csv")
     assert q.returncode == 0 and q.stdout.splitlines()[1] == f"{1 / 3!r},{__import__('math').pi!r}", q.stdout
