@@ -139,26 +139,26 @@ list:
 	@$(foreach n,$(NAMES),echo '$(n): $(strip $(call analyses_of,$(n)))';) true
 
 $(OUT)/%/raw.mcap: $$(deps.$$*) $(A)/ingest
-	$(call run,ingest,$*,$(HEADMON) -q ingest '$(call src_of,$*)/sd' -o $@ $(INGEST_ARGS))
+	$(call run,ingest,$*,$(HEADMON) ingest '$(call src_of,$*)/sd' -o $@ $(INGEST_ARGS))
 
 $(OUT)/%/imu.mcap: $(OUT)/%/raw.mcap $$(call cal_of,$$*) $(A)/calibrate
-	$(call run,calibrate,$*,$(HEADMON) -q calibrate apply $< --cal $(call calq_of,$*) -o $@ $(CALIB_ARGS))
+	$(call run,calibrate,$*,$(HEADMON) calibrate apply $< --cal $(call calq_of,$*) -o $@ $(CALIB_ARGS))
 
 $(OUT)/%/fused.mcap: $$(call imu_of,$$*) $(A)/fuse
-	$(call run,fuse,$*,$(HEADMON) -q fuse $< -o $@ $(FUSE_ARGS))
+	$(call run,fuse,$*,$(HEADMON) fuse $< -o $@ $(FUSE_ARGS))
 
 # one run writes both (a multi-target pattern rule is one recipe in GNU make)
 $(OUT)/%/laps.parquet $(OUT)/%/speed.mcap: $(OUT)/%/fused.mcap $(A)/laps
-	$(call run,laps,$*,$(HEADMON) -q laps $< -o $(OUT)/$*/laps.parquet --speed-out $(OUT)/$*/speed.mcap $(LAPS_ARGS))
+	$(call run,laps,$*,$(HEADMON) laps $< -o $(OUT)/$*/laps.parquet --speed-out $(OUT)/$*/speed.mcap $(LAPS_ARGS))
 
 $(OUT)/%/activities.parquet: $(OUT)/%/fused.mcap $(MODEL_FILE) $(A)/classify
-	$(call run,classify,$*,$(HEADMON) -q classify predict $< --model $(MODEL) -o $@ $(CLASSIFY_ARGS))
+	$(call run,classify,$*,$(HEADMON) classify predict $< --model $(MODEL) -o $@ $(CLASSIFY_ARGS))
 
 $(OUT)/%/stats.parquet: $(OUT)/%/fused.mcap $$(if $$(filter activities,$$(call analyses_of,$$*)),$(OUT)/%/activities.parquet) $(A)/stats
-	$(call run,stats,$*,$(HEADMON) -q stats $< $(if $(filter activities,$(call analyses_of,$*)),--activities $(OUT)/$*/activities.parquet) -o $@ $(STATS_ARGS))
+	$(call run,stats,$*,$(HEADMON) stats $< $(if $(filter activities,$(call analyses_of,$*)),--activities $(OUT)/$*/activities.parquet) -o $@ $(STATS_ARGS))
 
 $(OUT)/%/report.html: $$(call report_in,$$*,$$(call cal_of,$$*)) $(A)/report
-	$(call run,report,$*,$(HEADMON) -q report $(call report_in,$*,$(call calq_of,$*)) -o $@ $(REPORT_ARGS))
+	$(call run,report,$*,$(HEADMON) report $(call report_in,$*,$(call calq_of,$*)) -o $@ $(REPORT_ARGS))
 
 # the recording's rows of the study dataset (a stamp: the partitions' names hold '=', which
 # make would read as an assignment; they are rewritten only when their content changes)

@@ -355,8 +355,8 @@ def build_document(data: dict, seed=0, title="headmon study report"):
                      caption="Means over the activity's 2 s windows. Neighbouring windows are not independent, so no "
                              "interval resamples single windows: the CI is a moving-block bootstrap (Künsch 1989) of "
                              "the windows in time order, blocks at least as long as the series' decorrelation (first "
-                             "lag with autocorrelation below 1/e) and n^(1/3); none with fewer than two blocks per "
-                             f"phase ({BOOTSTRAP} resamples, seed {seed}). d: the difference over the windows' pooled "
+                             "lag with autocorrelation below 1/e) and n^(1/3); none with fewer than "
+                             f"{S.MIN_BLOCKS} blocks in a phase ({BOOTSTRAP} resamples, seed {seed}). d: the difference over the windows' pooled "
                              "SD, a description of this subject's windows, not a test."))
     if data["stats"]:
         sub.append(Table("summary-headstats", f"Per subject: head-motion statistics ({stat}) per activity and signal",

@@ -19,7 +19,8 @@ as the units, as for the changes).
 Per subject, a change in the mean of a per-window measure gets a CI only from a moving-block
 bootstrap over the windows in time order (Künsch 1989): blocks of ``b`` consecutive windows,
 b at least the series' decorrelation length (the first lag whose autocorrelation falls below
-1/e) and at least n^(1/3); with fewer than two blocks per phase, no interval.
+1/e) and at least n^(1/3); with fewer than MIN_BLOCKS blocks in a phase, no interval (a
+handful of blocks cannot show the series' variability).
 """
 from __future__ import annotations
 
@@ -31,6 +32,7 @@ BOOTSTRAP = 2000
 BOOTSTRAP_MIN_N = 10
 CAUTION_N = 5
 LEVEL = 0.95
+MIN_BLOCKS = 5   # the moving-block bootstrap's fewest blocks per series
 
 
 def _t_quantile(p, df):
@@ -176,10 +178,10 @@ def _block_means(x, b, rng, n_boot):
 
 def block_bootstrap_diff(a, b, rng, n_boot=BOOTSTRAP, level=LEVEL) -> tuple[float, float, int]:
     """Percentile CI of mean(b) − mean(a) from a moving-block bootstrap of each series (in time
-    order; Künsch 1989), and the block length; NaNs when a series has fewer than two blocks."""
+    order; Künsch 1989), and the block length; NaNs when a series has fewer than MIN_BLOCKS blocks."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     bl = block_length(a, b) if len(a) > 2 and len(b) > 2 else 0
-    if bl == 0 or len(a) < 2 * bl or len(b) < 2 * bl:
+    if bl == 0 or len(a) < MIN_BLOCKS * bl or len(b) < MIN_BLOCKS * bl:
         return (math.nan, math.nan, bl)
     diffs = _block_means(b, bl, rng, n_boot) - _block_means(a, bl, rng, n_boot)
     lo, hi = np.quantile(diffs, [(1 - level) / 2, (1 + level) / 2])
