@@ -65,8 +65,12 @@ def run(ctx, sheet, out, cores, executor, jobs, job_per, profile, model, dry_run
 
     The sheet is checked whole first (columns, one row per subject and session, sources that
     exist). A failing recording does not stop the others; it is named in OUT/failures.csv with
-    its step and error, and the exit code is 1. Reruns redo only what changed (files, options,
-    the headmon version). Quiet unless stderr is a terminal. Options after `--` go to snakemake.
+    its step and error, and the exit code is 1; a recording a stage warned about has status
+    `warning` and its warnings in the recordings table. Reruns redo only what changed (files,
+    options, the headmon version); a failed recording keeps no rows but its recordings row.
+    Snakemake is quiet unless stderr is a terminal; the run ends with one line (recordings ok /
+    warning / failed, time, the dataset). A run killed on this machine is detected and its lock
+    cleared by the next; a live run on the same OUT is refused. Options after `--` go to snakemake.
 
     \b
     Example:
@@ -169,9 +173,10 @@ def query(ctx, out, sql, fmt, output):
 @click.option("--statistic", default="sd", show_default=True,
               help="The stats column compared between conditions (sd, rms, p95, kurtosis, ...).")
 def report(out, output, seed, statistic):
-    """OUT/ -> study.html: per subject, pre vs post (or session by session): time per activity,
-    head-motion statistics per activity with the change, effect size and bootstrap CI; skaters'
-    half-lap speeds over sessions; failed recordings and large gaps. Deterministic.
+    """OUT/ -> study.html, the answer first: over subjects, first vs last phase (pre vs post, or
+    session by date) of time per activity and head-motion SD per activity: n, change with its
+    t-based CI, Hedges' g_z (a BCa bootstrap CI from 10 subjects), lnVR, paired figures; then
+    failures, warnings and large gaps; then per subject. Deterministic.
 
     \b
     Example:

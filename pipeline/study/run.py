@@ -182,15 +182,24 @@ def _claim(out) -> str:
     if state == "stale":
         unlock(out)
         note = f"cleared the lock of a run that is no longer running ({_describe(rec)})"
-    _write_owner(out, [os.getpid()])
+    try:   # created, not replaced: of two runs starting at once, one gets the folder
+        with open(Path(out) / RUN_FILE, "x") as f:
+            f.write(json.dumps(_owner_record([os.getpid()])))
+    except FileExistsError:
+        raise StudyBusy(f"{out}: another study run is starting on this folder ({_describe(owner(out))}); wait for it "
+                        "to finish, or give another -o (nothing was changed)") from None
     return note
 
 
+def _owner_record(pids) -> dict:
+    return {"host": socket.gethostname(), "started": datetime.datetime.now(datetime.timezone.utc)
+            .isoformat(timespec="seconds"), "processes": [{"pid": p, "ticks": _start_ticks(p)} for p in pids]}
+
+
 def _write_owner(out, pids):
-    rec = {"host": socket.gethostname(), "started": datetime.datetime.now(datetime.timezone.utc)
-           .isoformat(timespec="seconds"), "processes": [{"pid": p, "ticks": _start_ticks(p)} for p in pids]}
-    tmp = Path(out) / f".{RUN_FILE}.tmp"
-    tmp.write_text(json.dumps(rec))
+    """Replace the owner record (this run's, now with snakemake's pid too)."""
+    tmp = Path(out) / f".{RUN_FILE}.{os.getpid()}.tmp"
+    tmp.write_text(json.dumps(_owner_record(pids)))
     tmp.replace(Path(out) / RUN_FILE)
 
 
