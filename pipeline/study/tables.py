@@ -285,7 +285,8 @@ def write_recording_tables(rec: Recording, stage_dir, tables_dir):
 def _one_line_error(log: Path) -> str:
     """The error a step's log ends with: its last 'Error: ...' line, else its last line."""
     if not log.is_file():
-        return "did not run (an earlier step or the scheduler failed; see the run's output)"
+        return ("did not run (an earlier step or the scheduler failed; see the run's output, which a quiet run "
+                "keeps in .snakemake/headmon-snakemake.log)")
     lines = [ln.strip() for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
     errors = [ln for ln in lines if ln.startswith("Error:")]
     line = (errors or lines or ["failed with no message"])[-1]
