@@ -51,6 +51,11 @@ import numpy as np
 from headmon.errors import ConfigError
 
 
+#: 0.5 s blocks over which a head at rest stays correlated: it sways slowly (periods of
+#: seconds), so its block means are not independent and a span's standard error is its
+#: spread over the square root of (blocks / SWAY_BLOCKS), not of its blocks (simulated heads
+#: standing still: span means off the bias by up to 0.9 deg/s, 2-3x spread/sqrt(blocks))
+SWAY_BLOCKS = 4
 #: a field whose magnitude moves by more than this share over a span is disturbed: no heading test
 FIELD_STEADY_TOL = 0.03
 
@@ -283,13 +288,14 @@ def bias_drift(spans) -> tuple[float, float]:
     third of the spans and of the first third (one span each when there are fewer than six);
     0 with one span. A head "at rest" sways, so each span's mean carries a few tenths of a
     deg/s of real rotation: the standard error combines each span's own (``spread`` over the
-    square root of its 0.5 s blocks) with the scatter between the spans of a third (1.4826 x
+    square root of its 0.5 s blocks counted in fours, ``SWAY_BLOCKS``) with the scatter between
+    the spans of a third (1.4826 x
     their median absolute deviation, from three spans on), x 1.25 for a median (its
     efficiency against a mean), so that a drift can be told from the sway."""
     if len(spans) < 2:
         return 0.0, 0.0
     b = np.array([s.bias for s in spans])
-    se = np.array([s.spread / np.sqrt(max(1.0, s.duration_s / BiasParams.block_s)) for s in spans])
+    se = np.array([s.spread / np.sqrt(max(1.0, s.duration_s / BiasParams.block_s / SWAY_BLOCKS)) for s in spans])
     k = max(1, len(spans) // 3)
 
     def group(sl):

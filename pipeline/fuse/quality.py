@@ -11,8 +11,10 @@ These figures come from the fused file itself, without ground truth, and say whi
   accelerometer then reads gravity alone), the angle between the block's mean specific
   force rotated to ENU, ``R(q) a``, and the vertical: the estimated gravity direction against
   the measured one (``median``, ``p95``, ``blocks``). A right filter keeps it at a degree or
-  two (the accelerometer's own errors, e.g. an uncalibrated cross-axis of a few %). Above
-  ``GRAVITY_MEDIAN_MAX_DEG`` (median) or ``GRAVITY_P95_MAX_DEG`` (p95): warned.
+  two (the accelerometer's own errors, e.g. an uncalibrated cross-axis of a few %), and its p95
+  at 5-15 deg: for a few seconds after a sprint or a drive VQF is that far off while it
+  recovers (the same on an ideal device). Above ``GRAVITY_MEDIAN_MAX_DEG`` (median) or
+  ``GRAVITY_P95_MAX_DEG`` (p95): warned.
 - ``gyro_bias``: the bias measured on the still spans (:mod:`headmon.fuse.bias`): the first
   estimate and how far it moved between spans (``drift_dps``, with its standard error
   ``drift_se_dps``: :func:`headmon.fuse.bias.bias_drift`). No still span: warned (the
@@ -33,7 +35,7 @@ import numpy as np
 from headmon import quat as Q
 
 GRAVITY_MEDIAN_MAX_DEG = 3.0
-GRAVITY_P95_MAX_DEG = 12.0
+GRAVITY_P95_MAX_DEG = 20.0
 BIAS_DRIFT_MAX_DPS = 1.0
 #: ... and more than this many standard errors (a swaying head's spans scatter by tenths of a deg/s)
 DRIFT_SIGNIFICANCE = 3.0
