@@ -156,8 +156,8 @@ def test_keep_going_spaces_upper_case_logs_and_changed_options(tmp_path):
     time.sleep(0.05)
     os.utime(sorted(sd.glob("*.HMLOG"))[-1])
     r = make(["-n", "ANALYSES=activities", "out/alice_smith/report.html"], root)
-    assert "headmon -q ingest" in r.stdout
+    assert "headmon ingest " in r.stdout
     r = make(["ANALYSES=activities", "out/alice_smith/report.html"], root)
     assert r.returncode == 0, r.stderr
     r = make(["-n", "ANALYSES=activities", "FUSE_ARGS=--method complementary", "out/alice_smith/report.html"], root)
-    assert "headmon -q fuse" in r.stdout and "--method complementary" in r.stdout and "headmon -q ingest" not in r.stdout
+    assert "headmon fuse " in r.stdout and "--method complementary" in r.stdout and "headmon ingest " not in r.stdout
