@@ -40,9 +40,11 @@ def _ingest(run_main, ear, columns, side, out, *extra):
 # --- (a) the old recipe: the mirror is found and named -------------------------------------------
 
 def test_the_old_eargait_recipe_is_reported_mirrored_with_the_columns_to_use(run_main, ear, tmp_path):
+    # (ingest's own gyroscope consistency test refuses these mirrored columns: --trust-units keeps them,
+    # with a warning, so that `calibrate pair` can be shown to find the same)
     code, _, err = run_main("ingest", ear, "--columns", OLD_COLUMNS, "--rate", "50", "--split-by", "side",
-                            "--mount", "ear-pa-ml-si", "-o", tmp_path / "ear_{value}.mcap")
-    assert code == 0, err
+                            "--mount", "ear-pa-ml-si", "--trust-units", "-o", tmp_path / "ear_{value}.mcap")
+    assert code == 0 and "mirrored axis set" in err, err
     left, right = tmp_path / "ear_left.mcap", tmp_path / "ear_right.mcap"
     r = run_main("calibrate", "pair", left, right, "-o", tmp_path / "pair.json")
     assert r.code == 0, r.output                     # a mirror is a finding, not an error
@@ -66,7 +68,7 @@ def test_the_old_eargait_recipe_is_reported_mirrored_with_the_columns_to_use(run
     # the fix it names, applied: the pair is one head (both ears now in the left ear's mirror
     # image, where the ears' 9 deg heading difference turns about -z; the README's recipe,
     # right-handed on both ears, gives +z)
-    _ingest(run_main, ear, OLD_FIX_B, "right", tmp_path / "fixed.mcap")
+    _ingest(run_main, ear, OLD_FIX_B, "right", tmp_path / "fixed.mcap", "--trust-units")
     r = run_main("calibrate", "pair", left, tmp_path / "fixed.mcap")
     assert r.code == 0 and "verdict: rotated by 9.1 deg about -z" in r.out, r.output
 

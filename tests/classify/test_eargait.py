@@ -159,7 +159,8 @@ SINGLE_BOUT = EAR / "aligned_calibrated_earframe_50Hz_walking_data_single_walkin
 # rate has the other sign; the README's recipe fixes that per ear, tests/calibrate/
 # test_pair_eargait.py), but on both ears its rates about the two horizontal axes explain how
 # its gravity direction turns, and the features are world-vertical and world-horizontal
-# magnitudes, so here the axes are ingested as they are.
+# magnitudes, so here the axes are ingested as they are (--trust-units: ingest's gyroscope
+# consistency test refuses the mirrored yaw rate otherwise).
 SINGLE_BOUT_COLUMNS = "time=n_samples@samples,accel=acc_pa;acc_ml;acc_si@m/s^2,gyro=gyr_pa;gyr_ml;gyr_si@deg/s"
 
 
@@ -175,7 +176,7 @@ def test_the_single_walking_bout_is_walking_through_the_command_line(tmp_path, r
         part = tmp_path / f"{side}.csv"  # one ear per file: ingest takes one recording at a time
         part.write_text("\n".join([lines[0]] + [r for r in lines[1:] if r.endswith("," + side)]) + "\n")
         raw, fused = tmp_path / f"{side}.raw.mcap", tmp_path / f"{side}.fused.mcap"
-        for argv in (("ingest", part, "--columns", SINGLE_BOUT_COLUMNS, "--rate", "50", "-o", raw),
+        for argv in (("ingest", part, "--columns", SINGLE_BOUT_COLUMNS, "--rate", "50", "--trust-units", "-o", raw),
                      ("fuse", raw, "--no-mag", "-o", fused),
                      ("classify", "predict", fused, "-o", tmp_path / f"{side}.parquet"),
                      ("classify", "predict", fused, "--model", "thesis-table-5.1", "-o", tmp_path / f"{side}.t51.parquet")):
