@@ -144,6 +144,9 @@ class IngestParams:
                                       "several, e.g. side=left).", metavar="COLUMN=VALUE", parse=parse_where)
     trust_units: bool = param(False, "Keep the units the file claims even when the data do not look like them "
                                      "(warn instead of refusing).")
+    skip_rows: int | None = param(None, "CSV: the header is this line (0 = the first); default: found after any "
+                                        "preamble (the first line of names followed by rows of numbers).",
+                                  kind=int, range={"at_least": 0}, metavar="N")
     mount: str | None = param(None, "Fixed rotation sensor -> head frame (FLU) applied to /imu: a preset "
                                     "(ear-pa-ml-si, frd, rfu, flu), axes (x,-y,-z), 9 matrix numbers or a "
                                     "quaternion w,x,y,z. Recorded in the metadata.", kind=str, metavar="SPEC")
@@ -197,15 +200,20 @@ def detect_format(path) -> str:
 class UnitCheck:
     """Feed the first samples (SI) of a recording; at ``CHECK_SAMPLES`` (or at the end) run
     :func:`headmon.ingest.plausible.check_sensors`: a refusal raises InputError naming
-    ``where`` (unless ``trust``: then it is a warning), a milder doubt becomes a message."""
+    ``where`` (unless ``trust``: then it is a warning; a ``hard`` one, gravity removed, is
+    refused whatever), a milder doubt becomes a message. A dead magnetometer (``drop``) is
+    in ``dropped`` (a source that holds its samples back until ``done`` writes it as missing:
+    ``can_drop``; the others say to fuse it with --no-mag)."""
 
-    def __init__(self, where: str, claims: dict, fs, trust: bool, messages: list):
+    def __init__(self, where: str, claims: dict, fs, trust: bool, messages: list, can_drop: bool = False):
         from headmon.ingest.plausible import CHECK_SAMPLES
         self.where, self.claims, self.fs, self.trust, self.messages = where, claims, fs, trust, messages
         self.limit = CHECK_SAMPLES
         self.parts: list = []
         self.n = 0
         self.done = not claims
+        self.can_drop = can_drop
+        self.dropped: dict[str, str] = {}    # sensor -> why (a dead magnetometer)
 
     def feed(self, accel, gyro, mag):
         if self.done:
@@ -227,9 +235,23 @@ class UnitCheck:
         self.parts = []
         fs = self.fs() if callable(self.fs) else self.fs
         for f in check_sensors(a, g, m, fs, self.claims):
-            if f.level == "refuse" and not self.trust:
+            if f.level == "dead" and not self.can_drop:
+                # a device's own log: its samples are what it sent (all zero from a bench test or a
+                # dead sensor); said, not refused
+                self.messages.append(f"{self.where}: {f.message.split(': a dead')[0]}: a dead or unused sensor?")
+                continue
+            if f.level == "hard" or (f.level in ("refuse", "dead") and not self.trust):
                 raise InputError(f"{self.where}: {f.message}")
-            self.messages.append(f"{self.where}: {f.message}" + (" (--trust-units: kept)" if f.level == "refuse" else ""))
+            if f.level == "drop":
+                if self.can_drop:
+                    self.dropped[f.sensor] = f.message
+                    self.messages.append(f"{self.where}: {f.message}")
+                else:
+                    self.messages.append(f"{self.where}: {f.message.split('; the magnetometer')[0]}; fuse it "
+                                         "with --no-mag")
+                continue
+            self.messages.append(f"{self.where}: {f.message}" + (" (--trust-units: kept)" if f.level in ("refuse", "dead")
+                                                                  else ""))
 
 
 def _device_claims(desc: DeviceDescriptor) -> dict:
@@ -237,8 +259,11 @@ def _device_claims(desc: DeviceDescriptor) -> dict:
     def fix(sensor):
         return lambda u: (f"the log header's {sensor} sensitivity is off by the factor between the two units: "
                           f"correct the device's configuration")
+    def fix_signs(signs):
+        axes = ", ".join(a for a, s in zip("xyz", signs) if s < 0)
+        return f"the device's gyroscope axis {axes} is mounted or configured the other way: correct the firmware"
     return {"accel": ("accelerometer counts x the header's accel_sens", "m/s^2", 1.0, fix("accel")),
-            "gyro": ("gyroscope counts x the header's gyro_sens", "rad/s", 1.0, fix("gyro")),
+            "gyro": ("gyroscope counts x the header's gyro_sens", "rad/s", 1.0, fix("gyro"), fix_signs),
             "mag": ("magnetometer counts x the header's mag_sens", "uT", 1.0, fix("mag"))}
 
 
@@ -781,8 +806,12 @@ def _csv_claims(src) -> dict:
             continue
         sp = [src.spec[f"{q}_{a}"] for a in "xyz"]
         cols = ";".join(("-" if c.sign < 0 else "") + c.column for c in sp)
+
+        def fix_signs(signs, q=q, sp=sp):
+            flipped = ";".join(("-" if c.sign * s < 0 else "") + c.column for c, s in zip(sp, signs))
+            return f"--columns {q}={flipped}@{sp[0].unit}"
         out[q] = (" / ".join(c.column for c in sp), sp[0].unit, sp[0].factor,
-                  (lambda u, q=q, cols=cols: f"--columns {q}={cols}@{u}"))
+                  (lambda u, q=q, cols=cols: f"--columns {q}={cols}@{u}"), fix_signs)
     return out
 
 
@@ -795,6 +824,7 @@ def _ingest_csv(paths, w, params, events, report, mount):
     record of the device metadata (file, first index, rows, time shift)."""
     from headmon.ingest.mount import apply as apply_mount
     segments, per_file = [], []
+    mag_dropped = None
     last_t = None
     first_src = None
     index0 = 0
@@ -802,11 +832,24 @@ def _ingest_csv(paths, w, params, events, report, mount):
         start_ns = params.start_time_ns
         src = csvin.CsvSource(path, columns=params.columns, start_time_ns=start_ns, rate_hz=params.csv_rate_hz,
                               strict=params.strict, block_bytes=params.csv_block_bytes, where=params.where,
-                              trust_units=params.trust_units)
+                              trust_units=params.trust_units, skip_rows=params.skip_rows)
         first_src = first_src or src
         check = UnitCheck(str(path), _csv_claims(src), lambda src=src: src.estimated_rate_hz, params.trust_units,
-                          report.messages) if not src.facts else None
+                          report.messages, can_drop=True) if not src.facts else None
         # (a `headmon export` CSV carries its units by construction: SI, as our MCAP holds them)
+        pending: list = []     # batches held back until the checks have decided (a dead magnetometer is dropped)
+
+        def emit(t, idx, accel, gyro, mag, check=check, pending=pending):
+            if check is not None and not check.done:
+                pending.append((t, idx, accel, gyro, mag))
+                return
+            for tb, ib, ab, gb, mb in [*pending, (t, idx, accel, gyro, mag)]:
+                if check is not None and "mag" in check.dropped:
+                    mb = np.full_like(mb, np.nan)
+                ab, gb, mb = apply_mount(mount, ab, gb, mb)
+                w.write("/imu", "Imu", tb, sample_index=(ib & 0xFFFFFFFF).astype(np.uint32), accel=ab, gyro=gb,
+                        mag=mb)
+            pending.clear()
         shift = 0
         seg_first_t = None
         for t, idx, accel, gyro, mag in src.batches():
@@ -821,9 +864,7 @@ def _ingest_csv(paths, w, params, events, report, mount):
             idx = idx + index0
             if check is not None:
                 check.feed(accel, gyro, mag)
-            accel, gyro, mag = apply_mount(mount, accel, gyro, mag)
-            w.write("/imu", "Imu", t, sample_index=(idx & 0xFFFFFFFF).astype(np.uint32), accel=accel, gyro=gyro,
-                    mag=mag)
+            emit(t, idx, accel, gyro, mag)
             for row, t_prev, miss in src.time_gaps:
                 events.add("gap", t_prev + shift, row + index0, row=row, estimated_missing_samples=miss,
                            note="from the time column (a CSV has no sample counter)")
@@ -834,13 +875,32 @@ def _ingest_csv(paths, w, params, events, report, mount):
                 events.add("bad_row", int(t[at]), row + index0, line=line, expected_columns=expected, columns=got,
                            file=str(path), note="malformed CSV row skipped")
             src.new_bad_rows.clear()
+            for seg in src.new_segments:
+                events.add("segment", seg["t_start_ns"] + shift, seg["first_index"] + index0, file=str(path),
+                           line=seg["line"], time_shift_ns=seg["time_shift_ns"], went_back_ns=seg["went_back_ns"],
+                           note="the clock went back and carried on: a new segment in file order")
+            src.new_segments.clear()
             last_t = int(t[-1])
             n_last = int(idx[-1]) + 1
         if check is not None:
             check.finish()
+            if "mag" in check.dropped:
+                mag_dropped = check.dropped["mag"]
+        if pending:
+            t0, i0, a0, g0, m0 = pending.pop()
+            emit(t0, i0, a0, g0, m0)
         segments.append({"file": str(path), "first_index": index0, "rows": src.rows, "time_shift_ns": shift,
                          "t_start_ns": seg_first_t, "t_end_ns": last_t})
         index0 = n_last
+        if src.clock_resets:
+            r = src.clock_resets
+            report.messages.append(f"{path}: the time column '{src.spec['time'].column}' goes back {len(r)} time(s) "
+                                   f"(first at line {r[0]['line']}, by {r[0]['went_back_ns'] / 1e9:.6g} s) and carries "
+                                   f"on from there: {len(r) + 1} segments in file order, each "
+                                   f"{SEGMENT_GAP_NS / 1e9:g} s after the one before (not sorted)")
+        if src.late_rows_dropped:
+            report.messages.append(f"{path}: {src.late_rows_dropped} row(s) earlier than the row before them were "
+                                   f"dropped (first at line {src._first_back_line}; --strict refuses them)")
         if src.bad_rows:
             line, expected, got = src.first_bad_row
             report.messages.append(f"{path}: skipped {src.bad_rows} malformed row(s) (first at line {line}: expected "
@@ -867,7 +927,16 @@ def _ingest_csv(paths, w, params, events, report, mount):
               "sample_rate_hz": src.estimated_rate_hz, "units": {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT"},
               "columns": src.describe(), "start_time_ns": src.start_time_ns,
               "start_time_source": src.start_time_source, "end_time_ns": last_t,
-              "has_mag": "mag_x" in src.spec, "calibrated": "unknown (CSV export)"}
+              "has_mag": "mag_x" in src.spec and mag_dropped is None, "calibrated": "unknown (CSV export)"}
+    if mag_dropped is not None:
+        device["mag_dropped"] = mag_dropped
+    resets = [dict(r, file=f["path"]) for f, r in ((f, r) for f in per_file for r in f.get("clock_reset_list", []))]
+    if resets:
+        device["clock_resets"] = resets
+    if src.spec["time"].column is None:
+        device["time_source"] = f"row number / --rate {params.csv_rate_hz:g} Hz (no time column)"
+    elif src.spec["time"].iso:
+        device["start_time_source"] = "the file's ISO-8601 times"
     facts = (src.facts or {}).get("device")
     if isinstance(facts, dict):
         # `headmon export`'s CSV: the recording's own device facts come back (export -> ingest lossless)

@@ -22,7 +22,8 @@ def _raw(n, seed=0):
 
 
 def _samples_csv(path, n=6000, bad_line=None):
-    rows = [f"{i},0,0,1,0.1,0.2,0.3,20,0,{i % 50}\n" for i in range(n)]
+    # (x varies: a channel constant over the whole file is refused as dead)
+    rows = [f"{i},{i % 3 * 0.001:g},{i % 5 * 0.001:g},{1 + i % 7 * 0.001:g},{0.1 + i % 3 * 0.01:g},{0.2 + i % 5 * 0.01:g},{0.3 + i % 7 * 0.01:g},20,0,{i % 50}\n" for i in range(n)]
     if bad_line is not None:
         rows[bad_line - 2] = f"{bad_line - 2},0,0,1,0.1,0.2\n"     # 6 columns instead of 10
     path.write_text(HEAD + "".join(rows))

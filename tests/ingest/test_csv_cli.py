@@ -133,7 +133,7 @@ def test_csv_read_in_blocks_time_problems_counted_or_strict(tmp_path):
     times = [i * 0.01 for i in range(3000)]
     times[1000:1010] = []                          # a 0.1 s hole
     times.insert(2000, 5.0)                        # one row back in time
-    rows += [f"{t:.2f},{k},0,0" for k, t in enumerate(times)]
+    rows += [f"{t:.2f},{k},{k % 3},{k % 5}" for k, t in enumerate(times)]   # (a constant channel is refused)
     rows.insert(1500, ",1,2,3")                    # a row without a time
     csv = _write(tmp_path / "b.csv", "\n".join(rows) + "\n")
     ingest([csv], tmp_path / "o.mcap", IngestParams(csv_block_bytes=4096))   # many blocks

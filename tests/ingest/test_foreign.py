@@ -18,8 +18,10 @@ from headmon.errors import InputError
 from headmon.mcapio import StageFile
 
 # one mapping for both ears, for ingest's mechanics (columns, --where, --split-by, --mount); the
-# frame-correct columns differ per ear (the README's eargait recipe, the eargait_columns fixture)
-EAR_COLUMNS = "time=n_samples@samples,accel=acc_pa;acc_ml;acc_si@m/s^2,gyro=gyr_pa;gyr_ml;gyr_si@deg/s"
+# frame-correct columns differ per ear (the README's eargait recipe, the eargait_columns fixture).
+# gyr_si negated: eargait's ear frame as written has its yaw rate the other way on both ears, which
+# ingest's gyroscope consistency test refuses (test_the_old_eargait_mapping_is_refused_as_mirrored)
+EAR_COLUMNS = "time=n_samples@samples,accel=acc_pa;acc_ml;acc_si@m/s^2,gyro=gyr_pa;gyr_ml;-gyr_si@deg/s"
 
 
 @pytest.fixture
@@ -198,7 +200,7 @@ def test_repeated_time_stamps_of_interleaved_sensors_are_refused(run_main, xio, 
 
 def test_minus_in_columns_negates_and_mount_rotates_to_an_upright_head(run_main, ear, tmp_path):
     base = ["--rate", "50", "--where", "side=left"]
-    neg = "time=n_samples@samples,accel=acc_pa;-acc_ml;-acc_si@m/s^2,gyro=gyr_pa;-gyr_ml;-gyr_si@deg/s"
+    neg = "time=n_samples@samples,accel=acc_pa;-acc_ml;-acc_si@m/s^2,gyro=gyr_pa;-gyr_ml;gyr_si@deg/s"
     assert run_main("ingest", ear, "--columns", neg, *base, "-o", tmp_path / "neg.mcap")[0] == 0
     assert run_main("ingest", ear, "--columns", EAR_COLUMNS, *base, "--mount", "ear-pa-ml-si",
                     "-o", tmp_path / "mnt.mcap")[0] == 0
@@ -504,12 +506,13 @@ def test_eargait_per_ear_is_an_upright_head_that_walks(run_main, ear, tmp_path, 
 
 def test_a_second_sensor_after_the_checked_head_is_refused_not_dropped(ear, tmp_path, monkeypatch):
     """Beyond the head the layout checks read (here made 20 kB), the right ear's rows start the
-    clock again: refused at the line where that happens, not dropped as late rows."""
+    clock again: refused at the line where that happens, naming the column that changes there
+    (not dropped as late rows, nor taken for a clock reset)."""
     from headmon.errors import InputError
     from headmon.ingest import csvin
     from headmon.ingest.core import IngestParams, ingest
     monkeypatch.setattr(csvin.CsvSource, "PRESCAN_BYTES", 20_000)
-    with pytest.raises(InputError, match=r"line 804: the time column 'n_samples' goes back .*--where COLUMN=VALUE"):
+    with pytest.raises(InputError, match=r"line 804: the time column 'n_samples' goes back where column 'side' changes from left to right.*--where side=left"):
         ingest([ear], tmp_path / "e.mcap", IngestParams(columns=EAR_COLUMNS, csv_rate_hz=50, csv_block_bytes=30_000))
     assert not (tmp_path / "e.mcap").exists()
 
@@ -544,15 +547,14 @@ def test_an_uncalibrated_devices_short_session_is_not_refused_for_its_gyro_bias(
     assert wrong is not None and wrong.level == "refuse" and "deg/s" in wrong.message, wrong
 
 
-def test_deg_s_read_as_rad_s_is_refused_where_the_tilt_says_nothing(tmp_path):
-    """Running and vehicles: the low-passed accelerometer hardly follows the gyroscope, so no
-    scale is concluded; rates beyond any head's are refused all the same."""
-    from headmon.ingest.plausible import check_gyro, gyro_tilt_scale
+def test_deg_s_read_as_rad_s_is_refused_where_the_filter_test_cannot_run(tmp_path):
+    """Under 10 s the gyroscope consistency test does not run; rates beyond any head's are
+    refused all the same (and rates a head reaches are not)."""
+    from headmon.ingest.plausible import check_gyro
     rng = np.random.default_rng(0)
-    n, fs = 6000, 100.0
+    n, fs = 800, 100.0
     accel = np.tile([0.0, 0.0, 9.81], (n, 1)) + rng.normal(0, 3.0, (n, 3))   # impacts, no tilt signal
     gyro = np.radians(rng.normal(0, 80.0, (n, 3)))                          # up to ~250 deg/s
-    assert gyro_tilt_scale(accel, gyro, fs)[0] is None
     assert check_gyro(accel, gyro, fs, "g", "rad/s", 1.0) is None
     f = check_gyro(accel, np.degrees(gyro), fs, "g", "rad/s", 1.0)
     assert f is not None and f.level == "refuse" and "deg/s" in f.message, f
