@@ -204,6 +204,20 @@ _ISO_RE = re.compile(r"^\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(:\d{2}(\.\d+)?)?\s*(Z|[
 HEADER_SEARCH_LINES = 200    # lines before the header (an export's preamble) searched for it
 
 
+def _find_header(lines: list[str]) -> int | None:
+    """Index of the header line: the first line of names (mostly not numbers, at least two
+    fields) followed by rows with as many fields, mostly numbers; None if there is none."""
+    for i in range(min(len(lines), HEADER_SEARCH_LINES)):
+        cand = lines[i].lstrip("#").strip() if not lines[i].startswith(HEADMON_COMMENT) else ""
+        delim, names = _split(cand)
+        if len(names) < 2 or sum(not _numberish(n) for n in names) < 0.5 * len(names):
+            continue
+        rows = [_split(ln)[1] if _split(ln)[0] == delim else [] for ln in lines[i + 1:i + 6] if ln.strip()]
+        if rows and all(len(r) == len(names) and sum(map(_numberish, r)) >= 0.5 * len(r) for r in rows):
+            return i
+    return None
+
+
 def _read_header_line(path: Path, skip_rows: int | None = None) -> tuple[list[str], str, int, dict | None]:
     """Column names, delimiter, the number of lines before the header, and the session facts
     of a ``# headmon {...}`` comment (``headmon export``), if any.
@@ -229,16 +243,7 @@ def _read_header_line(path: Path, skip_rows: int | None = None) -> tuple[list[st
             raise InputError(f"{path}: --skip-rows {skip_rows}: the file's first {len(lines)} lines hold no header there")
         skip = skip_rows
     else:
-        skip = None
-        for i in range(min(len(lines), HEADER_SEARCH_LINES)):
-            cand = lines[i].lstrip("#").strip() if not lines[i].startswith(HEADMON_COMMENT) else ""
-            delim, names = _split(cand)
-            if len(names) < 2 or sum(not _numberish(n) for n in names) < 0.5 * len(names):
-                continue
-            rows = [_split(ln)[1] if _split(ln)[0] == delim else [] for ln in lines[i + 1:i + 6] if ln.strip()]
-            if rows and all(len(r) == len(names) and sum(map(_numberish, r)) >= 0.5 * len(r) for r in rows):
-                skip = i
-                break
+        skip = _find_header(lines)
         if skip is None:    # no data rows under any line (a header alone, a short file): as before
             skip = 0
             while skip < len(lines) and lines[skip].startswith("#"):
@@ -358,7 +363,9 @@ def looks_like_csv(path: Path) -> bool:
         text = head.decode("utf-8-sig")
     except UnicodeDecodeError:
         return False
-    lines = [ln for ln in text.splitlines() if not ln.startswith("#")]
+    all_lines = text.splitlines()
+    at = _find_header(all_lines[:-1] if len(text) == 4096 else all_lines)   # (the last line may be cut)
+    lines = [ln for ln in all_lines if not ln.startswith("#")] if at is None else [all_lines[at]]
     first = lines[0] if lines else ""
     return any(d in first for d in ",;\t") and sum(ch.isprintable() or ch in "\t\r\n" for ch in text) > 0.98 * len(text)
 

@@ -502,11 +502,12 @@ def check_gyro_consistency(accel, gyro, fs, column: str, unit: str, factor: floa
     best = min(h.values())
     if not (label > FILTER_CLEAR_RATIO * best and label - best > FILTER_CLEAR_DEG):
         return None
-    # of the alternatives about as good as the best, the smallest change is named: the labelled
+    # of the alternatives clearly better than the label and near the best, the smallest change is named: the labelled
     # unit before another, the nearest unit before a farther one, one axis before two (rates made
     # small track gravity about as well as the right ones on mostly still data: deg/s read as
     # rad/s fits deg/s and mdps alike, and a mirrored ear frame fits its fix and mdps alike)
-    near = [k for k, v in h.items() if v <= best + max(1.0, 0.5 * best) and k != (unit, (1, 1, 1))]
+    near = [k for k, v in h.items() if k != (unit, (1, 1, 1)) and v <= 2 * best + 1.0
+            and label > FILTER_CLEAR_RATIO * v and label - v > FILTER_CLEAR_DEG]
     if not near:
         return None
     bu, bs = min(near, key=lambda k: (abs(math.log(GYRO_UNITS.get(k[0], factor) / factor)), sum(s < 0 for s in k[1]),
