@@ -219,8 +219,9 @@ def predict(fused, model_spec, output, features_csv, smooth, params):
             write_activities(table_path, out, units, meta)
     else:
         with table_output(output) as table_path:
+            wc: dict = {}
             out = classify_file(fused, model, table_path, params(model.params), smooth=smooth,
-                                command="headmon classify predict")
+                                command="headmon classify predict", window_counts=wc)
     import numpy as np
 
     labels, counts = np.unique(np.asarray(out["label"]), return_counts=True)
@@ -229,8 +230,12 @@ def predict(fused, model_spec, output, features_csv, smooth, params):
         from headmon.fuse.headframe import frame_name
         from headmon.mcapio import StageFile
         axes = f"; body-frame features in {frame_name(StageFile(fused).metadata)} axes"
+    extra = ""
+    if fused is not None:
+        extra = (f"; {wc.get('dropped', 0)} windows dropped (gaps, incomplete at the end), "
+                 f"{wc.get('out_of_model', 0)} unlike the model's training data (in_model false)")
     echo(f"wrote {output}: {len(out['label'])} windows (" + ", ".join(f"{l} {c}" for l, c in zip(labels, counts))
-         + f"){axes}")
+         + f"){axes}{extra}")
 
 
 @classify.command()

@@ -316,13 +316,16 @@ def _read_span(f, topics, a, b):
     return d
 
 
-def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, margin_s=20.0, command=None):
+def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, margin_s=20.0, command=None,
+                  window_counts: dict | None = None):
     """fused.mcap -> activities table (dict of columns), written to ``dst`` if given.
 
     Streams the recording in chunks of about ``chunk_s`` seconds (aligned to the window
     grid, with ``margin_s`` of context either side for the filters and the period of a
     chunk's first event), so memory stays bounded on day-long recordings; the result
-    equals classifying the whole recording at once.
+    equals classifying the whole recording at once. ``window_counts``: a dict filled with the
+    windows of the grid, classified, dropped (gaps, incomplete at the end) and out of the model
+    (as the table's metadata ``windows`` holds them).
     """
     from headmon import __version__
     from headmon.classify.features import EVENT_UNITS, WINDOW_UNITS, extract, resample_to
@@ -369,6 +372,11 @@ def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, m
                                   "window; record longer or pass a shorter --window")
         raise DegenerateInput(f"{src}: no {params.window_s:g} s window without gaps; pass a shorter --window")
     table = {k: np.concatenate([np.asarray(p[k]) for p in parts]) for k in parts[0]}
+    # windows of the grid that were not classified (a gap, incomplete at the end) and windows
+    # unlike anything the model knows (label unknown, in_model false): counted (issue 25)
+    grid = max(0, (t_end - origin - W) // H + 1)
+    counts = {"grid": int(max(grid, nwin)), "classified": int(nwin), "dropped": int(max(grid - nwin, 0)),
+              "out_of_model": int(np.sum(~np.asarray(table["in_model"], bool)))}
     if smooth and smooth > 0:
         table["label_raw"] = table["label"].copy()
         table["label"] = smooth_labels(table["label"], int(smooth), table["t_start_ns"], table["t_end_ns"])
@@ -380,6 +388,9 @@ def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, m
         meta = {"headmon_version": __version__, "command": command or "headmon classify predict",
                 "input": str(src), "model": model.to_dict(), "smooth": int(smooth or 0),
                 # the axes of the body-frame features (gyro_rms_x/y/z): sensor, head (mount), head (auto)
-                "frame": frame_name(meta), "head_frame": head_frame_meta(meta)}
+                "frame": frame_name(meta), "head_frame": head_frame_meta(meta), "windows": counts}
+        units["in_model"] = ""
         write_activities(dst, table, units, meta)
+    if window_counts is not None:
+        window_counts.update(counts)
     return table

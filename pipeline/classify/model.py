@@ -254,6 +254,37 @@ def decide(model: Model, loglik):
     return post, labels
 
 
+#: a window is outside the model when under every class its log-likelihood is below that class's
+#: lowest IN_MODEL_QUANTILE of its own (training) data: Mahalanobis^2 beyond chi^2_d(1 - q)
+IN_MODEL_QUANTILE = 0.001
+
+
+def in_model(model: Model, windows: dict | None = None, events: dict | None = None, n_windows=None):
+    """(W,) bool: the window's evidence is like something the model was trained on (issue 25;
+    the activities table's ``in_model`` column, counted in its metadata and the command's line).
+
+    A class's Gaussian puts ``IN_MODEL_QUANTILE`` (0.1 %) of its own data below the
+    log-likelihood ``-(d log 2 pi + log|S| + chi2_d(0.999)) / 2``; a window below that under
+    every class (a foot, a drone, a 15 Hz headset for a model of heads) is out of the model.
+    Windows with a missing feature and event-level sums are not judged (True)."""
+    from scipy.stats import chi2
+
+    if model.level == "window":
+        X = _matrix(model, windows, "window feature table")
+        judged = np.all(np.isfinite(X), axis=1)
+    else:
+        if model.aggregation != "mean":
+            return np.ones(len(window_logliks(model, windows, events, n_windows)), bool)
+        judged = None
+    ll = window_logliks(model, windows, events, n_windows)
+    d = len(model.features)
+    logdet = np.array([np.linalg.slogdet(c)[1] for c in model.covs])
+    floor = -0.5 * (d * np.log(2 * np.pi) + logdet + chi2.ppf(1 - IN_MODEL_QUANTILE, d))
+    with np.errstate(invalid="ignore"):
+        ok = np.any(ll >= floor, axis=1) | ~np.all(np.isfinite(ll), axis=1)
+    return ok if judged is None else ok | ~judged
+
+
 def predict(model: Model, windows: dict | None = None, events: dict | None = None, n_windows=None, smooth=0):
     """Classify windows: returns a dict of columns, one row per window.
 
@@ -267,6 +298,11 @@ def predict(model: Model, windows: dict | None = None, events: dict | None = Non
         n_windows = len(windows["window"])
     ll = window_logliks(model, windows, events, n_windows)
     post, labels = decide(model, ll)
+    # flagged, not relabelled: real head recordings lie as far from the simulated training data of
+    # headmon-default as a foot does (measured: eargait's walking windows reach Mahalanobis^2 160,
+    # a synthetic foot 120), so the label stays the model's best guess and in_model says how far
+    # to trust it
+    inside = in_model(model, windows, events, n_windows)
     out = {}
     if windows is not None:
         out.update({k: windows[k] for k in ("window", "t_start_ns", "t_end_ns") if k in windows})
@@ -279,6 +315,7 @@ def predict(model: Model, windows: dict | None = None, events: dict | None = Non
         out["label_raw"] = labels.astype(str)
     else:
         out["label"] = labels.astype(str)
+    out["in_model"] = inside
     for k, c in enumerate(model.classes):
         out[f"loglik_{c}"] = ll[:, k]
     for k, c in enumerate(model.classes):
@@ -336,7 +373,8 @@ def likelihood_ratio(model: Model, events: dict, num: str, den: str, window=0):
 
 __all__ = ["Model", "load_model", "thesis_table_5_1", "warn_if_thesis_features", "DEFAULT_MODEL", "BUILTIN",
            "predict", "predict_table", "window_logliks",
-           "decide", "likelihood_ratio", "gaussian_logpdf", "FORMAT", "VERSION", "UNKNOWN"]
+           "decide", "likelihood_ratio", "gaussian_logpdf", "FORMAT", "VERSION", "UNKNOWN", "in_model",
+           "IN_MODEL_QUANTILE"]
 
 
 def smooth_labels(labels, k, t_start_ns=None, t_end_ns=None):

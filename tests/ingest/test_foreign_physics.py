@@ -21,11 +21,12 @@ from headmon.mcapio import StageFile
 G = 9.80665
 
 
-def walk(seconds=40.0, fs=100.0, seed=0, still_s=0.0):
+def walk(seconds=40.0, fs=100.0, seed=0, still_s=0.0, vigour=1.0):
     """(t_s, accel m/s^2, gyro rad/s, mag uT) of a walking head in its sensor frame (FLU):
     pitch nods at the step rate (1.8 Hz), roll sways at half of it, the head looks down, up and
     around every few seconds (pitch 18 deg, roll 10 deg, yaw 25 deg), bobs 2.5 m/s^2 up and down
-    and 1 m/s^2 sideways; ``still_s`` of standing first."""
+    and 1 m/s^2 sideways; ``still_s`` of standing first; ``vigour`` scales the step's nod and
+    bob (8: a foot's swing and heel strikes)."""
     rng = np.random.default_rng(seed)
     n = int(seconds * fs)
     t = np.arange(n) / fs
@@ -33,7 +34,7 @@ def walk(seconds=40.0, fs=100.0, seed=0, still_s=0.0):
     f = 1.8
     # ... and looks down, up and aside every few seconds (the slow tilts a head makes)
     roll = np.radians(3.0 * np.sin(2 * np.pi * f / 2 * t + 0.3) + 10 * np.sin(2 * np.pi * 0.09 * t + 2)) * moving
-    pitch = np.radians(-6 + 5.0 * np.sin(2 * np.pi * f * t) + 18 * np.sin(2 * np.pi * 0.13 * t)) * moving \
+    pitch = np.radians(-6 + 5.0 * vigour * np.sin(2 * np.pi * f * t) + 18 * np.sin(2 * np.pi * 0.13 * t)) * moving \
         + np.radians(3) * (1 - moving)
     yaw = np.radians(25.0 * np.sin(2 * np.pi * 0.11 * t) + 10 * np.sin(2 * np.pi * 0.37 * t + 1)) * moving
     q = Q.from_rpy(np.column_stack([roll, pitch, yaw]))
@@ -41,7 +42,7 @@ def walk(seconds=40.0, fs=100.0, seed=0, still_s=0.0):
     dq = np.gradient(q, axis=0) * fs
     gyro = 2 * Q.mul(Q.conj(q), dq)[:, 1:]                   # body rates: 2 q* dq/dt
     a_lin = np.column_stack([0.4 * np.sin(2 * np.pi * f * t + 1.0), 1.0 * np.sin(2 * np.pi * f / 2 * t),
-                             2.5 * np.sin(2 * np.pi * f * t)]) * moving[:, None]
+                             2.5 * np.sin(2 * np.pi * f * t)]) * moving[:, None] * vigour
     accel = Q.rotate_inverse(q, a_lin + [0.0, 0.0, G])
     mag = Q.rotate_inverse(q, np.tile([0.0, 20.0, -42.0], (n, 1)))
     accel += rng.normal(0, 0.03, accel.shape)
@@ -320,3 +321,52 @@ def test_an_iphone_export_with_iso_8601_times(run_main, tmp_path):
     t0_ns = int(t0.timestamp()) * 10**9
     np.testing.assert_array_equal(imu["log_time"], t0_ns + np.arange(len(t), dtype=np.int64) * 20_000_000)
     assert sf.metadata["device"]["start_time_source"] == "the file's ISO-8601 times"
+
+
+# --- point 3: the classifier says what it does not know -----------------------------------------------
+
+def test_a_foot_is_flagged_out_of_model_and_dropped_windows_are_counted(run_main, tmp_path):
+    """headmon-default knows heads: a foot's swing (8x a head's nod and bob) is flagged
+    ``in_model`` false in every window, the head's walk in none; a gap's windows and the
+    incomplete one at the end are counted in the table's metadata and the command's line."""
+    import json
+
+    import pyarrow.parquet as pq
+    for name, kw in (("head", {}), ("foot", {"vigour": 8.0, "seed": 2})):
+        t, accel, gyro, mag = walk(41.0, **kw)
+        keep = (t < 14) | (t > 20)                              # a 6 s gap
+        f = _xio(tmp_path / f"{name}.csv", t[keep], accel[keep], gyro[keep], mag[keep])
+        run_main("-q", "ingest", f, "--trust-units", "-o", tmp_path / f"{name}.mcap", check=True)
+        run_main("-q", "fuse", tmp_path / f"{name}.mcap", "-o", tmp_path / f"{name}.f.mcap", check=True)
+        code, _, err = run_main("classify", "predict", tmp_path / f"{name}.f.mcap", "-o", tmp_path / f"{name}.parquet")
+        assert code == 0, err
+        tb = pq.read_table(tmp_path / f"{name}.parquet")
+        inside = np.array(tb.column("in_model").to_pylist())
+        counts = json.loads(tb.schema.metadata[b"windows"])
+        assert f"{counts['dropped']} windows dropped" in err and f"{counts['out_of_model']} unlike" in err, err
+        assert counts["dropped"] >= 3 and counts["classified"] == len(inside), counts
+        if name == "head":
+            assert inside.all() and counts["out_of_model"] == 0, tb.column("label").to_pylist()
+        else:
+            assert not inside.any() and counts["out_of_model"] == len(inside)
+
+
+# --- point 4 (fuse's part): rates below 50 Hz -------------------------------------------------------
+
+@pytest.mark.parametrize("fs", [15.0, 25.0])
+def test_fuse_runs_at_15_and_25_hz_with_defaults(run_main, tmp_path, fs):
+    t, accel, gyro, mag = walk(30.0, fs=fs, seed=5, still_s=5.0)
+    f = _xio(tmp_path / "slow.csv", t, accel, gyro, mag)
+    run_main("-q", "ingest", f, "-o", tmp_path / "s.mcap", check=True)
+    code, _, err = run_main("fuse", tmp_path / "s.mcap", "-o", tmp_path / "s.f.mcap")
+    assert code == 0 and f"{fs:g} Hz" in err, err
+    rpy = np.degrees(StageFile(tmp_path / "s.f.mcap").read("/orientation")["rpy"])
+    assert abs(np.median(rpy[:, 0])) < 8 and np.median(rpy[:, 1]) == pytest.approx(-6, abs=6)
+
+
+def test_fuse_below_its_fir_limit_stops_with_one_line_naming_it(run_main, tmp_path):
+    t, accel, gyro, mag = walk(30.0, fs=10.0, seed=5)
+    run_main("-q", "ingest", _xio(tmp_path / "ten.csv", t, accel, gyro, mag), "-o", tmp_path / "t.mcap", check=True)
+    msg = _refused(run_main, "fuse", tmp_path / "t.mcap", "-o", tmp_path / "t.f.mcap")
+    assert "--fir-cutoff-hz 6 Hz must be below the Nyquist frequency (5 Hz" in msg
+    assert not (tmp_path / "t.f.mcap").exists()
