@@ -22,21 +22,26 @@ with what physics allows:
 - gyroscope unit and axis signs, by consistency with the accelerometer: a 6-axis filter (VQF,
   its bias estimation off) runs over the first ``FILTER_S`` under the labelled unit and signs
   and under the alternatives (the other units; each axis, pair and all three negated), and the
-  mean angle between the vertical and the 1 s mean of ``R(q) a`` says how well each tracks
-  gravity. The label is refused when an alternative tracks clearly better (2x and 3 deg),
-  naming the smallest change that does; when the data cannot tell (no tilting motion, or a
-  rotation about the vertical only) every hypothesis tracks alike and nothing is said. Measured
-  (label / best alternative, deg): x-io 1.4 / 2.5; BROAD trials 02, 15, 21, 25, 32 the label
-  best (0.4-5.4); eargait's ear frame as written 11.5 / 3.5 (left) and 13.1 / 4.0 (right,
-  its yaw rate negated), the README's per-ear columns the best. Shorter than 10 s: only
-  angular speeds beyond any head's (99th percentile above 2000 deg/s) are refused.
-  (:func:`gyro_tilt_scale`, the tilt-rate ratio the check used before, is kept as a
-  diagnostic; it decided wrongly during motion);
+  mean angle between the vertical and the 1 s mean of ``R(q) a`` (blocks whose mean |a| is
+  within 5 % of g) says how well each tracks gravity. The label is refused when an alternative
+  tracks clearly better (2x and 3 deg), naming the smallest change that does; when the data
+  cannot tell (no tilting motion, or a rotation about the vertical only) every hypothesis tracks
+  alike and nothing is said. A slower unit (rates 57x smaller: the gyroscope nearly ignored,
+  which follows the specific force itself, a skater's centripetal lean included) is named only
+  when the labelled rates are beyond a head's (p99 above 300 deg/s) or track gravity worse than
+  15 deg. Measured (label / best alternative, deg): x-io 0.4 / 1.5; BROAD trials 02, 15, 21,
+  25, 32 the label best (0.2-2.6); the simulator's skating session 9.0 / 8.4 (a sign flip; not
+  refused); eargait's ear frame as written 11.5 / 3.5 (left) and 13.1 / 4.0 (right, its yaw
+  rate negated), the README's per-ear columns the best. Shorter than 10 s: only
+  angular speeds beyond any head's (99th percentile above 2000 deg/s) are refused. (The ratio
+  of the accelerometer's tilt rate to a_hat x omega that decided before issue 25 is gone: during
+  motion it called correct Xsens and x-IMU data mirrored);
 - magnetometer: the magnitude of the Earth's field is 20-70 uT everywhere on the surface
   (checked when the magnitude is steady: interquartile range within 30 % of the median);
 - time: the sample rate the time column implies is between 1 Hz and 10 kHz.
 
-Each check gives a ``Finding`` (``refuse`` or ``warn``) whose message names the column, the
+Each check gives a ``Finding`` (``refuse``, ``hard``: refused whatever, ``dead``: a constant
+channel, ``drop``: a dead magnetometer left out, or ``warn``) whose message names the column, the
 unit it claims, what the data looks like and the unit it probably is. This is a heuristic,
 documented as such; ``--trust-units`` turns refusals into warnings.
 """
@@ -55,9 +60,6 @@ MAG_RANGE_UT = (20.0, 70.0)         # the Earth's field, anywhere on the surface
 MAG_WARN_UT = (10.0, 200.0)         # indoors, near steel, or an uncalibrated hard iron
 ACCEL_OK = (0.85, 1.15)             # |a| at rest / g
 ACCEL_WARN = (0.6, 1.5)
-GYRO_OK = (0.2, 3.0)                # tilt-change / gyro scale (module docstring)
-TILT_MIN_RAD = 0.5                  # total tilt change needed before the gyro check says anything
-GYRO_MIN_CORR = 0.2                 # tilt change vs a_hat x omega: below this no conclusion (real: 0.3-0.9)
 GYRO_SLOWER_MIN_RAD_S = math.radians(300)   # labelled rates this fast (p99) may be named a slower unit
 GYRO_MAX_RAD_S = math.radians(2000)  # 99th percentile of |omega| beyond any head (envelopes ~450 deg/s) and most gyros' range
 
@@ -135,38 +137,6 @@ def check_accel(accel, fs, column: str, unit: str, factor: float, fix=None) -> F
     hint = f"it looks like {likely}" if likely and likely != unit else "no known unit fits"
     return Finding("refuse", "accel", f"accelerometer {_col(column)} claims {unit}, but {looks}: {hint}; "
                    f"give the right unit ({_how(fix, likely)}) or --trust-units to keep {unit}")
-
-
-def gyro_tilt_scale(accel, gyro, fs) -> tuple[float | None, float]:
-    """Least-squares ``s`` in ``d(a_hat)/dt = s (a_hat x omega)`` (module docstring), and the
-    total tilt change (rad) it rests on; None when the head hardly tilted."""
-    from scipy import signal
-    a = np.asarray(accel, float)
-    g = np.asarray(gyro, float)
-    ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(g), axis=1)
-    if ok.sum() < max(50, 2 * fs) or fs <= 4.5:
-        return None, 0.0
-    a, g = a[ok], g[ok]
-    sos = signal.butter(2, min(2.0, 0.4 * fs), btype="low", fs=fs, output="sos")
-    a = signal.sosfiltfilt(sos, a, axis=0)
-    g = signal.sosfiltfilt(sos, g, axis=0)
-    n = np.linalg.norm(a, axis=1, keepdims=True)
-    ah = a / np.where(n > 0, n, 1)
-    da = np.gradient(ah, axis=0) * fs
-    # an uncalibrated gyroscope's bias (MEMS: several deg/s; the simulator draws up to 10) turns
-    # no tilt but enters a_hat x omega all the time, pulling the scale towards 0 on a mostly
-    # still recording: the median rate (head motion averages out over minutes) is taken off
-    pred = np.cross(ah, g - np.median(g, axis=0))
-    den = float(np.sum(pred * pred))
-    tilt = float(np.sum(np.linalg.norm(da, axis=1)) / fs)
-    if den <= 0 or tilt < TILT_MIN_RAD:
-        return None, tilt
-    # where the tilt hardly follows the gyroscope at all (linear acceleration dominates the
-    # low-passed accelerometer: running, vehicles), the scale says nothing about the unit
-    corr = float(np.sum(da * pred) / math.sqrt(den * float(np.sum(da * da)) or 1.0))
-    if abs(corr) < GYRO_MIN_CORR:
-        return None, tilt
-    return float(np.sum(da * pred) / den), tilt
 
 
 def gyro_rate_p99(gyro) -> float | None:
