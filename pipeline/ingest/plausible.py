@@ -28,14 +28,15 @@ with what physics allows:
   cannot tell (no tilting motion, or a rotation about the vertical only) every hypothesis tracks
   alike and nothing is said. A slower unit (rates 57x smaller: the gyroscope nearly ignored,
   which follows the specific force itself, a skater's centripetal lean included) is named only
-  when the labelled rates are beyond a head's (p99 above 300 deg/s) or track gravity worse than
-  15 deg. Measured (label / best alternative, deg): x-io 0.4 / 1.5; BROAD trials 02, 15, 21,
+  when the labelled rates are beyond a head's (p99 above 300 deg/s) or the accelerometer's tilt
+  turns far slower than they say (:func:`gyro_tilt_scale` below 0.05; the right unit gives
+  0.4-1, deg/s read as rad/s 1/57 of that). Measured (label / best alternative, deg): x-io 0.4 / 1.5; BROAD trials 02, 15, 21,
   25, 32 the label best (0.2-2.6); the simulator's skating session 9.0 / 8.4 (a sign flip; not
   refused); eargait's ear frame as written 11.5 / 3.5 (left) and 13.1 / 4.0 (right, its yaw
   rate negated), the README's per-ear columns the best. Shorter than 10 s: only
-  angular speeds beyond any head's (99th percentile above 2000 deg/s) are refused. (The ratio
-  of the accelerometer's tilt rate to a_hat x omega that decided before issue 25 is gone: during
-  motion it called correct Xsens and x-IMU data mirrored);
+  angular speeds beyond any head's (99th percentile above 2000 deg/s) are refused. (The tilt
+  ratio no longer decides the axis signs: during motion it called correct Xsens and x-IMU data
+  mirrored);
 - magnetometer: the magnitude of the Earth's field is 20-70 uT everywhere on the surface
   (checked when the magnitude is steady: interquartile range within 30 % of the median);
 - time: the sample rate the time column implies is between 1 Hz and 10 kHz.
@@ -60,6 +61,9 @@ MAG_RANGE_UT = (20.0, 70.0)         # the Earth's field, anywhere on the surface
 MAG_WARN_UT = (10.0, 200.0)         # indoors, near steel, or an uncalibrated hard iron
 ACCEL_OK = (0.85, 1.15)             # |a| at rest / g
 ACCEL_WARN = (0.6, 1.5)
+TILT_MIN_RAD = 0.5                  # total tilt change needed before gyro_tilt_scale says anything
+GYRO_MIN_CORR = 0.2                 # tilt change vs a_hat x omega: below this no conclusion (real: 0.3-0.9)
+TILT_SCALE_TOO_FAST = 0.05          # the tilt turns this much slower than the gyroscope says: 57x too fast
 GYRO_SLOWER_MIN_RAD_S = math.radians(300)   # labelled rates this fast (p99) may be named a slower unit
 GYRO_MAX_RAD_S = math.radians(2000)  # 99th percentile of |omega| beyond any head (envelopes ~450 deg/s) and most gyros' range
 
@@ -137,6 +141,38 @@ def check_accel(accel, fs, column: str, unit: str, factor: float, fix=None) -> F
     hint = f"it looks like {likely}" if likely and likely != unit else "no known unit fits"
     return Finding("refuse", "accel", f"accelerometer {_col(column)} claims {unit}, but {looks}: {hint}; "
                    f"give the right unit ({_how(fix, likely)}) or --trust-units to keep {unit}")
+
+
+def gyro_tilt_scale(accel, gyro, fs) -> tuple[float | None, float]:
+    """Least-squares ``s`` in ``d(a_hat)/dt = s (a_hat x omega)`` (module docstring), and the
+    total tilt change (rad) it rests on; None when the head hardly tilted."""
+    from scipy import signal
+    a = np.asarray(accel, float)
+    g = np.asarray(gyro, float)
+    ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(g), axis=1)
+    if ok.sum() < max(50, 2 * fs) or fs <= 4.5:
+        return None, 0.0
+    a, g = a[ok], g[ok]
+    sos = signal.butter(2, min(2.0, 0.4 * fs), btype="low", fs=fs, output="sos")
+    a = signal.sosfiltfilt(sos, a, axis=0)
+    g = signal.sosfiltfilt(sos, g, axis=0)
+    n = np.linalg.norm(a, axis=1, keepdims=True)
+    ah = a / np.where(n > 0, n, 1)
+    da = np.gradient(ah, axis=0) * fs
+    # an uncalibrated gyroscope's bias (MEMS: several deg/s; the simulator draws up to 10) turns
+    # no tilt but enters a_hat x omega all the time, pulling the scale towards 0 on a mostly
+    # still recording: the median rate (head motion averages out over minutes) is taken off
+    pred = np.cross(ah, g - np.median(g, axis=0))
+    den = float(np.sum(pred * pred))
+    tilt = float(np.sum(np.linalg.norm(da, axis=1)) / fs)
+    if den <= 0 or tilt < TILT_MIN_RAD:
+        return None, tilt
+    # where the tilt hardly follows the gyroscope at all (linear acceleration dominates the
+    # low-passed accelerometer: running, vehicles), the scale says nothing about the unit
+    corr = float(np.sum(da * pred) / math.sqrt(den * float(np.sum(da * da)) or 1.0))
+    if abs(corr) < GYRO_MIN_CORR:
+        return None, tilt
+    return float(np.sum(da * pred) / den), tilt
 
 
 def gyro_rate_p99(gyro) -> float | None:
@@ -295,7 +331,6 @@ FILTER_TAU_ACC_S = 3.0       # VQF's default: the gyroscope carries the tilt bet
 FILTER_BLOCK_S = 1.0         # blocks of R(q) a whose mean is compared with the vertical
 FILTER_CLEAR_RATIO = 2.0     # an alternative must track gravity this many times better ...
 FILTER_CLEAR_DEG = 3.0       # ... and by this many degrees, before the label is refused
-FILTER_BAD_DEG = 15.0        # ... or the label tracks gravity this badly
 NEAR_G = 0.05               # blocks scored: mean |a| within this share of g
 BIAS_MAX_RAD_S = math.radians(15)   # a median rate below this is taken for a bias
 
@@ -462,12 +497,16 @@ def check_gyro_consistency(accel, gyro, fs, column: str, unit: str, factor: floa
         return None
     label = h[(unit, (1, 1, 1))]
     p99 = gyro_rate_p99(gyro)
-    if (p99 is None or p99 < GYRO_SLOWER_MIN_RAD_S) and label < FILTER_BAD_DEG:
+    too_fast = p99 is not None and p99 >= GYRO_SLOWER_MIN_RAD_S
+    if not too_fast:
+        s_tilt, _ = gyro_tilt_scale(accel, gyro, fs)
+        too_fast = s_tilt is not None and 0 < s_tilt < TILT_SCALE_TOO_FAST
+    if not too_fast:
         # rates made slower are the gyroscope nearly ignored, which tracks the specific force
         # itself (linear acceleration included) best: named only when the labelled rates are
-        # beyond a head's or the label tracks gravity badly (deg/s read as rad/s spins the
-        # filter: 25-130 deg on the simulator's mostly still 30 s sessions; a skater's turns
-        # with the right unit: 9)
+        # beyond a head's or the accelerometer's tilt turns far slower than they say (deg/s read
+        # as rad/s: 1/57 of the right unit's 0.4-1); a skater's centripetal lean with the right
+        # unit tracks 9-31 deg and the gyroscope ignored 6-8
         h = {k: v for k, v in h.items() if GYRO_UNITS.get(k[0], factor) >= factor * 0.9}
     best = min(h.values())
     if not (label > FILTER_CLEAR_RATIO * best and label - best > FILTER_CLEAR_DEG):
