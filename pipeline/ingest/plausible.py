@@ -323,6 +323,7 @@ def check_sensors(accel, gyro, mag, fs, claims: dict) -> list[Finding]:
 
 WINDOW_S = 4.0               # windows of the mean specific force
 GRAVITY_SHARE_MIN = 0.3      # |mean a| / mean |a| over a window: ~1 with gravity in it, ~0 without
+MOVING_MAX_G = 3.0           # |mean a| above this with nothing still: a wrong unit (m/s^2 read as g: 9.8)
 LINEAR_MAX_G = 3.0           # a body's linear acceleration averages below this magnitude (SI, in g)
 CONSTANT_MIN_S = 10.0        # a channel constant over this long (and the whole checked span) is dead
 FILTER_S = 180.0             # the gyroscope consistency test runs over the first three minutes
@@ -399,22 +400,26 @@ def check_gravity_removed(accel, fs, column: str, unit: str) -> Finding | None:
 def check_accel_moving(accel, fs, column: str, unit: str, factor: float, fix=None) -> Finding | None:
     """The accelerometer's unit when nothing is still: the mean specific force over windows of
     several seconds is about 1 g whatever the motion (between |mean a| and mean |a|); only a
-    unit off by far (outside ACCEL_WARN, e.g. g read as m/s^2 gives 0.1 g) is refused."""
+    unit off by far is refused: mean |a| below 0.6 g (g read as m/s^2 gives 0.1 g) or |mean a|
+    above 3 g (m/s^2 read as g gives 9.8 g; a foot's swing and strikes reach 1.6 g)."""
     win = accel_windows(accel, fs)
     if win is None:
         return None
     mean_mag, mag_mean = win
-    m = float(np.median(0.5 * (mean_mag + mag_mean)))
-    if not m > 0:
+    # gravity lies between |mean a| (less under rotation) and mean |a| (more with linear
+    # acceleration: a foot's strikes give 2 g): refused only when both are off to one side
+    hi, lo = float(np.median(mean_mag)), float(np.median(mag_mean))
+    if not hi > 0:
         return None
+    m = hi if hi / G < ACCEL_WARN[0] else lo
     r = m / G
-    if ACCEL_WARN[0] <= r <= ACCEL_WARN[1]:
+    if ACCEL_WARN[0] <= r <= MOVING_MAX_G or (r > MOVING_MAX_G and hi / G < ACCEL_WARN[0]):
         return None
     likely = _likely(m, G, factor, ACCEL_UNITS)
     hint = f"it looks like {likely}" if likely and likely != unit else "no known unit fits"
     in_g = f" ({r:.3g} g)" if unit != "g" else ""
-    return Finding("refuse", "accel", f"accelerometer {_col(column)} claims {unit}, but its mean magnitude over "
-                   f"{WINDOW_S:g} s windows (no still span) is {m / factor:.4g} {unit}{in_g}, where gravity alone "
+    return Finding("refuse", "accel", f"accelerometer {_col(column)} claims {unit}, but over {WINDOW_S:g} s windows "
+                   f"(no still span) its specific force averages {m / factor:.4g} {unit}{in_g}, where gravity alone "
                    f"gives 1 g: {hint}; give the right unit ({_how(fix, likely)}) or --trust-units to keep {unit}")
 
 

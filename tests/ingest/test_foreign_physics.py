@@ -150,6 +150,16 @@ def test_a_gyroscope_axis_with_the_wrong_sign_is_refused_naming_it_and_the_fix_w
     assert code == 0 and "(--trust-units: kept)" in err
 
 
+@pytest.mark.parametrize("vigour", [4.0, 12.0])
+def test_a_foot_or_a_vigorous_head_labelled_right_passes(vigour):
+    """The old tilt-rate check called correct Xsens and x-IMU foot data mirrored: a foot's swing
+    (pitch up to 60 deg at the step rate, strikes to 2 g) as labelled is not refused."""
+    from headmon.ingest.plausible import check_sensors
+    t, accel, gyro, mag = walk(60.0, vigour=vigour, seed=2)
+    claims = {"accel": ("a", "m/s^2", 1.0, None), "gyro": ("g", "rad/s", 1.0, None), "mag": ("m", "uT", 1.0, None)}
+    assert check_sensors(accel, gyro, mag, 100.0, claims) == []
+
+
 def test_still_data_cannot_tell_the_gyroscope_unit_and_say_nothing():
     from headmon.ingest.plausible import check_gyro
     t, accel, gyro, _ = walk(60.0, still_s=61.0)             # standing only
