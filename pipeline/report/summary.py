@@ -13,6 +13,8 @@ calibration details are the appendix at the end.
 """
 from __future__ import annotations
 
+import numpy as np
+
 from headmon.report import activities, skating, stats, util
 from headmon.report.document import Note, Section, Table
 
@@ -25,10 +27,16 @@ def activity_table(session, tid="summary-activities"):
         tpl = activities.time_per_label(cols)
         total = sum(v[1] for v in tpl.values())
         order = sorted(tpl, key=lambda k: -tpl[k][1])
+        caption = f"Summed window durations of the activity labels; {util.duration(total)} in all."
+        if "in_model" in tb.column_names:  # windows unlike the model's training data (classify, issue 25)
+            out = int(np.sum(~tb.column("in_model").to_numpy(zero_copy_only=False).astype(bool)))
+            if out:
+                caption += (f" {out} of {tb.num_rows} windows ({100 * out / tb.num_rows:.0f} %) are unlike anything "
+                            "the model was trained on (in_model false): their labels are its best guess only.")
         return Table(tid, title, ["activity", "time", "time (s)", "share (%)", "windows"],
                      [[k, util.duration(tpl[k][1]), util.fixed(tpl[k][1], 1),
                        util.fixed(100 * tpl[k][1] / total if total else 0, 1), str(tpl[k][0])] for k in order],
-                     caption=f"Summed window durations of the activity labels; {util.duration(total)} in all.")
+                     caption=caption)
     times = stats.activity_times(session)
     acts = {k: v for k, v in times.items() if k != "all"}
     if not acts:

@@ -112,7 +112,9 @@ ACTIVITY_COLUMNS = {"window": pa.int64(), "t_start_ns": pa.int64(), "t_end_ns": 
                     "duration_s": pa.float64(), "label": pa.string(), "loglik": pa.float64(),
                     "posterior": pa.float64(), "cadence_spm": pa.float64(), "acc_rms_u": pa.float64(),
                     "acc_rms_h": pa.float64(), "gyro_rms_h": pa.float64(), "turn_rate_dps": pa.float64(),
-                    "jerk_rms": pa.float64()}
+                    "jerk_rms": pa.float64(),
+                    # false: the window is unlike anything the model was trained on (classify, issue 25)
+                    "in_model": pa.bool_()}
 LAP_COLUMNS = {"half_lap": pa.int64(), "lap": pa.int64(), "bout": pa.int64(), "t_start_ns": pa.int64(),
                "t_end_ns": pa.int64(), "duration_s": pa.float64(), "distance_m": pa.float64(),
                "speed_mps": pa.float64(), "start_source": pa.string()}

@@ -359,6 +359,12 @@ def test_a_foot_is_flagged_out_of_model_and_dropped_windows_are_counted(run_main
             assert inside.all() and counts["out_of_model"] == 0, tb.column("label").to_pylist()
         else:
             assert not inside.any() and counts["out_of_model"] == len(inside)
+        # the report's summary counts them too
+        run_main("-q", "report", tmp_path / f"{name}.f.mcap", tmp_path / f"{name}.parquet", "-o",
+                 tmp_path / f"{name}.html", check=True)
+        html = (tmp_path / f"{name}.html").read_text()
+        said = f"{len(inside)} of {len(inside)} windows (100 %) are unlike anything the model was trained on"
+        assert (said in html) == (name == "foot")
 
 
 # --- point 4 (fuse's part): rates below 50 Hz -------------------------------------------------------
