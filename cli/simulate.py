@@ -28,9 +28,12 @@ from headmon.simulate.limits import HEAD_LEAN_MAX, MIN_BOUT_S, MIN_POSES, RATE_M
               help="skate: magnetic disturbance of the rink's steel, uT (sd per wave). [default: 0]")
 @click.option("--subjects", type=click.IntRange(min=1), default=None, help="activities: number of subjects. [default: 3]")
 @click.option("--activities", "activity_list", default=None,
-              help="activities: comma-separated subset of walk,run,sprint,bike,drive,jump. [default: all]")
+              help="activities: comma-separated subset of walk,run,sprint,bike,drive,jump, plus the quiet bouts sit, sleep (the device on) and off (the device on a table) that are only simulated when named. [default: the six]")
 @click.option("--bout-s", type=FloatRange(min=MIN_BOUT_S), default=None,
               help=f"activities: every bout this long, s (>= {MIN_BOUT_S:g}). [default: per activity, 14-90 s]")
+@click.option("--off-s", "off_s", type=FloatRange(min=MIN_BOUT_S), default=None,
+              help="activities: the device taken off and laid on a table for this long, s, midway through the "
+                   "session (truth label non-wear); the rest of the session as without it. [default: never off]")
 @click.option("--wear-offset", "wear_offset", default=None, metavar="PITCH,YAW",
               help="activities: the sensor worn this far off the head's axes, deg (pitch nose down, yaw to the "
                    "left), the same for every subject (recorded in truth.json as wear_offset; truth.parquet "
@@ -56,7 +59,7 @@ from headmon.simulate.limits import HEAD_LEAN_MAX, MIN_BOUT_S, MIN_POSES, RATE_M
               help="Probability per serial.cap byte of being corrupted.")
 @click.option("--csv", "write_csv", is_flag=True, help="Also write session.csv (x-io style columns; slow for long sessions).")
 @click.option("--truth-float32", is_flag=True, help="Store truth.parquet floats as float32 (half the size).")
-def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, rink_field_uT, subjects, activity_list, bout_s, wear_offset, part, poses,
+def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, rink_field_uT, subjects, activity_list, bout_s, off_s, wear_offset, part, poses,
              side, repeats, rate_hz, no_noise, ideal, packet_loss, loss_burst, corrupt_rate, write_csv, truth_float32):
     """nothing -> DIR/sd/*.hmlog, DIR/serial.cap, DIR/truth.parquet, DIR/truth.json
 
@@ -82,7 +85,7 @@ def simulate(scenario, out_dir, seed, duration, laps, head_lean_ratio, rink_fiel
     from headmon.simulate import write_session
 
     opts = {"laps": laps, "head_lean_ratio": head_lean_ratio, "rink_field_uT": rink_field_uT, "subjects": subjects, "activities": activity_list,
-            "bout_s": bout_s, "wear_offset": wear_offset, "poses": poses, "side": side, "repeats": repeats}
+            "bout_s": bout_s, "off_s": off_s, "wear_offset": wear_offset, "poses": poses, "side": side, "repeats": repeats}
     opts = {k: v for k, v in opts.items() if v is not None}
     common = {"rate_hz": rate_hz, "noise": not no_noise, "errors": not ideal, "packet_loss": packet_loss, "loss_burst": loss_burst,
               "corrupt_rate": corrupt_rate}

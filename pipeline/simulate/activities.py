@@ -108,7 +108,12 @@ from headmon.simulate.kinematics import (Categorical, Motion, axis_angle, euler_
                                         smoothstep_integral)
 
 ACTIVITIES = ("walk", "run", "sprint", "bike", "drive", "jump")
-LABELS = ["still", *ACTIVITIES]
+#: quiet bouts, only when asked for (``--activities sit,sleep,off``; the default session is unchanged):
+#: sitting and sleeping with the device on (sway, breathing, pulse) and the device off the head
+QUIET = ("sit", "sleep", "off")
+#: the truth label of a bout (``off``: the device is not worn, the label headmon classify gives it)
+TRUTH_LABEL = {"off": "non-wear"}
+LABELS = ["still", *ACTIVITIES, "sit", "sleep", "non-wear"]
 NHARM = 12
 RAMP_S = 1.5
 STILL_S = 14.0
@@ -145,11 +150,31 @@ def _pv(P, u):
     if inside.any():
         out[inside] = P(u[inside])
     return out
-DEFAULT_BOUT_S = {"walk": 60.0, "run": 45.0, "sprint": 14.0, "bike": 60.0, "drive": 90.0, "jump": 15.0}
+DEFAULT_BOUT_S = {"walk": 60.0, "run": 45.0, "sprint": 14.0, "bike": 60.0, "drive": 90.0, "jump": 15.0,
+                  "sit": 1800.0, "sleep": 1800.0, "off": 1800.0}
+# quiet bouts (QUIET): tones (Hz range, amplitude of head rotation in rad per roll/pitch/yaw axis,
+# displacement in m per x/y/z) that move the head while the device is on. Assumptions, in the range
+# of what head-worn IMUs record (Hernandez, Li, Rehg & Picard 2014, "BioGlass: physiological
+# parameter estimation using a head-mounted wearable device", MobiHealth: breathing and pulse
+# are visible in the gyroscope of a still wearer, sitting, standing and lying):
+# - sit (reading, watching): postural sway, three tones 0.1-0.5 Hz of ~0.15 deg and ~1.5 mm;
+#   breathing 0.2-0.33 Hz (12-20 /min), ~0.1 deg of pitch and 1 mm vertical; pulse 1.0-1.3 Hz,
+#   ~0.015 deg (ballistocardiographic head motion); a slow posture drift of ~1 deg over minutes
+# - sleep (lying on the back, head on a pillow, face up and a little to the side): no sway;
+#   breathing 0.2-0.3 Hz, ~0.06 deg; pulse ~0.01 deg
+# - off: the device lies on a table: no motion at all, only the sensor's noise and drift
+QUIET_TONES = {
+    "sit": [((0.1, 0.5), 0.15, 0.0015)] * 3 + [((0.2, 0.33), 0.10, 0.001), ((1.0, 1.3), 0.015, 0.0)],
+    "sleep": [((0.2, 0.3), 0.06, 0.0005), ((1.0, 1.3), 0.01, 0.0)],
+    "off": [],
+}
+QUIET_DRIFT_RAD = {"sit": 1.0 * np.pi / 180, "sleep": 0.0, "off": 0.0}
 
 # posture: head height (m) above the floor and baseline pitch (rad, nose down) per activity
 POSTURE = {"still": (1.62, 0.05), "walk": (1.62, 0.08), "run": (1.60, 0.12), "sprint": (1.55, 0.26),
-           "jump": (1.62, 0.06), "bike": (1.40, 0.35), "drive": (1.15, 0.02)}
+           "jump": (1.62, 0.06), "bike": (1.40, 0.35), "drive": (1.15, 0.02),
+           # sleep: face up on a pillow (-75 deg: nose up); off: the device on a table, on its back
+           "sit": (1.20, 0.12), "sleep": (0.55, -1.31), "off": (0.75, -1.45)}
 
 
 def _bump(phi, c, w):
@@ -293,15 +318,16 @@ class Activities(Scenario):
     name = "activities"
 
     def __init__(self, seed=0, subjects=3, activities=ACTIVITIES, bout_s=None, duration=None, rate_hz=100.0,
-                 wear_offset=None):
+                 wear_offset=None, off_s=None):
         super().__init__()
         offset = parse_wear_offset(wear_offset)
         self.rate_hz = float(rate_hz)
         if isinstance(activities, str):
             activities = [a.strip() for a in activities.split(",") if a.strip()]
-        bad = [a for a in activities if a not in ACTIVITIES]
+        bad = [a for a in activities if a not in ACTIVITIES + QUIET]
         if bad or not activities:
-            raise ConfigError(f"unknown activity {', '.join(bad) or '(none given)'}; choose from {', '.join(ACTIVITIES)}")
+            raise ConfigError(f"unknown activity {', '.join(bad) or '(none given)'}; choose from "
+                              f"{', '.join(ACTIVITIES + QUIET)}")
         if int(subjects) < 1:
             raise ConfigError(f"--subjects (subjects) must be at least 1, got {subjects}")
         if bout_s is not None and not float(bout_s) >= MIN_BOUT_S:
@@ -324,6 +350,9 @@ class Activities(Scenario):
         for subj in self.subjects:
             subj["walk_shape"] = [float(v * self._gait_rng.uniform(*r)) for v, r in zip(WALK_SHAPE, WALK_SHAPE_SPREAD)]
         self._walk_shapes = [_shape("walk", subj["walk_shape"]) for subj in self.subjects]
+        # the quiet bouts' tones: their own random stream (drawn in _draw_bout only for them)
+        self._quiet_rng = np.random.default_rng(
+            np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(b"activities/quiet"), 1]))
         self._build_schedule(rng, list(activities), bout_s, duration)
         # postural sway while still (its own random stream: the rest of the session is unchanged)
         rs = np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, zlib.crc32(b"activities/sway"), 1]))
@@ -332,8 +361,10 @@ class Activities(Scenario):
                 b["sway"] = [(float(rs.uniform(0.15, 0.6)), float(rs.uniform(0, 2 * np.pi)),
                               rs.normal(0, 1.0, 3) * [SWAY_M, SWAY_M, SWAY_M / 3],
                               rs.normal(0, 1.0, 3) * SWAY_RAD) for _ in range(3)]
+        if off_s is not None:   # after every other draw: the rest of the session is as without it
+            self._insert_off(float(off_s))
         self.n_samples = int(round(self.duration_s * self.rate_hz))
-        self.meta = {"bouts": [self._bout_meta(b) for b in self.bouts if b["label"] != "still"],
+        self.meta = {**({} if off_s is None else {"off_s": float(off_s)}),"bouts": [self._bout_meta(b) for b in self.bouts if b["label"] != "still"],
                      "segments": [self._bout_meta(b) for b in self.bouts],
                      "subjects": [dict(s) for s in self.subjects],
                      "activities": list(activities),
@@ -400,6 +431,42 @@ class Activities(Scenario):
         self.duration_s = end
         self._t0 = np.array([b["t0"] for b in bouts])
 
+    def _insert_off(self, off_s):
+        """``off_s``: the device taken off and laid on a table for this long (truth label
+        ``non-wear``) after the activity bout nearest the middle of the session; the bouts after
+        it start ``off_s`` + one still period later. Nothing else of the session changes."""
+        if not off_s >= MIN_BOUT_S:
+            raise ConfigError(f"--off-s (off_s) must be at least {MIN_BOUT_S:g} s (got {off_s!r})")
+        acts = [i for i, b in enumerate(self.bouts) if b["label"] != "still"]
+        if not acts:
+            raise ConfigError("--off-s needs at least one activity bout to follow")
+        mid = self.duration_s / 2
+        k = min(acts, key=lambda i: abs(self.bouts[i]["t0"] + self.bouts[i]["dur"] - mid))
+        prev, nxt = self.bouts[k], (self.bouts[k + 1] if k + 1 < len(self.bouts) else None)
+        t = prev["t0"] + prev["dur"]
+        heading = nxt["heading0"] if nxt is not None else prev.get("heading", 0.0) + prev.get("turned", 0.0)
+        pos = nxt["pos"].copy() if nxt is not None else prev["pos"].copy()
+        h, p = POSTURE["off"]
+        still = {"label": "still", "t0": t, "dur": STILL_S, "subject": prev["subject"],
+                 "prev_subject": prev["subject"], "heading0": heading, "heading1": heading,
+                 "pitch0": prev["pitch"], "pitch1": p, "h0": prev["height"], "h1": h, "pos": pos.copy()}
+        rq = self._quiet_rng
+        still["sway"] = [(float(rq.uniform(0.15, 0.6)), float(rq.uniform(0, 2 * np.pi)),
+                          rq.normal(0, 1.0, 3) * [SWAY_M, SWAY_M, SWAY_M / 3], rq.normal(0, 1.0, 3) * SWAY_RAD)
+                         for _ in range(3)]
+        off = {"label": "off", "t0": t + STILL_S, "dur": off_s, "subject": prev["subject"], "heading": heading,
+               "pos": pos.copy(), "height": h, "pitch": p, "step_hz": 0.0, "peak": 0.0, "shape": None, "v": 0.0,
+               "sway": 0.0, "surge": 0.0, "osc": {"pitch": 0.0, "roll": 0.0, "yaw": 0.0}, "vib": [], "turns": [],
+               "turned": 0.0, "tones": [], "drift": [0.0, 0.0, 0.0], "am": [], "fm": (0.1, 0.0), "phase0": 0.0}
+        shift = STILL_S + off_s
+        for b in self.bouts[k + 1:]:
+            b["t0"] += shift
+        if nxt is not None:   # the next still period picks the device up from the table
+            nxt["pitch0"], nxt["h0"] = p, h
+        self.bouts[k + 1:k + 1] = [still, off]
+        self.duration_s += shift
+        self._t0 = np.array([b["t0"] for b in self.bouts])
+
     def _draw_bout(self, rng, act, si, t0, dur, heading, pos, height, pitch):
         s = self.subjects[si]
         b = {"label": act, "t0": t0, "dur": dur, "subject": si, "heading": heading, "pos": pos,
@@ -424,6 +491,18 @@ class Activities(Scenario):
             b.update(step_hz=f, peak=0.04 * GRAVITY, shape=None, v=s["bike_mps"], sway=0.008, surge=0.0)
             b["vib"] = self._vibration(rng, 6, 6.0, 25.0, 0.045 * GRAVITY)
             b["osc"] = {k: v * 0.3 for k, v in b["osc"].items()}
+        elif act in QUIET:
+            rq = self._quiet_rng
+            b.update(step_hz=0.0, peak=0.0, shape=None, v=0.0, sway=0.0, surge=0.0)
+            b["osc"] = {k: 0.0 for k in b["osc"]}
+            def unit(w):   # a random direction, weighted per axis
+                v = rq.normal(0, 1.0, 3) * w
+                return v / np.linalg.norm(v)
+            # each tone of its stated amplitude (rotation mostly pitch, displacement mostly horizontal)
+            b["tones"] = [(float(rq.uniform(*f)), float(rq.uniform(0, 2 * np.pi)),
+                           (unit([0.5, 1.0, 0.5]) * a_deg * DEG).tolist(), (unit([1.0, 1.0, 0.7]) * a_m).tolist())
+                          for f, a_deg, a_m in QUIET_TONES[act]]
+            b["drift"] = (rq.normal(0, 1.0, 3) * QUIET_DRIFT_RAD[act]).tolist()
         else:  # drive
             b.update(step_hz=0.0, peak=0.0, shape=None, v=s["drive_mps"], sway=0.0, surge=0.0)
             b["vib"] = self._vibration(rng, 6, 2.0, 15.0, 0.025 * GRAVITY)
@@ -553,7 +632,7 @@ class Activities(Scenario):
         return [(float(fi), float(ai), int(ax), float(rng.uniform(0, 2 * np.pi))) for fi, ai, ax in zip(f, a, axis)]
 
     def _bout_meta(self, b):
-        d = {"label": b["label"], "subject": self.subjects[b["subject"]]["name"], "t_start_s": b["t0"],
+        d = {"label": TRUTH_LABEL.get(b["label"], b["label"]), "subject": self.subjects[b["subject"]]["name"], "t_start_s": b["t0"],
              "t_end_s": b["t0"] + b["dur"]}
         if b["label"] in ("walk", "run", "sprint", "jump"):
             d.update(step_hz=b["step_hz"], step_period_ms=1000 / b["step_hz"], peak_mg=b["peak"] / GRAVITY * 1000,
@@ -596,7 +675,32 @@ class Activities(Scenario):
             ddx = ddx + np.where(inside, X1 * W * W * s, 0.0)
         return x, dx, ddx
 
+    def _quiet(self, b, tau):
+        """A quiet bout (QUIET) in the bout frame: the tones of QUIET_TONES and a posture drift
+        (a smoothstep over the bout), faded in and out over RAMP_S; the device off the head has none."""
+        n = tau.size
+        pos, vel, acc = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+        ang, dang = np.zeros((n, 3)), np.zeros((n, 3))     # roll, pitch, yaw
+        e, de, dde = envelope(tau, 0.0, b["dur"], RAMP_S)
+        for f, ph, da, dp in b.get("tones", ()):
+            w = 2 * np.pi * f
+            c_, s_ = np.cos(w * tau + ph), np.sin(w * tau + ph)
+            x, dx, ddx = e * c_, de * c_ - e * w * s_, dde * c_ - 2 * de * w * s_ - e * w * w * c_
+            pos += np.outer(x, dp)
+            vel += np.outer(dx, dp)
+            acc += np.outer(ddx, dp)
+            ang += np.outer(x, da)
+            dang += np.outer(dx, da)
+        if any(b.get("drift", ())):
+            T = b["dur"]
+            s, ds, _ = smoothstep(tau / T)
+            ang += np.outer(s, b["drift"])
+            dang += np.outer(ds / T, b["drift"])
+        return pos, vel, acc, ang[:, 2], dang[:, 2], ang[:, 1], dang[:, 1], ang[:, 0], dang[:, 0]
+
     def _bout(self, b, tau):
+        if b["label"] in QUIET:
+            return self._quiet(b, tau)
         n = tau.size
         pos, vel, acc = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
         e, de, dde = envelope(tau, 0.0, b["dur"], RAMP_S)
@@ -750,7 +854,7 @@ class Activities(Scenario):
             b = self.bouts[i]
             sel = slice(a0, b0)
             tau = np.clip(t[sel] - b["t0"], 0.0, b["dur"])
-            label[sel] = LABELS.index(b["label"])
+            label[sel] = LABELS.index(TRUTH_LABEL.get(b["label"], b["label"]))
             subject[sel] = b["subject"]
             if b["label"] == "still":
                 # turn to the next heading, change posture, hand the device over: one smooth move
