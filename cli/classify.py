@@ -180,9 +180,14 @@ def train(sessions, output, labels, level, feature_names, log_features, naive_ba
               help="Classify this CSV (column window + the model's features, one row per event) instead of FUSED.")
 @click.option("--smooth", type=click.IntRange(min=0), default=0, show_default=True,
               help="Majority filter over +-N neighbouring windows (label_raw keeps each window's own); 0: off.")
+@click.option("--non-wear/--no-non-wear", "non_wear", default=True, show_default=True,
+              help="Label the windows where the device is off the head non-wear, whatever the model says "
+                   "(label_model keeps the model's; headmon.classify.nonwear states the method).")
+@click.option("--non-wear-min", "non_wear_min", type=FloatRange(min=60.0), default=900.0, show_default=True,
+              help="Shortest non-wear span, s (the device still to its noise, its orientation held this long).")
 @param_options(FeatureParams, onto="the model's")
 @_handle
-def predict(fused, model_spec, output, features_csv, smooth, params):
+def predict(fused, model_spec, output, features_csv, smooth, non_wear, non_wear_min, params):
     """FUSED.mcap -> activities.parquet: label every window with a model.
 
     Writes per window: window, t_start_ns, t_end_ns, label, loglik_<class> (natural log of
@@ -190,7 +195,8 @@ def predict(fused, model_spec, output, features_csv, smooth, params):
 
     Without --model the built-in headmon-default labels walk, run, sprint, bike, drive,
     jump and still (trained on the simulator's subjects only; `make default-model` remakes
-    it).
+    it). With any model, windows where the device lies off the head for --non-wear-min or
+    longer are labelled non-wear.
 
     \b
     Example:
@@ -219,8 +225,10 @@ def predict(fused, model_spec, output, features_csv, smooth, params):
             write_activities(table_path, out, units, meta)
     else:
         with table_output(output) as table_path:
+            from headmon.classify.nonwear import NonWearParams
             out = classify_file(fused, model, table_path, params(model.params), smooth=smooth,
-                                command="headmon classify predict")
+                                command="headmon classify predict",
+                                nonwear=NonWearParams(min_duration_s=non_wear_min) if non_wear else None)
     import numpy as np
 
     labels, counts = np.unique(np.asarray(out["label"]), return_counts=True)

@@ -316,8 +316,13 @@ def _read_span(f, topics, a, b):
     return d
 
 
-def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, margin_s=20.0, command=None):
+def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, margin_s=20.0, command=None,
+                  nonwear="default"):
     """fused.mcap -> activities table (dict of columns), written to ``dst`` if given.
+
+    ``nonwear``: :class:`headmon.classify.nonwear.NonWearParams` (``"default"``: its defaults;
+    None: off): windows inside a span where the device is not on a head are labelled ``non-wear``
+    whatever the model says (``label_model`` keeps the model's label, ``non_wear`` flags them).
 
     Streams the recording in chunks of about ``chunk_s`` seconds (aligned to the window
     grid, with ``margin_s`` of context either side for the filters and the period of a
@@ -372,13 +377,20 @@ def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, m
     if smooth and smooth > 0:
         table["label_raw"] = table["label"].copy()
         table["label"] = smooth_labels(table["label"], int(smooth), table["t_start_ns"], table["t_end_ns"])
+    nonwear_meta = None
+    if nonwear is not None:   # issue 29: the device off the head, after (and whatever) the model
+        from headmon.classify.nonwear import NonWearParams, detect_file, mark_windows, nonwear_meta as nw_meta
+        nonwear = NonWearParams() if nonwear == "default" else nonwear
+        nw_spans, nw_blocks = detect_file(f, nonwear, origin_ns=origin)
+        mark_windows(table, nw_spans)
+        nonwear_meta = nw_meta(nw_spans, nw_blocks, nonwear)
     if dst is not None:
         units = {"window": "1", "t_start_ns": "ns", "t_end_ns": "ns", "label": "", "label_raw": "",
                  **{f"loglik_{c}": "ln(p(E|class)) in the features' units" for c in model.classes},
                  **{f"posterior_{c}": "1" for c in model.classes}, **WINDOW_UNITS,
-                 **{f"{k}_mean": u for k, u in EVENT_UNITS.items()}}
+                 **{f"{k}_mean": u for k, u in EVENT_UNITS.items()}, "label_model": "", "non_wear": "1"}
         meta = {"headmon_version": __version__, "command": command or "headmon classify predict",
-                "input": str(src), "model": model.to_dict(), "smooth": int(smooth or 0),
+                "input": str(src), "model": model.to_dict(), "smooth": int(smooth or 0), "non_wear": nonwear_meta,
                 # the axes of the body-frame features (gyro_rms_x/y/z): sensor, head (mount), head (auto)
                 "frame": frame_name(meta), "head_frame": head_frame_meta(meta)}
         write_activities(dst, table, units, meta)

@@ -1,0 +1,20 @@
+"""One quiet simulated session through the commands, shared by the non-wear and daily tests:
+walking, then sleeping and sitting with the device on, with 1000 s off the head (on a table)
+in the middle (``simulate activities --activities walk,sleep,sit --bout-s 1000 --off-s 1000``,
+one subject, about 68 min), ingested and fused without a calibration."""
+from __future__ import annotations
+
+import pytest
+
+SIM = ("--seed", "2", "--subjects", "1", "--activities", "walk,sleep,sit", "--bout-s", "1000", "--off-s", "1000")
+
+
+@pytest.fixture(scope="session")
+def quiet_day(tmp_path_factory, headmon_exe):
+    run_headmon = headmon_exe
+    d = tmp_path_factory.mktemp("quiet")
+    run_headmon("-q", "simulate", "activities", "-o", d / "sim", *SIM, check=True)
+    run_headmon("-q", "ingest", d / "sim" / "sd", "-o", d / "q.raw.mcap", check=True)
+    run_headmon("-q", "fuse", d / "q.raw.mcap", "-o", d / "q.fused.mcap", check=True)
+    run_headmon("-q", "classify", "predict", d / "q.fused.mcap", "-o", d / "q.activities.parquet", check=True)
+    return d
