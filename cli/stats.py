@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from headmon.cli.common import command_line, OutputOption, echo, output_option, table_output
+from headmon.cli.common import FloatRange, OutputOption, command_line, echo, output_option, table_output
 from headmon.cli.params import param_options
 from headmon.stats.core import StatsParams
 
@@ -21,11 +21,20 @@ from headmon.stats.core import StatsParams
               default=None, formats=("parquet", "csv"),
               help="Also write the Welch spectra (scope, signal, freq_hz, psd; long format) to this "
                    "Parquet file (a .csv name: CSV). Default: not written.")
+@click.option("--daily", "daily_out", cls=OutputOption, type=click.Path(dir_okay=False, path_type=Path),
+              default=None, formats=("parquet", "csv"),
+              help="Also write the daily table: one row per calendar day (date, wear_h, valid_day, time and head "
+                   "angular-rate SD per activity, turns per worn hour, walking bouts with cadence and step-time "
+                   "variability; headmon.stats.daily). Default: not written.")
+@click.option("--tz", default=None, help="Time zone of the calendar days (IANA name such as Europe/Zurich, or "
+                                         "+HH:MM). Default: the recording's, else UTC (warned).")
+@click.option("--valid-day-h", type=FloatRange(0.0, 25.0), default=16.0, show_default=True,
+              help="A day with at least this many hours of wear is valid (GGIR's rule).")
 @click.option("--recording", default=None, help="Recording id in every row. Default: the input file name up to its "
                                                  "first dot.")
 @click.option("--session", default=None, help="Session id in every row (e.g. pre, post). Default: empty.")
 @param_options(StatsParams)
-def stats(input, output, activities, spectra_out, recording, session, params):
+def stats(input, output, activities, spectra_out, daily_out, tz, valid_day_h, recording, session, params):
     """FUSED.mcap [--activities ACTIVITIES.parquet] -> STATS.parquet: head-motion statistics per
     activity after Carriot, Jamali, Chacron & Cullen 2014 (J Neurosci 34:8347).
 
@@ -33,12 +42,15 @@ def stats(input, output, activities, spectra_out, recording, session, params):
     (linacc_x/y/z, m/s^2), both in the head frame (x forward, y left, z up), and head pitch
     and roll (deg): mean, SD, RMS, percentiles, skewness, kurtosis, the two power laws of the
     Welch spectrum and their transition frequency, envelope statistics and, for yaw, head
-    turns per hour. One pass over the file: memory does not grow with its length.
+    turns per hour. One pass over the file: memory does not grow with its length. Windows
+    labelled non-wear (the device off the head) are left out of every scope; --daily
+    summarises each calendar day of the worn time.
 
     \b
     Example:
       headmon stats fused.mcap -o stats.parquet
       headmon stats fused.mcap --activities activities.parquet -o stats.parquet --spectra spectra.parquet
+      headmon stats fused.mcap --activities activities.parquet -o stats.parquet --daily daily.parquet --tz Europe/Zurich
     """
     import contextlib
 
@@ -48,8 +60,11 @@ def stats(input, output, activities, spectra_out, recording, session, params):
     with contextlib.ExitStack() as stack:   # stats.csv / spectra.csv: the same tables as CSV, units in the header
         table_path = stack.enter_context(table_output(output))
         spectra_path = stack.enter_context(table_output(spectra_out)) if spectra_out is not None else None
+        daily_path = stack.enter_context(table_output(daily_out)) if daily_out is not None else None
+        from headmon.stats.daily import DailyParams
         s = stats_file(input, table_path, activities=activities, spectra_out=spectra_path, params=params,
-                       recording=recording, session=session, command=command)
+                       recording=recording, session=session, command=command, daily_out=daily_path,
+                       daily=DailyParams(valid_day_h=valid_day_h, tz=tz))
     t = s["table"]
     echo(f"{output}: {s['rows']} rows, scopes {', '.join(s['scopes'])}; {s['samples']} samples at "
          f"{s['rate_hz']:g} Hz ({s['excluded_samples']} left out, {s['gaps']} gaps); axes: {s['frame']}"
@@ -57,5 +72,14 @@ def stats(input, output, activities, spectra_out, recording, session, params):
     for scope, sig, sd, ft, note in zip(t["scope"], t["signal"], t["sd"], t["psd_transition_hz"], t["note"]):
         if sig in ("angvel_z", "linacc_z"):
             echo(f"  {scope} {sig}: " + (note if note and not sd == sd else f"SD {sd:.3g}, transition {ft:.3g} Hz"))
+    if s["non_wear_samples"]:
+        echo(f"  non-wear: {s['non_wear_s'] / 3600:.2f} h off the head left out of every scope; worn "
+             f"{s['worn_s'] / 3600:.2f} h")
     if spectra_out is not None:
         echo(f"{spectra_out}: {s['spectra_rows']} spectrum rows")
+    if daily_out is not None:
+        dd, t = s["daily"], s["daily_table"]
+        echo(f"{daily_out}: {dd['days']} day(s) in {dd['timezone']} ({dd['timezone_source']}), {dd['valid_days']} "
+             f"valid ({dd['rule']})")
+        for date, wear, part, ok in zip(t["date"], t["wear_h"], t["partial_day"], t["valid_day"]):
+            echo(f"  {date}: worn {wear:.2f} h" + (", partial day" if part else "") + ("" if ok else ", not valid"))

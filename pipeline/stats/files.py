@@ -27,6 +27,7 @@ from headmon.stats.core import SIGNAL_UNITS, SIGNALS, SPECTRA_UNITS, STATS_UNITS
     StatsParams, head_signals, scope_of
 
 TOPICS = ("/imu", "/orientation", "/accel_world")
+NON_WEAR = "non-wear"   # the activities' label of the device off the head (headmon.classify.nonwear)
 
 
 def read_activities(path) -> dict:
@@ -138,10 +139,36 @@ def _write(path, cols: dict, units: dict, meta: dict):
                 metadata={"signal_units": json.dumps({s: SIGNAL_UNITS[s] for s in SIGNALS}), "headmon": meta})
 
 
+def _write_daily(path, cols, labels, recording, device, session, frame, summary):
+    """The daily table (:mod:`headmon.stats.daily`): identity columns, then the day's."""
+    import pyarrow as pa
+
+    from headmon.stats.daily import daily_units
+
+    n = len(cols["date"])
+    out = {"recording": [recording] * n, "device": [device] * n, "session": [session] * n, "frame": [frame] * n,
+           **cols}
+    types = {}
+    for k, v in out.items():
+        if k in ("recording", "device", "session", "frame", "date", "timezone"):
+            out[k], types[k] = [None if x is None else str(x) for x in v], pa.string()
+        elif k in ("partial_day", "valid_day"):
+            out[k], types[k] = [bool(x) for x in v], pa.bool_()
+        elif k in ("day_start_ns", "turns_n", "walk_bouts_n", "steps_n"):
+            out[k], types[k] = [int(x) for x in v], pa.int64()
+        else:
+            out[k], types[k] = np.asarray(v, float), pa.float64()
+    write_table(path, out, {k: u for k, u in daily_units(labels).items() if u}, atomic=False, types=types,
+                metadata={"headmon": summary})
+
+
 def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams = StatsParams(), recording=None,
-               session=None, command=None, batch_size=100_000) -> dict:
+               session=None, command=None, batch_size=100_000, daily_out=None, daily=None) -> dict:
     """Statistics of ``src`` (fused MCAP) into ``dst`` (stats.parquet) and, when given,
-    ``spectra_out`` (spectra.parquet); ``activities``: an activities.parquet path or None.
+    ``spectra_out`` (spectra.parquet) and ``daily_out`` (daily.parquet, :mod:`headmon.stats.daily`
+    with ``daily``: :class:`~headmon.stats.daily.DailyParams`); ``activities``: an
+    activities.parquet path or None. Windows labelled ``non-wear`` are left out of every scope
+    (``all`` is the worn time) and counted in ``non_wear_s``.
     Returns a summary dict (rate, samples, scopes, excluded samples, gaps, rows)."""
     from headmon.mcapio import StageFile, atomic_outputs, provenance
 
@@ -156,6 +183,12 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
         raise InputError(f"{src}: /imu or /orientation has no samples; nothing to summarise")
     act = read_activities(activities) if activities is not None else None
     labels = act["labels"] if act else []
+    if act is not None and NON_WEAR in labels:
+        # the device off the head: no scope of its own, out of 'all' (issue 29: statistics of worn time)
+        j = labels.index(NON_WEAR)
+        labels = labels[:j] + labels[j + 1:]
+        li = act["label_index"]
+        act = {**act, "labels": labels, "label_index": np.where(li == j, -2, np.where(li > j, li - 1, li))}
     meta = f.metadata
     rate = _rate_from_metadata(meta)
     if rate is not None:
@@ -169,20 +202,37 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
     unmatched = [0]
     t_first = t_last = None
     n_in_windows = 0
+    n_non_wear = n_non_wear_kept = 0
+    day_acc = tz = None
+    if daily_out is not None:
+        from headmon.stats.daily import DailyParams, resolve_tz
+        daily = daily or DailyParams()
+        tz, tz_name, tz_source = resolve_tz(daily.tz, meta, str(src))
     for d in _aligned_batches(f, batch_size, unmatched):
         if acc is None:
             if rate is None:
                 rate = estimate_rate_hz(d["t_ns"])
                 params.check_rate(rate, str(src))
             acc = StatsAccumulator(rate, labels, params)
+            if daily_out is not None:
+                from headmon.stats.daily import DailyAccumulator
+                day_acc = DailyAccumulator(rate, labels, params, tz)
         x = head_signals(d["gyro"], d["accel_world"], d["orientation"], d["gyro_bias"], rpy=d["rpy"],
                          sensor_to_head=q_s2h)
         sc = None
+        nw = None
+        valid = (d["flags"] & (FLAG_INIT | FLAG_INVALID)) == 0
         if act is not None:
             sc = scope_of(d["t_ns"], act["t_start_ns"], act["t_end_ns"], act["label_index"])
-            n_in_windows += int((sc >= 0).sum())
-        valid = (d["flags"] & (FLAG_INIT | FLAG_INVALID)) == 0
+            nw = sc == -2
+            n_in_windows += int((sc >= 0).sum() + nw.sum())
+            n_non_wear += int(nw.sum())
+            n_non_wear_kept += int((nw & valid).sum())
+            sc = np.where(nw, -1, sc)
+            valid = valid & ~nw
         acc.update(d["t_ns"], x, scope=sc, sample_index=d["sample_index"], valid=valid)
+        if day_acc is not None:
+            day_acc.update(d["t_ns"], x, scope=sc, sample_index=d["sample_index"], valid=valid, non_wear=nw)
         t_first = int(d["t_ns"][0]) if t_first is None else t_first
         t_last = int(d["t_ns"][-1])
     if acc is None:
@@ -197,7 +247,10 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
     ident = {"recording": [recording] * n_rows, "device": [device] * n_rows, "session": [session] * n_rows,
              "frame": [frame] * n_rows}
     summary = {"source": str(src), "activities": None if activities is None else str(activities),
-               "rate_hz": rate, "samples": acc.n_seen, "excluded_samples": acc.n_excluded,
+               "rate_hz": rate, "samples": acc.n_seen, "excluded_samples": acc.n_excluded - n_non_wear_kept,
+               # the device off the head (the activities' non-wear windows): left out of every scope
+               "non_wear_samples": n_non_wear, "non_wear_s": n_non_wear / rate,
+               "worn_s": (acc.n_seen - n_non_wear) / rate,
                "unmatched_samples": unmatched[0], "gaps": acc.n_gaps, "t_start_ns": t_first, "t_end_ns": t_last,
                "frame": frame, "head_frame": head_frame_meta(meta),
                "scopes": acc.scopes, "segment_samples": acc.nperseg, "parameters": params.to_dict(),
@@ -205,12 +258,22 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
                "method": "Carriot, Jamali, Chacron & Cullen 2014 (J Neurosci 34:8347)",
                "quantile_resolution": f"within {params.quantile_rel:.2%} of the value (1e-4 of the unit near 0)"}
     n_spec = len(spec["scope"])
-    with atomic_outputs(dst, spectra_out, suffixes=[".parquet.tmp", ".parquet.tmp"]) as (t_dst, t_spec):
+    day_cols = None
+    if day_acc is not None:
+        from headmon.stats.daily import walking_bouts
+        day_cols = day_acc.result(daily, tz_name, walking_bouts(f, act, daily, tz), where=str(src))
+        summary["daily"] = {"timezone": tz_name, "timezone_source": tz_source, "parameters": daily.__dict__,
+                            "days": len(day_cols["date"]), "valid_days": int(sum(day_cols["valid_day"])),
+                            "rule": f"valid_day: wear_h >= {daily.valid_day_h:g} (GGIR's default 16 h)"}
+    with atomic_outputs(dst, spectra_out, daily_out, suffixes=[".parquet.tmp"] * 3) as (t_dst, t_spec, t_day):
         _write(t_dst, {**ident, **cols}, STATS_UNITS, summary)
         if t_spec is not None:
             _write(t_spec, {"recording": [recording] * n_spec, "device": [device] * n_spec,
                             "session": [session] * n_spec, "frame": [frame] * n_spec, **spec}, SPECTRA_UNITS, summary)
+        if t_day is not None:
+            _write_daily(t_day, day_cols, labels, recording, device, session, frame, summary)
     summary["rows"] = n_rows
+    summary["daily_table"] = day_cols
     summary["spectra_rows"] = n_spec if spectra_out else None
     summary["table"] = {k: cols[k] for k in ("scope", "signal", "sd", "kurtosis", "psd_transition_hz", "note")}
     return summary
