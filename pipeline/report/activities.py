@@ -49,6 +49,9 @@ def class_colours(labels, model=None):
             names.append(lab)
     out = {n: render.CLASS_COLOURS[i % len(render.CLASS_COLOURS)] for i, n in enumerate(names)}
     out["unknown"] = UNKNOWN_COLOUR
+    if "non-wear" in out:   # the device off the head (headmon.classify.nonwear): dark grey everywhere
+        from headmon.report.daily import NON_WEAR_COLOUR
+        out["non-wear"] = NON_WEAR_COLOUR
     return out
 
 
@@ -198,6 +201,8 @@ def section(session) -> Section | None:
         blocks.append(Table("tab-activity-time", "Time per activity", ["activity", "windows", "time", "share (%)"],
                             [[k, str(n), util.duration(s), util.fixed(100 * s / total if total else 0, 1)]
                              for k, (n, s) in tpl.items()]))
+        from headmon.report import daily   # all-day recordings: actogram, days, non-wear (issue 29)
+        blocks += [b for b in (daily.actogram_figure(session, cols, colours), daily.daily_table(session)) if b]
     else:
         colours = class_colours([], model)
         if tb is not None:

@@ -13,6 +13,7 @@ Kinds (the stage outputs of DESIGN.md):
 ``stats``        table from ``headmon stats``: ``scope``, ``signal``, ``sd``, ``psd_transition_hz``
                  (one row per scope and signal)
 ``spectra``      table from ``headmon stats --spectra``: ``scope``, ``signal``, ``freq_hz``, ``psd``
+``daily``        table from ``headmon stats --daily``: ``date``, ``wear_h``, ``valid_day`` (one row per day)
 ``cal``          JSON ``format: "headmon-calibration"``
 ``noise``        JSON noise figures (``headmon calibrate noise``)
 ``model``        JSON ``format: "headmon-activity-model"``
@@ -52,10 +53,11 @@ from pathlib import Path
 
 from headmon.errors import HeadmonWarning, InputError
 
-KINDS = ("raw", "imu", "fused", "speed", "laps", "activities", "stats", "spectra", "cal", "noise", "model")
-TABLE_KINDS = ("laps", "activities", "stats", "spectra")
+KINDS = ("raw", "imu", "fused", "speed", "laps", "activities", "stats", "spectra", "daily", "cal", "noise", "model")
+TABLE_KINDS = ("laps", "activities", "stats", "spectra", "daily")
 SUFFIXES = (".mcap", ".parquet", ".csv", ".json")
-TABLE_HINT = "a report takes the laps, activities, stats or spectra table of headmon's commands (.parquet or .csv)"
+TABLE_HINT = ("a report takes the laps, activities, stats, spectra or daily table of headmon's commands (.parquet or "
+              ".csv)")
 
 
 def _columns(path) -> set:
@@ -94,6 +96,8 @@ def detect_kind(path) -> str | None:
             return "spectra"
         if {"scope", "signal", "sd", "psd_transition_hz"} <= cols:
             return "stats"
+        if {"date", "wear_h", "valid_day"} <= cols:
+            return "daily"
         return None
     if suf == ".json":
         try:
@@ -271,7 +275,7 @@ def _time_range(kind, path):
             return None
         import pyarrow.compute as pc
         return int(pc.min(tb.column("t_start_ns")).as_py()), int(pc.max(tb.column("t_end_ns")).as_py())
-    if kind in ("stats", "spectra"):
+    if kind in ("stats", "spectra", "daily"):
         # `headmon stats` stamps the time range it covered in its "headmon" metadata (Parquet only)
         from headmon.mcapio.tables import read_table
         try:

@@ -74,6 +74,8 @@ def content_blocks(session, suffix=""):
     act = activity_table(session, "summary-activities" + suffix)
     if act is not None:
         blocks.append(act)
+    from headmon.report import daily   # the time off the head and the days (issue 29)
+    blocks += [b for b in (daily.non_wear_note(session), daily.daily_table(session, "summary-daily" + suffix)) if b]
     st = stats.summary_blocks(session, suffix)
     if not st and session.has("activities"):
         st = [Note("No stats input: `headmon stats fused.mcap --activities activities.parquet -o stats.parquet "
