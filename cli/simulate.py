@@ -32,8 +32,8 @@ from headmon.simulate.limits import HEAD_LEAN_MAX, MIN_BOUT_S, MIN_POSES, RATE_M
 @click.option("--bout-s", type=FloatRange(min=MIN_BOUT_S), default=None,
               help=f"activities: every bout this long, s (>= {MIN_BOUT_S:g}). [default: per activity, 14-90 s]")
 @click.option("--off-s", "off_s", type=FloatRange(min=MIN_BOUT_S), default=None,
-              help="activities: the device taken off and laid on a table for this long, s, midway through the "
-                   "session (truth label non-wear); the rest of the session as without it. [default: never off]")
+              help="activities: at the end, the device taken off and laid on a table for this long, s, before the "
+                   "recording stops (truth label non-wear); the motion before it as without. [default: never off]")
 @click.option("--wear-offset", "wear_offset", default=None, metavar="PITCH,YAW",
               help="activities: the sensor worn this far off the head's axes, deg (pitch nose down, yaw to the "
                    "left), the same for every subject (recorded in truth.json as wear_offset; truth.parquet "

@@ -11,7 +11,8 @@ start=$(date +%s)
 say "simulating a calibration, a skating and an activity session in $DEMO/sim"
 headmon -q simulate calibration -o "$DEMO/sim/calibration" --seed "$SEED"
 headmon -q simulate skate -o "$DEMO/sim/skate" --seed "$SEED"
-headmon -q simulate activities -o "$DEMO/sim/activities" --seed "$SEED"
+# the activity session takes the device off for 20 min midway (on a table): non-wear in its activities and report
+headmon -q simulate activities -o "$DEMO/sim/activities" --seed "$SEED" --off-s 1200
 outputs=()
 for s in skate activities; do headmon -q ingest "$DEMO/sim/$s/sd" -o "$DEMO/$s.raw.mcap"; done
 for p in "$DEMO"/sim/calibration/*/; do n=$(basename "$p"); headmon -q ingest "$p/sd" -o "$DEMO/cal-$n.raw.mcap"; done
@@ -38,8 +39,12 @@ say "activities vs the simulated truth: $(headmon -q classify evaluate "$DEMO/ac
   --labels "$DEMO/sim/activities/truth.parquet" --model headmon-default | tail -n 1)"
 outputs+=("$DEMO/activities.parquet")
 # head-motion statistics per activity (Carriot et al. 2014); the report's summary shows them
-headmon -q stats "$DEMO/activities.fused.mcap" --activities "$DEMO/activities.parquet" -o "$DEMO/stats.parquet" --spectra "$DEMO/spectra.parquet"
-outputs+=("$DEMO/stats.parquet" "$DEMO/spectra.parquet")
+# non-wear left out of every scope; --daily: wear time, valid days and the day's summary (the simulated
+# site is Montreal: its calendar days)
+headmon stats "$DEMO/activities.fused.mcap" --activities "$DEMO/activities.parquet" -o "$DEMO/stats.parquet" --spectra "$DEMO/spectra.parquet" \
+  --daily "$DEMO/daily.parquet" --tz America/Montreal 2>&1 | { grep -E 'non-wear:|daily.parquet:|^  [0-9]{4}-[0-9]{2}-[0-9]{2}:' || true; } \
+  | sed -e 's/^ *//' -e 's/^/demo: /'
+outputs+=("$DEMO/stats.parquet" "$DEMO/spectra.parquet" "$DEMO/daily.parquet")
 headmon -q report "${outputs[@]}" "$DEMO/activities.fused.mcap" -o "$DEMO/report.html"
 say "report: $DEMO/report.html"
 say "done in $(( $(date +%s) - start )) s; outputs in $DEMO/:"

@@ -432,39 +432,33 @@ class Activities(Scenario):
         self._t0 = np.array([b["t0"] for b in bouts])
 
     def _insert_off(self, off_s):
-        """``off_s``: the device taken off and laid on a table for this long (truth label
-        ``non-wear``) after the activity bout nearest the middle of the session; the bouts after
-        it start ``off_s`` + one still period later. Nothing else of the session changes."""
+        """``off_s``: at the end of the session the device is taken off and laid on a table for this
+        long (truth label ``non-wear``) before the recording stops, as a patient takes it off in the
+        evening: a still period that puts it down, then the spell. The motion before it is as
+        without (sample for sample; the sensor noise, drawn per chunk of the longer session, is not)."""
         if not off_s >= MIN_BOUT_S:
             raise ConfigError(f"--off-s (off_s) must be at least {MIN_BOUT_S:g} s (got {off_s!r})")
-        acts = [i for i, b in enumerate(self.bouts) if b["label"] != "still"]
-        if not acts:
-            raise ConfigError("--off-s needs at least one activity bout to follow")
-        mid = self.duration_s / 2
-        k = min(acts, key=lambda i: abs(self.bouts[i]["t0"] + self.bouts[i]["dur"] - mid))
-        prev, nxt = self.bouts[k], (self.bouts[k + 1] if k + 1 < len(self.bouts) else None)
-        t = prev["t0"] + prev["dur"]
-        heading = nxt["heading0"] if nxt is not None else prev.get("heading", 0.0) + prev.get("turned", 0.0)
-        pos = nxt["pos"].copy() if nxt is not None else prev["pos"].copy()
+        last = self.bouts[-1]
+        t = last["t0"] + last["dur"]
+        if last["label"] == "still":
+            heading, pitch, height = last["heading1"], last["pitch1"], last["h1"]
+        else:
+            heading, pitch, height = last["heading"] + last.get("turned", 0.0), last["pitch"], last["height"]
+        pos = last["pos"].copy()
         h, p = POSTURE["off"]
-        still = {"label": "still", "t0": t, "dur": STILL_S, "subject": prev["subject"],
-                 "prev_subject": prev["subject"], "heading0": heading, "heading1": heading,
-                 "pitch0": prev["pitch"], "pitch1": p, "h0": prev["height"], "h1": h, "pos": pos.copy()}
+        still = {"label": "still", "t0": t, "dur": STILL_S, "subject": last["subject"],
+                 "prev_subject": last["subject"], "heading0": heading, "heading1": heading,
+                 "pitch0": pitch, "pitch1": p, "h0": height, "h1": h, "pos": pos.copy()}
         rq = self._quiet_rng
         still["sway"] = [(float(rq.uniform(0.15, 0.6)), float(rq.uniform(0, 2 * np.pi)),
                           rq.normal(0, 1.0, 3) * [SWAY_M, SWAY_M, SWAY_M / 3], rq.normal(0, 1.0, 3) * SWAY_RAD)
                          for _ in range(3)]
-        off = {"label": "off", "t0": t + STILL_S, "dur": off_s, "subject": prev["subject"], "heading": heading,
+        off = {"label": "off", "t0": t + STILL_S, "dur": off_s, "subject": last["subject"], "heading": heading,
                "pos": pos.copy(), "height": h, "pitch": p, "step_hz": 0.0, "peak": 0.0, "shape": None, "v": 0.0,
                "sway": 0.0, "surge": 0.0, "osc": {"pitch": 0.0, "roll": 0.0, "yaw": 0.0}, "vib": [], "turns": [],
                "turned": 0.0, "tones": [], "drift": [0.0, 0.0, 0.0], "am": [], "fm": (0.1, 0.0), "phase0": 0.0}
-        shift = STILL_S + off_s
-        for b in self.bouts[k + 1:]:
-            b["t0"] += shift
-        if nxt is not None:   # the next still period picks the device up from the table
-            nxt["pitch0"], nxt["h0"] = p, h
-        self.bouts[k + 1:k + 1] = [still, off]
-        self.duration_s += shift
+        self.bouts += [still, off]
+        self.duration_s = t + STILL_S + off_s
         self._t0 = np.array([b["t0"] for b in self.bouts])
 
     def _draw_bout(self, rng, act, si, t0, dur, heading, pos, height, pitch):

@@ -1,12 +1,12 @@
 """One quiet simulated session through the commands, shared by the non-wear and daily tests:
-walking, then sleeping and sitting with the device on, with 1000 s off the head (on a table)
-in the middle (``simulate activities --activities walk,sleep,sit --bout-s 1000 --off-s 1000``,
-one subject, about 68 min), ingested and fused without a calibration."""
+walking, sleeping and sitting with the device on (1000 s each, in the simulator's order), then
+1200 s off the head on a table (``simulate activities --activities walk,sleep,sit --bout-s 1000
+--off-s 1200``, one subject, about 71 min), ingested and fused without a calibration."""
 from __future__ import annotations
 
 import pytest
 
-SIM = ("--seed", "2", "--subjects", "1", "--activities", "walk,sleep,sit", "--bout-s", "1000", "--off-s", "1000")
+SIM = ("--seed", "2", "--subjects", "1", "--activities", "walk,sleep,sit", "--bout-s", "1000", "--off-s", "1200")
 
 
 @pytest.fixture(scope="session")

@@ -31,7 +31,7 @@ def test_table_is_non_wear_and_resting_head_is_not(quiet_day):
     t0 = tr["t_ns"][0]
     # inside the spell off the head, one block (120 s) from its edges: every window non-wear
     inner = (mid > t0 + (off["t_start_s"] + 120) * 1e9) & (mid < t0 + (off["t_end_s"] - 120) * 1e9)
-    assert inner.sum() > 350 and (lab[inner] == "non-wear").all()
+    assert inner.sum() > 450 and (lab[inner] == "non-wear").all()
     # sitting, sleeping (and walking) with the device on: no window non-wear
     for act in ("sit", "sleep", "walk"):
         m = truth == act
