@@ -26,8 +26,9 @@ decides:
    reference band (``noise_band_hz``, 3-8 Hz: above a resting head's motion, below any sensor's
    low-pass), the largest of the three axes, must stay under ``max_band_ratio`` (4). On a table
    the ratio would be 1 for white noise; the simulated device (quantised to 0.59 deg/s, its bias
-   drifting under the noise) reads 1.1-2.7 in 120 s blocks, a worn resting head several times
-   more (the simulated sleeper's breathing of 0.06 deg: 6-20; sitting: 90 and more). Per axis
+   drifting under the noise) reads 1.3-2.6 in 120 s blocks (seeds 1-4), a worn resting head
+   several times more (the simulated sleeper's breathing of 0.06 deg: 6.6-21; sitting: 200 and
+   more). Per axis
    and the largest, since breathing turns the head mostly about one axis.
    The threshold is relative to the device's own noise, so a quieter gyroscope detects finer
    motion, and a device whose low-pass cuts into the reference band errs on the side of wear.
