@@ -208,6 +208,9 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
         from headmon.stats.daily import DailyParams, resolve_tz
         daily = daily or DailyParams()
         tz, tz_name, tz_source = resolve_tz(daily.tz, meta, str(src))
+        if act is None:
+            warnings.warn(f"{src}: --daily without --activities: no non-wear is known, every recorded sample counts "
+                          "as worn and there are no activities or walking bouts", HeadmonWarning, stacklevel=2)
     for d in _aligned_batches(f, batch_size, unmatched):
         if acc is None:
             if rate is None:

@@ -87,3 +87,12 @@ def test_no_time_zone_is_said(quiet_day, headmon):
     r, day, _ = _stats(headmon, quiet_day, name="utc")
     assert "no time zone given or recorded" in r.stderr
     assert day["timezone"] == ["UTC"]
+
+
+def test_daily_without_activities_says_wear_is_unknown(quiet_day, headmon):
+    d = quiet_day
+    r = headmon("stats", d / "q.fused.mcap", "-o", d / "na.stats.parquet", "--daily", d / "na.parquet", "--tz", "UTC")
+    assert r.returncode == 0, r.stderr
+    assert "without --activities" in r.stderr
+    day = pq.read_table(d / "na.parquet").to_pydict()
+    assert day["non_wear_h"] == [0.0] and day["wear_h"] == day["recorded_h"] and day["walk_bouts_n"] == [0]
