@@ -59,13 +59,21 @@ def _runs(ts, te, labels):
     return out
 
 
+#: an actogram is drawn for recordings at least this long (s), or when a daily table is an input:
+#: a day's 24 h axis says nothing of a few minutes
+ACTOGRAM_MIN_S = 1800.0
+
+
 def actogram_figure(session, cols, colours):
-    """The actogram as a Figure, or None without windows."""
+    """The actogram as a Figure, or None without windows or for a recording shorter than
+    ``ACTOGRAM_MIN_S`` given without a daily table."""
     tz, tz_name = timezone_of(session)
     ts = np.asarray(cols["t_start_ns"], np.int64)
     te = np.asarray(cols["t_end_ns"], np.int64)
     labels = np.asarray(cols["label"]).astype(str)
     if ts.size == 0:
+        return None
+    if (te.max() - ts.min()) / 1e9 < ACTOGRAM_MIN_S and not session.has("daily"):
         return None
     o = np.argsort(ts, kind="stable")
     runs = _runs(ts[o], te[o], labels[o])
