@@ -141,7 +141,7 @@ def snakefile():
 @output_option("Write the result here instead of stdout (a .csv or .parquet name sets -f).", required=False)
 @click.pass_context
 def query(ctx, out, sql, fmt, output):
-    """Run DuckDB SQL over a study's dataset: views activities, laps, stats, recordings.
+    """Run DuckDB SQL over a study's dataset: views activities, laps, stats, daily, recordings.
 
     Every row has subject, session, condition and recording.
 

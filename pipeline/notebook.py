@@ -465,7 +465,7 @@ class TableData(_Tables):
 
 class Study:
     """A study's dataset in DuckDB: the views ``headmon study query`` uses (activities, laps,
-    stats, recordings; :func:`headmon.study.query.connect`), so a notebook and the CLI see one
+    stats, daily, recordings; :func:`headmon.study.query.connect`), so a notebook and the CLI see one
     dataset. Every DuckDB connection method works on it (``.sql(...).df()``, ``.pl()``,
     ``.execute``, ``.close``); ``.table(name)`` is one view as a pyarrow Table rather than
     DuckDB's relation (that is ``.connection.table(name)``)."""

@@ -24,10 +24,11 @@
 #   $(OUT)/NAME/laps.parquet        headmon laps  (+ speed.mcap)      when "laps" is asked for
 #   $(OUT)/NAME/activities.parquet  headmon classify predict          when "activities" is
 #   $(OUT)/NAME/stats.parquet       headmon stats                     when this headmon has it
+#   $(OUT)/NAME/daily.parquet       headmon stats --daily (UTC days, or the recording's zone)  with activities
 #   $(OUT)/NAME/report.html         headmon report of all of the above
 #   $(TABLES)/<table>/subject=$(SUBJECT)/session=NAME/part-0.parquet
 #                                   the study dataset's rows of the recording (activities, laps,
-#                                   stats, recordings), each with subject, session and recording
+#                                   stats, daily, recordings), each with subject, session and recording
 #                                   columns: `headmon study query` reads $(TABLES)/..
 #
 # Every stage writes through a temporary file renamed into place, so an interrupted run
@@ -155,7 +156,7 @@ $(OUT)/%/activities.parquet: $(OUT)/%/fused.mcap $(MODEL_FILE) $(A)/classify
 	$(call run,classify,$*,$(HEADMON) classify predict $< --model $(MODEL) -o $@ $(CLASSIFY_ARGS))
 
 $(OUT)/%/stats.parquet: $(OUT)/%/fused.mcap $$(if $$(filter activities,$$(call analyses_of,$$*)),$(OUT)/%/activities.parquet) $(A)/stats
-	$(call run,stats,$*,$(HEADMON) stats $< $(if $(filter activities,$(call analyses_of,$*)),--activities $(OUT)/$*/activities.parquet) -o $@ $(STATS_ARGS))
+	$(call run,stats,$*,$(HEADMON) stats $< $(if $(filter activities,$(call analyses_of,$*)),--activities $(OUT)/$*/activities.parquet) -o $@ $(if $(filter activities,$(call analyses_of,$*)),--daily $(OUT)/$*/daily.parquet) $(STATS_ARGS))
 
 $(OUT)/%/report.html: $$(call report_in,$$*,$$(call cal_of,$$*)) $(A)/report
 	$(call run,report,$*,$(HEADMON) report $(call report_in,$*,$(call calq_of,$*)) -o $@ $(REPORT_ARGS))
@@ -168,4 +169,4 @@ $(OUT)/%/.tables: $$(call table_in,$$*) $(A)/tables
 	  $(if $(call cal_of,$*),--calibration $(call calq_of,$*)) && touch $@)
 
 clean-outputs:
-	rm -rf $(foreach n,$(NAMES),$(OUT)/$(n)) $(LOG) $(DEPS) $(A) $(foreach t,activities laps stats recordings,$(TABLES)/$(t)/subject=$(SUBJECT))
+	rm -rf $(foreach n,$(NAMES),$(OUT)/$(n)) $(LOG) $(DEPS) $(A) $(foreach t,activities laps stats daily recordings,$(TABLES)/$(t)/subject=$(SUBJECT))

@@ -1,4 +1,4 @@
-"""DuckDB over a study's dataset: one view per table (``activities``, ``laps``, ``stats``,
+"""DuckDB over a study's dataset: one view per table (``activities``, ``laps``, ``stats``, ``daily``,
 ``recordings``) reading every partition with hive partitioning."""
 from __future__ import annotations
 

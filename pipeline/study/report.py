@@ -128,6 +128,8 @@ def gather(out, statistic="sd") -> dict:
                       "duration_s, gap_count, missing_s, device_id, "
                       + ("coalesce(warnings, 0) AS warnings, coalesce(warning_text, '') AS warning_text "
                          if "warnings" in rec_cols else "0 AS warnings, '' AS warning_text ")
+                      + (", worn_h, non_wear_h " if "non_wear_h" in rec_cols else
+                         ", NULL::DOUBLE AS worn_h, NULL::DOUBLE AS non_wear_h ")
                       + "FROM recordings ORDER BY subject, session")
     stat_cols = [d[0] for d in con.execute("SELECT * FROM stats LIMIT 0").description]
     have_stats = "scope" in stat_cols and con.execute("SELECT count(*) FROM stats").fetchone()[0] > 0
@@ -213,6 +215,14 @@ def build_document(data: dict, seed=0, title="headmon study report"):
                  f"under Problems), {len(failed)} failed (left out). {len(pairs)} subject"
                  f"{'s have' if len(pairs) != 1 else ' has'} a first and a last phase: the conditions (pre before "
                  "post) when a subject has two or more, else its sessions in date order.")
+    nw = [r for r in recs if r.get("non_wear_h") is not None]
+    if nw:
+        off = [r for r in nw if r["non_wear_h"] > 0]
+        total = sum(r["non_wear_h"] for r in nw)
+        worn = sum(r["worn_h"] or 0.0 for r in nw)
+        intro = Note(intro.text + f" Non-wear (the device off the head: the activities' non-wear windows) excluded "
+                     f"from every statistic and daily summary: {_fmt(total)} h of {_fmt(total + worn)} h recorded, "
+                     f"in {len(off)} of {len(nw)} recordings (per recording: the Recordings appendix).")
 
     # time per activity: minutes per subject and phase
     secs: dict = {}
@@ -409,10 +419,14 @@ def build_document(data: dict, seed=0, title="headmon study report"):
     subjects_section = Section("subjects", "Per subject", sub)
 
     detail = Table("tab-recordings", "Recordings",
-                   ["recording", "condition", "date", "kind", "device", "duration, s", "gaps", "missing, s", "warnings",
-                    "status"],
+                   ["recording", "condition", "date", "kind", "device", "duration, s", "gaps", "missing, s", "worn, h",
+                    "non-wear excluded, h", "warnings", "status"],
                    [[r["recording"], r["condition"], r["date"], r["kind"], r["device_id"] or "", _fmt(r["duration_s"]),
-                     _fmt(r["gap_count"]), _fmt(r["missing_s"]), _fmt(r["warnings"]), r["status"]] for r in recs],
+                     _fmt(r["gap_count"]), _fmt(r["missing_s"]), _fmt(r.get("worn_h")), _fmt(r.get("non_wear_h")),
+                     _fmt(r["warnings"]), r["status"]] for r in recs],
+                   caption="worn / non-wear excluded: the hours on and off the head (headmon stats' worn_s and "
+                           "non_wear_s; the activities' non-wear windows are left out of every statistic and daily "
+                           "summary; without activities every sample counts as worn).",
                    max_rows=100000)
     appendix = Section("recordings", "Appendix: recordings", [detail])
     return Document(title=title, subtitle=f"{len(subjects)} subjects, {len(recs)} recordings",

@@ -2,7 +2,10 @@
 
 Columns: ``subject``, ``session``, ``source`` (required); ``condition``, ``date``, ``kind``,
 ``device_id``, ``calibration``, ``ingest_args``, ``head_frame`` (optional: ``none``, ``mount`` or
-``auto``, passed to ``fuse --head-frame``; empty: fuse's default). Paths are relative to the sheet.
+``auto``, passed to ``fuse --head-frame``; empty: fuse's default), ``timezone`` (optional: an IANA
+name such as ``Europe/Zurich`` or a fixed offset ``+01:00``, the calendar days of the daily table,
+passed to ``stats --tz``; empty: the recording's own zone, else UTC with a warning). Paths are
+relative to the sheet.
 """
 from __future__ import annotations
 
@@ -16,7 +19,7 @@ from pathlib import Path
 from headmon.errors import ConfigError
 
 REQUIRED = ("subject", "session", "source")
-OPTIONAL = ("condition", "date", "kind", "device_id", "calibration", "ingest_args", "head_frame")
+OPTIONAL = ("condition", "date", "kind", "device_id", "calibration", "ingest_args", "head_frame", "timezone")
 HEAD_FRAMES = ("none", "mount", "auto")   # headmon.fuse.headframe.MODES
 KINDS = ("activities", "skating")
 # subject and session become folder names and hive partition values (subject=S/session=X):
@@ -42,6 +45,7 @@ class Recording:
     calibration: Path | None = None
     ingest_args: tuple[str, ...] = field(default=())
     head_frame: str = ""    # fuse --head-frame (none, mount: a known ingest --mount, auto); "" = fuse's default
+    timezone: str = ""      # stats --tz (the daily table's calendar days); "" = the stage's fallback
 
     @property
     def id(self) -> str:
@@ -135,6 +139,12 @@ def read_sheet(path) -> list[Recording]:
             raise SheetError(f"{where}: head_frame {v['head_frame']!r}: use {', '.join(HEAD_FRAMES)} (fuse "
                              "--head-frame: mount for a known --mount in ingest_args, auto to estimate it), or leave "
                              "it empty")
+        if v["timezone"]:
+            from headmon.stats.daily import parse_tz
+            try:
+                parse_tz(v["timezone"])
+            except ConfigError as e:
+                raise SheetError(f"{where}: timezone {v['timezone']!r}: {e}") from None
         try:
             args = tuple(shlex.split(v["ingest_args"]))
         except ValueError as e:
@@ -144,7 +154,7 @@ def read_sheet(path) -> list[Recording]:
         out.append(Recording(subject=v["subject"], session=v["session"], source=source.resolve(), line=line,
                              condition=v["condition"], date=v["date"], kind=v["kind"], device_id=v["device_id"],
                              calibration=cal.resolve() if cal else None, ingest_args=args,
-                             head_frame=v["head_frame"]))
+                             head_frame=v["head_frame"], timezone=v["timezone"]))
     if not out:
         raise SheetError(f"{path}: no recordings (one row per recording under the header "
                          f"{','.join(REQUIRED)})")

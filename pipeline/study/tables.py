@@ -1,8 +1,9 @@
-"""The study dataset: per-recording partitions of four long-format tables, and failures.csv.
+"""The study dataset: per-recording partitions of five long-format tables, and failures.csv.
 
 ``OUT/tables/<table>/subject=S/session=X/part-0.parquet`` for ``activities`` (one row per
-window), ``laps`` (one row per half lap), ``stats`` (one row per scope and signal) and
-``recordings`` (one row per recording). Every row carries subject, session, condition and
+window), ``laps`` (one row per half lap), ``stats`` (one row per scope and signal), ``daily``
+(one row per calendar day and activity, see :data:`DAILY_COLUMNS`) and ``recordings`` (one row
+per recording). Every row carries subject, session, condition and
 recording (``subject/session``). Class-dependent columns (``loglik_<class>``) are reduced to
 the winning class's value, so a query never unions columns by name.
 """
@@ -22,7 +23,7 @@ from headmon.mcapio import atomic_path
 from headmon.mcapio.tables import read_table
 from headmon.study.sheet import Recording
 
-TABLES = ("activities", "laps", "stats", "recordings")
+TABLES = ("activities", "laps", "stats", "daily", "recordings")
 ID_COLUMNS = ("subject", "session", "condition", "recording")
 # A gap longer than this (s, total of missing samples) puts a recording on the report's list.
 LARGE_GAP_S = 1.0
@@ -34,6 +35,7 @@ LARGE_GAP_S = 1.0
 STEP_FILES = {"ingest": "raw.mcap", "calibrate": "imu.mcap", "fuse": "fused.mcap", "classify": "activities.parquet",
               "laps": "laps.parquet", "stats": "stats.parquet", "report": "report.html"}
 SPEED_FILE = "speed.mcap"   # the laps step's second output
+DAILY_FILE = "daily.parquet"   # the stats step's second output (stats --daily), for a recording with activities
 STEPS = (*STEP_FILES, "tables")
 # the steps a run gives extra options (--fuse-args, config fuse_args, ...): the headmon command each runs
 OPTION_STEPS = {"calibrate": "calibrate apply", "fuse": "fuse", "classify": "classify predict", "laps": "laps",
@@ -175,12 +177,71 @@ def stats_table(path: Path | None) -> pa.Table:
     return _conform(t, cols)
 
 
+# The daily table, long: one row per (recording, calendar day, activity). The day's own columns
+# (the same on each of its rows) first, then ``activity``, ``time_h`` (worn hours in that
+# activity's windows) and ``angvel_sd_dps`` (the head's angular-rate SD over them, the three axes
+# together). ``activity = 'all'`` is the day's whole worn time (time_h = wear_h): sum time_h over
+# the other rows, or take the day's columns from the 'all' row only (one per day).
+# (headmon.stats.daily's wide table has time_h_<label> / angvel_sd_dps_<label> per model label.)
+DAILY_DAY_COLUMNS = {"date": pa.string(), "timezone": pa.string(), "day_start_ns": pa.int64(),
+                     "recorded_h": pa.float64(), "wear_h": pa.float64(), "non_wear_h": pa.float64(),
+                     "partial_day": pa.bool_(), "valid_day": pa.bool_(), "turns_n": pa.int64(),
+                     "turns_per_worn_h": pa.float64(), "turn_peak_p50_dps": pa.float64(),
+                     "turn_peak_p95_dps": pa.float64(), "turn_amp_p50_deg": pa.float64(),
+                     "turn_amp_p95_deg": pa.float64(), "walk_bouts_n": pa.int64(), "walk_bout_h": pa.float64(),
+                     "steps_n": pa.int64(), "cadence_spm": pa.float64(), "step_time_ms": pa.float64(),
+                     "step_time_cv_pct": pa.float64()}
+DAILY_COLUMNS = {**DAILY_DAY_COLUMNS, "activity": pa.string(), "time_h": pa.float64(), "angvel_sd_dps": pa.float64()}
+DAILY_ALL = "all"
+
+
+def daily_table(path: Path | None) -> pa.Table:
+    """stats --daily's wide table (a column pair per activity label) in long form: a row per day
+    and activity, ``all`` (the worn time) first, then the labels in name order."""
+    if path is None or not path.is_file():
+        return _conform(None, DAILY_COLUMNS)
+    t = read_table(path)
+    labels = sorted(c[len("time_h_"):] for c in t.column_names if c.startswith("time_h_"))
+    rows = []
+    for day in t.to_pylist():
+        base = {k: day.get(k) for k in DAILY_DAY_COLUMNS}
+        rows.append({**base, "activity": DAILY_ALL, "time_h": day.get("wear_h"),
+                     "angvel_sd_dps": day.get("angvel_sd_dps")})
+        for lab in labels:
+            rows.append({**base, "activity": lab, "time_h": day.get(f"time_h_{lab}"),
+                         "angvel_sd_dps": day.get(f"angvel_sd_dps_{lab}")})
+    if not rows:
+        return _conform(None, DAILY_COLUMNS)
+    return _conform(pa.Table.from_pylist(rows), DAILY_COLUMNS)
+
+
+def wear_columns(stats: Path | None) -> dict:
+    """``worn_h`` and ``non_wear_h`` of a recording from its stats table's ``headmon`` metadata
+    (``worn_s``, ``non_wear_s``: the activities' non-wear windows, left out of every statistic);
+    None without a stats table, or from one older than non-wear."""
+    out = {"worn_h": None, "non_wear_h": None}
+    if stats is None or not Path(stats).is_file():
+        return out
+    import json
+    md = pq.read_schema(stats).metadata or {}
+    try:
+        summary = json.loads(md.get(b"headmon", b"{}"))
+    except ValueError:
+        return out
+    for col, key in (("worn_h", "worn_s"), ("non_wear_h", "non_wear_s")):
+        v = summary.get(key) if isinstance(summary, dict) else None
+        out[col] = float(v) / 3600 if isinstance(v, (int, float)) else None
+    return out
+
+
 RECORDING_COLUMNS = {"date": pa.string(), "kind": pa.string(), "source": pa.string(), "device_id": pa.string(),
                      "firmware": pa.string(), "calibration": pa.string(), "start_ns": pa.int64(),
                      "duration_s": pa.float64(), "n_samples": pa.int64(), "rate_hz": pa.float64(),
                      "gap_count": pa.int64(), "missing_samples": pa.int64(), "missing_s": pa.float64(),
                      "status": pa.string(), "failed_step": pa.string(), "error": pa.string(),
-                     "warnings": pa.int64(), "warning_text": pa.string(), "headmon_version": pa.string()}
+                     "warnings": pa.int64(), "warning_text": pa.string(), "headmon_version": pa.string(),
+                     # hours on the head and off it (non-wear windows: left out of the stats and daily tables)
+                     "worn_h": pa.float64(), "non_wear_h": pa.float64()}
 # the fused file's self-check (headmon.fuse.quality): figures, and the warnings fuse gave
 QUALITY_COLUMNS = {"rest_share": pa.float64(), "gravity_residual_median_deg": pa.float64(),
                    "gravity_residual_p95_deg": pa.float64(), "gyro_bias_estimated": pa.bool_(),
@@ -239,7 +300,7 @@ def chain_logs(stage_dir, rec: Recording, have_stats: bool = True, upto: str | N
 
 
 def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="", error="",
-                  fused: Path | None = None, warnings: list[str] = ()) -> pa.Table:
+                  fused: Path | None = None, warnings: list[str] = (), stats: Path | None = None) -> pa.Table:
     """One row: the device, length and gaps (what ingest recorded in raw.mcap's ``device`` and
     ``link_stats`` metadata and its summary; no topic is read, so a day-long file costs the
     same as a short one), the fused file's quality figures, the steps' warnings and how the
@@ -267,19 +328,22 @@ def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="",
                     "gap_count": gaps, "missing_samples": missing,
                     "missing_s": missing / float(rate) if rate and missing is not None else None})
     row.update(fusion_quality_columns(fused))
+    row.update(wear_columns(stats))
     return _conform(pa.Table.from_pylist([row]), RECORDING_COLUMNS)
 
 
 def write_recording_tables(rec: Recording, stage_dir, tables_dir):
-    """All four partitions of one recording whose chain succeeded (the ``tables`` step), from
+    """All five partitions of one recording whose chain succeeded (the ``tables`` step), from
     its stage files in ``stage_dir`` (and the warnings of its step logs), under ``tables_dir``."""
     d = Path(stage_dir)
     built = {"activities": activities_table(d / STEP_FILES["classify"]),
              "laps": laps_table(d / STEP_FILES["laps"]),
              "stats": stats_table(d / STEP_FILES["stats"]),
+             "daily": daily_table(d / DAILY_FILE if "activities" in rec.analyses else None),
              "recordings": recording_row(rec, d / STEP_FILES["ingest"], fused=d / STEP_FILES["fuse"],
+                                         stats=d / STEP_FILES["stats"],
                                          warnings=step_warnings(chain_logs(d, rec, have_stats())))}
-    # the recordings partition last: it is the step's declared output, so its presence means all four
+    # the recordings partition last: it is the step's declared output, so its presence means all five
     for name in TABLES:
         _write_if_changed(_with_ids(built[name], rec), partition(None, name, rec, tables_dir))
 

@@ -46,13 +46,13 @@ def test_every_connection_method_works_and_pandas_polars_come_from_duckdb(chain)
     assert sorted(df["subject"].unique()) == ["P01", "P02"]
     assert s.execute("SELECT count(*) FROM recordings").fetchall() == [(3,)]
     assert s.sql("SELECT * FROM laps").pl().height == s.table("laps").num_rows
-    assert "views activities, laps, stats, recordings" in repr(s)
+    assert "views activities, laps, stats, daily, recordings" in repr(s)
     s.close()
 
 
 def test_unknown_table_and_missing_study(chain, tmp_path):
     s = headmon.study.open(chain["study"])
-    with pytest.raises(InputError, match="no study table 'lap'; the views are activities, laps, stats, recordings"):
+    with pytest.raises(InputError, match="no study table 'lap'; the views are activities, laps, stats, daily, recordings"):
         s.table("lap")
     with pytest.raises(InputError, match="no study tables here"):
         headmon.study.open(tmp_path)
