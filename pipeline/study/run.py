@@ -77,7 +77,7 @@ def snakemake_command(sheet, out, cores=1, executor="local", profile=None, jobs=
         if job_per == "recording":
             # one group for every rule: Snakemake submits each connected part of the graph (one
             # recording's chain) as one job, its steps run in order inside it
-            cmd += ["--groups", *(f"{r}=recording" for r in tables.STEPS)]
+            cmd += ["--groups", *(f"{r}=recording" for r in tables.RULES)]
     else:
         cmd += ["--cores", str(cores)]
     if profile:

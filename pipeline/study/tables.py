@@ -37,6 +37,9 @@ STEP_FILES = {"ingest": "raw.mcap", "calibrate": "imu.mcap", "fuse": "fused.mcap
 SPEED_FILE = "speed.mcap"   # the laps step's second output
 DAILY_FILE = "daily.parquet"   # the stats step's second output (stats --daily), for a recording with activities
 STEPS = (*STEP_FILES, "tables")
+# the Snakefile's rules: the steps, plus stats_daily, the stats step of a recording with activities
+# (it writes the daily table as well; its log, files and failures are the stats step's)
+RULES = (*STEPS, "stats_daily")
 # the steps a run gives extra options (--fuse-args, config fuse_args, ...): the headmon command each runs
 OPTION_STEPS = {"calibrate": "calibrate apply", "fuse": "fuse", "classify": "classify predict", "laps": "laps",
                 "stats": "stats", "report": "report"}

@@ -34,7 +34,7 @@ def chain(tmp_path_factory, run_main_ok) -> dict:
     run_main_ok("-q", "fuse", day / "imu.mcap", "-o", day / "fused.mcap")
     run_main_ok("-q", "classify", "predict", day / "fused.mcap", "-o", day / "activities.parquet")
     run_main_ok("-q", "stats", day / "fused.mcap", "--activities", day / "activities.parquet", "-o",
-                day / "stats.parquet", "--spectra", day / "spectra.parquet")
+                day / "stats.parquet", "--spectra", day / "spectra.parquet", "--daily", day / "daily.parquet", "--tz", "UTC")
     run_main_ok("-q", "export", day / "fused.mcap", "--topic", "/orientation", "-o", day / "orientation.parquet")
     run_main_ok("-q", "ingest", root / "sim-sk" / "sd", "-o", sk / "raw.mcap")
     run_main_ok("-q", "fuse", sk / "raw.mcap", "-o", sk / "fused.mcap")

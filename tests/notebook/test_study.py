@@ -18,7 +18,7 @@ SQL = ("SELECT subject, condition, signal, avg(sd) AS sd FROM stats WHERE scope 
 
 def test_the_views_are_the_ones_study_query_uses(chain):
     with headmon.study.open(chain["study"]) as s:
-        assert s.tables == ("activities", "laps", "stats", "recordings")
+        assert s.tables == ("activities", "laps", "stats", "daily", "recordings")
         views = {r[0] for r in s.sql("SELECT view_name FROM duckdb_views() WHERE NOT internal").fetchall()}
         assert views == set(s.tables)
         got = s.sql(SQL).to_arrow_table()

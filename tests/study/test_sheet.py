@@ -95,19 +95,20 @@ def test_a_steps_error_line_is_kept_whole(tmp_path):
 
 
 def test_the_snakefile_rules_are_the_steps(tmp_path):
-    """The workflow's rules are headmon.study.tables.STEPS (what --job-per recording groups and
-    failures.csv names), no more, no fewer."""
+    """The workflow's rules are headmon.study.tables.RULES (what --job-per recording groups): the
+    STEPS failures.csv names, and stats_daily (the stats step of a recording with activities)."""
     import subprocess
     import sys
 
     from headmon.study.run import snakefile
-    from headmon.study.tables import STEPS
+    from headmon.study.tables import RULES, STEPS
     p = write(tmp_path, "subject,session,source\nP1,a,rec1\n")
     r = subprocess.run([sys.executable, "-m", "snakemake", "-s", str(snakefile()), "--list-rules", "--directory",
                         str(tmp_path), "--config", f"sheet={p}", f"out={tmp_path / 'out'}"],
                        capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    assert sorted(r.stdout.split()) == sorted([*STEPS, "all"])
+    assert sorted(r.stdout.split()) == sorted([*RULES, "all"])
+    assert set(RULES) - set(STEPS) == {"stats_daily"}
 
 
 def test_the_folder_makefile_keeps_the_options_of_every_step():
