@@ -76,7 +76,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from headmon import quat
 from headmon.errors import DegenerateInput, InputError
@@ -172,6 +171,7 @@ def sample_rate(t_ns) -> float:
 def _lowpass(x, fs, fc):
     if fc is None or fc <= 0 or fc >= 0.45 * fs:
         return np.asarray(x, float)
+    from scipy import signal
     sos = signal.butter(2, fc, btype="low", fs=fs, output="sos")
     return signal.sosfiltfilt(sos, x)
 
@@ -200,6 +200,7 @@ def detect_events(t_ns, accel_world, params: FeatureParams = FeatureParams()):
 
         raise ConfigError(f"polarity must be 'up' or 'down', not {params.polarity!r}")
     depth = (azf if params.polarity == "up" else -azf) / MG  # mg
+    from scipy import signal
     idx, _ = signal.find_peaks(
         depth, height=params.min_peak_mg, prominence=params.min_prominence_mg,
         distance=max(1, int(round(params.min_event_gap_s * fs))))
@@ -391,6 +392,7 @@ def resample_to(rate_hz, t_ns, accel_world, gyro, quat_wxyz=None):
     k = int(round(fs / rate_hz)) if rate_hz else 1
     if k < 2 or abs(fs / k - rate_hz) > 0.02 * rate_hz:
         return t_ns, accel_world, gyro, quat_wxyz
+    from scipy import signal  # here, not at the top: `classify -h` need not load scipy
     a = signal.decimate(np.asarray(accel_world, float), k, axis=0, zero_phase=True)
     g = signal.decimate(np.asarray(gyro, float), k, axis=0, zero_phase=True)
     q = None if quat_wxyz is None else np.asarray(quat_wxyz, float)[::k]

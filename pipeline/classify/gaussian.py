@@ -19,9 +19,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.special import logsumexp
 
 from headmon.errors import DegenerateInput
+
+
+def logsumexp(a, axis=None, keepdims=False):
+    """scipy.special.logsumexp, imported when first called (`classify -h` need not load scipy)."""
+    from scipy.special import logsumexp as _logsumexp
+    return _logsumexp(a, axis=axis, keepdims=keepdims)
+
 
 LOG2PI = np.log(2.0 * np.pi)
 

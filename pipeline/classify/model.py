@@ -42,10 +42,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.special import logsumexp
 
 from headmon.classify.features import LOG_FLOOR, EVENT_UNITS, WINDOW_UNITS, FeatureParams
-from headmon.classify.gaussian import class_logliks, gaussian_logpdf
+from headmon.classify.gaussian import class_logliks, gaussian_logpdf, logsumexp
 from headmon.errors import ConfigError, InputError
 from headmon.jsonvalues import read_json
 

@@ -197,3 +197,36 @@ def test_info_prints_values_for_people_not_python(run_main, tmp_path):
         assert found == [], (found, r.out)
     assert "first_problem: -" in r.out and "gap_list: none" in r.out and "gap_list_truncated: no" in r.out
     assert "gaps: 2 record(s)" in r.out and "columns: a, b" in r.out and "rate: 99.1235" in r.out
+
+
+def test_every_subcommand_help_imports_no_scipy_or_matplotlib():
+    """`-h` of every command and subcommand (classify predict, calibrate fit, ...) loads
+    neither scipy nor matplotlib: help is read in a blink, the numerics are imported where
+    they are used. One child process; after each `-h` it prints what has been loaded so far,
+    so the first command that pulls one in is the one named."""
+    import subprocess
+    import sys
+
+    import click
+
+    from headmon.cli.main import SUBCOMMANDS, cli
+
+    ctx = click.Context(cli)
+    paths = []
+    for name in SUBCOMMANDS:
+        paths.append([name])
+        cmd = cli.get_command(ctx, name)
+        if isinstance(cmd, click.Group):
+            paths += [[name, sub] for sub in cmd.list_commands(ctx)]
+    assert ["classify", "predict"] in paths
+    code = ("import sys\nfrom headmon.cli.main import main\n"
+            f"for argv in {paths!r}:\n"
+            "    try:\n        main(argv + ['-h'])\n    except SystemExit:\n        pass\n"
+            "    heavy = sorted(m for m in ('scipy', 'matplotlib') if m in sys.modules)\n"
+            "    print('LOADED', ' '.join(argv), heavy)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    loaded = [line for line in r.stdout.splitlines() if line.startswith("LOADED ")]
+    assert len(loaded) == len(paths), r.stdout[-2000:]
+    bad = [line for line in loaded if not line.endswith("[]")]
+    assert not bad, bad[0]
