@@ -43,6 +43,7 @@ from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns
 from headmon.mcapio import AsyncWriter  # noqa: F401  (moved beside StageWriter; still imported from here)
 from headmon.params import check, param
 from headmon.sdlog import HEADER_SIZE as SD_HEADER_SIZE
+from headmon.sdlog import MAGIC as SD_MAGIC
 
 FORMATS = ("auto", "sdlog", "serial", "csv", "image", "thesis")
 SUPPORTED_TEXT = ("SD-card log files (start with the HMLOG header; --format sdlog), a directory of SD logs, "
@@ -157,6 +158,9 @@ class IngestParams:
 
 # --- format detection ------------------------------------------------------------------------
 
+SD_LOG_SUFFIXES = (".hmlog", ".hml")   # logNNNN.hmlog; LOGNNNN.HML on an 8.3 card
+
+
 def detect_format(path) -> str:
     """``sdlog``, ``image``, ``csv`` or ``serial`` for one source; InputError if none fits."""
     path = Path(path)
@@ -176,6 +180,13 @@ def detect_format(path) -> str:
         if sdcard.count_log_headers(path) > 1:
             return "image"
         return "sdlog"
+    if path.suffix.lower() in SD_LOG_SUFFIXES:
+        # the device's own suffix promises a log: a text file so named is not read as a CSV
+        # (it would fail later, on a missing time column, which names the wrong problem)
+        with open(path, "rb") as f:
+            head = f.read(len(SD_MAGIC))
+        raise InputError(f"{path}: not an SD log (no header magic {SD_MAGIC!r} at byte 0, found {head!r}); "
+                         f"if it is a CSV, rename it or use --format csv")
     if csvin.looks_like_csv(path):
         return "csv"
     if path.stat().st_size % sdcard.SECTOR == 0 and sdcard.image_has_logs(path):

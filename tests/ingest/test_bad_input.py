@@ -240,3 +240,18 @@ def test_a_capture_without_time_sync_says_its_times_are_device_relative(tmp_path
     assert len(warn) == 1 and "1970-01-01" in warn[0] and "--start-time" in warn[0] and "SD logs" in warn[0]
     rep = ingest([cap], tmp_path / "raw2.mcap", IngestParams(start_time_ns=T0))
     assert not [m for m in rep.messages if "TIME_SYNC" in m]
+
+
+def test_a_text_file_named_hmlog_is_not_read_as_a_csv(tmp_path, run_main):
+    """The SD log is known by its header magic, not its suffix: a CSV named .hmlog is refused
+    with the reason and the two ways out, not read as a CSV that lacks a time column; with
+    --format csv it is read."""
+    src = tmp_path / "log0001.hmlog"
+    src.write_text(HEAD + "".join(f"{i},0,0,1,0,0,0,20,0,40\n" for i in range(200)))
+    code, _, err = run_main("ingest", src, "-o", tmp_path / "raw.mcap")
+    assert code != 0
+    assert "log0001.hmlog: not an SD log (no header magic" in err, err
+    assert "if it is a CSV, rename it or use --format csv" in err and "time column" not in err, err
+    assert not (tmp_path / "raw.mcap").exists()
+    code, _, err = run_main("ingest", src, "-o", tmp_path / "raw.mcap", "--format", "csv", "--rate", "100")
+    assert code == 0, err
