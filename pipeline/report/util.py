@@ -42,7 +42,7 @@ def duration(seconds) -> str:
     """'1 h 02 min 03.5 s' style."""
     s = float(seconds)
     if s < 60:
-        return f"{s:.2f} s"
+        return f"{s:.1f} s"
     h, rem = divmod(s, 3600)
     m, sec = divmod(rem, 60)
     if h >= 1:

@@ -93,7 +93,7 @@ def test_activities_only(skate_dir):
     html = build_html([skate_dir / "activities.parquet", skate_dir / "model.json"])
     assert figures(html) == {"fig-activity-timeline", "fig-activity-time", "fig-feature-scatter"}
     # time per activity: 10 windows of 2 s each for walk and run in the fixture
-    assert "<td class=\"t\">walk</td><td>10</td><td>20.00 s</td>" in html
+    assert "<td class=\"t\">walk</td><td>10</td><td>20.0 s</td>" in html
 
 
 def test_track_map_positions_from_half_laps_alone(skate_dir):

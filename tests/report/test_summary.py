@@ -100,7 +100,7 @@ def test_summary_stats_values(stats_session, stats_truth):
     assert math.isclose(float(r[11]), t["ft"], rel_tol=1e-3)
     r = got[("run", "linear acceleration")]                                   # shown in G, as the literature does
     assert r[2] == "G" and math.isclose(float(r[3]), stats_truth("run", "linacc_x")["sd"] / 9.80665, rel_tol=2e-3)
-    assert r[-1] == "20.00 s"
+    assert r[-1] == "20.0 s"
 
 
 def test_summary_stats_says_too_little_data(tmp_path, write_stats):
