@@ -14,6 +14,7 @@ resource (a Content-Security-Policy forbids any), so it opens offline and prints
 from __future__ import annotations
 
 import html as _html
+import re
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -73,9 +74,18 @@ def esc(s) -> str:
     return _html.escape(str(s), quote=True)
 
 
+_BACKQUOTED = re.compile(r"`([^`\n]+)`")
+
+
+def prose(s) -> str:
+    """Escaped text of a caption or note, its `backquoted` commands set as <code>."""
+    return _BACKQUOTED.sub(r"<code>\1</code>", esc(s))
+
+
 CSS = """
 :root{--fg:#222;--muted:#666;--line:#ddd;--accent:#1f77b4}
 *{box-sizing:border-box}
+code{font-family:"DejaVu Sans Mono",monospace;font-size:.92em}
 body{font-family:"DejaVu Sans",Verdana,Arial,sans-serif;color:var(--fg);margin:0;padding:1.5em 2em;
  max-width:1400px;font-size:14px;line-height:1.4;background:#fff}
 h1{font-size:1.6em;margin:0 0 .2em}
@@ -147,7 +157,7 @@ class HtmlRenderer:
         thesis = f' data-thesis="{esc(b.thesis)}"' if b.thesis else ""
         label = f"Figure {esc(b.thesis)} (thesis). " if b.thesis else ""
         return (f'<figure id="{esc(fid)}" data-figure="{esc(b.id)}"{thesis}>\n{svg}\n'
-                f'<figcaption><b>{esc(b.title)}.</b> {label}{esc(b.caption)}</figcaption>\n</figure>')
+                f'<figcaption><b>{esc(b.title)}.</b> {label}{prose(b.caption)}</figcaption>\n</figure>')
 
     @staticmethod
     def table(b: Table, suffix="") -> str:
@@ -163,7 +173,7 @@ class HtmlRenderer:
             out.append(f'<p class="note">{len(b.rows) - b.max_rows} more rows not shown '
                        f'({len(b.rows)} in all).</p>')
         if b.caption:
-            out.append(f'<p class="note">{esc(b.caption)}</p>')
+            out.append(f'<p class="note">{prose(b.caption)}</p>')
         return "\n".join(out)
 
     def block(self, b, suffix="") -> str:
@@ -172,7 +182,7 @@ class HtmlRenderer:
         if isinstance(b, Table):
             return self.table(b, suffix)
         if isinstance(b, Note):
-            return f'<p class="{esc(b.kind)}">{esc(b.text)}</p>'
+            return f'<p class="{esc(b.kind)}">{prose(b.text)}</p>'
         raise TypeError(type(b))
 
     def section(self, s: Section) -> str:
