@@ -56,7 +56,7 @@ CLASS_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b
                  "#7f7f7f", "#bcbd22", "#17becf")
 
 MAX_POINTS = 20_000   # above this, draw an envelope instead of the samples
-ENVELOPE_BINS = 1500  # bins of a min/max envelope across the plot's width
+ENVELOPE_BINS = 800   # bins of a min/max envelope across the plot's width (~650 pt; 1500 doubled the bytes)
 
 
 _FONT_PINNED = False
@@ -114,8 +114,19 @@ def to_svg(fig, prefix: str) -> str:
         mapping = {i: f"{prefix}-{i}" for i in ids}
         pattern = re.compile(r'(\bid="|href="#|url\(#)(' + "|".join(re.escape(i) for i in ids) + r')(["\)])')
         text = pattern.sub(lambda m: m.group(1) + mapping[m.group(2)] + m.group(3), text)
+    # coordinates to 0.01 pt (matplotlib writes 6 decimals, a third of the report's bytes)
+    text = _COORD_ATTR_RE.sub(lambda m: m.group(1) + _COORD_RE.sub(_round2, m.group(2)) + '"', text)
     # the figure's own size attributes stay; CSS makes it responsive
     return text.strip()
+
+
+_COORD_ATTR_RE = re.compile(r'(\s(?:d|x|y)=")([^"]*)"')   # path data and marker positions, not transforms
+_COORD_RE = re.compile(r"-?\d+\.\d{3,}")
+
+
+def _round2(m) -> str:
+    t = f"{float(m.group(0)):.2f}".rstrip("0").rstrip(".")
+    return "0" if t == "-0" else t
 
 
 def to_pdf_page(pdf, fig):

@@ -265,7 +265,7 @@ def _kalman_fig(sp, cols, t0):
         t = (sp["log_time"] - t0) / 1e9
         v = sp["speed"]
         sd = np.sqrt(np.maximum(sp["speed_variance"], 0))
-        step = max(1, len(t) // 20_000)
+        step = max(1, len(t) // 4_000)   # ~650 pt wide: more points add bytes, not detail
         ax.fill_between(t[::step], (v - 1.96 * sd)[::step], (v + 1.96 * sd)[::step], color="#1f77b4", alpha=0.25,
                         linewidth=0, label="95 % band")
         ax.plot(t[::step], v[::step], color="#1f77b4", label="Kalman speed")
