@@ -45,7 +45,9 @@ headmon stats "$DEMO/activities.fused.mcap" --activities "$DEMO/activities.parqu
   --daily "$DEMO/daily.parquet" --tz America/Montreal 2>&1 | { grep -E 'non-wear:|daily.parquet:|^  [0-9]{4}-[0-9]{2}-[0-9]{2}:' || true; } \
   | sed -e 's/^ *//' -e 's/^/demo: /'
 outputs+=("$DEMO/stats.parquet" "$DEMO/spectra.parquet" "$DEMO/daily.parquet")
-headmon -q report "${outputs[@]}" "$DEMO/activities.fused.mcap" -o "$DEMO/report.html"
-say "report: $DEMO/report.html"
+headmon -q report "${outputs[@]}" "$DEMO/activities.fused.mcap" -o "$DEMO/report.html" \
+  --title "headmon demo: a skating session and an activities day"
 say "done in $(( $(date +%s) - start )) s; outputs in $DEMO/:"
 ls -1 "$DEMO" | sed 's/^/  /'
+# the last line says where to look
+say "report: $DEMO/report.html (open it in a browser)"
