@@ -31,6 +31,7 @@ from headmon.errors import ConfigError, DegenerateInput, HeadmonWarning, InputEr
 from headmon.jsonvalues import jsonable, read_json
 from headmon.params import check, param
 from headmon.quat import GRAVITY
+from headmon.rate import sample_rate_hz
 
 METHODS = ("six-pose", "ferraris", "multi-pose", "turntable", "mag", "mag-gyro")
 METHOD_SENSORS = {"six-pose": ("accel",), "ferraris": ("accel", "gyro"), "multi-pose": ("accel", "gyro"),
@@ -71,10 +72,7 @@ def read_imu(path, topic="/imu") -> Recording:
     n = len(d["log_time"])
     if n < 2:
         raise DegenerateInput(f"{path}: {topic} has {n} samples; nothing to calibrate")
-    fs = dev.get("sample_rate_hz")
-    if not fs:
-        fs = 1e9 / float(np.median(np.diff(d["log_time"])))
-    rec["fs"] = float(fs)
+    rec["fs"] = sample_rate_hz({"device": dev}, d["log_time"], records=("device",))
     rec["t0_ns"] = int(d["log_time"][0])
     si = np.asarray(d["sample_index"], np.int64)
     gaps = np.flatnonzero(np.diff(si) > 1)

@@ -41,6 +41,7 @@ import numpy as np
 
 from headmon import quat as Q
 from headmon.errors import ConfigError, DegenerateInput, check_number
+from headmon.rate import estimate_rate_hz  # noqa: F401  (moved to headmon.rate; still imported from here)
 from headmon.params import check, param
 from headmon.fuse import fir as F
 from headmon.fuse.align import gravity_free, initial_orientation
@@ -181,27 +182,6 @@ def _check_vqf_params(vp):
         if k in vp:
             check_number(f"vqf_params[{k!r}]" + (f" ({_VQF_OPTION[k]})" if k in _VQF_OPTION else ""), vp[k],
                          at_least=0, unit="s")
-
-
-def estimate_rate_hz(t_ns, sample_index=None):
-    """Sample rate from time stamps: 1 / median interval between consecutive samples.
-
-    Where the device sample index is known, intervals are divided by the index steps so
-    that drops do not bias the estimate.
-    """
-    t = np.asarray(t_ns, dtype=np.int64)
-    if len(t) < 2:
-        raise DegenerateInput("cannot tell the sample rate from fewer than two samples: pass rate_hz (--rate-hz)")
-    dt = np.diff(t).astype(float)
-    if sample_index is not None:
-        di = np.diff(np.asarray(sample_index, dtype=np.int64)).astype(float)
-        ok = (di > 0) & (dt > 0)
-        if ok.any():
-            return float(1e9 / np.median(dt[ok] / di[ok]))
-    ok = dt > 0
-    if not ok.any():
-        raise DegenerateInput("time stamps do not increase: pass rate_hz (--rate-hz)")
-    return float(1e9 / np.median(dt[ok]))
 
 
 def _make_estimator(p: FuseParams, ts):

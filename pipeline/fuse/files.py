@@ -21,6 +21,7 @@ from headmon.fuse.bias import StillBlocks, bias_schedule, bias_summary, still_sp
 from headmon.fuse.core import FLAG_INIT, FLAG_INVALID, FLAG_MAG_REJECTED, FLAG_REST, Fuser, FuseParams, estimate_rate_hz
 from headmon.fuse.quality import GravityResidual, quality
 from headmon.jsonvalues import jsonable, read_json
+from headmon.rate import rate_from_metadata
 
 
 def params_with_noise(params: FuseParams, noise: dict) -> FuseParams:
@@ -189,11 +190,7 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
     meta = f.metadata
     rate = params.rate_hz
     if rate is None:
-        dev = meta.get("device", {}) if isinstance(meta.get("device"), dict) else {}
-        for k in ("rate_hz", "sample_rate_hz", "sampling_rate_hz"):
-            if isinstance(dev.get(k), (int, float)) and dev[k] > 0:
-                rate = float(dev[k])
-                break
+        rate = rate_from_metadata(meta, records=("device",))
     if rate is not None and params.fir_cutoff_hz >= rate / 2:  # before anything is written or warned
         raise ConfigError(f"{src}: --fir-cutoff-hz {params.fir_cutoff_hz:g} Hz must be below the Nyquist frequency "
                           f"({rate / 2:g} Hz: the file is sampled at {rate:g} Hz)")

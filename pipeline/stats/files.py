@@ -20,9 +20,10 @@ from pathlib import Path
 import numpy as np
 
 from headmon.errors import HeadmonWarning, InputError
-from headmon.fuse.core import FLAG_INIT, FLAG_INVALID, estimate_rate_hz
+from headmon.fuse.core import FLAG_INIT, FLAG_INVALID
 from headmon.fuse.headframe import frame_name, head_frame_meta, sensor_to_head
 from headmon.mcapio.tables import read_table, write_table
+from headmon.rate import estimate_rate_hz, rate_from_metadata
 from headmon.stats.core import SIGNAL_UNITS, SIGNALS, SPECTRA_UNITS, STATS_UNITS, StatsAccumulator, \
     StatsParams, head_signals, scope_of
 
@@ -100,17 +101,6 @@ def _aligned_batches(f, batch_size, unmatched):
                "orientation": ori["orientation"][pos["/orientation"]], "rpy": ori["rpy"][pos["/orientation"]],
                "gyro_bias": ori["gyro_bias"][pos["/orientation"]], "flags": ori["flags"][pos["/orientation"]],
                "accel_world": acc["accel"][pos["/accel_world"]]}
-
-
-def _rate_from_metadata(meta):
-    for rec, keys in (("fusion", ("rate_hz",)), ("device", ("sample_rate_hz", "rate_hz", "sampling_rate_hz"))):
-        d = meta.get(rec)
-        if isinstance(d, dict):
-            for k in keys:
-                v = d.get(k)
-                if isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0:
-                    return float(v)
-    return None
 
 
 def still_spans_of(meta) -> list:
@@ -232,7 +222,7 @@ def stats_file(src, dst, activities=None, spectra_out=None, params: StatsParams 
         li = act["label_index"]
         act = {**act, "labels": labels, "label_index": np.where(li == j, -2, np.where(li > j, li - 1, li))}
     meta = f.metadata
-    rate = _rate_from_metadata(meta)
+    rate = rate_from_metadata(meta)
     if rate is not None:
         params.check_rate(rate, str(src))
     dev = meta.get("device") if isinstance(meta.get("device"), dict) else {}

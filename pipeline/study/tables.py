@@ -20,6 +20,7 @@ import pyarrow.parquet as pq
 from headmon.ingest.accounting import gap_summary
 from headmon.mcapio import atomic_path
 from headmon.mcapio.tables import read_table
+from headmon.rate import rate_from_metadata
 from headmon.study.sheet import Recording
 
 TABLES = ("activities", "laps", "stats", "recordings")
@@ -259,7 +260,7 @@ def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="",
         n = f.topics.get("/imu", ("", 0))[1]
         t0, t1 = f.time_range or (None, None)
         duration = (t1 - t0) / 1e9 if t0 is not None else None
-        rate = dev.get("sample_rate_hz") or ((n - 1) / duration if n > 1 and duration else None)
+        rate = rate_from_metadata(md, records=("device",)) or ((n - 1) / duration if n > 1 and duration else None)
         gaps, missing = gap_summary(ls)
         row.update({"device_id": rec.device_id or str(dev.get("device_id", "") or ""),
                     "firmware": str(dev.get("firmware_version", "") or ""), "start_ns": t0,
