@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from headmon.classify.features import FeatureParams
+from headmon.classify.train import MIN_PURITY, NAME_WINDOWS, PRIORS
 from headmon.cli.common import FloatRange, echo, output_option, seed_option, table_output
 from headmon.cli.params import param_options
 from headmon.errors import ConfigError, HeadmonError
@@ -75,7 +76,7 @@ _common_train = [
                       "jerk_rms where used (window level), none (event level)."),
     click.option("--naive-bayes", is_flag=True, help="Diagonal covariances (naive Bayes, eq. 22) instead of full (eq. 23)."),
     click.option("--only", default=None, help="Comma-separated classes to keep (e.g. walk,run); other windows are ignored."),
-    click.option("--min-purity", type=FloatRange(0.0, 1.0), default=0.8, show_default=True,
+    click.option("--min-purity", type=FloatRange(0.0, 1.0), default=MIN_PURITY, show_default=True,
                  help="Use only windows whose majority label covers at least this fraction of samples."),
     click.option("--subject", default=None, help="Subject name for every input (default: from the labels)."),
 ]
@@ -121,9 +122,9 @@ def _only(ds, only):
 @_apply(_common_train)
 @click.option("--unsupervised", is_flag=True, help="Train by EM (Figure 2.6) without using the labels.")
 @click.option("--classes", "n_classes", type=int, default=None, help="Number of EM clusters (with --unsupervised).")
-@click.option("--name-windows", type=int, default=5, show_default=True,
+@click.option("--name-windows", type=int, default=NAME_WINDOWS, show_default=True,
               help="With --unsupervised: labelled windows per class used to name the clusters (0: cluster_<k>).")
-@click.option("--priors", type=click.Choice(["equal", "empirical"]), default="equal", show_default=True,
+@click.option("--priors", type=click.Choice(["equal", "empirical"]), default=PRIORS, show_default=True,
               help="Class priors of a supervised model.")
 @click.option("--min-sd", type=click.Choice(["default", "none"]), default="default", show_default=True,
               help="Smallest class spread per feature (window-level models; see DEFAULT_MIN_SD), so that a model "

@@ -42,6 +42,13 @@ DEFAULT_LOG_FEATURES = ("acc_rms_u", "acc_rms_h", "gyro_rms_h", "jerk_rms")
 # person's gait varies by from day to day and device to device, so that a model trained on
 # the simulator's clean bouts still accepts real recordings. "log" applies to every log
 # feature (0.25 = +-28 %).
+# Training defaults, written once: train_supervised, train_em, loso and `headmon classify
+# train/evaluate`'s options read them. A window (or event) is used when its majority label
+# covers at least MIN_PURITY of its samples; EM names its clusters from NAME_WINDOWS labelled
+# windows per class; a supervised model's class priors are PRIORS.
+MIN_PURITY = 0.8
+NAME_WINDOWS = 5
+PRIORS = "equal"
 DEFAULT_MIN_SD = {"cadence_spm": 8.0, "step_regularity": 0.08, "turn_rate_dps": 5.0, "peak_mg": 60.0, "period_ms": 30.0,
                   "peak_mg_mean": 60.0, "period_ms_mean": 30.0, "n_events": 1.0, "log": 0.25}
 
@@ -155,7 +162,7 @@ def _training_rows(ds: Dataset, level, features, log_features, min_purity):
 
 
 def train_supervised(ds: Dataset, level="window", features=None, log_features=None, covariance="full",
-                     classes=None, min_purity=0.8, priors="equal", name="", min_sd="default") -> Model:
+                     classes=None, min_purity=MIN_PURITY, priors=PRIORS, name="", min_sd="default") -> Model:
     """Supervised training (§2.4.2): per-class mean and covariance from labelled data.
 
     level: "event" (features of the detected events, default ``peak_mg, period_ms``) or
@@ -187,7 +194,8 @@ def train_supervised(ds: Dataset, level="window", features=None, log_features=No
 
 
 def train_em(ds: Dataset, K, level="event", features=None, log_features=None, covariance="full",
-             name_windows=5, seed=0, n_init=5, max_iter=1000, tol=1e-9, min_purity=0.8, name="") -> tuple:
+             name_windows=NAME_WINDOWS, seed=0, n_init=5, max_iter=1000, tol=1e-9, min_purity=MIN_PURITY,
+             name="") -> tuple:
     """Unsupervised training by EM (Figure 2.6), then cluster naming from a few labels.
 
     All rows (events or windows) are used without their labels. Afterwards up to
@@ -303,7 +311,7 @@ def confusion(y_true, y_pred, classes=None):
             "accuracy": float(tp.sum() / n) if n else float("nan"), "n": n}
 
 
-def loso(ds: Dataset, train_fn=None, classes=None, min_purity=0.8, **train_kw):
+def loso(ds: Dataset, train_fn=None, classes=None, min_purity=MIN_PURITY, **train_kw):
     """Leave-one-subject-out cross-validation.
 
     For every subject, trains on the others (``train_fn(ds_train) -> Model``, default

@@ -58,3 +58,26 @@ def test_train_takes_the_dataclass_defaults_and_predict_the_models(fused, run_ma
 def test_window_and_hop_are_checked_at_parsing(cmd, argv, run_main, tmp_path):
     code, _, err = run_main("classify", *cmd, *argv, "-o", tmp_path / "o.json")
     assert code == 2 and argv[0] in err and "Traceback" not in err, err
+
+
+def test_training_defaults_are_written_once():
+    """`classify train/evaluate`'s --min-purity, --name-windows and --priors defaults and the
+    training functions' keyword defaults are headmon.classify.train's constants."""
+    import inspect
+
+    import click
+
+    from headmon.classify import train as T
+    from headmon.cli.classify import classify
+
+    ctx = click.Context(classify)
+    opts = {}
+    for sub in ("train", "evaluate"):
+        for p in classify.get_command(ctx, sub).params:
+            opts.setdefault(sub, {})[p.name] = p.default
+    assert opts["train"]["min_purity"] == opts["evaluate"]["min_purity"] == T.MIN_PURITY
+    assert opts["train"]["name_windows"] == T.NAME_WINDOWS and opts["train"]["priors"] == T.PRIORS
+    sig = {f: inspect.signature(getattr(T, f)).parameters for f in ("train_supervised", "train_em", "loso")}
+    assert {sig[f]["min_purity"].default for f in sig} == {T.MIN_PURITY}
+    assert sig["train_em"]["name_windows"].default == T.NAME_WINDOWS
+    assert sig["train_supervised"]["priors"].default == T.PRIORS
