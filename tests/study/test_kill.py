@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from headmon.study.tables import TABLES
+
 pytestmark = pytest.mark.slow
 EXE = str(Path(sys.executable).with_name("headmon"))
 
@@ -31,7 +33,7 @@ def tiny(tmp_path_factory, sources, headmon_exe):
     r = headmon_exe("study", "run", sheet, "-o", out)
     assert r.returncode == 0, r.stderr
     ref = _tables(out)
-    assert len(ref) == 4
+    assert len(ref) == len(TABLES)  # one partition of each table (activities, laps, stats, recordings, daily)
     shutil.rmtree(out)
     return root, sheet, out, ref
 
