@@ -48,7 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from headmon.errors import ConfigError
+from headmon.errors import check_number
 
 
 #: 0.5 s blocks over which a head at rest stays correlated: it sways slowly (periods of
@@ -77,10 +77,10 @@ class BiasParams:
     smooth_s: float = 600.0
 
     def __post_init__(self):
-        for name in ("block_s", "min_still_s", "noise_factor", "gyro_mean_tol", "tilt_tol_deg", "max_span_s"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not v > 0:
-                raise ConfigError(f"BiasParams.{name} must be a number > 0 (got {v!r})")
+        for name in ("block_s", "min_still_s", "noise_factor", "gyro_mean_tol", "tilt_tol_deg", "max_span_s",
+                     "mag_tol_deg", "smooth_s"):
+            check_number(f"BiasParams.{name}", getattr(self, name), above=0)
+        check_number("BiasParams.floor_percentile", self.floor_percentile, at_least=0, at_most=100)
 
 
 class StillBlocks:

@@ -60,7 +60,8 @@ def quality_notes(session):
     from headmon.fuse.quality import quality_line
 
     q = fusion.get("quality")
-    notes = [Note(quality_line(q)[0].upper() + quality_line(q)[1:] + ".")]
+    line = quality_line(q)
+    notes = [Note(line[0].upper() + line[1:] + ".")]
     for w in (q.get("warnings") or []) if isinstance(q, dict) else []:
         notes.append(Note(f"Orientation: {w}.", kind="warning"))
     return notes

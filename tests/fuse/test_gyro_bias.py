@@ -63,11 +63,12 @@ def test_a_constant_bias_up_to_20_dps_costs_nothing_on_broad(broad, name, run_ma
     _, f = _fuse(run_main, tmp_path / "clean.mcap", tmp_path / "clean.fused.mcap")
     clean = broad_rmse(f.read("/orientation")["orientation"], d["opt_quat"], d["movement"])["total_rmse_deg"]
     limit = 1.25 * clean + 0.3
+    said = [f"{name}: clean {clean:.2f} deg, limit {limit:.2f}"]  # printed at the end (run_main's capsys eats prints)
     for k, b in enumerate(BIASES_DPS):
         src = write_imu(tmp_path / f"b{k}.mcap", t, d["gyr"] + np.radians(b), d["acc"], d["mag"], d["rate_hz"])
         r, f = _fuse(run_main, src, tmp_path / f"b{k}.fused.mcap")
         err = broad_rmse(f.read("/orientation")["orientation"], d["opt_quat"], d["movement"])["total_rmse_deg"]
-        print(f"{name} bias {b}: {err:.2f} deg (clean {clean:.2f}, limit {limit:.2f})")
+        said.append(f"  bias {b} deg/s: {err:.2f} deg")
         assert err <= limit, (b, err, clean)
         gb = f.metadata["fusion"]["gyro_bias"]
         assert gb["estimated"] and gb["still_spans"] >= 1
@@ -80,6 +81,7 @@ def test_a_constant_bias_up_to_20_dps_costs_nothing_on_broad(broad, name, run_ma
     # the same file with the bias left to the filter (--gyro-bias off): the failure this prevents
     _, f = _fuse(run_main, tmp_path / "b1.mcap", tmp_path / "off.fused.mcap", "--gyro-bias", "off")
     err = broad_rmse(f.read("/orientation")["orientation"], d["opt_quat"], d["movement"])["total_rmse_deg"]
+    print("\n".join(said + [f"  bias {BIASES_DPS[1]} deg/s, --gyro-bias off: {err:.2f} deg"]))
     assert err > 3 * limit, err
 
 
