@@ -258,24 +258,27 @@ def decide(model: Model, loglik):
 IN_MODEL_QUANTILE = 0.001
 
 
-def in_model(model: Model, windows: dict | None = None, events: dict | None = None, n_windows=None):
+def in_model(model: Model, windows: dict | None = None, events: dict | None = None, n_windows=None, ll=None):
     """(W,) bool: the window's evidence is like something the model was trained on (issue 25;
     the activities table's ``in_model`` column, counted in its metadata and the command's line).
 
     A class's Gaussian puts ``IN_MODEL_QUANTILE`` (0.1 %) of its own data below the
     log-likelihood ``-(d log 2 pi + log|S| + chi2_d(0.999)) / 2``; a window below that under
     every class (a foot, a drone, a 15 Hz headset for a model of heads) is out of the model.
-    Windows with a missing feature and event-level sums are not judged (True)."""
+    Windows with a missing feature and event-level sums are not judged (True). ``ll``: the
+    windows' :func:`window_logliks` when the caller has them (:func:`predict` does), so the
+    classifier's core step is not run twice."""
     from scipy.stats import chi2
 
+    if ll is None:
+        ll = window_logliks(model, windows, events, n_windows)
     if model.level == "window":
         X = _matrix(model, windows, "window feature table")
         judged = np.all(np.isfinite(X), axis=1)
     else:
         if model.aggregation != "mean":
-            return np.ones(len(window_logliks(model, windows, events, n_windows)), bool)
+            return np.ones(len(ll), bool)
         judged = None
-    ll = window_logliks(model, windows, events, n_windows)
     d = len(model.features)
     logdet = np.array([np.linalg.slogdet(c)[1] for c in model.covs])
     floor = -0.5 * (d * np.log(2 * np.pi) + logdet + chi2.ppf(1 - IN_MODEL_QUANTILE, d))
@@ -301,7 +304,7 @@ def predict(model: Model, windows: dict | None = None, events: dict | None = Non
     # headmon-default as a foot does (measured: eargait's walking windows reach Mahalanobis^2 160,
     # a synthetic foot 120), so the label stays the model's best guess and in_model says how far
     # to trust it
-    inside = in_model(model, windows, events, n_windows)
+    inside = in_model(model, windows, events, n_windows, ll=ll)
     out = {}
     if windows is not None:
         out.update({k: windows[k] for k in ("window", "t_start_ns", "t_end_ns") if k in windows})
