@@ -83,6 +83,11 @@ class BiasParams:
         check_number("BiasParams.floor_percentile", self.floor_percentile, at_least=0, at_most=100)
 
 
+def block_samples(block_s: float, rate_hz: float) -> int:
+    """Samples in a block of ``block_s`` at ``rate_hz`` (at least 3)."""
+    return max(3, int(round(block_s * rate_hz)))
+
+
 class StillBlocks:
     """Per-block figures of a stream fed in batches: ``add(t_ns, gyro, accel)``, then ``blocks()``.
 
@@ -93,7 +98,7 @@ class StillBlocks:
     def __init__(self, rate_hz: float, params: BiasParams = BiasParams(), max_gap_s: float = 1.0):
         self.p = params
         self.rate_hz = float(rate_hz)
-        self.n_block = max(3, int(round(params.block_s * rate_hz)))
+        self.n_block = block_samples(params.block_s, rate_hz)
         self.max_gap_ns = max_gap_s * 1e9
         self._rest = None  # samples not yet in a block: (t, gyro, accel)
         self._last_t = None
@@ -215,7 +220,7 @@ def still_spans(b: dict, rate_hz: float, p: BiasParams = BiasParams()) -> list:
     n = len(b["t0"])
     if n == 0:
         return []
-    block_s = (b["t1"][0] - b["t0"][0]) / 1e9 + 1.0 / rate_hz
+    block_s = block_samples(p.block_s, rate_hz) / rate_hz  # as StillBlocks cut them (a gap cannot stretch it)
     need = max(1, int(np.ceil(p.min_still_s / block_s)))
     longest = max(need, int(round(p.max_span_s / block_s)))
     spans = []
