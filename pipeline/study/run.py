@@ -215,7 +215,7 @@ def _last_error(log: Path) -> str:
 
 
 def run_study(sheet, out, cores=1, executor="local", profile=None, jobs=None, model=None, step_args=None,
-              quiet=True, dry_run=False, extra=(), job_per="step") -> tuple[int, list[dict]]:
+              quiet=True, dry_run=False, extra=(), job_per="step") -> tuple[int, list[dict], list[str]]:
     """Check the sheet and the folder, run the workflow, collect failures. Returns (snakemake's
     exit code, the failed recordings as in OUT/failures.csv, a list of notes for the user).
     StudyBusy when another run holds OUT; RunNotStarted when snakemake stopped before any

@@ -397,7 +397,7 @@ def remove_temporaries(out) -> list[Path]:
     headmon.mcapio.temporary_beside) under OUT/recordings/ and OUT/tables/: removed. Call only
     when no run is under way on ``out``."""
     out = Path(out)
-    names = (*STEP_FILES.values(), SPEED_FILE, "part-0.parquet")
+    names = (*STEP_FILES.values(), SPEED_FILE, DAILY_FILE, "part-0.parquet")
     gone = []
     for sub in ("recordings", "tables"):
         for p in (out / sub).rglob(".*"):
