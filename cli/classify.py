@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from headmon.classify.features import FeatureParams
+from headmon.classify.nonwear import NonWearParams
 from headmon.classify.train import MIN_PURITY, NAME_WINDOWS, PRIORS
 from headmon.cli.common import FloatRange, echo, output_option, seed_option, table_output
 from headmon.cli.params import param_options
@@ -184,7 +185,8 @@ def train(sessions, output, labels, level, feature_names, log_features, naive_ba
 @click.option("--non-wear/--no-non-wear", "non_wear", default=True, show_default=True,
               help="Label the windows where the device is off the head non-wear, whatever the model says "
                    "(label_model keeps the model's; headmon.classify.nonwear states the method).")
-@click.option("--non-wear-min", "non_wear_min", type=FloatRange(min=60.0), default=900.0, show_default=True,
+@click.option("--non-wear-min", "non_wear_min", type=FloatRange(min=NonWearParams.block_s),
+              default=NonWearParams.min_duration_s, show_default=True,
               help="Shortest non-wear span, s (the device still to its noise, its orientation held this long).")
 @param_options(FeatureParams, onto="the model's")
 @_handle
@@ -226,7 +228,6 @@ def predict(fused, model_spec, output, features_csv, smooth, non_wear, non_wear_
             write_activities(table_path, out, units, meta)
     else:
         with table_output(output) as table_path:
-            from headmon.classify.nonwear import NonWearParams
             wc: dict = {}
             out = classify_file(fused, model, table_path, params(model.params), smooth=smooth,
                                 command="headmon classify predict", window_counts=wc,

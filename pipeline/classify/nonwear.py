@@ -71,7 +71,7 @@ class NonWearParams:
 
     def __post_init__(self):
         check_number("non-wear block_s", self.block_s, above=0, unit="s")
-        check_number("--nonwear-min", self.min_duration_s, at_least=self.block_s, unit="s",
+        check_number("--non-wear-min", self.min_duration_s, at_least=self.block_s, unit="s",
                      hint=" (at least one block)")
         check_number("non-wear max_band_ratio", self.max_band_ratio, above=0)
 

@@ -45,6 +45,7 @@ from headmon.rate import estimate_rate_hz  # noqa: F401  (moved to headmon.rate;
 from headmon.params import check, param
 from headmon.fuse import fir as F
 from headmon.fuse.align import gravity_free, initial_orientation
+from headmon.fuse.headframe import MODES as HEAD_FRAME_MODES
 from headmon.fuse.methods import (KALMAN_TILTS, ComplementaryEstimator, KalmanEstimator, KalmanNoise,
                                   VqfEstimator, vqf_offline)
 
@@ -115,7 +116,7 @@ class FuseParams:
     head_frame: str = param("none", "Head frame for the later stages: none (sensor axes as ingested, after its "
                             "--mount), mount (the ingested frame is the head's: a known --mount), auto (estimated "
                             "from the recording: vertical from upright still spans, forward from walking).",
-                            choices=("none", "mount", "auto"))
+                            choices=HEAD_FRAME_MODES)
     bridge_drops: bool = True  # online: hold the gyro rate over shorter drops (see Fuser._estimate)
     init_s: float = 2.0  # initial alignment window (still seconds) and FLAG_INIT duration
     offline_window_s: float = 3600.0  # offline: samples processed per window (bounds memory)

@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from headmon.errors import ConfigError
+from headmon.fuse.headframe import MODES as HEAD_FRAMES  # fuse --head-frame's choices
 
 REQUIRED = ("subject", "session", "source")
 OPTIONAL = ("condition", "date", "kind", "device_id", "calibration", "ingest_args", "head_frame", "timezone")
-HEAD_FRAMES = ("none", "mount", "auto")   # headmon.fuse.headframe.MODES
 KINDS = ("activities", "skating")
 # subject and session become folder names and hive partition values (subject=S/session=X):
 # keep them to characters that need no escaping in a path, a URL or a shell
