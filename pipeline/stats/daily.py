@@ -37,6 +37,7 @@ Columns (units in the table's schema):
 """
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import math
 import warnings
@@ -130,7 +131,9 @@ class DailyAccumulator:
         from headmon.stats.core import StatsAccumulator
         if date not in self.days:
             a, b = _midnight_ns(date, self.tz), _midnight_ns(date + dt.timedelta(days=1), self.tz)
-            self.days[date] = {"acc": StatsAccumulator(self.rate, self.labels, self.params), "start": a, "end": b,
+            # the daily table takes SDs, counts and turns, not the spectral figures: no bootstrap per day
+            day_params = dataclasses.replace(self.params, bootstrap=0)
+            self.days[date] = {"acc": StatsAccumulator(self.rate, self.labels, day_params), "start": a, "end": b,
                                "recorded": 0, "non_wear": 0, "first": None, "last": None}
         return self.days[date]
 
