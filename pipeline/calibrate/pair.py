@@ -135,6 +135,10 @@ def axis_words(axis) -> str:
     return "(" + ", ".join(f"{v:+.2f}" for v in axis) + ")"
 
 
+_WHAT = ("record 10 s or more of head movement about several axes (nod, shake, tilt the head) with both "
+         "sensors worn")
+
+
 def fit_pair_rotation(omega_a, omega_b, accel_a=None, accel_b=None, *, params: PairParams = PairParams(),
                       fs=None, where="") -> dict:
     """Rotation between two sensors on one head from their angular rates (module docstring).
@@ -150,35 +154,11 @@ def fit_pair_rotation(omega_a, omega_b, accel_a=None, accel_b=None, *, params: P
 
     Raises :class:`DegenerateInput` when too few samples turn or the head turned about one axis
     only (the rotation about it is then undetermined)."""
-    wa = np.asarray(omega_a, float)
-    wb = np.asarray(omega_b, float)
-    if wa.shape != wb.shape or wa.ndim != 2 or wa.shape[1] != 3:
-        raise InputError(f"{where}angular rates must be two (N, 3) arrays of one length (got {wa.shape}, {wb.shape})")
-    finite = np.all(np.isfinite(wa), 1) & np.all(np.isfinite(wb), 1)
-    have_accel = accel_a is not None and accel_b is not None
-    if have_accel:
-        aa, ab = np.asarray(accel_a, float), np.asarray(accel_b, float)
-        finite &= np.all(np.isfinite(aa), 1) & np.all(np.isfinite(ab), 1)
-    what = ("record 10 s or more of head movement about several axes (nod, shake, tilt the head) with both "
-            "sensors worn")
-    if finite.sum() < 20:
-        raise DegenerateInput(f"{where}only {int(finite.sum())} common samples: too little to fit the rotation "
-                              f"between the sensors; {what}")
-    thr = np.radians(params.min_rate_dps)
-    moving = finite & ((np.linalg.norm(wa - np.median(wa[finite], 0), axis=1) > thr)
-                       | (np.linalg.norm(wb - np.median(wb[finite], 0), axis=1) > thr))
+    wa, wb, acc, finite = _finite_rows(omega_a, omega_b, accel_a, accel_b, where)
+    moving = _turning(wa, wb, finite, params, fs, where)
     n = int(moving.sum())
-    secs = f" ({n / fs:.1f} s)" if fs else ""
-    if n < 20:
-        raise DegenerateInput(f"{where}only {n} common samples{secs} turn faster than {params.min_rate_dps:g} deg/s: "
-                              f"too little rotation to fit the rotation between the sensors; {what}")
     A, B = wa[moving], wb[moving]
-    _, spread, vt = np.linalg.svd(A - A.mean(0), full_matrices=False)
-    weakest = float(np.degrees(spread[-1] / np.sqrt(n)))
-    if weakest < params.min_spread_dps:
-        raise DegenerateInput(f"{where}the head turned about one axis only (rate spread {weakest:.2f} deg/s about "
-                              f"{axis_words(vt[-1])} of A, below {params.min_spread_dps:g} deg/s): the rotation "
-                              f"about it cannot be fitted; {what}")
+    weakest = _weakest_spread(A, params, where)
     notes = []
     if fs and n / fs < params.min_motion_s:
         notes.append(f"only {n / fs:.1f} s of common time with motion (>= {params.min_motion_s:g} s recommended): "
@@ -187,78 +167,12 @@ def fit_pair_rotation(omega_a, omega_b, accel_a=None, accel_b=None, *, params: P
     Rp, res_p = kabsch(A, B, proper=True)
     Ri, res_i = kabsch(A, B, proper=False)
     rate_rms = _rms(B - B.mean(0))
-    fits = {1: (Rp, res_p), -1: (Ri, res_i)}
-    best_g = min(res_p, res_i)
-    if have_accel:
-        # the accelerometer over the whole common time, gravity included, as a moving average:
-        # what a clock offset, the lever arm and footfalls add is fast, a mirror's error is not
-        Aa, Ab = aa[finite], ab[finite]
-        if fs:
-            from scipy.ndimage import uniform_filter1d
-            k = max(1, int(round(ACCEL_SMOOTH_S * fs)))
-            Aa, Ab = (uniform_filter1d(x, k, axis=0, mode="nearest") for x in (Aa, Ab))
-
-    # Candidates: a sign pattern on B's axes (accel E, gyro F) or on A's, with the gyro fit of
-    # F's determinant class: F w_B = R w_A (B's side), or w_B = R F w_A (A's side).
-    cands = []
-    for side in ("B", "A"):
-        for F in SIGNS:
-            Qf, g = fits[int(np.prod(F))]
-            R = np.diag(F) @ Qf if side == "B" else Qf @ np.diag(F)
-            for E in (SIGNS if have_accel else [np.ones(3)]):
-                c = {"side": side, "accel": E, "gyro": F, "R": R, "gyro_rms": g, "accel_rms": None}
-                if have_accel:
-                    c["accel_rms"] = _rms(Ab * E - Aa @ R.T) if side == "B" else _rms(Ab - (Aa * E) @ R.T)
-                cands.append(c)
-    # the best accelerometer residual of each side among the candidates the gyroscope allows
-    best_a = {side: min(c["accel_rms"] for c in cands if c["side"] == side and c["gyro_rms"] * FAR_BETTER <= best_g)
-              for side in ("B", "A")} if have_accel else None
-
-    def fits_well(c):
-        if c["gyro_rms"] * FAR_BETTER > best_g:
-            return False
-        return not have_accel or c["accel_rms"] <= ACCEL_NEAR * best_a[c["side"]] + ACCEL_FLOOR
-
-    def negations(c):
-        return int(np.sum(c["gyro"] < 0) + np.sum(c["accel"] < 0))
-
-    def key(c):
-        return (round(_angle_deg(c["R"])), negations(c), c["gyro_rms"] + (c["accel_rms"] or 0))
-
-    plain = cands[0]                       # B's side, nothing negated: the pair as recorded
-    good = [c for c in cands if fits_well(c)]
-    if best_g > NO_FIT_SHARE * rate_rms:
-        verdict, chosen = "no fit", min(cands, key=lambda c: (c["gyro_rms"], c["accel_rms"] or 0))
-    elif fits_well(plain):
-        chosen = plain
-        verdict = "same frame" if _angle_deg(plain["R"]) < params.same_frame_deg else "rotated"
-    else:
-        chosen = min((c for c in good if c["side"] == "B"), key=key)
-        reflect = np.prod(chosen["gyro"]) < 0 or np.prod(chosen["accel"]) < 0
-        verdict = "mirrored" if reflect else "inconsistent"
-    fix = None
-    if verdict in ("mirrored", "inconsistent"):
-        fix = {}
-        for side in ("B", "A"):
-            c = min((c for c in good if c["side"] == side), key=key)
-            fix[side] = {"negate_accel": _axes_of(c["accel"]) if have_accel else None,
-                         "negate_gyro": _axes_of(c["gyro"]), "remaining_rotation": rotation_summary(c["R"]),
-                         "gyro_residual_dps": float(np.degrees(c["gyro_rms"])), "accel_residual_m_s2": c["accel_rms"]}
-    # the figures of the chosen relation, with its fix applied
-    R, side = chosen["R"], chosen["side"]
-    Fb = chosen["gyro"] if side == "B" else np.ones(3)
-    Fa = chosen["gyro"] if side == "A" else np.ones(3)
-    Bf, Af = B * Fb, A * Fa
-    e = (Bf - Bf.mean(0)) - (Af - Af.mean(0)) @ R.T
+    Aa, Ab = _accel_averages(acc[0], acc[1], finite, fs) if acc is not None else (None, None)
+    search = _SignSearch.of({1: (Rp, res_p), -1: (Ri, res_i)}, Aa, Ab)
+    verdict, chosen = search.verdict(rate_rms, params.same_frame_deg)
     out = {
         "verdict": verdict,
-        "rotation": rotation_summary(R),
-        "residual_dps": float(np.degrees(_rms(e))),
-        "rate_rms_dps": float(np.degrees(rate_rms)),
-        "residual_share": float(_rms(e) / rate_rms),
-        "bias_difference_dps": np.degrees(Bf.mean(0) - R @ Af.mean(0)).tolist(),
-        "correlation_before": _corr(A, B),
-        "correlation_after": _corr(Af @ R.T, Bf),
+        **_chosen_figures(chosen, A, B, rate_rms),
         "samples_used": n,
         "seconds_used": n / fs if fs else None,
         "weakest_rate_spread_dps": weakest,
@@ -266,19 +180,197 @@ def fit_pair_rotation(omega_a, omega_b, accel_a=None, accel_b=None, *, params: P
                    "residual_share": float(res_p / rate_rms)},
         "reflection": {"matrix": Ri.tolist(), "residual_dps": float(np.degrees(res_i)),
                        "residual_share": float(res_i / rate_rms)},
-        "fix": fix,
+        "fix": search.fixes() if verdict in ("mirrored", "inconsistent") else None,
         "notes": notes,
         "params": dataclasses.asdict(params),
     }
-    if have_accel:
-        Eb = chosen["accel"] if side == "B" else np.ones(3)
-        Ea = chosen["accel"] if side == "A" else np.ones(3)
-        out["accel"] = {"residual_m_s2": chosen["accel_rms"], "residual_as_recorded_m_s2": plain["accel_rms"],
-                        "samples": int(len(Aa)), "correlation_before": _corr(Aa, Ab),
-                        "correlation_after": _corr((Aa * Ea) @ R.T, Ab * Eb)}
+    if Aa is not None and Ab is not None:
+        out["accel"] = _accel_figures(chosen, search.plain, Aa, Ab)
     for msg in notes:
         warnings.warn(f"{where}{msg}", HeadmonWarning, stacklevel=2)
     return out
+
+
+def _finite_rows(omega_a, omega_b, accel_a, accel_b, where: str
+                 ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray] | None, np.ndarray]:
+    """The rates (and accelerations, None unless both are given) as float arrays, checked, and
+    the rows where all of them are finite (at least 20, else :class:`DegenerateInput`)."""
+    wa = np.asarray(omega_a, float)
+    wb = np.asarray(omega_b, float)
+    if wa.shape != wb.shape or wa.ndim != 2 or wa.shape[1] != 3:
+        raise InputError(f"{where}angular rates must be two (N, 3) arrays of one length (got {wa.shape}, {wb.shape})")
+    finite = np.all(np.isfinite(wa), 1) & np.all(np.isfinite(wb), 1)
+    acc = None
+    if accel_a is not None and accel_b is not None:
+        acc = np.asarray(accel_a, float), np.asarray(accel_b, float)
+        finite &= np.all(np.isfinite(acc[0]), 1) & np.all(np.isfinite(acc[1]), 1)
+    if finite.sum() < 20:
+        raise DegenerateInput(f"{where}only {int(finite.sum())} common samples: too little to fit the rotation "
+                              f"between the sensors; {_WHAT}")
+    return wa, wb, acc, finite
+
+
+def _turning(wa: np.ndarray, wb: np.ndarray, finite: np.ndarray, params: PairParams, fs, where: str) -> np.ndarray:
+    """The finite rows where either sensor turns faster than ``min_rate_dps`` (its median rate
+    removed); :class:`DegenerateInput` when fewer than 20."""
+    thr = np.radians(params.min_rate_dps)
+    moving = finite & ((np.linalg.norm(wa - np.median(wa[finite], 0), axis=1) > thr)
+                       | (np.linalg.norm(wb - np.median(wb[finite], 0), axis=1) > thr))
+    n = int(moving.sum())
+    secs = f" ({n / fs:.1f} s)" if fs else ""
+    if n < 20:
+        raise DegenerateInput(f"{where}only {n} common samples{secs} turn faster than {params.min_rate_dps:g} deg/s: "
+                              f"too little rotation to fit the rotation between the sensors; {_WHAT}")
+    return moving
+
+
+def _weakest_spread(A: np.ndarray, params: PairParams, where: str) -> float:
+    """A's rate spread (deg/s RMS) about the direction it turned least; :class:`DegenerateInput`
+    below ``min_spread_dps`` (the rotation about that direction is undetermined)."""
+    _, spread, vt = np.linalg.svd(A - A.mean(0), full_matrices=False)
+    weakest = float(np.degrees(spread[-1] / np.sqrt(len(A))))
+    if weakest < params.min_spread_dps:
+        raise DegenerateInput(f"{where}the head turned about one axis only (rate spread {weakest:.2f} deg/s about "
+                              f"{axis_words(vt[-1])} of A, below {params.min_spread_dps:g} deg/s): the rotation "
+                              f"about it cannot be fitted; {_WHAT}")
+    return weakest
+
+
+def _accel_averages(aa: np.ndarray, ab: np.ndarray, finite: np.ndarray, fs) -> tuple[np.ndarray, np.ndarray]:
+    """Both accelerometers over the whole common time, gravity included, as ``ACCEL_SMOOTH_S``
+    moving averages when ``fs`` is given: what a clock offset, the lever arm and footfalls add
+    is fast, a mirror's error is not."""
+    Aa, Ab = aa[finite], ab[finite]
+    if fs:
+        from scipy.ndimage import uniform_filter1d
+        k = max(1, int(round(ACCEL_SMOOTH_S * fs)))
+        Aa, Ab = (uniform_filter1d(x, k, axis=0, mode="nearest") for x in (Aa, Ab))
+    return Aa, Ab
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    """One sign fix: the axes of ``side`` negated in the accelerometer (``accel``, signs) and
+    the gyroscope (``gyro``), ``R`` the gyro fit of ``gyro``'s determinant class, and the
+    residuals it leaves (``accel_rms`` None without accelerometers)."""
+
+    side: str
+    accel: np.ndarray
+    gyro: np.ndarray
+    R: np.ndarray
+    gyro_rms: float
+    accel_rms: float | None
+
+    def key(self) -> tuple:
+        """The order among fixes that fit: smallest remaining rotation, fewest negations, residuals."""
+        negations = int(np.sum(self.gyro < 0) + np.sum(self.accel < 0))
+        return (round(_angle_deg(self.R)), negations, self.gyro_rms + (self.accel_rms or 0))
+
+
+@dataclass(frozen=True)
+class _SignSearch:
+    """The sign search of :func:`fit_pair_rotation`: every candidate fix and the best residuals
+    they are judged against."""
+
+    cands: list[_Candidate]
+    best_g: float                         # the best gyro residual (rotation or reflection)
+    best_a: dict[str, float] | None       # per side, the best accel residual the gyroscope allows
+
+    @classmethod
+    def of(cls, fits: dict, Aa: np.ndarray | None, Ab: np.ndarray | None) -> _SignSearch:
+        """Candidates: a sign pattern on B's axes (accel E, gyro F) or on A's, with the gyro fit of
+        F's determinant class: F w_B = R w_A (B's side), or w_B = R F w_A (A's side)."""
+        cands = []
+        for side in ("B", "A"):
+            for F in SIGNS:
+                Qf, g = fits[int(np.prod(F))]
+                R = np.diag(F) @ Qf if side == "B" else Qf @ np.diag(F)
+                for E in (SIGNS if Aa is not None else [np.ones(3)]):
+                    accel_rms = None
+                    if Aa is not None and Ab is not None:
+                        accel_rms = _rms(Ab * E - Aa @ R.T) if side == "B" else _rms(Ab - (Aa * E) @ R.T)
+                    cands.append(_Candidate(side, E, F, R, g, accel_rms))
+        best_g = min(res for _, res in fits.values())
+        best_a = None
+        if Aa is not None:
+            # the best accelerometer residual of each side among the candidates the gyroscope allows
+            best_a = {side: min(_accel(c) for c in cands if c.side == side and c.gyro_rms * FAR_BETTER <= best_g)
+                      for side in ("B", "A")}
+        return cls(cands, best_g, best_a)
+
+    @property
+    def plain(self) -> _Candidate:
+        """B's side, nothing negated: the pair as recorded."""
+        return self.cands[0]
+
+    def fits_well(self, c: _Candidate) -> bool:
+        """The gyroscope residual not far worse than the best, and the accelerometer's near its side's best."""
+        if c.gyro_rms * FAR_BETTER > self.best_g:
+            return False
+        return self.best_a is None or _accel(c) <= ACCEL_NEAR * self.best_a[c.side] + ACCEL_FLOOR
+
+    def good(self, side: str) -> list[_Candidate]:
+        """The candidates of ``side`` that fit well."""
+        return [c for c in self.cands if c.side == side and self.fits_well(c)]
+
+    def verdict(self, rate_rms: float, same_frame_deg: float) -> tuple[str, _Candidate]:
+        """The verdict (module docstring) and the candidate whose figures are reported."""
+        plain = self.plain
+        if self.best_g > NO_FIT_SHARE * rate_rms:
+            return "no fit", min(self.cands, key=lambda c: (c.gyro_rms, c.accel_rms or 0))
+        if self.fits_well(plain):
+            return ("same frame" if _angle_deg(plain.R) < same_frame_deg else "rotated"), plain
+        chosen = min(self.good("B"), key=_Candidate.key)
+        reflect = np.prod(chosen.gyro) < 0 or np.prod(chosen.accel) < 0
+        return ("mirrored" if reflect else "inconsistent"), chosen
+
+    def fixes(self) -> dict:
+        """The best fix of each side: the axes to negate, the rotation left and the residuals."""
+        fix = {}
+        for side in ("B", "A"):
+            c = min(self.good(side), key=_Candidate.key)
+            fix[side] = {"negate_accel": _axes_of(c.accel) if self.best_a is not None else None,
+                         "negate_gyro": _axes_of(c.gyro), "remaining_rotation": rotation_summary(c.R),
+                         "gyro_residual_dps": float(np.degrees(c.gyro_rms)), "accel_residual_m_s2": c.accel_rms}
+        return fix
+
+
+def _accel(c: _Candidate) -> float:
+    """``c``'s accelerometer residual (only called with accelerometers)."""
+    assert c.accel_rms is not None
+    return c.accel_rms
+
+
+def _sides(c: _Candidate, signs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``signs`` applied on ``c``'s side: (for B, for A), ones on the other."""
+    return (signs, np.ones(3)) if c.side == "B" else (np.ones(3), signs)
+
+
+def _chosen_figures(chosen: _Candidate, A: np.ndarray, B: np.ndarray, rate_rms: float) -> dict:
+    """The figures of the chosen relation, with its fix applied: rotation, residual, bias
+    difference and the per-axis rate correlations before and after."""
+    R = chosen.R
+    Fb, Fa = _sides(chosen, chosen.gyro)
+    Bf, Af = B * Fb, A * Fa
+    e = (Bf - Bf.mean(0)) - (Af - Af.mean(0)) @ R.T
+    return {
+        "rotation": rotation_summary(R),
+        "residual_dps": float(np.degrees(_rms(e))),
+        "rate_rms_dps": float(np.degrees(rate_rms)),
+        "residual_share": float(_rms(e) / rate_rms),
+        "bias_difference_dps": np.degrees(Bf.mean(0) - R @ Af.mean(0)).tolist(),
+        "correlation_before": _corr(A, B),
+        "correlation_after": _corr(Af @ R.T, Bf),
+    }
+
+
+def _accel_figures(chosen: _Candidate, plain: _Candidate, Aa: np.ndarray, Ab: np.ndarray) -> dict:
+    """The accelerometer check: its residual with the chosen fix and as recorded, and the
+    per-axis correlations before and after."""
+    Eb, Ea = _sides(chosen, chosen.accel)
+    return {"residual_m_s2": chosen.accel_rms, "residual_as_recorded_m_s2": plain.accel_rms,
+            "samples": int(len(Aa)), "correlation_before": _corr(Aa, Ab),
+            "correlation_after": _corr((Aa * Ea) @ chosen.R.T, Ab * Eb)}
 
 
 def _axes_of(signs):
