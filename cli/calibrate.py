@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from headmon.calibrate.files import BATCH_SIZE, METHODS, METHODS_HELP, CheckParams, FitParams, NoiseParams
-from headmon.calibrate.pair import PairParams
+from headmon.calibrate.pair import PairParams, PairResult
 from headmon.cli.common import command_line, InPlaceOption, batch_progress, echo, output_option
 from headmon.cli.params import param_options
 
@@ -247,57 +247,60 @@ def pair(a, b, output, params):
     r = pair_files(a, b, output, params=params)
     for line in _pair_lines(r):
         click.echo(line)
-    if r["verdict"] in ("mirrored", "inconsistent"):
-        fb, fa = r["fix"]["B"], r["fix"]["A"]
+    if r.verdict in ("mirrored", "inconsistent"):
+        assert r.fix is not None   # a mirror or an inconsistency always names a fix on each side
+        fb, fa = r.fix["B"], r.fix["A"]
         how = lambda f, p: (f"--columns '{f['columns']}'" if f.get("columns")  # noqa: E731
                             else f"its {f['words']} negated") + f" ({p})"
-        warnings.warn(f"{r['verdict'].upper()}: {b} and {a} do not describe one rigid head: {b}'s "
+        warnings.warn(f"{r.verdict.upper()}: {b} and {a} do not describe one rigid head: {b}'s "
                       f"{fb['words']} point the other way relative to {a}'s; ingest {b} again with "
                       f"{how(fb, 'B')}, or {a} with {how(fa, 'A')}, whichever device's axis convention is wrong",
                       HeadmonWarning, stacklevel=1)
-    elif r["verdict"] == "no fit":
-        warnings.warn(f"NO FIT: {a} and {b} turn differently ({100 * r['residual_share']:.0f} % of the rate RMS left "
+    elif r.verdict == "no fit":
+        warnings.warn(f"NO FIT: {a} and {b} turn differently ({100 * r.residual_share:.0f} % of the rate RMS left "
                       "by the best rotation or reflection): not two sensors on one head over this time, or their "
                       "clocks are further apart than --max-lag-s", HeadmonWarning, stacklevel=1)
     if output is not None:
         echo(f"{output}: pair figures written")
 
 
-def _pair_lines(r):
+def _pair_lines(r: PairResult) -> list[str]:
     """The human summary of :func:`headmon.calibrate.pair.pair_files`'s result."""
     from headmon.calibrate.pair import axis_words
 
-    f3 = lambda v: ", ".join(f"{x:+.3f}" for x in v)  # noqa: E731
-    rot = r["rotation"]
+    # a correlation of an axis that did not vary is None in the document: shown as nan
+    f3 = lambda v: ", ".join(f"{float('nan') if x is None else x:+.3f}" for x in v)  # noqa: E731
+    rot = r.rotation
     about = f"{rot['angle_deg']:.1f} deg about {axis_words(rot['axis'])}"
-    c = r["common"]
-    out = [f"A {r['a']} ({r['device_a'] or 'unknown device'}), B {r['b']} ({r['device_b'] or 'unknown device'})",
+    c = r.common
+    out = [f"A {r.a} ({r.device_a or 'unknown device'}), B {r.b} ({r.device_b or 'unknown device'})",
            f"common time {c['overlap_s']:.1f} s at {c['rate_hz']:.4g} Hz ({c['interpolated']} interpolated); "
-           f"{r['samples_used']} samples with rotation ({r['seconds_used']:.1f} s) used"]
-    lag = r["time_offset"]
+           f"{r.samples_used} samples with rotation ({r.seconds_used:.1f} s) used"]
+    lag = r.time_offset
     if lag.get("offset_s") is not None:
         off = lag["offset_s"]
         out.append(f"time offset: B's rates {'lag' if off > 0 else 'lead'} A's by {abs(off):.3f} s "
                    f"({abs(off) / lag['step_s']:.1f} samples{'; B shifted by it for the fit' if lag.get('applied') else ''})")
-    fixed = " (with the fix below)" if r["fix"] else ""
+    fixed = " (with the fix below)" if r.fix else ""
     out += [f"rotation A -> B{fixed}: {about}; quaternion w,x,y,z {f3(rot['quaternion_wxyz'])}",
-            f"angular-rate residual: {r['residual_dps']:.2f} deg/s RMS, {100 * r['residual_share']:.1f} % of the rate "
-            f"RMS ({r['rate_rms_dps']:.1f} deg/s); best reflection {r['reflection']['residual_dps']:.2f} deg/s",
-            f"rate correlation x, y, z: as recorded {f3(r['correlation_before'])}; after the fit "
-            f"{f3(r['correlation_after'])}"]
-    if r.get("accel"):
-        out.append(f"accelerometer vs the rotation (0.5 s averages): {r['accel']['residual_m_s2']:.2f} m/s^2 RMS{fixed} "
-                   f"(as recorded {r['accel']['residual_as_recorded_m_s2']:.2f})")
-    v = r["verdict"]
+            f"angular-rate residual: {r.residual_dps:.2f} deg/s RMS, {100 * r.residual_share:.1f} % of the rate "
+            f"RMS ({r.rate_rms_dps:.1f} deg/s); best reflection {r.reflection['residual_dps']:.2f} deg/s",
+            f"rate correlation x, y, z: as recorded {f3(r.correlation_before)}; after the fit "
+            f"{f3(r.correlation_after)}"]
+    if r.accel:
+        out.append(f"accelerometer vs the rotation (0.5 s averages): {r.accel['residual_m_s2']:.2f} m/s^2 RMS{fixed} "
+                   f"(as recorded {r.accel['residual_as_recorded_m_s2']:.2f})")
+    v = r.verdict
     if v == "same frame":
-        out.append(f"verdict: same frame (rotated by {about}, below {r['params']['same_frame_deg']:g} deg)")
+        out.append(f"verdict: same frame (rotated by {about}, below {r.params['same_frame_deg']:g} deg)")
     elif v == "rotated":
         out.append(f"verdict: rotated by {about}")
     elif v == "no fit":
-        out.append(f"verdict: NO FIT: the rates disagree ({100 * r['residual_share']:.0f} % of their RMS left by "
+        out.append(f"verdict: NO FIT: the rates disagree ({100 * r.residual_share:.0f} % of their RMS left by "
                    "the best fit): not one head, or not one time")
     else:
-        fb, fa = r["fix"]["B"], r["fix"]["A"]
+        assert r.fix is not None   # mirrored or inconsistent: a fix on each side
+        fb, fa = r.fix["B"], r.fix["A"]
         out.append(f"verdict: {v.upper()}: negate B's {fb['words']}"
                    + (f" in --columns: {fb['columns']}" if fb.get("columns") else "")
                    + f" (then rotated by {fb['remaining_rotation']['angle_deg']:.1f} deg)")

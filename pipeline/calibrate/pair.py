@@ -36,13 +36,15 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from headmon import quat as Q
 from headmon.errors import DegenerateInput, HeadmonWarning, InputError
+from headmon.jsonvalues import jsonable
 from headmon.params import check, param
+from headmon.results import RecordResult
 
 #: A fit is "far better" than another when its residual is below this share of the other's: the
 #: reflection beats the rotation (a mirror), or a sign fix beats no fix.
@@ -436,7 +438,7 @@ def time_offset(t, gyro_a, gyro_b, step_s, max_lag_s=2.0) -> dict:
     y = np.where(ok, mb - mb[ok].mean(), 0.0)
     K = int(min(max_lag_s / step_s, len(x) // 4))
     lags = np.arange(-K, K + 1)
-    c = np.array([np.dot(x[max(0, -k):len(x) - max(0, k)], y[max(0, k):len(y) - max(0, -k)]) for k in lags])
+    c = np.array([np.dot(x[max(0, -k):len(x) - max(0, k)], y[max(0, k):len(y) - max(0, -k)]) for k in range(-K, K + 1)])
     norm = np.sqrt(np.dot(x, x) * np.dot(y, y)) or 1.0
     i = int(np.argmax(c))
     frac = 0.0
@@ -465,14 +467,15 @@ def columns_fix(device: dict, negate: dict):
         names = [cols.get(f"{q}_{a}") for a in "xyz"]
         if not any(names):
             continue
-        if not all(isinstance(c, dict) and c.get("column") for c in names):
+        specs: list[dict] = [c for c in names if isinstance(c, dict) and c.get("column")]
+        if len(specs) != 3:
             return None
         E = np.diag([-1.0 if a in (negate.get(q) or []) else 1.0 for a in "xyz"])
         S = M.T @ E @ M                    # on the columns: imu = M cols, so cols' = M^T E M cols
         if not np.allclose(S, np.diag(np.diag(S)), atol=1e-9):
             return None
-        parts = [("-" if bool(c.get("negated")) != (s < 0) else "") + c["column"] for c, s in zip(names, np.diag(S))]
-        units = {c.get("unit") for c in names}
+        parts = [("-" if bool(c.get("negated")) != (s < 0) else "") + c["column"] for c, s in zip(specs, np.diag(S))]
+        units = {c.get("unit") for c in specs}
         items.append(f"{q}=" + ";".join(parts) + (f"@{next(iter(units))}" if len(units) == 1 and None not in units
                                                   else ""))
     return ",".join(items) or None
@@ -518,11 +521,42 @@ def pair_recordings(ra: dict, rb: dict, *, params: PairParams = PairParams(), wh
     return al, lag, res
 
 
-def pair_files(a, b, dst=None, *, params: PairParams = PairParams()) -> dict:
+@dataclass(frozen=True)
+class PairResult(RecordResult):
+    """What :func:`pair_files` found, typed: the figures of the ``headmon-pair`` JSON document
+    (pair.json) as fields; :meth:`as_dict` is that document, every key, as written."""
+
+    a: str                       # recording A
+    b: str                       # recording B
+    device_a: str | None         # their device ids (their device metadata)
+    device_b: str | None
+    common: dict                 # overlap_s, samples, grid ("A"/"B"), rate_hz, interpolated (the other)
+    time_offset: dict            # :func:`time_offset`, plus ``applied`` (B's times shifted by it for the fit)
+    verdict: str                 # same frame, rotated, mirrored, inconsistent, no fit
+    rotation: dict               # :func:`rotation_summary` of the chosen relation (omega_B = R omega_A)
+    residual_dps: float          # rate residual (RMS) of the chosen relation
+    rate_rms_dps: float
+    residual_share: float        # residual_dps / rate_rms_dps
+    bias_difference_dps: list    # mean(omega_B) - R mean(omega_A)
+    correlation_before: list     # per axis, over the samples used
+    correlation_after: list
+    samples_used: int            # samples with rotation
+    seconds_used: float | None
+    weakest_rate_spread_dps: float
+    proper: dict                 # the best rotation: rotation, residual_dps, residual_share
+    reflection: dict             # the best reflection: matrix, residual_dps, residual_share
+    fix: dict | None             # per side ("B", "A"): the axes to negate, words, --columns; None unless a mirror
+    notes: list                  # the warnings given
+    params: dict                 # every PairParams field
+    accel: dict | None           # the accelerometer check (None: a recording without accelerometers)
+    record: dict = field(repr=False, compare=False, default_factory=dict)   # the document, every key
+
+
+def pair_files(a, b, dst=None, *, params: PairParams = PairParams()) -> PairResult:
     """Compare two recordings of one head (``/imu`` of two stage files) over their common time:
     :func:`align`, :func:`time_offset`, :func:`fit_pair_rotation`, and each sensor's fix as
     ``--columns`` items where its ``device`` metadata records the column mapping. Writes the
-    result to ``dst`` (JSON) when given and returns it."""
+    ``headmon-pair`` document to ``dst`` (JSON) when given and returns it as a :class:`PairResult`."""
     from headmon.calibrate.files import read_imu, save_json
 
     recs = []
@@ -544,4 +578,4 @@ def pair_files(a, b, dst=None, *, params: PairParams = PairParams()) -> dict:
            "time_offset": lag, **res}
     if dst is not None:
         save_json(out, dst)
-    return out
+    return PairResult.from_record(jsonable(out))   # the document as written: NaN (a still axis) is None

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from headmon import quat as Q
-from headmon.calibrate.pair import fit_pair_rotation, pair_files
+from headmon.calibrate.pair import PairResult, fit_pair_rotation, pair_files
 
 
 def _angle(Ra, Rb):
@@ -103,8 +103,38 @@ def test_different_rates_and_a_clock_offset_through_the_command(run_main, tmp_pa
     assert abs(p["time_offset"]["offset_s"] + 0.030) < 0.002 and p["time_offset"]["applied"]
     assert _angle(p["rotation"]["matrix"], R_TRUE) < 0.1
     with pytest.warns(UserWarning, match="lead A's by 0.029 s"):
-        pair_files(tmp_path / "a.mcap", tmp_path / "b.mcap", tmp_path / "lib.json")
+        res = pair_files(tmp_path / "a.mcap", tmp_path / "b.mcap", tmp_path / "lib.json")
     same_output(tmp_path / "cli.json", tmp_path / "lib.json")
+    # the typed result: its fields are the document's figures, as_dict the document as written
+    assert isinstance(res, PairResult)
+    assert res.as_dict() == json.loads((tmp_path / "lib.json").read_text())
+    assert res.as_dict()["format"] == "headmon-pair" and res.as_dict()["version"] == 1
+    assert (res.a, res.b) == (str(tmp_path / "a.mcap"), str(tmp_path / "b.mcap"))
+    assert (res.device_a, res.device_b) == ("SIM-a", "SIM-b")
+    assert res.verdict == "rotated" and res.fix is None and _angle(res.rotation["matrix"], R_TRUE) < 0.1
+    assert res.common["grid"] == "B" and res.time_offset["applied"] and res.rate_rms_dps > 10
+    assert res.residual_share == pytest.approx(res.residual_dps / res.rate_rms_dps)
+    assert 20 <= res.samples_used <= res.common["samples"] and res.seconds_used == pytest.approx(res.samples_used / 50)
+    assert res.accel is not None and res.accel["residual_m_s2"] < 0.5 and res.params["same_frame_deg"] == 5.0
+    assert len(res.notes) == 1 and "lead A's by 0.029 s" in res.notes[0]
+
+
+def test_the_typed_pair_result_of_a_mirror_names_the_fix_on_each_side(tmp_path):
+    """B recorded with its y axis negated in both sensors: pair_files' PairResult says mirrored,
+    with B's fix (accelerometer y and gyroscope y) in words, and the document it wrote."""
+    t, wa, wb, aa, ab = _pair()
+    a = _write(tmp_path / "a.mcap", t, wa, aa)
+    b = _write(tmp_path / "b.mcap", t, wb * [1, -1, 1], ab * [1, -1, 1])
+    res = pair_files(a, b, tmp_path / "pair.json")
+    assert res.verdict == "mirrored" and res.as_dict() == json.loads((tmp_path / "pair.json").read_text())
+    assert res.fix is not None and set(res.fix) == {"A", "B"}
+    fb = res.fix["B"]
+    assert (fb["negate_accel"], fb["negate_gyro"]) == (["y"], ["y"])
+    assert fb["words"] == "accelerometer y and gyroscope y" and fb["columns"] is None   # no CSV column mapping
+    assert _angle(fb["remaining_rotation"]["matrix"], R_TRUE) < 0.1
+    assert res.accel is not None and res.accel["residual_m_s2"] < res.accel["residual_as_recorded_m_s2"]
+    assert (res.device_a, res.device_b) == ("a", "b") and res.time_offset["larger_than_a_sample"] is False
+    assert abs(res.time_offset["offset_s"]) < res.time_offset["step_s"] and res.notes == []   # one clock
 
 
 def test_two_heads_are_no_fit_and_say_so(run_main, tmp_path):
