@@ -140,45 +140,73 @@ def load_reference(path, rec, gyro) -> np.ndarray:
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such reference file")
-    if path.suffix == ".parquet":
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-        try:
-            t = pq.read_table(path)
-        except (pa.ArrowException, OSError) as e:
-            raise InputError(f"{path}: not a readable Parquet reference file ({str(e).splitlines()[0][:120]}); give "
-                             "a Parquet/CSV with sample_index and reference_rate_rad_s (e.g. a simulated session's "
-                             "truth.parquet)") from None
-        cols = {}
-        for c in t.column_names:
-            col = t.column(c)
-            if pa.types.is_dictionary(col.type) or pa.types.is_string(col.type):
-                cols[c] = np.array([("" if v is None else str(v)) for v in col.to_pylist()], dtype=object)
-            else:
-                cols[c] = np.asarray(col.to_numpy(zero_copy_only=False))
-    else:
-        import csv
-        try:
-            with open(path, newline="") as fh:
-                rows = list(csv.DictReader(fh))
-        except (UnicodeDecodeError, csv.Error) as e:
-            raise InputError(f"{path}: not a text (CSV) reference file ({e.__class__.__name__}); give a Parquet/CSV "
-                             "with sample_index and reference_rate_rad_s") from None
-        if not rows:
-            raise InputError(f"{path}: empty reference file")
-        cols = {}
-        for c in rows[0]:
-            vals = [r[c] for r in rows]
-            try:
-                cols[c] = np.array([float(v) if v not in ("", None) else np.nan for v in vals])
-            except ValueError:
-                cols[c] = np.array(vals, dtype=object)
+    cols = _parquet_columns(path) if path.suffix == ".parquet" else _csv_columns(path)
     n = len(rec["log_time"])
-    key = None
-    for k in ("sample_index", "t_ns", "time_ns", "log_time"):
-        if k in cols:
-            key = k
-            break
+    idx, matched = _match_reference(path, cols, rec)
+    ref = np.full((n, 3), np.nan)
+    vec = [f"reference_rate_{a}_rad_s" for a in "xyz"]
+    if all(c in cols for c in vec):
+        ref[matched] = np.stack([cols[c] for c in vec], axis=1)[idx[matched]]
+        return ref
+    if "reference_rate_rad_s" not in cols:
+        raise InputError(f"{path}: no reference_rate_rad_s (or reference_rate_x/y/z_rad_s) column; columns: "
+                         + ", ".join(cols))
+    r = np.full(n, np.nan)
+    r[matched] = np.asarray(cols["reference_rate_rad_s"], float)[idx[matched]]
+    if "reference_axis" in cols:
+        axis = np.full(n, "", dtype=object)
+        axis[matched] = np.asarray(cols["reference_axis"], dtype=object)[idx[matched]]
+        _put_on_named_axes(ref, r, axis)
+    else:
+        _put_on_found_axes(ref, r, gyro)
+    return ref
+
+
+def _parquet_columns(path: Path) -> dict[str, np.ndarray]:
+    """The columns of a Parquet reference file (text columns as object arrays, None as "")."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    try:
+        t = pq.read_table(path)
+    except (pa.ArrowException, OSError) as e:
+        raise InputError(f"{path}: not a readable Parquet reference file ({str(e).splitlines()[0][:120]}); give "
+                         "a Parquet/CSV with sample_index and reference_rate_rad_s (e.g. a simulated session's "
+                         "truth.parquet)") from None
+    cols = {}
+    for c in t.column_names:
+        col = t.column(c)
+        if pa.types.is_dictionary(col.type) or pa.types.is_string(col.type):
+            cols[c] = np.array([("" if v is None else str(v)) for v in col.to_pylist()], dtype=object)
+        else:
+            cols[c] = np.asarray(col.to_numpy(zero_copy_only=False))
+    return cols
+
+
+def _csv_columns(path: Path) -> dict[str, np.ndarray]:
+    """The columns of a CSV reference file: numbers (empty: NaN), else text (object arrays)."""
+    import csv
+    try:
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise InputError(f"{path}: not a text (CSV) reference file ({e.__class__.__name__}); give a Parquet/CSV "
+                         "with sample_index and reference_rate_rad_s") from None
+    if not rows:
+        raise InputError(f"{path}: empty reference file")
+    cols = {}
+    for c in rows[0]:
+        vals = [r[c] for r in rows]
+        try:
+            cols[c] = np.array([float(v) if v not in ("", None) else np.nan for v in vals])
+        except ValueError:
+            cols[c] = np.array(vals, dtype=object)
+    return cols
+
+
+def _match_reference(path: Path, cols: dict[str, np.ndarray], rec) -> tuple[np.ndarray, np.ndarray]:
+    """For each of ``rec``'s samples, the reference row of its sample index (or time, within
+    half a sample) and whether there is one: ``(idx, matched)``."""
+    key = next((k for k in ("sample_index", "t_ns", "time_ns", "log_time") if k in cols), None)
     if key is None:
         raise InputError(f"{path}: the reference needs a sample_index or t_ns column to align it with the IMU samples")
     mine = np.asarray(rec["sample_index"] if key == "sample_index" else rec["log_time"], np.int64)
@@ -194,30 +222,25 @@ def load_reference(path, rec, gyro) -> np.ndarray:
         matched = theirs[idx] == mine
     else:
         matched = np.abs(theirs[idx] - mine) < 0.5e9 / rec["fs"]
-    ref = np.full((n, 3), np.nan)
-    vec = [f"reference_rate_{a}_rad_s" for a in "xyz"]
-    if all(c in cols for c in vec):
-        ref[matched] = np.stack([cols[c] for c in vec], axis=1)[idx[matched]]
-        return ref
-    if "reference_rate_rad_s" not in cols:
-        raise InputError(f"{path}: no reference_rate_rad_s (or reference_rate_x/y/z_rad_s) column; columns: "
-                         + ", ".join(cols))
-    r = np.full(n, np.nan)
-    r[matched] = np.asarray(cols["reference_rate_rad_s"], float)[idx[matched]]
-    if "reference_axis" in cols:
-        # the sensor axis on the table axis, per sample ("" = no reference: mounting, pauses)
-        axis = np.full(n, "", dtype=object)
-        axis[matched] = np.asarray(cols["reference_axis"], dtype=object)[idx[matched]]
-        for j, name in enumerate("xyz"):
-            sel = (axis == name) & np.isfinite(r)
-            ref[sel] = 0.0
-            ref[sel, j] = r[sel]
-        for name in ("-x", "-y", "-z"):
-            sel = (axis == name) & np.isfinite(r)
-            ref[sel] = 0.0
-            ref[sel, "xyz".index(name[1])] = -r[sel]
-        return ref
-    # no axis column: each run of non-zero reference is one axis on the table; find which
+    return idx, matched
+
+
+def _put_on_named_axes(ref: np.ndarray, r: np.ndarray, axis: np.ndarray) -> None:
+    """``ref`` (N, 3) filled in where ``axis`` names the sensor axis on the table axis, per
+    sample ("x", "-y", ...; "" = no reference: mounting, pauses), with the table rate ``r``."""
+    for j, name in enumerate("xyz"):
+        sel = (axis == name) & np.isfinite(r)
+        ref[sel] = 0.0
+        ref[sel, j] = r[sel]
+    for name in ("-x", "-y", "-z"):
+        sel = (axis == name) & np.isfinite(r)
+        ref[sel] = 0.0
+        ref[sel, "xyz".index(name[1])] = -r[sel]
+
+
+def _put_on_found_axes(ref: np.ndarray, r: np.ndarray, gyro) -> None:
+    """No axis column: each run (10 samples or more) of non-zero table rate ``r`` is one axis on
+    the table, the gyro axis that correlates best with it (with its sign); ``ref`` filled in there."""
     active = np.isfinite(r) & (np.abs(r) > 1e-9)
     from headmon.calibrate.static import runs
     g = np.asarray(gyro, float)
@@ -230,7 +253,6 @@ def load_reference(path, rec, gyro) -> np.ndarray:
         j = int(np.argmax(np.abs(c)))
         ref[a:b] = 0.0
         ref[a:b, j] = np.sign(c[j]) * r[a:b]
-    return ref
 
 
 def load_regions(path) -> dict:
