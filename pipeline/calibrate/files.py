@@ -581,9 +581,45 @@ def apply_file(src, cal: Calibration, dst, *, force=False, command=None, batch_s
     (``force`` turns a mismatch into a warning). Every other topic, the events and the
     metadata are copied through; a ``calibration`` metadata record is added.
     """
-    from headmon.mcapio import StageFile, StageWriter
+    from headmon.mcapio import StageWriter
 
     src = Path(src)
+    f = _uncalibrated_imu(src, force)
+    meta = f.metadata
+    dev_id = (meta.get("device") or {}).get("device_id")
+    _check_device(cal, dev_id, src, force)
+    missing = [s for s in ("accel", "gyro", "mag") if s not in cal.sensors]
+    if missing:
+        warnings.warn(f"the calibration has no {', '.join(missing)}; those readings are copied unchanged",
+                      HeadmonWarning, stacklevel=2)
+    topics = f.topics
+    n_total = topics["/imu"][1]
+    n = 0
+    with StageWriter(dst, command=command, inputs=[src]) as w:
+        for d in f.iter_batches("/imu", batch_size=batch_size):
+            a, g, m = apply_calibration(d["accel"], d["gyro"], d["mag"], cal)
+            w.write("/imu", "Imu", d["log_time"], sample_index=d["sample_index"], accel=a, gyro=g, mag=m)
+            n += len(d["log_time"])
+            if on_batch:
+                on_batch(n, n_total)
+        _copy_topics(f, w, topics, src, batch_size)
+        for name, val in meta.items():
+            if name in ("provenance", "calibration"):
+                continue
+            w.add_metadata(name, val)
+        forced = bool(force and cal.device_id and dev_id and cal.device_id != dev_id)
+        applied = {"samples": n, "uncalibrated": missing, "file_device_id": dev_id, "forced": forced}
+        # the whole calibration file, so the output says exactly what was applied
+        w.add_metadata("calibration", {**cal.to_dict(), "applied": applied})
+    return ApplyResult(method=cal.method, device_id=cal.device_id, date=cal.date, sensors=sorted(cal.sensors),
+                       samples=n, uncalibrated=missing, file_device_id=dev_id, forced=forced)
+
+
+def _uncalibrated_imu(src: Path, force: bool):
+    """``src`` opened (a :class:`headmon.mcapio.StageFile`), refused unless it has ``/imu`` and
+    is neither fused nor (without ``force``) calibrated already."""
+    from headmon.mcapio import StageFile
+
     if not src.exists():
         raise InputError(f"{src}: no such file")
     f = StageFile(src)
@@ -601,56 +637,42 @@ def apply_file(src, cal: Calibration, dst, *, force=False, command=None, batch_s
     if "calibration" in meta and not force:
         raise InputError(f"{src} is already calibrated ({meta['calibration'].get('method')}); calibrating twice "
                          "would apply the correction twice. Give the raw file, or --force")
-    dev_id = (meta.get("device") or {}).get("device_id")
+    return f
+
+
+def _check_device(cal: Calibration, dev_id, src: Path, force: bool) -> None:
+    """The calibration's device against the file's: a mismatch refused (a warning with
+    ``force``), a missing id on either side a warning (stacklevel: apply_file's caller)."""
     if cal.device_id and dev_id and cal.device_id != dev_id:
         if not force:
             raise ConfigError(f"the calibration is for device {cal.device_id!r} but {src} was recorded by "
                               f"{dev_id!r}; use that device's calibration, or --force to apply it anyway")
         warnings.warn(f"applying the calibration of {cal.device_id!r} to data of {dev_id!r} (--force)",
-                      HeadmonWarning, stacklevel=2)
+                      HeadmonWarning, stacklevel=3)
     elif not cal.device_id or not dev_id:
         warnings.warn(f"cannot check the device: the calibration's device id is {cal.device_id!r} and the file's "
-                      f"is {dev_id!r}", HeadmonWarning, stacklevel=2)
-    missing = [s for s in ("accel", "gyro", "mag") if s not in cal.sensors]
-    if missing:
-        warnings.warn(f"the calibration has no {', '.join(missing)}; those readings are copied unchanged",
-                      HeadmonWarning, stacklevel=2)
-    topics = f.topics
-    n_total = topics["/imu"][1]
-    n = 0
-    with StageWriter(dst, command=command, inputs=[src]) as w:
-        for d in f.iter_batches("/imu", batch_size=batch_size):
-            a, g, m = apply_calibration(d["accel"], d["gyro"], d["mag"], cal)
-            w.write("/imu", "Imu", d["log_time"], sample_index=d["sample_index"], accel=a, gyro=g, mag=m)
-            n += len(d["log_time"])
-            if on_batch:
-                on_batch(n, n_total)
-        for topic, (schema, _count) in topics.items():
-            if topic == "/imu":
-                continue
-            msgtype = schema.split("/")[-1]
-            if msgtype == "Event":
-                ev = f.events(topic)
-                if ev:
-                    w.write_events(topic, [e["log_time"] for e in ev], [e["sample_index"] for e in ev],
-                                   [e["kind"] for e in ev], [e["detail"] for e in ev])
-                continue
-            try:
-                for d in f.iter_batches(topic, batch_size=batch_size):
-                    t = d.pop("log_time")
-                    w.write(topic, msgtype, t, **d)
-            except (InputError, KeyError) as e:
-                warnings.warn(f"{src}: topic {topic} ({schema}) not copied: {e}", HeadmonWarning, stacklevel=2)
-        for name, val in meta.items():
-            if name in ("provenance", "calibration"):
-                continue
-            w.add_metadata(name, val)
-        forced = bool(force and cal.device_id and dev_id and cal.device_id != dev_id)
-        applied = {"samples": n, "uncalibrated": missing, "file_device_id": dev_id, "forced": forced}
-        # the whole calibration file, so the output says exactly what was applied
-        w.add_metadata("calibration", {**cal.to_dict(), "applied": applied})
-    return ApplyResult(method=cal.method, device_id=cal.device_id, date=cal.date, sensors=sorted(cal.sensors),
-                       samples=n, uncalibrated=missing, file_device_id=dev_id, forced=forced)
+                      f"is {dev_id!r}", HeadmonWarning, stacklevel=3)
+
+
+def _copy_topics(f, w, topics: dict, src: Path, batch_size: int) -> None:
+    """Every topic (``topics``: ``f.topics``) of ``f`` but ``/imu`` copied to the writer ``w`` as it is (events as events);
+    a topic that cannot be read is a warning (stacklevel: apply_file's caller)."""
+    for topic, (schema, _count) in topics.items():
+        if topic == "/imu":
+            continue
+        msgtype = schema.split("/")[-1]
+        if msgtype == "Event":
+            ev = f.events(topic)
+            if ev:
+                w.write_events(topic, [e["log_time"] for e in ev], [e["sample_index"] for e in ev],
+                               [e["kind"] for e in ev], [e["detail"] for e in ev])
+            continue
+        try:
+            for d in f.iter_batches(topic, batch_size=batch_size):
+                t = d.pop("log_time")
+                w.write(topic, msgtype, t, **d)
+        except (InputError, KeyError) as e:
+            warnings.warn(f"{src}: topic {topic} ({schema}) not copied: {e}", HeadmonWarning, stacklevel=3)
 
 
 # ----------------------------------------------------------------------------- check
