@@ -33,12 +33,15 @@ vector form avoids).
 """
 from __future__ import annotations
 
+import warnings
+from dataclasses import dataclass
+
 import numpy as np
 
 from headmon import quat
 from headmon.calibrate.model import SensorCalibration
 from headmon.calibrate.static import check_saturation
-from headmon.errors import DegenerateInput
+from headmon.errors import DegenerateInput, HeadmonWarning
 
 
 def compass_heading(accel, mag) -> np.ndarray:
@@ -216,6 +219,18 @@ def _unobservable_axis(normal, snap_deg=15.0):
     return normal / np.linalg.norm(normal), None
 
 
+@dataclass(frozen=True)
+class _MagFit:
+    """What one of mag_fit's fits (planar or 3-D) found: the calibration ``M``, ``bias``, its
+    residuals, its part of the fit quality record and its ``extra``."""
+
+    M: np.ndarray
+    bias: np.ndarray
+    residuals: dict
+    quality: dict
+    extra: dict
+
+
 def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, max_centre_sd_uT=1.0, prior=None,
             up=None, where="session") -> SensorCalibration:
     """Hard- and soft-iron fit of raw magnetometer readings (N, 3) uT taken while turning.
@@ -247,17 +262,30 @@ def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, max_centr
     the hard iron's 1-sd uncertainty is reported (``hard_iron_sd_uT``) and warned about above
     ``max_centre_sd_uT`` (too little of the sphere covered).
     """
-    import warnings
-
-    from headmon.errors import HeadmonWarning
-
     m = np.asarray(mag, float)
     m = m[np.all(np.isfinite(m), axis=1)]
     if len(m) < 50:
         raise DegenerateInput(f"{where}: {len(m)} magnetometer readings; the fit needs at least 50, taken while "
                               "turning the device")
     check_saturation(m, full_scale, "magnetometer", where)
-    # coverage of field directions: the spread of the thinned readings (a held pose counts once)
+    mt, c0, spread, V = _coverage(m, where)
+    quality = {"samples": int(len(m)), "thinned_readings": int(len(mt)), "thin_cell_uT": 0.5,
+               "spread_uT": spread[::-1].tolist(),
+               "thinnest_direction": V[:, 0].tolist()}
+    if spread[0] < planar_ratio * spread[2]:
+        fit = _planar_fit(m, spread, prior=prior, up=up, field_uT=field_uT, where=where)
+    else:
+        fit = _ellipsoid_fit(m, mt, c0, field_uT=field_uT, max_centre_sd_uT=max_centre_sd_uT, where=where)
+    quality.update(fit.quality)
+    quality["condition_number"] = float(np.linalg.cond(fit.M))
+    return SensorCalibration("mag", "mag", fit.M, fit.bias, residuals=fit.residuals, fit_quality=quality,
+                             extra=fit.extra)
+
+
+def _coverage(m: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Coverage of field directions: the readings thinned (a held pose counts once), their
+    centroid, their spread (uT, ascending) along their principal directions ``V`` (columns);
+    :class:`DegenerateInput` when they barely change."""
     mt = _thin(m)
     c0 = mt.mean(axis=0)
     s, V = np.linalg.eigh(np.cov((mt - c0).T)) if len(mt) > 3 else (np.zeros(3), np.eye(3))
@@ -266,95 +294,112 @@ def mag_fit(mag, *, field_uT=None, full_scale=None, planar_ratio=0.15, max_centr
         raise DegenerateInput(f"{where}: the magnetometer readings barely change (spread {np.round(spread, 2).tolist()} "
                               "uT along their principal directions); turn the device through a full circle, "
                               "ideally about several axes")
-    quality = {"samples": int(len(m)), "thinned_readings": int(len(mt)), "thin_cell_uT": 0.5,
-               "spread_uT": spread[::-1].tolist(),
-               "thinnest_direction": V[:, 0].tolist()}
-    extra = {}
-    if spread[0] < planar_ratio * spread[2]:
-        M0 = np.eye(3) if prior is None else np.asarray(prior.matrix, float)
-        b0 = np.zeros(3) if prior is None else np.asarray(prior.bias, float)
-        y = (m - b0) @ M0.T                          # readings through the prior calibration
-        cy = y.mean(axis=0)
-        _, Vy = np.linalg.eigh(np.cov((y - cy).T))
-        u, axis_name = _unobservable_axis(Vy[:, 0])
-        # orthonormal basis E (3, 2) of the plane perpendicular to u; readings projected along u
-        E = np.linalg.svd(np.eye(3) - np.outer(u, u))[0][:, :2]
-        p = (y - cy) @ E
-        A2n, c2 = _ellipse(p, where)
-        W2 = _sqrtm_spd(A2n)                         # maps the ellipse to the unit circle
-        K = W2 / np.sqrt(np.linalg.det(W2))          # ... to the circle of the same area
-        C = E @ K @ E.T + np.outer(u, u)             # identity along u
-        c3 = E @ (E.T @ cy + c2) + u * (u @ cy)      # centre of the traced circle (3-D)
-        d = E @ (E.T @ c3)                           # its in-plane part, none along u
-        leak = None
-        if up is not None:
-            # the circle's centre is hard iron + the field along the rotation axis (for a turn
-            # about the vertical: the field's vertical component along ``up``, the accelerometer's
-            # up direction); remove that component's leakage into the plane (a table tilted by
-            # a degree puts ~1 uT of it into x/y, 2-3 deg of heading at a 74 deg dip), its size
-            # taken along u from the kept (prior) calibration
-            a = np.asarray(up, float) / np.linalg.norm(up)
-            a = a if a @ Vy[:, 0] >= 0 else -a
-            if abs(a @ Vy[:, 0]) >= np.cos(np.radians(10.0)):
-                a = a if a @ u >= 0 else -a
-                bv = (u @ c3) / (u @ a)
-                d = E @ (E.T @ (c3 - bv * a))
-                leak = float(np.linalg.norm(E.T @ (bv * a)))
-        M = C @ M0
-        bias = b0 + np.linalg.solve(M0, d)
-        cal = (m - bias) @ M.T
-        r = np.linalg.norm(cal @ E, axis=1)
-        nrm = np.linalg.norm(cal, axis=1)
-        ax_txt = f"the sensor {axis_name} axis" if axis_name else f"the direction {np.round(u, 3).tolist()}"
-        kept = ("nominal (offset 0 uT, gain 1, no cross-coupling)" if prior is None else
-                f"the previous magnetometer calibration ({prior.method}, {prior.date or 'undated'})")
-        quality["vertical_field_leakage_removed_uT"] = leak if leak is not None else (
-            "not corrected (no up direction given, or the rotation axis is not vertical)")
-        quality.update({"fit": "planar ellipse", "plane_normal": Vy[:, 0].tolist(),
-                        "unobservable": f"offset and gain along {ax_txt}: kept from {kept}"})
-        extra.update({"observed": "plane", "unobservable_axis": axis_name or u.tolist(), "unobservable_kept": kept})
-        if prior is not None and "field_uT" in prior.extra:
-            extra["field_uT"] = prior.extra["field_uT"]
-        residuals = {"unit": "uT", "in_plane_radius_mean": float(r.mean()),
-                     "in_plane_radius_rms_error": float(np.sqrt(np.mean((r - r.mean()) ** 2))),
-                     "field_norm_mean": float(nrm.mean()), "field_norm_std": float(nrm.std())}
-        if field_uT is not None:
-            residuals["field_norm_error_vs_field_uT"] = float(nrm.mean() - field_uT)
-        warnings.warn(
-            f"{where}: the magnetometer turned about one axis only (spread {spread[0]:.2f} uT across the rotation "
-            f"plane vs {spread[2]:.1f} uT in it): fitted hard and soft iron in that plane only; the offset and gain "
-            f"along {ax_txt} are not observable and are kept from {kept}, so the field norm is not corrected. "
-            "For a full calibration also fit a session that turns the device about several axes (e.g. "
-            "`headmon calibrate fit --method mag poses.mcap turn.mcap`)", HeadmonWarning, stacklevel=2)
-    else:
-        An, c = _ellipsoid(mt - c0, where)
-        c, W, cov = _refine(mt - c0, c, _sqrtm_spd(An))
-        if np.any(np.linalg.eigvalsh(W) <= 0):
-            raise DegenerateInput(f"{where}: the magnetometer readings do not trace an ellipsoid (disturbed field or "
-                                  "too little rotation); turn the device about several axes away from metal")
-        An = W @ W
-        ew, ev = np.linalg.eigh(cov)
-        sd = float(np.sqrt(max(ew[-1], 0.0))) if np.all(np.isfinite(ew)) else float("inf")
-        quality["hard_iron_sd_uT"] = sd
-        quality["hard_iron_sd_direction"] = ev[:, -1].tolist()
-        W = _sqrtm_spd(An)
-        F = float(field_uT) if field_uT is not None else float(np.linalg.det(An) ** (-1 / 6))
-        M = F * W
-        bias = c0 + c
-        cal = (m - bias) @ M.T
-        r = np.linalg.norm(cal, axis=1)
-        quality.update({"fit": "ellipsoid", "scale_from": "field_uT" if field_uT is not None else
-                        "the ellipsoid's mean radius (nominal sensitivities; give field_uT for the absolute scale)"})
-        extra.update({"observed": "3-D", "field_uT": F})
-        residuals = {"unit": "uT", "radius_rms_error": float(np.sqrt(np.mean((r - F) ** 2))), "radius_uT": F,
-                     "field_norm_mean": float(r.mean()), "field_norm_std": float(r.std())}
-        if sd > max_centre_sd_uT:
-            warnings.warn(f"{where}: the magnetometer readings cover too little of the sphere: the hard iron along "
-                          f"{np.round(ev[:, -1], 2).tolist()} is determined only to +-{sd:.1f} uT (1 sd); turn the "
-                          "device about more axes (or hold still poses in more orientations)", HeadmonWarning,
-                          stacklevel=2)
-    quality["condition_number"] = float(np.linalg.cond(M))
-    return SensorCalibration("mag", "mag", M, bias, residuals=residuals, fit_quality=quality, extra=extra)
+    return mt, c0, spread, V
+
+
+def _kept_words(prior) -> str:
+    """What a planar fit keeps along the unobservable axis, in words."""
+    return ("nominal (offset 0 uT, gain 1, no cross-coupling)" if prior is None else
+            f"the previous magnetometer calibration ({prior.method}, {prior.date or 'undated'})")
+
+
+def _planar_fit(m: np.ndarray, spread: np.ndarray, *, prior, up, field_uT, where: str) -> _MagFit:
+    """The planar case of :func:`mag_fit`: the ellipse in the rotation plane, area-preserving,
+    the unobservable axis kept from ``prior``; warns (stacklevel: mag_fit's caller)."""
+    M0 = np.eye(3) if prior is None else np.asarray(prior.matrix, float)
+    b0 = np.zeros(3) if prior is None else np.asarray(prior.bias, float)
+    y = (m - b0) @ M0.T                          # readings through the prior calibration
+    cy = y.mean(axis=0)
+    _, Vy = np.linalg.eigh(np.cov((y - cy).T))
+    u, axis_name = _unobservable_axis(Vy[:, 0])
+    # orthonormal basis E (3, 2) of the plane perpendicular to u; readings projected along u
+    E = np.linalg.svd(np.eye(3) - np.outer(u, u))[0][:, :2]
+    p = (y - cy) @ E
+    A2n, c2 = _ellipse(p, where)
+    W2 = _sqrtm_spd(A2n)                         # maps the ellipse to the unit circle
+    K = W2 / np.sqrt(np.linalg.det(W2))          # ... to the circle of the same area
+    C = E @ K @ E.T + np.outer(u, u)             # identity along u
+    c3 = E @ (E.T @ cy + c2) + u * (u @ cy)      # centre of the traced circle (3-D)
+    d, leak = _in_plane_centre(c3, E, u, Vy[:, 0], up)
+    M = C @ M0
+    bias = b0 + np.linalg.solve(M0, d)
+    cal = (m - bias) @ M.T
+    r = np.linalg.norm(cal @ E, axis=1)
+    nrm = np.linalg.norm(cal, axis=1)
+    ax_txt = f"the sensor {axis_name} axis" if axis_name else f"the direction {np.round(u, 3).tolist()}"
+    kept = _kept_words(prior)
+    quality = {"vertical_field_leakage_removed_uT": leak if leak is not None else (
+                   "not corrected (no up direction given, or the rotation axis is not vertical)"),
+               "fit": "planar ellipse", "plane_normal": Vy[:, 0].tolist(),
+               "unobservable": f"offset and gain along {ax_txt}: kept from {kept}"}
+    extra = {"observed": "plane", "unobservable_axis": axis_name or u.tolist(), "unobservable_kept": kept}
+    if prior is not None and "field_uT" in prior.extra:
+        extra["field_uT"] = prior.extra["field_uT"]
+    residuals = {"unit": "uT", "in_plane_radius_mean": float(r.mean()),
+                 "in_plane_radius_rms_error": float(np.sqrt(np.mean((r - r.mean()) ** 2))),
+                 "field_norm_mean": float(nrm.mean()), "field_norm_std": float(nrm.std())}
+    if field_uT is not None:
+        residuals["field_norm_error_vs_field_uT"] = float(nrm.mean() - field_uT)
+    warnings.warn(
+        f"{where}: the magnetometer turned about one axis only (spread {spread[0]:.2f} uT across the rotation "
+        f"plane vs {spread[2]:.1f} uT in it): fitted hard and soft iron in that plane only; the offset and gain "
+        f"along {ax_txt} are not observable and are kept from {kept}, so the field norm is not corrected. "
+        "For a full calibration also fit a session that turns the device about several axes (e.g. "
+        "`headmon calibrate fit --method mag poses.mcap turn.mcap`)", HeadmonWarning, stacklevel=3)
+    return _MagFit(M, bias, residuals, quality, extra)
+
+
+def _in_plane_centre(c3: np.ndarray, E: np.ndarray, u: np.ndarray, normal: np.ndarray,
+                     up) -> tuple[np.ndarray, float | None]:
+    """The in-plane part of the traced circle's centre ``c3`` (none along ``u``), and the
+    vertical field's leakage removed from it (uT; None when not removed)."""
+    d = E @ (E.T @ c3)
+    if up is None:
+        return d, None
+    # the circle's centre is hard iron + the field along the rotation axis (for a turn
+    # about the vertical: the field's vertical component along ``up``, the accelerometer's
+    # up direction); remove that component's leakage into the plane (a table tilted by
+    # a degree puts ~1 uT of it into x/y, 2-3 deg of heading at a 74 deg dip), its size
+    # taken along u from the kept (prior) calibration
+    a = np.asarray(up, float) / np.linalg.norm(up)
+    a = a if a @ normal >= 0 else -a
+    if abs(a @ normal) < np.cos(np.radians(10.0)):
+        return d, None
+    a = a if a @ u >= 0 else -a
+    bv = (u @ c3) / (u @ a)
+    return E @ (E.T @ (c3 - bv * a)), float(np.linalg.norm(E.T @ (bv * a)))
+
+
+def _ellipsoid_fit(m: np.ndarray, mt: np.ndarray, c0: np.ndarray, *, field_uT, max_centre_sd_uT: float,
+                   where: str) -> _MagFit:
+    """The 3-D case of :func:`mag_fit`: the ellipsoid (algebraic on the thinned readings ``mt``,
+    refined by Gauss-Newton), scaled to ``field_uT`` or its mean radius; warns (stacklevel:
+    mag_fit's caller) when the hard iron is uncertain."""
+    An, c = _ellipsoid(mt - c0, where)
+    c, W, cov = _refine(mt - c0, c, _sqrtm_spd(An))
+    if np.any(np.linalg.eigvalsh(W) <= 0):
+        raise DegenerateInput(f"{where}: the magnetometer readings do not trace an ellipsoid (disturbed field or "
+                              "too little rotation); turn the device about several axes away from metal")
+    An = W @ W
+    ew, ev = np.linalg.eigh(cov)
+    sd = float(np.sqrt(max(ew[-1], 0.0))) if np.all(np.isfinite(ew)) else float("inf")
+    W = _sqrtm_spd(An)
+    F = float(field_uT) if field_uT is not None else float(np.linalg.det(An) ** (-1 / 6))
+    M = F * W
+    bias = c0 + c
+    cal = (m - bias) @ M.T
+    r = np.linalg.norm(cal, axis=1)
+    quality = {"hard_iron_sd_uT": sd, "hard_iron_sd_direction": ev[:, -1].tolist(),
+               "fit": "ellipsoid", "scale_from": "field_uT" if field_uT is not None else
+               "the ellipsoid's mean radius (nominal sensitivities; give field_uT for the absolute scale)"}
+    residuals = {"unit": "uT", "radius_rms_error": float(np.sqrt(np.mean((r - F) ** 2))), "radius_uT": F,
+                 "field_norm_mean": float(r.mean()), "field_norm_std": float(r.std())}
+    if sd > max_centre_sd_uT:
+        warnings.warn(f"{where}: the magnetometer readings cover too little of the sphere: the hard iron along "
+                      f"{np.round(ev[:, -1], 2).tolist()} is determined only to +-{sd:.1f} uT (1 sd); turn the "
+                      "device about more axes (or hold still poses in more orientations)", HeadmonWarning,
+                      stacklevel=3)
+    return _MagFit(M, bias, residuals, quality, {"observed": "3-D", "field_uT": F})
 
 
 def gyro_heading(accel, gyro, fs_hz, heading0_deg):
@@ -508,10 +553,6 @@ def mag_gyro_fit(mag, heading_deg, *, session=None, up=None, prior=None, where="
     calibrated gyroscope (a z gain error of 1 % bends a 600 deg turn by 6 deg), but not a
     full circle of evenly spread readings.
     """
-    import warnings
-
-    from headmon.errors import HeadmonWarning
-
     m = np.asarray(mag, float)
     h = np.radians(np.asarray(heading_deg, float))
     lab = np.zeros(len(m), np.int64) if session is None else np.unique(np.asarray(session), return_inverse=True)[1]
