@@ -553,73 +553,38 @@ def mag_gyro_fit(mag, heading_deg, *, session=None, up=None, prior=None, where="
     calibrated gyroscope (a z gain error of 1 % bends a 600 deg turn by 6 deg), but not a
     full circle of evenly spread readings.
     """
-    m = np.asarray(mag, float)
-    h = np.radians(np.asarray(heading_deg, float))
-    lab = np.zeros(len(m), np.int64) if session is None else np.unique(np.asarray(session), return_inverse=True)[1]
-    ok = np.all(np.isfinite(m), axis=1) & np.isfinite(h)
-    m, h, lab = m[ok], h[ok], lab[ok]
-    if m.shape[0] < 50:
-        raise DegenerateInput(f"{where}: {m.shape[0]} magnetometer readings during a level turn; the mag-gyro fit "
-                              "needs at least 50, taken while turning the device about its z axis on a table")
+    m, h, lab = _level_turn_readings(mag, heading_deg, session, where)
     onehot = np.eye(int(lab.max()) + 1)[lab]
     c, s = np.cos(h), np.sin(h)
-    coef, res = _circle_lstsq(m[:, :2], c, s, onehot)
-    ns = onehot.shape[1]
-    a = coef[:2 * ns].reshape(ns, 2, 2)                    # [session, (cos, sin), axis]
-    w = onehot.sum(axis=0) / len(m)
-    amp = np.array([w @ np.hypot(a[:, 0, j], a[:, 1, j]) for j in range(2)])
-    if np.any(amp < 1.0):
-        raise DegenerateInput(f"{where}: the horizontal magnetometer readings do not follow the gyroscope's heading "
-                              f"(amplitude {np.round(amp, 2).tolist()} uT); turn the device about its z axis, level, "
-                              "away from metal")
-    psi0_x = np.degrees(np.arctan2(-a[:, 1, 0], a[:, 0, 0]))
-    psi0_y = np.degrees(np.arctan2(a[:, 0, 1], a[:, 1, 1]))
-    skew = wrap_deg(psi0_y - psi0_x)
-    if np.any(np.abs(skew) > 90):
-        raise DegenerateInput(f"{where}: the magnetometer's x and y turn the opposite way to the gyroscope's z "
-                              f"(start headings differ by {np.abs(skew).max():.0f} deg): a mirrored axis or a gyro of "
-                              "the wrong sign; check the sensor axes")
-    if np.any(np.abs(skew) > 10):
-        warnings.warn(f"{where}: the x and y magnetometer axes disagree on the start heading by "
-                      f"{np.abs(skew).max():.1f} deg (strong soft iron or skewed axes), which the per-axis model of "
-                      "the thesis cannot correct; `--method mag` with a multi-axis session fits the full ellipsoid",
-                      HeadmonWarning, stacklevel=2)
-    offset = coef[-1].copy()
+    circ = _HeadingCircle.fit(m, c, s, onehot, where)
     M0 = np.eye(3) if prior is None else np.asarray(prior.matrix, float)
     b0 = np.zeros(3) if prior is None else np.asarray(prior.bias, float)
     y = (m - b0) @ M0.T                                     # readings through the prior calibration
     coef_p, _ = _circle_lstsq(y, c, s, onehot)
-    ap = coef_p[:2 * ns].reshape(ns, 2, 3)
-    k = float(np.sqrt(np.prod([w @ np.hypot(ap[:, 0, j], ap[:, 1, j]) for j in range(2)])))
+    ap = coef_p[:2 * circ.sessions].reshape(circ.sessions, 2, 3)
+    k = float(np.sqrt(np.prod([circ.weights @ np.hypot(ap[:, 0, j], ap[:, 1, j]) for j in range(2)])))
+    offset = circ.coef[-1].copy()
     leak = None
     if up is not None:
         u = np.asarray(up, float) / np.linalg.norm(up)
         if u[2] >= np.cos(np.radians(10.0)):
             bv = coef_p[-1, 2] / u[2]                      # the field along up, as read through the prior
-            offset -= (amp / k) * bv * u[:2]
+            offset -= (circ.amp / k) * bv * u[:2]
             leak = float(np.linalg.norm(bv * u[:2]))
-    d = k / amp
-    M = M0.copy()
-    M[0] = [d[0], 0.0, 0.0]
-    M[1] = [0.0, d[1], 0.0]
-    bias = b0.copy()
-    bias[:2] = offset
-    # z keeps the prior's row: M0[2] . (m - bias) must equal M0[2] . (m - b0)
-    bias[2] = b0[2] - (M0[2, 0] * (offset[0] - b0[0]) + M0[2, 1] * (offset[1] - b0[1])) / M0[2, 2]
+    M, bias = _per_axis_calibration(M0, b0, k / circ.amp, offset)
     cal = (m - bias) @ M.T
-    psi0 = np.degrees(np.angle(np.exp(1j * np.radians(psi0_x)) + np.exp(1j * np.radians(psi0_y))))
+    psi0 = np.degrees(np.angle(np.exp(1j * np.radians(circ.psi0_x)) + np.exp(1j * np.radians(circ.psi0_y))))
     level_heading = np.degrees(np.arctan2(cal[:, 1], cal[:, 0]))
     hres = wrap_deg(level_heading - (psi0[lab] + np.degrees(h)))
-    kept = ("nominal (offset 0 uT, gain 1, no cross-coupling)" if prior is None else
-            f"the previous magnetometer calibration ({prior.method}, {prior.date or 'undated'})")
-    residuals = {"unit": "uT", "axis_rms_error_uT": np.sqrt(np.mean(res ** 2, axis=0)).tolist(),
+    kept = _kept_words(prior)
+    residuals = {"unit": "uT", "axis_rms_error_uT": np.sqrt(np.mean(circ.res ** 2, axis=0)).tolist(),
                  "heading_vs_gyro_rms_deg": float(np.sqrt(np.mean(hres ** 2))),
                  "heading_vs_gyro_max_deg": float(np.max(np.abs(hres))),
                  "horizontal_field_uT": k}
     quality = {"fit": "per-axis scale and offset against the gyro heading",
-               "samples": int(len(m)), "sessions": int(ns),
-               "amplitude_uT": amp.tolist(), "offset_uT": offset.tolist(),
-               "start_heading_deg": (psi0 % 360).tolist(), "axes_skew_deg": skew.tolist(),
+               "samples": int(len(m)), "sessions": int(circ.sessions),
+               "amplitude_uT": circ.amp.tolist(), "offset_uT": offset.tolist(),
+               "start_heading_deg": (psi0 % 360).tolist(), "axes_skew_deg": circ.skew.tolist(),
                "scale_from": "the horizontal field as read through the previous calibration" if prior is not None
                else "the nominal sensitivities (geometric mean of the two amplitudes)",
                "vertical_field_leakage_removed_uT": leak if leak is not None else
@@ -630,3 +595,74 @@ def mag_gyro_fit(mag, heading_deg, *, session=None, up=None, prior=None, where="
         extra["field_uT"] = prior.extra["field_uT"]
     quality["condition_number"] = float(np.linalg.cond(M))
     return SensorCalibration("mag", "mag-gyro", M, bias, residuals=residuals, fit_quality=quality, extra=extra)
+
+
+def _level_turn_readings(mag, heading_deg, session, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The finite readings (N, 3), headings (rad) and session numbers (0, 1, ...) of
+    :func:`mag_gyro_fit`; :class:`DegenerateInput` below 50."""
+    m = np.asarray(mag, float)
+    h = np.radians(np.asarray(heading_deg, float))
+    lab = np.zeros(len(m), np.int64) if session is None else np.unique(np.asarray(session), return_inverse=True)[1]
+    ok = np.all(np.isfinite(m), axis=1) & np.isfinite(h)
+    m, h, lab = m[ok], h[ok], lab[ok]
+    if m.shape[0] < 50:
+        raise DegenerateInput(f"{where}: {m.shape[0]} magnetometer readings during a level turn; the mag-gyro fit "
+                              "needs at least 50, taken while turning the device about its z axis on a table")
+    return m, h, lab
+
+
+@dataclass(frozen=True)
+class _HeadingCircle:
+    """The raw x and y readings against the gyro heading (mag_gyro_fit's model,
+    ``m_x = a1 cos(h) + a2 sin(h) + o_x``): the least-squares coefficients and residuals, the
+    session-weighted amplitude per axis, each session's start heading per axis and their skew."""
+
+    coef: np.ndarray       # (2 * sessions + 1, 2): per session [cos, sin], then the offsets
+    res: np.ndarray        # (N, 2) residuals
+    sessions: int
+    weights: np.ndarray    # (sessions,) each session's share of the readings
+    amp: np.ndarray        # (2,) uT
+    psi0_x: np.ndarray     # (sessions,) deg
+    psi0_y: np.ndarray
+    skew: np.ndarray       # (sessions,) psi0_y - psi0_x, deg
+
+    @classmethod
+    def fit(cls, m: np.ndarray, c: np.ndarray, s: np.ndarray, onehot: np.ndarray, where: str) -> _HeadingCircle:
+        """The fit; :class:`DegenerateInput` when the readings do not follow the heading or turn the
+        opposite way, a warning (stacklevel: mag_gyro_fit's caller) when x and y disagree."""
+        coef, res = _circle_lstsq(m[:, :2], c, s, onehot)
+        ns = onehot.shape[1]
+        a = coef[:2 * ns].reshape(ns, 2, 2)                    # [session, (cos, sin), axis]
+        w = onehot.sum(axis=0) / len(m)
+        amp = np.array([w @ np.hypot(a[:, 0, j], a[:, 1, j]) for j in range(2)])
+        if np.any(amp < 1.0):
+            raise DegenerateInput(f"{where}: the horizontal magnetometer readings do not follow the gyroscope's "
+                                  f"heading (amplitude {np.round(amp, 2).tolist()} uT); turn the device about its z "
+                                  "axis, level, away from metal")
+        psi0_x = np.degrees(np.arctan2(-a[:, 1, 0], a[:, 0, 0]))
+        psi0_y = np.degrees(np.arctan2(a[:, 0, 1], a[:, 1, 1]))
+        skew = wrap_deg(psi0_y - psi0_x)
+        if np.any(np.abs(skew) > 90):
+            raise DegenerateInput(f"{where}: the magnetometer's x and y turn the opposite way to the gyroscope's z "
+                                  f"(start headings differ by {np.abs(skew).max():.0f} deg): a mirrored axis or a "
+                                  "gyro of the wrong sign; check the sensor axes")
+        if np.any(np.abs(skew) > 10):
+            warnings.warn(f"{where}: the x and y magnetometer axes disagree on the start heading by "
+                          f"{np.abs(skew).max():.1f} deg (strong soft iron or skewed axes), which the per-axis model "
+                          "of the thesis cannot correct; `--method mag` with a multi-axis session fits the full "
+                          "ellipsoid", HeadmonWarning, stacklevel=3)
+        return cls(coef, res, ns, w, amp, psi0_x, psi0_y, skew)
+
+
+def _per_axis_calibration(M0: np.ndarray, b0: np.ndarray, gain: np.ndarray,
+                          offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The thesis's per-axis model: x and y calibrated as ``(m - offset) * gain`` (no
+    cross-coupling), z keeping the prior's row ``M0[2]`` and its reading."""
+    M = M0.copy()
+    M[0] = [gain[0], 0.0, 0.0]
+    M[1] = [0.0, gain[1], 0.0]
+    bias = b0.copy()
+    bias[:2] = offset
+    # z keeps the prior's row: M0[2] . (m - bias) must equal M0[2] . (m - b0)
+    bias[2] = b0[2] - (M0[2, 0] * (offset[0] - b0[0]) + M0[2, 1] * (offset[1] - b0[1])) / M0[2, 2]
+    return M, bias
