@@ -24,6 +24,8 @@ too short to see ``K``, an upper bound from the bias instability, flagged as suc
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from headmon.errors import DegenerateInput
@@ -159,7 +161,9 @@ def noise(accel, gyro, mag, fs_hz, *, n_taus=60, min_duration_s=60.0, lsb=None, 
     Returns a JSON-able dict: per sensor "variance", "std", "mean", "kurtosis" (per axis),
     "allan": {"tau_s", "adev"} and its read-outs, and "filter" (:func:`filter_noise`).
     """
-    out = {"sample_rate_hz": float(fs_hz), "sensors": {}}
+    sensors: dict[str, dict[str, Any]] = {}      # per sensor: its figures (JSON values)
+    absent: list[str] = []
+    out: dict[str, Any] = {"sample_rate_hz": float(fs_hz), "sensors": sensors}
     arrays = {"accel": accel, "gyro": gyro, "mag": mag}
     n = max((len(v) for v in arrays.values() if v is not None), default=0)
     # n samples at fs cover n / fs s (n sample periods); compared unrounded, printed unrounded
@@ -179,13 +183,15 @@ def noise(accel, gyro, mag, fs_hz, *, n_taus=60, min_duration_s=60.0, lsb=None, 
         if not len(x):
             # the device has no such sensor (an accelerometer-only AX3 or GENEActiv; no magnetometer):
             # named, not characterised; fuse --noise then has no figures of it
-            out.setdefault("sensors_absent", []).append(name)
+            if not absent:
+                out["sensors_absent"] = absent
+            absent.append(name)
             continue
         taus, adev = allan_deviation(x, fs_hz, n_taus=n_taus)
         ro = [allan_readouts(taus, adev[:, i]) for i in range(x.shape[1])]
         var = np.array([x[:, k].var() for k in range(x.shape[1])])
         unit = SENSOR_UNITS[name]
-        out["sensors"][name] = {
+        fig: dict[str, Any] = {
             "unit": unit, "mean": x.mean(axis=0).tolist(), "variance": var.tolist(), "std": np.sqrt(var).tolist(),
             "kurtosis": [float(pearson_kurtosis(x[:, k])) for k in range(x.shape[1])],
             "distinct_values_first_1M": [int(len(np.unique(x[:1_000_000, i]))) for i in range(x.shape[1])],
@@ -198,27 +204,25 @@ def noise(accel, gyro, mag, fs_hz, *, n_taus=60, min_duration_s=60.0, lsb=None, 
             "rate_random_walk_unit": f"{unit}*sqrt(Hz)",
             "allan": {"tau_s": taus.tolist(), "adev": adev.T.tolist()},
         }
+        sensors[name] = fig
         if lsb is not None and lsb.get(name) is not None:
             d = np.broadcast_to(np.asarray(lsb[name], float), (x.shape[1],))
             S = np.sqrt(2) * np.array([r["white_noise_density"] for r in ro])
             deq = np.sqrt(np.maximum(S * S - d * d / (6 * fs_hz), 0.0))
             limited = deq * np.sqrt(fs_hz / 2) < 0.5 * d    # the part's own noise std vs the step
-            out["sensors"][name]["lsb"] = d.tolist()
-            out["sensors"][name]["quantisation_limited"] = limited.tolist()
-            out["sensors"][name]["noise_density_dequantised"] = [None if lim else float(v)
-                                                                 for lim, v in zip(limited, deq)]
+            fig["lsb"] = d.tolist()
+            fig["quantisation_limited"] = limited.tolist()
+            fig["noise_density_dequantised"] = [None if lim else float(v) for lim, v in zip(limited, deq)]
         if name == "gyro":
-            out["sensors"][name]["angle_random_walk_deg_per_sqrt_h"] = [
-                float(np.degrees(r["white_noise_density"]) * 60) for r in ro]
-            out["sensors"][name]["bias_instability_deg_per_h"] = [float(np.degrees(r["bias_instability"]) * 3600)
-                                                                  for r in ro]
+            fig["angle_random_walk_deg_per_sqrt_h"] = [float(np.degrees(r["white_noise_density"]) * 60) for r in ro]
+            fig["bias_instability_deg_per_h"] = [float(np.degrees(r["bias_instability"]) * 3600) for r in ro]
         if name == "accel":
-            out["sensors"][name]["velocity_random_walk_m_s_per_sqrt_h"] = [r["white_noise_density"] * 60 for r in ro]
+            fig["velocity_random_walk_m_s_per_sqrt_h"] = [r["white_noise_density"] * 60 for r in ro]
     out["filter"] = filter_noise(out, fs_hz)
     return out
 
 
-def filter_noise(result, fs_hz) -> dict:
+def filter_noise(result: dict, fs_hz: float) -> dict:
     """Process and measurement noise for the fusion filters from a :func:`noise` result.
 
     Keys (per axis lists, SI units):
@@ -229,7 +233,7 @@ def filter_noise(result, fs_hz) -> dict:
       ``gyro_bias_rw_source``: "rate random walk" (seen in the Allan curve) or "bias instability
       bound" (B^2 / tau_B, an upper bound, when the recording is too short to show it).
     """
-    f = {"sample_rate_hz": float(fs_hz)}
+    f: dict[str, float | str | list] = {"sample_rate_hz": float(fs_hz)}
     for name, s in result["sensors"].items():
         N = np.asarray(s["white_noise_density"], float)
         f[f"{name}_noise_std"] = (N * np.sqrt(fs_hz)).tolist()
