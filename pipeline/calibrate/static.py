@@ -36,9 +36,11 @@ class StaticParams:
     min_still_s: shortest still period kept, s (default 2.0; the thesis recorded 30 s per pose).
     trim_s: cut from both ends of each still period, s (default 0.25).
     noise_factor: threshold = noise_factor x the 10th percentile of the windowed statistic (default 4).
-    accel_std_range_mps2: (min, max) clip of the accel std threshold, m/s^2 (default 0.01..0.15).
-    gyro_std_range_rad_s: (min, max) clip of the gyro std threshold, rad/s (default 0.003..0.05).
-    gyro_rate_max_rad_s: largest |mean rate - bias| of a still window, rad/s (default 0.05, ~3 deg/s).
+    accel_std_range_mps2: (min, max) clip of the accel std threshold, m/s^2 (default 0.01..0.15;
+        None: no clip, as headmon.stillness.StillParams).
+    gyro_std_range_rad_s: (min, max) clip of the gyro std threshold, rad/s (default 0.003..0.05; None: no clip).
+    gyro_rate_max_rad_s: largest |mean rate - bias| of a still window, rad/s (default 0.05, ~3 deg/s; None:
+        no rate test).
     """
 
     window_s: float = param(0.5, "Moving window of the still detector.", unit="s", range={"above": 0},
@@ -48,9 +50,9 @@ class StaticParams:
     trim_s: float = 0.25
     # the shared detector's own defaults (headmon.stillness), not copies of them
     noise_factor: float = StillParams.noise_factor
-    accel_std_range_mps2: tuple = StillParams.accel_sd_range
-    gyro_std_range_rad_s: tuple = StillParams.gyro_sd_range
-    gyro_rate_max_rad_s: float = StillParams.gyro_rate_max
+    accel_std_range_mps2: tuple | None = StillParams.accel_sd_range
+    gyro_std_range_rad_s: tuple | None = StillParams.gyro_sd_range
+    gyro_rate_max_rad_s: float | None = StillParams.gyro_rate_max
 
     def __post_init__(self):
         check(self)
@@ -113,7 +115,7 @@ def find_still_periods(accel, gyro, fs_hz, params: StaticParams = StaticParams()
     return out
 
 
-def label_pose(accel_mean, max_tilt_deg=20.0) -> tuple[str, float]:
+def label_pose(accel_mean, max_tilt_deg=20.0) -> tuple[str | None, float]:
     """("+x"/"-x"/.../"+z" or None, tilt in deg) of a mean still accel reading.
 
     "+x" means the x axis points up (the accelerometer reads +g on x, as in FLU at rest).
@@ -140,7 +142,8 @@ def identify_six_poses(periods, max_tilt_deg=20.0, where="session") -> tuple[dic
     ``notes``, a list of strings about ambiguous or repeated periods. Raises
     :class:`DegenerateInput` naming every missing pose.
     """
-    poses, notes = {}, []
+    poses: dict[str, StillPeriod] = {}
+    notes: list[str] = []
     for p in periods:
         label, tilt = label_pose(p.accel_mean, max_tilt_deg)
         p.pose, p.tilt_deg = label, tilt
