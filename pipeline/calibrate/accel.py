@@ -199,7 +199,7 @@ def detect_ferraris_regions(accel, gyro, fs_hz, params: StaticParams = StaticPar
     periods = find_still_periods(accel, gyro, fs_hz, params)
     poses, notes = identify_six_poses(periods, max_tilt_deg, where)
     bias = np.vstack([gyro[p.start:p.stop] for p in periods]).mean(axis=0)
-    best = {}
+    best: dict[str, tuple[float, tuple[int, int]]] = {}    # turn section -> (|angle error|, its samples)
     for p, q in zip(periods[:-1], periods[1:]):
         theta = (gyro[p.stop:q.start] - bias).sum(axis=0) / fs_hz
         k = int(np.argmax(np.abs(theta)))
@@ -241,7 +241,7 @@ def ferraris(accel, gyro, fs_hz, regions=None, *, params: StaticParams = StaticP
     """
     accel = np.asarray(accel, float)
     gyro = np.asarray(gyro, float)
-    notes = []
+    notes: list[str] = []
     if regions is None:
         regions, notes = detect_ferraris_regions(accel, gyro, fs_hz, params, where=where)
     for s in FERRARIS_SECTIONS:
@@ -294,11 +294,12 @@ def ferraris(accel, gyro, fs_hz, regions=None, *, params: StaticParams = StaticP
     return acc, gyr
 
 
-def _local_turn_bias(accel, gyro, fs_hz, regions, params, max_gap_s=30.0):
+def _local_turn_bias(accel, gyro, fs_hz, regions, params, max_gap_s=30.0) -> tuple[dict[str, np.ndarray | None], str]:
     """Per turn, the gyro reading the device would show still: interpolated between the still
     periods that end just before the turn and start just after it (None when not found)."""
     periods = find_still_periods(accel, gyro, fs_hz, params)
-    out, used = {}, []
+    out: dict[str, np.ndarray | None] = {}
+    used: list[str] = []
     gap = int(max_gap_s * fs_hz)
     for ax in AXIS_NAMES:
         name = f"{ax}_rot"
@@ -309,6 +310,7 @@ def _local_turn_bias(accel, gyro, fs_hz, regions, params, max_gap_s=30.0):
             out[name] = None
             continue
         p, q = before[-1], after[0]
+        assert p.gyro_mean is not None and q.gyro_mean is not None   # found with the gyroscope given
         t = np.arange(a, b)
         tp, tq = (p.start + p.stop) / 2, (q.start + q.stop) / 2
         w = ((t - tp) / (tq - tp))[:, None]
