@@ -402,7 +402,7 @@ def _ellipsoid_fit(m: np.ndarray, mt: np.ndarray, c0: np.ndarray, *, field_uT, m
     return _MagFit(M, bias, residuals, quality, {"observed": "3-D", "field_uT": F})
 
 
-def gyro_heading(accel, gyro, fs_hz, heading0_deg):
+def gyro_heading(accel, gyro, fs_hz, heading0_deg) -> np.ndarray:
     """Compass heading (deg) of the x axis from integrating calibrated gyro (N, 3) rad/s.
 
     The start orientation is the accelerometer's tilt at the first sample with compass
@@ -413,7 +413,7 @@ def gyro_heading(accel, gyro, fs_hz, heading0_deg):
     # sensor-to-ENU start orientation: rotate the up vector onto z, then set the heading
     z = np.array([0.0, 0.0, 1.0])
     axis = np.cross(u, z)
-    s = np.linalg.norm(axis)
+    s = float(np.linalg.norm(axis))
     q_tilt = quat.from_axis_angle(axis / s, np.arcsin(min(1.0, s))) if s > 1e-9 else np.array([1.0, 0, 0, 0])
     if np.dot(u, z) < 0 and s <= 1e-9:
         q_tilt = np.array([0.0, 1.0, 0.0, 0.0])
