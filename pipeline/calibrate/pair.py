@@ -375,7 +375,7 @@ def _accel_figures(chosen: _Candidate, plain: _Candidate, Aa: np.ndarray, Ab: np
             "correlation_after": _corr((Aa * Ea) @ chosen.R.T, Ab * Eb)}
 
 
-def _axes_of(signs):
+def _axes_of(signs) -> list[str]:
     return [a for a, s in zip("xyz", signs) if s < 0]
 
 
@@ -450,7 +450,7 @@ def time_offset(t, gyro_a, gyro_b, step_s, max_lag_s=2.0) -> dict:
             "larger_than_a_sample": bool(abs(off) > step_s), "step_s": float(step_s)}
 
 
-def columns_fix(device: dict, negate: dict):
+def columns_fix(device: dict, negate: dict) -> str | None:
     """The whole ``--columns`` option that ingests the recording again with the /imu axes in
     ``negate`` (``{"accel": ["y"], "gyro": ["x", "z"]}``) negated, from the column mapping (and
     its signs) and the mount the ``device`` metadata records, e.g.
