@@ -296,7 +296,7 @@ class _SignSearch:
         best_a = None
         if Aa is not None:
             # the best accelerometer residual of each side among the candidates the gyroscope allows
-            best_a = {side: min(_accel(c) for c in cands if c.side == side and c.gyro_rms * FAR_BETTER <= best_g)
+            best_a = {side: min(_accel_rms(c) for c in cands if c.side == side and c.gyro_rms * FAR_BETTER <= best_g)
                       for side in ("B", "A")}
         return cls(cands, best_g, best_a)
 
@@ -309,7 +309,7 @@ class _SignSearch:
         """The gyroscope residual not far worse than the best, and the accelerometer's near its side's best."""
         if c.gyro_rms * FAR_BETTER > self.best_g:
             return False
-        return self.best_a is None or _accel(c) <= ACCEL_NEAR * self.best_a[c.side] + ACCEL_FLOOR
+        return self.best_a is None or _accel_rms(c) <= ACCEL_NEAR * self.best_a[c.side] + ACCEL_FLOOR
 
     def good(self, side: str) -> list[_Candidate]:
         """The candidates of ``side`` that fit well."""
@@ -337,7 +337,7 @@ class _SignSearch:
         return fix
 
 
-def _accel(c: _Candidate) -> float:
+def _accel_rms(c: _Candidate) -> float:
     """``c``'s accelerometer residual (only called with accelerometers)."""
     assert c.accel_rms is not None
     return c.accel_rms
