@@ -34,12 +34,16 @@ import struct
 import threading
 import time
 import tty
+from typing import TYPE_CHECKING, Callable, ClassVar
 
 import numpy as np
 
 from headmon.device import protocol
 from headmon.device import DEFAULT_DESCRIPTOR, DeviceDescriptor
-from headmon.device.protocol import PacketType, StreamDecoder, encode_packet
+from headmon.device.protocol import Frame, PacketType, StreamDecoder, encode_packet
+
+if TYPE_CHECKING:
+    from headmon.fuse.methods import KalmanEstimator
 
 
 def synthetic_counts(n: int, seed: int = 0) -> np.ndarray:
@@ -75,7 +79,7 @@ class DeviceEmulator:
         self.has_card = bool(has_card)
         self.recording = False
         self.orientation_mode = False
-        self._kf = None                               # the orientation filter, while in that mode
+        self._kf: KalmanEstimator | None = None       # the orientation filter, while in that mode
         self.status_every = int(status_every)         # samples between STATUS packets (0: never)
         self._since_status = 0
         self.ignored_bytes = 0
@@ -91,9 +95,10 @@ class DeviceEmulator:
         self.start_received = threading.Event()
         self.unplugged = False
         self._seq = 0
-        self._next_idx = None
-        self._master = self._slave = None
-        self._thread = None
+        self._next_idx: int | None = None
+        self._master: int | None = None
+        self._slave: int | None = None
+        self._thread: threading.Thread | None = None
         self._quit = threading.Event()
         self._unplug = threading.Event()
         self._lock = threading.Lock()
@@ -156,7 +161,7 @@ class DeviceEmulator:
                 | (protocol.STATE_TRANSMITTING if self.transmitting else 0)
                 | (protocol.STATE_ORIENTATION_MODE if self.orientation_mode else 0))
 
-    def _send(self, ptype, payload=b"", faults=False):
+    def _send(self, ptype: int, payload: bytes = b"", faults: bool = False) -> bool:
         pkt = encode_packet(ptype, payload, self._seq)
         self._seq = (self._seq + 1) & 0xFFFF
         if faults:
@@ -171,19 +176,21 @@ class DeviceEmulator:
             if self.garbage_prob and self.rng.random() < self.garbage_prob:
                 pkt = self.rng.integers(0, 256, int(self.rng.integers(1, 40)), dtype=np.uint8).tobytes() + pkt
                 self.garbage_bursts += 1
+        master = self._master
+        assert master is not None, "the emulator sends only while its pty is open (start() .. close())"
         view = memoryview(pkt)
         while view:
-            n = os.write(self._master, view)
+            n = os.write(master, view)
             view = view[n:]
         return True
 
-    def _ack(self, f):
+    def _ack(self, f: Frame) -> None:
         self._send(PacketType.ACK, struct.pack("<BH", f.type, f.seq))
 
-    def _error(self, code, f):
+    def _error(self, code: int, f: Frame) -> None:
         self._send(PacketType.ERROR, struct.pack("<BBH", code, f.type, f.seq))
 
-    def _handle(self, f):
+    def _handle(self, f: Frame) -> None:
         """Answer one command as ``Device::handle`` of the firmware does."""
         self.commands.append((f.type, f.seq))
         if not self.answer_commands:
@@ -195,52 +202,81 @@ class DeviceEmulator:
             fields = protocol.decode_payload(t, f.payload)   # checks the payload's length
         except ValueError:
             return self._error(protocol.ErrorCode.BAD_PAYLOAD, f)
-        if t == PacketType.GET_INFO:
-            self._send(PacketType.DEVICE_INFO,
-                       protocol.device_info_payload(self.descriptor, self.current_index() & 0xFFFFFFFF, self.state()))
-        elif t == PacketType.TIME_SYNC:
-            self._send(PacketType.TIME_SYNC_REPLY,
-                       struct.pack("<qI", fields["host_time_ns"], self.current_index() & 0xFFFFFFFF))
-        elif t == PacketType.START_RECORD:
-            if not self.has_card:
-                return self._error(protocol.ErrorCode.SD_FAILURE, f)
-            self.recording = True
-            self._ack(f)
-        elif t == PacketType.STOP_RECORD:
-            self.recording = False
-            self._ack(f)
-        elif t == PacketType.START_TRANSMIT:
-            if not self.transmitting:
-                self._next_idx = self.current_index()
-                self._since_status = 0
-            self.transmitting = True
-            self.start_received.set()
-            self._ack(f)
-        elif t == PacketType.STOP_TRANSMIT:
-            if self.transmitting:
-                self._stream(flush=True)   # as the firmware: what is batched goes out, then the ACK
-            self.transmitting = False
-            self.stop_received.set()
-            self._ack(f)
-        elif t == PacketType.COMPUTE_ORIENTATION:
-            if fields["enable"] not in (0, 1):
-                return self._error(protocol.ErrorCode.BAD_PAYLOAD, f)
-            on = fields["enable"] == 1
-            if on and not self.orientation_mode:
-                self._kf = self._new_filter()     # the firmware restarts FIR and filter here
-            self.orientation_mode = on
-            self._ack(f)
+        answer = self._ANSWERS.get(t)
+        if answer is not None:
+            answer(self, f, fields)
 
-    def _new_filter(self):
+    def _on_get_info(self, f: Frame, fields: dict) -> None:
+        """GET_INFO: DEVICE_INFO with the descriptor, the sample counter and the state."""
+        self._send(PacketType.DEVICE_INFO,
+                   protocol.device_info_payload(self.descriptor, self.current_index() & 0xFFFFFFFF, self.state()))
+
+    def _on_time_sync(self, f: Frame, fields: dict) -> None:
+        """TIME_SYNC: TIME_SYNC_REPLY with the host's time and the sample counter."""
+        self._send(PacketType.TIME_SYNC_REPLY,
+                   struct.pack("<qI", fields["host_time_ns"], self.current_index() & 0xFFFFFFFF))
+
+    def _on_start_record(self, f: Frame, fields: dict) -> None:
+        """START_RECORD: ERROR 3 without a card, else the recording bit set (nothing written)."""
+        if not self.has_card:
+            return self._error(protocol.ErrorCode.SD_FAILURE, f)
+        self.recording = True
+        self._ack(f)
+
+    def _on_stop_record(self, f: Frame, fields: dict) -> None:
+        """STOP_RECORD: the recording bit cleared."""
+        self.recording = False
+        self._ack(f)
+
+    def _on_start_transmit(self, f: Frame, fields: dict) -> None:
+        """START_TRANSMIT: stream from the sample counter now (a stream already going goes on)."""
+        if not self.transmitting:
+            self._next_idx = self.current_index()
+            self._since_status = 0
+        self.transmitting = True
+        self.start_received.set()
+        self._ack(f)
+
+    def _on_stop_transmit(self, f: Frame, fields: dict) -> None:
+        """STOP_TRANSMIT: as the firmware, what is batched goes out, then the ACK."""
+        if self.transmitting:
+            self._stream(flush=True)
+        self.transmitting = False
+        self.stop_received.set()
+        self._ack(f)
+
+    def _on_compute_orientation(self, f: Frame, fields: dict) -> None:
+        """COMPUTE_ORIENTATION 0/1 (else ERROR 2): the orientation mode off or on."""
+        if fields["enable"] not in (0, 1):
+            return self._error(protocol.ErrorCode.BAD_PAYLOAD, f)
+        on = fields["enable"] == 1
+        if on and not self.orientation_mode:
+            self._kf = self._new_filter()     # the firmware restarts FIR and filter here
+        self.orientation_mode = on
+        self._ack(f)
+
+    # command type -> its answer (every command of protocol.KNOWN_TYPES up to TIME_SYNC)
+    _ANSWERS: ClassVar[dict[int, Callable[[DeviceEmulator, Frame, dict], None]]] = {
+        PacketType.GET_INFO: _on_get_info,
+        PacketType.TIME_SYNC: _on_time_sync,
+        PacketType.START_RECORD: _on_start_record,
+        PacketType.STOP_RECORD: _on_stop_record,
+        PacketType.START_TRANSMIT: _on_start_transmit,
+        PacketType.STOP_TRANSMIT: _on_stop_transmit,
+        PacketType.COMPUTE_ORIENTATION: _on_compute_orientation,
+    }
+
+    def _new_filter(self) -> KalmanEstimator:
         return self._kalman(1.0 / self.rate_hz, taps=self._taps)
 
-    def _orientation_payload(self, i0, rows):
+    def _orientation_payload(self, i0: int, rows: np.ndarray) -> bytes:
         from headmon.device import counts_to_si
         accel, gyro, mag = counts_to_si(rows, self.descriptor)
+        assert self._kf is not None, "orientation packets are sent only in orientation mode, which starts the filter"
         q = self._kf.update(gyro, accel, mag)["q"]
         return protocol.orientation_payload(i0 & 0xFFFFFFFF, q)
 
-    def _stream(self, flush=False):
+    def _stream(self, flush: bool = False) -> None:
         """Send the packets that are due; ``flush``: also the short one of the samples so far."""
         if not self.transmitting or self._next_idx is None:
             return
@@ -267,7 +303,7 @@ class DeviceEmulator:
                     # dropped/SD counters are the device's own: packets the link loses are not among them
                     (i0 + n) & 0xFFFFFFFF, self.state(), 0, 0, 0, 0, 0))
 
-    def _run(self):
+    def _run(self) -> None:
         dec = StreamDecoder()
         period = self.k / (self.rate_hz * self.speed)
         try:
@@ -276,10 +312,12 @@ class DeviceEmulator:
                     self._close_fds()
                     self.unplugged = True
                     return
-                r, _, _ = select.select([self._master], [], [], min(0.01, period / 2))
+                master = self._master
+                assert master is not None, "the pty is closed only by unplug (which returns here) or after the loop"
+                r, _, _ = select.select([master], [], [], min(0.01, period / 2))
                 if r:
                     try:
-                        data = os.read(self._master, 4096)
+                        data = os.read(master, 4096)
                     except OSError:
                         data = b""  # no host has the slave open right now (EIO): nothing to read
                         time.sleep(0.005)
