@@ -44,7 +44,9 @@ from __future__ import annotations
 import datetime as _dt
 import io
 import re
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -161,86 +163,126 @@ class _Bad(Exception):
     pass
 
 
+class _Lines:
+    """``fh`` read line by line, counting the lines and bytes read (a page's line number and
+    byte offset are named in its events and refusals)."""
+
+    def __init__(self, fh, line_no: int, offset: int):
+        self.fh, self.line_no, self.offset = fh, line_no, offset   # lines and bytes before the next one
+
+    def next(self) -> bytes:
+        """The next line (b"": the end of the file)."""
+        ln = self.fh.readline()
+        if ln:
+            self.line_no += 1
+            self.offset += len(ln)
+        return ln
+
+    def next_in_page(self) -> bytes | None:
+        """The next line if it is not the start of a page ("Recorded Data") nor the end of the
+        file; None (and the line left unread) if it is."""
+        pos = self.fh.tell()
+        ln = self.fh.readline()
+        if not ln or ln.startswith(b"Recorded Data"):
+            self.fh.seek(pos)
+            return None
+        self.line_no += 1
+        self.offset += len(ln)
+        return ln
+
+    def skip_to_page(self) -> int:
+        """Read up to the next page start (left unread); the lines skipped."""
+        skipped = 0
+        while self.next_in_page() is not None:
+            skipped += 1
+        return skipped
+
+    def page_body(self) -> list[bytes]:
+        """The lines of a page after its "Recorded Data" line: up to the next page start, at most
+        ``PAGE_LINES - 1``."""
+        body = []
+        for _ in range(PAGE_LINES - 1):
+            ln = self.next_in_page()
+            if ln is None:
+                break
+            body.append(ln)
+        return body
+
+
+def _parse_page(body: list[bytes], header: Header) -> tuple[int, int, np.ndarray]:
+    """(sequence number, page time in ns UTC, 3600 uint8 nibbles) of a page's lines after
+    "Recorded Data"; _Bad saying what is wrong (the line count, a field, the data line)."""
+    if len(body) != PAGE_LINES - 1:
+        raise _Bad(f"a page of {len(body) + 1} lines (expected {PAGE_LINES})")
+    f = {}
+    for ln in body[:-1]:
+        k, _, v = ln.decode("latin-1").partition(":")
+        f[k.strip()] = v.strip()
+    try:
+        seq = int(f["Sequence Number"])
+    except (KeyError, ValueError):
+        raise _Bad(f"no readable Sequence Number ({f.get('Sequence Number')!r})") from None
+    t0 = _time_ns(f.get("Page Time", ""), header.tz_ns)
+    if t0 is None:
+        raise _Bad(f"no readable Page Time ({f.get('Page Time')!r})")
+    hx = body[-1].rstrip(b"\r\n")
+    if len(hx) != HEX_PER_PAGE:
+        raise _Bad(f"a data line of {len(hx)} hex digits (expected {HEX_PER_PAGE})")
+    nib = _HEX[np.frombuffer(hx, np.uint8)]
+    if (nib == 255).any():
+        col = int(np.flatnonzero(nib == 255)[0])
+        raise _Bad(f"a non-hex character {chr(hx[col])!r} at column {col + 1} of the data line")
+    fs = f.get("Measurement Frequency")
+    if fs is not None:
+        try:
+            if abs(float(fs) - header.rate) > 1e-6:
+                raise _Bad(f"Measurement Frequency {fs} differs from the header's {header.rate:g} Hz")
+        except ValueError:
+            raise _Bad(f"Measurement Frequency {fs!r} is not a number") from None
+    return seq, t0, nib
+
+
+def _sequence_guess(body: list[bytes]) -> int | None:
+    """The sequence number of a corrupt page, if a line of it holds a readable one (the last)."""
+    seq_guess = None
+    for ln in body:
+        if ln.startswith(b"Sequence Number:"):
+            try:
+                seq_guess = int(ln.split(b":", 1)[1])
+            except ValueError:
+                pass
+    return seq_guess
+
+
 def iter_pages(fh, path, header: Header, strict: bool, on_bad, on_order=None):
     """Chunks of good pages in increasing sequence number: ``(seq (P,), t0_ns (P,), hex (P, 3600)
     uint8 nibbles, first_line (P,), bytes read)``. ``on_bad(line, offset, why, seq)`` is called for
     every corrupt page skipped, ``on_order(line, offset, seq, after)`` for every page skipped
     because its sequence number is not after the last good page's."""
-    line_no = header.lines       # lines before the next one
-    offset = header.bytes
+    rd = _Lines(fh, header.lines, header.bytes)
     last_seq = None
-    seqs, times, hexes, lines = [], [], [], []
+    seqs: list[int] = []
+    times: list[int] = []
+    hexes: list[np.ndarray] = []
+    lines: list[int] = []
     while True:
-        start_line, start_off = line_no + 1, offset
-        first = fh.readline()
+        start_line, start_off = rd.line_no + 1, rd.offset
+        first = rd.next()
         if not first:
             break
-        line_no += 1
-        offset += len(first)
         if not first.startswith(b"Recorded Data"):
             # out of step: skip to the next page start, counting what was skipped as one bad page
-            skipped = 1
-            while True:
-                pos = fh.tell()
-                ln = fh.readline()
-                if not ln or ln.startswith(b"Recorded Data"):
-                    fh.seek(pos)
-                    break
-                line_no += 1
-                offset += len(ln)
-                skipped += 1
-            why = f"{skipped} line(s) where a page should start ('Recorded Data')"
+            why = f"{1 + rd.skip_to_page()} line(s) where a page should start ('Recorded Data')"
             if strict:
                 raise CorruptInput(path, start_off, f"line {start_line}: {why}", hint="rerun without --strict to skip "
                                    "and count corrupt pages")
             on_bad(start_line, start_off, why, None)
             continue
-        body = []
-        for _ in range(PAGE_LINES - 1):
-            pos = fh.tell()
-            ln = fh.readline()
-            if not ln or ln.startswith(b"Recorded Data"):
-                fh.seek(pos)
-                break
-            body.append(ln)
-            line_no += 1
-            offset += len(ln)
+        body = rd.page_body()
         try:
-            if len(body) != PAGE_LINES - 1:
-                raise _Bad(f"a page of {len(body) + 1} lines (expected {PAGE_LINES})")
-            f = {}
-            for ln in body[:-1]:
-                k, _, v = ln.decode("latin-1").partition(":")
-                f[k.strip()] = v.strip()
-            try:
-                seq = int(f["Sequence Number"])
-            except (KeyError, ValueError):
-                raise _Bad(f"no readable Sequence Number ({f.get('Sequence Number')!r})") from None
-            t0 = _time_ns(f.get("Page Time", ""), header.tz_ns)
-            if t0 is None:
-                raise _Bad(f"no readable Page Time ({f.get('Page Time')!r})")
-            hx = body[-1].rstrip(b"\r\n")
-            if len(hx) != HEX_PER_PAGE:
-                raise _Bad(f"a data line of {len(hx)} hex digits (expected {HEX_PER_PAGE})")
-            nib = _HEX[np.frombuffer(hx, np.uint8)]
-            if (nib == 255).any():
-                k = int(np.flatnonzero(nib == 255)[0])
-                raise _Bad(f"a non-hex character {chr(hx[k])!r} at column {k + 1} of the data line")
-            fs = f.get("Measurement Frequency")
-            if fs is not None:
-                try:
-                    if abs(float(fs) - header.rate) > 1e-6:
-                        raise _Bad(f"Measurement Frequency {fs} differs from the header's {header.rate:g} Hz")
-                except ValueError:
-                    raise _Bad(f"Measurement Frequency {fs!r} is not a number") from None
+            seq, t0, nib = _parse_page(body, header)
         except _Bad as e:
-            seq_guess = None
-            for ln in body:
-                if ln.startswith(b"Sequence Number:"):
-                    try:
-                        seq_guess = int(ln.split(b":", 1)[1])
-                    except ValueError:
-                        pass
+            seq_guess = _sequence_guess(body)
             if strict:
                 raise CorruptInput(path, start_off, f"line {start_line}: page {seq_guess if seq_guess is not None else '?'}"
                                    f": {e}", hint="rerun without --strict to skip and count corrupt pages") from None
@@ -259,10 +301,10 @@ def iter_pages(fh, path, header: Header, strict: bool, on_bad, on_order=None):
         hexes.append(nib)
         lines.append(start_line)
         if len(seqs) >= PAGES_PER_CHUNK:
-            yield np.array(seqs, np.int64), np.array(times, np.int64), np.stack(hexes), np.array(lines), offset
+            yield np.array(seqs, np.int64), np.array(times, np.int64), np.stack(hexes), np.array(lines), rd.offset
             seqs, times, hexes, lines = [], [], [], []
     if seqs:
-        yield np.array(seqs, np.int64), np.array(times, np.int64), np.stack(hexes), np.array(lines), offset
+        yield np.array(seqs, np.int64), np.array(times, np.int64), np.stack(hexes), np.array(lines), rd.offset
 
 
 def decode(nib: np.ndarray, header: Header) -> np.ndarray:
@@ -311,103 +353,145 @@ def _claims():
                       lambda u: "the header's Calibration Data look wrong for this device; --trust-units keeps them")}
 
 
-def ingest(files, w, params, events, report, mount):
+@dataclass
+class _Pass:
+    """The pass over the pages, chunk after chunk: what was skipped (corrupt, out of order),
+    sequence gaps, samples restamped and written, counted for the events, messages and link_stats."""
+    path: Path
+    rate: float                   # the header's Measurement Frequency
+    events: Any                   # headmon.ingest.accounting.EventLog
+    t: int | None = None          # the last time written
+    seq: int | None = None        # the last page's sequence number
+    t0: int | None = None         # the first time written
+    written: int = 0
+    restamped: int = 0
+    gaps: int = 0
+    missing: int = 0
+    out_of_order: int = 0
+    pages: int = 0
+    bad: list[tuple[int, int, str, int | None]] = field(default_factory=list)   # (line, offset, why, seq)
+
+    def on_bad(self, line: int, off: int, why: str, seq: int | None) -> None:
+        """A corrupt page skipped: kept for the messages, a ``bad_page`` event."""
+        self.bad.append((line, off, why, seq))
+        at = seq * SAMPLES_PER_PAGE if seq is not None else (self.seq + 1) * SAMPLES_PER_PAGE \
+            if self.seq is not None else 0
+        self.events.add("bad_page", self.t if self.t is not None else 0, int(at), file=str(self.path), line=int(line),
+                        offset=int(off), reason=why, sequence_number=seq, note="corrupt page skipped")
+
+    def on_order(self, line: int, off: int, seq: int, after: int) -> None:
+        """A page skipped for its sequence number: counted, a ``page_out_of_order`` event."""
+        self.out_of_order += 1
+        self.events.add("page_out_of_order", self.t if self.t is not None else 0, int(seq) * SAMPLES_PER_PAGE,
+                        file=str(self.path), line=int(line), offset=int(off), sequence_number=int(seq),
+                        after=int(after), note="a page whose sequence number is not after the one before it: skipped")
+
+    def count_gaps(self, seq: np.ndarray, t0: np.ndarray) -> None:
+        """Pages missing from the sequence numbers (before and within the chunk): a ``gap`` event
+        each, of 300 samples a page (counted, never filled)."""
+        pv = np.concatenate([[self.seq if self.seq is not None else seq[0] - 1], seq])
+        for k in np.flatnonzero(np.diff(pv) > 1):
+            miss_pages = int(pv[k + 1] - pv[k] - 1)
+            self.gaps += 1
+            self.missing += miss_pages * SAMPLES_PER_PAGE
+            self.events.add("gap", int(self.t if k == 0 and self.t is not None else t0[max(int(k) - 1, 0)]),
+                            int(pv[k] + 1) * SAMPLES_PER_PAGE, first_missing_index=int(pv[k] + 1) * SAMPLES_PER_PAGE,
+                            missing_samples=miss_pages * SAMPLES_PER_PAGE, missing_pages=miss_pages,
+                            duration_s=miss_pages * SAMPLES_PER_PAGE / self.rate,
+                            note="pages missing from the sequence numbers")
+
+    def stamp(self, t: np.ndarray, idx: np.ndarray, lines: np.ndarray) -> np.ndarray:
+        """The times written: samples before the last one written are stamped with it (an MCAP's
+        log times cannot go back), counted, one ``time_backwards`` event per chunk; the first
+        time is kept (refused before 1970)."""
+        start = self.t if self.t is not None else t[0]
+        tw = np.maximum.accumulate(np.concatenate([[start], t]))[1:]
+        moved = int(np.count_nonzero(tw != t))
+        if moved:
+            k = int(np.flatnonzero(tw != t)[0])
+            self.events.add("time_backwards", int(tw[k]), int(idx[k]), file=str(self.path),
+                            line=int(lines[k // SAMPLES_PER_PAGE]), went_back_ns=int(tw[k] - t[k]), samples=moved,
+                            note="a page's time is before the last sample written; its samples are kept, stamped "
+                                 "with that time")
+            self.restamped += moved
+        if self.t0 is None:
+            self.t0 = int(tw[0])
+            if tw[0] < 0:
+                raise InputError(f"{self.path}: the first page's time is before 1970; an MCAP cannot hold it")
+        return tw
+
+
+def ingest(files, w, params, events, report, mount) -> None:
     from headmon.ingest import hashing
     from headmon.ingest.core import UnitCheck
     from headmon.ingest.mount import apply as apply_mount
     path = Path(files[0])
     size = path.stat().st_size
-    bad: list = []
-
-    last = {"t": None, "seq": None, "written": 0, "t0": None, "restamped": 0, "gaps": 0, "missing": 0,
-            "out_of_order": 0, "pages": 0}
-
-    def on_bad(line, off, why, seq):
-        bad.append((line, off, why, seq))
-        at = seq * SAMPLES_PER_PAGE if seq is not None else (last["seq"] + 1) * SAMPLES_PER_PAGE \
-            if last["seq"] is not None else 0
-        events.add("bad_page", last["t"] if last["t"] is not None else 0, int(at), file=str(path), line=int(line),
-                   offset=int(off), reason=why, sequence_number=seq, note="corrupt page skipped")
-
-    def on_order(line, off, seq, after):
-        last["out_of_order"] += 1
-        events.add("page_out_of_order", last["t"] if last["t"] is not None else 0, int(seq) * SAMPLES_PER_PAGE,
-                   file=str(path), line=int(line), offset=int(off), sequence_number=int(seq), after=int(after),
-                   note="a page whose sequence number is not after the one before it: skipped")
-
     with hashing.open_input(path) as raw, io.BufferedReader(_Raw(raw), 1 << 20) as fh:
         header = read_header(fh, path)
+        run = _Pass(path, header.rate, events)
         check = UnitCheck(str(path), _claims(), header.rate, params.trust_units, report.messages)
         done = header.bytes
         j = np.arange(SAMPLES_PER_PAGE, dtype=np.int64)
         offs_ns = np.round(j * 1e9 / header.rate).astype(np.int64)
-        for seq, t0, nib, lines, at_byte in iter_pages(fh, path, header, params.strict, on_bad, on_order):
+        for seq, t0, nib, lines, at_byte in iter_pages(fh, path, header, params.strict, run.on_bad, run.on_order):
             report.progress(at_byte - done)
             done = at_byte
-            pv = np.concatenate([[last["seq"] if last["seq"] is not None else seq[0] - 1], seq])
-            for k in np.flatnonzero(np.diff(pv) > 1):
-                miss_pages = int(pv[k + 1] - pv[k] - 1)
-                last["gaps"] += 1
-                last["missing"] += miss_pages * SAMPLES_PER_PAGE
-                events.add("gap", int(last["t"] if k == 0 and last["t"] is not None else t0[max(k - 1, 0)]),
-                           int(pv[k] + 1) * SAMPLES_PER_PAGE, first_missing_index=int(pv[k] + 1) * SAMPLES_PER_PAGE,
-                           missing_samples=miss_pages * SAMPLES_PER_PAGE, missing_pages=miss_pages,
-                           duration_s=miss_pages * SAMPLES_PER_PAGE / header.rate,
-                           note="pages missing from the sequence numbers")
-            g = decode(nib, header)
-            acc = g * G
-            t = (t0[:, None] + offs_ns[None, :]).ravel()
+            run.count_gaps(seq, t0)
+            acc = decode(nib, header) * G
+            t = (t0[:, None] + offs_ns[None, :]).ravel()               # page time + j / frequency
             idx = (seq[:, None] * SAMPLES_PER_PAGE + j[None, :]).ravel()
-            start = last["t"] if last["t"] is not None else t[0]
-            tw = np.maximum.accumulate(np.concatenate([[start], t]))[1:]
-            moved = int(np.count_nonzero(tw != t))
-            if moved:
-                k = int(np.flatnonzero(tw != t)[0])
-                events.add("time_backwards", int(tw[k]), int(idx[k]), file=str(path), line=int(lines[k // SAMPLES_PER_PAGE]),
-                           went_back_ns=int(tw[k] - t[k]), samples=moved,
-                           note="a page's time is before the last sample written; its samples are kept, stamped "
-                                "with that time")
-                last["restamped"] += moved
-            if last["t0"] is None:
-                last["t0"] = int(tw[0])
-                if tw[0] < 0:
-                    raise InputError(f"{path}: the first page's time is before 1970; an MCAP cannot hold it")
+            tw = run.stamp(t, idx, lines)
             nan3 = np.full_like(acc, np.nan)
             check.feed(acc, nan3, nan3)
             am, gm, mm = apply_mount(mount, acc, nan3, nan3)
             w.write("/imu", "Imu", tw, sample_index=(idx & 0xFFFFFFFF).astype(np.uint32), accel=am, gyro=gm, mag=mm)
-            last["written"] += len(idx)
-            last["pages"] += len(seq)
-            last["t"] = int(tw[-1])
-            last["seq"] = int(seq[-1])
+            run.written += len(idx)
+            run.pages += len(seq)
+            run.t = int(tw[-1])
+            run.seq = int(seq[-1])
         check.finish()
         report.progress(size - done)
+    report.messages.extend(_messages(path, header, run))
+    _describe(report, path, header, run)
+
+
+def _messages(path: Path, header: Header, run: _Pass) -> list[str]:
+    """The notes for the CLI: pages skipped, samples restamped, no time zone, a file cut short."""
+    out = []
+    bad = run.bad
     if bad:
         line, off, why, _s = bad[0]
-        report.messages.append(f"{path}: skipped {len(bad)} corrupt page(s) (first at line {line}, byte {off}: {why}); "
-                               f"the other {last['pages']:,} pages were read (--strict fails instead)")
-    if last["out_of_order"]:
-        report.messages.append(f"{path}: skipped {last['out_of_order']} page(s) whose sequence number is not after the "
-                               f"page before them")
-    if last["restamped"]:
-        report.messages.append(f"{path}: {last['restamped']:,} sample(s) of pages whose time goes back before the last "
-                               f"sample written were kept, stamped with that time")
+        out.append(f"{path}: skipped {len(bad)} corrupt page(s) (first at line {line}, byte {off}: {why}); "
+                   f"the other {run.pages:,} pages were read (--strict fails instead)")
+    if run.out_of_order:
+        out.append(f"{path}: skipped {run.out_of_order} page(s) whose sequence number is not after the "
+                   f"page before them")
+    if run.restamped:
+        out.append(f"{path}: {run.restamped:,} sample(s) of pages whose time goes back before the last "
+                   f"sample written were kept, stamped with that time")
     if header.tz_text is None:
-        report.messages.append(f"{path}: the header has no readable Time Zone ('GMT +hh:mm'); the page times (the "
-                               f"device's local time) were read as UTC")
-    if header.pages is not None and last["pages"] + len(bad) + last["out_of_order"] < header.pages:
-        report.messages.append(f"{path}: the header says {header.pages:,} pages, {last['pages'] + len(bad):,} were "
-                               f"found: the file ends early (a cut copy?)")
-    report.samples = last["written"]
-    report.link_stats = {"source_format": "geneactiv", "pages_in_header": header.pages, "pages_read": last["pages"],
-                         "bad_pages": len(bad), "pages_out_of_order": last["out_of_order"],
+        out.append(f"{path}: the header has no readable Time Zone ('GMT +hh:mm'); the page times (the "
+                   f"device's local time) were read as UTC")
+    if header.pages is not None and run.pages + len(bad) + run.out_of_order < header.pages:
+        out.append(f"{path}: the header says {header.pages:,} pages, {run.pages + len(bad):,} were "
+                   f"found: the file ends early (a cut copy?)")
+    return out
+
+
+def _describe(report, path: Path, header: Header, run: _Pass) -> None:
+    """The report's samples, link_stats and device metadata (the header's, with the times read)."""
+    bad = run.bad
+    report.samples = run.written
+    report.link_stats = {"source_format": "geneactiv", "pages_in_header": header.pages, "pages_read": run.pages,
+                         "bad_pages": len(bad), "pages_out_of_order": run.out_of_order,
                          "first_problem": ({"file": str(path), "line": bad[0][0], "offset": bad[0][1]} if bad else None),
                          "bad_page_list": [{"line": ln, "offset": o, "reason": why, "sequence_number": s}
                                            for ln, o, why, s in bad[:100]],
-                         "samples_written": last["written"], "sequence_gaps": last["gaps"],
-                         "missing_samples": last["missing"], "samples_restamped": last["restamped"]}
+                         "samples_written": run.written, "sequence_gaps": run.gaps,
+                         "missing_samples": run.missing, "samples_restamped": run.restamped}
     dev = header.device()
-    dev.update({"sample_rate_hz": header.rate, "start_time_ns": last["t0"], "end_time_ns": last["t"],
+    dev.update({"sample_rate_hz": header.rate, "start_time_ns": run.t0, "end_time_ns": run.t,
                 "start_time_source": ("the first page's Page Time (local time, made UTC with the header's Time Zone "
                                       f"{header.tz_text})" if header.tz_text else
                                       "the first page's Page Time, read as UTC (no Time Zone in the header)"),
