@@ -74,9 +74,9 @@ class Connection:
         self.number = number          # 1 for the first connection of the session
         self.seq = 0
         self.opened_ns = time.time_ns()
-        self.first_sync = None        # (host time echoed, device index u32, host time at arrival)
-        self.first_arrival = None     # (host ns, newest index u32) of the first frame with samples
-        self.start_seq = None
+        self.first_sync: tuple[int, int, int] | None = None   # (host time echoed, device index u32, host time at arrival)
+        self.first_arrival: tuple[int, int] | None = None     # (host ns, newest index u32) of the first frame with samples
+        self.start_seq: int | None = None
         self.last_start = 0.0
         self.start_retries = 0        # START_TRANSMIT repeated because the device did not answer
         self.stop_sent = False
@@ -100,7 +100,7 @@ class Connection:
         """The device has sent samples (or orientations) on this connection."""
         return self.reader.samples > 0 or getattr(self.reader, "orientation_frames", 0) > 0
 
-    def anchor(self, rate_mhz: int):
+    def anchor(self, rate_mhz: int) -> tuple[int, str] | tuple[None, None]:
         """``(start_time_ns, source)``: the host time of sample index 0 from this connection's
         TIME_SYNC reply (the round trip's midpoint: the device read its counter about half-way)
         or, without one, from the first frame with samples; ``(None, None)`` before either."""
@@ -165,8 +165,8 @@ class DeviceSession:
         self.message = ""
         self.disconnects = 0
         self.t_start = time.monotonic()
-        self.t_streaming = None                   # monotonic time of the first START_TRANSMIT
-        self.disconnected_since = None
+        self.t_streaming: float | None = None     # monotonic time of the first START_TRANSMIT
+        self.disconnected_since: float | None = None   # monotonic time of the last unplug
 
     @property
     def start_retries(self) -> int:
@@ -290,8 +290,9 @@ class DeviceSession:
             if self._duration_over():
                 self.reason = "duration"
                 return None
-            if (self.reconnect_timeout_s is not None
-                    and time.monotonic() - self.disconnected_since >= self.reconnect_timeout_s):
+            since = self.disconnected_since
+            assert since is not None, "the port is reopened only after an unplug, which sets disconnected_since"
+            if self.reconnect_timeout_s is not None and time.monotonic() - since >= self.reconnect_timeout_s:
                 self.reason = "no_device"
                 self.message = (f"{self.port}: no device for {self.reconnect_timeout_s:g} s after the unplug; "
                                 "ended the session")

@@ -27,7 +27,7 @@ from headmon.errors import CorruptInput
 from headmon.ingest.accounting import EventLog
 from headmon.ingest.core import (DeviceStream, IngestParams, _device_meta, _link_events, _serial_stats,
                                  device_identity, mount_rotation)
-from headmon.ingest.device_session import DeviceSession
+from headmon.ingest.device_session import Connection, DeviceSession
 
 
 @dataclass
@@ -73,6 +73,7 @@ def capture(port: str, output, baud: int = 115200, duration_s: float | None = No
                 last_flush = time.monotonic()
         rec.flush()
         conn = session.connection
+        assert conn is not None, "the first read opened the port: a session has a connection from then on"
         _link_events(conn.reader, events, stream, port, final=True)
         stream.close()
         res.reason, res.message = session.reason, session.message
@@ -109,33 +110,49 @@ class _Recorder:
     """The samples read so far, handed to the DeviceStream per batch once the descriptor and
     the time anchor are known (they are fixed by the first sample written)."""
 
-    def __init__(self, stream, events, params, port):
+    def __init__(self, stream: DeviceStream, events: EventLog, params: IngestParams, port: str):
         self.stream, self.events, self.params, self.port = stream, events, params, port
-        self.conn = None
-        self.pend_idx, self.pend_raw = [], []
+        self.conn: Connection | None = None
+        self.pend_idx: list[np.ndarray] = []
+        self.pend_raw: list[np.ndarray] = []
         self.desc_src = "assumed default (no DEVICE_INFO reply)"
-        self.start_src = None
+        self.start_src: str | None = None
 
-    def apply_info(self):
+    def _connection(self) -> Connection:
+        """The connection the samples pending came on (a "connected" read comes before any data)."""
+        assert self.conn is not None, "samples are read only on a connection"
+        return self.conn
+
+    def _anchor(self, conn: Connection) -> tuple[int, str]:
+        """The connection's time anchor; called once it has one (a TIME_SYNC reply, or the samples
+        pending: their arrival set ``first_arrival``)."""
+        t0, src = conn.anchor(self.stream.rate_mhz)
+        assert t0 is not None and src is not None, "anchored only after a TIME_SYNC reply or a frame with samples"
+        return t0, src
+
+    def apply_info(self) -> None:
         """Descriptor and start time, as long as no sample has been written."""
         st = self.stream
         if st._locked:
             return
-        if self.conn.reader.descriptor is not None:
-            st.descriptor = self.conn.reader.descriptor
+        conn = self._connection()
+        if conn.reader.descriptor is not None:
+            st.descriptor = conn.reader.descriptor
             self.desc_src = "DEVICE_INFO reply"
         if self.params.start_time_ns is not None:
             st.start_time_ns, self.start_src = self.params.start_time_ns, "--start-time"
-        elif self.conn.first_sync is not None:
-            st.start_time_ns, self.start_src = self.conn.anchor(st.rate_mhz)
+        elif conn.first_sync is not None:
+            st.start_time_ns, self.start_src = self._anchor(conn)
 
-    def flush(self):
+    def flush(self) -> None:
+        """Hand the samples read since the last flush to the stream (descriptor and anchor first)."""
         if not self.pend_idx:
             return
         self.apply_info()
+        conn = self._connection()
         if self.start_src is None:   # no TIME_SYNC_REPLY: anchor on the host clock at the first arrival
-            self.stream.start_time_ns, self.start_src = self.conn.anchor(self.stream.rate_mhz)
+            self.stream.start_time_ns, self.start_src = self._anchor(conn)
         self.stream.push(np.concatenate(self.pend_idx), np.concatenate(self.pend_raw))
         self.pend_idx.clear()
         self.pend_raw.clear()
-        _link_events(self.conn.reader, self.events, self.stream, self.port)
+        _link_events(conn.reader, self.events, self.stream, self.port)
