@@ -218,11 +218,13 @@ def from_mcap(raw_mcap, out, gyro: bool = True, **kw) -> CwaWriter:
     first sample (rounded down to a whole second): a simulated session as an Axivity file."""
     from headmon.mcapio import StageFile
     f = StageFile(raw_mcap)
-    w = None
+    w: CwaWriter | None = None
     for b in f.iter_batches("/imu", batch_size=1 << 18):
         if w is None:
             w = CwaWriter(out, gyro=gyro, start_s=float(int(b["log_time"][0]) // 10**9), **kw)
         w.write(b["accel"] / 9.80665, np.degrees(b["gyro"]) if gyro else None)
+    if w is None:
+        raise ValueError(f"{raw_mcap}: /imu holds no samples: no .cwa written")
     w.close()
     return w
 

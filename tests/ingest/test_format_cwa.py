@@ -264,3 +264,25 @@ def test_start_time_moves_the_first_sample(tmp_path):
     np.testing.assert_allclose(np.diff(d["log_time"]), 1e7, atol=31_000)
     assert rep.device["start_time_source"].startswith("--start-time")
     assert not any("as if UTC" in m for m in rep.messages)
+
+
+def test_from_mcap_writes_the_imu_as_a_cwa_and_refuses_an_empty_one(tmp_path):
+    """cwa_writer.from_mcap: a raw.mcap's /imu back as an AX6 .cwa (ingested again: the same
+    samples); an /imu without samples is refused by name (it failed with an AttributeError)."""
+    from headmon.ingest.cwa_writer import from_mcap
+    from headmon.mcapio import StageWriter
+    src = tmp_path / "rec.cwa"
+    write_cwa(src, n_samples=3000, **KINDS["ax6"])
+    ingest([src], tmp_path / "raw.mcap")
+    w = from_mcap(tmp_path / "raw.mcap", tmp_path / "again.cwa")
+    assert w.samples == 3000
+    ingest([tmp_path / "again.cwa"], tmp_path / "again.mcap")
+    a, b = StageFile(tmp_path / "raw.mcap").read("/imu"), StageFile(tmp_path / "again.mcap").read("/imu")
+    assert len(b["accel"]) == 3000
+    np.testing.assert_allclose(b["accel"], a["accel"], rtol=0, atol=0.01 * GRAVITY)
+    empty = tmp_path / "empty.mcap"
+    with StageWriter(empty) as sw:
+        sw.write("/imu", "Imu", np.zeros(0, np.int64), sample_index=np.zeros(0, np.uint32),
+                 accel=np.zeros((0, 3)), gyro=np.zeros((0, 3)), mag=np.zeros((0, 3)))
+    with pytest.raises(ValueError, match="/imu holds no samples"):
+        from_mcap(empty, tmp_path / "none.cwa")
