@@ -273,7 +273,7 @@ def check_sensors(accel, gyro, mag, fs, claims: dict) -> list[Finding]:
     Levels: ``refuse`` (``--trust-units`` keeps the claim, with a warning), ``hard`` (refused
     whatever: gravity removed), ``drop`` (a dead magnetometer: written as missing, the recording
     is 6-axis), ``warn``."""
-    out = []
+    out: list[Finding] = []
     if fs is None or not (fs > 0 and math.isfinite(fs)) or len(accel) < MIN_SECONDS * fs:
         return out   # a few samples (a test vector, a cut file) are not enough to judge
     dead = set()

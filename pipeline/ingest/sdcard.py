@@ -237,8 +237,8 @@ def scan_image(path: Path, max_bytes: int | None = None) -> list[LogPart]:
     total = _size(path)
     if max_bytes is not None:
         total = min(total, max_bytes)
-    headers: list[tuple[int, int]] = []   # (byte offset of header, byte offset of last HB sector end)
-    last_hb_end = None
+    headers: list[tuple[int, int | None]] = []   # (byte offset of header, byte offset of last HB sector end)
+    last_hb_end: int | None = None
     with open(path, "rb") as f:
         pos = 0
         while pos + SECTOR <= total:

@@ -229,9 +229,8 @@ class LinkReader:
             buf = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(len(payloads), n)
             first = buf[:, :4].copy().view("<u4")[:, 0].astype(np.int64)
             idx = (first[:, None] + np.arange(cnt)[None, :]) & 0xFFFFFFFF
-            raw = buf[:, 5:].copy().view("<i2").reshape(len(payloads), cnt, 9)
             idx_parts.append(idx.reshape(-1))
-            raw_parts.append(raw.reshape(-1, 9))
+            raw_parts.append(buf[:, 5:].copy().view("<i2").reshape(-1, 9))   # (frames * cnt, 9), in frame order
             keys.append(np.repeat(np.asarray(order_keys[n]), cnt))
         if len(idx_parts) == 1:
             idx, raw = idx_parts[0], raw_parts[0]
