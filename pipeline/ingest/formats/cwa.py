@@ -212,9 +212,17 @@ class _Reader:
         self.last_q: int | None = None          # ... and its place (sectors after the header)
         self.anchor: tuple[int, int] | None = None   # the last accepted anchor (pos, t)
         self.first_slope: float | None = None
-        self.pending = None                      # samples past the last anchor: wait for the next one
-        self.period_ns = None
-        self.t_first = self.t_last = None
+        # samples past the last anchor (pos, accel, gyro): they wait for the next one
+        self.pending: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._period_ns: float | None = None     # set with the layout (the first good sector)
+        self.t_first: int | None = None
+        self.t_last: int | None = None
+
+    @property
+    def period_ns(self) -> float:
+        """ns per sample at the sectors' nominal rate (read only once the layout is known)."""
+        assert self._period_ns is not None, "the sample period is known from the first good sector on"
+        return self._period_ns
 
     # damage: counted, an event at its time and offset (once the chunk's anchors time it), or
     # CorruptInput with --strict
@@ -290,7 +298,7 @@ class _Reader:
                 self._emit_bad()
                 return None
             self.lay = _Layout(recs[good0[0]], self.path, self.hdr)
-            self.period_ns = 1e9 / self.lay.rate_hz
+            self._period_ns = 1e9 / self.lay.rate_hz
         lay = self.lay
         fmt_ok = (recs["num_axes_bps"] == lay.num_axes_bps) & (recs["rate_code"] == lay.rate_code)
         _, time_ok = unpack_time_s(recs["timestamp"])
@@ -489,11 +497,12 @@ def ingest(files, w, params, events, report, mount):
     from headmon.ingest.mount import apply as apply_mount
     path = Path(files[0])
     rd = _Reader(path, params, events, report)
-    claims = None
+    claims: dict[str, tuple] | None = None
     written = 0
     for pos, t, accel, gyro in rd.chunks():
         if claims is None:
             lay = rd.lay
+            assert lay is not None, "a chunk of samples comes only after the first good sector set the layout"
             claims = {"accel": ("accelerometer counts / 2^(8+n) g", "m/s^2", 1.0,
                                 lambda u: "the sectors' accel scale bits are wrong: re-export from the device")}
             if lay.has_gyro:
