@@ -134,9 +134,9 @@ class HeadFrameAccumulator:
         self._rest_a = np.empty((0, 3))
         self._rest_g = np.empty((0, 3))
         self._rest_b = np.empty((0, 3))
-        self.mean = []        # per window: mean accelerometer (3)
-        self.still = []       # per window: still (bool)
-        self.cov = []         # per window: 3x3 covariance of the band-passed accelerometer (6 numbers)
+        self.mean: list[np.ndarray] = []   # per window: mean accelerometer (3)
+        self.still: list[np.ndarray] = []  # per window: still (bool)
+        self.cov: list[np.ndarray] = []    # per window: 3x3 covariance of the band-passed accelerometer (6 numbers)
 
     def update(self, accel, gyro):
         from scipy import signal
@@ -173,120 +173,177 @@ class HeadFrameAccumulator:
         self.cov.append(C)
 
     def result(self, mode="auto") -> HeadFrame:
+        """The head frame of the windows seen so far (the module doc's steps, one helper each)."""
         p = self.p
         if not self.mean:
             hf = HeadFrame(mode=mode, note="too short to estimate a head frame: sensor axes kept")
             hf.warnings.append("head frame: recording shorter than one window; sensor axes kept")
             return hf
-        mean = np.concatenate(self.mean)
-        still = np.concatenate(self.still)
-        cov = np.concatenate(self.cov)
-        norm = np.linalg.norm(mean, axis=1)
-        good = norm > 0.5 * Q.GRAVITY
-        u = np.zeros_like(mean)
-        u[good] = mean[good] / norm[good, None]
-        z_nom = np.array([0.0, 0.0, 1.0])
-        x_nom = np.array([1.0, 0.0, 0.0])
-        cos_max = math.cos(math.radians(p.max_tilt_deg))
-        upright = still & good & (u @ z_nom >= cos_max)
-        notes, warn = [], []
-        v, v_src, v_n, v_spread, v_se = None, "none", 0, None, None
-        if upright.any():
-            v, sel = mode_direction(u[upright], z_nom, p.cluster_deg, p.max_tilt_deg)
-            v_n = int(sel.sum())
-            d = np.degrees(np.arccos(np.clip(u[upright][sel] @ v, -1, 1)))
-            v_spread = float(np.sqrt(np.mean(d ** 2)))
-            v_se = v_spread / math.sqrt(v_n)
-            v_src = "still"
-        # gait windows: the vertical (found, or provisional) band RMS in range
-        v_for_gait = v if v is not None else z_nom
-        vert_var = np.einsum("i,kij,j->k", v_for_gait, cov, v_for_gait)
-        gait = good & ~still & (vert_var >= p.gait_min_rms ** 2) & (vert_var <= p.gait_max_rms ** 2)
-        if v is None and gait.any():
-            # no upright still span: over whole strides the head's acceleration averages out,
-            # so the mean accelerometer of the gait windows points up
-            m = mean[gait].mean(axis=0)
-            if m @ z_nom >= cos_max * np.linalg.norm(m):
-                v = m / np.linalg.norm(m)
-                v_src, v_n = "gait", int(gait.sum())
-                d = np.degrees(np.arccos(np.clip(u[gait] @ v, -1, 1)))
-                v_spread = float(np.sqrt(np.mean(d ** 2)))
-                v_se = v_spread / math.sqrt(v_n)
-                notes.append("no upright still span: vertical from the mean accelerometer while walking")
-                vert_var = np.einsum("i,kij,j->k", v, cov, v)
-                gait = good & ~still & (vert_var >= p.gait_min_rms ** 2) & (vert_var <= p.gait_max_rms ** 2)
-        if v is None:
-            v = z_nom
-            notes.append("no upright still span and no walking: vertical not estimated (sensor z kept)")
-            held = still & good
-            if held.any():   # still spans, but up is far from the sensor's +z: worn far from upright
-                m = u[held].mean(axis=0)
-                off = _angle_deg(m / np.linalg.norm(m), z_nom)
-                warn.append(f"head frame: the still spans' up is {off:.0f} deg from the sensor's +z (more than "
-                            f"{p.max_tilt_deg:g}): the sensor is worn far from upright; give ingest --mount so that "
-                            "+z is roughly up and +x forward (auto refines that), or the exact mount with fuse "
-                            "--head-frame mount; sensor z kept")
-            else:
-                warn.append(f"head frame: no upright still span (>= {p.window_s:g} s with the accelerometer steady "
-                            f"within {p.max_tilt_deg:g} deg of the sensor's +z) and no walking in the recording: "
-                            "the vertical could not be estimated, sensor z kept; record 10 s standing or sitting "
-                            "still, or give the mount (ingest --mount, fuse --head-frame mount)")
-        # forward: principal axis of the horizontal band-passed acceleration during gait
-        P = np.eye(3) - np.outer(v, v)
-        f, f_n, f_spread, f_se, ratio = None, 0, None, None, None
-        if gait.any():
-            e1 = P @ x_nom
-            if np.linalg.norm(e1) < 1e-6:
-                e1 = P @ np.array([0.0, 1.0, 0.0])
-            e1 /= np.linalg.norm(e1)
-            e2 = np.cross(v, e1)
-            E = np.stack([e1, e2])                      # (2, 3) horizontal basis
-            C2 = np.einsum("ai,kij,bj->kab", E, cov[gait], E)
-            S = C2.sum(axis=0)
-            w, V = np.linalg.eigh(S)
-            ax = V[:, 1]
-            if ax[0] < 0:                               # the sign nearest the sensor's +x
-                ax = -ax
-            f = ax @ E
-            ratio = float(w[1] / w[0]) if w[0] > 0 else float("inf")
-            # spread: each gait window's own principal axis (mod 180 deg) about the result
-            th = 0.5 * np.arctan2(2 * C2[:, 0, 1], C2[:, 0, 0] - C2[:, 1, 1])
-            th0 = math.atan2(ax[1], ax[0])
-            dth = (th - th0 + np.pi / 2) % np.pi - np.pi / 2
-            f_n = int(gait.sum())
-            f_spread = float(np.degrees(np.sqrt(np.mean(dth ** 2))))
-            f_se = f_spread / math.sqrt(f_n)
-        else:
-            f = P @ x_nom
-            if np.linalg.norm(f) < 1e-6:
-                f = P @ np.array([0.0, -1.0, 0.0])
-            f = f / np.linalg.norm(f)
-            notes.append("no walking: forward not estimated (yaw 0: the sensor's +x laid level)")
-            if v_src != "none":
-                warn.append(f"head frame: no walking in the recording (no {p.window_s:g} s window with step-band "
-                            f"vertical acceleration of {p.gait_min_rms:g} m/s^2 RMS or more): vertical only "
-                            f"(from {v_n * p.window_s:g} s still), yaw 0; forward is the sensor's +x laid level")
-        if v_src == "gait":
+        w = self._windows()
+        notes: list[str] = []
+        warn: list[str] = []
+        vert, gait = _vertical(w, p, notes, warn)
+        fwd = _forward(w, p, vert, gait, notes, warn)
+        if vert.source == "gait":
             warn.append("head frame: no upright still span: the vertical is the mean accelerometer while walking "
                         "(less certain); record 10 s standing or sitting still for a better one")
+        v, f = vert.direction, fwd.direction
         y = np.cross(v, f)
         R = np.stack([f, y, v])                         # rows: head axes in sensor coordinates
         q = Q.canonical(Q.from_matrix(R))
         rpy = np.degrees(Q.to_rpy(q[None])[0])         # the sensor's attitude in the head frame
-        if v_src != "none" and f_n:
-            conf = "fair"
-            if (v_src == "still" and v_n * p.window_s >= p.min_good_s and f_n * p.window_s >= p.min_good_s and v_se < 0.5
-                    and f_se < 0.5):
-                conf = "good"
-        else:
-            conf = {True: "vertical only", False: "forward only" if f_n else "none"}[v_src != "none"]
         return HeadFrame(mode=mode, sensor_to_head=tuple(float(c) for c in q), roll_deg=float(rpy[0]),
-                         pitch_deg=float(rpy[1]), yaw_deg=float(rpy[2]), tilt_deg=_angle_deg(v, z_nom),
-                         vertical_from_s=v_n * p.window_s, forward_from_s=f_n * p.window_s, vertical_source=v_src,
-                         vertical_spread_deg=v_spread, vertical_se_deg=v_se, forward_spread_deg=f_spread,
-                         forward_se_deg=f_se, forward_eig_ratio=ratio, confidence=conf,
+                         pitch_deg=float(rpy[1]), yaw_deg=float(rpy[2]), tilt_deg=_angle_deg(v, _Z_NOM),
+                         vertical_from_s=vert.n * p.window_s, forward_from_s=fwd.n * p.window_s,
+                         vertical_source=vert.source, vertical_spread_deg=vert.spread_deg, vertical_se_deg=vert.se_deg,
+                         forward_spread_deg=fwd.spread_deg, forward_se_deg=fwd.se_deg, forward_eig_ratio=fwd.eig_ratio,
+                         confidence=_confidence(vert, fwd, p),
                          note="; ".join(notes) or "vertical from upright still spans, forward from walking",
                          warnings=warn)
+
+    def _windows(self) -> _Windows:
+        """The per-window summaries as arrays, with each window's up direction."""
+        mean = np.concatenate(self.mean)
+        norm = np.linalg.norm(mean, axis=1)
+        good = norm > 0.5 * Q.GRAVITY
+        u = np.zeros_like(mean)
+        u[good] = mean[good] / norm[good, None]
+        return _Windows(mean=mean, up=u, good=good, still=np.concatenate(self.still), cov=np.concatenate(self.cov))
+
+
+_Z_NOM = np.array([0.0, 0.0, 1.0])
+_X_NOM = np.array([1.0, 0.0, 0.0])
+
+
+@dataclass(frozen=True)
+class _Windows:
+    """The accumulator's windows: mean accelerometer (k, 3), its direction ``up`` (zero where
+    the norm is under half of gravity: not ``good``), still (k,) and band-passed covariance (k, 3, 3)."""
+
+    mean: np.ndarray
+    up: np.ndarray
+    good: np.ndarray
+    still: np.ndarray
+    cov: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Vertical:
+    """The head's z in sensor coordinates and what it rests on (``source`` "still", "gait" or "none")."""
+
+    direction: np.ndarray
+    source: str = "none"
+    n: int = 0
+    spread_deg: float | None = None
+    se_deg: float | None = None
+
+
+@dataclass(frozen=True)
+class _Forward:
+    """The head's x in sensor coordinates (``n`` 0: not estimated, the sensor's +x laid level)."""
+
+    direction: np.ndarray
+    n: int = 0
+    spread_deg: float | None = None
+    se_deg: float | None = None
+    eig_ratio: float | None = None
+
+
+def _spread(u, v) -> tuple[float, float]:
+    """RMS angle (deg) of the unit vectors ``u`` about ``v``, and its standard error (RMS / sqrt(n))."""
+    d = np.degrees(np.arccos(np.clip(u @ v, -1, 1)))
+    spread = float(np.sqrt(np.mean(d ** 2)))
+    return spread, spread / math.sqrt(len(u))
+
+
+def _gait_windows(w: _Windows, p: HeadFrameParams, v) -> np.ndarray:
+    """Gait windows: not still, with the vertical (found, or provisional) band RMS in range."""
+    vert_var = np.einsum("i,kij,j->k", v, w.cov, v)
+    return w.good & ~w.still & (vert_var >= p.gait_min_rms ** 2) & (vert_var <= p.gait_max_rms ** 2)
+
+
+def _vertical(w: _Windows, p: HeadFrameParams, notes: list[str], warn: list[str]) -> tuple[_Vertical, np.ndarray]:
+    """The vertical (module doc: from upright still windows, else from the gait windows' mean
+    accelerometer, else the sensor's z with a warning) and the gait windows it defines."""
+    cos_max = math.cos(math.radians(p.max_tilt_deg))
+    upright = w.still & w.good & (w.up @ _Z_NOM >= cos_max)
+    if upright.any():
+        v, sel = mode_direction(w.up[upright], _Z_NOM, p.cluster_deg, p.max_tilt_deg)
+        spread, se = _spread(w.up[upright][sel], v)
+        return _Vertical(v, "still", int(sel.sum()), spread, se), _gait_windows(w, p, v)
+    gait = _gait_windows(w, p, _Z_NOM)
+    if gait.any():
+        # no upright still span: over whole strides the head's acceleration averages out,
+        # so the mean accelerometer of the gait windows points up
+        m = w.mean[gait].mean(axis=0)
+        if m @ _Z_NOM >= cos_max * np.linalg.norm(m):
+            v = m / np.linalg.norm(m)
+            spread, se = _spread(w.up[gait], v)
+            notes.append("no upright still span: vertical from the mean accelerometer while walking")
+            return _Vertical(v, "gait", int(gait.sum()), spread, se), _gait_windows(w, p, v)
+    notes.append("no upright still span and no walking: vertical not estimated (sensor z kept)")
+    held = w.still & w.good
+    if held.any():   # still spans, but up is far from the sensor's +z: worn far from upright
+        m = w.up[held].mean(axis=0)
+        off = _angle_deg(m / np.linalg.norm(m), _Z_NOM)
+        warn.append(f"head frame: the still spans' up is {off:.0f} deg from the sensor's +z (more than "
+                    f"{p.max_tilt_deg:g}): the sensor is worn far from upright; give ingest --mount so that "
+                    "+z is roughly up and +x forward (auto refines that), or the exact mount with fuse "
+                    "--head-frame mount; sensor z kept")
+    else:
+        warn.append(f"head frame: no upright still span (>= {p.window_s:g} s with the accelerometer steady "
+                    f"within {p.max_tilt_deg:g} deg of the sensor's +z) and no walking in the recording: "
+                    "the vertical could not be estimated, sensor z kept; record 10 s standing or sitting "
+                    "still, or give the mount (ingest --mount, fuse --head-frame mount)")
+    return _Vertical(_Z_NOM), gait
+
+
+def _forward(w: _Windows, p: HeadFrameParams, vert: _Vertical, gait, notes: list[str], warn: list[str]) -> _Forward:
+    """Forward: the principal axis of the horizontal band-passed acceleration during gait, its
+    sign nearest the sensor's +x; without gait the sensor's +x laid level."""
+    v = vert.direction
+    P = np.eye(3) - np.outer(v, v)
+    if not gait.any():
+        f = P @ _X_NOM
+        if np.linalg.norm(f) < 1e-6:
+            f = P @ np.array([0.0, -1.0, 0.0])
+        notes.append("no walking: forward not estimated (yaw 0: the sensor's +x laid level)")
+        if vert.source != "none":
+            warn.append(f"head frame: no walking in the recording (no {p.window_s:g} s window with step-band "
+                        f"vertical acceleration of {p.gait_min_rms:g} m/s^2 RMS or more): vertical only "
+                        f"(from {vert.n * p.window_s:g} s still), yaw 0; forward is the sensor's +x laid level")
+        return _Forward(f / np.linalg.norm(f))
+    e1 = P @ _X_NOM
+    if np.linalg.norm(e1) < 1e-6:
+        e1 = P @ np.array([0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(v, e1)
+    E = np.stack([e1, e2])                      # (2, 3) horizontal basis
+    C2 = np.einsum("ai,kij,bj->kab", E, w.cov[gait], E)
+    S = C2.sum(axis=0)
+    ew, V = np.linalg.eigh(S)
+    ax = V[:, 1]
+    if ax[0] < 0:                               # the sign nearest the sensor's +x
+        ax = -ax
+    ratio = float(ew[1] / ew[0]) if ew[0] > 0 else float("inf")
+    # spread: each gait window's own principal axis (mod 180 deg) about the result
+    th = 0.5 * np.arctan2(2 * C2[:, 0, 1], C2[:, 0, 0] - C2[:, 1, 1])
+    th0 = math.atan2(ax[1], ax[0])
+    dth = (th - th0 + np.pi / 2) % np.pi - np.pi / 2
+    f_n = int(gait.sum())
+    f_spread = float(np.degrees(np.sqrt(np.mean(dth ** 2))))
+    return _Forward(ax @ E, f_n, f_spread, f_spread / math.sqrt(f_n), ratio)
+
+
+def _confidence(vert: _Vertical, fwd: _Forward, p: HeadFrameParams) -> str:
+    """``good`` / ``fair`` / ``vertical only`` / ``forward only`` / ``none`` (module doc)."""
+    if vert.source != "none" and fwd.n:
+        assert vert.se_deg is not None and fwd.se_deg is not None   # set whenever a direction is estimated
+        if (vert.source == "still" and vert.n * p.window_s >= p.min_good_s and fwd.n * p.window_s >= p.min_good_s
+                and vert.se_deg < 0.5 and fwd.se_deg < 0.5):
+            return "good"
+        return "fair"
+    return {True: "vertical only", False: "forward only" if fwd.n else "none"}[vert.source != "none"]
 
 
 def mode_direction(u, ref=(0.0, 0.0, 1.0), radius_deg=5.0, span_deg=90.0):
@@ -371,7 +428,8 @@ def frame_name(meta) -> str:
     hf = head_frame_meta(meta)
     if hf is None or sensor_to_head(meta) is None:
         return "sensor"
-    return FRAME_NAMES.get(hf.get("mode"), "sensor")
+    mode = hf.get("mode")
+    return FRAME_NAMES.get(mode, "sensor") if isinstance(mode, str) else "sensor"
 
 
 def head_orientation(orientation, q_s2h):
