@@ -133,7 +133,7 @@ class ComplementaryEstimator:
         w, x, y, z = self.q
         dt, ka, km = self.ts_s, self.k_acc, self.k_mag
         A = np.asarray(acc, dtype=float)
-        M = np.asarray(mag, dtype=float) if use_mag else None
+        M = np.asarray(mag, dtype=float) if use_mag else np.empty((0, 3))   # not read without use_mag
         G = np.asarray(gyr, dtype=float) * (0.5 * dt)
         sqrt, atan2, cos, sin = math.sqrt, math.atan2, math.cos, math.sin
         for k in range(n):
@@ -260,8 +260,8 @@ class KalmanEstimator:
         qb = noise.bias_rw_rad2_s3 * dt
         self.Qm = (noise.angle_rw_rad2_s * dt, qb * dt * dt, qb)  # (Q00, Q01 = Q10, Q11)
         self.R = (noise.acc_angle_var_rad2, noise.acc_angle_var_rad2, noise.mag_angle_var_rad2)
-        self.x = None  # [[angle, bias] * 3]
-        self.P = None  # per axis (p00, p01, p11)
+        self.x: list[list[float]] | None = None  # [[angle, bias] * 3]
+        self.P: list[list[float]] | None = None  # per axis (p00, p01, p11)
 
     def reset(self):
         self.x = None
@@ -282,41 +282,63 @@ class KalmanEstimator:
             out[present] = fir.update(x[present])
         return out
 
-    def update(self, gyr, acc, mag=None):
+    def update(self, gyr, acc, mag=None) -> dict:
         n = len(gyr)
         if n == 0:
             return _empty_out()
-        use_mag = self.use_mag and mag is not None
         G = np.asarray(gyr, dtype=float)
+        roll_m, pitch_m, Mg = self._measurements(acc, mag if self.use_mag else None, n)
+        rpy = np.empty((n, 3))
+        bias = np.empty((n, 3))
+        start = 0
+        if self.x is None:
+            self._start(roll_m[0], pitch_m[0], Mg[0])
+            rpy[0] = [v[0] for v in self._state()[0]]
+            bias[0] = 0.0
+            start = 1
+        self._run(G, roll_m, pitch_m, Mg, start, rpy, bias)
+        return {"q": Q.from_rpy(rpy), "bias": bias, "rest": np.zeros(n, bool), "mag_dist": np.zeros(n, bool)}
+
+    def _measurements(self, acc, mag, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Roll and pitch from the FIR-filtered accelerometer (``self.tilt``'s form of eqs.
+        11-12) and the FIR-filtered magnetometer (NaN rows: no measurement; all NaN without
+        ``mag``). All-zero rows are absent (VQF's convention) and skip the FIR."""
         A = np.asarray(acc, dtype=float)
         Af = self._filtered(self._fir_acc, A, ~np.all(A == 0, axis=1))
         roll_m, pitch_m = self._tilt_fn(Af)
-        if use_mag:
+        if mag is not None:
             Mr = np.asarray(mag, dtype=float)
             Mg = self._filtered(self._fir_mag, Mr, ~np.all(Mr == 0, axis=1))
         else:
             Mg = np.full((n, 3), np.nan)
-        start = 0
-        rpy = np.empty((n, 3))
-        bias = np.empty((n, 3))
-        if self.x is None:
-            if np.isnan(roll_m[0]):
-                raise ValueError("the Kalman filter starts from its first sample's accelerometer, which is all zero")
-            yaw0 = 0.0
-            if not np.isnan(Mg[0, 0]):
-                yaw0 = float(tilt_compensated_yaw(Mg[0], roll_m[0], pitch_m[0]))
-            self.x = [[float(roll_m[0]), 0.0], [float(pitch_m[0]), 0.0], [_wrap(yaw0), 0.0]]
-            self.P = [list(KALMAN_P0) for _ in range(3)]
-            rpy[0] = [v[0] for v in self.x]
-            bias[0] = 0.0
-            start = 1
+        return roll_m, pitch_m, Mg
+
+    def _start(self, roll0, pitch0, mag0) -> None:
+        """Initialise the state from the first sample: roll and pitch measured, yaw
+        tilt-compensated (eqs. 13-16) when the magnetometer is there (else 0), biases 0."""
+        if np.isnan(roll0):
+            raise ValueError("the Kalman filter starts from its first sample's accelerometer, which is all zero")
+        yaw0 = 0.0
+        if not np.isnan(mag0[0]):
+            yaw0 = float(tilt_compensated_yaw(mag0, roll0, pitch0))
+        self.x = [[float(roll0), 0.0], [float(pitch0), 0.0], [_wrap(yaw0), 0.0]]
+        self.P = [list(KALMAN_P0) for _ in range(3)]
+
+    def _state(self) -> tuple[list[list[float]], list[list[float]]]:
+        """``(x, P)``, set (by :meth:`_start` or :meth:`set_initial`) before any step."""
+        assert self.x is not None and self.P is not None
+        return self.x, self.P
+
+    def _run(self, G, roll_m, pitch_m, Mg, start: int, rpy, bias) -> None:
+        """The filter's steps over samples ``start:`` (one Python loop, the state in locals),
+        writing each step's angles and biases into ``rpy`` and ``bias``."""
         dt = self.ts_s
         q00, q01, q11 = self.Qm
         R = self.R
-        x, P = self.x, self.P
+        x, P = self._state()
         sin, cos, isnan, atan2 = math.sin, math.cos, math.isnan, math.atan2
         bclip = self.bias_clip_rad_s
-        for k in range(start, n):
+        for k in range(start, len(G)):
             p, qq, r = G[k]
             # body rates -> z-y'-x'' angle rates with the estimate before the step
             phi, th = x[0][0], x[1][0]
@@ -374,4 +396,3 @@ class KalmanEstimator:
                 Pi[0], Pi[1], Pi[2] = p00, p01, p11
                 rpy[k, i] = a
                 bias[k, i] = b
-        return {"q": Q.from_rpy(rpy), "bias": bias, "rest": np.zeros(n, bool), "mag_dist": np.zeros(n, bool)}
