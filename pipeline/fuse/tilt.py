@@ -69,11 +69,13 @@ def gyro_absent(meta: dict | None, gyro=None) -> bool:
     or a fused file was fused by :data:`METHOD`, or ``gyro`` (the first samples' rates, (n, 3),
     when given) is all NaN -- how an accelerometer-only file's ``/imu`` is written. Either
     signals it (the one rule of fuse, classify, stats, laps, the report and study)."""
-    meta = meta if isinstance(meta, dict) else {}
-    dev = meta.get("device") if isinstance(meta.get("device"), dict) else {}
-    if dev.get("has_gyro") is False:
+    md: dict = meta if isinstance(meta, dict) else {}
+    dev = md.get("device")
+    if isinstance(dev, dict) and dev.get("has_gyro") is False:
         return True
-    fus = meta.get("fusion") if isinstance(meta.get("fusion"), dict) else {}
+    fus = md.get("fusion")
+    if not isinstance(fus, dict):
+        fus = {}
     if fus.get("method") == METHOD:
         return True
     if gyro is not None:
@@ -137,16 +139,16 @@ class TiltFuser:
     def __init__(self, params, rate_hz: float | None = None):
         self.p = params
         self.rate_hz = rate_hz or params.rate_hz
-        self._fir = None
-        self._last_t = None
-        self._last_idx = None
-        self._hold = None            # last valid accelerometer row (held over NaN rows)
+        self._fir: F.FirFilter | None = None
+        self._last_t: int | None = None
+        self._last_idx: int | None = None
+        self._hold: np.ndarray | None = None       # last valid accelerometer row (held over NaN rows)
         self._since = 0              # samples since the last (re)start
         # rows given to the FIR and not yet emitted: time, index, raw accel, valid, init flag
-        self._pend = None
-        self._tilt_hold = None       # the last filtered row that read gravity (see _gated)
+        self._pend: dict[str, np.ndarray] | None = None
+        self._tilt_hold: np.ndarray | None = None  # the last filtered row that read gravity (see _gated)
         self.held = 0                # rows whose tilt was held (norm off g by more than NORM_TOL)
-        self.restarts = []
+        self.restarts: list[tuple[int, int, str]] = []   # (log_time, sample_index, reason) of every (re)start
 
     def _setup(self, t):
         if self.rate_hz is None:
@@ -158,6 +160,11 @@ class TiltFuser:
         self._fir = F.FirFilter(taps, self.p.fir_mode)
         self._gap = self.p.max_gap_s * self.rate_hz
         self._init = int(round(self.p.init_s * self.rate_hz))
+
+    def _filter(self) -> F.FirFilter:
+        """The FIR, made by :meth:`_setup` on the first batch."""
+        assert self._fir is not None
+        return self._fir
 
     def _breaks(self, t, idx):
         pt = np.concatenate([[self._last_t if self._last_t is not None else t[0]], t[:-1]])
@@ -183,6 +190,7 @@ class TiltFuser:
             return {"orientation": _empty(), "imu_filtered": _empty()}
         if self._fir is None:
             self._setup(t)
+        fir = self._filter()
         idx = None if sample_index is None else np.asarray(sample_index, np.int64)
         acc = np.asarray(accel, float).reshape(n, 3)
         mg = np.full((n, 3), np.nan) if mag is None else np.asarray(mag, float).reshape(n, 3)
@@ -198,7 +206,7 @@ class TiltFuser:
                 o, i = self._flush()
                 ori.append(o)
                 filt.append(i)
-                self._fir.reset()
+                fir.reset()
                 self._since = 0
                 self._hold = None
                 self._tilt_hold = None
@@ -227,7 +235,7 @@ class TiltFuser:
                                                                                * np.uint8(FLAG_INVALID))
         new = {"t": t, "idx": idx if idx is not None else np.full(n, -1, np.int64), "acc": acc, "flags": flags}
         self._pend = new if self._pend is None else {kk: np.concatenate([self._pend[kk], new[kk]]) for kk in new}
-        y = self._fir.update(np.concatenate([a_in, mg], axis=1))
+        y = self._filter().update(np.concatenate([a_in, mg], axis=1))
         return self._rows(y)
 
     def _rows(self, y):
@@ -235,6 +243,7 @@ class TiltFuser:
             return _empty(), _empty()
         m = len(y)
         P = self._pend
+        assert P is not None   # the FIR gives back only rows it was given (_segment keeps them here)
         t, idx, acc, flags = P["t"][:m], P["idx"][:m], P["acc"][:m], P["flags"][:m]
         self._pend = {kk: v[m:] for kk, v in P.items()}
         fa = y[:, 0:3]
