@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import warnings
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from headmon.results import RecordResult
 from headmon.errors import ConfigError, HeadmonWarning, InputError
@@ -80,17 +81,19 @@ def _warn_refuse(src, dst, topics, meta):
                   f"options, replacing the old ones{drop} ({src} is unchanged)", HeadmonWarning, stacklevel=3)
 
 
-def uncalibrated_sensors(meta) -> list | None:
+def uncalibrated_sensors(meta) -> list[str] | None:
     """Sensors ``calibrate apply`` left uncorrected (from the ``calibration`` metadata), or None
     when the file has no calibration record (ingest output: every sensor nominal)."""
     cal = meta.get("calibration")
     if not isinstance(cal, dict):
         return None
-    applied = cal.get("applied") if isinstance(cal.get("applied"), dict) else {}
-    if isinstance(applied.get("uncalibrated"), list):
-        return [str(s) for s in applied["uncalibrated"]]
-    if isinstance(cal.get("sensors"), dict):
-        return [s for s in ("accel", "gyro", "mag") if s not in cal["sensors"]]
+    applied = cal.get("applied")
+    uncal = applied.get("uncalibrated") if isinstance(applied, dict) else None
+    if isinstance(uncal, list):
+        return [str(s) for s in uncal]
+    sensors = cal.get("sensors")
+    if isinstance(sensors, dict):
+        return [s for s in ("accel", "gyro", "mag") if s not in sensors]
     return None  # not a `calibrate apply` record: nothing to say
 
 
@@ -196,6 +199,204 @@ class FuseResult(RecordResult):
 BATCH_SIZE = 1_000_000
 
 
+class _StreamFuser(Protocol):
+    """What fuse_file asks of its filter: :class:`~headmon.fuse.core.Fuser` or
+    :class:`~headmon.fuse.tilt.TiltFuser` (no gyroscope)."""
+
+    SUB_BATCH: int
+    rate_hz: float | None
+    restarts: list[tuple[int, int, str]]
+
+    def update(self, t_ns, sample_index, gyro, accel, mag=None) -> dict: ...
+
+    def finish(self) -> dict: ...
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """How the input is fused, once the options met the file: ``params`` as the filter runs
+    them (noise figures applied, 6-axis without a magnetometer in the input)."""
+
+    params: FuseParams
+    no_gyro: bool              # no gyroscope: headmon.fuse.tilt's accel-tilt instead of params.method
+    no_mag_input: bool         # 9-axis asked for, but the input has no magnetometer
+    noise_used: bool           # --noise given and used by the method
+
+    @property
+    def method(self) -> str:
+        """The method that runs (what the record and the restart events name)."""
+        from headmon.fuse.tilt import METHOD
+        return METHOD if self.no_gyro else self.params.method
+
+
+def _imu_samples(src, topics) -> int:
+    """Samples of ``src``'s /imu; InputError when it has none or no /imu (saying what to run first)."""
+    if "/imu" not in topics:
+        have = ", ".join(sorted(topics)) or "no topics"
+        hint = (" (this looks like raw device counts: run `headmon ingest` first)" if "/imu_raw" in topics
+                else "; fuse needs the output of `headmon ingest` or `headmon calibrate apply`")
+        raise InputError(f"{src}: no /imu channel ({have}){hint}")
+    n_total = topics["/imu"][1]
+    if n_total == 0:
+        raise InputError(f"{src}: /imu has no samples; nothing to fuse")
+    return n_total
+
+
+def _known_rate(src, params: FuseParams, meta) -> float | None:
+    """The sample rate before the data is read (--rate-hz, else the device record; None: from
+    the time stamps later), its FIR cutoff checked against it before anything is written or warned."""
+    rate = params.rate_hz
+    if rate is None:
+        rate = rate_from_metadata(meta, records=("device",))
+    if rate is not None:
+        from headmon.fuse.core import check_fir_cutoff
+        check_fir_cutoff(params.fir_cutoff_hz, rate, f"the file is sampled at {rate:g} Hz", where=f"{src}: ")
+    return rate
+
+
+def _apply_noise(params: FuseParams, noise, no_gyro: bool) -> tuple[FuseParams, bool]:
+    """``params`` with the noise file's figures (:func:`params_with_noise`; the file is checked even
+    when it is not used, and a warning says when it is not), and whether the method uses them."""
+    from headmon.fuse.tilt import METHOD
+
+    noise_used = noise is not None and FUSE_METHODS[params.method].uses_noise and not no_gyro
+    if noise is None:
+        return params, noise_used
+    params = params_with_noise(params, noise)
+    if no_gyro:
+        warnings.warn(f"--noise is ignored: the recording has no gyroscope, and its tilt from the accelerometer "
+                      f"({METHOD}) has no process noise to set", HeadmonWarning, stacklevel=3)
+    elif not noise_used:
+        users = [m.name for m in FUSE_METHODS.values() if m.uses_noise]
+        warnings.warn(f"--noise sets only the {'/'.join(users)} method's process noise; --method {params.method} "
+                      f"does not use it (ignored): add --method {users[0]} to use it", HeadmonWarning, stacklevel=3)
+    return params, noise_used
+
+
+def _refuse_without_gyro(src, params: FuseParams, method_given: bool) -> None:
+    """ConfigError for an asked-for method or --offline on a recording without a gyroscope."""
+    from headmon.fuse.tilt import METHOD
+
+    if method_given or params.offline:
+        what = f"--method {params.method}" if method_given else "--offline (offline VQF)"
+        raise ConfigError(f"{src}: {what} needs a gyroscope, and this recording has none "
+                          "(device has_gyro false / the gyro columns are all NaN); leave it out: fuse then "
+                          f"computes tilt (pitch, roll) from the low-passed accelerometer ({METHOD}, no yaw)")
+
+
+class _FusedOutput:
+    """Writes the fuser's rows (/orientation, /accel_world, /imu_filtered) as they come and keeps
+    what the record needs of them: the flag counts and the gravity residual (headmon.fuse.quality)."""
+
+    def __init__(self, w, fuser: _StreamFuser):
+        self.w = w
+        self.fuser = fuser
+        self.gravity: GravityResidual | None = None
+        self.n_flags = {"rest": 0, "mag_rejected": 0, "initialising": 0, "invalid": 0}
+
+    def put(self, out: dict) -> None:
+        """Write one ``update``/``finish`` result."""
+        o = out["orientation"]
+        if len(o["log_time"]):
+            self.w.write("/orientation", "Orientation", o["log_time"], sample_index=o["sample_index"],
+                         orientation=o["orientation"], rpy=o["rpy"], gyro_bias=o["gyro_bias"], flags=o["flags"])
+            self.w.write("/accel_world", "AccelWorld", o["log_time"], sample_index=o["sample_index"],
+                         accel=o["accel_world"])
+            if self.gravity is None:
+                assert self.fuser.rate_hz is not None   # known once the fuser has given rows
+                self.gravity = GravityResidual(self.fuser.rate_hz)
+            self.gravity.add(o["accel_world"])
+            self._count_flags(o["flags"])
+        i = out["imu_filtered"]
+        if len(i["log_time"]):
+            self.w.write("/imu_filtered", "Imu", i["log_time"], sample_index=i["sample_index"],
+                         accel=i["accel"], gyro=i["gyro"], mag=i["mag"])
+
+    def _count_flags(self, fl) -> None:
+        """Add the samples with each flag bit to ``n_flags``."""
+        for name, bit in (("rest", FLAG_REST), ("mag_rejected", FLAG_MAG_REJECTED), ("initialising", FLAG_INIT),
+                          ("invalid", FLAG_INVALID)):
+            self.n_flags[name] += int((fl & bit).astype(bool).sum())
+
+    def gravity_angles_deg(self):
+        """The gravity residual's block angles (none without rows)."""
+        return self.gravity.angles_deg() if self.gravity else []
+
+
+def _fuse_batches(f, fuser: _StreamFuser, out: _FusedOutput, batch_size: int, on_batch, n_total: int) -> int:
+    """Feed /imu through ``fuser`` in read batches cut into cache-sized pieces, rows written as
+    they come, the FIR's tail at the end; returns the samples read."""
+    n_done = 0
+    for d in f.iter_batches("/imu", batch_size=batch_size):
+        if fuser.rate_hz is None and len(d["log_time"]) > 1:  # from the whole first read batch
+            fuser.rate_hz = estimate_rate_hz(d["log_time"], d["sample_index"])
+        m = d.get("mag")
+        for a in range(0, len(d["log_time"]), fuser.SUB_BATCH):  # cache-sized pieces, written as they come
+            b = a + fuser.SUB_BATCH
+            out.put(fuser.update(d["log_time"][a:b], d["sample_index"][a:b], d["gyro"][a:b], d["accel"][a:b],
+                                 None if m is None else m[a:b]))
+        n_done += len(d["log_time"])
+        if on_batch:
+            on_batch(n_done, n_total)
+    out.put(fuser.finish())
+    return n_done
+
+
+def _write_events(w, f, restarts, method: str) -> None:
+    """/events: the input's events and a ``fuse_restart`` event per restart, in time order."""
+    ev = f.events() if "/events" in f.topics else []
+    for t, i, why in restarts:
+        ev.append({"log_time": t, "sample_index": i, "kind": "fuse_restart",
+                   "detail": {"reason": why, "method": method}})
+    if ev:
+        ev.sort(key=lambda e: e["log_time"])
+        w.write_events("/events", [e["log_time"] for e in ev], [e["sample_index"] for e in ev],
+                       [e["kind"] for e in ev], [e["detail"] for e in ev])
+
+
+def _fusion_record(src, s: _Setup, meta, fuser: _StreamFuser, out: _FusedOutput, n_done: int, spans) -> dict:
+    """The ``fusion`` metadata record (all but ``head_frame``), its quality warnings given, and
+    for a recording without a gyroscope the fields and the one warning line of headmon.fuse.tilt."""
+    from headmon.fuse import tilt as T
+
+    params = s.params
+    uncal = uncalibrated_sensors(meta)
+    bias = bias_summary(spans) if params.gyro_bias == "auto" else {"method": "off (--gyro-bias off)"}
+    if s.no_gyro:
+        bias = {"method": "none: no gyroscope", "estimated": None}
+    qual = quality(n_done, out.n_flags, params.use_mag, out.gravity_angles_deg(), bias,
+                   gyro_calibrated=None if uncal is None else "gyro" not in uncal,
+                   duration_s=n_done / fuser.rate_hz if fuser.rate_hz else float("inf"),
+                   mag_calibrated=None if uncal is None else "mag" not in uncal, gyro=not s.no_gyro)
+    for line in qual["warnings"]:
+        warnings.warn(f"{src}: {line}", HeadmonWarning, stacklevel=3)
+    summary = {
+        "method": s.method, "mag": params.use_mag, "offline": params.offline,
+        "no_magnetometer_in_input": s.no_mag_input,
+        "rate_hz": fuser.rate_hz, "samples": n_done,
+        "restarts": [{"log_time": t, "sample_index": i, "reason": why} for t, i, why in fuser.restarts[1:]],
+        "flag_counts": out.n_flags,
+        "flags": {"bit0": "rest detected", "bit1": "magnetic disturbance detected / magnetometer rejected",
+                  "bit2": "(re)initialising", "bit3": "invalid (NaN) input, estimate held"},
+        "parameters": jsonable(params.to_dict()),
+        "noise_file_used": s.noise_used,
+        # sensors calibrate apply left uncorrected (None: no calibration record), for later stages
+        "input_uncalibrated": uncal,
+        # the bias subtracted before the filter: every still span (headmon.fuse.bias)
+        "gyro_bias": bias,
+        # the self-check (headmon.fuse.quality): figures, thresholds, the warnings given
+        "quality": qual,
+    }
+    if s.no_gyro:   # headmon.fuse.tilt: what the file lacks, for every later stage (and one warning line)
+        summary.update(T.summary_fields())
+        summary["parameters"]["method"] = T.METHOD   # what ran, not FuseParams' default
+        warnings.warn(f"{src}: no gyroscope: tilt (pitch, roll) from the FIR low-passed accelerometer (thesis eqs. "
+                      "11-12), yaw not observed (written as 0; fusion.yaw_observed false), no angular rate; while "
+                      "walking or running the step accelerations tilt it by several degrees (README: "
+                      "Accelerometer-only devices)", HeadmonWarning, stacklevel=3)
+    return summary
+
+
 def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=None, batch_size=BATCH_SIZE,
               on_batch=None, method_given: bool = False) -> FuseResult:
     """Fuse ``src`` (MCAP with /imu) into ``dst``; returns a :class:`FuseResult` (its
@@ -210,141 +411,44 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
     says, unless ``method_given`` (the user asked for a method by name: every one of them needs
     the gyroscope, so that is refused with a ConfigError).
     """
+    from headmon.fuse import tilt as T
+    from headmon.fuse.headframe import head_frame_of
     from headmon.mcapio import StageFile, StageWriter
 
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
         raise ConfigError(f"--batch-size must be a whole number of samples >= 1 (got {batch_size!r})")
     f = StageFile(src)
     topics = f.topics
-    if "/imu" not in topics:
-        have = ", ".join(sorted(topics)) or "no topics"
-        hint = (" (this looks like raw device counts: run `headmon ingest` first)" if "/imu_raw" in topics
-                else "; fuse needs the output of `headmon ingest` or `headmon calibrate apply`")
-        raise InputError(f"{src}: no /imu channel ({have}){hint}")
-    n_total = topics["/imu"][1]
-    if n_total == 0:
-        raise InputError(f"{src}: /imu has no samples; nothing to fuse")
+    n_total = _imu_samples(src, topics)
     meta = f.metadata
-    rate = params.rate_hz
-    if rate is None:
-        rate = rate_from_metadata(meta, records=("device",))
-    if rate is not None:   # before anything is written or warned
-        from headmon.fuse.core import check_fir_cutoff
-        check_fir_cutoff(params.fir_cutoff_hz, rate, f"the file is sampled at {rate:g} Hz", where=f"{src}: ")
-    from headmon.fuse import tilt as T
+    rate = _known_rate(src, params, meta)
     no_gyro = T.no_gyroscope(f, meta)
-    noise_used = noise is not None and FUSE_METHODS[params.method].uses_noise and not no_gyro
-    if noise is not None:
-        params = params_with_noise(params, noise)  # checks the file even when it is not used
-        if no_gyro:
-            warnings.warn(f"--noise is ignored: the recording has no gyroscope, and its tilt from the accelerometer "
-                          f"({T.METHOD}) has no process noise to set", HeadmonWarning, stacklevel=2)
-        elif not noise_used:
-            users = [m.name for m in FUSE_METHODS.values() if m.uses_noise]
-            warnings.warn(f"--noise sets only the {'/'.join(users)} method's process noise; --method {params.method} "
-                          f"does not use it (ignored): add --method {users[0]} to use it", HeadmonWarning, stacklevel=2)
+    params, noise_used = _apply_noise(params, noise, no_gyro)
     _warn_refuse(src, dst, topics, meta)
     no_mag_input = params.use_mag and no_magnetometer(f, meta)
     if no_mag_input:   # a recording without a magnetometer (a CSV with accel and gyro only): 6-axis
         params = dataclasses.replace(params, use_mag=False)
-    if no_gyro and (method_given or params.offline):
-        what = f"--method {params.method}" if method_given else "--offline (offline VQF)"
-        raise ConfigError(f"{src}: {what} needs a gyroscope, and this recording has none "
-                          "(device has_gyro false / the gyro columns are all NaN); leave it out: fuse then "
-                          f"computes tilt (pitch, roll) from the low-passed accelerometer ({T.METHOD}, no yaw)")
+    if no_gyro:
+        _refuse_without_gyro(src, params, method_given)
     _warn_partial_calibration(src, meta, params, gyro=not no_gyro)
+    setup = _Setup(params, no_gyro, no_mag_input, noise_used)
     spans, schedule = [], None
     if params.gyro_bias == "auto" and not no_gyro:  # a first pass over /imu: the still spans and their bias
         spans, rate = file_still_spans(f, rate, params, batch_size)
         schedule = bias_schedule(spans)
-    fuser = T.TiltFuser(params, rate) if no_gyro else Fuser(params, rate, bias_schedule=schedule)
-    gravity = None
-    n_done = 0
-    n_flags = {"rest": 0, "mag_rejected": 0, "initialising": 0, "invalid": 0}
+    fuser: _StreamFuser = T.TiltFuser(params, rate) if no_gyro else Fuser(params, rate, bias_schedule=schedule)
     with StageWriter(dst, command=command, inputs=[src]) as w:
         # /imu is not copied (format version 2): readers take it from the input, beside this file
         w.link_topic("/imu", src, n_total, topics["/imu"][0])
-        def put(out):
-            nonlocal gravity
-            o = out["orientation"]
-            if len(o["log_time"]):
-                w.write("/orientation", "Orientation", o["log_time"], sample_index=o["sample_index"],
-                        orientation=o["orientation"], rpy=o["rpy"], gyro_bias=o["gyro_bias"], flags=o["flags"])
-                w.write("/accel_world", "AccelWorld", o["log_time"], sample_index=o["sample_index"],
-                        accel=o["accel_world"])
-                if gravity is None:
-                    gravity = GravityResidual(fuser.rate_hz)
-                gravity.add(o["accel_world"])
-                fl = o["flags"]
-                n_flags["rest"] += int((fl & FLAG_REST).astype(bool).sum())
-                n_flags["mag_rejected"] += int((fl & FLAG_MAG_REJECTED).astype(bool).sum())
-                n_flags["initialising"] += int((fl & FLAG_INIT).astype(bool).sum())
-                n_flags["invalid"] += int((fl & FLAG_INVALID).astype(bool).sum())
-            i = out["imu_filtered"]
-            if len(i["log_time"]):
-                w.write("/imu_filtered", "Imu", i["log_time"], sample_index=i["sample_index"],
-                        accel=i["accel"], gyro=i["gyro"], mag=i["mag"])
-
-        for d in f.iter_batches("/imu", batch_size=batch_size):
-            if fuser.rate_hz is None and len(d["log_time"]) > 1:  # from the whole first read batch
-                fuser.rate_hz = estimate_rate_hz(d["log_time"], d["sample_index"])
-            m = d.get("mag")
-            for a in range(0, len(d["log_time"]), fuser.SUB_BATCH):  # cache-sized pieces, written as they come
-                b = a + fuser.SUB_BATCH
-                put(fuser.update(d["log_time"][a:b], d["sample_index"][a:b], d["gyro"][a:b], d["accel"][a:b],
-                                 None if m is None else m[a:b]))
-            n_done += len(d["log_time"])
-            if on_batch:
-                on_batch(n_done, n_total)
-        put(fuser.finish())
-        ev = f.events() if "/events" in topics else []
-        restarts = fuser.restarts[1:]
-        for t, i, why in restarts:
-            ev.append({"log_time": t, "sample_index": i, "kind": "fuse_restart",
-                       "detail": {"reason": why, "method": T.METHOD if no_gyro else params.method}})
-        if ev:
-            ev.sort(key=lambda e: e["log_time"])
-            w.write_events("/events", [e["log_time"] for e in ev], [e["sample_index"] for e in ev],
-                           [e["kind"] for e in ev], [e["detail"] for e in ev])
+        out = _FusedOutput(w, fuser)
+        n_done = _fuse_batches(f, fuser, out, batch_size, on_batch, n_total)
+        _write_events(w, f, fuser.restarts[1:], setup.method)
         for name, val in meta.items():
-            if name in ("provenance", "fusion"):
-                continue
-            w.add_metadata(name, val)
-        uncal = uncalibrated_sensors(meta)
-        bias = bias_summary(spans) if params.gyro_bias == "auto" else {"method": "off (--gyro-bias off)"}
-        if no_gyro:
-            bias = {"method": "none: no gyroscope", "estimated": None}
-        qual = quality(n_done, n_flags, params.use_mag, gravity.angles_deg() if gravity else [], bias,
-                       gyro_calibrated=None if uncal is None else "gyro" not in uncal,
-                       duration_s=n_done / fuser.rate_hz if fuser.rate_hz else float("inf"),
-                       mag_calibrated=None if uncal is None else "mag" not in uncal, gyro=not no_gyro)
-        for line in qual["warnings"]:
-            warnings.warn(f"{src}: {line}", HeadmonWarning, stacklevel=2)
-        summary = {
-            "method": T.METHOD if no_gyro else params.method, "mag": params.use_mag, "offline": params.offline,
-            "no_magnetometer_in_input": no_mag_input,
-            "rate_hz": fuser.rate_hz, "samples": n_done,
-            "restarts": [{"log_time": t, "sample_index": i, "reason": why} for t, i, why in restarts],
-            "flag_counts": n_flags,
-            "flags": {"bit0": "rest detected", "bit1": "magnetic disturbance detected / magnetometer rejected",
-                      "bit2": "(re)initialising", "bit3": "invalid (NaN) input, estimate held"},
-            "parameters": jsonable(params.to_dict()),
-            "noise_file_used": noise_used,
-            # sensors calibrate apply left uncorrected (None: no calibration record), for later stages
-            "input_uncalibrated": uncal,
-            # the bias subtracted before the filter: every still span (headmon.fuse.bias)
-            "gyro_bias": bias,
-            # the self-check (headmon.fuse.quality): figures, thresholds, the warnings given
-            "quality": qual,
-        }
-        if no_gyro:   # headmon.fuse.tilt: what the file lacks, for every later stage (and one warning line)
-            summary.update(T.summary_fields())
-            summary["parameters"]["method"] = T.METHOD   # what ran, not FuseParams' default
-            warnings.warn(f"{src}: no gyroscope: tilt (pitch, roll) from the FIR low-passed accelerometer (thesis eqs. "
-                          "11-12), yaw not observed (written as 0; fusion.yaw_observed false), no angular rate; while "
-                          "walking or running the step accelerations tilt it by several degrees (README: "
-                          "Accelerometer-only devices)", HeadmonWarning, stacklevel=2)
-        from headmon.fuse.headframe import head_frame_of   # fuse --head-frame: the rotation for the later stages
+            if name not in ("provenance", "fusion"):
+                w.add_metadata(name, val)
+        summary = _fusion_record(src, setup, meta, fuser, out, n_done, spans)
+        # fuse --head-frame: the rotation for the later stages
+        assert fuser.rate_hz is not None   # set by the first batch (the file has samples)
         summary["head_frame"] = head_frame_of(f, params.head_frame, fuser.rate_hz, batch_size)
         w.add_metadata("fusion", summary)
     return FuseResult.from_record(summary)
