@@ -102,14 +102,14 @@ class StillBlocks:
         # figures of the blocks that can be still only (spreads within the ranges' upper ends): what
         # :meth:`spans` needs, a fraction of the memory on a long recording; :meth:`blocks` is then refused
         self.keep_all = bool(keep_all)
-        self._sd = []      # per batch: (gyro sd max, accel sd max) of every block
+        self._sd: list[tuple[np.ndarray, np.ndarray]] = []      # per batch: (gyro sd max, accel sd max) of every block
         self._n = 0        # blocks so far
         self.rate_hz = float(rate_hz)
         self.n_block = block_samples(params.block_s, rate_hz)
         self.max_gap_ns = max_gap_s * 1e9
-        self._rest = None  # samples not yet in a block: (t, gyro, accel)
-        self._last_t = None
-        self._rows = []  # per batch: dict of per-block arrays
+        self._rest: tuple[np.ndarray, ...] | None = None  # samples not yet in a block: (t, gyro, accel, mag)
+        self._last_t: int | None = None
+        self._rows: list[dict[str, np.ndarray]] = []  # per batch: dict of per-block arrays
 
     def add(self, t_ns, gyro, accel, mag=None):
         t = np.asarray(t_ns, dtype=np.int64)

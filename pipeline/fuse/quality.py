@@ -57,7 +57,7 @@ class GravityResidual:
     def __init__(self, rate_hz: float):
         self.n_block = max(3, int(round(BLOCK_S * rate_hz)))
         self._rest = np.empty((0, 3))
-        self._angles = []
+        self._angles: list[np.ndarray] = []   # per batch: the steady blocks' angles, deg
 
     def add(self, accel_world):
         f = np.asarray(accel_world, dtype=float).reshape(-1, 3) + np.array([0.0, 0.0, Q.GRAVITY])  # R(q) a
