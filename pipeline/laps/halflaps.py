@@ -177,6 +177,24 @@ def _parabolic_min(t, y, j):
     return t[j]
 
 
+@dataclass(frozen=True)
+class _Signals:
+    """The detector's signals: time ``t`` (s), the low-passed world yaw rate ``w`` and lateral
+    acceleration ``lat``, signed so that the skating direction is positive, and the heading
+    (cumulative integral of ``w``, rad)."""
+
+    t: np.ndarray
+    w: np.ndarray
+    lat: np.ndarray
+    heading: np.ndarray
+    rate_hz: float
+
+
+def _empty_boundaries(**kw) -> HalfLapBoundaries:
+    """No boundaries (``kw``: the signals and counts there are)."""
+    return HalfLapBoundaries(np.zeros(0), np.zeros(0, np.int64), np.zeros(0, "U12"), np.zeros(0, np.int64), 0, **kw)
+
+
 def detect_half_laps(t_s, lateral, yaw_rate, rate_hz, radius_m, straight_m,
                      params: DetectParams = DetectParams(), gaps_s=()) -> HalfLapBoundaries:
     """Find the half-lap boundaries of a skating session (see the module docs).
@@ -190,138 +208,196 @@ def detect_half_laps(t_s, lateral, yaw_rate, rate_hz, radius_m, straight_m,
     p = params
     t = np.asarray(t_s, dtype=float)
     n = len(t)
-    empty = HalfLapBoundaries(np.zeros(0), np.zeros(0, np.int64), np.zeros(0, "U12"), np.zeros(0, np.int64), 0,
-                              period_s=float("nan"))
     if n < int(4 * rate_hz):
-        return empty
+        return _empty_boundaries(period_s=float("nan"))
     w = lowpass(np.nan_to_num(yaw_rate), rate_hz, p.turn_cutoff_hz)
     thr = p.min_speed_mps / radius_m
     fast = np.abs(w) > thr
     if not fast.any():
-        empty.yaw_rate = w
-        return empty
+        return _empty_boundaries(period_s=float("nan"), yaw_rate=w)
     direction = 1 if np.sum(w[fast]) >= 0 else -1
     w = w * direction
     lat = lowpass(np.nan_to_num(lateral), rate_hz, p.lateral_cutoff_hz) * direction
     dt = np.diff(t, prepend=t[0])
-    heading = np.cumsum(w * dt)
+    s = _Signals(t, w, lat, np.cumsum(w * dt), float(rate_hz))
     # 1. curves
-    s0, s1 = _runs(w > thr)
-    if len(s0) > 1:
-        gap = t[np.minimum(s0[1:], n - 1)] - t[s1[:-1] - 1]
-        keep = np.concatenate([[True], gap > p.merge_s])
-        starts = s0[keep]
-        ends = np.concatenate([s1[:-1][keep[1:]], [s1[-1]]])
-    else:
-        starts, ends = s0, s1
-    curves = []
-    for a, b in zip(starts, ends):
-        dpsi = heading[b - 1] - (heading[a - 1] if a > 0 else 0.0)
-        wmed = float(np.median(w[a:b]))
-        allowance = 0.0
-        for g0, g1 in gaps_s:  # turning the data could not show: the gap at the curve's rate
-            ov = min(g1, t[b - 1] + 1.0) - max(g0, t[a] - 1.0)
-            if ov > 0:
-                allowance += ov * wmed
-        if not (np.pi * (1 - p.heading_tol) - allowance <= dpsi <= np.pi * (1 + p.heading_tol)):
-            continue
-        # on a curve of radius r the head accelerates sideways at omega^2 r (= v^2 / r);
-        # a turn on the spot (walking, standing) turns as much with almost none
-        if np.median(lat[a:b]) < p.centripetal_frac * wmed * wmed * radius_m:
-            continue
-        curves.append((int(a), int(b)))
+    starts, ends = _turning_runs(t, w > thr, p.merge_s)
+    curves = [(int(a), int(b)) for a, b in zip(starts, ends) if _is_curve(s, a, b, p, radius_m, gaps_s)]
     if not curves:
-        out = HalfLapBoundaries(np.zeros(0), np.zeros(0, np.int64), np.zeros(0, "U12"), np.zeros(0, np.int64),
-                                0, yaw_rate=w, lateral=lat, heading=heading, rejected=len(starts))
-        return out
-    rejected = len(starts) - len(curves)
+        return _empty_boundaries(yaw_rate=w, lateral=lat, heading=s.heading, rejected=len(starts))
     # 2./3. one candidate per curve (and the curve's entry, a second distance fix)
-    cand_t, cand_src, cand_entry, cand_v = [], [], [], []
-    for ci, (a, b) in enumerate(curves):
-        wmed = float(np.median(w[a:b]))
-        t_exit = _crossing_down(t, w, 0.5 * wmed, a, min(n - 1, b + int(2 * rate_hz)))
-        t_entry = _crossing_up(t, w, 0.5 * wmed, max(0, a - int(2 * rate_hz)), b)
-        src = "yaw_exit"
-        tc = t_exit
-        plateau = float(np.median(lat[a:b]))
-        if p.event == "lateral_exit" and plateau > 0:
-            lo = max(0, int(np.searchsorted(t, t_exit - 1.0)))
-            hi = min(n - 1, int(np.searchsorted(t, t_exit + 1.5)))
-            if ci + 1 < len(curves):
-                hi = min(hi, curves[ci + 1][0])
-            tl = _crossing_down(t, lat, 0.5 * plateau, lo, hi, default=None, near=t_exit)
-            if tl is not None:
-                tc, src = tl, "lateral_exit"
-        elif p.event == "lateral_min":
-            v_est = max(wmed * radius_m, p.min_speed_mps)
-            dur_curve = t[b - 1] - t[a]
-            lo = t_exit - p.window_before * dur_curve
-            hi = t_exit + p.window_after * straight_m / v_est
-            if ci + 1 < len(curves):
-                hi = min(hi, t[curves[ci + 1][0]])
-            i0, i1 = np.searchsorted(t, [lo, hi])
-            i1 = min(i1, n - 1)
-            if i1 - i0 >= 3:
-                j = i0 + int(np.argmin(lat[i0:i1]))
-                after = float(np.median(lat[j:i1])) if i1 > j else lat[j]
-                edge = j in (i0, i1 - 1)
-                if not edge and plateau > 0 and after - lat[j] >= p.min_depth_frac * plateau:
-                    tc = _parabolic_min(t, lat, j)
-                    src = "lateral_min"
-        cand_t.append(tc)
-        cand_src.append(src)
-        cand_entry.append(t_entry)
-        cand_v.append(wmed * radius_m)
-    cand_t = np.array(cand_t)
-    cand_psi = np.interp(cand_t, t, heading)
+    cand = [_candidate(s, curves, ci, p, radius_m, straight_m) for ci in range(len(curves))]
+    cand_t = np.array([c[0] for c in cand])
+    cand_psi = np.interp(cand_t, t, s.heading)
     # 4. period: bouts, extras, fills
+    period = _period(cand_t, cand_psi, p)
+    seq = _sequence(s, cand, cand_psi, period, p, straight_m + np.pi * radius_m)
+    bt = np.array(seq.t, dtype=float)
+    bsrc = seq.source
+    if p.event == "heading" and len(bt) > 1:
+        _heading_boundaries(s, bt, seq.bout)
+        bsrc = ["heading"] * len(bt)
+    idx = np.clip(np.searchsorted(t, bt), 0, n - 1)
+    radius_est = float(np.median([np.median(lat[a:b]) / np.median(w[a:b]) ** 2 for a, b in curves]))
+    same = np.diff(np.array(seq.bout)) == 0 if len(seq.bout) > 1 else np.zeros(0, bool)
+    if same.any():
+        period = float(np.median(np.diff(bt)[same]))
+    return HalfLapBoundaries(bt, idx.astype(np.int64), np.array(bsrc, dtype="U12"), np.array(seq.bout, np.int64),
+                             direction, curves=curves, period_s=period, yaw_rate=w, lateral=lat, heading=s.heading,
+                             rejected=len(starts) - len(curves) + seq.rejected,
+                             entry_t_s=np.array(seq.entry, dtype=float),
+                             speed_ratio=np.array(seq.ratios, dtype=float), curve_radius_m=radius_est)
+
+
+def _turning_runs(t, turning, merge_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(starts, ends) of the runs of ``turning`` samples, runs closer than ``merge_s`` merged."""
+    n = len(t)
+    s0, s1 = _runs(turning)
+    if len(s0) <= 1:
+        return s0, s1
+    gap = t[np.minimum(s0[1:], n - 1)] - t[s1[:-1] - 1]
+    keep = np.concatenate([[True], gap > merge_s])
+    return s0[keep], np.concatenate([s1[:-1][keep[1:]], [s1[-1]]])
+
+
+def _is_curve(s: _Signals, a: int, b: int, p: DetectParams, radius_m: float, gaps_s) -> bool:
+    """Step 1's tests of a turning run [a, b): half a turn of heading (allowing for turning a
+    gap in the data hid) and a centripetal lateral acceleration."""
+    t, w = s.t, s.w
+    dpsi = s.heading[b - 1] - (s.heading[a - 1] if a > 0 else 0.0)
+    wmed = float(np.median(w[a:b]))
+    allowance = 0.0
+    for g0, g1 in gaps_s:  # turning the data could not show: the gap at the curve's rate
+        ov = min(g1, t[b - 1] + 1.0) - max(g0, t[a] - 1.0)
+        if ov > 0:
+            allowance += ov * wmed
+    if not (np.pi * (1 - p.heading_tol) - allowance <= dpsi <= np.pi * (1 + p.heading_tol)):
+        return False
+    # on a curve of radius r the head accelerates sideways at omega^2 r (= v^2 / r);
+    # a turn on the spot (walking, standing) turns as much with almost none
+    return not np.median(s.lat[a:b]) < p.centripetal_frac * wmed * wmed * radius_m
+
+
+def _candidate(s: _Signals, curves, ci: int, p: DetectParams, radius_m: float,
+               straight_m: float) -> tuple[float, str, float, float]:
+    """Steps 2-3 for curve ``ci``: (boundary time, source, curve entry time, curve speed omega r)."""
+    t, w = s.t, s.w
+    n = len(t)
+    a, b = curves[ci]
+    wmed = float(np.median(w[a:b]))
+    t_exit = _crossing_down(t, w, 0.5 * wmed, a, min(n - 1, b + int(2 * s.rate_hz)))
+    t_entry = _crossing_up(t, w, 0.5 * wmed, max(0, a - int(2 * s.rate_hz)), b)
+    next_start = curves[ci + 1][0] if ci + 1 < len(curves) else None
+    tc, src = t_exit, "yaw_exit"
+    plateau = float(np.median(s.lat[a:b]))
+    if p.event == "lateral_exit" and plateau > 0:
+        tl = _lateral_exit(s, t_exit, plateau, next_start)
+        if tl is not None:
+            tc, src = tl, "lateral_exit"
+    elif p.event == "lateral_min":
+        v_est = max(wmed * radius_m, p.min_speed_mps)
+        tm = _lateral_min(s, t_exit, t[b - 1] - t[a], straight_m, v_est, plateau, next_start, p)
+        if tm is not None:
+            tc, src = tm, "lateral_min"
+    return tc, src, t_entry, wmed * radius_m
+
+
+def _lateral_exit(s: _Signals, t_exit, plateau: float, next_start: int | None):
+    """``"lateral_exit"``: the lateral acceleration falling through half its curve median,
+    the crossing nearest the yaw exit within -1.0/+1.5 s (not past the next curve's start); None: none."""
+    t, n = s.t, len(s.t)
+    lo = max(0, int(np.searchsorted(t, t_exit - 1.0)))
+    hi = min(n - 1, int(np.searchsorted(t, t_exit + 1.5)))
+    if next_start is not None:
+        hi = min(hi, next_start)
+    return _crossing_down(t, s.lat, 0.5 * plateau, lo, hi, default=None, near=t_exit)
+
+
+def _lateral_min(s: _Signals, t_exit, dur_curve, straight_m: float, v_est: float, plateau: float,
+                 next_start: int | None, p: DetectParams):
+    """``"lateral_min"``: the thesis's minimum of the lateral acceleration in the window around
+    the yaw exit (``window_before`` of the curve's duration before it, ``window_after`` of the
+    straight's at ``v_est`` after), parabolically refined; None when it is at the window's edge
+    or does not stand out by ``min_depth_frac`` of the plateau."""
+    t, lat, n = s.t, s.lat, len(s.t)
+    lo = t_exit - p.window_before * dur_curve
+    hi = t_exit + p.window_after * straight_m / v_est
+    if next_start is not None:
+        hi = min(hi, t[next_start])
+    i0, i1 = np.searchsorted(t, [lo, hi])
+    i1 = min(i1, n - 1)
+    if i1 - i0 < 3:
+        return None
+    j = i0 + int(np.argmin(lat[i0:i1]))
+    after = float(np.median(lat[j:i1])) if i1 > j else lat[j]
+    edge = j in (i0, i1 - 1)
+    if not edge and plateau > 0 and after - lat[j] >= p.min_depth_frac * plateau:
+        return _parabolic_min(t, lat, j)
+    return None
+
+
+def _period(cand_t, cand_psi, p: DetectParams) -> float:
+    """The expected half-lap period: median of the intervals with half a turn between (else of all)."""
     iv = np.diff(cand_t)
     ok_iv = np.abs(np.diff(cand_psi) - np.pi) <= p.heading_tol * np.pi
-    period = float(np.median(iv[ok_iv])) if ok_iv.any() else (float(np.median(iv)) if len(iv) else float("nan"))
-    bt, bsrc, bentry, bout = [cand_t[0]], [cand_src[0]], [cand_entry[0]], [0]
-    ratios = []
-    for k in range(1, len(cand_t)):
-        gap = cand_t[k] - bt[-1]
-        nturn = int(np.round((cand_psi[k] - np.interp(bt[-1], t, heading)) / np.pi))
+    return float(np.median(iv[ok_iv])) if ok_iv.any() else (float(np.median(iv)) if len(iv) else float("nan"))
+
+
+@dataclass
+class _Sequence:
+    """The boundaries in order (time, source, curve entry, bout), the accepted intervals'
+    speed ratios and the extras dropped."""
+
+    t: list = field(default_factory=list)
+    source: list = field(default_factory=list)
+    entry: list = field(default_factory=list)
+    bout: list = field(default_factory=list)
+    ratios: list = field(default_factory=list)
+    rejected: int = 0
+
+    def add(self, t, source, entry, bout) -> None:
+        self.t.append(t)
+        self.source.append(source)
+        self.entry.append(entry)
+        self.bout.append(bout)
+
+
+def _sequence(s: _Signals, cand, cand_psi, period: float, p: DetectParams, half_lap_m: float) -> _Sequence:
+    """Step 4: the candidates against the period: extras dropped, missed curves filled, bouts
+    split where an interval is too long, lacks half a turn or does not match the curve speed."""
+    t, heading = s.t, s.heading
+    seq = _Sequence()
+    seq.add(cand[0][0], cand[0][1], cand[0][2], 0)
+    for k in range(1, len(cand)):
+        tk, src, entry, v_curve = cand[k]
+        gap = tk - seq.t[-1]
+        nturn = int(np.round((cand_psi[k] - np.interp(seq.t[-1], t, heading)) / np.pi))
         if gap < p.min_period_frac * period and nturn < 1:
-            rejected += 1
+            seq.rejected += 1
             continue
         if nturn >= 2 and gap <= (nturn + 0.8) * period:
             # missed curve(s): fill where the heading has turned by pi each time
-            psi0 = np.interp(bt[-1], t, heading)
+            psi0 = np.interp(seq.t[-1], t, heading)
             for j in range(1, nturn):
-                bt.append(_time_at_heading(t, heading, psi0 + j * np.pi, bt[-1]))
-                bsrc.append("filled")
-                bentry.append(np.nan)
-                bout.append(bout[-1])
+                seq.add(_time_at_heading(t, heading, psi0 + j * np.pi, seq.t[-1]), "filled", np.nan, seq.bout[-1])
             new_bout = False
         else:
             # the half lap's mean speed must match the speed at which the head turned in its
             # curve (v = omega r): a cool-down glide into a curve, or a wrong --track, fails
-            v_hl = (straight_m + np.pi * radius_m) / gap
-            ratio = v_hl / max(cand_v[k], 1e-6)
+            ratio = (half_lap_m / gap) / max(v_curve, 1e-6)
             consistent = abs(ratio - 1) <= p.speed_tol
-            ratios.append(ratio)
+            seq.ratios.append(ratio)
             new_bout = (gap > p.max_period_frac * period) or nturn != 1 or not consistent
-        bt.append(cand_t[k])
-        bsrc.append(cand_src[k])
-        bentry.append(cand_entry[k])
-        bout.append(bout[-1] + 1 if new_bout else bout[-1])
-    bt = np.array(bt, dtype=float)
-    if p.event == "heading" and len(bt) > 1:
-        for k in range(1, len(bt)):
-            if bout[k] == bout[k - 1]:
-                bt[k] = _time_at_heading(t, heading, np.interp(bt[k - 1], t, heading) + np.pi, bt[k - 1])
-        bsrc = ["heading"] * len(bt)
-    idx = np.clip(np.searchsorted(t, bt), 0, n - 1)
-    radius_est = float(np.median([np.median(lat[a:b]) / np.median(w[a:b]) ** 2 for a, b in curves]))
-    same = np.diff(np.array(bout)) == 0 if len(bout) > 1 else np.zeros(0, bool)
-    if same.any():
-        period = float(np.median(np.diff(bt)[same]))
-    return HalfLapBoundaries(bt, idx.astype(np.int64), np.array(bsrc, dtype="U12"), np.array(bout, np.int64),
-                             direction, curves=curves, period_s=period, yaw_rate=w, lateral=lat, heading=heading,
-                             rejected=rejected, entry_t_s=np.array(bentry, dtype=float),
-                             speed_ratio=np.array(ratios, dtype=float), curve_radius_m=radius_est)
+        seq.add(tk, src, entry, seq.bout[-1] + 1 if new_bout else seq.bout[-1])
+    return seq
+
+
+def _heading_boundaries(s: _Signals, bt, bout) -> None:
+    """``"heading"``: each boundary (in place) where the heading has turned by pi since the
+    previous one of its bout."""
+    for k in range(1, len(bt)):
+        if bout[k] == bout[k - 1]:
+            bt[k] = _time_at_heading(s.t, s.heading, np.interp(bt[k - 1], s.t, s.heading) + np.pi, bt[k - 1])
 
 
 def _crossing_up(t, y, level, i0, i1):
