@@ -131,9 +131,10 @@ def orientation_pass(t_ns, gyro, accel, mag=None, sample_index=None, fuse_params
     """
     try:
         from headmon.fuse.core import FuseParams, fuse
+        have_fuse = True
     except ImportError:  # pragma: no cover - fuse not there yet
-        fuse = None
-    if fuse is not None:
+        have_fuse = False
+    if have_fuse:
         p = fuse_params if fuse_params is not None else FuseParams()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", HeadmonWarning)
@@ -196,7 +197,7 @@ def fill_gaps(t_ns, rate_hz, arrays, max_gap_s=None):
     k = np.arange(m)
     t_f = np.interp(k, pos, t_ns.astype(float)).astype(np.int64)
     t_f[pos] = t_ns
-    out = []
+    out: list[np.ndarray | None] = []
     for a in arrays:
         if a is None:
             out.append(None)
@@ -275,7 +276,8 @@ def _first_pass(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, ra
     :mod:`headmon.fuse.bias`): in the given orientation's ``gyro_bias``, or measured by
     :func:`headmon.fuse.core.fuse` when the first pass is computed here."""
     n = len(t_ns)
-    passes, messages = [], []
+    passes: list[str] = []
+    messages: list[str] = []
     flags = np.zeros(n, np.uint8)
     if orientation is None:
         q, bias, flags = orientation_pass(t_ns, gyro, accel, mag, sample_index, p.fuse_params, rate)
@@ -490,7 +492,7 @@ def _add_start(b, t, gyro, accel, still, rate, track, p):
     L, L2 = track.length_m, track.half_lap_m
     dist0 = start_distance(track)
     first_exit = track.half_lap_m if track.start_offset_m < track.half_lap_m else track.length_m
-    cols = {"t_s": [], "index": [], "source": [], "bout": [], "entry_t_s": [], "d_m": []}
+    cols: dict[str, list] = {"t_s": [], "index": [], "source": [], "bout": [], "entry_t_s": [], "d_m": []}
     last_d = None
     bouts = list(dict.fromkeys(b.bout.tolist()))
     for j, bo in enumerate(bouts):
@@ -635,7 +637,7 @@ HALF_LAP_UNITS = {
 
 def half_lap_table(t_ns, t, b, pairs, trk, speed, variance, lat, rpy, s_origin, rate_hz, curvature):
     """Per half lap columns (see :data:`HALF_LAP_UNITS`)."""
-    cols = {k: [] for k in HALF_LAP_UNITS}
+    cols: dict[str, list] = {k: [] for k in HALF_LAP_UNITS}
     tb = b.t_s
     dist = (b.d_m[pairs[:, 1]] - b.d_m[pairs[:, 0]]) if len(pairs) else np.zeros(0)
     hv = dist / (tb[pairs[:, 1]] - tb[pairs[:, 0]]) if len(pairs) else np.zeros(0)
@@ -678,7 +680,7 @@ def half_lap_table(t_ns, t, b, pairs, trk, speed, variance, lat, rpy, s_origin, 
 
 def _empty_result(t_ns, q1, bias, flags, aw1, lat1, b, track, rate, passes, messages, v_int):
     n = len(t_ns)
-    table = {k: [] for k in HALF_LAP_UNITS}
+    table: dict[str, list] = {k: [] for k in HALF_LAP_UNITS}
     z = np.zeros(n)
     return LapsResult(t_ns=t_ns, table=table, speed=z.copy(), speed_variance=np.full(n, np.nan),
                       track_position=np.full(n, np.nan), distance=np.full(n, np.nan), forward_accel=z.copy(),
@@ -728,7 +730,7 @@ def compare_traces(result: LapsResult, gyro, which=None, points=500):
     a dict of equal-length columns (:data:`COMPARE_UNITS`), ``points`` rows per half lap."""
     sel = pick_compare(result.table, which)
     t = (result.t_ns - result.t_ns[0]) / 1e9
-    cols = {k: [] for k in COMPARE_UNITS}
+    cols: dict[str, list] = {k: [] for k in COMPARE_UNITS}
     rpy = np.degrees(result.rpy)
     for h in sel:
         j = list(result.table["half_lap"]).index(h)

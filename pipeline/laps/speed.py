@@ -133,15 +133,15 @@ def distance_fixes(t_bound_s, d_bound_m, bout, entry_t_s, curve_m, params: Speed
         ft.append(te[ok])
         fd.append(db[ok] - curve_m)
         fs.append(np.maximum(v[ok], 1.0) * params.entry_sd_s)
-    ft, fd, fs = np.concatenate(ft), np.concatenate(fd), np.concatenate(fs)
-    o = np.argsort(ft, kind="stable")
+    fix_t, fix_d, fix_sd = np.concatenate(ft), np.concatenate(fd), np.concatenate(fs)
+    o = np.argsort(fix_t, kind="stable")
     resets = tb[np.concatenate([[False], bout[1:] != bout[:-1]])]
     # a reset releases the distance just before the bout's first fix (its curve entry)
     if len(resets) and entry_t_s is not None:
         te = np.asarray(entry_t_s, dtype=float)
         first_idx = np.flatnonzero(np.concatenate([[False], bout[1:] != bout[:-1]]))
         resets = np.where(np.isfinite(te[first_idx]) & (te[first_idx] < tb[first_idx]), te[first_idx], tb[first_idx])
-    return ft[o], fd[o], fs[o], resets
+    return fix_t[o], fix_d[o], fix_sd[o], resets
 
 
 def kalman_speed(t_s, a_fwd, fix_t_s, fix_d_m, fix_sd_m, still=None, reset_t_s=(),
@@ -176,9 +176,9 @@ def kalman_speed(t_s, a_fwd, fix_t_s, fix_d_m, fix_sd_m, still=None, reset_t_s=(
     u = np.zeros(m)
     ok = dts > 0
     u[ok] = np.diff(Ag, prepend=Ag[0])[ok] / dts[ok]
-    zs = [None] * m
-    Hs = [None] * m
-    Rs = [None] * m
+    zs: list[np.ndarray | None] = [None] * m   # per grid step: measurement (None: prediction only)
+    Hs: list[np.ndarray | None] = [None] * m
+    Rs: list[np.ndarray | None] = [None] * m
     Hd = np.array([[1.0, 0.0, 0.0]])
     Hv = np.array([[0.0, 1.0, 0.0]])
     if still is not None:

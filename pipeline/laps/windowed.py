@@ -52,12 +52,15 @@ class WindowedLaps:
     def __init__(self, track: Track = Track(), params: LapsParams = LapsParams(), window_s=3600.0, overlap_s=600.0):
         self.track, self.params = track, params
         self.window_ns, self.overlap_ns = int(window_s * 1e9), int(overlap_s * 1e9)
-        self.rows = {k: [] for k in HALF_LAP_UNITS}
-        self.messages, self.passes = [], []
-        self.n_samples, self.rate_hz, self.direction = 0, None, 1
+        self.rows: dict[str, list] = {k: [] for k in HALF_LAP_UNITS}
+        self.messages: list[str] = []
+        self.passes: list[str] = []
+        self.n_samples = 0
+        self.rate_hz: float | None = None
+        self.direction = 1
         self.track_out = track            # with the detected skating direction once known
         self._bout_offset = 0
-        self._prev_tail = None            # (t_ns, track position) of the previous window's last overlap
+        self._prev_tail: tuple[np.ndarray, np.ndarray] | None = None   # (t_ns, track position) of the previous window's last overlap
 
     def windows(self, t_first_ns, t_last_ns):
         """``(c0, c1, read_from_ns, read_to_ns)`` of every window, the read range inclusive."""
