@@ -122,7 +122,7 @@ class ComplementaryEstimator:
         """Start from ``q0`` (e.g. the initial alignment of ``headmon.fuse.align``) instead of the first sample."""
         self.q = tuple(float(v) for v in Q.normalize(q0))
 
-    def update(self, gyr, acc, mag=None):
+    def update(self, gyr, acc, mag=None) -> dict:
         n = len(gyr)
         if n == 0:
             return _empty_out()

@@ -183,7 +183,7 @@ class TiltFuser:
             why[0] = "start"
         return brk, why
 
-    def update(self, t_ns, sample_index, gyro, accel, mag=None):
+    def update(self, t_ns, sample_index, gyro, accel, mag=None) -> dict:
         t = np.asarray(t_ns, np.int64)
         n = len(t)
         if n == 0:
@@ -215,7 +215,7 @@ class TiltFuser:
             filt.append(i)
         return {"orientation": _cat(ori), "imu_filtered": _cat(filt)}
 
-    def _segment(self, t, idx, acc, mg):
+    def _segment(self, t, idx, acc, mg) -> tuple[dict, dict]:
         n = len(t)
         valid = np.isfinite(acc).all(axis=1)
         a_in = acc.copy()
@@ -238,7 +238,7 @@ class TiltFuser:
         y = self._filter().update(np.concatenate([a_in, mg], axis=1))
         return self._rows(y)
 
-    def _rows(self, y):
+    def _rows(self, y) -> tuple[dict, dict]:
         if y is None or not len(y):
             return _empty(), _empty()
         m = len(y)

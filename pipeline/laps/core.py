@@ -123,7 +123,8 @@ class LapsResult:
 
 
 # ------------------------------------------------------------------------------ orientation
-def orientation_pass(t_ns, gyro, accel, mag=None, sample_index=None, fuse_params=None, rate_hz=None):
+def orientation_pass(t_ns, gyro, accel, mag=None, sample_index=None, fuse_params=None,
+                     rate_hz=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One orientation pass: ``(q (N, 4), gyro_bias (N, 3), flags (N,))``.
 
     Uses ``headmon.fuse`` (its :func:`fuse` array API); if that stage is not installed,
@@ -269,7 +270,7 @@ def _left_of(angle):
     return np.stack([-np.sin(angle), np.cos(angle), np.zeros(len(angle))], axis=1)
 
 
-def _first_pass(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, rate, p):
+def _first_pass(t_ns, gyro, accel, mag, orientation, gyro_bias, sample_index, rate, p) -> tuple:
     """The general filter's orientation: ``(gyro, q, bias, flags, passes, messages)``.
 
     The gyroscope bias is ``headmon fuse``'s (measured on the still spans,
@@ -475,7 +476,7 @@ def _standing_start(t, gyro, accel, still, rate, t_lo, t_first, dist0, p):
     return on
 
 
-def _add_start(b, t, gyro, accel, still, rate, track, p):
+def _add_start(b, t, gyro, accel, still, rate, track, p) -> None:
     """Add standing starts and set the distance of every boundary (``b.d_m``).
 
     When the skater stood still shortly before the first curve exit of a skating bout (a
@@ -635,7 +636,8 @@ HALF_LAP_UNITS = {
 }
 
 
-def half_lap_table(t_ns, t, b, pairs, trk, speed, variance, lat, rpy, s_origin, rate_hz, curvature):
+def half_lap_table(t_ns, t, b, pairs, trk, speed, variance, lat, rpy, s_origin, rate_hz,
+                   curvature) -> dict[str, list]:
     """Per half lap columns (see :data:`HALF_LAP_UNITS`)."""
     cols: dict[str, list] = {k: [] for k in HALF_LAP_UNITS}
     tb = b.t_s
@@ -678,7 +680,7 @@ def half_lap_table(t_ns, t, b, pairs, trk, speed, variance, lat, rpy, s_origin, 
     return cols
 
 
-def _empty_result(t_ns, q1, bias, flags, aw1, lat1, b, track, rate, passes, messages, v_int):
+def _empty_result(t_ns, q1, bias, flags, aw1, lat1, b, track, rate, passes, messages, v_int) -> LapsResult:
     n = len(t_ns)
     table: dict[str, list] = {k: [] for k in HALF_LAP_UNITS}
     z = np.zeros(n)
@@ -725,7 +727,7 @@ def pick_compare(table, which=None):
     return int(hl[np.argmax(v)]), int(hl[np.argmin(v)])
 
 
-def compare_traces(result: LapsResult, gyro, which=None, points=500):
+def compare_traces(result: LapsResult, gyro, which=None, points=500) -> dict[str, np.ndarray]:
     """Head-motion traces of two half laps aligned on distance (thesis §5.3.4, Figure 5.13):
     a dict of equal-length columns (:data:`COMPARE_UNITS`), ``points`` rows per half lap."""
     sel = pick_compare(result.table, which)

@@ -302,7 +302,7 @@ def _candidate(s: _Signals, curves, ci: int, p: DetectParams, radius_m: float,
     return tc, src, t_entry, wmed * radius_m
 
 
-def _lateral_exit(s: _Signals, t_exit, plateau: float, next_start: int | None):
+def _lateral_exit(s: _Signals, t_exit, plateau: float, next_start: int | None) -> float | None:
     """``"lateral_exit"``: the lateral acceleration falling through half its curve median,
     the crossing nearest the yaw exit within -1.0/+1.5 s (not past the next curve's start); None: none."""
     t, n = s.t, len(s.t)
@@ -314,7 +314,7 @@ def _lateral_exit(s: _Signals, t_exit, plateau: float, next_start: int | None):
 
 
 def _lateral_min(s: _Signals, t_exit, dur_curve, straight_m: float, v_est: float, plateau: float,
-                 next_start: int | None, p: DetectParams):
+                 next_start: int | None, p: DetectParams) -> float | None:
     """``"lateral_min"``: the thesis's minimum of the lateral acceleration in the window around
     the yaw exit (``window_before`` of the curve's duration before it, ``window_after`` of the
     straight's at ``v_est`` after), parabolically refined; None when it is at the window's edge

@@ -99,7 +99,8 @@ def _cumint(t, a):
     return out
 
 
-def distance_fixes(t_bound_s, d_bound_m, bout, entry_t_s, curve_m, params: SpeedParams = SpeedParams()):
+def distance_fixes(t_bound_s, d_bound_m, bout, entry_t_s, curve_m,
+                   params: SpeedParams = SpeedParams()) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The filter's distance measurements from detected boundaries (and curve entries).
 
     Boundary ``i`` is at distance ``d_bound_m[i]`` (``k L/2`` for curve exits, counted within
