@@ -8,7 +8,7 @@ import click
 from headmon.cli.common import command_line, echo, output_option, positive, progress, stop_on_signals
 from headmon.cli.params import param_options
 from headmon.errors import InputError
-from headmon.ingest.core import IngestParams
+from headmon.ingest.core import IngestParams, IngestResult
 
 
 @click.command()
@@ -42,19 +42,12 @@ def ingest(sources, output, split_by, port, baud, duration_s, params):
       headmon ingest dizzyfix.bin --format thesis --rate 100 -o orientation.mcap
       headmon ingest --port /dev/ttyUSB0 --duration 60 -o raw.mcap
     """
-    where = params.where
-    if split_by is not None and where is not None:
-        raise click.UsageError("give --where (one sensor) or --split-by (one file per sensor), not both")
-    if split_by is not None and "{value}" not in output.name:
-        raise click.BadParameter(f"with --split-by the output names one file per value: put {{value}} in it "
-                                 f"(e.g. -o {output.stem}_{{value}}{output.suffix or '.mcap'})", param_hint="'-o'")
-    if split_by is None and "{value}" in output.name:
-        raise click.BadParameter("{value} in the output is for --split-by COLUMN", param_hint="'-o'")
+    _check_split_output(output, split_by, params.where)
     command = command_line("ingest")
     if port:
         if sources:
             raise InputError("give either SOURCE files or --port DEV, not both")
-        if where or split_by:
+        if params.where or split_by:
             raise InputError("--where and --split-by select rows of a CSV; a live port has one sensor")
         _live(port, output, baud, duration_s, params, command)
         return
@@ -63,7 +56,25 @@ def ingest(sources, output, split_by, port, baud, duration_s, params):
         return
     if not sources:
         raise InputError("no input: pass SD log files, a directory, a card image, a capture or a CSV, or --port DEV")
-    from headmon.ingest import gap_summary
+    rep = _run_with_progress(list(sources), output, params, command)
+    for m in rep.messages:
+        echo(f"Warning: {m}")
+    echo(_summary(output, rep))
+
+
+def _check_split_output(output: Path, split_by: str | None, where: tuple | None) -> None:
+    """--split-by and --where are one or the other, and {value} is in -o with --split-by only."""
+    if split_by is not None and where is not None:
+        raise click.UsageError("give --where (one sensor) or --split-by (one file per sensor), not both")
+    if split_by is not None and "{value}" not in output.name:
+        raise click.BadParameter(f"with --split-by the output names one file per value: put {{value}} in it "
+                                 f"(e.g. -o {output.stem}_{{value}}{output.suffix or '.mcap'})", param_hint="'-o'")
+    if split_by is None and "{value}" in output.name:
+        raise click.BadParameter("{value} in the output is for --split-by COLUMN", param_hint="'-o'")
+
+
+def _run_with_progress(sources: list, output: Path, params: IngestParams, command: str) -> IngestResult:
+    """:func:`headmon.ingest.core.ingest` with a progress bar over the input bytes."""
     from headmon.ingest.core import ingest as run, total_bytes
     total = max(1, total_bytes(sources))
     done = [0]
@@ -72,47 +83,64 @@ def ingest(sources, output, split_by, port, baud, duration_s, params):
         def step(n):
             done[0] += n
             bar.update(n)
-        rep = run(list(sources), output, params, command=command, progress=step)
+        rep = run(sources, output, params, command=command, progress=step)
         bar.update(max(0, total - done[0]))   # parts of a card image that hold no log
-    for m in rep.messages:
-        echo(f"Warning: {m}")
+    return rep
+
+
+def _sdlog_extra(rep: IngestResult) -> str:
     ls = rep.link_stats
+    extra = f", {ls['bad_blocks']} bad blocks, {ls['truncated_bytes']} truncated bytes"
+    if ls.get("damaged_headers"):
+        extra += f", {ls['damaged_headers']} damaged log header(s)"
+    if ls.get("skipped_files"):
+        extra += f", {ls['skipped_files']} file(s) skipped"
+    return extra
+
+
+def _serial_extra(rep: IngestResult) -> str:
+    ls = rep.link_stats
+    extra = f", {ls['crc_errors']} CRC errors, {ls['bytes_skipped']} bytes skipped"
+    if rep.orientation_samples:
+        extra += f"; {rep.orientation_samples:,} device orientation samples (/device_orientation)"
+    return extra
+
+
+def _apdm_extra(rep: IngestResult) -> str:
+    extra = f"; sensor {rep.link_stats['sensor']}"
+    if rep.orientation_samples:
+        extra += f", {rep.orientation_samples:,} device orientation samples (/device_orientation)"
+    return extra
+
+
+# the summary line's format-specific part (after the gaps), by format
+_SUMMARY_EXTRA = {"sdlog": _sdlog_extra, "image": _sdlog_extra, "serial": _serial_extra, "apdm": _apdm_extra,
+                  "geneactiv": lambda rep: f", {rep.link_stats['bad_pages']} corrupt pages skipped"}
+
+
+def _summary(output: Path, rep: IngestResult) -> str:
+    """The line ingest ends with: samples, files, gaps and what the format skipped."""
+    from headmon.ingest import gap_summary
+    ls = rep.link_stats
+    if rep.format == "thesis":
+        return (f"{output}: {rep.samples:,} orientation frames from {rep.files[0]['path']} at "
+                f"{rep.device['sample_rate_hz']:g} Hz; {ls['bytes_skipped']} bytes skipped, {ls['bad_frames']} bad "
+                f"frames")
     gaps, miss = gap_summary(ls)
     extra = ""
-    if rep.format in ("sdlog", "image"):
-        extra = f", {ls['bad_blocks']} bad blocks, {ls['truncated_bytes']} truncated bytes"
-        if ls.get("damaged_headers"):
-            extra += f", {ls['damaged_headers']} damaged log header(s)"
-        if ls.get("skipped_files"):
-            extra += f", {ls['skipped_files']} file(s) skipped"
-    elif rep.format == "serial":
-        extra = f", {ls['crc_errors']} CRC errors, {ls['bytes_skipped']} bytes skipped"
-        if rep.orientation_samples:
-            extra += f"; {rep.orientation_samples:,} device orientation samples (/device_orientation)"
-    elif rep.format == "apdm":
-        extra = f"; sensor {ls['sensor']}"
-        if rep.orientation_samples:
-            extra += f", {rep.orientation_samples:,} device orientation samples (/device_orientation)"
-    elif rep.format == "geneactiv":
-        extra = f", {ls['bad_pages']} corrupt pages skipped"
-    elif rep.format == "thesis":
-        echo(f"{output}: {rep.samples:,} orientation frames from {rep.files[0]['path']} at "
-             f"{rep.device['sample_rate_hz']:g} Hz; {ls['bytes_skipped']} bytes skipped, {ls['bad_frames']} bad frames")
-        return
+    if rep.format in _SUMMARY_EXTRA:
+        extra = _SUMMARY_EXTRA[rep.format](rep)
     elif "bad_sectors" in ls:     # a sector-based device file (cwa ...)
         extra = f", {ls['bad_sectors']} bad sectors, {ls.get('truncated_bytes', 0)} truncated bytes"
-    echo(f"{output}: {rep.samples:,} samples from {len(rep.files)} {rep.format} file(s); "
-         f"{gaps} gaps ({miss} samples missing){extra}")
+    return (f"{output}: {rep.samples:,} samples from {len(rep.files)} {rep.format} file(s); "
+            f"{gaps} gaps ({miss} samples missing){extra}")
 
 
-def _split(sources, output, column, params, command):
-    """--split-by: one MCAP per value of the column, all or nothing."""
-    from dataclasses import replace
-
+def _split(sources: list, output: Path, column: str, params: IngestParams, command: str) -> None:
+    """--split-by: one MCAP per value of the column, all or nothing; the CSV read once."""
     from headmon.ingest import formats
-    from headmon.ingest.core import ingest as run
-    from headmon.ingest.csvin import column_values, looks_like_csv
-    from headmon.mcapio import atomic_outputs
+    from headmon.ingest.core import ingest_split
+    from headmon.ingest.csvin import looks_like_csv
     form = formats.detect(sources[0]) if len(sources) == 1 and Path(sources[0]).is_file() else None
     if form is not None and form.name == "apdm":
         if column != "sensor":
@@ -121,19 +149,14 @@ def _split(sources, output, column, params, command):
     for s in sources:
         if not Path(s).is_file() or not looks_like_csv(Path(s)):
             raise InputError(f"{s}: --split-by {column} splits the rows of a CSV; this is not a CSV file")
-    values = column_values(sources[0], column)
-    for v in values:
+
+    def output_of(v: str) -> Path:
         if not v or "/" in v or v in (".", ".."):
             raise InputError(f"{sources[0]}: --split-by {column}: the value {v!r} cannot name a file; use --where "
                              f"{column}=VALUE -o NAME.mcap for it")
-    outs = [output.with_name(output.name.replace("{value}", v)) for v in values]
-    with atomic_outputs(*outs) as temps:
-        # each value is its own sensor: without --device-id each gets its own id, so one ear's
-        # calibration is not taken for the other's
-        ids = [params.device_id or f"csv:{Path(sources[0]).name}:{column}={v}" for v in values]
-        reps = [run(sources, tmp, replace(params, where=(column, v), device_id=i), command=command)
-                for v, tmp, i in zip(values, temps, ids)]
-    for v, o, rep in zip(values, outs, reps):
+        return output.with_name(output.name.replace("{value}", v))
+
+    for v, o, rep in ingest_split(sources, column, output_of, params, command=command):
         for m in rep.messages:
             echo(f"Warning: {m}")
         echo(f"{o}: {rep.samples:,} samples with {column}={v}")

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,6 +42,7 @@ from headmon.errors import ConfigError, InputError
 from headmon.ingest import sdcard
 from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns, unwrap_u32
 from headmon.ingest import formats as _formats  # the registry (its modules use core at call time)
+from headmon.ingest.formats.base import InputFormat
 from headmon.mcapio import AsyncWriter  # noqa: F401  (moved beside StageWriter; still imported from here)
 from headmon.params import check, param
 
@@ -398,6 +400,8 @@ class DeviceOrientationStream:
 
 @dataclass
 class _Report:
+    """What a format's ingest fills in as it reads (the accumulator behind :class:`IngestResult`)."""
+
     format: str
     files: list = field(default_factory=list)
     samples: int = 0
@@ -405,14 +409,35 @@ class _Report:
     link_stats: dict = field(default_factory=dict)
     device: dict = field(default_factory=dict)
     messages: list = field(default_factory=list)   # human-readable notes for the CLI
-    progress: object = staticmethod(lambda n: None)  # callable(bytes done since the last call)
+    progress: Callable[[int], None] = staticmethod(lambda n: None)  # bytes done since the last call
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    """What :func:`ingest` did, typed: the figures of the metadata it wrote (``device``,
+    ``link_stats``, ``source``'s files) and the notes for the user."""
+
+    format: str                  # a headmon.ingest.formats name (sdlog, serial, csv, cwa ...)
+    files: list[dict]            # each input: path, bytes, sha256 (None for a block device, with a note)
+    samples: int                 # /imu rows written
+    orientation_samples: int     # /device_orientation rows (orientation-mode captures, APDM)
+    link_stats: dict             # the link_stats metadata record (counters of the format; events_by_kind)
+    device: dict                 # the device metadata record (device_identity: --device-id, --mount)
+    messages: list[str]          # human-readable notes (skipped, dropped, doubtful), a line each
+
+    @classmethod
+    def of(cls, report: _Report) -> IngestResult:
+        """The result of a finished ingest's report."""
+        return cls(format=report.format, files=list(report.files), samples=report.samples,
+                   orientation_samples=report.orientation_samples, link_stats=report.link_stats,
+                   device=report.device, messages=list(report.messages))
 
 
 def _file_info(path: Path, hashes=None) -> dict:
     """Path, size and sha256 of one input; ``hashes``: the :func:`headmon.ingest.hashing.session`
     that hashed it while it was read (else it is read once more here)."""
     from headmon.mcapio import file_sha256
-    d = {"path": str(path)}
+    d: dict = {"path": str(path)}
     if sdcard.is_block_device(path):
         d.update(bytes=sdcard._size(path), sha256=None, note="block device: not hashed")
     else:
@@ -421,14 +446,13 @@ def _file_info(path: Path, hashes=None) -> dict:
     return d
 
 
-def _resolve_format(sources: list[Path], fmt: str):
+def _resolve_format(sources: list[Path], fmt: str) -> InputFormat:
     """The :class:`~headmon.ingest.formats.base.InputFormat` of ``sources`` (``fmt`` a name or auto)."""
-    if fmt != "auto":
-        form = _formats.by_name(fmt)
+    form = _formats.by_name(fmt) if fmt != "auto" else None
     for p in sources:
         if not Path(p).exists():
             raise InputError(f"{p}: no such file or directory")
-    if fmt != "auto":
+    if form is not None:
         return form
     found = {p: _formats.detect(p) for p in sources}
     kinds = {f.name for f in found.values()}
@@ -478,36 +502,64 @@ def total_bytes(sources) -> int:
     return n
 
 
+def _prepare_sources(sources: list[Path], params: IngestParams) -> tuple[InputFormat, list[Path]]:
+    """The format of ``sources`` and the files it reads (its ``prepare``: a folder's logs ...)."""
+    if not sources:
+        raise InputError("no input given; pass SD log files, a directory, a capture, a CSV or --port DEV")
+    form = _resolve_format(sources, params.format)
+    if any(s.is_dir() for s in sources) and form.prepare is None:
+        d = next(s for s in sources if s.is_dir())
+        raise InputError(f"{d}: is a directory; give the {form.name} file(s) themselves")
+    files = form.prepare(sources, params) if form.prepare is not None else list(sources)
+    return form, files
+
+
+def _check_params(params: IngestParams, form: InputFormat, sources: list[Path]) -> None:
+    """Refuse, before anything is read, options the format has no use for (``--where`` but for a
+    CSV, :data:`_FORMAT_OPTIONS`) and an empty ``--device-id``."""
+    if params.where is not None and form.name != "csv":
+        raise InputError(f"--where {params.where[0]}={params.where[1]} selects rows of a CSV; {sources[0]} is read as "
+                         f"{form.name}, which holds one sensor")
+    _refuse_options(params, form, sources[0])
+    if params.device_id is not None and not str(params.device_id).strip():
+        raise InputError("--device-id: give a non-empty id (e.g. the serial number printed on the device)")
+
+
+def _finish_output(w, fmt: str, sources: list[Path], file_infos: list[dict], events: EventLog, report: _Report,
+                   params: IngestParams, mount, command: str | None) -> None:
+    """An output's metadata, all read: events and device (:func:`write_events_and_device`), the
+    inputs (``source``, with the sha256 computed while they were read) and ``provenance``."""
+    from headmon.mcapio import provenance
+    report.files = file_infos
+    prov = provenance(command, ())
+    prov["inputs"] = [{"path": d["path"], "sha256": d["sha256"]} for d in file_infos]
+    if report.samples == 0 and report.orientation_samples == 0:
+        report.messages.append(f"no samples found in {', '.join(str(s) for s in sources)} "
+                               f"(read as {fmt}; see the link statistics, or force another --format)")
+    write_events_and_device(w, events, report, params, mount)
+    w.add_metadata("source", {"format": fmt, "files": file_infos, "bytes": sum(d["bytes"] for d in file_infos)})
+    w.add_metadata("provenance", prov)
+
+
 def ingest(sources, output, params: IngestParams = IngestParams(), command: str | None = None,
-           progress=None) -> _Report:
-    """Ingest ``sources`` (paths of one recording) into the MCAP ``output``; returns a report.
+           progress=None) -> IngestResult:
+    """Ingest ``sources`` (paths of one recording) into the MCAP ``output``; returns an
+    :class:`IngestResult`.
 
     ``progress``: called with the number of input bytes done since its last call.
 
     Raises InputError (missing, unrecognised, wrong version, CSV header problems) and, with
     ``params.strict``, CorruptInput at the first corrupt byte.
     """
-    from headmon.mcapio import StageWriter, provenance, refuse_overwrite
+    from headmon.ingest import hashing
+    from headmon.mcapio import StageWriter, refuse_overwrite
     sources = [Path(s) for s in sources]
-    if not sources:
-        raise InputError("no input given; pass SD log files, a directory, a capture, a CSV or --port DEV")
-    form = _resolve_format(sources, params.format)
-    fmt = form.name
-    events = EventLog(params.max_events_per_kind)
-    if any(s.is_dir() for s in sources) and form.prepare is None:
-        d = next(s for s in sources if s.is_dir())
-        raise InputError(f"{d}: is a directory; give the {form.name} file(s) themselves")
-    files = form.prepare(sources, params) if form.prepare is not None else list(sources)
-    if params.where is not None and fmt != "csv":
-        raise InputError(f"--where {params.where[0]}={params.where[1]} selects rows of a CSV; {sources[0]} is read as "
-                         f"{fmt}, which holds one sensor")
-    _refuse_options(params, form, sources[0])
-    if params.device_id is not None and not str(params.device_id).strip():
-        raise InputError("--device-id: give a non-empty id (e.g. the serial number printed on the device)")
+    form, files = _prepare_sources(sources, params)
+    _check_params(params, form, sources)
     mount = mount_rotation(params)   # read once, and a bad --mount fails before anything is read
     refuse_overwrite(output, files)
-    from headmon.ingest import hashing
-    report = _Report(format=fmt)
+    events = EventLog(params.max_events_per_kind)
+    report = _Report(format=form.name)
     report.progress = progress or (lambda n: None)
     with hashing.session(files) as hashes, StageWriter(output, command=command) as sw:
         w = AsyncWriter(sw)
@@ -515,20 +567,53 @@ def ingest(sources, output, params: IngestParams = IngestParams(), command: str 
             form.ingest(files, w, params, events, report, mount)
         finally:
             w.join()
-        w = sw
         # each input's sha256, computed while it was read (plus any bytes no reader needed)
         file_infos = [_file_info(Path(p), hashes) for p in files]
-        report.files = file_infos
-        prov = provenance(command, ())
-        prov["inputs"] = [{"path": d["path"], "sha256": d["sha256"]} for d in file_infos]
-        if report.samples == 0 and report.orientation_samples == 0:
-            report.messages.append(f"no samples found in {', '.join(str(s) for s in sources)} "
-                                   f"(read as {fmt}; see the link statistics, or force another --format)")
-        write_events_and_device(w, events, report, params, mount)
-        w.add_metadata("source", {"format": fmt, "files": file_infos,
-                                  "bytes": sum(d["bytes"] for d in file_infos)})
-        w.add_metadata("provenance", prov)
-    return report
+        _finish_output(sw, form.name, sources, file_infos, events, report, params, mount, command)
+    return IngestResult.of(report)
+
+
+def ingest_split(sources, column: str, output_of: Callable[[str], Path], params: IngestParams = IngestParams(),
+                 command: str | None = None) -> list[tuple[str, Path, IngestResult]]:
+    """``ingest --split-by COLUMN`` of CSV ``sources``: each file read once, its rows demultiplexed
+    by the column's value (:func:`headmon.ingest.formats.csv.ingest_split`) into one MCAP per value,
+    ``output_of(value)`` (which may refuse a value that cannot name a file), the same as
+    :func:`ingest` with ``where=(column, value)`` writes it; each value is its own sensor, so
+    without ``--device-id`` its own device id ``csv:NAME:COLUMN=VALUE``. All or nothing: no
+    output is written unless every one is. Returns (value, output, result) in order of appearance."""
+    from contextlib import ExitStack
+    from dataclasses import replace
+
+    from headmon.ingest import hashing
+    from headmon.ingest.formats import csv as csv_format
+    from headmon.mcapio import StageWriter, atomic_outputs, refuse_overwrite
+    sources = [Path(s) for s in sources]
+    form, files = _prepare_sources(sources, params)
+    mount = mount_rotation(params)
+    runs: list[tuple[str, Path, IngestParams, EventLog, _Report, StageWriter]] = []
+    with ExitStack() as publish:    # renames every output into place at the end, or none
+        with hashing.session(files) as hashes, ExitStack() as writers:
+
+            def open_output(value: str) -> tuple:
+                # each value is its own sensor: without --device-id each gets its own id, so one
+                # ear's calibration is not taken for the other's
+                p = replace(params, where=(column, value),
+                            device_id=params.device_id or f"csv:{sources[0].name}:{column}={value}")
+                out = output_of(value)
+                _check_params(p, form, sources)
+                refuse_overwrite(out, files)
+                (tmp,) = publish.enter_context(atomic_outputs(out))
+                sw = writers.enter_context(StageWriter(tmp, command=command))
+                events, report = EventLog(p.max_events_per_kind), _Report(format=form.name)
+                runs.append((value, out, p, events, report, sw))
+                return sw, p, events, report, mount
+
+            csv_format.ingest_split(files, column, params, open_output)
+            file_infos = [_file_info(Path(f), hashes) for f in files]
+            for _, _, p, events, report, sw in runs:
+                _finish_output(sw, form.name, sources, file_infos, events, report, p, mount, command)
+        # every writer closed, before any output is renamed into place
+    return [(value, out, IngestResult.of(report)) for value, out, _, _, report, _ in runs]
 
 
 # --- shared by the device formats and the live port ----------------------------------------

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -69,6 +70,8 @@ UNITS = {
             "gauss": 100.0, "g": 100.0, "ga": 100.0, "mgauss": 0.1, "mg": 0.1},
 }
 _NAME_RE = re.compile(r"^\s*#?\s*(?P<name>.*?)\s*[\(\[](?P<unit>[^\)\]]*)[\)\]]\s*$")
+#: one batch of a source: t_ns (int64), sample index (int64), accel, gyro, mag (n, 3) in SI
+Batch = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 FIELDS = ["accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z", "mag_x", "mag_y", "mag_z"]
 
 
@@ -79,6 +82,12 @@ class ColumnSpec:
     factor: float | None
     sign: float = 1.0        # -1: a leading '-' in --columns (an axis that points the other way)
     iso: bool = False        # time: ISO-8601 strings (absolute UTC times), read as text
+
+
+def _factor(spec: ColumnSpec) -> float:
+    """A sensor column's factor to SI (a sensor's units all have one; only time's ``samples`` has none)."""
+    assert spec.factor is not None, spec
+    return spec.factor
 
 
 def _norm_unit(q: str, unit: str) -> str:
@@ -218,17 +227,30 @@ def _find_header(lines: list[str]) -> int | None:
     return None
 
 
-def _read_header_line(path: Path, skip_rows: int | None = None) -> tuple[list[str], str, int, dict | None]:
+HEADER_BYTES = 1 << 16    # the head of the file the header is looked for in
+
+
+def head_bytes(path: Path) -> bytes:
+    """The file's first bytes, all that the header search and the layout checks look at (the
+    larger of ``HEADER_BYTES`` and :attr:`CsvSource.PRESCAN_BYTES`)."""
+    with open(path, "rb") as fh:
+        return fh.read(max(HEADER_BYTES, CsvSource.PRESCAN_BYTES))
+
+
+def _read_header_line(path: Path, skip_rows: int | None = None,
+                      head: bytes | None = None) -> tuple[list[str], str, int, dict | None]:
     """Column names, delimiter, the number of lines before the header, and the session facts
     of a ``# headmon {...}`` comment (``headmon export``), if any.
 
     The header is the first line of names (mostly not numbers) followed by data rows with as
     many fields (mostly numbers): a preamble before it (Xsens MT Manager's ``// ...`` lines,
     an app's title) is skipped, and a ``#`` before the names (EuRoC's ``#timestamp [ns],...``)
-    is not part of the first name. ``skip_rows``: the header is that line (0-based) instead."""
-    with open(path, "rb") as fh:
-        head = fh.read(1 << 16)
-    text = head.decode("utf-8-sig", errors="replace")
+    is not part of the first name. ``skip_rows``: the header is that line (0-based) instead.
+    ``head``: the file's first bytes (:func:`head_bytes`) when they are read already."""
+    if head is None:
+        with open(path, "rb") as fh:
+            head = fh.read(HEADER_BYTES)
+    text = head[:HEADER_BYTES].decode("utf-8-sig", errors="replace")
     lines = text.splitlines()
     facts = None
     if lines and lines[0].startswith(HEADMON_COMMENT):
@@ -327,30 +349,6 @@ def _num(v: str) -> float:
         return math.nan
 
 
-def column_values(path, column: str, limit: int = 64) -> list[str]:
-    """The distinct values of one column, in order of appearance (for ``--split-by``); the
-    file is streamed, at most ``limit`` values."""
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-    path = Path(path)
-    names, delim, skip, _ = _read_header_line(path)
-    if column not in names:
-        raise InputError(f"{path}: --split-by {column}: no column '{column}'; columns are: {', '.join(names)}")
-    reader = pacsv.open_csv(path, read_options=pacsv.ReadOptions(skip_rows=skip + 1, column_names=names),
-                            parse_options=pacsv.ParseOptions(delimiter=delim, invalid_row_handler=lambda r: "skip"),
-                            convert_options=pacsv.ConvertOptions(include_columns=[column],
-                                                                 column_types={column: pa.string()}))
-    seen: dict[str, None] = {}
-    for batch in reader:
-        for v in batch.column(0).unique().to_pylist():
-            if v is not None:
-                seen.setdefault(v.strip(), None)
-        if len(seen) > limit:
-            raise InputError(f"{path}: --split-by {column}: more than {limit} distinct values; that column does "
-                             f"not tell sensors apart")
-    return list(seen)
-
-
 def looks_like_csv(path: Path) -> bool:
     try:
         with open(path, "rb") as fh:
@@ -371,23 +369,54 @@ def looks_like_csv(path: Path) -> bool:
 
 
 class CsvSource:
-    """Iterate an x-io style CSV in batches: ``for t_ns, idx, accel, gyro, mag in src.batches(): ...``."""
+    """Iterate an x-io style CSV in batches: ``for t_ns, idx, accel, gyro, mag in src.batches(): ...``.
+
+    ``head``: the file's first :func:`head_bytes`, when the caller has read them already (the
+    sources of one file's values, ``--split-by``, share one read); else read here.
+    ``split_by``: the template of :func:`split_batches` (the reading plan of the sources of the
+    column's values): the column is read, no value selected, only the layout checked."""
 
     def __init__(self, path, columns: str | None = None, start_time_ns: int | None = None,
                  rate_hz: float | None = None, block_bytes: int = 16 << 20, strict: bool = False,
-                 where: tuple[str, str] | None = None, trust_units: bool = False, skip_rows: int | None = None):
+                 where: tuple[str, str] | None = None, trust_units: bool = False, skip_rows: int | None = None,
+                 head: bytes | None = None, split_by: str | None = None):
         self.path = Path(path)
         self.strict = strict
         self.where = where
+        self.split_by = split_by
         self.trust_units = trust_units
-        self.findings = []       # plausibility warnings (headmon.ingest.plausible.Finding)
+        self.findings: list = []       # plausibility warnings (headmon.ingest.plausible.Finding)
         if not self.path.exists():
             raise InputError(f"{self.path}: no such file")
-        names, self.delimiter, self.comment_lines, self.facts = _read_header_line(self.path, skip_rows)
+        head = head_bytes(self.path) if head is None else head
+        names, self.delimiter, self.comment_lines, self.facts = _read_header_line(self.path, skip_rows, head)
         self.line0 = 2 + self.comment_lines       # file line of data row 0
         if not names or not any(names):
             raise InputError(f"{self.path}: line 1: empty CSV header")
         self.names = names
+        self.spec = self._column_spec(columns, rate_hz)
+        if rate_hz is not None and not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ConfigError(f"--rate {rate_hz}: the sample rate must be a positive number of Hz (e.g. --rate 100)")
+        if self.spec["time"].factor is None and rate_hz is None:
+            raise InputError(f"{self.path}: the time column '{self.spec['time'].column}' counts samples; "
+                             f"give the sample rate with --rate HZ")
+        self.rate_hz = rate_hz
+        self.start_time_ns = DEFAULT_EPOCH_NS if start_time_ns is None else int(start_time_ns)
+        self.start_time_source = "default epoch (1970-01-01T00:00:00Z)" if start_time_ns is None else "--start-time"
+        if self.facts and start_time_ns is None:
+            self.start_time_source = (self.facts.get("device") or {}).get("start_time_source") or \
+                "the export's own Unix times (headmon export)"
+        if where is not None and where[0] not in names:
+            raise InputError(f"{self.path}: line {self.line0 - 1}: --where {where[0]}={where[1]}: no column "
+                             f"'{where[0]}'; columns are: {', '.join(names)}")
+        self._prescan(head)
+        self.block_bytes = block_bytes
+        self._init_counters()
+
+    def _column_spec(self, columns: str | None, rate_hz: float | None) -> dict[str, ColumnSpec]:
+        """The header's fields (:func:`parse_header`, then ``--columns``), refused without a time
+        column (and no ``--rate``), with a sensor's axes half mapped, or with no accel or gyro."""
+        names = self.names
         spec = parse_header(names, self.path)
         if columns:
             spec.update(parse_columns_option(columns, names, self.path))
@@ -406,23 +435,10 @@ class CsvSource:
         if not any(f"{q}_x" in spec for q in ("accel", "gyro")):
             raise InputError(f"{self.path}: line 1: no accelerometer or gyroscope columns recognised "
                              f"(columns: {', '.join(names[:12])}); map them with --columns")
-        self.spec = spec
-        if rate_hz is not None and not (math.isfinite(rate_hz) and rate_hz > 0):
-            raise ConfigError(f"--rate {rate_hz}: the sample rate must be a positive number of Hz (e.g. --rate 100)")
-        if spec["time"].factor is None and rate_hz is None:
-            raise InputError(f"{self.path}: the time column '{spec['time'].column}' counts samples; "
-                             f"give the sample rate with --rate HZ")
-        self.rate_hz = rate_hz
-        self.start_time_ns = DEFAULT_EPOCH_NS if start_time_ns is None else int(start_time_ns)
-        self.start_time_source = "default epoch (1970-01-01T00:00:00Z)" if start_time_ns is None else "--start-time"
-        if self.facts and start_time_ns is None:
-            self.start_time_source = (self.facts.get("device") or {}).get("start_time_source") or \
-                "the export's own Unix times (headmon export)"
-        if where is not None and where[0] not in names:
-            raise InputError(f"{self.path}: line {self.line0 - 1}: --where {where[0]}={where[1]}: no column "
-                             f"'{where[0]}'; columns are: {', '.join(names)}")
-        self._prescan()
-        self.block_bytes = block_bytes
+        return spec
+
+    def _init_counters(self) -> None:
+        """What reading counts and carries from one batch to the next, all at zero."""
         self.rows = 0
         self.dropped_backwards = 0
         self.sorted_rows = 0
@@ -435,10 +451,7 @@ class CsvSource:
         self.bad_rows = 0                 # malformed rows (wrong number of columns), skipped and counted
         self.first_bad_row: tuple[int, int, int] | None = None   # (line, expected columns, got)
         self.new_bad_rows: list[tuple[int, int, int]] = []      # since the caller last cleared it
-        self._bad_texts: list[tuple[str, int, int]] = []        # from the parser, lines not located yet
         self._bad_data_rows: list[int] = []                     # data row numbers of the bad rows
-        self._locate_pos = 0
-        self._locate_line = self.line0 - 1
         self.late_rows_dropped = 0        # rows earlier than the one before, the rows after carrying on
         self.clock_resets: list[dict] = []  # the clock went back and carried on: a new segment each
         self.new_segments: list[dict] = []  # since the caller last cleared it
@@ -446,24 +459,40 @@ class CsvSource:
         self._shift = 0                     # time shift of the current segment
         self._last_shifted = 0
         self._last_sensor_vals: dict = {}
+        self._row0 = 0                      # data rows of the file read so far (all values)
+        self._last_t: int | None = None     # time of the last row yielded
+        self._period_ns: float | None = None   # the median step of the first batch (the time gaps' unit)
 
     PRESCAN_BYTES = 4 << 20   # the head of the file that the layout checks look at
 
-    def _prescan(self):
+    def _prescan(self, head: bytes) -> None:
         """Look at the file's head (``PRESCAN_BYTES``) before anything is written: several
         sensors in one file (rows with repeated or backward time stamps, and a column with a few
         values that separates them, like eargait's ``side``), and the sample rate the time
         column implies (:func:`headmon.ingest.plausible.check_time`)."""
+        self._where_rows = 0
+        self._values_seen: list[str] = []
+        self._sensor_cols: list[str] = []
+        self._time_text = False
+        col, complete = self._head_columns(head)
+        if col is None:
+            return
+        used = {sp.column for sp in self.spec.values()}
+        ts = self.spec["time"]
+        if ts.column is not None:
+            self._detect_text_times(col[ts.column], ts)
+        self._sensor_cols = [c for c, v in col.items() if c not in used and c is not None and c != ts.column
+                             and 1 <= len(set(v)) <= 16 and not all(map(_numberish, v[:50]))]
+        if self.split_by is not None:
+            return      # split_batches' template: the sources of the column's values check their own rows
+        self._check_head_times(col, used, complete)
+
+    def _head_columns(self, head: bytes) -> tuple[dict[str | None, list[str]] | None, bool]:
+        """The head's complete rows as column -> values (stripped; None: the row numbers when
+        there is no time column), None under 3 rows; and whether the head is the whole file."""
         import csv as _csv
         import io
-
-        from headmon.ingest import plausible
-        self._where_rows = 0
-        self._values_seen = []
-        self._sensor_cols = []
-        self._time_text = False
-        with open(self.path, "rb") as fh:
-            head = fh.read(self.PRESCAN_BYTES)
+        head = head[:self.PRESCAN_BYTES]
         complete = len(head) < self.PRESCAN_BYTES
         text = head.decode("utf-8-sig", errors="replace")
         if not complete:
@@ -471,29 +500,35 @@ class CsvSource:
         rows = list(_csv.reader(io.StringIO(text), delimiter=self.delimiter))[self.comment_lines + 1:]
         rows = [r for r in rows if len(r) == len(self.names)]
         if len(rows) < 3:
-            return
-        col = {c: [r[i].strip() for r in rows] for i, c in enumerate(self.names)}
-        used = {sp.column for sp in self.spec.values()}
-        ts = self.spec["time"]
-
-        if ts.column is None:       # no time column: the rows are evenly spaced at --rate
+            return None, complete
+        col: dict[str | None, list[str]] = {c: [r[i].strip() for r in rows] for i, c in enumerate(self.names)}
+        if self.spec["time"].column is None:       # no time column: the rows are evenly spaced at --rate
             col[None] = [str(i) for i in range(len(rows))]
-        else:
-            head_t = [v for v in col[ts.column][:200] if v]
-            if head_t and sum(bool(_ISO_RE.match(v)) for v in head_t) >= 0.9 * len(head_t):
-                ts.iso = True     # ISO-8601 strings: absolute UTC times, whatever unit the mapping gave
-                ts.factor = 1.0
-            self._time_text = ts.iso or (ts.factor == 1.0 and any("e" in v.lower() for v in head_t))
-        self._sensor_cols = [c for c, v in col.items() if c not in used and c is not None and c != ts.column
-                             and 1 <= len(set(v)) <= 16 and not all(map(_numberish, v[:50]))]
+        return col, complete
+
+    def _detect_text_times(self, head_values: list[str], ts: ColumnSpec) -> None:
+        """A time column of ISO-8601 strings is absolute UTC times whatever unit the mapping
+        gave; one of ns in scientific notation is read as text too (exact)."""
+        head_t = [v for v in head_values[:200] if v]
+        if head_t and sum(bool(_ISO_RE.match(v)) for v in head_t) >= 0.9 * len(head_t):
+            ts.iso = True
+            ts.factor = 1.0
+        self._time_text = ts.iso or (ts.factor == 1.0 and any("e" in v.lower() for v in head_t))
+
+    def _check_head_times(self, col: dict[str | None, list[str]], used: set, complete: bool) -> None:
+        """The head's times of this source's rows (``where``): several sensors' rows refused
+        (:meth:`_refuse_mixed`), a counter read as a clock refused (:meth:`_check_counter`), the
+        rate they imply checked (:func:`headmon.ingest.plausible.check_time`)."""
+        from headmon.ingest import plausible
+        ts = self.spec["time"]
 
         def times(values):
             if ts.iso:
                 return np.array([_iso_ns(v) for v in values], dtype=float)
             t = np.array([_num(v) for v in values])
-            return t * (ts.factor if ts.factor is not None else 1e9 / self.rate_hz)
+            return t * (ts.factor if ts.factor is not None else 1e9 / self._rate())
 
-
+        values = col[ts.column]
         if self.where:
             wc, wv = self.where
             self._values_seen = sorted(set(col[wc]))[:20]
@@ -501,17 +536,17 @@ class CsvSource:
             if not any(keep) and complete:
                 raise InputError(f"{self.path}: --where {wc}={wv}: no row has {wc}={wv}; its values are: "
                                  f"{', '.join(self._values_seen)}")
-            sel = [v for v, k in zip(col[ts.column], keep) if k]
-            t = times(sel)
+            values = [v for v, k in zip(values, keep) if k]
+            t = times(values)
         else:
-            t = times(col[ts.column])
+            t = times(values)
             d = np.diff(t[np.isfinite(t)])
             repeats, backs = int((d == 0).sum()), int((d < 0).sum())
             if repeats > max(2, 0.01 * len(d)) or backs:
                 _, _, late = _resets(t[np.isfinite(t)])
                 self._refuse_mixed(col, used, t, repeats, backs, len(d),
                                    heavy=repeats > max(2, 0.01 * len(d)) or late > max(2, 0.01 * len(d)))
-        self._check_counter(sel if self.where else col[ts.column], ts)
+        self._check_counter(values, ts)
         t = _resets(t[np.isfinite(t)])[0]       # a clock that starts again is a new segment (batches)
         unit_fix = lambda u: f"--columns time={ts.column}@{u}"  # noqa: E731
         f = plausible.check_time(t, ts.column, ts.unit, ts.factor, fix=unit_fix)
@@ -519,7 +554,7 @@ class CsvSource:
             import warnings
 
             from headmon.errors import HeadmonWarning
-            warnings.warn(f"{self.path}: {f.message} (--trust-units: kept)", HeadmonWarning, stacklevel=2)
+            warnings.warn(f"{self.path}: {f.message} (--trust-units: kept)", HeadmonWarning, stacklevel=3)
         elif f is not None:
             raise InputError(f"{self.path}: {f.message}")
 
@@ -553,7 +588,7 @@ class CsvSource:
             import warnings
 
             from headmon.errors import HeadmonWarning
-            warnings.warn(f"{self.path}: {msg} (--trust-units: kept)", HeadmonWarning, stacklevel=3)
+            warnings.warn(f"{self.path}: {msg} (--trust-units: kept)", HeadmonWarning, stacklevel=4)
             return
         raise InputError(f"{self.path}: {msg}")
 
@@ -588,149 +623,191 @@ class CsvSource:
         return {f: {"column": s.column, "unit": s.unit, **({"negated": True} if s.sign < 0 else {})}
                 for f, s in self.spec.items()}
 
-    def batches(self):
+    def read_plan(self) -> tuple[list[str], dict]:
+        """The columns to read (in file order) and their pyarrow types: times that need more
+        than a float64 (Unix ns, ISO-8601, ns in scientific notation) as int64 or text, the
+        ``where`` column and the columns of a few text values as text."""
         import pyarrow as pa
-        import pyarrow.csv as pacsv
         ts = self.spec["time"]
-        sensor_cols = [c for c in getattr(self, "_sensor_cols", []) if not self.where or c != self.where[0]]
-        cols = sorted(({s.column for s in self.spec.values()} - {None}) | ({self.where[0]} if self.where else set())
-                      | set(sensor_cols), key=self.names.index)
+        select = self._select_column()
+        cols = sorted(({s.column for s in self.spec.values()} - {None}) | ({select} if select else set())
+                      | set(self.watched_columns), key=self.names.index)
         types = {c: pa.float64() for c in cols}
-        for c in sensor_cols:
+        for c in self.watched_columns:
             types[c] = pa.string()
-        if self.where:
-            types[self.where[0]] = pa.string()
+        if select:
+            types[select] = pa.string()
         if "index" in self.spec:
             types["sample_index"] = pa.int64()
-        if ts.column is not None and (ts.iso or getattr(self, "_time_text", False)):
+        if ts.column is not None and (ts.iso or self._time_text):
             types[ts.column] = pa.string()      # ISO-8601, or integer ns in scientific notation: parsed here
         elif ts.factor == 1.0 and ts.column is not None:
             # Unix nanoseconds (e.g. `headmon export`'s log_time_ns) need 61 bits: as float64
             # they would be rounded to 256 ns, so read them as integers
             types[ts.column] = pa.int64()
-        from headmon.ingest.hashing import open_input
-        source = open_input(self.path)   # hashed as it is read (ingest's source metadata)
+        return cols, types
+
+    def _select_column(self) -> str | None:
+        """The column whose value picks the rows (``where``, or the template's ``split_by``)."""
+        return self.where[0] if self.where else self.split_by
+
+    @property
+    def watched_columns(self) -> list[str]:
+        """The columns of a few text values (a sensor's name) watched where the clock goes back
+        (:meth:`_segments`), the one that selects the rows left out."""
+        select = self._select_column()
+        return [c for c in self._sensor_cols if c != select]
+
+    def open_reader(self, stream, cols: list[str], types: dict, on_bad_row: Callable):
+        """pyarrow's streaming CSV reader over ``stream`` (a binary file), past the header, the
+        rows of the wrong length handed to ``on_bad_row`` (and skipped)."""
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
         try:
-            reader = pacsv.open_csv(
-                source,
+            return pacsv.open_csv(
+                stream,
                 read_options=pacsv.ReadOptions(block_size=self.block_bytes, encoding="utf8",
                                                skip_rows=self.comment_lines + 1, column_names=self.names),
-                parse_options=pacsv.ParseOptions(delimiter=self.delimiter, invalid_row_handler=self._bad_row),
-                convert_options=pacsv.ConvertOptions(include_columns=cols,
-                                                     column_types=types))
+                parse_options=pacsv.ParseOptions(delimiter=self.delimiter, invalid_row_handler=on_bad_row),
+                convert_options=pacsv.ConvertOptions(include_columns=cols, column_types=types))
         except (pa.ArrowInvalid, OSError) as e:
-            source.close()
             raise InputError(f"{self.path}: cannot read as CSV ({str(e).splitlines()[0]})") from None
-        try:
-            yield from self._batches(reader, cols, ts, sensor_cols)
-        finally:
-            source.close()
 
-    def _batches(self, reader, cols, ts, sensor_cols):
-        import pyarrow as pa
-        last_t = None
-        period_ns = None
-        row0 = 0
-        while True:
-            try:
-                batch = reader.read_next_batch()
-            except StopIteration:
-                break
-            except pa.ArrowInvalid as e:
-                raise InputError(f"{self.path}: after data row {row0}: {str(e).splitlines()[0]} "
-                                 f"(fix the file or map other columns with --columns)") from None
-            n = batch.num_rows
-            new_bad = self._locate_bad_rows()
-            if new_bad and self.strict:
-                line, expected, got = new_bad[0]
-                raise InputError(f"{self.path}: line {line}: malformed row: expected {expected} columns, got {got} "
-                                 f"(fix the line, or rerun without --strict to skip and count bad rows)")
+    def batches(self) -> Iterator[Batch]:
+        """The file's rows in batches, read once: (t_ns, sample index, accel, gyro, mag), SI."""
+        from headmon.ingest.hashing import open_input
+        cols, types = self.read_plan()
+        bad = _BadRows(self.path, self.line0)
+        stream = open_input(self.path)   # hashed as it is read (ingest's source metadata)
+        try:
+            reader = self.open_reader(stream, cols, types, bad.handler)
+            for get, n, row0 in _record_batches(self.path, reader, cols, bad, self.strict, self.note_bad_rows):
+                out = self.take(get, n, row0)
+                if out is not None:
+                    yield out
+            self.finish()
+        finally:
+            stream.close()
+
+    def take(self, get: dict[str, np.ndarray], n: int, row0: int) -> Batch | None:
+        """This source's samples of one batch of the file (``get``: column -> values of its ``n``
+        rows, the first the file's data row ``row0``), or None when it holds none: selected
+        (``where``), timed, scaled to SI, late rows dropped, clock resets shifted into segments,
+        time gaps counted."""
+        if self.where:
+            # one sensor of several in the file: its rows only; the sample index counts its rows
+            sel = get[self.where[0]] == self.where[1]
+            get = {c: v[sel] for c, v in get.items()}
+            n = int(sel.sum())
             if n == 0:
-                continue
-            get = {c: batch.column(c).to_numpy(zero_copy_only=False) for c in cols}
-            if self.where:
-                # one sensor of several in the file: its rows only; the sample index counts its rows
-                sel = get[self.where[0]] == self.where[1]
-                get = {c: v[sel] for c, v in get.items()}
-                n_file, n = n, int(sel.sum())
-                if n == 0:
-                    row0 += n_file
-                    continue
-            idx = np.arange(row0, row0 + n, dtype=np.int64) if not self.where else \
-                np.arange(self._where_rows, self._where_rows + n, dtype=np.int64)
-            if "index" in self.spec:
-                idx = get["sample_index"].astype(np.int64)
-            elif self._bad_data_rows and not self.where:   # keep the sample index = the data row number across skipped rows
-                b = np.asarray(self._bad_data_rows, dtype=np.int64)
-                idx = idx + np.searchsorted(b - np.arange(len(b)), idx, side="right")
-            if ts.column is None:       # no time column: row number / --rate
+                return None
+        idx = self._sample_index(get, n, row0)
+        t, good_t = self._times(get, idx, n)
+        vecs = self._vectors(get, n)
+        self.nan_rows += int((~good_t).sum())
+        if self.strict and not good_t.all():
+            raise InputError(f"{self.path}: line {row0 + self.line0 + int(np.flatnonzero(~good_t)[0])}: no time value "
+                             f"(rerun without --strict to skip and count such rows)")
+        t, keep, seg_rows = self._segments(t, good_t, idx, {c: get[c] for c in self.watched_columns})
+        if not keep.all():
+            t, idx = t[keep], idx[keep]
+            vecs = {k: v[keep] for k, v in vecs.items()}
+        if self.where:
+            self._where_rows += n
+        if not len(t):
+            return None
+        self._count_time_gaps(t, idx, seg_rows)
+        self._last_t = int(t[-1])
+        self.rows += len(t)
+        return t, idx, vecs["accel"], vecs["gyro"], vecs["mag"]
+
+    def _sample_index(self, get: dict[str, np.ndarray], n: int, row0: int) -> np.ndarray:
+        """The rows' sample index: the file's ``sample_index`` column (``headmon export``), else the
+        data row number (with ``where``: the selected rows' number), the skipped malformed rows
+        counted in."""
+        idx = np.arange(row0, row0 + n, dtype=np.int64) if not self.where else \
+            np.arange(self._where_rows, self._where_rows + n, dtype=np.int64)
+        if "index" in self.spec:
+            idx = get["sample_index"].astype(np.int64)
+        elif self._bad_data_rows and not self.where:   # keep the sample index = the data row number across skipped rows
+            b = np.asarray(self._bad_data_rows, dtype=np.int64)
+            idx = idx + np.searchsorted(b - np.arange(len(b)), idx, side="right")
+        return idx
+
+    def _times(self, get: dict[str, np.ndarray], idx: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The rows' times (int64 Unix ns, ``start_time_ns`` added) and which rows have one; a
+        time before 1970 is refused (an MCAP cannot hold it)."""
+        ts = self.spec["time"]
+        if ts.column is None:       # no time column: row number / --rate
+            assert self.rate_hz is not None    # the constructor refuses a file without either
+            good_t = np.ones(n, bool)
+            t = np.rint(idx * (1e9 / self._rate())).astype(np.int64) + self.start_time_ns
+        else:
+            tv = get[ts.column]
+            if tv.dtype.kind in "OUS":   # text: ISO-8601 or integer ns in scientific notation
+                t, good_t = _text_time_ns(tv.tolist(), ts.iso)
+                t = t + (0 if ts.iso else self.start_time_ns)
+            elif tv.dtype.kind == "i":   # integer nanoseconds, exact
                 good_t = np.ones(n, bool)
-                t = np.rint(idx * (1e9 / self.rate_hz)).astype(np.int64) + self.start_time_ns
+                t = tv.astype(np.int64) + self.start_time_ns
             else:
-                tv = get[ts.column]
-                if tv.dtype.kind in "OUS":   # text: ISO-8601 or integer ns in scientific notation
-                    t, good_t = _text_time_ns(tv.tolist(), ts.iso)
-                    t = t + (0 if ts.iso else self.start_time_ns)
-                elif tv.dtype.kind == "i":   # integer nanoseconds, exact
-                    good_t = np.ones(n, bool)
-                    t = tv.astype(np.int64) + self.start_time_ns
-                else:
-                    t_rel = np.rint(tv * (1e9 / self.rate_hz)) if ts.factor is None else np.rint(tv * ts.factor)
-                    good_t = np.isfinite(t_rel)
-                    t = np.where(good_t, t_rel, 0).astype(np.int64) + self.start_time_ns
-            if np.any(good_t & (t < 0)):
-                k = int(np.flatnonzero(good_t & (t < 0))[0])
-                raise InputError(f"{self.path}: line {int(idx[k]) + self.line0}: time {int(t[k])} ns is before "
-                                 f"1970-01-01T00:00:00Z, which an MCAP cannot hold; pass --start-time with a later "
-                                 f"time (the file's times are added to it)")
-            vecs = {}
-            for q in ("accel", "gyro", "mag"):
-                if f"{q}_x" in self.spec:
-                    vecs[q] = np.stack([get[self.spec[f"{q}_{a}"].column]
-                                        * (self.spec[f"{q}_{a}"].factor * self.spec[f"{q}_{a}"].sign)
-                                        for a in "xyz"], axis=1)
-                else:
-                    vecs[q] = np.full((n, 3), np.nan)
-            keep = good_t
-            self.nan_rows += int((~good_t).sum())
-            if self.strict and not good_t.all():
-                raise InputError(f"{self.path}: line {row0 + self.line0 + int(np.flatnonzero(~good_t)[0])}: no time value "
-                                 f"(rerun without --strict to skip and count such rows)")
-            t, keep, seg_rows = self._segments(t, keep, idx, {c: get[c] for c in sensor_cols})
-            if not keep.all():
-                t, idx = t[keep], idx[keep]
-                vecs = {k: v[keep] for k, v in vecs.items()}
-            if len(t):
-                if period_ns is None and len(t) > 2:
-                    period_ns = float(np.median(np.diff(t)))
-                    if period_ns > 0:
-                        self.estimated_rate_hz = 1e9 / period_ns
-                if period_ns and period_ns > 0:
-                    dt = np.diff(t, prepend=t[0] if last_t is None else last_t)
-                    where = np.flatnonzero(dt > 1.5 * period_ns)
-                    if seg_rows:        # a clock reset's shift is no gap
-                        where = where[~np.isin(idx[where], list(seg_rows))]
-                    if len(where):
-                        miss = np.rint(dt[where] / period_ns).astype(np.int64) - 1
-                        self.time_gap_count += len(where)
-                        self.time_gap_samples += int(miss.sum())
-                        prev_t = t[where] - dt[where]
-                        self.time_gaps.extend(zip(idx[where].tolist(), prev_t.tolist(), miss.tolist()))
-                last_t = int(t[-1])
-                self.rows += len(t)
-                yield t, idx, vecs["accel"], vecs["gyro"], vecs["mag"]
-            if self.where:
-                self._where_rows += n
-                row0 += n_file
+                t_rel = np.rint(tv * (1e9 / self._rate())) if ts.factor is None else np.rint(tv * ts.factor)
+                good_t = np.isfinite(t_rel)
+                t = np.where(good_t, t_rel, 0).astype(np.int64) + self.start_time_ns
+        if np.any(good_t & (t < 0)):
+            k = int(np.flatnonzero(good_t & (t < 0))[0])
+            raise InputError(f"{self.path}: line {int(idx[k]) + self.line0}: time {int(t[k])} ns is before "
+                             f"1970-01-01T00:00:00Z, which an MCAP cannot hold; pass --start-time with a later "
+                             f"time (the file's times are added to it)")
+        return t, good_t
+
+    def _rate(self) -> float:
+        """``--rate``: a time column that counts samples has one (the constructor refuses it without)."""
+        assert self.rate_hz is not None
+        return self.rate_hz
+
+    def _vectors(self, get: dict[str, np.ndarray], n: int) -> dict[str, np.ndarray]:
+        """accel, gyro, mag (n, 3) in SI (the unit's factor and ``--columns``' sign applied); NaN
+        for a sensor the file does not have."""
+        vecs = {}
+        for q in ("accel", "gyro", "mag"):
+            if f"{q}_x" in self.spec:
+                axes = [self.spec[f"{q}_{a}"] for a in "xyz"]
+                vecs[q] = np.stack([get[c.column] * (_factor(c) * c.sign) for c in axes], axis=1)
             else:
-                row0 += n
-        self._locate_bad_rows()
+                vecs[q] = np.full((n, 3), np.nan)
+        return vecs
+
+    def _count_time_gaps(self, t: np.ndarray, idx: np.ndarray, seg_rows: set[int]) -> None:
+        """Steps over 1.5 sample periods (the median step of the first batch, also the rate
+        estimate) are time gaps: counted, with their estimated missing samples, and listed in
+        ``time_gaps``; a clock reset's shift (``seg_rows``) is no gap."""
+        if self._period_ns is None and len(t) > 2:
+            self._period_ns = float(np.median(np.diff(t)))
+            if self._period_ns > 0:
+                self.estimated_rate_hz = 1e9 / self._period_ns
+        period_ns = self._period_ns
+        if not period_ns or period_ns <= 0:
+            return
+        dt = np.diff(t, prepend=t[0] if self._last_t is None else self._last_t)
+        where = np.flatnonzero(dt > 1.5 * period_ns)
+        if seg_rows:        # a clock reset's shift is no gap
+            where = where[~np.isin(idx[where], list(seg_rows))]
+        if len(where):
+            miss = np.rint(dt[where] / period_ns).astype(np.int64) - 1
+            self.time_gap_count += len(where)
+            self.time_gap_samples += int(miss.sum())
+            prev_t = t[where] - dt[where]
+            self.time_gaps.extend(zip(idx[where].tolist(), prev_t.tolist(), miss.tolist()))
+
+    def finish(self) -> None:
+        """After the last batch: a source that gave no rows is refused, naming why."""
         if self.rows == 0 and self.where:
             raise InputError(f"{self.path}: no rows with {self.where[0]}={self.where[1]} (--where); values seen "
                              f"near the start: {', '.join(self._values_seen) or 'none'}")
         if self.rows == 0:
             bad = (f" ({self.bad_rows} malformed rows skipped, first at line {self.first_bad_row[0]})"
-                   if self.bad_rows else "")
+                   if self.first_bad_row is not None else "")
             raise InputError(f"{self.path}: no data rows after the header{bad}")
 
     def _segments(self, t, keep, idx, sensor_vals):
@@ -800,45 +877,15 @@ class CsvSource:
                 self._last_sensor_vals[c] = v[k2[-1]]
         return t, keep, starts
 
-    def _bad_row(self, row):
-        """pyarrow's invalid_row_handler: remember the row (its line is found later), skip it."""
-        self._bad_texts.append((row.text, row.expected_columns, row.actual_columns))
-        return "skip"
-
-    def _locate_bad_rows(self) -> list[tuple[int, int, int]]:
-        """Line numbers of the rows the parser rejected since the last call (pyarrow's streaming
-        reader gives the text, not the line). Bad rows come in file order, so the file is scanned
-        once, forward from the last one found."""
-        if not self._bad_texts:
-            return []
-        import mmap
-        out = []
-        with open(self.path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
-            for text, expected, got in self._bad_texts:
-                needle = b"\n" + text.rstrip("\r").encode("utf-8")
-                at = self._locate_pos
-                line = None
-                while True:
-                    k = mm.find(needle, at)
-                    if k < 0:
-                        break
-                    end = k + len(needle)
-                    if end >= len(mm) or mm[end:end + 1] in (b"\n", b"\r"):
-                        self._locate_line += mm[self._locate_pos:k + 1].count(b"\n")
-                        self._locate_pos = k + 1
-                        line = self._locate_line
-                        break
-                    at = k + 1
-                if line is None:     # not found (e.g. a quoted field with a newline): count it at the last line
-                    line = self._locate_line
-                out.append((line, expected, got))
-                self._bad_data_rows.append(line - self.line0)
-        self._bad_texts = []
-        self.bad_rows += len(out)
+    def note_bad_rows(self, found: list[tuple[int, int, int]]) -> None:
+        """Count the malformed rows the parser skipped (``found``: line, expected columns, got)."""
+        if not found:
+            return
+        self._bad_data_rows.extend(line - self.line0 for line, _, _ in found)
+        self.bad_rows += len(found)
         if self.first_bad_row is None:
-            self.first_bad_row = out[0]
-        self.new_bad_rows.extend(out)
-        return out
+            self.first_bad_row = found[0]
+        self.new_bad_rows.extend(found)
 
     def stats_dict(self) -> dict:
         return {"rows_written": self.rows, "rows_without_time": self.nan_rows,
@@ -847,3 +894,145 @@ class CsvSource:
                 "estimated_rate_hz": self.estimated_rate_hz, "rows_malformed_skipped": self.bad_rows,
                 "first_malformed_line": self.first_bad_row[0] if self.first_bad_row else None,
                 "clock_resets": len(self.clock_resets), "clock_reset_list": self.clock_resets[:100]}
+
+
+class _BadRows:
+    """The rows pyarrow's parser skipped (the wrong number of fields), located: its streaming
+    reader gives their text, not their line, so the file is searched for them, forward from
+    the last one found (bad rows come in file order)."""
+
+    def __init__(self, path: Path, line0: int):
+        self.path = path
+        self._texts: list[tuple[str, int, int]] = []   # from the parser, lines not located yet
+        self._pos = 0                                  # the file's bytes searched so far
+        self._line = line0 - 1                         # the line at _pos
+
+    def handler(self, row) -> str:
+        """pyarrow's invalid_row_handler: remember the row (its line is found later), skip it."""
+        self._texts.append((row.text, row.expected_columns, row.actual_columns))
+        return "skip"
+
+    def locate(self) -> list[tuple[int, int, int]]:
+        """(line, expected columns, got) of the rows skipped since the last call."""
+        if not self._texts:
+            return []
+        import mmap
+        out = []
+        with open(self.path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            for text, expected, got in self._texts:
+                out.append((self._find(mm, text), expected, got))
+        self._texts = []
+        return out
+
+    def _find(self, mm, text: str) -> int:
+        """The line of the first whole line ``text`` at or after the last one found (that line
+        itself when it is not found, e.g. a quoted field with a newline)."""
+        needle = b"\n" + text.rstrip("\r").encode("utf-8")
+        at = self._pos
+        while True:
+            k = mm.find(needle, at)
+            if k < 0:
+                return self._line
+            end = k + len(needle)
+            if end >= len(mm) or mm[end:end + 1] in (b"\n", b"\r"):
+                self._line += mm[self._pos:k + 1].count(b"\n")
+                self._pos = k + 1
+                return self._line
+            at = k + 1
+
+
+def _record_batches(path: Path, reader, cols: list[str], bad: _BadRows, strict: bool,
+                    on_bad: Callable[[list[tuple[int, int, int]]], None]) -> Iterator[tuple[dict, int, int]]:
+    """The reader's non-empty batches as (column -> values, rows, the file's data row of the
+    first); the malformed rows skipped in each are located and handed to ``on_bad`` (``strict``:
+    the first is refused)."""
+    import pyarrow as pa
+    row0 = 0
+    while True:
+        try:
+            batch = reader.read_next_batch()
+        except StopIteration:
+            break
+        except pa.ArrowInvalid as e:
+            raise InputError(f"{path}: after data row {row0}: {str(e).splitlines()[0]} "
+                             f"(fix the file or map other columns with --columns)") from None
+        new_bad = bad.locate()
+        on_bad(new_bad)
+        if new_bad and strict:
+            line, expected, got = new_bad[0]
+            raise InputError(f"{path}: line {line}: malformed row: expected {expected} columns, got {got} "
+                             f"(fix the line, or rerun without --strict to skip and count bad rows)")
+        n = batch.num_rows
+        if n == 0:
+            continue
+        yield {c: batch.column(c).to_numpy(zero_copy_only=False) for c in cols}, n, row0
+        row0 += n
+    on_bad(bad.locate())
+
+
+SPLIT_LIMIT = 64    # distinct values of a --split-by column: more do not tell sensors apart
+
+
+def split_batches(path, column: str, options: dict, values: Sequence[str] | None = None,
+                  on_source: Callable[[str, CsvSource], None] = lambda v, s: None,
+                  limit: int = SPLIT_LIMIT) -> Iterator[tuple[str, Batch]]:
+    """``--split-by COLUMN``: read the CSV at ``path`` once for the sources of its values of the
+    column, each a :class:`CsvSource` with ``where=(column, value)`` and ``options`` (the other
+    keyword arguments), and yield (value, batch of its source), as each source's
+    :meth:`~CsvSource.batches` would. ``values``: the values to read (a later file of a
+    several-file ingest; the rows of others are left out, as ``--where`` does); None: every
+    value, in order of appearance, at most ``limit``. ``on_source(value, source)`` is called as
+    each source is made, before any of its batches."""
+    from headmon.ingest.hashing import open_input
+    path = Path(path)
+    head = head_bytes(path)
+    names = _read_header_line(path, options.get("skip_rows"), head)[0]
+    if column not in names:
+        raise InputError(f"{path}: --split-by {column}: no column '{column}'; columns are: {', '.join(names)}")
+    template = CsvSource(path, split_by=column, head=head, **options)
+    cols, types = template.read_plan()
+    bad = _BadRows(path, template.line0)
+    seen_bad: list[tuple[int, int, int]] = []
+    sources: dict[str, CsvSource] = {}
+
+    def add(value: str) -> None:
+        src = CsvSource(path, where=(column, value), head=head, **options)
+        src.note_bad_rows(list(seen_bad))    # the malformed rows before its first row, as its own read finds
+        sources[value] = src
+        on_source(value, src)
+
+    def note_bad(found: list[tuple[int, int, int]]) -> None:
+        seen_bad.extend(found)
+        for src in sources.values():
+            src.note_bad_rows(found)
+
+    for v in values or ():
+        add(v)
+    stream = open_input(path)   # hashed as it is read (ingest's source metadata)
+    try:
+        reader = template.open_reader(stream, cols, types, bad.handler)
+        for get, n, row0 in _record_batches(path, reader, cols, bad, template.strict, note_bad):
+            if values is None:
+                for v in _new_values(get[column], sources, limit, path, column):
+                    add(v)
+            for v, src in sources.items():
+                out = src.take(get, n, row0)
+                if out is not None:
+                    yield v, out
+        for src in sources.values():
+            src.finish()
+    finally:
+        stream.close()
+
+
+def _new_values(column_values: np.ndarray, known: dict, limit: int, path: Path, column: str) -> list[str]:
+    """The values of a batch's column not in ``known`` (stripped, in order of appearance);
+    InputError when there would be more than ``limit`` in all."""
+    first: dict[str, None] = {}
+    for v in dict.fromkeys(column_values.tolist()):
+        if v is not None and v.strip() not in known:
+            first.setdefault(v.strip(), None)
+    if len(known) + len(first) > limit:
+        raise InputError(f"{path}: --split-by {column}: more than {limit} distinct values; that column does "
+                         f"not tell sensors apart")
+    return list(first)
