@@ -1,8 +1,8 @@
 """headmon.ingest: device recordings, link captures, a live port and CSV exports -> raw.mcap.
 
 >>> from headmon.ingest import ingest, IngestParams
->>> report = ingest(["sess/sd/"], "raw.mcap", IngestParams(strict=False))
->>> report.samples, report.link_stats["sequence_gaps"]
+>>> result = ingest(["sess/sd/"], "raw.mcap", IngestParams(strict=False))   # an IngestResult
+>>> result.samples, result.link_stats["sequence_gaps"]
 
 Modules (one concept each):
 
@@ -20,7 +20,7 @@ Modules (one concept each):
   (``python -m headmon.ingest.emulator`` runs one and prints its port).
 """
 from headmon.ingest.accounting import EventLog, SequenceTracker, gap_summary, sample_times_ns
-from headmon.ingest.core import FORMATS, IngestParams, detect_format, ingest, parse_time
+from headmon.ingest.core import FORMATS, IngestParams, IngestResult, detect_format, ingest, parse_time
 
-__all__ = ["ingest", "IngestParams", "detect_format", "parse_time", "FORMATS", "SequenceTracker", "EventLog",
+__all__ = ["ingest", "IngestParams", "IngestResult", "detect_format", "parse_time", "FORMATS", "SequenceTracker", "EventLog",
            "sample_times_ns", "gap_summary"]

@@ -131,3 +131,27 @@ def test_too_many_values_and_a_value_that_cannot_name_a_file_are_refused(three, 
     assert code == 1 and "the value 'a/b' cannot name a file" in err, err
     # all or nothing: the values before it were not written either
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.csv", "three.csv"]
+
+
+def test_ingest_returns_a_frozen_typed_result(three, tmp_path):
+    import dataclasses
+
+    from headmon.ingest import IngestResult
+    res = ingest([three], tmp_path / "l.mcap", IngestParams(columns=EAR_COLUMNS, csv_rate_hz=50, where=("side", "left")))
+    assert isinstance(res, IngestResult)
+    f = StageFile(tmp_path / "l.mcap")
+    assert res.format == "csv" and res.samples == 792 == len(f.read("/imu")["log_time"])
+    assert res.orientation_samples == 0
+    assert res.files == f.metadata["source"]["files"] and res.files[0]["bytes"] == three.stat().st_size
+    assert len(res.files[0]["sha256"]) == 64
+    assert res.link_stats == f.metadata["link_stats"] and res.link_stats["time_gaps"] == 1
+    assert res.device == f.metadata["device"] and res.device["where"] == {"column": "side", "value": "left"}
+    assert len(res.messages) == 1 and res.messages[0].startswith(f"{three}: skipped 1 malformed row(s)")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.samples = 0   # type: ignore[misc]
+    # --split-by's results are the same kind, one per value
+    split = ingest_split([three], "side", lambda v: tmp_path / f"s_{v}.mcap", IngestParams(columns=EAR_COLUMNS,
+                                                                                          csv_rate_hz=50))
+    assert all(isinstance(r, IngestResult) for _, _, r in split)
+    assert [(v, r.samples) for v, _, r in split] == [("left", 792), ("right", 802), ("mid", 802)]
+    assert split[0][2].link_stats == res.link_stats and split[0][2].files == res.files
