@@ -170,7 +170,7 @@ class SequenceTracker:
         self._account(out_idx)
         return out_idx, out_raw
 
-    def _continues(self, idx_u32: np.ndarray):
+    def _continues(self, idx_u32: np.ndarray) -> np.ndarray | None:
         """Unwrapped indices if this chunk simply continues the stream (+1 each), else None."""
         if self._last_u32 is None or self._max_abs != self._last_abs:
             return None
@@ -178,7 +178,7 @@ class SequenceTracker:
         first = int(idx_u32[0])
         if first != (self._last_u32 + 1) & 0xFFFFFFFF or int(idx_u32[-1]) != (first + n - 1) & 0xFFFFFFFF:
             return None
-        if n > 1 and not np.all(np.diff(idx_u32.astype(np.int64)) % U32 == 1):
+        if n > 1 and not np.all(np.mod(np.diff(idx_u32.astype(np.int64)), U32) == 1):
             return None
         a = self._last_abs + 1 + np.arange(n, dtype=np.int64)
         self._last_u32, self._last_abs = int(idx_u32[-1]), int(a[-1])

@@ -52,7 +52,7 @@ DETECT_BYTES = _formats.DETECT_BYTES
 EMIT_BATCH = 1 << 16   # samples converted and written per StageWriter.write call
 
 
-def parse_time(text) -> int:
+def parse_time(text) -> int | None:
     """Unix time in ns from an integer (ns), a float with a unit suffix, or ISO 8601 (UTC if no zone)."""
     if text is None:
         return None
@@ -259,6 +259,7 @@ def device_identity(device: dict, params: IngestParams, mount: np.ndarray | None
         device["device_id_source"] = "--device-id"
     if params.mount is not None:
         from headmon.ingest.mount import mount_meta
+        assert mount is not None, "device_identity: params.mount given without its rotation (mount_rotation)"
         device["mount"] = mount_meta(params.mount, mount)
     return device
 
@@ -342,8 +343,9 @@ class DeviceStream:
                 # /imu is counts x nominal sensitivity: readers compute it from /imu_raw (format 2);
                 # a --mount rotation is not a per-axis scale, so a mounted /imu is stored
                 if not self._derived:
-                    s = self.descriptor.sensitivities
-                    self.w.derive_topic("/imu", "/imu_raw", {"accel": s[0:3], "gyro": s[3:6], "mag": s[6:9]}, "Imu")
+                    sens = self.descriptor.sensitivities
+                    self.w.derive_topic("/imu", "/imu_raw", {"accel": sens[0:3], "gyro": sens[3:6], "mag": sens[6:9]},
+                                        "Imu")
                     self._derived = True
             else:
                 self.w.write("/imu", "Imu", t, sample_index=idx32, accel=accel, gyro=gyro, mag=mag)
@@ -644,7 +646,7 @@ _SUM_KEYS = ("bytes_in", "frames", "frame_bytes", "skipped_bytes", "resyncs", "c
 
 
 def _serial_stats(readers, files, stream) -> dict:
-    per = [dict(r.stats_dict(), path=str(p)) for r, p in zip(readers, files)]
+    per: list[dict] = [dict(r.stats_dict(), path=str(p)) for r, p in zip(readers, files)]
     total = {k: sum(d.get(k, 0) for d in per) for k in _SUM_KEYS}
     ls = {"source_format": "serial", "files": len(per), "bytes_in": total["bytes_in"],
           "frames_decoded": total["frames"], "frame_bytes": total["frame_bytes"],

@@ -58,7 +58,7 @@ QUANTITIES = {
 _Q_LOOKUP = {alias: q for q, aliases in QUANTITIES.items() for alias in aliases}
 
 # unit -> factor to SI (ns for time, m/s^2, rad/s, uT)
-UNITS = {
+UNITS: dict[str, dict[str, float | str | None]] = {
     "time": {"s": 1e9, "sec": 1e9, "seconds": 1e9, "ms": 1e6, "us": 1e3, "µs": 1e3, "μs": 1e3, "ns": 1.0,
              "samples": None, "iso": "iso", "iso8601": "iso", "iso-8601": "iso"},
     "accel": {"g": G, "mg": G / 1000, "m/s^2": 1.0, "m/s²": 1.0, "m/s2": 1.0, "ms^-2": 1.0, "m/sec^2": 1.0,
@@ -77,11 +77,17 @@ FIELDS = ["accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z", "mag_x"
 
 @dataclass
 class ColumnSpec:
-    column: str
+    column: str | None       # None: time from the row number (no time column, --rate)
     unit: str
     factor: float | None
     sign: float = 1.0        # -1: a leading '-' in --columns (an axis that points the other way)
     iso: bool = False        # time: ISO-8601 strings (absolute UTC times), read as text
+
+
+def _column(spec: ColumnSpec) -> str:
+    """A sensor's column (only time may have none: the row number at --rate)."""
+    assert spec.column is not None, spec
+    return spec.column
 
 
 def _factor(spec: ColumnSpec) -> float:
@@ -116,7 +122,9 @@ def _unit_factor(q: str, unit: str, where: str) -> float | None:
         known = ", ".join(k for k in table if k.isascii())
         raise InputError(f"{where}: unknown unit '{unit}' for {q}; known: {known} "
                          f"(or map the column with --columns FIELD=COLUMN@UNIT)")
-    return table[u]
+    factor = table[u]
+    assert not isinstance(factor, str), factor    # "iso" is the only text, handled above
+    return factor
 
 
 def parse_header(names: list[str], path) -> dict[str, ColumnSpec]:
@@ -265,9 +273,9 @@ def _read_header_line(path: Path, skip_rows: int | None = None,
             raise InputError(f"{path}: --skip-rows {skip_rows}: the file's first {len(lines)} lines hold no header there")
         skip = skip_rows
     else:
-        skip = _find_header(lines)
-        if skip is None:    # no data rows under any line (a header alone, a short file): as before
-            skip = 0
+        found = _find_header(lines)
+        skip = 0 if found is None else found
+        if found is None:    # no data rows under any line (a header alone, a short file): as before
             while skip < len(lines) and lines[skip].startswith("#"):
                 skip += 1
     first = lines[skip].lstrip("#").strip() if skip < len(lines) else ""
@@ -549,7 +557,8 @@ class CsvSource:
         self._check_counter(values, ts)
         t = _resets(t[np.isfinite(t)])[0]       # a clock that starts again is a new segment (batches)
         unit_fix = lambda u: f"--columns time={ts.column}@{u}"  # noqa: E731
-        f = plausible.check_time(t, ts.column, ts.unit, ts.factor, fix=unit_fix)
+        # (no time column: its name in a message is None, as the f-string wrote it)
+        f = plausible.check_time(t, str(ts.column), ts.unit, ts.factor, fix=unit_fix)
         if f is not None and self.trust_units:   # kept as claimed, but said, as for the sensors
             import warnings
 
@@ -630,7 +639,7 @@ class CsvSource:
         import pyarrow as pa
         ts = self.spec["time"]
         select = self._select_column()
-        cols = sorted(({s.column for s in self.spec.values()} - {None}) | ({select} if select else set())
+        cols = sorted({s.column for s in self.spec.values() if s.column is not None} | ({select} if select else set())
                       | set(self.watched_columns), key=self.names.index)
         types = {c: pa.float64() for c in cols}
         for c in self.watched_columns:
@@ -773,7 +782,7 @@ class CsvSource:
         for q in ("accel", "gyro", "mag"):
             if f"{q}_x" in self.spec:
                 axes = [self.spec[f"{q}_{a}"] for a in "xyz"]
-                vecs[q] = np.stack([get[c.column] * (_factor(c) * c.sign) for c in axes], axis=1)
+                vecs[q] = np.stack([get[_column(c)] * (_factor(c) * c.sign) for c in axes], axis=1)
             else:
                 vecs[q] = np.full((n, 3), np.nan)
         return vecs
