@@ -155,3 +155,15 @@ def test_ingest_returns_a_frozen_typed_result(three, tmp_path):
     assert all(isinstance(r, IngestResult) for _, _, r in split)
     assert [(v, r.samples) for v, _, r in split] == [("left", 792), ("right", 802), ("mid", 802)]
     assert split[0][2].link_stats == res.link_stats and split[0][2].files == res.files
+
+
+def test_a_value_whose_output_is_the_input_is_refused(three, tmp_path, run_main):
+    """Bug (before issue 28's one-pass split): each value's ingest was checked against its
+    temporary file, so an output that is the input (here the left ear's) was replaced by it."""
+    src = tmp_path / "t_left.mcap"     # a CSV, named like one of the outputs
+    src.write_bytes(three.read_bytes())
+    code, _, err = run_main("ingest", src, "--columns", EAR_COLUMNS, "--rate", "50", "--split-by", "side",
+                            "-o", tmp_path / "t_{value}.mcap")
+    assert code == 1 and "is one of the inputs" in err, err
+    assert src.read_bytes() == three.read_bytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t_left.mcap", "three.csv"]
