@@ -24,7 +24,7 @@ from headmon.ingest.core import IngestParams, IngestResult
 @click.option("--duration", "duration_s", type=positive(), default=None,
               help="Live port: stop after this many seconds. Default: until Ctrl-C or SIGTERM.")
 @param_options(IngestParams)
-def ingest(sources, output, split_by, port, baud, duration_s, params):
+def ingest(sources, output, split_by, port, baud, duration_s, params) -> None:
     """SD logs, card image, capture, CSV, Axivity .cwa or live port -> raw.mcap
 
     Gaps stay visible (never filled); corrupt frames and blocks are skipped and counted
@@ -89,6 +89,7 @@ def _run_with_progress(sources: list, output: Path, params: IngestParams, comman
 
 
 def _sdlog_extra(rep: IngestResult) -> str:
+    """SD logs and card images: bad blocks, truncated bytes, damaged headers, skipped files."""
     ls = rep.link_stats
     extra = f", {ls['bad_blocks']} bad blocks, {ls['truncated_bytes']} truncated bytes"
     if ls.get("damaged_headers"):
@@ -99,6 +100,7 @@ def _sdlog_extra(rep: IngestResult) -> str:
 
 
 def _serial_extra(rep: IngestResult) -> str:
+    """A serial capture: CRC errors, bytes skipped, the device's own orientation samples."""
     ls = rep.link_stats
     extra = f", {ls['crc_errors']} CRC errors, {ls['bytes_skipped']} bytes skipped"
     if rep.orientation_samples:
@@ -107,6 +109,7 @@ def _serial_extra(rep: IngestResult) -> str:
 
 
 def _apdm_extra(rep: IngestResult) -> str:
+    """An APDM .h5: the sensor read, its own orientation samples."""
     extra = f"; sensor {rep.link_stats['sensor']}"
     if rep.orientation_samples:
         extra += f", {rep.orientation_samples:,} device orientation samples (/device_orientation)"
@@ -162,7 +165,7 @@ def _split(sources: list, output: Path, column: str, params: IngestParams, comma
         echo(f"{o}: {rep.samples:,} samples with {column}={v}")
 
 
-def _split_sensors(source, output, params, command):
+def _split_sensors(source, output, params, command) -> None:
     """--split-by sensor of an APDM .h5: one MCAP per sensor (its label in -o's {value}), all or nothing."""
     from dataclasses import replace
 
@@ -185,7 +188,8 @@ def _split_sensors(source, output, params, command):
         echo(f"{o}: {rep.samples:,} samples of sensor {v}")
 
 
-def _live(port, output, baud, duration_s, params, command):
+def _live(port, output, baud, duration_s, params, command) -> None:
+    """--port: record the live device until --duration, Ctrl-C or SIGTERM, and say how it went."""
     from headmon.ingest.livecap import capture
     with stop_on_signals() as stop:
         echo(f"Recording {port} at {baud} baud" + (f" for {duration_s} s" if duration_s else " until Ctrl-C") + " ...")
