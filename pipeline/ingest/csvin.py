@@ -1028,6 +1028,10 @@ def split_batches(path, column: str, options: dict, values: Sequence[str] | None
                 out = src.take(get, n, row0)
                 if out is not None:
                     yield v, out
+        if values is None and not sources:   # no row had a value: nothing to split (a file alone refuses it too)
+            raise InputError(f"{path}: --split-by {column}: no data rows after the header, so no value to split by"
+                             + (f" ({len(seen_bad)} malformed rows skipped, first at line {seen_bad[0][0]})"
+                                if seen_bad else ""))
         for src in sources.values():
             src.finish()
     finally:

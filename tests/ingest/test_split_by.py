@@ -167,3 +167,14 @@ def test_a_value_whose_output_is_the_input_is_refused(three, tmp_path, run_main)
     assert code == 1 and "is one of the inputs" in err, err
     assert src.read_bytes() == three.read_bytes()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t_left.mcap", "three.csv"]
+
+
+def test_a_csv_without_rows_is_refused_not_split_into_nothing(three, tmp_path, run_main):
+    """Bug (before issue 28): a header without rows gave no values, so --split-by wrote nothing,
+    said nothing and exited 0 (a plain ingest of it is refused)."""
+    empty = tmp_path / "empty.csv"
+    empty.write_text(three.read_text().splitlines()[0] + "\n")
+    code, _, err = run_main("ingest", empty, "--columns", EAR_COLUMNS, "--rate", "50", "--split-by", "side",
+                            "-o", tmp_path / "e_{value}.mcap")
+    assert code == 1 and "empty.csv: --split-by side: no data rows after the header" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty.csv", "three.csv"]
