@@ -224,12 +224,29 @@ class _Variable(Exception):
     pass
 
 
+def fixed_layout(msgtype: str) -> Layout:
+    """:func:`layout` of a type that has one (every sample message; not Event, which has strings)."""
+    lay = layout(msgtype)
+    if lay is None:
+        raise TypeError(f"{msgtype} has string fields, so no fixed layout (StageWriter.write_events writes it)")
+    return lay
+
+
+def field_dtype(dt: np.dtype, name: str) -> np.dtype:
+    """The dtype of field ``name`` of the structured dtype ``dt`` (a sub-array's: ``(base, shape)``)."""
+    fields = dt.fields
+    assert fields is not None, f"{dt} is not a structured dtype"
+    return fields[name][0]
+
+
 def field_view(arr: np.ndarray, name: str) -> np.ndarray:
     """A plain strided ndarray view of one field of a structured array.
 
     Assigning through this view is ~15x faster than ``arr[name] = ...`` for sub-array fields.
     """
-    dt, off = arr.dtype.fields[name][:2]
+    fields = arr.dtype.fields
+    assert fields is not None, f"field_view of {name} in an array of {arr.dtype}, not a structured one"
+    dt, off = fields[name][:2]
     base = dt.base if dt.subdtype else dt
     shape = (len(arr),) + (dt.shape if dt.subdtype else ())
     if len(arr) == 0:   # no buffer to view into (an offset into 0 bytes is out of bounds)
@@ -254,7 +271,7 @@ DERIVED = {"Orientation": {"rpy": _to_rpy}}
 
 def derived(msgtype: str, decoded: dict, lay: Layout | None = None) -> dict:
     """Add the derived fields (:data:`DERIVED`) that the stored layout lacks to ``decoded``."""
-    lay = lay or layout(msgtype)
+    lay = lay or fixed_layout(msgtype)
     for name, fn in DERIVED.get(msgtype.split("/")[-1], {}).items():
         if name not in lay.api and name not in decoded:
             decoded[name] = fn(decoded)
@@ -281,7 +298,7 @@ def _quantized(x, step):
 def check_fields(msgtype: str, fields) -> Layout:
     """The layout of ``msgtype``; KeyError naming any of ``fields`` it has no place for
     (derived fields such as ``rpy`` are accepted: they are computed on read)."""
-    lay = layout(msgtype)
+    lay = fixed_layout(msgtype)
     unknown = set(fields) - set(lay.api) - set(DERIVED.get(msgtype, {}))
     if unknown:
         raise KeyError(f"{msgtype} has no field(s) {sorted(unknown)}; fields: {sorted(lay.api)}")
@@ -296,11 +313,11 @@ def encode_batch(msgtype: str, log_time: np.ndarray, fields: dict) -> np.ndarray
     return arr
 
 
-def fill_batch(arr: np.ndarray, msgtype: str, log_time, fields: dict):
+def fill_batch(arr: np.ndarray, msgtype: str, log_time, fields: dict) -> None:
     """Write the fields into ``arr``, a structured array (or view) with the layout's fields.
     Fields declared with a quantum (:func:`quanta`) are rounded to it; derived fields are not
     stored."""
-    lay = layout(msgtype)
+    lay = fixed_layout(msgtype)
     q = quanta(msgtype)
     n = len(log_time)
     for name, kind in lay.api.items():
@@ -331,7 +348,7 @@ def decode_batch(msgtype: str, arr, lay: Layout | None = None) -> dict:
     back as float64 whatever their stored width, so every computation downstream is the
     same as with float64 files; derived fields (:data:`DERIVED`) are added.
     """
-    lay = lay or layout(msgtype)
+    lay = lay or fixed_layout(msgtype)
     parts = arr if isinstance(arr, list) else [arr]
     n = sum(len(p) for p in parts)
     out = {}
@@ -344,7 +361,7 @@ def decode_batch(msgtype: str, arr, lay: Layout | None = None) -> dict:
         elif kind == "quat":
             out[name] = _gather(parts, name, n, np.float64)[:, _XYZW_TO_WXYZ]
         else:
-            base = lay.dtype.fields[name][0].base
+            base = field_dtype(lay.dtype, name).base
             out[name] = _gather(parts, name, n, np.float64 if base.kind == "f" else None)
     return derived(msgtype, out, lay)
 
@@ -467,7 +484,7 @@ def blockable(msgtype: str) -> bool:
         return False
     lay = layout(msgtype)
     return (lay is not None and lay.api.get("stamp") == "time" and lay.api.get("sample_index") == "scalar"
-            and lay.dtype.fields["sample_index"][0] == np.dtype("<u4"))
+            and field_dtype(lay.dtype, "sample_index") == np.dtype("<u4"))
 
 
 def _field_comments(msgtype: str) -> dict:
@@ -484,17 +501,18 @@ def block_columns(msgtype: str) -> tuple:
     """((column, field, component index or None, primitive type), ...) of a block type:
     ``accel`` (a 3-vector) -> accel_x, accel_y, accel_z; a quaternion -> _x, _y, _z, _w (message
     order); ``int16[3] accel`` -> accel_0..accel_2; a scalar keeps its name."""
-    lay = layout(msgtype)
-    cols = []
+    lay = fixed_layout(msgtype)
+    cols: list[tuple[str, str, int | None, str]] = []
     for f in fields_of(msgtype):
         if f.name in ("stamp", "sample_index"):
             continue
         kind = lay.api[f.name]
-        base = lay.dtype.fields[f.name][0].base
+        base = field_dtype(lay.dtype, f.name).base
         prim = _PRIMITIVE_NAMES[base.str if base.itemsize > 1 else base.str[1:]]
         if kind in _AXES:
             cols += [(f"{f.name}_{a}", f.name, i, prim) for i, a in enumerate(_AXES[kind])]
         elif kind == "array":
+            assert f.count is not None   # the layout's "array" is a fixed-count field
             cols += [(f"{f.name}_{i}", f.name, i, prim) for i in range(f.count)]
         else:
             cols.append((f.name, f.name, None, prim))
@@ -527,13 +545,13 @@ def block_definition(msgtype: str, n: int = BLOCK_SAMPLES) -> str:
     return "\n".join(lines) + "\n"
 
 
-def to_blocks(msgtype: str, body: np.ndarray, t: np.ndarray, n_per_block: int = BLOCK_SAMPLES):
+def to_blocks(msgtype: str, body: np.ndarray, t: np.ndarray, n_per_block: int = BLOCK_SAMPLES) -> tuple[np.ndarray, np.ndarray]:
     """(log times, block messages) of one run of samples: ``body`` the (n,) sample bodies
     (:func:`fill_batch`'s layout, values already on their steps), ``t`` their int64 ns times,
     no step longer than :data:`MAX_BLOCK_STEP`. Blocks of ``n_per_block`` from the first
     sample; the last may be partial."""
     n = len(t)
-    blay = layout(block_type(msgtype))
+    blay = fixed_layout(block_type(msgtype))
     nb = -(-n // n_per_block)
     starts = np.arange(0, n, n_per_block)
     out = np.zeros(nb, blay.dtype)
@@ -583,11 +601,11 @@ def from_blocks(msgtype: str, parts: list, blay: Layout, base_ns: list | None = 
     seconds end in 2038."""
     def cat(name):
         vs = [field_view(p, name) for p in parts if len(p)]
-        return np.concatenate(vs) if vs else np.zeros((0,) + blay.dtype.fields[name][0].shape,
-                                                      blay.dtype.fields[name][0].base)
+        return np.concatenate(vs) if vs else np.zeros((0,) + field_dtype(blay.dtype, name).shape,
+                                                      field_dtype(blay.dtype, name).base)
 
     count = cat("count").astype(np.int64)
-    width = blay.dtype.fields["dt_ns"][0].shape[0]
+    width = field_dtype(blay.dtype, "dt_ns").shape[0]
     valid = (np.arange(width) < count[:, None]).reshape(-1)
     if base_ns is not None:
         t0 = np.concatenate([np.asarray(b, np.int64) for b in base_ns]) if base_ns else np.zeros(0, np.int64)
@@ -598,7 +616,7 @@ def from_blocks(msgtype: str, parts: list, blay: Layout, base_ns: list | None = 
     idx = ((i0[:, None] + np.cumsum(cat("d_sample_index").astype(np.int64), axis=1)) & MAX_BLOCK_STEP)
     out = {"stamp": t, "sample_index": idx.reshape(-1)[valid].astype(np.uint32)}
     for field, cols in block_field_groups(blay).items():
-        dt = blay.dtype.fields[cols[0][1]][0].base
+        dt = field_dtype(blay.dtype, cols[0][1]).base
         want = np.float64 if dt.kind == "f" else dt
         if cols[0][0] is None:
             out[field] = cat(cols[0][1]).reshape(-1)[valid].astype(want)
