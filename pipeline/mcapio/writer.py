@@ -6,10 +6,13 @@ from __future__ import annotations
 
 import collections
 import json
+import queue
 import struct
 import zlib
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
+from contextlib import AbstractContextManager
 from pathlib import Path
+from typing import Any, BinaryIO
 
 import numpy as np
 import zstandard
@@ -79,29 +82,31 @@ class StageWriter:
         self.inputs = list(inputs)
         self.chunk_bytes = chunk_bytes
         self._want_provenance = provenance_meta
-        self._ctx = None
-        self._f = None
+        self._ctx: AbstractContextManager[Path] | None = None
+        self._f: BinaryIO | None = None
         self.schemas: dict[str, int] = {}     # schema name -> id
         self.channels: dict[str, tuple] = {}  # topic -> (id, msgtype)
-        self._schema_records = []
-        self._channel_records = []
-        self._chunk_indexes = []
-        self._links = {}
-        self._derived = {}
-        self._metadata_indexes = []
-        self._metadata = {}
+        self._schema_records: list[Schema] = []
+        self._channel_records: list[Channel] = []
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._links: dict[str, dict] = {}
+        self._derived: dict[str, dict] = {}
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._metadata: dict[str, dict] = {}
         self._counts: dict[int, int] = {}
         self._seq: dict[int, int] = {}   # Event messages' sequence numbers (sample messages use 0)
         self._last_time: dict[int, int] = {}
-        self._t0 = None
-        self._t1 = None
+        self._t0: int | None = None
+        self._t1: int | None = None
         self._pool = ThreadPoolExecutor(max_workers=ZSTD_THREADS, thread_name_prefix="mcap-zstd")
-        self._pending = collections.deque()
+        # (compression job, channel id, log times, uncompressed chunk, message offsets in it)
+        self._pending: collections.deque[tuple[Future[bytes], int, np.ndarray, memoryview | bytes, np.ndarray]] = \
+            collections.deque()
         self._block_tail: dict[str, tuple] = {}   # topic -> (msgtype, bodies, times) not yet a whole block
         self._blocked: dict[str, dict] = {}       # topic -> facts readers need (the blocked_topics record)
 
     # -- lifecycle --------------------------------------------------------------------------
-    def __enter__(self):
+    def __enter__(self) -> StageWriter:
         self._ctx = atomic_path(self.path)
         self._tmp = self._ctx.__enter__()
         self._f = open(self._tmp, "wb")
@@ -109,7 +114,9 @@ class StageWriter:
         self._emit(Header(profile=PROFILE, library=_library()))
         return self
 
-    def __exit__(self, exc_type, exc, tb):
+    def __exit__(self, exc_type, exc, tb) -> bool | None:
+        ctx = self._ctx
+        assert ctx is not None, "__exit__ without __enter__"
         if exc_type is None:
             try:
                 self.finish()
@@ -117,23 +124,30 @@ class StageWriter:
                 # a file that could not be finished must not be renamed into place: let the
                 # temporary-file context see the error (it deletes the file), then raise it
                 self._abort()
-                self._ctx.__exit__(type(e), e, e.__traceback__)
+                ctx.__exit__(type(e), e, e.__traceback__)
                 raise
-            return self._ctx.__exit__(None, None, None)
+            return ctx.__exit__(None, None, None)
         self._abort()
-        return self._ctx.__exit__(exc_type, exc, tb)
+        return ctx.__exit__(exc_type, exc, tb)
 
-    def _abort(self):
+    def _out(self) -> BinaryIO:
+        """The temporary file being written (open between ``__enter__`` and :meth:`finish`)."""
+        f = self._f
+        assert f is not None, "StageWriter is used as a context manager: with StageWriter(path) as w"
+        return f
+
+    def _abort(self) -> None:
         self._pending.clear()
         self._pool.shutdown(wait=True, cancel_futures=True)
-        self._f.close()
+        self._out().close()
 
-    def _emit(self, record) -> int:
+    def _emit(self, record: Any) -> int:
         b = RecordBuilder()
         record.write(b)
         data = b.end()
-        off = self._f.tell()
-        self._f.write(data)
+        f = self._out()
+        off = f.tell()
+        f.write(data)
         return off
 
     # -- registration --------------------------------------------------------------------------
@@ -151,12 +165,12 @@ class StageWriter:
             self._schema_records.append(rec)
             self._emit(rec)
         cid = len(self.channels) + 1
-        rec = Channel(id=cid, topic=topic, message_encoding="cdr", schema_id=self.schemas[name], metadata={})
+        chan = Channel(id=cid, topic=topic, message_encoding="cdr", schema_id=self.schemas[name], metadata={})
         self.channels[topic] = (cid, msgtype)
-        self._channel_records.append(rec)
+        self._channel_records.append(chan)
         self._counts[cid] = 0
         self._seq[cid] = 0
-        self._emit(rec)
+        self._emit(chan)
         return cid
 
     # -- messages -------------------------------------------------------------------------------
@@ -241,7 +255,7 @@ class StageWriter:
 
     def _write_bodies(self, cid, log_time, bodies):
         """Message records of ready-made bodies (a structured array of one fixed layout)."""
-        want = msgdefs.layout(next(t for c, t in self.channels.values() if c == cid)).dtype
+        want = msgdefs.fixed_layout(next(t for c, t in self.channels.values() if c == cid)).dtype
         if bodies.dtype != want:   # their bytes become the messages: they must be the schema's layout
             raise AssertionError(f"message bodies of dtype {bodies.dtype}, not the schema's {want}")
         rdt = _record_dtype(bodies.dtype.itemsize)
@@ -293,7 +307,8 @@ class StageWriter:
         chunk = Chunk(message_start_time=t0, message_end_time=t1, uncompressed_size=size,
                       uncompressed_crc=0, compression="zstd", data=compressed)
         start = self._emit(chunk)
-        mi_start = self._f.tell()
+        f = self._out()
+        mi_start = f.tell()
         # MessageIndex record built in bulk: u16 channel, u32 byte length, then (time, offset) pairs.
         # 16 uncompressed bytes per message, but the JavaScript reader Foxglove uses refuses
         # chunks without them (measured for format version 2), so they stay: since version 3
@@ -302,8 +317,8 @@ class StageWriter:
         pairs[:, 0] = log_time
         pairs[:, 1] = offsets
         payload = struct.pack("<HI", cid, pairs.nbytes) + pairs.tobytes()
-        self._f.write(struct.pack("<BQ", Opcode.MESSAGE_INDEX, len(payload)) + payload)
-        end = self._f.tell()
+        f.write(struct.pack("<BQ", Opcode.MESSAGE_INDEX, len(payload)) + payload)
+        end = f.tell()
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=t0, message_end_time=t1, chunk_start_offset=start, chunk_length=mi_start - start,
             message_index_offsets={cid: mi_start}, message_index_length=end - mi_start, compression="zstd",
@@ -364,7 +379,7 @@ class StageWriter:
         self._metadata[name] = data
 
     # -- summary --------------------------------------------------------------------------------
-    def finish(self):
+    def finish(self) -> None:
         for topic in list(self._block_tail):
             msgtype, body, t = self._block_tail.pop(topic)
             self._write_blocks(topic, self.channels[topic][0], msgtype, body, t, final=True)
@@ -381,26 +396,27 @@ class StageWriter:
                 self._metadata.pop(name, None)
         if self._want_provenance and "provenance" not in self._metadata:
             self._metadata["provenance"] = provenance(self.command, self.inputs)
+        f = self._out()
         for name, data in self._metadata.items():
             md = {str(k): json.dumps(v, sort_keys=True, default=_json_default) for k, v in data.items()}
             rec = Metadata(name=name, metadata=md)
             b = RecordBuilder()
             rec.write(b)
             raw = b.end()
-            off = self._f.tell()
-            self._f.write(raw)
+            off = f.tell()
+            f.write(raw)
             self._metadata_indexes.append(MetadataIndex(offset=off, length=len(raw), name=name))
         self._emit(DataEnd(data_section_crc=0))
-        summary_start = self._f.tell()
+        summary_start = f.tell()
         groups = []
 
-        def group(op, records):
+        def group(op: int, records: list) -> None:
             if not records:
                 return
-            start = self._f.tell()
+            start = f.tell()
             for r in records:
                 self._emit(r)
-            groups.append(SummaryOffset(group_opcode=op, group_start=start, group_length=self._f.tell() - start))
+            groups.append(SummaryOffset(group_opcode=op, group_start=start, group_length=f.tell() - start))
 
         group(Opcode.SCHEMA, self._schema_records)
         group(Opcode.CHANNEL, self._channel_records)
@@ -412,19 +428,19 @@ class StageWriter:
         group(Opcode.STATISTICS, [stats])
         group(Opcode.CHUNK_INDEX, self._chunk_indexes)
         group(Opcode.METADATA_INDEX, self._metadata_indexes)
-        summary_offset_start = self._f.tell()
+        summary_offset_start = f.tell()
         for g in groups:
             self._emit(g)
         # Footer with the summary CRC over everything from the summary start up to the CRC field.
-        self._f.flush()
+        f.flush()
         footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start)
         with open(self._tmp, "rb") as r:
             r.seek(summary_start)
             crc = zlib.crc32(r.read())
         crc = zlib.crc32(footer_head, crc)
-        self._f.write(footer_head + struct.pack("<I", crc))
-        self._f.write(MAGIC)
-        self._f.close()
+        f.write(footer_head + struct.pack("<I", crc))
+        f.write(MAGIC)
+        f.close()
 
 
 def _compress(raw) -> bytes:
@@ -450,11 +466,11 @@ class AsyncWriter:
     raised by the next call or by :meth:`join`.
     """
 
-    def __init__(self, writer, depth: int = 4):
-        import queue
+    def __init__(self, writer: StageWriter, depth: int = 4):
         import threading
         self.w = writer
-        self.q = queue.Queue(maxsize=depth)
+        # (method name, args, kwargs) of each call; None ends the worker
+        self.q: queue.Queue[tuple[str, tuple, dict] | None] = queue.Queue(maxsize=depth)
         self.error: BaseException | None = None
         self.t = threading.Thread(target=self._run, name="headmon-stage-writer", daemon=True)
         self.t.start()
