@@ -57,6 +57,7 @@ import contextlib
 import itertools
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Iterable, cast
 
 import numpy as np
 
@@ -70,6 +71,10 @@ from headmon.ingest.core import (AsyncWriter, DeviceOrientationStream, DeviceStr
 from headmon.ingest.serialcap import LinkReader
 from headmon.device.protocol import PacketType
 from headmon.jsonvalues import jsonable
+
+if TYPE_CHECKING:
+    from headmon.calibrate import Calibration
+    from headmon.ingest.device_session import Connection, Read
 
 Q14 = 16384.0
 
@@ -112,7 +117,7 @@ class LiveParams:
     duration_s: float | None = None
     drain_timeout_s: float = 0.5
     ingest: IngestParams = IngestParams()
-    calibration: object = None   # headmon.calibrate.Calibration applied before fusing (None: nominal SI)
+    calibration: Calibration | None = None   # headmon.calibrate.Calibration applied before fusing (None: nominal SI)
 
     def __post_init__(self):
         # messages name the `headmon live` options (the field where there is none)
@@ -168,12 +173,12 @@ class LiveResult:
 class _Latency:
     """Arrival -> publication delays (ns): a bounded reservoir of the newest ones plus totals."""
 
-    def __init__(self, keep=20000):
-        self.recent = collections.deque(maxlen=keep)
+    def __init__(self, keep: int = 20000):
+        self.recent: collections.deque[int] = collections.deque(maxlen=keep)
         self.count = 0
         self.max_ns = 0
 
-    def add(self, ns):
+    def add(self, ns: int) -> None:
         self.recent.append(ns)
         self.count += 1
         self.max_ns = max(self.max_ns, ns)
@@ -205,26 +210,35 @@ class LiveSession:
         self.latency = _Latency()
         self.result = LiveResult()
         self.session: DeviceSession | None = None
-        self._checked = None             # the connection whose continuity with the previous one is decided
+        self._checked: Connection | None = None   # the connection whose continuity with the previous one is decided
         self.streams: list[DeviceStream] = []   # one per time anchor (a restarted device starts another)
         self.stream: DeviceStream | None = None
         self.dev_streams: list[DeviceOrientationStream] = []   # /device_orientation, one per time anchor
         self.live_tracker: SequenceTracker | None = None
-        self.anchor_src = None
+        self.anchor_src: str | None = None
         self.desc_src = "assumed default (no DEVICE_INFO reply)"
-        self._pend_idx, self._pend_raw = [], []
-        self._pend_ori = []
-        self._pend_dev_idx, self._pend_dev_q = [], []   # ORIENTATION samples (u32, Q14) for the recorder
-        self._ori_last_t = None
-        self._last_u32 = None            # last live sample's raw counter (continuity across reconnects)
-        self._device_id = None
-        self._rate_win = collections.deque()   # (monotonic s, samples) of the last seconds
+        self._pend_idx: list[np.ndarray] = []
+        self._pend_raw: list[np.ndarray] = []
+        self._pend_ori: list[dict[str, Any]] = []   # the Fuser's "orientation" outputs not yet recorded
+        # ORIENTATION samples (u32, Q14) for the recorder
+        self._pend_dev_idx: list[np.ndarray] = []
+        self._pend_dev_q: list[np.ndarray] = []
+        self._ori_last_t: int | None = None
+        self._last_u32: int | None = None   # last live sample's raw counter (continuity across reconnects)
+        self._device_id: str | None = None
+        self._rate_mhz = 0                 # the current stream's (set with it)
+        self._rate_win: collections.deque[tuple[float, int]] = collections.deque()   # (monotonic s, samples) of the last seconds
         self.last_pose: PoseUpdate | None = None
         self.live_count = 0              # samples (or device orientations) shown live
-        self.cal_active = None           # the calibration in use (None: nominal SI)
+        self.cal_active: Calibration | None = None   # the calibration in use (None: nominal SI)
         self.connected = False
         self.t_start = time.monotonic()
-        self.w = None
+        self.w: AsyncWriter | None = None   # the recorder, while run() records
+
+    def _writer(self) -> AsyncWriter:
+        """The recorder (set by :meth:`run` before any read is handled)."""
+        assert self.w is not None, "LiveSession: recording before run() opened the file"
+        return self.w
 
     @property
     def readers(self) -> list[LinkReader]:
@@ -246,7 +260,7 @@ class LiveSession:
         first = next(reads)     # opens the port: InputError, and no file, if it never appears
         interrupted = False
         with contextlib.closing(reads), StageWriter(self.output, command=self.command) as sw:
-            self.w = AsyncWriter(sw)
+            self.w = w = AsyncWriter(sw)
             try:
                 self._loop(itertools.chain([first], reads))
             except KeyboardInterrupt:
@@ -257,28 +271,33 @@ class LiveSession:
                 try:
                     self._finalise()
                 finally:
-                    self.w.join()
+                    w.join()
             self._write_summary(sw)
         if interrupted:
             raise KeyboardInterrupt
         return self.result
 
-    def _loop(self, reads):
+    def _loop(self, reads: Iterable[Read]) -> None:
         """Decode, fuse and publish every read at once; hand batches to the recorder every
         ``flush_s``; note the unplugs and reconnects."""
+        session = self.session
+        assert session is not None   # run() opened it
         res = self.result
         last_flush = time.monotonic()
         for r in reads:
-            if r.kind == "connected":
-                res.connections = r.conn.number
-                if r.conn.number > 1:
-                    since = self.session.disconnected_since
+            conn = r.conn
+            if conn is None:   # waiting for the port to come back (the only read without a connection)
+                self._status()
+            elif r.kind == "connected":
+                res.connections = conn.number
+                if conn.number > 1:
+                    since = session.disconnected_since
                     down = time.monotonic() - since if since else 0.0
                     self._event("reconnected", port=self.port, downtime_s=round(down, 3), connection=res.connections)
                 self.connected = True
                 last_flush = time.monotonic()
             elif r.kind == "data":
-                self._handle(r.conn, r.index, r.raw, r.arrival_ns)
+                self._handle(conn, r.index, r.raw, r.arrival_ns)
                 if time.monotonic() - last_flush >= self.p.flush_s:
                     self._flush()
                     last_flush = time.monotonic()
@@ -286,34 +305,32 @@ class LiveSession:
             elif r.kind == "closed":
                 self.connected = False
                 if self.stream is not None:
-                    _link_events(r.conn.reader, self.events, self.stream, self.port, final=True)
+                    _link_events(conn.reader, self.events, self.stream, self.port, final=True)
                 if r.unplugged:
                     res.disconnects += 1
                     self._flush()   # what was received is handed to the recorder now
                     self._event("disconnected", port=self.port, connection=res.connections,
                                 message="the port read failed (unplugged?); reopening with back-off")
                     self._status(force=True)
-            else:   # waiting for the port to come back
+            else:
                 self._status()
-        res.reason = self.session.reason
-        res.message = res.message or self.session.message
-        res.start_retries = self.session.start_retries
+        res.reason = session.reason
+        res.message = res.message or session.message
+        res.start_retries = session.start_retries
 
-    def _handle(self, seg, idx, raw, arrival) -> int:
+    def _handle(self, seg: Connection, idx: np.ndarray, raw: np.ndarray, arrival: int) -> int:
         """Decode, fuse, publish one read's samples (and device orientations) of connection
         ``seg``. Returns the number of new live samples."""
         oi, q14 = seg.reader.take_orientation()
         n = 0
         if len(idx):
-            if seg.first_arrival is None:
-                seg.first_arrival = (arrival, int(idx[-1]))
+            _note_first_arrival(seg, arrival, int(idx[-1]))
             self._ensure_stream(seg, int(idx[0]))
             self._pend_idx.append(idx)
             self._pend_raw.append(raw)
             n = self._live_samples(idx, raw, arrival)
         if len(oi):
-            if seg.first_arrival is None:
-                seg.first_arrival = (arrival, int(oi[-1]))
+            _note_first_arrival(seg, arrival, int(oi[-1]))
             self._ensure_stream(seg, int(oi[0]))
             n += self._live_orientation(oi, q14, arrival)
         if n:
@@ -325,7 +342,7 @@ class LiveSession:
         return n
 
     # ------------------------------------------------------------------ time anchor and streams
-    def _anchor(self, seg, stream):
+    def _anchor(self, seg: Connection, stream: DeviceStream) -> str:
         """Descriptor and start time for ``stream`` from this connection's replies."""
         r = seg.reader
         if r.descriptor is not None:
@@ -338,7 +355,7 @@ class LiveSession:
             stream.start_time_ns, src = seg.anchor(stream.rate_mhz)
         return src
 
-    def _ensure_stream(self, seg, first_u32):
+    def _ensure_stream(self, seg: Connection, first_u32: int) -> None:
         """Keep the current stream if the device simply continued; else start a new anchor."""
         if self._checked is seg:
             return
@@ -379,9 +396,10 @@ class LiveSession:
                 self.cal_active = cal
 
     # ------------------------------------------------------------------ live path
-    def _live_samples(self, idx, raw, arrival) -> int:
-        st = self.stream
-        li, lr = self.live_tracker.feed(idx, raw)
+    def _live_samples(self, idx: np.ndarray, raw: np.ndarray, arrival: int) -> int:
+        st, tracker = self.stream, self.live_tracker
+        assert st is not None and tracker is not None   # _ensure_stream set them for this connection
+        li, lr = tracker.feed(idx, raw)
         if len(li) == 0:
             return 0
         self._last_u32 = int(li[-1]) & 0xFFFFFFFF
@@ -401,15 +419,16 @@ class LiveSession:
         self._publish(upd)
         return len(li)
 
-    def _live_orientation(self, oi, q14, arrival) -> int:
+    def _live_orientation(self, oi: np.ndarray, q14: np.ndarray, arrival: int) -> int:
         """Show the device's own estimates (Q14 w, x, y, z) at once; keep them for the recorder,
         which writes them as ``headmon ingest`` does (/device_orientation, not renormalised)."""
-        st = self.stream
+        st, tracker = self.stream, self.live_tracker
+        assert st is not None and tracker is not None   # _ensure_stream set them for this connection
         self._pend_dev_idx.append(oi)
         self._pend_dev_q.append(q14)
         packed = np.zeros((len(oi), 9), np.int16)   # the tracker carries 9 int16 per sample
         packed[:, :4] = q14
-        li, lp = self.live_tracker.feed(oi, packed)
+        li, lp = tracker.feed(oi, packed)
         if len(li) == 0:
             return 0
         self._last_u32 = int(li[-1]) & 0xFFFFFFFF
@@ -454,11 +473,12 @@ class LiveSession:
                 o = {k: v[keep] for k, v in o.items()}
                 t = o["log_time"]
             if len(t):
+                w = self._writer()
                 idx32 = (o["sample_index"] & 0xFFFFFFFF).astype(np.uint32)
-                self.w.write("/orientation", "Orientation", t, sample_index=idx32, orientation=o["orientation"],
+                w.write("/orientation", "Orientation", t, sample_index=idx32, orientation=o["orientation"],
                              rpy=o["rpy"], gyro_bias=o["gyro_bias"], flags=o["flags"])
                 if "accel_world" in o:
-                    self.w.write("/accel_world", "AccelWorld", t, sample_index=idx32, accel=o["accel_world"])
+                    w.write("/accel_world", "AccelWorld", t, sample_index=idx32, accel=o["accel_world"])
                 self._ori_last_t = int(t[-1])
                 self.result.orientations += len(t)
 
@@ -472,7 +492,7 @@ class LiveSession:
         res.duration_s = time.monotonic() - self.t_start
         self.events.finalise(self._last_t())
         t, idx, kinds, details = self.events.sorted_arrays()
-        self.w.write_events("/events", t, idx, kinds, details)
+        self._writer().write_events("/events", t, idx, kinds, details)
 
     def _last_t(self) -> int:
         """Time of the newest row written to any sample topic so far (0: none)."""
@@ -580,6 +600,13 @@ class LiveSession:
             f = getattr(s, "status", None)
             if f is not None:
                 f(d)
+
+
+def _note_first_arrival(seg: Connection, arrival: int, newest_u32: int) -> None:
+    """Keep (host ns, newest index u32) of the connection's first frame with samples, once."""
+    if seg.first_arrival is None:
+        # cast: Connection (ingest/device_session.py) declares first_arrival as None only
+        cast(Any, seg).first_arrival = (arrival, newest_u32)
 
 
 def _merge_trackers(streams) -> dict:
