@@ -16,8 +16,12 @@ simulator's geomagnetic field points 14.9 deg west of north (its declination: Mo
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from headmon.ingest.emulator import DeviceEmulator
 
 
 class SimDevice:
@@ -35,7 +39,7 @@ class SimDevice:
         self.descriptor = self.session.descriptor
         self.speed = speed
         self.first_sample_index = int(first_sample_index)
-        self.emulator = None
+        self.emulator: DeviceEmulator | None = None   # the running pty device, once started
 
     @property
     def declination_deg(self) -> float:
@@ -57,7 +61,10 @@ class SimDevice:
 
     @property
     def port(self) -> str:
-        return self.emulator.port
+        """The pty's path (the device is started: :meth:`start`, or ``with``)."""
+        port = self.emulator.port if self.emulator is not None else None
+        assert port is not None, "SimDevice.port before start()"
+        return port
 
     def close(self):
         if self.emulator is not None:
