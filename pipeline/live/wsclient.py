@@ -17,6 +17,10 @@ import json
 import struct
 import threading
 import time
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from websockets.asyncio.client import ClientConnection
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 
@@ -101,8 +105,8 @@ class FoxgloveClient:
         self._msgs: list[dict] = []
         self._lock = threading.Lock()
         self._subscribed = threading.Event()
-        self._stop = None
-        self._loop = None
+        self._stop: asyncio.Event | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
         self.error: BaseException | None = None
         self.channels: dict[int, dict] = {}
 
@@ -143,24 +147,15 @@ class FoxgloveClient:
         except BaseException as e:  # reported by __enter__ / the test
             self.error = e
 
-    async def _main(self):
-        import websockets
+    async def _main(self) -> None:
+        """Connect, then keep every message of the subscribed topics until :meth:`close`."""
         self._loop = asyncio.get_running_loop()
-        self._stop = asyncio.Event()
-        deadline = time.monotonic() + self.connect_timeout_s
-        while True:
-            try:
-                ws = await websockets.connect(self.url, subprotocols=SUBPROTOCOLS, max_size=None)
-                break
-            except OSError:
-                if time.monotonic() > deadline:
-                    raise
-                await asyncio.sleep(0.05)
-        subs: dict[int, dict] = {}
+        stop = self._stop = asyncio.Event()
+        ws = await self._connect()
+        subs: dict[int, dict] = {}   # subscription id -> the advertised channel
         try:
-            next_id = 1
-            stop_task = asyncio.ensure_future(self._stop.wait())
-            while not self._stop.is_set():
+            stop_task = asyncio.ensure_future(stop.wait())
+            while not stop.is_set():
                 recv = asyncio.ensure_future(ws.recv())
                 done, _ = await asyncio.wait({recv, stop_task}, return_when=asyncio.FIRST_COMPLETED)
                 if recv not in done:
@@ -169,34 +164,58 @@ class FoxgloveClient:
                 msg = recv.result()
                 now = time.time_ns()
                 if isinstance(msg, str):
-                    d = json.loads(msg)
-                    if d.get("op") == "advertise":
-                        want = []
-                        for ch in d["channels"]:
-                            self.channels[ch["id"]] = ch
-                            if ch["topic"] in self.topics:
-                                subs[next_id] = ch
-                                want.append({"id": next_id, "channelId": ch["id"]})
-                                next_id += 1
-                        if want:
-                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": want}))
-                        if {c["topic"] for c in subs.values()} >= self.topics:
-                            self._subscribed.set()
-                    continue
-                if not msg or msg[0] != 0x01:
-                    continue
-                sub_id, log_time = struct.unpack_from("<IQ", msg, 1)
-                ch = subs.get(sub_id)
-                if ch is None:
-                    continue
-                payload = bytes(msg[13:])
-                if ch["encoding"] == "json":
-                    data = json.loads(payload)
-                elif ch.get("schemaName") == "foxglove.FrameTransform":
-                    data = decode_frame_transform(payload)
+                    await self._on_text(ws, json.loads(msg), subs)
                 else:
-                    data = payload
-                with self._lock:
-                    self._msgs.append({"topic": ch["topic"], "log_time": log_time, "recv_ns": now, "data": data})
+                    self._on_binary(msg, subs, now)
         finally:
             await ws.close()
+
+    async def _connect(self) -> ClientConnection:
+        """The WebSocket, retried until ``connect_timeout_s`` while the server is not up yet."""
+        import websockets
+        from websockets.typing import Subprotocol
+        deadline = time.monotonic() + self.connect_timeout_s
+        while True:
+            try:
+                return await websockets.connect(self.url, subprotocols=[Subprotocol(p) for p in SUBPROTOCOLS],
+                                                max_size=None)
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                await asyncio.sleep(0.05)
+
+    async def _on_text(self, ws: ClientConnection, d: dict, subs: dict[int, dict]) -> None:
+        """A JSON message: on ``advertise``, subscribe to the wanted topics among its channels
+        (subscription ids 1, 2, ... in order); subscribed once every wanted topic is."""
+        if d.get("op") != "advertise":
+            return
+        want = []
+        for ch in d["channels"]:
+            self.channels[ch["id"]] = ch
+            if ch["topic"] in self.topics:
+                sub_id = len(subs) + 1
+                subs[sub_id] = ch
+                want.append({"id": sub_id, "channelId": ch["id"]})
+        if want:
+            await ws.send(json.dumps({"op": "subscribe", "subscriptions": want}))
+        if {c["topic"] for c in subs.values()} >= self.topics:
+            self._subscribed.set()
+
+    def _on_binary(self, msg: bytes, subs: dict[int, dict], now: int) -> None:
+        """A binary frame: keep a MessageData (opcode 0x01) of a subscription, payload decoded."""
+        if not msg or msg[0] != 0x01:
+            return
+        sub_id, log_time = struct.unpack_from("<IQ", msg, 1)
+        ch = subs.get(sub_id)
+        if ch is None:
+            return
+        payload = bytes(msg[13:])
+        data: Any
+        if ch["encoding"] == "json":
+            data = json.loads(payload)
+        elif ch.get("schemaName") == "foxglove.FrameTransform":
+            data = decode_frame_transform(payload)
+        else:
+            data = payload
+        with self._lock:
+            self._msgs.append({"topic": ch["topic"], "log_time": log_time, "recv_ns": now, "data": data})
