@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
@@ -11,7 +12,7 @@ from headmon.jsonvalues import jsonable
 from headmon.mcapio import MAGIC, StageFile, TableWriter, atomic_path, format_of, write_table
 
 
-def _gaps(t_ns: np.ndarray, sample_index: np.ndarray | None, rate_hz: float | None):
+def _gaps(t_ns: np.ndarray, sample_index: np.ndarray | None, rate_hz: float | None) -> dict:
     """Gaps in a sample stream: from the device's sample counter when known, else time."""
     if sample_index is not None and len(sample_index) > 1:
         d = np.diff(sample_index.astype(np.int64))
@@ -20,9 +21,9 @@ def _gaps(t_ns: np.ndarray, sample_index: np.ndarray | None, rate_hz: float | No
                 "first": [{"after_sample_index": int(sample_index[i]), "missing": int(d[i] - 1),
                            "log_time": int(t_ns[i])} for i in where[:10]]}
     if rate_hz and len(t_ns) > 1:
-        d = np.diff(t_ns) * rate_hz / 1e9
-        where = np.flatnonzero(d > 1.5)
-        return {"count": int(len(where)), "missing_samples": int(np.round(d[where] - 1).sum()), "first": []}
+        steps = np.diff(t_ns).astype(np.float64) * rate_hz / 1e9   # in sample periods
+        where = np.flatnonzero(steps > 1.5)
+        return {"count": int(len(where)), "missing_samples": int(np.round(steps[where] - 1).sum()), "first": []}
     return {"count": 0, "missing_samples": 0, "first": []}
 
 
@@ -97,7 +98,8 @@ def _summarize_sdlog(path) -> dict:
             "session_id": header.session_id, "file_index": header.file_index,
             "start_time_ns": header.start_time_ns, "device": d.to_dict(),
             "first_sample_index": first, "last_sample_index": last, "block_seq": [seq_first, seq_last],
-            "duration_s": (last - first + 1) / rate if first is not None else 0.0, "stats": stats.to_dict()}
+            "duration_s": (last - first + 1) / rate if first is not None and last is not None else 0.0,
+            "stats": stats.to_dict()}
 
 
 def _summarize_serial(path, limit=64 << 20):
@@ -144,7 +146,7 @@ def _summarize_mcap(path) -> dict:
             t0 = t1 = None
             prev_idx = prev_t = None
             gap_count = missing = 0
-            first = []
+            first: list[dict] = []
             for b in f.iter_batches(topic, batch_size=2_000_000):
                 t, idx = b["log_time"], b["sample_index"].astype(np.int64)
                 if prev_idx is not None:
@@ -157,9 +159,10 @@ def _summarize_mcap(path) -> dict:
                 t0 = int(t[0]) if t0 is None else t0
                 t1 = int(t[-1])
                 prev_idx, prev_t = int(idx[-1]), int(t[-1])
-            entry.update({"start_ns": t0, "end_ns": t1, "duration_s": (t1 - t0) / 1e9 if t0 is not None else 0,
+            entry.update({"start_ns": t0, "end_ns": t1,
+                          "duration_s": (t1 - t0) / 1e9 if t0 is not None and t1 is not None else 0,
                           "gaps": {"count": gap_count, "missing_samples": missing, "first": first}})
-            if count > 1 and t1 > t0:
+            if count > 1 and t0 is not None and t1 is not None and t1 > t0:
                 entry["rate_hz"] = round((count - 1) / ((t1 - t0) / 1e9), 3)
         topics[topic] = entry
     tr = f.time_range
@@ -170,7 +173,7 @@ def _summarize_mcap(path) -> dict:
 
 
 def _event_counts(f: StageFile) -> dict:
-    counts = {}
+    counts: dict[str, int] = {}
     for e in f.events():
         counts[e["kind"]] = counts.get(e["kind"], 0) + 1
     return counts
@@ -222,70 +225,106 @@ def _value(v, width=100):
 
 
 def format_summary(s: dict) -> str:
-    """Human-readable text of :func:`summarize`'s result."""
-    lines = [f"{s['path']}  ({s['kind']})"]
-    if s["kind"] == "mcap":
-        lines.append(f"  {s['bytes']:,} bytes, {s['duration_s']:.2f} s" +
-                     (f", from {np.datetime64(s['start_ns'], 'ns')} UTC" if s.get("start_ns") else ""))
-        dev = s["metadata"].get("device")
-        if dev:
-            lines.append(f"  device {dev.get('device_id', '?')}  firmware {dev.get('firmware_version', '?')}  "
-                         f"{_value(dev.get('sample_rate_hz', '?'))} Hz")
-        lines.append("  topics:")
-        for t, e in s["topics"].items():
-            extra = ""
-            if "rate_hz" in e:
-                extra = f"  {e['rate_hz']} Hz"
-            if e.get("gaps", {}).get("count"):
-                extra += f"  gaps {e['gaps']['count']} ({e['gaps']['missing_samples']} samples missing)"
-            if e.get("unreadable"):
-                extra += f"  UNREADABLE: {e['unreadable']}"
-            lines.append(f"    {t:<16} {e['messages']:>10,}  {e['schema']}{extra}")
-        ls = s["metadata"].get("link_stats")
-        if ls:
-            lines.append("  link/log statistics:")
-            for k, v in ls.items():
-                lines.append(f"    {k}: {_value(v)}")
-        if s.get("events"):
-            lines.append("  events: " + ", ".join(f"{k} {v}" for k, v in sorted(s["events"].items())))
-        fusion = s["metadata"].get("fusion")
-        if isinstance(fusion, dict):  # a fused file: its self-check (headmon.fuse.quality), or that it has none
-            from headmon.fuse.quality import quality_line
+    """Human-readable text of :func:`summarize`'s result: a head line, then the lines of its
+    kind (:data:`_SUMMARY_LINES`; a JSON file's otherwise)."""
+    return "\n".join([_summary_head(s), *_SUMMARY_LINES.get(s["kind"], _json_lines)(s)])
 
-            q = fusion.get("quality")
-            lines.append(f"  {quality_line(q)}")
-            for w in (q.get("warnings") or []) if isinstance(q, dict) else []:
-                lines.append(f"    warning: {w}")
-        others = [k for k in s["metadata"] if k not in ("device", "link_stats")]
-        if others:
-            lines.append("  metadata: " + ", ".join(others))
-    elif s["kind"] == "sdlog":
-        dev = s["device"]
-        lines.append(f"  SD-card log v{s['format_version']}, session {s['session_id']}, file {s['file_index']}, "
-                     f"{s['bytes']:,} bytes")
-        lines.append(f"  device {dev['device_id']}  firmware {dev['firmware_version']}  {dev['sample_rate_hz']} Hz")
-        st = s["stats"]
-        lines.append(f"  samples {st['samples']:,} (index {s['first_sample_index']} .. {s['last_sample_index']}), "
-                     f"{s['duration_s']:.2f} s")
-        lines.append(f"  blocks {st['blocks']:,} good, {st['bad_blocks']} bad, {st['empty_blocks']} empty, "
-                     f"{st['truncated_bytes']} truncated bytes")
-    elif s["kind"] == "serial":
-        st = s["stats"]
-        lines.append(f"  serial capture, {s['bytes']:,} bytes" + (f" (first {s['bytes_read']:,} read)" if s["bytes_read"] < s["bytes"] else ""))
-        lines.append(f"  frames {st['frames']:,}: " + ", ".join(f"{k} {v}" for k, v in sorted(s["frames_by_type"].items())))
-        lines.append(f"  samples {s['samples']:,} (index {s['first_sample_index']} .. {s['last_sample_index']})")
-        lines.append(f"  skipped {st['skipped_bytes']:,} bytes in {st['resyncs']} resyncs; CRC errors {st['crc_errors']}, "
-                     f"length errors {st['length_errors']}, unknown types {st['unknown_type']}")
-    elif s["kind"] == "parquet":
-        lines.append(f"  {s['rows']:,} rows; columns: {', '.join(s['columns'])}")
-    elif s["kind"] == "raw":      # a raw input of another format: its summary's fields, in order
-        lines[0] = f"{s['path']}  (raw input, --format {s['input_format']}: {s.get('title', '')})"
-        for k, v in s.items():
-            if k not in ("path", "kind", "input_format", "title"):
-                lines.append(f"  {k}: {_value(v)}")
-    else:
-        lines.append(f"  format {s.get('format')}; keys: {', '.join(s.get('keys') or [])}")
-    return "\n".join(lines)
+
+def _summary_head(s: dict) -> str:
+    """The path and what it is (a raw input: its format too)."""
+    if s["kind"] == "raw":
+        return f"{s['path']}  (raw input, --format {s['input_format']}: {s.get('title', '')})"
+    return f"{s['path']}  ({s['kind']})"
+
+
+def _mcap_lines(s: dict) -> list[str]:
+    """A stage file: size and time, device, topics, link statistics, events, the fusion's
+    self-check, the other metadata records."""
+    lines = [f"  {s['bytes']:,} bytes, {s['duration_s']:.2f} s" +
+             (f", from {np.datetime64(s['start_ns'], 'ns')} UTC" if s.get("start_ns") else "")]
+    dev = s["metadata"].get("device")
+    if dev:
+        lines.append(f"  device {dev.get('device_id', '?')}  firmware {dev.get('firmware_version', '?')}  "
+                     f"{_value(dev.get('sample_rate_hz', '?'))} Hz")
+    lines.append("  topics:")
+    lines += [_topic_line(t, e) for t, e in s["topics"].items()]
+    ls = s["metadata"].get("link_stats")
+    if ls:
+        lines.append("  link/log statistics:")
+        lines += [f"    {k}: {_value(v)}" for k, v in ls.items()]
+    if s.get("events"):
+        lines.append("  events: " + ", ".join(f"{k} {v}" for k, v in sorted(s["events"].items())))
+    fusion = s["metadata"].get("fusion")
+    if isinstance(fusion, dict):  # a fused file: its self-check (headmon.fuse.quality), or that it has none
+        lines += _fusion_quality_lines(fusion)
+    others = [k for k in s["metadata"] if k not in ("device", "link_stats")]
+    if others:
+        lines.append("  metadata: " + ", ".join(others))
+    return lines
+
+
+def _topic_line(t: str, e: dict) -> str:
+    """One topic: messages, schema, rate, gaps, or why it is unreadable."""
+    extra = ""
+    if "rate_hz" in e:
+        extra = f"  {e['rate_hz']} Hz"
+    if e.get("gaps", {}).get("count"):
+        extra += f"  gaps {e['gaps']['count']} ({e['gaps']['missing_samples']} samples missing)"
+    if e.get("unreadable"):
+        extra += f"  UNREADABLE: {e['unreadable']}"
+    return f"    {t:<16} {e['messages']:>10,}  {e['schema']}{extra}"
+
+
+def _fusion_quality_lines(fusion: dict) -> list[str]:
+    """A fused file's self-check line (or that it has none) and its warnings."""
+    from headmon.fuse.quality import quality_line
+
+    q = fusion.get("quality")
+    lines = [f"  {quality_line(q)}"]
+    lines += [f"    warning: {w}" for w in ((q.get("warnings") or []) if isinstance(q, dict) else [])]
+    return lines
+
+
+def _sdlog_lines(s: dict) -> list[str]:
+    """An SD-card log: header, device, samples and block accounting."""
+    dev, st = s["device"], s["stats"]
+    return [f"  SD-card log v{s['format_version']}, session {s['session_id']}, file {s['file_index']}, "
+            f"{s['bytes']:,} bytes",
+            f"  device {dev['device_id']}  firmware {dev['firmware_version']}  {dev['sample_rate_hz']} Hz",
+            f"  samples {st['samples']:,} (index {s['first_sample_index']} .. {s['last_sample_index']}), "
+            f"{s['duration_s']:.2f} s",
+            f"  blocks {st['blocks']:,} good, {st['bad_blocks']} bad, {st['empty_blocks']} empty, "
+            f"{st['truncated_bytes']} truncated bytes"]
+
+
+def _serial_lines(s: dict) -> list[str]:
+    """A serial capture: bytes read, frames by type, samples, decoder errors."""
+    st = s["stats"]
+    return [f"  serial capture, {s['bytes']:,} bytes" + (f" (first {s['bytes_read']:,} read)" if s["bytes_read"] < s["bytes"] else ""),
+            f"  frames {st['frames']:,}: " + ", ".join(f"{k} {v}" for k, v in sorted(s["frames_by_type"].items())),
+            f"  samples {s['samples']:,} (index {s['first_sample_index']} .. {s['last_sample_index']})",
+            f"  skipped {st['skipped_bytes']:,} bytes in {st['resyncs']} resyncs; CRC errors {st['crc_errors']}, "
+            f"length errors {st['length_errors']}, unknown types {st['unknown_type']}"]
+
+
+def _parquet_lines(s: dict) -> list[str]:
+    """A Parquet table: rows and columns."""
+    return [f"  {s['rows']:,} rows; columns: {', '.join(s['columns'])}"]
+
+
+def _raw_lines(s: dict) -> list[str]:
+    """A raw input of another format: its summary's fields, in order."""
+    return [f"  {k}: {_value(v)}" for k, v in s.items() if k not in ("path", "kind", "input_format", "title")]
+
+
+def _json_lines(s: dict) -> list[str]:
+    """A JSON file: its format and keys."""
+    return [f"  format {s.get('format')}; keys: {', '.join(s.get('keys') or [])}"]
+
+
+# summarize()'s "kind" -> the lines format_summary writes after the head line
+_SUMMARY_LINES: dict[str, Callable[[dict], list[str]]] = {
+    "mcap": _mcap_lines, "sdlog": _sdlog_lines, "serial": _serial_lines, "parquet": _parquet_lines, "raw": _raw_lines}
 
 
 # --- export ------------------------------------------------------------------------------------
@@ -375,7 +414,7 @@ def export_mcap(path, out, topic: str | None = None) -> dict:
                                [e["kind"] for e in evs], [e["detail"] for e in evs])
                 continue
             try:
-                api = set(msgdefs.layout(msgtype).api) | set(msgdefs.DERIVED.get(msgtype, {}))
+                api = set(msgdefs.fixed_layout(msgtype).api) | set(msgdefs.DERIVED.get(msgtype, {}))
             except KeyError:
                 raise InputError(f"{path}: topic {name} has schema {schema}, not a headmon message; export it "
                                  "to Parquet or CSV instead") from None
@@ -397,75 +436,116 @@ def export(path, out, topic: str | None = None, fmt: str | None = None) -> dict:
     The CSV of an MCAP topic starts with a ``# headmon {...}`` comment holding the recording's
     ``device`` metadata (device id, rate, start time, descriptor), so that ``headmon ingest``
     of the CSV gives the recording back as it was."""
-    import pyarrow as pa
-
     from headmon.mcapio.tables import is_parquet
     out = Path(out)
     fmt = fmt or format_of(out) or out.suffix.lstrip(".").lower()
     if is_parquet(path):
-        if fmt != "csv":
-            raise InputError(f"{path}: a Parquet table exports to CSV only; name the output "
-                             f"{out.with_suffix('.csv').name}")
-        if topic is not None:
-            raise InputError(f"{path}: --topic applies to an MCAP; a Parquet table is exported whole")
-        return table_to_csv(path, out)
+        return _export_table(path, out, topic, fmt)
     if fmt == "mcap":
         return export_mcap(path, out, topic)
     f = StageFile(path)
-    topics = list(f.topics)
-    if topic is None:
-        if "/imu" in topics:
-            topic = "/imu"
-        elif topics:
-            topic = topics[0]
-        else:
-            raise InputError(f"{path}: no topics to export")
+    topic = _export_topic(f, path, topic)
     if fmt not in ("parquet", "csv"):
         raise InputError(f"{out}: unknown export format {fmt!r}; use a .parquet, .csv or .mcap output (or --format)")
-    rows = 0
     with atomic_path(out) as tmp:
-        if topic in topics and f.topics[topic][0].endswith("/Event"):
-            evs = f.events(topic)
-            table = pa.table({"log_time_ns": [e["log_time"] for e in evs], "sample_index": [e["sample_index"] for e in evs],
-                              "kind": [e["kind"] for e in evs], "detail": [json.dumps(e["detail"]) for e in evs]})
-            rows = table.num_rows
-            if fmt == "parquet":
-                write_table(tmp, {k: table[k] for k in table.column_names}, {"log_time_ns": "ns"},
-                            {"topic": topic, "source": str(path)}, atomic=False)
-            else:
-                import pyarrow.csv as pacsv
-                pacsv.write_csv(table, tmp)
+        if topic in f.topics and f.topics[topic][0].endswith("/Event"):
+            rows = _export_events(f, path, topic, tmp, fmt)
+        elif fmt == "parquet":
+            rows = _export_samples_parquet(f, path, topic, tmp)
         else:
-            writer = None
-            csvf = None
-            for b in f.iter_batches(topic, batch_size=1_000_000):
-                cols = _flatten(b)
-                units = {c: UNITS.get(c.rsplit("_", 1)[0], UNITS.get(c, "")) for c in cols}
-                if fmt == "parquet":
-                    if writer is None:
-                        writer = TableWriter(tmp, units, {"topic": topic, "source": str(path)})
-                    writer.write(cols)
-                else:
-                    import pyarrow.csv as pacsv
-                    batch = pa.record_batch([pa.array(v) for v in cols.values()],
-                                            names=[f"{c} ({units[c]})" if units[c] else c for c in cols])
-                    if csvf is None:
-                        csvf = open(tmp, "wb")
-                        facts = {"format": "headmon-export", "topic": topic,
-                                 "device": f.metadata.get("device") if isinstance(f.metadata.get("device"), dict) else {}}
-                        csvf.write(("# headmon " + json.dumps(jsonable(facts), separators=(",", ":")) + "\n").encode())
-                        csvf.write((",".join(batch.schema.names) + "\n").encode())   # Arrow would quote it
-                        # Arrow's writer, not csv.writer row by row (a day is 8.64 M rows); floats in
-                        # their shortest round-trip form, as Python's repr
-                        w = pacsv.CSVWriter(csvf, batch.schema, write_options=pacsv.WriteOptions(
-                            include_header=False, quoting_style="needed"))
-                    w.write_batch(batch)
-                rows += len(cols["log_time_ns"])
-            if writer is not None:
-                writer.close()
-            if csvf is not None:
-                w.close()
-                csvf.close()
-            if writer is None and csvf is None:
-                open(tmp, "w").close()
+            rows = _export_samples_csv(f, topic, tmp)
     return {"topic": topic, "rows": rows, "output": str(out)}
+
+
+def _export_table(path, out: Path, topic: str | None, fmt: str) -> dict:
+    """One of our Parquet tables: to CSV only, whole (:func:`table_to_csv`)."""
+    if fmt != "csv":
+        raise InputError(f"{path}: a Parquet table exports to CSV only; name the output "
+                         f"{out.with_suffix('.csv').name}")
+    if topic is not None:
+        raise InputError(f"{path}: --topic applies to an MCAP; a Parquet table is exported whole")
+    return table_to_csv(path, out)
+
+
+def _export_topic(f: StageFile, path, topic: str | None) -> str:
+    """The topic to export: ``topic``, else /imu, else the file's first."""
+    if topic is not None:
+        return topic
+    topics = list(f.topics)
+    if "/imu" in topics:
+        return "/imu"
+    if topics:
+        return topics[0]
+    raise InputError(f"{path}: no topics to export")
+
+
+def _export_events(f: StageFile, path, topic: str, tmp: Path, fmt: str) -> int:
+    """An Event topic as a table (details as JSON text) in ``tmp``; its row count."""
+    import pyarrow as pa
+    evs = f.events(topic)
+    table = pa.table({"log_time_ns": [e["log_time"] for e in evs], "sample_index": [e["sample_index"] for e in evs],
+                      "kind": [e["kind"] for e in evs], "detail": [json.dumps(e["detail"]) for e in evs]})
+    if fmt == "parquet":
+        write_table(tmp, {k: table[k] for k in table.column_names}, {"log_time_ns": "ns"},
+                    {"topic": topic, "source": str(path)}, atomic=False)
+    else:
+        import pyarrow.csv as pacsv
+        pacsv.write_csv(table, tmp)
+    return table.num_rows
+
+
+def _sample_columns(b: dict) -> tuple[dict, dict]:
+    """(columns, their units) of a batch of samples (:func:`_flatten`, :data:`UNITS`)."""
+    cols = _flatten(b)
+    return cols, {c: UNITS.get(c.rsplit("_", 1)[0], UNITS.get(c, "")) for c in cols}
+
+
+def _export_samples_parquet(f: StageFile, path, topic: str, tmp: Path) -> int:
+    """A sample topic as a Parquet table in ``tmp``, batch by batch (an empty file when it has
+    none); its row count."""
+    rows = 0
+    writer = None
+    for b in f.iter_batches(topic, batch_size=1_000_000):
+        cols, units = _sample_columns(b)
+        if writer is None:
+            writer = TableWriter(tmp, units, {"topic": topic, "source": str(path)})
+        writer.write(cols)
+        rows += len(cols["log_time_ns"])
+    if writer is None:
+        open(tmp, "w").close()
+    else:
+        writer.close()
+    return rows
+
+
+def _export_samples_csv(f: StageFile, topic: str, tmp: Path) -> int:
+    """A sample topic as CSV in ``tmp``: a ``# headmon {...}`` line with the device metadata,
+    the header with units, then the rows batch by batch (an empty file when it has none);
+    its row count."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+    rows = 0
+    csvf = None
+    w: Any = None   # pyarrow.csv.CSVWriter
+    for b in f.iter_batches(topic, batch_size=1_000_000):
+        cols, units = _sample_columns(b)
+        batch = pa.record_batch([pa.array(v) for v in cols.values()],
+                                names=[f"{c} ({units[c]})" if units[c] else c for c in cols])
+        if csvf is None:
+            csvf = open(tmp, "wb")
+            facts: dict[str, Any] = {"format": "headmon-export", "topic": topic,
+                                     "device": f.metadata.get("device") if isinstance(f.metadata.get("device"), dict) else {}}
+            csvf.write(("# headmon " + json.dumps(jsonable(facts), separators=(",", ":")) + "\n").encode())
+            csvf.write((",".join(batch.schema.names) + "\n").encode())   # Arrow would quote it
+            # Arrow's writer, not csv.writer row by row (a day is 8.64 M rows); floats in
+            # their shortest round-trip form, as Python's repr
+            w = pacsv.CSVWriter(csvf, batch.schema, write_options=pacsv.WriteOptions(
+                include_header=False, quoting_style="needed"))
+        w.write_batch(batch)
+        rows += len(cols["log_time_ns"])
+    if csvf is None:
+        open(tmp, "w").close()
+    else:
+        w.close()
+        csvf.close()
+    return rows
