@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -119,7 +120,7 @@ class DeviceDescriptor:
     @classmethod
     def from_dict(cls, d: dict) -> "DeviceDescriptor":
         keys = {f for f in cls.__dataclass_fields__ if f != "extra"}
-        kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in keys}
+        kw: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in keys}
         return cls(**kw)
 
     @property

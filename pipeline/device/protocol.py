@@ -227,7 +227,7 @@ class StreamDecoder:
     def feed(self, data: bytes) -> list[Frame]:
         self.stats.bytes_in += len(data)
         self.buf += data
-        out = []
+        out: list[Frame] = []
         buf = self.buf
         while True:
             i = buf.find(SYNC)

@@ -133,7 +133,7 @@ def encode_blocks(raw, first_sample_index: int = 0, first_seq: int = 0) -> bytes
     padded[:n] = raw
     blocks["samples"] = padded.reshape(nb, SAMPLES_PER_BLOCK, 9)
     view = blocks.view(np.uint8).reshape(nb, BLOCK_SIZE)
-    blocks["crc"] = [zlib.crc32(view[i, :508]) for i in range(nb)]
+    blocks["crc"] = [zlib.crc32(view[i, :508]) for i in range(nb)]  # type: ignore[arg-type]  # numpy's stubs lack ndarray's buffer protocol
     return blocks.tobytes()
 
 
@@ -191,7 +191,8 @@ def decode_blocks(data, base_offset: int = HEADER_SIZE, stats: LogStats | None =
     tail = len(buf) - nfull * BLOCK_SIZE
     arr = np.frombuffer(buf[: nfull * BLOCK_SIZE], dtype=BLOCK_DTYPE)
     raw8 = np.frombuffer(buf[: nfull * BLOCK_SIZE], dtype=np.uint8).reshape(nfull, BLOCK_SIZE)
-    crc_ok = np.fromiter((zlib.crc32(raw8[i, :508]) for i in range(nfull)), dtype=np.uint32, count=nfull) == arr["crc"]
+    crc_ok = np.fromiter((zlib.crc32(raw8[i, :508]) for i in range(nfull)),  # type: ignore[arg-type]  # numpy's stubs lack ndarray's buffer protocol
+                         dtype=np.uint32, count=nfull) == arr["crc"]
     magic_ok = arr["magic"] == BLOCK_MAGIC
     count_ok = (arr["count"] >= 1) & (arr["count"] <= SAMPLES_PER_BLOCK) & (arr["kind"] == KIND_RAW)
     good = crc_ok & magic_ok & count_ok
