@@ -6,6 +6,7 @@ import functools
 import math
 import os
 import sys
+import weakref
 from pathlib import Path
 
 import click
@@ -192,16 +193,21 @@ def _add_global_options(cmd: click.Command):
                                        help="More output; tracebacks on errors (as headmon -v)."))
 
 
+# what guard_command did already: commands given the global options, callbacks that check paths
+_WITH_GLOBALS: weakref.WeakSet[click.Command] = weakref.WeakSet()
+_PATHS_CHECKED: weakref.WeakSet[object] = weakref.WeakSet()
+
+
 def guard_command(cmd: click.Command) -> click.Command:
     """Make ``cmd`` (and a group's subcommands) run :func:`check_paths` before its callback,
     and take the global options -q and -v after the subcommand too."""
-    if getattr(cmd, "_globals_added", False) is False:
+    if cmd not in _WITH_GLOBALS:
         _add_global_options(cmd)
-        cmd._globals_added = True
+        _WITH_GLOBALS.add(cmd)
     if isinstance(cmd, click.Group):
         for sub in cmd.commands.values():
             guard_command(sub)
-    if cmd.callback is not None and not getattr(cmd.callback, "_paths_checked", False):
+    if cmd.callback is not None and cmd.callback not in _PATHS_CHECKED:
         callback = cmd.callback
 
         @functools.wraps(callback)
@@ -209,7 +215,7 @@ def guard_command(cmd: click.Command) -> click.Command:
             check_paths(click.get_current_context())
             return callback(*args, **kwargs)
 
-        checked._paths_checked = True
+        _PATHS_CHECKED.add(checked)
         cmd.callback = checked
     return cmd
 
@@ -219,7 +225,7 @@ class StopRequest:
     while none came); calling it is the session's ``should_stop()``."""
 
     def __init__(self):
-        self.signal = None
+        self.signal: int | None = None
 
     def __call__(self) -> bool:
         return self.signal is not None
@@ -227,6 +233,7 @@ class StopRequest:
     @property
     def name(self) -> str:
         import signal
+        assert self.signal is not None, "StopRequest.name before a signal came"
         return signal.Signals(self.signal).name
 
 
