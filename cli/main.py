@@ -103,7 +103,7 @@ def _short_help(name, limit=45):
             for dec in node.decorator_list:
                 if isinstance(dec, ast.Call):
                     for kw in dec.keywords:
-                        if kw.arg == "short_help" and isinstance(kw.value, ast.Constant):
+                        if kw.arg == "short_help" and isinstance(kw.value, ast.Constant) and isinstance(kw.value.value, str):
                             return click.Command(attr, short_help=kw.value.value).get_short_help_str(limit)
             # click's own shortening, on a command that only has the help text
             return click.Command(attr, help=ast.get_docstring(node, clean=True)).get_short_help_str(limit)
