@@ -12,6 +12,7 @@ import json
 import struct
 import zlib
 from pathlib import Path
+from typing import Any
 
 HERE = Path(__file__).resolve().parent
 SYNC = b"\x55\x0e"
@@ -33,7 +34,7 @@ def samples(first, rows):
 ROWS = [[100 * k + j for j in range(9)] for k in range(3)]
 ROWS[1] = [-1, -32768, 32767, 0, 256, -256, 1000, -1000, 5]
 
-DESC = dict(device_id="HM-0001", firmware_version="headmon-fw 0.1.0", protocol_version=1,
+DESC: dict[str, Any] = dict(device_id="HM-0001", firmware_version="headmon-fw 0.1.0", protocol_version=1,
             log_format_version=1, sample_rate_mhz=100000, accel_range_g=8, mag_range_mgauss=1300,
             gyro_range_dps=[1200, 1200, 300], accel_sens=[0.0382459, 0.0382459, 0.0382459],
             gyro_sens=[0.0102265, 0.0102265, 0.00255663], mag_sens=[0.0909091, 0.0909091, 0.1020408])
