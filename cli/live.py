@@ -1,8 +1,10 @@
 """`headmon live`: a streaming device -> live head view (terminal, Foxglove) and live.mcap."""
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
@@ -11,6 +13,12 @@ from headmon.cli.params import param_option
 from headmon.ingest.accounting import gap_summary
 from headmon.errors import InputError
 from headmon.fuse.core import FuseParams
+
+if TYPE_CHECKING:
+    from headmon.calibrate import Calibration
+    from headmon.live.session import LiveResult
+    from headmon.live.simdev import SimDevice
+    from headmon.live.view import LiveSink
 
 
 def _fuse_option(name, onto=None):
@@ -75,73 +83,87 @@ def live(port, sim, sim_seed, output, baud, device_orientation, foxglove_port, f
     if bool(port) == bool(sim):
         raise InputError("give either --port DEV (a device) or --sim SCENARIO (a simulated one)")
     from headmon.live.session import LiveParams, run_live
-    from headmon.live.view import JsonLinesView, TerminalView
 
     cal = None
     if cal_path is not None:
         from headmon.calibrate.files import load_calibration
         cal = load_calibration(cal_path)
-    simdev = None
-    if sim:
-        from headmon.live.simdev import SimDevice
-        from headmon.simulate import SCENARIOS
-        if sim not in SCENARIOS:
-            raise InputError(f"--sim {sim}: unknown scenario; choose one of {', '.join(SCENARIOS)}")
-        simdev = SimDevice(sim, seed=sim_seed)  # started once every option is checked
-        if declination_deg is None:
-            declination_deg = simdev.declination_deg
+    simdev = _sim_device(sim, sim_seed)
     if declination_deg is None:
-        declination_deg = FuseParams().declination_deg
+        declination_deg = simdev.declination_deg if simdev is not None else FuseParams().declination_deg
     params = LiveParams(baud=baud, device_orientation=device_orientation,
                         fuse=FuseParams(method=method, use_mag=mag, declination_deg=declination_deg),
                         flush_s=flush_s, status_s=1.0 / status_hz, duration_s=duration_s,
                         reconnect_timeout_s=reconnect_timeout_s, calibration=cal)
-    if simdev is not None:
-        simdev.start()
-        port = simdev.port
-    sinks = []
-    term = None
-    fox = None
-    try:
+    # closed in reverse order once the session ended: the views, then the simulated device
+    with contextlib.ExitStack() as closing:
+        if simdev is not None:
+            simdev.start()
+            closing.callback(simdev.close)
+            port = simdev.port
         with stop_on_signals() as stop:
-            if not no_foxglove:
-                from headmon.live.foxpub import FoxglovePublisher
-                fox = FoxglovePublisher(foxglove_host, foxglove_port)
-                sinks.append(fox)
-                echo(f"Foxglove: {fox.url} (open it in the Foxglove app: Open connection -> Foxglove WebSocket)")
-            if json_lines:
-                sinks.append(JsonLinesView(sys.stdout))
-            ctx = click.get_current_context(silent=True)
-            quiet = bool(ctx and ctx.find_root().obj and ctx.find_root().obj.get("quiet"))
-            if not no_view and not quiet and is_interactive():
-                term = TerminalView(sys.stderr)
-                sinks.append(term)
+            sinks = _open_sinks(closing, no_foxglove, foxglove_host, foxglove_port, json_lines, no_view)
             what = f"simulated {sim} device on {port}" if sim else port
             echo(f"Live: {what} -> {output}" + (f" for {duration_s:g} s" if duration_s else " until Ctrl-C"))
             res = run_live(port, output, params, sinks, should_stop=stop)
-    finally:
-        if term is not None:
-            term.close()
-        if fox is not None:
-            fox.close()
-        if simdev is not None:
-            simdev.close()
+    _warn_after(res, port, baud, device_orientation, cal, cal_path, stop.name if stop() else None)
     ls = res.link_stats
     lat = res.latency_ms
-    if device_orientation and res.mode == "host-fusion" and res.samples:
-        echo(f"Warning: --device-orientation: {port} sent raw samples, no orientation frames; they were fused "
-             "on the host (live mode host-fusion)")
-    if res.message and res.reason not in ("stopped", "duration"):
-        echo(f"Warning: {res.message}")
-    if stop():
-        echo(f"Stopped by {stop.name}.")
-    if cal is not None and "calibration_not_applied" in ls.get("events_by_kind", {}):
-        echo(f"Warning: {cal_path} is for device {cal.device_id!r}, not {res.device.get('device_id')!r}: "
-             f"not applied (fused nominal SI values)")
-    if res.samples == 0 and res.orientations == 0:
-        echo(f"Warning: no samples received from {port} (is the device on, and the baud rate {baud} right?)")
     gaps, missing = gap_summary(ls)
     echo(f"{output}: {res.samples:,} samples, {res.orientations:,} orientations in {res.duration_s:.1f} s; "
          f"{gaps or 0} gaps ({missing or 0} samples missing), "
          f"{ls.get('crc_errors', 0)} CRC errors, {res.disconnects} disconnect(s)"
          + (f"; latency median {lat['median']:.1f} ms, p95 {lat['p95']:.1f} ms" if lat.get("count") else ""))
+
+
+def _sim_device(sim: str | None, seed: int) -> SimDevice | None:
+    """--sim: the simulated device of that scenario, not started yet (every option is checked
+    first); None without --sim."""
+    if not sim:
+        return None
+    from headmon.live.simdev import SimDevice
+    from headmon.simulate import SCENARIOS
+    if sim not in SCENARIOS:
+        raise InputError(f"--sim {sim}: unknown scenario; choose one of {', '.join(SCENARIOS)}")
+    return SimDevice(sim, seed=seed)
+
+
+def _open_sinks(closing: contextlib.ExitStack, no_foxglove: bool, host: str, port: int, json_lines: bool,
+                no_view: bool) -> list[LiveSink]:
+    """The views asked for: the Foxglove server (its URL said), JSON lines on stdout, the
+    terminal status line (on a TTY, not with -q); each closed by ``closing``."""
+    from headmon.live.view import JsonLinesView, TerminalView
+    sinks: list[LiveSink] = []
+    if not no_foxglove:
+        from headmon.live.foxpub import FoxglovePublisher
+        fox = FoxglovePublisher(host, port)
+        closing.callback(fox.close)
+        sinks.append(fox)
+        echo(f"Foxglove: {fox.url} (open it in the Foxglove app: Open connection -> Foxglove WebSocket)")
+    if json_lines:
+        sinks.append(JsonLinesView(sys.stdout))
+    ctx = click.get_current_context(silent=True)
+    quiet = bool(ctx and ctx.find_root().obj and ctx.find_root().obj.get("quiet"))
+    if not no_view and not quiet and is_interactive():
+        term = TerminalView(sys.stderr)
+        closing.callback(term.close)
+        sinks.append(term)
+    return sinks
+
+
+def _warn_after(res: LiveResult, port: str, baud: int, device_orientation: bool, cal: Calibration | None,
+                cal_path: Path | None, stopped_by: str | None) -> None:
+    """What the session's end should make the user check: no orientation frames, the end
+    reason, the signal that stopped it, a calibration of another device, no samples at all."""
+    if device_orientation and res.mode == "host-fusion" and res.samples:
+        echo(f"Warning: --device-orientation: {port} sent raw samples, no orientation frames; they were fused "
+             "on the host (live mode host-fusion)")
+    if res.message and res.reason not in ("stopped", "duration"):
+        echo(f"Warning: {res.message}")
+    if stopped_by is not None:
+        echo(f"Stopped by {stopped_by}.")
+    if cal is not None and "calibration_not_applied" in res.link_stats.get("events_by_kind", {}):
+        echo(f"Warning: {cal_path} is for device {cal.device_id!r}, not {res.device.get('device_id')!r}: "
+             f"not applied (fused nominal SI values)")
+    if res.samples == 0 and res.orientations == 0:
+        echo(f"Warning: no samples received from {port} (is the device on, and the baud rate {baud} right?)")

@@ -10,6 +10,19 @@ from __future__ import annotations
 
 import json
 import sys
+from typing import Protocol
+
+
+class LiveSink(Protocol):
+    """A view the ``headmon live`` command hands to the session: ``status(dict)`` and
+    ``event(kind, detail)`` calls, then ``close()`` at the end (a sink may also have
+    ``pose(PoseUpdate)``: the session looks each of them up, so any may be missing there)."""
+
+    def status(self, d: dict) -> None: ...
+
+    def event(self, kind: str, detail: dict) -> None: ...
+
+    def close(self) -> None: ...
 
 
 def format_status(d: dict) -> str:
