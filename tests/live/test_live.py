@@ -219,6 +219,23 @@ def test_device_orientation_is_recorded_as_ingest_writes_it_and_shown(tmp_path):
 def test_unplug_and_replug_keeps_the_session(tmp_path, device):
     """Close the pty (pulled cable), re-create the port at the same path: the session goes on;
     the MCAP holds every sample received before the unplug and those after."""
+    res, logs, out, a, b = _record_through_an_unplug(tmp_path, device)
+    assert res.connections == 2 and res.disconnects == 1
+    assert b"disconnected" in logs and b"reconnected" in logs          # the Foxglove Log panel sees them
+    f = StageFile(out)
+    imu = f.read("/imu")
+    idx = imu["sample_index"].astype(np.int64)
+    assert np.all(np.diff(imu["log_time"]) > 0), "one time line across the reconnect"
+    _check_both_connections(f, idx, a, b, device)
+    ori = f.read("/orientation")
+    assert len(ori["log_time"]) == len(idx) and np.all(np.diff(ori["log_time"]) > 0)
+
+
+def _record_through_an_unplug(tmp_path, device):
+    """A session on a link to an emulator that is unplugged after 100 samples; 0.6 s later a
+    device (``continued``: the same counter; ``restarted``: from 0) is plugged in at the same
+    path and sends 100 more. Returns the result, the bytes of the Foxglove /live/log messages,
+    the MCAP's path and the two emulators (closed)."""
     link = tmp_path / "ttyHM0"          # like a /dev/serial/by-id/ link that udev re-creates
     a = RecordingEmulator(speed=1.0).start()
     os.symlink(a.port, link)
@@ -248,15 +265,14 @@ def test_unplug_and_replug_keeps_the_session(tmp_path, device):
         a.close()
         if b is not None:
             b.close()
-    assert res.connections == 2 and res.disconnects == 1
-    assert b"disconnected" in logs and b"reconnected" in logs          # the Foxglove Log panel sees them
-    f = StageFile(out)
-    imu = f.read("/imu")
-    idx = imu["sample_index"].astype(np.int64)
-    t = imu["log_time"]
-    assert np.all(np.diff(t) > 0), "one time line across the reconnect"
-    ls = f.metadata["link_stats"]
-    got_before = ls["per_file"][0]["samples_decoded"]
+    return res, logs, out, a, b
+
+
+def _check_both_connections(f, idx, a, b, device):
+    """/imu's counter ``idx`` holds every sample emulator ``a`` sent up to the unplug (but the
+    packet in flight) and what ``b`` sent after, each without a gap; the events and time
+    anchors are those of a device that continued (a gap) or restarted (a new anchor)."""
+    got_before = f.metadata["link_stats"]["per_file"][0]["samples_decoded"]
     seg1 = idx[:got_before]
     # complete up to the unplug: every sample the host received, in order, no gap
     assert np.all(np.diff(seg1) == 1)
@@ -279,8 +295,6 @@ def test_unplug_and_replug_keeps_the_session(tmp_path, device):
         assert seg2[0] < seg1[-1]
         assert "device_restarted" in kinds
         assert f.metadata["device"]["time_anchors"] == 2
-    ori = f.read("/orientation")
-    assert len(ori["log_time"]) == len(idx) and np.all(np.diff(ori["log_time"]) > 0)
 
 
 def test_stop_while_unplugged_keeps_everything_received(tmp_path):
