@@ -5,6 +5,7 @@ import json
 import os
 import struct
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -513,19 +514,11 @@ class StageFile:
         return self._block_columns(topic, cid, sname, lay, start_ns, end_ns)
 
     def _block_columns(self, topic, cid, sname, lay, start_ns, end_ns) -> dict:
-        width = lay.dtype.fields["dt_ns"][0].shape[0]
-        groups = msgdefs.block_field_groups(lay)
-        plan: list[tuple[str, Any, Any]] = [("log_time", None, np.dtype(np.int64)),
-                                            ("sample_index", None, np.dtype(np.uint32))]
-        for field, cols in groups.items():
-            if cols[0][0] is None:
-                plan.append((field, cols[0][1], lay.dtype.fields[cols[0][1]][0].base))
-                continue
-            if {s for s, _c in cols} == set("xyzw"):   # quaternion: w, x, y, z as everywhere else
-                cols = sorted(cols, key=lambda sc: "wxyz".index(sc[0]))
-            names = [f"{field}_{s}" for s, _c in cols] if not cols[0][0].isdigit() else \
-                _component_names(field, len(cols))
-            plan += [(name, c, lay.dtype.fields[c][0].base) for name, (_s, c) in zip(names, cols)]
+        """:meth:`read_columns` of a topic stored as sample blocks: each chunk's blocks
+        (:meth:`_block_run`) copied column by column (:func:`_copy_block_run`) into arrays
+        allocated for the file's sample count (in parts when it did not hold)."""
+        width = msgdefs.field_dtype(lay.dtype, "dt_ns").shape[0]
+        plan = _column_plan(lay)
         facts = self._block_facts().get(topic, {})
         span = int(facts.get("max_block_span_ns", 99 * msgdefs.MAX_BLOCK_STEP))
         # the file's sample count bounds any window too: the arrays are allocated for it but only
@@ -535,54 +528,40 @@ class StageFile:
         parts: dict = {name: [] for name, _c, _dt in plan}   # only when the count did not hold
         k = 0
         for t0, b in self._bodies(cid, lay, self._chunks(cid, start_ns, end_ns, span)):
-            nb = len(b)
-            if not nb:
+            run = self._block_run(t0, b, lay, topic, width, start_ns, end_ns)
+            if run is None:
                 continue
-            counts = self._checked_counts(b, lay, topic)
-            full = bool((counts == width).all())
-            valid = None if full else (np.arange(width) < counts[:, None]).reshape(-1)
-            t = np.cumsum(msgdefs.field_view(b, "dt_ns"), axis=1, dtype=np.int64)
-            t += np.asarray(t0, np.int64)[:, None]
-            idx = np.cumsum(msgdefs.field_view(b, "d_sample_index"), axis=1, dtype=np.int64)
-            idx += msgdefs.field_view(b, "sample_index").astype(np.int64)[:, None]
-            idx &= msgdefs.MAX_BLOCK_STEP
-            mask = _window(t.reshape(-1) if full else t.reshape(-1)[valid], start_ns, end_ns)
-            if mask is not None and mask.all():
-                mask = None
-            n = int(counts.sum()) if mask is None else int(mask.sum())
-            if not n:
-                continue
-            into = k + n <= cap
+            into = k + run.n <= cap
             if not into and cap:   # more samples than the file's count said: go on in parts
                 for name in out:
                     parts[name].append(out[name][:k])
                 cap = 0
-            for name, col, dt in plan:
-                src = t if name == "log_time" else idx if name == "sample_index" else msgdefs.field_view(b, col)
-                if into and full and mask is None:
-                    out[name][k:k + n].reshape(nb, width)[...] = src
-                    continue
-                v = src.reshape(-1) if full else src.reshape(-1)[valid]
-                if mask is not None:
-                    v = v[mask]
-                if into:
-                    out[name][k:k + n] = v
-                else:
-                    parts[name].append(np.asarray(v, dt))
+            _copy_block_run(run, plan, out, parts, k, into)
             if into:
-                k += n
-        if parts["log_time"]:
-            out = {name: np.concatenate(parts[name]) for name in out}
-        elif k < cap:
-            out = {name: v[:k] for name, v in out.items()}
-        t = out["log_time"]
-        if len(t) > 1 and np.any(t[1:] < t[:-1]):   # chunks of other writers may interleave
-            o = np.argsort(t, kind="stable")
-            out = {name: v[o] for name, v in out.items()}
-        if (msgdefs.short_name(msgdefs.sample_type(sname)) == "Orientation" and "rpy_x" not in out
-                and all(f"orientation_{c}" in out for c in "wxyz")):   # rpy is derived (msgdefs.DERIVED)
-            out.update(_rpy_columns(out))
-        return out
+                k += run.n
+        return _finish_columns(out, parts, k, cap, sname)
+
+    def _block_run(self, t0, b: np.ndarray, lay: msgdefs.Layout, topic: str, width: int, start_ns,
+                   end_ns) -> _BlockRun | None:
+        """The samples of one chunk's blocks ``b`` (log times ``t0``): their times and counters
+        from the blocks' steps, which entries are samples, which of those are in the window;
+        None when none is."""
+        nb = len(b)
+        if not nb:
+            return None
+        counts = self._checked_counts(b, lay, topic)
+        full = bool((counts == width).all())
+        valid = None if full else (np.arange(width) < counts[:, None]).reshape(-1)
+        t = np.cumsum(msgdefs.field_view(b, "dt_ns"), axis=1, dtype=np.int64)
+        t += np.asarray(t0, np.int64)[:, None]
+        idx = np.cumsum(msgdefs.field_view(b, "d_sample_index"), axis=1, dtype=np.int64)
+        idx += msgdefs.field_view(b, "sample_index").astype(np.int64)[:, None]
+        idx &= msgdefs.MAX_BLOCK_STEP
+        mask = _window(t.reshape(-1) if full else t.reshape(-1)[valid], start_ns, end_ns)
+        if mask is not None and mask.all():
+            mask = None
+        n = int(counts.sum()) if mask is None else int(mask.sum())
+        return _BlockRun(b, t, idx, full, valid, mask, n) if n else None
 
     def events(self, topic: str = "/events") -> list[dict]:
         """Messages of an Event topic as dicts: log_time, sample_index, kind, detail (parsed JSON)."""
@@ -604,6 +583,70 @@ class StageFile:
                     out.append({"log_time": int(lt), "sample_index": m["sample_index"], "kind": m["kind"], "detail": detail})
         out.sort(key=lambda e: e["log_time"])
         return out
+
+
+@dataclass
+class _BlockRun:
+    """The samples of one chunk's block messages (:meth:`StageFile._block_run`)."""
+
+    b: np.ndarray               # (nb,) block bodies
+    t: np.ndarray               # (nb, width) int64 sample times (past a block's count: not samples)
+    idx: np.ndarray             # (nb, width) int64 sample counters, mod 2^32
+    full: bool                  # every block holds `width` samples
+    valid: np.ndarray | None    # (nb * width,) which entries are samples (None: all, when full)
+    mask: np.ndarray | None     # which of those are in the time window (None: all)
+    n: int                      # samples to copy (> 0)
+
+
+def _column_plan(lay: msgdefs.Layout) -> list[tuple[str, str | None, np.dtype]]:
+    """(result column, block column or None for the times and counters, its dtype) of a block
+    layout's columns, as :meth:`StageFile.read_columns` names them."""
+    plan: list[tuple[str, str | None, np.dtype]] = [("log_time", None, np.dtype(np.int64)),
+                                                    ("sample_index", None, np.dtype(np.uint32))]
+    for field, cols in msgdefs.block_field_groups(lay).items():
+        if cols[0][0] is None:
+            plan.append((field, cols[0][1], msgdefs.field_dtype(lay.dtype, cols[0][1]).base))
+            continue
+        if {s for s, _c in cols} == set("xyzw"):   # quaternion: w, x, y, z as everywhere else
+            cols = sorted(cols, key=lambda sc: "wxyz".index(sc[0]))
+        names = [f"{field}_{s}" for s, _c in cols] if not cols[0][0].isdigit() else \
+            _component_names(field, len(cols))
+        plan += [(name, c, msgdefs.field_dtype(lay.dtype, c).base) for name, (_s, c) in zip(names, cols)]
+    return plan
+
+
+def _copy_block_run(run: _BlockRun, plan: list, out: dict, parts: dict, k: int, into: bool) -> None:
+    """Copy each column of ``run`` into ``out`` at ``k`` (``into``: it fits; whole blocks
+    straight through a (nb, width) view) or onto ``parts``."""
+    for name, col, dt in plan:
+        src = run.t if name == "log_time" else run.idx if name == "sample_index" else msgdefs.field_view(run.b, col)
+        if into and run.full and run.mask is None:
+            out[name][k:k + run.n].reshape(run.t.shape)[...] = src
+            continue
+        v = src.reshape(-1) if run.full else src.reshape(-1)[run.valid]
+        if run.mask is not None:
+            v = v[run.mask]
+        if into:
+            out[name][k:k + run.n] = v
+        else:
+            parts[name].append(np.asarray(v, dt))
+
+
+def _finish_columns(out: dict, parts: dict, k: int, cap: int, sname: str) -> dict:
+    """The columns read: the parts joined, or the ``k`` rows filled; in time order; an
+    Orientation's rpy added (derived, msgdefs.DERIVED)."""
+    if parts["log_time"]:
+        out = {name: np.concatenate(parts[name]) for name in out}
+    elif k < cap:
+        out = {name: v[:k] for name, v in out.items()}
+    t = out["log_time"]
+    if len(t) > 1 and np.any(t[1:] < t[:-1]):   # chunks of other writers may interleave
+        o = np.argsort(t, kind="stable")
+        out = {name: v[o] for name, v in out.items()}
+    if (msgdefs.short_name(msgdefs.sample_type(sname)) == "Orientation" and "rpy_x" not in out
+            and all(f"orientation_{c}" in out for c in "wxyz")):   # rpy is derived (msgdefs.DERIVED)
+        out.update(_rpy_columns(out))
+    return out
 
 
 def _component_names(field, n) -> list:
