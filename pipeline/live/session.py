@@ -57,7 +57,7 @@ import contextlib
 import itertools
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Iterable, cast
+from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
 
@@ -352,7 +352,10 @@ class LiveSession:
         if ip.start_time_ns is not None and not self.streams:
             stream.start_time_ns, src = ip.start_time_ns, "--start-time"
         else:
-            stream.start_time_ns, src = seg.anchor(stream.rate_mhz)
+            start, anchor_src = seg.anchor(stream.rate_mhz)
+            # a stream starts at the connection's first frame with samples, which anchors it
+            assert start is not None and anchor_src is not None, "a stream starts only after a frame with samples"
+            stream.start_time_ns, src = start, anchor_src
         return src
 
     def _ensure_stream(self, seg: Connection, first_u32: int) -> None:
@@ -605,8 +608,7 @@ class LiveSession:
 def _note_first_arrival(seg: Connection, arrival: int, newest_u32: int) -> None:
     """Keep (host ns, newest index u32) of the connection's first frame with samples, once."""
     if seg.first_arrival is None:
-        # cast: Connection (ingest/device_session.py) declares first_arrival as None only
-        cast(Any, seg).first_arrival = (arrival, newest_u32)
+        seg.first_arrival = (arrival, newest_u32)
 
 
 def _merge_trackers(streams) -> dict:

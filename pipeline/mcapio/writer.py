@@ -106,7 +106,7 @@ class StageWriter:
         self._blocked: dict[str, dict] = {}       # topic -> facts readers need (the blocked_topics record)
 
     # -- lifecycle --------------------------------------------------------------------------
-    def __enter__(self):   # -> StageWriter once ingest/core.py no longer reuses its AsyncWriter variable for it
+    def __enter__(self) -> "StageWriter":
         self._ctx = atomic_path(self.path)
         self._tmp = self._ctx.__enter__()
         self._f = open(self._tmp, "wb")
