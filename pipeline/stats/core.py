@@ -60,6 +60,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -315,9 +316,10 @@ class StatsAccumulator:
         self._sos = signal.butter(2, params.envelope_cutoff_hz, fs=self.rate, output="sos")
         self._sos_zi = signal.sosfilt_zi(self._sos)  # (sections, 2) steady state for a unit step
         self._zi = None           # envelope filter state of the run in progress
-        self._turn = None         # the turn in progress at the end of the last batch
-        self._last_t = None
-        self._last_idx = None
+        # the turn in progress at the end of the last batch: (sign, peak, amplitude, scope of the peak)
+        self._turn: tuple[int, float, float, int] | None = None
+        self._last_t: int | None = None
+        self._last_idx: int | None = None
         self._last_member = np.zeros(S, bool)
         self.n_seen = 0
         self.n_excluded = 0
@@ -526,89 +528,122 @@ class StatsAccumulator:
                 self.turn_amp[s].update(amp[m])
 
     # ------------------------------------------------------------------ result
-    def result(self):
+    def result(self) -> tuple[dict[str, list], dict[str, Any]]:
         """``(table, spectra)``: dicts of columns (:data:`STATS_UNITS` without the identity
         columns; :data:`SPECTRA_UNITS`' scope, signal, unit, freq_hz, psd)."""
         self._finish_turn()
-        p = self.p
-        cols = {k: [] for k in STATS_UNITS if k not in IDENTITY_COLUMNS}
-        spec = {"scope": [], "signal": [], "unit": [], "freq_hz": [], "psd": []}
+        cols: dict[str, list] = {k: [] for k in STATS_UNITS if k not in IDENTITY_COLUMNS}
+        spec: dict[str, list] = {"scope": [], "signal": [], "unit": [], "freq_hz": [], "psd": []}
         freqs = self.welch[0].freqs_hz
         white, floor_source = self.floor()
-        q = np.array(PERCENTILES) / 100
-        qe = np.array(ENVELOPE_PERCENTILES) / 100
         for s, scope in enumerate(self.scopes):
-            if s == 0:   # all: the union of every group (labels and outside the windows)
-                mom_acc, hist, env_hist = (Moments.combined(self.moments), LogHistogram.combined(self.hist),
-                                           LogHistogram.combined(self.env_hist))
-                env_sum = self.env_sum.sum(axis=0)
-            else:
-                g = s - 1
-                mom_acc, hist, env_hist, env_sum = self.moments[g], self.hist[g], self.env_hist[g], self.env_sum[g]
-            mom = mom_acc.result()
-            pct = hist.quantiles(q)
-            env_pct = env_hist.quantiles(qe)
-            psd = self.welch[s].psd()
-            nseg = self.welch[s].n_segments
+            fig = self._scope_figures(s)
             for c, name in enumerate(SIGNALS):
-                n = int(mom["n"][c])
-                dur = n / self.rate
-                row = {"scope": scope, "signal": name, "unit": SIGNAL_UNITS[name], "n_samples": n,
-                       "duration_s": dur, "psd_n_segments": nseg, "note": None}
-                nan = float("nan")
-                for k in cols:
-                    row.setdefault(k, None if k == "psd_floor_source" else nan)
-                if self.absent[c]:
-                    row["note"] = ABSENT_NOTE
-                    row["turns_n"] = None
-                elif dur < p.min_duration_s:
-                    row["note"] = (f"too little data: {dur:.1f} s < {p.min_duration_s:g} s (--min-duration)"
-                                   if n else "no data in this scope")
-                    row["turns_n"] = 0 if c == YAW else None
-                else:
-                    row.update(mean=mom["mean"][c], sd=mom["sd"][c], rms=mom["rms"][c],
-                               skewness=mom["skewness"][c], kurtosis=mom["kurtosis"][c])
-                    row.update({f"p{pp:02d}": pct[c, i] for i, pp in enumerate(PERCENTILES)})
-                    if nseg:
-                        boot = None
-                        if p.bootstrap and nseg >= p.min_segments:
-                            rng = np.random.default_rng([p.bootstrap_seed, s, c])
-                            boot = self.welch[s].bootstrap(p.bootstrap, rng, c)
-                        fig, notes = describe_spectrum(
-                            freqs, psd[c], boot, self.floor_density(c, freqs, white), floor_source,
-                            low_hz=p.fit_low_hz, high_hz=p.fit_high_at(self.rate), bins_per_decade=p.fit_bins_per_decade,
-                            min_points=p.min_fit_bins, floor_factor=p.floor_factor, n_segments=nseg,
-                            min_segments=p.min_segments, peak=p.gait_peak)
-                        row.update(fig)
-                        row["psd_floor_source"] = floor_source
-                        row["note"] = "; ".join(notes) or None
-                    else:
-                        row["note"] = (f"no spectrum: no stretch of {p.segment_s:g} s without a gap or a change "
-                                       "of activity (--segment)")
-                    if c < N_MOTION:
-                        row.update(env_mean=env_sum[c] / n, env_max=env_hist.hi[c])
-                        row.update({f"env_p{pp:02d}": env_pct[c, i] for i, pp in enumerate(ENVELOPE_PERCENTILES)})
-                    if c == YAW:
-                        k = int(self.turns_n[s])
-                        tp = self.turn_peak[s].quantiles([0.5, 0.95])[0]
-                        ta = self.turn_amp[s].quantiles([0.5, 0.95])[0]
-                        row.update(turns_n=k, turns_per_h=k / (dur / 3600.0), turn_peak_p50_dps=tp[0],
-                                   turn_peak_p95_dps=tp[1], turn_amp_p50_deg=ta[0], turn_amp_p95_deg=ta[1])
-                    else:
-                        row["turns_n"] = None
+                row = self._row(s, scope, c, fig, freqs, white, floor_source, cols)
                 for k in cols:
                     cols[k].append(row[k])
-                if nseg and dur >= p.min_duration_s and not self.absent[c]:
+                if fig.nseg and row["duration_s"] >= self.p.min_duration_s and not self.absent[c]:
                     m = len(freqs)
                     spec["scope"] += [scope] * m
                     spec["signal"] += [name] * m
                     spec["unit"] += [f"({SIGNAL_UNITS[name]})^2/Hz"] * m
                     spec["freq_hz"].append(freqs)
-                    spec["psd"].append(psd[c])
-        spec["freq_hz"] = np.concatenate(spec["freq_hz"]) if spec["freq_hz"] else np.zeros(0)
-        spec["psd"] = np.concatenate(spec["psd"]) if spec["psd"] else np.zeros(0)
-        return cols, spec
+                    spec["psd"].append(fig.psd[c])
+        out: dict[str, Any] = dict(spec)
+        out["freq_hz"] = np.concatenate(spec["freq_hz"]) if spec["freq_hz"] else np.zeros(0)
+        out["psd"] = np.concatenate(spec["psd"]) if spec["psd"] else np.zeros(0)
+        return cols, out
 
+    def _scope_figures(self, s: int) -> _ScopeFigures:
+        """The merged accumulators of scope ``s``, turned into moments, percentiles and spectrum."""
+        if s == 0:   # all: the union of every group (labels and outside the windows)
+            mom_acc, hist, env_hist = (Moments.combined(self.moments), LogHistogram.combined(self.hist),
+                                       LogHistogram.combined(self.env_hist))
+            env_sum = self.env_sum.sum(axis=0)
+        else:
+            g = s - 1
+            mom_acc, hist, env_hist, env_sum = self.moments[g], self.hist[g], self.env_hist[g], self.env_sum[g]
+        return _ScopeFigures(mom=mom_acc.result(), pct=hist.quantiles(np.array(PERCENTILES) / 100),
+                             env_pct=env_hist.quantiles(np.array(ENVELOPE_PERCENTILES) / 100),
+                             env_max=env_hist.hi, env_sum=env_sum, psd=self.welch[s].psd(),
+                             nseg=self.welch[s].n_segments)
+
+    def _row(self, s: int, scope: str, c: int, fig: _ScopeFigures, freqs: np.ndarray, white: np.ndarray | None,
+             floor_source: str, cols: dict[str, list]) -> dict[str, Any]:
+        """The stats.parquet row of signal ``c`` in scope ``s``: NaN with a note when not
+        measured or too short, else every figure."""
+        p = self.p
+        name = SIGNALS[c]
+        n = int(fig.mom["n"][c])
+        dur = n / self.rate
+        row: dict[str, Any] = {"scope": scope, "signal": name, "unit": SIGNAL_UNITS[name], "n_samples": n,
+                               "duration_s": dur, "psd_n_segments": fig.nseg, "note": None}
+        nan = float("nan")
+        for k in cols:
+            row.setdefault(k, None if k == "psd_floor_source" else nan)
+        if self.absent[c]:
+            row["note"] = ABSENT_NOTE
+            row["turns_n"] = None
+            return row
+        if dur < p.min_duration_s:
+            row["note"] = (f"too little data: {dur:.1f} s < {p.min_duration_s:g} s (--min-duration)"
+                           if n else "no data in this scope")
+            row["turns_n"] = 0 if c == YAW else None
+            return row
+        mom = fig.mom
+        row.update(mean=mom["mean"][c], sd=mom["sd"][c], rms=mom["rms"][c],
+                   skewness=mom["skewness"][c], kurtosis=mom["kurtosis"][c])
+        row.update({f"p{pp:02d}": fig.pct[c, i] for i, pp in enumerate(PERCENTILES)})
+        if fig.nseg:
+            row.update(self._spectrum_figures(s, c, fig, freqs, white, floor_source))
+        else:
+            row["note"] = (f"no spectrum: no stretch of {p.segment_s:g} s without a gap or a change "
+                           "of activity (--segment)")
+        if c < N_MOTION:
+            row.update(env_mean=fig.env_sum[c] / n, env_max=fig.env_max[c])
+            row.update({f"env_p{pp:02d}": fig.env_pct[c, i] for i, pp in enumerate(ENVELOPE_PERCENTILES)})
+        row.update(self._turn_figures(s, dur) if c == YAW else {"turns_n": None})
+        return row
+
+    def _spectrum_figures(self, s: int, c: int, fig: _ScopeFigures, freqs: np.ndarray, white: np.ndarray | None,
+                          floor_source: str) -> dict[str, Any]:
+        """The two-power-law figures of signal ``c``'s spectrum in scope ``s`` (with bootstrap
+        intervals when there are enough segments), its floor source and its note."""
+        p = self.p
+        boot = None
+        if p.bootstrap and fig.nseg >= p.min_segments:
+            rng = np.random.default_rng([p.bootstrap_seed, s, c])
+            boot = self.welch[s].bootstrap(p.bootstrap, rng, c)
+        out, notes = describe_spectrum(
+            freqs, fig.psd[c], boot, self.floor_density(c, freqs, white), floor_source,
+            low_hz=p.fit_low_hz, high_hz=p.fit_high_at(self.rate), bins_per_decade=p.fit_bins_per_decade,
+            min_points=p.min_fit_bins, floor_factor=p.floor_factor, n_segments=fig.nseg,
+            min_segments=p.min_segments, peak=p.gait_peak)
+        return {**out, "psd_floor_source": floor_source, "note": "; ".join(notes) or None}
+
+    def _turn_figures(self, s: int, dur: float) -> dict[str, Any]:
+        """The yaw head-turn figures of scope ``s`` (``dur`` s of data): count, rate per hour,
+        median and 95th percentile of peak velocity and amplitude."""
+        k = int(self.turns_n[s])
+        tp = self.turn_peak[s].quantiles([0.5, 0.95])[0]
+        ta = self.turn_amp[s].quantiles([0.5, 0.95])[0]
+        return {"turns_n": k, "turns_per_h": k / (dur / 3600.0), "turn_peak_p50_dps": tp[0],
+                "turn_peak_p95_dps": tp[1], "turn_amp_p50_deg": ta[0], "turn_amp_p95_deg": ta[1]}
+
+
+@dataclass
+class _ScopeFigures:
+    """One scope's merged accumulators as figures: moments, percentiles (signals x
+    :data:`PERCENTILES`), envelope percentiles, maximum and sum, the Welch spectra (8, f) and
+    their segment count."""
+
+    mom: dict
+    pct: np.ndarray
+    env_pct: np.ndarray
+    env_max: np.ndarray
+    env_sum: np.ndarray
+    psd: np.ndarray
+    nseg: int
 
 def stats(t_ns, signals, scope=None, labels=(), sample_index=None, valid=None, rate_hz=None,
           params: StatsParams = StatsParams()):
