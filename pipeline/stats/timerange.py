@@ -112,6 +112,24 @@ def _named(bound: Bound, source, ns=None, tz=None) -> str:
     return f"{bound.option} {bound.text}" + (f" ({source})" if source else "") + at
 
 
+def _instant(b: Bound, first_ns: int, tz, where, source) -> int:
+    """The instant (ns since the Unix epoch) bound ``b`` is: an offset from ``first_ns``, an
+    instant as given, or a wall-clock time read in ``tz`` (ConfigError when there is none)."""
+    if b.kind == "offset":
+        assert b.ns is not None   # parse_bound gives an offset its ns
+        return first_ns + b.ns
+    if b.kind == "instant":
+        assert b.ns is not None   # and an instant its ns
+        return b.ns
+    assert b.local is not None   # a local bound has its wall-clock time
+    if tz is None:
+        raise ConfigError(f"{where}: {_named(b, source)} has no UTC offset, and no time zone is given (--tz) "
+                          "or recorded in the file: write it with its offset (e.g. "
+                          f"{b.local.isoformat()}+01:00) or give the zone (--tz Europe/Zurich)")
+    # fold 0: in the hour repeated at the end of summer time, the first of the two
+    return _epoch_ns(b.local.replace(tzinfo=tz))
+
+
 def resolve(start, end, meta: dict, first_ns: int, last_ns: int, tz_given=None, where="", source=None) -> TimeRange:
     """The range ``[start, end)`` (texts, or None for an open end) of a recording whose samples
     run from ``first_ns`` to ``last_ns`` (metadata ``meta``); ``tz_given``: ``--tz``. ``source``:
@@ -127,31 +145,17 @@ def resolve(start, end, meta: dict, first_ns: int, last_ns: int, tz_given=None, 
     elif recorded_tz(meta):
         tz_name = recorded_tz(meta)
         tz, tz_source = parse_tz(tz_name), "recorded"
-    ns = []
-    for b in bounds:
-        if b is None:
-            ns.append(None)
-        elif b.kind == "offset":
-            ns.append(first_ns + b.ns)
-        elif b.kind == "instant":
-            ns.append(b.ns)
-        else:
-            if tz is None:
-                raise ConfigError(f"{where}: {_named(b, source)} has no UTC offset, and no time zone is given (--tz) "
-                                  "or recorded in the file: write it with its offset (e.g. "
-                                  f"{b.local.isoformat()}+01:00) or give the zone (--tz Europe/Zurich)")
-            # fold 0: in the hour repeated at the end of summer time, the first of the two
-            ns.append(_epoch_ns(b.local.replace(tzinfo=tz)))
-    a, e = ns
+    a, e = (None if b is None else _instant(b, first_ns, tz, where, source) for b in bounds)
+    sb, eb = bounds
     span = f"the recording runs from {iso(first_ns, tz)} to {iso(last_ns, tz)}"
-    if a is not None and e is not None and e <= a:
-        raise ConfigError(f"{where}: {_named(bounds[1], source, e, tz)} is not after "
-                          f"{_named(bounds[0], source, a, tz)}: the range is empty")
-    if a is not None and a > last_ns:
-        raise InputError(f"{where}: {_named(bounds[0], source, a, tz)} is after the recording's last sample: "
+    if sb is not None and eb is not None and a is not None and e is not None and e <= a:
+        raise ConfigError(f"{where}: {_named(eb, source, e, tz)} is not after "
+                          f"{_named(sb, source, a, tz)}: the range is empty")
+    if sb is not None and a is not None and a > last_ns:
+        raise InputError(f"{where}: {_named(sb, source, a, tz)} is after the recording's last sample: "
                          f"{span}; the range holds none of it")
-    if e is not None and e <= first_ns:
-        raise InputError(f"{where}: {_named(bounds[1], source, e, tz)} is at or before the recording's first "
+    if eb is not None and e is not None and e <= first_ns:
+        raise InputError(f"{where}: {_named(eb, source, e, tz)} is at or before the recording's first "
                          f"sample: {span}; the range holds none of it")
     return TimeRange(bounds[0], bounds[1], a, e, tz, tz_name, tz_source, source)
 
