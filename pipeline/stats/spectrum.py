@@ -343,14 +343,14 @@ DOMINANT_SHARE = 0.5
 
 def describe_spectrum(f, s, boot=None, floor=None, floor_source="none", *, low_hz=0.5, high_hz=25.0,
                       bins_per_decade=20, min_points=4, floor_factor=10.0, n_segments=None, min_segments=10,
-                      peak="exclude"):
+                      peak="exclude") -> tuple[dict[str, float], list[str]]:
     """The row's spectral figures (:data:`COLUMNS`) and note parts (list of str) of the density
     ``s`` at ``f``; ``boot`` (r, len f) bootstrap densities (:meth:`Welch.bootstrap`) or None;
     ``floor`` (len f) the noise floor density or None (``floor_source`` says where it is from);
     ``peak``: ``exclude`` (a dominant peak's bins left out of the fit), ``flag`` (reported only)
     or None (not looked for)."""
     out = dict.fromkeys(COLUMNS, NAN)
-    notes = []
+    notes: list[str] = []
     f = np.asarray(f, float)
     s = np.asarray(s, float)
     hi = band_end(f, s, floor, low_hz, high_hz, bins_per_decade, floor_factor)
@@ -370,61 +370,89 @@ def describe_spectrum(f, s, boot=None, floor=None, floor_source="none", *, low_h
         boot = None if boot is None else np.maximum(boot - fl, boot / floor_factor)
     keep = None
     if peak in ("exclude", "flag"):
-        f0, share, mask = find_peak(f, s, (low_hz, hi), n_segments=n_segments)
-        if mask is not None:
-            out.update(peak_hz=f0, peak_share=share)
-            if peak == "exclude" and share >= DOMINANT_SHARE:
-                notes.append(f"the spectrum is a dominant peak at {f0:.3g} Hz and its harmonics ({share:.0%} of the "
-                             f"band's power, at least {DOMINANT_SHARE:.0%}), not two power laws: no power-law figures "
-                             "(--gait-peak flag fits them anyway)")
-                return out, notes
-            if peak == "exclude":
-                keep = ~mask
-                notes.append(f"dominant peak at {f0:.3g} Hz ({share:.0%} of the band's power): its bins and harmonics "
-                             "left out of the power-law fit")
-            else:
-                notes.append(f"dominant peak at {f0:.3g} Hz ({share:.0%} of the band's power): flagged, fitted with the "
-                             "power laws (--gait-peak flag)")
-    x, y = log_binned(f, s, low_hz, hi, bins_per_decade, keep)
-    fit = _fit_binned(x, np.atleast_2d(y), min_points)
-    if fit is None:
-        notes.append(f"too few frequency bins for the two-power-law fit: {x.size} log bins in {low_hz:g}-{hi:.3g} Hz, "
-                     f"{min_points} needed either side of the transition")
-        return out, notes
-    lo_s, hi_s, lx, edge, sse = (v[0] for v in fit)
-    if edge:
-        notes.append(f"no transition inside {low_hz:g}-{hi:.3g} Hz (the best breakpoint is on the edge of the "
-                     "allowed range): one power law describes the band")
-        return out, notes
-    if keep is not None and 0 < np.searchsorted(x, lx) < x.size:
-        i = int(np.searchsorted(x, lx))
-        if x[i] - x[i - 1] > 2.5 / bins_per_decade:   # inside a hole the peak left: the data do not place it
-            notes.append(f"the transition falls where the dominant peak's bins were left out ({10 ** x[i - 1]:.3g}-"
-                         f"{10 ** x[i]:.3g} Hz): not placed at this resolution (a longer --segment)")
+        dominant, keep = _gait_peak(out, notes, f, s, low_hz, hi, n_segments, peak)
+        if dominant:
             return out, notes
-    sst = float(np.sum((y - y.mean()) ** 2))
-    out.update(psd_low_slope=float(lo_s), psd_high_slope=float(hi_s), psd_transition_hz=float(10 ** lx),
-               psd_fit_r2=1 - float(sse) / sst if sst > 0 else NAN, psd_fit_rms_dec=math.sqrt(float(sse) / x.size))
+    x, y = log_binned(f, s, low_hz, hi, bins_per_decade, keep)
+    if not _power_law_fit(out, notes, x, y, low_hz, hi, bins_per_decade, min_points, keep is not None):
+        return out, notes
     if boot is not None and len(boot) >= 20:
         xb, yb = log_binned(f, boot, low_hz, hi, bins_per_decade, keep)
         fb = _fit_binned(xb, yb, min_points) if np.array_equal(xb, x) else None
         if fb is None:
             notes.append("no intervals: a bootstrap replicate has no power in a bin the figure uses")
-        else:
-            d_lo, d_hi = np.percentile(fb[1] - fb[0], [2.5, 97.5])
-            if d_lo <= 0 <= d_hi:   # the two laws are one: no transition to report
-                notes.append(f"the two slopes do not differ (95 % interval of high - low slope {d_lo:.2f} to "
-                             f"{d_hi:.2f}): no transition inside {low_hz:g}-{hi:.3g} Hz")
-                return dict(out, **{k: NAN for k in COLUMNS if k.startswith("psd_") and not k.startswith(
-                    ("psd_band", "psd_floor"))}), notes
-            for name, v in (("psd_low_slope", fb[0]), ("psd_high_slope", fb[1]), ("psd_transition", 10 ** fb[2])):
-                a, b = np.percentile(v, [2.5, 97.5])
-                if name == "psd_transition":
-                    out.update(psd_transition_lo_hz=float(a), psd_transition_hi_hz=float(b))
-                else:
-                    out.update({f"{name}_lo": float(a), f"{name}_hi": float(b)})
-            n_edge = int(fb[3].sum())
-            if n_edge > 0.025 * len(boot):
-                notes.append(f"{n_edge} of {len(boot)} bootstrap fits put the transition on the band's edge: its "
-                             "interval reaches the edge")
+        elif not _intervals(out, notes, fb, len(boot), low_hz, hi):
+            return dict(out, **{k: NAN for k in COLUMNS if k.startswith("psd_") and not k.startswith(
+                ("psd_band", "psd_floor"))}), notes
     return out, notes
+
+
+def _gait_peak(out: dict[str, float], notes: list[str], f: np.ndarray, s: np.ndarray, low_hz: float, hi: float,
+               n_segments, peak: str) -> tuple[bool, np.ndarray | None]:
+    """Look for a dominant peak (:func:`find_peak`) in the band; report it in ``out`` and
+    ``notes``. ``(dominant, keep)``: dominant, the peak is the spectrum (no power laws); keep,
+    the bins the fit uses (None: all)."""
+    f0, share, mask = find_peak(f, s, (low_hz, hi), n_segments=n_segments)
+    if mask is None:
+        return False, None
+    out.update(peak_hz=f0, peak_share=share)
+    if peak == "exclude" and share >= DOMINANT_SHARE:
+        notes.append(f"the spectrum is a dominant peak at {f0:.3g} Hz and its harmonics ({share:.0%} of the "
+                     f"band's power, at least {DOMINANT_SHARE:.0%}), not two power laws: no power-law figures "
+                     "(--gait-peak flag fits them anyway)")
+        return True, None
+    if peak == "exclude":
+        notes.append(f"dominant peak at {f0:.3g} Hz ({share:.0%} of the band's power): its bins and harmonics "
+                     "left out of the power-law fit")
+        return False, ~mask
+    notes.append(f"dominant peak at {f0:.3g} Hz ({share:.0%} of the band's power): flagged, fitted with the "
+                 "power laws (--gait-peak flag)")
+    return False, None
+
+
+def _power_law_fit(out: dict[str, float], notes: list[str], x: np.ndarray, y: np.ndarray, low_hz: float, hi: float,
+                   bins_per_decade: int, min_points: int, holes: bool) -> bool:
+    """The two-power-law fit of the log bins ``(x, y)`` into ``out`` (slopes, transition, R^2,
+    RMS residual); False, with a note, when there is none to report: too few bins, the best
+    breakpoint on the edge, or (``holes``: a peak's bins left out) a transition in such a hole."""
+    fit = _fit_binned(x, np.atleast_2d(y), min_points)
+    if fit is None:
+        notes.append(f"too few frequency bins for the two-power-law fit: {x.size} log bins in {low_hz:g}-{hi:.3g} Hz, "
+                     f"{min_points} needed either side of the transition")
+        return False
+    lo_s, hi_s, lx, edge, sse = (v[0] for v in fit)
+    if edge:
+        notes.append(f"no transition inside {low_hz:g}-{hi:.3g} Hz (the best breakpoint is on the edge of the "
+                     "allowed range): one power law describes the band")
+        return False
+    if holes and 0 < np.searchsorted(x, lx) < x.size:
+        i = int(np.searchsorted(x, lx))
+        if x[i] - x[i - 1] > 2.5 / bins_per_decade:   # inside a hole the peak left: the data do not place it
+            notes.append(f"the transition falls where the dominant peak's bins were left out ({10 ** x[i - 1]:.3g}-"
+                         f"{10 ** x[i]:.3g} Hz): not placed at this resolution (a longer --segment)")
+            return False
+    sst = float(np.sum((y - y.mean()) ** 2))
+    out.update(psd_low_slope=float(lo_s), psd_high_slope=float(hi_s), psd_transition_hz=float(10 ** lx),
+               psd_fit_r2=1 - float(sse) / sst if sst > 0 else NAN, psd_fit_rms_dec=math.sqrt(float(sse) / x.size))
+    return True
+
+
+def _intervals(out: dict[str, float], notes: list[str], fb, n_boot: int, low_hz: float, hi: float) -> bool:
+    """The 95 % percentile intervals of the slopes and the transition from the bootstrap fits
+    ``fb`` into ``out``; False, with a note, when the two slopes do not differ (no transition)."""
+    d_lo, d_hi = np.percentile(fb[1] - fb[0], [2.5, 97.5])
+    if d_lo <= 0 <= d_hi:   # the two laws are one: no transition to report
+        notes.append(f"the two slopes do not differ (95 % interval of high - low slope {d_lo:.2f} to "
+                     f"{d_hi:.2f}): no transition inside {low_hz:g}-{hi:.3g} Hz")
+        return False
+    for name, v in (("psd_low_slope", fb[0]), ("psd_high_slope", fb[1]), ("psd_transition", 10 ** fb[2])):
+        a, b = np.percentile(v, [2.5, 97.5])
+        if name == "psd_transition":
+            out.update(psd_transition_lo_hz=float(a), psd_transition_hi_hz=float(b))
+        else:
+            out.update({f"{name}_lo": float(a), f"{name}_hi": float(b)})
+    n_edge = int(fb[3].sum())
+    if n_edge > 0.025 * n_boot:
+        notes.append(f"{n_edge} of {n_boot} bootstrap fits put the transition on the band's edge: its "
+                     "interval reaches the edge")
+    return True
