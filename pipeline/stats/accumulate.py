@@ -49,7 +49,7 @@ class Moments:
         self.n = na + nb
 
     @classmethod
-    def combined(cls, parts):
+    def combined(cls, parts) -> Moments:
         """The moments of the union of the streams of ``parts`` (exact, as one stream)."""
         out = cls(len(parts[0].n))
         for p in parts:
@@ -122,11 +122,11 @@ class LogHistogram:
         self.hi = np.maximum(self.hi, hi)
 
     @classmethod
-    def combined(cls, parts):
+    def combined(cls, parts) -> LogHistogram:
         """The histogram of the union of the streams of ``parts`` (same bins)."""
         out = cls.__new__(cls)
         out.__dict__.update(parts[0].__dict__)
-        out.counts = sum(p.counts for p in parts)
+        out.counts = np.sum([p.counts for p in parts], axis=0)
         out.lo = np.min([p.lo for p in parts], axis=0)
         out.hi = np.max([p.hi for p in parts], axis=0)
         return out

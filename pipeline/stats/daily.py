@@ -44,6 +44,7 @@ import datetime as dt
 import math
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -168,13 +169,13 @@ class DailyAccumulator:
             day["last"] = int(t_ns[k - 1])
             i = k
 
-    def result(self, dparams: DailyParams, tz_name: str, walk=None, where=""):
+    def result(self, dparams: DailyParams, tz_name: str, walk=None, where="") -> dict[str, list]:
         """Columns of the daily table (see the module docstring); ``walk``: the dict of
         :func:`walking_bouts` or None."""
         from headmon.stats.core import SIGNALS
-        cols = {k: [] for k in ("date", "timezone", "day_start_ns", "recorded_h", "wear_h", "non_wear_h",
+        cols: dict[str, list] = {k: [] for k in ("date", "timezone", "day_start_ns", "recorded_h", "wear_h", "non_wear_h",
                                 "partial_day", "valid_day")}
-        extra = {}
+        extra: dict[str, list] = {}
         any_wear = False
         for date in sorted(self.days):
             d = self.days[date]
@@ -248,7 +249,7 @@ def walking_bouts(f, act, dparams: DailyParams, tz, feature_params=None) -> dict
     new = np.r_[True, a[1:] > b[:-1]]
     starts = np.flatnonzero(new)
     ends = np.r_[starts[1:], len(a)]
-    per_day = {}
+    per_day: dict[str, dict[str, Any]] = {}
     for i, j in zip(starts, ends):
         t0, t1 = int(a[i]), int(b[j - 1])
         if (t1 - t0) / 1e9 < dparams.min_walk_bout_s:
