@@ -165,7 +165,7 @@ def read_labels_csv(path):
     if "label" not in cols or not ({"t_start_ns", "t_end_ns"} <= cols or {"start_s", "end_s"} <= cols):
         raise InputError(f"{path}: a labels file needs columns label and t_start_ns,t_end_ns (or start_s,end_s); "
                          f"has {sorted(cols)}")
-    spans = []
+    spans: list[tuple[str, float, float, str, str, str]] = []   # rel: seconds; abs: ns (int)
     for i, r in enumerate(rows, start=2):
         try:
             if "t_start_ns" in r and r["t_start_ns"] not in (None, ""):
@@ -364,13 +364,11 @@ def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, m
     (as the table's metadata ``windows`` holds them).
     """
     from headmon import __version__
-    from headmon.classify.features import extract, resample_to
-    from headmon.classify.model import load_model, predict, smooth_labels, warn_if_thesis_features
+    from headmon.classify.features import GYRO_FEATURES
+    from headmon.classify.model import load_model, smooth_labels, warn_if_thesis_features
+    from headmon.fuse.tilt import no_gyroscope
     from headmon.mcapio import StageFile
     from headmon.mcapio.outputs import command_line
-
-    from headmon.classify.features import GYRO_FEATURES
-    from headmon.fuse.tilt import no_gyroscope
 
     model = load_model(model)
     warn_if_thesis_features(model, str(src))
@@ -391,59 +389,21 @@ def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, m
         raise InputError(f"{src}: /accel_world is empty")
     origin = int(first["log_time"][0])
     t_end = int(f.time_range[1]) if f.time_range else origin
-    H = int(round(params.hop * 1e9))
-    W = int(round(params.window_s * 1e9))
-    step = max(1, int(chunk_s * 1e9) // H) * H
-    M = int(margin_s * 1e9) + W
+    grid = _Grid(origin, t_end, int(round(params.hop * 1e9)), int(round(params.window_s * 1e9)))
     rate = model.training.get("rate_hz") if isinstance(model.training, dict) else None
-    parts, nwin = [], 0
-    a = origin
-    while a <= t_end:
-        d = _read_span(f, topics, a - M, a + step + M)
-        if d is not None and d["t_ns"].size > 8:
-            t, acc, gyr, q = d["t_ns"], d["accel_world"], d["gyro"], d["quat"]
-            if no_gyro:   # zeros through the filters, the features made from them NaN below
-                gyr = np.zeros_like(acc)
-            if rate:
-                t, acc, gyr, q = resample_to(rate, t, acc, gyr, q)
-            w, e = extract(t, acc, gyr, q, params, origin_ns=origin, keep=(a, a + step))
-            if no_gyro:
-                for k in GYRO_FEATURES:
-                    w[k] = np.full(len(w["window"]), np.nan)
-            if len(w["window"]):
-                out = predict(model, w, e)
-                out["window"] = np.asarray(out["window"]) + nwin
-                parts.append(out)
-                nwin += len(w["window"])
-        a += step
+    parts, nwin = _classify_chunks(f, topics, model, params, grid, chunk_s, margin_s, rate, no_gyro)
     if not parts:
         span = (t_end - origin) / 1e9 + (1.0 / rate if rate else 0.01)
         if span < params.window_s:
             raise DegenerateInput(f"{src}: recording is {span:.2f} s long, shorter than one {params.window_s:g} s "
                                   "window; record longer or pass a shorter --window")
         raise DegenerateInput(f"{src}: no {params.window_s:g} s window without gaps; pass a shorter --window")
-    # the last chunk's samples and features go, and the parts are joined column by column, each let
-    # go as it is copied: the peak holds the table once, not twice, beside the non-wear pass below
-    d = t = acc = gyr = q = w = e = out = None
-    table = {}
-    for k in list(parts[0]):
-        table[k] = np.concatenate([np.asarray(p.pop(k)) for p in parts])
-    del parts
-    # windows of the grid that were not classified (a gap, incomplete at the end) and windows
-    # unlike anything the model knows (label unknown, in_model false): counted (issue 25)
-    grid = max(0, (t_end - origin - W) // H + 1)
-    counts = {"grid": int(max(grid, nwin)), "classified": int(nwin), "dropped": int(max(grid - nwin, 0)),
-              "out_of_model": int(np.sum(~np.asarray(table["in_model"], bool)))}
+    table = _join(parts)
+    counts = _window_counts(grid, nwin, table)
     if smooth and smooth > 0:
         table["label_raw"] = table["label"].copy()
         table["label"] = smooth_labels(table["label"], int(smooth), table["t_start_ns"], table["t_end_ns"])
-    nonwear_meta = None
-    if nonwear is not None:   # issue 29: the device off the head, after (and whatever) the model
-        from headmon.classify.nonwear import NonWearParams, detect_file, mark_windows, nonwear_meta as nw_meta
-        nonwear = NonWearParams() if nonwear == "default" else nonwear
-        nw_spans, nw_blocks = detect_file(f, nonwear, origin_ns=origin, gyro=not no_gyro)
-        mark_windows(table, nw_spans)
-        nonwear_meta = nw_meta(nw_spans, nw_blocks, nonwear, gyro=not no_gyro)
+    nonwear_meta = None if nonwear is None else _mark_non_wear(f, table, nonwear, origin, no_gyro)
     sensors = {"gyroscope": not no_gyro, "features_used": list(model.features),
                "features_dropped": [k for k in features_given if k not in model.features],
                "note": None if not no_gyro else
@@ -462,3 +422,77 @@ def classify_file(src, model, dst=None, params=None, smooth=0, chunk_s=3600.0, m
         window_counts.update(counts, sensors=sensors)
     # the windows record and, for the command line, the features the model used (accelerometer-only: a marginal)
     return ClassifyResult(table=table, windows=dict(counts, sensors=sensors), non_wear=nonwear_meta)
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """The window grid of a recording: its first and last log time, hop and window length (ns)."""
+
+    origin: int
+    t_end: int
+    hop: int
+    window: int
+
+
+def _classify_chunks(f, topics: dict, model, params, grid: _Grid, chunk_s: float, margin_s: float, rate,
+                     no_gyro: bool) -> tuple[list[dict], int]:
+    """The model's table of each chunk of about ``chunk_s`` (aligned to the grid, ``margin_s``
+    of context either side), the window numbers running on; and the windows classified. Each
+    chunk's samples and features go when the next is read (the peak holds one chunk)."""
+    from headmon.classify.features import GYRO_FEATURES, extract, resample_to
+    from headmon.classify.model import predict
+
+    step = max(1, int(chunk_s * 1e9) // grid.hop) * grid.hop
+    M = int(margin_s * 1e9) + grid.window
+    parts: list[dict] = []
+    nwin = 0
+    a = grid.origin
+    while a <= grid.t_end:
+        d = _read_span(f, topics, a - M, a + step + M)
+        if d is not None and d["t_ns"].size > 8:
+            t, acc, gyr, q = d["t_ns"], d["accel_world"], d["gyro"], d["quat"]
+            if no_gyro:   # zeros through the filters, the features made from them NaN below
+                gyr = np.zeros_like(acc)
+            if rate:
+                t, acc, gyr, q = resample_to(rate, t, acc, gyr, q)
+            w, e = extract(t, acc, gyr, q, params, origin_ns=grid.origin, keep=(a, a + step))
+            if no_gyro:
+                for k in GYRO_FEATURES:
+                    w[k] = np.full(len(w["window"]), np.nan)
+            if len(w["window"]):
+                out = predict(model, w, e)
+                out["window"] = np.asarray(out["window"]) + nwin
+                parts.append(out)
+                nwin += len(w["window"])
+        a += step
+    return parts, nwin
+
+
+def _join(parts: list[dict]) -> dict[str, np.ndarray]:
+    """The chunks' tables joined column by column, each let go as it is copied: the peak holds
+    the table once, not twice, beside the non-wear pass that follows."""
+    table = {}
+    for k in list(parts[0]):
+        table[k] = np.concatenate([np.asarray(p.pop(k)) for p in parts])
+    parts.clear()
+    return table
+
+
+def _window_counts(grid: _Grid, nwin: int, table: dict[str, np.ndarray]) -> dict[str, int]:
+    """Windows of the grid, classified, not classified (a gap, incomplete at the end) and unlike
+    anything the model knows (label unknown, in_model false): counted (issue 25)."""
+    n_grid = max(0, (grid.t_end - grid.origin - grid.window) // grid.hop + 1)
+    return {"grid": int(max(n_grid, nwin)), "classified": int(nwin), "dropped": int(max(n_grid - nwin, 0)),
+            "out_of_model": int(np.sum(~np.asarray(table["in_model"], bool)))}
+
+
+def _mark_non_wear(f, table: dict[str, np.ndarray], nonwear, origin: int, no_gyro: bool) -> dict:
+    """Issue 29: the device off the head, after (and whatever) the model: its windows marked in
+    ``table``; the non-wear record of the metadata. ``nonwear``: ``"default"`` or
+    :class:`~headmon.classify.nonwear.NonWearParams`."""
+    from headmon.classify.nonwear import NonWearParams, detect_file, mark_windows, nonwear_meta
+
+    nonwear = NonWearParams() if nonwear == "default" else nonwear
+    nw_spans, nw_blocks = detect_file(f, nonwear, origin_ns=origin, gyro=not no_gyro)
+    mark_windows(table, nw_spans)
+    return nonwear_meta(nw_spans, nw_blocks, nonwear, gyro=not no_gyro)
