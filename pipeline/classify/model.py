@@ -40,6 +40,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -148,7 +149,9 @@ class Model:
             cl = d["classes"]
             return cls(
                 classes=[c["name"] for c in cl], features=list(d["features"]),
-                means=[c["mean"] for c in cl], covs=[c["cov"] for c in cl], priors=[c["prior"] for c in cl],
+                # lists, made arrays (and checked) by __post_init__, after every other field is read
+                means=cast(np.ndarray, [c["mean"] for c in cl]), covs=cast(np.ndarray, [c["cov"] for c in cl]),
+                priors=cast(np.ndarray, [c["prior"] for c in cl]),
                 level=d.get("level", "window"), covariance=d.get("covariance", "full"),
                 aggregation=d.get("aggregation", "mean"), log_features=list(d.get("log_features", [])),
                 counts=[c["count"] for c in cl] if all("count" in c for c in cl) else None,
@@ -255,8 +258,8 @@ def window_logliks(model: Model, windows: dict | None = None, events: dict | Non
     cnt = np.bincount(w, minlength=n_windows)
     has = cnt > 0
     if model.aggregation == "mean":
-        xm = np.stack([np.bincount(w, weights=X[:, j], minlength=n_windows) for j in range(X.shape[1])], axis=1)
-        xm = xm[has] / cnt[has, None]
+        sums = np.stack([np.bincount(w, weights=X[:, j], minlength=n_windows) for j in range(X.shape[1])], axis=1)
+        xm = sums[has] / cnt[has, None]
         out[has] = class_logliks(xm, model.means, model.covs)
     else:
         ll = class_logliks(X, model.means, model.covs)
@@ -353,12 +356,13 @@ def predict(model: Model, windows: dict | None = None, events: dict | None = Non
             if k not in out:
                 out[k] = v
     elif model.level == "event":
+        assert events is not None   # window_logliks refused an event-level model without them
         w = np.asarray(events["window"], dtype=np.int64)
         ok = w >= 0
         cnt = np.bincount(w[ok], minlength=ll.shape[0])
         out["n_events"] = cnt
         for f in model.features:
-            s = np.bincount(w[ok], weights=np.asarray(events[f], float)[ok], minlength=ll.shape[0])
+            s = np.bincount(w[ok], weights=np.asarray(events[f], np.float64)[ok], minlength=ll.shape[0])
             with np.errstate(invalid="ignore", divide="ignore"):
                 out[f"{f}_mean"] = np.where(cnt > 0, s / np.maximum(cnt, 1), np.nan)
     return out

@@ -109,7 +109,7 @@ def nonwear_blocks(t_ns, accel, gyro, params: NonWearParams = NonWearParams(), o
     ``gyro`` rad/s (N, 3) in the sensor's axes; blocks of ``block_s`` from ``origin_ns``."""
     p = params
     t_ns = np.asarray(t_ns, np.int64)
-    out = {"t_start_ns": [], "t_end_ns": [], "acc_ok": [], "band_ratio": [], "gravity": []}
+    out: dict[str, list] = {"t_start_ns": [], "t_end_ns": [], "acc_ok": [], "band_ratio": [], "gravity": []}
     if t_ns.size < 16:
         return {k: np.asarray(v) for k, v in out.items()} | {"quiet": np.zeros(0, bool)}
     fs = 1e9 / float(np.median(np.diff(t_ns)))
