@@ -234,6 +234,14 @@ def _marginal_logliks(model: Model, X):
     return out
 
 
+def _window_table(windows: dict | None) -> dict:
+    """The window feature table a window-level model reads; InputError without one."""
+    if windows is None:
+        raise InputError("a window-level model needs the window feature table (its features per window), "
+                         "not only detected events")
+    return windows
+
+
 def window_logliks(model: Model, windows: dict | None = None, events: dict | None = None, n_windows=None):
     """(W, K) class log-likelihoods ``log p(E|c)`` of each window's evidence.
 
@@ -241,7 +249,7 @@ def window_logliks(model: Model, windows: dict | None = None, events: dict | Non
     ``events`` (which needs a ``window`` column) with the model's aggregation.
     """
     if model.level == "window":
-        X = _matrix(model, windows, "window feature table")
+        X = _matrix(model, _window_table(windows), "window feature table")
         return _marginal_logliks(model, X)
     if events is None:
         raise InputError("an event-level model needs the detected events (peak_mg, period_ms per event)")
@@ -301,7 +309,7 @@ def in_model(model: Model, windows: dict | None = None, events: dict | None = No
     if ll is None:
         ll = window_logliks(model, windows, events, n_windows)
     if model.level == "window":
-        X = _matrix(model, windows, "window feature table")
+        X = _matrix(model, _window_table(windows), "window feature table")
         judged = np.all(np.isfinite(X), axis=1)
     else:
         if model.aggregation != "mean":

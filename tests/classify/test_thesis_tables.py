@@ -82,3 +82,19 @@ def test_table_5_2_through_the_command_line(tmp_path, run_main):
     units = json.loads(tb.schema.metadata[b"units"])
     want = activity_units(["run", "walk"])
     assert units == {c: want[c] for c in tb.column_names if c in want} and set(units) == set(tb.column_names)
+
+
+def test_a_window_level_model_given_only_events_is_a_clear_error():
+    """A window-level model reads window features: with only events it says so (it was a TypeError)."""
+    from headmon.classify.model import Model
+    from headmon.errors import InputError
+
+    m = Model(classes=["walk", "run"], features=["cadence_spm"], means=np.array([[100.0], [160.0]]),
+              covs=np.array([[[25.0]], [[36.0]]]), priors=np.array([0.5, 0.5]), level="window")
+    with pytest.raises(InputError, match="window-level model needs the window feature table"):
+        window_logliks(m, None, EVENTS)
+    with pytest.raises(InputError, match="window-level model needs the window feature table"):
+        likelihood_ratio(m, EVENTS, "run", "walk")
+    # with the table it classifies
+    ll = window_logliks(m, {"window": [0, 1], "cadence_spm": [101.0, 158.0]})
+    assert np.argmax(ll, axis=1).tolist() == [0, 1]
