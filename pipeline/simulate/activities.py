@@ -95,6 +95,7 @@ Labels per bout are in ``truth["label"]`` and ``truth_meta["bouts"]``; subjects 
 from __future__ import annotations
 
 import zlib
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -693,22 +694,57 @@ class Activities(Scenario):
         return pos, vel, acc, ang[:, 2], dang[:, 2], ang[:, 1], dang[:, 1], ang[:, 0], dang[:, 0]
 
     def _bout(self, b, tau):
+        """A moving bout in the bout frame: position, velocity, acceleration (n, 3) and the head's
+        yaw, pitch, roll and their rates; a quiet bout by :meth:`_quiet`."""
         if b["label"] in QUIET:
             return self._quiet(b, tau)
         n = tau.size
         pos, vel, acc = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
         e, de, dde = envelope(tau, 0.0, b["dur"], RAMP_S)
-        # amplitude modulation m(t) and cadence phase theta(t)
+        amp, amp_h = self._step_amplitude(b, tau, e, de, dde)
+        f0 = b["step_hz"]
+        th = self._step_phase(b, tau)
+        # surge (forward) and sway (left) oscillations in the walking direction's frame
+        osc, dosc, ddosc = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2))
+        if f0 > 0:
+            self._bounce(b, th, amp, amp_h, pos, vel, acc)
+            A, dA, ddA = amp
+            dth, ddth = th[1], th[2]
+            if b["sway"]:
+                y, dy, ddy = harmonic(b["sway"] * A, b["sway"] * dA, b["sway"] * ddA, th[0] / 2, dth / 2, ddth / 2)
+                osc[:, 1], dosc[:, 1], ddosc[:, 1] = y, dy, ddy
+            if b["surge"]:
+                s0 = b["surge"]
+                xx, dxx, ddxx = harmonic(s0 * A, s0 * dA, s0 * ddA, th[0] + 1.3, dth, ddth)
+                osc[:, 0], dosc[:, 0], ddosc[:, 0] = xx, dxx, ddxx
+        P, V, Acc = self._carried_path(b, tau, osc, dosc, ddosc)
+        pos[:, :2] += P
+        vel[:, :2] += V
+        acc[:, :2] += Acc
+        for fv, av, ax, ph in b["vib"]:
+            w = 2 * np.pi * fv
+            a_v = -av / w**2
+            z, dz, ddz = harmonic(a_v * e, a_v * de, a_v * dde, w * tau + ph, np.full(n, w), np.zeros(n))
+            pos[:, ax] += z
+            vel[:, ax] += dz
+            acc[:, ax] += ddz
+        return (pos, vel, acc, *self._head_angles(b, tau, th, amp))
+
+    def _step_amplitude(self, b, tau, e, de, dde):
+        """``((A, A', A''), (Ah, Ah', Ah''))``: the step shape's amplitude over the bout, for its
+        pendular (k <= 2) and its impact (k >= 3) harmonics: the envelope times the amplitude
+        modulation m(t), and while turning smaller, uneven steps."""
+        n = tau.size
+        # amplitude modulation m(t)
         m, dm, ddm = np.ones(n), np.zeros(n), np.zeros(n)
         for f, ph, eps in b["am"]:
             w = 2 * np.pi * f
             m += eps * np.sin(w * tau + ph)
             dm += eps * w * np.cos(w * tau + ph)
             ddm -= eps * w * w * np.sin(w * tau + ph)
-        turns = b.get("turns", ())
         A, dA, ddA = e * m, de * m + e * dm, dde * m + 2 * de * dm + e * ddm
         Ah, dAh, ddAh = A, dA, ddA  # the same for the step shape's impact harmonics (k >= 3)
-        for tn in turns:
+        for tn in b.get("turns", ()):
             # turning: smaller steps, uneven from step to step: gains 1 - drop W(u) + W(u) sum b sin
             # for the pendular (k <= 2) and the impact (k >= 3) harmonics of the step shape
             u = self._turn_u(tn, tau)
@@ -726,13 +762,18 @@ class Activities(Scenario):
                     A, dA, ddA = A * g, dA * g + A * dg, ddA * g + 2 * dA * dg + A * ddg
                 else:
                     Ah, dAh, ddAh = Ah * g, dAh * g + Ah * dg, ddAh * g + 2 * dAh * dg + Ah * ddg
+        return (A, dA, ddA), (Ah, dAh, ddAh)
+
+    def _step_phase(self, b, tau):
+        """``(theta, theta', theta'')``: the cadence phase, frequency-modulated, and while turning
+        slower with an irregular rhythm."""
         f0 = b["step_hz"]
         fm, dlt = b["fm"]
         wm = 2 * np.pi * fm
         th = 2 * np.pi * f0 * tau + (2 * np.pi * f0 * dlt / wm) * np.sin(wm * tau) + b["phase0"]
         dth = 2 * np.pi * f0 * (1 + dlt * np.cos(wm * tau))
         ddth = -2 * np.pi * f0 * dlt * wm * np.sin(wm * tau)
-        for tn in turns:
+        for tn in b.get("turns", ()):
             # turning: slower steps (cadence -cadence W(u)) with an irregular rhythm (phase jitter)
             u = self._turn_u(tn, tau)
             T = tn["Tb"]
@@ -746,75 +787,75 @@ class Activities(Scenario):
                 th = th + aj * w_ * sn
                 dth = dth + aj * (dw_ * sn + w_ * om * cs)
                 ddth = ddth + aj * (ddw_ * sn + 2 * dw_ * om * cs - w_ * om * om * sn)
-        # surge (forward) and sway (left) oscillations in the walking direction's frame
-        osc, dosc, ddosc = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2))
-        if f0 > 0:
-            w0 = 2 * np.pi * f0
-            if b["shape"] is not None:
-                # z = A(t) sum_k a_k cos(k theta + beta_k): with P = sum a_k cos, Q = sum k a_k sin,
-                # R = sum k^2 a_k cos (powers of exp(i theta) by recurrence, no trig per harmonic)
-                #   dz = A' P - A theta' Q,  d2z = A'' P - (2 A' theta' + A theta'') Q - A theta'^2 R
-                e1 = np.exp(1j * th)
-                zk = np.ones_like(e1)
-                P, Qs, R = np.zeros((2, n)), np.zeros((2, n)), np.zeros((2, n))
-                for k, ck in enumerate(b["shape"], start=1):
-                    zk = zk * e1
-                    amp = -b["peak"] * abs(ck) / (k * w0) ** 2
-                    w = zk * np.exp(1j * np.angle(ck))
-                    j = 0 if k <= 2 else 1
-                    P[j] += amp * w.real
-                    Qs[j] += (amp * k) * w.imag
-                    R[j] += (amp * k * k) * w.real
-                for j, (a_, da_, dda_) in enumerate(((A, dA, ddA), (Ah, dAh, ddAh))):
-                    pos[:, 2] += a_ * P[j]
-                    vel[:, 2] += da_ * P[j] - a_ * dth * Qs[j]
-                    acc[:, 2] += dda_ * P[j] - (2 * da_ * dth + a_ * ddth) * Qs[j] - a_ * dth**2 * R[j]
-            else:  # bike: sinusoidal bounce at the pedal-stroke rate
-                amp = -b["peak"] / w0**2
-                z, dz, ddz = harmonic(amp * A, amp * dA, amp * ddA, th, dth, ddth)
-                pos[:, 2] += z
-                vel[:, 2] += dz
-                acc[:, 2] += ddz
-            if b["sway"]:
-                y, dy, ddy = harmonic(b["sway"] * A, b["sway"] * dA, b["sway"] * ddA, th / 2, dth / 2, ddth / 2)
-                osc[:, 1], dosc[:, 1], ddosc[:, 1] = y, dy, ddy
-            if b["surge"]:
-                s0 = b["surge"]
-                xx, dxx, ddxx = harmonic(s0 * A, s0 * dA, s0 * ddA, th + 1.3, dth, ddth)
-                osc[:, 0], dosc[:, 0], ddosc[:, 0] = xx, dxx, ddxx
-        # the walking path (straight, or turning) plus the oscillations carried along with it
+        return th, dth, ddth
+
+    @staticmethod
+    def _bounce(b, th3, amp, amp_h, pos, vel, acc):
+        """The vertical bounce of each step, added to ``pos``, ``vel``, ``acc``'s z: the step shape
+        (its pendular harmonics with amplitude ``amp``, its impact ones with ``amp_h``), or for a
+        bike (no shape) a sinusoid at the pedal-stroke rate."""
+        th, dth, ddth = th3
+        n = th.size
+        w0 = 2 * np.pi * b["step_hz"]
+        if b["shape"] is None:   # bike: sinusoidal bounce at the pedal-stroke rate
+            A, dA, ddA = amp
+            a_b = -b["peak"] / w0**2
+            z, dz, ddz = harmonic(a_b * A, a_b * dA, a_b * ddA, th, dth, ddth)
+            pos[:, 2] += z
+            vel[:, 2] += dz
+            acc[:, 2] += ddz
+            return
+        # z = A(t) sum_k a_k cos(k theta + beta_k): with P = sum a_k cos, Q = sum k a_k sin,
+        # R = sum k^2 a_k cos (powers of exp(i theta) by recurrence, no trig per harmonic)
+        #   dz = A' P - A theta' Q,  d2z = A'' P - (2 A' theta' + A theta'') Q - A theta'^2 R
+        e1 = np.exp(1j * th)
+        zk = np.ones_like(e1)
+        P, Qs, R = np.zeros((2, n)), np.zeros((2, n)), np.zeros((2, n))
+        for k, ck in enumerate(b["shape"], start=1):
+            zk = zk * e1
+            a_k = -b["peak"] * abs(ck) / (k * w0) ** 2
+            w = zk * np.exp(1j * np.angle(ck))
+            j = 0 if k <= 2 else 1
+            P[j] += a_k * w.real
+            Qs[j] += (a_k * k) * w.imag
+            R[j] += (a_k * k * k) * w.real
+        for j, (a_, da_, dda_) in enumerate((amp, amp_h)):
+            pos[:, 2] += a_ * P[j]
+            vel[:, 2] += da_ * P[j] - a_ * dth * Qs[j]
+            acc[:, 2] += dda_ * P[j] - (2 * da_ * dth + a_ * ddth) * Qs[j] - a_ * dth**2 * R[j]
+
+    def _carried_path(self, b, tau, osc, dosc, ddosc):
+        """The walking path (straight, or turning) plus the oscillations carried along with it:
+        horizontal position, velocity and acceleration (n, 2)."""
         P, V, Acc = self._path(b, tau)
-        if turns:
-            psi_b, dpsi_b, ddpsi_b = self._heading(b, tau)
-            c, s_ = np.cos(psi_b), np.sin(psi_b)
-            rot = lambda z: np.column_stack([c * z[:, 0] - s_ * z[:, 1], s_ * z[:, 0] + c * z[:, 1]])
-            perp = lambda z: np.column_stack([-z[:, 1], z[:, 0]])  # J z (90 deg to the left)
-            Ro, Rdo, Rddo = rot(osc), rot(dosc), rot(ddosc)
-            P = P + Ro
-            V = V + Rdo + dpsi_b[:, None] * perp(Ro)
-            Acc = (Acc + Rddo + 2 * dpsi_b[:, None] * perp(Rdo) + ddpsi_b[:, None] * perp(Ro)
-                   - (dpsi_b**2)[:, None] * Ro)
-        else:
-            P, V, Acc = P + osc, V + dosc, Acc + ddosc
-        pos[:, :2] += P
-        vel[:, :2] += V
-        acc[:, :2] += Acc
-        for fv, av, ax, ph in b["vib"]:
-            w = 2 * np.pi * fv
-            amp = -av / w**2
-            z, dz, ddz = harmonic(amp * e, amp * de, amp * dde, w * tau + ph, np.full(n, w), np.zeros(n))
-            pos[:, ax] += z
-            vel[:, ax] += dz
-            acc[:, ax] += ddz
-        # head angles: oscillations at the step (pitch) and stride (roll, yaw) rates
+        if not b.get("turns", ()):
+            return P + osc, V + dosc, Acc + ddosc
+        psi_b, dpsi_b, ddpsi_b = self._heading(b, tau)
+        c, s_ = np.cos(psi_b), np.sin(psi_b)
+        rot = lambda z: np.column_stack([c * z[:, 0] - s_ * z[:, 1], s_ * z[:, 0] + c * z[:, 1]])
+        perp = lambda z: np.column_stack([-z[:, 1], z[:, 0]])  # J z (90 deg to the left)
+        Ro, Rdo, Rddo = rot(osc), rot(dosc), rot(ddosc)
+        P = P + Ro
+        V = V + Rdo + dpsi_b[:, None] * perp(Ro)
+        Acc = (Acc + Rddo + 2 * dpsi_b[:, None] * perp(Rdo) + ddpsi_b[:, None] * perp(Ro)
+               - (dpsi_b**2)[:, None] * Ro)
+        return P, V, Acc
+
+    def _head_angles(self, b, tau, th3, amp):
+        """``(yaw, yaw', pitch, pitch', roll, roll')`` of the head in the bout frame: oscillations at
+        the step (pitch) and stride (roll, yaw) rates, the body's turns (the head 'lead' s ahead)
+        and glances to the side."""
+        n = tau.size
+        th, dth, ddth = th3
+        A, dA, ddA = amp
         o = b["osc"]
-        if f0 > 0:
+        if b["step_hz"] > 0:
             pitch, dpitch, _ = harmonic(o["pitch"] * A, o["pitch"] * dA, o["pitch"] * ddA, th + 0.7, dth, ddth)
             roll, droll, _ = harmonic(o["roll"] * A, o["roll"] * dA, o["roll"] * ddA, th / 2 + 0.4, dth / 2, ddth / 2)
             yaw, dyaw, _ = harmonic(o["yaw"] * A, o["yaw"] * dA, o["yaw"] * ddA, th / 2 + 2.0, dth / 2, ddth / 2)
         else:
             pitch = dpitch = roll = droll = yaw = dyaw = np.zeros(n)
-        if turns:
+        if b.get("turns", ()):
             # the head turns with the body, 'lead' s ahead of it (it anticipates the new direction)
             hy, dhy, _ = self._heading(b, tau, lead=True)
             yaw = yaw + hy
@@ -828,20 +869,13 @@ class Activities(Scenario):
                 s2, d2, _ = smoothstep((tau - tg - 1.4) / 0.6)
                 yaw += ang * (s1 - s2)
                 dyaw += ang * (d1 - d2) / 0.6
-        return pos, vel, acc, yaw, dyaw, pitch, dpitch, roll, droll
+        return yaw, dyaw, pitch, dpitch, roll, droll
 
     def evaluate(self, t):
         t = np.asarray(t, float)
         n = t.size
         k = np.clip(np.searchsorted(self._t0, t, side="right") - 1, 0, len(self.bouts) - 1)
-        pos, vel, acc = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
-        psi, dpsi = np.zeros(n), np.zeros(n)
-        pit, dpit = np.zeros(n), np.zeros(n)
-        rol, drol = np.zeros(n), np.zeros(n)
-        mq = np.zeros((n, 4))
-        max_ = np.tile([0.0, 0.0, 1.0], (n, 1))
-        mth, dmth = np.zeros(n), np.zeros(n)
-        field = np.zeros((n, 3))
+        tr = _Tracks.zeros(n)
         label = np.zeros(n, np.int32)
         subject = np.zeros(n, np.int32)
         for i, a0, b0 in runs(k):
@@ -851,74 +885,121 @@ class Activities(Scenario):
             label[sel] = LABELS.index(TRUTH_LABEL.get(b["label"], b["label"]))
             subject[sel] = b["subject"]
             if b["label"] == "still":
-                # turn to the next heading, change posture, hand the device over: one smooth move
-                # over the middle of the still period (2 s margins either side)
-                T = max(b["dur"] - 4.0, 1.0)
-                s, ds, dds = smoothstep((tau - 2.0) / T)
-                h = b["pos"]
-                pos[sel, 0], pos[sel, 1] = h[0], h[1]
-                pos[sel, 2] = b["h0"] + (b["h1"] - b["h0"]) * s
-                vel[sel, 2] = (b["h1"] - b["h0"]) * ds / T
-                acc[sel, 2] = (b["h1"] - b["h0"]) * dds / T**2
-                psi[sel] = b["heading0"] + (b["heading1"] - b["heading0"]) * s
-                dpsi[sel] = (b["heading1"] - b["heading0"]) * ds / T
-                pit[sel] = b["pitch0"] + (b["pitch1"] - b["pitch0"]) * s
-                dpit[sel] = (b["pitch1"] - b["pitch0"]) * ds / T
-                # postural sway: three slow tones (0.15-0.6 Hz), faded in and out over 1 s
-                e, de, dde = envelope(tau, 0.0, b["dur"], 1.0)
-                for f, ph, dp, da in b.get("sway", ()):
-                    w = 2 * np.pi * f
-                    c_, s2 = np.cos(w * tau + ph), np.sin(w * tau + ph)
-                    x, dx, ddx = e * c_, de * c_ - e * w * s2, dde * c_ - 2 * de * w * s2 - e * w * w * c_
-                    pos[sel] += np.outer(x, dp)
-                    vel[sel] += np.outer(dx, dp)
-                    acc[sel] += np.outer(ddx, dp)
-                    psi[sel] += x * da[2]
-                    dpsi[sel] += dx * da[2]
-                    pit[sel] += x * da[1]
-                    dpit[sel] += dx * da[1]
-                    rol[sel] += x * da[0]
-                    drol[sel] += dx * da[0]
-                qa, qb = self._mounts[b["prev_subject"]], self._mounts[b["subject"]]
-                rel = Q.to_rotvec(Q.mul(Q.conj(qa), qb))
-                ang = float(np.linalg.norm(rel))
-                mq[sel] = qa
-                if ang > 1e-12:
-                    max_[sel] = rel / ang
-                    mth[sel] = ang * s
-                    dmth[sel] = ang * ds / T
-                continue
-            p, v, a, yaw, dyaw, pitch, dpitch, roll, droll = self._bout(b, tau)
-            c, s_ = np.cos(b["heading"]), np.sin(b["heading"])
-            R = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1.0]])
-            pos[sel] = p @ R.T + np.array([b["pos"][0], b["pos"][1], b["height"]])
-            vel[sel] = v @ R.T
-            acc[sel] = a @ R.T
-            psi[sel] = b["heading"] + yaw
-            dpsi[sel] = dyaw
-            pit[sel] = b["pitch"] + pitch
-            dpit[sel] = dpitch
-            rol[sel] = roll
-            drol[sel] = droll
-            mq[sel] = self._mounts[b["subject"]]
-            if "field" in b:
-                e, _, _ = envelope(tau, 0.0, b["dur"], RAMP_S)
-                field[sel] = e[:, None] * np.asarray(b["field"])
-        # head: Rz(heading) Ry(pitch) Rx(roll); then the subject's mount (constant within a bout;
-        # during a hand-over qa * exp(u theta(t)) from one subject's mount to the next)
-        qh, wh = euler_zyx(psi, dpsi, pit, dpit, rol, drol)
+                self._still_bout(b, tau, tr, sel)
+            else:
+                self._moving_bout(b, tau, tr, sel)
+        q, gyro = self._sensor_rotation(tr, k, n)
+        return Motion(pos=tr.pos, vel=tr.vel, acc=tr.acc, quat=q, gyro=gyro, field=tr.field,
+                      extra={"label": Categorical(label, LABELS),
+                             "subject": Categorical(subject, [s["name"] for s in self.subjects])})
+
+    def _still_bout(self, b, tau, tr: _Tracks, sel: slice) -> None:
+        """A still period into ``tr[sel]``: turn to the next heading, change posture, hand the
+        device over (from one subject's mount to the next), with postural sway."""
+        # turn to the next heading, change posture, hand the device over: one smooth move
+        # over the middle of the still period (2 s margins either side)
+        T = max(b["dur"] - 4.0, 1.0)
+        s, ds, dds = smoothstep((tau - 2.0) / T)
+        h = b["pos"]
+        tr.pos[sel, 0], tr.pos[sel, 1] = h[0], h[1]
+        tr.pos[sel, 2] = b["h0"] + (b["h1"] - b["h0"]) * s
+        tr.vel[sel, 2] = (b["h1"] - b["h0"]) * ds / T
+        tr.acc[sel, 2] = (b["h1"] - b["h0"]) * dds / T**2
+        tr.psi[sel] = b["heading0"] + (b["heading1"] - b["heading0"]) * s
+        tr.dpsi[sel] = (b["heading1"] - b["heading0"]) * ds / T
+        tr.pit[sel] = b["pitch0"] + (b["pitch1"] - b["pitch0"]) * s
+        tr.dpit[sel] = (b["pitch1"] - b["pitch0"]) * ds / T
+        # postural sway: three slow tones (0.15-0.6 Hz), faded in and out over 1 s
+        e, de, dde = envelope(tau, 0.0, b["dur"], 1.0)
+        for f, ph, dp, da in b.get("sway", ()):
+            w = 2 * np.pi * f
+            c_, s2 = np.cos(w * tau + ph), np.sin(w * tau + ph)
+            x, dx, ddx = e * c_, de * c_ - e * w * s2, dde * c_ - 2 * de * w * s2 - e * w * w * c_
+            tr.pos[sel] += np.outer(x, dp)
+            tr.vel[sel] += np.outer(dx, dp)
+            tr.acc[sel] += np.outer(ddx, dp)
+            tr.psi[sel] += x * da[2]
+            tr.dpsi[sel] += dx * da[2]
+            tr.pit[sel] += x * da[1]
+            tr.dpit[sel] += dx * da[1]
+            tr.rol[sel] += x * da[0]
+            tr.drol[sel] += dx * da[0]
+        qa, qb = self._mounts[b["prev_subject"]], self._mounts[b["subject"]]
+        rel = Q.to_rotvec(Q.mul(Q.conj(qa), qb))
+        ang = float(np.linalg.norm(rel))
+        tr.mq[sel] = qa
+        if ang > 1e-12:
+            tr.max_[sel] = rel / ang
+            tr.mth[sel] = ang * s
+            tr.dmth[sel] = ang * ds / T
+
+    def _moving_bout(self, b, tau, tr: _Tracks, sel: slice) -> None:
+        """A bout (:meth:`_bout`) into ``tr[sel]``: its frame turned to the bout's heading and put
+        at its position and height; the subject's mount; a car's field."""
+        p, v, a, yaw, dyaw, pitch, dpitch, roll, droll = self._bout(b, tau)
+        c, s_ = np.cos(b["heading"]), np.sin(b["heading"])
+        R = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1.0]])
+        tr.pos[sel] = p @ R.T + np.array([b["pos"][0], b["pos"][1], b["height"]])
+        tr.vel[sel] = v @ R.T
+        tr.acc[sel] = a @ R.T
+        tr.psi[sel] = b["heading"] + yaw
+        tr.dpsi[sel] = dyaw
+        tr.pit[sel] = b["pitch"] + pitch
+        tr.dpit[sel] = dpitch
+        tr.rol[sel] = roll
+        tr.drol[sel] = droll
+        tr.mq[sel] = self._mounts[b["subject"]]
+        if "field" in b:
+            e, _, _ = envelope(tau, 0.0, b["dur"], RAMP_S)
+            tr.field[sel] = e[:, None] * np.asarray(b["field"])
+
+    @staticmethod
+    def _sensor_rotation(tr: _Tracks, k, n: int):
+        """``(quat (n, 4), gyro (n, 3))`` of the sensor: the head Rz(heading) Ry(pitch) Rx(roll), then
+        the subject's mount (constant within a bout; during a hand-over qa * exp(u theta(t)) from
+        one subject's mount to the next)."""
+        qh, wh = euler_zyx(tr.psi, tr.dpsi, tr.pit, tr.dpit, tr.rol, tr.drol)
         q = np.empty((n, 4))
         gyro = np.empty((n, 3))
         for _, a0, b0 in runs(k):
             sel = slice(a0, b0)
-            qm = mq[a0]
-            if np.any(mth[sel]) or np.any(dmth[sel]):
-                qme = qmul(np.broadcast_to(qm, (b0 - a0, 4)), axis_angle(max_[sel], mth[sel]))
+            qm = tr.mq[a0]
+            if np.any(tr.mth[sel]) or np.any(tr.dmth[sel]):
+                qme = qmul(np.broadcast_to(qm, (b0 - a0, 4)), axis_angle(tr.max_[sel], tr.mth[sel]))
                 q[sel] = qmul(qh[sel], qme)
-                gyro[sel] = rotate_inverse(qme, wh[sel]) + max_[sel] * dmth[sel][:, None]
+                gyro[sel] = rotate_inverse(qme, wh[sel]) + tr.max_[sel] * tr.dmth[sel][:, None]
             else:
                 q[sel] = qmul(qh[sel], qm)
                 gyro[sel] = wh[sel] @ Q.to_matrix(qm)
-        return Motion(pos=pos, vel=vel, acc=acc, quat=q, gyro=gyro, field=field,
-                      extra={"label": Categorical(label, LABELS),
-                             "subject": Categorical(subject, [s["name"] for s in self.subjects])})
+        return q, gyro
+
+
+@dataclass
+class _Tracks:
+    """The session's motion sample by sample as :meth:`Activities.evaluate` fills it bout by bout:
+    head position, velocity, acceleration (n, 3); heading, pitch, roll and their rates; the
+    mount quaternion, and during a hand-over its rotation axis and angle (and rate); the
+    magnetic disturbance (n, 3)."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+    psi: np.ndarray
+    dpsi: np.ndarray
+    pit: np.ndarray
+    dpit: np.ndarray
+    rol: np.ndarray
+    drol: np.ndarray
+    mq: np.ndarray
+    max_: np.ndarray
+    mth: np.ndarray
+    dmth: np.ndarray
+    field: np.ndarray
+
+    @classmethod
+    def zeros(cls, n: int) -> _Tracks:
+        """Every track at rest (zeros; the hand-over axis z) for ``n`` samples."""
+        z3 = lambda: np.zeros((n, 3))
+        z = lambda: np.zeros(n)
+        return cls(pos=z3(), vel=z3(), acc=z3(), psi=z(), dpsi=z(), pit=z(), dpit=z(), rol=z(), drol=z(),
+                   mq=np.zeros((n, 4)), max_=np.tile([0.0, 0.0, 1.0], (n, 1)), mth=z(), dmth=z(), field=z3())
