@@ -18,6 +18,7 @@ import json
 import os
 import zlib
 from pathlib import Path
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -111,7 +112,7 @@ class Session:
                      "corrupt_byte_rate": float(corrupt_rate), "samples_per_packet": PACKET_SAMPLES}
         rate = scenario.rate_hz
         self.samples_per_file = int(samples_per_file or round(3600 * rate))
-        self._cache = None
+        self._cache: dict[str, Any] | None = None
 
     # ------------------------------------------------------------------ generation
     @property
@@ -189,7 +190,7 @@ class Session:
         if self._cache is not None:
             return self._cache
         parts = list(self.iter_chunks())
-        cat = {}
+        cat: dict[str, Any] = {}
         cat["t_ns"] = np.concatenate([c["t_ns"] for c in parts])
         cat["sample_index"] = np.concatenate([c["sample_index"] for c in parts])
         cat["raw"] = np.concatenate([c["raw"] for c in parts])
@@ -292,7 +293,7 @@ class _Atomic:
     def __init__(self):
         self.pending = []
 
-    def open(self, path: Path):
+    def open(self, path: Path) -> tuple[BinaryIO, Path]:
         from headmon.mcapio import temporary_beside
         tmp = temporary_beside(path)
         fh = open(tmp, "wb")
@@ -326,41 +327,42 @@ class _SdWriter:
         self.start_time_ns, self.session_id = start_time_ns, session_id
         per = samples_per_file
         self.per = max(sdlog.SAMPLES_PER_BLOCK, -(-per // sdlog.SAMPLES_PER_BLOCK) * sdlog.SAMPLES_PER_BLOCK)
-        self.fh = None
+        self.fh: BinaryIO | None = None
         self.in_file = 0
         self.file_index = -1
         self.seq = 0
-        self.names = []
+        self.names: list[str] = []
 
-    def _next_file(self):
+    def _next_file(self) -> BinaryIO:
+        """Close the log file being written and open the next, with its header; return it."""
         if self.fh:
             self.fh.close()
         self.file_index += 1
         name = f"log{self.file_index:04d}.hmlog"
         self.names.append(name)
-        self.fh, _ = self.atomic.open(self.dir / name)
+        fh, _ = self.atomic.open(self.dir / name)
+        self.fh = fh
         hdr = self.sdlog.LogHeader(descriptor=self.desc, session_id=self.session_id, file_index=self.file_index,
                                    start_time_ns=self.start_time_ns, first_block_seq=self.seq,
                                    flags=self.sdlog.FLAG_TIME_SYNCED)
-        self.fh.write(hdr.pack())
+        fh.write(hdr.pack())
         self.in_file = 0
+        return fh
 
     def write(self, raw, first_index):
         pos = 0
         while pos < len(raw):
-            if self.fh is None or self.in_file >= self.per:
-                self._next_file()
+            fh = self._next_file() if self.fh is None or self.in_file >= self.per else self.fh
             take = min(len(raw) - pos, self.per - self.in_file)
             part = raw[pos:pos + take]
-            self.fh.write(self.sdlog.encode_blocks(part, first_index + pos, self.seq))
+            fh.write(self.sdlog.encode_blocks(part, first_index + pos, self.seq))
             self.seq += -(-take // self.sdlog.SAMPLES_PER_BLOCK)
             self.in_file += take
             pos += take
 
     def close(self):
-        if self.fh is None:
-            self._next_file()  # an empty session still has its header
-        self.fh.close()
+        fh = self._next_file() if self.fh is None else self.fh   # an empty session still has its header
+        fh.close()
 
 
 def encode_samples_fast(raw, first_sample_index=0, seq_start=0):
@@ -375,7 +377,7 @@ def _prefetch(iterator, depth=2):
     GIL, so the two overlap on a 2-core machine). Order and content are unchanged."""
     import queue
     import threading
-    q = queue.Queue(maxsize=depth)
+    q: queue.Queue = queue.Queue(maxsize=depth)
     done = object()
     stop = threading.Event()
 
@@ -466,64 +468,23 @@ def write_session(sess: Session, out_dir, csv: bool = False, truth_float32: bool
     ``truth_float32`` halves truth.parquet (floats as float32). Streams chunk by chunk;
     every file appears only when complete. Returns ``{"files": [...], "n_samples": ...}``.
     """
-    import pyarrow as pa
-    from headmon.mcapio import TableWriter
-    from headmon.device.protocol import PacketType, device_info_payload, encode_packet
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     atomic = _Atomic()
     try:
-        sd = _SdWriter(out / "sd", atomic, sess.descriptor, sess.start_time_ns, sess.session_id, sess.samples_per_file)
-        ser, _ = atomic.open(out / "serial.cap")
-        ser.write(encode_packet(PacketType.DEVICE_INFO, device_info_payload(sess.descriptor, 0, 0x02), seq=0))
-        tr_fh, _ = atomic.open(out / "truth.parquet")
-        csv_fh = atomic.open(out / "session.csv")[0] if csv else None
-        ref_fh = None
-        writer = None
-        links = []
+        w = _SessionFiles(sess, out, atomic, csv, truth_float32)
         for chunk in _prefetch(sess.iter_chunks()):
-            sd.write(chunk["raw"], chunk["i0"])
-            ser.write(_serial_bytes(chunk, 1 + chunk["i0"] // PACKET_SAMPLES))
-            table = truth_table(chunk, float32=truth_float32)
-            if writer is None:
-                writer = TableWriter(
-                    tr_fh, UNITS_META, {"headmon": "simulate truth"},
-                    use_dictionary=lambda s: [f.name for f in s if pa.types.is_dictionary(f.type)],
-                    use_byte_stream_split=lambda s: [f.name for f in s if pa.types.is_floating(f.type)])
-            writer.write({name: table[name] for name in table.column_names})
-            if csv_fh is not None:
-                _write_csv(csv_fh, chunk, sess, header=chunk["i0"] == 0)
-            if "turntable" in sess.scenario.meta:
-                if ref_fh is None:
-                    ref_fh = atomic.open(out / "reference.csv")[0]
-                    ref_fh.write(b"t_ns,sample_index,reference_rate_rad_s,reference_axis\n")
-                _write_reference(ref_fh, chunk)
-            links.append({k: chunk["link"][k] for k in ("lost", "corrupted", "pos")})
-        if writer is not None:
-            writer.close()
-        tr_fh.close()
-        sd.close()
-        ser.close()
-        if csv_fh is not None:
-            csv_fh.close()
-        if ref_fh is not None:
-            ref_fh.close()
+            w.write(chunk)
+        w.close()
         meta = sess.truth_meta
-        meta["link"].update(_link_stats(links))
-        meta["files"] = {"sd": [f"sd/{n}" for n in sd.names], "serial": "serial.cap", "truth": "truth.parquet"}
-        if ref_fh is not None:
+        meta["link"].update(_link_stats(w.links))
+        meta["files"] = {"sd": [f"sd/{n}" for n in w.sd.names], "serial": "serial.cap", "truth": "truth.parquet"}
+        if w.ref_fh is not None:
             meta["files"]["reference"] = "reference.csv"
         jf, _ = atomic.open(out / "truth.json")
         jf.write((json.dumps(jsonable(meta), indent=1, sort_keys=True) + "\n").encode())
         jf.close()
-        # a shorter rerun into the same folder must not leave stale log files behind
-        for old in (out / "sd").glob("log*.hmlog"):
-            if old.name not in sd.names:
-                old.unlink()
-        for name, written in (("session.csv", csv_fh is not None), ("reference.csv", ref_fh is not None)):
-            if not written and (out / name).exists():
-                (out / name).unlink()
+        w.remove_stale()
         atomic.commit()
     except BaseException:
         atomic.abort()
@@ -532,9 +493,75 @@ def write_session(sess: Session, out_dir, csv: bool = False, truth_float32: bool
                                                           str(out / "truth.json")]
     if csv:
         files.append(str(out / "session.csv"))
-    if ref_fh is not None:
+    if w.ref_fh is not None:
         files.append(str(out / "reference.csv"))
     return {"files": files, "n_samples": sess.n, "duration_s": sess.n / sess.rate_hz, "link": meta["link"]}
+
+
+class _SessionFiles:
+    """The files of one session as :func:`write_session` streams it, chunk by chunk, each through
+    ``atomic``: the SD log, serial.cap (opening with the device-info packet), truth.parquet,
+    session.csv (``csv``) and a turntable's reference.csv (opened at its first chunk); and the
+    radio link's losses per chunk (``links``)."""
+
+    def __init__(self, sess: Session, out: Path, atomic: _Atomic, csv: bool, truth_float32: bool):
+        from headmon.device.protocol import PacketType, device_info_payload, encode_packet
+
+        self.sess, self.out, self.atomic, self.truth_float32 = sess, out, atomic, truth_float32
+        self.sd = _SdWriter(out / "sd", atomic, sess.descriptor, sess.start_time_ns, sess.session_id,
+                            sess.samples_per_file)
+        self.ser, _ = atomic.open(out / "serial.cap")
+        self.ser.write(encode_packet(PacketType.DEVICE_INFO, device_info_payload(sess.descriptor, 0, 0x02), seq=0))
+        self.tr_fh, _ = atomic.open(out / "truth.parquet")
+        self.csv_fh = atomic.open(out / "session.csv")[0] if csv else None
+        self.ref_fh: BinaryIO | None = None
+        self.writer: Any = None   # the truth table's TableWriter, made at the first chunk
+        self.links: list[dict] = []
+
+    def write(self, chunk: dict) -> None:
+        """One chunk of :meth:`Session.iter_chunks` into every file."""
+        import pyarrow as pa
+        from headmon.mcapio import TableWriter
+
+        self.sd.write(chunk["raw"], chunk["i0"])
+        self.ser.write(_serial_bytes(chunk, 1 + chunk["i0"] // PACKET_SAMPLES))
+        table = truth_table(chunk, float32=self.truth_float32)
+        if self.writer is None:
+            self.writer = TableWriter(
+                self.tr_fh, UNITS_META, {"headmon": "simulate truth"},
+                use_dictionary=lambda s: [f.name for f in s if pa.types.is_dictionary(f.type)],
+                use_byte_stream_split=lambda s: [f.name for f in s if pa.types.is_floating(f.type)])
+        self.writer.write({name: table[name] for name in table.column_names})
+        if self.csv_fh is not None:
+            _write_csv(self.csv_fh, chunk, self.sess, header=chunk["i0"] == 0)
+        if "turntable" in self.sess.scenario.meta:
+            if self.ref_fh is None:
+                self.ref_fh = self.atomic.open(self.out / "reference.csv")[0]
+                self.ref_fh.write(b"t_ns,sample_index,reference_rate_rad_s,reference_axis\n")
+            _write_reference(self.ref_fh, chunk)
+        self.links.append({k: chunk["link"][k] for k in ("lost", "corrupted", "pos")})
+
+    def close(self) -> None:
+        """Every file finished (still under its temporary name)."""
+        if self.writer is not None:
+            self.writer.close()
+        self.tr_fh.close()
+        self.sd.close()
+        self.ser.close()
+        if self.csv_fh is not None:
+            self.csv_fh.close()
+        if self.ref_fh is not None:
+            self.ref_fh.close()
+
+    def remove_stale(self) -> None:
+        """A shorter rerun into the same folder must not leave stale log files behind, nor a
+        session.csv or reference.csv this session does not write."""
+        for old in (self.out / "sd").glob("log*.hmlog"):
+            if old.name not in self.sd.names:
+                old.unlink()
+        for name, written in (("session.csv", self.csv_fh is not None), ("reference.csv", self.ref_fh is not None)):
+            if not written and (self.out / name).exists():
+                (self.out / name).unlink()
 
 
 def _write_csv(fh, chunk, sess, header):
