@@ -96,6 +96,7 @@ from __future__ import annotations
 
 import zlib
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -388,7 +389,8 @@ class Activities(Scenario):
         total = None if duration is None else float(duration)
         if total is not None and total <= 0:
             raise ConfigError(f"--duration must be positive, got {total} s")
-        prev = {"label": "still", "heading": heading, "pitch": POSTURE["still"][1], "height": POSTURE["still"][0],
+        # the previous bout's activity, posture and subject (whom the next still period hands over from)
+        prev: dict[str, Any] = {"label": "still", "heading": heading, "pitch": POSTURE["still"][1], "height": POSTURE["still"][0],
                 "subject": 0}
         cycle = 0
         done = False

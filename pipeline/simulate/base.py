@@ -65,7 +65,7 @@ class PoseScenario(Scenario):
     """A scenario driven by one :class:`PoseSequence` of the *head* (or of the device itself
     when ``mount`` is the identity): the sensor is ``q_sensor = q_head * mount``."""
 
-    columns = ("segment",)
+    columns: tuple[str, ...] = ("segment",)
 
     def __init__(self, seq: PoseSequence, mount=(1.0, 0.0, 0.0, 0.0), duration=None, rate_hz=100.0):
         super().__init__()

@@ -228,8 +228,8 @@ class Skate(Scenario):
         # hold still after the stop
         extra = int((POST_S + 2.0) / dt)
         s = np.concatenate([s[:k_stop], np.full(extra, s[k_stop - 1])])
-        t = np.arange(s.size) * dt
-        return {"t": t, "s": s, "t_stop": stop + 0.1, "targets": targets}
+        t_grid = np.arange(s.size) * dt
+        return {"t": t_grid, "s": s, "t_stop": stop + 0.1, "targets": targets}
 
     # ------------------------------------------------------------------ build
     def _build(self, sim, rng):
