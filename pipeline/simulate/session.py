@@ -18,7 +18,7 @@ import json
 import os
 import zlib
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
 
@@ -27,6 +27,9 @@ from headmon.errors import ConfigError
 from headmon.simulate.kinematics import Categorical, magnetic_field, specific_force
 from headmon.simulate.sensor import SensorModel
 from headmon.jsonvalues import jsonable
+
+if TYPE_CHECKING:
+    from headmon.mcapio import TableWriter
 
 CHUNK = 131_220            # samples per chunk: a multiple of 27 (SD block) and 10 (radio packet)
 PACKET_SAMPLES = 10        # the thesis's 10 Hz transmit task at 100 Hz
@@ -515,7 +518,7 @@ class _SessionFiles:
         self.tr_fh, _ = atomic.open(out / "truth.parquet")
         self.csv_fh = atomic.open(out / "session.csv")[0] if csv else None
         self.ref_fh: BinaryIO | None = None
-        self.writer: Any = None   # the truth table's TableWriter, made at the first chunk
+        self.writer: TableWriter | None = None   # the truth table's, made at the first chunk
         self.links: list[dict] = []
 
     def write(self, chunk: dict) -> None:
