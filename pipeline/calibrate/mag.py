@@ -363,7 +363,9 @@ def _in_plane_centre(c3: np.ndarray, E: np.ndarray, u: np.ndarray, normal: np.nd
     # taken along u from the kept (prior) calibration
     a = np.asarray(up, float) / np.linalg.norm(up)
     a = a if a @ normal >= 0 else -a
-    if abs(a @ normal) < np.cos(np.radians(10.0)):
+    # written as "not within 10 deg" so that a NaN ``up`` (an accelerometer row missing) keeps
+    # the centre uncorrected, as a comparison that is false on NaN would not
+    if not abs(a @ normal) >= np.cos(np.radians(10.0)):
         return d, None
     a = a if a @ u >= 0 else -a
     bv = (u @ c3) / (u @ a)

@@ -149,3 +149,24 @@ def test_the_heading_check_uses_the_sensors_the_registry_names(chain, monkeypatc
     # the gyroscope's heading without its calibration (the thesis's 5-13 deg/s biases, gains) is another
     rms = lambda fq: [c["calibrated_vs_gyro_rms_deg"] for c in fq["heading_check"] if "skipped" not in c]  # noqa: E731
     assert rms(with_cal) and rms(with_cal) != rms(without)
+
+
+def test_planar_fit_with_a_nan_up_keeps_the_centre_uncorrected():
+    """An ``up`` with NaN (a missing accelerometer row in the mean) cannot say which way the
+    rotation axis points: the planar centre is then left as fitted, not made NaN (a split of
+    mag_fit once turned this into 'non-finite values')."""
+    import warnings
+
+    from headmon.calibrate.mag import mag_fit
+    rng = np.random.default_rng(1)
+    th = np.linspace(0, 6 * np.pi, 3000)
+    m = (np.stack([20 * np.cos(th), 20 * np.sin(th), np.full_like(th, -40.0)], 1) + [5, -3, 2]
+         + rng.normal(0, 0.2, (len(th), 3)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plain = mag_fit(m, where="s")
+        for up in ([np.nan, np.nan, np.nan], [0.1, np.nan, 9.8]):
+            got = mag_fit(m, up=np.array(up), where="s")
+            assert np.all(np.isfinite(got.bias))
+            np.testing.assert_allclose(got.bias, plain.bias)
+    np.testing.assert_allclose(plain.bias[:2], [5.0, -3.0], atol=0.05)
