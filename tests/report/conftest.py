@@ -9,6 +9,7 @@ A gap of 50 samples is cut out of the stream (visible in the sample counter).
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -78,89 +79,148 @@ def skate_signals(duration_s=60.0, v_mean=9.0, seed=0):
     return dict(t=t, v=v, s=s, aw=aw, q=q, rpy=rpy, accel=accel, gyro=gyro, mag=mag, k=k, edges=edges, track=tr)
 
 
-def write_skate_session(folder: Path, duration_s=60.0, v_mean=9.0, seed=0, gap=(3000, 3050), kinds=None):
-    """Write raw/imu/fused/speed MCAPs, laps/activities Parquet, cal/model JSON into ``folder``."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+DEVICE = {"device_id": "HM-TEST", "firmware_version": "0.1.0", "rate_hz": RATE, "session_id": 7}
 
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    S = skate_signals(duration_s, v_mean, seed)
+
+def _calibration():
+    """The fixture's calibration record (cal.json, and the imu.mcap's calibration metadata)."""
+    return {"format": "headmon-calibration", "version": 1, "device_id": "HM-TEST", "date": "2026-12-01T10:00:00Z",
+            "model": "accel_cal = Ma (a - ba)",
+            "sensors": {"accel": {"method": "six-pose", "date": "2026-12-01T10:00:00Z", "unit": "m/s^2",
+                                  "matrix": np.diag([1.01, 0.99, 1.0]).tolist(), "bias": [0.1, -0.05, 0.02]},
+                        "gyro": {"method": "static", "date": "2026-12-01T10:00:00Z", "unit": "rad/s",
+                                 "matrix": np.eye(3).tolist(), "bias": [0.01, 0.0, -0.01]}},
+            "residuals": {"accel": {"unit": "mg", "rms_mg": 3.2},
+                          "gyro": {"unit": "deg/s", "rms_deg_s": [0.1, 0.1, 0.2]}},
+            "fit_quality": {"accel": {"iterations": 4}}}
+
+
+@dataclass
+class _Kept:
+    """The samples kept (the gap cut out): their mask, sample indexes, times and IMU rows."""
+
+    keep: np.ndarray
+    idx: np.ndarray
+    tns: np.ndarray
+    acc: np.ndarray
+    gyr: np.ndarray
+    mag: np.ndarray
+
+
+def _kept(S, gap):
+    """The samples of ``S`` outside ``gap`` (a (first, end) sample range, or None)."""
     n = len(S["t"])
     keep = np.ones(n, bool)
     if gap:
         keep[gap[0]:gap[1]] = False
     idx = np.arange(n, dtype=np.int64)[keep]
     tns = T0_NS + (S["t"][keep] * 1e9).round().astype(np.int64)
-    kinds = set(kinds or ("raw", "imu", "fused", "speed", "laps", "activities", "cal", "model"))
-    acc, gyr, mag = S["accel"][keep], S["gyro"][keep], S["mag"][keep]
-    device = {"device_id": "HM-TEST", "firmware_version": "0.1.0", "rate_hz": RATE, "session_id": 7}
-    cal = {"format": "headmon-calibration", "version": 1, "device_id": "HM-TEST", "date": "2026-12-01T10:00:00Z",
-           "model": "accel_cal = Ma (a - ba)",
-           "sensors": {"accel": {"method": "six-pose", "date": "2026-12-01T10:00:00Z", "unit": "m/s^2",
-                                 "matrix": np.diag([1.01, 0.99, 1.0]).tolist(), "bias": [0.1, -0.05, 0.02]},
-                       "gyro": {"method": "static", "date": "2026-12-01T10:00:00Z", "unit": "rad/s",
-                                "matrix": np.eye(3).tolist(), "bias": [0.01, 0.0, -0.01]}},
-           "residuals": {"accel": {"unit": "mg", "rms_mg": 3.2}, "gyro": {"unit": "deg/s", "rms_deg_s": [0.1, 0.1, 0.2]}},
-           "fit_quality": {"accel": {"iterations": 4}}}
-    if "raw" in kinds:
-        with StageWriter(folder / "raw.mcap", command="test raw") as w:
-            w.write("/imu", "Imu", tns, sample_index=idx, accel=acc, gyro=gyr, mag=mag)
-            counts = np.clip(np.round(np.hstack([acc / 0.0024, gyr / 0.001, mag / 0.1])), -32768, 32767).astype(np.int16)
-            w.write("/imu_raw", "RawImu", tns, sample_index=idx, accel=counts[:, :3], gyro=counts[:, 3:6],
-                    mag=counts[:, 6:])
-            if gap:
-                w.write_events("/events", [tns[gap[0] - 1]], [gap[0] - 1], ["gap"],
-                               [{"lost": gap[1] - gap[0]}])
-            w.add_metadata("device", device)
-            w.add_metadata("link_stats", {"blocks": 120, "crc_errors": 1, "resyncs": 0})
-            w.add_metadata("source", {"kind": "sdcard", "files": ["LOG0001.HML"]})
-    if "imu" in kinds:
-        with StageWriter(folder / "imu.mcap", command="test imu", inputs=[folder / "raw.mcap"]) as w:
-            w.write("/imu", "Imu", tns, sample_index=idx, accel=acc, gyro=gyr, mag=mag)
-            w.add_metadata("device", device)
-            w.add_metadata("calibration", cal)
-    if "fused" in kinds:
-        with StageWriter(folder / "fused.mcap", command="test fuse", inputs=[folder / "imu.mcap"]) as w:
-            w.write("/imu", "Imu", tns, sample_index=idx, accel=acc, gyro=gyr, mag=mag)
-            w.write("/imu_filtered", "Imu", tns, sample_index=idx, accel=acc, gyro=gyr, mag=mag)
-            w.write("/orientation", "Orientation", tns, sample_index=idx, orientation=S["q"][keep],
-                    rpy=S["rpy"][keep], gyro_bias=np.zeros((len(idx), 3)), flags=np.zeros(len(idx), np.uint8))
-            w.write("/accel_world", "AccelWorld", tns, sample_index=idx, accel=S["aw"][keep])
-            w.add_metadata("device", device)
-            w.add_metadata("fusion", {"method": "vqf"})
+    return _Kept(keep, idx, tns, S["accel"][keep], S["gyro"][keep], S["mag"][keep])
+
+
+def _write_raw(folder, k, gap):
+    """raw.mcap: /imu, /imu_raw counts, the gap event, device, link and source metadata."""
+    with StageWriter(folder / "raw.mcap", command="test raw") as w:
+        w.write("/imu", "Imu", k.tns, sample_index=k.idx, accel=k.acc, gyro=k.gyr, mag=k.mag)
+        counts = np.clip(np.round(np.hstack([k.acc / 0.0024, k.gyr / 0.001, k.mag / 0.1])), -32768,
+                         32767).astype(np.int16)
+        w.write("/imu_raw", "RawImu", k.tns, sample_index=k.idx, accel=counts[:, :3], gyro=counts[:, 3:6],
+                mag=counts[:, 6:])
+        if gap:
+            w.write_events("/events", [k.tns[gap[0] - 1]], [gap[0] - 1], ["gap"],
+                           [{"lost": gap[1] - gap[0]}])
+        w.add_metadata("device", DEVICE)
+        w.add_metadata("link_stats", {"blocks": 120, "crc_errors": 1, "resyncs": 0})
+        w.add_metadata("source", {"kind": "sdcard", "files": ["LOG0001.HML"]})
+
+
+def _write_imu(folder, k, cal):
+    """imu.mcap: the calibrated /imu with its calibration metadata."""
+    with StageWriter(folder / "imu.mcap", command="test imu", inputs=[folder / "raw.mcap"]) as w:
+        w.write("/imu", "Imu", k.tns, sample_index=k.idx, accel=k.acc, gyro=k.gyr, mag=k.mag)
+        w.add_metadata("device", DEVICE)
+        w.add_metadata("calibration", cal)
+
+
+def _write_fused(folder, k, S):
+    """fused.mcap: /imu, /imu_filtered, /orientation and /accel_world."""
+    with StageWriter(folder / "fused.mcap", command="test fuse", inputs=[folder / "imu.mcap"]) as w:
+        w.write("/imu", "Imu", k.tns, sample_index=k.idx, accel=k.acc, gyro=k.gyr, mag=k.mag)
+        w.write("/imu_filtered", "Imu", k.tns, sample_index=k.idx, accel=k.acc, gyro=k.gyr, mag=k.mag)
+        w.write("/orientation", "Orientation", k.tns, sample_index=k.idx, orientation=S["q"][k.keep],
+                rpy=S["rpy"][k.keep], gyro_bias=np.zeros((len(k.idx), 3)), flags=np.zeros(len(k.idx), np.uint8))
+        w.write("/accel_world", "AccelWorld", k.tns, sample_index=k.idx, accel=S["aw"][k.keep])
+        w.add_metadata("device", DEVICE)
+        w.add_metadata("fusion", {"method": "vqf"})
+
+
+def _write_speed(folder, k, S):
+    """speed.mcap: /speed with its variance, track position and half lap, and the track."""
     tr = S["track"]
-    edges = S["edges"]
-    tb_ns = T0_NS + (S["t"][edges] * 1e9).round().astype(np.int64)
+    with StageWriter(folder / "speed.mcap", command="test laps", inputs=[folder / "fused.mcap"]) as w:
+        sd = np.full(len(k.idx), 0.3)
+        w.write("/speed", "Speed", k.tns, sample_index=k.idx, speed=S["v"][k.keep] + 0.05, speed_variance=sd ** 2,
+                track_position=tr.from_start(S["s"][k.keep]), forward_accel=np.gradient(S["v"])[k.keep] * RATE,
+                half_lap=S["k"][k.keep].astype(np.int32))
+        w.add_metadata("track", tr.to_dict())
+
+
+def _write_laps(folder, S):
+    """laps.parquet: a row per half lap, between the curve exits."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tr = S["track"]
+    tb_ns = T0_NS + (S["t"][S["edges"]] * 1e9).round().astype(np.int64)
+    dur = np.diff(tb_ns) / 1e9
+    tab = pa.table({"half_lap": np.arange(1, len(tb_ns), dtype=np.int64), "t_start_ns": tb_ns[:-1],
+                    "t_end_ns": tb_ns[1:], "duration_s": dur, "distance_m": np.full(len(dur), tr.half_lap_m),
+                    "speed_mps": tr.half_lap_m / dur})
+    meta = {"track": json.dumps(tr.to_dict()), "headmon": json.dumps({"input": str(folder / "fused.mcap")})}
+    pq.write_table(tab.replace_schema_metadata(meta), folder / "laps.parquet",
+                   compression="zstd")
+
+
+def _write_activities(folder, duration_s, seed):
+    """activities.parquet: 2 s windows of walk, run and unknown in 10 s turns, with their features."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rng = np.random.default_rng(seed + 1)
+    w0 = np.arange(0, int(duration_s) - 2, 2)
+    labels = np.where((w0 // 10) % 3 == 0, "walk", np.where((w0 // 10) % 3 == 1, "run", "unknown"))
+    peak = np.where(labels == "walk", 370.0, 1040.0) + 100 * rng.standard_normal(len(w0))
+    per = np.where(labels == "walk", 264.0, 356.0) + 30 * rng.standard_normal(len(w0))
+    peak[labels == "unknown"] = np.nan
+    per[labels == "unknown"] = np.nan
+    tab = pa.table({"window": np.arange(len(w0), dtype=np.int64), "t_start_ns": T0_NS + w0 * 1_000_000_000,
+                    "t_end_ns": T0_NS + (w0 + 2) * 1_000_000_000, "label": labels.tolist(),
+                    "loglik_walk": rng.standard_normal(len(w0)), "loglik_run": rng.standard_normal(len(w0)),
+                    "peak_mg": peak, "period_ms": per})
+    tab = tab.replace_schema_metadata({"input": str(folder / "fused.mcap")})
+    pq.write_table(tab, folder / "activities.parquet", compression="zstd")
+
+
+def write_skate_session(folder: Path, duration_s=60.0, v_mean=9.0, seed=0, gap=(3000, 3050), kinds=None):
+    """Write raw/imu/fused/speed MCAPs, laps/activities Parquet, cal/model JSON into ``folder``."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    S = skate_signals(duration_s, v_mean, seed)
+    k = _kept(S, gap)
+    kinds = set(kinds or ("raw", "imu", "fused", "speed", "laps", "activities", "cal", "model"))
+    cal = _calibration()
+    if "raw" in kinds:
+        _write_raw(folder, k, gap)
+    if "imu" in kinds:
+        _write_imu(folder, k, cal)
+    if "fused" in kinds:
+        _write_fused(folder, k, S)
     if "speed" in kinds:
-        with StageWriter(folder / "speed.mcap", command="test laps", inputs=[folder / "fused.mcap"]) as w:
-            sd = np.full(len(idx), 0.3)
-            w.write("/speed", "Speed", tns, sample_index=idx, speed=S["v"][keep] + 0.05, speed_variance=sd ** 2,
-                    track_position=tr.from_start(S["s"][keep]), forward_accel=np.gradient(S["v"])[keep] * RATE,
-                    half_lap=S["k"][keep].astype(np.int32))
-            w.add_metadata("track", tr.to_dict())
+        _write_speed(folder, k, S)
     if "laps" in kinds:
-        dur = np.diff(tb_ns) / 1e9
-        tab = pa.table({"half_lap": np.arange(1, len(tb_ns), dtype=np.int64), "t_start_ns": tb_ns[:-1],
-                        "t_end_ns": tb_ns[1:], "duration_s": dur, "distance_m": np.full(len(dur), tr.half_lap_m),
-                        "speed_mps": tr.half_lap_m / dur})
-        meta = {"track": json.dumps(tr.to_dict()), "headmon": json.dumps({"input": str(folder / "fused.mcap")})}
-        pq.write_table(tab.replace_schema_metadata(meta), folder / "laps.parquet",
-                       compression="zstd")
+        _write_laps(folder, S)
     if "activities" in kinds:
-        rng = np.random.default_rng(seed + 1)
-        w0 = np.arange(0, int(duration_s) - 2, 2)
-        labels = np.where((w0 // 10) % 3 == 0, "walk", np.where((w0 // 10) % 3 == 1, "run", "unknown"))
-        peak = np.where(labels == "walk", 370.0, 1040.0) + 100 * rng.standard_normal(len(w0))
-        per = np.where(labels == "walk", 264.0, 356.0) + 30 * rng.standard_normal(len(w0))
-        peak[labels == "unknown"] = np.nan
-        per[labels == "unknown"] = np.nan
-        tab = pa.table({"window": np.arange(len(w0), dtype=np.int64), "t_start_ns": T0_NS + w0 * 1_000_000_000,
-                        "t_end_ns": T0_NS + (w0 + 2) * 1_000_000_000, "label": labels.tolist(),
-                        "loglik_walk": rng.standard_normal(len(w0)), "loglik_run": rng.standard_normal(len(w0)),
-                        "peak_mg": peak, "period_ms": per})
-        tab = tab.replace_schema_metadata({"input": str(folder / "fused.mcap")})
-        pq.write_table(tab, folder / "activities.parquet", compression="zstd")
+        _write_activities(folder, duration_s, seed)
     if "cal" in kinds:
         (folder / "cal.json").write_text(json.dumps(cal, indent=1))
     if "model" in kinds:
@@ -271,6 +331,108 @@ PAGE_PROBE = """
 """
 
 
+def _devtools_url(proc, timeout_s):
+    """The ws:// DevTools endpoint Chromium announces on stderr (RuntimeError when it does not)."""
+    import re
+    import time
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        line = proc.stderr.readline()
+        if not line:
+            if proc.poll() is not None:
+                raise RuntimeError(f"chromium exited with {proc.returncode} before DevTools started")
+            continue
+        m = re.search(r"DevTools listening on (ws://\S+)", line)
+        if m:
+            return m.group(1)
+    raise RuntimeError("chromium did not announce its DevTools endpoint")
+
+
+class _DevTools:
+    """One DevTools connection: numbered calls, and the events that arrive between their answers."""
+
+    def __init__(self, ws, timeout_s):
+        self.ws, self.timeout_s = ws, timeout_s
+        self.counter = 0
+        self.events = []
+
+    def call(self, method, params=None, session=None):
+        """Send ``method`` and wait for its answer (RuntimeError on an error answer); keep the events meanwhile."""
+        self.counter += 1
+        msg = {"id": self.counter, "method": method, "params": params or {}}
+        if session:
+            msg["sessionId"] = session
+        self.ws.send(json.dumps(msg))
+        while True:
+            r = json.loads(self.ws.recv(timeout=self.timeout_s))
+            if r.get("id") == self.counter:
+                if "error" in r:
+                    raise RuntimeError(f"{method}: {r['error']}")
+                return r.get("result", {})
+            self.events.append(r)
+
+    def wait_loaded(self):
+        """Wait for Page.loadEventFired (RuntimeError after the timeout)."""
+        import time
+        t_end = time.monotonic() + self.timeout_s
+        loaded = False
+        while not loaded and time.monotonic() < t_end:
+            loaded = any(e.get("method") == "Page.loadEventFired" for e in self.events)
+            if not loaded:
+                self.events.append(json.loads(self.ws.recv(timeout=self.timeout_s)))
+        if not loaded:
+            raise RuntimeError("page did not finish loading")
+
+    def drain(self):
+        """Keep the events that arrived meanwhile (until half a second passes without one)."""
+        try:
+            while True:
+                self.events.append(json.loads(self.ws.recv(timeout=0.5)))
+        except TimeoutError:
+            pass
+
+
+def _console_and_requests(events, page_url):
+    """The console/log/exception entries and the request URLs (not the page, not data: URLs) among ``events``."""
+    console = []
+    requests = []
+    for e in events:
+        m, p = e.get("method"), e.get("params", {})
+        if m == "Runtime.consoleAPICalled" and p.get("type") in ("error", "warning", "assert"):
+            console.append(f"console.{p['type']}: " + " ".join(str(a.get("value", a.get("description")))
+                                                             for a in p.get("args", [])))
+        elif m == "Runtime.exceptionThrown":
+            console.append(f"exception: {p.get('exceptionDetails', {}).get('text')}")
+        elif m == "Log.entryAdded" and p.get("entry", {}).get("level") in ("error", "warning"):
+            console.append(f"log.{p['entry']['level']}: {p['entry'].get('text')} {p['entry'].get('url', '')}")
+        elif m == "Network.requestWillBeSent":
+            u = p.get("request", {}).get("url", "")
+            if u != page_url and not u.startswith("data:"):   # inline images are not requests
+                requests.append(u)
+    return console, requests
+
+
+def _probe_and_screenshot(dt, html_path, screenshot_path, width):
+    """Open the page in a new target, run PAGE_PROBE, write the full-page screenshot; returns
+    (probe, page URL)."""
+    import base64
+    target = dt.call("Target.createTarget", {"url": "about:blank"})["targetId"]
+    sess = dt.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
+    for dom in ("Page", "Runtime", "Log", "Network"):
+        dt.call(f"{dom}.enable", session=sess)
+    page_url = Path(html_path).resolve().as_uri()
+    dt.call("Page.navigate", {"url": page_url}, session=sess)
+    dt.wait_loaded()
+    probe = json.loads(dt.call("Runtime.evaluate", {"expression": PAGE_PROBE, "returnByValue": True},
+                               session=sess)["result"]["value"])
+    shot = dt.call("Page.captureScreenshot", {"format": "png", "captureBeyondViewport": True,
+                                              "clip": {"x": 0, "y": 0, "width": width,
+                                                       "height": min(probe["height"], 30000), "scale": 1}},
+                   session=sess)
+    Path(screenshot_path).write_bytes(base64.b64decode(shot["data"]))
+    return probe, page_url
+
+
 def render_in_chromium(html_path, screenshot_path, width=1400, timeout_s=60.0):
     """Open ``html_path`` in headless Chromium over the DevTools protocol.
 
@@ -278,11 +440,9 @@ def render_in_chromium(html_path, screenshot_path, width=1400, timeout_s=60.0):
     "requests": [URLs of every request other than the page itself and inline data: URLs]} and writes a
     full-page PNG screenshot.
     """
-    import base64
-    import re
+    import shutil
     import subprocess
     import tempfile
-    import time
 
     from websockets.sync.client import connect
 
@@ -291,80 +451,12 @@ def render_in_chromium(html_path, screenshot_path, width=1400, timeout_s=60.0):
                              f"--window-size={width},1000", "about:blank"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        url = None
-        t_end = time.monotonic() + timeout_s
-        while time.monotonic() < t_end:
-            line = proc.stderr.readline()
-            if not line:
-                if proc.poll() is not None:
-                    raise RuntimeError(f"chromium exited with {proc.returncode} before DevTools started")
-                continue
-            m = re.search(r"DevTools listening on (ws://\S+)", line)
-            if m:
-                url = m.group(1)
-                break
-        if url is None:
-            raise RuntimeError("chromium did not announce its DevTools endpoint")
+        url = _devtools_url(proc, timeout_s)
         with connect(url, max_size=None, open_timeout=timeout_s) as ws:
-            counter = [0]
-            events = []
-
-            def call(method, params=None, session=None):
-                counter[0] += 1
-                msg = {"id": counter[0], "method": method, "params": params or {}}
-                if session:
-                    msg["sessionId"] = session
-                ws.send(json.dumps(msg))
-                while True:
-                    r = json.loads(ws.recv(timeout=timeout_s))
-                    if r.get("id") == counter[0]:
-                        if "error" in r:
-                            raise RuntimeError(f"{method}: {r['error']}")
-                        return r.get("result", {})
-                    events.append(r)
-
-            target = call("Target.createTarget", {"url": "about:blank"})["targetId"]
-            sess = call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
-            for dom in ("Page", "Runtime", "Log", "Network"):
-                call(f"{dom}.enable", session=sess)
-            page_url = Path(html_path).resolve().as_uri()
-            call("Page.navigate", {"url": page_url}, session=sess)
-            t_end = time.monotonic() + timeout_s
-            loaded = False
-            while not loaded and time.monotonic() < t_end:
-                loaded = any(e.get("method") == "Page.loadEventFired" for e in events)
-                if not loaded:
-                    events.append(json.loads(ws.recv(timeout=timeout_s)))
-            if not loaded:
-                raise RuntimeError("page did not finish loading")
-            probe = json.loads(call("Runtime.evaluate", {"expression": PAGE_PROBE, "returnByValue": True},
-                                    session=sess)["result"]["value"])
-            shot = call("Page.captureScreenshot", {"format": "png", "captureBeyondViewport": True,
-                                                   "clip": {"x": 0, "y": 0, "width": width,
-                                                            "height": min(probe["height"], 30000), "scale": 1}},
-                        session=sess)
-            Path(screenshot_path).write_bytes(base64.b64decode(shot["data"]))
-            # drain what arrived meanwhile
-            try:
-                while True:
-                    events.append(json.loads(ws.recv(timeout=0.5)))
-            except TimeoutError:
-                pass
-            console = []
-            requests = []
-            for e in events:
-                m, p = e.get("method"), e.get("params", {})
-                if m == "Runtime.consoleAPICalled" and p.get("type") in ("error", "warning", "assert"):
-                    console.append(f"console.{p['type']}: " + " ".join(str(a.get("value", a.get("description")))
-                                                                     for a in p.get("args", [])))
-                elif m == "Runtime.exceptionThrown":
-                    console.append(f"exception: {p.get('exceptionDetails', {}).get('text')}")
-                elif m == "Log.entryAdded" and p.get("entry", {}).get("level") in ("error", "warning"):
-                    console.append(f"log.{p['entry']['level']}: {p['entry'].get('text')} {p['entry'].get('url', '')}")
-                elif m == "Network.requestWillBeSent":
-                    u = p.get("request", {}).get("url", "")
-                    if u != page_url and not u.startswith("data:"):   # inline images are not requests
-                        requests.append(u)
+            dt = _DevTools(ws, timeout_s)
+            probe, page_url = _probe_and_screenshot(dt, html_path, screenshot_path, width)
+            dt.drain()
+            console, requests = _console_and_requests(dt.events, page_url)
             return {"probe": probe, "console": console, "requests": requests}
     finally:
         proc.terminate()
@@ -373,7 +465,6 @@ def render_in_chromium(html_path, screenshot_path, width=1400, timeout_s=60.0):
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-        import shutil
         shutil.rmtree(udd, ignore_errors=True)
 
 
