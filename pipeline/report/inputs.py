@@ -79,54 +79,63 @@ def _stage_file(path, readers=None):
     return readers[key]
 
 
+# the columns a table of each kind has (the ones a report reads, not one telltale column: a laps
+# --compare-out table also has half_lap, and `classify predict --features` output or a truth table
+# also has label); the first kind whose columns a table has is its kind
+TABLE_COLUMNS = (("laps", {"half_lap", "t_start_ns", "t_end_ns", "speed_mps"}),
+                 ("activities", {"window", "label", "t_start_ns", "t_end_ns"}),
+                 ("spectra", {"scope", "signal", "freq_hz", "psd"}),
+                 ("stats", {"scope", "signal", "sd", "psd_transition_hz"}),
+                 ("daily", {"date", "wear_h", "valid_day"}))
+JSON_FORMATS = {"headmon-calibration": "cal", "headmon-activity-model": "model"}
+
+
+def _mcap_kind(path, readers=None) -> str | None:
+    """The kind of an MCAP by its topics (and a calibration metadata for imu)."""
+    f = _stage_file(path, readers)
+    topics = f.topics
+    if "/speed" in topics:
+        return "speed"
+    if "/orientation" in topics or "/accel_world" in topics:
+        return "fused"
+    if "/imu" in topics or "/imu_raw" in topics:
+        return "imu" if "calibration" in f.metadata else "raw"
+    return None
+
+
+def _table_kind(path) -> str | None:
+    """The kind of a Parquet or CSV table by its columns (:data:`TABLE_COLUMNS`)."""
+    cols = _columns(path)
+    return next((kind for kind, need in TABLE_COLUMNS if need <= cols), None)
+
+
+def _json_kind(path: Path) -> str | None:
+    """The kind of a JSON file by its ``format`` (a noise file: "noise" in it, or in the file name)."""
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise InputError(f"{path}: not a JSON file ({e})") from e
+    if not isinstance(d, dict):
+        return None
+    fmt = str(d.get("format", ""))
+    if fmt in JSON_FORMATS:
+        return JSON_FORMATS[fmt]
+    if "noise" in fmt or (not fmt and "noise" in path.stem.lower()):
+        return "noise"
+    return None
+
+
 def detect_kind(path, readers=None) -> str | None:
     """The kind of one input file (see the module doc), or None when it is none of them;
     ``readers``: see :func:`_stage_file`."""
     path = Path(path)
     suf = path.suffix.lower()
     if suf == ".mcap":
-        f = _stage_file(path, readers)
-        topics = f.topics
-        if "/speed" in topics:
-            return "speed"
-        if "/orientation" in topics or "/accel_world" in topics:
-            return "fused"
-        if "/imu" in topics or "/imu_raw" in topics:
-            md = f.metadata
-            if "calibration" in md:
-                return "imu"
-            return "raw"
-        return None
+        return _mcap_kind(path, readers)
     if suf in (".parquet", ".csv"):
-        # the columns a report reads, not one telltale column: a laps --compare-out table also has
-        # half_lap, and `classify predict --features` output or a truth table also has label
-        cols = _columns(path)
-        if {"half_lap", "t_start_ns", "t_end_ns", "speed_mps"} <= cols:
-            return "laps"
-        if {"window", "label", "t_start_ns", "t_end_ns"} <= cols:
-            return "activities"
-        if {"scope", "signal", "freq_hz", "psd"} <= cols:
-            return "spectra"
-        if {"scope", "signal", "sd", "psd_transition_hz"} <= cols:
-            return "stats"
-        if {"date", "wear_h", "valid_day"} <= cols:
-            return "daily"
-        return None
+        return _table_kind(path)
     if suf == ".json":
-        try:
-            d = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise InputError(f"{path}: not a JSON file ({e})") from e
-        if not isinstance(d, dict):
-            return None
-        fmt = str(d.get("format", ""))
-        if fmt == "headmon-calibration":
-            return "cal"
-        if fmt == "headmon-activity-model":
-            return "model"
-        if "noise" in fmt or (not fmt and "noise" in path.stem.lower()):
-            return "noise"
-        return None
+        return _json_kind(path)
     return None
 
 
@@ -294,41 +303,63 @@ def _time_range(kind, path, readers=None):
     return None
 
 
-def _parents(kind, path, readers=None):
-    """(sha256s, paths) of the inputs a stage output says it was made from."""
-    shas, paths = set(), []
-    if kind in ("raw", "imu", "fused", "speed"):
-        prov = _stage_file(path, readers).metadata.get("provenance") or {}
-        for i in prov.get("inputs", []) if isinstance(prov, dict) else []:
-            if isinstance(i, dict):
-                if i.get("sha256"):
-                    shas.add(i["sha256"])
-                if i.get("path"):
-                    paths.append(str(i["path"]))
-    elif kind in TABLE_KINDS:
-        from headmon.mcapio.tables import read_table
-        meta = read_table(path, rows=0).schema.metadata or {}   # a CSV table has none: no links
-        for key in (b"headmon", b"input", b"provenance"):
-            raw = meta.get(key)
-            if not raw:
-                continue
-            try:
-                v = json.loads(raw)
-            except ValueError:
-                v = raw.decode(errors="replace")
-            if isinstance(v, str):
-                paths.append(v)
-            elif isinstance(v, dict):
-                for k in ("input", "inputs", "source"):   # stats names its fused input "source"
-                    x = v.get(k)
-                    for y in (x if isinstance(x, list) else [x]):
-                        if isinstance(y, str):
-                            paths.append(y)
-                        elif isinstance(y, dict) and y.get("path"):
-                            paths.append(str(y["path"]))
-                            if y.get("sha256"):
-                                shas.add(y["sha256"])
+def _mcap_parents(path, readers=None) -> tuple[set[str], list[str]]:
+    """(sha256s, paths) of the inputs an MCAP's ``provenance`` metadata lists."""
+    shas: set[str] = set()
+    paths: list[str] = []
+    prov = _stage_file(path, readers).metadata.get("provenance") or {}
+    for i in prov.get("inputs", []) if isinstance(prov, dict) else []:
+        if isinstance(i, dict):
+            if i.get("sha256"):
+                shas.add(i["sha256"])
+            if i.get("path"):
+                paths.append(str(i["path"]))
     return shas, paths
+
+
+def _add_named_inputs(v: dict, shas: set[str], paths: list[str]) -> None:
+    """Add the inputs a table's JSON metadata record names (``input``, ``inputs`` or ``source``: a
+    path, or a dict with a path and maybe a sha256, or a list of them) to ``shas`` and ``paths``."""
+    for k in ("input", "inputs", "source"):   # stats names its fused input "source"
+        x = v.get(k)
+        for y in (x if isinstance(x, list) else [x]):
+            if isinstance(y, str):
+                paths.append(y)
+            elif isinstance(y, dict) and y.get("path"):
+                paths.append(str(y["path"]))
+                if y.get("sha256"):
+                    shas.add(y["sha256"])
+
+
+def _table_parents(path) -> tuple[set[str], list[str]]:
+    """(sha256s, paths) of the inputs a table's schema metadata names (``headmon``, ``input`` or
+    ``provenance``: a path, or a JSON record of them)."""
+    from headmon.mcapio.tables import read_table
+    shas: set[str] = set()
+    paths: list[str] = []
+    meta = read_table(path, rows=0).schema.metadata or {}   # a CSV table has none: no links
+    for key in (b"headmon", b"input", b"provenance"):
+        raw = meta.get(key)
+        if not raw:
+            continue
+        try:
+            v = json.loads(raw)
+        except ValueError:
+            v = raw.decode(errors="replace")
+        if isinstance(v, str):
+            paths.append(v)
+        elif isinstance(v, dict):
+            _add_named_inputs(v, shas, paths)
+    return shas, paths
+
+
+def _parents(kind, path, readers=None) -> tuple[set[str], list[str]]:
+    """(sha256s, paths) of the inputs a stage output says it was made from."""
+    if kind in ("raw", "imu", "fused", "speed"):
+        return _mcap_parents(path, readers)
+    if kind in TABLE_KINDS:
+        return _table_parents(path)
+    return set(), []
 
 
 def _common_name(paths):
@@ -342,113 +373,175 @@ def _common_name(paths):
     return None
 
 
-def split_sessions(inputs) -> list:
-    """Sessions of a mixed set of inputs (see the module doc); one Session when all belong together."""
-    from headmon.mcapio import file_sha256
-    inputs = [Path(p) for p in inputs]
-    if not inputs:
-        raise InputError("no inputs given; pass stage outputs (raw.mcap, fused.mcap, laps.parquet, ...) or a folder")
-    items = []
-    seen = set()
-    readers = {}   # each MCAP opened once: its kind, time range, provenance, then the sections
-    for p, kind, explicit in _stage_inputs(inputs, readers):
-        key = p.resolve()
-        if key in seen:
-            raise InputError(f"{p}: given twice")
-        seen.add(key)
-        items.append({"path": p, "kind": kind, "sha": file_sha256(p), "range": _time_range(kind, p, readers),
-                      "links": _parents(kind, p, readers), "explicit": explicit})
-    if not items:
-        raise InputError(f"no stage outputs among {', '.join(map(str, inputs))}")
-    timed = [i for i in items if i["kind"] not in ("cal", "noise", "model")]
-    parent = list(range(len(timed)))
+SHARED_KINDS = ("cal", "noise", "model")   # join every session that has the data they describe
 
-    def find(a):
+
+@dataclass
+class _Input:
+    """One stage output among a report's inputs: what :func:`split_sessions` groups by."""
+
+    path: Path
+    kind: str
+    sha: str                                # its sha256 (what a later stage's provenance names)
+    range: tuple[int, int] | None           # its time range, ns (None: untimed or empty)
+    links: tuple[set[str], list[str]]       # (sha256s, paths) of the inputs it was made from
+    explicit: bool                          # named on the command line (not found in a folder)
+
+
+class _Groups:
+    """Union-find over the timed inputs (by index): the inputs that form one session."""
+
+    def __init__(self, n: int):
+        self.parent = list(range(n))
+
+    def find(self, a: int) -> int:
+        """The representative of ``a``'s group (halving the path on the way)."""
+        parent = self.parent
         while parent[a] != a:
             parent[a] = parent[parent[a]]
             a = parent[a]
         return a
 
-    by_sha = {it["sha"]: k for k, it in enumerate(timed)}
-    by_path = {}
+    def join(self, a: int, b: int) -> None:
+        """Put ``a``'s group into ``b``'s."""
+        self.parent[self.find(a)] = self.find(b)
+
+    def groups(self) -> list[list[int]]:
+        """The groups, each in index order, ordered by their first index."""
+        g: dict[int, list[int]] = {}
+        for k in range(len(self.parent)):
+            g.setdefault(self.find(k), []).append(k)
+        return sorted(g.values(), key=lambda ks: min(ks))
+
+
+def _read_inputs(inputs: list[Path], readers: dict) -> list[_Input]:
+    """Every stage output among ``inputs`` with its sha256, time range and provenance links; an
+    input given twice, or inputs holding none, are refused."""
+    from headmon.mcapio import file_sha256
+    items = []
+    seen = set()
+    for p, kind, explicit in _stage_inputs(inputs, readers):
+        key = p.resolve()
+        if key in seen:
+            raise InputError(f"{p}: given twice")
+        seen.add(key)
+        items.append(_Input(path=p, kind=kind, sha=file_sha256(p), range=_time_range(kind, p, readers),
+                            links=_parents(kind, p, readers), explicit=explicit))
+    if not items:
+        raise InputError(f"no stage outputs among {', '.join(map(str, inputs))}")
+    return items
+
+
+def _link_by_provenance(timed: list[_Input], uf: _Groups) -> set[int]:
+    """Join the files one names as its input (by sha256 or path), and the outputs of one parent
+    that is not among the inputs (laps and stats of one fused.mcap); returns the linked indexes."""
+    by_sha = {it.sha: k for k, it in enumerate(timed)}
+    by_path: dict[str, int] = {}
     for k, it in enumerate(timed):
-        by_path[str(it["path"])] = k
-        by_path[str(it["path"].resolve())] = k
-    linked = set()
-    shared_parent = {}   # outputs of one parent not among the inputs (laps and stats of one fused.mcap)
+        by_path[str(it.path)] = k
+        by_path[str(it.path.resolve())] = k
+    linked: set[int] = set()
+    shared_parent: dict[tuple[str, str], int] = {}   # outputs of one parent not among the inputs
     for k, it in enumerate(timed):
-        shas, paths = it["links"]
+        shas, paths = it.links
         for j in [by_sha.get(h) for h in shas] + [by_path.get(q, by_path.get(str(Path(q).resolve()))) for q in paths]:
             if j is not None and j != k:
-                parent[find(j)] = find(k)
+                uf.join(j, k)
                 linked.update((j, k))
         for key in [("sha", h) for h in shas] + [("path", str(Path(q).resolve())) for q in paths]:
             j = shared_parent.setdefault(key, k)
-            if j != k and timed[j]["kind"] != it["kind"]:
-                parent[find(j)] = find(k)
+            if j != k and timed[j].kind != it.kind:
+                uf.join(j, k)
                 linked.update((j, k))
+    return linked
 
-    def groups():
-        g = {}
-        for k in range(len(timed)):
-            g.setdefault(find(k), []).append(k)
-        return sorted(g.values(), key=lambda ks: min(ks))
 
-    # unlinked files join the group they overlap most in time (one of each kind per session)
-    for k in range(len(timed)):
-        if k in linked or timed[k]["range"] is None:
+def _most_overlapping(k: int, timed: list[_Input], groups: list[list[int]]) -> int | None:
+    """The first index of the group (without a file of ``k``'s kind) whose files overlap file
+    ``k``'s time range most, None when none overlaps it."""
+    rng = timed[k].range
+    assert rng is not None   # the caller passes timed files only
+    a0, a1 = rng
+    best, best_ov = None, 0
+    for g in groups:
+        if k in g or any(timed[j].kind == timed[k].kind for j in g):
             continue
-        a0, a1 = timed[k]["range"]
-        best, best_ov = None, 0
-        for g in groups():
-            if k in g or any(timed[j]["kind"] == timed[k]["kind"] for j in g):
+        for j in g:
+            r = timed[j].range
+            if r is None:
                 continue
-            for j in g:
-                if timed[j]["range"] is None:
-                    continue
-                ov = min(a1, timed[j]["range"][1]) - max(a0, timed[j]["range"][0])
-                if ov > best_ov:
-                    best, best_ov = g[0], ov
+            ov = min(a1, r[1]) - max(a0, r[0])
+            if ov > best_ov:
+                best, best_ov = g[0], ov
+    return best
+
+
+def _join_by_overlap(timed: list[_Input], linked: set[int], uf: _Groups) -> None:
+    """Unlinked files join the group they overlap most in time (one of each kind per session)."""
+    for k in range(len(timed)):
+        if k in linked or timed[k].range is None:
+            continue
+        best = _most_overlapping(k, timed, uf.groups())
         if best is not None:
-            parent[find(k)] = find(best)
-    _join_untimed_tables(timed, linked, groups, find, parent)
+            uf.join(k, best)
+
+
+def _kept_groups(timed: list[_Input], uf: _Groups) -> list[list[int]]:
+    """The groups that are sessions: a folder's stray files are skipped with a warning (see
+    :func:`_unnamed_stray`), unless that would leave none."""
+    import warnings
     kept = []
-    for g in groups():
-        reason = _unnamed_stray(g, timed, groups())
+    for g in uf.groups():
+        reason = _unnamed_stray(g, timed, uf.groups())
         if reason:
-            import warnings
-            warnings.warn(reason, HeadmonWarning, stacklevel=2)
+            warnings.warn(reason, HeadmonWarning, stacklevel=3)   # at split_sessions' caller
             continue
         kept.append(g)
     if not kept and timed:
-        kept = groups()
+        kept = uf.groups()
+    return kept
+
+
+def _sessions_of(kept: list[list[int]], timed: list[_Input], readers: dict) -> list[Session]:
+    """A Session per group (unnamed yet): a further fused file is another fusion method, a
+    further file of another kind an error; one empty Session when there is no group."""
     sessions = []
     for g in kept:
         s = Session(name="", readers=readers)
         for j in g:
             it = timed[j]
-            if it["kind"] == "fused" and "fused" in s.paths:
-                s.extra.setdefault("fused", []).append(it["path"])   # another fusion method, overlaid
+            if it.kind == "fused" and "fused" in s.paths:
+                s.extra.setdefault("fused", []).append(it.path)   # another fusion method, overlaid
                 continue
-            if it["kind"] in s.paths:
-                raise InputError(f"{it['path']}: a second {it['kind']} input of one recording (first: "
-                                 f"{s.paths[it['kind']]}); a report shows each recording once — use --compare A B "
+            if it.kind in s.paths:
+                raise InputError(f"{it.path}: a second {it.kind} input of one recording (first: "
+                                 f"{s.paths[it.kind]}); a report shows each recording once — use --compare A B "
                                  "for two sessions")
-            s.paths[it["kind"]] = it["path"]
+            s.paths[it.kind] = it.path
         sessions.append(s)
-    shared = [i for i in items if i["kind"] in ("cal", "noise", "model")]
-    if not sessions:
-        sessions = [Session(name="", readers=readers)]
-    for it in shared:
-        want = ("activities",) if it["kind"] == "model" else ("raw", "imu", "fused")
+    return sessions or [Session(name="", readers=readers)]
+
+
+def _add_shared(items: list[_Input], sessions: list[Session]) -> None:
+    """Calibration and noise files join every session with IMU data, a model every session with
+    activities (else the first session)."""
+    for it in items:
+        if it.kind not in SHARED_KINDS:
+            continue
+        want = ("activities",) if it.kind == "model" else ("raw", "imu", "fused")
         targets = [s for s in sessions if any(k in s.paths for k in want)] or sessions[:1]
         for s in targets:
-            if it["kind"] in s.paths:
-                raise InputError(f"{it['path']}: a second {it['kind']} input (first: {s.paths[it['kind']]})")
-            s.paths[it["kind"]] = it["path"]
-    names = []
+            if it.kind in s.paths:
+                raise InputError(f"{it.path}: a second {it.kind} input (first: {s.paths[it.kind]})")
+            s.paths[it.kind] = it.path
+
+
+def _name_sessions(sessions: list[Session], inputs: list[Path]) -> None:
+    """Name each session: its files' common name (:func:`_common_name`), the one input's name, else
+    "session K"; a repeated name gets the session's number."""
+    names: list[str] = []
     for k, s in enumerate(sessions):
-        n = _common_name([s.paths[x] for x in s.kinds if x not in ("cal", "noise", "model")] or list(s.paths.values()))
+        n = _common_name([s.paths[x] for x in s.kinds if x not in SHARED_KINDS] or list(s.paths.values()))
         if n is None and len(inputs) == 1:
             n = inputs[0].name if inputs[0].is_dir() else (inputs[0].parent.name or inputs[0].stem)
         n = n or f"session {k + 1}"
@@ -456,6 +549,23 @@ def split_sessions(inputs) -> list:
             n = f"{n} ({k + 1})"
         names.append(n)
         s.name = n
+
+
+def split_sessions(inputs) -> list[Session]:
+    """Sessions of a mixed set of inputs (see the module doc); one Session when all belong together."""
+    inputs = [Path(p) for p in inputs]
+    if not inputs:
+        raise InputError("no inputs given; pass stage outputs (raw.mcap, fused.mcap, laps.parquet, ...) or a folder")
+    readers: dict = {}   # each MCAP opened once: its kind, time range, provenance, then the sections
+    items = _read_inputs(inputs, readers)
+    timed = [i for i in items if i.kind not in SHARED_KINDS]
+    uf = _Groups(len(timed))
+    linked = _link_by_provenance(timed, uf)
+    _join_by_overlap(timed, linked, uf)
+    _join_untimed_tables(timed, linked, uf)
+    sessions = _sessions_of(_kept_groups(timed, uf), timed, readers)
+    _add_shared(items, sessions)
+    _name_sessions(sessions, inputs)
     return sessions
 
 
@@ -471,46 +581,46 @@ def _scopes_of(path):
     return {str(x) for x in tb.column("scope").to_pylist()}
 
 
-def _join_untimed_tables(timed, linked, groups, find, parent):
+def _join_untimed_tables(timed: list[_Input], linked: set[int], uf: _Groups) -> None:
     """Unlinked stats join the session whose activities name their scopes (else the only one with
     a fused file); unlinked spectra join the session holding stats (see the module doc)."""
     for kind in ("stats", "spectra"):
         for k, it in enumerate(timed):
-            if it["kind"] != kind or k in linked:
+            if it.kind != kind or k in linked:
                 continue
-            gs = [g for g in groups() if k not in g and not any(timed[j]["kind"] == kind for j in g)]
+            gs = [g for g in uf.groups() if k not in g and not any(timed[j].kind == kind for j in g)]
             best = None
             if kind == "spectra":
-                with_stats = [g for g in gs if any(timed[j]["kind"] == "stats" for j in g)]
+                with_stats = [g for g in gs if any(timed[j].kind == "stats" for j in g)]
                 best = with_stats[0] if len(with_stats) == 1 else None
             if best is None:
-                scopes = _scopes_of(it["path"]) - {"all"}
+                scopes = _scopes_of(it.path) - {"all"}
                 if scopes:
-                    hits = [g for g in gs for j in g if timed[j]["kind"] == "activities"
-                            and scopes <= _labels_of(timed[j]["path"])]
+                    hits = [g for g in gs for j in g if timed[j].kind == "activities"
+                            and scopes <= _labels_of(timed[j].path)]
                     best = hits[0] if len(hits) == 1 else None
             if best is None:
-                fused = [g for g in gs if any(timed[j]["kind"] == "fused" for j in g)]
+                fused = [g for g in gs if any(timed[j].kind == "fused" for j in g)]
                 best = fused[0] if len(fused) == 1 else (gs[0] if len(gs) == 1 else None)
             if best is not None:
-                parent[find(k)] = find(best[0])
+                uf.join(k, best[0])
 
 
-def _unnamed_stray(g, timed, all_groups):
+def _unnamed_stray(g: list[int], timed: list[_Input], all_groups: list[list[int]]) -> str:
     """Why group ``g`` is not a session the report can name ('' when it is): all of its files
     come from a folder, none is named NAME.kind.ext, and another group of that folder is its
     session."""
     files = [timed[j] for j in g]
-    if any(f["explicit"] for f in files) or _stem_name([f["path"] for f in files]):
+    if any(f.explicit for f in files) or _stem_name([f.path for f in files]):
         return ""
-    folders = {f["path"].parent for f in files}
-    others = [h for h in all_groups if h != g and any(timed[j]["path"].parent in folders for j in h)]
+    folders = {f.path.parent for f in files}
+    others = [h for h in all_groups if h != g and any(timed[j].path.parent in folders for j in h)]
     if not others:
         return ""
     size = (len(g), -min(g))
     if all((len(h), -min(h)) < size for h in others):
         return ""      # the largest group of the folder is the folder's session
-    return (f"skipped {', '.join(str(f['path']) for f in files)}: not part of a session the report can name (no "
+    return (f"skipped {', '.join(str(f.path) for f in files)}: not part of a session the report can name (no "
             "provenance link to, and no time overlap with, the other files of its folder); name it on the command "
             "line to show it")
 
