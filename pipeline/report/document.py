@@ -16,7 +16,7 @@ from __future__ import annotations
 import html as _html
 import re
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Union
 
 from headmon.report import render
 
@@ -46,12 +46,15 @@ class Note:
     kind: str = "note"      # "note" | "warning"
 
 
+Block = Union[Figure, Table, Note]   # what a section holds, in order
+
+
 @dataclass
 class Section:
     id: str                 # summary | motion | skating | activities | stats | compare | recording
     title: str
-    blocks: list = field(default_factory=list)
-    columns: list | None = None   # side by side: [(label, [blocks]), ...] (--compare)
+    blocks: list[Block] = field(default_factory=list)
+    columns: list[tuple[str, list[Block]]] | None = None   # side by side: [(label, [blocks]), ...] (--compare)
     suffix: str = ""        # appended to the section's and its blocks' ids (several sessions in one report)
     session: str = ""       # the session it shows, when the report holds several
     anchor: str = ""        # the HTML id when not sec-<id><suffix> (the summary is id="summary")

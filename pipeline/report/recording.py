@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from headmon.report import render, util
-from headmon.report.document import Figure, Note, Section, Table
+from headmon.report.document import Block, Figure, Note, Section, Table
 
 COVERAGE_BINS = 600   # at most; bins are whole seconds
 
@@ -223,82 +223,120 @@ def source_stats(session):
     return session._cache[key]
 
 
-def section(session) -> Section | None:
-    blocks = []
-    t0 = session.t0_ns()
-    src_kind, f, topic, st = source_stats(session)
-    if f is not None:
-        md = f.metadata
-        raw_md = session.stage("raw").metadata if session.stage("raw") is not None else md
-        rows = [["source file", f"{session.paths[src_kind]} ({src_kind})"]]
-        dev = raw_md.get("device") or {}
-        for key in ("device_id", "firmware_version", "session_id"):
-            if key in dev:
-                rows.append([key.replace("_", " "), str(dev[key])])
-        if st:
-            rate = _device_rate(raw_md) or st["rate_hz"]
-            expected = st["last_index"] - st["first_index"] + 1
-            rows += [["start", util.utc(st["t0"])], ["end", util.utc(st["t1"])],
-                     ["duration", util.duration((st["t1"] - st["t0"]) / 1e9)],
-                     ["samples", f"{st['n']:,}"], ["sample rate", f"{util.num(rate)} Hz"
-                                                   + (" (device)" if _device_rate(raw_md) else " (measured)")],
-                     ["sample index", f"{st['first_index']} .. {st['last_index']} ({expected:,} expected)"],
-                     *gap_rows(st, _is_csv(raw_md), expected)]
-            if st["backwards"]:
-                rows.append(["counter anomalies", f"{st['backwards']} repeated or backward sample indexes"])
-        blocks.append(Table("tab-recording", "Recording", ["item", "value"], rows))
-        for _name, tid, title, d in (("device", "tab-device", "Device", dev),
-                                    ("link_stats", "tab-link-stats", "Link and log statistics", raw_md.get("link_stats")),
-                                    ("source", "tab-source", "Source", raw_md.get("source"))):
-            if d:
-                blocks += people_tables(tid, title, d)
-        events = []
-        evf = session.stage("raw") or f
-        evs = evf.events() if evf.has_topic("/events") else []
-        if evs:
-            kinds = {}
-            for e in evs:
-                kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
-                events.append((e["log_time"], e["kind"]))
-            notes = {}
-            for e in evs:
-                n = e["detail"].get("note") if isinstance(e.get("detail"), dict) else None
-                if n and e["kind"] not in notes:
-                    notes[e["kind"]] = util.tidy(n)
-            blocks.append(Table("tab-events", "Events", ["kind", "count", "what"],
-                                [[k, str(v), notes.get(k, "")] for k, v in sorted(kinds.items())]))
-        if st:
-            rate = _device_rate(raw_md) or st["rate_hz"]
-            blocks.append(_coverage_figure(st, rate, events, t0))
-            if st["gaps"]:
-                blocks.append(Table("tab-gaps", "Gaps in the sample counter",
-                                    ["time from start (s)", "sample index before", "samples lost", "gap (s)"],
-                                    [[util.fixed((g[0] - t0) / 1e9, 3), str(g[1]), str(g[2]), util.fixed(g[3], 3)]
-                                     for g in st["gaps"]],
-                                    caption=f"{st['n_gaps']} gaps in the sample counter in all" + (" (first 200 listed)"
-                                                                             if st["n_gaps"] > 200 else "")))
-            else:
-                blocks.append(Note(gap_note(st, _is_csv(raw_md))))
+def _recording_rows(session, src_kind, st, raw_md, dev) -> list[list[str]]:
+    """The recording table's rows: source file, device ids, time span, samples and rate, gaps."""
+    rows = [["source file", f"{session.paths[src_kind]} ({src_kind})"]]
+    for key in ("device_id", "firmware_version", "session_id"):
+        if key in dev:
+            rows.append([key.replace("_", " "), str(dev[key])])
+    if st:
+        rate = _device_rate(raw_md) or st["rate_hz"]
+        expected = st["last_index"] - st["first_index"] + 1
+        rows += [["start", util.utc(st["t0"])], ["end", util.utc(st["t1"])],
+                 ["duration", util.duration((st["t1"] - st["t0"]) / 1e9)],
+                 ["samples", f"{st['n']:,}"], ["sample rate", f"{util.num(rate)} Hz"
+                                               + (" (device)" if _device_rate(raw_md) else " (measured)")],
+                 ["sample index", f"{st['first_index']} .. {st['last_index']} ({expected:,} expected)"],
+                 *gap_rows(st, _is_csv(raw_md), expected)]
+        if st["backwards"]:
+            rows.append(["counter anomalies", f"{st['backwards']} repeated or backward sample indexes"])
+    return rows
+
+
+def _events_table(evs) -> tuple[Table | None, list[tuple[int, str]]]:
+    """(the events table, or None without events; each event's (log_time, kind) for the coverage figure)."""
+    if not evs:
+        return None, []
+    events = []
+    kinds: dict[str, int] = {}
+    for e in evs:
+        kinds[e["kind"]] = kinds.get(e["kind"], 0) + 1
+        events.append((e["log_time"], e["kind"]))
+    notes = {}
+    for e in evs:
+        n = e["detail"].get("note") if isinstance(e.get("detail"), dict) else None
+        if n and e["kind"] not in notes:
+            notes[e["kind"]] = util.tidy(n)
+    return (Table("tab-events", "Events", ["kind", "count", "what"],
+                  [[k, str(v), notes.get(k, "")] for k, v in sorted(kinds.items())]), events)
+
+
+def _gap_blocks(st, raw_md, events, t0) -> list[Block]:
+    """The coverage figure, and the table of the sample counter's gaps (else a note that there are none)."""
+    rate = _device_rate(raw_md) or st["rate_hz"]
+    blocks: list[Block] = [_coverage_figure(st, rate, events, t0)]
+    if st["gaps"]:
+        blocks.append(Table("tab-gaps", "Gaps in the sample counter",
+                            ["time from start (s)", "sample index before", "samples lost", "gap (s)"],
+                            [[util.fixed((g[0] - t0) / 1e9, 3), str(g[1]), str(g[2]), util.fixed(g[3], 3)]
+                             for g in st["gaps"]],
+                            caption=f"{st['n_gaps']} gaps in the sample counter in all" + (" (first 200 listed)"
+                                                                     if st["n_gaps"] > 200 else "")))
+    else:
+        blocks.append(Note(gap_note(st, _is_csv(raw_md))))
+    return blocks
+
+
+def _source_blocks(session, src_kind, f, st, t0) -> list[Block]:
+    """The recording, device, link/log statistics, source and events tables, the coverage figure
+    and the gaps, of the session's IMU file ``f`` (times from ``t0``)."""
+    raw_md = session.stage("raw").metadata if session.stage("raw") is not None else f.metadata
+    dev = raw_md.get("device") or {}
+    blocks: list[Block] = [Table("tab-recording", "Recording", ["item", "value"],
+                                 _recording_rows(session, src_kind, st, raw_md, dev))]
+    for tid, title, d in (("tab-device", "Device", dev),
+                          ("tab-link-stats", "Link and log statistics", raw_md.get("link_stats")),
+                          ("tab-source", "Source", raw_md.get("source"))):
+        if d:
+            blocks += people_tables(tid, title, d)
+    evf = session.stage("raw") or f
+    table, events = _events_table(evf.events() if evf.has_topic("/events") else [])
+    if table is not None:
+        blocks.append(table)
+    if st:
+        blocks += _gap_blocks(st, raw_md, events, t0)
+    return blocks
+
+
+def _calibration_of(session) -> tuple[dict | None, str]:
+    """(the calibration record, where it is from): cal.json, else the metadata a later stage copied through."""
     cal = session.json("cal")
     cal_src = str(session.paths.get("cal", ""))
     for k in ("imu", "fused", "speed"):   # later stages copy the calibration record through
         if cal is None and session.stage(k) is not None and session.stage(k).metadata.get("calibration"):
             cal = session.stage(k).metadata.get("calibration")
             cal_src = f"{session.paths[k]} (metadata)"
+    return cal, cal_src
+
+
+def _calibration_blocks(cal: dict, cal_src: str) -> list[Block]:
+    """The calibration used, its residuals, and a table per residual or fit-quality record."""
+    rows, res = calibration_rows(cal)
+    dev_id = cal.get("device_id", "")
+    blocks: list[Block] = [Table("tab-calibration", "Calibration used", ["sensor", "method", "date",
+                                                                          "gains (diagonal)", "bias"], rows,
+                                 caption=f"From {cal_src}" + (f"; device {dev_id}" if dev_id else "") +
+                                         (f"; model: {cal['model']}" if cal.get("model") else ""))]
+    if res:
+        blocks.append(Table("tab-cal-residuals", "Calibration residuals", ["sensor", "quantity", "value"], res))
+    for s_name, r in list((cal.get("residuals") or {}).items()) + list((cal.get("fit_quality") or {}).items()):
+        if isinstance(r, dict):
+            for key, cols, rws in util.record_tables(r):
+                blocks.append(Table(f"tab-cal-{s_name}-{key.replace('.', '-').replace('_', '-')}",
+                                    f"Calibration, {s_name}: {key}", cols, rws))
+    return blocks
+
+
+def section(session) -> Section | None:
+    """The appendix: the recording and its device, link and gaps, the calibration used, the noise figures."""
+    blocks: list[Block] = []
+    t0 = session.t0_ns()
+    src_kind, f, _topic, st = source_stats(session)
+    if f is not None:
+        blocks += _source_blocks(session, src_kind, f, st, t0)
+    cal, cal_src = _calibration_of(session)
     if isinstance(cal, dict) and cal:
-        rows, res = calibration_rows(cal)
-        dev_id = cal.get("device_id", "")
-        blocks.append(Table("tab-calibration", "Calibration used", ["sensor", "method", "date", "gains (diagonal)",
-                                                                     "bias"], rows,
-                            caption=f"From {cal_src}" + (f"; device {dev_id}" if dev_id else "") +
-                                    (f"; model: {cal['model']}" if cal.get("model") else "")))
-        if res:
-            blocks.append(Table("tab-cal-residuals", "Calibration residuals", ["sensor", "quantity", "value"], res))
-        for s_name, r in list((cal.get("residuals") or {}).items()) + list((cal.get("fit_quality") or {}).items()):
-            if isinstance(r, dict):
-                for key, cols, rws in util.record_tables(r):
-                    blocks.append(Table(f"tab-cal-{s_name}-{key.replace('.', '-').replace('_', '-')}",
-                                        f"Calibration, {s_name}: {key}", cols, rws))
+        blocks += _calibration_blocks(cal, cal_src)
     noise = session.json("noise")
     if isinstance(noise, dict):
         blocks += noise_blocks(noise, session.paths["noise"])
