@@ -19,7 +19,7 @@ import numpy as np
 from headmon import quat
 from headmon.fuse.headframe import describe, head_frame_meta, head_orientation, head_rates, sensor_to_head
 from headmon.report import render
-from headmon.report.document import Figure, Note, Section
+from headmon.report.document import Block, Figure, Note, Section
 
 G_MG = 1000.0 / quat.GRAVITY   # (m/s^2) -> mg
 DEG = 180.0 / np.pi
@@ -119,19 +119,9 @@ def _decimation_note(series, what):
     return ""
 
 
-def section(session) -> Section | None:
-    fused = session.stage("fused")
-    kind, imu = session.imu_source()
-    if fused is None and imu is None:
-        return None
-    t0 = session.t0_ns()
-    blocks = []
-    # the head frame fuse recorded: every figure here in its axes (None: the sensor's, as ingested)
-    meta = fused.metadata if fused is not None else {}
-    q_s2h = sensor_to_head(meta)
-    if fused is not None:
-        blocks.append(Note(f"Axes: {describe(head_frame_meta(meta))}."))
-    # -- Figure 5.6: accelerations ------------------------------------------------------------
+def _accel_figure(fused, imu, t0, q_s2h) -> Figure | None:
+    """Figure 5.6: the gravity-free head acceleration of the fused file, else the specific force of
+    its /imu_filtered or of the IMU file's /imu (None without either)."""
     acc = head_accel_series(fused, t0, q_s2h=q_s2h) if fused is not None else None
     if acc is not None:
         src = "gravity-free acceleration in the head frame (fused orientation)"
@@ -140,18 +130,22 @@ def section(session) -> Section | None:
             else (imu, "/imu")
         acc = render.stream_series(acc_file, topic, "accel", t0) if acc_file is not None else None
         src = f"specific force of {topic} (gravity included)"
-    if acc is not None:
-        blocks.append(Figure("fig-accel", "Accelerations", _three_axes(acc, G_MG, "mg", ("x (forward)", "y (left)",
-                                                                                         "z (up)"), src),
-                             f"Head-frame axes FLU; {src}." + _decimation_note(acc, "accel"), thesis="5.6"))
-    # -- Figure 5.7: angular rates ------------------------------------------------------------
+    if acc is None:
+        return None
+    return Figure("fig-accel", "Accelerations", _three_axes(acc, G_MG, "mg", ("x (forward)", "y (left)", "z (up)"),
+                                                            src),
+                  f"Head-frame axes FLU; {src}." + _decimation_note(acc, "accel"), thesis="5.6")
+
+
+def _gyro_blocks(fused, imu, t0, q_s2h, no_gyro) -> list[Block]:
+    """Figure 5.7: the angular rates about the head's axes, or a note that the device has no gyroscope."""
+    from headmon.report.summary import ACC_ONLY
     g_file, g_topic = (fused, "/imu_filtered") if fused is not None and "/imu_filtered" in fused.topics \
         else (imu, "/imu")
     g_q = q_s2h if g_file is fused else None
-    from headmon.report.summary import ACC_ONLY, accel_only
-    no_gyro = accel_only(session)
     gyr = render.stream_series(g_file, g_topic, "gyro", t0, fn=lambda d: head_rates(d["gyro"], g_q)) \
         if g_file is not None and not no_gyro else None
+    blocks: list[Block] = []
     if no_gyro:
         blocks.append(Note(f"Angular rates (thesis Figure 5.7): none, {ACC_ONLY} (the device has no gyroscope)."))
     if gyr is not None:
@@ -160,47 +154,88 @@ def section(session) -> Section | None:
                                                                       f"angular rate, {g_topic}"),
                              f"Angular rate about the head's roll, pitch and yaw axes (§1.1.1), from {g_topic}."
                              + _decimation_note(gyr, "gyro"), thesis="5.7"))
-    # -- Figures 5.8, 5.9: orientation --------------------------------------------------------
+    return blocks
+
+
+def _zoom_figure(fused, files, qs, methods, t0) -> Figure | None:
+    """Figure 5.9: ZOOM_S seconds of orientation from the middle of the recording at full
+    resolution (None when the first file has no samples there)."""
+    tr = fused.time_range
+    mid = (tr[0] + tr[1]) // 2
+    half = int(ZOOM_S / 2 * 1e9)
+    z0, z1 = max(tr[0], mid - half), min(tr[1], mid + half)
+    zs = []
+    for f, q in zip(files, qs):
+        d = f.read("/orientation", start_ns=z0, end_ns=z1)
+        zs.append(render.Series((d["log_time"] - t0) / 1e9, _rpy_fn(q)(d)) if len(d["log_time"]) > 1 else None)
+    if zs[0] is None:
+        return None
+    label = f"orientation ({', '.join(methods)})"
+    several = len(files) > 1
+
+    def build_zoom(zs=zs, label=label):
+        fig, axes = render.new_figure(9.0, 3.2, 1, 1)
+        ax = axes[0, 0]
+        for k, z in enumerate(zs):
+            if z is None:
+                continue
+            for j, nm in enumerate(("roll", "pitch", "yaw")):
+                z.plot(ax, j, color=render.AXIS_COLOURS[j], scale=DEG, linestyle=LINESTYLES[k % 4],
+                       label=nm + (f" ({methods[k]})" if several else ""))
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("angle (deg)")
+        ax.set_title(f"{label}, magnified", loc="left")
+        ax.legend(loc="upper right", ncols=3, fontsize=7)
+        return fig
+    return Figure("fig-orientation-zoom", "Head orientation, magnified", build_zoom,
+                  f"{(z1 - z0) / 1e9:.1f} s from the middle of the recording at full resolution "
+                  f"({len(zs[0].t)} samples).", thesis="5.9")
+
+
+def _orientation_blocks(session, fused, t0, no_gyro) -> list[Block]:
+    """Figures 5.8 and 5.9: the head orientation of every fused file (fusion methods overlaid),
+    whole and magnified."""
+    from headmon.report.summary import ACC_ONLY
+    files = [f for f in [fused, *session.extra_stages("fused")] if f.topics.get("/orientation", ("", 0))[1]]
+    methods = [_method(f, k) for k, f in enumerate(files)]
+    qs = [sensor_to_head(f.metadata) for f in files]
+    series = [render.stream_series(f, "/orientation", "rpy", t0, fn=_rpy_fn(q)) for f, q in zip(files, qs)]
+    several = len(files) > 1
+    blocks: list[Block] = [Figure("fig-orientation", "Head orientation",
+                                  _orientation_fig(series, methods),
+                                  "The thesis's roll, pitch and yaw (z-y'-x'' angles of the orientation to ENU, in the "
+                                  "axes above)"
+                                  + (f"; {' vs '.join(methods)} (line styles)." if several else ".")
+                                  + (f" {ACC_ONLY[0].upper() + ACC_ONLY[1:]}: roll and pitch from the "
+                                     "accelerometer's tilt; yaw is not observed and drawn as 0." if no_gyro else "")
+                                  + _decimation_note(series[0], "rpy"), thesis="5.8")]
+    zoom = _zoom_figure(fused, files, qs, methods, t0)
+    if zoom is not None:
+        blocks.append(zoom)
+    return blocks
+
+
+def section(session) -> Section | None:
+    """Motion: the head's accelerations (5.6), angular rates (5.7) and orientation (5.8, 5.9)."""
+    fused = session.stage("fused")
+    kind, imu = session.imu_source()
+    if fused is None and imu is None:
+        return None
+    t0 = session.t0_ns()
+    blocks: list[Block] = []
+    # the head frame fuse recorded: every figure here in its axes (None: the sensor's, as ingested)
+    meta = fused.metadata if fused is not None else {}
+    q_s2h = sensor_to_head(meta)
+    if fused is not None:
+        blocks.append(Note(f"Axes: {describe(head_frame_meta(meta))}."))
+    acc = _accel_figure(fused, imu, t0, q_s2h)
+    if acc is not None:
+        blocks.append(acc)
+    from headmon.report.summary import accel_only
+    no_gyro = accel_only(session)
+    blocks += _gyro_blocks(fused, imu, t0, q_s2h, no_gyro)
     if fused is not None and fused.topics.get("/orientation", ("", 0))[1]:
-        files = [f for f in [fused, *session.extra_stages("fused")] if f.topics.get("/orientation", ("", 0))[1]]
-        methods = [_method(f, k) for k, f in enumerate(files)]
-        qs = [sensor_to_head(f.metadata) for f in files]
-        series = [render.stream_series(f, "/orientation", "rpy", t0, fn=_rpy_fn(q)) for f, q in zip(files, qs)]
-        label = f"orientation ({', '.join(methods)})"
-        several = len(files) > 1
-        blocks.append(Figure("fig-orientation", "Head orientation",
-                             _orientation_fig(series, methods),
-                             "The thesis's roll, pitch and yaw (z-y'-x'' angles of the orientation to ENU, in the axes above)"
-                             + (f"; {' vs '.join(methods)} (line styles)." if several else ".")
-                             + (f" {ACC_ONLY[0].upper() + ACC_ONLY[1:]}: roll and pitch from the accelerometer's "
-                                "tilt; yaw is not observed and drawn as 0." if no_gyro else "")
-                             + _decimation_note(series[0], "rpy"), thesis="5.8"))
-        tr = fused.time_range
-        mid = (tr[0] + tr[1]) // 2
-        half = int(ZOOM_S / 2 * 1e9)
-        z0, z1 = max(tr[0], mid - half), min(tr[1], mid + half)
-        zs = []
-        for f, q in zip(files, qs):
-            d = f.read("/orientation", start_ns=z0, end_ns=z1)
-            zs.append(render.Series((d["log_time"] - t0) / 1e9, _rpy_fn(q)(d)) if len(d["log_time"]) > 1 else None)
-        if zs[0] is not None:
-            def build_zoom(zs=zs, label=label):
-                fig, axes = render.new_figure(9.0, 3.2, 1, 1)
-                ax = axes[0, 0]
-                for k, z in enumerate(zs):
-                    if z is None:
-                        continue
-                    for j, nm in enumerate(("roll", "pitch", "yaw")):
-                        z.plot(ax, j, color=render.AXIS_COLOURS[j], scale=DEG, linestyle=LINESTYLES[k % 4],
-                               label=nm + (f" ({methods[k]})" if several else ""))
-                ax.set_xlabel("time (s)")
-                ax.set_ylabel("angle (deg)")
-                ax.set_title(f"{label}, magnified", loc="left")
-                ax.legend(loc="upper right", ncols=3, fontsize=7)
-                return fig
-            blocks.append(Figure("fig-orientation-zoom", "Head orientation, magnified", build_zoom,
-                                 f"{(z1 - z0) / 1e9:.1f} s from the middle of the recording at full resolution "
-                                 f"({len(zs[0].t)} samples).", thesis="5.9"))
+        blocks += _orientation_blocks(session, fused, t0, no_gyro)
     elif fused is None:
         blocks.append(Note("No fused input: run `headmon fuse` and pass fused.mcap for the orientation figures "
                            "(thesis Figures 5.8, 5.9)."))
