@@ -94,12 +94,8 @@ def _resolve(base: Path, value: str) -> Path:
     return p if p.is_absolute() else (base / p)
 
 
-def read_sheet(path) -> list[Recording]:
-    """Read and check a study sheet; SheetError naming the line and what to fix on the first problem."""
-    path = Path(path)
-    if not path.is_file():
-        raise SheetError(f"{path}: no such study sheet (a CSV with columns {', '.join(REQUIRED)})")
-    base = path.resolve().parent
+def _read_rows(path: Path) -> tuple[list[str], list[tuple[int, dict]]]:
+    """The sheet's header (checked: the required columns, no unknown one) and its ``(line, row)``s."""
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:
             reader = csv.DictReader(f)
@@ -119,6 +115,74 @@ def read_sheet(path) -> list[Recording]:
         raise SheetError(f"{path}: not a UTF-8 CSV ({e})") from None
     except csv.Error as e:
         raise SheetError(f"{path}: not a readable CSV ({e})") from None
+    return header, rows
+
+
+def _check_names(where: str, v: dict) -> None:
+    """The required values are there, and subject and session can be folder names."""
+    for k in REQUIRED:
+        if not v[k]:
+            raise SheetError(f"{where}: empty {k} (every row needs {', '.join(REQUIRED)})")
+    for k in ("subject", "session"):
+        if not NAME.match(v[k]):
+            raise SheetError(f"{where}: {k} {v[k]!r}: use letters, digits, '_', '.' and '-' only "
+                             "(it becomes a folder name), starting with a letter or digit")
+
+
+def _row_paths(base: Path, where: str, v: dict) -> tuple[Path, Path | None]:
+    """(source, calibration or None), relative to the sheet's folder; each must exist."""
+    source = _resolve(base, v["source"])
+    if not source.exists():
+        raise SheetError(f"{where}: source {v['source']!r} does not exist ({source}); paths are relative "
+                         "to the sheet's folder")
+    cal = None
+    if v["calibration"]:
+        cal = _resolve(base, v["calibration"])
+        if not cal.is_file():
+            raise SheetError(f"{where}: calibration {v['calibration']!r} does not exist ({cal})")
+    return source, cal
+
+
+def _check_choices(where: str, v: dict) -> None:
+    """kind, date, head_frame and timezone, when given, are ones the steps take."""
+    if v["kind"] and v["kind"] not in KINDS:
+        raise SheetError(f"{where}: kind {v['kind']!r}: use {' or '.join(KINDS)}, or leave it empty "
+                         "(both analyses)")
+    if v["date"]:
+        try:
+            datetime.date.fromisoformat(v["date"])
+        except ValueError:
+            raise SheetError(f"{where}: date {v['date']!r}: write it as YYYY-MM-DD") from None
+    if v["head_frame"] and v["head_frame"] not in HEAD_FRAMES:
+        raise SheetError(f"{where}: head_frame {v['head_frame']!r}: use {', '.join(HEAD_FRAMES)} (fuse "
+                         "--head-frame: mount for a known --mount in ingest_args, auto to estimate it), or leave "
+                         "it empty")
+    if v["timezone"]:
+        from headmon.stats.daily import parse_tz
+        try:
+            parse_tz(v["timezone"])
+        except ConfigError as e:
+            raise SheetError(f"{where}: timezone {v['timezone']!r}: {e}") from None
+
+
+def _ingest_args(where: str, v: dict) -> tuple[str, ...]:
+    """ingest_args split as a shell would; naming the output is refused (the study places it)."""
+    try:
+        args = tuple(shlex.split(v["ingest_args"]))
+    except ValueError as e:
+        raise SheetError(f"{where}: ingest_args {v['ingest_args']!r}: {e} (quote it as in a shell)") from None
+    if "-o" in args or "--output" in args:
+        raise SheetError(f"{where}: ingest_args must not name the output (-o); the study places it")
+    return args
+
+
+def read_sheet(path) -> list[Recording]:
+    """Read and check a study sheet; SheetError naming the line and what to fix on the first problem."""
+    path = Path(path)
+    if not path.is_file():
+        raise SheetError(f"{path}: no such study sheet (a CSV with columns {', '.join(REQUIRED)})")
+    base = path.resolve().parent
+    header, rows = _read_rows(path)
     seen: dict[tuple[str, str], int] = {}
     out = []
     for line, row in rows:
@@ -129,52 +193,16 @@ def read_sheet(path) -> list[Recording]:
         if row.get(None):   # csv.DictReader's home for fields beyond the header
             raise SheetError(f"{where}: {len(header) + len(row[None])} fields, the header has {len(header)} "
                              f"(an unquoted comma? quote a value that holds commas, e.g. \"--columns a,b\")")
-        for k in REQUIRED:
-            if not v[k]:
-                raise SheetError(f"{where}: empty {k} (every row needs {', '.join(REQUIRED)})")
-        for k in ("subject", "session"):
-            if not NAME.match(v[k]):
-                raise SheetError(f"{where}: {k} {v[k]!r}: use letters, digits, '_', '.' and '-' only "
-                                 "(it becomes a folder name), starting with a letter or digit")
+        _check_names(where, v)
         key = (v["subject"], v["session"])
         if key in seen:
             raise SheetError(f"{where}: subject {key[0]!r} session {key[1]!r} is already on line {seen[key]} "
                              "(one row per recording: give the session another name)")
         seen[key] = line
-        source = _resolve(base, v["source"])
-        if not source.exists():
-            raise SheetError(f"{where}: source {v['source']!r} does not exist ({source}); paths are relative "
-                             "to the sheet's folder")
-        cal = None
-        if v["calibration"]:
-            cal = _resolve(base, v["calibration"])
-            if not cal.is_file():
-                raise SheetError(f"{where}: calibration {v['calibration']!r} does not exist ({cal})")
-        if v["kind"] and v["kind"] not in KINDS:
-            raise SheetError(f"{where}: kind {v['kind']!r}: use {' or '.join(KINDS)}, or leave it empty "
-                             "(both analyses)")
-        if v["date"]:
-            try:
-                datetime.date.fromisoformat(v["date"])
-            except ValueError:
-                raise SheetError(f"{where}: date {v['date']!r}: write it as YYYY-MM-DD") from None
-        if v["head_frame"] and v["head_frame"] not in HEAD_FRAMES:
-            raise SheetError(f"{where}: head_frame {v['head_frame']!r}: use {', '.join(HEAD_FRAMES)} (fuse "
-                             "--head-frame: mount for a known --mount in ingest_args, auto to estimate it), or leave "
-                             "it empty")
-        if v["timezone"]:
-            from headmon.stats.daily import parse_tz
-            try:
-                parse_tz(v["timezone"])
-            except ConfigError as e:
-                raise SheetError(f"{where}: timezone {v['timezone']!r}: {e}") from None
+        source, cal = _row_paths(base, where, v)
+        _check_choices(where, v)
         _check_split(where, v)
-        try:
-            args = tuple(shlex.split(v["ingest_args"]))
-        except ValueError as e:
-            raise SheetError(f"{where}: ingest_args {v['ingest_args']!r}: {e} (quote it as in a shell)") from None
-        if "-o" in args or "--output" in args:
-            raise SheetError(f"{where}: ingest_args must not name the output (-o); the study places it")
+        args = _ingest_args(where, v)
         out.append(Recording(subject=v["subject"], session=v["session"], source=source.resolve(), line=line,
                              condition=v["condition"], date=v["date"], kind=v["kind"], device_id=v["device_id"],
                              calibration=cal.resolve() if cal else None, ingest_args=args,
