@@ -18,13 +18,18 @@ The same dataset and seed give the same file.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from headmon.report.util import MISSING, num, signed
 from headmon.study import statistics as S
 from headmon.study.tables import LARGE_GAP_S
+
+if TYPE_CHECKING:
+    from headmon.report.document import Block, Document, Note, Section, Table
 
 BOOTSTRAP = S.BOOTSTRAP
 # per-window measures compared between phases: column, label, unit, scale to the shown unit
@@ -192,52 +197,88 @@ def _paired_figure(fig_id, title, panels, ylabel_of, caption):
     return Figure(fig_id, title, build, caption)
 
 
-def build_document(data: dict, seed=0, title="headmon study report"):
-    """The study report: the cohort table (over subjects) and its paired figures first, then
-    the problems, then per subject, then the recordings."""
-    from headmon import __version__
-    from headmon.report.document import Document, Figure, Note, Section, Table
-    rng = np.random.default_rng(seed)
-    recs = data["recordings"]
+# (subject, "condition" or "session", (first phase, its recording ids), (last phase, its recording ids))
+Pair = tuple[str, str, tuple[str, list[str]], tuple[str, list[str]]]
+Points = list[tuple[str, float, float]]   # (subject, first, last) of one measure
+
+
+@dataclass
+class _Plan:
+    """Who the report compares: the recordings (all, failed, warned), the subjects, each subject's
+    first and last phase, and the split recordings."""
+
+    recs: list[dict]
+    failed: list[dict]
+    warned: list[dict]
+    subjects: list[str]
+    pairs: list[Pair]
+    split: list[str]
+
+
+@dataclass
+class _StatChanges:
+    """The stats stage's statistic per subject and phase (rows; points per (scope, signal, unit)),
+    and lnVR of its SD (rows; the subjects' lnVR per (scope, signal))."""
+
+    rows: list[list[str]] = field(default_factory=list)
+    pairs: dict[tuple[str, str, str], Points] = field(default_factory=dict)
+    lnvr_rows: list[list[str]] = field(default_factory=list)
+    lnvr_pairs: dict[tuple[str, str], list[float]] = field(default_factory=dict)
+
+
+def _plan(recs: list[dict]) -> _Plan:
+    """The comparison plan of the recordings (see :class:`_Plan`): usable recordings by subject,
+    their phases (:func:`phases`), the subjects with a first and a last phase."""
     by_subject: dict[str, list[dict]] = {}
     for r in recs:
         if r["status"] in USABLE:
             by_subject.setdefault(r["subject"], []).append(r)
-    failed = [r for r in recs if r["status"] not in USABLE]
-    warned = [r for r in recs if r["status"] == "warning"]
-    subjects = sorted({r["subject"] for r in recs})
     plan = {s: phases(v) for s, v in sorted(by_subject.items())}
-    pairs = [(s, what, ph[0], ph[-1]) for s, (what, ph) in plan.items() if len(ph) >= 2]
+    return _Plan(recs=recs, failed=[r for r in recs if r["status"] not in USABLE],
+                 warned=[r for r in recs if r["status"] == "warning"],
+                 subjects=sorted({r["subject"] for r in recs}),
+                 pairs=[(s, what, ph[0], ph[-1]) for s, (what, ph) in plan.items() if len(ph) >= 2],
+                 split=sorted({r["recording_id"] for r in recs if r.get("phase")}))
+
+
+def _intro(plan: _Plan) -> Note:
+    """The summary's first paragraph: subjects, recordings and their status, the phases compared,
+    the split recordings and the non-wear left out."""
+    from headmon.report.document import Note
+    recs, failed, warned, split, subjects = plan.recs, plan.failed, plan.warned, plan.split, plan.subjects
     n_ok = len(recs) - len(failed) - len(warned)
-    split = sorted({r["recording_id"] for r in recs if r.get("phase")})
     n_rec = len({r["recording_id"] for r in recs})
     units = (f"{n_rec} recording{'s' if n_rec != 1 else ''} as {len(recs)} units (a split recording is two, its "
              "before and after phases)" if split else f"{len(recs)} recording{'s' if len(recs) != 1 else ''}")
-    intro = Note(f"{len(subjects)} subject{'s' if len(subjects) != 1 else ''}, {units}: {n_ok} ok, {len(warned)} with warnings (compared, and listed "
-                 f"under Problems), {len(failed)} failed (left out). {len(pairs)} subject"
-                 f"{'s have' if len(pairs) != 1 else ' has'} a first and a last phase: the conditions (pre before "
-                 "post) when a subject has two or more, else its sessions in date order.")
+    text = (f"{len(subjects)} subject{'s' if len(subjects) != 1 else ''}, {units}: {n_ok} ok, {len(warned)} with warnings (compared, and listed "
+            f"under Problems), {len(failed)} failed (left out). {len(plan.pairs)} subject"
+            f"{'s have' if len(plan.pairs) != 1 else ' has'} a first and a last phase: the conditions (pre before "
+            "post) when a subject has two or more, else its sessions in date order.")
     if split:
-        intro = Note(intro.text + f" {len(split)} recording{' is' if len(split) == 1 else 's are'} split at the "
-                     "sheet's split_at into a before and an after phase (the day of surgery inside one recording), "
-                     "each phase compared as a recording of its own condition: "
-                     + ", ".join(f"{rid} at {next(r['split_at'] for r in recs if r['recording_id'] == rid)}"
-                                 for rid in split) + ".")
+        text += (f" {len(split)} recording{' is' if len(split) == 1 else 's are'} split at the "
+                 "sheet's split_at into a before and an after phase (the day of surgery inside one recording), "
+                 "each phase compared as a recording of its own condition: "
+                 + ", ".join(f"{rid} at {next(r['split_at'] for r in recs if r['recording_id'] == rid)}"
+                             for rid in split) + ".")
     nw = [r for r in recs if r.get("non_wear_h") is not None]
     if nw:
         off = [r for r in nw if r["non_wear_h"] > 0]
         total = sum(r["non_wear_h"] for r in nw)
         worn = sum(r["worn_h"] or 0.0 for r in nw)
-        intro = Note(intro.text + f" Non-wear (the device off the head: the activities' non-wear windows) excluded "
-                     f"from every statistic and daily summary: {num(total)} h of {num(total + worn)} h recorded, "
-                     f"in {len(off)} of {len(nw)} recordings (per recording: the Recordings appendix).")
+        text += (f" Non-wear (the device off the head: the activities' non-wear windows) excluded "
+                 f"from every statistic and daily summary: {num(total)} h of {num(total + worn)} h recorded, "
+                 f"in {len(off)} of {len(nw)} recordings (per recording: the Recordings appendix).")
+    return Note(text)
 
-    # time per activity: minutes per subject and phase
+
+def _time_changes(data: dict, pairs: list[Pair]) -> tuple[list[list[str]], dict[str, Points]]:
+    """Time per activity, minutes per subject and phase: (rows, points per activity)."""
     secs: dict = {}
     for t in data["time"]:
         key = (t["recording"], t["label"])
         secs[key] = secs.get(key, 0.0) + (t["seconds"] or 0.0)
-    time_rows, time_pairs = [], {}
+    time_rows: list[list[str]] = []
+    time_pairs: dict[str, Points] = {}
     for s, what, (a_name, a_ids), (b_name, b_ids) in pairs:
         labels = sorted({lab for (rid, lab) in secs if rid in a_ids + b_ids and lab is not None})
         for lab in labels:
@@ -245,11 +286,30 @@ def build_document(data: dict, seed=0, title="headmon study report"):
             b = sum(secs.get((rid, lab), 0.0) for rid in b_ids) / 60
             time_pairs.setdefault(lab, []).append((s, a, b))
             time_rows.append([s, lab, f"{what} {a_name}", num(a), f"{what} {b_name}", num(b), signed(b - a)])
+    return time_rows, time_pairs
 
-    # the stats stage's statistic (and SD, for lnVR) per subject and phase
-    stat = data["statistic"]
+
+def _add_lnvr(out: _StatChanges, s: str, sc: str, sg: str, ra: list[dict], rb: list[dict]) -> None:
+    """lnVR of a key signal's SD between the phases' rows ``ra``, ``rb`` (n: the scope's 2 s
+    windows), added to ``out`` when both phases have an SD and the estimate is finite."""
+    sa = [r["sd"] for r in ra if r["sd"] is not None]
+    sb = [r["sd"] for r in rb if r["sd"] is not None]
+    if not (sa and sb and sg.startswith(KEY_SIGNALS)):
+        return
+    na = sum(r["duration_s"] or 0.0 for r in ra) / WINDOW_S
+    nb = sum(r["duration_s"] or 0.0 for r in rb) / WINDOW_S
+    est, var = S.lnvr(float(np.mean(sa)), na, float(np.mean(sb)), nb)
+    if np.isfinite(est):
+        lo, hi = S.lnvr_interval(est, var)
+        out.lnvr_pairs.setdefault((sc, sg), []).append(est)
+        out.lnvr_rows.append([s, sc, sg, num(float(np.mean(sa))), num(float(np.mean(sb))),
+                              f"{num(round(na))} / {num(round(nb))}", signed(est), _interval(lo, hi)])
+
+
+def _stat_changes(data: dict, pairs: list[Pair]) -> _StatChanges:
+    """The stats stage's statistic (and SD, for lnVR) per subject and phase."""
     value = {(r["recording"], r["scope"], r["signal"]): r for r in data["stats"]}
-    stat_rows, stat_pairs, lnvr_rows, lnvr_pairs = [], {}, [], {}
+    out = _StatChanges()
     for s, _what, (_a, a_ids), (_b, b_ids) in pairs:
         keys = sorted({(sc, sg) for (rid, sc, sg) in value if rid in a_ids + b_ids})
         for sc, sg in keys:
@@ -261,36 +321,29 @@ def build_document(data: dict, seed=0, title="headmon study report"):
                 continue
             unit = next((r["unit"] for r in ra + rb if r["unit"]), "") or ""
             a, b = float(np.mean(va)), float(np.mean(vb))
-            stat_pairs.setdefault((sc, sg, unit), []).append((s, a, b))
-            stat_rows.append([s, sc, f"{sg}, {unit}" if unit else sg, num(a), num(b), signed(b - a),
-                              _percent(b, a)])
-            sa = [r["sd"] for r in ra if r["sd"] is not None]
-            sb = [r["sd"] for r in rb if r["sd"] is not None]
-            if sa and sb and sg.startswith(KEY_SIGNALS):
-                na = sum(r["duration_s"] or 0.0 for r in ra) / WINDOW_S
-                nb = sum(r["duration_s"] or 0.0 for r in rb) / WINDOW_S
-                est, var = S.lnvr(float(np.mean(sa)), na, float(np.mean(sb)), nb)
-                if np.isfinite(est):
-                    lo, hi = S.lnvr_interval(est, var)
-                    lnvr_pairs.setdefault((sc, sg), []).append(est)
-                    lnvr_rows.append([s, sc, sg, num(float(np.mean(sa))), num(float(np.mean(sb))),
-                                      f"{num(round(na))} / {num(round(nb))}", signed(est), _interval(lo, hi)])
+            out.pairs.setdefault((sc, sg, unit), []).append((s, a, b))
+            out.rows.append([s, sc, f"{sg}, {unit}" if unit else sg, num(a), num(b), signed(b - a),
+                             _percent(b, a)])
+            _add_lnvr(out, s, sc, sg, ra, rb)
+    return out
 
-    # the answer: over subjects
-    def cohort_row(measure, activity, pts):
-        c = S.paired([p[1] for p in pts], [p[2] for p in pts], rng)
-        boot = _interval(c["bca_low"], c["bca_high"]) if c["n"] >= S.BOOTSTRAP_MIN_N else f"none (n < {S.BOOTSTRAP_MIN_N})"
-        note = f"n < {S.CAUTION_N}: read with caution" if c["caution"] else ""
-        return [measure, activity, str(c["n"]), num(c["first"]), num(c["last"]),
-                signed(c["change"]), _interval(c["ci_low"], c["ci_high"]), num(c["g_z"], 2), boot, note]
 
-    cohort = [cohort_row("time in activity, min", lab, pts) for lab, pts in sorted(time_pairs.items())]
-    cohort += [cohort_row(f"{sg} {stat}, {unit}" if unit else f"{sg} {stat}", sc, pts)
-               for (sc, sg, unit), pts in sorted(stat_pairs.items()) if sg.startswith(KEY_SIGNALS)]
-    other = [cohort_row(f"{sg} {stat}, {unit}" if unit else f"{sg} {stat}", sc, pts)
-             for (sc, sg, unit), pts in sorted(stat_pairs.items()) if not sg.startswith(KEY_SIGNALS)]
-    cohort_cols = ["measure", "activity", "n", "first", "last", "change", "95% CI of change (t)", "Hedges' g_z",
-                   "95% CI (BCa bootstrap)", "note"]
+def _cohort_row(measure: str, activity: str, pts: Points, rng) -> list[str]:
+    """A row of the cohort table: the paired comparison over subjects (:func:`headmon.study.statistics.paired`)."""
+    c = S.paired([p[1] for p in pts], [p[2] for p in pts], rng)
+    boot = _interval(c["bca_low"], c["bca_high"]) if c["n"] >= S.BOOTSTRAP_MIN_N else f"none (n < {S.BOOTSTRAP_MIN_N})"
+    note = f"n < {S.CAUTION_N}: read with caution" if c["caution"] else ""
+    return [measure, activity, str(c["n"]), num(c["first"]), num(c["last"]),
+            signed(c["change"]), _interval(c["ci_low"], c["ci_high"]), num(c["g_z"], 2), boot, note]
+
+
+COHORT_COLUMNS = ["measure", "activity", "n", "first", "last", "change", "95% CI of change (t)", "Hedges' g_z",
+                  "95% CI (BCa bootstrap)", "note"]
+
+
+def _cohort_table(cohort: list[list[str]], stat: str, seed) -> Table:
+    """The answer: first vs last phase over subjects, with the formulas and their references."""
+    from headmon.report.document import Table
     cohort_caption = (f"Subjects are the units: per subject the first and the last phase (a phase's recordings "
                       f"summed for time, averaged for {stat}); n subjects; first, last: their means; change: the mean "
                       "paired change with its t-based 95 % CI, mean ± t(0.975, n−1)·SD/√n. Effect size: Hedges' g_z = "
@@ -298,23 +351,32 @@ def build_document(data: dict, seed=0, title="headmon study report"):
                       f"Olkin 1985). A bootstrap interval only with n ≥ {S.BOOTSTRAP_MIN_N} subjects, and then BCa "
                       f"(Efron 1987; {BOOTSTRAP} resamples, seed {seed}). With n < {S.CAUTION_N} every interval is wide "
                       "and the effect size unstable.")
-    blocks = [intro, Table("summary-cohort", "The answer: first vs last phase, over subjects", cohort_cols, cohort,
-                           caption=cohort_caption if cohort else "No subject has two phases to compare.",
-                           max_rows=100000)]
-    if lnvr_pairs:
-        rows = []
-        for (sc, sg), v in sorted(lnvr_pairs.items()):
-            v = np.array(v)
-            lo, hi = S.t_interval(v) if len(v) > 1 else (np.nan, np.nan)
-            rows.append([sc, sg, str(len(v)), signed(float(v.mean())), _interval(lo, hi),
-                         num(float(np.exp(v.mean()))), f"n < {S.CAUTION_N}: read with caution"
-                         if len(v) < S.CAUTION_N else ""])
-        blocks.append(Table("summary-lnvr", "Variability: lnVR of the head-motion SD, over subjects",
-                            ["activity", "signal", "n", "mean lnVR", "95% CI (t)", "SD ratio last/first", "note"],
-                            rows, max_rows=100000,
-                            caption="lnVR = ln(SD_last / SD_first) + 1/(2(n_last − 1)) − 1/(2(n_first − 1)) per "
-                                    "subject (Nakagawa et al. 2015); here the mean over subjects with its t-based "
-                                    "95 % CI (subjects as the units); the ratio is exp(mean lnVR). 0: no change."))
+    return Table("summary-cohort", "The answer: first vs last phase, over subjects", COHORT_COLUMNS, cohort,
+                 caption=cohort_caption if cohort else "No subject has two phases to compare.", max_rows=100000)
+
+
+def _lnvr_table(lnvr_pairs: dict[tuple[str, str], list[float]]) -> Table:
+    """Variability over subjects: the mean of the subjects' lnVR with its t-based CI."""
+    from headmon.report.document import Table
+    rows = []
+    for (sc, sg), pts in sorted(lnvr_pairs.items()):
+        v = np.array(pts)
+        lo, hi = S.t_interval(v) if len(v) > 1 else (np.nan, np.nan)
+        rows.append([sc, sg, str(len(v)), signed(float(v.mean())), _interval(lo, hi),
+                     num(float(np.exp(v.mean()))), f"n < {S.CAUTION_N}: read with caution"
+                     if len(v) < S.CAUTION_N else ""])
+    return Table("summary-lnvr", "Variability: lnVR of the head-motion SD, over subjects",
+                 ["activity", "signal", "n", "mean lnVR", "95% CI (t)", "SD ratio last/first", "note"],
+                 rows, max_rows=100000,
+                 caption="lnVR = ln(SD_last / SD_first) + 1/(2(n_last − 1)) − 1/(2(n_first − 1)) per "
+                         "subject (Nakagawa et al. 2015); here the mean over subjects with its t-based "
+                         "95 % CI (subjects as the units); the ratio is exp(mean lnVR). 0: no change.")
+
+
+def _paired_figures(time_pairs: dict[str, Points], stat_pairs: dict[tuple[str, str, str], Points],
+                    stat: str) -> list[Block]:
+    """The paired figures of time per activity and of the key signals' statistic."""
+    blocks: list[Block] = []
     if time_pairs:
         panels = {("time", lab): pts for lab, pts in time_pairs.items()}
         blocks.append(_paired_figure("fig-study-time", "Time per activity, first vs last phase", panels,
@@ -326,34 +388,57 @@ def build_document(data: dict, seed=0, title="headmon study report"):
         blocks.append(_paired_figure("fig-study-motion", f"Head angular rate and acceleration ({stat}) per activity",
                                      key, lambda r: f"{stat} {r}", "A grey line per subject; black: the group "
                                      "mean with its t-based 95 % CI."))
+    return blocks
 
-    # problems: failures, warnings, large gaps
-    rows = [[r["recording"], "failed", f"{r['failed_step']}: {r['error']}"] for r in failed]
-    rows += [[r["recording"], "warning", w] for r in warned for w in (r["warning_text"] or "").splitlines()]
+
+def _problems_table(plan: _Plan) -> Table:
+    """Problems: failures, warnings, large gaps."""
+    from headmon.report.document import Table
+    rows = [[r["recording"], "failed", f"{r['failed_step']}: {r['error']}"] for r in plan.failed]
+    rows += [[r["recording"], "warning", w] for r in plan.warned for w in (r["warning_text"] or "").splitlines()]
     rows += [[r["recording"], "gaps", f"{num(r['missing_s'])} s missing in {r['gap_count']} gaps"]
-             for r in recs if r["status"] in USABLE and (r["missing_s"] or 0) > LARGE_GAP_S]
-    blocks.append(Table("summary-problems", "Problems: failed recordings, warnings, large gaps",
-                        ["recording", "problem", "detail"], rows, max_rows=100000,
-                        caption="None." if not rows else
-                        f"Failed recordings are left out; recordings with warnings are compared (query "
-                        f"`status = 'ok'` to leave them out too). Large gaps: more than {LARGE_GAP_S:g} s of "
-                        "samples missing. A failed recording's log is named in failures.csv."))
-    if other:
-        blocks.append(Table("summary-cohort-other", f"Over subjects: the other signals' {stat}", cohort_cols, other,
-                            caption="As the first table.", max_rows=100000))
-    summary = Section("summary", "Summary", blocks)
+             for r in plan.recs if r["status"] in USABLE and (r["missing_s"] or 0) > LARGE_GAP_S]
+    return Table("summary-problems", "Problems: failed recordings, warnings, large gaps",
+                 ["recording", "problem", "detail"], rows, max_rows=100000,
+                 caption="None." if not rows else
+                 f"Failed recordings are left out; recordings with warnings are compared (query "
+                 f"`status = 'ok'` to leave them out too). Large gaps: more than {LARGE_GAP_S:g} s of "
+                 "samples missing. A failed recording's log is named in failures.csv.")
 
-    # per subject
-    sub = [Table("summary-time", "Per subject: time per activity (minutes)",
-                 ["subject", "activity", "first", "min", "last", "min", "change, min"], time_rows, max_rows=100000,
-                 caption="Minutes of windows classified as each activity, first and last phase."
-                 if time_rows else "No subject has two phases with classified windows.")]
+
+def _summary_section(data: dict, plan: _Plan, time_pairs: dict[str, Points], stats: _StatChanges, seed,
+                     rng) -> Section:
+    """The summary: the intro, the cohort table (over subjects), lnVR, the paired figures, the
+    problems, then the other signals over subjects."""
+    from headmon.report.document import Section, Table
+    stat = data["statistic"]
+    # the answer: over subjects (the bootstrap draws in this order: time, the key signals, the others)
+    cohort = [_cohort_row("time in activity, min", lab, pts, rng) for lab, pts in sorted(time_pairs.items())]
+    cohort += [_cohort_row(f"{sg} {stat}, {unit}" if unit else f"{sg} {stat}", sc, pts, rng)
+               for (sc, sg, unit), pts in sorted(stats.pairs.items()) if sg.startswith(KEY_SIGNALS)]
+    other = [_cohort_row(f"{sg} {stat}, {unit}" if unit else f"{sg} {stat}", sc, pts, rng)
+             for (sc, sg, unit), pts in sorted(stats.pairs.items()) if not sg.startswith(KEY_SIGNALS)]
+    blocks: list[Block] = [_intro(plan), _cohort_table(cohort, stat, seed)]
+    if stats.lnvr_pairs:
+        blocks.append(_lnvr_table(stats.lnvr_pairs))
+    blocks += _paired_figures(time_pairs, stats.pairs, stat)
+    blocks.append(_problems_table(plan))
+    if other:
+        blocks.append(Table("summary-cohort-other", f"Over subjects: the other signals' {stat}", COHORT_COLUMNS,
+                            other, caption="As the first table.", max_rows=100000))
+    return Section("summary", "Summary", blocks)
+
+
+def _window_rows(data: dict, pairs: list[Pair], rng) -> list[list[str]]:
+    """Per subject and activity, each per-window measure's first and last phase with the
+    moving-block bootstrap CI of the change."""
     rows = []
+    windows = data["windows"]
     for s, _what, (_a, a_ids), (_b, b_ids) in pairs:
-        labels = sorted({lab for (rid, lab) in data["windows"] if rid in a_ids + b_ids and lab is not None})
+        labels = sorted({lab for (rid, lab) in windows if rid in a_ids + b_ids and lab is not None})
         for lab in labels:
-            wa = [data["windows"][(rid, lab)] for rid in a_ids if (rid, lab) in data["windows"]]
-            wb = [data["windows"][(rid, lab)] for rid in b_ids if (rid, lab) in data["windows"]]
+            wa = [windows[(rid, lab)] for rid in a_ids if (rid, lab) in windows]
+            wb = [windows[(rid, lab)] for rid in b_ids if (rid, lab) in windows]
             if not wa or not wb:
                 continue
             A, B = np.concatenate(wa), np.concatenate(wb)
@@ -366,66 +451,101 @@ def build_document(data: dict, seed=0, title="headmon study report"):
                 rows.append([s, lab, f"{name}, {unit}", num(a.mean()), num(b.mean()), signed(b.mean() - a.mean()),
                              num(cohens_d(a, b), 2), _interval(lo, hi) if np.isfinite(lo) else "none (too few blocks)",
                              str(bl) if bl else "", f"{len(a):,} / {len(b):,}"])
-    sub.append(Table("summary-stats", "Per subject: head motion per activity, first vs last phase",
-                     ["subject", "activity", "measure", "first", "last", "change", "d (windows, descriptive)",
-                      "95% CI of change (moving-block bootstrap)", "block, windows", "windows"], rows,
-                     max_rows=100000,
-                     caption="Means over the activity's 2 s windows. Neighbouring windows are not independent, so no "
-                             "interval resamples single windows: the CI is a moving-block bootstrap (Künsch 1989) of "
-                             "the windows in time order, blocks at least as long as the series' decorrelation (first "
-                             "lag with autocorrelation below 1/e) and n^(1/3); none with fewer than "
-                             f"{S.MIN_BLOCKS} blocks in a phase ({BOOTSTRAP} resamples, seed {seed}). d: the difference over the windows' pooled "
-                             "SD, a description of this subject's windows, not a test."))
-    if data["stats"]:
-        sub.append(Table("summary-headstats", f"Per subject: head-motion statistics ({stat}) per activity and signal",
-                         ["subject", "activity", "signal", "first", "last", "change", "change, %"], stat_rows,
-                         max_rows=100000,
-                         caption=f"headmon stats' {stat} of each recording (mean over a phase's recordings)."))
-        if lnvr_rows:
-            sub.append(Table("summary-lnvr-subject", "Per subject: lnVR of the head-motion SD",
-                             ["subject", "activity", "signal", "SD first", "SD last", "n first / last", "lnVR",
-                              "95% CI"], lnvr_rows, max_rows=100000,
-                             caption=f"lnVR with Nakagawa et al. 2015's small-sample terms; n: the scope's "
-                                     f"duration in {WINDOW_S:g} s windows, taken as independent (an approximation: "
-                                     "the interval is narrower than one allowing for slower dependence; the "
-                                     "over-subjects table is the inference)."))
-    else:
-        sub.append(Note("No head-motion statistics in the dataset (the stats stage did not run)."))
+    return rows
 
-    # skaters
+
+def _window_table(rows: list[list[str]], seed) -> Table:
+    """Per subject: head motion per activity, first vs last phase (the windows' measures)."""
+    from headmon.report.document import Table
+    return Table("summary-stats", "Per subject: head motion per activity, first vs last phase",
+                 ["subject", "activity", "measure", "first", "last", "change", "d (windows, descriptive)",
+                  "95% CI of change (moving-block bootstrap)", "block, windows", "windows"], rows,
+                 max_rows=100000,
+                 caption="Means over the activity's 2 s windows. Neighbouring windows are not independent, so no "
+                         "interval resamples single windows: the CI is a moving-block bootstrap (Künsch 1989) of "
+                         "the windows in time order, blocks at least as long as the series' decorrelation (first "
+                         "lag with autocorrelation below 1/e) and n^(1/3); none with fewer than "
+                         f"{S.MIN_BLOCKS} blocks in a phase ({BOOTSTRAP} resamples, seed {seed}). d: the difference over the windows' pooled "
+                         "SD, a description of this subject's windows, not a test.")
+
+
+def _stat_blocks(data: dict, stats: _StatChanges) -> list[Block]:
+    """Per subject: the stats stage's statistic and lnVR (or a note that the stats stage did not run)."""
+    from headmon.report.document import Note, Table
+    stat = data["statistic"]
+    if not data["stats"]:
+        return [Note("No head-motion statistics in the dataset (the stats stage did not run).")]
+    blocks: list[Block] = [Table("summary-headstats",
+                                 f"Per subject: head-motion statistics ({stat}) per activity and signal",
+                                 ["subject", "activity", "signal", "first", "last", "change", "change, %"], stats.rows,
+                                 max_rows=100000,
+                                 caption=f"headmon stats' {stat} of each recording (mean over a phase's recordings).")]
+    if stats.lnvr_rows:
+        blocks.append(Table("summary-lnvr-subject", "Per subject: lnVR of the head-motion SD",
+                            ["subject", "activity", "signal", "SD first", "SD last", "n first / last", "lnVR",
+                             "95% CI"], stats.lnvr_rows, max_rows=100000,
+                            caption=f"lnVR with Nakagawa et al. 2015's small-sample terms; n: the scope's "
+                                    f"duration in {WINDOW_S:g} s windows, taken as independent (an approximation: "
+                                    "the interval is narrower than one allowing for slower dependence; the "
+                                    "over-subjects table is the inference)."))
+    return blocks
+
+
+def _skater_blocks(data: dict, recs: list[dict]) -> list[Block]:
+    """Skaters: the half-lap speeds by session, as a table and a figure (none without laps)."""
+    from headmon.report.document import Figure, Table
     laps = {r["recording"]: r for r in data["laps"]}
     rec_of = {r["recording"]: r for r in recs}
     rows = []
-    series = {}
+    series: dict[str, list[tuple]] = {}
     for rid in sorted(laps, key=lambda i: (rec_of[i]["subject"], rec_of[i]["date"] or "9999", rec_of[i]["session"])):
         L, r = laps[rid], rec_of[rid]
         rows.append([r["subject"], r["session"], r["date"], str(L["n"]), num(L["median"]), num(L["best"]),
                      num(L["slowest"])])
         series.setdefault(r["subject"], []).append((r["session"], L["median"], L["best"], L["slowest"]))
-    if rows:
-        sub.append(Table("summary-halflaps", "Skaters: half-lap speeds by session",
-                         ["subject", "session", "date", "half laps", "median, m/s", "best, m/s", "slowest, m/s"],
-                         rows))
+    if not rows:
+        return []
 
-        def build(series=series):
-            from headmon.report import render
-            fig, axes = render.new_figure(9.0, 3.2)
-            ax = axes[0, 0]
-            for k, (subject, pts) in enumerate(sorted(series.items())):
-                x = np.arange(len(pts)) + 0.06 * k
-                med = [p[1] for p in pts]
-                ax.errorbar(x, med, yerr=[[m - p[3] for m, p in zip(med, pts)], [p[2] - m for m, p in zip(med, pts)]],
-                            marker="o", capsize=3, label=subject)
-            longest = max(series.values(), key=len)
-            ax.set_xticks(range(len(longest)), [p[0] for p in longest])
-            ax.set_xlabel("session (in date order)")
-            ax.set_ylabel("half-lap speed, m/s")
-            ax.legend(loc="best", fontsize=8)
-            return fig
-        sub.append(Figure("fig-study-halflap-speed", "Half-lap speed over sessions", build,
-                          "Median per session; bars from the slowest to the fastest half lap."))
-    subjects_section = Section("subjects", "Per subject", sub)
+    def build(series=series):
+        from headmon.report import render
+        fig, axes = render.new_figure(9.0, 3.2)
+        ax = axes[0, 0]
+        for k, (subject, pts) in enumerate(sorted(series.items())):
+            x = np.arange(len(pts)) + 0.06 * k
+            med = [p[1] for p in pts]
+            ax.errorbar(x, med, yerr=[[m - p[3] for m, p in zip(med, pts)], [p[2] - m for m, p in zip(med, pts)]],
+                        marker="o", capsize=3, label=subject)
+        longest = max(series.values(), key=len)
+        ax.set_xticks(range(len(longest)), [p[0] for p in longest])
+        ax.set_xlabel("session (in date order)")
+        ax.set_ylabel("half-lap speed, m/s")
+        ax.legend(loc="best", fontsize=8)
+        return fig
+    return [Table("summary-halflaps", "Skaters: half-lap speeds by session",
+                  ["subject", "session", "date", "half laps", "median, m/s", "best, m/s", "slowest, m/s"], rows),
+            Figure("fig-study-halflap-speed", "Half-lap speed over sessions", build,
+                   "Median per session; bars from the slowest to the fastest half lap.")]
 
+
+def _subjects_section(data: dict, plan: _Plan, time_rows: list[list[str]], stats: _StatChanges, seed,
+                      rng) -> Section:
+    """Per subject: time per activity, the windows' head motion, the stats stage's statistic and
+    lnVR, the skaters' half laps."""
+    from headmon.report.document import Section, Table
+    sub: list[Block] = [Table("summary-time", "Per subject: time per activity (minutes)",
+                              ["subject", "activity", "first", "min", "last", "min", "change, min"], time_rows,
+                              max_rows=100000,
+                              caption="Minutes of windows classified as each activity, first and last phase."
+                              if time_rows else "No subject has two phases with classified windows.")]
+    sub.append(_window_table(_window_rows(data, plan.pairs, rng), seed))
+    sub += _stat_blocks(data, stats)
+    sub += _skater_blocks(data, plan.recs)
+    return Section("subjects", "Per subject", sub)
+
+
+def _recordings_appendix(recs: list[dict], split: list[str]) -> Section:
+    """Appendix: a row per recording (per phase of a split one) with its status."""
+    from headmon.report.document import Section, Table
     detail = Table("tab-recordings", "Recordings",
                    ["recording", "condition", "date", "kind", "device", "duration, s", "gaps", "missing, s", "worn, h",
                     "non-wear excluded, h", "warnings", "status"],
@@ -440,8 +560,23 @@ def build_document(data: dict, seed=0, title="headmon study report"):
                               "duration and hours are the phase's, gaps and missing samples the whole recording's."
                               if split else ""),
                    max_rows=100000)
-    appendix = Section("recordings", "Appendix: recordings", [detail])
-    return Document(title=title, subtitle=f"{len(subjects)} subjects, {len(recs)} recordings",
+    return Section("recordings", "Appendix: recordings", [detail])
+
+
+def build_document(data: dict, seed=0, title="headmon study report") -> Document:
+    """The study report: the cohort table (over subjects) and its paired figures first, then
+    the problems, then per subject, then the recordings."""
+    from headmon import __version__
+    from headmon.report.document import Document
+    rng = np.random.default_rng(seed)   # one stream: the cohort's BCa draws, then the windows' blocks
+    recs = data["recordings"]
+    plan = _plan(recs)
+    time_rows, time_pairs = _time_changes(data, plan.pairs)
+    stats = _stat_changes(data, plan.pairs)
+    summary = _summary_section(data, plan, time_pairs, stats, seed, rng)
+    subjects_section = _subjects_section(data, plan, time_rows, stats, seed, rng)
+    appendix = _recordings_appendix(recs, plan.split)
+    return Document(title=title, subtitle=f"{len(plan.subjects)} subjects, {len(recs)} recordings",
                     sections=[summary, subjects_section, appendix], inputs=data["inputs"],
                     footer=f"headmon {__version__} study report. Reproducible: the same dataset and seed give the "
                            "same file.")
