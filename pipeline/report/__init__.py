@@ -101,10 +101,10 @@ def session_summary(s: Session) -> dict:
 
 def _compare_section(a: Session, b: Session):
     from headmon.report import activities, render
-    from headmon.report.document import Figure, Section, Table
+    from headmon.report.document import Block, Figure, Section, Table
     sa, sb = session_summary(a), session_summary(b)
     keys = list(sa) + [k for k in sb if k not in sa]
-    blocks: list[Table | Figure] = [Table("tab-compare", "Key figures", ["", a.name, b.name],
+    blocks: list[Block] = [Table("tab-compare", "Key figures", ["", a.name, b.name],
                                           [[k, sa.get(k, ""), sb.get(k, "")] for k in keys])]
     ta, tb = a.table("laps"), b.table("laps")
     if ta is not None and tb is not None and ta.num_rows and tb.num_rows:

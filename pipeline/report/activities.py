@@ -21,7 +21,7 @@ import json
 import numpy as np
 
 from headmon.report import render, util
-from headmon.report.document import Figure, Note, Section, Table
+from headmon.report.document import Block, Figure, Note, Section, Table
 
 UNKNOWN_COLOUR = "#bbbbbb"
 
@@ -186,7 +186,7 @@ def section(session) -> Section | None:
     if tb is None and model is None:
         return None
     t0 = session.t0_ns()
-    blocks = []
+    blocks: list[Block] = []
     cols = None
     if tb is not None and tb.num_rows:
         cols = {c: tb.column(c).to_numpy(zero_copy_only=False) for c in tb.column_names}

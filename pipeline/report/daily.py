@@ -50,7 +50,7 @@ def timezone_of(session):
 
 def _runs(ts, te, labels):
     """(start ns, end ns, label) of consecutive windows of one label that touch."""
-    out = []
+    out: list[list] = []   # [start ns, end ns, label], the end extended in place
     for a, b, lab in zip(ts, te, labels):
         if out and out[-1][2] == lab and a <= out[-1][1]:
             out[-1][1] = max(out[-1][1], b)
@@ -81,7 +81,7 @@ def actogram_figure(session, cols, colours):
     d1 = dt.datetime.fromtimestamp((te.max() - 1) / 1e9, tz).date()
     days = [d0 + dt.timedelta(days=k) for k in range((d1 - d0).days + 1)]
     mid = {d: dt.datetime.combine(d, dt.time(0), tzinfo=tz).timestamp() for d in days + [d1 + dt.timedelta(days=1)]}
-    bars = {}   # label -> [(row, x0 h, width h)]
+    bars: dict[str, list[tuple[int, float, float]]] = {}   # label -> [(row, x0 h, width h)]
     for a, b, lab in runs:
         a_s, b_s = a / 1e9, b / 1e9
         for r, d in enumerate(days):

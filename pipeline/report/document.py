@@ -279,7 +279,8 @@ def write_pdf(d: Document, path):
 
     from headmon.mcapio import atomic_path
 
-    meta = {"Title": d.title, "Subject": d.subtitle, "Creator": "headmon report", "Producer": "headmon report"}
+    meta: dict[str, str | None] = {"Title": d.title, "Subject": d.subtitle, "Creator": "headmon report",
+                                   "Producer": "headmon report"}
     if not os.environ.get("SOURCE_DATE_EPOCH"):
         meta["CreationDate"] = None
     first = d.sections[0] if d.sections and d.sections[0].id == "summary" else None
@@ -288,7 +289,7 @@ def write_pdf(d: Document, path):
             page, shown = summary_page(d, first)
             render.to_pdf_page(pdf, page)
             for s in d.sections:
-                items = [(None, "", b) for b in s.blocks]
+                items: list[tuple[str | None, str, Block]] = [(None, "", b) for b in s.blocks]
                 prebuilt = {}
                 if s.columns:
                     sfxs = [f"-{i}" for i in range(len(s.columns))]
@@ -336,14 +337,14 @@ def summary_page(d: Document, summary: Section | None):
     text = "\n".join(textwrap.wrap(d.subtitle, 110) + textwrap.wrap(contents, 110))
     ax.text(0.0, y, text, fontsize=7.5, va="top", ha="left", transform=ax.transAxes, color="#555555")
     y -= 0.014 * (text.count("\n") + 1) + 0.015
-    shown = set()
+    shown: set[int] = set()   # id() of the blocks shown whole
     if summary is None:
         return fig, shown
-    items = [(None, b) for b in summary.blocks]
-    for label, blocks in summary.columns or []:
-        items += [(label, b) for b in blocks]
+    items: list[tuple[str | None, Block]] = [(None, b) for b in summary.blocks]
+    for col_label, blocks in summary.columns or []:
+        items += [(col_label, b) for b in blocks]
     row_h = 0.0165
-    last_label = None
+    last_label: str | None = None
     for label, b in items:
         if y < 0.06:
             break

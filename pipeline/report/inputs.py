@@ -211,8 +211,9 @@ class Session:
         return self._cache["t0"]
 
 
-def _expand(inputs):
-    out = []
+def _expand(inputs) -> list[tuple[Path, bool]]:
+    """``(path, explicit)`` of every input: a folder's stage outputs (not explicit), a file as named (explicit)."""
+    out: list[tuple[Path, bool]] = []
     for p in inputs:
         p = Path(p)
         if p.is_dir():

@@ -28,7 +28,7 @@ def sample_stats(f, topic, nbins=COVERAGE_BINS):
     nbins = max(1, int(np.ceil((t1 - t0 + 1) / bin_ns)))
     span = nbins * bin_ns
     per_bin = np.zeros(nbins, np.int64)
-    gaps = []             # (t_ns before the gap, sample_index before, lost samples, gap seconds)
+    gaps: list[tuple[int, int, int, float]] = []   # (t_ns before the gap, sample_index before, lost samples, gap seconds)
     n_gaps = lost = backwards = 0
     first_idx = last_idx = last_t = period = None
     n_tgaps = t_missing = 0
@@ -155,7 +155,7 @@ def noise_blocks(noise: dict, src):
             rows.append(row)
         rows.append([f"{name} units", unit, unit, f"({unit})^2", "1 (3: Gaussian)",
                      sd.get("white_noise_density_unit", ""), unit])
-    blocks = [Table("tab-noise", "Noise figures (still recording)", ["axis"] + [c for _, c in NOISE_COLUMNS], rows,
+    blocks: list[Block] = [Table("tab-noise", "Noise figures (still recording)", ["axis"] + [c for _, c in NOISE_COLUMNS], rows,
                     caption=f"From {src}: {util.num(noise.get('duration_s'))} s at {util.num(noise.get('sample_rate_hz'))}"
                             f" Hz, {'calibrated' if noise.get('calibrated') else 'uncalibrated (nominal)'} samples; "
                             "kurtosis as in thesis Table 4.2 (Pearson, 3 for a Gaussian).")]

@@ -20,12 +20,16 @@ import io
 import re
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 HASH_SALT = "headmon-report"
 
-STYLE = {
+if TYPE_CHECKING:
+    from matplotlib.typing import RcKeyType
+
+STYLE: dict[RcKeyType, Any] = {
     "font.family": "DejaVu Sans",
     "font.size": 9.0,
     "axes.titlesize": 10.0,
@@ -250,6 +254,7 @@ def stream_series(stagefile, topic, field, t0_ns, fn=None, max_points=MAX_POINTS
         if env is None:
             env = Envelope(tr[0], tr[1], nbins, y.shape[1])
         env.add(d["log_time"], y)
+    assert env is not None   # more than max_points messages: the loop saw a batch
     tc, lo, hi, mean = env.result()
     return Series((tc - t0_ns) / 1e9, lo=lo, hi=hi, mean=mean, n_samples=n)
 

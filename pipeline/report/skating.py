@@ -23,11 +23,16 @@ figures is off by one after 5.10.)
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from headmon import quat
 from headmon.report import render, util
-from headmon.report.document import Figure, Note, Section, Table
+from headmon.report.document import Block, Figure, Note, Section, Table
+
+if TYPE_CHECKING:
+    from headmon.laps.track import Track
 
 G_MG = 1000.0 / quat.GRAVITY
 POS_BIN_M = 0.5
@@ -68,10 +73,11 @@ class _Oval:
 
 def track_of(session):
     """The laps stage's track (from ``/speed`` or laps metadata), else the ISU short track."""
+    track_type: type[Track] | type[_Oval]
     try:
-        from headmon.laps.track import Track
+        from headmon.laps.track import Track as track_type
     except ImportError:
-        Track = _Oval
+        track_type = _Oval
     spec = None
     sp = session.stage("speed")
     if sp is not None:
@@ -87,12 +93,12 @@ def track_of(session):
                 spec = None
     if isinstance(spec, dict):
         try:
-            return Track(length_m=float(spec["length_m"]), radius_m=float(spec["radius_m"]),
+            return track_type(length_m=float(spec["length_m"]), radius_m=float(spec["radius_m"]),
                          start_offset_m=float(spec.get("start_offset_m", 0.0)),
                          direction=int(spec.get("direction", 1)), name=str(spec.get("name", "")))
         except (KeyError, TypeError, ValueError):
             pass
-    return Track(length_m=111.12, radius_m=8.5, name="short")
+    return track_type(length_m=111.12, radius_m=8.5, name="short")
 
 
 def lateral(session, start_ns=None, end_ns=None):
@@ -378,7 +384,7 @@ def _track_map_fig(session, cols, track):
         ax = ax[0, 0]
         seg = np.stack([xy[:-1], xy[1:]], axis=1)
         lim = float(np.nanpercentile(np.abs(mean), 98)) if np.isfinite(mean).any() else 1.0
-        lc = LineCollection(seg, cmap="coolwarm", linewidths=7)
+        lc = LineCollection(list(seg), cmap="coolwarm", linewidths=7)   # a segment per bin
         lc.set_array(np.ma.masked_invalid(mean))
         lc.set_clim(-lim, lim)
         ax.add_collection(lc)
@@ -430,7 +436,7 @@ def section(session, pair=None) -> Section | None:
     if tb is None and spf is None:
         return None
     t0 = session.t0_ns()
-    blocks = []
+    blocks: list[Block] = []
     cols = _laps_columns(tb) if tb is not None and tb.num_rows else None
     sp = spf.read("/speed") if spf is not None and spf.topics.get("/speed", ("", 0))[1] else None
     track = track_of(session)

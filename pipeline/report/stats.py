@@ -27,7 +27,7 @@ import numpy as np
 
 from headmon import quat
 from headmon.report import render, util
-from headmon.report.document import Figure, Note, Section, Table
+from headmon.report.document import Block, Figure, Note, Section, Table
 from headmon.stats import core as _stats
 
 ANGVEL = ("angvel_x", "angvel_y", "angvel_z")
@@ -83,7 +83,8 @@ def frame_note(session) -> Note:
 
 def scopes_of(rows):
     """The table's scopes: ``all`` first, then the activities, the longest first."""
-    out, dur = [], {}
+    out: list[str] = []
+    dur: dict[str, float] = {}
     for (sc, _sig), r in rows.items():
         if sc not in out:
             out.append(sc)
@@ -175,12 +176,12 @@ def spectra_of(session):
     sg = np.asarray(tb.column("signal").to_pylist(), dtype=object).astype(str)
     f = np.asarray(tb.column("freq_hz").to_numpy(zero_copy_only=False), float)
     p = np.asarray(tb.column("psd").to_numpy(zero_copy_only=False), float)
-    idx = {}
+    idx: dict[tuple[str, str], list[int]] = {}
     for i, k in enumerate(zip(sc.tolist(), sg.tolist())):
         idx.setdefault(k, []).append(i)
     out = {}
-    for k, rows in idx.items():
-        rows = np.asarray(rows)
+    for k, ks in idx.items():
+        rows = np.asarray(ks)
         o = rows[np.argsort(f[rows], kind="stable")]
         out[k] = (f[o], p[o])
     return out
@@ -310,7 +311,7 @@ def activity_times(session):
     rows = rows_of(session)
     if rows is None:
         return {}
-    out = {}
+    out: dict[str, float] = {}
     for (sc, _sig), r in rows.items():
         x = _f(r.get("duration_s"))
         if np.isfinite(x):
@@ -350,7 +351,7 @@ def section(session) -> Section | None:
     cap = ("Every row and column of the stats table; values in the row's unit" +
            ("; " + "; ".join(f"{k} {v}" for k, v in named.items()) if named else "") +
            ". pyarrow (or any Parquet reader) opens the same table for a spreadsheet.")
-    blocks = [Table("tab-stats", "All statistics", cols, body, caption=cap, max_rows=500)]
+    blocks: list[Block] = [Table("tab-stats", "All statistics", cols, body, caption=cap, max_rows=500)]
     orient = [[sc, sig, _cell(r.get("mean")), _cell(r.get("sd")), _cell(r.get("p05")), _cell(r.get("p95"))]
               for sc in scopes_of(rows) for sig in ORIENT if (r := rows.get((sc, sig))) is not None]
     if orient:

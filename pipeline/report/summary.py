@@ -121,7 +121,8 @@ def content_blocks(session, suffix=""):
 
 def _suffixes(sessions):
     """Ids stay plain for the first session that has them, '-k' after."""
-    out, seen = [], set()
+    out: list[str] = []
+    seen: set[str] = set()
     for k, s in enumerate(sessions):
         kinds = {x for x in ("laps", "act", "stats") if (x == "laps" and s.has("laps")) or
                  (x == "act" and (s.has("activities") or s.has("stats"))) or (x == "stats" and s.has("stats"))}
