@@ -105,12 +105,21 @@ def _windows(con, columns, unit="recording") -> dict:
     group = np.asarray(got["group"])
     if not len(group):
         return {}
-    rec, lab = np.asarray(got["recording"]), np.ma.asarray(got["label"], dtype=object)
-    lab = np.where(np.ma.getmaskarray(lab), None, np.ma.getdata(lab))   # a NULL label is None, as a row's would be
-    values = np.column_stack([np.ma.asarray(got[c], dtype=float).filled(np.nan) for c in columns])
+    rec = np.asarray(got["recording"])
+    labels: np.ma.MaskedArray = np.ma.asarray(got["label"], dtype=object)
+    lab: np.ndarray = np.ma.getdata(labels).copy()
+    lab[np.ma.getmaskarray(labels)] = None   # a NULL label is None, as a row's would be
+    values: np.ndarray = np.column_stack([np.ma.asarray(got[c], dtype=float).filled(np.nan) for c in columns])
     starts = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
     ends = np.r_[starts[1:], len(group)]
     return {(rec[a], lab[a]): values[a:b] for a, b in zip(starts, ends)}
+
+
+def _count(con, sql) -> int:
+    """The number a ``SELECT count(*)`` query gives."""
+    row = con.execute(sql).fetchone()
+    assert row is not None   # an aggregate without GROUP BY gives one row
+    return int(row[0])
 
 
 def gather(out, statistic="sd") -> dict:
@@ -136,7 +145,7 @@ def gather(out, statistic="sd") -> dict:
                       + "FROM recordings ORDER BY subject, session"
                       + (", CASE coalesce(phase, '') WHEN 'after' THEN 1 ELSE 0 END" if split else ""))
     stat_cols = columns("stats")
-    have_stats = "scope" in stat_cols and con.execute("SELECT count(*) FROM stats").fetchone()[0] > 0
+    have_stats = "scope" in stat_cols and _count(con, "SELECT count(*) FROM stats") > 0
     if have_stats and statistic not in stat_cols:
         raise ConfigError(f"--statistic {statistic!r}: not a column of the stats table (it has "
                           f"{', '.join(c for c in stat_cols if c not in ('subject', 'session', 'condition', 'recording', 'scope', 'signal', 'unit'))})")
@@ -599,7 +608,7 @@ def write_report(out, output, seed=0, statistic="sd") -> dict:
 def _statuses(recs) -> dict:
     """recording id -> its status (a split recording's: the worse of its phases')."""
     rank = {"ok": 0, "warning": 1, "failed": 2}
-    got = {}
+    got: dict[str, str] = {}
     for r in recs:
         prev = got.get(r["recording_id"])
         if prev is None or rank.get(r["status"], 2) > rank.get(prev, 2):

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -262,7 +263,7 @@ def wear_columns(stats: Path | None) -> dict:
     """``worn_h`` and ``non_wear_h`` of a recording from its stats table's ``headmon`` metadata
     (``worn_s``, ``non_wear_s``: the activities' non-wear windows, left out of every statistic);
     None without a stats table, or from one older than non-wear."""
-    out = {"worn_h": None, "non_wear_h": None}
+    out: dict[str, float | None] = {"worn_h": None, "non_wear_h": None}
     if stats is None or not Path(stats).is_file():
         return out
     import json
@@ -347,7 +348,7 @@ def chain_logs(stage_dir, rec: Recording, upto: str | None = None) -> dict[str, 
 
 
 def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="", error="",
-                  fused: Path | None = None, warnings: list[str] = (), stats: Path | None = None,
+                  fused: Path | None = None, warnings: Sequence[str] = (), stats: Path | None = None,
                   span: tuple | None = None) -> pa.Table:
     """One row: the device, length and gaps (what ingest recorded in raw.mcap's ``device`` and
     ``link_stats`` metadata and its summary; no topic is read, so a day-long file costs the
@@ -368,7 +369,7 @@ def recording_row(rec: Recording, raw: Path | None, status="ok", failed_step="",
         dev, ls = md.get("device", {}), md.get("link_stats", {})
         n = f.topics.get("/imu", ("", 0))[1]
         t0, t1 = f.time_range or (None, None)
-        duration = (t1 - t0) / 1e9 if t0 is not None else None
+        duration = (t1 - t0) / 1e9 if t0 is not None and t1 is not None else None   # both or neither
         rate = rate_from_metadata(md, records=("device",)) or ((n - 1) / duration if n > 1 and duration else None)
         gaps, missing = gap_summary(ls)
         row.update({"device_id": rec.device_id or str(dev.get("device_id", "") or ""),
@@ -393,9 +394,13 @@ def split_ns(rec: Recording, fused: Path) -> int:
     from headmon.mcapio import StageFile
     from headmon.stats.timerange import resolve
     f = StageFile(fused)
-    t0, t1 = f.time_range
-    return resolve(None, rec.split_at, f.metadata, t0, t1, rec.timezone or None, str(fused),
-                   "split_at of the study sheet" + (f", line {rec.line}" if rec.line else "")).end_ns
+    tr = f.time_range
+    assert tr is not None, f"{fused}: no samples"   # the fuse step succeeded: it wrote samples
+    t0, t1 = tr
+    end = resolve(None, rec.split_at, f.metadata, t0, t1, rec.timezone or None, str(fused),
+                  "split_at of the study sheet" + (f", line {rec.line}" if rec.line else "")).end_ns
+    assert end is not None   # split_at is set (a split recording): the range's end is not open
+    return end
 
 
 def _in_phase(table: pa.Table, lo: int | None, hi: int | None) -> pa.Table:
@@ -435,7 +440,9 @@ def write_recording_tables(rec: Recording, stage_dir, tables_dir):
     else:
         from headmon.mcapio import StageFile
         cut = split_ns(rec, d / STEP_FILES["fuse"])
-        t0, t1 = StageFile(d / STEP_FILES["ingest"]).time_range
+        tr = StageFile(d / STEP_FILES["ingest"]).time_range
+        assert tr is not None, f"{d / STEP_FILES['ingest']}: no samples"   # the chain succeeded: ingest wrote samples
+        t0, t1 = tr
         built = {name: [] for name in TABLES}
         ids = []
         for phase, condition in rec.phases:
