@@ -18,7 +18,7 @@ class RecordResult:
     @classmethod
     def from_record(cls: type[T], record: dict) -> T:
         """The result of a record: each field its key's value (None where the record lacks it)."""
-        names = [f.name for f in dataclasses.fields(cls) if f.name != "record"]  # type: ignore[arg-type]
+        names = [f.name for f in dataclasses.fields(cls) if f.name != "record"]  # type: ignore[arg-type]  # the mixin is not a dataclass; its subclasses are
         make: Any = cls
         return make(**cls._missing({k: record.get(k) for k in names}), record=dict(record))
 

@@ -47,3 +47,18 @@ def test_device_package_exports_what_headmon_device_did():
     for stem in loose:
         text = (PIPELINE / f"{stem}.py").read_text()
         assert "Kept for old imports only" in text and "def " not in text and "class " not in text, stem
+
+
+def test_the_lint_holds_function_size_and_types_over_the_whole_package():
+    """`make lint` (part of `make test`) is where function size and types are held: ruff's
+    C901/PLR0915 at 15 / 60 and mypy's check_untyped_defs over every module, with no module
+    let off by an ignore_errors override (as most of the package was until issue 28)."""
+    import tomllib
+    cfg = tomllib.loads((PIPELINE.parent / "pyproject.toml").read_text(encoding="utf-8"))["tool"]
+    lint = cfg["ruff"]["lint"]
+    assert {"C901", "PLR0915"} <= set(lint["select"])
+    assert lint["mccabe"]["max-complexity"] <= 15 and lint["pylint"]["max-statements"] <= 60
+    mypy = cfg["mypy"]
+    assert mypy["check_untyped_defs"] is True and not mypy.get("ignore_errors", False)
+    let_off = [o["module"] for o in mypy.get("overrides", []) if o.get("ignore_errors")]
+    assert let_off == []
