@@ -40,6 +40,7 @@ import re
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -72,6 +73,18 @@ UNITS: dict[str, dict[str, float | str | None]] = {
 _NAME_RE = re.compile(r"^\s*#?\s*(?P<name>.*?)\s*[\(\[](?P<unit>[^\)\]]*)[\)\]]\s*$")
 #: one batch of a source: t_ns (int64), sample index (int64), accel, gyro, mag (n, 3) in SI
 Batch = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+class BadRow(NamedTuple):
+    """A malformed row the parser skipped, stamped (:meth:`CsvSource._stamp_bad_rows`): its
+    file line, the columns expected and got, and the time and sample index of its event."""
+    line: int
+    expected: int
+    got: int
+    t_ns: int
+    sample_index: int
+
+
 FIELDS = ["accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z", "mag_x", "mag_y", "mag_z"]
 
 
@@ -458,7 +471,8 @@ class CsvSource:
         self.time_gap_samples = 0
         self.bad_rows = 0                 # malformed rows (wrong number of columns), skipped and counted
         self.first_bad_row: tuple[int, int, int] | None = None   # (line, expected columns, got)
-        self.new_bad_rows: list[tuple[int, int, int]] = []      # since the caller last cleared it
+        self.new_bad_rows: list[BadRow] = []    # stamped (:meth:`_stamp_bad_rows`), since the caller last cleared it
+        self._pending_bad: list[tuple[int, int, int]] = []      # noted, not stamped yet (no sample after them yet)
         self._bad_data_rows: list[int] = []                     # data row numbers of the bad rows
         self.late_rows_dropped = 0        # rows earlier than the one before, the rows after carrying on
         self.clock_resets: list[dict] = []  # the clock went back and carried on: a new segment each
@@ -703,10 +717,12 @@ class CsvSource:
         rows, the first the file's data row ``row0``), or None when it holds none: selected
         (``where``), timed, scaled to SI, late rows dropped, clock resets shifted into segments,
         time gaps counted."""
+        frow = self._file_rows(row0, n) if self._pending_bad else None   # to stamp the bad rows by
         if self.where:
             # one sensor of several in the file: its rows only; the sample index counts its rows
             sel = get[self.where[0]] == self.where[1]
             get = {c: v[sel] for c, v in get.items()}
+            frow = None if frow is None else frow[sel]
             n = int(sel.sum())
             if n == 0:
                 return None
@@ -720,11 +736,14 @@ class CsvSource:
         t, keep, seg_rows = self._segments(t, good_t, idx, {c: get[c] for c in self.watched_columns})
         if not keep.all():
             t, idx = t[keep], idx[keep]
+            frow = None if frow is None else frow[keep]
             vecs = {k: v[keep] for k, v in vecs.items()}
         if self.where:
             self._where_rows += n
         if not len(t):
             return None
+        if frow is not None:
+            self._stamp_bad_rows(t, idx, frow)
         self._count_time_gaps(t, idx, seg_rows)
         self._last_t = int(t[-1])
         self.rows += len(t)
@@ -742,6 +761,33 @@ class CsvSource:
             b = np.asarray(self._bad_data_rows, dtype=np.int64)
             idx = idx + np.searchsorted(b - np.arange(len(b)), idx, side="right")
         return idx
+
+    def _file_rows(self, row0: int, n: int) -> np.ndarray:
+        """The file's data row numbers (the malformed rows counted in) of a batch's ``n`` rows,
+        the first the ``row0``-th row the parser kept."""
+        g = np.arange(row0, row0 + n, dtype=np.int64)
+        b = np.asarray(self._bad_data_rows, dtype=np.int64)
+        return g + np.searchsorted(b - np.arange(len(b)), g, side="right")
+
+    def _stamp_bad_rows(self, t: np.ndarray, idx: np.ndarray, frow: np.ndarray) -> None:
+        """Stamp the malformed rows noted so far that a sample of this batch follows (``t``,
+        ``idx``: its samples, ``frow``: their file data rows) into ``new_bad_rows``.
+
+        The rule (deterministic: not what the parser has read ahead when a batch comes): a
+        malformed row takes the time of this source's next sample after it in file order; its
+        sample index is its data row number (the sample index of a whole file counts the
+        malformed rows in), or, with ``where`` (whose sample index counts the value's rows; the
+        row's value is unknown), that next sample's index. A row that no sample of this batch
+        follows waits for the next batch, or the end (:meth:`finish`)."""
+        at = np.searchsorted(frow, [line - self.line0 for line, _, _ in self._pending_bad])
+        still = []
+        for (line, expected, got), j in zip(self._pending_bad, at.tolist()):
+            if j == len(frow):
+                still.append((line, expected, got))
+                continue
+            self.new_bad_rows.append(BadRow(line, expected, got, int(t[j]),
+                                            int(idx[j]) if self.where else line - self.line0))
+        self._pending_bad = still
 
     def _times(self, get: dict[str, np.ndarray], idx: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         """The rows' times (int64 Unix ns, ``start_time_ns`` added) and which rows have one; a
@@ -818,6 +864,11 @@ class CsvSource:
             bad = (f" ({self.bad_rows} malformed rows skipped, first at line {self.first_bad_row[0]})"
                    if self.first_bad_row is not None else "")
             raise InputError(f"{self.path}: no data rows after the header{bad}")
+        assert self._last_t is not None    # rows were kept
+        for line, expected, got in self._pending_bad:   # after the last sample: stamped like the end
+            self.new_bad_rows.append(BadRow(line, expected, got, self._last_t,
+                                            self._where_rows if self.where else line - self.line0))
+        self._pending_bad = []
 
     def _segments(self, t, keep, idx, sensor_vals):
         """Time going back, in file order, never sorted: a row earlier than the one before it
@@ -894,7 +945,7 @@ class CsvSource:
         self.bad_rows += len(found)
         if self.first_bad_row is None:
             self.first_bad_row = found[0]
-        self.new_bad_rows.extend(found)
+        self._pending_bad.extend(found)     # stamped when a sample follows them (:meth:`_stamp_bad_rows`)
 
     def stats_dict(self) -> dict:
         return {"rows_written": self.rows, "rows_without_time": self.nan_rows,

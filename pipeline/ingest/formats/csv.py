@@ -99,7 +99,7 @@ class _Output:
         if self.check is not None:
             self.check.feed(accel, gyro, mag)
         self._emit((t, idx, accel, gyro, mag))
-        self._source_events(t, idx)
+        self._source_events()
         self.last_t = int(t[-1])
         self.n_last = int(idx[-1]) + 1
 
@@ -117,18 +117,18 @@ class _Output:
                          mag=mb)
         self.pending.clear()
 
-    def _source_events(self, t: np.ndarray, idx: np.ndarray) -> None:
-        """The source's time gaps, malformed rows and clock resets since the last batch, as events."""
+    def _source_events(self) -> None:
+        """The source's time gaps, malformed rows and clock resets since the last batch, as events
+        (a malformed row's time and sample index: :meth:`headmon.ingest.csvin.CsvSource._stamp_bad_rows`)."""
         src, events, shift, index0 = self.src, self.events, self.shift, self.index0
         for row, t_prev, miss in src.time_gaps:
             events.add("gap", t_prev + shift, row + index0, row=row, estimated_missing_samples=miss,
                        note="from the time column (a CSV has no sample counter)")
         src.time_gaps.clear()
-        for line, expected, got in src.new_bad_rows:
-            row = line - src.line0   # the sample index is the data row number
-            at = min(int(np.searchsorted(idx, row + index0)), len(t) - 1)   # stamped like the next sample
-            events.add("bad_row", int(t[at]), row + index0, line=line, expected_columns=expected, columns=got,
-                       file=str(self.path), note="malformed CSV row skipped")
+        for bad in src.new_bad_rows:   # stamped by the source: like its next sample after the row
+            events.add("bad_row", bad.t_ns + shift, bad.sample_index + index0, line=bad.line,
+                       expected_columns=bad.expected, columns=bad.got, file=str(self.path),
+                       note="malformed CSV row skipped")
         src.new_bad_rows.clear()
         for seg in src.new_segments:
             events.add("segment", seg["t_start_ns"] + shift, seg["first_index"] + index0, file=str(self.path),
@@ -145,6 +145,7 @@ class _Output:
                 self.mag_dropped = self.check.dropped["mag"]
         if self.pending:
             self._emit(self.pending.pop())
+        self._source_events()    # the malformed rows after the file's last sample
         src, path = self.src, self.path
         self.segments.append({"file": str(path), "first_index": self.index0, "rows": src.rows,
                               "time_shift_ns": self.shift, "t_start_ns": self.seg_first_t, "t_end_ns": self.last_t})
