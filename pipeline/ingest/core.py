@@ -596,7 +596,7 @@ def ingest_split(sources, column: str, output_of: Callable[[str], Path], params:
     with ExitStack() as publish:    # renames every output into place at the end, or none
         with hashing.session(files) as hashes, ExitStack() as writers:
 
-            def open_output(value: str) -> tuple:
+            def open_output(value: str) -> csv_format.OutputTarget:
                 # each value is its own sensor: without --device-id each gets its own id, so one
                 # ear's calibration is not taken for the other's
                 p = replace(params, where=(column, value),
@@ -608,7 +608,7 @@ def ingest_split(sources, column: str, output_of: Callable[[str], Path], params:
                 sw = writers.enter_context(StageWriter(tmp, command=command))
                 events, report = EventLog(p.max_events_per_kind), _Report(format=form.name)
                 runs.append((value, out, p, events, report, sw))
-                return sw, p, events, report, mount
+                return csv_format.OutputTarget(sw, p, events, report, mount)
 
             csv_format.ingest_split(files, column, params, open_output)
             file_infos = [_file_info(Path(f), hashes) for f in files]

@@ -4,12 +4,17 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from headmon.errors import InputError
 from headmon.ingest import core, csvin
+from headmon.ingest.accounting import EventLog
 from headmon.ingest.formats.base import InputFormat
+
+if TYPE_CHECKING:
+    from headmon.mcapio import StageWriter
 
 
 def detect(path: Path, head: bytes) -> bool:
@@ -61,7 +66,8 @@ class _Output:
     Each segment is a ``segment`` event and a ``segments`` record of the device metadata (file,
     first index, rows, time shift)."""
 
-    def __init__(self, paths, w, params: core.IngestParams, events, report, mount):
+    def __init__(self, paths, w: StageWriter, params: core.IngestParams, events: EventLog, report: core._Report,
+                 mount: np.ndarray | None):
         self.paths, self.w, self.params, self.events, self.report, self.mount = paths, w, params, events, report, mount
         self.segments: list[dict] = []
         self.per_file: list[dict] = []
@@ -244,16 +250,26 @@ def ingest(paths, w, params, events, report, mount) -> None:
     out.finish()
 
 
-#: what :func:`ingest_split` asks for each value: (w, params, events, report, mount) of its output
-OpenOutput = Callable[[str], tuple]
+class OutputTarget(NamedTuple):
+    """What :func:`ingest_split` asks ``open_output`` for, per value: its output's writer,
+    parameters (``where`` set), event log, report and mount rotation."""
+    w: StageWriter
+    params: core.IngestParams
+    events: EventLog
+    report: core._Report
+    mount: np.ndarray | None
 
 
-def ingest_split(paths, column: str, params: core.IngestParams, open_output: OpenOutput) -> list[str]:
+#: what :func:`ingest_split` asks for each value as it first appears: its output
+OpenOutput = Callable[[str], OutputTarget]
+
+
+def ingest_split(paths, column: str, params: core.IngestParams, open_output: OpenOutput) -> None:
     """``--split-by COLUMN``: the CSV files read once each, their rows demultiplexed by the
     column's value into one output per value, each as :func:`ingest` with ``where=(column,
     value)`` writes it. The values are the first file's, in order of appearance
     (:func:`headmon.ingest.csvin.split_batches`); ``open_output(value)`` gives the output of a
-    value as it first appears. Returns the values."""
+    value as it first appears."""
     options = _source_options(params)
     outs: dict[str, _Output] = {}
 
@@ -274,7 +290,6 @@ def ingest_split(paths, column: str, params: core.IngestParams, open_output: Ope
             out.close_file()
     for out in outs.values():
         out.finish()
-    return list(outs)
 
 
 FORMAT = InputFormat(
