@@ -794,7 +794,6 @@ class CsvSource:
         time before 1970 is refused (an MCAP cannot hold it)."""
         ts = self.spec["time"]
         if ts.column is None:       # no time column: row number / --rate
-            assert self.rate_hz is not None    # the constructor refuses a file without either
             good_t = np.ones(n, bool)
             t = np.rint(idx * (1e9 / self._rate())).astype(np.int64) + self.start_time_ns
         else:
