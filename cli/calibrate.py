@@ -257,25 +257,30 @@ def pair(a, b, output, params):
                       f"{how(fb, 'B')}, or {a} with {how(fa, 'A')}, whichever device's axis convention is wrong",
                       HeadmonWarning, stacklevel=1)
     elif r.verdict == "no fit":
-        warnings.warn(f"NO FIT: {a} and {b} turn differently ({100 * r.residual_share:.0f} % of the rate RMS left "
+        warnings.warn(f"NO FIT: {a} and {b} turn differently ({_fig(r.residual_share, '.0f', 100)} % of the rate RMS left "
                       "by the best rotation or reflection): not two sensors on one head over this time, or their "
                       "clocks are further apart than --max-lag-s", HeadmonWarning, stacklevel=1)
     if output is not None:
         echo(f"{output}: pair figures written")
 
 
+def _fig(v: float | None, spec: str, scale: float = 1.0) -> str:
+    """A figure of the pair document as ``format(scale * v, spec)``; None (not finite, as the
+    document writes it: a correlation of an axis that did not vary) shown as a NaN was: nan."""
+    return format(float("nan") if v is None else scale * v, spec)
+
+
 def _pair_lines(r: PairResult) -> list[str]:
     """The human summary of :func:`headmon.calibrate.pair.pair_files`'s result."""
     from headmon.calibrate.pair import axis_words
 
-    # a correlation of an axis that did not vary is None in the document: shown as nan
-    f3 = lambda v: ", ".join(f"{float('nan') if x is None else x:+.3f}" for x in v)  # noqa: E731
+    f3 = lambda v: ", ".join(_fig(x, "+.3f") for x in v)  # noqa: E731
     rot = r.rotation
     about = f"{rot['angle_deg']:.1f} deg about {axis_words(rot['axis'])}"
     c = r.common
     out = [f"A {r.a} ({r.device_a or 'unknown device'}), B {r.b} ({r.device_b or 'unknown device'})",
            f"common time {c['overlap_s']:.1f} s at {c['rate_hz']:.4g} Hz ({c['interpolated']} interpolated); "
-           f"{r.samples_used} samples with rotation ({r.seconds_used:.1f} s) used"]
+           f"{r.samples_used} samples with rotation ({_fig(r.seconds_used, '.1f')} s) used"]
     lag = r.time_offset
     if lag.get("offset_s") is not None:
         off = lag["offset_s"]
@@ -283,20 +288,21 @@ def _pair_lines(r: PairResult) -> list[str]:
                    f"({abs(off) / lag['step_s']:.1f} samples{'; B shifted by it for the fit' if lag.get('applied') else ''})")
     fixed = " (with the fix below)" if r.fix else ""
     out += [f"rotation A -> B{fixed}: {about}; quaternion w,x,y,z {f3(rot['quaternion_wxyz'])}",
-            f"angular-rate residual: {r.residual_dps:.2f} deg/s RMS, {100 * r.residual_share:.1f} % of the rate "
-            f"RMS ({r.rate_rms_dps:.1f} deg/s); best reflection {r.reflection['residual_dps']:.2f} deg/s",
+            f"angular-rate residual: {_fig(r.residual_dps, '.2f')} deg/s RMS, {_fig(r.residual_share, '.1f', 100)} % "
+            f"of the rate RMS ({_fig(r.rate_rms_dps, '.1f')} deg/s); best reflection "
+            f"{_fig(r.reflection['residual_dps'], '.2f')} deg/s",
             f"rate correlation x, y, z: as recorded {f3(r.correlation_before)}; after the fit "
             f"{f3(r.correlation_after)}"]
     if r.accel:
-        out.append(f"accelerometer vs the rotation (0.5 s averages): {r.accel['residual_m_s2']:.2f} m/s^2 RMS{fixed} "
-                   f"(as recorded {r.accel['residual_as_recorded_m_s2']:.2f})")
+        out.append(f"accelerometer vs the rotation (0.5 s averages): {_fig(r.accel['residual_m_s2'], '.2f')} m/s^2 "
+                   f"RMS{fixed} (as recorded {_fig(r.accel['residual_as_recorded_m_s2'], '.2f')})")
     v = r.verdict
     if v == "same frame":
         out.append(f"verdict: same frame (rotated by {about}, below {r.params['same_frame_deg']:g} deg)")
     elif v == "rotated":
         out.append(f"verdict: rotated by {about}")
     elif v == "no fit":
-        out.append(f"verdict: NO FIT: the rates disagree ({100 * r.residual_share:.0f} % of their RMS left by "
+        out.append(f"verdict: NO FIT: the rates disagree ({_fig(r.residual_share, '.0f', 100)} % of their RMS left by "
                    "the best fit): not one head, or not one time")
     else:
         assert r.fix is not None   # mirrored or inconsistent: a fix on each side

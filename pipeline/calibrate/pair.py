@@ -534,15 +534,17 @@ class PairResult(RecordResult):
     time_offset: dict            # :func:`time_offset`, plus ``applied`` (B's times shifted by it for the fit)
     verdict: str                 # same frame, rotated, mirrored, inconsistent, no fit
     rotation: dict               # :func:`rotation_summary` of the chosen relation (omega_B = R omega_A)
-    residual_dps: float          # rate residual (RMS) of the chosen relation
-    rate_rms_dps: float
-    residual_share: float        # residual_dps / rate_rms_dps
+    # a figure is None where it was not finite (the document writes NaN and infinity as null;
+    # not expected of >= 20 finite turning samples, but the document's type allows it)
+    residual_dps: float | None   # rate residual (RMS) of the chosen relation
+    rate_rms_dps: float | None
+    residual_share: float | None   # residual_dps / rate_rms_dps
     bias_difference_dps: list    # mean(omega_B) - R mean(omega_A)
     correlation_before: list     # per axis, over the samples used
     correlation_after: list
     samples_used: int            # samples with rotation
     seconds_used: float | None
-    weakest_rate_spread_dps: float
+    weakest_rate_spread_dps: float | None
     proper: dict                 # the best rotation: rotation, residual_dps, residual_share
     reflection: dict             # the best reflection: matrix, residual_dps, residual_share
     fix: dict | None             # per side ("B", "A"): the axes to negate, words, --columns; None unless a mirror

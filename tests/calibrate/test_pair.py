@@ -201,3 +201,35 @@ def test_the_fix_is_given_in_the_recorded_column_names_through_the_mount():
     dev["mount"]["matrix_sensor_to_flu"] = Q.to_matrix(Q.from_axis_angle(np.array([0, 0, 1.0]), 0.3)).tolist()
     assert columns_fix(dev, {"accel": ["x"]}) is None                    # no single column is /imu x
     assert columns_fix({}, {"accel": ["x"]}) is None                     # an SD log: no columns
+
+
+def test_the_summary_prints_a_figure_that_is_none_as_a_nan_printed():
+    """The PairResult holds the document as written, where a non-finite figure is None (no
+    realistic pair gives one: the fit needs 20 finite turning samples); the summary prints it
+    as the dict with NaN printed before the typed result, 'nan', instead of failing on None."""
+    import dataclasses
+
+    from headmon.cli.calibrate import _pair_lines
+    from headmon.jsonvalues import jsonable
+    t, wa, wb, aa, ab = _pair()
+    fit = fit_pair_rotation(wa, wb, aa, ab, fs=200.0)
+    doc = {"a": "a.mcap", "b": "b.mcap", "device_a": None, "device_b": None,
+           "common": {"overlap_s": 30.0, "samples": 6000, "rate_hz": 200.0, "interpolated": "B"},
+           "time_offset": {"offset_s": None}, **fit}
+    r = PairResult.from_record(jsonable(doc))
+    lines = _pair_lines(r)
+    assert "nan" not in "\n".join(lines) and r.residual_dps is not None and r.accel is not None
+
+    def spoilt(bad):
+        assert r.accel is not None
+        return dataclasses.replace(r, residual_dps=bad, rate_rms_dps=bad, residual_share=bad, seconds_used=bad,
+                                   weakest_rate_spread_dps=bad, reflection=dict(r.reflection, residual_dps=bad),
+                                   accel=dict(r.accel, residual_m_s2=bad, residual_as_recorded_m_s2=bad))
+    none, nan = _pair_lines(spoilt(None)), _pair_lines(spoilt(float("nan")))
+    assert none == nan and len(none) == len(lines)
+    text = "\n".join(none)
+    assert "angular-rate residual: nan deg/s RMS, nan % of the rate RMS (nan deg/s); best reflection nan deg/s" \
+        in text, text
+    assert "samples with rotation (nan s) used" in text and "0.5 s averages): nan m/s^2 RMS (as recorded nan)" in text
+    no_fit = _pair_lines(dataclasses.replace(spoilt(None), verdict="no fit"))
+    assert no_fit[-1].startswith("verdict: NO FIT: the rates disagree (nan % of their RMS left")
