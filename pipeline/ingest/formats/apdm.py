@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 
 from headmon.errors import CorruptInput, InputError
+from headmon.ingest.accounting import EventLog
 from headmon.ingest.formats.base import InputFormat, one_file
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
@@ -347,7 +348,7 @@ class _Clock:
     path: Path
     sensor: Sensor
     strict: bool
-    events: Any                   # headmon.ingest.accounting.EventLog
+    events: EventLog              # the /events of the output
     period_ns: float | None       # 1 / the file's Sample Rate (None: no gaps are looked for)
     last_t: int | None = None     # the last time written
     first_t: int | None = None

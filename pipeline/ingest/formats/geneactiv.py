@@ -46,11 +46,11 @@ import io
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from headmon.errors import CorruptInput, InputError
+from headmon.ingest.accounting import EventLog
 from headmon.ingest.formats.base import InputFormat, one_file
 
 G = 9.80665
@@ -359,7 +359,7 @@ class _Pass:
     sequence gaps, samples restamped and written, counted for the events, messages and link_stats."""
     path: Path
     rate: float                   # the header's Measurement Frequency
-    events: Any                   # headmon.ingest.accounting.EventLog
+    events: EventLog              # the /events of the output
     t: int | None = None          # the last time written
     seq: int | None = None        # the last page's sequence number
     t0: int | None = None         # the first time written
