@@ -645,6 +645,7 @@ class _ScopeFigures:
     psd: np.ndarray
     nseg: int
 
+
 def stats(t_ns, signals, scope=None, labels=(), sample_index=None, valid=None, rate_hz=None,
           params: StatsParams = StatsParams()):
     """Head-motion statistics of arrays: the one-shot form of :class:`StatsAccumulator`.
