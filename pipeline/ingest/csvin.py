@@ -958,11 +958,14 @@ class CsvSource:
 class _BadRows:
     """The rows pyarrow's parser skipped (the wrong number of fields), located: its streaming
     reader gives their text, not their line, so the file is searched for them, forward from
-    the last one found (bad rows come in file order)."""
+    the last one found (bad rows come in file order). The parser calls :meth:`handler` from its
+    own thread too (reading ahead) while :meth:`locate` runs: ``_texts`` is a deque, appended
+    there and popped here, so a row handed over meanwhile waits for the next call, never lost."""
 
     def __init__(self, path: Path, line0: int):
+        from collections import deque
         self.path = path
-        self._texts: list[tuple[str, int, int]] = []   # from the parser, lines not located yet
+        self._texts: deque[tuple[str, int, int]] = deque()   # from the parser, lines not located yet
         self._pos = 0                                  # the file's bytes searched so far
         self._line = line0 - 1                         # the line at _pos
 
@@ -978,9 +981,9 @@ class _BadRows:
         import mmap
         out = []
         with open(self.path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
-            for text, expected, got in self._texts:
+            for _ in range(len(self._texts)):     # those handed over by now (popleft: thread-safe)
+                text, expected, got = self._texts.popleft()
                 out.append((self._find(mm, text), expected, got))
-        self._texts = []
         return out
 
     def _find(self, mm, text: str) -> int:

@@ -83,3 +83,30 @@ def test_bad_rows_are_stamped_by_the_rule_and_alike_in_split_and_where(multi_blo
     first, *_, last = _bad_rows(c)
     assert first[1:] == (int(imu["log_time"][0]), 0)
     assert last[1:] == (int(imu["log_time"][-1]), len(imu["log_time"]))
+
+
+def test_a_bad_row_handed_over_while_the_rows_before_are_located_is_not_lost(tmp_path, monkeypatch):
+    """pyarrow calls the invalid-row handler from its own thread too (reading ahead), so a row
+    can come while :meth:`_BadRows.locate` runs (bug: the list was emptied after its loop, so a
+    row handed over between the two was lost: no event, no count). Here the second row is
+    handed over as the file's map closes, after the loop, as the parser's thread may."""
+    import mmap
+    from types import SimpleNamespace
+
+    from headmon.ingest.csvin import _BadRows
+    f = tmp_path / "two.csv"
+    f.write_text("t,x,side\n0,1,a\n1,2\n2,3,a\n3,4,a,9\n4,5,a\n")
+    bad = _BadRows(f, line0=2)
+    rows = [SimpleNamespace(text="1,2", expected_columns=3, actual_columns=2),
+            SimpleNamespace(text="3,4,a,9", expected_columns=3, actual_columns=4)]
+
+    class HandedOverOnClose(mmap.mmap):
+        def __exit__(self, *exc):
+            if rows:
+                bad.handler(rows.pop())
+            return super().__exit__(*exc)
+    monkeypatch.setattr(mmap, "mmap", HandedOverOnClose)
+    bad.handler(rows.pop(0))
+    assert bad.locate() == [(3, 3, 2)]
+    assert bad.locate() == [(5, 3, 4)]     # located by the next call, in file order
+    assert bad.locate() == []
