@@ -4,12 +4,17 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from headmon.errors import InputError
 from headmon.ingest import core, csvin
+from headmon.ingest.accounting import EventLog
 from headmon.ingest.formats.base import InputFormat
+
+if TYPE_CHECKING:
+    from headmon.mcapio import StageWriter
 
 
 def detect(path: Path, head: bytes) -> bool:
@@ -61,7 +66,8 @@ class _Output:
     Each segment is a ``segment`` event and a ``segments`` record of the device metadata (file,
     first index, rows, time shift)."""
 
-    def __init__(self, paths, w, params: core.IngestParams, events, report, mount):
+    def __init__(self, paths, w: StageWriter, params: core.IngestParams, events: EventLog, report: core._Report,
+                 mount: np.ndarray | None):
         self.paths, self.w, self.params, self.events, self.report, self.mount = paths, w, params, events, report, mount
         self.segments: list[dict] = []
         self.per_file: list[dict] = []
@@ -99,7 +105,7 @@ class _Output:
         if self.check is not None:
             self.check.feed(accel, gyro, mag)
         self._emit((t, idx, accel, gyro, mag))
-        self._source_events(t, idx)
+        self._source_events()
         self.last_t = int(t[-1])
         self.n_last = int(idx[-1]) + 1
 
@@ -117,18 +123,18 @@ class _Output:
                          mag=mb)
         self.pending.clear()
 
-    def _source_events(self, t: np.ndarray, idx: np.ndarray) -> None:
-        """The source's time gaps, malformed rows and clock resets since the last batch, as events."""
+    def _source_events(self) -> None:
+        """The source's time gaps, malformed rows and clock resets since the last batch, as events
+        (a malformed row's time and sample index: :meth:`headmon.ingest.csvin.CsvSource._stamp_bad_rows`)."""
         src, events, shift, index0 = self.src, self.events, self.shift, self.index0
         for row, t_prev, miss in src.time_gaps:
             events.add("gap", t_prev + shift, row + index0, row=row, estimated_missing_samples=miss,
                        note="from the time column (a CSV has no sample counter)")
         src.time_gaps.clear()
-        for line, expected, got in src.new_bad_rows:
-            row = line - src.line0   # the sample index is the data row number
-            at = min(int(np.searchsorted(idx, row + index0)), len(t) - 1)   # stamped like the next sample
-            events.add("bad_row", int(t[at]), row + index0, line=line, expected_columns=expected, columns=got,
-                       file=str(self.path), note="malformed CSV row skipped")
+        for bad in src.new_bad_rows:   # stamped by the source: like its next sample after the row
+            events.add("bad_row", bad.t_ns + shift, bad.sample_index + index0, line=bad.line,
+                       expected_columns=bad.expected, columns=bad.got, file=str(self.path),
+                       note="malformed CSV row skipped")
         src.new_bad_rows.clear()
         for seg in src.new_segments:
             events.add("segment", seg["t_start_ns"] + shift, seg["first_index"] + index0, file=str(self.path),
@@ -145,6 +151,7 @@ class _Output:
                 self.mag_dropped = self.check.dropped["mag"]
         if self.pending:
             self._emit(self.pending.pop())
+        self._source_events()    # the malformed rows after the file's last sample
         src, path = self.src, self.path
         self.segments.append({"file": str(path), "first_index": self.index0, "rows": src.rows,
                               "time_shift_ns": self.shift, "t_start_ns": self.seg_first_t, "t_end_ns": self.last_t})
@@ -243,16 +250,26 @@ def ingest(paths, w, params, events, report, mount) -> None:
     out.finish()
 
 
-#: what :func:`ingest_split` asks for each value: (w, params, events, report, mount) of its output
-OpenOutput = Callable[[str], tuple]
+class OutputTarget(NamedTuple):
+    """What :func:`ingest_split` asks ``open_output`` for, per value: its output's writer,
+    parameters (``where`` set), event log, report and mount rotation."""
+    w: StageWriter
+    params: core.IngestParams
+    events: EventLog
+    report: core._Report
+    mount: np.ndarray | None
 
 
-def ingest_split(paths, column: str, params: core.IngestParams, open_output: OpenOutput) -> list[str]:
+#: what :func:`ingest_split` asks for each value as it first appears: its output
+OpenOutput = Callable[[str], OutputTarget]
+
+
+def ingest_split(paths, column: str, params: core.IngestParams, open_output: OpenOutput) -> None:
     """``--split-by COLUMN``: the CSV files read once each, their rows demultiplexed by the
     column's value into one output per value, each as :func:`ingest` with ``where=(column,
     value)`` writes it. The values are the first file's, in order of appearance
     (:func:`headmon.ingest.csvin.split_batches`); ``open_output(value)`` gives the output of a
-    value as it first appears. Returns the values."""
+    value as it first appears."""
     options = _source_options(params)
     outs: dict[str, _Output] = {}
 
@@ -273,7 +290,6 @@ def ingest_split(paths, column: str, params: core.IngestParams, open_output: Ope
             out.close_file()
     for out in outs.values():
         out.finish()
-    return list(outs)
 
 
 FORMAT = InputFormat(
