@@ -190,6 +190,12 @@ class StillSpan:
     t1_ns: int
     bias: np.ndarray      # (3,) rad/s
     spread: np.ndarray    # (3,) rad/s, standard deviation of the block means
+    #: (3,) unit vector of the span's mean accelerometer (the vertical, up, in the sensor frame);
+    #: None: not known (the span cannot be judged a turn, :func:`split_turns`)
+    gravity: np.ndarray | None = None
+    #: True: the horizontal field's heading held over the span (criterion 2 ran on a steady
+    #: field), so it is no steady turn about the vertical
+    heading_tested: bool = False
 
     @property
     def duration_s(self) -> float:
@@ -230,25 +236,31 @@ def _turn_deg(means):
     return np.degrees(np.arccos(np.clip(u @ u[0], -1.0, 1.0)))
 
 
-def _heading_turn_deg(mag_means, accel_means):
+def _heading_turn_deg(mag_means, accel_means) -> np.ndarray:
     """Angle (deg) by which each block's horizontal field (the field less its part along the
     block's mean accelerometer, i.e. the vertical) turned from the first block's: the
     heading change. 0 where a block has no field (no magnetometer). The whole field's
     direction would hide most of a turn under a steep dip (70 deg: a third of it)."""
+    return _heading_test(mag_means, accel_means)[0]
+
+
+def _heading_test(mag_means, accel_means) -> tuple[np.ndarray, bool]:
+    """:func:`_heading_turn_deg`, and whether the field could test the heading at all (False:
+    no magnetometer, a disturbed field, or a field along the vertical: the angles are 0)."""
     m = np.asarray(mag_means, float)
     if not np.isfinite(m).all() or not len(m):
-        return np.zeros(len(m))
+        return np.zeros(len(m)), False
     norm = np.linalg.norm(m, axis=1)
     if norm.max() - norm.min() > FIELD_STEADY_TOL * np.median(norm):
         # the field itself changes (a disturbance: a turn keeps its magnitude): it tells
         # nothing about rotation here, and must not veto a still span
-        return np.zeros(len(m))
+        return np.zeros(len(m)), False
     u = accel_means / np.linalg.norm(accel_means, axis=1, keepdims=True)
     h = m - np.sum(m * u, axis=1, keepdims=True) * u
     nrm = np.linalg.norm(h, axis=1, keepdims=True)
     if not (nrm > 0).all():
-        return np.zeros(len(m))
-    return np.degrees(np.arccos(np.clip((h / nrm) @ (h[0] / nrm[0]), -1.0, 1.0)))
+        return np.zeros(len(m)), False
+    return np.degrees(np.arccos(np.clip((h / nrm) @ (h[0] / nrm[0]), -1.0, 1.0))), True
 
 
 def still_spans(b: dict, rate_hz: float, p: BiasParams = BiasParams()) -> list:
@@ -279,12 +291,15 @@ def _spans_of(b, mask, brk, rate_hz, p):
             # farther from the median until the block means stay within gyro_mean_tol of it
             # and the accelerometer direction holds
             while e - a >= need:
-                gm = b["gyro_mean"][a:e]
+                gm, am = b["gyro_mean"][a:e], b["accel_mean"][a:e]
                 dev = np.abs(gm - np.median(gm, axis=0)).max(axis=1)
-                if (dev.max() <= p.gyro_mean_tol and _turn_deg(b["accel_mean"][a:e]).max() <= p.tilt_tol_deg
-                        and _heading_turn_deg(b["mag_mean"][a:e], b["accel_mean"][a:e]).max() <= p.mag_tol_deg):
+                heading, tested = _heading_test(b["mag_mean"][a:e], am)
+                if dev.max() <= p.gyro_mean_tol and _turn_deg(am).max() <= p.tilt_tol_deg \
+                        and heading.max() <= p.mag_tol_deg:
+                    up = am.mean(axis=0)
                     spans.append(StillSpan(int(b["t0"][a]), int(b["t1"][e - 1]), gm.mean(axis=0),
-                                           gm.std(axis=0, ddof=1) if len(gm) > 1 else np.zeros(3)))
+                                           gm.std(axis=0, ddof=1) if len(gm) > 1 else np.zeros(3),
+                                           up / np.linalg.norm(up), tested))
                     break
                 if dev[0] >= dev[-1]:
                     a += 1
@@ -321,8 +336,112 @@ def smoothed_biases(spans, smooth_s: float = BiasParams.smooth_s) -> np.ndarray:
     return np.array([np.median(b[a:e], axis=0) if e - a >= 3 else b[i] for i, (a, e) in enumerate(zip(lo, hi))])
 
 
+#: a span's bias off its neighbours' consensus along its own vertical by at most this is the
+#: sway of a head "at rest" (simulated heads: up to 1.5 deg/s), never a turn (deg/s)
+TURN_MIN_DPS = 2.0
+#: ... and by more than this many of the standard errors the sway and noise explain
+TURN_SIGNIFICANCE = 4.0
+#: the difference's part perpendicular to the span's vertical at most this share of its part along it
+TURN_PERP_SHARE = 0.5
+
+
+def _span_se(s: StillSpan) -> np.ndarray:
+    """(3,) standard error of a span's mean rate (rad/s): its spread over the square root of its
+    0.5 s blocks counted in ``SWAY_BLOCKS`` (:func:`bias_drift`)."""
+    return s.spread / np.sqrt(max(1.0, s.duration_s / BiasParams.block_s / SWAY_BLOCKS))
+
+
+@dataclass(frozen=True)
+class TurnSplit:
+    """:func:`split_turns`: the spans that set the bias, and those set aside as steady turns."""
+
+    kept: list[StillSpan]
+    turns: list[tuple[StillSpan, float]]   # (span, its rate about the vertical, rad/s: bias less the consensus)
+    #: spans that had no heading test (no magnetometer, or a disturbed field) and so were judged
+    tested: int
+    #: of those, the ones that could not be judged: fewer than two other spans within ``smooth_s``
+    untestable: int
+
+
+def _turn_test(bi, se_i, u, nb) -> tuple[float, float]:
+    """``(score, rate)`` of span ``bi`` (rad/s, its standard error ``se_i``, its vertical ``u``)
+    against the biases ``nb`` of its neighbours: score > 1 when it is a steady turn about the
+    vertical (:func:`split_turns`), rate its along-vertical difference from their consensus."""
+    c = np.median(nb, axis=0)
+    d = bi - c
+    along = float(d @ u)
+    perp = float(np.linalg.norm(d - along * u))
+    # what the sway and noise explain along this vertical: the span's own standard error and the
+    # neighbours' scatter about the consensus (1.4826 x median absolute deviation)
+    scatter = 1.4826 * float(np.median(np.abs((nb - c) @ u)))
+    noise = float(np.hypot(np.linalg.norm(se_i * u), scatter))
+    thr = max(np.radians(TURN_MIN_DPS), TURN_SIGNIFICANCE * noise)
+    if abs(along) <= thr or perp > TURN_PERP_SHARE * abs(along):
+        return 0.0, along
+    # the consensus must stand for more spans than the span's own value does (itself counted):
+    # two groups of equal size, one of them turns, cannot be told apart
+    agree_c = int((np.linalg.norm(nb - c, axis=1) <= thr).sum())
+    agree_i = int((np.linalg.norm(nb - bi, axis=1) <= thr).sum())
+    if agree_c < 2 or agree_c <= agree_i + 1:
+        return 0.0, along
+    return abs(along) / thr, along
+
+
+def split_turns(spans, smooth_s: float = BiasParams.smooth_s) -> TurnSplit:
+    """The still spans less the steady turns about the vertical among them.
+
+    Without a field to test the heading (no magnetometer, or one disturbed over the span:
+    criterion 2), a steady turn about the vertical passes every test of a still span, and its
+    mean rate is the bias plus the turn's rate along the span's vertical (its mean
+    accelerometer direction, in the sensor frame). Such a span is set aside when its mean
+    rate differs from the consensus (per-axis median) of the other kept spans within
+    ``smooth_s`` of it (at least two: a bias that drifts over hours is followed)
+
+    - along its own vertical by more than ``TURN_MIN_DPS`` and more than ``TURN_SIGNIFICANCE``
+      standard errors of what the sway and noise explain (its own standard error and its
+      neighbours' scatter about the consensus along that vertical),
+    - perpendicular to it by at most ``TURN_PERP_SHARE`` of that (a real bias change points
+      anywhere: one perpendicular to the vertical is kept and followed),
+    - and more of the neighbours agree with the consensus than with the span.
+
+    The most outstanding span of a neighbourhood is set aside first and the rest judged again
+    without it, until none stands out. Spans whose heading was tested are never set aside
+    (the field already showed they do not turn), and they count in the consensus."""
+    spans = list(spans)
+    judged = np.array([not s.heading_tested and s.gravity is not None for s in spans], bool)
+    if not judged.any():
+        return TurnSplit(spans, [], 0, 0)
+    mid = np.array([(s.t0_ns + s.t1_ns) / 2e9 for s in spans])
+    b = np.array([s.bias for s in spans])
+    se = np.array([_span_se(s) for s in spans])
+    up = np.array([s.gravity if s.gravity is not None else np.zeros(3) for s in spans])
+    kept = np.ones(len(spans), bool)
+    rate: dict[int, float] = {}
+    while True:
+        score = np.zeros(len(spans))
+        for i in np.flatnonzero(judged & kept).tolist():
+            nb = kept & (np.abs(mid - mid[i]) <= smooth_s)
+            nb[i] = False
+            if nb.sum() >= 2:
+                score[i], rate[i] = _turn_test(b[i], se[i], up[i], b[nb])
+        # each neighbourhood's most outstanding turn goes; the others are judged again without it
+        out = [i for i in np.flatnonzero(score > 1)
+               if score[i] >= score[np.abs(mid - mid[i]) <= smooth_s].max()]
+        if not out:
+            break
+        kept[out] = False
+    # the judged spans kept with fewer than two other kept spans near them: never judged
+    km = mid[kept]    # in time order, as the spans are
+    near = np.searchsorted(km, mid + smooth_s, side="right") - np.searchsorted(km, mid - smooth_s, side="left")
+    alone = int((judged & kept & (near < 3)).sum())
+    return TurnSplit([s for s, k in zip(spans, kept) if k], [(spans[i], rate[i]) for i in np.flatnonzero(~kept).tolist()],
+                     int(judged.sum()), alone)
+
+
 def bias_schedule(spans, smooth_s: float = BiasParams.smooth_s) -> BiasSchedule | None:
-    """The schedule of the module docstring from the still spans (None: no span)."""
+    """The schedule of the module docstring from the still spans (None: no span), the steady
+    turns about the vertical among them set aside first (:func:`split_turns`)."""
+    spans = split_turns(spans, smooth_s).kept
     if not spans:
         return None
     starts = np.array([np.iinfo(np.int64).min] + [s.t0_ns for s in spans[1:]], dtype=np.int64)
@@ -359,11 +478,19 @@ def bias_drift(spans) -> tuple[float, float]:
 
 
 def bias_summary(spans, max_listed: int = 200) -> dict:
-    """The ``fusion.gyro_bias`` record: method, every span (up to ``max_listed``, evenly
-    chosen on longer recordings; each with its own mean rate and spread), the first bias
-    subtracted (smoothed, as the schedule has it) and the drift (:func:`bias_drift`)."""
+    """The ``fusion.gyro_bias`` record: method, every span that set the bias (up to
+    ``max_listed``, evenly chosen on longer recordings; each with its own mean rate and spread),
+    the first bias subtracted (smoothed, as the schedule has it) and the drift
+    (:func:`bias_drift`), both of those spans; where some spans had no heading test, the
+    steady turns about the vertical set aside (:func:`split_turns`: ``spans_rejected_as_turns``,
+    ``turns`` with each one's times and rate) and ``spans_untestable_as_turns``."""
+    split = split_turns(spans)
+    spans = split.kept
     out = {"method": "still spans (headmon.fuse.bias)", "still_spans": len(spans),
            "still_s": round(sum(s.duration_s for s in spans), 1)}
+    if split.tested:
+        out.update(spans_rejected_as_turns=len(split.turns), spans_untestable_as_turns=split.untestable,
+                   turns=[_turn_dict(s, r) for s, r in split.turns[:max_listed]])
     if not spans:
         out.update(estimated=False)
         return out
@@ -379,9 +506,14 @@ def bias_summary(spans, max_listed: int = 200) -> dict:
     return out
 
 
+def _turn_dict(s: StillSpan, rate: float) -> dict:
+    """A span set aside as a steady turn: its record (:meth:`StillSpan.to_dict`) and its rate about the vertical."""
+    return {**s.to_dict(), "turn_rate_dps": round(float(np.degrees(rate)), 3)}
+
+
 def estimate(t_ns, gyro, accel, rate_hz, mag=None, params: BiasParams = BiasParams(), max_gap_s: float = 1.0):
     """Still spans and schedule of whole arrays: ``(spans, schedule or None)``."""
     sb = StillBlocks(rate_hz, params, max_gap_s)
     sb.add(t_ns, gyro, accel, mag)
     spans = still_spans(sb.blocks(), rate_hz, params)
-    return spans, bias_schedule(spans)
+    return spans, bias_schedule(spans, params.smooth_s)

@@ -19,7 +19,11 @@ These figures come from the fused file itself, without ground truth, and say whi
   estimate and how far it moved between spans (``drift_dps``, with its standard error
   ``drift_se_dps``: :func:`headmon.fuse.bias.bias_drift`). No still span: warned (the
   filter's own estimate is all there is). A drift above ``BIAS_DRIFT_MAX_DPS`` and above
-  ``DRIFT_SIGNIFICANCE`` standard errors: warned.
+  ``DRIFT_SIGNIFICANCE`` standard errors: warned. Where some spans had no heading test (no
+  magnetometer, or a disturbed field), ``spans_rejected_as_turns`` counts those set aside as
+  steady turns about the vertical (:func:`headmon.fuse.bias.split_turns`: they set no bias and
+  no drift) and ``spans_untestable_as_turns`` those too far from two others to be judged; the
+  one line of :func:`quality_line` says both.
   With a gyroscope calibration applied, a remaining bias above ``CAL_BIAS_MAX_DPS``: warned
   (the calibration is stale or the temperature differs).
 - ``mag_trusted_share`` (9-axis only): share of samples whose magnetic field the filter
@@ -33,6 +37,7 @@ from __future__ import annotations
 import numpy as np
 
 from headmon import quat as Q
+from headmon.fuse.bias import BiasParams
 
 GRAVITY_MEDIAN_MAX_DEG = 3.0
 GRAVITY_P95_MAX_DEG = 20.0
@@ -96,7 +101,8 @@ def quality(n_samples: int, flag_counts: dict, use_mag: bool, gravity_angles_deg
     q = {"rest_share": _r(flag_counts.get("rest", 0) / n),
          "gravity_residual_deg": grav,
          "gyro_bias": {k: bias[k] for k in ("estimated", "still_spans", "still_s", "first_bias_dps", "bias_norm_dps",
-                                           "drift_dps", "drift_se_dps") if k in bias},
+                                           "drift_dps", "drift_se_dps", "spans_rejected_as_turns",
+                                           "spans_untestable_as_turns") if k in bias},
          "mag_trusted_share": _r(1.0 - flag_counts.get("mag_rejected", 0) / n) if use_mag else None,
          "thresholds": {"gravity_residual_median_deg": GRAVITY_MEDIAN_MAX_DEG,
                         "gravity_residual_p95_deg": GRAVITY_P95_MAX_DEG, "bias_drift_dps": BIAS_DRIFT_MAX_DPS,
@@ -158,6 +164,22 @@ def quality_warnings(q: dict, bias: dict, gyro_calibrated: bool | None, duration
     return out
 
 
+def _turns_said(b: dict, no_mag: bool) -> str:
+    """The part of :func:`quality_line` about the steady turns about the vertical set aside
+    (:func:`headmon.fuse.bias.split_turns`); "" when every span's heading was tested."""
+    n, alone = b.get("spans_rejected_as_turns"), b.get("spans_untestable_as_turns", 0)
+    if n is None:
+        return ""
+    why = "no magnetometer" if no_mag else "the field disturbed there"
+    out = ""
+    if n:
+        out = f", {n} still span(s) set aside as steady turns about the vertical ({why} to tell them from rest)"
+    if alone:
+        out += (f", {alone} still span(s) with fewer than two others within {BiasParams.smooth_s / 60:g} min: a "
+                f"steady turn about the vertical there cannot be told from the bias ({why})")
+    return out
+
+
 def quality_line(q: dict | None) -> str:
     """One line for people (``info``, the report's summary): the figures, or that they are absent."""
     if not isinstance(q, dict):
@@ -175,7 +197,7 @@ def quality_line(q: dict | None) -> str:
     elif b.get("estimated"):
         parts.append(f"gyro bias {b['bias_norm_dps']:.2f} deg/s from {b['still_spans']} still span(s), "
                      f"drift {b['drift_dps']:.2f}" + (f" ± {b['drift_se_dps']:.2f}" if "drift_se_dps" in b else "")
-                     + " deg/s")
+                     + " deg/s" + _turns_said(b, q.get("mag_trusted_share") is None))
     elif b.get("estimated") is False:
         parts.append("gyro bias not estimated (no still span)")
     if q.get("rest_share") is not None:
