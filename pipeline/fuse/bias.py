@@ -359,7 +359,7 @@ class TurnSplit:
     turns: list[tuple[StillSpan, float]]   # (span, its rate about the vertical, rad/s: bias less the consensus)
     #: spans that had no heading test (no magnetometer, or a disturbed field) and so were judged
     tested: int
-    #: of those, the ones that could not be judged: fewer than two other spans within ``smooth_s``
+    #: of those, the ones that could not be judged: never two other kept spans within ``smooth_s``
     untestable: int
 
 
@@ -416,6 +416,7 @@ def split_turns(spans, smooth_s: float = BiasParams.smooth_s) -> TurnSplit:
     se = np.array([_span_se(s) for s in spans])
     up = np.array([s.gravity if s.gravity is not None else np.zeros(3) for s in spans])
     kept = np.ones(len(spans), bool)
+    seen = np.zeros(len(spans), bool)   # judged at least once (two other kept spans near it)
     rate: dict[int, float] = {}
     while True:
         score = np.zeros(len(spans))
@@ -423,6 +424,7 @@ def split_turns(spans, smooth_s: float = BiasParams.smooth_s) -> TurnSplit:
             nb = kept & (np.abs(mid - mid[i]) <= smooth_s)
             nb[i] = False
             if nb.sum() >= 2:
+                seen[i] = True
                 score[i], rate[i] = _turn_test(b[i], se[i], up[i], b[nb])
         # each neighbourhood's most outstanding turn goes; the others are judged again without it
         out = [i for i in np.flatnonzero(score > 1)
@@ -430,12 +432,8 @@ def split_turns(spans, smooth_s: float = BiasParams.smooth_s) -> TurnSplit:
         if not out:
             break
         kept[out] = False
-    # the judged spans kept with fewer than two other kept spans near them: never judged
-    km = mid[kept]    # in time order, as the spans are
-    near = np.searchsorted(km, mid + smooth_s, side="right") - np.searchsorted(km, mid - smooth_s, side="left")
-    alone = int((judged & kept & (near < 3)).sum())
     return TurnSplit([s for s, k in zip(spans, kept) if k], [(spans[i], rate[i]) for i in np.flatnonzero(~kept).tolist()],
-                     int(judged.sum()), alone)
+                     int(judged.sum()), int((judged & ~seen).sum()))
 
 
 def bias_schedule(spans, smooth_s: float = BiasParams.smooth_s) -> BiasSchedule | None:
