@@ -30,7 +30,15 @@ spans, found with a criterion a biased gyroscope passes:
 3. The span's bias is the mean rate over its blocks; its spread is the standard deviation
    of the block means (what the bias is known to, per axis).
 
-:func:`bias_schedule` turns the spans into what the filter subtracts: from the start of the
+4. Without a field to test the heading (no magnetometer, or a disturbed one), a steady turn
+   about the vertical reads as the bias plus the turn's rate along the span's vertical (its
+   mean accelerometer, in the sensor frame). :func:`split_turns` sets aside a span whose
+   mean rate differs from the consensus of the other spans within ``smooth_s`` of it mainly
+   along its own vertical, by more than the sway and noise explain (the AX6 example:
+   2 of 10 spans, turning at 9.0 and 9.3 deg/s; its drift 9.40 -> 1.29 deg/s). With fewer
+   than two other spans near it a span cannot be judged (``spans_untestable_as_turns``).
+
+:func:`bias_schedule` turns the spans left into what the filter subtracts: from the start of the
 recording to the start of the second span, the first span's bias; from the start of each
 later span, that span's bias (the filter's own bias estimate follows what changes between
 spans: VQF learns the remaining, small, bias at rest and in motion). Each span's bias is
@@ -401,7 +409,9 @@ def split_turns(spans, smooth_s: float = BiasParams.smooth_s) -> TurnSplit:
       standard errors of what the sway and noise explain (its own standard error and its
       neighbours' scatter about the consensus along that vertical),
     - perpendicular to it by at most ``TURN_PERP_SHARE`` of that (a real bias change points
-      anywhere: one perpendicular to the vertical is kept and followed),
+      anywhere: one perpendicular to the vertical is kept and followed; in a vehicle's bend the
+      accelerometer's vertical leans by atan(v x rate / g) towards the centripetal
+      acceleration, and a share of 0.5 allows 27 deg of it),
     - and more of the neighbours agree with the consensus than with the span.
 
     The most outstanding span of a neighbourhood is set aside first and the rest judged again

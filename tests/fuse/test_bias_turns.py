@@ -163,7 +163,7 @@ def test_a_real_drift_is_followed_and_not_set_aside():
         assert sched is not None
         mid = np.array([(s.t0_ns + s.t1_ns) // 2 for s in spans])
         got = np.degrees(sched.bias_at(mid))[:, axis]
-        assert np.abs(got - (b[:, axis] - rng.normal(0, 0, n))).max() < 1.5
+        assert np.abs(got - b[:, axis]).max() < 1.5
         assert np.abs(got[-10:].mean() - got[:10].mean() - 6.0 * 110 / 119) < 0.6
 
 
