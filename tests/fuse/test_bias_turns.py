@@ -163,7 +163,9 @@ def test_a_real_drift_is_followed_and_not_set_aside():
         assert sched is not None
         mid = np.array([(s.t0_ns + s.t1_ns) // 2 for s in spans])
         got = np.degrees(sched.bias_at(mid))[:, axis]
-        assert np.abs(got - b[:, axis]).max() < 1.5
+        # the truth's ramp, within what a median of about 11 spans swaying by 0.4 deg/s knows (max of 120)
+        truth = np.array([4.0, -2.0, 1.0])[axis] + ramp
+        assert np.abs(got - truth).max() < 0.7, np.abs(got - truth).max()
         assert np.abs(got[-10:].mean() - got[:10].mean() - 6.0 * 110 / 119) < 0.6
 
 
