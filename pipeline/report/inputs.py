@@ -32,7 +32,8 @@ together) are split into sessions by :func:`split_sessions`, from the provenance
 stage stamps: an MCAP's ``provenance`` metadata lists its inputs with their sha256, and
 ``laps.parquet`` / ``activities.parquet`` name their input MCAP. Files linked that way form
 one session; a file with no link joins the session whose time range overlaps its own most
-(and lacks its kind); a stats or spectra table (which has no time columns) with no link joins
+(and lacks its kinds: several headsets recording one training session stay apart), and one that
+overlaps another session lacking its kind as much is refused, not placed by a guess; a stats or spectra table (which has no time columns) with no link joins
 the session whose activities name its scopes, else the only session with a fused file, and a
 spectra table the session holding its stats. Several fused files of one recording (fusion methods side by side, as
 the thesis's Figures 5.8 and 5.9 compare the complementary and the Kalman filter) are kept:
@@ -457,34 +458,71 @@ def _link_by_provenance(timed: list[_Input], uf: _Groups) -> set[int]:
     return linked
 
 
-def _most_overlapping(k: int, timed: list[_Input], groups: list[list[int]]) -> int | None:
-    """The first index of the group (without a file of ``k``'s kind) whose files overlap file
-    ``k``'s time range most, None when none overlaps it."""
-    rng = timed[k].range
-    assert rng is not None   # the caller passes timed files only
-    a0, a1 = rng
+def _overlap_ns(a: _Input, b: _Input) -> int:
+    """How long (ns) the time ranges of two files overlap (0 when one is untimed or they do not)."""
+    if a.range is None or b.range is None:
+        return 0
+    return max(0, min(a.range[1], b.range[1]) - max(a.range[0], b.range[0]))
+
+
+def _group_overlap(k: int, g: list[int], timed: list[_Input]) -> tuple[int, int | None]:
+    """(overlap in ns, index) of the file of group ``g`` (not ``k``) that overlaps file ``k`` most."""
     best, best_ov = None, 0
-    for g in groups:
-        if k in g or any(timed[j].kind == timed[k].kind for j in g):
+    for j in g:
+        ov = _overlap_ns(timed[k], timed[j]) if j != k else 0
+        if ov > best_ov:
+            best, best_ov = j, ov
+    return best_ov, best
+
+
+def _most_overlapping(timed: list[_Input], linked: set[int], groups: list[list[int]]) -> tuple[int, int] | None:
+    """(unlinked file, first index of the group it joins) of the largest time overlap between an
+    unlinked file and a group that shares no kind with the file's own group (one of each kind per
+    session: the join moves the file's whole group); None when no such pair overlaps."""
+    best, best_ov = None, 0
+    for k in range(len(timed)):
+        if k in linked or timed[k].range is None:
             continue
-        for j in g:
-            r = timed[j].range
-            if r is None:
+        own = next(g for g in groups if k in g)
+        kinds = {timed[j].kind for j in own}
+        for g in groups:
+            if g is own or any(timed[j].kind in kinds for j in g):
                 continue
-            ov = min(a1, r[1]) - max(a0, r[0])
+            ov, _j = _group_overlap(k, g, timed)
             if ov > best_ov:
-                best, best_ov = g[0], ov
+                best, best_ov = (k, g[0]), ov
     return best
 
 
 def _join_by_overlap(timed: list[_Input], linked: set[int], uf: _Groups) -> None:
-    """Unlinked files join the group they overlap most in time (one of each kind per session)."""
-    for k in range(len(timed)):
-        if k in linked or timed[k].range is None:
-            continue
-        best = _most_overlapping(k, timed, uf.groups())
-        if best is not None:
-            uf.join(k, best)
+    """Unlinked files join the group they overlap most in time (one of each kind per session), the
+    largest overlap first (so the result does not depend on the order of the inputs); then
+    :func:`_refuse_guesses`."""
+    while (pair := _most_overlapping(timed, linked, uf.groups())) is not None:
+        uf.join(*pair)
+    _refuse_guesses(timed, linked, uf.groups())
+
+
+def _refuse_guesses(timed: list[_Input], linked: set[int], groups: list[list[int]]) -> None:
+    """An unlinked file that overlaps another session (one without a file of its kind) as much as
+    its own is not placed by a guess: one clear error naming both (several headsets recording one
+    training session start and end together)."""
+    for g in groups:
+        for k in g:
+            if k in linked or timed[k].range is None or len(g) == 1:
+                continue
+            own_ov, own_j = _group_overlap(k, g, timed)
+            for h in groups:
+                if h is g or any(timed[j].kind == timed[k].kind for j in h):
+                    continue
+                ov, j = _group_overlap(k, h, timed)
+                if j is not None and ov >= own_ov:
+                    raise InputError(
+                        f"{timed[k].path}: overlaps {timed[own_j].path if own_j is not None else 'its session'} and "
+                        f"{timed[j].path} alike in time ({own_ov / 1e9:.0f} s and {ov / 1e9:.0f} s) and no "
+                        "provenance links it to either, so which recording it belongs to would be a guess; give it "
+                        "with its own recording's files only, or use the Parquet its command wrote (which names "
+                        "its input)")
 
 
 def _kept_groups(timed: list[_Input], uf: _Groups) -> list[list[int]]:

@@ -1,0 +1,60 @@
+"""Several headsets recording one training session: recordings at the same time stay apart, and a
+table no provenance links to one of them is placed only when its time range tells (issue 28 review)."""
+from __future__ import annotations
+
+import re
+
+import pyarrow.parquet as pq
+
+
+def _unlinked(src, dst):
+    """``src`` table rewritten at ``dst`` without its metadata (no provenance link)."""
+    pq.write_table(pq.read_table(src).replace_schema_metadata({}), dst)
+    return dst
+
+
+def test_two_raws_at_once_and_an_unlinked_table_is_one_clear_error(write_session, tmp_path, run_main):
+    """Two recordings of the same time and a laps table naming neither: a guess, refused."""
+    for name in ("sk1", "sk2"):
+        write_session(tmp_path / name, kinds=("raw", "laps"))
+    laps = _unlinked(tmp_path / "sk1" / "laps.parquet", tmp_path / "laps_unlinked.parquet")
+    r = run_main("report", str(tmp_path / "sk1" / "raw.mcap"), str(tmp_path / "sk2" / "raw.mcap"), str(laps),
+                 "-o", str(tmp_path / "r.html"))
+    assert r.code != 0 and not (tmp_path / "r.html").exists()
+    msg = r.err.strip().splitlines()[-1]
+    assert "second raw input" not in msg
+    assert str(laps) in msg and str(tmp_path / "sk1" / "raw.mcap") in msg and str(tmp_path / "sk2" / "raw.mcap") in msg
+    assert "alike in time" in msg
+
+
+def test_two_fused_at_once_and_an_unlinked_table_is_not_one_session(write_session, tmp_path, run_main):
+    """Before: one session, sk2's fused drawn as "another fusion method" of sk1. Now refused."""
+    for name in ("sk1", "sk2"):
+        write_session(tmp_path / name, kinds=("fused", "activities"))
+    act = _unlinked(tmp_path / "sk1" / "activities.parquet", tmp_path / "activities_unlinked.parquet")
+    r = run_main("report", str(tmp_path / "sk1" / "fused.mcap"), str(tmp_path / "sk2" / "fused.mcap"), str(act),
+                 "-o", str(tmp_path / "r.html"))
+    assert r.code != 0 and not (tmp_path / "r.html").exists()
+    msg = r.err.strip().splitlines()[-1]
+    assert str(act) in msg and str(tmp_path / "sk1" / "fused.mcap") in msg and str(tmp_path / "sk2" / "fused.mcap") in msg
+
+
+def test_unlinked_table_joins_the_recording_it_overlaps_most(write_session, tmp_path, run_main):
+    """sk1 lasts 60 s, sk2 30 s from the same start: sk1's unlinked activities overlap sk1 most and
+    join it whatever the order of the inputs; two sessions, each with its own fused file."""
+    from headmon.report.inputs import split_sessions
+    write_session(tmp_path / "sk1", kinds=("fused", "activities"))
+    write_session(tmp_path / "sk2", duration_s=30.0, gap=None, kinds=("fused",))
+    act = _unlinked(tmp_path / "sk1" / "activities.parquet", tmp_path / "activities_unlinked.parquet")
+    f1, f2 = tmp_path / "sk1" / "fused.mcap", tmp_path / "sk2" / "fused.mcap"
+    for files in ([f1, f2, act], [f2, f1, act], [act, f2, f1]):
+        ss = split_sessions(files)
+        by_fused = {s.paths["fused"]: s for s in ss}
+        assert len(ss) == 2 and set(by_fused) == {f1, f2}
+        assert by_fused[f1].paths.get("activities") == act and "activities" not in by_fused[f2].paths
+        assert not any(s.extra for s in ss)          # no fused file taken for another fusion method
+    run_main("report", str(f2), str(f1), str(act), "-o", str(tmp_path / "r.html"), check=True)
+    html = (tmp_path / "r.html").read_text()
+    secs = re.findall(r'<section id="sec-([^"]+)"', html)
+    assert {"motion-1", "motion-2", "activities-2"} <= set(secs) and "activities-1" not in secs   # sk2 first
+    assert "(line styles)" not in html                # no orientation overlaid as a second fusion method
