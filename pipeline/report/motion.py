@@ -57,7 +57,8 @@ def head_accel_series(fused, t0, max_points=render.MAX_POINTS, q_s2h=None):
             return None
         t = np.concatenate(ts)
         return render.Series((t - t0) / 1e9, np.concatenate(ys))
-    assert env is not None   # more than max_points messages: the loop saw a batch
+    if env is None:
+        raise render.no_messages(fused, "/orientation", n)
     tc, lo, hi, mean = env.result()
     return render.Series((tc - t0) / 1e9, lo=lo, hi=hi, mean=mean, n_samples=n)
 

@@ -24,6 +24,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from headmon.errors import InputError
+
 HASH_SALT = "headmon-report"
 
 if TYPE_CHECKING:
@@ -254,9 +256,16 @@ def stream_series(stagefile, topic, field, t0_ns, fn=None, max_points=MAX_POINTS
         if env is None:
             env = Envelope(tr[0], tr[1], nbins, y.shape[1])
         env.add(d["log_time"], y)
-    assert env is not None   # more than max_points messages: the loop saw a batch
+    if env is None:
+        raise no_messages(stagefile, topic, n)
     tc, lo, hi, mean = env.result()
     return Series((tc - t0_ns) / 1e9, lo=lo, hi=hi, mean=mean, n_samples=n)
+
+
+def no_messages(stagefile, topic: str, n: int) -> InputError:
+    """The error of a topic whose summary counts ``n`` messages but whose chunks yield none."""
+    return InputError(f"{stagefile.path}: {topic}: the summary counts {n:,} messages but the file's chunks hold "
+                      "none of them (file truncated or corrupt)")
 
 
 def time_axis(seconds_span: float):

@@ -310,3 +310,17 @@ def test_two_fusion_methods_overlaid(skate_dir, tmp_path):
     assert sections(html) == ["summary", "motion", "recording", "inputs"]
     assert "vqf vs kalman (line styles)" in html
     assert str(tmp_path / "fused-kalman.mcap") in html
+
+
+def test_a_long_topic_whose_chunks_hold_nothing_is_one_clear_error(skate_dir, monkeypatch):
+    """A corrupt MCAP whose summary counts more than MAX_POINTS messages while its chunks yield none:
+    an InputError naming the file and the topic, not an AssertionError."""
+    from headmon.mcapio import StageFile
+    from headmon.report import motion, render
+    f = StageFile(skate_dir / "fused.mcap")
+    monkeypatch.setattr(f, "iter_batches", lambda *a, **kw: iter(()))   # the chunks hold none of it
+    t0 = f.time_range[0]
+    with pytest.raises(InputError, match=r"fused\.mcap: /imu: the summary counts 5,950 messages but"):
+        render.stream_series(f, "/imu", "accel", t0, max_points=100)
+    with pytest.raises(InputError, match=r"fused\.mcap: /orientation: the summary counts 5,950 messages but"):
+        motion.head_accel_series(f, t0, max_points=100)
