@@ -299,14 +299,15 @@ def _source_blocks(session, src_kind, f, st, t0) -> list[Block]:
 
 
 def _calibration_of(session) -> tuple[dict | None, str]:
-    """(the calibration record, where it is from): cal.json, else the metadata a later stage copied through."""
+    """(the calibration record, where it is from): cal.json, else the metadata a later stage copied
+    through; None when the first record found is not a JSON object (stage metadata is any JSON)."""
     cal = session.json("cal")
     cal_src = str(session.paths.get("cal", ""))
     for k in ("imu", "fused", "speed"):   # later stages copy the calibration record through
         if cal is None and session.stage(k) is not None and session.stage(k).metadata.get("calibration"):
             cal = session.stage(k).metadata.get("calibration")
             cal_src = f"{session.paths[k]} (metadata)"
-    return cal, cal_src
+    return (cal if isinstance(cal, dict) else None), cal_src
 
 
 def _calibration_blocks(cal: dict, cal_src: str) -> list[Block]:
@@ -335,7 +336,7 @@ def section(session) -> Section | None:
     if f is not None:
         blocks += _source_blocks(session, src_kind, f, st, t0)
     cal, cal_src = _calibration_of(session)
-    if isinstance(cal, dict) and cal:
+    if cal:
         blocks += _calibration_blocks(cal, cal_src)
     noise = session.json("noise")
     if isinstance(noise, dict):
