@@ -51,11 +51,14 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 from headmon.errors import HeadmonWarning, InputError
 
 KINDS = ("raw", "imu", "fused", "speed", "laps", "activities", "stats", "spectra", "daily", "cal", "noise", "model")
+MCAP_KINDS = ("raw", "imu", "fused", "speed")
 TABLE_KINDS = ("laps", "activities", "stats", "spectra", "daily")
+SHARED_KINDS = ("cal", "noise", "model")   # join every session that has the data they describe
 SUFFIXES = (".mcap", ".parquet", ".csv", ".json")
 TABLE_HINT = ("a report takes the laps, activities, stats, spectra or daily table of headmon's commands (.parquet or "
               ".csv)")
@@ -80,14 +83,22 @@ def _stage_file(path, readers=None):
     return readers[key]
 
 
+class TableColumns(NamedTuple):
+    """The columns a table of a kind has, and the one that marks a table meant to be of it."""
+
+    kind: str
+    need: tuple[str, ...]    # the columns a report reads
+    mark: str                # a table with this column and not all of ``need`` is told what it lacks
+
+
 # the columns a table of each kind has (the ones a report reads, not one telltale column: a laps
 # --compare-out table also has half_lap, and `classify predict --features` output or a truth table
 # also has label); the first kind whose columns a table has is its kind
-TABLE_COLUMNS = (("laps", {"half_lap", "t_start_ns", "t_end_ns", "speed_mps"}),
-                 ("activities", {"window", "label", "t_start_ns", "t_end_ns"}),
-                 ("spectra", {"scope", "signal", "freq_hz", "psd"}),
-                 ("stats", {"scope", "signal", "sd", "psd_transition_hz"}),
-                 ("daily", {"date", "wear_h", "valid_day"}))
+TABLE_COLUMNS = (TableColumns("laps", ("half_lap", "t_start_ns", "t_end_ns", "speed_mps"), "half_lap"),
+                 TableColumns("activities", ("window", "label", "t_start_ns", "t_end_ns"), "label"),
+                 TableColumns("spectra", ("scope", "signal", "freq_hz", "psd"), "freq_hz"),
+                 TableColumns("stats", ("scope", "signal", "sd", "psd_transition_hz"), "scope"),
+                 TableColumns("daily", ("date", "wear_h", "valid_day"), "wear_h"))
 JSON_FORMATS = {"headmon-calibration": "cal", "headmon-activity-model": "model"}
 
 
@@ -107,7 +118,7 @@ def _mcap_kind(path, readers=None) -> str | None:
 def _table_kind(path) -> str | None:
     """The kind of a Parquet or CSV table by its columns (:data:`TABLE_COLUMNS`)."""
     cols = _columns(path)
-    return next((kind for kind, need in TABLE_COLUMNS if need <= cols), None)
+    return next((t.kind for t in TABLE_COLUMNS if set(t.need) <= cols), None)
 
 
 def _json_kind(path: Path) -> str | None:
@@ -199,7 +210,7 @@ class Session:
         """The session's time origin: the earliest start of its MCAP inputs (or of its tables)."""
         if "t0" not in self._cache:
             starts = []
-            for k in ("raw", "imu", "fused", "speed"):
+            for k in MCAP_KINDS:
                 f = self.stage(k)
                 if f is not None and f.time_range:
                     starts.append(f.time_range[0])
@@ -250,9 +261,8 @@ def _stage_inputs(inputs, readers=None):
         if kind is None:
             if explicit:
                 raise InputError(f"{p}: not a headmon stage output that a report can show{_what_it_is(p)} (expected "
-                                 "raw/imu/fused/speed MCAP, laps, activities, stats or spectra table (Parquet or "
-                                 "CSV), or a "
-                                 "calibration, noise or model JSON)")
+                                 "raw/imu/fused/speed MCAP, laps, activities, stats, spectra or daily table "
+                                 "(Parquet or CSV), or a calibration, noise or model JSON)")
             continue
         yield p, kind, explicit
 
@@ -273,10 +283,7 @@ def _what_it_is(path) -> str:
                 "`classify predict FUSED.mcap`")
     if {"t_ns", "quat_w"} <= cols:
         return ": it is a simulator truth table; give the session's stage outputs"
-    for kind, need, mark in (("laps", ("half_lap", "t_start_ns", "t_end_ns", "speed_mps"), "half_lap"),
-                             ("activities", ("window", "label", "t_start_ns", "t_end_ns"), "label"),
-                             ("spectra", ("scope", "signal", "freq_hz", "psd"), "freq_hz"),
-                             ("stats", ("scope", "signal", "sd", "psd_transition_hz"), "scope")):
+    for kind, need, mark in TABLE_COLUMNS:
         if mark in cols:
             return (f": a {kind} table needs columns {', '.join(need)} and it has no "
                     f"{', '.join(c for c in need if c not in cols)}")
@@ -284,7 +291,7 @@ def _what_it_is(path) -> str:
 
 
 def _time_range(kind, path, readers=None):
-    if kind in ("raw", "imu", "fused", "speed"):
+    if kind in MCAP_KINDS:
         return _stage_file(path, readers).time_range
     if kind in ("laps", "activities"):
         from headmon.mcapio.tables import read_table
@@ -357,7 +364,7 @@ def _table_parents(path) -> tuple[set[str], list[str]]:
 
 def _parents(kind, path, readers=None) -> tuple[set[str], list[str]]:
     """(sha256s, paths) of the inputs a stage output says it was made from."""
-    if kind in ("raw", "imu", "fused", "speed"):
+    if kind in MCAP_KINDS:
         return _mcap_parents(path, readers)
     if kind in TABLE_KINDS:
         return _table_parents(path)
@@ -374,8 +381,6 @@ def _common_name(paths):
         return parents.pop()
     return None
 
-
-SHARED_KINDS = ("cal", "noise", "model")   # join every session that has the data they describe
 
 
 @dataclass

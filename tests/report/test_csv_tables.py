@@ -71,3 +71,17 @@ def test_a_laps_csv_missing_a_column_is_one_clear_error(skate, run_main, tmp_pat
     assert r.code == 1 and len(err) == 1, r.err
     assert err[0].startswith(f"Error: {bad}: not a headmon stage output") and "has no speed_mps" in err[0]
     assert not (tmp_path / "r.html").exists()
+
+
+def test_a_daily_table_missing_a_column_says_which(run_main, tmp_path):
+    """A daily table (`stats --daily`) is a kind a report takes: one lacking valid_day is told so."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    bad = tmp_path / "daily.parquet"
+    pq.write_table(pa.table({"date": ["2026-12-01"], "wear_h": [9.5]}), bad)
+    r = run_main("report", bad, "-o", tmp_path / "r.html")
+    err = [x for x in r.err.splitlines() if x]
+    assert r.code == 1 and len(err) == 1, r.err
+    assert err[0].startswith(f"Error: {bad}: not a headmon stage output that a report can show: a daily table needs "
+                             "columns date, wear_h, valid_day and it has no valid_day")
+    assert "stats, spectra or daily table" in err[0]
