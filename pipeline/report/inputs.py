@@ -28,17 +28,18 @@ such as ``out/NAME/``); files in a folder that are not stage outputs are skipped
 file named explicitly must be recognised.
 
 Inputs from several recordings (``make demo`` passes a skating and an activity session
-together) are split into sessions by :func:`split_sessions`, from the provenance every
-stage stamps: an MCAP's ``provenance`` metadata lists its inputs with their sha256, and
-``laps.parquet`` / ``activities.parquet`` name their input MCAP. Files linked that way form
-one session; a file with no link joins the session whose time range overlaps its own most
-(and lacks its kinds: several headsets recording one training session stay apart), and one that
-overlaps another session lacking its kind as much is refused, not placed by a guess; a stats or spectra table (which has no time columns) with no link joins
-the session whose activities name its scopes, else the only session with a fused file, and a
-spectra table the session holding its stats. Several fused files of one recording (fusion methods side by side, as
-the thesis's Figures 5.8 and 5.9 compare the complementary and the Kalman filter) are kept:
-the first is the session's, the others are overlaid on its orientation figures. Calibration and noise files join every session with IMU data, a
-model every session with activities.
+together) are split into sessions by :func:`split_sessions`, from the provenance every stage
+stamps: an MCAP's ``provenance`` metadata lists its inputs with their sha256, and
+``laps.parquet`` / ``activities.parquet`` name their input MCAP. Files linked that way form one
+session; a file with no link joins the session whose time range overlaps its own most (and
+lacks its kinds: several headsets recording one training session stay apart), and one that
+overlaps another session lacking its kind as much is refused, not placed by a guess; a stats or
+spectra table (which has no time columns) with no link joins the session whose activities name
+its scopes, else the only session with a fused file, and a spectra table the session holding
+its stats. Several fused files of one recording (fusion methods side by side, as the thesis's
+Figures 5.8 and 5.9 compare the complementary and the Kalman filter) are kept: the first is the
+session's, the others are overlaid on its orientation figures. Calibration and noise files join
+every session with IMU data, a model every session with activities.
 
 A folder's files that form a group of their own with no name of their own (not named
 ``NAME.kind.ext``, no provenance link to, and no time overlap with, the folder's session) are
