@@ -20,6 +20,7 @@ from headmon import quat
 from headmon.fuse.headframe import describe, head_frame_meta, head_orientation, head_rates, sensor_to_head
 from headmon.report import render
 from headmon.report.document import Block, Figure, Note, Section
+from headmon.report.summary import ACC_ONLY, accel_only
 
 G_MG = 1000.0 / quat.GRAVITY   # (m/s^2) -> mg
 DEG = 180.0 / np.pi
@@ -141,7 +142,6 @@ def _accel_figure(fused, imu, t0, q_s2h) -> Figure | None:
 
 def _gyro_blocks(fused, imu, t0, q_s2h, no_gyro) -> list[Block]:
     """Figure 5.7: the angular rates about the head's axes, or a note that the device has no gyroscope."""
-    from headmon.report.summary import ACC_ONLY
     g_file, g_topic = (fused, "/imu_filtered") if fused is not None and "/imu_filtered" in fused.topics \
         else (imu, "/imu")
     g_q = q_s2h if g_file is fused else None
@@ -159,10 +159,10 @@ def _gyro_blocks(fused, imu, t0, q_s2h, no_gyro) -> list[Block]:
     return blocks
 
 
-def _zoom_figure(fused, files, qs, methods, t0) -> Figure | None:
-    """Figure 5.9: ZOOM_S seconds of orientation from the middle of the recording at full
-    resolution (None when the first file has no samples there)."""
-    tr = fused.time_range
+def _zoom_figure(files, qs, methods, t0) -> Figure | None:
+    """Figure 5.9: ZOOM_S seconds of orientation from the middle of the recording (of the first,
+    the session's, fused file) at full resolution (None when that file has no samples there)."""
+    tr = files[0].time_range
     mid = (tr[0] + tr[1]) // 2
     half = int(ZOOM_S / 2 * 1e9)
     z0, z1 = max(tr[0], mid - half), min(tr[1], mid + half)
@@ -173,7 +173,6 @@ def _zoom_figure(fused, files, qs, methods, t0) -> Figure | None:
     if zs[0] is None:
         return None
     label = f"orientation ({', '.join(methods)})"
-    several = len(files) > 1
 
     def build_zoom(zs=zs, label=label):
         fig, axes = render.new_figure(9.0, 3.2, 1, 1)
@@ -183,7 +182,7 @@ def _zoom_figure(fused, files, qs, methods, t0) -> Figure | None:
                 continue
             for j, nm in enumerate(("roll", "pitch", "yaw")):
                 z.plot(ax, j, color=render.AXIS_COLOURS[j], scale=DEG, linestyle=LINESTYLES[k % 4],
-                       label=nm + (f" ({methods[k]})" if several else ""))
+                       label=nm + (f" ({methods[k]})" if len(files) > 1 else ""))
         ax.set_xlabel("time (s)")
         ax.set_ylabel("angle (deg)")
         ax.set_title(f"{label}, magnified", loc="left")
@@ -197,7 +196,6 @@ def _zoom_figure(fused, files, qs, methods, t0) -> Figure | None:
 def _orientation_blocks(session, fused, t0, no_gyro) -> list[Block]:
     """Figures 5.8 and 5.9: the head orientation of every fused file (fusion methods overlaid),
     whole and magnified."""
-    from headmon.report.summary import ACC_ONLY
     files = [f for f in [fused, *session.extra_stages("fused")] if f.topics.get("/orientation", ("", 0))[1]]
     methods = [_method(f, k) for k, f in enumerate(files)]
     qs = [sensor_to_head(f.metadata) for f in files]
@@ -211,7 +209,7 @@ def _orientation_blocks(session, fused, t0, no_gyro) -> list[Block]:
                                   + (f" {ACC_ONLY[0].upper() + ACC_ONLY[1:]}: roll and pitch from the "
                                      "accelerometer's tilt; yaw is not observed and drawn as 0." if no_gyro else "")
                                   + _decimation_note(series[0], "rpy"), thesis="5.8")]
-    zoom = _zoom_figure(fused, files, qs, methods, t0)
+    zoom = _zoom_figure(files, qs, methods, t0)
     if zoom is not None:
         blocks.append(zoom)
     return blocks
@@ -233,7 +231,6 @@ def section(session) -> Section | None:
     acc = _accel_figure(fused, imu, t0, q_s2h)
     if acc is not None:
         blocks.append(acc)
-    from headmon.report.summary import accel_only
     no_gyro = accel_only(session)
     blocks += _gyro_blocks(fused, imu, t0, q_s2h, no_gyro)
     if fused is not None and fused.topics.get("/orientation", ("", 0))[1]:
