@@ -261,7 +261,7 @@ def _events_table(evs) -> tuple[Table | None, list[tuple[int, str]]]:
                   [[k, str(v), notes.get(k, "")] for k, v in sorted(kinds.items())]), events)
 
 
-def _gap_blocks(st, raw_md, events, t0) -> list[Block]:
+def _coverage_and_gap_blocks(st, raw_md, events, t0) -> list[Block]:
     """The coverage figure, and the table of the sample counter's gaps (else a note that there are none)."""
     rate = _device_rate(raw_md) or st["rate_hz"]
     blocks: list[Block] = [_coverage_figure(st, rate, events, t0)]
@@ -294,7 +294,7 @@ def _source_blocks(session, src_kind, f, st, t0) -> list[Block]:
     if table is not None:
         blocks.append(table)
     if st:
-        blocks += _gap_blocks(st, raw_md, events, t0)
+        blocks += _coverage_and_gap_blocks(st, raw_md, events, t0)
     return blocks
 
 

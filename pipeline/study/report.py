@@ -346,8 +346,8 @@ def _cohort_row(measure: str, activity: str, pts: Points, rng) -> list[str]:
             signed(c["change"]), _interval(c["ci_low"], c["ci_high"]), num(c["g_z"], 2), boot, note]
 
 
-COHORT_COLUMNS = ["measure", "activity", "n", "first", "last", "change", "95% CI of change (t)", "Hedges' g_z",
-                  "95% CI (BCa bootstrap)", "note"]
+COHORT_COLUMNS = ("measure", "activity", "n", "first", "last", "change", "95% CI of change (t)", "Hedges' g_z",
+                  "95% CI (BCa bootstrap)", "note")   # a tuple: each Table gets a list of its own
 
 
 def _cohort_table(cohort: list[list[str]], stat: str, seed) -> Table:
@@ -360,7 +360,7 @@ def _cohort_table(cohort: list[list[str]], stat: str, seed) -> Table:
                       f"Olkin 1985). A bootstrap interval only with n ≥ {S.BOOTSTRAP_MIN_N} subjects, and then BCa "
                       f"(Efron 1987; {BOOTSTRAP} resamples, seed {seed}). With n < {S.CAUTION_N} every interval is wide "
                       "and the effect size unstable.")
-    return Table("summary-cohort", "The answer: first vs last phase, over subjects", COHORT_COLUMNS, cohort,
+    return Table("summary-cohort", "The answer: first vs last phase, over subjects", list(COHORT_COLUMNS), cohort,
                  caption=cohort_caption if cohort else "No subject has two phases to compare.", max_rows=100000)
 
 
@@ -433,7 +433,7 @@ def _summary_section(data: dict, plan: _Plan, time_pairs: dict[str, Points], sta
     blocks += _paired_figures(time_pairs, stats.pairs, stat)
     blocks.append(_problems_table(plan))
     if other:
-        blocks.append(Table("summary-cohort-other", f"Over subjects: the other signals' {stat}", COHORT_COLUMNS,
+        blocks.append(Table("summary-cohort-other", f"Over subjects: the other signals' {stat}", list(COHORT_COLUMNS),
                             other, caption="As the first table.", max_rows=100000))
     return Section("summary", "Summary", blocks)
 

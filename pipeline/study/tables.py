@@ -395,11 +395,14 @@ def split_ns(rec: Recording, fused: Path) -> int:
     from headmon.stats.timerange import resolve
     f = StageFile(fused)
     tr = f.time_range
-    assert tr is not None, f"{fused}: no samples"   # the fuse step succeeded: it wrote samples
+    # not reachable from user input: the fuse step succeeded, and fuse refuses an /imu without samples
+    assert tr is not None, f"{fused}: no samples"
     t0, t1 = tr
     end = resolve(None, rec.split_at, f.metadata, t0, t1, rec.timezone or None, str(fused),
                   "split_at of the study sheet" + (f", line {rec.line}" if rec.line else "")).end_ns
-    assert end is not None   # split_at is set (a split recording): the range's end is not open
+    # not reachable from user input: only a recording with split_at (stripped, non-empty) has phases, and
+    # resolve gives a set split_at a closed end
+    assert end is not None
     return end
 
 
@@ -441,7 +444,8 @@ def write_recording_tables(rec: Recording, stage_dir, tables_dir):
         from headmon.mcapio import StageFile
         cut = split_ns(rec, d / STEP_FILES["fuse"])
         tr = StageFile(d / STEP_FILES["ingest"]).time_range
-        assert tr is not None, f"{d / STEP_FILES['ingest']}: no samples"   # the chain succeeded: ingest wrote samples
+        # not reachable from user input: the chain succeeded, and its fuse step refuses an /imu without samples
+        assert tr is not None, f"{d / STEP_FILES['ingest']}: no samples"
         t0, t1 = tr
         built = {name: [] for name in TABLES}
         ids = []
