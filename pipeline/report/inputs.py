@@ -28,16 +28,18 @@ such as ``out/NAME/``); files in a folder that are not stage outputs are skipped
 file named explicitly must be recognised.
 
 Inputs from several recordings (``make demo`` passes a skating and an activity session
-together) are split into sessions by :func:`split_sessions`, from the provenance every
-stage stamps: an MCAP's ``provenance`` metadata lists its inputs with their sha256, and
-``laps.parquet`` / ``activities.parquet`` name their input MCAP. Files linked that way form
-one session; a file with no link joins the session whose time range overlaps its own most
-(and lacks its kind); a stats or spectra table (which has no time columns) with no link joins
-the session whose activities name its scopes, else the only session with a fused file, and a
-spectra table the session holding its stats. Several fused files of one recording (fusion methods side by side, as
-the thesis's Figures 5.8 and 5.9 compare the complementary and the Kalman filter) are kept:
-the first is the session's, the others are overlaid on its orientation figures. Calibration and noise files join every session with IMU data, a
-model every session with activities.
+together) are split into sessions by :func:`split_sessions`, from the provenance every stage
+stamps: an MCAP's ``provenance`` metadata lists its inputs with their sha256, and
+``laps.parquet`` / ``activities.parquet`` name their input MCAP. Files linked that way form one
+session; a file with no link joins the session whose time range overlaps its own most (and
+lacks its kinds: several headsets recording one training session stay apart), and one that
+overlaps another session lacking its kind as much is refused, not placed by a guess; a stats or
+spectra table (which has no time columns) with no link joins the session whose activities name
+its scopes, else the only session with a fused file, and a spectra table the session holding
+its stats. Several fused files of one recording (fusion methods side by side, as the thesis's
+Figures 5.8 and 5.9 compare the complementary and the Kalman filter) are kept: the first is the
+session's, the others are overlaid on its orientation figures. Calibration and noise files join
+every session with IMU data, a model every session with activities.
 
 A folder's files that form a group of their own with no name of their own (not named
 ``NAME.kind.ext``, no provenance link to, and no time overlap with, the folder's session) are
@@ -50,11 +52,14 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 from headmon.errors import HeadmonWarning, InputError
 
 KINDS = ("raw", "imu", "fused", "speed", "laps", "activities", "stats", "spectra", "daily", "cal", "noise", "model")
+MCAP_KINDS = ("raw", "imu", "fused", "speed")
 TABLE_KINDS = ("laps", "activities", "stats", "spectra", "daily")
+SHARED_KINDS = ("cal", "noise", "model")   # join every session that has the data they describe
 SUFFIXES = (".mcap", ".parquet", ".csv", ".json")
 TABLE_HINT = ("a report takes the laps, activities, stats, spectra or daily table of headmon's commands (.parquet or "
               ".csv)")
@@ -79,14 +84,22 @@ def _stage_file(path, readers=None):
     return readers[key]
 
 
+class TableColumns(NamedTuple):
+    """The columns a table of a kind has, and the one that marks a table meant to be of it."""
+
+    kind: str
+    need: tuple[str, ...]    # the columns a report reads
+    mark: str                # a table with this column and not all of ``need`` is told what it lacks
+
+
 # the columns a table of each kind has (the ones a report reads, not one telltale column: a laps
 # --compare-out table also has half_lap, and `classify predict --features` output or a truth table
 # also has label); the first kind whose columns a table has is its kind
-TABLE_COLUMNS = (("laps", {"half_lap", "t_start_ns", "t_end_ns", "speed_mps"}),
-                 ("activities", {"window", "label", "t_start_ns", "t_end_ns"}),
-                 ("spectra", {"scope", "signal", "freq_hz", "psd"}),
-                 ("stats", {"scope", "signal", "sd", "psd_transition_hz"}),
-                 ("daily", {"date", "wear_h", "valid_day"}))
+TABLE_COLUMNS = (TableColumns("laps", ("half_lap", "t_start_ns", "t_end_ns", "speed_mps"), "half_lap"),
+                 TableColumns("activities", ("window", "label", "t_start_ns", "t_end_ns"), "label"),
+                 TableColumns("spectra", ("scope", "signal", "freq_hz", "psd"), "freq_hz"),
+                 TableColumns("stats", ("scope", "signal", "sd", "psd_transition_hz"), "scope"),
+                 TableColumns("daily", ("date", "wear_h", "valid_day"), "wear_h"))
 JSON_FORMATS = {"headmon-calibration": "cal", "headmon-activity-model": "model"}
 
 
@@ -106,7 +119,7 @@ def _mcap_kind(path, readers=None) -> str | None:
 def _table_kind(path) -> str | None:
     """The kind of a Parquet or CSV table by its columns (:data:`TABLE_COLUMNS`)."""
     cols = _columns(path)
-    return next((kind for kind, need in TABLE_COLUMNS if need <= cols), None)
+    return next((t.kind for t in TABLE_COLUMNS if set(t.need) <= cols), None)
 
 
 def _json_kind(path: Path) -> str | None:
@@ -198,7 +211,7 @@ class Session:
         """The session's time origin: the earliest start of its MCAP inputs (or of its tables)."""
         if "t0" not in self._cache:
             starts = []
-            for k in ("raw", "imu", "fused", "speed"):
+            for k in MCAP_KINDS:
                 f = self.stage(k)
                 if f is not None and f.time_range:
                     starts.append(f.time_range[0])
@@ -249,9 +262,8 @@ def _stage_inputs(inputs, readers=None):
         if kind is None:
             if explicit:
                 raise InputError(f"{p}: not a headmon stage output that a report can show{_what_it_is(p)} (expected "
-                                 "raw/imu/fused/speed MCAP, laps, activities, stats or spectra table (Parquet or "
-                                 "CSV), or a "
-                                 "calibration, noise or model JSON)")
+                                 "raw/imu/fused/speed MCAP, laps, activities, stats, spectra or daily table "
+                                 "(Parquet or CSV), or a calibration, noise or model JSON)")
             continue
         yield p, kind, explicit
 
@@ -272,10 +284,7 @@ def _what_it_is(path) -> str:
                 "`classify predict FUSED.mcap`")
     if {"t_ns", "quat_w"} <= cols:
         return ": it is a simulator truth table; give the session's stage outputs"
-    for kind, need, mark in (("laps", ("half_lap", "t_start_ns", "t_end_ns", "speed_mps"), "half_lap"),
-                             ("activities", ("window", "label", "t_start_ns", "t_end_ns"), "label"),
-                             ("spectra", ("scope", "signal", "freq_hz", "psd"), "freq_hz"),
-                             ("stats", ("scope", "signal", "sd", "psd_transition_hz"), "scope")):
+    for kind, need, mark in TABLE_COLUMNS:
         if mark in cols:
             return (f": a {kind} table needs columns {', '.join(need)} and it has no "
                     f"{', '.join(c for c in need if c not in cols)}")
@@ -283,7 +292,7 @@ def _what_it_is(path) -> str:
 
 
 def _time_range(kind, path, readers=None):
-    if kind in ("raw", "imu", "fused", "speed"):
+    if kind in MCAP_KINDS:
         return _stage_file(path, readers).time_range
     if kind in ("laps", "activities"):
         from headmon.mcapio.tables import read_table
@@ -356,7 +365,7 @@ def _table_parents(path) -> tuple[set[str], list[str]]:
 
 def _parents(kind, path, readers=None) -> tuple[set[str], list[str]]:
     """(sha256s, paths) of the inputs a stage output says it was made from."""
-    if kind in ("raw", "imu", "fused", "speed"):
+    if kind in MCAP_KINDS:
         return _mcap_parents(path, readers)
     if kind in TABLE_KINDS:
         return _table_parents(path)
@@ -373,8 +382,6 @@ def _common_name(paths):
         return parents.pop()
     return None
 
-
-SHARED_KINDS = ("cal", "noise", "model")   # join every session that has the data they describe
 
 
 @dataclass
@@ -457,34 +464,71 @@ def _link_by_provenance(timed: list[_Input], uf: _Groups) -> set[int]:
     return linked
 
 
-def _most_overlapping(k: int, timed: list[_Input], groups: list[list[int]]) -> int | None:
-    """The first index of the group (without a file of ``k``'s kind) whose files overlap file
-    ``k``'s time range most, None when none overlaps it."""
-    rng = timed[k].range
-    assert rng is not None   # the caller passes timed files only
-    a0, a1 = rng
+def _overlap_ns(a: _Input, b: _Input) -> int:
+    """How long (ns) the time ranges of two files overlap (0 when one is untimed or they do not)."""
+    if a.range is None or b.range is None:
+        return 0
+    return max(0, min(a.range[1], b.range[1]) - max(a.range[0], b.range[0]))
+
+
+def _group_overlap(k: int, g: list[int], timed: list[_Input]) -> tuple[int, int | None]:
+    """(overlap in ns, index) of the file of group ``g`` (not ``k``) that overlaps file ``k`` most."""
     best, best_ov = None, 0
-    for g in groups:
-        if k in g or any(timed[j].kind == timed[k].kind for j in g):
+    for j in g:
+        ov = _overlap_ns(timed[k], timed[j]) if j != k else 0
+        if ov > best_ov:
+            best, best_ov = j, ov
+    return best_ov, best
+
+
+def _most_overlapping(timed: list[_Input], linked: set[int], groups: list[list[int]]) -> tuple[int, int] | None:
+    """(unlinked file, first index of the group it joins) of the largest time overlap between an
+    unlinked file and a group that shares no kind with the file's own group (one of each kind per
+    session: the join moves the file's whole group); None when no such pair overlaps."""
+    best, best_ov = None, 0
+    for k in range(len(timed)):
+        if k in linked or timed[k].range is None:
             continue
-        for j in g:
-            r = timed[j].range
-            if r is None:
+        own = next(g for g in groups if k in g)
+        kinds = {timed[j].kind for j in own}
+        for g in groups:
+            if g is own or any(timed[j].kind in kinds for j in g):
                 continue
-            ov = min(a1, r[1]) - max(a0, r[0])
+            ov, _j = _group_overlap(k, g, timed)
             if ov > best_ov:
-                best, best_ov = g[0], ov
+                best, best_ov = (k, g[0]), ov
     return best
 
 
 def _join_by_overlap(timed: list[_Input], linked: set[int], uf: _Groups) -> None:
-    """Unlinked files join the group they overlap most in time (one of each kind per session)."""
-    for k in range(len(timed)):
-        if k in linked or timed[k].range is None:
-            continue
-        best = _most_overlapping(k, timed, uf.groups())
-        if best is not None:
-            uf.join(k, best)
+    """Unlinked files join the group they overlap most in time (one of each kind per session), the
+    largest overlap first (so the result does not depend on the order of the inputs); then
+    :func:`_refuse_guesses`."""
+    while (pair := _most_overlapping(timed, linked, uf.groups())) is not None:
+        uf.join(*pair)
+    _refuse_guesses(timed, linked, uf.groups())
+
+
+def _refuse_guesses(timed: list[_Input], linked: set[int], groups: list[list[int]]) -> None:
+    """An unlinked file that overlaps another session (one without a file of its kind) as much as
+    its own is not placed by a guess: one clear error naming both (several headsets recording one
+    training session start and end together)."""
+    for g in groups:
+        for k in g:
+            if k in linked or timed[k].range is None or len(g) == 1:
+                continue
+            own_ov, own_j = _group_overlap(k, g, timed)
+            for h in groups:
+                if h is g or any(timed[j].kind == timed[k].kind for j in h):
+                    continue
+                ov, j = _group_overlap(k, h, timed)
+                if j is not None and ov >= own_ov:
+                    raise InputError(
+                        f"{timed[k].path}: overlaps {timed[own_j].path if own_j is not None else 'its session'} and "
+                        f"{timed[j].path} alike in time ({own_ov / 1e9:.0f} s and {ov / 1e9:.0f} s) and no "
+                        "provenance links it to either, so which recording it belongs to would be a guess; give it "
+                        "with its own recording's files only, or use the Parquet its command wrote (which names "
+                        "its input)")
 
 
 def _kept_groups(timed: list[_Input], uf: _Groups) -> list[list[int]]:
