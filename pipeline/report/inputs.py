@@ -31,7 +31,9 @@ Inputs from several recordings (``make demo`` passes a skating and an activity s
 together) are split into sessions by :func:`split_sessions`, from the provenance every stage
 stamps: an MCAP's ``provenance`` metadata lists its inputs with their sha256, and
 ``laps.parquet`` / ``activities.parquet`` name their input MCAP. Files linked that way form one
-session; a file with no link joins the session whose time range overlaps its own most (and
+session, and so do MCAPs of one device's one recording (the same device and session id in their
+``device`` metadata, overlapping in time: a raw.mcap with the fused.mcap made from it through an
+imu.mcap not among the inputs); a file with no link joins the session whose time range overlaps its own most (and
 lacks its kinds: several headsets recording one training session stay apart), and one that
 overlaps another session lacking its kind as much is refused, not placed by a guess; a stats or
 spectra table (which has no time columns) with no link joins the session whose activities name
@@ -394,6 +396,7 @@ class _Input:
     range: tuple[int, int] | None           # its time range, ns (None: untimed or empty)
     links: tuple[set[str], list[str]]       # (sha256s, paths) of the inputs it was made from
     explicit: bool                          # named on the command line (not found in a folder)
+    recording: tuple[str, int] | None = None   # (device id, its session id): one device's one recording
 
 
 class _Groups:
@@ -434,10 +437,43 @@ def _read_inputs(inputs: list[Path], readers: dict) -> list[_Input]:
             raise InputError(f"{p}: given twice")
         seen.add(key)
         items.append(_Input(path=p, kind=kind, sha=file_sha256(p), range=_time_range(kind, p, readers),
-                            links=_parents(kind, p, readers), explicit=explicit))
+                            links=_parents(kind, p, readers), explicit=explicit,
+                            recording=_recording(kind, p, readers)))
     if not items:
         raise InputError(f"no stage outputs among {', '.join(map(str, inputs))}")
     return items
+
+
+def _recording(kind: str, path: Path, readers: dict) -> tuple[str, int] | None:
+    """(device id, session id) of an MCAP whose ``device`` metadata has both (a device's own
+    recording: the SD log's session, kept by every stage after ingest); None otherwise."""
+    if kind not in MCAP_KINDS:
+        return None
+    dev = _stage_file(path, readers).metadata.get("device")
+    if not isinstance(dev, dict):
+        return None
+    device_id, session_id = dev.get("device_id"), dev.get("session_id")
+    if not isinstance(device_id, str) or not device_id or isinstance(session_id, bool) or not isinstance(session_id, int):
+        return None
+    return device_id, session_id
+
+
+def _link_by_recording(timed: list[_Input], uf: _Groups, linked: set[int]) -> None:
+    """Join the MCAPs of one device's one recording (the same device and session id), though no
+    provenance links them: a raw.mcap given with the fused.mcap made from it through an imu.mcap
+    that is not among the inputs. Two recordings at the same time (a skating session and an
+    activity session simulated on one clock, two headsets) then stay apart without a guess.
+    The files must also overlap in time: some devices reuse a session id (an Axivity's is set by
+    whoever configures it, often the same for every recording of a study)."""
+    seen: dict[tuple[str, int], list[int]] = {}
+    for k, it in enumerate(timed):
+        if it.recording is None:
+            continue
+        for j in seen.setdefault(it.recording, []):
+            if _overlap_ns(timed[j], it) > 0:
+                uf.join(j, k)
+                linked.update((j, k))
+        seen[it.recording].append(k)
 
 
 def _link_by_provenance(timed: list[_Input], uf: _Groups) -> set[int]:
@@ -606,6 +642,7 @@ def split_sessions(inputs) -> list[Session]:
     timed = [i for i in items if i.kind not in SHARED_KINDS]
     uf = _Groups(len(timed))
     linked = _link_by_provenance(timed, uf)
+    _link_by_recording(timed, uf, linked)
     _join_by_overlap(timed, linked, uf)
     _join_untimed_tables(timed, linked, uf)
     sessions = _sessions_of(_kept_groups(timed, uf), timed, readers)

@@ -79,9 +79,13 @@ def skate_signals(duration_s=60.0, v_mean=9.0, seed=0):
     return dict(t=t, v=v, s=s, aw=aw, q=q, rpy=rpy, accel=accel, gyro=gyro, mag=mag, k=k, edges=edges, track=tr)
 
 
-def _device():
-    """The fixture's device record, a new dict per file (add_metadata is not handed one shared dict)."""
-    return {"device_id": "HM-TEST", "firmware_version": "0.1.0", "rate_hz": RATE, "session_id": 7}
+def _device(folder):
+    """The fixture's device record, a new dict per file (add_metadata is not handed one shared dict).
+    Each folder is its own recording of the device (its own session id, as a device numbers its
+    recordings), which the report uses to keep recordings made at the same time apart."""
+    import zlib
+    return {"device_id": "HM-TEST", "firmware_version": "0.1.0", "rate_hz": RATE,
+            "session_id": zlib.crc32(Path(folder).resolve().name.encode()) & 0x7FFFFFFF}
 
 
 def _calibration():
@@ -131,7 +135,7 @@ def _write_raw(folder, k, gap):
         if gap:
             w.write_events("/events", [k.tns[gap[0] - 1]], [gap[0] - 1], ["gap"],
                            [{"lost": gap[1] - gap[0]}])
-        w.add_metadata("device", _device())
+        w.add_metadata("device", _device(folder))
         w.add_metadata("link_stats", {"blocks": 120, "crc_errors": 1, "resyncs": 0})
         w.add_metadata("source", {"kind": "sdcard", "files": ["LOG0001.HML"]})
 
@@ -140,7 +144,7 @@ def _write_imu(folder, k, cal):
     """imu.mcap: the calibrated /imu with its calibration metadata."""
     with StageWriter(folder / "imu.mcap", command="test imu", inputs=[folder / "raw.mcap"]) as w:
         w.write("/imu", "Imu", k.tns, sample_index=k.idx, accel=k.acc, gyro=k.gyr, mag=k.mag)
-        w.add_metadata("device", _device())
+        w.add_metadata("device", _device(folder))
         w.add_metadata("calibration", cal)
 
 
@@ -152,7 +156,7 @@ def _write_fused(folder, k, S):
         w.write("/orientation", "Orientation", k.tns, sample_index=k.idx, orientation=S["q"][k.keep],
                 rpy=S["rpy"][k.keep], gyro_bias=np.zeros((len(k.idx), 3)), flags=np.zeros(len(k.idx), np.uint8))
         w.write("/accel_world", "AccelWorld", k.tns, sample_index=k.idx, accel=S["aw"][k.keep])
-        w.add_metadata("device", _device())
+        w.add_metadata("device", _device(folder))
         w.add_metadata("fusion", {"method": "vqf"})
 
 

@@ -58,3 +58,25 @@ def test_unlinked_table_joins_the_recording_it_overlaps_most(write_session, tmp_
     secs = re.findall(r'<section id="sec-([^"]+)"', html)
     assert {"motion-1", "motion-2", "activities-2"} <= set(secs) and "activities-1" not in secs   # sk2 first
     assert "(line styles)" not in html                # no orientation overlaid as a second fusion method
+
+
+def test_a_recordings_files_join_by_its_device_and_session_id(write_session, tmp_path, run_main):
+    """`make demo`'s case: a raw.mcap given with the fused.mcap made from it through an imu.mcap
+    that is not among the inputs (no provenance link), and another recording at the same time
+    with its activities: the raw file overlaps both alike, and its device's session id (the
+    `device` metadata every stage keeps) says which recording it is; no guess, no refusal."""
+    from headmon.mcapio import StageFile
+    from headmon.report.inputs import split_sessions
+    write_session(tmp_path / "sk1", kinds=("raw", "fused"))
+    write_session(tmp_path / "sk2", kinds=("fused", "activities"))
+    raw1, f1, f2 = tmp_path / "sk1" / "raw.mcap", tmp_path / "sk1" / "fused.mcap", tmp_path / "sk2" / "fused.mcap"
+    act2 = tmp_path / "sk2" / "activities.parquet"
+    ids = {p: StageFile(p).metadata["device"]["session_id"] for p in (raw1, f1, f2)}
+    assert ids[raw1] == ids[f1] != ids[f2]
+    for files in ([raw1, f1, act2, f2], [f2, act2, raw1, f1], [raw1, f2, act2, f1]):
+        ss = split_sessions(files)
+        by_fused = {s.paths["fused"]: s for s in ss}
+        assert set(by_fused) == {f1, f2}
+        assert by_fused[f1].paths.get("raw") == raw1 and "raw" not in by_fused[f2].paths
+        assert by_fused[f2].paths.get("activities") == act2 and not any(s.extra for s in ss)
+    run_main("report", str(raw1), str(f1), str(act2), str(f2), "-o", str(tmp_path / "r.html"), check=True)
