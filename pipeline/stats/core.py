@@ -65,8 +65,8 @@ from typing import Any
 import numpy as np
 
 from headmon.errors import ConfigError, check_number
-from headmon.fuse.core import estimate_rate_hz  # the one rate estimate (fuse's): median time step
 from headmon.params import check, param
+from headmon.rate import estimate_rate_hz  # the one rate estimate (median time step), as stats/files.py uses
 from headmon.stats.accumulate import LogHistogram, Moments
 from headmon.stats.spectrum import Welch, describe_spectrum
 
