@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 
 import pyarrow.parquet as pq
+import pytest
 
 
 def _unlinked(src, dst):
@@ -13,30 +14,21 @@ def _unlinked(src, dst):
     return dst
 
 
-def test_two_raws_at_once_and_an_unlinked_table_is_one_clear_error(write_session, tmp_path, run_main):
-    """Two recordings of the same time and a laps table naming neither: a guess, refused."""
+@pytest.mark.parametrize("kind, table", [("raw", "laps"), ("fused", "activities")])
+def test_two_recordings_at_once_and_an_unlinked_table_is_one_clear_error(write_session, tmp_path, run_main, kind,
+                                                                         table):
+    """Two recordings of the same time and a table naming neither: a guess, refused (raw + laps),
+    not one session with sk2's fused drawn as "another fusion method" of sk1 (fused + activities)."""
     for name in ("sk1", "sk2"):
-        write_session(tmp_path / name, kinds=("raw", "laps"))
-    laps = _unlinked(tmp_path / "sk1" / "laps.parquet", tmp_path / "laps_unlinked.parquet")
-    r = run_main("report", str(tmp_path / "sk1" / "raw.mcap"), str(tmp_path / "sk2" / "raw.mcap"), str(laps),
-                 "-o", str(tmp_path / "r.html"))
+        write_session(tmp_path / name, kinds=(kind, table))
+    tb = _unlinked(tmp_path / "sk1" / f"{table}.parquet", tmp_path / f"{table}_unlinked.parquet")
+    a, b = tmp_path / "sk1" / f"{kind}.mcap", tmp_path / "sk2" / f"{kind}.mcap"
+    r = run_main("report", str(a), str(b), str(tb), "-o", str(tmp_path / "r.html"))
     assert r.code != 0 and not (tmp_path / "r.html").exists()
     msg = r.err.strip().splitlines()[-1]
-    assert "second raw input" not in msg
-    assert str(laps) in msg and str(tmp_path / "sk1" / "raw.mcap") in msg and str(tmp_path / "sk2" / "raw.mcap") in msg
+    assert f"second {kind} input" not in msg
+    assert str(tb) in msg and str(a) in msg and str(b) in msg
     assert "alike in time" in msg
-
-
-def test_two_fused_at_once_and_an_unlinked_table_is_not_one_session(write_session, tmp_path, run_main):
-    """Before: one session, sk2's fused drawn as "another fusion method" of sk1. Now refused."""
-    for name in ("sk1", "sk2"):
-        write_session(tmp_path / name, kinds=("fused", "activities"))
-    act = _unlinked(tmp_path / "sk1" / "activities.parquet", tmp_path / "activities_unlinked.parquet")
-    r = run_main("report", str(tmp_path / "sk1" / "fused.mcap"), str(tmp_path / "sk2" / "fused.mcap"), str(act),
-                 "-o", str(tmp_path / "r.html"))
-    assert r.code != 0 and not (tmp_path / "r.html").exists()
-    msg = r.err.strip().splitlines()[-1]
-    assert str(act) in msg and str(tmp_path / "sk1" / "fused.mcap") in msg and str(tmp_path / "sk2" / "fused.mcap") in msg
 
 
 def test_unlinked_table_joins_the_recording_it_overlaps_most(write_session, tmp_path, run_main):
