@@ -209,6 +209,17 @@ class Session:
                 return k, f
         return None, None
 
+    def no_gyroscope(self) -> bool:
+        """The recording has no gyroscope (:func:`headmon.fuse.tilt.no_gyroscope` of its fused, else
+        its calibrated or raw file), asked once per session (a read of /imu's first samples)."""
+        if "no_gyro" not in self._cache:
+            from headmon.fuse.tilt import no_gyroscope
+            f = self.stage("fused")
+            if f is None:
+                _, f = self.imu_source()
+            self._cache["no_gyro"] = f is not None and no_gyroscope(f)
+        return self._cache["no_gyro"]
+
     def t0_ns(self) -> int:
         """The session's time origin: the earliest start of its MCAP inputs (or of its tables)."""
         if "t0" not in self._cache:

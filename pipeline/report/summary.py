@@ -55,14 +55,9 @@ ACC_ONLY = "accelerometer only: no yaw, no angular rate"
 
 
 def accel_only(session) -> bool:
-    """The session's recording has no gyroscope (:func:`headmon.fuse.tilt.no_gyroscope` of its
-    fused, else its raw or calibrated file)."""
-    from headmon.fuse.tilt import no_gyroscope
-
-    f = session.stage("fused")
-    if f is None:
-        _, f = session.imu_source()
-    return f is not None and no_gyroscope(f)
+    """The session's recording has no gyroscope (:meth:`~headmon.report.inputs.Session.no_gyroscope`:
+    asked once per session, however many sections ask)."""
+    return session.no_gyroscope()
 
 
 def accel_only_note(session):

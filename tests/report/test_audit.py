@@ -80,3 +80,21 @@ def test_each_mcap_is_opened_once_per_report(skate_dir, monkeypatch):
     build_html([skate_dir])
     mcaps = sorted(p.resolve() for p in skate_dir.glob("*.mcap"))
     assert mcaps and {p: opened[p] for p in mcaps} == {p: 1 for p in mcaps}, opened
+
+
+def test_the_gyroscope_is_asked_about_once_per_session(skate_dir, monkeypatch):
+    """Whether the recording has a gyroscope (a read of /imu's first samples) was asked by the
+    summary's notes, the summary section and the motion section, each anew; now once per session."""
+    from headmon.fuse import tilt
+    from headmon.report import build_html
+
+    asked = []
+    real = tilt.no_gyroscope
+
+    def counting(f, *a, **kw):
+        asked.append(Path(f.path).name)
+        return real(f, *a, **kw)
+
+    monkeypatch.setattr(tilt, "no_gyroscope", counting)
+    build_html([skate_dir])
+    assert asked == ["fused.mcap"], asked
