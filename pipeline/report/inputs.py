@@ -570,9 +570,10 @@ def _refuse_guesses(timed: list[_Input], linked: set[int], groups: list[list[int
                     continue
                 ov, j = _group_overlap(k, h, timed)
                 if j is not None and ov >= own_ov:
+                    from headmon.report.util import duration
                     raise InputError(
                         f"{timed[k].path}: overlaps {timed[own_j].path if own_j is not None else 'its session'} and "
-                        f"{timed[j].path} alike in time ({own_ov / 1e9:.0f} s and {ov / 1e9:.0f} s) and no "
+                        f"{timed[j].path} alike in time ({duration(own_ov / 1e9)} and {duration(ov / 1e9)}) and no "
                         "provenance links it to either, so which recording it belongs to would be a guess; give it "
                         "with its own recording's files only, or use the Parquet its command wrote (which names "
                         "its input)")

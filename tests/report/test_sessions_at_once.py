@@ -29,6 +29,8 @@ def test_two_recordings_at_once_and_an_unlinked_table_is_one_clear_error(write_s
     assert f"second {kind} input" not in msg
     assert str(tb) in msg and str(a) in msg and str(b) in msg
     assert "alike in time" in msg
+    # the two overlaps, equal, in the reports' one duration style (headmon.report.util.duration)
+    assert re.search(r"alike in time \(((?:\d+ min )?\d+\.\d s) and \1\)", msg), msg
 
 
 def test_unlinked_table_joins_the_recording_it_overlaps_most(write_session, tmp_path, run_main):
