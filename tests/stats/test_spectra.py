@@ -5,7 +5,8 @@
 - over three seeds and 27 settings (Welch segments 2.56 / 5.12 / 10.24 s, 10 / 20 / 40 bins
   per decade, bands from 0.5 or 1 Hz to the default or 20 Hz) every figure lies inside its own
   95 % interval, the intervals hold the designed value in at least 85 % of the rows of each
-  design (bench/bench_spectra.py measures 93-100 %), and the transition stays within 15 % of
+  design (bench/bench_spectra.py over its 6 seeds measures 84.6-100 %, the README's table: the
+  floor design's transition is the lowest), and the transition stays within 15 % of
   3 Hz (the old fit moved 1.1-9.6 Hz over such settings);
 - the floor ends the band where the spectrum comes within 10x of it (11.5 Hz by design);
 - the gait peak is found at its frequency and left out (the note says so), or reported;
