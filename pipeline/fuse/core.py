@@ -254,6 +254,28 @@ def _cat(parts, width, dtype=float):
     return np.concatenate(parts, axis=0)
 
 
+def gap_breaks(t, idx, last_t, last_idx, max_gap_s: float, gap_samples: float) -> tuple[np.ndarray, dict]:
+    """Rows of a batch before which a stream restarts: a time gap over ``max_gap_s``, a sample
+    index jump over ``gap_samples`` (or backwards), and the first row of the stream
+    (``last_t`` None); with the reason of each. ``last_t``/``last_idx``: the previous batch's
+    last row. Shared by :class:`Fuser` and :class:`headmon.fuse.tilt.TiltFuser`."""
+    pt = np.concatenate([[last_t if last_t is not None else t[0]], t[:-1]])
+    dt_s = (t - pt) / 1e9
+    brk = dt_s > max_gap_s
+    reasons = {int(i): f"time gap of {dt_s[i]:.3g} s" for i in np.flatnonzero(brk)}
+    if idx is not None:
+        pi = np.concatenate([[last_idx if last_idx is not None else idx[0]], idx[:-1]])
+        di = idx - pi
+        b2 = (di > gap_samples) | (di < 0)
+        for i in np.flatnonzero(b2 & ~brk):
+            reasons[int(i)] = f"sample index jump of {di[i]}"
+        brk |= b2
+    if last_t is None:
+        brk[0] = True
+        reasons[0] = "start"
+    return brk, reasons
+
+
 class Fuser:
     """Incremental fusion: ``update(t_ns, sample_index, gyro, accel, mag) -> outputs``.
 
@@ -321,20 +343,7 @@ class Fuser:
     def _breaks(self, t, idx, valid):
         """Indices where the stream restarts (gap before that row), with reasons."""
         n = len(t)
-        pt = np.concatenate([[self._last_t if self._last_t is not None else t[0]], t[:-1]])
-        dt_s = (t - pt) / 1e9
-        brk = dt_s > self.p.max_gap_s
-        reasons = {int(i): f"time gap of {dt_s[i]:.3g} s" for i in np.flatnonzero(brk)}
-        if idx is not None:
-            pi = np.concatenate([[self._last_idx if self._last_idx is not None else idx[0]], idx[:-1]])
-            di = idx - pi
-            b2 = (di > self._gap_samples) | (di < 0)
-            for i in np.flatnonzero(b2 & ~brk):
-                reasons[int(i)] = f"sample index jump of {di[i]}"
-            brk |= b2
-        if self._last_t is None:
-            brk[0] = True
-            reasons[0] = "start"
+        brk, reasons = gap_breaks(t, idx, self._last_t, self._last_idx, self.p.max_gap_s, self._gap_samples)
         # long runs of invalid samples: restart at the first valid sample after them
         inv = np.concatenate([[False], ~valid, [False]]).astype(np.int8)
         d = np.diff(inv)

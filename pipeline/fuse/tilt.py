@@ -47,6 +47,7 @@ from headmon import quat as Q
 from headmon.errors import DegenerateInput, HeadmonError
 from headmon.fuse import fir as F
 from headmon.fuse.align import gravity_free, roll_pitch_from_accel
+from headmon.fuse.core import gap_breaks
 from headmon.rate import estimate_rate_hz
 
 #: the ``fusion.method`` of an accelerometer-only file
@@ -166,23 +167,6 @@ class TiltFuser:
         assert self._fir is not None
         return self._fir
 
-    def _breaks(self, t, idx):
-        pt = np.concatenate([[self._last_t if self._last_t is not None else t[0]], t[:-1]])
-        dt = (t - pt) / 1e9
-        brk = dt > self.p.max_gap_s
-        why = {int(i): f"time gap of {dt[i]:.3g} s" for i in np.flatnonzero(brk)}
-        if idx is not None:
-            pi = np.concatenate([[self._last_idx if self._last_idx is not None else idx[0]], idx[:-1]])
-            di = idx - pi
-            b2 = (di > self._gap) | (di < 0)
-            for i in np.flatnonzero(b2 & ~brk):
-                why[int(i)] = f"sample index jump of {di[i]}"
-            brk |= b2
-        if self._last_t is None:
-            brk[0] = True
-            why[0] = "start"
-        return brk, why
-
     def update(self, t_ns, sample_index, gyro, accel, mag=None) -> dict:
         t = np.asarray(t_ns, np.int64)
         n = len(t)
@@ -194,7 +178,7 @@ class TiltFuser:
         idx = None if sample_index is None else np.asarray(sample_index, np.int64)
         acc = np.asarray(accel, float).reshape(n, 3)
         mg = np.full((n, 3), np.nan) if mag is None else np.asarray(mag, float).reshape(n, 3)
-        brk, why = self._breaks(t, idx)
+        brk, why = gap_breaks(t, idx, self._last_t, self._last_idx, self.p.max_gap_s, self._gap)
         self._last_t = int(t[-1])
         if idx is not None:
             self._last_idx = int(idx[-1])
