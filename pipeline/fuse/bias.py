@@ -446,10 +446,16 @@ def split_turns(spans, smooth_s: float = BiasParams.smooth_s) -> TurnSplit:
                      int(judged.sum()), int((judged & ~seen).sum()))
 
 
+def _split(spans, smooth_s: float = BiasParams.smooth_s) -> TurnSplit:
+    """``spans`` as :func:`split_turns` has them: a :class:`TurnSplit` as it is, a list split here."""
+    return spans if isinstance(spans, TurnSplit) else split_turns(spans, smooth_s)
+
+
 def bias_schedule(spans, smooth_s: float = BiasParams.smooth_s) -> BiasSchedule | None:
     """The schedule of the module docstring from the still spans (None: no span), the steady
-    turns about the vertical among them set aside first (:func:`split_turns`)."""
-    spans = split_turns(spans, smooth_s).kept
+    turns about the vertical among them set aside first (:func:`split_turns`; pass its
+    :class:`TurnSplit` instead of the list when it was already made, as the summary needs it too)."""
+    spans = _split(spans, smooth_s).kept
     if not spans:
         return None
     starts = np.array([np.iinfo(np.int64).min] + [s.t0_ns for s in spans[1:]], dtype=np.int64)
@@ -491,8 +497,9 @@ def bias_summary(spans, max_listed: int = 200) -> dict:
     the first bias subtracted (smoothed, as the schedule has it) and the drift
     (:func:`bias_drift`), both of those spans; where some spans had no heading test, the
     steady turns about the vertical set aside (:func:`split_turns`: ``spans_rejected_as_turns``,
-    ``turns`` with each one's times and rate) and ``spans_untestable_as_turns``."""
-    split = split_turns(spans)
+    ``turns`` with each one's times and rate) and ``spans_untestable_as_turns``. ``spans``: the
+    list, or the :class:`TurnSplit` :func:`bias_schedule` was given."""
+    split = _split(spans)
     spans = split.kept
     out = {"method": "still spans (headmon.fuse.bias)", "still_spans": len(spans),
            "still_s": round(sum(s.duration_s for s in spans), 1)}

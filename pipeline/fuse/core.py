@@ -709,7 +709,8 @@ class Fused:
     imu_filtered: dict  # log_time, sample_index, accel, gyro, mag
     rate_hz: float
     restarts: list
-    still_spans: list = field(default_factory=list)  # headmon.fuse.bias.StillSpan, gyro_bias="auto"
+    #: headmon.fuse.bias.StillSpan that set the bias (gyro_bias="auto"; steady turns set aside, split_turns)
+    still_spans: list = field(default_factory=list)
 
 
 def fuse(t_ns, gyro, accel, mag=None, sample_index=None, params: FuseParams = FuseParams(), rate_hz=None) -> Fused:
@@ -720,13 +721,16 @@ def fuse(t_ns, gyro, accel, mag=None, sample_index=None, params: FuseParams = Fu
     """
     if len(t_ns) == 0:
         raise DegenerateInput("nothing to fuse: the IMU stream has no samples")
-    spans, schedule = [], None
+    spans: list = []
+    schedule = None
     if params.gyro_bias == "auto":
         from headmon.fuse import bias as B
 
         rate = rate_hz or params.rate_hz or estimate_rate_hz(t_ns, sample_index)
-        spans, schedule = B.estimate(t_ns, gyro, accel, rate, mag if params.use_mag else None,
-                                     max_gap_s=params.max_gap_s)
+        _, schedule = B.estimate(t_ns, gyro, accel, rate, mag if params.use_mag else None,
+                                 max_gap_s=params.max_gap_s)
+        # the spans that set the bias, as fuse_file's gyro_bias record lists them (steady turns set aside)
+        spans = schedule.spans if schedule is not None else []
         rate_hz = rate
     f = Fuser(params, rate_hz, bias_schedule=schedule)
     a = f.update(t_ns, sample_index, gyro, accel, mag)

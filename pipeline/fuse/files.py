@@ -20,7 +20,7 @@ from typing import Protocol
 
 from headmon.results import RecordResult
 from headmon.errors import ConfigError, HeadmonWarning, InputError
-from headmon.fuse.bias import StillBlocks, bias_schedule, bias_summary
+from headmon.fuse.bias import StillBlocks, TurnSplit, bias_schedule, bias_summary, split_turns
 from headmon.fuse.core import FLAG_INIT, FLAG_INVALID, FLAG_MAG_REJECTED, FLAG_REST, Fuser, FuseParams, estimate_rate_hz
 from headmon.fuse.core import FUSE_METHODS
 from headmon.fuse.quality import GravityResidual, quality
@@ -354,14 +354,14 @@ def _write_events(w, f, restarts, method: str) -> None:
                        [e["kind"] for e in ev], [e["detail"] for e in ev])
 
 
-def _fusion_record(src, s: _Setup, meta, fuser: _StreamFuser, out: _FusedOutput, n_done: int, spans) -> dict:
+def _fusion_record(src, s: _Setup, meta, fuser: _StreamFuser, out: _FusedOutput, n_done: int, split) -> dict:
     """The ``fusion`` metadata record (all but ``head_frame``), its quality warnings given, and
     for a recording without a gyroscope the fields and the one warning line of headmon.fuse.tilt."""
     from headmon.fuse import tilt as T
 
     params = s.params
     uncal = uncalibrated_sensors(meta)
-    bias = bias_summary(spans) if params.gyro_bias == "auto" else {"method": "off (--gyro-bias off)"}
+    bias = bias_summary(split) if params.gyro_bias == "auto" else {"method": "off (--gyro-bias off)"}
     if s.no_gyro:
         bias = {"method": "none: no gyroscope", "estimated": None}
     qual = quality(n_done, out.n_flags, params.use_mag, out.gravity_angles_deg(), bias,
@@ -432,10 +432,11 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
         _refuse_without_gyro(src, params, method_given)
     _warn_partial_calibration(src, meta, params, gyro=not no_gyro)
     setup = _Setup(params, no_gyro, no_mag_input, noise_used)
-    spans, schedule = [], None
+    split, schedule = TurnSplit([], [], 0, 0), None
     if params.gyro_bias == "auto" and not no_gyro:  # a first pass over /imu: the still spans and their bias
         spans, rate = file_still_spans(f, rate, params, batch_size)
-        schedule = bias_schedule(spans)
+        split = split_turns(spans)   # once: the schedule and the summary both take it
+        schedule = bias_schedule(split)
     fuser: _StreamFuser = T.TiltFuser(params, rate) if no_gyro else Fuser(params, rate, bias_schedule=schedule)
     with StageWriter(dst, command=command, inputs=[src]) as w:
         # /imu is not copied (format version 2): readers take it from the input, beside this file
@@ -446,7 +447,7 @@ def fuse_file(src, dst, params: FuseParams = FuseParams(), noise=None, command=N
         for name, val in meta.items():
             if name not in ("provenance", "fusion"):
                 w.add_metadata(name, val)
-        summary = _fusion_record(src, setup, meta, fuser, out, n_done, spans)
+        summary = _fusion_record(src, setup, meta, fuser, out, n_done, split)
         # fuse --head-frame: the rotation for the later stages
         assert fuser.rate_hz is not None   # set by the first batch (the file has samples)
         summary["head_frame"] = head_frame_of(f, params.head_frame, fuser.rate_hz, batch_size)

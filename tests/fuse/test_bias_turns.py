@@ -13,6 +13,7 @@ import pytest
 
 from headmon import quat as Q
 from headmon.fuse import bias as B
+from headmon.fuse.core import FuseParams, fuse
 from headmon.mcapio import StageFile
 
 from .test_gyro_bias import write_imu
@@ -102,6 +103,9 @@ def test_steady_turns_without_a_magnetometer_are_set_aside(session, run_main, tm
     assert gb["drift_dps"] < 0.5
     # and the heading holds at rest (a bias left along the vertical turns it at that rate)
     assert max(_rest_heading_rates(f, t, q, kind)) < 0.5
+    # fuse() on the arrays keeps the same spans as the file's record (the turns are not among them)
+    fa = fuse(t, gyr, acc, None, params=FuseParams(use_mag=False))
+    assert [(s.t0_ns, s.t1_ns) for s in fa.still_spans] == [(s["t0_ns"], s["t1_ns"]) for s in gb["spans"]]
     line = [ln for ln in r.output.splitlines() if "fusion quality:" in ln]
     assert len(line) == 1 and ("2 still span(s) set aside as steady turns about the vertical (no magnetometer to "
                                "tell them from rest)") in line[0], r.output
