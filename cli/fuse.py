@@ -11,6 +11,12 @@ from headmon.fuse.core import FuseParams
 from headmon.fuse.files import BATCH_SIZE
 
 
+def _turns_aside(b: dict) -> str:
+    """The bias line's word on the spans set aside as steady turns (headmon.fuse.bias.split_turns), "" when none."""
+    n = b.get("spans_rejected_as_turns")
+    return f", {n} more set aside as steady turns about the vertical," if n else ""
+
+
 @click.command()
 @click.argument("input", type=click.Path(dir_okay=False, path_type=Path))
 @output_option("Output MCAP (fused.mcap): /orientation, /accel_world, /imu_filtered; /imu linked to INPUT (read from it; keep it beside).",
@@ -57,8 +63,8 @@ def fuse(input, output, noise_path, params, batch_size):
     b = s.gyro_bias or {}
     if b.get("estimated"):
         echo(f"{output}: gyroscope bias ({', '.join(f'{v:+.2f}' for v in b['first_bias_dps'])}) deg/s measured on "
-             f"{b['still_spans']} still span(s) ({b['still_s']:g} s) and subtracted; it moved by {b['drift_dps']:.2f} "
-             f"± {b.get('drift_se_dps', 0):.2f} deg/s between them")
+             f"{b['still_spans']} still span(s) ({b['still_s']:g} s){_turns_aside(b)} and subtracted; it moved by "
+             f"{b['drift_dps']:.2f} ± {b.get('drift_se_dps', 0):.2f} deg/s between them")
     from headmon.fuse.quality import quality_line
     echo(f"{output}: {quality_line(s.quality)}")
     hf = s.head_frame or {}

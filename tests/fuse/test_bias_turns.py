@@ -103,6 +103,10 @@ def test_steady_turns_without_a_magnetometer_are_set_aside(session, run_main, tm
     assert gb["drift_dps"] < 0.5
     # and the heading holds at rest (a bias left along the vertical turns it at that rate)
     assert max(_rest_heading_rates(f, t, q, kind)) < 0.5
+    # the bias line says so too (not only the quality line)
+    line = [ln for ln in r.output.splitlines() if "gyroscope bias" in ln]
+    assert len(line) == 1 and ("on 2 still span(s) (" in line[0] and "s), 2 more set aside as steady turns about "
+                               "the vertical, and subtracted") in line[0], r.output
     # fuse() on the arrays keeps the same spans as the file's record (the turns are not among them)
     fa = fuse(t, gyr, acc, None, params=FuseParams(use_mag=False))
     assert [(s.t0_ns, s.t1_ns) for s in fa.still_spans] == [(s["t0_ns"], s["t1_ns"]) for s in gb["spans"]]
