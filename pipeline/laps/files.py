@@ -180,12 +180,12 @@ def laps_file(src, dst, speed_out=None, compare_out=None, compare=None, track: T
     from headmon.fuse.tilt import no_gyroscope
     from headmon.mcapio import StageFile, atomic_outputs
 
-    if Path(src).is_file():
-        f = StageFile(src)
-        if "/imu" in f.topics and no_gyroscope(f) and without_gyro == "empty":
+    f = StageFile(src) if Path(src).is_file() else None
+    if f is not None and "/imu" in f.topics and no_gyroscope(f):   # one look at the first samples
+        if without_gyro == "empty":
             warnings.warn(f"{src}: no gyroscope (an accelerometer-only recording): laps needs the head's yaw rate to "
                           "find the curves, so the laps table is empty", HeadmonWarning, stacklevel=2)
-        elif "/imu" in f.topics and no_gyroscope(f):   # before any output exists
+        else:   # before any output exists
             raise InputError(f"{src}: no gyroscope (an accelerometer-only recording): laps finds the curves by the "
                              "head's yaw rate and integrates speed along a heading, neither of which an accelerometer "
                              "alone measures; record the skating with a device that has a gyroscope (--empty-without-gyro: an "
