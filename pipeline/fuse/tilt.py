@@ -151,12 +151,12 @@ class TiltFuser:
         self.held = 0                # rows whose tilt was held (norm off g by more than NORM_TOL)
         self.restarts: list[tuple[int, int, str]] = []   # (log_time, sample_index, reason) of every (re)start
 
-    def _setup(self, t):
+    def _setup(self, t, idx):
         if self.rate_hz is None:
             if len(t) < 2:
                 raise DegenerateInput("cannot tell the sample rate from the first batch (fewer than two samples): "
                                       "pass --rate-hz")
-            self.rate_hz = estimate_rate_hz(t)
+            self.rate_hz = estimate_rate_hz(t, idx)   # as Fuser: index steps discount dropped samples
         taps = F.kaiser_taps(self.p.fir_order, self.p.fir_beta, self.p.fir_cutoff_hz, self.rate_hz)
         self._fir = F.FirFilter(taps, self.p.fir_mode)
         self._gap = self.p.max_gap_s * self.rate_hz
@@ -172,10 +172,10 @@ class TiltFuser:
         n = len(t)
         if n == 0:
             return {"orientation": _empty(), "imu_filtered": _empty()}
-        if self._fir is None:
-            self._setup(t)
-        fir = self._filter()
         idx = None if sample_index is None else np.asarray(sample_index, np.int64)
+        if self._fir is None:
+            self._setup(t, idx)
+        fir = self._filter()
         acc = np.asarray(accel, float).reshape(n, 3)
         mg = np.full((n, 3), np.nan) if mag is None else np.asarray(mag, float).reshape(n, 3)
         brk, why = gap_breaks(t, idx, self._last_t, self._last_idx, self.p.max_gap_s, self._gap)

@@ -51,3 +51,16 @@ def test_any_split_same_rows_and_gap_restarts(mode):
     assert np.abs(err).max() < 0.5 and np.abs(est[:, 2]).max() < 1e-9
     # still: gravity removed along the tilt leaves the noise
     assert np.abs(np.nanmean(whole["accel_world"][100:1400], axis=0)).max() < 0.05
+
+
+def test_the_rate_is_told_as_fuser_tells_it():
+    # every other sample dropped: the time stamps alone say 50 Hz, the sample index 100 Hz
+    from headmon.fuse.core import Fuser
+
+    idx = np.arange(0, 800, 2)
+    t = (idx / 100.0 * 1e9).astype(np.int64)
+    acc, gyr = np.tile([0.0, 0.0, Q.GRAVITY], (len(t), 1)), np.zeros((len(t), 3))
+    tf, fu = TiltFuser(FuseParams(), None), Fuser(FuseParams(), None)
+    tf.update(t, idx, gyr, acc)
+    fu.update(t, idx, gyr, acc)
+    assert tf.rate_hz == pytest.approx(100.0) and tf.rate_hz == fu.rate_hz
