@@ -361,9 +361,10 @@ def _fusion_record(src, s: _Setup, meta, fuser: _StreamFuser, out: _FusedOutput,
 
     params = s.params
     uncal = uncalibrated_sensors(meta)
-    bias = bias_summary(split) if params.gyro_bias == "auto" else {"method": "off (--gyro-bias off)"}
     if s.no_gyro:
-        bias = {"method": "none: no gyroscope", "estimated": None}
+        bias: dict = {"method": "none: no gyroscope", "estimated": None}
+    else:
+        bias = bias_summary(split) if params.gyro_bias == "auto" else {"method": "off (--gyro-bias off)"}
     qual = quality(n_done, out.n_flags, params.use_mag, out.gravity_angles_deg(), bias,
                    gyro_calibrated=None if uncal is None else "gyro" not in uncal,
                    duration_s=n_done / fuser.rate_hz if fuser.rate_hz else float("inf"),
