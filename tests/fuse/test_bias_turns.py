@@ -208,3 +208,5 @@ def test_the_readme_ax6_example_sets_its_turns_aside(repo, run_main, tmp_path):
     assert gb["spans_rejected_as_turns"] == 2 and gb["still_spans"] == 8, gb
     assert all(s["turn_rate_dps"] == pytest.approx(-9.4, abs=0.6) for s in gb["turns"])
     assert gb["drift_dps"] < 2.0 and "gyroscope bias moved by" not in r.output, r.output
+    # the figures README and ACCURACY.md quote ("1.29 ± 1.73 deg/s" over the 8 spans left): a change shows here
+    assert (gb["drift_dps"], gb["drift_se_dps"]) == (pytest.approx(1.29, abs=0.005), pytest.approx(1.73, abs=0.005)), gb
