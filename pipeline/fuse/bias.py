@@ -476,7 +476,7 @@ def bias_drift(spans) -> tuple[float, float]:
     if len(spans) < 2:
         return 0.0, 0.0
     b = np.array([s.bias for s in spans])
-    se = np.array([s.spread / np.sqrt(max(1.0, s.duration_s / BiasParams.block_s / SWAY_BLOCKS)) for s in spans])
+    se = np.array([_span_se(s) for s in spans])
     k = max(1, len(spans) // 3)
 
     def group(sl):
