@@ -47,7 +47,7 @@ from headmon import quat as Q
 from headmon.errors import DegenerateInput, HeadmonError
 from headmon.fuse import fir as F
 from headmon.fuse.align import gravity_free, roll_pitch_from_accel
-from headmon.fuse.core import gap_breaks
+from headmon.fuse.core import FLAG_INIT, FLAG_INVALID, gap_breaks  # the same bits as the filters'
 from headmon.rate import estimate_rate_hz
 
 #: the ``fusion.method`` of an accelerometer-only file
@@ -59,10 +59,6 @@ NOTE = "accelerometer only (no gyroscope): tilt (pitch, roll) from the low-passe
 #: the tilt is held over it (the quasi-static test of headmon.fuse.quality, the same 1.5 m/s^2)
 NORM_TOL = 1.5
 
-#: FLAG_INIT and FLAG_INVALID of headmon.fuse.core (the same bits; not imported, to keep this module
-#: independent of the filters' registry)
-FLAG_INIT = 4
-FLAG_INVALID = 8
 
 
 def gyro_absent(meta: dict | None, gyro=None) -> bool:
