@@ -254,6 +254,28 @@ def _cat(parts, width, dtype=float):
     return np.concatenate(parts, axis=0)
 
 
+def gap_breaks(t, idx, last_t, last_idx, max_gap_s: float, gap_samples: float) -> tuple[np.ndarray, dict]:
+    """Rows of a batch before which a stream restarts: a time gap over ``max_gap_s``, a sample
+    index jump over ``gap_samples`` (or backwards), and the first row of the stream
+    (``last_t`` None); with the reason of each. ``last_t``/``last_idx``: the previous batch's
+    last row. Shared by :class:`Fuser` and :class:`headmon.fuse.tilt.TiltFuser`."""
+    pt = np.concatenate([[last_t if last_t is not None else t[0]], t[:-1]])
+    dt_s = (t - pt) / 1e9
+    brk = dt_s > max_gap_s
+    reasons = {int(i): f"time gap of {dt_s[i]:.3g} s" for i in np.flatnonzero(brk)}
+    if idx is not None:
+        pi = np.concatenate([[last_idx if last_idx is not None else idx[0]], idx[:-1]])
+        di = idx - pi
+        b2 = (di > gap_samples) | (di < 0)
+        for i in np.flatnonzero(b2 & ~brk):
+            reasons[int(i)] = f"sample index jump of {di[i]}"
+        brk |= b2
+    if last_t is None:
+        brk[0] = True
+        reasons[0] = "start"
+    return brk, reasons
+
+
 class Fuser:
     """Incremental fusion: ``update(t_ns, sample_index, gyro, accel, mag) -> outputs``.
 
@@ -321,20 +343,7 @@ class Fuser:
     def _breaks(self, t, idx, valid):
         """Indices where the stream restarts (gap before that row), with reasons."""
         n = len(t)
-        pt = np.concatenate([[self._last_t if self._last_t is not None else t[0]], t[:-1]])
-        dt_s = (t - pt) / 1e9
-        brk = dt_s > self.p.max_gap_s
-        reasons = {int(i): f"time gap of {dt_s[i]:.3g} s" for i in np.flatnonzero(brk)}
-        if idx is not None:
-            pi = np.concatenate([[self._last_idx if self._last_idx is not None else idx[0]], idx[:-1]])
-            di = idx - pi
-            b2 = (di > self._gap_samples) | (di < 0)
-            for i in np.flatnonzero(b2 & ~brk):
-                reasons[int(i)] = f"sample index jump of {di[i]}"
-            brk |= b2
-        if self._last_t is None:
-            brk[0] = True
-            reasons[0] = "start"
+        brk, reasons = gap_breaks(t, idx, self._last_t, self._last_idx, self.p.max_gap_s, self._gap_samples)
         # long runs of invalid samples: restart at the first valid sample after them
         inv = np.concatenate([[False], ~valid, [False]]).astype(np.int8)
         d = np.diff(inv)
@@ -700,7 +709,8 @@ class Fused:
     imu_filtered: dict  # log_time, sample_index, accel, gyro, mag
     rate_hz: float
     restarts: list
-    still_spans: list = field(default_factory=list)  # headmon.fuse.bias.StillSpan, gyro_bias="auto"
+    #: headmon.fuse.bias.StillSpan that set the bias (gyro_bias="auto"; steady turns set aside, split_turns)
+    still_spans: list = field(default_factory=list)
 
 
 def fuse(t_ns, gyro, accel, mag=None, sample_index=None, params: FuseParams = FuseParams(), rate_hz=None) -> Fused:
@@ -711,13 +721,16 @@ def fuse(t_ns, gyro, accel, mag=None, sample_index=None, params: FuseParams = Fu
     """
     if len(t_ns) == 0:
         raise DegenerateInput("nothing to fuse: the IMU stream has no samples")
-    spans, schedule = [], None
+    spans: list = []
+    schedule = None
     if params.gyro_bias == "auto":
         from headmon.fuse import bias as B
 
         rate = rate_hz or params.rate_hz or estimate_rate_hz(t_ns, sample_index)
-        spans, schedule = B.estimate(t_ns, gyro, accel, rate, mag if params.use_mag else None,
-                                     max_gap_s=params.max_gap_s)
+        _, schedule = B.estimate(t_ns, gyro, accel, rate, mag if params.use_mag else None,
+                                 max_gap_s=params.max_gap_s)
+        # the spans that set the bias, as fuse_file's gyro_bias record lists them (steady turns set aside)
+        spans = schedule.spans if schedule is not None else []
         rate_hz = rate
     f = Fuser(params, rate_hz, bias_schedule=schedule)
     a = f.update(t_ns, sample_index, gyro, accel, mag)

@@ -47,6 +47,7 @@ from headmon import quat as Q
 from headmon.errors import DegenerateInput, HeadmonError
 from headmon.fuse import fir as F
 from headmon.fuse.align import gravity_free, roll_pitch_from_accel
+from headmon.fuse.core import FLAG_INIT, FLAG_INVALID, gap_breaks  # the same bits as the filters'
 from headmon.rate import estimate_rate_hz
 
 #: the ``fusion.method`` of an accelerometer-only file
@@ -58,10 +59,6 @@ NOTE = "accelerometer only (no gyroscope): tilt (pitch, roll) from the low-passe
 #: the tilt is held over it (the quasi-static test of headmon.fuse.quality, the same 1.5 m/s^2)
 NORM_TOL = 1.5
 
-#: FLAG_INIT and FLAG_INVALID of headmon.fuse.core (the same bits; not imported, to keep this module
-#: independent of the filters' registry)
-FLAG_INIT = 4
-FLAG_INVALID = 8
 
 
 def gyro_absent(meta: dict | None, gyro=None) -> bool:
@@ -150,12 +147,12 @@ class TiltFuser:
         self.held = 0                # rows whose tilt was held (norm off g by more than NORM_TOL)
         self.restarts: list[tuple[int, int, str]] = []   # (log_time, sample_index, reason) of every (re)start
 
-    def _setup(self, t):
+    def _setup(self, t, idx):
         if self.rate_hz is None:
             if len(t) < 2:
                 raise DegenerateInput("cannot tell the sample rate from the first batch (fewer than two samples): "
                                       "pass --rate-hz")
-            self.rate_hz = estimate_rate_hz(t)
+            self.rate_hz = estimate_rate_hz(t, idx)   # as Fuser: index steps discount dropped samples
         taps = F.kaiser_taps(self.p.fir_order, self.p.fir_beta, self.p.fir_cutoff_hz, self.rate_hz)
         self._fir = F.FirFilter(taps, self.p.fir_mode)
         self._gap = self.p.max_gap_s * self.rate_hz
@@ -166,35 +163,18 @@ class TiltFuser:
         assert self._fir is not None
         return self._fir
 
-    def _breaks(self, t, idx):
-        pt = np.concatenate([[self._last_t if self._last_t is not None else t[0]], t[:-1]])
-        dt = (t - pt) / 1e9
-        brk = dt > self.p.max_gap_s
-        why = {int(i): f"time gap of {dt[i]:.3g} s" for i in np.flatnonzero(brk)}
-        if idx is not None:
-            pi = np.concatenate([[self._last_idx if self._last_idx is not None else idx[0]], idx[:-1]])
-            di = idx - pi
-            b2 = (di > self._gap) | (di < 0)
-            for i in np.flatnonzero(b2 & ~brk):
-                why[int(i)] = f"sample index jump of {di[i]}"
-            brk |= b2
-        if self._last_t is None:
-            brk[0] = True
-            why[0] = "start"
-        return brk, why
-
     def update(self, t_ns, sample_index, gyro, accel, mag=None) -> dict:
         t = np.asarray(t_ns, np.int64)
         n = len(t)
         if n == 0:
             return {"orientation": _empty(), "imu_filtered": _empty()}
-        if self._fir is None:
-            self._setup(t)
-        fir = self._filter()
         idx = None if sample_index is None else np.asarray(sample_index, np.int64)
+        if self._fir is None:
+            self._setup(t, idx)
+        fir = self._filter()
         acc = np.asarray(accel, float).reshape(n, 3)
         mg = np.full((n, 3), np.nan) if mag is None else np.asarray(mag, float).reshape(n, 3)
-        brk, why = self._breaks(t, idx)
+        brk, why = gap_breaks(t, idx, self._last_t, self._last_idx, self.p.max_gap_s, self._gap)
         self._last_t = int(t[-1])
         if idx is not None:
             self._last_idx = int(idx[-1])

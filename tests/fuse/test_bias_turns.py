@@ -13,6 +13,7 @@ import pytest
 
 from headmon import quat as Q
 from headmon.fuse import bias as B
+from headmon.fuse.core import FuseParams, fuse
 from headmon.mcapio import StageFile
 
 from .test_gyro_bias import write_imu
@@ -102,6 +103,13 @@ def test_steady_turns_without_a_magnetometer_are_set_aside(session, run_main, tm
     assert gb["drift_dps"] < 0.5
     # and the heading holds at rest (a bias left along the vertical turns it at that rate)
     assert max(_rest_heading_rates(f, t, q, kind)) < 0.5
+    # the bias line says so too (not only the quality line)
+    line = [ln for ln in r.output.splitlines() if "gyroscope bias" in ln]
+    assert len(line) == 1 and ("on 2 still span(s) (" in line[0] and "s), 2 more set aside as steady turns about "
+                               "the vertical, and subtracted") in line[0], r.output
+    # fuse() on the arrays keeps the same spans as the file's record (the turns are not among them)
+    fa = fuse(t, gyr, acc, None, params=FuseParams(use_mag=False))
+    assert [(s.t0_ns, s.t1_ns) for s in fa.still_spans] == [(s["t0_ns"], s["t1_ns"]) for s in gb["spans"]]
     line = [ln for ln in r.output.splitlines() if "fusion quality:" in ln]
     assert len(line) == 1 and ("2 still span(s) set aside as steady turns about the vertical (no magnetometer to "
                                "tell them from rest)") in line[0], r.output
@@ -200,3 +208,5 @@ def test_the_readme_ax6_example_sets_its_turns_aside(repo, run_main, tmp_path):
     assert gb["spans_rejected_as_turns"] == 2 and gb["still_spans"] == 8, gb
     assert all(s["turn_rate_dps"] == pytest.approx(-9.4, abs=0.6) for s in gb["turns"])
     assert gb["drift_dps"] < 2.0 and "gyroscope bias moved by" not in r.output, r.output
+    # the figures README and ACCURACY.md quote ("1.29 ± 1.73 deg/s" over the 8 spans left): a change shows here
+    assert (gb["drift_dps"], gb["drift_se_dps"]) == (pytest.approx(1.29, abs=0.005), pytest.approx(1.73, abs=0.005)), gb
