@@ -42,7 +42,7 @@ from headmon.errors import ConfigError, InputError
 from headmon.ingest import sdcard
 from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns, unwrap_u32
 from headmon.ingest import formats as _formats  # the registry (its modules use core at call time)
-from headmon.ingest.formats.base import InputFormat
+from headmon.ingest.formats.base import InputFormat, si_claims
 from headmon.mcapio import AsyncWriter  # noqa: F401  (moved beside StageWriter; still imported from here)
 from headmon.params import check, param
 
@@ -227,15 +227,12 @@ class UnitCheck:
 
 def _device_claims(desc: DeviceDescriptor) -> dict:
     """What a device log claims: counts times its header's sensitivities are SI."""
-    def fix(sensor):
-        return lambda u: (f"the log header's {sensor} sensitivity is off by the factor between the two units: "
-                          f"correct the device's configuration")
-    def fix_signs(signs):
-        axes = ", ".join(a for a, s in zip("xyz", signs) if s < 0)
-        return f"the device's gyroscope axis {axes} is mounted or configured the other way: correct the firmware"
-    return {"accel": ("accelerometer counts x the header's accel_sens", "m/s^2", 1.0, fix("accel")),
-            "gyro": ("gyroscope counts x the header's gyro_sens", "rad/s", 1.0, fix("gyro"), fix_signs),
-            "mag": ("magnetometer counts x the header's mag_sens", "uT", 1.0, fix("mag"))}
+    return si_claims({q: f"{name} counts x the header's {q}_sens" for q, name in
+                      (("accel", "accelerometer"), ("gyro", "gyroscope"), ("mag", "magnetometer"))},
+                     lambda q: (f"the log header's {q} sensitivity is off by the factor between the two units: "
+                                f"correct the device's configuration"),
+                     lambda axes: (f"the device's gyroscope axis {axes} is mounted or configured the other way: "
+                                   f"correct the firmware"))
 
 
 def mount_rotation(params: IngestParams) -> np.ndarray | None:

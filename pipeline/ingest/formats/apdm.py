@@ -53,7 +53,7 @@ import numpy as np
 
 from headmon.errors import CorruptInput, InputError
 from headmon.ingest.accounting import EventLog
-from headmon.ingest.formats.base import InputFormat, one_file
+from headmon.ingest.formats.base import SI_UNITS, InputFormat, one_file, si_claims
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 CHUNK_ROWS = 1 << 16       # rows read per slice (65,536 x 13 float64: 7 MB)
@@ -66,7 +66,6 @@ _UNITS = {
     "gyro": {"rad/s": 1.0, "rad s^-1": 1.0, "deg/s": np.pi / 180, "dps": np.pi / 180},
     "mag": {"ut": 1.0, "µt": 1.0, "microtesla": 1.0, "mt": 1000.0, "t": 1e6, "gauss": 100.0, "g": 100.0},
 }
-_SI = {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT"}
 FRAME = ("sensor -> ENU, converted from APDM's Earth frame (x magnetic north, y west, z up: NWU, as APDM "
          "documents its Orientation) by q_ENU = q_z(+90 deg) * q_NWU")
 # NWU -> ENU: north (x of NWU) is y of ENU, west (y of NWU) is -x of ENU: +90 deg about up
@@ -238,13 +237,13 @@ def _factor(path: Path, f, ds_path: str | None, q: str) -> tuple[float, str]:
     """Factor to SI from a dataset's Units attribute, and where the unit came from."""
     unit = f[ds_path].attrs.get("Units")
     if unit is None:
-        return 1.0, f"{_SI[q]} (APDM's, no Units attribute)"
+        return 1.0, f"{SI_UNITS[q]} (APDM's, no Units attribute)"
     u = _text(unit)
     key = u.lower().replace(" ", "").replace("²", "^2").replace("μ", "µ")
     table = {k.replace(" ", ""): v for k, v in _UNITS[q].items()}
     if key not in table:
         raise InputError(f"{path}: {ds_path}: Units '{u}' is not a unit headmon knows for this sensor (expected "
-                         f"{_SI[q]} or one of {', '.join(_UNITS[q])})")
+                         f"{SI_UNITS[q]} or one of {', '.join(_UNITS[q])})")
     return table[key], u
 
 
@@ -259,14 +258,11 @@ def prepare(sources, params) -> list[Path]:
 
 
 def _claims():
-    def fix(q):
-        return lambda u: (f"the file's {q} dataset is not in the unit its Units attribute says; --trust-units keeps it")
-    def fix_signs(signs):
-        axes = ", ".join(a for a, s in zip("xyz", signs) if s < 0)
-        return f"the gyroscope axis {axes} looks mirrored; --trust-units keeps it as the file has it"
-    return {"accel": ("Accelerometer", "m/s^2", 1.0, fix("accelerometer")),
-            "gyro": ("Gyroscope", "rad/s", 1.0, fix("gyroscope"), fix_signs),
-            "mag": ("Magnetometer", "uT", 1.0, fix("magnetometer"))}
+    names = {"accel": "accelerometer", "gyro": "gyroscope", "mag": "magnetometer"}
+    return si_claims({"accel": "Accelerometer", "gyro": "Gyroscope", "mag": "Magnetometer"},
+                     lambda q: (f"the file's {names[q]} dataset is not in the unit its Units attribute says; "
+                                f"--trust-units keeps it"),
+                     lambda axes: f"the gyroscope axis {axes} looks mirrored; --trust-units keeps it as the file has it")
 
 
 @dataclass
@@ -524,7 +520,7 @@ def _describe(report, layout: str, version: object, sensors: list[Sensor], s: Se
                      "sample_rate_source": "the file's Sample Rate attribute" if s.rate else "estimated from Time",
                      "start_time_ns": first_t, "end_time_ns": last_t,
                      "start_time_source": "the file's Time (microseconds since 1970-01-01 UTC)",
-                     "units": {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT"}, "units_in_file": st.units,
+                     "units": dict(SI_UNITS), "units_in_file": st.units,
                      "has_gyro": "gyro" in st.ds, "has_mag": "mag" in st.ds,
                      "calibrated": "yes: APDM's factory calibration (the file's calibrated values)",
                      "file_layout": layout, "file_format_version": _jsonable(version),

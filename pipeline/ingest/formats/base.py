@@ -59,6 +59,21 @@ from pathlib import Path
 from typing import Callable
 
 DETECT_BYTES = 4 << 20   # what detect() sees of a file (a CSV's header, a capture's first frames)
+SI_UNITS = {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT"}   # /imu's units (the ``device`` record's ``units``)
+
+
+def si_claims(columns: dict[str, str], fix: Callable[[str], str],
+              fix_signs: Callable[[str], str] | None = None) -> dict:
+    """The claims (:func:`headmon.ingest.plausible.check_sensors`) of a source whose values are
+    SI by its header (a device log's counts x sensitivities, an APDM dataset, a GENEActiv's
+    calibrated x/y/z): ``columns``: quantity -> what its values are, ``fix(quantity)``: how to
+    mend a sensor whose data are not in that unit, ``fix_signs(axes)``: how to mend gyroscope
+    axes that look mirrored (``axes``: "x, z")."""
+    def signs(s) -> str:
+        assert fix_signs is not None
+        return fix_signs(", ".join(a for a, v in zip("xyz", s) if v < 0))
+    return {q: (col, SI_UNITS[q], 1.0, lambda u, q=q: fix(q), *((signs,) if q == "gyro" and fix_signs else ()))
+            for q, col in columns.items()}
 
 
 def one_file(sources, what: str) -> Path:

@@ -11,7 +11,7 @@ import numpy as np
 from headmon.errors import InputError
 from headmon.ingest import core, csvin
 from headmon.ingest.accounting import EventLog
-from headmon.ingest.formats.base import InputFormat
+from headmon.ingest.formats.base import SI_UNITS, InputFormat
 
 if TYPE_CHECKING:
     from headmon.mcapio import StageWriter
@@ -211,7 +211,7 @@ def _device(paths, src: csvin.CsvSource, params: core.IngestParams, last_t: int 
     export` CSV's own device facts come back."""
     name = Path(paths[0]).name if len(paths) == 1 else f"{Path(paths[0]).name} (+{len(paths) - 1} files)"
     device: dict = {"device_id": f"csv:{name}", "descriptor_source": "none (CSV export)",
-                    "sample_rate_hz": src.estimated_rate_hz, "units": {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT"},
+                    "sample_rate_hz": src.estimated_rate_hz, "units": dict(SI_UNITS),
                     "columns": src.describe(), "start_time_ns": src.start_time_ns,
                     "start_time_source": src.start_time_source, "end_time_ns": last_t,
                     "has_mag": "mag_x" in src.spec and mag_dropped is None, "has_gyro": "gyro_x" in src.spec,

@@ -48,7 +48,7 @@ import numpy as np
 
 from headmon.errors import CorruptInput, InputError
 from headmon.ingest import core
-from headmon.ingest.formats.base import InputFormat, one_file
+from headmon.ingest.formats.base import SI_UNITS, InputFormat, one_file
 from headmon.quat import GRAVITY
 
 SECTOR = 512
@@ -534,7 +534,7 @@ def ingest(files, w, params, events, report, mount):
               "sample_rate_source": "the sectors' rate code (nominal; times follow the device clock)",
               "accel_range_g": hdr["accel_range_g"], "gyro_range_dps": gyro_range,
               "packing": "3x10-bit + exponent" if lay.packed else "16-bit", "samples_per_sector": lay.spb,
-              "units": {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT"}, "has_gyro": lay.has_gyro, "has_mag": False,
+              "units": dict(SI_UNITS), "has_gyro": lay.has_gyro, "has_mag": False,
               "calibrated": "no: the device's nominal scale (counts / 2^(8+n) g; 8000/2^n dps full scale)",
               "start_time_ns": rd.t_first, "end_time_ns": rd.t_last,
               "start_time_source": ("--start-time (the device clock's times shifted to it)"

@@ -51,7 +51,7 @@ import numpy as np
 
 from headmon.errors import CorruptInput, InputError
 from headmon.ingest.accounting import EventLog
-from headmon.ingest.formats.base import InputFormat, one_file
+from headmon.ingest.formats.base import SI_UNITS, InputFormat, one_file, si_claims
 
 G = 9.80665
 SAMPLES_PER_PAGE = 300
@@ -349,8 +349,8 @@ class _Raw(io.RawIOBase):
 
 
 def _claims():
-    return {"accel": ("x/y/z (calibrated with the header's gain and offset)", "m/s^2", 1.0,
-                      lambda u: "the header's Calibration Data look wrong for this device; --trust-units keeps them")}
+    return si_claims({"accel": "x/y/z (calibrated with the header's gain and offset)"},
+                     lambda q: "the header's Calibration Data look wrong for this device; --trust-units keeps them")
 
 
 @dataclass
@@ -496,7 +496,7 @@ def _describe(report, path: Path, header: Header, run: _Pass) -> None:
                                       f"{header.tz_text})" if header.tz_text else
                                       "the first page's Page Time, read as UTC (no Time Zone in the header)"),
                 "time_source": "each page's Page Time + sample / Measurement Frequency",
-                "units": {"accel": "m/s^2", "gyro": "rad/s", "mag": "uT"}, "has_gyro": False, "has_mag": False,
+                "units": dict(SI_UNITS), "has_gyro": False, "has_mag": False,
                 "calibrated": "yes: the header's Calibration Data (gain and offset per axis) applied",
                 "not_read": "light, button, temperature, battery voltage; the header's subject details"})
     report.device = dev
