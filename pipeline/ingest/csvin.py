@@ -469,11 +469,10 @@ class CsvSource:
         self.time_gaps: list[tuple[int, int, int]] = []   # (row, t_ns of the row before, estimated missing samples)
         self.time_gap_count = 0
         self.time_gap_samples = 0
-        self.bad_rows = 0                 # malformed rows (wrong number of columns), skipped and counted
         self.first_bad_row: tuple[int, int, int] | None = None   # (line, expected columns, got)
         self.new_bad_rows: list[BadRow] = []    # stamped (:meth:`_stamp_bad_rows`), since the caller last cleared it
         self._pending_bad: list[tuple[int, int, int]] = []      # noted, not stamped yet (no sample after them yet)
-        self._bad_data_rows: list[int] = []                     # data row numbers of the bad rows
+        self._bad_data_rows: list[int] = []                     # data row numbers of the bad rows (:attr:`bad_rows`)
         self.late_rows_dropped = 0        # rows earlier than the one before, the rows after carrying on
         self.clock_resets: list[dict] = []  # the clock went back and carried on: a new segment each
         self.new_segments: list[dict] = []  # since the caller last cleared it
@@ -753,19 +752,18 @@ class CsvSource:
         """The rows' sample index: the file's ``sample_index`` column (``headmon export``), else the
         data row number (with ``where``: the selected rows' number), the skipped malformed rows
         counted in."""
-        idx = np.arange(row0, row0 + n, dtype=np.int64) if not self.where else \
-            np.arange(self._where_rows, self._where_rows + n, dtype=np.int64)
         if "index" in self.spec:
-            idx = get["sample_index"].astype(np.int64)
-        elif self._bad_data_rows and not self.where:   # keep the sample index = the data row number across skipped rows
-            b = np.asarray(self._bad_data_rows, dtype=np.int64)
-            idx = idx + np.searchsorted(b - np.arange(len(b)), idx, side="right")
-        return idx
+            return get["sample_index"].astype(np.int64)
+        if self.where:
+            return np.arange(self._where_rows, self._where_rows + n, dtype=np.int64)
+        return self._file_rows(row0, n)
 
     def _file_rows(self, row0: int, n: int) -> np.ndarray:
         """The file's data row numbers (the malformed rows counted in) of a batch's ``n`` rows,
         the first the ``row0``-th row the parser kept."""
         g = np.arange(row0, row0 + n, dtype=np.int64)
+        if not self._bad_data_rows:
+            return g
         b = np.asarray(self._bad_data_rows, dtype=np.int64)
         return g + np.searchsorted(b - np.arange(len(b)), g, side="right")
 
@@ -941,10 +939,14 @@ class CsvSource:
         if not found:
             return
         self._bad_data_rows.extend(line - self.line0 for line, _, _ in found)
-        self.bad_rows += len(found)
         if self.first_bad_row is None:
             self.first_bad_row = found[0]
         self._pending_bad.extend(found)     # stamped when a sample follows them (:meth:`_stamp_bad_rows`)
+
+    @property
+    def bad_rows(self) -> int:
+        """Malformed rows (the wrong number of columns) skipped and counted so far."""
+        return len(self._bad_data_rows)
 
     def stats_dict(self) -> dict:
         return {"rows_written": self.rows, "rows_without_time": self.nan_rows,
