@@ -703,7 +703,8 @@ class CsvSource:
         stream = open_input(self.path)   # hashed as it is read (ingest's source metadata)
         try:
             reader = self.open_reader(stream, cols, types, bad.handler)
-            for get, n, row0 in _record_batches(self.path, reader, cols, bad, self.strict, self.note_bad_rows):
+            for get, n, row0 in _record_batches(self.path, reader, cols, bad, self.strict, self.note_bad_rows,
+                                                self._select_column()):
                 out = self.take(get, n, row0)
                 if out is not None:
                     yield out
@@ -1006,11 +1007,15 @@ class _BadRows:
 
 
 def _record_batches(path: Path, reader, cols: list[str], bad: _BadRows, strict: bool,
-                    on_bad: Callable[[list[tuple[int, int, int]]], None]) -> Iterator[tuple[dict, int, int]]:
+                    on_bad: Callable[[list[tuple[int, int, int]]], None],
+                    select: str | None = None) -> Iterator[tuple[dict, int, int]]:
     """The reader's non-empty batches as (column -> values, rows, the file's data row of the
     first); the malformed rows skipped in each are located and handed to ``on_bad`` (``strict``:
-    the first is refused)."""
+    the first is refused). ``select``: the text column whose value picks the rows (``--where``,
+    ``--split-by``), its values stripped as the layout checks and ``--where``'s value are
+    (``t, left`` is the value ``left``)."""
     import pyarrow as pa
+    import pyarrow.compute as pc
     row0 = 0
     while True:
         try:
@@ -1029,7 +1034,8 @@ def _record_batches(path: Path, reader, cols: list[str], bad: _BadRows, strict: 
         n = batch.num_rows
         if n == 0:
             continue
-        yield {c: batch.column(c).to_numpy(zero_copy_only=False) for c in cols}, n, row0
+        yield {c: (pc.utf8_trim_whitespace(batch.column(c)) if c == select else batch.column(c))
+               .to_numpy(zero_copy_only=False) for c in cols}, n, row0
         row0 += n
     on_bad(bad.locate())
 
@@ -1075,7 +1081,7 @@ def split_batches(path, column: str, options: dict, values: Sequence[str] | None
     stream = open_input(path)   # hashed as it is read (ingest's source metadata)
     try:
         reader = template.open_reader(stream, cols, types, bad.handler)
-        for get, n, row0 in _record_batches(path, reader, cols, bad, template.strict, note_bad):
+        for get, n, row0 in _record_batches(path, reader, cols, bad, template.strict, note_bad, column):
             if values is None:
                 for v in _new_values(get[column], sources, limit, path, column):
                     add(v)

@@ -178,3 +178,24 @@ def test_a_csv_without_rows_is_refused_not_split_into_nothing(three, tmp_path, r
                             "-o", tmp_path / "e_{value}.mcap")
     assert code == 1 and "empty.csv: --split-by side: no data rows after the header" in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["empty.csv", "three.csv"]
+
+
+def test_a_value_written_after_a_space_is_selected(tmp_path):
+    """``t, left, ...`` (a space after each comma): the value is ``left``, as the layout checks
+    and ``--where side=left`` name it, for --where and --split-by alike (were: no rows with
+    side=left, 'values seen near the start: left, right')."""
+    n = 600
+    head = ("Time (s), side, Accelerometer X (m/s^2), Accelerometer Y (m/s^2), Accelerometer Z (m/s^2), "
+            "Gyroscope X (rad/s), Gyroscope Y (rad/s), Gyroscope Z (rad/s)")
+    rng = np.random.default_rng(1)
+    rows = [head]
+    for i in range(n):
+        for side in ("left", "right"):
+            a, g = rng.normal(0, 0.1, 3) + [0, 0, 9.81], rng.normal(0, 0.2, 3)
+            rows.append(f"{i / 50:.3f}, {side}, " + ", ".join(f"{x:.4f}" for x in (*a, *g)))
+    f = tmp_path / "spaced.csv"
+    f.write_text("\n".join(rows) + "\n")
+    where = ingest([f], tmp_path / "where.mcap", IngestParams(where=("side", "left")))
+    assert where.samples == n
+    split = ingest_split([f], "side", lambda v: tmp_path / f"split_{v}.mcap")
+    assert [(v, r.samples) for v, _, r in split] == [("left", n), ("right", n)]
