@@ -169,6 +169,7 @@ def _split_sensors(source, output, params, command) -> None:
     """--split-by sensor of an APDM .h5: one MCAP per sensor (its label in -o's {value}), all or nothing."""
     from dataclasses import replace
 
+    from headmon.ingest import hashing
     from headmon.ingest.core import ingest as run
     from headmon.ingest.formats import apdm
     from headmon.mcapio import atomic_outputs
@@ -180,7 +181,7 @@ def _split_sensors(source, output, params, command) -> None:
             raise InputError(f"{source}: --split-by sensor: the sensor {v!r} cannot name a file; use --sensor {v} "
                              f"-o NAME.mcap for it")
     outs = [output.with_name(output.name.replace("{value}", v.replace(" ", "_"))) for v in names]
-    with atomic_outputs(*outs) as temps:
+    with atomic_outputs(*outs) as temps, hashing.session([source]):   # the file hashed once, not once per sensor
         reps = [run([source], tmp, replace(params, sensor=v), command=command) for v, tmp in zip(names, temps)]
     for v, o, rep in zip(names, outs, reps):
         for m in rep.messages:

@@ -127,14 +127,17 @@ class HashingFile:
 
 
 class Session:
-    """The hashes of one ingest's input files (regular files only)."""
+    """The hashes of one ingest's input files (regular files only). Inside another session
+    (``outer``) a file it holds keeps its hash there: runs over one file (``ingest --split-by
+    sensor`` of an APDM .h5, a run per sensor) hash it once, not once per run."""
 
-    def __init__(self, paths):
+    def __init__(self, paths, outer: Session | None = None):
         self.states: dict[str, _State] = {}
         for p in paths:
             p = Path(p)
             if p.is_file():
-                self.states[_key(p)] = _State(p)
+                k = _key(p)
+                self.states[k] = (outer.states.get(k) if outer is not None else None) or _State(p)
 
     def state(self, path) -> _State | None:
         return self.states.get(_key(Path(path)))
@@ -166,8 +169,9 @@ def _key(p: Path) -> str:
 
 @contextmanager
 def session(paths):
-    """Hash ``paths`` as the readers inside this block read them (:func:`open_input`)."""
-    s = Session(paths)
+    """Hash ``paths`` as the readers inside this block read them (:func:`open_input`); a file
+    that an enclosing session holds is hashed there (once, whatever the runs inside)."""
+    s = Session(paths, _current.get())
     token = _current.set(s)
     try:
         yield s

@@ -191,3 +191,26 @@ def test_units_attribute_is_honoured(tmp_path, run_format):
         h["Sensors/XI-9/Magnetometer"].attrs["Units"] = np.bytes_(b"furlongs")
     with pytest.raises(InputError, match=r"g\.h5: /Sensors/XI-9/Magnetometer: Units 'furlongs'"):
         run_format(apdm.FORMAT, [src], tmp_path / "x.mcap")
+
+
+def test_split_by_sensor_hashes_the_file_once(tmp_path, run_main, monkeypatch):
+    """--split-by sensor runs an ingest per sensor over one .h5: the file's sha256 is computed
+    once for all of them (was: each run hashed the whole file again), the same in each output."""
+    from headmon.ingest import hashing
+    from headmon.mcapio import file_sha256
+    src = tmp_path / "clinic.h5"
+    write_current(src, [("XI-7", "Head", 1500, 10), ("XI-8", "Lumbar", 1500, 11), ("XI-9", "Wrist", 1500, 12)])
+    made = []
+
+    class Counted(hashing._State):
+        def __init__(self, path):
+            super().__init__(path)
+            made.append(path)
+
+    monkeypatch.setattr(hashing, "_State", Counted)
+    r = run_main("ingest", src, "--split-by", "sensor", "-o", tmp_path / "opal_{value}.mcap")
+    assert r.code == 0, r.err
+    assert made == [src]
+    for label in ("Head", "Lumbar", "Wrist"):
+        (info,) = StageFile(tmp_path / f"opal_{label}.mcap").metadata["source"]["files"]
+        assert info["sha256"] == file_sha256(src)
