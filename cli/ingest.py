@@ -154,15 +154,21 @@ def _split(sources: list, output: Path, column: str, params: IngestParams, comma
             raise InputError(f"{s}: --split-by {column} splits the rows of a CSV; this is not a CSV file")
 
     def output_of(v: str) -> Path:
-        if not v or "/" in v or v in (".", ".."):
-            raise InputError(f"{sources[0]}: --split-by {column}: the value {v!r} cannot name a file; use --where "
-                             f"{column}=VALUE -o NAME.mcap for it")
-        return output.with_name(output.name.replace("{value}", v))
+        return _value_output(output, v, f"{sources[0]}: --split-by {column}: the value {v!r}",
+                             f"--where {column}=VALUE")
 
     for v, o, rep in ingest_split(sources, column, output_of, params, command=command):
         for m in rep.messages:
             echo(f"Warning: {m}")
         echo(f"{o}: {rep.samples:,} samples with {column}={v}")
+
+
+def _value_output(output: Path, value: str, what: str, instead: str) -> Path:
+    """-o with ``{value}`` replaced by ``value``; InputError naming ``what`` (and the option to use
+    ``instead``) when the value cannot name a file."""
+    if not value or "/" in value or value in (".", ".."):
+        raise InputError(f"{what} cannot name a file; use {instead} -o NAME.mcap for it")
+    return output.with_name(output.name.replace("{value}", value))
 
 
 def _split_sensors(source, output, params, command) -> None:
@@ -176,11 +182,8 @@ def _split_sensors(source, output, params, command) -> None:
     if params.sensor is not None:
         raise click.UsageError("give --sensor (one sensor) or --split-by sensor (one file per sensor), not both")
     names = apdm.sensor_names(source)
-    for v in names:
-        if "/" in v or v in (".", ".."):
-            raise InputError(f"{source}: --split-by sensor: the sensor {v!r} cannot name a file; use --sensor {v} "
-                             f"-o NAME.mcap for it")
-    outs = [output.with_name(output.name.replace("{value}", v.replace(" ", "_"))) for v in names]
+    outs = [_value_output(output, v.replace(" ", "_"), f"{source}: --split-by sensor: the sensor {v!r}", f"--sensor {v}")
+            for v in names]
     with atomic_outputs(*outs) as temps, hashing.session([source]):   # the file hashed once, not once per sensor
         reps = [run([source], tmp, replace(params, sensor=v), command=command) for v, tmp in zip(names, temps)]
     for v, o, rep in zip(names, outs, reps):
