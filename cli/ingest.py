@@ -143,15 +143,11 @@ def _split(sources: list, output: Path, column: str, params: IngestParams, comma
     """--split-by: one MCAP per value of the column, all or nothing; the CSV read once."""
     from headmon.ingest import formats
     from headmon.ingest.core import ingest_split
-    from headmon.ingest.csvin import looks_like_csv
     form = formats.detect(sources[0]) if len(sources) == 1 and Path(sources[0]).is_file() else None
     if form is not None and form.name == "apdm":
         if column != "sensor":
             raise InputError(f"{sources[0]}: an APDM .h5 file splits by sensor only: --split-by sensor (not {column})")
         return _split_sensors(sources[0], output, params, command)
-    for s in sources:
-        if not Path(s).is_file() or not looks_like_csv(Path(s)):
-            raise InputError(f"{s}: --split-by {column} splits the rows of a CSV; this is not a CSV file")
 
     def output_of(v: str) -> Path:
         return _value_output(output, v, f"{sources[0]}: --split-by {column}: the value {v!r}",

@@ -588,6 +588,9 @@ def ingest_split(sources, column: str, output_of: Callable[[str], Path], params:
     from headmon.mcapio import StageWriter, atomic_outputs, refuse_overwrite
     sources = [Path(s) for s in sources]
     form, files = _prepare_sources(sources, params)
+    if form.name != "csv":
+        raise InputError(f"{sources[0]}: --split-by {column} splits the rows of a CSV; this is read as {form.name} "
+                         f"({form.title})")
     mount = mount_rotation(params)
     runs: list[tuple[str, Path, IngestParams, EventLog, _Report, StageWriter]] = []
     with ExitStack() as publish:    # renames every output into place at the end, or none

@@ -199,3 +199,15 @@ def test_a_value_written_after_a_space_is_selected(tmp_path):
     assert where.samples == n
     split = ingest_split([f], "side", lambda v: tmp_path / f"split_{v}.mcap")
     assert [(v, r.samples) for v, _, r in split] == [("left", n), ("right", n)]
+
+
+def test_a_source_that_is_not_a_csv_is_refused_naming_its_format(tmp_path):
+    """The library refuses it as the command does (was: the command only; the library read the
+    .cwa's bytes as a CSV header and listed them as its columns)."""
+    from headmon.errors import InputError
+    from headmon.ingest.cwa_writer import write_cwa
+    src = tmp_path / "rec.cwa"
+    write_cwa(src, n_samples=600)
+    with pytest.raises(InputError, match=r"--split-by side splits the rows of a CSV; this is read as cwa"):
+        ingest_split([src], "side", lambda v: tmp_path / f"x_{v}.mcap")
+    assert not list(tmp_path.glob("x_*"))
