@@ -480,8 +480,10 @@ def _refuse_options(params: IngestParams, form, source) -> None:
 
 def write_events_and_device(w, events: EventLog, report: _Report, params: IngestParams, mount) -> None:
     """What every format's ingest ends with: the /events topic, the events counted per kind in
-    ``link_stats``, and the ``device`` (:func:`device_identity`) and ``link_stats`` metadata."""
-    events.finalise(report.device.get("end_time_ns") or 0)
+    ``link_stats``, and the ``device`` (:func:`device_identity`) and ``link_stats`` metadata.
+    A kind's ``events_truncated`` summary is stamped at the recording's end (its start when it
+    has no samples)."""
+    events.finalise(report.device.get("end_time_ns") or report.device.get("start_time_ns") or 0)
     t, idx, kinds, details = events.sorted_arrays()
     w.write_events("/events", t, idx, kinds, details)
     report.link_stats["events_by_kind"] = dict(sorted(events.counts.items()))

@@ -25,8 +25,8 @@ import numpy as np
 
 from headmon.errors import CorruptInput
 from headmon.ingest.accounting import EventLog
-from headmon.ingest.core import (DeviceStream, IngestParams, _device_meta, _link_events, _serial_stats,
-                                 device_identity, mount_rotation)
+from headmon.ingest.core import (DeviceStream, IngestParams, _device_meta, _link_events, _Report, _serial_stats,
+                                 mount_rotation, write_events_and_device)
 from headmon.ingest.device_session import Connection, DeviceSession
 
 
@@ -84,17 +84,12 @@ def capture(port: str, output, baud: int = 115200, duration_s: float | None = No
         ls["capture"] = {"port": port, "baud": baud, "end_reason": res.reason, "duration_s": round(res.duration_s, 3),
                          "stop_sent": res.stop_sent, "stop_acked": res.stop_acked,
                          "start_retries": res.start_retries}
-        ls["events_by_kind"] = dict(sorted(events.counts.items()))
-        events.finalise(stream.last_t or stream.start_time_ns)
-        t, idx, kinds, details = events.sorted_arrays()
-        w.write_events("/events", t, idx, kinds, details)
+        report = _Report(format="live", link_stats=ls,
+                         device=_device_meta(stream.descriptor, rec.desc_src, stream.start_time_ns,
+                                             rec.start_src or "none (no samples)", end_time_ns=stream.last_t))
+        write_events_and_device(w, events, report, params, mount)   # as every file source ends
         res.samples = stream.written
-        res.link_stats = ls
-        res.device = device_identity(_device_meta(stream.descriptor, rec.desc_src, stream.start_time_ns,
-                                                  rec.start_src or "none (no samples)", end_time_ns=stream.last_t),
-                                     params, mount)
-        w.add_metadata("device", res.device)
-        w.add_metadata("link_stats", ls)
+        res.link_stats, res.device = report.link_stats, report.device
         w.add_metadata("source", {"format": "live", "port": port, "baud": baud, "files": [],
                                   "bytes": conn.reader.dec.stats.bytes_in})
         w.add_metadata("provenance", provenance(command, ()))
