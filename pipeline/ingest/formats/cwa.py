@@ -48,7 +48,7 @@ import numpy as np
 
 from headmon.errors import CorruptInput, InputError
 from headmon.ingest import core
-from headmon.ingest.formats.base import SI_UNITS, InputFormat, one_file
+from headmon.ingest.formats.base import SI_UNITS, InputFormat, one_file, si_claims
 from headmon.quat import GRAVITY
 
 SECTOR = 512
@@ -503,12 +503,12 @@ def ingest(files, w, params, events, report, mount):
         if claims is None:
             lay = rd.lay
             assert lay is not None, "a chunk of samples comes only after the first good sector set the layout"
-            claims = {"accel": ("accelerometer counts / 2^(8+n) g", "m/s^2", 1.0,
-                                lambda u: "the sectors' accel scale bits are wrong: re-export from the device")}
+            columns = {"accel": "accelerometer counts / 2^(8+n) g"}
             if lay.has_gyro:
-                claims["gyro"] = ("gyroscope counts x range / 32768", "rad/s", 1.0,
-                                  lambda u: "the sectors' gyro range bits are wrong: re-export from the device",
-                                  lambda signs: "a gyroscope axis of the device reads the other way")
+                columns["gyro"] = "gyroscope counts x range / 32768"
+            claims = si_claims(columns, lambda q: f"the sectors' {'accel scale' if q == 'accel' else 'gyro range'} "
+                                                  f"bits are wrong: re-export from the device",
+                               lambda axes: f"the device's gyroscope axis {axes} reads the other way")
             check = core.UnitCheck(str(path), claims, lay.rate_hz, params.trust_units, report.messages)
         check.feed(accel, gyro, np.full_like(accel, np.nan))
         a, g, m = apply_mount(mount, accel, gyro, np.full_like(accel, np.nan))
