@@ -370,12 +370,10 @@ def _num(v: str) -> float:
         return math.nan
 
 
-def looks_like_csv(path: Path) -> bool:
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(4096)
-    except OSError:
-        return False
+def looks_like_csv(head: bytes) -> bool:
+    """A file's first bytes (format detection's) are text whose header line (:func:`_find_header`)
+    has a delimiter, by the first 4096 of them."""
+    head = head[:4096]
     if not head or b"\0" in head:
         return False
     try:

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 
 
 def detect(path: Path, head: bytes) -> bool:
-    return bool(head) and csvin.looks_like_csv(path)
+    return bool(head) and csvin.looks_like_csv(head)
 
 
 def prepare(sources, params) -> list[Path]:
