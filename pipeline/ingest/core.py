@@ -42,7 +42,7 @@ from headmon.errors import ConfigError, InputError
 from headmon.ingest import sdcard
 from headmon.ingest.accounting import EventLog, SequenceTracker, sample_times_ns, unwrap_u32
 from headmon.ingest import formats as _formats  # the registry (its modules use core at call time)
-from headmon.ingest.formats.base import InputFormat
+from headmon.ingest.formats.base import InputFormat, si_claims
 from headmon.mcapio import AsyncWriter  # noqa: F401  (moved beside StageWriter; still imported from here)
 from headmon.params import check, param
 
@@ -227,15 +227,12 @@ class UnitCheck:
 
 def _device_claims(desc: DeviceDescriptor) -> dict:
     """What a device log claims: counts times its header's sensitivities are SI."""
-    def fix(sensor):
-        return lambda u: (f"the log header's {sensor} sensitivity is off by the factor between the two units: "
-                          f"correct the device's configuration")
-    def fix_signs(signs):
-        axes = ", ".join(a for a, s in zip("xyz", signs) if s < 0)
-        return f"the device's gyroscope axis {axes} is mounted or configured the other way: correct the firmware"
-    return {"accel": ("accelerometer counts x the header's accel_sens", "m/s^2", 1.0, fix("accel")),
-            "gyro": ("gyroscope counts x the header's gyro_sens", "rad/s", 1.0, fix("gyro"), fix_signs),
-            "mag": ("magnetometer counts x the header's mag_sens", "uT", 1.0, fix("mag"))}
+    return si_claims({q: f"{name} counts x the header's {q}_sens" for q, name in
+                      (("accel", "accelerometer"), ("gyro", "gyroscope"), ("mag", "magnetometer"))},
+                     lambda q: (f"the log header's {q} sensitivity is off by the factor between the two units: "
+                                f"correct the device's configuration"),
+                     lambda axes: (f"the device's gyroscope axis {axes} is mounted or configured the other way: "
+                                   f"correct the firmware"))
 
 
 def mount_rotation(params: IngestParams) -> np.ndarray | None:
@@ -483,8 +480,10 @@ def _refuse_options(params: IngestParams, form, source) -> None:
 
 def write_events_and_device(w, events: EventLog, report: _Report, params: IngestParams, mount) -> None:
     """What every format's ingest ends with: the /events topic, the events counted per kind in
-    ``link_stats``, and the ``device`` (:func:`device_identity`) and ``link_stats`` metadata."""
-    events.finalise(report.device.get("end_time_ns") or 0)
+    ``link_stats``, and the ``device`` (:func:`device_identity`) and ``link_stats`` metadata.
+    A kind's ``events_truncated`` summary is stamped at the recording's end (its start when it
+    has no samples)."""
+    events.finalise(report.device.get("end_time_ns") or report.device.get("start_time_ns") or 0)
     t, idx, kinds, details = events.sorted_arrays()
     w.write_events("/events", t, idx, kinds, details)
     report.link_stats["events_by_kind"] = dict(sorted(events.counts.items()))
@@ -591,6 +590,9 @@ def ingest_split(sources, column: str, output_of: Callable[[str], Path], params:
     from headmon.mcapio import StageWriter, atomic_outputs, refuse_overwrite
     sources = [Path(s) for s in sources]
     form, files = _prepare_sources(sources, params)
+    if form.name != "csv":
+        raise InputError(f"{sources[0]}: --split-by {column} splits the rows of a CSV; this is read as {form.name} "
+                         f"({form.title})")
     mount = mount_rotation(params)
     runs: list[tuple[str, Path, IngestParams, EventLog, _Report, StageWriter]] = []
     with ExitStack() as publish:    # renames every output into place at the end, or none

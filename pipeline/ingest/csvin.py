@@ -370,12 +370,10 @@ def _num(v: str) -> float:
         return math.nan
 
 
-def looks_like_csv(path: Path) -> bool:
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(4096)
-    except OSError:
-        return False
+def looks_like_csv(head: bytes) -> bool:
+    """A file's first bytes (format detection's) are text whose header line (:func:`_find_header`)
+    has a delimiter, by the first 4096 of them."""
+    head = head[:4096]
     if not head or b"\0" in head:
         return False
     try:
@@ -469,11 +467,10 @@ class CsvSource:
         self.time_gaps: list[tuple[int, int, int]] = []   # (row, t_ns of the row before, estimated missing samples)
         self.time_gap_count = 0
         self.time_gap_samples = 0
-        self.bad_rows = 0                 # malformed rows (wrong number of columns), skipped and counted
         self.first_bad_row: tuple[int, int, int] | None = None   # (line, expected columns, got)
         self.new_bad_rows: list[BadRow] = []    # stamped (:meth:`_stamp_bad_rows`), since the caller last cleared it
         self._pending_bad: list[tuple[int, int, int]] = []      # noted, not stamped yet (no sample after them yet)
-        self._bad_data_rows: list[int] = []                     # data row numbers of the bad rows
+        self._bad_data_rows: list[int] = []                     # data row numbers of the bad rows (:attr:`bad_rows`)
         self.late_rows_dropped = 0        # rows earlier than the one before, the rows after carrying on
         self.clock_resets: list[dict] = []  # the clock went back and carried on: a new segment each
         self.new_segments: list[dict] = []  # since the caller last cleared it
@@ -704,7 +701,8 @@ class CsvSource:
         stream = open_input(self.path)   # hashed as it is read (ingest's source metadata)
         try:
             reader = self.open_reader(stream, cols, types, bad.handler)
-            for get, n, row0 in _record_batches(self.path, reader, cols, bad, self.strict, self.note_bad_rows):
+            for get, n, row0 in _record_batches(self.path, reader, cols, bad, self.strict, self.note_bad_rows,
+                                                self._select_column()):
                 out = self.take(get, n, row0)
                 if out is not None:
                     yield out
@@ -753,19 +751,18 @@ class CsvSource:
         """The rows' sample index: the file's ``sample_index`` column (``headmon export``), else the
         data row number (with ``where``: the selected rows' number), the skipped malformed rows
         counted in."""
-        idx = np.arange(row0, row0 + n, dtype=np.int64) if not self.where else \
-            np.arange(self._where_rows, self._where_rows + n, dtype=np.int64)
         if "index" in self.spec:
-            idx = get["sample_index"].astype(np.int64)
-        elif self._bad_data_rows and not self.where:   # keep the sample index = the data row number across skipped rows
-            b = np.asarray(self._bad_data_rows, dtype=np.int64)
-            idx = idx + np.searchsorted(b - np.arange(len(b)), idx, side="right")
-        return idx
+            return get["sample_index"].astype(np.int64)
+        if self.where:
+            return np.arange(self._where_rows, self._where_rows + n, dtype=np.int64)
+        return self._file_rows(row0, n)
 
     def _file_rows(self, row0: int, n: int) -> np.ndarray:
         """The file's data row numbers (the malformed rows counted in) of a batch's ``n`` rows,
         the first the ``row0``-th row the parser kept."""
         g = np.arange(row0, row0 + n, dtype=np.int64)
+        if not self._bad_data_rows:
+            return g
         b = np.asarray(self._bad_data_rows, dtype=np.int64)
         return g + np.searchsorted(b - np.arange(len(b)), g, side="right")
 
@@ -941,10 +938,14 @@ class CsvSource:
         if not found:
             return
         self._bad_data_rows.extend(line - self.line0 for line, _, _ in found)
-        self.bad_rows += len(found)
         if self.first_bad_row is None:
             self.first_bad_row = found[0]
         self._pending_bad.extend(found)     # stamped when a sample follows them (:meth:`_stamp_bad_rows`)
+
+    @property
+    def bad_rows(self) -> int:
+        """Malformed rows (the wrong number of columns) skipped and counted so far."""
+        return len(self._bad_data_rows)
 
     def stats_dict(self) -> dict:
         return {"rows_written": self.rows, "rows_without_time": self.nan_rows,
@@ -1004,11 +1005,15 @@ class _BadRows:
 
 
 def _record_batches(path: Path, reader, cols: list[str], bad: _BadRows, strict: bool,
-                    on_bad: Callable[[list[tuple[int, int, int]]], None]) -> Iterator[tuple[dict, int, int]]:
+                    on_bad: Callable[[list[tuple[int, int, int]]], None],
+                    select: str | None = None) -> Iterator[tuple[dict, int, int]]:
     """The reader's non-empty batches as (column -> values, rows, the file's data row of the
     first); the malformed rows skipped in each are located and handed to ``on_bad`` (``strict``:
-    the first is refused)."""
+    the first is refused). ``select``: the text column whose value picks the rows (``--where``,
+    ``--split-by``), its values stripped as the layout checks and ``--where``'s value are
+    (``t, left`` is the value ``left``)."""
     import pyarrow as pa
+    import pyarrow.compute as pc
     row0 = 0
     while True:
         try:
@@ -1027,7 +1032,8 @@ def _record_batches(path: Path, reader, cols: list[str], bad: _BadRows, strict: 
         n = batch.num_rows
         if n == 0:
             continue
-        yield {c: batch.column(c).to_numpy(zero_copy_only=False) for c in cols}, n, row0
+        yield {c: (pc.utf8_trim_whitespace(batch.column(c)) if c == select else batch.column(c))
+               .to_numpy(zero_copy_only=False) for c in cols}, n, row0
         row0 += n
     on_bad(bad.locate())
 
@@ -1073,7 +1079,7 @@ def split_batches(path, column: str, options: dict, values: Sequence[str] | None
     stream = open_input(path)   # hashed as it is read (ingest's source metadata)
     try:
         reader = template.open_reader(stream, cols, types, bad.handler)
-        for get, n, row0 in _record_batches(path, reader, cols, bad, template.strict, note_bad):
+        for get, n, row0 in _record_batches(path, reader, cols, bad, template.strict, note_bad, column):
             if values is None:
                 for v in _new_values(get[column], sources, limit, path, column):
                     add(v)

@@ -178,3 +178,36 @@ def test_a_csv_without_rows_is_refused_not_split_into_nothing(three, tmp_path, r
                             "-o", tmp_path / "e_{value}.mcap")
     assert code == 1 and "empty.csv: --split-by side: no data rows after the header" in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["empty.csv", "three.csv"]
+
+
+def test_a_value_written_after_a_space_is_selected(tmp_path):
+    """``t, left, ...`` (a space after each comma): the value is ``left``, as the layout checks
+    and ``--where side=left`` name it, for --where and --split-by alike (were: no rows with
+    side=left, 'values seen near the start: left, right')."""
+    n = 600
+    head = ("Time (s), side, Accelerometer X (m/s^2), Accelerometer Y (m/s^2), Accelerometer Z (m/s^2), "
+            "Gyroscope X (rad/s), Gyroscope Y (rad/s), Gyroscope Z (rad/s)")
+    rng = np.random.default_rng(1)
+    rows = [head]
+    for i in range(n):
+        for side in ("left", "right"):
+            a, g = rng.normal(0, 0.1, 3) + [0, 0, 9.81], rng.normal(0, 0.2, 3)
+            rows.append(f"{i / 50:.3f}, {side}, " + ", ".join(f"{x:.4f}" for x in (*a, *g)))
+    f = tmp_path / "spaced.csv"
+    f.write_text("\n".join(rows) + "\n")
+    where = ingest([f], tmp_path / "where.mcap", IngestParams(where=("side", "left")))
+    assert where.samples == n
+    split = ingest_split([f], "side", lambda v: tmp_path / f"split_{v}.mcap")
+    assert [(v, r.samples) for v, _, r in split] == [("left", n), ("right", n)]
+
+
+def test_a_source_that_is_not_a_csv_is_refused_naming_its_format(tmp_path):
+    """The library refuses it as the command does (was: the command only; the library read the
+    .cwa's bytes as a CSV header and listed them as its columns)."""
+    from headmon.errors import InputError
+    from headmon.ingest.cwa_writer import write_cwa
+    src = tmp_path / "rec.cwa"
+    write_cwa(src, n_samples=600)
+    with pytest.raises(InputError, match=r"--split-by side splits the rows of a CSV; this is read as cwa"):
+        ingest_split([src], "side", lambda v: tmp_path / f"x_{v}.mcap")
+    assert not list(tmp_path.glob("x_*"))
