@@ -16,12 +16,15 @@ Prints, for the same synthetic day of 9-axis raw samples:
 from __future__ import annotations
 
 import argparse
-import resource
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import peak_rss_mb  # noqa: E402
 
 
 def main():
@@ -96,7 +99,7 @@ def main():
     dt = time.perf_counter() - t0
     print(f"noise (variance, kurtosis, Allan deviation at {len(r['sensors']['gyro']['allan']['tau_s'])} taus, "
           f"9 channels): {dt:.2f} s")
-    print(f"peak RSS: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB "
+    print(f"peak RSS: {peak_rss_mb():.0f} MB "
           f"(input arrays alone: {3 * a.nbytes / 1e6:.0f} MB)")
 
 

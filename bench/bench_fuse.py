@@ -19,11 +19,15 @@ peak of numpy/Python allocations, beyond the input arrays) and the process's pea
 from __future__ import annotations
 
 import argparse
-import resource
+import sys
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import peak_rss_mb  # noqa: E402
 
 
 def day(hours):
@@ -132,7 +136,7 @@ def main():
     f.finish()
     peak = tracemalloc.get_traced_memory()[1] - base
     tracemalloc.stop()
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    rss = peak_rss_mb()
     print(f"peak memory of our processing: {peak / 2**20:.1f} MiB beyond the inputs (sub-batches of {f.SUB_BATCH:,}); "
           f"process peak RSS {rss:.0f} MiB including {5 * n * 8 * 2.6 / 2**20:.0f} MiB of synthesized inputs")
 

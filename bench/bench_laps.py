@@ -20,10 +20,14 @@ its parts (orientation passes, detection, Kalman filter), in samples/s, and peak
 from __future__ import annotations
 
 import argparse
-import resource
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import peak_rss_mb  # noqa: E402
 
 
 def _session(seed, variant, laps):
@@ -109,7 +113,7 @@ def speed(long_laps):
     print(f"  Kalman filter + smoother (5 Hz steps):  {t_kal:6.2f} s  {n / t_kal / 1e6:6.2f} M samples/s")
     print(f"  analyse (3 passes, all of the above):    {t_all:6.2f} s  {n / t_all / 1e6:6.2f} M samples/s"
           f"  ({r.n_half_laps} half laps; CPU time {c_all:.2f} s)")
-    print(f"  peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+    print(f"  peak RSS {peak_rss_mb():.0f} MiB")
 
 
 def main():
