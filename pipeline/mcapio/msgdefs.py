@@ -579,8 +579,8 @@ def to_blocks(msgtype: str, body: np.ndarray, t: np.ndarray, n_per_block: int = 
 
 def block_field_groups(blay: Layout) -> dict:
     """The sample fields of a block layout's flat columns: ``{field: [(suffix, column), ...]}``
-    (``accel`` -> ``accel_x``, ``accel_y``, ``accel_z``; a scalar field: ``[(None, column)]``),
-    leaving out the block's own times and counters."""
+    (``accel`` -> ``accel_x``, ``accel_y``, ``accel_z``; a quaternion in the API's order w, x,
+    y, z; a scalar field: ``[(None, column)]``), leaving out the block's own times and counters."""
     groups: dict = {}
     for col in blay.api:
         if col in ("stamp", "sample_index", "count", "dt_ns", "d_sample_index"):
@@ -590,6 +590,9 @@ def block_field_groups(blay: Layout) -> dict:
             groups.setdefault(base, []).append((suffix, col))
         else:
             groups.setdefault(col, []).append((None, col))
+    for field, cols in groups.items():
+        if {s for s, _c in cols} == set("xyzw"):   # quaternion: w, x, y, z as everywhere else
+            groups[field] = sorted(cols, key=lambda sc: "wxyz".index(sc[0]))
     return groups
 
 
@@ -621,9 +624,6 @@ def from_blocks(msgtype: str, parts: list, blay: Layout, base_ns: list | None = 
         if cols[0][0] is None:
             out[field] = cat(cols[0][1]).reshape(-1)[valid].astype(want)
             continue
-        suffixes = [s for s, _c in cols]
-        if set(suffixes) == set("xyzw"):   # quaternion: API order w, x, y, z
-            cols = sorted(cols, key=lambda sc: "wxyz".index(sc[0]))
         arr = np.empty((int(valid.sum()), len(cols)), want)
         for j, (_s, col) in enumerate(cols):
             arr[:, j] = cat(col).reshape(-1)[valid]

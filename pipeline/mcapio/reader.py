@@ -607,8 +607,6 @@ def _column_plan(lay: msgdefs.Layout) -> list[tuple[str, str | None, np.dtype]]:
         if cols[0][0] is None:
             plan.append((field, cols[0][1], msgdefs.field_dtype(lay.dtype, cols[0][1]).base))
             continue
-        if {s for s, _c in cols} == set("xyzw"):   # quaternion: w, x, y, z as everywhere else
-            cols = sorted(cols, key=lambda sc: "wxyz".index(sc[0]))
         names = [f"{field}_{s}" for s, _c in cols] if not cols[0][0].isdigit() else \
             _component_names(field, len(cols))
         plan += [(name, c, msgdefs.field_dtype(lay.dtype, c).base) for name, (_s, c) in zip(names, cols)]
