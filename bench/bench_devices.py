@@ -7,8 +7,9 @@ stats --daily and report, each stage's wall time, CPU time and peak memory (its 
 The .cwa (100 Hz: 60.5 M samples in 1.51 M sectors, 774 MB for 7 days) is written in chunks by
 headmon.ingest.cwa_writer from bench_daily's synthetic week (sleep with the device on, an
 hour off on a table each morning, walking and sitting by turns; the last afternoon off), as
-g and deg/s in AX6 sectors with fractional time stamps. Each stage runs as the CLI does
-(``headmon.cli.main.main``) in a fresh process, so the peak RSS printed is that stage's.
+g and deg/s in AX6 sectors with fractional time stamps. Each stage runs as a user runs it
+(the installed ``headmon`` script, common.time_command), in its own process, so the peak RSS
+printed is that stage's.
 """
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import peak_rss_mb, run_isolated  # noqa: E402
+from common import time_command  # noqa: E402
 
 
 def write_cwa_week(path, days, rate):
@@ -40,30 +41,9 @@ def write_cwa_week(path, days, rate):
     return n
 
 
-def cli_stage(*argv):
-    """One headmon command in this process: prints wall s, CPU s, peak RSS MB."""
-    import contextlib
-    import io
-
-    from headmon.cli.main import main
-    t0, c0 = time.perf_counter(), time.process_time()
-    err = io.StringIO()
-    code = 0
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(err):
-        try:
-            main(list(argv))
-        except SystemExit as e:
-            code = e.code or 0
-    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
-    if code:
-        raise SystemExit(f"headmon {' '.join(argv)}: exit {code}\n{err.getvalue()}")
-    print(f"{dt:.3f} {cpu:.3f} {peak_rss_mb():.0f}")
-
-
 def stage(label, n, *argv):
-    dt, cpu, rss = run_isolated("bench_devices:cli_stage", *argv).split()
-    dt, cpu = float(dt), float(cpu)
-    print(f"  {label:<34} {dt:8.1f} s ({cpu:.1f} s CPU) = {n / dt / 1e6:5.2f} M samples/s, peak RSS {rss} MB",
+    dt, cpu, rss = time_command(*argv)
+    print(f"  {label:<34} {dt:8.1f} s ({cpu:.1f} s CPU) = {n / dt / 1e6:5.2f} M samples/s, peak RSS {rss:.0f} MB",
           flush=True)
     return dt, int(rss)
 

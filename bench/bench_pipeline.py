@@ -9,28 +9,17 @@ that process alone), so memory that grows with the recording's length shows up h
 """
 import argparse
 import json
-import os
 import shutil
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-HEADMON = str(Path(sys.executable).with_name("headmon"))
+sys.path.insert(0, str(Path(__file__).parent))
+from common import time_command  # noqa: E402
 
 
 def run(label, args, rows, n_samples):
-    t = time.perf_counter()
-    p = subprocess.Popen([HEADMON, "-q", *map(str, args)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, ru = os.wait4(p.pid, 0)
-    wall = time.perf_counter() - t
-    err = p.stderr.read().decode()
-    p.stderr.close()
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise SystemExit(f"{label} failed: {err}")
-    cpu = ru.ru_utime + ru.ru_stime
-    rss = ru.ru_maxrss / 1024
+    wall, cpu, rss = time_command("-q", *args)
     rows.append((label, wall, cpu, rss))
     rate = f"{n_samples / wall / 1e6:5.2f} M samples/s" if n_samples else ""
     print(f"  {label:<34} {wall:7.1f} s wall {cpu:7.1f} s CPU  peak RSS {rss:6.0f} MB  {rate}", flush=True)

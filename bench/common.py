@@ -1,4 +1,6 @@
-"""Helpers for benchmark scripts: peak memory and a timing context."""
+"""Helpers for benchmark scripts: peak memory, a timing context, a function or a headmon
+command in a process of its own."""
+import os
 import resource
 import sys
 import time
@@ -30,3 +32,23 @@ def run_isolated(func_path, *args):
     if r.returncode:
         raise SystemExit(r.stderr)
     return r.stdout
+
+
+def time_command(*args) -> tuple[float, float, float]:
+    """Run ``headmon ARGS`` as a user does (the installed console script, its own process):
+    (wall s, CPU s, peak RSS MB) of that process alone (os.wait4's rusage). SystemExit with
+    its stderr when it fails."""
+    import subprocess
+    import tempfile
+    from pathlib import Path
+    exe = str(Path(sys.executable).with_name("headmon"))
+    with tempfile.TemporaryFile() as err:   # a file, not a pipe: a chatty command cannot block on it
+        t = time.perf_counter()
+        p = subprocess.Popen([exe, *map(str, args)], stdout=subprocess.DEVNULL, stderr=err)
+        _, status, ru = os.wait4(p.pid, 0)
+        wall = time.perf_counter() - t
+        if os.waitstatus_to_exitcode(status) != 0:
+            err.seek(0)
+            raise SystemExit(f"headmon {' '.join(map(str, args))}: exit {os.waitstatus_to_exitcode(status)}\n"
+                             f"{err.read().decode(errors='replace')}")
+    return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024
