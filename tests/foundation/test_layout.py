@@ -32,7 +32,10 @@ def test_the_library_does_not_import_the_command_line():
                                      ("headmon.protocol", "headmon.device.protocol"),
                                      ("headmon.msgdefs", "headmon.mcapio.msgdefs")])
 def test_old_module_paths_are_the_moved_modules(old, new):
-    assert importlib.import_module(old) is importlib.import_module(new)
+    moved = importlib.import_module(new)
+    assert importlib.import_module(old) is moved
+    # the form the old code used, `from headmon import sdlog`: the package's attribute is it too
+    assert getattr(importlib.import_module("headmon"), old.rsplit(".", 1)[1]) is moved
 
 
 def test_device_package_exports_what_headmon_device_did():
