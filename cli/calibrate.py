@@ -211,7 +211,7 @@ def noise_cmd(input, output, cal_path, params):
     if g:
         echo(f"  gyro: ARW {', '.join(f'{v:.3g}' for v in g['angle_random_walk_deg_per_sqrt_h'])} deg/sqrt(h); "
              f"bias instability {', '.join(f'{v:.3g}' for v in g['bias_instability_deg_per_h'])} deg/h")
-    absent = r.as_dict().get("sensors_absent") or []
+    absent = r.sensors_absent or []
     if absent:
         echo(f"  not measured: {', '.join(absent)} (the recording has no such readings; fuse --noise has no figures of it)")
 

@@ -782,6 +782,7 @@ class NoiseResult(RecordResult):
     duration_s: float
     sensors: dict               # per sensor: variance, kurtosis, Allan deviation and its read-outs (Table 4.2)
     filter: dict                # the filter noise values fuse --noise reads (headmon.calibrate.noise.filter_noise)
+    sensors_absent: list[str] | None   # sensors the recording has no readings of (None: all present)
     record: dict = field(repr=False, compare=False, default_factory=dict)
 
 
