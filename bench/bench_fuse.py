@@ -125,6 +125,18 @@ def main():
     print(f"still-span pass (--gyro-bias auto): {len(spans)} spans, {w1 - w0:.1f} s wall (CPU {p1 - p0:.1f} s, "
           f"{n / max(p1 - p0, 1e-9) / 1e6:.1f} M samples/s); the schedule's per-sample lookup {p2 - p1:.2f} s CPU")
 
+    # Setting aside steady turns (headmon.fuse.bias.split_turns) on a week of spans without a
+    # field to test their heading: 5,000 spans (one every 2 min), every 10th a 9 deg/s turn
+    from headmon.fuse.bias import StillSpan, split_turns
+    rng = np.random.default_rng(0)
+    week = [StillSpan(int(k * 120e9), int(k * 120e9 + 10e9),
+                      np.radians([1.0, 0.5, -0.3]) + rng.normal(0, 0.003, 3) + (np.radians([0, 0, 9.0]) if k % 10 == 3 else 0),
+                      np.full(3, 0.002), gravity=np.array([0.0, 0.0, 1.0]), heading_tested=False) for k in range(5000)]
+    p0 = time.process_time()
+    split = split_turns(week)
+    print(f"steady turns set aside (split_turns) on {len(week):,} spans without a field: {len(split.turns)} of the "
+          f"{len(week) // 10} turns found, {time.process_time() - p0:.2f} s CPU")
+
     # Memory: what our processing allocates beyond the inputs (numpy registers its buffers
     # with tracemalloc); per batch, so it does not grow with the recording.
     tracemalloc.start()
